@@ -1,0 +1,50 @@
+"""The ``ev3bike`` command on the PC.
+
+Each area of the package registers its own subcommands: a module listed in
+``COMMAND_MODULES`` defines ``register(subparsers)``, which adds its parsers and
+sets ``func`` on them. ``func(args)`` returns the exit status.
+
+Bad input never shows a traceback: errors of type :class:`ev3bike.errors.UserError`
+(and ``ValueError`` raised while reading a user's file) become one line on stderr
+and exit status 2.
+"""
+import argparse
+import importlib
+import sys
+
+from ev3bike import __version__
+from ev3bike.errors import UserError
+
+# One line per area; an area adds its line when its commands exist.
+COMMAND_MODULES = [
+    "ev3bike.physics.cli",
+]
+
+
+def build_parser():
+    parser = argparse.ArgumentParser(
+        prog="ev3bike",
+        description="Model, design, simulate and study the self-balancing LEGO EV3 bike.",
+    )
+    parser.add_argument("--version", action="version", version="ev3bike " + __version__)
+    subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMAND_MODULES:
+        importlib.import_module(name).register(subparsers)
+    return parser
+
+
+def main(argv=None):
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if not getattr(args, "func", None):
+        parser.print_help()
+        return 2
+    try:
+        return args.func(args) or 0
+    except UserError as exc:
+        print("ev3bike: error: %s" % exc, file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,1 @@
+"""Hardware-abstraction layer: one interface, two backends (ev3 on the brick, fake on the PC)."""
