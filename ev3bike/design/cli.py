@@ -1,0 +1,145 @@
+"""``ev3bike design``: the LQR + Kalman gain schedule of a bike, written as a gains file."""
+import json
+import os
+import shlex
+import sys
+
+import numpy as np
+
+from ev3bike.design.gainsfile import write_gains
+from ev3bike.design.schedule import design_schedule, parse_speeds
+from ev3bike.errors import ConfigError, UserError
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "design", help="design the LQR + Kalman gain schedule and write the gains file",
+        description="Design the thesis's controller (lqrd) and Kalman predictor at each speed of a schedule "
+                    "and write the gains file the brick reads. Refuses to write a design that does not "
+                    "stabilise the model (at the scheduled speeds and half-way between them) unless --force.")
+    parser.add_argument("params", metavar="NAME_OR_FILE", help="built-in parameter set (lego) or a YAML file")
+    group = parser.add_mutually_exclusive_group()
+    group.add_argument("--speed", metavar="V", default=None,
+                       help="design at this one speed (m/s) only")
+    group.add_argument("--speeds", metavar="LIST", default=None,
+                       help="comma-separated speeds in m/s (default: the parameters' design.speeds)")
+    parser.add_argument("--out", metavar="FILE", default=None,
+                        help="gains file to write (default: gains/<name>.yaml under the current directory)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object on stdout (the summary then goes to stderr)")
+    parser.add_argument("--force", action="store_true",
+                        help="write even if the design does not stabilise the model (recorded in the file)")
+    parser.add_argument("--plot", metavar="PNG", default=None,
+                        help="also draw the eigenvalues' real parts against speed into this PNG")
+    parser.set_defaults(func=run)
+
+
+def speeds_from_args(args):
+    """The speeds asked for on the command line, or None for the parameters' own."""
+    if args.speed is not None:
+        return parse_speeds([args.speed], "--speed")
+    if args.speeds is not None:
+        items = [s for s in args.speeds.replace(",", " ").split()]
+        return parse_speeds(items, "--speeds")
+    return None
+
+
+def design_json(schedule, out_path, forced):
+    """The object ``ev3bike design --json`` prints (plain lists, per speed in schedule order)."""
+    ds = schedule.designs
+    return {
+        "params": schedule.params.source,
+        "params_sha256": schedule.params.sha256,
+        "sample_time_s": schedule.settings.sample_time_s,
+        "speeds": [d.speed_mps for d in ds],
+        "K_lqr": [d.K_lqr.tolist() for d in ds],
+        "K": [d.K.tolist() for d in ds],
+        "L": [d.L.tolist() for d in ds],
+        "P": [d.P.tolist() for d in ds],
+        "Ad": [d.Ad.tolist() for d in ds],
+        "Bd": [d.Bd.tolist() for d in ds],
+        "C": ds[0].C.tolist(),
+        "closed_loop_abs_eig": [sorted(np.abs(d.closed_loop_eig).tolist(), reverse=True) for d in ds],
+        "estimator_abs_eig": [sorted(np.abs(d.estimator_eig).tolist(), reverse=True) for d in ds],
+        "open_loop_eig": [[[float(z.real), float(z.imag)] for z in _sorted_eig(d.open_loop_eig)] for d in ds],
+        "checks": [{"speed_mps": c.speed_mps, "kind": c.kind, "max_abs_eig": c.max_abs_eig, "stable": c.stable}
+                   for c in schedule.checks],
+        "stable": schedule.stable,
+        "forced": forced,
+        "out": out_path,
+    }
+
+
+def _sorted_eig(z):
+    return sorted(z, key=lambda v: (-v.real, v.imag))
+
+
+def _fmt_eig(z):
+    return ", ".join("%.3g%+.3gj" % (v.real, v.imag) if abs(v.imag) > 1e-12 else "%.3g" % v.real
+                     for v in _sorted_eig(z))
+
+
+def summary(schedule, out_path, forced):
+    p = schedule.params
+    s = schedule.settings
+    lines = ["%s (%s, sha256 %s...): Ts = %g s, Q diag %s, R = %g"
+             % (p.name, p.source, p.sha256[:12], s.sample_time_s,
+                "[" + ", ".join("%g" % q for q in np.diag(s.Q)) + "]", float(s.R[0, 0])),
+             "%-8s %-44s %-31s %-8s %s" % ("speed", "K (lqrd, u = -K x)", "|eig(Ad - Bd K)|",
+                                           "|eig(Ad-LC)|", "open-loop eig of A (1/s)")]
+    for d in schedule.designs:
+        mags = sorted(np.abs(d.closed_loop_eig), reverse=True)
+        lines.append("%-8g [%s]  %-31s %-12.6f %s"
+                     % (d.speed_mps, ", ".join("%9.4f" % k for k in d.K.ravel()),
+                        " ".join("%.5f" % m for m in mags), d.estimator_max_abs_eig, _fmt_eig(d.open_loop_eig)))
+    between = [c for c in schedule.checks if c.kind == "between"]
+    if between:
+        worst = max(between, key=lambda c: c.max_abs_eig)
+        lines.append("half-way between entries, with the interpolated gains: worst max |eig| %.6f at %g m/s"
+                     % (worst.max_abs_eig, worst.speed_mps))
+    for c in schedule.failures:
+        lines.append("UNSTABLE: " + c.describe())
+    if out_path:
+        lines.append("wrote %s (%d speed%s%s)" % (out_path, len(schedule.designs),
+                                               "" if len(schedule.designs) == 1 else "s",
+                                               ", FORCED" if forced else ""))
+    return "\n".join(lines)
+
+
+def regenerate_command(args, out_path):
+    parts = ["ev3bike", "design", args.params]
+    if args.speed is not None:
+        parts += ["--speed", str(args.speed)]
+    if args.speeds is not None:
+        parts += ["--speeds", args.speeds]
+    parts += ["--out", out_path]
+    if args.force:
+        parts.append("--force")
+    return " ".join(shlex.quote(x) for x in parts)
+
+
+def run(args):
+    from ev3bike.physics import load_params
+    params = load_params(args.params)
+    if params.motor is None:
+        raise ConfigError("steer_motor", "%s has no steer motor: the gains file's input u is the steer motor's "
+                          "duty fraction, so the design needs a steer_motor section" % params.source)
+    speeds = speeds_from_args(args)
+    schedule = design_schedule(params, speeds)
+    out_path = args.out or os.path.join("gains", "%s.yaml" % params.name)
+    if os.path.isdir(out_path):
+        raise UserError("--out: %s is a directory, give a file name" % out_path)
+    forced = bool(args.force and not schedule.stable)
+    write_gains(out_path, schedule, command=regenerate_command(args, out_path), force=args.force)
+    if args.plot:
+        from ev3bike.design.plot import plot_eigenvalues
+        plot_eigenvalues(schedule, args.plot)
+    text = summary(schedule, out_path, forced)
+    if args.plot:
+        text += "\nplotted %s" % args.plot
+    if args.json:
+        print(text, file=sys.stderr)
+        print(json.dumps(design_json(schedule, out_path, forced)))
+    else:
+        print(text)
+    return 0

@@ -1,0 +1,207 @@
+"""Write a gain schedule as the gains file the brick reads (format ``ev3bike-gains/1``).
+
+The schema is fixed by ``docs/architecture.md`` and every key is documented in
+``docs/gains.md``; the brick's loader (``ev3bike.onboard.gains``) reads the file
+with ``yaml.safe_load``. The writer emits YAML text by hand rather than through
+``yaml.dump`` so that the file keeps a comment on every key and unit, stays in
+the documented key order, and writes every float with ``repr`` (17 significant
+digits at most, the shortest string that reads back to the same double), so
+the file round-trips exactly.
+"""
+import datetime
+import json
+import math
+import os
+import tempfile
+
+import numpy as np
+
+from ev3bike import __version__
+from ev3bike.design.schedule import require_stable
+from ev3bike.errors import UserError
+
+FORMAT = "ev3bike-gains/1"
+
+# The state machine's and the hardware's defaults, as in docs/architecture.md.
+# The design does not compute these: they are written so the file is complete
+# and the user edits them here (ports, signs) rather than in code.
+MACHINE_DEFAULTS = [
+    ("calibrate_s", 3.0, "s: kickstand down, bike still; gyro offset = mean reading (thesis 3.2)"),
+    ("kick_down_pct", 20, "%: duty pressing the kickstand down (sign from hardware.kickstand.sign)"),
+    ("kick_stall_ticks", 20, "ticks: kickstand position unchanged this long = on the ground"),
+    ("kick_up_deg", 30, "deg: kickstand motor travel to lift it (thesis 3.2)"),
+    ("kick_up_speed_mps", 0.30, "m/s: kickstand up above this speed ..."),
+    ("kick_down_speed_mps", 0.22, "m/s: ... and down again below this one (hysteresis)"),
+    ("drive_pct", 90, "%: drive motor duty while riding (90 % ~ 0.531 m/s, the design speed)"),
+    ("steer_cutoff_deg", 200, "deg: steer motor cut if |delta| exceeds it (thesis 3.2)"),
+    ("obstacle_cm", 40, "cm: ultrasonic distance below which the bike stops (thesis 3.2)"),
+    ("time_limit_s", 10.0, "s: ride length; null = run until an obstacle is seen"),
+    ("stop_ramp_s", 1.0, "s: drive duty ramped to 0 over this time when stopping"),
+    ("fall_lean_deg", 45, "deg: estimated |lean| beyond this = fallen: stop"),
+    ("overrun_limit", 10, "ticks: this many overruns in a row: stop"),
+    ("slow_read_every", 10, "ticks: ultrasonic / battery / drive speed read every N ticks, staggered"),
+]
+
+HARDWARE_DEFAULTS = """\
+hardware:                        # ports, signs and gearing: configuration, not code
+  steer:     {port: outA, sign: 1, gear: 1.0}    # fork angle = sign * motor_deg / gear
+  drive:     {port: outB, sign: 1, wheel_radius_m: 0.041}   # speed = sign * deg/s * pi/180 * radius
+  kickstand: {port: outD, sign: 1}               # sign: +duty lifts the kickstand
+  gyros:     [{port: in2, sign: 1}]              # two entries: their mean is used (thesis 3.3)
+  ultrasonic: {port: in4}
+"""
+
+EXCITATION_DEFAULT = """\
+excitation: {kind: none}         # added to u for identification runs (the lab):
+                                 # {kind: prbs, amplitude: 0.05, period_ticks: 5, seed: 1}
+                                 # {kind: chirp, amplitude: 0.05, f0_hz: 0.5, f1_hz: 10, duration_s: 8}
+"""
+
+
+def yaml_float(x):
+    """A float as YAML 1.1 text that ``yaml.safe_load`` reads back bit for bit.
+
+    ``repr`` gives the shortest exact decimal, but YAML 1.1 (PyYAML) reads
+    ``1e-07`` as a *string*: a float needs a dot, so ``1e-07`` becomes ``1.0e-07``.
+    """
+    x = float(x)
+    if not math.isfinite(x):
+        raise UserError("cannot write a non-finite number (%r) to a gains file" % x)
+    if x == 0.0:
+        return "0.0"  # also for -0.0: a negative zero is noise from the solver
+    text = repr(x)
+    if "e" in text and "." not in text.split("e")[0]:
+        mantissa, exponent = text.split("e")
+        text = mantissa + ".0e" + exponent
+    return text
+
+
+def _vector(values):
+    return "[" + ", ".join(yaml_float(v) for v in np.ravel(values)) + "]"
+
+
+def _matrix_block(M, indent):
+    pad = " " * indent
+    return "".join("%s- %s\n" % (pad, _vector(row)) for row in np.atleast_2d(M))
+
+
+def _scalar(value):
+    if value is None:
+        return "null"
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    return yaml_float(value)
+
+
+def _quoted(text):
+    """A YAML double-quoted string (JSON string syntax is a subset of it)."""
+    return json.dumps(str(text))
+
+
+def utc_now():
+    return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
+
+
+def render_gains(schedule, command=None, forced=False, date=None):
+    """The gains file's text for a :class:`~ev3bike.design.schedule.Schedule`.
+
+    ``command`` (the ``ev3bike design ...`` line that regenerates it) goes in the
+    header comment; ``forced`` is recorded in ``provenance.forced`` and, with the
+    failing places, in a comment.
+    """
+    p = schedule.params
+    s = schedule.settings
+    design_speed = getattr(p.design, "design_speed", None)
+    out = []
+    w = out.append
+    w("# ev3bike gains file: everything the brick needs to balance the bike, designed\n"
+      "# offline from a bike model (LQR via lqrd + Kalman predictor, docs/design.md).\n"
+      "# Every key, its unit and its range: docs/gains.md. Hand-editable; the brick's\n"
+      "# loader checks every key, shape and range before any motor moves.\n")
+    if command:
+        w("# Regenerate with:  %s\n" % command)
+        w("# (this overwrites the file, hand edits included)\n")
+    if forced:
+        w("#\n# FORCED (--force): this design does NOT stabilise the model at:\n")
+        for c in schedule.failures:
+            w("#   %s\n" % c.describe())
+        if not schedule.failures:
+            w("#   (no place: the check passed)\n")
+    w("format: %s\n" % FORMAT)
+    w("provenance:                      # where these numbers came from (not used by the controller)\n")
+    w("  tool: %s\n" % _quoted("ev3bike " + __version__))
+    w("  params: %s              # bike parameters: built-in name or file path\n" % _quoted(p.source))
+    w("  params_sha256: %s\n" % _quoted(p.sha256))
+    w("  date: %s                # UTC, when this file was written\n" % _quoted(date or utc_now()))
+    if design_speed is not None:
+        w("  design_speed_mps: %s           # the parameters' design speed (thesis: 0.9 * 0.59 m/s)\n"
+          % yaml_float(design_speed))
+    w("  Q:                             # LQR state weight, x = [theta, delta, theta_dot, delta_dot]\n")
+    w(_matrix_block(s.Q, 4))
+    w("  R: %s                   # LQR input weight (u = duty fraction)\n" % _vector(s.R))
+    w("  Qn:                            # torque-noise covariance [T_theta, T_delta], N^2 m^2\n")
+    w(_matrix_block(s.Qn, 4))
+    w("  Rn:                            # sensor-noise covariance [steer rad^2, gyro (rad/s)^2]\n")
+    w(_matrix_block(s.Rn, 4))
+    w("  forced: %s                  # true: written with --force despite a failed stability check\n"
+      % ("true" if forced else "false"))
+    w("sample_time_s: %s             # s, the control period the gains were designed for\n"
+      % yaml_float(s.sample_time_s))
+    C = schedule.designs[0].C
+    w("output_matrix:                   # y = C x, y = [steer rad, gyro rad/s] (gyro gain 0.985)\n")
+    w(_matrix_block(C, 2))
+    w("schedule:                        # sorted by speed; the brick interpolates between entries\n"
+      "  # speed_mps: forward speed (m/s) this entry was designed at\n"
+      "  # K:   1x4 lqrd gain, u = -K x, u in duty fraction [-1, 1] per SI state unit\n"
+      "  # Ad:  4x4 zero-order-hold plant, rows of x[k+1] = Ad x[k] + Bd u[k]\n"
+      "  # Bd:  4 zero-order-hold input column for u\n"
+      "  # L:   4x2 Kalman predictor gain, columns for y = [steer rad, gyro rad/s]:\n"
+      "  #      x[k+1|k] = Ad x[k|k-1] + Bd u[k] + L (y[k] - C x[k|k-1])\n"
+      "  # closed_loop_max_abs_eig: max |eig(Ad - Bd K)|, < 1 when the loop is stable\n")
+    for d in schedule.designs:
+        w("  - speed_mps: %s\n" % yaml_float(d.speed_mps))
+        w("    K: %s\n" % _vector(d.K))
+        w("    Ad:\n")
+        w(_matrix_block(d.Ad, 6))
+        w("    Bd: %s\n" % _vector(d.Bd))
+        w("    L:\n")
+        w(_matrix_block(d.L, 6))
+        w("    closed_loop_max_abs_eig: %s\n" % yaml_float(d.closed_loop_max_abs_eig))
+    w("machine:                         # the state machine: calibrate -> run -> stop\n")
+    width = max(len(k) for k, _, _ in MACHINE_DEFAULTS) + 2
+    for key, value, comment in MACHINE_DEFAULTS:
+        w("  %s %s # %s\n" % ((key + ":").ljust(width), _scalar(value).ljust(6), comment))
+    w(HARDWARE_DEFAULTS)
+    w(EXCITATION_DEFAULT)
+    return "".join(out)
+
+
+def write_gains(path, schedule, command=None, force=False, date=None):
+    """Check the schedule's stability and write it to ``path``; returns the text.
+
+    Refuses (:class:`UserError` naming the speed and its max |eig|) when the
+    design does not stabilise the model somewhere, unless ``force``; a forced
+    file says so in ``provenance.forced`` and a comment. Written to a temporary
+    file and renamed, so a failed write never leaves half a gains file.
+    """
+    forced = False
+    if not schedule.stable:
+        if not force:
+            require_stable(schedule)
+        forced = True
+    text = render_gains(schedule, command=command, forced=forced, date=date)
+    directory = os.path.dirname(os.path.abspath(path))
+    try:
+        os.makedirs(directory, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=".gains-", suffix=".yaml", dir=directory)
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; a gains file is not secret
+        os.replace(tmp, path)
+    except OSError as exc:
+        raise UserError("cannot write the gains file %s: %s" % (path, exc.strerror or exc))
+    return text
