@@ -10,6 +10,7 @@ and exit status 2.
 """
 import argparse
 import importlib
+import os
 import sys
 
 from ev3bike import __version__
@@ -18,6 +19,7 @@ from ev3bike.errors import UserError
 # One line per area; an area adds its line when its commands exist.
 COMMAND_MODULES = [
     "ev3bike.physics.cli",
+    "ev3bike.design.cli",
 ]
 
 
@@ -44,6 +46,12 @@ def main(argv=None):
     except UserError as exc:
         print("ev3bike: error: %s" % exc, file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader (e.g. `| head`) left: not an error of ours.
+        sys.stdout = open(os.devnull, "w")
+        return 0
+    except KeyboardInterrupt:
+        return 130
 
 
 if __name__ == "__main__":

@@ -1,0 +1,65 @@
+"""``ev3bike model``: the Whipple matrices and the state-space plant of a bike."""
+import json
+import math
+
+import numpy as np
+
+from ev3bike.errors import UserError
+from .params import load_params
+from .statespace import state_space
+from .whipple import whipple_matrices
+
+
+def register(subparsers):
+    parser = subparsers.add_parser(
+        "model", help="print a bike's Whipple matrices and state-space plant",
+        description="Compute the Meijaard (2007) matrices M, C1, K0, K2 of a bike and its state-space plant "
+                    "(thesis eq. 2.5) at a forward speed.")
+    parser.add_argument("params", metavar="NAME_OR_FILE", help="built-in parameter set (lego, benchmark) or a YAML file")
+    parser.add_argument("--speed", type=float, default=None, help="forward speed in m/s (default: the design speed)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.set_defaults(func=run)
+
+
+def model_summary(params, speed):
+    """The numbers ``ev3bike model --json`` prints, as plain lists."""
+    if not math.isfinite(speed):
+        raise UserError("--speed: must be a finite number, got %r" % speed)
+    W = whipple_matrices(params)
+    ss = state_space(params, speed, W)
+    eig = sorted(np.linalg.eigvals(ss.A), key=lambda z: (z.real, z.imag))
+    return {
+        "params": params.source, "params_sha256": params.sha256, "speed": speed,
+        "M": W.M.tolist(), "C1": W.C1.tolist(), "K0": W.K0.tolist(), "K2": W.K2.tolist(),
+        "A": ss.A.tolist(), "B": ss.B.tolist(), "G": ss.G.tolist(), "C": ss.C.tolist(),
+        "eigenvalues": [[float(z.real), float(z.imag)] for z in eig],
+        "motor": params.motor is not None,
+        "quantities": {k: float(v) for k, v in W.quantities.items()},
+    }
+
+
+def _matrix_lines(name, matrix):
+    rows = ["  ".join("%12.6g" % v for v in row) for row in matrix]
+    pad = " " * (len(name) + 3)
+    return [("%s = " % name if i == 0 else pad) + row for i, row in enumerate(rows)]
+
+
+def run(args):
+    params = load_params(args.params)
+    speed = params.design.design_speed if args.speed is None else args.speed
+    out = model_summary(params, speed)
+    if args.json:
+        print(json.dumps(out))
+        return 0
+    lines = ["%s (%s) at V = %.4g m/s" % (params.name, params.source, speed),
+             "Meijaard form  M q'' + V C1 q' + (g K0 + V^2 K2) q = f,  q = [lean, steer]"]
+    for key in ("M", "C1", "K0", "K2"):
+        lines += _matrix_lines(key, out[key])
+    lines.append("state x = [theta, delta, theta_dot, delta_dot]; input: %s"
+                 % ("steer duty fraction u" if out["motor"] else "steer torque (N m)"))
+    lines += _matrix_lines("A", out["A"]) + _matrix_lines("B", out["B"])
+    eig = ", ".join("%.4g%+.4gj" % tuple(z) if z[1] else "%.4g" % z[0] for z in out["eigenvalues"])
+    unstable = sum(1 for z in out["eigenvalues"] if z[0] > 0)
+    lines.append("eigenvalues of A: %s  (%d unstable)" % (eig, unstable))
+    print("\n".join(lines))
+    return 0

@@ -1,0 +1,450 @@
+"""Bike parameters files: reading, checking, and the built-in sets.
+
+A parameters file (YAML, format ``ev3bike-params/1``) describes one bike: the
+geometry (wheelbase, trail, steer-axis tilt), the four rigid bodies — given
+directly as tensors (the Meijaard benchmark) or as the thesis's blocks that
+compose into them (the LEGO bike) —, the steer motor, the sensors, the drive
+and the design weights. Two sets ship with the package and serve as templates:
+``lego`` (the thesis's bike) and ``benchmark`` (Meijaard et al. 2007, Table 1).
+``ev3bike/physics/data/*.yaml`` documents every key.
+
+Every key is checked; a problem raises :class:`ev3bike.errors.ConfigError`
+naming the key path (``bodies.rear_frame.mass: must be > 0``).
+"""
+import hashlib
+import math
+import os
+from dataclasses import dataclass
+from typing import Optional, Tuple
+
+import numpy as np
+import yaml
+
+from ev3bike.errors import ConfigError
+from . import inertia as _inertia
+from .bodies import BODY_NAMES, Block, Body, inertia_from_blocks
+
+FORMAT = "ev3bike-params/1"
+DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
+
+
+def builtin_names():
+    """Names of the parameter sets shipped with the package."""
+    return sorted(f[:-5] for f in os.listdir(DATA_DIR) if f.endswith(".yaml"))
+
+
+@dataclass(frozen=True)
+class MotorParams:
+    """Steer motor (thesis eq. 2.2, 2.7): ``T_delta = k u - beta delta_dot``, ``k = v_max kt/Ra``.
+
+    ``inertia`` is the motor's J, added to ``M22`` (Appendix A: ``M22 = ... + J``).
+    """
+
+    kt_over_ra: float   # N m / V
+    v_max: float        # V, the voltage at duty 100 %
+    beta: float         # N m s / rad
+    inertia: float      # kg m^2
+
+    @property
+    def k(self):
+        """Torque at full duty, N m."""
+        return self.v_max * self.kt_over_ra
+
+    @property
+    def tau(self):
+        """Mechanical time constant ``J / beta`` (s): the thesis's tau = 0.043 s."""
+        return self.inertia / self.beta
+
+
+@dataclass(frozen=True)
+class SensorParams:
+    """Encoder and gyro (thesis 2.6; Appendix A "sensors parameters")."""
+
+    gyro_gain: float = 1.0               # measured rate = gain * theta_dot (thesis: 0.985)
+    gyro_resolution_dps: float = 1.0     # quantisation step
+    gyro_noise_power: float = 0.0        # white-noise power, (rad/s)^2 s
+    gyro_noise_band_s: float = 0.03      # band of the noise block; variance = power / band
+    gyro_offset_dps: float = 0.0
+    encoder_resolution_deg: float = 1.0
+    encoder_variance: float = 1e-7       # rad^2, the Kalman filter's Rn[0]
+
+    @property
+    def gyro_variance(self):
+        """(rad/s)^2: ``varGyro = WN_power / WN_Ts`` (Appendix A)."""
+        return self.gyro_noise_power / self.gyro_noise_band_s
+
+
+@dataclass(frozen=True)
+class DriveParams:
+    """Drive motor and rear wheel: duty (%) to steady forward speed (m/s)."""
+
+    duty_speed: Tuple[Tuple[float, float], ...]   # ((duty_pct, speed_mps), ...)
+    wheel_radius: float
+    lag_s: float = 0.3
+
+
+@dataclass(frozen=True)
+class DesignParams:
+    """Weights and noise of the LQR + Kalman design (thesis 3.1, Appendix A)."""
+
+    sample_time_s: float
+    Q: np.ndarray           # 4x4 state weight
+    R: np.ndarray           # 1x1 input weight
+    Qn: np.ndarray          # 2x2 torque-noise covariance (lean, steer), N^2 m^2
+    Rn: np.ndarray          # 2x2 measurement-noise covariance (encoder, gyro)
+    design_speed: float
+    speeds: Tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class BikeParams:
+    """Everything the model and the design need about one bike."""
+
+    name: str
+    gravity: float
+    wheelbase: float        # w, m
+    trail: float            # c, m
+    steer_axis_tilt: float  # lambda, rad from vertical
+    bodies: dict            # name -> Body, keys BODY_NAMES
+    motor: Optional[MotorParams]
+    sensors: SensorParams
+    drive: Optional[DriveParams]
+    design: DesignParams
+    source: str             # built-in name or file path
+    sha256: str             # of the file's bytes
+    raw: dict               # the parsed YAML, for writers that copy it
+
+
+# --------------------------------------------------------------------------
+# checking helpers: each names the key path in its error
+
+
+class _Section:
+    """A mapping being read: remembers its path and refuses unknown keys at the end."""
+
+    def __init__(self, data, path, source):
+        if not isinstance(data, dict):
+            raise ConfigError(path or "(top level)", "expected a mapping, got %s" % _kind(data), source)
+        self.data, self.path, self.source, self.used = data, path, source, set()
+
+    def key(self, name):
+        return "%s.%s" % (self.path, name) if self.path else name
+
+    def has(self, name):
+        return name in self.data
+
+    def raw(self, name, default=None, required=True):
+        if name not in self.data:
+            if required:
+                raise ConfigError(self.key(name), "missing", self.source)
+            return default
+        self.used.add(name)
+        return self.data[name]
+
+    def number(self, name, default=None, required=True, positive=False, nonnegative=False, lower=None, upper=None):
+        value = self.raw(name, default, required)
+        if value is None and not required:
+            return None
+        return _number(value, self.key(name), self.source, positive, nonnegative, lower, upper)
+
+    def section(self, name, required=True):
+        value = self.raw(name, None, required)
+        if value is None:
+            return None
+        return _Section(value, self.key(name), self.source)
+
+    def done(self):
+        unknown = sorted(set(self.data) - self.used)
+        if unknown:
+            raise ConfigError(self.key(str(unknown[0])), "unknown key", self.source)
+
+
+def _kind(value):
+    return type(value).__name__ if value is not None else "nothing"
+
+
+def _number(value, key, source, positive=False, nonnegative=False, lower=None, upper=None):
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(key, "expected a number, got %s %r" % (_kind(value), value), source)
+    value = float(value)
+    if not math.isfinite(value):
+        raise ConfigError(key, "must be finite, got %r" % value, source)
+    if positive and value <= 0:
+        raise ConfigError(key, "must be > 0, got %r" % value, source)
+    if nonnegative and value < 0:
+        raise ConfigError(key, "must be >= 0, got %r" % value, source)
+    if lower is not None and value < lower:
+        raise ConfigError(key, "must be >= %r, got %r" % (lower, value), source)
+    if upper is not None and value > upper:
+        raise ConfigError(key, "must be <= %r, got %r" % (upper, value), source)
+    return value
+
+
+def _vector(value, key, source, length, **checks):
+    if not isinstance(value, (list, tuple)) or len(value) != length:
+        raise ConfigError(key, "expected a list of %d numbers" % length, source)
+    return tuple(_number(v, "%s[%d]" % (key, i), source, **checks) for i, v in enumerate(value))
+
+
+def _matrix(value, key, source, rows, cols):
+    if not isinstance(value, (list, tuple)) or len(value) != rows:
+        raise ConfigError(key, "expected a %dx%d matrix (a list of %d rows)" % (rows, cols, rows), source)
+    return np.array([_vector(row, "%s[%d]" % (key, i), source, cols) for i, row in enumerate(value)])
+
+
+def _weights(value, key, source, n):
+    """A weight/covariance matrix given as a full matrix, a diagonal list, or a scalar (n = 1)."""
+    if n == 1 and not isinstance(value, (list, tuple)):
+        return np.array([[_number(value, key, source, positive=True)]])
+    if isinstance(value, (list, tuple)) and value and not isinstance(value[0], (list, tuple)):
+        return np.diag(_vector(value, key, source, n, nonnegative=True))
+    matrix = _matrix(value, key, source, n, n)
+    if not np.allclose(matrix, matrix.T):
+        raise ConfigError(key, "must be symmetric", source)
+    if np.any(np.linalg.eigvalsh(matrix) < -1e-15):
+        raise ConfigError(key, "must be positive semi-definite", source)
+    return matrix
+
+
+# --------------------------------------------------------------------------
+# bodies
+
+_SHAPE_DIMS = {
+    "box": ("size",),
+    "cylinder": ("length", "diameter", "axis"),
+    "hollow_cylinder": ("length", "outer_radius", "inner_radius", "axis"),
+    "group": ("blocks",),
+}
+
+
+def _axes_list(value, key, source):
+    if not isinstance(value, (list, tuple)) or not value or any(a not in ("x", "y", "z") for a in value):
+        raise ConfigError(key, "expected a list of axes among x, y, z", source)
+    return tuple(value)
+
+
+def _block(data, path, source):
+    sec = _Section(data, path, source)
+    name = str(sec.raw("name"))
+    shape = sec.raw("shape")
+    if shape not in _SHAPE_DIMS:
+        raise ConfigError(sec.key("shape"), "must be one of %s, got %r" % (", ".join(sorted(_SHAPE_DIMS)), shape), source)
+    mass, dims, axis, children = 0.0, (), None, ()
+    if shape == "group":
+        blocks = sec.raw("blocks")
+        if not isinstance(blocks, list) or not blocks:
+            raise ConfigError(sec.key("blocks"), "expected a non-empty list of blocks", source)
+        children = tuple(_block(b, "%s[%d]" % (sec.key("blocks"), i), source) for i, b in enumerate(blocks))
+    else:
+        mass = sec.number("mass", positive=True)
+        if shape == "box":
+            dims = _vector(sec.raw("size"), sec.key("size"), source, 3, positive=True)
+        elif shape == "cylinder":
+            dims = (sec.number("length", positive=True), sec.number("diameter", positive=True))
+        else:
+            outer = sec.number("outer_radius", positive=True)
+            inner = sec.number("inner_radius", nonnegative=True)
+            if inner >= outer:
+                raise ConfigError(sec.key("inner_radius"), "must be smaller than outer_radius", source)
+            dims = (sec.number("length", positive=True), outer, inner)
+        if shape != "box":
+            axis = sec.raw("axis")
+            if axis not in ("x", "y", "z"):
+                raise ConfigError(sec.key("axis"), "must be x, y or z, got %r" % (axis,), source)
+    distances = sec.raw("axis_distances", None, required=False)
+    distances = (0.0, 0.0, 0.0) if distances is None else _vector(distances, sec.key("axis_distances"), source, 3, nonnegative=True)
+    counted = sec.raw("counted_axes", None, required=False)
+    counted = ("x", "y", "z") if counted is None else _axes_list(counted, sec.key("counted_axes"), source)
+    draw_at = sec.raw("draw_at", None, required=False)
+    draw_at = None if draw_at is None else _vector(draw_at, sec.key("draw_at"), source, 3)
+    sec.done()
+    return Block(name=name, shape=shape, mass=mass, dims=dims, axis=axis, axis_distances=distances,
+                 counted_axes=counted, draw_at=draw_at, children=children)
+
+
+def _body_inertia(sec, name, is_wheel):
+    """The body's tensor from ``inertia`` (matrix, or xx/yy for a wheel) or from ``blocks``."""
+    source = sec.source
+    tilt = math.radians(sec.number("tilt_deg", 0.0, required=False, lower=-90, upper=90))
+    blocks = ()
+    if sec.has("inertia") == sec.has("blocks"):
+        raise ConfigError(sec.key("inertia"), "give exactly one of 'inertia' or 'blocks'", source)
+    if sec.has("blocks"):
+        raw_blocks = sec.raw("blocks")
+        if not isinstance(raw_blocks, list) or not raw_blocks:
+            raise ConfigError(sec.key("blocks"), "expected a non-empty list of blocks", source)
+        blocks = tuple(_block(b, "%s[%d]" % (sec.key("blocks"), i), source) for i, b in enumerate(raw_blocks))
+        tensor = inertia_from_blocks(blocks, tilt)
+    else:
+        value = sec.raw("inertia")
+        key = sec.key("inertia")
+        if is_wheel and isinstance(value, dict):
+            wheel = _Section(value, key, source)
+            ixx, iyy = wheel.number("xx", positive=True), wheel.number("yy", positive=True)
+            wheel.done()
+            tensor = np.diag([ixx, iyy, ixx])
+        else:
+            tensor = _matrix(value, key, source, 3, 3)
+            if not np.allclose(tensor, tensor.T):
+                raise ConfigError(key, "must be symmetric", source)
+        tensor = _inertia.rotate(tensor, _inertia.rotation_about_y(tilt))
+    if not _inertia.is_positive_definite(tensor):
+        raise ConfigError(sec.key("blocks" if blocks else "inertia"), "the inertia tensor is not positive definite", source)
+    if tensor[0, 1] != 0 or tensor[1, 2] != 0:
+        raise ConfigError(sec.key("inertia"), "the bike must be symmetric about its x-z plane (I_xy = I_yz = 0)", source)
+    return tensor, blocks, tilt
+
+
+def _bodies(sec, wheelbase):
+    bodies = {}
+    for name in BODY_NAMES:
+        body = sec.section(name)
+        is_wheel = name.endswith("wheel")
+        mass = body.number("mass", positive=True)
+        if is_wheel:
+            radius = body.number("radius", positive=True)
+            com = (0.0 if name == "rear_wheel" else wheelbase, 0.0, -radius)
+        else:
+            radius = None
+            com = _vector(body.raw("com"), body.key("com"), sec.source, 3)
+            if com[1] != 0:
+                raise ConfigError(body.key("com") + "[1]", "must be 0: the bike is symmetric about its x-z plane", sec.source)
+        tensor, blocks, tilt = _body_inertia(body, name, is_wheel)
+        body.done()
+        bodies[name] = Body(name=name, mass=mass, com=com, inertia=tensor, radius=radius, blocks=blocks, tilt=tilt,
+                            source=body.data)
+    sec.done()
+    return bodies
+
+
+# --------------------------------------------------------------------------
+# the other sections
+
+
+def _motor(sec):
+    if sec is None:
+        return None
+    motor = MotorParams(
+        kt_over_ra=sec.number("kt_over_ra", positive=True),
+        v_max=sec.number("v_max", positive=True),
+        beta=sec.number("beta", nonnegative=True),
+        inertia=sec.number("inertia", nonnegative=True),
+    )
+    sec.done()
+    return motor
+
+
+def _sensors(sec):
+    if sec is None:
+        return SensorParams()
+    defaults = SensorParams()
+    sensors = SensorParams(
+        gyro_gain=sec.number("gyro_gain", defaults.gyro_gain, required=False, positive=True),
+        gyro_resolution_dps=sec.number("gyro_resolution_dps", defaults.gyro_resolution_dps, required=False, nonnegative=True),
+        gyro_noise_power=sec.number("gyro_noise_power", defaults.gyro_noise_power, required=False, nonnegative=True),
+        gyro_noise_band_s=sec.number("gyro_noise_band_s", defaults.gyro_noise_band_s, required=False, positive=True),
+        gyro_offset_dps=sec.number("gyro_offset_dps", defaults.gyro_offset_dps, required=False),
+        encoder_resolution_deg=sec.number("encoder_resolution_deg", defaults.encoder_resolution_deg, required=False, nonnegative=True),
+        encoder_variance=sec.number("encoder_variance", defaults.encoder_variance, required=False, positive=True),
+    )
+    sec.done()
+    return sensors
+
+
+def _drive(sec, rear_radius):
+    if sec is None:
+        return None
+    table = sec.raw("duty_speed")
+    key = sec.key("duty_speed")
+    if not isinstance(table, list) or len(table) < 2:
+        raise ConfigError(key, "expected a list of at least two [duty_pct, speed_mps] pairs", sec.source)
+    pairs = tuple(_vector(row, "%s[%d]" % (key, i), sec.source, 2, nonnegative=True) for i, row in enumerate(table))
+    duties = [d for d, _ in pairs]
+    if duties != sorted(duties) or len(set(duties)) != len(duties) or duties[-1] > 100:
+        raise ConfigError(key, "duties must increase strictly and stay <= 100", sec.source)
+    drive = DriveParams(
+        duty_speed=pairs,
+        wheel_radius=sec.number("wheel_radius", rear_radius, required=False, positive=True),
+        lag_s=sec.number("lag_s", DriveParams.lag_s, required=False, positive=True),
+    )
+    sec.done()
+    return drive
+
+
+def _design(sec, sensors):
+    """Design weights; measurement noise defaults to the sensors' figures (Appendix A)."""
+    ts = sec.number("sample_time_s", positive=True, upper=1.0)
+    q = _weights(sec.raw("Q"), sec.key("Q"), sec.source, 4)
+    r = _weights(sec.raw("R"), sec.key("R"), sec.source, 1)
+    if sec.has("torque_noise_power"):
+        # Appendix A: varTtheta = pr_theta / Ts, varTdelta = pr_delta / Ts.
+        power = _vector(sec.raw("torque_noise_power"), sec.key("torque_noise_power"), sec.source, 2, nonnegative=True)
+        qn = np.diag([power[0] / ts, power[1] / ts])
+    else:
+        qn = _weights(sec.raw("Qn"), sec.key("Qn"), sec.source, 2)
+    if sec.has("Rn"):
+        rn = _weights(sec.raw("Rn"), sec.key("Rn"), sec.source, 2)
+    else:
+        rn = np.diag([sensors.encoder_variance, sensors.gyro_variance])
+        if rn[1, 1] <= 0:
+            raise ConfigError(sec.key("Rn"), "missing (and sensors.gyro_noise_power is 0)", sec.source)
+    design_speed = sec.number("design_speed", positive=True)
+    speeds = sec.raw("speeds", [design_speed], required=False)
+    if not isinstance(speeds, list) or not speeds:
+        raise ConfigError(sec.key("speeds"), "expected a non-empty list of speeds (m/s)", sec.source)
+    speeds = tuple(_number(v, "%s[%d]" % (sec.key("speeds"), i), sec.source, positive=True) for i, v in enumerate(speeds))
+    if list(speeds) != sorted(set(speeds)):
+        raise ConfigError(sec.key("speeds"), "must increase strictly", sec.source)
+    sec.done()
+    return DesignParams(sample_time_s=ts, Q=q, R=r, Qn=qn, Rn=rn, design_speed=design_speed, speeds=speeds)
+
+
+# --------------------------------------------------------------------------
+
+
+def parse_params(data, source="<string>", sha256=""):
+    """Check a parsed parameters document and build :class:`BikeParams`."""
+    top = _Section(data, "", source)
+    fmt = top.raw("format")
+    if fmt != FORMAT:
+        raise ConfigError("format", "expected %r, got %r" % (FORMAT, fmt), source)
+    name = str(top.raw("name"))
+    top.raw("description", None, required=False)
+    gravity = top.number("gravity", 9.81, required=False, positive=True)
+    wheelbase = top.number("wheelbase", positive=True)
+    trail = top.number("trail")
+    tilt = math.radians(top.number("steer_axis_tilt_deg", lower=-89, upper=89))
+    bodies = _bodies(top.section("bodies"), wheelbase)
+    motor = _motor(top.section("steer_motor", required=False))
+    sensors = _sensors(top.section("sensors", required=False))
+    drive = _drive(top.section("drive", required=False), bodies["rear_wheel"].radius)
+    design = _design(top.section("design"), sensors)
+    top.done()
+    return BikeParams(name=name, gravity=gravity, wheelbase=wheelbase, trail=trail, steer_axis_tilt=tilt,
+                      bodies=bodies, motor=motor, sensors=sensors, drive=drive, design=design,
+                      source=source, sha256=sha256, raw=data)
+
+
+def resolve(name_or_path):
+    """The file a name or path refers to: a built-in set, or a YAML file on disk."""
+    if os.path.sep not in name_or_path and not name_or_path.endswith((".yaml", ".yml")):
+        path = os.path.join(DATA_DIR, name_or_path + ".yaml")
+        if not os.path.exists(path):
+            raise ConfigError("params", "unknown parameter set %r (built-in: %s; or give a path to a YAML file)"
+                              % (name_or_path, ", ".join(builtin_names())))
+        return path, name_or_path
+    if not os.path.exists(name_or_path):
+        raise ConfigError("params", "no such file: %s" % name_or_path)
+    return name_or_path, name_or_path
+
+
+def load_params(name_or_path):
+    """Read a parameters file (a built-in name such as ``"lego"`` or a path) and check it."""
+    path, source = resolve(name_or_path)
+    with open(path, "rb") as handle:
+        raw = handle.read()
+    try:
+        data = yaml.safe_load(raw)
+    except yaml.YAMLError as exc:
+        raise ConfigError("(file)", "not valid YAML: %s" % str(exc).replace("\n", " "), source)
+    return parse_params(data, source=source, sha256=hashlib.sha256(raw).hexdigest())

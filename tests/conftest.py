@@ -1,0 +1,23 @@
+"""Shared test fixtures: where the thesis's reference files are."""
+import json
+import os
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SEED = os.path.join(os.path.dirname(REPO), "shared", "seed")
+
+
+def reference(speed_tag=""):
+    """Octave's output of the thesis script (``shared/seed/appendix-a.m corrected [V]``)."""
+    name = "reference-corrected%s.json" % (("-v" + speed_tag) if speed_tag else "")
+    with open(os.path.join(SEED, name)) as handle:
+        return json.load(handle)
+
+
+REFERENCE_TAGS = ["", "0.3", "0.4", "0.6"]
+
+
+@pytest.fixture(params=REFERENCE_TAGS, ids=["V=0.531", "V=0.3", "V=0.4", "V=0.6"])
+def thesis_reference(request):
+    return reference(request.param)

@@ -1,0 +1,113 @@
+"""Parameters files: bad input is refused with one line naming the key."""
+import copy
+import os
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from ev3bike.errors import ConfigError
+from ev3bike.physics import load_params, parse_params
+from ev3bike.physics.params import DATA_DIR
+
+
+@pytest.fixture(scope="module")
+def lego_doc():
+    with open(os.path.join(DATA_DIR, "lego.yaml")) as handle:
+        return yaml.safe_load(handle)
+
+
+def refuse(doc, key_fragment, problem_fragment):
+    with pytest.raises(ConfigError) as err:
+        parse_params(doc, source="test.yaml")
+    assert key_fragment in err.value.key, err.value
+    assert problem_fragment in str(err.value), err.value
+    assert "\n" not in str(err.value)
+
+
+def edited(doc, path, value=None, delete=False):
+    doc = copy.deepcopy(doc)
+    node = doc
+    for part in path[:-1]:
+        node = node[part]
+    if delete:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+    return doc
+
+
+def test_the_shipped_sets_load():
+    for name in ("lego", "benchmark"):
+        p = load_params(name)
+        assert p.name == name and len(p.sha256) == 64
+
+
+def test_missing_key(lego_doc):
+    refuse(edited(lego_doc, ["wheelbase"], delete=True), "wheelbase", "missing")
+
+
+def test_unknown_key(lego_doc):
+    refuse(edited(lego_doc, ["bodies", "rear_frame", "colour"], "red"), "bodies.rear_frame.colour", "unknown key")
+
+
+def test_negative_mass(lego_doc):
+    refuse(edited(lego_doc, ["bodies", "front_frame", "mass"], -0.1), "bodies.front_frame.mass", "> 0")
+
+
+def test_nan(lego_doc):
+    refuse(edited(lego_doc, ["trail"], float("nan")), "trail", "finite")
+
+
+def test_text_where_a_number_belongs(lego_doc):
+    refuse(edited(lego_doc, ["steer_motor", "beta"], "small"), "steer_motor.beta", "expected a number")
+
+
+def test_non_positive_definite_inertia():
+    with open(os.path.join(DATA_DIR, "benchmark.yaml")) as handle:
+        doc = yaml.safe_load(handle)
+    doc["bodies"]["rear_frame"]["inertia"] = [[9.2, 0, 12.0], [0, 11, 0], [12.0, 0, 2.8]]
+    refuse(doc, "bodies.rear_frame.inertia", "not positive definite")
+
+
+def test_asymmetric_bike(lego_doc):
+    refuse(edited(lego_doc, ["bodies", "rear_frame", "com"], [0.07, 0.01, -0.1]), "bodies.rear_frame.com[1]", "symmetric")
+
+
+def test_bad_block_shape(lego_doc):
+    doc = copy.deepcopy(lego_doc)
+    doc["bodies"]["rear_frame"]["blocks"][0]["shape"] = "sphere"
+    refuse(doc, "bodies.rear_frame.blocks[0].shape", "must be one of")
+
+
+def test_wrong_format(lego_doc):
+    refuse(edited(lego_doc, ["format"], "ev3bike-params/9"), "format", "expected")
+
+
+def test_unknown_name():
+    with pytest.raises(ConfigError) as err:
+        load_params("tandem")
+    assert "unknown parameter set 'tandem'" in str(err.value)
+
+
+def test_user_file_round_trip(tmp_path, lego_doc):
+    doc = edited(lego_doc, ["trail"], 0.03)
+    path = tmp_path / "mine.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    p = load_params(str(path))
+    assert p.trail == 0.03 and p.source == str(path)
+
+
+@pytest.mark.parametrize("content,fragment", [
+    ("format: ev3bike-params/1\nname: x\n", "wheelbase: missing"),
+    ("[unclosed", "not valid YAML"),
+])
+def test_cli_refuses_in_one_line(tmp_path, content, fragment):
+    path = tmp_path / "bad.yaml"
+    path.write_text(content)
+    run = subprocess.run([sys.executable, "-m", "ev3bike.cli", "model", str(path)], capture_output=True, text=True)
+    assert run.returncode == 2
+    assert "Traceback" not in run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], run.stderr
