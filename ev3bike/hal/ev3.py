@@ -52,10 +52,9 @@ _pwrite = os.pwrite
 GYRO_MODE = "GYRO-RATE"
 US_MODE = "US-DIST-CM"
 
-#: The ``stop_action`` each motor gets when it is not in the hardware section.
-#: Steer coasts (a cut steer motor must not fight the fork), the drive brakes
+#: The ``stop_action`` each motor gets (what ``stop`` does to it). Steer coasts (a cut steer motor must not fight the fork), the drive brakes
 #: (the bike stops rolling), the kickstand holds where it was put.
-DEFAULT_STOP_ACTIONS = {"steer": "coast", "drive": "brake", "kickstand": "hold"}
+STOP_ACTIONS = {"steer": "coast", "drive": "brake", "kickstand": "hold"}
 
 #: Bytes read per pread: every attribute read here is one short integer.
 _READ_SIZE = 32
@@ -174,9 +173,9 @@ class Ev3Hardware(Hardware):
         if not isinstance(gyro_cfgs, (list, tuple)) or len(gyro_cfgs) not in (1, 2):
             raise ConfigError("hardware.gyros", "must list one or two gyros")
         plan = [
-            ("steer", _port(steer_cfg, "hardware.steer"), _sign(steer_cfg, "hardware.steer"), steer_cfg),
-            ("drive", _port(drive_cfg, "hardware.drive"), _sign(drive_cfg, "hardware.drive"), drive_cfg),
-            ("kickstand", _port(kick_cfg, "hardware.kickstand"), _sign(kick_cfg, "hardware.kickstand"), kick_cfg),
+            ("steer", _port(steer_cfg, "hardware.steer"), _sign(steer_cfg, "hardware.steer")),
+            ("drive", _port(drive_cfg, "hardware.drive"), _sign(drive_cfg, "hardware.drive")),
+            ("kickstand", _port(kick_cfg, "hardware.kickstand"), _sign(kick_cfg, "hardware.kickstand")),
         ]
         gyros = [(_port(g, "hardware.gyros[%d]" % i), _sign(g, "hardware.gyros[%d]" % i))
                  for i, g in enumerate(gyro_cfgs)]
@@ -187,8 +186,8 @@ class Ev3Hardware(Hardware):
 
         ev3dev2 = self._import_ev3dev2()
         try:
-            for role, port, sign, cfg in plan:
-                self._open_motor(ev3dev2, role, port, sign, cfg)
+            for role, port, sign in plan:
+                self._open_motor(ev3dev2, role, port, sign)
             for port, sign in gyros:
                 self._open_gyro(ev3dev2, port, sign)
             self._open_ultrasonic(ev3dev2, us_port)
@@ -228,18 +227,14 @@ class Ev3Hardware(Hardware):
         except OSError as exc:
             raise DeviceLost("%s on port %s: cannot open %s: %s" % (what, port, path, exc.strerror))
 
-    def _open_motor(self, ev3dev2, role, port, sign, cfg):
+    def _open_motor(self, ev3dev2, role, port, sign):
         motor_class = ev3dev2.motor.MediumMotor if role == "steer" else ev3dev2.motor.LargeMotor
         what = "%s motor (%s)" % (role, motor_class.__name__)
-        stop_action = cfg.get("stop_action", DEFAULT_STOP_ACTIONS[role]) if hasattr(cfg, "get") \
-            else DEFAULT_STOP_ACTIONS[role]
+        stop_action = STOP_ACTIONS[role]
 
         def configure():
             device = motor_class(port)
             device.reset()
-            if stop_action not in device.stop_actions:
-                raise ConfigError("hardware.%s.stop_action" % role,
-                                  "must be one of %s, got %r" % (", ".join(device.stop_actions), stop_action))
             device.stop_action = stop_action
             return device
 
