@@ -1,0 +1,290 @@
+"""The fake backend: the simulated bike behind the hardware interface (PC only).
+
+:class:`FakeHardware` implements :class:`ev3bike.hal.interface.Hardware` on a
+**simulated clock**: :meth:`~FakeHardware.now` is the world's time and
+:meth:`~FakeHardware.sleep_until` advances the simulated bike
+(:class:`ev3bike.sim.World`) to that time with the duties last written.  The
+onboard loop runs unchanged, as fast as the PC computes it.  Readings are the
+devices' own units with the bike's signs, as the ev3 backend returns them.
+
+``python3 -m ev3bike`` exposes the simulation's options through
+:func:`add_arguments` / :func:`from_args`; ``docs/sim.md`` lists them.
+
+The log header (:meth:`~FakeHardware.describe`) says ``backend: fake`` and the
+seed, nothing about the effects: a hidden effect stays hidden from the lab.
+"""
+import math
+import os
+
+import numpy as np
+import yaml
+
+from ev3bike.errors import ConfigError, UserError
+from ev3bike.hal.interface import DeviceLost, Hardware
+
+DEVICES = ("gyro", "steer", "drive", "kickstand", "ultrasonic", "battery")
+DEFAULT_OBSTACLE_M = 3.0
+
+
+class FakeHardware(Hardware):
+    """The simulated bike as hardware.
+
+    ``params``: bike parameters (object, built-in name or file; default
+    ``"lego"``); ``seed``: int; ``obstacle_m``: distance to an obstacle ahead
+    at the start (None: nothing); ``effects``: effect objects or specs for the
+    plant; ``config``: a :class:`ev3bike.sim.WorldConfig` (``obstacle_m``
+    overrides its field); ``unplug``: ``{device: t}``, every access to that
+    device from simulated time ``t`` on raises :class:`DeviceLost` (devices:
+    gyro, steer, drive, kickstand, ultrasonic, battery); ``access_cost_s``:
+    simulated time each device access takes (0: none; the brick spends ~1 ms
+    per sysfs access, see DESIGN.md), so ticks can be late and overrun.
+    """
+
+    name = "fake"
+
+    def __init__(self, params=None, seed=0, obstacle_m=DEFAULT_OBSTACLE_M, effects=(), config=None,
+                 unplug=None, access_cost_s=0.0):
+        from ev3bike.sim import World, WorldConfig
+        from ev3bike.sim.world import _params
+
+        self.params = _params(params)
+        self.seed = int(seed)
+        self.config = (config or WorldConfig()).with_(obstacle_m=obstacle_m).check()
+        self.effects = tuple(effects)
+        self.unplug = dict(unplug or {})
+        for device in self.unplug:
+            if device not in DEVICES:
+                raise ConfigError("unplug", "unknown device %r (devices: %s)" % (device, ", ".join(DEVICES)))
+        self.access_cost_s = float(access_cost_s)
+        self._World = World
+        self._rides = 0
+        self._n_gyros = 1
+        self.world = self._new_world()
+        self._t = 0.0
+        self._opened = False
+
+    def _new_world(self):
+        # Ride 0 uses the seed as given; a later ride of a resident runtime gets its own stream.
+        seed = np.random.SeedSequence(self.seed if self._rides == 0 else [self.seed, self._rides])
+        return self._World(self.params, self.config, self.effects, seed=seed, n_gyros=self._n_gyros)
+
+    # -- set-up -----------------------------------------------------------
+    def open(self, hardware_config):
+        """A fresh simulated bike for this ride (standing on its kickstand at t = 0)."""
+        gyros = _get(hardware_config, "gyros", None) if hardware_config is not None else None
+        self._n_gyros = len(gyros) if gyros else 1
+        if self._opened or self.world.n_gyros != self._n_gyros or self.world.t > 0:
+            self._rides += 1 if self._opened else 0
+            self.world = self._new_world()
+            self._t = 0.0
+        self._opened = True
+
+    # -- time -------------------------------------------------------------
+    def now(self):
+        return self._t
+
+    def sleep_until(self, t):
+        if t > self._t:
+            self._t = t
+        self.world.advance_to(self._t)
+
+    # -- devices ------------------------------------------------------------
+    def _access(self, device):
+        if self.access_cost_s:
+            self._t += self.access_cost_s
+            self.world.advance_to(self._t)
+        lost_at = self.unplug.get(device)
+        if lost_at is not None and self._t >= lost_at:
+            raise DeviceLost("%s unplugged at t=%.3f s (simulated)" % (device, lost_at))
+
+    def gyro_dps(self):
+        self._access("gyro")
+        if self.world.n_gyros == 1:
+            return self.world.gyro_dps(0)
+        return sum(self.world.gyro_dps(i) for i in range(self.world.n_gyros)) / float(self.world.n_gyros)
+
+    def steer_deg(self):
+        self._access("steer")
+        return self.world.steer_deg()
+
+    def set_steer_pct(self, pct):
+        self._access("steer")
+        self.world.set_duties(steer_pct=_duty(pct, "steer"))
+
+    def drive_deg(self):
+        self._access("drive")
+        return self.world.drive_deg()
+
+    def set_drive_pct(self, pct):
+        self._access("drive")
+        self.world.set_duties(drive_pct=_duty(pct, "drive"))
+
+    def kick_deg(self):
+        self._access("kickstand")
+        return self.world.kick_deg()
+
+    def set_kick_pct(self, pct):
+        self._access("kickstand")
+        self.world.set_duties(kick_pct=_duty(pct, "kickstand"))
+
+    def dist_mm(self):
+        self._access("ultrasonic")
+        return self.world.dist_mm()
+
+    def battery_uv(self):
+        self._access("battery")
+        return self.world.battery_uv()
+
+    # -- ending -------------------------------------------------------------
+    def stop_all(self):
+        self.world.set_duties(steer_pct=0, drive_pct=0, kick_pct=0)
+
+    def close(self):
+        self.stop_all()
+
+    def describe(self):
+        # Only what the lab may know: effects and world settings stay hidden.
+        return {"backend": self.name, "seed": str(self.seed)}
+
+
+def _duty(pct, motor):
+    if isinstance(pct, bool) or not isinstance(pct, (int, np.integer)):
+        raise TypeError("%s duty must be an int percent, got %r" % (motor, pct))
+    if not -100 <= pct <= 100:
+        raise ValueError("%s duty %r is outside -100..100" % (motor, pct))
+    return int(pct)
+
+
+def _get(config, key, default=None):
+    if isinstance(config, dict):
+        return config.get(key, default)
+    return getattr(config, key, default)
+
+
+# ---------------------------------------------------------------------- options
+def add_arguments(parser):
+    """Add the simulated bike's options to an argparse parser (``python3 -m ev3bike``)."""
+    group = parser.add_argument_group("simulated bike (fake backend)")
+    group.add_argument("--seed", type=int, default=0, help="random seed of the simulated bike (default 0)")
+    group.add_argument("--obstacle-m", default=str(DEFAULT_OBSTACLE_M), metavar="M",
+                       help="obstacle this far ahead at the start, m, or 'none' (default %(default)s)")
+    group.add_argument("--effect", action="append", default=[], metavar="NAME:PARAM=VALUE",
+                       help="a physical effect the simulated bike has (repeatable), e.g. deadzone:width=0.08")
+    group.add_argument("--model", metavar="FILE",
+                       help="a lab model file (bike parameters + effects) to simulate")
+    group.add_argument("--params", metavar="NAME_OR_FILE",
+                       help="bike parameters, built-in name or YAML file (default lego)")
+    group.add_argument("--world", action="append", default=[], metavar="KEY=VALUE",
+                       help="a simulated-world setting (repeatable), e.g. initial_lean_deg=1; see docs/sim.md")
+    group.add_argument("--unplug", action="append", default=[], metavar="DEVICE@SECONDS",
+                       help="the device vanishes at that simulated time (repeatable), e.g. gyro@4.5")
+    return parser
+
+
+def from_args(args):
+    """A :class:`FakeHardware` from the options of :func:`add_arguments`."""
+    from ev3bike.physics.effects import parse_effect
+    from ev3bike.sim import WorldConfig
+
+    params_arg = getattr(args, "params", None)
+    model_arg = getattr(args, "model", None)
+    effects = []
+    params = params_arg
+    if model_arg:
+        if params_arg:
+            raise UserError("give --params or --model, not both (a model file names its parameters)")
+        params, effects = load_model(model_arg)
+    effects += [parse_effect(spec) for spec in getattr(args, "effect", None) or ()]
+    config = WorldConfig()
+    changes = dict(_world_setting(item, config) for item in getattr(args, "world", None) or ())
+    config = config.with_(**changes)
+    unplug = dict(_unplug(item) for item in getattr(args, "unplug", None) or ())
+    return FakeHardware(params=params or "lego", seed=getattr(args, "seed", 0) or 0,
+                        obstacle_m=parse_obstacle(getattr(args, "obstacle_m", DEFAULT_OBSTACLE_M)),
+                        effects=effects, config=config, unplug=unplug)
+
+
+def parse_obstacle(text):
+    """``"3.0"`` -> 3.0, ``"none"`` -> None (nothing ahead); a ConfigError otherwise."""
+    if text is None or isinstance(text, (int, float)):
+        return None if text is None else float(text)
+    if str(text).strip().lower() in ("none", "no", "off", "inf"):
+        return None
+    try:
+        value = float(text)
+    except ValueError:
+        raise ConfigError("--obstacle-m", "expected metres or 'none', got %r" % text)
+    if not (value >= 0 and math.isfinite(value)):
+        raise ConfigError("--obstacle-m", "must be >= 0, got %r" % text)
+    return value
+
+
+def _world_setting(item, config):
+    key, eq, text = str(item).partition("=")
+    key = key.strip()
+    if not eq:
+        raise ConfigError("--world", "expected KEY=VALUE, got %r" % item)
+    current = getattr(config, key, _MISSING)
+    if current is _MISSING:
+        config.with_(**{key: None})     # raises, naming the known keys
+    try:
+        value = yaml.safe_load(text)
+    except yaml.YAMLError:
+        raise ConfigError("--world %s" % key, "cannot read value %r" % text)
+    if isinstance(current, tuple) and not isinstance(value, list):
+        value = [value]
+    if isinstance(value, list):
+        value = tuple(value)
+    if value is not None and not isinstance(value, (int, float, tuple)) or isinstance(value, bool):
+        raise ConfigError("--world %s" % key, "expected a number, got %r" % text)
+    return key, value
+
+
+_MISSING = object()
+
+
+def _unplug(item):
+    device, at, text = str(item).partition("@")
+    if not at or device not in DEVICES:
+        raise ConfigError("--unplug", "expected DEVICE@SECONDS with DEVICE one of %s, got %r"
+                          % (", ".join(DEVICES), item))
+    try:
+        return device, float(text)
+    except ValueError:
+        raise ConfigError("--unplug %s" % device, "not a time in seconds: %r" % text)
+
+
+def load_model(path):
+    """A lab model file -> (parameters, effects).
+
+    The lab's own reader (``ev3bike.lab``) owns the schema; until it exists
+    this reads its two keys: ``params`` (a built-in name or a file, relative to
+    the model file) and ``effects`` (a list of ``--effect`` specs or of
+    ``{name: ..., param: value}`` mappings).
+    """
+    from ev3bike.physics.effects import make_effect, parse_effect
+
+    try:
+        with open(path) as f:
+            data = yaml.safe_load(f)
+    except OSError as exc:
+        raise UserError("--model %s: %s" % (path, exc.strerror or exc))
+    except yaml.YAMLError as exc:
+        raise ConfigError("(top level)", "not YAML: %s" % exc, path)
+    if not isinstance(data, dict):
+        raise ConfigError("(top level)", "expected a mapping with params and effects", path)
+    params = data.get("params", "lego")
+    if isinstance(params, str) and params.endswith((".yaml", ".yml")):
+        candidate = os.path.join(os.path.dirname(os.path.abspath(path)), params)
+        if os.path.exists(candidate):
+            params = candidate
+    effects = []
+    for i, entry in enumerate(data.get("effects") or ()):
+        if isinstance(entry, str):
+            effects.append(parse_effect(entry))
+        elif isinstance(entry, dict) and "name" in entry:
+            values = {k: v for k, v in entry.items() if k != "name"}
+            effects.append(make_effect(entry["name"], **values))
+        else:
+            raise ConfigError("effects[%d]" % i, "expected 'name:param=value' or a mapping with name", path)
+    return params, effects

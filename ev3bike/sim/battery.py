@@ -1,0 +1,47 @@
+"""The EV3's battery as the brick reports it (``voltage_now``).
+
+The thesis (ch. 4) saw the bike behave differently as the battery ran down
+but gives no battery figures.  This is the usual first-order equivalent
+circuit of a cell (Thevenin model): an open-circuit voltage that falls with
+the charge drawn, an ohmic drop, and a slower polarisation drop,
+
+    V     = V_oc(q) - R0 I - v_p
+    V_oc  = V_full - drop_v_per_ah * q,          dq/dt = I
+    tau_p dv_p/dt = R_p I - v_p
+    I     = I_idle + I_motor * sum(|duty_m| / 100)
+
+So the voltage dips at once when the motors draw (a few tenths of a volt at
+full drive), sags a little more over tens of seconds, and creeps down with
+the charge used.  Defaults in :class:`ev3bike.sim.config.WorldConfig`: a
+charged EV3 rechargeable pack (7.4 V nominal Li-ion, 2050 mAh) at 7.9 V.
+"""
+import math
+
+
+class Battery:
+    def __init__(self, full_v, r0_ohm, rp_ohm, tau_p_s, drop_v_per_ah, idle_a, motor_full_a):
+        self.full_v = float(full_v)
+        self.r0_ohm = float(r0_ohm)
+        self.rp_ohm = float(rp_ohm)
+        self.tau_p_s = float(tau_p_s)
+        self.drop_v_per_ah = float(drop_v_per_ah)
+        self.idle_a = float(idle_a)
+        self.motor_full_a = float(motor_full_a)
+        self.charge_ah = 0.0
+        self.v_p = rp_ohm * idle_a       # at rest with the brick on
+        self.current_a = idle_a
+
+    def load_a(self, duties_pct):
+        return self.idle_a + self.motor_full_a * sum(abs(d) for d in duties_pct) / 100.0
+
+    def step(self, duties_pct, dt):
+        i = self.load_a(duties_pct)
+        self.current_a = i
+        self.charge_ah += i * dt / 3600.0
+        decay = math.exp(-dt / self.tau_p_s)
+        self.v_p = self.rp_ohm * i + (self.v_p - self.rp_ohm * i) * decay
+
+    @property
+    def voltage_v(self):
+        return (self.full_v - self.drop_v_per_ah * self.charge_ah
+                - self.r0_ohm * self.current_a - self.v_p)

@@ -1,0 +1,99 @@
+"""The simulated bike's world parameters: what is not in the bike parameters file.
+
+The bike itself (bodies, steer motor, sensor gains and noise, drive table,
+wheel radius, drive lag) comes from the parameters file
+(:func:`ev3bike.physics.load_params`).  This holds the rest of the world:
+kickstand, battery, fall, obstacle, torque disturbances, the integration step.
+Each default says where it comes from; "assumed" means the thesis gives no
+figure and the value is a plausible one for the LEGO bike.
+"""
+from dataclasses import dataclass, field, fields, replace
+from typing import Optional, Tuple
+
+from ev3bike.errors import ConfigError
+
+NO_OBSTACLE = None
+
+
+@dataclass(frozen=True)
+class WorldConfig:
+    # -- integration ----------------------------------------------------------
+    substep_s: float = 0.002            # world step: 5 per 100 Hz tick; the plant's RK4 step (physics.plant)
+
+    # -- initial state ----------------------------------------------------------
+    initial_lean_deg: float = 0.0       # fork state at t = 0 ...
+    initial_steer_deg: float = 0.0      # ... the encoders still read 0 there (they count from power-up)
+
+    # -- obstacle ahead (ultrasonic) -------------------------------------------
+    obstacle_m: Optional[float] = 3.0   # sensor to obstacle at t = 0; None: nothing ahead
+    ultrasonic_noise_mm: float = 0.0    # std of a Gaussian error per reading (thesis 1.2: +-1 cm accuracy)
+
+    # -- torque disturbances on lean and steer (appendix-a.m) -------------------
+    torque_noise_power: Tuple[float, float] = (1e-7, 1e-7)   # pr_theta, pr_delta, N^2 m^2 s
+    torque_noise_hold_s: float = 0.01                        # Ts: variance = power / Ts = 1e-5
+
+    # -- gyro noise sampling ------------------------------------------------------
+    # Simulink's block draws a sample every band_s (0.03 s in appendix-a.m) and
+    # holds it; the Kalman design assumes white noise at the 10 ms tick.  None:
+    # hold for the parameters' gyro_noise_band_s (the thesis's block exactly).
+    gyro_noise_hold_s: Optional[float] = 0.01
+
+    # -- kickstand (assumed; see ev3bike.sim.kickstand) ----------------------------
+    kick_initial_deg: float = 4.0        # foot just above the ground at power-up
+    kick_rate_dps_per_pct: float = 10.2  # EV3 large motor ~170 rpm no-load at 100 %
+    kick_lag_s: float = 0.05
+    kick_hold_deg: float = 6.0           # full support up to here ...
+    kick_release_deg: float = 15.0       # ... none from here (thesis: up 30 deg is clear)
+    kick_max_deg: float = 110.0          # mechanical stop
+    kick_natural_hz: float = 5.0         # lean spring-damper on the ground: stiff ...
+    kick_damping_ratio: float = 1.0      # ... and well damped
+    kick_rest_lean_deg: float = 0.0      # the lean it holds ("vertical position", thesis 3.2)
+
+    # -- tyre scrub at standstill (assumed; see World._scrub_torque) ----------------
+    scrub_damping_nms: float = 0.1       # steer damping of the front tyre's pivot friction at rest ...
+    scrub_fade_mps: float = 0.1          # ... gone once the bike rolls this fast
+
+    # -- fall ----------------------------------------------------------------------------
+    ground_lean_deg: float = 60.0        # |lean| where the bike hits the ground and lies (assumed)
+
+    # -- battery (assumed; see ev3bike.sim.battery) -------------------------------------
+    battery_full_v: float = 7.9          # open-circuit voltage of a charged pack
+    battery_r0_ohm: float = 0.25
+    battery_rp_ohm: float = 0.15
+    battery_tau_p_s: float = 20.0
+    battery_drop_v_per_ah: float = 0.4   # ~ (7.9 - 7.1) V over 2.05 Ah
+    battery_idle_a: float = 0.15         # brick and sensors
+    battery_motor_full_a: float = 0.6    # one motor at 100 % duty
+
+    # -- gyro offsets, deg/s, one per gyro (None: the parameters' gyro_offset_dps for each) ---
+    gyro_offsets_dps: Optional[Tuple[float, ...]] = None
+
+    def with_(self, **changes):
+        """A copy with some fields changed; unknown names raise ConfigError."""
+        names = {f.name for f in fields(self)}
+        for key in changes:
+            if key not in names:
+                raise ConfigError(key, "not a simulated-world parameter (known: %s)"
+                                  % ", ".join(sorted(names)))
+        return replace(self, **changes)
+
+    def check(self):
+        """Raise ConfigError naming the first field out of range."""
+        positive = ("substep_s", "torque_noise_hold_s", "kick_lag_s", "kick_natural_hz",
+                    "ground_lean_deg", "battery_full_v", "battery_tau_p_s")
+        for name in positive:
+            if not getattr(self, name) > 0:
+                raise ConfigError(name, "must be > 0, got %r" % (getattr(self, name),))
+        if self.gyro_noise_hold_s is not None and not self.gyro_noise_hold_s > 0:
+            raise ConfigError("gyro_noise_hold_s", "must be > 0 or None")
+        if self.obstacle_m is not None and not self.obstacle_m >= 0:
+            raise ConfigError("obstacle_m", "must be >= 0 or none, got %r" % (self.obstacle_m,))
+        if self.scrub_damping_nms < 0 or self.scrub_fade_mps <= 0:
+            raise ConfigError("scrub_damping_nms", "need scrub_damping_nms >= 0 and scrub_fade_mps > 0")
+        if not 0 <= self.kick_hold_deg < self.kick_release_deg <= self.kick_max_deg:
+            raise ConfigError("kick_hold_deg", "need 0 <= kick_hold_deg < kick_release_deg <= kick_max_deg")
+        if not 0 < self.ground_lean_deg <= 90:
+            raise ConfigError("ground_lean_deg", "must be in (0, 90]")
+        if len(self.torque_noise_power) != 2 or min(self.torque_noise_power) < 0:
+            raise ConfigError("torque_noise_power", "two numbers >= 0 (lean, steer)")
+        return self

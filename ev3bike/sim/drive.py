@@ -1,0 +1,76 @@
+"""The drive motor: duty -> forward speed, and the drive encoder.
+
+The thesis measured the bike's forward speed at five drive duties (comment in
+appendix-a.m, NOTES.md "Facts worth knowing"):
+
+    duty %      60     70     80     90     100
+    speed m/s   0.355  0.42   0.46   0.525  0.59
+
+Between the entries the speed is interpolated linearly; below the first entry
+it falls linearly to zero at zero duty (the thesis has no figure there);
+negative duties mirror positive ones.  The bike does not reach that speed at
+once: the speed follows the table through a first-order lag
+
+    tau_drive dv/dt = v_table(duty) - v                          (assumed model)
+
+whose time constant the thesis does not give (``drive_lag_s`` in
+:class:`ev3bike.sim.config.WorldConfig`).  The drive encoder counts the rear
+wheel's rotation, in degrees, from the speed and the wheel radius:
+``d(angle)/dt = v / R`` (rolling without slip).
+"""
+import math
+
+import numpy as np
+
+
+def table_speed_mps(duty_pct, table_pct, table_mps):
+    """Steady forward speed for a drive duty, from the thesis's table (m/s).
+
+    ``table_pct`` ascending positive duties, ``table_mps`` their speeds.  Linear
+    interpolation, zero at zero duty, clamped at the last entry, odd in duty.
+    """
+    pct = np.concatenate(([0.0], np.asarray(table_pct, float)))
+    mps = np.concatenate(([0.0], np.asarray(table_mps, float)))
+    magnitude = float(np.interp(min(abs(float(duty_pct)), 100.0), pct, mps))
+    return math.copysign(magnitude, duty_pct) if duty_pct else 0.0
+
+
+class DriveMotor:
+    """Forward speed (m/s) and rear-wheel angle (rad) of the simulated bike."""
+
+    def __init__(self, table_pct, table_mps, wheel_radius_m, lag_s):
+        if wheel_radius_m <= 0:
+            raise ValueError("wheel_radius_m must be positive, got %r" % (wheel_radius_m,))
+        if lag_s <= 0:
+            raise ValueError("drive lag must be positive, got %r" % (lag_s,))
+        self.table_pct = tuple(float(d) for d in table_pct)
+        self.table_mps = tuple(float(v) for v in table_mps)
+        self.wheel_radius_m = float(wheel_radius_m)
+        self.lag_s = float(lag_s)
+        self.speed_mps = 0.0
+        self.wheel_rad = 0.0
+        self._duty = None
+        self._target = 0.0
+
+    def target_mps(self, duty_pct):
+        if duty_pct != self._duty:
+            self._duty = duty_pct
+            self._target = table_speed_mps(duty_pct, self.table_pct, self.table_mps)
+        return self._target
+
+    def step(self, duty_pct, dt, rolling=True):
+        """Advance by ``dt``; return the distance travelled over the ground (m).
+
+        The lag is integrated exactly over the step (duty constant within it).
+        ``rolling=False`` (the bike lies on its side): the wheel still turns and
+        its encoder counts, but the bike does not move forward.
+        """
+        target = self.target_mps(duty_pct)
+        decay = math.exp(-dt / self.lag_s)
+        v0 = self.speed_mps
+        v1 = target + (v0 - target) * decay
+        # Exact integral of the exponential approach over the step.
+        distance = target * dt + (v0 - target) * self.lag_s * (1.0 - decay)
+        self.speed_mps = v1
+        self.wheel_rad += distance / self.wheel_radius_m
+        return distance if rolling else 0.0

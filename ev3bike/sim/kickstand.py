@@ -1,0 +1,80 @@
+"""The kickstand and its motor.
+
+Thesis 1.1 and 3.2: a large motor swings the kickstand; pressed down (duty
+20 until it stops) it holds the bike standing upright for the gyro's
+calibration and the start; raised 30 degrees it is clear of the ground.
+
+Model (ours; the thesis gives no kickstand figures):
+
+* The motor turns at a speed proportional to its duty through a first-order
+  lag, ``tau dw/dt = rate_dps_per_pct * duty - w``: the EV3 large motor's
+  no-load speed is about 170 rpm = 1020 deg/s at full duty (LEGO's data).
+* The angle ``phi`` is measured up from where the foot touches the ground.
+  Pushed down at ``phi = 0`` the motor stalls: the angle stays, the speed is
+  zero (the runtime sees the encoder stop and calls it "on the ground").
+  A mechanical stop ends the travel at ``max_deg``.
+* While the foot is on the ground it holds the lean near ``rest_lean_rad``
+  with a stiff spring-damper lean torque
+
+      T_lean = -s(phi) (k (theta - theta_rest) + c theta_dot)
+
+  fed to the plant's lean disturbance input.  ``s(phi)`` is the support: 1
+  up to ``hold_deg``, falling linearly to 0 at ``release_deg`` (the foot
+  leaves the ground), 0 above.  Up 30 degrees the kickstand does nothing.
+"""
+import math
+
+
+class Kickstand:
+    def __init__(self, initial_deg, rate_dps_per_pct, lag_s, hold_deg, release_deg,
+                 max_deg, stiffness_nm_per_rad, damping_nms_per_rad, rest_lean_rad=0.0):
+        if not 0 <= hold_deg < release_deg:
+            raise ValueError("kickstand needs 0 <= hold_deg < release_deg")
+        if lag_s <= 0:
+            raise ValueError("kickstand lag must be positive")
+        self.phi_deg = float(initial_deg)
+        self.rate_dps_per_pct = float(rate_dps_per_pct)
+        self.lag_s = float(lag_s)
+        self.hold_deg = float(hold_deg)
+        self.release_deg = float(release_deg)
+        self.max_deg = float(max_deg)
+        self.stiffness = float(stiffness_nm_per_rad)
+        self.damping = float(damping_nms_per_rad)
+        self.rest_lean_rad = float(rest_lean_rad)
+        self.speed_dps = 0.0
+        self.motor_deg = 0.0          # the encoder counts from where the motor started
+        self.stalled = False
+
+    def step(self, duty_pct, dt):
+        target = self.rate_dps_per_pct * duty_pct
+        decay = math.exp(-dt / self.lag_s)
+        w0 = self.speed_dps
+        w1 = target + (w0 - target) * decay
+        dphi = target * dt + (w0 - target) * self.lag_s * (1.0 - decay)
+        phi = self.phi_deg + dphi
+        self.stalled = False
+        if phi <= 0.0 and dphi < 0.0:
+            phi, w1 = 0.0, 0.0
+            self.stalled = True
+        elif phi >= self.max_deg and dphi > 0.0:
+            phi, w1 = self.max_deg, 0.0
+            self.stalled = True
+        self.motor_deg += phi - self.phi_deg
+        self.phi_deg = phi
+        self.speed_dps = w1
+
+    @property
+    def support(self):
+        """How much the kickstand carries the bike: 1 on the ground, 0 clear of it."""
+        if self.phi_deg <= self.hold_deg:
+            return 1.0
+        if self.phi_deg >= self.release_deg:
+            return 0.0
+        return (self.release_deg - self.phi_deg) / (self.release_deg - self.hold_deg)
+
+    def lean_torque_nm(self, lean_rad, lean_rate_rps):
+        s = self.support
+        if s == 0.0:
+            return 0.0
+        return -s * (self.stiffness * (lean_rad - self.rest_lean_rad)
+                     + self.damping * lean_rate_rps)

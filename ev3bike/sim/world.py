@@ -1,0 +1,249 @@
+"""The simulated bike and its world, stepped on a simulated clock.
+
+:class:`World` puts the lateral physics (:class:`ev3bike.physics.plant.Plant`,
+the one implementation of the Whipple bicycle, steer motor and physical
+effects) together with what surrounds it on the real bike: the drive motor and
+its encoder, the kickstand, the gyro(s), the steer encoder, the ultrasonic
+sensor and an obstacle, the battery, the torque disturbances, and the fall.
+
+It is driven by three verbs and read in the devices' own units::
+
+    world = World(load_params("lego"), seed=1)
+    world.set_duties(drive_pct=90, kick_pct=-20)   # held until changed
+    world.advance_to(0.01)                        # simulated seconds
+    world.gyro_dps(), world.steer_deg(), world.dist_mm(), ...   # ints
+    world.truth()                                 # the true state, for tests and plots
+
+Signs are the bike's (lean and steer positive to the right, drive forward,
+kickstand up): a fake sysfs tree writes ``sign * value`` for a motor mounted
+with ``sign`` so that the ev3 backend, applying the sign again, reads these.
+
+Each substep (``WorldConfig.substep_s``, 1 ms) with the duties last set:
+
+1. battery: load current from the duties -> voltage;
+2. drive: duty -> table speed through the lag; distance and wheel angle;
+3. kickstand: duty -> angle (stalls on the ground); its support gives a lean
+   torque that holds the bike near upright; at a standstill the front tyre's
+   scrub damps the steer;
+4. plant: ``Plant.step`` at the current forward speed and battery voltage with
+   the steer duty and the lean/steer torques (kickstand + disturbances);
+5. fall: once ``|lean|`` reaches ``ground_lean_deg`` the bike lies there.
+
+Random streams (torque noise, each gyro's noise, ultrasonic noise) come from
+one seed and depend on simulated time only: the same seed and the same duties
+give the same readings, however often they are read.
+"""
+import math
+from collections import namedtuple
+
+import numpy as np
+
+from ev3bike.sim import sensors
+from ev3bike.sim.battery import Battery
+from ev3bike.sim.config import WorldConfig
+from ev3bike.sim.drive import DriveMotor
+from ev3bike.sim.kickstand import Kickstand
+from ev3bike.sim.noise import HeldNoise
+
+Readings = namedtuple("Readings", "gyro_dps steer_deg drive_deg kick_deg dist_mm battery_uv")
+Readings.__doc__ = """Every device's value in its own units (ints); ``gyro_dps`` is a tuple, one per gyro."""
+
+Truth = namedtuple("Truth", "t lean_rad steer_rad lean_rate_rps steer_rate_rps speed_mps "
+                            "travelled_m kick_angle_deg kick_support fallen battery_v")
+Truth.__doc__ = """The simulated bike's true state (SI; the kickstand angle in degrees above the ground)."""
+
+
+def _params(params):
+    if params is None or isinstance(params, str):
+        from ev3bike.physics import load_params
+        return load_params(params or "lego")
+    return params
+
+
+class World:
+    """The simulated bike.  See the module docstring for the stepping order.
+
+    ``params``: :class:`ev3bike.physics.params.BikeParams`, a name or a path
+    (default ``"lego"``); ``config``: :class:`WorldConfig`; ``effects``: effect
+    objects or ``--effect`` specs (``"deadzone:width=0.08"``), passed to the
+    plant; ``seed``: an int or a :class:`numpy.random.SeedSequence`;
+    ``n_gyros``: 1, or 2 for the thesis's averaged pair (3.3).
+    """
+
+    def __init__(self, params=None, config=None, effects=(), seed=0, n_gyros=1):
+        from ev3bike.physics import whipple_matrices
+        from ev3bike.physics.effects import parse_effect
+        from ev3bike.physics.plant import Plant
+
+        self.params = p = _params(params)
+        self.config = cfg = (config or WorldConfig()).check()
+        if p.motor is None:
+            raise ValueError("parameters %s have no steer motor: the simulated bike needs one" % p.source)
+        if p.drive is None:
+            raise ValueError("parameters %s have no drive section: the simulated bike needs one" % p.source)
+        if n_gyros < 1:
+            raise ValueError("n_gyros must be >= 1")
+        self.effects = tuple(parse_effect(e) if isinstance(e, str) else e for e in effects)
+        self.plant = Plant(p, effects=self.effects)
+        # The plant tells how fine a step its effects tolerate.
+        self.dt = min(cfg.substep_s, getattr(self.plant, "max_substep_s", cfg.substep_s))
+
+        seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
+        torque_seq, us_seq, *gyro_seqs = seq.spawn(2 + n_gyros)
+        self._torque_noise = HeldNoise.from_power(np.random.default_rng(torque_seq), 1.0,
+                                                  cfg.torque_noise_hold_s, 2)
+        self._torque_std = np.sqrt(np.asarray(cfg.torque_noise_power, float))
+        hold = cfg.gyro_noise_hold_s or p.sensors.gyro_noise_band_s
+        self._gyro_noise = [HeldNoise(np.random.default_rng(s), p.sensors.gyro_variance, hold)
+                            for s in gyro_seqs]
+        self._us_noise = HeldNoise(np.random.default_rng(us_seq), cfg.ultrasonic_noise_mm ** 2, 0.01)
+        offsets = tuple(cfg.gyro_offsets_dps or ()) or (p.sensors.gyro_offset_dps,)
+        self._gyro_offsets_rps = [math.radians(offsets[min(i, len(offsets) - 1)]) for i in range(n_gyros)]
+        self.n_gyros = n_gyros
+
+        self.drive = DriveMotor([d for d, _ in p.drive.duty_speed], [v for _, v in p.drive.duty_speed],
+                                p.drive.wheel_radius, p.drive.lag_s)
+        self.kickstand = Kickstand(cfg.kick_initial_deg, cfg.kick_rate_dps_per_pct, cfg.kick_lag_s,
+                                   cfg.kick_hold_deg, cfg.kick_release_deg, cfg.kick_max_deg,
+                                   *self._kick_spring(p, whipple_matrices(p), cfg),
+                                   rest_lean_rad=math.radians(cfg.kick_rest_lean_deg))
+        self.battery = Battery(cfg.battery_full_v, cfg.battery_r0_ohm, cfg.battery_rp_ohm,
+                               cfg.battery_tau_p_s, cfg.battery_drop_v_per_ah,
+                               cfg.battery_idle_a, cfg.battery_motor_full_a)
+
+        x0 = np.array([math.radians(cfg.initial_lean_deg), math.radians(cfg.initial_steer_deg), 0.0, 0.0])
+        self.state = self.plant.initial_state(x0)
+        self._steer0_rad = self.plant.measure(self.state)[0]   # the encoder reads 0 at power-up
+        self._n = 0
+        self.steer_pct = self.drive_pct = self.kick_pct = 0
+        self.travelled_m = 0.0
+        self.fallen = False
+        self._fallen_x = None
+
+    @staticmethod
+    def _kick_spring(p, W, cfg):
+        """Stiffness and damping (per rad) of the kickstand's hold on the lean.
+
+        Chosen so that the lean on the kickstand alone is a second-order system
+        of ``kick_natural_hz`` and ``kick_damping_ratio`` (lean inertia M11,
+        gravity's negative stiffness g K0_11 cancelled).
+        """
+        m11 = float(W.M[0, 0])
+        gravity = float(p.gravity * W.K0[0, 0])            # < 0: gravity topples
+        w = 2 * math.pi * cfg.kick_natural_hz
+        return m11 * w * w - gravity, 2 * cfg.kick_damping_ratio * w * m11
+
+    # -- driving the world ----------------------------------------------------
+    @property
+    def t(self):
+        """Simulated time, s (a whole number of substeps)."""
+        return self._n * self.dt
+
+    def set_duties(self, steer_pct=None, drive_pct=None, kick_pct=None):
+        """Set motor duties (percent, -100..100); ``None`` leaves one unchanged."""
+        for name, value in (("steer_pct", steer_pct), ("drive_pct", drive_pct), ("kick_pct", kick_pct)):
+            if value is None:
+                continue
+            if not -100 <= value <= 100:
+                raise ValueError("%s must be in -100..100, got %r" % (name, value))
+            setattr(self, name, value)
+
+    def advance_to(self, t):
+        """Step the world to simulated time ``t`` (s); nothing happens if ``t`` has passed.
+
+        The world moves in whole substeps: it stops at the last one not after ``t``.
+        """
+        target = int(math.floor(t / self.dt + 1e-6))
+        while self._n < target:
+            self._substep()
+
+    def advance(self, seconds):
+        self.advance_to(self.t + seconds)
+
+    def _substep(self):
+        dt, t = self.dt, self.t
+        self.battery.step((self.steer_pct, self.drive_pct, self.kick_pct), dt)
+        battery_v = self.battery.voltage_v
+        self.travelled_m += self.drive.step(self.drive_pct, dt, rolling=not self.fallen)
+        self.kickstand.step(self.kick_pct, dt)
+        if not self.fallen:
+            x = self.plant.lean_steer(self.state)
+            noise = self._torque_std * self._torque_noise.value(t)
+            torque = (self.kickstand.lean_torque_nm(x[0], x[2]) + noise[0],
+                      self._scrub_torque(x[3]) + noise[1])
+            self.state = self.plant.step(self.state, self.steer_pct / 100.0, self.drive.speed_mps, dt,
+                                         t=t, battery_v=battery_v, torque=torque)
+            lean = self.plant.lean_steer(self.state)[0]
+            if abs(lean) >= math.radians(self.config.ground_lean_deg):
+                self._fall(lean)
+        self._n += 1
+
+    def _scrub_torque(self, steer_rate):
+        """The front tyre's pivot friction on the ground while the bike stands or creeps.
+
+        The Whipple model's wheels roll without slip and turn freely about the
+        contact point; a standing tyre resists being twisted.  Without it the
+        linear model's steer falls over at rest (an unstable pole near +3.6 1/s
+        on the kickstand) and, unbounded, drags the bike over.  Modelled as a
+        viscous steer torque fading linearly to nothing at ``scrub_fade_mps``
+        (below the kickstand's lift speed, so the riding bike never feels it).
+        """
+        fade = 1.0 - abs(self.drive.speed_mps) / self.config.scrub_fade_mps
+        if fade <= 0.0:
+            return 0.0
+        return -fade * self.config.scrub_damping_nms * steer_rate
+
+    def _fall(self, lean):
+        """The bike hits the ground: it lies at the ground lean, still, from now on."""
+        x = np.array(self.plant.lean_steer(self.state), float)
+        x[0] = math.copysign(math.radians(self.config.ground_lean_deg), lean)
+        x[2:] = 0.0
+        self.fallen = True
+        self._fallen_x = x
+        # A fresh plant state at rest there: the gyro then reads its offset only.
+        steer_motor = self.plant.measure(self.state)[0]
+        self.state = self.plant.initial_state(x)
+        self._steer0_rad += self.plant.measure(self.state)[0] - steer_motor
+
+    # -- reading the devices ------------------------------------------------------
+    def _measure(self):
+        return self.plant.measure(self.state, t=self.t, speed=self.drive.speed_mps,
+                                  battery_v=self.battery.voltage_v)
+
+    def gyro_dps(self, index=0):
+        """GYRO-RATE of gyro ``index``: int deg/s."""
+        rate = self._measure()[1] + self._gyro_offsets_rps[index]
+        noise = self._gyro_noise[index].value(self.t)[0]
+        return sensors.gyro_dps(rate, noise, self.params.sensors.gyro_resolution_dps)
+
+    def steer_deg(self):
+        """Steer motor encoder, int degrees from where it was at power-up."""
+        angle = self._measure()[0] - self._steer0_rad
+        return sensors.encoder_deg(angle, self.params.sensors.encoder_resolution_deg)
+
+    def drive_deg(self):
+        return sensors.encoder_deg(self.drive.wheel_rad)
+
+    def kick_deg(self):
+        return sensors.encoder_deg(math.radians(self.kickstand.motor_deg))
+
+    def dist_mm(self):
+        if self.config.obstacle_m is None:
+            return sensors.US_NOTHING_MM
+        noise = self._us_noise.value(self.t)[0]
+        return sensors.ultrasonic_mm(self.config.obstacle_m - self.travelled_m, noise)
+
+    def battery_uv(self):
+        return int(round(self.battery.voltage_v * 1e6))
+
+    def read(self):
+        """Every device at once (:data:`Readings`)."""
+        return Readings(tuple(self.gyro_dps(i) for i in range(self.n_gyros)), self.steer_deg(),
+                        self.drive_deg(), self.kick_deg(), self.dist_mm(), self.battery_uv())
+
+    def truth(self):
+        """The true state now (:data:`Truth`), for tests, plots and summaries."""
+        x = self.plant.lean_steer(self.state)
+        return Truth(self.t, float(x[0]), float(x[1]), float(x[2]), float(x[3]), self.drive.speed_mps,
+                     self.travelled_m, self.kickstand.phi_deg, self.kickstand.support, self.fallen,
+                     self.battery.voltage_v)
