@@ -1,182 +1,143 @@
-"""Physical effects the nominal bike model lacks: one implementation each.
+"""The library of physical effects the nominal bike model lacks: one implementation each.
 
-Every effect is a small object with named parameters (units and bounds), its
-own internal state, and hooks at the place where it acts on the real bike:
+Every effect follows the protocol of :mod:`ev3bike.physics.effectbase`: named
+parameters with units and bounds, internal states kept in the plant's state
+array, and hooks where it acts on the bike (the duty path, the steer torque,
+the mechanics, the gyro, the speed). The simulated bike steps them inside
+:class:`ev3bike.physics.plant.Plant`; the model lab uses the same objects as
+candidate models.
 
-==============  =============================================================
-stage           hook (all arrays are batches: one entry per simulated bike)
-==============  =============================================================
-``duty``        ``duty(u, t, dt, battery_v) -> u_eff``: the duty fraction the
-                motor really turns into torque (``k u_eff``), called once per
-                integration step with the duty commanded now.
-``torque``      ``steer_torque(x, T) -> T``: the steer torque acting on the fork
-                given the state ``x`` (n, 4) (friction adds to it).
-``steer``       ``steer_rad(delta) -> reading``: what the steer encoder shows
-                for the fork angle (called once per tick, has memory).
-``gyro``        ``gyro_rps(rate, t) -> reading``: what the gyro shows for the
-                lean rate (rad/s, before the 0.985 gain of the bike file).
-``speed``       ``speed_mps(v) -> v``: the forward speed the lateral dynamics
-                run at.
-==============  =============================================================
+For the lab each effect also gives the *tick-level* form of its hook over a
+whole log (``duty_sequence``, ``gyro_correct``): with the duty held over a
+100 Hz tick, the exact average of the continuous hook over the tick, which is
+what a zero-order-hold discrete model needs (see each docstring). One fit of a
+10-minute log then takes milliseconds instead of a plant integration.
 
-The same objects serve the model lab as candidate models: there each effect
-also offers the tick-level form of its hook over a whole log (``*_sequence``)
-so one fit evaluates a 10-minute log in milliseconds. The tick-level forms are
-the exact averages of the continuous hooks over a 100 Hz tick of constant duty
-(what a zero-order-hold discrete model needs), see each docstring.
+``null`` (class attribute, per parameter) is the value at which an effect
+vanishes; ``realistic`` the size a LEGO bike plausibly shows; ``search`` the range
+the lab searches when it fits the parameter.
 
 Parse the simulator's ``--effect`` specs with :func:`parse_effect`
-(``"deadzone:width=0.08"``) and list the library with :data:`EFFECTS`.
-The physical story and the residual signature of each effect are in
-``docs/effects.md`` as well as in the class docstrings.
+(``"deadzone:width=0.08"``); the library is :data:`EFFECTS`. ``docs/effects.md``
+tells each effect's story at more length.
 """
 import math
-from collections import namedtuple
 
 import numpy as np
 
 from ev3bike.errors import ConfigError
+from ev3bike.physics.effectbase import Effect, ParamSpec
 
-Param = namedtuple("Param", "name unit lo hi null default doc")
-Param.__doc__ = """One parameter: ``null`` is the value at which the effect vanishes,
-``default`` a realistic size for a LEGO bike, ``lo``/``hi`` the physical bounds."""
+__all__ = ["EFFECTS", "make_effect", "parse_effect", "DeadZone", "Saturation", "Gain", "Battery",
+           "Delay", "Lag", "Coulomb", "Backlash", "GyroBias", "GyroScale", "Speed"]
 
 
-class Effect(object):
-    """Base class: parameters by name, a batch of internal states."""
+class LabEffect(Effect):
+    """An effect with what the lab needs on top of the plant's protocol."""
 
-    name = "effect"
+    #: parameter name -> value at which the effect vanishes (None: no such value)
+    null = {}
+    #: parameter name -> (low, high) the lab searches
+    search = {}
+    #: where it acts: "duty", "torque", "mechanics", "gyro", "speed"
     stage = None
-    params = ()
-    story = ""
-    signature = ""
-
-    def __init__(self, **values):
-        known = {p.name: p for p in self.params}
-        for key in values:
-            if key not in known:
-                raise ConfigError("%s.%s" % (self.name, key),
-                                  "unknown parameter (known: %s)" % ", ".join(sorted(known)))
-        self.values = {}
-        for p in self.params:
-            v = float(values.get(p.name, p.default))
-            if not (p.lo <= v <= p.hi) or math.isnan(v):
-                raise ConfigError("%s.%s" % (self.name, p.name),
-                                  "%g %s is outside [%g, %g]" % (v, p.unit, p.lo, p.hi))
-            self.values[p.name] = v
-        self.reset(1)
-
-    def __getattr__(self, key):
-        values = self.__dict__.get("values")
-        if values is not None and key in values:
-            return values[key]
-        raise AttributeError(key)
 
     def with_values(self, **values):
-        """A new effect of the same kind with some parameters changed."""
         merged = dict(self.values)
         merged.update(values)
         return type(self)(**merged)
 
-    def reset(self, n):
-        """Start a batch of ``n`` bikes (internal states at rest)."""
-        self.n = n
+    @property
+    def param_names(self):
+        return [p.name for p in self.parameters]
 
     def spec(self):
-        """The ``--effect`` form of this effect (inverse of :func:`parse_effect`)."""
+        """The ``--effect`` form (inverse of :func:`parse_effect`)."""
         return "%s:%s" % (self.name, ",".join("%s=%.6g" % (p.name, self.values[p.name])
-                                              for p in self.params))
+                                              for p in self.parameters))
 
-    def __repr__(self):
-        return "%s(%s)" % (type(self).__name__, ", ".join(
-            "%s=%.4g" % (p.name, self.values[p.name]) for p in self.params))
+    def param(self, name):
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise KeyError(name)
 
 
 # ---------------------------------------------------------------- duty path
-class DutyEffect(Effect):
+class StaticDuty(LabEffect):
+    """A memoryless map of the duty: the same at every substep and over a tick."""
+
     stage = "duty"
 
-    def duty(self, u, t, dt, battery_v=None):
-        return self.static(np.asarray(u, dtype=float), battery_v)
+    def duty(self, u, states, ctx):
+        return self.static(np.asarray(u, dtype=float), ctx.battery_v)
 
     def duty_sequence(self, u, dt, battery_v=None):
-        """Tick-level effective duty over a whole log (1-D ``u``, one entry per tick)."""
+        """Tick-level effective duty over a log (1-D ``u``, one entry per tick)."""
         return self.static(np.asarray(u, dtype=float), battery_v)
 
-    def static(self, u, battery_v):
-        raise NotImplementedError
 
-
-class DeadZone(DutyEffect):
-    """Motor dead zone: small duties do not turn the steer motor.
-
-    Story: the EV3 motor's gearbox and brushes need a minimum current before the
-    shaft turns; under the fork's load this shows as a band of duty around zero
-    that produces no torque (ev3dev #515: "below 20% to 30% power the motor may
-    not even turn when loaded"). Acts on the duty: ``u_eff = sign(u) max(|u| - w, 0)``
-    (the shifted dead zone of MATLAB's ``idDeadZone``).
-    Signature: residuals correlate with u inside |u| < w; the model predicts
-    steer motion for small commands that the bike does not make.
-    """
-
+class DeadZone(StaticDuty):
     name = "deadzone"
-    params = (Param("width", "duty fraction", 0.0, 0.5, 0.0, 0.08,
-                    "half-width of the band of no torque"),)
+    title = "motor dead zone"
+    story = ("The EV3 motor's brushes, gearbox and the fork's load need a minimum current before "
+             "the steer turns: a band of small duties produces no torque (ev3dev #515: 'below 20% "
+             "to 30% power the motor may not even turn when loaded'). Acts on the duty between "
+             "the brick and the motor: u_eff = sign(u) max(|u| - width, 0) (the shifted dead zone "
+             "of MATLAB's idDeadZone).")
+    signature = ("Residuals correlate with u inside |u| < width: the model predicts steer motion for "
+                 "small commands that the bike does not make; worst windows are where |u| is small.")
+    parameters = (ParamSpec("width", 0.08, 0.0, 0.5, "duty fraction", "half-width of the band of no torque"),)
+    null = {"width": 0.0}
+    search = {"width": (0.0, 0.3)}
 
     def static(self, u, battery_v):
         return np.sign(u) * np.maximum(np.abs(u) - self.width, 0.0)
 
 
-class Saturation(DutyEffect):
-    """Duty saturation: the motor delivers no more than ``limit`` of full torque.
-
-    Story: a tired battery and the H-bridge's current limit cap the torque the
-    steer motor can give; above the limit a larger duty adds nothing.
-    Acts on the duty: ``u_eff = clip(u, -limit, limit)``.
-    Signature: residuals near zero for small |u| that grow when |u| > limit;
-    the model over-predicts the response to large commands.
-    """
-
+class Saturation(StaticDuty):
     name = "saturation"
-    params = (Param("limit", "duty fraction", 0.01, 1.0, 1.0, 0.25,
-                    "largest effective duty"),)
+    title = "duty saturation"
+    story = ("A tired battery and the H-bridge's current limit cap the torque the steer motor gives: "
+             "above `limit` a larger duty adds nothing. Acts on the duty: u_eff = clip(u, -limit, limit).")
+    signature = ("Residuals near zero for small |u| that grow when |u| > limit; the model over-predicts "
+                 "the response to large commands.")
+    parameters = (ParamSpec("limit", 0.25, 0.01, 1.0, "duty fraction", "largest effective duty"),)
+    null = {"limit": 1.0}
+    search = {"limit": (0.03, 1.0)}
 
     def static(self, u, battery_v):
         return np.clip(u, -self.limit, self.limit)
 
 
-class Gain(DutyEffect):
-    """Actuator gain error: the motor's torque per duty is ``gain`` times the model's.
-
-    Story: the thesis's ``k = Vmax kt/Ra`` comes from one motor on one day; the
-    motor constant, the winding resistance and the gear efficiency differ from
-    motor to motor. Acts on the duty: ``u_eff = gain u``.
-    Signature: residual proportional to the input's effect, lag-0 residual-input
-    cross-correlation; errors largest where |u| is large.
-    """
-
+class Gain(StaticDuty):
     name = "gain"
-    params = (Param("gain", "-", 0.2, 3.0, 1.0, 0.7, "torque per duty relative to the model"),)
+    title = "actuator gain error"
+    story = ("The thesis's k = Vmax kt/Ra comes from one motor on one day (2.4); motor constant, "
+             "winding resistance and gear efficiency differ between motors. Acts on the duty: "
+             "u_eff = gain u, i.e. the steer torque per duty is `gain` times the model's.")
+    signature = ("Residual proportional to the input's effect: lag-0 residual-input cross-correlation, "
+                 "errors largest where |u| is large.")
+    parameters = (ParamSpec("gain", 0.7, 0.2, 3.0, "-", "torque per duty relative to the model"),)
+    null = {"gain": 1.0}
+    search = {"gain": (0.3, 2.5)}
 
     def static(self, u, battery_v):
         return self.gain * u
 
 
-class Battery(DutyEffect):
-    """Battery-voltage dependence of the actuator gain.
-
-    Story: the duty cycle is a fraction of the battery voltage, so the torque is
-    ``kt/Ra * D * V_batt``; the model's k was found at one voltage ``v_ref``
-    (thesis 2.4: ``k = Vmax kt/Ra``), and the bike weakens as the battery drains
-    (thesis ch. 4: "battery charge changing the behaviour").
-    Acts on the duty: ``u_eff = u * V_batt / v_ref`` (needs the logged battery voltage).
-    Signature: residual correlates with ``u (V_batt - v_ref)``: a gain error that
-    drifts with the voltage over a ride.
-    """
-
+class Battery(StaticDuty):
     name = "battery"
-    params = (Param("v_ref", "V", 4.0, 12.0, float("nan"), 9.0,
-                    "battery voltage at which the model's motor constant holds"),)
+    title = "battery-voltage dependence of the actuator gain"
+    story = ("The duty is a fraction of the battery voltage, so the steer torque is kt/Ra D V_batt; the "
+             "model's k holds at one voltage v_ref (thesis 2.4, k = Vmax kt/Ra) and the bike weakens as "
+             "the battery sags under load and drains (thesis ch. 4). Acts on the duty: "
+             "u_eff = u V_batt / v_ref, with the logged battery voltage.")
+    signature = ("Residual correlates with u (V_batt - v_ref): a gain error that drifts with the voltage, "
+                 "larger when the motors draw current and late in a ride.")
+    parameters = (ParamSpec("v_ref", 9.0, 4.0, 15.0, "V", "battery voltage at which the model's motor constant holds"),)
+    null = {"v_ref": None}
+    search = {"v_ref": (5.0, 14.0)}
 
     def static(self, u, battery_v):
         if battery_v is None:
@@ -184,245 +145,222 @@ class Battery(DutyEffect):
         return u * np.asarray(battery_v, dtype=float) / self.v_ref
 
 
-class Delay(DutyEffect):
-    """Actuator delay: the duty reaches the motor ``delay_s`` after it is commanded.
-
-    Story: on the brick the duty is written late in the tick and the motor
-    driver's PWM update and the sysfs write add transport delay; at 100 Hz a few
-    milliseconds of computation shift every command.
-    Acts on the duty: ``u_eff(t) = u(t - delay_s)``. Tick-level form: the average
-    over the tick of the delayed piecewise-constant duty,
-    ``(1 - f) u[k - m] + f u[k - m - 1]`` with ``delay_s = (m + f) Ts``.
-    Signature: residual-input cross-correlation at small positive lags; the
-    residual leads fast manoeuvres.
-    """
-
+class Delay(LabEffect):
     name = "delay"
-    params = (Param("delay_s", "s", 0.0, 0.2, 0.0, 0.02, "transport delay of the duty"),)
+    title = "actuator delay"
+    story = ("On the brick the duty reaches the motor some milliseconds after the sensors were read: "
+             "the tick's computation, the sysfs write and the driver's PWM update. Acts on the duty: "
+             "u_eff(t) = u_cmd(t - delay_s).")
+    signature = ("Residual-input cross-correlation at small positive lags; the residual leads fast "
+                 "manoeuvres; k-step errors grow fastest at short horizons.")
+    parameters = (ParamSpec("delay_s", 0.02, 0.0, 0.1, "s", "transport delay of the duty"),)
+    null = {"delay_s": 0.0}
+    search = {"delay_s": (0.0, 0.08)}
+    stage = "duty"
+    #: substep resolution of the delay line (the plant's substeps must not be finer than this
+    #: by much: the delay is rounded to whole substeps)
+    min_substep_s = 0.0005
 
-    def reset(self, n):
-        self.n = n
-        self._hist = []   # (time the command was set, its values)
+    def __init__(self, **values):
+        Effect.__init__(self, **values)
+        # state 0: write index; states 1..: the delay line, one entry per substep
+        self.n_states = 2 + int(math.ceil(self.delay_s / self.min_substep_s))
+        self.max_substep_s = 0.001 if self.delay_s > 0 else None
 
-    def duty(self, u, t, dt, battery_v=None):
-        u = np.asarray(u, dtype=float)
+    def duty(self, u, states, ctx):
         if self.delay_s <= 0:
             return u
-        if not self._hist or np.any(self._hist[-1][1] != u):
-            self._hist.append((t, np.array(u, copy=True)))
-        target = t - self.delay_s + 1e-12
-        out = np.zeros_like(u)
-        keep = 0
-        for i, (ti, ui) in enumerate(self._hist):
-            if ti <= target:
-                out = ui
-                keep = i
-            else:
-                break
-        del self._hist[:keep]
+        n = max(1, int(round(self.delay_s / ctx.dt)))
+        n = min(n, self.n_states - 2)
+        line = states[..., 1:2 + n]
+        idx = int(np.ravel(states[..., 0])[0]) % (n + 1)
+        out = np.array(line[..., idx], copy=True)   # written n substeps ago
+        line[..., idx] = u
+        states[..., 0] = (idx + 1) % (n + 1)
         return out
 
     def duty_sequence(self, u, dt, battery_v=None):
+        """Tick average of the delayed duty: ``(1 - f) u[k-m] + f u[k-m-1]``, ``delay_s = (m + f) Ts``."""
         u = np.asarray(u, dtype=float)
         m = int(math.floor(self.delay_s / dt + 1e-9))
         f = self.delay_s / dt - m
         pad = np.concatenate([np.zeros(m + 1), u])
         n = len(u)
-        now = pad[1:n + 1]    # u[k - m]
-        before = pad[0:n]     # u[k - m - 1]
-        return (1.0 - f) * now + f * before
+        return (1.0 - f) * pad[1:n + 1] + f * pad[0:n]
 
 
-class Lag(DutyEffect):
-    """Actuator lag: the torque follows the duty through a first-order lag ``tau_s``.
-
-    Story: the motor's electrical time constant (La/Ra ~ 1 ms for the EV3 motor)
-    is short, but the driver's PWM filtering and the flexible plastic between
-    motor and fork make the torque reach the fork more slowly than the duty
-    changes (the thesis's tau = 0.043 s is the mechanical constant already in
-    the model through J and beta; this is an extra lag on top).
-    Acts on the duty: ``tau_s u_eff' = u - u_eff``. Tick-level form: the exact
-    average over a tick of constant duty,
-    ``u_k + (z_k - u_k) tau/Ts (1 - a)``, ``z_{k+1} = a z_k + (1 - a) u_k``, ``a = exp(-Ts/tau)``.
-    Signature: residual correlates with du/dt; cross-correlation at lags 1..few;
-    error grows with frequency.
-    """
-
+class Lag(LabEffect):
     name = "lag"
-    params = (Param("tau_s", "s", 0.0, 0.5, 0.0, 0.03, "time constant of the torque lag"),)
+    title = "actuator lag"
+    story = ("The torque reaches the fork more slowly than the duty changes: the driver's PWM "
+             "filtering and the flexible plastic between motor and fork (the motor's electrical "
+             "La/Ra ~ 1 ms is too short to matter; the thesis's tau = 0.043 s is the mechanical "
+             "J/beta already in the model). Acts on the duty: tau_s u_eff' = u_cmd - u_eff.")
+    signature = ("Residual correlates with du/dt; cross-correlation at lags of one to a few ticks; "
+                 "error grows with frequency.")
+    parameters = (ParamSpec("tau_s", 0.03, 0.0, 0.5, "s", "time constant of the torque lag"),)
+    null = {"tau_s": 0.0}
+    search = {"tau_s": (0.0, 0.15)}
+    stage = "duty"
+    n_states = 1
 
-    def reset(self, n):
-        self.n = n
-        self._z = np.zeros(n)
-
-    def duty(self, u, t, dt, battery_v=None):
-        u = np.asarray(u, dtype=float)
+    def duty(self, u, states, ctx):
         if self.tau_s <= 0:
             return u
-        a = math.exp(-dt / self.tau_s)
-        self._z = a * self._z + (1.0 - a) * u
-        return self._z
+        a = math.exp(-ctx.dt / self.tau_s)
+        z = a * states[..., 0] + (1.0 - a) * np.asarray(u, dtype=float)
+        states[..., 0] = z
+        return z
 
     def duty_sequence(self, u, dt, battery_v=None):
+        """Exact tick average: ``u_k + (z_k - u_k) tau/Ts (1 - a)``, ``z_{k+1} = a z_k + (1 - a) u_k``."""
         from scipy.signal import lfilter
         u = np.asarray(u, dtype=float)
         if self.tau_s <= 1e-6:
             return u
         a = math.exp(-dt / self.tau_s)
-        # z[k] is the lag's state at the start of tick k (depends on u[<k]).
         z = lfilter([0.0, 1.0 - a], [1.0, -a], u)
         return u + (z - u) * (self.tau_s / dt) * (1.0 - a)
 
 
 # ---------------------------------------------------------------- mechanics
-class Coulomb(Effect):
-    """Steer Coulomb friction: a constant torque opposing the fork's rotation.
-
-    Story: the fork turns in LEGO beams on plastic axles, and the steer motor's
-    gears rub; together they oppose steering with a torque that does not depend
-    on the speed of turning (Armstrong-Helouvry 1994; the EV3 motor model's
-    dry-friction term). Acts on the steer torque:
-    ``T -= torque_nm tanh(delta_dot / eps)``, ``eps`` = 0.05 rad/s smooths the sign
-    so the integrator does not chatter.
-    Signature: a sign-like residual that flips at every steer-rate reversal;
-    bias of opposite sign for left and right steering.
-    """
-
+class Coulomb(LabEffect):
     name = "coulomb"
+    title = "steer Coulomb friction"
+    story = ("The fork turns in LEGO beams on plastic axles and the steer motor's gears rub: together "
+             "they oppose steering with a torque that does not depend on how fast the steer turns "
+             "(Armstrong-Helouvry et al. 1994). Acts on the steer motor shaft: "
+             "T -= torque_nm tanh(rate / 0.05 rad/s) (the tanh keeps the integrator from chattering).")
+    signature = ("A sign-like residual that flips at every steer-rate reversal; residual of opposite "
+                 "sign for left and right steering.")
+    parameters = (ParamSpec("torque_nm", 0.006, 0.0, 0.1, "N m", "dry friction torque at the steer"),)
+    null = {"torque_nm": 0.0}
+    search = {"torque_nm": (0.0, 0.03)}
     stage = "torque"
     eps_radps = 0.05
-    params = (Param("torque_nm", "N m", 0.0, 0.1, 0.0, 0.006, "dry friction torque at the fork"),)
 
-    def friction_nm(self, delta_dot):
-        return self.torque_nm * np.tanh(np.asarray(delta_dot) / self.eps_radps)
+    def friction_nm(self, rate):
+        return self.torque_nm * np.tanh(np.asarray(rate, dtype=float) / self.eps_radps)
 
-    def steer_torque(self, x, T):
-        x = np.asarray(x, dtype=float)
-        return T - self.friction_nm(x[..., 3])
+    def steer_torque(self, torque, states, ctx):
+        return torque - self.friction_nm(ctx.steer_rate)
+
+
+class Backlash(LabEffect):
+    name = "backlash"
+    title = "steer backlash (play)"
+    story = ("The steer motor drives the fork through LEGO gears with play, and the plastic flexes "
+             "(thesis ch. 4: 'steer play and flexible plastic'). The encoder sits on the motor, so it "
+             "shows the fork only up to the play, and at every reversal the motor turns through the "
+             "gap without moving the fork. Acts on the mechanics: the plant splits motor shaft and "
+             "fork, coupled when |motor - fork| exceeds width_rad/2 (stiff, damped contact).")
+    signature = ("Steer residual bursts of about width/2 after each steer-rate reversal; a hysteresis "
+                 "loop between encoder and fork; a small limit cycle about upright.")
+    parameters = (ParamSpec("width_rad", 0.06, 0.0, 0.3, "rad", "total play between motor and fork"),)
+    null = {"width_rad": 0.0}
+    search = {"width_rad": (0.0, 0.2)}
+    stage = "mechanics"
+    #: contact stiffness (N m/rad) and damping (N m s/rad) of the teeth and the plastic
+    contact_stiffness = 5.0
+    contact_damping = 0.03
+    max_substep_s = 0.001
+
+    def steer_play(self):
+        return 0.5 * self.width_rad, self.contact_stiffness, self.contact_damping
+
+    def play_sequence(self, delta, m0):
+        """Kinematic play operator for the lab: the encoder ``m`` stays within ``delta +- w/2``."""
+        h = 0.5 * self.width_rad
+        return np.clip(m0, delta - h, delta + h)
 
 
 # ---------------------------------------------------------------- sensors
-class Backlash(Effect):
-    """Steer backlash (play): the encoder angle and the fork angle differ by up to ``width_rad/2``.
-
-    Story: the steer motor drives the fork through LEGO gears with play, and the
-    fork's plastic flexes (thesis ch. 4, "steer play and flexible plastic"). The
-    encoder sits on the motor, so it shows the fork angle only up to the play:
-    when the fork reverses, the reading stays put until the play is taken up.
-    Modelled kinematically as a play operator on the steer reading (the fork's
-    dynamics are the model's): ``m = clip(m, delta - w/2, delta + w/2)``.
-    This ignores the short time the motor spends crossing the gap without load.
-    Signature: steer residual bursts of size ~w/2 after each steer-rate reversal,
-    a hysteresis loop between encoder and fork.
-    """
-
-    name = "backlash"
-    stage = "steer"
-    params = (Param("width_rad", "rad", 0.0, 0.3, 0.0, 0.06, "total play between motor and fork"),)
-
-    def reset(self, n):
-        self.n = n
-        self._m = None
-
-    def steer_rad(self, delta):
-        delta = np.asarray(delta, dtype=float)
-        h = 0.5 * self.width_rad
-        if self._m is None:
-            self._m = np.array(delta, copy=True)
-        self._m = np.clip(self._m, delta - h, delta + h)
-        return self._m
-
-
-class GyroBias(Effect):
-    """Gyro bias drift: after the calibration the gyro's offset keeps moving.
-
-    Story: the EV3 gyro is calibrated once (mean reading with the kickstand down,
-    thesis 3.2); its offset then drifts with temperature ("readings keep changing
-    even when the robot is still"), so a constant offset builds up in the lean
-    rate. Acts on the gyro reading: ``reading = rate + rate_dps_per_s * t`` (t from
-    the start of the ride, in deg/s converted to rad/s).
-    Signature: a residual with a slowly ramping mean; the residual ACF decays
-    slowly; the error grows with time since start.
-    """
-
+class GyroBias(LabEffect):
     name = "gyro_bias"
+    title = "gyro bias drift"
+    story = ("The EV3 gyro is calibrated once, still on the kickstand (thesis 3.2), then its offset "
+             "drifts with temperature ('readings keep changing even when the robot is still'). "
+             "Acts on the gyro reading: reading += rate_dps_per_s * t (t since the ride started).")
+    signature = ("A residual whose mean ramps slowly; slowly decaying residual ACF; the error grows with "
+                 "the time since start.")
+    parameters = (ParamSpec("rate_dps_per_s", 0.1, -2.0, 2.0, "deg/s per s", "drift rate of the gyro offset"),)
+    null = {"rate_dps_per_s": 0.0}
+    search = {"rate_dps_per_s": (-0.5, 0.5)}
     stage = "gyro"
-    params = (Param("rate_dps_per_s", "deg/s/s", -1.0, 1.0, 0.0, 0.1,
-                    "drift rate of the gyro offset"),)
 
     def bias_rps(self, t):
-        return math.radians(1.0) * self.rate_dps_per_s * np.asarray(t, dtype=float)
+        return math.radians(self.rate_dps_per_s) * np.asarray(t, dtype=float)
 
-    def gyro_rps(self, rate, t):
-        return np.asarray(rate, dtype=float) + self.bias_rps(t)
+    def gyro(self, rate, states, ctx):
+        return rate + self.bias_rps(ctx.t)
+
+    def gyro_forward(self, reading, t):
+        return reading + self.bias_rps(t)
 
     def gyro_correct(self, reading, t):
-        """Inverse: the lean rate the reading means (used by the lab's estimator)."""
+        """The inverse: the reading without the effect (the lab's estimator uses it)."""
         return reading - self.bias_rps(t)
 
 
-class GyroScale(Effect):
-    """Gyro scale error: the gyro reads ``scale`` times what the model expects.
-
-    Story: the thesis measured a 0.985 gain for its gyro (2.6); another gyro,
-    or the same one mounted slightly tilted, has another sensitivity.
-    Acts on the gyro reading: ``reading = scale * rate``.
-    Signature: the gyro residual is proportional to the gyro signal itself;
-    lag-0 residual-output correlation.
-    """
-
+class GyroScale(LabEffect):
     name = "gyro_scale"
+    title = "gyro scale error"
+    story = ("The thesis measured a 0.985 gain for its gyro (2.6); another gyro, or one mounted "
+             "slightly tilted, has another sensitivity. Acts on the gyro reading: reading *= scale.")
+    signature = "The gyro residual is proportional to the gyro signal itself (lag-0 residual-output correlation)."
+    parameters = (ParamSpec("scale", 1.1, 0.5, 2.0, "-", "gyro sensitivity relative to the model"),)
+    null = {"scale": 1.0}
+    search = {"scale": (0.6, 1.6)}
     stage = "gyro"
-    params = (Param("scale", "-", 0.5, 2.0, 1.0, 1.1, "gyro sensitivity relative to the model"),)
 
-    def gyro_rps(self, rate, t):
-        return self.scale * np.asarray(rate, dtype=float)
+    def gyro(self, rate, states, ctx):
+        return self.scale * rate
+
+    def gyro_forward(self, reading, t):
+        return self.scale * reading
 
     def gyro_correct(self, reading, t):
         return reading / self.scale
 
 
-class Speed(Effect):
-    """Speed dependence: the lateral dynamics run at ``v_mps``, not at the model's frozen speed.
-
-    Story: the gains and the nominal lab model are computed at one design speed
-    (0.9 * 0.59 = 0.531 m/s in the thesis), but the bike rides at the speed its
-    drive motor and battery give it; the lateral dynamics change a lot with
-    speed (the lqrd gain at 0.3 m/s is twice that at 0.531 m/s).
-    Acts on the speed: ``v = v_mps``. In the simulator the bike always rides at
-    its world's speed, so this effect is what the lab adds to a model frozen at
-    the design speed; the fitted ``v_mps`` should match the logged speed.
-    Signature: errors correlate with the speed; the unstable modes' growth rate
-    is wrong, so k-step errors grow with the horizon in every window.
-    """
-
+class Speed(LabEffect):
     name = "speed"
+    title = "speed dependence"
+    story = ("The nominal lab model, like a gains file, is frozen at one design speed (0.9 * 0.59 = "
+             "0.531 m/s in the thesis), but the bike rides at the speed its drive motor and battery "
+             "give it, and the lateral dynamics change a lot with speed (the lqrd gain at 0.3 m/s is "
+             "twice that at 0.531). Acts on the speed the dynamics use: v = v_mps. The simulated bike "
+             "always rides at its world's speed; this is what the lab adds to a frozen model, and the "
+             "fitted v_mps should match the logged speed.")
+    signature = ("The unstable modes grow at the wrong rate: k-step errors grow with the horizon in every "
+                 "window and correlate with the speed.")
+    parameters = (ParamSpec("v_mps", 0.4, 0.05, 3.0, "m/s", "forward speed of the lateral dynamics"),)
+    null = {"v_mps": None}
+    search = {"v_mps": (0.15, 1.2)}
     stage = "speed"
-    params = (Param("v_mps", "m/s", 0.05, 3.0, float("nan"), 0.4,
-                    "forward speed of the lateral dynamics"),)
 
-    def speed_mps(self, v):
-        return np.full_like(np.asarray(v, dtype=float), self.v_mps)
+    def model_speed(self, speed, ctx):
+        return np.full_like(np.asarray(speed, dtype=float), self.v_mps) if np.ndim(speed) else self.v_mps
 
 
 #: The library, by name, in the order the lab tries them.
 EFFECTS = {cls.name: cls for cls in (
-    DeadZone, Coulomb, Backlash, Delay, Lag, Gain, Battery, Saturation,
-    GyroBias, GyroScale, Speed)}
-
-STAGES = ("duty", "torque", "steer", "gyro", "speed")
+    DeadZone, Coulomb, Backlash, Delay, Lag, Gain, Battery, Saturation, GyroBias, GyroScale, Speed)}
 
 
 def make_effect(name, **values):
-    """The effect ``name`` with the given parameter values (others at their defaults)."""
+    """The effect ``name`` with the given parameter values (others at their realistic defaults)."""
     cls = EFFECTS.get(name)
     if cls is None:
         raise ConfigError("effect", "unknown effect %r (known: %s)" % (name, ", ".join(EFFECTS)))
-    return cls(**values)
+    try:
+        return cls(**values)
+    except ValueError as exc:
+        raise ConfigError("effect %s" % name, str(exc))
 
 
 def parse_effect(spec):
-    """``"deadzone:width=0.08"`` -> ``DeadZone(width=0.08)``; ``"lag"`` -> default size.
+    """``"deadzone:width=0.08"`` -> ``DeadZone(width=0.08)``; ``"lag"`` -> its default size.
 
     Several parameters are separated by commas: ``"name:a=1,b=2"``.
     """
@@ -438,43 +376,3 @@ def parse_effect(spec):
         except ValueError:
             raise ConfigError("effect %s.%s" % (name, key.strip()), "not a number: %r" % val)
     return make_effect(name.strip(), **values)
-
-
-def by_stage(effects, stage):
-    return [e for e in effects if e.stage == stage]
-
-
-def apply_duty(effects, u, t, dt, battery_v=None):
-    """Chain every duty-stage effect in order (the plant's duty hook)."""
-    for e in effects:
-        if e.stage == "duty":
-            u = e.duty(u, t, dt, battery_v)
-    return u
-
-
-def apply_torque(effects, x, T):
-    for e in effects:
-        if e.stage == "torque":
-            T = e.steer_torque(x, T)
-    return T
-
-
-def apply_steer(effects, delta):
-    for e in effects:
-        if e.stage == "steer":
-            delta = e.steer_rad(delta)
-    return delta
-
-
-def apply_gyro(effects, rate, t):
-    for e in effects:
-        if e.stage == "gyro":
-            rate = e.gyro_rps(rate, t)
-    return rate
-
-
-def apply_speed(effects, v):
-    for e in effects:
-        if e.stage == "speed":
-            v = e.speed_mps(v)
-    return v
