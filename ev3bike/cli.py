@@ -20,6 +20,7 @@ from ev3bike.errors import UserError
 COMMAND_MODULES = [
     "ev3bike.physics.cli",
     "ev3bike.design.cli",
+    "ev3bike.view.cli",
 ]
 
 
