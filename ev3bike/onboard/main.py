@@ -1,0 +1,286 @@
+"""``python3 -m ev3bike``: ride the bike (on the brick) or the simulated bike (on a PC).
+
+    python3 -m ev3bike [--gains FILE] [--once] [--backend auto|ev3|fake]
+                       [--sysfs-root DIR] [--log-dir DIR] [--time-limit S|none]
+                       [simulated-bike options, fake backend only]
+    python3 -m ev3bike motor-step --duty 40,50,60,70 [...]
+
+``auto`` picks ``ev3`` when ``<sysfs-root>/class/tacho-motor`` (``/sys`` by
+default) holds motors, else the simulated bike (``ev3bike.hal.fake``, imported
+only then, so the brick never loads numpy or the simulator). The gains file is
+loaded and validated before any hardware is touched; a bad one is refused with
+a message naming the key (exit status 2).
+
+The program stays resident: after a ride it prints a summary and waits for
+Enter (or the brick's centre button), reloads the gains file and rides again,
+so an edit to the gains costs no start-up (``import ev3dev2`` alone takes more
+than 20 s on the brick). ``--once`` rides once. End of input (or Ctrl-C while
+waiting) ends the program.
+
+Exit status: 0 when the last ride ended normally (obstacle, time limit), 1 on
+a fault (fall, NaN, overruns, lost device, error, failed calibration), 2 on
+bad input, 128 + signal number after SIGINT / SIGTERM.
+
+Python 3.5, standard library + yaml (and ev3dev2 through the ev3 backend).
+"""
+import argparse
+import os
+import select
+import signal
+import struct
+import sys
+
+import ev3bike
+from ev3bike.errors import UserError
+from ev3bike.hal.interface import DeviceLost
+from ev3bike.onboard.gains import load_gains
+from ev3bike.onboard.statemachine import NORMAL_REASONS, Ride, StopRequest
+
+#: Where ``gains/`` and ``logs/`` live: next to the ``ev3bike`` package (a checkout, or the brick's copy).
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(ev3bike.__file__)))
+DEFAULT_GAINS = os.path.join(ROOT, "gains", "default.yaml")
+DEFAULT_LOG_DIR = os.path.join(ROOT, "logs")
+
+#: The brick's buttons (ev3dev-stretch); KEY_ENTER is the centre button.
+BUTTONS_EVENT = "/dev/input/by-path/platform-gpio_keys-event"
+_EV_KEY = 1
+_KEY_ENTER = 28
+# struct input_event: struct timeval (two C longs), __u16 type, __u16 code, __s32 value.
+_EVENT = struct.Struct("llHHi")
+
+_SIGNAL_EXIT = {"SIGINT": 128 + signal.SIGINT, "SIGTERM": 128 + signal.SIGTERM}
+
+
+def _time_limit(text):
+    if text.strip().lower() in ("none", "off", "0"):
+        return 0.0      # no limit (None is "as the gains file says")
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("expected seconds or 'none', got %r" % text)
+    if not value > 0 or value != value:
+        raise argparse.ArgumentTypeError("must be > 0 seconds (or 'none'), got %r" % text)
+    return value
+
+
+def build_parser(with_fake=None):
+    """The ride's parser; ``with_fake`` is the fake-backend module whose options to add."""
+    parser = argparse.ArgumentParser(
+        prog="python3 -m ev3bike",
+        description="Ride the self-balancing EV3 bike: calibrate -> run -> stop at 100 Hz. "
+                    "Also: 'python3 -m ev3bike motor-step --duty 40,50,60,70'.")
+    parser.add_argument("--version", action="version", version="ev3bike " + ev3bike.__version__)
+    parser.add_argument("--gains", default=DEFAULT_GAINS, metavar="FILE",
+                        help="gains file (default: gains/default.yaml next to the package)")
+    parser.add_argument("--once", action="store_true", help="ride once, then exit (default: stay resident)")
+    parser.add_argument("--backend", choices=("auto", "ev3", "fake"), default="auto",
+                        help="ev3: the brick; fake: the simulated bike; auto: ev3 when there are "
+                             "ev3dev motors in sysfs (default)")
+    parser.add_argument("--sysfs-root", metavar="DIR", default=None,
+                        help="directory standing for /sys (a fake ev3dev tree, for tests)")
+    parser.add_argument("--log-dir", default=DEFAULT_LOG_DIR, metavar="DIR",
+                        help="where ride logs go (default: logs/ next to the package)")
+    parser.add_argument("--time-limit", type=_time_limit, default=None, metavar="S",
+                        help="ride length in seconds, or 'none' (default: machine.time_limit_s)")
+    if with_fake is not None:
+        with_fake.add_arguments(parser)
+    return parser
+
+
+def ev3_present(sysfs_root=None):
+    """True when ``<sysfs_root>/class/tacho-motor`` lists at least one motor."""
+    path = os.path.join(sysfs_root or "/sys", "class", "tacho-motor")
+    try:
+        return bool(os.listdir(path))
+    except OSError:
+        return False
+
+
+def resolve_backend(name, sysfs_root, err=None):
+    if name != "auto":
+        return name
+    if ev3_present(sysfs_root):
+        return "ev3"
+    (err or sys.stderr).write("ev3bike: no ev3dev motors in %s: riding the simulated bike "
+                              "(fake backend)\n" % os.path.join(sysfs_root or "/sys", "class", "tacho-motor"))
+    return "fake"
+
+
+def _parse(argv, err):
+    pre = argparse.ArgumentParser(add_help=False)
+    pre.add_argument("--backend", default="auto")
+    pre.add_argument("--sysfs-root", default=None)
+    known, _ = pre.parse_known_args(argv)
+    backend = known.backend
+    if backend in ("auto", "ev3", "fake"):
+        backend = resolve_backend(backend, known.sysfs_root, err)
+    fake = None
+    if backend == "fake":
+        from ev3bike.hal import fake  # PC only: numpy and the simulator
+    args = build_parser(fake).parse_args(argv)
+    return args, backend, fake
+
+
+def make_hardware(args, backend, fake=None):
+    """A backend instance for ``args`` (not opened)."""
+    if backend == "ev3":
+        from ev3bike.hal.ev3 import Ev3Hardware
+        return Ev3Hardware(sysfs_root=args.sysfs_root)
+    return fake.from_args(args)
+
+
+class _Signals(object):
+    """SIGINT / SIGTERM during a ride: ask the ride to stop (a second SIGINT raises KeyboardInterrupt)."""
+
+    def __init__(self, request):
+        self.request = request
+        self.saved = {}
+
+    def _handler(self, signum, frame):
+        name = "SIGINT" if signum == signal.SIGINT else "SIGTERM"
+        if self.request.reason is not None and signum == signal.SIGINT:
+            raise KeyboardInterrupt
+        self.request.reason = name
+
+    def __enter__(self):
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            self.saved[sig] = signal.signal(sig, self._handler)
+        return self
+
+    def __exit__(self, *exc):
+        for sig, old in self.saved.items():
+            signal.signal(sig, old)
+        return False
+
+
+def summary(result):
+    """The lines printed after a ride."""
+    lines = ["ride: %.2f s, stopped: %s%s" % (result.duration_s, result.reason,
+                                              " (%s)" % result.detail if result.detail else "")]
+    cal = result.calibration
+    if cal and cal.get("ok"):
+        lines.append("calibration: gyro offset %.2f deg/s, kickstand zero %d deg"
+                     % (cal["gyro_offset_dps"], cal["kick_zero_deg"]))
+    lines.append("peak |lean| %.1f deg, peak |steer| %.1f deg" % (result.peak_lean_deg, result.peak_steer_deg))
+    loop = result.loop
+    lines.append("ticks %d, overruns %d, max late %.1f ms, mean tick %.2f ms" % (
+        loop["ticks"], loop["overruns"], loop["max_late_us"] / 1000.0, loop["mean_duration_us"] / 1000.0))
+    lines.append("log: %s" % result.log_path)
+    return lines
+
+
+def _open_button():
+    try:
+        return os.open(BUTTONS_EVENT, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError:
+        return None
+
+
+def wait_for_go(stdin, button_fd, out):
+    """Block until Enter on ``stdin`` or a centre-button press; False when neither can come any more."""
+    stdin_fd = None
+    if stdin is not None:
+        try:
+            stdin_fd = stdin.fileno()
+        except (AttributeError, ValueError, OSError):
+            stdin_fd = None
+    out.write("Press Enter%s to ride again (gains file reloaded), Ctrl-C to quit.\n"
+              % (" or the centre button" if button_fd is not None else ""))
+    out.flush()
+    while stdin_fd is not None or button_fd is not None:
+        fds = [fd for fd in (stdin_fd, button_fd) if fd is not None]
+        ready, _, _ = select.select(fds, [], [])
+        if stdin_fd in ready:
+            if stdin.readline() == "":
+                stdin_fd = None     # end of input: the button may still come
+            else:
+                return True
+        if button_fd is not None and button_fd in ready:
+            try:
+                data = os.read(button_fd, _EVENT.size * 16)
+            except OSError:
+                data = b""
+            for i in range(0, len(data) - _EVENT.size + 1, _EVENT.size):
+                _, _, kind, code, value = _EVENT.unpack_from(data, i)
+                if kind == _EV_KEY and code == _KEY_ENTER and value == 1:
+                    return True
+    return False
+
+
+def _exit_status(result):
+    if result.reason in _SIGNAL_EXIT:
+        return _SIGNAL_EXIT[result.reason]
+    return 0 if result.reason in NORMAL_REASONS and not result.fault else 1
+
+
+def _motor_step(argv):
+    from ev3bike.onboard import motorstep
+    return motorstep.main(argv)
+
+
+def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
+    """Run the command; return the exit status.
+
+    ``hardware_factory(args, backend)`` replaces the backend choice (tests use
+    a scripted HAL through it); ``stdin``/``out``/``err`` default to the
+    process's streams.
+    """
+    argv = list(sys.argv[1:] if argv is None else argv)
+    out = out or sys.stdout
+    err = err or sys.stderr
+    stdin = sys.stdin if stdin is None else stdin
+    if argv and argv[0] == "motor-step":
+        return _motor_step(argv[1:])
+    try:
+        args, backend, fake = _parse(argv, err)
+        gains = load_gains(args.gains)
+    except UserError as exc:
+        err.write("ev3bike: error: %s\n" % exc)
+        return 2
+    for warning in gains.warnings:
+        err.write("ev3bike: warning: %s\n" % warning)
+
+    hw = None
+    button_fd = None
+    status = 1
+    try:
+        hw = hardware_factory(args, backend) if hardware_factory else make_hardware(args, backend, fake)
+        if backend == "ev3" and not args.once:
+            button_fd = _open_button()
+        while True:
+            hw.open(gains.hardware)
+            request = StopRequest()
+            header = [("command", " ".join(["python3 -m ev3bike"] + argv))]
+            with _Signals(request):
+                result = Ride(hw, gains, args.log_dir, time_limit_s="gains" if args.time_limit is None else args.time_limit,
+                              stop_request=request, header_extra=header).run()
+            for line in summary(result):
+                out.write(line + "\n")
+            out.flush()
+            status = _exit_status(result)
+            if args.once or result.reason in _SIGNAL_EXIT:
+                return status
+            while True:
+                if not wait_for_go(stdin, button_fd, out):
+                    return status
+                try:
+                    gains = load_gains(args.gains)
+                    break
+                except UserError as exc:
+                    err.write("ev3bike: error: %s (fix it and press Enter again)\n" % exc)
+    except UserError as exc:
+        err.write("ev3bike: error: %s\n" % exc)
+        return 2
+    except DeviceLost as exc:
+        err.write("ev3bike: device lost: %s\n" % exc)
+        return 1
+    except KeyboardInterrupt:
+        return _SIGNAL_EXIT["SIGINT"]
+    finally:
+        if hw is not None:
+            try:
+                hw.close()
+            except Exception:
+                pass
+        if button_fd is not None:
+            os.close(button_fd)

@@ -1,0 +1,440 @@
+"""One ride: calibrate -> run -> stop (thesis 3.2), every threshold from the gains file.
+
+**calibrate** (``machine.calibrate_s``): the kickstand is pressed down with
+``kick_down_pct`` until it stalls (its encoder unchanged for
+``kick_stall_ticks`` ticks); from then on the gyro readings are averaged into
+the gyro offset; the kickstand position at the end is its zero. No stall (or
+fewer than ``kick_stall_ticks`` samples after it) is a failed calibration: the
+bike never drives.
+
+**run**: the drive runs at ``drive_pct``; the kickstand goes up ``kick_up_deg``
+once the speed passes ``kick_up_speed_mps`` and down again below
+``kick_down_speed_mps`` (hysteresis); every tick the LQR on the Kalman
+estimate drives the steer (:mod:`.controller`, :mod:`.estimator`), the steer
+motor is cut while ``|delta| > steer_cutoff_deg``, and an optional dither is
+added (:mod:`.excitation`). An obstacle closer than ``obstacle_cm`` or the
+time limit ends the run.
+
+**stop**, controlled (obstacle, time limit): the kickstand goes down, the
+drive duty ramps to zero over ``stop_ramp_s``, the steer keeps balancing until
+the kickstand is on the ground; then every motor is off.
+**stop**, emergency (a fall: ``|theta| > fall_lean_deg`` with the kickstand
+up; a non-finite estimate; ``overrun_limit`` overruns in a row; SIGINT or
+SIGTERM; a failed calibration): steer and drive off at once, the kickstand
+pressed down until it stalls (at most ``calibrate_s``), then every motor off.
+An exception out of the tick (a device lost, an ``OSError``, a bug) leaves the
+loop: steer and drive are zeroed, the kickstand is pressed down where it still
+answers, and ``stop_all`` runs in any case.
+
+Speed is measured from the drive encoder every ``slow_read_every`` ticks
+(deg -> m through ``wheel_radius_m``); the ultrasonic and battery are read in
+the next two slots and the kickstand encoder, while it moves, in the others.
+
+Python 3.5, standard library only.
+"""
+import math
+import time
+
+from ev3bike import __version__
+from ev3bike.hal.interface import DeviceLost
+from ev3bike.onboard.controller import SteerController
+from ev3bike.onboard.estimator import KalmanPredictor
+from ev3bike.onboard.excitation import NoExcitation, make_excitation
+from ev3bike.onboard.gains import Plain
+from ev3bike.onboard.log import RideLog
+from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, RateKeeper
+
+CALIBRATE, RUN, STOP = "calibrate", "run", "stop"
+# Kickstand states. DOWN = pressed on the ground (stalled).
+DOWN, RAISING, UP, LOWERING = "down", "raising", "up", "lowering"
+
+#: Stop reasons that are not faults (exit status 0).
+NORMAL_REASONS = ("obstacle", "time_limit")
+
+_RAD_PER_DEG = math.pi / 180.0
+
+
+class StopRequest(object):
+    """Set ``reason`` (from a signal handler, say) and the ride stops at the next tick."""
+
+    def __init__(self):
+        self.reason = None
+
+
+class RideResult(Plain):
+    """What a ride did: ``reason``, ``fault`` (bool), ``duration_s``, ``peak_lean_deg``,
+    ``peak_steer_deg``, ``log_path``, ``calibration`` (dict or None), ``loop`` (dict)."""
+
+
+class Ride(object):
+    """One calibrate -> run -> stop on an opened :class:`ev3bike.hal.interface.Hardware`."""
+
+    def __init__(self, hw, gains, log_dir, time_limit_s="gains", stop_request=None,
+                 header_extra=()):
+        self.hw = hw
+        self.gains = gains
+        self.log_dir = log_dir
+        m = gains.machine
+        self.m = m
+        self.time_limit_s = m.time_limit_s if time_limit_s == "gains" else time_limit_s
+        self.stop_request = stop_request or StopRequest()
+        self.header_extra = list(header_extra)
+        ts = gains.sample_time_s
+        self.ts = ts
+        hwc = gains.hardware
+        self.gear = hwc["steer"]["gear"]
+        self.steer_rad_per_deg = _RAD_PER_DEG / self.gear
+        self.m_per_drive_deg = _RAD_PER_DEG * hwc["drive"]["wheel_radius_m"]
+        self.n_slow = m.slow_read_every
+        self.calib_ticks = max(1, int(round(m.calibrate_s / ts)))
+        self.limit_ticks = None if not self.time_limit_s else max(1, int(round(self.time_limit_s / ts)))
+        self.ramp_ticks = int(round(m.stop_ramp_s / ts))
+        self.kick_timeout_ticks = self.calib_ticks
+        self.obstacle_mm = int(round(m.obstacle_cm * 10.0))
+        self.fall_rad = m.fall_lean_deg * _RAD_PER_DEG
+        self.kick_up_deg = m.kick_up_deg
+        self.kick_pct = m.kick_down_pct
+        self.estimator = KalmanPredictor(gains.schedule, gains.output_matrix)
+        self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear)
+        self.excitation = NoExcitation()
+        self.log = None
+
+    # -- helpers that write only on change (a sysfs write costs ~1 ms) ------
+    def _drive(self, pct):
+        if pct != self.drive_pct:
+            self.hw.set_drive_pct(pct)
+            self.drive_pct = pct
+
+    def _kick(self, pct):
+        if pct != self.kick_cmd:
+            self.hw.set_kick_pct(pct)
+            self.kick_cmd = pct
+
+    def _kick_state(self, state, k):
+        self.kick_state = state
+        self.kick_change_tick = k
+        if state == RAISING:
+            self._kick(self.kick_pct)
+        elif state == UP:
+            self._kick(0)
+        else:
+            self._kick(-self.kick_pct)
+
+    def _header(self):
+        g = self.gains
+        head = [("version", "ev3bike " + __version__), ("backend", self.hw.name)]
+        try:
+            described = self.hw.describe() or {}
+        except Exception as exc:  # a header must not stop a ride
+            described = {"describe_error": repr(exc)}
+        for key in sorted(described):
+            if key == "backend" and described[key] == self.hw.name:
+                continue
+            head.append(("backend." + str(key), described[key]))
+        head += [("gains", g.path), ("gains_sha256", g.sha256),
+                 ("gains_provenance", " ".join("%s=%s" % (k, g.provenance[k])
+                                               for k in sorted(g.provenance)
+                                               if not isinstance(g.provenance[k], (list, dict)))),
+                 ("sample_time_s", repr(self.ts)),
+                 ("excitation", " ".join("%s=%s" % (k, g.excitation[k]) for k in sorted(g.excitation))),
+                 ("time_limit_s", repr(self.time_limit_s)),
+                 ("start", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))]
+        return head + self.header_extra
+
+    # -- the ride ----------------------------------------------------------
+    def run(self):
+        """Ride once; return :class:`RideResult`. Every motor is off when it returns or raises."""
+        hw = self.hw
+        self.log = RideLog.create(self.log_dir, self._header(),
+                                  flush_every=max(1, int(1.0 / self.ts)))
+        self.keeper = RateKeeper(hw, self.ts, self.m.overrun_limit)
+        self.phase = CALIBRATE
+        self.reason = None
+        self.detail = ""
+        self.fault = False
+        self.emergency = False
+        self.calibration = None
+        self.steer_pct = 0
+        self.drive_pct = None
+        self.kick_cmd = None
+        self.kick_state = LOWERING
+        self.kick_change_tick = 0
+        self.kick_deg = 0
+        self.kick_last_deg = None
+        self.kick_zero = 0
+        self.kick_settled_tick = None
+        self.gyro_sum = 0
+        self.gyro_n = 0
+        self.gyro_offset = 0.0
+        self.drive_deg = 0
+        self.drive_prev = None
+        self.speed_mmps = 0
+        self.dist_mm = 2550
+        self.battery_mv = 0
+        self.peak_theta_urad = 0
+        self.peak_steer_deg = 0
+        self.phase_tick = 0
+        self.stop_from_pct = 0
+        self.steer_cut = 0
+        error = None
+        detail = ""
+        try:
+            self._drive(0)
+            hw.set_steer_pct(0)
+            self._kick_state(LOWERING, 0)
+            self.keeper.start()
+            self._loop()
+        except KeyboardInterrupt:
+            error, detail = "SIGINT", "KeyboardInterrupt"
+        except DeviceLost as exc:
+            error, detail = "device_lost", str(exc)
+        except OSError as exc:
+            error, detail = "device_lost", "%s: %s" % (type(exc).__name__, exc)
+        except Exception as exc:
+            error, detail = "error", "%s: %s" % (type(exc).__name__, exc)
+        finally:
+            if error is not None:
+                self.reason, self.detail, self.fault = error, detail, True
+                self._stop_outside_loop(quick=error == "SIGINT")
+            hw.stop_all()
+            self._close_log()
+        return self._result()
+
+    def _loop(self):
+        keeper = self.keeper
+        tick = self._tick
+        while True:
+            k = keeper.wait()
+            if not tick(k):
+                return
+            if keeper.too_many_overruns and not self.emergency:
+                self._enter_emergency("overruns", "%d overruns in a row" % keeper.streak, k)
+
+    def _tick(self, k):
+        """One tick: read, decide, write, log. False when the ride is over."""
+        hw = self.hw
+        g = hw.gyro_dps()
+        s = hw.steer_deg()
+        slot = k % self.n_slow
+        if slot == SLOT_DRIVE:
+            self._read_drive()
+        elif slot == SLOT_DIST:
+            self.dist_mm = hw.dist_mm()
+        elif slot == SLOT_BATTERY:
+            self.battery_mv = hw.battery_uv() // 1000
+        elif self.kick_state == RAISING or self.kick_state == LOWERING:
+            self._read_kick(k)
+        if s > self.peak_steer_deg:
+            self.peak_steer_deg = s
+        elif -s > self.peak_steer_deg:
+            self.peak_steer_deg = -s
+
+        if self.stop_request.reason is not None and not self.emergency:
+            self._enter_emergency(self.stop_request.reason, "signal", k)
+
+        phase = self.phase
+        x = self.estimator.x
+        u = 0.0
+        exc_ppm = 0
+        steer_pct = 0
+        cut = 0
+        # x[k|k-1] must be finite (and sane) before it becomes a duty: (t - t) is 0 only for finite t.
+        total = x[0] + x[1] + x[2] + x[3]
+        sane = total - total == 0.0 and -1e6 < total < 1e6
+        if phase == CALIBRATE:
+            going_on = self._calibrate_tick(k, g)
+        elif self.emergency:
+            going_on = self._emergency_tick(k)
+        elif not sane:
+            self._enter_emergency("nan", "non-finite state estimate %r" % (x,), k)
+            going_on = self._emergency_tick(k)
+        elif self.kick_state != DOWN and (x[0] > self.fall_rad or -x[0] > self.fall_rad):
+            self._enter_emergency("fall", "lean estimate %.1f deg with the kickstand up" % (
+                x[0] / _RAD_PER_DEG), k)
+            going_on = self._emergency_tick(k)
+        elif phase == RUN or self.kick_state != DOWN:
+            exc_ppm = self.excitation.next_ppm() if phase == RUN else 0
+            u, steer_pct, cut = self.controller.command(x, exc_ppm * 1e-6, s)
+            hw.set_steer_pct(steer_pct)
+            self.estimator.update(steer_pct * 0.01, s * self.steer_rad_per_deg,
+                                  (g - self.gyro_offset) * _RAD_PER_DEG)
+            going_on = self._run_tick(k) if phase == RUN else self._stop_tick(k)
+        else:
+            # Controlled stop with the kickstand on the ground: no more balancing.
+            if self.steer_pct != 0:
+                hw.set_steer_pct(0)
+            going_on = self._stop_tick(k)
+        self.steer_pct = steer_pct
+
+        if sane and phase != CALIBRATE:
+            est = (int(x[0] * 1e6), int(x[1] * 1e6), int(x[2] * 1e6), int(x[3] * 1e6))
+            theta_urad = est[0]
+            if theta_urad > self.peak_theta_urad:
+                self.peak_theta_urad = theta_urad
+            elif -theta_urad > self.peak_theta_urad:
+                self.peak_theta_urad = -theta_urad
+        else:
+            est = (0, 0, 0, 0)
+        keeper = self.keeper
+        duration_us, late_us = keeper.done()
+        self.log.row((k, keeper.elapsed_us(), phase, int(g), s, self.drive_deg, self.kick_deg,
+                      self.dist_mm, self.battery_mv, self.speed_mmps, steer_pct,
+                      self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm) + est +
+                     (0 if self.kick_state == DOWN else 1, 1 if cut else 0,
+                      duration_us, late_us, keeper.overruns))
+        return going_on
+
+    # -- slow reads ----------------------------------------------------------
+    def _read_drive(self):
+        deg = self.hw.drive_deg()
+        t = self.keeper.t_start
+        if self.drive_prev is not None:
+            d0, t0 = self.drive_prev
+            if t > t0:
+                mmps = int((deg - d0) * self.m_per_drive_deg * 1000.0 / (t - t0))
+                if mmps != self.speed_mmps:
+                    self.speed_mmps = mmps
+                    v = mmps * 0.001
+                    self.estimator.set_speed(v)
+                    self.controller.set_speed(v)
+        self.drive_prev = (deg, t)
+        self.drive_deg = deg
+
+    def _read_kick(self, k):
+        deg = self.hw.kick_deg()
+        self.kick_deg = deg
+        if deg != self.kick_last_deg:
+            self.kick_last_deg = deg
+            self.kick_change_tick = k
+        stalled = k - self.kick_change_tick >= self.m.kick_stall_ticks
+        if self.kick_state == LOWERING and stalled:
+            self.kick_state = DOWN
+            self.kick_settled_tick = k
+        elif self.kick_state == RAISING and (deg - self.kick_zero >= self.kick_up_deg or stalled):
+            self._kick_state(UP, k)
+
+    # -- phases ------------------------------------------------------------
+    def _calibrate_tick(self, k, g):
+        if self.kick_state == DOWN:
+            self.gyro_sum += g
+            self.gyro_n += 1
+        if k + 1 < self.calib_ticks:
+            return True
+        if self.kick_state != DOWN or self.gyro_n < self.m.kick_stall_ticks:
+            self.calibration = {"ok": False}
+            self.log.comment("calibration", "failed: kickstand not settled within %s s "
+                             "(samples=%d)" % (self.m.calibrate_s, self.gyro_n))
+            self._enter_emergency("calibration_failed", "kickstand did not settle", k)
+            return True
+        self.gyro_offset = self.gyro_sum / float(self.gyro_n)
+        self.kick_zero = self.kick_deg
+        self.calibration = {"ok": True, "gyro_offset_dps": self.gyro_offset,
+                            "kick_zero_deg": self.kick_zero, "samples": self.gyro_n}
+        self.log.comment("calibration", "gyro_offset_dps=%r kick_zero_deg=%d samples=%d "
+                         "kick_settled_tick=%d" % (self.gyro_offset, self.kick_zero, self.gyro_n,
+                                                   self.kick_settled_tick))
+        self.phase = RUN
+        self.phase_tick = k + 1
+        self.estimator.reset()
+        self.excitation = make_excitation(self.gains.excitation, self.ts)
+        self._drive(self.m.drive_pct)
+        return True
+
+    def _run_tick(self, k):
+        m = self.m
+        v = self.speed_mmps * 0.001
+        state = self.kick_state
+        if state == DOWN or state == LOWERING:
+            if v > m.kick_up_speed_mps:
+                self._kick_state(RAISING, k)
+        elif v < m.kick_down_speed_mps:
+            self._kick_state(LOWERING, k)
+        if self.dist_mm < self.obstacle_mm:
+            self._enter_stop("obstacle", k)
+        elif self.limit_ticks is not None and k + 1 - self.phase_tick >= self.limit_ticks:
+            self._enter_stop("time_limit", k)
+        return True
+
+    def _enter_stop(self, reason, k):
+        self.reason = reason
+        self.phase = STOP
+        self.phase_tick = k + 1
+        self.stop_from_pct = self.drive_pct or 0
+        if self.kick_state != DOWN:
+            self._kick_state(LOWERING, k)
+
+    def _stop_tick(self, k):
+        n = k + 1 - self.phase_tick
+        if self.ramp_ticks > n:
+            self._drive(int(self.stop_from_pct * (self.ramp_ticks - n) / self.ramp_ticks))
+        else:
+            self._drive(0)
+        if self.drive_pct == 0 and self.kick_state == DOWN:
+            return False
+        return n < self.ramp_ticks + self.kick_timeout_ticks
+
+    def _enter_emergency(self, reason, detail, k):
+        self.reason = reason
+        self.detail = detail
+        self.fault = True
+        self.emergency = True
+        self.phase = STOP
+        self.phase_tick = k + 1
+        self.hw.set_steer_pct(0)
+        self._drive(0)
+        if self.kick_state != DOWN:
+            self._kick_state(LOWERING, k)
+
+    def _emergency_tick(self, k):
+        if self.kick_state == DOWN:
+            return False
+        return k + 1 - self.phase_tick < self.kick_timeout_ticks
+
+    def _stop_outside_loop(self, quick):
+        """After an exception: zero steer and drive, press the kickstand down where it still answers."""
+        hw = self.hw
+        for action in (lambda: hw.set_steer_pct(0), lambda: hw.set_drive_pct(0)):
+            try:
+                action()
+            except Exception:
+                pass
+        if quick or self.kick_state == DOWN:
+            return
+        try:
+            hw.set_kick_pct(-self.kick_pct)
+            t = hw.now()
+            end = t + self.m.calibrate_s
+            last, still = None, 0
+            while t < end and still < self.m.kick_stall_ticks:
+                t += self.ts
+                hw.sleep_until(t)
+                deg = hw.kick_deg()
+                still = still + 1 if deg == last else 0
+                last = deg
+        except Exception:
+            pass
+
+    def _close_log(self):
+        if self.log is None:
+            return
+        stats = self.keeper.stats()
+        text = "reason=%s fault=%d %s detail=%s" % (
+            self.reason or "unknown", 1 if self.fault else 0,
+            " ".join("%s=%d" % (k, stats[k]) for k in sorted(stats)), self.detail)
+        try:
+            self.log.close("end", text)
+        except Exception:
+            pass
+
+    def _result(self):
+        keeper = self.keeper
+        duration = (keeper.t_start - keeper.t0) if keeper.t_start is not None else 0.0
+        return RideResult(
+            reason=self.reason or "unknown", detail=self.detail, fault=self.fault,
+            duration_s=duration + self.ts if keeper.t_start is not None else 0.0,
+            peak_lean_deg=self.peak_theta_urad * 1e-6 / _RAD_PER_DEG,
+            peak_steer_deg=self.peak_steer_deg / self.gear,
+            log_path=self.log.path if self.log else None,
+            calibration=self.calibration, loop=keeper.stats())
+
+
