@@ -32,7 +32,7 @@ MACHINE_DEFAULTS = [
     ("kick_up_deg", 30, "deg: kickstand motor travel to lift it (thesis 3.2)"),
     ("kick_up_speed_mps", 0.30, "m/s: kickstand up above this speed ..."),
     ("kick_down_speed_mps", 0.22, "m/s: ... and down again below this one (hysteresis)"),
-    ("drive_pct", 90, "%: drive motor duty while riding (90 % ~ 0.531 m/s, the design speed)"),
+    ("drive_pct", 90, "%: drive duty while riding (thesis: 90 % -> 0.525 m/s)"),
     ("steer_cutoff_deg", 200, "deg: steer motor cut if |delta| exceeds it (thesis 3.2)"),
     ("obstacle_cm", 40, "cm: ultrasonic distance below which the bike stops (thesis 3.2)"),
     ("time_limit_s", 10.0, "s: ride length; null = run until an obstacle is seen"),
@@ -43,18 +43,18 @@ MACHINE_DEFAULTS = [
 ]
 
 HARDWARE_DEFAULTS = """\
-hardware:                        # ports, signs and gearing: configuration, not code
+hardware:                         # ports, signs and gearing: configuration, not code
   steer:     {port: outA, sign: 1, gear: 1.0}    # fork angle = sign * motor_deg / gear
   drive:     {port: outB, sign: 1, wheel_radius_m: 0.041}   # speed = sign * deg/s * pi/180 * radius
   kickstand: {port: outD, sign: 1}               # sign: +duty lifts the kickstand
   gyros:     [{port: in2, sign: 1}]              # two entries: their mean is used (thesis 3.3)
-  ultrasonic: {port: in4}
+  ultrasonic: {port: in4}                        # obstacle sensor (US-DIST-CM)
 """
 
 EXCITATION_DEFAULT = """\
-excitation: {kind: none}         # added to u for identification runs (the lab):
-                                 # {kind: prbs, amplitude: 0.05, period_ticks: 5, seed: 1}
-                                 # {kind: chirp, amplitude: 0.05, f0_hz: 0.5, f1_hz: 10, duration_s: 8}
+excitation: {kind: none}          # added to u for identification runs (the lab):
+                                  # {kind: prbs, amplitude: 0.05, period_ticks: 5, seed: 1}
+                                  # {kind: chirp, amplitude: 0.05, f0_hz: 0.5, f1_hz: 10, duration_s: 8}
 """
 
 
@@ -100,6 +100,16 @@ def _quoted(text):
     return json.dumps(str(text))
 
 
+COMMENT_COLUMN = 34
+
+
+def _line(text, comment=None):
+    """One YAML line with its comment aligned (the file is read by people too)."""
+    if comment is None:
+        return text + "\n"
+    return "%s # %s\n" % (text.ljust(COMMENT_COLUMN - 1), comment)
+
+
 def utc_now():
     return datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%dT%H:%M:%SZ")
 
@@ -129,31 +139,30 @@ def render_gains(schedule, command=None, forced=False, date=None):
             w("#   %s\n" % c.describe())
         if not schedule.failures:
             w("#   (no place: the check passed)\n")
-    w("format: %s\n" % FORMAT)
-    w("provenance:                      # where these numbers came from (not used by the controller)\n")
-    w("  tool: %s\n" % _quoted("ev3bike " + __version__))
-    w("  params: %s              # bike parameters: built-in name or file path\n" % _quoted(p.source))
-    w("  params_sha256: %s\n" % _quoted(p.sha256))
-    w("  date: %s                # UTC, when this file was written\n" % _quoted(date or utc_now()))
+    w(_line("format: %s" % FORMAT, "schema of this file (docs/gains.md); the loader refuses others"))
+    w(_line("provenance:", "where these numbers came from (the brick does not use them)"))
+    w(_line("  tool: %s" % _quoted("ev3bike " + __version__), "the design tool and its version"))
+    w(_line("  params: %s" % _quoted(p.source), "bike parameters: built-in name or file path"))
+    w(_line("  params_sha256: %s" % _quoted(p.sha256), "SHA-256 of the parameters file's bytes"))
+    w(_line("  date: %s" % _quoted(date or utc_now()), "UTC, when this file was written"))
     if design_speed is not None:
-        w("  design_speed_mps: %s           # the parameters' design speed (thesis: 0.9 * 0.59 m/s)\n"
-          % yaml_float(design_speed))
-    w("  Q:                             # LQR state weight, x = [theta, delta, theta_dot, delta_dot]\n")
+        w(_line("  design_speed_mps: %s" % yaml_float(design_speed),
+                "m/s, the parameters' design speed (thesis: 0.9 * 0.59)"))
+    w(_line("  Q:", "LQR state weight, x = [theta, delta, theta_dot, delta_dot]"))
     w(_matrix_block(s.Q, 4))
-    w("  R: %s                   # LQR input weight (u = duty fraction)\n" % _vector(s.R))
-    w("  Qn:                            # torque-noise covariance [T_theta, T_delta], N^2 m^2\n")
+    w(_line("  R: %s" % yaml_float(s.R[0, 0]), "LQR input weight (u = steer duty fraction)"))
+    w(_line("  Qn:", "torque-noise covariance [T_theta, T_delta], (N m)^2"))
     w(_matrix_block(s.Qn, 4))
-    w("  Rn:                            # sensor-noise covariance [steer rad^2, gyro (rad/s)^2]\n")
+    w(_line("  Rn:", "sensor-noise covariance [steer rad^2, gyro (rad/s)^2]"))
     w(_matrix_block(s.Rn, 4))
-    w("  forced: %s                  # true: written with --force despite a failed stability check\n"
-      % ("true" if forced else "false"))
-    w("sample_time_s: %s             # s, the control period the gains were designed for\n"
-      % yaml_float(s.sample_time_s))
+    w(_line("  forced: %s" % ("true" if forced else "false"),
+            "true: written with --force despite a failed stability check"))
+    w(_line("sample_time_s: %s" % yaml_float(s.sample_time_s), "s, the control period the gains are designed for"))
     C = schedule.designs[0].C
-    w("output_matrix:                   # y = C x, y = [steer rad, gyro rad/s] (gyro gain 0.985)\n")
+    w(_line("output_matrix:", "y = C x, y = [steer rad, gyro rad/s] (gyro gain 0.985)"))
     w(_matrix_block(C, 2))
-    w("schedule:                        # sorted by speed; the brick interpolates between entries\n"
-      "  # speed_mps: forward speed (m/s) this entry was designed at\n"
+    w(_line("schedule:", "sorted by speed; the brick interpolates between entries"))
+    w("  # speed_mps: forward speed (m/s) this entry was designed at\n"
       "  # K:   1x4 lqrd gain, u = -K x, u in duty fraction [-1, 1] per SI state unit\n"
       "  # Ad:  4x4 zero-order-hold plant, rows of x[k+1] = Ad x[k] + Bd u[k]\n"
       "  # Bd:  4 zero-order-hold input column for u\n"
@@ -169,10 +178,9 @@ def render_gains(schedule, command=None, forced=False, date=None):
         w("    L:\n")
         w(_matrix_block(d.L, 6))
         w("    closed_loop_max_abs_eig: %s\n" % yaml_float(d.closed_loop_max_abs_eig))
-    w("machine:                         # the state machine: calibrate -> run -> stop\n")
-    width = max(len(k) for k, _, _ in MACHINE_DEFAULTS) + 2
+    w(_line("machine:", "the state machine: calibrate -> run -> stop (thesis 3.2)"))
     for key, value, comment in MACHINE_DEFAULTS:
-        w("  %s %s # %s\n" % ((key + ":").ljust(width), _scalar(value).ljust(6), comment))
+        w(_line("  %s: %s" % (key, _scalar(value)), comment))
     w(HARDWARE_DEFAULTS)
     w(EXCITATION_DEFAULT)
     return "".join(out)

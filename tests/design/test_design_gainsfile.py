@@ -1,0 +1,128 @@
+"""The gains file: schema of docs/architecture.md, exact round trip, committed default up to date."""
+import os
+import re
+
+import numpy as np
+import pytest
+import yaml
+
+from design_reference import REPO
+from ev3bike import __version__
+from ev3bike.cli import main
+from ev3bike.design.gainsfile import FORMAT, render_gains, write_gains, yaml_float
+from ev3bike.design.schedule import design_schedule
+from ev3bike.errors import UserError
+from ev3bike.physics import load_params
+
+DEFAULT = os.path.join(REPO, "gains", "default.yaml")
+# The command in gains/default.yaml's header; the drift test runs exactly this.
+DEFAULT_COMMAND = ["design", "lego", "--out", "gains/default.yaml"]
+
+
+@pytest.fixture(scope="module")
+def schedule():
+    return design_schedule(load_params("lego"))
+
+
+@pytest.mark.parametrize("x", [0.0, 1.0, -2.5, 1e-07, 5e-05, 9.999999999999999e-06, 1e22, -3e-300,
+                               0.1 + 0.2, 2.0 ** -1074, 1.7976931348623157e308, 123456789.0])
+def test_yaml_float_reads_back_bit_for_bit(x):
+    text = yaml_float(x)
+    back = yaml.safe_load("v: " + text)["v"]
+    assert isinstance(back, float), (text, back)   # PyYAML reads "1e-07" as a string
+    assert back == x
+
+
+@pytest.mark.parametrize("x", [float("nan"), float("inf")])
+def test_yaml_float_refuses_non_finite(x):
+    with pytest.raises(UserError):
+        yaml_float(x)
+
+
+def test_round_trip_is_exact(schedule, tmp_path):
+    path = str(tmp_path / "g.yaml")
+    write_gains(path, schedule, command="ev3bike design lego --out g.yaml")
+    with open(path) as handle:
+        g = yaml.safe_load(handle)
+    assert g["format"] == FORMAT
+    assert g["sample_time_s"] == schedule.settings.sample_time_s
+    assert g["output_matrix"] == schedule.designs[0].C.tolist()
+    assert [e["speed_mps"] for e in g["schedule"]] == schedule.speeds
+    for entry, d in zip(g["schedule"], schedule.designs):
+        assert entry["K"] == d.K.ravel().tolist()
+        assert entry["Ad"] == d.Ad.tolist()
+        assert entry["Bd"] == d.Bd.ravel().tolist()
+        assert entry["L"] == d.L.tolist()
+        assert entry["closed_loop_max_abs_eig"] == d.closed_loop_max_abs_eig
+        assert set(entry) == {"speed_mps", "K", "Ad", "Bd", "L", "closed_loop_max_abs_eig"}
+    prov = g["provenance"]
+    p = schedule.params
+    assert prov["tool"] == "ev3bike " + __version__
+    assert prov["params"] == p.source and prov["params_sha256"] == p.sha256
+    assert re.match(r"^\d{4}-\d\d-\d\dT\d\d:\d\d:\d\dZ$", prov["date"])
+    assert prov["Q"] == schedule.settings.Q.tolist()
+    assert prov["R"] == float(schedule.settings.R[0, 0])
+    assert prov["Qn"] == schedule.settings.Qn.tolist()
+    assert prov["Rn"] == schedule.settings.Rn.tolist()
+    assert prov["forced"] is False
+    assert prov["design_speed_mps"] == 0.531
+
+
+def test_documented_sections_and_defaults(schedule):
+    """machine / hardware / excitation at the defaults of docs/architecture.md (the schema's example)."""
+    g = yaml.safe_load(render_gains(schedule, date="2000-01-01T00:00:00Z"))
+    assert list(g) == ["format", "provenance", "sample_time_s", "output_matrix", "schedule",
+                       "machine", "hardware", "excitation"]
+    assert g["machine"] == {
+        "calibrate_s": 3.0, "kick_down_pct": 20, "kick_stall_ticks": 20, "kick_up_deg": 30,
+        "kick_up_speed_mps": 0.30, "kick_down_speed_mps": 0.22, "drive_pct": 90, "steer_cutoff_deg": 200,
+        "obstacle_cm": 40, "time_limit_s": 10.0, "stop_ramp_s": 1.0, "fall_lean_deg": 45,
+        "overrun_limit": 10, "slow_read_every": 10}
+    assert g["hardware"] == {
+        "steer": {"port": "outA", "sign": 1, "gear": 1.0},
+        "drive": {"port": "outB", "sign": 1, "wheel_radius_m": 0.041},
+        "kickstand": {"port": "outD", "sign": 1},
+        "gyros": [{"port": "in2", "sign": 1}],
+        "ultrasonic": {"port": "in4"}}
+    assert g["excitation"] == {"kind": "none"}
+
+
+def test_every_key_line_has_a_comment(schedule):
+    """Hand-editable: every mapping key outside the numeric schedule rows carries a comment."""
+    text = render_gains(schedule, date="2000-01-01T00:00:00Z")
+    body = text.split("\nschedule:")[0] + "\n" + text.split("\nmachine:")[1]
+    for line in body.splitlines():
+        if re.match(r"^\s*[a-z_]+:", line):
+            assert "#" in line, line
+
+
+def _normalised(text):
+    text = re.sub(r'(?m)^(  date: )"[^"]*"', r'\1"<date>"', text)
+    return re.sub(r'(?m)^(  tool: )"[^"]*"', r'\1"<tool>"', text)
+
+
+def test_committed_default_gains_file_is_up_to_date(tmp_path, monkeypatch, capsys):
+    """Regenerate gains/default.yaml with the command in its header; only date and tool version may differ."""
+    with open(DEFAULT) as handle:
+        committed = handle.read()
+    assert "# Regenerate with:  ev3bike " + " ".join(DEFAULT_COMMAND) + "\n" in committed
+    monkeypatch.chdir(tmp_path)
+    assert main(DEFAULT_COMMAND) == 0
+    capsys.readouterr()
+    with open(tmp_path / "gains" / "default.yaml") as handle:
+        fresh = handle.read()
+    assert _normalised(fresh) == _normalised(committed), (
+        "gains/default.yaml has drifted from the model: run `ev3bike design lego --out gains/default.yaml` "
+        "from the repository root and commit it")
+
+
+def test_write_is_atomic_on_refusal(tmp_path):
+    """A refused design leaves an existing file untouched and no temporary file behind."""
+    params = load_params("lego")
+    bad = design_schedule(params, [0.05, 5.0])
+    path = tmp_path / "g.yaml"
+    path.write_text("previous\n")
+    with pytest.raises(UserError):
+        write_gains(str(path), bad)
+    assert path.read_text() == "previous\n"
+    assert sorted(os.listdir(tmp_path)) == ["g.yaml"]
