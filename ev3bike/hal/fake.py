@@ -14,7 +14,6 @@ The log header (:meth:`~FakeHardware.describe`) says ``backend: fake`` and the
 seed, nothing about the effects: a hidden effect stays hidden from the lab.
 """
 import math
-import os
 
 import numpy as np
 import yaml
@@ -255,36 +254,13 @@ def _unplug(item):
 
 
 def load_model(path):
-    """A lab model file -> (parameters, effects).
+    """A lab model file (``ev3bike-model/1``, read by :func:`ev3bike.lab.model.load_model`) -> (params, effects).
 
-    The lab's own reader (``ev3bike.lab``) owns the schema; until it exists
-    this reads its two keys: ``params`` (a built-in name or a file, relative to
-    the model file) and ``effects`` (a list of ``--effect`` specs or of
-    ``{name: ..., param: value}`` mappings).
+    The simulated bike takes the file's parameters and effects; its frozen
+    ``speed_mps`` is the lab's and does not apply: the simulated bike rides at
+    the speed its drive motor gives it.
     """
-    from ev3bike.physics.effects import make_effect, parse_effect
+    from ev3bike.lab.model import load_model as load_lab_model
 
-    try:
-        with open(path) as f:
-            data = yaml.safe_load(f)
-    except OSError as exc:
-        raise UserError("--model %s: %s" % (path, exc.strerror or exc))
-    except yaml.YAMLError as exc:
-        raise ConfigError("(top level)", "not YAML: %s" % exc, path)
-    if not isinstance(data, dict):
-        raise ConfigError("(top level)", "expected a mapping with params and effects", path)
-    params = data.get("params", "lego")
-    if isinstance(params, str) and params.endswith((".yaml", ".yml")):
-        candidate = os.path.join(os.path.dirname(os.path.abspath(path)), params)
-        if os.path.exists(candidate):
-            params = candidate
-    effects = []
-    for i, entry in enumerate(data.get("effects") or ()):
-        if isinstance(entry, str):
-            effects.append(parse_effect(entry))
-        elif isinstance(entry, dict) and "name" in entry:
-            values = {k: v for k, v in entry.items() if k != "name"}
-            effects.append(make_effect(entry["name"], **values))
-        else:
-            raise ConfigError("effects[%d]" % i, "expected 'name:param=value' or a mapping with name", path)
-    return params, effects
+    model = load_lab_model(path)
+    return model.params, list(model.effects)

@@ -50,8 +50,14 @@ class WorldConfig:
     kick_rest_lean_deg: float = 0.0      # the lean it holds ("vertical position", thesis 3.2)
 
     # -- tyre scrub at standstill (assumed; see World._scrub_torque) ----------------
-    scrub_damping_nms: float = 0.1       # steer damping of the front tyre's pivot friction at rest ...
-    scrub_fade_mps: float = 0.1          # ... gone once the bike rolls this fast
+    scrub_torque_nm: float = 0.01        # the front tyre's pivot friction at rest (> the fork's flop torque) ...
+    scrub_rate_rps: float = 0.1          # ... reached at this steer rate (smooth Coulomb: tanh) ...
+    scrub_fade_mps: float = 0.1          # ... and gone once the bike rolls this fast
+
+    # -- steer end stop (assumed): the fork meets the frame --------------------------
+    steer_stop_deg: Optional[float] = 90.0   # |delta| where it stops; None: no stop
+    steer_stop_nm_per_rad: float = 1.0       # stiffness of the stop ...
+    steer_stop_damping_ratio: float = 0.7    # ... and its damping (with the fork and motor inertia)
 
     # -- fall ----------------------------------------------------------------------------
     ground_lean_deg: float = 60.0        # |lean| where the bike hits the ground and lies (assumed)
@@ -88,8 +94,10 @@ class WorldConfig:
             raise ConfigError("gyro_noise_hold_s", "must be > 0 or None")
         if self.obstacle_m is not None and not self.obstacle_m >= 0:
             raise ConfigError("obstacle_m", "must be >= 0 or none, got %r" % (self.obstacle_m,))
-        if self.scrub_damping_nms < 0 or self.scrub_fade_mps <= 0:
-            raise ConfigError("scrub_damping_nms", "need scrub_damping_nms >= 0 and scrub_fade_mps > 0")
+        if self.scrub_torque_nm < 0 or self.scrub_rate_rps <= 0 or self.scrub_fade_mps <= 0:
+            raise ConfigError("scrub_torque_nm", "need scrub_torque_nm >= 0, scrub_rate_rps > 0, scrub_fade_mps > 0")
+        if self.steer_stop_deg is not None and not self.steer_stop_deg > 0:
+            raise ConfigError("steer_stop_deg", "must be > 0 or none, got %r" % (self.steer_stop_deg,))
         if not 0 <= self.kick_hold_deg < self.kick_release_deg <= self.kick_max_deg:
             raise ConfigError("kick_hold_deg", "need 0 <= kick_hold_deg < kick_release_deg <= kick_max_deg")
         if not 0 < self.ground_lean_deg <= 90:

@@ -24,7 +24,7 @@ Each substep (``WorldConfig.substep_s``, 1 ms) with the duties last set:
 2. drive: duty -> table speed through the lag; distance and wheel angle;
 3. kickstand: duty -> angle (stalls on the ground); its support gives a lean
    torque that holds the bike near upright; at a standstill the front tyre's
-   scrub damps the steer;
+   scrub damps the steer; the fork has an end stop;
 4. plant: ``Plant.step`` at the current forward speed and battery voltage with
    the steer duty and the lean/steer torques (kickstand + disturbances);
 5. fall: once ``|lean|`` reaches ``ground_lean_deg`` the bike lies there.
@@ -101,15 +101,21 @@ class World:
         self._gyro_offsets_rps = [math.radians(offsets[min(i, len(offsets) - 1)]) for i in range(n_gyros)]
         self.n_gyros = n_gyros
 
+        W = whipple_matrices(p)
         self.drive = DriveMotor([d for d, _ in p.drive.duty_speed], [v for _, v in p.drive.duty_speed],
                                 p.drive.wheel_radius, p.drive.lag_s)
         self.kickstand = Kickstand(cfg.kick_initial_deg, cfg.kick_rate_dps_per_pct, cfg.kick_lag_s,
                                    cfg.kick_hold_deg, cfg.kick_release_deg, cfg.kick_max_deg,
-                                   *self._kick_spring(p, whipple_matrices(p), cfg),
+                                   *self._kick_spring(p, W, cfg),
                                    rest_lean_rad=math.radians(cfg.kick_rest_lean_deg))
         self.battery = Battery(cfg.battery_full_v, cfg.battery_r0_ohm, cfg.battery_rp_ohm,
                                cfg.battery_tau_p_s, cfg.battery_drop_v_per_ah,
                                cfg.battery_idle_a, cfg.battery_motor_full_a)
+
+        self._stop_rad = None if cfg.steer_stop_deg is None else math.radians(cfg.steer_stop_deg)
+        self._stop_k = cfg.steer_stop_nm_per_rad
+        steer_inertia = float(W.M[1, 1]) + p.motor.inertia
+        self._stop_c = 2 * cfg.steer_stop_damping_ratio * math.sqrt(self._stop_k * steer_inertia)
 
         x0 = np.array([math.radians(cfg.initial_lean_deg), math.radians(cfg.initial_steer_deg), 0.0, 0.0])
         self.state = self.plant.initial_state(x0)
@@ -170,7 +176,7 @@ class World:
             x = self.plant.lean_steer(self.state)
             noise = self._torque_std * self._torque_noise.value(t)
             torque = (self.kickstand.lean_torque_nm(x[0], x[2]) + noise[0],
-                      self._scrub_torque(x[3]) + noise[1])
+                      self._scrub_torque(x[3]) + self._stop_torque(x[1], x[3]) + noise[1])
             self.state = self.plant.step(self.state, self.steer_pct / 100.0, self.drive.speed_mps, dt,
                                          t=t, battery_v=battery_v, torque=torque)
             lean = self.plant.lean_steer(self.state)[0]
@@ -184,14 +190,32 @@ class World:
         The Whipple model's wheels roll without slip and turn freely about the
         contact point; a standing tyre resists being twisted.  Without it the
         linear model's steer falls over at rest (an unstable pole near +3.6 1/s
-        on the kickstand) and, unbounded, drags the bike over.  Modelled as a
-        viscous steer torque fading linearly to nothing at ``scrub_fade_mps``
-        (below the kickstand's lift speed, so the riding bike never feels it).
+        on the kickstand) and drags the bike over.  Modelled as a smooth Coulomb
+        friction ``-T_s tanh(delta_dot / w_s)`` that holds the fork's small flop
+        torque yet lets the motor turn it, fading linearly to nothing at
+        ``scrub_fade_mps`` (below the kickstand's lift speed: the riding bike
+        never feels it).
         """
-        fade = 1.0 - abs(self.drive.speed_mps) / self.config.scrub_fade_mps
+        cfg = self.config
+        fade = 1.0 - abs(self.drive.speed_mps) / cfg.scrub_fade_mps
         if fade <= 0.0:
             return 0.0
-        return -fade * self.config.scrub_damping_nms * steer_rate
+        return -fade * cfg.scrub_torque_nm * math.tanh(steer_rate / cfg.scrub_rate_rps)
+
+    def _stop_torque(self, steer, steer_rate):
+        """The fork's end stop: a stiff spring-damper beyond ``steer_stop_deg``.
+
+        The linear model lets the steer turn without limit; uncontrolled at
+        speed its steer mode is unstable (lean held by the kickstand), and an
+        unbounded steer angle would drag the bike over through the linear
+        coupling terms.  A torque between frame and fork acts on the steer
+        coordinate only (a generalised force ``[0, T]``).
+        """
+        limit = self._stop_rad
+        if limit is None or abs(steer) <= limit:
+            return 0.0
+        excess = steer - math.copysign(limit, steer)
+        return -self._stop_k * excess - self._stop_c * steer_rate
 
     def _fall(self, lean):
         """The bike hits the ground: it lies at the ground lean, still, from now on."""

@@ -1,0 +1,94 @@
+"""The simulated bike's parts on their own: drive table, quantisers, noise, battery, kickstand."""
+import math
+
+import numpy as np
+import pytest
+
+from ev3bike.sim import sensors
+from ev3bike.sim.battery import Battery
+from ev3bike.sim.drive import DriveMotor, table_speed_mps
+from ev3bike.sim.kickstand import Kickstand
+from ev3bike.sim.noise import HeldNoise
+
+# The thesis's drive table (appendix-a.m comment; shared/seed/NOTES.md "Facts worth knowing").
+TABLE_PCT = (60, 70, 80, 90, 100)
+TABLE_MPS = (0.355, 0.42, 0.46, 0.525, 0.59)
+
+
+@pytest.mark.parametrize("pct,mps", list(zip(TABLE_PCT, TABLE_MPS)))
+def test_table_speed_at_the_thesis_entries(pct, mps):
+    assert table_speed_mps(pct, TABLE_PCT, TABLE_MPS) == pytest.approx(mps)
+    assert table_speed_mps(-pct, TABLE_PCT, TABLE_MPS) == pytest.approx(-mps)
+
+
+def test_table_speed_between_entries_and_below_the_table():
+    assert table_speed_mps(85, TABLE_PCT, TABLE_MPS) == pytest.approx((0.46 + 0.525) / 2)
+    assert table_speed_mps(30, TABLE_PCT, TABLE_MPS) == pytest.approx(0.355 / 2)
+    assert table_speed_mps(0, TABLE_PCT, TABLE_MPS) == 0.0
+
+
+def test_drive_lag_is_first_order_and_the_encoder_follows_the_distance():
+    drive = DriveMotor(TABLE_PCT, TABLE_MPS, wheel_radius_m=0.041, lag_s=0.3)
+    travelled = 0.0
+    for _ in range(300):                      # one lag time constant in 1 ms steps
+        travelled += drive.step(90, 0.001)
+    assert drive.speed_mps == pytest.approx(0.525 * (1 - math.exp(-1)), rel=1e-9)
+    # the exact integral of v = 0.525 (1 - exp(-t/0.3)) over 0.3 s
+    assert travelled == pytest.approx(0.525 * (0.3 - 0.3 * (1 - math.exp(-1))), rel=1e-9)
+    assert drive.wheel_rad == pytest.approx(travelled / 0.041)
+    assert drive.step(90, 0.001, rolling=False) == 0.0    # lying on its side: the wheel spins in the air
+
+
+def test_quantisers():
+    assert sensors.quantise(0.49) == 0.0 and sensors.quantise(0.5) == 1.0 and sensors.quantise(-0.5) == -1.0
+    assert sensors.encoder_deg(math.radians(12.6)) == 13
+    assert sensors.encoder_deg(math.radians(-12.4)) == -12
+    assert sensors.gyro_dps(math.radians(3.4)) == 3
+    assert sensors.gyro_dps(math.radians(1000.0)) == 440          # GYRO-RATE range
+    assert sensors.ultrasonic_mm(1.2344) == 1234
+    assert sensors.ultrasonic_mm(3.0) == 2550 and sensors.ultrasonic_mm(None) == 2550
+    assert sensors.ultrasonic_mm(-0.1) == 0
+
+
+def test_held_noise_has_its_variance_and_holds_its_samples():
+    noise = HeldNoise.from_power(np.random.default_rng(3), 1.5e-6, 0.03)
+    assert noise.std ** 2 == pytest.approx(5e-5)                   # appendix-a.m: varGyro = WN_power / WN_Ts
+    samples = np.array([noise.value(0.03 * k + 0.001)[0] for k in range(20000)])
+    assert samples.var() == pytest.approx(5e-5, rel=0.05)
+    assert noise.value(0.03 * 19999 + 0.02)[0] == samples[-1]       # held within its sample time
+
+
+def test_held_noise_does_not_depend_on_how_often_it_is_read():
+    a = HeldNoise(np.random.default_rng(7), 1.0, 0.01)
+    b = HeldNoise(np.random.default_rng(7), 1.0, 0.01)
+    dense = [a.value(0.01 * k)[0] for k in range(100)]
+    sparse = [b.value(0.01 * k)[0] for k in range(0, 100, 7)]
+    assert sparse == dense[::7]
+    with pytest.raises(ValueError):
+        b.value(0.0)
+
+
+def test_battery_sags_at_once_under_load_then_slowly():
+    bat = Battery(7.9, r0_ohm=0.25, rp_ohm=0.15, tau_p_s=20.0, drop_v_per_ah=0.4, idle_a=0.15, motor_full_a=0.6)
+    idle = bat.voltage_v
+    bat.step((0, 90, 0), 0.001)
+    after_step = bat.voltage_v
+    assert idle - after_step == pytest.approx(0.25 * 0.6 * 0.9, rel=0.01)     # the ohmic dip
+    for _ in range(20000):
+        bat.step((0, 90, 0), 0.001)
+    assert bat.voltage_v < after_step - 0.03                                 # polarisation over 20 s
+    assert bat.charge_ah == pytest.approx((0.15 + 0.54) * 20.001 / 3600, rel=1e-3)
+
+
+def test_kickstand_stalls_on_the_ground_and_clears_it_going_up():
+    k = Kickstand(initial_deg=4.0, rate_dps_per_pct=10.2, lag_s=0.05, hold_deg=6.0, release_deg=15.0,
+                  max_deg=110.0, stiffness_nm_per_rad=9.0, damping_nms_per_rad=0.5)
+    for _ in range(500):
+        k.step(-20, 0.001)
+    assert k.phi_deg == 0.0 and k.stalled and k.speed_dps == 0.0
+    assert k.motor_deg == pytest.approx(-4.0)
+    assert k.support == 1.0
+    assert k.lean_torque_nm(0.01, 0.0) == pytest.approx(-0.09)
+    while k.motor_deg < 30.0 - 4.0:
+        k.step(30, 0.001)
+    assert k.support == 0.0 and k.lean_torque_nm(0.3, 1.0) == 0.0

@@ -1,0 +1,208 @@
+"""The simulated bike (ev3bike.sim.World) behaves as the thesis's bike would, in device units."""
+import dataclasses
+import math
+
+import numpy as np
+import pytest
+
+from ev3bike.physics import load_params
+from ev3bike.sim import World, WorldConfig
+from ev3bike.errors import ConfigError
+
+TICK = 0.01
+
+
+@pytest.fixture(scope="module")
+def lego():
+    return load_params("lego")
+
+
+def ride_ticks(world, seconds, every=1):
+    """Advance tick by tick, returning the readings of every ``every``-th tick."""
+    out = []
+    n0 = int(round(world.t / TICK))
+    for k in range(1, int(round(seconds / TICK)) + 1):
+        world.advance_to((n0 + k) * TICK)
+        if k % every == 0:
+            out.append(world.read())
+    return out
+
+
+def test_without_control_and_kickstand_up_the_bike_falls_within_two_seconds(lego):
+    world = World(lego, seed=4)
+    world.set_duties(kick_pct=40)             # up and clear of the ground in ~0.1 s, no steer control
+    t_fall = None
+    while world.t < 3.0 and t_fall is None:
+        world.advance(TICK)
+        if world.truth().fallen:
+            t_fall = world.t
+    assert t_fall is not None and t_fall < 2.0
+    truth = world.truth()
+    assert abs(truth.lean_rad) == pytest.approx(math.radians(world.config.ground_lean_deg))
+    # Lying on the ground: lean clamped, the gyro reads (almost) nothing from now on.
+    readings = ride_ticks(world, 1.0)
+    assert world.truth().lean_rad == truth.lean_rad
+    assert max(abs(r.gyro_dps[0]) for r in readings) <= 2
+
+
+def test_riding_at_speed_with_the_kickstand_up_it_falls_too(lego):
+    world = World(lego, WorldConfig(initial_lean_deg=0.5), seed=1)
+    world.set_duties(drive_pct=90, kick_pct=40)
+    world.advance(2.0)
+    assert world.truth().fallen
+
+
+def test_on_the_kickstand_it_stays_near_upright_standing_and_riding(lego):
+    world = World(lego, seed=2)
+    world.set_duties(kick_pct=-20)            # the thesis's calibration: press it down
+    readings = ride_ticks(world, 3.0)
+    assert world.truth().kick_support == 1.0
+    kick = [r.kick_deg for r in readings]
+    assert kick[-1] == kick[-30] < 0          # stalled on the ground: the encoder stops
+    world.set_duties(drive_pct=90)
+    peak = 0.0
+    while world.t < 8.0:
+        world.advance(TICK)
+        peak = max(peak, abs(world.truth().lean_rad))
+    assert not world.truth().fallen
+    assert math.degrees(peak) < 2.0
+
+
+def test_the_drive_reaches_the_table_speed_and_the_encoder_counts_the_wheel(lego):
+    world = World(lego, seed=0)
+    world.set_duties(drive_pct=90, kick_pct=-20)
+    world.advance_to(3.0)                     # 10 lag time constants (lag_s = 0.3 in lego.yaml)
+    truth = world.truth()
+    assert truth.speed_mps == pytest.approx(0.525, rel=1e-3)      # thesis table: 90 % -> 0.525 m/s
+    expected_deg = math.degrees(truth.travelled_m / 0.041)        # lego.yaml drive.wheel_radius
+    assert abs(world.drive_deg() - expected_deg) <= 0.5
+    assert isinstance(world.drive_deg(), int)
+
+
+def test_encoders_read_whole_degrees_of_the_true_angles(lego):
+    world = World(lego, WorldConfig(initial_steer_deg=10.0), seed=3)
+    assert world.steer_deg() == 0             # the encoder counts from power-up, not from straight ahead
+    world.set_duties(steer_pct=20, kick_pct=-20)
+    for _ in range(50):
+        world.advance(TICK)
+        steer = world.steer_deg()
+        true_deg = math.degrees(world.truth().steer_rad) - 10.0
+        assert isinstance(steer, int)
+        assert abs(steer - true_deg) <= 0.5 + 1e-9
+    assert abs(world.steer_deg()) > 10       # it did move
+
+
+def test_gyro_readings_are_whole_degrees_per_second(lego):
+    world = World(lego, seed=5)
+    world.set_duties(kick_pct=-20)
+    values = [r.gyro_dps[0] for r in ride_ticks(world, 2.0)]
+    assert all(isinstance(v, int) for v in values)
+    assert set(values) <= {-2, -1, 0, 1, 2}   # still bike: noise of std 0.4 deg/s, quantised
+    assert len(set(values)) >= 2
+
+
+def test_gyro_noise_has_the_thesis_variance(lego):
+    """White noise of variance 1.5e-6 / 0.03 = 5e-5 (rad/s)^2 (appendix-a.m: varGyro = WN_power / WN_Ts).
+
+    Seen through the real reading path: the still bike (torque noise off, offset
+    0) reads integer deg/s, so the readings' variance must be that of a Gaussian
+    of std sqrt(5e-5) rad/s = 0.405 deg/s rounded to whole degrees per second,
+    sum_k k^2 P(k). 4000 ticks estimate it to ~3 %; half the thesis's variance
+    would read 60 % lower. The noise is redrawn every 10 ms tick: lag-1
+    autocorrelation near 0.
+    """
+    from scipy.stats import norm
+
+    world = World(lego, WorldConfig(torque_noise_power=(0.0, 0.0)), seed=11)
+    world.set_duties(kick_pct=-20)
+    x = np.array([r.gyro_dps[0] for r in ride_ticks(world, 40.0)], float)
+    sigma = math.degrees(math.sqrt(1.5e-6 / 0.03))
+    k = np.arange(1, 6)
+    expected = 2 * np.sum(k ** 2 * (norm.cdf((k + 0.5) / sigma) - norm.cdf((k - 0.5) / sigma)))
+    assert x.var() == pytest.approx(expected, rel=0.1)
+    assert abs(np.corrcoef(x[:-1], x[1:])[0, 1]) < 0.06
+
+
+def test_the_obstacle_comes_closer_as_the_bike_travels(lego):
+    world = World(lego, WorldConfig(obstacle_m=2.0), seed=0)
+    assert world.dist_mm() == 2000
+    world.set_duties(drive_pct=90, kick_pct=-20)
+    last = 2000
+    for _ in range(30):
+        world.advance(0.1)
+        dist = world.dist_mm()
+        assert dist <= last
+        last = dist
+        assert abs(dist - 1000 * (2.0 - world.truth().travelled_m)) <= 0.5 + 1e-9   # 1 mm resolution
+    assert last < 2000 - 1000 * 1.0
+    far = World(lego, WorldConfig(obstacle_m=3.0), seed=0)
+    assert far.dist_mm() == 2550              # beyond the sensor's 255 cm: nothing in range
+    none = World(lego, WorldConfig(obstacle_m=None), seed=0)
+    none.set_duties(drive_pct=100)
+    none.advance(2.0)
+    assert none.dist_mm() == 2550
+
+
+def test_battery_reads_microvolts_and_sags_with_load(lego):
+    world = World(lego, seed=0)
+    idle = world.battery_uv()
+    assert isinstance(idle, int) and 7.5e6 < idle < 8.0e6
+    world.set_duties(drive_pct=90)
+    world.advance(1.0)
+    assert world.battery_uv() < idle - 100000
+
+
+def test_same_seed_same_ride_other_seed_other_ride(lego):
+    def run(seed):
+        world = World(lego, seed=seed)
+        world.set_duties(kick_pct=-20, drive_pct=80, steer_pct=5)
+        return ride_ticks(world, 1.5)
+
+    assert run(9) == run(9)
+    assert run(9) != run(10)
+
+
+def test_readings_do_not_depend_on_how_often_the_world_is_read(lego):
+    a, b = World(lego, seed=6), World(lego, seed=6)
+    for w in (a, b):
+        w.set_duties(kick_pct=-20, drive_pct=90)
+    dense = ride_ticks(a, 2.0, every=1)
+    sparse = ride_ticks(b, 2.0, every=10)
+    assert sparse == dense[9::10]
+
+
+def test_two_gyros_have_their_own_noise_and_offsets(lego):
+    world = World(lego, WorldConfig(gyro_offsets_dps=(0.0, 3.0)), seed=8, n_gyros=2)
+    world.set_duties(kick_pct=-20)
+    pairs = np.array([r.gyro_dps for r in ride_ticks(world, 2.0)])
+    assert pairs.shape == (200, 2)
+    assert pairs[:, 1].mean() - pairs[:, 0].mean() == pytest.approx(3.0, abs=0.3)
+
+
+def test_effects_reach_the_plant(lego):
+    """A steer gain effect halves the steer motor's torque: the (linear) steer moves half as far.
+
+    Tyre scrub and torque noise off, so the standing bike's steer is linear in the duty.
+    """
+    quiet = WorldConfig(scrub_torque_nm=0.0, torque_noise_power=(0.0, 0.0))
+
+    def steer_after(effects):
+        world = World(lego, quiet, seed=1, effects=effects)
+        world.set_duties(kick_pct=-20, steer_pct=15)
+        world.advance(0.3)
+        return world.truth().steer_rad
+
+    nominal = steer_after(())
+    halved = steer_after(["gain:gain=0.5"])
+    assert nominal > 0.05
+    assert halved / nominal == pytest.approx(0.5, rel=0.02)
+
+
+def test_bad_settings_are_refused_by_name(lego):
+    with pytest.raises(ConfigError, match="ground_lean_deg"):
+        World(lego, WorldConfig(ground_lean_deg=-1))
+    with pytest.raises(ConfigError, match="no_such"):
+        WorldConfig().with_(no_such=1)
+    world = World(lego)
+    with pytest.raises(ValueError, match="drive_pct"):
+        world.set_duties(drive_pct=101)
