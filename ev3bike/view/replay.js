@@ -161,7 +161,9 @@
     return idx;
   }
   var pathIdx = pathIndex(F), pathIdxO = O ? pathIndex(O.frames) : null;
-  var sideShift = O && O.mode === "side" ? -1.2 * S.size : 0;
+  // side by side: the second bike rides 1.2 bike lengths to the right; the camera backs off to see both
+  var sideShift = O && O.mode === "side" ? 1.2 * S.size : 0;
+  if (sideShift) cam.dist *= 1.5;
 
   function drawPath(fr, idx, tNow, color, dy) {
     ctx.lineCap = "round";
@@ -219,7 +221,9 @@
     var s = sample(F, state.t), so = O ? sample(O.frames, state.t) : null;
     ctx.setTransform(ctxScale, 0, 0, ctxScale, 0, 0);
     ctx.fillStyle = SKY; ctx.fillRect(0, 0, W, H);
-    var target = [s.x, s.y + sideShift / 2, -0.35 * S.size * 0.5];
+    // look at the middle of the wheelbase, a little above the ground
+    var half = 0.5 * S.frontHub[0];
+    var target = [s.x + half * Math.cos(s.psi), s.y + half * Math.sin(s.psi) + sideShift / 2, -0.18 * S.size];
     setCamera(target, s.psi);
     // ground and its grid, around the bike
     var R = 60 * gridStep, gx = Math.round(s.x / gridStep) * gridStep, gy = Math.round(s.y / gridStep) * gridStep;
@@ -486,7 +490,7 @@
   window.addEventListener("resize", function () { resize(); render(); });
 
   // #t=4.5 (seconds from the start) seeks there, paused; add &play to play from there,
-  // &rate=2 for the speed, &az=..&el=.. (rad) to turn the camera.
+  // &rate=2 for the speed, &az=..&el=.. (rad, camera about the bike's heading), &dist=.. (m).
   function fromHash() {
     var q = {};
     (location.hash.slice(1) + "&" + location.search.slice(1)).split("&").forEach(function (kv) {
@@ -499,8 +503,11 @@
   resize();
   var q = fromHash();
   if (q.rate) { state.rate = parseFloat(q.rate) || 1; rateSel.value = q.rate; }
+  // &clean: the 3D view without the text boxes on it (figures for a report)
+  if (q.clean !== undefined) { hudBox.style.display = "none"; document.getElementById("legend").style.display = "none"; }
   if (q.az) cam.az = parseFloat(q.az);
   if (q.el) cam.el = parseFloat(q.el);
+  if (q.dist) cam.dist = parseFloat(q.dist);
   state.t = q.t !== undefined ? Math.min(T1, Math.max(T0, T0 + parseFloat(q.t))) : T0;
   render();
   // opened plainly, it plays; with #t=... it waits there (screenshots, links to a moment)

@@ -1,0 +1,114 @@
+"""The replay as a user meets it: opened in a real browser (headless Chromium).
+
+Skipped only when no Chromium is installed (Debian: ``apt-get install chromium``).
+The browser runs with its network pointed at a closed port, so a page that
+needed anything from the network would not draw.
+"""
+import re
+import shutil
+import subprocess
+
+import numpy as np
+import pytest
+
+from ev3bike.physics import load_params
+from ev3bike.view import Prediction, motion_from_ride, read_ride, render_html
+
+PIL = pytest.importorskip("PIL.Image")
+
+BROWSER = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+pytestmark = pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH (apt-get install chromium)")
+
+WIDTH, HEIGHT = 1280, 800
+# the 3D view: left 3/5 of the window between the 36 px header and the 44 px footer
+VIEW = (8, 44, int(WIDTH * 0.6) - 8, HEIGHT - 52)
+
+
+def chromium(tmp_path, *args):
+    cmd = [BROWSER, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
+           "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
+           "--proxy-server=127.0.0.1:9", "--user-data-dir=%s" % (tmp_path / "profile"),
+           "--window-size=%d,%d" % (WIDTH, HEIGHT)] + list(args)
+    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+
+
+def screenshot(tmp_path, page, fragment, name):
+    png = tmp_path / name
+    chromium(tmp_path, "--screenshot=%s" % png, "file://%s#%s" % (page, fragment))
+    assert png.exists(), "chromium wrote no screenshot"
+    return np.asarray(PIL.open(png).convert("RGB")).astype(int)
+
+
+def status(tmp_path, page, fragment):
+    """The page's status element after its script ran: what it shows at that time."""
+    out = chromium(tmp_path, "--dump-dom", "--virtual-time-budget=2000", "file://%s#%s" % (page, fragment)).stdout
+    tag = re.search(r"<output id=\"status\"([^>]*)>", out)
+    assert tag, "no status element in the page:\n" + out[-2000:]
+    return dict(re.findall(r'data-([\w-]+)="([^"]*)"', tag.group(1)))
+
+
+def bike_mask(img):
+    """Pixels of the 3D view that are the bike: its greys and blacks (and the red kickstand).
+
+    Sky, ground, grid, path and shadow are all tinted (blue or green); the bike's
+    LEGO greys are not, so "untinted" finds it without knowing where it is.
+    """
+    x0, y0, x1, y1 = VIEW
+    view = img[y0:y1, x0:x1]
+    spread = view.max(axis=2) - view.min(axis=2)
+    red = (view[:, :, 0] > 150) & (view[:, :, 1] < 90) & (view[:, :, 2] < 90)
+    return (spread <= 14) | red
+
+
+@pytest.fixture(scope="module")
+def page(ride_log, tmp_path_factory):
+    return render_html(ride_log, "lego", str(tmp_path_factory.mktemp("html") / "ride.html"))
+
+
+def test_the_bike_is_drawn_and_moves(page, ride_log, tmp_path):
+    early = screenshot(tmp_path, page, "t=0.5&clean", "early.png")
+    late = screenshot(tmp_path, page, "t=4.2&clean", "late.png")
+    m_early, m_late = bike_mask(early), bike_mask(late)
+    assert m_early.sum() > 3000 and m_late.sum() > 3000, "bike not visible in the 3D view"
+    # the bike itself changed: its pixels are not where they were (lean, steer, wheels, kickstand)
+    assert (m_early ^ m_late).sum() > 0.04 * m_early.sum()
+    # and it went somewhere: the ground grid passed by as the camera followed ...
+    x0, y0, x1, y1 = VIEW
+    diff = np.abs(early[y0:y1, x0:x1] - late[y0:y1, x0:x1]).sum(axis=2) > 30
+    assert diff.mean() > 0.05
+    # ... and the path behind it is drawn (the travelled part, solid blue #2463c9)
+    def path_pixels(img):
+        v = img[y0:y1, x0:x1]
+        return ((np.abs(v - np.array([36, 99, 201])).max(axis=2) < 40)).sum()
+    assert path_pixels(late) > path_pixels(early) + 300
+
+
+def test_the_page_seeks_to_the_time_asked_and_shows_the_logged_state(page, ride_log, tmp_path):
+    motion = motion_from_ride(read_ride(ride_log), load_params("lego"))
+    for t, phase, kick in ((0.5, "calibrate", "down"), (4.2, "run", "up"), (7.9, "stop", "down")):
+        st = status(tmp_path, page, "t=%g" % t)
+        assert "error" not in st, st.get("error")
+        assert float(st["t"]) == pytest.approx(t, abs=1e-3)
+        assert st["phase"] == phase and st["kick"] == kick
+        i = int(np.searchsorted(motion.t, t))
+        assert float(st["x"]) == pytest.approx(motion.x[i], abs=2e-3)
+        assert float(st["y"]) == pytest.approx(motion.y[i], abs=2e-3)
+        assert st["reason"] == "time_limit"
+
+
+def test_benchmark_bicycle_and_overlay_draw(ride_log, tmp_path):
+    bench = render_html(ride_log, "benchmark", str(tmp_path / "bench.html"))
+    assert bike_mask(screenshot(tmp_path, bench, "t=3&clean", "bench.png")).sum() > 3000
+    ride = read_ride(ride_log)
+    pred = Prediction(ride.t_s, -ride.columns["theta_urad"] * 1e-6, ride.columns["delta_urad"] * 1e-6, label="model")
+    ghost = render_html(ride, "lego", str(tmp_path / "ghost.html"), overlay=pred, overlay_mode="side")
+    img = screenshot(tmp_path, ghost, "t=3&clean", "ghost.png")
+    x0, y0, x1, y1 = VIEW
+    view = img[y0:y1, x0:x1]
+    r, g, b = (view[:, :, k].astype(float) + 1 for k in range(3))
+    # the model's bike is tinted orange: its light grey brick becomes a sand colour that
+    # neither the measured bike, the ground nor the orange path (g/r 0.58) has
+    sand = (r > 100) & (g / r > 0.66) & (g / r < 0.85) & (b / r < 0.6)
+    assert sand.sum() > 1500, "the model's bike (orange) is not drawn"
+    assert bike_mask(img).sum() > 3000
+    assert "error" not in status(tmp_path, ghost, "t=3")
