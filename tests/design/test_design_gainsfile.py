@@ -126,3 +126,16 @@ def test_write_is_atomic_on_refusal(tmp_path):
         write_gains(str(path), bad)
     assert path.read_text() == "previous\n"
     assert sorted(os.listdir(tmp_path)) == ["g.yaml"]
+
+
+def test_the_bricks_loader_accepts_what_the_tool_writes(schedule, tmp_path):
+    """The real consumer: ev3bike.onboard.gains.load_gains reads the default and a forced file unchanged."""
+    from ev3bike.onboard.gains import load_gains
+    g = load_gains(DEFAULT)
+    assert [e.speed_mps for e in g.schedule] == schedule.speeds
+    assert g.schedule[0].K == schedule.designs[0].K.ravel().tolist()
+    assert g.sample_time_s == 0.01 and g.provenance["forced"] is False
+    bad = design_schedule(load_params("lego"), [0.05, 5.0])
+    path = str(tmp_path / "forced.yaml")
+    write_gains(path, bad, force=True)
+    assert load_gains(path).provenance["forced"] is True
