@@ -74,9 +74,11 @@ class Chirp(object):
         n = 1 << _TABLE_BITS
         self.table = [int(round(a * math.sin(2.0 * math.pi * i / n))) for i in range(n)]
         scale = float(1 << _PHASE_BITS)
-        # phase[k] = sum_{m<k} inc[m],  inc[m] = (f0 + (f1 - f0) m Ts / T) Ts  (cycles per tick)
-        self.inc = int(round(f0_hz * sample_time_s * scale))
-        self.dinc = int(round((f1_hz - f0_hz) * sample_time_s * sample_time_s / duration_s * scale))
+        # phase[k] = sum_{m<k} inc[m] with inc[m] = f0 Ts + d (m + 1/2), d = (f1 - f0) Ts^2 / T
+        # (cycles per tick), which sums to exactly f0 t + (f1 - f0) t^2 / (2 T) at t = k Ts.
+        d = (f1_hz - f0_hz) * sample_time_s * sample_time_s / duration_s
+        self.inc = int(round((f0_hz * sample_time_s + 0.5 * d) * scale))
+        self.dinc = int(round(d * scale))
         self.ticks_left = int(round(duration_s / sample_time_s))
         self.phase = 0
 

@@ -1,0 +1,57 @@
+"""Helpers for the onboard tests: paths, a gains document from the thesis reference, writing it."""
+import copy
+import json
+import os
+
+import yaml
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+DEFAULT_GAINS = os.path.join(REPO, "gains", "default.yaml")
+SEED = os.path.join(os.path.dirname(REPO), "shared", "seed")
+
+
+def reference_gains_document():
+    """A one-entry gains document from the thesis script's output at 0.531 m/s.
+
+    Ad, Bd (its first column: u), K (lqrd) and L (kalman 'delayed') are
+    Octave's numbers in ``shared/seed/reference-corrected.json``; the machine,
+    hardware and excitation sections are docs/architecture.md's example.
+    """
+    with open(os.path.join(SEED, "reference-corrected.json")) as f:
+        ref = json.load(f)
+    return {
+        "format": "ev3bike-gains/1",
+        "provenance": {"tool": "tests", "params": "lego", "forced": False},
+        "sample_time_s": 0.01,
+        "output_matrix": [[0, 1, 0, 0], [0, 0, 0.985, 0]],
+        "schedule": [{
+            "speed_mps": ref["V"],
+            "K": ref["K_lqrd"][0],
+            "Ad": ref["Ad"],
+            "Bd": [row[0] for row in ref["Bd"]],
+            "L": ref["L_kalman_dt_delayed"],
+            "closed_loop_max_abs_eig": max(abs(e[0]) for e in ref["closed_loop_eig_lqrd"]),
+        }],
+        "machine": {
+            "calibrate_s": 3.0, "kick_down_pct": 20, "kick_stall_ticks": 20, "kick_up_deg": 30,
+            "kick_up_speed_mps": 0.30, "kick_down_speed_mps": 0.22, "drive_pct": 90,
+            "steer_cutoff_deg": 200, "obstacle_cm": 40, "time_limit_s": 10.0, "stop_ramp_s": 1.0,
+            "fall_lean_deg": 45, "overrun_limit": 10, "slow_read_every": 10,
+        },
+        "hardware": {
+            "steer": {"port": "outA", "sign": 1, "gear": 1.0},
+            "drive": {"port": "outB", "sign": 1, "wheel_radius_m": 0.041},
+            "kickstand": {"port": "outD", "sign": 1},
+            "gyros": [{"port": "in2", "sign": 1}],
+            "ultrasonic": {"port": "in4"},
+        },
+        "excitation": {"kind": "none"},
+    }
+
+
+def write_gains(path, doc):
+    with open(str(path), "w") as f:
+        yaml.safe_dump(doc, f)
+    return str(path)
+
+

@@ -1,0 +1,161 @@
+"""The gains loader: every key, type, shape and range checked, the key named in the error."""
+import hashlib
+
+import pytest
+
+from onboard_helpers import DEFAULT_GAINS
+from ev3bike.errors import ConfigError
+from ev3bike.onboard.gains import bracket, load_gains
+
+
+def test_the_shipped_default_file_loads_with_its_hash(default_doc):
+    g = load_gains(DEFAULT_GAINS)
+    with open(DEFAULT_GAINS, "rb") as f:
+        assert g.sha256 == hashlib.sha256(f.read()).hexdigest()
+    assert len(g.schedule) == len(default_doc["schedule"])
+    speeds = [e.speed_mps for e in g.schedule]
+    assert speeds == sorted(speeds)
+    assert g.machine.slow_read_every == default_doc["machine"]["slow_read_every"]
+    assert g.hardware["steer"]["port"] == default_doc["hardware"]["steer"]["port"]
+    assert all(len(e.Ad) == 4 and len(e.L) == 4 and len(e.L[0]) == 2 for e in g.schedule)
+
+
+def test_reference_document_loads_to_plain_lists(gains_file, gains_doc):
+    g = load_gains(gains_file())
+    e = g.schedule[0]
+    assert e.K == pytest.approx(gains_doc["schedule"][0]["K"])
+    assert isinstance(e.Ad[3][3], float) and isinstance(e.Bd, list) and len(e.Bd) == 4
+    assert g.machine.time_limit_s == 10.0
+    assert g.excitation == {"kind": "none"}
+
+
+def _set(doc, path, value):
+    node = doc
+    for part in path[:-1]:
+        node = node[part]
+    if value is _DELETE:
+        del node[path[-1]]
+    else:
+        node[path[-1]] = value
+
+
+_DELETE = object()
+
+BAD = [
+    # (path into the document, value, key named, words of the problem)
+    (("schedule", 0, "L"), [[1, 2, 3, 4]] * 2, "schedule[0].L", "4x2"),
+    (("schedule", 0, "Ad"), [[1, 2, 3]] * 4, "schedule[0].Ad", "4x4"),
+    (("schedule", 0, "K"), [1, 2, 3], "schedule[0].K", "4 numbers"),
+    (("schedule", 0, "Bd"), "abc", "schedule[0].Bd", "4 numbers"),
+    (("schedule", 0, "Ad", 1, 2), "x", "schedule[0].Ad[1][2]", "number"),
+    (("schedule", 0, "L", 3, 1), float("nan"), "schedule[0].L[3][1]", "finite"),
+    (("schedule", 0, "K", 0), True, "schedule[0].K[0]", "number"),
+    (("schedule", 0, "speed_mps"), -0.1, "schedule[0].speed_mps", "out of range"),
+    (("schedule", 0, "gain"), 1, "schedule[0].gain", "unknown key"),
+    (("schedule", 0, "L"), _DELETE, "schedule[0].L", "missing"),
+    (("schedule",), [], "schedule", "non-empty"),
+    (("format",), "ev3bike-gains/2", "format", "ev3bike-gains/1"),
+    (("sample_time_s",), 0, "sample_time_s", "out of range"),
+    (("output_matrix",), [[0, 1, 0, 0]], "output_matrix", "2x4"),
+    (("extra",), 1, "extra", "unknown key"),
+    (("machine", "kick_down_pct"), 120, "machine.kick_down_pct", "out of range"),
+    (("machine", "kick_down_pct"), 20.5, "machine.kick_down_pct", "integer"),
+    (("machine", "slow_read_every"), 3, "machine.slow_read_every", "out of range"),
+    (("machine", "fall_lean_deg"), 0, "machine.fall_lean_deg", "out of range"),
+    (("machine", "time_limit_s"), -1, "machine.time_limit_s", "out of range"),
+    (("machine", "obstacle_cm"), "near", "machine.obstacle_cm", "number"),
+    (("machine", "kick_down_speed_mps"), 0.4, "machine.kick_down_speed_mps", "below kick_up_speed_mps"),
+    (("machine", "overrun_limit"), _DELETE, "machine.overrun_limit", "missing"),
+    (("machine", "turbo"), 1, "machine.turbo", "unknown key"),
+    (("hardware", "steer", "port"), "in1", "hardware.steer.port", "motor"),
+    (("hardware", "steer", "sign"), 2, "hardware.steer.sign", "1 or -1"),
+    (("hardware", "steer", "gear"), 0, "hardware.steer.gear", "out of range"),
+    (("hardware", "gyros"), [], "hardware.gyros", "one or two"),
+    (("hardware", "gyros", 0, "port"), "outC", "hardware.gyros[0].port", "sensor"),
+    (("hardware", "ultrasonic", "port"), "in2", "hardware.ultrasonic.port", "already used"),
+    (("hardware", "drive", "wheel_radius_m"), 4, "hardware.drive.wheel_radius_m", "out of range"),
+    (("excitation",), {"kind": "sine"}, "excitation.kind", "none, prbs or chirp"),
+    (("excitation",), {"kind": "prbs", "amplitude": 0.05, "period_ticks": 5}, "excitation.seed", "missing"),
+    (("excitation",), {"kind": "chirp", "amplitude": 0.05, "f0_hz": 0.5, "f1_hz": 80, "duration_s": 8},
+     "excitation.f1_hz", "out of range"),
+    (("excitation",), {"kind": "none", "amplitude": 0.1}, "excitation.amplitude", "unknown key"),
+]
+
+
+@pytest.mark.parametrize("path,value,key,words", BAD, ids=[b[2] + ":" + b[3] for b in BAD])
+def test_bad_value_is_refused_naming_the_key(gains_doc, gains_file, path, value, key, words):
+    _set(gains_doc, path, value)
+    source = gains_file(gains_doc)
+    with pytest.raises(ConfigError) as info:
+        load_gains(source)
+    assert info.value.key == key
+    assert words in info.value.problem
+    assert str(info.value).startswith(source + ": " + key + ": ")
+
+
+def test_unsorted_schedule_is_refused(gains_doc, gains_file):
+    entry = dict(gains_doc["schedule"][0])
+    slower = dict(entry, speed_mps=0.3)
+    gains_doc["schedule"] = [entry, slower]
+    with pytest.raises(ConfigError) as info:
+        load_gains(gains_file(gains_doc))
+    assert info.value.key == "schedule[1].speed_mps" and "sorted" in info.value.problem
+
+
+def test_unstable_closed_loop_is_refused_unless_forced(gains_doc, gains_file):
+    gains_doc["schedule"][0]["closed_loop_max_abs_eig"] = 1.02
+    with pytest.raises(ConfigError) as info:
+        load_gains(gains_file(gains_doc))
+    assert info.value.key == "schedule[0].closed_loop_max_abs_eig"
+    gains_doc["provenance"]["forced"] = True
+    g = load_gains(gains_file(gains_doc))
+    assert g.warnings and "unstable" in g.warnings[0]
+
+
+def test_malformed_yaml_names_the_line(tmp_path):
+    path = tmp_path / "bad.yaml"
+    path.write_text("format: ev3bike-gains/1\nschedule: [1, 2\nmachine: {}\n")
+    with pytest.raises(ConfigError) as info:
+        load_gains(str(path))
+    assert info.value.key == "(yaml)" and "line" in info.value.problem
+
+
+def test_yaml_tags_are_not_executed(tmp_path):
+    path = tmp_path / "evil.yaml"
+    path.write_text("format: !!python/object/apply:os.system ['echo pwned']\n")
+    with pytest.raises(ConfigError) as info:
+        load_gains(str(path))
+    assert info.value.key == "(yaml)"
+
+
+def test_missing_file_is_a_config_error(tmp_path):
+    with pytest.raises(ConfigError) as info:
+        load_gains(str(tmp_path / "nope.yaml"))
+    assert "cannot read" in info.value.problem
+
+
+def test_column_vectors_and_row_gains_are_accepted(gains_doc, gains_file):
+    e = gains_doc["schedule"][0]
+    flat_bd, flat_k = list(e["Bd"]), list(e["K"])
+    e["Bd"] = [[b] for b in flat_bd]
+    e["K"] = [flat_k]
+    g = load_gains(gains_file(gains_doc))
+    assert g.schedule[0].Bd == pytest.approx(flat_bd)
+    assert g.schedule[0].K == pytest.approx(flat_k)
+
+
+def test_null_time_limit_means_until_an_obstacle(gains_doc, gains_file):
+    gains_doc["machine"]["time_limit_s"] = None
+    assert load_gains(gains_file(gains_doc)).machine.time_limit_s is None
+
+
+def test_bracket_interpolates_and_clamps():
+    speeds = [0.3, 0.4, 0.6]
+    assert bracket(speeds, 0.1) == (0, 0, 0.0)
+    assert bracket(speeds, 0.9) == (2, 2, 0.0)
+    i, j, w = bracket(speeds, 0.5)
+    assert (i, j) == (1, 2) and w == pytest.approx(0.5)
+    values = [10.0, 20.0, 40.0]
+    for v, expected in ((0.4, 20.0), (0.35, 15.0), (0.45, 25.0)):
+        i, j, w = bracket(speeds, v)
+        assert (1 - w) * values[i] + w * values[j] == pytest.approx(expected)

@@ -1,0 +1,114 @@
+"""The ride log: names, header, integer rows, flushing, readable by pandas, survives SIGKILL."""
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+
+from onboard_helpers import REPO
+from ev3bike.onboard.log import COLUMNS, RideLog
+
+ROW = (0, 0, "calibrate") + tuple(range(len(COLUMNS) - 3))
+
+
+def _row(tick, phase="run"):
+    return (tick, tick * 10000, phase) + tuple(range(-10, len(COLUMNS) - 13))
+
+
+def test_columns_are_exactly_the_architecture_table():
+    # docs/architecture.md, "Log (one CSV per run)": the table's first column, in order.
+    with open(os.path.join(REPO, "docs", "architecture.md")) as f:
+        text = f.read()
+    table = text.split("## Log (one CSV per run)")[1]
+    names = []
+    for line in table.splitlines():
+        if line.startswith("| ") and not line.startswith("| column") and not line.startswith("| ---"):
+            names += [n.strip() for n in line.split("|")[1].split(",")]
+    assert tuple(names) == COLUMNS
+
+
+def test_a_log_is_never_overwritten(tmp_path):
+    when = time.mktime((2026, 12, 13, 4, 5, 6, 0, 0, -1))
+    paths = []
+    for _ in range(3):
+        log = RideLog.create(str(tmp_path), [("k", "v")], when=when)
+        log.close("end", "reason=test")
+        paths.append(os.path.basename(log.path))
+    assert paths == ["ride-20261213-040506.csv", "ride-20261213-040506-2.csv", "ride-20261213-040506-3.csv"]
+    with open(os.path.join(str(tmp_path), paths[0])) as f:
+        assert f.readline() == "# ev3bike-log/1\n"
+
+
+def test_header_rows_comments_and_pandas(tmp_path):
+    log = RideLog.create(str(tmp_path), [("backend", "fake"), ("gains", "a\nb.yaml")], flush_every=1000)
+    for k in range(250):
+        log.row(_row(k, "calibrate" if k < 100 else "run"))
+        if k == 99:
+            log.comment("calibration", "gyro_offset_dps=0.5 kick_zero_deg=-4")
+    log.close("end", "reason=obstacle ticks=250")
+    with open(log.path) as f:
+        lines = f.read().splitlines()
+    assert lines[0] == "# ev3bike-log/1" and "# gains: a b.yaml" in lines
+    assert lines[-1] == "# end: reason=obstacle ticks=250"
+    assert lines.index("# calibration: gyro_offset_dps=0.5 kick_zero_deg=-4") == lines.index("99," + ",".join(
+        str(v) for v in _row(99, "calibrate")[1:])) + 1
+    df = pd.read_csv(log.path, comment="#")
+    assert tuple(df.columns) == COLUMNS and len(df) == 250
+    assert list(df.phase.unique()) == ["calibrate", "run"]
+    numeric = [c for c in COLUMNS if c != "phase"]
+    assert all(str(df[c].dtype).startswith("int") for c in numeric)
+
+
+def test_rows_reach_the_file_every_flush_every_rows(tmp_path):
+    log = RideLog.create(str(tmp_path), [], flush_every=100)
+    size = os.path.getsize(log.path)
+    for k in range(99):
+        log.row(_row(k))
+    assert os.path.getsize(log.path) == size          # still in memory
+    log.row(_row(99))
+    with open(log.path) as f:
+        assert len([l for l in f if not l.startswith("#")]) == 101   # column line + 100 rows
+    log.close()
+    log.close()       # twice is fine
+
+
+CHILD = r"""
+import sys, time
+sys.path.insert(0, {tests!r})
+from ev3bike.onboard.log import RideLog, COLUMNS
+log = RideLog.create({dir!r}, [("backend", "child")], flush_every=100)
+k = 0
+while True:
+    log.row((k, k, "run") + tuple(range(len(COLUMNS) - 3)))
+    k += 1
+    if k == 250:
+        print("flushed", flush=True)
+    time.sleep(0.0005)
+"""
+
+
+def test_sigkill_leaves_a_log_readable_up_to_its_last_flush(tmp_path):
+    code = CHILD.format(tests=os.path.dirname(__file__), dir=str(tmp_path))
+    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE)
+    try:
+        assert child.stdout.readline().strip() == b"flushed"
+        time.sleep(0.05)
+        os.kill(child.pid, signal.SIGKILL)
+    finally:
+        child.wait(10)
+    assert child.returncode == -signal.SIGKILL
+    (name,) = os.listdir(str(tmp_path))
+    path = os.path.join(str(tmp_path), name)
+    with open(path, "rb") as f:
+        data = f.read()
+    assert data.endswith(b"\n")            # ends on a whole row
+    df = pd.read_csv(path, comment="#")
+    assert len(df) >= 200 and len(df) % 100 == 0
+    assert list(df.tick) == list(range(len(df)))
+    with open(path) as f:
+        rows = [r for r in csv.reader(l for l in f if not l.startswith("#"))]
+    assert all(len(r) == len(COLUMNS) for r in rows)
