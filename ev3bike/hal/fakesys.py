@@ -186,7 +186,9 @@ def _add_sensor(tree, index, port, driver_name, modes):
         ("uevent", "LEGO_DRIVER_NAME=%s\nLEGO_ADDRESS=ev3-ports:%s\n" % (driver_name, port), RO),
     ]
     for n in range(8):
-        files.append(("value%d" % n, "0\n", RO))
+        # A still tree reads: no rotation, nothing in range of the ultrasonic sensor.
+        idle = "2550" if (n == 0 and driver_name == ULTRASONIC) else "0"
+        files.append(("value%d" % n, idle + "\n", RO))
     for name, text, mode in files:
         _write_file(os.path.join(path, name), text, mode)
     with open(os.path.join(path, "bin_data"), "wb") as f:
@@ -246,6 +248,16 @@ def build_tree(root, hardware_config, battery_uv=8000000):
     tree.devices[battery.port] = battery
     tree.roles["battery"] = battery
     return tree
+
+
+def unplug_device(path):
+    """Remove a device directory as a pulled cable would: empty every file (kept-open fds then read
+    nothing, the fake tree's ENODEV), then delete the directory."""
+    for dirpath, _dirs, files in os.walk(path):
+        for name in files:
+            with open(os.path.join(dirpath, name), "r+b") as f:
+                f.truncate(0)
+    shutil.rmtree(path)
 
 
 def _match_allowed(content, allowed):
@@ -367,11 +379,7 @@ class SysfsWorld(object):
         A pulled motor stops (the bike sees duty 0 from it from now on).
         """
         device = self.tree.devices[port]
-        for dirpath, _dirs, files in os.walk(device.path):
-            for name in files:
-                with open(os.path.join(dirpath, name), "r+b") as f:
-                    f.truncate(0)
-        shutil.rmtree(device.path)
+        unplug_device(device.path)
         self.unplugged.add(port)
         for motor in self._motors.values():
             if motor.device is device:

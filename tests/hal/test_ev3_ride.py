@@ -70,7 +70,7 @@ def test_reversed_mounting_rides_the_same(tmp_path, gains):
         rig = Rig(tmp_path / name, hw_cfg, seed=1)
         try:
             rig.hw.open(hw_cfg)
-            result = Ride(rig.hw, g, str(tmp_path / name / "logs")).run()
+            result = Ride(rig.hw, g, str(tmp_path / name / "logs"), time_limit_s=3.0).run()
         finally:
             rig.close()
         assert not result.fault, result
@@ -85,12 +85,12 @@ def test_same_ride_as_the_fake_backend(tmp_path, gains):
     rig = Rig(tmp_path / "sys", gains.hardware, seed=0)
     try:
         rig.hw.open(gains.hardware)
-        via_sysfs = Ride(rig.hw, gains, str(tmp_path / "a")).run()
+        via_sysfs = Ride(rig.hw, gains, str(tmp_path / "a"), time_limit_s=3.0).run()
     finally:
         rig.close()
     fake = FakeHardware(seed=0)
     fake.open(gains.hardware)
-    direct = Ride(fake, gains, str(tmp_path / "b")).run()
+    direct = Ride(fake, gains, str(tmp_path / "b"), time_limit_s=3.0).run()
     assert via_sysfs.reason == direct.reason
     assert read_log(via_sysfs.log_path)[0] == read_log(direct.log_path)[0]
 
@@ -125,3 +125,85 @@ def test_device_unplugged_mid_run_stops_the_ride(tmp_path, gains, port, what):
         assert port in comments[-1]
     finally:
         rig.close()
+
+
+def test_main_rides_once_on_the_ev3_backend(tmp_path, gains):
+    """``python3 -m ev3bike --backend ev3 --sysfs-root DIR --once``, in-process with the world as clock."""
+    import io
+
+    from ev3bike.hal.ev3 import Ev3Hardware
+    from ev3bike.onboard.main import main
+
+    rig = Rig(tmp_path / "sys", gains.hardware, seed=1)
+    made = []
+
+    def factory(args, backend):
+        assert backend == "ev3" and args.sysfs_root == str(tmp_path / "sys")
+        made.append(Ev3Hardware(sysfs_root=args.sysfs_root, clock=rig.world))
+        return made[0]
+
+    out, err = io.StringIO(), io.StringIO()
+    try:
+        status = main(["--backend", "ev3", "--sysfs-root", str(tmp_path / "sys"), "--once",
+                       "--gains", GAINS, "--log-dir", str(tmp_path / "logs")],
+                      hardware_factory=factory, out=out, err=err)
+    finally:
+        rig.world.close()
+    assert status == 0, (out.getvalue(), err.getvalue())
+    assert "obstacle" in out.getvalue() or "time_limit" in out.getvalue()
+    assert len(os.listdir(str(tmp_path / "logs"))) == 1
+    assert rig.world.bike.truth().travelled_m > 2.0
+
+
+def _start_ride_process(tmp_path, time_limit):
+    import subprocess
+    import sys
+
+    from ev3bike.hal.fakesys import build_tree
+
+    tree = build_tree(str(tmp_path / "sys"), load_gains(GAINS).hardware)
+    logs = tmp_path / "logs"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
+         "--gains", GAINS, "--log-dir", str(logs), "--time-limit", str(time_limit)],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(tmp_path))
+    return tree, logs, proc
+
+
+def test_ride_process_on_a_still_fake_tree(tmp_path):
+    """A real process on the ev3 backend over a tree nobody moves: calibrates, rides 0.2 s, stops, exit 0."""
+    tree, logs, proc = _start_ride_process(tmp_path, 0.2)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 0, (out, err)
+    assert "Traceback" not in err
+    for role in ("steer", "drive", "kickstand"):
+        assert tree[role].read("duty_cycle_sp") == "0"
+        assert tree[role].read("command") == "stop"
+    (log,) = os.listdir(str(logs))
+    rows, comments = read_log(str(logs / log))
+    assert [r["phase"] for r in rows][-1] == "stop" and comments[-1].startswith("# end: reason=time_limit")
+
+
+def test_ride_process_survives_a_gyro_pulled_mid_ride(tmp_path):
+    """A device directory removed under a running process: it stops, motors off, a log, no traceback."""
+    import time
+
+    from ev3bike.hal.fakesys import unplug_device
+
+    tree, logs, proc = _start_ride_process(tmp_path, 10)
+    deadline = time.time() + 30
+    while time.time() < deadline and not (logs.is_dir() and os.listdir(str(logs))):
+        time.sleep(0.05)
+    time.sleep(0.5)                     # the ride is calibrating now
+    assert proc.poll() is None
+    unplug_device(tree["gyro0"].path)
+    out, err = proc.communicate(timeout=60)
+    assert proc.returncode == 1, (out, err)
+    assert "Traceback" not in err and "Traceback" not in out
+    assert "device_lost" in out and "in2" in out
+    for role in ("steer", "drive", "kickstand"):
+        assert tree[role].read("duty_cycle_sp") == "0"
+        assert tree[role].read("command") == "stop"
+    (log,) = os.listdir(str(logs))
+    rows, comments = read_log(str(logs / log))
+    assert rows and comments[-1].startswith("# end: reason=device_lost") and "in2" in comments[-1]
