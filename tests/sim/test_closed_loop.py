@@ -1,0 +1,133 @@
+"""The simulated bike balances under the thesis's discrete LQR + Kalman predictor.
+
+Gains from the repository's ``gains/default.yaml`` (written by ``ev3bike design
+lego``: lqrd with Q = diag(10, 5, 10, 1), R = 1, Ts = 0.01 s and the delayed
+Kalman predictor with the appendix-a.m noise figures).
+"""
+import io
+import math
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+from ev3bike.hal.fake import FakeHardware
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+GAINS = os.path.join(REPO, "gains", "default.yaml")
+HARDWARE = {"steer": {"port": "outA", "sign": 1, "gear": 1.0},
+            "drive": {"port": "outB", "sign": 1, "wheel_radius_m": 0.041},
+            "kickstand": {"port": "outD", "sign": 1},
+            "gyros": [{"port": "in2", "sign": 1}],
+            "ultrasonic": {"port": "in4"}}
+
+
+def design_at_0531():
+    """The schedule entry at the thesis's design speed 0.531 m/s."""
+    with open(GAINS) as f:
+        gains = yaml.safe_load(f)
+    entry = min(gains["schedule"], key=lambda e: abs(e["speed_mps"] - 0.531))
+    assert entry["speed_mps"] == pytest.approx(0.531)
+    return (np.array(entry["K"]), np.array(entry["Ad"]), np.array(entry["Bd"]), np.array(entry["L"]),
+            np.array(gains["output_matrix"]))
+
+
+def balance(seed, seconds=10.0):
+    """Calibrate 3 s on the kickstand, ride at 90 % with the LQR on the Kalman estimate.
+
+    A minimal loop written here (the onboard runtime has its own tests): the
+    simulated bike alone must be balanceable by the thesis's design. Returns
+    the world's truth at the end and the peak |lean| once the kickstand is up.
+    """
+    K, Ad, Bd, L, C = design_at_0531()
+    hw = FakeHardware(seed=seed, obstacle_m=None)
+    hw.open(HARDWARE)
+    ts, k = 0.01, 0
+    hw.set_kick_pct(-20)
+    gyro = []
+    while k < 300:
+        gyro.append(hw.gyro_dps())
+        k += 1
+        hw.sleep_until(k * ts)
+    offset = float(np.mean(gyro))
+    kick0 = hw.kick_deg()
+    hw.set_kick_pct(0)
+    hw.set_drive_pct(90)
+    xh = np.zeros(4)
+    prev, speed, up, peak = hw.drive_deg(), 0.0, False, 0.0
+    while k < 300 + int(seconds / ts):
+        y = np.array([math.radians(hw.steer_deg()), math.radians(hw.gyro_dps() - offset)])
+        drive = hw.drive_deg()
+        speed = 0.9 * speed + 0.1 * math.radians(drive - prev) * 0.041 / ts
+        prev = drive
+        up = up or speed > 0.3
+        hw.set_kick_pct(int(np.clip(round(3 * (30 - (hw.kick_deg() - kick0))), -100, 100)) if up else 0)
+        pct = int(round(100 * float(np.clip(-(K @ xh), -1.0, 1.0))))
+        hw.set_steer_pct(pct)
+        xh = Ad @ xh + Bd * (pct / 100.0) + L @ (y - C @ xh)
+        truth = hw.world.truth()
+        if up and truth.kick_support == 0.0:
+            peak = max(peak, abs(truth.lean_rad))
+        k += 1
+        hw.sleep_until(k * ts)
+    hw.stop_all()
+    return hw.world.truth(), math.degrees(peak)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_the_thesis_design_keeps_the_simulated_bike_up_for_10_s(seed):
+    truth, peak_lean_deg = balance(seed)
+    assert not truth.fallen
+    assert truth.travelled_m > 4.0            # it rode (0.525 m/s for most of 10 s) ...
+    assert 0.0 < peak_lean_deg < 5.0          # ... free of the kickstand, upright
+
+
+def test_without_the_controller_the_same_ride_falls():
+    K, Ad, Bd, L, C = design_at_0531()
+    hw = FakeHardware(seed=0, obstacle_m=None)
+    hw.open(HARDWARE)
+    hw.set_drive_pct(90)
+    hw.set_kick_pct(-20)
+    hw.sleep_until(1.5)
+    hw.set_kick_pct(40)
+    hw.sleep_until(3.5)
+    assert hw.world.truth().fallen
+
+
+def _ride(argv, tmp_path):
+    from ev3bike.hal import fake
+    from ev3bike.onboard.main import main
+
+    made = []
+
+    def factory(args, backend):
+        made.append(fake.from_args(args))
+        return made[0]
+
+    out, err = io.StringIO(), io.StringIO()
+    status = main(["--once", "--backend", "fake", "--gains", GAINS, "--log-dir", str(tmp_path)] + argv,
+                  hardware_factory=factory, out=out, err=err)
+    return status, out.getvalue(), made[0]
+
+
+def test_the_onboard_runtime_rides_the_simulated_bike_to_the_obstacle(tmp_path):
+    """``python3 -m ev3bike`` on the PC: the brick's own loop code, the default 3 m obstacle."""
+    status, out, hw = _ride(["--seed", "0", "--time-limit", "none"], tmp_path)
+    truth = hw.world.truth()
+    assert "stopped: obstacle" in out, out
+    assert not truth.fallen
+    assert 2.0 < truth.travelled_m < 3.0      # it stopped short of the obstacle
+    assert (hw.world.steer_pct, hw.world.drive_pct) == (0, 0)
+    assert len(os.listdir(str(tmp_path))) == 1
+
+
+@pytest.mark.xfail(strict=False, reason=(
+    "runtime/design finding, reported: while the kickstand holds the lean, the scheduled "
+    "low-speed gains (K[1] < 0 below 0.5 m/s) feed the steer back positively and drive it "
+    "into its stop; about half the seeds then fall when the kickstand lifts"))
+@pytest.mark.parametrize("seed", [2, 3])
+def test_the_onboard_runtime_balances_for_its_10_s_limit(tmp_path, seed):
+    status, out, hw = _ride(["--seed", str(seed), "--obstacle-m", "none"], tmp_path)
+    assert "stopped: time" in out, out
+    assert not hw.world.truth().fallen

@@ -1,0 +1,167 @@
+"""The fake backend: the simulated bike behind the HAL, on a simulated clock."""
+import argparse
+import math
+
+import pytest
+
+from ev3bike.errors import ConfigError, UserError
+from ev3bike.hal.fake import FakeHardware, add_arguments, from_args, parse_obstacle
+from ev3bike.hal.interface import DeviceLost, Hardware
+
+HARDWARE = {"steer": {"port": "outA", "sign": 1, "gear": 1.0},
+            "drive": {"port": "outB", "sign": 1, "wheel_radius_m": 0.041},
+            "kickstand": {"port": "outD", "sign": 1},
+            "gyros": [{"port": "in2", "sign": 1}],
+            "ultrasonic": {"port": "in4"}}
+
+
+def opened(**kwargs):
+    hw = FakeHardware(**kwargs)
+    hw.open(HARDWARE)
+    return hw
+
+
+def test_it_is_a_hardware_whose_clock_is_simulated():
+    hw = opened(seed=1)
+    assert isinstance(hw, Hardware) and hw.name == "fake"
+    assert hw.now() == 0.0
+    hw.sleep_until(0.5)
+    assert hw.now() == 0.5 and hw.world.t == pytest.approx(0.5)
+    hw.sleep_until(0.2)                      # in the past: returns at once
+    assert hw.now() == 0.5
+
+
+def test_readings_are_ints_in_device_units():
+    hw = opened(seed=2, obstacle_m=1.5)
+    hw.set_kick_pct(-20)
+    hw.set_drive_pct(90)
+    hw.sleep_until(1.0)
+    for value in (hw.gyro_dps(), hw.steer_deg(), hw.drive_deg(), hw.kick_deg(), hw.dist_mm(), hw.battery_uv()):
+        assert isinstance(value, int)
+    assert 1500 - hw.dist_mm() == pytest.approx(1000 * hw.world.truth().travelled_m, abs=1)
+    assert hw.drive_deg() > 0 and hw.kick_deg() < 0
+    assert 7.0e6 < hw.battery_uv() < 8.0e6
+
+
+def test_sleep_until_rides_with_the_duties_last_written():
+    a, b = opened(seed=3), opened(seed=3)
+    a.set_drive_pct(90)
+    a.sleep_until(1.0)
+    b.set_drive_pct(90)
+    for k in range(1, 101):                  # same duties, written again every tick
+        b.sleep_until(k * 0.01)
+        b.set_drive_pct(90)
+    assert a.drive_deg() == b.drive_deg() and a.gyro_dps() == b.gyro_dps()
+
+
+def test_duties_are_checked():
+    hw = opened()
+    with pytest.raises(ValueError, match="steer"):
+        hw.set_steer_pct(101)
+    with pytest.raises(TypeError, match="drive"):
+        hw.set_drive_pct(0.5)
+
+
+def test_two_gyros_read_their_mean():
+    hw = FakeHardware(seed=4)
+    hw.open(dict(HARDWARE, gyros=[{"port": "in2", "sign": 1}, {"port": "in3", "sign": 1}]))
+    assert hw.world.n_gyros == 2
+    values = []
+    for k in range(1, 200):
+        hw.sleep_until(0.01 * k)
+        values.append(hw.gyro_dps())
+    assert all(isinstance(v, float) for v in values)
+    assert any(v != int(v) for v in values)  # the two disagree now and then: a half
+
+
+def test_describe_names_the_backend_and_seed_only():
+    hw = opened(seed=17, effects=["deadzone:width=0.1"], obstacle_m=None)
+    info = hw.describe()
+    assert info == {"backend": "fake", "seed": "17"}
+    assert "deadzone" not in repr(info)
+
+
+def test_stop_all_and_close_stop_every_motor_and_never_raise():
+    hw = opened(unplug={"steer": 0.0})
+    hw.world.set_duties(steer_pct=50, drive_pct=90, kick_pct=30)
+    hw.stop_all()
+    hw.stop_all()
+    assert (hw.world.steer_pct, hw.world.drive_pct, hw.world.kick_pct) == (0, 0, 0)
+    hw.close()
+
+
+def test_an_unplugged_device_raises_device_lost_from_its_time_on():
+    hw = opened(unplug={"gyro": 0.5})
+    hw.sleep_until(0.49)
+    hw.gyro_dps()
+    hw.steer_deg()
+    hw.sleep_until(0.5)
+    with pytest.raises(DeviceLost, match="gyro"):
+        hw.gyro_dps()
+    hw.steer_deg()                            # the others still answer
+    with pytest.raises(ConfigError, match="unplug"):
+        FakeHardware(unplug={"toaster": 1.0})
+
+
+def test_each_open_is_a_fresh_ride_on_the_kickstand():
+    hw = opened(seed=5)
+    hw.set_drive_pct(90)
+    hw.sleep_until(2.0)
+    first = hw.drive_deg()
+    hw.stop_all()
+    hw.open(HARDWARE)
+    assert hw.now() == 0.0 and hw.drive_deg() == 0
+    hw.set_drive_pct(90)
+    hw.sleep_until(2.0)
+    assert hw.drive_deg() == pytest.approx(first, abs=2)     # same physics, its own noise
+
+
+def test_access_cost_moves_the_clock():
+    hw = opened(access_cost_s=0.001)
+    hw.gyro_dps()
+    hw.steer_deg()
+    hw.set_steer_pct(0)
+    assert hw.now() == pytest.approx(0.003)
+
+
+def parse(argv):
+    return add_arguments(argparse.ArgumentParser()).parse_args(argv)
+
+
+def test_command_line_options_build_the_simulated_bike(tmp_path):
+    hw = from_args(parse(["--seed", "7", "--obstacle-m", "2.0", "--effect", "deadzone:width=0.1",
+                          "--effect", "gyro_bias", "--world", "initial_lean_deg=1.5",
+                          "--unplug", "ultrasonic@3"]))
+    assert hw.seed == 7 and hw.config.obstacle_m == 2.0
+    assert [e.name for e in hw.effects] == ["deadzone", "gyro_bias"]
+    assert hw.effects[0].width == 0.1
+    assert hw.config.initial_lean_deg == 1.5 and hw.unplug == {"ultrasonic": 3.0}
+    assert math.degrees(hw.world.truth().lean_rad) == pytest.approx(1.5)
+    default = from_args(parse([]))
+    assert default.seed == 0 and default.config.obstacle_m == 3.0 and default.effects == ()
+    assert from_args(parse(["--obstacle-m", "none"])).config.obstacle_m is None
+
+
+def test_a_lab_model_file_gives_parameters_and_effects(tmp_path):
+    model = tmp_path / "m.yaml"
+    model.write_text("format: ev3bike-model/1\nparams: lego\neffects:\n  - {name: backlash, width_rad: 0.03}\n")
+    hw = from_args(parse(["--model", str(model), "--effect", "gain:gain=0.8"]))
+    assert [e.name for e in hw.effects] == ["backlash", "gain"]
+    assert hw.params.name == "lego"
+    with pytest.raises(UserError, match="--params or --model"):
+        from_args(parse(["--model", str(model), "--params", "lego"]))
+
+
+def test_bad_options_are_refused_with_a_message_naming_them():
+    with pytest.raises(ConfigError, match="obstacle"):
+        parse_obstacle("far")
+    with pytest.raises(ConfigError, match="obstacle"):
+        parse_obstacle("-1")
+    with pytest.raises(ConfigError, match="no_such_setting"):
+        from_args(parse(["--world", "no_such_setting=1"]))
+    with pytest.raises(ConfigError, match="--world"):
+        from_args(parse(["--world", "initial_lean_deg"]))
+    with pytest.raises(ConfigError, match="unplug"):
+        from_args(parse(["--unplug", "gyro"]))
+    with pytest.raises(ConfigError, match="effect"):
+        from_args(parse(["--effect", "no_such_effect"]))
