@@ -277,7 +277,10 @@ class Ride(object):
             est = (0, 0, 0, 0)
         keeper = self.keeper
         duration_us, late_us = keeper.done()
-        self.log.row((k, keeper.elapsed_us(), phase, int(g), s, self.drive_deg, self.kick_deg,
+        if type(g) is not int:
+            # two gyros give a float mean; the log has integers only (a NaN logs as 0)
+            g = int(round(g)) if g - g == 0.0 else 0
+        self.log.row((k, keeper.elapsed_us(), phase, g, s, self.drive_deg, self.kick_deg,
                       self.dist_mm, self.battery_mv, self.speed_mmps, steer_pct,
                       self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm) + est +
                      (0 if self.kick_state == DOWN else 1, 1 if cut else 0,
@@ -366,7 +369,7 @@ class Ride(object):
     def _stop_tick(self, k):
         n = k + 1 - self.phase_tick
         if self.ramp_ticks > n:
-            self._drive(int(self.stop_from_pct * (self.ramp_ticks - n) / self.ramp_ticks))
+            self._drive(int(round(self.stop_from_pct * (self.ramp_ticks - n) / float(self.ramp_ticks))))
         else:
             self._drive(0)
         if self.drive_pct == 0 and self.kick_state == DOWN:

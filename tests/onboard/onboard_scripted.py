@@ -5,7 +5,8 @@ duty, the drive rolls at a speed proportional to it), the kickstand stalls on
 the ground at ``kick_ground_deg``, the gyro reads a constant offset (or a
 script ``gyro(t)``), the ultrasonic sees an obstacle ``obstacle_m`` ahead of
 the start. Every duty written is recorded with its time. Faults on demand:
-``fail={"steer_deg": t}`` makes that method raise DeviceLost from time t;
+``fail={"steer_deg": t}`` makes that method raise DeviceLost (or ``fail_exc``)
+from time t; ``speed_factor(t)`` scales the drive's speed (a slope, a brake);
 ``access_cost_s`` spends simulated time on every device access.
 
 ``realtime=True`` uses the real monotonic clock (for subprocess signal tests)
@@ -24,7 +25,8 @@ class ScriptedHardware(Hardware):
     def __init__(self, gyro_offset_dps=3, gyro=None, obstacle_m=2.0, kick_start_deg=20,
                  kick_ground_deg=0, kick_top_deg=120, kick_dps_per_pct=10.0,
                  steer_dps_per_pct=2.0, speed_mps_per_pct=0.0059, wheel_radius_m=0.041,
-                 fail=None, access_cost_s=0.0, realtime=False, journal=None, steer=None):
+                 fail=None, fail_exc=None, access_cost_s=0.0, realtime=False, journal=None,
+                 steer=None, speed_factor=None):
         self.t = 0.0
         self.gyro_offset_dps = gyro_offset_dps
         self.gyro = gyro
@@ -38,6 +40,8 @@ class ScriptedHardware(Hardware):
         self.speed_per_pct = speed_mps_per_pct
         self.radius = wheel_radius_m
         self.fail = dict(fail or {})
+        self.fail_exc = fail_exc or DeviceLost
+        self.speed_factor = speed_factor
         self.access_cost_s = access_cost_s
         self.realtime = realtime
         self.journal = open(journal, "a", buffering=1) if journal else None
@@ -59,6 +63,8 @@ class ScriptedHardware(Hardware):
             return
         self.steer += self.duty["steer"] * self.steer_rate * dt
         v = self.duty["drive"] * self.speed_per_pct
+        if self.speed_factor is not None:
+            v *= self.speed_factor(self.t)
         self.travel_m += v * dt
         self.kick += self.duty["kick"] * self.kick_rate * dt
         self.kick = min(max(self.kick, self.kick_ground), self.kick_top)
@@ -70,7 +76,7 @@ class ScriptedHardware(Hardware):
             self._advance(self.t + self.access_cost_s)
         at = self.fail.get(what)
         if at is not None and self.now() >= at:
-            raise DeviceLost("%s lost at t=%.3f" % (what, at))
+            raise self.fail_exc("%s lost at t=%.3f" % (what, at))
 
     def open(self, hardware_config):
         self.calls.append("open")
