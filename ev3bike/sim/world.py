@@ -29,6 +29,8 @@ Each substep (``WorldConfig.substep_s``, 1 ms) with the duties last set:
    the steer duty and the lean/steer torques (kickstand + disturbances);
 5. fall: once ``|lean|`` reaches ``ground_lean_deg`` the bike lies there.
 
+The obstacle is a wall: a bike that reaches it stops there, its drive stalled.
+
 Random streams (torque noise, each gyro's noise, ultrasonic noise) come from
 one seed and depend on simulated time only: the same seed and the same duties
 give the same readings, however often they are read.
@@ -49,7 +51,7 @@ Readings = namedtuple("Readings", "gyro_dps steer_deg drive_deg kick_deg dist_mm
 Readings.__doc__ = """Every device's value in its own units (ints); ``gyro_dps`` is a tuple, one per gyro."""
 
 Truth = namedtuple("Truth", "t lean_rad steer_rad lean_rate_rps steer_rate_rps speed_mps "
-                            "travelled_m kick_angle_deg kick_support fallen battery_v")
+                            "travelled_m kick_angle_deg kick_support fallen against_obstacle battery_v")
 Truth.__doc__ = """The simulated bike's true state (SI; the kickstand angle in degrees above the ground)."""
 
 
@@ -124,6 +126,7 @@ class World:
         self.steer_pct = self.drive_pct = self.kick_pct = 0
         self.travelled_m = 0.0
         self.fallen = False
+        self.against_obstacle = False
         self._fallen_x = None
 
     @staticmethod
@@ -171,6 +174,13 @@ class World:
         self.battery.step((self.steer_pct, self.drive_pct, self.kick_pct), dt)
         battery_v = self.battery.voltage_v
         self.travelled_m += self.drive.step(self.drive_pct, dt, rolling=not self.fallen)
+        obstacle = self.config.obstacle_m
+        if obstacle is not None and self.travelled_m >= obstacle:
+            # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
+            self.drive.wheel_rad -= (self.travelled_m - obstacle) / self.drive.wheel_radius_m
+            self.travelled_m = obstacle
+            self.drive.speed_mps = 0.0
+            self.against_obstacle = True
         self.kickstand.step(self.kick_pct, dt)
         if not self.fallen:
             x = self.plant.lean_steer(self.state)
@@ -270,4 +280,4 @@ class World:
         x = self.plant.lean_steer(self.state)
         return Truth(self.t, float(x[0]), float(x[1]), float(x[2]), float(x[3]), self.drive.speed_mps,
                      self.travelled_m, self.kickstand.phi_deg, self.kickstand.support, self.fallen,
-                     self.battery.voltage_v)
+                     self.against_obstacle, self.battery.voltage_v)

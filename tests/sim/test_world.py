@@ -135,6 +135,10 @@ def test_the_obstacle_comes_closer_as_the_bike_travels(lego):
         last = dist
         assert abs(dist - 1000 * (2.0 - world.truth().travelled_m)) <= 0.5 + 1e-9   # 1 mm resolution
     assert last < 2000 - 1000 * 1.0
+    world.set_duties(drive_pct=100)
+    world.advance(5.0)                        # it drives into the obstacle: a wall, it stops there
+    assert world.dist_mm() == 0 and world.truth().against_obstacle
+    assert world.truth().travelled_m == 2.0 and world.truth().speed_mps == 0.0
     far = World(lego, WorldConfig(obstacle_m=3.0), seed=0)
     assert far.dist_mm() == 2550              # beyond the sensor's 255 cm: nothing in range
     none = World(lego, WorldConfig(obstacle_m=None), seed=0)
