@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "ev3bike.physics.cli",
     "ev3bike.design.cli",
     "ev3bike.view.cli",
+    "ev3bike.lab.cli",
 ]
 
 

@@ -1,0 +1,18 @@
+"""The model lab (PC): compare a model with a ride, locate its errors, find the missing effect.
+
+    >>> from ev3bike.lab import read_log, load_model, compare, diagnose, fit_and_add
+    >>> log = read_log("logs/ride-20261213-101500.csv")
+    >>> c = compare(log, load_model("lego"))     # c.fit[10] -> [steer %, gyro %]; c.plot("out/")
+    >>> d = diagnose(log, load_model("lego"))    # d.verdict, d.best.value, d.best.stderr, d.ranking
+    >>> new, fit = fit_and_add(log, load_model("lego"), d.best.name)
+
+See ``docs/lab.md``.
+"""
+from ev3bike.lab.add import fit_and_add, write_model
+from ev3bike.lab.compare import Comparison, compare
+from ev3bike.lab.diagnose import Diagnosis, diagnose
+from ev3bike.lab.logs import RideLog, read_log
+from ev3bike.lab.model import LabModel, load_model, nominal_model
+
+__all__ = ["Comparison", "Diagnosis", "LabModel", "RideLog", "compare", "diagnose", "fit_and_add",
+           "load_model", "nominal_model", "read_log", "write_model"]

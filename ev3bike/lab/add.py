@@ -1,0 +1,41 @@
+"""Add a fitted effect to a model: ``ev3bike lab add LOG --effect NAME --out NEW_MODEL``.
+
+The effect's parameter is fitted exactly as :mod:`ev3bike.lab.diagnose` fits a
+candidate (on the even 5-s blocks, scored on the odd ones), and the model file
+is written with one more entry in ``effects`` and the fit's standard error and
+held-out error reduction under ``fit``.
+"""
+import os
+
+import yaml
+
+from ev3bike.errors import UserError
+from ev3bike.lab.diagnose import SCORE_HORIZONS, ErrorScale, fit_effect, split_masks
+from ev3bike.lab.model import FORMAT, save_model
+from ev3bike.lab.predict import predict
+from ev3bike.physics.effects import EFFECTS
+
+
+def fit_and_add(log, model, name):
+    """``(new_model, EffectFit)``: ``model`` with effect ``name`` fitted on ``log`` added."""
+    if name not in EFFECTS:
+        raise UserError("--effect %s: unknown effect (known: %s)" % (name, ", ".join(EFFECTS)))
+    fit_mask, test_mask, _ = split_masks(log)
+    if not fit_mask.any() or not test_mask.any():
+        raise UserError("%s: too little free riding to fit an effect" % log.source)
+    base = predict(model, log, SCORE_HORIZONS)
+    f = fit_effect(log, model, name, fit_mask, test_mask, ErrorScale(base, fit_mask), ErrorScale(base, test_mask))
+    return model.with_effect(f.effect), f
+
+
+def write_model(model, path, fits=(), log_source=None):
+    """Write ``model`` (YAML, format ``ev3bike-model/1``) with the fits' uncertainties under ``fit``."""
+    data = model.to_dict()
+    if fits:
+        data["fit"] = {f.name: {"param": f.param, "stderr": float("%.3g" % f.stderr),
+                                "heldout_reduction": float("%.3f" % f.reduction),
+                                "log": os.path.basename(log_source or "")} for f in fits}
+    with open(path, "w") as fh:
+        fh.write("# ev3bike lab model: bike parameters + physical effects (docs/lab.md)\n")
+        fh.write(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
+    return path

@@ -1,0 +1,106 @@
+"""``ev3bike lab ...``: compare, diagnose, add, report, motor-id (docs/lab.md)."""
+import os
+
+from ev3bike.errors import UserError
+
+
+def register(subparsers):
+    lab = subparsers.add_parser("lab", help="the model lab: compare a model with a ride log, find the missing effect",
+                                description="Compare a model with a logged ride by k-step-ahead prediction, "
+                                            "locate its errors, find the missing physical effect, add it.")
+    sub = lab.add_subparsers(dest="lab_command", metavar="LAB_COMMAND")
+    lab.set_defaults(func=lambda args: (lab.print_help(), 2)[1])
+
+    p = sub.add_parser("compare", help="k-step fit %, innovations, residual tests, plots")
+    p.add_argument("log")
+    p.add_argument("--model", help="model file (YAML) or parameters name (default: lego, nominal)")
+    p.add_argument("--plots", metavar="DIR", help="write PNG plots here")
+    p.set_defaults(func=cmd_compare)
+
+    p = sub.add_parser("diagnose", help="where the error concentrates and which effect is missing")
+    p.add_argument("log")
+    p.add_argument("--model")
+    p.add_argument("--effects", help="comma-separated candidates (default: the whole library)")
+    p.set_defaults(func=cmd_diagnose)
+
+    p = sub.add_parser("add", help="fit an effect and write the model with it added")
+    p.add_argument("log")
+    p.add_argument("--effect", required=True)
+    p.add_argument("--model")
+    p.add_argument("--out", required=True, help="the new model file (YAML)")
+    p.set_defaults(func=cmd_add)
+
+    p = sub.add_parser("report", help="models side by side: fit table, overlays, residual tests, diagnosis")
+    p.add_argument("log")
+    p.add_argument("--model", action="append", required=True, help="repeat for each model")
+    p.add_argument("--out", required=True, metavar="DIR")
+    p.add_argument("--no-diagnose", action="store_true")
+    p.set_defaults(func=cmd_report)
+
+    p = sub.add_parser("motor-id", help="steer motor identification from step responses (thesis 2.4)")
+    p.add_argument("log", help="motor-step log without load")
+    p.add_argument("--bar-log", help="second run with the inertial bar (I_c = 0.0076 kg m^2)")
+    p.add_argument("--bar-inertia", type=float, default=0.0076, help="kg m^2 (thesis: 0.0076)")
+    p.add_argument("--v-max", type=float, default=None, help="V (default: the lego parameters' v_max)")
+    p.set_defaults(func=cmd_motor_id)
+
+
+def _log(path):
+    from ev3bike.lab.logs import read_log
+    return read_log(path)
+
+
+def _model(arg):
+    from ev3bike.lab.model import load_model
+    return load_model(arg)
+
+
+def cmd_compare(args):
+    from ev3bike.lab.compare import compare
+    c = compare(_log(args.log), _model(args.model))
+    print(c.summary())
+    if args.plots:
+        for p in c.plot(args.plots):
+            print("wrote %s" % p)
+    return 0
+
+
+def cmd_diagnose(args):
+    from ev3bike.lab.diagnose import diagnose
+    effects = [e.strip() for e in args.effects.split(",")] if args.effects else None
+    if effects:
+        from ev3bike.physics.effects import EFFECTS
+        bad = [e for e in effects if e not in EFFECTS]
+        if bad:
+            raise UserError("--effects: unknown effect %r (known: %s)" % (bad[0], ", ".join(EFFECTS)))
+    d = diagnose(_log(args.log), _model(args.model), effects=effects)
+    print(d.summary())
+    return 0
+
+
+def cmd_add(args):
+    from ev3bike.lab.add import fit_and_add, write_model
+    log = _log(args.log)
+    if os.path.abspath(args.out) == os.path.abspath(args.model or ""):
+        raise UserError("--out %s: would overwrite the input model; choose another name" % args.out)
+    new, f = fit_and_add(log, _model(args.model), args.effect)
+    write_model(new, args.out, [f], log.source)
+    print("fitted %s; held-out k-step error %+.1f %%" % (f.describe(), -100 * f.reduction))
+    print("wrote %s (model %s)" % (args.out, new.name))
+    return 0
+
+
+def cmd_report(args):
+    from ev3bike.lab.report import report
+    log = _log(args.log)
+    r = report(log, [_model(m) for m in args.model], args.out,
+               diagnose_models=None if args.no_diagnose else "first-last")
+    print("wrote %s" % r.path)
+    return 0
+
+
+def cmd_motor_id(args):
+    from ev3bike.lab.motorid import motor_id
+    r = motor_id(args.log, args.bar_log, bar_inertia=args.bar_inertia, v_max=args.v_max)
+    print(r.summary())
+    return 0

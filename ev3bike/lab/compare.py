@@ -1,0 +1,213 @@
+"""Compare a model with a ride: k-step-ahead fit, innovations, residual tests, plots.
+
+``compare(log, model)`` returns a :class:`Comparison` with
+
+* ``fit[k]``: fit % per channel of the k-step-ahead prediction from a
+  Kalman-estimated state with the measured inputs, for each horizon ``k``
+  (ticks), as MATLAB's ``compare(data, sys, k)``:
+  ``fit = 100 (1 - |y - yhat| / |y - mean(y)|)``; ``k = 1`` is the one-step
+  prediction, whose errors are the filter's innovations;
+* ``whiteness``: Ljung-Box test of the innovations (25 lags, 1 % level) per
+  channel, with the autocorrelation and its 99 % band (as MATLAB ``resid``);
+* ``xcorr``: innovation-input cross-correlation for lags -25..25 with the 99 %
+  band; a peak at a *positive* lag means the effect of u(t - lag) is
+  mis-modelled; negative lags reflect the feedback (always present on a
+  balancing bike) and are not counted against the model;
+* ``plot(dir)``: PNGs of measured against predicted and of the residuals with
+  the worst windows marked.
+
+A free-run simulation is not a valid comparison for this open-loop unstable
+bike (poles near +9 and +3 1/s): it diverges within a second whatever the model.
+"""
+import os
+
+import numpy as np
+from scipy.stats import chi2
+
+from ev3bike.lab.predict import CHANNELS, HORIZONS, predict
+
+FREE_RUN_NOTE = ("k-step predictions restart every tick from a Kalman-estimated state; a free-run "
+                 "simulation is not a valid comparison for this open-loop unstable bike (it diverges "
+                 "within a second whatever the model) and is not shown.")
+MAX_LAG = 25
+Z99 = 2.576
+
+
+def fit_percent(y, yhat):
+    """MATLAB ``compare``'s NRMSE fit, per column, over rows where ``yhat`` is defined."""
+    ok = ~np.isnan(yhat[:, 0])
+    y, yhat = y[ok], yhat[ok]
+    den = np.linalg.norm(y - y.mean(axis=0), axis=0)
+    return 100.0 * (1.0 - np.linalg.norm(y - yhat, axis=0) / np.where(den > 0, den, np.nan))
+
+
+def acf(e, max_lag=MAX_LAG):
+    e = e - e.mean()
+    d = float(np.dot(e, e))
+    return np.array([np.dot(e[:len(e) - k], e[k:]) / d for k in range(max_lag + 1)])
+
+
+def ljung_box(e, max_lag=MAX_LAG):
+    """``Q = N (N + 2) sum_k r_k^2 / (N - k)``, chi-squared with ``max_lag`` degrees of freedom."""
+    n = len(e)
+    r = acf(e, max_lag)[1:]
+    q = n * (n + 2) * np.sum(r ** 2 / (n - np.arange(1, max_lag + 1)))
+    return float(q), float(chi2.sf(q, max_lag))
+
+
+def xcorr(e, u, max_lag=MAX_LAG):
+    """Normalised cross-correlation ``r(lag) = corr(e[t], u[t - lag])``, lags -max..max."""
+    e = e - e.mean()
+    u = u - u.mean()
+    den = np.sqrt(np.dot(e, e) * np.dot(u, u))
+    lags = np.arange(-max_lag, max_lag + 1)
+    out = []
+    for L in lags:
+        if L >= 0:
+            out.append(np.dot(e[L:], u[:len(u) - L]) / den)
+        else:
+            out.append(np.dot(e[:L], u[-L:]) / den)
+    return lags, np.array(out)
+
+
+class Comparison(object):
+    """Numbers and figures of one model on one log (see the module docstring)."""
+
+    def __init__(self, model, log, pred, mask):
+        self.model = model
+        self.log = log
+        self.prediction = pred
+        self.mask = mask
+        self.horizons = pred.horizons
+        self.fit = {}
+        for k in self.horizons:
+            yh = pred.yhat[k].copy()
+            yh[~mask] = np.nan
+            self.fit[k] = fit_percent(pred.y, yh)
+        nu = pred.innovations
+        ok = mask & ~np.isnan(nu[:, 0])
+        self.n = int(np.count_nonzero(ok))
+        self.band = Z99 / np.sqrt(max(self.n, 1))
+        self.whiteness = {}
+        self.xcorr = {}
+        u = log.u[ok]
+        for j, ch in enumerate(CHANNELS):
+            e = nu[ok, j]
+            q, p = ljung_box(e)
+            self.whiteness[ch] = dict(Q=q, p=p, acf=acf(e), white=p > 0.01)
+            lags, r = xcorr(e, u)
+            pos = (lags > 0) & (np.abs(r) > self.band)
+            self.xcorr[ch] = dict(lags=lags, r=r, independent=not np.any(pos),
+                                  peak_lag=int(lags[lags > 0][np.argmax(np.abs(r[lags > 0]))]),
+                                  peak=float(np.max(np.abs(r[lags > 0]))))
+
+    def fit_table(self):
+        rows = ["%-28s %10s %10s" % ("prediction (from x[t|t])", "steer %", "gyro %")]
+        for k in self.horizons:
+            label = "1-step (innovations)" if k == 1 else "%d-step (%.0f ms ahead)" % (k, 1000 * k * self.log.dt_s)
+            rows.append("%-28s %10.1f %10.1f" % (label, self.fit[k][0], self.fit[k][1]))
+        return "\n".join(rows)
+
+    def summary(self):
+        lines = ["model %s on %s (%d free-riding ticks)" % (self.model.name, self.log.source, self.n),
+                 FREE_RUN_NOTE, "", self.fit_table(), ""]
+        for ch in CHANNELS:
+            w = self.whiteness[ch]
+            lines.append("whiteness of %s innovations: Ljung-Box Q = %.1f (25 lags), p = %.3g -> %s"
+                         % (ch, w["Q"], w["p"], "white (pass)" if w["white"] else "NOT white (fail): unmodelled dynamics"))
+        for ch in CHANNELS:
+            x = self.xcorr[ch]
+            lines.append("%s innovation vs input u: largest |r| at a positive lag %.3f (lag %d, band %.3f) -> %s"
+                         % (ch, x["peak"], x["peak_lag"], self.band,
+                            "independent (pass)" if x["independent"] else "correlated (fail): the effect of u is mis-modelled"))
+        lines.append("(negative-lag correlation is the balancing feedback and is not a model error)")
+        for w in self.worst_windows():
+            lines.append("worst window: %.1f-%.1f s, 10-step error %.1fx the median" % (w[0], w[1], w[2]))
+        for note in self.log.warnings:
+            lines.append("log: " + note)
+        return "\n".join(lines)
+
+    def worst_windows(self, k=10, window_s=1.0, n=3):
+        k = k if k in self.horizons else self.horizons[-1]
+        e = self.prediction.error(k)
+        err = np.nansum(e ** 2 / np.nanvar(self.prediction.y[self.mask], axis=0), axis=1)
+        t = self.log.t_s
+        ok = self.mask & ~np.isnan(e[:, 0])
+        if not np.any(ok):
+            return []
+        w = np.floor((t - t[ok][0]) / window_s).astype(int)
+        vals = []
+        for b in np.unique(w[ok]):
+            sel = ok & (w == b)
+            vals.append((float(t[sel][0]), float(t[sel][-1]) + self.log.dt_s, float(np.mean(err[sel]))))
+        med = np.median([v[2] for v in vals])
+        vals.sort(key=lambda v: -v[2])
+        return [(a, b, e / med if med > 0 else 0.0) for a, b, e in vals[:n]]
+
+    def plot(self, out_dir, prefix=None, k=10):
+        """Write the PNGs; returns their paths."""
+        import matplotlib
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+        os.makedirs(out_dir, exist_ok=True)
+        prefix = prefix or self.model.name.replace("+", "_")
+        k = k if k in self.horizons else self.horizons[-1]
+        t = self.log.t_s
+        pred = self.prediction
+        m = self.mask
+        units = (("steer", np.degrees, "deg"), ("gyro", np.degrees, "deg/s"))
+        paths = []
+        fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+        for j, (ch, conv, unit) in enumerate(units):
+            ax = axes[j]
+            ax.plot(t[m], conv(pred.y[m, j]), "k-", lw=0.8, label="measured")
+            ax.plot(t[m], conv(pred.yhat[k][m, j]), "r-", lw=0.8,
+                    label="%d-step prediction (fit %.1f %%)" % (k, self.fit[k][j]))
+            ax.set_ylabel("%s (%s)" % (ch, unit))
+            ax.legend(loc="upper right", fontsize=8)
+        axes[0].set_title("%s: measured vs %d-step-ahead prediction (not a free run)" % (self.model.name, k))
+        axes[1].set_xlabel("time (s)")
+        p = os.path.join(out_dir, "%s-overlay.png" % prefix)
+        fig.tight_layout(); fig.savefig(p, dpi=90); plt.close(fig); paths.append(p)
+
+        fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
+        for j, (ch, conv, unit) in enumerate(units):
+            ax = axes[j]
+            ax.plot(t[m], conv(pred.error(k)[m, j]), "b-", lw=0.6, label="%d-step residual" % k)
+            ax.plot(t[m], conv(pred.error(1)[m, j]), "g-", lw=0.4, alpha=0.6, label="innovation (1-step)")
+            for a, b, r in self.worst_windows(k):
+                ax.axvspan(a, b, color="orange", alpha=0.3)
+            ax.set_ylabel("%s residual (%s)" % (ch, unit))
+            ax.legend(loc="upper right", fontsize=8)
+        axes[0].set_title("residuals; worst 1-s windows shaded")
+        axes[1].set_xlabel("time (s)")
+        p = os.path.join(out_dir, "%s-residuals.png" % prefix)
+        fig.tight_layout(); fig.savefig(p, dpi=90); plt.close(fig); paths.append(p)
+
+        fig, axes = plt.subplots(2, 2, figsize=(10, 6))
+        for j, ch in enumerate(CHANNELS):
+            a = self.whiteness[ch]["acf"]
+            axes[0, j].bar(np.arange(len(a)), a, color="k")
+            axes[0, j].axhspan(-self.band, self.band, color="c", alpha=0.3)
+            axes[0, j].set_title("%s innovations: autocorrelation (99 %% band)" % ch, fontsize=9)
+            x = self.xcorr[ch]
+            axes[1, j].bar(x["lags"], x["r"], color="k")
+            axes[1, j].axhspan(-self.band, self.band, color="c", alpha=0.3)
+            axes[1, j].set_title("%s innovation vs u: cross-correlation (lag > 0: u leads)" % ch, fontsize=9)
+        fig.tight_layout()
+        p = os.path.join(out_dir, "%s-resid-tests.png" % prefix)
+        fig.savefig(p, dpi=90); plt.close(fig); paths.append(p)
+        return paths
+
+
+def compare(log, model, horizons=HORIZONS, burn_in=50):
+    """Compare ``model`` with ``log`` (module docstring); the free-riding ticks only."""
+    from ev3bike.errors import UserError
+    segs = log.segments()
+    if not segs:
+        raise UserError("%s: no free-riding segment (phase run with the kickstand up) to compare" % log.source)
+    pred = predict(model, log, horizons)
+    mask = np.zeros(len(log), dtype=bool)
+    for a, b in segs:
+        mask[a + min(burn_in, (b - a) // 2):b] = True
+    return Comparison(model, log, pred, mask)

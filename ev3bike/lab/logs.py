@@ -1,0 +1,239 @@
+"""Read a ride log (format ``ev3bike-log/1``, see ``docs/architecture.md``).
+
+Handles what users really produce:
+
+* a run that ended in a fall (the ``stop`` phase comes early; the lab uses the
+  ticks with the bike free: ``phase == run`` and the kickstand up);
+* a last line cut off by a crash or a pulled battery (dropped, with a warning);
+* a missing column: :class:`ev3bike.errors.ConfigError` naming it;
+* time that is not monotonic (a tick whose ``t_us`` goes backwards ends a
+  segment: the lab never predicts across it; a warning says where).
+
+The result, :class:`RideLog`, keeps every column as a numpy array and offers
+the signals the lab needs in SI units (``u``, ``y``, ``speed_mps``, ...).
+"""
+import csv
+import math
+import os
+
+import numpy as np
+
+from ev3bike.errors import ConfigError, UserError
+
+#: Columns the lab needs; the others of the format are read when present.
+REQUIRED = ("tick", "t_us", "phase", "gyro_dps", "steer_deg", "steer_pct",
+            "u_ppm", "speed_mmps", "battery_mv", "kick_up")
+PHASES = ("calibrate", "run", "stop")
+
+
+class RideLog(object):
+    """One ride: ``columns`` (name -> array), ``meta`` (header ``# key: value``), ``warnings``."""
+
+    def __init__(self, columns, meta, comments, warnings, source="<log>"):
+        self.columns = columns
+        self.meta = meta
+        self.comments = comments
+        self.warnings = warnings
+        self.source = source
+        self.n = len(columns["tick"])
+
+    def __len__(self):
+        return self.n
+
+    def __getitem__(self, name):
+        return self.columns[name]
+
+    # -- the signals in SI units -------------------------------------------
+    @property
+    def t_s(self):
+        return self.columns["t_us"] * 1e-6
+
+    @property
+    def dt_s(self):
+        """The sample time: the median tick spacing (0.01 s for the 100 Hz loop)."""
+        d = np.diff(self.columns["t_us"])
+        d = d[d > 0]
+        return float(np.median(d)) * 1e-6 if len(d) else 0.01
+
+    @property
+    def u(self):
+        """Duty fraction the steer motor got this tick (``steer_pct / 100``: rounded and cut)."""
+        return self.columns["steer_pct"] / 100.0
+
+    @property
+    def u_cmd(self):
+        """Controller output before rounding (``u_ppm``, excitation included)."""
+        return self.columns["u_ppm"] * 1e-6
+
+    @property
+    def steer_rad(self):
+        return np.radians(self.columns["steer_deg"])
+
+    @property
+    def gyro_raw_rps(self):
+        return np.radians(self.columns["gyro_dps"])
+
+    @property
+    def speed_mps(self):
+        return self.columns["speed_mmps"] / 1000.0
+
+    @property
+    def battery_v(self):
+        return self.columns["battery_mv"] / 1000.0
+
+    @property
+    def phase(self):
+        return self.columns["phase"]
+
+    def calibrate_mask(self):
+        return self.phase == "calibrate"
+
+    def free_mask(self):
+        """Ticks where the bike balances on its own: running, kickstand up, steer motor on."""
+        m = (self.phase == "run") & (self.columns["kick_up"] > 0)
+        if "steer_cut" in self.columns:
+            m &= self.columns["steer_cut"] == 0
+        return m
+
+    def segments(self, mask=None, min_len=50):
+        """``[(start, stop), ...]`` runs of consecutive free ticks with monotonic time."""
+        mask = self.free_mask() if mask is None else mask
+        breaks = np.zeros(self.n, dtype=bool)
+        breaks[1:] = np.diff(self.columns["t_us"]) <= 0
+        out = []
+        start = None
+        for i in range(self.n):
+            if not mask[i] or breaks[i]:
+                if start is not None and i - start >= min_len:
+                    out.append((start, i))
+                start = i if mask[i] else None
+            elif start is None:
+                start = i
+        if start is not None and self.n - start >= min_len:
+            out.append((start, self.n))
+        return out
+
+    def ended_in_fall(self):
+        text = " ".join(self.comments).lower()
+        return "fall" in text
+
+
+def _meta_line(line, meta):
+    body = line.lstrip("#").strip()
+    key, sep, value = body.partition(":")
+    if sep and key and " " not in key.strip():
+        meta.setdefault(key.strip(), value.strip())
+
+
+def read_log(path):
+    """Read a ride log; see the module docstring for what it tolerates."""
+    if not os.path.exists(path):
+        raise UserError("%s: no such log file" % path)
+    meta, comments, warnings = {}, [], []
+    header = None
+    rows = []
+    with open(path, newline="") as f:
+        lines = f.read().split("\n")
+    # A file not ending in a newline was cut off mid-line by a crash.
+    cut_last = bool(lines) and lines[-1] != ""
+    if not cut_last:
+        lines = lines[:-1]
+    for lineno, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        if line.startswith("#"):
+            comments.append(line)
+            _meta_line(line, meta)
+            continue
+        fields = next(csv.reader([line]))
+        if header is None:
+            header = [h.strip() for h in fields]
+            missing = [c for c in REQUIRED if c not in header]
+            if missing:
+                raise ConfigError(missing[0], "column missing from the log (header has: %s)"
+                                  % ", ".join(header), source=path)
+            continue
+        is_last = lineno == len(lines)
+        if len(fields) != len(header):
+            if is_last:
+                warnings.append("line %d: last line cut off (%d of %d fields), dropped"
+                                % (lineno, len(fields), len(header)))
+                continue
+            raise ConfigError("line %d" % lineno, "%d fields, the header has %d"
+                              % (len(fields), len(header)), source=path)
+        if is_last and cut_last and not _all_numbers(fields, header):
+            warnings.append("line %d: last line cut off, dropped" % lineno)
+            continue
+        rows.append(fields)
+    if header is None:
+        raise ConfigError("header", "no column header line in the log", source=path)
+    if not rows:
+        raise ConfigError("rows", "the log has no data rows", source=path)
+    columns = {}
+    for j, name in enumerate(header):
+        col = [r[j] for r in rows]
+        if name == "phase":
+            columns[name] = np.array([c.strip() for c in col])
+            continue
+        try:
+            columns[name] = np.array([float(c) for c in col])
+        except ValueError as exc:
+            raise ConfigError(name, "not a number in the column: %s" % exc, source=path)
+    t = columns["t_us"]
+    back = np.nonzero(np.diff(t) <= 0)[0]
+    if len(back):
+        warnings.append("t_us is not monotonic at %d place(s), first at tick %d "
+                        "(%d us after %d us): segments are split there"
+                        % (len(back), int(columns["tick"][back[0] + 1]), int(t[back[0] + 1]), int(t[back[0]])))
+    log = RideLog(columns, meta, comments, warnings, source=path)
+    if not np.any(log.free_mask()):
+        warnings.append("no tick with phase=run and the kickstand up: nothing to compare")
+    return log
+
+
+def _all_numbers(fields, header):
+    for name, value in zip(header, fields):
+        if name == "phase":
+            if value.strip() not in PHASES:
+                return False
+            continue
+        try:
+            float(value)
+        except ValueError:
+            return False
+    return True
+
+
+def gyro_offset_rps(log, readings_rps=None):
+    """The calibration offset: mean gyro reading over the ``calibrate`` phase.
+
+    ``readings_rps`` lets the lab pass readings a candidate gyro effect has
+    already corrected. Falls back to a ``gyro_offset_dps`` header key, else 0.
+    """
+    r = log.gyro_raw_rps if readings_rps is None else readings_rps
+    cal = log.calibrate_mask()
+    if np.count_nonzero(cal) >= 10:
+        return float(np.mean(r[cal]))
+    for key in ("gyro_offset_dps", "gyro_offset"):
+        if key in log.meta:
+            try:
+                return math.radians(float(log.meta[key].split()[0]))
+            except ValueError:
+                pass
+    return 0.0
+
+
+def write_log(path, columns, comments=()):
+    """Write columns (name -> array) as an ``ev3bike-log/1`` CSV (used by tests and tools)."""
+    names = list(columns)
+    n = len(columns[names[0]])
+    with open(path, "w") as f:
+        for c in comments:
+            f.write("# %s\n" % c)
+        f.write(",".join(names) + "\n")
+        for i in range(n):
+            vals = []
+            for name in names:
+                v = columns[name][i]
+                vals.append(v if isinstance(v, str) else "%d" % int(round(float(v))))
+            f.write(",".join(vals) + "\n")

@@ -1,0 +1,111 @@
+"""The lab's model file: a bike parameters file plus a list of physical effects.
+
+Format ``ev3bike-model/1`` (YAML)::
+
+    format: ev3bike-model/1
+    name: nominal+deadzone
+    params: lego              # a built-in parameters name, or a path (relative to this file)
+    speed_mps: 0.531          # the speed the lateral dynamics are frozen at (default: the design speed)
+    effects:                  # "add the effect" = one more entry
+      - {name: deadzone, width: 0.081}
+    fit: {deadzone: {param: width, stderr: 0.004, heldout_reduction: 0.84}}
+
+``fit`` (written by ``ev3bike lab add``: each effect's standard error and held-out
+error reduction) is for the reader and ignored on loading.
+"""
+import os
+
+import yaml
+
+from ev3bike.errors import ConfigError, UserError
+from ev3bike.physics.effects import make_effect
+from ev3bike.physics.params import load_params
+
+FORMAT = "ev3bike-model/1"
+
+
+class LabModel(object):
+    """A candidate model: bike parameters, frozen speed, effects (in the order they act)."""
+
+    def __init__(self, params, speed_mps=None, effects=(), name=None, params_ref=None):
+        self.params = params
+        self.speed_mps = float(params.design.design_speed if speed_mps is None else speed_mps)
+        self.effects = list(effects)
+        self.params_ref = params_ref if params_ref is not None else params.name
+        self.name = name or self.default_name()
+
+    def default_name(self):
+        return "+".join(["nominal"] + [e.name for e in self.effects])
+
+    def with_effect(self, effect, name=None):
+        """A new model with ``effect`` added (replacing an effect of the same kind)."""
+        effects = [e for e in self.effects if e.name != effect.name] + [effect]
+        m = LabModel(self.params, self.speed_mps, effects, params_ref=self.params_ref)
+        m.name = name or m.default_name()
+        return m
+
+    def effect_names(self):
+        return [e.name for e in self.effects]
+
+    def to_dict(self):
+        out = {"format": FORMAT, "name": self.name, "params": self.params_ref,
+               "speed_mps": round(self.speed_mps, 6), "effects": []}
+        for e in self.effects:
+            entry = {"name": e.name}
+            entry.update({k: float("%.6g" % v) for k, v in e.values.items()})
+            out["effects"].append(entry)
+        return out
+
+    def __repr__(self):
+        return "LabModel(%r, speed_mps=%g, effects=%r)" % (self.name, self.speed_mps, self.effects)
+
+
+def nominal_model(params="lego", speed_mps=None):
+    """The bike file alone, frozen at its design speed (or ``speed_mps``)."""
+    p = load_params(params) if isinstance(params, str) else params
+    return LabModel(p, speed_mps, (), params_ref=params if isinstance(params, str) else p.name)
+
+
+def load_model(path_or_name=None):
+    """A model file; ``None`` or a parameters name (``lego``) gives the nominal model."""
+    if path_or_name is None:
+        return nominal_model("lego")
+    if not os.path.exists(path_or_name) or not path_or_name.endswith((".yaml", ".yml")):
+        if os.path.sep not in path_or_name and not path_or_name.endswith((".yaml", ".yml")):
+            return nominal_model(path_or_name)
+        raise UserError("%s: no such model file" % path_or_name)
+    with open(path_or_name) as f:
+        try:
+            data = yaml.safe_load(f)
+        except yaml.YAMLError as exc:
+            raise ConfigError("model", "not YAML: %s" % exc, source=path_or_name)
+    if not isinstance(data, dict):
+        raise ConfigError("model", "expected a mapping", source=path_or_name)
+    if data.get("format") != FORMAT:
+        raise ConfigError("format", "expected %r, got %r" % (FORMAT, data.get("format")), source=path_or_name)
+    ref = data.get("params", "lego")
+    if not isinstance(ref, str):
+        raise ConfigError("params", "expected a name or a path", source=path_or_name)
+    params_path = ref
+    if ref.endswith((".yaml", ".yml")) and not os.path.isabs(ref):
+        params_path = os.path.join(os.path.dirname(os.path.abspath(path_or_name)), ref)
+    p = load_params(params_path)
+    effects = []
+    for i, entry in enumerate(data.get("effects") or []):
+        if not isinstance(entry, dict) or "name" not in entry:
+            raise ConfigError("effects[%d]" % i, "expected {name: ..., parameter: value}", source=path_or_name)
+        values = {k: v for k, v in entry.items() if k != "name"}
+        for k, v in values.items():
+            if not isinstance(v, (int, float)):
+                raise ConfigError("effects[%d].%s" % (i, k), "expected a number, got %r" % (v,), source=path_or_name)
+        effects.append(make_effect(entry["name"], **values))
+    speed = data.get("speed_mps")
+    if speed is not None and not isinstance(speed, (int, float)):
+        raise ConfigError("speed_mps", "expected a number (m/s)", source=path_or_name)
+    return LabModel(p, speed, effects, name=data.get("name"), params_ref=ref)
+
+
+def save_model(model, path):
+    """Write ``model`` as YAML (``ev3bike.lab.add.write_model`` adds the fit's numbers)."""
+    from ev3bike.lab.add import write_model
+    return write_model(model, path)

@@ -1,0 +1,260 @@
+"""k-step-ahead prediction from a Kalman-estimated state, for a lab model on a log.
+
+Why not a free-run simulation: the bike is open-loop unstable (poles near +9
+and +3 1/s at 0.53 m/s), so a simulation started from the logged initial state
+diverges within a second whatever the model; its fit measures the divergence,
+not the model (Raol et al. 9.10; MATLAB ``compare`` with a finite horizon).
+
+Method (MATLAB ``compare(data, sys, k)``, ``pe``):
+
+1. The model's plant at its frozen speed, discretised under zero-order hold at
+   the log's sample time ``Ts`` (thesis eq. 2.5; :mod:`ev3bike.physics.statespace`)::
+
+       x[k+1] = Ad x[k] + Bd u_eff[k] + Gd T_fric[k],   y[k] = C x[k]
+
+   ``u_eff`` is the logged duty through the model's duty-path effects (their
+   tick-level forms), ``T_fric`` the steer friction torque of torque effects.
+2. A steady-state Kalman filter on that plant (process noise ``Qn`` on the two
+   torques through ``Gd``, measurement noise ``Rn`` or the sensors' quantisation
+   noise, whichever is larger) gives ``x[k|k]`` and the one-step innovations
+   ``y[k] - C x[k|k-1]``. Gyro readings are first corrected by the inverse of
+   the model's gyro effects (bias, scale) and the calibration offset removed
+   (the plant applies them to the reading ``gyro_gain * theta_dot``).
+3. From every ``x[t|t]`` the model is run ``k`` steps with the measured
+   inputs and no measurements, all starts at once (a batch), giving
+   ``yhat(t + k | t)`` for each horizon; sensor effects map the predicted state
+   to what the sensors would read.
+
+The filter is linear and time-invariant, so it runs as four first-order complex
+recursions in the modal coordinates of ``Ad - Kp C`` (``scipy.signal.lfilter``),
+which keeps a fit of one parameter on a 10-minute log to a few seconds.
+"""
+import math
+
+import numpy as np
+from scipy.linalg import expm, solve_discrete_are
+from scipy.signal import lfilter
+
+from ev3bike.lab.logs import gyro_offset_rps
+from ev3bike.physics.statespace import speed_polynomial
+
+HORIZONS = (1, 5, 10, 25)
+CHANNELS = ("steer", "gyro")
+
+
+def discretise(A, B, G, dt):
+    """ZOH discretisation of ``[B G]`` (Van Loan's block exponential)."""
+    n, m = A.shape[0], B.shape[1] + G.shape[1]
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n] = A
+    blk[:n, n:] = np.hstack([B, G])
+    E = expm(blk * dt)
+    Ad = E[:n, :n]
+    BG = E[:n, n:]
+    return Ad, BG[:, :B.shape[1]], BG[:, B.shape[1]:]
+
+
+class Plant(object):
+    """The discrete plant and the Kalman filter of a model at a sample time."""
+
+    def __init__(self, model, dt):
+        p = model.params
+        poly = speed_polynomial(p)
+        speed = model.speed_mps
+        for e in model.effects:
+            if e.stage == "speed":
+                speed = float(e.model_speed(speed, None))
+        self.speed = speed
+        A = poly.A(speed)
+        self.Ad, Bd, self.Gd = discretise(A, poly.B, poly.G, dt)
+        self.Bd = Bd[:, 0]
+        self.C = poly.C
+        self.gyro_gain = float(p.sensors.gyro_gain)
+        s = p.sensors
+        enc_q = math.radians(s.encoder_resolution_deg) ** 2 / 12.0
+        gyro_q = math.radians(s.gyro_resolution_dps) ** 2 / 12.0
+        Rn = np.array(p.design.Rn, dtype=float)
+        R = np.diag([max(Rn[0, 0], enc_q), max(Rn[1, 1], gyro_q + s.gyro_variance)])
+        Qd = self.Gd @ np.array(p.design.Qn, dtype=float) @ self.Gd.T + 1e-12 * np.eye(4)
+        P = solve_discrete_are(self.Ad.T, self.C.T, Qd, R)
+        S = self.C @ P @ self.C.T + R
+        self.Lf = P @ self.C.T @ np.linalg.inv(S)      # x[k|k] = x[k|k-1] + Lf nu[k]
+        self.Kp = self.Ad @ self.Lf                     # predictor gain
+        self.S = S
+
+
+def _lti_run(F, Bw, w, x0):
+    """``x[k+1] = F x[k] + Bw w[k]``, ``x[0] = x0``: all k, by modal lfilter."""
+    lam, V = np.linalg.eig(F)
+    Vi = np.linalg.inv(V)
+    s = w @ (Vi @ Bw).T                 # (N, n) complex drive of each mode
+    z0 = Vi @ x0
+    n = len(w)
+    z = np.empty((n, len(lam)), dtype=complex)
+    for i, l in enumerate(lam):
+        zi, _ = lfilter([0.0, 1.0], [1.0, -l], s[:, i], zi=[z0[i]])
+        z[:, i] = zi
+    return (z @ V.T).real
+
+
+class Prepared(object):
+    """A log's signals as a model sees them (after its duty and gyro effects)."""
+
+    def __init__(self, log, model, plant):
+        self.dt = log.dt_s
+        self.t = log.t_s
+        self.n = len(log)
+        battery = log.battery_v
+        u = log.u
+        for e in model.effects:
+            if e.stage == "duty":
+                u = e.duty_sequence(u, self.dt, battery)
+        self.u_eff = u
+        r = log.gyro_raw_rps
+        gyro_effects = [e for e in model.effects if e.stage == "gyro"]
+        corr = r
+        for e in reversed(gyro_effects):
+            corr = e.gyro_correct(corr, self.t)
+        self.gyro_offset = gyro_offset_rps(log, corr)
+        self.gyro_effects = gyro_effects
+        self.y = np.column_stack([log.steer_rad, corr - self.gyro_offset])
+        self.y_raw = np.column_stack([log.steer_rad, r])
+        self.segments = log.segments()
+        self.torque_effects = [e for e in model.effects if e.stage == "torque"]
+        self.steer_effects = [e for e in model.effects if e.stage == "steer"]
+
+
+class Prediction(object):
+    """Predictions of one model on one log.
+
+    ``yhat[k]`` (N, 2) is the k-step-ahead prediction of the raw readings
+    ``[steer rad, gyro rad/s]`` made at tick ``t - k``; NaN where there is none.
+    ``yhat[1]`` is the one-step prediction, so ``y - yhat[1]`` are the innovations.
+    ``y`` (N, 2) the measured readings (gyro: calibration offset removed).
+    """
+
+    def __init__(self, model, log, horizons, y, yhat, xfilt, starts, prepared, plant):
+        self.model = model
+        self.log = log
+        self.horizons = tuple(horizons)
+        self.y = y
+        self.yhat = yhat
+        self.xfilt = xfilt
+        self.starts = starts
+        self.prepared = prepared
+        self.plant = plant
+
+    def error(self, k):
+        return self.y - self.yhat[k]
+
+    @property
+    def innovations(self):
+        return self.error(1)
+
+
+def _friction(torque_effects, X):
+    T = np.zeros(X.shape[:-1])
+    for e in torque_effects:
+        T = T - e.friction_nm(X[..., 3])
+    return T
+
+
+def estimate_states(prep, plant):
+    """``x[k|k]`` for every tick of every segment (NaN outside the segments).
+
+    The filter is linear, so its state is the sum of the responses to the
+    measurements (cached on the plant: the same for every duty-path candidate),
+    to the input and to the friction torque.
+    """
+    N = prep.n
+    xf = np.full((N, 4), np.nan)
+    F = plant.Ad - plant.Kp @ plant.C
+    cache = plant.__dict__.setdefault("_ycache", {})
+    for a, b in prep.segments:
+        y = prep.y[a:b]
+        key = (a, b, hash(y.tobytes()))
+        if key not in cache:
+            x0 = np.array([0.0, y[0, 0], 0.0, 0.0])
+            cache[key] = _lti_run(F, plant.Kp, y, x0)
+        xy = cache[key]
+        xu = _lti_run(F, plant.Bd[:, None], prep.u_eff[a:b, None], np.zeros(4))
+        xp = xy + xu                                           # x[k|k-1]
+        xs = xp + (y - xp @ plant.C.T) @ plant.Lf.T            # x[k|k]
+        if prep.torque_effects:
+            fric = _friction(prep.torque_effects, xs)
+            xp = xp + _lti_run(F, plant.Gd[:, 1:2], fric[:, None], np.zeros(4))
+            xs = xp + (y - xp @ plant.C.T) @ plant.Lf.T
+        xf[a:b] = xs
+    return xf
+
+
+_PLANTS = {}
+
+
+def plant_for(model, dt):
+    """The discrete plant and filter of ``model`` (cached: they depend on the speed only)."""
+    speed = model.speed_mps
+    for e in model.effects:
+        if e.stage == "speed":
+            speed = float(e.model_speed(speed, None))
+    key = (id(model.params), round(speed, 9), dt)
+    if key not in _PLANTS:
+        if len(_PLANTS) > 64:
+            _PLANTS.clear()
+        _PLANTS[key] = Plant(model, dt)
+    return _PLANTS[key]
+
+
+def predict(model, log, horizons=HORIZONS, plant=None, stride=1):
+    """k-step-ahead predictions of ``model`` on ``log`` for each horizon (ticks).
+
+    ``stride`` > 1 predicts from every stride-th tick only (faster, for fits).
+    """
+    horizons = tuple(sorted(set(int(k) for k in horizons)))
+    plant = plant or plant_for(model, log.dt_s)
+    prep = Prepared(log, model, plant)
+    xf = estimate_states(prep, plant)
+    N, kmax = prep.n, max(horizons)
+    yhat = {k: np.full((N, 2), np.nan) for k in horizons}
+    starts = []
+    for a, b in prep.segments:
+        s = np.arange(a, b - kmax, stride)
+        starts.append(s)
+    starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
+    if len(starts):
+        X = xf[starts].copy()
+        m = prep.y[starts, 0].copy()          # encoder reading at the start (backlash memory)
+        AdT = plant.Ad.T
+        Bd, Gd2 = plant.Bd, plant.Gd[:, 1]
+        C = plant.C
+        for j in range(1, kmax + 1):
+            uj = prep.u_eff[starts + j - 1]
+            Xn = X @ AdT + uj[:, None] * Bd
+            if prep.torque_effects:
+                Xn += _friction(prep.torque_effects, X)[:, None] * Gd2
+            X = Xn
+            steer = X[:, 1]
+            if prep.steer_effects:
+                for e in prep.steer_effects:
+                    h = 0.5 * e.width_rad
+                    m = np.clip(m, steer - h, steer + h)
+                steer = m
+            if j in yhat:
+                idx = starts + j
+                gyro = X @ C[1]
+                if prep.gyro_effects:
+                    # back to what the gyro reads, then to the offset-corrected scale the
+                    # measurements were put on (so every model is scored on the same y)
+                    raw = gyro + prep.gyro_offset
+                    for e in prep.gyro_effects:
+                        raw = e.gyro_forward(raw, prep.t[idx])
+                    gyro = raw
+                yhat[j][idx, 0] = steer
+                yhat[j][idx, 1] = gyro
+    # Score every model against the same measured readings: raw gyro minus the
+    # raw calibration offset (for a model without gyro effects this is prep.y).
+    y = np.column_stack([log.steer_rad, log.gyro_raw_rps - gyro_offset_rps(log)])
+    if prep.gyro_effects:
+        for k in horizons:
+            yhat[k][:, 1] -= gyro_offset_rps(log)
+    return Prediction(model, log, horizons, y, yhat, xf, starts, prep, plant)

@@ -1,0 +1,90 @@
+"""Simulated identification rides for the lab's tests, written as ``ev3bike-log/1`` CSV.
+
+:func:`runtime_ride` rides through the real runtime (``ev3bike.onboard`` state
+machine on the fake backend) when it balances; :func:`world_ride` drives the
+simulated bike (:class:`ev3bike.sim.World`, the one plant with its effects)
+with the designed lqrd gain and Kalman predictor directly, as the runtime's
+run phase does, with a PRBS dither on the steer command.
+"""
+import math
+import os
+
+import numpy as np
+
+from ev3bike.lab.logs import write_log
+
+
+def _prbs(rng, n, period):
+    bits = rng.integers(0, 2, size=n // period + 1) * 2 - 1
+    return np.repeat(bits, period)[:n]
+
+
+def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitude=0.05,
+               period_ticks=5, calibrate_s=1.0, spinup_s=1.5):
+    from ev3bike.design.schedule import design_schedule
+    from ev3bike.physics import load_params
+    from ev3bike.sim import World
+
+    p = load_params("lego")
+    world = World(p, effects=list(effects), seed=seed)
+    sched = design_schedule(p, speeds=[p.design.design_speed])
+    d = sched.designs[0]
+    K, Ad, Bd, L, C = d.K.ravel(), d.Ad, d.Bd.ravel(), d.L, d.C
+    Ts = 0.01
+    rng = np.random.default_rng(seed + 1000)
+    n_cal, n_spin, n_run = int(calibrate_s / Ts), int(spinup_s / Ts), int(duration_s / Ts)
+    dither = _prbs(rng, n_run, period_ticks) * amplitude
+    cols = {k: [] for k in ("tick", "t_us", "phase", "gyro_dps", "steer_deg", "drive_deg", "kick_deg",
+                             "dist_mm", "battery_mv", "speed_mmps", "steer_pct", "drive_pct", "kick_pct",
+                             "u_ppm", "exc_ppm", "theta_urad", "delta_urad", "theta_dot_uradps",
+                             "delta_dot_uradps", "kick_up", "steer_cut")}
+    x = np.zeros(4)
+    offset = 0.0
+    cal = []
+    last_drive = 0.0
+    fell = False
+    for k in range(n_cal + n_spin + n_run):
+        t = k * Ts
+        world.advance_to(t)
+        g, s = world.gyro_dps(), world.steer_deg()
+        phase = "calibrate" if k < n_cal else "run"
+        kick_up = 0
+        u = exc = 0.0
+        steer_pct = 0
+        if k < n_cal:
+            cal.append(g)
+            drive, kick = 0, -20
+        else:
+            if k == n_cal:
+                offset = float(np.mean(cal))
+            drive = drive_pct
+            kick = -20 if k < n_cal + n_spin else (40 if world.kick_deg() < 30 else 0)
+            kick_up = int(k >= n_cal + n_spin and world.kick_deg() >= 15)
+            y = np.array([math.radians(s), math.radians(g - offset)])
+            if kick_up:
+                j = k - n_cal - n_spin
+                exc = dither[j]
+                u = float(np.clip(-K @ x + exc, -1, 1))
+                steer_pct = int(round(100 * u))
+                x = Ad @ x + Bd * (steer_pct / 100.0) + L @ (y - C @ x)
+            else:
+                x = np.array([0.0, y[0], 0.0, 0.0])
+            if abs(x[0]) > math.radians(45):
+                fell = True
+        world.set_duties(steer_pct=steer_pct, drive_pct=drive, kick_pct=kick)
+        dd = world.drive_deg()
+        vals = dict(tick=k, t_us=int(round(t * 1e6)), phase=phase, gyro_dps=g, steer_deg=s, drive_deg=dd,
+                    kick_deg=world.kick_deg(), dist_mm=2550, battery_mv=int(world.battery.voltage_v * 1000),
+                    speed_mmps=int(round((dd - last_drive) * math.pi / 180 * p.drive.wheel_radius / Ts * 1000)),
+                    steer_pct=steer_pct, drive_pct=drive, kick_pct=kick, u_ppm=int(round(u * 1e6)),
+                    exc_ppm=int(round(exc * 1e6)), theta_urad=int(x[0] * 1e6), delta_urad=int(x[1] * 1e6),
+                    theta_dot_uradps=int(x[2] * 1e6), delta_dot_uradps=int(x[3] * 1e6), kick_up=kick_up,
+                    steer_cut=0)
+        last_drive = dd
+        for key, v in vals.items():
+            cols[key].append(v)
+        if fell:
+            break
+    write_log(path, cols, ["ev3bike-log/1", "backend: world_ride seed=%d" % seed,
+                           "end: reason=%s" % ("fall" if fell else "time")])
+    return path
