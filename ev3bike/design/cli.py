@@ -18,10 +18,9 @@ def register(subparsers):
                     "and write the gains file the brick reads. Refuses to write a design that does not "
                     "stabilise the model (at the scheduled speeds and half-way between them) unless --force.")
     parser.add_argument("params", metavar="NAME_OR_FILE", help="built-in parameter set (lego) or a YAML file")
-    group = parser.add_mutually_exclusive_group()
-    group.add_argument("--speed", metavar="V", default=None,
+    parser.add_argument("--speed", metavar="V", default=None,
                        help="design at this one speed (m/s) only")
-    group.add_argument("--speeds", metavar="LIST", default=None,
+    parser.add_argument("--speeds", metavar="LIST", default=None,
                        help="comma-separated speeds in m/s (default: the parameters' design.speeds)")
     parser.add_argument("--out", metavar="FILE", default=None,
                         help="gains file to write (default: gains/<name>.yaml under the current directory)")
@@ -36,6 +35,8 @@ def register(subparsers):
 
 def speeds_from_args(args):
     """The speeds asked for on the command line, or None for the parameters' own."""
+    if args.speed is not None and args.speeds is not None:
+        raise UserError("--speed and --speeds: give one or the other")
     if args.speed is not None:
         return parse_speeds([args.speed], "--speed")
     if args.speeds is not None:

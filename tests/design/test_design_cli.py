@@ -104,6 +104,7 @@ def test_plot_curves_are_the_eigenvalues():
     (["design", "lego", "--speed", "nan"], "--speed"),
     (["design", "lego", "--speeds", "0.3,0.3"], "twice"),
     (["design", "benchmark"], "steer_motor"),
+    (["design", "lego", "--speed", "0.3", "--speeds", "0.3,0.4"], "one or the other"),
 ])
 def test_bad_input_is_one_line(tmp_path, capsys, argv, fragment):
     rc, out, err = run(argv + ["--out", str(tmp_path / "x.yaml")], capsys)
@@ -111,6 +112,15 @@ def test_bad_input_is_one_line(tmp_path, capsys, argv, fragment):
     lines = err.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], err
     assert not (tmp_path / "x.yaml").exists()
+
+
+def test_unwritable_output_is_one_line(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    rc, out, err = run(["design", "lego", "--speed", "0.531", "--out", str(blocker / "g.yaml")], capsys)
+    assert rc != 0 and len(err.strip().splitlines()) == 1 and "cannot write the gains file" in err
+    rc, out, err = run(["design", "lego", "--speed", "0.531", "--out", str(tmp_path)], capsys)
+    assert rc != 0 and len(err.strip().splitlines()) == 1 and "is a directory" in err
 
 
 def test_bad_input_through_the_console_script_has_no_traceback(tmp_path):
