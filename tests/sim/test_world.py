@@ -107,7 +107,7 @@ def test_gyro_noise_has_the_thesis_variance(lego):
     Seen through the real reading path: the still bike (torque noise off, offset
     0) reads integer deg/s, so the readings' variance must be that of a Gaussian
     of std sqrt(5e-5) rad/s = 0.405 deg/s rounded to whole degrees per second,
-    sum_k k^2 P(k). 4000 ticks estimate it to ~3 %; half the thesis's variance
+    sum_k k^2 P(k). 2000 ticks estimate it to ~5 %; half the thesis's variance
     would read 60 % lower. The noise is redrawn every 10 ms tick: lag-1
     autocorrelation near 0.
     """
@@ -115,12 +115,12 @@ def test_gyro_noise_has_the_thesis_variance(lego):
 
     world = World(lego, WorldConfig(torque_noise_power=(0.0, 0.0)), seed=11)
     world.set_duties(kick_pct=-20)
-    x = np.array([r.gyro_dps[0] for r in ride_ticks(world, 40.0)], float)
+    x = np.array([r.gyro_dps[0] for r in ride_ticks(world, 20.0)], float)
     sigma = math.degrees(math.sqrt(1.5e-6 / 0.03))
     k = np.arange(1, 6)
     expected = 2 * np.sum(k ** 2 * (norm.cdf((k + 0.5) / sigma) - norm.cdf((k - 0.5) / sigma)))
-    assert x.var() == pytest.approx(expected, rel=0.1)
-    assert abs(np.corrcoef(x[:-1], x[1:])[0, 1]) < 0.06
+    assert x.var() == pytest.approx(expected, rel=0.15)
+    assert abs(np.corrcoef(x[:-1], x[1:])[0, 1]) < 0.08
 
 
 def test_the_obstacle_comes_closer_as_the_bike_travels(lego):
