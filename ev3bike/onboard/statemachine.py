@@ -9,11 +9,21 @@ bike never drives.
 
 **run**: the drive runs at ``drive_pct``; the kickstand goes up ``kick_up_deg``
 once the speed passes ``kick_up_speed_mps`` and down again below
-``kick_down_speed_mps`` (hysteresis); every tick the LQR on the Kalman
-estimate drives the steer (:mod:`.controller`, :mod:`.estimator`), the steer
-motor is cut while ``|delta| > steer_cutoff_deg``, and an optional dither is
-added (:mod:`.excitation`). An obstacle closer than ``obstacle_cm`` or the
-time limit ends the run.
+``kick_down_speed_mps`` (hysteresis). While the kickstand is off the ground
+(raising, up, lowering) every tick the LQR on the Kalman estimate drives the
+steer (:mod:`.controller`, :mod:`.estimator`), the steer motor is cut while
+``|delta| > steer_cutoff_deg``, and the optional dither is added
+(:mod:`.excitation`). An obstacle closer than ``obstacle_cm`` or the time
+limit ends the run.
+
+While the kickstand is on the ground the steer motor is off and the estimator
+waits: the stand holds the lean, so the lean feedback the controller expects
+never comes, and at low speed the scheduled gain's steer term (``K[1] < 0``
+below about 0.5 m/s in gains/default.yaml) would turn the fork into its stop.
+At lift-off the estimate starts from the bike as the stand held it: upright,
+still, the fork at its measured angle, ``x = [0, delta, 0, 0]``. (The sim
+engineer's closed-loop tests found half the seeds falling at lift-off when the
+LQR ran on the stand, as the thesis's Simulink scheme does.)
 
 **stop**, controlled (obstacle, time limit): the kickstand goes down, the
 drive duty ramps to zero over ``stop_ramp_s``, the steer keeps balancing until
@@ -176,6 +186,7 @@ class Ride(object):
         self.phase_tick = 0
         self.stop_from_pct = 0
         self.steer_cut = 0
+        self.steer_deg_now = 0
         error = None
         detail = ""
         try:
@@ -252,7 +263,7 @@ class Ride(object):
             self._enter_emergency("fall", "lean estimate %.1f deg with the kickstand up" % (
                 x[0] / _RAD_PER_DEG), k)
             going_on = self._emergency_tick(k)
-        elif phase == RUN or self.kick_state != DOWN:
+        elif self.kick_state != DOWN:
             exc_ppm = self.excitation.next_ppm() if phase == RUN else 0
             u, steer_pct, cut = self.controller.command(x, exc_ppm * 1e-6, s)
             hw.set_steer_pct(steer_pct)
@@ -260,10 +271,11 @@ class Ride(object):
                                   (g - self.gyro_offset) * _RAD_PER_DEG)
             going_on = self._run_tick(k) if phase == RUN else self._stop_tick(k)
         else:
-            # Controlled stop with the kickstand on the ground: no more balancing.
+            # The kickstand holds the lean: no balancing (see the module docstring).
             if self.steer_pct != 0:
                 hw.set_steer_pct(0)
-            going_on = self._stop_tick(k)
+            self.steer_deg_now = s
+            going_on = self._run_tick(k) if phase == RUN else self._stop_tick(k)
         self.steer_pct = steer_pct
 
         if sane and phase != CALIBRATE:
@@ -349,6 +361,9 @@ class Ride(object):
         state = self.kick_state
         if state == DOWN or state == LOWERING:
             if v > m.kick_up_speed_mps:
+                if state == DOWN:
+                    # Lift-off: the bike stood upright and still on the kickstand.
+                    self.estimator.x = [0.0, self.steer_deg_now * self.steer_rad_per_deg, 0.0, 0.0]
                 self._kick_state(RAISING, k)
         elif v < m.kick_down_speed_mps:
             self._kick_state(LOWERING, k)

@@ -150,9 +150,12 @@ def test_steer_is_cut_beyond_steer_cutoff(tmp_path, gains_doc):
 def test_excitation_is_added_and_logged(tmp_path, gains_doc):
     gains_doc["excitation"] = {"kind": "prbs", "amplitude": 0.05, "period_ticks": 5, "seed": 1}
     hw, r, df = _ride(tmp_path, gains_doc)
-    run = df[df.phase == "run"]
-    assert set(run.exc_ppm) == {50000, -50000}
-    assert (df[df.phase != "run"].exc_ppm == 0).all()
+    # dither while balancing (kickstand off the ground) in the run phase, nowhere else
+    # (kick_up is the state at the end of a tick: a tick balances when the previous one ended up)
+    balancing = df.kick_up.shift(1, fill_value=0) == 1
+    run = df[(df.phase == "run") & balancing]
+    assert len(run) > 200 and set(run.exc_ppm) == {50000, -50000}
+    assert (df[(df.phase != "run") | ~balancing].exc_ppm == 0).all()
     # u (before rounding) = -K x + e, from the logged estimate (1e-6 units: within rounding)
     K = gains_doc["schedule"][0]["K"]
     x = run[["theta_urad", "delta_urad", "theta_dot_uradps", "delta_dot_uradps"]].values
