@@ -86,11 +86,11 @@ def summary(schedule, out_path, forced):
     lines = ["%s (%s, sha256 %s...): Ts = %g s, Q diag %s, R = %g"
              % (p.name, p.source, p.sha256[:12], s.sample_time_s,
                 "[" + ", ".join("%g" % q for q in np.diag(s.Q)) + "]", float(s.R[0, 0])),
-             "%-8s %-44s %-31s %-8s %s" % ("speed", "K (lqrd, u = -K x)", "|eig(Ad - Bd K)|",
-                                           "|eig(Ad-LC)|", "open-loop eig of A (1/s)")]
+             "%-9s %-44s  %-31s %-15s %s" % ("speed m/s", "K (lqrd, u = -K x)", "|eig(Ad - Bd K)|",
+                                             "max|eig(Ad-LC)|", "open-loop eig of A (1/s)")]
     for d in schedule.designs:
         mags = sorted(np.abs(d.closed_loop_eig), reverse=True)
-        lines.append("%-8g [%s]  %-31s %-12.6f %s"
+        lines.append("%-9g [%s]  %-31s %-15.6f %s"
                      % (d.speed_mps, ", ".join("%9.4f" % k for k in d.K.ravel()),
                         " ".join("%.5f" % m for m in mags), d.estimator_max_abs_eig, _fmt_eig(d.open_loop_eig)))
     between = [c for c in schedule.checks if c.kind == "between"]
