@@ -91,7 +91,9 @@ def motion_from_ride(ride, params):
     # up or down is the distance from the calibrated down position; the sign of
     # the kickstand motor is a mounting choice, not needed to draw it
     kick = np.radians(np.clip(np.abs(c["kick_deg"] - ref), 0.0, 90.0))
-    phase = np.array([PHASES.index(p) if p in PHASES else -1 for p in ride.phase])
+    phase = np.full(len(t), -1)
+    for code, name in enumerate(PHASES):
+        phase[ride.phase == name] = code
     return Motion(t=t, theta=theta, delta=delta, speed=speed, psi=psi, x=x, y=y,
                   rear_spin=rear_spin, front_spin=front_spin, kick=kick,
                   kick_up=c["kick_up"].astype(float), phase=phase,
@@ -129,15 +131,14 @@ def motion_from_arrays(t_s, theta_rad, delta_rad, params, like=None, delta_dot_r
 
 
 def phase_segments(t, phase_names):
-    """Runs of equal phase as ``[(t_start, t_end, name), ...]`` over the full data."""
-    segments = []
-    start = 0
-    for i in range(1, len(phase_names) + 1):
-        if i == len(phase_names) or phase_names[i] != phase_names[start]:
-            end_t = t[i] if i < len(t) else t[-1]
-            segments.append((float(t[start]), float(end_t), str(phase_names[start])))
-            start = i
-    return segments
+    """Runs of equal phase as ``[(t_start, t_end, name), ...]`` over the full data.
+
+    A run ends where the next one starts (the last at the last tick).
+    """
+    names = np.asarray(phase_names)
+    starts = np.flatnonzero(np.r_[True, names[1:] != names[:-1]])
+    ends = np.r_[starts[1:], len(names) - 1]
+    return [(float(t[s]), float(t[e]), str(names[s])) for s, e in zip(starts, ends)]
 
 
 def decimate_index(n, max_points):
@@ -166,12 +167,14 @@ def envelope(t, values, buckets):
     edges = np.linspace(t[0], t[-1], buckets + 1)
     which = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, buckets - 1)
     starts = np.flatnonzero(np.r_[True, which[1:] != which[:-1]])
-    ends = np.r_[starts[1:], len(t)]
-    out_t, out_v = [], []
-    for s, e in zip(starts, ends):
-        seg = values[s:e]
-        i_min, i_max = s + int(np.argmin(seg)), s + int(np.argmax(seg))
-        for i in sorted({i_min, i_max}):
-            out_t.append(t[i])
-            out_v.append(values[i])
-    return np.array(out_t), np.array(out_v)
+    counts = np.diff(np.r_[starts, len(t)])
+    bin_of = np.repeat(np.arange(len(starts)), counts)
+    lo = np.minimum.reduceat(values, starts)
+    hi = np.maximum.reduceat(values, starts)
+    # first sample of each bin equal to its min (max): np.unique keeps the first occurrence
+    i_lo = np.flatnonzero(values == lo[bin_of])
+    i_lo = i_lo[np.unique(bin_of[i_lo], return_index=True)[1]]
+    i_hi = np.flatnonzero(values == hi[bin_of])
+    i_hi = i_hi[np.unique(bin_of[i_hi], return_index=True)[1]]
+    idx = np.unique(np.r_[i_lo, i_hi])          # sorted: min and max in the order they occur
+    return t[idx], values[idx]

@@ -11,6 +11,7 @@
 // the path.
 "use strict";
 (function () {
+  var scriptStart = performance.now();
   var D = JSON.parse(document.getElementById("ride-data").textContent);
   var errorBox = document.getElementById("error");
   function fail(msg) {
@@ -161,17 +162,30 @@
     return idx;
   }
   var pathIdx = pathIndex(F), pathIdxO = O ? pathIndex(O.frames) : null;
+  // the fixed camera (&follow=0) looks at the middle of the whole path from far enough to see it
+  var overview = (function () {
+    var lo = [Infinity, Infinity], hi = [-Infinity, -Infinity];
+    for (var i = 0; i < F.x.length; i++) {
+      lo[0] = Math.min(lo[0], F.x[i]); hi[0] = Math.max(hi[0], F.x[i]);
+      lo[1] = Math.min(lo[1], F.y[i]); hi[1] = Math.max(hi[1], F.y[i]);
+    }
+    var span = Math.max(hi[0] - lo[0], hi[1] - lo[1]) + S.size;
+    return { target: [(lo[0] + hi[0]) / 2, (lo[1] + hi[1]) / 2, -0.18 * S.size], dist: 1.1 * span };
+  })();
   // side by side: the second bike rides 1.2 bike lengths to the right; the camera backs off to see both
   var sideShift = O && O.mode === "side" ? 1.2 * S.size : 0;
   if (sideShift) cam.dist *= 1.5;
 
-  function drawPath(fr, idx, tNow, color, dy) {
+  function drawPath(fr, idx, tNow, color, dy, centre) {
     ctx.lineCap = "round";
+    var reach = Math.max(40 * gridStep, 1.5 * cam.dist), cx = centre[0], cy = centre[1] - dy;
     for (var pass = 0; pass < 2; pass++) {
       ctx.beginPath();
       var started = false;
       for (var j = 1; j < idx.length; j++) {
         var a = idx[j - 1], b = idx[j];
+        // far away it is a few pixels at most: not worth projecting
+        if (Math.abs(fr.x[b] - cx) > reach || Math.abs(fr.y[b] - cy) > reach) continue;
         var done = fr.t[b] <= tNow;
         if ((pass === 1) !== done) continue;
         line3([fr.x[a], fr.y[a] + dy, 0], [fr.x[b], fr.y[b] + dy, 0]);
@@ -224,7 +238,8 @@
     // look at the middle of the wheelbase, a little above the ground
     var half = 0.5 * S.frontHub[0];
     var target = [s.x + half * Math.cos(s.psi), s.y + half * Math.sin(s.psi) + sideShift / 2, -0.18 * S.size];
-    setCamera(target, s.psi);
+    if (!cam.follow) target = overview.target;
+    setCamera(target, cam.follow ? s.psi : 0);
     // ground and its grid, around the bike
     var R = 60 * gridStep, gx = Math.round(s.x / gridStep) * gridStep, gy = Math.round(s.y / gridStep) * gridStep;
     ctx.beginPath();
@@ -237,8 +252,8 @@
       line3([gx - G, gy + k * gridStep, 0], [gx + G, gy + k * gridStep, 0]);
     }
     ctx.strokeStyle = GRID; ctx.lineWidth = 1; ctx.stroke();
-    drawPath(F, pathIdx, state.t, PATH, 0);
-    if (O) drawPath(O.frames, pathIdxO, state.t, GHOST, sideShift);
+    drawPath(F, pathIdx, state.t, PATH, 0, target);
+    if (O) drawPath(O.frames, pathIdxO, state.t, GHOST, sideShift, target);
     var world = pose(s, 0), worldO = O ? pose(so, sideShift) : null;
     shadow(world);
     if (worldO) shadow(worldO);
@@ -368,9 +383,31 @@
     // the same scale on both axes: a straight run looks straight, a drift looks as big as it is
     var sc = Math.min((c.w - 20) / (rx[1] - rx[0]), (c.h - 30) / Math.max(ry[1] - ry[0], 0.2 * S.size));
     c.sc = sc; c.cx = (rx[0] + rx[1]) / 2; c.cy = (ry[0] + ry[1]) / 2;
+    c.off = null;
   }
   function mapXY(x, y) { return [map.w / 2 + (x - map.cx) * map.sc, 8 + (map.h - 8) / 2 + (y - map.cy) * map.sc]; }
   function drawMap(s, so) {
+    var g = map.ctx;
+    if (!map.off) {
+      map.off = document.createElement("canvas");
+      map.off.width = map.canvas.width; map.off.height = map.canvas.height;
+      map.ctx = map.off.getContext("2d");
+      drawMapStatic();
+      map.ctx = g;
+    }
+    g.setTransform(1, 0, 0, 1, 0, 0);
+    g.drawImage(map.off, 0, 0);
+    g.setTransform(map.dpr, 0, 0, map.dpr, 0, 0);
+    function dotAt(st, dy, color) {
+      var p = mapXY(st.x, st.y + dy);
+      g.beginPath(); g.arc(p[0], p[1], 4, 0, 2 * Math.PI); g.fillStyle = color; g.fill();
+      g.beginPath(); g.moveTo(p[0], p[1]); g.lineTo(p[0] + 12 * Math.cos(st.psi), p[1] + 12 * Math.sin(st.psi));
+      g.strokeStyle = color; g.lineWidth = 2; g.stroke();
+    }
+    dotAt(s, 0, PATH);
+    if (so) dotAt(so, sideShift, GHOST);
+  }
+  function drawMapStatic() {
     var g = map.ctx;
     g.setTransform(map.dpr, 0, 0, map.dpr, 0, 0);
     g.fillStyle = "#fff"; g.fillRect(0, 0, map.w, map.h);
@@ -383,18 +420,10 @@
     }
     trace(F, pathIdx, 0, PATH);
     if (O) trace(O.frames, pathIdxO, sideShift, GHOST);
-    function dotAt(st, dy, color) {
-      var p = mapXY(st.x, st.y + dy);
-      g.beginPath(); g.arc(p[0], p[1], 4, 0, 2 * Math.PI); g.fillStyle = color; g.fill();
-      g.beginPath(); g.moveTo(p[0], p[1]); g.lineTo(p[0] + 12 * Math.cos(st.psi), p[1] + 12 * Math.sin(st.psi));
-      g.strokeStyle = color; g.lineWidth = 2; g.stroke();
-    }
-    dotAt(s, 0, PATH);
-    if (so) dotAt(so, sideShift, GHOST);
-    var endp = mapXY(F.x[F.x.length - 1], F.y[F.y.length - 1]);
-    g.fillStyle = "#57606a"; g.fillText("lateral drift " + (F.y[F.y.length - 1] * 100).toFixed(1) + " cm over " +
-      F.x[F.x.length - 1].toFixed(2) + " m", 6, map.h - 4);
-    void endp;
+    var ex = F.x[F.x.length - 1], ey = F.y[F.y.length - 1];
+    g.fillStyle = "#57606a";
+    g.fillText("ends " + ex.toFixed(2) + " m ahead and " + Math.abs(ey).toFixed(2) + " m " + (ey >= 0 ? "right" : "left") +
+               " of where it started", 6, map.h - 4);
   }
   function drawCharts(t) {
     charts.forEach(function (c) {
@@ -490,7 +519,8 @@
   window.addEventListener("resize", function () { resize(); render(); });
 
   // #t=4.5 (seconds from the start) seeks there, paused; add &play to play from there,
-  // &rate=2 for the speed, &az=..&el=.. (rad, camera about the bike's heading), &dist=.. (m).
+  // &rate=2 for the speed, &az=..&el=.. (rad, camera about the bike's heading), &dist=.. (m),
+  // &follow=0 for a camera that stays put and watches the whole path.
   function fromHash() {
     var q = {};
     (location.hash.slice(1) + "&" + location.search.slice(1)).split("&").forEach(function (kv) {
@@ -507,11 +537,21 @@
   if (q.clean !== undefined) { hudBox.style.display = "none"; document.getElementById("legend").style.display = "none"; }
   if (q.az) cam.az = parseFloat(q.az);
   if (q.el) cam.el = parseFloat(q.el);
+  if (q.follow === "0") { cam.follow = false; cam.dist = Math.max(cam.dist, overview.dist); }
   if (q.dist) cam.dist = parseFloat(q.dist);
   state.t = q.t !== undefined ? Math.min(T1, Math.max(T0, T0 + parseFloat(q.t))) : T0;
   render();
   // opened plainly, it plays; with #t=... it waits there (screenshots, links to a moment)
   if (q.play !== undefined || q.t === undefined) setPlaying(true);
   window.addEventListener("hashchange", function () { var h = fromHash(); if (h.t !== undefined) seek(T0 + parseFloat(h.t)); });
+  // &bench=N: draw N frames spread over the ride and report the mean cost per frame
+  // (ms, in data-frame-ms) and the time from the script's start to the first frame
+  status.setAttribute("data-startup-ms", (performance.now() - scriptStart).toFixed(1));
+  if (q.bench) {
+    var nb = parseInt(q.bench, 10) || 100, t0b = performance.now();
+    state.playing = false;
+    for (var b = 0; b < nb; b++) { state.t = T0 + (T1 - T0) * b / nb; render(); }
+    status.setAttribute("data-frame-ms", ((performance.now() - t0b) / nb).toFixed(2));
+  }
   status.setAttribute("data-ready", "1");
 })();

@@ -5,7 +5,6 @@ metadata at the top, calibration results when calibration ends, and a final
 ``# end: reason=...``. The replay needs only a few columns; the rest are kept
 as they are. Nothing here changes the file.
 """
-import csv
 import os
 import re
 from dataclasses import dataclass, field
@@ -19,6 +18,9 @@ REQUIRED = ("t_us", "phase", "theta_urad", "delta_urad")
 #: Columns it uses when present (missing ones read as zero, with a note).
 OPTIONAL = ("delta_dot_uradps", "speed_mmps", "drive_deg", "kick_deg", "kick_up",
             "steer_pct", "drive_pct", "kick_pct", "steer_cut", "steer_deg")
+
+#: The phases the runtime writes (docs/architecture.md); others are read too, more slowly.
+PHASE_WORDS = ("calibrate", "run", "stop")
 
 _KEY_VALUE = re.compile(r"([A-Za-z_][\w.-]*)=(\"[^\"]*\"|\S+)")
 
@@ -74,6 +76,62 @@ def _parse_comment(text, meta, end):
             meta.setdefault(key + "." + k, v.strip('"'))
 
 
+def _fast_table(data, header):
+    """All columns parsed in one numpy call, or None when the rows are not plain.
+
+    The phase words become numbers first; a row with a missing or non-integer
+    value makes the count come out wrong, and the careful reader takes over.
+    """
+    if not data:
+        return None
+    col = header.index("phase")
+    if col in (0, len(header) - 1):
+        return None
+    body = "\n".join(data)
+    for code, word in enumerate(PHASE_WORDS):
+        body = body.replace("," + word + ",", ",%d," % code)
+    try:
+        values = np.fromstring(body.replace("\n", ","), dtype=np.int64, sep=",")
+    except ValueError:      # numpy >= 2 refuses what it cannot read to the end
+        return None
+    if values.size != len(data) * len(header):
+        return None
+    grid = values.reshape(len(data), len(header))
+    if grid[:, col].min() < 0 or grid[:, col].max() >= len(PHASE_WORDS):
+        return None
+    table = {name: grid[:, i].copy() for i, name in enumerate(header) if i != col}
+    table["phase"] = np.array(PHASE_WORDS)[grid[:, col]]
+    return table
+
+
+def _checked_table(data, header, path, lines):
+    """Row by row, with the reason when a row is wrong; a cut-off last row is dropped."""
+    rows = []
+    for k, line in enumerate(data):
+        cells = line.split(",")
+        if len(cells) != len(header):
+            if k == len(data) - 1 and lines[-1].strip():    # no newline after it: cut off
+                break       # the run was cut off mid-row (power lost): keep what came before
+            lineno = lines.index(line) + 1 if line in lines else 0
+            raise UserError("%s:%d: %d values for %d columns" % (path, lineno, len(cells), len(header)))
+        rows.append(cells)
+    table = {}
+    cols = list(zip(*rows)) if rows else [()] * len(header)
+    for i, name in enumerate(header):
+        text = np.array(cols[i], dtype=str)
+        if name == "phase":
+            table[name] = np.char.strip(text)
+            continue
+        try:
+            table[name] = np.array([int(v) for v in text], dtype=np.int64)
+        except ValueError:
+            try:
+                table[name] = np.array([float(v) for v in text])
+            except ValueError:
+                raise UserError("%s: column %s holds a value that is not a number" % (path, name))
+    return table
+
+
 def read_ride(path):
     """Read the log at ``path`` into a :class:`Ride`.
 
@@ -83,46 +141,34 @@ def read_ride(path):
     if not os.path.isfile(path):
         raise UserError("%s: no such log file" % path)
     meta, end, comments = {}, {}, []
-    header, rows = None, []
+    header, data = None, []
     with open(path, newline="") as handle:
-        for lineno, line in enumerate(handle, 1):
-            if line.startswith("#"):
-                comments.append(line.rstrip("\n"))
-                _parse_comment(line.rstrip("\n"), meta, end)
-                continue
-            if not line.strip():
-                continue
-            cells = next(csv.reader([line]))
-            if header is None:
-                header = [c.strip() for c in cells]
-                continue
-            if len(cells) != len(header):
-                if lineno and not line.endswith("\n"):
-                    break       # a run cut off mid-row (power lost): keep what came before
-                raise UserError("%s:%d: %d values for %d columns" % (path, lineno, len(cells), len(header)))
-            rows.append(cells)
+        lines = handle.read().split("\n")
+    for line in lines:
+        line = line.rstrip("\r")
+        if line.startswith("#"):
+            comments.append(line)
+            _parse_comment(line, meta, end)
+        elif not line.strip():
+            continue
+        elif header is None:
+            header = [c.strip() for c in line.split(",")]
+        else:
+            data.append(line)
     if header is None:
         raise UserError("%s: not a ride log (no CSV header row)" % path)
     lacking = [c for c in REQUIRED if c not in header]
     if lacking:
         raise UserError("%s: not a ride log: column(s) %s missing" % (path, ", ".join(lacking)))
-    if not rows:
+    table = _fast_table(data, header)
+    if table is None:
+        table = _checked_table(data, header, path, lines)
+    if not len(table["phase"]):
         raise UserError("%s: the log has no rows" % path)
-    index = {name: i for i, name in enumerate(header)}
-    phase = np.array([r[index["phase"]].strip() for r in rows])
-    columns = {}
-    for name, i in index.items():
-        if name == "phase":
-            continue
-        try:
-            columns[name] = np.array([int(r[i]) for r in rows], dtype=np.int64)
-        except ValueError:
-            try:
-                columns[name] = np.array([float(r[i]) for r in rows])
-            except ValueError:
-                raise UserError("%s: column %s holds a value that is not a number" % (path, name))
+    phase = table.pop("phase")
+    columns = table
     missing = tuple(c for c in OPTIONAL if c not in columns)
     for name in missing:
-        columns[name] = np.zeros(len(rows), dtype=np.int64)
+        columns[name] = np.zeros(len(phase), dtype=np.int64)
     return Ride(columns=columns, phase=phase, meta=meta, end=end, comments=comments,
                 missing=missing, source=str(path))

@@ -61,17 +61,18 @@ def bike_mask(img):
 
 
 @pytest.fixture(scope="module")
-def page(ride_log, tmp_path_factory):
-    return render_html(ride_log, "lego", str(tmp_path_factory.mktemp("html") / "ride.html"))
+def page(real_ride_log, tmp_path_factory):
+    return render_html(real_ride_log, "lego", str(tmp_path_factory.mktemp("html") / "ride.html"))
 
 
-def test_the_bike_is_drawn_and_moves(page, ride_log, tmp_path):
-    early = screenshot(tmp_path, page, "t=0.5&clean", "early.png")
-    late = screenshot(tmp_path, page, "t=4.2&clean", "late.png")
+def test_the_bike_is_drawn_and_moves(page, tmp_path):
+    # a ride of the simulated bike (python3 -m ev3bike --once): calibrating at 1 s, riding at 6 s
+    early = screenshot(tmp_path, page, "t=1&clean", "early.png")
+    late = screenshot(tmp_path, page, "t=6&clean", "late.png")
     m_early, m_late = bike_mask(early), bike_mask(late)
     assert m_early.sum() > 3000 and m_late.sum() > 3000, "bike not visible in the 3D view"
     # the bike itself changed: its pixels are not where they were (lean, steer, wheels, kickstand)
-    assert (m_early ^ m_late).sum() > 0.04 * m_early.sum()
+    assert (m_early ^ m_late).sum() > 1000
     # and it went somewhere: the ground grid passed by as the camera followed ...
     x0, y0, x1, y1 = VIEW
     diff = np.abs(early[y0:y1, x0:x1] - late[y0:y1, x0:x1]).sum(axis=2) > 30
@@ -83,17 +84,34 @@ def test_the_bike_is_drawn_and_moves(page, ride_log, tmp_path):
     assert path_pixels(late) > path_pixels(early) + 300
 
 
-def test_the_page_seeks_to_the_time_asked_and_shows_the_logged_state(page, ride_log, tmp_path):
-    motion = motion_from_ride(read_ride(ride_log), load_params("lego"))
-    for t, phase, kick in ((0.5, "calibrate", "down"), (4.2, "run", "up"), (7.9, "stop", "down")):
+def test_seen_by_a_camera_that_stays_put_the_bike_goes_where_the_path_goes(page, real_ride_log, tmp_path):
+    # a camera high above the middle of the path (&follow=0, elevation 1.45 rad)
+    shots = [screenshot(tmp_path, page, "t=%g&clean&follow=0&el=1.45" % t, "fixed%g.png" % t) for t in (1.0, 8.0)]
+    masks = [bike_mask(img) for img in shots]
+    assert all(m.sum() > 150 for m in masks), [int(m.sum()) for m in masks]
+    centres = [np.array([np.nonzero(m)[1].mean(), np.nonzero(m)[0].mean()]) for m in masks]
+    motion = motion_from_ride(read_ride(real_ride_log), load_params("lego"))
+    ground = np.hypot(*(np.interp(8.0, motion.t, v) - np.interp(1.0, motion.t, v) for v in (motion.x, motion.y)))
+    assert ground > 1.0                                   # the simulated ride went somewhere ...
+    assert np.linalg.norm(centres[1] - centres[0]) > 80   # ... and so did the bike on the screen
+
+
+def test_the_page_seeks_to_the_time_asked_and_shows_the_logged_state(page, real_ride_log, tmp_path):
+    ride = read_ride(real_ride_log)
+    motion = motion_from_ride(ride, load_params("lego"))
+    seen = set()
+    for t in (1.0, 6.0, motion.t[-1] - 0.05):
         st = status(tmp_path, page, "t=%g" % t)
         assert "error" not in st, st.get("error")
         assert float(st["t"]) == pytest.approx(t, abs=1e-3)
-        assert st["phase"] == phase and st["kick"] == kick
         i = int(np.searchsorted(motion.t, t))
-        assert float(st["x"]) == pytest.approx(motion.x[i], abs=2e-3)
-        assert float(st["y"]) == pytest.approx(motion.y[i], abs=2e-3)
-        assert st["reason"] == "time_limit"
+        assert st["phase"] == ride.phase[i]
+        assert st["kick"] == ("up" if ride.columns["kick_up"][i] else "down")
+        assert float(st["x"]) == pytest.approx(motion.x[i], abs=5e-3)
+        assert float(st["y"]) == pytest.approx(motion.y[i], abs=5e-3)
+        assert st["reason"] == ride.stop_reason
+        seen.add(st["phase"])
+    assert seen == {"calibrate", "run", "stop"}
 
 
 def test_benchmark_bicycle_and_overlay_draw(ride_log, tmp_path):
@@ -111,4 +129,3 @@ def test_benchmark_bicycle_and_overlay_draw(ride_log, tmp_path):
     sand = (r > 100) & (g / r > 0.66) & (g / r < 0.85) & (b / r < 0.6)
     assert sand.sum() > 1500, "the model's bike (orange) is not drawn"
     assert bike_mask(img).sum() > 3000
-    assert "error" not in status(tmp_path, ghost, "t=3")

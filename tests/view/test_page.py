@@ -61,12 +61,15 @@ def test_cli_errors_are_one_line(ride_log, tmp_path, capsys):
 
 
 def test_a_long_ride_is_decimated_for_display_only(tmp_path):
-    # 10 minutes at 100 Hz: the page draws at most MAX_FRAMES frames, the charts an envelope
-    log = write_ride(tmp_path, duration_s=600.0, seed=2)
-    data = build_data(log, "lego")
-    assert data["rows"] == 60000
-    assert data["framesShown"] <= 20000
-    assert len(f32(data["charts"]["lean"]["t"])) <= 3000
+    # 3 minutes at 100 Hz drawn with at most 5000 frames and 500 chart bins (the defaults,
+    # 20000 and 1500, do the same for 10 minutes: ev3bike.view.benchmark measures that)
+    log = write_ride(tmp_path, duration_s=180.0, seed=2)
+    data = build_data(log, "lego", max_frames=5000, chart_buckets=500)
+    assert data["rows"] == 18000
+    assert data["framesShown"] <= 5000
+    assert len(f32(data["frames"]["t"])) == data["framesShown"]
+    assert f32(data["frames"]["t"])[-1] == pytest.approx(179.99)        # the end is kept
+    assert len(f32(data["charts"]["lean"]["t"])) <= 1000
     ride = read_ride(log)
     lean = np.degrees(ride.columns["theta_urad"] * 1e-6)
     assert f32(data["charts"]["lean"]["v"]).max() == pytest.approx(lean.max(), abs=1e-4)
