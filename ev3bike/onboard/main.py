@@ -234,6 +234,8 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
     try:
         args, backend, fake = _parse(argv, err)
         gains = load_gains(args.gains)
+    except SystemExit as exc:        # argparse: --help, --version, a usage error
+        return exc.code
     except UserError as exc:
         err.write("ev3bike: error: %s\n" % exc)
         return 2

@@ -1,0 +1,253 @@
+"""``python3 -m ev3bike``: bad gains refused before any motor moves, real processes, signals, resident mode, imports."""
+import io
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+
+import pandas as pd
+import pytest
+import yaml
+
+from onboard_helpers import DEFAULT_GAINS, REPO, write_gains
+from onboard_scripted import ScriptedHardware
+from ev3bike.onboard.main import main
+
+TESTS = os.path.dirname(os.path.abspath(__file__))
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([REPO, TESTS] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+    return env
+
+
+def _run_main(argv, hw=None):
+    made = []
+
+    def factory(args, backend):
+        made.append(hw or ScriptedHardware())
+        return made[-1]
+    out, err = io.StringIO(), io.StringIO()
+    status = main(argv, hardware_factory=factory, out=out, err=err, stdin=io.StringIO(""))
+    return status, out.getvalue(), err.getvalue(), made
+
+
+# -- bad input: refused before any motor moves ---------------------------------------
+@pytest.mark.parametrize("change,key", [
+    (lambda d: d["schedule"][0].update(L=[[1, 2]] * 3), "schedule[0].L"),
+    (lambda d: d["machine"].update(kick_down_pct=250), "machine.kick_down_pct"),
+    (lambda d: d["hardware"]["steer"].update(port="outE"), "hardware.steer.port"),
+    (lambda d: d.update(comment="hello"), "comment"),
+])
+def test_bad_gains_are_refused_before_any_hardware(tmp_path, gains_doc, change, key):
+    change(gains_doc)
+    path = write_gains(tmp_path / "bad.yaml", gains_doc)
+    status, out, err, made = _run_main(["--once", "--gains", path, "--log-dir", str(tmp_path / "logs")])
+    assert status == 2
+    assert err.splitlines()[-1].startswith("ev3bike: error: %s: %s: " % (path, key))
+    assert made == [] and not os.path.exists(str(tmp_path / "logs"))     # no backend made, no log
+
+
+def test_malformed_yaml_is_refused_in_a_real_process(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("format: [unclosed\n")
+    proc = subprocess.run([sys.executable, "-m", "ev3bike", "--once", "--backend", "fake", "--gains", str(path),
+                           "--log-dir", str(tmp_path / "logs")], capture_output=True, text=True, env=_env(),
+                          cwd=str(tmp_path), timeout=60)
+    assert proc.returncode == 2
+    assert "(yaml): not valid YAML: line" in proc.stderr and "Traceback" not in proc.stderr
+    assert not os.path.exists(str(tmp_path / "logs"))
+
+
+def test_a_bad_reload_in_resident_mode_waits_for_a_fix(tmp_path, gains_doc):
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    good = open(path).read()
+    read_fd, write_fd = os.pipe()
+    os.write(write_fd, b"\n\n")
+    os.close(write_fd)
+
+    class Keyboard(object):
+        """A real pipe for select(); each Enter also edits the gains file: break it, then fix it."""
+        def __init__(self):
+            self.f = os.fdopen(read_fd)
+            self.presses = 0
+
+        def fileno(self):
+            return self.f.fileno()
+
+        def readline(self):
+            line = self.f.readline()
+            self.presses += 1
+            with open(path, "w") as g:
+                g.write(good.replace("kick_down_pct: 20", "kick_down_pct: 200") if self.presses == 1 else good)
+            return line
+
+    hw = ScriptedHardware()
+    out, err = io.StringIO(), io.StringIO()
+    status = main(["--gains", path, "--log-dir", str(tmp_path / "logs")],
+                  hardware_factory=lambda a, b: hw, out=out, err=err, stdin=Keyboard())
+    assert status == 0
+    assert out.getvalue().count("stopped: obstacle") == 2
+    assert out.getvalue().count("Press Enter") == 3
+    assert "machine.kick_down_pct: 200 is out of range" in err.getvalue()
+    assert "fix it and press Enter again" in err.getvalue()
+    assert len(os.listdir(str(tmp_path / "logs"))) == 2
+
+
+def test_time_limit_option(tmp_path, gains_doc):
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    status, out, err, made = _run_main(["--once", "--gains", path, "--log-dir", str(tmp_path),
+                                        "--time-limit", "0.7"], hw=ScriptedHardware(obstacle_m=None))
+    assert status == 0 and "stopped: time_limit" in out
+    status, out, err, made = _run_main(["--once", "--gains", path, "--time-limit", "-3"])
+    assert status == 2
+
+
+def test_summary_and_fault_status(tmp_path, gains_doc):
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    hw = ScriptedHardware(fail={"steer_deg": 1.5})
+    status, out, err, made = _run_main(["--once", "--gains", path, "--log-dir", str(tmp_path)], hw=hw)
+    assert status == 1
+    assert "stopped: device_lost (steer_deg lost at t=1.500)" in out
+    assert re.search(r"^log: .*ride-\d{8}-\d{6}\.csv$", out, re.M)
+    assert hw.calls[-1] == "close" and hw.last_duty("steer") == 0
+
+
+# -- the simulated bike, end to end, in a real process -----------------------------------
+def test_python_m_ev3bike_once_rides_the_simulated_bike_to_an_obstacle(tmp_path):
+    logs = tmp_path / "logs"
+    proc = subprocess.run([sys.executable, "-m", "ev3bike", "--once", "--log-dir", str(logs)],
+                          capture_output=True, text=True, env=_env(), cwd=str(tmp_path), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "riding the simulated bike (fake backend)" in proc.stderr
+    assert "stopped: obstacle" in proc.stdout
+    lean = float(re.search(r"peak \|lean\| ([\d.]+) deg", proc.stdout).group(1))
+    assert lean < 10
+    (name,) = os.listdir(str(logs))
+    assert "log: %s" % os.path.join(str(logs), name) in proc.stdout
+    df = pd.read_csv(os.path.join(str(logs), name), comment="#")
+    assert list(dict.fromkeys(df.phase)) == ["calibrate", "run", "stop"]
+    assert df.kick_up.max() == 1 and df.kick_up.iloc[-1] == 0
+    with open(os.path.join(str(logs), name)) as f:
+        text = f.read()
+    assert "# backend: fake" in text and "# gains: %s" % DEFAULT_GAINS in text
+    assert "\n# end: reason=obstacle fault=0" in text
+
+
+def test_resident_mode_reloads_the_gains_between_rides(tmp_path, gains_doc):
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    logs = tmp_path / "logs"
+    proc = subprocess.Popen([sys.executable, "-m", "ev3bike", "--backend", "fake", "--gains", path,
+                             "--log-dir", str(logs), "--time-limit", "2", "--obstacle-m", "none"],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=_env(), cwd=str(tmp_path))
+    try:
+        lines = []
+        while not any(l.startswith("Press Enter") for l in lines):
+            lines.append(proc.stdout.readline())
+            assert lines[-1], "".join(lines) + proc.stderr.read()
+        gains_doc["machine"]["drive_pct"] = 80
+        write_gains(path, gains_doc)
+        proc.stdin.write("\n")
+        proc.stdin.flush()
+        rest, err = proc.communicate(timeout=120)     # closes stdin: end of input ends the program
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, err
+    out = "".join(lines) + rest
+    assert out.count("stopped: time_limit") == 2
+    names = sorted(os.listdir(str(logs)))
+    assert len(names) == 2
+    first, second = (pd.read_csv(os.path.join(str(logs), n), comment="#") for n in names)
+    assert first.drive_pct.max() == 90 and second.drive_pct.max() == 80
+
+
+# -- signals: a real process on a real-time scripted bike ----------------------------------
+SIGNAL_CHILD = r"""
+import sys
+from onboard_scripted import ScriptedHardware
+from ev3bike.onboard.main import main
+hw = ScriptedHardware(obstacle_m=None, realtime=True, journal={journal!r})
+sys.exit(main(["--once", "--gains", {gains!r}, "--log-dir", {logs!r}, "--time-limit", "none"],
+              hardware_factory=lambda args, backend: hw))
+"""
+
+
+@pytest.mark.parametrize("sig,status,reason", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
+def test_a_signal_stops_the_motors_and_lowers_the_kickstand(tmp_path, gains_doc, sig, status, reason):
+    gains_doc["machine"]["calibrate_s"] = 0.5
+    gains = write_gains(tmp_path / "g.yaml", gains_doc)
+    journal = str(tmp_path / "journal.txt")
+    logs = str(tmp_path / "logs")
+    code = SIGNAL_CHILD.format(journal=journal, gains=gains, logs=logs)
+    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, env=_env(), cwd=str(tmp_path))
+    try:
+        deadline = time.time() + 30
+        while True:                       # wait until the bike rides with its kickstand up
+            assert time.time() < deadline and proc.poll() is None, proc.stderr.read() if proc.poll() else ""
+            if os.path.exists(journal) and "kick 0\n" in open(journal).read():
+                break
+            time.sleep(0.05)
+        time.sleep(0.3)
+        os.kill(proc.pid, sig)
+        out, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == status, err
+    assert "stopped: %s" % reason in out
+    lines = [l.split() for l in open(journal).read().splitlines()]
+    assert lines[-1][1] == "stop_all"
+    last = {}
+    for t, motor, pct in lines[:-1]:
+        last[motor] = int(pct)
+    assert last["steer"] == 0 and last["drive"] == 0 and last["kick"] == -20   # kickstand pressed down
+    (name,) = os.listdir(logs)
+    with open(os.path.join(logs, name)) as f:
+        assert "# end: reason=%s fault=1" % reason in f.read()
+
+
+# -- what the brick imports ----------------------------------------------------------------
+FORBIDDEN = ("numpy", "scipy", "filterpy", "matplotlib", "pandas", "ev3bike.physics", "ev3bike.design",
+             "ev3bike.sim", "ev3bike.lab", "ev3bike.view", "ev3bike.hal.fake", "ev3bike.hal.fakesys",
+             "ev3bike.cli")
+
+
+def _imported(stderr):
+    names = set()
+    for line in stderr.splitlines():
+        m = re.match(r"import time:\s+\d+\s+\|\s+\d+\s+\|\s+(\S+)", line)
+        if m:
+            names.add(m.group(1))
+    return names
+
+
+def test_the_ev3_start_up_imports_only_the_brick_modules(tmp_path, gains_doc):
+    """A whole ride on the ev3 backend over a still fake sysfs tree, imports listed by ``-X importtime``."""
+    from ev3bike.hal.fakesys import build_tree
+    gains_doc["machine"].update(calibrate_s=0.5, time_limit_s=0.3)
+    gains = write_gains(tmp_path / "g.yaml", gains_doc)
+    root = str(tmp_path / "sys")
+    build_tree(root, gains_doc["hardware"])
+    proc = subprocess.run([sys.executable, "-X", "importtime", "-m", "ev3bike", "--once", "--gains", gains,
+                           "--sysfs-root", root, "--log-dir", str(tmp_path / "logs")],
+                          capture_output=True, text=True, env=_env(), cwd=str(tmp_path), timeout=120)
+    assert "stopped:" in proc.stdout, proc.stdout + proc.stderr[-3000:]
+    names = _imported(proc.stderr)
+    assert "ev3bike.hal.ev3" in names and "ev3dev2" in names and "yaml" in names
+    assert "ev3bike.onboard.statemachine" in names
+    bad = sorted(n for n in names if any(n == f or n.startswith(f + ".") for f in FORBIDDEN))
+    assert bad == []
+    ours = sorted(n for n in names if n.startswith("ev3bike"))
+    brick = {"ev3bike", "ev3bike.errors", "ev3bike.__main__", "ev3bike.hal", "ev3bike.hal.interface",
+             "ev3bike.hal.ev3", "ev3bike.onboard"}
+    assert all(n in brick or n.startswith("ev3bike.onboard.") for n in ours), ours
