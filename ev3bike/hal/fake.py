@@ -203,6 +203,33 @@ def from_args(args):
                         effects=effects, config=config, unplug=unplug)
 
 
+#: Options whose values would tell the lab what the simulated bike hides.
+HIDDEN_OPTIONS = ("--effect", "--model", "--params", "--world", "--obstacle-m", "--unplug")
+
+
+def redact_argv(argv):
+    """``argv`` with the values of :data:`HIDDEN_OPTIONS` replaced by ``...``, for a log header.
+
+    ``["--seed", "3", "--effect", "deadzone:width=0.1"]`` -> ``["--seed", "3", "--effect", "..."]``.
+    """
+    out, hide_next = [], False
+    for arg in argv:
+        if hide_next:
+            out.append("...")
+            hide_next = False
+            continue
+        name, eq, _ = arg.partition("=")
+        if name in HIDDEN_OPTIONS:
+            if eq:
+                out.append(name + "=...")
+            else:
+                out.append(arg)
+                hide_next = True
+            continue
+        out.append(arg)
+    return out
+
+
 def parse_obstacle(text):
     """``"3.0"`` -> 3.0, ``"none"`` -> None (nothing ahead); a ConfigError otherwise."""
     if text is None or isinstance(text, (int, float)):

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from ev3bike.errors import ConfigError, UserError
-from ev3bike.hal.fake import FakeHardware, add_arguments, from_args, parse_obstacle
+from ev3bike.hal.fake import FakeHardware, add_arguments, from_args, parse_obstacle, redact_argv
 from ev3bike.hal.interface import DeviceLost, Hardware
 
 HARDWARE = {"steer": {"port": "outA", "sign": 1, "gear": 1.0},
@@ -165,3 +165,10 @@ def test_bad_options_are_refused_with_a_message_naming_them():
         from_args(parse(["--unplug", "gyro"]))
     with pytest.raises(ConfigError, match="effect"):
         from_args(parse(["--effect", "no_such_effect"]))
+
+
+def test_redact_argv_hides_what_the_lab_must_find():
+    argv = ["--once", "--seed", "3", "--effect", "deadzone:width=0.1", "--model=m.yaml",
+            "--world", "initial_lean_deg=1", "--gains", "g.yaml"]
+    assert redact_argv(argv) == ["--once", "--seed", "3", "--effect", "...", "--model=...",
+                                 "--world", "...", "--gains", "g.yaml"]

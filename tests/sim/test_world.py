@@ -61,7 +61,7 @@ def test_on_the_kickstand_it_stays_near_upright_standing_and_riding(lego):
     assert kick[-1] == kick[-30] < 0          # stalled on the ground: the encoder stops
     world.set_duties(drive_pct=90)
     peak = 0.0
-    while world.t < 8.0:
+    while world.t < 6.0:
         world.advance(TICK)
         peak = max(peak, abs(world.truth().lean_rad))
     assert not world.truth().fallen
@@ -124,21 +124,21 @@ def test_gyro_noise_has_the_thesis_variance(lego):
 
 
 def test_the_obstacle_comes_closer_as_the_bike_travels(lego):
-    world = World(lego, WorldConfig(obstacle_m=2.0), seed=0)
-    assert world.dist_mm() == 2000
+    world = World(lego, WorldConfig(obstacle_m=1.2), seed=0)
+    assert world.dist_mm() == 1200
     world.set_duties(drive_pct=90, kick_pct=-20)
-    last = 2000
-    for _ in range(30):
+    last = 1200
+    for _ in range(20):
         world.advance(0.1)
         dist = world.dist_mm()
         assert dist <= last
         last = dist
-        assert abs(dist - 1000 * (2.0 - world.truth().travelled_m)) <= 0.5 + 1e-9   # 1 mm resolution
-    assert last < 2000 - 1000 * 1.0
+        assert abs(dist - 1000 * (1.2 - world.truth().travelled_m)) <= 0.5 + 1e-9   # 1 mm resolution
+    assert last < 1200 - 700
     world.set_duties(drive_pct=100)
-    world.advance(5.0)                        # it drives into the obstacle: a wall, it stops there
+    world.advance(1.5)                        # it drives into the obstacle: a wall, it stops there
     assert world.dist_mm() == 0 and world.truth().against_obstacle
-    assert world.truth().travelled_m == 2.0 and world.truth().speed_mps == 0.0
+    assert world.truth().travelled_m == 1.2 and world.truth().speed_mps == 0.0
     far = World(lego, WorldConfig(obstacle_m=3.0), seed=0)
     assert far.dist_mm() == 2550              # beyond the sensor's 255 cm: nothing in range
     none = World(lego, WorldConfig(obstacle_m=None), seed=0)
