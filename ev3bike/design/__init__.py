@@ -2,11 +2,31 @@
 
 From a bike's state space (``ev3bike.physics.state_space``) to the gains file
 the brick reads; see ``docs/design.md``.
-"""
-from ev3bike.design.kalman import c2d_zoh, kalman_delayed, kalman_predictor, lqe
-from ev3bike.design.lqr import dlqr, lqr, lqrd, sampled_cost
-from ev3bike.design.schedule import (DesignSettings, Schedule, SpeedDesign, design_at, design_schedule,
-                                     require_stable)
 
-__all__ = ["c2d_zoh", "kalman_delayed", "kalman_predictor", "lqe", "dlqr", "lqr", "lqrd", "sampled_cost",
-           "DesignSettings", "Schedule", "SpeedDesign", "design_at", "design_schedule", "require_stable"]
+    >>> from ev3bike.design import design_schedule, lqrd, kalman_delayed
+
+The names below are imported on first use (PEP 562), so that importing
+``ev3bike.design.cli`` for the ``ev3bike`` command does not load scipy.
+"""
+import importlib
+
+_EXPORTS = {
+    "c2d_zoh": "kalman", "kalman_delayed": "kalman", "kalman_predictor": "kalman", "lqe": "kalman",
+    "dlqr": "lqr", "lqr": "lqr", "lqrd": "lqr", "sampled_cost": "lqr",
+    "DesignSettings": "schedule", "Schedule": "schedule", "SpeedDesign": "schedule", "design_at": "schedule",
+    "design_schedule": "schedule", "require_stable": "schedule",
+    "render_gains": "gainsfile", "write_gains": "gainsfile",
+    "plot_eigenvalues": "plot",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module("ev3bike.design." + _EXPORTS[name]), name)
+    raise AttributeError("module 'ev3bike.design' has no attribute %r" % name)
+
+
+def __dir__():
+    return __all__

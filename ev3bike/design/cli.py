@@ -4,11 +4,10 @@ import os
 import shlex
 import sys
 
-import numpy as np
-
-from ev3bike.design.gainsfile import write_gains
-from ev3bike.design.schedule import design_schedule, parse_speeds
 from ev3bike.errors import ConfigError, UserError
+
+# numpy, scipy and the design modules are imported when the command runs, so
+# that `ev3bike --help` and the other commands do not pay for them.
 
 
 def register(subparsers):
@@ -35,6 +34,7 @@ def register(subparsers):
 
 def speeds_from_args(args):
     """The speeds asked for on the command line, or None for the parameters' own."""
+    from ev3bike.design.schedule import parse_speeds
     if args.speed is not None and args.speeds is not None:
         raise UserError("--speed and --speeds: give one or the other")
     if args.speed is not None:
@@ -47,6 +47,7 @@ def speeds_from_args(args):
 
 def design_json(schedule, out_path, forced):
     """The object ``ev3bike design --json`` prints (plain lists, per speed in schedule order)."""
+    import numpy as np
     ds = schedule.designs
     return {
         "params": schedule.params.source,
@@ -81,6 +82,7 @@ def _fmt_eig(z):
 
 
 def summary(schedule, out_path, forced):
+    import numpy as np
     p = schedule.params
     s = schedule.settings
     lines = ["%s (%s, sha256 %s...): Ts = %g s, Q diag %s, R = %g"
@@ -120,6 +122,8 @@ def regenerate_command(args, out_path):
 
 
 def run(args):
+    from ev3bike.design.gainsfile import write_gains
+    from ev3bike.design.schedule import design_schedule
     from ev3bike.physics import load_params
     params = load_params(args.params)
     if params.motor is None:

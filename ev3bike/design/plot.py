@@ -49,7 +49,7 @@ def plot_eigenvalues(schedule, path, speeds=None, state_space=None):
     scheduled = np.array(schedule.speeds)
     if speeds is None:
         top = max(1.0, 1.5 * scheduled.max())
-        speeds = np.linspace(0.01, top, 80)
+        speeds = np.linspace(0.01, top, 50)
     speeds = np.asarray(speeds, dtype=float)
     ol, cl = eigenvalue_curves(schedule, speeds, state_space)
 
