@@ -190,6 +190,9 @@ class World:
             self.state = self.plant.step(self.state, self.steer_pct / 100.0, self.drive.speed_mps, dt,
                                          t=t, battery_v=battery_v, torque=torque)
             lean = self.plant.lean_steer(self.state)[0]
+            if not np.all(np.isfinite(self.state)):
+                raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s "
+                                         "(effects: %s)" % (t + dt, ", ".join(e.name for e in self.effects) or "none"))
             if abs(lean) >= math.radians(self.config.ground_lean_deg):
                 self._fall(lean)
         self._n += 1

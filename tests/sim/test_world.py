@@ -210,3 +210,23 @@ def test_bad_settings_are_refused_by_name(lego):
     world = World(lego)
     with pytest.raises(ValueError, match="drive_pct"):
         world.set_duties(drive_pct=101)
+
+
+def test_torque_disturbances_have_the_thesis_variance(lego):
+    """Steer torque noise: power 1e-7 N^2 m^2 s held 10 ms -> variance 1e-5 N^2 m^2 (appendix-a.m
+    ``varTdelta = pr_delta / Ts``). Scrub and end stop off, so the world's steer torque is the noise
+    alone; recorded at the plant's input (the real plant still steps)."""
+    world = World(lego, WorldConfig(scrub_torque_nm=0.0, steer_stop_deg=None), seed=12)
+    world.set_duties(kick_pct=-20)
+    seen = []
+    step = world.plant.step
+
+    def recording_step(s, u, speed, dt, t=0.0, battery_v=None, torque=None):
+        seen.append(torque[1])
+        return step(s, u, speed, dt, t=t, battery_v=battery_v, torque=torque)
+
+    world.plant.step = recording_step
+    world.advance_to(10.0)
+    held = np.array(seen[::5])                # one sample per 10 ms, held for 5 substeps of 2 ms
+    assert np.all(np.array(seen[:5]) == seen[0])
+    assert held.var() == pytest.approx(1e-5, rel=0.15)
