@@ -1,0 +1,166 @@
+"""Shared by the benchmarks: a fake sysfs tree with the simulated bike behind it, and two ways to ride it.
+
+* :func:`onboard_ride` is the product: :class:`ev3bike.hal.ev3.Ev3Hardware` (ev3dev2
+  finds the devices, kept-open fds do the ticks) under the real runtime
+  (:class:`ev3bike.onboard.statemachine.Ride`), calibrate -> run -> stop.
+* :func:`baseline_ride` is the plain way to write the same tick with the usual
+  libraries: ev3dev2 properties (``GyroSensor.rate``, ``Motor.position``,
+  ``Motor.speed``, ``UltrasonicSensor.distance_centimeters``, the
+  ``duty_cycle_sp`` setter), filterpy ``KalmanFilter.predict``/``update``, a
+  numpy LQR ``-K @ x`` and a ``csv.writer`` row of floats, every tick.
+
+Both ride the same simulated bike through the same fake kernel
+(:class:`ev3bike.hal.fakesys.SysfsWorld`), which is also their clock.
+:class:`TimedClock` measures the CPU time spent inside the world (the
+simulated bike and the fake kernel: not the tick's work) so it can be taken
+out. Not a test; run by the scripts of this folder.
+"""
+import math
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+if REPO not in sys.path:
+    sys.path.insert(0, REPO)
+
+GAINS = os.path.join(REPO, "gains", "default.yaml")
+SEED = 0
+
+
+def load_gains():
+    from ev3bike.onboard.gains import load_gains as load
+    return load(GAINS)
+
+
+def make_world(root, hardware, seed=SEED):
+    """Build a fake tree at ``root`` and put the simulated bike behind it; returns (tree, world)."""
+    from ev3bike.hal.fakesys import SysfsWorld, build_tree
+    from ev3bike.sim import World
+
+    tree = build_tree(root, hardware)
+    world = SysfsWorld(tree, World(seed=seed, n_gyros=len(hardware["gyros"])), hardware)
+    return tree, world
+
+
+class TimedClock(object):
+    """The world as a clock that measures the CPU time between its steps.
+
+    ``tick_cpu_s[i]`` is the process time from the end of step ``i`` to the
+    start of step ``i + 1``: the work of one tick, without the simulated bike
+    and the fake kernel (the bike, not the brick's work). ``world_cpu_s`` adds
+    up the time inside the steps. ``on_enter``/``on_exit`` run around each step
+    (a call counter pauses there).
+    """
+
+    def __init__(self, world, on_enter=None, on_exit=None):
+        self.world = world
+        self.now = world.now
+        self.world_cpu_s = 0.0
+        self.tick_cpu_s = []
+        self.on_enter = on_enter
+        self.on_exit = on_exit
+        self._left = None
+
+    def sleep_until(self, t):
+        start = time.process_time()
+        if self._left is not None:
+            self.tick_cpu_s.append(start - self._left)
+        if self.on_enter:
+            self.on_enter()
+        self.world.sleep_until(t)
+        if self.on_exit:
+            self.on_exit()
+        self._left = time.process_time()
+        self.world_cpu_s += self._left - start
+
+
+def onboard_ride(root, gains, clock, log_dir, time_limit_s="gains", before_ride=None):
+    """Open the ev3 backend on the tree at ``root`` and ride once; returns (result, hardware)."""
+    from ev3bike.hal.ev3 import Ev3Hardware
+    from ev3bike.onboard.statemachine import Ride
+
+    hw = Ev3Hardware(sysfs_root=root, clock=clock)
+    hw.open(gains.hardware)
+    ride = Ride(hw, gains, log_dir, time_limit_s=time_limit_s)
+    if before_ride:
+        before_ride(ride)
+    try:
+        result = ride.run()
+    finally:
+        hw.close()
+    return result, hw
+
+
+class Baseline(object):
+    """The same tick written the plain way; see the module docstring."""
+
+    def __init__(self, root, gains, clock, log_path):
+        os.environ["FAKE_SYS"] = "1"
+        import csv
+
+        import ev3dev2
+        import numpy as np
+        from ev3dev2.motor import LargeMotor, MediumMotor
+        from ev3dev2.sensor.lego import GyroSensor, UltrasonicSensor
+        from filterpy.kalman import KalmanFilter
+
+        ev3dev2.Device.DEVICE_ROOT_PATH = os.path.join(root, "class")
+        hwc = gains.hardware
+        self.np = np
+        self.clock = clock
+        self.ts = gains.sample_time_s
+        self.steer = MediumMotor(hwc["steer"]["port"])
+        self.drive = LargeMotor(hwc["drive"]["port"])
+        self.kick = LargeMotor(hwc["kickstand"]["port"])
+        self.gyro = GyroSensor(hwc["gyros"][0]["port"])
+        self.us = UltrasonicSensor(hwc["ultrasonic"]["port"])
+        for motor in (self.steer, self.drive, self.kick):
+            motor.reset()
+            motor.stop_action = "coast"
+            motor.run_direct()
+        entry = min(gains.schedule, key=lambda e: abs(e.speed_mps - 0.531))
+        kf = KalmanFilter(dim_x=4, dim_z=2, dim_u=1)
+        kf.F = np.array(entry.Ad, float)
+        kf.B = np.array(entry.Bd, float).reshape(4, 1)
+        kf.H = np.array(gains.output_matrix, float)
+        kf.Q = np.eye(4) * 1e-5          # thesis 3.1.2: Qn = 1e-5, Rn = diag(1e-7, 5e-5)
+        kf.R = np.diag([1e-7, 5e-5])
+        self.kf = kf
+        self.K = np.array(entry.K, float)
+        self.deg = math.pi / 180.0
+        self.log_file = open(log_path, "w", newline="")
+        self.writer = csv.writer(self.log_file)
+        self.writer.writerow(["t", "gyro_dps", "steer_deg", "drive_dps", "dist_cm", "u",
+                              "theta", "delta", "theta_dot", "delta_dot"])
+        self.u = 0.0
+        self.floats_per_row = None
+
+    def run(self, ticks):
+        np = self.np
+        clock = self.clock
+        kf = self.kf
+        deg = self.deg
+        t0 = clock.now()
+        self.drive.duty_cycle_sp = 90
+        for k in range(ticks):
+            clock.sleep_until(t0 + k * self.ts)
+            rate = self.gyro.rate
+            steer = self.steer.position
+            speed = self.drive.speed
+            dist = self.us.distance_centimeters
+            kf.predict(u=np.array([[self.u]]))
+            kf.update(np.array([[steer * deg], [rate * deg]]))
+            u = float(-self.K @ kf.x[:, 0])
+            u = max(-1.0, min(1.0, u))
+            self.steer.duty_cycle_sp = int(round(100 * u))
+            self.u = u
+            row = [clock.now(), float(rate), float(steer), float(speed), dist, u] + [float(v) for v in kf.x[:, 0]]
+            self.writer.writerow(row)
+            if self.floats_per_row is None:
+                self.floats_per_row = sum(1 for v in row if isinstance(v, float))
+        for motor in (self.steer, self.drive, self.kick):
+            motor.duty_cycle_sp = 0
+            motor.stop()
+        self.log_file.close()

@@ -1,0 +1,241 @@
+"""CPU time and Python calls per tick: the onboard runtime on the ev3 backend vs a plain baseline.
+
+    python benchmarks/cpu.py [--repeat 7] [--json PATH]
+
+Both ride the same simulated bike over a fake sysfs tree in this one process,
+interleaved (onboard, baseline, onboard, ...), so the machine's load hits both
+alike; the figure is the ratio of medians. The CPU time of a tick is the
+process time of the ride minus the time spent inside the world's
+``sleep_until`` (the simulated bike and the fake kernel: the bike, not the
+brick's work). See ``benchmarks/_rig.py`` for what the baseline does.
+
+Python calls per tick are deterministic: ``sys.setprofile`` counts ``call``
+(Python functions) and ``c_call`` (built-ins called from Python) events,
+paused inside the world. Float formatting per log row counts the float values
+each log row formats (``csv.writer`` calls ``repr`` on each float); the onboard
+row is ``%d`` fields only. Counting runs (calls, floats) are separate from the
+timed runs, which carry only a phase-recording wrapper around the log row. The row cost itself is timed with ``timeit``.
+Prints a table and a JSON line.
+"""
+import argparse
+import csv
+import io
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+import timeit
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _rig  # noqa: E402
+
+
+def run_onboard(gains, profile=None):
+    work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
+    root = os.path.join(work, "sys")
+    _tree, world = _rig.make_world(root, gains.hardware)
+    hooks = _profile_hooks(profile)
+    clock = _rig.TimedClock(world, *hooks)
+    rows = {"floats": 0, "rows": 0, "sample": None, "phases": []}
+
+    def count_rows(ride):
+        log_row = ride.log.row if ride.log else None
+        phases = rows["phases"]
+
+        def row(values):
+            rows["rows"] += 1
+            phases.append(values[2])
+            rows["floats"] += sum(1 for v in values if isinstance(v, float))
+            if rows["sample"] is None and values[2] == "run":
+                rows["sample"] = tuple(values)
+            return log_row(values)
+
+        def light_row(values):
+            # Timing runs: only the phase, so the wrapper costs next to nothing.
+            phases.append(values[2])
+            return log_row(values)
+        return row if profile is not None else light_row
+
+    def before(ride):
+        original_create = ride.run
+
+        def run():
+            # RideLog is created inside run(): wrap its row method once it exists.
+            from ev3bike.onboard import log as logmod
+            real_create = logmod.RideLog.create
+
+            def create(*a, **k):
+                log = real_create(*a, **k)
+                ride.log = log
+                log.row = count_rows(ride)
+                return log
+            logmod.RideLog.create = create
+            try:
+                if profile is not None:
+                    sys.setprofile(profile.event)
+                start = time.process_time()
+                result = original_create()
+                cpu = time.process_time() - start
+            finally:
+                sys.setprofile(None)
+                logmod.RideLog.create = real_create
+            rows["cpu"] = cpu
+            return result
+        ride.run = run
+
+    result, _hw = _rig.onboard_ride(root, gains, clock, os.path.join(work, "logs"), before_ride=before)
+    world.close()
+    ticks = result.loop["ticks"]
+    # Step i ends tick i - 1 (the first step starts the grid): tick_cpu_s[i] is tick i's work.
+    per_tick = clock.tick_cpu_s
+    by_phase = {}
+    for phase, cpu in zip(rows["phases"], per_tick):
+        by_phase.setdefault(phase, []).append(cpu)
+    return {"ticks": ticks, "cpu_s": sum(per_tick), "n": len(per_tick), "reason": result.reason,
+            "ride_cpu_s": rows["cpu"] - clock.world_cpu_s,
+            "by_phase": {k: (sum(v) / len(v), len(v)) for k, v in by_phase.items()},
+            "floats_per_row": rows["floats"] / float(rows["rows"]) if rows["rows"] else None,
+            "sample_row": rows["sample"]}
+
+
+def run_baseline(gains, ticks, profile=None):
+    work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
+    root = os.path.join(work, "sys")
+    _tree, world = _rig.make_world(root, gains.hardware)
+    clock = _rig.TimedClock(world, *_profile_hooks(profile))
+    base = _rig.Baseline(root, gains, clock, os.path.join(work, "baseline.csv"))
+    try:
+        if profile is not None:
+            sys.setprofile(profile.event)
+        start = time.process_time()
+        base.run(ticks)
+        cpu = time.process_time() - start
+    finally:
+        sys.setprofile(None)
+    world.close()
+    return {"ticks": ticks, "cpu_s": sum(clock.tick_cpu_s), "n": len(clock.tick_cpu_s),
+            "ride_cpu_s": cpu - clock.world_cpu_s, "floats_per_row": base.floats_per_row}
+
+
+class CallCounter(object):
+    def __init__(self):
+        self.calls = 0
+        self.c_calls = 0
+        self.paused = False
+
+    def event(self, frame, event, arg):
+        if self.paused:
+            return
+        if event == "call":
+            self.calls += 1
+        elif event == "c_call":
+            self.c_calls += 1
+
+
+def _profile_hooks(profile):
+    if profile is None:
+        return None, None
+
+    def enter():
+        profile.paused = True
+
+    def leave():
+        profile.paused = False
+    return enter, leave
+
+
+def clock_overhead_us(n=20000):
+    """CPU per tick that TimedClock adds around a world that does nothing (in both figures)."""
+    class Still(object):
+        def now(self):
+            return 0.0
+
+        def sleep_until(self, t):
+            pass
+    clock = _rig.TimedClock(Still())
+    for i in range(n):
+        clock.sleep_until(i)
+    return statistics.median(clock.tick_cpu_s) * 1e6 if clock.tick_cpu_s else 0.0
+
+
+def row_cost(sample_row, n=20000):
+    """µs to format one onboard log row vs one baseline csv row of floats."""
+    from ev3bike.onboard.log import ROW_FORMAT
+    float_row = [1.2345678901, 12.0, -37.0, 431.0, 255.0, -0.0123456789, 0.00123456789,
+                 -0.0345678901, 0.0567890123, -0.98765432101]
+    buf = io.StringIO()
+    writer = csv.writer(buf)
+    t_int = min(timeit.repeat(lambda: ROW_FORMAT % sample_row, number=n, repeat=5)) / n
+    t_csv = min(timeit.repeat(lambda: writer.writerow(float_row), number=n, repeat=5)) / n
+    return {"onboard_row_us": t_int * 1e6, "baseline_row_us": t_csv * 1e6}
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--json", metavar="PATH", help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    gains = _rig.load_gains()
+    run_onboard(gains)              # warm-up: imports, caches
+    on, base, on_run = [], [], []
+    ticks = None
+    for _ in range(args.repeat):
+        r = run_onboard(gains)
+        ticks = r["ticks"]
+        on.append(r["cpu_s"] / r["n"])
+        on_run.append(r["by_phase"]["run"][0])
+        b = run_baseline(gains, ticks)
+        base.append(b["cpu_s"] / b["n"])
+    on_us = statistics.median(on) * 1e6
+    on_run_us = statistics.median(on_run) * 1e6
+    base_us = statistics.median(base) * 1e6
+    overhead_us = clock_overhead_us()
+    prof_on = CallCounter()
+    r_on = run_onboard(gains, prof_on)
+    prof_base = CallCounter()
+    r_base = run_baseline(gains, r_on["ticks"], prof_base)
+    rows = row_cost(r_on["sample_row"])
+    figures = {
+        "ticks": ticks, "repeat": args.repeat, "python": sys.version.split()[0],
+        "onboard_cpu_us_per_tick": on_us, "baseline_cpu_us_per_tick": base_us,
+        "onboard_over_baseline": on_us / base_us,
+        "onboard_run_phase_cpu_us_per_tick": on_run_us, "onboard_run_phase_over_baseline": on_run_us / base_us,
+        "onboard_by_phase_last": {k: [v[0] * 1e6, v[1]] for k, v in r["by_phase"].items()},
+        "clock_measuring_overhead_us": overhead_us,
+        "onboard_cpu_us_all": [x * 1e6 for x in on], "baseline_cpu_us_all": [x * 1e6 for x in base],
+        "onboard_py_calls_per_tick": prof_on.calls / float(r_on["ticks"]),
+        "onboard_c_calls_per_tick": prof_on.c_calls / float(r_on["ticks"]),
+        "baseline_py_calls_per_tick": prof_base.calls / float(r_base["ticks"]),
+        "baseline_c_calls_per_tick": prof_base.c_calls / float(r_base["ticks"]),
+        "onboard_floats_per_log_row": r_on["floats_per_row"],
+        "baseline_floats_per_log_row": r_base["floats_per_row"],
+    }
+    figures.update(rows)
+    print("ticks per ride: %d (onboard: calibrate -> run -> stop, %s); %d interleaved rides each"
+          % (ticks, r_on["reason"], args.repeat))
+    print("CPU per tick, median   onboard %7.1f us   baseline %7.1f us   ratio %.3f (1/%.1f)"
+          % (on_us, base_us, on_us / base_us, base_us / on_us))
+    print("  run-phase ticks only onboard %7.1f us                        ratio %.3f (1/%.1f)"
+          % (on_run_us, on_run_us / base_us, base_us / on_run_us))
+    print("  by phase (last ride): " + ", ".join("%s %.1f us x %d" % (k, v[0] * 1e6, v[1])
+                                                 for k, v in sorted(r["by_phase"].items())))
+    print("  the measuring clock itself costs %.1f us per tick (in both figures)" % overhead_us)
+    print("Python calls per tick  onboard %7.1f       baseline %7.1f"
+          % (figures["onboard_py_calls_per_tick"], figures["baseline_py_calls_per_tick"]))
+    print("C calls per tick       onboard %7.1f       baseline %7.1f"
+          % (figures["onboard_c_calls_per_tick"], figures["baseline_c_calls_per_tick"]))
+    print("floats per log row     onboard %7.1f       baseline %7.1f"
+          % (figures["onboard_floats_per_log_row"], figures["baseline_floats_per_log_row"]))
+    print("log row formatting     onboard %7.2f us    baseline %7.2f us"
+          % (rows["onboard_row_us"], rows["baseline_row_us"]))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(figures, f, sort_keys=True, indent=1, default=str)
+    print(json.dumps(figures, sort_keys=True, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

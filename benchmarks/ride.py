@@ -1,0 +1,58 @@
+"""One ride over a fresh fake sysfs tree, with markers on stderr around the part to count.
+
+    python benchmarks/ride.py --runtime onboard  --dir DIR
+    python benchmarks/ride.py --runtime baseline --dir DIR --ticks 931
+
+Run under strace by ``benchmarks/syscalls.py``. Before ``BENCH-START`` the tree
+is built and the devices are found and configured (start-up, not ticks);
+between ``BENCH-START`` and ``BENCH-END ticks=N`` is the ride. Prints the
+number of ticks.
+"""
+import argparse
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _rig  # noqa: E402
+
+
+def marker(text):
+    os.write(2, (text + "\n").encode())
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--runtime", choices=("onboard", "baseline"), required=True)
+    parser.add_argument("--dir", required=True, help="an empty or missing directory for the tree and log")
+    parser.add_argument("--ticks", type=int, default=931, help="baseline only: ticks to run")
+    args = parser.parse_args(argv)
+    gains = _rig.load_gains()
+    root = os.path.join(args.dir, "sys")
+    log_dir = os.path.join(args.dir, "logs")
+    os.makedirs(log_dir, exist_ok=True)
+    _tree, world = _rig.make_world(root, gains.hardware)
+    if args.runtime == "onboard":
+        from ev3bike.hal.ev3 import Ev3Hardware
+        from ev3bike.onboard.statemachine import Ride
+
+        hw = Ev3Hardware(sysfs_root=root, clock=world)
+        hw.open(gains.hardware)
+        ride = Ride(hw, gains, log_dir)
+        marker("BENCH-START")
+        result = ride.run()
+        ticks = result.loop["ticks"]
+        marker("BENCH-END ticks=%d" % ticks)
+        hw.close()
+        print("%d ticks, %s" % (ticks, result.reason))
+    else:
+        baseline = _rig.Baseline(root, gains, world, os.path.join(log_dir, "baseline.csv"))
+        marker("BENCH-START")
+        baseline.run(args.ticks)
+        marker("BENCH-END ticks=%d" % args.ticks)
+        print("%d ticks" % args.ticks)
+    world.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

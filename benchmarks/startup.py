@@ -1,0 +1,156 @@
+"""Start-up on the ev3 path: which modules ``python3 -m ev3bike`` imports, and how long they take.
+
+    python benchmarks/startup.py [--repeat 3] [--json PATH]
+
+Runs, over a still fake sysfs tree (nothing moves; the ride calibrates, runs
+0.1 s and stops):
+
+    python -X importtime -m ev3bike --backend ev3 --sysfs-root DIR --once --time-limit 0.1 --log-dir DIR/logs
+
+and reads the ``import time:`` lines (stderr): every module imported, with its
+own and cumulative microseconds. ev3dev2 is imported inside
+``Ev3Hardware.open`` and shows up there too. Groups the modules (ev3bike,
+ev3dev2, yaml, standard library, anything else), checks that numpy, scipy,
+filterpy and matplotlib are absent, and times the interpreter alone
+(``python -X importtime -c pass``) for comparison. Also measures the two
+anchors of the brick estimate (``benchmarks/estimate.py``): the interpreter's
+start-up and the import of the ev3dev2 modules the backend uses, in wall time.
+Prints a table and a JSON line.
+"""
+import argparse
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import _rig  # noqa: E402
+
+LINE = re.compile(r"^import time:\s+(\d+)\s+\|\s+(\d+)\s+\|(\s*)(\S+)\s*$")
+FORBIDDEN = ("numpy", "scipy", "filterpy", "matplotlib", "ev3bike.sim", "ev3bike.physics", "ev3bike.hal.fake",
+             "ev3bike.lab", "ev3bike.design")
+EV3DEV2_IMPORT = "import ev3dev2, ev3dev2.motor, ev3dev2.power, ev3dev2.sensor, ev3dev2.sensor.lego"
+
+
+def parse_importtime(stderr):
+    modules = []
+    for line in stderr.splitlines():
+        m = LINE.match(line)
+        if m:
+            depth = (len(m.group(3)) - 1) // 2
+            modules.append((m.group(4), int(m.group(1)), int(m.group(2)), depth))
+    return modules
+
+
+def group(name):
+    top = name.split(".")[0]
+    if top in ("ev3bike", "ev3dev2", "yaml", "_yaml"):
+        return "yaml" if top in ("yaml", "_yaml") else top
+    if top in sys.stdlib_module_names or top.startswith("_") and top.lstrip("_") in sys.stdlib_module_names:
+        return "stdlib"
+    return "other"
+
+
+def ride_importtime(work, repeat):
+    """The ride's modules, each with its smallest self/cumulative time over ``repeat`` runs (a loaded machine)."""
+    from ev3bike.hal.fakesys import build_tree
+
+    gains = _rig.load_gains()
+    root = os.path.join(work, "sys")
+    build_tree(root, gains.hardware)
+    best = None
+    for _ in range(repeat):
+        cmd, modules = _ride_once(work, root)
+        if best is None:
+            best = modules
+        else:
+            mins = dict((m[0], m) for m in modules)
+            best = [(n, min(s, mins.get(n, (n, s))[1]), min(c, mins.get(n, (n, s, c))[2]), d)
+                    for n, s, c, d in best]
+    return cmd, best
+
+
+def _ride_once(work, root):
+    env = dict(os.environ)
+    env.pop("FAKE_SYS", None)
+    cmd = [sys.executable, "-X", "importtime", "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", root,
+           "--once", "--time-limit", "0.1", "--log-dir", os.path.join(work, "logs"), "--gains", _rig.GAINS]
+    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=work, env=env)
+    if proc.returncode != 0:
+        raise SystemExit("ride failed (%d): %s" % (proc.returncode, proc.stderr[-2000:]))
+    return cmd, parse_importtime(proc.stderr)
+
+
+def wall(cmd, repeat):
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each measurement; the smallest time counts")
+    parser.add_argument("--json", metavar="PATH", help="also write the figures to this file")
+    args = parser.parse_args(argv)
+    work = tempfile.mkdtemp(prefix="ev3bike-startup-")
+    try:
+        cmd, modules = ride_importtime(work, args.repeat)
+    finally:
+        shutil.rmtree(work)
+    bare = None
+    for _ in range(args.repeat):
+        run = parse_importtime(subprocess.run([sys.executable, "-X", "importtime", "-c", "pass"],
+                                              capture_output=True, text=True).stderr)
+        if bare is None or sum(m[1] for m in run) < sum(m[1] for m in bare):
+            bare = run
+    bare_names = set(m[0] for m in bare)
+    groups = {}
+    for name, self_us, _cum, _depth in modules:
+        g = groups.setdefault(group(name), [0, 0])
+        g[0] += 1
+        g[1] += self_us
+    extra = [m for m in modules if m[0] not in bare_names]
+    forbidden = sorted(m[0] for m in modules if any(m[0] == f or m[0].startswith(f + ".") for f in FORBIDDEN))
+    others = sorted(m[0] for m in modules if group(m[0]) == "other")
+    top_ev3dev2 = [m for m in modules if m[0] == "ev3dev2.sensor.lego" or m[0] == "ev3dev2.motor"]
+    start_s = wall([sys.executable, "-c", "pass"], args.repeat)
+    env_cmd = [sys.executable, "-c", "import os; os.environ['FAKE_SYS'] = '1'; " + EV3DEV2_IMPORT]
+    ev3dev2_s = wall(env_cmd, args.repeat) - start_s
+    figures = {
+        "command": " ".join(cmd[:1] + ["-X", "importtime", "-m", "ev3bike"] + cmd[5:]),
+        "modules": len(modules), "modules_beyond_bare_interpreter": len(extra),
+        "self_us_total": sum(m[1] for m in modules), "self_us_beyond_bare": sum(m[1] for m in extra),
+        "bare_interpreter_modules": len(bare), "bare_interpreter_self_us": sum(m[1] for m in bare),
+        "groups": {k: {"modules": v[0], "self_us": v[1]} for k, v in groups.items()},
+        "forbidden_present": forbidden, "other_modules": others,
+        "ev3dev2_cumulative_us": {m[0]: m[2] for m in top_ev3dev2},
+        "wall_python_start_s": start_s, "wall_ev3dev2_import_s": ev3dev2_s,
+        "python": sys.version.split()[0],
+    }
+    print("python -m ev3bike on the ev3 path: %d modules, %.1f ms of import (self times, -X importtime)"
+          % (figures["modules"], figures["self_us_total"] / 1000.0))
+    print("  bare interpreter alone: %d modules, %.1f ms; beyond it: %d modules, %.1f ms"
+          % (len(bare), figures["bare_interpreter_self_us"] / 1000.0, len(extra),
+             figures["self_us_beyond_bare"] / 1000.0))
+    for k, v in sorted(groups.items()):
+        print("  %-8s %4d modules %8.1f ms" % (k, v[0], v[1] / 1000.0))
+    print("  numpy/scipy/filterpy/matplotlib/PC parts imported: %s" % (", ".join(forbidden) or "none"))
+    print("  modules outside stdlib/ev3bike/ev3dev2/yaml: %s" % (", ".join(others) or "none"))
+    print("wall: python -c pass %.1f ms; + the ev3dev2 modules the backend imports %.1f ms"
+          % (start_s * 1000, ev3dev2_s * 1000))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(figures, f, sort_keys=True, indent=1, default=str)
+    print(json.dumps(figures, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
