@@ -21,7 +21,7 @@ import numpy as np
 from ev3bike.errors import UserError
 from .motion import (PHASES, Motion, decimate_index, envelope, motion_from_arrays,
                      motion_from_ride, phase_segments)
-from .ridelog import Ride, read_ride
+from .ridelog import Ride, read_ride, ride_from_columns
 from .scene import build_scene
 
 MAX_FRAMES = 20000
@@ -76,6 +76,9 @@ def _as_ride(source):
         return source
     if isinstance(source, (str, os.PathLike)):
         return read_ride(os.fspath(source))
+    columns = getattr(source, "columns", None)
+    if isinstance(columns, dict) and "phase" in columns:     # the lab's RideLog
+        return ride_from_columns(columns, getattr(source, "comments", ()), getattr(source, "source", ""))
     raise UserError("the replay needs a log path or a Ride, not %s" % type(source).__name__)
 
 
@@ -140,10 +143,11 @@ def render_html(ride, params="lego", out=None, overlay=None, overlay_mode="ghost
                 max_frames=MAX_FRAMES, chart_buckets=CHART_BUCKETS):
     """Write the replay of ``ride`` to ``out`` (an .html path) and return the path.
 
-    ``ride``: a log path or a :class:`~ev3bike.view.ridelog.Ride`.
+    ``ride``: a log path, a :class:`~ev3bike.view.ridelog.Ride` or the lab's
+    ``ev3bike.lab.logs.RideLog``.
     ``params``: a parameters name or file (``"lego"``, ``"benchmark"``, a path) or a
     loaded ``BikeParams``.
-    ``overlay``: another log or Ride (a second run), or a :class:`Prediction` (a
+    ``overlay``: another log, Ride or lab RideLog (a second run), or a :class:`Prediction` (a
     model's theta and delta over time), drawn as an orange second bike and dashed
     curves; ``overlay_mode`` ``"ghost"`` puts it on the measured bike, ``"side"``
     beside it.

@@ -307,7 +307,8 @@
   var charts = [
     { id: "c-lean", title: "lean \u03b8 (deg)", series: [["lean", "#1f2328"]] },
     { id: "c-steer", title: "steer \u03b4 (deg)", series: [["steer", "#1f2328"]] },
-    { id: "c-duty", title: "duty (%): steer, drive", series: [["steer_pct", "#2463c9"], ["drive_pct", "#7a7f87"]] },
+    { id: "c-duty", title: "duty (%): steer (blue), drive (grey)", series: [["steer_pct", "#2463c9"], ["drive_pct", "#7a7f87"]],
+      fixed: [-110, 110] },
     { id: "c-phase", title: "phase; speed (m/s)", series: [["speed", "#1f2328"]], phases: true },
   ].map(function (c) { c.canvas = document.getElementById(c.id); c.ctx = c.canvas.getContext("2d"); return c; });
   var map = { canvas: document.getElementById("c-map") };
@@ -349,7 +350,7 @@
     });
     var arrays = [];
     c.series.forEach(function (sr) { arrays.push(C[sr[0]].v); if (O && O.charts[sr[0]] && sr[0] !== "speed") arrays.push(O.charts[sr[0]].v); });
-    var r = range(arrays), lo = r[0], hi = r[1];
+    var r = c.fixed || range(arrays), lo = r[0], hi = r[1];
     g.strokeStyle = "#d5d9de"; g.fillStyle = "#57606a"; g.font = "10px system-ui, sans-serif"; g.lineWidth = 1;
     [lo, (lo + hi) / 2, hi].forEach(function (v, i) {
       var y = PAD.t + (hi - v) / (hi - lo) * (c.h - PAD.t - PAD.b);
@@ -366,6 +367,15 @@
     });
     g.fillStyle = "#1f2328"; g.font = "11px system-ui, sans-serif";
     g.fillText(c.title, PAD.l + 4, 11);
+    // time ticks (s from the start) along every chart's foot, labelled on the last
+    var span = Math.max(T1 - T0, 1e-9), steps = [0.1, 0.2, 0.5, 1, 2, 5, 10, 15, 30, 60, 120, 300, 600, 1200], step = steps[steps.length - 1];
+    for (var si = 0; si < steps.length; si++) if (span / steps[si] <= 10) { step = steps[si]; break; }
+    g.fillStyle = "#57606a"; g.strokeStyle = "#9aa1a9";
+    for (var ts = 0; ts <= span + 1e-9; ts += step) {
+      var xt = tx(c, T0 + ts);
+      g.beginPath(); g.moveTo(xt, c.h - PAD.b); g.lineTo(xt, c.h - PAD.b + 3); g.stroke();
+      if (c.phases) g.fillText(String(Math.round(ts * 10) / 10) + (ts === 0 ? " s" : ""), xt - 3, c.h - 2);
+    }
     if (c.phases) {
       var x = PAD.l + 130;
       D.phaseNames.forEach(function (n) { g.fillStyle = PHASE_SOLID[n]; g.fillRect(x, 3, 9, 9); g.fillStyle = "#1f2328"; g.fillText(n, x + 12, 11); x += 70; });

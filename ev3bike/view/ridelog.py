@@ -172,3 +172,25 @@ def read_ride(path):
         columns[name] = np.zeros(len(phase), dtype=np.int64)
     return Ride(columns=columns, phase=phase, meta=meta, end=end, comments=comments,
                 missing=missing, source=str(path))
+
+
+def ride_from_columns(columns, comments=(), source=""):
+    """A :class:`Ride` from columns already read (e.g. ``ev3bike.lab.logs.RideLog``).
+
+    ``columns`` maps names to arrays and holds ``phase``; ``comments`` are the
+    log's ``#`` lines, parsed here as :func:`read_ride` does.
+    """
+    meta, end = {}, {}
+    for line in comments:
+        _parse_comment(line.rstrip("\n"), meta, end)
+    lacking = [c for c in REQUIRED if c not in columns]
+    if lacking:
+        raise UserError("%s: column(s) %s missing" % (source or "ride", ", ".join(lacking)))
+    table = {k: np.asarray(v) for k, v in columns.items() if k != "phase"}
+    phase = np.asarray(columns["phase"]).astype(str)
+    missing = tuple(c for c in OPTIONAL if c not in table)
+    for name in missing:
+        table[name] = np.zeros(len(phase), dtype=np.int64)
+    return Ride(columns=table, phase=phase, meta=meta, end=end, comments=list(comments),
+                missing=missing, source=str(source))
+

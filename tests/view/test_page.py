@@ -89,3 +89,10 @@ def test_overlay_of_a_prediction_and_of_a_second_log(ride_log, tmp_path):
     assert f32(data["overlay"]["frames"]["y"])[-1] < 0 < f32(data["frames"]["y"])[-1]
     with pytest.raises(UserError, match="overlay mode"):
         build_data(ride, "lego", overlay=other, overlay_mode="mixed")
+
+
+def test_the_labs_log_object_draws_the_same_page(real_ride_log):
+    # ev3bike.lab reads logs with its own reader; the replay takes its RideLog as it is
+    from ev3bike.lab.logs import read_log
+    mine, labs = build_data(real_ride_log, "lego"), build_data(read_log(real_ride_log), "lego")
+    assert labs["frames"] == mine["frames"] and labs["stopReason"] == mine["stopReason"] == "obstacle"
