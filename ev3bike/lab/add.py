@@ -10,7 +10,7 @@ import os
 import yaml
 
 from ev3bike.errors import UserError
-from ev3bike.lab.diagnose import SCORE_HORIZONS, ErrorScale, fit_effect, split_masks
+from ev3bike.lab.diagnose import FIT_HORIZONS, SCORE_HORIZONS, ErrorScale, fit_effect, split_masks
 from ev3bike.lab.model import FORMAT, save_model
 from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import EFFECTS
@@ -23,8 +23,9 @@ def fit_and_add(log, model, name):
     fit_mask, test_mask, _ = split_masks(log)
     if not fit_mask.any() or not test_mask.any():
         raise UserError("%s: too little free riding to fit an effect" % log.source)
-    base = predict(model, log, SCORE_HORIZONS)
-    f = fit_effect(log, model, name, fit_mask, test_mask, ErrorScale(base, fit_mask), ErrorScale(base, test_mask))
+    base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)))
+    f = fit_effect(log, model, name, fit_mask, test_mask, ErrorScale(base, fit_mask, FIT_HORIZONS),
+                   ErrorScale(base, test_mask, SCORE_HORIZONS))
     return model.with_effect(f.effect), f
 
 

@@ -8,10 +8,12 @@
 2. **Explain.** Every effect of the library that the model does not already
    have is added in turn, its parameter fitted on the *fit* part of the log
    (even 5-s blocks of every free-riding segment) and the model scored on the
-   *held-out* part (the odd blocks), which the fit never saw.
-   The score is the k-step error relative to the model's own, averaged over
-   horizons (5, 10, 25 ticks) and both channels (steer encoder, gyro):
-   ``E = mean_{k, c} MSE_cand(k, c) / MSE_model(k, c)`` (1 = no change).
+   *held-out* part (the odd blocks), which the fit never saw. The fit minimises
+   the 1- and 2-step prediction errors (a prediction-error method: unbiased in
+   closed loop, see ``FIT_HORIZONS``); the score is the k-step error relative to
+   the model's own, averaged over horizons (5, 10, 25 ticks) and both channels
+   (steer encoder, gyro): ``E = mean_{k, c} MSE_cand(k, c) / MSE_model(k, c)``
+   (1 = no change).
 3. **Decide.** Candidates are ranked by held-out reduction ``1 - E_test`` minus
    a penalty of 0.02 per parameter. The verdict names the best one only if its
    held-out reduction is at least 10 % *and* its parameter is more than three
@@ -27,12 +29,16 @@ from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import EFFECTS
 
 SCORE_HORIZONS = (5, 10, 25)
+#: Parameters are fitted on 1- and 2-step errors: the runtime's u[t+1] depends on measurements up
+#: to t only (it uses the predictor x[t+1|t]), so within two steps no future input carries the
+#: disturbance the controller reacted to. Longer horizons are biased in closed loop (on a nominal
+#: ride they pull an actuator gain to ~0.8); they are used to score, not to fit.
+FIT_HORIZONS = (1, 2)
 BURN_IN_TICKS = 50
 BLOCK_S = 5.0
 MIN_REDUCTION = 0.10
 MIN_Z = 3.0
 PENALTY_PER_PARAM = 0.02
-FIT_STRIDE = 5   # divides every score horizon, so all horizons predict the same ticks
 
 
 def split_masks(log, block_s=BLOCK_S, burn_in=BURN_IN_TICKS):
@@ -126,7 +132,7 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
 
     def cost(v):
         m = model_at(v)
-        return scale_fit.relative(predict(m, log, SCORE_HORIZONS, stride=FIT_STRIDE))
+        return scale_fit.relative(predict(m, log, FIT_HORIZONS))
 
     xs = np.linspace(lo, hi, grid)
     cs = [cost(x) for x in xs]
@@ -145,9 +151,9 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
 def _stderr(log, model_at, v, h, scale, bounds, block_ticks=100):
     """Sandwich standard error of a one-parameter fit, per-tick scores summed over 1-s blocks."""
     a, b = max(v - h, bounds[0]), min(v + h, bounds[1])
-    idx, r0 = scale.residuals(predict(model_at(v), log, SCORE_HORIZONS, stride=FIT_STRIDE))
-    _, ra = scale.residuals(predict(model_at(a), log, SCORE_HORIZONS, stride=FIT_STRIDE))
-    _, rb = scale.residuals(predict(model_at(b), log, SCORE_HORIZONS, stride=FIT_STRIDE))
+    idx, r0 = scale.residuals(predict(model_at(v), log, FIT_HORIZONS))
+    _, ra = scale.residuals(predict(model_at(a), log, FIT_HORIZONS))
+    _, rb = scale.residuals(predict(model_at(b), log, FIT_HORIZONS))
     d = (rb - ra) / (b - a)
     H = float(np.sum(d * d))
     if H <= 0:
@@ -272,9 +278,9 @@ def diagnose(log, model, effects=None, progress=None):
         from ev3bike.errors import UserError
         raise UserError("%s: too little free riding (need at least two 5-s blocks with the kickstand up)"
                         % log.source)
-    base = predict(model, log, sorted(set(SCORE_HORIZONS) | {1}))
-    scale_fit = ErrorScale(base, fit_mask)
-    scale_test = ErrorScale(base, test_mask)
+    base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)))
+    scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
+    scale_test = ErrorScale(base, test_mask, SCORE_HORIZONS)
     have = set(model.effect_names())
     names = [n for n in (effects or EFFECTS) if n not in have]
     ranking = []

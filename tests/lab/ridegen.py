@@ -88,3 +88,41 @@ def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitud
     write_log(path, cols, ["ev3bike-log/1", "backend: world_ride seed=%d" % seed,
                            "end: reason=%s" % ("fall" if fell else "time")])
     return path
+
+
+def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, period_ticks=5, seed=1):
+    """The shipped gains file with a PRBS dither on the steer command and a longer ride."""
+    import yaml
+    here = os.path.dirname(os.path.abspath(__file__))
+    with open(os.path.join(here, "..", "..", "gains", "default.yaml")) as f:
+        data = yaml.safe_load(f)
+    data["excitation"] = {"kind": "prbs", "amplitude": amplitude, "period_ticks": period_ticks, "seed": seed}
+    data["machine"]["time_limit_s"] = float(duration_s)
+    if drive_pct is not None:
+        data["machine"]["drive_pct"] = int(drive_pct)
+    with open(path, "w") as f:
+        yaml.safe_dump(data, f)
+    return path
+
+
+def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None):
+    """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path."""
+    import glob
+    import io
+    from ev3bike.onboard.main import main
+
+    os.makedirs(directory, exist_ok=True)
+    tag = "%s-s%d-d%s-t%g" % ("_".join(e.replace(":", "-").replace("=", "") for e in effects) or "none",
+                              seed, drive_pct, duration_s)
+    gains = identification_gains(os.path.join(directory, "gains-%s.yaml" % tag), duration_s, drive_pct)
+    log_dir = os.path.join(directory, "logs-" + tag)
+    argv = ["--once", "--backend", "fake", "--gains", gains, "--seed", str(seed), "--obstacle-m", "none",
+            "--log-dir", log_dir]
+    for e in effects:
+        argv += ["--effect", e]
+    out, err = io.StringIO(), io.StringIO()
+    status = main(argv, stdin=io.StringIO(), out=out, err=err)
+    logs = sorted(glob.glob(os.path.join(log_dir, "*.csv")))
+    if not logs:
+        raise RuntimeError("ride wrote no log (status %s): %s %s" % (status, out.getvalue(), err.getvalue()))
+    return logs[-1]

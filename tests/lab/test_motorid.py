@@ -1,0 +1,97 @@
+"""Motor identification (thesis 2.4) on simulated step responses with a quantised encoder."""
+import math
+
+import numpy as np
+import pytest
+
+from ev3bike.lab.motorid import THESIS_TABLE_2_1, areas_tau, motor_id, thesis_check
+from ev3bike.onboard.motorstep import StepLog, parse_duties, run
+
+# Motor constants of the thesis's parameters (Appendix A): J = 2.873e-4 kg m^2, beta = 0.006689 N m s;
+# the torque per duty chosen so the free speed at D = 40 % is table 2.1's 13.09 rad/s.
+J, BETA, BAR = 2.873e-4, 0.006689, 0.0076
+N_PER_DUTY = 13.09 * BETA / 0.40
+
+
+def simulated_steps(path, inertia, duties=(40, 50, 60, 70), step_s=1.0, sample_s=0.002, rng=None):
+    """Exact first-order response, encoder quantised to whole degrees (+ a random start phase)."""
+    rng = rng or np.random.default_rng(0)
+    log = StepLog(path, ["ev3bike-motorstep/1", "steer_gear: 1.0"])
+    tau = inertia / BETA
+    for i, d in enumerate(duties):
+        A = N_PER_DUTY * d / 100.0 / BETA
+        phase = rng.uniform(0, 1)
+        for k in range(int(round(step_s / sample_s)) + 1):
+            t = k * sample_s
+            theta = A * (t - tau * (1 - math.exp(-t / tau)))
+            log.row(i, d, int(round(t * 1e6)), int(math.floor(math.degrees(theta) + phase)))
+    log.close()
+    return path
+
+
+def test_thesis_tables_arithmetic():
+    # Thesis 2.4, tables 2.1 and 2.2: tau = 0.0430 s, tau_c = 1.1350 s.
+    c = thesis_check()
+    assert c.tau == pytest.approx(0.0430, abs=1e-4)
+    assert c.tau_c == pytest.approx(1.1350, abs=1e-4)
+    # F_a = I_c / tau_c is the script's beta (Appendix A: ba = 0.006689) to 0.2 %
+    assert c.result.F_a == pytest.approx(0.006689, rel=2e-3)
+    # NOTES.md: k u / beta = 4.7 rad/s at u = 0.4 against 13.1 measured, about 2.8x
+    assert c.free_speed_model_d40 == pytest.approx(4.67, abs=0.01)
+    assert c.mismatch == pytest.approx(2.8, abs=0.05)
+    assert "2.8x" in c.summary()
+
+
+def test_areas_method_on_exact_response():
+    t = np.arange(0, 1.0, 0.001)
+    tau, A = 0.043, 13.09
+    theta = A * (t - tau * (1 - np.exp(-t / tau)))
+    est, A_est, icpt = areas_tau(t, theta)
+    assert est == pytest.approx(tau, rel=0.01)
+    assert icpt == pytest.approx(tau, rel=0.01)
+    assert A_est == pytest.approx(A, rel=1e-3)
+
+
+def test_motor_id_quantised_free_and_bar(tmp_path):
+    free = simulated_steps(str(tmp_path / "free.csv"), J, step_s=1.0)
+    bar = simulated_steps(str(tmp_path / "bar.csv"), J + BAR, step_s=8.0, sample_s=0.01)
+    r = motor_id(free, bar, v_max=10.0)
+    assert r.tau == pytest.approx(J / BETA, rel=0.05)
+    assert r.tau_c == pytest.approx((J + BAR) / BETA, rel=0.02)
+    assert r.damping_exact == pytest.approx(BETA, rel=0.05)
+    assert r.inertia_exact == pytest.approx(J, rel=0.1)
+    # the thesis's shortcut neglects J against I_c: b low by J / (J + I_c) = 3.6 %
+    assert r.damping == pytest.approx(BETA * BAR / (BAR + J), rel=0.05)
+    assert r.S == pytest.approx(N_PER_DUTY / BETA, rel=0.02)
+    assert r.kt_over_ra == pytest.approx(r.S * r.damping / 10.0, rel=1e-9)
+    for (d, A, _), A_est in zip(THESIS_TABLE_2_1[:1], r.free.speeds[:1]):
+        assert A_est == pytest.approx(A, rel=0.02)
+
+
+def test_motorstep_on_fake_backend(tmp_path):
+    from ev3bike.hal.fake import FakeHardware
+    from ev3bike.onboard.gains import load_gains
+    import os
+    gains = load_gains(os.path.join(os.path.dirname(__file__), "..", "..", "gains", "default.yaml"))
+    hw = FakeHardware(seed=1, obstacle_m=None)
+    hw.open(gains.hardware)
+    rows = []
+
+    class Log(object):
+        def row(self, *a):
+            rows.append(a)
+
+    n = run(hw, [40, -40], 0.2, Log(), rest_s=0.1, sample_s=0.01)
+    assert n == 40
+    assert [r[1] for r in rows].count(40) == 21
+    assert hw.world.steer_pct == 0                          # motor stopped at the end
+    moved = [r[3] for r in rows if r[1] == 40]
+    assert moved[-1] > moved[0]                              # the steer turned with +40 %
+
+
+def test_parse_duties():
+    assert parse_duties("40,50, 60,70") == [40, 50, 60, 70]
+    from ev3bike.errors import UserError
+    for bad in ("", "40,x", "0", "120"):
+        with pytest.raises(UserError):
+            parse_duties(bad)
