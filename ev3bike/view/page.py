@@ -164,6 +164,9 @@ def render_html(ride, params="lego", out=None, overlay=None, overlay_mode="ghost
             .replace("{{STYLE}}", _asset("replay.css"))
             .replace("{{SCRIPT}}", _asset("replay.js"))
             .replace("{{DATA}}", payload))
-    with open(out, "w", encoding="utf-8") as handle:
-        handle.write(page)
+    try:
+        with open(out, "w", encoding="utf-8") as handle:
+            handle.write(page)
+    except OSError as exc:
+        raise UserError("%s: cannot write the replay: %s" % (out, exc.strerror or exc))
     return out

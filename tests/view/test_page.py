@@ -58,6 +58,18 @@ def test_cli_errors_are_one_line(ride_log, tmp_path, capsys):
     assert "is the log itself" in capsys.readouterr().err
     assert main(["view", ride_log, "--params", str(tmp_path / "nobike.yaml"), "--out", str(tmp_path / "x.html")]) == 2
     assert "nobike.yaml" in capsys.readouterr().err
+    assert main(["view", ride_log, "--out", str(tmp_path / "no" / "dir" / "x.html")]) == 2
+    assert "cannot write the replay" in capsys.readouterr().err
+
+
+def test_a_one_tick_log_still_makes_a_page(tmp_path):
+    path = tmp_path / "one.csv"
+    path.write_text("t_us,phase,theta_urad,delta_urad\n0,run,1000,2000\n")
+    data = build_data(str(path), "lego")
+    assert data["rows"] == 1 and data["duration"] == 0.0
+    assert sorted(data["missing"]) == sorted(["delta_dot_uradps", "speed_mmps", "drive_deg", "kick_deg", "kick_up",
+                                              "steer_pct", "drive_pct", "kick_pct", "steer_cut", "steer_deg"])
+    assert not [p for p in data["scene"]["parts"] if p["g"] == "kickstand"]     # no kickstand data, none drawn
 
 
 def test_a_long_ride_is_decimated_for_display_only(tmp_path):
