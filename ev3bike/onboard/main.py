@@ -24,6 +24,7 @@ bad input, 128 + signal number after SIGINT / SIGTERM.
 Python 3.5, standard library + yaml (and ev3dev2 through the ev3 backend).
 """
 import argparse
+import importlib.util
 import os
 import select
 import signal
@@ -96,13 +97,28 @@ def ev3_present(sysfs_root=None):
         return False
 
 
+def fake_available():
+    """True where the simulated bike is installed (a PC checkout; the brick's bundle has no fake backend)."""
+    try:
+        return importlib.util.find_spec("ev3bike.hal.fake") is not None
+    except ImportError:
+        return False
+
+
 def resolve_backend(name, sysfs_root, err=None):
-    if name != "auto":
-        return name
-    if ev3_present(sysfs_root):
+    """``"ev3"`` or ``"fake"`` for ``--backend name``; a UserError when the fake one is wanted but absent."""
+    if name == "ev3" or name == "auto" and ev3_present(sysfs_root):
         return "ev3"
+    where = os.path.join(sysfs_root or "/sys", "class", "tacho-motor")
+    absent = "the simulated bike (fake backend) is PC-only and not installed here"
+    if name == "fake":
+        if not fake_available():
+            raise UserError("--backend fake: " + absent)
+        return "fake"
+    if not fake_available():
+        raise UserError("no ev3dev motors in %s, and %s: plug the motors in" % (where, absent))
     (err or sys.stderr).write("ev3bike: no ev3dev motors in %s: riding the simulated bike "
-                              "(fake backend)\n" % os.path.join(sysfs_root or "/sys", "class", "tacho-motor"))
+                              "(fake backend)\n" % where)
     return "fake"
 
 
@@ -114,6 +130,8 @@ def _parse(argv, err):
     backend = known.backend
     if backend in ("auto", "ev3", "fake"):
         backend = resolve_backend(backend, known.sysfs_root, err)
+    else:
+        backend = "ev3"     # the full parser refuses the value with a usage message
     fake = None
     if backend == "fake":
         from ev3bike.hal import fake  # PC only: numpy and the simulator
@@ -213,9 +231,13 @@ def _exit_status(result):
     return 0 if result.reason in NORMAL_REASONS and not result.fault else 1
 
 
-def _motor_step(argv):
+def _motor_step(argv, err):
     from ev3bike.onboard import motorstep
-    return motorstep.main(argv)
+    try:
+        return motorstep.main(argv)
+    except UserError as exc:
+        err.write("ev3bike: error: %s\n" % exc)
+        return 2
 
 
 def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
@@ -230,7 +252,10 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
     err = err or sys.stderr
     stdin = sys.stdin if stdin is None else stdin
     if argv and argv[0] == "motor-step":
-        return _motor_step(argv[1:])
+        return _motor_step(argv[1:], err)
+    if "--version" in argv:
+        out.write("ev3bike %s\n" % ev3bike.__version__)
+        return 0
     try:
         args, backend, fake = _parse(argv, err)
         gains = load_gains(args.gains)

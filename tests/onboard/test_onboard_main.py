@@ -119,6 +119,23 @@ def test_summary_and_fault_status(tmp_path, gains_doc):
     assert hw.calls[-1] == "close" and hw.last_duty("steer") == 0
 
 
+def test_motor_step_dispatches_to_the_lab_engineers_module(tmp_path):
+    status = main(["motor-step", "--duty", "40,-40", "--backend", "fake", "--step-s", "0.2", "--rest-s", "0.1",
+                   "--log-dir", str(tmp_path)], out=io.StringIO(), err=io.StringIO())
+    assert status == 0
+    (name,) = os.listdir(str(tmp_path))
+    assert name.startswith("motorstep-")
+    with open(os.path.join(str(tmp_path), name)) as f:
+        rows = [l for l in f if l[:1].isdigit()]
+    assert len(rows) >= 2 * 100 and {r.split(",")[1] for r in rows} == {"40", "-40"}
+
+
+def test_version_needs_no_backend(tmp_path):
+    out = io.StringIO()
+    assert main(["--version", "--backend", "ev3", "--sysfs-root", str(tmp_path)], out=out) == 0
+    assert out.getvalue() == "ev3bike 0.1.0\n"
+
+
 # -- the simulated bike, end to end, in a real process -----------------------------------
 def test_python_m_ev3bike_once_rides_the_simulated_bike_to_an_obstacle(tmp_path):
     logs = tmp_path / "logs"
@@ -164,7 +181,7 @@ def test_resident_mode_reloads_the_gains_between_rides(tmp_path, gains_doc):
     assert proc.returncode == 0, err
     out = "".join(lines) + rest
     assert out.count("stopped: time_limit") == 2
-    names = sorted(os.listdir(str(logs)))
+    names = sorted(os.listdir(str(logs)), key=lambda n: n[:-len(".csv")])   # ride-X before ride-X-2
     assert len(names) == 2
     first, second = (pd.read_csv(os.path.join(str(logs), n), comment="#") for n in names)
     assert first.drive_pct.max() == 90 and second.drive_pct.max() == 80

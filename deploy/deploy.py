@@ -1,0 +1,206 @@
+#!/usr/bin/env python3
+"""Copy the brick's part of ev3bike to an EV3 running ev3dev-stretch, over ssh.
+
+    python3 deploy/deploy.py [--host robot@ev3dev.local] [--dest /home/robot/ev3bike]
+                             [--no-apt] [--dry-run] [--bundle-dir DIR] [--ssh ssh]
+
+What it does (``--dry-run`` prints the commands instead):
+
+1. builds a bundle of only the files the brick runs: ``ev3bike/__init__.py``,
+   ``errors.py``, ``__main__.py``, ``onboard/``, ``hal/__init__.py``,
+   ``hal/interface.py``, ``hal/ev3.py``, ``gains/`` and a Brickman launcher
+   ``ev3bike-ride.py`` (``#!/usr/bin/env python3``, executable, LF line ends);
+   no PC module (physics, design, sim, lab, view, the fake backend) goes;
+2. on the brick: saves the current ``gains/`` as ``gains.bak-<date>`` (hand
+   edits survive), replaces ``ev3bike/`` and ``gains/``, unpacks the bundle (one
+   ssh connection, a tar stream: modes are kept) and keeps ``logs/``;
+3. installs ``python3-yaml`` with apt unless it is there (``--no-apt`` skips):
+   stretch has moved to ``archive.debian.org``, so the old ``debian.org``
+   stretch lines of ``/etc/apt/sources.list`` are commented out (a backup is
+   kept) and ``deb http://archive.debian.org/debian stretch main contrib
+   non-free`` is added (shared/research/ev3dev-runtime.md, 1.1); sudo asks for
+   the password on the terminal;
+4. checks that the brick's Python 3.5 imports the runtime (``python3 -m
+   ev3bike --version``);
+5. reminds you to change the ``robot`` user's default password ``maker``.
+
+Runs on the PC (any Python 3). Nothing here is imported by ev3bike.
+"""
+import argparse
+import os
+import shlex
+import shutil
+import stat
+import subprocess
+import sys
+import tarfile
+import tempfile
+import time
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+#: The brick's files, relative to the repository (directories: their *.py / *.yaml files).
+BRICK_FILES = (
+    "ev3bike/__init__.py",
+    "ev3bike/errors.py",
+    "ev3bike/__main__.py",
+    "ev3bike/hal/__init__.py",
+    "ev3bike/hal/interface.py",
+    "ev3bike/hal/ev3.py",
+)
+BRICK_DIRS = (("ev3bike/onboard", ".py"), ("gains", ".yaml"))
+
+LAUNCHER = "ev3bike-ride.py"
+LAUNCHER_TEXT = '''#!/usr/bin/env python3
+"""Ride the ev3bike (Brickman launcher): calibrate -> run -> stop, then the centre button rides again.
+
+Logs go to logs/ next to this file; the gains file is gains/default.yaml.
+The Back button ends the program (brickrun), which stops every motor.
+"""
+import os
+import sys
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+from ev3bike.onboard.main import main  # noqa: E402
+
+sys.exit(main())
+'''
+
+ARCHIVE_LINE = "deb http://archive.debian.org/debian stretch main contrib non-free"
+DEFAULT_HOST = "robot@ev3dev.local"
+DEFAULT_DEST = "/home/robot/ev3bike"
+
+
+def brick_files(repo=REPO):
+    """The repository-relative paths that go to the brick, sorted."""
+    files = list(BRICK_FILES)
+    for folder, ext in BRICK_DIRS:
+        for name in sorted(os.listdir(os.path.join(repo, folder))):
+            if name.endswith(ext) and os.path.isfile(os.path.join(repo, folder, name)):
+                files.append(folder + "/" + name)
+    return sorted(files)
+
+
+def _lf(data):
+    return data.replace(b"\r\n", b"\n").replace(b"\r", b"\n")
+
+
+def build_bundle(out_dir, repo=REPO):
+    """Write the bundle into ``out_dir`` (created; must not exist); return its relative file list."""
+    os.makedirs(out_dir)
+    written = []
+    for rel in brick_files(repo):
+        with open(os.path.join(repo, rel), "rb") as f:
+            data = _lf(f.read())
+        dest = os.path.join(out_dir, rel)
+        if not os.path.isdir(os.path.dirname(dest)):
+            os.makedirs(os.path.dirname(dest))
+        with open(dest, "wb") as f:
+            f.write(data)
+        os.chmod(dest, 0o644)
+        written.append(rel)
+    launcher = os.path.join(out_dir, LAUNCHER)
+    with open(launcher, "wb") as f:
+        f.write(LAUNCHER_TEXT.encode("ascii"))
+    os.chmod(launcher, 0o755)
+    written.append(LAUNCHER)
+    return sorted(written)
+
+
+def write_tar(bundle_dir, tar_path):
+    """The bundle as a tar file (modes kept, owner root-neutral)."""
+    def clean(info):
+        info.uid = info.gid = 0
+        info.uname = info.gname = ""
+        return info
+    with tarfile.open(tar_path, "w") as tar:
+        for name in sorted(os.listdir(bundle_dir)):
+            tar.add(os.path.join(bundle_dir, name), arcname=name, filter=clean)
+
+
+def remote_commands(dest, apt=True):
+    """The shell commands run on the brick, in order: (what, command)."""
+    q = shlex.quote(dest)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    steps = [
+        ("prepare %s (old gains kept as gains.bak-%s)" % (dest, stamp),
+         "mkdir -p {d} && cd {d} && if [ -d gains ]; then cp -a gains gains.bak-{s}; fi && "
+         "rm -rf ev3bike gains".format(d=q, s=stamp)),
+        ("unpack the bundle", "tar -C {d} -xf - && chmod +x {d}/{l}".format(d=q, l=LAUNCHER)),
+    ]
+    if apt:
+        sources = "/etc/apt/sources.list"
+        src = "/etc/apt/sources.list"
+        line = shlex.quote(ARCHIVE_LINE)
+        # Comment out the dead debian.org stretch lines (not the archive's, not ev3dev's), add the archive.
+        sed = r"sudo sed -i -e '/archive\.debian\.org/! s|^\(deb .*debian\.org/.* stretch.*\)|# \1|' " + src
+        steps.append(("install python3-yaml (stretch: archive.debian.org)",
+                      "dpkg -s python3-yaml >/dev/null 2>&1 || { "
+                      + "sudo cp -n %s %s.ev3bike-bak && " % (src, src)
+                      + sed + " && "
+                      + "{ grep -qF %s %s || echo %s | sudo tee -a %s >/dev/null; } && " % (line, src, line, src)
+                      + "sudo apt-get -o Acquire::Check-Valid-Until=false update && "
+                      + "sudo apt-get install -y python3-yaml; }"))
+    steps.append(("check the runtime imports on the brick",
+                  "cd {d} && python3 -m ev3bike --version".format(d=q)))
+    return steps
+
+
+def ssh_argv(ssh, host, command, tty=False):
+    return shlex.split(ssh) + (["-t"] if tty else []) + [host, command]
+
+
+PASSWORD_NOTICE = (
+    "Change the brick's default password now: the ev3dev image ships user 'robot' with password 'maker',\n"
+    "known to everyone on your network.  Run:  ssh {host} passwd")
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(prog="deploy/deploy.py", description=__doc__.split("\n\n")[0])
+    parser.add_argument("--host", default=DEFAULT_HOST, help="ssh destination (default %(default)s)")
+    parser.add_argument("--dest", default=DEFAULT_DEST, help="directory on the brick (default %(default)s)")
+    parser.add_argument("--ssh", default="ssh", help="ssh command (default %(default)s)")
+    parser.add_argument("--no-apt", action="store_true", help="do not install python3-yaml")
+    parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing remote")
+    parser.add_argument("--bundle-dir", help="build the bundle here (kept) instead of a temporary directory")
+    args = parser.parse_args(argv)
+
+    tmp = tempfile.mkdtemp(prefix="ev3bike-deploy-")
+    try:
+        bundle = args.bundle_dir or os.path.join(tmp, "bundle")
+        files = build_bundle(bundle)
+        tar_path = os.path.join(tmp, "bundle.tar")
+        write_tar(bundle, tar_path)
+        print("bundle: %d files in %s" % (len(files), bundle))
+        for rel in files:
+            print("  " + rel)
+        steps = remote_commands(args.dest, apt=not args.no_apt)
+        for what, command in steps:
+            tty = command.find("sudo") >= 0
+            argv_ = ssh_argv(args.ssh, args.host, command, tty=tty)
+            shown = " ".join(shlex.quote(a) for a in argv_)
+            if what == "unpack the bundle":
+                shown += " < " + shlex.quote(tar_path)
+            print("\n# %s\n%s" % (what, shown))
+            if args.dry_run:
+                continue
+            if what == "unpack the bundle":
+                with open(tar_path, "rb") as f:
+                    rc = subprocess.call(argv_, stdin=f)
+            else:
+                rc = subprocess.call(argv_)
+            if rc != 0:
+                print("deploy: step failed (exit %d): %s" % (rc, what), file=sys.stderr)
+                return 1
+        print("\n" + ("(dry run: nothing was copied)\n" if args.dry_run else "deployed.\n"))
+        print("On the brick: Brickman > File Browser > %s > %s, or over ssh: cd %s && python3 -m ev3bike"
+              % (os.path.basename(args.dest.rstrip("/")), LAUNCHER, args.dest))
+        print(PASSWORD_NOTICE.format(host=args.host))
+        return 0
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
