@@ -2,6 +2,10 @@
 import json
 import os
 
+# Small (4x4) matrix work is many times slower with OpenBLAS threads fighting over
+# two cores; one thread per process (subprocesses inherit it).
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
