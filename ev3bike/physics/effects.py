@@ -138,6 +138,8 @@ class Battery(StaticDuty):
     parameters = (ParamSpec("v_ref", 9.0, 4.0, 15.0, "V", "battery voltage at which the model's motor constant holds"),)
     null = {"v_ref": None}
     search = {"v_ref": (5.0, 14.0)}
+    #: logged signals it reads besides the duty (the lab counts each as a parameter)
+    extra_signals = ("battery_v",)
 
     def static(self, u, battery_v):
         if battery_v is None:

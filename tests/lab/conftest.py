@@ -16,3 +16,7 @@ def nominal_ride(ride_dir):
     """A 40-s identification ride through the real runtime, no hidden effect."""
     import ridegen
     return ridegen.runtime_ride(ride_dir, (), seed=11, duration_s=40.0)
+
+
+def pytest_configure(config):
+    config.addinivalue_line("markers", "slow: rides through the runtime and diagnoses them (minutes)")

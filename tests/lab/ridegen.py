@@ -105,21 +105,23 @@ def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, 
     return path
 
 
-def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None):
+def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None, world=()):
     """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path."""
     import glob
     import io
     from ev3bike.onboard.main import main
 
     os.makedirs(directory, exist_ok=True)
-    tag = "%s-s%d-d%s-t%g" % ("_".join(e.replace(":", "-").replace("=", "") for e in effects) or "none",
-                              seed, drive_pct, duration_s)
+    tag = "%s-s%d-d%s-t%g%s" % ("_".join(e.replace(":", "-").replace("=", "") for e in effects) or "none",
+                                seed, drive_pct, duration_s, "".join("-" + w.replace("=", "") for w in world))
     gains = identification_gains(os.path.join(directory, "gains-%s.yaml" % tag), duration_s, drive_pct)
     log_dir = os.path.join(directory, "logs-" + tag)
     argv = ["--once", "--backend", "fake", "--gains", gains, "--seed", str(seed), "--obstacle-m", "none",
             "--log-dir", log_dir]
     for e in effects:
         argv += ["--effect", e]
+    for w in world:
+        argv += ["--world", w]
     out, err = io.StringIO(), io.StringIO()
     status = main(argv, stdin=io.StringIO(), out=out, err=err)
     logs = sorted(glob.glob(os.path.join(log_dir, "*.csv")))

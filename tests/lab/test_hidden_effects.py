@@ -1,0 +1,79 @@
+"""Must be true (issue 4): hidden effects in rides through the real runtime are found.
+
+Every ride is ``python3 -m ev3bike --once --backend fake`` (in-process) with a
+PRBS dither of 0.05 duty on the steer command, 40 s, seed fixed; the lab sees
+the log only. Slow: about 30-60 s a ride on this machine.
+"""
+import numpy as np
+import pytest
+
+import ridegen
+from ev3bike.lab.add import fit_and_add
+from ev3bike.lab.diagnose import diagnose
+from ev3bike.lab.logs import read_log
+from ev3bike.lab.model import nominal_model
+
+# effect spec, the parameter's true value, extra ride settings
+CASES = [
+    ("deadzone:width=0.08", 0.08, {}),
+    ("coulomb:torque_nm=0.006", 0.006, {}),
+    ("delay:delay_s=0.02", 0.02, {}),
+    ("lag:tau_s=0.03", 0.03, {}),
+    ("gain:gain=0.8", 0.8, {}),
+    ("saturation:limit=0.2", 0.2, {}),
+    ("gyro_bias:rate_dps_per_s=0.05", 0.05, {}),
+    # a tired battery (internal resistance 1.5 ohm) makes the voltage swing with the motors' load
+    ("battery:v_ref=9.0", 9.0, {"world": ("battery_r0_ohm=1.5",)}),
+]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("spec,true_value,ride", CASES, ids=[c[0].split(":")[0] for c in CASES])
+def test_effect_found_recovered_and_error_falls(ride_dir, spec, true_value, ride):
+    name = spec.split(":")[0]
+    path = ridegen.runtime_ride(ride_dir, (spec,), seed=3, duration_s=40.0, **ride)
+    log = read_log(path)
+    d = diagnose(log, nominal_model())
+    assert d.ranking[0].name == name, d.summary()
+    assert d.best is not None and d.best.name == name, d.summary()
+    assert d.best.value == pytest.approx(true_value, rel=0.25), d.summary()
+    new, f = fit_and_add(log, nominal_model(), name)
+    assert f.reduction >= 1.0 / 3.0, f
+
+
+@pytest.mark.slow
+def test_speed_dependence_found(ride_dir):
+    # the bike rides at drive 60 % (~0.36 m/s); the nominal model is frozen at the design 0.531 m/s
+    path = ridegen.runtime_ride(ride_dir, (), seed=3, duration_s=40.0, drive_pct=60)
+    log = read_log(path)
+    d = diagnose(log, nominal_model())
+    assert d.best is not None and d.best.name == "speed", d.summary()
+    v = float(np.mean(log.speed_mps[log.free_mask()]))
+    assert d.best.value == pytest.approx(v, rel=0.25)
+    assert d.best.reduction >= 1.0 / 3.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [11, 12, 13])
+def test_no_false_alarm_on_nominal_rides(ride_dir, seed):
+    path = ridegen.runtime_ride(ride_dir, (), seed=seed, duration_s=40.0)
+    d = diagnose(read_log(path), nominal_model())
+    assert d.best is None, d.summary()
+    assert d.verdict.startswith("no significant missing effect")
+
+
+@pytest.mark.slow
+def test_two_effects_found_one_after_the_other(ride_dir):
+    specs = ("deadzone:width=0.08", "gyro_bias:rate_dps_per_s=0.05")
+    path = ridegen.runtime_ride(ride_dir, specs, seed=4, duration_s=40.0)
+    log = read_log(path)
+    d1 = diagnose(log, nominal_model())
+    assert d1.best is not None and d1.best.name in ("deadzone", "gyro_bias"), d1.summary()
+    model1, f1 = fit_and_add(log, nominal_model(), d1.best.name)
+    d2 = diagnose(log, model1)
+    other = ({"deadzone", "gyro_bias"} - {d1.best.name}).pop()
+    assert d2.best is not None and d2.best.name == other, d2.summary()
+    model2, f2 = fit_and_add(log, model1, other)
+    assert sorted(model2.effect_names()) == ["deadzone", "gyro_bias"]
+    d3 = diagnose(log, model2)
+    assert d3.best is None, d3.summary()
