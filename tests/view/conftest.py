@@ -5,7 +5,7 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).parent))
 
-from ridegen import write_ride  # noqa: E402
+from view_ridegen import write_ride  # noqa: E402
 
 
 @pytest.fixture(scope="session")

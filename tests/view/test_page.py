@@ -10,7 +10,7 @@ from ev3bike.cli import main
 from ev3bike.errors import UserError
 from ev3bike.physics import load_params
 from ev3bike.view import Prediction, build_data, motion_from_ride, read_ride, render_html
-from ridegen import write_ride
+from view_ridegen import write_ride
 
 
 def page_data(path):

@@ -17,7 +17,7 @@ def write_ride(log_dir, duration_s=8.0, rate_hz=100, calibrate_s=1.0, stop_s=1.0
                seed=1, reason="time_limit"):
     """Write a ride log into ``log_dir``; return its path."""
     rng = np.random.default_rng(seed)
-    header = [("version", "ev3bike test"), ("backend", "synthetic (tests/view/ridegen.py)"),
+    header = [("version", "ev3bike test"), ("backend", "synthetic (tests/view/view_ridegen.py)"),
               ("gains", "none"), ("rate_hz", rate_hz)]
     log = RideLog.create(str(log_dir), header)
     n = int(round(duration_s * rate_hz))
