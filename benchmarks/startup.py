@@ -131,6 +131,7 @@ def main(argv=None):
         "groups": {k: {"modules": v[0], "self_us": v[1]} for k, v in groups.items()},
         "forbidden_present": forbidden, "other_modules": others,
         "ev3dev2_cumulative_us": {m[0]: m[2] for m in top_ev3dev2},
+        "slowest_self_us": sorted(((m[1], m[0]) for m in modules), reverse=True)[:10],
         "wall_python_start_s": start_s, "wall_ev3dev2_import_s": ev3dev2_s,
         "python": sys.version.split()[0],
     }
@@ -143,6 +144,7 @@ def main(argv=None):
         print("  %-8s %4d modules %8.1f ms" % (k, v[0], v[1] / 1000.0))
     print("  numpy/scipy/filterpy/matplotlib/PC parts imported: %s" % (", ".join(forbidden) or "none"))
     print("  modules outside stdlib/ev3bike/ev3dev2/yaml: %s" % (", ".join(others) or "none"))
+    print("  slowest (self ms): " + ", ".join("%s %.1f" % (n, t / 1000.0) for t, n in figures["slowest_self_us"]))
     print("wall: python -c pass %.1f ms; + the ev3dev2 modules the backend imports %.1f ms"
           % (start_s * 1000, ev3dev2_s * 1000))
     if args.json:

@@ -1,0 +1,42 @@
+"""Benchmark: diagnose a 10-minute 100 Hz ride log with the whole effects library.
+
+    /usr/bin/time -v /work/venv/bin/python benchmarks/lab_diagnose.py [LOG]
+
+Without LOG it first rides 600 s through the real runtime on the fake backend
+(PRBS dither, a hidden dead zone) and keeps the log in /tmp. Prints the
+diagnosis time (goal: < 30 s) and the verdict; /usr/bin/time gives the peak
+memory (goal: < 1 GB).
+"""
+import os
+import sys
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+
+
+def make_log():
+    sys.path.insert(0, os.path.join(HERE, "..", "tests", "lab"))
+    import ridegen
+    t = time.time()
+    path = ridegen.runtime_ride("/tmp/ev3bike-lab-bench", ("deadzone:width=0.08",), seed=7, duration_s=600.0)
+    print("ride: 600 s simulated in %.1f s wall (%.1fx real time)" % (time.time() - t, 600.0 / (time.time() - t)))
+    return path
+
+
+def main():
+    from ev3bike.lab.diagnose import diagnose
+    from ev3bike.lab.logs import read_log
+    from ev3bike.lab.model import nominal_model
+    path = sys.argv[1] if len(sys.argv) > 1 else make_log()
+    t0 = time.time()
+    log = read_log(path)
+    t1 = time.time()
+    d = diagnose(log, nominal_model())
+    t2 = time.time()
+    print("log: %s, %d ticks (%.0f s)" % (path, len(log), len(log) * log.dt_s))
+    print("read: %.2f s; diagnose (11 candidates): %.2f s" % (t1 - t0, t2 - t1))
+    print("verdict: " + d.verdict)
+
+
+if __name__ == "__main__":
+    main()

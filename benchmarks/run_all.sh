@@ -1,0 +1,12 @@
+#!/usr/bin/env bash
+# Run every benchmark; figures to benchmarks/results/*.json and *.txt (see RESULTS.md).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+py="${PYTHON:-/work/venv/bin/python}"
+out=benchmarks/results
+mkdir -p "$out"
+"$py" benchmarks/syscalls.py --json "$out/syscalls.json" | tee "$out/syscalls.txt"
+"$py" benchmarks/cpu.py --repeat 7 --json "$out/cpu.json" 2>/dev/null | tee "$out/cpu.txt"
+"$py" benchmarks/startup.py --repeat 3 --json "$out/startup.json" 2>/dev/null | tee "$out/startup.txt"
+"$py" benchmarks/estimate.py --syscalls "$out/syscalls.json" --cpu "$out/cpu.json" \
+    --json "$out/estimate.json" 2>/dev/null | tee "$out/estimate.txt"
