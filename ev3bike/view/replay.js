@@ -174,7 +174,7 @@
   })();
   // side by side: the second bike rides 1.2 bike lengths to the right; the camera backs off to see both
   var sideShift = O && O.mode === "side" ? 1.2 * S.size : 0;
-  if (sideShift) cam.dist *= 1.5;
+  if (sideShift) cam.dist *= 1.3;
 
   function drawPath(fr, idx, tNow, color, dy, centre) {
     ctx.lineCap = "round";
@@ -232,14 +232,27 @@
 
   var state = { t: T0, playing: false, rate: 1, last: null };
   function render() {
-    var s = sample(F, state.t), so = O ? sample(O.frames, state.t) : null;
+    var s = sample(F, state.t), so = O ? sample(O.frames, state.t) : null, soDrawn = so;
+    if (so && O.mode === "ghost") {
+      // overlaid: the second bike's lean, steer, wheels and kickstand on the first bike's
+      // place on the ground, so the poses compare directly (its own path is drawn too)
+      soDrawn = Object.assign({}, so, { x: s.x, y: s.y, psi: s.psi });
+    }
     ctx.setTransform(ctxScale, 0, 0, ctxScale, 0, 0);
     ctx.fillStyle = SKY; ctx.fillRect(0, 0, W, H);
-    // look at the middle of the wheelbase, a little above the ground
+    // look at the middle of the wheelbase, a little above the ground (side by side:
+    // between the two bikes, from far enough to see both wherever their paths went)
     var half = 0.5 * S.frontHub[0];
-    var target = [s.x + half * Math.cos(s.psi), s.y + half * Math.sin(s.psi) + sideShift / 2, -0.18 * S.size];
+    var target = [s.x + half * Math.cos(s.psi), s.y + half * Math.sin(s.psi), -0.18 * S.size];
+    var keepDist = cam.dist;
+    if (so && O.mode === "side") {
+      var ox = so.x + half * Math.cos(so.psi), oy = so.y + sideShift + half * Math.sin(so.psi);
+      cam.dist = Math.max(cam.dist, 1.4 * Math.hypot(ox - target[0], oy - target[1]));
+      target = [(target[0] + ox) / 2, (target[1] + oy) / 2, target[2]];
+    }
     if (!cam.follow) target = overview.target;
     setCamera(target, cam.follow ? s.psi : 0);
+    cam.dist = keepDist;
     // ground and its grid, around the bike
     var R = 60 * gridStep, gx = Math.round(s.x / gridStep) * gridStep, gy = Math.round(s.y / gridStep) * gridStep;
     ctx.beginPath();
@@ -254,23 +267,30 @@
     ctx.strokeStyle = GRID; ctx.lineWidth = 1; ctx.stroke();
     drawPath(F, pathIdx, state.t, PATH, 0, target);
     if (O) drawPath(O.frames, pathIdxO, state.t, GHOST, sideShift, target);
-    var world = pose(s, 0), worldO = O ? pose(so, sideShift) : null;
+    var world = pose(s, 0), worldO = O ? pose(soDrawn, O.mode === "side" ? sideShift : 0) : null;
     shadow(world);
     if (worldO) shadow(worldO);
-    var faces = [];
-    faceList(world, null, 1, faces);
-    if (worldO) faceList(worldO, [232, 135, 30], O.mode === "side" ? 1 : 0.45, faces);
-    faces.sort(function (p, q) { return q.d - p.d; });
-    ctx.lineJoin = "round";
-    for (var i = 0; i < faces.length; i++) {
-      var fc = faces[i];
-      ctx.beginPath();
-      if (!pathPoly(ctx, fc.poly)) continue;
-      ctx.closePath();
-      ctx.globalAlpha = fc.a;
-      ctx.fillStyle = fc.col; ctx.fill();
-      ctx.strokeStyle = fc.col; ctx.lineWidth = 0.6; ctx.stroke();
+    // side by side the two bikes share one depth order; overlaid, the second is a
+    // translucent skin drawn over the first, so it shows where the poses differ and tints where they agree
+    var layers = [[]];
+    faceList(world, null, 1, layers[0]);
+    if (worldO) {
+      if (O.mode === "side") faceList(worldO, [232, 135, 30], 1, layers[0]);
+      else { layers.push([]); faceList(worldO, [232, 135, 30], 0.42, layers[1]); }
     }
+    ctx.lineJoin = "round";
+    layers.forEach(function (faces) {
+      faces.sort(function (p, q) { return q.d - p.d; });
+      for (var i = 0; i < faces.length; i++) {
+        var fc = faces[i];
+        ctx.beginPath();
+        if (!pathPoly(ctx, fc.poly)) continue;
+        ctx.closePath();
+        ctx.globalAlpha = fc.a;
+        ctx.fillStyle = fc.col; ctx.fill();
+        ctx.strokeStyle = fc.col; ctx.lineWidth = 0.6; ctx.stroke();
+      }
+    });
     ctx.globalAlpha = 1;
     hud(s, so);
     drawCharts(state.t);
