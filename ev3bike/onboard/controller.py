@@ -55,4 +55,6 @@ class SteerController(object):
             u = -1.0
         if steer_deg > self.cutoff_motor_deg or -steer_deg > self.cutoff_motor_deg:
             return u, 0, True
-        return u, int(round(100.0 * u)), False
+        # round half away from zero with int(): one builtin call fewer than round()
+        v = 100.0 * u
+        return u, (int(v + 0.5) if v >= 0.0 else -int(0.5 - v)), False

@@ -39,7 +39,7 @@ class RateKeeper(object):
     >>> while True:
     ...     keeper.wait()                       # sleeps until the tick's deadline
     ...     ...                                  # the tick's work
-    ...     duration_us, late_us = keeper.done()
+    ...     duration_us, late_us, t_us = keeper.done()
     ...     if keeper.too_many_overruns: break
     """
 
@@ -78,13 +78,19 @@ class RateKeeper(object):
 
     def elapsed_us(self):
         """Start of the current tick since :meth:`start`, microseconds."""
-        return int(round((self.t_start - self.t0) * 1e6))
+        return int((self.t_start - self.t0) * 1e6 + 0.5)
 
     def done(self):
-        """End the current tick's work: ``(duration_us, late_us)``; set the next deadline."""
+        """End the current tick's work: ``(duration_us, late_us, t_us)``; set the next deadline.
+
+        ``t_us`` is the tick's start since :meth:`start`. (Rounded with
+        ``int(x + 0.5)``: the three are never negative.)
+        """
         t_end = self.hw.now()
-        duration_us = int(round((t_end - self.t_start) * 1e6))
-        late_us = int(round((self.t_start - self.deadline) * 1e6))
+        t_start = self.t_start
+        duration_us = int((t_end - t_start) * 1e6 + 0.5)
+        late_us = int((t_start - self.deadline) * 1e6 + 0.5)
+        t_us = int((t_start - self.t0) * 1e6 + 0.5)
         nxt = self.deadline + self.period
         if t_end > nxt:
             self.overruns += 1
@@ -102,7 +108,7 @@ class RateKeeper(object):
         if late_us > self.max_late_us:
             self.max_late_us = late_us
         self.sum_duration_us += duration_us
-        return duration_us, late_us
+        return duration_us, late_us, t_us
 
     def stats(self):
         """A dict of the loop's figures for the log's end line and the summary."""

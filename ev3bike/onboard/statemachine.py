@@ -107,6 +107,8 @@ class Ride(object):
         self.estimator = KalmanPredictor(gains.schedule, gains.output_matrix)
         self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear)
         self.excitation = NoExcitation()
+        self._exc_next = self.excitation.next_ppm
+        self._has_exc = False
         self.log = None
 
     # -- helpers that write only on change (a sysfs write costs ~1 ms) ------
@@ -218,7 +220,7 @@ class Ride(object):
             k = keeper.wait()
             if not tick(k):
                 return
-            if keeper.too_many_overruns and not self.emergency:
+            if keeper.streak >= keeper.overrun_limit and not self.emergency:
                 self._enter_emergency("overruns", "%d overruns in a row" % keeper.streak, k)
 
     def _tick(self, k):
@@ -264,7 +266,7 @@ class Ride(object):
                 x[0] / _RAD_PER_DEG), k)
             going_on = self._emergency_tick(k)
         elif self.kick_state != DOWN:
-            exc_ppm = self.excitation.next_ppm() if phase == RUN else 0
+            exc_ppm = self._exc_next() if phase == RUN and self._has_exc else 0
             u, steer_pct, cut = self.controller.command(x, exc_ppm * 1e-6, s)
             hw.set_steer_pct(steer_pct)
             self.estimator.update(steer_pct * 0.01, s * self.steer_rad_per_deg,
@@ -279,23 +281,22 @@ class Ride(object):
         self.steer_pct = steer_pct
 
         if sane and phase != CALIBRATE:
-            est = (int(x[0] * 1e6), int(x[1] * 1e6), int(x[2] * 1e6), int(x[3] * 1e6))
-            theta_urad = est[0]
-            if theta_urad > self.peak_theta_urad:
-                self.peak_theta_urad = theta_urad
-            elif -theta_urad > self.peak_theta_urad:
-                self.peak_theta_urad = -theta_urad
+            e0, e1, e2, e3 = int(x[0] * 1e6), int(x[1] * 1e6), int(x[2] * 1e6), int(x[3] * 1e6)
+            if e0 > self.peak_theta_urad:
+                self.peak_theta_urad = e0
+            elif -e0 > self.peak_theta_urad:
+                self.peak_theta_urad = -e0
         else:
-            est = (0, 0, 0, 0)
+            e0 = e1 = e2 = e3 = 0
         keeper = self.keeper
-        duration_us, late_us = keeper.done()
+        duration_us, late_us, t_us = keeper.done()
         if type(g) is not int:
             # two gyros give a float mean; the log has integers only (a NaN logs as 0)
             g = int(round(g)) if g - g == 0.0 else 0
-        self.log.row((k, keeper.elapsed_us(), phase, g, s, self.drive_deg, self.kick_deg,
+        self.log.row((k, t_us, phase, g, s, self.drive_deg, self.kick_deg,
                       self.dist_mm, self.battery_mv, self.speed_mmps, steer_pct,
-                      self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm) + est +
-                     (0 if self.kick_state == DOWN else 1, 1 if cut else 0,
+                      self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm, e0, e1, e2, e3,
+                      0 if self.kick_state == DOWN else 1, 1 if cut else 0,
                       duration_us, late_us, keeper.overruns))
         return going_on
 
@@ -352,6 +353,8 @@ class Ride(object):
         self.phase_tick = k + 1
         self.estimator.reset()
         self.excitation = make_excitation(self.gains.excitation, self.ts)
+        self._exc_next = self.excitation.next_ppm
+        self._has_exc = self.excitation.kind != "none"
         self._drive(self.m.drive_pct)
         return True
 

@@ -48,6 +48,7 @@ def test_overruns_lateness_and_the_streak():
         if keeper.too_many_overruns:
             break
     durations = [r[0] for r in records]
+    assert [r[2] for r in records] == [0, 10000, 23000, 30000, 40000, 52000, 64000]
     lates = [r[1] for r in records]
     assert durations == [2000, 13000, 2000, 2000, 12000, 12000, 12000]
     # tick 1 ran 3 ms past its successor's deadline: tick 2 starts 3 ms late, catches up.
@@ -65,7 +66,8 @@ def test_more_than_a_period_behind_skips_missed_deadlines():
     assert keeper.skipped == 2
     keeper.wait()
     assert clock.t == pytest.approx(100.035) and keeper.deadline == pytest.approx(100.03)
-    duration, late = keeper.done()
+    duration, late, t_us = keeper.done()
+    assert t_us == 35000
     assert late == 5000
 
 
