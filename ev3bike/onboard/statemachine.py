@@ -52,7 +52,7 @@ from ev3bike.onboard.estimator import KalmanPredictor
 from ev3bike.onboard.excitation import NoExcitation, make_excitation
 from ev3bike.onboard.gains import Plain
 from ev3bike.onboard.log import RideLog
-from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, RateKeeper
+from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, SLOT_FREE, RateKeeper
 
 CALIBRATE, RUN, STOP = "calibrate", "run", "stop"
 # Kickstand states. DOWN = pressed on the ground (stalled).
@@ -106,6 +106,9 @@ class Ride(object):
         self.kick_pct = m.kick_down_pct
         self.estimator = KalmanPredictor(gains.schedule, gains.output_matrix)
         self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear)
+        self._command = self.controller.command
+        self._update = self.estimator.update
+        self.run_end_tick = None
         self.excitation = NoExcitation()
         self._exc_next = self.excitation.next_ppm
         self._has_exc = False
@@ -265,19 +268,25 @@ class Ride(object):
             self._enter_emergency("fall", "lean estimate %.1f deg with the kickstand up" % (
                 x[0] / _RAD_PER_DEG), k)
             going_on = self._emergency_tick(k)
-        elif self.kick_state != DOWN:
-            exc_ppm = self._exc_next() if phase == RUN and self._has_exc else 0
-            u, steer_pct, cut = self.controller.command(x, exc_ppm * 1e-6, s)
-            hw.set_steer_pct(steer_pct)
-            self.estimator.update(steer_pct * 0.01, s * self.steer_rad_per_deg,
-                                  (g - self.gyro_offset) * _RAD_PER_DEG)
-            going_on = self._run_tick(k) if phase == RUN else self._stop_tick(k)
         else:
-            # The kickstand holds the lean: no balancing (see the module docstring).
-            if self.steer_pct != 0:
-                hw.set_steer_pct(0)
-            self.steer_deg_now = s
-            going_on = self._run_tick(k) if phase == RUN else self._stop_tick(k)
+            if self.kick_state != DOWN:
+                exc_ppm = self._exc_next() if phase == RUN and self._has_exc else 0
+                u, steer_pct, cut = self._command(x, exc_ppm * 1e-6, s)
+                hw.set_steer_pct(steer_pct)
+                self._update(steer_pct * 0.01, s * self.steer_rad_per_deg,
+                             (g - self.gyro_offset) * _RAD_PER_DEG)
+            else:
+                # The kickstand holds the lean: no balancing (see the module docstring).
+                if self.steer_pct != 0:
+                    hw.set_steer_pct(0)
+                self.steer_deg_now = s
+            if phase == STOP:
+                going_on = self._stop_tick(k)
+            elif slot < SLOT_FREE or k >= self.run_end_tick:
+                # speed, distance or the clock: only these move the run's decisions
+                going_on = self._run_tick(k)
+            else:
+                going_on = True
         self.steer_pct = steer_pct
 
         if sane and phase != CALIBRATE:
@@ -290,7 +299,7 @@ class Ride(object):
             e0 = e1 = e2 = e3 = 0
         keeper = self.keeper
         duration_us, late_us, t_us = keeper.done()
-        if type(g) is not int:
+        if g.__class__ is not int:
             # two gyros give a float mean; the log has integers only (a NaN logs as 0)
             g = int(round(g)) if g - g == 0.0 else 0
         self.log.row((k, t_us, phase, g, s, self.drive_deg, self.kick_deg,
@@ -351,6 +360,7 @@ class Ride(object):
                                                    self.kick_settled_tick))
         self.phase = RUN
         self.phase_tick = k + 1
+        self.run_end_tick = (k + 1 + self.limit_ticks - 1) if self.limit_ticks is not None else 1 << 62
         self.estimator.reset()
         self.excitation = make_excitation(self.gains.excitation, self.ts)
         self._exc_next = self.excitation.next_ppm
@@ -372,7 +382,7 @@ class Ride(object):
             self._kick_state(LOWERING, k)
         if self.dist_mm < self.obstacle_mm:
             self._enter_stop("obstacle", k)
-        elif self.limit_ticks is not None and k + 1 - self.phase_tick >= self.limit_ticks:
+        elif k >= self.run_end_tick:
             self._enter_stop("time_limit", k)
         return True
 
