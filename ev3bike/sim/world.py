@@ -239,7 +239,10 @@ class World:
         self._fallen_x = x
         # A fresh plant state at rest there: the gyro then reads its offset only.
         steer_motor = self.plant.measure(self.state)[0]
-        self.state = self.plant.initial_state(x)
+        state = self.plant.initial_state(x)
+        for sl in getattr(self.plant, "slices", ()):
+            state[..., sl] = self.state[..., sl]     # effects keep their own states (a gyro's bias)
+        self.state = state
         self._steer0_rad += self.plant.measure(self.state)[0] - steer_motor
 
     # -- reading the devices ------------------------------------------------------
