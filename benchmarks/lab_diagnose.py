@@ -16,7 +16,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 def make_log():
     sys.path.insert(0, os.path.join(HERE, "..", "tests", "lab"))
-    import ridegen
+    import lab_ridegen as ridegen
     t = time.time()
     path = ridegen.runtime_ride("/tmp/ev3bike-lab-bench", ("deadzone:width=0.08",), seed=7, duration_s=600.0)
     print("ride: 600 s simulated in %.1f s wall (%.1fx real time)" % (time.time() - t, 600.0 / (time.time() - t)))

@@ -3,7 +3,9 @@
 The effect's parameter is fitted exactly as :mod:`ev3bike.lab.diagnose` fits a
 candidate (on the even 5-s blocks, scored on the odd ones), and the model file
 is written with one more entry in ``effects`` and the fit's standard error and
-held-out error reduction under ``fit``.
+held-out error reduction under ``fit``. The effects already in the model are
+refitted once with the new one in place (their first fit saw the new effect's
+error as theirs).
 """
 import os
 
@@ -24,9 +26,21 @@ def fit_and_add(log, model, name):
     if not fit_mask.any() or not test_mask.any():
         raise UserError("%s: too little free riding to fit an effect" % log.source)
     base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)))
-    f = fit_effect(log, model, name, fit_mask, test_mask, ErrorScale(base, fit_mask, FIT_HORIZONS),
-                   ErrorScale(base, test_mask, SCORE_HORIZONS))
-    return model.with_effect(f.effect), f
+    scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
+    scale_test = ErrorScale(base, test_mask, SCORE_HORIZONS)
+    f = fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test)
+    new = model.with_effect(f.effect)
+    if model.effects:
+        # The effects already in the model were fitted without this one: refit each with the
+        # others held (one pass of coordinate descent), then score the whole on the held-out part.
+        for old in list(model.effects):
+            rest = new.without_effect(old.name)
+            g = fit_effect(log, rest, old.name, fit_mask, test_mask, scale_fit, scale_test)
+            new = rest.with_effect(g.effect, keep_order_of=new)
+        test_error = scale_test.relative(predict(new, log, SCORE_HORIZONS))
+        f.reduction = 1.0 - test_error
+        f.test_error = test_error
+    return new, f
 
 
 def write_model(model, path, fits=(), log_source=None):

@@ -18,7 +18,7 @@
    a penalty of 0.02 per parameter (an extra logged signal an effect reads, as
    the battery voltage, counts as one: with a steady voltage the battery effect
    is a gain error, and the simpler explanation wins). The verdict names the best one only if its
-   held-out reduction is at least 10 % *and* its parameter is more than three
+   held-out reduction is at least 15 % *and* its parameter is more than three
    standard errors from the value at which the effect vanishes; otherwise it
    says there is no significant missing effect. The standard error comes from
    a sandwich (Gauss-Newton) estimate with the per-tick scores summed over
@@ -38,7 +38,7 @@ SCORE_HORIZONS = (5, 10, 25)
 FIT_HORIZONS = (1, 2)
 BURN_IN_TICKS = 50
 BLOCK_S = 5.0
-MIN_REDUCTION = 0.10
+MIN_REDUCTION = 0.15
 MIN_Z = 3.0
 PENALTY_PER_PARAM = 0.02
 

@@ -37,11 +37,22 @@ class LabModel(object):
     def default_name(self):
         return "+".join(["nominal"] + [e.name for e in self.effects])
 
-    def with_effect(self, effect, name=None):
-        """A new model with ``effect`` added (replacing an effect of the same kind)."""
+    def with_effect(self, effect, name=None, keep_order_of=None):
+        """A new model with ``effect`` added (replacing an effect of the same kind).
+
+        ``keep_order_of``: a model whose effect order to keep (the effect goes back to its place).
+        """
         effects = [e for e in self.effects if e.name != effect.name] + [effect]
+        if keep_order_of is not None:
+            order = keep_order_of.effect_names()
+            effects.sort(key=lambda e: order.index(e.name) if e.name in order else len(order))
         m = LabModel(self.params, self.speed_mps, effects, params_ref=self.params_ref)
         m.name = name or m.default_name()
+        return m
+
+    def without_effect(self, name):
+        m = LabModel(self.params, self.speed_mps, [e for e in self.effects if e.name != name],
+                     params_ref=self.params_ref)
         return m
 
     def effect_names(self):

@@ -166,19 +166,19 @@ class Delay(LabEffect):
     def __init__(self, **values):
         Effect.__init__(self, **values)
         # state 0: write index; states 1..: the delay line, one entry per substep
-        self.n_states = 2 + int(math.ceil(self.delay_s / self.min_substep_s))
+        self.n_states = 1 + max(1, int(math.ceil(self.delay_s / self.min_substep_s)))
         self.max_substep_s = 0.001 if self.delay_s > 0 else None
 
     def duty(self, u, states, ctx):
         if self.delay_s <= 0:
             return u
         n = max(1, int(round(self.delay_s / ctx.dt)))
-        n = min(n, self.n_states - 2)
-        line = states[..., 1:2 + n]
-        idx = int(np.ravel(states[..., 0])[0]) % (n + 1)
+        n = min(n, self.n_states - 1)
+        line = states[..., 1:1 + n]
+        idx = int(np.ravel(states[..., 0])[0]) % n
         out = np.array(line[..., idx], copy=True)   # written n substeps ago
         line[..., idx] = u
-        states[..., 0] = (idx + 1) % (n + 1)
+        states[..., 0] = (idx + 1) % n
         return out
 
     def duty_sequence(self, u, dt, battery_v=None):

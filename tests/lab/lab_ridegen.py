@@ -105,16 +105,18 @@ def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, 
     return path
 
 
-def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None, world=()):
+def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None, world=(), amplitude=0.05):
     """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path."""
     import glob
     import io
     from ev3bike.onboard.main import main
 
     os.makedirs(directory, exist_ok=True)
-    tag = "%s-s%d-d%s-t%g%s" % ("_".join(e.replace(":", "-").replace("=", "") for e in effects) or "none",
-                                seed, drive_pct, duration_s, "".join("-" + w.replace("=", "") for w in world))
-    gains = identification_gains(os.path.join(directory, "gains-%s.yaml" % tag), duration_s, drive_pct)
+    tag = "%s-s%d-d%s-t%g-a%g%s" % ("_".join(e.replace(":", "-").replace("=", "") for e in effects) or "none",
+                                    seed, drive_pct, duration_s, amplitude,
+                                    "".join("-" + w.replace("=", "") for w in world))
+    gains = identification_gains(os.path.join(directory, "gains-%s.yaml" % tag), duration_s, drive_pct,
+                                 amplitude=amplitude)
     log_dir = os.path.join(directory, "logs-" + tag)
     argv = ["--once", "--backend", "fake", "--gains", gains, "--seed", str(seed), "--obstacle-m", "none",
             "--log-dir", log_dir]

@@ -1,0 +1,66 @@
+"""The lab's commands end to end on a ride of the real runtime with a hidden dead zone."""
+import os
+
+import numpy as np
+import pytest
+import yaml
+
+import lab_ridegen as ridegen
+from ev3bike.cli import main
+from ev3bike.lab.compare import compare
+from ev3bike.lab.logs import read_log
+from ev3bike.lab.model import load_model
+
+
+@pytest.fixture(scope="module")
+def deadzone_ride(ride_dir):
+    return ridegen.runtime_ride(ride_dir, ("deadzone:width=0.08",), seed=21, duration_s=25.0, amplitude=0.1)
+
+
+def test_compare_add_compare_report(deadzone_ride, tmp_path, capsys):
+    assert main(["lab", "compare", deadzone_ride, "--plots", str(tmp_path / "plots")]) == 0
+    out = capsys.readouterr().out
+    assert "free-run simulation is not a valid comparison" in out
+    assert "10-step" in out and "innovations" in out and "Ljung-Box" in out
+    assert len(os.listdir(str(tmp_path / "plots"))) == 3
+
+    assert main(["lab", "diagnose", deadzone_ride, "--effects", "deadzone,gain,lag"]) == 0
+    out = capsys.readouterr().out
+    assert "verdict: missing effect: deadzone" in out
+    assert "steer-rate reversal" in out and "battery below median" in out
+
+    new = str(tmp_path / "dz.yaml")
+    assert main(["lab", "add", deadzone_ride, "--effect", "deadzone", "--out", new]) == 0
+    data = yaml.safe_load(open(new))
+    assert data["format"] == "ev3bike-model/1" and data["effects"][0]["name"] == "deadzone"
+    assert data["effects"][0]["width"] == pytest.approx(0.08, rel=0.25)
+    assert data["fit"]["deadzone"]["stderr"] > 0
+
+    log = read_log(deadzone_ride)
+    before = compare(log, load_model("lego"))
+    after = compare(log, load_model(new))
+    for k in (5, 10, 25):
+        assert after.fit[k][0] > before.fit[k][0] + 5          # the steer fit rises at every horizon
+
+    # the simulated bike reads the same model file
+    from ev3bike.hal.fake import load_model as fake_load_model
+    params, effects = fake_load_model(new)
+    assert [e.name for e in effects] == ["deadzone"]
+
+    assert main(["lab", "report", deadzone_ride, "--model", "lego", "--model", new,
+                 "--out", str(tmp_path / "rep"), "--no-diagnose"]) == 0
+    text = open(str(tmp_path / "rep" / "report.md")).read()
+    assert "| nominal |" in text and "| nominal+deadzone |" in text
+    pngs = [f for f in os.listdir(str(tmp_path / "rep")) if f.endswith(".png")]
+    assert len(pngs) == 6
+
+
+def test_bad_input_is_one_line(tmp_path, capsys, deadzone_ride):
+    assert main(["lab", "compare", str(tmp_path / "none.csv")]) == 2
+    assert "no such log file" in capsys.readouterr().err
+    assert main(["lab", "add", deadzone_ride, "--effect", "nosuch", "--out", str(tmp_path / "x.yaml")]) == 2
+    assert "unknown effect" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("format: ev3bike-model/1\neffects:\n- {name: lag, tau_s: 9}\n")
+    assert main(["lab", "compare", deadzone_ride, "--model", str(bad)]) == 2
+    assert "tau_s" in capsys.readouterr().err
