@@ -257,7 +257,9 @@ def _world_setting(item, config):
         value = yaml.safe_load(text)
     except yaml.YAMLError:
         raise ConfigError("--world %s" % key, "cannot read value %r" % text)
-    if isinstance(current, tuple) and not isinstance(value, list):
+    if key == "obstacle_m":
+        raise ConfigError("--world obstacle_m", "use --obstacle-m")
+    if key in _TUPLE_SETTINGS and value is not None and not isinstance(value, list):
         value = [value]
     if isinstance(value, list):
         value = tuple(value)
@@ -267,6 +269,7 @@ def _world_setting(item, config):
 
 
 _MISSING = object()
+_TUPLE_SETTINGS = ("torque_noise_power", "gyro_offsets_dps")
 
 
 def _unplug(item):

@@ -40,6 +40,7 @@ from collections import namedtuple
 
 import numpy as np
 
+from ev3bike.errors import ConfigError
 from ev3bike.sim import sensors
 from ev3bike.sim.battery import Battery
 from ev3bike.sim.config import WorldConfig
@@ -80,9 +81,9 @@ class World:
         self.params = p = _params(params)
         self.config = cfg = (config or WorldConfig()).check()
         if p.motor is None:
-            raise ValueError("parameters %s have no steer motor: the simulated bike needs one" % p.source)
+            raise ConfigError("motor", "missing: the simulated bike needs a steer motor", p.source)
         if p.drive is None:
-            raise ValueError("parameters %s have no drive section: the simulated bike needs one" % p.source)
+            raise ConfigError("drive", "missing: the simulated bike needs a drive motor table", p.source)
         if n_gyros < 1:
             raise ValueError("n_gyros must be >= 1")
         self.effects = tuple(parse_effect(e) if isinstance(e, str) else e for e in effects)

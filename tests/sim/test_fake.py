@@ -140,6 +140,9 @@ def test_command_line_options_build_the_simulated_bike(tmp_path):
     default = from_args(parse([]))
     assert default.seed == 0 and default.config.obstacle_m == 3.0 and default.effects == ()
     assert from_args(parse(["--obstacle-m", "none"])).config.obstacle_m is None
+    offsets = from_args(parse(["--world", "gyro_offsets_dps=0.3"]))
+    assert offsets.config.gyro_offsets_dps == (0.3,)
+    assert from_args(parse(["--world", "gyro_offsets_dps=[0.3, -0.2]"])).config.gyro_offsets_dps == (0.3, -0.2)
 
 
 def test_a_lab_model_file_gives_parameters_and_effects(tmp_path):
@@ -161,10 +164,14 @@ def test_bad_options_are_refused_with_a_message_naming_them():
         from_args(parse(["--world", "no_such_setting=1"]))
     with pytest.raises(ConfigError, match="--world"):
         from_args(parse(["--world", "initial_lean_deg"]))
+    with pytest.raises(ConfigError, match="--obstacle-m"):
+        from_args(parse(["--world", "obstacle_m=1"]))
     with pytest.raises(ConfigError, match="unplug"):
         from_args(parse(["--unplug", "gyro"]))
     with pytest.raises(ConfigError, match="effect"):
         from_args(parse(["--effect", "no_such_effect"]))
+    with pytest.raises(ConfigError, match="motor"):
+        from_args(parse(["--params", "benchmark"]))     # Meijaard's bicycle: no steer motor
 
 
 def test_redact_argv_hides_what_the_lab_must_find():
