@@ -263,13 +263,16 @@ def _world_setting(item, config):
         value = [value]
     if isinstance(value, list):
         value = tuple(value)
-    if value is not None and not isinstance(value, (int, float, tuple)) or isinstance(value, bool):
+    items = value if isinstance(value, tuple) else (value,)
+    if value is None and key not in _NONE_SETTINGS or any(
+            isinstance(v, bool) or not isinstance(v, (int, float)) for v in items if v is not None):
         raise ConfigError("--world %s" % key, "expected a number, got %r" % text)
     return key, value
 
 
 _MISSING = object()
 _TUPLE_SETTINGS = ("torque_noise_power", "gyro_offsets_dps")
+_NONE_SETTINGS = ("gyro_noise_hold_s", "gyro_offsets_dps", "steer_stop_deg")
 
 
 def _unplug(item):

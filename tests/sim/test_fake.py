@@ -164,6 +164,11 @@ def test_bad_options_are_refused_with_a_message_naming_them():
         from_args(parse(["--world", "no_such_setting=1"]))
     with pytest.raises(ConfigError, match="--world"):
         from_args(parse(["--world", "initial_lean_deg"]))
+    with pytest.raises(ConfigError, match="--world kick_lag_s"):
+        from_args(parse(["--world", "kick_lag_s=fast"]))
+    with pytest.raises(ConfigError, match="--world kick_lag_s"):
+        from_args(parse(["--world", "kick_lag_s=null"]))
+    assert from_args(parse(["--world", "steer_stop_deg=null"])).config.steer_stop_deg is None
     with pytest.raises(ConfigError, match="--obstacle-m"):
         from_args(parse(["--world", "obstacle_m=1"]))
     with pytest.raises(ConfigError, match="unplug"):
