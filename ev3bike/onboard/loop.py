@@ -58,6 +58,8 @@ class RateKeeper(object):
         self.t0 = None
         self.deadline = None
         self.t_start = None
+        #: Start of the current tick since :meth:`start`, microseconds (set by :meth:`wait`).
+        self.t_us = 0
 
     def start(self):
         """Start the grid now: tick 0 is due at once."""
@@ -72,7 +74,8 @@ class RateKeeper(object):
     def wait(self):
         """Sleep until the next tick is due; return its number."""
         self.hw.sleep_until(self.deadline)
-        self.t_start = self.hw.now()
+        self.t_start = t = self.hw.now()
+        self.t_us = int((t - self.t0) * 1e6 + 0.5)
         self.tick += 1
         return self.tick
 
@@ -90,7 +93,7 @@ class RateKeeper(object):
         t_start = self.t_start
         duration_us = int((t_end - t_start) * 1e6 + 0.5)
         late_us = int((t_start - self.deadline) * 1e6 + 0.5)
-        t_us = int((t_start - self.t0) * 1e6 + 0.5)
+        t_us = self.t_us
         nxt = self.deadline + self.period
         if t_end > nxt:
             self.overruns += 1

@@ -277,7 +277,10 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
         while True:
             hw.open(gains.hardware)
             request = StopRequest()
-            header = [("command", " ".join(["python3 -m ev3bike"] + argv))]
+            shown = argv
+            if fake is not None and hasattr(fake, "redact_argv"):
+                shown = fake.redact_argv(argv)      # a hidden effect stays hidden from the lab
+            header = [("command", " ".join(["python3 -m ev3bike"] + list(shown)))]
             with _Signals(request):
                 result = Ride(hw, gains, args.log_dir, time_limit_s="gains" if args.time_limit is None else args.time_limit,
                               stop_request=request, header_extra=header).run()

@@ -96,10 +96,13 @@ class Ride(object):
         self.steer_rad_per_deg = _RAD_PER_DEG / self.gear
         self.m_per_drive_deg = _RAD_PER_DEG * hwc["drive"]["wheel_radius_m"]
         self.n_slow = m.slow_read_every
-        self.calib_ticks = max(1, int(round(m.calibrate_s / ts)))
-        self.limit_ticks = None if not self.time_limit_s else max(1, int(round(self.time_limit_s / ts)))
-        self.ramp_ticks = int(round(m.stop_ramp_s / ts))
-        self.kick_timeout_ticks = self.calib_ticks
+        # Phase timings in integer microseconds of the ride's clock (not tick counts: a
+        # ride with overruns still calibrates for calibrate_s).
+        self.period_us = int(round(ts * 1e6))
+        self.calib_us = int(round(m.calibrate_s * 1e6))
+        self.limit_us = None if not self.time_limit_s else int(round(self.time_limit_s * 1e6))
+        self.ramp_us = int(round(m.stop_ramp_s * 1e6))
+        self.kick_timeout_us = self.calib_us
         self.obstacle_mm = int(round(m.obstacle_cm * 10.0))
         self.fall_rad = m.fall_lean_deg * _RAD_PER_DEG
         self.kick_up_deg = m.kick_up_deg
@@ -108,7 +111,8 @@ class Ride(object):
         self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear)
         self._command = self.controller.command
         self._update = self.estimator.update
-        self.run_end_tick = None
+        self.run_end_us = None
+        self.phase_us = 0
         self.excitation = NoExcitation()
         self._exc_next = self.excitation.next_ppm
         self._has_exc = False
@@ -160,8 +164,9 @@ class Ride(object):
     def run(self):
         """Ride once; return :class:`RideResult`. Every motor is off when it returns or raises."""
         hw = self.hw
-        self.log = RideLog.create(self.log_dir, self._header(),
-                                  flush_every=max(1, int(1.0 / self.ts)))
+        # Flushed by time in the tick (below); flush_every only bounds the memory.
+        self.log = RideLog.create(self.log_dir, self._header(), flush_every=max(100, int(2.0 / self.ts)))
+        self.flush_due_us = 1000000
         self.keeper = RateKeeper(hw, self.ts, self.m.overrun_limit)
         self.phase = CALIBRATE
         self.reason = None
@@ -188,10 +193,11 @@ class Ride(object):
         self.battery_mv = 0
         self.peak_theta_urad = 0
         self.peak_steer_deg = 0
-        self.phase_tick = 0
+        self.phase_us = 0
         self.stop_from_pct = 0
         self.steer_cut = 0
         self.steer_deg_now = 0
+        self.t_us = 0
         error = None
         detail = ""
         try:
@@ -229,6 +235,7 @@ class Ride(object):
     def _tick(self, k):
         """One tick: read, decide, write, log. False when the ride is over."""
         hw = self.hw
+        self.t_us = self.keeper.t_us
         g = hw.gyro_dps()
         s = hw.steer_deg()
         slot = k % self.n_slow
@@ -282,7 +289,7 @@ class Ride(object):
                 self.steer_deg_now = s
             if phase == STOP:
                 going_on = self._stop_tick(k)
-            elif slot < SLOT_FREE or k >= self.run_end_tick:
+            elif slot < SLOT_FREE or self.t_us >= self.run_end_us:
                 # speed, distance or the clock: only these move the run's decisions
                 going_on = self._run_tick(k)
             else:
@@ -307,6 +314,10 @@ class Ride(object):
                       self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm, e0, e1, e2, e3,
                       0 if self.kick_state == DOWN else 1, 1 if cut else 0,
                       duration_us, late_us, keeper.overruns))
+        if t_us >= self.flush_due_us:
+            # at least once a second of the ride's clock, however many ticks that was
+            self.log.flush()
+            self.flush_due_us = t_us + 1000000
         return going_on
 
     # -- slow reads ----------------------------------------------------------
@@ -343,7 +354,7 @@ class Ride(object):
         if self.kick_state == DOWN:
             self.gyro_sum += g
             self.gyro_n += 1
-        if k + 1 < self.calib_ticks:
+        if self.t_us + self.period_us < self.calib_us:
             return True
         if self.kick_state != DOWN or self.gyro_n < self.m.kick_stall_ticks:
             self.calibration = {"ok": False}
@@ -359,8 +370,8 @@ class Ride(object):
                          "kick_settled_tick=%d" % (self.gyro_offset, self.kick_zero, self.gyro_n,
                                                    self.kick_settled_tick))
         self.phase = RUN
-        self.phase_tick = k + 1
-        self.run_end_tick = (k + 1 + self.limit_ticks - 1) if self.limit_ticks is not None else 1 << 62
+        self.phase_us = self.t_us
+        self.run_end_us = self.t_us + self.limit_us if self.limit_us is not None else 1 << 62
         self.estimator.reset()
         self.excitation = make_excitation(self.gains.excitation, self.ts)
         self._exc_next = self.excitation.next_ppm
@@ -382,27 +393,27 @@ class Ride(object):
             self._kick_state(LOWERING, k)
         if self.dist_mm < self.obstacle_mm:
             self._enter_stop("obstacle", k)
-        elif k >= self.run_end_tick:
+        elif self.t_us >= self.run_end_us:
             self._enter_stop("time_limit", k)
         return True
 
     def _enter_stop(self, reason, k):
         self.reason = reason
         self.phase = STOP
-        self.phase_tick = k + 1
+        self.phase_us = self.t_us
         self.stop_from_pct = self.drive_pct or 0
         if self.kick_state != DOWN:
             self._kick_state(LOWERING, k)
 
     def _stop_tick(self, k):
-        n = k + 1 - self.phase_tick
-        if self.ramp_ticks > n:
-            self._drive(int(round(self.stop_from_pct * (self.ramp_ticks - n) / float(self.ramp_ticks))))
+        n = self.t_us - self.phase_us
+        if self.ramp_us > n:
+            self._drive(int(round(self.stop_from_pct * (self.ramp_us - n) / float(self.ramp_us))))
         else:
             self._drive(0)
         if self.drive_pct == 0 and self.kick_state == DOWN:
             return False
-        return n < self.ramp_ticks + self.kick_timeout_ticks
+        return n < self.ramp_us + self.kick_timeout_us
 
     def _enter_emergency(self, reason, detail, k):
         self.reason = reason
@@ -410,7 +421,7 @@ class Ride(object):
         self.fault = True
         self.emergency = True
         self.phase = STOP
-        self.phase_tick = k + 1
+        self.phase_us = self.t_us
         self.hw.set_steer_pct(0)
         self._drive(0)
         if self.kick_state != DOWN:
@@ -419,7 +430,7 @@ class Ride(object):
     def _emergency_tick(self, k):
         if self.kick_state == DOWN:
             return False
-        return k + 1 - self.phase_tick < self.kick_timeout_ticks
+        return self.t_us - self.phase_us < self.kick_timeout_us
 
     def _stop_outside_loop(self, quick):
         """After an exception: zero steer and drive, press the kickstand down where it still answers."""

@@ -253,3 +253,23 @@ def test_calibration_fails_when_the_kickstand_never_settles(tmp_path, gains_doc)
     assert 90 not in df.drive_pct.values and set(df.drive_pct) == {0}
     assert (df.steer_pct == 0).all()
     _assert_safe_end(hw)
+
+
+def test_the_log_reaches_the_file_at_least_once_a_second_of_ride_time(tmp_path, gains_doc):
+    """Slow ticks (6 ms per device access, so 12-24 ms a tick): flushes follow the clock, not the row count."""
+    import glob
+    lags = []
+
+    def gyro(t):
+        paths = glob.glob(str(tmp_path / "ride-*.csv"))
+        if paths:
+            with open(paths[0]) as f:
+                rows = [l for l in f if l[:1].isdigit()]
+            last = int(rows[-1].split(",")[1]) / 1e6 if rows else 0.0
+            lags.append(t - last)
+        return 3
+    hw = ScriptedHardware(gyro=gyro, access_cost_s=0.006, obstacle_m=None)
+    hw, r, df = _ride(tmp_path, gains_doc, hw=hw, overrun_limit=100000, time_limit_s=4.0)
+    assert r.reason == "time_limit" and df.late_us.max() > 0 and len(df) < 500
+    assert max(lags) < 1.0 + 0.05        # one second plus a tick or two
+    assert max(lags) > 0.5               # (the rows did wait in memory in between)
