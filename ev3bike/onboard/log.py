@@ -10,9 +10,10 @@ The columns are those of docs/architecture.md; docs/log.md explains each.
 Why integers only: the brick has no FPU, so formatting a float is a long
 software routine; a row of 24 ``%d`` fields costs no float formatting at all.
 Rows are kept in memory and written with one unbuffered ``write`` of whole
-lines at least once a second (every ``flush_every`` rows) and at every comment
-line, so a process killed with SIGKILL leaves a file that ends on a complete
-row.
+lines: the ride flushes once a second of its clock (:mod:`.statemachine`),
+:meth:`RideLog.row` every ``flush_every`` rows, and every comment line
+flushes, so a process killed with SIGKILL leaves a file that ends on a
+complete row.
 
 Python 3.5, standard library only.
 """
@@ -63,7 +64,9 @@ class RideLog(object):
     def __init__(self, path, raw, flush_every=100):
         self.path = path
         self._raw = raw
-        self._rows = []
+        #: Formatted rows not yet written. A hot loop may append ``ROW_FORMAT % values``
+        #: here itself (one C call instead of :meth:`row`) and call :meth:`flush` on its clock.
+        self.rows = []
         self.flush_every = flush_every
         self.rows_written = 0
         self.flushes = 0
@@ -91,16 +94,17 @@ class RideLog(object):
 
     def row(self, values):
         """Append one tick's row; the file gets it at the next flush."""
-        rows = self._rows
+        rows = self.rows
         rows.append(ROW_FORMAT % values)
         if len(rows) >= self.flush_every:
             self.flush()
 
     def flush(self):
-        if self._rows and not self.closed:
-            text = "".join(self._rows)
-            self.rows_written += len(self._rows)
-            self._rows = []
+        rows = self.rows
+        if rows and not self.closed:
+            text = "".join(rows)
+            self.rows_written += len(rows)
+            del rows[:]         # in place: appenders keep their reference
             self._write(text)
 
     def comment(self, key, text):

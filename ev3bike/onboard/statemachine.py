@@ -51,7 +51,7 @@ from ev3bike.onboard.controller import SteerController
 from ev3bike.onboard.estimator import KalmanPredictor
 from ev3bike.onboard.excitation import NoExcitation, make_excitation
 from ev3bike.onboard.gains import Plain
-from ev3bike.onboard.log import RideLog
+from ev3bike.onboard.log import ROW_FORMAT, RideLog
 from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, SLOT_FREE, RateKeeper
 
 CALIBRATE, RUN, STOP = "calibrate", "run", "stop"
@@ -165,7 +165,8 @@ class Ride(object):
         """Ride once; return :class:`RideResult`. Every motor is off when it returns or raises."""
         hw = self.hw
         # Flushed by time in the tick (below); flush_every only bounds the memory.
-        self.log = RideLog.create(self.log_dir, self._header(), flush_every=max(100, int(2.0 / self.ts)))
+        self.log = RideLog.create(self.log_dir, self._header())
+        self._append_row = self.log.rows.append
         self.flush_due_us = 1000000
         self.keeper = RateKeeper(hw, self.ts, self.m.overrun_limit)
         self.phase = CALIBRATE
@@ -309,11 +310,12 @@ class Ride(object):
         if g.__class__ is not int:
             # two gyros give a float mean; the log has integers only (a NaN logs as 0)
             g = int(round(g)) if g - g == 0.0 else 0
-        self.log.row((k, t_us, phase, g, s, self.drive_deg, self.kick_deg,
-                      self.dist_mm, self.battery_mv, self.speed_mmps, steer_pct,
-                      self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm, e0, e1, e2, e3,
-                      0 if self.kick_state == DOWN else 1, 1 if cut else 0,
-                      duration_us, late_us, keeper.overruns))
+        self._append_row(ROW_FORMAT % (
+            k, t_us, phase, g, s, self.drive_deg, self.kick_deg,
+            self.dist_mm, self.battery_mv, self.speed_mmps, steer_pct,
+            self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm, e0, e1, e2, e3,
+            0 if self.kick_state == DOWN else 1, 1 if cut else 0,
+            duration_us, late_us, keeper.overruns))
         if t_us >= self.flush_due_us:
             # at least once a second of the ride's clock, however many ticks that was
             self.log.flush()
