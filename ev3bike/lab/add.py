@@ -54,3 +54,30 @@ def write_model(model, path, fits=(), log_source=None):
         fh.write("# ev3bike lab model: bike parameters + physical effects (docs/lab.md)\n")
         fh.write(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
     return path
+
+
+class EffectEstimator(object):
+    """scikit-learn-like face of ``lab add``: ``fit(log, model)``, ``predict(log)``, ``score(log)``.
+
+    >>> est = EffectEstimator("deadzone").fit(log, load_model("lego"))
+    >>> est.value_, est.stderr_, est.model_          # fitted parameter, its standard error, the new model
+    >>> est.score(other_log)                          # mean 10-step fit % (steer, gyro) on another ride
+    """
+
+    def __init__(self, name):
+        self.name = name
+
+    def fit(self, log, model):
+        self.model_, self.fit_ = fit_and_add(log, model, self.name)
+        self.value_ = self.fit_.value
+        self.stderr_ = self.fit_.stderr
+        return self
+
+    def predict(self, log, horizons=SCORE_HORIZONS):
+        """k-step-ahead predictions (:class:`ev3bike.lab.predict.Prediction`) of the fitted model."""
+        return predict(self.model_, log, horizons)
+
+    def score(self, log, k=10):
+        """Mean over the two channels of the k-step fit % on ``log``."""
+        from ev3bike.lab.compare import compare
+        return float(sum(compare(log, self.model_, horizons=(1, k)).fit[k]) / 2.0)

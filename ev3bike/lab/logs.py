@@ -36,6 +36,13 @@ class RideLog(object):
         self.warnings = warnings
         self.source = source
         self.n = len(columns["tick"])
+        self._cache = {}
+
+    def _cached(self, key, make):
+        """Derived arrays are computed once (a fit evaluates hundreds of models on one log)."""
+        if key not in self._cache:
+            self._cache[key] = make()
+        return self._cache[key]
 
     def __len__(self):
         return self.n
@@ -46,7 +53,7 @@ class RideLog(object):
     # -- the signals in SI units -------------------------------------------
     @property
     def t_s(self):
-        return self.columns["t_us"] * 1e-6
+        return self._cached("t_s", lambda: self.columns["t_us"] * 1e-6)
 
     @property
     def dt_s(self):
@@ -58,7 +65,7 @@ class RideLog(object):
     @property
     def u(self):
         """Duty fraction the steer motor got this tick (``steer_pct / 100``: rounded and cut)."""
-        return self.columns["steer_pct"] / 100.0
+        return self._cached("u", lambda: self.columns["steer_pct"] / 100.0)
 
     @property
     def u_cmd(self):
@@ -67,19 +74,19 @@ class RideLog(object):
 
     @property
     def steer_rad(self):
-        return np.radians(self.columns["steer_deg"])
+        return self._cached("steer_rad", lambda: np.radians(self.columns["steer_deg"]))
 
     @property
     def gyro_raw_rps(self):
-        return np.radians(self.columns["gyro_dps"])
+        return self._cached("gyro_raw_rps", lambda: np.radians(self.columns["gyro_dps"]))
 
     @property
     def speed_mps(self):
-        return self.columns["speed_mmps"] / 1000.0
+        return self._cached("speed_mps", lambda: self.columns["speed_mmps"] / 1000.0)
 
     @property
     def battery_v(self):
-        return self.columns["battery_mv"] / 1000.0
+        return self._cached("battery_v", lambda: self.columns["battery_mv"] / 1000.0)
 
     @property
     def phase(self):
@@ -90,6 +97,9 @@ class RideLog(object):
 
     def free_mask(self):
         """Ticks where the bike balances on its own: running, kickstand up, steer motor on."""
+        return self._cached("free", self._free_mask)
+
+    def _free_mask(self):
         m = (self.phase == "run") & (self.columns["kick_up"] > 0)
         if "steer_cut" in self.columns:
             m &= self.columns["steer_cut"] == 0
@@ -97,7 +107,11 @@ class RideLog(object):
 
     def segments(self, mask=None, min_len=50):
         """``[(start, stop), ...]`` runs of consecutive free ticks with monotonic time."""
-        mask = self.free_mask() if mask is None else mask
+        if mask is None:
+            return list(self._cached(("segments", min_len), lambda: self._segments(self.free_mask(), min_len)))
+        return self._segments(mask, min_len)
+
+    def _segments(self, mask, min_len):
         breaks = np.zeros(self.n, dtype=bool)
         breaks[1:] = np.diff(self.columns["t_us"]) <= 0
         out = []

@@ -83,18 +83,24 @@ class Plant(object):
         self.S = S
 
 
+def _rows(X, M):
+    """``X @ M.T`` for a tall ``X`` (n, k) and a small ``M``: einsum's own loop, not a
+    multi-threaded BLAS call, which is up to 8x slower for these shapes on a busy machine."""
+    return np.einsum("nj,ij->ni", X, M)
+
+
 def _lti_run(F, Bw, w, x0):
     """``x[k+1] = F x[k] + Bw w[k]``, ``x[0] = x0``: all k, by modal lfilter."""
     lam, V = np.linalg.eig(F)
     Vi = np.linalg.inv(V)
-    s = w @ (Vi @ Bw).T                 # (N, n) complex drive of each mode
+    s = _rows(w, Vi @ Bw)                # (N, n) complex drive of each mode
     z0 = Vi @ x0
     n = len(w)
     z = np.empty((n, len(lam)), dtype=complex)
     for i, l in enumerate(lam):
         zi, _ = lfilter([0.0, 1.0], [1.0, -l], s[:, i], zi=[z0[i]])
         z[:, i] = zi
-    return (z @ V.T).real
+    return _rows(z, V).real
 
 
 class Prepared(object):
@@ -118,7 +124,6 @@ class Prepared(object):
         self.gyro_offset = gyro_offset_rps(log, corr)
         self.gyro_effects = gyro_effects
         self.y = np.column_stack([log.steer_rad, corr - self.gyro_offset])
-        self.y_raw = np.column_stack([log.steer_rad, r])
         self.segments = log.segments()
         self.torque_effects = [e for e in model.effects if e.stage == "torque"]
         self.steer_effects = [e for e in model.effects if e.stage == "steer"]
@@ -179,11 +184,11 @@ def estimate_states(prep, plant):
         xy = cache[key]
         xu = _lti_run(F, plant.Bd[:, None], prep.u_eff[a:b, None], np.zeros(4))
         xp = xy + xu                                           # x[k|k-1]
-        xs = xp + (y - xp @ plant.C.T) @ plant.Lf.T            # x[k|k]
+        xs = xp + _rows(y - _rows(xp, plant.C), plant.Lf)      # x[k|k]
         if prep.torque_effects:
             fric = _friction(prep.torque_effects, xs)
             xp = xp + _lti_run(F, plant.Gd[:, 1:2], fric[:, None], np.zeros(4))
-            xs = xp + (y - xp @ plant.C.T) @ plant.Lf.T
+            xs = xp + _rows(y - _rows(xp, plant.C), plant.Lf)
         xf[a:b] = xs
     return xf
 
@@ -205,6 +210,39 @@ def plant_for(model, dt):
     return _PLANTS[key]
 
 
+def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted):
+    """Run the model ahead from ``x[t|t]`` for the starts ``at``; ``shifted(j)`` indexes ``t + j``."""
+    X = xf[at]
+    m = prep.y[at, 0]                     # encoder reading at the start (backlash memory)
+    Ad = plant.Ad
+    Bd, Gd2 = plant.Bd, plant.Gd[:, 1]
+    C = plant.C
+    for j in range(1, max(horizons) + 1):
+        uj = prep.u_eff[shifted(j - 1)]
+        Xn = _rows(X, Ad) + uj[:, None] * Bd
+        if prep.torque_effects:
+            Xn += _friction(prep.torque_effects, X)[:, None] * Gd2
+        X = Xn
+        steer = X[:, 1]
+        if prep.steer_effects:
+            for e in prep.steer_effects:
+                h = 0.5 * e.width_rad
+                m = np.clip(m, steer - h, steer + h)
+            steer = m
+        if j in yhat:
+            idx = shifted(j)
+            gyro = _rows(X, C[1:2])[:, 0]
+            if prep.gyro_effects:
+                # back to what the gyro reads, then to the offset-corrected scale the
+                # measurements were put on (so every model is scored on the same y)
+                raw = gyro + prep.gyro_offset
+                for e in prep.gyro_effects:
+                    raw = e.gyro_forward(raw, prep.t[idx])
+                gyro = raw
+            yhat[j][idx, 0] = steer
+            yhat[j][idx, 1] = gyro
+
+
 def predict(model, log, horizons=HORIZONS, plant=None, stride=1):
     """k-step-ahead predictions of ``model`` on ``log`` for each horizon (ticks).
 
@@ -218,43 +256,21 @@ def predict(model, log, horizons=HORIZONS, plant=None, stride=1):
     yhat = {k: np.full((N, 2), np.nan) for k in horizons}
     starts = []
     for a, b in prep.segments:
+        if b - kmax <= a:
+            continue
         s = np.arange(a, b - kmax, stride)
         starts.append(s)
+        if stride == 1:
+            # contiguous starts: slices (views) instead of index arrays
+            _run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j))
+        else:
+            _run_ahead(prep, plant, xf, horizons, yhat, s, lambda j, s=s: s + j)
     starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
-    if len(starts):
-        X = xf[starts].copy()
-        m = prep.y[starts, 0].copy()          # encoder reading at the start (backlash memory)
-        AdT = plant.Ad.T
-        Bd, Gd2 = plant.Bd, plant.Gd[:, 1]
-        C = plant.C
-        for j in range(1, kmax + 1):
-            uj = prep.u_eff[starts + j - 1]
-            Xn = X @ AdT + uj[:, None] * Bd
-            if prep.torque_effects:
-                Xn += _friction(prep.torque_effects, X)[:, None] * Gd2
-            X = Xn
-            steer = X[:, 1]
-            if prep.steer_effects:
-                for e in prep.steer_effects:
-                    h = 0.5 * e.width_rad
-                    m = np.clip(m, steer - h, steer + h)
-                steer = m
-            if j in yhat:
-                idx = starts + j
-                gyro = X @ C[1]
-                if prep.gyro_effects:
-                    # back to what the gyro reads, then to the offset-corrected scale the
-                    # measurements were put on (so every model is scored on the same y)
-                    raw = gyro + prep.gyro_offset
-                    for e in prep.gyro_effects:
-                        raw = e.gyro_forward(raw, prep.t[idx])
-                    gyro = raw
-                yhat[j][idx, 0] = steer
-                yhat[j][idx, 1] = gyro
     # Score every model against the same measured readings: raw gyro minus the
     # raw calibration offset (for a model without gyro effects this is prep.y).
-    y = np.column_stack([log.steer_rad, log.gyro_raw_rps - gyro_offset_rps(log)])
+    y = log._cached("y_measured", lambda: np.column_stack([log.steer_rad, log.gyro_raw_rps - gyro_offset_rps(log)]))
     if prep.gyro_effects:
+        off = log._cached("gyro_offset", lambda: gyro_offset_rps(log))
         for k in horizons:
-            yhat[k][:, 1] -= gyro_offset_rps(log)
+            yhat[k][:, 1] -= off
     return Prediction(model, log, horizons, y, yhat, xf, starts, prep, plant)

@@ -64,3 +64,13 @@ def test_bad_input_is_one_line(tmp_path, capsys, deadzone_ride):
     bad.write_text("format: ev3bike-model/1\neffects:\n- {name: lag, tau_s: 9}\n")
     assert main(["lab", "compare", deadzone_ride, "--model", str(bad)]) == 2
     assert "tau_s" in capsys.readouterr().err
+
+
+def test_python_face(deadzone_ride):
+    from ev3bike.lab import EffectEstimator, compare as lab_compare
+    log = read_log(deadzone_ride)
+    est = EffectEstimator("deadzone").fit(log, load_model("lego"))
+    assert est.value_ == pytest.approx(0.08, rel=0.25) and est.stderr_ > 0
+    nominal = float(np.mean(lab_compare(log, load_model("lego"), horizons=(1, 10)).fit[10]))
+    assert est.score(log) > nominal
+    assert est.predict(log).yhat[10].shape == (len(log), 2)
