@@ -46,6 +46,7 @@ import math
 import time
 
 from ev3bike import __version__
+from ev3bike.errors import UserError
 from ev3bike.hal.interface import DeviceLost
 from ev3bike.onboard.controller import SteerController
 from ev3bike.onboard.estimator import KalmanPredictor
@@ -164,8 +165,11 @@ class Ride(object):
     def run(self):
         """Ride once; return :class:`RideResult`. Every motor is off when it returns or raises."""
         hw = self.hw
-        # Flushed by time in the tick (below); flush_every only bounds the memory.
-        self.log = RideLog.create(self.log_dir, self._header())
+        try:
+            self.log = RideLog.create(self.log_dir, self._header())
+        except OSError as exc:      # before any motor moves
+            raise UserError("log directory %s: %s" % (self.log_dir, exc.strerror or exc))
+        # The tick appends its rows itself and flushes once a second of the ride's clock.
         self._append_row = self.log.rows.append
         self.flush_due_us = 1000000
         self.keeper = RateKeeper(hw, self.ts, self.m.overrun_limit)

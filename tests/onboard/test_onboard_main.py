@@ -268,3 +268,12 @@ def test_the_ev3_start_up_imports_only_the_brick_modules(tmp_path, gains_doc):
     brick = {"ev3bike", "ev3bike.errors", "ev3bike.__main__", "ev3bike.hal", "ev3bike.hal.interface",
              "ev3bike.hal.ev3", "ev3bike.onboard"}
     assert all(n in brick or n.startswith("ev3bike.onboard.") for n in ours), ours
+
+
+def test_an_unwritable_log_directory_is_a_clear_error(tmp_path, gains_doc):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    status, out, err, made = _run_main(["--once", "--gains", path, "--log-dir", str(blocker / "logs")])
+    assert status == 2 and "ev3bike: error: log directory" in err
+    assert made[0].writes == []           # no motor was told anything
