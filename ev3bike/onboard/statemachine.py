@@ -52,7 +52,7 @@ from ev3bike.onboard.controller import SteerController
 from ev3bike.onboard.estimator import KalmanPredictor
 from ev3bike.onboard.excitation import NoExcitation, make_excitation
 from ev3bike.onboard.gains import Plain
-from ev3bike.onboard.log import ROW_FORMAT, RideLog
+from ev3bike.onboard.log import RideLog
 from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, SLOT_FREE, RateKeeper
 
 CALIBRATE, RUN, STOP = "calibrate", "run", "stop"
@@ -169,8 +169,8 @@ class Ride(object):
             self.log = RideLog.create(self.log_dir, self._header())
         except OSError as exc:      # before any motor moves
             raise UserError("log directory %s: %s" % (self.log_dir, exc.strerror or exc))
-        # The tick appends its rows itself and flushes once a second of the ride's clock.
-        self._append_row = self.log.rows.append
+        # Bound once (benchmarks/cpu.py wraps it); the tick also flushes once a second of the ride's clock.
+        self._log_row = self.log.row
         self.flush_due_us = 1000000
         self.keeper = RateKeeper(hw, self.ts, self.m.overrun_limit)
         self.phase = CALIBRATE
@@ -314,7 +314,7 @@ class Ride(object):
         if g.__class__ is not int:
             # two gyros give a float mean; the log has integers only (a NaN logs as 0)
             g = int(round(g)) if g - g == 0.0 else 0
-        self._append_row(ROW_FORMAT % (
+        self._log_row((
             k, t_us, phase, g, s, self.drive_deg, self.kick_deg,
             self.dist_mm, self.battery_mv, self.speed_mmps, steer_pct,
             self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm, e0, e1, e2, e3,
