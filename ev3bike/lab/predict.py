@@ -36,7 +36,7 @@ from scipy.linalg import expm, solve_discrete_are
 from scipy.signal import lfilter
 
 from ev3bike.lab.logs import gyro_offset_rps
-from ev3bike.physics.statespace import speed_polynomial
+from ev3bike.physics.statespace import motor_constants, speed_polynomial
 
 HORIZONS = (1, 5, 10, 25)
 CHANNELS = ("steer", "gyro")
@@ -115,6 +115,11 @@ class Prepared(object):
         for e in model.effects:
             if e.stage == "duty":
                 u = e.duty_sequence(u, self.dt, battery)
+        self.gap = None
+        for e in model.effects:
+            if e.stage == "mechanics" and hasattr(e, "gap_sequence"):
+                k, beta, J = motor_constants(model.params)
+                u, self.gap = e.gap_sequence(u, self.dt, k, beta, J)
         self.u_eff = u
         r = log.gyro_raw_rps
         gyro_effects = [e for e in model.effects if e.stage == "gyro"]
@@ -123,10 +128,10 @@ class Prepared(object):
             corr = e.gyro_correct(corr, self.t)
         self.gyro_offset = gyro_offset_rps(log, corr)
         self.gyro_effects = gyro_effects
-        self.y = np.column_stack([log.steer_rad, corr - self.gyro_offset])
+        steer = log.steer_rad if self.gap is None else log.steer_rad - self.gap   # the fork, for the filter
+        self.y = np.column_stack([steer, corr - self.gyro_offset])
         self.segments = log.segments()
         self.torque_effects = [e for e in model.effects if e.stage == "torque"]
-        self.steer_effects = [e for e in model.effects if e.stage == "steer"]
 
 
 class Prediction(object):
@@ -213,7 +218,6 @@ def plant_for(model, dt):
 def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted):
     """Run the model ahead from ``x[t|t]`` for the starts ``at``; ``shifted(j)`` indexes ``t + j``."""
     X = xf[at]
-    m = prep.y[at, 0]                     # encoder reading at the start (backlash memory)
     Ad = plant.Ad
     Bd, Gd2 = plant.Bd, plant.Gd[:, 1]
     C = plant.C
@@ -224,13 +228,10 @@ def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted):
             Xn += _friction(prep.torque_effects, X)[:, None] * Gd2
         X = Xn
         steer = X[:, 1]
-        if prep.steer_effects:
-            for e in prep.steer_effects:
-                h = 0.5 * e.width_rad
-                m = np.clip(m, steer - h, steer + h)
-            steer = m
         if j in yhat:
             idx = shifted(j)
+            if prep.gap is not None:
+                steer = steer + prep.gap[idx]        # the encoder reads the motor: fork + gap
             gyro = _rows(X, C[1:2])[:, 0]
             if prep.gyro_effects:
                 # back to what the gyro reads, then to the offset-corrected scale the

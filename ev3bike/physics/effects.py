@@ -256,8 +256,8 @@ class Backlash(LabEffect):
              "shows the fork only up to the play, and at every reversal the motor turns through the "
              "gap without moving the fork. Acts on the mechanics: the plant splits motor shaft and "
              "fork, coupled when |motor - fork| exceeds width_rad/2 (stiff, damped contact).")
-    signature = ("Steer residual bursts of about width/2 after each steer-rate reversal; a hysteresis "
-                 "loop between encoder and fork; a small limit cycle about upright.")
+    signature = ("Steer residual bursts after each reversal of the duty: the encoder jumps by the play "
+                 "while the fork, without motor torque, keeps going; a small limit cycle about upright.")
     parameters = (ParamSpec("width_rad", 0.06, 0.0, 0.3, "rad", "total play between motor and fork"),)
     null = {"width_rad": 0.0}
     search = {"width_rad": (0.0, 0.2)}
@@ -270,10 +270,46 @@ class Backlash(LabEffect):
     def steer_play(self):
         return 0.5 * self.width_rad, self.contact_stiffness, self.contact_damping
 
-    def play_sequence(self, delta, m0):
-        """Kinematic play operator for the lab: the encoder ``m`` stays within ``delta +- w/2``."""
+    def gap_sequence(self, u, dt, k, beta, inertia):
+        """Tick-level form for the lab: ``(u_eff, gap)`` over a log from the duty alone.
+
+        ``gap`` = motor angle - fork angle, in ``[-w/2, w/2]``. While the teeth touch on
+        the side the duty pushes, the fork gets the whole torque (``u_eff = u``) and the
+        encoder reads ``fork + gap``. When the duty reverses, the motor leaves the tooth
+        and crosses the gap on its own, ``J w' = k u - beta w`` (its rate ``w`` relative
+        to the fork, whose own motion is neglected), the fork getting no motor torque
+        (``u_eff = 0``) until the gap is crossed. The gap's state depends on past duties
+        only, so the lab's linear filter corrects the encoder by it and predicts with it.
+        """
+        u = np.asarray(u, dtype=float)
         h = 0.5 * self.width_rad
-        return np.clip(m0, delta - h, delta + h)
+        n = len(u)
+        u_eff = np.empty(n)
+        gap = np.empty(n)
+        if h <= 0:
+            u_eff[:] = u
+            gap[:] = 0.0
+            return u_eff, gap
+        a = math.exp(-dt * beta / inertia)
+        g, w = h, 0.0           # start engaged, pushing right
+        for i in range(n):
+            ui = float(u[i])
+            gap[i] = g
+            side = 1.0 if ui > 0 else (-1.0 if ui < 0 else 0.0)
+            if side != 0.0 and g * side >= h - 1e-12:
+                u_eff[i] = ui               # engaged on the pushing side
+                w = 0.0
+                continue
+            u_eff[i] = 0.0
+            w_inf = k * ui / beta
+            w_next = w_inf + (w - w_inf) * a
+            g += w_inf * dt + (w - w_inf) * (1.0 - a) * inertia / beta   # exact travel over the tick
+            w = w_next
+            if g > h:
+                g, w = h, 0.0
+            elif g < -h:
+                g, w = -h, 0.0
+        return u_eff, gap
 
 
 # ---------------------------------------------------------------- sensors
