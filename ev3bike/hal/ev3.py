@@ -43,7 +43,7 @@ the steer gear is the runtime's (``fork angle = sign * motor_deg / gear``).
 import os
 import time
 
-from ev3bike.errors import ConfigError
+from ev3bike.errors import ConfigError, UserError
 from ev3bike.hal.interface import DeviceLost, Hardware
 
 _pread = os.pread
@@ -201,11 +201,15 @@ class Ev3Hardware(Hardware):
         if os.path.abspath(self.sysfs_root) != "/sys":
             # ev3dev2 decides its platform when ev3dev2.motor is first imported.
             os.environ["FAKE_SYS"] = "1"
-        import ev3dev2
-        import ev3dev2.motor
-        import ev3dev2.power
-        import ev3dev2.sensor
-        import ev3dev2.sensor.lego
+        try:
+            import ev3dev2
+            import ev3dev2.motor
+            import ev3dev2.power
+            import ev3dev2.sensor
+            import ev3dev2.sensor.lego
+        except ImportError as exc:
+            raise UserError("the ev3 backend needs python-ev3dev2 (on the brick: apt-get install "
+                            "python3-ev3dev2; on a PC: pip install python-ev3dev2): %s" % exc)
         ev3dev2.Device.DEVICE_ROOT_PATH = os.path.join(self.sysfs_root, "class")
         self._ev3dev2_version = getattr(ev3dev2, "__version__", "unknown")
         return ev3dev2

@@ -207,3 +207,19 @@ def test_ev3_module_imports_no_ev3dev2_until_open():
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('ev3dev2', 'numpy', 'yaml')))")
     out = subprocess.check_output([sys.executable, "-c", code], text=True)
     assert out.strip() == "[]"
+
+
+def test_missing_ev3dev2_is_a_one_line_user_error(tmp_path):
+    import subprocess
+    import sys
+    code = ("import sys; sys.modules['ev3dev2'] = None\n"
+            "from ev3bike.errors import UserError\n"
+            "from ev3bike.hal.ev3 import Ev3Hardware\n"
+            "from conftest import HARDWARE\n"
+            "try:\n"
+            "    Ev3Hardware(sysfs_root=%r).open(HARDWARE)\n"
+            "except UserError as exc:\n"
+            "    print('UserError:', exc)\n" % str(tmp_path))
+    out = subprocess.check_output([sys.executable, "-c", code], text=True,
+                                  cwd=os.path.dirname(os.path.abspath(__file__)))
+    assert out.startswith("UserError: the ev3 backend needs python-ev3dev2")

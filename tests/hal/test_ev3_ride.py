@@ -2,6 +2,7 @@
 import copy
 import csv
 import os
+import re
 
 import pytest
 
@@ -163,9 +164,17 @@ def _start_ride_process(tmp_path, time_limit):
 
     tree = build_tree(str(tmp_path / "sys"), load_gains(GAINS).hardware)
     logs = tmp_path / "logs"
+    # These rides run in real time: on a loaded test machine ten late ticks in a row
+    # would (rightly) stop them for overruns, which is not what these tests are about.
+    with open(GAINS) as f:
+        text = f.read()
+    assert re.search(r"^  overrun_limit: \d+", text, re.M)
+    gains_path = str(tmp_path / "gains.yaml")
+    with open(gains_path, "w") as f:
+        f.write(re.sub(r"^  overrun_limit: \d+", "  overrun_limit: 100000", text, flags=re.M))
     proc = subprocess.Popen(
         [sys.executable, "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
-         "--gains", GAINS, "--log-dir", str(logs), "--time-limit", str(time_limit)],
+         "--gains", gains_path, "--log-dir", str(logs), "--time-limit", str(time_limit)],
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(tmp_path))
     return tree, logs, proc
 
