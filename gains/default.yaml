@@ -8,8 +8,8 @@ format: ev3bike-gains/1           # schema of this file (docs/gains.md); the loa
 provenance:                       # where these numbers came from (the brick does not use them)
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
-  params_sha256: "9263892d4b59501df849be12719e936ad9f1102ea6bc263d6a11847f277ad083" # SHA-256 of the parameters file's bytes
-  date: "2026-12-13T03:02:25Z"    # UTC, when this file was written
+  params_sha256: "f4294029bd7d6178b1cdcb2a97b03343072c3ee943607011e0cf82b25f4cce50" # SHA-256 of the parameters file's bytes
+  date: "2026-12-13T03:30:08Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [10.0, 0.0, 0.0, 0.0]

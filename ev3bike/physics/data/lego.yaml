@@ -41,13 +41,13 @@ bodies:
         axis_distances: [0.023, 0.023, 0]     # Appendix A: + (mB*2+mD)*0.023^2 on Ixx and Iyy
         blocks:
           - {name: B (fork leg), shape: cylinder, mass: 0.0016, length: 0.07, diameter: 0.005, axis: z,
-             axis_distances: [0.028, 0.028, 0.016], draw_at: [0.0, -0.028, 0.0]}
+             axis_distances: [0.028, 0.028, 0.016], draw_at: [-0.012, -0.028, 0.014]}
           # Appendix A's IzzBC counts one fork leg only; kept as printed so the numbers match its script.
           - {name: C (fork leg), shape: cylinder, mass: 0.0016, length: 0.07, diameter: 0.005, axis: z,
-             axis_distances: [0.028, 0.028, 0.016], counted_axes: [x, y], draw_at: [0.0, 0.028, 0.0]}
-          - {name: D (hub), shape: box, mass: 0.0084, size: [0.024, 0.04, 0.014], draw_at: [0.0, 0, -0.03]}
+             axis_distances: [0.028, 0.028, 0.016], counted_axes: [x, y], draw_at: [-0.012, 0.028, 0.014]}
+          - {name: D (hub), shape: box, mass: 0.0084, size: [0.024, 0.04, 0.014], draw_at: [-0.012, 0, -0.028]}
       - {name: E (steer shaft), shape: cylinder, mass: 0.0016, length: 0.07, diameter: 0.005, axis: z,
-         draw_at: [0.0, 0, 0.0]}
+         draw_at: [-0.012, 0, -0.063]}
   front_wheel:              # fw, Meijaard's F: wheel R and axle A
     mass: 0.0297
     radius: 0.041
