@@ -78,7 +78,7 @@ def nominal_model(params="lego", speed_mps=None):
 
 
 def load_model(path_or_name=None):
-    """A model file; ``None`` or a parameters name (``lego``) gives the nominal model."""
+    """A model file; ``None``, a parameters name (``lego``) or a parameters file gives the nominal model."""
     if path_or_name is None:
         return nominal_model("lego")
     if not os.path.exists(path_or_name) or not path_or_name.endswith((".yaml", ".yml")):
@@ -92,6 +92,8 @@ def load_model(path_or_name=None):
             raise ConfigError("model", "not YAML: %s" % exc, source=path_or_name)
     if not isinstance(data, dict):
         raise ConfigError("model", "expected a mapping", source=path_or_name)
+    if str(data.get("format", "")).startswith("ev3bike-params/"):
+        return nominal_model(path_or_name)          # a bike parameters file: its nominal model
     if data.get("format") != FORMAT:
         raise ConfigError("format", "expected %r, got %r" % (FORMAT, data.get("format")), source=path_or_name)
     ref = data.get("params", "lego")
