@@ -15,6 +15,7 @@ Both ride the same simulated bike through the same fake kernel
 simulated bike and the fake kernel: not the tick's work) so it can be taken
 out. Not a test; run by the scripts of this folder.
 """
+import functools
 import math
 import os
 import sys
@@ -56,7 +57,9 @@ class TimedClock(object):
 
     def __init__(self, world, on_enter=None, on_exit=None):
         self.world = world
-        self.now = world.now
+        # A C-level callable, as time.monotonic is on the brick, so that the
+        # call counts do not gain a Python call per now().
+        self.now = functools.partial(getattr, world, "_t") if hasattr(world, "_t") else world.now
         self.world_cpu_s = 0.0
         self.tick_cpu_s = []
         self.on_enter = on_enter

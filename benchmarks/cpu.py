@@ -19,6 +19,7 @@ Prints a table and a JSON line.
 """
 import argparse
 import csv
+import functools
 import io
 import json
 import os
@@ -135,15 +136,28 @@ class CallCounter(object):
 
 
 def _profile_hooks(profile):
+    """Pause/resume the counter around world steps, as C calls (no Python frame to count)."""
     if profile is None:
         return None, None
+    return (functools.partial(setattr, profile, "paused", True),
+            functools.partial(setattr, profile, "paused", False))
 
-    def enter():
-        profile.paused = True
 
-    def leave():
-        profile.paused = False
-    return enter, leave
+def counting_overhead(n=1000):
+    """Calls per tick that the measuring clock itself adds (counted around a world that does nothing)."""
+    class Still(object):
+        _t = 0.0
+
+        def sleep_until(self, t):
+            pass
+    counter = CallCounter()
+    clock = _rig.TimedClock(Still(), *_profile_hooks(counter))
+    sys.setprofile(counter.event)
+    for i in range(n):
+        clock.sleep_until(i)
+    sys.setprofile(None)
+    # One Python call per tick (sleep_until) is the real clock's too: not overhead.
+    return max(0.0, counter.calls / float(n) - 1.0), counter.c_calls / float(n)
 
 
 def clock_overhead_us(n=20000):
@@ -197,6 +211,7 @@ def main(argv=None):
     prof_base = CallCounter()
     r_base = run_baseline(gains, r_on["ticks"], prof_base)
     rows = row_cost(r_on["sample_row"])
+    extra_py, extra_c = counting_overhead()
     figures = {
         "ticks": ticks, "repeat": args.repeat, "python": sys.version.split()[0],
         "onboard_cpu_us_per_tick": on_us, "baseline_cpu_us_per_tick": base_us,
@@ -209,6 +224,7 @@ def main(argv=None):
         "onboard_c_calls_per_tick": prof_on.c_calls / float(r_on["ticks"]),
         "baseline_py_calls_per_tick": prof_base.calls / float(r_base["ticks"]),
         "baseline_c_calls_per_tick": prof_base.c_calls / float(r_base["ticks"]),
+        "counting_overhead_py_c_per_tick": [extra_py, extra_c],
         "onboard_floats_per_log_row": r_on["floats_per_row"],
         "baseline_floats_per_log_row": r_base["floats_per_row"],
     }
@@ -226,6 +242,8 @@ def main(argv=None):
           % (figures["onboard_py_calls_per_tick"], figures["baseline_py_calls_per_tick"]))
     print("C calls per tick       onboard %7.1f       baseline %7.1f"
           % (figures["onboard_c_calls_per_tick"], figures["baseline_c_calls_per_tick"]))
+    print("  (the counts include the measuring clock's %.1f Python and %.1f C calls per tick;"
+          " sleep_until and now() are the brick's too)" % (extra_py, extra_c))
     print("floats per log row     onboard %7.1f       baseline %7.1f"
           % (figures["onboard_floats_per_log_row"], figures["baseline_floats_per_log_row"]))
     print("log row formatting     onboard %7.2f us    baseline %7.2f us"

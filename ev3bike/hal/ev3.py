@@ -365,8 +365,13 @@ class Ev3Hardware(Hardware):
     def set_steer_pct(self, pct):
         pct = self._steer_sign * pct
         if pct != self._steer_last:
+            # _duty_bytes inlined: this runs every tick.
+            if pct > 100:
+                pct = 100
+            elif pct < -100:
+                pct = -100
             try:
-                _pwrite(self._steer_duty_fd, _duty_bytes(pct), 0)
+                _pwrite(self._steer_duty_fd, b"%d\n" % pct, 0)
             except OSError as exc:
                 raise self._lost("steer motor", self._steer.port, exc)
             self._steer_last = pct
