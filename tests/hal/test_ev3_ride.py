@@ -79,19 +79,28 @@ def test_reversed_mounting_rides_the_same(tmp_path, gains):
     assert logs[0] == logs[1]
 
 
-def test_same_ride_as_the_fake_backend(tmp_path, gains):
-    """The sysfs path adds nothing and loses nothing: same seed, same log rows as FakeHardware."""
+@pytest.mark.parametrize("gyros", [1, 2])
+def test_same_ride_as_the_fake_backend(tmp_path, gains, gyros):
+    """The sysfs path adds nothing and loses nothing: same seed, same log rows as FakeHardware.
+
+    With two gyros (thesis 3.3) both backends give the runtime the mean of the two.
+    """
     from ev3bike.hal.fake import FakeHardware
 
-    rig = Rig(tmp_path / "sys", gains.hardware, seed=0)
+    hw_cfg = dict(gains.hardware)
+    if gyros == 2:
+        hw_cfg["gyros"] = [{"port": "in2", "sign": 1}, {"port": "in3", "sign": -1}]
+    g = with_hardware(gains, hw_cfg)
+    rig = Rig(tmp_path / "sys", hw_cfg, seed=0)
     try:
-        rig.hw.open(gains.hardware)
-        via_sysfs = Ride(rig.hw, gains, str(tmp_path / "a"), time_limit_s=3.0).run()
+        rig.hw.open(hw_cfg)
+        via_sysfs = Ride(rig.hw, g, str(tmp_path / "a"), time_limit_s=3.0).run()
     finally:
         rig.close()
     fake = FakeHardware(seed=0)
-    fake.open(gains.hardware)
-    direct = Ride(fake, gains, str(tmp_path / "b"), time_limit_s=3.0).run()
+    fake.open(hw_cfg)
+    direct = Ride(fake, g, str(tmp_path / "b"), time_limit_s=3.0).run()
+    assert not via_sysfs.fault, via_sysfs
     assert via_sysfs.reason == direct.reason
     assert read_log(via_sysfs.log_path)[0] == read_log(direct.log_path)[0]
 
