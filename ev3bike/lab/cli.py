@@ -38,10 +38,12 @@ def register(subparsers):
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("motor-id", help="steer motor identification from step responses (thesis 2.4)")
-    p.add_argument("log", help="motor-step log without load")
+    p.add_argument("log", nargs="?", help="motor-step log without load")
     p.add_argument("--bar-log", help="second run with the inertial bar (I_c = 0.0076 kg m^2)")
     p.add_argument("--bar-inertia", type=float, default=0.0076, help="kg m^2 (thesis: 0.0076)")
     p.add_argument("--v-max", type=float, default=None, help="V (default: the lego parameters' v_max)")
+    p.add_argument("--thesis", action="store_true",
+                   help="redo the thesis's own arithmetic from its tables 2.1/2.2 and show its mismatch")
     p.set_defaults(func=cmd_motor_id)
 
 
@@ -100,7 +102,13 @@ def cmd_report(args):
 
 
 def cmd_motor_id(args):
-    from ev3bike.lab.motorid import motor_id
+    from ev3bike.lab.motorid import motor_id, thesis_check
+    if args.thesis:
+        print(thesis_check().summary())
+        if not args.log:
+            return 0
+    if not args.log:
+        raise UserError("motor-id: give a motor-step log (or --thesis)")
     r = motor_id(args.log, args.bar_log, bar_inertia=args.bar_inertia, v_max=args.v_max)
     print(r.summary())
     return 0

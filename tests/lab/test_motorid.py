@@ -95,3 +95,13 @@ def test_parse_duties():
     for bad in ("", "40,x", "0", "120"):
         with pytest.raises(UserError):
             parse_duties(bad)
+
+
+def test_cli_thesis_and_logs(tmp_path, capsys):
+    from ev3bike.cli import main
+    assert main(["lab", "motor-id", "--thesis"]) == 0
+    assert "2.8x" in capsys.readouterr().out
+    free = simulated_steps(str(tmp_path / "free.csv"), J)
+    assert main(["lab", "motor-id", free]) == 0
+    assert "tau = 0.04" in capsys.readouterr().out
+    assert main(["lab", "motor-id"]) == 2
