@@ -273,3 +273,11 @@ def test_the_log_reaches_the_file_at_least_once_a_second_of_ride_time(tmp_path, 
     assert r.reason == "time_limit" and df.late_us.max() > 0 and len(df) < 500
     assert max(lags) < 1.0 + 0.05        # one second plus a tick or two
     assert max(lags) > 0.5               # (the rows did wait in memory in between)
+
+
+def test_two_gyros_float_mean_is_logged_as_an_integer(tmp_path, gains_doc):
+    gains_doc["hardware"]["gyros"] = [{"port": "in2", "sign": 1}, {"port": "in3", "sign": 1}]
+    hw, r, df = _ride(tmp_path, gains_doc, hw=ScriptedHardware(gyro=lambda t: 2.5 if t < 3.5 else -1.5))
+    assert r.calibration["gyro_offset_dps"] == pytest.approx(2.5)     # the mean keeps its half
+    # Python's round(): half to even
+    assert set(df.gyro_dps[df.t_us < 3400000]) == {2} and set(df.gyro_dps[df.t_us > 3600000]) == {-2}
