@@ -206,8 +206,9 @@ def test_a_streak_of_overruns(tmp_path, gains_doc):
     _assert_safe_end(hw)
 
 
-def test_a_device_lost_mid_run(tmp_path, gains_doc):
-    hw = ScriptedHardware(fail={"steer_deg": 5.0}, obstacle_m=None)
+@pytest.mark.parametrize("exc", [None, OSError], ids=["DeviceLost", "OSError"])
+def test_a_device_lost_mid_run(tmp_path, gains_doc, exc):
+    hw = ScriptedHardware(fail={"steer_deg": 5.0}, fail_exc=exc, obstacle_m=None)
     hw, r, df = _ride(tmp_path, gains_doc, hw=hw)
     assert r.reason == "device_lost" and "steer_deg" in r.detail
     assert _kick_pressed_after(hw, 5.0)            # the kickstand still answers: pressed down
