@@ -16,8 +16,8 @@
    (1 = no change).
 3. **Decide.** Candidates are ranked by held-out reduction ``1 - E_test`` minus
    a penalty of 0.02 per parameter (an extra logged signal an effect reads, as
-   the battery voltage, counts as one: with a steady voltage the battery effect
-   is a gain error, and the simpler explanation wins). The verdict names the best one only if its
+   the battery voltage, counts as half a one: with a steady voltage the battery
+   effect ties with a gain error, and the simpler explanation wins). The verdict names the best one only if its
    held-out reduction is at least 15 % *and* its parameter is more than three
    standard errors from the value at which the effect vanishes; otherwise it
    says there is no significant missing effect. The standard error comes from
@@ -93,8 +93,9 @@ class EffectFit(object):
     """One candidate: the effect fitted, its uncertainty and its held-out score."""
 
     def __init__(self, name, effect, param, value, stderr, fit_error, test_error, n_params):
-        # an effect that reads an extra logged signal (the battery voltage) pays for it as a parameter
-        n_params = n_params + len(getattr(type(effect), "extra_signals", ()))
+        # an effect that reads an extra logged signal (the battery voltage) pays half a parameter
+        # for it: with a steady voltage it ties with the simpler gain error, which then wins
+        n_params = n_params + 0.5 * len(getattr(type(effect), "extra_signals", ()))
         self.name = name
         self.effect = effect
         self.param = param
