@@ -135,13 +135,9 @@ def test_a_ride_with_a_hidden_effect_logs_nothing_about_it(tmp_path):
         header = [line for line in f if line.startswith("#")]
     assert any("backend: fake" in line for line in header)
     assert any("seed: 0" in line for line in header)
-    assert not any("deadzone" in line or "0.06" in line for line in header
-                   if not line.startswith("# command:"))
+    assert not any("deadzone" in line or "0.06" in line for line in header)
 
 
-@pytest.mark.xfail(strict=False, reason=(
-    "onboard finding, reported: main writes the whole command line to the log header, "
-    "--effect included; ev3bike.hal.fake.redact_argv(argv) gives a safe one"))
 def test_the_log_command_line_does_not_reveal_the_effect(tmp_path):
     status, out, hw = _ride(["--seed", "0", "--effect", "deadzone:width=0.06", "--time-limit", "1"], tmp_path)
     (log,) = os.listdir(str(tmp_path))
