@@ -202,15 +202,18 @@ def wait_for_go(stdin, button_fd, out):
             stdin_fd = stdin.fileno()
         except (AttributeError, ValueError, OSError):
             stdin_fd = None
-    out.write("Press Enter%s to ride again (gains file reloaded), Ctrl-C to quit.\n"
+    out.write("Press Enter%s to ride again (gains file reloaded), q then Enter or Ctrl-C to quit.\n"
               % (" or the centre button" if button_fd is not None else ""))
     out.flush()
     while stdin_fd is not None or button_fd is not None:
         fds = [fd for fd in (stdin_fd, button_fd) if fd is not None]
         ready, _, _ = select.select(fds, [], [])
         if stdin_fd in ready:
-            if stdin.readline() == "":
+            line = stdin.readline()
+            if line == "":
                 stdin_fd = None     # end of input: the button may still come
+            elif line.strip().lower() in ("q", "quit", "exit"):
+                return False
             else:
                 return True
         if button_fd is not None and button_fd in ready:

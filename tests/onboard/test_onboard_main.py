@@ -187,6 +187,19 @@ def test_resident_mode_reloads_the_gains_between_rides(tmp_path, gains_doc):
     assert first.drive_pct.max() == 90 and second.drive_pct.max() == 80
 
 
+def test_resident_mode_quits_on_q(tmp_path, gains_doc):
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    logs = tmp_path / "logs"
+    done = subprocess.run([sys.executable, "-m", "ev3bike", "--backend", "fake", "--gains", path,
+                           "--log-dir", str(logs), "--time-limit", "1", "--obstacle-m", "none"],
+                          input="q\n\n\n", capture_output=True, text=True, env=_env(), cwd=str(tmp_path),
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.count("stopped: time_limit") == 1     # the Enters after q are never read
+    assert len(os.listdir(str(logs))) == 1
+
+
 # -- signals: a real process on a real-time scripted bike ----------------------------------
 SIGNAL_CHILD = r"""
 import sys
