@@ -96,7 +96,8 @@ def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, 
     here = os.path.dirname(os.path.abspath(__file__))
     with open(os.path.join(here, "..", "..", "gains", "default.yaml")) as f:
         data = yaml.safe_load(f)
-    data["excitation"] = {"kind": "prbs", "amplitude": amplitude, "period_ticks": period_ticks, "seed": seed}
+    data["excitation"] = ({"kind": "prbs", "amplitude": amplitude, "period_ticks": period_ticks, "seed": seed}
+                          if amplitude else {"kind": "none"})
     data["machine"]["time_limit_s"] = float(duration_s)
     if drive_pct is not None:
         data["machine"]["drive_pct"] = int(drive_pct)
