@@ -92,7 +92,7 @@ class ErrorScale(object):
 class EffectFit(object):
     """One candidate: the effect fitted, its uncertainty and its held-out score."""
 
-    def __init__(self, name, effect, param, value, stderr, fit_error, test_error, n_params):
+    def __init__(self, name, effect, param, value, stderr, fit_error, test_error, n_params, null=None):
         # an effect that reads an extra logged signal (the battery voltage) pays half a parameter
         # for it: with a steady voltage it ties with the simpler gain error, which then wins
         n_params = n_params + 0.5 * len(getattr(type(effect), "extra_signals", ()))
@@ -106,7 +106,7 @@ class EffectFit(object):
         self.n_params = n_params
         self.reduction = 1.0 - test_error
         self.score = self.reduction - PENALTY_PER_PARAM * n_params
-        null = type(effect).null.get(param)
+        null = type(effect).null.get(param) if null is None else null
         self.null = null
         if null is None:
             self.z = float("inf") if stderr > 0 else 0.0
@@ -149,8 +149,10 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
     stderr = _stderr(log, model_at, best, (hi - lo) * 1e-3, scale_fit, (spec.lower, spec.upper))
     m = model_at(best)
     test_error = scale_test.relative(predict(m, log, SCORE_HORIZONS))
+    # the speed effect vanishes at the model's own frozen speed
+    null = model.speed_mps if cls.stage == "speed" else None
     return EffectFit(name, cls(**{spec.name: float(best)}), spec.name, float(best), stderr,
-                     float(best_cost), test_error, len(cls.parameters))
+                     float(best_cost), test_error, len(cls.parameters), null=null)
 
 
 def _stderr(log, model_at, v, h, scale, bounds, block_ticks=100):
