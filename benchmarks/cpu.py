@@ -23,7 +23,9 @@ import functools
 import io
 import json
 import os
+import resource
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -160,6 +162,22 @@ def counting_overhead(n=1000):
     return max(0.0, counter.calls / float(n) - 1.0), counter.c_calls / float(n)
 
 
+START_PYTHON = "/usr/bin/python3" if os.path.exists("/usr/bin/python3") else sys.executable
+
+
+def start_cpu_s(repeat=3):
+    """Smallest CPU time (user + sys) of ``python3 -c pass``: the brick estimate's anchor, taken
+    between the rides so that it sees the same machine load (``benchmarks/estimate.py``)."""
+    best = None
+    for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([START_PYTHON, "-c", "pass"], check=True)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        best = t if best is None or t < best else best
+    return best
+
+
 def clock_overhead_us(n=20000):
     """CPU per tick that TimedClock adds around a world that does nothing (in both figures)."""
     class Still(object):
@@ -193,7 +211,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     gains = _rig.load_gains()
     run_onboard(gains)              # warm-up: imports, caches
-    on, base, on_run = [], [], []
+    on, base, on_run, starts = [], [], [], []
     ticks = None
     for _ in range(args.repeat):
         r = run_onboard(gains)
@@ -202,6 +220,7 @@ def main(argv=None):
         on_run.append(r["by_phase"]["run"][0])
         b = run_baseline(gains, ticks)
         base.append(b["cpu_s"] / b["n"])
+        starts.append(start_cpu_s())
     on_us = statistics.median(on) * 1e6
     on_run_us = statistics.median(on_run) * 1e6
     base_us = statistics.median(base) * 1e6
@@ -219,6 +238,7 @@ def main(argv=None):
         "onboard_run_phase_cpu_us_per_tick": on_run_us, "onboard_run_phase_over_baseline": on_run_us / base_us,
         "onboard_by_phase_last": {k: [v[0] * 1e6, v[1]] for k, v in r["by_phase"].items()},
         "clock_measuring_overhead_us": overhead_us,
+        "python_start_cpu_s": statistics.median(starts), "python_start": START_PYTHON,
         "onboard_cpu_us_all": [x * 1e6 for x in on], "baseline_cpu_us_all": [x * 1e6 for x in base],
         "onboard_py_calls_per_tick": prof_on.calls / float(r_on["ticks"]),
         "onboard_c_calls_per_tick": prof_on.c_calls / float(r_on["ticks"]),
@@ -246,6 +266,7 @@ def main(argv=None):
           " sleep_until and now() are the brick's too)" % (extra_py, extra_c))
     print("floats per log row     onboard %7.1f       baseline %7.1f"
           % (figures["onboard_floats_per_log_row"], figures["baseline_floats_per_log_row"]))
+    print("python3 -c pass CPU (the estimate's anchor, same runs): %.1f ms" % (figures["python_start_cpu_s"] * 1e3))
     print("log row formatting     onboard %7.2f us    baseline %7.2f us"
           % (rows["onboard_row_us"], rows["baseline_row_us"]))
     if args.json:

@@ -19,7 +19,8 @@ Nothing here ran on a brick. The model:
   "Not found"), so ``F`` comes from the one whole-interpreter figure there is:
   a bare ``python3`` starts in ~2 s on the brick (ev3dev-lang-python#937, in
   DESIGN.md and the research notes) and ``F = 2 s / (CPU time of
-  /usr/bin/python3 -c pass here)``. The brick's figure includes reading the
+  /usr/bin/python3 -c pass here)``, measured by ``cpu.py`` between its rides
+  so that both see the same machine load. The brick's figure includes reading the
   SD card, so this ``F`` leans high for pure computation; the PC's ``T_pc``
   includes cold caches (the simulated bike runs between ticks), so it leans
   high too. The estimate is printed for ``F`` and ``F / 2``, each with both
@@ -65,8 +66,12 @@ def main(argv=None):
         sc = json.load(f)
     with open(args.cpu) as f:
         cpu = json.load(f)
-    python = shutil.which("python3", path="/usr/bin") or sys.executable
-    start_s = start_cpu_s(python)
+    if "python_start_cpu_s" in cpu:
+        # Measured by cpu.py between its rides: the same machine load as T_pc.
+        python, start_s = cpu["python_start"], cpu["python_start_cpu_s"]
+    else:
+        python = shutil.which("python3", path="/usr/bin") or sys.executable
+        start_s = start_cpu_s(python)
     f_start = BRICK_START_S / start_s
     rows = []
     for name, n_sys, t_pc in (("onboard", sc["onboard"]["per_tick"], cpu["onboard_cpu_us_per_tick"]),

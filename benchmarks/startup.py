@@ -14,7 +14,7 @@ ev3dev2, yaml, standard library, anything else), checks that numpy, scipy,
 filterpy and matplotlib are absent, and times the interpreter alone
 (``python -X importtime -c pass``) for comparison. Also measures the two
 anchors of the brick estimate (``benchmarks/estimate.py``): the interpreter's
-start-up and the import of the ev3dev2 modules the backend uses, in wall time.
+start-up and the import of the ev3dev2 modules the backend uses, in CPU time.
 Prints a table and a JSON line.
 """
 import argparse
@@ -22,10 +22,10 @@ import json
 import os
 import re
 import shutil
+import resource
 import subprocess
 import sys
 import tempfile
-import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _rig  # noqa: E402
@@ -63,6 +63,9 @@ def ride_importtime(work, repeat):
     root = os.path.join(work, "sys")
     build_tree(root, gains.hardware)
     best = None
+    # The first run compiles the sources (this machine sets PYTHONDONTWRITEBYTECODE; the brick
+    # keeps __pycache__); the others load cached bytecode from a private PYTHONPYCACHEPREFIX.
+    cmd, first = _ride_once(work, root)
     for _ in range(repeat):
         cmd, modules = _ride_once(work, root)
         if best is None:
@@ -71,12 +74,14 @@ def ride_importtime(work, repeat):
             mins = dict((m[0], m) for m in modules)
             best = [(n, min(s, mins.get(n, (n, s))[1]), min(c, mins.get(n, (n, s, c))[2]), d)
                     for n, s, c, d in best]
-    return cmd, best
+    return cmd, best, first
 
 
 def _ride_once(work, root):
     env = dict(os.environ)
     env.pop("FAKE_SYS", None)
+    env.pop("PYTHONDONTWRITEBYTECODE", None)
+    env["PYTHONPYCACHEPREFIX"] = os.path.join(work, "pycache")
     cmd = [sys.executable, "-X", "importtime", "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", root,
            "--once", "--time-limit", "0.1", "--log-dir", os.path.join(work, "logs"), "--gains", _rig.GAINS]
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=work, env=env)
@@ -85,13 +90,17 @@ def _ride_once(work, root):
     return cmd, parse_importtime(proc.stderr)
 
 
-def wall(cmd, repeat):
-    times = []
+def cpu_time(cmd, repeat):
+    """Smallest CPU time (user + sys) of a child process over ``repeat`` runs: steadier than wall time
+    on a shared machine."""
+    best = None
     for _ in range(repeat):
-        start = time.perf_counter()
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
         subprocess.run(cmd, check=True, capture_output=True)
-        times.append(time.perf_counter() - start)
-    return min(times)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        best = t if best is None or t < best else best
+    return best
 
 
 def main(argv=None):
@@ -101,13 +110,13 @@ def main(argv=None):
     args = parser.parse_args(argv)
     work = tempfile.mkdtemp(prefix="ev3bike-startup-")
     try:
-        cmd, modules = ride_importtime(work, args.repeat)
+        cmd, modules, first = ride_importtime(work, args.repeat)
     finally:
         shutil.rmtree(work)
     bare = None
     for _ in range(args.repeat):
         run = parse_importtime(subprocess.run([sys.executable, "-X", "importtime", "-c", "pass"],
-                                              capture_output=True, text=True).stderr)
+                                              capture_output=True, text=True).stderr)  # stdlib: cached
         if bare is None or sum(m[1] for m in run) < sum(m[1] for m in bare):
             bare = run
     bare_names = set(m[0] for m in bare)
@@ -120,9 +129,9 @@ def main(argv=None):
     forbidden = sorted(m[0] for m in modules if any(m[0] == f or m[0].startswith(f + ".") for f in FORBIDDEN))
     others = sorted(m[0] for m in modules if group(m[0]) == "other")
     top_ev3dev2 = [m for m in modules if m[0] == "ev3dev2.sensor.lego" or m[0] == "ev3dev2.motor"]
-    start_s = wall([sys.executable, "-c", "pass"], args.repeat)
+    start_s = cpu_time([sys.executable, "-c", "pass"], max(5, args.repeat))
     env_cmd = [sys.executable, "-c", "import os; os.environ['FAKE_SYS'] = '1'; " + EV3DEV2_IMPORT]
-    ev3dev2_s = wall(env_cmd, args.repeat) - start_s
+    ev3dev2_s = cpu_time(env_cmd, max(5, args.repeat)) - start_s
     figures = {
         "command": " ".join(cmd[:1] + ["-X", "importtime", "-m", "ev3bike"] + cmd[5:]),
         "modules": len(modules), "modules_beyond_bare_interpreter": len(extra),
@@ -131,12 +140,16 @@ def main(argv=None):
         "groups": {k: {"modules": v[0], "self_us": v[1]} for k, v in groups.items()},
         "forbidden_present": forbidden, "other_modules": others,
         "ev3dev2_cumulative_us": {m[0]: m[2] for m in top_ev3dev2},
+        "first_run_self_us_total": sum(m[1] for m in first),
+        "first_run_ev3bike_self_us": sum(m[1] for m in first if group(m[0]) == "ev3bike"),
         "slowest_self_us": sorted(((m[1], m[0]) for m in modules), reverse=True)[:10],
-        "wall_python_start_s": start_s, "wall_ev3dev2_import_s": ev3dev2_s,
+        "cpu_python_start_s": start_s, "cpu_ev3dev2_import_s": ev3dev2_s,
         "python": sys.version.split()[0],
     }
     print("python -m ev3bike on the ev3 path: %d modules, %.1f ms of import (self times, -X importtime)"
           % (figures["modules"], figures["self_us_total"] / 1000.0))
+    print("  (bytecode cached; a first run into an empty cache, compiling every module: %.1f ms, ev3bike's %.1f ms)"
+          % (figures["first_run_self_us_total"] / 1000.0, figures["first_run_ev3bike_self_us"] / 1000.0))
     print("  bare interpreter alone: %d modules, %.1f ms; beyond it: %d modules, %.1f ms"
           % (len(bare), figures["bare_interpreter_self_us"] / 1000.0, len(extra),
              figures["self_us_beyond_bare"] / 1000.0))
@@ -145,7 +158,7 @@ def main(argv=None):
     print("  numpy/scipy/filterpy/matplotlib/PC parts imported: %s" % (", ".join(forbidden) or "none"))
     print("  modules outside stdlib/ev3bike/ev3dev2/yaml: %s" % (", ".join(others) or "none"))
     print("  slowest (self ms): " + ", ".join("%s %.1f" % (n, t / 1000.0) for t, n in figures["slowest_self_us"]))
-    print("wall: python -c pass %.1f ms; + the ev3dev2 modules the backend imports %.1f ms"
+    print("CPU: python -c pass %.1f ms; + the ev3dev2 modules the backend imports %.1f ms"
           % (start_s * 1000, ev3dev2_s * 1000))
     if args.json:
         with open(args.json, "w") as f:
