@@ -268,8 +268,9 @@ class Diagnosis(object):
         for c in self.conditions:
             r = "n/a (too few ticks)" if c["ratio"] is None else "%.2fx the error elsewhere" % c["ratio"]
             lines.append("  %-36s %4.0f %% of ticks: %s" % (c["condition"], 100 * c["share"], r))
-        lines += ["", "candidates (fitted on even 5-s blocks, scored on odd ones):",
-                  "  %-11s %-34s %9s %9s %6s" % ("effect", "fitted parameter", "fit", "held-out", "z")]
+        lines += ["", "candidates: parameter fitted on the 1-2-step errors of the even 5-s blocks; "
+                      "k-step error (5, 10, 25 ticks) scored on the odd blocks; z = standard errors from none",
+                  "  %-11s %-34s %9s %9s %6s" % ("effect", "fitted parameter", "fit 1-2", "held-out", "z")]
         for f in self.ranking:
             lines.append("  %-11s %-34s %+8.1f%% %+8.1f%% %6.1f%s" % (
                 f.name, "%s = %.4g +- %.2g %s" % (f.param, f.value, f.stderr, f.unit),
