@@ -64,6 +64,12 @@ NORMAL_REASONS = ("obstacle", "time_limit")
 
 _RAD_PER_DEG = math.pi / 180.0
 
+#: The gains follow the measured speed in steps of this size (mm/s). One encoder
+#: degree in a slow-read window is ~7 mm/s, so the raw estimate flickers by that
+#: much; re-interpolating the schedule (4x4 + 4x2 + 4 numbers) on every flicker
+#: would cost more than the rest of the tick, for gains that differ by < 1 %.
+SCHEDULE_STEP_MMPS = 10
+
 
 class StopRequest(object):
     """Set ``reason`` (from a signal handler, say) and the ride stops at the next tick."""
@@ -194,6 +200,7 @@ class Ride(object):
         self.drive_deg = 0
         self.drive_prev = None
         self.speed_mmps = 0
+        self.schedule_mmps = None
         self.dist_mm = 2550
         self.battery_mv = 0
         self.peak_theta_urad = 0
@@ -334,8 +341,10 @@ class Ride(object):
             d0, t0 = self.drive_prev
             if t > t0:
                 mmps = int((deg - d0) * self.m_per_drive_deg * 1000.0 / (t - t0))
-                if mmps != self.speed_mmps:
-                    self.speed_mmps = mmps
+                self.speed_mmps = mmps
+                used = self.schedule_mmps
+                if used is None or mmps - used >= SCHEDULE_STEP_MMPS or used - mmps >= SCHEDULE_STEP_MMPS:
+                    self.schedule_mmps = mmps
                     v = mmps * 0.001
                     self.estimator.set_speed(v)
                     self.controller.set_speed(v)

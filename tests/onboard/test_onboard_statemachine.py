@@ -282,3 +282,25 @@ def test_two_gyros_float_mean_is_logged_as_an_integer(tmp_path, gains_doc):
     assert r.calibration["gyro_offset_dps"] == pytest.approx(2.5)     # the mean keeps its half
     # Python's round(): half to even
     assert set(df.gyro_dps[df.t_us < 3400000]) == {2} and set(df.gyro_dps[df.t_us > 3600000]) == {-2}
+
+
+def test_the_gains_follow_the_speed_in_steps_not_on_every_encoder_flicker(tmp_path, gains_doc, monkeypatch):
+    from ev3bike.onboard import statemachine
+    from ev3bike.onboard.estimator import KalmanPredictor
+
+    speeds = []
+    original = KalmanPredictor.set_speed
+
+    def counting(self, speed_mps):
+        speeds.append(speed_mps)
+        original(self, speed_mps)
+
+    monkeypatch.setattr(KalmanPredictor, "set_speed", counting)
+    from ev3bike.hal.fake import FakeHardware     # the simulated bike: a 1-degree drive encoder
+    hw, r, df = _ride(tmp_path, gains_doc, hw=FakeHardware(seed=0))
+    measured = df.speed_mmps[df.phase == "run"]
+    changes = int((measured.diff().fillna(0) != 0).sum())
+    steps = [b - a for a, b in zip(speeds[1:], speeds[2:])]
+    assert changes > 10                                   # the raw estimate flickers ...
+    assert 1 < len(speeds) < changes                      # ... the schedule follows it less often
+    assert all(abs(s) >= statemachine.SCHEDULE_STEP_MMPS * 1e-3 - 1e-12 for s in steps)
