@@ -9,7 +9,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import pytest
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-SEED = os.path.join(os.path.dirname(REPO), "shared", "seed")
+# Octave's output of the thesis script, copied from the seed material (tests/data/thesis/README.md).
+SEED = os.path.join(REPO, "tests", "data", "thesis")
 
 
 def reference(speed_tag=""):

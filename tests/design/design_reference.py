@@ -18,7 +18,8 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(os.path.dirname(HERE))
-SEED = os.path.join(os.path.dirname(REPO), "shared", "seed")
+# Octave's output of the thesis script, copied from the seed material (tests/data/thesis/README.md).
+SEED = os.path.join(REPO, "tests", "data", "thesis")
 
 # speed (m/s) -> reference file
 REFERENCE_FILES = {

@@ -7,7 +7,8 @@ import yaml
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DEFAULT_GAINS = os.path.join(REPO, "gains", "default.yaml")
-SEED = os.path.join(os.path.dirname(REPO), "shared", "seed")
+# Octave's output of the thesis script, copied from the seed material (tests/data/thesis/README.md).
+SEED = os.path.join(REPO, "tests", "data", "thesis")
 
 
 def reference_gains_document():

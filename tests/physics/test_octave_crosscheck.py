@@ -17,7 +17,10 @@ from ev3bike.physics import load_params, state_space
 SEED = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))), "shared", "seed")
 
 SCRIPT = os.path.join(SEED, "appendix-a.m")
-pytestmark = pytest.mark.skipif(shutil.which("octave") is None, reason="GNU Octave is not installed (apt-get install octave octave-control)")
+pytestmark = [
+    pytest.mark.skipif(shutil.which("octave") is None, reason="GNU Octave is not installed (apt-get install octave octave-control)"),
+    pytest.mark.skipif(not os.path.exists(SCRIPT), reason="the thesis script is not beside the repository (../shared/seed/appendix-a.m)"),
+]
 
 
 @pytest.fixture(scope="module", params=[0.35, 0.45])
