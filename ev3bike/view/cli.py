@@ -1,10 +1,11 @@
 """``ev3bike view``: write a ride's 3D replay as one HTML file."""
 import os
+import sys
 import time
 
 from ev3bike.errors import UserError
 from .page import OVERLAY_MODES, render_html
-from .ridelog import read_ride
+from .ridelog import key_values, read_ride
 
 
 def register(subparsers):
@@ -16,8 +17,8 @@ def register(subparsers):
                     "Add #t=SECONDS to its address to open it at that moment.")
     parser.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
     parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
-                        help="bike parameters: lego, benchmark or a YAML file (default: the log's "
-                             "'params' header, else lego)")
+                        help="bike parameters: lego, benchmark or a YAML file (default: the params= "
+                             "of the log's '# gains_provenance:' line, else lego)")
     parser.add_argument("--out", metavar="HTML", default=None, help="output file (default: LOG with .html)")
     parser.add_argument("--overlay", metavar="LOG2", default=None,
                         help="a second log (e.g. a simulated run of the same ride) drawn in orange")
@@ -26,27 +27,47 @@ def register(subparsers):
     parser.set_defaults(func=run)
 
 
-def _params_for(ride, given):
+def params_for(ride, given=None):
+    """The bike to draw and a note for stderr (or None).
+
+    ``--params`` when given; else the parameters the ride's gains were designed
+    for, named in the header ``# gains_provenance: ... params=NAME params_sha256=HEX``
+    (a built-in name or a file). A file whose bytes changed since (another
+    sha256) is drawn as it is now, with a warning; a named file that is not
+    here, or a log that names none, gives the ``lego`` bike, with a note.
+    """
+    from ev3bike.physics import load_params
+    from ev3bike.physics.params import builtin_names
     if given is not None:
-        return given
-    named = ride.meta.get("params", "").split()
-    if named:
-        from ev3bike.physics.params import builtin_names
-        if named[0] in builtin_names() or os.path.isfile(named[0]):
-            return named[0]
-    return "lego"
+        return load_params(given), None
+    provenance = key_values(ride.meta.get("gains_provenance", ""))
+    named = provenance.get("params")
+    if not named:
+        return load_params("lego"), ("note: %s names no parameters (no params= in # gains_provenance:); "
+                                     "drawing the lego bike (give --params)" % ride.source)
+    if named not in builtin_names() and not os.path.isfile(named):
+        return load_params("lego"), ("note: %s was ridden with parameters %s, which is not here; "
+                                     "drawing the lego bike (give --params)" % (ride.source, named))
+    params = load_params(named)
+    logged = provenance.get("params_sha256")
+    if logged and logged != params.sha256:
+        return params, ("warning: parameters %s have changed since the ride (sha256 %s, the log says %s); "
+                        "drawing them as they are now" % (named, params.sha256[:12], logged[:12]))
+    return params, None
 
 
 def run(args):
     start = time.perf_counter()
     ride = read_ride(args.log)
-    params = _params_for(ride, args.params)
+    params, note = params_for(ride, args.params)
+    if note:
+        print(note, file=sys.stderr)
     out = args.out or os.path.splitext(args.log)[0] + ".html"
     if os.path.abspath(out) == os.path.abspath(args.log):
         raise UserError("--out: %s is the log itself; give another file name" % out)
     render_html(ride, params, out, overlay=args.overlay, overlay_mode=args.overlay_mode)
     size = os.path.getsize(out)
     print("%s: %d ticks, %.1f s, bike %s -> %s (%.0f kB, %.2f s)"
-          % (args.log, len(ride), float(ride.t_s[-1] - ride.t_s[0]), params, out, size / 1024.0,
+          % (args.log, len(ride), float(ride.t_s[-1] - ride.t_s[0]), params.source, out, size / 1024.0,
              time.perf_counter() - start))
     return 0

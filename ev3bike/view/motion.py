@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-PHASES = ("calibrate", "run", "stop")
+from ev3bike.lab.logs import PHASES
 
 
 @dataclass
@@ -70,16 +70,20 @@ def kick_reference(kick_deg, phase, meta=None):
 
 
 def motion_from_ride(ride, params):
-    """The :class:`Motion` of a :class:`~ev3bike.view.ridelog.Ride` on a bike."""
-    c = ride.columns
-    t = c["t_us"] * 1e-6
+    """The :class:`Motion` of a :class:`~ev3bike.view.ridelog.Ride` on a bike.
+
+    Time and speed in SI come from the lab's log (``t_s``, ``speed_mps``); the
+    estimator's angles are logged in micro-radians (``docs/architecture.md``).
+    """
+    c, log = ride.columns, ride.log
+    t = log.t_s
     theta = c["theta_urad"] * 1e-6
     delta = c["delta_urad"] * 1e-6
     if "delta_dot_uradps" in ride.missing:
         delta_dot = np.gradient(delta, t) if len(t) > 1 else np.zeros_like(t)
     else:
         delta_dot = c["delta_dot_uradps"] * 1e-6
-    speed = c["speed_mmps"] * 1e-3
+    speed = log.speed_mps
     psi, x, y = integrate_path(t, speed, delta, delta_dot, params.wheelbase, params.trail,
                                params.steer_axis_tilt)
     rear_r = float(params.bodies["rear_wheel"].radius)

@@ -21,7 +21,7 @@ import numpy as np
 from ev3bike.errors import UserError
 from .motion import (PHASES, Motion, decimate_index, envelope, motion_from_arrays,
                      motion_from_ride, phase_segments)
-from .ridelog import Ride, read_ride, ride_from_columns
+from .ridelog import as_ride
 from .scene import build_scene
 
 MAX_FRAMES = 20000
@@ -71,17 +71,6 @@ def _charts(motion, buckets):
     }
 
 
-def _as_ride(source):
-    if isinstance(source, Ride):
-        return source
-    if isinstance(source, (str, os.PathLike)):
-        return read_ride(os.fspath(source))
-    columns = getattr(source, "columns", None)
-    if isinstance(columns, dict) and "phase" in columns:     # the lab's RideLog
-        return ride_from_columns(columns, getattr(source, "comments", ()), getattr(source, "source", ""))
-    raise UserError("the replay needs a log path or a Ride, not %s" % type(source).__name__)
-
-
 def _load_params(params):
     if params is None or isinstance(params, (str, os.PathLike)):
         from ev3bike.physics import load_params
@@ -96,7 +85,7 @@ def _asset(name):
 def build_data(ride, params, overlay=None, overlay_mode="ghost", max_frames=MAX_FRAMES,
                chart_buckets=CHART_BUCKETS):
     """The page's data as a JSON-ready dict (what :func:`render_html` inlines)."""
-    ride = _as_ride(ride)
+    ride = as_ride(ride)
     params = _load_params(params)
     if overlay_mode not in OVERLAY_MODES:
         raise UserError("overlay mode must be one of %s, not %r" % (", ".join(OVERLAY_MODES), overlay_mode))
@@ -130,7 +119,7 @@ def build_data(ride, params, overlay=None, overlay_mode="ghost", max_frames=MAX_
                                        like=motion, delta_dot_radps=overlay.delta_dot_radps)
             label = overlay.label
         else:
-            other_ride = _as_ride(overlay)
+            other_ride = as_ride(overlay)
             other = motion_from_ride(other_ride, params)
             label = os.path.basename(other_ride.source)
         o_frames, _ = _frames(other, max_frames)

@@ -63,13 +63,23 @@ def test_cli_errors_are_one_line(ride_log, tmp_path, capsys):
 
 
 def test_a_one_tick_log_still_makes_a_page(tmp_path):
-    path = tmp_path / "one.csv"
-    path.write_text("t_us,phase,theta_urad,delta_urad\n0,run,1000,2000\n")
-    data = build_data(str(path), "lego")
+    log = write_ride(tmp_path, duration_s=0.01, seed=4)
+    data = build_data(log, "lego")
     assert data["rows"] == 1 and data["duration"] == 0.0
-    assert sorted(data["missing"]) == sorted(["delta_dot_uradps", "speed_mmps", "drive_deg", "kick_deg", "kick_up",
-                                              "steer_pct", "drive_pct", "kick_pct", "steer_cut", "steer_deg"])
+
+
+def test_a_log_without_kickstand_column_draws_no_kickstand(ride_log, tmp_path):
+    lines = open(ride_log).read().split("\n")
+    head = next(i for i, line in enumerate(lines) if line.startswith("tick,"))
+    j = lines[head].split(",").index("kick_deg")
+    rows = [",".join(c for k, c in enumerate(line.split(",")) if k != j)
+            if i >= head and line and not line.startswith("#") else line for i, line in enumerate(lines)]
+    path = tmp_path / "nokick.csv"
+    path.write_text("\n".join(rows))
+    data = build_data(str(path), "lego")
+    assert data["missing"] == ["kick_deg"]
     assert not [p for p in data["scene"]["parts"] if p["g"] == "kickstand"]     # no kickstand data, none drawn
+    assert [p for p in build_data(ride_log, "lego")["scene"]["parts"] if p["g"] == "kickstand"]
 
 
 def test_a_long_ride_is_decimated_for_display_only(tmp_path):

@@ -14,11 +14,17 @@ from ev3bike.onboard.log import COLUMNS, RideLog
 
 
 def write_ride(log_dir, duration_s=8.0, rate_hz=100, calibrate_s=1.0, stop_s=1.0, steer_bias_rad=0.02,
-               seed=1, reason="time_limit"):
-    """Write a ride log into ``log_dir``; return its path."""
+               seed=1, reason="time_limit", provenance=None):
+    """Write a ride log into ``log_dir``; return its path.
+
+    ``provenance`` is the text of the ``# gains_provenance:`` line the runtime
+    writes (``... params=lego params_sha256=...``); none when not given.
+    """
     rng = np.random.default_rng(seed)
     header = [("version", "ev3bike test"), ("backend", "synthetic (tests/view/view_ridegen.py)"),
               ("gains", "none"), ("rate_hz", rate_hz)]
+    if provenance is not None:
+        header.append(("gains_provenance", provenance))
     log = RideLog.create(str(log_dir), header)
     n = int(round(duration_s * rate_hz))
     kick_zero = -7
