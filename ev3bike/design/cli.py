@@ -40,7 +40,9 @@ def speeds_from_args(args):
     if args.speed is not None:
         return parse_speeds([args.speed], "--speed")
     if args.speeds is not None:
-        items = [s for s in args.speeds.replace(",", " ").split()]
+        items = [s.strip() for s in args.speeds.split(",")]
+        if "" in items:
+            raise UserError("--speeds: empty entry in %r (comma-separated speeds in m/s)" % args.speeds)
         return parse_speeds(items, "--speeds")
     return None
 

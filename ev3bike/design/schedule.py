@@ -31,6 +31,7 @@ import numpy as np
 from ev3bike.design.kalman import c2d_zoh, kalman_delayed, lqe
 from ev3bike.design.lqr import lqr, lqrd
 from ev3bike.errors import ConfigError, UserError
+from ev3bike.physics.statespace import MAX_SPEED_MPS
 
 
 @dataclass
@@ -205,8 +206,8 @@ def parse_speeds(values, key="speeds"):
             f = float(v)
         except (TypeError, ValueError):
             raise ConfigError(key, "%r is not a number (speeds in m/s)" % (v,))
-        if not np.isfinite(f):
-            raise ConfigError(key, "%r is not a finite speed" % (v,))
+        if not np.isfinite(f) or f > MAX_SPEED_MPS:
+            raise ConfigError(key, "%r is not a finite speed a bicycle rides at (0 < V <= %g m/s)" % (v, MAX_SPEED_MPS))
         if f <= 0:
             raise ConfigError(key, "%r m/s is not a positive speed (the schedule is for riding forwards)" % (v,))
         speeds.append(f)

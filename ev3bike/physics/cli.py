@@ -1,12 +1,10 @@
 """``ev3bike model``: the Whipple matrices and the state-space plant of a bike."""
 import json
-import math
 
 import numpy as np
 
-from ev3bike.errors import UserError
 from .params import load_params
-from .statespace import state_space
+from .statespace import check_speed, state_space
 from .whipple import whipple_matrices
 
 
@@ -23,8 +21,7 @@ def register(subparsers):
 
 def model_summary(params, speed):
     """The numbers ``ev3bike model --json`` prints, as plain lists."""
-    if not math.isfinite(speed):
-        raise UserError("--speed: must be a finite number, got %r" % speed)
+    speed = check_speed(speed, "--speed")
     W = whipple_matrices(params)
     ss = state_space(params, speed, W)
     eig = sorted(np.linalg.eigvals(ss.A), key=lambda z: (z.real, z.imag))

@@ -435,6 +435,8 @@ def resolve(name_or_path):
         return path, name_or_path
     if not os.path.exists(name_or_path):
         raise ConfigError("params", "no such file: %s" % name_or_path)
+    if not os.path.isfile(name_or_path):
+        raise ConfigError("params", "not a file: %s" % name_or_path)
     return name_or_path, name_or_path
 
 

@@ -24,6 +24,21 @@ from .whipple import whipple_matrices
 
 E2 = np.array([[0.0, 0.0], [0.0, 1.0]])
 
+#: No bicycle rides faster; beyond it ``V^2 K2`` only overflows the arithmetic.
+MAX_SPEED_MPS = 100.0
+
+
+def check_speed(speed, key="speed"):
+    """``speed`` as a float if it is a finite forward speed within +-MAX_SPEED_MPS, else ConfigError."""
+    from ev3bike.errors import ConfigError
+    try:
+        value = float(speed)
+    except (TypeError, ValueError):
+        raise ConfigError(key, "%r is not a number (m/s)" % (speed,))
+    if not np.isfinite(value) or abs(value) > MAX_SPEED_MPS:
+        raise ConfigError(key, "%r m/s is not a finite speed a bicycle rides at (|V| <= %g m/s)" % (speed, MAX_SPEED_MPS))
+    return value
+
 
 @dataclass(frozen=True)
 class StateSpace:

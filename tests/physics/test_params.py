@@ -111,3 +111,17 @@ def test_cli_refuses_in_one_line(tmp_path, content, fragment):
     assert "Traceback" not in run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], run.stderr
+
+
+@pytest.mark.parametrize("args,fragment", [
+    (["model", "lego", "--speed", "1e300"], "--speed"),
+    (["model", "lego", "--speed", "nan"], "--speed"),
+    (["model", "/"], "not a file"),
+    (["design", "lego", "--speed", "1e200"], "--speed"),
+    (["design", "lego", "--speeds", "0.3,,0.5"], "empty entry"),
+])
+def test_cli_refuses_bad_arguments_in_one_line(args, fragment):
+    run = subprocess.run([sys.executable, "-m", "ev3bike.cli"] + args, capture_output=True, text=True)
+    assert run.returncode == 2 and "Traceback" not in run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and fragment in lines[0], run.stderr
