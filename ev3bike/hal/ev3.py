@@ -4,7 +4,10 @@ Python 3.5, standard library + ``ev3dev2`` only. ``import ev3dev2`` costs more
 than 20 s on the brick, so it happens inside :meth:`Ev3Hardware.open`, never at
 import time of this module.
 
-What :meth:`Ev3Hardware.open` does, once per ride:
+What :meth:`Ev3Hardware.open` does, once per program (the runtime opens the
+hardware once and calls :meth:`Ev3Hardware.new_ride` before each later ride, so
+the steer encoder's zero, the fork straight ahead when the program started,
+survives between rides):
 
 1. python-ev3dev2 finds each device by port (``LargeMotor``, ``MediumMotor``,
    ``UltrasonicSensor``, ``PowerSupply``, and a ``Sensor`` restricted to the
@@ -438,6 +441,19 @@ class Ev3Hardware(Hardware):
         self._info = {}
         if "gyro_dps" in self.__dict__:
             del self.gyro_dps
+
+    def new_ride(self):
+        """Every motor back to ``run-direct`` at duty 0 after :meth:`stop_all`; encoders are NOT reset.
+
+        Three writes per motor on the kept-open fds, no ev3dev2 call.
+        """
+        if not self._motors:
+            raise DeviceLost("new_ride: the hardware is not open")
+        for motor in self._motors.values():
+            self._write(motor, motor.duty_fd, b"0\n")
+            motor.last_pct = 0
+            self._write(motor, motor.command_fd, b"run-direct\n")
+        self._steer_last = 0
 
     def describe(self):
         info = {"backend": self.name, "sysfs_root": self.sysfs_root,

@@ -13,6 +13,7 @@ devices' own units with the bike's signs, as the ev3 backend returns them.
 The log header (:meth:`~FakeHardware.describe`) says ``backend: fake`` and the
 seed, nothing about the effects: a hidden effect stays hidden from the lab.
 """
+import argparse
 import math
 
 import numpy as np
@@ -40,6 +41,7 @@ class FakeHardware(Hardware):
     """
 
     name = "fake"
+    simulated_clock = True
 
     def __init__(self, params=None, seed=0, obstacle_m=DEFAULT_OBSTACLE_M, effects=(), config=None,
                  unplug=None, access_cost_s=0.0):
@@ -48,6 +50,8 @@ class FakeHardware(Hardware):
 
         self.params = _params(params)
         self.seed = int(seed)
+        if self.seed < 0:
+            raise ConfigError("seed", "must be an integer >= 0, got %r" % (seed,))
         self.config = (config or WorldConfig()).with_(obstacle_m=obstacle_m).check()
         self.effects = tuple(effects)
         self.unplug = dict(unplug or {})
@@ -69,7 +73,7 @@ class FakeHardware(Hardware):
 
     # -- set-up -----------------------------------------------------------
     def open(self, hardware_config):
-        """A fresh simulated bike for this ride (standing on its kickstand at t = 0)."""
+        """A fresh simulated bike (standing on its kickstand at t = 0) with the section's gyro count."""
         gyros = _get(hardware_config, "gyros", None) if hardware_config is not None else None
         self._n_gyros = len(gyros) if gyros else 1
         if self._opened or self.world.n_gyros != self._n_gyros or self.world.t > 0:
@@ -77,6 +81,15 @@ class FakeHardware(Hardware):
             self.world = self._new_world()
             self._t = 0.0
         self._opened = True
+
+    def new_ride(self):
+        """A fresh simulated bike for the next ride: the user carried it back to the start.
+
+        Its own random stream (seed, ride number), the simulated clock back at 0.
+        """
+        self._rides += 1
+        self.world = self._new_world()
+        self._t = 0.0
 
     # -- time -------------------------------------------------------------
     def now(self):
@@ -164,7 +177,7 @@ def _get(config, key, default=None):
 def add_arguments(parser):
     """Add the simulated bike's options to an argparse parser (``python3 -m ev3bike``)."""
     group = parser.add_argument_group("simulated bike (fake backend)")
-    group.add_argument("--seed", type=int, default=0, help="random seed of the simulated bike (default 0)")
+    group.add_argument("--seed", type=_seed, default=0, help="random seed of the simulated bike, an integer >= 0 (default 0)")
     group.add_argument("--obstacle-m", default=str(DEFAULT_OBSTACLE_M), metavar="M",
                        help="obstacle this far ahead at the start, m, or 'none' (default %(default)s)")
     group.add_argument("--effect", action="append", default=[], metavar="NAME:PARAM=VALUE",
@@ -178,6 +191,17 @@ def add_arguments(parser):
     group.add_argument("--unplug", action="append", default=[], metavar="DEVICE@SECONDS",
                        help="the device vanishes at that simulated time (repeatable), e.g. gyro@4.5")
     return parser
+
+
+def _seed(text):
+    """``--seed``: an integer >= 0 (numpy's SeedSequence refuses negative entropy)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError("expected an integer >= 0, got %r" % text)
+    if value < 0:
+        raise argparse.ArgumentTypeError("must be >= 0, got %r" % text)
+    return value
 
 
 def from_args(args):

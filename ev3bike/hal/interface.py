@@ -23,11 +23,25 @@ class Hardware(object):
     #: ``"ev3"`` or ``"fake"``, written to the log header.
     name = "abstract"
 
+    #: True when :meth:`now` is a simulated clock (tick durations and lateness then mean nothing).
+    simulated_clock = False
+
     def open(self, hardware_config):
         """Find and configure the devices named by the gains file's ``hardware`` section.
 
-        Slow (sensor modes are set here, once). Raises :class:`DeviceLost` with a
-        message naming the missing port when a device is not found.
+        Slow (sensor modes are set here, once; on the brick the motors' encoders
+        are zeroed): the runtime calls it once per program, not per ride. Raises
+        :class:`DeviceLost` with a message naming the missing port when a device
+        is not found.
+        """
+        raise NotImplementedError
+
+    def new_ride(self):
+        """Make an opened bike ready for another ride after :meth:`stop_all`. Cheap.
+
+        Encoders keep counting from where they are (the steer encoder's zero is
+        the fork's straight-ahead position set at :meth:`open`); every motor is
+        back at duty 0, ready to take duties.
         """
         raise NotImplementedError
 

@@ -19,7 +19,18 @@ waiting) ends the program.
 
 Exit status: 0 when the last ride ended normally (obstacle, time limit), 1 on
 a fault (fall, NaN, overruns, lost device, error, failed calibration), 2 on
-bad input, 128 + signal number after SIGINT / SIGTERM.
+bad input, 128 + signal number after SIGINT / SIGTERM / SIGHUP / SIGQUIT.
+SIGHUP matters on the brick: a dropped ssh session sends it, and without a
+handler the process would die with the drive at ``drive_pct``.
+
+The gains file is ``--gains FILE``, else ``gains/default.yaml`` in the current
+directory, else ``gains/default.yaml`` beside the ``ev3bike`` package (a
+checkout, or the brick's copy). Logs go to ``--log-dir``, by default ``logs/``
+in the current directory.
+
+The hardware is opened once (``Hardware.open``: slow on the brick, and it
+resets the encoders); each later ride starts with ``Hardware.new_ride()``. A
+reloaded gains file whose ``hardware`` section changed opens it again.
 
 Python 3.5, standard library + yaml (and ev3dev2 through the ev3 backend).
 """
@@ -37,10 +48,13 @@ from ev3bike.hal.interface import DeviceLost
 from ev3bike.onboard.gains import load_gains
 from ev3bike.onboard.statemachine import NORMAL_REASONS, Ride, StopRequest
 
-#: Where ``gains/`` and ``logs/`` live: next to the ``ev3bike`` package (a checkout, or the brick's copy).
+#: The directory holding the ``ev3bike`` package: a checkout, or the brick's copy (deploy/).
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(ev3bike.__file__)))
-DEFAULT_GAINS = os.path.join(ROOT, "gains", "default.yaml")
-DEFAULT_LOG_DIR = os.path.join(ROOT, "logs")
+#: The default gains file's name, looked up in the current directory, then in ROOT.
+GAINS_NAME = os.path.join("gains", "default.yaml")
+DEFAULT_GAINS = os.path.join(ROOT, GAINS_NAME)
+#: Ride logs go here by default, relative to the current directory.
+DEFAULT_LOG_DIR = "logs"
 
 #: The brick's buttons (ev3dev-stretch); KEY_ENTER is the centre button.
 BUTTONS_EVENT = "/dev/input/by-path/platform-gpio_keys-event"
@@ -49,7 +63,27 @@ _KEY_ENTER = 28
 # struct input_event: struct timeval (two C longs), __u16 type, __u16 code, __s32 value.
 _EVENT = struct.Struct("llHHi")
 
-_SIGNAL_EXIT = {"SIGINT": 128 + signal.SIGINT, "SIGTERM": 128 + signal.SIGTERM}
+#: The signals that stop a ride (and the program): name -> exit status 128 + signal number.
+_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+                 if hasattr(signal, name))
+_SIGNAL_EXIT = dict((sig.name, 128 + int(sig)) for sig in _SIGNALS)
+
+
+def _signal_name(signum):
+    for sig in _SIGNALS:
+        if int(sig) == signum:
+            return sig.name
+    return "signal %d" % signum
+
+
+def default_gains_path(cwd=None):
+    """``--gains`` left out: ``./gains/default.yaml``, else the one beside the package; UserError if neither."""
+    here = os.path.join(cwd or os.getcwd(), GAINS_NAME)
+    for path in (here, DEFAULT_GAINS):
+        if os.path.isfile(path):
+            return path
+    raise UserError("no gains file: neither %s (current directory) nor %s (beside the ev3bike package) "
+                    "exists; give one with --gains FILE" % (here, DEFAULT_GAINS))
 
 
 def _time_limit(text):
@@ -71,8 +105,9 @@ def build_parser(with_fake=None):
         description="Ride the self-balancing EV3 bike: calibrate -> run -> stop at 100 Hz. "
                     "Also: 'python3 -m ev3bike motor-step --duty 40,50,60,70'.")
     parser.add_argument("--version", action="version", version="ev3bike " + ev3bike.__version__)
-    parser.add_argument("--gains", default=DEFAULT_GAINS, metavar="FILE",
-                        help="gains file (default: gains/default.yaml next to the package)")
+    parser.add_argument("--gains", default=None, metavar="FILE",
+                        help="gains file (default: gains/default.yaml in the current directory, "
+                             "else the one beside the ev3bike package)")
     parser.add_argument("--once", action="store_true", help="ride once, then exit (default: stay resident)")
     parser.add_argument("--backend", choices=("auto", "ev3", "fake"), default="auto",
                         help="ev3: the brick; fake: the simulated bike; auto: ev3 when there are "
@@ -80,7 +115,7 @@ def build_parser(with_fake=None):
     parser.add_argument("--sysfs-root", metavar="DIR", default=None,
                         help="directory standing for /sys (a fake ev3dev tree, for tests)")
     parser.add_argument("--log-dir", default=DEFAULT_LOG_DIR, metavar="DIR",
-                        help="where ride logs go (default: logs/ next to the package)")
+                        help="where ride logs go (default: logs/ in the current directory)")
     parser.add_argument("--time-limit", type=_time_limit, default=None, metavar="S",
                         help="ride length in seconds, or 'none' (default: machine.time_limit_s)")
     if with_fake is not None:
@@ -147,21 +182,41 @@ def make_hardware(args, backend, fake=None):
     return fake.from_args(args)
 
 
-class _Signals(object):
-    """SIGINT / SIGTERM during a ride: ask the ride to stop (a second SIGINT raises KeyboardInterrupt)."""
+class _Quit(Exception):
+    """A stopping signal between rides: leave the program (motors are off already)."""
 
-    def __init__(self, request):
-        self.request = request
+    def __init__(self, name):
+        Exception.__init__(self, name)
+        self.name = name
+
+
+class _Signals(object):
+    """SIGINT, SIGTERM, SIGHUP, SIGQUIT for the program's whole life.
+
+    During a ride (``request`` set) they ask the ride to stop at the next tick,
+    which stops the motors and lowers the kickstand; a second SIGINT raises
+    KeyboardInterrupt (the ride then zeroes steer and drive at once). Between
+    rides they end the program (:class:`_Quit`, or KeyboardInterrupt for SIGINT).
+    """
+
+    def __init__(self):
+        self.request = None
         self.saved = {}
 
     def _handler(self, signum, frame):
-        name = "SIGINT" if signum == signal.SIGINT else "SIGTERM"
-        if self.request.reason is not None and signum == signal.SIGINT:
+        name = _signal_name(signum)
+        request = self.request
+        if request is None:
+            if signum == signal.SIGINT:
+                raise KeyboardInterrupt
+            raise _Quit(name)
+        if request.reason is not None and signum == signal.SIGINT:
             raise KeyboardInterrupt
-        self.request.reason = name
+        if request.reason is None:
+            request.reason = name
 
     def __enter__(self):
-        for sig in (signal.SIGINT, signal.SIGTERM):
+        for sig in _SIGNALS:
             self.saved[sig] = signal.signal(sig, self._handler)
         return self
 
@@ -171,8 +226,8 @@ class _Signals(object):
         return False
 
 
-def summary(result):
-    """The lines printed after a ride."""
+def summary(result, simulated_clock=False):
+    """The lines printed after a ride; ``simulated_clock``: the backend's time is not real (no tick timing)."""
     lines = ["ride: %.2f s, stopped: %s%s" % (result.duration_s, result.reason,
                                               " (%s)" % result.detail if result.detail else "")]
     cal = result.calibration
@@ -181,8 +236,11 @@ def summary(result):
                      % (cal["gyro_offset_dps"], cal["kick_zero_deg"]))
     lines.append("peak |lean| %.1f deg, peak |steer| %.1f deg" % (result.peak_lean_deg, result.peak_steer_deg))
     loop = result.loop
-    lines.append("ticks %d, overruns %d, max late %.1f ms, mean tick %.2f ms" % (
-        loop["ticks"], loop["overruns"], loop["max_late_us"] / 1000.0, loop["mean_duration_us"] / 1000.0))
+    if simulated_clock:
+        lines.append("ticks %d, overruns %d, tick timing n/a (simulated clock)" % (loop["ticks"], loop["overruns"]))
+    else:
+        lines.append("ticks %d, overruns %d, max late %.1f ms, mean tick %.2f ms" % (
+            loop["ticks"], loop["overruns"], loop["max_late_us"] / 1000.0, loop["mean_duration_us"] / 1000.0))
     lines.append("log: %s" % result.log_path)
     return lines
 
@@ -261,52 +319,67 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
         return 0
     try:
         args, backend, fake = _parse(argv, err)
+        if args.gains is None:
+            args.gains = default_gains_path()
         gains = load_gains(args.gains)
     except SystemExit as exc:        # argparse: --help, --version, a usage error
         return exc.code
     except UserError as exc:
         err.write("ev3bike: error: %s\n" % exc)
         return 2
-    for warning in gains.warnings:
-        err.write("ev3bike: warning: %s\n" % warning)
+    _warn(err, gains)
 
     hw = None
     button_fd = None
     status = 1
+    signals = _Signals()
     try:
-        hw = hardware_factory(args, backend) if hardware_factory else make_hardware(args, backend, fake)
-        if backend == "ev3" and not args.once:
-            button_fd = _open_button()
-        while True:
-            hw.open(gains.hardware)
-            request = StopRequest()
-            shown = argv
-            if fake is not None and hasattr(fake, "redact_argv"):
-                shown = fake.redact_argv(argv)      # a hidden effect stays hidden from the lab
-            header = [("command", " ".join(["python3 -m ev3bike"] + list(shown)))]
-            with _Signals(request):
-                result = Ride(hw, gains, args.log_dir, time_limit_s="gains" if args.time_limit is None else args.time_limit,
-                              stop_request=request, header_extra=header).run()
-            for line in summary(result):
-                out.write(line + "\n")
-            out.flush()
-            status = _exit_status(result)
-            if args.once or result.reason in _SIGNAL_EXIT:
-                return status
+        with signals:
+            hw = hardware_factory(args, backend) if hardware_factory else make_hardware(args, backend, fake)
+            if backend == "ev3" and not args.once:
+                button_fd = _open_button()
+            simulated = bool(getattr(hw, "simulated_clock", False))
+            opened = None
             while True:
-                if not wait_for_go(stdin, button_fd, out):
-                    return status
+                if opened is None or gains.hardware != opened:
+                    # Once per program (slow; resets the encoders), again only for new ports or signs.
+                    hw.open(gains.hardware)
+                    opened = gains.hardware
+                else:
+                    hw.new_ride()
+                request = StopRequest()
+                shown = argv
+                if fake is not None and hasattr(fake, "redact_argv"):
+                    shown = fake.redact_argv(argv)      # a hidden effect stays hidden from the lab
+                header = [("command", " ".join(["python3 -m ev3bike"] + list(shown)))]
+                signals.request = request
                 try:
-                    gains = load_gains(args.gains)
-                    break
-                except UserError as exc:
-                    err.write("ev3bike: error: %s (fix it and press Enter again)\n" % exc)
+                    result = Ride(hw, gains, args.log_dir,
+                                  time_limit_s="gains" if args.time_limit is None else args.time_limit,
+                                  stop_request=request, header_extra=header).run()
+                finally:
+                    signals.request = None
+                status = _exit_status(result)
+                _say(out, summary(result, simulated))
+                if args.once or result.reason in _SIGNAL_EXIT:
+                    return status
+                while True:
+                    if not wait_for_go(stdin, button_fd, out):
+                        return status
+                    try:
+                        gains = load_gains(args.gains)
+                        _warn(err, gains)
+                        break
+                    except UserError as exc:
+                        err.write("ev3bike: error: %s (fix it and press Enter again)\n" % exc)
     except UserError as exc:
         err.write("ev3bike: error: %s\n" % exc)
         return 2
     except DeviceLost as exc:
         err.write("ev3bike: device lost: %s\n" % exc)
         return 1
+    except _Quit as exc:
+        return _SIGNAL_EXIT[exc.name]
     except KeyboardInterrupt:
         return _SIGNAL_EXIT["SIGINT"]
     finally:
@@ -317,3 +390,18 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
                 pass
         if button_fd is not None:
             os.close(button_fd)
+
+
+def _warn(err, gains):
+    for warning in gains.warnings:
+        err.write("ev3bike: warning: %s\n" % warning)
+
+
+def _say(out, lines):
+    """Print the summary; a terminal gone with its ssh session (EPIPE, EIO) must not turn a clean stop into a traceback."""
+    try:
+        for line in lines:
+            out.write(line + "\n")
+        out.flush()
+    except (OSError, ValueError):
+        pass

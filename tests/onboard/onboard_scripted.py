@@ -82,6 +82,9 @@ class ScriptedHardware(Hardware):
         self.calls.append("open")
         self.opened = hardware_config
 
+    def new_ride(self):
+        self.calls.append("new_ride")
+
     def now(self):
         if self.realtime:
             self._advance(time.monotonic() - self._t0)

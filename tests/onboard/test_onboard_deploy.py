@@ -88,7 +88,11 @@ def test_every_ev3bike_import_in_the_bundle_is_in_the_bundle(bundle):
 
 
 def test_the_bundle_rides_by_itself_on_a_fake_sysfs_tree(bundle, tmp_path, gains_doc):
-    """The launcher as Brickman starts it: the bundle's own code, logs next to it."""
+    """The launcher as Brickman starts it: the bundle's own code, logs next to it.
+
+    Brickman runs a program in the program's own directory (since brickman 0.8.0,
+    ev3dev/ev3dev issue 575); the default log directory is ``./logs``.
+    """
     from ev3bike.hal.fakesys import build_tree
     out, files = bundle
     gains_doc["machine"].update(calibrate_s=0.5, time_limit_s=0.2)
@@ -98,7 +102,7 @@ def test_the_bundle_rides_by_itself_on_a_fake_sysfs_tree(bundle, tmp_path, gains
     env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     proc = subprocess.run([sys.executable, os.path.join(out, deploy.LAUNCHER), "--once", "--gains", gains,
                            "--sysfs-root", root], capture_output=True, text=True, env=env,
-                          cwd=str(tmp_path), timeout=120)
+                          cwd=out, timeout=120)
     assert "stopped:" in proc.stdout, proc.stdout + proc.stderr
     logs = os.listdir(os.path.join(out, "logs"))
     assert len(logs) == 1 and logs[0].startswith("ride-")
