@@ -32,9 +32,9 @@ which keeps a fit of one parameter on a 10-minute log to a few seconds.
 import math
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_are
 from scipy.signal import lfilter
 
+from ev3bike.design.kalman import c2d_zoh, kalman_predictor
 from ev3bike.lab.logs import gyro_offset_rps
 from ev3bike.physics.statespace import motor_constants, speed_polynomial
 
@@ -42,20 +42,15 @@ HORIZONS = (1, 5, 10, 25)
 CHANNELS = ("steer", "gyro")
 
 
-def discretise(A, B, G, dt):
-    """ZOH discretisation of ``[B G]`` (Van Loan's block exponential)."""
-    n, m = A.shape[0], B.shape[1] + G.shape[1]
-    blk = np.zeros((n + m, n + m))
-    blk[:n, :n] = A
-    blk[:n, n:] = np.hstack([B, G])
-    E = expm(blk * dt)
-    Ad = E[:n, :n]
-    BG = E[:n, n:]
-    return Ad, BG[:, :B.shape[1]], BG[:, B.shape[1]:]
+class LinearPredictor(object):
+    """The discrete plant and the Kalman filter of a model at a sample time.
 
-
-class Plant(object):
-    """The discrete plant and the Kalman filter of a model at a sample time."""
+    The discretisation and the filter are the design's own (thesis Appendix A,
+    :func:`ev3bike.design.kalman.kalman_delayed`): ``c2d(ss(A, [B G], C, 0), Ts, 'zoh')``
+    and the steady-state predictor; here with ``Rn`` raised to the sensors'
+    quantisation noise where that is larger, and a tiny process noise on every
+    state (1e-12) so that the Riccati equation stays well posed for any model.
+    """
 
     def __init__(self, model, dt):
         p = model.params
@@ -66,8 +61,6 @@ class Plant(object):
                 speed = float(e.model_speed(speed, None))
         self.speed = speed
         A = poly.A(speed)
-        self.Ad, Bd, self.Gd = discretise(A, poly.B, poly.G, dt)
-        self.Bd = Bd[:, 0]
         self.C = poly.C
         self.gyro_gain = float(p.sensors.gyro_gain)
         s = p.sensors
@@ -75,12 +68,20 @@ class Plant(object):
         gyro_q = math.radians(s.gyro_resolution_dps) ** 2 / 12.0
         Rn = np.array(p.design.Rn, dtype=float)
         R = np.diag([max(Rn[0, 0], enc_q), max(Rn[1, 1], gyro_q + s.gyro_variance)])
-        Qd = self.Gd @ np.array(p.design.Qn, dtype=float) @ self.Gd.T + 1e-12 * np.eye(4)
-        P = solve_discrete_are(self.Ad.T, self.C.T, Qd, R)
-        S = self.C @ P @ self.C.T + R
-        self.Lf = P @ self.C.T @ np.linalg.inv(S)      # x[k|k] = x[k|k-1] + Lf nu[k]
-        self.Kp = self.Ad @ self.Lf                     # predictor gain
-        self.S = S
+        Qn = np.array(p.design.Qn, dtype=float)
+        # the noise input augmented with the identity (1e-12 on each state):
+        # [Gd I] blkdiag(Qn, 1e-12 I) [Gd I]' = Gd Qn Gd' + 1e-12 I
+        n, m = A.shape[0], Qn.shape[0]
+        self.Ad, BG = c2d_zoh(A, np.hstack([poly.B, poly.G]), dt)
+        self.Bd = BG[:, 0]
+        self.Gd = BG[:, 1:]
+        Gd_aug = np.hstack([self.Gd, np.eye(n)])
+        Qn_aug = np.zeros((m + n, m + n))
+        Qn_aug[:m, :m] = Qn
+        Qn_aug[m:, m:] = 1e-12 * np.eye(n)
+        self.Kp, P, self.Lf, _ = kalman_predictor(self.Ad, Gd_aug, self.C, Qn_aug, R)
+        self.S = self.C @ P @ self.C.T + R     # innovation covariance
+        # x[k|k] = x[k|k-1] + Lf nu[k];  x[k+1|k] = Ad x[k|k] + Bd u[k] (+ Kp = Ad Lf)
 
 
 def _rows(X, M):
@@ -211,7 +212,7 @@ def plant_for(model, dt):
     if key not in _PLANTS:
         if len(_PLANTS) > 64:
             _PLANTS.clear()
-        _PLANTS[key] = Plant(model, dt)
+        _PLANTS[key] = LinearPredictor(model, dt)
     return _PLANTS[key]
 
 

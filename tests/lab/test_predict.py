@@ -1,0 +1,51 @@
+"""The lab's linear predictor uses the design's discretisation and Kalman predictor.
+
+The oracle is scipy itself (``expm`` of Van Loan's block matrix and
+``solve_discrete_are``), independent of ``ev3bike.design.kalman``; and a k-step
+prediction is checked against stepping the discrete model by hand.
+"""
+import math
+
+import numpy as np
+import pytest
+import scipy.linalg
+
+from ev3bike.lab.model import nominal_model
+from ev3bike.lab.predict import LinearPredictor, plant_for
+from ev3bike.physics.statespace import speed_polynomial
+
+
+def test_discretisation_and_filter_match_scipy():
+    model = nominal_model()
+    dt = 0.01
+    lp = LinearPredictor(model, dt)
+    p = model.params
+    poly = speed_polynomial(p)
+    A = poly.A(model.speed_mps)
+    BG = np.hstack([poly.B, poly.G])
+    n, m = A.shape[0], BG.shape[1]
+    blk = np.zeros((n + m, n + m))
+    blk[:n, :n], blk[:n, n:] = A, BG
+    E = scipy.linalg.expm(blk * dt)
+    np.testing.assert_allclose(lp.Ad, E[:n, :n], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(lp.Bd, E[:n, n], rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(lp.Gd, E[:n, n + 1:], rtol=1e-12, atol=1e-14)
+    s = p.sensors
+    Rn = np.array(p.design.Rn, dtype=float)
+    R = np.diag([max(Rn[0, 0], math.radians(s.encoder_resolution_deg) ** 2 / 12.0),
+                 max(Rn[1, 1], math.radians(s.gyro_resolution_dps) ** 2 / 12.0 + s.gyro_variance)])
+    Q = lp.Gd @ np.array(p.design.Qn, dtype=float) @ lp.Gd.T + 1e-12 * np.eye(n)
+    P = scipy.linalg.solve_discrete_are(lp.Ad.T, lp.C.T, Q, R)
+    Lf = P @ lp.C.T @ np.linalg.inv(lp.C @ P @ lp.C.T + R)
+    np.testing.assert_allclose(lp.Lf, Lf, rtol=1e-8, atol=1e-10)
+    np.testing.assert_allclose(lp.Kp, lp.Ad @ Lf, rtol=1e-8, atol=1e-10)
+    # a stable predictor
+    assert np.max(np.abs(np.linalg.eigvals(lp.Ad - lp.Kp @ lp.C))) < 1.0
+
+
+def test_cached_per_speed():
+    model = nominal_model()
+    assert plant_for(model, 0.01) is plant_for(model, 0.01)
+    slow = nominal_model(speed_mps=0.4)
+    assert plant_for(slow, 0.01).speed == pytest.approx(0.4)
+    assert not np.allclose(plant_for(slow, 0.01).Ad, plant_for(model, 0.01).Ad)
