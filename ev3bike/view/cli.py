@@ -22,6 +22,11 @@ def register(subparsers):
     parser.add_argument("--out", metavar="HTML", default=None, help="output file (default: LOG with .html)")
     parser.add_argument("--overlay", metavar="LOG2", default=None,
                         help="a second log (e.g. a simulated run of the same ride) drawn in orange")
+    parser.add_argument("--prediction", metavar="MODEL", default=None,
+                        help="overlay the lab's k-step-ahead prediction of this log by MODEL (a lab model "
+                             "file, or lego/benchmark/a parameters file for the nominal model)")
+    parser.add_argument("--horizon", metavar="K", type=int, default=10,
+                        help="ticks ahead for --prediction (default 10, 0.1 s at 100 Hz)")
     parser.add_argument("--overlay-mode", choices=OVERLAY_MODES, default="ghost",
                         help="ghost: on top of the first bike; side: beside it (default ghost)")
     parser.set_defaults(func=run)
@@ -65,7 +70,13 @@ def run(args):
     out = args.out or os.path.splitext(args.log)[0] + ".html"
     if os.path.abspath(out) == os.path.abspath(args.log):
         raise UserError("--out: %s is the log itself; give another file name" % out)
-    render_html(ride, params, out, overlay=args.overlay, overlay_mode=args.overlay_mode)
+    overlay = args.overlay
+    if args.prediction is not None:
+        if overlay is not None:
+            raise UserError("--prediction and --overlay: give one of them (the page shows one second bike)")
+        from .predicted import lab_prediction
+        overlay = lab_prediction(ride.log, args.prediction, args.horizon)
+    render_html(ride, params, out, overlay=overlay, overlay_mode=args.overlay_mode)
     size = os.path.getsize(out)
     print("%s: %d ticks, %.1f s, bike %s -> %s (%.0f kB, %.2f s)"
           % (args.log, len(ride), float(ride.t_s[-1] - ride.t_s[0]), params.source, out, size / 1024.0,

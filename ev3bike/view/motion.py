@@ -108,25 +108,34 @@ def motion_from_arrays(t_s, theta_rad, delta_rad, params, like=None, delta_dot_r
                        speed_mps=None):
     """A :class:`Motion` from bare arrays, e.g. a model's prediction for the lab.
 
-    What the arrays do not give (speed, wheels, kickstand, phase, duties) is
-    taken from ``like`` (the measured :class:`Motion`), interpolated at ``t_s``,
-    so a prediction rides the same speed as the run it predicts.
+    What the arrays do not give (speed, wheels, kickstand, phase, duties, and
+    the lean when ``theta_rad`` is None) is taken from ``like`` (the measured
+    :class:`Motion`), interpolated at ``t_s``, so a prediction rides the same
+    speed as the run it predicts; its path then starts where the run is at
+    ``t_s[0]`` (a prediction may cover only the free part of a ride).
     """
     t = np.asarray(t_s, float)
-    theta = np.asarray(theta_rad, float)
     delta = np.asarray(delta_rad, float)
-    if not (t.shape == theta.shape == delta.shape) or t.ndim != 1 or len(t) < 2:
-        raise ValueError("t_s, theta_rad and delta_rad must be 1-D arrays of one length (>= 2)")
+    if theta_rad is None and like is None:
+        raise ValueError("theta_rad is needed when there is no measured motion to take it from")
 
     def borrowed(name, default=0.0):
         if like is None:
             return np.full_like(t, default)
         return np.interp(t, like.t, getattr(like, name))
 
+    theta = borrowed("theta") if theta_rad is None else np.asarray(theta_rad, float)
+    if not (t.shape == theta.shape == delta.shape) or t.ndim != 1 or len(t) < 2:
+        raise ValueError("t_s, theta_rad and delta_rad must be 1-D arrays of one length (>= 2)")
     speed = borrowed("speed") if speed_mps is None else np.asarray(speed_mps, float)
     delta_dot = np.gradient(delta, t) if delta_dot_radps is None else np.asarray(delta_dot_radps, float)
     psi, x, y = integrate_path(t, speed, delta, delta_dot, params.wheelbase, params.trail,
                                params.steer_axis_tilt)
+    if like is not None:
+        # start on the run's path, in its heading, at the prediction's first time
+        x0, y0, psi0 = (float(np.interp(t[0], like.t, v)) for v in (like.x, like.y, like.psi))
+        x, y = x0 + x * math.cos(psi0) - y * math.sin(psi0), y0 + x * math.sin(psi0) + y * math.cos(psi0)
+        psi = psi + psi0
     phase = (np.round(borrowed("phase", 1)).astype(int) if like is not None else np.ones(len(t), int))
     return Motion(t=t, theta=theta, delta=delta, speed=speed, psi=psi, x=x, y=y,
                   rear_spin=borrowed("rear_spin"), front_spin=borrowed("front_spin"),

@@ -37,7 +37,9 @@ class Prediction:
     """A model's prediction to show with a run: times and the two angles (SI).
 
     ``label`` names it in the page ("model, 10-step ahead"). The rest of the
-    motion (speed, wheels, kickstand) is taken from the run it is shown with.
+    motion (speed, wheels, kickstand) is taken from the run it is shown with;
+    so is the lean when ``theta_rad`` is None (a prediction of the steer only:
+    the page then draws no predicted lean curve).
     """
 
     t_s: object
@@ -118,13 +120,17 @@ def build_data(ride, params, overlay=None, overlay_mode="ghost", max_frames=MAX_
             other = motion_from_arrays(overlay.t_s, overlay.theta_rad, overlay.delta_rad, params,
                                        like=motion, delta_dot_radps=overlay.delta_dot_radps)
             label = overlay.label
+            lean_predicted = overlay.theta_rad is not None
         else:
             other_ride = as_ride(overlay)
             other = motion_from_ride(other_ride, params)
             label = os.path.basename(other_ride.source)
+            lean_predicted = True
         o_frames, _ = _frames(other, max_frames)
-        data["overlay"] = {"label": label, "mode": overlay_mode, "frames": o_frames,
-                           "charts": _charts(other, chart_buckets)}
+        charts = _charts(other, chart_buckets)
+        if not lean_predicted:
+            del charts["lean"]          # the run's own lean, not a second curve of it
+        data["overlay"] = {"label": label, "mode": overlay_mode, "frames": o_frames, "charts": charts}
     return data
 
 

@@ -4,6 +4,8 @@ import os
 import re
 import shutil
 
+import pytest
+
 from ev3bike.cli import main
 from ev3bike.physics import load_params
 from ev3bike.physics.params import DATA_DIR
@@ -62,3 +64,49 @@ def test_a_log_naming_no_parameters_draws_lego_with_a_note(ride_log, tmp_path, c
     assert main(["view", ride_log, "--out", out]) == 0
     assert page_params(out)[0] == "lego"
     assert "names no parameters" in capsys.readouterr().err
+
+
+def test_the_labs_prediction_is_overlaid(real_ride_log, tmp_path, capsys):
+    import base64
+
+    import numpy as np
+
+    from ev3bike.lab.logs import read_log
+    from ev3bike.lab.model import load_model
+    from ev3bike.lab.predict import predict
+
+    def f32(b64):
+        return np.frombuffer(base64.b64decode(b64), dtype="<f4")
+
+    out = str(tmp_path / "p.html")
+    assert main(["view", real_ride_log, "--prediction", "lego", "--horizon", "10", "--out", out]) == 0
+    data = json.loads(re.search(r'id="ride-data">(.*?)</script>', open(out).read(), re.S).group(1))
+    over = data["overlay"]
+    assert "10-step" in over["label"] and over["mode"] == "ghost"
+    # the orange bike steers as the lab predicts it 10 ticks ahead, on the ticks it predicts
+    log = read_log(real_ride_log)
+    steer = predict(load_model("lego"), log, horizons=(10,)).yhat[10][:, 0]
+    known = np.isfinite(steer)
+    assert 100 < known.sum() < len(log)
+    assert f32(over["frames"]["delta"]) == pytest.approx(steer[known], abs=1e-6)
+    assert f32(over["frames"]["t"]) == pytest.approx(log.t_s[known], abs=1e-5)
+    # not the measured steer, and no predicted-lean curve (the lab predicts the readings only)
+    assert np.max(np.abs(steer[known] - log["delta_urad"][known] * 1e-6)) > 1e-3
+    assert "lean" not in over["charts"] and "steer" in over["charts"]
+    # its path starts where the run is at its first predicted tick
+    i0 = np.flatnonzero(known)[0]
+    t, x = f32(data["frames"]["t"]), f32(data["frames"]["x"])
+    assert f32(over["frames"]["x"])[0] == pytest.approx(np.interp(log.t_s[i0], t, x), abs=2e-3)
+    capsys.readouterr()
+
+
+def test_prediction_input_errors_are_one_line(real_ride_log, tmp_path, capsys):
+    out = str(tmp_path / "p.html")
+    assert main(["view", real_ride_log, "--prediction", "lego", "--horizon", "0", "--out", out]) == 2
+    assert "--horizon" in capsys.readouterr().err
+    assert main(["view", real_ride_log, "--prediction", "lego", "--horizon", "100000", "--out", out]) == 2
+    assert "predicts nothing 100000 ticks ahead" in capsys.readouterr().err
+    assert main(["view", real_ride_log, "--prediction", "lego", "--overlay", real_ride_log, "--out", out]) == 2
+    assert "give one of them" in capsys.readouterr().err
+    assert main(["view", real_ride_log, "--prediction", str(tmp_path / "nomodel.yaml"), "--out", out]) == 2
+    assert "nomodel.yaml" in capsys.readouterr().err
