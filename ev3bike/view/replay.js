@@ -306,8 +306,8 @@
       "lean " + deg(s.theta) + " &nbsp; steer " + deg(s.delta) + " &nbsp; speed " + s.speed.toFixed(2) + " m/s",
       "path: " + s.x.toFixed(2) + " m ahead, " + s.y.toFixed(2) + " m right, heading " + heading.toFixed(1) + "\u00b0",
       "kickstand " + (s.kick_up > 0.5 ? "up" : "down") + " (" + deg(s.kick) + ")"];
-    if (so) lines.push("<span style='color:" + GHOST + "'>" + esc(O.label) + ": lean " + deg(so.theta) +
-                       ", steer " + deg(so.delta) + "</span>");
+    if (so) lines.push("<span style='color:" + GHOST + "'>" + esc(O.label) + ": " +
+                       (O.charts.lean ? "lean " + deg(so.theta) + ", " : "") + "steer " + deg(so.delta) + "</span>");
     if (state.t >= T1 - 1e-6) lines.push("<b>ended: " + esc(D.stopReason) + "</b>");
     hudBox.innerHTML = lines.join("<br>");
   }

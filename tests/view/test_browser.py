@@ -129,3 +129,22 @@ def test_benchmark_bicycle_and_overlay_draw(ride_log, tmp_path):
     sand = (r > 100) & (g / r > 0.66) & (g / r < 0.85) & (b / r < 0.6)
     assert sand.sum() > 1500, "the model's bike (orange) is not drawn"
     assert bike_mask(img).sum() > 3000
+
+
+def test_the_labs_prediction_rides_on_the_measured_bike(real_ride_log, tmp_path):
+    # ev3bike view LOG --prediction lego --horizon 25: the lab's 25-step steer as an orange ghost
+    from ev3bike.cli import main
+    page = str(tmp_path / "pred.html")
+    assert main(["view", real_ride_log, "--prediction", "lego", "--horizon", "25", "--out", page]) == 0
+    st = status(tmp_path, page, "t=5")
+    assert "error" not in st, st.get("error")
+    img = screenshot(tmp_path, page, "t=5&clean", "pred.png")
+    x0, y0, x1, y1 = VIEW
+    view = img[y0:y1, x0:x1]
+    r, g, b = (view[:, :, k].astype(float) + 1 for k in range(3))
+    sand = (r > 100) & (g / r > 0.66) & (g / r < 0.85) & (b / r < 0.6)
+    assert sand.sum() > 1500, "the prediction's bike (orange) is not drawn"
+    plain = screenshot(tmp_path, render_html(real_ride_log, "lego", str(tmp_path / "plain.html")), "t=5&clean", "p.png")
+    pv = plain[y0:y1, x0:x1]
+    r, g, b = (pv[:, :, k].astype(float) + 1 for k in range(3))
+    assert ((r > 100) & (g / r > 0.66) & (g / r < 0.85) & (b / r < 0.6)).sum() < sand.sum() / 5
