@@ -290,3 +290,80 @@ def test_an_unwritable_log_directory_is_a_clear_error(tmp_path, gains_doc):
     status, out, err, made = _run_main(["--once", "--gains", path, "--log-dir", str(blocker / "logs")])
     assert status == 2 and "ev3bike: error: log directory" in err
     assert made[0].writes == []           # no motor was told anything
+
+
+# -- where the gains and the logs are found --------------------------------------------------
+def test_default_gains_come_from_the_current_directory_first(tmp_path, gains_doc):
+    """No --gains: ./gains/default.yaml wins over the checkout's; logs go to ./logs."""
+    gains_doc["machine"]["time_limit_s"] = 0.5
+    gains_doc["machine"]["calibrate_s"] = 0.5
+    (tmp_path / "gains").mkdir()
+    path = write_gains(tmp_path / "gains" / "default.yaml", gains_doc)
+    proc = subprocess.run([sys.executable, "-m", "ev3bike", "--once", "--backend", "fake"],
+                          capture_output=True, text=True, env=_env(), cwd=str(tmp_path), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    (name,) = os.listdir(str(tmp_path / "logs"))
+    with open(str(tmp_path / "logs" / name)) as f:
+        text = f.read()
+    assert "# gains: %s" % path in text
+    assert "ride: 4.00 s" not in proc.stdout and "stopped: time_limit" in proc.stdout
+
+
+def test_no_gains_anywhere_is_a_one_line_error_naming_both_places_and_the_option(tmp_path, monkeypatch):
+    from ev3bike.onboard import main as main_module
+    monkeypatch.setattr(main_module, "DEFAULT_GAINS", str(tmp_path / "installed" / "gains" / "default.yaml"))
+    monkeypatch.chdir(tmp_path)
+    status, out, err, made = _run_main(["--once", "--backend", "fake"])
+    assert status == 2 and made == []
+    assert err.count("\n") == 1 and err.startswith("ev3bike: error: no gains file")
+    assert os.path.join(str(tmp_path), "gains", "default.yaml") in err
+    assert str(tmp_path / "installed" / "gains" / "default.yaml") in err and "--gains" in err
+
+
+def test_help_names_the_default_places():
+    from ev3bike.onboard.main import build_parser
+    text = " ".join(build_parser().format_help().split())
+    assert "logs/ in the current directory" in text
+    assert "gains/default.yaml in the current directory" in text
+
+
+# -- the summary on a simulated clock --------------------------------------------------------------
+def test_the_simulated_clock_prints_no_tick_timing(tmp_path, gains_doc):
+    gains_doc["machine"].update(calibrate_s=0.5, time_limit_s=0.3)
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    proc = subprocess.run([sys.executable, "-m", "ev3bike", "--once", "--backend", "fake", "--gains", path,
+                           "--log-dir", str(tmp_path / "logs")],
+                          capture_output=True, text=True, env=_env(), cwd=str(tmp_path), timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert "tick timing n/a (simulated clock)" in proc.stdout
+    assert "mean tick" not in proc.stdout
+
+
+def test_a_real_clock_prints_tick_timing(tmp_path, gains_doc):
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    status, out, err, made = _run_main(["--once", "--gains", path, "--log-dir", str(tmp_path)])
+    assert re.search(r"max late [\d.]+ ms, mean tick [\d.]+ ms", out), out
+
+
+def test_a_negative_seed_is_a_one_line_error_naming_the_option(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "ev3bike", "--once", "--seed", "-1", "--log-dir",
+                           str(tmp_path / "logs")],
+                          capture_output=True, text=True, env=_env(), cwd=str(tmp_path), timeout=120)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr
+    assert "error: argument --seed: must be >= 0" in proc.stderr
+    assert not (tmp_path / "logs").exists()
+
+
+def test_resident_mode_opens_the_hardware_once(tmp_path, gains_doc):
+    gains_doc["machine"].update(calibrate_s=0.5, time_limit_s=0.3)
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    hw = ScriptedHardware(obstacle_m=None)
+    r, w = os.pipe()
+    os.write(w, b"\n\n")
+    os.close(w)
+    with os.fdopen(r, "r") as stdin:
+        status = main(["--gains", path, "--log-dir", str(tmp_path)], hardware_factory=lambda a, b: hw,
+                      out=io.StringIO(), err=io.StringIO(), stdin=stdin)
+    assert status == 0
+    assert [c for c in hw.calls if c in ("open", "new_ride", "close")] == ["open", "new_ride", "new_ride", "close"]
