@@ -7,6 +7,12 @@ checks every key, type, shape and range, refuses unknown keys, and raises
 4x2 numbers``) before any motor moves. The result is a plain object of Python
 lists and numbers: the runtime never touches YAML again.
 
+Each schedule entry's loops are checked here too, from the file's own
+matrices rather than its stored ``closed_loop_max_abs_eig``: the controller
+``Ad - Bd K`` and the predictor ``Ad - L C`` must have every eigenvalue inside
+the unit circle (:func:`schur_stable` of :func:`charpoly`). A hand-edited K
+that fails is refused unless ``provenance.forced`` is true (then a warning).
+
 Python 3.5, standard library + yaml.
 """
 import hashlib
@@ -190,6 +196,81 @@ def _schedule(value, source):
     return entries
 
 
+# -- stability of the loops, in pure Python (the brick has no numpy) ------------------------
+def _matmul(a, b):
+    return [[sum(a[i][k] * b[k][j] for k in range(len(b))) for j in range(len(b[0]))] for i in range(len(a))]
+
+
+def charpoly(a):
+    """Coefficients ``[1, c1, ..., cn]`` of ``det(z I - A) = z^n + c1 z^(n-1) + ... + cn``.
+
+    Faddeev-LeVerrier: ``M_0 = 0``, ``c_0 = 1``; for k = 1..n:
+    ``M_k = A M_(k-1) + c_(k-1) I``, ``c_k = -trace(A M_k) / k``
+    (e.g. Gantmacher, The Theory of Matrices, vol. 1, ch. IV sec. 4).
+    """
+    n = len(a)
+    coeffs = [1.0]
+    m = [[0.0] * n for _ in range(n)]
+    for k in range(1, n + 1):
+        am = _matmul(a, m)
+        m = [[am[i][j] + (coeffs[-1] if i == j else 0.0) for j in range(n)] for i in range(n)]
+        am = _matmul(a, m)
+        coeffs.append(-sum(am[i][i] for i in range(n)) / k)
+    return coeffs
+
+
+def schur_stable(coeffs):
+    """True when every root of ``coeffs[0] z^n + ... + coeffs[n]`` has ``|z| < 1``.
+
+    Schur-Cohn (the recursion behind Jury's table): with ``p`` of degree n,
+    leading coefficient ``a_n`` and constant ``a_0``, every root is inside the
+    unit circle iff ``|a_0| < |a_n|`` and the same holds for the degree n-1
+    polynomial ``(a_n p(z) - a_0 z^n p(1/z)) / z`` (Schur 1917; Jury, Theory
+    and Application of the z-Transform Method, 1964, sec. 3.1).
+    """
+    p = [float(c) for c in reversed(coeffs)]        # p[i] multiplies z^i
+    while len(p) > 1:
+        lead, const = p[-1], p[0]
+        if not abs(const) < abs(lead):
+            return False
+        k = const / lead
+        n = len(p) - 1
+        p = [p[j + 1] - k * p[n - 1 - j] for j in range(n)]
+    return True
+
+
+def _loop_matrices(entry, output_matrix):
+    """``(Ad - Bd K, Ad - L C)`` of one schedule entry, 4x4 lists."""
+    ad, bd, k, l, c = entry.Ad, entry.Bd, entry.K, entry.L, output_matrix
+    controller = [[ad[i][j] - bd[i] * k[j] for j in range(4)] for i in range(4)]
+    predictor = [[ad[i][j] - (l[i][0] * c[0][j] + l[i][1] * c[1][j]) for j in range(4)] for i in range(4)]
+    return controller, predictor
+
+
+def _poly_text(coeffs):
+    return "z^4" + "".join(" %+.4g z^%d" % (c, 4 - i) if 4 - i > 1 else (" %+.4g z" % c if 4 - i == 1 else " %+.4g" % c)
+                           for i, c in enumerate(coeffs) if i > 0)
+
+
+def check_stability(schedule, output_matrix, forced, source):
+    """Refuse (or, forced, warn about) an entry whose controller or predictor loop is not stable; return warnings."""
+    warnings = []
+    for i, entry in enumerate(schedule):
+        controller, predictor = _loop_matrices(entry, output_matrix)
+        for name, what, matrix in (("K", "Ad - Bd K", controller), ("L", "Ad - L C", predictor)):
+            coeffs = charpoly(matrix)
+            if schur_stable(coeffs):
+                continue
+            key = "schedule[%d].%s" % (i, name)
+            problem = ("does not stabilise the model at %g m/s: %s has an eigenvalue on or outside the "
+                       "unit circle (Schur-Cohn test of det(zI - (%s)) = %s)" % (
+                           entry.speed_mps, what, what, _poly_text(coeffs)))
+            if not forced:
+                raise ConfigError(key, problem + "; the design tool's forced: true overrides", source)
+            warnings.append("%s %s (forced)" % (key, problem))
+    return warnings
+
+
 def _machine(value, source):
     _mapping(value, "machine", source, [m[0] for m in _MACHINE])
     fields = {}
@@ -302,6 +383,7 @@ def parse_gains(data, source=None):
                                   "(the design tool's forced: true overrides)" % (
                                       e.closed_loop_max_abs_eig, e.speed_mps), source)
             warnings.append("%s = %g: unstable closed loop (forced)" % (key, e.closed_loop_max_abs_eig))
+    warnings += check_stability(schedule, output_matrix, forced, source)
     return Gains(
         path=source,
         sha256=None,

@@ -159,3 +159,82 @@ def test_bracket_interpolates_and_clamps():
     for v, expected in ((0.4, 20.0), (0.35, 15.0), (0.45, 25.0)):
         i, j, w = bracket(speeds, v)
         assert (1 - w) * values[i] + w * values[j] == pytest.approx(expected)
+
+
+# -- the loops' stability, checked from the file's own matrices -------------------------------
+def _spectral_radius(doc, i, which):
+    """numpy's verdict (the oracle): max |eig| of Ad - Bd K or Ad - L C of entry i."""
+    import numpy as np
+    e = doc["schedule"][i]
+    ad = np.array(e["Ad"], float)
+    if which == "K":
+        m = ad - np.outer(np.ravel(e["Bd"]), np.ravel(e["K"]))
+    else:
+        m = ad - np.array(e["L"], float) @ np.array(doc["output_matrix"], float)
+    return max(abs(np.linalg.eigvals(m)))
+
+
+@pytest.mark.parametrize("edit", ["zero", "flipped"])
+def test_a_destabilising_hand_edited_K_is_refused_naming_the_key(default_doc, gains_file, edit):
+    """The stored closed_loop_max_abs_eig is left as it was: the loader must not trust it."""
+    i = 1
+    k = default_doc["schedule"][i]["K"]
+    default_doc["schedule"][i]["K"] = [0.0] * 4 if edit == "zero" else [-v for v in k]
+    assert _spectral_radius(default_doc, i, "K") > 1.0            # numpy agrees it is unstable
+    assert default_doc["schedule"][i]["closed_loop_max_abs_eig"] < 1.0
+    with pytest.raises(ConfigError) as info:
+        load_gains(gains_file(default_doc))
+    assert info.value.key == "schedule[%d].K" % i
+    speed = default_doc["schedule"][i]["speed_mps"]
+    assert info.value.problem.startswith("does not stabilise the model at %g m/s: " % speed)
+
+
+def test_a_destabilising_L_is_refused_naming_the_key(default_doc, gains_file):
+    default_doc["schedule"][0]["L"] = [[0.0, 0.0]] * 4
+    assert _spectral_radius(default_doc, 0, "L") > 1.0
+    with pytest.raises(ConfigError) as info:
+        load_gains(gains_file(default_doc))
+    assert info.value.key == "schedule[0].L" and "does not stabilise" in info.value.problem
+
+
+def test_forced_loads_a_destabilising_K_with_a_warning(default_doc, gains_file):
+    default_doc["schedule"][2]["K"] = [0.0] * 4
+    default_doc["provenance"]["forced"] = True
+    g = load_gains(gains_file(default_doc))
+    assert any(w.startswith("schedule[2].K does not stabilise") for w in g.warnings)
+
+
+def test_forced_warning_reaches_stderr(default_doc, gains_file, tmp_path):
+    import io
+    from onboard_scripted import ScriptedHardware
+    from ev3bike.onboard.main import main
+    default_doc["schedule"][2]["K"] = [0.0] * 4
+    default_doc["provenance"]["forced"] = True
+    default_doc["machine"].update(calibrate_s=0.5, time_limit_s=0.2)
+    err = io.StringIO()
+    main(["--once", "--gains", gains_file(default_doc), "--log-dir", str(tmp_path / "logs")],
+         hardware_factory=lambda a, b: ScriptedHardware(), out=io.StringIO(), err=err, stdin=io.StringIO(""))
+    assert "ev3bike: warning: schedule[2].K does not stabilise" in err.getvalue()
+
+
+def test_the_default_gains_pass_the_check_and_numpy_agrees(default_doc):
+    load_gains(DEFAULT_GAINS)
+    for i in range(len(default_doc["schedule"])):
+        assert _spectral_radius(default_doc, i, "K") < 1.0 and _spectral_radius(default_doc, i, "L") < 1.0
+
+
+def test_charpoly_and_schur_cohn_match_numpy_on_random_matrices():
+    """Faddeev-LeVerrier against numpy.poly, the Schur-Cohn verdict against numpy's eigenvalues."""
+    import numpy as np
+    from ev3bike.onboard.gains import charpoly, schur_stable
+    rng = np.random.default_rng(7)
+    verdicts = []
+    for _ in range(300):
+        a = rng.normal(size=(4, 4)) * rng.uniform(0.1, 0.6)
+        coeffs = charpoly(a.tolist())
+        assert coeffs == pytest.approx(list(np.poly(a)), abs=1e-9)
+        radius = max(abs(np.linalg.eigvals(a)))
+        if abs(radius - 1.0) > 1e-6:
+            verdicts.append(radius < 1.0)
+            assert schur_stable(coeffs) == (radius < 1.0), radius
+    assert 30 < sum(verdicts) < len(verdicts) - 30        # both verdicts were exercised

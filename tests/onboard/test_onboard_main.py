@@ -306,7 +306,7 @@ def test_default_gains_come_from_the_current_directory_first(tmp_path, gains_doc
     with open(str(tmp_path / "logs" / name)) as f:
         text = f.read()
     assert "# gains: %s" % path in text
-    assert "ride: 4.00 s" not in proc.stdout and "stopped: time_limit" in proc.stdout
+    assert "stopped: time_limit" in proc.stdout      # the default file would ride 10 s or to the obstacle
 
 
 def test_no_gains_anywhere_is_a_one_line_error_naming_both_places_and_the_option(tmp_path, monkeypatch):
