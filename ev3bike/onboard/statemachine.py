@@ -25,9 +25,12 @@ still, the fork at its measured angle, ``x = [0, delta, 0, 0]``. (The sim
 engineer's closed-loop tests found half the seeds falling at lift-off when the
 LQR ran on the stand, as the thesis's Simulink scheme does.)
 
-**stop**, controlled (obstacle, time limit): the kickstand goes down, the
-drive duty ramps to zero over ``stop_ramp_s``, the steer keeps balancing until
-the kickstand is on the ground; then every motor is off.
+**stop**, controlled (obstacle, time limit): the kickstand goes down and the
+steer keeps balancing until the kickstand is on the ground; then every motor
+is off. At the time limit the drive duty ramps to zero over ``stop_ramp_s``;
+at an obstacle it is cut at once (duty 0; the drive motor's stop action
+brakes): seen at ``obstacle_cm`` (40 cm), a 1 s ramp plus the drive's lag
+would roll the bike about 0.4 m, into the obstacle.
 **stop**, emergency (a fall: ``|theta| > fall_lean_deg`` with the kickstand
 up; a non-finite estimate; ``overrun_limit`` overruns in a row; SIGINT or
 SIGTERM; a failed calibration): steer and drive off at once, the kickstand
@@ -417,6 +420,10 @@ class Ride(object):
         self.phase = STOP
         self.phase_us = self.t_us
         self.stop_from_pct = self.drive_pct or 0
+        if reason == "obstacle":
+            # No ramp: the obstacle is closer than the ramp would roll (module docstring).
+            self.stop_from_pct = 0
+            self._drive(0)
         if self.kick_state != DOWN:
             self._kick_state(LOWERING, k)
 

@@ -46,13 +46,13 @@ def test_a_ride_to_an_obstacle(tmp_path, gains_doc):
     assert (df.phase == "calibrate").sum() == 300
     assert r.calibration["ok"] and r.calibration["gyro_offset_dps"] == pytest.approx(3.0)
     assert r.calibration["kick_zero_deg"] == 0           # the scripted ground
-    # drive on at drive_pct when the run starts, ramped down over stop_ramp_s at the stop
+    # drive on at drive_pct when the run starts, cut at once (no ramp) at the obstacle
     drive = _writes(hw, "drive")
     assert drive[0] == (0.0, 0) and drive[1][1] == 90 and drive[1][0] == pytest.approx(2.99)
     stop_t = df.t_us[df.phase == "stop"].iloc[0] / 1e6
-    ramp = [(t, p) for t, p in drive if t >= stop_t - 1e-9]
-    assert [p for _, p in ramp] == sorted([p for _, p in ramp], reverse=True) and ramp[-1][1] == 0
-    assert ramp[-1][0] - stop_t == pytest.approx(1.0, abs=0.02)
+    after = [(t, p) for t, p in drive if t >= stop_t - 0.01 - 1e-9]
+    assert [p for _, p in after] == [0] and after[0][0] < stop_t + 1e-9
+    assert (df.drive_pct[df.phase == "stop"] == 0).all()
     # stopped because the ultrasonic read less than obstacle_cm
     first_stop = df[df.phase == "stop"].index[0]
     assert df.dist_mm[first_stop - 1] < 400 <= df.dist_mm[first_stop - 12]
@@ -64,6 +64,19 @@ def test_a_ride_to_an_obstacle(tmp_path, gains_doc):
         df.speed_mmps[raise_row] > 300
     assert df.kick_deg.max() >= 30
     assert df.kick_up.iloc[-1] == 0
+    _assert_safe_end(hw)
+
+
+def test_the_time_limit_ramps_the_drive_down(tmp_path, gains_doc):
+    """Unlike an obstacle, the time limit ramps the drive to zero over stop_ramp_s (1 s)."""
+    hw = ScriptedHardware(obstacle_m=None)
+    hw, r, df = _ride(tmp_path, gains_doc, hw=hw, time_limit_s=2.0)
+    assert r.reason == "time_limit"
+    stop_t = df.t_us[df.phase == "stop"].iloc[0] / 1e6
+    ramp = [(t, p) for t, p in _writes(hw, "drive") if t >= stop_t - 1e-9]
+    pcts = [p for _, p in ramp]
+    assert pcts == sorted(pcts, reverse=True) and pcts[-1] == 0 and len(pcts) > 20 and 40 < pcts[len(pcts) // 2] < 50
+    assert ramp[-1][0] - stop_t == pytest.approx(1.0, abs=0.02)
     _assert_safe_end(hw)
 
 

@@ -110,13 +110,20 @@ def _ride(argv, tmp_path):
     return status, out.getvalue(), made[0]
 
 
-def test_the_onboard_runtime_rides_the_simulated_bike_to_the_obstacle(tmp_path):
-    """``python3 -m ev3bike`` on the PC: the brick's own loop code, the default 3 m obstacle."""
-    status, out, hw = _ride(["--seed", "0", "--time-limit", "none"], tmp_path)
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_onboard_runtime_rides_the_simulated_bike_to_the_obstacle(tmp_path, seed):
+    """``python3 -m ev3bike`` on the PC: the brick's own loop code, the default 3 m obstacle.
+
+    The bike stops short of it: seen at machine.obstacle_cm (40 cm), the drive
+    is cut at once (a 1 s ramp plus the drive's 0.3 s lag rolled it into the wall).
+    """
+    status, out, hw = _ride(["--seed", str(seed), "--time-limit", "none"], tmp_path)
     truth = hw.world.truth()
     assert "stopped: obstacle" in out, out
+    assert status == 0
     assert not truth.fallen
-    assert 2.0 < truth.travelled_m <= 3.0
+    assert not truth.against_obstacle, truth
+    assert 2.0 < truth.travelled_m < 3.0
     assert (hw.world.steer_pct, hw.world.drive_pct) == (0, 0)
     assert len(os.listdir(str(tmp_path))) == 1
 
