@@ -24,6 +24,15 @@ Method (MATLAB ``compare(data, sys, k)``, ``pe``):
    inputs and no measurements, all starts at once (a batch), giving
    ``yhat(t + k | t)`` for each horizon; sensor effects map the predicted state
    to what the sensors would read.
+4. An effect with no exact tick-level form (``stage == "mechanics"``: the steer
+   play) makes the k-step runs step the simulator's own
+   :class:`ev3bike.physics.plant.Plant` in batch over all start ticks, so the
+   candidate is the same physics as the simulated bike. Its two bodies start
+   with the motor shaft at the measured encoder angle and the fork inside the
+   play where the play operator on the encoder puts it
+   (``Backlash.gap_from_encoder``); the filter sees ``encoder - gap`` as the fork
+   and stays the rigid linear one (its fork rate is the weak point: see
+   ``docs/lab.md``, what the lab cannot find yet).
 
 The filter is linear and time-invariant, so it runs as four first-order complex
 recursions in the modal coordinates of ``Ad - Kp C`` (``scipy.signal.lfilter``),
@@ -36,7 +45,8 @@ from scipy.signal import lfilter
 
 from ev3bike.design.kalman import c2d_zoh, kalman_predictor
 from ev3bike.lab.logs import gyro_offset_rps
-from ev3bike.physics.statespace import motor_constants, speed_polynomial
+from ev3bike.physics.plant import Plant as PhysicsPlant
+from ev3bike.physics.statespace import speed_polynomial
 
 HORIZONS = (1, 5, 10, 25)
 CHANNELS = ("steer", "gyro")
@@ -117,11 +127,14 @@ class Prepared(object):
             if e.stage == "duty":
                 u = e.duty_sequence(u, self.dt, battery)
         self.gap = None
+        self.mechanics = None
         for e in model.effects:
-            if e.stage == "mechanics" and hasattr(e, "gap_sequence"):
-                k, beta, J = motor_constants(model.params)
-                u, self.gap = e.gap_sequence(u, self.dt, k, beta, J)
+            if e.stage == "mechanics" and e.steer_play is not None:
+                self.mechanics = e
+                self.gap = e.gap_from_encoder(log.steer_rad)
         self.u_eff = u
+        self.steer_measured = log.steer_rad
+        self.speed = plant.speed
         r = log.gyro_raw_rps
         gyro_effects = [e for e in model.effects if e.stage == "gyro"]
         corr = r
@@ -133,6 +146,10 @@ class Prepared(object):
         self.y = np.column_stack([steer, corr - self.gyro_offset])
         self.segments = log.segments()
         self.torque_effects = [e for e in model.effects if e.stage == "torque"]
+        self.physics = None
+        if self.mechanics is not None:
+            # no exact tick-level form: the k-step runs step the simulator's own plant
+            self.physics = physics_plant(model.params, [self.mechanics] + self.torque_effects)
 
 
 class Prediction(object):
@@ -216,8 +233,52 @@ def plant_for(model, dt):
     return _PLANTS[key]
 
 
+def physics_plant(params, effects):
+    """The simulator's plant (:class:`ev3bike.physics.plant.Plant`) with ``effects`` (cached)."""
+    key = (id(params), tuple((e.name, tuple(sorted(e.values.items()))) for e in effects))
+    if key not in _PHYSICS:
+        if len(_PHYSICS) > 64:
+            _PHYSICS.clear()
+        _PHYSICS[key] = PhysicsPlant(params, effects)
+    return _PHYSICS[key]
+
+
+_PHYSICS = {}
+
+
+def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted):
+    """As :func:`_run_ahead`, stepping the physics plant in batch (mechanics effects).
+
+    The motor shaft starts at the measured encoder angle, the fork inside the play
+    where the play operator puts it (``prep.gap``), both rates from ``x[t|t]``;
+    the encoder prediction is the motor shaft's angle.
+    """
+    X = xf[at]
+    P = prep.physics
+    s = P.initial_state(X, batch=len(X))
+    enc = prep.steer_measured[at]
+    s[:, 1] = enc - prep.gap[at]
+    s[:, 4] = enc
+    s[:, 5] = X[:, 3]
+    C = plant.C
+    for j in range(1, max(horizons) + 1):
+        s = P.step(s, prep.u_eff[shifted(j - 1)], prep.speed, prep.dt)
+        if j in yhat:
+            idx = shifted(j)
+            gyro = _rows(s[:, :4], C[1:2])[:, 0]
+            if prep.gyro_effects:
+                raw = gyro + prep.gyro_offset
+                for e in prep.gyro_effects:
+                    raw = e.gyro_forward(raw, prep.t[idx])
+                gyro = raw
+            yhat[j][idx, 0] = s[:, 4]
+            yhat[j][idx, 1] = gyro
+
+
 def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted):
     """Run the model ahead from ``x[t|t]`` for the starts ``at``; ``shifted(j)`` indexes ``t + j``."""
+    if prep.physics is not None:
+        return _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted)
     X = xf[at]
     Ad = plant.Ad
     Bd, Gd2 = plant.Bd, plant.Gd[:, 1]

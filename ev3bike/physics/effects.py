@@ -11,7 +11,9 @@ For the lab each effect also gives the *tick-level* form of its hook over a
 whole log (``duty_sequence``, ``gyro_correct``): with the duty held over a
 100 Hz tick, the exact average of the continuous hook over the tick, which is
 what a zero-order-hold discrete model needs (see each docstring). One fit of a
-10-minute log then takes milliseconds instead of a plant integration.
+10-minute log then takes milliseconds instead of a plant integration. The
+steer play has no such form: the lab steps the plant itself for it
+(``Backlash.gap_from_encoder`` gives the start inside the play).
 
 ``null`` (class attribute, per parameter) is the value at which an effect
 vanishes; ``realistic`` the size a LEGO bike plausibly shows; ``search`` the range
@@ -267,49 +269,35 @@ class Backlash(LabEffect):
     contact_damping = 0.03
     max_substep_s = 0.001
 
+    def __init__(self, **values):
+        LabEffect.__init__(self, **values)
+        if self.width_rad <= 0:
+            self.steer_play = None      # no play: the rigid steer (the effect vanishes at its null)
+
     def steer_play(self):
         return 0.5 * self.width_rad, self.contact_stiffness, self.contact_damping
 
-    def gap_sequence(self, u, dt, k, beta, inertia):
-        """Tick-level form for the lab: ``(u_eff, gap)`` over a log from the duty alone.
+    def gap_from_encoder(self, steer_rad):
+        """The lab's estimate of ``gap = motor - fork`` at each tick, from the encoder alone.
 
-        ``gap`` = motor angle - fork angle, in ``[-w/2, w/2]``. While the teeth touch on
-        the side the duty pushes, the fork gets the whole torque (``u_eff = u``) and the
-        encoder reads ``fork + gap``. When the duty reverses, the motor leaves the tooth
-        and crosses the gap on its own, ``J w' = k u - beta w`` (its rate ``w`` relative
-        to the fork, whose own motion is neglected), the fork getting no motor torque
-        (``u_eff = 0``) until the gap is crossed. The gap's state depends on past duties
-        only, so the lab's linear filter corrects the encoder by it and predicts with it.
+        The play operator (backlash hysteresis) on the measured motor angle ``m``:
+        the fork stays where it is while the motor moves inside the play and is
+        dragged along when the motor reaches a tooth,
+        ``f[k] = clip(f[k-1], m[k] - w/2, m[k] + w/2)``, ``gap = m - f``
+        (starting with the teeth touching on the positive side). The lab's k-step
+        predictor starts the plant's two bodies there (:mod:`ev3bike.lab.predict`)
+        and its Kalman filter sees ``m - gap`` as the fork.
         """
-        u = np.asarray(u, dtype=float)
+        m = np.asarray(steer_rad, dtype=float)
         h = 0.5 * self.width_rad
-        n = len(u)
-        u_eff = np.empty(n)
-        gap = np.empty(n)
-        if h <= 0:
-            u_eff[:] = u
-            gap[:] = 0.0
-            return u_eff, gap
-        a = math.exp(-dt * beta / inertia)
-        g, w = h, 0.0           # start engaged, pushing right
-        for i in range(n):
-            ui = float(u[i])
-            gap[i] = g
-            side = 1.0 if ui > 0 else (-1.0 if ui < 0 else 0.0)
-            if side != 0.0 and g * side >= h - 1e-12:
-                u_eff[i] = ui               # engaged on the pushing side
-                w = 0.0
-                continue
-            u_eff[i] = 0.0
-            w_inf = k * ui / beta
-            w_next = w_inf + (w - w_inf) * a
-            g += w_inf * dt + (w - w_inf) * (1.0 - a) * inertia / beta   # exact travel over the tick
-            w = w_next
-            if g > h:
-                g, w = h, 0.0
-            elif g < -h:
-                g, w = -h, 0.0
-        return u_eff, gap
+        gap = np.empty(len(m))
+        if not len(m):
+            return gap
+        f = m[0] - h
+        for i, mi in enumerate(m.tolist()):
+            f = min(max(f, mi - h), mi + h)
+            gap[i] = mi - f
+        return gap
 
 
 # ---------------------------------------------------------------- sensors

@@ -29,10 +29,19 @@ CASES = [
     # effect is indistinguishable from a gain error, and the lab rightly prefers the gain
     ("battery:v_ref=9.0", 9.0, {"world": ("battery_drop_v_per_ah=150",)}),
 ]
+IDS = [c[0].split(":")[0] for c in CASES]
+# Not found yet (docs/lab.md, "what the lab cannot find yet"): the same checks, expected to fail.
+CASES += [
+    pytest.param("gyro_scale:scale=1.1", 1.1, {}, marks=pytest.mark.xfail(strict=True, reason=(
+        "the true scale raises the held-out k-step error (+8 %): closed-loop bias of measured-input predictions"))),
+    pytest.param("backlash:width_rad=0.06", 0.06, {}, marks=pytest.mark.xfail(strict=True, reason=(
+        "the rigid Kalman filter misplaces the fork in the play: fitted 0.006 rad, held-out -28 %"))),
+]
+IDS += ["gyro_scale", "backlash"]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("spec,true_value,ride", CASES, ids=[c[0].split(":")[0] for c in CASES])
+@pytest.mark.parametrize("spec,true_value,ride", CASES, ids=IDS)
 def test_effect_found_recovered_and_error_falls(ride_dir, spec, true_value, ride):
     name = spec.split(":")[0]
     path = ridegen.runtime_ride(ride_dir, (spec,), seed=3, duration_s=40.0, amplitude=AMPLITUDE, **ride)
