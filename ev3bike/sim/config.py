@@ -71,7 +71,8 @@ class WorldConfig:
     battery_idle_a: float = 0.15         # brick and sensors
     battery_motor_full_a: float = 0.6    # one motor at 100 % duty
 
-    # -- gyro offsets, deg/s, one per gyro (None: the parameters' gyro_offset_dps for each) ---
+    # -- gyro offsets, deg/s, one per gyro (None: the parameters' gyro_offset_dps for each, or where
+    #    that is 0, sensors.DEFAULT_GYRO_OFFSET_DPS = 0.31; (0,) simulates an offset-free gyro) ---
     gyro_offsets_dps: Optional[Tuple[float, ...]] = None
 
     def with_(self, **changes):

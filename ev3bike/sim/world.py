@@ -100,7 +100,9 @@ class World:
         self._gyro_noise = [HeldNoise(np.random.default_rng(s), p.sensors.gyro_variance, hold)
                             for s in gyro_seqs]
         self._us_noise = HeldNoise(np.random.default_rng(us_seq), cfg.ultrasonic_noise_mm ** 2, 0.01)
-        offsets = tuple(cfg.gyro_offsets_dps or ()) or (p.sensors.gyro_offset_dps,)
+        # The world's offsets, else the parameters' (when not zero), else a realistic default.
+        offsets = tuple(cfg.gyro_offsets_dps or ()) or (
+            p.sensors.gyro_offset_dps or sensors.DEFAULT_GYRO_OFFSET_DPS,)
         self._gyro_offsets_rps = [math.radians(offsets[min(i, len(offsets) - 1)]) for i in range(n_gyros)]
         self.n_gyros = n_gyros
 

@@ -3,7 +3,7 @@ import os
 
 import pytest
 
-from conftest import hardware
+from hal_rig import hardware
 from ev3bike.errors import ConfigError
 from ev3bike.hal.ev3 import STOP_ACTIONS, Ev3Hardware
 from ev3bike.hal.interface import DeviceLost
@@ -215,7 +215,7 @@ def test_missing_ev3dev2_is_a_one_line_user_error(tmp_path):
     code = ("import sys; sys.modules['ev3dev2'] = None\n"
             "from ev3bike.errors import UserError\n"
             "from ev3bike.hal.ev3 import Ev3Hardware\n"
-            "from conftest import HARDWARE\n"
+            "from hal_rig import HARDWARE\n"
             "try:\n"
             "    Ev3Hardware(sysfs_root=%r).open(HARDWARE)\n"
             "except UserError as exc:\n"

@@ -10,7 +10,7 @@ import time
 
 import pytest
 
-from conftest import Rig
+from hal_rig import Rig
 from ev3bike.hal.ev3 import Ev3Hardware
 from ev3bike.hal.fakesys import build_tree
 from ev3bike.onboard.gains import load_gains

@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from conftest import Rig
+from hal_rig import Rig
 from ev3bike.onboard.gains import load_gains
 from ev3bike.onboard.statemachine import Ride
 

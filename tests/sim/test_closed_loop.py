@@ -7,8 +7,10 @@ Kalman predictor with the appendix-a.m noise figures).
 import io
 import math
 import os
+import re
 
 import numpy as np
+import pandas as pd
 import pytest
 import yaml
 
@@ -150,3 +152,36 @@ def test_the_log_command_line_does_not_reveal_the_effect(tmp_path):
     (log,) = os.listdir(str(tmp_path))
     with open(os.path.join(str(tmp_path), log)) as f:
         assert "deadzone" not in f.read()
+
+
+def test_the_default_gyro_offset_is_measured_by_the_calibration(tmp_path):
+    """The simulated gyro reads ~0.31 deg/s at rest by default (the thesis script's commented-out
+    0.0054 rad/s, ev3bike.sim.sensors.DEFAULT_GYRO_OFFSET_DPS); the calibration's mean finds it."""
+    from ev3bike.sim.sensors import DEFAULT_GYRO_OFFSET_DPS
+    assert DEFAULT_GYRO_OFFSET_DPS == pytest.approx(math.degrees(0.0054))
+    for seed in (0, 1):
+        status, out, hw = _ride(["--seed", str(seed), "--time-limit", "1", "--obstacle-m", "none"],
+                                tmp_path / str(seed))
+        offset = float(re.search(r"gyro offset (-?[\d.]+) deg/s", out).group(1))
+        # 3 s of readings: noise std 0.4 deg/s, quantised to 1 deg/s; the mean is good to ~0.1
+        assert offset == pytest.approx(DEFAULT_GYRO_OFFSET_DPS, abs=0.1), out
+
+
+def test_the_estimate_removes_the_gyro_offset(tmp_path):
+    """Two rides, same seed, gyro offsets 0 and 3 deg/s: a whole number apart, so the quantised
+    readings differ by exactly 3 every tick; with the calibrated offset removed the estimate
+    and every command are the same, tick for tick. Without the removal a 3 deg/s bias would
+    reach the predictor and the rows would differ."""
+    frames = []
+    for offset in (0, 3):
+        status, out, hw = _ride(["--seed", "4", "--time-limit", "2", "--obstacle-m", "none",
+                                 "--world", "gyro_offsets_dps=%d" % offset], tmp_path / str(offset))
+        assert status == 0, out
+        (name,) = os.listdir(str(tmp_path / str(offset)))
+        frames.append(pd.read_csv(str(tmp_path / str(offset) / name), comment="#"))
+    zero, three = frames
+    assert (three.gyro_dps - zero.gyro_dps == 3).mean() > 0.99
+    run = zero.phase == "run"
+    assert run.sum() > 100 and (zero.kick_up[run] == 1).any()
+    for column in ("theta_urad", "delta_urad", "theta_dot_uradps", "delta_dot_uradps", "steer_pct"):
+        assert (zero[column] == three[column]).all(), column

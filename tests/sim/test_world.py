@@ -113,7 +113,7 @@ def test_gyro_noise_has_the_thesis_variance(lego):
     """
     from scipy.stats import norm
 
-    world = World(lego, WorldConfig(torque_noise_power=(0.0, 0.0)), seed=11)
+    world = World(lego, WorldConfig(torque_noise_power=(0.0, 0.0), gyro_offsets_dps=(0.0,)), seed=11)
     world.set_duties(kick_pct=-20)
     x = np.array([r.gyro_dps[0] for r in ride_ticks(world, 20.0)], float)
     sigma = math.degrees(math.sqrt(1.5e-6 / 0.03))
