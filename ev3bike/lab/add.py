@@ -12,7 +12,7 @@ import os
 import yaml
 
 from ev3bike.errors import UserError
-from ev3bike.lab.diagnose import FIT_HORIZONS, SCORE_HORIZONS, ErrorScale, fit_effect, split_masks
+from ev3bike.lab.diagnose import FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, ErrorScale, fit_effect, split_masks
 from ev3bike.lab.model import FORMAT, save_model
 from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import EFFECTS
@@ -25,7 +25,7 @@ def fit_and_add(log, model, name):
     fit_mask, test_mask, _ = split_masks(log)
     if not fit_mask.any() or not test_mask.any():
         raise UserError("%s: too little free riding to fit an effect" % log.source)
-    base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)))
+    base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
     scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
     scale_test = ErrorScale(base, test_mask, SCORE_HORIZONS)
     f = fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test)
@@ -37,7 +37,7 @@ def fit_and_add(log, model, name):
             rest = new.without_effect(old.name)
             g = fit_effect(log, rest, old.name, fit_mask, test_mask, scale_fit, scale_test)
             new = rest.with_effect(g.effect, keep_order_of=new)
-        test_error = scale_test.relative(predict(new, log, SCORE_HORIZONS))
+        test_error = scale_test.relative(predict(new, log, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
         f.reduction = 1.0 - test_error
         f.test_error = test_error
     return new, f

@@ -41,6 +41,11 @@ BLOCK_S = 5.0
 MIN_REDUCTION = 0.15
 MIN_Z = 3.0
 PENALTY_PER_PARAM = 0.02
+#: A model with steer play is predicted by integrating the physics plant from each start tick;
+#: in the diagnosis from at most ~2 minutes of them (every m-th 1-s block of a longer log). The
+#: mean error and its block-summed sandwich standard error estimate the same numbers
+#: (neighbouring starts are correlated), and the 10-minute benchmark stays under its 30 s.
+PLANT_STARTS = 12000
 
 
 def split_masks(log, block_s=BLOCK_S, burn_in=BURN_IN_TICKS):
@@ -137,7 +142,7 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
 
     def cost(v):
         m = model_at(v)
-        return scale_fit.relative(predict(m, log, FIT_HORIZONS))
+        return scale_fit.relative(predict(m, log, FIT_HORIZONS, plant_starts=PLANT_STARTS))
 
     xs = np.linspace(lo, hi, grid)
     cs = [cost(x) for x in xs]
@@ -148,7 +153,7 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
     best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
     stderr = _stderr(log, model_at, best, (hi - lo) * 1e-3, scale_fit, (spec.lower, spec.upper))
     m = model_at(best)
-    test_error = scale_test.relative(predict(m, log, SCORE_HORIZONS))
+    test_error = scale_test.relative(predict(m, log, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
     # the speed effect vanishes at the model's own frozen speed
     null = model.speed_mps if cls.stage == "speed" else None
     return EffectFit(name, cls(**{spec.name: float(best)}), spec.name, float(best), stderr,
@@ -158,9 +163,14 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
 def _stderr(log, model_at, v, h, scale, bounds, block_ticks=100):
     """Sandwich standard error of a one-parameter fit, per-tick scores summed over 1-s blocks."""
     a, b = max(v - h, bounds[0]), min(v + h, bounds[1])
-    idx, r0 = scale.residuals(predict(model_at(v), log, FIT_HORIZONS))
-    _, ra = scale.residuals(predict(model_at(a), log, FIT_HORIZONS))
-    _, rb = scale.residuals(predict(model_at(b), log, FIT_HORIZONS))
+    idx, r0 = scale.residuals(predict(model_at(v), log, FIT_HORIZONS, plant_starts=PLANT_STARTS))
+    ia, ra = scale.residuals(predict(model_at(a), log, FIT_HORIZONS, plant_starts=PLANT_STARTS))
+    ib, rb = scale.residuals(predict(model_at(b), log, FIT_HORIZONS, plant_starts=PLANT_STARTS))
+    if not (len(ia) == len(idx) == len(ib)):
+        # the three predicted different ticks (steer play switched on at one of them): the common ones
+        common = np.intersect1d(np.intersect1d(idx, ia), ib)
+        r0, ra, rb = (r[np.isin(i, common)] for r, i in ((r0, idx), (ra, ia), (rb, ib)))
+        idx = common
     d = (rb - ra) / (b - a)
     H = float(np.sum(d * d))
     if H <= 0:
@@ -286,7 +296,7 @@ def diagnose(log, model, effects=None, progress=None):
         from ev3bike.errors import UserError
         raise UserError("%s: too little free riding (need at least two 5-s blocks with the kickstand up)"
                         % log.source)
-    base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)))
+    base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
     scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
     scale_test = ErrorScale(base, test_mask, SCORE_HORIZONS)
     have = set(model.effect_names())

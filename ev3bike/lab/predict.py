@@ -306,14 +306,22 @@ def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted):
             yhat[j][idx, 1] = gyro
 
 
-def predict(model, log, horizons=HORIZONS, plant=None, stride=1):
+def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=None):
     """k-step-ahead predictions of ``model`` on ``log`` for each horizon (ticks).
 
     ``stride`` > 1 predicts from every stride-th tick only (faster, for fits).
+    ``plant_starts``: when the runs step the physics plant (a model with steer
+    play, where a plant integration per start tick costs ~100 times the linear
+    recursion), predict from about that many start ticks at most: every m-th
+    1-s block of them, whole blocks so that a tick keeps its predictions of every
+    horizon. None: from every tick.
     """
     horizons = tuple(sorted(set(int(k) for k in horizons)))
     plant = plant or plant_for(model, log.dt_s)
     prep = Prepared(log, model, plant)
+    block = 1
+    if prep.physics is not None and plant_starts:
+        block = max(1, int(math.ceil(prep.n / float(plant_starts))))
     xf = estimate_states(prep, plant)
     N, kmax = prep.n, max(horizons)
     yhat = {k: np.full((N, 2), np.nan) for k in horizons}
@@ -322,8 +330,10 @@ def predict(model, log, horizons=HORIZONS, plant=None, stride=1):
         if b - kmax <= a:
             continue
         s = np.arange(a, b - kmax, stride)
+        if block > 1:
+            s = s[((s - a) // max(1, int(round(1.0 / prep.dt)))) % block == 0]
         starts.append(s)
-        if stride == 1:
+        if stride == 1 and block == 1:
             # contiguous starts: slices (views) instead of index arrays
             _run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j))
         else:

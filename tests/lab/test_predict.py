@@ -49,3 +49,24 @@ def test_cached_per_speed():
     slow = nominal_model(speed_mps=0.4)
     assert plant_for(slow, 0.01).speed == pytest.approx(0.4)
     assert not np.allclose(plant_for(slow, 0.01).Ad, plant_for(model, 0.01).Ad)
+
+
+def test_plant_runs_from_whole_blocks_give_the_same_predictions(nominal_ride):
+    # a model with steer play is predicted by stepping physics.plant.Plant from each start tick;
+    # with plant_starts the runs start in every m-th 1-s block only, and each is the same run
+    from ev3bike.lab.logs import read_log
+    from ev3bike.physics.effects import make_effect
+    from ev3bike.lab.predict import predict
+    log = read_log(nominal_ride)
+    model = nominal_model().with_effect(make_effect("backlash", width_rad=0.04))
+    full = predict(model, log, (1, 2))
+    part = predict(model, log, (1, 2), plant_starts=len(log) // 3)
+    assert part.prepared.physics is not None
+    have = ~np.isnan(part.yhat[2][:, 0])
+    assert 0.2 < np.mean(have) < 0.45                           # about a third of the ticks
+    both = have & ~np.isnan(part.yhat[1][:, 0])
+    assert np.mean(both) > 0.9 * np.mean(have)                  # whole blocks: both horizons
+    np.testing.assert_allclose(part.yhat[2][have], full.yhat[2][have], rtol=1e-9, atol=1e-12)
+    # the rigid model ignores plant_starts
+    rigid = predict(nominal_model(), log, (1, 2), plant_starts=len(log) // 3)
+    assert np.mean(~np.isnan(rigid.yhat[2][:, 0])) > 0.9
