@@ -33,9 +33,9 @@ IDS = [c[0].split(":")[0] for c in CASES]
 # Not found yet (docs/lab.md, "what the lab cannot find yet"): the same checks, expected to fail.
 CASES += [
     pytest.param("gyro_scale:scale=1.1", 1.1, {}, marks=pytest.mark.xfail(strict=True, reason=(
-        "the true scale raises the held-out k-step error (+8 %): closed-loop bias of measured-input predictions"))),
+        "the true scale raises the held-out k-step error (+7 %): closed-loop bias of measured-input predictions"))),
     pytest.param("backlash:width_rad=0.06", 0.06, {}, marks=pytest.mark.xfail(strict=True, reason=(
-        "the rigid Kalman filter misplaces the fork in the play: fitted 0.006 rad, held-out -28 %"))),
+        "the rigid Kalman filter misplaces the fork in the play: fitted 0.006 rad, held-out -22 %"))),
 ]
 IDS += ["gyro_scale", "backlash"]
 
