@@ -73,6 +73,10 @@ _RAD_PER_DEG = math.pi / 180.0
 #: would cost more than the rest of the tick, for gains that differ by < 1 %.
 SCHEDULE_STEP_MMPS = 10
 
+#: Within this many degrees of its calibrated zero the kickstand is on the ground
+#: (a few encoder degrees of play and plastic between the motor and the foot).
+KICK_GROUND_DEG = 3
+
 
 class StopRequest(object):
     """Set ``reason`` (from a signal handler, say) and the ride stops at the next tick."""
@@ -361,7 +365,12 @@ class Ride(object):
             self.kick_last_deg = deg
             self.kick_change_tick = k
         stalled = k - self.kick_change_tick >= self.m.kick_stall_ticks
-        if self.kick_state == LOWERING and stalled:
+        # After calibration the ground is known: the stand is down the moment it is back at its
+        # zero, not 0.2 s of stalling later. Balancing on a held lean in those ticks, at the low
+        # speed of a stop, drives the steer into its end stop (the lqrd steer gain turns negative
+        # below ~0.5 m/s, docs/design.md).
+        grounded = self.phase != CALIBRATE and deg - self.kick_zero <= KICK_GROUND_DEG
+        if self.kick_state == LOWERING and (stalled or grounded):
             self.kick_state = DOWN
             self.kick_settled_tick = k
         elif self.kick_state == RAISING and (deg - self.kick_zero >= self.kick_up_deg or stalled):

@@ -127,7 +127,12 @@ def test_the_onboard_runtime_rides_the_simulated_bike_to_the_obstacle(tmp_path, 
     assert not truth.against_obstacle, truth
     assert 2.0 < truth.travelled_m < 3.0
     assert (hw.world.steer_pct, hw.world.drive_pct) == (0, 0)
-    assert len(os.listdir(str(tmp_path))) == 1
+    (name,) = os.listdir(str(tmp_path))
+    rows = pd.read_csv(os.path.join(str(tmp_path), name), comment="#")
+    # Balanced the whole way, stop included: no swing of the fork into its end stop once the
+    # kickstand is down again (it held the lean while the controller still steered).
+    assert rows.steer_deg.abs().max() < 20
+    assert (rows.steer_pct[(rows.phase == "stop") & (rows.kick_up == 0)] == 0).all()
 
 
 def test_the_onboard_runtime_balances_for_its_10_s_limit(tmp_path):
