@@ -60,7 +60,9 @@ The Back button ends the program (brickrun), which stops every motor.
 import os
 import sys
 
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
+os.chdir(HERE)      # logs/ and gains/ beside this file, however it was started
 
 from ev3bike.onboard.main import main  # noqa: E402
 
