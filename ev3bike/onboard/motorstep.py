@@ -18,6 +18,7 @@ Python 3.5, standard library only. The motor is stopped on every exit path.
 """
 import argparse
 import os
+import signal
 import sys
 import time
 
@@ -137,7 +138,11 @@ def main(argv=None):
     args = parser.parse_args(argv)
     hw = None
     log = None
+    # SIGINT, SIGTERM, SIGHUP (an ssh drop), SIGQUIT end the experiment through the
+    # finally below, which stops the motor; without handlers they kill it running.
+    signals = ride_main._Signals()
     try:
+        signals.__enter__()
         duties = parse_duties(args.duty)
         for name in ("step_s", "rest_s", "sample_s"):
             if not getattr(args, name) > 0:
@@ -159,9 +164,14 @@ def main(argv=None):
     except UserError as exc:
         sys.stderr.write("ev3bike: error: %s\n" % exc)
         return 2
+    except KeyboardInterrupt:
+        return 130
+    except ride_main._Quit as stop:
+        return 128 + int(getattr(signal, stop.name, signal.SIGTERM))
     finally:
         if log is not None:
             log.close("interrupted")
         if hw is not None:
             hw.stop_all()
             hw.close()
+        signals.__exit__()
