@@ -15,6 +15,7 @@ the signals the lab needs in SI units (``u``, ``y``, ``speed_mps``, ...).
 import csv
 import math
 import os
+import warnings as warnings_module
 
 import numpy as np
 
@@ -139,19 +140,43 @@ def _meta_line(line, meta):
         meta.setdefault(key.strip(), value.strip())
 
 
-def read_log(path):
-    """Read a ride log; see the module docstring for what it tolerates."""
+def read_log(path, fast=True):
+    """Read a ride log; see the module docstring for what it tolerates.
+
+    ``fast`` first tries :func:`_parse_fast` (numpy parses the whole body at
+    once, about ten times faster on a 10-minute log); whenever its checks do
+    not hold the row-by-row :func:`_parse_rows` decides, so both give the same
+    columns, warnings and errors. ``fast=False`` forces the row loop (tests).
+    """
     if not os.path.exists(path):
         raise UserError("%s: no such log file" % path)
-    meta, comments, warnings = {}, [], []
-    header = None
-    rows = []
     with open(path, newline="") as f:
         lines = f.read().split("\n")
     # A file not ending in a newline was cut off mid-line by a crash.
     cut_last = bool(lines) and lines[-1] != ""
     if not cut_last:
         lines = lines[:-1]
+    parsed = _parse_fast(lines, cut_last) if fast else None
+    if parsed is None:
+        parsed = _parse_rows(lines, cut_last, path)
+    meta, comments, warnings, columns = parsed
+    t = columns["t_us"]
+    back = np.nonzero(np.diff(t) <= 0)[0]
+    if len(back):
+        warnings.append("t_us is not monotonic at %d place(s), first at tick %d "
+                        "(%d us after %d us): segments are split there"
+                        % (len(back), int(columns["tick"][back[0] + 1]), int(t[back[0] + 1]), int(t[back[0]])))
+    log = RideLog(columns, meta, comments, warnings, source=path)
+    if not np.any(log.free_mask()):
+        warnings.append("no tick with phase=run and the kickstand up: nothing to compare")
+    return log
+
+
+def _parse_rows(lines, cut_last, path):
+    """The reference reader: every line through ``csv``, every cell through ``float``."""
+    meta, comments, warnings = {}, [], []
+    header = None
+    rows = []
     for lineno, line in enumerate(lines, 1):
         if not line.strip():
             continue
@@ -193,16 +218,106 @@ def read_log(path):
             columns[name] = np.array([float(c) for c in col])
         except ValueError as exc:
             raise ConfigError(name, "not a number in the column: %s" % exc, source=path)
-    t = columns["t_us"]
-    back = np.nonzero(np.diff(t) <= 0)[0]
-    if len(back):
-        warnings.append("t_us is not monotonic at %d place(s), first at tick %d "
-                        "(%d us after %d us): segments are split there"
-                        % (len(back), int(columns["tick"][back[0] + 1]), int(t[back[0] + 1]), int(t[back[0]])))
-    log = RideLog(columns, meta, comments, warnings, source=path)
-    if not np.any(log.free_mask()):
-        warnings.append("no tick with phase=run and the kickstand up: nothing to compare")
-    return log
+    return meta, comments, warnings, columns
+
+
+_INT64_LIMITS = (np.iinfo(np.int64).min, np.iinfo(np.int64).max)
+# Phase words, and the end of each row, become codes no logged integer takes
+# (checked, not assumed).
+_PHASE_CODES = (-900000001, -900000002, -900000003)
+_ROW_END = -900000009
+_INT64_LIMITS = (np.iinfo(np.int64).min, np.iinfo(np.int64).max)
+
+
+def _parse_fast(lines, cut_last):
+    """The body parsed by numpy in one call, or ``None`` when a check fails.
+
+    Data rows are integers except ``phase``; the phase words (``,run,`` ...)
+    are replaced by codes, the rows joined with a row-end code between them and
+    read by ``np.fromstring(sep=",")``. The result is used only if the body
+    holds nothing but integers, every row ends after the header's field count
+    (the row-end codes fill exactly the last column), and the phase codes sit
+    exactly once per row, in the phase column. Otherwise (quoted fields,
+    missing values, decimals, an error to report) the caller uses the row loop.
+    A cut last line is judged as the row loop judges it.
+    """
+    meta, comments, warnings = {}, [], []
+    comments = [line for line in lines if line[:1] == "#"]
+    for line in comments:
+        _meta_line(line, meta)
+    h = next((i for i, line in enumerate(lines) if line[:1] != "#" and line.strip()), None)
+    if h is None:
+        return None
+    header = [c.strip() for c in next(csv.reader([lines[h]]))]
+    data = [line for line in lines[h + 1:] if line and line[0] != "#"]
+    if not data or any(c not in header for c in REQUIRED):
+        return None
+    ncol = len(header)
+    j = header.index("phase")
+    if not 0 < j < ncol - 1 or len(set(header)) != ncol:
+        return None
+    last = data[-1]
+    if not last.strip():
+        return None
+    if last is lines[-1] and (last.count(",") != ncol - 1 or cut_last):
+        fields = next(csv.reader([last]))
+        if len(fields) != ncol:
+            warnings.append("line %d: last line cut off (%d of %d fields), dropped"
+                            % (len(lines), len(fields), ncol))
+            data.pop()
+        elif cut_last and not _all_numbers(fields, header):
+            warnings.append("line %d: last line cut off, dropped" % len(lines))
+            data.pop()
+    if not data:
+        return None
+    end = ",%d," % _ROW_END
+    body = end.join(data) + end[:-1]
+    replaced = 0
+    for word, code in zip(PHASES, _PHASE_CODES):
+        key, value = ",%s," % word, ",%d," % code
+        size = len(body)
+        body = body.replace(key, value)
+        replaced += (len(body) - size) // (len(value) - len(key))
+    if replaced != len(data) or not _plain_integers(body):
+        return None
+    with warnings_module.catch_warnings():
+        warnings_module.simplefilter("ignore", DeprecationWarning)
+        try:
+            values = np.fromstring(body, dtype=np.int64, sep=",")
+        except ValueError:
+            return None
+    n = len(data)
+    # int64 saturates on overflow: such a number goes to the row loop's float()
+    if values.size != n * (ncol + 1) or np.isin(values, _INT64_LIMITS).any():
+        return None
+    table = values.reshape(n, ncol + 1)
+    if np.count_nonzero(values == _ROW_END) != n or not np.all(table[:, ncol] == _ROW_END):
+        return None
+    codes = table[:, j]
+    is_code = np.isin(table, _PHASE_CODES)
+    if np.count_nonzero(is_code) != n or not np.all(is_code[:, j]):
+        return None
+    index = (_PHASE_CODES[0] - codes).astype(np.intp)
+    width = max(len(PHASES[i]) for i in np.unique(index))
+    columns = {}
+    for k, name in enumerate(header):
+        if name == "phase":
+            columns[name] = np.array(PHASES)[index].astype("<U%d" % width)
+        else:
+            columns[name] = table[:, k].astype(np.float64)
+    return meta, comments, warnings, columns
+
+
+def _plain_integers(body):
+    """True if ``body`` is comma-separated integers only.
+
+    ``np.fromstring`` stops at most malformed text (``1,,2``, ``1-2``, ``+``
+    and spaces are kept out here) but reads a lone ``-`` as 0. String methods,
+    not a regular expression, which takes a second on 6 MB.
+    """
+    if not body or body[0] == "," or body[-1] in ",-" or "-," in body:
+        return False
+    return not body.encode("ascii", "replace").translate(None, b"0123456789,-")
 
 
 def _all_numbers(fields, header):

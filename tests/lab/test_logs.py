@@ -77,3 +77,51 @@ def test_ride_that_ended_in_a_fall(ride_dir):
 def test_missing_file():
     with pytest.raises(UserError):
         read_log("/nonexistent/ride.csv")
+
+
+def _same(a, b):
+    assert list(a.columns) == list(b.columns)
+    for name in a.columns:
+        assert a[name].dtype == b[name].dtype, name
+        assert np.array_equal(a[name], b[name]), name
+    assert a.warnings == b.warnings and a.meta == b.meta and a.comments == b.comments
+
+
+def test_fast_path_equals_row_loop_on_a_ride(nominal_ride):
+    from ev3bike.lab import logs
+    lines = _lines(nominal_ride)[:-1]
+    assert logs._parse_fast(lines, False) is not None      # the fast path itself, not its fallback
+    _same(read_log(nominal_ride), read_log(nominal_ride, fast=False))
+
+
+@pytest.mark.parametrize("cut", [7, 1, 0])
+def test_fast_path_equals_row_loop_on_a_cut_last_line(nominal_ride, tmp_path, cut):
+    from ev3bike.lab import logs
+    text = open(nominal_ride).read()
+    body = text[:text.rindex("\n# end")]          # no end line; cut mid-number, after a digit, or whole
+    p = tmp_path / "cut.csv"
+    p.write_text(body[:len(body) - cut])         # 1: "...,1," an empty last field
+    assert logs._parse_fast(_lines(str(p)), True) is not None
+    fast, slow = read_log(str(p)), read_log(str(p), fast=False)
+    _same(fast, slow)
+    assert any("cut off" in w for w in fast.warnings) == (cut > 0)
+
+
+@pytest.mark.parametrize("damage", ["1,,2", "1.5", " 7", "-", "+3", "\"4\"", "run", "99999999999999999999"])
+def test_a_damaged_cell_goes_to_the_row_loop(nominal_ride, tmp_path, damage):
+    lines = _lines(nominal_ride)
+    rows = [k for k, l in enumerate(lines) if l and not l.startswith("#") and not l.startswith("tick")]
+    k = rows[len(rows) // 3]
+    fields = lines[k].split(",")
+    fields[4] = damage                            # steer_deg
+    lines[k] = ",".join(fields)
+    p = tmp_path / "damaged.csv"
+    p.write_text("\n".join(lines))
+    try:
+        slow = read_log(str(p), fast=False)
+    except ConfigError as exc:
+        with pytest.raises(ConfigError) as fast_exc:
+            read_log(str(p))
+        assert str(fast_exc.value) == str(exc)
+        return
+    _same(read_log(str(p)), slow)
