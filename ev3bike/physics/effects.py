@@ -184,13 +184,17 @@ class Delay(LabEffect):
         return out
 
     def duty_sequence(self, u, dt, battery_v=None):
-        """Tick average of the delayed duty: ``(1 - f) u[k-m] + f u[k-m-1]``, ``delay_s = (m + f) Ts``."""
+        """Tick average of the delayed duty: ``(1 - f) u[k-m] + f u[k-m-1]``, ``delay_s = (m + f) Ts``.
+
+        ``u`` is one log's duty (1-D) or a batch of them (time along the last axis).
+        """
         u = np.asarray(u, dtype=float)
         m = int(math.floor(self.delay_s / dt + 1e-9))
         f = self.delay_s / dt - m
-        pad = np.concatenate([np.zeros(m + 1), u])
-        n = len(u)
-        return (1.0 - f) * pad[1:n + 1] + f * pad[0:n]
+        # along the last axis, so that a batch of duty histories (one row each) works too
+        pad = np.concatenate([np.zeros(u.shape[:-1] + (m + 1,)), u], axis=-1)
+        n = u.shape[-1]
+        return (1.0 - f) * pad[..., 1:n + 1] + f * pad[..., 0:n]
 
 
 class Lag(LabEffect):

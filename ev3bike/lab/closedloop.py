@@ -1,0 +1,185 @@
+"""k-step predictions with the brick's own controller and estimator in the loop.
+
+Why: :func:`ev3bike.lab.predict.predict` drives the k-step runs with the
+*measured* future duty. In closed loop that duty reacted to the future sensor
+noise (``u[t+j] = -K x_brick[t+j|t+j-1]``, and the brick's estimate took in
+``y[t+1..t+j-1]``), so the measured-input prediction carries information the
+predictor should not have, a bias that for small effects outweighs the effect
+(docs/lab.md). Here the future duty is what the brick *would* have commanded
+had it read the model's predicted sensors:
+
+    u[t+j]       = round(100 clip(-K(v) xb[t+j] + e[t+j], -1, 1)) / 100    (j >= 1)
+    xb[t+j+1]    = Ad(v) xb[t+j] + Bd(v) u[t+j] + L(v) (yb[t+j] - Cb xb[t+j])
+    yb[t+j]      = [steer_hat(t+j), gyro_hat_raw(t+j) - gyro_offset]
+
+with ``K, Ad, Bd, L`` the gains file's schedule interpolated where the brick
+had it at the start tick (:func:`schedule_speed_mps`) (``ev3bike.onboard.controller``, ``.estimator``:
+thesis 3.1.1-3.1.2), ``e`` the logged excitation (``exc_ppm``, a known input),
+``xb[t]`` and ``u[t]`` as logged (they depend on measurements up to ``t - 1``).
+The plant is the model's own (the same discrete plant and duty-path effects as
+:func:`predict`); the motor cut and the fall stop are not modelled.
+"""
+import math
+
+import numpy as np
+
+from ev3bike.errors import UserError
+from ev3bike.lab.logs import gyro_offset_rps
+from ev3bike.lab.predict import HORIZONS, Prediction, Prepared, _friction, _rows, estimate_states, plant_for
+
+#: ticks of logged duty before a start that the duty-path effects see (lag, delay)
+HISTORY_TICKS = 100
+
+_GAINS = {}
+
+
+def brick_gains(log):
+    """The gains file the ride used (header ``# gains: PATH``), loaded once per path."""
+    from ev3bike.onboard.gains import load_gains
+    path = log.meta.get("gains")
+    if not path:
+        raise UserError("%s: no '# gains:' header line: the closed-loop prediction needs the "
+                        "brick's gains file" % log.source)
+    if path not in _GAINS:
+        _GAINS[path] = load_gains(path)
+    return _GAINS[path]
+
+
+def _scheduled(schedule, speeds):
+    """``K (n,4), Ad (n,4,4), Bd (n,4), L (n,4,2)`` interpolated at ``speeds`` (clamped), as the brick does."""
+    sp = [e.speed_mps for e in schedule]
+
+    def interp(get, shape):
+        table = np.array([np.asarray(get(e), dtype=float).reshape(shape) for e in schedule])
+        flat = table.reshape(len(schedule), -1)
+        out = np.stack([np.interp(speeds, sp, flat[:, i]) for i in range(flat.shape[1])], axis=-1)
+        return out.reshape((len(speeds),) + shape)
+
+    return (interp(lambda e: e.K, (4,)), interp(lambda e: e.Ad, (4, 4)),
+            interp(lambda e: e.Bd, (4,)), interp(lambda e: e.L, (4, 2)))
+
+
+def schedule_speed_mps(log):
+    """The speed the brick's schedule was interpolated at, tick by tick.
+
+    The runtime re-forms its matrices only when the measured speed moved by
+    ``SCHEDULE_STEP_MMPS`` from the one in use (``ev3bike.onboard.statemachine``);
+    the same hysteresis over the logged ``speed_mmps``.
+    """
+    from ev3bike.onboard.statemachine import SCHEDULE_STEP_MMPS
+
+    def make():
+        out = np.empty(len(log))
+        used = None
+        for i, mmps in enumerate(log["speed_mmps"].tolist()):
+            if used is None or abs(mmps - used) >= SCHEDULE_STEP_MMPS:
+                used = mmps
+            out[i] = used * 0.001
+        return out
+    return log._cached("schedule_speed_mps", make)
+
+
+def _round_pct(u):
+    """The brick's duty: ``round(100 u)`` half away from zero, as a fraction."""
+    v = 100.0 * u
+    return np.where(v >= 0.0, np.floor(v + 0.5), -np.floor(0.5 - v)) / 100.0
+
+
+def _brick_offset_rps(log):
+    cal = log.meta.get("calibration", "")
+    for word in cal.split():
+        if word.startswith("gyro_offset_dps="):
+            try:
+                return math.radians(float(word.split("=", 1)[1]))
+            except ValueError:
+                break
+    return gyro_offset_rps(log)
+
+
+def predict_closed_loop(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=None):
+    """As :func:`ev3bike.lab.predict.predict`, with the brick's controller and estimator in the loop."""
+    horizons = tuple(sorted(set(int(k) for k in horizons)))
+    plant = plant or plant_for(model, log.dt_s)
+    prep = Prepared(log, model, plant)
+    if prep.physics is not None:
+        raise UserError("the closed-loop prediction has no form for steer play (backlash) yet")
+    gains = brick_gains(log)
+    Cb = np.array(gains.output_matrix, dtype=float)
+    xf = estimate_states(prep, plant)
+    N, kmax = prep.n, max(horizons)
+    yhat = {k: np.full((N, 2), np.nan) for k in horizons}
+    starts = []
+    for a, b in prep.segments:
+        if b - kmax <= a:
+            continue
+        starts.append(np.arange(a, b - kmax, stride))
+    starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
+    if len(starts):
+        _run(model, prep, plant, log, gains, Cb, xf, starts, horizons, yhat)
+    y = log._cached("y_measured", lambda: np.column_stack([log.steer_rad, log.gyro_raw_rps - gyro_offset_rps(log)]))
+    if prep.gyro_effects:
+        off = log._cached("gyro_offset", lambda: gyro_offset_rps(log))
+        for k in horizons:
+            yhat[k][:, 1] -= off
+    return Prediction(model, log, horizons, y, yhat, xf, starts, prep, plant)
+
+
+def _sensors(prep, plant, X, idx):
+    """(steer rad, raw-scale gyro rad/s minus the lab's offset) the model predicts at ticks ``idx``."""
+    gyro = _rows(X, plant.C[1:2])[:, 0]
+    if prep.gyro_effects:
+        raw = gyro + prep.gyro_offset
+        for e in prep.gyro_effects:
+            raw = e.gyro_forward(raw, prep.t[idx])
+        gyro = raw
+    return X[:, 1], gyro
+
+
+def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat):
+    kmax = max(horizons)
+    K, Adb, Bdb, Lb = _scheduled(gains.schedule, schedule_speed_mps(log)[s])
+    Fb = Adb - np.einsum("nij,jk->nik", Lb, Cb)
+    xb = np.column_stack([log[c][s] for c in ("theta_urad", "delta_urad", "theta_dot_uradps",
+                                               "delta_dot_uradps")]) * 1e-6
+    exc = log["exc_ppm"] * 1e-6
+    duty_effects = [e for e in model.effects if e.stage == "duty"]
+    lab_off = gyro_offset_rps(log)
+    brick_off = _brick_offset_rps(log)
+    # the duty history each start's duty-path effects see, filled with the simulated duty as it goes
+    W = HISTORY_TICKS
+    hist_idx = np.clip(s[:, None] + np.arange(-W, 0)[None, :], 0, None)
+    U = np.concatenate([log.u[hist_idx], np.zeros((len(s), kmax))], axis=1)
+    battery = log.battery_v[s][:, None]
+    X = xf[s]
+    Ad, Bd, Gd2 = plant.Ad, plant.Bd, plant.Gd[:, 1]
+    y_b = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_off])   # measured at t
+    for j in range(1, kmax + 1):
+        tick = s + (j - 1)
+        if j == 1:
+            u_app = log.u[s]
+            u_eff = prep.u_eff[s]
+        else:
+            u_cmd = np.clip(-np.einsum("ni,ni->n", K, xb) + exc[tick], -1.0, 1.0)
+            u_app = _round_pct(u_cmd)
+            U[:, W + j - 1] = u_app
+            u_eff = U[:, :W + j]
+            for e in duty_effects:
+                u_eff = e.duty_sequence(u_eff, prep.dt, battery)
+            u_eff = u_eff[:, -1]
+        if j == 1:
+            U[:, W] = u_app
+        # the brick's estimator takes in this tick's readings and duty
+        xb = (np.einsum("nij,nj->ni", Fb, xb) + Bdb * u_app[:, None]
+              + np.einsum("nij,nj->ni", Lb, y_b))
+        Xn = _rows(X, Ad) + u_eff[:, None] * Bd
+        if prep.torque_effects:
+            Xn += _friction(prep.torque_effects, X)[:, None] * Gd2
+        X = Xn
+        steer, gyro = _sensors(prep, plant, X, s + j)
+        if j in yhat:
+            yhat[j][s + j, 0] = steer
+            yhat[j][s + j, 1] = gyro
+        # what the brick would read at t + j (its own offset removed)
+        raw_gyro = gyro + (lab_off if not prep.gyro_effects else 0.0)
+        y_b = np.column_stack([steer, raw_gyro - brick_off])
+

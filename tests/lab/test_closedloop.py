@@ -1,0 +1,81 @@
+"""The closed-loop k-step predictor: the brick's controller and estimator replayed on real runtime logs."""
+import numpy as np
+import pytest
+
+import lab_ridegen as ridegen
+from ev3bike.lab.closedloop import _brick_offset_rps, _scheduled, brick_gains, predict_closed_loop, schedule_speed_mps
+from ev3bike.lab.diagnose import SCORE_HORIZONS, ErrorScale, split_masks
+from ev3bike.lab.logs import read_log
+from ev3bike.lab.model import nominal_model
+from ev3bike.lab.predict import predict
+from ev3bike.physics.effects import make_effect
+
+STATE = ("theta_urad", "delta_urad", "theta_dot_uradps", "delta_dot_uradps")
+
+
+def _free_ticks(log):
+    a, b = log.segments()[0]
+    return np.arange(a + 1, b - 1)
+
+
+def test_replayed_controller_gives_the_logged_command(nominal_ride):
+    log = read_log(nominal_ride)
+    s = _free_ticks(log)
+    K, Ad, Bd, L = _scheduled(brick_gains(log).schedule, schedule_speed_mps(log)[s])
+    xb = np.column_stack([log[c][s] for c in STATE]) * 1e-6
+    u = np.clip(-np.einsum("ni,ni->n", K, xb) + log["exc_ppm"][s] * 1e-6, -1, 1)
+    # the log holds u in ppm and the state in urad (truncated): a few 1e-5 of duty
+    assert np.max(np.abs(u - log.u_cmd[s])) < 1e-4
+
+
+def test_replayed_estimator_gives_the_logged_next_state(nominal_ride):
+    log = read_log(nominal_ride)
+    s = _free_ticks(log)
+    g = brick_gains(log)
+    K, Ad, Bd, L = _scheduled(g.schedule, schedule_speed_mps(log)[s])
+    C = np.array(g.output_matrix)
+    xb = np.column_stack([log[c][s] for c in STATE]) * 1e-6
+    yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - _brick_offset_rps(log)])
+    x_next = (np.einsum("nij,nj->ni", Ad - np.einsum("nij,jk->nik", L, C), xb) + Bd * log.u[s][:, None]
+              + np.einsum("nij,nj->ni", L, yb))
+    logged = np.column_stack([log[c][s + 1] for c in STATE]) * 1e-6
+    scale = np.std(logged, axis=0)
+    err = np.max(np.abs(x_next - logged), axis=0)
+    assert np.all(err < 1e-3 * scale + 1e-5)
+
+
+def test_one_step_is_the_open_loop_one(nominal_ride):
+    # within one step the duty is the logged one: both predictors are the same there
+    log = read_log(nominal_ride)
+    m = nominal_model()
+    a, b = predict(m, log, (1, 5)), predict_closed_loop(m, log, (1, 5))
+    ok = ~np.isnan(a.yhat[1][:, 0])
+    assert np.count_nonzero(ok) > 3000
+    assert np.allclose(a.yhat[1][ok], b.yhat[1][ok], rtol=0, atol=1e-12)
+    assert not np.allclose(a.yhat[5][ok], b.yhat[5][ok])
+
+
+def test_delay_sequence_on_a_batch_is_row_by_row():
+    rng = np.random.default_rng(0)
+    u = rng.normal(size=(3, 40))
+    e = make_effect("delay", delay_s=0.025)
+    batch = e.duty_sequence(u, 0.01)
+    for row in range(3):
+        assert np.array_equal(batch[row], e.duty_sequence(u[row], 0.01))
+
+
+@pytest.mark.slow
+def test_true_gyro_scale_no_longer_scores_worse(ride_dir):
+    # docs/lab.md: with measured future duty the true gyro scale raises the held-out k-step error
+    # (closed-loop bias); with the brick in the loop it lowers it, if only by a few per cent
+    path = ridegen.runtime_ride(ride_dir, ("gyro_scale:scale=1.1",), seed=3, duration_s=40.0, amplitude=0.1)
+    log = read_log(path)
+    nom = nominal_model()
+    true = nom.with_effect(make_effect("gyro_scale", scale=1.1))
+    fit, test, _ = split_masks(log)
+    errors = {}
+    for name, fn in (("open", predict), ("closed", predict_closed_loop)):
+        scale = ErrorScale(fn(nom, log, SCORE_HORIZONS), test)
+        errors[name] = scale.relative(fn(true, log, SCORE_HORIZONS))
+    assert errors["open"] > 1.03, errors
+    assert errors["closed"] < 0.995, errors
