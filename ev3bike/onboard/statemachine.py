@@ -28,12 +28,13 @@ LQR ran on the stand, as the thesis's Simulink scheme does.)
 **stop**, controlled (obstacle, time limit): the kickstand goes down and the
 steer keeps balancing until the kickstand is on the ground; then every motor
 is off. At the time limit the drive duty ramps to zero over ``stop_ramp_s``;
-at an obstacle it is cut at once (duty 0; the drive motor's stop action
-brakes): seen at ``obstacle_cm`` (40 cm), a 1 s ramp plus the drive's lag
-would roll the bike about 0.4 m, into the obstacle.
+at an obstacle it is cut at once (duty 0, the motor coasting down in
+run-direct until ``stop_all`` applies its stop action): seen at ``obstacle_cm``
+(40 cm), a 1 s ramp plus the drive's lag would roll the bike about 0.4 m, into
+the obstacle.
 **stop**, emergency (a fall: ``|theta| > fall_lean_deg`` with the kickstand
-up; a non-finite estimate; ``overrun_limit`` overruns in a row; SIGINT or
-SIGTERM; a failed calibration): steer and drive off at once, the kickstand
+up; a non-finite estimate; ``overrun_limit`` overruns in a row; SIGINT,
+SIGTERM, SIGHUP or SIGQUIT; a failed calibration): steer and drive off at once, the kickstand
 pressed down until it stalls (at most ``calibrate_s``), then every motor off.
 An exception out of the tick (a device lost, an ``OSError``, a bug) leaves the
 loop: steer and drive are zeroed, the kickstand is pressed down where it still
@@ -200,6 +201,7 @@ class Ride(object):
         self.kick_deg = 0
         self.kick_last_deg = None
         self.kick_zero = 0
+        self.kick_zero_known = False
         self.kick_settled_tick = None
         self.gyro_sum = 0
         self.gyro_n = 0
@@ -365,11 +367,11 @@ class Ride(object):
             self.kick_last_deg = deg
             self.kick_change_tick = k
         stalled = k - self.kick_change_tick >= self.m.kick_stall_ticks
-        # After calibration the ground is known: the stand is down the moment it is back at its
+        # Once a calibration has measured it, the ground is known: the stand is down the moment it is back at its
         # zero, not 0.2 s of stalling later. Balancing on a held lean in those ticks, at the low
         # speed of a stop, drives the steer into its end stop (the lqrd steer gain turns negative
         # below ~0.5 m/s, docs/design.md).
-        grounded = self.phase != CALIBRATE and deg - self.kick_zero <= KICK_GROUND_DEG
+        grounded = self.kick_zero_known and deg - self.kick_zero <= KICK_GROUND_DEG
         if self.kick_state == LOWERING and (stalled or grounded):
             self.kick_state = DOWN
             self.kick_settled_tick = k
@@ -391,6 +393,7 @@ class Ride(object):
             return True
         self.gyro_offset = self.gyro_sum / float(self.gyro_n)
         self.kick_zero = self.kick_deg
+        self.kick_zero_known = True
         self.calibration = {"ok": True, "gyro_offset_dps": self.gyro_offset,
                             "kick_zero_deg": self.kick_zero, "samples": self.gyro_n}
         self.log.comment("calibration", "gyro_offset_dps=%r kick_zero_deg=%d samples=%d "

@@ -190,3 +190,20 @@ def test_the_estimate_removes_the_gyro_offset(tmp_path):
     assert run.sum() > 100 and (zero.kick_up[run] == 1).any()
     for column in ("theta_urad", "delta_urad", "theta_dot_uradps", "delta_dot_uradps", "steer_pct"):
         assert (zero[column] == three[column]).all(), column
+
+
+@pytest.mark.parametrize("seed", [4, 5])
+def test_a_stop_before_calibration_still_presses_the_kickstand_to_the_ground(tmp_path, seed):
+    """No calibration, no known ground: the stand is pressed until it stalls, not declared down at 0 deg."""
+    from ev3bike.hal import fake
+    from ev3bike.onboard.gains import load_gains
+    from ev3bike.onboard.statemachine import Ride, StopRequest
+
+    hw = fake.FakeHardware(seed=seed)
+    gains = load_gains(GAINS)
+    hw.open(gains.hardware)
+    request = StopRequest()
+    request.reason = "SIGTERM"           # arrives before the first tick
+    result = Ride(hw, gains, str(tmp_path), stop_request=request).run()
+    assert result.reason == "SIGTERM"
+    assert hw.world.truth().kick_angle_deg <= 0.5    # on the ground (the simulated stand starts above it)
