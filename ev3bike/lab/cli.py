@@ -11,7 +11,7 @@ def register(subparsers):
     sub = lab.add_subparsers(dest="lab_command", metavar="LAB_COMMAND")
     lab.set_defaults(func=lambda args: (lab.print_help(), 2)[1])
 
-    p = sub.add_parser("compare", help="k-step fit %, innovations, residual tests, plots")
+    p = sub.add_parser("compare", help="k-step fit %%, innovations, residual tests, plots")
     p.add_argument("log")
     p.add_argument("--model", help="model file (YAML) or parameters name (default: lego, nominal)")
     p.add_argument("--plots", metavar="DIR", help="write PNG plots here")
