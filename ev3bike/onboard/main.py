@@ -161,9 +161,13 @@ def _parse(argv, err):
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--backend", default="auto")
     pre.add_argument("--sysfs-root", default=None)
+    pre.add_argument("-h", "--help", action="store_true")
     known, _ = pre.parse_known_args(argv)
     backend = known.backend
-    if backend in ("auto", "ev3", "fake"):
+    if known.help:
+        # Help needs no hardware: describe the simulator's options too wherever it is installed.
+        backend = "fake" if backend != "ev3" and fake_available() else "ev3"
+    elif backend in ("auto", "ev3", "fake"):
         backend = resolve_backend(backend, known.sysfs_root, err)
     else:
         backend = "ev3"     # the full parser refuses the value with a usage message
@@ -267,7 +271,10 @@ def wait_for_go(stdin, button_fd, out):
         fds = [fd for fd in (stdin_fd, button_fd) if fd is not None]
         ready, _, _ = select.select(fds, [], [])
         if stdin_fd in ready:
-            line = stdin.readline()
+            try:
+                line = stdin.readline()
+            except (OSError, ValueError):
+                line = ""           # closed or unreadable (nohup, a hung-up terminal): end of input
             if line == "":
                 stdin_fd = None     # end of input: the button may still come
             elif line.strip().lower() in ("q", "quit", "exit"):
@@ -361,6 +368,9 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
                     signals.request = None
                 status = _exit_status(result)
                 _say(out, summary(result, simulated))
+                if request.reason in _SIGNAL_EXIT and result.reason not in _SIGNAL_EXIT:
+                    # The signal came after the last tick (while the ride closed its log): honour it.
+                    return _SIGNAL_EXIT[request.reason]
                 if args.once or result.reason in _SIGNAL_EXIT:
                     return status
                 while True:

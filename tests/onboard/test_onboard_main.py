@@ -367,3 +367,14 @@ def test_resident_mode_opens_the_hardware_once(tmp_path, gains_doc):
                       out=io.StringIO(), err=io.StringIO(), stdin=stdin)
     assert status == 0
     assert [c for c in hw.calls if c in ("open", "new_ride", "close")] == ["open", "new_ride", "new_ride", "close"]
+
+
+def test_a_closed_stdin_ends_the_program_after_the_ride_without_a_traceback(tmp_path, gains_doc):
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    command = " ".join([sys.executable, "-m", "ev3bike", "--backend", "fake", "--gains", str(path),
+                        "--log-dir", str(tmp_path / "logs"), "--time-limit", "1", "--obstacle-m", "none"])
+    done = subprocess.run(["sh", "-c", command + " 0<&-"], capture_output=True, text=True, env=_env(),
+                          cwd=str(tmp_path), timeout=120)
+    assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
+    assert done.stdout.count("stopped: time_limit") == 1
