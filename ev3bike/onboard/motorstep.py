@@ -128,7 +128,9 @@ def main(argv=None):
     parser.add_argument("--step-s", type=float, default=1.0, help="length of each step, s (bar: 6)")
     parser.add_argument("--rest-s", type=float, default=1.0, help="motor off between steps, s")
     parser.add_argument("--sample-s", type=float, default=0.002, help="encoder sampling period, s")
-    parser.add_argument("--gains", default=ride_main.DEFAULT_GAINS, help="gains file (for the ports and signs)")
+    parser.add_argument("--gains", default=None,
+                        help="gains file, for the ports and signs (default: as the ride's: ./gains/default.yaml, "
+                             "else the one beside the package)")
     parser.add_argument("--backend", choices=("auto", "ev3", "fake"), default="auto")
     parser.add_argument("--sysfs-root", default=None)
     parser.add_argument("--log-dir", default=ride_main.DEFAULT_LOG_DIR)
@@ -147,7 +149,7 @@ def main(argv=None):
         for name in ("step_s", "rest_s", "sample_s"):
             if not getattr(args, name) > 0:
                 raise UserError("--%s must be > 0" % name.replace("_", "-"))
-        gains = load_gains(args.gains)
+        gains = load_gains(args.gains if args.gains is not None else ride_main.default_gains_path())
         hw = ride_main.make_hardware(args, backend, fake)
         hw.open(gains.hardware)
         if not os.path.isdir(args.log_dir):
@@ -169,9 +171,9 @@ def main(argv=None):
     except ride_main._Quit as stop:
         return 128 + int(getattr(signal, stop.name, signal.SIGTERM))
     finally:
+        if hw is not None:
+            hw.stop_all()       # first: nothing below may keep the motor running
+            hw.close()
         if log is not None:
             log.close("interrupted")
-        if hw is not None:
-            hw.stop_all()
-            hw.close()
         signals.__exit__()
