@@ -24,6 +24,8 @@
    a sandwich (Gauss-Newton) estimate with the per-tick scores summed over
    1-s blocks, because k-step errors of neighbouring ticks are correlated.
 """
+import warnings
+
 import numpy as np
 from scipy.optimize import minimize_scalar
 
@@ -297,8 +299,18 @@ def diagnose(log, model, effects=None, progress=None):
         raise UserError("%s: too little free riding (need at least two 5-s blocks with the kickstand up)"
                         % log.source)
     base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
-    scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
-    scale_test = ErrorScale(base, test_mask, SCORE_HORIZONS)
+    with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)     # an empty mask: refused just below
+        scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
+        scale_test = ErrorScale(base, test_mask, SCORE_HORIZONS)
+    if not (np.all(np.isfinite(scale_fit.mse)) and np.all(np.isfinite(scale_test.mse))
+            and np.all(scale_fit.mse > 0) and np.all(scale_test.mse > 0)):
+        # A short ride leaves the held-out blocks without a single complete 25-step prediction:
+        # every score would be NaN and "no significant missing effect" a verdict on nothing.
+        from ev3bike.errors import UserError
+        raise UserError("%s: too little free riding to score %d-step predictions on held-out blocks "
+                        "(ride longer with the kickstand up, e.g. python3 -m ev3bike --obstacle-m none "
+                        "--time-limit 40)" % (log.source, max(SCORE_HORIZONS)))
     have = set(model.effect_names())
     names = [n for n in (effects or EFFECTS) if n not in have]
     ranking = []
