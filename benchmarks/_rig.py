@@ -18,6 +18,8 @@ out. Not a test; run by the scripts of this folder.
 import functools
 import math
 import os
+import resource
+import subprocess
 import sys
 import time
 
@@ -28,6 +30,21 @@ if REPO not in sys.path:
 
 GAINS = os.path.join(REPO, "gains", "default.yaml")
 SEED = 0
+START_PYTHON = "/usr/bin/python3" if os.path.exists("/usr/bin/python3") else sys.executable
+
+
+def start_cpu_s(python=START_PYTHON, repeat=3):
+    """Smallest CPU time (user + sys) of ``python -c pass`` over ``repeat`` runs: the brick
+    estimate's anchor (``benchmarks/estimate.py``); ``cpu.py`` takes it between its rides so
+    that it sees the same machine load."""
+    best = None
+    for _ in range(repeat):
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        subprocess.run([python, "-c", "pass"], check=True)
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+        best = t if best is None or t < best else best
+    return best
 
 
 def load_gains():

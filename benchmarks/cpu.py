@@ -23,9 +23,7 @@ import functools
 import io
 import json
 import os
-import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -162,20 +160,8 @@ def counting_overhead(n=1000):
     return max(0.0, counter.calls / float(n) - 1.0), counter.c_calls / float(n)
 
 
-START_PYTHON = "/usr/bin/python3" if os.path.exists("/usr/bin/python3") else sys.executable
-
-
-def start_cpu_s(repeat=3):
-    """Smallest CPU time (user + sys) of ``python3 -c pass``: the brick estimate's anchor, taken
-    between the rides so that it sees the same machine load (``benchmarks/estimate.py``)."""
-    best = None
-    for _ in range(repeat):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        subprocess.run([START_PYTHON, "-c", "pass"], check=True)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-        best = t if best is None or t < best else best
-    return best
+START_PYTHON = _rig.START_PYTHON
+start_cpu_s = _rig.start_cpu_s
 
 
 def clock_overhead_us(n=20000):

@@ -29,27 +29,16 @@ Nothing here ran on a brick. The model:
 """
 import argparse
 import json
-import os
-import resource
 import shutil
-import subprocess
 import sys
+
+import _rig  # noqa: E402  (benchmarks/: the shared rig)
 
 BRICK_START_S = 2.0               # DESIGN.md / research 6: a bare python3 starts in ~2 s on the brick
 C_SYSFS_MS = (0.3, 0.9)           # DESIGN.md: ~0.9 ms for three accesses (stretch); ~0.9 ms per pread (Python 3.4)
 PERIOD_MS = 10.0
 
 
-def start_cpu_s(python="/usr/bin/python3", repeat=7):
-    """Smallest CPU time (user + sys) of ``python -c pass`` over ``repeat`` runs."""
-    best = None
-    for _ in range(repeat):
-        before = resource.getrusage(resource.RUSAGE_CHILDREN)
-        subprocess.run([python, "-c", "pass"], check=True)
-        after = resource.getrusage(resource.RUSAGE_CHILDREN)
-        t = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-        best = t if best is None or t < best else best
-    return best
 
 
 def estimate(n_sys, t_pc_us, f, c_sys_ms):
@@ -71,7 +60,7 @@ def main(argv=None):
         python, start_s = cpu["python_start"], cpu["python_start_cpu_s"]
     else:
         python = shutil.which("python3", path="/usr/bin") or sys.executable
-        start_s = start_cpu_s(python)
+        start_s = _rig.start_cpu_s(python, repeat=7)
     f_start = BRICK_START_S / start_s
     rows = []
     for name, n_sys, t_pc in (("onboard", sc["onboard"]["per_tick"], cpu["onboard_cpu_us_per_tick"]),
