@@ -25,7 +25,8 @@ import numpy as np
 
 from ev3bike.errors import UserError
 from ev3bike.lab.logs import gyro_offset_rps
-from ev3bike.lab.predict import HORIZONS, Prediction, Prepared, _friction, _rows, estimate_states, plant_for
+from ev3bike.lab.predict import (HORIZONS, Prepared, _friction, _rows, estimate_states, finish_prediction,
+                                 plant_for, segment_starts)
 
 #: ticks of logged duty before a start that the duty-path effects see (lag, delay)
 HISTORY_TICKS = 100
@@ -108,20 +109,11 @@ def predict_closed_loop(model, log, horizons=HORIZONS, plant=None, stride=1, pla
     xf = estimate_states(prep, plant)
     N, kmax = prep.n, max(horizons)
     yhat = {k: np.full((N, 2), np.nan) for k in horizons}
-    starts = []
-    for a, b in prep.segments:
-        if b - kmax <= a:
-            continue
-        starts.append(np.arange(a, b - kmax, stride))
+    starts = [ticks for _, _, ticks in segment_starts(prep, kmax, stride)]
     starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
     if len(starts):
         _run(model, prep, plant, log, gains, Cb, xf, starts, horizons, yhat)
-    y = log._cached("y_measured", lambda: np.column_stack([log.steer_rad, log.gyro_raw_rps - gyro_offset_rps(log)]))
-    if prep.gyro_effects:
-        off = log._cached("gyro_offset", lambda: gyro_offset_rps(log))
-        for k in horizons:
-            yhat[k][:, 1] -= off
-    return Prediction(model, log, horizons, y, yhat, xf, starts, prep, plant)
+    return finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant)
 
 
 def _sensors(prep, plant, X, idx):

@@ -326,10 +326,7 @@ def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=No
     N, kmax = prep.n, max(horizons)
     yhat = {k: np.full((N, 2), np.nan) for k in horizons}
     starts = []
-    for a, b in prep.segments:
-        if b - kmax <= a:
-            continue
-        s = np.arange(a, b - kmax, stride)
+    for a, b, s in segment_starts(prep, kmax, stride):
         if block > 1:
             s = s[((s - a) // max(1, int(round(1.0 / prep.dt)))) % block == 0]
         starts.append(s)
@@ -339,8 +336,19 @@ def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=No
         else:
             _run_ahead(prep, plant, xf, horizons, yhat, s, lambda j, s=s: s + j)
     starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
-    # Score every model against the same measured readings: raw gyro minus the
-    # raw calibration offset (for a model without gyro effects this is prep.y).
+    return finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant)
+
+
+def segment_starts(prep, kmax, stride=1):
+    """``(a, b, ticks)`` per free-riding segment ``[a, b)``: the start ticks with ``kmax`` ticks ahead."""
+    for a, b in prep.segments:
+        if b - kmax > a:
+            yield a, b, np.arange(a, b - kmax, stride)
+
+
+def finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant):
+    """The :class:`Prediction`, every model scored against the same measured readings: raw gyro
+    minus the raw calibration offset (for a model without gyro effects this is ``prep.y``)."""
     y = log._cached("y_measured", lambda: np.column_stack([log.steer_rad, log.gyro_raw_rps - gyro_offset_rps(log)]))
     if prep.gyro_effects:
         off = log._cached("gyro_offset", lambda: gyro_offset_rps(log))
