@@ -153,7 +153,7 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
     res = minimize_scalar(cost, bounds=(a, b), method="bounded",
                           options={"xatol": (hi - lo) * 5e-4, "maxiter": 12})
     best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
-    stderr = _stderr(log, model_at, best, (hi - lo) * 1e-3, scale_fit, (spec.lower, spec.upper))
+    stderr = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper))
     m = model_at(best)
     test_error = scale_test.relative(predict(m, log, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
     # the speed effect vanishes at the model's own frozen speed

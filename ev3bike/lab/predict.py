@@ -27,12 +27,10 @@ Method (MATLAB ``compare(data, sys, k)``, ``pe``):
 4. An effect with no exact tick-level form (``stage == "mechanics"``: the steer
    play) makes the k-step runs step the simulator's own
    :class:`ev3bike.physics.plant.Plant` in batch over all start ticks, so the
-   candidate is the same physics as the simulated bike. Its two bodies start
-   with the motor shaft at the measured encoder angle and the fork inside the
-   play where the play operator on the encoder puts it
-   (``Backlash.gap_from_encoder``); the filter sees ``encoder - gap`` as the fork
-   and stays the rigid linear one (its fork rate is the weak point: see
-   ``docs/lab.md``, what the lab cannot find yet).
+   candidate is the same physics as the simulated bike. Its six states (lean,
+   fork, motor shaft) come from an extended Kalman filter over that two-body
+   plant (:mod:`ev3bike.lab.playfilter`): the encoder alone cannot say where
+   the fork is inside the play.
 
 The filter is linear and time-invariant, so it runs as four first-order complex
 recursions in the modal coordinates of ``Ad - Kp C`` (``scipy.signal.lfilter``),
@@ -45,6 +43,7 @@ from scipy.signal import lfilter
 
 from ev3bike.design.kalman import c2d_zoh, kalman_predictor
 from ev3bike.lab.logs import gyro_offset_rps
+from ev3bike.lab.playfilter import PlayFilter
 from ev3bike.physics.plant import Plant as PhysicsPlant
 from ev3bike.physics.statespace import speed_polynomial
 
@@ -79,6 +78,7 @@ class LinearPredictor(object):
         Rn = np.array(p.design.Rn, dtype=float)
         R = np.diag([max(Rn[0, 0], enc_q), max(Rn[1, 1], gyro_q + s.gyro_variance)])
         Qn = np.array(p.design.Qn, dtype=float)
+        self.R, self.Qn = R, Qn
         # the noise input augmented with the identity (1e-12 on each state):
         # [Gd I] blkdiag(Qn, 1e-12 I) [Gd I]' = Gd Qn Gd' + 1e-12 I
         n, m = A.shape[0], Qn.shape[0]
@@ -126,12 +126,10 @@ class Prepared(object):
         for e in model.effects:
             if e.stage == "duty":
                 u = e.duty_sequence(u, self.dt, battery)
-        self.gap = None
         self.mechanics = None
         for e in model.effects:
             if e.stage == "mechanics" and e.steer_play is not None:
                 self.mechanics = e
-                self.gap = e.gap_from_encoder(log.steer_rad)
         self.u_eff = u
         self.steer_measured = log.steer_rad
         self.speed = plant.speed
@@ -142,14 +140,14 @@ class Prepared(object):
             corr = e.gyro_correct(corr, self.t)
         self.gyro_offset = gyro_offset_rps(log, corr)
         self.gyro_effects = gyro_effects
-        steer = log.steer_rad if self.gap is None else log.steer_rad - self.gap   # the fork, for the filter
-        self.y = np.column_stack([steer, corr - self.gyro_offset])
+        self.y = np.column_stack([log.steer_rad, corr - self.gyro_offset])
         self.segments = log.segments()
         self.torque_effects = [e for e in model.effects if e.stage == "torque"]
         self.physics = None
         if self.mechanics is not None:
             # no exact tick-level form: the k-step runs step the simulator's own plant
             self.physics = physics_plant(model.params, [self.mechanics] + self.torque_effects)
+        self.state6 = None      # the play filter's s[k|k] (N, 6), for a model with steer play
 
 
 class Prediction(object):
@@ -187,14 +185,19 @@ def _friction(torque_effects, X):
     return T
 
 
-def estimate_states(prep, plant):
+def estimate_states(prep, plant, needed=None):
     """``x[k|k]`` for every tick of every segment (NaN outside the segments).
+
+    ``needed``: for a model with steer play, the ticks whose state is wanted (the
+    filter then runs over each run of them after ``PLAY_LEAD_TICKS`` of lead-in only).
 
     The filter is linear, so its state is the sum of the responses to the
     measurements (cached on the plant: the same for every duty-path candidate),
     to the input and to the friction torque.
     """
     N = prep.n
+    if prep.physics is not None:
+        return _estimate_play_states(prep, plant, needed)
     xf = np.full((N, 4), np.nan)
     F = plant.Ad - plant.Kp @ plant.C
     cache = plant.__dict__.setdefault("_ycache", {})
@@ -214,6 +217,65 @@ def estimate_states(prep, plant):
             xs = xp + _rows(y - _rows(xp, plant.C), plant.Lf)
         xf[a:b] = xs
     return xf
+
+
+#: The play filter runs over windows of ``PLAY_CHUNK_TICKS`` reported ticks, each started
+#: ``PLAY_LEAD_TICKS`` earlier (where the segment allows) and all stepped at once: 3 s after its
+#: start a run has forgotten where it started (tests/lab/test_playfilter.py).
+PLAY_CHUNK_TICKS = 500
+PLAY_LEAD_TICKS = 300
+
+
+def _play_windows(segments, needed, chunk=PLAY_CHUNK_TICKS, lead=PLAY_LEAD_TICKS):
+    """``(run_start, report_start, report_end)``: the ranges reported (all of every segment, or
+    each run of ``needed`` ticks) cut into chunks, each with its lead-in inside the segment."""
+    out = []
+    needed = None if needed is None else np.unique(needed)
+    for a, b in segments:
+        if needed is None:
+            runs = [(a, b)]
+        else:
+            ticks = needed[(needed >= a) & (needed < b)]
+            if not len(ticks):
+                continue
+            breaks = np.nonzero(np.diff(ticks) > 1)[0]
+            firsts = np.concatenate([[ticks[0]], ticks[breaks + 1]]).tolist()
+            lasts = np.concatenate([ticks[breaks], [ticks[-1]]]).tolist()
+            runs = [(f, l + 1) for f, l in zip(firsts, lasts)]
+        for f, l in runs:
+            for r in range(f, l, chunk):
+                out.append((max(a, r - lead), r, min(l, r + chunk)))
+    return out
+
+
+def _estimate_play_states(prep, plant, needed=None):
+    """``s[k|k]`` of the two-body steer by :class:`ev3bike.lab.playfilter.PlayFilter`; the fork's four returned."""
+    P = prep.physics
+    cache = P.__dict__.setdefault("_play_filters", {})
+    key = (round(prep.speed, 9), prep.dt)
+    if key not in cache:
+        cache[key] = PlayFilter(P, prep.speed, prep.dt, plant.Qn, plant.R, plant.gyro_gain)
+    pf = cache[key]
+    friction = None
+    if prep.torque_effects:
+        def friction(rate):
+            return -sum(e.friction_nm(rate) for e in prep.torque_effects)
+    s6 = np.full((prep.n, 6), np.nan)
+    windows = _play_windows(prep.segments, needed)
+    if not windows:
+        prep.state6 = s6
+        return s6[:, :4].copy()
+    T = max(e - r for r, _, e in windows)
+    # pad every run to the longest (the padding's outputs are dropped)
+    idx = np.array([np.minimum(np.arange(r, r + T), e - 1) for r, _, e in windows])
+    y = prep.y[idx]
+    tau = P.k * prep.u_eff[idx]
+    s0, P0 = pf.initial(prep.y[idx[:, 0], 0], plant.R[0, 0])
+    est = pf.run(y, tau, s0, P0, friction)
+    for w, (r, f, e) in enumerate(windows):
+        s6[f:e] = est[w, f - r:e - r]
+    prep.state6 = s6
+    return s6[:, :4].copy()
 
 
 _PLANTS = {}
@@ -247,19 +309,12 @@ _PHYSICS = {}
 
 
 def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted):
-    """As :func:`_run_ahead`, stepping the physics plant in batch (mechanics effects).
-
-    The motor shaft starts at the measured encoder angle, the fork inside the play
-    where the play operator puts it (``prep.gap``), both rates from ``x[t|t]``;
-    the encoder prediction is the motor shaft's angle.
-    """
-    X = xf[at]
+    """As :func:`_run_ahead`, stepping the physics plant in batch (mechanics effects)
+    from the play filter's six states; the encoder prediction is the motor shaft's angle."""
     P = prep.physics
-    s = P.initial_state(X, batch=len(X))
-    enc = prep.steer_measured[at]
-    s[:, 1] = enc - prep.gap[at]
-    s[:, 4] = enc
-    s[:, 5] = X[:, 3]
+    S = prep.state6[at]
+    s = P.initial_state(S[:, :4], batch=len(S))
+    s[:, 4:6] = S[:, 4:6]
     C = plant.C
     for j in range(1, max(horizons) + 1):
         s = P.step(s, prep.u_eff[shifted(j - 1)], prep.speed, prep.dt)
@@ -292,8 +347,6 @@ def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted):
         steer = X[:, 1]
         if j in yhat:
             idx = shifted(j)
-            if prep.gap is not None:
-                steer = steer + prep.gap[idx]        # the encoder reads the motor: fork + gap
             gyro = _rows(X, C[1:2])[:, 0]
             if prep.gyro_effects:
                 # back to what the gyro reads, then to the offset-corrected scale the
@@ -322,14 +375,16 @@ def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=No
     block = 1
     if prep.physics is not None and plant_starts:
         block = max(1, int(math.ceil(prep.n / float(plant_starts))))
-    xf = estimate_states(prep, plant)
     N, kmax = prep.n, max(horizons)
-    yhat = {k: np.full((N, 2), np.nan) for k in horizons}
-    starts = []
+    per_segment = []
     for a, b, s in segment_starts(prep, kmax, stride):
         if block > 1:
             s = s[((s - a) // max(1, int(round(1.0 / prep.dt)))) % block == 0]
-        starts.append(s)
+        per_segment.append((a, b, s))
+    starts = [s for _, _, s in per_segment]
+    xf = estimate_states(prep, plant, np.concatenate(starts) if block > 1 and starts else None)
+    yhat = {k: np.full((N, 2), np.nan) for k in horizons}
+    for a, b, s in per_segment:
         if stride == 1 and block == 1:
             # contiguous starts: slices (views) instead of index arrays
             _run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j))

@@ -12,8 +12,8 @@ whole log (``duty_sequence``, ``gyro_correct``): with the duty held over a
 100 Hz tick, the exact average of the continuous hook over the tick, which is
 what a zero-order-hold discrete model needs (see each docstring). One fit of a
 10-minute log then takes milliseconds instead of a plant integration. The
-steer play has no such form: the lab steps the plant itself for it
-(``Backlash.gap_from_encoder`` gives the start inside the play).
+steer play has no such form: the lab steps the plant itself for it, from the
+states of a Kalman filter over the two-body plant (:mod:`ev3bike.lab.playfilter`).
 
 ``null`` (class attribute, per parameter) is the value at which an effect
 vanishes; ``realistic`` the size a LEGO bike plausibly shows; ``search`` the range
@@ -43,6 +43,8 @@ class LabEffect(Effect):
     search = {}
     #: where it acts: "duty", "torque", "mechanics", "gyro", "speed"
     stage = None
+    #: step of the numerical derivative behind the fit's standard error, as a fraction of ``search``
+    stderr_step = 1e-3
 
     def with_values(self, **values):
         merged = dict(self.values)
@@ -268,6 +270,9 @@ class Backlash(LabEffect):
     null = {"width_rad": 0.0}
     search = {"width_rad": (0.0, 0.2)}
     stage = "mechanics"
+    #: the lab's state filter over the play decides a contact mode per substep, which makes the
+    #: fit's cost rough on the 1e-4 rad scale: the derivative for the standard error looks wider
+    stderr_step = 0.02
     #: contact stiffness (N m/rad) and damping (N m s/rad) of the teeth and the plastic
     contact_stiffness = 5.0
     contact_damping = 0.03
@@ -280,28 +285,6 @@ class Backlash(LabEffect):
 
     def steer_play(self):
         return 0.5 * self.width_rad, self.contact_stiffness, self.contact_damping
-
-    def gap_from_encoder(self, steer_rad):
-        """The lab's estimate of ``gap = motor - fork`` at each tick, from the encoder alone.
-
-        The play operator (backlash hysteresis) on the measured motor angle ``m``:
-        the fork stays where it is while the motor moves inside the play and is
-        dragged along when the motor reaches a tooth,
-        ``f[k] = clip(f[k-1], m[k] - w/2, m[k] + w/2)``, ``gap = m - f``
-        (starting with the teeth touching on the positive side). The lab's k-step
-        predictor starts the plant's two bodies there (:mod:`ev3bike.lab.predict`)
-        and its Kalman filter sees ``m - gap`` as the fork.
-        """
-        m = np.asarray(steer_rad, dtype=float)
-        h = 0.5 * self.width_rad
-        gap = np.empty(len(m))
-        if not len(m):
-            return gap
-        f = m[0] - h
-        for i, mi in enumerate(m.tolist()):
-            f = min(max(f, mi - h), mi + h)
-            gap[i] = mi - f
-        return gap
 
 
 # ---------------------------------------------------------------- sensors

@@ -144,6 +144,22 @@ class Plant(object):
         for effect, sl in zip(self.effects, self.slices):
             effect.advance(s[..., sl], ctx)
 
+    def derivative(self, y, speed, drive, torque=None):
+        """Time derivative of the mechanical states ``y`` (the fork's four, then with play the motor's two).
+
+        ``drive`` is the steer motor's torque ``k u_eff + T_extra`` (N m), ``torque`` the
+        disturbance ``[T_theta, T_delta]``; the equations of the module docstring. The lab's
+        state filter over the two-body steer (:mod:`ev3bike.lab.playfilter`) differentiates
+        this, so that it filters the same physics as the simulated bike.
+        """
+        y = np.asarray(y, dtype=float)
+        dist = np.zeros(y.shape[:-1] + (2,)) if torque is None else np.asarray(torque, dtype=float)
+        v = np.asarray(speed, dtype=float)[..., None] if np.ndim(speed) else float(speed)
+        drive = np.asarray(drive, dtype=float)
+        if self.play:
+            return self._split_derivative(y, v, drive, dist)
+        return self._rigid_derivative(y, v, drive, dist)
+
     @staticmethod
     def _rk4(f, s, n, h, args):
         """Classical Runge-Kutta on the first ``n`` states, inputs held over the substep."""

@@ -106,18 +106,24 @@ def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, 
     return path
 
 
-def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None, world=(), amplitude=0.05):
-    """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path."""
+def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None, world=(), amplitude=0.05,
+                 truth=None, period_ticks=5):
+    """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path.
+
+    ``truth``: a list that gets ``(t, state)`` at every steer-encoder read: the simulated plant's
+    state array with the fork and motor angles counted from the encoder's zero, as the log's steer.
+    """
     import glob
     import io
     from ev3bike.onboard.main import main
 
     os.makedirs(directory, exist_ok=True)
-    tag = "%s-s%d-d%s-t%g-a%g%s" % ("_".join(e.replace(":", "-").replace("=", "") for e in effects) or "none",
-                                    seed, drive_pct, duration_s, amplitude,
-                                    "".join("-" + w.replace("=", "") for w in world))
+    tag = "%s-s%d-d%s-t%g-a%g%s%s" % ("_".join(e.replace(":", "-").replace("=", "") for e in effects) or "none",
+                                      seed, drive_pct, duration_s, amplitude,
+                                      "" if period_ticks == 5 else "-p%d" % period_ticks,
+                                      "".join("-" + w.replace("=", "") for w in world))
     gains = identification_gains(os.path.join(directory, "gains-%s.yaml" % tag), duration_s, drive_pct,
-                                 amplitude=amplitude)
+                                 amplitude=amplitude, period_ticks=period_ticks)
     log_dir = os.path.join(directory, "logs-" + tag)
     argv = ["--once", "--backend", "fake", "--gains", gains, "--seed", str(seed), "--obstacle-m", "none",
             "--log-dir", log_dir]
@@ -126,7 +132,25 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
     for w in world:
         argv += ["--world", w]
     out, err = io.StringIO(), io.StringIO()
-    status = main(argv, stdin=io.StringIO(), out=out, err=err)
+    factory = None
+    if truth is not None:
+        def factory(args, backend):
+            from ev3bike.hal import fake
+            hw = fake.from_args(args)
+            read = hw.steer_deg
+
+            def steer_deg():
+                w = hw.world
+                state = np.array(w.state, dtype=float)
+                state[1] -= w._steer0_rad
+                if w.plant.play:
+                    state[4] -= w._steer0_rad
+                value = read()
+                truth.append((w.t, state))
+                return value
+            hw.steer_deg = steer_deg
+            return hw
+    status = main(argv, hardware_factory=factory, stdin=io.StringIO(), out=out, err=err)
     logs = sorted(glob.glob(os.path.join(log_dir, "*.csv")))
     if not logs:
         raise RuntimeError("ride wrote no log (status %s): %s %s" % (status, out.getvalue(), err.getvalue()))

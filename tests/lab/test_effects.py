@@ -96,19 +96,6 @@ def test_coulomb_opposes_steering():
     assert 0 < b[3] < a[3]          # the steer turns more slowly against friction
 
 
-def test_backlash_gap_estimate_is_the_play_operator():
-    # the motor goes up 0.1 rad, back 0.03 (inside the 0.06 play: the fork stays), back 0.05 more
-    e = make_effect("backlash", width_rad=0.06)
-    m = np.concatenate([np.linspace(0, 0.1, 11), np.linspace(0.1, 0.07, 4)[1:], np.linspace(0.07, 0.02, 6)[1:]])
-    gap = e.gap_from_encoder(m)
-    assert np.all(np.abs(gap) <= 0.03 + 1e-12)
-    np.testing.assert_allclose(gap[:11], 0.03)                 # pushing up: the fork 0.03 behind
-    np.testing.assert_allclose(gap[11:14], [0.02, 0.01, 0.0], atol=1e-12)   # crossing the play
-    fork = m - gap
-    np.testing.assert_allclose(fork[10:16], 0.07, atol=1e-12)  # the fork does not move inside the play
-    np.testing.assert_allclose(gap[-1], -0.03)                 # now pushing down
-
-
 def test_backlash_vanishes_at_zero_width():
     # width 0 is the rigid steer in the plant (no split bodies), as the lab's null says
     p = load_params("lego")

@@ -25,6 +25,8 @@ CASES = [
     ("gain:gain=0.8", 0.8, {}),
     ("saturation:limit=0.2", 0.2, {}),
     ("gyro_bias:rate_dps_per_s=0.05", 0.05, {}),
+    # steer play: the lab steps the simulator's two-body plant from a Kalman filter over it
+    ("backlash:width_rad=0.06", 0.06, {}),
     # a nearly flat pack (its voltage falls ~1 V over the ride): with a steady voltage the battery
     # effect is indistinguishable from a gain error, and the lab rightly prefers the gain
     ("battery:v_ref=9.0", 9.0, {"world": ("battery_drop_v_per_ah=150",)}),
@@ -34,10 +36,8 @@ IDS = [c[0].split(":")[0] for c in CASES]
 CASES += [
     pytest.param("gyro_scale:scale=1.1", 1.1, {}, marks=pytest.mark.xfail(strict=True, reason=(
         "the true scale raises the held-out k-step error (+7 %): closed-loop bias of measured-input predictions"))),
-    pytest.param("backlash:width_rad=0.06", 0.06, {}, marks=pytest.mark.xfail(strict=True, reason=(
-        "the rigid Kalman filter misplaces the fork in the play: fitted 0.006 rad, held-out -22 %"))),
 ]
-IDS += ["gyro_scale", "backlash"]
+IDS += ["gyro_scale"]
 
 
 @pytest.mark.slow
