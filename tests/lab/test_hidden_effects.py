@@ -3,14 +3,15 @@
 Every ride is ``python3 -m ev3bike --once --backend fake`` (in-process) with a
 PRBS dither of 0.1 duty on the steer command (0.05 leaves a gain error of 0.8
 below the "error falls by a third" bar), 40 s, seed fixed; the lab sees the
-log only. Slow: about 10-40 s a ride on this machine.
+log only; the gyro scale error on a ride with a full-duty dither (below).
+Slow: about 10-40 s a ride on this machine.
 """
 import numpy as np
 import pytest
 
 import lab_ridegen as ridegen
 from ev3bike.lab.add import fit_and_add
-from ev3bike.lab.diagnose import diagnose
+from ev3bike.lab.diagnose import MIN_REDUCTION, diagnose
 from ev3bike.lab.logs import read_log
 from ev3bike.lab.model import nominal_model
 
@@ -32,12 +33,6 @@ CASES = [
     ("battery:v_ref=9.0", 9.0, {"world": ("battery_drop_v_per_ah=150",)}),
 ]
 IDS = [c[0].split(":")[0] for c in CASES]
-# Not found yet (docs/lab.md, "what the lab cannot find yet"): the same checks, expected to fail.
-CASES += [
-    pytest.param("gyro_scale:scale=1.1", 1.1, {}, marks=pytest.mark.xfail(strict=True, reason=(
-        "the true scale raises the held-out k-step error (+7 %): closed-loop bias of measured-input predictions"))),
-]
-IDS += ["gyro_scale"]
 
 
 @pytest.mark.slow
@@ -90,3 +85,45 @@ def test_two_effects_found_one_after_the_other(ride_dir):
     assert sorted(model2.effect_names()) == ["deadzone", "gyro_bias"]
     d3 = diagnose(log, model2)
     assert d3.best is None, d3.summary()
+
+
+# A gyro scale error acts on the gyro reading only, in proportion to the lean rate, and on the
+# 0.1-dither ride the balanced bike's lean rate is 1.9 deg/s RMS against the gyro's 0.5 deg/s of
+# noise (with its 1 deg/s quantisation): there the lab fits it (1.093 +- 0.010) but cannot name it
+# (held-out k-step error +7 %). Its identification ride dithers the steer with the full duty
+# (lean rate ~9 deg/s RMS, steer ~15 deg RMS; docs/lab.md, "What the lab cannot find yet").
+STRONG = 1.0
+
+
+@pytest.fixture(scope="module")
+def gyro_scale_ride(ride_dir):
+    return read_log(ridegen.runtime_ride(ride_dir, ("gyro_scale:scale=1.1",), seed=3, duration_s=40.0,
+                                         amplitude=STRONG))
+
+
+@pytest.mark.slow
+def test_gyro_scale_found_on_a_strong_identification_ride(gyro_scale_ride):
+    d = diagnose(gyro_scale_ride, nominal_model())
+    assert d.ranking[0].name == "gyro_scale", d.summary()
+    assert d.best is not None and d.best.name == "gyro_scale", d.summary()
+    assert d.best.value == pytest.approx(1.1, rel=0.25), d.summary()
+    _, f = fit_and_add(gyro_scale_ride, nominal_model(), "gyro_scale")
+    assert f.reduction >= MIN_REDUCTION, f
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "near the noise: predicted from the true state (errors e independent of the gyro prediction p) "
+    "the scale s cuts the gyro channel's MSE to e^2 / (e^2 + (s-1)^2 p^2), so a third off the "
+    "two-channel mean needs (s-1) rms(p) >= sqrt(2) rms(e): 23-30 deg/s of lean rate RMS for s = 1.1, "
+    "against ~9 here; held-out -25 %"))
+def test_gyro_scale_error_falls_by_a_third(gyro_scale_ride):
+    _, f = fit_and_add(gyro_scale_ride, nominal_model(), "gyro_scale")
+    assert f.reduction >= 1.0 / 3.0, f
+
+
+@pytest.mark.slow
+def test_no_false_alarm_on_a_nominal_strong_ride(ride_dir):
+    path = ridegen.runtime_ride(ride_dir, (), seed=11, duration_s=40.0, amplitude=STRONG)
+    d = diagnose(read_log(path), nominal_model())
+    assert d.best is None, d.summary()
