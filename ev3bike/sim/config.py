@@ -23,6 +23,7 @@ class WorldConfig:
     # -- initial state ----------------------------------------------------------
     initial_lean_deg: float = 0.0       # fork state at t = 0 ...
     initial_steer_deg: float = 0.0      # ... the encoders still read 0 there (they count from power-up)
+    steer_turned_deg: float = 0.0       # the fork turned this far after the encoder's zero (by hand, or a ride)
 
     # -- obstacle ahead (ultrasonic) -------------------------------------------
     obstacle_m: Optional[float] = 3.0   # sensor to obstacle at t = 0; None: nothing ahead

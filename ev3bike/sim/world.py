@@ -125,6 +125,12 @@ class World:
         x0 = np.array([math.radians(cfg.initial_lean_deg), math.radians(cfg.initial_steer_deg), 0.0, 0.0])
         self.state = self.plant.initial_state(x0)
         self._steer0_rad = self.plant.measure(self.state)[0]   # the encoder reads 0 at power-up
+        if cfg.steer_turned_deg:
+            # fork and motor shaft turned together since then: the encoder reads the turn
+            turned = math.radians(cfg.steer_turned_deg)
+            self.state[1] += turned
+            if self.plant.play:
+                self.state[4] += turned
         self._n = 0
         self.steer_pct = self.drive_pct = self.kick_pct = 0
         self.travelled_m = 0.0
