@@ -16,7 +16,7 @@ steer (:mod:`.controller`, :mod:`.estimator`), the steer motor is cut while
 (:mod:`.excitation`). An obstacle closer than ``obstacle_cm`` or the time
 limit ends the run.
 
-While the kickstand is on the ground the steer motor is off and the estimator
+While the kickstand is on the ground the LQR is off and the estimator
 waits: the stand holds the lean, so the lean feedback the controller expects
 never comes, and at low speed the scheduled gain's steer term (``K[1] < 0``
 below about 0.5 m/s in gains/default.yaml) would turn the fork into its stop.
@@ -24,6 +24,14 @@ At lift-off the estimate starts from the bike as the stand held it: upright,
 still, the fork at its measured angle, ``x = [0, delta, 0, 0]``. (The sim
 engineer's closed-loop tests found half the seeds falling at lift-off when the
 LQR ran on the stand, as the thesis's Simulink scheme does.)
+The fork must be near straight then: on the simulated bike a lift-off with the
+fork 6 deg off rides on, 8 deg off falls. The steer encoder's zero is the fork
+at program start, and a fork turned since (by hand, or where a ride left it in
+resident mode) is turned back while the stand holds the bike in the run phase:
+a capped proportional duty, none within ``CENTRE_BAND_DEG``, and the kickstand
+goes up only with the fork within ``LIFT_STRAIGHT_DEG``. A fork not straight
+``LIFT_WAIT_US`` after the bike is fast enough ends the ride, stop reason
+``steer_not_straight`` (a fault, exit status 1).
 
 **stop**, controlled (obstacle, time limit): the kickstand goes down and the
 steer keeps balancing until the kickstand is on the ground; then every motor
@@ -77,6 +85,25 @@ SCHEDULE_STEP_MMPS = 10
 #: Within this many degrees of its calibrated zero the kickstand is on the ground
 #: (a few encoder degrees of play and plastic between the motor and the foot).
 KICK_GROUND_DEG = 3
+
+#: Straightening the fork on the stand (module docstring), a PI servo on the encoder in integer
+#: arithmetic: duty per degree off straight, plus one percent per this many degree-ticks of the
+#: summed error (4 %/(deg s): the tyre's scrub and the fork's weight would hold a proportional
+#: servo ~10 deg short), its cap, and the band (the encoder's 1 deg) inside which the motor is
+#: left off. With the steer motor's ~12 rad/s per unit duty the crossover is ~13 rad/s, below
+#: its 0.043 s lag; the integral's zero is at 2 rad/s.
+CENTRE_PCT_PER_DEG = 2
+CENTRE_DEG_TICKS_PER_PCT = 25
+#: (a fork near its stop leans on it with ~0.03 N m of gravity and the stand's tyre scrub
+#: 0.01 more: 60 % of the steer motor's 0.078 N m)
+CENTRE_MAX_PCT = 60
+CENTRE_BAND_DEG = 1
+#: The kickstand goes up only with the fork this close to straight (half the 6 deg the
+#: simulated bike survives at lift-off) ...
+LIFT_STRAIGHT_DEG = 3
+#: ... and a fork still not straight this long after the bike is fast enough stops the ride
+#: (a stuck fork or a steer motor that does not answer).
+LIFT_WAIT_US = 2000000
 
 
 class StopRequest(object):
@@ -218,6 +245,8 @@ class Ride(object):
         self.stop_from_pct = 0
         self.steer_cut = 0
         self.steer_deg_now = 0
+        self.lift_wait_us = None
+        self.centre_sum = 0
         self.t_us = 0
         error = None
         detail = ""
@@ -304,9 +333,14 @@ class Ride(object):
                 self._update(steer_pct * 0.01, s * self.steer_rad_per_deg,
                              (g - self.gyro_offset) * _RAD_PER_DEG)
             else:
-                # The kickstand holds the lean: no balancing (see the module docstring).
-                if self.steer_pct != 0:
-                    hw.set_steer_pct(0)
+                # The kickstand holds the lean: no balancing, but in the run phase the fork is
+                # brought straight for the lift-off (see the module docstring).
+                if phase == RUN and (s > CENTRE_BAND_DEG or s < -CENTRE_BAND_DEG):
+                    steer_pct = self._centre_pct(s)
+                else:
+                    self.centre_sum = 0
+                if steer_pct != self.steer_pct:
+                    hw.set_steer_pct(steer_pct)
                 self.steer_deg_now = s
             if phase == STOP:
                 going_on = self._stop_tick(k)
@@ -409,16 +443,39 @@ class Ride(object):
         self._drive(self.m.drive_pct)
         return True
 
+    def _centre_pct(self, steer_deg):
+        """The PI servo's duty that turns the fork back to straight (``CENTRE_*``)."""
+        total = self.centre_sum + steer_deg
+        integral = total // CENTRE_DEG_TICKS_PER_PCT if total >= 0 else -(-total // CENTRE_DEG_TICKS_PER_PCT)
+        pct = -(CENTRE_PCT_PER_DEG * steer_deg + integral)
+        if pct > CENTRE_MAX_PCT:
+            return CENTRE_MAX_PCT          # saturated: the sum stays (no wind-up)
+        if pct < -CENTRE_MAX_PCT:
+            return -CENTRE_MAX_PCT
+        self.centre_sum = total
+        return pct
+
     def _run_tick(self, k):
         m = self.m
         v = self.speed_mmps * 0.001
         state = self.kick_state
         if state == DOWN or state == LOWERING:
-            if v > m.kick_up_speed_mps:
+            straight = -LIFT_STRAIGHT_DEG <= self.steer_deg_now <= LIFT_STRAIGHT_DEG
+            if v > m.kick_up_speed_mps and (straight or state == LOWERING):
                 if state == DOWN:
                     # Lift-off: the bike stood upright and still on the kickstand.
                     self.estimator.x = [0.0, self.steer_deg_now * self.steer_rad_per_deg, 0.0, 0.0]
                 self._kick_state(RAISING, k)
+                self.lift_wait_us = None
+            elif v > m.kick_up_speed_mps:
+                if self.lift_wait_us is None:
+                    self.lift_wait_us = self.t_us
+                elif self.t_us - self.lift_wait_us > LIFT_WAIT_US:
+                    self.fault = True
+                    self.detail = ("the fork stayed %d deg off straight on the kickstand: turn it straight "
+                                   "by hand, or check the steer motor" % self.steer_deg_now)
+                    self._enter_stop("steer_not_straight", k)
+                    return True
         elif v < m.kick_down_speed_mps:
             self._kick_state(LOWERING, k)
         if self.dist_mm < self.obstacle_mm:
