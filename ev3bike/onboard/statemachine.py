@@ -98,8 +98,8 @@ CENTRE_DEG_TICKS_PER_PCT = 25
 #: 0.01 more: 60 % of the steer motor's 0.078 N m)
 CENTRE_MAX_PCT = 60
 CENTRE_BAND_DEG = 1
-#: The kickstand goes up only with the fork this close to straight (half the 6 deg the
-#: simulated bike survives at lift-off) ...
+#: The kickstand goes up only with the fork this close to straight, in fork degrees (half the
+#: 6 deg the simulated bike survives at lift-off) ...
 LIFT_STRAIGHT_DEG = 3
 #: ... and a fork still not straight this long after the bike is fast enough stops the ride
 #: (a stuck fork or a steer motor that does not answer).
@@ -136,6 +136,7 @@ class Ride(object):
         hwc = gains.hardware
         self.gear = hwc["steer"]["gear"]
         self.steer_rad_per_deg = _RAD_PER_DEG / self.gear
+        self.lift_straight_motor_deg = LIFT_STRAIGHT_DEG * self.gear
         self.m_per_drive_deg = _RAD_PER_DEG * hwc["drive"]["wheel_radius_m"]
         self.n_slow = m.slow_read_every
         # Phase timings in integer microseconds of the ride's clock (not tick counts: a
@@ -460,7 +461,7 @@ class Ride(object):
         v = self.speed_mmps * 0.001
         state = self.kick_state
         if state == DOWN or state == LOWERING:
-            straight = -LIFT_STRAIGHT_DEG <= self.steer_deg_now <= LIFT_STRAIGHT_DEG
+            straight = -self.lift_straight_motor_deg <= self.steer_deg_now <= self.lift_straight_motor_deg
             if v > m.kick_up_speed_mps and (straight or state == LOWERING):
                 if state == DOWN:
                     # Lift-off: the bike stood upright and still on the kickstand.
@@ -472,8 +473,8 @@ class Ride(object):
                     self.lift_wait_us = self.t_us
                 elif self.t_us - self.lift_wait_us > LIFT_WAIT_US:
                     self.fault = True
-                    self.detail = ("the fork stayed %d deg off straight on the kickstand: turn it straight "
-                                   "by hand, or check the steer motor" % self.steer_deg_now)
+                    self.detail = ("the fork stayed %.0f deg off straight on the kickstand: turn it straight "
+                                   "by hand, or check the steer motor" % (self.steer_deg_now / self.gear))
                     self._enter_stop("steer_not_straight", k)
                     return True
         elif v < m.kick_down_speed_mps:

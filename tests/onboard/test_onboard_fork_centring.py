@@ -57,3 +57,23 @@ def test_a_fork_that_cannot_be_straightened_stops_the_ride(tmp_path):
     assert (log[log.phase == "run"].kick_up == 0).all()             # it never lifted off
     last = log.iloc[-1]
     assert last.steer_pct == 0 and last.drive_pct == 0
+
+
+@pytest.mark.parametrize("gear,reason", [(1.0, "steer_not_straight"), (2.0, "obstacle")])
+def test_straight_is_judged_in_fork_degrees(tmp_path, gains_doc, gear, reason):
+    # a scripted HAL whose steer encoder is stuck at 5 motor degrees: 5 deg of fork with gear 1
+    # (too far to lift off), 2.5 deg with gear 2 (within LIFT_STRAIGHT_DEG)
+    import copy
+    from onboard_scripted import ScriptedHardware
+    from ev3bike.onboard.gains import parse_gains
+    from ev3bike.onboard.statemachine import Ride
+    doc = copy.deepcopy(gains_doc)
+    doc["hardware"]["steer"]["gear"] = gear
+    g = parse_gains(doc, "test-gains.yaml")
+    g.sha256 = "0" * 64
+    hw = ScriptedHardware(steer=lambda t: 5)
+    r = Ride(hw, g, str(tmp_path)).run()
+    assert r.reason == reason
+    if reason == "steer_not_straight":
+        assert r.fault and "stayed 5 deg off straight" in r.detail
+        assert any(m == "steer" and pct < 0 for _, m, pct in hw.writes)    # it tried
