@@ -109,11 +109,12 @@ def predict_closed_loop(model, log, horizons=HORIZONS, plant=None, stride=1, pla
     xf = estimate_states(prep, plant)
     N, kmax = prep.n, max(horizons)
     yhat = {k: np.full((N, 2), np.nan) for k in horizons}
+    lean = {k: np.full(N, np.nan) for k in horizons}
     starts = [ticks for _, _, ticks in segment_starts(prep, kmax, stride)]
     starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
     if len(starts):
-        _run(model, prep, plant, log, gains, Cb, xf, starts, horizons, yhat)
-    return finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant)
+        _run(model, prep, plant, log, gains, Cb, xf, starts, horizons, yhat, lean)
+    return finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant, lean)
 
 
 def _sensors(prep, plant, X, idx):
@@ -127,7 +128,7 @@ def _sensors(prep, plant, X, idx):
     return X[:, 1], gyro
 
 
-def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat):
+def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat, lean):
     kmax = max(horizons)
     K, Adb, Bdb, Lb = _scheduled(gains.schedule, schedule_speed_mps(log)[s])
     Fb = Adb - np.einsum("nij,jk->nik", Lb, Cb)
@@ -171,6 +172,7 @@ def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat):
         if j in yhat:
             yhat[j][s + j, 0] = steer
             yhat[j][s + j, 1] = gyro
+            lean[j][s + j] = X[:, 0]
         # what the brick would read at t + j (its own offset removed)
         raw_gyro = gyro + (lab_off if not prep.gyro_effects else 0.0)
         y_b = np.column_stack([steer, raw_gyro - brick_off])

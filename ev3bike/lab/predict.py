@@ -156,11 +156,13 @@ class Prediction(object):
     ``yhat[k]`` (N, 2) is the k-step-ahead prediction of the raw readings
     ``[steer rad, gyro rad/s]`` made at tick ``t - k``; NaN where there is none.
     ``yhat[1]`` is the one-step prediction, so ``y - yhat[1]`` are the innovations.
+    ``lean[k]`` (N,) the model's k-step prediction of its lean angle (rad; no sensor reads it).
     ``y`` (N, 2) the measured readings (gyro: calibration offset removed).
     """
 
-    def __init__(self, model, log, horizons, y, yhat, xfilt, starts, prepared, plant):
+    def __init__(self, model, log, horizons, y, yhat, xfilt, starts, prepared, plant, lean=None):
         self.model = model
+        self.lean = lean
         self.log = log
         self.horizons = tuple(horizons)
         self.y = y
@@ -308,7 +310,7 @@ def physics_plant(params, effects):
 _PHYSICS = {}
 
 
-def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted):
+def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted, lean):
     """As :func:`_run_ahead`, stepping the physics plant in batch (mechanics effects)
     from the play filter's six states; the encoder prediction is the motor shaft's angle."""
     P = prep.physics
@@ -328,12 +330,14 @@ def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted):
                 gyro = raw
             yhat[j][idx, 0] = s[:, 4]
             yhat[j][idx, 1] = gyro
+            lean[j][idx] = s[:, 0]
 
 
-def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted):
-    """Run the model ahead from ``x[t|t]`` for the starts ``at``; ``shifted(j)`` indexes ``t + j``."""
+def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
+    """Run the model ahead from ``x[t|t]`` for the starts ``at``; ``shifted(j)`` indexes ``t + j``.
+    ``yhat[k]`` gets the predicted readings, ``lean[k]`` the predicted lean angle (rad)."""
     if prep.physics is not None:
-        return _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted)
+        return _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted, lean)
     X = xf[at]
     Ad = plant.Ad
     Bd, Gd2 = plant.Bd, plant.Gd[:, 1]
@@ -357,6 +361,7 @@ def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted):
                 gyro = raw
             yhat[j][idx, 0] = steer
             yhat[j][idx, 1] = gyro
+            lean[j][idx] = X[:, 0]
 
 
 def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=None):
@@ -384,14 +389,16 @@ def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=No
     starts = [s for _, _, s in per_segment]
     xf = estimate_states(prep, plant, np.concatenate(starts) if block > 1 and starts else None)
     yhat = {k: np.full((N, 2), np.nan) for k in horizons}
+    lean = {k: np.full(N, np.nan) for k in horizons}
     for a, b, s in per_segment:
         if stride == 1 and block == 1:
             # contiguous starts: slices (views) instead of index arrays
-            _run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j))
+            _run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j),
+                       lean)
         else:
-            _run_ahead(prep, plant, xf, horizons, yhat, s, lambda j, s=s: s + j)
+            _run_ahead(prep, plant, xf, horizons, yhat, s, lambda j, s=s: s + j, lean)
     starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
-    return finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant)
+    return finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant, lean)
 
 
 def segment_starts(prep, kmax, stride=1):
@@ -401,7 +408,7 @@ def segment_starts(prep, kmax, stride=1):
             yield a, b, np.arange(a, b - kmax, stride)
 
 
-def finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant):
+def finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant, lean=None):
     """The :class:`Prediction`, every model scored against the same measured readings: raw gyro
     minus the raw calibration offset (for a model without gyro effects this is ``prep.y``)."""
     y = log._cached("y_measured", lambda: np.column_stack([log.steer_rad, log.gyro_raw_rps - gyro_offset_rps(log)]))
@@ -409,4 +416,4 @@ def finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant):
         off = log._cached("gyro_offset", lambda: gyro_offset_rps(log))
         for k in horizons:
             yhat[k][:, 1] -= off
-    return Prediction(model, log, horizons, y, yhat, xf, starts, prep, plant)
+    return Prediction(model, log, horizons, y, yhat, xf, starts, prep, plant, lean)

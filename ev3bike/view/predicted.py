@@ -2,10 +2,10 @@
 
 :func:`ev3bike.lab.predict.predict` runs a lab model ``k`` ticks ahead from
 the Kalman-estimated state at every free tick (phase ``run``, kickstand up) and
-returns what the sensors would read: the steer encoder and the gyro. The
-replay shows the predicted steer ``yhat(t | t - k)`` on the orange bike. The
-lab does not return a predicted lean angle, so the orange bike leans as the
-run did and the lean chart has no prediction curve.
+returns what the sensors would read, the steer encoder and the gyro, and the
+model's own lean angle (no sensor reads the lean). The replay shows the
+predicted steer ``yhat(t | t - k)`` and lean ``theta(t | t - k)`` on the orange
+bike, against the run's steer and the brick's estimate of its lean.
 """
 import numpy as np
 
@@ -14,7 +14,7 @@ from .page import Prediction
 
 
 def lab_prediction(log, model_ref, horizon):
-    """A :class:`~ev3bike.view.page.Prediction` of the lab's ``horizon``-step steer on ``log``.
+    """A :class:`~ev3bike.view.page.Prediction` of the lab's ``horizon``-step steer and lean on ``log``.
 
     ``log``: the lab's RideLog; ``model_ref``: a lab model file, or a parameters
     name or file (its nominal model), as ``ev3bike.lab.model.load_model`` takes.
@@ -28,10 +28,11 @@ def lab_prediction(log, model_ref, horizon):
     model = load_model(model_ref)
     pred = predict(model, log, horizons=(horizon,))
     steer = pred.yhat[horizon][:, 0]
-    known = np.isfinite(steer)
+    lean = pred.lean[horizon]
+    known = np.isfinite(steer) & np.isfinite(lean)
     if np.count_nonzero(known) < 2:
         raise UserError("%s: the lab predicts nothing %d ticks ahead here (it needs a free stretch, "
                         "phase=run with the kickstand up, longer than that)" % (log.source, horizon))
     name = model.name if model.name != "nominal" else "nominal " + model.params.name
-    label = "%s, %d-step-ahead steer (%.2f s)" % (name, horizon, horizon * log.dt_s)
-    return Prediction(log.t_s[known], None, steer[known], label=label)
+    label = "%s, %d-step-ahead steer and lean (%.2f s)" % (name, horizon, horizon * log.dt_s)
+    return Prediction(log.t_s[known], lean[known], steer[known], label=label)

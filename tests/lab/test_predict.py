@@ -70,3 +70,20 @@ def test_plant_runs_start_in_whole_blocks(nominal_ride):
     # the rigid model ignores plant_starts
     rigid = predict(nominal_model(), log, (1, 2), plant_starts=len(log) // 3)
     assert np.mean(~np.isnan(rigid.yhat[2][:, 0])) > 0.9
+
+
+def test_k_step_prediction_is_the_discrete_model_stepped_by_hand(nominal_ride):
+    from ev3bike.lab.logs import read_log
+    from ev3bike.lab.predict import predict
+    log = read_log(nominal_ride)
+    model = nominal_model()
+    pred = predict(model, log, (1, 5, 25))
+    lp = plant_for(model, log.dt_s)
+    a, b = log.segments()[0]
+    for t in (a + 60, (a + b) // 2, b - 30):
+        x = pred.xfilt[t]
+        for j in range(1, 26):
+            x = lp.Ad @ x + lp.Bd * log.u[t + j - 1]     # no duty-path effects: u_eff is u
+            if j in (1, 5, 25):
+                np.testing.assert_allclose(pred.yhat[j][t + j], [x[1], lp.C[1] @ x], rtol=1e-9, atol=1e-12)
+                assert pred.lean[j][t + j] == pytest.approx(x[0], rel=1e-9, abs=1e-12)

@@ -85,14 +85,17 @@ def test_the_labs_prediction_is_overlaid(real_ride_log, tmp_path, capsys):
     assert "10-step" in over["label"] and over["mode"] == "ghost"
     # the orange bike steers as the lab predicts it 10 ticks ahead, on the ticks it predicts
     log = read_log(real_ride_log)
-    steer = predict(load_model("lego"), log, horizons=(10,)).yhat[10][:, 0]
+    pred = predict(load_model("lego"), log, horizons=(10,))
+    steer, lean = pred.yhat[10][:, 0], pred.lean[10]
     known = np.isfinite(steer)
     assert 100 < known.sum() < len(log)
     assert f32(over["frames"]["delta"]) == pytest.approx(steer[known], abs=1e-6)
+    assert f32(over["frames"]["theta"]) == pytest.approx(lean[known], abs=1e-6)
     assert f32(over["frames"]["t"]) == pytest.approx(log.t_s[known], abs=1e-5)
-    # not the measured steer, and no predicted-lean curve (the lab predicts the readings only)
+    # not the measured steer nor the brick's lean estimate; both curves on the charts
     assert np.max(np.abs(steer[known] - log["delta_urad"][known] * 1e-6)) > 1e-3
-    assert "lean" not in over["charts"] and "steer" in over["charts"]
+    assert np.max(np.abs(lean[known] - log["theta_urad"][known] * 1e-6)) > 1e-4
+    assert "lean" in over["charts"] and "steer" in over["charts"]
     # its path starts where the run is at its first predicted tick
     i0 = np.flatnonzero(known)[0]
     t, x = f32(data["frames"]["t"]), f32(data["frames"]["x"])
