@@ -44,7 +44,7 @@ MIN_REDUCTION = 0.15
 MIN_Z = 3.0
 PENALTY_PER_PARAM = 0.02
 #: A model with steer play is predicted by integrating the physics plant from each start tick;
-#: in the diagnosis from at most ~2 minutes of them (every m-th 1-s block of a longer log). The
+#: in the diagnosis from at most ~2 minutes of them (every m-th 5-s block of a longer log). The
 #: mean error and its block-summed sandwich standard error estimate the same numbers
 #: (neighbouring starts are correlated), and the 10-minute benchmark stays under its 30 s.
 PLANT_STARTS = 12000

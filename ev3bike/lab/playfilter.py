@@ -52,6 +52,13 @@ import numpy as np
 from ev3bike.design.kalman import c2d_zoh
 
 MODES = ("free", "pushing +", "pushing -")
+#: Substeps per tick. Inside a mode each is exact (a matrix exponential), so they only need to be
+#: short enough that the teeth meet or part at most once in one: 2 ms.
+FILTER_SUBSTEPS = 5
+#: A substep in which the teeth meet or part switches mode at the instant the gap reaches the
+#: edge, rounded to this fraction of it (the contact's ~130 rad/s makes a whole substep in the
+#: wrong mode a visible error).
+CONTACT_SPLIT = 8
 
 
 def contact_modes(plant, speed_mps):
@@ -70,7 +77,7 @@ def contact_modes(plant, speed_mps):
             return plant.derivative(s, speed_mps, tau, np.asarray(torque, dtype=float))
 
         f0 = f(base)
-        eps = 1e-6       # far inside the mode: the teeth engage only 0.01 rad away
+        eps = min(1e-6, 0.1 * half_width)     # inside the mode: the free one spans +-half_width
         A = np.column_stack([(f(base + eps * e) - f0) / eps for e in np.eye(6)])
         B = np.column_stack([f(base, tau=1.0) - f0, f(base, torque=(1.0, 0.0)) - f0,
                              f(base, torque=(0.0, 1.0)) - f0, f0 - A @ base])
@@ -85,15 +92,24 @@ class PlayFilter(object):
         if plant.play is None:
             raise ValueError("PlayFilter needs a plant with steer play")
         self.half_width = float(plant.play.steer_play()[0])
-        self.n_sub = max(1, int(math.ceil(dt / plant.max_substep_s - 1e-9)))
+        self.n_sub = FILTER_SUBSTEPS
         self.Qn = np.asarray(Qn, dtype=float)
         self.R = np.asarray(R, dtype=float)
         self.q_floor = float(q_floor)
         self.H = np.zeros((2, 6))
         self.H[0, 4] = 1.0
         self.H[1, 2] = float(gyro_gain)
-        # per mode: Phi (6, 6), Gamma (6, 4) over one substep
-        self.sub = [c2d_zoh(A, B, dt / self.n_sub) for A, B in contact_modes(plant, speed_mps)]
+        # per mode, in homogeneous form z = [s, tau, T_theta, T_delta, 1] (the inputs held):
+        # M = [[Phi, Gamma], [0, I]] (10, 10) over one substep, and over j / CONTACT_SPLIT of
+        # one, j = 0 .. CONTACT_SPLIT (for a substep in which the teeth meet or part)
+        modes = contact_modes(plant, speed_mps)
+        self.part = np.zeros((len(modes), CONTACT_SPLIT + 1, 10, 10))
+        for i, (A, B) in enumerate(modes):
+            for j in range(CONTACT_SPLIT + 1):
+                Phi, Gam = c2d_zoh(A, B, dt / self.n_sub * j / CONTACT_SPLIT)
+                self.part[i, j, :6, :6], self.part[i, j, :6, 6:] = Phi, Gam
+                self.part[i, j, 6:, 6:] = np.eye(4)
+        self.sub = self.part[:, CONTACT_SPLIT]
 
     def initial(self, steer_rad, encoder_variance):
         """Starts at rest with the fork anywhere in the play about the measured motor angles ``steer_rad`` (W,)."""
@@ -122,11 +138,9 @@ class PlayFilter(object):
         P = np.array(P0, dtype=float)
         g = self.H[1, 2]
         (r00, r01), (r10, r11) = self.R.tolist()
-        phi = np.stack([m[0] for m in self.sub])
-        gam = np.stack([m[1] for m in self.sub])
         noise = self.q_floor * np.eye(6)
-        v = np.zeros((W, 4))
-        v[:, 3] = 1.0
+        z = np.zeros((W, 10))
+        z[:, 9] = 1.0
         for k in range(T):
             # update with the readings of tick k: H s = [m, g theta_dot]
             PHt = np.stack([P[:, :, 4], g * P[:, :, 2]], axis=-1)             # (W, 6, 2)
@@ -143,20 +157,42 @@ class PlayFilter(object):
             P = 0.5 * (P + np.swapaxes(P, 1, 2))
             out[:, k] = s
             # predict to tick k + 1, substep by substep in the mode of the mean
-            v[:, 0] = tau_nm[:, k] if torque_of_rate is None else tau_nm[:, k] + torque_of_rate(s[:, 5])
-            F = None
+            z[:, :6] = s
+            z[:, 6] = tau_nm[:, k] if torque_of_rate is None else tau_nm[:, k] + torque_of_rate(s[:, 5])
+            M_tick = None
+            mode = self.modes(z)
             for _ in range(self.n_sub):
-                mode = self.modes(s)
-                Phi, Gam = phi[mode], gam[mode]
-                s = np.einsum("wij,wj->wi", Phi, s) + np.einsum("wij,wj->wi", Gam, v)
-                if F is None:
-                    F, Gw = Phi, Gam[:, :, 1:3]
-                else:
-                    F, Gw = Phi @ F, Phi @ Gw + Gam[:, :, 1:3]
+                M = self.sub[mode]
+                z_end = np.einsum("wij,wj->wi", M, z)
+                end_mode = self.modes(z_end)
+                hit = np.nonzero(end_mode != mode)[0]
+                if len(hit):
+                    # the teeth meet or part inside the substep: those runs switch mode there
+                    M[hit] = self._switching(z[hit], z_end[hit], mode[hit], end_mode[hit])
+                    z_end[hit] = np.einsum("wij,wj->wi", M[hit], z[hit])
+                    end_mode = self.modes(z_end)
+                z, mode = z_end, end_mode
+                M_tick = M if M_tick is None else M @ M_tick
+            s = z[:, :6]
+            F, Gw = M_tick[:, :6, :6], M_tick[:, :6, 7:9]
             P = F @ P @ np.swapaxes(F, 1, 2) + Gw @ self.Qn @ np.swapaxes(Gw, 1, 2) + noise
         return out
 
-    def modes(self, s):
-        """0 free, 1 pushing +, 2 pushing - (``MODES``), per row of ``s`` (W, 6)."""
-        gap = s[:, 4] - s[:, 1]
-        return np.where(gap > self.half_width, 1, np.where(gap < -self.half_width, 2, 0))
+    def _switching(self, z, z_end, mode, end_mode):
+        """The map ``M`` (n, 10, 10) of a substep that starts in ``mode`` and ends in ``end_mode``.
+
+        The gap ``m - delta`` is taken as linear over the substep: it meets the contact's edge
+        (``+-b``) after a fraction ``a`` of it, rounded to ``j / CONTACT_SPLIT``; the map is
+        ``j`` parts in the first mode, then the rest in the second.
+        """
+        g0, g1 = z[:, 4] - z[:, 1], z_end[:, 4] - z_end[:, 1]
+        edge = np.where((mode == 1) | (end_mode == 1), self.half_width, -self.half_width)
+        step = g1 - g0
+        a = np.clip((edge - g0) / np.where(step == 0.0, 1.0, step), 0.0, 1.0)
+        j = np.rint(a * CONTACT_SPLIT).astype(np.intp)
+        return self.part[end_mode, CONTACT_SPLIT - j] @ self.part[mode, j]
+
+    def modes(self, z):
+        """0 free, 1 pushing +, 2 pushing - (``MODES``), per row of a state (or homogeneous state)."""
+        gap = z[:, 4] - z[:, 1]
+        return (gap > self.half_width).view(np.int8).astype(np.intp) + 2 * (gap < -self.half_width)

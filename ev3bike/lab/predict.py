@@ -226,6 +226,8 @@ def estimate_states(prep, plant, needed=None):
 #: start a run has forgotten where it started (tests/lab/test_playfilter.py).
 PLAY_CHUNK_TICKS = 500
 PLAY_LEAD_TICKS = 300
+#: Capped plant starts (``predict(plant_starts=...)``) come in blocks of this length (s).
+PLANT_BLOCK_S = 5.0
 
 
 def _play_windows(segments, needed, chunk=PLAY_CHUNK_TICKS, lead=PLAY_LEAD_TICKS):
@@ -371,7 +373,8 @@ def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=No
     ``plant_starts``: when the runs step the physics plant (a model with steer
     play, where a plant integration per start tick costs ~100 times the linear
     recursion), predict from about that many start ticks at most: every m-th
-    1-s block of them, whole blocks so that a tick keeps its predictions of every
+    ``PLANT_BLOCK_S`` block of them (long blocks: the play filter runs ``PLAY_LEAD_TICKS``
+    before each), whole blocks so that a tick keeps its predictions of every
     horizon. None: from every tick.
     """
     horizons = tuple(sorted(set(int(k) for k in horizons)))
@@ -384,7 +387,7 @@ def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=No
     per_segment = []
     for a, b, s in segment_starts(prep, kmax, stride):
         if block > 1:
-            s = s[((s - a) // max(1, int(round(1.0 / prep.dt)))) % block == 0]
+            s = s[((s - a) // max(1, int(round(PLANT_BLOCK_S / prep.dt)))) % block == 0]
         per_segment.append((a, b, s))
     starts = [s for _, _, s in per_segment]
     xf = estimate_states(prep, plant, np.concatenate(starts) if block > 1 and starts else None)

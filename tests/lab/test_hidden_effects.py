@@ -91,7 +91,7 @@ def test_two_effects_found_one_after_the_other(ride_dir):
 # 0.1-dither ride the balanced bike's lean rate is 1.9 deg/s RMS against the gyro's 0.5 deg/s of
 # noise (with its 1 deg/s quantisation): there the lab fits it (1.093 +- 0.010) but cannot name it
 # (held-out k-step error +7 %). Its identification ride dithers the steer with the full duty
-# (lean rate ~9 deg/s RMS, steer ~15 deg RMS; docs/lab.md, "What the lab cannot find yet").
+# (lean rate ~9 deg/s RMS, steer ~15 deg RMS; docs/lab.md, "A gyro scale error").
 STRONG = 1.0
 
 

@@ -90,8 +90,13 @@ def test_windows_of_the_filter_agree_with_one_run_over_the_ride(play_ride):
     pf = PlayFilter(windowed.physics, windowed.speed, log.dt_s, lin.Qn, lin.R, lin.gyro_gain)
     s0, P0 = pf.initial(windowed.y[a:a + 1, 0], lin.R[0, 0])
     one = pf.run(windowed.y[None, a:b], windowed.physics.k * windowed.u_eff[None, a:b], s0, P0)[0]
-    diff = windowed.state6[a:b] - one
-    assert np.all(np.sqrt(np.mean(diff ** 2, axis=0)) < 0.15 * np.std(one, axis=0))
+    after = slice(lab_predict.PLAY_CHUNK_TICKS, None)      # the first window is the same run
+    diff = (windowed.state6[a:b] - one)[after]
+    rms = lambda x: np.sqrt(np.mean(x ** 2, axis=0))
+    gap = (one[:, 4] - one[:, 1])[after]
+    assert rms(diff[:, 4] - diff[:, 1]) < 0.1 * rms(gap)       # where the fork is in the play
+    assert np.all(rms(diff[:, [2, 3, 5]]) < 0.1 * rms(one[after][:, [2, 3, 5]]))   # the rates
+    assert rms(diff[:, 0]) < 0.2 * rms(one[after][:, 0])      # the lean: the slowest to forget
 
 
 def test_capped_start_ticks_give_nearly_the_predictions_of_all(play_ride):
@@ -106,3 +111,46 @@ def test_capped_start_ticks_give_nearly_the_predictions_of_all(play_ride):
     diff = part.yhat[2][have] - full.yhat[2][have]
     err = full.error(2)[have]
     assert np.all(np.sqrt(np.mean(diff ** 2, axis=0)) < 0.15 * np.sqrt(np.mean(err ** 2, axis=0)))
+
+
+def test_the_filters_step_is_the_plants_physics_at_contacts():
+    # from random states near the teeth, 5 ticks of random duty: the filter's mean step (no
+    # measurement: R huge) against the plant integrated at 10-us substeps; the filter switches mode
+    # where the gap meets the edge, and stays about as close to that as the plant's own 1-ms RK4
+    plant = _plant()
+    fine = _plant()
+    fine.max_substep_s = 1e-5
+    rng = np.random.default_rng(1)
+    W, T = 200, 5
+    s0 = np.zeros((W, 6))
+    s0[:, 0], s0[:, 1] = rng.normal(0, 0.01, W), rng.normal(0, 0.05, W)
+    s0[:, 2], s0[:, 3], s0[:, 5] = rng.normal(0, 0.1, W), rng.normal(0, 1.0, W), rng.normal(0, 1.0, W)
+    s0[:, 4] = s0[:, 1] + rng.uniform(-0.035, 0.035, W)      # inside the play or just touching
+    u = rng.uniform(-0.5, 0.5, (W, T))
+    pf = PlayFilter(plant, 0.531, 0.01, 1e-5 * np.eye(2), 1e9 * np.eye(2), 0.985)
+    tau = np.concatenate([plant.k * u, np.zeros((W, 1))], axis=1)
+    mean = pf.run(np.zeros((W, T + 1, 2)), tau, s0, np.broadcast_to(1e-8 * np.eye(6), (W, 6, 6)).copy())[:, T]
+    ref, own = s0.copy(), s0.copy()
+    for k in range(T):
+        ref = fine.step(ref, u[:, k], 0.531, 0.01)
+        own = plant.step(own, u[:, k], 0.531, 0.01)
+    rms = lambda x: np.sqrt(np.mean(x ** 2, axis=0))
+    assert np.all(rms(mean - ref)[1:4] < 2.0 * rms(own - ref)[1:4])
+    assert rms(mean - ref)[3] < 0.05 * rms(ref[:, 3])          # the fork's rate within 5 %
+
+
+def test_predicted_lean_is_the_two_body_plants(play_ride):
+    # the view draws Prediction.lean: for a model with play, the physics plant stepped from the
+    # filter's six states with the measured duty
+    log, _ = play_ride
+    model = nominal_model().with_effect(make_effect("backlash", width_rad=WIDTH))
+    pred = predict(model, log, (1, 10))
+    prep = pred.prepared
+    a, b = log.segments()[0]
+    for t in (a + 150, b - 40):
+        s = prep.physics.initial_state(prep.state6[t, :4])
+        s[4:6] = prep.state6[t, 4:6]
+        for j in range(1, 11):
+            s = prep.physics.step(s, prep.u_eff[t + j - 1], prep.speed, prep.dt)
+        assert pred.lean[10][t + 10] == pytest.approx(s[0], rel=1e-9, abs=1e-12)
+        assert pred.yhat[10][t + 10, 0] == pytest.approx(s[4], rel=1e-9, abs=1e-12)
