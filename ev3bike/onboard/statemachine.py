@@ -28,10 +28,11 @@ The fork must be near straight then: on the simulated bike a lift-off with the
 fork 6 deg off rides on, 8 deg off falls. The steer encoder's zero is the fork
 at program start, and a fork turned since (by hand, or where a ride left it in
 resident mode) is turned back while the stand holds the bike in the run phase:
-a capped proportional duty, none within ``CENTRE_BAND_DEG``, and the kickstand
-goes up only with the fork within ``LIFT_STRAIGHT_DEG``. A fork not straight
-``LIFT_WAIT_US`` after the bike is fast enough ends the ride, stop reason
-``steer_not_straight`` (a fault, exit status 1).
+an integer PI servo on the encoder, capped, off within ``CENTRE_BAND_DEG``,
+and the kickstand goes up only with the fork within ``LIFT_STRAIGHT_DEG``. A
+fork not straight for ``LIFT_WAIT_US`` while the bike is fast enough ends the
+ride at once (drive cut, as at an obstacle), stop reason ``steer_not_straight``
+(a fault, exit status 1).
 
 **stop**, controlled (obstacle, time limit): the kickstand goes down and the
 steer keeps balancing until the kickstand is on the ground; then every motor
@@ -136,7 +137,8 @@ class Ride(object):
         hwc = gains.hardware
         self.gear = hwc["steer"]["gear"]
         self.steer_rad_per_deg = _RAD_PER_DEG / self.gear
-        self.lift_straight_motor_deg = LIFT_STRAIGHT_DEG * self.gear
+        # in encoder degrees, an int (no float on the slow ticks), never inside the servo's band
+        self.lift_straight_motor_deg = max(CENTRE_BAND_DEG + 1, int(LIFT_STRAIGHT_DEG * self.gear))
         self.m_per_drive_deg = _RAD_PER_DEG * hwc["drive"]["wheel_radius_m"]
         self.n_slow = m.slow_read_every
         # Phase timings in integer microseconds of the ride's clock (not tick counts: a
@@ -337,6 +339,8 @@ class Ride(object):
                 # The kickstand holds the lean: no balancing, but in the run phase the fork is
                 # brought straight for the lift-off (see the module docstring).
                 if phase == RUN and (s > CENTRE_BAND_DEG or s < -CENTRE_BAND_DEG):
+                    if (s > 0) != (self.steer_deg_now > 0):
+                        self.centre_sum = 0         # past straight in one tick: a fresh integral
                     steer_pct = self._centre_pct(s)
                 else:
                     self.centre_sum = 0
@@ -468,6 +472,7 @@ class Ride(object):
                     self.estimator.x = [0.0, self.steer_deg_now * self.steer_rad_per_deg, 0.0, 0.0]
                 self._kick_state(RAISING, k)
                 self.lift_wait_us = None
+                self.centre_sum = 0
             elif v > m.kick_up_speed_mps:
                 if self.lift_wait_us is None:
                     self.lift_wait_us = self.t_us
@@ -477,6 +482,8 @@ class Ride(object):
                                    "by hand, or check the steer motor" % (self.steer_deg_now / self.gear))
                     self._enter_stop("steer_not_straight", k)
                     return True
+            else:
+                self.lift_wait_us = None        # too slow to lift off anyway: the wait starts again
         elif v < m.kick_down_speed_mps:
             self._kick_state(LOWERING, k)
         if self.dist_mm < self.obstacle_mm:
@@ -490,8 +497,9 @@ class Ride(object):
         self.phase = STOP
         self.phase_us = self.t_us
         self.stop_from_pct = self.drive_pct or 0
-        if reason == "obstacle":
-            # No ramp: the obstacle is closer than the ramp would roll (module docstring).
+        if reason == "obstacle" or reason == "steer_not_straight":
+            # No ramp: the obstacle is closer than the ramp would roll (module docstring); a
+            # bike on its kickstand with a turned fork should not roll on either.
             self.stop_from_pct = 0
             self._drive(0)
         if self.kick_state != DOWN:

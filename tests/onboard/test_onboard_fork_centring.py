@@ -55,6 +55,7 @@ def test_a_fork_that_cannot_be_straightened_stops_the_ride(tmp_path):
     assert status == 1
     assert "stopped: steer_not_straight (the fork stayed" in out, out
     assert (log[log.phase == "run"].kick_up == 0).all()             # it never lifted off
+    assert (log[log.phase == "stop"].drive_pct == 0).all()          # the drive cut at once
     last = log.iloc[-1]
     assert last.steer_pct == 0 and last.drive_pct == 0
 
