@@ -22,13 +22,17 @@ carries no physics of its own::
     s' = A_j s + B_j [tau, T_theta, T_delta, 1]'
 
 with ``tau = k u_eff + T_extra`` the motor torque and ``T`` the disturbance
-torques. Over the plant's substep ``h`` (zero-order hold, exact):
-``Phi_j = expm(A_j h)``, ``Gamma_j = int_0^h expm(A_j r) dr B_j``.
+torques. Over a substep ``h`` (``FILTER_SUBSTEPS`` a tick, zero-order hold,
+exact inside a mode): ``Phi_j = expm(A_j h)``, ``Gamma_j = int_0^h expm(A_j r) dr B_j``.
+A substep whose mean starts in one mode and would end in another switches at
+the instant the gap reaches the contact's edge (the gap taken as linear over
+the substep, the instant rounded to ``h / CONTACT_SPLIT``): ``h1`` in the first
+mode, then ``h - h1`` in the second.
 
-Extended Kalman filter, one tick ``Ts`` = ``n`` substeps, the mode of each
-substep taken at the current mean (the filter's Jacobian is the product of the
-modes' transition matrices: the exact derivative of the piecewise-affine map
-away from the contact instants)::
+Extended Kalman filter, one tick ``Ts`` = ``n`` substeps in the modes of the
+mean (the filter's Jacobian is the product of the substeps' transition
+matrices: the derivative of the piecewise-affine map away from the contact
+instants)::
 
     predict:  s <- Phi_j s + Gamma_j [tau, 0, 0, 1]'   (n times)
               F  = prod Phi_j,  G_w = sum (prod of later Phi) Gamma_j[:, T]
@@ -42,10 +46,8 @@ design (held over the tick, as the thesis's discrete Kalman design), ``R`` the
 sensors' noise.
 
 Runs are independent filters over windows of a log, stepped together as one
-numpy batch (a Python loop over 10 000 ticks one at a time would cost
-seconds per model; over 20 windows of 800 ticks at once, a tenth of that).
+numpy batch: the Python loop runs over the ticks of one window, not of the log.
 """
-import math
 
 import numpy as np
 
