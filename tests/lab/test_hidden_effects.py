@@ -127,3 +127,21 @@ def test_no_false_alarm_on_a_nominal_strong_ride(ride_dir):
     path = ridegen.runtime_ride(ride_dir, (), seed=11, duration_s=40.0, amplitude=STRONG)
     d = diagnose(read_log(path), nominal_model())
     assert d.best is None, d.summary()
+
+
+@pytest.mark.slow
+def test_steer_play_and_gyro_drift_found_one_after_the_other(ride_dir):
+    # the play filter with a gyro effect in the model: the readings it filters are corrected first
+    specs = ("backlash:width_rad=0.06", "gyro_bias:rate_dps_per_s=0.05")
+    log = read_log(ridegen.runtime_ride(ride_dir, specs, seed=4, duration_s=40.0, amplitude=AMPLITUDE))
+    found = []
+    model = nominal_model()
+    for _ in range(2):
+        d = diagnose(log, model)
+        assert d.best is not None and d.best.name not in found, d.summary()
+        found.append(d.best.name)
+        model, _ = fit_and_add(log, model, d.best.name)
+    assert sorted(found) == ["backlash", "gyro_bias"]
+    (play,) = [e for e in model.effects if e.name == "backlash"]
+    assert play.width_rad == pytest.approx(0.06, rel=0.25)
+    assert diagnose(log, model).best is None
