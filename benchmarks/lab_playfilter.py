@@ -37,6 +37,22 @@ def play_operator_gap(steer_rad, half_width):
     return gap
 
 
+def from_true_states(model, log, true, horizons):
+    """``predict(model, log, horizons)`` with its k-step plant runs started from the plant's true
+    states ``true`` (N, 6) instead of the play filter's (the first free segment)."""
+    from ev3bike.lab import predict as lab_predict
+    pred = lab_predict.predict(model, log, horizons)
+    pred.prepared.state6[:] = true
+    a, b = log.segments()[0]
+    kmax = max(horizons)
+    yhat = {k: np.full((len(log), 2), np.nan) for k in horizons}
+    lean = {k: np.full(len(log), np.nan) for k in horizons}
+    lab_predict._run_ahead(pred.prepared, lab_predict.plant_for(model, log.dt_s), None, horizons, yhat,
+                           slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j), lean)
+    pred.yhat, pred.lean = yhat, lean
+    return pred
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seed", type=int, default=3)
@@ -49,7 +65,7 @@ def main(argv=None):
     from ev3bike.lab.diagnose import SCORE_HORIZONS, _stack_errors, split_masks
     from ev3bike.lab.logs import read_log
     from ev3bike.lab.model import nominal_model
-    from ev3bike.lab.predict import plant_for, predict
+    from ev3bike.lab.predict import predict
     from ev3bike.physics.effects import make_effect
 
     truth = []
@@ -77,17 +93,7 @@ def main(argv=None):
     print("gap RMS %.4f rad; its error: play operator %.4f rad, play filter %.4f rad"
           % (rms(g_true[skip]), rms((g_op - g_true)[skip]), rms((g_f - g_true)[skip])))
 
-    # k-step runs of the true-width model from the true states, as predict runs them from the filter's
-    pred_true = predict(model, log, SCORE_HORIZONS)
-    pred_true.prepared.state6[:] = true
-    lp = plant_for(model, log.dt_s)
-    from ev3bike.lab import predict as lab_predict
-    yhat = {k: np.full((len(log), 2), np.nan) for k in SCORE_HORIZONS}
-    lean = {k: np.full(len(log), np.nan) for k in SCORE_HORIZONS}
-    kmax = max(SCORE_HORIZONS)
-    lab_predict._run_ahead(pred_true.prepared, lp, None, SCORE_HORIZONS, yhat, slice(a, b - kmax),
-                           lambda j: slice(a + j, b - kmax + j), lean)
-    pred_true.yhat = yhat
+    pred_true = from_true_states(model, log, true, SCORE_HORIZONS)
     _, test, _ = split_masks(log)
     rigid = predict(nominal_model(), log, SCORE_HORIZONS)
     _, e0 = _stack_errors(rigid, test, SCORE_HORIZONS)
@@ -103,14 +109,7 @@ def main(argv=None):
         for w in args.width * np.array([0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1]):
             m = nominal_model().with_effect(make_effect("backlash", width_rad=float(w)))
             p_f = predict(m, log, FIT_HORIZONS)
-            p_t = predict(m, log, FIT_HORIZONS)
-            p_t.prepared.state6[:] = true
-            yh = {k: np.full((len(log), 2), np.nan) for k in FIT_HORIZONS}
-            ln = {k: np.full(len(log), np.nan) for k in FIT_HORIZONS}
-            kf = max(FIT_HORIZONS)
-            lab_predict._run_ahead(p_t.prepared, plant_for(m, log.dt_s), None, FIT_HORIZONS, yh,
-                                   slice(a, b - kf), lambda j: slice(a + j, b - kf + j), ln)
-            p_t.yhat = yh
+            p_t = from_true_states(m, log, true, FIT_HORIZONS)
             print("  %.4f rad: %.4f | %.4f" % (w, scale.relative(p_f), scale.relative(p_t)))
 
 
