@@ -10,7 +10,7 @@
   numpy LQR ``-K @ x`` and a ``csv.writer`` row of floats, every tick.
 
 Both ride the same simulated bike through the same fake kernel
-(:class:`ev3bike.hal.fakesys.SysfsWorld`), which is also their clock.
+(:class:`ev3bike.testing.sysfs_kernel.SysfsWorld`), which is also their clock.
 :class:`TimedClock` measures the CPU time spent inside the world (the
 simulated bike and the fake kernel: not the tick's work) so it can be taken
 out. Not a test; run by the scripts of this folder.
@@ -54,7 +54,7 @@ def load_gains():
 
 def make_world(root, hardware, seed=SEED):
     """Build a fake tree at ``root`` and put the simulated bike behind it; returns (tree, world)."""
-    from ev3bike.hal.fakesys import SysfsWorld, build_tree
+    from ev3bike.testing.sysfs_kernel import SysfsWorld, build_tree
     from ev3bike.sim import World
 
     tree = build_tree(root, hardware)

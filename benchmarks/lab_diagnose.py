@@ -15,8 +15,7 @@ HERE = os.path.dirname(os.path.abspath(__file__))
 
 
 def make_log():
-    sys.path.insert(0, os.path.join(HERE, "..", "tests", "lab"))
-    import lab_ridegen as ridegen
+    from ev3bike.testing import rides as ridegen
     t = time.time()
     path = ridegen.runtime_ride("/tmp/ev3bike-lab-bench", ("deadzone:width=0.08",), seed=7, duration_s=600.0)
     print("ride: 600 s simulated in %.1f s wall (%.1fx real time)" % (time.time() - t, 600.0 / (time.time() - t)))
@@ -26,7 +25,7 @@ def make_log():
 def main():
     from ev3bike.lab.diagnose import diagnose
     from ev3bike.lab.logs import read_log
-    from ev3bike.lab.model import nominal_model
+    from ev3bike.physics.model import nominal_model
     path = sys.argv[1] if len(sys.argv) > 1 else make_log()
     t0 = time.time()
     log = read_log(path)

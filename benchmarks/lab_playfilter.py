@@ -24,7 +24,6 @@ import time
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, os.path.join(HERE, "..", "tests", "lab"))
 
 
 def play_operator_gap(steer_rad, half_width):
@@ -61,10 +60,10 @@ def main(argv=None):
     ap.add_argument("--sweep", action="store_true", help="the fit's cost over widths 0.8-1.1 x width")
     args = ap.parse_args(argv)
 
-    import lab_ridegen as ridegen
+    from ev3bike.testing import rides as ridegen
     from ev3bike.lab.diagnose import SCORE_HORIZONS, _stack_errors, split_masks
     from ev3bike.lab.logs import read_log
-    from ev3bike.lab.model import nominal_model
+    from ev3bike.physics.model import nominal_model
     from ev3bike.lab.predict import predict
     from ev3bike.physics.effects import make_effect
 

@@ -31,7 +31,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _rig  # noqa: E402
 
 LINE = re.compile(r"^import time:\s+(\d+)\s+\|\s+(\d+)\s+\|(\s*)(\S+)\s*$")
-FORBIDDEN = ("numpy", "scipy", "filterpy", "matplotlib", "ev3bike.sim", "ev3bike.physics", "ev3bike.hal.fake",
+FORBIDDEN = ("numpy", "scipy", "filterpy", "matplotlib", "ev3bike.sim", "ev3bike.physics", "ev3bike.sim.backend",
              "ev3bike.lab", "ev3bike.design")
 EV3DEV2_IMPORT = "import ev3dev2, ev3dev2.motor, ev3dev2.power, ev3dev2.sensor, ev3dev2.sensor.lego"
 
@@ -57,7 +57,7 @@ def group(name):
 
 def ride_importtime(work, repeat):
     """The ride's modules, each with its smallest self/cumulative time over ``repeat`` runs (a loaded machine)."""
-    from ev3bike.hal.fakesys import build_tree
+    from ev3bike.testing.sysfs_tree import build_tree
 
     gains = _rig.load_gains()
     root = os.path.join(work, "sys")

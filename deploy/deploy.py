@@ -7,10 +7,9 @@
 What it does (``--dry-run`` prints the commands instead):
 
 1. builds a bundle of only the files the brick runs: ``ev3bike/__init__.py``,
-   ``errors.py``, ``__main__.py``, ``onboard/``, ``hal/__init__.py``,
-   ``hal/interface.py``, ``hal/ev3.py``, ``gains/`` and a Brickman launcher
+   ``errors.py``, ``__main__.py``, ``onboard/``, ``hal/``, ``gains/`` and a Brickman launcher
    ``ev3bike-ride.py`` (``#!/usr/bin/env python3``, executable, LF line ends);
-   no PC module (physics, design, sim, lab, view, the fake backend) goes;
+   no PC module (physics, design, sim, lab, view, testing) goes;
 2. on the brick: saves the current ``gains/`` as ``gains.bak-<date>`` (hand
    edits survive), replaces ``ev3bike/`` and ``gains/``, unpacks the bundle (one
    ssh connection, a tar stream: modes are kept) and keeps ``logs/``;
@@ -44,11 +43,8 @@ BRICK_FILES = (
     "ev3bike/__init__.py",
     "ev3bike/errors.py",
     "ev3bike/__main__.py",
-    "ev3bike/hal/__init__.py",
-    "ev3bike/hal/interface.py",
-    "ev3bike/hal/ev3.py",
 )
-BRICK_DIRS = (("ev3bike/onboard", ".py"), ("gains", ".yaml"))
+BRICK_DIRS = (("ev3bike/onboard", ".py"), ("ev3bike/hal", ".py"), ("gains", ".yaml"))
 
 LAUNCHER = "ev3bike-ride.py"
 LAUNCHER_TEXT = '''#!/usr/bin/env python3

@@ -34,7 +34,7 @@ would cost two mode writes (~200 ms) per ride and resets older gyros.
 Writes end in ``\\n`` (sysfs ignores one trailing newline: ``kstrtoint`` and
 ``sysfs_streq``), which also keeps values unambiguous on a fake sysfs tree of
 regular files, where a short write does not truncate a longer old value
-(:mod:`ev3bike.hal.fakesys`).
+(:mod:`ev3bike.testing.sysfs_kernel`).
 
 A device that vanishes mid-run shows up as ``OSError`` (``ENODEV`` on real
 sysfs) or as an empty read (a removed file of a fake tree); both raise
@@ -130,7 +130,7 @@ class Ev3Hardware(Hardware):
 
     ``sysfs_root`` is the directory that stands for ``/sys`` (default ``/sys``):
     devices are looked up under ``<sysfs_root>/class``. Pointing it at a fake
-    tree (:func:`ev3bike.hal.fakesys.build_tree`) runs the real python-ev3dev2
+    tree (:func:`ev3bike.testing.sysfs_kernel.build_tree`) runs the real python-ev3dev2
     and the same fd code on a PC; it then also sets ``FAKE_SYS=1`` before
     ev3dev2 is imported, so ev3dev2 does not look for the brick's board.
 

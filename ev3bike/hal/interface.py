@@ -2,7 +2,7 @@
 
 Two backends implement it: :mod:`ev3bike.hal.ev3` (python-ev3dev2 finds the
 devices, the hot path uses kept-open sysfs file descriptors) and
-:mod:`ev3bike.hal.fake` (the simulated bike, PC only).
+:mod:`ev3bike.sim.backend` (the simulated bike, PC only).
 
 Units are the devices' own, named in each method: degrees of the motor encoder,
 degrees per second of the gyro, millimetres of the ultrasonic sensor (its raw

@@ -12,7 +12,7 @@ from ev3bike.lab.add import EffectEstimator, fit_and_add, write_model
 from ev3bike.lab.compare import Comparison, compare
 from ev3bike.lab.diagnose import Diagnosis, diagnose
 from ev3bike.lab.logs import RideLog, read_log
-from ev3bike.lab.model import LabModel, load_model, nominal_model
+from ev3bike.physics.model import LabModel, load_model, nominal_model
 
 __all__ = ["EffectEstimator", "Comparison", "Diagnosis", "LabModel", "RideLog", "compare", "diagnose", "fit_and_add",
            "load_model", "nominal_model", "read_log", "write_model"]

@@ -9,11 +9,10 @@ error as theirs).
 """
 import os
 
-import yaml
 
 from ev3bike.errors import UserError
 from ev3bike.lab.diagnose import FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, ErrorScale, fit_effect, split_masks
-from ev3bike.lab.model import FORMAT, save_model
+from ev3bike.physics.model import save_model
 from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import EFFECTS
 
@@ -45,15 +44,10 @@ def fit_and_add(log, model, name):
 
 def write_model(model, path, fits=(), log_source=None):
     """Write ``model`` (YAML, format ``ev3bike-model/1``) with the fits' uncertainties under ``fit``."""
-    data = model.to_dict()
-    if fits:
-        data["fit"] = {f.name: {"param": f.param, "stderr": float("%.3g" % f.stderr),
-                                "heldout_reduction": float("%.3f" % f.reduction),
-                                "log": os.path.basename(log_source or "")} for f in fits}
-    with open(path, "w") as fh:
-        fh.write("# ev3bike lab model: bike parameters + physical effects (docs/lab.md)\n")
-        fh.write(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
-    return path
+    fit = {f.name: {"param": f.param, "stderr": float("%.3g" % f.stderr),
+                    "heldout_reduction": float("%.3f" % f.reduction),
+                    "log": os.path.basename(log_source or "")} for f in fits}
+    return save_model(model, path, fit)
 
 
 class EffectEstimator(object):

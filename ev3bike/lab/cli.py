@@ -53,7 +53,7 @@ def _log(path):
 
 
 def _model(arg):
-    from ev3bike.lab.model import load_model
+    from ev3bike.physics.model import load_model
     return load_model(arg)
 
 

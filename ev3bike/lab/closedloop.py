@@ -25,7 +25,7 @@ import numpy as np
 
 from ev3bike.errors import UserError
 from ev3bike.lab.logs import gyro_offset_rps
-from ev3bike.lab.predict import (HORIZONS, Prepared, _friction, _rows, estimate_states, finish_prediction,
+from ev3bike.lab.predict import (HORIZONS, Prepared, estimate_states, friction_torque, rows_times, finish_prediction,
                                  plant_for, segment_starts)
 
 #: ticks of logged duty before a start that the duty-path effects see (lag, delay)
@@ -119,7 +119,7 @@ def predict_closed_loop(model, log, horizons=HORIZONS, plant=None, stride=1, pla
 
 def _sensors(prep, plant, X, idx):
     """(steer rad, raw-scale gyro rad/s minus the lab's offset) the model predicts at ticks ``idx``."""
-    gyro = _rows(X, plant.C[1:2])[:, 0]
+    gyro = rows_times(X, plant.C[1:2])[:, 0]
     if prep.gyro_effects:
         raw = gyro + prep.gyro_offset
         for e in prep.gyro_effects:
@@ -164,9 +164,9 @@ def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat, lean):
         # the brick's estimator takes in this tick's readings and duty
         xb = (np.einsum("nij,nj->ni", Fb, xb) + Bdb * u_app[:, None]
               + np.einsum("nij,nj->ni", Lb, y_b))
-        Xn = _rows(X, Ad) + u_eff[:, None] * Bd
+        Xn = rows_times(X, Ad) + u_eff[:, None] * Bd
         if prep.torque_effects:
-            Xn += _friction(prep.torque_effects, X)[:, None] * Gd2
+            Xn += friction_torque(prep.torque_effects, X)[:, None] * Gd2
         X = Xn
         steer, gyro = _sensors(prep, plant, X, s + j)
         if j in yhat:

@@ -94,7 +94,7 @@ class LinearPredictor(object):
         # x[k|k] = x[k|k-1] + Lf nu[k];  x[k+1|k] = Ad x[k|k] + Bd u[k] (+ Kp = Ad Lf)
 
 
-def _rows(X, M):
+def rows_times(X, M):
     """``X @ M.T`` for a tall ``X`` (n, k) and a small ``M``: einsum's own loop, not a
     multi-threaded BLAS call, which is up to 8x slower for these shapes on a busy machine."""
     return np.einsum("nj,ij->ni", X, M)
@@ -104,14 +104,14 @@ def _lti_run(F, Bw, w, x0):
     """``x[k+1] = F x[k] + Bw w[k]``, ``x[0] = x0``: all k, by modal lfilter."""
     lam, V = np.linalg.eig(F)
     Vi = np.linalg.inv(V)
-    s = _rows(w, Vi @ Bw)                # (N, n) complex drive of each mode
+    s = rows_times(w, Vi @ Bw)                # (N, n) complex drive of each mode
     z0 = Vi @ x0
     n = len(w)
     z = np.empty((n, len(lam)), dtype=complex)
     for i, l in enumerate(lam):
         zi, _ = lfilter([0.0, 1.0], [1.0, -l], s[:, i], zi=[z0[i]])
         z[:, i] = zi
-    return _rows(z, V).real
+    return rows_times(z, V).real
 
 
 class Prepared(object):
@@ -180,7 +180,7 @@ class Prediction(object):
         return self.error(1)
 
 
-def _friction(torque_effects, X):
+def friction_torque(torque_effects, X):
     T = np.zeros(X.shape[:-1])
     for e in torque_effects:
         T = T - e.friction_nm(X[..., 3])
@@ -212,11 +212,11 @@ def estimate_states(prep, plant, needed=None):
         xy = cache[key]
         xu = _lti_run(F, plant.Bd[:, None], prep.u_eff[a:b, None], np.zeros(4))
         xp = xy + xu                                           # x[k|k-1]
-        xs = xp + _rows(y - _rows(xp, plant.C), plant.Lf)      # x[k|k]
+        xs = xp + rows_times(y - rows_times(xp, plant.C), plant.Lf)      # x[k|k]
         if prep.torque_effects:
-            fric = _friction(prep.torque_effects, xs)
+            fric = friction_torque(prep.torque_effects, xs)
             xp = xp + _lti_run(F, plant.Gd[:, 1:2], fric[:, None], np.zeros(4))
-            xs = xp + _rows(y - _rows(xp, plant.C), plant.Lf)
+            xs = xp + rows_times(y - rows_times(xp, plant.C), plant.Lf)
         xf[a:b] = xs
     return xf
 
@@ -324,7 +324,7 @@ def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted, lean):
         s = P.step(s, prep.u_eff[shifted(j - 1)], prep.speed, prep.dt)
         if j in yhat:
             idx = shifted(j)
-            gyro = _rows(s[:, :4], C[1:2])[:, 0]
+            gyro = rows_times(s[:, :4], C[1:2])[:, 0]
             if prep.gyro_effects:
                 raw = gyro + prep.gyro_offset
                 for e in prep.gyro_effects:
@@ -346,14 +346,14 @@ def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
     C = plant.C
     for j in range(1, max(horizons) + 1):
         uj = prep.u_eff[shifted(j - 1)]
-        Xn = _rows(X, Ad) + uj[:, None] * Bd
+        Xn = rows_times(X, Ad) + uj[:, None] * Bd
         if prep.torque_effects:
-            Xn += _friction(prep.torque_effects, X)[:, None] * Gd2
+            Xn += friction_torque(prep.torque_effects, X)[:, None] * Gd2
         X = Xn
         steer = X[:, 1]
         if j in yhat:
             idx = shifted(j)
-            gyro = _rows(X, C[1:2])[:, 0]
+            gyro = rows_times(X, C[1:2])[:, 0]
             if prep.gyro_effects:
                 # back to what the gyro reads, then to the offset-corrected scale the
                 # measurements were put on (so every model is scored on the same y)

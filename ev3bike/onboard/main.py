@@ -6,7 +6,7 @@
     python3 -m ev3bike motor-step --duty 40,50,60,70 [...]
 
 ``auto`` picks ``ev3`` when ``<sysfs-root>/class/tacho-motor`` (``/sys`` by
-default) holds motors, else the simulated bike (``ev3bike.hal.fake``, imported
+default) holds motors, else the simulated bike (``ev3bike.sim.backend``, imported
 only then, so the brick never loads numpy or the simulator). The gains file is
 loaded and validated before any hardware is touched; a bad one is refused with
 a message naming the key (exit status 2).
@@ -132,12 +132,22 @@ def ev3_present(sysfs_root=None):
         return False
 
 
+#: The simulated bike's backend, on the PC only. Named, never imported statically: the brick's
+#: bundle has no ``ev3bike.sim``, and nothing under ``onboard/`` may import the PC part.
+SIMULATOR = "ev3bike.sim.backend"
+
+
 def fake_available():
     """True where the simulated bike is installed (a PC checkout; the brick's bundle has no fake backend)."""
     try:
-        return importlib.util.find_spec("ev3bike.hal.fake") is not None
+        return importlib.util.find_spec(SIMULATOR) is not None
     except ImportError:
         return False
+
+
+def simulator_backend():
+    """The fake backend's module (:data:`SIMULATOR`), imported by name; PC only."""
+    return importlib.import_module(SIMULATOR)
 
 
 def resolve_backend(name, sysfs_root, err=None):
@@ -173,7 +183,7 @@ def _parse(argv, err):
         backend = "ev3"     # the full parser refuses the value with a usage message
     fake = None
     if backend == "fake":
-        from ev3bike.hal import fake  # PC only: numpy and the simulator
+        fake = simulator_backend()  # PC only: numpy and the simulator
     args = build_parser(fake).parse_args(argv)
     return args, backend, fake
 

@@ -135,7 +135,7 @@ def main(argv=None):
     parser.add_argument("--sysfs-root", default=None)
     parser.add_argument("--log-dir", default=ride_main.DEFAULT_LOG_DIR)
     if backend == "fake":
-        from ev3bike.hal import fake
+        fake = ride_main.simulator_backend()
         fake.add_arguments(parser)
     args = parser.parse_args(argv)
     hw = None

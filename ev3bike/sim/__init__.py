@@ -2,7 +2,7 @@
 
 :class:`World` is the simulated bike, stepped on a simulated clock;
 :class:`WorldConfig` its settings beyond the bike parameters file.  The fake
-hardware backend (:mod:`ev3bike.hal.fake`) and a fake sysfs tree both drive a
+hardware backend (:mod:`ev3bike.sim.backend`) and a fake sysfs tree both drive a
 :class:`World`.  What it models and where each figure comes from:
 ``docs/sim.md``.
 """

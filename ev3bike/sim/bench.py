@@ -60,7 +60,7 @@ def bench_world(seed):
 
 
 def bench_ride(seed):
-    from ev3bike.hal import fake
+    from ev3bike.sim import backend as fake
     from ev3bike.onboard.main import main
 
     made = []

@@ -56,7 +56,7 @@ Truth = namedtuple("Truth", "t lean_rad steer_rad lean_rate_rps steer_rate_rps s
 Truth.__doc__ = """The simulated bike's true state (SI; the kickstand angle in degrees above the ground)."""
 
 
-def _params(params):
+def params_of(params):
     if params is None or isinstance(params, str):
         from ev3bike.physics import load_params
         return load_params(params or "lego")
@@ -78,7 +78,7 @@ class World:
         from ev3bike.physics.effects import parse_effect
         from ev3bike.physics.plant import Plant
 
-        self.params = p = _params(params)
+        self.params = p = params_of(params)
         self.config = cfg = (config or WorldConfig()).check()
         if p.motor is None:
             raise ConfigError("motor", "missing: the simulated bike needs a steer motor", p.source)

@@ -17,10 +17,10 @@ def lab_prediction(log, model_ref, horizon):
     """A :class:`~ev3bike.view.page.Prediction` of the lab's ``horizon``-step steer and lean on ``log``.
 
     ``log``: the lab's RideLog; ``model_ref``: a lab model file, or a parameters
-    name or file (its nominal model), as ``ev3bike.lab.model.load_model`` takes.
+    name or file (its nominal model), as ``ev3bike.physics.model.load_model`` takes.
     Only the ticks the lab predicts (free segments longer than ``horizon``) are kept.
     """
-    from ev3bike.lab.model import load_model
+    from ev3bike.physics.model import load_model
     from ev3bike.lab.predict import predict
     if int(horizon) != horizon or horizon < 1:
         raise ConfigError("--horizon", "must be a whole number of ticks >= 1, got %r" % (horizon,))

@@ -5,7 +5,7 @@
 import copy
 
 from ev3bike.hal.ev3 import Ev3Hardware
-from ev3bike.hal.fakesys import SysfsWorld, build_tree
+from ev3bike.testing.sysfs_kernel import SysfsWorld, build_tree
 from ev3bike.sim import World
 
 #: The ports and signs of docs/architecture.md's example gains file.

@@ -12,7 +12,7 @@ import pytest
 
 from hal_rig import Rig
 from ev3bike.hal.ev3 import Ev3Hardware
-from ev3bike.hal.fakesys import build_tree
+from ev3bike.testing.sysfs_tree import build_tree
 from ev3bike.onboard.gains import load_gains
 from ev3bike.onboard.main import main
 
@@ -133,7 +133,7 @@ def test_resident_rides_keep_the_steer_encoder_zero(tmp_path, monkeypatch):
     Between the rides the fork is moved 37 degrees (written into the tree's
     steer ``position``); the second ride reads 37, not a re-zeroed encoder. The
     fake tree does not act on ``reset`` (a reset followed at once by run-direct
-    collapses to run-direct, ev3bike.hal.fakesys), so python-ev3dev2's own
+    collapses to run-direct, ev3bike.testing.sysfs_kernel), so python-ev3dev2's own
     ``Motor.reset`` is watched as well (the real method still runs).
     """
     monkeypatch.setenv("FAKE_SYS", "1")
@@ -172,7 +172,7 @@ def test_resident_rides_keep_the_steer_encoder_zero(tmp_path, monkeypatch):
 def test_new_ride_puts_the_motors_back_to_run_direct(tmp_path):
     """Two resident rides of one simulated bike behind a fake tree: the second one drives too.
 
-    After a ride every motor gets ``stop``; the fake kernel (ev3bike.hal.fakesys)
+    After a ride every motor gets ``stop``; the fake kernel (ev3bike.testing.sysfs_kernel)
     then ignores duties until ``run-direct``, so the second ride moves only if
     new_ride() restored it. (Nobody carries this bike back: it starts the second
     ride leaning on its stand, its fork flops to the stop during calibration and

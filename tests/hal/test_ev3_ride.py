@@ -85,7 +85,7 @@ def test_same_ride_as_the_fake_backend(tmp_path, gains, gyros):
 
     With two gyros (thesis 3.3) both backends give the runtime the mean of the two.
     """
-    from ev3bike.hal.fake import FakeHardware
+    from ev3bike.sim.backend import FakeHardware
 
     hw_cfg = dict(gains.hardware)
     if gyros == 2:
@@ -169,7 +169,7 @@ def _start_ride_process(tmp_path, time_limit):
     import subprocess
     import sys
 
-    from ev3bike.hal.fakesys import build_tree
+    from ev3bike.testing.sysfs_tree import build_tree
 
     tree = build_tree(str(tmp_path / "sys"), load_gains(GAINS).hardware)
     logs = tmp_path / "logs"
@@ -206,7 +206,7 @@ def test_ride_process_survives_a_gyro_pulled_mid_ride(tmp_path):
     """A device directory removed under a running process: it stops, motors off, a log, no traceback."""
     import time
 
-    from ev3bike.hal.fakesys import unplug_device
+    from ev3bike.testing.sysfs_tree import unplug_device
 
     tree, logs, proc = _start_ride_process(tmp_path, 10)
     deadline = time.time() + 30

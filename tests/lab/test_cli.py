@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 import yaml
 
-import lab_ridegen as ridegen
+from ev3bike.testing import rides as ridegen
 from ev3bike.cli import main
 from ev3bike.lab.compare import compare
 from ev3bike.lab.logs import read_log
-from ev3bike.lab.model import load_model
+from ev3bike.physics.model import load_model
 
 
 @pytest.fixture(scope="module")
@@ -43,7 +43,7 @@ def test_compare_add_compare_report(deadzone_ride, tmp_path, capsys):
         assert after.fit[k][0] > before.fit[k][0] + 5          # the steer fit rises at every horizon
 
     # the simulated bike reads the same model file
-    from ev3bike.hal.fake import load_model as fake_load_model
+    from ev3bike.sim.backend import load_model as fake_load_model
     params, effects = fake_load_model(new)
     assert [e.name for e in effects] == ["deadzone"]
 

@@ -2,11 +2,11 @@
 import numpy as np
 import pytest
 
-import lab_ridegen as ridegen
+from ev3bike.testing import rides as ridegen
 from ev3bike.lab.closedloop import _brick_offset_rps, _scheduled, brick_gains, predict_closed_loop, schedule_speed_mps
 from ev3bike.lab.diagnose import SCORE_HORIZONS, ErrorScale, split_masks
 from ev3bike.lab.logs import read_log
-from ev3bike.lab.model import nominal_model
+from ev3bike.physics.model import nominal_model
 from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import make_effect
 

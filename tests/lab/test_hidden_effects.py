@@ -9,11 +9,11 @@ Slow: about 10-40 s a ride on this machine.
 import numpy as np
 import pytest
 
-import lab_ridegen as ridegen
+from ev3bike.testing import rides as ridegen
 from ev3bike.lab.add import fit_and_add
 from ev3bike.lab.diagnose import MIN_REDUCTION, diagnose
 from ev3bike.lab.logs import read_log
-from ev3bike.lab.model import nominal_model
+from ev3bike.physics.model import nominal_model
 
 AMPLITUDE = 0.1
 

@@ -63,9 +63,9 @@ def test_time_not_monotonic_splits_segments(nominal_ride, tmp_path):
 
 
 def test_ride_that_ended_in_a_fall(ride_dir):
-    import lab_ridegen as ridegen
+    from ev3bike.testing import rides as ridegen
     from ev3bike.lab.diagnose import diagnose
-    from ev3bike.lab.model import nominal_model
+    from ev3bike.physics.model import nominal_model
     path = ridegen.runtime_ride(ride_dir, ("saturation:limit=0.02",), seed=5, duration_s=20.0)
     log = read_log(path)
     assert log.ended_in_fall()

@@ -5,7 +5,7 @@ import pytest
 
 from ev3bike.errors import ConfigError, UserError
 from ev3bike.lab.add import write_model
-from ev3bike.lab.model import load_model, nominal_model
+from ev3bike.physics.model import load_model, nominal_model
 from ev3bike.physics.effects import make_effect
 
 SEED = os.path.join(os.path.dirname(__file__), "..", "..", "ev3bike", "physics", "data", "lego.yaml")
@@ -19,7 +19,7 @@ def test_round_trip(tmp_path):
     assert back.effects[0].width == pytest.approx(0.07) and back.speed_mps == pytest.approx(0.531)
     # "add the effect" = one more entry; replacing keeps one entry per effect
     assert back.with_effect(make_effect("deadzone", width=0.1)).effect_names() == ["lag", "deadzone"]
-    from ev3bike.hal.fake import load_model as sim_load
+    from ev3bike.sim.backend import load_model as sim_load
     params, effects = sim_load(p)
     assert [e.name for e in effects] == ["deadzone", "lag"]
 

@@ -69,7 +69,7 @@ def test_motor_id_quantised_free_and_bar(tmp_path):
 
 
 def test_motorstep_on_fake_backend(tmp_path):
-    from ev3bike.hal.fake import FakeHardware
+    from ev3bike.sim.backend import FakeHardware
     from ev3bike.onboard.gains import load_gains
     import os
     gains = load_gains(os.path.join(os.path.dirname(__file__), "..", "..", "gains", "default.yaml"))

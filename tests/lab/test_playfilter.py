@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-import lab_ridegen as ridegen
+from ev3bike.testing import rides as ridegen
 from ev3bike.lab.logs import read_log
-from ev3bike.lab.model import nominal_model
+from ev3bike.physics.model import nominal_model
 from ev3bike.lab.playfilter import PlayFilter, contact_modes
 from ev3bike.lab.predict import predict
 from ev3bike.physics import load_params

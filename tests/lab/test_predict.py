@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from ev3bike.lab.model import nominal_model
+from ev3bike.physics.model import nominal_model
 from ev3bike.lab.predict import LinearPredictor, plant_for
 from ev3bike.physics.statespace import speed_polynomial
 

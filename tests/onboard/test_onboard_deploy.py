@@ -13,7 +13,7 @@ sys.path.insert(0, os.path.join(REPO, "deploy"))
 import deploy  # noqa: E402
 
 PC_ONLY = ("ev3bike/physics", "ev3bike/design", "ev3bike/sim", "ev3bike/lab", "ev3bike/view",
-           "ev3bike/hal/fake.py", "ev3bike/hal/fakesys.py", "ev3bike/cli.py")
+           "ev3bike/testing", "ev3bike/cli.py")
 
 
 @pytest.fixture
@@ -57,7 +57,7 @@ def test_launcher_shebang_mode_and_line_ends(bundle):
 
 def test_crlf_sources_arrive_with_lf(tmp_path):
     repo = tmp_path / "repo"
-    for rel in deploy.BRICK_FILES + ("ev3bike/onboard/x.py", "gains/default.yaml"):
+    for rel in deploy.BRICK_FILES + ("ev3bike/onboard/x.py", "ev3bike/hal/ev3.py", "gains/default.yaml"):
         p = repo / rel
         p.parent.mkdir(parents=True, exist_ok=True)
         p.write_bytes(b"a = 1\r\nb = 2\r\n")
@@ -93,7 +93,7 @@ def test_the_bundle_rides_by_itself_on_a_fake_sysfs_tree(bundle, tmp_path, gains
     Brickman runs a program in the program's own directory (since brickman 0.8.0,
     ev3dev/ev3dev issue 575); the default log directory is ``./logs``.
     """
-    from ev3bike.hal.fakesys import build_tree
+    from ev3bike.testing.sysfs_kernel import build_tree
     out, files = bundle
     gains_doc["machine"].update(calibrate_s=0.5, time_limit_s=0.2)
     gains = write_gains(tmp_path / "g.yaml", gains_doc)
@@ -128,7 +128,7 @@ def test_dry_run_prints_the_commands_and_runs_nothing():
     assert "python3 -m ev3bike --version" in text
     assert "'maker'" in text and "ssh robot@bike.local passwd" in text
     assert "(dry run: nothing was copied)" in text
-    assert "ev3bike/physics" not in text and "hal/fake.py" not in text
+    assert "ev3bike/physics" not in text and "ev3bike/sim" not in text
     assert "robot@ev3dev.local" in _dry()            # the default host
     assert "python3-yaml" not in _dry("--no-apt").split("check the runtime")[0].split("unpack the bundle")[1]
 

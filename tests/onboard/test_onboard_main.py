@@ -248,7 +248,7 @@ def test_a_signal_stops_the_motors_and_lowers_the_kickstand(tmp_path, gains_doc,
 
 # -- what the brick imports ----------------------------------------------------------------
 FORBIDDEN = ("numpy", "scipy", "filterpy", "matplotlib", "pandas", "ev3bike.physics", "ev3bike.design",
-             "ev3bike.sim", "ev3bike.lab", "ev3bike.view", "ev3bike.hal.fake", "ev3bike.hal.fakesys",
+             "ev3bike.sim", "ev3bike.lab", "ev3bike.view", "ev3bike.sim.backend", "ev3bike.testing.sysfs_kernel",
              "ev3bike.cli")
 
 
@@ -263,7 +263,7 @@ def _imported(stderr):
 
 def test_the_ev3_start_up_imports_only_the_brick_modules(tmp_path, gains_doc):
     """A whole ride on the ev3 backend over a still fake sysfs tree, imports listed by ``-X importtime``."""
-    from ev3bike.hal.fakesys import build_tree
+    from ev3bike.testing.sysfs_kernel import build_tree
     gains_doc["machine"].update(calibrate_s=0.5, time_limit_s=0.3)
     gains = write_gains(tmp_path / "g.yaml", gains_doc)
     root = str(tmp_path / "sys")

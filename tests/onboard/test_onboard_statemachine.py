@@ -309,7 +309,7 @@ def test_the_gains_follow_the_speed_in_steps_not_on_every_encoder_flicker(tmp_pa
         original(self, speed_mps)
 
     monkeypatch.setattr(KalmanPredictor, "set_speed", counting)
-    from ev3bike.hal.fake import FakeHardware     # the simulated bike: a 1-degree drive encoder
+    from ev3bike.sim.backend import FakeHardware     # the simulated bike: a 1-degree drive encoder
     hw, r, df = _ride(tmp_path, gains_doc, hw=FakeHardware(seed=0))
     measured = df.speed_mmps[df.phase == "run"]
     changes = int((measured.diff().fillna(0) != 0).sum())

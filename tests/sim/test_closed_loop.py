@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 import yaml
 
-from ev3bike.hal.fake import FakeHardware
+from ev3bike.sim.backend import FakeHardware
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 GAINS = os.path.join(REPO, "gains", "default.yaml")
@@ -97,7 +97,7 @@ def test_without_the_controller_the_same_ride_falls():
 
 
 def _ride(argv, tmp_path):
-    from ev3bike.hal import fake
+    from ev3bike.sim import backend as fake
     from ev3bike.onboard.main import main
 
     made = []
@@ -195,7 +195,7 @@ def test_the_estimate_removes_the_gyro_offset(tmp_path):
 @pytest.mark.parametrize("seed", [4, 5])
 def test_a_stop_before_calibration_still_presses_the_kickstand_to_the_ground(tmp_path, seed):
     """No calibration, no known ground: the stand is pressed until it stalls, not declared down at 0 deg."""
-    from ev3bike.hal import fake
+    from ev3bike.sim import backend as fake
     from ev3bike.onboard.gains import load_gains
     from ev3bike.onboard.statemachine import Ride, StopRequest
 

@@ -5,7 +5,7 @@ import math
 import pytest
 
 from ev3bike.errors import ConfigError, UserError
-from ev3bike.hal.fake import FakeHardware, add_arguments, from_args, parse_obstacle, redact_argv
+from ev3bike.sim.backend import FakeHardware, add_arguments, from_args, parse_obstacle, redact_argv
 from ev3bike.hal.interface import DeviceLost, Hardware
 
 HARDWARE = {"steer": {"port": "outA", "sign": 1, "gear": 1.0},

@@ -118,7 +118,13 @@ def load_model(path_or_name=None):
     return LabModel(p, speed, effects, name=data.get("name"), params_ref=ref)
 
 
-def save_model(model, path):
-    """Write ``model`` as YAML (``ev3bike.lab.add.write_model`` adds the fit's numbers)."""
-    from ev3bike.lab.add import write_model
-    return write_model(model, path)
+def save_model(model, path, fit=None):
+    """Write ``model`` as YAML (format ``ev3bike-model/1``); ``fit``: an optional ``fit`` section
+    (per effect: its fitted parameter, standard error, held-out reduction, log) kept for the reader."""
+    data = model.to_dict()
+    if fit:
+        data["fit"] = fit
+    with open(path, "w") as fh:
+        fh.write("# ev3bike lab model: bike parameters + physical effects (docs/lab.md)\n")
+        fh.write(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
+    return path

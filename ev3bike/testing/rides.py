@@ -135,7 +135,7 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
     factory = None
     if truth is not None:
         def factory(args, backend):
-            from ev3bike.hal import fake
+            from ev3bike.sim import backend as fake
             hw = fake.from_args(args)
             read = hw.steer_deg
 

@@ -46,9 +46,9 @@ class FakeHardware(Hardware):
     def __init__(self, params=None, seed=0, obstacle_m=DEFAULT_OBSTACLE_M, effects=(), config=None,
                  unplug=None, access_cost_s=0.0):
         from ev3bike.sim import World, WorldConfig
-        from ev3bike.sim.world import _params
+        from ev3bike.sim.world import params_of
 
-        self.params = _params(params)
+        self.params = params_of(params)
         self.seed = int(seed)
         if self.seed < 0:
             raise ConfigError("seed", "must be an integer >= 0, got %r" % (seed,))
@@ -311,13 +311,13 @@ def _unplug(item):
 
 
 def load_model(path):
-    """A lab model file (``ev3bike-model/1``, read by :func:`ev3bike.lab.model.load_model`) -> (params, effects).
+    """A lab model file (``ev3bike-model/1``, read by :func:`ev3bike.physics.model.load_model`) -> (params, effects).
 
     The simulated bike takes the file's parameters and effects; its frozen
     ``speed_mps`` is the lab's and does not apply: the simulated bike rides at
     the speed its drive motor gives it.
     """
-    from ev3bike.lab.model import load_model as load_lab_model
+    from ev3bike.physics.model import load_model as load_lab_model
 
     model = load_lab_model(path)
     return model.params, list(model.effects)
