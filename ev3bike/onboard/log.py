@@ -5,10 +5,10 @@ overwritten; it is created with ``O_EXCL``). Comment lines start with ``#``:
 the header (format, version, backend and its ``describe()``, gains file and
 sha256, start date), a ``# calibration:`` line when calibration ends and an
 ``# end:`` line at the end. ``pandas.read_csv(path, comment="#")`` reads it.
-The columns are those of docs/architecture.md; docs/log.md explains each.
+The columns are :data:`COLUMN_TABLE` (docs/log.md is generated from it).
 
 Why integers only: the brick has no FPU, so formatting a float is a long
-software routine; a row of 24 ``%d`` fields costs no float formatting at all.
+software routine; a row of ``%d`` fields costs no float formatting at all.
 Rows are kept in memory and written with one unbuffered ``write`` of whole
 lines: the ride flushes once a second of its clock (:mod:`.statemachine`),
 :meth:`RideLog.row` every ``flush_every`` rows, and every comment line
@@ -22,12 +22,68 @@ import time
 
 FORMAT = "ev3bike-log/1"
 
-COLUMNS = ("tick", "t_us", "phase", "gyro_dps", "steer_deg", "drive_deg", "kick_deg", "dist_mm",
-           "battery_mv", "speed_mmps", "steer_pct", "drive_pct", "kick_pct", "u_ppm", "exc_ppm",
-           "theta_urad", "delta_urad", "theta_dot_uradps", "delta_dot_uradps", "kick_up", "steer_cut",
-           "duration_us", "late_us", "overruns")
+#: The log's columns, the one definition: ``(name, unit, meaning)`` in file order. The
+#: writer's row (:mod:`.statemachine`), the PC readers (``ev3bike.lab.logs``,
+#: ``ev3bike.view.ridelog``), the test rides and ``docs/log.md`` (checked by
+#: ``tests/onboard/test_onboard_log.py``) all take the names from here. Every column
+#: is an integer but ``phase``. A new column goes at the end: readers look columns up
+#: by name, and an older log simply lacks it.
+COLUMN_TABLE = (
+    ("tick", "-", "tick number from 0 (ticks run; skipped deadlines show in `t_us`)"),
+    ("t_us", "us", "start of the tick since the ride started (monotonic clock; simulated on the fake backend)"),
+    ("phase", "-", "`calibrate`, `run` or `stop`: the phase the tick began in. The tick that decides a stop "
+                   "is the last row of its phase (a signal's is the first `stop` row)"),
+    ("gyro_dps", "deg/s", "raw gyro reading, offset not removed (two gyros: their mean, rounded)"),
+    ("steer_deg", "deg", "steer motor encoder, raw (fork angle = `steer_deg / gear`)"),
+    ("drive_deg", "deg", "drive encoder, last read (every `slow_read_every` ticks)"),
+    ("kick_deg", "deg", "kickstand encoder, last read (read only while it moves)"),
+    ("dist_mm", "mm", "ultrasonic, last read (2550: nothing in range)"),
+    ("battery_mv", "mV", "battery voltage, last read"),
+    ("speed_mmps", "mm/s", "forward speed from drive-encoder differences (deg -> m via `wheel_radius_m`)"),
+    ("steer_pct", "%", "steer duty written this tick (0 while cut, on the kickstand, or stopped)"),
+    ("drive_pct", "%", "drive duty in force (written only when it changes)"),
+    ("kick_pct", "%", "kickstand duty in force (negative: pressing down)"),
+    ("u_ppm", "1e-6", "controller output `u` before rounding, excitation included, clipped to [-1, 1] "
+                      "(0 when not balancing)"),
+    ("exc_ppm", "1e-6", "the excitation part of `u`"),
+    ("theta_urad", "1e-6 rad", "the lean estimate `x[k|k-1]` the tick's `u` was computed from "
+                               "(0 during calibration)"),
+    ("delta_urad", "1e-6 rad", "the steer estimate, as `theta_urad`"),
+    ("theta_dot_uradps", "1e-6 rad/s", "the estimated lean rate"),
+    ("delta_dot_uradps", "1e-6 rad/s", "the estimated steer rate"),
+    ("kick_up", "0/1", "1 when the kickstand is off the ground (raising, up or lowering) at the end of the tick"),
+    ("steer_cut", "0/1", "1 when the steer motor was cut (`|delta| > steer_cutoff_deg`)"),
+    ("duration_us", "us", "the tick's work: from its start to the moment its row is made (reads, maths, "
+                          "writes; not the row's formatting nor the flush)"),
+    ("late_us", "us", "how late the tick started against its deadline"),
+    ("overruns", "-", "cumulative count of ticks whose work ended after the next deadline"),
+)
 
-ROW_FORMAT = "%d,%d,%s," + ",".join(["%d"] * (len(COLUMNS) - 3)) + "\n"
+#: The names alone, in file order.
+COLUMNS = tuple(c[0] for c in COLUMN_TABLE)
+#: name -> position in a row.
+INDEX = dict((name, i) for i, name in enumerate(COLUMNS))
+#: One row: ``ROW_FORMAT % values`` with ``values`` in :data:`COLUMNS` order (one C call, no float).
+ROW_FORMAT = ",".join("%s" if name == "phase" else "%d" for name in COLUMNS) + "\n"
+
+
+def row_values(values):
+    """A row's tuple from a mapping name -> value (for writers off the hot path: test rides, tools).
+
+    A missing or unknown name raises ``KeyError`` naming it.
+    """
+    unknown = [name for name in values if name not in INDEX]
+    if unknown:
+        raise KeyError("not a log column: %s" % ", ".join(sorted(unknown)))
+    return tuple(values[name] for name in COLUMNS)
+
+
+def markdown_table():
+    """The column table of ``docs/log.md``, generated from :data:`COLUMN_TABLE`."""
+    lines = ["| column | unit | what |", "| --- | --- | --- |"]
+    for name, unit, meaning in COLUMN_TABLE:
+        lines.append("| `%s` | %s | %s |" % (name, unit, meaning))
+    return "\n".join(lines) + "\n"
 
 
 def _clean(text):
@@ -56,7 +112,7 @@ class RideLog(object):
     """Write one ride's log.
 
     >>> log = RideLog.create("logs", header_fields)
-    >>> log.row((tick, t_us, "run", ...))     # 24 values, integers except the phase
+    >>> log.row((tick, t_us, "run", ...))     # values in COLUMNS order, integers except the phase
     >>> log.comment("calibration", "gyro_offset_dps=... kick_zero_deg=...")
     >>> log.close("end", "reason=obstacle ticks=1234")
     """

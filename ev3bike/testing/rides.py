@@ -12,6 +12,7 @@ import os
 import numpy as np
 
 from ev3bike.lab.logs import write_log
+from ev3bike.onboard.log import COLUMNS, row_values
 
 
 def _prbs(rng, n, period):
@@ -34,10 +35,7 @@ def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitud
     rng = np.random.default_rng(seed + 1000)
     n_cal, n_spin, n_run = int(calibrate_s / Ts), int(spinup_s / Ts), int(duration_s / Ts)
     dither = _prbs(rng, n_run, period_ticks) * amplitude
-    cols = {k: [] for k in ("tick", "t_us", "phase", "gyro_dps", "steer_deg", "drive_deg", "kick_deg",
-                             "dist_mm", "battery_mv", "speed_mmps", "steer_pct", "drive_pct", "kick_pct",
-                             "u_ppm", "exc_ppm", "theta_urad", "delta_urad", "theta_dot_uradps",
-                             "delta_dot_uradps", "kick_up", "steer_cut")}
+    cols = dict((name, []) for name in COLUMNS)
     x = np.zeros(4)
     offset = 0.0
     cal = []
@@ -79,10 +77,10 @@ def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitud
                     steer_pct=steer_pct, drive_pct=drive, kick_pct=kick, u_ppm=int(round(u * 1e6)),
                     exc_ppm=int(round(exc * 1e6)), theta_urad=int(x[0] * 1e6), delta_urad=int(x[1] * 1e6),
                     theta_dot_uradps=int(x[2] * 1e6), delta_dot_uradps=int(x[3] * 1e6), kick_up=kick_up,
-                    steer_cut=0)
+                    steer_cut=0, duration_us=0, late_us=0, overruns=0)
         last_drive = dd
-        for key, v in vals.items():
-            cols[key].append(v)
+        for name, v in zip(COLUMNS, row_values(vals)):
+            cols[name].append(v)
         if fell:
             break
     write_log(path, cols, ["ev3bike-log/1", "backend: world_ride seed=%d" % seed,

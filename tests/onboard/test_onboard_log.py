@@ -10,7 +10,7 @@ import pandas as pd
 import pytest
 
 from onboard_helpers import REPO
-from ev3bike.onboard.log import COLUMNS, RideLog
+from ev3bike.onboard.log import COLUMN_TABLE, COLUMNS, RideLog, markdown_table, row_values
 
 ROW = (0, 0, "calibrate") + tuple(range(len(COLUMNS) - 3))
 
@@ -19,16 +19,34 @@ def _row(tick, phase="run"):
     return (tick, tick * 10000, phase) + tuple(range(-10, len(COLUMNS) - 13))
 
 
-def test_columns_are_exactly_the_architecture_table():
-    # docs/architecture.md, "Log (one CSV per run)": the table's first column, in order.
-    with open(os.path.join(REPO, "docs", "architecture.md")) as f:
+def test_docs_list_exactly_the_column_table():
+    # docs/log.md's column table is generated from COLUMN_TABLE: name, unit and meaning, in order.
+    with open(os.path.join(REPO, "docs", "log.md")) as f:
         text = f.read()
-    table = text.split("## Log (one CSV per run)")[1]
-    names = []
-    for line in table.splitlines():
-        if line.startswith("| ") and not line.startswith("| column") and not line.startswith("| ---"):
-            names += [n.strip() for n in line.split("|")[1].split(",")]
+    start = "<!-- columns: generated from ev3bike/onboard/log.py COLUMN_TABLE -->\n"
+    assert start in text, "docs/log.md lost its generated column table"
+    table = text.split(start)[1].split("<!-- end columns -->")[0]
+    assert table == markdown_table(), "docs/log.md is stale: paste markdown_table() between the markers"
+    names = [line.split("|")[1].strip().strip("`") for line in table.splitlines()[2:]]
     assert tuple(names) == COLUMNS
+    assert [c[0] for c in COLUMN_TABLE] == list(COLUMNS) and len(set(COLUMNS)) == len(COLUMNS)
+    assert all(unit and meaning for _name, unit, meaning in COLUMN_TABLE)
+
+
+def test_the_row_format_follows_the_table_by_name(tmp_path):
+    values = dict((name, i) for i, name in enumerate(COLUMNS))
+    values["phase"] = "run"
+    log = RideLog.create(str(tmp_path), [], flush_every=1)
+    log.row(row_values(values))
+    log.close()
+    df = pd.read_csv(log.path, comment="#")
+    for name in COLUMNS:
+        assert df[name][0] == values[name], name
+    with pytest.raises(KeyError, match="not a log column: bogus"):
+        row_values(dict(values, bogus=1))
+    del values["tick"]
+    with pytest.raises(KeyError, match="tick"):
+        row_values(values)
 
 
 def test_a_log_is_never_overwritten(tmp_path):
@@ -112,3 +130,12 @@ def test_sigkill_leaves_a_log_readable_up_to_its_last_flush(tmp_path):
     with open(path) as f:
         rows = [r for r in csv.reader(l for l in f if not l.startswith("#"))]
     assert all(len(r) == len(COLUMNS) for r in rows)
+
+
+def test_the_readers_name_only_columns_of_the_table():
+    # The lab's and the replay's column names come from the same table: a renamed column breaks here,
+    # not in a lab run on a user's log.
+    from ev3bike.lab.logs import REQUIRED
+    from ev3bike.view.ridelog import NEEDED, OPTIONAL
+    for name in REQUIRED + NEEDED + OPTIONAL:
+        assert name in COLUMNS, name

@@ -10,7 +10,7 @@ import math
 
 import numpy as np
 
-from ev3bike.onboard.log import COLUMNS, RideLog
+from ev3bike.onboard.log import RideLog, row_values
 
 
 def write_ride(log_dir, duration_s=8.0, rate_hz=100, calibrate_s=1.0, stop_s=1.0, steer_bias_rad=0.02,
@@ -60,7 +60,7 @@ def write_ride(log_dir, duration_s=8.0, rate_hz=100, calibrate_s=1.0, stop_s=1.0
             "delta_dot_uradps": int(round(delta_dot * 1e6)), "kick_up": int(kick_up), "steer_cut": 0,
             "duration_us": 1500, "late_us": 0, "overruns": 0,
         }
-        log.row(tuple(row[c] for c in COLUMNS))
+        log.row(row_values(row))
         if phase == "calibrate" and (k + 1) / float(rate_hz) >= t_run0:
             log.comment("calibration", "gyro_offset_dps=0.4 kick_zero_deg=%d" % kick_zero)
     log.close("end", "reason=%s ticks=%d" % (reason, n))
