@@ -37,10 +37,10 @@ def play_operator_gap(steer_rad, half_width):
 
 
 def from_true_states(model, log, true, horizons):
-    """``predict(model, log, horizons)`` with its k-step plant runs started from the plant's true
+    """``predict(log, model, horizons)`` with its k-step plant runs started from the plant's true
     states ``true`` (N, 6) instead of the play filter's (the first free segment)."""
     from ev3bike.lab import predict as lab_predict
-    pred = lab_predict.predict(model, log, horizons)
+    pred = lab_predict.predict(log, model, horizons)
     pred.prepared.state6[:] = true
     a, b = log.segments()[0]
     kmax = max(horizons)
@@ -82,7 +82,7 @@ def main(argv=None):
 
     model = nominal_model().with_effect(make_effect("backlash", width_rad=args.width))
     t0 = time.time()
-    pred = predict(model, log, SCORE_HORIZONS)
+    pred = predict(log, model, SCORE_HORIZONS)
     t_pred = time.time() - t0
     s6 = pred.prepared.state6
     rms = lambda x: float(np.sqrt(np.mean(x ** 2)))
@@ -94,7 +94,7 @@ def main(argv=None):
 
     pred_true = from_true_states(model, log, true, SCORE_HORIZONS)
     _, test, _ = split_masks(log)
-    rigid = predict(nominal_model(), log, SCORE_HORIZONS)
+    rigid = predict(log, nominal_model(), SCORE_HORIZONS)
     _, e0 = _stack_errors(rigid, test, SCORE_HORIZONS)
     for name, p in (("play filter", pred), ("true states", pred_true)):
         _, e = _stack_errors(p, test, SCORE_HORIZONS)
@@ -103,11 +103,11 @@ def main(argv=None):
     if args.sweep:
         from ev3bike.lab.diagnose import FIT_HORIZONS, ErrorScale
         fit, _, _ = split_masks(log)
-        scale = ErrorScale(predict(nominal_model(), log, FIT_HORIZONS), fit, FIT_HORIZONS)
+        scale = ErrorScale(predict(log, nominal_model(), FIT_HORIZONS), fit, FIT_HORIZONS)
         print("fit cost (1-2-step, fit blocks) by width: from the filter | from the true states")
         for w in args.width * np.array([0.8, 0.85, 0.9, 0.95, 1.0, 1.05, 1.1]):
             m = nominal_model().with_effect(make_effect("backlash", width_rad=float(w)))
-            p_f = predict(m, log, FIT_HORIZONS)
+            p_f = predict(log, m, FIT_HORIZONS)
             p_t = from_true_states(m, log, true, FIT_HORIZONS)
             print("  %.4f rad: %.4f | %.4f" % (w, scale.relative(p_f), scale.relative(p_t)))
 

@@ -24,7 +24,7 @@ def fit_and_add(log, model, name):
     fit_mask, test_mask, _ = split_masks(log)
     if not fit_mask.any() or not test_mask.any():
         raise UserError("%s: too little free riding to fit an effect" % log.source)
-    base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
+    base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
     scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
     scale_test = ErrorScale(base, test_mask, SCORE_HORIZONS)
     f = fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test)
@@ -36,7 +36,7 @@ def fit_and_add(log, model, name):
             rest = new.without_effect(old.name)
             g = fit_effect(log, rest, old.name, fit_mask, test_mask, scale_fit, scale_test)
             new = rest.with_effect(g.effect, keep_order_of=new)
-        test_error = scale_test.relative(predict(new, log, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
+        test_error = scale_test.relative(predict(log, new, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
         f.reduction = 1.0 - test_error
         f.test_error = test_error
     return new, f
@@ -69,7 +69,7 @@ class EffectEstimator(object):
 
     def predict(self, log, horizons=SCORE_HORIZONS):
         """k-step-ahead predictions (:class:`ev3bike.lab.predict.Prediction`) of the fitted model."""
-        return predict(self.model_, log, horizons)
+        return predict(log, self.model_, horizons)
 
     def score(self, log, k=10):
         """Mean over the two channels of the k-step fit % on ``log``."""

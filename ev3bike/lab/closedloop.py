@@ -25,6 +25,7 @@ import numpy as np
 
 from ev3bike.errors import UserError
 from ev3bike.lab.logs import gyro_offset_rps
+from ev3bike.physics.effectbase import DutyEffect, of_stage
 from ev3bike.lab.predict import (HORIZONS, Prepared, estimate_states, friction_torque, rows_times, finish_prediction,
                                  plant_for, segment_starts)
 
@@ -97,7 +98,7 @@ def _brick_offset_rps(log):
     return gyro_offset_rps(log)
 
 
-def predict_closed_loop(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=None):
+def predict_closed_loop(log, model, horizons=HORIZONS, plant=None, stride=1, plant_starts=None):
     """As :func:`ev3bike.lab.predict.predict`, with the brick's controller and estimator in the loop."""
     horizons = tuple(sorted(set(int(k) for k in horizons)))
     plant = plant or plant_for(model, log.dt_s)
@@ -135,7 +136,7 @@ def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat, lean):
     xb = np.column_stack([log[c][s] for c in ("theta_urad", "delta_urad", "theta_dot_uradps",
                                                "delta_dot_uradps")]) * 1e-6
     exc = log["exc_ppm"] * 1e-6
-    duty_effects = [e for e in model.effects if e.stage == "duty"]
+    duty_effects = of_stage(model.effects, DutyEffect)
     lab_off = gyro_offset_rps(log)
     brick_off = _brick_offset_rps(log)
     # the duty history each start's duty-path effects see, filled with the simulated duty as it goes

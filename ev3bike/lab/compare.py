@@ -206,7 +206,7 @@ def compare(log, model, horizons=HORIZONS, burn_in=50):
     segs = log.segments()
     if not segs:
         raise UserError("%s: no free-riding segment (phase run with the kickstand up) to compare" % log.source)
-    pred = predict(model, log, horizons)
+    pred = predict(log, model, horizons)
     mask = np.zeros(len(log), dtype=bool)
     for a, b in segs:
         mask[a + min(burn_in, (b - a) // 2):b] = True

@@ -144,7 +144,7 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
 
     def cost(v):
         m = model_at(v)
-        return scale_fit.relative(predict(m, log, FIT_HORIZONS, plant_starts=PLANT_STARTS))
+        return scale_fit.relative(predict(log, m, FIT_HORIZONS, plant_starts=PLANT_STARTS))
 
     xs = np.linspace(lo, hi, grid)
     cs = [cost(x) for x in xs]
@@ -155,19 +155,18 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
     best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
     stderr = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper))
     m = model_at(best)
-    test_error = scale_test.relative(predict(m, log, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
-    # the speed effect vanishes at the model's own frozen speed
-    null = model.speed_mps if cls.stage == "speed" else None
-    return EffectFit(name, cls(**{spec.name: float(best)}), spec.name, float(best), stderr,
-                     float(best_cost), test_error, len(cls.parameters), null=null)
+    test_error = scale_test.relative(predict(log, m, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
+    effect = cls(**{spec.name: float(best)})
+    return EffectFit(name, effect, spec.name, float(best), stderr, float(best_cost), test_error,
+                     len(cls.parameters), null=effect.null_value(spec.name, model.speed_mps))
 
 
 def _stderr(log, model_at, v, h, scale, bounds, block_ticks=100):
     """Sandwich standard error of a one-parameter fit, per-tick scores summed over 1-s blocks."""
     a, b = max(v - h, bounds[0]), min(v + h, bounds[1])
-    idx, r0 = scale.residuals(predict(model_at(v), log, FIT_HORIZONS, plant_starts=PLANT_STARTS))
-    ia, ra = scale.residuals(predict(model_at(a), log, FIT_HORIZONS, plant_starts=PLANT_STARTS))
-    ib, rb = scale.residuals(predict(model_at(b), log, FIT_HORIZONS, plant_starts=PLANT_STARTS))
+    idx, r0 = scale.residuals(predict(log, model_at(v), FIT_HORIZONS, plant_starts=PLANT_STARTS))
+    ia, ra = scale.residuals(predict(log, model_at(a), FIT_HORIZONS, plant_starts=PLANT_STARTS))
+    ib, rb = scale.residuals(predict(log, model_at(b), FIT_HORIZONS, plant_starts=PLANT_STARTS))
     if not (len(ia) == len(idx) == len(ib)):
         # the three predicted different ticks (steer play switched on at one of them): the common ones
         common = np.intersect1d(np.intersect1d(idx, ia), ib)
@@ -298,7 +297,7 @@ def diagnose(log, model, effects=None, progress=None):
         from ev3bike.errors import UserError
         raise UserError("%s: too little free riding (need at least two 5-s blocks with the kickstand up)"
                         % log.source)
-    base = predict(model, log, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
+    base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
     with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)     # an empty mask: refused just below
         scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)

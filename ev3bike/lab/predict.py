@@ -24,7 +24,7 @@ Method (MATLAB ``compare(data, sys, k)``, ``pe``):
    inputs and no measurements, all starts at once (a batch), giving
    ``yhat(t + k | t)`` for each horizon; sensor effects map the predicted state
    to what the sensors would read.
-4. An effect with no exact tick-level form (``stage == "mechanics"``: the steer
+4. An effect with no exact tick-level form (a :class:`PlayEffect`: the steer
    play) makes the k-step runs step the simulator's own
    :class:`ev3bike.physics.plant.Plant` in batch over all start ticks, so the
    candidate is the same physics as the simulated bike. Its six states (lean,
@@ -44,6 +44,8 @@ from scipy.signal import lfilter
 from ev3bike.design.kalman import c2d_zoh, kalman_predictor
 from ev3bike.lab.logs import gyro_offset_rps
 from ev3bike.lab.playfilter import PlayFilter
+from ev3bike.physics.effectbase import DutyEffect, GyroEffect, PlayEffect, SpeedEffect, TorqueEffect, of_stage
+from ev3bike.physics.params import params_key
 from ev3bike.physics.plant import Plant as PhysicsPlant
 from ev3bike.physics.statespace import speed_polynomial
 
@@ -64,10 +66,7 @@ class LinearPredictor(object):
     def __init__(self, model, dt):
         p = model.params
         poly = speed_polynomial(p)
-        speed = model.speed_mps
-        for e in model.effects:
-            if e.stage == "speed":
-                speed = float(e.model_speed(speed, None))
+        speed = model_speed_mps(model)
         self.speed = speed
         A = poly.A(speed)
         self.C = poly.C
@@ -123,18 +122,17 @@ class Prepared(object):
         self.n = len(log)
         battery = log.battery_v
         u = log.u
-        for e in model.effects:
-            if e.stage == "duty":
-                u = e.duty_sequence(u, self.dt, battery)
+        for e in of_stage(model.effects, DutyEffect):
+            u = e.duty_sequence(u, self.dt, battery)
         self.mechanics = None
-        for e in model.effects:
-            if e.stage == "mechanics" and e.steer_play is not None:
+        for e in of_stage(model.effects, PlayEffect):
+            if e.steer_play is not None:
                 self.mechanics = e
         self.u_eff = u
         self.steer_measured = log.steer_rad
         self.speed = plant.speed
         r = log.gyro_raw_rps
-        gyro_effects = [e for e in model.effects if e.stage == "gyro"]
+        gyro_effects = of_stage(model.effects, GyroEffect)
         corr = r
         for e in reversed(gyro_effects):
             corr = e.gyro_correct(corr, self.t)
@@ -142,7 +140,7 @@ class Prepared(object):
         self.gyro_effects = gyro_effects
         self.y = np.column_stack([log.steer_rad, corr - self.gyro_offset])
         self.segments = log.segments()
-        self.torque_effects = [e for e in model.effects if e.stage == "torque"]
+        self.torque_effects = of_stage(model.effects, TorqueEffect)
         self.physics = None
         if self.mechanics is not None:
             # no exact tick-level form: the k-step runs step the simulator's own plant
@@ -285,13 +283,19 @@ def _estimate_play_states(prep, plant, needed=None):
 _PLANTS = {}
 
 
-def plant_for(model, dt):
-    """The discrete plant and filter of ``model`` (cached: they depend on the speed only)."""
+def model_speed_mps(model):
+    """The speed the model's lateral dynamics are frozen at (its speed effect's, if it has one)."""
     speed = model.speed_mps
-    for e in model.effects:
-        if e.stage == "speed":
-            speed = float(e.model_speed(speed, None))
-    key = (id(model.params), round(speed, 9), dt)
+    for e in of_stage(model.effects, SpeedEffect):
+        speed = float(e.frozen_speed(speed))
+    return speed
+
+
+def plant_for(model, dt):
+    """The discrete plant and filter of ``model``, cached by the parameters' content and the speed
+    (a cache keyed by ``id()`` could hand a new parameters object the plant of a freed one)."""
+    speed = model_speed_mps(model)
+    key = (params_key(model.params), round(speed, 9), dt)
     if key not in _PLANTS:
         if len(_PLANTS) > 64:
             _PLANTS.clear()
@@ -301,7 +305,7 @@ def plant_for(model, dt):
 
 def physics_plant(params, effects):
     """The simulator's plant (:class:`ev3bike.physics.plant.Plant`) with ``effects`` (cached)."""
-    key = (id(params), tuple((e.name, tuple(sorted(e.values.items()))) for e in effects))
+    key = (params_key(params), tuple((e.name, tuple(sorted(e.values.items()))) for e in effects))
     if key not in _PHYSICS:
         if len(_PHYSICS) > 64:
             _PHYSICS.clear()
@@ -366,7 +370,7 @@ def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
             lean[j][idx] = X[:, 0]
 
 
-def predict(model, log, horizons=HORIZONS, plant=None, stride=1, plant_starts=None):
+def predict(log, model, horizons=HORIZONS, plant=None, stride=1, plant_starts=None):
     """k-step-ahead predictions of ``model`` on ``log`` for each horizon (ticks).
 
     ``stride`` > 1 predicts from every stride-th tick only (faster, for fits).

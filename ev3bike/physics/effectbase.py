@@ -21,8 +21,18 @@ signal through unchanged.
 
 Each effect documents ``story`` (what it is on the LEGO bike and where it acts)
 and ``signature`` (how it shows in the residuals of a model that lacks it).
+
+An effect of the library derives from exactly one *stage* class below
+(:class:`DutyEffect`, :class:`TorqueEffect`, :class:`PlayEffect`,
+:class:`GyroEffect`, :class:`SpeedEffect`). Each declares the plant's hook for
+its place in the signal path and the tick-level form the model lab calls on a
+whole log, and gives the plant's hook from the lab's form where one follows
+from the other; a new effect implements the methods its stage leaves abstract
+(``tests/physics/test_effect_stages.py`` checks every entry of the library).
 """
 from collections import namedtuple
+
+import numpy as np
 
 ParamSpec = namedtuple("ParamSpec", "name default lower upper unit doc")
 ParamSpec.__doc__ = "A parameter of an effect: default value, bounds (inclusive), unit and meaning."
@@ -109,3 +119,130 @@ class Effect(object):
     #: ``(half_width_rad, stiffness_nm_per_rad, damping_nms)``: the plant then
     #: gives the motor shaft and the fork their own angles, coupled through the play.
     steer_play = None
+
+
+class LabEffect(Effect):
+    """An effect with what the model lab needs on top of the plant's protocol."""
+
+    #: parameter name -> value at which the effect vanishes (None: no such value)
+    null = {}
+    #: parameter name -> (low, high) the lab searches
+    search = {}
+    #: where it acts, for people (the code asks ``isinstance`` of the stage classes below)
+    stage = None
+    #: step of the numerical derivative behind the fit's standard error, as a fraction of ``search``
+    stderr_step = 1e-3
+    #: the stage's methods a concrete effect must implement (checked by the tests)
+    required = ()
+
+    def spec(self):
+        """The ``--effect`` form (inverse of :func:`ev3bike.physics.effects.parse_effect`)."""
+        return "%s:%s" % (self.name, ",".join("%s=%.6g" % (p.name, self.values[p.name])
+                                              for p in self.parameters))
+
+    def param(self, name):
+        for p in self.parameters:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    def null_value(self, param, model_speed_mps):
+        """The value of ``param`` at which the effect vanishes for a model frozen at ``model_speed_mps``."""
+        return type(self).null.get(param)
+
+
+class DutyEffect(LabEffect):
+    """Acts on the duty between the brick and the motor.
+
+    Plant: ``duty(u, states, ctx)`` every substep. Lab: ``duty_sequence(u, dt, battery_v)``,
+    the effective duty of each tick over a whole log (its exact tick average; time along
+    the last axis).
+    """
+
+    stage = "duty"
+    required = ("duty", "duty_sequence")
+
+    def duty_sequence(self, u, dt, battery_v=None):
+        raise NotImplementedError
+
+
+class TorqueEffect(LabEffect):
+    """An extra torque on the steer motor's shaft that depends on the shaft's rate.
+
+    Lab: ``friction_nm(rate)`` (N m, opposing); the plant's ``steer_torque`` subtracts it.
+    """
+
+    stage = "torque"
+    required = ("friction_nm",)
+
+    def friction_nm(self, rate):
+        raise NotImplementedError
+
+    def steer_torque(self, torque, states, ctx):
+        return torque - self.friction_nm(ctx.steer_rate)
+
+
+class PlayEffect(LabEffect):
+    """Splits the steer into motor shaft and fork coupled through a play (the mechanics).
+
+    Plant and lab: ``steer_play()`` -> ``(half_width_rad, stiffness_nm_per_rad, damping_nms)``,
+    or the attribute ``steer_play = None`` when the play vanishes. No tick-level form: the lab
+    steps the plant itself from a filter over the two-body steer.
+    """
+
+    stage = "mechanics"
+    required = ("steer_play",)
+
+    def steer_play(self):
+        raise NotImplementedError
+
+
+class GyroEffect(LabEffect):
+    """Acts on the gyro reading.
+
+    Lab: ``gyro_forward(reading, t)`` (the reading with the effect) and its inverse
+    ``gyro_correct(reading, t)``; the plant's ``gyro`` is ``gyro_forward`` at the substep's time.
+    """
+
+    stage = "gyro"
+    required = ("gyro_forward", "gyro_correct")
+
+    def gyro_forward(self, reading, t):
+        raise NotImplementedError
+
+    def gyro_correct(self, reading, t):
+        raise NotImplementedError
+
+    def gyro(self, rate, states, ctx):
+        return self.gyro_forward(rate, ctx.t)
+
+
+class SpeedEffect(LabEffect):
+    """Sets the forward speed the lateral dynamics use.
+
+    Lab: ``frozen_speed(speed_mps)`` for a model frozen at one speed; the plant's
+    ``model_speed`` applies it to the (batched) speed of every substep.
+    """
+
+    stage = "speed"
+    required = ("frozen_speed",)
+
+    def frozen_speed(self, speed_mps):
+        raise NotImplementedError
+
+    def model_speed(self, speed, ctx):
+        if np.ndim(speed):
+            return np.full_like(np.asarray(speed, dtype=float), self.frozen_speed(speed))
+        return self.frozen_speed(speed)
+
+    def null_value(self, param, model_speed_mps):
+        return model_speed_mps       # vanishes at the model's own frozen speed
+
+
+#: The stage classes, in the order the plant applies them.
+STAGES = (SpeedEffect, DutyEffect, TorqueEffect, PlayEffect, GyroEffect)
+
+
+def of_stage(effects, stage):
+    """The effects of ``effects`` that belong to the stage class ``stage``, in order."""
+    return [e for e in effects if isinstance(e, stage)]

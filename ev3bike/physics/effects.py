@@ -28,50 +28,16 @@ import math
 import numpy as np
 
 from ev3bike.errors import ConfigError
-from ev3bike.physics.effectbase import Effect, ParamSpec
+from ev3bike.physics.effectbase import (DutyEffect, Effect, GyroEffect, LabEffect, ParamSpec, PlayEffect,
+                                        SpeedEffect, TorqueEffect)
 
 __all__ = ["EFFECTS", "make_effect", "parse_effect", "DeadZone", "Saturation", "Gain", "Battery",
            "Delay", "Lag", "Coulomb", "Backlash", "GyroBias", "GyroScale", "Speed"]
 
 
-class LabEffect(Effect):
-    """An effect with what the lab needs on top of the plant's protocol."""
-
-    #: parameter name -> value at which the effect vanishes (None: no such value)
-    null = {}
-    #: parameter name -> (low, high) the lab searches
-    search = {}
-    #: where it acts: "duty", "torque", "mechanics", "gyro", "speed"
-    stage = None
-    #: step of the numerical derivative behind the fit's standard error, as a fraction of ``search``
-    stderr_step = 1e-3
-
-    def with_values(self, **values):
-        merged = dict(self.values)
-        merged.update(values)
-        return type(self)(**merged)
-
-    @property
-    def param_names(self):
-        return [p.name for p in self.parameters]
-
-    def spec(self):
-        """The ``--effect`` form (inverse of :func:`parse_effect`)."""
-        return "%s:%s" % (self.name, ",".join("%s=%.6g" % (p.name, self.values[p.name])
-                                              for p in self.parameters))
-
-    def param(self, name):
-        for p in self.parameters:
-            if p.name == name:
-                return p
-        raise KeyError(name)
-
-
 # ---------------------------------------------------------------- duty path
-class StaticDuty(LabEffect):
+class StaticDuty(DutyEffect):
     """A memoryless map of the duty: the same at every substep and over a tick."""
-
-    stage = "duty"
 
     def duty(self, u, states, ctx):
         return self.static(np.asarray(u, dtype=float), ctx.battery_v)
@@ -151,7 +117,7 @@ class Battery(StaticDuty):
         return u * np.asarray(battery_v, dtype=float) / self.v_ref
 
 
-class Delay(LabEffect):
+class Delay(DutyEffect):
     name = "delay"
     title = "actuator delay"
     story = ("On the brick the duty reaches the motor some milliseconds after the sensors were read: "
@@ -162,7 +128,6 @@ class Delay(LabEffect):
     parameters = (ParamSpec("delay_s", 0.02, 0.0, 0.1, "s", "transport delay of the duty"),)
     null = {"delay_s": 0.0}
     search = {"delay_s": (0.0, 0.08)}
-    stage = "duty"
     #: substep resolution of the delay line (the plant's substeps must not be finer than this
     #: by much: the delay is rounded to whole substeps)
     min_substep_s = 0.0005
@@ -199,7 +164,7 @@ class Delay(LabEffect):
         return (1.0 - f) * pad[..., 1:n + 1] + f * pad[..., 0:n]
 
 
-class Lag(LabEffect):
+class Lag(DutyEffect):
     name = "lag"
     title = "actuator lag"
     story = ("The torque reaches the fork more slowly than the duty changes: the driver's PWM "
@@ -211,7 +176,6 @@ class Lag(LabEffect):
     parameters = (ParamSpec("tau_s", 0.03, 0.0, 0.5, "s", "time constant of the torque lag"),)
     null = {"tau_s": 0.0}
     search = {"tau_s": (0.0, 0.15)}
-    stage = "duty"
     n_states = 1
 
     def duty(self, u, states, ctx):
@@ -234,7 +198,7 @@ class Lag(LabEffect):
 
 
 # ---------------------------------------------------------------- mechanics
-class Coulomb(LabEffect):
+class Coulomb(TorqueEffect):
     name = "coulomb"
     title = "steer Coulomb friction"
     story = ("The fork turns in LEGO beams on plastic axles and the steer motor's gears rub: together "
@@ -246,17 +210,13 @@ class Coulomb(LabEffect):
     parameters = (ParamSpec("torque_nm", 0.006, 0.0, 0.1, "N m", "dry friction torque at the steer"),)
     null = {"torque_nm": 0.0}
     search = {"torque_nm": (0.0, 0.03)}
-    stage = "torque"
     eps_radps = 0.05
 
     def friction_nm(self, rate):
         return self.torque_nm * np.tanh(np.asarray(rate, dtype=float) / self.eps_radps)
 
-    def steer_torque(self, torque, states, ctx):
-        return torque - self.friction_nm(ctx.steer_rate)
 
-
-class Backlash(LabEffect):
+class Backlash(PlayEffect):
     name = "backlash"
     title = "steer backlash (play)"
     story = ("The steer motor drives the fork through LEGO gears with play, and the plastic flexes "
@@ -269,7 +229,6 @@ class Backlash(LabEffect):
     parameters = (ParamSpec("width_rad", 0.06, 0.0, 0.3, "rad", "total play between motor and fork"),)
     null = {"width_rad": 0.0}
     search = {"width_rad": (0.0, 0.2)}
-    stage = "mechanics"
     #: the lab's state filter over the play decides a contact mode per substep, which makes the
     #: fit's cost rough on the 1e-4 rad scale: the derivative for the standard error looks wider
     stderr_step = 0.02
@@ -279,7 +238,7 @@ class Backlash(LabEffect):
     max_substep_s = 0.001
 
     def __init__(self, **values):
-        LabEffect.__init__(self, **values)
+        PlayEffect.__init__(self, **values)
         if self.width_rad <= 0:
             self.steer_play = None      # no play: the rigid steer (the effect vanishes at its null)
 
@@ -288,7 +247,7 @@ class Backlash(LabEffect):
 
 
 # ---------------------------------------------------------------- sensors
-class GyroBias(LabEffect):
+class GyroBias(GyroEffect):
     name = "gyro_bias"
     title = "gyro bias drift"
     story = ("The EV3 gyro is calibrated once, still on the kickstand (thesis 3.2), then its offset "
@@ -299,13 +258,9 @@ class GyroBias(LabEffect):
     parameters = (ParamSpec("rate_dps_per_s", 0.1, -2.0, 2.0, "deg/s per s", "drift rate of the gyro offset"),)
     null = {"rate_dps_per_s": 0.0}
     search = {"rate_dps_per_s": (-0.5, 0.5)}
-    stage = "gyro"
 
     def bias_rps(self, t):
         return math.radians(self.rate_dps_per_s) * np.asarray(t, dtype=float)
-
-    def gyro(self, rate, states, ctx):
-        return rate + self.bias_rps(ctx.t)
 
     def gyro_forward(self, reading, t):
         return reading + self.bias_rps(t)
@@ -315,7 +270,7 @@ class GyroBias(LabEffect):
         return reading - self.bias_rps(t)
 
 
-class GyroScale(LabEffect):
+class GyroScale(GyroEffect):
     name = "gyro_scale"
     title = "gyro scale error"
     story = ("The thesis measured a 0.985 gain for its gyro (2.6); another gyro, or one mounted "
@@ -324,10 +279,6 @@ class GyroScale(LabEffect):
     parameters = (ParamSpec("scale", 1.1, 0.5, 2.0, "-", "gyro sensitivity relative to the model"),)
     null = {"scale": 1.0}
     search = {"scale": (0.6, 1.6)}
-    stage = "gyro"
-
-    def gyro(self, rate, states, ctx):
-        return self.scale * rate
 
     def gyro_forward(self, reading, t):
         return self.scale * reading
@@ -336,7 +287,7 @@ class GyroScale(LabEffect):
         return reading / self.scale
 
 
-class Speed(LabEffect):
+class Speed(SpeedEffect):
     name = "speed"
     title = "speed dependence"
     story = ("The nominal lab model, like a gains file, is frozen at one design speed (0.9 * 0.59 = "
@@ -350,10 +301,9 @@ class Speed(LabEffect):
     parameters = (ParamSpec("v_mps", 0.4, 0.05, 3.0, "m/s", "forward speed of the lateral dynamics"),)
     null = {"v_mps": None}
     search = {"v_mps": (0.15, 1.2)}
-    stage = "speed"
 
-    def model_speed(self, speed, ctx):
-        return np.full_like(np.asarray(speed, dtype=float), self.v_mps) if np.ndim(speed) else self.v_mps
+    def frozen_speed(self, speed_mps):
+        return self.v_mps
 
 
 #: The library, by name, in the order the lab tries them.

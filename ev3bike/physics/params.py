@@ -440,6 +440,41 @@ def resolve(name_or_path):
     return name_or_path, name_or_path
 
 
+def _canonical(value, out):
+    """Append a canonical byte form of ``value`` (the parsed parameters' numbers and names) to ``out``."""
+    import dataclasses
+    if dataclasses.is_dataclass(value):
+        out.append(type(value).__name__.encode())
+        for f in dataclasses.fields(value):
+            if f.name not in ("source", "sha256", "raw") and f.compare:
+                out.append(f.name.encode())
+                _canonical(getattr(value, f.name), out)
+    elif isinstance(value, np.ndarray):
+        out.append(np.ascontiguousarray(value, dtype=float).tobytes() + repr(value.shape).encode())
+    elif isinstance(value, dict):
+        for k in sorted(value):
+            out.append(str(k).encode())
+            _canonical(value[k], out)
+    elif isinstance(value, (tuple, list)):
+        out.append(b"(%d" % len(value))
+        for v in value:
+            _canonical(v, out)
+    else:
+        out.append(repr(value).encode())
+
+
+def params_key(params):
+    """A hash of what ``params`` say about the bike (every number, not the file's name or bytes):
+    two parameter sets with the same key give the same plant, so caches are keyed by it."""
+    cached = params.__dict__.get("_content_key")
+    if cached is None:
+        out = []
+        _canonical(params, out)
+        cached = hashlib.sha256(b"|".join(out)).hexdigest()
+        object.__setattr__(params, "_content_key", cached)
+    return cached
+
+
 def load_params(name_or_path):
     """Read a parameters file (a built-in name such as ``"lego"`` or a path) and check it."""
     path, source = resolve(name_or_path)

@@ -26,7 +26,7 @@ def lab_prediction(log, model_ref, horizon):
         raise ConfigError("--horizon", "must be a whole number of ticks >= 1, got %r" % (horizon,))
     horizon = int(horizon)
     model = load_model(model_ref)
-    pred = predict(model, log, horizons=(horizon,))
+    pred = predict(log, model, horizons=(horizon,))
     steer = pred.yhat[horizon][:, 0]
     lean = pred.lean[horizon]
     known = np.isfinite(steer) & np.isfinite(lean)

@@ -48,7 +48,7 @@ def test_one_step_is_the_open_loop_one(nominal_ride):
     # within one step the duty is the logged one: both predictors are the same there
     log = read_log(nominal_ride)
     m = nominal_model()
-    a, b = predict(m, log, (1, 5)), predict_closed_loop(m, log, (1, 5))
+    a, b = predict(log, m, (1, 5)), predict_closed_loop(log, m, (1, 5))
     ok = ~np.isnan(a.yhat[1][:, 0])
     assert np.count_nonzero(ok) > 3000
     assert np.allclose(a.yhat[1][ok], b.yhat[1][ok], rtol=0, atol=1e-12)

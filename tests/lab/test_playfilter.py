@@ -53,7 +53,7 @@ def play_ride(tmp_path_factory):
 def test_filter_finds_the_fork_inside_the_play(play_ride):
     log, truth = play_ride
     a, b = log.segments()[0]
-    pred = predict(nominal_model().with_effect(make_effect("backlash", width_rad=WIDTH)), log, (1,))
+    pred = predict(log, nominal_model().with_effect(make_effect("backlash", width_rad=WIDTH)), (1,))
     est = pred.prepared.state6[a:b][100:]          # after a second of filtering
     true = truth[a:b][100:]
     gap_true = true[:, 4] - true[:, 1]
@@ -71,9 +71,9 @@ def test_true_play_predicts_better_than_the_rigid_steer(play_ride):
     log, _ = play_ride
     from ev3bike.lab.diagnose import SCORE_HORIZONS, ErrorScale, split_masks
     _, _, scored = split_masks(log)
-    rigid = predict(nominal_model(), log, SCORE_HORIZONS)
+    rigid = predict(log, nominal_model(), SCORE_HORIZONS)
     scale = ErrorScale(rigid, scored)
-    play = predict(nominal_model().with_effect(make_effect("backlash", width_rad=WIDTH)), log, SCORE_HORIZONS)
+    play = predict(log, nominal_model().with_effect(make_effect("backlash", width_rad=WIDTH)), SCORE_HORIZONS)
     assert scale.relative(play) < 0.6
 
 
@@ -83,7 +83,7 @@ def test_windows_of_the_filter_agree_with_one_run_over_the_ride(play_ride):
     from ev3bike.lab import predict as lab_predict
     log, _ = play_ride
     model = nominal_model().with_effect(make_effect("backlash", width_rad=WIDTH))
-    windowed = predict(model, log, (1,)).prepared
+    windowed = predict(log, model, (1,)).prepared
     assert len(lab_predict._play_windows(windowed.segments, None)) > 2
     a, b = windowed.segments[0]
     lin = lab_predict.plant_for(model, log.dt_s)
@@ -104,8 +104,8 @@ def test_capped_start_ticks_give_nearly_the_predictions_of_all(play_ride):
     # filter run over those blocks after its lead-in: nearly what a run over the whole ride gives
     log, _ = play_ride
     model = nominal_model().with_effect(make_effect("backlash", width_rad=WIDTH))
-    full = predict(model, log, (1, 2))
-    part = predict(model, log, (1, 2), plant_starts=len(log) // 3)
+    full = predict(log, model, (1, 2))
+    part = predict(log, model, (1, 2), plant_starts=len(log) // 3)
     have = ~np.isnan(part.yhat[2][:, 0])
     assert 0.2 < np.mean(have) < 0.45
     diff = part.yhat[2][have] - full.yhat[2][have]
@@ -144,7 +144,7 @@ def test_predicted_lean_is_the_two_body_plants(play_ride):
     # filter's six states with the measured duty
     log, _ = play_ride
     model = nominal_model().with_effect(make_effect("backlash", width_rad=WIDTH))
-    pred = predict(model, log, (1, 10))
+    pred = predict(log, model, (1, 10))
     prep = pred.prepared
     a, b = log.segments()[0]
     for t in (a + 150, b - 40):

@@ -59,8 +59,8 @@ def test_plant_runs_start_in_whole_blocks(nominal_ride):
     from ev3bike.lab.predict import predict
     log = read_log(nominal_ride)
     model = nominal_model().with_effect(make_effect("backlash", width_rad=0.04))
-    full = predict(model, log, (1, 2))
-    part = predict(model, log, (1, 2), plant_starts=len(log) // 3)
+    full = predict(log, model, (1, 2))
+    part = predict(log, model, (1, 2), plant_starts=len(log) // 3)
     assert part.prepared.physics is not None
     have = ~np.isnan(part.yhat[2][:, 0])
     assert 0.2 < np.mean(have) < 0.45                           # about a third of the ticks
@@ -68,7 +68,7 @@ def test_plant_runs_start_in_whole_blocks(nominal_ride):
     assert np.mean(both) > 0.9 * np.mean(have)                  # whole blocks: both horizons
     # (how close the two are on a ride that has play: tests/lab/test_playfilter.py)
     # the rigid model ignores plant_starts
-    rigid = predict(nominal_model(), log, (1, 2), plant_starts=len(log) // 3)
+    rigid = predict(log, nominal_model(), (1, 2), plant_starts=len(log) // 3)
     assert np.mean(~np.isnan(rigid.yhat[2][:, 0])) > 0.9
 
 
@@ -77,7 +77,7 @@ def test_k_step_prediction_is_the_discrete_model_stepped_by_hand(nominal_ride):
     from ev3bike.lab.predict import predict
     log = read_log(nominal_ride)
     model = nominal_model()
-    pred = predict(model, log, (1, 5, 25))
+    pred = predict(log, model, (1, 5, 25))
     lp = plant_for(model, log.dt_s)
     a, b = log.segments()[0]
     for t in (a + 60, (a + b) // 2, b - 30):

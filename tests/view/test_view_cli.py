@@ -85,7 +85,7 @@ def test_the_labs_prediction_is_overlaid(real_ride_log, tmp_path, capsys):
     assert "10-step" in over["label"] and over["mode"] == "ghost"
     # the orange bike steers as the lab predicts it 10 ticks ahead, on the ticks it predicts
     log = read_log(real_ride_log)
-    pred = predict(load_model("lego"), log, horizons=(10,))
+    pred = predict(log, load_model("lego"), horizons=(10,))
     steer, lean = pred.yhat[10][:, 0], pred.lean[10]
     known = np.isfinite(steer)
     assert 100 < known.sum() < len(log)
