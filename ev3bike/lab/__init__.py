@@ -5,6 +5,7 @@
     >>> c = compare(log, load_model("lego"))     # c.fit[10] -> [steer %, gyro %]; c.plot("out/")
     >>> d = diagnose(log, load_model("lego"))    # d.verdict, d.best.value, d.best.stderr, d.ranking
     >>> new, fit = fit_and_add(log, load_model("lego"), d.best.name)
+    >>> r = report(log, [load_model("lego"), new], "report.html")   # r.headlines; shows inline in a notebook
 
 See ``docs/lab.md``.
 """
@@ -12,7 +13,8 @@ from ev3bike.lab.add import EffectEstimator, fit_and_add, write_model
 from ev3bike.lab.compare import Comparison, compare
 from ev3bike.lab.diagnose import Diagnosis, diagnose
 from ev3bike.lab.logs import RideLog, read_log
+from ev3bike.lab.report import Report, report
 from ev3bike.physics.model import LabModel, load_model, nominal_model
 
-__all__ = ["EffectEstimator", "Comparison", "Diagnosis", "LabModel", "RideLog", "compare", "diagnose", "fit_and_add",
-           "load_model", "nominal_model", "read_log", "write_model"]
+__all__ = ["EffectEstimator", "Comparison", "Diagnosis", "LabModel", "Report", "RideLog", "compare", "diagnose", "fit_and_add",
+           "load_model", "nominal_model", "read_log", "report", "write_model"]

@@ -30,11 +30,21 @@ def register(subparsers):
     p.add_argument("--out", required=True, help="the new model file (YAML)")
     p.set_defaults(func=cmd_add)
 
-    p = sub.add_parser("report", help="models side by side: fit table, overlays, residual tests, diagnosis")
-    p.add_argument("log")
-    p.add_argument("--model", action="append", required=True, help="repeat for each model")
-    p.add_argument("--out", required=True, metavar="DIR")
-    p.add_argument("--no-diagnose", action="store_true")
+    p = sub.add_parser("report", help="models side by side on one HTML page: headline, fit table, overlays, "
+                                      "residuals, residual tests, diagnosis",
+                       description="Write one self-contained HTML page (no network needed) comparing the models "
+                                   "on LOG: how the held-out error moved from each model to the next, the fit "
+                                   "table, measured and predicted on the same axes, the residuals on one scale, "
+                                   "the residual tests, and the diagnosis of the first and the last model.")
+    p.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    p.add_argument("--model", action="append", required=True, metavar="MODEL",
+                   help="a model file or a parameters name (lego); repeat for each model, the reference first")
+    p.add_argument("--out", metavar="HTML", default=None,
+                   help="the page to write: a .html file, or a folder to write report.html in "
+                        "(default: LOG with -report.html)")
+    p.add_argument("--effects", metavar="A,B,...", default=None,
+                   help="the candidates the diagnosis tries (default: the whole library)")
+    p.add_argument("--no-diagnose", action="store_true", help="leave the diagnosis out (faster)")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("motor-id", help="steer motor identification from step responses (thesis 2.4)")
@@ -67,15 +77,20 @@ def cmd_compare(args):
     return 0
 
 
+def _effect_names(text, option="--effects"):
+    if not text:
+        return None
+    from ev3bike.physics.effects import EFFECTS
+    names = [e.strip() for e in text.split(",")]
+    bad = [e for e in names if e not in EFFECTS]
+    if bad:
+        raise UserError("%s: unknown effect %r (known: %s)" % (option, bad[0], ", ".join(EFFECTS)))
+    return names
+
+
 def cmd_diagnose(args):
     from ev3bike.lab.diagnose import diagnose
-    effects = [e.strip() for e in args.effects.split(",")] if args.effects else None
-    if effects:
-        from ev3bike.physics.effects import EFFECTS
-        bad = [e for e in effects if e not in EFFECTS]
-        if bad:
-            raise UserError("--effects: unknown effect %r (known: %s)" % (bad[0], ", ".join(EFFECTS)))
-    d = diagnose(_log(args.log), _model(args.model), effects=effects)
+    d = diagnose(_log(args.log), _model(args.model), effects=_effect_names(args.effects))
     print(d.summary())
     return 0
 
@@ -92,11 +107,27 @@ def cmd_add(args):
     return 0
 
 
+def report_path(log_path, out):
+    """Where ``lab report`` writes: ``--out`` a ``.html`` file, or a folder that gets ``report.html``;
+    by default the log's path with ``-report.html``."""
+    if out is None:
+        return os.path.splitext(log_path)[0] + "-report.html"
+    if out.lower().endswith((".html", ".htm")):
+        return out
+    os.makedirs(out, exist_ok=True)
+    return os.path.join(out, "report.html")
+
+
 def cmd_report(args):
     from ev3bike.lab.report import report
     log = _log(args.log)
-    r = report(log, [_model(m) for m in args.model], args.out,
-               diagnose_models=None if args.no_diagnose else "first-last")
+    out = report_path(args.log, args.out)
+    if os.path.abspath(out) == os.path.abspath(args.log):
+        raise UserError("--out %s: is the log itself; choose another name" % out)
+    r = report(log, [_model(m) for m in args.model], out, sources=args.model,
+               diagnose_models=None if args.no_diagnose else "first-last", effects=_effect_names(args.effects))
+    for h in r.headlines:
+        print(h)
     print("wrote %s" % r.path)
     return 0
 

@@ -1,69 +1,380 @@
-"""One report putting models side by side on a log: Markdown plus PNGs.
+"""One self-contained HTML page putting models side by side on a log.
 
-``report(log, models, out_dir)`` writes ``out_dir/report.md`` with the fit table
-(k-step fit % per model, channel and horizon), the overlays and residual plots
-of each model, the residual tests with their verdicts, and the diagnosis of the
-first and the last model. "Watch the error fall" is this page: the nominal
-model first, then the model with the effect ``lab add`` found.
+``report(log, models, out)`` writes the page: a headline sentence per pair of
+consecutive models ("adding deadzone cut the held-out 10-step error by 85 %"),
+the fit table with the held-out error, measured and every model's k-step
+prediction on the same axes (as MATLAB's ``compare(data, m1, m2, k)``), the
+k-step residuals of every model on one shared scale, the residual tests
+(whiteness, input cross-correlation) with their verdicts and figures, and the
+diagnosis of the first and the last model. Figures are PNGs inlined as
+``data:`` URIs and the style is in the page: it needs no network and no other
+file ("watch the error fall" is this page: the nominal model first, then the
+model with the effect ``lab add`` found).
+
+Held-out error: the ticks of the odd 5-s blocks (:func:`ev3bike.lab.diagnose.split_masks`),
+the ones ``lab add`` and ``diagnose`` never fit on; the error of a model is its
+mean squared k-step error per channel relative to the first model's on the same
+ticks, averaged over the two channels (steer encoder, gyro).
 """
+import base64
+import html
+import io
 import os
 
+import numpy as np
+
 from ev3bike.lab.compare import FREE_RUN_NOTE, compare
-from ev3bike.lab.diagnose import diagnose
+from ev3bike.lab.diagnose import SCORE_HORIZONS, diagnose, split_masks
+from ev3bike.lab.predict import CHANNELS
+
+HEADLINE_K = 10
+#: one colour per model (measured is black); the browser test looks for them
+COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
+UNITS = (("steer", "deg"), ("gyro", "deg/s"))
+OVERLAY_S = 6.0
+
+
+def model_labels(models, sources=None):
+    """Names that tell the models apart: the model's name, with its file where two share one.
+
+    ``sources``: what the user named each model by (a file or a parameters name), or None.
+    Never two alike: a name still shared after that gets its position, ``#2``.
+    """
+    sources = list(sources) if sources is not None else [None] * len(models)
+    names = [m.name for m in models]
+    labels = []
+    for m, src in zip(models, sources):
+        label = m.name
+        if names.count(m.name) > 1 and src:
+            shown = os.path.basename(src) if os.path.exists(src) else src
+            label = "%s (%s)" % (m.name, shown) if shown != m.name else m.name
+        labels.append(label)
+    out = []
+    for i, label in enumerate(labels):
+        out.append(label if labels.count(label) == 1 else "%s #%d" % (label, i + 1))
+    return out
+
+
+def change_words(a, b):
+    """What turns model ``a`` into model ``b``, in words: "adding deadzone", "changing lag tau 0.03 -> 0.02"."""
+    ea = {e.name: e for e in a.effects}
+    eb = {e.name: e for e in b.effects}
+    parts = []
+    added = [n for n in eb if n not in ea]
+    removed = [n for n in ea if n not in eb]
+    if added:
+        parts.append("adding " + " and ".join(added))
+    if removed:
+        parts.append("removing " + " and ".join(removed))
+    for n in eb:
+        if n in ea and ea[n].values != eb[n].values:
+            ch = ["%s %.4g -> %.4g" % (k, ea[n].values[k], v) for k, v in eb[n].values.items()
+                  if ea[n].values.get(k) != v]
+            parts.append("changing %s %s" % (n, ", ".join(ch)))
+    if a.params_ref != b.params_ref:
+        parts.append("the bike %s instead of %s" % (b.params_ref, a.params_ref))
+    if abs(a.speed_mps - b.speed_mps) > 1e-9:
+        parts.append("freezing the speed at %.3g instead of %.3g m/s" % (b.speed_mps, a.speed_mps))
+    return ", ".join(parts)
 
 
 class Report(object):
-    def __init__(self, path, comparisons, diagnoses, text):
+    """What :func:`report` wrote: ``path``, ``comparisons``, ``diagnoses``, ``labels``,
+    ``heldout[i]`` (model i's held-out error relative to the first model's: ``k10`` at 10 steps,
+    ``score`` over 5, 10 and 25 steps as ``diagnose`` scores),
+    ``headlines`` (one sentence per pair of consecutive models) and ``html``."""
+
+    def __init__(self, path, comparisons, diagnoses, labels, heldout, headlines, html_text):
         self.path = path
         self.comparisons = comparisons
         self.diagnoses = diagnoses
-        self.text = text
+        self.labels = labels
+        self.heldout = heldout
+        self.headlines = headlines
+        self.html = html_text
+
+    def __repr__(self):
+        return "Report(%r: %s)" % (self.path, "; ".join(self.headlines) or "one model")
+
+    def _repr_html_(self):
+        return self.html
 
 
-def report(log, models, out_dir, diagnose_models="first-last"):
-    """Write the report (see the module docstring); returns a :class:`Report`."""
-    os.makedirs(out_dir, exist_ok=True)
-    comps = [compare(log, m) for m in models]
-    L = ["# Model lab report: %s" % os.path.basename(log.source), "",
-         "Log: `%s`, %d ticks, %d free-riding segment(s)." % (log.source, len(log), len(log.segments())), "",
-         "> " + FREE_RUN_NOTE, ""]
-    for w in log.warnings:
-        L.append("- log: %s" % w)
-    L += ["", "## Fit (%) of the k-step-ahead prediction", ""]
-    head = "| model | " + " | ".join("%s k=%d" % (ch, k) for k in comps[0].horizons for ch in ("steer", "gyro")) + " |"
-    L += [head, "|" + "---|" * (1 + 2 * len(comps[0].horizons))]
-    for c in comps:
-        L.append("| %s | " % c.model.name + " | ".join("%.1f" % c.fit[k][j] for k in c.horizons for j in (0, 1)) + " |")
-    L += ["", "k = 1 is the one-step prediction (the innovations); k = 10 is 100 ms ahead.", "",
-          "## Residual tests", "", "| model | steer whiteness | gyro whiteness | steer vs u | gyro vs u |", "|---|---|---|---|---|"]
-    for c in comps:
-        cells = ["%s (p=%.2g)" % ("white" if c.whiteness[ch]["white"] else "not white", c.whiteness[ch]["p"])
-                 for ch in ("steer", "gyro")]
-        cells += ["%s (|r|=%.2f at lag %d)" % ("independent" if c.xcorr[ch]["independent"] else "correlated",
-                                               c.xcorr[ch]["peak"], c.xcorr[ch]["peak_lag"]) for ch in ("steer", "gyro")]
-        L.append("| %s | %s |" % (c.model.name, " | ".join(cells)))
-    L += ["", "## Overlays and residuals", ""]
+def heldout_mse(comps, log, horizons=SCORE_HORIZONS + (HEADLINE_K,)):
+    """``[model][k]``: held-out mean squared k-step error per channel (steer, gyro), SI units.
+
+    All models are scored on the same ticks: the odd 5-s blocks where every model has a
+    k-step prediction.
+    """
+    _, test, _ = split_masks(log)
+    out = [dict() for _ in comps]
+    for k in sorted(set(horizons)):
+        if not all(k in c.horizons for c in comps):
+            continue
+        ok = test.copy()
+        for c in comps:
+            ok &= c.mask & ~np.isnan(c.prediction.yhat[k][:, 0])
+        if np.count_nonzero(ok) < 10:
+            continue
+        for i, c in enumerate(comps):
+            out[i][k] = np.mean(c.prediction.error(k)[ok] ** 2, axis=0)
+    return out
+
+
+def relative_error(mse, i, ref, ks):
+    """Model ``i``'s held-out error relative to model ``ref``'s: mean over horizons ``ks`` and both
+    channels of the MSE ratio (1 = the same; None where a horizon has no score)."""
+    if not all(k in mse[i] and k in mse[ref] for k in ks):
+        return None
+    return float(np.mean([mse[i][k] / mse[ref][k] for k in ks]))
+
+
+def headline(label_a, label_b, words, ratio, k=HEADLINE_K):
+    """One sentence: ``words`` (what changed) and how the held-out k-step error moved."""
+    what = words or ("%s instead of %s" % (label_b, label_a))
+    if ratio is None:
+        return "%s: no held-out %d-step error to compare (ride too short)" % (what, k)
+    change = 100.0 * (1.0 - ratio)
+    if abs(change) < 0.5:
+        return "%s left the held-out %d-step error unchanged (%s vs %s)" % (what, k, label_b, label_a)
+    verb = "cut" if change > 0 else "raised"
+    return "%s %s the held-out %d-step error by %.0f %% (%s vs %s)" % (what, verb, k, abs(change), label_b, label_a)
+
+
+def _png(fig):
+    import matplotlib.pyplot as plt
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=90)
+    plt.close(fig)
+    return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
+
+
+def _pyplot():
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    return plt
+
+
+def overlay_figure(comps, labels, k=HEADLINE_K, window=None):
+    """Measured and every model's k-step prediction on the same axes (one per channel), over ``window`` (s)."""
+    plt = _pyplot()
+    log = comps[0].log
+    t = log.t_s
+    m = comps[0].mask
+    if window is not None:
+        m = m & (t >= window[0]) & (t <= window[1])
+    fig, axes = plt.subplots(2, 1, figsize=(11, 5.5), sharex=True)
+    for j, (ch, unit) in enumerate(UNITS):
+        ax = axes[j]
+        ax.plot(t[m], np.degrees(comps[0].prediction.y[m, j]), "-", color="k", lw=1.6, label="measured")
+        for i, c in enumerate(comps):
+            ax.plot(t[m], np.degrees(c.prediction.yhat[k][m, j]), "-", color=COLOURS[i % len(COLOURS)], lw=1.2,
+                    label="%s: %d-step prediction (fit %.1f %%)" % (labels[i], k, c.fit[k][j]))
+        ax.set_ylabel("%s (%s)" % (ch, unit))
+        ax.legend(loc="upper right", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[0].set_title("measured and %d-step-ahead predictions (%.0f ms ahead; not a free run)"
+                      % (k, 1000 * k * log.dt_s))
+    axes[1].set_xlabel("time (s)")
+    fig.tight_layout()
+    return fig
+
+
+def residual_figure(comps, labels, k=HEADLINE_K):
+    """Each model's k-step residuals, one row per model, the same scale in every row of a channel;
+    the held-out blocks shaded."""
+    plt = _pyplot()
+    log = comps[0].log
+    t = log.t_s
+    _, test, _ = split_masks(log)
+    n = len(comps)
+    fig, axes = plt.subplots(n, 2, figsize=(11, 1.9 * n + 1.0), sharex=True, sharey="col", squeeze=False)
+    blocks = _runs(test)
     for i, c in enumerate(comps):
-        paths = c.plot(out_dir, prefix="m%d-%s" % (i, c.model.name.replace("+", "_")))
-        L.append("### %s" % c.model.name)
-        L.append("")
-        for p in paths:
-            L.append("![%s](%s)" % (os.path.basename(p), os.path.basename(p)))
-        L.append("")
+        m = c.mask
+        for j, (ch, unit) in enumerate(UNITS):
+            ax = axes[i, j]
+            for a, b in blocks:
+                ax.axvspan(t[a], t[b - 1], color="#e8e8e8", lw=0)
+            ax.plot(t[m], np.degrees(c.prediction.error(k)[m, j]), "-", color=COLOURS[i % len(COLOURS)], lw=0.6)
+            ax.set_ylabel("%s (%s)" % (ch, unit), fontsize=8)
+            ax.set_title("%s: %s %d-step residual" % (labels[i], ch, k), fontsize=9)
+            ax.grid(alpha=0.3)
+    for j in range(2):
+        axes[-1, j].set_xlabel("time (s); held-out blocks shaded")
+    fig.tight_layout()
+    return fig
+
+
+def _runs(mask):
+    idx = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
+    return list(zip(idx[::2], idx[1::2]))
+
+
+def resid_tests_figure(c, label):
+    """The residual tests of one model: innovations' autocorrelation and their cross-correlation
+    with the input u, each with its 99 % band."""
+    plt = _pyplot()
+    fig, axes = plt.subplots(2, 2, figsize=(11, 5))
+    dt_ms = 1000 * c.log.dt_s
+    for j, ch in enumerate(CHANNELS):
+        a = c.whiteness[ch]["acf"]
+        ax = axes[0, j]
+        ax.bar(np.arange(len(a)), a, color="k", width=0.6)
+        ax.axhspan(-c.band, c.band, color="c", alpha=0.3, label="99 % band")
+        ax.set_title("%s: %s innovations, autocorrelation" % (label, ch), fontsize=9)
+        ax.set_xlabel("lag (ticks of %.0f ms)" % dt_ms, fontsize=8)
+        ax.set_ylabel("autocorrelation", fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")
+        x = c.xcorr[ch]
+        ax = axes[1, j]
+        ax.bar(x["lags"], x["r"], color="k", width=0.6)
+        ax.axhspan(-c.band, c.band, color="c", alpha=0.3, label="99 % band")
+        ax.axvline(0, color="0.5", lw=0.5)
+        ax.set_title("%s: %s innovation vs input u (lag > 0: u leads)" % (label, ch), fontsize=9)
+        ax.set_xlabel("lag (ticks of %.0f ms)" % dt_ms, fontsize=8)
+        ax.set_ylabel("cross-correlation", fontsize=8)
+        ax.legend(fontsize=7, loc="upper right")
+    fig.tight_layout()
+    return fig
+
+
+def _e(text):
+    return html.escape(str(text))
+
+
+def _pct(ratio):
+    return "" if ratio is None else "%+.0f %%" % (-100.0 * (1.0 - ratio))
+
+
+def _diagnosis_html(d, label):
+    rows = []
+    for f in d.ranking:
+        z = "%.1f" % f.z if np.isfinite(f.z) else "n/a"
+        rows.append("<tr%s><td>%s</td><td>%s = %.4g &plusmn; %.2g %s</td><td>%+.1f %%</td><td>%+.1f %%</td>"
+                    "<td>%s</td></tr>" % (' class="sig"' if f.significant else "", _e(f.name), _e(f.param),
+                                          f.value, f.stderr, _e(f.unit), -100 * (1 - f.fit_error),
+                                          -100 * f.reduction, z))
+    conds = []
+    for c in d.conditions:
+        r = "n/a (too few ticks)" if c["ratio"] is None else "%.2fx the error elsewhere" % c["ratio"]
+        conds.append("<tr><td>%s</td><td>%.0f %%</td><td>%s</td></tr>" % (_e(c["condition"]), 100 * c["share"], r))
+    wins = ", ".join("%.1f-%.1f s (%.1fx the median)" % (w["t0_s"], w["t1_s"], w["ratio_to_median"])
+                     for w in d.windows)
+    return ("<h3>%s</h3><p class=\"verdict\">%s</p>"
+            "<p>Worst 1-s windows of the 10-step error: %s</p>"
+            "<table><tr><th>operating condition</th><th>ticks</th><th>10-step error inside</th></tr>%s</table>"
+            "<p>Candidates: parameter fitted on the 1-2-step errors of the even 5-s blocks; k-step error "
+            "(5, 10, 25 ticks) scored on the odd blocks; z = standard errors from none.</p>"
+            "<table><tr><th>effect</th><th>fitted parameter</th><th>fit 1-2</th><th>held-out</th><th>z</th></tr>"
+            "%s</table>" % (_e(label), _e(d.verdict), _e(wins or "none"), "".join(conds), "".join(rows)))
+
+
+STYLE = """
+body { font: 15px/1.45 system-ui, sans-serif; margin: 1.5em auto; max-width: 1040px; color: #222; }
+h1 { font-size: 1.5em; margin-bottom: 0.2em; } h2 { margin-top: 1.6em; border-bottom: 1px solid #ccc; }
+.headline { font-size: 1.25em; font-weight: 600; margin: 0.3em 0; }
+.note { color: #555; font-size: 0.9em; }
+table { border-collapse: collapse; margin: 0.6em 0; }
+th, td { border: 1px solid #ccc; padding: 3px 8px; text-align: right; }
+td { white-space: nowrap; }
+th:first-child, td:first-child { text-align: left; }
+tr.sig td { background: #fff3d6; }
+.swatch { display: inline-block; width: 0.9em; height: 0.9em; margin-right: 0.4em; vertical-align: -0.1em; }
+.verdict { font-weight: 600; }
+img { max-width: 100%; }
+"""
+
+
+def render(log, comps, labels, heldout, headlines, diags, diag_labels, k=HEADLINE_K):
+    """The page's HTML text."""
+    horizons = comps[0].horizons
+    worst = comps[0].worst_windows(k)
+    t = log.t_s[comps[0].mask]
+    if worst:
+        mid = 0.5 * (worst[0][0] + worst[0][1])
+    else:
+        mid = float(t[len(t) // 2]) if len(t) else 0.0
+    lo = max(float(t[0]) if len(t) else 0.0, mid - OVERLAY_S / 2)
+    window = (lo, lo + OVERLAY_S)
+    L = ["<!DOCTYPE html><html lang=\"en\"><head><meta charset=\"utf-8\">",
+         "<title>Model lab report: %s</title><style>%s</style></head><body>" % (_e(os.path.basename(log.source)), STYLE),
+         "<h1>Model lab report: %s</h1>" % _e(os.path.basename(log.source))]
+    for h in headlines:
+        L.append("<p class=\"headline\">%s</p>" % _e(h))
+    L.append("<p class=\"note\">Log <code>%s</code>: %d ticks, %d free-riding segment(s). %s</p>"
+             % (_e(log.source), len(log), len(log.segments()), _e(FREE_RUN_NOTE)))
+    for w in log.warnings:
+        L.append("<p class=\"note\">log: %s</p>" % _e(w))
+    L.append("<h2>Fit of the k-step-ahead prediction</h2><table><tr><th>model</th>")
+    L += ["<th>%s %d-step</th>" % (ch, kk) for kk in horizons for ch in CHANNELS]
+    L += ["<th>held-out %d-step error</th><th>held-out 5/10/25-step error</th></tr>" % k]
+    for i, c in enumerate(comps):
+        cells = "".join("<td>%.1f %%</td>" % c.fit[kk][j] for kk in horizons for j in (0, 1))
+        h = heldout[i]
+        L.append("<tr><td><span class=\"swatch\" style=\"background:%s\"></span>%s</td>%s<td>%s</td><td>%s</td></tr>"
+                 % (COLOURS[i % len(COLOURS)], _e(labels[i]), cells, "reference" if i == 0 else _pct(h["k10"]),
+                    "reference" if i == 0 else _pct(h["score"])))
+    L.append("</table><p class=\"note\">Fit %% as MATLAB's <code>compare</code>: 100 (1 - |y - yhat| / |y - mean(y)|), "
+             "over every free-riding tick. 1-step = the innovations; %d-step = %.0f ms ahead. Held-out error: "
+             "the mean squared k-step error on the odd 5-s blocks (never fitted on by <code>lab add</code>) "
+             "relative to the first model's, averaged over steer and gyro.</p>" % (k, 1000 * k * log.dt_s))
+    L.append("<h2>Measured and predicted</h2><p class=\"note\">%.1f-%.1f s, around the first model's worst 1-s "
+             "window.</p><img alt=\"measured and predicted\" src=\"%s\">"
+             % (window[0], window[1], _png(overlay_figure(comps, labels, k, window))))
+    L.append("<h2>Residuals on one scale</h2><img alt=\"residuals\" src=\"%s\">" % _png(residual_figure(comps, labels, k)))
+    L.append("<h2>Residual tests</h2><table><tr><th>model</th><th>steer whiteness</th><th>gyro whiteness</th>"
+             "<th>steer vs u</th><th>gyro vs u</th></tr>")
+    for i, c in enumerate(comps):
+        cells = ["%s (Ljung-Box p = %.2g)" % ("white" if c.whiteness[ch]["white"] else "not white",
+                                            c.whiteness[ch]["p"]) for ch in CHANNELS]
+        cells += ["%s (largest |r| %.2f at lag %d, band %.3f)"
+                  % ("independent" if c.xcorr[ch]["independent"] else "correlated", c.xcorr[ch]["peak"],
+                     c.xcorr[ch]["peak_lag"], c.band) for ch in CHANNELS]
+        L.append("<tr><td>%s</td>%s</tr>" % (_e(labels[i]), "".join("<td>%s</td>" % _e(x) for x in cells)))
+    L.append("</table>")
+    for i, c in enumerate(comps):
+        L.append("<img alt=\"residual tests of %s\" src=\"%s\">" % (_e(labels[i]), _png(resid_tests_figure(c, labels[i]))))
+    if diags:
+        L.append("<h2>Diagnosis</h2>")
+        for d, label in zip(diags, diag_labels):
+            L.append(_diagnosis_html(d, label))
+    L.append("</body></html>")
+    return "\n".join(L)
+
+
+def report(log, models, out, diagnose_models="first-last", sources=None, effects=None, progress=None):
+    """Write the page (module docstring) to ``out`` (a ``.html`` file); returns a :class:`Report`.
+
+    ``diagnose_models``: "first-last", "all" or None; ``effects``: the candidates the diagnosis
+    tries (default: the whole library); ``sources``: how the user named each model (for labels);
+    ``progress(text)``: called before each slow step.
+    """
+    models = list(models)
+    labels = model_labels(models, sources)
+    comps = []
+    for m, label in zip(models, labels):
+        if progress:
+            progress("compare " + label)
+        comps.append(compare(log, m))
+    mse = heldout_mse(comps, log)
+    heldout = [dict(k10=relative_error(mse, i, 0, (HEADLINE_K,)), score=relative_error(mse, i, 0, SCORE_HORIZONS))
+               for i in range(len(comps))]
+    headlines = [headline(labels[i - 1], labels[i], change_words(models[i - 1], models[i]),
+                          relative_error(mse, i, i - 1, (HEADLINE_K,)))
+                 for i in range(1, len(models))]
     picks = []
     if diagnose_models == "first-last":
-        picks = [models[0]] + ([models[-1]] if len(models) > 1 else [])
+        picks = [0] + ([len(models) - 1] if len(models) > 1 else [])
     elif diagnose_models == "all":
-        picks = list(models)
+        picks = list(range(len(models)))
     diags = []
-    if picks:
-        L += ["## Diagnosis", ""]
-    for m in picks:
-        d = diagnose(log, m)
-        diags.append(d)
-        L += ["### %s" % m.name, "", "```", d.summary(), "```", ""]
-    text = "\n".join(L)
-    path = os.path.join(out_dir, "report.md")
-    with open(path, "w") as f:
+    for i in picks:
+        if progress:
+            progress("diagnose " + labels[i])
+        diags.append(diagnose(log, models[i], effects=effects))
+    text = render(log, comps, labels, heldout, headlines, diags, [labels[i] for i in picks])
+    with open(out, "w") as f:
         f.write(text)
-    return Report(path, comps, diags, text)
+    return Report(out, comps, diags, labels, heldout, headlines, text)

@@ -49,10 +49,9 @@ def test_compare_add_compare_report(deadzone_ride, tmp_path, capsys):
 
     assert main(["lab", "report", deadzone_ride, "--model", "lego", "--model", new,
                  "--out", str(tmp_path / "rep"), "--no-diagnose"]) == 0
-    text = open(str(tmp_path / "rep" / "report.md")).read()
-    assert "| nominal |" in text and "| nominal+deadzone |" in text
-    pngs = [f for f in os.listdir(str(tmp_path / "rep")) if f.endswith(".png")]
-    assert len(pngs) == 6
+    text = open(str(tmp_path / "rep" / "report.html")).read()
+    assert "nominal+deadzone" in text and "adding deadzone cut the held-out 10-step error" in text
+    assert text.count("data:image/png;base64,") == 4     # overlay, residuals, one residual-test figure per model
 
 
 def test_bad_input_is_one_line(tmp_path, capsys, deadzone_ride):

@@ -5,18 +5,16 @@ The browser runs with its network pointed at a closed port, so a page that
 needed anything from the network would not draw.
 """
 import re
-import shutil
-import subprocess
 
 import numpy as np
 import pytest
 
 from ev3bike.physics import load_params
+from ev3bike.testing.browser import BROWSER, chromium as browser_run
 from ev3bike.view import Prediction, motion_from_ride, read_ride, render_html
 
 PIL = pytest.importorskip("PIL.Image")
 
-BROWSER = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
 pytestmark = pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH (apt-get install chromium)")
 
 WIDTH, HEIGHT = 1280, 800
@@ -25,11 +23,7 @@ VIEW = (8, 44, int(WIDTH * 0.6) - 8, HEIGHT - 52)
 
 
 def chromium(tmp_path, *args):
-    cmd = [BROWSER, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-           "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
-           "--proxy-server=127.0.0.1:9", "--user-data-dir=%s" % (tmp_path / "profile"),
-           "--window-size=%d,%d" % (WIDTH, HEIGHT)] + list(args)
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=60)
+    return browser_run(tmp_path, *args, width=WIDTH, height=HEIGHT)
 
 
 def screenshot(tmp_path, page, fragment, name):
