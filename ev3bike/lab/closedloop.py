@@ -65,10 +65,10 @@ def schedule_speed_mps(log):
     """The speed the brick's schedule was interpolated at, tick by tick.
 
     The runtime re-forms its matrices only when the measured speed moved by
-    ``SCHEDULE_STEP_MMPS`` from the one in use (``ev3bike.onboard.statemachine``);
+    ``SCHEDULE_STEP_MMPS`` from the one in use (``ev3bike.onboard.speedmeter``);
     the same hysteresis over the logged ``speed_mmps``.
     """
-    from ev3bike.onboard.statemachine import SCHEDULE_STEP_MMPS
+    from ev3bike.onboard.speedmeter import SCHEDULE_STEP_MMPS
 
     def make():
         out = np.empty(len(log))

@@ -24,15 +24,10 @@ At lift-off the estimate starts from the bike as the stand held it: upright,
 still, the fork at its measured angle, ``x = [0, delta, 0, 0]``. (The sim
 engineer's closed-loop tests found half the seeds falling at lift-off when the
 LQR ran on the stand, as the thesis's Simulink scheme does.)
-The fork must be near straight then: on the simulated bike a lift-off with the
-fork 6 deg off rides on, 8 deg off falls. The steer encoder's zero is the fork
-at program start, and a fork turned since (by hand, or where a ride left it in
-resident mode) is turned back while the stand holds the bike in the run phase:
-an integer PI servo on the encoder, capped, off within ``CENTRE_BAND_DEG``,
-and the kickstand goes up only with the fork within ``LIFT_STRAIGHT_DEG``. A
-fork not straight for ``LIFT_WAIT_US`` while the bike is fast enough ends the
-ride at once (drive cut, as at an obstacle), stop reason ``steer_not_straight``
-(a fault, exit status 1).
+The fork must be near straight then; a turned fork is brought straight on the
+stand first (:mod:`.forkcentring`), and a fork not straight for ``LIFT_WAIT_US``
+while the bike is fast enough ends the ride at once (drive cut, as at an
+obstacle), stop reason ``steer_not_straight`` (a fault, exit status 1).
 
 **stop**, controlled (obstacle, time limit): the kickstand goes down and the
 steer keeps balancing until the kickstand is on the ground; then every motor
@@ -50,8 +45,10 @@ loop: steer and drive are zeroed, the kickstand is pressed down where it still
 answers, and ``stop_all`` runs in any case.
 
 Speed is measured from the drive encoder every ``slow_read_every`` ticks
-(deg -> m through ``wheel_radius_m``); the ultrasonic and battery are read in
-the next two slots and the kickstand encoder, while it moves, in the others.
+(:mod:`.speedmeter`); the ultrasonic and battery are read in the next two
+slots and the kickstand encoder (:mod:`.kickstand`), while it moves, in the
+others. The balancing path of the tick stays inline in :meth:`Ride._tick`:
+it is the brick's hot path, where every call costs.
 
 Python 3.5, standard library only.
 """
@@ -64,48 +61,19 @@ from ev3bike.hal.interface import DeviceLost
 from ev3bike.onboard.controller import SteerController
 from ev3bike.onboard.estimator import KalmanPredictor
 from ev3bike.onboard.excitation import NoExcitation, make_excitation
+from ev3bike.onboard.forkcentring import CENTRE_BAND_DEG, ForkCentring
 from ev3bike.onboard.gains import Plain
+from ev3bike.onboard.kickstand import DOWN, LOWERING, RAISING, Kickstand
 from ev3bike.onboard.log import RideLog
 from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, SLOT_FREE, RateKeeper
+from ev3bike.onboard.speedmeter import SpeedMeter
 
 CALIBRATE, RUN, STOP = "calibrate", "run", "stop"
-# Kickstand states. DOWN = pressed on the ground (stalled).
-DOWN, RAISING, UP, LOWERING = "down", "raising", "up", "lowering"
 
 #: Stop reasons that are not faults (exit status 0).
 NORMAL_REASONS = ("obstacle", "time_limit")
 
 _RAD_PER_DEG = math.pi / 180.0
-
-#: The gains follow the measured speed in steps of this size (mm/s). One encoder
-#: degree in a slow-read window is ~7 mm/s, so the raw estimate flickers by that
-#: much; re-interpolating the schedule (4x4 + 4x2 + 4 numbers) on every flicker
-#: would cost more than the rest of the tick, for gains that differ by < 1 %.
-SCHEDULE_STEP_MMPS = 10
-
-#: Within this many degrees of its calibrated zero the kickstand is on the ground
-#: (a few encoder degrees of play and plastic between the motor and the foot).
-KICK_GROUND_DEG = 3
-
-#: Straightening the fork on the stand (module docstring), a PI servo on the encoder in integer
-#: arithmetic: duty per degree off straight, plus one percent per this many degree-ticks of the
-#: summed error (4 %/(deg s): the tyre's scrub and the fork's weight would hold a proportional
-#: servo ~10 deg short), its cap, and the band (the encoder's 1 deg) inside which the motor is
-#: left off. With the steer motor's ~12 rad/s per unit duty the crossover is ~13 rad/s, below
-#: its 0.043 s lag; the integral's zero is at 2 rad/s.
-CENTRE_PCT_PER_DEG = 2
-CENTRE_DEG_TICKS_PER_PCT = 25
-#: (a fork near its stop leans on it with ~0.03 N m of gravity and the stand's tyre scrub
-#: 0.01 more: 60 % of the steer motor's 0.078 N m)
-CENTRE_MAX_PCT = 60
-CENTRE_BAND_DEG = 1
-#: The kickstand goes up only with the fork this close to straight, in fork degrees (half the
-#: 6 deg the simulated bike survives at lift-off) ...
-LIFT_STRAIGHT_DEG = 3
-#: ... and a fork still not straight this long after the bike is fast enough stops the ride
-#: (a stuck fork or a steer motor that does not answer).
-LIFT_WAIT_US = 2000000
-
 
 class StopRequest(object):
     """Set ``reason`` (from a signal handler, say) and the ride stops at the next tick."""
@@ -137,9 +105,6 @@ class Ride(object):
         hwc = gains.hardware
         self.gear = hwc["steer"]["gear"]
         self.steer_rad_per_deg = _RAD_PER_DEG / self.gear
-        # in encoder degrees, an int (no float on the slow ticks), never inside the servo's band
-        self.lift_straight_motor_deg = max(CENTRE_BAND_DEG + 1, int(LIFT_STRAIGHT_DEG * self.gear))
-        self.m_per_drive_deg = _RAD_PER_DEG * hwc["drive"]["wheel_radius_m"]
         self.n_slow = m.slow_read_every
         # Phase timings in integer microseconds of the ride's clock (not tick counts: a
         # ride with overruns still calibrates for calibrate_s).
@@ -150,8 +115,9 @@ class Ride(object):
         self.kick_timeout_us = self.calib_us
         self.obstacle_mm = int(round(m.obstacle_cm * 10.0))
         self.fall_rad = m.fall_lean_deg * _RAD_PER_DEG
-        self.kick_up_deg = m.kick_up_deg
-        self.kick_pct = m.kick_down_pct
+        self.kick = Kickstand(hw, m.kick_up_deg, m.kick_down_pct, m.kick_stall_ticks)
+        self.fork = ForkCentring(self.gear)
+        self.speed = SpeedMeter(hwc["drive"]["wheel_radius_m"])
         self.estimator = KalmanPredictor(gains.schedule, gains.output_matrix)
         self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear)
         self._command = self.controller.command
@@ -168,21 +134,6 @@ class Ride(object):
         if pct != self.drive_pct:
             self.hw.set_drive_pct(pct)
             self.drive_pct = pct
-
-    def _kick(self, pct):
-        if pct != self.kick_cmd:
-            self.hw.set_kick_pct(pct)
-            self.kick_cmd = pct
-
-    def _kick_state(self, state, k):
-        self.kick_state = state
-        self.kick_change_tick = k
-        if state == RAISING:
-            self._kick(self.kick_pct)
-        elif state == UP:
-            self._kick(0)
-        else:
-            self._kick(-self.kick_pct)
 
     def _header(self):
         g = self.gains
@@ -225,38 +176,25 @@ class Ride(object):
         self.calibration = None
         self.steer_pct = 0
         self.drive_pct = None
-        self.kick_cmd = None
-        self.kick_state = LOWERING
-        self.kick_change_tick = 0
-        self.kick_deg = 0
-        self.kick_last_deg = None
-        self.kick_zero = 0
-        self.kick_zero_known = False
-        self.kick_settled_tick = None
+        self.kick.reset()
+        self.fork.reset()
+        self.speed.reset()
         self.gyro_sum = 0
         self.gyro_n = 0
         self.gyro_offset = 0.0
-        self.drive_deg = 0
-        self.drive_prev = None
-        self.speed_mmps = 0
-        self.schedule_mmps = None
         self.dist_mm = 2550
         self.battery_mv = 0
         self.peak_theta_urad = 0
         self.peak_steer_deg = 0
         self.phase_us = 0
         self.stop_from_pct = 0
-        self.steer_cut = 0
-        self.steer_deg_now = 0
-        self.lift_wait_us = None
-        self.centre_sum = 0
         self.t_us = 0
         error = None
         detail = ""
         try:
             self._drive(0)
             hw.set_steer_pct(0)
-            self._kick_state(LOWERING, 0)
+            self.kick.go(LOWERING, 0)
             self.keeper.start()
             self._loop()
         except KeyboardInterrupt:
@@ -288,18 +226,22 @@ class Ride(object):
     def _tick(self, k):
         """One tick: read, decide, write, log. False when the ride is over."""
         hw = self.hw
+        kick = self.kick
         self.t_us = self.keeper.t_us
         g = hw.gyro_dps()
         s = hw.steer_deg()
         slot = k % self.n_slow
         if slot == SLOT_DRIVE:
-            self._read_drive()
+            v = self.speed.update(hw.drive_deg(), self.keeper.t_start)
+            if v is not None:       # the schedule's speed moved a step
+                self.estimator.set_speed(v)
+                self.controller.set_speed(v)
         elif slot == SLOT_DIST:
             self.dist_mm = hw.dist_mm()
         elif slot == SLOT_BATTERY:
             self.battery_mv = hw.battery_uv() // 1000
-        elif self.kick_state == RAISING or self.kick_state == LOWERING:
-            self._read_kick(k)
+        elif kick.state == RAISING or kick.state == LOWERING:
+            kick.read(k)
         if s > self.peak_steer_deg:
             self.peak_steer_deg = s
         elif -s > self.peak_steer_deg:
@@ -324,12 +266,12 @@ class Ride(object):
         elif not sane:
             self._enter_emergency("nan", "non-finite state estimate %r" % (x,), k)
             going_on = self._emergency_tick(k)
-        elif self.kick_state != DOWN and (x[0] > self.fall_rad or -x[0] > self.fall_rad):
+        elif kick.state != DOWN and (x[0] > self.fall_rad or -x[0] > self.fall_rad):
             self._enter_emergency("fall", "lean estimate %.1f deg with the kickstand up" % (
                 x[0] / _RAD_PER_DEG), k)
             going_on = self._emergency_tick(k)
         else:
-            if self.kick_state != DOWN:
+            if kick.state != DOWN:
                 exc_ppm = self._exc_next() if phase == RUN and self._has_exc else 0
                 u, steer_pct, cut = self._command(x, exc_ppm * 1e-6, s)
                 hw.set_steer_pct(steer_pct)
@@ -337,16 +279,15 @@ class Ride(object):
                              (g - self.gyro_offset) * _RAD_PER_DEG)
             else:
                 # The kickstand holds the lean: no balancing, but in the run phase the fork is
-                # brought straight for the lift-off (see the module docstring).
+                # brought straight for the lift-off (.forkcentring).
+                fork = self.fork
                 if phase == RUN and (s > CENTRE_BAND_DEG or s < -CENTRE_BAND_DEG):
-                    if (s > 0) != (self.steer_deg_now > 0):
-                        self.centre_sum = 0         # past straight in one tick: a fresh integral
-                    steer_pct = self._centre_pct(s)
+                    steer_pct = fork.duty_pct(s)
                 else:
-                    self.centre_sum = 0
+                    fork.sum = 0            # fork.idle(s), inline: the common case costs no call
+                    fork.steer_deg = s
                 if steer_pct != self.steer_pct:
                     hw.set_steer_pct(steer_pct)
-                self.steer_deg_now = s
             if phase == STOP:
                 going_on = self._stop_tick(k)
             elif slot < SLOT_FREE or self.t_us >= self.run_end_us:
@@ -369,11 +310,12 @@ class Ride(object):
         if g.__class__ is not int:
             # two gyros give a float mean; the log has integers only (a NaN logs as 0)
             g = int(round(g)) if g - g == 0.0 else 0
+        speed = self.speed
         self._log_row((
-            k, t_us, phase, g, s, self.drive_deg, self.kick_deg,
-            self.dist_mm, self.battery_mv, self.speed_mmps, steer_pct,
-            self.drive_pct, self.kick_cmd, int(u * 1e6), exc_ppm, e0, e1, e2, e3,
-            0 if self.kick_state == DOWN else 1, 1 if cut else 0,
+            k, t_us, phase, g, s, speed.deg, kick.deg,
+            self.dist_mm, self.battery_mv, speed.mmps, steer_pct,
+            self.drive_pct, kick.cmd, int(u * 1e6), exc_ppm, e0, e1, e2, e3,
+            0 if kick.state == DOWN else 1, 1 if cut else 0,
             duration_us, late_us, keeper.overruns))
         if t_us >= self.flush_due_us:
             # at least once a second of the ride's clock, however many ticks that was
@@ -381,63 +323,27 @@ class Ride(object):
             self.flush_due_us = t_us + 1000000
         return going_on
 
-    # -- slow reads ----------------------------------------------------------
-    def _read_drive(self):
-        deg = self.hw.drive_deg()
-        t = self.keeper.t_start
-        if self.drive_prev is not None:
-            d0, t0 = self.drive_prev
-            if t > t0:
-                mmps = int((deg - d0) * self.m_per_drive_deg * 1000.0 / (t - t0))
-                self.speed_mmps = mmps
-                used = self.schedule_mmps
-                if used is None or mmps - used >= SCHEDULE_STEP_MMPS or used - mmps >= SCHEDULE_STEP_MMPS:
-                    self.schedule_mmps = mmps
-                    v = mmps * 0.001
-                    self.estimator.set_speed(v)
-                    self.controller.set_speed(v)
-        self.drive_prev = (deg, t)
-        self.drive_deg = deg
-
-    def _read_kick(self, k):
-        deg = self.hw.kick_deg()
-        self.kick_deg = deg
-        if deg != self.kick_last_deg:
-            self.kick_last_deg = deg
-            self.kick_change_tick = k
-        stalled = k - self.kick_change_tick >= self.m.kick_stall_ticks
-        # Once a calibration has measured it, the ground is known: the stand is down the moment it is back at its
-        # zero, not 0.2 s of stalling later. Balancing on a held lean in those ticks, at the low
-        # speed of a stop, drives the steer into its end stop (the lqrd steer gain turns negative
-        # below ~0.5 m/s, docs/design.md).
-        grounded = self.kick_zero_known and deg - self.kick_zero <= KICK_GROUND_DEG
-        if self.kick_state == LOWERING and (stalled or grounded):
-            self.kick_state = DOWN
-            self.kick_settled_tick = k
-        elif self.kick_state == RAISING and (deg - self.kick_zero >= self.kick_up_deg or stalled):
-            self._kick_state(UP, k)
-
     # -- phases ------------------------------------------------------------
     def _calibrate_tick(self, k, g):
-        if self.kick_state == DOWN:
+        if self.kick.state == DOWN:
             self.gyro_sum += g
             self.gyro_n += 1
         if self.t_us + self.period_us < self.calib_us:
             return True
-        if self.kick_state != DOWN or self.gyro_n < self.m.kick_stall_ticks:
+        if self.kick.state != DOWN or self.gyro_n < self.m.kick_stall_ticks:
             self.calibration = {"ok": False}
             self.log.comment("calibration", "failed: kickstand not settled within %s s "
                              "(samples=%d)" % (self.m.calibrate_s, self.gyro_n))
             self._enter_emergency("calibration_failed", "kickstand did not settle", k)
             return True
         self.gyro_offset = self.gyro_sum / float(self.gyro_n)
-        self.kick_zero = self.kick_deg
-        self.kick_zero_known = True
+        kick = self.kick
+        kick.calibrated()
         self.calibration = {"ok": True, "gyro_offset_dps": self.gyro_offset,
-                            "kick_zero_deg": self.kick_zero, "samples": self.gyro_n}
+                            "kick_zero_deg": kick.zero, "samples": self.gyro_n}
         self.log.comment("calibration", "gyro_offset_dps=%r kick_zero_deg=%d samples=%d "
-                         "kick_settled_tick=%d" % (self.gyro_offset, self.kick_zero, self.gyro_n,
-                                                   self.kick_settled_tick))
+                         "kick_settled_tick=%d" % (self.gyro_offset, kick.zero, self.gyro_n,
+                                                   kick.settled_tick))
         self.phase = RUN
         self.phase_us = self.t_us
         self.run_end_us = self.t_us + self.limit_us if self.limit_us is not None else 1 << 62
@@ -448,44 +354,30 @@ class Ride(object):
         self._drive(self.m.drive_pct)
         return True
 
-    def _centre_pct(self, steer_deg):
-        """The PI servo's duty that turns the fork back to straight (``CENTRE_*``)."""
-        total = self.centre_sum + steer_deg
-        integral = total // CENTRE_DEG_TICKS_PER_PCT if total >= 0 else -(-total // CENTRE_DEG_TICKS_PER_PCT)
-        pct = -(CENTRE_PCT_PER_DEG * steer_deg + integral)
-        if pct > CENTRE_MAX_PCT:
-            return CENTRE_MAX_PCT          # saturated: the sum stays (no wind-up)
-        if pct < -CENTRE_MAX_PCT:
-            return -CENTRE_MAX_PCT
-        self.centre_sum = total
-        return pct
-
     def _run_tick(self, k):
         m = self.m
-        v = self.speed_mmps * 0.001
-        state = self.kick_state
+        v = self.speed.mmps * 0.001
+        kick = self.kick
+        fork = self.fork
+        state = kick.state
         if state == DOWN or state == LOWERING:
-            straight = -self.lift_straight_motor_deg <= self.steer_deg_now <= self.lift_straight_motor_deg
-            if v > m.kick_up_speed_mps and (straight or state == LOWERING):
+            if v > m.kick_up_speed_mps and (state == LOWERING or fork.straight()):
                 if state == DOWN:
                     # Lift-off: the bike stood upright and still on the kickstand.
-                    self.estimator.x = [0.0, self.steer_deg_now * self.steer_rad_per_deg, 0.0, 0.0]
-                self._kick_state(RAISING, k)
-                self.lift_wait_us = None
-                self.centre_sum = 0
+                    self.estimator.x = [0.0, fork.steer_deg * self.steer_rad_per_deg, 0.0, 0.0]
+                kick.go(RAISING, k)
+                fork.lifted()
             elif v > m.kick_up_speed_mps:
-                if self.lift_wait_us is None:
-                    self.lift_wait_us = self.t_us
-                elif self.t_us - self.lift_wait_us > LIFT_WAIT_US:
+                if fork.waited_too_long(self.t_us):
                     self.fault = True
                     self.detail = ("the fork stayed %.0f deg off straight on the kickstand: turn it straight "
-                                   "by hand, or check the steer motor" % (self.steer_deg_now / self.gear))
+                                   "by hand, or check the steer motor" % (fork.steer_deg / self.gear))
                     self._enter_stop("steer_not_straight", k)
                     return True
             else:
-                self.lift_wait_us = None        # too slow to lift off anyway: the wait starts again
+                fork.wait_since_us = None       # too slow to lift off anyway: the wait starts again
         elif v < m.kick_down_speed_mps:
-            self._kick_state(LOWERING, k)
+            kick.go(LOWERING, k)
         if self.dist_mm < self.obstacle_mm:
             self._enter_stop("obstacle", k)
         elif self.t_us >= self.run_end_us:
@@ -502,8 +394,7 @@ class Ride(object):
             # bike on its kickstand with a turned fork should not roll on either.
             self.stop_from_pct = 0
             self._drive(0)
-        if self.kick_state != DOWN:
-            self._kick_state(LOWERING, k)
+        self.kick.lower(k)
 
     def _stop_tick(self, k):
         n = self.t_us - self.phase_us
@@ -511,7 +402,7 @@ class Ride(object):
             self._drive(int(round(self.stop_from_pct * (self.ramp_us - n) / float(self.ramp_us))))
         else:
             self._drive(0)
-        if self.drive_pct == 0 and self.kick_state == DOWN:
+        if self.drive_pct == 0 and self.kick.state == DOWN:
             return False
         return n < self.ramp_us + self.kick_timeout_us
 
@@ -524,11 +415,10 @@ class Ride(object):
         self.phase_us = self.t_us
         self.hw.set_steer_pct(0)
         self._drive(0)
-        if self.kick_state != DOWN:
-            self._kick_state(LOWERING, k)
+        self.kick.lower(k)
 
     def _emergency_tick(self, k):
-        if self.kick_state == DOWN:
+        if self.kick.state == DOWN:
             return False
         return self.t_us - self.phase_us < self.kick_timeout_us
 
@@ -540,10 +430,10 @@ class Ride(object):
                 action()
             except Exception:
                 pass
-        if quick or self.kick_state == DOWN:
+        if quick or self.kick.state == DOWN:
             return
         try:
-            hw.set_kick_pct(-self.kick_pct)
+            hw.set_kick_pct(-self.kick.pct)
             t = hw.now()
             end = t + self.m.calibrate_s
             last, still = None, 0

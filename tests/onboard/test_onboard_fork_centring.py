@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 from ev3bike.onboard.main import main
-from ev3bike.onboard.statemachine import LIFT_STRAIGHT_DEG
+from ev3bike.onboard.forkcentring import LIFT_STRAIGHT_DEG
 
 
 def _ride(tmp_path, *world, effect=None):

@@ -10,6 +10,7 @@ from onboard_scripted import ScriptedHardware
 from ev3bike.onboard.gains import parse_gains
 from ev3bike.onboard.log import COLUMNS
 from ev3bike.onboard.statemachine import Ride, StopRequest
+from ev3bike.onboard import speedmeter
 
 
 def _gains(doc, **machine):
@@ -298,7 +299,6 @@ def test_two_gyros_float_mean_is_logged_as_an_integer(tmp_path, gains_doc):
 
 
 def test_the_gains_follow_the_speed_in_steps_not_on_every_encoder_flicker(tmp_path, gains_doc, monkeypatch):
-    from ev3bike.onboard import statemachine
     from ev3bike.onboard.estimator import KalmanPredictor
 
     speeds = []
@@ -316,4 +316,4 @@ def test_the_gains_follow_the_speed_in_steps_not_on_every_encoder_flicker(tmp_pa
     steps = [b - a for a, b in zip(speeds[1:], speeds[2:])]
     assert changes > 10                                   # the raw estimate flickers ...
     assert 1 < len(speeds) < changes                      # ... the schedule follows it less often
-    assert all(abs(s) >= statemachine.SCHEDULE_STEP_MMPS * 1e-3 - 1e-12 for s in steps)
+    assert all(abs(s) >= speedmeter.SCHEDULE_STEP_MMPS * 1e-3 - 1e-12 for s in steps)

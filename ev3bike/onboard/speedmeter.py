@@ -1,0 +1,48 @@
+"""Forward speed from the drive encoder, and the speed the gain schedule follows.
+
+The speed is the encoder's change over the slow-read window, through the
+wheel's radius: ``v = (deg - deg0) * pi/180 * r / (t - t0)`` (integer mm/s in
+the log). The drive motor's own ``speed`` attribute is a >= 20 ms window
+estimate that reads 0 when no count changed; the encoder difference over the
+whole window is exact to one degree (~7 mm/s at ``slow_read_every`` = 10).
+
+The gains follow the measured speed in steps of ``SCHEDULE_STEP_MMPS``: the raw
+estimate flickers by one encoder degree a window, and re-interpolating the
+schedule (4x4 + 4x2 + 4 numbers) on every flicker would cost more than the
+rest of the tick, for gains that differ by < 1 %.
+
+Python 3.5, standard library only.
+"""
+import math
+
+SCHEDULE_STEP_MMPS = 10
+
+
+class SpeedMeter(object):
+    """``update(deg, t)`` at every slow read; ``mmps`` the speed; a new schedule speed is returned."""
+
+    def __init__(self, wheel_radius_m):
+        self.m_per_deg = math.pi / 180.0 * wheel_radius_m
+        self.reset()
+
+    def reset(self):
+        self.mmps = 0
+        self.deg = 0
+        self.prev = None            # (deg, t) at the last read
+        self.schedule_mmps = None   # the speed the gains were last interpolated at
+
+    def update(self, deg, t):
+        """Read ``deg`` (drive encoder) at ``t`` (s); the new schedule speed in m/s, or None if unchanged."""
+        new_speed = None
+        if self.prev is not None:
+            d0, t0 = self.prev
+            if t > t0:
+                mmps = int((deg - d0) * self.m_per_deg * 1000.0 / (t - t0))
+                self.mmps = mmps
+                used = self.schedule_mmps
+                if used is None or mmps - used >= SCHEDULE_STEP_MMPS or used - mmps >= SCHEDULE_STEP_MMPS:
+                    self.schedule_mmps = mmps
+                    new_speed = mmps * 0.001
+        self.prev = (deg, t)
+        self.deg = deg
+        return new_speed
