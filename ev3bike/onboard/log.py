@@ -91,6 +91,11 @@ def _clean(text):
     return str(text).replace("\r", " ").replace("\n", " ")
 
 
+def comment_line(key, text):
+    """The log's ``# key: text`` line, newline included (a newline inside cannot end it early)."""
+    return "# %s: %s\n" % (_clean(key), _clean(text))
+
+
 def open_new_log(log_dir, when=None):
     """Create ``log_dir/ride-<date>[-N].csv`` exclusively; return ``(path, raw file)``."""
     if not os.path.isdir(log_dir):
@@ -124,6 +129,7 @@ class RideLog(object):
         #: here itself (one C call instead of :meth:`row`) and call :meth:`flush` on its clock.
         self.rows = []
         self.flush_every = flush_every
+        self.header_text = ""
         self.rows_written = 0
         self.flushes = 0
         self.closed = False
@@ -135,9 +141,11 @@ class RideLog(object):
         log = cls(path, raw, flush_every)
         lines = ["# %s\n" % FORMAT]
         for key, value in header:
-            lines.append("# %s: %s\n" % (_clean(key), _clean(value)))
+            lines.append(comment_line(key, value))
         lines.append(",".join(COLUMNS) + "\n")
-        log._write("".join(lines))
+        #: The header as written: comment lines and the column line (telemetry sends it too).
+        log.header_text = "".join(lines)
+        log._write(log.header_text)
         return log
 
     def _write(self, text):
@@ -167,8 +175,12 @@ class RideLog(object):
         """A ``# key: text`` line after the rows so far (flushes)."""
         if self.closed:
             return
+        self.write_comment(comment_line(key, text))
+
+    def write_comment(self, line):
+        """Flush the rows so far, then write the comment ``line`` (from :func:`comment_line`)."""
         self.flush()
-        self._write("# %s: %s\n" % (_clean(key), _clean(text)))
+        self._write(line)
 
     def close(self, key="end", text=""):
         """Flush, write the ``# end:`` line and close. Safe to call twice."""

@@ -1,0 +1,262 @@
+"""Live telemetry: the ride's log rows over UDP to a PC (format ``ev3bike-tm/1``).
+
+The thesis watched its signals live through Simulink's external mode; here the
+brick sends the very lines its log writer makes (:class:`StreamingLog` reuses
+each formatted row: nothing is formatted twice) to one PC, as UDP datagrams on
+whatever link the brick has (USB, Wi-Fi, Bluetooth PAN).
+
+**Cost on the tick.** Rows are batched :data:`ROWS_PER_PACKET` to a datagram,
+one ``sendto`` on a non-blocking socket; requests from a PC are read with one
+``recvfrom`` every :data:`POLL_EVERY_PACKETS` batches (about once a second).
+That is 1/12 + 1/96 = 0.094 system calls per tick at most (the budget is one
+per 10 ticks), plus one datagram per comment line (calibration, end) and one
+header datagram per new watcher. A send that fails for any reason (buffer
+full, receiver gone, link down: ``EAGAIN``, ``ENOBUFS``, ``ECONNREFUSED``,
+``ENETUNREACH``, ...) drops that datagram and the tick goes on: a slow or dead
+link costs a gap on the PC's screen, never a late tick on the brick. The file
+on the SD card gets every row whatever happens here.
+
+**Who gets it.** Nobody by default. ``--telemetry HOST:PORT`` streams every
+ride to that address from its first tick. ``--telemetry-port PORT`` listens for
+a PC's request there (on the ev3 backend it listens on :data:`REQUEST_PORT` unless
+``off``); a request datagram ``ev3bike-watch/1 [header] [stop]`` makes the
+stream go to the request's source address for :data:`LEASE_S` seconds (the PC
+renews it every second), ``header`` asks for the ride's header again, ``stop``
+ends the lease. One destination at a time: the latest requester, else the
+fixed one.
+
+**Datagrams.** One line ``ev3bike-tm/1 <log name> <seq> <kind>`` then the
+payload, the log file's own text (ASCII):
+
+* ``H`` the header lines and the column line as in the file, then the comment
+  lines written so far; its ``seq`` is that of the next data datagram (it uses
+  none itself). Sent when a ride starts (to a destination already known) and to
+  a new watcher;
+* ``R`` up to :data:`ROWS_PER_PACKET` rows;
+* ``C`` one comment line (``# calibration: ...``, ``# end: ...``).
+
+``seq`` counts the data datagrams (``R`` and ``C``) of a ride from 0, sent or
+dropped, so a gap on the PC is a gap in ``seq``. A new log name is a new ride.
+
+Python 3.5, standard library only.
+"""
+import os
+import socket
+import time
+
+from ev3bike.errors import UserError
+from ev3bike.onboard.log import ROW_FORMAT, RideLog
+
+FORMAT = "ev3bike-tm/1"
+#: The request a PC sends (its first word).
+REQUEST = b"ev3bike-watch/1"
+#: Where the brick listens for requests, and where ``ev3bike watch`` listens for the stream.
+REQUEST_PORT = 48110
+WATCH_PORT = 48111
+#: Rows per datagram: 12 rows (~1.3 kB, inside an Ethernet/Wi-Fi frame) every 0.12 s.
+ROWS_PER_PACKET = 12
+#: A request is read every this many batches (96 ticks, about a second).
+POLL_EVERY_PACKETS = 8
+#: A request's stream lasts this long (seconds of the brick's monotonic clock) unless renewed.
+LEASE_S = 5.0
+#: Largest request read; a longer datagram is cut (and then not a request).
+REQUEST_MAX = 256
+
+
+def parse_address(text, default_port=None, what="--telemetry"):
+    """``HOST:PORT`` (or ``HOST`` with ``default_port``) -> ``(host, port)``; UserError naming ``what``."""
+    host, sep, port = str(text).strip().rpartition(":")
+    if not sep:
+        host, port = port, None
+    if not host:
+        raise UserError("%s %s: expected HOST:PORT, e.g. 192.168.0.10:%d" % (what, text, WATCH_PORT))
+    if port is None:
+        if default_port is None:
+            raise UserError("%s %s: expected HOST:PORT, e.g. %s:%d" % (what, text, host, WATCH_PORT))
+        return host, default_port
+    try:
+        number = int(port)
+    except ValueError:
+        number = -1
+    if not 0 < number < 65536:
+        raise UserError("%s %s: the port must be a number 1-65535, got %r" % (what, text, port))
+    return host, number
+
+
+def resolve(host, port, what="--telemetry"):
+    """An IPv4 ``(ip, port)`` for ``host`` (looked up once, before the ride: never on a tick)."""
+    try:
+        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
+    except (socket.gaierror, UnicodeError) as exc:
+        raise UserError("%s %s:%d: cannot resolve %s (%s)" % (what, host, port, host,
+                                                               getattr(exc, "strerror", None) or exc))
+    return infos[0][4][:2]
+
+
+class Sender(object):
+    """The brick's end of the stream, one per program (it lives across resident rides).
+
+    >>> sender = Sender.open(fixed="192.168.0.10:48111", listen_port=None)
+    >>> log = sender.open_log("logs", header)      # a StreamingLog: rows go to the file and here
+    """
+
+    def __init__(self, sock, fixed=None, listening=False, clock=time.monotonic):
+        self.sock = sock
+        self.fixed = fixed
+        self.listening = listening
+        self.clock = clock
+        #: where datagrams go now (None: nowhere), the requester and its lease's end
+        self.dest = fixed
+        self.peer = None
+        self.lease_end = 0.0
+        self.name = ""
+        self.prefix = ""
+        self.seq = 0
+        self.batches = 0
+        self.header = ""
+        self.comments = []
+        #: counters for the summary and the tests
+        self.sent = 0
+        self.dropped = 0
+        self.requests = 0
+
+    @classmethod
+    def open(cls, fixed=None, listen_port=None, clock=time.monotonic):
+        """A sender streaming to ``fixed`` (``"HOST:PORT"``) and/or hearing requests on ``listen_port``.
+
+        UserError (one line) for a bad address or a port that cannot be bound.
+        """
+        dest = resolve(*parse_address(fixed)) if fixed else None
+        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        try:
+            sock.setblocking(False)
+            if listen_port:
+                try:
+                    sock.bind(("", listen_port))
+                except OSError as exc:
+                    raise UserError("--telemetry-port %d: cannot listen there (%s); another "
+                                    "ev3bike running? Use another port or 'off'"
+                                    % (listen_port, exc.strerror or exc))
+        except Exception:
+            sock.close()
+            raise
+        return cls(sock, dest, bool(listen_port), clock)
+
+    @property
+    def port(self):
+        """The local UDP port (requests go here when listening)."""
+        return self.sock.getsockname()[1]
+
+    def open_log(self, log_dir, header, flush_every=100):
+        """A new :class:`StreamingLog` in ``log_dir`` whose lines also come here."""
+        log = StreamingLog.create(log_dir, header, flush_every)
+        log.sender = self
+        self.start_ride(os.path.basename(log.path), log.header_text)
+        return log
+
+    def start_ride(self, name, header_text):
+        self.name = name
+        self.prefix = "%s %s " % (FORMAT, name)
+        self.seq = 0
+        self.header = header_text
+        self.comments = []
+        if self.dest is not None:
+            self.send_header()
+
+    # -- sending: every datagram one sendto, never waiting -------------------
+    def _send(self, text):
+        try:
+            self.sock.sendto(text.encode("ascii", "replace"), self.dest)
+            self.sent += 1
+        except OSError:         # full, refused, unreachable, down: drop it, the ride goes on
+            self.dropped += 1
+
+    def send_header(self):
+        self._send("%s%d H\n%s%s" % (self.prefix, self.seq, self.header, "".join(self.comments)))
+
+    def rows(self, batch):
+        """Send ``batch`` (formatted rows) if anyone listens, then empty it in place; poll requests now and then."""
+        if self.dest is not None:
+            self._send("%s%d R\n%s" % (self.prefix, self.seq, "".join(batch)))
+            self.seq += 1
+        del batch[:]
+        self.batches += 1
+        if self.listening and self.batches % POLL_EVERY_PACKETS == 0:
+            self.poll()
+
+    def comment(self, line):
+        self.comments.append(line)
+        if self.dest is not None:
+            self._send("%s%d C\n%s" % (self.prefix, self.seq, line))
+            self.seq += 1
+
+    # -- requests --------------------------------------------------------------
+    def poll(self):
+        """Read at most one request (one recvfrom); expire a lease that was not renewed."""
+        now = self.clock()
+        try:
+            data, addr = self.sock.recvfrom(REQUEST_MAX)
+        except OSError:         # nothing waiting (EAGAIN), or an ICMP error queued by a send
+            data = None
+        if data is not None:
+            self.request(data, addr, now)
+        if self.peer is not None and now > self.lease_end:
+            self.peer = None
+            self.dest = self.fixed
+
+    def request(self, data, addr, now):
+        words = data.split()
+        if not words or words[0] != REQUEST:
+            return
+        self.requests += 1
+        if b"stop" in words[1:]:
+            if addr == self.peer:
+                self.peer = None
+                self.dest = self.fixed
+            return
+        new = addr != self.dest
+        self.peer = addr
+        self.dest = addr
+        self.lease_end = now + LEASE_S
+        if (new or b"header" in words[1:]) and self.name:
+            self.send_header()
+
+    def close(self):
+        self.sock.close()
+
+
+class StreamingLog(RideLog):
+    """A :class:`RideLog` whose rows and comment lines also go to a :class:`Sender`.
+
+    The row is formatted once (``ROW_FORMAT % values``); the same string goes to
+    the file's buffer and to the datagram's batch. The file is written as by
+    :class:`RideLog`, whatever the network does.
+    """
+
+    sender = None
+
+    def __init__(self, path, raw, flush_every=100):
+        RideLog.__init__(self, path, raw, flush_every)
+        self.batch = []
+
+    def row(self, values):
+        line = ROW_FORMAT % values
+        rows = self.rows
+        rows.append(line)
+        batch = self.batch
+        batch.append(line)
+        if len(batch) >= ROWS_PER_PACKET:
+            self.sender.rows(batch)
+        if len(rows) >= self.flush_every:
+            self.flush()
+
+    def write_comment(self, line):
+        # the file first: what the network does must never cost the SD card a line
+        RideLog.write_comment(self, line)
+        sender = self.sender
+        try:
+            if self.batch:
+                sender.rows(self.batch)     # the rows before the comment go first
+            sender.comment(line)
+        except Exception:
+            del self.batch[:]
