@@ -22,11 +22,13 @@ def register(subparsers):
     parser.add_argument("--speeds", metavar="LIST", default=None,
                        help="comma-separated speeds in m/s (default: the parameters' design.speeds)")
     parser.add_argument("--out", metavar="FILE", default=None,
-                        help="gains file to write (default: gains/<name>.yaml under the current directory)")
+                        help="gains file to write (default: gains/<name>.yaml under the current directory); "
+                             "an existing gains file is regenerated, any other existing file needs --force")
     parser.add_argument("--json", action="store_true",
                         help="print one JSON object on stdout (the summary then goes to stderr)")
     parser.add_argument("--force", action="store_true",
-                        help="write even if the design does not stabilise the model (recorded in the file)")
+                        help="write even if the design does not stabilise the model (recorded in the file), "
+                             "and replace an existing --out or --plot that is not a gains file")
     parser.add_argument("--plot", metavar="PNG", default=None,
                         help="also draw the eigenvalues' real parts against speed into this PNG")
     parser.set_defaults(func=run)
@@ -127,6 +129,12 @@ def run(args):
     from ev3bike.design.gainsfile import write_gains
     from ev3bike.design.schedule import design_schedule
     from ev3bike.physics import load_params
+    from ev3bike.outputs import check_output, is_gains_file, is_png
+    inputs = [args.params]
+    if args.out:
+        check_output(args.out, "--out", inputs, force=args.force, replaces=is_gains_file)
+    if args.plot:
+        check_output(args.plot, "--plot", inputs + [args.out], force=args.force, replaces=is_png)
     params = load_params(args.params)
     if params.motor is None:
         raise ConfigError("steer_motor", "%s has no steer motor: the gains file's input u is the steer motor's "
@@ -134,10 +142,11 @@ def run(args):
     speeds = speeds_from_args(args)
     schedule = design_schedule(params, speeds)
     out_path = args.out or os.path.join("gains", "%s.yaml" % params.name)
-    if os.path.isdir(out_path):
-        raise UserError("--out: %s is a directory, give a file name" % out_path)
+    target = check_output(out_path, "--out", inputs, force=args.force, replaces=is_gains_file)
+    if args.plot:
+        check_output(args.plot, "--plot", inputs + [out_path], force=args.force, replaces=is_png)
     forced = bool(args.force and not schedule.stable)
-    write_gains(out_path, schedule, command=regenerate_command(args, out_path), force=args.force)
+    write_gains(target, schedule, command=regenerate_command(args, out_path), force=args.force)
     if args.plot:
         from ev3bike.design.plot import plot_eigenvalues
         plot_eigenvalues(schedule, args.plot)

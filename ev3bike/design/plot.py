@@ -77,10 +77,10 @@ def plot_eigenvalues(schedule, path, speeds=None, state_space=None):
     ax2.set_xlabel("forward speed v (m/s)")
     ax2.set_title("closed loop, lqrd with Ts = %g s" % schedule.settings.sample_time_s)
     fig.tight_layout()
+    from ev3bike.outputs import atomic_path
     try:
-        fig.savefig(path, format="png", dpi=110)
-    except OSError as exc:
-        raise UserError("--plot: cannot write %s: %s" % (path, exc.strerror or exc))
+        with atomic_path(path, "--plot") as tmp:
+            fig.savefig(tmp, format="png", dpi=110)
     finally:
         plt.close(fig)
     return speeds

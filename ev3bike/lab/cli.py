@@ -15,6 +15,7 @@ def register(subparsers):
     p.add_argument("log")
     p.add_argument("--model", help="model file (YAML) or parameters name (default: lego, nominal)")
     p.add_argument("--plots", metavar="DIR", help="write PNG plots here")
+    p.add_argument("--force", action="store_true", help="replace files that exist and are not plots (docs/outputs.md)")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("diagnose", help="where the error concentrates and which effect is missing")
@@ -27,7 +28,9 @@ def register(subparsers):
     p.add_argument("log")
     p.add_argument("--effect", required=True)
     p.add_argument("--model")
-    p.add_argument("--out", required=True, help="the new model file (YAML)")
+    p.add_argument("--out", required=True, help="the new model file (YAML); never one of the inputs "
+                                                "or a log, an existing file only with --force")
+    p.add_argument("--force", action="store_true", help="replace an existing --out (docs/outputs.md)")
     p.set_defaults(func=cmd_add)
 
     p = sub.add_parser("report", help="models side by side on one HTML page: headline, fit table, overlays, "
@@ -45,6 +48,8 @@ def register(subparsers):
     p.add_argument("--effects", metavar="A,B,...", default=None,
                    help="the candidates the diagnosis tries (default: the whole library)")
     p.add_argument("--no-diagnose", action="store_true", help="leave the diagnosis out (faster)")
+    p.add_argument("--force", action="store_true",
+                   help="replace an existing --out that is not a report page (docs/outputs.md)")
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("motor-id", help="steer motor identification from step responses (thesis 2.4)")
@@ -67,9 +72,20 @@ def _model(arg):
     return load_model(arg)
 
 
+def _inputs(args):
+    """The command's input files, which no output may replace."""
+    models = args.model if isinstance(args.model, list) else [args.model]
+    return [args.log] + [m for m in models if m]
+
+
 def cmd_compare(args):
     from ev3bike.lab.compare import compare
+    from ev3bike.outputs import check_output, check_outputs, is_png
+    if args.plots:
+        check_output(args.plots, "--plots", _inputs(args), folder=True)
     c = compare(_log(args.log), _model(args.model))
+    if args.plots:
+        check_outputs(c.plot_paths(args.plots), "--plots", _inputs(args), force=args.force, replaces=is_png)
     print(c.summary())
     if args.plots:
         for p in c.plot(args.plots):
@@ -97,11 +113,16 @@ def cmd_diagnose(args):
 
 def cmd_add(args):
     from ev3bike.lab.add import fit_and_add, write_model
+    from ev3bike.outputs import check_output
+    out = check_output(args.out, "--out", _inputs(args), force=args.force)
     log = _log(args.log)
-    if os.path.abspath(args.out) == os.path.abspath(args.model or ""):
-        raise UserError("--out %s: would overwrite the input model; choose another name" % args.out)
-    new, f = fit_and_add(log, _model(args.model), args.effect)
-    write_model(new, args.out, [f], log.source)
+    model = _model(args.model)
+    inputs = _inputs(args) + [model.params.source]
+    out = check_output(args.out, "--out", inputs, force=args.force)
+    new, f = fit_and_add(log, model, args.effect)
+    # Checked again: the fit takes a while, and the rule holds at the moment of writing.
+    out = check_output(args.out, "--out", inputs, force=args.force)
+    write_model(new, out, [f], log.source)
     print("fitted %s; held-out k-step error %+.1f %%" % (f.describe(), -100 * f.reduction))
     print("wrote %s (model %s)" % (args.out, new.name))
     return 0
@@ -114,16 +135,19 @@ def report_path(log_path, out):
         return os.path.splitext(log_path)[0] + "-report.html"
     if out.lower().endswith((".html", ".htm")):
         return out
-    os.makedirs(out, exist_ok=True)
+    from ev3bike.outputs import make_folder
+    make_folder(out, "--out")
     return os.path.join(out, "report.html")
 
 
 def cmd_report(args):
     from ev3bike.lab.report import report
+    from ev3bike.outputs import check_output, is_report
+    if args.out and not args.out.lower().endswith((".html", ".htm")):
+        check_output(args.out, "--out", _inputs(args), folder=True)
+    out = check_output(report_path(args.log, args.out), "--out", _inputs(args), force=args.force,
+                       replaces=is_report)
     log = _log(args.log)
-    out = report_path(args.log, args.out)
-    if os.path.abspath(out) == os.path.abspath(args.log):
-        raise UserError("--out %s: is the log itself; choose another name" % out)
     r = report(log, [_model(m) for m in args.model], out, sources=args.model,
                diagnose_models=None if args.no_diagnose else "first-last", effects=_effect_names(args.effects))
     for h in r.headlines:

@@ -144,13 +144,30 @@ class Comparison(object):
         vals.sort(key=lambda v: -v[2])
         return [(a, b, e / med if med > 0 else 0.0) for a, b, e in vals[:n]]
 
-    def plot(self, out_dir, prefix=None, k=10):
-        """Write the PNGs; returns their paths."""
+    #: The PNGs :meth:`plot` writes, ``<prefix>-<kind>.png``.
+    PLOT_KINDS = ("overlay", "residuals", "resid-tests")
+
+    def plot_paths(self, out_dir, prefix=None):
+        """The paths :meth:`plot` will write (checked against the output rule before any is written)."""
+        prefix = prefix or self.model.name.replace("+", "_")
+        return [os.path.join(out_dir, "%s-%s.png" % (prefix, kind)) for kind in self.PLOT_KINDS]
+
+    def plot(self, out_dir, prefix=None, k=10, option="--plots"):
+        """Write the PNGs (each atomically, ev3bike.outputs); returns their paths."""
         import matplotlib
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
-        os.makedirs(out_dir, exist_ok=True)
-        prefix = prefix or self.model.name.replace("+", "_")
+        from ev3bike.outputs import atomic_path, make_folder
+        make_folder(out_dir, option)
+        overlay_png, residuals_png, tests_png = self.plot_paths(out_dir, prefix)
+
+        def save(fig, p, **kw):
+            try:
+                with atomic_path(p, option) as tmp:
+                    fig.savefig(tmp, dpi=90, **kw)
+            finally:
+                plt.close(fig)
+            paths.append(p)
         k = k if k in self.horizons else self.horizons[-1]
         t = self.log.t_s
         pred = self.prediction
@@ -167,8 +184,8 @@ class Comparison(object):
             ax.legend(loc="upper right", fontsize=8)
         axes[0].set_title("%s: measured vs %d-step-ahead prediction (not a free run)" % (self.model.name, k))
         axes[1].set_xlabel("time (s)")
-        p = os.path.join(out_dir, "%s-overlay.png" % prefix)
-        fig.tight_layout(); fig.savefig(p, dpi=90); plt.close(fig); paths.append(p)
+        fig.tight_layout()
+        save(fig, overlay_png)
 
         fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
         for j, (ch, conv, unit) in enumerate(units):
@@ -181,8 +198,8 @@ class Comparison(object):
             ax.legend(loc="upper right", fontsize=8)
         axes[0].set_title("residuals; worst 1-s windows shaded")
         axes[1].set_xlabel("time (s)")
-        p = os.path.join(out_dir, "%s-residuals.png" % prefix)
-        fig.tight_layout(); fig.savefig(p, dpi=90); plt.close(fig); paths.append(p)
+        fig.tight_layout()
+        save(fig, residuals_png)
 
         fig, axes = plt.subplots(2, 2, figsize=(10, 6))
         for j, ch in enumerate(CHANNELS):
@@ -195,8 +212,7 @@ class Comparison(object):
             axes[1, j].axhspan(-self.band, self.band, color="c", alpha=0.3)
             axes[1, j].set_title("%s innovation vs u: cross-correlation (lag > 0: u leads)" % ch, fontsize=9)
         fig.tight_layout()
-        p = os.path.join(out_dir, "%s-resid-tests.png" % prefix)
-        fig.savefig(p, dpi=90); plt.close(fig); paths.append(p)
+        save(fig, tests_png)
         return paths
 
 

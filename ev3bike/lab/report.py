@@ -375,6 +375,6 @@ def report(log, models, out, diagnose_models="first-last", sources=None, effects
             progress("diagnose " + labels[i])
         diags.append(diagnose(log, models[i], effects=effects))
     text = render(log, comps, labels, heldout, headlines, diags, [labels[i] for i in picks])
-    with open(out, "w") as f:
-        f.write(text)
+    from ev3bike.outputs import write_text
+    write_text(out, text, "--out")      # atomic: a crash never leaves half a page (docs/outputs.md)
     return Report(out, comps, diags, labels, heldout, headlines, text)

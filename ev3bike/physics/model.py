@@ -22,6 +22,8 @@ from ev3bike.physics.effects import make_effect
 from ev3bike.physics.params import load_params
 
 FORMAT = "ev3bike-model/1"
+#: The first line of a model file ``lab add`` writes.
+MODEL_HEADER = "# ev3bike lab model: bike parameters + physical effects (docs/lab.md)\n"
 
 
 class LabModel(object):
@@ -124,7 +126,6 @@ def save_model(model, path, fit=None):
     data = model.to_dict()
     if fit:
         data["fit"] = fit
-    with open(path, "w") as fh:
-        fh.write("# ev3bike lab model: bike parameters + physical effects (docs/lab.md)\n")
-        fh.write(yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
+    from ev3bike.outputs import write_text
+    write_text(path, MODEL_HEADER + yaml.safe_dump(data, sort_keys=False, default_flow_style=None))
     return path

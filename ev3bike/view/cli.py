@@ -19,7 +19,10 @@ def register(subparsers):
     parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
                         help="bike parameters: lego, benchmark or a YAML file (default: the params= "
                              "of the log's '# gains_provenance:' line, else lego)")
-    parser.add_argument("--out", metavar="HTML", default=None, help="output file (default: LOG with .html)")
+    parser.add_argument("--out", metavar="HTML", default=None,
+                        help="output file (default: LOG with .html); never one of the inputs or a log, "
+                             "an existing file only with --force")
+    parser.add_argument("--force", action="store_true", help="replace an existing --out (docs/outputs.md)")
     parser.add_argument("--overlay", metavar="LOG2", default=None,
                         help="a second log (e.g. a simulated run of the same ride) drawn in orange")
     parser.add_argument("--prediction", metavar="MODEL", default=None,
@@ -62,14 +65,17 @@ def params_for(ride, given=None):
 
 
 def run(args):
+    from ev3bike.outputs import check_output, is_replay
     start = time.perf_counter()
+    out = args.out or os.path.splitext(args.log)[0] + ".html"
+    inputs = [args.log, args.overlay, args.params, args.prediction]
+    check_output(out, "--out", inputs, force=args.force, replaces=is_replay)
     ride = read_ride(args.log)
     params, note = params_for(ride, args.params)
+    inputs.append(params.source)
+    out = check_output(out, "--out", inputs, force=args.force, replaces=is_replay)
     if note:
         print(note, file=sys.stderr)
-    out = args.out or os.path.splitext(args.log)[0] + ".html"
-    if os.path.abspath(out) == os.path.abspath(args.log):
-        raise UserError("--out: %s is the log itself; give another file name" % out)
     overlay = args.overlay
     if args.prediction is not None:
         if overlay is not None:

@@ -159,9 +159,6 @@ def render_html(ride, params="lego", out=None, overlay=None, overlay_mode="ghost
             .replace("{{STYLE}}", _asset("replay.css"))
             .replace("{{SCRIPT}}", _asset("replay.js"))
             .replace("{{DATA}}", payload))
-    try:
-        with open(out, "w", encoding="utf-8") as handle:
-            handle.write(page)
-    except OSError as exc:
-        raise UserError("%s: cannot write the replay: %s" % (out, exc.strerror or exc))
+    from ev3bike.outputs import write_text
+    write_text(out, page, "--out")
     return out

@@ -55,11 +55,13 @@ def test_cli_errors_are_one_line(ride_log, tmp_path, capsys):
     assert main(["view", str(tmp_path / "missing.csv")]) == 2
     assert "missing.csv: no such log file" in capsys.readouterr().err
     assert main(["view", ride_log, "--out", ride_log]) == 2
-    assert "is the log itself" in capsys.readouterr().err
+    assert "one of this command's inputs" in capsys.readouterr().err
     assert main(["view", ride_log, "--params", str(tmp_path / "nobike.yaml"), "--out", str(tmp_path / "x.html")]) == 2
     assert "nobike.yaml" in capsys.readouterr().err
-    assert main(["view", ride_log, "--out", str(tmp_path / "no" / "dir" / "x.html")]) == 2
-    assert "cannot write the replay" in capsys.readouterr().err
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    assert main(["view", ride_log, "--out", str(blocker / "x.html")]) == 2     # docs/outputs.md
+    assert "cannot make the directory" in capsys.readouterr().err
 
 
 def test_a_one_tick_log_still_makes_a_page(tmp_path):
