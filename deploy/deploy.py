@@ -17,7 +17,8 @@ What it does (``--dry-run`` prints the commands instead):
    stretch has moved to ``archive.debian.org``, so the old ``debian.org``
    stretch lines of ``/etc/apt/sources.list`` are commented out (a backup is
    kept) and ``deb http://archive.debian.org/debian stretch main contrib
-   non-free`` is added (shared/research/ev3dev-runtime.md, 1.1); sudo asks for
+   non-free`` is added (Debian moves a release out of its mirrors to the archive
+   when its long-term support ends: stretch in 2022); sudo asks for
    the password on the terminal;
 4. checks that the brick's Python 3.5 imports the runtime (``python3 -m
    ev3bike --version``);

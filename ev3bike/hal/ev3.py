@@ -21,8 +21,8 @@ survives between rides):
    :func:`os.open` and kept open.
 
 After that every call is one :func:`os.pread` or :func:`os.pwrite` at offset 0
-on a kept-open fd: one system call, no ``lseek``, no Python file object. The
-sysfs cost table in ``shared/DESIGN.md`` says why (~0.9 ms per access against
+on a kept-open fd: one system call, no ``lseek``, no Python file object. What a
+sysfs access costs on the brick says why (~0.9 ms per access against
 ~3.6 ms through a file object, ~1 ms for an ev3dev2 property, and
 ``GyroSensor.rate`` reads ``mode`` before ``value0`` every time).
 

@@ -5,15 +5,15 @@ work's duration, unlike ``sleep(period)``). A tick *overruns* when its work
 ends after the next deadline; the next tick then starts at once, late. When a
 tick ends more than a whole period late, the missed deadlines are skipped (the
 grid is kept, the tick number counts ticks run). ``overrun_limit`` overruns in
-a row mean the brick cannot keep up: :attr:`RateKeeper.too_many_overruns`
-becomes true and the ride stops.
+a row (``keeper.streak >= keeper.overrun_limit``) mean the brick cannot keep
+up, and the ride stops.
 
 The clock is ``hw.now()`` / ``hw.sleep_until()``: real on the brick, simulated
 (and faster than real time) with the fake backend, the same code either way.
 
-Slow signals are read on a staggered schedule: :func:`slow_slot` gives the
-slot of a tick, and each slot reads one signal, so no tick does more than one
-slow read.
+Slow signals are read on a staggered schedule: tick ``k`` is in slot
+``k % slow_read_every``, and each slot reads one signal, so no tick does more
+than one slow read.
 
 Python 3.5, standard library only.
 """
@@ -26,11 +26,6 @@ SLOT_BATTERY = 2
 SLOT_FREE = 3
 
 
-def slow_slot(tick, slow_read_every):
-    """The slow-read slot of ``tick``: ``SLOT_DRIVE``, ``SLOT_DIST``, ``SLOT_BATTERY`` or free (>= 3)."""
-    return tick % slow_read_every
-
-
 class RateKeeper(object):
     """Deadlines, lateness, durations and overruns of a fixed-rate loop.
 
@@ -40,7 +35,7 @@ class RateKeeper(object):
     ...     keeper.wait()                       # sleeps until the tick's deadline
     ...     ...                                  # the tick's work
     ...     duration_us, late_us, t_us = keeper.done()
-    ...     if keeper.too_many_overruns: break
+    ...     if keeper.streak >= keeper.overrun_limit: break
     """
 
     def __init__(self, hw, period_s, overrun_limit):
@@ -67,10 +62,6 @@ class RateKeeper(object):
         self.deadline = self.t0
         self.tick = -1
 
-    @property
-    def too_many_overruns(self):
-        return self.streak >= self.overrun_limit
-
     def wait(self):
         """Sleep until the next tick is due; return its number."""
         self.hw.sleep_until(self.deadline)
@@ -78,10 +69,6 @@ class RateKeeper(object):
         self.t_us = int((t - self.t0) * 1e6 + 0.5)
         self.tick += 1
         return self.tick
-
-    def elapsed_us(self):
-        """Start of the current tick since :meth:`start`, microseconds."""
-        return int((self.t_start - self.t0) * 1e6 + 0.5)
 
     def done(self):
         """End the current tick's work: ``(duration_us, late_us, t_us)``; set the next deadline.

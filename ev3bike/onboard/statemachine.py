@@ -21,9 +21,9 @@ waits: the stand holds the lean, so the lean feedback the controller expects
 never comes, and at low speed the scheduled gain's steer term (``K[1] < 0``
 below about 0.5 m/s in gains/default.yaml) would turn the fork into its stop.
 At lift-off the estimate starts from the bike as the stand held it: upright,
-still, the fork at its measured angle, ``x = [0, delta, 0, 0]``. (The sim
-engineer's closed-loop tests found half the seeds falling at lift-off when the
-LQR ran on the stand, as the thesis's Simulink scheme does.)
+still, the fork at its measured angle, ``x = [0, delta, 0, 0]``. (On the simulated
+bike half the seeds fell at lift-off when the LQR ran on the stand, as the
+thesis's Simulink scheme does: ``tests/sim/test_closed_loop.py``.)
 The fork must be near straight then; a turned fork is brought straight on the
 stand first (:mod:`.forkcentring`), and a fork not straight for ``LIFT_WAIT_US``
 while the bike is fast enough ends the ride at once (drive cut, as at an

@@ -37,7 +37,7 @@ class FakeHardware(Hardware):
     device from simulated time ``t`` on raises :class:`DeviceLost` (devices:
     gyro, steer, drive, kickstand, ultrasonic, battery); ``access_cost_s``:
     simulated time each device access takes (0: none; the brick spends ~1 ms
-    per sysfs access, see DESIGN.md), so ticks can be late and overrun.
+    per sysfs access, docs/benchmarks.md), so ticks can be late and overrun.
     """
 
     name = "fake"

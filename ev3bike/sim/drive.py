@@ -1,7 +1,7 @@
 """The drive motor: duty -> forward speed, and the drive encoder.
 
-The thesis measured the bike's forward speed at five drive duties (comment in
-appendix-a.m, NOTES.md "Facts worth knowing"):
+The thesis measured the bike's forward speed at five drive duties (a comment in
+the thesis's Appendix A script):
 
     duty %      60     70     80     90     100
     speed m/s   0.355  0.42   0.46   0.525  0.59

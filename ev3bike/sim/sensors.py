@@ -14,7 +14,7 @@ GYRO_RANGE_DPS = 440
 
 #: The simulated gyro's offset when neither the parameters nor the world give one,
 #: deg/s: the thesis script's commented-out ``offset_gyro = 0.0054`` rad/s
-#: (appendix-a.m, NOTES.md), so a default ride exercises the calibration's
+#: (Appendix A), so a default ride exercises the calibration's
 #: offset removal. lego.yaml's ``gyro_offset_dps: 0`` is the script as it ran.
 DEFAULT_GYRO_OFFSET_DPS = math.degrees(0.0054)
 US_NOTHING_MM = 2550

@@ -102,7 +102,7 @@ class _MotorState(object):
 class SysfsWorld(object):
     """A simulated bike behind a :class:`FakeSysfs` tree; the clock of the Ev3Hardware under test.
 
-    ``bike`` is an :class:`ev3bike.sim.World` (the sim engineer's simulated
+    ``bike`` is an :class:`ev3bike.sim.World` (the simulated
     bike: ``set_duties``, ``advance_to``, and device readings in the bike's
     signs). The world mounts each device with the sign of the tree's
     ``hardware`` section: a motor with sign -1 turns the bike's way for a

@@ -183,7 +183,7 @@ def _add_battery(tree, voltage_uv):
 def build_tree(root, hardware_config, battery_uv=8000000):
     """Write a fake ev3dev sysfs under ``root`` for the devices of a gains file's ``hardware`` section.
 
-    The steer motor is a medium motor, drive and kickstand large ones (issue 3),
+    The steer motor is a medium motor, drive and kickstand large ones (the thesis's bike),
     each at the port the section names; gyros and the ultrasonic sensor are
     ``lego-sensor`` devices at their ports; the battery is
     ``power_supply/lego-ev3-battery``. Device numbers follow the order ev3dev

@@ -1,7 +1,7 @@
 """The design's numbers against the thesis script's reference output, as a table.
 
-Reference: ``shared/seed/reference-corrected*.json``, GNU Octave's output of
-the thesis's Appendix A script (``shared/seed/appendix-a.m``, variant
+Reference: ``tests/data/thesis/reference-corrected*.json``, GNU Octave's output of
+the thesis's Appendix A script (``tests/data/thesis/appendix-a.m``, variant
 ``corrected``) at V = 0.531 (the design speed), 0.3, 0.4 and 0.6 m/s.
 
 Run it to print the maximum relative error of every quantity:
@@ -10,7 +10,6 @@ Run it to print the maximum relative error of every quantity:
 
 The tests in ``test_design_reference.py`` use the same functions.
 """
-import json
 import os
 import sys
 
@@ -18,16 +17,8 @@ import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 REPO = os.path.dirname(os.path.dirname(HERE))
-# Octave's output of the thesis script, copied from the seed material (tests/data/thesis/README.md).
-SEED = os.path.join(REPO, "tests", "data", "thesis")
-
-# speed (m/s) -> reference file
-REFERENCE_FILES = {
-    0.531: "reference-corrected.json",
-    0.3: "reference-corrected-v0.3.json",
-    0.4: "reference-corrected-v0.4.json",
-    0.6: "reference-corrected-v0.6.json",
-}
+sys.path.insert(0, os.path.dirname(HERE))       # tests/: the one loader of the thesis's numbers
+from thesis_reference import REFERENCE_FILES, reference  # noqa: E402
 
 # Our name -> the reference file's key
 QUANTITIES = [
@@ -43,9 +34,7 @@ QUANTITIES = [
 ]
 
 
-def load_reference(speed):
-    with open(os.path.join(SEED, REFERENCE_FILES[speed])) as handle:
-        return json.load(handle)
+load_reference = reference
 
 
 def rel_err(x, ref):

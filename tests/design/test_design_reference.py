@@ -1,10 +1,10 @@
-"""The design against the thesis script's output (Octave, ``shared/seed/reference-corrected*.json``).
+"""The design against the thesis script's output (Octave, ``tests/data/thesis/reference-corrected*.json``).
 
 Reference for every number here: GNU Octave running the repaired Appendix A
-script ``shared/seed/appendix-a.m`` (variant ``corrected``) at V = 0.531, 0.3,
+script ``tests/data/thesis/appendix-a.m`` (variant ``corrected``) at V = 0.531, 0.3,
 0.4 and 0.6 m/s; keys ``K_lqr``, ``K_lqrd``, ``L_kalman_dt_delayed``,
 ``P_kalman_dt``, ``L_kalman_ct``, ``P_kalman_ct``, ``Ad``, ``Bd``,
-``closed_loop_eig_lqrd``. Tolerance 1e-6 relative (issue 2).
+``closed_loop_eig_lqrd``. Tolerance 1e-6 relative.
 """
 import numpy as np
 import pytest

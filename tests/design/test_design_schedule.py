@@ -27,7 +27,7 @@ def test_default_speeds_span_the_range_and_include_the_design_speed(schedule):
 
 
 def test_gain_at_0p3_is_about_twice_the_gain_at_0p531(schedule):
-    """NOTES.md ("Facts worth knowing"): the gain at 0.3 m/s is about twice the gain at 0.531 m/s.
+    """The thesis script's designs (tests/data/thesis): the gain at 0.3 m/s is about twice the gain at 0.531 m/s.
 
     The lean and lean-rate gains dominate u; their ratio and the norm ratio are ~2.
     """
@@ -39,7 +39,7 @@ def test_gain_at_0p3_is_about_twice_the_gain_at_0p531(schedule):
 
 
 def test_open_loop_unstable_closed_loop_stable_everywhere(schedule):
-    """NOTES.md: two unstable real poles near +9 and +3 1/s at 0.531 m/s; the design makes all |z| < 1."""
+    """The open-loop plant (thesis script's output): two unstable real poles near +9 and +3 1/s at 0.531 m/s; the design makes all |z| < 1."""
     d = {d.speed_mps: d for d in schedule.designs}[0.531]
     unstable = sorted(z.real for z in d.open_loop_eig if z.real > 0)
     assert len(unstable) == 2

@@ -1,4 +1,4 @@
-"""Must be true (issue 4): hidden effects in rides through the real runtime are found.
+"""Hidden effects in rides through the real runtime are found.
 
 Every ride is ``python3 -m ev3bike --once --backend fake`` (in-process) with a
 PRBS dither of 0.1 duty on the steer command (0.05 leaves a gain error of 0.8

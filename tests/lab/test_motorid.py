@@ -36,7 +36,7 @@ def test_thesis_tables_arithmetic():
     assert c.tau_c == pytest.approx(1.1350, abs=1e-4)
     # F_a = I_c / tau_c is the script's beta (Appendix A: ba = 0.006689) to 0.2 %
     assert c.result.F_a == pytest.approx(0.006689, rel=2e-3)
-    # NOTES.md: k u / beta = 4.7 rad/s at u = 0.4 against 13.1 measured, about 2.8x
+    # the thesis's motor constants give k u / beta = 4.7 rad/s at u = 0.4; its Table 2.1 measured 13.1, about 2.8x
     assert c.free_speed_model_d40 == pytest.approx(4.67, abs=0.01)
     assert c.mismatch == pytest.approx(2.8, abs=0.05)
     assert "2.8x" in c.summary()

@@ -1,25 +1,22 @@
 """Helpers for the onboard tests: paths, a gains document from the thesis reference, writing it."""
-import copy
-import json
 import os
 
 import yaml
 
+from thesis_reference import reference
+
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 DEFAULT_GAINS = os.path.join(REPO, "gains", "default.yaml")
-# Octave's output of the thesis script, copied from the seed material (tests/data/thesis/README.md).
-SEED = os.path.join(REPO, "tests", "data", "thesis")
 
 
 def reference_gains_document():
     """A one-entry gains document from the thesis script's output at 0.531 m/s.
 
     Ad, Bd (its first column: u), K (lqrd) and L (kalman 'delayed') are
-    Octave's numbers in ``shared/seed/reference-corrected.json``; the machine,
+    Octave's numbers in ``tests/data/thesis/reference-corrected.json``; the machine,
     hardware and excitation sections are docs/architecture.md's example.
     """
-    with open(os.path.join(SEED, "reference-corrected.json")) as f:
-        ref = json.load(f)
+    ref = reference(0.531)
     return {
         "format": "ev3bike-gains/1",
         "provenance": {"tool": "tests", "params": "lego", "forced": False},

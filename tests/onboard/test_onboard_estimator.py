@@ -23,7 +23,7 @@ def test_predictor_matches_filterpy_with_the_same_fixed_gain(gains_file):
     filterpy's steady-state pair does x <- x + Kf (z - H x) then x <- F x + B u,
     so x[k+1|k] = Ad x + Ad Kf (y - C x) + Bd u: the predictor gain is L = Ad Kf,
     i.e. Kf = Ad^-1 L. Matrices: the thesis script's output at 0.531 m/s
-    (shared/seed/reference-corrected.json), loaded through the gains loader.
+    (tests/data/thesis/reference-corrected.json), loaded through the gains loader.
     """
     g = load_gains(gains_file())
     e = g.schedule[0]

@@ -1,7 +1,7 @@
 """The fixed-rate loop: absolute deadlines, lateness, durations, overruns, staggered slow reads."""
 import pytest
 
-from ev3bike.onboard.loop import RateKeeper, slow_slot
+from ev3bike.onboard.loop import RateKeeper
 
 
 class Clock(object):
@@ -45,7 +45,7 @@ def test_overruns_lateness_and_the_streak():
         keeper.wait()
         clock.t += w
         records.append(keeper.done())
-        if keeper.too_many_overruns:
+        if keeper.streak >= keeper.overrun_limit:
             break
     durations = [r[0] for r in records]
     assert [r[2] for r in records] == [0, 10000, 23000, 30000, 40000, 52000, 64000]
@@ -53,7 +53,7 @@ def test_overruns_lateness_and_the_streak():
     assert durations == [2000, 13000, 2000, 2000, 12000, 12000, 12000]
     # tick 1 ran 3 ms past its successor's deadline: tick 2 starts 3 ms late, catches up.
     assert lates == [0, 0, 3000, 0, 0, 2000, 4000]
-    assert keeper.overruns == 4 and keeper.streak == 3 and keeper.too_many_overruns
+    assert keeper.overruns == 4 and keeper.streak == 3 == keeper.overrun_limit
 
 
 def test_more_than_a_period_behind_skips_missed_deadlines():
@@ -69,8 +69,3 @@ def test_more_than_a_period_behind_skips_missed_deadlines():
     duration, late, t_us = keeper.done()
     assert t_us == 35000
     assert late == 5000
-
-
-def test_slow_slots_cycle_once_per_period():
-    slots = [slow_slot(k, 10) for k in range(30)]
-    assert slots[:10] == list(range(10)) and slots[10:20] == list(range(10))

@@ -119,7 +119,7 @@ def test_summary_and_fault_status(tmp_path, gains_doc):
     assert hw.calls[-1] == "close" and hw.last_duty("steer") == 0
 
 
-def test_motor_step_dispatches_to_the_lab_engineers_module(tmp_path):
+def test_motor_step_dispatches_to_the_motor_step_experiment(tmp_path):
     status = main(["motor-step", "--duty", "40,-40", "--backend", "fake", "--step-s", "0.2", "--rest-s", "0.1",
                    "--log-dir", str(tmp_path)], out=io.StringIO(), err=io.StringIO())
     assert status == 0

@@ -1,4 +1,4 @@
-"""The LEGO bike, against Octave's run of the thesis's own script (shared/seed/appendix-a.m, corrected)."""
+"""The LEGO bike, against Octave's run of the thesis's own script (tests/data/thesis/appendix-a.m, corrected)."""
 import numpy as np
 import pytest
 
@@ -57,7 +57,7 @@ def test_open_loop_eigenvalues(lego, thesis_reference):
 
 
 def test_two_unstable_poles_at_the_design_speed(lego):
-    # NOTES.md: about +9.0 and +3.0 1/s at 0.531 m/s
+    # the thesis script's output: about +9.0 and +3.0 1/s at 0.531 m/s
     eig = np.sort(state_space(lego, 0.531).eigenvalues.real)
     assert eig[-1] == pytest.approx(9.02, abs=0.01) and eig[-2] == pytest.approx(2.97, abs=0.01)
 

@@ -1,10 +1,9 @@
 """Cross-check against the thesis's own script run live in GNU Octave, at speeds the stored
-reference files do not cover (``shared/seed/appendix-a.m corrected V``; NOTES.md says how).
+reference files do not cover (``tests/data/thesis/appendix-a.m corrected V``).
 
 Skipped when Octave with its control package is not installed (``.ci/run`` installs them).
 """
 import json
-import os
 import shutil
 import subprocess
 
@@ -14,12 +13,9 @@ import pytest
 from ev3bike.design.schedule import DesignSettings, design_at
 from ev3bike.physics import load_params, state_space
 
-SEED = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))), "shared", "seed")
-
-SCRIPT = os.path.join(SEED, "appendix-a.m")
+from thesis_reference import SCRIPT
 pytestmark = [
     pytest.mark.skipif(shutil.which("octave") is None, reason="GNU Octave is not installed (apt-get install octave octave-control)"),
-    pytest.mark.skipif(not os.path.exists(SCRIPT), reason="the thesis script is not beside the repository (../shared/seed/appendix-a.m)"),
 ]
 
 

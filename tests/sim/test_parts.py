@@ -10,7 +10,7 @@ from ev3bike.sim.drive import DriveMotor, table_speed_mps
 from ev3bike.sim.kickstand import Kickstand
 from ev3bike.sim.noise import HeldNoise
 
-# The thesis's drive table (appendix-a.m comment; shared/seed/NOTES.md "Facts worth knowing").
+# The thesis's drive table (a comment in its Appendix A script).
 TABLE_PCT = (60, 70, 80, 90, 100)
 TABLE_MPS = (0.355, 0.42, 0.46, 0.525, 0.59)
 
