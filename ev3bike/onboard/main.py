@@ -39,12 +39,12 @@ import importlib.util
 import os
 import select
 import signal
-import struct
 import sys
 
 import ev3bike
 from ev3bike.errors import UserError
 from ev3bike.hal.interface import DeviceLost
+from ev3bike.onboard.buttons import BUTTONS_EVENT, KEY_BACKSPACE, KEY_ENTER, Buttons, ButtonWatch, drain
 from ev3bike.onboard.gains import load_gains
 from ev3bike.onboard.statemachine import NORMAL_REASONS, Ride, StopRequest
 
@@ -55,13 +55,6 @@ GAINS_NAME = os.path.join("gains", "default.yaml")
 DEFAULT_GAINS = os.path.join(ROOT, GAINS_NAME)
 #: Ride logs go here by default, relative to the current directory.
 DEFAULT_LOG_DIR = "logs"
-
-#: The brick's buttons (ev3dev-stretch); KEY_ENTER is the centre button.
-BUTTONS_EVENT = "/dev/input/by-path/platform-gpio_keys-event"
-_EV_KEY = 1
-_KEY_ENTER = 28
-# struct input_event: struct timeval (two C longs), __u16 type, __u16 code, __s32 value.
-_EVENT = struct.Struct("llHHi")
 
 #: The signals that stop a ride (and the program): name -> exit status 128 + signal number.
 _SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
@@ -118,6 +111,10 @@ def build_parser(with_fake=None):
                         help="where ride logs go (default: logs/ in the current directory)")
     parser.add_argument("--time-limit", type=_time_limit, default=None, metavar="S",
                         help="ride length in seconds, or 'none' (default: machine.time_limit_s)")
+    parser.add_argument("--buttons", metavar="DEV", default=None,
+                        help="the buttons' input device, taken (EVIOCGRAB) while the program runs: centre "
+                             "= ride again, Back = stop the ride / quit (default on the ev3 backend: "
+                             "%s; the fake backend: none)" % BUTTONS_EVENT)
     if with_fake is not None:
         with_fake.add_arguments(parser)
     return parser
@@ -259,23 +256,22 @@ def summary(result, simulated_clock=False):
     return lines
 
 
-def _open_button():
-    try:
-        return os.open(BUTTONS_EVENT, os.O_RDONLY | os.O_NONBLOCK)
-    except OSError:
-        return None
+def wait_for_go(stdin, buttons, out):
+    """Block until Enter on ``stdin`` or the centre button; False for ``q``, Back, or when neither can come.
 
-
-def wait_for_go(stdin, button_fd, out):
-    """Block until Enter on ``stdin`` or a centre-button press; False when neither can come any more."""
+    ``buttons`` is a :class:`~ev3bike.onboard.buttons.Buttons` or None. After a
+    go both sources are drained (:func:`~ev3bike.onboard.buttons.drain`): under
+    brickrun one press arrives on the device and as a key on the console.
+    """
     stdin_fd = None
     if stdin is not None:
         try:
             stdin_fd = stdin.fileno()
         except (AttributeError, ValueError, OSError):
             stdin_fd = None
-    out.write("Press Enter%s to ride again (gains file reloaded), q then Enter or Ctrl-C to quit.\n"
-              % (" or the centre button" if button_fd is not None else ""))
+    button_fd = buttons.fd if buttons is not None else None
+    out.write("Press Enter%s to ride again (gains file reloaded), q then Enter%s or Ctrl-C to quit.\n"
+              % ((" or the centre button", ", Back") if button_fd is not None else ("", "")))
     out.flush()
     while stdin_fd is not None or button_fd is not None:
         fds = [fd for fd in (stdin_fd, button_fd) if fd is not None]
@@ -290,17 +286,45 @@ def wait_for_go(stdin, button_fd, out):
             elif line.strip().lower() in ("q", "quit", "exit"):
                 return False
             else:
+                drain(stdin, buttons)
                 return True
         if button_fd is not None and button_fd in ready:
-            try:
-                data = os.read(button_fd, _EVENT.size * 16)
-            except OSError:
-                data = b""
-            for i in range(0, len(data) - _EVENT.size + 1, _EVENT.size):
-                _, _, kind, code, value = _EVENT.unpack_from(data, i)
-                if kind == _EV_KEY and code == _KEY_ENTER and value == 1:
-                    return True
+            codes = buttons.read_presses()
+            if KEY_BACKSPACE in codes:
+                return False
+            if KEY_ENTER in codes:
+                drain(stdin, buttons)
+                return True
+            if buttons.eof:
+                button_fd = None
     return False
+
+
+def _same_file(a, b):
+    """True when two streams write to the same file (an ssh terminal's stdout and stderr)."""
+    try:
+        sa, sb = os.fstat(a.fileno()), os.fstat(b.fileno())
+    except (AttributeError, ValueError, OSError):
+        return a is b
+    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+
+
+def report(out, err, text):
+    """A line the user must see, on stderr and, when that is elsewhere, on stdout too.
+
+    Started from Brickman, stdout is the brick's screen (brickrun attaches the
+    console unless ``-r``, ``doc/brickrun.rst``) and stderr goes to
+    ``<program>.err.log`` (brickman ``FileBrowserController.vala``): without
+    the copy a missing device or a bad gains file would leave the screen
+    silent. Over ssh both are the terminal, and the line appears once.
+    """
+    line = "ev3bike: %s\n" % text
+    for stream in (err,) if _same_file(out, err) else (err, out):
+        try:
+            stream.write(line)
+            stream.flush()
+        except (OSError, ValueError):
+            pass
 
 
 def _exit_status(result):
@@ -309,12 +333,12 @@ def _exit_status(result):
     return 0 if result.reason in NORMAL_REASONS and not result.fault else 1
 
 
-def _motor_step(argv, err):
+def _motor_step(argv, out, err):
     from ev3bike.onboard import motorstep
     try:
         return motorstep.main(argv)
     except UserError as exc:
-        err.write("ev3bike: error: %s\n" % exc)
+        report(out, err, "error: %s" % exc)
         return 2
 
 
@@ -330,7 +354,7 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
     err = err or sys.stderr
     stdin = sys.stdin if stdin is None else stdin
     if argv and argv[0] == "motor-step":
-        return _motor_step(argv[1:], err)
+        return _motor_step(argv[1:], out, err)
     if "--version" in argv:
         out.write("ev3bike %s\n" % ev3bike.__version__)
         return 0
@@ -342,19 +366,23 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
     except SystemExit as exc:        # argparse: --help, --version, a usage error
         return exc.code
     except UserError as exc:
-        err.write("ev3bike: error: %s\n" % exc)
+        report(out, err, "error: %s" % exc)
         return 2
     _warn(err, gains)
 
     hw = None
-    button_fd = None
+    buttons = None
     status = 1
     signals = _Signals()
     try:
         with signals:
             hw = hardware_factory(args, backend) if hardware_factory else make_hardware(args, backend, fake)
-            if backend == "ev3" and not args.once:
-                button_fd = _open_button()
+            if args.buttons is not None or backend == "ev3":
+                # Taken for the program's whole life (module ev3bike.onboard.buttons): Brickman and
+                # brickrun's stop button no longer act on a press; Back is this program's stop.
+                buttons = Buttons.open(args.buttons or BUTTONS_EVENT)
+                if buttons is None and args.buttons is not None:
+                    raise UserError("--buttons %s: cannot open it" % args.buttons)
             simulated = bool(getattr(hw, "simulated_clock", False))
             opened = None
             while True:
@@ -370,12 +398,17 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
                     shown = fake.redact_argv(argv)      # a hidden effect stays hidden from the lab
                 header = [("command", " ".join(["python3 -m ev3bike"] + list(shown)))]
                 signals.request = request
+                watch = ButtonWatch(buttons, request) if buttons is not None else None
                 try:
                     result = Ride(hw, gains, args.log_dir,
                                   time_limit_s="gains" if args.time_limit is None else args.time_limit,
                                   stop_request=request, header_extra=header).run()
                 finally:
                     signals.request = None
+                    if watch is not None:
+                        watch.stop()
+                # Presses and keys that came during the ride are not a go for the next one.
+                drain(stdin, buttons)
                 status = _exit_status(result)
                 _say(out, summary(result, simulated))
                 if request.reason in _SIGNAL_EXIT and result.reason not in _SIGNAL_EXIT:
@@ -384,19 +417,19 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
                 if args.once or result.reason in _SIGNAL_EXIT:
                     return status
                 while True:
-                    if not wait_for_go(stdin, button_fd, out):
+                    if not wait_for_go(stdin, buttons, out):
                         return status
                     try:
                         gains = load_gains(args.gains)
                         _warn(err, gains)
                         break
                     except UserError as exc:
-                        err.write("ev3bike: error: %s (fix it and press Enter again)\n" % exc)
+                        report(out, err, "error: %s (fix it and press Enter again)" % exc)
     except UserError as exc:
-        err.write("ev3bike: error: %s\n" % exc)
+        report(out, err, "error: %s" % exc)
         return 2
     except DeviceLost as exc:
-        err.write("ev3bike: device lost: %s\n" % exc)
+        report(out, err, "device lost: %s" % exc)
         return 1
     except _Quit as exc:
         return _SIGNAL_EXIT[exc.name]
@@ -408,8 +441,8 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
                 hw.close()
             except Exception:
                 pass
-        if button_fd is not None:
-            os.close(button_fd)
+        if buttons is not None:
+            buttons.close()
 
 
 def _warn(err, gains):
