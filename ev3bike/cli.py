@@ -34,7 +34,20 @@ def build_parser():
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMAND_MODULES:
         importlib.import_module(name).register(subparsers)
+    for p in all_parsers(parser):
+        # an abbreviation (--effect for --effects) is refused, not silently taken for another option
+        p.allow_abbrev = False
     return parser
+
+
+def all_parsers(parser):
+    """``parser`` and every subcommand's parser under it, depth first."""
+    out = [parser]
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for sub in dict.fromkeys(action.choices.values()):
+                out += all_parsers(sub)
+    return out
 
 
 def main(argv=None):

@@ -4,6 +4,11 @@ import os
 from ev3bike.errors import UserError
 
 
+MODEL_HELP = "a model file (YAML, lab add writes one) or a parameters name (default: lego, the nominal model)"
+CANDIDATE_HELP = ("a candidate effect to try (repeatable, e.g. --effect deadzone --effect lag; "
+                  "default: the whole library, docs/effects.md)")
+
+
 def register(subparsers):
     lab = subparsers.add_parser("lab", help="the model lab: compare a model with a ride log, find the missing effect",
                                 description="Compare a model with a logged ride by k-step-ahead prediction, "
@@ -12,23 +17,25 @@ def register(subparsers):
     lab.set_defaults(func=lambda args: (lab.print_help(), 2)[1])
 
     p = sub.add_parser("compare", help="k-step fit %%, innovations, residual tests, plots")
-    p.add_argument("log")
-    p.add_argument("--model", help="model file (YAML) or parameters name (default: lego, nominal)")
+    p.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    p.add_argument("--model", metavar="MODEL", help=MODEL_HELP)
     p.add_argument("--plots", metavar="DIR", help="write PNG plots here")
     p.add_argument("--force", action="store_true", help="replace files that exist and are not plots (docs/outputs.md)")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("diagnose", help="where the error concentrates and which effect is missing")
-    p.add_argument("log")
-    p.add_argument("--model")
-    p.add_argument("--effects", help="comma-separated candidates (default: the whole library)")
+    p.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    p.add_argument("--model", metavar="MODEL", help=MODEL_HELP)
+    p.add_argument("--effect", action="append", default=[], metavar="NAME", help=CANDIDATE_HELP)
     p.set_defaults(func=cmd_diagnose)
 
     p = sub.add_parser("add", help="fit an effect and write the model with it added")
-    p.add_argument("log")
-    p.add_argument("--effect", required=True)
-    p.add_argument("--model")
-    p.add_argument("--out", required=True, help="the new model file (YAML); never one of the inputs "
+    p.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    p.add_argument("--effect", required=True, metavar="NAME[:PARAM=VALUE]",
+                   help="the effect to add: a name (deadzone) is fitted on LOG; with its parameter "
+                        "(deadzone:width=0.08) it is added as given")
+    p.add_argument("--model", metavar="MODEL", help=MODEL_HELP)
+    p.add_argument("--out", required=True, metavar="FILE", help="the new model file (YAML); never one of the inputs "
                                                 "or a log, an existing file only with --force")
     p.add_argument("--force", action="store_true", help="replace an existing --out (docs/outputs.md)")
     p.set_defaults(func=cmd_add)
@@ -45,8 +52,7 @@ def register(subparsers):
     p.add_argument("--out", metavar="HTML", default=None,
                    help="the page to write: a .html file, or a folder to write report.html in "
                         "(default: LOG with -report.html)")
-    p.add_argument("--effects", metavar="A,B,...", default=None,
-                   help="the candidates the diagnosis tries (default: the whole library)")
+    p.add_argument("--effect", action="append", default=[], metavar="NAME", help=CANDIDATE_HELP)
     p.add_argument("--no-diagnose", action="store_true", help="leave the diagnosis out (faster)")
     p.add_argument("--force", action="store_true",
                    help="replace an existing --out that is not a report page (docs/outputs.md)")
@@ -93,20 +99,29 @@ def cmd_compare(args):
     return 0
 
 
-def _effect_names(text, option="--effects"):
-    if not text:
+def _candidates(specs):
+    """The names given with ``--effect`` (None: the whole library); an unknown one or one with a
+    parameter value is refused in one line."""
+    if not specs:
         return None
     from ev3bike.physics.effects import EFFECTS
-    names = [e.strip() for e in text.split(",")]
-    bad = [e for e in names if e not in EFFECTS]
-    if bad:
-        raise UserError("%s: unknown effect %r (known: %s)" % (option, bad[0], ", ".join(EFFECTS)))
+    names = []
+    for spec in specs:
+        name, colon, rest = spec.partition(":")
+        name = name.strip()
+        if name not in EFFECTS:
+            raise UserError("--effect %s: unknown effect (known: %s)" % (name, ", ".join(EFFECTS)))
+        if colon and rest.strip():
+            raise UserError("--effect %s: the diagnosis fits each candidate's parameter, give the name only "
+                            "(--effect %s); to add it as given: ev3bike lab add LOG --effect %s --out FILE"
+                            % (spec, name, spec))
+        names.append(name)
     return names
 
 
 def cmd_diagnose(args):
     from ev3bike.lab.diagnose import diagnose
-    d = diagnose(_log(args.log), _model(args.model), effects=_effect_names(args.effects))
+    d = diagnose(_log(args.log), _model(args.model), effects=_candidates(args.effect))
     print(d.summary())
     return 0
 
@@ -114,16 +129,26 @@ def cmd_diagnose(args):
 def cmd_add(args):
     from ev3bike.lab.add import fit_and_add, write_model
     from ev3bike.outputs import check_output
+    from ev3bike.physics.effects import EFFECTS, parse_effect
     out = check_output(args.out, "--out", _inputs(args), force=args.force)
+    name, colon, rest = args.effect.partition(":")
+    if name.strip() not in EFFECTS:
+        raise UserError("--effect %s: unknown effect (known: %s)" % (name.strip(), ", ".join(EFFECTS)))
     log = _log(args.log)
     model = _model(args.model)
     inputs = _inputs(args) + [model.params.source]
     out = check_output(args.out, "--out", inputs, force=args.force)
-    new, f = fit_and_add(log, model, args.effect)
-    # Checked again: the fit takes a while, and the rule holds at the moment of writing.
-    out = check_output(args.out, "--out", inputs, force=args.force)
-    write_model(new, out, [f], log.source)
-    print("fitted %s; held-out k-step error %+.1f %%" % (f.describe(), -100 * f.reduction))
+    if colon and rest.strip():
+        effect = parse_effect(args.effect)
+        new = model.with_effect(effect)
+        write_model(new, out, [], log.source)
+        print("added %s as given (not fitted)" % effect.spec())
+    else:
+        new, f = fit_and_add(log, model, name.strip())
+        # Checked again: the fit takes a while, and the rule holds at the moment of writing.
+        out = check_output(args.out, "--out", inputs, force=args.force)
+        write_model(new, out, [f], log.source)
+        print("fitted %s; held-out k-step error %+.1f %%" % (f.describe(), -100 * f.reduction))
     print("wrote %s (model %s)" % (args.out, new.name))
     return 0
 
@@ -149,7 +174,7 @@ def cmd_report(args):
                        replaces=is_report)
     log = _log(args.log)
     r = report(log, [_model(m) for m in args.model], out, sources=args.model,
-               diagnose_models=None if args.no_diagnose else "first-last", effects=_effect_names(args.effects))
+               diagnose_models=None if args.no_diagnose else "first-last", effects=_candidates(args.effect))
     for h in r.headlines:
         print(h)
     print("wrote %s" % r.path)

@@ -94,7 +94,7 @@ def _time_limit(text):
 def build_parser(with_fake=None):
     """The ride's parser; ``with_fake`` is the fake-backend module whose options to add."""
     parser = argparse.ArgumentParser(
-        prog="python3 -m ev3bike",
+        prog="python3 -m ev3bike", allow_abbrev=False,
         description="Ride the self-balancing EV3 bike: calibrate -> run -> stop at 100 Hz. "
                     "Also: 'python3 -m ev3bike motor-step --duty 40,50,60,70'.")
     parser.add_argument("--version", action="version", version="ev3bike " + ev3bike.__version__)
@@ -147,8 +147,11 @@ def simulator_backend():
     return importlib.import_module(SIMULATOR)
 
 
-def resolve_backend(name, sysfs_root, err=None):
-    """``"ev3"`` or ``"fake"`` for ``--backend name``; a UserError when the fake one is wanted but absent."""
+def resolve_backend(name, sysfs_root, err=None, doing="riding"):
+    """``"ev3"`` or ``"fake"`` for ``--backend name``; a UserError when the fake one is wanted but absent.
+
+    ``doing``: what the note on stderr says the program does on the simulated bike ("riding").
+    """
     if name == "ev3" or name == "auto" and ev3_present(sysfs_root):
         return "ev3"
     where = os.path.join(sysfs_root or "/sys", "class", "tacho-motor")
@@ -159,8 +162,8 @@ def resolve_backend(name, sysfs_root, err=None):
         return "fake"
     if not fake_available():
         raise UserError("no ev3dev motors in %s, and %s: plug the motors in" % (where, absent))
-    (err or sys.stderr).write("ev3bike: no ev3dev motors in %s: riding the simulated bike "
-                              "(fake backend)\n" % where)
+    (err or sys.stderr).write("ev3bike: no ev3dev motors in %s: %s the simulated bike "
+                              "(fake backend)\n" % (where, doing))
     return "fake"
 
 

@@ -109,6 +109,32 @@ def _new_path(log_dir):
     return path
 
 
+def build_parser(with_fake=None):
+    """The parser of ``python3 -m ev3bike motor-step``; ``with_fake``: the fake backend's module, whose
+    options to add."""
+    from ev3bike.onboard import main as ride_main
+    parser = argparse.ArgumentParser(prog="python3 -m ev3bike motor-step", allow_abbrev=False,
+                                     description="Steer-motor step responses (thesis 2.4): free shaft, "
+                                                 "then with the inertial bar.")
+    parser.add_argument("--duty", required=True, help="duties in %%, comma-separated, e.g. 40,50,60,70")
+    parser.add_argument("--step-s", type=float, default=1.0, help="length of each step, s (bar: 6)")
+    parser.add_argument("--rest-s", type=float, default=1.0, help="motor off between steps, s")
+    parser.add_argument("--sample-s", type=float, default=0.002, help="encoder sampling period, s")
+    parser.add_argument("--gains", default=None, metavar="FILE",
+                        help="gains file, for the ports and signs (default: as the ride's: ./gains/default.yaml, "
+                             "else the one beside the package)")
+    parser.add_argument("--backend", choices=("auto", "ev3", "fake"), default="auto",
+                        help="ev3: the brick; fake: the simulated bike; auto: ev3 when there are "
+                             "ev3dev motors in sysfs (default)")
+    parser.add_argument("--sysfs-root", metavar="DIR", default=None,
+                        help="directory standing for /sys (a fake ev3dev tree, for tests)")
+    parser.add_argument("--log-dir", metavar="DIR", default=ride_main.DEFAULT_LOG_DIR,
+                        help="where the step log goes (default: logs/ in the current directory)")
+    if with_fake is not None:
+        with_fake.add_arguments(parser)
+    return parser
+
+
 def main(argv=None):
     """``python3 -m ev3bike motor-step ...``; returns the exit status."""
     from ev3bike.onboard import main as ride_main
@@ -118,25 +144,15 @@ def main(argv=None):
     pre = argparse.ArgumentParser(add_help=False)
     pre.add_argument("--backend", default="auto")
     pre.add_argument("--sysfs-root", default=None)
+    pre.add_argument("-h", "--help", action="store_true")
     known, _ = pre.parse_known_args(argv)
-    backend = ride_main.resolve_backend(known.backend, known.sysfs_root)
-    fake = None
-    parser = argparse.ArgumentParser(prog="python3 -m ev3bike motor-step",
-                                     description="Steer-motor step responses (thesis 2.4): free shaft, "
-                                                 "then with the inertial bar.")
-    parser.add_argument("--duty", required=True, help="duties in %%, comma-separated, e.g. 40,50,60,70")
-    parser.add_argument("--step-s", type=float, default=1.0, help="length of each step, s (bar: 6)")
-    parser.add_argument("--rest-s", type=float, default=1.0, help="motor off between steps, s")
-    parser.add_argument("--sample-s", type=float, default=0.002, help="encoder sampling period, s")
-    parser.add_argument("--gains", default=None,
-                        help="gains file, for the ports and signs (default: as the ride's: ./gains/default.yaml, "
-                             "else the one beside the package)")
-    parser.add_argument("--backend", choices=("auto", "ev3", "fake"), default="auto")
-    parser.add_argument("--sysfs-root", default=None)
-    parser.add_argument("--log-dir", default=ride_main.DEFAULT_LOG_DIR)
-    if backend == "fake":
-        fake = ride_main.simulator_backend()
-        fake.add_arguments(parser)
+    if known.help:
+        # Help needs no hardware (and says nothing about riding): the simulator's options too where installed.
+        backend = "fake" if known.backend != "ev3" and ride_main.fake_available() else "ev3"
+    else:
+        backend = ride_main.resolve_backend(known.backend, known.sysfs_root, doing="stepping the steer motor of")
+    fake = ride_main.simulator_backend() if backend == "fake" else None
+    parser = build_parser(fake)
     args = parser.parse_args(argv)
     hw = None
     log = None

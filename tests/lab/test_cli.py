@@ -24,7 +24,7 @@ def test_compare_add_compare_report(deadzone_ride, tmp_path, capsys):
     assert "10-step" in out and "innovations" in out and "Ljung-Box" in out
     assert len(os.listdir(str(tmp_path / "plots"))) == 3
 
-    assert main(["lab", "diagnose", deadzone_ride, "--effects", "deadzone,gain,lag"]) == 0
+    assert main(["lab", "diagnose", deadzone_ride, "--effect", "deadzone", "--effect", "gain", "--effect", "lag"]) == 0
     out = capsys.readouterr().out
     assert "verdict: missing effect: deadzone" in out
     assert "steer-rate reversal" in out and "battery below median" in out
@@ -73,3 +73,18 @@ def test_python_face(deadzone_ride):
     nominal = float(np.mean(lab_compare(log, load_model("lego"), horizons=(1, 10)).fit[10]))
     assert est.score(log) > nominal
     assert est.predict(log).yhat[10].shape == (len(log), 2)
+
+
+def test_one_effect_syntax_everywhere(tmp_path, capsys, deadzone_ride):
+    # name:param=value, as the ride's --effect: lab add adds it as given ...
+    out = str(tmp_path / "given.yaml")
+    assert main(["lab", "add", deadzone_ride, "--effect", "deadzone:width=0.05", "--out", out]) == 0
+    assert "as given (not fitted)" in capsys.readouterr().out
+    assert yaml.safe_load(open(out))["effects"] == [{"name": "deadzone", "width": 0.05}]
+    assert [e.values for e in load_model(out).effects] == [{"width": 0.05}]
+    # ... and diagnose, which fits every candidate, says in one line to give the name
+    assert main(["lab", "diagnose", deadzone_ride, "--effect", "deadzone:width=0.05"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "give the name only (--effect deadzone)" in err
+    assert main(["lab", "diagnose", deadzone_ride, "--effect", "nosuch"]) == 2
+    assert "unknown effect" in capsys.readouterr().err

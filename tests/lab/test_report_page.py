@@ -27,7 +27,7 @@ def page(ride_dir, tmp_path_factory):
     model.write_text(DZ_MODEL)
     out = d / "page.html"
     assert main(["lab", "report", log, "--model", "lego", "--model", str(model), "--out", str(out),
-                 "--effects", "deadzone,gain"]) == 0
+                 "--effect", "deadzone", "--effect", "gain"]) == 0
     return out
 
 
