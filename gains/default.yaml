@@ -9,7 +9,7 @@ provenance:                       # where these numbers came from (the brick doe
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
   params_sha256: "f4294029bd7d6178b1cdcb2a97b03343072c3ee943607011e0cf82b25f4cce50" # SHA-256 of the parameters file's bytes
-  date: "2026-12-13T03:30:08Z"    # UTC, when this file was written
+  date: "2026-12-15T19:55:19Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [10.0, 0.0, 0.0, 0.0]
@@ -25,6 +25,7 @@ provenance:                       # where these numbers came from (the brick doe
     - [0.0, 5.0e-05]
   forced: false                   # true: written with --force despite a failed stability check
 sample_time_s: 0.01               # s, the control period the gains are designed for
+controller: {kind: lqr}           # the law: u = -K x (thesis 3.1; docs/gains.md)
 output_matrix:                    # y = C x, y = [steer rad, gyro rad/s] (gyro gain 0.985)
   - [0.0, 1.0, 0.0, 0.0]
   - [0.0, 0.0, 0.985, 0.0]

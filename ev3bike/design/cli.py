@@ -21,6 +21,12 @@ def register(subparsers):
                        help="design at this one speed (m/s) only")
     parser.add_argument("--speeds", metavar="LIST", default=None,
                        help="comma-separated speeds in m/s (default: the parameters' design.speeds)")
+    parser.add_argument("--thesis", action="store_true",
+                        help="the thesis's design only: no latency, no duty-change cost, Rn as given "
+                             "(controller kind lqr)")
+    parser.add_argument("--latency-ms", metavar="MS", default=None,
+                        help="sensor read -> duty write on the brick, ms, in [0, Ts) "
+                             "(default: the parameters' design.latency_s)")
     parser.add_argument("--out", metavar="FILE", default=None,
                         help="gains file to write (default: gains/<name>.yaml under the current directory); "
                              "an existing gains file is regenerated, any other existing file needs --force")
@@ -49,6 +55,23 @@ def speeds_from_args(args):
     return None
 
 
+def latency_from_args(args, params):
+    """``--latency-ms`` as seconds, or None for the parameters' own; UserError if out of [0, Ts)."""
+    if args.latency_ms is None:
+        return None
+    if args.thesis:
+        raise UserError("--latency-ms and --thesis: the thesis's design has no latency; give one or the other")
+    try:
+        ms = float(args.latency_ms)
+    except ValueError:
+        raise UserError("--latency-ms: %r is not a number of milliseconds" % args.latency_ms)
+    ts_ms = 1000.0 * params.design.sample_time_s
+    if not (0.0 <= ms < ts_ms):
+        raise UserError("--latency-ms: %r ms must be in [0, %g) (the duty is written within the tick)"
+                        % (args.latency_ms, ts_ms))
+    return ms / 1000.0
+
+
 def design_json(schedule, out_path, forced):
     """The object ``ev3bike design --json`` prints (plain lists, per speed in schedule order)."""
     import numpy as np
@@ -60,6 +83,11 @@ def design_json(schedule, out_path, forced):
         "speeds": [d.speed_mps for d in ds],
         "K_lqr": [d.K_lqr.tolist() for d in ds],
         "K": [d.K.tolist() for d in ds],
+        "controller_kind": schedule.settings.kind,
+        "latency_s": schedule.settings.latency_s,
+        "duty_change_weight": schedule.settings.duty_change_weight,
+        "K_u": [d.K_u for d in ds],
+        "Bd_prev": [d.Bd_prev.tolist() for d in ds],
         "L": [d.L.tolist() for d in ds],
         "P": [d.P.tolist() for d in ds],
         "Ad": [d.Ad.tolist() for d in ds],
@@ -89,9 +117,11 @@ def summary(schedule, out_path, forced):
     import numpy as np
     p = schedule.params
     s = schedule.settings
-    lines = ["%s (%s, sha256 %s...): Ts = %g s, Q diag %s, R = %g"
+    lines = ["%s (%s, sha256 %s...): Ts = %g s, Q diag %s, R = %g; controller %s%s"
              % (p.name, p.source, p.sha256[:12], s.sample_time_s,
-                "[" + ", ".join("%g" % q for q in np.diag(s.Q)) + "]", float(s.R[0, 0])),
+                "[" + ", ".join("%g" % q for q in np.diag(s.Q)) + "]", float(s.R[0, 0]), s.kind,
+                "" if s.kind == "lqr" else " (latency %g ms, duty-change weight %g, Rn diag [%.3g, %.3g])"
+                % (1000.0 * s.latency_s, s.duty_change_weight, s.Rn[0, 0], s.Rn[1, 1])),
              "%-9s %-44s  %-31s %-15s %s" % ("speed m/s", "K (lqrd, u = -K x)", "|eig(Ad - Bd K)|",
                                              "max|eig(Ad-LC)|", "open-loop eig of A (1/s)")]
     for d in schedule.designs:
@@ -115,6 +145,10 @@ def summary(schedule, out_path, forced):
 
 def regenerate_command(args, out_path):
     parts = ["ev3bike", "design", args.params]
+    if args.thesis:
+        parts.append("--thesis")
+    if args.latency_ms is not None:
+        parts += ["--latency-ms", str(args.latency_ms)]
     if args.speed is not None:
         parts += ["--speed", str(args.speed)]
     if args.speeds is not None:
@@ -127,7 +161,7 @@ def regenerate_command(args, out_path):
 
 def run(args):
     from ev3bike.design.gainsfile import write_gains
-    from ev3bike.design.schedule import design_schedule
+    from ev3bike.design.schedule import DesignSettings, design_schedule
     from ev3bike.physics import load_params
     from ev3bike.outputs import check_output, is_gains_file, is_png
     inputs = [args.params]
@@ -140,7 +174,8 @@ def run(args):
         raise ConfigError("steer_motor", "%s has no steer motor: the gains file's input u is the steer motor's "
                           "duty fraction, so the design needs a steer_motor section" % params.source)
     speeds = speeds_from_args(args)
-    schedule = design_schedule(params, speeds)
+    settings = DesignSettings.from_params(params, thesis=args.thesis, latency_s=latency_from_args(args, params))
+    schedule = design_schedule(params, speeds, settings=settings)
     out_path = args.out or os.path.join("gains", "%s.yaml" % params.name)
     target = check_output(out_path, "--out", inputs, force=args.force, replaces=is_gains_file)
     if args.plot:

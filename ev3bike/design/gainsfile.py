@@ -155,9 +155,17 @@ def render_gains(schedule, command=None, forced=False, date=None):
     w(_matrix_block(s.Qn, 4))
     w(_line("  Rn:", "sensor-noise covariance [steer rad^2, gyro (rad/s)^2]"))
     w(_matrix_block(s.Rn, 4))
+    if s.kind != "lqr":
+        w(_line("  latency_s: %s" % yaml_float(s.latency_s),
+                "s, sensor read -> duty write the design assumes (docs/design.md)"))
+        w(_line("  duty_change_weight: %s" % yaml_float(s.duty_change_weight),
+                "per-tick weight on (u[k] - u[k-1])^2"))
     w(_line("  forced: %s" % ("true" if forced else "false"),
             "true: written with --force despite a failed stability check"))
     w(_line("sample_time_s: %s" % yaml_float(s.sample_time_s), "s, the control period the gains are designed for"))
+    w(_line("controller: {kind: %s}" % s.kind, {
+        "lqr": "the law: u = -K x (thesis 3.1; docs/gains.md)",
+        "lqr_delay": "the law: u = -K x - K_u u_prev (latency-augmented; docs/gains.md)"}[s.kind]))
     C = schedule.designs[0].C
     w(_line("output_matrix:", "y = C x, y = [steer rad, gyro rad/s] (gyro gain 0.985)"))
     w(_matrix_block(C, 2))
@@ -169,12 +177,20 @@ def render_gains(schedule, command=None, forced=False, date=None):
       "  # L:   4x2 Kalman predictor gain, columns for y = [steer rad, gyro rad/s]:\n"
       "  #      x[k+1|k] = Ad x[k|k-1] + Bd u[k] + L (y[k] - C x[k|k-1])\n"
       "  # closed_loop_max_abs_eig: max |eig(Ad - Bd K)|, < 1 when the loop is stable\n")
+    if s.kind == "lqr_delay":
+        w("  # K_u:      gain on the previous tick's duty u_prev, u = -K x - K_u u_prev\n"
+          "  # Bd_prev:  4 the previous duty's share of the sample (it drives the motor until the write):\n"
+          "  #           x[k+1|k] = Ad x + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])\n"
+          "  #           closed_loop_max_abs_eig is then that of the loop over [x; u_prev]\n")
     for d in schedule.designs:
         w("  - speed_mps: %s\n" % yaml_float(d.speed_mps))
         w("    K: %s\n" % _vector(d.K))
         w("    Ad:\n")
         w(_matrix_block(d.Ad, 6))
         w("    Bd: %s\n" % _vector(d.Bd))
+        if s.kind == "lqr_delay":
+            w("    K_u: %s\n" % yaml_float(d.K_u))
+            w("    Bd_prev: %s\n" % _vector(d.Bd_prev))
         w("    L:\n")
         w(_matrix_block(d.L, 6))
         w("    closed_loop_max_abs_eig: %s\n" % yaml_float(d.closed_loop_max_abs_eig))

@@ -28,30 +28,56 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ev3bike.design.kalman import c2d_zoh, kalman_delayed, lqe
+from ev3bike.design.delay import delayed_zoh, lqrd_delayed
+from ev3bike.design.kalman import kalman_delayed, lqe
 from ev3bike.design.lqr import lqr, lqrd
 from ev3bike.errors import ConfigError, UserError
+from ev3bike.onboard.schedule import at_speed
 from ev3bike.physics.statespace import MAX_SPEED_MPS
 
 
 @dataclass
 class DesignSettings:
-    """The design's weights: Ts in s, Q (4x4), R (1x1), Qn (2x2 torque noise), Rn (2x2 sensor noise)."""
+    """The design's weights: Ts in s, Q (4x4), R (1x1), Qn (2x2 torque noise), Rn (2x2 sensor noise).
+
+    Beyond the thesis: ``latency_s`` (sensor read -> duty write, in [0, Ts)) and
+    ``duty_change_weight`` (per tick, on ``(u[k] - u[k-1])^2``) make the
+    delay-augmented design (:mod:`ev3bike.design.delay`); both 0 is the thesis's.
+    ``Rn`` is the covariance the design uses (quantisation included when asked).
+    """
     sample_time_s: float
     Q: np.ndarray
     R: np.ndarray
     Qn: np.ndarray
     Rn: np.ndarray
+    latency_s: float = 0.0
+    duty_change_weight: float = 0.0
+
+    @property
+    def kind(self):
+        """The gains file's ``controller.kind``: ``lqr`` (thesis) or ``lqr_delay`` (the augmented state)."""
+        return "lqr" if self.latency_s == 0.0 and self.duty_change_weight == 0.0 else "lqr_delay"
 
     @classmethod
-    def from_params(cls, params):
-        """Read ``params.design`` (``ev3bike.physics`` DesignParams) and check shapes and signs."""
+    def from_params(cls, params, thesis=False, latency_s=None):
+        """Read ``params.design`` (``ev3bike.physics`` DesignParams) and check shapes and signs.
+
+        ``thesis``: the thesis's design only (no latency, no duty-change cost, ``Rn``
+        as given). ``latency_s`` overrides the parameters' ``design.latency_s``.
+        """
         d = params.design
         ts = getattr(d, "sample_time_s", None)
         if ts is None:
             ts = getattr(d, "Ts")
+        Rn = _matrix(d.Rn, (2, 2), "design.Rn")
+        latency = float(getattr(d, "latency_s", 0.0)) if latency_s is None else float(latency_s)
+        du = float(getattr(d, "duty_change_weight", 0.0))
+        if thesis:
+            latency, du = 0.0, 0.0
+        elif getattr(d, "quantisation_noise", False):
+            Rn = Rn + quantisation_covariance(params.sensors)
         settings = cls(float(ts), _matrix(d.Q, (4, 4), "design.Q"), _matrix(d.R, (1, 1), "design.R"),
-                       _matrix(d.Qn, (2, 2), "design.Qn"), _matrix(d.Rn, (2, 2), "design.Rn"))
+                       _matrix(d.Qn, (2, 2), "design.Qn"), Rn, latency, du)
         settings.check()
         return settings
 
@@ -59,6 +85,12 @@ class DesignSettings:
         if not (np.isfinite(self.sample_time_s) and self.sample_time_s > 0):
             raise ConfigError("design.sample_time_s", "must be a positive number of seconds, got %r"
                               % self.sample_time_s)
+        if not (np.isfinite(self.latency_s) and 0.0 <= self.latency_s < self.sample_time_s):
+            raise ConfigError("design.latency_s", "%r s must be in [0, sample_time_s = %g s)"
+                              % (self.latency_s, self.sample_time_s))
+        if not (np.isfinite(self.duty_change_weight) and self.duty_change_weight >= 0.0):
+            raise ConfigError("design.duty_change_weight", "must be a number >= 0, got %r"
+                              % self.duty_change_weight)
         for key, M, strict in (("Q", self.Q, False), ("R", self.R, True),
                                ("Qn", self.Qn, False), ("Rn", self.Rn, True)):
             if not np.all(np.isfinite(M)):
@@ -69,6 +101,18 @@ class DesignSettings:
             if lowest < 0 or (strict and lowest <= 0):
                 raise ConfigError("design." + key, "must be positive %sdefinite (smallest eigenvalue %r)"
                                   % ("" if strict else "semi-", float(lowest)))
+
+
+def quantisation_covariance(sensors):
+    """``diag(q_enc^2, q_gyro^2) / 12``: the variance of rounding to the sensors' steps (rad^2, (rad/s)^2).
+
+    A reading rounded to a step ``q`` carries an error uniform on ``[-q/2, q/2]``,
+    variance ``q^2 / 12`` (Widrow & Kollar, *Quantization Noise*, 2008, ch. 4);
+    the encoder reads whole degrees, the gyro whole deg/s (thesis 2.6).
+    """
+    q_enc = np.radians(float(sensors.encoder_resolution_deg))
+    q_gyro = np.radians(float(sensors.gyro_resolution_dps))
+    return np.diag([q_enc ** 2 / 12.0, q_gyro ** 2 / 12.0])
 
 
 def _matrix(value, shape, key):
@@ -108,6 +152,9 @@ class SpeedDesign:
     closed_loop_eig: np.ndarray      # eig(Ad - Bd K), discrete
     estimator_eig: np.ndarray        # eig(Ad - L C), discrete
     closed_loop_eig_lqr: np.ndarray  # eig(A - B K_lqr), 1/s
+    latency_s: float = 0.0
+    K_u: float = 0.0                 # gain on the previous duty, u = -K x - K_u u_prev (lqr_delay)
+    Bd_prev: np.ndarray = None       # 4x1 Gamma1: the previous duty's share of the sample
 
     @property
     def closed_loop_max_abs_eig(self):
@@ -124,7 +171,16 @@ class SpeedDesign:
 
 
 def design_at(ss, settings, speed_mps):
-    """The thesis's design for one state space ``ss`` (``.A .B .G .C``) at ``speed_mps``."""
+    """The design for one state space ``ss`` (``.A .B .G .C``) at ``speed_mps``.
+
+    ``settings.kind == "lqr"``: the thesis's lqrd + Kalman predictor. Otherwise
+    the delay-augmented lqrd (:func:`ev3bike.design.delay.lqrd_delayed`) on
+    ``z = [x; u_prev]``; the predictor's model is ``x[k+1] = Ad x + Bd u + Bd_prev u_prev``
+    and its gain ``L`` that of the thesis's ``kalman`` on ``(Ad, Gd, C)``: ``u_prev``
+    is known exactly, so the augmented filter's gain is ``[L; 0]`` and the
+    torque noise enters as before. ``closed_loop_eig`` is then the augmented
+    loop's (five eigenvalues, the latency included).
+    """
     A = np.asarray(ss.A, dtype=float)
     B = np.asarray(ss.B, dtype=float).reshape(-1, 1)
     G = np.asarray(ss.G, dtype=float)
@@ -134,9 +190,17 @@ def design_at(ss, settings, speed_mps):
     Ts = settings.sample_time_s
     try:
         K_lqr, _, E_lqr = lqr(A, B, settings.Q, settings.R)
-        K, S, _ = lqrd(A, B, settings.Q, settings.R, Ts)
         Ad, Bd, Gd, L, P = kalman_delayed(A, B, G, C, settings.Qn, settings.Rn, Ts)
         L_ct, P_ct, _ = lqe(A, G, C, settings.Qn, settings.Rn)
+        if settings.kind == "lqr":
+            K, S, _ = lqrd(A, B, settings.Q, settings.R, Ts)
+            K_u, Bd_prev = 0.0, np.zeros((4, 1))
+            closed = np.linalg.eigvals(Ad - Bd @ K)
+        else:
+            Kz, S, closed = lqrd_delayed(A, B, settings.Q, settings.R, Ts, settings.latency_s,
+                                         settings.duty_change_weight)
+            K, K_u = Kz[:, :4], float(Kz[0, 4])
+            Ad, Bd, Bd_prev = delayed_zoh(A, B, Ts, settings.latency_s)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise UserError("speed %g m/s: no stabilising Riccati solution (%s); is the steer "
                         "motor in the model and are Q, R, Qn, Rn sensible?" % (speed_mps, exc))
@@ -144,9 +208,10 @@ def design_at(ss, settings, speed_mps):
         speed_mps=float(speed_mps), sample_time_s=Ts, A=A, B=B, G=G, C=C,
         K_lqr=K_lqr, K=K, S=S, Ad=Ad, Bd=Bd, Gd=Gd, L=L, P=P, L_ct=L_ct, P_ct=P_ct,
         open_loop_eig=np.linalg.eigvals(A),
-        closed_loop_eig=np.linalg.eigvals(Ad - Bd @ K),
+        closed_loop_eig=closed,
         estimator_eig=np.linalg.eigvals(Ad - L @ C),
         closed_loop_eig_lqr=E_lqr,
+        latency_s=settings.latency_s, K_u=K_u, Bd_prev=Bd_prev,
     )
 
 
@@ -228,24 +293,45 @@ def default_speeds(params):
     return parse_speeds(speeds, "design.speeds")
 
 
-def _interpolate(a, b, w):
-    return (1.0 - w) * a + w * b
+LAW_FIELDS = ("K", "K_u", "Ad", "Bd", "Bd_prev", "L")
+
+
+def observer_loop(plant, law, C):
+    """The 9x9 closed loop of the true plant with the brick's law and predictor.
+
+    ``plant = (Ad, Bd, Bd_prev)`` the true sampled plant (latency included);
+    ``law = (K, K_u, Ad, Bd, Bd_prev, L)`` what the brick runs. State
+    ``[x; u_prev; xh]``:
+
+        u     = -K xh - K_u u_prev
+        x+    = Ad x + Bd u + Bd_prev u_prev
+        xh+   = Adh xh + Bdh u + Bph u_prev + L (C x - C xh)
+        u_prev+ = u
+
+    For the thesis's law (``K_u = 0``, ``Bd_prev = 0``) the ``u_prev`` row adds an
+    eigenvalue 0 to the thesis's 8x8 loop.
+    """
+    Ad, Bd, Bp = (np.asarray(m, dtype=float) for m in plant)
+    K, Ku, Adh, Bdh, Bph, L = law
+    K = np.asarray(K, dtype=float).reshape(1, 4)
+    Ku = float(np.asarray(Ku, dtype=float).ravel()[0])
+    Bd, Bp, Bdh, Bph = (np.asarray(m, dtype=float).reshape(4, 1) for m in (Bd, Bp, Bdh, Bph))
+    Adh, L, C = (np.asarray(m, dtype=float) for m in (Adh, L, C))
+    u_of = np.hstack([np.zeros((1, 4)), [[-Ku]], -K])             # u as a row over [x; u_prev; xh]
+    top = np.hstack([Ad, Bp, np.zeros((4, 4))]) + Bd @ u_of
+    mid = u_of
+    bottom = np.hstack([L @ C, Bph, Adh - L @ C]) + Bdh @ u_of
+    return np.vstack([top, mid, bottom])
 
 
 def check_stability(designs, plant_at):
-    """Stability checks of a sorted list of designs; ``plant_at(v)`` gives ``(Ad, Bd)`` at ``v``."""
+    """Stability checks of a sorted list of designs; ``plant_at(v)`` gives the true ``(Ad, Bd, Bd_prev)`` at ``v``."""
     checks = [StabilityCheck(d.speed_mps, "scheduled", d.closed_loop_max_abs_eig, d.estimator_max_abs_eig)
               for d in designs]
     for lo, hi in zip(designs, designs[1:]):
         v = 0.5 * (lo.speed_mps + hi.speed_mps)
-        Ad, Bd = plant_at(v)
-        w = 0.5
-        K = _interpolate(lo.K, hi.K, w)
-        Adi = _interpolate(lo.Ad, hi.Ad, w)
-        Bdi = _interpolate(lo.Bd, hi.Bd, w)
-        Li = _interpolate(lo.L, hi.L, w)
-        C = lo.C
-        loop = np.block([[Ad, -Bd @ K], [Li @ C, Adi - Bdi @ K - Li @ C]])
+        law = at_speed([lo, hi], v, LAW_FIELDS)
+        loop = observer_loop(plant_at(v), law, lo.C)
         m = float(np.max(np.abs(np.linalg.eigvals(loop))))
         checks.append(StabilityCheck(v, "between", m, m,
                                      "between %g and %g" % (lo.speed_mps, hi.speed_mps)))
@@ -253,22 +339,26 @@ def check_stability(designs, plant_at):
     return checks
 
 
-def design_schedule(params, speeds=None, state_space=None):
+def design_schedule(params, speeds=None, state_space=None, settings=None, thesis=False):
     """The design at every speed (default :func:`default_speeds`) and its stability check.
 
-    ``state_space(params, v)`` defaults to :func:`ev3bike.physics.state_space`.
+    ``state_space(params, v)`` defaults to :func:`ev3bike.physics.state_space`;
+    ``settings`` to :meth:`DesignSettings.from_params` (``thesis``: the thesis's
+    design, without latency or duty-change cost).
     Raises :class:`UserError` when a design cannot be computed; an unstable
     result is *returned* (see ``Schedule.failures``): refusing is the writer's job.
     """
     if state_space is None:
         from ev3bike.physics import state_space
-    settings = DesignSettings.from_params(params)
+    if settings is None:
+        settings = DesignSettings.from_params(params, thesis=thesis)
     speeds = default_speeds(params) if speeds is None else parse_speeds(speeds)
     designs = [design_at(state_space(params, v), settings, v) for v in speeds]
 
     def plant_at(v):
         ss = state_space(params, v)
-        return c2d_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), settings.sample_time_s)
+        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), settings.sample_time_s,
+                           settings.latency_s)
 
     return Schedule(params, settings, designs, check_stability(designs, plant_at))
 

@@ -2,6 +2,11 @@
 
     u[k] = clip(-K x[k|k-1] + e[k], -1, 1),   steer_pct = round(100 u[k])
 
+or, for the gains file's ``controller.kind: lqr_delay`` (:mod:`.laws`), with the
+previous tick's applied duty in the state (``ev3bike.design.delay``):
+
+    u[k] = clip(-K x[k|k-1] - K_u u[k-1] + e[k], -1, 1),   u[k-1] = steer_pct[k-1] / 100
+
 ``K`` is the discrete (``lqrd``) gain of the gains file, interpolated in the
 measured speed like the estimator's matrices; ``e`` is the optional excitation.
 The steer motor is cut (duty 0) while the fork angle exceeds
@@ -11,16 +16,12 @@ that it costs no float operation.
 
 Python 3.5, standard library only.
 """
-from ev3bike.onboard.gains import bracket
+from ev3bike.onboard.schedule import at_speed
 
 
 def gain_at(schedule, speed_mps):
     """The 4-element gain ``K`` interpolated at ``speed_mps`` (clamped at the ends)."""
-    i, j, w = bracket([e.speed_mps for e in schedule], speed_mps)
-    a, b = schedule[i].K, schedule[j].K
-    if i == j or w == 0.0:
-        return list(a)
-    return [a[n] + w * (b[n] - a[n]) for n in range(4)]
+    return list(at_speed(schedule, speed_mps, ("K",))[0])
 
 
 class SteerController(object):
@@ -31,14 +32,27 @@ class SteerController(object):
         # |fork angle| > cutoff  <=>  |motor degrees| > cutoff * gear (motor_deg = gear * fork_deg).
         self.cutoff_motor_deg = steer_cutoff_deg * steer_gear
         self.speed_mps = None
+        self.u_prev = 0.0
+        self._nku = 0.0
+        self.delayed = getattr(schedule[0], "K_u", None) is not None
+        if self.delayed:
+            self.command = self._command_delayed  # the thesis's tick keeps its own, shorter path
         self.set_speed(speed_mps)
+
+    def reset(self, u_prev=0.0):
+        """Forget the previous duty (the duty the motor holds now)."""
+        self.u_prev = u_prev
 
     def set_speed(self, speed_mps):
         if speed_mps == self.speed_mps:
             return
         self.speed_mps = speed_mps
-        k = gain_at(self.schedule, speed_mps)
-        self.K = k
+        if self.delayed:
+            k, ku = at_speed(self.schedule, speed_mps, ("K", "K_u"))
+            self._nku = -ku
+        else:
+            k = at_speed(self.schedule, speed_mps, ("K",))[0]
+        self.K = list(k)
         self._nk = (-k[0], -k[1], -k[2], -k[3])
 
     def command(self, x, excitation, steer_deg):
@@ -58,3 +72,19 @@ class SteerController(object):
         # round half away from zero with int(): one builtin call fewer than round()
         v = 100.0 * u
         return u, (int(v + 0.5) if v >= 0.0 else -int(0.5 - v)), False
+
+    def _command_delayed(self, x, excitation, steer_deg):
+        """:meth:`command` with the previous applied duty in the law (``lqr_delay``)."""
+        k0, k1, k2, k3 = self._nk
+        u = k0 * x[0] + k1 * x[1] + k2 * x[2] + k3 * x[3] + self._nku * self.u_prev + excitation
+        if u > 1.0:
+            u = 1.0
+        elif u < -1.0:
+            u = -1.0
+        if steer_deg > self.cutoff_motor_deg or -steer_deg > self.cutoff_motor_deg:
+            self.u_prev = 0.0
+            return u, 0, True
+        v = 100.0 * u
+        pct = int(v + 0.5) if v >= 0.0 else -int(0.5 - v)
+        self.u_prev = pct * 0.01
+        return u, pct, False

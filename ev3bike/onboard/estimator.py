@@ -13,6 +13,11 @@ with ``x = [theta, delta, theta_dot, delta_dot]`` (rad, rad, rad/s, rad/s),
     y[k] = [steer angle at the fork (rad),
             gyro rate with the calibrated offset removed (rad/s)].
 
+With ``controller.kind: lqr_delay`` the duty reaches the motor a latency after
+the sensors are read and the previous duty acts over the first part of the
+sample: ``x[k+1|k] = Ad x + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x)``
+(``ev3bike.design.delay``); ``u[k-1]`` is the duty given to the previous update.
+
 ``C`` carries the gyro's 0.985 gain, so ``y`` is not rescaled here. The tick
 computes the same thing in predictor form, ``x+ = F x + Bd u + L y`` with
 ``F = Ad - L C`` formed once per operating point: 28 multiplications and 24
@@ -25,23 +30,12 @@ only when the speed changes.
 
 Python 3.5, standard library only.
 """
-from ev3bike.onboard.gains import bracket
-
-
-def _mix(a, b, w):
-    """(1 - w) a + w b for nested lists of equal shape."""
-    if isinstance(a, list):
-        return [_mix(x, y, w) for x, y in zip(a, b)]
-    return a + w * (b - a)
+from ev3bike.onboard.schedule import at_speed
 
 
 def matrices_at(schedule, speed_mps):
     """``(Ad, Bd, L)`` interpolated at ``speed_mps`` from the schedule entries."""
-    i, j, w = bracket([e.speed_mps for e in schedule], speed_mps)
-    a, b = schedule[i], schedule[j]
-    if i == j or w == 0.0:
-        return a.Ad, a.Bd, a.L
-    return _mix(a.Ad, b.Ad, w), _mix(a.Bd, b.Bd, w), _mix(a.L, b.L, w)
+    return at_speed(schedule, speed_mps, ("Ad", "Bd", "L"))
 
 
 def predictor_matrix(Ad, L, C):
@@ -63,11 +57,17 @@ class KalmanPredictor(object):
         self.schedule = schedule
         self.C = output_matrix
         self.x = [0.0, 0.0, 0.0, 0.0]
+        self.u_prev = 0.0
+        self.Bd_prev = None
+        self.delayed = getattr(schedule[0], "Bd_prev", None) is not None
+        if self.delayed:
+            self.update = self._update_delayed  # the thesis's tick keeps its own, shorter path
         self.speed_mps = None
         self.set_speed(speed_mps)
 
     def reset(self):
         self.x = [0.0, 0.0, 0.0, 0.0]
+        self.u_prev = 0.0
 
     def set_speed(self, speed_mps):
         """Use the matrices for this forward speed (m/s). Cheap when it did not change."""
@@ -79,6 +79,10 @@ class KalmanPredictor(object):
         self.speed_mps = speed_mps
         Ad, Bd, L = matrices_at(self.schedule, speed_mps)
         self.Ad, self.Bd, self.L = Ad, Bd, L
+        if self.delayed:
+            bp = at_speed(self.schedule, speed_mps, ("Bd_prev",))[0]
+            self.Bd_prev = bp
+            self._bp = (bp[0], bp[1], bp[2], bp[3])
         F = predictor_matrix(Ad, L, self.C)
         # Unpacked once here so that the tick reads locals, not nested lists.
         self._rows = tuple(
@@ -93,5 +97,20 @@ class KalmanPredictor(object):
             r1[0] * x0 + r1[1] * x1 + r1[2] * x2 + r1[3] * x3 + r1[4] * u + r1[5] * y_steer_rad + r1[6] * y_gyro_radps,
             r2[0] * x0 + r2[1] * x1 + r2[2] * x2 + r2[3] * x3 + r2[4] * u + r2[5] * y_steer_rad + r2[6] * y_gyro_radps,
             r3[0] * x0 + r3[1] * x1 + r3[2] * x2 + r3[3] * x3 + r3[4] * u + r3[5] * y_steer_rad + r3[6] * y_gyro_radps,
+        ]
+        return self.x
+
+    def _update_delayed(self, u, y_steer_rad, y_gyro_radps):
+        """:meth:`update` with the previous duty's share of the sample (``lqr_delay``)."""
+        x0, x1, x2, x3 = self.x
+        r0, r1, r2, r3 = self._rows
+        b0, b1, b2, b3 = self._bp
+        p = self.u_prev
+        self.u_prev = u
+        self.x = [
+            r0[0] * x0 + r0[1] * x1 + r0[2] * x2 + r0[3] * x3 + r0[4] * u + b0 * p + r0[5] * y_steer_rad + r0[6] * y_gyro_radps,
+            r1[0] * x0 + r1[1] * x1 + r1[2] * x2 + r1[3] * x3 + r1[4] * u + b1 * p + r1[5] * y_steer_rad + r1[6] * y_gyro_radps,
+            r2[0] * x0 + r2[1] * x1 + r2[2] * x2 + r2[3] * x3 + r2[4] * u + b2 * p + r2[5] * y_steer_rad + r2[6] * y_gyro_radps,
+            r3[0] * x0 + r3[1] * x1 + r3[2] * x2 + r3[3] * x3 + r3[4] * u + b3 * p + r3[5] * y_steer_rad + r3[6] * y_gyro_radps,
         ]
         return self.x

@@ -22,11 +22,14 @@ import re
 import yaml
 
 from ev3bike.errors import ConfigError
+from ev3bike.onboard.laws import DEFAULT_KIND, KINDS
+
 
 FORMAT = "ev3bike-gains/1"
 
 _TOP_KEYS = ("format", "provenance", "sample_time_s", "output_matrix", "schedule",
              "machine", "hardware", "excitation")
+_OPTIONAL_TOP_KEYS = ("controller",)
 _ENTRY_KEYS = ("speed_mps", "K", "Ad", "Bd", "L", "closed_loop_max_abs_eig")
 # The gains matrices are SI with duty fractions; anything this large is a typo.
 _MATRIX_LIMIT = 1e6
@@ -173,13 +176,26 @@ def _port(value, key, source, pattern, what):
     return value
 
 
-def _schedule(value, source):
+def _controller(value, source):
+    """The ``controller`` section: ``{kind: NAME}``; NAME must be one of :data:`ev3bike.onboard.laws.KINDS`."""
+    if value is None:
+        return {"kind": DEFAULT_KIND}
+    _mapping(value, "controller", source, ("kind",))
+    kind = value["kind"]
+    if not isinstance(kind, str) or kind not in KINDS:
+        raise ConfigError("controller.kind", "unknown control law %r (this brick knows: %s)" % (
+            kind, ", ".join(sorted(KINDS))), source)
+    return {"kind": kind}
+
+
+def _schedule(value, source, kind=DEFAULT_KIND):
     if not isinstance(value, list) or not value:
         raise ConfigError("schedule", "expected a non-empty list of entries", source)
+    extra = KINDS[kind]
     entries = []
     for i, raw in enumerate(value):
         key = "schedule[%d]" % i
-        _mapping(raw, key, source, _ENTRY_KEYS)
+        _mapping(raw, key, source, _ENTRY_KEYS + tuple(name for name, _ in extra))
         entry = ScheduleEntry(
             speed_mps=_number(raw["speed_mps"], key + ".speed_mps", source, 0.0, 10.0),
             K=_row(raw["K"], key + ".K", source, 4),
@@ -189,6 +205,12 @@ def _schedule(value, source):
             closed_loop_max_abs_eig=_number(raw["closed_loop_max_abs_eig"],
                                             key + ".closed_loop_max_abs_eig", source, 0.0, 1e3),
         )
+        for name, shape in extra:
+            if shape == "number":
+                value_ = _number(raw[name], "%s.%s" % (key, name), source, -_MATRIX_LIMIT, _MATRIX_LIMIT)
+            else:
+                value_ = _column(raw[name], "%s.%s" % (key, name), source, 4)
+            setattr(entry, name, value_)
         if entries and entry.speed_mps <= entries[-1].speed_mps:
             raise ConfigError(key + ".speed_mps", "entries must be sorted by increasing speed "
                               "(%g after %g)" % (entry.speed_mps, entries[-1].speed_mps), source)
@@ -240,16 +262,31 @@ def schur_stable(coeffs):
 
 
 def _loop_matrices(entry, output_matrix):
-    """``(Ad - Bd K, Ad - L C)`` of one schedule entry, 4x4 lists."""
+    """The controller loop and ``Ad - L C`` of one schedule entry, as lists.
+
+    The controller loop is ``Ad - Bd K`` (4x4); with a previous-duty term
+    (``lqr_delay``) it is the augmented ``[[Ad - Bd K, Bd_prev - Bd K_u], [-K, -K_u]]``
+    (5x5) over ``[x; u_prev]``.
+    """
     ad, bd, k, l, c = entry.Ad, entry.Bd, entry.K, entry.L, output_matrix
     controller = [[ad[i][j] - bd[i] * k[j] for j in range(4)] for i in range(4)]
+    ku = getattr(entry, "K_u", None)
+    if ku is not None:
+        bp = entry.Bd_prev
+        for i in range(4):
+            controller[i].append(bp[i] - bd[i] * ku)
+        controller.append([-k[0], -k[1], -k[2], -k[3], -ku])
     predictor = [[ad[i][j] - (l[i][0] * c[0][j] + l[i][1] * c[1][j]) for j in range(4)] for i in range(4)]
     return controller, predictor
 
 
 def _poly_text(coeffs):
-    return "z^4" + "".join(" %+.4g z^%d" % (c, 4 - i) if 4 - i > 1 else (" %+.4g z" % c if 4 - i == 1 else " %+.4g" % c)
-                           for i, c in enumerate(coeffs) if i > 0)
+    n = len(coeffs) - 1
+    terms = ["z^%d" % n]
+    for i, c in enumerate(coeffs[1:], 1):
+        p = n - i
+        terms.append(" %+.4g z^%d" % (c, p) if p > 1 else (" %+.4g z" % c if p == 1 else " %+.4g" % c))
+    return "".join(terms)
 
 
 def check_stability(schedule, output_matrix, forced, source):
@@ -257,7 +294,8 @@ def check_stability(schedule, output_matrix, forced, source):
     warnings = []
     for i, entry in enumerate(schedule):
         controller, predictor = _loop_matrices(entry, output_matrix)
-        for name, what, matrix in (("K", "Ad - Bd K", controller), ("L", "Ad - L C", predictor)):
+        law = "Ad - Bd K" if len(controller) == 4 else "[[Ad - Bd K, Bd_prev - Bd K_u], [-K, -K_u]]"
+        for name, what, matrix in (("K", law, controller), ("L", "Ad - L C", predictor)):
             coeffs = charpoly(matrix)
             if schur_stable(coeffs):
                 continue
@@ -362,7 +400,9 @@ def parse_gains(data, source=None):
     """Validate the already-parsed YAML document ``data``; return :class:`Gains`."""
     if not isinstance(data, dict):
         raise ConfigError("(top level)", "expected a mapping of keys, got %s" % type(data).__name__, source)
-    _mapping(data, "", source, _TOP_KEYS)
+    _mapping(data, "", source, _TOP_KEYS, _OPTIONAL_TOP_KEYS)
+    # the law first: a kind this brick does not know is refused before anything else is read
+    controller = _controller(data.get("controller"), source)
     if data["format"] != FORMAT:
         raise ConfigError("format", "expected %r, got %r" % (FORMAT, data["format"]), source)
     provenance = data["provenance"]
@@ -373,7 +413,7 @@ def parse_gains(data, source=None):
         raise ConfigError("provenance.forced", "expected true or false, got %r" % (forced,), source)
     ts = _number(data["sample_time_s"], "sample_time_s", source, 0.001, 0.1)
     output_matrix = _matrix(data["output_matrix"], "output_matrix", source, 2, 4)
-    schedule = _schedule(data["schedule"], source)
+    schedule = _schedule(data["schedule"], source, controller["kind"])
     warnings = []
     for i, e in enumerate(schedule):
         if e.closed_loop_max_abs_eig >= 1.0:
@@ -390,6 +430,7 @@ def parse_gains(data, source=None):
         sample_time_s=ts,
         output_matrix=output_matrix,
         schedule=schedule,
+        controller=controller,
         machine=_machine(data["machine"], source),
         hardware=_hardware(data["hardware"], source),
         excitation=_excitation(data["excitation"], ts, source),
@@ -417,21 +458,3 @@ def load_gains(path):
     gains = parse_gains(data, path)
     gains.sha256 = hashlib.sha256(raw).hexdigest()
     return gains
-
-
-def bracket(speeds, speed):
-    """Where ``speed`` falls in the sorted design ``speeds``: ``(i, j, w)``.
-
-    The value at ``speed`` is ``(1 - w) * value[i] + w * value[j]``; outside the
-    range it is clamped to the end entry (``w = 0``, ``i = j``).
-    """
-    n = len(speeds)
-    if speed <= speeds[0]:
-        return 0, 0, 0.0
-    if speed >= speeds[n - 1]:
-        return n - 1, n - 1, 0.0
-    j = 1
-    while speeds[j] < speed:
-        j += 1
-    i = j - 1
-    return i, j, (speed - speeds[i]) / (speeds[j] - speeds[i])

@@ -94,6 +94,10 @@ class DesignParams:
     Rn: np.ndarray          # 2x2 measurement-noise covariance (encoder, gyro)
     design_speed: float
     speeds: Tuple[float, ...]
+    # Beyond the thesis (docs/design.md, "latency and chatter"); 0 / False = the thesis's design.
+    latency_s: float = 0.0             # sensor read -> duty write on the brick, s, in [0, Ts)
+    duty_change_weight: float = 0.0    # per-tick weight on (u[k] - u[k-1])^2
+    quantisation_noise: bool = False   # add q^2/12 of the encoder and gyro steps to Rn
 
 
 @dataclass(frozen=True)
@@ -395,8 +399,17 @@ def _design(sec, sensors):
     speeds = tuple(_number(v, "%s[%d]" % (sec.key("speeds"), i), sec.source, positive=True) for i, v in enumerate(speeds))
     if list(speeds) != sorted(set(speeds)):
         raise ConfigError(sec.key("speeds"), "must increase strictly", sec.source)
+    latency = sec.number("latency_s", 0.0, required=False, nonnegative=True)
+    if latency >= ts:
+        raise ConfigError(sec.key("latency_s"), "%g s must be below sample_time_s (%g s): the duty is written "
+                          "within the tick" % (latency, ts), sec.source)
+    du = sec.number("duty_change_weight", 0.0, required=False, nonnegative=True)
+    quant = sec.raw("quantisation_noise", False, required=False)
+    if not isinstance(quant, bool):
+        raise ConfigError(sec.key("quantisation_noise"), "expected true or false, got %r" % (quant,), sec.source)
     sec.done()
-    return DesignParams(sample_time_s=ts, Q=q, R=r, Qn=qn, Rn=rn, design_speed=design_speed, speeds=speeds)
+    return DesignParams(sample_time_s=ts, Q=q, R=r, Qn=qn, Rn=rn, design_speed=design_speed, speeds=speeds,
+                        latency_s=latency, duty_change_weight=du, quantisation_noise=quant)
 
 
 # --------------------------------------------------------------------------

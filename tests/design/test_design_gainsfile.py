@@ -71,8 +71,9 @@ def test_round_trip_is_exact(schedule, tmp_path):
 def test_documented_sections_and_defaults(schedule):
     """machine / hardware / excitation at the defaults of docs/architecture.md (the schema's example)."""
     g = yaml.safe_load(render_gains(schedule, date="2000-01-01T00:00:00Z"))
-    assert list(g) == ["format", "provenance", "sample_time_s", "output_matrix", "schedule",
+    assert list(g) == ["format", "provenance", "sample_time_s", "controller", "output_matrix", "schedule",
                        "machine", "hardware", "excitation"]
+    assert g["controller"] == {"kind": schedule.settings.kind}
     assert g["machine"] == {
         "calibrate_s": 3.0, "kick_down_pct": 20, "kick_stall_ticks": 20, "kick_up_deg": 30,
         "kick_up_speed_mps": 0.30, "kick_down_speed_mps": 0.22, "drive_pct": 90, "steer_cutoff_deg": 200,

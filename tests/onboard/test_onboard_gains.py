@@ -5,7 +5,8 @@ import pytest
 
 from onboard_helpers import DEFAULT_GAINS
 from ev3bike.errors import ConfigError
-from ev3bike.onboard.gains import bracket, load_gains
+from ev3bike.onboard.gains import load_gains
+from ev3bike.onboard.schedule import bracket
 
 
 def test_the_shipped_default_file_loads_with_its_hash(default_doc):

@@ -1,0 +1,200 @@
+"""Control quality on the simulated bike: the thesis's gains against the new design, same rides.
+
+Each ride goes through the real runtime (``python3 -m ev3bike --once`` in-process,
+the fake backend), no obstacle, ``--time-limit`` seconds, per seed, per latency
+(``--effect delay:delay_s=D``: the duty reaches the motor D after it is written,
+the same physics as a tick that writes its duty D after reading the sensors)
+and per hidden effect. Figures over the free-riding ticks (kickstand up, run
+phase) of each log:
+
+- lean RMS: the simulated bike's true lean (``World.truth()``, deg), not the estimate;
+- duty RMS: RMS of ``steer_pct`` (%);
+- sign changes: share of consecutive free-riding ticks whose duty changes sign;
+- saturated: share of ticks with ``|steer_pct| = 100``;
+- up: the ride reached its time limit without a fall or an emergency stop.
+
+    python benchmarks/control.py                       # the issue's table: 3 seeds, 60 s, 0-9 ms
+    python benchmarks/control.py --seeds 1 --duration 20 --latencies-ms 0,6
+    python benchmarks/control.py --envelope            # largest size each design survives, per effect
+
+``--gains NAME=FILE`` (repeatable) replaces the two designs compared
+(default: thesis=gains/thesis.yaml, new=gains/default.yaml).
+"""
+import argparse
+import io
+import json
+import math
+import os
+import sys
+import tempfile
+
+import numpy as np
+import yaml
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+from ev3bike.onboard.log import COLUMNS  # noqa: E402
+
+DEFAULT_GAINS = (("thesis", os.path.join(REPO, "gains", "thesis.yaml")),
+                 ("new", os.path.join(REPO, "gains", "default.yaml")))
+HIDDEN = ("none", "gain:gain=0.6", "deadzone:width=0.08", "backlash:width=0.05", "coulomb:torque=0.005")
+# effect -> (parameter, sizes tried, in increasing severity) for the envelope
+ENVELOPE = {
+    "delay": ("delay_s", [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]),
+    "gain_low": ("gain", [0.8, 0.6, 0.5, 0.4, 0.3, 0.2]),
+    "gain_high": ("gain", [1.5, 2.0, 2.5, 3.0, 4.0]),
+    "backlash": ("width", [0.02, 0.05, 0.1, 0.15, 0.2]),
+    "deadzone": ("width", [0.05, 0.1, 0.15, 0.2, 0.3]),
+    "coulomb": ("torque", [0.0025, 0.005, 0.01, 0.015, 0.02]),
+}
+ENVELOPE_GOAL = {"delay": 0.04, "gain_low": 0.4, "gain_high": 2.5, "backlash": 0.1, "deadzone": 0.15,
+                 "coulomb": 0.01}
+
+
+def _effect_name(key):
+    return "gain" if key.startswith("gain") else key
+
+
+def ride_gains(src, duration_s, directory):
+    """A copy of the gains file ``src`` that rides ``duration_s`` with no excitation."""
+    with open(src) as f:
+        data = yaml.safe_load(f)
+    data["machine"]["time_limit_s"] = float(duration_s)
+    data["excitation"] = {"kind": "none"}
+    fd, path = tempfile.mkstemp(suffix=".yaml", dir=directory)
+    with os.fdopen(fd, "w") as f:
+        yaml.safe_dump(data, f)
+    return path
+
+
+def ride(gains_path, seed, effects, directory):
+    """One ride through the runtime; ``(log rows as a dict of arrays, true lean per tick in rad, status, summary)``."""
+    import glob
+    from ev3bike.onboard.main import main
+
+    truth = []
+
+    def factory(args, backend):
+        from ev3bike.sim import backend as fake
+        hw = fake.from_args(args)
+        read = hw.gyro_dps
+
+        def gyro_dps():
+            truth.append(hw.world.truth().lean_rad)
+            return read()
+        hw.gyro_dps = gyro_dps
+        return hw
+
+    log_dir = tempfile.mkdtemp(dir=directory)
+    argv = ["--once", "--backend", "fake", "--gains", gains_path, "--seed", str(seed), "--obstacle-m", "none",
+            "--log-dir", log_dir]
+    for e in effects:
+        argv += ["--effect", e]
+    out, err = io.StringIO(), io.StringIO()
+    status = main(argv, hardware_factory=factory, stdin=io.StringIO(), out=out, err=err)
+    logs = sorted(glob.glob(os.path.join(log_dir, "*.csv")))
+    if not logs:
+        raise RuntimeError("no log: %s %s" % (out.getvalue(), err.getvalue()))
+    rows, end = [], ""
+    with open(logs[-1]) as f:
+        for line in f:
+            if line.startswith("#"):
+                if line.startswith("# end:"):
+                    end = line[6:].strip()
+                continue
+            if line.startswith("tick"):
+                continue
+            rows.append(line.rstrip("\n").split(","))
+    cols = {name: [r[i] for r in rows] for i, name in enumerate(COLUMNS)}
+    return cols, np.array(truth[:len(rows)], dtype=float), status, end
+
+
+def metrics(cols, lean_true, end):
+    phase = np.array(cols["phase"])
+    up = np.array(cols["kick_up"], dtype=int) == 1
+    free = up & (phase == "run")
+    pct = np.array(cols["steer_pct"], dtype=float)[free]
+    lean = lean_true[:len(phase)][free[:len(lean_true)]] if len(lean_true) else np.zeros(0)
+    n = len(pct)
+    if n < 2:
+        return {"ticks": n, "lean_rms_deg": float("nan"), "duty_rms_pct": float("nan"), "sign_changes": float("nan"),
+                "saturated": float("nan"), "up": False, "end": end}
+    s = np.sign(pct)
+    flips = np.mean(s[1:] * s[:-1] < 0)
+    stayed = "reason=time" in end or "time_limit" in end or "time limit" in end
+    return {"ticks": n, "lean_rms_deg": float(np.degrees(np.sqrt(np.mean(lean ** 2)))),
+            "duty_rms_pct": float(np.sqrt(np.mean(pct ** 2))), "sign_changes": float(flips),
+            "saturated": float(np.mean(np.abs(pct) >= 100)), "up": bool(stayed), "end": end}
+
+
+def survives(gains, seeds, duration_s, effects, directory):
+    for seed in seeds:
+        cols, lean, status, end = ride(gains, seed, effects, directory)
+        if not metrics(cols, lean, end)["up"]:
+            return False
+    return True
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--seeds", type=int, default=3, help="seeds 1..N (default 3)")
+    ap.add_argument("--duration", type=float, default=60.0, help="ride length, s (default 60)")
+    ap.add_argument("--latencies-ms", default="0,3,6,9")
+    ap.add_argument("--hidden", default=",".join(HIDDEN[1:]),
+                    help="hidden effects at zero latency, ';'-separated --effect specs ('' for none)")
+    ap.add_argument("--gains", action="append", default=None, metavar="NAME=FILE")
+    ap.add_argument("--envelope", action="store_true", help="the robustness envelope instead of the table")
+    ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
+    args = ap.parse_args(argv)
+    designs = DEFAULT_GAINS if not args.gains else [tuple(g.split("=", 1)) for g in args.gains]
+    seeds = list(range(1, args.seeds + 1))
+    work = tempfile.mkdtemp(prefix="ev3bike-control-")
+    ride_files = {name: ride_gains(path, args.duration, work) for name, path in designs}
+    results = {"seeds": seeds, "duration_s": args.duration, "table": [], "envelope": {}}
+    if not args.envelope:
+        cases = [("latency %s ms" % ms, ["delay:delay_s=%g" % (float(ms) / 1000.0)] if float(ms) else [])
+                 for ms in args.latencies_ms.split(",") if ms]
+        cases += [("hidden " + h, [h]) for h in args.hidden.replace(",", ";").split(";") if h and h != "none"]
+        print("%-28s %-7s %9s %9s %8s %8s %6s" % ("case", "design", "lean RMS", "duty RMS", "sign chg",
+                                                  "sat", "up"))
+        for label, effects in cases:
+            for name, _ in designs:
+                ms = [metrics(*_pick(ride(ride_files[name], seed, effects, work))) for seed in seeds]
+                row = {"case": label, "design": name,
+                       "lean_rms_deg": float(np.mean([m["lean_rms_deg"] for m in ms])),
+                       "duty_rms_pct": float(np.mean([m["duty_rms_pct"] for m in ms])),
+                       "sign_changes": float(np.mean([m["sign_changes"] for m in ms])),
+                       "saturated": float(np.mean([m["saturated"] for m in ms])),
+                       "up": "%d/%d" % (sum(m["up"] for m in ms), len(ms))}
+                results["table"].append(row)
+                print("%-28s %-7s %7.3f deg %7.2f %% %7.1f %% %6.2f %% %6s" % (
+                    label, name, row["lean_rms_deg"], row["duty_rms_pct"], 100 * row["sign_changes"],
+                    100 * row["saturated"], row["up"]), flush=True)
+    else:
+        print("%-10s %-7s %-12s %s" % ("effect", "design", "largest ok", "goal"))
+        for key, (param, sizes) in ENVELOPE.items():
+            for name, _ in designs:
+                best = None
+                for size in sizes:
+                    spec = "%s:%s=%g" % (_effect_name(key), param, size)
+                    if survives(ride_files[name], seeds, args.duration, [spec], work):
+                        best = size
+                    else:
+                        break
+                results["envelope"].setdefault(key, {})[name] = best
+                print("%-10s %-7s %-12s %g" % (key, name, "none" if best is None else "%g" % best,
+                                               ENVELOPE_GOAL[key]), flush=True)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=1)
+    return 0
+
+
+def _pick(r):
+    cols, lean, status, end = r
+    return cols, lean, end
+
+
+if __name__ == "__main__":
+    sys.exit(main())

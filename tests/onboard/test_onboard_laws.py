@@ -1,0 +1,119 @@
+"""The control law a gains file chooses (``controller.kind``): the loader, the brick's arithmetic.
+
+The ``lqr_delay`` gains here are the design tool's own (``ev3bike design`` with a
+4 ms latency and a duty-change weight, at 0.531 and 0.6 m/s); the brick's
+controller and predictor are checked against the design's equations written
+in numpy (``ev3bike.design.delay``: ``u = -K x - K_u u_prev``,
+``x+ = Ad x + Bd u + Bd_prev u_prev + L (y - C x)``).
+"""
+import io
+
+import numpy as np
+import pytest
+import yaml
+
+from ev3bike.design.gainsfile import render_gains
+from ev3bike.design.schedule import DesignSettings, design_schedule
+from ev3bike.errors import ConfigError
+from ev3bike.onboard.controller import SteerController
+from ev3bike.onboard.estimator import KalmanPredictor
+from ev3bike.onboard.gains import load_gains, parse_gains
+from ev3bike.onboard.main import main
+from ev3bike.physics import load_params
+
+
+@pytest.fixture(scope="module")
+def delay_doc():
+    p = load_params("lego")
+    settings = DesignSettings.from_params(p, latency_s=0.004)
+    settings.duty_change_weight = 0.05
+    s = design_schedule(p, [0.531, 0.6], settings=settings)
+    return yaml.safe_load(render_gains(s, date="2000-01-01T00:00:00Z"))
+
+
+def test_the_writer_names_the_law_and_the_loader_reads_its_keys(delay_doc):
+    assert delay_doc["controller"] == {"kind": "lqr_delay"}
+    g = parse_gains(delay_doc, "t.yaml")
+    assert g.controller == {"kind": "lqr_delay"}
+    e = g.schedule[0]
+    assert e.K_u == delay_doc["schedule"][0]["K_u"] and len(e.Bd_prev) == 4
+
+
+def test_a_file_without_controller_is_the_thesis_law(gains_doc):
+    g = parse_gains(gains_doc, "t.yaml")
+    assert g.controller == {"kind": "lqr"} and not hasattr(g.schedule[0], "K_u")
+
+
+def test_lqr_delay_without_its_keys_is_refused_naming_the_key(delay_doc):
+    doc = yaml.safe_load(yaml.safe_dump(delay_doc))
+    del doc["schedule"][1]["Bd_prev"]
+    with pytest.raises(ConfigError, match=r"schedule\[1\]\.Bd_prev"):
+        parse_gains(doc, "t.yaml")
+
+
+def test_an_unstable_previous_duty_gain_is_refused(delay_doc):
+    """The loader's Schur-Cohn check runs on the 5x5 loop over [x; u_prev]."""
+    doc = yaml.safe_load(yaml.safe_dump(delay_doc))
+    doc["schedule"][0]["K_u"] = 3.0      # u = ... - 3 u_prev: the duty oscillates with growing size
+    with pytest.raises(ConfigError, match=r"schedule\[0\]\.K: .*K_u"):
+        parse_gains(doc, "t.yaml")
+
+
+def test_unknown_kind_is_refused_in_one_line_before_any_motor_moves(tmp_path, delay_doc):
+    doc = yaml.safe_load(yaml.safe_dump(delay_doc))
+    doc["controller"]["kind"] = "pid"
+    path = tmp_path / "pid.yaml"
+    path.write_text(yaml.safe_dump(doc))
+    with pytest.raises(ConfigError, match="controller.kind"):
+        load_gains(str(path))
+    opened = []
+
+    def factory(args, backend):
+        opened.append(backend)
+        raise AssertionError("hardware opened")
+
+    out, err = io.StringIO(), io.StringIO()
+    status = main(["--once", "--backend", "fake", "--gains", str(path)], hardware_factory=factory,
+                  stdin=io.StringIO(), out=out, err=err)
+    assert status != 0 and opened == []
+    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    assert len(lines) == 1 and "controller.kind" in lines[0] and "'pid'" in lines[0] and "lqr_delay" in lines[0]
+
+
+def test_brick_law_and_predictor_follow_the_design_equations(delay_doc):
+    g = parse_gains(delay_doc, "t.yaml")
+    v = 0.56                                   # between the two entries: interpolated
+    ctl = SteerController(g.schedule, 200, 1.0, speed_mps=v)
+    est = KalmanPredictor(g.schedule, g.output_matrix, speed_mps=v)
+    w = (v - 0.531) / (0.6 - 0.531)
+    a, b = g.schedule
+
+    def at(name):
+        return (1 - w) * np.array(getattr(a, name), dtype=float) + w * np.array(getattr(b, name), dtype=float)
+
+    K, Ku, Ad, Bd, Bp, L = at("K"), float(at("K_u")), at("Ad"), at("Bd"), at("Bd_prev"), at("L")
+    C = np.array(g.output_matrix)
+    rng = np.random.default_rng(4)
+    x = np.zeros(4)
+    u_prev = 0.0
+    for k in range(300):
+        est.x = list(x) if k == 0 else est.x
+        u, pct, cut = ctl.command(est.x, 0.0, 10)
+        u_np = float(np.clip(-K @ np.array(est.x) - Ku * u_prev, -1, 1))
+        assert u == pytest.approx(u_np, rel=1e-12, abs=1e-15) and not cut
+        assert pct == int(np.floor(100 * u_np + 0.5)) if u_np >= 0 else pct == -int(np.floor(0.5 - 100 * u_np))
+        applied = pct * 0.01
+        y = np.array([rng.normal(0, 0.01), rng.normal(0, 0.1)])
+        expect = Ad @ np.array(est.x) + Bd * applied + Bp * u_prev + L @ (y - C @ np.array(est.x))
+        got = est.update(applied, float(y[0]), float(y[1]))
+        assert got == pytest.approx(list(expect), rel=1e-11, abs=1e-14)
+        u_prev = applied
+    assert np.max(np.abs(est.x)) > 1e-4
+
+
+def test_thesis_law_keeps_its_own_tick(gains_doc):
+    """A thesis gains file runs the original command and update (no previous-duty arithmetic)."""
+    g = parse_gains(gains_doc, "t.yaml")
+    ctl = SteerController(g.schedule, 200, 1.0)
+    est = KalmanPredictor(g.schedule, g.output_matrix)
+    assert ctl.command.__func__ is SteerController.command and est.update.__func__ is KalmanPredictor.update
