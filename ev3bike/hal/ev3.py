@@ -47,7 +47,7 @@ import os
 import time
 
 from ev3bike.errors import ConfigError, UserError
-from ev3bike.hal.interface import DeviceLost, Hardware
+from ev3bike.hal.interface import ROLES, DeviceLost, Hardware
 
 _pread = os.pread
 _pwrite = os.pwrite
@@ -165,8 +165,14 @@ class Ev3Hardware(Hardware):
         self._steer_last = None
 
     # -- set-up -------------------------------------------------------------
-    def open(self, hardware_config):
-        """Find and configure every device of the ``hardware`` section (slow: imports ev3dev2)."""
+    def open(self, hardware_config, roles=None):
+        """Find and configure the devices of the ``hardware`` section (slow: imports ev3dev2).
+
+        ``roles`` (a subset of :data:`~ev3bike.hal.interface.ROLES`) opens only
+        those: ``motor-step`` needs the steer motor alone, and a sensor it never
+        reads must not stop it. The whole section is validated either way.
+        """
+        wanted = ROLES if roles is None else tuple(roles)
         self.close()
         steer_cfg = _section(hardware_config, "steer")
         drive_cfg = _section(hardware_config, "drive")
@@ -190,11 +196,15 @@ class Ev3Hardware(Hardware):
         ev3dev2 = self._import_ev3dev2()
         try:
             for role, port, sign in plan:
-                self._open_motor(ev3dev2, role, port, sign)
-            for port, sign in gyros:
-                self._open_gyro(ev3dev2, port, sign)
-            self._open_ultrasonic(ev3dev2, us_port)
-            self._open_battery(ev3dev2)
+                if role in wanted:
+                    self._open_motor(ev3dev2, role, port, sign)
+            if "gyros" in wanted:
+                for port, sign in gyros:
+                    self._open_gyro(ev3dev2, port, sign)
+            if "ultrasonic" in wanted:
+                self._open_ultrasonic(ev3dev2, us_port)
+            if "battery" in wanted:
+                self._open_battery(ev3dev2)
         except BaseException:
             self.close()
             raise
@@ -298,6 +308,8 @@ class Ev3Hardware(Hardware):
         self._info["battery"] = device._path
 
     def _bind_hot_path(self):
+        if "steer" not in self._motors:
+            return
         steer = self._motors["steer"]
         self._steer = steer
         self._steer_pos_fd = steer.position_fd
@@ -307,7 +319,8 @@ class Ev3Hardware(Hardware):
         self._gyro_fds = tuple(g[1] for g in self._gyros)
         self._gyro_signs = tuple(g[2] for g in self._gyros)
         # One gyro: an int reading; two: their float mean (thesis 3.3).
-        self.gyro_dps = self._one_gyro_dps if len(self._gyros) == 1 else self._two_gyros_dps
+        if self._gyros:
+            self.gyro_dps = self._one_gyro_dps if len(self._gyros) == 1 else self._two_gyros_dps
 
     # -- errors ---------------------------------------------------------------
     def _lost(self, what, port, exc):

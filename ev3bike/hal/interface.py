@@ -13,6 +13,10 @@ steer positive to the right, drive positive forward, kickstand positive up).
 """
 
 
+#: The parts :meth:`Hardware.open` can be asked to open (``roles``).
+ROLES = ("steer", "drive", "kickstand", "gyros", "ultrasonic", "battery")
+
+
 class DeviceLost(Exception):
     """A device vanished or stopped answering mid-run (unplugged, sysfs error)."""
 
@@ -26,13 +30,15 @@ class Hardware(object):
     #: True when :meth:`now` is a simulated clock (tick durations and lateness then mean nothing).
     simulated_clock = False
 
-    def open(self, hardware_config):
+    def open(self, hardware_config, roles=None):
         """Find and configure the devices named by the gains file's ``hardware`` section.
 
         Slow (sensor modes are set here, once; on the brick the motors' encoders
         are zeroed): the runtime calls it once per program, not per ride. Raises
         :class:`DeviceLost` with a message naming the missing port when a device
-        is not found.
+        is not found. ``roles`` (a subset of :data:`ROLES`, None for all) opens
+        only those parts; a backend whose bike is whole (the simulated one)
+        may open everything.
         """
         raise NotImplementedError
 

@@ -24,6 +24,7 @@ import time
 
 import ev3bike
 from ev3bike.errors import UserError
+from ev3bike.hal.interface import DeviceLost
 
 COLUMNS = ("step", "duty_pct", "t_us", "pos_deg")
 
@@ -167,7 +168,7 @@ def main(argv=None):
                 raise UserError("--%s must be > 0" % name.replace("_", "-"))
         gains = load_gains(args.gains if args.gains is not None else ride_main.default_gains_path())
         hw = ride_main.make_hardware(args, backend, fake)
-        hw.open(gains.hardware)
+        hw.open(gains.hardware, roles=("steer",))     # the steer motor is all it drives or reads
         if not os.path.isdir(args.log_dir):
             os.makedirs(args.log_dir)
         path = _new_path(args.log_dir)
@@ -180,8 +181,11 @@ def main(argv=None):
         sys.stdout.write("motor-step: %d steps, %d samples\nlog: %s\n" % (len(duties), n, path))
         return 0
     except UserError as exc:
-        sys.stderr.write("ev3bike: error: %s\n" % exc)
+        ride_main.report(sys.stdout, sys.stderr, "error: %s" % exc)
         return 2
+    except DeviceLost as exc:
+        ride_main.report(sys.stdout, sys.stderr, "device lost: %s" % exc)
+        return 1
     except KeyboardInterrupt:
         return 130
     except ride_main._Quit as stop:

@@ -72,7 +72,7 @@ class FakeHardware(Hardware):
         return self._World(self.params, self.config, self.effects, seed=seed, n_gyros=self._n_gyros)
 
     # -- set-up -----------------------------------------------------------
-    def open(self, hardware_config):
+    def open(self, hardware_config, roles=None):
         """A fresh simulated bike (standing on its kickstand at t = 0) with the section's gyro count."""
         gyros = _get(hardware_config, "gyros", None) if hardware_config is not None else None
         self._n_gyros = len(gyros) if gyros else 1

@@ -78,7 +78,7 @@ class ScriptedHardware(Hardware):
         if at is not None and self.now() >= at:
             raise self.fail_exc("%s lost at t=%.3f" % (what, at))
 
-    def open(self, hardware_config):
+    def open(self, hardware_config, roles=None):
         self.calls.append("open")
         self.opened = hardware_config
 
