@@ -41,7 +41,7 @@ def _rows(path):
 
 
 @pytest.mark.parametrize("sig", [signal.SIGHUP, signal.SIGQUIT])
-def test_a_hangup_mid_ride_stops_every_motor(tmp_path, sig):
+def test_a_hangup_mid_ride_stops_every_motor(tmp_path, sig, spawn):
     """An ssh session dropped mid-ride sends SIGHUP: a real process, the real ev3dev2, a still fake tree.
 
     Without a handler the default action kills the process with the drive
@@ -51,23 +51,14 @@ def test_a_hangup_mid_ride_stops_every_motor(tmp_path, sig):
     drive_pct = load_gains(gains).machine.drive_pct
     tree = build_tree(str(tmp_path / "sys"), load_gains(GAINS).hardware)
     logs = tmp_path / "logs"
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
-         "--gains", gains, "--log-dir", str(logs), "--time-limit", "none"],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(tmp_path))
-    try:
-        deadline = time.time() + 60
-        while tree["drive"].read("duty_cycle_sp") != str(drive_pct):     # the run phase: driving
-            assert time.time() < deadline and proc.poll() is None, proc.communicate()
-            time.sleep(0.02)
-        assert tree["drive"].read("command") == "run-direct"
-        time.sleep(0.2)
-        os.kill(proc.pid, sig)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 128 + sig, (out, err)
+    child = spawn([sys.executable, "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
+                   "--gains", gains, "--log-dir", str(logs), "--time-limit", "none"], cwd=str(tmp_path))
+    child.wait_until(lambda: tree["drive"].read("duty_cycle_sp") == str(drive_pct), what="the run phase (driving)")
+    assert tree["drive"].read("command") == "run-direct"
+    time.sleep(0.2)
+    child.signal(sig)
+    status, out, err = child.finish(timeout_s=30)
+    assert status == 128 + sig, (out, err)
     assert "Traceback" not in err
     assert "stopped: %s" % sig.name in out
     for role in ("steer", "drive", "kickstand"):
@@ -78,26 +69,19 @@ def test_a_hangup_mid_ride_stops_every_motor(tmp_path, sig):
         assert "# end: reason=%s fault=1" % sig.name in f.read()
 
 
-def test_a_hangup_between_resident_rides_ends_the_program(tmp_path):
+def test_a_hangup_between_resident_rides_ends_the_program(tmp_path, spawn):
     """SIGHUP while the resident program waits for Enter: it exits 129 with the motors stopped."""
     gains = _gains_file(tmp_path, calibrate_s=0.5, time_limit_s=0.2)
     tree = build_tree(str(tmp_path / "sys"), load_gains(GAINS).hardware)
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", tree.root,
-         "--gains", gains, "--log-dir", str(tmp_path / "logs")],
-        stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(tmp_path))
-    try:
-        lines = []
-        while not any(l.startswith("Press Enter") for l in lines):
-            lines.append(proc.stdout.readline())
-            assert lines[-1], "".join(lines) + proc.stderr.read()
-        os.kill(proc.pid, signal.SIGHUP)
-        proc.wait(timeout=30)
-        err = proc.stderr.read()
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == 128 + signal.SIGHUP, err
+    child = spawn([sys.executable, "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", tree.root,
+                   "--gains", gains, "--log-dir", str(tmp_path / "logs")], stdin=subprocess.PIPE, cwd=str(tmp_path))
+    lines = []
+    while not any(l.startswith("Press Enter") for l in lines):
+        lines.append(child.proc.stdout.readline())
+        assert lines[-1], "".join(lines) + child.proc.stderr.read()
+    child.signal(signal.SIGHUP)
+    status, _out, err = child.finish(timeout_s=30)
+    assert status == 128 + signal.SIGHUP, err
     assert "Traceback" not in err
     for role in ("steer", "drive", "kickstand"):
         assert tree[role].read("duty_cycle_sp") == "0", role

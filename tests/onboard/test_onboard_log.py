@@ -2,7 +2,6 @@
 import csv
 import os
 import signal
-import subprocess
 import sys
 import time
 
@@ -109,16 +108,14 @@ while True:
 """
 
 
-def test_sigkill_leaves_a_log_readable_up_to_its_last_flush(tmp_path):
+def test_sigkill_leaves_a_log_readable_up_to_its_last_flush(tmp_path, spawn):
     code = CHILD.format(tests=os.path.dirname(__file__), dir=str(tmp_path))
-    child = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE)
-    try:
-        assert child.stdout.readline().strip() == b"flushed"
-        time.sleep(0.05)
-        os.kill(child.pid, signal.SIGKILL)
-    finally:
-        child.wait(10)
-    assert child.returncode == -signal.SIGKILL
+    child = spawn([sys.executable, "-c", code])
+    assert child.proc.stdout.readline().strip() == "flushed"
+    time.sleep(0.05)
+    child.signal(signal.SIGKILL)
+    status, _out, _err = child.finish(timeout_s=10)
+    assert status == -signal.SIGKILL
     (name,) = os.listdir(str(tmp_path))
     path = os.path.join(str(tmp_path), name)
     with open(path, "rb") as f:

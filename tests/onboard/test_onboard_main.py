@@ -212,28 +212,19 @@ sys.exit(main(["--once", "--gains", {gains!r}, "--log-dir", {logs!r}, "--time-li
 
 
 @pytest.mark.parametrize("sig,status,reason", [(signal.SIGINT, 130, "SIGINT"), (signal.SIGTERM, 143, "SIGTERM")])
-def test_a_signal_stops_the_motors_and_lowers_the_kickstand(tmp_path, gains_doc, sig, status, reason):
+def test_a_signal_stops_the_motors_and_lowers_the_kickstand(tmp_path, gains_doc, sig, status, reason, spawn):
     gains_doc["machine"]["calibrate_s"] = 0.5
     gains = write_gains(tmp_path / "g.yaml", gains_doc)
     journal = str(tmp_path / "journal.txt")
     logs = str(tmp_path / "logs")
     code = SIGNAL_CHILD.format(journal=journal, gains=gains, logs=logs)
-    proc = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=_env(), cwd=str(tmp_path))
-    try:
-        deadline = time.time() + 30
-        while True:                       # wait until the bike rides with its kickstand up
-            assert time.time() < deadline and proc.poll() is None, proc.stderr.read() if proc.poll() else ""
-            if os.path.exists(journal) and "kick 0\n" in open(journal).read():
-                break
-            time.sleep(0.05)
-        time.sleep(0.3)
-        os.kill(proc.pid, sig)
-        out, err = proc.communicate(timeout=30)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    assert proc.returncode == status, err
+    child = spawn([sys.executable, "-c", code], env=_env(), cwd=str(tmp_path))
+    child.wait_until(lambda: os.path.exists(journal) and "kick 0\n" in open(journal).read(), timeout_s=30,
+                     what="riding with the kickstand up")
+    time.sleep(0.3)
+    child.signal(sig)
+    status_seen, out, err = child.finish(timeout_s=30)
+    assert status_seen == status, err
     assert "stopped: %s" % reason in out
     lines = [l.split() for l in open(journal).read().splitlines()]
     assert lines[-1][1] == "stop_all"
