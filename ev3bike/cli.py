@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "ev3bike.design.cli",
     "ev3bike.view.cli",
     "ev3bike.lab.cli",
+    "ev3bike.telemetry.cli",
 ]
 
 

@@ -7,7 +7,9 @@ Handles what users really produce:
 * a last line cut off by a crash or a pulled battery (dropped, with a warning);
 * a missing column: :class:`ev3bike.errors.ConfigError` naming it;
 * time that is not monotonic (a tick whose ``t_us`` goes backwards ends a
-  segment: the lab never predicts across it; a warning says where).
+  segment: the lab never predicts across it; a warning says where);
+* missing rows (a telemetry copy's ``# gap:`` lines, docs/telemetry.md): a
+  jump in ``tick`` ends a segment too.
 
 The result, :class:`RideLog`, keeps every column as a numpy array and offers
 the signals the lab needs in SI units (``u``, ``y``, ``speed_mps``, ...).
@@ -115,6 +117,8 @@ class RideLog(object):
     def _segments(self, mask, min_len):
         breaks = np.zeros(self.n, dtype=bool)
         breaks[1:] = np.diff(self.columns["t_us"]) <= 0
+        # rows missing (a telemetry copy's '# gap:'): the brick numbers every tick it runs
+        breaks[1:] |= np.diff(self.columns["tick"]) != 1
         out = []
         start = None
         for i in range(self.n):

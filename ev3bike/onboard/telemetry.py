@@ -35,8 +35,9 @@ payload, the log file's own text (ASCII):
 * ``R`` up to :data:`ROWS_PER_PACKET` rows;
 * ``C`` one comment line (``# calibration: ...``, ``# end: ...``).
 
-``seq`` counts the data datagrams (``R`` and ``C``) of a ride from 0, sent or
-dropped, so a gap on the PC is a gap in ``seq``. A new log name is a new ride.
+``seq`` counts the data datagrams (``R`` and ``C``) of a ride from 0, whether
+sent, dropped or made while nobody listened, so a gap on the PC is a gap in
+``seq`` (a watch that joins mid-ride sees one from 0). A new log name is a new ride.
 
 Python 3.5, standard library only.
 """
@@ -160,6 +161,9 @@ class Sender(object):
         self.seq = 0
         self.header = header_text
         self.comments = []
+        if self.peer is not None and self.clock() > self.lease_end:
+            self.peer = None        # the watcher went away between rides
+            self.dest = self.fixed
         if self.dest is not None:
             self.send_header()
 
@@ -178,7 +182,7 @@ class Sender(object):
         """Send ``batch`` (formatted rows) if anyone listens, then empty it in place; poll requests now and then."""
         if self.dest is not None:
             self._send("%s%d R\n%s" % (self.prefix, self.seq, "".join(batch)))
-            self.seq += 1
+        self.seq += 1
         del batch[:]
         self.batches += 1
         if self.listening and self.batches % POLL_EVERY_PACKETS == 0:
@@ -188,7 +192,7 @@ class Sender(object):
         self.comments.append(line)
         if self.dest is not None:
             self._send("%s%d C\n%s" % (self.prefix, self.seq, line))
-            self.seq += 1
+        self.seq += 1
 
     # -- requests --------------------------------------------------------------
     def poll(self):

@@ -113,10 +113,12 @@ def test_off_unless_asked_a_request_switches_it_on_renews_and_stops(tmp_path):
     rows(ROWS_PER_PACKET * telemetry.POLL_EVERY_PACKETS)  # one poll in these
     got = [_split(d) for d in _drain(pc)]
     # the poll is the last batch's: the header at once, rows from the next batch on
-    assert [g[2] for g in got] == ["H"] and got[0][3] == log.header_text and got[0][1] == 0
+    # its seq counts the 16 batches made while nobody listened: the watch sees what it missed
+    n = 2 * telemetry.POLL_EVERY_PACKETS
+    assert [g[2] for g in got] == ["H"] and got[0][3] == log.header_text and got[0][1] == n
     rows(2 * ROWS_PER_PACKET)
     got = [_split(d) for d in _drain(pc)]
-    assert [(g[1], g[2]) for g in got] == [(0, "R"), (1, "R")]
+    assert [(g[1], g[2]) for g in got] == [(n, "R"), (n + 1, "R")]
     assert [int(line.split(",")[0]) for g in got for line in g[3].splitlines()] == list(range(k - 24, k))
     # not renewed: the lease runs out at the next poll after LEASE_S
     now[0] += telemetry.LEASE_S + 1
