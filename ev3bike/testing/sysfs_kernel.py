@@ -50,8 +50,9 @@ Regular files are not sysfs; the protocol that keeps values unambiguous:
 """
 import os
 
-from ev3bike.testing.sysfs_tree import (GYRO_MODES, MOTOR_COMMANDS, MOTOR_ROLES, POLARITIES, STOP_ACTIONS, US_MODES,
-                                      unplug_device)
+from ev3bike.testing.sysfs_tree import (GYRO_MODES, MOTOR_COMMANDS, MOTOR_ROLES, N_VALUE_FILES, POLARITIES,
+                                        STOP_ACTIONS, US_MODES, bin_data_format, make_enxio, make_value,
+                                        unplug_device)
 from ev3bike.testing.sysfs_tree import build_tree  # noqa: F401  (a rig imports the tree and its kernel from here)
 
 
@@ -145,10 +146,30 @@ class SysfsWorld(object):
 
     @staticmethod
     def _sensor_fds(device, values):
+        """The kept-open fds of a sensor's mode files and of its ``value<N>`` files that exist (N < values)."""
         fds = {}
-        for name in ["mode", "decimals", "num_values", "units"] + ["value%d" % n for n in range(values)]:
+        for name in ["mode", "decimals", "num_values", "units", "bin_data_format"]:
             fds[name] = os.open(device.attr(name), os.O_RDWR)
+        fds["_values"] = values
+        SysfsWorld._set_num_values(device, fds, int(_read_first_line(fds["num_values"]) or 1))
         return fds
+
+    @staticmethod
+    def _set_num_values(device, fds, num_values):
+        """``value<N>`` for N < num_values readable, the others ENXIO (lego_sensor_class.c value_show)."""
+        fds["_num"] = num_values
+        for n in range(N_VALUE_FILES):
+            name = "value%d" % n
+            path = device.attr(name)
+            if n < num_values:
+                make_value(path)
+                if n < fds["_values"] and name not in fds:
+                    fds[name] = os.open(path, os.O_RDWR)
+            else:
+                if name in fds:
+                    _close(fds.pop(name))
+                if os.path.isfile(path):
+                    make_enxio(path)
 
     # -- the clock ---------------------------------------------------------------
     def now(self):
@@ -245,6 +266,9 @@ class SysfsWorld(object):
                     _write_whole(fds["decimals"], "%d\n" % decimals)
                     _write_whole(fds["num_values"], "%d\n" % num_values)
                     _write_whole(fds["units"], units + "\n")
+                    _write_whole(fds["bin_data_format"], bin_data_format(name) + "\n")
+                    if num_values != fds["_num"]:
+                        self._set_num_values(device, fds, num_values)
 
     def _bike_motor_deg(self, role):
         return {"steer": self.bike.steer_deg, "drive": self.bike.drive_deg,
@@ -271,7 +295,8 @@ class SysfsWorld(object):
                 _write_whole(fds["value0"], "%d\n" % int(round(self._gyro_angle_deg[i])))
             elif mode == "GYRO-G&A":
                 _write_whole(fds["value0"], "%d\n" % int(round(self._gyro_angle_deg[i])))
-                _write_whole(fds["value1"], "%d\n" % rate)
+                if "value1" in fds:
+                    _write_whole(fds["value1"], "%d\n" % rate)
             else:
                 _write_whole(fds["value0"], "%d\n" % rate)
         device, fds = self._us
@@ -299,10 +324,12 @@ class SysfsWorld(object):
         for motor in self._motors.values():
             motor.close()
         for _device, _sign, fds in self._gyros:
-            for fd in fds.values():
+            for name, fd in fds.items():
+                if not name.startswith("_"):
+                    _close(fd)
+        for name, fd in self._us[1].items():
+            if not name.startswith("_"):
                 _close(fd)
-        for fd in self._us[1].values():
-            _close(fd)
         _close(self._battery[1])
 
 

@@ -12,6 +12,8 @@ kernel behind the files.
 """
 import os
 import shutil
+import socket
+import tempfile
 
 #: driver_name of each device kind, as ev3dev names them.
 L_MOTOR = "lego-ev3-l-motor"
@@ -43,6 +45,49 @@ US_MODES = (
     ("US-DC-CM", 1, 1, "cm"),
     ("US-DC-IN", 1, 1, "in"),
 )
+
+#: bin_data_format per mode where it is not s16 (every gyro and ultrasonic mode is s16 but US-LISTEN, s8:
+#: the ``data_type`` of each mode in lego-linux-drivers sensors/ev3_uart_sensor_defs.c).
+BIN_DATA_FORMATS = {"US-LISTEN": "s8"}
+
+#: ``value0``..``value7``: every lego-sensor has the eight files (sensors/lego_sensor_class.c,
+#: lego_sensor_class_attrs), and ``value_show`` returns -ENXIO for an index >= the mode's num_values.
+N_VALUE_FILES = 8
+
+
+def bin_data_format(mode):
+    """The ``bin_data_format`` the drivers give ``mode``."""
+    return BIN_DATA_FORMATS.get(mode, "s16")
+
+
+def make_enxio(path):
+    """Make ``path`` a file whose open fails with ENXIO, as a sysfs ``value<N>`` beyond num_values reads.
+
+    A UNIX socket in the file system is such a file (open(2): "ENXIO ... the file is a UNIX domain
+    socket"). On sysfs the open succeeds and the read fails; both reach a reader as ``OSError(ENXIO)``.
+    Sockets are bound under a short temporary path (a socket's path is at most 107 bytes) and moved.
+    """
+    if os.path.lexists(path):
+        os.unlink(path)
+    short = tempfile.mkdtemp(prefix="ev3s")
+    try:
+        sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+        try:
+            sock.bind(os.path.join(short, "s"))
+        finally:
+            sock.close()
+        os.rename(os.path.join(short, "s"), path)
+    finally:
+        shutil.rmtree(short, ignore_errors=True)
+
+
+def make_value(path, text="0\n"):
+    """Make ``path`` a readable value file again (the mode's num_values grew to include it)."""
+    if os.path.lexists(path) and not os.path.isfile(path):
+        os.unlink(path)
+    if not os.path.isfile(path):
+        _write_file(path, text, RO)
+
 
 # Permission bits as ev3dev sets them; python-ev3dev2 picks its open mode from the group bits.
 RO = 0o644      # group read: ev3dev2 opens "r"
@@ -136,7 +181,7 @@ def _add_sensor(tree, index, port, driver_name, modes):
     first, decimals, num_values, units = modes[0]
     files = [
         ("address", "ev3-ports:%s\n" % port, RO),
-        ("bin_data_format", ("s16\n" if driver_name == GYRO else "u16\n"), RO),
+        ("bin_data_format", bin_data_format(first) + "\n", RO),
         ("decimals", "%d\n" % decimals, RO),
         ("driver_name", driver_name + "\n", RO),
         ("fw_version", "\n", RO),
@@ -147,12 +192,14 @@ def _add_sensor(tree, index, port, driver_name, modes):
         ("units", units + "\n", RO),
         ("uevent", "LEGO_DRIVER_NAME=%s\nLEGO_ADDRESS=ev3-ports:%s\n" % (driver_name, port), RO),
     ]
-    for n in range(8):
+    for n in range(num_values):
         # A still tree reads: no rotation, nothing in range of the ultrasonic sensor.
         idle = "2550" if (n == 0 and driver_name == ULTRASONIC) else "0"
         files.append(("value%d" % n, idle + "\n", RO))
     for name, text, mode in files:
         _write_file(os.path.join(path, name), text, mode)
+    for n in range(num_values, N_VALUE_FILES):
+        make_enxio(os.path.join(path, "value%d" % n))
     with open(os.path.join(path, "bin_data"), "wb") as f:
         f.write(b"\x00" * 32)
     os.chmod(os.path.join(path, "bin_data"), RO)
@@ -217,6 +264,8 @@ def unplug_device(path):
     nothing, the fake tree's ENODEV), then delete the directory."""
     for dirpath, _dirs, files in os.walk(path):
         for name in files:
+            if not os.path.isfile(os.path.join(dirpath, name)):
+                continue        # a value<N> beyond num_values (a socket: it has no content)
             with open(os.path.join(dirpath, name), "r+b") as f:
                 f.truncate(0)
     shutil.rmtree(path)
