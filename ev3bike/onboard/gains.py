@@ -1,7 +1,7 @@
 """Load and validate a gains file (format ``ev3bike-gains/1``, see docs/architecture.md).
 
 Everything the brick needs comes from this file and nothing is computed from
-the model on the brick. :func:`load_gains` reads it with ``yaml.safe_load``,
+the model on the brick. :func:`load_gains` reads it with :func:`ev3bike.onboard.safe_yaml.load_yaml`,
 checks every key, type, shape and range, refuses unknown keys, and raises
 :class:`ev3bike.errors.ConfigError` naming the key (``schedule[2].L: expected
 4x2 numbers``) before any motor moves. The result is a plain object of Python
@@ -23,6 +23,7 @@ import yaml
 
 from ev3bike.errors import ConfigError
 from ev3bike.onboard.laws import DEFAULT_KIND, KINDS
+from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
 
 
 FORMAT = "ev3bike-gains/1"
@@ -444,17 +445,9 @@ def load_gains(path):
 
     Raises :class:`ConfigError` (a :class:`ev3bike.errors.UserError`) naming the key.
     """
-    try:
-        with open(path, "rb") as f:
-            raw = f.read()
-    except (IOError, OSError) as exc:
-        raise ConfigError("gains file", "cannot read %s: %s" % (path, exc.strerror or exc), path)
-    try:
-        data = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        where = getattr(exc, "problem_mark", None)
-        at = "line %d, column %d: " % (where.line + 1, where.column + 1) if where else ""
-        raise ConfigError("(yaml)", "not valid YAML: %s%s" % (at, getattr(exc, "problem", None) or exc), path)
+    raw = read_bytes(path, path, "gains file")
+    # Bounded YAML (sizes, depth, aliases, huge integers, repeated keys): refused before any motor moves.
+    data = load_yaml(raw, path, "gains file")
     gains = parse_gains(data, path)
     gains.sha256 = hashlib.sha256(raw).hexdigest()
     return gains

@@ -13,6 +13,7 @@ Format ``ev3bike-model/1`` (YAML)::
 ``fit`` (written by ``ev3bike lab add``: each effect's standard error and held-out
 error reduction) is for the reader and ignored on loading.
 """
+import math
 import os
 
 import yaml
@@ -22,6 +23,10 @@ from ev3bike.physics.effects import make_effect
 from ev3bike.physics.params import load_params
 
 FORMAT = "ev3bike-model/1"
+#: The keys of a model file (anything else is a typo, e.g. ``effect:`` for ``effects:``).
+MODEL_KEYS = ("format", "name", "params", "speed_mps", "effects", "fit")
+#: The largest frozen speed accepted (m/s): the lateral model of a bike, not of a car.
+MAX_SPEED_MPS = 50.0
 #: The first line of a model file ``lab add`` writes.
 MODEL_HEADER = "# ev3bike lab model: bike parameters + physical effects (docs/lab.md)\n"
 
@@ -87,17 +92,21 @@ def load_model(path_or_name=None):
         if os.path.sep not in path_or_name and not path_or_name.endswith((".yaml", ".yml")):
             return nominal_model(path_or_name)
         raise UserError("%s: no such model file" % path_or_name)
-    with open(path_or_name) as f:
-        try:
-            data = yaml.safe_load(f)
-        except yaml.YAMLError as exc:
-            raise ConfigError("model", "not YAML: %s" % exc, source=path_or_name)
+    from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
+    data = load_yaml(read_bytes(path_or_name, path_or_name, "model file"), path_or_name, "model file")
     if not isinstance(data, dict):
         raise ConfigError("model", "expected a mapping", source=path_or_name)
     if str(data.get("format", "")).startswith("ev3bike-params/"):
         return nominal_model(path_or_name)          # a bike parameters file: its nominal model
     if data.get("format") != FORMAT:
         raise ConfigError("format", "expected %r, got %r" % (FORMAT, data.get("format")), source=path_or_name)
+    unknown = sorted(str(k) for k in data if k not in MODEL_KEYS)
+    if unknown:
+        raise ConfigError(unknown[0], "unknown key in a model file (keys: %s)" % ", ".join(MODEL_KEYS),
+                          source=path_or_name)
+    name = data.get("name")
+    if name is not None and not isinstance(name, str):
+        raise ConfigError("name", "expected text, got %r" % (name,), source=path_or_name)
     ref = data.get("params", "lego")
     if not isinstance(ref, str):
         raise ConfigError("params", "expected a name or a path", source=path_or_name)
@@ -106,18 +115,27 @@ def load_model(path_or_name=None):
         params_path = os.path.join(os.path.dirname(os.path.abspath(path_or_name)), ref)
     p = load_params(params_path)
     effects = []
-    for i, entry in enumerate(data.get("effects") or []):
-        if not isinstance(entry, dict) or "name" not in entry:
+    listed = data.get("effects") or []
+    if not isinstance(listed, list):
+        raise ConfigError("effects", "expected a list of {name: ..., parameter: value}", source=path_or_name)
+    for i, entry in enumerate(listed):
+        if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise ConfigError("effects[%d]" % i, "expected {name: ..., parameter: value}", source=path_or_name)
-        values = {k: v for k, v in entry.items() if k != "name"}
+        values = {str(k): v for k, v in entry.items() if k != "name"}
         for k, v in values.items():
-            if not isinstance(v, (int, float)):
-                raise ConfigError("effects[%d].%s" % (i, k), "expected a number, got %r" % (v,), source=path_or_name)
-        effects.append(make_effect(entry["name"], **values))
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ConfigError("effects[%d].%s" % (i, k), "expected a finite number, got %r" % (v,),
+                                  source=path_or_name)
+        try:
+            effects.append(make_effect(entry["name"], **values))
+        except ConfigError as exc:
+            raise ConfigError("effects[%d]" % i, "%s: %s" % (exc.key, exc.problem), source=path_or_name)
     speed = data.get("speed_mps")
-    if speed is not None and not isinstance(speed, (int, float)):
-        raise ConfigError("speed_mps", "expected a number (m/s)", source=path_or_name)
-    return LabModel(p, speed, effects, name=data.get("name"), params_ref=ref)
+    if speed is not None and (isinstance(speed, bool) or not isinstance(speed, (int, float))
+                              or not 0 < speed <= MAX_SPEED_MPS):
+        raise ConfigError("speed_mps", "expected a speed in m/s, > 0 and <= %g, got %r" % (MAX_SPEED_MPS, speed),
+                          source=path_or_name)
+    return LabModel(p, speed, effects, name=name, params_ref=ref)
 
 
 def save_model(model, path, fit=None):

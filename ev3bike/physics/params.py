@@ -167,12 +167,20 @@ def _kind(value):
     return type(value).__name__ if value is not None else "nothing"
 
 
+#: The largest magnitude any parameter may have (SI units: 1000 km, 1000 t, ...).
+MAGNITUDE_LIMIT = 1e6
+
+
 def _number(value, key, source, positive=False, nonnegative=False, lower=None, upper=None):
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         raise ConfigError(key, "expected a number, got %s %r" % (_kind(value), value), source)
     value = float(value)
     if not math.isfinite(value):
         raise ConfigError(key, "must be finite, got %r" % value, source)
+    if abs(value) > MAGNITUDE_LIMIT:
+        # No quantity of a bike in SI units is this large; the matrices would overflow or be singular.
+        raise ConfigError(key, "%r is too large for a bike (|value| <= %g in SI units)" % (value, MAGNITUDE_LIMIT),
+                          source)
     if positive and value <= 0:
         raise ConfigError(key, "must be > 0, got %r" % value, source)
     if nonnegative and value < 0:
@@ -490,11 +498,8 @@ def params_key(params):
 
 def load_params(name_or_path):
     """Read a parameters file (a built-in name such as ``"lego"`` or a path) and check it."""
+    from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
     path, source = resolve(name_or_path)
-    with open(path, "rb") as handle:
-        raw = handle.read()
-    try:
-        data = yaml.safe_load(raw)
-    except yaml.YAMLError as exc:
-        raise ConfigError("(file)", "not valid YAML: %s" % str(exc).replace("\n", " "), source)
+    raw = read_bytes(path, source, "parameters file")
+    data = load_yaml(raw, source, "parameters file")
     return parse_params(data, source=source, sha256=hashlib.sha256(raw).hexdigest())

@@ -1,0 +1,172 @@
+"""Read a user's YAML file (gains, parameters, lab model) with bounds, in one place.
+
+``yaml.safe_load`` is safe from code execution, not from a file that is merely
+hostile or broken: an alias bomb expands to gigabytes (and an error message
+that prints the value prints them all), 20,000 nested brackets overflow the
+composer's recursion, a 400-digit integer overflows ``float()`` later, a binary
+file gives a multi-line reader error, a repeated key silently replaces the
+first. :func:`load_yaml` refuses each with one :class:`ConfigError` line
+before anything is built:
+
+* more than :data:`MAX_BYTES` bytes, bytes that are not UTF-8 text, NUL bytes,
+  a gzip file (named as such);
+* aliases (``*name``) whose expansion would exceed :data:`MAX_VALUES` values,
+  or nest deeper than :data:`MAX_DEPTH`, or contain themselves: measured on
+  the composed nodes, never expanded (PyYAML's own dumper writes aliases for
+  shared lists, so plain ones are accepted);
+* nesting deeper than :data:`MAX_DEPTH`;
+* an integer of more than :data:`MAX_INT_DIGITS` digits (no quantity in these
+  files has them; ``float()`` of 400 digits overflows);
+* a key given twice in one mapping.
+
+The message names the key path where one is known (``schedule[0].K``), else
+the line. Python 3.5, standard library + yaml (it runs on the brick: the gains
+loader uses it before any motor moves).
+"""
+import yaml
+
+from ev3bike.errors import ConfigError
+
+#: The largest file read (a 50-speed gains schedule is ~80 kB).
+MAX_BYTES = 1 << 20
+#: Mappings and lists nested deeper than this are refused (the files nest 4 deep).
+MAX_DEPTH = 40
+#: A document standing for more values than this, aliases expanded, is refused (a gains file has ~500).
+MAX_VALUES = 100000
+#: Integers with more digits than this are refused.
+MAX_INT_DIGITS = 20
+
+_INT_TAG = "tag:yaml.org,2002:int"
+
+
+class _Refused(Exception):
+    def __init__(self, key, problem):
+        Exception.__init__(self, key, problem)
+        self.key = key
+        self.problem = problem
+
+
+class _BoundedLoader(yaml.SafeLoader):
+    """A SafeLoader whose composer refuses deep nesting (it composes recursively)."""
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_DEPTH:
+                mark = self.peek_event().start_mark
+                raise _Refused("line %d" % (mark.line + 1), "nested more than %d deep" % MAX_DEPTH)
+            return yaml.SafeLoader.compose_node(self, parent, index)
+        finally:
+            self._depth -= 1
+
+
+def _join(path, key):
+    if isinstance(key, int):
+        return "%s[%d]" % (path, key)
+    return "%s.%s" % (path, key) if path else str(key)
+
+
+def _where(path, node):
+    return path or "line %d" % (node.start_mark.line + 1)
+
+
+def _measure(node, path, depth, memo, active):
+    """The number of values ``node`` stands for with every alias expanded (not expanding them).
+
+    An alias is the same node object met again: its size and height are
+    remembered (``memo``), so a bomb is measured in linear time. Refuses (with
+    the key path where first met) a cycle, nesting deeper than MAX_DEPTH counted
+    through aliases, an expansion beyond MAX_VALUES, an integer too long, a
+    key given twice.
+    """
+    if depth > MAX_DEPTH:
+        raise _Refused(_where(path, node), "nested more than %d deep" % MAX_DEPTH)
+    key = id(node)
+    if key in memo:
+        size, height = memo[key]
+        if depth + height > MAX_DEPTH:
+            raise _Refused(_where(path, node), "nested more than %d deep (through YAML aliases)" % MAX_DEPTH)
+        return size, height
+    if key in active:
+        raise _Refused(_where(path, node), "a YAML alias that contains itself")
+    active.add(key)
+    size, height = 1, 0
+    if isinstance(node, yaml.ScalarNode):
+        if node.tag == _INT_TAG:
+            digits = sum(1 for c in node.value if c.isdigit())
+            if digits > MAX_INT_DIGITS:
+                raise _Refused(_where(path, node), "an integer of %d digits is too large" % digits)
+    else:
+        if isinstance(node, yaml.SequenceNode):
+            children = [(_join(path, i), item) for i, item in enumerate(node.value)]
+        else:
+            children, seen = [], set()
+            for key_node, value_node in node.value:
+                name = key_node.value if isinstance(key_node, yaml.ScalarNode) else "?"
+                if isinstance(key_node, yaml.ScalarNode):
+                    if name in seen:
+                        raise _Refused(_join(path, name), "given twice (line %d); give each key once"
+                                       % (key_node.start_mark.line + 1))
+                    seen.add(name)
+                children.append((_join(path, name), value_node))
+        for child_path, child in children:
+            n, h = _measure(child, child_path, depth + 1, memo, active)
+            size += n
+            height = max(height, h + 1)
+            if size > MAX_VALUES:
+                raise _Refused(_where(path, node), "expands to more than %d values (YAML aliases?)" % MAX_VALUES)
+    active.discard(key)
+    memo[key] = (size, height)
+    return size, height
+
+
+def read_bytes(path, source=None, what="file"):
+    """The bytes of ``path`` (at most :data:`MAX_BYTES` + 1); ConfigError in one line when unreadable."""
+    try:
+        with open(path, "rb") as f:
+            return f.read(MAX_BYTES + 1)
+    except (IOError, OSError) as exc:
+        raise ConfigError(what, "cannot read %s: %s" % (path, exc.strerror or exc), source or path)
+
+
+def decode_text(raw, source, what="file"):
+    """``raw`` bytes as text (a UTF-8 BOM dropped); ConfigError in one line when they are not text."""
+    if len(raw) > MAX_BYTES:
+        raise ConfigError(what, "%d bytes: larger than any %s (limit %d)" % (len(raw), what, MAX_BYTES), source)
+    if raw[:2] == b"\x1f\x8b":
+        raise ConfigError(what, "gzip-compressed: decompress it first (gunzip)", source)
+    if b"\0" in raw:
+        raise ConfigError(what, "binary (a NUL byte at offset %d), not a text file" % raw.index(b"\0"), source)
+    try:
+        return raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise ConfigError(what, "not UTF-8 text: byte 0x%02x at offset %d"
+                          % (bytearray(raw[exc.start:exc.start + 1])[0], exc.start), source)
+
+
+def load_yaml(raw, source, what="file"):
+    """Parse ``raw`` (bytes or text) as YAML with the bounds above; ConfigError naming the key or line."""
+    text = decode_text(raw, source, what) if isinstance(raw, bytes) else raw
+    if len(text) > MAX_BYTES:
+        raise ConfigError(what, "larger than any %s (limit %d characters)" % (what, MAX_BYTES), source)
+    loader = _BoundedLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _measure(node, "", 0, {}, set())
+        return loader.construct_document(node)
+    except _Refused as exc:
+        raise ConfigError(exc.key, exc.problem, source)
+    except yaml.YAMLError as exc:
+        where = getattr(exc, "problem_mark", None)
+        at = "line %d, column %d: " % (where.line + 1, where.column + 1) if where else ""
+        problem = getattr(exc, "problem", None) or str(exc).split("\n")[0]
+        raise ConfigError("(yaml)", "not valid YAML: %s%s" % (at, problem), source)
+    except (ValueError, OverflowError, RecursionError) as exc:
+        # The constructors' own limits (a timestamp out of range, a huge exponent): one line.
+        raise ConfigError("(yaml)", "unreadable value: %s" % exc, source)
+    finally:
+        loader.dispose()

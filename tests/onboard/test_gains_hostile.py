@@ -1,0 +1,127 @@
+"""Hostile and broken gains files (issue 14): one line naming the key or line, before any motor moves.
+
+The YAML-level bounds live in ev3bike/onboard/safe_yaml.py (the parameters and lab
+model loaders use them too); before them each case below was a traceback
+(OverflowError, RecursionError, MemoryError after printing 4 GB) or two lines.
+"""
+import gzip
+import io
+import os
+import time
+
+import pytest
+
+from onboard_helpers import DEFAULT_GAINS, write_gains
+from onboard_scripted import ScriptedHardware
+from ev3bike.errors import ConfigError
+from ev3bike.onboard.gains import load_gains
+from ev3bike.onboard.main import main
+
+GOOD = open(DEFAULT_GAINS).read()
+# Billion laughs: 10^7 values once expanded, a few hundred bytes written.
+BOMB = "a: &a [x, x, x, x, x, x, x, x, x, x]\n" + "".join(
+    "%s: &%s [%s]\n" % (c, c, ", ".join(["*" + p] * 10)) for p, c in zip("abcdef", "bcdefg"))
+
+HOSTILE = [
+    ("400-digit number", GOOD.replace("sample_time_s: 0.01", "sample_time_s: " + "9" * 400),
+     "sample_time_s", "400 digits"),
+    ("20,000-deep nesting", GOOD + "extra: " + "[" * 20000 + "]" * 20000 + "\n", "line", "nested more than"),
+    ("alias bomb", BOMB, "", "expands to more than"),
+    ("alias that contains itself", "format: &a [*a]\n", "format[0]", "contains itself"),
+    ("deep through aliases", "a: &a [[[[[[[[[[1]]]]]]]]]]\nb: &b [[[[[[[[[[*a]]]]]]]]]]\n"
+     "c: &c [[[[[[[[[[*b]]]]]]]]]]\nd: &d [[[[[[[[[[*c]]]]]]]]]]\n", "d", "deep"),
+    ("repeated key", GOOD.replace("sample_time_s: 0.01", "sample_time_s: 0.01\nsample_time_s: 0.02"),
+     "sample_time_s", "given twice"),
+]
+
+
+def refusal(path):
+    with pytest.raises(ConfigError) as info:
+        load_gains(path)
+    text = str(info.value)
+    assert "\n" not in text and len(text) <= 400, text
+    return info.value
+
+
+@pytest.mark.parametrize("name,text,key,words", HOSTILE, ids=[h[0] for h in HOSTILE])
+def test_hostile_yaml_is_one_line_naming_where(tmp_path, name, text, key, words):
+    path = tmp_path / "g.yaml"
+    path.write_text(text)
+    start = time.perf_counter()
+    exc = refusal(str(path))
+    assert time.perf_counter() - start < 5.0          # measured, never expanded
+    assert exc.key.startswith(key) and words in exc.problem, str(exc)
+
+
+@pytest.mark.parametrize("content,words", [
+    (os.urandom(4000) + b"\0", "binary"),
+    (gzip.compress(GOOD.encode()), "gzip"),
+    (GOOD.encode().replace(b"# ev3bike gains file", b"# ev3bike gains f\xe9le"), "not UTF-8"),
+    (b"x" * (2 << 20), "larger than"),
+])
+def test_a_file_that_is_not_text_is_one_line(tmp_path, content, words):
+    path = tmp_path / "g.yaml"
+    path.write_bytes(content)
+    exc = refusal(str(path))
+    assert words in exc.problem
+
+
+def test_a_utf8_bom_is_read(tmp_path):
+    path = tmp_path / "g.yaml"
+    path.write_bytes(b"\xef\xbb\xbf" + GOOD.encode())
+    assert load_gains(str(path)).sample_time_s == 0.01
+
+
+def test_plain_aliases_are_accepted(tmp_path):
+    text = GOOD.replace("steer:     {port: outA, sign: 1,", "steer:     {port: outA, sign: &plus 1,")
+    text = text.replace("drive:     {port: outB, sign: 1,", "drive:     {port: outB, sign: *plus,")
+    assert "*plus" in text
+    path = tmp_path / "g.yaml"
+    path.write_text(text)
+    assert load_gains(str(path)).hardware["drive"]["sign"] == 1
+
+
+@pytest.mark.parametrize("name,text,key,words", HOSTILE[:3], ids=[h[0] for h in HOSTILE[:3]])
+def test_the_ride_refuses_before_any_hardware(tmp_path, name, text, key, words):
+    path = tmp_path / "g.yaml"
+    path.write_text(text)
+    made = []
+    out, err = io.StringIO(), io.StringIO()
+    status = main(["--once", "--backend", "fake", "--gains", str(path), "--log-dir", str(tmp_path / "logs")],
+                  hardware_factory=lambda a, b: made.append(1), out=out, err=err, stdin=io.StringIO(""))
+    assert status == 2 and made == []
+    assert len(err.getvalue().strip().splitlines()) == 1 and words in err.getvalue()
+    assert not os.path.exists(str(tmp_path / "logs"))
+
+
+def test_resident_mode_survives_reloading_an_alias_bomb(tmp_path, gains_doc):
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    good = open(path).read()
+    read_fd, write_fd = os.pipe()
+    os.write(write_fd, b"\n\n")
+    os.close(write_fd)
+
+    class Keyboard(object):
+        """A real pipe for select(); the first Enter swaps in the bomb, the second the good file."""
+        def __init__(self):
+            self.f = os.fdopen(read_fd)
+            self.presses = 0
+
+        def fileno(self):
+            return self.f.fileno()
+
+        def readline(self):
+            line = self.f.readline()
+            self.presses += 1
+            with open(path, "w") as g:
+                g.write(BOMB if self.presses == 1 else good)
+            return line
+
+    out, err = io.StringIO(), io.StringIO()
+    status = main(["--gains", path, "--log-dir", str(tmp_path / "logs")],
+                  hardware_factory=lambda a, b: ScriptedHardware(), out=out, err=err, stdin=Keyboard())
+    assert status == 0
+    assert out.getvalue().count("stopped: obstacle") == 2
+    lines = [line for line in err.getvalue().strip().splitlines() if "error" in line]
+    assert len(lines) == 1 and "expands to more than" in lines[0] and "fix it and press Enter again" in lines[0]
