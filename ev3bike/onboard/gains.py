@@ -19,7 +19,6 @@ import hashlib
 import math
 import re
 
-import yaml
 
 from ev3bike.errors import ConfigError
 from ev3bike.onboard.laws import DEFAULT_KIND, KINDS

@@ -18,7 +18,6 @@ from dataclasses import dataclass
 from typing import Optional, Tuple
 
 import numpy as np
-import yaml
 
 from ev3bike.errors import ConfigError
 from . import inertia as _inertia
