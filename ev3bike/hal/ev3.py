@@ -59,6 +59,11 @@ US_MODE = "US-DIST-CM"
 #: (the bike stops rolling), the kickstand holds where it was put.
 STOP_ACTIONS = {"steer": "coast", "drive": "brake", "kickstand": "hold"}
 
+#: What :meth:`Ev3Hardware.close` leaves every motor in when the program ends: coast, as brickrun's
+#: ``reset`` of every tacho motor does after a program started from Brickman (``src/brickrun.vala``,
+#: ``stop_motors``). A ``hold`` would keep the kernel's position loop on after the program is gone.
+END_ACTION = "coast"
+
 #: Bytes read per pread: every attribute read here is one short integer.
 _READ_SIZE = 32
 
@@ -112,7 +117,8 @@ def _sign(entry, where):
 class _Motor(object):
     """One tacho motor's kept-open fds: ``position`` (read), ``duty_cycle_sp`` and ``command`` (write)."""
 
-    __slots__ = ("role", "port", "path", "sign", "position_fd", "duty_fd", "command_fd", "last_pct")
+    __slots__ = ("role", "port", "path", "sign", "position_fd", "duty_fd", "command_fd", "last_pct",
+                 "stop_action_fd", "stop_action", "stopped")
 
     def __init__(self, role, port, path, sign):
         self.role = role
@@ -123,6 +129,9 @@ class _Motor(object):
         self.duty_fd = None
         self.command_fd = None
         self.last_pct = None
+        self.stop_action_fd = None
+        self.stop_action = None     # as last written to the kernel
+        self.stopped = False        # after stop_motor(): the next duty writes run-direct too
 
 
 class Ev3Hardware(Hardware):
@@ -163,6 +172,7 @@ class Ev3Hardware(Hardware):
         self._steer_duty_fd = None
         self._steer_sign = 1
         self._steer_last = None
+        self._steer_stopped = False
 
     # -- set-up -------------------------------------------------------------
     def open(self, hardware_config, roles=None):
@@ -262,6 +272,8 @@ class Ev3Hardware(Hardware):
         motor.position_fd = self._open_fd(what, port, os.path.join(path, "position"), os.O_RDONLY)
         motor.duty_fd = self._open_fd(what, port, os.path.join(path, "duty_cycle_sp"), os.O_WRONLY)
         motor.command_fd = self._open_fd(what, port, os.path.join(path, "command"), os.O_WRONLY)
+        motor.stop_action_fd = self._open_fd(what, port, os.path.join(path, "stop_action"), os.O_WRONLY)
+        motor.stop_action = stop_action
         self._write(motor, motor.duty_fd, b"0\n")
         motor.last_pct = 0
         self._write(motor, motor.command_fd, b"run-direct\n")
@@ -347,6 +359,9 @@ class Ev3Hardware(Hardware):
         if pct != motor.last_pct:
             self._write(motor, motor.duty_fd, _duty_bytes(pct))
             motor.last_pct = pct
+            if motor.stopped:
+                self._write(motor, motor.command_fd, b"run-direct\n")
+                motor.stopped = False
 
     # -- the hot path -----------------------------------------------------------
     def gyro_dps(self):
@@ -391,6 +406,10 @@ class Ev3Hardware(Hardware):
             except OSError as exc:
                 raise self._lost("steer motor", self._steer.port, exc)
             self._steer_last = pct
+            if self._steer_stopped:
+                # only the first duty after a stop_motor(): the motor back to run-direct
+                self._write(self._steer, self._steer.command_fd, b"run-direct\n")
+                self._steer_stopped = False
 
     # -- slower signals -------------------------------------------------------
     def drive_deg(self):
@@ -417,9 +436,32 @@ class Ev3Hardware(Hardware):
         except (OSError, ValueError, TypeError) as exc:
             raise self._lost("battery", "power_supply", exc)
 
+    def stop_motor(self, role, action):
+        """``stop`` with ``stop_action`` ``action`` (coast, brake, hold); the motor stays so until its next duty.
+
+        Duty 0 in run-direct is not any of these: the driver selects reverse at
+        PWM 0 (``ev3/legoev3_motor.c`` ``set_duty_cycle``; ``ev3/ev3_ports_out.c``
+        ``ev3_output_port_set_direction_gpios``: pin1 input, pin2 high), while
+        coast drives both pins low and brake both high. Two writes (``stop_action``
+        only when it changes), made when the state begins, never per tick.
+        """
+        if action not in ("coast", "brake", "hold"):
+            raise ValueError("stop action must be coast, brake or hold, got %r" % (action,))
+        motor = self._motors[role]
+        if motor.stop_action != action:
+            self._write(motor, motor.stop_action_fd, action.encode() + b"\n")
+            motor.stop_action = action
+        self._write(motor, motor.command_fd, b"stop\n")
+        motor.last_pct = None           # whatever duty comes next is written, with run-direct
+        motor.stopped = True
+        if motor is self._steer:
+            self._steer_last = None
+            self._steer_stopped = True
+
     # -- ending -----------------------------------------------------------------
     def stop_all(self):
-        """Duty 0 and ``stop`` to every motor that still answers; never raises."""
+        """Duty 0 and ``stop`` (each motor's :data:`STOP_ACTIONS` or its last :meth:`stop_motor` action) to
+        every motor that still answers; never raises."""
         for motor in self._motors.values():
             for fd, data in ((motor.duty_fd, b"0\n"), (motor.command_fd, b"stop\n")):
                 if fd is None:
@@ -429,14 +471,24 @@ class Ev3Hardware(Hardware):
                 except Exception:
                     pass
             motor.last_pct = 0
+            motor.stopped = True        # a later non-zero duty restarts run-direct
         self._steer_last = 0
+        self._steer_stopped = bool(self._motors)
 
     def close(self):
-        """Stop every motor, then close every fd (open() may be called again after)."""
+        """Every motor stopped and coasting (:data:`END_ACTION`), then every fd closed (open() may be called again)."""
         self.stop_all()
+        for motor in self._motors.values():
+            for fd, data in ((motor.stop_action_fd, END_ACTION.encode() + b"\n"), (motor.command_fd, b"stop\n")):
+                if fd is None:
+                    continue
+                try:
+                    _pwrite(fd, data, 0)
+                except Exception:
+                    pass
         fds = []
         for motor in self._motors.values():
-            fds.extend((motor.position_fd, motor.duty_fd, motor.command_fd))
+            fds.extend((motor.position_fd, motor.duty_fd, motor.command_fd, motor.stop_action_fd))
         fds.extend(g[1] for g in self._gyros)
         fds.extend((self._us_fd, self._battery_fd))
         for fd in fds:
@@ -466,7 +518,9 @@ class Ev3Hardware(Hardware):
             self._write(motor, motor.duty_fd, b"0\n")
             motor.last_pct = 0
             self._write(motor, motor.command_fd, b"run-direct\n")
+            motor.stopped = False
         self._steer_last = 0
+        self._steer_stopped = False
 
     def describe(self):
         info = {"backend": self.name, "sysfs_root": self.sysfs_root,

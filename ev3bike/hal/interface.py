@@ -96,6 +96,17 @@ class Hardware(object):
         """Battery voltage in microvolts (int)."""
         raise NotImplementedError
 
+    def stop_motor(self, role, action):
+        """Stop one motor (``"steer"``, ``"drive"``, ``"kickstand"``) with ``action``: ``"coast"`` (power off,
+        free), ``"brake"`` (windings shorted) or ``"hold"`` (the driver's position loop keeps it where it is).
+
+        On ev3dev duty 0 is none of these (the driver drives the motor at PWM 0,
+        :mod:`ev3bike.hal.ev3`): a state that means "off" says which off. The
+        motor stays stopped until its next ``set_*_pct``, which runs it again.
+        A backend without stop actions (this default) sets the duty to 0.
+        """
+        {"steer": self.set_steer_pct, "drive": self.set_drive_pct, "kickstand": self.set_kick_pct}[role](0)
+
     # -- ending -----------------------------------------------------------
     def stop_all(self):
         """Stop every motor. Safe to call at any time, twice, after a device is lost: never raises."""

@@ -147,6 +147,12 @@ class FakeHardware(Hardware):
         self._access("battery")
         return self.world.battery_uv()
 
+    def stop_motor(self, role, action):
+        """Duty 0 on the simulated motor: its model has no coast, brake or hold (the fake sysfs tree's kernel does)."""
+        if action not in ("coast", "brake", "hold"):
+            raise ValueError("stop action must be coast, brake or hold, got %r" % (action,))
+        {"steer": self.set_steer_pct, "drive": self.set_drive_pct, "kickstand": self.set_kick_pct}[role](0)
+
     # -- ending -------------------------------------------------------------
     def stop_all(self):
         self.world.set_duties(steer_pct=0, drive_pct=0, kick_pct=0)

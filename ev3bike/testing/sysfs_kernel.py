@@ -84,6 +84,11 @@ class _MotorState(object):
         self.device = device
         self.sign = sign
         self.running = False        # after run-direct, until stop / reset
+        #: The H-bridge as the driver sets it: "forward" / "reverse" while running (duty 0 is
+        #: "reverse": legoev3_motor.c set_duty_cycle picks RUN_REVERSE for duty <= 0), else the
+        #: stop action acted on: "coast", "brake" or "hold" (the driver's position loop).
+        self.bridge = "coast"
+        self.stop_action = "coast"
         self.offset_deg = 0         # world encoder value at the last reset
         self.duty_raw = 0           # duty_cycle_sp as the kernel parsed it
         self.fds = {}
@@ -231,8 +236,10 @@ class SysfsWorld(object):
                     motor.running = True
                 elif command == "stop":
                     motor.running = False
+                    motor.bridge = _match_allowed(_read_first_line(fds["stop_action"]), STOP_ACTIONS) or "coast"
                 elif command == "reset":
                     motor.running = False
+                    motor.bridge = "coast"
                     motor.offset_deg = self._bike_motor_deg(motor.role)
                     motor.duty_raw = 0
                     _write_whole(fds["duty_cycle_sp"], "0\n")
@@ -253,6 +260,8 @@ class SysfsWorld(object):
             motor.duty_raw = max(-100, min(100, duty))
             if text != str(motor.duty_raw):
                 _write_whole(fds["duty_cycle_sp"], "%d\n" % motor.duty_raw)
+            if motor.running:
+                motor.bridge = "forward" if motor.duty_raw > 0 else "reverse"
         for device, fds in [(g[0], g[2]) for g in self._gyros] + [self._us]:
             if not self._present(device):
                 continue
@@ -284,7 +293,8 @@ class SysfsWorld(object):
             deg = self._bike_motor_deg(motor.role) - motor.offset_deg
             _write_whole(motor.fds["position"], "%d\n" % (motor.sign * deg))
             _write_whole(motor.fds["duty_cycle"], "%d\n" % (motor.duty_raw if motor.running else 0))
-            _write_whole(motor.fds["state"], ("running\n" if motor.running else "\n"))
+            _write_whole(motor.fds["state"], ("running\n" if motor.running else
+                                              "holding\n" if motor.bridge == "hold" else "\n"))
         for i, (device, sign, fds) in enumerate(self._gyros):
             if not self._present(device):
                 continue
@@ -319,6 +329,11 @@ class SysfsWorld(object):
             if self._present(motor.device):
                 result[role] = (motor.duty_raw, motor.commands_seen[-1] if motor.commands_seen else None)
         return result
+
+    def bridge(self, role):
+        """The motor's H-bridge state after running the fake kernel (:attr:`_MotorState.bridge`)."""
+        self._read_commands()
+        return self._motors[role].bridge
 
     def close(self):
         for motor in self._motors.values():
