@@ -9,6 +9,11 @@ CANDIDATE_HELP = ("a candidate effect to try (repeatable, e.g. --effect deadzone
                   "default: the whole library, docs/effects.md)")
 
 
+LOG_HELP = ("a ride log: a file (logs/ride-*.csv), a folder (its newest ride) or 'latest' (the newest "
+            "in logs/)")
+LOGS_HELP = "ride logs (each compared in turn): files, folders (their newest ride) or 'latest'"
+
+
 def register(subparsers):
     lab = subparsers.add_parser("lab", help="the model lab: compare a model with a ride log, find the missing effect",
                                 description="Compare a model with a logged ride by k-step-ahead prediction, "
@@ -17,20 +22,20 @@ def register(subparsers):
     lab.set_defaults(func=lambda args: (lab.print_help(), 2)[1])
 
     p = sub.add_parser("compare", help="k-step fit %%, innovations, residual tests, plots")
-    p.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    p.add_argument("log", metavar="LOG", nargs="+", help=LOGS_HELP)
     p.add_argument("--model", metavar="MODEL", help=MODEL_HELP)
     p.add_argument("--plots", metavar="DIR", help="write PNG plots here")
     p.add_argument("--force", action="store_true", help="replace files that exist and are not plots (docs/outputs.md)")
     p.set_defaults(func=cmd_compare)
 
     p = sub.add_parser("diagnose", help="where the error concentrates and which effect is missing")
-    p.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    p.add_argument("log", metavar="LOG", nargs="+", help=LOG_HELP)
     p.add_argument("--model", metavar="MODEL", help=MODEL_HELP)
     p.add_argument("--effect", action="append", default=[], metavar="NAME", help=CANDIDATE_HELP)
     p.set_defaults(func=cmd_diagnose)
 
     p = sub.add_parser("add", help="fit an effect and write the model with it added")
-    p.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    p.add_argument("log", metavar="LOG", nargs="+", help=LOG_HELP)
     p.add_argument("--effect", required=True, metavar="NAME[:PARAM=VALUE]",
                    help="the effect to add: a name (deadzone) is fitted on LOG; with its parameter "
                         "(deadzone:width=0.08) it is added as given")
@@ -46,7 +51,7 @@ def register(subparsers):
                                    "on LOG: how the held-out error moved from each model to the next, the fit "
                                    "table, measured and predicted on the same axes, the residuals on one scale, "
                                    "the residual tests, and the diagnosis of the first and the last model.")
-    p.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    p.add_argument("log", metavar="LOG", nargs="+", help=LOG_HELP)
     p.add_argument("--model", action="append", required=True, metavar="MODEL",
                    help="a model file or a parameters name (lego); repeat for each model, the reference first")
     p.add_argument("--out", metavar="HTML", default=None,
@@ -59,8 +64,10 @@ def register(subparsers):
     p.set_defaults(func=cmd_report)
 
     p = sub.add_parser("motor-id", help="steer motor identification from step responses (thesis 2.4)")
-    p.add_argument("log", nargs="?", help="motor-step log without load")
-    p.add_argument("--bar-log", help="second run with the inertial bar (I_c = 0.0076 kg m^2)")
+    p.add_argument("log", nargs="?", metavar="LOG",
+                   help="motor-step log without load (a file, a folder: its newest, or 'latest' in logs/)")
+    p.add_argument("--bar-log", metavar="LOG2",
+                   help="second run with the inertial bar (I_c = 0.0076 kg m^2), named as LOG")
     p.add_argument("--bar-inertia", type=float, default=0.0076, help="kg m^2 (thesis: 0.0076)")
     p.add_argument("--v-max", type=float, default=None, help="V (default: the lego parameters' v_max)")
     p.add_argument("--thesis", action="store_true",
@@ -78,6 +85,11 @@ def _model(arg):
     return load_model(arg)
 
 
+def _one_log(args, command):
+    from ev3bike.logpaths import one_log
+    args.log = one_log(args.log, command)
+
+
 def _inputs(args):
     """The command's input files, which no output may replace."""
     models = args.model if isinstance(args.model, list) else [args.model]
@@ -86,16 +98,27 @@ def _inputs(args):
 
 def cmd_compare(args):
     from ev3bike.lab.compare import compare
+    from ev3bike.logpaths import resolve_logs
     from ev3bike.outputs import check_output, check_outputs, is_png
-    if args.plots:
-        check_output(args.plots, "--plots", _inputs(args), folder=True)
-    c = compare(_log(args.log), _model(args.model))
-    if args.plots:
-        check_outputs(c.plot_paths(args.plots), "--plots", _inputs(args), force=args.force, replaces=is_png)
-    print(c.summary())
-    if args.plots:
-        for p in c.plot(args.plots):
-            print("wrote %s" % p)
+    logs = resolve_logs(args.log)
+    model = _model(args.model)
+    for i, path in enumerate(logs):
+        args.log = path
+        plots = args.plots
+        if plots and len(logs) > 1:
+            # one folder per log: the plots of one ride never replace another's
+            plots = os.path.join(args.plots, os.path.splitext(os.path.basename(path))[0])
+        if plots:
+            check_output(plots, "--plots", _inputs(args), folder=True)
+        c = compare(_log(path), model)
+        if plots:
+            check_outputs(c.plot_paths(plots), "--plots", _inputs(args), force=args.force, replaces=is_png)
+        if i:
+            print("")
+        print(c.summary())
+        if plots:
+            for p in c.plot(plots):
+                print("wrote %s" % p)
     return 0
 
 
@@ -121,6 +144,7 @@ def _candidates(specs):
 
 def cmd_diagnose(args):
     from ev3bike.lab.diagnose import diagnose
+    _one_log(args, "diagnose")
     d = diagnose(_log(args.log), _model(args.model), effects=_candidates(args.effect))
     print(d.summary())
     return 0
@@ -128,6 +152,7 @@ def cmd_diagnose(args):
 
 def cmd_add(args):
     from ev3bike.lab.add import fit_and_add, write_model
+    _one_log(args, "lab add")
     from ev3bike.outputs import check_output
     from ev3bike.physics.effects import EFFECTS, parse_effect
     out = check_output(args.out, "--out", _inputs(args), force=args.force)
@@ -167,6 +192,7 @@ def report_path(log_path, out):
 
 def cmd_report(args):
     from ev3bike.lab.report import report
+    _one_log(args, "lab report")
     from ev3bike.outputs import check_output, is_report
     if args.out and not args.out.lower().endswith((".html", ".htm")):
         check_output(args.out, "--out", _inputs(args), folder=True)
@@ -189,6 +215,10 @@ def cmd_motor_id(args):
             return 0
     if not args.log:
         raise UserError("motor-id: give a motor-step log (or --thesis)")
+    from ev3bike.logpaths import resolve_log
+    args.log = resolve_log(args.log, "motorstep")
+    if args.bar_log:
+        args.bar_log = resolve_log(args.bar_log, "motorstep")
     r = motor_id(args.log, args.bar_log, bar_inertia=args.bar_inertia, v_max=args.v_max)
     print(r.summary())
     return 0

@@ -439,6 +439,32 @@ def parse_gains(data, source=None):
     )
 
 
+#: what ``--excitation KIND:KEY=VALUE,...`` leaves out (a PRBS's bit period and seed)
+EXCITATION_DEFAULTS = {"prbs": {"period_ticks": 5, "seed": 1}}
+
+
+def excitation_from_spec(spec, sample_time_s, option="--excitation"):
+    """An ``excitation`` section from its command-line form, validated as the gains file's is.
+
+    ``"prbs:amplitude=0.1"`` (period_ticks 5, seed 1 unless given), ``"chirp:amplitude=0.05,f0_hz=0.5,
+    f1_hz=10,duration_s=8"``, ``"none"``; a ConfigError naming the option and the key otherwise.
+    """
+    kind, _, rest = str(spec).strip().partition(":")
+    kind = kind.strip()
+    section = {"kind": kind}
+    section.update(EXCITATION_DEFAULTS.get(kind, {}))
+    for item in [x.strip() for x in rest.split(",") if x.strip()]:
+        key, eq, text = item.partition("=")
+        if not eq:
+            raise ConfigError(option, "expected key=value after %s:, got %r" % (kind, item))
+        try:
+            value = int(text) if key.strip() in ("period_ticks", "seed") else float(text)
+        except ValueError:
+            raise ConfigError(option, "%s: not a number: %r" % (key.strip(), text))
+        section[key.strip()] = value
+    return _excitation(section, sample_time_s, option)
+
+
 def load_gains(path):
     """Read, hash and validate the gains file at ``path``; return :class:`Gains`.
 

@@ -45,7 +45,7 @@ import ev3bike
 from ev3bike.errors import UserError
 from ev3bike.hal.interface import DeviceLost
 from ev3bike.onboard.buttons import BUTTONS_EVENT, KEY_BACKSPACE, KEY_ENTER, Buttons, ButtonWatch, drain
-from ev3bike.onboard.gains import load_gains
+from ev3bike.onboard.gains import excitation_from_spec, load_gains
 from ev3bike.onboard.statemachine import NORMAL_REASONS, Ride, StopRequest
 
 #: The directory holding the ``ev3bike`` package: a checkout, or the brick's copy (deploy/).
@@ -111,6 +111,10 @@ def build_parser(with_fake=None):
                         help="where ride logs go (default: logs/ in the current directory)")
     parser.add_argument("--time-limit", type=_time_limit, default=None, metavar="S",
                         help="ride length in seconds, or 'none' (default: machine.time_limit_s)")
+    parser.add_argument("--excitation", metavar="KIND:KEY=VALUE,...", default=None,
+                        help="dither on the steer command for an identification ride, in place of the "
+                             "gains file's: prbs:amplitude=0.1 (period_ticks=5, seed=1 unless given), "
+                             "chirp:amplitude=0.05,f0_hz=0.5,f1_hz=10,duration_s=8, or none")
     parser.add_argument("--buttons", metavar="DEV", default=None,
                         help="the buttons' input device, taken (EVIOCGRAB) while the program runs: centre "
                              "= ride again, Back = stop the ride / quit (default on the ev3 backend: "
@@ -345,6 +349,14 @@ def _motor_step(argv, out, err):
         return 2
 
 
+def _load(args):
+    """The gains file, with the command line's ``--excitation`` in place of its own."""
+    gains = load_gains(args.gains)
+    if args.excitation is not None:
+        gains.excitation = excitation_from_spec(args.excitation, gains.sample_time_s)
+    return gains
+
+
 def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
     """Run the command; return the exit status.
 
@@ -365,7 +377,7 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
         args, backend, fake = _parse(argv, err)
         if args.gains is None:
             args.gains = default_gains_path()
-        gains = load_gains(args.gains)
+        gains = _load(args)
     except SystemExit as exc:        # argparse: --help, --version, a usage error
         return exc.code
     except UserError as exc:
@@ -423,7 +435,7 @@ def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
                     if not wait_for_go(stdin, buttons, out):
                         return status
                     try:
-                        gains = load_gains(args.gains)
+                        gains = _load(args)
                         _warn(err, gains)
                         break
                     except UserError as exc:

@@ -15,7 +15,9 @@ def register(subparsers):
                     "(lean, steer, wheels, kickstand, path on the ground), with lean, steer, duty and "
                     "phase against time. Open the file in any browser; it needs no network. "
                     "Add #t=SECONDS to its address to open it at that moment.")
-    parser.add_argument("log", metavar="LOG", help="a ride log (logs/ride-*.csv)")
+    parser.add_argument("log", metavar="LOG", nargs="+",
+                        help="ride logs, one page each: files (logs/ride-*.csv), folders (their newest ride) "
+                             "or 'latest' (the newest in logs/)")
     parser.add_argument("--params", metavar="NAME_OR_FILE", default=None,
                         help="bike parameters: lego, benchmark or a YAML file (default: the params= "
                              "of the log's '# gains_provenance:' line, else lego)")
@@ -65,6 +67,18 @@ def params_for(ride, given=None):
 
 
 def run(args):
+    from ev3bike.logpaths import resolve_logs
+    logs = resolve_logs(args.log)
+    if len(logs) > 1 and args.out:
+        raise UserError("--out %s: one page per log, and %d logs were given; leave --out out (each page "
+                        "goes beside its log)" % (args.out, len(logs)))
+    for path in logs:
+        args.log = path
+        run_one(args)
+    return 0
+
+
+def run_one(args):
     from ev3bike.outputs import check_output, is_replay
     start = time.perf_counter()
     out = args.out or os.path.splitext(args.log)[0] + ".html"

@@ -88,3 +88,35 @@ def test_one_effect_syntax_everywhere(tmp_path, capsys, deadzone_ride):
     assert err.count("\n") == 1 and "give the name only (--effect deadzone)" in err
     assert main(["lab", "diagnose", deadzone_ride, "--effect", "nosuch"]) == 2
     assert "unknown effect" in capsys.readouterr().err
+
+
+def test_several_logs_and_the_latest(tmp_path, capsys, monkeypatch, deadzone_ride):
+    import shutil
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    older, newer = str(logs / "ride-20261201-100000.csv"), str(logs / "ride-20261201-090000.csv")
+    shutil.copy(deadzone_ride, older)
+    shutil.copy(deadzone_ride, newer)
+    os.utime(older, (1e9, 1e9))                  # written first, though its name sorts last
+    monkeypatch.chdir(tmp_path)
+    # logs/ride-*.csv as the shell expands it: compare and view take each in turn
+    assert main(["lab", "compare", older, newer]) == 0
+    out = capsys.readouterr().out
+    assert out.count("model nominal on") == 2 and older in out and newer in out
+    assert main(["view", older, newer]) == 0
+    assert (logs / "ride-20261201-100000.html").exists() and (logs / "ride-20261201-090000.html").exists()
+    capsys.readouterr()
+    # a command that reads one log says so in one line
+    assert main(["lab", "diagnose", older, newer]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "reads one log, got 2" in err and "'latest'" in err
+    # 'latest' and a folder: the newest ride in logs/
+    from ev3bike.logpaths import resolve_log
+    assert resolve_log("latest") == os.path.join("logs", "ride-20261201-090000.csv")
+    assert resolve_log(str(logs)) == newer
+    assert main(["view", "latest", "--out", "latest.html"]) == 0
+    assert "ride-20261201-090000.csv" in capsys.readouterr().out
+    monkeypatch.chdir(tmp_path / "logs")
+    assert main(["lab", "compare", "latest"]) == 2
+    assert "logs: no ride log (ride-*.csv) in it; record one first (python3 -m ev3bike --once)" \
+        in capsys.readouterr().err

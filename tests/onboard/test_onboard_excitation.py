@@ -66,3 +66,23 @@ def test_make_excitation_reads_the_gains_section():
     assert _take(make_excitation(cfg, 0.01), 30) == _take(Prbs(0.02, 3, 7), 30)
     with pytest.raises(ValueError):
         Prbs(0.1, 1, seed=0)
+
+
+def test_the_ride_takes_its_excitation_from_the_command_line(tmp_path):
+    # python3 -m ev3bike --excitation prbs:amplitude=0.1: an identification ride without editing the gains file
+    import glob
+    import io
+    from ev3bike.lab.logs import read_log
+    from ev3bike.onboard.main import main
+    base = ["--once", "--backend", "fake", "--obstacle-m", "none", "--time-limit", "4", "--log-dir", str(tmp_path)]
+    out, err = io.StringIO(), io.StringIO()
+    assert main(base + ["--excitation", "prbs:amplitude=0.1"], stdin=io.StringIO(), out=out, err=err) == 0, \
+        err.getvalue()
+    log = read_log(glob.glob(str(tmp_path / "ride-*.csv"))[0])
+    assert log.meta["excitation"] == "amplitude=0.1 kind=prbs period_ticks=5 seed=1"
+    exc = log["exc_ppm"][log.free_mask()]
+    assert set(exc.tolist()) <= {-100000, 0, 100000}
+    assert (exc != 0).mean() > 0.9 and (exc > 0).any() and (exc < 0).any()
+    err = io.StringIO()
+    assert main(base + ["--excitation", "prbs:amplitude=2"], stdin=io.StringIO(), out=io.StringIO(), err=err) == 2
+    assert "--excitation: excitation.amplitude: 2.0 is out of range" in err.getvalue()
