@@ -1,0 +1,237 @@
+"""Instructions per tick on the emulated brick: the onboard runtime vs the plain baseline, ARM926, armel CPython.
+
+    bash benchmarks/emulated_brick/setup.sh         # once, as root (Debian 12)
+    python benchmarks/emulated.py [--json PATH] [--interpreters PY,PY]
+
+Each ride runs on Debian's armel CPython 3.11 under ``qemu-arm -cpu arm926`` with
+the icount plugin, over a fresh fake sysfs tree whose simulated bike (seed 0,
+``gains/default.yaml``) this process advances in lock step with the guest's
+clock (``ev3bike.testing.emulated``):
+
+1. the onboard program, ``python3 -m ev3bike --backend ev3 --once``, unchanged;
+2. the same with the parts of a tick (reads, estimator, controller, log row,
+   writes) wrapped in markers, whose cost the guest's calibration block
+   measures and this script takes out;
+3. and 4. the plain baseline of ``benchmarks/cpu.py`` (``_rig.Baseline``:
+   ev3dev2 properties, filterpy, numpy, csv), as many ticks, plain and marked.
+
+A tick's instructions are those between the clock's return from one sleep and
+its next sleep (less one marker's cost); the first and last tick of a ride
+(merged with start-up and shut-down) are left out. Milliseconds at 300 MHz are
+``instructions x CPI / 300e6`` for the CPI range in ``CPI`` (see
+docs/benchmarks.md, "The emulated brick", for why that range).
+
+``--interpreters``: host (x86-64) CPythons, e.g. 3.6 and 3.11, each rides the
+onboard program under ``qemu-x86_64`` with the same plugin; the ratio of their
+run-phase instructions per tick is the adjustment from 3.11 to an older
+interpreter (the brick runs 3.5.3; Debian no longer serves an armel 3.5).
+"""
+import argparse
+import collections
+import json
+import os
+import statistics
+import sys
+import tempfile
+import time
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+REPO = os.path.dirname(HERE)
+if REPO not in sys.path:
+    sys.path.insert(0, REPO)
+
+from ev3bike.testing import emulated  # noqa: E402
+
+GAINS = os.path.join(REPO, "gains", "default.yaml")
+SEED = 0
+CLOCK_HZ = 300e6
+#: The ARM926EJ-S cycles per instruction range used for milliseconds (docs/benchmarks.md).
+CPI = (1.5, 2.0, 3.0)
+#: The goal (issue 9): the run-phase tick under 5 ms at 300 MHz with CPI 1.5; onboard / baseline <= 1/5.
+GOAL_MS, GOAL_CPI, GOAL_RATIO = 5.0, 1.5, 0.2
+#: The current estimate's factor on PC CPU time (benchmarks/estimate.py, README).
+ESTIMATE_F = 121
+DEFAULT_INTERPRETERS = ["/root/.pyenv/versions/3.6.15/bin/python3.6", "/root/.pyenv/versions/3.11.7/bin/python3.11"]
+
+
+def _world(root, gains):
+    from ev3bike.sim import World
+    from ev3bike.testing.sysfs_kernel import SysfsWorld, build_tree
+    tree = build_tree(root, gains.hardware)
+    return tree, SysfsWorld(tree, World(seed=SEED, n_gyros=len(gains.hardware["gyros"])), gains.hardware)
+
+
+def _log_phases(path):
+    with open(path) as f:
+        lines = [line.rstrip("\n").split(",") for line in f if not line.startswith("#")]
+    col = lines[0].index("phase")
+    return [row[col] for row in lines[1:]]
+
+
+def ride(kind, gains, work, parts=False, python=None, ticks=None):
+    """One ride on the emulated brick; returns the analysed figures (see :func:`analyse`)."""
+    d = tempfile.mkdtemp(dir=work)
+    tree, world = _world(os.path.join(d, "sys"), gains)
+    if kind == "onboard":
+        logs = os.path.join(d, "logs")
+        args = ["onboard", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
+                "--log-dir", logs, "--gains", GAINS]
+    else:
+        log = os.path.join(d, "baseline.csv")
+        args = ["baseline", tree.root, GAINS, str(ticks), log]
+    start = time.time()
+    run = emulated.run_guest(args, world, parts=parts, python=python)
+    wall = time.time() - start
+    if run.returncode != 0:
+        raise SystemExit("the %s ride failed on the emulated brick (exit %s):\n%s"
+                         % (kind, run.returncode, run.stderr[-3000:]))
+    if kind == "onboard":
+        names = os.listdir(logs)
+        phases = _log_phases(os.path.join(logs, names[0]))
+    else:
+        phases = ["run"] * ticks
+    # The onboard loop does not sleep before tick 0 (its deadline is now); the baseline's asks anyway.
+    out = analyse(run, phases, tree.root, first_tick=1 if kind == "onboard" else 0)
+    out["wall_s"] = wall
+    return out
+
+
+def analyse(run, phases, sysfs_root, first_tick=1):
+    """Instructions per tick by phase (and by part when the guest marked them), sysfs calls per tick."""
+    info = emulated.announced(run)
+    marker = int(info["marker"])
+    abi = run.abi
+    cal = emulated.calibration(run.trace, marker, abi)
+    segs = emulated.tick_segments(run.trace, marker, abi)
+    # Segment i runs tick i + first_tick; the last tick runs into the shut-down and is left out.
+    if len(segs) != len(phases) - 1 - first_tick:
+        raise RuntimeError("%d tick segments for %d logged ticks" % (len(segs), len(phases)))
+    sysfs_fds = {fd for fd, path in run.fds.items() if path.startswith(sysfs_root + os.sep)}
+    names = info["parts"].split("|") if "parts" in info else None
+    by_phase = collections.defaultdict(list)
+    parts = collections.defaultdict(collections.Counter)
+    sysfs = collections.Counter()
+    for i, (a, b) in enumerate(segs):
+        phase = phases[i + first_tick]
+        n = run.trace.syscalls[b].count - run.trace.syscalls[a].count - cal["marker"]
+        by_phase[phase].append(n)
+        for s in run.trace.syscalls[a:b]:
+            if s.a1 in sysfs_fds and s.num in (abi.pread64, abi.pwrite64, abi.read, abi.write, abi.lseek):
+                sysfs[phase] += 1
+        if names:
+            got, calls = emulated.split_parts(run.trace, a, b, marker, names, abi)
+            for part, count in got.items():
+                parts[phase][part] += count
+            for part, k in calls.items():
+                parts[phase][part] -= k * (cal["inside"] - cal["call"])
+                parts[phase]["other"] -= k * (cal["wrapped"] - cal["inside"])
+            parts[phase]["other"] -= cal["marker"]
+    everything = [n for ns in by_phase.values() for n in ns]
+    start_up = run.trace.syscalls[segs[0][0]].count if segs else None
+    result = {
+        "abi": abi.name, "total_instructions": run.trace.total, "instructions_before_tick_1": start_up,
+        "calibration": cal, "ticks_measured": len(everything),
+        "whole": _stats(everything),
+        "phases": {p: _stats(ns) for p, ns in sorted(by_phase.items())},
+        "sysfs_calls_per_tick": sum(sysfs.values()) / float(len(everything)),
+    }
+    if names:
+        result["parts_per_tick"] = {
+            p: {part: c / float(len(by_phase[p])) for part, c in sorted(counter.items())}
+            for p, counter in sorted(parts.items())}
+        total = collections.Counter()
+        for counter in parts.values():
+            total.update(counter)
+        result["parts_per_tick"]["whole"] = {part: c / float(len(everything)) for part, c in sorted(total.items())}
+    return result
+
+
+def _stats(ns):
+    ns = sorted(ns)
+    return {"ticks": len(ns), "mean": sum(ns) / float(len(ns)), "median": statistics.median(ns),
+            "p99": ns[min(len(ns) - 1, int(0.99 * len(ns)))], "max": ns[-1]}
+
+
+def ms(instructions, cpi):
+    return instructions * cpi / CLOCK_HZ * 1e3
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--json", metavar="PATH", help="also write the figures to this file")
+    parser.add_argument("--interpreters", default=",".join(p for p in DEFAULT_INTERPRETERS if os.path.exists(p)),
+                        help="comma-separated host CPythons for the version adjustment ('' for none; "
+                             "default: pyenv's 3.6.15 and 3.11.7 where present)")
+    parser.add_argument("--no-parts", action="store_true", help="skip the marked rides (parts of a tick)")
+    args = parser.parse_args(argv)
+    why = emulated.missing()
+    if why:
+        print("emulated brick: %s" % why, file=sys.stderr)
+        return 2
+    from ev3bike.onboard.gains import load_gains
+    gains = load_gains(GAINS)
+    figures = {"clock_hz": CLOCK_HZ, "cpi": CPI, "seed": SEED, "gains": os.path.relpath(GAINS, REPO)}
+    with tempfile.TemporaryDirectory() as work:
+        onboard = ride("onboard", gains, work)
+        n_ticks = onboard["ticks_measured"] + 2
+        baseline = ride("baseline", gains, work, ticks=n_ticks)
+        figures["onboard"], figures["baseline"] = onboard, baseline
+        if not args.no_parts:
+            figures["onboard_parts"] = ride("onboard", gains, work, parts=True)
+            figures["baseline_parts"] = ride("baseline", gains, work, parts=True, ticks=n_ticks)
+        versions = {}
+        for py in [p for p in args.interpreters.split(",") if p]:
+            r = ride("onboard", gains, work, python=py)
+            versions[py] = r
+        figures["interpreters"] = versions
+    report(figures)
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(figures, f, sort_keys=True, indent=1)
+    return 0
+
+
+def report(fig):
+    on, base = fig["onboard"], fig["baseline"]
+    run = on["phases"]["run"]
+    print("emulated brick: Debian armel CPython 3.11 under qemu-arm -cpu arm926, icount plugin; "
+          "%d ticks measured per ride" % on["ticks_measured"])
+    print("start-up (imports, gains, hardware open) to tick 1: %.0f M instructions onboard, %.0f M baseline"
+          % (on["instructions_before_tick_1"] / 1e6, base["instructions_before_tick_1"] / 1e6))
+    print("%-26s %12s %12s   %s" % ("instructions per tick", "mean", "median", "ms at 300 MHz, CPI "
+                                     + " / ".join("%.1f" % c for c in CPI) + " (mean)"))
+    rows = [("onboard, whole ride", on["whole"])]
+    rows += [("onboard, %s phase" % p, s) for p, s in sorted(on["phases"].items())]
+    rows.append(("baseline", base["whole"]))
+    for name, s in rows:
+        print("%-26s %12.0f %12.0f   %s" % (name, s["mean"], s["median"],
+                                           " / ".join("%.2f" % ms(s["mean"], c) for c in CPI)))
+    ratio_whole = on["whole"]["mean"] / base["whole"]["mean"]
+    ratio_run = run["mean"] / base["whole"]["mean"]
+    print("onboard / baseline: whole ride %.3f (1/%.1f), run phase %.3f (1/%.1f)"
+          % (ratio_whole, 1 / ratio_whole, ratio_run, 1 / ratio_run))
+    print("sysfs calls per tick (the guest's own): onboard %.2f, baseline %.2f"
+          % (on["sysfs_calls_per_tick"], base["sysfs_calls_per_tick"]))
+    run_ms = ms(run["mean"], GOAL_CPI)
+    print("goal: run-phase tick %.2f ms at CPI %.1f (goal < %.0f ms): %s; ratio %.3f (goal <= %.2f): %s"
+          % (run_ms, GOAL_CPI, GOAL_MS, "met" if run_ms < GOAL_MS else "NOT met",
+             ratio_run, GOAL_RATIO, "met" if ratio_run <= GOAL_RATIO else "NOT met"))
+    for key in ("onboard_parts", "baseline_parts"):
+        if key not in fig:
+            continue
+        p = fig[key]
+        clean = fig[key.split("_")[0]]
+        print("%s by part (instructions per tick, markers' cost taken out; the marked ride's total %.0f vs %.0f "
+              "unmarked, whole ride):" % (key.split("_")[0], sum(p["parts_per_tick"]["whole"].values()),
+                                          clean["whole"]["mean"]))
+        for phase, partd in sorted(p["parts_per_tick"].items()):
+            print("  %-10s %s" % (phase, ", ".join("%s %.0f" % kv for kv in sorted(partd.items(), key=lambda kv: -kv[1]))))
+    vers = fig.get("interpreters") or {}
+    if vers:
+        print("host CPythons under qemu-x86_64, onboard ride, run-phase instructions per tick (mean):")
+        for py, r in sorted(vers.items()):
+            print("  %-50s %10.0f" % (py, r["phases"]["run"]["mean"]))
+
+
+if __name__ == "__main__":
+    sys.exit(main())
