@@ -70,6 +70,10 @@ def xcorr(e, u, max_lag=MAX_LAG):
     return lags, np.array(out)
 
 
+#: Free-riding ticks a comparison needs: four times the residual tests' 25 lags.
+MIN_TICKS = 4 * MAX_LAG
+
+
 class Comparison(object):
     """Numbers and figures of one model on one log (see the module docstring)."""
 
@@ -226,4 +230,9 @@ def compare(log, model, horizons=HORIZONS, burn_in=50):
     mask = np.zeros(len(log), dtype=bool)
     for a, b in segs:
         mask[a + min(burn_in, (b - a) // 2):b] = True
+    n = int(np.count_nonzero(mask & ~np.isnan(pred.innovations[:, 0])))
+    if n < MIN_TICKS:
+        # A short ride (one that fell early): the residual tests need more lags than it has ticks.
+        raise UserError("%s: too little free riding to compare (%d free-riding ticks with a prediction, "
+                        "need at least %d)" % (log.source, n, MIN_TICKS))
     return Comparison(model, log, pred, mask)

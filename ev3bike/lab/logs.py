@@ -152,10 +152,8 @@ def read_log(path, fast=True):
     not hold the row-by-row :func:`_parse_rows` decides, so both give the same
     columns, warnings and errors. ``fast=False`` forces the row loop (tests).
     """
-    if not os.path.exists(path):
-        raise UserError("%s: no such log file" % path)
-    with open(path, newline="") as f:
-        lines = f.read().split("\n")
+    lines = _read_lines(path)
+    _check_format(lines, path)
     # A file not ending in a newline was cut off mid-line by a crash.
     cut_last = bool(lines) and lines[-1] != ""
     if not cut_last:
@@ -176,6 +174,51 @@ def read_log(path, fast=True):
     return log
 
 
+#: The format line a log starts with (ev3bike/onboard/log.py); other versions are refused.
+FORMAT_LINE = "# ev3bike-log/1"
+
+
+def _read_lines(path):
+    """The log's text split at ``\n``; UserError in one line for what is not a readable text file."""
+    if not os.path.exists(path):
+        raise UserError("%s: no such log file" % path)
+    if os.path.isdir(path):
+        raise UserError("%s: is a directory, not a log file" % path)
+    try:
+        with open(path, "rb") as f:
+            raw = f.read()
+    except OSError as exc:
+        raise UserError("%s: cannot read the log: %s" % (path, exc.strerror or exc))
+    if raw[:2] == b"\x1f\x8b":
+        raise ConfigError("file", "gzip-compressed: decompress it first (gunzip)", source=path)
+    nul = raw.find(b"\0")
+    if nul >= 0:
+        raise ConfigError("line %d" % (raw.count(b"\n", 0, nul) + 1),
+                          "binary (a NUL byte), not a ride log", source=path)
+    try:
+        text = raw.decode("utf-8-sig")      # a BOM (some editors add one) is not part of the first line
+    except UnicodeDecodeError as exc:
+        raise ConfigError("line %d" % (raw.count(b"\n", 0, exc.start) + 1),
+                          "not UTF-8 text (byte 0x%02x), not a ride log" % raw[exc.start], source=path)
+    return text.split("\n")
+
+
+def _check_format(lines, path):
+    """A ``# ev3bike-log/N`` first line must be version 1 (older logs without the line are read)."""
+    first = next((line.strip() for line in lines if line.strip()), "")
+    if first.startswith("# ev3bike-log/") and first != FORMAT_LINE:
+        raise ConfigError("format", "%s: this ev3bike reads %s (a newer ev3bike wrote it?)"
+                          % (first[2:], FORMAT_LINE[2:]), source=path)
+
+
+def _csv_fields(line, lineno, path):
+    try:
+        return next(csv.reader([line]))
+    except csv.Error as exc:
+        # e.g. a stray carriage return inside a row
+        raise ConfigError("line %d" % lineno, "not a CSV row: %s" % exc, source=path)
+
+
 def _parse_rows(lines, cut_last, path):
     """The reference reader: every line through ``csv``, every cell through ``float``."""
     meta, comments, warnings = {}, [], []
@@ -188,9 +231,12 @@ def _parse_rows(lines, cut_last, path):
             comments.append(line)
             _meta_line(line, meta)
             continue
-        fields = next(csv.reader([line]))
+        fields = _csv_fields(line, lineno, path)
         if header is None:
             header = [h.strip() for h in fields]
+            twice = [h for i, h in enumerate(header) if h in header[:i]]
+            if twice:
+                raise ConfigError(twice[0], "column appears twice in the header (line %d)" % lineno, source=path)
             missing = [c for c in REQUIRED if c not in header]
             if missing:
                 raise ConfigError(missing[0], "column missing from the log (header has: %s)"
@@ -219,9 +265,15 @@ def _parse_rows(lines, cut_last, path):
             columns[name] = np.array([c.strip() for c in col])
             continue
         try:
-            columns[name] = np.array([float(c) for c in col])
+            values = np.array([float(c) for c in col])
         except ValueError as exc:
             raise ConfigError(name, "not a number in the column: %s" % exc, source=path)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if len(bad):
+            # float() reads nan and inf; a logged quantity is never either (the writer logs integers)
+            raise ConfigError(name, "not a number in the column: %r in data row %d" % (col[bad[0]], bad[0] + 1),
+                              source=path)
+        columns[name] = values
     return meta, comments, warnings, columns
 
 
@@ -252,7 +304,10 @@ def _parse_fast(lines, cut_last):
     h = next((i for i, line in enumerate(lines) if line[:1] != "#" and line.strip()), None)
     if h is None:
         return None
-    header = [c.strip() for c in next(csv.reader([lines[h]]))]
+    try:
+        header = [c.strip() for c in next(csv.reader([lines[h]]))]
+    except csv.Error:
+        return None         # the row loop names the line
     data = [line for line in lines[h + 1:] if line and line[0] != "#"]
     if not data or any(c not in header for c in REQUIRED):
         return None
@@ -264,7 +319,10 @@ def _parse_fast(lines, cut_last):
     if not last.strip():
         return None
     if last is lines[-1] and (last.count(",") != ncol - 1 or cut_last):
-        fields = next(csv.reader([last]))
+        try:
+            fields = next(csv.reader([last]))
+        except csv.Error:
+            return None
         if len(fields) != ncol:
             warnings.append("line %d: last line cut off (%d of %d fields), dropped"
                             % (len(lines), len(fields), ncol))
