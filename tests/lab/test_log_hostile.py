@@ -103,7 +103,8 @@ def test_a_directory_and_an_unreadable_file(ride, tmp_path):
     d = tmp_path / "logs.csv"
     d.mkdir()
     for argv in readers(str(d), ride):
-        assert "is a directory" in error_line(argv)
+        line = error_line(argv)      # a folder is read as "its newest ride log" where a command allows it
+        assert "logs.csv" in line and ("is a directory" in line or "no ride log" in line), line
     # /proc/self/mem: a file whose read fails even for root (EIO at offset 0)
     with pytest.raises(UserError, match="cannot read the log"):
         read_log("/proc/self/mem")
