@@ -31,6 +31,7 @@ import collections
 import json
 import os
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -49,8 +50,10 @@ CLOCK_HZ = 300e6
 CPI = (1.5, 2.0, 3.0)
 #: The goal (issue 9): the run-phase tick under 5 ms at 300 MHz with CPI 1.5; onboard / baseline <= 1/5.
 GOAL_MS, GOAL_CPI, GOAL_RATIO = 5.0, 1.5, 0.2
-#: The current estimate's factor on PC CPU time (benchmarks/estimate.py, README).
-ESTIMATE_F = 121
+#: The previous estimate's inputs (benchmarks/estimate.py): seconds of sysfs per access (DESIGN.md:
+#: ~0.9 ms for three accesses on stretch; ~0.9 ms per pread on Python 3.4), both including the user side.
+C_SYSFS_MS = (0.3, 0.9)
+ESTIMATE_JSON = os.path.join(HERE, "results", "estimate.json")
 DEFAULT_INTERPRETERS = ["/root/.pyenv/versions/3.6.15/bin/python3.6", "/root/.pyenv/versions/3.11.7/bin/python3.11"]
 
 
@@ -109,12 +112,16 @@ def analyse(run, phases, sysfs_root, first_tick=1):
     sysfs_fds = {fd for fd, path in run.fds.items() if path.startswith(sysfs_root + os.sep)}
     names = info["parts"].split("|") if "parts" in info else None
     by_phase = collections.defaultdict(list)
+    mix = collections.defaultdict(collections.Counter)      # phase -> instructions, blocks, mem
     parts = collections.defaultdict(collections.Counter)
     sysfs = collections.Counter()
     for i, (a, b) in enumerate(segs):
         phase = phases[i + first_tick]
         n = run.trace.syscalls[b].count - run.trace.syscalls[a].count - cal["marker"]
         by_phase[phase].append(n)
+        sa, sb = run.trace.syscalls[a], run.trace.syscalls[b]
+        mix[phase].update({"instructions": sb.count - sa.count, "blocks": sb.blocks - sa.blocks,
+                           "mem": sb.mem - sa.mem})
         for s in run.trace.syscalls[a:b]:
             if s.a1 in sysfs_fds and s.num in (abi.pread64, abi.pwrite64, abi.read, abi.write, abi.lseek):
                 sysfs[phase] += 1
@@ -134,6 +141,10 @@ def analyse(run, phases, sysfs_root, first_tick=1):
         "whole": _stats(everything),
         "phases": {p: _stats(ns) for p, ns in sorted(by_phase.items())},
         "sysfs_calls_per_tick": sum(sysfs.values()) / float(len(everything)),
+        "mix": {p: {"instructions_per_block": m["instructions"] / float(m["blocks"]),
+                    "mem_per_instruction": m["mem"] / float(m["instructions"]),
+                    "in_cache_cpi": in_cache_cpi(m["instructions"], m["blocks"], m["mem"])}
+                for p, m in sorted(mix.items())},
     }
     if names:
         result["parts_per_tick"] = {
@@ -150,6 +161,57 @@ def _stats(ns):
     ns = sorted(ns)
     return {"ticks": len(ns), "mean": sum(ns) / float(len(ns)), "median": statistics.median(ns),
             "p99": ns[min(len(ns) - 1, int(0.99 * len(ns)))], "max": ns[-1]}
+
+
+def in_cache_cpi(instructions, blocks, mem):
+    """Bounds on the ARM926EJ-S's cycles per instruction with every access in cache, from the measured mix.
+
+    ARM9E-S TRM (ARM DDI 0165B) ch. 8: most instructions issue in one cycle; a
+    taken branch (B, BL, BX, a load to the PC) takes three, i.e. two more; a load
+    whose result the next instruction uses interlocks for one cycle (two for a
+    byte or halfword). A block ends at each branch, taken or not. Low: half the
+    branches taken, no interlock; high: every branch taken, every memory access
+    interlocked. Cache misses (16 KB + 16 KB on the AM1808, no L2) come on top.
+    """
+    b = blocks / float(instructions)
+    m = mem / float(instructions)
+    return (1.0 + 2.0 * 0.5 * b, 1.0 + 2.0 * b + m)
+
+
+def adjustment(versions):
+    """Run-phase instructions of the oldest host CPython over those of the 3.11 one (None without both)."""
+    by = {}
+    for r in versions.values():
+        by[tuple(int(x) for x in r["version"].split("."))] = r["phases"]["run"]["mean"]
+    new = [v for v in by if v[:2] == (3, 11)]
+    if not new or len(by) < 2:
+        return None
+    old = min(by)
+    return {"from": "%d.%d.%d" % new[0], "to": "%d.%d.%d" % old, "factor": by[old] / by[new[0]]}
+
+
+def brick_estimate(fig):
+    """The run-phase tick on the brick: instructions x CPI / 300 MHz (x the version factor) + sysfs x c_sysfs.
+
+    The sysfs term is the previous estimate's (its c_sysfs include the user side,
+    which the instruction count also holds: it leans high).
+    """
+    on = fig["onboard"]
+    n = on["phases"]["run"]["mean"]
+    factor = (fig.get("adjustment") or {}).get("factor", 1.0)
+    out = {"version_factor": factor, "cpu_ms": {}, "tick_ms": {}}
+    for cpi in (CPI[0], CPI[-1]):
+        cpu = ms(n, cpi) * factor
+        out["cpu_ms"]["CPI %.1f" % cpi] = cpu
+        for c in C_SYSFS_MS:
+            out["tick_ms"]["CPI %.1f c=%.1f" % (cpi, c)] = cpu + on["sysfs_calls_per_tick"] * c
+    if os.path.exists(ESTIMATE_JSON):
+        with open(ESTIMATE_JSON) as f:
+            est = json.load(f)
+        row = [r for r in est["rows"] if r["runtime"] == "onboard run phase"][0]
+        out["previous"] = {"F": est["F"], "pc_cpu_us": row["pc_cpu_us"],
+                           "cpu_ms": row["pc_cpu_us"] * 1e-3 * est["F"], "tick_ms": row["brick_ms"]}
+    return out
 
 
 def ms(instructions, cpi):
@@ -182,8 +244,12 @@ def main(argv=None):
         versions = {}
         for py in [p for p in args.interpreters.split(",") if p]:
             r = ride("onboard", gains, work, python=py)
+            r["version"] = subprocess.run([py, "-c", "import sys; print('%d.%d.%d' % sys.version_info[:3])"],
+                                          check=True, capture_output=True, text=True).stdout.strip()
             versions[py] = r
         figures["interpreters"] = versions
+        figures["adjustment"] = adjustment(versions)
+    figures["brick_estimate"] = brick_estimate(figures)
     report(figures)
     if args.json:
         with open(args.json, "w") as f:
@@ -198,18 +264,22 @@ def report(fig):
           "%d ticks measured per ride" % on["ticks_measured"])
     print("start-up (imports, gains, hardware open) to tick 1: %.0f M instructions onboard, %.0f M baseline"
           % (on["instructions_before_tick_1"] / 1e6, base["instructions_before_tick_1"] / 1e6))
-    print("%-26s %12s %12s   %s" % ("instructions per tick", "mean", "median", "ms at 300 MHz, CPI "
-                                     + " / ".join("%.1f" % c for c in CPI) + " (mean)"))
+    print("%-26s %9s %9s %9s   %s" % ("instructions per tick", "mean", "median", "max", "ms at 300 MHz, CPI "
+                                        + " / ".join("%.1f" % c for c in CPI) + " (mean; max at CPI 3)"))
     rows = [("onboard, whole ride", on["whole"])]
     rows += [("onboard, %s phase" % p, s) for p, s in sorted(on["phases"].items())]
     rows.append(("baseline", base["whole"]))
     for name, s in rows:
-        print("%-26s %12.0f %12.0f   %s" % (name, s["mean"], s["median"],
-                                           " / ".join("%.2f" % ms(s["mean"], c) for c in CPI)))
+        print("%-26s %9.0f %9.0f %9.0f   %s; %.2f" % (name, s["mean"], s["median"], s["max"],
+                                                    " / ".join("%.2f" % ms(s["mean"], c) for c in CPI),
+                                                    ms(s["max"], CPI[-1])))
     ratio_whole = on["whole"]["mean"] / base["whole"]["mean"]
     ratio_run = run["mean"] / base["whole"]["mean"]
     print("onboard / baseline: whole ride %.3f (1/%.1f), run phase %.3f (1/%.1f)"
           % (ratio_whole, 1 / ratio_whole, ratio_run, 1 / ratio_run))
+    for name, r in (("onboard, run phase", on["mix"]["run"]), ("baseline", base["mix"]["run"])):
+        print("%s: %.1f instructions per branch, %.2f memory accesses per instruction -> in-cache CPI %.2f-%.2f"
+              % ((name, r["instructions_per_block"], r["mem_per_instruction"]) + tuple(r["in_cache_cpi"])))
     print("sysfs calls per tick (the guest's own): onboard %.2f, baseline %.2f"
           % (on["sysfs_calls_per_tick"], base["sysfs_calls_per_tick"]))
     run_ms = ms(run["mean"], GOAL_CPI)
@@ -230,7 +300,21 @@ def report(fig):
     if vers:
         print("host CPythons under qemu-x86_64, onboard ride, run-phase instructions per tick (mean):")
         for py, r in sorted(vers.items()):
-            print("  %-50s %10.0f" % (py, r["phases"]["run"]["mean"]))
+            print("  %-8s %10.0f   (%s)" % (r["version"], r["phases"]["run"]["mean"], py))
+    adj = fig.get("adjustment")
+    if adj:
+        print("version adjustment: CPython %s executes %.2fx the instructions of %s for the run-phase tick"
+              % (adj["to"], adj["factor"], adj["from"]))
+    est = fig["brick_estimate"]
+    print("brick, run-phase tick: CPU %s ms (x%.2f for the older CPython); with sysfs %.2f x %s ms: %s ms"
+          % (" / ".join("%.2f" % v for k, v in sorted(est["cpu_ms"].items())), est["version_factor"],
+             on["sysfs_calls_per_tick"], "/".join("%.1f" % c for c in C_SYSFS_MS),
+             ", ".join("%s: %.2f" % kv for kv in sorted(est["tick_ms"].items()))))
+    prev = est.get("previous")
+    if prev:
+        print("previous estimate (PC CPU %.1f us x F %.0f): CPU %.2f ms, tick %s ms"
+              % (prev["pc_cpu_us"], prev["F"], prev["cpu_ms"],
+                 ", ".join("%s: %.2f" % kv for kv in sorted(prev["tick_ms"].items()))))
 
 
 if __name__ == "__main__":

@@ -5,13 +5,16 @@
 The program (assembled here with binutils' arm-linux-gnueabi-as and -ld) runs a
 two-instruction loop N times, makes a getpid() and exits:
 
-    ldr r0, =N              1 instruction
+    ldr r0, count           1 instruction (a load from memory: count: .word N)
     1: subs r0, r0, #1      \\ 2 N
        bne 1b               /
     mov r7, #20; svc 0      getpid: the count logged here must be 2 N + 3
     mov r0, #0; mov r7, #1; svc 0   exit: 2 N + 6
 
-Exits non-zero (one line saying what differs) unless both counts are exact.
+and N + 2 translation blocks (the first ends at the first bne, then one per
+further pass of the loop, then the two system calls' blocks), one memory
+access (the load of N). Exits non-zero (one line saying what
+differs) unless every count is exact.
 """
 import argparse
 import os
@@ -28,7 +31,7 @@ SOURCE = """
     .arch armv5te
     .global _start
 _start:
-    ldr r0, =%d
+    ldr r0, count
 1:  subs r0, r0, #1
     bne 1b
     mov r7, #20
@@ -36,7 +39,8 @@ _start:
     mov r0, #0
     mov r7, #1
     svc 0
-    .ltorg
+count:
+    .word %d
 """
 
 
@@ -51,8 +55,8 @@ def run(cache, loops):
                         "%s,out=%s" % (emulated.plugin_path(cache), out), exe], check=True)
         trace = emulated.read_trace(out)
     getpid = [s for s in trace.syscalls if s.num == 20]
-    want = (2 * loops + 3, 2 * loops + 6)
-    got = (getpid[0].count if getpid else None, trace.total)
+    want = (2 * loops + 3, 2 * loops + 6, loops + 2, 1)
+    got = (getpid[0].count if getpid else None, trace.total, trace.blocks, trace.mem)
     return want, got
 
 
@@ -63,9 +67,10 @@ def main(argv=None):
     args = parser.parse_args(argv)
     want, got = run(args.cache, args.loops)
     if want != got:
-        print("icount plugin: counted %s instructions at getpid and exit, the program runs %s" % (got, want))
+        print("icount plugin: counted (instructions at getpid, at exit, blocks, memory accesses) %s, "
+              "the program runs %s" % (got, want))
         return 1
-    print("icount plugin: exact on the known program (%d and %d instructions)" % want)
+    print("icount plugin: exact on the known program (%d and %d instructions, %d blocks, %d memory access)" % want)
     return 0
 
 

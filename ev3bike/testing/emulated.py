@@ -88,30 +88,34 @@ def missing(cache=None):
 
 
 # -- the plugin's log ---------------------------------------------------------------
-Syscall = collections.namedtuple("Syscall", "count num a1 a2 a3")
+Syscall = collections.namedtuple("Syscall", "count num a1 a2 a3 blocks mem")
 
 
 class Trace(object):
-    """The icount plugin's log: ``syscalls`` in order, ``total`` instructions at exit."""
+    """The icount plugin's log: ``syscalls`` in order; at exit ``total`` instructions,
+    ``blocks`` (translation blocks executed: one per branch) and ``mem`` (memory accesses)."""
 
-    def __init__(self, syscalls, total):
+    def __init__(self, syscalls, total, blocks=None, mem=None):
         self.syscalls = syscalls
         self.total = total
+        self.blocks = blocks
+        self.mem = mem
 
 
 def read_trace(path):
     syscalls = []
-    total = None
+    total = blocks = mem = None
     with open(path) as f:
         for line in f:
             parts = line.split()
             if not parts:
                 continue
             if parts[0] == "S":
-                syscalls.append(Syscall(*(int(p) for p in parts[1:6])))
+                syscalls.append(Syscall(*(int(p) for p in parts[1:8])))
             elif parts[0] == "E":
-                total = int(parts[1])     # the last one wins (exit_group, then atexit)
-    return Trace(syscalls, total)
+                # The last one wins (exit_group, then atexit).
+                total, blocks, mem = (int(p) for p in parts[1:4])
+    return Trace(syscalls, total, blocks, mem)
 
 
 # -- the lock-step clock ----------------------------------------------------------------
