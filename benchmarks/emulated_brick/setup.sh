@@ -8,12 +8,16 @@
 # CACHE defaults to $EV3BIKE_EMU_CACHE or ~/.cache/ev3bike/emulated-brick. Nothing
 # is installed over the host's Python: the armel packages are fetched with
 # `apt-get download` and unpacked with `dpkg -x` into CACHE/root. Idempotent: a
-# second run checks and returns in about a second. PYTHON (default: the python3 on
-# PATH) is the host interpreter whose site-packages hold python-ev3dev2 and filterpy.
+# second run checks and returns in about a second. PYTHON (default: the checkout's
+# .venv/bin/python, else python3) is the host interpreter whose site-packages hold
+# python-ev3dev2 and filterpy (pip install -e '.[test]').
 set -euo pipefail
 HERE="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
 CACHE="${1:-${EV3BIKE_EMU_CACHE:-$HOME/.cache/ev3bike/emulated-brick}}"
-PYTHON="${PYTHON:-python3}"
+REPO="$(dirname "$(dirname "$HERE")")"
+if [ -z "${PYTHON:-}" ]; then
+    if [ -x "$REPO/.venv/bin/python" ]; then PYTHON="$REPO/.venv/bin/python"; else PYTHON=python3; fi
+fi
 ROOT="$CACHE/root"
 TRIPLET=arm-linux-gnueabi
 mkdir -p "$CACHE/debs" "$CACHE/site"
@@ -84,7 +88,10 @@ fi
 
 # 4. python-ev3dev2 and filterpy as pure Python, copied from the host's site-packages.
 for mod in ev3dev2 filterpy; do
-    src="$("$PYTHON" -c "import os, $mod; print(os.path.dirname($mod.__file__))")"
+    if ! src="$("$PYTHON" -c "import os, $mod; print(os.path.dirname($mod.__file__))" 2>/dev/null)"; then
+        say "$PYTHON cannot import $mod: set PYTHON to the venv of pip install -e '.[test]'" >&2
+        exit 1
+    fi
     if [ ! -d "$CACHE/site/$mod" ] || [ -n "$(diff -rq -x __pycache__ "$src" "$CACHE/site/$mod" 2>&1)" ]; then
         rm -rf "$CACHE/site/$mod"
         cp -r "$src" "$CACHE/site/$mod"
