@@ -27,9 +27,11 @@ sysfs access costs on the brick says why (~0.9 ms per access against
 ``GyroSensor.rate`` reads ``mode`` before ``value0`` every time).
 
 The gyro is found with ``ev3dev2.sensor.Sensor(driver_name='lego-ev3-gyro')``
-rather than ``GyroSensor`` because ``GyroSensor.__init__`` reads ``.angle``,
+rather than ``GyroSensor`` because in python-ev3dev2 2.1.0 (ev3dev-stretch's)
+``GyroSensor.__init__`` reads ``.angle`` (``self._init_angle = self.angle``),
 which switches the sensor to ``GYRO-ANG``; setting ``GYRO-RATE`` afterwards
-would cost two mode writes (~200 ms) per ride and resets older gyros.
+would cost two mode writes (~200 ms) per program and resets older gyros.
+(2.0.0 and 2.0.0-beta5 do not read it; ``Sensor`` is the same in all three.)
 
 Writes end in ``\\n`` (sysfs ignores one trailing newline: ``kstrtoint`` and
 ``sysfs_streq``), which also keeps values unambiguous on a fake sysfs tree of

@@ -50,13 +50,20 @@ class Kickstand(object):
             self.cmd = pct
 
     def go(self, state, k):
-        """Enter ``state`` at tick ``k``, with its duty: up for RAISING, off for UP, down otherwise."""
+        """Enter ``state`` at tick ``k``, with its duty: up for RAISING, held for UP, down otherwise.
+
+        Up, the motor is stopped with ``hold`` (the driver's position loop keeps the
+        foot clear of the ground): duty 0 would leave it driven at PWM 0, which is
+        neither held nor free (``Hardware.stop_motor``). ``cmd`` logs it as 0.
+        """
         self.state = state
         self.change_tick = k
         if state == RAISING:
             self._duty(self.pct)
         elif state == UP:
-            self._duty(0)
+            if self.cmd != 0:
+                self.hw.stop_motor("kickstand", "hold")
+                self.cmd = 0
         else:
             self._duty(-self.pct)
 

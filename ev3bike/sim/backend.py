@@ -37,14 +37,23 @@ class FakeHardware(Hardware):
     device from simulated time ``t`` on raises :class:`DeviceLost` (devices:
     gyro, steer, drive, kickstand, ultrasonic, battery); ``access_cost_s``:
     simulated time each device access takes (0: none; the brick spends ~1 ms
-    per sysfs access, docs/benchmarks.md), so ticks can be late and overrun.
+    per sysfs access, docs/benchmarks.md), so ticks can be late and overrun;
+    ``steer_latencies_s``: a sequence of latencies the steer duties take in
+    turn (a logged ride's, :func:`latencies_from_log`), instead of the
+    config's one ``steer_latency_s``.
+
+    A steer duty written in a tick acts ``steer_latency_s`` after the tick
+    began (the brick reads the sensors, computes and writes: the duty reaches
+    the motor milliseconds after the gyro was read), at the world substep
+    nearest that moment; the clock reads that moment after the write, so the
+    runtime logs the latency it was given (the log's ``steer_latency_us``).
     """
 
     name = "fake"
     simulated_clock = True
 
     def __init__(self, params=None, seed=0, obstacle_m=DEFAULT_OBSTACLE_M, effects=(), config=None,
-                 unplug=None, access_cost_s=0.0):
+                 unplug=None, access_cost_s=0.0, steer_latencies_s=None):
         from ev3bike.sim import World, WorldConfig
         from ev3bike.sim.world import params_of
 
@@ -59,6 +68,9 @@ class FakeHardware(Hardware):
             if device not in DEVICES:
                 raise ConfigError("unplug", "unknown device %r (devices: %s)" % (device, ", ".join(DEVICES)))
         self.access_cost_s = float(access_cost_s)
+        self.steer_latencies_s = tuple(float(x) for x in steer_latencies_s) if steer_latencies_s else None
+        self._latency_i = 0
+        self._tick_t = 0.0
         self._World = World
         self._rides = 0
         self._n_gyros = 1
@@ -90,6 +102,7 @@ class FakeHardware(Hardware):
         self._rides += 1
         self.world = self._new_world()
         self._t = 0.0
+        self._tick_t = 0.0
 
     # -- time -------------------------------------------------------------
     def now(self):
@@ -99,6 +112,7 @@ class FakeHardware(Hardware):
         if t > self._t:
             self._t = t
         self.world.advance_to(self._t)
+        self._tick_t = self._t
 
     # -- devices ------------------------------------------------------------
     def _access(self, device):
@@ -121,7 +135,19 @@ class FakeHardware(Hardware):
 
     def set_steer_pct(self, pct):
         self._access("steer")
-        self.world.set_duties(steer_pct=_duty(pct, "steer"))
+        pct = _duty(pct, "steer")
+        latencies = self.steer_latencies_s
+        if latencies:
+            latency = latencies[self._latency_i % len(latencies)]
+            self._latency_i += 1
+        else:
+            latency = self.config.steer_latency_s
+        due = self._tick_t + latency
+        if due > self._t:
+            self._t = due
+            # to the nearest substep boundary: the world steps in whole substeps
+            self.world.advance_to(due + 0.5 * self.world.dt)
+        self.world.set_duties(steer_pct=pct)
 
     def drive_deg(self):
         self._access("drive")
@@ -196,7 +222,41 @@ def add_arguments(parser):
                        help="a simulated-world setting (repeatable), e.g. initial_lean_deg=1; see docs/sim.md")
     group.add_argument("--unplug", action="append", default=[], metavar="DEVICE@SECONDS",
                        help="the device vanishes at that simulated time (repeatable), e.g. gyro@4.5")
+    group.add_argument("--latency-log", metavar="LOG",
+                       help="a ride log whose steer_latency_us the steer duties take in turn (a brick's "
+                            "timing replayed; default: --world steer_latency_s, 4 ms)")
     return parser
+
+
+def latencies_from_log(path):
+    """The steer latencies of a ride log, s, in tick order: its ``steer_latency_us`` where a duty was written.
+
+    A ConfigError names the file when it has no such column (a log from before the column) or no value.
+    """
+    import csv
+    try:
+        with open(path, newline="") as f:
+            rows = csv.DictReader(line for line in f if not line.startswith("#"))
+            if "steer_latency_us" not in (rows.fieldnames or ()):
+                raise ConfigError("--latency-log", "%s has no steer_latency_us column (a log written before "
+                                                    "the runtime logged it)" % path)
+            values = []
+            for row in rows:
+                try:
+                    us = int(row["steer_latency_us"])
+                except (TypeError, ValueError):
+                    continue        # a last row cut off by a crash
+                if us >= 0:
+                    values.append(us * 1e-6)
+    except OSError as exc:
+        raise ConfigError("--latency-log", "%s: %s" % (path, exc.strerror or exc))
+    if not values:
+        raise ConfigError("--latency-log", "%s has no tick with a steer duty written" % path)
+    for v in values:
+        if not v < 0.01:
+            raise ConfigError("--latency-log", "%s: a steer latency of %.1f ms is not within the 10 ms tick"
+                              % (path, v * 1e3))
+    return values
 
 
 def _seed(text):
@@ -228,9 +288,11 @@ def from_args(args):
     changes = dict(_world_setting(item, config) for item in getattr(args, "world", None) or ())
     config = config.with_(**changes)
     unplug = dict(_unplug(item) for item in getattr(args, "unplug", None) or ())
+    latency_log = getattr(args, "latency_log", None)
     return FakeHardware(params=params or "lego", seed=getattr(args, "seed", 0) or 0,
                         obstacle_m=parse_obstacle(getattr(args, "obstacle_m", DEFAULT_OBSTACLE_M)),
-                        effects=effects, config=config, unplug=unplug)
+                        effects=effects, config=config, unplug=unplug,
+                        steer_latencies_s=latencies_from_log(latency_log) if latency_log else None)
 
 
 #: Options whose values would tell the lab what the simulated bike hides.

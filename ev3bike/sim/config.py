@@ -15,6 +15,18 @@ from ev3bike.errors import ConfigError
 NO_OBSTACLE = None
 
 
+#: When the brick's steer duty takes effect after the tick's gyro read, s: what the simulated bike
+#: assumes unless told (``--world steer_latency_s=...``, or a log's own with ``--latency-log``).
+#: From the measured costs (shared/DESIGN.md; benchmarks/RESULTS.md): the run-phase tick makes
+#: ~3 sysfs accesses before its steer write ends (gyro read, steer read, the write itself; the
+#: slow reads add 0.3 a tick), 0.3-0.9 ms each on the brick: 0.9-2.7 ms; and it spends the share
+#: of its CPU that comes before the write (the reads' Python, the schedule, the controller; the
+#: estimator update and the log row come after) on a CPU ~121 times slower than the PC's: see
+#: docs/runtime.md "Latency" for the measured share. 4 ms: the middle of that range, on the
+#: world's 2 ms substep grid.
+STEER_LATENCY_S = 0.004
+
+
 @dataclass(frozen=True)
 class WorldConfig:
     # -- integration ----------------------------------------------------------
@@ -24,6 +36,9 @@ class WorldConfig:
     initial_lean_deg: float = 0.0       # fork state at t = 0 ...
     initial_steer_deg: float = 0.0      # ... the encoders still read 0 there (they count from power-up)
     steer_turned_deg: float = 0.0       # the fork turned this far after the encoder's zero (by hand, or a ride)
+
+    # -- timing of the brick -----------------------------------------------------
+    steer_latency_s: float = STEER_LATENCY_S   # a steer duty acts this long after the tick began (fake backend)
 
     # -- obstacle ahead (ultrasonic) -------------------------------------------
     obstacle_m: Optional[float] = 3.0   # sensor to obstacle at t = 0; None: nothing ahead
@@ -92,6 +107,9 @@ class WorldConfig:
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(name, "must be > 0, got %r" % (getattr(self, name),))
+        if not 0 <= self.steer_latency_s < 0.01:
+            raise ConfigError("steer_latency_s", "must be in [0, 0.01) s (within the 10 ms tick), got %r"
+                              % (self.steer_latency_s,))
         if self.gyro_noise_hold_s is not None and not self.gyro_noise_hold_s > 0:
             raise ConfigError("gyro_noise_hold_s", "must be > 0 or None")
         if self.obstacle_m is not None and not self.obstacle_m >= 0:

@@ -127,6 +127,11 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
             "--log-dir", log_dir]
     for e in effects:
         argv += ["--effect", e]
+    if not any(w.split("=", 1)[0].strip() == "steer_latency_s" for w in world):
+        # The lab's models apply a tick's duty at the tick's start (its ZOH plant); the brick's
+        # latency (the simulated bike's default, sim.config.STEER_LATENCY_S) would be one more
+        # effect in every ride these tests hide effects in. A ride asks for it explicitly.
+        world = ["steer_latency_s=0"] + list(world)
     for w in world:
         argv += ["--world", w]
     out, err = io.StringIO(), io.StringIO()

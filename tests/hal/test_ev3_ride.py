@@ -97,7 +97,10 @@ def test_same_ride_as_the_fake_backend(tmp_path, gains, gyros):
         via_sysfs = Ride(rig.hw, g, str(tmp_path / "a"), time_limit_s=3.0).run()
     finally:
         rig.close()
-    fake = FakeHardware(seed=0)
+    from ev3bike.sim import WorldConfig
+    # The fake kernel applies the duties written in a tick from that tick's start; the fake
+    # backend's default applies the steer duty at the brick's latency: compare like with like.
+    fake = FakeHardware(seed=0, config=WorldConfig(steer_latency_s=0.0))
     fake.open(hw_cfg)
     direct = Ride(fake, g, str(tmp_path / "b"), time_limit_s=3.0).run()
     assert not via_sysfs.fault, via_sysfs

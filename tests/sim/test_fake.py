@@ -117,11 +117,28 @@ def test_each_open_is_a_fresh_ride_on_the_kickstand():
 
 
 def test_access_cost_moves_the_clock():
-    hw = opened(access_cost_s=0.001)
+    from ev3bike.sim import WorldConfig
+    hw = opened(access_cost_s=0.001, config=WorldConfig(steer_latency_s=0.0))
     hw.gyro_dps()
     hw.steer_deg()
     hw.set_steer_pct(0)
     assert hw.now() == pytest.approx(0.003)
+
+
+def test_a_steer_duty_acts_at_the_latency_after_the_tick_began():
+    from ev3bike.sim import WorldConfig
+    from ev3bike.sim.config import STEER_LATENCY_S
+    assert FakeHardware().config.steer_latency_s == STEER_LATENCY_S > 0      # the brick's, by default
+    runs = {}
+    for latency in (0.0, 0.004, 0.006):
+        hw = opened(seed=1, config=WorldConfig(steer_latency_s=latency))
+        hw.sleep_until(0.01)
+        hw.set_steer_pct(80)
+        assert hw.now() == pytest.approx(0.01 + latency)       # the runtime reads the moment it wrote
+        hw.sleep_until(0.02)
+        runs[latency] = hw.world.state[3]          # the steer rate, rad/s
+    # the later the duty acts, the less steer rate it has built by the tick's end
+    assert runs[0.0] > runs[0.004] > runs[0.006] > 0
 
 
 def parse(argv):
