@@ -37,6 +37,7 @@ Python 3.5, standard library + yaml (and ev3dev2 through the ev3 backend).
 import argparse
 import importlib.util
 import os
+import re
 import select
 import signal
 import sys
@@ -357,17 +358,65 @@ def _load(args):
     return gains
 
 
+#: How long a failed program started from Brickman keeps its last lines on the brick's screen, s.
+HOLD_ON_CONSOLE_S = 120
+
+
+def on_brick_console(stream):
+    """True when ``stream`` is a Linux virtual console (``/dev/ttyN``): the brick's screen under brickrun.
+
+    brickrun's console-runner gives the program the brick's console (``doc/brickrun.rst``), and
+    brickrun switches the screen back to Brickman as soon as the program exits.
+    """
+    try:
+        return bool(re.match(r"/dev/tty[0-9]+$", os.ttyname(stream.fileno())))
+    except (AttributeError, ValueError, OSError):
+        return False
+
+
+def hold_on_console(out, buttons_path, seconds=HOLD_ON_CONSOLE_S):
+    """Keep a failed program's last lines on the brick's screen until a button is pressed (or ``seconds``)."""
+    _say(out, ["ev3bike: press a button to close"])
+    buttons = Buttons.open(buttons_path)
+    if buttons is None:
+        return
+    try:
+        ready, _, _ = select.select([buttons.fd], [], [], seconds)
+        if ready:
+            buttons.read_presses()
+    finally:
+        buttons.close()
+
+
 def main(argv=None, hardware_factory=None, stdin=None, out=None, err=None):
     """Run the command; return the exit status.
 
     ``hardware_factory(args, backend)`` replaces the backend choice (tests use
     a scripted HAL through it); ``stdin``/``out``/``err`` default to the
-    process's streams.
+    process's streams. A failed program whose stdout is the brick's screen
+    (started from Brickman) keeps its message there until a button is pressed:
+    brickrun would switch the screen back to Brickman at once.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     out = out or sys.stdout
     err = err or sys.stderr
     stdin = sys.stdin if stdin is None else stdin
+    status = _main(argv, hardware_factory, stdin, out, err)
+    if status in (1, 2) and on_brick_console(out):      # a fault or bad input, not a signal
+        hold_on_console(out, _buttons_option(argv) or BUTTONS_EVENT)
+    return status
+
+
+def _buttons_option(argv):
+    for i, arg in enumerate(argv):
+        if arg.startswith("--buttons="):
+            return arg.split("=", 1)[1]
+        if arg == "--buttons" and i + 1 < len(argv):
+            return argv[i + 1]
+    return None
+
+
+def _main(argv, hardware_factory, stdin, out, err):
     if argv and argv[0] == "motor-step":
         return _motor_step(argv[1:], out, err)
     if "--version" in argv:

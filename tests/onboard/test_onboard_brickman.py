@@ -52,3 +52,44 @@ def test_over_ssh_one_terminal_gets_the_line_once(tmp_path):
     bad.write_text("format: [unclosed\n")
     status, screen, _ = _run(tmp_path, ["--once", "--backend", "fake", "--gains", str(bad)], same_file=True)
     assert status == 2 and screen.count("ev3bike: error:") == 1
+
+
+def test_a_failed_program_keeps_its_message_on_the_brick_screen_until_a_press(tmp_path, monkeypatch):
+    # Under brickrun stdout is the brick's console (a /dev/ttyN, which a test cannot open), and
+    # brickrun gives the screen back to Brickman the moment the program exits.
+    import io
+    import threading
+    import time
+
+    from ev3bike.onboard import main as ride_main
+    from ev3bike.testing.evdev import BACK, FakeButtons
+
+    monkeypatch.setattr(ride_main, "on_brick_console", lambda stream: True)
+    buttons = FakeButtons(str(tmp_path / "buttons"))
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("format: [unclosed\n")
+    out, err = io.StringIO(), io.StringIO()
+    done = []
+    runner = threading.Thread(target=lambda: done.append(ride_main.main(
+        ["--once", "--backend", "fake", "--gains", str(bad), "--buttons", buttons.path],
+        out=out, err=err, stdin=io.StringIO(""))))
+    runner.start()
+    time.sleep(1.0)
+    try:
+        assert runner.is_alive() and not done            # still showing the error
+        assert "ev3bike: error:" in out.getvalue() and "press a button to close" in out.getvalue()
+        buttons.press(BACK)
+        runner.join(10)
+    finally:
+        buttons.close()
+    assert done == [2]
+
+
+def test_a_normal_end_does_not_wait(tmp_path, monkeypatch):
+    import io
+
+    from ev3bike.onboard import main as ride_main
+    monkeypatch.setattr(ride_main, "on_brick_console", lambda stream: True)
+    out = io.StringIO()
+    assert ride_main.main(["--version"], out=out, err=io.StringIO()) == 0
+    assert "press a button" not in out.getvalue()
