@@ -80,6 +80,10 @@ def default_gains_path(cwd=None):
                     "exists; give one with --gains FILE" % (here, DEFAULT_GAINS))
 
 
+#: The longest --time-limit (s): a day, as the gains file's machine.time_limit_s allows.
+MAX_TIME_LIMIT_S = 86400.0
+
+
 def _time_limit(text):
     if text.strip().lower() in ("none", "off", "0"):
         return 0.0      # no limit (None is "as the gains file says")
@@ -87,8 +91,8 @@ def _time_limit(text):
         value = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError("expected seconds or 'none', got %r" % text)
-    if not value > 0 or value != value:
-        raise argparse.ArgumentTypeError("must be > 0 seconds (or 'none'), got %r" % text)
+    if not 0 < value <= MAX_TIME_LIMIT_S:
+        raise argparse.ArgumentTypeError("must be in (0, %g] seconds (or 'none'), got %r" % (MAX_TIME_LIMIT_S, text))
     return value
 
 

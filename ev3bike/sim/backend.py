@@ -17,7 +17,6 @@ import argparse
 import math
 
 import numpy as np
-import yaml
 
 from ev3bike.errors import ConfigError, UserError
 from ev3bike.hal.interface import DeviceLost, Hardware
@@ -88,6 +87,10 @@ class FakeHardware(Hardware):
         """A fresh simulated bike (standing on its kickstand at t = 0) with the section's gyro count."""
         gyros = _get(hardware_config, "gyros", None) if hardware_config is not None else None
         self._n_gyros = len(gyros) if gyros else 1
+        offsets = self.config.gyro_offsets_dps
+        if offsets is not None and len(offsets) > self._n_gyros:
+            raise ConfigError("--world gyro_offsets_dps", "%d offsets for %d gyro%s (the gains file's "
+                              "hardware.gyros)" % (len(offsets), self._n_gyros, "" if self._n_gyros == 1 else "s"))
         if self._opened or self.world.n_gyros != self._n_gyros or self.world.t > 0:
             self._rides += 1 if self._opened else 0
             self.world = self._new_world()
@@ -285,7 +288,7 @@ def from_args(args):
         params, effects = load_model(model_arg)
     effects += [parse_effect(spec) for spec in getattr(args, "effect", None) or ()]
     config = WorldConfig()
-    changes = dict(_world_setting(item, config) for item in getattr(args, "world", None) or ())
+    changes = dict(_world_setting(item) for item in getattr(args, "world", None) or ())
     config = config.with_(**changes)
     unplug = dict(_unplug(item) for item in getattr(args, "unplug", None) or ())
     latency_log = getattr(args, "latency_log", None)
@@ -332,39 +335,19 @@ def parse_obstacle(text):
         value = float(text)
     except ValueError:
         raise ConfigError("--obstacle-m", "expected metres or 'none', got %r" % text)
-    if not (value >= 0 and math.isfinite(value)):
-        raise ConfigError("--obstacle-m", "must be >= 0, got %r" % text)
+    from ev3bike.sim.config import MAX_OBSTACLE_M
+    if not (0 <= value <= MAX_OBSTACLE_M):
+        raise ConfigError("--obstacle-m", "must be in [0, %g] m (or 'none': nothing ahead), got %r"
+                          % (MAX_OBSTACLE_M, text))
     return value
 
 
-def _world_setting(item, config):
-    key, eq, text = str(item).partition("=")
-    key = key.strip()
-    if not eq:
-        raise ConfigError("--world", "expected KEY=VALUE, got %r" % item)
-    current = getattr(config, key, _MISSING)
-    if current is _MISSING:
-        config.with_(**{key: None})     # raises, naming the known keys
-    try:
-        value = yaml.safe_load(text)
-    except yaml.YAMLError:
-        raise ConfigError("--world %s" % key, "cannot read value %r" % text)
-    if key == "obstacle_m":
+def _world_setting(item):
+    """``--world KEY=VALUE``, typed by the WorldConfig field's own annotation (:func:`ev3bike.sim.config.parse_setting`)."""
+    from ev3bike.sim.config import parse_setting
+    if str(item).partition("=")[0].strip() == "obstacle_m":
         raise ConfigError("--world obstacle_m", "use --obstacle-m")
-    if key in _TUPLE_SETTINGS and value is not None and not isinstance(value, list):
-        value = [value]
-    if isinstance(value, list):
-        value = tuple(value)
-    items = value if isinstance(value, tuple) else (value,)
-    if value is None and key not in _NONE_SETTINGS or any(
-            isinstance(v, bool) or not isinstance(v, (int, float)) for v in items if v is not None):
-        raise ConfigError("--world %s" % key, "expected a number, got %r" % text)
-    return key, value
-
-
-_MISSING = object()
-_TUPLE_SETTINGS = ("torque_noise_power", "gyro_offsets_dps")
-_NONE_SETTINGS = ("gyro_noise_hold_s", "gyro_offsets_dps", "steer_stop_deg")
+    return parse_setting(item)
 
 
 def _unplug(item):
@@ -373,9 +356,12 @@ def _unplug(item):
         raise ConfigError("--unplug", "expected DEVICE@SECONDS with DEVICE one of %s, got %r"
                           % (", ".join(DEVICES), item))
     try:
-        return device, float(text)
+        t = float(text)
     except ValueError:
         raise ConfigError("--unplug %s" % device, "not a time in seconds: %r" % text)
+    if not (t >= 0 and math.isfinite(t)):
+        raise ConfigError("--unplug %s" % device, "expected a finite time >= 0 s, got %r" % text)
+    return device, t
 
 
 def load_model(path):

@@ -7,12 +7,18 @@ kickstand, battery, fall, obstacle, torque disturbances, the integration step.
 Each default says where it comes from; "assumed" means the thesis gives no
 figure and the value is a plausible one for the LEGO bike.
 """
+import math
+import typing
 from dataclasses import dataclass, field, fields, replace
 from typing import Optional, Tuple
 
 from ev3bike.errors import ConfigError
 
 NO_OBSTACLE = None
+#: No number of the simulated world is larger than this (SI units or the unit in its name).
+MAGNITUDE_LIMIT = 1e6
+#: The farthest obstacle (m); the ultrasonic sees 2.55 m, so anything farther is "none".
+MAX_OBSTACLE_M = 1e4
 
 
 #: When the brick's steer duty takes effect after the tick's gyro read, s: what the simulated bike
@@ -101,19 +107,49 @@ class WorldConfig:
         return replace(self, **changes)
 
     def check(self):
-        """Raise ConfigError naming the first field out of range."""
+        """Raise ConfigError naming the first field out of range.
+
+        Every number finite and of a size a LEGO bike's world can have; each
+        physical quantity on the side of zero it lives on (a resistance, a
+        noise, a rate or a stiffness is never negative).
+        """
+        for f in fields(self):
+            value = getattr(self, f.name)
+            for v in (value if isinstance(value, tuple) else (value,)):
+                if v is None:
+                    continue
+                if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                    raise ConfigError(f.name, "must be a finite number, got %r" % (value,))
+                if abs(v) > MAGNITUDE_LIMIT:
+                    raise ConfigError(f.name, "%r is too large (|value| <= %g)" % (v, MAGNITUDE_LIMIT))
+        for name in NONNEGATIVE:
+            if getattr(self, name) < 0:
+                raise ConfigError(name, "must be >= 0, got %r" % (getattr(self, name),))
         positive = ("substep_s", "torque_noise_hold_s", "kick_lag_s", "kick_natural_hz",
-                    "ground_lean_deg", "battery_full_v", "battery_tau_p_s")
+                    "ground_lean_deg", "battery_full_v", "battery_tau_p_s", "kick_rate_dps_per_pct",
+                    "steer_stop_nm_per_rad")
         for name in positive:
             if not getattr(self, name) > 0:
                 raise ConfigError(name, "must be > 0, got %r" % (getattr(self, name),))
         if not 0 <= self.steer_latency_s < 0.01:
             raise ConfigError("steer_latency_s", "must be in [0, 0.01) s (within the 10 ms tick), got %r"
                               % (self.steer_latency_s,))
+        if not 1e-5 <= self.substep_s <= 0.01:
+            raise ConfigError("substep_s", "must be in [1e-05, 0.01] s (at least one step per 100 Hz tick), "
+                              "got %r" % (self.substep_s,))
+        if not abs(self.initial_lean_deg) < self.ground_lean_deg:
+            raise ConfigError("initial_lean_deg", "must be within +-ground_lean_deg (%g), got %r"
+                              % (self.ground_lean_deg, self.initial_lean_deg))
+        for name in ("initial_steer_deg", "steer_turned_deg", "kick_rest_lean_deg"):
+            if not abs(getattr(self, name)) <= 180:
+                raise ConfigError(name, "must be within +-180 deg, got %r" % (getattr(self, name),))
+        if self.gyro_offsets_dps is not None and not 1 <= len(self.gyro_offsets_dps) <= 2:
+            raise ConfigError("gyro_offsets_dps", "one offset per gyro (one or two), got %r"
+                              % (self.gyro_offsets_dps,))
         if self.gyro_noise_hold_s is not None and not self.gyro_noise_hold_s > 0:
             raise ConfigError("gyro_noise_hold_s", "must be > 0 or None")
-        if self.obstacle_m is not None and not self.obstacle_m >= 0:
-            raise ConfigError("obstacle_m", "must be >= 0 or none, got %r" % (self.obstacle_m,))
+        if self.obstacle_m is not None and not 0 <= self.obstacle_m <= MAX_OBSTACLE_M:
+            raise ConfigError("obstacle_m", "must be in [0, %g] m or none, got %r" % (MAX_OBSTACLE_M, self.obstacle_m))
         if self.scrub_torque_nm < 0 or self.scrub_rate_rps <= 0 or self.scrub_fade_mps <= 0:
             raise ConfigError("scrub_torque_nm", "need scrub_torque_nm >= 0, scrub_rate_rps > 0, scrub_fade_mps > 0")
         if self.steer_stop_deg is not None and not self.steer_stop_deg > 0:
@@ -125,3 +161,77 @@ class WorldConfig:
         if len(self.torque_noise_power) != 2 or min(self.torque_noise_power) < 0:
             raise ConfigError("torque_noise_power", "two numbers >= 0 (lean, steer)")
         return self
+
+
+#: Fields that are physical magnitudes: never negative.
+NONNEGATIVE = ("ultrasonic_noise_mm", "kick_damping_ratio", "scrub_torque_nm", "steer_stop_damping_ratio",
+               "battery_r0_ohm", "battery_rp_ohm", "battery_drop_v_per_ah", "battery_idle_a",
+               "battery_motor_full_a", "kick_initial_deg", "kick_hold_deg")
+
+
+def field_kind(name):
+    """``(optional, shape)`` of a WorldConfig field, read from its own type annotation.
+
+    ``shape`` is ``None`` for a number, ``n`` for a tuple of ``n`` numbers, ``...``
+    for a tuple of any length. Unknown names raise ConfigError listing the known ones.
+    """
+    hints = typing.get_type_hints(WorldConfig)
+    if name not in hints:
+        raise ConfigError(name, "not a simulated-world parameter (known: %s)" % ", ".join(sorted(hints)))
+    hint, optional = hints[name], False
+    args = typing.get_args(hint)
+    if typing.get_origin(hint) is typing.Union:
+        optional = type(None) in args
+        (hint,) = [a for a in args if a is not type(None)]
+        args = typing.get_args(hint)
+    if typing.get_origin(hint) is tuple:
+        return optional, (Ellipsis if args[-1] is Ellipsis else len(args))
+    return optional, None
+
+
+def parse_setting(item):
+    """``"initial_lean_deg=1.5"`` -> ``("initial_lean_deg", 1.5)``, typed by the field's annotation.
+
+    A value is a number (``1``, ``-0.5``, ``2e-3``), ``none`` where the field
+    is Optional, or a list ``[a, b]`` where the field is a tuple (one number
+    is a one-element tuple for a tuple of any length). Read with ``float()``,
+    not YAML (which reads ``2e-3`` as text); non-finite numbers are refused
+    here, ranges by :meth:`WorldConfig.check`.
+    """
+    key, eq, text = str(item).partition("=")
+    key = key.strip()
+    if not eq:
+        raise ConfigError("--world", "expected KEY=VALUE, got %r" % (item,))
+    optional, shape = field_kind(key)
+    option = "--world %s" % key
+    text = text.strip()
+    expected = "expected %s, got %r" % (_expected(shape, optional), text)
+    if text.lower() in ("none", "null", "~"):
+        if not optional:
+            raise ConfigError(option, expected)
+        return key, None
+    is_list = text.startswith("[") and text.endswith("]")
+    cells = [c.strip() for c in text[1:-1].split(",")] if is_list else [text]
+    if (is_list and shape is None) or (not is_list and shape not in (None, Ellipsis)) or (
+            isinstance(shape, int) and len(cells) != shape):
+        raise ConfigError(option, expected)
+    values = []
+    for cell in cells:
+        try:
+            v = float(cell)
+        except ValueError:
+            raise ConfigError(option, expected)
+        if not math.isfinite(v):
+            raise ConfigError(option, expected)
+        values.append(v)
+    return key, (tuple(values) if shape is not None else values[0])
+
+
+def _expected(shape, optional=False):
+    if shape is None:
+        what = "a finite number"
+    elif shape is Ellipsis:
+        what = "a finite number or a list [a, b, ...] of them"
+    else:
+        what = "a list [%s] of %d finite numbers" % (", ".join("abcdef"[:shape]), shape)
+    return what + (" or none" if optional else "")
