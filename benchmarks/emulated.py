@@ -8,7 +8,8 @@ the icount plugin, over a fresh fake sysfs tree whose simulated bike (seed 0,
 ``gains/default.yaml``) this process advances in lock step with the guest's
 clock (``ev3bike.testing.emulated``):
 
-1. the onboard program, ``python3 -m ev3bike --backend ev3 --once``, unchanged;
+1. the onboard program, ``python3 -m ev3bike --backend ev3 --once``, unchanged, from
+   the bundle ``deploy/deploy.py`` copies to the brick;
 2. the same with the parts of a tick (reads, estimator, controller, log row,
    writes) wrapped in markers, whose cost the guest's calibration block
    measures and this script takes out;
@@ -83,7 +84,9 @@ def ride(kind, gains, work, parts=False, python=None, ticks=None):
         log = os.path.join(d, "baseline.csv")
         args = ["baseline", tree.root, GAINS, str(ticks), log]
     start = time.time()
-    run = emulated.run_guest(args, world, parts=parts, python=python)
+    # The onboard program as deploy/deploy.py ships it to the brick.
+    bundle = emulated.brick_bundle(os.path.join(d, "ev3bike")) if kind == "onboard" else None
+    run = emulated.run_guest(args, world, parts=parts, python=python, code_dir=bundle)
     wall = time.time() - start
     if run.returncode != 0:
         raise SystemExit("the %s ride failed on the emulated brick (exit %s):\n%s"

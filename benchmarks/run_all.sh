@@ -10,3 +10,9 @@ mkdir -p "$out"
 "$py" benchmarks/startup.py --repeat 3 --json "$out/startup.json" 2>/dev/null | tee "$out/startup.txt"
 "$py" benchmarks/estimate.py --syscalls "$out/syscalls.json" --cpu "$out/cpu.json" \
     --json "$out/estimate.json" 2>/dev/null | tee "$out/estimate.txt"
+# The emulated brick, where benchmarks/emulated_brick/setup.sh has run (it needs root once).
+if "$py" -c "import sys; sys.path.insert(0, '.'); from ev3bike.testing import emulated; sys.exit(emulated.missing() is not None)"; then
+    "$py" benchmarks/emulated.py --json "$out/emulated.json" 2>/dev/null | tee "$out/emulated.txt"
+else
+    echo "emulated brick: not set up here (bash benchmarks/emulated_brick/setup.sh, as root); skipped"
+fi

@@ -188,12 +188,26 @@ class GuestRun(object):
         self.abi = abi or ARM
 
 
-def run_guest(args, world, cache=None, trace_path=None, parts=False, timeout=1800, cwd=None, python=None):
+def brick_bundle(out_dir):
+    """Build deploy/deploy.py's bundle (the files the brick gets) into ``out_dir``; return ``out_dir``."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("_ev3bike_deploy", os.path.join(REPO, "deploy", "deploy.py"))
+    deploy = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(deploy)
+    deploy.build_bundle(out_dir)
+    return out_dir
+
+
+def run_guest(args, world, cache=None, trace_path=None, parts=False, timeout=1800, cwd=None, python=None,
+              code_dir=None):
     """Run ``emulated_guest.py ARGS`` on the emulated brick with ``world`` as its clock.
 
     ``args`` start with the guest's mode (``onboard`` and ``python3 -m ev3bike``'s
     arguments, or ``baseline``); ``parts`` wraps the tick's parts in markers.
-    ``python``: instead of the brick, run this host (x86-64) interpreter under
+    ``code_dir``: the folder the guest imports ``ev3bike`` from (default: this
+    checkout; :func:`brick_bundle` makes the brick's bundle); it is also the
+    guest's working directory unless ``cwd`` says otherwise, as ``cd ~/ev3bike``
+    on the brick. ``python``: instead of the brick, run this host (x86-64) interpreter under
     ``qemu-x86_64`` with the same plugin (to compare interpreter versions);
     :attr:`GuestRun.abi` says which.
     """
@@ -208,7 +222,8 @@ def run_guest(args, world, cache=None, trace_path=None, parts=False, timeout=180
         os.close(fd)
     req_r, req_w = os.pipe()
     rep_r, rep_w = os.pipe()
-    site = [REPO, os.path.join(cache, "site")]
+    # The checkout stays on the path after code_dir: the baseline's benchmarks/_rig.py is there.
+    site = [code_dir or REPO, os.path.join(cache, "site")]
     if python:
         # yaml for a host interpreter: the tree's PyYAML on its own (pure Python; its C part is ARM).
         site.append(os.path.join(cache, "site-yaml"))
@@ -225,7 +240,7 @@ def run_guest(args, world, cache=None, trace_path=None, parts=False, timeout=180
         cmd = [QEMU, "-cpu", "arm926", "-L", root] + plugin + [os.path.join(root, GUEST_PYTHON), "-I", "-S", GUEST]
     cmd += list(args)
     server = _ClockServer(world, req_r, rep_w)
-    proc = subprocess.Popen(cmd, env=env, pass_fds=(req_w, rep_r), cwd=cwd or REPO,
+    proc = subprocess.Popen(cmd, env=env, pass_fds=(req_w, rep_r), cwd=cwd or code_dir or REPO,
                             stdin=subprocess.DEVNULL, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     server.pid = proc.pid
     os.close(req_w)

@@ -194,7 +194,8 @@ def main(argv):
         return 0
     if mode == "baseline":
         root, gains_path, ticks, log_path = rest[0], rest[1], int(rest[2]), rest[3]
-        sys.path.insert(0, os.path.join(paths[0], "benchmarks"))
+        sys.path.insert(0, os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(
+            os.path.abspath(__file__)))), "benchmarks"))     # this checkout's benchmarks/_rig.py
         import _rig
         from ev3bike.onboard.gains import load_gains
         names = wrap_parts(BASELINE_PARTS, mark) if parts else []

@@ -56,12 +56,18 @@ def _log(directory):
 
 @pytest.fixture(scope="module")
 def emulated_ride(tmp_path_factory):
+    """``cd ev3bike && python3 -m ev3bike`` in deploy/deploy.py's bundle, as on the brick (its default gains)."""
     tmp = tmp_path_factory.mktemp("emu")
-    gains = load_gains(GAINS)
+    bundle = emulated.brick_bundle(str(tmp / "ev3bike"))
+    assert not os.path.exists(os.path.join(bundle, "ev3bike", "sim"))
+    gains = load_gains(os.path.join(bundle, "gains", "default.yaml"))
     tree, world = _world(str(tmp / "sys"), gains)
     logs = str(tmp / "logs")
     run = emulated.run_guest(["onboard", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
-                              "--log-dir", logs, "--gains", GAINS], world, timeout=600)
+                              "--log-dir", logs], world, timeout=600, code_dir=bundle)
+    with open(_log(logs)) as f:
+        # The bundle's own runtime found the bundle's gains file from its working directory.
+        assert "# gains: %s\n" % os.path.join(bundle, "gains", "default.yaml") in f.read()
     return run, _log(logs), gains
 
 
