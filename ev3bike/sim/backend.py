@@ -227,7 +227,7 @@ def add_arguments(parser):
                        help="the device vanishes at that simulated time (repeatable), e.g. gyro@4.5")
     group.add_argument("--latency-log", metavar="LOG",
                        help="a ride log whose steer_latency_us the steer duties take in turn (a brick's "
-                            "timing replayed; default: --world steer_latency_s, 4 ms)")
+                            "timing replayed; default: --world steer_latency_s, 2 ms)")
     return parser
 
 

@@ -23,14 +23,14 @@ MAX_OBSTACLE_M = 1e4
 
 #: When the brick's steer duty takes effect after the tick's gyro read, s: what the simulated bike
 #: assumes unless told (``--world steer_latency_s=...``, or a log's own with ``--latency-log``).
-#: From the measured costs (shared/DESIGN.md; benchmarks/RESULTS.md): the run-phase tick makes
-#: ~3 sysfs accesses before its steer write ends (gyro read, steer read, the write itself; the
-#: slow reads add 0.3 a tick), 0.3-0.9 ms each on the brick: 0.9-2.7 ms; and it spends the share
-#: of its CPU that comes before the write (the reads' Python, the schedule, the controller; the
-#: estimator update and the log row come after) on a CPU ~121 times slower than the PC's: see
-#: docs/runtime.md "Latency" for the measured share. 4 ms: the middle of that range, on the
-#: world's 2 ms substep grid.
-STEER_LATENCY_S = 0.004
+#: From the measured costs (docs/runtime.md "Latency" has the arithmetic): the run-phase tick
+#: makes 3.3 sysfs accesses up to the end of its steer write (gyro read, steer read, the write;
+#: a slow read every third tick), 0.3-0.9 ms each on the brick (shared/DESIGN.md): 1.0-3.0 ms;
+#: and the instructions before the write (reads, controller, write and about half the state
+#: machine's own: ~31 000 of the run-phase tick's 77 400 on armel CPython 3.11,
+#: benchmarks/RESULTS.md section 5; x1.74 for 3.5) at CPI 1.5-3.0 on 300 MHz: 0.3-0.5 ms.
+#: 1.3-3.5 ms in all; 2 ms lies inside it on the world's 2 ms substep grid.
+STEER_LATENCY_S = 0.002
 
 
 @dataclass(frozen=True)
