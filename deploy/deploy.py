@@ -52,7 +52,8 @@ LAUNCHER_TEXT = '''#!/usr/bin/env python3
 """Ride the ev3bike (Brickman launcher): calibrate -> run -> stop, then the centre button rides again.
 
 Logs go to logs/ next to this file; the gains file is gains/default.yaml.
-The Back button ends the program (brickrun), which stops every motor.
+While it runs it holds the buttons (Brickman and brickrun's stop button do not see them): Back
+stops a ride cleanly (kickstand down, motors off, log closed), and between rides ends the program.
 """
 import os
 import sys
