@@ -75,7 +75,7 @@ def test_true_gyro_scale_no_longer_scores_worse(ride_dir):
     fit, test, _ = split_masks(log)
     errors = {}
     for name, fn in (("open", predict), ("closed", predict_closed_loop)):
-        scale = ErrorScale(fn(nom, log, SCORE_HORIZONS), test)
-        errors[name] = scale.relative(fn(true, log, SCORE_HORIZONS))
+        scale = ErrorScale(fn(log, nom, SCORE_HORIZONS), test)
+        errors[name] = scale.relative(fn(log, true, SCORE_HORIZONS))
     assert errors["open"] > 1.03, errors
     assert errors["closed"] < 0.995, errors
