@@ -87,8 +87,11 @@ def _lf(data):
 
 
 def build_bundle(out_dir, repo=REPO):
-    """Write the bundle into ``out_dir`` (created; must not exist); return its relative file list."""
-    os.makedirs(out_dir)
+    """Write the bundle into ``out_dir`` (created, or empty); return its relative file list."""
+    if os.path.isdir(out_dir) and os.listdir(out_dir):
+        raise ValueError("%s exists and is not empty" % out_dir)
+    if not os.path.isdir(out_dir):
+        os.makedirs(out_dir)
     written = []
     for rel in brick_files(repo):
         with open(os.path.join(repo, rel), "rb") as f:
@@ -165,6 +168,11 @@ def main(argv=None):
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing remote")
     parser.add_argument("--bundle-dir", help="build the bundle here (kept) instead of a temporary directory")
     args = parser.parse_args(argv)
+    if args.bundle_dir and os.path.exists(args.bundle_dir) and not (
+            os.path.isdir(args.bundle_dir) and not os.listdir(args.bundle_dir)):
+        sys.stderr.write("deploy: error: --bundle-dir %s: exists and is not an empty folder; give a new one "
+                         "(the bundle is written afresh)\n" % args.bundle_dir)
+        return 2
 
     tmp = tempfile.mkdtemp(prefix="ev3bike-deploy-")
     try:

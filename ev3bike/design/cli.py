@@ -31,7 +31,8 @@ def register(subparsers):
                         help="gains file to write (default: gains/<name>.yaml under the current directory); "
                              "an existing gains file is regenerated, any other existing file needs --force")
     parser.add_argument("--json", action="store_true",
-                        help="print one JSON object on stdout (the summary then goes to stderr)")
+                        help="print one JSON object on stdout (the summary then goes to stderr); writes a gains file "
+                             "only with --out")
     parser.add_argument("--force", action="store_true",
                         help="write even if the design does not stabilise the model (recorded in the file), "
                              "and replace an existing --out or --plot that is not a gains file")
@@ -176,12 +177,14 @@ def run(args):
     speeds = speeds_from_args(args)
     settings = DesignSettings.from_params(params, thesis=args.thesis, latency_s=latency_from_args(args, params))
     schedule = design_schedule(params, speeds, settings=settings)
-    out_path = args.out or os.path.join("gains", "%s.yaml" % params.name)
-    target = check_output(out_path, "--out", inputs, force=args.force, replaces=is_gains_file)
-    if args.plot:
-        check_output(args.plot, "--plot", inputs + [out_path], force=args.force, replaces=is_png)
+    # --json prints the design; it writes a gains file only when --out asks for one
+    out_path = args.out or (None if args.json else os.path.join("gains", "%s.yaml" % params.name))
     forced = bool(args.force and not schedule.stable)
-    write_gains(target, schedule, command=regenerate_command(args, out_path), force=args.force)
+    if out_path is not None:
+        target = check_output(out_path, "--out", inputs, force=args.force, replaces=is_gains_file)
+        if args.plot:
+            check_output(args.plot, "--plot", inputs + [out_path], force=args.force, replaces=is_png)
+        write_gains(target, schedule, command=regenerate_command(args, out_path), force=args.force)
     if args.plot:
         from ev3bike.design.plot import plot_eigenvalues
         plot_eigenvalues(schedule, args.plot)

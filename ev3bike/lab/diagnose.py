@@ -234,6 +234,21 @@ def conditions(log, pred, mask, k=10):
     return out, err
 
 
+def finite(value, fmt):
+    """``fmt % value``, or "n/a" for an infinite or undefined number (no sentinel shown to a user)."""
+    return fmt % value if np.isfinite(value) else "n/a"
+
+
+#: a condition true on more of the ticks than this says nothing about where the error is
+MAX_CONDITION_SHARE = 0.9
+
+
+def telling_conditions(conds):
+    """``(shown, universal)``: the conditions worth showing, and those true on nearly every tick."""
+    universal = [c for c in conds if c["share"] > MAX_CONDITION_SHARE]
+    return [c for c in conds if c not in universal], universal
+
+
 class Diagnosis(object):
     """What :func:`diagnose` found: ``ranking`` (best first), ``best`` or None, ``verdict`` text."""
 
@@ -276,16 +291,20 @@ class Diagnosis(object):
                  "this open-loop unstable bike)", "", "where the 10-step error concentrates:"]
         for w in self.windows:
             lines.append("  window %.1f-%.1f s: %.1fx the median window" % (w["t0_s"], w["t1_s"], w["ratio_to_median"]))
-        for c in self.conditions:
+        shown, universal = telling_conditions(self.conditions)
+        for c in shown:
             r = "n/a (too few ticks)" if c["ratio"] is None else "%.2fx the error elsewhere" % c["ratio"]
             lines.append("  %-36s %4.0f %% of ticks: %s" % (c["condition"], 100 * c["share"], r))
+        if universal:
+            lines.append("  (not a condition, true on nearly every tick: %s)"
+                         % ", ".join("%s %.0f %%" % (c["condition"], 100 * c["share"]) for c in universal))
         lines += ["", "candidates: parameter fitted on the 1-2-step errors of the even 5-s blocks; "
                       "k-step error (5, 10, 25 ticks) scored on the odd blocks; z = standard errors from none",
                   "  %-11s %-34s %9s %9s %6s" % ("effect", "fitted parameter", "fit 1-2", "held-out", "z")]
         for f in self.ranking:
-            lines.append("  %-11s %-34s %+8.1f%% %+8.1f%% %6.1f%s" % (
-                f.name, "%s = %.4g +- %.2g %s" % (f.param, f.value, f.stderr, f.unit),
-                -100 * (1 - f.fit_error), -100 * f.reduction, min(f.z, 999), " *" if f.significant else ""))
+            lines.append("  %-11s %-34s %+8.1f%% %+8.1f%% %6s%s" % (
+                f.name, "%s = %.4g +- %s %s" % (f.param, f.value, finite(f.stderr, "%.2g"), f.unit),
+                -100 * (1 - f.fit_error), -100 * f.reduction, finite(f.z, "%.1f"), " *" if f.significant else ""))
         lines += ["", "verdict: " + self.verdict]
         return "\n".join(lines)
 
@@ -308,8 +327,8 @@ def diagnose(log, model, effects=None, progress=None):
         # every score would be NaN and "no significant missing effect" a verdict on nothing.
         from ev3bike.errors import UserError
         raise UserError("%s: too little free riding to score %d-step predictions on held-out blocks "
-                        "(ride longer with the kickstand up, e.g. python3 -m ev3bike --obstacle-m none "
-                        "--time-limit 40)" % (log.source, max(SCORE_HORIZONS)))
+                        "(ride longer with the kickstand up, e.g. python3 -m ev3bike --once --obstacle-m none "
+                        "--time-limit 40 --excitation prbs:amplitude=0.1)" % (log.source, max(SCORE_HORIZONS)))
     have = set(model.effect_names())
     names = [n for n in (effects or EFFECTS) if n not in have]
     ranking = []

@@ -37,8 +37,18 @@ THESIS_TABLE_2_2 = ((40, 10.9083, 1.1300), (50, 12.9154, 1.1900), (60, 14.8353, 
 BAR_INERTIA_KGM2 = 0.0076
 
 
+#: the encoder's resolution, rad (1 degree): what "did not turn" and "steady" are measured against
+ENCODER_RAD = math.radians(1.0)
+
+
 def areas_tau(t, theta, tail=0.4):
-    """``(tau, A, tau_intercept)`` of one step response: angle ``theta`` (rad) at times ``t`` (s) from the step."""
+    """``(tau, A, tau_intercept)`` of one step response: angle ``theta`` (rad) at times ``t`` (s) from the step.
+
+    Refused (a UserError saying why, for the caller to name the step) where the data cannot
+    give them: the motor did not turn (at its stop, or unpowered), it was still turning when
+    the step began (too short a rest before it), or its speed was not yet steady at the end
+    (the step too short for its time constant).
+    """
     t = np.asarray(t, dtype=float)
     theta = np.asarray(theta, dtype=float) - theta[0]
     T = t[-1]
@@ -46,18 +56,35 @@ def areas_tau(t, theta, tail=0.4):
     if np.count_nonzero(sel) < 3:
         raise UserError("step too short to find the steady speed")
     A, c = np.polyfit(t[sel], theta[sel], 1)
-    if A == 0:
-        raise UserError("the motor did not turn during the step")
+    if abs(A) * tail * T < 3 * ENCODER_RAD:
+        raise UserError("the motor did not turn (%.2g rad/s over the step's last %.0f %%): is the shaft free, "
+                        "not at the fork's stop?" % (A, 100 * tail))
+    # the steady part: its two halves turn at the same speed, to the encoder's resolution
+    half = sel & (t < (1.0 - tail / 2) * T)
+    if np.count_nonzero(half) >= 3 and np.count_nonzero(sel & ~half) >= 3:
+        A1 = np.polyfit(t[half], theta[half], 1)[0]
+        A2 = np.polyfit(t[sel & ~half], theta[sel & ~half], 1)[0]
+        if abs(A2 - A1) * tail * T / 2 > 4 * ENCODER_RAD + 0.02 * abs(A) * tail * T / 2:
+            raise UserError("no steady speed by the step's end (%.3g then %.3g rad/s): lengthen --step-s"
+                            % (A1, A2))
     tau_icpt = -c / A
+    # at rest when the step began: over its first 2 % it turned far less than at the steady speed
+    # (from rest a first-order response turns A t^2 / (2 tau) at first; a turning shaft w0 t)
+    early = t <= max(0.02 * T, t[min(3, len(t) - 1)])
+    if np.count_nonzero(early) >= 2 and abs(theta[early][-1]) > 0.5 * abs(A) * t[early][-1] + 2 * ENCODER_RAD:
+        raise UserError("the motor was still turning when the step began: give it longer to stop (--rest-s)")
+    if not 0 < tau_icpt < (1.0 - tail) * T:
+        raise UserError("time constant %.3g s does not fit in the step (%.3g s): lengthen --step-s" % (tau_icpt, T))
     ok = t > 0
     ratio = theta[ok] / (A * t[ok])
     tt = t[ok]
     target = math.exp(-1.0)
-    # first crossing of 1/e from below, after the ratio has left zero
-    above = np.nonzero(ratio >= target)[0]
-    if not len(above) or above[0] == 0:
+    # the ratio crosses 1/e from below once the response has left the encoder's first counts:
+    # the last sample below 1/e, then the first above (an early count can jump above and back)
+    below = np.nonzero(ratio < target)[0]
+    if not len(below) or below[-1] + 1 >= len(ratio):
         return float(tau_icpt), float(A), float(tau_icpt)
-    i = above[0]
+    i = below[-1] + 1
     r0, r1 = ratio[i - 1], ratio[i]
     tau = tt[i - 1] + (target - r0) * (tt[i] - tt[i - 1]) / (r1 - r0) if r1 != r0 else tt[i]
     return float(tau), float(A), float(tau_icpt)
@@ -128,7 +155,10 @@ def read_steps(path, gear=None):
         sel = col["step"] == s
         t = col["t_us"][sel] * 1e-6
         th = np.radians(col["pos_deg"][sel]) / gear
-        tau, A, ti = areas_tau(t, th)
+        try:
+            tau, A, ti = areas_tau(t, th)
+        except UserError as exc:
+            raise UserError("%s: step %d (D = %d %%): %s" % (path, int(s) + 1, int(col["duty_pct"][sel][0]), exc))
         duties.append(int(col["duty_pct"][sel][0]))
         taus.append(tau)
         speeds.append(abs(A))
@@ -147,6 +177,9 @@ class MotorId(object):
         self.tau = free.tau
         self.S = free.speed_slope()
         if bar is not None:
+            if not bar.tau > 1.5 * self.tau:
+                raise UserError("%s: tau_c = %.4g s is not longer than the free motor's tau = %.4g s: was the "
+                                "inertial bar on the shaft?" % (bar.source, bar.tau, self.tau))
             self.tau_c = bar.tau
             self.F_a = bar_inertia / self.tau_c                # thesis: neglects the motor's inertia
             self.inertia = self.tau * self.F_a

@@ -24,7 +24,7 @@ import os
 import numpy as np
 
 from ev3bike.lab.compare import FREE_RUN_NOTE, compare
-from ev3bike.lab.diagnose import SCORE_HORIZONS, diagnose, split_masks
+from ev3bike.lab.diagnose import SCORE_HORIZONS, diagnose, finite, split_masks, telling_conditions
 from ev3bike.lab.predict import CHANNELS
 
 HEADLINE_K = 10
@@ -251,24 +251,27 @@ def _pct(ratio):
 def _diagnosis_html(d, label):
     rows = []
     for f in d.ranking:
-        z = "%.1f" % f.z if np.isfinite(f.z) else "n/a"
-        rows.append("<tr%s><td>%s</td><td>%s = %.4g &plusmn; %.2g %s</td><td>%+.1f %%</td><td>%+.1f %%</td>"
+        rows.append("<tr%s><td>%s</td><td>%s = %.4g &plusmn; %s %s</td><td>%+.1f %%</td><td>%+.1f %%</td>"
                     "<td>%s</td></tr>" % (' class="sig"' if f.significant else "", _e(f.name), _e(f.param),
-                                          f.value, f.stderr, _e(f.unit), -100 * (1 - f.fit_error),
-                                          -100 * f.reduction, z))
+                                          f.value, finite(f.stderr, "%.2g"), _e(f.unit), -100 * (1 - f.fit_error),
+                                          -100 * f.reduction, finite(f.z, "%.1f")))
     conds = []
-    for c in d.conditions:
+    shown, universal = telling_conditions(d.conditions)
+    for c in shown:
         r = "n/a (too few ticks)" if c["ratio"] is None else "%.2fx the error elsewhere" % c["ratio"]
         conds.append("<tr><td>%s</td><td>%.0f %%</td><td>%s</td></tr>" % (_e(c["condition"]), 100 * c["share"], r))
     wins = ", ".join("%.1f-%.1f s (%.1fx the median)" % (w["t0_s"], w["t1_s"], w["ratio_to_median"])
                      for w in d.windows)
     return ("<h3>%s</h3><p class=\"verdict\">%s</p>"
             "<p>Worst 1-s windows of the 10-step error: %s</p>"
-            "<table><tr><th>operating condition</th><th>ticks</th><th>10-step error inside</th></tr>%s</table>"
+            "<table><tr><th>operating condition</th><th>ticks</th><th>10-step error inside</th></tr>%s</table>%s"
             "<p>Candidates: parameter fitted on the 1-2-step errors of the even 5-s blocks; k-step error "
             "(5, 10, 25 ticks) scored on the odd blocks; z = standard errors from none.</p>"
             "<table><tr><th>effect</th><th>fitted parameter</th><th>fit 1-2</th><th>held-out</th><th>z</th></tr>"
-            "%s</table>" % (_e(label), _e(d.verdict), _e(wins or "none"), "".join(conds), "".join(rows)))
+            "%s</table>" % (_e(label), _e(d.verdict), _e(wins or "none"), "".join(conds),
+                            "<p class=\"note\">Not a condition, true on nearly every tick: %s.</p>"
+                            % _e(", ".join("%s (%.0f %%)" % (c["condition"], 100 * c["share"]) for c in universal))
+                            if universal else "", "".join(rows)))
 
 
 STYLE = """

@@ -24,6 +24,15 @@ With play (``Effect.steer_play``) the motor and the fork are two bodies:
 
 where ``dz`` is the dead zone of half-width ``b`` (the play) and ``k_c``, ``c_c``
 the stiffness and damping of the plastic when the teeth touch.
+
+Off the bike (``bench_inertia`` not None: the motor identification of thesis 2.4,
+the steer motor taken off the fork with a load of that inertia on its shaft, 0 for
+a free shaft, 0.0076 kg m^2 for the thesis's inertial bar) the shaft alone moves,
+through the same duty path and steer-torque effects:
+
+    (J + I_load) m'' = k u_eff - beta m' + T_extra
+
+and the bike's own states stay at rest.
 """
 import math
 
@@ -42,8 +51,9 @@ class Plant(object):
     ``effects`` is a sequence of :class:`ev3bike.physics.effectbase.Effect`.
     """
 
-    def __init__(self, params, effects=()):
+    def __init__(self, params, effects=(), bench_inertia=None):
         self.params = params
+        self.bench_inertia = None if bench_inertia is None else float(bench_inertia)
         self.effects = list(effects)
         self.whipple = whipple_matrices(params)
         self.poly = speed_polynomial(params, self.whipple)
@@ -137,7 +147,9 @@ class Plant(object):
             extra = effect.steer_torque(extra, s[..., sl], ctx)
         v = np.asarray(v, dtype=float)[..., None] if np.ndim(v) else float(v)
         drive = self.k * np.asarray(u, dtype=float) + extra
-        if self.play:
+        if self.bench_inertia is not None:
+            self._rk4(self._bench_derivative, s, 6 if self.play else 4, h, (v, drive, dist))
+        elif self.play:
             self._rk4(self._split_derivative, s, 6, h, (v, drive, dist))
         else:
             self._rk4(self._rigid_derivative, s, 4, h, (v, drive, dist))
@@ -176,6 +188,16 @@ class Plant(object):
         dx = x @ P.A0.T + v * (x @ P.A1.T) + v * v * (x @ P.A2.T)
         dx = dx + np.asarray(drive / self.k)[..., None] * P.B[:, 0]
         return dx + dist @ P.G.T
+
+    def _bench_derivative(self, y, v, drive, dist):
+        """The steer motor off the bike: its shaft (the steer coordinate, or with play the motor's)
+        with the load's inertia; the bike at rest (module docstring)."""
+        dy = np.zeros_like(y)
+        i, j = (4, 5) if self.play else (1, 3)
+        rate = y[..., j]
+        dy[..., i] = rate
+        dy[..., j] = (drive - self.beta * rate) / (self.J + self.bench_inertia)
+        return dy
 
     def _split_derivative(self, y, v, drive, dist):
         """Fork and motor shaft coupled through the play (module docstring)."""

@@ -81,6 +81,11 @@ class WorldConfig:
     steer_stop_nm_per_rad: float = 1.0       # stiffness of the stop ...
     steer_stop_damping_ratio: float = 0.7    # ... and its damping (with the fork and motor inertia)
 
+    # -- the steer motor off the bike, for its identification (thesis 2.4) ---------------------
+    # None: on the bike, driving the fork; a number: taken off the fork with a load of this
+    # inertia on its shaft (0: a free shaft; 0.0076: the thesis's inertial bar, l = 0.62 m, m = 0.237 kg)
+    steer_bench_inertia_kgm2: Optional[float] = None
+
     # -- fall ----------------------------------------------------------------------------
     ground_lean_deg: float = 60.0        # |lean| where the bike hits the ground and lies (assumed)
 
@@ -152,6 +157,9 @@ class WorldConfig:
             raise ConfigError("obstacle_m", "must be in [0, %g] m or none, got %r" % (MAX_OBSTACLE_M, self.obstacle_m))
         if self.scrub_torque_nm < 0 or self.scrub_rate_rps <= 0 or self.scrub_fade_mps <= 0:
             raise ConfigError("scrub_torque_nm", "need scrub_torque_nm >= 0, scrub_rate_rps > 0, scrub_fade_mps > 0")
+        if self.steer_bench_inertia_kgm2 is not None and not self.steer_bench_inertia_kgm2 >= 0:
+            raise ConfigError("steer_bench_inertia_kgm2", "must be >= 0 (kg m^2) or none, got %r"
+                              % (self.steer_bench_inertia_kgm2,))
         if self.steer_stop_deg is not None and not self.steer_stop_deg > 0:
             raise ConfigError("steer_stop_deg", "must be > 0 or none, got %r" % (self.steer_stop_deg,))
         if not 0 <= self.kick_hold_deg < self.kick_release_deg <= self.kick_max_deg:

@@ -87,7 +87,7 @@ class World:
         if n_gyros < 1:
             raise ValueError("n_gyros must be >= 1")
         self.effects = tuple(parse_effect(e) if isinstance(e, str) else e for e in effects)
-        self.plant = Plant(p, effects=self.effects)
+        self.plant = Plant(p, effects=self.effects, bench_inertia=cfg.steer_bench_inertia_kgm2)
         # The plant tells how fine a step its effects tolerate.
         self.dt = min(cfg.substep_s, getattr(self.plant, "max_substep_s", cfg.substep_s))
 
@@ -196,6 +196,8 @@ class World:
             noise = self._torque_std * self._torque_noise.value(t)
             torque = (self.kickstand.lean_torque_nm(x[0], x[2]) + noise[0],
                       self._scrub_torque(x[3]) + self._stop_torque(x[1], x[3]) + noise[1])
+            if self.plant.bench_inertia is not None:
+                torque = (0.0, 0.0)         # off the bike: no fork, tyre or stop on the shaft
             self.state = self.plant.step(self.state, self.steer_pct / 100.0, self.drive.speed_mps, dt,
                                          t=t, battery_v=battery_v, torque=torque)
             lean = self.plant.lean_steer(self.state)[0]

@@ -131,3 +131,12 @@ def test_bad_input_through_the_console_script_has_no_traceback(tmp_path):
         assert proc.returncode != 0
         assert "Traceback" not in proc.stderr
         assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+
+
+def test_json_alone_writes_no_gains_file(tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    rc, out, err = run(["design", "lego", "--json"], capsys)
+    assert rc == 0 and json.loads(out)["out"] is None
+    assert not (tmp_path / "gains").exists()
+    rc, out, err = run(["design", "lego"], capsys)       # without --json: gains/lego.yaml, as before
+    assert rc == 0 and (tmp_path / "gains" / "lego.yaml").exists()

@@ -17,3 +17,12 @@ def test_the_default_ride_is_too_short_to_diagnose(tmp_path):
     assert "no significant" not in run.stdout
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and "too little free riding" in lines[0], run.stderr
+
+
+def test_a_condition_true_on_nearly_every_tick_is_not_shown_as_one():
+    from ev3bike.lab.diagnose import finite, telling_conditions
+    conds = [dict(condition="steer-rate reversal (0.1 s after)", share=0.93, ratio=0.3),
+             dict(condition="small |u| < 0.05", share=0.25, ratio=0.7)]
+    shown, universal = telling_conditions(conds)
+    assert [c["share"] for c in shown] == [0.25] and [c["share"] for c in universal] == [0.93]
+    assert finite(float("inf"), "%.1f") == "n/a" and finite(2.0, "%.1f") == "2.0"

@@ -105,3 +105,50 @@ def test_cli_thesis_and_logs(tmp_path, capsys):
     assert main(["lab", "motor-id", free]) == 0
     assert "tau = 0.04" in capsys.readouterr().out
     assert main(["lab", "motor-id"]) == 2
+
+
+def _motor_step(log_dir, *extra):
+    """``python3 -m ev3bike motor-step`` on the simulated bike (in-process); the log's path."""
+    import glob
+    from ev3bike.onboard.motorstep import main as motor_step
+    assert motor_step(["--backend", "fake", "--duty", "40,50,60,70", "--log-dir", str(log_dir)] + list(extra)) == 0
+    return glob.glob(str(log_dir / "motorstep-*.csv"))[0]
+
+
+def test_motor_id_end_to_end_on_the_simulated_bike(tmp_path, capsys):
+    # thesis 2.4's two experiments on the simulated steer motor: off the fork with a free shaft,
+    # then with the inertial bar (I_c = 0.0076 kg m^2); the simulated motor is the lego parameters'
+    from ev3bike.cli import main
+    from ev3bike.physics import load_params
+    from ev3bike.physics.statespace import motor_constants
+    k, beta, J = motor_constants(load_params("lego"))
+    free = _motor_step(tmp_path / "free", "--world", "steer_bench_inertia_kgm2=0")
+    bar = _motor_step(tmp_path / "bar", "--world", "steer_bench_inertia_kgm2=0.0076", "--step-s", "8", "--rest-s", "6")
+    r = motor_id(free, bar)
+    assert r.tau == pytest.approx(J / beta, rel=0.05)
+    assert r.tau_c == pytest.approx((J + BAR) / beta, rel=0.05)
+    assert r.S == pytest.approx(k / beta, rel=0.01)                 # steady speed per unit duty
+    assert r.inertia_exact == pytest.approx(J, rel=0.1)
+    assert r.damping_exact == pytest.approx(beta, rel=0.1)
+    assert r.n == pytest.approx(k, rel=0.1)
+    capsys.readouterr()
+    assert main(["lab", "motor-id", str(tmp_path / "free"), "--bar-log", str(tmp_path / "bar")]) == 0
+    assert "without neglecting I" in capsys.readouterr().out
+
+
+def test_motor_id_refuses_data_it_cannot_identify_from(tmp_path, capsys):
+    from ev3bike.cli import main
+    # the steer motor left on the bike: the fork runs into its stop and stays there
+    stuck = _motor_step(tmp_path / "stuck")
+    assert main(["lab", "motor-id", stuck]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "step 1 (D = 40 %)" in err and "did not turn" in err
+    # the bar's run too short for its 1.2 s time constant: no steady speed
+    short = _motor_step(tmp_path / "short", "--world", "steer_bench_inertia_kgm2=0.0076", "--step-s", "1")
+    assert main(["lab", "motor-id", short]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and ("no steady speed" in err or "does not fit in the step" in err)
+    # a free run given as the bar's
+    free = _motor_step(tmp_path / "free", "--world", "steer_bench_inertia_kgm2=0")
+    assert main(["lab", "motor-id", free, "--bar-log", free]) == 2
+    assert "was the inertial bar on the shaft?" in capsys.readouterr().err
