@@ -446,8 +446,8 @@ def parse_params(data, source="<string>", sha256=""):
 
 
 def resolve(name_or_path):
-    """The file a name or path refers to: a built-in set, or a YAML file on disk."""
-    if os.path.sep not in name_or_path and not name_or_path.endswith((".yaml", ".yml")):
+    """The file a name or path refers to: a built-in set, or a YAML (or BicycleParameters text) file on disk."""
+    if os.path.sep not in name_or_path and not name_or_path.endswith((".yaml", ".yml", ".txt")):
         path = os.path.join(DATA_DIR, name_or_path + ".yaml")
         if not os.path.exists(path):
             raise ConfigError("params", "unknown parameter set %r (built-in: %s; or give a path to a YAML file)"
@@ -498,7 +498,17 @@ def params_key(params):
 def load_params(name_or_path):
     """Read a parameters file (a built-in name such as ``"lego"`` or a path) and check it."""
     from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
+    from ev3bike.physics import meijaard
     path, source = resolve(name_or_path)
     raw = read_bytes(path, source, "parameters file")
-    data = load_yaml(raw, source, "parameters file")
+    name = os.path.splitext(os.path.basename(path))[0]
+    if path.endswith(".txt"):
+        # BicycleParameters' text form: name = value+/-uncertainty (ev3bike.physics.meijaard)
+        from ev3bike.onboard.safe_yaml import decode_text
+        values = meijaard.read_benchmark_text(decode_text(raw, source, "parameters file"), source)
+        data = meijaard.to_params_document(values, name, source)
+    else:
+        data = load_yaml(raw, source, "parameters file")
+        if meijaard.is_meijaard_document(data):
+            data = meijaard.to_params_document(data.get("values"), name, source)
     return parse_params(data, source=source, sha256=hashlib.sha256(raw).hexdigest())
