@@ -2,8 +2,8 @@
 
 Each ride goes through the real runtime (``python3 -m ev3bike --once`` in-process,
 the fake backend), no obstacle, ``--time-limit`` seconds, per seed, per latency
-(``--effect delay:delay_s=D``: the duty reaches the motor D after it is written,
-the same physics as a tick that writes its duty D after reading the sensors)
+(``--world steer_latency_s=D``: each tick's steer duty acts D after the tick's
+sensor reads; the simulated bike's default is the brick's expected 2 ms)
 and per hidden effect. Figures over the free-riding ticks (kickstand up, run
 phase) of each log:
 
@@ -68,7 +68,7 @@ def ride_gains(src, duration_s, directory):
     return path
 
 
-def ride(gains_path, seed, effects, directory):
+def ride(gains_path, seed, effects, directory, world=()):
     """One ride through the runtime; ``(log rows as a dict of arrays, true lean per tick in rad, status, summary)``."""
     import glob
     from ev3bike.onboard.main import main
@@ -91,6 +91,8 @@ def ride(gains_path, seed, effects, directory):
             "--log-dir", log_dir]
     for e in effects:
         argv += ["--effect", e]
+    for w in world:
+        argv += ["--world", w]
     out, err = io.StringIO(), io.StringIO()
     status = main(argv, hardware_factory=factory, stdin=io.StringIO(), out=out, err=err)
     logs = sorted(glob.glob(os.path.join(log_dir, "*.csv")))
@@ -153,14 +155,14 @@ def main(argv=None):
     ride_files = {name: ride_gains(path, args.duration, work) for name, path in designs}
     results = {"seeds": seeds, "duration_s": args.duration, "table": [], "envelope": {}}
     if not args.envelope:
-        cases = [("latency %s ms" % ms, ["delay:delay_s=%g" % (float(ms) / 1000.0)] if float(ms) else [])
+        cases = [("latency %s ms" % ms, [], ["steer_latency_s=%g" % (float(ms) / 1000.0)])
                  for ms in args.latencies_ms.split(",") if ms]
-        cases += [("hidden " + h, [h]) for h in args.hidden.replace(",", ";").split(";") if h and h != "none"]
+        cases += [("hidden " + h, [h], []) for h in args.hidden.replace(",", ";").split(";") if h and h != "none"]
         print("%-28s %-7s %9s %9s %8s %8s %6s" % ("case", "design", "lean RMS", "duty RMS", "sign chg",
                                                   "sat", "up"))
-        for label, effects in cases:
+        for label, effects, world in cases:
             for name, _ in designs:
-                ms = [metrics(*_pick(ride(ride_files[name], seed, effects, work))) for seed in seeds]
+                ms = [metrics(*_pick(ride(ride_files[name], seed, effects, work, world))) for seed in seeds]
                 row = {"case": label, "design": name,
                        "lean_rms_deg": float(np.mean([m["lean_rms_deg"] for m in ms])),
                        "duty_rms_pct": float(np.mean([m["duty_rms_pct"] for m in ms])),

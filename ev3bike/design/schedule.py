@@ -62,22 +62,30 @@ class DesignSettings:
     def from_params(cls, params, thesis=False, latency_s=None):
         """Read ``params.design`` (``ev3bike.physics`` DesignParams) and check shapes and signs.
 
-        ``thesis``: the thesis's design only (no latency, no duty-change cost, ``Rn``
-        as given). ``latency_s`` overrides the parameters' ``design.latency_s``.
+        ``thesis``: the thesis's design only (no latency, no duty-change cost, the
+        thesis's Q, R, Qn, Rn; ``design.new_design`` ignored). ``latency_s`` overrides the parameters' ``design.latency_s``.
         """
         d = params.design
         ts = getattr(d, "sample_time_s", None)
         if ts is None:
             ts = getattr(d, "Ts")
-        Rn = _matrix(d.Rn, (2, 2), "design.Rn")
         latency = float(getattr(d, "latency_s", 0.0)) if latency_s is None else float(latency_s)
         du = float(getattr(d, "duty_change_weight", 0.0))
+        weights = {"Q": d.Q, "R": d.R, "Qn": d.Qn, "Rn": d.Rn}
+        where = dict.fromkeys(weights, "design.")
+        if not thesis and getattr(d, "new_design", None):
+            for key in weights:
+                if key in d.new_design and d.new_design[key] is not weights[key]:
+                    weights[key] = d.new_design[key]
+                    where[key] = "design.new_design."
+        Rn = _matrix(weights["Rn"], (2, 2), where["Rn"] + "Rn")
         if thesis:
             latency, du = 0.0, 0.0
         elif getattr(d, "quantisation_noise", False):
             Rn = Rn + quantisation_covariance(params.sensors)
-        settings = cls(float(ts), _matrix(d.Q, (4, 4), "design.Q"), _matrix(d.R, (1, 1), "design.R"),
-                       _matrix(d.Qn, (2, 2), "design.Qn"), Rn, latency, du)
+        settings = cls(float(ts), _matrix(weights["Q"], (4, 4), where["Q"] + "Q"),
+                       _matrix(weights["R"], (1, 1), where["R"] + "R"),
+                       _matrix(weights["Qn"], (2, 2), where["Qn"] + "Qn"), Rn, latency, du)
         settings.check()
         return settings
 

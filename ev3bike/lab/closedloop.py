@@ -8,11 +8,11 @@ predictor should not have, a bias that for small effects outweighs the effect
 (docs/lab.md). Here the future duty is what the brick *would* have commanded
 had it read the model's predicted sensors:
 
-    u[t+j]       = round(100 clip(-K(v) xb[t+j] + e[t+j], -1, 1)) / 100    (j >= 1)
-    xb[t+j+1]    = Ad(v) xb[t+j] + Bd(v) u[t+j] + L(v) (yb[t+j] - Cb xb[t+j])
+    u[t+j]       = round(100 clip(-K(v) xb[t+j] - K_u(v) u[t+j-1] + e[t+j], -1, 1)) / 100    (j >= 1)
+    xb[t+j+1]    = Ad(v) xb[t+j] + Bd(v) u[t+j] + Bd_prev(v) u[t+j-1] + L(v) (yb[t+j] - Cb xb[t+j])
     yb[t+j]      = [steer_hat(t+j), gyro_hat_raw(t+j) - gyro_offset]
 
-with ``K, Ad, Bd, L`` the gains file's schedule interpolated where the brick
+with ``K, Ad, Bd, L`` (and ``K_u, Bd_prev`` of the ``lqr_delay`` law, else 0) the gains file's schedule interpolated where the brick
 had it at the start tick (:func:`schedule_speed_mps`) (``ev3bike.onboard.controller``, ``.estimator``:
 thesis 3.1.1-3.1.2), ``e`` the logged excitation (``exc_ppm``, a known input),
 ``xb[t]`` and ``u[t]`` as logged (they depend on measurements up to ``t - 1``).
@@ -48,17 +48,21 @@ def brick_gains(log):
 
 
 def _scheduled(schedule, speeds):
-    """``K (n,4), Ad (n,4,4), Bd (n,4), L (n,4,2)`` interpolated at ``speeds`` (clamped), as the brick does."""
-    sp = [e.speed_mps for e in schedule]
+    """``K (n,4), Ad (n,4,4), Bd (n,4), L (n,4,2), K_u (n,), Bd_prev (n,4)`` at ``speeds``, as the brick has them.
 
-    def interp(get, shape):
-        table = np.array([np.asarray(get(e), dtype=float).reshape(shape) for e in schedule])
-        flat = table.reshape(len(schedule), -1)
-        out = np.stack([np.interp(speeds, sp, flat[:, i]) for i in range(flat.shape[1])], axis=-1)
-        return out.reshape((len(speeds),) + shape)
-
-    return (interp(lambda e: e.K, (4,)), interp(lambda e: e.Ad, (4, 4)),
-            interp(lambda e: e.Bd, (4,)), interp(lambda e: e.L, (4, 2)))
+    The brick's own interpolation (:func:`ev3bike.onboard.schedule.at_speed`), once per distinct
+    speed; ``K_u`` and ``Bd_prev`` are zero for the thesis's law (``controller.kind: lqr``).
+    """
+    from ev3bike.onboard.schedule import at_speed
+    delayed = getattr(schedule[0], "K_u", None) is not None
+    names = ("K", "Ad", "Bd", "L") + (("K_u", "Bd_prev") if delayed else ())
+    speeds = np.asarray(speeds, dtype=float)
+    uniq, inverse = np.unique(speeds, return_inverse=True)
+    tables = [at_speed(schedule, float(v), names) for v in uniq]
+    out = [np.array([np.asarray(t[i], dtype=float) for t in tables])[inverse] for i in range(len(names))]
+    if not delayed:
+        out += [np.zeros(len(speeds)), np.zeros((len(speeds), 4))]
+    return tuple(out)
 
 
 def schedule_speed_mps(log):
@@ -131,7 +135,7 @@ def _sensors(prep, plant, X, idx):
 
 def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat, lean):
     kmax = max(horizons)
-    K, Adb, Bdb, Lb = _scheduled(gains.schedule, schedule_speed_mps(log)[s])
+    K, Adb, Bdb, Lb, Kub, Bpb = _scheduled(gains.schedule, schedule_speed_mps(log)[s])
     Fb = Adb - np.einsum("nij,jk->nik", Lb, Cb)
     xb = np.column_stack([log[c][s] for c in ("theta_urad", "delta_urad", "theta_dot_uradps",
                                                "delta_dot_uradps")]) * 1e-6
@@ -147,13 +151,14 @@ def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat, lean):
     X = xf[s]
     Ad, Bd, Gd2 = plant.Ad, plant.Bd, plant.Gd[:, 1]
     y_b = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_off])   # measured at t
+    u_prev = log.u[np.clip(s - 1, 0, None)]     # the duty the brick applied the tick before t
     for j in range(1, kmax + 1):
         tick = s + (j - 1)
         if j == 1:
             u_app = log.u[s]
             u_eff = prep.u_eff[s]
         else:
-            u_cmd = np.clip(-np.einsum("ni,ni->n", K, xb) + exc[tick], -1.0, 1.0)
+            u_cmd = np.clip(-np.einsum("ni,ni->n", K, xb) - Kub * u_prev + exc[tick], -1.0, 1.0)
             u_app = _round_pct(u_cmd)
             U[:, W + j - 1] = u_app
             u_eff = U[:, :W + j]
@@ -163,8 +168,9 @@ def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat, lean):
         if j == 1:
             U[:, W] = u_app
         # the brick's estimator takes in this tick's readings and duty
-        xb = (np.einsum("nij,nj->ni", Fb, xb) + Bdb * u_app[:, None]
+        xb = (np.einsum("nij,nj->ni", Fb, xb) + Bdb * u_app[:, None] + Bpb * u_prev[:, None]
               + np.einsum("nij,nj->ni", Lb, y_b))
+        u_prev = u_app
         Xn = rows_times(X, Ad) + u_eff[:, None] * Bd
         if prep.torque_effects:
             Xn += friction_torque(prep.torque_effects, X)[:, None] * Gd2

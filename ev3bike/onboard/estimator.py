@@ -77,12 +77,13 @@ class KalmanPredictor(object):
             self.speed_mps = speed_mps
             return
         self.speed_mps = speed_mps
-        Ad, Bd, L = matrices_at(self.schedule, speed_mps)
-        self.Ad, self.Bd, self.L = Ad, Bd, L
         if self.delayed:
-            bp = at_speed(self.schedule, speed_mps, ("Bd_prev",))[0]
+            Ad, Bd, L, bp = at_speed(self.schedule, speed_mps, ("Ad", "Bd", "L", "Bd_prev"))
             self.Bd_prev = bp
             self._bp = (bp[0], bp[1], bp[2], bp[3])
+        else:
+            Ad, Bd, L = matrices_at(self.schedule, speed_mps)
+        self.Ad, self.Bd, self.L = Ad, Bd, L
         F = predictor_matrix(Ad, L, self.C)
         # Unpacked once here so that the tick reads locals, not nested lists.
         self._rows = tuple(

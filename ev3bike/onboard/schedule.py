@@ -34,7 +34,9 @@ def bracket(speeds, speed):
 def mix(a, b, w):
     """``(1 - w) a + w b`` for nested lists of equal shape, numbers or arrays."""
     if isinstance(a, list):
-        return [mix(x, y, w) for x, y in zip(a, b)]
+        if a and isinstance(a[0], list):
+            return [mix(x, y, w) for x, y in zip(a, b)]
+        return [x + w * (y - x) for x, y in zip(a, b)]   # a row: one call, not one per number
     return a + w * (b - a)
 
 

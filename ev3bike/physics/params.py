@@ -97,6 +97,7 @@ class DesignParams:
     latency_s: float = 0.0             # sensor read -> duty write on the brick, s, in [0, Ts)
     duty_change_weight: float = 0.0    # per-tick weight on (u[k] - u[k-1])^2
     quantisation_noise: bool = False   # add q^2/12 of the encoder and gyro steps to Rn
+    new_design: Optional[dict] = None  # Q, R, Qn, Rn of the default design where they differ from the thesis's
 
 
 @dataclass(frozen=True)
@@ -382,22 +383,31 @@ def _drive(sec, rear_radius):
     return drive
 
 
-def _design(sec, sensors):
-    """Design weights; measurement noise defaults to the sensors' figures (Appendix A)."""
-    ts = sec.number("sample_time_s", positive=True, upper=1.0)
-    q = _weights(sec.raw("Q"), sec.key("Q"), sec.source, 4)
-    r = _weights(sec.raw("R"), sec.key("R"), sec.source, 1)
+def _noise_and_weights(sec, ts, defaults=None):
+    """Q, R, Qn (``torque_noise_power`` or ``Qn``) and Rn of a design section; ``defaults`` for missing keys."""
+    out = dict(defaults or {})
+    if sec.has("Q") or defaults is None:
+        out["Q"] = _weights(sec.raw("Q"), sec.key("Q"), sec.source, 4)
+    if sec.has("R") or defaults is None:
+        out["R"] = _weights(sec.raw("R"), sec.key("R"), sec.source, 1)
     if sec.has("torque_noise_power"):
         # Appendix A: varTtheta = pr_theta / Ts, varTdelta = pr_delta / Ts.
         power = _vector(sec.raw("torque_noise_power"), sec.key("torque_noise_power"), sec.source, 2, nonnegative=True)
-        qn = np.diag([power[0] / ts, power[1] / ts])
-    else:
-        qn = _weights(sec.raw("Qn"), sec.key("Qn"), sec.source, 2)
+        out["Qn"] = np.diag([power[0] / ts, power[1] / ts])
+    elif sec.has("Qn") or defaults is None:
+        out["Qn"] = _weights(sec.raw("Qn"), sec.key("Qn"), sec.source, 2)
     if sec.has("Rn"):
-        rn = _weights(sec.raw("Rn"), sec.key("Rn"), sec.source, 2)
-    else:
-        rn = np.diag([sensors.encoder_variance, sensors.gyro_variance])
-        if rn[1, 1] <= 0:
+        out["Rn"] = _weights(sec.raw("Rn"), sec.key("Rn"), sec.source, 2)
+    return out
+
+
+def _design(sec, sensors):
+    """Design weights; measurement noise defaults to the sensors' figures (Appendix A)."""
+    ts = sec.number("sample_time_s", positive=True, upper=1.0)
+    w = _noise_and_weights(sec, ts)
+    if "Rn" not in w:
+        w["Rn"] = np.diag([sensors.encoder_variance, sensors.gyro_variance])
+        if w["Rn"][1, 1] <= 0:
             raise ConfigError(sec.key("Rn"), "missing (and sensors.gyro_noise_power is 0)", sec.source)
     design_speed = sec.number("design_speed", positive=True)
     speeds = sec.raw("speeds", [design_speed], required=False)
@@ -414,9 +424,15 @@ def _design(sec, sensors):
     quant = sec.raw("quantisation_noise", False, required=False)
     if not isinstance(quant, bool):
         raise ConfigError(sec.key("quantisation_noise"), "expected true or false, got %r" % (quant,), sec.source)
+    new = sec.section("new_design", required=False)
+    new_weights = None
+    if new is not None:
+        new_weights = _noise_and_weights(new, ts, w)
+        new.done()
     sec.done()
-    return DesignParams(sample_time_s=ts, Q=q, R=r, Qn=qn, Rn=rn, design_speed=design_speed, speeds=speeds,
-                        latency_s=latency, duty_change_weight=du, quantisation_noise=quant)
+    return DesignParams(sample_time_s=ts, Q=w["Q"], R=w["R"], Qn=w["Qn"], Rn=w["Rn"], design_speed=design_speed,
+                        speeds=speeds, latency_s=latency, duty_change_weight=du, quantisation_noise=quant,
+                        new_design=new_weights)
 
 
 # --------------------------------------------------------------------------

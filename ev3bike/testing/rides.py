@@ -28,7 +28,7 @@ def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitud
 
     p = load_params("lego")
     world = World(p, effects=list(effects), seed=seed)
-    sched = design_schedule(p, speeds=[p.design.design_speed])
+    sched = design_schedule(p, speeds=[p.design.design_speed], thesis=True)
     d = sched.designs[0]
     K, Ad, Bd, L, C = d.K.ravel(), d.Ad, d.Bd.ravel(), d.L, d.C
     Ts = 0.01
@@ -88,11 +88,12 @@ def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitud
     return path
 
 
-def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, period_ticks=5, seed=1):
-    """The shipped gains file with a PRBS dither on the steer command and a longer ride."""
+def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, period_ticks=5, seed=1,
+                         gains="thesis"):
+    """A shipped gains file (``gains/<gains>.yaml``, default the thesis's) with a PRBS dither and a longer ride."""
     import yaml
     here = os.path.dirname(os.path.abspath(__file__))
-    with open(os.path.join(here, "..", "..", "gains", "default.yaml")) as f:
+    with open(os.path.join(here, "..", "..", "gains", gains + ".yaml")) as f:
         data = yaml.safe_load(f)
     data["excitation"] = ({"kind": "prbs", "amplitude": amplitude, "period_ticks": period_ticks, "seed": seed}
                           if amplitude else {"kind": "none"})
@@ -105,8 +106,10 @@ def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, 
 
 
 def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None, world=(), amplitude=0.05,
-                 truth=None, period_ticks=5):
+                 truth=None, period_ticks=5, gains="thesis"):
     """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path.
+
+    ``gains``: which shipped gains file rides (``thesis`` or ``default``), dithered (:func:`identification_gains`).
 
     ``truth``: a list that gets ``(t, state)`` at every steer-encoder read: the simulated plant's
     state array with the fork and motor angles counted from the encoder's zero, as the log's steer.
@@ -120,8 +123,10 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
                                       seed, drive_pct, duration_s, amplitude,
                                       "" if period_ticks == 5 else "-p%d" % period_ticks,
                                       "".join("-" + w.replace("=", "") for w in world))
+    if gains != "thesis":
+        tag += "-g" + gains
     gains = identification_gains(os.path.join(directory, "gains-%s.yaml" % tag), duration_s, drive_pct,
-                                 amplitude=amplitude, period_ticks=period_ticks)
+                                 amplitude=amplitude, period_ticks=period_ticks, gains=gains)
     log_dir = os.path.join(directory, "logs-" + tag)
     argv = ["--once", "--backend", "fake", "--gains", gains, "--seed", str(seed), "--obstacle-m", "none",
             "--log-dir", log_dir]

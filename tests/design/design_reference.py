@@ -89,7 +89,7 @@ def errors(source="physics"):
     for speed in sorted(REFERENCE_FILES):
         ref = load_reference(speed)
         if source == "physics":
-            design = design_at(state_space(params, speed), DesignSettings.from_params(params), speed)
+            design = design_at(state_space(params, speed), DesignSettings.from_params(params, thesis=True), speed)
         else:
             design = design_at(RefStateSpace(ref), thesis_settings(ref), speed)
         for name, key in QUANTITIES:

@@ -20,7 +20,7 @@ def run(argv, capsys):
 
 def test_json_contract(tmp_path, capsys):
     out_file = str(tmp_path / "g.yaml")
-    rc, out, err = run(["design", "lego", "--out", out_file, "--json"], capsys)
+    rc, out, err = run(["design", "lego", "--thesis", "--out", out_file, "--json"], capsys)
     assert rc == 0
     j = json.loads(out)                      # stdout is exactly one JSON object
     n = len(j["speeds"])
@@ -58,7 +58,7 @@ def test_single_speed_and_speed_list(tmp_path, capsys):
 
 def test_default_output_path_is_gains_name_yaml(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    rc, out, _ = run(["design", "lego", "--speed", "0.531"], capsys)
+    rc, out, _ = run(["design", "lego", "--thesis", "--speed", "0.531"], capsys)
     assert rc == 0
     assert os.path.exists(tmp_path / "gains" / "lego.yaml")
     assert "wrote gains/lego.yaml" in out
@@ -87,7 +87,7 @@ def test_plot_curves_are_the_eigenvalues():
     from ev3bike.design.plot import eigenvalue_curves
     from ev3bike.design.schedule import design_schedule
     from ev3bike.physics import load_params
-    s = design_schedule(load_params("lego"), [0.531])
+    s = design_schedule(load_params("lego"), [0.531], thesis=True)
     ol, cl = eigenvalue_curves(s, [0.531])
     ref = load_reference(0.531)   # open_loop_eig, closed_loop_eig_lqrd (Octave)
     assert rel_err(np.sort(ol[0].real), np.sort([e[0] for e in ref["open_loop_eig"]])) < 1e-6

@@ -54,7 +54,8 @@ def test_round_trip_is_exact(schedule, tmp_path):
         assert entry["Bd"] == d.Bd.ravel().tolist()
         assert entry["L"] == d.L.tolist()
         assert entry["closed_loop_max_abs_eig"] == d.closed_loop_max_abs_eig
-        assert set(entry) == {"speed_mps", "K", "Ad", "Bd", "L", "closed_loop_max_abs_eig"}
+        assert entry["K_u"] == d.K_u and entry["Bd_prev"] == d.Bd_prev.ravel().tolist()
+        assert set(entry) == {"speed_mps", "K", "Ad", "Bd", "L", "closed_loop_max_abs_eig", "K_u", "Bd_prev"}
     prov = g["provenance"]
     p = schedule.params
     assert prov["tool"] == "ev3bike " + __version__
@@ -102,19 +103,25 @@ def _normalised(text):
     return re.sub(r'(?m)^(  tool: )"[^"]*"', r'\1"<tool>"', text)
 
 
-def test_committed_default_gains_file_is_up_to_date(tmp_path, monkeypatch, capsys):
-    """Regenerate gains/default.yaml with the command in its header; only date and tool version may differ."""
-    with open(DEFAULT) as handle:
+@pytest.mark.parametrize("name,command,kind", [
+    ("default.yaml", DEFAULT_COMMAND, "lqr_delay"),
+    ("thesis.yaml", ["design", "lego", "--thesis", "--out", "gains/thesis.yaml"], "lqr"),
+])
+def test_committed_gains_files_are_up_to_date(tmp_path, monkeypatch, capsys, name, command, kind):
+    """Regenerate gains/default.yaml (the new design) and gains/thesis.yaml (the thesis's) with the command
+    in their headers; only date and tool version may differ."""
+    with open(os.path.join(REPO, "gains", name)) as handle:
         committed = handle.read()
-    assert "# Regenerate with:  ev3bike " + " ".join(DEFAULT_COMMAND) + "\n" in committed
+    assert "# Regenerate with:  ev3bike " + " ".join(command) + "\n" in committed
+    assert "controller: {kind: %s}" % kind in committed
     monkeypatch.chdir(tmp_path)
-    assert main(DEFAULT_COMMAND) == 0
+    assert main(command) == 0
     capsys.readouterr()
-    with open(tmp_path / "gains" / "default.yaml") as handle:
+    with open(tmp_path / "gains" / name) as handle:
         fresh = handle.read()
     assert _normalised(fresh) == _normalised(committed), (
-        "gains/default.yaml has drifted from the model: run `ev3bike design lego --out gains/default.yaml` "
-        "from the repository root and commit it")
+        "gains/%s has drifted from the model: run `ev3bike %s` from the repository root and commit it"
+        % (name, " ".join(command)))
 
 
 def test_write_is_atomic_on_refusal(tmp_path):

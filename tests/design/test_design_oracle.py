@@ -32,7 +32,7 @@ def lego():
 
 @pytest.fixture(scope="module")
 def settings(lego):
-    return DesignSettings.from_params(lego)
+    return DesignSettings.from_params(lego, thesis=True)
 
 
 @pytest.mark.parametrize("speed", SPEEDS)

@@ -53,14 +53,14 @@ def test_functions_on_reference_matrices(speed):
 def test_end_to_end_from_lego_parameters(lego, speed, name, key):
     """design_at(state_space(load_params("lego"), V)) with the parameters' own weights."""
     ref = load_reference(speed)
-    design = design_at(state_space(lego, speed), DesignSettings.from_params(lego), speed)
+    design = design_at(state_space(lego, speed), DesignSettings.from_params(lego, thesis=True), speed)
     assert rel_err(ours(design, name), theirs(ref, key)) < TOL
 
 
 def test_lego_weights_are_the_thesis_weights(lego):
     """The built-in parameters carry Appendix A's Ts, Q, R, Qn, Rn (reference file's Qn, Rn)."""
     ref = load_reference(0.531)
-    mine = DesignSettings.from_params(lego)
+    mine = DesignSettings.from_params(lego, thesis=True)
     want = thesis_settings(ref)
     assert mine.sample_time_s == want.sample_time_s
     for key in ("Q", "R", "Qn", "Rn"):

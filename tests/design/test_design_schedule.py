@@ -16,7 +16,8 @@ def lego():
 
 @pytest.fixture(scope="module")
 def schedule(lego):
-    return design_schedule(lego)
+    """The thesis's design (these tests pin its properties; the default design's are in test_design_delay.py)."""
+    return design_schedule(lego, thesis=True)
 
 
 def test_default_speeds_span_the_range_and_include_the_design_speed(schedule):

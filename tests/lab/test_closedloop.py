@@ -21,7 +21,7 @@ def _free_ticks(log):
 def test_replayed_controller_gives_the_logged_command(nominal_ride):
     log = read_log(nominal_ride)
     s = _free_ticks(log)
-    K, Ad, Bd, L = _scheduled(brick_gains(log).schedule, schedule_speed_mps(log)[s])
+    K, Ad, Bd, L, _, _ = _scheduled(brick_gains(log).schedule, schedule_speed_mps(log)[s])
     xb = np.column_stack([log[c][s] for c in STATE]) * 1e-6
     u = np.clip(-np.einsum("ni,ni->n", K, xb) + log["exc_ppm"][s] * 1e-6, -1, 1)
     # the log holds u in ppm and the state in urad (truncated): a few 1e-5 of duty
@@ -32,7 +32,7 @@ def test_replayed_estimator_gives_the_logged_next_state(nominal_ride):
     log = read_log(nominal_ride)
     s = _free_ticks(log)
     g = brick_gains(log)
-    K, Ad, Bd, L = _scheduled(g.schedule, schedule_speed_mps(log)[s])
+    K, Ad, Bd, L, _, _ = _scheduled(g.schedule, schedule_speed_mps(log)[s])
     C = np.array(g.output_matrix)
     xb = np.column_stack([log[c][s] for c in STATE]) * 1e-6
     yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - _brick_offset_rps(log)])
@@ -42,6 +42,29 @@ def test_replayed_estimator_gives_the_logged_next_state(nominal_ride):
     scale = np.std(logged, axis=0)
     err = np.max(np.abs(x_next - logged), axis=0)
     assert np.all(err < 1e-3 * scale + 1e-5)
+
+
+def test_replayed_delay_law_gives_the_logged_command_and_state(ride_dir):
+    """A ride on the default gains (controller.kind lqr_delay): the replayed law and predictor
+    include the previous duty (u = -K x - K_u u_prev; x+ = ... + Bd_prev u_prev)."""
+    log = read_log(ridegen.runtime_ride(ride_dir, (), seed=12, duration_s=15.0, gains="default"))
+    g = brick_gains(log)
+    assert g.controller["kind"] == "lqr_delay"
+    s = _free_ticks(log)
+    K, Ad, Bd, L, Ku, Bp = _scheduled(g.schedule, schedule_speed_mps(log)[s])
+    assert np.all(Ku != 0) and np.all(np.abs(Bp).sum(axis=1) > 0)
+    xb = np.column_stack([log[c][s] for c in STATE]) * 1e-6
+    u_prev = log.u[s - 1]
+    u = np.clip(-np.einsum("ni,ni->n", K, xb) - Ku * u_prev + log["exc_ppm"][s] * 1e-6, -1, 1)
+    assert np.max(np.abs(u - log.u_cmd[s])) < 1e-4
+    without = np.clip(-np.einsum("ni,ni->n", K, xb) + log["exc_ppm"][s] * 1e-6, -1, 1)
+    assert np.max(np.abs(without - log.u_cmd[s])) > 1e-3        # the previous-duty term matters
+    C = np.array(g.output_matrix)
+    yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - _brick_offset_rps(log)])
+    x_next = (np.einsum("nij,nj->ni", Ad - np.einsum("nij,jk->nik", L, C), xb) + Bd * log.u[s][:, None]
+              + Bp * u_prev[:, None] + np.einsum("nij,nj->ni", L, yb))
+    logged = np.column_stack([log[c][s + 1] for c in STATE]) * 1e-6
+    assert np.all(np.max(np.abs(x_next - logged), axis=0) < 1e-3 * np.std(logged, axis=0) + 1e-5)
 
 
 def test_one_step_is_the_open_loop_one(nominal_ride):

@@ -38,7 +38,7 @@ def test_model_and_gains_match_octave(octave):
     ss = state_space(p, octave["V"])
     for name in ("A", "B", "G"):
         assert rel_err(getattr(ss, name), octave[name]) < 1e-9, name
-    d = design_at(ss, DesignSettings.from_params(p), octave["V"])
+    d = design_at(ss, DesignSettings.from_params(p, thesis=True), octave["V"])
     assert rel_err(d.K, octave["K_lqrd"]) < 1e-6
     assert rel_err(d.K_lqr, octave["K_lqr"]) < 1e-6
     assert rel_err(d.L, octave["L_kalman_dt_delayed"]) < 1e-6

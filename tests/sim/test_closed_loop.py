@@ -1,7 +1,7 @@
 """The simulated bike balances under the thesis's discrete LQR + Kalman predictor.
 
-Gains from the repository's ``gains/default.yaml`` (written by ``ev3bike design
-lego``: lqrd with Q = diag(10, 5, 10, 1), R = 1, Ts = 0.01 s and the delayed
+Gains from the repository's ``gains/thesis.yaml`` (written by ``ev3bike design
+lego --thesis``: lqrd with Q = diag(10, 5, 10, 1), R = 1, Ts = 0.01 s and the delayed
 Kalman predictor with the appendix-a.m noise figures).
 """
 import io
@@ -17,7 +17,7 @@ import yaml
 from ev3bike.sim.backend import FakeHardware
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-GAINS = os.path.join(REPO, "gains", "default.yaml")
+GAINS = os.path.join(REPO, "gains", "thesis.yaml")   # the thesis's design, u = -K x
 HARDWARE = {"steer": {"port": "outA", "sign": 1, "gear": 1.0},
             "drive": {"port": "outB", "sign": 1, "wheel_radius_m": 0.041},
             "kickstand": {"port": "outD", "sign": 1},

@@ -86,3 +86,10 @@ design:                     # thesis 3.1, Appendix A
   # Rn defaults to diag(encoder_variance, gyro_noise_power / gyro_noise_band_s)
   design_speed: 0.531       # 0.9 * 0.59 m/s
   speeds: [0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.531, 0.6, 0.65]
+  # Beyond the thesis (docs/design.md, "latency and chatter"); `ev3bike design --thesis` ignores these.
+  latency_s: 0.002          # sensor read -> duty acting on the brick: its expected 1.3-3.5 ms (docs/runtime.md "Latency")
+  duty_change_weight: 0.12  # per tick on (u[k] - u[k-1])^2; the thesis's R costs R * Ts = 0.01 per tick
+  quantisation_noise: true  # Rn += (1 deg)^2/12, (1 deg/s)^2/12: the encoder's and gyro's steps
+  new_design:               # weights of the default design where they differ from the thesis's
+    Q: [10, 50, 10, 1]      # a steer weight 10x the thesis's: the fork kept nearer straight
+    torque_noise_power: [2.0e-8, 2.0e-8]   # a fifth of the thesis's: a smoother estimator
