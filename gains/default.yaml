@@ -9,7 +9,7 @@ provenance:                       # where these numbers came from (the brick doe
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
   params_sha256: "8306c770d6b280f9eedaed6fe8e94eab2f2651730c01bd0cf45f9166908d76c6" # SHA-256 of the parameters file's bytes
-  date: "2026-12-15T20:15:43Z"    # UTC, when this file was written
+  date: "2026-12-15T20:20:42Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [10.0, 0.0, 0.0, 0.0]
@@ -43,7 +43,10 @@ schedule:                         # sorted by speed; the brick interpolates betw
   # Bd_prev:  4 the previous duty's share of the sample (it drives the motor until the write):
   #           x[k+1|k] = Ad x + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])
   #           closed_loop_max_abs_eig is then that of the loop over [x; u_prev]
+  # margins (comments only): the loop broken at the duty, latency included (docs/design.md):
+  #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop
   - speed_mps: 0.25
+    # actuator gain 0.52..1.98  phase margin  26.0 deg at  5.59 Hz  delay margin   12.9 ms  max |eig| 0.96341
     K: [-49.11732438269952, -3.6197270266433135, -5.347461748423638, -0.21894765734816332]
     Ad:
       - [1.0042059370361427, -2.2978406644296638e-05, 0.010011578041050939, 2.547998097175893e-05]
@@ -60,6 +63,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [2.0639693352650266, -1.4967800798638844]
     closed_loop_max_abs_eig: 0.9312849499210348
   - speed_mps: 0.3
+    # actuator gain 0.416..2.15  phase margin  29.9 deg at  5.18 Hz  delay margin   16.0 ms  max |eig| 0.96325
     K: [-38.96949051038685, -2.60616023883556, -4.252977428929756, -0.13691097599121435]
     Ad:
       - [1.0042053612071786, -7.215410923459706e-05, 0.010011065737504833, 1.672084195391842e-05]
@@ -76,6 +80,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [1.951240521022579, -1.5421141072787699]
     closed_loop_max_abs_eig: 0.932650535206419
   - speed_mps: 0.35
+    # actuator gain 0.384..2.28  phase margin  32.8 deg at  4.81 Hz  delay margin   18.9 ms  max |eig| 0.96309
     K: [-31.94668394230153, -1.8626464177183228, -3.497490376284013, -0.08036145559687995]
     Ad:
       - [1.0042047831259222, -0.0001298678775104045, 0.01001054559818354, 7.945546285455571e-06]
@@ -92,6 +97,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [1.8387244565297687, -1.5821507121214875]
     closed_loop_max_abs_eig: 0.9339107319980887
   - speed_mps: 0.4
+    # actuator gain 0.412..2.4  phase margin  34.7 deg at  4.50 Hz  delay margin   21.4 ms  max |eig| 0.96295
     K: [-26.82010872950748, -1.2869157617826141, -2.947829275774312, -0.03927544308510067]
     Ad:
       - [1.0042042027910638, -0.00019611466771500796, 0.010010017607616009, -8.458620485081184e-07]
@@ -108,6 +114,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [1.7275007462155048, -1.61697588663816]
     closed_loop_max_abs_eig: 0.9350611801188206
   - speed_mps: 0.45
+    # actuator gain 0.442..2.49  phase margin  35.8 deg at  4.25 Hz  delay margin   23.4 ms  max |eig| 0.96283
     K: [-22.928620358385825, -0.8235106576970649, -2.532335103468234, -0.008257560847950703]
     Ad:
       - [1.0042036202013007, -0.0002708894046909755, 0.010009481750379566, -9.653339042924622e-06]
@@ -124,6 +131,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [1.618582225082286, -1.6467450692004273]
     closed_loop_max_abs_eig: 0.9360953822618121
   - speed_mps: 0.5
+    # actuator gain 0.463..2.56  phase margin  36.4 deg at  4.07 Hz  delay margin   24.8 ms  max |eig| 0.96276
     K: [-19.885205349603822, -0.43962356408671904, -2.209052323880194, 0.015852785435461855]
     Ad:
       - [1.0042030353553366, -0.00035418698186834177, 0.010008938011099935, -1.847684067290213e-05]
@@ -140,6 +148,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [1.5128881644979375, -1.671675211466191]
     closed_loop_max_abs_eig: 0.9370051160774724
   - speed_mps: 0.531
+    # actuator gain 0.473..2.59  phase margin  36.6 deg at  3.98 Hz  delay margin   25.6 ms  max |eig| 0.96276
     K: [-18.314386341622953, -0.23212154631625215, -2.0430178462748234, 0.028229926876913156]
     Ad:
       - [1.0042026716172099, -0.0004101093979145593, 0.010008596927660714, -2.3955439938831594e-05]
@@ -156,6 +165,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [1.4493348140422737, -1.6848177614171165]
     closed_loop_max_abs_eig: 0.9375024484868455
   - speed_mps: 0.6
+    # actuator gain 0.487..2.64  phase margin  36.8 deg at  3.83 Hz  delay margin   26.7 ms  max |eig| 0.96288
     K: [-15.460179444562678, 0.16568258266167427, -1.7434120397561346, 0.050568199887463694]
     Ad:
       - [1.0042018588896624, -0.0005463300734154693, 0.01000782682515607, -3.6171741641251114e-05]
@@ -172,6 +182,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [1.3142525026187313, -1.7081340377500254]
     closed_loop_max_abs_eig: 0.9384111195046889
   - speed_mps: 0.65
+    # actuator gain 0.493..2.67  phase margin  36.9 deg at  3.76 Hz  delay margin   27.2 ms  max |eig| 0.96311
     K: [-13.812403983354313, 0.41059938299064336, -1.5721578504970606, 0.06335581761332028]
     Ad:
       - [1.0042012672673972, -0.0006551652174795349, 0.01000725934798542, -4.504305283136678e-05]

@@ -9,7 +9,7 @@ provenance:                       # where these numbers came from (the brick doe
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
   params_sha256: "8306c770d6b280f9eedaed6fe8e94eab2f2651730c01bd0cf45f9166908d76c6" # SHA-256 of the parameters file's bytes
-  date: "2026-12-15T20:15:45Z"    # UTC, when this file was written
+  date: "2026-12-15T20:20:46Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [10.0, 0.0, 0.0, 0.0]
@@ -37,7 +37,10 @@ schedule:                         # sorted by speed; the brick interpolates betw
   # L:   4x2 Kalman predictor gain, columns for y = [steer rad, gyro rad/s]:
   #      x[k+1|k] = Ad x[k|k-1] + Bd u[k] + L (y[k] - C x[k|k-1])
   # closed_loop_max_abs_eig: max |eig(Ad - Bd K)|, < 1 when the loop is stable
+  # margins (comments only): the loop broken at the duty, latency included (docs/design.md):
+  #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop
   - speed_mps: 0.25
+    # actuator gain 0.351..1.97  phase margin  53.3 deg at  7.96 Hz  delay margin   18.1 ms  max |eig| 0.98437
     K: [-85.90519207472927, -5.5059517832335665, -9.405462295737895, -0.26959997328803265]
     Ad:
       - [1.0042059370361425, -2.297840664429664e-05, 0.010011578041050939, 2.547998097175892e-05]
@@ -52,6 +55,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [57.9669725333545, -2.1847017905766526]
     closed_loop_max_abs_eig: 0.9779899468240053
   - speed_mps: 0.3
+    # actuator gain 0.358..2.03  phase margin  53.7 deg at  7.64 Hz  delay margin   16.5 ms  max |eig| 0.98437
     K: [-68.032516856566, -3.725756453933088, -7.4920690994693855, -0.1259068166293881]
     Ad:
       - [1.0042053612071784, -7.215410923459708e-05, 0.010011065737504835, 1.6720841953918422e-05]
@@ -66,6 +70,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [57.453715082517824, -2.1871288623910137]
     closed_loop_max_abs_eig: 0.9778611429581583
   - speed_mps: 0.35
+    # actuator gain 0.362..2.06  phase margin  53.9 deg at  7.42 Hz  delay margin   14.9 ms  max |eig| 0.98437
     K: [-55.65016328150911, -2.4220761486274807, -6.175092029313029, -0.027065527929424786]
     Ad:
       - [1.0042047831259222, -0.00012986787751040446, 0.01001054559818354, 7.945546285455566e-06]
@@ -80,6 +85,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [56.939721670722, -2.189292467666257]
     closed_loop_max_abs_eig: 0.9777365852413483
   - speed_mps: 0.4
+    # actuator gain 0.366..2.08  phase margin  54.0 deg at  7.28 Hz  delay margin   12.7 ms  max |eig| 0.98437
     K: [-46.602370836975176, -1.4156797650236215, -5.220841218333919, 0.044513867417961345]
     Ad:
       - [1.0042042027910638, -0.000196114667715008, 0.010010017607616009, -8.458620485081187e-07]
@@ -94,6 +100,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [56.425097773966115, -2.191194557835263]
     closed_loop_max_abs_eig: 0.9776335566181475
   - speed_mps: 0.45
+    # actuator gain 0.368..2.1  phase margin  54.1 deg at  7.17 Hz  delay margin   21.0 ms  max |eig| 0.98437
     K: [-39.729652043040254, -0.6093842565010642, -4.503559317881701, 0.09830037895080072]
     Ad:
       - [1.0042036202013007, -0.00027088940469097546, 0.010009481750379565, -9.653339042924617e-06]
@@ -108,6 +115,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [55.90994876828676, -2.192837094335246]
     closed_loop_max_abs_eig: 0.9775734612285174
   - speed_mps: 0.5
+    # actuator gain 0.369..2.11  phase margin  54.1 deg at  7.09 Hz  delay margin   21.2 ms  max |eig| 0.98437
     K: [-34.353614221057356, 0.05436971093119474, -3.9495875810828505, 0.13984327489402087]
     Ad:
       - [1.0042030353553368, -0.0003541869818683417, 0.010008938011099934, -1.847684067290213e-05]
@@ -122,6 +130,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [55.3943799080715, -2.1942220484012704]
     closed_loop_max_abs_eig: 0.9775808354341486
   - speed_mps: 0.531
+    # actuator gain 0.369..2.11  phase margin  54.1 deg at  7.05 Hz  delay margin   21.3 ms  max |eig| 0.98437
     K: [-31.579735246671966, 0.4109037524906537, -3.6672144398379523, 0.16102873380490512]
     Ad:
       - [1.00420267161721, -0.00041010939791455935, 0.010008596927660714, -2.3955439938831594e-05]
@@ -136,6 +145,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [55.0745624705015, -2.194952230420984]
     closed_loop_max_abs_eig: 0.9776304227877953
   - speed_mps: 0.6
+    # actuator gain 0.368..2.12  phase margin  54.1 deg at  6.99 Hz  delay margin   21.5 ms  max |eig| 0.98437
     K: [-26.545869403099193, 1.0884326944129616, -3.1632976111271534, 0.19888858064041243]
     Ad:
       - [1.0042018588896624, -0.0005463300734154694, 0.010007826825156071, -3.6171741641251114e-05]
@@ -150,6 +160,7 @@ schedule:                         # sorted by speed; the brick interpolates betw
       - [54.36240289643909, -2.196227142393624]
     closed_loop_max_abs_eig: 0.9778952836926548
   - speed_mps: 0.65
+    # actuator gain 0.366..2.13  phase margin  54.1 deg at  6.96 Hz  delay margin   21.6 ms  max |eig| 0.98437
     K: [-23.64815690648769, 1.5006787996957498, -2.8799955766015124, 0.22024115632708907]
     Ad:
       - [1.0042012672673972, -0.000655165217479535, 0.010007259347985416, -4.504305283136678e-05]

@@ -99,6 +99,10 @@ def design_json(schedule, out_path, forced):
         "open_loop_eig": [[[float(z.real), float(z.imag)] for z in _sorted_eig(d.open_loop_eig)] for d in ds],
         "checks": [{"speed_mps": c.speed_mps, "kind": c.kind, "max_abs_eig": c.max_abs_eig, "stable": c.stable}
                    for c in schedule.checks],
+        "margins": [{"speed_mps": m.speed_mps, "gain_low": m.gain_low, "gain_high": m.gain_high,
+                     "phase_margin_deg": m.phase_margin_deg, "crossover_hz": m.crossover_hz,
+                     "delay_margin_s": m.delay_margin_s, "closed_loop_max_abs_eig": m.max_abs_eig}
+                    for m in schedule.margins],
         "stable": schedule.stable,
         "forced": forced,
         "out": out_path,
@@ -135,6 +139,9 @@ def summary(schedule, out_path, forced):
         worst = max(between, key=lambda c: c.max_abs_eig)
         lines.append("half-way between entries, with the interpolated gains: worst max |eig| %.6f at %g m/s"
                      % (worst.max_abs_eig, worst.speed_mps))
+    lines.append("robustness, the loop broken at the duty (latency %g ms included):" % (1000.0 * s.latency_s))
+    for m in schedule.margins:
+        lines.append("  " + m.describe())
     for c in schedule.failures:
         lines.append("UNSTABLE: " + c.describe())
     if out_path:

@@ -182,8 +182,11 @@ def render_gains(schedule, command=None, forced=False, date=None):
           "  # Bd_prev:  4 the previous duty's share of the sample (it drives the motor until the write):\n"
           "  #           x[k+1|k] = Ad x + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])\n"
           "  #           closed_loop_max_abs_eig is then that of the loop over [x; u_prev]\n")
-    for d in schedule.designs:
+    w("  # margins (comments only): the loop broken at the duty, latency included (docs/design.md):\n"
+      "  #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop\n")
+    for d, m in zip(schedule.designs, schedule.margins):
         w("  - speed_mps: %s\n" % yaml_float(d.speed_mps))
+        w("    # %s\n" % m.describe().split("m/s", 1)[1].strip())
         w("    K: %s\n" % _vector(d.K))
         w("    Ad:\n")
         w(_matrix_block(d.Ad, 6))

@@ -268,6 +268,14 @@ class Schedule:
     def stable(self):
         return not self.failures
 
+    @property
+    def margins(self):
+        """:class:`ev3bike.design.margins.Margins` at every scheduled speed (computed once)."""
+        if getattr(self, "_margins", None) is None:
+            from ev3bike.design.margins import margins
+            self._margins = [margins(d) for d in self.designs]
+        return self._margins
+
 
 def parse_speeds(values, key="speeds"):
     """Check a list of speeds (m/s): finite, > 0, distinct; returns them sorted."""
