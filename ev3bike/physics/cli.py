@@ -16,6 +16,9 @@ def register(subparsers):
     parser.add_argument("params", metavar="NAME_OR_FILE", help="built-in parameter set (lego, benchmark) or a YAML file")
     parser.add_argument("--speed", type=float, default=None, help="forward speed in m/s (default: the design speed)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--plot", metavar="PNG", default=None,
+                        help="also draw the eigenvalues against speed (0-10 m/s, weave and capsize speeds "
+                             "marked) into this PNG")
     parser.set_defaults(func=run)
 
 
@@ -35,10 +38,18 @@ def model_summary(params, speed):
     }
 
 
-def _matrix_lines(name, matrix):
+#: the unit of each matrix's entries (Meijaard 2007: V C1 and g K0, V^2 K2 are torques per rad/s and rad)
+UNITS = {"M": "kg m^2", "C1": "kg m (times V: N m s/rad)", "K0": "kg m (times g: N m/rad)",
+         "K2": "kg (times V^2: N m/rad)"}
+
+
+def _matrix_lines(name, matrix, unit=""):
     rows = ["  ".join("%12.6g" % v for v in row) for row in matrix]
     pad = " " * (len(name) + 3)
-    return [("%s = " % name if i == 0 else pad) + row for i, row in enumerate(rows)]
+    lines = [("%s = " % name if i == 0 else pad) + row for i, row in enumerate(rows)]
+    if unit:
+        lines[0] += "   [%s]" % unit
+    return lines
 
 
 def run(args):
@@ -51,12 +62,24 @@ def run(args):
     lines = ["%s (%s) at V = %.4g m/s" % (params.name, params.source, speed),
              "Meijaard form  M q'' + V C1 q' + (g K0 + V^2 K2) q = f,  q = [lean, steer]"]
     for key in ("M", "C1", "K0", "K2"):
-        lines += _matrix_lines(key, out[key])
-    lines.append("state x = [theta, delta, theta_dot, delta_dot]; input: %s"
-                 % ("steer duty fraction u" if out["motor"] else "steer torque (N m)"))
-    lines += _matrix_lines("A", out["A"]) + _matrix_lines("B", out["B"])
+        lines += _matrix_lines(key, out[key], UNITS[key])
+    lines.append("state x = [theta, delta, theta_dot, delta_dot] (rad, rad/s); input: %s"
+                 % ("steer duty fraction u (-1..1)" if out["motor"] else "steer torque (N m)"))
+    lines += _matrix_lines("A", out["A"], "1/s^2 left of the identity, 1/s right of it")
+    lines += _matrix_lines("B", out["B"], "rad/s^2 per unit duty" if out["motor"] else "rad/s^2 per N m")
     eig = ", ".join("%.4g%+.4gj" % tuple(z) if z[1] else "%.4g" % z[0] for z in out["eigenvalues"])
     unstable = sum(1 for z in out["eigenvalues"] if z[0] > 0)
-    lines.append("eigenvalues of A: %s  (%d unstable)" % (eig, unstable))
+    lines.append("eigenvalues of A (1/s): %s  (%d unstable)" % (eig, unstable))
+    from .eigen import self_stable_speeds
+    weave, capsize = self_stable_speeds(params)
+    lines.append("weave speed %s, capsize speed %s (where the eigenvalues of A(V) cross zero)"
+                 % ("%.4g m/s" % weave if weave is not None else "none below 10 m/s",
+                    "%.4g m/s" % capsize if capsize is not None else "none below 10 m/s"))
+    if weave is not None and capsize is not None and weave < capsize:
+        lines.append("self-stable between %.4g and %.4g m/s" % (weave, capsize))
+    if args.plot:
+        from .eigen import plot_eigenvalues_vs_speed
+        plot_eigenvalues_vs_speed(params, args.plot)
+        lines.append("plotted %s" % args.plot)
     print("\n".join(lines))
     return 0

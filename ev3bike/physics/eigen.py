@@ -42,3 +42,62 @@ def capsize_speed(params, low, high, xtol=1e-14):
     """Speed in ``[low, high]`` where the capsize eigenvalue crosses zero (``brentq``)."""
     poly = speed_polynomial(params)
     return brentq(lambda v: _capsize_eigenvalue(poly, v), low, high, xtol=xtol, rtol=4 * np.finfo(float).eps)
+
+
+def self_stable_speeds(params, high=10.0, n=400):
+    """``(weave, capsize)``: the speeds in ``(0, high]`` m/s where the weave pair's real part and the
+    capsize eigenvalue cross zero going up in speed; None for a crossing the range does not hold.
+
+    A grid of ``n`` speeds brackets each sign change, :func:`weave_speed` and
+    :func:`capsize_speed` refine it (benchmark: 4.29 and 6.02 m/s, Meijaard 2007 Table 2).
+    """
+    poly = speed_polynomial(params)
+    grid = np.linspace(high / n, high, n)
+
+    def crossing(f, refine):
+        values = []
+        for v in grid:
+            try:
+                values.append(f(poly, v))
+            except ValueError:          # no weave pair at this speed
+                values.append(np.nan)
+        for i in range(len(grid) - 1):
+            a, b = values[i], values[i + 1]
+            if np.isfinite(a) and np.isfinite(b) and (a > 0) != (b > 0):
+                return float(refine(params, grid[i], grid[i + 1]))
+        return None
+
+    return crossing(_weave_real_part, weave_speed), crossing(_capsize_eigenvalue, capsize_speed)
+
+
+def plot_eigenvalues_vs_speed(params, path=None, high=10.0, n=200):
+    """Real (solid) and imaginary (dotted) parts of the eigenvalues of ``A(V)`` against speed, the
+    weave and capsize speeds marked (as Meijaard et al. 2007, Fig. 3). Returns the matplotlib figure;
+    with ``path`` also writes it there (PNG)."""
+    import matplotlib
+    if path is not None:
+        matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    speeds = np.linspace(0.0, high, n)
+    eig = eigenvalues(params, speeds)
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for j in range(eig.shape[1]):
+        ax.plot(speeds, eig[:, j].real, "k-", lw=1.2, label="real part" if j == 0 else None)
+        ax.plot(speeds, eig[:, j].imag, "b:", lw=1.0, label="imaginary part" if j == 0 else None)
+    weave, capsize = self_stable_speeds(params, high)
+    for v, name in ((weave, "weave"), (capsize, "capsize")):
+        if v is not None:
+            ax.axvline(v, color="r", lw=0.8, ls="--")
+            ax.annotate("%s %.2f m/s" % (name, v), (v, ax.get_ylim()[1]), rotation=90, va="top", ha="right",
+                        fontsize=8, color="r")
+    ax.axhline(0, color="0.5", lw=0.5)
+    ax.set_xlabel("forward speed V (m/s)")
+    ax.set_ylabel("eigenvalues of A(V) (1/s)")
+    ax.set_title("%s: eigenvalues against speed (open loop)" % params.name)
+    ax.set_ylim(max(ax.get_ylim()[0], -20), min(ax.get_ylim()[1], 20))
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    if path is not None:
+        fig.savefig(path, dpi=90)
+        plt.close(fig)
+    return fig
