@@ -174,6 +174,8 @@ def read_log(path, fast=True):
     return log
 
 
+#: The largest magnitude of a log cell: the integers a float holds exactly (2**53).
+MAX_CELL = float(2 ** 53)
 #: The format line a log starts with (ev3bike/onboard/log.py); other versions are refused.
 FORMAT_LINE = "# ev3bike-log/1"
 
@@ -268,11 +270,11 @@ def _parse_rows(lines, cut_last, path):
             values = np.array([float(c) for c in col])
         except ValueError as exc:
             raise ConfigError(name, "not a number in the column: %s" % exc, source=path)
-        bad = np.flatnonzero(~np.isfinite(values))
+        bad = np.flatnonzero(~(np.abs(values) <= MAX_CELL))
         if len(bad):
-            # float() reads nan and inf; a logged quantity is never either (the writer logs integers)
-            raise ConfigError(name, "not a number in the column: %r in data row %d" % (col[bad[0]], bad[0] + 1),
-                              source=path)
+            # float() reads nan, inf and 1e308; a logged quantity is none of them (the writer logs integers)
+            raise ConfigError(name, "not a number in the column: %r in data row %d (finite, |x| <= 2**53)"
+                              % (col[bad[0]], bad[0] + 1), source=path)
         columns[name] = values
     return meta, comments, warnings, columns
 
@@ -350,7 +352,8 @@ def _parse_fast(lines, cut_last):
             return None
     n = len(data)
     # int64 saturates on overflow: such a number goes to the row loop's float()
-    if values.size != n * (ncol + 1) or np.isin(values, _INT64_LIMITS).any():
+    if values.size != n * (ncol + 1) or np.isin(values, _INT64_LIMITS).any() or \
+            np.abs(values).max() > MAX_CELL:
         return None
     table = values.reshape(n, ncol + 1)
     if np.count_nonzero(values == _ROW_END) != n or not np.all(table[:, ncol] == _ROW_END):

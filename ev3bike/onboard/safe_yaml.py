@@ -19,10 +19,15 @@ before anything is built:
   files has them; ``float()`` of 400 digits overflows);
 * a key given twice in one mapping.
 
+A number written ``1e-3`` (no dot) is read as a number, as YAML 1.2 and every
+user read it, not as the text YAML 1.1 makes of it.
+
 The message names the key path where one is known (``schedule[0].K``), else
 the line. Python 3.5, standard library + yaml (it runs on the brick: the gains
 loader uses it before any motor moves).
 """
+import re
+
 import yaml
 
 from ev3bike.errors import ConfigError
@@ -60,6 +65,12 @@ class _BoundedLoader(yaml.SafeLoader):
             return yaml.SafeLoader.compose_node(self, parent, index)
         finally:
             self._depth -= 1
+
+
+# YAML 1.1 reads 1e-3 (no dot) as text; every user means the number (YAML 1.2 does too).
+_BoundedLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."))
 
 
 def _join(path, key):
@@ -151,8 +162,9 @@ def load_yaml(raw, source, what="file"):
     text = decode_text(raw, source, what) if isinstance(raw, bytes) else raw
     if len(text) > MAX_BYTES:
         raise ConfigError(what, "larger than any %s (limit %d characters)" % (what, MAX_BYTES), source)
-    loader = _BoundedLoader(text)
+    loader = None
     try:
+        loader = _BoundedLoader(text)     # its reader refuses control characters here
         node = loader.get_single_node()
         if node is None:
             return None
@@ -169,4 +181,5 @@ def load_yaml(raw, source, what="file"):
         # The constructors' own limits (a timestamp out of range, a huge exponent): one line.
         raise ConfigError("(yaml)", "unreadable value: %s" % exc, source)
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()

@@ -154,6 +154,8 @@ class _Section:
     def section(self, name, required=True):
         value = self.raw(name, None, required)
         if value is None:
+            if required:        # the key is there with nothing after it
+                raise ConfigError(self.key(name), "expected a section (a mapping), got nothing", self.source)
             return None
         return _Section(value, self.key(name), self.source)
 
