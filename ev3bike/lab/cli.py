@@ -142,10 +142,21 @@ def _candidates(specs):
     return names
 
 
+def _candidate_count(model, effects):
+    from ev3bike.physics.effects import EFFECTS
+    return len([n for n in (effects or EFFECTS) if n not in model.effect_names()])
+
+
 def cmd_diagnose(args):
     from ev3bike.lab.diagnose import diagnose
+    from ev3bike.progress import Progress
     _one_log(args, "diagnose")
-    d = diagnose(_log(args.log), _model(args.model), effects=_candidates(args.effect))
+    log, model, effects = _log(args.log), _model(args.model), _candidates(args.effect)
+    bar = Progress(_candidate_count(model, effects), "diagnose")
+    try:
+        d = diagnose(log, model, effects=effects, progress=bar)
+    finally:
+        bar.done()
     print(d.summary())
     return 0
 
@@ -198,9 +209,17 @@ def cmd_report(args):
         check_output(args.out, "--out", _inputs(args), folder=True)
     out = check_output(report_path(args.log, args.out), "--out", _inputs(args), force=args.force,
                        replaces=is_report)
+    from ev3bike.progress import Progress
     log = _log(args.log)
-    r = report(log, [_model(m) for m in args.model], out, sources=args.model,
-               diagnose_models=None if args.no_diagnose else "first-last", effects=_candidates(args.effect))
+    models = [_model(m) for m in args.model]
+    effects = _candidates(args.effect)
+    picks = [] if args.no_diagnose else ([models[0]] + models[1:][-1:])
+    bar = Progress(len(models) + sum(_candidate_count(m, effects) for m in picks), "report")
+    try:
+        r = report(log, models, out, sources=args.model, diagnose_models=None if args.no_diagnose else "first-last",
+                   effects=effects, progress=bar)
+    finally:
+        bar.done()
     for h in r.headlines:
         print(h)
     print("wrote %s" % r.path)

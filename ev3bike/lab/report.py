@@ -352,14 +352,14 @@ def report(log, models, out, diagnose_models="first-last", sources=None, effects
 
     ``diagnose_models``: "first-last", "all" or None; ``effects``: the candidates the diagnosis
     tries (default: the whole library); ``sources``: how the user named each model (for labels);
-    ``progress(text)``: called before each slow step.
+    ``progress(text)``: called before each slow step (each comparison, each candidate of a diagnosis).
     """
     models = list(models)
     labels = model_labels(models, sources)
     comps = []
     for m, label in zip(models, labels):
         if progress:
-            progress("compare " + label)
+            progress("compare")
         comps.append(compare(log, m))
     mse = heldout_mse(comps, log)
     heldout = [dict(k10=relative_error(mse, i, 0, (HEADLINE_K,)), score=relative_error(mse, i, 0, SCORE_HORIZONS))
@@ -374,9 +374,7 @@ def report(log, models, out, diagnose_models="first-last", sources=None, effects
         picks = list(range(len(models)))
     diags = []
     for i in picks:
-        if progress:
-            progress("diagnose " + labels[i])
-        diags.append(diagnose(log, models[i], effects=effects))
+        diags.append(diagnose(log, models[i], effects=effects, progress=progress))
     text = render(log, comps, labels, heldout, headlines, diags, [labels[i] for i in picks])
     from ev3bike.outputs import write_text
     write_text(out, text, "--out")      # atomic: a crash never leaves half a page (docs/outputs.md)
