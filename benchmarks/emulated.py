@@ -97,13 +97,20 @@ def ride(kind, gains, work, parts=False, python=None, ticks=None):
     else:
         phases = ["run"] * ticks
     # The onboard loop does not sleep before tick 0 (its deadline is now); the baseline's asks anyway.
-    out = analyse(run, phases, tree.root, first_tick=1 if kind == "onboard" else 0)
+    out = analyse(run, phases, tree.root, first_tick=1 if kind == "onboard" else 0,
+                  latency_paths=(tree["gyro0"].attr("value0"), tree["steer"].attr("duty_cycle_sp")))
     out["wall_s"] = wall
     return out
 
 
-def analyse(run, phases, sysfs_root, first_tick=1):
-    """Instructions per tick by phase (and by part when the guest marked them), sysfs calls per tick."""
+def analyse(run, phases, sysfs_root, first_tick=1, latency_paths=None):
+    """Instructions per tick by phase (and by part when the guest marked them), sysfs calls per tick.
+
+    ``latency_paths`` (the gyro's ``value0``, the steer motor's ``duty_cycle_sp``):
+    also the instructions from the gyro's read to the steer duty's write in the
+    ticks that write one, and the sysfs calls in between (the latency the
+    simulated bike applies a duty at, ``WorldConfig.steer_latency_s``).
+    """
     info = emulated.announced(run)
     marker = int(info["marker"])
     abi = run.abi
@@ -136,6 +143,21 @@ def analyse(run, phases, sysfs_root, first_tick=1):
                 parts[phase][part] -= k * (cal["inside"] - cal["call"])
                 parts[phase]["other"] -= k * (cal["wrapped"] - cal["inside"])
             parts[phase]["other"] -= cal["marker"]
+    latency = collections.defaultdict(list)
+    if latency_paths:
+        gyro_fds = {fd for fd, path in run.fds.items() if path == latency_paths[0]}
+        duty_fds = {fd for fd, path in run.fds.items() if path == latency_paths[1]}
+        for i, (a, b) in enumerate(segs):
+            read_at, between = None, 0
+            for s in run.trace.syscalls[a:b]:
+                if read_at is None:
+                    if s.a1 in gyro_fds and s.num in (abi.pread64, abi.read):
+                        read_at = s.count
+                elif s.a1 in duty_fds and s.num in (abi.pwrite64, abi.write):
+                    latency[phases[i + first_tick]].append((s.count - read_at, between))
+                    break
+                elif s.a1 in sysfs_fds:
+                    between += 1
     everything = [n for ns in by_phase.values() for n in ns]
     start_up = run.trace.syscalls[segs[0][0]].count if segs else None
     result = {
@@ -144,6 +166,9 @@ def analyse(run, phases, sysfs_root, first_tick=1):
         "whole": _stats(everything),
         "phases": {p: _stats(ns) for p, ns in sorted(by_phase.items())},
         "sysfs_calls_per_tick": sum(sysfs.values()) / float(len(everything)),
+        "read_to_write": {p: {"ticks": len(v), "instructions": _stats([n for n, _ in v]),
+                              "sysfs_between": sum(k for _, k in v) / float(len(v))}
+                          for p, v in sorted(latency.items())},
         "mix": {p: {"instructions_per_block": m["instructions"] / float(m["blocks"]),
                     "mem_per_instruction": m["mem"] / float(m["instructions"]),
                     "in_cache_cpi": in_cache_cpi(m["instructions"], m["blocks"], m["mem"])}
@@ -285,6 +310,14 @@ def report(fig):
               % ((name, r["instructions_per_block"], r["mem_per_instruction"]) + tuple(r["in_cache_cpi"])))
     print("sysfs calls per tick (the guest's own): onboard %.2f, baseline %.2f"
           % (on["sysfs_calls_per_tick"], base["sysfs_calls_per_tick"]))
+    lat = on.get("read_to_write", {}).get("run")
+    factor = (fig.get("adjustment") or {}).get("factor", 1.0)
+    if lat:
+        print("gyro read -> steer duty write (run phase, %d ticks that write): %.0f instructions (median; max %.0f), "
+              "%.2f sysfs calls between: %.2f-%.2f ms at CPI %.1f-%.1f x%.2f, + %.2f x %.1f-%.1f ms of sysfs"
+              % (lat["ticks"], lat["instructions"]["median"], lat["instructions"]["max"], lat["sysfs_between"],
+                 ms(lat["instructions"]["median"], CPI[0]) * factor, ms(lat["instructions"]["median"], CPI[-1]) * factor,
+                 CPI[0], CPI[-1], factor, 1 + lat["sysfs_between"], C_SYSFS_MS[0], C_SYSFS_MS[1]))
     run_ms = ms(run["mean"], GOAL_CPI)
     print("goal: run-phase tick %.2f ms at CPI %.1f (goal < %.0f ms): %s; ratio %.3f (goal <= %.2f): %s"
           % (run_ms, GOAL_CPI, GOAL_MS, "met" if run_ms < GOAL_MS else "NOT met",

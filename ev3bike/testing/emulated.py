@@ -228,7 +228,6 @@ def run_guest(args, world, cache=None, trace_path=None, parts=False, timeout=180
         # yaml for a host interpreter: the tree's PyYAML on its own (pure Python; its C part is ARM).
         site.append(os.path.join(cache, "site-yaml"))
     env = {"PATH": "/usr/bin:/bin", "LANG": "C.UTF-8", "HOME": os.environ.get("HOME", "/root"),
-           "PYTHONDONTWRITEBYTECODE": "1",
            "EV3BIKE_EMU_CLOCK": "%d,%d" % (req_w, rep_r),
            "EV3BIKE_EMU_PATH": os.pathsep.join(site),
            "EV3BIKE_EMU_PARTS": "1" if parts else "0",
