@@ -13,8 +13,9 @@ from ev3bike.lab.add import EffectEstimator, fit_and_add, write_model
 from ev3bike.lab.compare import Comparison, compare
 from ev3bike.lab.diagnose import Diagnosis, diagnose
 from ev3bike.lab.logs import RideLog, read_log
+from ev3bike.lab.motorid import MotorId, motor_id, thesis_check
 from ev3bike.lab.report import Report, report
 from ev3bike.physics.model import LabModel, load_model, nominal_model
 
-__all__ = ["EffectEstimator", "Comparison", "Diagnosis", "LabModel", "Report", "RideLog", "compare", "diagnose", "fit_and_add",
-           "load_model", "nominal_model", "read_log", "report", "write_model"]
+__all__ = ["EffectEstimator", "Comparison", "Diagnosis", "LabModel", "MotorId", "Report", "RideLog", "compare", "diagnose", "fit_and_add",
+           "load_model", "motor_id", "nominal_model", "read_log", "report", "thesis_check", "write_model"]

@@ -62,6 +62,7 @@ class EffectEstimator(object):
         self.name = name
 
     def fit(self, log, model):
+        """Fit the effect on ``log`` added to ``model`` (as ``lab add``); returns self."""
         self.model_, self.fit_ = fit_and_add(log, model, self.name)
         self.value_ = self.fit_.value
         self.stderr_ = self.fit_.stderr

@@ -42,6 +42,7 @@ def fit_percent(y, yhat):
 
 
 def acf(e, max_lag=MAX_LAG):
+    """Autocorrelation of ``e`` at lags 0..max_lag (lag 0 = 1)."""
     e = e - e.mean()
     d = float(np.dot(e, e))
     return np.array([np.dot(e[:len(e) - k], e[k:]) / d for k in range(max_lag + 1)])
@@ -106,6 +107,7 @@ class Comparison(object):
                                   peak=float(np.max(np.abs(r[lags > 0]))))
 
     def fit_table(self):
+        """The fit % of each horizon and channel, as text."""
         rows = ["%-28s %10s %10s" % ("prediction (from x[t|t])", "steer %", "gyro %")]
         for k in self.horizons:
             label = "1-step (innovations)" if k == 1 else "%d-step (%.0f ms ahead)" % (k, 1000 * k * self.log.dt_s)
@@ -113,6 +115,7 @@ class Comparison(object):
         return "\n".join(rows)
 
     def summary(self):
+        """What ``ev3bike lab compare`` prints: fit table, residual tests, worst windows, log notes."""
         lines = ["model %s on %s (%d free-riding ticks)" % (self.model.name, self.log.source, self.n),
                  FREE_RUN_NOTE, "", self.fit_table(), ""]
         for ch in CHANNELS:
@@ -132,6 +135,7 @@ class Comparison(object):
         return "\n".join(lines)
 
     def worst_windows(self, k=10, window_s=1.0, n=3):
+        """The ``n`` 1-s windows of the largest k-step error: ``(t0_s, t1_s, times the median window)``."""
         k = k if k in self.horizons else self.horizons[-1]
         e = self.prediction.error(k)
         err = np.nansum(e ** 2 / np.nanvar(self.prediction.y[self.mask], axis=0), axis=1)
@@ -156,68 +160,28 @@ class Comparison(object):
         prefix = prefix or self.model.name.replace("+", "_")
         return [os.path.join(out_dir, "%s-%s.png" % (prefix, kind)) for kind in self.PLOT_KINDS]
 
+    def figures(self, k=10):
+        """``[overlay, residuals, residual tests]``: matplotlib figures (inline in a notebook),
+        from :mod:`ev3bike.lab.figures`: measured against the k-step prediction, the k-step residuals
+        with the worst 1-s windows shaded, the innovations' autocorrelation and input cross-correlation."""
+        from ev3bike.lab.figures import overlay_figure, resid_tests_figure, residual_figure
+        k = k if k in self.horizons else self.horizons[-1]
+        name = self.model.name
+        return [overlay_figure([self], [name], k), residual_figure([self], [name], k), resid_tests_figure(self, name)]
+
     def plot(self, out_dir, prefix=None, k=10, option="--plots"):
-        """Write the PNGs (each atomically, ev3bike.outputs); returns their paths."""
-        import matplotlib
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
+        """Write :meth:`figures` as PNGs (each atomically, ev3bike.outputs); returns their paths."""
         from ev3bike.outputs import atomic_path, make_folder
         make_folder(out_dir, option)
-        overlay_png, residuals_png, tests_png = self.plot_paths(out_dir, prefix)
-
-        def save(fig, p, **kw):
-            try:
-                with atomic_path(p, option) as tmp:
-                    fig.savefig(tmp, dpi=90, **kw)
-            finally:
-                plt.close(fig)
-            paths.append(p)
-        k = k if k in self.horizons else self.horizons[-1]
-        t = self.log.t_s
-        pred = self.prediction
-        m = self.mask
-        units = (("steer", np.degrees, "deg"), ("gyro", np.degrees, "deg/s"))
         paths = []
-        fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-        for j, (ch, conv, unit) in enumerate(units):
-            ax = axes[j]
-            ax.plot(t[m], conv(pred.y[m, j]), "k-", lw=0.8, label="measured")
-            ax.plot(t[m], conv(pred.yhat[k][m, j]), "r-", lw=0.8,
-                    label="%d-step prediction (fit %.1f %%)" % (k, self.fit[k][j]))
-            ax.set_ylabel("%s (%s)" % (ch, unit))
-            ax.legend(loc="upper right", fontsize=8)
-        axes[0].set_title("%s: measured vs %d-step-ahead prediction (not a free run)" % (self.model.name, k))
-        axes[1].set_xlabel("time (s)")
-        fig.tight_layout()
-        save(fig, overlay_png)
-
-        fig, axes = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
-        for j, (ch, conv, unit) in enumerate(units):
-            ax = axes[j]
-            ax.plot(t[m], conv(pred.error(k)[m, j]), "b-", lw=0.6, label="%d-step residual" % k)
-            ax.plot(t[m], conv(pred.error(1)[m, j]), "g-", lw=0.4, alpha=0.6, label="innovation (1-step)")
-            for a, b, r in self.worst_windows(k):
-                ax.axvspan(a, b, color="orange", alpha=0.3)
-            ax.set_ylabel("%s residual (%s)" % (ch, unit))
-            ax.legend(loc="upper right", fontsize=8)
-        axes[0].set_title("residuals; worst 1-s windows shaded")
-        axes[1].set_xlabel("time (s)")
-        fig.tight_layout()
-        save(fig, residuals_png)
-
-        fig, axes = plt.subplots(2, 2, figsize=(10, 6))
-        for j, ch in enumerate(CHANNELS):
-            a = self.whiteness[ch]["acf"]
-            axes[0, j].bar(np.arange(len(a)), a, color="k")
-            axes[0, j].axhspan(-self.band, self.band, color="c", alpha=0.3)
-            axes[0, j].set_title("%s innovations: autocorrelation (99 %% band)" % ch, fontsize=9)
-            x = self.xcorr[ch]
-            axes[1, j].bar(x["lags"], x["r"], color="k")
-            axes[1, j].axhspan(-self.band, self.band, color="c", alpha=0.3)
-            axes[1, j].set_title("%s innovation vs u: cross-correlation (lag > 0: u leads)" % ch, fontsize=9)
-        fig.tight_layout()
-        save(fig, tests_png)
+        for fig, p in zip(self.figures(k), self.plot_paths(out_dir, prefix)):
+            with atomic_path(p, option) as tmp:
+                fig.savefig(tmp, dpi=90, format="png")
+            paths.append(p)
         return paths
+
+    def __repr__(self):
+        return self.summary()
 
 
 def compare(log, model, horizons=HORIZONS, burn_in=50):

@@ -84,6 +84,7 @@ class ErrorScale(object):
         self.mask = mask
 
     def relative(self, pred, mask=None):
+        """``E``: the mean over horizons and channels of ``pred``'s MSE relative to this scale (1 = the same)."""
         mask = self.mask if mask is None else mask
         ok, e = _stack_errors(pred, mask, self.horizons)
         return float(np.mean(np.mean(e ** 2, axis=0) / self.mse))
@@ -126,6 +127,7 @@ class EffectFit(object):
         return self.effect.param(self.param).unit
 
     def describe(self):
+        """``"deadzone width = 0.0788 +- 0.0023 duty fraction"``."""
         return "%s %s = %.4g +- %.2g %s" % (self.name, self.param, self.value, self.stderr, self.unit)
 
     def __repr__(self):
@@ -285,7 +287,11 @@ class Diagnosis(object):
                      % ", ".join("%s (%.0f %%)" % (f.name, 100 * f.reduction) for f in close))
         return text
 
+    def __repr__(self):
+        return self.summary()
+
     def summary(self):
+        """What ``ev3bike lab diagnose`` prints: where the error is, the candidates, the verdict."""
         lines = ["diagnosis of %s against %s" % (self.model.name, self.log.source),
                  "(k-step errors from a Kalman-estimated state; a free-run simulation is no test for "
                  "this open-loop unstable bike)", "", "where the 10-step error concentrates:"]

@@ -96,6 +96,7 @@ class RideLog(object):
         return self.columns["phase"]
 
     def calibrate_mask(self):
+        """Ticks of the calibrate phase."""
         return self.phase == "calibrate"
 
     def free_mask(self):
@@ -133,6 +134,7 @@ class RideLog(object):
         return out
 
     def ended_in_fall(self):
+        """True when the log's comment lines (its ``# end:`` reason) mention a fall."""
         text = " ".join(self.comments).lower()
         return "fall" in text
 

@@ -192,7 +192,11 @@ class MotorId(object):
             self.tau_c = self.F_a = self.inertia = self.damping = None
             self.damping_exact = self.inertia_exact = self.n = self.kt_over_ra = None
 
+    def __repr__(self):
+        return self.summary()
+
     def summary(self):
+        """What ``ev3bike lab motor-id`` prints: per step tau and the steady speed, then I, b, n, kt/Ra."""
         L = ["free motor (%s):" % self.free.source]
         for d, tau, ti, A in zip(self.free.duties, self.free.taus, self.free.taus_intercept, self.free.speeds):
             L.append("  D = %3d %%: steady speed %.3f rad/s, tau = %.4f s (areas), %.4f s (intercept)" % (d, A, tau, ti))
@@ -244,7 +248,11 @@ class ThesisCheck(object):
         self.free_speed_measured_d40 = THESIS_TABLE_2_1[0][1]
         self.mismatch = self.free_speed_measured_d40 / self.free_speed_model_d40
 
+    def __repr__(self):
+        return self.summary()
+
     def summary(self):
+        """The thesis's arithmetic from its tables and its mismatch, as text."""
         r = self.result
         return "\n".join([
             "thesis tables 2.1/2.2: tau = %.4f s, tau_c = %.4f s (thesis: 0.0430, 1.1350)" % (self.tau, self.tau_c),
@@ -256,4 +264,5 @@ class ThesisCheck(object):
 
 
 def thesis_check():
+    """:class:`ThesisCheck` of the thesis's own tables 2.1 and 2.2 and parameters."""
     return ThesisCheck()

@@ -171,6 +171,7 @@ class Prediction(object):
         self.plant = plant
 
     def error(self, k):
+        """``y - yhat[k]``: the k-step prediction errors (N, 2), NaN where there is no prediction."""
         return self.y - self.yhat[k]
 
     @property
@@ -179,6 +180,7 @@ class Prediction(object):
 
 
 def friction_torque(torque_effects, X):
+    """The steer torque (N m) of the model's torque effects (Coulomb friction) at the states ``X``."""
     T = np.zeros(X.shape[:-1])
     for e in torque_effects:
         T = T - e.friction_nm(X[..., 3])

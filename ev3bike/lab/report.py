@@ -25,12 +25,10 @@ import numpy as np
 
 from ev3bike.lab.compare import FREE_RUN_NOTE, compare
 from ev3bike.lab.diagnose import SCORE_HORIZONS, diagnose, finite, split_masks, telling_conditions
+from ev3bike.lab.figures import COLOURS, overlay_figure, resid_tests_figure, residual_figure
 from ev3bike.lab.predict import CHANNELS
 
 HEADLINE_K = 10
-#: one colour per model (measured is black); the browser test looks for them
-COLOURS = ("#d62728", "#1f77b4", "#2ca02c", "#9467bd", "#ff7f0e", "#8c564b")
-UNITS = (("steer", "deg"), ("gyro", "deg/s"))
 OVERLAY_S = 6.0
 
 
@@ -142,102 +140,9 @@ def headline(label_a, label_b, words, ratio, k=HEADLINE_K):
 
 
 def _png(fig):
-    import matplotlib.pyplot as plt
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
     return "data:image/png;base64," + base64.b64encode(buf.getvalue()).decode("ascii")
-
-
-def _pyplot():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
-def overlay_figure(comps, labels, k=HEADLINE_K, window=None):
-    """Measured and every model's k-step prediction on the same axes (one per channel), over ``window`` (s)."""
-    plt = _pyplot()
-    log = comps[0].log
-    t = log.t_s
-    m = comps[0].mask
-    if window is not None:
-        m = m & (t >= window[0]) & (t <= window[1])
-    fig, axes = plt.subplots(2, 1, figsize=(11, 5.5), sharex=True)
-    for j, (ch, unit) in enumerate(UNITS):
-        ax = axes[j]
-        ax.plot(t[m], np.degrees(comps[0].prediction.y[m, j]), "-", color="k", lw=1.6, label="measured")
-        for i, c in enumerate(comps):
-            ax.plot(t[m], np.degrees(c.prediction.yhat[k][m, j]), "-", color=COLOURS[i % len(COLOURS)], lw=1.2,
-                    label="%s: %d-step prediction (fit %.1f %%)" % (labels[i], k, c.fit[k][j]))
-        ax.set_ylabel("%s (%s)" % (ch, unit))
-        ax.legend(loc="upper right", fontsize=8)
-        ax.grid(alpha=0.3)
-    axes[0].set_title("measured and %d-step-ahead predictions (%.0f ms ahead; not a free run)"
-                      % (k, 1000 * k * log.dt_s))
-    axes[1].set_xlabel("time (s)")
-    fig.tight_layout()
-    return fig
-
-
-def residual_figure(comps, labels, k=HEADLINE_K):
-    """Each model's k-step residuals, one row per model, the same scale in every row of a channel;
-    the held-out blocks shaded."""
-    plt = _pyplot()
-    log = comps[0].log
-    t = log.t_s
-    _, test, _ = split_masks(log)
-    n = len(comps)
-    fig, axes = plt.subplots(n, 2, figsize=(11, 1.9 * n + 1.0), sharex=True, sharey="col", squeeze=False)
-    blocks = _runs(test)
-    for i, c in enumerate(comps):
-        m = c.mask
-        for j, (ch, unit) in enumerate(UNITS):
-            ax = axes[i, j]
-            for a, b in blocks:
-                ax.axvspan(t[a], t[b - 1], color="#e8e8e8", lw=0)
-            ax.plot(t[m], np.degrees(c.prediction.error(k)[m, j]), "-", color=COLOURS[i % len(COLOURS)], lw=0.6)
-            ax.set_ylabel("%s (%s)" % (ch, unit), fontsize=8)
-            ax.set_title("%s: %s %d-step residual" % (labels[i], ch, k), fontsize=9)
-            ax.grid(alpha=0.3)
-    for j in range(2):
-        axes[-1, j].set_xlabel("time (s); held-out blocks shaded")
-    fig.tight_layout()
-    return fig
-
-
-def _runs(mask):
-    idx = np.flatnonzero(np.diff(np.concatenate([[0], mask.astype(np.int8), [0]])))
-    return list(zip(idx[::2], idx[1::2]))
-
-
-def resid_tests_figure(c, label):
-    """The residual tests of one model: innovations' autocorrelation and their cross-correlation
-    with the input u, each with its 99 % band."""
-    plt = _pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(11, 5))
-    dt_ms = 1000 * c.log.dt_s
-    for j, ch in enumerate(CHANNELS):
-        a = c.whiteness[ch]["acf"]
-        ax = axes[0, j]
-        ax.bar(np.arange(len(a)), a, color="k", width=0.6)
-        ax.axhspan(-c.band, c.band, color="c", alpha=0.3, label="99 % band")
-        ax.set_title("%s: %s innovations, autocorrelation" % (label, ch), fontsize=9)
-        ax.set_xlabel("lag (ticks of %.0f ms)" % dt_ms, fontsize=8)
-        ax.set_ylabel("autocorrelation", fontsize=8)
-        ax.legend(fontsize=7, loc="upper right")
-        x = c.xcorr[ch]
-        ax = axes[1, j]
-        ax.bar(x["lags"], x["r"], color="k", width=0.6)
-        ax.axhspan(-c.band, c.band, color="c", alpha=0.3, label="99 % band")
-        ax.axvline(0, color="0.5", lw=0.5)
-        ax.set_title("%s: %s innovation vs input u (lag > 0: u leads)" % (label, ch), fontsize=9)
-        ax.set_xlabel("lag (ticks of %.0f ms)" % dt_ms, fontsize=8)
-        ax.set_ylabel("cross-correlation", fontsize=8)
-        ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    return fig
 
 
 def _e(text):
@@ -326,7 +231,7 @@ def render(log, comps, labels, heldout, headlines, diags, diag_labels, k=HEADLIN
     L.append("<h2>Measured and predicted</h2><p class=\"note\">%.1f-%.1f s, around the first model's worst 1-s "
              "window.</p><img alt=\"measured and predicted\" src=\"%s\">"
              % (window[0], window[1], _png(overlay_figure(comps, labels, k, window))))
-    L.append("<h2>Residuals on one scale</h2><img alt=\"residuals\" src=\"%s\">" % _png(residual_figure(comps, labels, k)))
+    L.append("<h2>Residuals on one scale</h2><img alt=\"residuals\" src=\"%s\">" % _png(residual_figure(comps, labels, k, shade=split_masks(log)[1])))
     L.append("<h2>Residual tests</h2><table><tr><th>model</th><th>steer whiteness</th><th>gyro whiteness</th>"
              "<th>steer vs u</th><th>gyro vs u</th></tr>")
     for i, c in enumerate(comps):

@@ -42,6 +42,7 @@ class LabModel(object):
         self.name = name or self.default_name()
 
     def default_name(self):
+        """``nominal+deadzone+...``: the effects in the order they act."""
         return "+".join(["nominal"] + [e.name for e in self.effects])
 
     def with_effect(self, effect, name=None, keep_order_of=None):
@@ -58,14 +59,17 @@ class LabModel(object):
         return m
 
     def without_effect(self, name):
+        """A new model without the effect called ``name``."""
         m = LabModel(self.params, self.speed_mps, [e for e in self.effects if e.name != name],
                      params_ref=self.params_ref)
         return m
 
     def effect_names(self):
+        """The names of the model's effects, in the order they act."""
         return [e.name for e in self.effects]
 
     def to_dict(self):
+        """The model as the ``ev3bike-model/1`` document :func:`save_model` writes."""
         out = {"format": FORMAT, "name": self.name, "params": self.params_ref,
                "speed_mps": round(self.speed_mps, 6), "effects": []}
         for e in self.effects:
