@@ -101,6 +101,7 @@ class Watch(object):
         self.datagrams = 0
         self.requests_sent = 0
         self.request_errors = 0
+        self.stopping = False
 
     @property
     def url(self):
@@ -152,7 +153,7 @@ class Watch(object):
         try:
             while True:
                 now = time.monotonic()
-                if seconds is not None and now - self.started >= seconds:
+                if self.stopping or seconds is not None and now - self.started >= seconds:
                     return
                 if now >= next_request:
                     self.request()
@@ -177,6 +178,10 @@ class Watch(object):
                     return
         finally:
             self.close()
+
+    def stop(self):
+        """Ask :meth:`run` (in another thread) to end within a fifth of a second."""
+        self.stopping = True
 
     def _drain(self):
         while True:

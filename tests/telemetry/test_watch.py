@@ -52,7 +52,8 @@ def test_the_watch_asks_receives_copies_and_serves(tmp_path):
         assert not thread.is_alive()
     finally:
         if thread.is_alive():
-            watch.close()
+            watch.stop()
+            thread.join(10)
         sender.close()
     copy = watch.receiver.finished[0]
     assert copy.end == "reason=time_limit fault=0" and copy.lost == 0
