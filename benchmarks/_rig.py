@@ -96,14 +96,65 @@ class TimedClock(object):
         self.world_cpu_s += self._left - start
 
 
-def onboard_ride(root, gains, clock, log_dir, time_limit_s="gains", before_ride=None):
-    """Open the ev3 backend on the tree at ``root`` and ride once; returns (result, hardware)."""
+def telemetry_sender(address=None, listen=False):
+    """The brick's telemetry sender streaming to ``address`` (``HOST:PORT``) and/or listening for a
+    request on a free loopback port (nobody asks); None for neither (telemetry off)."""
+    if not address and not listen:
+        return None
+    from ev3bike.onboard.telemetry import Sender
+    sender = Sender.open(fixed=address)
+    if listen:
+        # as --telemetry-port does, on a free port so that the benchmark never meets a running ev3bike
+        sender.sock.bind(("127.0.0.1", 0))
+        sender.listening = True
+    return sender
+
+
+_SINK = r"""
+import socket, sys
+s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+s.bind(("127.0.0.1", 0))
+print(s.getsockname()[1], flush=True)
+n = 0
+while True:
+    data = s.recv(65536)
+    if data == b"quit":
+        break
+    n += 1
+print(n, flush=True)
+"""
+
+
+class TelemetrySink(object):
+    """A watcher that reads every datagram, in its own process (its CPU is not the ride's)."""
+
+    def __init__(self):
+        self.proc = subprocess.Popen([sys.executable, "-c", _SINK], stdout=subprocess.PIPE, text=True)
+        self.port = int(self.proc.stdout.readline())
+        self.address = "127.0.0.1:%d" % self.port
+        self.datagrams = None
+
+    def close(self):
+        """Stop it; returns the number of datagrams it read."""
+        import socket
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+            s.sendto(b"quit", ("127.0.0.1", self.port))
+        self.datagrams = int(self.proc.stdout.readline())
+        self.proc.wait(10)
+        return self.datagrams
+
+
+def onboard_ride(root, gains, clock, log_dir, time_limit_s="gains", before_ride=None, telemetry=None):
+    """Open the ev3 backend on the tree at ``root`` and ride once; returns (result, hardware).
+
+    ``telemetry``: a sender (:func:`telemetry_sender`) the ride streams to."""
     from ev3bike.hal.ev3 import Ev3Hardware
     from ev3bike.onboard.statemachine import Ride
 
     hw = Ev3Hardware(sysfs_root=root, clock=clock)
     hw.open(gains.hardware)
-    ride = Ride(hw, gains, log_dir, time_limit_s=time_limit_s)
+    ride = Ride(hw, gains, log_dir, time_limit_s=time_limit_s, telemetry=telemetry)
     if before_ride:
         before_ride(ride)
     try:

@@ -1,6 +1,6 @@
 """CPU time and Python calls per tick: the onboard runtime on the ev3 backend vs a plain baseline.
 
-    python benchmarks/cpu.py [--repeat 7] [--json PATH]
+    python benchmarks/cpu.py [--repeat 7] [--json PATH] [--telemetry]
 
 Both ride the same simulated bike over a fake sysfs tree in this one process,
 interleaved (onboard, baseline, onboard, ...), so the machine's load hits both
@@ -15,6 +15,9 @@ paused inside the world. Float formatting per log row counts the float values
 each log row formats (``csv.writer`` calls ``repr`` on each float); the onboard
 row is ``%d`` fields only. Counting runs (calls, floats) are separate from the
 timed runs, which carry only a phase-recording wrapper around the log row. The row cost itself is timed with ``timeit``.
+``--telemetry`` adds a third runtime to the interleaving: the same ride
+streaming every row (``ev3bike.onboard.telemetry``) to a loopback watcher that
+runs in its own process, so that only the brick's side is timed.
 Prints a table and a JSON line.
 """
 import argparse
@@ -33,7 +36,31 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _rig  # noqa: E402
 
 
-def run_onboard(gains, profile=None):
+def _wrap_create(cls, on_create):
+    """Make ``cls.create`` call ``on_create(log)`` on each new log; returns the undo.
+
+    On the class the ride uses (RideLog, or StreamingLog with telemetry), and undone by putting
+    back the class's own descriptor (a bound method put back would make every subclass's
+    ``create`` build the base class)."""
+    saved = cls.__dict__.get("create")
+    bound = cls.create
+
+    def create(*a, **k):
+        log = bound(*a, **k)
+        on_create(log)
+        return log
+    cls.create = create
+
+    def undo():
+        if saved is None:
+            del cls.create
+        else:
+            cls.create = saved
+    return undo
+
+
+def run_onboard(gains, profile=None, telemetry=None):
+    """One ride of the product; ``telemetry``: a ``HOST:PORT`` the ride streams its rows to."""
     work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
     root = os.path.join(work, "sys")
     _tree, world = _rig.make_world(root, gains.hardware)
@@ -63,16 +90,14 @@ def run_onboard(gains, profile=None):
         original_create = ride.run
 
         def run():
-            # RideLog is created inside run(): wrap its row method once it exists.
-            from ev3bike.onboard import log as logmod
-            real_create = logmod.RideLog.create
+            # The log is created inside run(): wrap its row method once it exists.
+            from ev3bike.onboard.log import RideLog
+            from ev3bike.onboard.telemetry import StreamingLog
 
-            def create(*a, **k):
-                log = real_create(*a, **k)
+            def created(log):
                 ride.log = log
                 log.row = count_rows(ride)
-                return log
-            logmod.RideLog.create = create
+            undo = _wrap_create(StreamingLog if telemetry else RideLog, created)
             try:
                 if profile is not None:
                     sys.setprofile(profile.event)
@@ -81,13 +106,17 @@ def run_onboard(gains, profile=None):
                 cpu = time.process_time() - start
             finally:
                 sys.setprofile(None)
-                logmod.RideLog.create = real_create
+                undo()
             rows["cpu"] = cpu
             return result
         ride.run = run
 
-    result, _hw = _rig.onboard_ride(root, gains, clock, os.path.join(work, "logs"), before_ride=before)
+    sender = _rig.telemetry_sender(telemetry)
+    result, _hw = _rig.onboard_ride(root, gains, clock, os.path.join(work, "logs"), before_ride=before,
+                                    telemetry=sender)
     world.close()
+    if sender is not None:
+        sender.close()
     ticks = result.loop["ticks"]
     # Step i ends tick i - 1 (the first step starts the grid): tick_cpu_s[i] is tick i's work.
     per_tick = clock.tick_cpu_s
@@ -194,16 +223,26 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--json", metavar="PATH", help="also write the figures to this file")
+    parser.add_argument("--telemetry", action="store_true",
+                        help="also ride with telemetry streaming every row to a loopback watcher (in its own "
+                             "process), interleaved with the others")
     args = parser.parse_args(argv)
     gains = _rig.load_gains()
+    sink = _rig.TelemetrySink() if args.telemetry else None
     run_onboard(gains)              # warm-up: imports, caches
-    on, base, on_run, starts = [], [], [], []
+    if sink:
+        run_onboard(gains, telemetry=sink.address)
+    on, base, on_run, starts, on_tm, on_tm_run = [], [], [], [], [], []
     ticks = None
     for _ in range(args.repeat):
         r = run_onboard(gains)
         ticks = r["ticks"]
         on.append(r["cpu_s"] / r["n"])
         on_run.append(r["by_phase"]["run"][0])
+        if sink:
+            t = run_onboard(gains, telemetry=sink.address)
+            on_tm.append(t["cpu_s"] / t["n"])
+            on_tm_run.append(t["by_phase"]["run"][0])
         b = run_baseline(gains, ticks)
         base.append(b["cpu_s"] / b["n"])
         starts.append(start_cpu_s())
@@ -235,6 +274,18 @@ def main(argv=None):
         "baseline_floats_per_log_row": r_base["floats_per_row"],
     }
     figures.update(rows)
+    if sink:
+        tm_us = statistics.median(on_tm) * 1e6
+        tm_run_us = statistics.median(on_tm_run) * 1e6
+        prof_tm = CallCounter()
+        r_tm = run_onboard(gains, prof_tm, telemetry=sink.address)
+        figures.update({
+            "telemetry_cpu_us_per_tick": tm_us, "telemetry_over_baseline": tm_us / base_us,
+            "telemetry_run_phase_cpu_us_per_tick": tm_run_us, "telemetry_run_phase_over_baseline": tm_run_us / base_us,
+            "telemetry_cpu_us_all": [x * 1e6 for x in on_tm],
+            "telemetry_py_calls_per_tick": prof_tm.calls / float(r_tm["ticks"]),
+            "telemetry_c_calls_per_tick": prof_tm.c_calls / float(r_tm["ticks"]),
+            "telemetry_datagrams_received": sink.close()})
     print("ticks per ride: %d (onboard: calibrate -> run -> stop, %s); %d interleaved rides each"
           % (ticks, r_on["reason"], args.repeat))
     print("CPU per tick, median   onboard %7.1f us   baseline %7.1f us   ratio %.3f (1/%.1f)"
@@ -244,6 +295,16 @@ def main(argv=None):
     print("  by phase (last ride): " + ", ".join("%s %.1f us x %d" % (k, v[0] * 1e6, v[1])
                                                  for k, v in sorted(r["by_phase"].items())))
     print("  the measuring clock itself costs %.1f us per tick (in both figures)" % overhead_us)
+    if sink:
+        print("  with telemetry on    onboard %7.1f us                        ratio %.3f (1/%.1f); run phase "
+              "%.1f us, 1/%.1f; %+.1f us per tick against off"
+              % (figures["telemetry_cpu_us_per_tick"], figures["telemetry_over_baseline"],
+                 1 / figures["telemetry_over_baseline"], figures["telemetry_run_phase_cpu_us_per_tick"],
+                 1 / figures["telemetry_run_phase_over_baseline"], figures["telemetry_cpu_us_per_tick"] - on_us))
+        print("  telemetry: Python calls per tick %.2f, C calls %.2f (off: %.2f, %.2f); %d datagrams received"
+              % (figures["telemetry_py_calls_per_tick"], figures["telemetry_c_calls_per_tick"],
+                 figures["onboard_py_calls_per_tick"], figures["onboard_c_calls_per_tick"],
+                 figures["telemetry_datagrams_received"]))
     print("Python calls per tick  onboard %7.1f       baseline %7.1f"
           % (figures["onboard_py_calls_per_tick"], figures["baseline_py_calls_per_tick"]))
     print("C calls per tick       onboard %7.1f       baseline %7.1f"

@@ -25,6 +25,10 @@ def main(argv=None):
     parser.add_argument("--runtime", choices=("onboard", "baseline"), required=True)
     parser.add_argument("--dir", required=True, help="an empty or missing directory for the tree and log")
     parser.add_argument("--ticks", type=int, default=931, help="baseline only: ticks to run")
+    parser.add_argument("--telemetry", metavar="HOST:PORT", default=None,
+                        help="onboard only: stream the ride's rows there (ev3bike.onboard.telemetry)")
+    parser.add_argument("--telemetry-listen", action="store_true",
+                        help="onboard only: listen for a watcher's request (on a free port; nobody asks)")
     args = parser.parse_args(argv)
     gains = _rig.load_gains()
     root = os.path.join(args.dir, "sys")
@@ -37,13 +41,17 @@ def main(argv=None):
 
         hw = Ev3Hardware(sysfs_root=root, clock=world)
         hw.open(gains.hardware)
-        ride = Ride(hw, gains, log_dir)
+        sender = _rig.telemetry_sender(args.telemetry, args.telemetry_listen)
+        ride = Ride(hw, gains, log_dir, telemetry=sender)
         marker("BENCH-START")
         result = ride.run()
         ticks = result.loop["ticks"]
         marker("BENCH-END ticks=%d" % ticks)
         hw.close()
         print("%d ticks, %s" % (ticks, result.reason))
+        if sender is not None:
+            print("telemetry: %d datagrams sent, %d dropped" % (sender.sent, sender.dropped))
+            sender.close()
     else:
         baseline = _rig.Baseline(root, gains, world, os.path.join(log_dir, "baseline.csv"))
         marker("BENCH-START")

@@ -14,6 +14,12 @@ come before). The fake kernel that plays the bike behind the files uses
 ``preadv``/``pwritev``/``ftruncate``, which are not traced: what is counted is
 the runtime's own access to sysfs, as it would be on the brick.
 
+The onboard runtime rides three times: telemetry off (the figure of the
+README), listening for a watcher's request that never comes, and streaming
+every row to a loopback socket that reads them; socket calls (``sendto``,
+``recvfrom``) count with the tree's (docs/telemetry.md: the goal is at most
+0.1 more per tick than off).
+
 Prints a table per runtime (calls per tick by syscall, and by attribute file)
 and a JSON line with the figures.
 """
@@ -27,17 +33,23 @@ import sys
 import tempfile
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-TRACED = "pread64,pwrite64,read,write,lseek,openat,close,fstat,newfstatat,ioctl"
+sys.path.insert(0, HERE)
+import _rig  # noqa: E402
+TRACED = "pread64,pwrite64,read,write,lseek,openat,close,fstat,newfstatat,ioctl,sendto,recvfrom,sendmsg,recvmsg"
+#: the telemetry socket, as strace -y names it
+SOCKET = ("socket:", "UDP")
 LINE = re.compile(r"^(?:\d+\s+)?(\w+)\((.*)$")
 FD_PATH = re.compile(r"^-?\d+<([^>]*)>")
 OPENAT_PATH = re.compile(r'^[^,]*,\s*"([^"]*)"')
 
 
-def trace(runtime, ticks=None):
+def trace(runtime, ticks=None, extra=()):
+    """One ride under strace: (ticks, calls by syscall, calls by file); calls on the tree, and on
+    sockets (the telemetry's sendto/recvfrom, counted as ``socket``)."""
     work = tempfile.mkdtemp(prefix="ev3bike-bench-")
     out = os.path.join(work, "trace.txt")
     cmd = ["strace", "-f", "-qq", "-y", "-e", "trace=" + TRACED, "-o", out,
-           sys.executable, os.path.join(HERE, "ride.py"), "--runtime", runtime, "--dir", work]
+           sys.executable, os.path.join(HERE, "ride.py"), "--runtime", runtime, "--dir", work] + list(extra)
     if ticks:
         cmd += ["--ticks", str(ticks)]
     subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -65,6 +77,10 @@ def trace(runtime, ticks=None):
                 pm = OPENAT_PATH.match(rest)
             else:
                 pm = FD_PATH.match(rest)
+            if pm and pm.group(1).startswith(SOCKET):
+                by_call[call] += 1
+                by_file["socket (telemetry)"] += 1
+                continue
             if not pm or not pm.group(1).startswith(tree):
                 continue
             by_call[call] += 1
@@ -96,6 +112,22 @@ def main(argv=None):
     print(table("onboard by attribute", ticks_onboard, files))
     figures["onboard"] = {"ticks": ticks_onboard, "per_tick": sum(calls.values()) / ticks_onboard,
                           "by_call": dict(calls)}
+    base_per_tick = figures["onboard"]["per_tick"]
+    sink = _rig.TelemetrySink()
+    try:
+        for key, title, extra in (
+                ("onboard_telemetry_listening", "onboard, telemetry listening (nobody asks)", ["--telemetry-listen"]),
+                ("onboard_telemetry_streaming", "onboard, telemetry streaming to a loopback watcher",
+                 ["--telemetry", sink.address])):
+            ticks, calls, files = trace("onboard", extra=extra)
+            print(table(title + " by attribute", ticks, files))
+            per_tick = sum(calls.values()) / ticks
+            figures[key] = {"ticks": ticks, "per_tick": per_tick, "by_call": dict(calls),
+                            "more_than_off_per_tick": per_tick - base_per_tick}
+            print("    %.3f more per tick than with telemetry off (goal <= 0.1)" % (per_tick - base_per_tick))
+    finally:
+        received = sink.close()
+    figures["onboard_telemetry_streaming"]["datagrams_received"] = received
     ticks_base, calls, files = trace("baseline", ticks_onboard)
     print(table("baseline (plain ev3dev2 properties) by syscall", ticks_base, calls))
     print(table("baseline by attribute", ticks_base, files))

@@ -45,6 +45,7 @@ import sys
 import ev3bike
 from ev3bike.errors import UserError
 from ev3bike.hal.interface import DeviceLost
+from ev3bike.onboard import telemetry
 from ev3bike.onboard.buttons import BUTTONS_EVENT, KEY_BACKSPACE, KEY_ENTER, Buttons, ButtonWatch, drain
 from ev3bike.onboard.gains import excitation_from_spec, load_gains
 from ev3bike.onboard.statemachine import NORMAL_REASONS, Ride, StopRequest
@@ -96,6 +97,50 @@ def _time_limit(text):
     return value
 
 
+def _telemetry_address(text):
+    try:
+        telemetry.parse_address(text)
+    except UserError as exc:
+        raise argparse.ArgumentTypeError(str(exc).split(": ", 1)[-1])
+    return text
+
+
+def _telemetry_port(text):
+    if text.strip().lower() in ("off", "none", "0"):
+        return 0
+    try:
+        port = int(text)
+    except ValueError:
+        port = -1
+    if not 0 < port < 65536:
+        raise argparse.ArgumentTypeError("expected a UDP port 1-65535 or 'off', got %r" % text)
+    return port
+
+
+def open_telemetry(args, backend, err):
+    """The telemetry sender for ``args`` (None when neither streaming nor listening).
+
+    ``--telemetry-port`` left out: the brick (the ev3 backend on the real ``/sys``) listens on
+    ``telemetry.REQUEST_PORT``, and a port already taken there is a warning, not a reason to
+    refuse the ride; elsewhere (the simulated bike, a fake sysfs tree: many may run on one PC)
+    nothing listens unless asked. A port or address given and unusable is a UserError.
+    """
+    port = args.telemetry_port
+    if port is None:
+        port = telemetry.REQUEST_PORT if backend == "ev3" and not args.sysfs_root else 0
+        if port:
+            try:
+                return telemetry.Sender.open(fixed=args.telemetry, listen_port=port)
+            except UserError as exc:
+                if args.telemetry:
+                    raise
+                err.write("ev3bike: warning: telemetry off: %s\n" % exc)
+                return None
+    if not args.telemetry and not port:
+        return None
+    return telemetry.Sender.open(fixed=args.telemetry, listen_port=port)
+
+
 def build_parser(with_fake=None):
     """The ride's parser; ``with_fake`` is the fake-backend module whose options to add."""
     parser = argparse.ArgumentParser(
@@ -124,6 +169,13 @@ def build_parser(with_fake=None):
                         help="the buttons' input device, taken (EVIOCGRAB) while the program runs: centre "
                              "= ride again, Back = stop the ride / quit (default on the ev3 backend: "
                              "%s; the fake backend: none)" % BUTTONS_EVENT)
+    parser.add_argument("--telemetry", type=_telemetry_address, default=None, metavar="HOST:PORT",
+                        help="stream every ride's log rows to this UDP address (ev3bike watch listens on "
+                             "port %d; docs/telemetry.md)" % telemetry.WATCH_PORT)
+    parser.add_argument("--telemetry-port", type=_telemetry_port, default=None, metavar="PORT",
+                        help="UDP port where a PC's 'ev3bike watch' asks for the stream, or 'off' "
+                             "(default: %d on the brick, off on the simulated bike and a --sysfs-root tree)"
+                             % telemetry.REQUEST_PORT)
     if with_fake is not None:
         with_fake.add_arguments(parser)
     return parser
@@ -266,6 +318,16 @@ def summary(result, simulated_clock=False):
             loop["ticks"], loop["overruns"], loop["max_late_us"] / 1000.0, loop["mean_duration_us"] / 1000.0))
     lines.append("log: %s" % result.log_path)
     return lines
+
+
+def telemetry_summary(sender):
+    """The summary's telemetry line (none without a sender); the counts are the program's so far."""
+    if sender is None:
+        return []
+    where = "%s:%d" % sender.dest if sender.dest else "nobody asking"
+    return ["telemetry: %d datagrams sent, %d dropped; streaming to %s%s" % (
+        sender.sent, sender.dropped, where,
+        "; listening on UDP %d" % sender.port if sender.listening else "")]
 
 
 def wait_for_go(stdin, buttons, out):
@@ -431,6 +493,7 @@ def _main(argv, hardware_factory, stdin, out, err):
         if args.gains is None:
             args.gains = default_gains_path()
         gains = _load(args)
+        sender = open_telemetry(args, backend, err)
     except SystemExit as exc:        # argparse: --help, --version, a usage error
         return exc.code
     except UserError as exc:
@@ -470,7 +533,7 @@ def _main(argv, hardware_factory, stdin, out, err):
                 try:
                     result = Ride(hw, gains, args.log_dir,
                                   time_limit_s="gains" if args.time_limit is None else args.time_limit,
-                                  stop_request=request, header_extra=header).run()
+                                  stop_request=request, header_extra=header, telemetry=sender).run()
                 finally:
                     signals.request = None
                     if watch is not None:
@@ -478,7 +541,7 @@ def _main(argv, hardware_factory, stdin, out, err):
                 # Presses and keys that came during the ride are not a go for the next one.
                 drain(stdin, buttons)
                 status = _exit_status(result)
-                _say(out, summary(result, simulated))
+                _say(out, summary(result, simulated) + telemetry_summary(sender))
                 if request.reason in _SIGNAL_EXIT and result.reason not in _SIGNAL_EXIT:
                     # The signal came after the last tick (while the ride closed its log): honour it.
                     return _SIGNAL_EXIT[request.reason]
@@ -511,6 +574,8 @@ def _main(argv, hardware_factory, stdin, out, err):
                 pass
         if buttons is not None:
             buttons.close()
+        if sender is not None:
+            sender.close()
 
 
 def _warn(err, gains):

@@ -91,7 +91,7 @@ class Ride(object):
     """One calibrate -> run -> stop on an opened :class:`ev3bike.hal.interface.Hardware`."""
 
     def __init__(self, hw, gains, log_dir, time_limit_s="gains", stop_request=None,
-                 header_extra=()):
+                 header_extra=(), telemetry=None):
         self.hw = hw
         self.gains = gains
         self.log_dir = log_dir
@@ -100,6 +100,8 @@ class Ride(object):
         self.time_limit_s = m.time_limit_s if time_limit_s == "gains" else time_limit_s
         self.stop_request = stop_request or StopRequest()
         self.header_extra = list(header_extra)
+        #: an :class:`ev3bike.onboard.telemetry.Sender`: the log's lines also go there (docs/telemetry.md)
+        self.telemetry = telemetry
         ts = gains.sample_time_s
         self.ts = ts
         hwc = gains.hardware
@@ -161,7 +163,10 @@ class Ride(object):
         """Ride once; return :class:`RideResult`. Every motor is off when it returns or raises."""
         hw = self.hw
         try:
-            self.log = RideLog.create(self.log_dir, self._header())
+            if self.telemetry is not None:
+                self.log = self.telemetry.open_log(self.log_dir, self._header())
+            else:
+                self.log = RideLog.create(self.log_dir, self._header())
         except OSError as exc:      # before any motor moves
             raise UserError("log directory %s: %s" % (self.log_dir, exc.strerror or exc))
         # Bound once (benchmarks/cpu.py wraps it); the tick also flushes once a second of the ride's clock.

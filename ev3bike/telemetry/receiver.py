@@ -82,10 +82,16 @@ class RideCopy(object):
         self.end = None             # the brick's "# end:" text
         self.calibration = None
         self.closed = False
+        #: the header's ``# key: value`` lines (``backend``: ev3 or fake, ...)
+        self.meta = {}
         lines = header_text.splitlines(True)
         if lines and not lines[-1].endswith("\n"):
             lines[-1] += "\n"
         column_line = next((i for i, l in enumerate(lines) if not l.startswith("#")), len(lines))
+        for line in lines[:column_line]:
+            key, sep, value = line[1:].strip().partition(": ")
+            if sep:
+                self.meta.setdefault(key, value)
         note = comment_line("telemetry_copy", "brick log %s streamed from %s:%d, received by ev3bike watch "
                             "(ev3bike %s); lost datagrams are '# gap:' lines, never filled"
                             % (name, source[0], source[1], __version__))

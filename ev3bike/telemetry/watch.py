@@ -126,7 +126,8 @@ class Watch(object):
             rows = copy.rows[start:start + MAX_ROWS_PER_ANSWER]
             status.update(live=not copy.closed, phase=copy.phase, end=copy.end, copy=copy.path,
                           received=copy.received, lost=copy.lost, gaps=copy.gaps, late=copy.late,
-                          calibration=copy.calibration, source="%s:%d" % copy.source)
+                          calibration=copy.calibration, source="%s:%d" % copy.source,
+                          backend=copy.meta.get("backend"))
             return {"ride": copy.name, "columns": list(COLUMNS), "rows": rows,
                     "next": copy.first_row + start + len(rows), "gaps": copy.gap_ticks, "status": status}
 
