@@ -111,23 +111,36 @@ def telemetry_sender(address=None, listen=False):
 
 
 _SINK = r"""
-import socket, sys
+import socket, sys, time
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 21)
+s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
 s.bind(("127.0.0.1", 0))
+s.setblocking(False)
 print(s.getsockname()[1], flush=True)
 n = 0
 while True:
-    data = s.recv(65536)
-    if data == b"quit":
-        break
-    n += 1
-print(n, flush=True)
+    time.sleep(0.05)
+    try:
+        while True:
+            data = s.recv(65536)
+            if data == b"quit":
+                print(n, flush=True)
+                sys.exit(0)
+            n += 1
+    except BlockingIOError:
+        pass
 """
 
 
 class TelemetrySink(object):
-    """A watcher that reads every datagram, in its own process (its CPU is not the ride's)."""
+    """A watcher that reads every datagram, in its own process (its CPU is not the ride's).
+
+    It drains its socket every 50 ms instead of waiting in ``recv``: on loopback the
+    sender's own system call runs the receiving side too (the kernel delivers the datagram
+    in the sender's context), and waking a waiting receiver for each datagram would charge
+    the PC's work to the brick. The brick's datagrams leave by a network device; the PC
+    wakes its own watch.
+    """
 
     def __init__(self):
         self.proc = subprocess.Popen([sys.executable, "-c", _SINK], stdout=subprocess.PIPE, text=True)

@@ -181,7 +181,13 @@ class Sender(object):
     def rows(self, batch):
         """Send ``batch`` (formatted rows) if anyone listens, then empty it in place; poll requests now and then."""
         if self.dest is not None:
-            self._send("%s%d R\n%s" % (self.prefix, self.seq, "".join(batch)))
+            # _send inline: one Python call fewer per datagram
+            try:
+                self.sock.sendto(("%s%d R\n%s" % (self.prefix, self.seq, "".join(batch))).encode("ascii", "replace"),
+                                 self.dest)
+                self.sent += 1
+            except OSError:
+                self.dropped += 1
         self.seq += 1
         del batch[:]
         self.batches += 1

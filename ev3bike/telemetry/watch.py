@@ -102,6 +102,7 @@ class Watch(object):
         self.requests_sent = 0
         self.request_errors = 0
         self.stopping = False
+        self.strangers = 0
 
     @property
     def url(self):
@@ -192,6 +193,9 @@ class Watch(object):
                 return
             except OSError:
                 return      # an ICMP error for a request (the brick not there yet)
+            if self.brick is not None and addr[0] != self.brick[0]:
+                self.strangers += 1     # told the brick: nobody else writes files here
+                continue
             self.datagrams += 1
             self.last_datagram = time.monotonic()
             self.receiver.datagram(data, addr)

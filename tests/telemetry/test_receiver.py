@@ -109,6 +109,9 @@ def test_lost_datagrams_are_gaps_marked_with_their_ticks_never_filled(tmp_path):
         t for d in datagrams if _kind(d) == "R" and _seq(d) in lose
         for t in (int(l.split(b",")[0]) for l in d[0].split(b"\n")[1:] if l))
     assert comments[-1].startswith("# telemetry: received=%d lost=4 gaps=3" % (len(datagrams) - 1 - 4))
+    # the replay reads it too, with the brick's stop reason
+    from ev3bike.view import read_ride
+    assert read_ride(copy.path).stop_reason == "obstacle"
     # the lab reads it; its segments never run across a gap
     log = read_log(copy.path)
     segments = log.segments(min_len=2)

@@ -55,6 +55,7 @@ def test_the_watch_asks_receives_copies_and_serves(tmp_path):
             watch.stop()
             thread.join(10)
         sender.close()
+    assert watch.strangers == 0
     copy = watch.receiver.finished[0]
     assert copy.end == "reason=time_limit fault=0" and copy.lost == 0
     with open(log.path) as f:
@@ -82,3 +83,25 @@ def test_an_empty_brick_address_only_listens_and_a_taken_port_is_one_line(tmp_pa
             raise AssertionError("a taken port was accepted")
     finally:
         taken.close()
+
+
+def test_told_the_brick_the_watch_takes_datagrams_from_it_alone(tmp_path):
+    watch = Watch(str(tmp_path / "pc"), brick=("127.0.0.2", 48110), listen_port=0, http_port=0,
+                  listen_host="127.0.0.1")
+    thread = threading.Thread(target=watch.run, kwargs={"seconds": 60})
+    thread.start()
+    try:
+        other = Sender.open(fixed="127.0.0.1:%d" % watch.listen_port)     # from 127.0.0.1: not the brick
+        log = other.open_log(str(tmp_path / "brick"), [("backend", "fake")])
+        for k in range(50):
+            log.row(tuple([k, k * 10000, "run"] + [0] * (len(COLUMNS) - 3)))
+        log.close("end", "reason=time_limit fault=0")
+        other.close()
+        deadline = time.monotonic() + 10
+        while watch.strangers < other.sent and time.monotonic() < deadline:
+            time.sleep(0.05)
+    finally:
+        watch.stop()
+        thread.join(10)
+    assert watch.strangers == other.sent > 0 and watch.datagrams == 0
+    assert not (tmp_path / "pc").exists()
