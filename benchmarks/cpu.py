@@ -15,9 +15,13 @@ paused inside the world. Float formatting per log row counts the float values
 each log row formats (``csv.writer`` calls ``repr`` on each float); the onboard
 row is ``%d`` fields only. Counting runs (calls, floats) are separate from the
 timed runs, which carry only a phase-recording wrapper around the log row. The row cost itself is timed with ``timeit``.
-``--telemetry`` adds a third runtime to the interleaving: the same ride
+``--telemetry`` adds two runtimes to the interleaving: the same ride
 streaming every row (``ev3bike.onboard.telemetry``) to a loopback watcher that
-runs in its own process, so that only the brick's side is timed.
+runs in its own process, and the same again with the ``sendto`` replaced by a
+C built-in that does nothing (the Python side alone). On loopback the kernel
+delivers each datagram to the watcher's socket inside the sender's system
+call, so the first figure also holds receive-side work that on the brick
+happens on the PC; the system calls themselves are counted by ``syscalls.py``.
 Prints a table and a JSON line.
 """
 import argparse
@@ -59,8 +63,17 @@ def _wrap_create(cls, on_create):
     return undo
 
 
-def run_onboard(gains, profile=None, telemetry=None):
-    """One ride of the product; ``telemetry``: a ``HOST:PORT`` the ride streams its rows to."""
+class _NoSocket(object):
+    """A socket whose ``sendto`` is a C built-in that does nothing (no system call, no Python frame)."""
+    sendto = staticmethod(slice)
+
+    def close(self):
+        pass
+
+
+def run_onboard(gains, profile=None, telemetry=None, no_send=False):
+    """One ride of the product; ``telemetry``: a ``HOST:PORT`` the ride streams its rows to;
+    ``no_send``: everything of the telemetry but the ``sendto`` system call itself."""
     work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
     root = os.path.join(work, "sys")
     _tree, world = _rig.make_world(root, gains.hardware)
@@ -112,6 +125,9 @@ def run_onboard(gains, profile=None, telemetry=None):
         ride.run = run
 
     sender = _rig.telemetry_sender(telemetry)
+    if no_send:
+        sender.sock.close()
+        sender.sock = _NoSocket()
     result, _hw = _rig.onboard_ride(root, gains, clock, os.path.join(work, "logs"), before_ride=before,
                                     telemetry=sender)
     world.close()
@@ -232,7 +248,7 @@ def main(argv=None):
     run_onboard(gains)              # warm-up: imports, caches
     if sink:
         run_onboard(gains, telemetry=sink.address)
-    on, base, on_run, starts, on_tm, on_tm_run = [], [], [], [], [], []
+    on, base, on_run, starts, on_tm, on_tm_run, on_py = [], [], [], [], [], [], []
     ticks = None
     for _ in range(args.repeat):
         r = run_onboard(gains)
@@ -243,6 +259,8 @@ def main(argv=None):
             t = run_onboard(gains, telemetry=sink.address)
             on_tm.append(t["cpu_s"] / t["n"])
             on_tm_run.append(t["by_phase"]["run"][0])
+            p = run_onboard(gains, telemetry=sink.address, no_send=True)
+            on_py.append(p["cpu_s"] / p["n"])
         b = run_baseline(gains, ticks)
         base.append(b["cpu_s"] / b["n"])
         starts.append(start_cpu_s())
@@ -283,6 +301,8 @@ def main(argv=None):
             "telemetry_cpu_us_per_tick": tm_us, "telemetry_over_baseline": tm_us / base_us,
             "telemetry_run_phase_cpu_us_per_tick": tm_run_us, "telemetry_run_phase_over_baseline": tm_run_us / base_us,
             "telemetry_cpu_us_all": [x * 1e6 for x in on_tm],
+            "telemetry_no_send_cpu_us_per_tick": statistics.median(on_py) * 1e6,
+            "telemetry_no_send_cpu_us_all": [x * 1e6 for x in on_py],
             "telemetry_py_calls_per_tick": prof_tm.calls / float(r_tm["ticks"]),
             "telemetry_c_calls_per_tick": prof_tm.c_calls / float(r_tm["ticks"]),
             "telemetry_datagrams_received": sink.close()})
@@ -301,6 +321,8 @@ def main(argv=None):
               % (figures["telemetry_cpu_us_per_tick"], figures["telemetry_over_baseline"],
                  1 / figures["telemetry_over_baseline"], figures["telemetry_run_phase_cpu_us_per_tick"],
                  1 / figures["telemetry_run_phase_over_baseline"], figures["telemetry_cpu_us_per_tick"] - on_us))
+        print("  telemetry without the sendto itself  %7.1f us: %+.1f us per tick against off (the Python side)"
+              % (figures["telemetry_no_send_cpu_us_per_tick"], figures["telemetry_no_send_cpu_us_per_tick"] - on_us))
         print("  telemetry: Python calls per tick %.2f, C calls %.2f (off: %.2f, %.2f); %d datagrams received"
               % (figures["telemetry_py_calls_per_tick"], figures["telemetry_c_calls_per_tick"],
                  figures["onboard_py_calls_per_tick"], figures["onboard_c_calls_per_tick"],

@@ -5,7 +5,9 @@ brick sends the very lines its log writer makes (:class:`StreamingLog` reuses
 each formatted row: nothing is formatted twice) to one PC, as UDP datagrams on
 whatever link the brick has (USB, Wi-Fi, Bluetooth PAN).
 
-**Cost on the tick.** Rows are batched :data:`ROWS_PER_PACKET` to a datagram,
+**Cost on the tick.** A tick costs what the plain log's costs (the datagrams
+take their rows from the log's own buffer); rows are batched
+:data:`ROWS_PER_PACKET` to a datagram,
 one ``sendto`` on a non-blocking socket; requests from a PC are read with one
 ``recvfrom`` every :data:`POLL_EVERY_PACKETS` batches (about once a second).
 That is 1/12 + 1/96 = 0.094 system calls per tick at most (the budget is one
@@ -238,35 +240,61 @@ class Sender(object):
 class StreamingLog(RideLog):
     """A :class:`RideLog` whose rows and comment lines also go to a :class:`Sender`.
 
-    The row is formatted once (``ROW_FORMAT % values``); the same string goes to
-    the file's buffer and to the datagram's batch. The file is written as by
-    :class:`RideLog`, whatever the network does.
+    The row is formatted once (``ROW_FORMAT % values``) into the file's buffer
+    (:attr:`rows`), and the datagrams take their rows from there: a tick costs
+    what a plain log's tick costs (one append, one ``len``, one compare), and
+    the work of a datagram comes every :data:`ROWS_PER_PACKET` rows. The file is
+    written as by :class:`RideLog`, whatever the network does.
     """
 
     sender = None
 
     def __init__(self, path, raw, flush_every=100):
         RideLog.__init__(self, path, raw, flush_every)
-        self.batch = []
+        #: rows of :attr:`rows` already in a datagram
+        self.given = 0
+        #: rows written to the file by a flush but in no datagram yet (fewer than a datagram's)
+        self.carry = []
+        #: ``len(rows)`` at which :meth:`row` has something to do: a datagram is full, or the buffer
+        self.mark = min(ROWS_PER_PACKET, flush_every)
 
     def row(self, values):
-        line = ROW_FORMAT % values
         rows = self.rows
-        rows.append(line)
-        batch = self.batch
-        batch.append(line)
-        if len(batch) >= ROWS_PER_PACKET:
+        rows.append(ROW_FORMAT % values)
+        if len(rows) >= self.mark:
+            self._due()
+
+    def _due(self):
+        rows = self.rows
+        start = self.given
+        need = ROWS_PER_PACKET - len(self.carry)
+        if len(rows) - start >= need:
+            batch = self.carry + rows[start:start + need]
+            self.carry = []
+            self.given = start + need
             self.sender.rows(batch)
         if len(rows) >= self.flush_every:
             self.flush()
+        else:
+            self.mark = min(self.given + ROWS_PER_PACKET - len(self.carry), self.flush_every)
+
+    def flush(self):
+        rows = self.rows
+        if self.given < len(rows):
+            self.carry.extend(rows[self.given:])
+        self.given = 0
+        RideLog.flush(self)
+        self.mark = min(ROWS_PER_PACKET - len(self.carry), self.flush_every)
 
     def write_comment(self, line):
-        # the file first: what the network does must never cost the SD card a line
+        # the file first (its flush keeps the rows no datagram has had in carry): what the
+        # network does must never cost the SD card a line
         RideLog.write_comment(self, line)
-        sender = self.sender
+        batch, self.carry = self.carry, []
+        self.mark = min(ROWS_PER_PACKET, self.flush_every)
         try:
-            if self.batch:
-                sender.rows(self.batch)     # the rows before the comment go first
-            sender.comment(line)
+            if batch:
+                self.sender.rows(batch)     # the rows before the comment go first
+            self.sender.comment(line)
         except Exception:
-            del self.batch[:]
+            pass

@@ -176,3 +176,24 @@ def test_the_addresses_are_checked_before_the_ride():
             parse_address(bad)
     with pytest.raises(UserError, match="cannot resolve"):
         Sender.open(fixed="no-such-host.invalid:48111")
+
+
+def test_flushes_at_any_row_leave_the_datagrams_whole(tmp_path):
+    """The ride also flushes on its clock (once a second, any row count): the rows a flush
+    wrote before a datagram was full go in the next one, in order, none twice."""
+    pc = _pc_socket()
+    sender = Sender.open(fixed="127.0.0.1:%d" % pc.getsockname()[1])
+    log = sender.open_log(str(tmp_path / "logs"), [("backend", "fake")], flush_every=50)
+    for k in range(500):
+        log.row(_row(k))
+        if k % 37 == 36:
+            log.flush()
+    log.close("end", "reason=time_limit")
+    got = [_split(d) for d in _drain(pc)]
+    rows = [g for g in got if g[2] == "R"]
+    assert [len(g[3].splitlines()) for g in rows] == [12] * 41 + [8]
+    assert [int(l.split(",")[0]) for g in rows for l in g[3].splitlines()] == list(range(500))
+    with open(log.path) as f:
+        assert f.read() == log.header_text + "".join(g[3] for g in got[1:])
+    sender.close()
+    pc.close()
