@@ -9,7 +9,7 @@ provenance:                       # where these numbers came from (the brick doe
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
   params_sha256: "8306c770d6b280f9eedaed6fe8e94eab2f2651730c01bd0cf45f9166908d76c6" # SHA-256 of the parameters file's bytes
-  date: "2026-12-15T20:20:42Z"    # UTC, when this file was written
+  date: "2026-12-15T20:29:50Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [10.0, 0.0, 0.0, 0.0]
@@ -26,6 +26,7 @@ provenance:                       # where these numbers came from (the brick doe
   latency_s: 0.002                # s, sensor read -> duty write the design assumes (docs/design.md)
   duty_change_weight: 0.12        # per-tick weight on (u[k] - u[k-1])^2
   forced: false                   # true: written with --force despite a failed stability check
+  model_sha256: "dbbcf51f522662aace2e4afe7e9b98dc81679773023dd952935fa22588f47b5e" # of output_matrix and each Ad, Bd: the brick refuses a hand edit of them
 sample_time_s: 0.01               # s, the control period the gains are designed for
 controller: {kind: lqr_delay}     # the law: u = -K x - K_u u_prev (latency-augmented; docs/gains.md)
 output_matrix:                    # y = C x, y = [steer rad, gyro rad/s] (gyro gain 0.985)

@@ -9,7 +9,7 @@ provenance:                       # where these numbers came from (the brick doe
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
   params_sha256: "8306c770d6b280f9eedaed6fe8e94eab2f2651730c01bd0cf45f9166908d76c6" # SHA-256 of the parameters file's bytes
-  date: "2026-12-15T20:20:46Z"    # UTC, when this file was written
+  date: "2026-12-15T20:30:03Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [10.0, 0.0, 0.0, 0.0]
@@ -24,6 +24,7 @@ provenance:                       # where these numbers came from (the brick doe
     - [1.0e-07, 0.0]
     - [0.0, 5.0e-05]
   forced: false                   # true: written with --force despite a failed stability check
+  model_sha256: "94d683db936b695fa932c445e156665a659f892a5f70aeb10d275daf37908420" # of output_matrix and each Ad, Bd: the brick refuses a hand edit of them
 sample_time_s: 0.01               # s, the control period the gains are designed for
 controller: {kind: lqr}           # the law: u = -K x (thesis 3.1; docs/gains.md)
 output_matrix:                    # y = C x, y = [steer rad, gyro rad/s] (gyro gain 0.985)

@@ -162,6 +162,8 @@ def render_gains(schedule, command=None, forced=False, date=None):
                 "per-tick weight on (u[k] - u[k-1])^2"))
     w(_line("  forced: %s" % ("true" if forced else "false"),
             "true: written with --force despite a failed stability check"))
+    w(_line("  model_sha256: %s" % _quoted(design_model_digest(schedule)),
+            "of output_matrix and each Ad, Bd: the brick refuses a hand edit of them"))
     w(_line("sample_time_s: %s" % yaml_float(s.sample_time_s), "s, the control period the gains are designed for"))
     w(_line("controller: {kind: %s}" % s.kind, {
         "lqr": "the law: u = -K x (thesis 3.1; docs/gains.md)",
@@ -203,6 +205,15 @@ def render_gains(schedule, command=None, forced=False, date=None):
     w(HARDWARE_DEFAULTS)
     w(EXCITATION_DEFAULT)
     return "".join(out)
+
+
+def design_model_digest(schedule):
+    """``provenance.model_sha256`` of the numbers this writer writes (ev3bike.onboard.gains.model_digest)."""
+    from ev3bike.onboard.gains import model_digest
+    lqr_delay = schedule.settings.kind == "lqr_delay"
+    entries = [dict(speed_mps=d.speed_mps, Ad=d.Ad.tolist(), Bd=d.Bd.ravel().tolist(),
+                    Bd_prev=d.Bd_prev.ravel().tolist() if lqr_delay else None) for d in schedule.designs]
+    return model_digest(schedule.designs[0].C.tolist(), entries)
 
 
 def write_gains(path, schedule, command=None, force=False, date=None):

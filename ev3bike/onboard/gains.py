@@ -396,6 +396,56 @@ def _excitation(value, sample_time_s, source):
     raise ConfigError("excitation.kind", "expected none, prbs or chirp, got %r" % (kind,), source)
 
 
+#: The matrices of the estimator's model, per schedule entry (with output_matrix), that
+#: ``provenance.model_sha256`` covers. K and L are the controller's and the estimator's gains: a
+#: hand edit of those is tuning, and the loop check sees what it does.
+MODEL_KEYS = ("Ad", "Bd", "Bd_prev")
+
+
+def model_digest(output_matrix, entries):
+    """SHA-256 (hex) of the estimator's model: ``output_matrix`` and each entry's speed, Ad, Bd
+    (and Bd_prev where the law has it), every number as ``repr(float(x))``.
+
+    ``entries``: mappings or :class:`ScheduleEntry` objects, in file order. The design tool
+    writes it as ``provenance.model_sha256`` from the numbers it writes; the loader recomputes
+    it from the numbers it read (``repr`` of a float round-trips exactly, on Python 3.5 too).
+    """
+    def flat(value):
+        if isinstance(value, (list, tuple)):
+            for v in value:
+                for x in flat(v):
+                    yield x
+        else:
+            yield repr(float(value))
+    parts = ["C:" + ",".join(flat(output_matrix))]
+    for e in entries:
+        get = e.get if isinstance(e, dict) else lambda name, default=None, e=e: getattr(e, name, default)
+        parts.append("v:" + repr(float(get("speed_mps"))))
+        for name in MODEL_KEYS:
+            value = get(name, None)
+            if value is not None:
+                parts.append(name + ":" + ",".join(flat(value)))
+    return hashlib.sha256(";".join(parts).encode("ascii")).hexdigest()
+
+
+def _check_model(provenance, output_matrix, schedule, source):
+    """Refuse a file whose estimator model was edited away from the design's (docs/gains.md).
+
+    The loop check uses the file's own matrices, so an edited ``output_matrix`` (a sensor that
+    is not the bike's) passes it and the bike falls: the design's hash says so first. A file
+    without the hash (hand-made, or its hash deleted to ride an edit on purpose) gets a warning.
+    """
+    recorded = provenance.get("model_sha256")
+    if recorded is None:
+        return ["provenance.model_sha256 is absent: output_matrix, Ad and Bd are not checked "
+                "against the design (regenerate with ev3bike design to check them)"]
+    if model_digest(output_matrix, schedule) != recorded:
+        raise ConfigError("provenance.model_sha256", "output_matrix or a schedule entry's Ad/Bd differs from "
+                          "the design's: a hand edit changed the estimator's model away from the bike's; "
+                          "regenerate with ev3bike design, or delete model_sha256 to ride it anyway", source)
+    return []
+
+
 def parse_gains(data, source=None):
     """Validate the already-parsed YAML document ``data``; return :class:`Gains`."""
     if not isinstance(data, dict):
@@ -424,6 +474,7 @@ def parse_gains(data, source=None):
                                       e.closed_loop_max_abs_eig, e.speed_mps), source)
             warnings.append("%s = %g: unstable closed loop (forced)" % (key, e.closed_loop_max_abs_eig))
     warnings += check_stability(schedule, output_matrix, forced, source)
+    warnings += _check_model(provenance, output_matrix, schedule, source)
     return Gains(
         path=source,
         sha256=None,

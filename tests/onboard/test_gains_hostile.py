@@ -125,3 +125,20 @@ def test_resident_mode_survives_reloading_an_alias_bomb(tmp_path, gains_doc):
     assert out.getvalue().count("stopped: obstacle") == 2
     lines = [line for line in err.getvalue().strip().splitlines() if "error" in line]
     assert len(lines) == 1 and "expands to more than" in lines[0] and "fix it and press Enter again" in lines[0]
+
+
+def test_an_edited_output_matrix_is_refused_and_a_deleted_hash_warns(tmp_path):
+    """Row 0 of output_matrix edited to [0, 0.1, 0, 0] passed the loop check (the file's own
+    matrices) and the bike fell at 4 s; the design's model_sha256 catches it (docs/gains.md)."""
+    assert "model_sha256:" in GOOD and "\n  - [0.0, 1.0, 0.0, 0.0]" in GOOD
+    edited = GOOD.replace("\n  - [0.0, 1.0, 0.0, 0.0]", "\n  - [0.0, 0.1, 0.0, 0.0]", 1)
+    path = tmp_path / "g.yaml"
+    path.write_text(edited)
+    exc = refusal(str(path))
+    assert exc.key == "provenance.model_sha256" and "output_matrix" in exc.problem
+    unhashed = "\n".join(line for line in edited.splitlines() if "model_sha256:" not in line) + "\n"
+    path.write_text(unhashed)
+    g = load_gains(str(path))
+    assert g.output_matrix[0] == [0.0, 0.1, 0.0, 0.0]
+    assert any("model_sha256 is absent" in w for w in g.warnings)
+    assert load_gains(DEFAULT_GAINS).warnings == []          # the shipped file carries its hash
