@@ -18,6 +18,7 @@ complete row.
 Python 3.5, standard library only.
 """
 import os
+import re
 import time
 
 FORMAT = "ev3bike-log/1"
@@ -89,6 +90,34 @@ def markdown_table():
 def _clean(text):
     """One line of header text: no newline may end the comment early."""
     return str(text).replace("\r", " ").replace("\n", " ")
+
+
+def _quoted(value):
+    text = str(value)
+    if text and not any(c.isspace() or c in '"\\=' for c in text):
+        return text
+    return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+
+def pairs(items):
+    """``key=value`` pairs for a header line; a value with a space, quote, ``=`` or nothing is
+    quoted (``params="my bike.yaml"``, backslash escapes), so :func:`parse_pairs` reads it back whole."""
+    return " ".join("%s=%s" % (key, _quoted(value)) for key, value in items)
+
+
+_PAIR = re.compile(r'([A-Za-z_][\w.-]*)=("(?:[^"\\]|\\.)*"|\S*)')
+_ESCAPE = re.compile(r"\\(.)")
+
+
+def parse_pairs(text):
+    """``{"params": "my bike.yaml", ...}`` from a header line written by :func:`pairs` (or older,
+    unquoted ones)."""
+    out = {}
+    for key, value in _PAIR.findall(text or ""):
+        if len(value) >= 2 and value[0] == value[-1] == '"':
+            value = _ESCAPE.sub(r"\1", value[1:-1])
+        out[key] = value
+    return out
 
 
 def comment_line(key, text):

@@ -64,7 +64,7 @@ from ev3bike.onboard.excitation import NoExcitation, make_excitation
 from ev3bike.onboard.forkcentring import CENTRE_BAND_DEG, ForkCentring
 from ev3bike.onboard.gains import Plain
 from ev3bike.onboard.kickstand import DOWN, LOWERING, RAISING, Kickstand
-from ev3bike.onboard.log import RideLog
+from ev3bike.onboard.log import RideLog, pairs
 from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, SLOT_FREE, RateKeeper
 from ev3bike.onboard.speedmeter import SpeedMeter
 
@@ -149,11 +149,11 @@ class Ride(object):
                 continue
             head.append(("backend." + str(key), described[key]))
         head += [("gains", g.path), ("gains_sha256", g.sha256),
-                 ("gains_provenance", " ".join("%s=%s" % (k, g.provenance[k])
-                                               for k in sorted(g.provenance)
-                                               if not isinstance(g.provenance[k], (list, dict)))),
+                 # quoted where a value has a space (params="my bike.yaml"): log.parse_pairs reads it back
+                 ("gains_provenance", pairs((k, g.provenance[k]) for k in sorted(g.provenance)
+                                            if not isinstance(g.provenance[k], (list, dict)))),
                  ("sample_time_s", repr(self.ts)),
-                 ("excitation", " ".join("%s=%s" % (k, g.excitation[k]) for k in sorted(g.excitation))),
+                 ("excitation", pairs((k, g.excitation[k]) for k in sorted(g.excitation))),
                  ("time_limit_s", repr(self.time_limit_s)),
                  ("start", time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()))]
         return head + self.header_extra

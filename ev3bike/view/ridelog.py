@@ -8,24 +8,23 @@ only decorates with (``drive_deg``, ``kick_deg``, ...) as zero when an older log
 lacks them, and splits the ``key=value`` pairs of the ``# end:`` and
 ``# calibration:`` lines. Nothing here changes the file or the lab's object.
 """
-import re
 
 import numpy as np
 
 from ev3bike.errors import ConfigError, UserError
 from ev3bike.lab.logs import RideLog, read_log
+from ev3bike.onboard.log import parse_pairs
 
 #: Columns the replay needs beyond the lab's ``REQUIRED`` (the estimator's angles).
 NEEDED = ("theta_urad", "delta_urad")
 #: Columns the replay draws when present (missing ones read as zero; ``missing`` names them).
 OPTIONAL = ("delta_dot_uradps", "drive_deg", "kick_deg", "drive_pct", "kick_pct", "steer_cut")
 
-_KEY_VALUE = re.compile(r"([A-Za-z_][\w.-]*)=(\"[^\"]*\"|\S*)")
-
 
 def key_values(text):
-    """``{"reason": "obstacle", ...}`` from ``reason=obstacle fault=0 ...`` (quotes removed)."""
-    return {k: v.strip('"') for k, v in _KEY_VALUE.findall(text or "")}
+    """``{"reason": "obstacle", ...}`` from ``reason=obstacle fault=0 ...``: the log writer's own
+    reader (:func:`ev3bike.onboard.log.parse_pairs`: quoted values, with spaces, come back whole)."""
+    return parse_pairs(text)
 
 
 class Ride(object):
