@@ -72,14 +72,16 @@ def _log_phases(path):
     return [row[col] for row in lines[1:]]
 
 
-def ride(kind, gains, work, parts=False, python=None, ticks=None):
-    """One ride on the emulated brick; returns the analysed figures (see :func:`analyse`)."""
+def ride(kind, gains, work, parts=False, python=None, ticks=None, extra=()):
+    """One ride on the emulated brick; returns the analysed figures (see :func:`analyse`).
+
+    ``extra``: more options of ``python3 -m ev3bike`` (onboard only), e.g. ``--telemetry``."""
     d = tempfile.mkdtemp(dir=work)
     tree, world = _world(os.path.join(d, "sys"), gains)
     if kind == "onboard":
         logs = os.path.join(d, "logs")
         args = ["onboard", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
-                "--log-dir", logs, "--gains", GAINS]
+                "--log-dir", logs, "--gains", GAINS] + list(extra)
     else:
         log = os.path.join(d, "baseline.csv")
         args = ["baseline", tree.root, GAINS, str(ticks), log]
@@ -253,6 +255,9 @@ def main(argv=None):
                         help="comma-separated host CPythons for the version adjustment ('' for none; "
                              "default: pyenv's 3.6.15 and 3.11.7 where present)")
     parser.add_argument("--no-parts", action="store_true", help="skip the marked rides (parts of a tick)")
+    parser.add_argument("--telemetry", action="store_true",
+                        help="also ride with --telemetry to a loopback watcher (docs/telemetry.md): the "
+                             "instructions the stream adds to a tick (its sendto's kernel work is the host's)")
     args = parser.parse_args(argv)
     why = emulated.missing()
     if why:
@@ -266,6 +271,15 @@ def main(argv=None):
         n_ticks = onboard["ticks_measured"] + 2
         baseline = ride("baseline", gains, work, ticks=n_ticks)
         figures["onboard"], figures["baseline"] = onboard, baseline
+        if args.telemetry:
+            sys.path.insert(0, HERE)
+            import _rig
+            sink = _rig.TelemetrySink()
+            try:
+                figures["onboard_telemetry"] = ride("onboard", gains, work,
+                                                    extra=["--telemetry", sink.address])
+            finally:
+                figures["onboard_telemetry"]["datagrams_received"] = sink.close()
         if not args.no_parts:
             figures["onboard_parts"] = ride("onboard", gains, work, parts=True)
             figures["baseline_parts"] = ride("baseline", gains, work, parts=True, ticks=n_ticks)
@@ -322,6 +336,14 @@ def report(fig):
     print("goal: run-phase tick %.2f ms at CPI %.1f (goal < %.0f ms): %s; ratio %.3f (goal <= %.2f): %s"
           % (run_ms, GOAL_CPI, GOAL_MS, "met" if run_ms < GOAL_MS else "NOT met",
              ratio_run, GOAL_RATIO, "met" if ratio_run <= GOAL_RATIO else "NOT met"))
+    tm = fig.get("onboard_telemetry")
+    if tm:
+        print("with telemetry streaming (%d datagrams received): instructions per tick, whole ride %.0f (%+.0f), "
+              "run phase %.0f (%+.0f); onboard / baseline: whole ride 1/%.1f, run phase 1/%.1f (goal <= 0.20: %s)"
+              % (tm["datagrams_received"], tm["whole"]["mean"], tm["whole"]["mean"] - on["whole"]["mean"],
+                 tm["phases"]["run"]["mean"], tm["phases"]["run"]["mean"] - run["mean"],
+                 base["whole"]["mean"] / tm["whole"]["mean"], base["whole"]["mean"] / tm["phases"]["run"]["mean"],
+                 "met" if tm["phases"]["run"]["mean"] / base["whole"]["mean"] <= GOAL_RATIO else "NOT met"))
     for key in ("onboard_parts", "baseline_parts"):
         if key not in fig:
             continue
