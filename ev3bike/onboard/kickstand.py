@@ -31,6 +31,9 @@ class Kickstand(object):
         self.up_deg = up_deg
         self.pct = pct
         self.stall_ticks = stall_ticks
+        #: called as ``listener(off_ground)`` when the foot leaves the ground (True) or is back
+        #: on it (False): the ride counts its balancing time there, not in every tick
+        self.listener = None
         self.reset()
 
     def reset(self):
@@ -56,6 +59,8 @@ class Kickstand(object):
         foot clear of the ground): duty 0 would leave it driven at PWM 0, which is
         neither held nor free (``Hardware.stop_motor``). ``cmd`` logs it as 0.
         """
+        if self.state == DOWN and state != DOWN and self.listener is not None:
+            self.listener(True)
         self.state = state
         self.change_tick = k
         if state == RAISING:
@@ -84,6 +89,8 @@ class Kickstand(object):
         if self.state == LOWERING and (stalled or grounded):
             self.state = DOWN
             self.settled_tick = k
+            if self.listener is not None:
+                self.listener(False)
         elif self.state == RAISING and (deg - self.zero >= self.up_deg or stalled):
             self.go(UP, k)
 

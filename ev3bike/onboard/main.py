@@ -309,6 +309,11 @@ def summary(result, simulated_clock=False):
     if cal and cal.get("ok"):
         lines.append("calibration: gyro offset %.2f deg/s, kickstand zero %d deg"
                      % (cal["gyro_offset_dps"], cal["kick_zero_deg"]))
+    balancing = getattr(result, "balancing_s", None)
+    if balancing:
+        lines.append("balancing %.2f s (kickstand up), mean speed %.3f m/s" % (balancing, result.balancing_mps))
+    elif balancing is not None:
+        lines.append("balancing 0 s: the kickstand never lifted")
     lines.append("peak |lean| %.1f deg, peak |steer| %.1f deg" % (result.peak_lean_deg, result.peak_steer_deg))
     loop = result.loop
     if simulated_clock:
@@ -316,6 +321,8 @@ def summary(result, simulated_clock=False):
     else:
         lines.append("ticks %d, overruns %d, max late %.1f ms, mean tick %.2f ms" % (
             loop["ticks"], loop["overruns"], loop["max_late_us"] / 1000.0, loop["mean_duration_us"] / 1000.0))
+    if getattr(result, "gains_path", None):
+        lines.append("gains: %s" % result.gains_path)
     lines.append("log: %s" % result.log_path)
     return lines
 

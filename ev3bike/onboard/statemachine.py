@@ -84,7 +84,9 @@ class StopRequest(object):
 
 class RideResult(Plain):
     """What a ride did: ``reason``, ``fault`` (bool), ``duration_s``, ``peak_lean_deg``,
-    ``peak_steer_deg``, ``log_path``, ``calibration`` (dict or None), ``loop`` (dict)."""
+    ``peak_steer_deg``, ``log_path``, ``calibration`` (dict or None), ``loop`` (dict),
+    ``balancing_s`` (time with the kickstand off the ground), ``balancing_mps`` (the mean
+    speed over it, from the drive encoder; None when it never lifted), ``gains_path``."""
 
 
 class Ride(object):
@@ -118,6 +120,7 @@ class Ride(object):
         self.obstacle_mm = int(round(m.obstacle_cm * 10.0))
         self.fall_rad = m.fall_lean_deg * _RAD_PER_DEG
         self.kick = Kickstand(hw, m.kick_up_deg, m.kick_down_pct, m.kick_stall_ticks)
+        self.kick.listener = self._foot
         self.fork = ForkCentring(self.gear)
         self.speed = SpeedMeter(hwc["drive"]["wheel_radius_m"])
         self.estimator = KalmanPredictor(gains.schedule, gains.output_matrix)
@@ -191,6 +194,10 @@ class Ride(object):
         self.battery_mv = 0
         self.peak_theta_urad = 0
         self.peak_steer_deg = 0
+        self.t_us = 0
+        self.balance_us = 0
+        self.balance_deg = 0
+        self._lifted = None         # (t_us, drive deg) when the foot left the ground
         self.phase_us = 0
         self.stop_from_pct = 0
         self.t_us = 0
@@ -463,7 +470,20 @@ class Ride(object):
         except Exception:
             pass
 
+    def _foot(self, off_ground):
+        """The kickstand's foot left the ground or is back on it: balancing begins or ends."""
+        if off_ground:
+            self._lifted = (self.t_us, self.speed.deg)
+        elif self._lifted is not None:
+            t0, deg0 = self._lifted
+            self.balance_us += self.t_us - t0
+            self.balance_deg += self.speed.deg - deg0
+            self._lifted = None
+
     def _result(self):
+        if self._lifted is not None:        # it ended off the ground (a fall, a signal)
+            self._foot(False)
+        balance_s = self.balance_us * 1e-6
         keeper = self.keeper
         duration = (keeper.t_start - keeper.t0) if keeper.t_start is not None else 0.0
         return RideResult(
@@ -472,6 +492,8 @@ class Ride(object):
             peak_lean_deg=self.peak_theta_urad * 1e-6 / _RAD_PER_DEG,
             peak_steer_deg=self.peak_steer_deg / self.gear,
             log_path=self.log.path if self.log else None,
-            calibration=self.calibration, loop=keeper.stats())
+            calibration=self.calibration, loop=keeper.stats(),
+            balancing_s=balance_s, gains_path=self.gains.path,
+            balancing_mps=self.balance_deg * self.speed.m_per_deg / balance_s if balance_s > 0 else None)
 
 

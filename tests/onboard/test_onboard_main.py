@@ -369,3 +369,27 @@ def test_a_closed_stdin_ends_the_program_after_the_ride_without_a_traceback(tmp_
                           cwd=str(tmp_path), timeout=120)
     assert done.returncode == 0 and "Traceback" not in done.stderr, done.stderr
     assert done.stdout.count("stopped: time_limit") == 1
+
+
+def test_the_summary_says_how_long_and_how_fast_it_balanced_and_which_gains(tmp_path):
+    # python3 -m ev3bike --once on the simulated bike: the summary's balancing time and mean speed
+    # are those of the logged ticks with the kickstand up; the gains file is named
+    import glob
+    import io
+    import re
+    import numpy as np
+    from ev3bike.lab.logs import read_log
+    from ev3bike.onboard.main import main
+    out = io.StringIO()
+    assert main(["--once", "--backend", "fake", "--seed", "2", "--log-dir", str(tmp_path)], stdin=io.StringIO(),
+                out=out, err=io.StringIO()) == 0
+    text = out.getvalue()
+    m = re.search(r"balancing ([\d.]+) s \(kickstand up\), mean speed ([\d.]+) m/s", text)
+    assert m, text
+    log = read_log(glob.glob(str(tmp_path / "ride-*.csv"))[0])
+    up = (log["kick_up"] == 1) & (log.phase != "calibrate")     # calibrating, the stand is being pressed down
+    assert float(m.group(1)) == pytest.approx(up.sum() * 0.01, abs=0.02)
+    assert float(m.group(2)) == pytest.approx(np.mean(log["speed_mmps"][up]) / 1000.0, rel=0.05)
+    ride = float(re.search(r"ride: ([\d.]+) s", text).group(1))
+    assert float(m.group(1)) < ride - 3.0           # calibration (3 s) and the stop are not balancing
+    assert re.search(r"^gains: .*gains/default\.yaml$", text, re.M)
