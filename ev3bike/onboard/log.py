@@ -58,6 +58,10 @@ COLUMN_TABLE = (
                           "writes; not the row's formatting nor the flush)"),
     ("late_us", "us", "how late the tick started against its deadline"),
     ("overruns", "-", "cumulative count of ticks whose work ended after the next deadline"),
+    ("steer_latency_us", "us", "when this tick's steer duty was written, from the tick's start (its first act "
+                               "is the gyro read): the moment `set_steer_pct` returned; -1 when no steer duty "
+                               "was written (calibration, the motor stopped: cut, idle on the kickstand, after "
+                               "an emergency)"),
 )
 
 #: The names alone, in file order.

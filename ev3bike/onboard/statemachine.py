@@ -29,13 +29,22 @@ stand first (:mod:`.forkcentring`), and a fork not straight for ``LIFT_WAIT_US``
 while the bike is fast enough ends the ride at once (drive cut, as at an
 obstacle), stop reason ``steer_not_straight`` (a fault, exit status 1).
 
-**stop**, controlled (obstacle, time limit): the kickstand goes down and the
-steer keeps balancing until the kickstand is on the ground; then every motor
-is off. At the time limit the drive duty ramps to zero over ``stop_ramp_s``;
-at an obstacle it is cut at once (duty 0, the motor coasting down in
-run-direct until ``stop_all`` applies its stop action): seen at ``obstacle_cm``
-(40 cm), a 1 s ramp plus the drive's lag would roll the bike about 0.4 m, into
-the obstacle.
+**stop**, controlled (obstacle, time limit, the Back button): the kickstand goes
+down and the steer keeps balancing until the kickstand is on the ground; then
+every motor is off. At the time limit and on Back the drive duty ramps to zero
+over ``stop_ramp_s``; at an obstacle it is cut at once (stopped with ``brake``):
+seen at ``obstacle_cm`` (40 cm), a 1 s ramp plus the drive's lag would roll the
+bike about 0.4 m, into the obstacle. Back while calibrating ends the ride before
+the drive starts.
+
+Every "off" is a stop action, never duty 0 (on ev3dev duty 0 drives the motor at
+PWM 0, ``Hardware.stop_motor``), taken once when its state begins: the steer
+``coast`` when cut, idle on the kickstand or in an emergency; the drive
+``brake``; the kickstand ``hold`` when up (:mod:`.kickstand`).
+
+Each row's ``steer_latency_us`` is the time from the tick's start (the gyro read
+is its first act) to the end of the steer write: one clock read and three float
+operations, only when a duty is written.
 **stop**, emergency (a fall: ``|theta| > fall_lean_deg`` with the kickstand
 up; a non-finite estimate; ``overrun_limit`` overruns in a row; SIGINT,
 SIGTERM, SIGHUP or SIGQUIT; a failed calibration): steer and drive off at once, the kickstand
@@ -71,7 +80,13 @@ from ev3bike.onboard.speedmeter import SpeedMeter
 CALIBRATE, RUN, STOP = "calibrate", "run", "stop"
 
 #: Stop reasons that are not faults (exit status 0).
-NORMAL_REASONS = ("obstacle", "time_limit")
+NORMAL_REASONS = ("obstacle", "time_limit", "back")
+
+#: The stop request of the Back button (ev3bike.onboard.buttons): a controlled stop, not an emergency.
+BACK = "back"
+#: How a motor that is off is stopped (Hardware.stop_motor): duty 0 in run-direct is not off.
+#: The steer coasts (an idle or cut steer must not fight the fork), the drive brakes (stop rolling).
+COAST, BRAKE = "coast", "brake"
 
 _RAD_PER_DEG = math.pi / 180.0
 
@@ -137,7 +152,10 @@ class Ride(object):
     # -- helpers that write only on change (a sysfs write costs ~1 ms) ------
     def _drive(self, pct):
         if pct != self.drive_pct:
-            self.hw.set_drive_pct(pct)
+            if pct:
+                self.hw.set_drive_pct(pct)
+            else:
+                self.hw.stop_motor("drive", BRAKE)     # off: the bike stops rolling (duty 0 is not off)
             self.drive_pct = pct
 
     def _header(self):
@@ -183,6 +201,8 @@ class Ride(object):
         self.emergency = False
         self.calibration = None
         self.steer_pct = 0
+        self.steer_off = True       # stopped (coast) rather than driven at duty 0
+        self._now = hw.now
         self.drive_pct = None
         self.kick.reset()
         self.fork.reset()
@@ -205,7 +225,7 @@ class Ride(object):
         detail = ""
         try:
             self._drive(0)
-            hw.set_steer_pct(0)
+            hw.stop_motor("steer", COAST)
             self.kick.go(LOWERING, 0)
             self.keeper.start()
             self._loop()
@@ -259,8 +279,13 @@ class Ride(object):
         elif -s > self.peak_steer_deg:
             self.peak_steer_deg = -s
 
-        if self.stop_request.reason is not None and not self.emergency:
-            self._enter_emergency(self.stop_request.reason, "signal", k)
+        request = self.stop_request.reason
+        if request is not None and not self.emergency:
+            if request != BACK:
+                self._enter_emergency(request, "signal", k)
+            elif self.phase != STOP:
+                self.detail = "the Back button"
+                self._enter_stop(BACK, k)       # a controlled stop, as at the time limit
 
         phase = self.phase
         x = self.estimator.x
@@ -268,6 +293,7 @@ class Ride(object):
         exc_ppm = 0
         steer_pct = 0
         cut = 0
+        latency_us = -1
         # x[k|k-1] must be finite (and sane) before it becomes a duty: (t - t) is 0 only for finite t.
         total = x[0] + x[1] + x[2] + x[3]
         sane = total - total == 0.0 and -1e6 < total < 1e6
@@ -286,7 +312,15 @@ class Ride(object):
             if kick.state != DOWN:
                 exc_ppm = self._exc_next() if phase == RUN and self._has_exc else 0
                 u, steer_pct, cut = self._command(x, exc_ppm * 1e-6, s)
-                hw.set_steer_pct(steer_pct)
+                if cut:
+                    if not self.steer_off:
+                        hw.stop_motor("steer", COAST)   # cut: free, not driven at duty 0
+                        self.steer_off = True
+                else:
+                    hw.set_steer_pct(steer_pct)
+                    latency_us = int((self._now() - self.keeper.t_start) * 1e6 + 0.5)
+                    if self.steer_off:
+                        self.steer_off = False
                 self._update(steer_pct * 0.01, s * self.steer_rad_per_deg,
                              (g - self.gyro_offset) * _RAD_PER_DEG)
             else:
@@ -298,8 +332,14 @@ class Ride(object):
                 else:
                     fork.sum = 0            # fork.idle(s), inline: the common case costs no call
                     fork.steer_deg = s
-                if steer_pct != self.steer_pct:
-                    hw.set_steer_pct(steer_pct)
+                if steer_pct:
+                    if steer_pct != self.steer_pct or self.steer_off:
+                        hw.set_steer_pct(steer_pct)
+                        latency_us = int((self._now() - self.keeper.t_start) * 1e6 + 0.5)
+                        self.steer_off = False
+                elif not self.steer_off:
+                    hw.stop_motor("steer", COAST)       # straight on the stand: off
+                    self.steer_off = True
             if phase == STOP:
                 going_on = self._stop_tick(k)
             elif slot < SLOT_FREE or self.t_us >= self.run_end_us:
@@ -328,7 +368,7 @@ class Ride(object):
             self.dist_mm, self.battery_mv, speed.mmps, steer_pct,
             self.drive_pct, kick.cmd, int(u * 1e6), exc_ppm, e0, e1, e2, e3,
             0 if kick.state == DOWN else 1, 1 if cut else 0,
-            duration_us, late_us, keeper.overruns))
+            duration_us, late_us, keeper.overruns, latency_us))
         if t_us >= self.flush_due_us:
             # at least once a second of the ride's clock, however many ticks that was
             self.log.flush()
@@ -425,7 +465,9 @@ class Ride(object):
         self.emergency = True
         self.phase = STOP
         self.phase_us = self.t_us
-        self.hw.set_steer_pct(0)
+        if not self.steer_off:
+            self.hw.stop_motor("steer", COAST)
+            self.steer_off = True
         self._drive(0)
         self.kick.lower(k)
 
@@ -437,7 +479,7 @@ class Ride(object):
     def _stop_outside_loop(self, quick):
         """After an exception: zero steer and drive, press the kickstand down where it still answers."""
         hw = self.hw
-        for action in (lambda: hw.set_steer_pct(0), lambda: hw.set_drive_pct(0)):
+        for action in (lambda: hw.stop_motor("steer", COAST), lambda: hw.stop_motor("drive", BRAKE)):
             try:
                 action()
             except Exception:

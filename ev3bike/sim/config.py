@@ -26,10 +26,11 @@ MAX_OBSTACLE_M = 1e4
 #: From the measured costs (docs/runtime.md "Latency" has the arithmetic): the run-phase tick
 #: makes 3.3 sysfs accesses up to the end of its steer write (gyro read, steer read, the write;
 #: a slow read every third tick), 0.3-0.9 ms each on the brick (shared/DESIGN.md): 1.0-3.0 ms;
-#: and the instructions before the write (reads, controller, write and about half the state
-#: machine's own: ~31 000 of the run-phase tick's 77 400 on armel CPython 3.11,
-#: benchmarks/RESULTS.md section 5; x1.74 for 3.5) at CPI 1.5-3.0 on 300 MHz: 0.3-0.5 ms.
-#: 1.3-3.5 ms in all; 2 ms lies inside it on the world's 2 ms substep grid.
+#: and the instructions before the write: all of the run-phase tick but the estimator update
+#: and the log row, ~49 000 of its 77 400 on armel CPython 3.11 (benchmarks/RESULTS.md
+#: section 5; on the PC the log's own column puts 70 % of a tick's work before the write),
+#: x1.74 for 3.5, at CPI 1.5-3.0 on 300 MHz: 0.4-0.9 ms. 1.4-3.9 ms in all; 2 ms lies
+#: inside it on the world's 2 ms substep grid (and is the design's latency, gains/default.yaml).
 STEER_LATENCY_S = 0.002
 
 

@@ -77,7 +77,8 @@ def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitud
                     steer_pct=steer_pct, drive_pct=drive, kick_pct=kick, u_ppm=int(round(u * 1e6)),
                     exc_ppm=int(round(exc * 1e6)), theta_urad=int(x[0] * 1e6), delta_urad=int(x[1] * 1e6),
                     theta_dot_uradps=int(x[2] * 1e6), delta_dot_uradps=int(x[3] * 1e6), kick_up=kick_up,
-                    steer_cut=0, duration_us=0, late_us=0, overruns=0)
+                    steer_cut=0, duration_us=0, late_us=0, overruns=0,
+                    steer_latency_us=0 if kick_up else -1)     # duties act at the tick's start here
         last_drive = dd
         for name, v in zip(COLUMNS, row_values(vals)):
             cols[name].append(v)

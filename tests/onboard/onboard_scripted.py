@@ -49,6 +49,7 @@ class ScriptedHardware(Hardware):
         self.travel_m = 0.0
         self.duty = {"steer": 0, "drive": 0, "kick": 0}
         self.writes = []          # (t, motor, pct)
+        self.stops = []           # (t, role, action) of stop_motor
         self.reads = []           # (t, what) for the slow signals
         self.calls = []           # every method name, in order
         self.stop_all_calls = 0
@@ -151,6 +152,12 @@ class ScriptedHardware(Hardware):
 
     def set_kick_pct(self, pct):
         self._set("kick", pct, "set_kick_pct")
+
+    def stop_motor(self, role, action):
+        """Recorded in ``stops`` as ``(t, role, action)``; the motor's duty is then 0 (as the interface's default)."""
+        self.calls.append("stop_motor")
+        self.stops.append((self.t, role, action))
+        Hardware.stop_motor(self, role, action)
 
     def stop_all(self):
         self.calls.append("stop_all")

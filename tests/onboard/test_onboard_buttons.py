@@ -135,8 +135,9 @@ def test_back_during_a_ride_stops_it(tmp_path, gains_doc, terminal, buttons):
     status, logs, err = _run(tmp_path, gains_doc, _During(1.3, lambda: buttons.press(BACK)), stdin, out,
                              extra=["--once", "--time-limit", "none"])
     assert "stopped: back" in out.getvalue(), (out.getvalue(), err)
+    assert status == 0          # the user's own stop, not a fault
     with open(str(tmp_path / "logs" / logs[0])) as f:
-        assert "# end: reason=back" in f.read()
+        assert "# end: reason=back fault=0" in f.read()
 
 
 # -- the grab: a real process under strace ----------------------------------------------

@@ -136,3 +136,27 @@ def test_the_readers_name_only_columns_of_the_table():
     from ev3bike.view.ridelog import NEEDED, OPTIONAL
     for name in REQUIRED + NEEDED + OPTIONAL:
         assert name in COLUMNS, name
+
+
+@pytest.mark.parametrize("drop", [(), ("steer_latency_us",), ("steer_latency_us", "duration_us", "late_us", "overruns")])
+def test_the_lab_and_the_replay_read_logs_with_and_without_the_newer_columns(tmp_path, drop):
+    # A log from before a column existed lacks it; readers look columns up by name.
+    from ev3bike.lab.logs import read_log
+    from ev3bike.view.ridelog import as_ride
+    names = [c for c in COLUMNS if c not in drop]
+    lines = ["# ev3bike-log/1", ",".join(names)]
+    for k in range(300):
+        values = dict((c, 0) for c in COLUMNS)
+        values.update(tick=k, t_us=k * 10000, phase="calibrate" if k < 100 else "run", dist_mm=2550,
+                      battery_mv=7900, kick_up=int(k >= 150), steer_pct=(k % 7) - 3, theta_urad=1000 * (k % 5))
+        if "steer_latency_us" in COLUMNS:
+            values["steer_latency_us"] = 2000 if k >= 150 else -1
+        lines.append(",".join(str(values[c]) for c in names))
+    lines.append("# end: reason=time_limit fault=0")
+    path = tmp_path / "ride.csv"
+    path.write_text("\n".join(lines) + "\n")
+    log = read_log(str(path))
+    assert len(log) == 300 and list(log["steer_pct"][:3]) == [-3, -2, -1]
+    assert ("steer_latency_us" in log.columns) == ("steer_latency_us" in names)
+    ride = as_ride(log)
+    assert len(ride.phase) == 300

@@ -141,6 +141,31 @@ def test_a_steer_duty_acts_at_the_latency_after_the_tick_began():
     assert runs[0.0] > runs[0.004] > runs[0.006] > 0
 
 
+def test_a_logs_latencies_are_taken_in_turn(tmp_path):
+    from ev3bike.onboard.log import COLUMNS
+    from ev3bike.sim.backend import latencies_from_log
+    path = tmp_path / "ride.csv"
+    rows = ["# ev3bike-log/1", ",".join(COLUMNS)]
+    for k, us in enumerate([-1, 2000, 6000, 3000]):
+        values = dict((c, 0) for c in COLUMNS)
+        values.update(tick=k, phase="run", steer_latency_us=us)
+        rows.append(",".join(str(values[c]) for c in COLUMNS))
+    path.write_text("\n".join(rows) + "\n")
+    assert latencies_from_log(str(path)) == [0.002, 0.006, 0.003]       # ticks without a steer write skipped
+    hw = from_args(parse(["--latency-log", str(path)]))
+    hw.open(HARDWARE)
+    got = []
+    for k in range(1, 5):
+        hw.sleep_until(0.01 * k)
+        hw.set_steer_pct(10)
+        got.append(round(hw.now() - 0.01 * k, 6))
+    assert got == [0.002, 0.006, 0.003, 0.002]
+    old = tmp_path / "old.csv"
+    old.write_text("# ev3bike-log/1\ntick,t_us\n0,0\n")
+    with pytest.raises(ConfigError, match="no steer_latency_us column"):
+        latencies_from_log(str(old))
+
+
 def parse(argv):
     return add_arguments(argparse.ArgumentParser()).parse_args(argv)
 

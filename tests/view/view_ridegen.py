@@ -59,6 +59,7 @@ def write_ride(log_dir, duration_s=8.0, rate_hz=100, calibrate_s=1.0, stop_s=1.0
             "delta_urad": int(round(delta * 1e6)), "theta_dot_uradps": 0,
             "delta_dot_uradps": int(round(delta_dot * 1e6)), "kick_up": int(kick_up), "steer_cut": 0,
             "duration_us": 1500, "late_us": 0, "overruns": 0,
+            "steer_latency_us": 1200 if phase != "calibrate" else -1,
         }
         log.row(row_values(row))
         if phase == "calibrate" and (k + 1) / float(rate_hz) >= t_run0:
