@@ -107,7 +107,8 @@
   }
 
   // ---- camera ---------------------------------------------------------------
-  var cam = { az: -2.35, el: 0.36, dist: 1.7 * S.size, follow: true };
+  // from the bike's left side, a little behind and above: the lean and the steer both show
+  var cam = { az: -1.85, el: 0.3, dist: 1.7 * S.size, follow: true };
   var canvas = document.getElementById("view3d"), ctx = canvas.getContext("2d");
   var W = 0, H = 0, focal = 1, eye, basis, NEAR = 0.01 * S.size;
   function setCamera(target, heading) {
@@ -302,9 +303,11 @@
   function phaseName(i) { i = Math.round(i); return i >= 0 && i < D.phaseNames.length ? D.phaseNames[i] : "other"; }
   var hudBox = document.getElementById("hud");
   function hud(s, so) {
-    var heading = s.psi * 180 / Math.PI, lines = [
+    // the heading wrapped to -180..180 deg (a bike that turned a full circle heads 0 again)
+    var heading = ((s.psi * 180 / Math.PI) % 360 + 540) % 360 - 180, lines = [
       "lean " + deg(s.theta) + " &nbsp; steer " + deg(s.delta) + " &nbsp; speed " + s.speed.toFixed(2) + " m/s",
-      "path: " + s.x.toFixed(2) + " m ahead, " + s.y.toFixed(2) + " m right, heading " + heading.toFixed(1) + "\u00b0",
+      "path: " + s.x.toFixed(2) + " m ahead, " + Math.abs(s.y).toFixed(2) + " m " + (s.y >= 0 ? "right" : "left") +
+        ", heading " + heading.toFixed(1) + "\u00b0",
       "kickstand " + (s.kick_up > 0.5 ? "up" : "down") + " (" + deg(s.kick) + ")"];
     if (so) lines.push("<span style='color:" + GHOST + "'>" + esc(O.label) + ": " +
                        (O.charts.lean ? "lean " + deg(so.theta) + ", " : "") + "steer " + deg(so.delta) + "</span>");
@@ -328,7 +331,7 @@
     { id: "c-lean", title: "lean \u03b8 (deg)", series: [["lean", "#1f2328"]] },
     { id: "c-steer", title: "steer \u03b4 (deg)", series: [["steer", "#1f2328"]] },
     { id: "c-duty", title: "duty (%): steer (blue), drive (grey)", series: [["steer_pct", "#2463c9"], ["drive_pct", "#7a7f87"]],
-      fixed: [-110, 110] },
+      fixed: [-100, 100] },
     { id: "c-phase", title: "phase; speed (m/s)", series: [["speed", "#1f2328"]], phases: true },
   ].map(function (c) { c.canvas = document.getElementById(c.id); c.ctx = c.canvas.getContext("2d"); return c; });
   var map = { canvas: document.getElementById("c-map") };
@@ -353,6 +356,10 @@
     g.strokeStyle = color; g.lineWidth = dashed ? 1.6 : 1.2; g.stroke();
     g.setLineDash([]);
   }
+  function roundStep(raw) {
+    var p = Math.pow(10, Math.floor(Math.log10(raw))), m = raw / p;
+    return (m <= 1 ? 1 : m <= 2 ? 2 : m <= 5 ? 5 : 10) * p;
+  }
   function prepareChart(c) {
     var dpr = window.devicePixelRatio || 1;
     c.w = c.canvas.clientWidth; c.h = c.canvas.clientHeight;
@@ -372,11 +379,13 @@
     c.series.forEach(function (sr) { arrays.push(C[sr[0]].v); if (O && O.charts[sr[0]] && sr[0] !== "speed") arrays.push(O.charts[sr[0]].v); });
     var r = c.fixed || range(arrays), lo = r[0], hi = r[1];
     g.strokeStyle = "#d5d9de"; g.fillStyle = "#57606a"; g.font = "10px system-ui, sans-serif"; g.lineWidth = 1;
-    [lo, (lo + hi) / 2, hi].forEach(function (v, i) {
+    // grid lines at round values: a step of 1, 2 or 5 times a power of ten, three to six of them
+    var yStep = roundStep((hi - lo) / 4), digits = Math.max(0, -Math.floor(Math.log10(yStep) + 1e-9));
+    for (var v = Math.ceil(lo / yStep - 1e-9) * yStep; v <= hi + 1e-9 * yStep; v += yStep) {
       var y = PAD.t + (hi - v) / (hi - lo) * (c.h - PAD.t - PAD.b);
       g.beginPath(); g.moveTo(PAD.l, y); g.lineTo(c.w - PAD.r, y); g.stroke();
-      g.fillText(v.toFixed(Math.abs(hi - lo) < 5 ? 2 : 0), 2, y + (i === 2 ? 9 : i === 0 ? -1 : 3));
-    });
+      g.fillText((Math.abs(v) < yStep * 1e-6 ? 0 : v).toFixed(digits), 2, Math.min(Math.max(y + 3, PAD.t + 7), c.h - PAD.b));
+    }
     if (lo < 0 && hi > 0) {
       var y0 = PAD.t + hi / (hi - lo) * (c.h - PAD.t - PAD.b);
       g.strokeStyle = "#9aa1a9"; g.beginPath(); g.moveTo(PAD.l, y0); g.lineTo(c.w - PAD.r, y0); g.stroke();

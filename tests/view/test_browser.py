@@ -142,3 +142,19 @@ def test_the_labs_prediction_rides_on_the_measured_bike(real_ride_log, tmp_path)
     pv = plain[y0:y1, x0:x1]
     r, g, b = (pv[:, :, k].astype(float) + 1 for k in range(3))
     assert ((r > 100) & (g / r > 0.66) & (g / r < 0.85) & (b / r < 0.6)).sum() < sand.sum() / 5
+
+
+def test_the_hud_words_the_side_as_the_map_draws_it(ride_log, tmp_path):
+    # "0.12 m left", never "-0.12 m right"; the heading within -180..180 degrees
+    page = render_html(ride_log, "lego", str(tmp_path / "hud.html"))
+    ride = read_ride(ride_log)
+    motion = motion_from_ride(ride, load_params("lego"))
+    for t in (2.0, 7.5):
+        dom = chromium(tmp_path, "--dump-dom", "--virtual-time-budget=2000", "file://%s#t=%g" % (page, t)).stdout
+        m = re.search(r"path: (-?[\d.]+) m ahead, (-?[\d.]+) m (right|left), heading (-?[\d.]+)", dom)
+        assert m, dom[-2000:]
+        y = float(np.interp(t, motion.t, motion.y))
+        assert not m.group(2).startswith("-")
+        assert m.group(3) == ("right" if y >= 0 else "left")
+        assert float(m.group(2)) == pytest.approx(abs(y), abs=0.011)
+        assert -180.0 <= float(m.group(4)) <= 180.0
