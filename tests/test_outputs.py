@@ -181,6 +181,7 @@ def test_design_never_writes_over_a_log_but_regenerates_a_gains_file(log_copy, t
     one_line_error(capsys, "--plot", "inputs")
 
 
+@pytest.mark.slow
 def test_compare_and_report_plots_follow_the_rule(ride, tmp_path, capsys):
     plots = str(tmp_path / "plots")
     assert main(["lab", "compare", ride, "--plots", plots]) == 0

@@ -22,7 +22,7 @@ from ev3bike.testing.sysfs_kernel import SysfsWorld, build_tree
 REPO = emulated.REPO
 GAINS = os.path.join(REPO, "gains", "default.yaml")
 WHY = emulated.missing()
-pytestmark = pytest.mark.skipif(WHY is not None, reason="emulated brick: %s" % WHY)
+pytestmark = [pytest.mark.skipif(WHY is not None, reason="emulated brick: %s" % WHY), pytest.mark.slow]
 
 
 def _world(root, gains, seed=0):

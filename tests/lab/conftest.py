@@ -17,6 +17,3 @@ def nominal_ride(ride_dir):
     from ev3bike.testing import rides as ridegen
     return ridegen.runtime_ride(ride_dir, (), seed=11, duration_s=40.0)
 
-
-def pytest_configure(config):
-    config.addinivalue_line("markers", "slow: rides through the runtime and diagnoses them (minutes)")

@@ -17,6 +17,7 @@ def deadzone_ride(ride_dir):
     return ridegen.runtime_ride(ride_dir, ("deadzone:width=0.08",), seed=21, duration_s=25.0, amplitude=0.1)
 
 
+@pytest.mark.slow
 def test_compare_add_compare_report(deadzone_ride, tmp_path, capsys):
     assert main(["lab", "compare", deadzone_ride, "--plots", str(tmp_path / "plots")]) == 0
     out = capsys.readouterr().out

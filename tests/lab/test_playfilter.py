@@ -13,6 +13,8 @@ from ev3bike.physics.plant import Plant
 
 WIDTH = 0.06
 
+pytestmark = pytest.mark.slow       # a whole ride and its lab work per module
+
 
 def _plant():
     return Plant(load_params("lego"), [make_effect("backlash", width_rad=WIDTH)])

@@ -18,6 +18,8 @@ from ev3bike.testing.browser import BROWSER, chromium
 
 DZ_MODEL = "format: ev3bike-model/1\nparams: lego\neffects:\n- {name: deadzone, width: 0.08}\n"
 
+pytestmark = pytest.mark.slow       # a whole ride and its lab work per module
+
 
 @pytest.fixture(scope="module")
 def page(ride_dir, tmp_path_factory):

@@ -15,7 +15,8 @@ from ev3bike.view import Prediction, motion_from_ride, read_ride, render_html
 
 PIL = pytest.importorskip("PIL.Image")
 
-pytestmark = pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH (apt-get install chromium)")
+pytestmark = [pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH (apt-get install chromium)"),
+              pytest.mark.slow]
 
 WIDTH, HEIGHT = 1280, 800
 # the 3D view: left 3/5 of the window between the 36 px header and the 44 px footer
