@@ -21,6 +21,8 @@ NOT_HERE = {
     "python3 -m venv .venv": "the set-up line itself: the tests run in the environment it makes",
     ".venv/bin/python -m pytest": "the test suite itself",
     "python3 deploy/deploy.py": "copies the program to a brick over ssh (its --dry-run runs)",
+    "ev3bike watch": "shows a brick's ride live until Ctrl-C (tests/telemetry run it, bounded, on loopback)",
+    "ev3bike fetch": "copies a brick's logs over ssh (tests/telemetry/test_fetch.py, through a local stand-in)",
     # not yet: the runtime does not log the column this replays (issue 9); remove when it does
     'python -m ev3bike --once --latency-log "$(ls logs/slow/': "the ride's log has no steer_latency_us column yet",
 }
