@@ -126,6 +126,10 @@ def fetch(host=DEFAULT_HOST, dest=DEFAULT_DEST, log_dir="logs", ssh="ssh", timeo
                     os.close(fd)
                 written.append(path)
                 say("%s -> %s (%d bytes)%s" % (member.name, path, len(data), "; " + note if note else ""))
+        # tar pads its archive to whole 10 KiB records after the end-of-archive blocks the reader
+        # stops at: read them too, or a tar still writing them dies of SIGPIPE (exit 141)
+        while proc.stdout.read(65536):
+            pass
     except tarfile.ReadError as exc:
         raise UserError("ssh %s: the logs did not arrive as a tar stream (%s)" % (host, exc))
     finally:
