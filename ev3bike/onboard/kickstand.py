@@ -23,7 +23,7 @@ DOWN, RAISING, UP, LOWERING = "down", "raising", "up", "lowering"
 GROUND_DEG = 3
 
 
-class Kickstand(object):
+class KickstandControl(object):
     """The kickstand motor's state machine on a :class:`ev3bike.hal.interface.Hardware`."""
 
     def __init__(self, hw, up_deg, pct, stall_ticks):

@@ -72,7 +72,7 @@ from ev3bike.onboard.estimator import KalmanPredictor
 from ev3bike.onboard.excitation import NoExcitation, make_excitation
 from ev3bike.onboard.forkcentring import CENTRE_BAND_DEG, ForkCentring
 from ev3bike.onboard.gains import Plain
-from ev3bike.onboard.kickstand import DOWN, LOWERING, RAISING, Kickstand
+from ev3bike.onboard.kickstand import DOWN, LOWERING, RAISING, KickstandControl
 from ev3bike.onboard.log import RideLog, pairs
 from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, SLOT_FREE, RateKeeper
 from ev3bike.onboard.speedmeter import SpeedMeter
@@ -134,7 +134,7 @@ class Ride(object):
         self.kick_timeout_us = self.calib_us
         self.obstacle_mm = int(round(m.obstacle_cm * 10.0))
         self.fall_rad = m.fall_lean_deg * _RAD_PER_DEG
-        self.kick = Kickstand(hw, m.kick_up_deg, m.kick_down_pct, m.kick_stall_ticks)
+        self.kick = KickstandControl(hw, m.kick_up_deg, m.kick_down_pct, m.kick_stall_ticks)
         self.kick.listener = self._foot
         self.fork = ForkCentring(self.gear)
         self.speed = SpeedMeter(hwc["drive"]["wheel_radius_m"])
