@@ -43,6 +43,53 @@ from .statespace import motor_constants, speed_polynomial
 from .whipple import whipple_matrices
 
 DEFAULT_SUBSTEP_S = 0.002
+#: highest power of the speed in the rigid substep's map (``(h A(V))^4`` with ``A`` quadratic in ``V``)
+MAP_DEGREE = 8
+
+
+def rk4_map_coefficients(poly, k, h):
+    """The classical Runge-Kutta substep of the rigid plant as one matrix, by powers of the speed.
+
+    For ``x' = A x + c`` with ``c`` held over the substep (thesis eq. 2.5:
+    ``c = B/k (k u + T_extra) + G xi``, the plant's zero-order hold), the four
+    stages of RK4 reduce exactly to
+
+        x+ = P x + Q c,   P = sum_{j<=4} (h A)^j / j!,   Q = h sum_{j<=3} (h A)^j / (j+1)!
+
+    (the degree-4 Taylor polynomials of ``exp(h A)`` and of its integral; e.g.
+    Hairer, Norsett & Wanner, *Solving ODEs I*, II.1 on RK methods applied to
+    linear systems). With ``A(V) = A0 + V A1 + V^2 A2`` the 4x7 matrix
+    ``M(V) = [P | Q B/k | Q G]``, acting on ``[x, drive, T_theta, T_delta]``, is a
+    polynomial of degree :data:`MAP_DEGREE` in ``V``; returned are its coefficients,
+    shape ``(MAP_DEGREE + 1, 4, 7)``, lowest power first.
+    """
+    A = [h * poly.A0, h * poly.A1, h * poly.A2]          # h A(V) by powers of V
+
+    def times(a, b):                                     # product of two matrix polynomials in V
+        out = [np.zeros((4, 4)) for _ in range(len(a) + len(b) - 1)]
+        for i, ai in enumerate(a):
+            for j, bj in enumerate(b):
+                out[i + j] = out[i + j] + ai @ bj
+        return out
+
+    P = [np.zeros((4, 4)) for _ in range(MAP_DEGREE + 1)]
+    Q = [np.zeros((4, 4)) for _ in range(MAP_DEGREE + 1)]
+    power = [np.eye(4)]                                  # (h A)^j
+    for j in range(5):
+        for i, term in enumerate(power):
+            P[i] = P[i] + term / math.factorial(j)
+            if j < 4:
+                Q[i] = Q[i] + h * term / math.factorial(j + 1)
+        power = times(power, A)
+    inputs = np.hstack([poly.B / k, poly.G])             # drive (N m) and the two disturbance torques
+    return np.array([np.hstack([Pi, Qi @ inputs]) for Pi, Qi in zip(P, Q)])
+
+
+def _powers(v):
+    """``[1, V, ..., V^MAP_DEGREE]`` by products (plain float arithmetic for one speed; arrays elementwise)."""
+    v2 = v * v
+    v4 = v2 * v2
+    return [1.0, v, v2, v2 * v, v4, v4 * v, v4 * v2, v4 * v2 * v, v4 * v4]
 
 
 class Plant(object):
@@ -72,6 +119,10 @@ class Plant(object):
         self.n_states = offset
         limits = [e.max_substep_s for e in self.effects if e.max_substep_s]
         self.max_substep_s = min([DEFAULT_SUBSTEP_S] + limits)
+        self._map_coefficients = {}     # substep h -> rk4_map_coefficients
+        self._maps = {}                 # (speed, h) -> M(V), a 4x7 array
+        self._rows = {}                 # (speed, h) -> M(V) as lists of floats (step_floats)
+        self._substeps_of = {}          # dt -> substeps of step_floats
         if self.play:
             if self.J <= 0:
                 raise ValueError("steer play needs a steer motor with inertia")
@@ -111,6 +162,8 @@ class Plant(object):
         """
         angle, rate = self.steer_motor(s)
         gyro = self.gyro_gain * s[..., 2]
+        if not self.effects:
+            return angle, gyro
         ctx = Context(0.0, t, speed, battery_v, s[..., :4], rate, None)
         for effect, sl in zip(self.effects, self.slices):
             gyro = effect.gyro(gyro, s[..., sl], ctx)
@@ -125,10 +178,16 @@ class Plant(object):
         e.g. the kickstand's or the thesis's torque noise.
         """
         s = np.array(s, dtype=float, copy=True)
-        u = np.clip(np.asarray(u, dtype=float), -1.0, 1.0)
+        u = np.minimum(np.maximum(np.asarray(u, dtype=float), -1.0), 1.0)   # np.clip, without its wrapper's cost
         n = max(1, int(math.ceil(dt / self.max_substep_s - 1e-9)))
         h = dt / n
-        dist = np.zeros(s.shape[:-1] + (2,)) if torque is None else np.broadcast_to(np.asarray(torque, float), s.shape[:-1] + (2,))
+        shape = s.shape[:-1] + (2,)
+        if torque is None:
+            dist = np.zeros(shape)
+        else:
+            dist = np.asarray(torque, dtype=float)
+            if dist.shape != shape:
+                dist = np.broadcast_to(dist, shape)
         for i in range(n):
             self._substep(s, u, speed, h, t + i * h, battery_v, dist)
         return s
@@ -136,25 +195,113 @@ class Plant(object):
     def _substep(self, s, u_cmd, speed, h, t, battery_v, dist):
         angle_rate = s[..., 5] if self.play else s[..., 3]
         ctx = Context(h, t, speed, battery_v, s[..., :4], angle_rate, u_cmd)
+        v, u, extra = self._hooks_in(s, u_cmd, speed, ctx, np.zeros_like(np.asarray(angle_rate, dtype=float)))
+        drive = self.k * np.asarray(u, dtype=float) + extra
+        if self.bench_inertia is not None:
+            self._rk4(self._bench_derivative, s, 6 if self.play else 4, h, (v, drive, dist))
+        elif self.play:
+            v = np.asarray(v, dtype=float)[..., None] if np.ndim(v) else float(v)
+            self._rk4(self._split_derivative, s, 6, h, (v, drive, dist))
+        else:
+            self._rigid_substep(s, v, h, drive, dist)
+        self._hooks_out(s, ctx)
+
+    def _hooks_in(self, s, u_cmd, speed, ctx, extra):
+        """The effects before the mechanics, in the protocol's order: the speed the dynamics
+        use, the effective duty, the extra steer torque (added to ``extra``)."""
         v = speed
         for effect in self.effects:
             v = effect.model_speed(v, ctx)
         u = u_cmd
         for effect, sl in zip(self.effects, self.slices):
             u = effect.duty(u, s[..., sl], ctx)
-        extra = np.zeros_like(np.asarray(angle_rate, dtype=float))
         for effect, sl in zip(self.effects, self.slices):
             extra = effect.steer_torque(extra, s[..., sl], ctx)
-        v = np.asarray(v, dtype=float)[..., None] if np.ndim(v) else float(v)
-        drive = self.k * np.asarray(u, dtype=float) + extra
-        if self.bench_inertia is not None:
-            self._rk4(self._bench_derivative, s, 6 if self.play else 4, h, (v, drive, dist))
-        elif self.play:
-            self._rk4(self._split_derivative, s, 6, h, (v, drive, dist))
-        else:
-            self._rk4(self._rigid_derivative, s, 4, h, (v, drive, dist))
+        return v, u, extra
+
+    def _hooks_out(self, s, ctx):
+        """The effects after the mechanics: their own states' evolution."""
         for effect, sl in zip(self.effects, self.slices):
             effect.advance(s[..., sl], ctx)
+
+    # ------------------------------------------------------------------
+    def substep_map(self, speed, h):
+        """``M(V)`` of :func:`rk4_map_coefficients` at ``speed`` (scalar: (4, 7); array: (..., 4, 7))."""
+        if np.ndim(speed):
+            speed = np.asarray(speed, dtype=float)
+            powers = np.stack(np.broadcast_arrays(*_powers(speed)), axis=-1)
+            return (powers @ self._flat_coefficients(h)).reshape(speed.shape + (4, 7))
+        key = (float(speed), h)
+        M = self._maps.get(key)
+        if M is None:
+            if len(self._maps) > 64:          # a changing speed: keep only the few speeds that recur
+                self._maps.clear()
+            M = self._maps[key] = self._scalar_map(float(speed), h).reshape(4, 7)
+        return M
+
+    def _scalar_map(self, v, h):
+        """``M(V)`` at one speed, flat (28,): one numpy call."""
+        return np.dot(_powers(v), self._flat_coefficients(h))
+
+    def _flat_coefficients(self, h):
+        """:func:`rk4_map_coefficients` for substep ``h`` as ``(MAP_DEGREE + 1, 28)``, computed once."""
+        coeffs = self._map_coefficients.get(h)
+        if coeffs is None:
+            coeffs = self._map_coefficients[h] = rk4_map_coefficients(self.poly, self.k, h).reshape(MAP_DEGREE + 1, 28)
+        return coeffs
+
+    def _rigid_substep(self, s, speed, h, drive, dist):
+        """One RK4 substep of the rigid mechanics, as the map ``M(V)``, on a (batch of) state array(s)."""
+        M = self.substep_map(speed, h)
+        x = s[..., :4]
+        if M.ndim == 2:
+            new = x @ M[:, :4].T + np.asarray(drive)[..., None] * M[:, 4] + dist @ M[:, 5:].T
+        else:
+            new = (np.einsum("...ij,...j->...i", M[..., :4], x) + np.asarray(drive)[..., None] * M[..., 4]
+                   + np.einsum("...ij,...j->...i", M[..., 5:], dist))
+        s[..., :4] = new
+
+    def step_floats(self, x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, t=0.0, battery_v=None, s=None):
+        """:meth:`step` for one bike of a rigid plant in plain floats (no numpy in the mechanics).
+
+        ``x`` is the fork state as four floats; returns the new four. With effects, ``s`` is
+        the bike's state array (as :meth:`step` takes it): their hooks run on it as in
+        :meth:`step` (their states updated in place; its fork part set to ``x`` for them).
+        The same substeps, hooks and RK4 map as :meth:`step` (rounding aside), for the
+        simulated bike's loop, where numpy's per-call overhead on 4-vectors was most of the time.
+        """
+        if self.play or self.bench_inertia is not None:
+            raise ValueError("step_floats is for a rigid steer on the bike (no play, no bench)")
+        if self.effects and s is None:
+            raise ValueError("step_floats with effects needs the state array s (their states)")
+        u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
+        n = self._substeps_of.get(dt)
+        if n is None:
+            n = self._substeps_of[dt] = max(1, int(math.ceil(dt / self.max_substep_s - 1e-9)))
+        h = dt / n
+        drive, v, t0, t1 = self.k * u, speed, torque_theta, torque_delta
+        x0, x1, x2, x3 = x
+        for i in range(n):
+            if self.effects:
+                s[:4] = (x0, x1, x2, x3)
+                ctx = Context(h, t + i * h, speed, battery_v, s[:4], x3, u)
+                v, u_eff, extra = self._hooks_in(s, u, speed, ctx, 0.0)
+                v, drive = float(v), float(self.k * u_eff + extra)
+            key = (v, h)
+            m = self._rows.get(key)
+            if m is None:
+                if len(self._rows) > 64:          # a changing speed: keep only the few speeds that recur
+                    self._rows.clear()
+                m = self._rows[key] = self._scalar_map(float(v), h).tolist()       # M(V), row by row
+            x0, x1, x2, x3 = (
+                m[0] * x0 + m[1] * x1 + m[2] * x2 + m[3] * x3 + m[4] * drive + m[5] * t0 + m[6] * t1,
+                m[7] * x0 + m[8] * x1 + m[9] * x2 + m[10] * x3 + m[11] * drive + m[12] * t0 + m[13] * t1,
+                m[14] * x0 + m[15] * x1 + m[16] * x2 + m[17] * x3 + m[18] * drive + m[19] * t0 + m[20] * t1,
+                m[21] * x0 + m[22] * x1 + m[23] * x2 + m[24] * x3 + m[25] * drive + m[26] * t0 + m[27] * t1)
+            if self.effects:
+                s[:4] = (x0, x1, x2, x3)
+                self._hooks_out(s, ctx)
+        return [x0, x1, x2, x3]
 
     def derivative(self, y, speed, drive, torque=None):
         """Time derivative of the mechanical states ``y`` (the fork's four, then with play the motor's two).

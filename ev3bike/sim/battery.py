@@ -30,15 +30,21 @@ class Battery:
         self.charge_ah = 0.0
         self.v_p = rp_ohm * idle_a       # at rest with the brick on
         self.current_a = idle_a
+        self._duties = self._load = None   # the load of the duties last seen (they change once a tick at most)
+        self._dt = self._decay = None      # exp(-dt / tau_p) for the step last used
 
     def load_a(self, duties_pct):
         return self.idle_a + self.motor_full_a * sum(abs(d) for d in duties_pct) / 100.0
 
     def step(self, duties_pct, dt):
-        i = self.load_a(duties_pct)
+        if duties_pct != self._duties:
+            self._duties, self._load = duties_pct, self.load_a(duties_pct)
+        if dt != self._dt:
+            self._dt, self._decay = dt, math.exp(-dt / self.tau_p_s)
+        i = self._load
         self.current_a = i
         self.charge_ah += i * dt / 3600.0
-        decay = math.exp(-dt / self.tau_p_s)
+        decay = self._decay
         self.v_p = self.rp_ohm * i + (self.v_p - self.rp_ohm * i) * decay
 
     @property

@@ -51,6 +51,7 @@ class DriveMotor:
         self.wheel_rad = 0.0
         self._duty = None
         self._target = 0.0
+        self._dt = self._decay = None   # exp(-dt / lag_s) for the step last used
 
     def target_mps(self, duty_pct):
         if duty_pct != self._duty:
@@ -66,7 +67,9 @@ class DriveMotor:
         its encoder counts, but the bike does not move forward.
         """
         target = self.target_mps(duty_pct)
-        decay = math.exp(-dt / self.lag_s)
+        if dt != self._dt:
+            self._dt, self._decay = dt, math.exp(-dt / self.lag_s)
+        decay = self._decay
         v0 = self.speed_mps
         v1 = target + (v0 - target) * decay
         # Exact integral of the exponential approach over the step.

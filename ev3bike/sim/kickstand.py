@@ -44,10 +44,13 @@ class Kickstand:
         self.speed_dps = 0.0
         self.motor_deg = 0.0          # the encoder counts from where the motor started
         self.stalled = False
+        self._dt = self._decay = None   # exp(-dt / lag_s) for the step last used
 
     def step(self, duty_pct, dt):
         target = self.rate_dps_per_pct * duty_pct
-        decay = math.exp(-dt / self.lag_s)
+        if dt != self._dt:
+            self._dt, self._decay = dt, math.exp(-dt / self.lag_s)
+        decay = self._decay
         w0 = self.speed_dps
         w1 = target + (w0 - target) * decay
         dphi = target * dt + (w0 - target) * self.lag_s * (1.0 - decay)

@@ -27,6 +27,10 @@ class HeldNoise:
     than one sample (the world only moves forward).
     """
 
+    #: samples drawn at once: one generator call per block instead of one per sample (numpy's
+    #: Generator fills a block with the same numbers, in the same order, as one call per sample)
+    BLOCK = 128
+
     def __init__(self, rng, variance, hold_s, channels=1):
         if hold_s <= 0:
             raise ValueError("hold_s must be positive, got %r" % (hold_s,))
@@ -38,6 +42,9 @@ class HeldNoise:
         self.channels = int(channels)
         self._index = -1
         self._sample = np.zeros(self.channels)
+        self._floats = (0.0,) * self.channels
+        self._block = None
+        self._block_start = 0           # the sample index of the block's first row
 
     @classmethod
     def from_power(cls, rng, power, hold_s, channels=1):
@@ -46,19 +53,38 @@ class HeldNoise:
 
     def value(self, t):
         """The held sample at time ``t`` (an array of ``channels`` floats)."""
+        self._seek(t)
+        return self._sample
+
+    def floats(self, t):
+        """:meth:`value` as a tuple of Python floats (for loops that do plain float arithmetic)."""
+        if int(math.floor(t / self.hold_s + 1e-9)) != self._index:     # as _seek, without its call
+            self._seek(t)
+        return self._floats
+
+    def _seek(self, t):
         # A tiny tolerance so t = n * hold_s computed in floating point lands in sample n.
         index = int(math.floor(t / self.hold_s + 1e-9))
+        if index == self._index:
+            return
         if index < self._index:
             raise ValueError("noise read at t=%r, before its current sample" % (t,))
-        if index != self._index:
-            if self.std == 0.0:
-                self._sample = np.zeros(self.channels)
-            else:
-                # Draw every skipped sample too: the stream stays the same
-                # whatever the read pattern.
-                skipped = index - self._index - 1
-                if skipped:
-                    self.rng.standard_normal((skipped, self.channels))
-                self._sample = self.std * self.rng.standard_normal(self.channels)
-            self._index = index
-        return self._sample
+        self._index = index
+        if self.std == 0.0:
+            self._sample = np.zeros(self.channels)
+            self._floats = (0.0,) * self.channels
+            return
+        # Sample n is the generator's n-th draw whatever the read pattern: the blocks
+        # skipped over are drawn too, so the stream stays the same.
+        row = index - self._block_start
+        if self._block is None or row >= self.BLOCK:
+            first = 0 if self._block is None else self._block_start + self.BLOCK
+            skipped = (index - first) // self.BLOCK
+            if skipped:
+                self.rng.standard_normal((skipped * self.BLOCK, self.channels))
+            self._block_start = first + skipped * self.BLOCK
+            self._block = self.std * self.rng.standard_normal((self.BLOCK, self.channels))
+            self._block_floats = [tuple(r) for r in self._block.tolist()]
+            row = index - self._block_start
+        self._sample = self._block[row]
+        self._floats = self._block_floats[row]

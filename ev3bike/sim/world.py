@@ -95,7 +95,7 @@ class World:
         torque_seq, us_seq, *gyro_seqs = seq.spawn(2 + n_gyros)
         self._torque_noise = HeldNoise.from_power(np.random.default_rng(torque_seq), 1.0,
                                                   cfg.torque_noise_hold_s, 2)
-        self._torque_std = np.sqrt(np.asarray(cfg.torque_noise_power, float))
+        self._torque_std = tuple(math.sqrt(float(p)) for p in cfg.torque_noise_power)
         hold = cfg.gyro_noise_hold_s or p.sensors.gyro_noise_band_s
         self._gyro_noise = [HeldNoise(np.random.default_rng(s), p.sensors.gyro_variance, hold)
                             for s in gyro_seqs]
@@ -131,6 +131,12 @@ class World:
             self.state[1] += turned
             if self.plant.play:
                 self.state[4] += turned
+        # A rigid steer steps in plain floats (Plant.step_floats); the fork state lives in
+        # self._x during advance_to and in self.state between calls (the effects' states
+        # always in self.state). Steer play and the motor off the bike take numpy's Plant.step.
+        self._floats = not self.plant.play and self.plant.bench_inertia is None
+        self._x = self.state[:4].tolist()
+        self._ground_rad = math.radians(cfg.ground_lean_deg)
         self._n = 0
         self.steer_pct = self.drive_pct = self.kick_pct = 0
         self.travelled_m = 0.0
@@ -172,41 +178,75 @@ class World:
         The world moves in whole substeps: it stops at the last one not after ``t``.
         """
         target = int(math.floor(t / self.dt + 1e-6))
-        while self._n < target:
-            self._substep()
+        if self._n >= target:
+            return
+        self._x = self.state[:4].tolist()
+        try:
+            self._substeps(target)
+        finally:
+            if self._floats:
+                state = np.array(self.state)       # a new array, as Plant.step returns
+                state[:4] = self._x
+                self.state = state
 
     def advance(self, seconds):
         self.advance_to(self.t + seconds)
 
-    def _substep(self):
-        dt, t = self.dt, self.t
-        self.battery.step((self.steer_pct, self.drive_pct, self.kick_pct), dt)
-        battery_v = self.battery.voltage_v
-        self.travelled_m += self.drive.step(self.drive_pct, dt, rolling=not self.fallen)
-        obstacle = self.config.obstacle_m
-        if obstacle is not None and self.travelled_m >= obstacle:
-            # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
-            self.drive.wheel_rad -= (self.travelled_m - obstacle) / self.drive.wheel_radius_m
-            self.travelled_m = obstacle
-            self.drive.speed_mps = 0.0
-            self.against_obstacle = True
-        self.kickstand.step(self.kick_pct, dt)
-        if not self.fallen:
-            x = self.plant.lean_steer(self.state)
-            noise = self._torque_std * self._torque_noise.value(t)
-            torque = (self.kickstand.lean_torque_nm(x[0], x[2]) + noise[0],
-                      self._scrub_torque(x[3]) + self._stop_torque(x[1], x[3]) + noise[1])
-            if self.plant.bench_inertia is not None:
-                torque = (0.0, 0.0)         # off the bike: no fork, tyre or stop on the shaft
-            self.state = self.plant.step(self.state, self.steer_pct / 100.0, self.drive.speed_mps, dt,
-                                         t=t, battery_v=battery_v, torque=torque)
-            lean = self.plant.lean_steer(self.state)[0]
-            if not np.all(np.isfinite(self.state)):
-                raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s "
-                                         "(effects: %s)" % (t + dt, ", ".join(e.name for e in self.effects) or "none"))
-            if abs(lean) >= math.radians(self.config.ground_lean_deg):
-                self._fall(lean)
-        self._n += 1
+    def _substeps(self, target):
+        """Substeps (the module docstring's order) until substep number ``target``.
+
+        The duties hold over the call; what does not change between substeps is looked up
+        once (this loop is most of a simulated ride's time). The scrub and the end stop are
+        called only where they act: elsewhere they are 0.0, and adding 0.0 changes nothing.
+        """
+        dt, cfg = self.dt, self.config
+        battery, drive, kickstand, plant = self.battery, self.drive, self.kickstand, self.plant
+        duties, drive_pct, kick_pct = (self.steer_pct, self.drive_pct, self.kick_pct), self.drive_pct, self.kick_pct
+        u = self.steer_pct / 100.0
+        obstacle, scrub_below, stop = cfg.obstacle_m, cfg.scrub_fade_mps, self._stop_rad
+        noise = self._torque_noise.floats
+        std_lean, std_steer = self._torque_std
+        step_floats = plant.step_floats if self._floats else None
+        bench = plant.bench_inertia is not None
+        effects = bool(plant.effects)
+        while self._n < target:
+            t = self._n * dt
+            battery.step(duties, dt)
+            self.travelled_m += drive.step(drive_pct, dt, rolling=not self.fallen)
+            if obstacle is not None and self.travelled_m >= obstacle:
+                # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
+                drive.wheel_rad -= (self.travelled_m - obstacle) / drive.wheel_radius_m
+                self.travelled_m = obstacle
+                drive.speed_mps = 0.0
+                self.against_obstacle = True
+            kickstand.step(kick_pct, dt)
+            if not self.fallen:
+                x0, x1, x2, x3 = self._x
+                noise_lean, noise_steer = noise(t)
+                speed = drive.speed_mps
+                torque_lean = kickstand.lean_torque_nm(x0, x2) + std_lean * noise_lean
+                scrub = self._scrub_torque(x3) if abs(speed) < scrub_below else 0.0
+                end_stop = self._stop_torque(x1, x3) if stop is not None and abs(x1) > stop else 0.0
+                torque_steer = scrub + end_stop + std_steer * noise_steer
+                if bench:
+                    torque_lean = torque_steer = 0.0   # off the bike: no fork, tyre or stop on the shaft
+                if step_floats is not None:
+                    self._x = x = step_floats(self._x, u, speed, dt, torque_lean, torque_steer, t,
+                                              battery.voltage_v if effects else None, self.state)
+                    finite = math.isfinite(x[0] + x[1] + x[2] + x[3])   # nan and inf survive the sum
+                else:
+                    self.state = plant.step(self.state, u, speed, dt, t=t, battery_v=battery.voltage_v,
+                                            torque=(torque_lean, torque_steer))
+                    self._x = x = self.state[:4].tolist()
+                    finite = bool(np.all(np.isfinite(self.state)))
+                if not finite:
+                    raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
+                                             % (t + dt, ", ".join(e.name for e in self.effects) or "none"))
+                if abs(x[0]) >= self._ground_rad:
+                    if step_floats is not None:
+                        self.state[:4] = x
+                    self._fall(x[0])
+            self._n += 1
 
     def _scrub_torque(self, steer_rate):
         """The front tyre's pivot friction on the ground while the bike stands or creeps.
@@ -254,6 +294,7 @@ class World:
         for sl in getattr(self.plant, "slices", ()):
             state[..., sl] = self.state[..., sl]     # effects keep their own states (a gyro's bias)
         self.state = state
+        self._x = state[:4].tolist()
         self._steer0_rad += self.plant.measure(self.state)[0] - steer_motor
 
     # -- reading the devices ------------------------------------------------------
@@ -264,7 +305,7 @@ class World:
     def gyro_dps(self, index=0):
         """GYRO-RATE of gyro ``index``: int deg/s."""
         rate = self._measure()[1] + self._gyro_offsets_rps[index]
-        noise = self._gyro_noise[index].value(self.t)[0]
+        noise = self._gyro_noise[index].floats(self.t)[0]
         return sensors.gyro_dps(rate, noise, self.params.sensors.gyro_resolution_dps)
 
     def steer_deg(self):
@@ -281,7 +322,7 @@ class World:
     def dist_mm(self):
         if self.config.obstacle_m is None:
             return sensors.US_NOTHING_MM
-        noise = self._us_noise.value(self.t)[0]
+        noise = self._us_noise.floats(self.t)[0]
         return sensors.ultrasonic_mm(self.config.obstacle_m - self.travelled_m, noise)
 
     def battery_uv(self):

@@ -73,3 +73,63 @@ def test_play_lets_the_motor_move_before_the_fork(lego):
     s = plant.step(plant.initial_state(), 0.3, 0.531, 0.005)
     motor_angle, _ = plant.steer_motor(s)
     assert motor_angle > 5e-4 and abs(s[1]) < 1e-9    # the fork has not been touched yet
+
+
+@pytest.mark.parametrize("speed", [0.0, 0.3, 0.531, 1.5])
+def test_the_substep_map_is_the_four_runge_kutta_stages(lego, speed):
+    """The rigid plant steps ``x+ = M(V) [x, k u, T]`` (plant.rk4_map_coefficients), which must be
+    exactly classical RK4 on thesis eq. 2.5 with the inputs held: the stages written out here from
+    ``state_space`` (A, B, G), the numpy path and the plain-float path agree to rounding."""
+    ss = state_space(lego, speed)
+    plant = Plant(lego)
+    h, u, torque = 0.002, 0.37, np.array([2e-3, -1e-3])
+
+    def f(x):
+        return ss.A @ x + ss.B[:, 0] * u + ss.G @ torque
+
+    x = np.array([0.02, -0.05, 0.3, -1.2])
+    for _ in range(50):                       # 0.1 s: errors would compound
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+    s = plant.initial_state([0.02, -0.05, 0.3, -1.2])
+    floats = [0.02, -0.05, 0.3, -1.2]
+    for _ in range(50):
+        s = plant.step(s, u, speed, h, torque=torque)
+        floats = plant.step_floats(floats, u, speed, h, *torque)
+    scale = np.max(np.abs(x))
+    assert np.max(np.abs(s[:4] - x)) <= 1e-13 * scale
+    assert np.max(np.abs(np.array(floats) - x)) <= 1e-13 * scale
+
+
+@pytest.mark.parametrize("spec", ["deadzone:width=0.08", "saturation:limit=0.2", "gain:gain=0.7",
+                                  "battery:v_ref=9.0", "delay:delay_s=0.013", "lag:tau_s=0.03",
+                                  "coulomb:torque_nm=0.006", "gyro_bias:rate_dps_per_s=0.1",
+                                  "gyro_scale:scale=1.1", "speed:v_mps=0.4"])
+def test_step_floats_runs_each_effect_as_step_does(lego, spec):
+    """Every library effect with a rigid steer: the plain-float step (hooks on the state array,
+    mechanics in floats) and numpy's ``Plant.step`` give the same states, the effects' own
+    included, over 200 ticks of random duties and torques at a changing speed."""
+    from ev3bike.physics.effects import parse_effect
+    plant = Plant(lego, [parse_effect(spec)])
+    rng = np.random.default_rng(5)
+    s = plant.initial_state([0.01, 0.0, 0.0, 0.0])
+    f = np.array(s)
+    x = f[:4].tolist()
+    for k in range(200):
+        u, v, torque = rng.uniform(-0.5, 0.5), 0.3 + 0.001 * k, rng.normal(0.0, 3e-3, 2)
+        s = plant.step(s, u, v, 0.01, t=0.01 * k, battery_v=7.6, torque=torque)
+        x = plant.step_floats(x, u, v, 0.01, torque[0], torque[1], t=0.01 * k, battery_v=7.6, s=f)
+        f[:4] = x
+    np.testing.assert_allclose(f, s, rtol=1e-12, atol=1e-15)
+    assert np.max(np.abs(s[:4])) > 1e-3                     # it moved
+
+
+def test_step_floats_is_for_the_rigid_steer(lego):
+    from ev3bike.physics.effects import parse_effect
+    with pytest.raises(ValueError, match="rigid steer on the bike"):
+        Plant(lego, [parse_effect("backlash:width_rad=0.05")]).step_floats([0.0] * 4, 0.1, 0.5, 0.01)
+    with pytest.raises(ValueError, match="state array"):
+        Plant(lego, [parse_effect("gain:gain=0.8")]).step_floats([0.0] * 4, 0.1, 0.5, 0.01)

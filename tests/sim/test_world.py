@@ -215,18 +215,50 @@ def test_bad_settings_are_refused_by_name(lego):
 def test_torque_disturbances_have_the_thesis_variance(lego):
     """Steer torque noise: power 1e-7 N^2 m^2 s held 10 ms -> variance 1e-5 N^2 m^2 (appendix-a.m
     ``varTdelta = pr_delta / Ts``). Scrub and end stop off, so the world's steer torque is the noise
-    alone; recorded at the plant's input (the real plant still steps)."""
+    alone; recorded at the plant's input (the real plant still steps: a world without effects
+    steps it in plain floats, ``Plant.step_floats``)."""
     world = World(lego, WorldConfig(scrub_torque_nm=0.0, steer_stop_deg=None), seed=12)
     world.set_duties(kick_pct=-20)
     seen = []
-    step = world.plant.step
+    step = world.plant.step_floats
 
-    def recording_step(s, u, speed, dt, t=0.0, battery_v=None, torque=None):
-        seen.append(torque[1])
-        return step(s, u, speed, dt, t=t, battery_v=battery_v, torque=torque)
+    def recording_step(x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, *rest):
+        seen.append(torque_delta)
+        return step(x, u, speed, dt, torque_theta, torque_delta, *rest)
 
-    world.plant.step = recording_step
+    world.plant.step_floats = recording_step
     world.advance_to(10.0)
+    # every 2-ms substep went through the plant until the unscrubbed steer dragged the bike over (~2.7 s)
+    assert world.truth().fallen and len(seen) >= 1000
     held = np.array(seen[::5])                # one sample per 10 ms, held for 5 substeps of 2 ms
     assert np.all(np.array(seen[:5]) == seen[0])
     assert held.var() == pytest.approx(1e-5, rel=0.15)
+
+
+@pytest.mark.parametrize("effects", [(), ("deadzone:width=0.08", "delay:delay_s=0.02", "coulomb:torque_nm=0.006")],
+                         ids=["no effects", "three effects"])
+def test_the_plain_float_world_rides_as_the_numpy_one(lego, effects):
+    """A rigid-steer world steps the plant in plain floats (``Plant.step_floats``, the effects'
+    hooks on its state array); made to take numpy's ``Plant.step`` for every substep, the same
+    world must give the same bike: kickstand down, drive, a steer sweep, kickstand up, a fall."""
+    a = World(lego, seed=7, effects=effects)
+    b = World(lego, seed=7, effects=effects)
+    assert a._floats
+    b._floats = False
+    worst, fell = 0.0, False
+    for k in range(1, 701):
+        for w in (a, b):
+            if k == 1:
+                w.set_duties(kick_pct=-20)
+            if k == 200:
+                w.set_duties(drive_pct=90, kick_pct=40)
+            if k > 200:
+                w.set_duties(steer_pct=int(round(25 * math.sin(k / 9.0))))
+            w.advance_to(k * TICK)
+        ta, tb = a.truth(), b.truth()
+        worst = max(worst, max(abs(p - q) for p, q in zip(ta[1:6], tb[1:6])))
+        assert a.read() == b.read(), k
+        np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)   # the effects' states too
+        fell = fell or ta.fallen
+    assert worst < 1e-12
+    assert fell and ta.kick_support == 0.0 and ta.travelled_m > 0.1      # every path of the loop ran
