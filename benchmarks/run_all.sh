@@ -16,3 +16,4 @@ if "$py" -c "import sys; sys.path.insert(0, '.'); from ev3bike.testing import em
 else
     echo "emulated brick: not set up here (bash benchmarks/emulated_brick/setup.sh, as root); skipped"
 fi
+"$py" benchmarks/sim_speed.py --calls --json "$out/sim_speed.json" | tee "$out/sim_speed.txt"
