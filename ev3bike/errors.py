@@ -2,6 +2,8 @@
 
 #: An error line longer than this is cut: a value quoted from a hostile file can be huge.
 MAX_LINE = 400
+#: ... and a key name in it longer than this.
+MAX_KEY = 120
 
 
 def one_line(text, limit=MAX_LINE):
@@ -27,4 +29,5 @@ class ConfigError(UserError, ValueError):
         self.problem = problem
         self.source = source
         where = "%s: " % source if source else ""
-        UserError.__init__(self, "%s%s: %s" % (where, key, problem))
+        shown = one_line(key, MAX_KEY)      # a key quoted from a hostile file can be huge too
+        UserError.__init__(self, "%s%s: %s" % (where, shown, problem))

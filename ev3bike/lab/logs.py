@@ -154,7 +154,7 @@ def read_log(path, fast=True):
     not hold the row-by-row :func:`_parse_rows` decides, so both give the same
     columns, warnings and errors. ``fast=False`` forces the row loop (tests).
     """
-    lines = _read_lines(path)
+    lines = read_lines(path)
     _check_format(lines, path)
     # A file not ending in a newline was cut off mid-line by a crash.
     cut_last = bool(lines) and lines[-1] != ""
@@ -182,8 +182,9 @@ MAX_CELL = float(2 ** 53)
 FORMAT_LINE = "# ev3bike-log/1"
 
 
-def _read_lines(path):
-    """The log's text split at ``\n``; UserError in one line for what is not a readable text file."""
+def read_lines(path):
+    """The log's text split at ``\n``; UserError in one line for what is not a readable text file
+    (a directory, unreadable, gzip, binary, not UTF-8; a UTF-8 BOM is dropped). Ride and motor-step logs."""
     if not os.path.exists(path):
         raise UserError("%s: no such log file" % path)
     if os.path.isdir(path):

@@ -117,39 +117,43 @@ def read_steps(path, gear=None):
     meta = {}
     rows = []
     header = None
-    try:
-        f = open(path)
-    except OSError as exc:
-        raise UserError("%s: %s" % (path, exc.strerror or exc))
-    with f:
-        for line in f:
-            line = line.strip()
-            if not line:
-                continue
-            if line.startswith("#"):
-                key, sep, val = line.lstrip("# ").partition(":")
-                if sep:
-                    meta[key.strip()] = val.strip()
-                continue
-            if header is None:
-                header = line.split(",")
-                for c in ("step", "duty_pct", "t_us", "pos_deg"):
-                    if c not in header:
-                        raise ConfigError(c, "column missing from the motor-step log", source=path)
-                continue
-            parts = line.split(",")
-            if len(parts) != len(header):
-                continue        # a line cut off by a crash
-            try:
-                rows.append([float(x) for x in parts])
-            except ValueError:
-                continue
+    from ev3bike.lab.logs import read_lines
+    for line in read_lines(path):
+        line = line.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            key, sep, val = line.lstrip("# ").partition(":")
+            if sep:
+                meta[key.strip()] = val.strip()
+            continue
+        if header is None:
+            header = line.split(",")
+            for c in ("step", "duty_pct", "t_us", "pos_deg"):
+                if c not in header:
+                    raise ConfigError(c, "column missing from the motor-step log", source=path)
+            continue
+        parts = line.split(",")
+        if len(parts) != len(header):
+            continue        # a line cut off by a crash
+        try:
+            values = [float(x) for x in parts]
+        except ValueError:
+            continue
+        if all(math.isfinite(v) for v in values):      # nan/inf: as unreadable as text
+            rows.append(values)
     if not rows:
         raise ConfigError("rows", "no samples in the motor-step log", source=path)
     a = np.array(rows)
     col = {name: a[:, header.index(name)] for name in ("step", "duty_pct", "t_us", "pos_deg")}
     if gear is None:
-        gear = float(meta.get("steer_gear", 1.0))
+        try:
+            gear = float(meta.get("steer_gear", 1.0))
+        except ValueError:
+            gear = float("nan")
+        if not (math.isfinite(gear) and gear != 0 and abs(gear) <= 1e3):
+            raise ConfigError("steer_gear", "expected a gear ratio (a number, not 0), got %r"
+                              % meta.get("steer_gear"), source=path)
     duties, taus, speeds, icpts = [], [], [], []
     for s in np.unique(col["step"]):
         sel = col["step"] == s

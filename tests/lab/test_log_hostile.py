@@ -126,3 +126,14 @@ def test_compare_and_report_on_a_ride_that_fell(tmp_path):
     for argv in (["lab", "compare", fell], ["lab", "report", fell, "--model", "lego", "--out", str(tmp_path / "r.html")],
                  ["lab", "diagnose", fell]):
         assert "too little free riding" in error_line(argv)
+
+
+@pytest.mark.parametrize("content,words", [(os.urandom(2000) + b"\0", "binary"), (b"\x1f\x8b" + os.urandom(100), "gzip"),
+                                           (b"# steer_gear: x\nstep,duty_pct,t_us,pos_deg\n0,40,0,0\n", "steer_gear")])
+def test_motor_id_reads_through_the_same_reader(tmp_path, content, words):
+    path = tmp_path / "motorstep.csv"
+    path.write_bytes(content)
+    assert words in error_line(["lab", "motor-id", str(path)])
+    d = tmp_path / "motorstep-1.csv"       # a folder named like a log: its newest log, of which it has none
+    d.mkdir()
+    assert "motorstep-1.csv: no motorstep log" in error_line(["lab", "motor-id", str(d)])
