@@ -38,15 +38,16 @@ from ev3bike.onboard.log import COLUMNS  # noqa: E402
 
 DEFAULT_GAINS = (("thesis", os.path.join(REPO, "gains", "thesis.yaml")),
                  ("new", os.path.join(REPO, "gains", "default.yaml")))
-HIDDEN = ("none", "gain:gain=0.6", "deadzone:width=0.08", "backlash:width=0.05", "coulomb:torque=0.005")
+HIDDEN = ("none", "gain:gain=0.6", "deadzone:width=0.08", "delay:delay_s=0.02", "backlash:width_rad=0.05",
+          "coulomb:torque_nm=0.005")
 # effect -> (parameter, sizes tried, in increasing severity) for the envelope
 ENVELOPE = {
     "delay": ("delay_s", [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]),
     "gain_low": ("gain", [0.8, 0.6, 0.5, 0.4, 0.3, 0.2]),
     "gain_high": ("gain", [1.5, 2.0, 2.5, 3.0, 4.0]),
-    "backlash": ("width", [0.02, 0.05, 0.1, 0.15, 0.2]),
+    "backlash": ("width_rad", [0.02, 0.05, 0.1, 0.15, 0.2]),
     "deadzone": ("width", [0.05, 0.1, 0.15, 0.2, 0.3]),
-    "coulomb": ("torque", [0.0025, 0.005, 0.01, 0.015, 0.02]),
+    "coulomb": ("torque_nm", [0.0025, 0.005, 0.01, 0.015, 0.02]),
 }
 ENVELOPE_GOAL = {"delay": 0.04, "gain_low": 0.4, "gain_high": 2.5, "backlash": 0.1, "deadzone": 0.15,
                  "coulomb": 0.01}

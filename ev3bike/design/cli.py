@@ -87,7 +87,7 @@ def design_json(schedule, out_path, forced):
         "controller_kind": schedule.settings.kind,
         "latency_s": schedule.settings.latency_s,
         "duty_change_weight": schedule.settings.duty_change_weight,
-        "K_u": [d.K_u for d in ds],
+        "K_u": [d.K_u.tolist() for d in ds],
         "Bd_prev": [d.Bd_prev.tolist() for d in ds],
         "L": [d.L.tolist() for d in ds],
         "P": [d.P.tolist() for d in ds],

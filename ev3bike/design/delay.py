@@ -32,6 +32,16 @@ over ``z`` and ``u``. A cost on the duty's change per tick,
 ``u_prev`` diagonal of ``Qd``, ``w`` to ``Rd`` and ``-w`` to ``Nd``'s ``u_prev`` row:
 it needs the augmented state even at ``tau = 0``.
 
+A delay of a tick or more, ``D = n Ts + tau`` (an actuator delay the lab found,
+on top of the brick's latency), is the same with more history: the plant's
+inputs over the sample are ``u[k-n-1]`` then ``u[k-n]``, and the state carries
+the last ``n + 1`` duties, ``z = [x; u[k-1]; ...; u[k-n-1]]`` (Astrom &
+Wittenmark sec. 2.3, "longer time delays"). The law is then
+``u[k] = -K x - sum_i K_u[i] u[k-1-i]`` and the predictor's model
+``x[k+1] = Ad x + Bd u[k] + sum_i Bd_prev[:, i] u[k-1-i]`` (``Bd = 0`` for n >= 1).
+The duty's own cost then falls on states only, so such a design needs
+``duty_change_weight > 0``.
+
 With ``tau = 0`` and ``w = 0`` everything about ``u_prev`` vanishes
 (``Gamma1 = 0``, its rows of the cost are zero) and the gain is ``[K_lqrd, 0]``:
 the thesis's design.
@@ -51,15 +61,23 @@ def _van_loan(At, Qt, T):
     return Phi, Phi.T @ F[:N, N:]
 
 
-def _check_latency(Ts, tau):
-    if not (0.0 <= tau < Ts):
-        raise ValueError("latency %r s must be in [0, Ts) with Ts = %r s" % (tau, Ts))
+def _check_delay(Ts, delay):
+    if not (0.0 <= delay < 10.0 * Ts):
+        raise ValueError("delay %r s must be in [0, 10 Ts) with Ts = %r s" % (delay, Ts))
+
+
+def split_delay(Ts, delay):
+    """``(n, tau)`` with ``delay = n Ts + tau``, ``0 <= tau < Ts`` (a hair under a whole tick counts as it)."""
+    n = int(np.floor(delay / Ts + 1e-9))
+    return n, max(0.0, delay - n * Ts)
 
 
 def delayed_sampled_cost(A, B, Q, R, Ts, tau, duty_change_weight=0.0):
     """The augmented sampled plant and cost: ``(Phi_z, Gamma_z, Qd, Rd, Nd)``.
 
-    ``Phi_z`` (n+m)x(n+m) and ``Gamma_z`` (n+m)xm act on ``z = [x; u_prev]``;
+    ``tau`` is the whole delay from the sensor read to the duty acting, s, in
+    ``[0, 10 Ts)``. ``Phi_z`` and ``Gamma_z`` act on ``z = [x; u[k-1]; ...; u[k-n-1]]``
+    (``n = floor(tau / Ts)``; one past duty for a latency within the tick);
     ``Qd, Rd, Nd`` are the exactly sampled continuous cost plus the per-tick
     ``duty_change_weight`` on ``u[k] - u[k-1]`` (module docstring).
     """
@@ -69,7 +87,8 @@ def delayed_sampled_cost(A, B, Q, R, Ts, tau, duty_change_weight=0.0):
         B = B.reshape(-1, 1)
     Q = np.atleast_2d(np.asarray(Q, dtype=float))
     R = np.atleast_2d(np.asarray(R, dtype=float))
-    _check_latency(Ts, tau)
+    _check_delay(Ts, tau)
+    n_ticks, tau = split_delay(Ts, tau)
     n, m = B.shape
     N = n + 2 * m
     prev, now = slice(n, n + m), slice(n + m, N)
@@ -86,27 +105,54 @@ def delayed_sampled_cost(A, B, Q, R, Ts, tau, duty_change_weight=0.0):
     W = W1 + Phi1.T @ W2 @ Phi1
     W = (W + W.T) / 2.0  # symmetric in exact arithmetic
     Phi = Phi2 @ Phi1
-    Phi_z = np.zeros((n + m, n + m))
-    Phi_z[:n, :] = Phi[:n, :n + m]            # [Phi, Gamma1]; u_prev[k+1] = u[k]
-    Gamma_z = np.zeros((n + m, m))
-    Gamma_z[:n] = Phi[:n, now]                # Gamma0
-    Gamma_z[n:] = np.eye(m)
-    Qd = W[:n + m, :n + m].copy()
-    Nd = W[:n + m, now].copy()
-    Rd = W[now, now].copy()
+    Ad, Gamma1, Gamma0 = Phi[:n, :n], Phi[:n, prev], Phi[:n, now]
+    # [z; u] -> xi = [x; earlier input; later input]
+    h = n_ticks + 1                     # past duties in the state
+    nz = n + h * m
+    S = np.zeros((N, nz + m))
+    S[:n, :n] = np.eye(n)
+    S[prev, n + n_ticks * m:n + h * m] = np.eye(m)                 # u[k-n-1]
+    if n_ticks == 0:
+        S[now, nz:] = np.eye(m)                                     # u[k]
+    else:
+        S[now, n + (n_ticks - 1) * m:n + n_ticks * m] = np.eye(m)  # u[k-n]
+    Wz = S.T @ W @ S
+    Phi_z = np.zeros((nz, nz))
+    Gamma_z = np.zeros((nz, m))
+    Phi_z[:n, :] = np.hstack([Ad, np.zeros((n, h * m))])
+    Phi_z[:n, n + n_ticks * m:] += Gamma1
+    if n_ticks == 0:
+        Gamma_z[:n] = Gamma0
+    else:
+        Phi_z[:n, n + (n_ticks - 1) * m:n + n_ticks * m] += Gamma0
+    Gamma_z[n:n + m] = np.eye(m)                                    # u[k-1] <- u[k]
+    for i in range(1, h):                                           # the shift register
+        Phi_z[n + i * m:n + (i + 1) * m, n + (i - 1) * m:n + i * m] = np.eye(m)
+    Qd = Wz[:nz, :nz].copy()
+    Nd = Wz[:nz, nz:].copy()
+    Rd = Wz[nz:, nz:].copy()
     w = np.asarray(duty_change_weight, dtype=float)
     w = w * np.eye(m) if w.ndim == 0 else w.reshape(m, m)
-    Qd[n:, n:] += w
+    Qd[n:n + m, n:n + m] += w
     Rd += w
-    Nd[n:, :] -= w
+    Nd[n:n + m, :] -= w
+    if n_ticks > 0 and not np.all(np.linalg.eigvalsh(Rd) > 0):
+        raise ValueError("a delay of %d tick(s) or more needs duty_change_weight > 0 (the duty's own cost "
+                         "falls on the delayed states)" % n_ticks)
     return Phi_z, Gamma_z, Qd, Rd, Nd
 
 
 def delayed_zoh(A, B, Ts, tau):
-    """``(Phi, Gamma0, Gamma1)`` of the zero-order hold with the input written ``tau`` late (module docstring)."""
-    Phi_z, Gamma_z, _, _, _ = delayed_sampled_cost(A, B, np.zeros((len(A), len(A))),
-                                                   np.eye(np.asarray(B).reshape(len(A), -1).shape[1]), Ts, tau)
+    """``(Phi, Gamma0, Gamma1)`` of the zero-order hold with the input acting ``tau`` late.
+
+    For ``tau`` within a tick: ``x[k+1] = Phi x + Gamma0 u[k] + Gamma1 u[k-1]``. For longer delays
+    ``Gamma0`` is zero and ``Gamma1`` (4 x (n+1)) holds the columns of ``u[k-1] ... u[k-n-1]``.
+    """
+    A = np.atleast_2d(np.asarray(A, dtype=float))
     n = len(A)
+    B = np.asarray(B, dtype=float).reshape(n, -1)
+    Phi_z, Gamma_z, _, _, _ = delayed_sampled_cost(A, B, np.zeros((n, n)), np.eye(B.shape[1]), Ts, tau,
+                                                   duty_change_weight=1.0)
     return Phi_z[:n, :n], Gamma_z[:n], Phi_z[:n, n:]
 
 

@@ -194,8 +194,13 @@ def render_gains(schedule, command=None, forced=False, date=None):
         w(_matrix_block(d.Ad, 6))
         w("    Bd: %s\n" % _vector(d.Bd))
         if s.kind == "lqr_delay":
-            w("    K_u: %s\n" % yaml_float(d.K_u))
-            w("    Bd_prev: %s\n" % _vector(d.Bd_prev))
+            if len(d.K_u) == 1:
+                w("    K_u: %s\n" % yaml_float(d.K_u[0]))
+                w("    Bd_prev: %s\n" % _vector(d.Bd_prev))
+            else:   # a delay of a tick or more: one gain and one column per past duty, u[k-1] first
+                w("    K_u: %s\n" % _vector(d.K_u))
+                w("    Bd_prev:\n")
+                w(_matrix_block(np.asarray(d.Bd_prev).T, 6))
         w("    L:\n")
         w(_matrix_block(d.L, 6))
         w("    closed_loop_max_abs_eig: %s\n" % yaml_float(d.closed_loop_max_abs_eig))

@@ -7,9 +7,9 @@ The loop is broken where the commanded duty becomes the motor's input ``u_p``,
 which is where an actuator gain error (battery, motor constants) or an extra
 delay acts. With the plant's latency included (``ev3bike.design.delay``):
 
-    plant       x+  = Ad x + Bd u_p + Bd_prev up,   up+ = u_p,   y = C x
-    controller  xh+ = (Ad - L C - Bd K) xh + (Bd_prev - Bd K_u) uc + L y,
-                uc+ = u_c,   u_c = -K xh - K_u uc
+    plant       x+  = Ad x + Bd u_p + Bd_prev q,   q = past applied duties,  y = C x
+    controller  xh+ = (Ad - L C - Bd K) xh + (Bd_prev - Bd K_u) c + L y,
+                c = past commanded duties,   u_c = -K xh - K_u . c
 
 and the loop transfer function is ``Lz(z) = -u_c(z) / u_p(z)`` (closed by
 ``u_p = u_c``; return difference ``1 + Lz``). On the unit circle ``z = e^{j w Ts}``:
@@ -38,26 +38,33 @@ import numpy as np
 def loop_state_space(design):
     """``(A, B, Cl, D)`` of ``Lz`` for one :class:`~ev3bike.design.schedule.SpeedDesign` (module docstring).
 
-    State ``[x (4), up (1), xh (4), uc (1)]``; input ``u_p``; output ``-u_c``.
+    State ``[x (4), q (h), xh (4), c (h)]``: ``q`` the past applied duties (the plant's),
+    ``c`` the past commanded ones (the controller's); input ``u_p``; output ``-u_c``.
     """
     Ad, Bd, L, C = design.Ad, design.Bd.reshape(4, 1), design.L, design.C
-    Bp = (np.zeros((4, 1)) if design.Bd_prev is None else np.asarray(design.Bd_prev, dtype=float).reshape(4, 1))
+    Bp = np.asarray(design.Bd_prev, dtype=float).reshape(4, -1)
+    h = Bp.shape[1]
     K = design.K.reshape(1, 4)
-    Ku = float(design.K_u)
-    A = np.zeros((10, 10))
-    B = np.zeros((10, 1))
-    A[0:4, 0:4] = Ad
-    A[0:4, 4:5] = Bp
-    B[0:4] = Bd
+    Ku = np.asarray(design.K_u, dtype=float).reshape(1, h)
+    N = 8 + 2 * h
+    x, q, xh, c = slice(0, 4), slice(4, 4 + h), slice(4 + h, 8 + h), slice(8 + h, N)
+    A = np.zeros((N, N))
+    B = np.zeros((N, 1))
+    A[x, x] = Ad
+    A[x, q] = Bp
+    B[x] = Bd
     B[4, 0] = 1.0
-    A[5:9, 0:4] = L @ C
-    A[5:9, 5:9] = Ad - L @ C - Bd @ K
-    A[5:9, 9:10] = Bp - Bd * Ku
-    A[9, 5:9] = -K
-    A[9, 9] = -Ku
-    Cl = np.zeros((1, 10))
-    Cl[0, 5:9] = K          # -u_c = K xh + K_u uc
-    Cl[0, 9] = Ku
+    for i in range(1, h):
+        A[4 + i, 4 + i - 1] = 1.0
+        A[8 + h + i, 8 + h + i - 1] = 1.0
+    A[xh, x] = L @ C
+    A[xh, xh] = Ad - L @ C - Bd @ K
+    A[xh, c] = Bp - Bd @ Ku
+    A[8 + h, xh] = -K[0]
+    A[8 + h, c] = -Ku[0]
+    Cl = np.zeros((1, N))
+    Cl[0, xh] = K[0]          # -u_c = K xh + K_u . c
+    Cl[0, c] = Ku[0]
     return A, B, Cl, np.zeros((1, 1))
 
 

@@ -93,9 +93,9 @@ class DesignSettings:
         if not (np.isfinite(self.sample_time_s) and self.sample_time_s > 0):
             raise ConfigError("design.sample_time_s", "must be a positive number of seconds, got %r"
                               % self.sample_time_s)
-        if not (np.isfinite(self.latency_s) and 0.0 <= self.latency_s < self.sample_time_s):
-            raise ConfigError("design.latency_s", "%r s must be in [0, sample_time_s = %g s)"
-                              % (self.latency_s, self.sample_time_s))
+        if not (np.isfinite(self.latency_s) and 0.0 <= self.latency_s < 10 * self.sample_time_s):
+            raise ConfigError("design.latency_s", "%r s must be in [0, 10 sample_time_s = %g s)"
+                              % (self.latency_s, 10 * self.sample_time_s))
         if not (np.isfinite(self.duty_change_weight) and self.duty_change_weight >= 0.0):
             raise ConfigError("design.duty_change_weight", "must be a number >= 0, got %r"
                               % self.duty_change_weight)
@@ -161,8 +161,8 @@ class SpeedDesign:
     estimator_eig: np.ndarray        # eig(Ad - L C), discrete
     closed_loop_eig_lqr: np.ndarray  # eig(A - B K_lqr), 1/s
     latency_s: float = 0.0
-    K_u: float = 0.0                 # gain on the previous duty, u = -K x - K_u u_prev (lqr_delay)
-    Bd_prev: np.ndarray = None       # 4x1 Gamma1: the previous duty's share of the sample
+    K_u: np.ndarray = None           # (h,) gains on the past duties u[k-1..k-h], u = -K x - K_u . u_past (lqr_delay)
+    Bd_prev: np.ndarray = None       # 4xh their columns in the plant, x+ = Ad x + Bd u + Bd_prev u_past
 
     @property
     def closed_loop_max_abs_eig(self):
@@ -202,12 +202,12 @@ def design_at(ss, settings, speed_mps):
         L_ct, P_ct, _ = lqe(A, G, C, settings.Qn, settings.Rn)
         if settings.kind == "lqr":
             K, S, _ = lqrd(A, B, settings.Q, settings.R, Ts)
-            K_u, Bd_prev = 0.0, np.zeros((4, 1))
+            K_u, Bd_prev = np.zeros(1), np.zeros((4, 1))
             closed = np.linalg.eigvals(Ad - Bd @ K)
         else:
             Kz, S, closed = lqrd_delayed(A, B, settings.Q, settings.R, Ts, settings.latency_s,
                                          settings.duty_change_weight)
-            K, K_u = Kz[:, :4], float(Kz[0, 4])
+            K, K_u = Kz[:, :4], Kz[0, 4:].copy()
             Ad, Bd, Bd_prev = delayed_zoh(A, B, Ts, settings.latency_s)
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise UserError("speed %g m/s: no stabilising Riccati solution (%s); is the steer "
@@ -313,31 +313,43 @@ LAW_FIELDS = ("K", "K_u", "Ad", "Bd", "Bd_prev", "L")
 
 
 def observer_loop(plant, law, C):
-    """The 9x9 closed loop of the true plant with the brick's law and predictor.
+    """The closed loop of the true plant with the brick's law and predictor.
 
-    ``plant = (Ad, Bd, Bd_prev)`` the true sampled plant (latency included);
+    ``plant = (Ad, Bd, Bd_prev)`` the true sampled plant (latency included, ``Bd_prev`` 4xh);
     ``law = (K, K_u, Ad, Bd, Bd_prev, L)`` what the brick runs. State
-    ``[x; u_prev; xh]``:
+    ``[x; p_1..p_h; xh]`` with ``p_i = u[k-i]``:
 
-        u     = -K xh - K_u u_prev
-        x+    = Ad x + Bd u + Bd_prev u_prev
-        xh+   = Adh xh + Bdh u + Bph u_prev + L (C x - C xh)
-        u_prev+ = u
+        u     = -K xh - K_u . p
+        x+    = Ad x + Bd u + Bd_prev p
+        xh+   = Adh xh + Bdh u + Bph p + L (C x - C xh)
+        p_1+  = u,   p_(i+1)+ = p_i
 
-    For the thesis's law (``K_u = 0``, ``Bd_prev = 0``) the ``u_prev`` row adds an
+    For the thesis's law (``K_u = 0``, ``Bd_prev = 0``) the ``p`` row adds an
     eigenvalue 0 to the thesis's 8x8 loop.
     """
-    Ad, Bd, Bp = (np.asarray(m, dtype=float) for m in plant)
+    Ad, Bd, Bp = plant
     K, Ku, Adh, Bdh, Bph, L = law
+    Ad, Adh, L, C = (np.asarray(m, dtype=float) for m in (Ad, Adh, L, C))
+    Bp = np.asarray(Bp, dtype=float).reshape(4, -1)
+    h = Bp.shape[1]
+    Bph = np.asarray(Bph, dtype=float).reshape(4, h)
+    Ku = np.asarray(Ku, dtype=float).reshape(1, h)
     K = np.asarray(K, dtype=float).reshape(1, 4)
-    Ku = float(np.asarray(Ku, dtype=float).ravel()[0])
-    Bd, Bp, Bdh, Bph = (np.asarray(m, dtype=float).reshape(4, 1) for m in (Bd, Bp, Bdh, Bph))
-    Adh, L, C = (np.asarray(m, dtype=float) for m in (Adh, L, C))
-    u_of = np.hstack([np.zeros((1, 4)), [[-Ku]], -K])             # u as a row over [x; u_prev; xh]
-    top = np.hstack([Ad, Bp, np.zeros((4, 4))]) + Bd @ u_of
-    mid = u_of
-    bottom = np.hstack([L @ C, Bph, Adh - L @ C]) + Bdh @ u_of
-    return np.vstack([top, mid, bottom])
+    Bd, Bdh = (np.asarray(m, dtype=float).reshape(4, 1) for m in (Bd, Bdh))
+    N = 8 + h
+    u_of = np.hstack([np.zeros((1, 4)), -Ku, -K])                  # u as a row over [x; p; xh]
+    M = np.zeros((N, N))
+    M[:4, :4] = Ad
+    M[:4, 4:4 + h] = Bp
+    M[:4] += Bd @ u_of
+    M[4] = u_of[0]
+    for i in range(1, h):
+        M[4 + i, 4 + i - 1] = 1.0
+    M[4 + h:, :4] = L @ C
+    M[4 + h:, 4:4 + h] = Bph
+    M[4 + h:, 4 + h:] = Adh - L @ C
+    M[4 + h:] += Bdh @ u_of
+    return M
 
 
 def check_stability(designs, plant_at):

@@ -48,7 +48,7 @@ def brick_gains(log):
 
 
 def _scheduled(schedule, speeds):
-    """``K (n,4), Ad (n,4,4), Bd (n,4), L (n,4,2), K_u (n,), Bd_prev (n,4)`` at ``speeds``, as the brick has them.
+    """``K (n,4), Ad (n,4,4), Bd (n,4), L (n,4,2), K_u (n,h), Bd_prev (n,h,4)`` at ``speeds``, as the brick has them.
 
     The brick's own interpolation (:func:`ev3bike.onboard.schedule.at_speed`), once per distinct
     speed; ``K_u`` and ``Bd_prev`` are zero for the thesis's law (``controller.kind: lqr``).
@@ -61,7 +61,10 @@ def _scheduled(schedule, speeds):
     tables = [at_speed(schedule, float(v), names) for v in uniq]
     out = [np.array([np.asarray(t[i], dtype=float) for t in tables])[inverse] for i in range(len(names))]
     if not delayed:
-        out += [np.zeros(len(speeds)), np.zeros((len(speeds), 4))]
+        out += [np.zeros((len(speeds), 1)), np.zeros((len(speeds), 1, 4))]
+    else:   # h past duties (one for a latency within the tick): K_u (n, h), Bd_prev (n, h, 4)
+        out[4] = out[4].reshape(len(speeds), -1)
+        out[5] = out[5].reshape(len(speeds), out[4].shape[1], 4)
     return tuple(out)
 
 
@@ -151,14 +154,17 @@ def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat, lean):
     X = xf[s]
     Ad, Bd, Gd2 = plant.Ad, plant.Bd, plant.Gd[:, 1]
     y_b = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_off])   # measured at t
-    u_prev = log.u[np.clip(s - 1, 0, None)]     # the duty the brick applied the tick before t
+    h = Kub.shape[1]
+    # the duties the brick applied the h ticks before t, u[t-1] first
+    past = np.column_stack([log.u[np.clip(s - 1 - i, 0, None)] for i in range(h)])
     for j in range(1, kmax + 1):
         tick = s + (j - 1)
         if j == 1:
             u_app = log.u[s]
             u_eff = prep.u_eff[s]
         else:
-            u_cmd = np.clip(-np.einsum("ni,ni->n", K, xb) - Kub * u_prev + exc[tick], -1.0, 1.0)
+            u_cmd = np.clip(-np.einsum("ni,ni->n", K, xb) - np.einsum("ni,ni->n", Kub, past) + exc[tick],
+                            -1.0, 1.0)
             u_app = _round_pct(u_cmd)
             U[:, W + j - 1] = u_app
             u_eff = U[:, :W + j]
@@ -168,9 +174,9 @@ def _run(model, prep, plant, log, gains, Cb, xf, s, horizons, yhat, lean):
         if j == 1:
             U[:, W] = u_app
         # the brick's estimator takes in this tick's readings and duty
-        xb = (np.einsum("nij,nj->ni", Fb, xb) + Bdb * u_app[:, None] + Bpb * u_prev[:, None]
+        xb = (np.einsum("nij,nj->ni", Fb, xb) + Bdb * u_app[:, None] + np.einsum("nhi,nh->ni", Bpb, past)
               + np.einsum("nij,nj->ni", Lb, y_b))
-        u_prev = u_app
+        past = np.column_stack([u_app, past[:, :-1]])
         Xn = rows_times(X, Ad) + u_eff[:, None] * Bd
         if prep.torque_effects:
             Xn += friction_torque(prep.torque_effects, X)[:, None] * Gd2

@@ -35,19 +35,27 @@ class SteerController(object):
         self.u_prev = 0.0
         self._nku = 0.0
         self.delayed = getattr(schedule[0], "K_u", None) is not None
-        if self.delayed:
+        self.history = isinstance(getattr(schedule[0], "K_u", None), list)
+        self.past = [0.0] * (len(schedule[0].K_u) if self.history else 1)
+        if self.history:
+            self.command = self._command_history   # a delay of a tick or more: several past duties
+        elif self.delayed:
             self.command = self._command_delayed  # the thesis's tick keeps its own, shorter path
         self.set_speed(speed_mps)
 
     def reset(self, u_prev=0.0):
-        """Forget the previous duty (the duty the motor holds now)."""
+        """Forget the previous duties (``u_prev``: the duty the motor holds now)."""
         self.u_prev = u_prev
+        self.past = [u_prev] + [0.0] * (len(self.past) - 1)
 
     def set_speed(self, speed_mps):
         if speed_mps == self.speed_mps:
             return
         self.speed_mps = speed_mps
-        if self.delayed:
+        if self.history:
+            k, ku = at_speed(self.schedule, speed_mps, ("K", "K_u"))
+            self._nkus = [-v for v in ku]
+        elif self.delayed:
             k, ku = at_speed(self.schedule, speed_mps, ("K", "K_u"))
             self._nku = -ku
         else:
@@ -87,4 +95,25 @@ class SteerController(object):
         v = 100.0 * u
         pct = int(v + 0.5) if v >= 0.0 else -int(0.5 - v)
         self.u_prev = pct * 0.01
+        return u, pct, False
+
+    def _command_history(self, x, excitation, steer_deg):
+        """:meth:`command` with the last h applied duties in the law (``lqr_delay``, h > 1)."""
+        k0, k1, k2, k3 = self._nk
+        past = self.past
+        u = k0 * x[0] + k1 * x[1] + k2 * x[2] + k3 * x[3] + excitation
+        for g, p in zip(self._nkus, past):
+            u += g * p
+        if u > 1.0:
+            u = 1.0
+        elif u < -1.0:
+            u = -1.0
+        if steer_deg > self.cutoff_motor_deg or -steer_deg > self.cutoff_motor_deg:
+            past.pop()
+            past.insert(0, 0.0)
+            return u, 0, True
+        v = 100.0 * u
+        pct = int(v + 0.5) if v >= 0.0 else -int(0.5 - v)
+        past.pop()
+        past.insert(0, pct * 0.01)
         return u, pct, False

@@ -60,7 +60,11 @@ class KalmanPredictor(object):
         self.u_prev = 0.0
         self.Bd_prev = None
         self.delayed = getattr(schedule[0], "Bd_prev", None) is not None
-        if self.delayed:
+        self.history = self.delayed and isinstance(schedule[0].Bd_prev[0], list)
+        self.past = [0.0] * (len(schedule[0].Bd_prev) if self.history else 1)
+        if self.history:
+            self.update = self._update_history   # a delay of a tick or more: several past duties
+        elif self.delayed:
             self.update = self._update_delayed  # the thesis's tick keeps its own, shorter path
         self.speed_mps = None
         self.set_speed(speed_mps)
@@ -68,6 +72,7 @@ class KalmanPredictor(object):
     def reset(self):
         self.x = [0.0, 0.0, 0.0, 0.0]
         self.u_prev = 0.0
+        self.past = [0.0] * len(self.past)
 
     def set_speed(self, speed_mps):
         """Use the matrices for this forward speed (m/s). Cheap when it did not change."""
@@ -77,7 +82,11 @@ class KalmanPredictor(object):
             self.speed_mps = speed_mps
             return
         self.speed_mps = speed_mps
-        if self.delayed:
+        if self.history:
+            Ad, Bd, L, bp = at_speed(self.schedule, speed_mps, ("Ad", "Bd", "L", "Bd_prev"))
+            self.Bd_prev = bp
+            self._bps = [tuple(col) for col in bp]
+        elif self.delayed:
             Ad, Bd, L, bp = at_speed(self.schedule, speed_mps, ("Ad", "Bd", "L", "Bd_prev"))
             self.Bd_prev = bp
             self._bp = (bp[0], bp[1], bp[2], bp[3])
@@ -114,4 +123,23 @@ class KalmanPredictor(object):
             r2[0] * x0 + r2[1] * x1 + r2[2] * x2 + r2[3] * x3 + r2[4] * u + b2 * p + r2[5] * y_steer_rad + r2[6] * y_gyro_radps,
             r3[0] * x0 + r3[1] * x1 + r3[2] * x2 + r3[3] * x3 + r3[4] * u + b3 * p + r3[5] * y_steer_rad + r3[6] * y_gyro_radps,
         ]
+        return self.x
+
+    def _update_history(self, u, y_steer_rad, y_gyro_radps):
+        """:meth:`update` with the last h duties' shares of the sample (``lqr_delay``, h > 1)."""
+        x0, x1, x2, x3 = self.x
+        r0, r1, r2, r3 = self._rows
+        a0 = r0[0] * x0 + r0[1] * x1 + r0[2] * x2 + r0[3] * x3 + r0[4] * u + r0[5] * y_steer_rad + r0[6] * y_gyro_radps
+        a1 = r1[0] * x0 + r1[1] * x1 + r1[2] * x2 + r1[3] * x3 + r1[4] * u + r1[5] * y_steer_rad + r1[6] * y_gyro_radps
+        a2 = r2[0] * x0 + r2[1] * x1 + r2[2] * x2 + r2[3] * x3 + r2[4] * u + r2[5] * y_steer_rad + r2[6] * y_gyro_radps
+        a3 = r3[0] * x0 + r3[1] * x1 + r3[2] * x2 + r3[3] * x3 + r3[4] * u + r3[5] * y_steer_rad + r3[6] * y_gyro_radps
+        past = self.past
+        for (b0, b1, b2, b3), p in zip(self._bps, past):
+            a0 += b0 * p
+            a1 += b1 * p
+            a2 += b2 * p
+            a3 += b3 * p
+        past.pop()
+        past.insert(0, u)
+        self.x = [a0, a1, a2, a3]
         return self.x

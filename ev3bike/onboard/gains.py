@@ -188,6 +188,49 @@ def _controller(value, source):
     return {"kind": kind}
 
 
+#: the most past duties a law may carry (a delay of up to ten ticks)
+_MAX_HISTORY = 10
+
+
+def _extra(value, key, source, shape):
+    """A law's extra entry key (:data:`ev3bike.onboard.laws.KINDS`)."""
+    if shape == "number":
+        return _number(value, key, source, -_MATRIX_LIMIT, _MATRIX_LIMIT)
+    if shape == "column4":
+        return _column(value, key, source, 4)
+    if shape == "history":             # one gain per past duty: a number (one) or a list
+        if isinstance(value, list):
+            if not 1 <= len(value) <= _MAX_HISTORY:
+                raise ConfigError(key, "expected a number or a list of 1..%d numbers" % _MAX_HISTORY, source)
+            out = _vector(value, key, source, len(value))
+            return out[0] if len(out) == 1 else out
+        return _number(value, key, source, -_MATRIX_LIMIT, _MATRIX_LIMIT)
+    if shape == "history_columns":     # one 4-column per past duty: 4 numbers (one) or h rows of 4
+        if isinstance(value, list) and value and all(isinstance(r, list) and len(r) == 4 for r in value):
+            if len(value) > _MAX_HISTORY:
+                raise ConfigError(key, "at most %d rows of 4 numbers" % _MAX_HISTORY, source)
+            rows = _matrix(value, key, source, len(value), 4)
+            return rows[0] if len(rows) == 1 else rows
+        return _column(value, key, source, 4)
+    raise ValueError("unknown entry shape %r" % shape)
+
+
+def _history(entry):
+    """How many past duties an ``lqr_delay`` entry carries."""
+    return len(entry.K_u) if isinstance(entry.K_u, list) else 1
+
+
+def _same_history(entry, entries, key, source):
+    h = _history(entry)
+    rows = len(entry.Bd_prev) if isinstance(entry.Bd_prev[0], list) else 1
+    if rows != h:
+        raise ConfigError(key + ".Bd_prev", "has %d row(s) for %d past dut%s in K_u" % (
+            rows, h, "y" if h == 1 else "ies"), source)
+    if entries and _history(entries[0]) != h:
+        raise ConfigError(key + ".K_u", "%d past duties, the first entry has %d: every entry carries the same"
+                          % (h, _history(entries[0])), source)
+
+
 def _schedule(value, source, kind=DEFAULT_KIND):
     if not isinstance(value, list) or not value:
         raise ConfigError("schedule", "expected a non-empty list of entries", source)
@@ -206,11 +249,9 @@ def _schedule(value, source, kind=DEFAULT_KIND):
                                             key + ".closed_loop_max_abs_eig", source, 0.0, 1e3),
         )
         for name, shape in extra:
-            if shape == "number":
-                value_ = _number(raw[name], "%s.%s" % (key, name), source, -_MATRIX_LIMIT, _MATRIX_LIMIT)
-            else:
-                value_ = _column(raw[name], "%s.%s" % (key, name), source, 4)
-            setattr(entry, name, value_)
+            setattr(entry, name, _extra(raw[name], "%s.%s" % (key, name), source, shape))
+        if extra:
+            _same_history(entry, entries, key, source)
         if entries and entry.speed_mps <= entries[-1].speed_mps:
             raise ConfigError(key + ".speed_mps", "entries must be sorted by increasing speed "
                               "(%g after %g)" % (entry.speed_mps, entries[-1].speed_mps), source)
@@ -272,10 +313,16 @@ def _loop_matrices(entry, output_matrix):
     controller = [[ad[i][j] - bd[i] * k[j] for j in range(4)] for i in range(4)]
     ku = getattr(entry, "K_u", None)
     if ku is not None:
-        bp = entry.Bd_prev
+        # over [x; u[k-1]; ...; u[k-h]]: the law's row, then the shift of the past duties
+        kus = ku if isinstance(ku, list) else [ku]
+        cols = entry.Bd_prev if isinstance(entry.Bd_prev[0], list) else [entry.Bd_prev]
+        h = len(kus)
         for i in range(4):
-            controller[i].append(bp[i] - bd[i] * ku)
-        controller.append([-k[0], -k[1], -k[2], -k[3], -ku])
+            controller[i].extend(cols[n][i] - bd[i] * kus[n] for n in range(h))
+        controller.append([-k[0], -k[1], -k[2], -k[3]] + [-v for v in kus])
+        for n in range(1, h):
+            controller.append([0.0] * (4 + h))
+            controller[-1][4 + n - 1] = 1.0
     predictor = [[ad[i][j] - (l[i][0] * c[0][j] + l[i][1] * c[1][j]) for j in range(4)] for i in range(4)]
     return controller, predictor
 

@@ -12,6 +12,9 @@ and :class:`ev3bike.onboard.estimator.KalmanPredictor` run the law.
   Computer-Controlled Systems, sec. 2.3; ``ev3bike.design.delay``):
   ``u = -K x[k|k-1] - K_u u[k-1]``,
   ``x[k+1|k] = Ad x + Bd u[k] + Bd_prev u[k-1] + L (y - C x)``.
+  With a delay of a tick or more the state carries the last h duties: ``K_u``
+  is then a list of h gains and ``Bd_prev`` h rows of 4 (one column per past
+  duty, ``u[k-1]`` first).
 
 A new law: one entry here and its arithmetic in the controller and estimator
 (``docs/architecture.md``, "how to add a control law").
@@ -21,7 +24,7 @@ Python 3.5, standard library only.
 
 KINDS = {
     "lqr": (),
-    "lqr_delay": (("K_u", "number"), ("Bd_prev", "column4")),
+    "lqr_delay": (("K_u", "history"), ("Bd_prev", "history_columns")),
 }
 
 DEFAULT_KIND = "lqr"   # a gains file without a controller section is the thesis's

@@ -116,10 +116,48 @@ def test_delayed_zoh_pieces_sum_to_the_plain_zoh():
     assert not np.any(delayed_zoh(ss.A, ss.B, TS, 0.0)[2])
 
 
-def test_latency_outside_the_tick_is_refused():
+def test_delays_of_ten_ticks_or_a_tick_without_duty_change_cost_are_refused():
     ss = state_space(load_params("lego"), 0.531)
-    with pytest.raises(ValueError, match="latency"):
-        lqrd_delayed(ss.A, ss.B, Q, R, TS, TS)
+    with pytest.raises(ValueError, match="delay"):
+        lqrd_delayed(ss.A, ss.B, Q, R, TS, 10 * TS)
+    with pytest.raises(ValueError, match="duty_change_weight"):
+        lqrd_delayed(ss.A, ss.B, Q, R, TS, 0.015, 0.0)
+
+
+@pytest.mark.parametrize("ticks", [1, 2])
+def test_whole_tick_boundary_is_continuous(ticks):
+    """Just under n ticks (latency form, n past duties) and just over (n + 1 past duties, the oldest
+    acting a hair): the same plant, so the same gain on x and on the duties both forms share."""
+    ss = state_space(load_params("lego"), 0.531)
+    eps = 1e-7
+    K_lo, _, E_lo = lqrd_delayed(ss.A, ss.B, Q, R, TS, ticks * TS - eps, 0.1)
+    K_hi, _, E_hi = lqrd_delayed(ss.A, ss.B, Q, R, TS, ticks * TS + eps, 0.1)
+    assert K_lo.shape == (1, 4 + ticks) and K_hi.shape == (1, 5 + ticks)
+    assert rel_err(K_hi[:, :4 + ticks], K_lo) < 1e-4
+    assert abs(K_hi[0, -1]) < 1e-4 * np.max(np.abs(K_hi))
+    assert np.max(np.abs(E_hi)) < 1 and np.max(np.abs(E_lo)) < 1
+
+
+def test_two_tick_delay_design_against_its_plant():
+    """delay 22 ms: x[k+1] = Ad x + Gamma0 u[k-2] + Gamma1 u[k-3] (two plain ZOH pieces), the law's
+    closed loop over [x; u[k-1..k-3]] is the one dlqr reports."""
+    ss = state_space(load_params("lego"), 0.531)
+    A, B = np.asarray(ss.A), np.asarray(ss.B).reshape(4, 1)
+    K, S, E = lqrd_delayed(A, B, Q, R, TS, 0.022, 0.1)
+    tau = 0.002
+    _, G0 = c2d_zoh(A, B, TS - tau)
+    G1 = scipy.linalg.expm(A * (TS - tau)) @ c2d_zoh(A, B, tau)[1]
+    Phi = scipy.linalg.expm(A * TS)
+    M = np.zeros((7, 7))
+    M[:4, :4] = Phi
+    M[:4, 5:6] = G0          # u[k-2]
+    M[:4, 6:7] = G1          # u[k-3]
+    M[4, :] = -K[0]          # u[k-1] <- u[k]
+    M[5, 4] = M[6, 5] = 1.0
+    # (two eigenvalues sit at 0, a defective pair: their computed size is ~1e-8 either way)
+    assert np.allclose(np.sort(np.abs(np.linalg.eigvals(M))), np.sort(np.abs(E)), atol=1e-6)
+    Phi_z, G_z, _, _, _ = delayed_sampled_cost(A, B, Q, R, TS, 0.022, 0.1)
+    assert rel_err(Phi_z - G_z @ K, M) < 1e-10
 
 
 def test_duty_change_weight_lowers_the_duty_s_high_frequency_response():

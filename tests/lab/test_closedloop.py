@@ -52,7 +52,8 @@ def test_replayed_delay_law_gives_the_logged_command_and_state(ride_dir):
     assert g.controller["kind"] == "lqr_delay"
     s = _free_ticks(log)
     K, Ad, Bd, L, Ku, Bp = _scheduled(g.schedule, schedule_speed_mps(log)[s])
-    assert np.all(Ku != 0) and np.all(np.abs(Bp).sum(axis=1) > 0)
+    assert Ku.shape == (len(s), 1) and np.all(Ku != 0) and np.all(np.abs(Bp).sum(axis=2) > 0)
+    Ku, Bp = Ku[:, 0], Bp[:, 0, :]
     xb = np.column_stack([log[c][s] for c in STATE]) * 1e-6
     u_prev = log.u[s - 1]
     u = np.clip(-np.einsum("ni,ni->n", K, xb) - Ku * u_prev + log["exc_ppm"][s] * 1e-6, -1, 1)

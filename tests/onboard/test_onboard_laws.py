@@ -22,10 +22,11 @@ from ev3bike.onboard.main import main
 from ev3bike.physics import load_params
 
 
-@pytest.fixture(scope="module")
-def delay_doc():
+@pytest.fixture(scope="module", params=[0.004, 0.022], ids=["latency-4ms", "delay-22ms"])
+def delay_doc(request):
+    """Within the tick (one past duty) and over two ticks (three past duties)."""
     p = load_params("lego")
-    settings = DesignSettings.from_params(p, latency_s=0.004)
+    settings = DesignSettings.from_params(p, latency_s=request.param)
     settings.duty_change_weight = 0.05
     s = design_schedule(p, [0.531, 0.6], settings=settings)
     return yaml.safe_load(render_gains(s, date="2000-01-01T00:00:00Z"))
@@ -36,7 +37,10 @@ def test_the_writer_names_the_law_and_the_loader_reads_its_keys(delay_doc):
     g = parse_gains(delay_doc, "t.yaml")
     assert g.controller == {"kind": "lqr_delay"}
     e = g.schedule[0]
-    assert e.K_u == delay_doc["schedule"][0]["K_u"] and len(e.Bd_prev) == 4
+    assert e.K_u == delay_doc["schedule"][0]["K_u"]
+    h = 1 if not isinstance(e.K_u, list) else len(e.K_u)
+    assert h == (1 if delay_doc["provenance"]["latency_s"] < 0.01 else 3)
+    assert (len(e.Bd_prev) == 4) if h == 1 else (len(e.Bd_prev) == h and len(e.Bd_prev[0]) == 4)
 
 
 def test_a_file_without_controller_is_the_thesis_law(gains_doc):
@@ -54,7 +58,8 @@ def test_lqr_delay_without_its_keys_is_refused_naming_the_key(delay_doc):
 def test_an_unstable_previous_duty_gain_is_refused(delay_doc):
     """The loader's Schur-Cohn check runs on the 5x5 loop over [x; u_prev]."""
     doc = yaml.safe_load(yaml.safe_dump(delay_doc))
-    doc["schedule"][0]["K_u"] = 3.0      # u = ... - 3 u_prev: the duty oscillates with growing size
+    ku = doc["schedule"][0]["K_u"]        # u = ... - 3 u_prev: the duty oscillates with growing size
+    doc["schedule"][0]["K_u"] = 3.0 if not isinstance(ku, list) else [3.0] + ku[1:]
     with pytest.raises(ConfigError, match=r"schedule\[0\]\.K: .*K_u"):
         parse_gains(doc, "t.yaml")
 
@@ -91,23 +96,22 @@ def test_brick_law_and_predictor_follow_the_design_equations(delay_doc):
     def at(name):
         return (1 - w) * np.array(getattr(a, name), dtype=float) + w * np.array(getattr(b, name), dtype=float)
 
-    K, Ku, Ad, Bd, Bp, L = at("K"), float(at("K_u")), at("Ad"), at("Bd"), at("Bd_prev"), at("L")
+    K, Ku, Ad, Bd, Bp, L = at("K"), np.atleast_1d(at("K_u")), at("Ad"), at("Bd"), at("Bd_prev"), at("L")
+    Bp = Bp.reshape(-1, 4).T                 # 4 x h, the column of u[k-1] first
     C = np.array(g.output_matrix)
     rng = np.random.default_rng(4)
-    x = np.zeros(4)
-    u_prev = 0.0
+    past = np.zeros(len(Ku))                 # u[k-1], u[k-2], ... as applied
     for k in range(300):
-        est.x = list(x) if k == 0 else est.x
         u, pct, cut = ctl.command(est.x, 0.0, 10)
-        u_np = float(np.clip(-K @ np.array(est.x) - Ku * u_prev, -1, 1))
+        u_np = float(np.clip(-K @ np.array(est.x) - Ku @ past, -1, 1))
         assert u == pytest.approx(u_np, rel=1e-12, abs=1e-15) and not cut
-        assert pct == int(np.floor(100 * u_np + 0.5)) if u_np >= 0 else pct == -int(np.floor(0.5 - 100 * u_np))
+        assert pct == (int(np.floor(100 * u_np + 0.5)) if u_np >= 0 else -int(np.floor(0.5 - 100 * u_np)))
         applied = pct * 0.01
         y = np.array([rng.normal(0, 0.01), rng.normal(0, 0.1)])
-        expect = Ad @ np.array(est.x) + Bd * applied + Bp * u_prev + L @ (y - C @ np.array(est.x))
+        expect = Ad @ np.array(est.x) + Bd * applied + Bp @ past + L @ (y - C @ np.array(est.x))
         got = est.update(applied, float(y[0]), float(y[1]))
         assert got == pytest.approx(list(expect), rel=1e-11, abs=1e-14)
-        u_prev = applied
+        past = np.concatenate([[applied], past[:-1]])
     assert np.max(np.abs(est.x)) > 1e-4
 
 
