@@ -16,7 +16,10 @@ def register(subparsers):
         description="Design the thesis's controller (lqrd) and Kalman predictor at each speed of a schedule "
                     "and write the gains file the brick reads. Refuses to write a design that does not "
                     "stabilise the model (at the scheduled speeds and half-way between them) unless --force.")
-    parser.add_argument("params", metavar="NAME_OR_FILE", help="built-in parameter set (lego) or a YAML file")
+    parser.add_argument("params", metavar="NAME_OR_FILE",
+                        help="built-in parameter set (lego), a parameters YAML file, or a lab model file "
+                             "(ev3bike lab add --out): its gain and delay go into the design, its dead zone "
+                             "and Coulomb friction become onboard compensations")
     parser.add_argument("--speed", metavar="V", default=None,
                        help="design at this one speed (m/s) only")
     parser.add_argument("--speeds", metavar="LIST", default=None,
@@ -122,7 +125,11 @@ def summary(schedule, out_path, forced):
     import numpy as np
     p = schedule.params
     s = schedule.settings
-    lines = ["%s (%s, sha256 %s...): Ts = %g s, Q diag %s, R = %g; controller %s%s"
+    lines = []
+    if getattr(schedule, "lab_model", None):
+        lines.append("from the lab model %s:" % schedule.lab_model[0])
+        lines += ["  " + n for n in schedule.lab_model[1]]
+    lines += ["%s (%s, sha256 %s...): Ts = %g s, Q diag %s, R = %g; controller %s%s"
              % (p.name, p.source, p.sha256[:12], s.sample_time_s,
                 "[" + ", ".join("%g" % q for q in np.diag(s.Q)) + "]", float(s.R[0, 0]), s.kind,
                 "" if s.kind == "lqr" else " (latency %g ms, duty-change weight %g, Rn diag [%.3g, %.3g])"
@@ -169,6 +176,7 @@ def regenerate_command(args, out_path):
 
 def run(args):
     from ev3bike.design.gainsfile import write_gains
+    from ev3bike.design.frommodel import ModelDesign, is_model_file
     from ev3bike.design.schedule import DesignSettings, design_schedule
     from ev3bike.physics import load_params
     from ev3bike.outputs import check_output, is_gains_file, is_png
@@ -177,13 +185,27 @@ def run(args):
         check_output(args.out, "--out", inputs, force=args.force, replaces=is_gains_file)
     if args.plot:
         check_output(args.plot, "--plot", inputs + [args.out], force=args.force, replaces=is_png)
-    params = load_params(args.params)
+    md = None
+    if is_model_file(args.params):
+        from ev3bike.physics.model import load_model
+        if args.thesis:
+            raise UserError("--thesis and a lab model: the thesis's design is of the bike file alone")
+        md = ModelDesign(load_model(args.params))
+        params = md.model.params
+    else:
+        params = load_params(args.params)
     if params.motor is None:
         raise ConfigError("steer_motor", "%s has no steer motor: the gains file's input u is the steer motor's "
                           "duty fraction, so the design needs a steer_motor section" % params.source)
     speeds = speeds_from_args(args)
     settings = DesignSettings.from_params(params, thesis=args.thesis, latency_s=latency_from_args(args, params))
-    schedule = design_schedule(params, speeds, settings=settings)
+    if md is not None:
+        settings.latency_s += md.extra_delay_s
+        settings.check()
+    schedule = design_schedule(params, speeds, settings=settings, state_space=md.state_space if md else None)
+    if md is not None:
+        schedule.compensation = dict(md.compensation)
+        schedule.lab_model = (args.params, md.notes)
     # --json prints the design; it writes a gains file only when --out asks for one
     out_path = args.out or (None if args.json else os.path.join("gains", "%s.yaml" % params.name))
     forced = bool(args.force and not schedule.stable)

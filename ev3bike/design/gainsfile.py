@@ -145,6 +145,11 @@ def render_gains(schedule, command=None, forced=False, date=None):
     w(_line("  params: %s" % _quoted(p.source), "bike parameters: built-in name or file path"))
     w(_line("  params_sha256: %s" % _quoted(p.sha256), "SHA-256 of the parameters file's bytes"))
     w(_line("  date: %s" % _quoted(date or utc_now()), "UTC, when this file was written"))
+    lab = getattr(schedule, "lab_model", None)
+    if lab:
+        w(_line("  lab_model: %s" % _quoted(lab[0]), "the lab model (ev3bike lab add) this design is from"))
+        for note in lab[1]:
+            w("  #   %s\n" % note)
     if design_speed is not None:
         w(_line("  design_speed_mps: %s" % yaml_float(design_speed),
                 "m/s, the parameters' design speed (thesis: 0.9 * 0.59)"))
@@ -165,7 +170,9 @@ def render_gains(schedule, command=None, forced=False, date=None):
     w(_line("  model_sha256: %s" % _quoted(design_model_digest(schedule)),
             "of output_matrix and each Ad, Bd: the brick refuses a hand edit of them"))
     w(_line("sample_time_s: %s" % yaml_float(s.sample_time_s), "s, the control period the gains are designed for"))
-    w(_line("controller: {kind: %s}" % s.kind, {
+    comp = getattr(schedule, "compensation", None) or {}
+    w(_line("controller: {kind: %s%s}" % (s.kind, "".join(", %s: %s" % (k, yaml_float(comp[k]))
+                                                          for k in sorted(comp))), {
         "lqr": "the law: u = -K x (thesis 3.1; docs/gains.md)",
         "lqr_delay": "the law: u = -K x - K_u u_prev (latency-augmented; docs/gains.md)"}[s.kind]))
     C = schedule.designs[0].C
@@ -217,7 +224,8 @@ def design_model_digest(schedule):
     from ev3bike.onboard.gains import model_digest
     lqr_delay = schedule.settings.kind == "lqr_delay"
     entries = [dict(speed_mps=d.speed_mps, Ad=d.Ad.tolist(), Bd=d.Bd.ravel().tolist(),
-                    Bd_prev=d.Bd_prev.ravel().tolist() if lqr_delay else None) for d in schedule.designs]
+                    # as written: one 4-column per past duty, u[k-1] first
+                    Bd_prev=np.asarray(d.Bd_prev).T.ravel().tolist() if lqr_delay else None) for d in schedule.designs]
     return model_digest(schedule.designs[0].C.tolist(), entries)
 
 

@@ -27,7 +27,7 @@ def gain_at(schedule, speed_mps):
 class SteerController(object):
     """``u = -K x`` plus excitation, clipped; the motor duty and the cut."""
 
-    def __init__(self, schedule, steer_cutoff_deg, steer_gear, speed_mps=0.0):
+    def __init__(self, schedule, steer_cutoff_deg, steer_gear, speed_mps=0.0, compensation=None):
         self.schedule = schedule
         # |fork angle| > cutoff  <=>  |motor degrees| > cutoff * gear (motor_deg = gear * fork_deg).
         self.cutoff_motor_deg = steer_cutoff_deg * steer_gear
@@ -42,6 +42,53 @@ class SteerController(object):
         elif self.delayed:
             self.command = self._command_delayed  # the thesis's tick keeps its own, shorter path
         self.set_speed(speed_mps)
+        comp = compensation or {}
+        self.deadzone = comp.get("deadzone", 0.0)
+        self.friction_duty = comp.get("friction_duty", 0.0)
+        self.compensated = bool(self.deadzone or self.friction_duty)
+        self.u_model = 0.0
+        if self.compensated:
+            self._law = self.command
+            self.command = self._command_compensated
+
+    def feeding(self, update):
+        """``update`` fed the law's own duty instead of the compensated one written to the motor.
+
+        The predictor's model is linear: the compensation exists to cancel the dead zone or the
+        friction, so the duty that moves the model's steer is the law's (``u_model``).
+        """
+        def fed(u, y_steer_rad, y_gyro_radps):
+            return update(self.u_model, y_steer_rad, y_gyro_radps)
+        return fed
+
+    def _command_compensated(self, x, excitation, steer_deg):
+        """The law's command, then the compensations added to its rounded duty (``controller`` section).
+
+        Dead zone: ``+ deadzone`` in the direction of the law's duty (none at 0), so the motor
+        leaves its band of no torque (the inverse of ``u_eff = sign(u) max(|u| - width, 0)``).
+        Friction: ``+ friction_duty * clip(delta_dot / 0.05 rad/s, -1, 1)``, the dry friction's
+        own direction and smoothing (``ev3bike.physics.effects.Coulomb``), from the estimate.
+        """
+        u, pct, cut = self._law(x, excitation, steer_deg)
+        if cut:
+            self.u_model = 0.0
+            return u, 0, True
+        m = pct * 0.01
+        self.u_model = m
+        v = m
+        if pct > 0:
+            v += self.deadzone
+        elif pct < 0:
+            v -= self.deadzone
+        if self.friction_duty:
+            r = x[3] * 20.0
+            v += self.friction_duty * (1.0 if r > 1.0 else (-1.0 if r < -1.0 else r))
+        v *= 100.0
+        if v > 100.0:
+            v = 100.0
+        elif v < -100.0:
+            v = -100.0
+        return u, (int(v + 0.5) if v >= 0.0 else -int(0.5 - v)), False
 
     def reset(self, u_prev=0.0):
         """Forget the previous duties (``u_prev``: the duty the motor holds now)."""

@@ -21,7 +21,7 @@ import re
 
 
 from ev3bike.errors import ConfigError
-from ev3bike.onboard.laws import DEFAULT_KIND, KINDS
+from ev3bike.onboard.laws import COMPENSATIONS, DEFAULT_KIND, KINDS
 from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
 
 
@@ -180,12 +180,16 @@ def _controller(value, source):
     """The ``controller`` section: ``{kind: NAME}``; NAME must be one of :data:`ev3bike.onboard.laws.KINDS`."""
     if value is None:
         return {"kind": DEFAULT_KIND}
-    _mapping(value, "controller", source, ("kind",))
+    _mapping(value, "controller", source, ("kind",), COMPENSATIONS)
     kind = value["kind"]
     if not isinstance(kind, str) or kind not in KINDS:
         raise ConfigError("controller.kind", "unknown control law %r (this brick knows: %s)" % (
             kind, ", ".join(sorted(KINDS))), source)
-    return {"kind": kind}
+    out = {"kind": kind}
+    for name in COMPENSATIONS:
+        if name in value:
+            out[name] = _number(value[name], "controller." + name, source, 0.0, 0.5)
+    return out
 
 
 #: the most past duties a law may carry (a delay of up to ten ticks)

@@ -28,3 +28,9 @@ KINDS = {
 }
 
 DEFAULT_KIND = "lqr"   # a gains file without a controller section is the thesis's
+
+#: Optional compensations of any law (``controller: {kind: ..., deadzone: 0.08}``), duty fractions
+#: in [0, 0.5]; :class:`ev3bike.onboard.controller.SteerController` adds them after the law:
+#: ``deadzone`` in the direction of the law's duty (the dead zone's inverse), ``friction_duty``
+#: in the direction of the estimated steer rate (a Coulomb-friction feed-forward).
+COMPENSATIONS = ("deadzone", "friction_duty")

@@ -139,9 +139,13 @@ class Ride(object):
         self.fork = ForkCentring(self.gear)
         self.speed = SpeedMeter(hwc["drive"]["wheel_radius_m"])
         self.estimator = KalmanPredictor(gains.schedule, gains.output_matrix)
-        self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear)
+        self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear,
+                                          compensation=getattr(gains, "controller", None))
         self._command = self.controller.command
         self._update = self.estimator.update
+        if self.controller.compensated:
+            # the predictor takes the law's duty, not the dead-zone / friction compensated one
+            self._update = self.controller.feeding(self.estimator.update)
         self.run_end_us = None
         self.phase_us = 0
         self.excitation = NoExcitation()
