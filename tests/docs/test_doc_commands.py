@@ -1,8 +1,8 @@
 """Every command README.md and docs/*.md show runs as written (``doc_commands`` says which).
 
 Each page runs in a fresh copy of the repository, as a user would type its commands after the
-README's set-up line and ``. .venv/bin/activate``: the copy's ``.venv`` is the environment the
-tests run in, and its ``bin`` comes first on PATH. The page's commands run in the order shown,
+README's set-up line and ``. .venv/bin/activate`` (which README.md must say): the copy's ``.venv``
+is the environment the tests run in. The page's commands run in the order shown,
 one shell each, with no input (a ride that would wait for Enter ends). A command fails the page
 when it exits non-zero, or when what its comment promises (a file, a line of output) is not so.
 """
@@ -30,6 +30,8 @@ NOT_HERE = {
 SLOW = ("python benchmarks/", "python -m ev3bike.sim.bench", "/usr/bin/time -v python benchmarks/",
         "python -m ev3bike.view.benchmark")
 TIMEOUT_S = 600
+#: what README.md tells a user to type after its set-up line (the test below holds it to that)
+ACTIVATE = ". .venv/bin/activate"
 
 
 def skipped(text):
@@ -62,13 +64,11 @@ def user_copy(tmp_path):
 def run_page(doc, tmp_path):
     here = user_copy(tmp_path)
     env = dict(os.environ)
-    env["PATH"] = str(here / ".venv" / "bin") + os.pathsep + env.get("PATH", "")
-    env["VIRTUAL_ENV"] = sys.prefix
     failures, ran = [], 0
     for cmd in commands(doc):
         if is_synopsis(cmd.text) or skipped(cmd.text):
             continue
-        run = subprocess.run(["bash", "-c", cmd.text], cwd=str(here), env=env, stdin=subprocess.DEVNULL,
+        run = subprocess.run(["bash", "-c", ACTIVATE + " && " + cmd.text], cwd=str(here), env=env, stdin=subprocess.DEVNULL,
                              capture_output=True, text=True, timeout=TIMEOUT_S)
         ran += 1
         files, said = promises(cmd.text)
@@ -85,5 +85,13 @@ def run_page(doc, tmp_path):
 
 @pytest.mark.parametrize("doc", DOCS, ids=[d.name for d in DOCS])
 def test_the_commands_of_a_page_run_as_written(doc, tmp_path):
+    if not os.path.exists(os.path.join(sys.prefix, "bin", "activate")):
+        pytest.skip("the tests do not run in a virtual environment (README's set-up line makes one)")
     ran, failures = run_page(doc, tmp_path)
     assert not failures, "%d of %d commands fail:\n%s" % (len(failures), ran, "\n".join(failures))
+
+
+def test_the_readme_says_how_to_reach_its_commands():
+    # its set-up line makes .venv but activates nothing: the commands after it need the activation
+    text = (ROOT / "README.md").read_text()
+    assert "`%s`" % ACTIVATE in text
