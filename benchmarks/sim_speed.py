@@ -14,7 +14,11 @@ figure drops, the CPU one much less):
 * ``ride``   a whole ``python3 -m ev3bike --once --backend fake`` ride, in
   process (``ev3bike.onboard.main.main``): gains and parameters files read,
   calibrate 3 s, run to the obstacle, stop, the log written; the onboard
-  runtime's own loop, estimator, controller and log writer included.
+  runtime's own loop, estimator, controller and log writer included. As the
+  later rides of a process (a sweep, a resident runtime): the YAML reader has
+  the files' nodes from the first and only constructs their values;
+* ``cold``   the same ride with that cache emptied first: as the first ride of a
+  process, which parses both files.
 
 ``--effect`` gives the world and the ride a hidden effect (repeatable; e.g.
 ``delay:delay_s=0.02``). ``--calls`` adds a deterministic figure: Python and C
@@ -102,6 +106,22 @@ def bench_ride(seed, effects):
     return sim_s, wall1 - wall, cpu1 - cpu
 
 
+def bench_cold_ride(seed, effects):
+    """A ride that parses its gains and parameters files, as the first ride of a process does
+    (later ones find them in the YAML reader's cache, ``ev3bike.onboard.safe_yaml``)."""
+    try:
+        from ev3bike.onboard.safe_yaml import clear_cache
+    except ImportError:                       # a checkout from before the cache
+        clear_cache = None
+    if clear_cache is not None:
+        clear_cache()
+    with tempfile.TemporaryDirectory() as logs:
+        wall, cpu = _clocks()
+        sim_s = ride(seed, effects, logs)
+        wall1, cpu1 = _clocks()
+    return sim_s, wall1 - wall, cpu1 - cpu
+
+
 def _best(fn, rides):
     """The repetition with the best simulated-over-wall ratio, and the best CPU ratio."""
     runs = [fn() for _ in range(rides)]
@@ -154,7 +174,8 @@ def main(argv=None):
           % (args.rides, sys.version.split()[0], os.getloadavg()[0],
              ", effects: " + " ".join(args.effect) if args.effect else ""))
     figures = {"python": sys.version.split()[0], "load_average": os.getloadavg()[0], "effects": args.effect}
-    for name, fn in (("plant", bench_plant), ("world", bench_world), ("ride", bench_ride)):
+    for name, fn in (("plant", bench_plant), ("world", bench_world), ("ride", bench_ride),
+                     ("cold", bench_cold_ride)):
         best = _best(lambda: fn(args.seed, args.effect), args.rides)
         figures[name] = best
         print("%-6s %7.1f x real time (wall), %7.1f x per CPU second  (%.2f s simulated in %.3f s)"

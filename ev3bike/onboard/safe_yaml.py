@@ -157,6 +157,18 @@ def decode_text(raw, source, what="file"):
                           % (bytearray(raw[exc.start:exc.start + 1])[0], exc.start), source)
 
 
+#: Texts whose composed and measured nodes are kept (text -> root node): the same file read again
+#: (a resident runtime's next ride, a benchmark's or a sweep's rides) is only constructed, which
+#: is ~5 % of the pure-Python parse (gains/default.yaml: 1 ms instead of 20 on a PC).
+NODES_KEPT = 4
+_NODES = {}
+
+
+def clear_cache():
+    """Forget the texts read: the next read of each parses it again (a cold start, for benchmarks)."""
+    _NODES.clear()
+
+
 def load_yaml(raw, source, what="file"):
     """Parse ``raw`` (bytes or text) as YAML with the bounds above; ConfigError naming the key or line."""
     text = decode_text(raw, source, what) if isinstance(raw, bytes) else raw
@@ -164,11 +176,18 @@ def load_yaml(raw, source, what="file"):
         raise ConfigError(what, "larger than any %s (limit %d characters)" % (what, MAX_BYTES), source)
     loader = None
     try:
-        loader = _BoundedLoader(text)     # its reader refuses control characters here
-        node = loader.get_single_node()
+        node = _NODES.get(text)
         if node is None:
-            return None
-        _measure(node, "", 0, {}, set())
+            loader = _BoundedLoader(text)     # its reader refuses control characters here
+            node = loader.get_single_node()
+            if node is None:
+                return None
+            _measure(node, "", 0, {}, set())
+            if len(_NODES) >= NODES_KEPT:
+                _NODES.clear()
+            _NODES[text] = node
+        else:
+            loader = _BoundedLoader("")       # the same text read before: its measured nodes, new values
         return loader.construct_document(node)
     except _Refused as exc:
         raise ConfigError(exc.key, exc.problem, source)
