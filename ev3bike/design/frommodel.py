@@ -42,13 +42,14 @@ COMPENSATION_KEYS = ("deadzone", "friction_duty")
 def is_model_file(path):
     """True when ``path`` is a lab model file (``format: ev3bike-model/1``), not a parameters file."""
     import os
-    import yaml
+    from ev3bike.errors import ConfigError
+    from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
     if not path.endswith((".yaml", ".yml")) or not os.path.isfile(path):
         return False
     try:
-        with open(path, "rb") as f:
-            data = yaml.safe_load(f)
-    except (OSError, yaml.YAMLError):
+        # the bounded reader every file takes: a hostile file is refused by the loader that owns it
+        data = load_yaml(read_bytes(path), path)
+    except ConfigError:
         return False
     return isinstance(data, dict) and str(data.get("format", "")).startswith("ev3bike-model/")
 
