@@ -241,7 +241,7 @@ def _block(data, path, source):
     sec = _Section(data, path, source)
     name = str(sec.raw("name"))
     shape = sec.raw("shape")
-    if shape not in _SHAPE_DIMS:
+    if not isinstance(shape, str) or shape not in _SHAPE_DIMS:
         raise ConfigError(sec.key("shape"), "must be one of %s, got %r" % (", ".join(sorted(_SHAPE_DIMS)), shape), source)
     mass, dims, axis, children = 0.0, (), None, ()
     if shape == "group":
