@@ -148,7 +148,7 @@ class _Section:
     def number(self, name, default=None, required=True, positive=False, nonnegative=False, lower=None, upper=None):
         value = self.raw(name, default, required)
         if value is None and not required:
-            return None
+            return default          # "key:" with nothing after it is the key left out
         return _number(value, self.key(name), self.source, positive, nonnegative, lower, upper)
 
     def section(self, name, required=True):
