@@ -16,6 +16,12 @@ phase) of each log:
     python benchmarks/control.py                       # the issue's table: 3 seeds, 60 s, 0-9 ms
     python benchmarks/control.py --seeds 1 --duration 20 --latencies-ms 0,6
     python benchmarks/control.py --envelope            # largest size each design survives, per effect
+    python benchmarks/control.py --lab-model           # the lab's model of a ride, designed for, ridden
+
+``--lab-model``: for each of ``--lab-effects`` hidden in the simulated bike, a 40-s identification
+ride on the thesis's gains with a PRBS dither (``ev3bike.testing.rides.runtime_ride``), then
+``ev3bike lab add LOG --effect NAME`` (the lab fits the effect's size), then ``ev3bike design
+MODEL.yaml``; the three designs (thesis, default, lab model) then ride that bike.
 
 ``--gains NAME=FILE`` (repeatable) replaces the two designs compared
 (default: thesis=gains/thesis.yaml, new=gains/default.yaml).
@@ -44,7 +50,7 @@ HIDDEN = ("none", "gain:gain=0.6", "deadzone:width=0.08", "delay:delay_s=0.02", 
 ENVELOPE = {
     "delay": ("delay_s", [0.01, 0.02, 0.03, 0.04, 0.05, 0.06]),
     "gain_low": ("gain", [0.8, 0.6, 0.5, 0.4, 0.3, 0.2]),
-    "gain_high": ("gain", [1.5, 2.0, 2.5, 3.0, 4.0]),
+    "gain_high": ("gain", [1.5, 2.0, 2.5, 3.0]),   # the effect allows up to 3
     "backlash": ("width_rad", [0.02, 0.05, 0.1, 0.15, 0.2]),
     "deadzone": ("width", [0.05, 0.1, 0.15, 0.2, 0.3]),
     "coulomb": ("torque_nm", [0.0025, 0.005, 0.01, 0.015, 0.02]),
@@ -148,6 +154,8 @@ def main(argv=None):
                     help="hidden effects at zero latency, ';'-separated --effect specs ('' for none)")
     ap.add_argument("--gains", action="append", default=None, metavar="NAME=FILE")
     ap.add_argument("--envelope", action="store_true", help="the robustness envelope instead of the table")
+    ap.add_argument("--lab-model", action="store_true", help="design from the lab's model of a ride (above)")
+    ap.add_argument("--lab-effects", default="deadzone:width=0.08;gain:gain=0.6;delay:delay_s=0.02")
     ap.add_argument("--json", metavar="FILE", help="also write the figures as JSON")
     args = ap.parse_args(argv)
     designs = DEFAULT_GAINS if not args.gains else [tuple(g.split("=", 1)) for g in args.gains]
@@ -155,7 +163,9 @@ def main(argv=None):
     work = tempfile.mkdtemp(prefix="ev3bike-control-")
     ride_files = {name: ride_gains(path, args.duration, work) for name, path in designs}
     results = {"seeds": seeds, "duration_s": args.duration, "table": [], "envelope": {}}
-    if not args.envelope:
+    if args.lab_model:
+        results["lab_model"] = lab_model_rows(args, designs, ride_files, seeds, work)
+    elif not args.envelope:
         cases = [("latency %s ms" % ms, [], ["steer_latency_s=%g" % (float(ms) / 1000.0)])
                  for ms in args.latencies_ms.split(",") if ms]
         cases += [("hidden " + h, [h], []) for h in args.hidden.replace(",", ";").split(";") if h and h != "none"]
@@ -192,6 +202,44 @@ def main(argv=None):
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)
     return 0
+
+
+def lab_model_rows(args, designs, ride_files, seeds, work):
+    """Identify each hidden effect with the lab, design from its model, ride the three designs."""
+    from ev3bike.cli import main as ev3bike
+    from ev3bike.testing.rides import runtime_ride
+    rows = []
+    print("%-28s %-9s %-26s %9s %9s %8s %6s" % ("hidden effect", "design", "lab's fit", "lean RMS", "duty RMS",
+                                                 "sign chg", "up"))
+    for spec in [s for s in args.lab_effects.split(";") if s]:
+        name = spec.split(":")[0]
+        log = runtime_ride(os.path.join(work, "id-" + name), (spec,), seed=7, duration_s=40.0, amplitude=0.1)
+        model = os.path.join(work, "model-%s.yaml" % name)
+        quiet = io.StringIO()
+        import contextlib
+        with contextlib.redirect_stdout(quiet), contextlib.redirect_stderr(quiet):
+            if ev3bike(["lab", "add", log, "--effect", name, "--out", model]) != 0:
+                raise RuntimeError("lab add failed: %s" % quiet.getvalue())
+            gains = os.path.join(work, "gains-%s.yaml" % name)
+            if ev3bike(["design", model, "--out", gains]) != 0:
+                raise RuntimeError("design failed: %s" % quiet.getvalue())
+        with open(model) as f:
+            fitted = yaml.safe_load(f)["effects"]
+        fit = ", ".join("%s=%s" % (k, v) for e in fitted for k, v in e.items() if k != "name")
+        files = dict(ride_files)
+        files["lab model"] = ride_gains(gains, args.duration, work)
+        for design in [n for n, _ in designs] + ["lab model"]:
+            ms = [metrics(*_pick(ride(files[design], seed, [spec], work))) for seed in seeds]
+            row = {"effect": spec, "design": design, "fit": fit,
+                   "lean_rms_deg": float(np.mean([m["lean_rms_deg"] for m in ms])),
+                   "duty_rms_pct": float(np.mean([m["duty_rms_pct"] for m in ms])),
+                   "sign_changes": float(np.mean([m["sign_changes"] for m in ms])),
+                   "up": "%d/%d" % (sum(m["up"] for m in ms), len(ms))}
+            rows.append(row)
+            print("%-28s %-9s %-26s %7.3f deg %7.2f %% %7.1f %% %6s" % (
+                spec, design, fit if design == "lab model" else "", row["lean_rms_deg"], row["duty_rms_pct"],
+                100 * row["sign_changes"], row["up"]), flush=True)
+    return rows
 
 
 def _pick(r):

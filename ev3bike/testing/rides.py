@@ -30,7 +30,14 @@ def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitud
     world = World(p, effects=list(effects), seed=seed)
     sched = design_schedule(p, speeds=[p.design.design_speed], thesis=True)
     d = sched.designs[0]
-    K, Ad, Bd, L, C = d.K.ravel(), d.Ad, d.Bd.ravel(), d.L, d.C
+    # the brick's own law and predictor (ev3bike.onboard.controller, .estimator) on this design
+    from ev3bike.onboard.controller import SteerController
+    from ev3bike.onboard.estimator import KalmanPredictor
+    from ev3bike.onboard.gains import ScheduleEntry
+    entry = ScheduleEntry(speed_mps=d.speed_mps, K=d.K.ravel().tolist(), Ad=d.Ad.tolist(), Bd=d.Bd.ravel().tolist(),
+                          L=d.L.tolist(), closed_loop_max_abs_eig=d.closed_loop_max_abs_eig)
+    law = SteerController([entry], float("inf"), 1.0, speed_mps=d.speed_mps)
+    est = KalmanPredictor([entry], d.C.tolist(), speed_mps=d.speed_mps)
     Ts = 0.01
     rng = np.random.default_rng(seed + 1000)
     n_cal, n_spin, n_run = int(calibrate_s / Ts), int(spinup_s / Ts), int(duration_s / Ts)
@@ -62,11 +69,11 @@ def world_ride(path, effects=(), seed=1, duration_s=60.0, drive_pct=90, amplitud
             if kick_up:
                 j = k - n_cal - n_spin
                 exc = dither[j]
-                u = float(np.clip(-K @ x + exc, -1, 1))
-                steer_pct = int(round(100 * u))
-                x = Ad @ x + Bd * (steer_pct / 100.0) + L @ (y - C @ x)
+                u, steer_pct, _ = law.command(est.x, exc, 0)
+                x = np.array(est.update(steer_pct / 100.0, float(y[0]), float(y[1])))
             else:
                 x = np.array([0.0, y[0], 0.0, 0.0])
+                est.x = x.tolist()
             if abs(x[0]) > math.radians(45):
                 fell = True
         world.set_duties(steer_pct=steer_pct, drive_pct=drive, kick_pct=kick)
