@@ -19,28 +19,13 @@ import numpy as np
 from ev3bike import __version__
 from ev3bike.design.schedule import require_stable
 from ev3bike.errors import UserError
+from ev3bike.onboard.schema import FORMAT, MACHINE   # the one table of the gains file
 
-FORMAT = "ev3bike-gains/1"
 
 # The state machine's and the hardware's defaults, as in docs/architecture.md.
 # The design does not compute these: they are written so the file is complete
 # and the user edits them here (ports, signs) rather than in code.
-MACHINE_DEFAULTS = [
-    ("calibrate_s", 3.0, "s: kickstand down, bike still; gyro offset = mean reading (thesis 3.2)"),
-    ("kick_down_pct", 20, "%: duty pressing the kickstand down (sign from hardware.kickstand.sign)"),
-    ("kick_stall_ticks", 20, "ticks: kickstand position unchanged this long = on the ground"),
-    ("kick_up_deg", 30, "deg: kickstand motor travel to lift it (thesis 3.2)"),
-    ("kick_up_speed_mps", 0.30, "m/s: kickstand up above this speed ..."),
-    ("kick_down_speed_mps", 0.22, "m/s: ... and down again below this one (hysteresis)"),
-    ("drive_pct", 90, "%: drive duty while riding (thesis: 90 % -> 0.525 m/s)"),
-    ("steer_cutoff_deg", 200, "deg: steer motor cut if |delta| exceeds it (thesis 3.2)"),
-    ("obstacle_cm", 40, "cm: ultrasonic distance below which the bike stops (thesis 3.2)"),
-    ("time_limit_s", 10.0, "s: ride length; null = run until an obstacle is seen"),
-    ("stop_ramp_s", 1.0, "s: drive duty ramped to 0 over this time when stopping"),
-    ("fall_lean_deg", 45, "deg: estimated |lean| beyond this = fallen: stop"),
-    ("overrun_limit", 10, "ticks: this many overruns in a row: stop"),
-    ("slow_read_every", 10, "ticks: ultrasonic / battery / drive speed read every N ticks, staggered"),
-]
+MACHINE_DEFAULTS = [(row[0], row[1], "%s: %s" % (row[7], row[8])) for row in MACHINE]   # key, default, comment
 
 HARDWARE_DEFAULTS = """\
 hardware:                         # ports, signs and gearing: configuration, not code

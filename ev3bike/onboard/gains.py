@@ -22,39 +22,21 @@ import re
 
 from ev3bike.errors import ConfigError
 from ev3bike.onboard.laws import COMPENSATIONS, DEFAULT_KIND, KINDS
+from ev3bike.onboard.schema import ENTRY_KEYS, FORMAT, MACHINE, OPTIONAL_TOP_KEYS, TOP_KEYS
 from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
 
 
-FORMAT = "ev3bike-gains/1"
 
-_TOP_KEYS = ("format", "provenance", "sample_time_s", "output_matrix", "schedule",
-             "machine", "hardware", "excitation")
-_OPTIONAL_TOP_KEYS = ("controller",)
-_ENTRY_KEYS = ("speed_mps", "K", "Ad", "Bd", "L", "closed_loop_max_abs_eig")
+_TOP_KEYS = TOP_KEYS
+_OPTIONAL_TOP_KEYS = OPTIONAL_TOP_KEYS
+_ENTRY_KEYS = ENTRY_KEYS
 # The gains matrices are SI with duty fractions; anything this large is a typo.
 _MATRIX_LIMIT = 1e6
 _MOTOR_PORT = re.compile(r"^out[A-D]$")
 _SENSOR_PORT = re.compile(r"^in[1-4]$")
 
-# machine key -> (kind, low, high, low_open, high_open); kind "int" or "num".
-# Ranges are what the bike can sensibly do; docs/runtime.md explains each key.
-_MACHINE = (
-    ("calibrate_s", "num", 0.5, 60.0, False, False),
-    ("kick_down_pct", "int", 1, 100, False, False),
-    ("kick_stall_ticks", "int", 1, 1000, False, False),
-    ("kick_up_deg", "num", 0.0, 180.0, True, False),
-    ("kick_up_speed_mps", "num", 0.0, 10.0, False, False),
-    ("kick_down_speed_mps", "num", 0.0, 10.0, False, False),
-    ("drive_pct", "int", -100, 100, False, False),
-    ("steer_cutoff_deg", "num", 0.0, 3600.0, True, False),
-    ("obstacle_cm", "num", 0.0, 255.0, False, False),
-    ("time_limit_s", "num?", 0.0, 86400.0, True, False),
-    ("stop_ramp_s", "num", 0.0, 60.0, False, False),
-    ("fall_lean_deg", "num", 0.0, 90.0, True, False),
-    ("overrun_limit", "int", 1, 100000, False, False),
-    # Four slots at least: drive position, ultrasonic, battery, kickstand.
-    ("slow_read_every", "int", 4, 1000, False, False),
-)
+# machine key -> (kind, low, high, low_open, high_open), from the one table of the schema
+_MACHINE = tuple((row[0],) + tuple(row[2:7]) for row in MACHINE)
 
 
 class Plain(object):
