@@ -30,6 +30,8 @@ def register(subparsers):
     parser.add_argument("--latency-ms", metavar="MS", default=None,
                         help="sensor read -> duty write on the brick, ms, in [0, Ts) "
                              "(default: the parameters' design.latency_s)")
+    parser.add_argument("--latency-log", metavar="LOG", default=None,
+                        help="design for the latency a ride measured: the median of the log's steer_latency_us")
     parser.add_argument("--out", metavar="FILE", default=None,
                         help="gains file to write (default: gains/<name>.yaml under the current directory); "
                              "an existing gains file is regenerated, any other existing file needs --force")
@@ -60,7 +62,14 @@ def speeds_from_args(args):
 
 
 def latency_from_args(args, params):
-    """``--latency-ms`` as seconds, or None for the parameters' own; UserError if out of [0, Ts)."""
+    """``--latency-ms`` (or ``--latency-log``'s median) as seconds, or None for the parameters' own."""
+    log = getattr(args, "latency_log", None)
+    if log is not None:
+        if args.latency_ms is not None or args.thesis:
+            raise UserError("--latency-log: give it alone (not with --latency-ms or --thesis)")
+        from ev3bike.sim.backend import latencies_from_log
+        values = sorted(latencies_from_log(log))
+        return values[len(values) // 2]
     if args.latency_ms is None:
         return None
     if args.thesis:
@@ -164,6 +173,8 @@ def regenerate_command(args, out_path):
         parts.append("--thesis")
     if args.latency_ms is not None:
         parts += ["--latency-ms", str(args.latency_ms)]
+    if getattr(args, "latency_log", None) is not None:
+        parts += ["--latency-log", args.latency_log]
     if args.speed is not None:
         parts += ["--speed", str(args.speed)]
     if args.speeds is not None:

@@ -176,3 +176,23 @@ def test_quantisation_noise_is_a_twelfth_of_the_step_squared():
     assert qc == pytest.approx(np.diag([step ** 2 / 12, step ** 2 / 12]), rel=1e-15)
     plain = DesignSettings.from_params(p, thesis=True)
     assert np.array_equal(plain.Rn, p.design.Rn)
+
+
+def test_design_for_the_latency_a_ride_measured(tmp_path, capsys):
+    """``ev3bike design lego --latency-log LOG``: the median of the log's steer_latency_us."""
+    import io
+    import glob
+    import yaml
+    from ev3bike.cli import main
+    from ev3bike.onboard.main import main as ride
+    status = ride(["--once", "--backend", "fake", "--obstacle-m", "none", "--time-limit", "4",
+                   "--world", "steer_latency_s=0.006", "--log-dir", str(tmp_path / "logs")],
+                  stdin=io.StringIO(), out=io.StringIO(), err=io.StringIO())
+    assert status == 0
+    log = glob.glob(str(tmp_path / "logs" / "*.csv"))[0]
+    out = tmp_path / "g.yaml"
+    assert main(["design", "lego", "--speed", "0.531", "--latency-log", log, "--out", str(out)]) == 0
+    capsys.readouterr()
+    doc = yaml.safe_load(out.read_text())
+    # the fake backend logs the latency it applied to each duty: the world's 6 ms
+    assert doc["provenance"]["latency_s"] == pytest.approx(0.006, abs=1e-6)
