@@ -197,3 +197,30 @@ def test_flushes_at_any_row_leave_the_datagrams_whole(tmp_path):
         assert f.read() == log.header_text + "".join(g[3] for g in got[1:])
     sender.close()
     pc.close()
+
+
+def test_bad_telemetry_options_are_one_line_before_the_ride(tmp_path, capsys):
+    """``python3 -m ev3bike``: an unusable --telemetry or --telemetry-port is refused (exit 2) before
+    any log or motor; 'off' turns listening off."""
+    from ev3bike.onboard.main import main
+    taken = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    taken.bind(("", 0))
+    logs = tmp_path / "logs"
+    try:
+        cases = (
+            (["--telemetry", "no-such-host.invalid:48111"], "--telemetry no-such-host.invalid:48111: cannot resolve"),
+            (["--telemetry", "127.0.0.1"], "expected HOST:PORT"),
+            (["--telemetry-port", str(taken.getsockname()[1])], "cannot listen there"),
+            (["--telemetry-port", "http"], "expected a UDP port 1-65535 or 'off'"),
+        )
+        for extra, said in cases:
+            status = main(["--once", "--backend", "fake", "--log-dir", str(logs)] + extra)
+            err = capsys.readouterr().err
+            assert status == 2 and said in err, (extra, err)
+            assert "Traceback" not in err and not logs.exists()
+    finally:
+        taken.close()
+    status = main(["--once", "--backend", "fake", "--log-dir", str(logs), "--time-limit", "0.5",
+                   "--telemetry-port", "off"])
+    out = capsys.readouterr().out
+    assert status == 0 and "telemetry:" not in out and len(os.listdir(str(logs))) == 1
