@@ -31,7 +31,7 @@ def digest(path):
 def ride(tmp_path_factory):
     """A short simulated ride's log (free riding long enough for ``lab add`` to fit an effect)."""
     d = tmp_path_factory.mktemp("ride")
-    return ridegen.world_ride(str(d / "ride.csv"), effects=(), seed=3, duration_s=12.0)
+    return ridegen.runtime_ride(str(d), (), seed=3, duration_s=25.0)
 
 
 @pytest.fixture
@@ -210,3 +210,15 @@ def test_compare_and_report_plots_follow_the_rule(ride, tmp_path, capsys):
     assert open(page).read() == "my own notes\n"
     assert main(["lab", "report", ride, "--model", "lego", "--out", ride]) == 2
     one_line_error(capsys, "inputs")
+
+
+def test_model_plot_follows_the_rule(log_copy, tmp_path, capsys):
+    params = os.path.join(REPO, "ev3bike", "physics", "data", "lego.yaml")
+    assert main(["model", params, "--plot", params, "--force"]) == 2
+    one_line_error(capsys, "--plot", "inputs")
+    assert main(["model", "lego", "--plot", log_copy, "--force"]) == 2
+    one_line_error(capsys, "is a ride log")
+    png = str(tmp_path / "plots" / "eig.png")
+    assert main(["model", "lego", "--plot", png]) == 0
+    assert main(["model", "lego", "--plot", png]) == 0          # a plot is regenerated
+    assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"

@@ -11,7 +11,7 @@ import os
 
 
 from ev3bike.errors import UserError
-from ev3bike.lab.diagnose import FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, ErrorScale, fit_effect, split_masks
+from ev3bike.lab.diagnose import FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, error_scales, fit_effect, split_masks
 from ev3bike.physics.model import save_model
 from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import EFFECTS
@@ -25,8 +25,7 @@ def fit_and_add(log, model, name):
     if not fit_mask.any() or not test_mask.any():
         raise UserError("%s: too little free riding to fit an effect" % log.source)
     base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
-    scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
-    scale_test = ErrorScale(base, test_mask, SCORE_HORIZONS)
+    scale_fit, scale_test = error_scales(log, base, fit_mask, test_mask)
     f = fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test)
     new = model.with_effect(f.effect)
     if model.effects:

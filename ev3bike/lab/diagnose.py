@@ -315,14 +315,9 @@ class Diagnosis(object):
         return "\n".join(lines)
 
 
-def diagnose(log, model, effects=None, progress=None):
-    """Locate the errors of ``model`` on ``log`` and rank the missing effects (module docstring)."""
-    fit_mask, test_mask, scored = split_masks(log)
-    if not np.any(fit_mask) or not np.any(test_mask):
-        from ev3bike.errors import UserError
-        raise UserError("%s: too little free riding (need at least two 5-s blocks with the kickstand up)"
-                        % log.source)
-    base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
+def error_scales(log, base, fit_mask, test_mask):
+    """``(scale_fit, scale_test)``: the reference model's :class:`ErrorScale` on the fit and held-out
+    blocks; UserError when a block has no complete prediction to score (diagnose and lab add)."""
     with np.errstate(invalid="ignore", divide="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)     # an empty mask: refused just below
         scale_fit = ErrorScale(base, fit_mask, FIT_HORIZONS)
@@ -335,6 +330,18 @@ def diagnose(log, model, effects=None, progress=None):
         raise UserError("%s: too little free riding to score %d-step predictions on held-out blocks "
                         "(ride longer with the kickstand up, e.g. python3 -m ev3bike --once --obstacle-m none "
                         "--time-limit 40 --excitation prbs:amplitude=0.1)" % (log.source, max(SCORE_HORIZONS)))
+    return scale_fit, scale_test
+
+
+def diagnose(log, model, effects=None, progress=None):
+    """Locate the errors of ``model`` on ``log`` and rank the missing effects (module docstring)."""
+    fit_mask, test_mask, scored = split_masks(log)
+    if not np.any(fit_mask) or not np.any(test_mask):
+        from ev3bike.errors import UserError
+        raise UserError("%s: too little free riding (need at least two 5-s blocks with the kickstand up)"
+                        % log.source)
+    base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
+    scale_fit, scale_test = error_scales(log, base, fit_mask, test_mask)
     have = set(model.effect_names())
     names = [n for n in (effects or EFFECTS) if n not in have]
     ranking = []

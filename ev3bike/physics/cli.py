@@ -19,6 +19,8 @@ def register(subparsers):
     parser.add_argument("--plot", metavar="PNG", default=None,
                         help="also draw the eigenvalues against speed (0-10 m/s, weave and capsize speeds "
                              "marked) into this PNG")
+    parser.add_argument("--force", action="store_true",
+                        help="replace an existing --plot that is not a PNG image (docs/outputs.md)")
     parser.set_defaults(func=run)
 
 
@@ -53,6 +55,9 @@ def _matrix_lines(name, matrix, unit=""):
 
 
 def run(args):
+    if args.plot:
+        from ev3bike.outputs import check_output, is_png
+        check_output(args.plot, "--plot", [args.params], force=args.force, replaces=is_png)
     params = load_params(args.params)
     speed = params.design.design_speed if args.speed is None else args.speed
     out = model_summary(params, speed)

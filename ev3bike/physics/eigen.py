@@ -98,6 +98,10 @@ def plot_eigenvalues_vs_speed(params, path=None, high=10.0, n=200):
     ax.legend(loc="lower left", fontsize=8)
     fig.tight_layout()
     if path is not None:
-        fig.savefig(path, dpi=90)
-        plt.close(fig)
+        from ev3bike.outputs import atomic_path
+        try:
+            with atomic_path(path, "--plot") as tmp:      # docs/outputs.md: never half a file
+                fig.savefig(tmp, dpi=90, format="png")
+        finally:
+            plt.close(fig)
     return fig
