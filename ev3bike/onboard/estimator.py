@@ -69,10 +69,11 @@ class KalmanPredictor(object):
         self.speed_mps = None
         self.set_speed(speed_mps)
 
-    def reset(self):
+    def reset(self, u_prev=0.0):
+        """Start again from ``x = 0`` with ``u_prev`` the duty the motor holds now (older ones 0)."""
         self.x = [0.0, 0.0, 0.0, 0.0]
-        self.u_prev = 0.0
-        self.past = [0.0] * len(self.past)
+        self.u_prev = u_prev
+        self.past = [u_prev] + [0.0] * (len(self.past) - 1)
 
     def set_speed(self, speed_mps):
         """Use the matrices for this forward speed (m/s). Cheap when it did not change."""

@@ -267,11 +267,11 @@ class Ride(object):
         g = hw.gyro_dps()
         s = hw.steer_deg()
         slot = k % self.n_slow
+        new_speed = None
         if slot == SLOT_DRIVE:
-            v = self.speed.update(hw.drive_deg(), self.keeper.t_start)
-            if v is not None:       # the schedule's speed moved a step
-                self.estimator.set_speed(v)
-                self.controller.set_speed(v)
+            # the schedule's new speed (a step moved) is taken after this tick's steer write: the
+            # re-interpolation costs ~10x a tick's law, and it must not delay the duty (below)
+            new_speed = self.speed.update(hw.drive_deg(), self.keeper.t_start)
         elif slot == SLOT_DIST:
             self.dist_mm = hw.dist_mm()
         elif slot == SLOT_BATTERY:
@@ -344,6 +344,7 @@ class Ride(object):
                 elif not self.steer_off:
                     hw.stop_motor("steer", COAST)       # straight on the stand: off
                     self.steer_off = True
+            self.steer_pct = steer_pct
             if phase == STOP:
                 going_on = self._stop_tick(k)
             elif slot < SLOT_FREE or self.t_us >= self.run_end_us:
@@ -352,6 +353,9 @@ class Ride(object):
             else:
                 going_on = True
         self.steer_pct = steer_pct
+        if new_speed is not None:
+            self.estimator.set_speed(new_speed)
+            self.controller.set_speed(new_speed)
 
         if sane and phase != CALIBRATE:
             e0, e1, e2, e3 = int(x[0] * 1e6), int(x[1] * 1e6), int(x[2] * 1e6), int(x[3] * 1e6)
@@ -419,7 +423,13 @@ class Ride(object):
         if state == DOWN or state == LOWERING:
             if v > m.kick_up_speed_mps and (state == LOWERING or fork.straight()):
                 if state == DOWN:
-                    # Lift-off: the bike stood upright and still on the kickstand.
+                    # Lift-off: the bike stood upright and still on the kickstand, the steer motor
+                    # holding the duty of this tick on the stand (off: none). A law and predictor
+                    # with past duties in their state (lqr_delay) start from that duty, not from
+                    # the last one they ran before the stand came down.
+                    held = 0.0 if self.steer_off else self.steer_pct * 0.01
+                    self.estimator.reset(held)
+                    self.controller.reset(held)
                     self.estimator.x = [0.0, fork.steer_deg * self.steer_rad_per_deg, 0.0, 0.0]
                 kick.go(RAISING, k)
                 fork.lifted()

@@ -317,3 +317,60 @@ def test_the_gains_follow_the_speed_in_steps_not_on_every_encoder_flicker(tmp_pa
     assert changes > 10                                   # the raw estimate flickers ...
     assert 1 < len(speeds) < changes                      # ... the schedule follows it less often
     assert all(abs(s) >= speedmeter.SCHEDULE_STEP_MMPS * 1e-3 - 1e-12 for s in steps)
+
+
+def test_a_second_lift_off_starts_the_delayed_law_from_the_duty_held_on_the_stand(tmp_path):
+    """With past duties in the law's state (``lqr_delay``), a lift-off after the stand came down and
+    went up again starts from what the steer motor holds on the stand, not from the last duty the
+    law wrote before the stand came down (a jolt of ``K_u`` times that duty at lift-off)."""
+    import yaml
+    from onboard_helpers import DEFAULT_GAINS
+    from ev3bike.onboard.controller import SteerController
+
+    with open(DEFAULT_GAINS) as f:
+        doc = yaml.safe_load(f)
+    assert doc["controller"]["kind"] == "lqr_delay"
+    seen = []          # (time, u_prev the law starts the tick from, duty it writes)
+    original = SteerController._command_delayed
+
+    def watched(self, x, excitation, steer_deg):
+        before = self.u_prev
+        u, pct, cut = original(self, x, excitation, steer_deg)
+        seen.append((hw.t, before, pct))
+        return u, pct, cut
+
+    SteerController._command_delayed = watched
+    try:
+        # fast, then slow enough for the stand to come down (4-6 s), then fast again
+        factor = lambda t: 0.25 if 4.0 < t < 6.0 else 1.0
+        hw = ScriptedHardware(obstacle_m=None, speed_factor=factor, gyro=lambda t: 3 + 20 * math.sin(7 * t))
+        hw, r, df = _ride(tmp_path, doc, hw=hw, time_limit_s=8.0)
+    finally:
+        SteerController._command_delayed = original
+    gaps = [i for i in range(1, len(seen)) if seen[i][0] - seen[i - 1][0] > 0.5]
+    assert len(gaps) == 1, "the stand came down and went up once more"
+    before_stand, after_stand = seen[gaps[0] - 1], seen[gaps[0]]
+    assert before_stand[2] != 0                        # the law was steering when the stand came down
+    assert after_stand[1] == 0.0                       # the fork is straight on the stand: motor off
+
+
+def test_a_new_schedule_speed_is_taken_after_the_ticks_steer_write(tmp_path, gains_doc, monkeypatch):
+    """Re-interpolating the gains costs many times a tick's law (the emulated brick: up to ~10x the
+    median read-to-write path); it must come after the duty is written, not between read and write."""
+    from ev3bike.onboard.estimator import KalmanPredictor
+    hw = ScriptedHardware(obstacle_m=None)
+    original = KalmanPredictor.set_speed
+
+    def marked(self, speed_mps):
+        hw.calls.append("set_speed")
+        original(self, speed_mps)
+
+    monkeypatch.setattr(KalmanPredictor, "set_speed", marked)
+    hw, r, df = _ride(tmp_path, gains_doc, hw=hw, time_limit_s=3.0)
+    calls = hw.calls
+    balancing = [i for i, c in enumerate(calls) if c == "set_speed" and "set_steer_pct" in calls[max(0, i - 12):i]]
+    assert balancing, "the schedule moved while the bike balanced"
+    for i in balancing:
+        tick = calls[max(0, i - 12):i]
+        last_read = max(j for j, c in enumerate(tick) if c == "drive_deg")
+        assert "set_steer_pct" in tick[last_read:], tick      # read speed, write duty, then re-interpolate
