@@ -222,3 +222,8 @@ def test_model_plot_follows_the_rule(log_copy, tmp_path, capsys):
     assert main(["model", "lego", "--plot", png]) == 0
     assert main(["model", "lego", "--plot", png]) == 0          # a plot is regenerated
     assert open(png, "rb").read(8) == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_plots_folder_that_cannot_be_made_is_one_line(ride, capsys):
+    assert main(["lab", "compare", ride, "--plots", "/proc/nope"]) == 2      # was FileNotFoundError
+    one_line_error(capsys, "--plots /proc/nope", "cannot make the directory")
