@@ -23,14 +23,12 @@ MAX_OBSTACLE_M = 1e4
 
 #: When the brick's steer duty takes effect after the tick's gyro read, s: what the simulated bike
 #: assumes unless told (``--world steer_latency_s=...``, or a log's own with ``--latency-log``).
-#: From the measured costs (docs/runtime.md "Latency" has the arithmetic): the run-phase tick
-#: makes 3.3 sysfs accesses up to the end of its steer write (gyro read, steer read, the write;
-#: a slow read every third tick), 0.3-0.9 ms each on the brick (shared/DESIGN.md): 1.0-3.0 ms;
-#: and the instructions before the write: all of the run-phase tick but the estimator update
-#: and the log row, ~49 000 of its 77 400 on armel CPython 3.11 (benchmarks/RESULTS.md
-#: section 5; on the PC the log's own column puts 70 % of a tick's work before the write),
-#: x1.74 for 3.5, at CPI 1.5-3.0 on 300 MHz: 0.4-0.9 ms. 1.4-3.9 ms in all; 2 ms lies
-#: inside it on the world's 2 ms substep grid (and is the design's latency, gains/default.yaml).
+#: From the measured costs (docs/runtime.md "Latency" has the arithmetic): on the emulated
+#: brick (benchmarks/emulated.py, run phase) 20 400 instructions lie between the gyro read and
+#: the end of the steer write, x1.74 for CPython 3.5 at CPI 1.5-3.0 on 300 MHz: 0.18-0.35 ms;
+#: and 2.4 sysfs accesses, 0.3-0.9 ms each (shared/DESIGN.md): 0.7-2.1 ms. 0.9-2.5 ms in all;
+#: 2 ms lies inside it on the world's 2 ms substep grid (and is the design's latency,
+#: gains/default.yaml).
 STEER_LATENCY_S = 0.002
 
 
