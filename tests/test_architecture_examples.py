@@ -1,0 +1,82 @@
+"""docs/architecture.md's "How to extend it": its examples run, and each does what the page says.
+
+The page's Python blocks whose first line is ``# example: NAME`` are executed here; each test then
+checks the claim the page makes about that change (the files it says are all that is needed).
+"""
+import os
+import re
+
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PAGE = os.path.join(REPO, "docs", "architecture.md")
+
+
+def _examples():
+    with open(PAGE) as f:
+        text = f.read()
+    found = {}
+    for block in re.findall(r"```python\n(.*?)```", text, flags=re.S):
+        first = block.split("\n", 1)[0]
+        if first.startswith("# example:"):
+            found[first.split(":", 1)[1].strip()] = block
+    return found
+
+
+def _run(name):
+    block = _examples()[name]
+    namespace = {"__name__": "architecture_example_" + name.replace(" ", "_")}
+    exec(compile(block, "%s (example: %s)" % (PAGE, name), "exec"), namespace)
+    return namespace
+
+
+def test_the_page_has_the_examples_it_announces():
+    assert {"effect", "log column"} <= set(_examples())
+
+
+def test_a_new_effect_is_one_class_and_one_entry(monkeypatch, tmp_path):
+    from ev3bike.onboard.main import main
+    from ev3bike.physics import effectbase
+    from ev3bike.physics.effects import EFFECTS, parse_effect
+
+    GearDrag = _run("effect")["GearDrag"]
+    monkeypatch.setitem(EFFECTS, GearDrag.name, GearDrag)        # "joins the tuple that builds EFFECTS"
+    # the stage's contract, as tests/physics/test_effect_stages.py checks every library entry
+    assert [s for s in effectbase.STAGES if issubclass(GearDrag, s)] == [effectbase.TorqueEffect]
+    drag = parse_effect("gear_drag:c_nms2=0.001")
+    assert drag.friction_nm(2.0) == pytest.approx(0.004) and drag.friction_nm(-2.0) == pytest.approx(-0.004)
+    # the simulated bike rides with it through the real runtime, nothing else changed
+    logs = tmp_path / "logs"
+    status = main(["--once", "--backend", "fake", "--obstacle-m", "none", "--time-limit", "4",
+                   "--effect", "gear_drag:c_nms2=0.001", "--log-dir", str(logs)], stdin=open(os.devnull))
+    assert status == 0
+    (log,) = os.listdir(str(logs))
+    # and the lab takes it as a candidate: diagnose tries every entry of EFFECTS
+    import importlib
+    diagnose_module = importlib.import_module("ev3bike.lab.diagnose")
+    assert diagnose_module.EFFECTS is EFFECTS and "gear_drag" in diagnose_module.EFFECTS
+
+
+def test_a_new_log_column_is_read_by_the_readers_that_do_not_know_it(tmp_path):
+    """The page's claim behind "3 files": every reader looks columns up by name, so a log with a
+    column they have never heard of (as the next version writes it) still reads, column for column."""
+    from ev3bike.lab.logs import read_log
+    from ev3bike.onboard.log import COLUMNS
+    from ev3bike.view.ridelog import read_ride
+
+    _run("log column")
+    rows = []
+    for k in range(400):
+        values = dict.fromkeys(COLUMNS, 0)
+        values.update(tick=k, t_us=10000 * k, phase="calibrate" if k < 100 else "run", gyro_dps=k % 3,
+                      steer_deg=k % 5, battery_mv=8000, dist_mm=2550, kick_up=int(k > 150))
+        rows.append(",".join(str(values[c]) for c in COLUMNS) + ",%d" % (37000 + k))
+    header = ["# ev3bike-log/1", "# version: ev3bike test", "# gains: gains/default.yaml",
+              "# sample_time_s: 0.01", "# calibration: gyro_offset_dps=1.0 kick_zero_deg=0 samples=100"]
+    path = tmp_path / "ride-new-column.csv"
+    path.write_text("\n".join(header + [",".join(COLUMNS) + ",cpu_temp_mc"] + rows) + "\n")
+    log = read_log(str(path))
+    assert list(log.columns["steer_deg"][:6]) == [0, 1, 2, 3, 4, 0]
+    assert len(log.columns["tick"]) == 400
+    ride = read_ride(str(path))
+    assert len(ride.columns["t_us"]) == 400
