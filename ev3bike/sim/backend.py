@@ -177,10 +177,15 @@ class FakeHardware(Hardware):
         return self.world.battery_uv()
 
     def stop_motor(self, role, action):
-        """Duty 0 on the simulated motor: its model has no coast, brake or hold (the fake sysfs tree's kernel does)."""
+        """Duty 0 on the simulated motor: its model has no coast, brake or hold (the fake sysfs tree's kernel does).
+
+        At once, not at the steer's write latency: a stop is no duty of the law's (a logged stop has no
+        latency either, so a replayed ``--latency-log`` stays in step with the duties it was logged with).
+        """
         if action not in ("coast", "brake", "hold"):
             raise ValueError("stop action must be coast, brake or hold, got %r" % (action,))
-        {"steer": self.set_steer_pct, "drive": self.set_drive_pct, "kickstand": self.set_kick_pct}[role](0)
+        self._access(role)
+        self.world.set_duties(**{{"steer": "steer_pct", "drive": "drive_pct", "kickstand": "kick_pct"}[role]: 0})
 
     # -- ending -------------------------------------------------------------
     def stop_all(self):
@@ -236,23 +241,15 @@ def latencies_from_log(path):
 
     A ConfigError names the file when it has no such column (a log from before the column) or no value.
     """
-    import csv
+    from ev3bike.lab.logs import read_log        # the one reader of ride logs: every bad file is one line
     try:
-        with open(path, newline="") as f:
-            rows = csv.DictReader(line for line in f if not line.startswith("#"))
-            if "steer_latency_us" not in (rows.fieldnames or ()):
-                raise ConfigError("--latency-log", "%s has no steer_latency_us column (a log written before "
-                                                    "the runtime logged it)" % path)
-            values = []
-            for row in rows:
-                try:
-                    us = int(row["steer_latency_us"])
-                except (TypeError, ValueError):
-                    continue        # a last row cut off by a crash
-                if us >= 0:
-                    values.append(us * 1e-6)
-    except OSError as exc:
-        raise ConfigError("--latency-log", "%s: %s" % (path, exc.strerror or exc))
+        log = read_log(path)
+    except UserError as exc:
+        raise ConfigError("--latency-log", str(exc))
+    if "steer_latency_us" not in log.columns:
+        raise ConfigError("--latency-log", "%s has no steer_latency_us column (a log written before "
+                                            "the runtime logged it)" % path)
+    values = [us * 1e-6 for us in log.columns["steer_latency_us"].tolist() if us >= 0]
     if not values:
         raise ConfigError("--latency-log", "%s has no tick with a steer duty written" % path)
     for v in values:

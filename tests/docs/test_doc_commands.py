@@ -23,11 +23,9 @@ NOT_HERE = {
     "python3 deploy/deploy.py": "copies the program to a brick over ssh (its --dry-run runs)",
     "ev3bike watch": "shows a brick's ride live until Ctrl-C (tests/telemetry run it, bounded, on loopback)",
     "ev3bike fetch": "copies a brick's logs over ssh (tests/telemetry/test_fetch.py, through a local stand-in)",
-    # not yet: the runtime does not log the column this replays (issue 9); remove when it does
-    'python -m ev3bike --once --latency-log "$(ls logs/slow/': "the ride's log has no steer_latency_us column yet",
 }
 #: commands that take minutes (benchmarks): run with EV3BIKE_DOC_SLOW=1
-SLOW = ("python benchmarks/", "python -m ev3bike.sim.bench", "/usr/bin/time -v python benchmarks/",
+SLOW = ("python benchmarks/", "/usr/bin/time -v python benchmarks/",
         "python -m ev3bike.view.benchmark")
 TIMEOUT_S = 600
 #: what README.md tells a user to type after its set-up line (the test below holds it to that)

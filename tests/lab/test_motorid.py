@@ -122,7 +122,7 @@ def test_motor_id_end_to_end_on_the_simulated_bike(tmp_path, capsys):
     from ev3bike.physics import load_params
     from ev3bike.physics.statespace import motor_constants
     k, beta, J = motor_constants(load_params("lego"))
-    # the motor alone: no write latency (below: the brick's 4 ms adds to tau)
+    # the motor alone: no write latency (below: a write latency adds to tau)
     free = _motor_step(tmp_path / "free", "--world", "steer_bench_inertia_kgm2=0", "--world", "steer_latency_s=0")
     bar = _motor_step(tmp_path / "bar", "--world", "steer_bench_inertia_kgm2=0.0076", "--world", "steer_latency_s=0",
                       "--step-s", "8", "--rest-s", "6")
@@ -136,9 +136,11 @@ def test_motor_id_end_to_end_on_the_simulated_bike(tmp_path, capsys):
     capsys.readouterr()
     assert main(["lab", "motor-id", str(tmp_path / "free"), "--bar-log", str(tmp_path / "bar")]) == 0
     assert "without neglecting I" in capsys.readouterr().out
-    # with the simulated brick's write latency (4 ms) the step starts late: the intercept reads tau + L
-    late = motor_id(_motor_step(tmp_path / "late", "--world", "steer_bench_inertia_kgm2=0"))
-    assert np.mean(late.free.taus_intercept) == pytest.approx(J / beta + 0.004, rel=0.05)
+    # with a write latency L the step starts late: the intercept reads tau + L. L = 6 ms, three times the
+    # simulated brick's default, so that the tolerance (1.5 ms) tells it from no latency and from 4 ms
+    late = motor_id(_motor_step(tmp_path / "late", "--world", "steer_bench_inertia_kgm2=0",
+                                "--world", "steer_latency_s=0.006"))
+    assert np.mean(late.free.taus_intercept) == pytest.approx(J / beta + 0.006, abs=0.0015)
 
 
 def test_motor_id_refuses_data_it_cannot_identify_from(tmp_path, capsys):

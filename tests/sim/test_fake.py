@@ -160,10 +160,40 @@ def test_a_logs_latencies_are_taken_in_turn(tmp_path):
         hw.set_steer_pct(10)
         got.append(round(hw.now() - 0.01 * k, 6))
     assert got == [0.002, 0.006, 0.003, 0.002]
-    old = tmp_path / "old.csv"
-    old.write_text("# ev3bike-log/1\ntick,t_us\n0,0\n")
+    old = tmp_path / "old.csv"       # a log from before the column: every other column there
+    before = [c for c in COLUMNS if c != "steer_latency_us"]
+    old.write_text("# ev3bike-log/1\n" + ",".join(before) + "\n" + ",".join(
+        "run" if c == "phase" else "0" for c in before) + "\n")
     with pytest.raises(ConfigError, match="no steer_latency_us column"):
         latencies_from_log(str(old))
+    gz = tmp_path / "ride.csv.gz"    # what is not a log at all: one line, through the lab's reader
+    gz.write_bytes(b"\x1f\x8b\x08\x00" + bytes(range(60)))
+    with pytest.raises(ConfigError, match="--latency-log"):
+        latencies_from_log(str(gz))
+
+
+def test_a_stop_takes_no_latency_of_a_replayed_log(tmp_path):
+    """A logged stop has no latency (-1): stopping the steer must not use up the next duty's."""
+    from ev3bike.onboard.log import COLUMNS
+    path = tmp_path / "ride.csv"
+    rows = ["# ev3bike-log/1", ",".join(COLUMNS)]
+    for k, us in enumerate([2000, -1, 6000, 3000]):          # tick 1: the steer was stopped
+        values = dict((c, 0) for c in COLUMNS)
+        values.update(tick=k, t_us=10000 * k, phase="run", steer_latency_us=us)
+        rows.append(",".join(str(values[c]) for c in COLUMNS))
+    path.write_text("\n".join(rows) + "\n")
+    hw = from_args(parse(["--latency-log", str(path)]))
+    hw.open(HARDWARE)
+    got = []
+    for k, stop in ((1, False), (2, True), (3, False), (4, False)):
+        hw.sleep_until(0.01 * k)
+        if stop:
+            hw.stop_motor("steer", "coast")
+            assert hw.now() == pytest.approx(0.01 * k)        # at once
+        else:
+            hw.set_steer_pct(10)
+            got.append(round(hw.now() - 0.01 * k, 6))
+    assert got == [0.002, 0.006, 0.003]
 
 
 def parse(argv):
