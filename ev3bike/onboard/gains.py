@@ -10,7 +10,7 @@ lists and numbers: the runtime never touches YAML again.
 Each schedule entry's loops are checked here too, from the file's own
 matrices rather than its stored ``closed_loop_max_abs_eig``: the controller
 ``Ad - Bd K`` and the predictor ``Ad - L C`` must have every eigenvalue inside
-the unit circle (:func:`schur_stable` of :func:`charpoly`). A hand-edited K
+the unit circle (:mod:`.stability`: Schur-Cohn of the characteristic polynomial). A hand-edited K
 that fails is refused unless ``provenance.forced`` is true (then a warning).
 
 Python 3.5, standard library + yaml.
@@ -22,6 +22,7 @@ import re
 
 from ev3bike.errors import ConfigError
 from ev3bike.onboard.laws import COMPENSATIONS, DEFAULT_KIND, KINDS
+from ev3bike.onboard.stability import check_stability
 from ev3bike.onboard.schema import ENTRY_KEYS, FORMAT, MACHINE, OPTIONAL_TOP_KEYS, TOP_KEYS
 from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
 
@@ -243,103 +244,6 @@ def _schedule(value, source, kind=DEFAULT_KIND):
                               "(%g after %g)" % (entry.speed_mps, entries[-1].speed_mps), source)
         entries.append(entry)
     return entries
-
-
-# -- stability of the loops, in pure Python (the brick has no numpy) ------------------------
-def _matmul(a, b):
-    return [[sum(a[i][k] * b[k][j] for k in range(len(b))) for j in range(len(b[0]))] for i in range(len(a))]
-
-
-def charpoly(a):
-    """Coefficients ``[1, c1, ..., cn]`` of ``det(z I - A) = z^n + c1 z^(n-1) + ... + cn``.
-
-    Faddeev-LeVerrier: ``M_0 = 0``, ``c_0 = 1``; for k = 1..n:
-    ``M_k = A M_(k-1) + c_(k-1) I``, ``c_k = -trace(A M_k) / k``
-    (e.g. Gantmacher, The Theory of Matrices, vol. 1, ch. IV sec. 4).
-    """
-    n = len(a)
-    coeffs = [1.0]
-    m = [[0.0] * n for _ in range(n)]
-    for k in range(1, n + 1):
-        am = _matmul(a, m)
-        m = [[am[i][j] + (coeffs[-1] if i == j else 0.0) for j in range(n)] for i in range(n)]
-        am = _matmul(a, m)
-        coeffs.append(-sum(am[i][i] for i in range(n)) / k)
-    return coeffs
-
-
-def schur_stable(coeffs):
-    """True when every root of ``coeffs[0] z^n + ... + coeffs[n]`` has ``|z| < 1``.
-
-    Schur-Cohn (the recursion behind Jury's table): with ``p`` of degree n,
-    leading coefficient ``a_n`` and constant ``a_0``, every root is inside the
-    unit circle iff ``|a_0| < |a_n|`` and the same holds for the degree n-1
-    polynomial ``(a_n p(z) - a_0 z^n p(1/z)) / z`` (Schur 1917; Jury, Theory
-    and Application of the z-Transform Method, 1964, sec. 3.1).
-    """
-    p = [float(c) for c in reversed(coeffs)]        # p[i] multiplies z^i
-    while len(p) > 1:
-        lead, const = p[-1], p[0]
-        if not abs(const) < abs(lead):
-            return False
-        k = const / lead
-        n = len(p) - 1
-        p = [p[j + 1] - k * p[n - 1 - j] for j in range(n)]
-    return True
-
-
-def _loop_matrices(entry, output_matrix):
-    """The controller loop and ``Ad - L C`` of one schedule entry, as lists.
-
-    The controller loop is ``Ad - Bd K`` (4x4); with a previous-duty term
-    (``lqr_delay``) it is the augmented ``[[Ad - Bd K, Bd_prev - Bd K_u], [-K, -K_u]]``
-    (5x5) over ``[x; u_prev]``.
-    """
-    ad, bd, k, l, c = entry.Ad, entry.Bd, entry.K, entry.L, output_matrix
-    controller = [[ad[i][j] - bd[i] * k[j] for j in range(4)] for i in range(4)]
-    ku = getattr(entry, "K_u", None)
-    if ku is not None:
-        # over [x; u[k-1]; ...; u[k-h]]: the law's row, then the shift of the past duties
-        kus = ku if isinstance(ku, list) else [ku]
-        cols = entry.Bd_prev if isinstance(entry.Bd_prev[0], list) else [entry.Bd_prev]
-        h = len(kus)
-        for i in range(4):
-            controller[i].extend(cols[n][i] - bd[i] * kus[n] for n in range(h))
-        controller.append([-k[0], -k[1], -k[2], -k[3]] + [-v for v in kus])
-        for n in range(1, h):
-            controller.append([0.0] * (4 + h))
-            controller[-1][4 + n - 1] = 1.0
-    predictor = [[ad[i][j] - (l[i][0] * c[0][j] + l[i][1] * c[1][j]) for j in range(4)] for i in range(4)]
-    return controller, predictor
-
-
-def _poly_text(coeffs):
-    n = len(coeffs) - 1
-    terms = ["z^%d" % n]
-    for i, c in enumerate(coeffs[1:], 1):
-        p = n - i
-        terms.append(" %+.4g z^%d" % (c, p) if p > 1 else (" %+.4g z" % c if p == 1 else " %+.4g" % c))
-    return "".join(terms)
-
-
-def check_stability(schedule, output_matrix, forced, source):
-    """Refuse (or, forced, warn about) an entry whose controller or predictor loop is not stable; return warnings."""
-    warnings = []
-    for i, entry in enumerate(schedule):
-        controller, predictor = _loop_matrices(entry, output_matrix)
-        law = "Ad - Bd K" if len(controller) == 4 else "[[Ad - Bd K, Bd_prev - Bd K_u], [-K, -K_u]]"
-        for name, what, matrix in (("K", law, controller), ("L", "Ad - L C", predictor)):
-            coeffs = charpoly(matrix)
-            if schur_stable(coeffs):
-                continue
-            key = "schedule[%d].%s" % (i, name)
-            problem = ("does not stabilise the model at %g m/s: %s has an eigenvalue on or outside the "
-                       "unit circle (Schur-Cohn test of det(zI - (%s)) = %s)" % (
-                           entry.speed_mps, what, what, _poly_text(coeffs)))
-            if not forced:
-                raise ConfigError(key, problem + "; the design tool's forced: true overrides", source)
-            warnings.append("%s %s (forced)" % (key, problem))
-    return warnings
 
 
 def _machine(value, source):

@@ -227,7 +227,7 @@ def test_the_default_gains_pass_the_check_and_numpy_agrees(default_doc):
 def test_charpoly_and_schur_cohn_match_numpy_on_random_matrices():
     """Faddeev-LeVerrier against numpy.poly, the Schur-Cohn verdict against numpy's eigenvalues."""
     import numpy as np
-    from ev3bike.onboard.gains import charpoly, schur_stable
+    from ev3bike.onboard.stability import charpoly, schur_stable
     rng = np.random.default_rng(7)
     verdicts = []
     for _ in range(300):
