@@ -72,8 +72,10 @@ def schedule_speed_mps(log):
     """The speed the brick's schedule was interpolated at, tick by tick.
 
     The runtime re-forms its matrices only when the measured speed moved by
-    ``SCHEDULE_STEP_MMPS`` from the one in use (``ev3bike.onboard.speedmeter``);
-    the same hysteresis over the logged ``speed_mmps``.
+    ``SCHEDULE_STEP_MMPS`` from the one in use (``ev3bike.onboard.speedmeter``),
+    and only after the tick's steer write: a speed read at tick ``i`` (logged in
+    that tick's ``speed_mmps``) is the schedule's from tick ``i + 1`` on. Before
+    the first read the schedule stands at 0 m/s, as the runtime starts it.
     """
     from ev3bike.onboard.speedmeter import SCHEDULE_STEP_MMPS
 
@@ -81,9 +83,9 @@ def schedule_speed_mps(log):
         out = np.empty(len(log))
         used = None
         for i, mmps in enumerate(log["speed_mmps"].tolist()):
+            out[i] = 0.0 if used is None else used * 0.001
             if used is None or abs(mmps - used) >= SCHEDULE_STEP_MMPS:
                 used = mmps
-            out[i] = used * 0.001
         return out
     return log._cached("schedule_speed_mps", make)
 
