@@ -36,15 +36,23 @@ _GAINS = {}
 
 
 def brick_gains(log):
-    """The gains file the ride used (header ``# gains: PATH``), loaded once per path."""
+    """The gains file the ride used (header ``# gains: PATH``), the very one: its sha256 must be the header's.
+
+    Kept by content (the hash), so a file edited since the ride is read again, and refused:
+    replaying other gains than the brick ran would blame the model for the difference.
+    """
     from ev3bike.onboard.gains import load_gains
     path = log.meta.get("gains")
     if not path:
         raise UserError("%s: no '# gains:' header line: the closed-loop prediction needs the "
                         "brick's gains file" % log.source)
-    if path not in _GAINS:
-        _GAINS[path] = load_gains(path)
-    return _GAINS[path]
+    gains = load_gains(path)
+    ridden = log.meta.get("gains_sha256")
+    if ridden and gains.sha256 != ridden:
+        raise UserError("%s: the gains file %s has changed since the ride (sha256 %s..., the ride's %s...): "
+                        "the closed-loop prediction needs the gains the brick ran"
+                        % (log.source, path, gains.sha256[:12], ridden[:12]))
+    return _GAINS.setdefault(gains.sha256, gains)
 
 
 def _scheduled(schedule, speeds):
@@ -115,6 +123,10 @@ def predict_closed_loop(log, model, horizons=HORIZONS, plant=None, stride=1, pla
     if prep.physics is not None:
         raise UserError("the closed-loop prediction has no form for steer play (backlash) yet")
     gains = brick_gains(log)
+    compensations = sorted(k for k, v in (gains.controller or {}).items() if k != "kind" and v)
+    if compensations:
+        raise UserError("the closed-loop prediction has no form for the brick's compensations (%s) yet"
+                        % ", ".join(compensations))
     Cb = np.array(gains.output_matrix, dtype=float)
     xf = estimate_states(prep, plant)
     N, kmax = prep.n, max(horizons)

@@ -103,3 +103,35 @@ def test_true_gyro_scale_no_longer_scores_worse(ride_dir):
         errors[name] = scale.relative(fn(log, true, SCORE_HORIZONS))
     assert errors["open"] > 1.03, errors
     assert errors["closed"] < 0.995, errors
+
+
+def _with_gains(log_path, gains_path, out):
+    """The same ride's log, its header naming ``gains_path`` (and keeping the ride's own sha256 line)."""
+    lines = open(log_path).read().splitlines(True)
+    out.write_text("".join("# gains: %s\n" % gains_path if l.startswith("# gains: ") else l for l in lines))
+    return str(out)
+
+
+def test_the_replay_refuses_gains_other_than_the_ride_ran(nominal_ride, tmp_path):
+    import hashlib
+    import yaml
+    from ev3bike.errors import UserError
+    log = read_log(nominal_ride)
+    path = log.meta["gains"]
+    doc = yaml.safe_load(open(path))
+    doc["schedule"][0]["K"][0] *= 1.01          # edited since the ride
+    edited = tmp_path / "edited.yaml"
+    edited.write_text(yaml.safe_dump(doc))
+    with pytest.raises(UserError, match="has changed since the ride"):
+        brick_gains(read_log(_with_gains(nominal_ride, str(edited), tmp_path / "a.csv")))
+    # compensations the replay has no form for: refused, not replayed as the plain law
+    doc = yaml.safe_load(open(path))
+    doc.setdefault("controller", {"kind": "lqr"})["deadzone"] = 0.05
+    comp = tmp_path / "comp.yaml"
+    comp.write_text(yaml.safe_dump(doc))
+    text = open(_with_gains(nominal_ride, str(comp), tmp_path / "b.csv")).read()
+    sha = hashlib.sha256(comp.read_bytes()).hexdigest()
+    (tmp_path / "b.csv").write_text("".join("# gains_sha256: %s\n" % sha if l.startswith("# gains_sha256:") else l
+                                            for l in text.splitlines(True)))
+    with pytest.raises(UserError, match="compensations \\(deadzone\\)"):
+        predict_closed_loop(read_log(str(tmp_path / "b.csv")), nominal_model(), SCORE_HORIZONS)
