@@ -43,7 +43,7 @@ import _rig  # noqa: E402
 def _wrap_create(cls, on_create):
     """Make ``cls.create`` call ``on_create(log)`` on each new log; returns the undo.
 
-    On the class the ride uses (RideLog, or StreamingLog with telemetry), and undone by putting
+    On the class the ride uses (LogWriter, or StreamingLog with telemetry), and undone by putting
     back the class's own descriptor (a bound method put back would make every subclass's
     ``create`` build the base class)."""
     saved = cls.__dict__.get("create")
@@ -104,13 +104,13 @@ def run_onboard(gains, profile=None, telemetry=None, no_send=False):
 
         def run():
             # The log is created inside run(): wrap its row method once it exists.
-            from ev3bike.onboard.log import RideLog
+            from ev3bike.onboard.log import LogWriter
             from ev3bike.onboard.telemetry import StreamingLog
 
             def created(log):
                 ride.log = log
                 log.row = count_rows(ride)
-            undo = _wrap_create(StreamingLog if telemetry else RideLog, created)
+            undo = _wrap_create(StreamingLog if telemetry else LogWriter, created)
             try:
                 if profile is not None:
                     sys.setprofile(profile.event)

@@ -11,7 +11,7 @@ Why integers only: the brick has no FPU, so formatting a float is a long
 software routine; a row of ``%d`` fields costs no float formatting at all.
 Rows are kept in memory and written with one unbuffered ``write`` of whole
 lines: the ride flushes once a second of its clock (:mod:`.statemachine`),
-:meth:`RideLog.row` every ``flush_every`` rows, and every comment line
+:meth:`LogWriter.row` every ``flush_every`` rows, and every comment line
 flushes, so a process killed with SIGKILL leaves a file that ends on a
 complete row.
 
@@ -146,10 +146,10 @@ def open_new_log(log_dir, when=None):
         return path, os.fdopen(fd, "wb", buffering=0)
 
 
-class RideLog(object):
+class LogWriter(object):
     """Write one ride's log.
 
-    >>> log = RideLog.create("logs", header_fields)
+    >>> log = LogWriter.create("logs", header_fields)
     >>> log.row((tick, t_us, "run", ...))     # values in COLUMNS order, integers except the phase
     >>> log.comment("calibration", "gyro_offset_dps=... kick_zero_deg=...")
     >>> log.close("end", "reason=obstacle ticks=1234")

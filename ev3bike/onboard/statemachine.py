@@ -73,7 +73,7 @@ from ev3bike.onboard.excitation import NoExcitation, make_excitation
 from ev3bike.onboard.forkcentring import CENTRE_BAND_DEG, ForkCentring
 from ev3bike.onboard.gains import Plain
 from ev3bike.onboard.kickstand import DOWN, LOWERING, RAISING, KickstandControl
-from ev3bike.onboard.log import RideLog, pairs
+from ev3bike.onboard.log import LogWriter, pairs
 from ev3bike.onboard.loop import SLOT_BATTERY, SLOT_DIST, SLOT_DRIVE, SLOT_FREE, RateKeeper
 from ev3bike.onboard.speedmeter import SpeedMeter
 
@@ -191,7 +191,7 @@ class Ride(object):
             if self.telemetry is not None:
                 self.log = self.telemetry.open_log(self.log_dir, self._header())
             else:
-                self.log = RideLog.create(self.log_dir, self._header())
+                self.log = LogWriter.create(self.log_dir, self._header())
         except OSError as exc:      # before any motor moves
             raise UserError("log directory %s: %s" % (self.log_dir, exc.strerror or exc))
         # Bound once (benchmarks/cpu.py wraps it); the tick also flushes once a second of the ride's clock.

@@ -48,7 +48,7 @@ import socket
 import time
 
 from ev3bike.errors import UserError
-from ev3bike.onboard.log import ROW_FORMAT, RideLog
+from ev3bike.onboard.log import ROW_FORMAT, LogWriter
 
 FORMAT = "ev3bike-tm/1"
 #: The request a PC sends (its first word).
@@ -237,20 +237,20 @@ class Sender(object):
         self.sock.close()
 
 
-class StreamingLog(RideLog):
-    """A :class:`RideLog` whose rows and comment lines also go to a :class:`Sender`.
+class StreamingLog(LogWriter):
+    """A :class:`LogWriter` whose rows and comment lines also go to a :class:`Sender`.
 
     The row is formatted once (``ROW_FORMAT % values``) into the file's buffer
     (:attr:`rows`), and the datagrams take their rows from there: a tick costs
     what a plain log's tick costs (one append, one ``len``, one compare), and
     the work of a datagram comes every :data:`ROWS_PER_PACKET` rows. The file is
-    written as by :class:`RideLog`, whatever the network does.
+    written as by :class:`LogWriter`, whatever the network does.
     """
 
     sender = None
 
     def __init__(self, path, raw, flush_every=100):
-        RideLog.__init__(self, path, raw, flush_every)
+        LogWriter.__init__(self, path, raw, flush_every)
         #: rows of :attr:`rows` already in a datagram
         self.given = 0
         #: rows written to the file by a flush but in no datagram yet (fewer than a datagram's)
@@ -283,13 +283,13 @@ class StreamingLog(RideLog):
         if self.given < len(rows):
             self.carry.extend(rows[self.given:])
         self.given = 0
-        RideLog.flush(self)
+        LogWriter.flush(self)
         self.mark = min(ROWS_PER_PACKET - len(self.carry), self.flush_every)
 
     def write_comment(self, line):
         # the file first (its flush keeps the rows no datagram has had in carry): what the
         # network does must never cost the SD card a line
-        RideLog.write_comment(self, line)
+        LogWriter.write_comment(self, line)
         batch, self.carry = self.carry, []
         self.mark = min(ROWS_PER_PACKET, self.flush_every)
         try:

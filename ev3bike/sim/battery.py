@@ -18,7 +18,7 @@ charged EV3 rechargeable pack (7.4 V nominal Li-ion, 2050 mAh) at 7.9 V.
 import math
 
 
-class Battery:
+class BatteryPack:
     def __init__(self, full_v, r0_ohm, rp_ohm, tau_p_s, drop_v_per_ah, idle_a, motor_full_a):
         self.full_v = float(full_v)
         self.r0_ohm = float(r0_ohm)

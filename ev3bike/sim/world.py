@@ -42,7 +42,7 @@ import numpy as np
 
 from ev3bike.errors import ConfigError
 from ev3bike.sim import sensors
-from ev3bike.sim.battery import Battery
+from ev3bike.sim.battery import BatteryPack
 from ev3bike.sim.config import WorldConfig
 from ev3bike.sim.drive import DriveMotor
 from ev3bike.sim.kickstand import Kickstand
@@ -113,7 +113,7 @@ class World:
                                    cfg.kick_hold_deg, cfg.kick_release_deg, cfg.kick_max_deg,
                                    *self._kick_spring(p, W, cfg),
                                    rest_lean_rad=math.radians(cfg.kick_rest_lean_deg))
-        self.battery = Battery(cfg.battery_full_v, cfg.battery_r0_ohm, cfg.battery_rp_ohm,
+        self.battery = BatteryPack(cfg.battery_full_v, cfg.battery_r0_ohm, cfg.battery_rp_ohm,
                                cfg.battery_tau_p_s, cfg.battery_drop_v_per_ah,
                                cfg.battery_idle_a, cfg.battery_motor_full_a)
 

@@ -45,8 +45,8 @@ PARTS = [
     ("estimator", "ev3bike.onboard.estimator", "KalmanPredictor", "reset"),
     ("controller", "ev3bike.onboard.controller", "SteerController", "command"),
     ("controller", "ev3bike.onboard.controller", "SteerController", "set_speed"),
-    ("log_row", "ev3bike.onboard.log", "RideLog", "row"),
-    ("log_row", "ev3bike.onboard.log", "RideLog", "flush"),
+    ("log_row", "ev3bike.onboard.log", "LogWriter", "row"),
+    ("log_row", "ev3bike.onboard.log", "LogWriter", "flush"),
 ]
 
 #: The baseline's parts (benchmarks/_rig.Baseline.run calls these libraries' methods).

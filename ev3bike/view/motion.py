@@ -70,7 +70,7 @@ def kick_reference(kick_deg, phase, meta=None):
 
 
 def motion_from_ride(ride, params):
-    """The :class:`Motion` of a :class:`~ev3bike.view.ridelog.Ride` on a bike.
+    """The :class:`Motion` of a :class:`~ev3bike.view.ridelog.Replay` on a bike.
 
     Time and speed in SI come from the lab's log (``t_s``, ``speed_mps``); the
     estimator's angles are logged in micro-radians (``docs/architecture.md``).

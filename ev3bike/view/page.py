@@ -33,7 +33,7 @@ _FRAME_KEYS = ("t", "theta", "delta", "x", "y", "psi", "rear_spin", "front_spin"
 
 
 @dataclass
-class Prediction:
+class PredictionOverlay:
     """A model's prediction to show with a run: times and the two angles (SI).
 
     ``label`` names it in the page ("model, 10-step ahead"). The rest of the
@@ -116,7 +116,7 @@ def build_data(ride, params, overlay=None, overlay_mode="ghost", max_frames=MAX_
         "overlay": None,
     }
     if overlay is not None:
-        if isinstance(overlay, Prediction):
+        if isinstance(overlay, PredictionOverlay):
             other = motion_from_arrays(overlay.t_s, overlay.theta_rad, overlay.delta_rad, params,
                                        like=motion, delta_dot_radps=overlay.delta_dot_radps)
             label = overlay.label
@@ -138,11 +138,11 @@ def render_html(ride, params="lego", out=None, overlay=None, overlay_mode="ghost
                 max_frames=MAX_FRAMES, chart_buckets=CHART_BUCKETS):
     """Write the replay of ``ride`` to ``out`` (an .html path) and return the path.
 
-    ``ride``: a log path, a :class:`~ev3bike.view.ridelog.Ride` or the lab's
+    ``ride``: a log path, a :class:`~ev3bike.view.ridelog.Replay` or the lab's
     ``ev3bike.lab.logs.RideLog``.
     ``params``: a parameters name or file (``"lego"``, ``"benchmark"``, a path) or a
     loaded ``BikeParams``.
-    ``overlay``: another log, Ride or lab RideLog (a second run), or a :class:`Prediction` (a
+    ``overlay``: another log, Replay or lab RideLog (a second run), or a :class:`PredictionOverlay` (a
     model's theta and delta over time), drawn as an orange second bike and dashed
     curves; ``overlay_mode`` ``"ghost"`` puts it on the measured bike, ``"side"``
     beside it.

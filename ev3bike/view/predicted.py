@@ -10,11 +10,11 @@ bike, against the run's steer and the brick's estimate of its lean.
 import numpy as np
 
 from ev3bike.errors import ConfigError, UserError
-from .page import Prediction
+from .page import PredictionOverlay
 
 
 def lab_prediction(log, model_ref, horizon):
-    """A :class:`~ev3bike.view.page.Prediction` of the lab's ``horizon``-step steer and lean on ``log``.
+    """A :class:`~ev3bike.view.page.PredictionOverlay` of the lab's ``horizon``-step steer and lean on ``log``.
 
     ``log``: the lab's RideLog; ``model_ref``: a lab model file, or a parameters
     name or file (its nominal model), as ``ev3bike.physics.model.load_model`` takes.
@@ -35,4 +35,4 @@ def lab_prediction(log, model_ref, horizon):
                         "phase=run with the kickstand up, longer than that)" % (log.source, horizon))
     name = model.name if model.name != "nominal" else "nominal " + model.params.name
     label = "%s, %d-step-ahead steer and lean (%.2f s)" % (name, horizon, horizon * log.dt_s)
-    return Prediction(log.t_s[known], lean[known], steer[known], label=label)
+    return PredictionOverlay(log.t_s[known], lean[known], steer[known], label=label)

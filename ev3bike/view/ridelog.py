@@ -27,7 +27,7 @@ def key_values(text):
     return parse_pairs(text)
 
 
-class Ride(object):
+class Replay(object):
     """One run for the replay: ``log`` (the lab's RideLog), ``columns``, ``phase``, ``meta``, ``end``.
 
     ``columns`` are the lab's arrays (not copied) plus zero arrays for the
@@ -71,16 +71,16 @@ class Ride(object):
 
 
 def read_ride(path):
-    """Read the log at ``path`` with the lab's reader into a :class:`Ride`."""
-    return Ride(read_log(str(path)))
+    """Read the log at ``path`` with the lab's reader into a :class:`Replay`."""
+    return Replay(read_log(str(path)))
 
 
 def as_ride(source):
-    """A :class:`Ride` from a log path, a Ride or the lab's RideLog."""
-    if isinstance(source, Ride):
+    """A :class:`Replay` from a log path, a Replay or the lab's RideLog."""
+    if isinstance(source, Replay):
         return source
     if isinstance(source, RideLog):
-        return Ride(source)
+        return Replay(source)
     if isinstance(source, str) or hasattr(source, "__fspath__"):
         return read_ride(source)
-    raise UserError("the replay needs a log path, a Ride or a lab RideLog, not %s" % type(source).__name__)
+    raise UserError("the replay needs a log path, a Replay or a lab RideLog, not %s" % type(source).__name__)

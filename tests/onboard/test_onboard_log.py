@@ -9,7 +9,7 @@ import pandas as pd
 import pytest
 
 from onboard_helpers import REPO
-from ev3bike.onboard.log import COLUMN_TABLE, COLUMNS, RideLog, markdown_table, row_values
+from ev3bike.onboard.log import COLUMN_TABLE, COLUMNS, LogWriter, markdown_table, row_values
 
 ROW = (0, 0, "calibrate") + tuple(range(len(COLUMNS) - 3))
 
@@ -35,7 +35,7 @@ def test_docs_list_exactly_the_column_table():
 def test_the_row_format_follows_the_table_by_name(tmp_path):
     values = dict((name, i) for i, name in enumerate(COLUMNS))
     values["phase"] = "run"
-    log = RideLog.create(str(tmp_path), [], flush_every=1)
+    log = LogWriter.create(str(tmp_path), [], flush_every=1)
     log.row(row_values(values))
     log.close()
     df = pd.read_csv(log.path, comment="#")
@@ -52,7 +52,7 @@ def test_a_log_is_never_overwritten(tmp_path):
     when = time.mktime((2026, 12, 13, 4, 5, 6, 0, 0, -1))
     paths = []
     for _ in range(3):
-        log = RideLog.create(str(tmp_path), [("k", "v")], when=when)
+        log = LogWriter.create(str(tmp_path), [("k", "v")], when=when)
         log.close("end", "reason=test")
         paths.append(os.path.basename(log.path))
     assert paths == ["ride-20261213-040506.csv", "ride-20261213-040506-2.csv", "ride-20261213-040506-3.csv"]
@@ -61,7 +61,7 @@ def test_a_log_is_never_overwritten(tmp_path):
 
 
 def test_header_rows_comments_and_pandas(tmp_path):
-    log = RideLog.create(str(tmp_path), [("backend", "fake"), ("gains", "a\nb.yaml")], flush_every=1000)
+    log = LogWriter.create(str(tmp_path), [("backend", "fake"), ("gains", "a\nb.yaml")], flush_every=1000)
     for k in range(250):
         log.row(_row(k, "calibrate" if k < 100 else "run"))
         if k == 99:
@@ -81,7 +81,7 @@ def test_header_rows_comments_and_pandas(tmp_path):
 
 
 def test_rows_reach_the_file_every_flush_every_rows(tmp_path):
-    log = RideLog.create(str(tmp_path), [], flush_every=100)
+    log = LogWriter.create(str(tmp_path), [], flush_every=100)
     size = os.path.getsize(log.path)
     for k in range(99):
         log.row(_row(k))
@@ -96,8 +96,8 @@ def test_rows_reach_the_file_every_flush_every_rows(tmp_path):
 CHILD = r"""
 import sys, time
 sys.path.insert(0, {tests!r})
-from ev3bike.onboard.log import RideLog, COLUMNS
-log = RideLog.create({dir!r}, [("backend", "child")], flush_every=100)
+from ev3bike.onboard.log import LogWriter, COLUMNS
+log = LogWriter.create({dir!r}, [("backend", "child")], flush_every=100)
 k = 0
 while True:
     log.row((k, k, "run") + tuple(range(len(COLUMNS) - 3)))

@@ -11,7 +11,7 @@ import pytest
 
 from ev3bike.errors import UserError
 from ev3bike.onboard import telemetry
-from ev3bike.onboard.log import COLUMNS, RideLog
+from ev3bike.onboard.log import COLUMNS, LogWriter
 from ev3bike.onboard.telemetry import ROWS_PER_PACKET, Sender, parse_address
 
 
@@ -49,7 +49,7 @@ def _ride(log, n, calibrate=30):
 
 
 def _plain(tmp_path, n):
-    log = RideLog.create(str(tmp_path / "plain"), [("backend", "fake")], when=0)
+    log = LogWriter.create(str(tmp_path / "plain"), [("backend", "fake")], when=0)
     _ride(log, n)
     with open(log.path) as f:
         return f.read()

@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ev3bike.sim import sensors
-from ev3bike.sim.battery import Battery
+from ev3bike.sim.battery import BatteryPack
 from ev3bike.sim.drive import DriveMotor, table_speed_mps
 from ev3bike.sim.kickstand import Kickstand
 from ev3bike.sim.noise import HeldNoise
@@ -69,7 +69,7 @@ def test_held_noise_does_not_depend_on_how_often_it_is_read():
 
 
 def test_battery_sags_at_once_under_load_then_slowly():
-    bat = Battery(7.9, r0_ohm=0.25, rp_ohm=0.15, tau_p_s=20.0, drop_v_per_ah=0.4, idle_a=0.15, motor_full_a=0.6)
+    bat = BatteryPack(7.9, r0_ohm=0.25, rp_ohm=0.15, tau_p_s=20.0, drop_v_per_ah=0.4, idle_a=0.15, motor_full_a=0.6)
     idle = bat.voltage_v
     bat.step((0, 90, 0), 0.001)
     after_step = bat.voltage_v

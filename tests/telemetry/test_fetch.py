@@ -4,7 +4,7 @@ import os
 import pytest
 
 from ev3bike.cli import main
-from ev3bike.onboard.log import COLUMNS, RideLog
+from ev3bike.onboard.log import COLUMNS, LogWriter
 from ev3bike.telemetry import fetch
 
 #: runs the command here instead of on a brick: drops the options and the host
@@ -25,7 +25,7 @@ def brick(tmp_path):
 
 
 def _log(log_dir, rows, when):
-    log = RideLog.create(str(log_dir), [("backend", "ev3")], when=when)
+    log = LogWriter.create(str(log_dir), [("backend", "ev3")], when=when)
     for k in range(rows):
         log.row(tuple([k, k * 10000, "run"] + [k % 7] * (len(COLUMNS) - 3)))
     log.close("end", "reason=obstacle fault=0")

@@ -11,7 +11,7 @@ import pytest
 
 from ev3bike.physics import load_params
 from ev3bike.testing.browser import BROWSER, chromium as browser_run
-from ev3bike.view import Prediction, motion_from_ride, read_ride, render_html
+from ev3bike.view import PredictionOverlay, motion_from_ride, read_ride, render_html
 
 PIL = pytest.importorskip("PIL.Image")
 
@@ -113,7 +113,7 @@ def test_benchmark_bicycle_and_overlay_draw(ride_log, tmp_path):
     bench = render_html(ride_log, "benchmark", str(tmp_path / "bench.html"))
     assert bike_mask(screenshot(tmp_path, bench, "t=3&clean", "bench.png")).sum() > 3000
     ride = read_ride(ride_log)
-    pred = Prediction(ride.t_s, -ride.columns["theta_urad"] * 1e-6, ride.columns["delta_urad"] * 1e-6, label="model")
+    pred = PredictionOverlay(ride.t_s, -ride.columns["theta_urad"] * 1e-6, ride.columns["delta_urad"] * 1e-6, label="model")
     ghost = render_html(ride, "lego", str(tmp_path / "ghost.html"), overlay=pred, overlay_mode="side")
     img = screenshot(tmp_path, ghost, "t=3&clean", "ghost.png")
     x0, y0, x1, y1 = VIEW

@@ -9,7 +9,7 @@ import pytest
 from ev3bike.cli import main
 from ev3bike.errors import UserError
 from ev3bike.physics import load_params
-from ev3bike.view import Prediction, build_data, motion_from_ride, read_ride, render_html
+from ev3bike.view import PredictionOverlay, build_data, motion_from_ride, read_ride, render_html
 from view_ridegen import write_ride
 
 
@@ -102,7 +102,7 @@ def test_a_long_ride_is_decimated_for_display_only(tmp_path):
 def test_overlay_of_a_prediction_and_of_a_second_log(ride_log, tmp_path):
     ride = read_ride(ride_log)
     t = ride.t_s
-    pred = Prediction(t, 0.5 * ride.columns["theta_urad"] * 1e-6, ride.columns["delta_urad"] * 1e-6, label="model k=10")
+    pred = PredictionOverlay(t, 0.5 * ride.columns["theta_urad"] * 1e-6, ride.columns["delta_urad"] * 1e-6, label="model k=10")
     data = build_data(ride, "lego", overlay=pred, overlay_mode="side")
     assert data["overlay"]["label"] == "model k=10" and data["overlay"]["mode"] == "side"
     assert f32(data["overlay"]["frames"]["theta"]) == pytest.approx(0.5 * ride.columns["theta_urad"] * 1e-6, abs=1e-6)

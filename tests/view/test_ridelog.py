@@ -5,7 +5,7 @@ from ev3bike.errors import ConfigError, UserError
 from ev3bike.lab.logs import read_log
 from ev3bike.view import motion_from_ride
 from ev3bike.physics import load_params
-from ev3bike.view.ridelog import Ride, read_ride
+from ev3bike.view.ridelog import Replay, read_ride
 
 
 def test_reads_columns_phases_metadata_and_end(ride_log):
@@ -21,7 +21,7 @@ def test_reads_columns_phases_metadata_and_end(ride_log):
 
 
 def test_the_replay_reads_through_the_labs_reader(ride_log):
-    # one reader for the project: the Ride holds the lab's RideLog and its arrays, not copies
+    # one reader for the project: the Replay holds the lab's RideLog and its arrays, not copies
     ride = read_ride(ride_log)
     lab = read_log(ride_log)
     assert type(ride.log) is type(lab)
@@ -91,4 +91,4 @@ def test_missing_file_names_it(tmp_path):
 
 def test_a_lab_log_object_is_taken_as_it_is(ride_log):
     lab = read_log(ride_log)
-    assert Ride(lab).log is lab
+    assert Replay(lab).log is lab

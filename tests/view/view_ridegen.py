@@ -4,13 +4,13 @@ The motion is made up (not a simulation): calibrate with the kickstand down,
 run with the speed ramping up, the kickstand going up at 0.30 m/s, lean and
 steer wobbling and a steady steer bias that makes the bike curve to the right,
 then stop. What matters to the replay is that the file is exactly what the
-brick writes (``ev3bike.onboard.log.RideLog``), so the view reads a real log.
+brick writes (``ev3bike.onboard.log.LogWriter``), so the view reads a real log.
 """
 import math
 
 import numpy as np
 
-from ev3bike.onboard.log import RideLog, row_values
+from ev3bike.onboard.log import LogWriter, row_values
 
 
 def write_ride(log_dir, duration_s=8.0, rate_hz=100, calibrate_s=1.0, stop_s=1.0, steer_bias_rad=0.02,
@@ -25,7 +25,7 @@ def write_ride(log_dir, duration_s=8.0, rate_hz=100, calibrate_s=1.0, stop_s=1.0
               ("gains", "none"), ("rate_hz", rate_hz)]
     if provenance is not None:
         header.append(("gains_provenance", provenance))
-    log = RideLog.create(str(log_dir), header)
+    log = LogWriter.create(str(log_dir), header)
     n = int(round(duration_s * rate_hz))
     kick_zero = -7
     drive = 0.0
