@@ -1,11 +1,11 @@
-"""Benchmark: diagnose a 10-minute 100 Hz ride log with the whole effects library.
+"""Benchmark: diagnose a 10-minute 100 Hz ride log with the whole effects library and the bike file's parameters.
 
     /usr/bin/time -v /work/venv/bin/python benchmarks/lab_diagnose.py [LOG]
 
 Without LOG it first rides 600 s through the real runtime on the fake backend
 (PRBS dither, a hidden dead zone) and keeps the log in /tmp. Prints the
-diagnosis time (goal: < 30 s) and the verdict; /usr/bin/time gives the peak
-memory (goal: < 1 GB).
+diagnosis time (goal: < 30 s), its CPU time (the wall time on a machine that
+is not shared) and the verdict; /usr/bin/time gives the peak memory (goal: < 1 GB).
 """
 import os
 import sys
@@ -29,11 +29,12 @@ def main():
     path = sys.argv[1] if len(sys.argv) > 1 else make_log()
     t0 = time.time()
     log = read_log(path)
-    t1 = time.time()
+    t1, c1 = time.time(), time.process_time()
     d = diagnose(log, nominal_model())
-    t2 = time.time()
+    t2, c2 = time.time(), time.process_time()
     print("log: %s, %d ticks (%.0f s)" % (path, len(log), len(log) * log.dt_s))
-    print("read: %.2f s; diagnose (11 candidates): %.2f s" % (t1 - t0, t2 - t1))
+    print("read: %.2f s; diagnose (%d candidates: effects and parameters): %.2f s wall, %.2f s CPU"
+          % (t1 - t0, len(d.ranking), t2 - t1, c2 - c1))
     print("verdict: " + d.verdict)
 
 

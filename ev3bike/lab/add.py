@@ -1,4 +1,6 @@
-"""Add a fitted effect to a model: ``ev3bike lab add LOG --effect NAME --out NEW_MODEL``.
+"""Add a fitted effect to a model, or correct a parameter of its bike file:
+``ev3bike lab add LOG --effect NAME --out NEW_MODEL`` (``--param NAME`` for a parameter, which also
+writes the corrected bike file beside the model).
 
 The effect's parameter is fitted exactly as :mod:`ev3bike.lab.diagnose` fits a
 candidate (on the even 5-s blocks, scored on the odd ones), and the model file
@@ -12,22 +14,39 @@ import os
 
 from ev3bike.errors import UserError
 from ev3bike.lab.diagnose import FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, error_scales, fit_effect, split_masks
+from ev3bike.lab.paramfit import ParamFit, corrected_model, fit_parameter
+from ev3bike.physics.corrections import PARAMETERS, write_bike_file
 from ev3bike.physics.model import save_model
 from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import EFFECTS
 
 
 def fit_and_add(log, model, name):
-    """``(new_model, EffectFit)``: ``model`` with effect ``name`` fitted on ``log`` added."""
-    if name not in EFFECTS:
-        raise UserError("--effect %s: unknown effect (known: %s)" % (name, ", ".join(EFFECTS)))
+    """``(new_model, fit)``: ``model`` with effect ``name`` fitted on ``log`` added, or with the bike
+    file's parameter ``name`` (:data:`ev3bike.physics.corrections.PARAMETERS`) corrected."""
+    if name not in EFFECTS and name not in PARAMETERS:
+        raise UserError("%s: neither an effect (known: %s) nor a parameter of the bike file (known: %s)"
+                        % (name, ", ".join(EFFECTS), ", ".join(PARAMETERS)))
     fit_mask, test_mask, _ = split_masks(log)
     if not fit_mask.any() or not test_mask.any():
         raise UserError("%s: too little free riding to fit an effect" % log.source)
     base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
     scale_fit, scale_test = error_scales(log, base, fit_mask, test_mask)
-    f = fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test)
-    new = model.with_effect(f.effect)
+    if name in PARAMETERS:
+        par = PARAMETERS[name]
+        if par.equivalent_effect:
+            # the same physics as an effect of the library: fitted as that effect, written as the parameter
+            g = fit_effect(log, model, par.equivalent_effect, fit_mask, test_mask, scale_fit, scale_test)
+            f = ParamFit(par, corrected_model(model, name, g.value), g.value, g.stderr, g.fit_error,
+                         g.test_error, 1)
+            f.test_blocks = g.test_blocks
+        else:
+            f = fit_parameter(log, model, name, scale_fit, scale_test, FIT_HORIZONS, SCORE_HORIZONS,
+                              plant_starts=PLANT_STARTS)
+        new = f.model
+    else:
+        f = fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test)
+        new = model.with_effect(f.effect)
     if model.effects:
         # The effects already in the model were fitted without this one: refit each with the
         # others held (one pass of coordinate descent), then score the whole on the held-out part.
@@ -41,11 +60,33 @@ def fit_and_add(log, model, name):
     return new, f
 
 
+def bike_file_path(model_path):
+    """Where ``lab add`` writes the corrected bike file of a model written to ``model_path``."""
+    stem, ext = os.path.splitext(model_path)
+    return stem + "-bike" + (ext or ".yaml")
+
+
 def write_model(model, path, fits=(), log_source=None):
-    """Write ``model`` (YAML, format ``ev3bike-model/1``) with the fits' uncertainties under ``fit``."""
-    fit = {f.name: {"param": f.param, "stderr": float("%.3g" % f.stderr),
-                    "heldout_reduction": float("%.3f" % f.reduction),
-                    "log": os.path.basename(log_source or "")} for f in fits}
+    """Write ``model`` (YAML, format ``ev3bike-model/1``) with the fits' uncertainties under ``fit``.
+
+    A model whose bike file the lab corrected (``model.corrections``) also gets that bike file,
+    written beside it (:func:`bike_file_path`), which the model names as its ``params`` and
+    ``ev3bike design`` reads; returns the model's path."""
+    fit = {}
+    for f in fits:
+        entry = {"param": f.param, "value": float("%.4g" % f.value), "stderr": float("%.3g" % f.stderr),
+                 "heldout_reduction": float("%.3f" % f.reduction), "log": os.path.basename(log_source or "")}
+        if getattr(f, "kind", "effect") == "parameter":
+            entry["meaning"] = f.physics()
+        fit[f.name] = entry
+    if model.corrections:
+        bike = bike_file_path(path)
+        note = "%s with %s (ev3bike lab add, from %s)" % (
+            model.params_ref, ", ".join("%s x%.4g" % kv for kv in sorted(model.corrections.items())),
+            os.path.basename(log_source or "a log"))
+        write_bike_file(model.params, bike, note)
+        fit["corrections"] = {"of": model.params_ref, "factors": {k: float("%.4g" % v) for k, v in model.corrections.items()}}
+        model = model.with_params(model.params, model.corrections, params_ref=os.path.basename(bike))
     return save_model(model, path, fit)
 
 

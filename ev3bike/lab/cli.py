@@ -36,9 +36,14 @@ def register(subparsers):
 
     p = sub.add_parser("add", help="fit an effect and write the model with it added")
     p.add_argument("log", metavar="LOG", nargs="+", help=LOG_HELP)
-    p.add_argument("--effect", required=True, metavar="NAME[:PARAM=VALUE]",
-                   help="the effect to add: a name (deadzone) is fitted on LOG; with its parameter "
-                        "(deadzone:width=0.08) it is added as given")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--effect", metavar="NAME[:PARAM=VALUE]",
+                       help="the effect to add: a name (deadzone) is fitted on LOG; with its parameter "
+                            "(deadzone:width=0.08) it is added as given")
+    which.add_argument("--param", metavar="NAME",
+                       help="a parameter of the bike file to correct (beta, J, k, com_height, trail, ...; "
+                            "docs/lab.md): fitted on LOG, written into the model and a bike file beside it "
+                            "(FILE with -bike.yaml) that ev3bike design reads")
     p.add_argument("--model", metavar="MODEL", help=MODEL_HELP)
     p.add_argument("--out", required=True, metavar="FILE", help="the new model file (YAML); never one of the inputs "
                                                 "or a log, an existing file only with --force")
@@ -167,6 +172,8 @@ def cmd_add(args):
     from ev3bike.outputs import check_output
     from ev3bike.physics.effects import EFFECTS, parse_effect
     out = check_output(args.out, "--out", _inputs(args), force=args.force)
+    if args.param:
+        return _add_param(args)
     name, colon, rest = args.effect.partition(":")
     if name.strip() not in EFFECTS:
         raise UserError("--effect %s: unknown effect (known: %s)" % (name.strip(), ", ".join(EFFECTS)))
@@ -186,6 +193,27 @@ def cmd_add(args):
         write_model(new, out, [f], log.source)
         print("fitted %s; held-out k-step error %+.1f %%" % (f.describe(), -100 * f.reduction))
     print("wrote %s (model %s)" % (args.out, new.name))
+    return 0
+
+
+def _add_param(args):
+    from ev3bike.lab.add import bike_file_path, fit_and_add, write_model
+    from ev3bike.outputs import check_output
+    from ev3bike.physics.corrections import PARAMETERS
+    if args.param not in PARAMETERS:
+        raise UserError("--param %s: not a parameter the lab corrects (known: %s)"
+                        % (args.param, ", ".join(PARAMETERS)))
+    log = _log(args.log)
+    model = _model(args.model)
+    inputs = _inputs(args) + [model.params.source]
+    check_output(args.out, "--out", inputs, force=args.force)
+    check_output(bike_file_path(args.out), "--out (its bike file)", inputs, force=args.force)
+    new, f = fit_and_add(log, model, args.param)
+    out = check_output(args.out, "--out", inputs, force=args.force)
+    check_output(bike_file_path(out), "--out (its bike file)", inputs, force=args.force)
+    write_model(new, out, [f], log.source)
+    print("fitted %s; held-out k-step error %+.1f %%" % (f.physics(), -100 * f.reduction))
+    print("wrote %s (model %s) and its bike file %s" % (args.out, new.name, bike_file_path(args.out)))
     return 0
 
 

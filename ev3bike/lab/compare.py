@@ -75,6 +75,45 @@ def xcorr(e, u, max_lag=MAX_LAG):
 MIN_TICKS = 4 * MAX_LAG
 
 
+def residual_statistics(pred, mask, u):
+    """Per channel: the innovations' autocorrelation at lags 1..MAX_LAG and their correlation with
+    the input at lags 1..MAX_LAG, and the number of ticks (what the calibrated tests compare)."""
+    nu = pred.innovations
+    ok = mask & ~np.isnan(nu[:, 0])
+    out = {"n": int(np.count_nonzero(ok))}
+    for j, ch in enumerate(CHANNELS):
+        e = nu[ok, j]
+        lags, r = xcorr(e, u[ok])
+        out[ch] = (acf(e)[1:], r[lags > 0])
+    return out
+
+
+def calibrated_test(value, null_values, n, null_n):
+    """``(Q, p)``: how far the statistics ``value`` (one log, ``n`` ticks) stand from the model's own
+    ``null_values`` (one row per replay of ``null_n`` ticks each).
+
+    Each lag's statistic of a replay scatters about the null mean with a variance ``sigma^2 / n``
+    (``sigma^2`` pooled over lags and replays); ``Q = sum_k (x_k - xbar_k)^2 / (sigma^2 (1/n + 1/(m N)))``
+    is chi-squared with one degree of freedom per lag where the lags are independent, and the
+    replays' own leave-one-out ``Q`` measure how far they are not (the factor ``c >= 1`` that
+    ``Q / c`` is divided by)."""
+    X = np.asarray(null_values, dtype=float)
+    m, L = X.shape
+    if m < 2:
+        return float("nan"), float("nan")
+    mean = X.mean(axis=0)
+    sigma2 = float(np.mean((X - mean) ** 2) * null_n * m / (m - 1.0))
+    if sigma2 <= 0:
+        return float("nan"), float("nan")
+    q = float(np.sum((np.asarray(value) - mean) ** 2) / (sigma2 * (1.0 / n + 1.0 / (m * null_n))))
+    loo = []
+    for i in range(m):
+        rest = np.delete(X, i, axis=0).mean(axis=0)
+        loo.append(np.sum((X[i] - rest) ** 2) / (sigma2 * (1.0 / null_n + 1.0 / ((m - 1) * null_n))))
+    c = max(1.0, float(np.mean(loo)) / L)
+    return q / c, float(chi2.sf(q / c, L))
+
+
 class Comparison(object):
     """Numbers and figures of one model on one log (see the module docstring)."""
 
@@ -106,6 +145,29 @@ class Comparison(object):
                                   peak_lag=int(lags[lags > 0][np.argmax(np.abs(r[lags > 0]))]),
                                   peak=float(np.max(np.abs(r[lags > 0]))))
 
+        self.calibrated = None
+
+    def calibrate(self, null_stats):
+        """Judge the residual tests against the model's own replays (``null_stats``: one
+        :func:`residual_statistics` per replay): a verdict fails only outside their distribution."""
+        mine = residual_statistics(self.prediction, self.mask, self.log.u)
+        null_n = float(np.mean([s["n"] for s in null_stats]))
+        self.calibrated = {"replays": len(null_stats)}
+        for ch in CHANNELS:
+            qa, pa = calibrated_test(mine[ch][0], [s[ch][0] for s in null_stats], mine["n"], null_n)
+            qx, px = calibrated_test(mine[ch][1], [s[ch][1] for s in null_stats], mine["n"], null_n)
+            null_q = [ljung_box_from_acf(s[ch][0], s["n"]) for s in null_stats]
+            self.calibrated[ch] = dict(acf_Q=qa, acf_p=pa, xcorr_Q=qx, xcorr_p=px,
+                                       null_Q=(min(null_q), max(null_q)))
+            self.whiteness[ch]["white"] = not (pa <= 0.01)
+            self.xcorr[ch]["independent"] = not (px <= 0.01)
+        return self
+
+    @property
+    def passes(self):
+        """Every residual verdict passes."""
+        return all(self.whiteness[ch]["white"] and self.xcorr[ch]["independent"] for ch in CHANNELS)
+
     def fit_table(self):
         """The fit % of each horizon and channel, as text."""
         rows = ["%-28s %10s %10s" % ("prediction (from x[t|t])", "steer %", "gyro %")]
@@ -118,15 +180,37 @@ class Comparison(object):
         """What ``ev3bike lab compare`` prints: fit table, residual tests, worst windows, log notes."""
         lines = ["model %s on %s (%d free-riding ticks)" % (self.model.name, self.log.source, self.n),
                  FREE_RUN_NOTE, "", self.fit_table(), ""]
+        cal = self.calibrated
+        if cal:
+            lines.append("residual tests against %d rides simulated with this model (its inputs, excitation, "
+                         "sensor quantisation and noise): quantised sensors, a Kalman state and the controller "
+                         "colour the residuals of any model, so each test asks whether they are coloured as "
+                         "this model's own are" % cal["replays"])
         for ch in CHANNELS:
             w = self.whiteness[ch]
-            lines.append("whiteness of %s innovations: Ljung-Box Q = %.1f (25 lags), p = %.3g -> %s"
-                         % (ch, w["Q"], w["p"], "white (pass)" if w["white"] else "NOT white (fail): unmodelled dynamics"))
+            if cal:
+                c = cal[ch]
+                lines.append("%s innovations' autocorrelation: Ljung-Box Q = %.1f (the model's own rides: %.0f-%.0f); "
+                             "against them Q = %.1f, p = %.3g -> %s"
+                             % (ch, w["Q"], c["null_Q"][0], c["null_Q"][1], c["acf_Q"], c["acf_p"],
+                                "as the model's own (pass)" if w["white"] else
+                                "NOT as the model's own (fail): unmodelled dynamics"))
+            else:
+                lines.append("whiteness of %s innovations: Ljung-Box Q = %.1f (25 lags), p = %.3g -> %s (uncalibrated)"
+                             % (ch, w["Q"], w["p"], "white (pass)" if w["white"] else "NOT white (fail)"))
         for ch in CHANNELS:
             x = self.xcorr[ch]
-            lines.append("%s innovation vs input u: largest |r| at a positive lag %.3f (lag %d, band %.3f) -> %s"
-                         % (ch, x["peak"], x["peak_lag"], self.band,
-                            "independent (pass)" if x["independent"] else "correlated (fail): the effect of u is mis-modelled"))
+            if cal:
+                c = cal[ch]
+                lines.append("%s innovation vs input u (positive lags): largest |r| %.3f at lag %d; against the "
+                             "model's own rides Q = %.1f, p = %.3g -> %s"
+                             % (ch, x["peak"], x["peak_lag"], c["xcorr_Q"], c["xcorr_p"],
+                                "as the model's own (pass)" if x["independent"] else
+                                "NOT as the model's own (fail): the effect of u is mis-modelled"))
+            else:
+                lines.append("%s innovation vs input u: largest |r| at a positive lag %.3f (lag %d, band %.3f) -> %s "
+                             "(uncalibrated)" % (ch, x["peak"], x["peak_lag"], self.band,
+                                                 "independent (pass)" if x["independent"] else "correlated (fail)"))
         lines.append("(negative-lag correlation is the balancing feedback and is not a model error)")
         for w in self.worst_windows():
             lines.append("worst window: %.1f-%.1f s, 10-step error %.1fx the median" % (w[0], w[1], w[2]))
@@ -184,8 +268,24 @@ class Comparison(object):
         return self.summary()
 
 
-def compare(log, model, horizons=HORIZONS, burn_in=50):
-    """Compare ``model`` with ``log`` (module docstring); the free-riding ticks only."""
+def ljung_box_from_acf(r, n):
+    L = len(r)
+    return float(n * (n + 2) * np.sum(np.asarray(r) ** 2 / (n - np.arange(1, L + 1))))
+
+
+def free_mask(log, burn_in=50):
+    mask = np.zeros(len(log), dtype=bool)
+    for a, b in log.segments():
+        mask[a + min(burn_in, (b - a) // 2):b] = True
+    return mask
+
+
+def compare(log, model, horizons=HORIZONS, burn_in=50, calibrate=True):
+    """Compare ``model`` with ``log`` (module docstring); the free-riding ticks only.
+
+    ``calibrate``: judge the residual tests against rides simulated with ``model``
+    (:mod:`ev3bike.lab.replay`) rather than against white noise, which quantised sensors and a
+    Kalman state never give."""
     from ev3bike.errors import UserError
     segs = log.segments()
     if not segs:
@@ -199,4 +299,11 @@ def compare(log, model, horizons=HORIZONS, burn_in=50):
         # A short ride (one that fell early): the residual tests need more lags than it has ticks.
         raise UserError("%s: too little free riding to compare (%d free-riding ticks with a prediction, "
                         "need at least %d)" % (log.source, n, MIN_TICKS))
-    return Comparison(model, log, pred, mask)
+    c = Comparison(model, log, pred, mask)
+    if calibrate:
+        from ev3bike.lab.replay import replays
+        runs = replays(log, model)
+        stats = [residual_statistics(predict(r, model, (1,)), free_mask(r, burn_in), r.u) for r in runs]
+        if len(stats) >= 2:
+            c.calibrate(stats)
+    return c

@@ -29,7 +29,9 @@ import warnings
 import numpy as np
 from scipy.optimize import minimize_scalar
 
+from ev3bike.lab.paramfit import fit_parameter, groups, parameter_names
 from ev3bike.lab.predict import predict
+from ev3bike.physics.corrections import PARAMETERS
 from ev3bike.physics.effects import EFFECTS
 
 SCORE_HORIZONS = (5, 10, 25)
@@ -89,6 +91,14 @@ class ErrorScale(object):
         ok, e = _stack_errors(pred, mask, self.horizons)
         return float(np.mean(np.mean(e ** 2, axis=0) / self.mse))
 
+    def blocks(self, pred, block_ticks=100):
+        """``(block ids, relative error of each block)``: E over 1-s blocks of the mask (tick // 100)."""
+        ok, e = _stack_errors(pred, self.mask, self.horizons)
+        idx = np.nonzero(ok)[0]
+        per_tick = np.mean(e ** 2 / self.mse[None], axis=(1, 2))
+        ids, inv = np.unique(idx // block_ticks, return_inverse=True)
+        return ids, np.bincount(inv, per_tick) / np.bincount(inv)
+
     def residuals(self, pred, mask=None):
         """Normalised residual vector (n, H*2) and the tick index of each row."""
         mask = self.mask if mask is None else mask
@@ -122,9 +132,28 @@ class EffectFit(object):
             self.z = abs(value - null) / stderr if stderr > 0 else (float("inf") if value != null else 0.0)
         self.significant = self.reduction >= MIN_REDUCTION and self.z > MIN_Z
 
+    kind = "effect"
+
     @property
     def unit(self):
         return self.effect.param(self.param).unit
+
+    @property
+    def title(self):
+        return self.effect.title
+
+    def physics(self):
+        text = "%s (%s), %s = %.4g +- %.2g %s" % (self.name, self.effect.title, self.param, self.value,
+                                                 self.stderr, self.unit)
+        for p in PARAMETERS.values():
+            if p.equivalent_effect == self.name:
+                text += " (in the bike file: %s x%.3g, the same physics: %s)" % (
+                    p.title, self.value, p.meaning(self.value))
+        return text
+
+    def explain(self, held_out_note):
+        return "missing effect: %s; %s. %s" % (self.physics(), held_out_note,
+                                               self.effect.story.split(". ")[0] + ".")
 
     def describe(self):
         """``"deadzone width = 0.0788 +- 0.0023 duty fraction"``."""
@@ -157,10 +186,41 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
     best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
     stderr = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper))
     m = model_at(best)
-    test_error = scale_test.relative(predict(log, m, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
+    pred = predict(log, m, SCORE_HORIZONS, plant_starts=PLANT_STARTS)
+    test_error = scale_test.relative(pred)
     effect = cls(**{spec.name: float(best)})
-    return EffectFit(name, effect, spec.name, float(best), stderr, float(best_cost), test_error,
-                     len(cls.parameters), null=effect.null_value(spec.name, model.speed_mps))
+    f = EffectFit(name, effect, spec.name, float(best), stderr, float(best_cost), test_error,
+                  len(cls.parameters), null=effect.null_value(spec.name, model.speed_mps))
+    f.test_blocks = scale_test.blocks(pred)
+    f.model = m
+    return f
+
+
+def separation(f, g):
+    """How many standard errors ``f``'s held-out error is below ``g``'s: the paired difference over
+    the 1-s held-out blocks both predict (neighbouring blocks are treated as independent)."""
+    (ia, a), (ib, b) = f.test_blocks, g.test_blocks
+    common, xa, xb = np.intersect1d(ia, ib, return_indices=True)
+    if len(common) < 3:
+        return 0.0
+    d = b[xb] - a[xa]
+    sd = float(np.std(d, ddof=1))
+    if sd <= 0:
+        return float("inf") if np.mean(d) > 0 else 0.0
+    return float(np.mean(d) / (sd / np.sqrt(len(d))))
+
+
+def sandwich_stderr(idx, r0, d, block_ticks=100):
+    """Gauss-Newton sandwich standard error of a one-parameter fit: residuals ``r0`` (n, m) at the fit,
+    their derivative ``d`` by the parameter, per-tick scores summed over blocks of ``block_ticks``
+    (``idx``: the tick of each row), because k-step errors of neighbouring ticks are correlated."""
+    H = float(np.sum(d * d))
+    if H <= 0:
+        return float("inf")
+    s = np.sum(d * r0, axis=1)
+    blocks = idx // block_ticks
+    S = float(np.sum(np.bincount(blocks - blocks.min(), weights=s) ** 2))
+    return float(np.sqrt(S) / H)
 
 
 def _stderr(log, model_at, v, h, scale, bounds, block_ticks=100):
@@ -174,14 +234,7 @@ def _stderr(log, model_at, v, h, scale, bounds, block_ticks=100):
         common = np.intersect1d(np.intersect1d(idx, ia), ib)
         r0, ra, rb = (r[np.isin(i, common)] for r, i in ((r0, idx), (ra, ia), (rb, ib)))
         idx = common
-    d = (rb - ra) / (b - a)
-    H = float(np.sum(d * d))
-    if H <= 0:
-        return float("inf")
-    s = np.sum(d * r0, axis=1)
-    blocks = idx // block_ticks
-    S = float(np.sum(np.bincount(blocks - blocks.min(), weights=s) ** 2))
-    return float(np.sqrt(S) / H)
+    return sandwich_stderr(idx, r0, (rb - ra) / (b - a), block_ticks)
 
 
 def _windows(t, err, mask, window_s=1.0, worst=3):
@@ -224,6 +277,9 @@ def conditions(log, pred, mask, k=10):
         ("speed above median", log.speed_mps > med(log.speed_mps)),
         ("battery below median", log.battery_v < med(log.battery_v)),
         ("last third of the ride", since > 2.0 / 3.0 * np.max(since[ok]) if np.any(ok) else since > 0),
+        ("large steer angle (top quarter of |steer|)", _top_quarter(np.abs(log.steer_rad - np.median(log.steer_rad[ok]))
+                                                                    if np.any(ok) else log.steer_rad, ok)),
+        ("fast lean rate (top quarter of |gyro|)", _top_quarter(np.abs(pred.y[:, 1]), ok)),
     ]
     out = []
     for label, c in conds:
@@ -251,6 +307,115 @@ def telling_conditions(conds):
     return [c for c in conds if c not in universal], universal
 
 
+def _top_quarter(x, ok):
+    x = np.nan_to_num(np.asarray(x, dtype=float))
+    return x > (np.percentile(x[ok], 75) if np.any(ok) else np.inf)
+
+
+#: a model is worse than its own rides when a calibrated residual test has p below this
+UNEXPLAINED_P = 1e-3
+#: a candidate is a finding when the residual tests' excess over the model's own rides falls to this
+#: share of the model's without it (or every test passes); what remains is for the next diagnosis
+EXPLAIN_SHARE = 0.5
+#: frequency bands (Hz) of the innovations' spectrum compared with the replays'
+BANDS_HZ = ((0.0, 0.5), (0.5, 2.0), (2.0, 5.0), (5.0, 15.0), (15.0, 50.0))
+
+#: condition -> the kind of effect that leaves its error there
+KIND_OF_CONDITION = {
+    "large steer angle": "a torque that depends on the steer angle (a spring or cable on the fork, the "
+                         "fork's geometry at large angles, a bearing that binds off centre)",
+    "fast lean rate": "something that grows with the lean rate (a gyro that is not linear, friction or "
+                      "play about the lean axis)",
+    "steer-rate reversal": "something that acts where the steer turns back (friction or play of another "
+                           "form than the library's)",
+    "small |u|": "a nonlinearity of the steer drive at small duties",
+    "saturated duty": "a limit of the steer drive",
+    "speed above median": "a dependence on the speed the model lacks",
+    "battery below median": "a dependence on the battery voltage",
+    "last third of the ride": "a drift over the ride (temperature, battery, a loosening part)",
+}
+
+
+def band_excess(log, pred, mask, null_preds):
+    """Per channel: the band (Hz) where the one-step errors' share of power most exceeds the replays',
+    and the ratio (the noise level is matched, so the shape of the spectrum is what differs)."""
+    from scipy.signal import welch
+    out = {}
+    fs = 1.0 / log.dt_s
+
+    def shares(p, m, j):
+        e = p.innovations[:, j]
+        ok = m & np.isfinite(e)
+        f, P = welch(e[ok], fs=fs, nperseg=min(256, int(np.count_nonzero(ok))))
+        total = np.sum(P)
+        return np.array([np.sum(P[(f >= a) & (f < b)]) / total for a, b in BANDS_HZ])
+
+    for j, ch in enumerate(("steer", "gyro")):
+        mine = shares(pred, mask, j)
+        null = np.mean([shares(p, m, j) for p, m in null_preds], axis=0)
+        ratio = mine / np.maximum(null, 1e-12)
+        i = int(np.argmax(ratio))
+        out[ch] = dict(band_hz=BANDS_HZ[i], ratio=float(ratio[i]))
+    return out
+
+
+def worse_than_null(log, model, base=None):
+    """``(failing, null_preds)``: the calibrated residual tests (:meth:`ev3bike.lab.compare.Comparison.calibrate`)
+    that ``model`` fails on ``log`` at ``UNEXPLAINED_P``, as ``(channel, test, p)``, and its replays' predictions."""
+    from ev3bike.lab.compare import CHANNELS, MAX_LAG, Comparison, free_mask, residual_statistics
+    from ev3bike.lab.replay import replays
+    runs = replays(log, model)
+    if len(runs) < 2:
+        return [], [], 0.0
+    base = predict(log, model, (1,)) if base is None else base
+    null_preds = [(predict(r, model, (1,)), free_mask(r)) for r in runs]
+    c = Comparison(model, log, base, free_mask(log)).calibrate(
+        [residual_statistics(p, m, r.u) for (p, m), r in zip(null_preds, runs)])
+    failing = []
+    excess = 0.0
+    for ch in CHANNELS:
+        cal = c.calibrated[ch]
+        for test, label in (("acf", "autocorrelation"), ("xcorr", "correlation with the input")):
+            if cal[test + "_p"] < UNEXPLAINED_P:
+                failing.append((ch, label, cal[test + "_p"]))
+            excess += max(cal[test + "_Q"] - MAX_LAG, 0.0)
+    return failing, null_preds, excess
+
+
+def unexplained(log, model, base, conds, windows):
+    """``None``, or where and how ``model`` is worse than on its own replays (the residual tests of
+    :meth:`ev3bike.lab.compare.Comparison.calibrate`, at ``UNEXPLAINED_P``), with the kind of effect
+    its signature points to."""
+    from ev3bike.lab.compare import free_mask
+    failing, null_preds, _ = worse_than_null(log, model, base)
+    if not failing:
+        return None
+    bands = band_excess(log, base, free_mask(log), null_preds)
+    kinds = []
+    for cond in sorted((x for x in conds if x["ratio"] is not None), key=lambda x: -x["ratio"]):
+        if cond["ratio"] < 1.25:
+            break
+        for key, kind in KIND_OF_CONDITION.items():
+            if cond["condition"].startswith(key):
+                kinds.append("%s (the error is %.1fx as large where: %s)" % (kind, cond["ratio"], cond["condition"]))
+    channels = sorted(set(ch for ch, _, _ in failing))
+    if channels == ["gyro"]:
+        kinds.append("an effect seen in the lean only (the gyro's channel departs from the model's own rides, "
+                     "the encoder's does not): the gyro itself, or a torque on the bike's lean")
+    elif channels == ["steer"]:
+        kinds.append("an effect on the steer's drive or mechanics (only the encoder's channel departs)")
+    spectral = {}
+    for ch in channels:
+        b = bands[ch]
+        lo, hi = b["band_hz"]
+        if b["ratio"] > 1.5:
+            spectral.setdefault("slow" if hi <= 2.0 else "fast", []).append(
+                "the %s errors carry %.1fx the replays' share of power at %g-%g Hz" % (ch, b["ratio"], lo, hi))
+    for speed, notes in sorted(spectral.items()):
+        kinds.append("%s dynamics (%s)" % (speed, "; ".join(notes)))
+    return dict(failing=failing, channels=channels, bands=bands, windows=windows, kinds=kinds)
+
+
 class Diagnosis(object):
     """What :func:`diagnose` found: ``ranking`` (best first), ``best`` or None, ``verdict`` text."""
 
@@ -263,28 +428,79 @@ class Diagnosis(object):
         self.prediction = pred
         sig = [f for f in ranking if f.significant]
         self.best = sig[0] if sig else None
+        #: where and how the model is worse than its own replays when no candidate explains it
+        self.unexplained = None
+        #: the best candidate when adding it leaves the model worse than its own replays, and how
+        self.partial, self.partial_failing = None, []
+        #: candidates this ride cannot tell from the best: held-out errors within SEPARATION_Z standard
+        #: errors of its own (paired over 1-s blocks), or parameters in its identifiable group
+        self.rivals = []
+        if self.best is not None:
+            grouped = set(name for name, _, _ in getattr(self.best, "group", ()))
+            for f in ranking:
+                if f is self.best or not getattr(f, "plausible", True):
+                    continue
+                # a rival with more parameters (an extra logged signal counts half) loses to the simpler
+                # explanation, as in the ranking's penalty
+                if f.name in grouped or (f.reduction >= MIN_REDUCTION and f.n_params <= self.best.n_params
+                                         and separation(self.best, f) < SEPARATION_Z):
+                    self.rivals.append(f)
+        #: the suggested ride that would decide it: text, and {amplitude, seconds} (None: no such ride)
+        plausible = [f for f in ranking if getattr(f, "plausible", True)]
+        # advice: for a best that this ride does not separate from a rival or that takes less than a
+        # third of the error off (the bar of a finding a user can rely on), else for the first plausible
+        # candidate when nothing is significant
+        weak = self.best is not None and (self.rivals or self.best.reduction < 1.0 / 3.0)
+        self.advice, self.advice_ride = ride_advice(
+            log, self.best if weak else (None if self.best else (plausible[0] if plausible else None)),
+            self.rivals)
 
     @property
     def found(self):
         return self.best is not None
 
     @property
+    def decided(self):
+        """A finding this ride separates from every other candidate."""
+        return self.best is not None and not self.rivals
+
+    @property
     def verdict(self):
+        if self.best is None and self.unexplained:
+            u = self.unexplained
+            text = ("unexplained: the model is worse than on its own simulated rides (%s) and no candidate of "
+                    "the library or the bike file explains it"
+                    % "; ".join("%s %s, p = %.2g" % f for f in u["failing"]))
+            if u["windows"]:
+                text += "; worst windows %s" % ", ".join("%.0f-%.0f s" % (w["t0_s"], w["t1_s"]) for w in u["windows"])
+            if self.partial is not None:
+                p = self.partial
+                text += ("; the best candidate, %s (held-out error %+.0f %%), leaves it worse than its own rides "
+                         "(%s): a part of the error, not its cause"
+                         % (p.physics(), -100 * p.reduction,
+                            "; ".join("%s %s, p = %.2g" % f for f in self.partial_failing)))
+            if u["kinds"]:
+                text += ". Its signature points to " + "; or ".join(u["kinds"])
+            return text + "." + ("" if not self.advice else " " + self.advice)
         if self.best is None:
             top = self.ranking[0] if self.ranking else None
             extra = ""
             if top is not None:
                 extra = (" (best candidate %s: held-out error %+.1f %%, %.1f standard errors from none)"
                          % (top.name, -100 * top.reduction, top.z))
-            return "no significant missing effect" + extra
+            return "no significant missing effect" + extra + ("" if not self.advice else " " + self.advice)
         b = self.best
-        text = ("missing effect: %s (%s), %s = %.4g +- %.2g %s; held-out k-step error falls by %.0f %%. %s"
-                % (b.name, b.effect.title, b.param, b.value, b.stderr, b.unit, 100 * b.reduction,
-                   b.effect.story.split(". ")[0] + "."))
-        close = [f for f in self.ranking[1:] if f.significant and f.reduction > b.reduction - 0.05]
-        if close:
-            text += (" Nearly as good: %s; more varied data would separate them."
-                     % ", ".join("%s (%.0f %%)" % (f.name, 100 * f.reduction) for f in close))
+        text = b.explain("held-out k-step error falls by %.0f %%" % (100 * b.reduction))
+        if getattr(b, "still_worse", None):
+            text += (" With it the model is still worse than on its own simulated rides (%.0f %% of the departure "
+                     "left: %s): add it and diagnose again."
+                     % (100 * b.excess_left, "; ".join("%s %s" % (ch, t) for ch, t, _ in b.still_worse)))
+        if self.rivals:
+            text += (" This ride does not separate it from %s. %s"
+                     % (", ".join("%s (%+.0f %%)" % (f.name, -100 * f.reduction) for f in self.rivals),
+                        self.advice or "more varied data would separate them."))
+        elif self.advice:
+            text += " It takes less than a third of the error off. " + self.advice
         return text
 
     def __repr__(self):
@@ -306,13 +522,139 @@ class Diagnosis(object):
                          % ", ".join("%s %.0f %%" % (c["condition"], 100 * c["share"]) for c in universal))
         lines += ["", "candidates: parameter fitted on the 1-2-step errors of the even 5-s blocks; "
                       "k-step error (5, 10, 25 ticks) scored on the odd blocks; z = standard errors from none",
-                  "  %-11s %-34s %9s %9s %6s" % ("effect", "fitted parameter", "fit 1-2", "held-out", "z")]
+                  "  %-12s %-34s %9s %9s %6s" % ("candidate", "fitted parameter", "fit 1-2", "held-out", "z")]
         for f in self.ranking:
-            lines.append("  %-11s %-34s %+8.1f%% %+8.1f%% %6s%s" % (
-                f.name, "%s = %.4g +- %s %s" % (f.param, f.value, finite(f.stderr, "%.2g"), f.unit),
-                -100 * (1 - f.fit_error), -100 * f.reduction, finite(f.z, "%.1f"), " *" if f.significant else ""))
+            lines.append("  %-12s %-34s %+8.1f%% %+8.1f%% %6s%s" % (
+                f.name if f.kind == "effect" else f.name + " (file)",
+                "%s = %.4g +- %s %s" % (f.param, f.value, finite(f.stderr, "%.2g"), f.unit),
+                -100 * (1 - f.fit_error), -100 * f.reduction, finite(f.z, "%.1f"),
+                " *" if f.significant else (" (implausible: %s, off by x%.3g-%.3g at most)"
+                                            % (f.parameter.how, f.parameter.plausible[0], f.parameter.plausible[1])
+                                            if not getattr(f, "plausible", True) else "")))
         lines += ["", "verdict: " + self.verdict]
         return "\n".join(lines)
+
+
+#: a candidate this many paired standard errors behind the best is told apart from it
+SEPARATION_Z = 2.0
+#: the z a suggested ride aims at (MIN_Z with a margin for the estimate's own error)
+ADVICE_Z = 5.0
+#: the held-out reduction a suggested ride aims at: half, a margin over the third a finding needs
+#: (the share grows with the amplitude between A and A^2: the controller's reaction grows too)
+ADVICE_REDUCTION = 0.5
+ADVICE_MAX_S = 600.0
+
+
+def excitation_amplitude(log):
+    """The largest |excitation| on the steer command in the free-riding ticks (duty fraction)."""
+    if "exc_ppm" not in log.columns:
+        return 0.0
+    free = log.free_mask()
+    return float(np.max(np.abs(log["exc_ppm"][free]))) * 1e-6 if np.any(free) else 0.0
+
+
+def ride_advice(log, top, rivals=()):
+    """A ride that would decide ``top`` (or separate it from ``rivals``), from this fit's own numbers.
+
+    A parameter's standard error falls as ``1/sqrt(N)`` with the ride's length and as ``1/A`` with
+    the excitation's amplitude ``A`` (the information grows with ``N A^2``), so ``z(N, A) = z0
+    sqrt(N/N0) A/A0``; the share of the error an effect explains, ``r = q/(1+q)``, grows with its
+    signal-to-noise ratio ``q``, which on the simulated rides grows between ``A`` and ``A^2`` (the
+    controller's reaction grows too): the advice takes the slower, ``q ~ A``. The ride aims at ``z >= ADVICE_Z`` and ``r >= ADVICE_REDUCTION``
+    (or, against rivals, their paired separation at ``SEPARATION_Z + 1``), at most full duty."""
+    if top is None:
+        return "", None
+    free_s = float(np.count_nonzero(log.free_mask())) * log.dt_s
+    a0 = excitation_amplitude(log)
+    if a0 <= 0:
+        return ("This ride has no excitation (exc_ppm is 0): a dither on the steer command decides it; "
+                "ride with `excitation: {kind: prbs, amplitude: 0.1, period_ticks: 5}` in the gains file "
+                "(docs/lab.md, identification rides).", dict(amplitude=0.1, seconds=max(40.0, free_s)))
+    if rivals:
+        need_z = SEPARATION_Z + 1.0
+        z0 = max(min(separation(top, f) for f in rivals), 0.3)
+        amp = 1.0
+    else:
+        need_z = ADVICE_Z
+        z0 = max(top.z if np.isfinite(top.z) else need_z, 0.3)
+        r0 = min(max(top.reduction, 0.005), 0.95)
+        q0 = r0 / (1.0 - r0)
+        q_need = ADVICE_REDUCTION / (1.0 - ADVICE_REDUCTION)
+        amp = min(1.0, max(a0, a0 * q_need / q0))
+    gain = amp / a0
+    seconds = free_s * (need_z / (z0 * gain)) ** 2
+    seconds = max(40.0, 10.0 * np.ceil(seconds / 10.0))
+    what = "separate %s from %s" % (top.name, ", ".join(f.name for f in rivals)) if rivals else \
+        "decide %s" % top.name
+    if seconds > ADVICE_MAX_S:
+        return ("No ride of up to %.0f s at full-duty dither would %s (z %.1f here at amplitude %.2g over "
+                "%.0f s of free riding): smaller than this bike's sensors resolve." % (ADVICE_MAX_S, what, z0,
+                                                                                       a0, free_s)), None
+    return ("To %s: ride %.0f s with a PRBS dither of amplitude %.2g (this ride: %.2g over %.0f s free): in a "
+            "copy of the gains file set `excitation: {kind: prbs, amplitude: %.2g, period_ticks: 5, seed: 1}`, "
+            "then `python3 -m ev3bike --once --obstacle-m none --gains GAINS --time-limit %.0f`."
+            % (what, seconds, amp, a0, free_s, amp, seconds + 10)), dict(amplitude=float(amp), seconds=float(seconds))
+
+
+#: candidates (significant ones, best first) whose held-out gain is judged against the model's replays
+NULL_CANDIDATES = 3
+#: a finding's held-out gain must stand this many of the null's standard deviations above its mean
+NULL_Z = 3.0
+#: the least null standard deviation assumed (a handful of replays can agree closely by chance)
+NULL_SD_MIN = 0.02
+
+
+def null_reductions(model, f, runs):
+    """The held-out reductions candidate ``f`` gets on rides simulated with ``model`` (no such effect)."""
+    from ev3bike.lab.paramfit import fit_parameter
+    out = []
+    for r in runs:
+        fm, tm, _ = split_masks(r)
+        if not fm.any() or not tm.any():
+            continue
+        base = predict(r, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
+        sf, st = ErrorScale(base, fm, FIT_HORIZONS), ErrorScale(base, tm, SCORE_HORIZONS)
+        if f.kind == "effect":
+            g = fit_effect(r, model, f.name, fm, tm, sf, st)
+        else:
+            g = fit_parameter(r, model, f.name, sf, st, FIT_HORIZONS, SCORE_HORIZONS, plant_starts=PLANT_STARTS)
+        out.append(g.reduction)
+    return out
+
+
+def judge_against_null(log, model, ranking, n_candidates=NULL_CANDIDATES):
+    """A candidate is significant only if its held-out gain beats what it gains on the model's own replays.
+
+    The replays (:mod:`ev3bike.lab.replay`) are rides of ``model`` itself, where the candidate is
+    not there: what it gains on them is what closed-loop bias, quantisation and chance give any
+    candidate on a ride like this. Its spread is scaled from the replays' held-out ticks to the
+    log's (``1/sqrt(N)``). The significant candidates are judged best first until one beats its null.
+    """
+    from ev3bike.lab.replay import replays
+    runs = None
+    _, test_mask, _ = split_masks(log)
+    n_log = float(np.count_nonzero(test_mask))
+    tried = 0
+    for f in ranking:
+        if not f.significant:
+            continue
+        if tried >= n_candidates:
+            f.significant = False
+            continue
+        tried += 1
+        if runs is None:
+            runs = replays(log, model)
+        null = null_reductions(model, f, runs)
+        f.null_reductions = null
+        if len(null) < 2:
+            continue
+        n_rep = float(np.mean([np.count_nonzero(split_masks(r)[1]) for r in runs]))
+        sd = max(float(np.std(null, ddof=1)), NULL_SD_MIN) * np.sqrt(n_rep / max(n_log, 1.0))
+        f.null_bar = float(np.mean(null)) + NULL_Z * sd
+        if f.reduction <= f.null_bar:
+            f.significant = False
+        else:
+            break
 
 
 def error_scales(log, base, fit_mask, test_mask):
@@ -333,8 +675,10 @@ def error_scales(log, base, fit_mask, test_mask):
     return scale_fit, scale_test
 
 
-def diagnose(log, model, effects=None, progress=None):
-    """Locate the errors of ``model`` on ``log`` and rank the missing effects (module docstring)."""
+def diagnose(log, model, effects=None, progress=None, parameters=None, calibrate=True):
+    """Locate the errors of ``model`` on ``log`` and rank the missing effects and the wrong parameters
+    of its bike file (module docstring). ``effects``, ``parameters``: the candidates (default: all).
+    ``calibrate``: a finding must also beat what it gains on rides simulated with ``model``."""
     fit_mask, test_mask, scored = split_masks(log)
     if not np.any(fit_mask) or not np.any(test_mask):
         from ev3bike.errors import UserError
@@ -349,7 +693,57 @@ def diagnose(log, model, effects=None, progress=None):
         if progress:
             progress(n)
         ranking.append(fit_effect(log, model, n, fit_mask, test_mask, scale_fit, scale_test))
+    if parameters is None:
+        # candidates named by effect only: those; else every parameter of the bike file too
+        parameters = () if effects is not None else parameter_names()
+    pfits = []
+    for n in parameters:
+        if progress:
+            progress(n)
+        pfits.append(fit_parameter(log, model, n, scale_fit, scale_test, FIT_HORIZONS, SCORE_HORIZONS,
+                                   plant_starts=PLANT_STARTS))
+    ranking += groups(pfits)
     ranking.sort(key=lambda f: -f.score)
+    if calibrate:
+        judge_against_null(log, model, ranking)
     conds, err = conditions(log, base, scored)
     windows = _windows(log.t_s, err, scored)
-    return Diagnosis(model, log, ranking, windows, conds, base)
+    if calibrate:
+        # A parameter of the bike file changes the dynamics everywhere, so it can take a part of the
+        # error of physics the model lacks (a steer spring: the trail, the mass): a parameter is a finding
+        # only if the model with it is no worse than on its own rides, or has lost most of the excess of
+        # the residual tests over them (a fit is never exact, and a long ride resolves small departures).
+        # An effect acts at one place of the signal path with its own signature and stands on its
+        # held-out gain (two effects hidden together are found one after the other). The significant
+        # candidates are tried best first (at most NULL_CANDIDATES); the first that stands is the finding
+        # and goes first; a parameter that takes only a part of the error off is reported as such.
+        partial = None
+        tried = 0
+        base_excess = None
+        for f in [f for f in ranking if f.significant]:
+            if tried >= NULL_CANDIDATES:
+                f.significant = False
+                continue
+            tried += 1
+            if f.kind == "effect":
+                ranking.remove(f)
+                ranking.insert(0, f)
+                break
+            if base_excess is None:
+                _, _, base_excess = worse_than_null(log, model, base)
+            rest, _, excess = worse_than_null(log, f.model)
+            f.excess_left = excess / base_excess if base_excess > 0 else 0.0
+            f.still_worse = rest
+            if not rest or excess <= EXPLAIN_SHARE * base_excess:
+                ranking.remove(f)
+                ranking.insert(0, f)
+                break
+            f.significant = False
+            if partial is None:
+                partial = (f, rest)
+    d = Diagnosis(model, log, ranking, windows, conds, base)
+    if calibrate and d.best is None and partial is not None:
+        d.partial, d.partial_failing = partial
+    if calibrate and d.best is None:
+        d.unexplained = unexplained(log, model, base, conds, windows)
+    return d

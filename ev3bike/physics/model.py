@@ -34,16 +34,24 @@ MODEL_HEADER = "# ev3bike lab model: bike parameters + physical effects (docs/la
 class LabModel(object):
     """A candidate model: bike parameters, frozen speed, effects (in the order they act)."""
 
-    def __init__(self, params, speed_mps=None, effects=(), name=None, params_ref=None):
+    def __init__(self, params, speed_mps=None, effects=(), name=None, params_ref=None, corrections=None):
         self.params = params
         self.speed_mps = float(params.design.design_speed if speed_mps is None else speed_mps)
         self.effects = list(effects)
         self.params_ref = params_ref if params_ref is not None else params.name
+        #: {bike-file parameter: factor} the lab applied to ``params_ref``'s values (already in ``params``)
+        self.corrections = dict(corrections or {})
         self.name = name or self.default_name()
 
     def default_name(self):
-        """``nominal+deadzone+...``: the effects in the order they act."""
-        return "+".join(["nominal"] + [e.name for e in self.effects])
+        """``nominal+beta*2.46+deadzone+...``: the bike file's corrections, then the effects in the order they act."""
+        return "+".join(["nominal"] + ["%s*%.3g" % kv for kv in sorted(self.corrections.items())]
+                        + [e.name for e in self.effects])
+
+    def with_params(self, params, corrections, params_ref=None):
+        """A new model with the corrected bike ``params`` (``corrections``: the factors applied so far)."""
+        return LabModel(params, self.speed_mps, self.effects, params_ref=params_ref or self.params_ref,
+                        corrections=corrections)
 
     def with_effect(self, effect, name=None, keep_order_of=None):
         """A new model with ``effect`` added (replacing an effect of the same kind).
@@ -54,14 +62,14 @@ class LabModel(object):
         if keep_order_of is not None:
             order = keep_order_of.effect_names()
             effects.sort(key=lambda e: order.index(e.name) if e.name in order else len(order))
-        m = LabModel(self.params, self.speed_mps, effects, params_ref=self.params_ref)
+        m = LabModel(self.params, self.speed_mps, effects, params_ref=self.params_ref, corrections=self.corrections)
         m.name = name or m.default_name()
         return m
 
     def without_effect(self, name):
         """A new model without the effect called ``name``."""
         m = LabModel(self.params, self.speed_mps, [e for e in self.effects if e.name != name],
-                     params_ref=self.params_ref)
+                     params_ref=self.params_ref, corrections=self.corrections)
         return m
 
     def effect_names(self):

@@ -114,10 +114,13 @@ def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, 
 
 
 def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None, world=(), amplitude=0.05,
-                 truth=None, period_ticks=5, gains="thesis"):
+                 truth=None, period_ticks=5, gains="thesis", params=None, hidden=()):
     """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path.
 
     ``gains``: which shipped gains file rides (``thesis`` or ``default``), dithered (:func:`identification_gains`).
+    ``params``: the bike file the simulated bike is (``--params``; a wrong parameter hidden from the
+    lab, which reads the log and its own model). ``hidden``: effect objects the simulated bike adds
+    to ``effects`` that the lab's library does not have (:mod:`ev3bike.testing.hidden_effects`).
 
     ``truth``: a list that gets ``(t, state)`` at every steer-encoder read: the simulated plant's
     state array with the fork and motor angles counted from the encoder's zero, as the log's steer.
@@ -133,6 +136,10 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
                                       "".join("-" + w.replace("=", "") for w in world))
     if gains != "thesis":
         tag += "-g" + gains
+    if params is not None:
+        tag += "-" + os.path.splitext(os.path.basename(str(params)))[0]
+    if hidden:
+        tag += "-" + "_".join(h.spec() for h in hidden).replace(":", "-").replace("=", "").replace(",", "")
     gains = identification_gains(os.path.join(directory, "gains-%s.yaml" % tag), duration_s, drive_pct,
                                  amplitude=amplitude, period_ticks=period_ticks, gains=gains)
     log_dir = os.path.join(directory, "logs-" + tag)
@@ -147,12 +154,20 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
         world = ["steer_latency_s=0"] + list(world)
     for w in world:
         argv += ["--world", w]
+    if params is not None:
+        argv += ["--params", str(params)]
     out, err = io.StringIO(), io.StringIO()
     factory = None
-    if truth is not None:
+    if hidden:
         def factory(args, backend):
             from ev3bike.sim import backend as fake
             hw = fake.from_args(args)
+            return fake.FakeHardware(params=hw.params, seed=hw.seed, obstacle_m=hw.config.obstacle_m,
+                                     effects=tuple(hw.effects) + tuple(hidden), config=hw.config, unplug=hw.unplug)
+    if truth is not None:
+        def factory(args, backend, make=factory):
+            from ev3bike.sim import backend as fake
+            hw = make(args, backend) if make else fake.from_args(args)
             read = hw.steer_deg
 
             def steer_deg():

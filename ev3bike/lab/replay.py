@@ -1,0 +1,196 @@
+"""Rides simulated with the model under test: the null distribution of the lab's statistics.
+
+A residual test or a candidate's held-out gain means something only against what the
+*right* model gives on a ride like this one: quantised sensors, a Kalman state and a
+controller in the loop colour k-step residuals and bias long-horizon scores whatever the
+model (docs/lab.md). So the lab rides the model itself, a parametric bootstrap
+(Efron & Tibshirani 1993, ch. 6): ``REPLAYS`` short rides of the model's plant (the
+simulator's :class:`ev3bike.physics.plant.Plant` with the model's effects, all replays
+in one batch), closed loop with the log's own controller and estimator (the gains file of
+its ``# gains:`` header, the schedule entry nearest the model's speed), the log's own
+excitation (``exc_ppm``), the bike file's sensor quantisation and gyro noise, and a torque
+noise scaled so that the replays' one-step prediction errors match the log's (the noise
+level is a property of the ride, not of the model). Each replay is a
+:class:`ev3bike.lab.logs.RideLog` with a calibration phase, so every statistic of the lab
+runs on it unchanged.
+
+Without a gains file (no ``# gains:`` header, or one that does not load) the controller is
+designed from the model itself (:func:`ev3bike.design.schedule.design_schedule`).
+"""
+import math
+
+import numpy as np
+
+from ev3bike.lab.logs import RideLog, gyro_offset_rps
+from ev3bike.lab.predict import model_speed_mps, physics_plant, plant_for
+from ev3bike.physics.effectbase import DutyEffect, GyroEffect, SpeedEffect, of_stage
+from ev3bike.physics.params import params_key
+
+REPLAYS = 6
+REPLAY_S = 25.0
+PILOT_S = 12.0
+CALIBRATE_TICKS = 100
+FALL_RAD = math.radians(45.0)
+
+
+def _controller(log, model, speed):
+    """``(K, Ad, Bd, L, Cb)`` of the log's controller near ``speed``, or designed from the model."""
+    gains = None
+    try:
+        from ev3bike.lab.closedloop import brick_gains
+        gains = brick_gains(log)
+    except Exception:       # no header, or a file that is gone: the model's own design
+        gains = None
+    if gains is not None:
+        e = min(gains.schedule, key=lambda entry: abs(entry.speed_mps - speed))
+        return (np.asarray(e.K, float).ravel(), np.asarray(e.Ad, float), np.asarray(e.Bd, float).ravel(),
+                np.asarray(e.L, float), np.asarray(gains.output_matrix, float))
+    from ev3bike.design.schedule import design_schedule
+    d = design_schedule(model.params, speeds=[speed]).designs[0]
+    return d.K.ravel(), d.Ad, d.Bd.ravel(), d.L, d.C
+
+
+def _excitation(log, n):
+    """The log's excitation over its free ticks (from the first), repeated to ``n`` ticks."""
+    free = log.free_mask()
+    exc = (log["exc_ppm"][free] * 1e-6) if "exc_ppm" in log.columns else np.zeros(0)
+    if not len(exc):
+        return np.zeros(n)
+    return np.resize(exc, n)
+
+
+def _innovation_var(log, model):
+    """Per channel: the variance of the model's one-step prediction errors over the free ticks."""
+    from ev3bike.lab.predict import predict
+    nu = predict(log, model, (1,)).innovations
+    ok = log.free_mask() & np.isfinite(nu[:, 0])
+    return np.var(nu[ok], axis=0) if np.count_nonzero(ok) > 20 else None
+
+
+class _LinearStepper(object):
+    """The rigid bike as the lab's discrete plant (thesis eq. 2.5 under zero-order hold, the
+    predictor's own ``Ad, Bd, Gd``) with memoryless duty effects and the gyro effects: the same
+    physics as :class:`ev3bike.physics.plant.Plant` with 2-ms Runge-Kutta substeps, per tick."""
+
+    def __init__(self, model, dt):
+        lp = plant_for(model, dt)
+        self.Ad, self.Bd, self.Gd, self.gyro_gain = lp.Ad, lp.Bd, lp.Gd, lp.gyro_gain
+        self.duty_effects = of_stage(model.effects, DutyEffect)
+        self.gyro_effects = of_stage(model.effects, GyroEffect)
+
+    def initial_state(self, batch):
+        return np.zeros((batch, 4))
+
+    def measure(self, s, t, speed, battery):
+        gyro = self.gyro_gain * s[:, 2]
+        for e in self.gyro_effects:
+            gyro = e.gyro_forward(gyro, t)
+        return s[:, 1], gyro
+
+    def step(self, s, u, speed, dt, t=0.0, battery_v=None, torque=None):
+        for e in self.duty_effects:
+            u = e.duty_sequence(u, dt, battery_v)       # memoryless: the tick's form is the substep's
+        out = s @ self.Ad.T + np.outer(u, self.Bd)
+        if torque is not None:
+            out += torque @ self.Gd.T
+        return out
+
+
+def _stepper(model, dt, speed):
+    """The linear stepper when every effect of ``model`` allows it, else the simulator's plant."""
+    if all(isinstance(e, (GyroEffect, SpeedEffect)) or (isinstance(e, DutyEffect) and e.n_states == 0)
+           for e in model.effects):
+        return _LinearStepper(model, dt)
+    return physics_plant(model.params, model.effects)
+
+
+def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
+    """``n`` replays (:class:`RideLog`) of ``model`` riding as ``log`` did (module docstring)."""
+    dt = log.dt_s
+    p = model.params
+    speed = model_speed_mps(model)
+    K, Ad, Bd, L, Cb = _controller(log, model, speed)
+    plant = _stepper(model, dt, speed)
+    rng = np.random.default_rng(seed)
+    n_run = int(round(seconds / dt))
+    total = CALIBRATE_TICKS + n_run
+    exc = _excitation(log, n_run)
+    battery = float(np.median(log.battery_v[log.free_mask()])) if np.any(log.free_mask()) else None
+    s_enc = p.sensors.encoder_resolution_deg
+    s_gyro = p.sensors.gyro_resolution_dps
+    gyro_sd = math.sqrt(p.sensors.gyro_variance)
+    Qn = np.array(p.design.Qn, dtype=float) * float(torque_scale)
+    torque_sd = np.sqrt(np.clip(np.diag(Qn), 0.0, None))
+    offset_dps = float(np.degrees(gyro_offset_rps(log)))
+
+    s = plant.initial_state(batch=n)
+    xb = np.zeros((n, 4))
+    cols = {k: np.zeros((n, total)) for k in ("steer_deg", "gyro_dps", "steer_pct", "u_ppm", "exc_ppm")}
+    alive = np.ones(n, dtype=bool)
+    offset_est = np.zeros(n)
+    for k in range(total):
+        t = k * dt
+        angle, gyro = plant.measure(s, t, speed, battery)
+        steer_deg = np.round(np.degrees(angle) / s_enc) * s_enc
+        gyro_dps = np.round((np.degrees(gyro + gyro_sd * rng.standard_normal(n)) + offset_dps) / s_gyro) * s_gyro
+        cols["steer_deg"][:, k] = steer_deg
+        cols["gyro_dps"][:, k] = gyro_dps
+        if k < CALIBRATE_TICKS:
+            u = np.zeros(n)
+            e = np.zeros(n)
+            torque = None       # on the kickstand at rest (the calibration the brick does)
+            if k == CALIBRATE_TICKS - 1:
+                offset_est = np.mean(cols["gyro_dps"][:, :CALIBRATE_TICKS], axis=1)
+                xb = np.zeros((n, 4))
+                xb[:, 1] = np.radians(steer_deg)
+        else:
+            j = k - CALIBRATE_TICKS
+            e = np.full(n, exc[j])
+            u = np.clip(-(xb @ K) + e, -1.0, 1.0)
+            u = np.where(u >= 0, np.floor(100 * u + 0.5), -np.floor(0.5 - 100 * u)) / 100.0
+            y = np.column_stack([np.radians(steer_deg), np.radians(gyro_dps - offset_est)])
+            xb = xb @ Ad.T + np.outer(u, Bd) + (y - xb @ Cb.T) @ L.T
+            torque = torque_sd * rng.standard_normal((n, 2))
+        cols["steer_pct"][:, k] = np.round(100 * u)
+        cols["u_ppm"][:, k] = np.round(1e6 * u)
+        cols["exc_ppm"][:, k] = np.round(1e6 * e)
+        if k >= CALIBRATE_TICKS:
+            s = plant.step(s, u, speed, dt, t=t, battery_v=battery, torque=torque)
+            alive &= np.abs(s[:, 0]) < FALL_RAD
+            s[~alive] = 0.0      # a replay that fell is dropped; zeros keep its arithmetic finite
+    out = []
+    for i in range(n):
+        if not alive[i]:
+            continue
+        columns = {
+            "tick": np.arange(total), "t_us": np.arange(total) * int(round(dt * 1e6)),
+            "phase": np.array(["calibrate"] * CALIBRATE_TICKS + ["run"] * n_run),
+            "kick_up": np.r_[np.zeros(CALIBRATE_TICKS), np.ones(n_run)].astype(int),
+            "steer_cut": np.zeros(total, dtype=int),
+            "speed_mmps": np.full(total, round(1000 * speed)), "battery_mv": np.full(total, round(1000 * (battery or 8.0))),
+        }
+        for key, v in cols.items():
+            columns[key] = v[i]
+        out.append(RideLog(columns, dict(log.meta), [], [], source="replay %d of %s under %s" % (i, log.source, model.name)))
+    return out
+
+
+def replays(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0):
+    """:func:`simulate` with the torque noise scaled to the log's (the gyro channel's one-step errors,
+    less the part the sensors' own noise explains; one correction after a pilot run)."""
+    cache = log._cached("replays", dict)
+    key = (model.name, repr(model.effects), params_key(model.params), n, seconds, seed)
+    if key in cache:
+        return cache[key]
+    target = _innovation_var(log, model)
+    scale = 1.0
+    if target is not None:
+        # a short pilot: the torque noise scales the process part of the one-step error variance linearly
+        pilot = simulate(log, model, 2, PILOT_S, seed + 1, scale)
+        floor = plant_for(model, log.dt_s).R[1, 1]
+        got = [v[1] for v in (_innovation_var(r, model) for r in pilot) if v is not None]
+        if got and np.mean(got) > floor and target[1] > floor:
+            scale = float(np.clip((target[1] - floor) / (np.mean(got) - floor), 0.05, 50.0))
+    runs = simulate(log, model, n, seconds, seed, scale)
+    cache[key] = runs
+    return runs
