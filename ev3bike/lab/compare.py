@@ -75,6 +75,11 @@ def xcorr(e, u, max_lag=MAX_LAG):
 MIN_TICKS = 4 * MAX_LAG
 
 
+#: level of a calibrated residual verdict: four tests a comparison, and a null known from six replays,
+#: whose tails a chi-squared describes less well than its middle (1 % failed 2 of 16 true-model tests)
+CALIBRATED_LEVEL = 1e-3
+
+
 def residual_statistics(pred, mask, u):
     """Per channel: the innovations' autocorrelation at lags 1..MAX_LAG and their correlation with
     the input at lags 1..MAX_LAG, and the number of ticks (what the calibrated tests compare)."""
@@ -159,8 +164,8 @@ class Comparison(object):
             null_q = [ljung_box_from_acf(s[ch][0], s["n"]) for s in null_stats]
             self.calibrated[ch] = dict(acf_Q=qa, acf_p=pa, xcorr_Q=qx, xcorr_p=px,
                                        null_Q=(min(null_q), max(null_q)))
-            self.whiteness[ch]["white"] = not (pa <= 0.01)
-            self.xcorr[ch]["independent"] = not (px <= 0.01)
+            self.whiteness[ch]["white"] = not (pa <= CALIBRATED_LEVEL)
+            self.xcorr[ch]["independent"] = not (px <= CALIBRATED_LEVEL)
         return self
 
     @property

@@ -382,13 +382,16 @@ def worse_than_null(log, model, base=None):
     return failing, null_preds, excess
 
 
-def unexplained(log, model, base, conds, windows):
+def unexplained(log, model, base, conds, windows, mimics=()):
     """``None``, or where and how ``model`` is worse than on its own replays (the residual tests of
     :meth:`ev3bike.lab.compare.Comparison.calibrate`, at ``UNEXPLAINED_P``), with the kind of effect
-    its signature points to."""
+    its signature points to. ``mimics``: candidates that take a significant part of the error off but
+    are not a finding (an implausible size, or a part only): they too say the model lacks something."""
     from ev3bike.lab.compare import free_mask
     failing, null_preds, _ = worse_than_null(log, model, base)
-    if not failing:
+    if not failing and not mimics:
+        return None
+    if not null_preds:
         return None
     bands = band_excess(log, base, free_mask(log), null_preds)
     kinds = []
@@ -413,7 +416,7 @@ def unexplained(log, model, base, conds, windows):
                 "the %s errors carry %.1fx the replays' share of power at %g-%g Hz" % (ch, b["ratio"], lo, hi))
     for speed, notes in sorted(spectral.items()):
         kinds.append("%s dynamics (%s)" % (speed, "; ".join(notes)))
-    return dict(failing=failing, channels=channels, bands=bands, windows=windows, kinds=kinds)
+    return dict(failing=failing, channels=channels, bands=bands, windows=windows, kinds=kinds, mimics=list(mimics))
 
 
 class Diagnosis(object):
@@ -468,9 +471,11 @@ class Diagnosis(object):
     def verdict(self):
         if self.best is None and self.unexplained:
             u = self.unexplained
+            evidence = ["%s %s, p = %.2g" % f for f in u["failing"]]
+            evidence += ["%s x%.3g takes %.0f %% off, a size no bike file obtained as this one is (%s) is off by"
+                         % (f.name, f.value, 100 * f.reduction, f.parameter.how) for f in u.get("mimics", ())]
             text = ("unexplained: the model is worse than on its own simulated rides (%s) and no candidate of "
-                    "the library or the bike file explains it"
-                    % "; ".join("%s %s, p = %.2g" % f for f in u["failing"]))
+                    "the library or the bike file explains it" % "; ".join(evidence))
             if u["windows"]:
                 text += "; worst windows %s" % ", ".join("%.0f-%.0f s" % (w["t0_s"], w["t1_s"]) for w in u["windows"])
             if self.partial is not None:
@@ -745,5 +750,7 @@ def diagnose(log, model, effects=None, progress=None, parameters=None, calibrate
     if calibrate and d.best is None and partial is not None:
         d.partial, d.partial_failing = partial
     if calibrate and d.best is None:
-        d.unexplained = unexplained(log, model, base, conds, windows)
+        mimics = [f for f in ranking if f.reduction >= MIN_REDUCTION and f.z > MIN_Z
+                  and not getattr(f, "plausible", True)]
+        d.unexplained = unexplained(log, model, base, conds, windows, mimics)
     return d

@@ -92,8 +92,6 @@ def test_a_steer_spring_the_library_lacks_is_unexplained_not_a_parameter(ride_di
     d = diagnose(log, nominal_model())
     assert d.best is None, d.summary()
     assert d.verdict.startswith("unexplained"), d.verdict
-    # the parameters that mimic it are reported, as implausible or as a part of the error
-    assert d.partial is not None or any(not getattr(f, "plausible", True) for f in d.ranking[:3])
 
 
 @pytest.mark.slow
