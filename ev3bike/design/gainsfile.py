@@ -214,6 +214,21 @@ def design_model_digest(schedule):
     return model_digest(schedule.designs[0].C.tolist(), entries)
 
 
+def _as_the_brick_reads_it(text, path):
+    """Refuse a file the brick's own loader would refuse: one validation, the brick's, for what is written.
+
+    (A design whose numbers fall outside the loader's ranges, say a friction feed-forward over 0.5
+    of the duty, would otherwise be found only on the brick, before its ride.)
+    """
+    import yaml
+    from ev3bike.errors import ConfigError
+    from ev3bike.onboard.gains import parse_gains
+    try:
+        parse_gains(yaml.safe_load(text), path)
+    except ConfigError as exc:
+        raise UserError("the design makes a gains file the brick would refuse: %s" % exc)
+
+
 def write_gains(path, schedule, command=None, force=False, date=None):
     """Check the schedule's stability and write it to ``path``; returns the text.
 
@@ -228,6 +243,8 @@ def write_gains(path, schedule, command=None, force=False, date=None):
             require_stable(schedule)
         forced = True
     text = render_gains(schedule, command=command, forced=forced, date=date)
+    if not forced:
+        _as_the_brick_reads_it(text, path)
     directory = os.path.dirname(os.path.abspath(path))
     try:
         os.makedirs(directory, exist_ok=True)

@@ -122,3 +122,16 @@ def test_a_ride_on_the_compensated_gains_writes_the_law_plus_the_dead_zone(desig
         worst = max(worst, abs(int(r["steer_pct"]) - expect))
         steered += law_pct != 0
     assert steered > 50 and worst <= 1.0     # the log's u and state are truncated to ppm / urad
+
+
+def test_a_design_the_brick_would_refuse_is_not_written(tmp_path, capsys):
+    """A Coulomb friction of 0.05 N m needs a feed-forward of 0.64 of the duty (k = 0.078 N m): beyond
+    the 0.5 the brick's loader accepts, so the design refuses in one line and writes nothing."""
+    from ev3bike.cli import main
+    model = tmp_path / "coulomb.yaml"
+    model.write_text("format: ev3bike-model/1\nparams: lego\neffects:\n- {name: coulomb, torque_nm: 0.05}\n")
+    out = tmp_path / "gains.yaml"
+    assert main(["design", str(model), "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "brick would refuse" in err[0] and "controller.friction_duty" in err[0]
+    assert not out.exists()
