@@ -49,9 +49,9 @@ SEED = 0
 CLOCK_HZ = 300e6
 #: The ARM926EJ-S cycles per instruction range used for milliseconds (docs/benchmarks.md).
 CPI = (1.5, 2.0, 3.0)
-#: The goal (issue 9): the run-phase tick under 5 ms at 300 MHz with CPI 1.5; onboard / baseline <= 1/5.
+#: The goal: the run-phase tick under 5 ms at 300 MHz with CPI 1.5; onboard / baseline <= 1/5.
 GOAL_MS, GOAL_CPI, GOAL_RATIO = 5.0, 1.5, 0.2
-#: The previous estimate's inputs (benchmarks/estimate.py): seconds of sysfs per access (DESIGN.md:
+#: The previous estimate's inputs (benchmarks/estimate.py): seconds of sysfs per access (docs/benchmarks.md, "What the brick costs":
 #: ~0.9 ms for three accesses on stretch; ~0.9 ms per pread on Python 3.4), both including the user side.
 C_SYSFS_MS = (0.3, 0.9)
 ESTIMATE_JSON = os.path.join(HERE, "results", "estimate.json")

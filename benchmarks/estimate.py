@@ -8,17 +8,17 @@ Nothing here ran on a brick. The model:
 
 * ``N_sysfs``: sysfs system calls per tick (``syscalls.py``, deterministic).
 * ``c_sysfs``: the brick's cost of one sysfs access, bracketed by the two
-  figures of ``shared/DESIGN.md``: ~0.3 ms (stretch: a sensor read, two system
+  figures of docs/benchmarks.md ("What the brick costs"): ~0.3 ms (stretch: a sensor read, two system
   calls and a ``duty_cycle_sp`` write took ~0.9 ms for all three) and ~0.9 ms
   (``os.pread`` on a kept-open fd, Python 3.4).
 * ``T_pc``: CPU time of the tick's Python work on this PC (``cpu.py``), which
   includes this PC's (small) cost of the system calls on regular files.
 * ``F``: how many times slower the brick runs the same CPython code (a 300 MHz
   ARM926EJ-S without FPU, CPython 3.5.3, against this PC's CPython). No
-  interpreter benchmark on a brick was found (``shared/research/ev3dev-runtime.md``,
+  interpreter benchmark on a brick was found (docs/benchmarks.md,
   "Not found"), so ``F`` comes from the one whole-interpreter figure there is:
   a bare ``python3`` starts in ~2 s on the brick (ev3dev-lang-python#937, in
-  DESIGN.md and the research notes) and ``F = 2 s / (CPU time of
+  the same table) and ``F = 2 s / (CPU time of
   /usr/bin/python3 -c pass here)``, measured by ``cpu.py`` between its rides
   so that both see the same machine load. The brick's figure includes reading the
   SD card, so this ``F`` leans high for pure computation; the PC's ``T_pc``
@@ -34,8 +34,8 @@ import sys
 
 import _rig  # noqa: E402  (benchmarks/: the shared rig)
 
-BRICK_START_S = 2.0               # DESIGN.md / research 6: a bare python3 starts in ~2 s on the brick
-C_SYSFS_MS = (0.3, 0.9)           # DESIGN.md: ~0.9 ms for three accesses (stretch); ~0.9 ms per pread (Python 3.4)
+BRICK_START_S = 2.0               # ev3dev-lang-python#937: a bare python3 starts in ~2 s on the brick
+C_SYSFS_MS = (0.3, 0.9)           # ev3dev/ev3dev#1341: ~0.9 ms for three accesses (stretch); ~0.9 ms per pread (Python 3.4)
 PERIOD_MS = 10.0
 
 

@@ -1,4 +1,4 @@
-"""Thousands of seeded mutations of each input file type against each command (issue 14), on demand.
+"""Thousands of seeded mutations of each input file type against each command, on demand.
 
 The same mutations and judge as the fuzz test (ev3bike/testing/fuzz.py), more of
 them and more seeds: per target (file type x command) it counts the cases tried,

@@ -26,7 +26,7 @@ MAX_OBSTACLE_M = 1e4
 #: From the measured costs (docs/runtime.md "Latency" has the arithmetic): on the emulated
 #: brick (benchmarks/emulated.py, run phase) 20 400 instructions lie between the gyro read and
 #: the end of the steer write, x1.74 for CPython 3.5 at CPI 1.5-3.0 on 300 MHz: 0.18-0.35 ms;
-#: and 2.4 sysfs accesses, 0.3-0.9 ms each (shared/DESIGN.md): 0.7-2.1 ms. 0.9-2.5 ms in all;
+#: and 2.4 sysfs accesses, 0.3-0.9 ms each (the measured ev3dev sysfs costs, docs/benchmarks.md): 0.7-2.1 ms. 0.9-2.5 ms in all;
 #: 2 ms lies inside it on the world's 2 ms substep grid (and is the design's latency,
 #: gains/default.yaml).
 STEER_LATENCY_S = 0.002

@@ -1,4 +1,4 @@
-"""Seeded random mutations of each input file type against each command that reads it (issue 14).
+"""Seeded random mutations of each input file type against each command that reads it.
 
 The mutations and the judge are ev3bike/testing/fuzz.py (``benchmarks/fuzz.py`` runs
 thousands with the same code). A case fails the test when an exception escapes the

@@ -1,4 +1,4 @@
-"""Broken and odd ride logs (issue 14): one line naming the line or column, in every reader.
+"""Broken and odd ride logs: one line naming the line or column, in every reader.
 
 Before the fix each case here was a traceback (IsADirectoryError, UnicodeDecodeError,
 _csv.Error, numpy's "shapes not aligned" on a ride that fell) or silently wrong: nan/inf

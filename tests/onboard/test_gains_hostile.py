@@ -1,4 +1,4 @@
-"""Hostile and broken gains files (issue 14): one line naming the key or line, before any motor moves.
+"""Hostile and broken gains files: one line naming the key or line, before any motor moves.
 
 The YAML-level bounds live in ev3bike/onboard/safe_yaml.py (the parameters and lab
 model loaders use them too); before them each case below was a traceback

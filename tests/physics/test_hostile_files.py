@@ -1,4 +1,4 @@
-"""Broken parameters and lab-model files (issue 14): one line naming the key, no traceback.
+"""Broken parameters and lab-model files: one line naming the key, no traceback.
 
 Before the fix: ``mass: 1e300`` was a LinAlgError, ``wheelbase: 1e300`` an OverflowError,
 a 400-digit integer an OverflowError, deep nesting a RecursionError; a model file's

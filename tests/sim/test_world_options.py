@@ -1,4 +1,4 @@
-"""``--world``, ``--unplug``, ``--obstacle-m`` and ``--time-limit`` are checked before the ride (issue 14).
+"""``--world``, ``--unplug``, ``--obstacle-m`` and ``--time-limit`` are checked before the ride.
 
 Before the fix ``initial_steer_deg=.nan`` wrote a log and then stopped with "error
 (ValueError ...)"; ``initial_lean_deg=[1,2]`` was a TypeError, ``steer_stop_nm_per_rad=-1``

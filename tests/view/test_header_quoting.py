@@ -1,4 +1,4 @@
-"""A parameters path with a space survives the log header (issue 14).
+"""A parameters path with a space survives the log header.
 
 The runtime wrote ``# gains_provenance: ... params=my bike.yaml ...`` unquoted and the
 replay read ``params=my``: "ridden with parameters my, which is not here", the wrong
