@@ -53,3 +53,28 @@ def write_gains(path, doc):
     return str(path)
 
 
+class EditingKeyboard(object):
+    """The resident program's stdin: a real pipe (for select()) holding one Enter per text; each
+    Enter also writes the next of ``texts`` into ``path``, as a user editing the gains file between
+    rides would."""
+
+    def __init__(self, path, texts):
+        read_fd, write_fd = os.pipe()
+        os.write(write_fd, b"\n" * len(texts))
+        os.close(write_fd)
+        self.f = os.fdopen(read_fd)
+        self.path = path
+        self.texts = list(texts)
+        self.presses = 0
+
+    def fileno(self):
+        return self.f.fileno()
+
+    def readline(self):
+        line = self.f.readline()
+        if self.presses < len(self.texts):
+            with open(self.path, "w") as g:
+                g.write(self.texts[self.presses])
+        self.presses += 1
+        return line
+

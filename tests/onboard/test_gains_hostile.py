@@ -11,7 +11,7 @@ import time
 
 import pytest
 
-from onboard_helpers import DEFAULT_GAINS, write_gains
+from onboard_helpers import DEFAULT_GAINS, EditingKeyboard, write_gains
 from onboard_scripted import ScriptedHardware
 from ev3bike.errors import ConfigError
 from ev3bike.onboard.gains import load_gains
@@ -98,29 +98,10 @@ def test_resident_mode_survives_reloading_an_alias_bomb(tmp_path, gains_doc):
     gains_doc["machine"]["calibrate_s"] = 1.0
     path = write_gains(tmp_path / "g.yaml", gains_doc)
     good = open(path).read()
-    read_fd, write_fd = os.pipe()
-    os.write(write_fd, b"\n\n")
-    os.close(write_fd)
-
-    class Keyboard(object):
-        """A real pipe for select(); the first Enter swaps in the bomb, the second the good file."""
-        def __init__(self):
-            self.f = os.fdopen(read_fd)
-            self.presses = 0
-
-        def fileno(self):
-            return self.f.fileno()
-
-        def readline(self):
-            line = self.f.readline()
-            self.presses += 1
-            with open(path, "w") as g:
-                g.write(BOMB if self.presses == 1 else good)
-            return line
-
+    keyboard = EditingKeyboard(path, [BOMB, good])      # the first Enter swaps in the bomb, the second the fix
     out, err = io.StringIO(), io.StringIO()
     status = main(["--gains", path, "--log-dir", str(tmp_path / "logs")],
-                  hardware_factory=lambda a, b: ScriptedHardware(), out=out, err=err, stdin=Keyboard())
+                  hardware_factory=lambda a, b: ScriptedHardware(), out=out, err=err, stdin=keyboard)
     assert status == 0
     assert out.getvalue().count("stopped: obstacle") == 2
     lines = [line for line in err.getvalue().strip().splitlines() if "error" in line]

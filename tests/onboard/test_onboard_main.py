@@ -9,9 +9,8 @@ import time
 
 import pandas as pd
 import pytest
-import yaml
 
-from onboard_helpers import DEFAULT_GAINS, REPO, write_gains
+from onboard_helpers import DEFAULT_GAINS, REPO, EditingKeyboard, write_gains
 from onboard_scripted import ScriptedHardware
 from ev3bike.onboard.main import main
 
@@ -66,30 +65,12 @@ def test_a_bad_reload_in_resident_mode_waits_for_a_fix(tmp_path, gains_doc):
     gains_doc["machine"]["calibrate_s"] = 1.0
     path = write_gains(tmp_path / "g.yaml", gains_doc)
     good = open(path).read()
-    read_fd, write_fd = os.pipe()
-    os.write(write_fd, b"\n\n")
-    os.close(write_fd)
-
-    class Keyboard(object):
-        """A real pipe for select(); each Enter also edits the gains file: break it, then fix it."""
-        def __init__(self):
-            self.f = os.fdopen(read_fd)
-            self.presses = 0
-
-        def fileno(self):
-            return self.f.fileno()
-
-        def readline(self):
-            line = self.f.readline()
-            self.presses += 1
-            with open(path, "w") as g:
-                g.write(good.replace("kick_down_pct: 20", "kick_down_pct: 200") if self.presses == 1 else good)
-            return line
-
+    # each Enter also edits the gains file: break it, then fix it
+    keyboard = EditingKeyboard(path, [good.replace("kick_down_pct: 20", "kick_down_pct: 200"), good])
     hw = ScriptedHardware()
     out, err = io.StringIO(), io.StringIO()
     status = main(["--gains", path, "--log-dir", str(tmp_path / "logs")],
-                  hardware_factory=lambda a, b: hw, out=out, err=err, stdin=Keyboard())
+                  hardware_factory=lambda a, b: hw, out=out, err=err, stdin=keyboard)
     assert status == 0
     assert out.getvalue().count("stopped: obstacle") == 2
     assert out.getvalue().count("Press Enter") == 3
