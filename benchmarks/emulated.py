@@ -38,14 +38,10 @@ import tempfile
 import time
 
 HERE = os.path.dirname(os.path.abspath(__file__))
-REPO = os.path.dirname(HERE)
-if REPO not in sys.path:
-    sys.path.insert(0, REPO)
+sys.path.insert(0, HERE)
+from _rig import GAINS, REPO, SEED  # noqa: E402  (benchmarks/: the shared rig puts the repository on the path)
 
 from ev3bike.testing import emulated  # noqa: E402
-
-GAINS = os.path.join(REPO, "gains", "default.yaml")
-SEED = 0
 CLOCK_HZ = 300e6
 #: The ARM926EJ-S cycles per instruction range used for milliseconds (docs/benchmarks.md).
 CPI = (1.5, 2.0, 3.0)

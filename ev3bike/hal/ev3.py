@@ -54,6 +54,18 @@ from ev3bike.hal.interface import ROLES, DeviceLost, Hardware
 _pread = os.pread
 _pwrite = os.pwrite
 
+
+def _write_each(writes):
+    """``(fd, bytes)`` pairs written at offset 0, each whatever became of the others: on the way out
+    a motor that has vanished must not keep the next one from stopping (fd None: never opened)."""
+    for fd, data in writes:
+        if fd is None:
+            continue
+        try:
+            _pwrite(fd, data, 0)
+        except Exception:
+            pass
+
 GYRO_MODE = "GYRO-RATE"
 US_MODE = "US-DIST-CM"
 
@@ -465,13 +477,7 @@ class Ev3Hardware(Hardware):
         """Duty 0 and ``stop`` (each motor's :data:`STOP_ACTIONS` or its last :meth:`stop_motor` action) to
         every motor that still answers; never raises."""
         for motor in self._motors.values():
-            for fd, data in ((motor.duty_fd, b"0\n"), (motor.command_fd, b"stop\n")):
-                if fd is None:
-                    continue
-                try:
-                    _pwrite(fd, data, 0)
-                except Exception:
-                    pass
+            _write_each(((motor.duty_fd, b"0\n"), (motor.command_fd, b"stop\n")))
             motor.last_pct = 0
             motor.stopped = True        # a later non-zero duty restarts run-direct
         self._steer_last = 0
@@ -481,13 +487,7 @@ class Ev3Hardware(Hardware):
         """Every motor stopped and coasting (:data:`END_ACTION`), then every fd closed (open() may be called again)."""
         self.stop_all()
         for motor in self._motors.values():
-            for fd, data in ((motor.stop_action_fd, END_ACTION.encode() + b"\n"), (motor.command_fd, b"stop\n")):
-                if fd is None:
-                    continue
-                try:
-                    _pwrite(fd, data, 0)
-                except Exception:
-                    pass
+            _write_each(((motor.stop_action_fd, END_ACTION.encode() + b"\n"), (motor.command_fd, b"stop\n")))
         fds = []
         for motor in self._motors.values():
             fds.extend((motor.position_fd, motor.duty_fd, motor.command_fd, motor.stop_action_fd))
