@@ -49,7 +49,7 @@ the thesis's design.
 import numpy as np
 import scipy.linalg
 
-from ev3bike.design.lqr import dlqr
+from ev3bike.design.lqr import as_matrices, dlqr
 
 
 def _van_loan(At, Qt, T):
@@ -81,12 +81,7 @@ def delayed_sampled_cost(A, B, Q, R, Ts, tau, duty_change_weight=0.0):
     ``Qd, Rd, Nd`` are the exactly sampled continuous cost plus the per-tick
     ``duty_change_weight`` on ``u[k] - u[k-1]`` (module docstring).
     """
-    A = np.atleast_2d(np.asarray(A, dtype=float))
-    B = np.asarray(B, dtype=float)
-    if B.ndim == 1:
-        B = B.reshape(-1, 1)
-    Q = np.atleast_2d(np.asarray(Q, dtype=float))
-    R = np.atleast_2d(np.asarray(R, dtype=float))
+    A, B, Q, R, _ = as_matrices(A, B, Q, R)
     _check_delay(Ts, tau)
     n_ticks, tau = split_delay(Ts, tau)
     n, m = B.shape

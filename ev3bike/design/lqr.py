@@ -15,7 +15,9 @@ import numpy as np
 import scipy.linalg
 
 
-def _as_matrices(A, B, Q, R, N):
+def as_matrices(A, B, Q, R, N=None):
+    """``(A, B, Q, R, N)`` as float arrays of matching shapes (B a column if 1-D, N zero if None);
+    ValueError naming the matrix whose shape does not fit."""
     A = np.atleast_2d(np.asarray(A, dtype=float))
     B = np.asarray(B, dtype=float)
     if B.ndim == 1:
@@ -46,7 +48,7 @@ def lqr(A, B, Q, R, N=None):
 
     and ``K = R^-1 (B'S + N')``, ``E = eig(A - B K)``.
     """
-    A, B, Q, R, N = _as_matrices(A, B, Q, R, N)
+    A, B, Q, R, N = as_matrices(A, B, Q, R, N)
     S = scipy.linalg.solve_continuous_are(A, B, Q, R, s=N)
     K = np.linalg.solve(R, B.T @ S + N.T)
     E = np.linalg.eigvals(A - B @ K)
@@ -64,7 +66,7 @@ def dlqr(A, B, Q, R, N=None):
 
     and ``K = (R + B'S B)^-1 (B'S A + N')``, ``E = eig(A - B K)``.
     """
-    A, B, Q, R, N = _as_matrices(A, B, Q, R, N)
+    A, B, Q, R, N = as_matrices(A, B, Q, R, N)
     S = scipy.linalg.solve_discrete_are(A, B, Q, R, s=N)
     K = np.linalg.solve(R + B.T @ S @ B, B.T @ S @ A + N.T)
     E = np.linalg.eigvals(A - B @ K)
@@ -87,7 +89,7 @@ def sampled_cost(A, B, Q, R, Ts, N=None):
     (C. F. Van Loan, "Computing integrals involving the matrix exponential",
     IEEE TAC 23(3), 1978; the algorithm of MATLAB's ``lqrd``.)
     """
-    A, B, Q, R, N = _as_matrices(A, B, Q, R, N)
+    A, B, Q, R, N = as_matrices(A, B, Q, R, N)
     n, m = B.shape
     At = np.zeros((n + m, n + m))
     At[:n, :n] = A
