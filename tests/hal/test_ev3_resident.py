@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from prompts import OnPrompt
 from hal_rig import Rig
 from ev3bike.hal.ev3 import Ev3Hardware
 from ev3bike.testing.sysfs_tree import build_tree
@@ -88,21 +89,6 @@ def test_a_hangup_between_resident_rides_ends_the_program(tmp_path, spawn):
         assert tree[role].read("command") == "stop", role
 
 
-class _Between(io.StringIO):
-    """The program's stdout; calls ``action`` when the resident program asks for Enter."""
-
-    def __init__(self, action):
-        io.StringIO.__init__(self)
-        self.action = action
-        self.asked = 0
-
-    def write(self, text):
-        if text.startswith("Press Enter"):
-            self.asked += 1
-            self.action(self.asked)
-        return io.StringIO.write(self, text)
-
-
 def _stdin(text):
     """A real pipe holding ``text`` then end of input (the program select()s on stdin)."""
     r, w = os.pipe()
@@ -139,7 +125,7 @@ def test_resident_rides_keep_the_steer_encoder_zero(tmp_path, monkeypatch):
             with open(tree["steer"].attr("position"), "w") as f:
                 f.write("37\n")
 
-    out, err = _Between(move_the_fork), io.StringIO()
+    out, err = OnPrompt(move_the_fork), io.StringIO()
     logs = tmp_path / "logs"
     status = main(["--backend", "ev3", "--sysfs-root", tree.root, "--gains", gains, "--log-dir", str(logs)],
                   stdin=_stdin("\n"), out=out, err=err)
@@ -172,7 +158,7 @@ def test_new_ride_puts_the_motors_back_to_run_direct(tmp_path):
     def note(asked):
         travelled.append(rig.bike.truth().travelled_m)
 
-    out, err = _Between(note), io.StringIO()
+    out, err = OnPrompt(note), io.StringIO()
     try:
         main(["--backend", "ev3", "--sysfs-root", rig.tree.root, "--gains", GAINS,
               "--log-dir", str(tmp_path / "logs"), "--time-limit", "3"],

@@ -14,6 +14,7 @@ import time
 
 import pytest
 
+from prompts import OnPrompt
 from onboard_helpers import REPO, write_gains
 from onboard_scripted import ScriptedHardware
 from ev3bike.onboard.buttons import EVIOCGRAB
@@ -21,21 +22,6 @@ from ev3bike.onboard.main import main
 from ev3bike.testing.evdev import BACK, CENTRE, FakeButtons
 
 TESTS = os.path.dirname(os.path.abspath(__file__))
-
-
-class _Asked(io.StringIO):
-    """The program's stdout; ``action(n)`` runs when it asks for Enter the n-th time."""
-
-    def __init__(self, action):
-        io.StringIO.__init__(self)
-        self.action = action
-        self.asked = 0
-
-    def write(self, text):
-        if text.startswith("Press Enter"):
-            self.asked += 1
-            self.action(self.asked)
-        return io.StringIO.write(self, text)
 
 
 class _During(ScriptedHardware):
@@ -101,7 +87,7 @@ def test_one_centre_press_is_one_go_though_it_also_arrives_on_the_console(tmp_pa
             os.write(master, b"\n")
         else:
             os.write(master, b"q\n")
-    out = _Asked(at_prompt)
+    out = OnPrompt(at_prompt)
     status, logs, err = _run(tmp_path, gains_doc, _During(99, lambda: None), stdin, out)
     assert status == 0, (out.getvalue(), err)
     assert out.asked == 2 and len(logs) == 2        # the first ride and the one press's ride, no third
@@ -116,7 +102,7 @@ def test_presses_and_keys_during_a_ride_are_not_a_go(tmp_path, gains_doc, termin
 
     def at_prompt(n):
         os.write(master, b"q\n")
-    out = _Asked(at_prompt)
+    out = OnPrompt(at_prompt)
     status, logs, err = _run(tmp_path, gains_doc, _During(1.3, mid_ride), stdin, out)
     assert status == 0, (out.getvalue(), err)
     assert len(logs) == 1 and out.asked == 1
@@ -124,14 +110,14 @@ def test_presses_and_keys_during_a_ride_are_not_a_go(tmp_path, gains_doc, termin
 
 def test_back_between_rides_quits(tmp_path, gains_doc, terminal, buttons):
     stdin, _master = terminal
-    out = _Asked(lambda n: buttons.press(BACK))
+    out = OnPrompt(lambda n: buttons.press(BACK))
     status, logs, err = _run(tmp_path, gains_doc, _During(99, lambda: None), stdin, out)
     assert status == 0 and len(logs) == 1 and out.asked == 1, (out.getvalue(), err)
 
 
 def test_back_during_a_ride_stops_it(tmp_path, gains_doc, terminal, buttons):
     stdin, _master = terminal
-    out = _Asked(lambda n: None)
+    out = OnPrompt(lambda n: None)
     status, logs, err = _run(tmp_path, gains_doc, _During(1.3, lambda: buttons.press(BACK)), stdin, out,
                              extra=["--once", "--time-limit", "none"])
     assert "stopped: back" in out.getvalue(), (out.getvalue(), err)
