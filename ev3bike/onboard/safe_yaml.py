@@ -51,8 +51,8 @@ class _Refused(Exception):
         self.problem = problem
 
 
-class _BoundedLoader(yaml.SafeLoader):
-    """A SafeLoader whose composer refuses deep nesting (it composes recursively)."""
+class _DepthBound(object):
+    """A composer that refuses deep nesting (it composes recursively)."""
 
     _depth = 0
 
@@ -62,15 +62,68 @@ class _BoundedLoader(yaml.SafeLoader):
             if self._depth > MAX_DEPTH:
                 mark = self.peek_event().start_mark
                 raise _Refused("line %d" % (mark.line + 1), "nested more than %d deep" % MAX_DEPTH)
-            return yaml.SafeLoader.compose_node(self, parent, index)
+            return yaml.composer.Composer.compose_node(self, parent, index)
         finally:
             self._depth -= 1
+
+
+class _BoundedLoader(_DepthBound, yaml.SafeLoader):
+    """A SafeLoader whose composer refuses deep nesting."""
 
 
 # YAML 1.1 reads 1e-3 (no dot) as text; every user means the number (YAML 1.2 does too).
 _BoundedLoader.add_implicit_resolver(
     "tag:yaml.org,2002:float", re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
     list("-+0123456789."))
+
+#: libyaml's scanner and parser, where PyYAML was built with it (``import yaml`` has imported it)
+_CParser = getattr(getattr(yaml, "cyaml", None), "CParser", None) if getattr(yaml, "__with_libyaml__", False) else None
+
+if _CParser is not None:
+    class _BoundedCLoader(_DepthBound, yaml.composer.Composer, _CParser, yaml.constructor.SafeConstructor,
+                          yaml.resolver.Resolver):
+        """libyaml's events, composed into nodes by the same Python composer (the depth bound),
+        resolver (the same implicit tags: ``_BoundedLoader``'s table) and constructor as
+        :class:`_BoundedLoader`: ~13x faster on a gains file (libyaml scans and parses in C)."""
+
+        yaml_implicit_resolvers = _BoundedLoader.yaml_implicit_resolvers
+
+        def __init__(self, text):
+            _CParser.__init__(self, text)
+            yaml.composer.Composer.__init__(self)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+else:
+    _BoundedCLoader = None
+
+#: A character PyYAML's reader refuses (its own compiled pattern: compiling it again costs ~10 ms)
+_NON_PRINTABLE = yaml.reader.Reader.NON_PRINTABLE
+
+
+def _compose_fast(text):
+    """The measured root node of ``text`` through libyaml's parser, or None where that path is not
+    taken (no libyaml, a text for the pure-Python loader alone) or says anything but yes.
+
+    It never refuses: a text it does not accept is read again by the pure-Python loader, which
+    gives today's verdict and message. What it accepts is the same document, node for node
+    (``tests/onboard/test_safe_yaml_fast.py`` compares the two paths on seeded mutations).
+    """
+    # A tab (libyaml accepts one after "key:", where PyYAML refuses it) or a character PyYAML's
+    # reader refuses: the pure-Python loader's alone.
+    if _BoundedCLoader is None or "\t" in text or _NON_PRINTABLE.search(text):
+        return None
+    loader = None
+    try:
+        loader = _BoundedCLoader(text)
+        node = loader.get_single_node()
+        if node is not None:
+            _measure(node, "", 0, {}, set())
+        return node
+    except Exception:                  # noqa: any verdict but yes is the pure-Python loader's to give
+        return None
+    finally:
+        if loader is not None:
+            loader.dispose()
 
 
 def _join(path, key):
@@ -181,16 +234,18 @@ def load_yaml(raw, source, what="file"):
     try:
         node = _NODES.get(text)
         if node is None:
-            loader = _BoundedLoader(text)     # its reader refuses control characters here
-            node = loader.get_single_node()
+            node = _compose_fast(text)
             if node is None:
-                return None
-            _measure(node, "", 0, {}, set())
+                loader = _BoundedLoader(text)     # its reader refuses control characters here
+                node = loader.get_single_node()
+                if node is None:
+                    return None
+                _measure(node, "", 0, {}, set())
             if len(_NODES) >= NODES_KEPT:
                 _NODES.clear()
             _NODES[text] = node
-        else:
-            loader = _BoundedLoader("")       # the same text read before: its measured nodes, new values
+        if loader is None:
+            loader = _BoundedLoader("")       # measured nodes (kept, or libyaml's): new values
         return loader.construct_document(node)
     except _Refused as exc:
         raise ConfigError(exc.key, exc.problem, source)
