@@ -37,7 +37,7 @@ import _rig  # noqa: E402
 LINE = re.compile(r"^import time:\s+(\d+)\s+\|\s+(\d+)\s+\|(\s*)(\S+)\s*$")
 FORBIDDEN = ("numpy", "scipy", "filterpy", "matplotlib", "ev3bike.sim", "ev3bike.physics", "ev3bike.sim.backend",
              "ev3bike.lab", "ev3bike.design")
-EV3DEV2_IMPORT = "import ev3dev2, ev3dev2.motor, ev3dev2.power, ev3dev2.sensor, ev3dev2.sensor.lego"
+EV3DEV2_IMPORT = "import ev3dev2, ev3dev2.motor, ev3dev2.power, ev3dev2.sensor"
 
 
 def parse_importtime(stderr):
@@ -157,7 +157,7 @@ def main(argv=None):
     extra = [m for m in modules if m[0] not in bare_names]
     forbidden = sorted(m[0] for m in modules if any(m[0] == f or m[0].startswith(f + ".") for f in FORBIDDEN))
     others = sorted(m[0] for m in modules if group(m[0]) == "other")
-    top_ev3dev2 = [m for m in modules if m[0] == "ev3dev2.sensor.lego" or m[0] == "ev3dev2.motor"]
+    top_ev3dev2 = [m for m in modules if m[0] in ("ev3dev2.sensor", "ev3dev2.motor")]
     start_s = cpu_time([sys.executable, "-c", "pass"], max(5, args.repeat))
     env_cmd = [sys.executable, "-c", "import os; os.environ['FAKE_SYS'] = '1'; " + EV3DEV2_IMPORT]
     ev3dev2_s = cpu_time(env_cmd, max(5, args.repeat)) - start_s

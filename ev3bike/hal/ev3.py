@@ -10,8 +10,8 @@ the steer encoder's zero, the fork straight ahead when the program started,
 survives between rides):
 
 1. python-ev3dev2 finds each device by port (``LargeMotor``, ``MediumMotor``,
-   ``UltrasonicSensor``, ``PowerSupply``, and a ``Sensor`` restricted to the
-   ``lego-ev3-gyro`` driver, see below) under ``<sysfs_root>/class``;
+   ``PowerSupply``, and a ``Sensor`` restricted to the gyro's or the ultrasonic
+   sensor's drivers, see below) under ``<sysfs_root>/class``;
 2. sensor modes are set once, only if they differ (a UART sensor's ``mode``
    write costs ~100 ms): ``GYRO-RATE`` and ``US-DIST-CM``;
 3. each motor gets ``reset`` (position 0, stopped), its ``stop_action``,
@@ -32,6 +32,10 @@ rather than ``GyroSensor`` because in python-ev3dev2 2.1.0 (ev3dev-stretch's)
 which switches the sensor to ``GYRO-ANG``; setting ``GYRO-RATE`` afterwards
 would cost two mode writes (~200 ms) per program and resets older gyros.
 (2.0.0 and 2.0.0-beta5 do not read it; ``Sensor`` is the same in all three.)
+The ultrasonic sensor is a ``Sensor`` restricted to :data:`US_DRIVERS` as well: that is
+all ``UltrasonicSensor.__init__`` adds, and ``ev3dev2.sensor.lego`` (where the class
+lives) imports ``ev3dev2.button``, which imports ``evdev`` and ``array``: four modules
+a ride never uses (it reads the brick's buttons itself, :mod:`ev3bike.onboard.buttons`).
 
 Writes end in ``\\n`` (sysfs ignores one trailing newline: ``kstrtoint`` and
 ``sysfs_streq``), which also keeps values unambiguous on a fake sysfs tree of
@@ -68,6 +72,9 @@ def _write_each(writes):
 
 GYRO_MODE = "GYRO-RATE"
 US_MODE = "US-DIST-CM"
+#: The drivers python-ev3dev2's ``UltrasonicSensor`` accepts (``ev3dev2/sensor/lego.py``, 2.1.0):
+#: the EV3 sensor and the NXT one.
+US_DRIVERS = ["lego-ev3-us", "lego-nxt-us"]
 
 #: The ``stop_action`` each motor gets (what ``stop`` does to it). Steer coasts (a cut steer motor must not fight the fork), the drive brakes
 #: (the bike stops rolling), the kickstand holds where it was put.
@@ -243,7 +250,6 @@ class Ev3Hardware(Hardware):
             import ev3dev2.motor
             import ev3dev2.power
             import ev3dev2.sensor
-            import ev3dev2.sensor.lego
         except ImportError as exc:
             raise UserError("the ev3 backend needs python-ev3dev2 (on the brick: apt-get install "
                             "python3-ev3dev2; on a PC: pip install python-ev3dev2): %s" % exc)
@@ -311,7 +317,7 @@ class Ev3Hardware(Hardware):
         what = "ultrasonic sensor"
 
         def configure():
-            device = ev3dev2.sensor.lego.UltrasonicSensor(port)
+            device = ev3dev2.sensor.Sensor(port, driver_name=US_DRIVERS)
             if device.mode != US_MODE:
                 device.mode = US_MODE
             return device, device.decimals

@@ -16,7 +16,13 @@ that fails is refused unless ``provenance.forced`` is true (then a warning).
 
 Python 3.5, standard library + yaml.
 """
-import hashlib
+try:
+    # CPython's own SHA-256 (3.5-3.11; built into Debian's interpreter), as the standard library's
+    # random.py takes _sha512: hashlib loads OpenSSL's _hashlib and _blake2 as well, three modules
+    # at every start-up instead of one, for the two digests a ride makes (benchmarks/startup.py)
+    from _sha256 import sha256
+except ImportError:     # 3.12 and later name it _sha2
+    from hashlib import sha256
 
 from ev3bike.errors import ConfigError
 from ev3bike.onboard import schema
@@ -155,7 +161,7 @@ def model_digest(output_matrix, entries):
             value = get(name, None)
             if value is not None:
                 parts.append(name + ":" + ",".join(_numbers(value, [])))
-    return hashlib.sha256(";".join(parts).encode("ascii")).hexdigest()
+    return sha256(";".join(parts).encode("ascii")).hexdigest()
 
 
 def _check_model(provenance, output_matrix, schedule, source):
@@ -255,5 +261,5 @@ def load_gains(path):
     # Bounded YAML (sizes, depth, aliases, huge integers, repeated keys): refused before any motor moves.
     data = load_yaml(raw, path, "gains file")
     gains = parse_gains(data, path)
-    gains.sha256 = hashlib.sha256(raw).hexdigest()
+    gains.sha256 = sha256(raw).hexdigest()
     return gains

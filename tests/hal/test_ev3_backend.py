@@ -145,6 +145,15 @@ def test_wrong_kind_of_motor_is_not_found(make_rig):
         rig.hw.open(cfg)
 
 
+def test_a_gyro_where_the_ultrasonic_sensor_should_be_is_not_found(make_rig):
+    # The ultrasonic sensor is found as a Sensor restricted to the ultrasonic drivers: a gyro on its port
+    # is refused as UltrasonicSensor refused it.
+    rig = make_rig(hardware(gyros=[{"port": "in2", "sign": 1}, {"port": "in4", "sign": 1}],
+                            ultrasonic={"port": "in1"}))
+    with pytest.raises(DeviceLost, match=r"ultrasonic sensor on port in4 not found"):
+        rig.hw.open(hardware())
+
+
 @pytest.mark.parametrize("port, role, read", [
     ("outA", "steer motor", "steer_deg"),
     ("outB", "drive motor", "drive_deg"),
@@ -231,6 +240,29 @@ def test_ev3_module_imports_no_ev3dev2_until_open():
             "print(sorted(m for m in sys.modules if m.split('.')[0] in ('ev3dev2', 'numpy', 'yaml')))")
     out = subprocess.check_output([sys.executable, "-c", code], text=True)
     assert out.strip() == "[]"
+
+
+def test_open_imports_no_ev3dev2_module_a_ride_does_not_use(tmp_path):
+    """``ev3dev2.sensor.lego`` imports ``ev3dev2.button``, which imports ``evdev`` and ``array``: the backend
+    finds its sensors with ``ev3dev2.sensor.Sensor`` and the runtime reads the buttons itself. (``array`` is
+    not checked: the test process imports it for other reasons.)"""
+    import subprocess
+    import sys
+    code = ("import sys\n"
+            "from ev3bike.hal.ev3 import Ev3Hardware\n"
+            "from ev3bike.testing.sysfs_tree import build_tree\n"
+            "from hal_rig import HARDWARE\n"
+            "build_tree(%r, HARDWARE)\n"
+            "hw = Ev3Hardware(sysfs_root=%r)\n"
+            "hw.open(HARDWARE)\n"
+            "print(hw.describe()['hw_ultrasonic'])\n"
+            "hw.close()\n"
+            "print(sorted(m for m in sys.modules if m in ('ev3dev2.sensor.lego', 'ev3dev2.button', 'evdev')))\n"
+            % (str(tmp_path), str(tmp_path)))
+    out = subprocess.check_output([sys.executable, "-c", code], text=True,
+                                  cwd=os.path.dirname(os.path.abspath(__file__))).splitlines()
+    assert out[0].startswith("in4 ") and out[0].endswith(" lego-ev3-us")
+    assert out[1] == "[]"
 
 
 def test_missing_ev3dev2_is_a_one_line_user_error(tmp_path):

@@ -249,6 +249,9 @@ def test_the_ev3_start_up_imports_only_the_brick_modules(tmp_path, gains_doc):
     assert "ev3bike.onboard.statemachine" in names
     bad = sorted(n for n in names if any(n == f or n.startswith(f + ".") for f in FORBIDDEN))
     assert bad == []
+    # what the start-up leaves out since 2026-12-20 (benchmarks/startup.py: 150 -> 144 modules): OpenSSL's
+    # hashlib for two SHA-256 digests, and ev3dev2's button module (with evdev) for the ultrasonic sensor's class
+    assert sorted(names & {"hashlib", "_hashlib", "_blake2", "ev3dev2.sensor.lego", "ev3dev2.button", "evdev"}) == []
     ours = sorted(n for n in names if n.startswith("ev3bike"))
     brick = {"ev3bike", "ev3bike.errors", "ev3bike.__main__", "ev3bike.hal", "ev3bike.hal.interface",
              "ev3bike.hal.ev3", "ev3bike.onboard"}
