@@ -15,8 +15,12 @@ list: the gains file's control law). ev3dev2 is imported inside
 ev3dev2, yaml, standard library, anything else), checks that numpy, scipy,
 filterpy and matplotlib are absent, counts the modules once more with
 ``--telemetry-port`` (listening for a watcher, as the brick does by default on
-the real ``/sys``: a tree's ride listens only when asked), and times the interpreter alone
-(``python -X importtime -c pass``) for comparison. Also measures the two
+the real ``/sys``: a tree's ride listens only when asked), and once without ``site``
+as the brick starts it: deploy's launcher ``ev3bike-ride.py`` (no ``-m``, so no
+``runpy``) beside the package, ``python -S -v`` with the packages' directories on
+``PYTHONPATH``. The venv's editable-install finder loads ``pathlib``, ``urllib``,
+``importlib.util``, ... before any ride, which a brick's interpreter does not: that count
+is the ride's own. It times the interpreter alone (``python -X importtime -c pass``) for comparison. Also measures the two
 anchors of the brick estimate (``benchmarks/estimate.py``): the interpreter's
 start-up and the import of the ev3dev2 modules the backend uses, in CPU time.
 Prints a table and a JSON line.
@@ -88,7 +92,14 @@ def ride_importtime(work, repeat):
     own = subprocess.run([sys.executable, "-v", "-c", "pass"], capture_output=True, text=True).stderr
     timed = set(m[0] for m in best) | set(m.group(1) for m in map(LOADED.match, own.splitlines()) if m)
     untimed = [(name, 0, 0, 0) for name in verbose if name not in timed]
-    return cmd, best + untimed, first, listening, [m[0] for m in untimed]
+    # As the brick starts it: Brickman runs deploy's launcher (ev3bike-ride.py, no -m: no runpy, whose
+    # importlib.util the -m runs above load), on an interpreter with no venv: without site (-S), so that
+    # the venv's editable-install finder (pathlib, urllib, importlib.util, contextlib, ...), sitecustomize
+    # and _distutils_hack load nothing first and the ride counts every module it brings itself
+    _cmd, nosite = _ride_once(work, root, flag="-v", site=False)
+    bare_nosite = subprocess.run([sys.executable, "-S", "-v", "-c", "pass"], capture_output=True, text=True).stderr
+    bare_nosite = [m.group(1) for m in map(LOADED.match, bare_nosite.splitlines()) if m]
+    return cmd, best + untimed, first, listening, [m[0] for m in untimed], (nosite, bare_nosite)
 
 
 def _free_udp_port():
@@ -102,14 +113,23 @@ def _free_udp_port():
 LOADED = re.compile(r"^import '([^']+)' #")
 
 
-def _ride_once(work, root, extra=(), flag="importtime"):
+def _ride_once(work, root, extra=(), flag="importtime", site=True):
     env = dict(os.environ)
     env.pop("FAKE_SYS", None)
     env.pop("PYTHONDONTWRITEBYTECODE", None)
     env["PYTHONPYCACHEPREFIX"] = os.path.join(work, "pycache")
     cmd = [sys.executable] + (["-X", "importtime"] if flag == "importtime" else [flag])
-    cmd += ["-m", "ev3bike", "--backend", "ev3", "--sysfs-root", root,
-           "--once", "--time-limit", "0.1", "--log-dir", os.path.join(work, "logs"), "--gains", _rig.GAINS]
+    if site:
+        cmd += ["-m", "ev3bike"]
+    else:
+        cmd += ["-S", _launcher(work)]
+        # the packages' directories (ev3dev2, yaml) by hand: no site, no venv
+        import ev3dev2
+        import yaml
+        env["PYTHONPATH"] = os.pathsep.join(sorted(set(os.path.dirname(os.path.dirname(m.__file__))
+                                                       for m in (ev3dev2, yaml))))
+    cmd += ["--backend", "ev3", "--sysfs-root", root,
+            "--once", "--time-limit", "0.1", "--log-dir", os.path.join(work, "logs"), "--gains", _rig.GAINS]
     cmd += list(extra)
     proc = subprocess.run(cmd, capture_output=True, text=True, cwd=work, env=env)
     if proc.returncode != 0:
@@ -117,6 +137,21 @@ def _ride_once(work, root, extra=(), flag="importtime"):
     if flag != "importtime":
         return cmd, [m.group(1) for m in map(LOADED.match, proc.stderr.splitlines()) if m]
     return cmd, parse_importtime(proc.stderr)
+
+
+def _launcher(work):
+    """deploy/deploy.py's launcher, as the brick has it: ``ev3bike-ride.py`` beside the ``ev3bike`` package."""
+    import importlib.util
+    spec = importlib.util.spec_from_file_location("deploy", os.path.join(_rig.REPO, "deploy", "deploy.py"))
+    deploy = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(deploy)
+    bundle = os.path.join(work, "bundle")
+    if not os.path.isdir(bundle):
+        os.makedirs(bundle)
+        os.symlink(os.path.join(_rig.REPO, "ev3bike"), os.path.join(bundle, "ev3bike"))
+        with open(os.path.join(bundle, deploy.LAUNCHER), "w") as f:
+            f.write(deploy.LAUNCHER_TEXT)
+    return os.path.join(bundle, deploy.LAUNCHER)
 
 
 def cpu_time(cmd, repeat):
@@ -139,7 +174,7 @@ def main(argv=None):
     args = parser.parse_args(argv)
     work = tempfile.mkdtemp(prefix="ev3bike-startup-")
     try:
-        cmd, modules, first, listening, untimed = ride_importtime(work, args.repeat)
+        cmd, modules, first, listening, untimed, (nosite, bare_nosite) = ride_importtime(work, args.repeat)
     finally:
         shutil.rmtree(work)
     bare = None
@@ -177,6 +212,8 @@ def main(argv=None):
         "modules_untimed": untimed,
         "modules_listening_for_telemetry": len(listening) + len(untimed),
         "modules_only_when_listening": sorted(set(m[0] for m in listening) - set(m[0] for m in modules)),
+        "modules_without_site": len(nosite), "bare_interpreter_modules_without_site": len(bare_nosite),
+        "modules_without_site_beyond_bare": sorted(set(nosite) - set(bare_nosite)),
     }
     print("python -m ev3bike on the ev3 path: %d modules, %.1f ms of import (self times, -X importtime)"
           % (figures["modules"], figures["self_us_total"] / 1000.0))
@@ -192,6 +229,8 @@ def main(argv=None):
               % ", ".join(untimed))
     print("  listening for a telemetry watcher, as the brick does by default (--telemetry-port): %d modules "
           "(+ %s)" % (figures["modules_listening_for_telemetry"], ", ".join(figures["modules_only_when_listening"])))
+    print("  as the brick starts it (deploy's launcher ev3bike-ride.py, no -m; python -S: no venv, nothing loaded "
+          "first): %d modules, %d of them the bare interpreter's (-S -c pass)" % (len(nosite), len(bare_nosite)))
     print("  numpy/scipy/filterpy/matplotlib/PC parts imported: %s" % (", ".join(forbidden) or "none"))
     print("  modules outside stdlib/ev3bike/ev3dev2/yaml: %s" % (", ".join(others) or "none"))
     print("  slowest (self ms): " + ", ".join("%s %.1f" % (n, t / 1000.0) for t, n in figures["slowest_self_us"]))

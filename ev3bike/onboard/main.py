@@ -35,7 +35,6 @@ reloaded gains file whose ``hardware`` section changed opens it again.
 Python 3.5, standard library + yaml (and ev3dev2 through the ev3 backend).
 """
 import argparse
-import importlib.util
 import os
 import re
 import select
@@ -216,6 +215,9 @@ SIMULATOR = "ev3bike.sim.backend"
 
 def fake_available():
     """True where the simulated bike is installed (a PC checkout; the brick's bundle has no fake backend)."""
+    # here, not at the top: on the brick importlib.util (with importlib._abc and contextlib) is no part of
+    # the interpreter's own start, and a ride on the ev3 backend never asks
+    import importlib.util
     try:
         return importlib.util.find_spec(SIMULATOR) is not None
     except ImportError:
@@ -224,6 +226,7 @@ def fake_available():
 
 def simulator_backend():
     """The fake backend's module (:data:`SIMULATOR`), imported by name; PC only."""
+    import importlib
     return importlib.import_module(SIMULATOR)
 
 

@@ -258,6 +258,37 @@ def test_the_ev3_start_up_imports_only_the_brick_modules(tmp_path, gains_doc):
     assert all(n in brick or n.startswith("ev3bike.onboard.") for n in ours), ours
 
 
+def test_the_brick_s_launcher_without_a_venv_leaves_out_what_a_ride_never_uses(tmp_path, gains_doc):
+    """As Brickman starts it: deploy's launcher (no ``-m``: no runpy) and ``python -S`` (no venv, whose
+    editable-install finder would load importlib.util first), the packages' directories on PYTHONPATH."""
+    import importlib.util
+    import ev3dev2
+    import yaml
+    from ev3bike.testing.sysfs_tree import build_tree
+    spec = importlib.util.spec_from_file_location("deploy", os.path.join(REPO, "deploy", "deploy.py"))
+    deploy = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(deploy)
+    bundle = tmp_path / "bundle"
+    bundle.mkdir()
+    os.symlink(os.path.join(REPO, "ev3bike"), str(bundle / "ev3bike"))
+    (bundle / deploy.LAUNCHER).write_text(deploy.LAUNCHER_TEXT)
+    gains_doc["machine"].update(calibrate_s=0.5, time_limit_s=0.3)
+    gains = write_gains(tmp_path / "g.yaml", gains_doc)
+    root = str(tmp_path / "sys")
+    build_tree(root, gains_doc["hardware"])
+    env = dict(os.environ)
+    env.pop("FAKE_SYS", None)
+    env["PYTHONPATH"] = os.pathsep.join(sorted(set(os.path.dirname(os.path.dirname(m.__file__)) for m in (ev3dev2, yaml))))
+    proc = subprocess.run([sys.executable, "-S", "-v", str(bundle / deploy.LAUNCHER), "--once", "--gains", gains,
+                           "--sysfs-root", root, "--log-dir", str(tmp_path / "logs")],
+                          capture_output=True, text=True, env=env, cwd=str(tmp_path), timeout=120)
+    assert "stopped:" in proc.stdout, proc.stdout + proc.stderr[-3000:]
+    names = set(re.findall(r"^import '([^']+)'", proc.stderr, re.M))
+    assert "ev3bike.onboard.statemachine" in names and "ev3dev2.motor" in names and "site" not in names
+    # importlib.util only for the simulator's backend; hashlib's OpenSSL for two digests; ev3dev2's buttons
+    assert sorted(names & {"importlib.util", "hashlib", "_hashlib", "ev3dev2.sensor.lego", "ev3dev2.button"}) == []
+
+
 def test_an_unwritable_log_directory_is_a_clear_error(tmp_path, gains_doc):
     blocker = tmp_path / "file"
     blocker.write_text("not a directory")
