@@ -87,10 +87,10 @@ def parse_address(text, default_port=None, what="--telemetry"):
 
 def resolve(host, port, what="--telemetry"):
     """An IPv4 ``(ip, port)`` for ``host`` (looked up once, before the ride: never on a tick)."""
-    import socket       # here, not at the top: a ride without telemetry never loads it (see Sender.open)
+    import _socket      # here, not at the top: a ride without telemetry never loads it (see Sender.open)
     try:
-        infos = socket.getaddrinfo(host, port, socket.AF_INET, socket.SOCK_DGRAM)
-    except (socket.gaierror, UnicodeError) as exc:
+        infos = _socket.getaddrinfo(host, port, _socket.AF_INET, _socket.SOCK_DGRAM)
+    except (_socket.gaierror, UnicodeError) as exc:
         raise UserError("%s %s:%d: cannot resolve %s (%s)" % (what, host, port, host,
                                                                getattr(exc, "strerror", None) or exc))
     return infos[0][4][:2]
@@ -129,11 +129,15 @@ class Sender(object):
 
         UserError (one line) for a bad address or a port that cannot be bound.
         """
-        # socket (and selectors, _socket) is imported only by a program that streams or listens:
-        # the start-up of one that does neither stays as it was before telemetry (benchmarks/startup.py)
-        import socket
+        # _socket is imported only by a program that streams or listens: the start-up of one that does
+        # neither stays as it was before telemetry (benchmarks/startup.py). _socket, not socket: the C
+        # socket type has every method used here (setblocking, bind, sendto, recvfrom, getsockname,
+        # close) with the same errors; socket.py's wrapper adds makefile, sendfile and enum-typed
+        # attributes, none of them used, and loads selectors and array (3 modules more at the start-up
+        # of the brick, which listens by default)
+        import _socket
         dest = resolve(*parse_address(fixed)) if fixed else None
-        sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        sock = _socket.socket(_socket.AF_INET, _socket.SOCK_DGRAM)
         try:
             sock.setblocking(False)
             if listen_port:

@@ -279,14 +279,22 @@ def test_the_brick_s_launcher_without_a_venv_leaves_out_what_a_ride_never_uses(t
     env = dict(os.environ)
     env.pop("FAKE_SYS", None)
     env["PYTHONPATH"] = os.pathsep.join(sorted(set(os.path.dirname(os.path.dirname(m.__file__)) for m in (ev3dev2, yaml))))
+    # listening for a watcher, as the brick does by default on its /sys (a tree's ride must be asked to)
+    import socket
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
     proc = subprocess.run([sys.executable, "-S", "-v", str(bundle / deploy.LAUNCHER), "--once", "--gains", gains,
-                           "--sysfs-root", root, "--log-dir", str(tmp_path / "logs")],
+                           "--sysfs-root", root, "--log-dir", str(tmp_path / "logs"), "--telemetry-port", str(port)],
                           capture_output=True, text=True, env=env, cwd=str(tmp_path), timeout=120)
     assert "stopped:" in proc.stdout, proc.stdout + proc.stderr[-3000:]
     names = set(re.findall(r"^import '([^']+)'", proc.stderr, re.M))
     assert "ev3bike.onboard.statemachine" in names and "ev3dev2.motor" in names and "site" not in names
-    # importlib.util only for the simulator's backend; hashlib's OpenSSL for two digests; ev3dev2's buttons
-    assert sorted(names & {"importlib.util", "hashlib", "_hashlib", "ev3dev2.sensor.lego", "ev3dev2.button"}) == []
+    assert "_socket" in names and "ev3bike.onboard.telemetry" in names
+    # importlib.util only for the simulator's backend; hashlib's OpenSSL for two digests; ev3dev2's buttons;
+    # socket.py's wrapper (with selectors and array) for a UDP socket the C type serves alone
+    assert sorted(names & {"importlib.util", "hashlib", "_hashlib", "ev3dev2.sensor.lego", "ev3dev2.button",
+                           "socket", "selectors", "array"}) == []
 
 
 def test_an_unwritable_log_directory_is_a_clear_error(tmp_path, gains_doc):
