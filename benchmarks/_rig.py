@@ -52,13 +52,14 @@ def load_gains():
     return load(GAINS)
 
 
-def make_world(root, hardware, seed=SEED):
-    """Build a fake tree at ``root`` and put the simulated bike behind it; returns (tree, world)."""
+def make_world(root, hardware, seed=SEED, config=None):
+    """Build a fake tree at ``root`` and put the simulated bike behind it; returns (tree, world).
+    ``config``: a :class:`ev3bike.sim.WorldConfig` (None: the default world, an obstacle at 3 m)."""
     from ev3bike.testing.sysfs_kernel import SysfsWorld, build_tree
     from ev3bike.sim import World
 
     tree = build_tree(root, hardware)
-    world = SysfsWorld(tree, World(seed=seed, n_gyros=len(hardware["gyros"])), hardware)
+    world = SysfsWorld(tree, World(seed=seed, config=config, n_gyros=len(hardware["gyros"])), hardware)
     return tree, world
 
 
@@ -69,10 +70,12 @@ class TimedClock(object):
     start of step ``i + 1``: the work of one tick, without the simulated bike
     and the fake kernel (the bike, not the brick's work). ``world_cpu_s`` adds
     up the time inside the steps. ``on_enter``/``on_exit`` run around each step
-    (a call counter pauses there).
+    (a call counter pauses there); ``between`` too, inside the untimed part: a
+    benchmark's own work between ticks (a telemetry receiver drained there, as the
+    PC would read it, is no part of the tick).
     """
 
-    def __init__(self, world, on_enter=None, on_exit=None):
+    def __init__(self, world, on_enter=None, on_exit=None, between=None):
         self.world = world
         # A C-level callable, as time.monotonic is on the brick, so that the
         # call counts do not gain a Python call per now().
@@ -81,6 +84,7 @@ class TimedClock(object):
         self.tick_cpu_s = []
         self.on_enter = on_enter
         self.on_exit = on_exit
+        self.between = between
         self._left = None
 
     def sleep_until(self, t):
@@ -89,6 +93,8 @@ class TimedClock(object):
             self.tick_cpu_s.append(start - self._left)
         if self.on_enter:
             self.on_enter()
+        if self.between:
+            self.between()
         self.world.sleep_until(t)
         if self.on_exit:
             self.on_exit()

@@ -1,10 +1,10 @@
 """CPU time and Python calls per tick: the onboard runtime on the ev3 backend vs a plain baseline.
 
-    python benchmarks/cpu.py [--repeat 7] [--json PATH] [--telemetry]
+    python benchmarks/cpu.py [--repeat 7] [--json PATH] [--telemetry [--netns]] [--run-s S]
 
 Both ride the same simulated bike over a fake sysfs tree in this one process,
 interleaved (onboard, baseline, onboard, ...), so the machine's load hits both
-alike; the figure is the ratio of medians. The CPU time of a tick is the
+alike; the figure is the ratio of medians (and of the envelopes, below). The CPU time of a tick is the
 process time of the ride minus the time spent inside the world's
 ``sleep_until`` (the simulated bike and the fake kernel: the bike, not the
 brick's work). See ``benchmarks/_rig.py`` for what the baseline does.
@@ -18,16 +18,37 @@ subclass (:class:`_CountingFormat`) whose ``%`` counts the floats, and the call
 counter leaves that method out. Counting runs (calls, floats) are separate from the
 timed runs, which carry nothing of the benchmark's in the tick: the phase of each
 tick is read from the ride's log afterwards. The row cost itself is timed with ``timeit``.
-``--telemetry`` adds two runtimes to the interleaving: the same ride
-streaming every row (``ev3bike.onboard.telemetry``) to a loopback watcher that
-runs in its own process, and the same again with the ``sendto`` replaced by a
-C built-in that does nothing (the Python side alone). On loopback the kernel
-delivers each datagram to the watcher's socket inside the sender's system
-call, so the first figure also holds receive-side work that on the brick
-happens on the PC; the system calls themselves are counted by ``syscalls.py``.
-It also times one ``sendto`` of a datagram's size to a drained loopback socket on
-its own (:func:`sendto_cost_us`): the kernel's part of the stream per datagram,
-which a ride's figure cannot resolve from the load's noise.
+Every ride is the same deterministic ride (one seed, one simulated bike), so besides the median
+of the rides' means the script gives an **envelope**: each tick's smallest CPU over the repeats,
+then the mean over a phase's ticks. Tick i does the same work in every ride, its datagram or the
+log's flush included, so the smallest of its figures drops what the machine's load adds (another
+process's turn on the core, its evictions of the caches) and keeps every periodic cost (a median
+over ticks would drop the tick that sends).
+
+``--telemetry`` adds rides streaming every row (``ev3bike.onboard.telemetry``), interleaved with
+the others in an order rotated each repeat, and pairs each with the off ride of its repeat
+(mean difference +- two standard errors):
+
+* ``loopback``: to a UDP socket on 127.0.0.1 that this process reads between ticks (in the
+  untimed world step: nobody is woken per datagram, no second process shares the cores). On
+  loopback the kernel runs the receiving side (IP, UDP, the receiver's queue) inside the
+  sender's ``sendto``: work that on the brick is the PC's.
+* ``python``: the same with the ``sendto`` replaced by a C built-in that does nothing (the
+  Python side alone).
+* ``watcher``: to a watcher in its own process (``_rig.TelemetrySink``: it drains its socket every
+  50 ms), as before 2026-12-20: that process shares the two cores with the ride.
+* ``tun`` (with ``--netns``, root): the script runs itself again under ``unshare -n`` (a private
+  network namespace, no link to anything) and streams to a TUN device there, read between
+  ticks: the kernel's send path (UDP, IP, routing, the queueing discipline, the device's
+  transmit) without loopback's receiving side, the part of a datagram's cost that is the
+  brick's whatever its link (its own link driver adds its transmit on top: not measured).
+
+The receivers see which ticks sent a datagram (the same ticks in every ride), so the run phase's
+envelope difference against off is split into the sending ticks' and the others'.
+It also times one ``sendto`` of a datagram's size to each receiver on its own
+(:func:`sendto_cost_us`). ``--run-s S`` takes the obstacle away and rides S seconds: more
+run-phase ticks per ride. The system calls themselves are counted by ``syscalls.py``, the
+instructions of the brick's CPU by ``emulated.py --telemetry``.
 Prints a table and a JSON line.
 """
 import argparse
@@ -97,14 +118,23 @@ class _NoSocket(object):
         pass
 
 
-def run_onboard(gains, profile=None, telemetry=None, no_send=False):
+def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None, ride=None):
     """One ride of the product; ``telemetry``: a ``HOST:PORT`` the ride streams its rows to;
-    ``no_send``: everything of the telemetry but the ``sendto`` system call itself."""
+    ``no_send``: everything of the telemetry but the ``sendto`` system call itself; ``between``:
+    run between ticks, untimed (a receiver's drain); ``ride``: :func:`ride_settings`."""
+    config, time_limit_s = ride or (None, "gains")
     work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
     root = os.path.join(work, "sys")
-    _tree, world = _rig.make_world(root, gains.hardware)
+    _tree, world = _rig.make_world(root, gains.hardware, config=config)
     hooks = _profile_hooks(profile)
-    clock = _rig.TimedClock(world, *hooks)
+    sending_ticks = []
+    clock = None
+
+    def drain():
+        # between ticks: what the tick that just ended sent (its index is the last of tick_cpu_s)
+        if between() and clock.tick_cpu_s:
+            sending_ticks.append(len(clock.tick_cpu_s) - 1)
+    clock = _rig.TimedClock(world, *hooks, between=drain if between is not None else None)
     rows = {"floats": 0, "rows": 0, "sample": None}
 
     def before(ride):
@@ -133,7 +163,7 @@ def run_onboard(gains, profile=None, telemetry=None, no_send=False):
         sender.sock.close()
         sender.sock = _NoSocket()
     result, _hw = _rig.onboard_ride(root, gains, clock, os.path.join(work, "logs"), before_ride=before,
-                                    telemetry=sender)
+                                    telemetry=sender, time_limit_s=time_limit_s)
     world.close()
     if sender is not None:
         sender.close()
@@ -144,17 +174,22 @@ def run_onboard(gains, profile=None, telemetry=None, no_send=False):
     phases, row_bytes = log_phases(result.log_path)
     for phase, cpu in zip(phases, per_tick):
         by_phase.setdefault(phase, []).append(cpu)
+    if between is not None:
+        between()
     return {"ticks": ticks, "cpu_s": sum(per_tick), "n": len(per_tick), "reason": result.reason,
+            "per_tick": per_tick, "phases": phases[:len(per_tick)], "sending_ticks": sending_ticks,
+            "sent": getattr(sender, "sent", 0),
             "ride_cpu_s": rows["cpu"] - clock.world_cpu_s,
             "by_phase": {k: (sum(v) / len(v), len(v)) for k, v in by_phase.items()},
             "floats_per_row": rows["floats"] / float(rows["rows"]) if rows["rows"] else None,
             "sample_row": rows["sample"], "row_bytes_mean": row_bytes}
 
 
-def run_baseline(gains, ticks, profile=None):
+def run_baseline(gains, ticks, profile=None, ride=None):
+    config = (ride or (None, None))[0]
     work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
     root = os.path.join(work, "sys")
-    _tree, world = _rig.make_world(root, gains.hardware)
+    _tree, world = _rig.make_world(root, gains.hardware, config=config)
     clock = _rig.TimedClock(world, *_profile_hooks(profile))
     base = _rig.Baseline(root, gains, clock, os.path.join(work, "baseline.csv"))
     try:
@@ -167,6 +202,7 @@ def run_baseline(gains, ticks, profile=None):
         sys.setprofile(None)
     world.close()
     return {"ticks": ticks, "cpu_s": sum(clock.tick_cpu_s), "n": len(clock.tick_cpu_s),
+            "per_tick": clock.tick_cpu_s,
             "ride_cpu_s": cpu - clock.world_cpu_s, "floats_per_row": base.floats_per_row}
 
 
@@ -228,39 +264,36 @@ def clock_overhead_us(n=20000):
     return statistics.median(clock.tick_cpu_s) * 1e6 if clock.tick_cpu_s else 0.0
 
 
-def sendto_cost_us(payload_bytes, n=2000, every=100):
-    """CPU (process time) of one non-blocking ``sendto`` of ``payload_bytes`` to a loopback socket,
-    as the stream sends them: the kernel's send path and, on loopback, the delivery into the
-    receiver's buffer. The receiver is drained between timed stretches of ``every`` sends (its
-    reading is the PC's work, untimed)."""
+def sendto_cost_us(payload_bytes, receiver, n=2000, every=100):
+    """CPU (process time) of one non-blocking ``sendto`` of ``payload_bytes`` to ``receiver``
+    (:mod:`_netsink`), as the stream sends them: the kernel's send path and, on loopback, the
+    delivery into the receiver's buffer. The receiver is drained between timed stretches of
+    ``every`` sends (its reading is the PC's work, untimed). Returns (mean, smallest stretch's mean)."""
     import socket
-    recv = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
     send = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+    host, port = receiver.address.rsplit(":", 1)
+    dest = (host, int(port))
     try:
-        recv.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
-        recv.bind(("127.0.0.1", 0))
-        recv.setblocking(False)
         send.setblocking(False)
-        dest = recv.getsockname()
         data = b"x" * payload_bytes
-        spent, sent = 0.0, 0
+        spent, sent, best = 0.0, 0, None
         for _ in range(n // every):
             start = time.process_time()
+            ok = 0
             for _ in range(every):
                 try:
                     send.sendto(data, dest)
-                    sent += 1
+                    ok += 1
                 except OSError:
                     pass
-            spent += time.process_time() - start
-            try:
-                while True:
-                    recv.recv(65536)
-            except BlockingIOError:
-                pass
-        return spent / max(sent, 1) * 1e6
+            stretch = time.process_time() - start
+            spent += stretch
+            sent += ok
+            if ok:
+                best = stretch / ok if best is None else min(best, stretch / ok)
+            receiver.drain()
+        return spent / max(sent, 1) * 1e6, (best or 0.0) * 1e6
     finally:
-        recv.close()
         send.close()
 
 
@@ -276,47 +309,132 @@ def row_cost(sample_row, n=20000):
     return {"onboard_row_us": t_int * 1e6, "baseline_row_us": t_csv * 1e6}
 
 
+def phase_mean(per_tick, phases, phase=None):
+    """Mean CPU of the ticks of ``phase`` (None: every tick): a mean, so that a periodic cost
+    (the datagram every 12 ticks, the file's flush every 100) counts in full."""
+    xs = [c for c, p in zip(per_tick, phases) if phase is None or p == phase] if phases else list(per_tick)
+    return sum(xs) / len(xs) if xs else float("nan")
+
+
+def envelope(rides):
+    """Each tick's smallest CPU over ``rides`` of one kind, and whether every ride had the same phases.
+
+    The rides are deterministic (one seed, one simulated bike): tick i does the same work in each,
+    its datagram or its flush included, so the smallest of its figures drops what the machine's
+    load adds (another process's turn, its caches) and keeps what the tick costs. The mean of the
+    envelope over a phase is then the figure; unlike a median over ticks it hides no periodic cost."""
+    n = min(len(r["per_tick"]) for r in rides)
+    same = all(r.get("phases", [])[:n] == rides[0].get("phases", [])[:n] for r in rides)
+    per_tick = [min(r["per_tick"][i] for r in rides) for i in range(n)]
+    return per_tick, rides[0].get("phases", [])[:n], same
+
+
+def paired(a, b, phase):
+    """``b - a`` per repeat (rides of the same repeat, back to back): mean and twice its standard error,
+    in seconds per tick."""
+    d = [phase_mean(y["per_tick"], y["phases"], phase) - phase_mean(x["per_tick"], x["phases"], phase)
+         for x, y in zip(a, b)]
+    if len(d) < 2:
+        return (d[0] if d else float("nan")), float("nan"), d
+    return statistics.mean(d), 2 * statistics.stdev(d) / len(d) ** 0.5, d
+
+
+def ride_settings(run_s):
+    """(world config, time limit) of a ride: the default (an obstacle at 3 m ends the run after ~5.3 s),
+    or with ``run_s`` nothing ahead and the gains' time limit replaced, for more run-phase ticks."""
+    if not run_s:
+        return None, "gains"
+    from ev3bike.sim import WorldConfig
+    return WorldConfig(obstacle_m=None), float(run_s)
+
+
+#: The rides of a ``--telemetry`` run, in the order of the first repeat (later repeats rotate it).
+TELEMETRY_KINDS = ("off", "loopback", "python", "watcher", "tun", "baseline")
+LABELS = {"off": "telemetry off",
+          "loopback": "streaming, loopback receiver read between ticks",
+          "python": "streaming, sendto a C no-op (the Python side)",
+          "watcher": "streaming, a watcher process (loopback)",
+          "tun": "streaming, TUN device, private netns",
+          "baseline": "plain baseline"}
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=7)
     parser.add_argument("--json", metavar="PATH", help="also write the figures to this file")
     parser.add_argument("--telemetry", action="store_true",
-                        help="also ride with telemetry streaming every row to a loopback watcher (in its own "
-                             "process), interleaved with the others")
+                        help="also ride with telemetry streaming every row, interleaved with the others: to a "
+                             "loopback socket this process reads between ticks, to a watcher process, and with "
+                             "the sendto a no-op")
+    parser.add_argument("--netns", action="store_true",
+                        help="with --telemetry: run in a private network namespace (root, unshare -n) and also "
+                             "stream to a TUN device there: the send path without loopback's receive path")
+    parser.add_argument("--run-s", type=float, default=None, metavar="S",
+                        help="nothing ahead and a time limit of S seconds (default: the gains' limit and the "
+                             "obstacle at 3 m, 532 run-phase ticks): more run-phase ticks per ride")
     args = parser.parse_args(argv)
+    if args.netns:
+        if not args.telemetry:
+            parser.error("--netns goes with --telemetry")
+        import _netsink
+        status = _netsink.reexec_in_netns([os.path.abspath(__file__)] + list(sys.argv[1:] if argv is None else argv))
+        if status is not None:
+            return status
     gains = _rig.load_gains()
-    sink = _rig.TelemetrySink() if args.telemetry else None
-    run_onboard(gains)              # warm-up: imports, caches
-    if sink:
-        run_onboard(gains, telemetry=sink.address)
-    on, base, on_run, starts, on_tm, on_tm_run, on_py = [], [], [], [], [], [], []
-    ticks = None
-    for _ in range(args.repeat):
-        r = run_onboard(gains)
-        ticks = r["ticks"]
-        on.append(r["cpu_s"] / r["n"])
-        on_run.append(r["by_phase"]["run"][0])
-        if sink:
-            t = run_onboard(gains, telemetry=sink.address)
-            on_tm.append(t["cpu_s"] / t["n"])
-            on_tm_run.append(t["by_phase"]["run"][0])
-            p = run_onboard(gains, telemetry=sink.address, no_send=True)
-            on_py.append(p["cpu_s"] / p["n"])
-        b = run_baseline(gains, ticks)
-        base.append(b["cpu_s"] / b["n"])
+    ride = ride_settings(args.run_s)
+    receivers = {}
+    sink = None
+    if args.telemetry:
+        import _netsink
+        receivers["loopback"] = _netsink.LoopbackReceiver()
+        if args.netns:
+            receivers["tun"] = _netsink.TunReceiver()
+        sink = _rig.TelemetrySink()
+    kinds = [k for k in TELEMETRY_KINDS if k in ("off", "baseline") or k in receivers
+             or (args.telemetry and k in ("python", "watcher"))]
+
+    ticks = [None]
+
+    def one(kind, profile=None):
+        if kind == "baseline":
+            return run_baseline(gains, ticks[0], profile, ride=ride)
+        if kind == "off":
+            r = run_onboard(gains, profile, ride=ride)
+            ticks[0] = r["ticks"]
+            return r
+        if kind == "watcher":
+            return run_onboard(gains, profile, telemetry=sink.address, ride=ride)
+        if kind == "python":
+            return run_onboard(gains, profile, telemetry=receivers["loopback"].address, no_send=True, ride=ride)
+        rx = receivers[kind]
+        return run_onboard(gains, profile, telemetry=rx.address, between=rx.drain, ride=ride)
+
+    for kind in kinds:              # warm-up: imports, caches
+        one(kind)
+    rides = dict((k, []) for k in kinds)
+    starts = []
+    for rep in range(args.repeat):
+        # rotated, so that no kind always follows the same one (the baseline rides as many ticks as the off rides)
+        order = kinds[rep % len(kinds):] + kinds[:rep % len(kinds)]
+        for kind in order:
+            rides[kind].append(one(kind))
         starts.append(start_cpu_s())
+    on = [r["cpu_s"] / r["n"] for r in rides["off"]]
+    on_run = [r["by_phase"]["run"][0] for r in rides["off"]]
+    base = [r["cpu_s"] / r["n"] for r in rides["baseline"]]
+    r = rides["off"][-1]
     on_us = statistics.median(on) * 1e6
     on_run_us = statistics.median(on_run) * 1e6
     base_us = statistics.median(base) * 1e6
     overhead_us = clock_overhead_us()
     prof_on = CallCounter()
-    r_on = run_onboard(gains, prof_on)
+    r_on = run_onboard(gains, prof_on, ride=ride)
     prof_base = CallCounter()
-    r_base = run_baseline(gains, r_on["ticks"], prof_base)
+    r_base = run_baseline(gains, r_on["ticks"], prof_base, ride=ride)
     rows = row_cost(r_on["sample_row"])
     extra_py, extra_c = counting_overhead()
     figures = {
-        "ticks": ticks, "repeat": args.repeat, "python": sys.version.split()[0],
+        "ticks": ticks[0], "repeat": args.repeat, "python": sys.version.split()[0], "run_s": args.run_s,
         "onboard_cpu_us_per_tick": on_us, "baseline_cpu_us_per_tick": base_us,
         "onboard_over_baseline": on_us / base_us,
         "onboard_run_phase_cpu_us_per_tick": on_run_us, "onboard_run_phase_over_baseline": on_run_us / base_us,
@@ -333,50 +451,133 @@ def main(argv=None):
         "baseline_floats_per_log_row": r_base["floats_per_row"],
     }
     figures.update(rows)
-    if sink:
-        tm_us = statistics.median(on_tm) * 1e6
-        tm_run_us = statistics.median(on_tm_run) * 1e6
-        prof_tm = CallCounter()
-        r_tm = run_onboard(gains, prof_tm, telemetry=sink.address)
+    # The envelope (each tick's smallest CPU over the repeats), per kind: whole ride and run phase.
+    env = {}
+    for kind in kinds:
+        per_tick, phases, same = envelope(rides[kind])
+        env[kind] = {"whole_us": phase_mean(per_tick, phases) * 1e6,
+                     "run_us": phase_mean(per_tick, phases, "run") * 1e6 if kind != "baseline" else None,
+                     "same_phases": same}
+    base_env = env["baseline"]["whole_us"]
+    for kind in kinds:
+        e = env[kind]
+        e["whole_over_baseline"] = e["whole_us"] / base_env
+        if e["run_us"] is not None:
+            e["run_over_baseline"] = e["run_us"] / base_env
+    figures["envelope"] = env
+    # Where a stream's cost falls: the ticks that send a datagram (the same in every ride; the
+    # receivers see which) against the others, each kind's envelope against the off rides'.
+    sending = None
+    for kind in ("tun", "loopback"):
+        if kind in rides:
+            sets = [tuple(x["sending_ticks"]) for x in rides[kind]]
+            sending = set(sets[0]) if len(set(sets)) == 1 else None
+            figures["sending_ticks_same_in_every_ride"] = sending is not None
+            break
+    if sending:
+        off_env, phases, _same = envelope(rides["off"])
+        run = [i for i in range(len(off_env)) if phases[i] == "run"]
+        split = {"ticks_sending": len([i for i in run if i in sending]), "ticks_other": len([i for i in run if i not in sending])}
+        for kind in kinds:
+            if kind in ("off", "baseline"):
+                continue
+            e = envelope(rides[kind])[0]
+            n = min(len(e), len(off_env))
+            s_ix = [i for i in run if i in sending and i < n]
+            o_ix = [i for i in run if i not in sending and i < n]
+            split[kind] = {"sending_us": (sum(e[i] for i in s_ix) - sum(off_env[i] for i in s_ix)) / len(s_ix) * 1e6,
+                           "other_us": (sum(e[i] for i in o_ix) - sum(off_env[i] for i in o_ix)) / len(o_ix) * 1e6}
+        figures["run_phase_split_against_off_us"] = split
+    if args.telemetry:
+        tm = rides["loopback"]
         figures.update({
-            "telemetry_cpu_us_per_tick": tm_us, "telemetry_over_baseline": tm_us / base_us,
-            "telemetry_run_phase_cpu_us_per_tick": tm_run_us, "telemetry_run_phase_over_baseline": tm_run_us / base_us,
-            "telemetry_cpu_us_all": [x * 1e6 for x in on_tm],
-            "telemetry_no_send_cpu_us_per_tick": statistics.median(on_py) * 1e6,
-            "telemetry_no_send_cpu_us_all": [x * 1e6 for x in on_py],
-            "telemetry_py_calls_per_tick": prof_tm.calls / float(r_tm["ticks"]),
-            "telemetry_c_calls_per_tick": prof_tm.c_calls / float(r_tm["ticks"]),
-            "telemetry_datagrams_received": sink.close()})
+            "telemetry_cpu_us_per_tick": statistics.median(x["cpu_s"] / x["n"] for x in tm) * 1e6,
+            "telemetry_run_phase_cpu_us_per_tick": statistics.median(x["by_phase"]["run"][0] for x in tm) * 1e6,
+            "telemetry_cpu_us_all": [x["cpu_s"] / x["n"] * 1e6 for x in tm],
+            "telemetry_receiver": "loopback socket read between ticks (in the untimed world step)",
+            "telemetry_no_send_cpu_us_per_tick": statistics.median(x["cpu_s"] / x["n"] for x in rides["python"]) * 1e6,
+            "telemetry_no_send_cpu_us_all": [x["cpu_s"] / x["n"] * 1e6 for x in rides["python"]],
+        })
+        figures["telemetry_over_baseline"] = figures["telemetry_cpu_us_per_tick"] / base_us
+        figures["telemetry_run_phase_over_baseline"] = figures["telemetry_run_phase_cpu_us_per_tick"] / base_us
+        figures["by_kind_median_us"] = dict(
+            (k, {"whole": statistics.median(x["cpu_s"] / x["n"] for x in rides[k]) * 1e6,
+                 "run": statistics.median(x["by_phase"]["run"][0] for x in rides[k]) * 1e6 if k != "baseline" else None})
+            for k in kinds)
+        figures["paired_against_off_us"] = {}
+        for k in kinds:
+            if k in ("off", "baseline"):
+                continue
+            whole = paired(rides["off"], rides[k], None)
+            run = paired(rides["off"], rides[k], "run")
+            figures["paired_against_off_us"][k] = {
+                "whole": [whole[0] * 1e6, whole[1] * 1e6], "run": [run[0] * 1e6, run[1] * 1e6],
+                "run_each": [x * 1e6 for x in run[2]]}
+        figures["datagrams_sent_per_ride"] = dict((k, rides[k][-1]["sent"]) for k in kinds if k not in ("off", "baseline"))
+        prof_tm = CallCounter()
+        r_tm = run_onboard(gains, prof_tm, telemetry=receivers["loopback"].address,
+                           between=receivers["loopback"].drain, ride=ride)
+        figures["telemetry_py_calls_per_tick"] = prof_tm.calls / float(r_tm["ticks"])
+        figures["telemetry_c_calls_per_tick"] = prof_tm.c_calls / float(r_tm["ticks"])
+        figures["telemetry_datagrams_received"] = dict((k, rx.received) for k, rx in receivers.items())
+        figures["telemetry_datagrams_received"]["watcher"] = sink.close()
         # one datagram: its first line (~45 bytes) and ROWS_PER_PACKET rows of the ride's mean length
         from ev3bike.onboard.telemetry import ROWS_PER_PACKET
         size = int(round(45 + ROWS_PER_PACKET * r_on["row_bytes_mean"]))
-        figures["telemetry_sendto_us"] = sendto_cost_us(size)
         figures["telemetry_sendto_bytes"] = size
-        figures["telemetry_sendto_us_per_tick"] = figures["telemetry_sendto_us"] / ROWS_PER_PACKET
-    print("ticks per ride: %d (onboard: calibrate -> run -> stop, %s); %d interleaved rides each"
-          % (ticks, r_on["reason"], args.repeat))
+        figures["telemetry_sendto_us"] = {}
+        for k, rx in sorted(receivers.items()):
+            mean_us, best_us = sendto_cost_us(size, rx)
+            figures["telemetry_sendto_us"][k] = {"mean": mean_us, "smallest_stretch": best_us,
+                                                 "mean_per_tick": mean_us / ROWS_PER_PACKET}
+        for rx in receivers.values():
+            rx.close()
+    phases_last = ", ".join("%s %.1f us x %d" % (k, v[0] * 1e6, v[1]) for k, v in sorted(r["by_phase"].items()))
+    print("ticks per ride: %d (onboard: calibrate -> run -> stop, %s; %s); %d interleaved rides each"
+          % (ticks[0], r_on["reason"], phases_last.replace(" us x", " us x"), args.repeat))
     print("CPU per tick, median   onboard %7.1f us   baseline %7.1f us   ratio %.3f (1/%.1f)"
           % (on_us, base_us, on_us / base_us, base_us / on_us))
     print("  run-phase ticks only onboard %7.1f us                        ratio %.3f (1/%.1f)"
           % (on_run_us, on_run_us / base_us, base_us / on_run_us))
-    print("  by phase (last ride): " + ", ".join("%s %.1f us x %d" % (k, v[0] * 1e6, v[1])
-                                                 for k, v in sorted(r["by_phase"].items())))
     print("  the measuring clock itself costs %.1f us per tick (in both figures)" % overhead_us)
-    if sink:
-        print("  with telemetry on    onboard %7.1f us                        ratio %.3f (1/%.1f); run phase "
-              "%.1f us, 1/%.1f; %+.1f us per tick against off"
-              % (figures["telemetry_cpu_us_per_tick"], figures["telemetry_over_baseline"],
-                 1 / figures["telemetry_over_baseline"], figures["telemetry_run_phase_cpu_us_per_tick"],
-                 1 / figures["telemetry_run_phase_over_baseline"], figures["telemetry_cpu_us_per_tick"] - on_us))
-        print("  telemetry without the sendto itself  %7.1f us: %+.1f us per tick against off (the Python side)"
-              % (figures["telemetry_no_send_cpu_us_per_tick"], figures["telemetry_no_send_cpu_us_per_tick"] - on_us))
-        print("  one sendto of a %d-byte datagram to a drained loopback socket: %.1f us of this process's CPU; "
-              "/%d rows = %.2f us per tick" % (figures["telemetry_sendto_bytes"], figures["telemetry_sendto_us"],
-                                              ROWS_PER_PACKET, figures["telemetry_sendto_us_per_tick"]))
-        print("  telemetry: Python calls per tick %.2f, C calls %.2f (off: %.2f, %.2f); %d datagrams received"
+    print("CPU per tick, envelope (each tick's smallest over the %d rides, then the mean over the ticks):"
+          % args.repeat)
+    print("  %-50s %9s %9s  %s" % ("", "whole", "run", "(ratio to the baseline's envelope)"))
+    for kind in kinds:
+        e = env[kind]
+        run = ("%6.1f us" % e["run_us"]) if e["run_us"] is not None else ""
+        ratio = "1/%.2f" % (1 / e["whole_over_baseline"])
+        if e.get("run_over_baseline"):
+            ratio += ", run 1/%.2f" % (1 / e["run_over_baseline"])
+        print("  %-50s %6.1f us %9s  %s%s" % (LABELS[kind], e["whole_us"], run, ratio,
+                                              "" if e["same_phases"] else "  (rides' phases differ!)"))
+    if args.telemetry:
+        print("against telemetry off, paired (the rides of a repeat back to back; mean +- 2 standard errors "
+              "over %d pairs):" % args.repeat)
+        for k, v in figures["paired_against_off_us"].items():
+            print("  %-50s whole %+5.2f +- %.2f us, run %+5.2f +- %.2f us; envelope run %+5.2f us"
+                  % (LABELS[k], v["whole"][0], v["whole"][1], v["run"][0], v["run"][1],
+                     env[k]["run_us"] - env["off"]["run_us"]))
+        split = figures.get("run_phase_split_against_off_us")
+        if split:
+            print("  where it falls, run phase (envelope against off's): the %d ticks that send a datagram, "
+                  "the %d others" % (split["ticks_sending"], split["ticks_other"]))
+            for k in kinds:
+                if k in split:
+                    print("    %-48s %+6.1f us per sending tick, %+5.2f us per other tick"
+                          % (LABELS[k], split[k]["sending_us"], split[k]["other_us"]))
+        print("  median of ride means: " + ", ".join(
+            "%s %.1f / run %.1f us" % (k, v["whole"], v["run"]) for k, v in figures["by_kind_median_us"].items()
+            if v["run"] is not None))
+        for k, v in sorted(figures["telemetry_sendto_us"].items()):
+            print("  one sendto of a %d-byte datagram, %s: %.1f us mean (%.1f in the quickest stretch of 100); "
+                  "/%d rows = %.2f us per tick" % (size, k, v["mean"], v["smallest_stretch"], ROWS_PER_PACKET,
+                                                  v["mean_per_tick"]))
+        print("  telemetry: Python calls per tick %.2f, C calls %.2f (off: %.2f, %.2f); datagrams per ride %s, "
+              "received in all %s"
               % (figures["telemetry_py_calls_per_tick"], figures["telemetry_c_calls_per_tick"],
                  figures["onboard_py_calls_per_tick"], figures["onboard_c_calls_per_tick"],
-                 figures["telemetry_datagrams_received"]))
+                 figures["datagrams_sent_per_ride"], figures["telemetry_datagrams_received"]))
     print("Python calls per tick  onboard %7.1f       baseline %7.1f"
           % (figures["onboard_py_calls_per_tick"], figures["baseline_py_calls_per_tick"]))
     print("C calls per tick       onboard %7.1f       baseline %7.1f"
