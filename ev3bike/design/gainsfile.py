@@ -159,7 +159,7 @@ def render_gains(schedule, command=None, forced=False, date=None):
     w(_matrix_block(s.Qn, 4))
     w(_line("  Rn:", _comment("provenance.Rn")))
     w(_matrix_block(s.Rn, 4))
-    if s.kind != "lqr":
+    if s.latency_s or s.duty_change_weight:     # beyond the thesis's design (what makes its kind not lqr)
         w(_line("  latency_s: %s" % yaml_float(s.latency_s),
                 _comment("provenance.latency_s")))
         w(_line("  duty_change_weight: %s" % yaml_float(s.duty_change_weight),
@@ -191,14 +191,8 @@ def render_gains(schedule, command=None, forced=False, date=None):
         w("    Ad:\n")
         w(_matrix_block(d.Ad, 6))
         w("    Bd: %s\n" % _vector(d.Bd))
-        if s.kind == "lqr_delay":
-            if len(d.K_u) == 1:
-                w("    K_u: %s\n" % yaml_float(d.K_u[0]))
-                w("    Bd_prev: %s\n" % _vector(d.Bd_prev))
-            else:   # a delay of a tick or more: one gain and one column per past duty, u[k-1] first
-                w("    K_u: %s\n" % _vector(d.K_u))
-                w("    Bd_prev:\n")
-                w(_matrix_block(np.asarray(d.Bd_prev).T, 6))
+        for row in law:            # the law's own keys, each in the form its type in the table reads
+            w(_law_key(schema.name(row), row[schema.TYPE], getattr(d, schema.name(row))))
         w("    L:\n")
         w(_matrix_block(d.L, 6))
         w("    closed_loop_max_abs_eig: %s\n" % yaml_float(d.closed_loop_max_abs_eig))
@@ -214,13 +208,31 @@ def render_gains(schedule, command=None, forced=False, date=None):
     return "".join(out)
 
 
+def _law_key(name, kind, value):
+    """A law's entry key (a ``schedule[].NAME`` row of the table), written as its type reads it:
+    ``history``, one gain per past duty (a number for one); ``history_columns``, one 4-column per
+    past duty, u[k-1] first (4 numbers for one, else a row of 4 per duty); ``num``/``number``."""
+    value = np.asarray(value, dtype=float)
+    if kind in ("num", "number"):
+        return "    %s: %s\n" % (name, yaml_float(value))
+    if kind == "history":
+        return "    %s: %s\n" % (name, yaml_float(value.ravel()[0]) if value.size == 1 else _vector(value))
+    if kind == "history_columns":
+        if value.size == 4:
+            return "    %s: %s\n" % (name, _vector(value))
+        return "    %s:\n" % name + _matrix_block(value.reshape(4, -1).T, 6)     # 4 x h -> h rows of 4
+    raise ValueError("the gains writer has no form for the table type %r (schedule[].%s)" % (kind, name))
+
+
 def design_model_digest(schedule):
-    """``provenance.model_sha256`` of the numbers this writer writes (ev3bike.onboard.gains.model_digest)."""
+    """``provenance.model_sha256`` of the numbers this writer writes (ev3bike.onboard.gains.model_digest):
+    the model's keys the file has, by the law's rows of the table (``Bd_prev`` for a law with past duties)."""
     from ev3bike.onboard.gains import model_digest
-    lqr_delay = schedule.settings.kind == "lqr_delay"
+    written = set(schema.name(r) for r in schema.rows("schedule[]", schedule.settings.kind))
     entries = [dict(speed_mps=d.speed_mps, Ad=d.Ad.tolist(), Bd=d.Bd.ravel().tolist(),
                     # as written: one 4-column per past duty, u[k-1] first
-                    Bd_prev=np.asarray(d.Bd_prev).T.ravel().tolist() if lqr_delay else None) for d in schedule.designs]
+                    Bd_prev=np.asarray(d.Bd_prev).T.ravel().tolist() if "Bd_prev" in written else None)
+               for d in schedule.designs]
     return model_digest(schedule.designs[0].C.tolist(), entries)
 
 

@@ -99,17 +99,11 @@ def law_duties(log, gains):
     :class:`ev3bike.onboard.controller.SteerController` keeps it in ``u_model``. ``u_ppm`` is
     truncated to 1 ppm, so a command within 1e-4 of a rounding edge may round the other way.
     """
-    if not _compensated(gains):
+    from ev3bike.onboard.controller import compensates, duty_pct
+    if not compensates(gains.controller):
         return log.u
-    v = 100.0 * log.u_cmd
-    pct = np.where(v >= 0.0, np.floor(v + 0.5), -np.floor(0.5 - v))
+    pct = np.array([duty_pct(u) for u in log.u_cmd.tolist()], dtype=float)    # the brick's rounding
     return np.where(log["steer_cut"] != 0, 0.0, pct) * 0.01
-
-
-def _compensated(gains):
-    """Whether the gains file switches a compensation on (SteerController's ``compensated``)."""
-    comp = gains.controller or {}
-    return bool(comp.get("deadzone") or comp.get("friction_duty"))
 
 
 def past_duties(gains):

@@ -10,12 +10,22 @@ compensations (dead zone, friction) added after the law.
 Python 3.5, standard library only.
 """
 from ev3bike.onboard.laws import law_of, paths
-from ev3bike.onboard.schedule import at_speed
 
 
-def gain_at(schedule, speed_mps):
-    """The 4-element gain ``K`` interpolated at ``speed_mps`` (clamped at the ends)."""
-    return list(at_speed(schedule, speed_mps, ("K",))[0])
+def duty_pct(u):
+    """``round(100 u)``, half away from zero: the int duty the motor gets for the duty fraction ``u``.
+
+    The laws' ``command`` and the compensation inline this (one call fewer per tick; a test checks
+    that they agree with it); code off the tick, the lab's, calls it.
+    """
+    v = 100.0 * u
+    return int(v + 0.5) if v >= 0.0 else -int(0.5 - v)
+
+
+def compensates(section):
+    """Whether the gains file's ``controller`` section switches a compensation on (dead zone, friction)."""
+    comp = section or {}
+    return bool(comp.get("deadzone") or comp.get("friction_duty"))
 
 
 class SteerController(object):
@@ -40,7 +50,7 @@ class SteerController(object):
         comp = compensation or {}
         self.deadzone = comp.get("deadzone", 0.0)
         self.friction_duty = comp.get("friction_duty", 0.0)
-        self.compensated = bool(self.deadzone or self.friction_duty)
+        self.compensated = compensates(comp)
         self.u_model = 0.0
         if self.compensated:
             self._law_command = self.command

@@ -26,12 +26,6 @@ only when the speed changes.
 Python 3.5, standard library only.
 """
 from ev3bike.onboard.laws import law_of, paths
-from ev3bike.onboard.schedule import at_speed
-
-
-def matrices_at(schedule, speed_mps):
-    """``(Ad, Bd, L)`` interpolated at ``speed_mps`` from the schedule entries."""
-    return at_speed(schedule, speed_mps, ("Ad", "Bd", "L"))
 
 
 def predictor_matrix(Ad, L, C):

@@ -184,16 +184,13 @@ def _check_model(provenance, output_matrix, schedule, source):
 
 def parse_gains(data, source=None):
     """Validate the already-parsed YAML document ``data``; return :class:`Gains`."""
-    if not isinstance(data, dict):
-        raise ConfigError("(top level)", "expected a mapping of keys, got %s" % type(data).__name__, source)
+    schema.a_mapping(data, "", source)
     required, optional, _ = schema.plan("")
     schema.mapping(data, "", source, required, optional)
     # the law first: a kind this brick does not know is refused before anything else is read
     controller = _controller(data.get("controller"), source)
     schema.value(schema.ROW["format"], data["format"], "format", source)
-    provenance = data["provenance"]
-    if not isinstance(provenance, dict):
-        raise ConfigError("provenance", "expected a mapping", source)
+    provenance = schema.a_mapping(data["provenance"], "provenance", source)
     forced = provenance.get("forced", False)
     schema.value(schema.ROW["provenance.forced"], forced, "provenance.forced", source)
     if provenance.get("model_sha256") is not None:      # null: as absent (a warning, _check_model)

@@ -4,7 +4,8 @@
 writer (``ev3bike.design.gainsfile``) takes its defaults and comments from it, the
 loader (:mod:`ev3bike.onboard.gains`) its shapes, ranges and which keys are required,
 and a test checks docs/gains.md against every row. The parameters loader
-(``ev3bike.physics.params``) shares the checks (:func:`number`, :func:`vector`, :func:`join`).
+(``ev3bike.physics.params``) shares the checks and their wording (:func:`number` and its ranges,
+:func:`vector`, :func:`matrix`, :func:`a_mapping`, :func:`no_unknown`, :func:`missing`, :func:`file_format`).
 
 A row is a plain tuple (a constant of the module, nothing built at import), its columns
 named by the indices :data:`PATH` .. :data:`COMMENT`:
@@ -265,17 +266,33 @@ def integer(value, key, source, low, high):
     return value
 
 
+def a_mapping(value, key, source):
+    """``value`` if it is a mapping (``key`` ``""``: the file's top level)."""
+    if not isinstance(value, dict):
+        raise ConfigError(key or "(top level)", "expected a mapping, got %s" % (
+            "nothing" if value is None else type(value).__name__), source)
+    return value
+
+
+def no_unknown(value, key, source, known):
+    """Refuse the first name of the mapping ``value`` that is not in ``known`` (listed in the message)."""
+    for key_name in value:
+        if key_name not in known:
+            raise ConfigError(join(key, key_name), "unknown key (expected one of: %s)" % ", ".join(known), source)
+
+
+def missing(key, source):
+    """The error for a required key that is not there."""
+    return ConfigError(key, "missing", source)
+
+
 def mapping(value, key, source, required, optional=()):
     """``value`` if it is a mapping with every ``required`` name and no name beyond ``optional``."""
-    if not isinstance(value, dict):
-        raise ConfigError(key, "expected a mapping, got %s" % type(value).__name__, source)
-    for key_name in value:
-        if key_name not in required and key_name not in optional:
-            raise ConfigError(join(key, key_name), "unknown key (expected one of: %s)" % ", ".join(
-                tuple(required) + tuple(optional)), source)
+    a_mapping(value, key, source)
+    no_unknown(value, key, source, tuple(required) + tuple(optional))
     for key_name in required:
         if key_name not in value:
-            raise ConfigError(join(key, key_name), "missing", source)
+            raise missing(join(key, key_name), source)
     return value
 
 
@@ -360,9 +377,10 @@ def string(value, key, source):
     return value
 
 
-def file_format(value, key, source):
-    if value != FORMAT:
-        raise ConfigError(key, "expected %r, got %r" % (FORMAT, value), source)
+def file_format(value, key, source, expected=FORMAT):
+    """``value`` if it is the format ``expected`` (this file's, or another file's: ``ev3bike-params/1``)."""
+    if value != expected:
+        raise ConfigError(key, "expected %r, got %r" % (expected, value), source)
     return value
 
 

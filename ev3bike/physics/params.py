@@ -9,7 +9,8 @@ and the design weights. Two sets ship with the package and serve as templates:
 ``ev3bike/physics/data/*.yaml`` documents every key.
 
 Every key is checked; a problem raises :class:`ev3bike.errors.ConfigError`
-naming the key path (``bodies.rear_frame.mass: must be > 0``).
+naming the key path (``bodies.rear_frame.mass: -0.1 is out of range (0, 1e+06]``), worded as
+the gains file's loader words it (the checks of :mod:`ev3bike.onboard.schema`).
 """
 import hashlib
 import math
@@ -20,7 +21,8 @@ from typing import Optional, Tuple
 import numpy as np
 
 from ev3bike.errors import ConfigError
-from ev3bike.onboard.schema import join, number, vector   # the gains loader's checks, the same messages
+from ev3bike.onboard.schema import (MATRIX_LIMIT, a_mapping, file_format, join, matrix, missing, no_unknown, number,
+                                    vector)   # the gains loader's checks: one wording for both files
 from . import inertia as _inertia
 from .bodies import BODY_NAMES, Block, Body, inertia_from_blocks
 
@@ -121,74 +123,58 @@ class BikeParams:
 
 
 # --------------------------------------------------------------------------
-# checking helpers: each names the key path in its error
+# checking helpers: the gains loader's (ev3bike.onboard.schema), so both files word a fault alike
 
 
 class _Section:
-    """A mapping being read: remembers its path and refuses unknown keys at the end."""
+    """A mapping being read key by key: remembers its path and every name asked for, and at the end
+    refuses any other key, naming the ones it knows (:func:`ev3bike.onboard.schema.no_unknown`)."""
 
     def __init__(self, data, path, source):
-        if not isinstance(data, dict):
-            raise ConfigError(path or "(top level)", "expected a mapping, got %s" % _kind(data), source)
-        self.data, self.path, self.source, self.used = data, path, source, set()
+        self.data, self.path, self.source = a_mapping(data, path, source), path, source
+        self.known = []
 
     def key(self, name):
         return join(self.path, name)
 
     def has(self, name):
+        if name not in self.known:
+            self.known.append(name)
         return name in self.data
 
     def raw(self, name, default=None, required=True):
-        if name not in self.data:
+        if not self.has(name):
             if required:
-                raise ConfigError(self.key(name), "missing", self.source)
+                raise missing(self.key(name), self.source)
             return default
-        self.used.add(name)
         return self.data[name]
 
-    def number(self, name, default=None, required=True, positive=False, nonnegative=False, lower=None, upper=None):
+    def number(self, name, default=None, required=True, **checks):
         value = self.raw(name, default, required)
         if value is None and not required:
             return default          # "key:" with nothing after it is the key left out
-        return _number(value, self.key(name), self.source, positive, nonnegative, lower, upper)
+        return _number(value, self.key(name), self.source, **checks)
 
     def section(self, name, required=True):
         value = self.raw(name, None, required)
-        if value is None:
-            if required:        # the key is there with nothing after it
-                raise ConfigError(self.key(name), "expected a section (a mapping), got nothing", self.source)
+        if value is None and not required:
             return None
-        return _Section(value, self.key(name), self.source)
+        return _Section(value, self.key(name), self.source)     # "key:" with nothing: not a mapping
 
     def done(self):
-        unknown = sorted(set(self.data) - self.used)
-        if unknown:
-            raise ConfigError(self.key(str(unknown[0])), "unknown key", self.source)
+        no_unknown(self.data, self.path, self.source, self.known)
 
 
-def _kind(value):
-    return type(value).__name__ if value is not None else "nothing"
-
-
-#: The largest magnitude any parameter may have (SI units: 1000 km, 1000 t, ...).
-MAGNITUDE_LIMIT = 1e6
+#: The largest magnitude any parameter may have (SI units: 1000 km, 1000 t, ...): no quantity of a
+#: bike is this large, and the matrices would overflow or be singular (the gains file's limit too).
+MAGNITUDE_LIMIT = MATRIX_LIMIT
 
 
 def _number(value, key, source, positive=False, nonnegative=False, lower=None, upper=None):
-    value = number(value, key, source)   # a finite number; the ranges below are this file's
-    if abs(value) > MAGNITUDE_LIMIT:
-        # No quantity of a bike in SI units is this large; the matrices would overflow or be singular.
-        raise ConfigError(key, "%r is too large for a bike (|value| <= %g in SI units)" % (value, MAGNITUDE_LIMIT),
-                          source)
-    if positive and value <= 0:
-        raise ConfigError(key, "must be > 0, got %r" % value, source)
-    if nonnegative and value < 0:
-        raise ConfigError(key, "must be >= 0, got %r" % value, source)
-    if lower is not None and value < lower:
-        raise ConfigError(key, "must be >= %r, got %r" % (lower, value), source)
-    if upper is not None and value > upper:
-        raise ConfigError(key, "must be <= %r, got %r" % (upper, value), source)
-    return value
+    """A finite number within the file's range: ``(0, LIMIT]`` positive, ``[0, LIMIT]`` nonnegative,
+    else ``[lower, upper]`` (each end +-:data:`MAGNITUDE_LIMIT` when not given)."""
+    low = 0.0 if positive or nonnegative else (-MAGNITUDE_LIMIT if lower is None else lower)
+    return number(value, key, source, low, MAGNITUDE_LIMIT if upper is None else upper, low_open=positive)
 
 
 def _vector(value, key, source, length, **checks):
@@ -196,9 +182,9 @@ def _vector(value, key, source, length, **checks):
 
 
 def _matrix(value, key, source, rows, cols):
-    if not isinstance(value, (list, tuple)) or len(value) != rows:
-        raise ConfigError(key, "expected a %dx%d matrix (a list of %d rows)" % (rows, cols, rows), source)
-    return np.array([_vector(row, "%s[%d]" % (key, i), source, cols) for i, row in enumerate(value)])
+    if isinstance(value, tuple) or isinstance(value, list) and any(isinstance(r, tuple) for r in value):
+        value = [list(r) if isinstance(r, tuple) else r for r in value]     # a document built in Python
+    return np.array(matrix(value, key, source, rows, cols))
 
 
 def _weights(value, key, source, n):
@@ -438,9 +424,7 @@ def _design(sec, sensors):
 def parse_params(data, source="<string>", sha256=""):
     """Check a parsed parameters document and build :class:`BikeParams`."""
     top = _Section(data, "", source)
-    fmt = top.raw("format")
-    if fmt != FORMAT:
-        raise ConfigError("format", "expected %r, got %r" % (FORMAT, fmt), source)
+    file_format(top.raw("format"), "format", source, FORMAT)
     name = str(top.raw("name"))
     top.raw("description", None, required=False)
     gravity = top.number("gravity", 9.81, required=False, positive=True)

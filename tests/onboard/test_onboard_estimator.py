@@ -4,9 +4,10 @@ import pytest
 from filterpy.kalman import KalmanFilter
 
 from onboard_helpers import DEFAULT_GAINS
-from ev3bike.onboard.controller import SteerController, gain_at
-from ev3bike.onboard.estimator import KalmanPredictor, matrices_at
+from ev3bike.onboard.controller import SteerController
+from ev3bike.onboard.estimator import KalmanPredictor
 from ev3bike.onboard.gains import load_gains
+from ev3bike.onboard.schedule import at_speed
 
 
 def _measurements(n, seed=3):
@@ -57,17 +58,22 @@ def test_predictor_equation_by_hand(gains_file):
 
 
 def test_schedule_interpolates_linearly_and_clamps():
+    """The one interpolation (``at_speed``, which the laws' ``command_at`` / ``predictor_at`` call), and
+    the gain the tick's controller holds after ``set_speed``: midway between two entries their mean,
+    beyond the ends the end entry's own objects."""
     g = load_gains(DEFAULT_GAINS)
     s = g.schedule
     lo, hi = s[1], s[2]
     mid = 0.5 * (lo.speed_mps + hi.speed_mps)
-    Ad, Bd, L = matrices_at(s, mid)
+    Ad, Bd, L = at_speed(s, mid, ("Ad", "Bd", "L"))
     assert Ad[3][1] == pytest.approx(0.5 * (lo.Ad[3][1] + hi.Ad[3][1]))
     assert L[3][0] == pytest.approx(0.5 * (lo.L[3][0] + hi.L[3][0]))
     assert Bd[2] == pytest.approx(0.5 * (lo.Bd[2] + hi.Bd[2]))
-    assert gain_at(s, mid)[0] == pytest.approx(0.5 * (lo.K[0] + hi.K[0]))
-    assert matrices_at(s, 0.0)[0] is s[0].Ad and matrices_at(s, 5.0)[2] is s[-1].L
-    assert gain_at(s, 5.0) == s[-1].K
+    assert at_speed(s, 0.0, ("Ad",))[0] is s[0].Ad and at_speed(s, 5.0, ("L",))[0] is s[-1].L
+    ctl = SteerController(s, 200.0, 1.0, speed_mps=mid)
+    assert ctl.K[0] == pytest.approx(0.5 * (lo.K[0] + hi.K[0])) and ctl.K[0] not in (lo.K[0], hi.K[0])
+    ctl.set_speed(5.0)
+    assert ctl.K == s[-1].K
 
 
 def test_matrices_are_recomputed_only_when_the_speed_changes():

@@ -144,15 +144,25 @@ def test_the_delay_law_takes_the_path_for_its_number_of_past_duties(delay_doc):
 PROTOCOL = ("KEYS", "past_duties", "controller_loop", "command_at", "command", "predictor_at", "update")
 
 
+@pytest.fixture
+def law_documents(gains_doc, delay_doc):
+    """A gains document of each registered law, by the ``controller.kind`` it names (the thesis's file
+    names none: the thesis's law)."""
+    docs = {}
+    for doc in (gains_doc, delay_doc):
+        docs[(doc.get("controller") or {"kind": "lqr"})["kind"]] = doc
+    return docs
+
+
 @pytest.mark.parametrize("kind", sorted(LAWS))
-def test_every_registered_law_holds_the_whole_law(kind, gains_doc, delay_doc):
+def test_every_registered_law_holds_the_whole_law(kind, law_documents):
     """Each entry of LAWS is a module with all the pieces the loader, controller and estimator take
     from it, and its loop over its own state has the size its past duties say."""
     module = law(kind)
     missing = [name for name in PROTOCOL if not hasattr(module, name)]
     assert not missing, "%s lacks %s" % (kind, ", ".join(missing))
-    doc = delay_doc if kind == "lqr_delay" else gains_doc
-    g = parse_gains(doc, "t.yaml")
+    assert kind in law_documents, "no gains document of the law %r: add one to the law_documents fixture" % kind
+    g = parse_gains(law_documents[kind], "t.yaml")
     assert g.schedule.kind == kind and [name for name, _ in module.KEYS] == [
         name for name in vars(g.schedule[0]) if name in dict(module.KEYS)]
     for entry in g.schedule:
@@ -170,3 +180,37 @@ def test_a_hand_built_schedule_is_the_law_whose_keys_its_entries_carry(gains_doc
     assert kind_of(list(parse_gains(gains_doc, "t.yaml").schedule)) == "lqr"
     assert kind_of(list(parse_gains(delay_doc, "t.yaml").schedule)) == "lqr_delay"
     assert kind_of(parse_gains(gains_doc, "t.yaml").schedule) == "lqr"      # the loader's names it
+
+
+#: duty fractions at and around the rounding's edges (100 u = n + 0.5), beyond the clip, and 0
+EDGES = (0.0, 0.005, -0.005, 0.015, -0.015, 0.125, -0.125, 0.004999, -0.004999, 0.335, -0.335,
+         0.995, -0.995, 1.0, -1.0, 1.7, -1.7, 0.2963, -0.6049)
+
+
+def _half_away(u):
+    """The reference: ``round(100 u)`` half away from zero by decimal arithmetic on the float's exact
+    value of ``100 u`` (not the brick's int() trick)."""
+    from decimal import ROUND_HALF_UP, Decimal
+    return int(Decimal(100.0 * max(-1.0, min(1.0, u))).quantize(Decimal(1), rounding=ROUND_HALF_UP))
+
+
+@pytest.mark.parametrize("kind", sorted(LAWS))
+@pytest.mark.parametrize("compensation", [None, {"deadzone": 0.05, "friction_duty": 0.02}], ids=["plain", "compensated"])
+def test_every_law_rounds_its_duty_as_duty_pct_does(kind, compensation, law_documents):
+    """The laws inline the duty's rounding (a call fewer per tick); ``controller.duty_pct`` is the one
+    the code off the tick (the lab's law_duties) calls. On the estimate 0 the command is the excitation
+    alone, so each edge value is rounded as it is: both agree with decimal half-away rounding."""
+    from ev3bike.onboard.controller import compensates, duty_pct
+    g = parse_gains(law_documents[kind], "t.yaml")
+    ctl = SteerController(g.schedule, 200, 1.0, speed_mps=g.schedule[0].speed_mps, compensation=compensation)
+    assert ctl.compensated == compensates(compensation) == (compensation is not None)
+    for e in EDGES:
+        ctl.reset()
+        u, pct, cut = ctl.command([0.0, 0.0, 0.0, 0.0], e, 0)
+        assert duty_pct(u) == _half_away(u) and not cut, e
+        if compensation is None:
+            assert pct == duty_pct(u), e
+        else:       # the law's duty, then the dead zone in its direction (the rate is 0: no friction term)
+            m = duty_pct(u) * 0.01
+            want = m + (0.05 if m > 0 else (-0.05 if m < 0 else 0.0))
+            assert ctl.u_model == m and pct == duty_pct(max(-1.0, min(1.0, want))), e

@@ -40,8 +40,8 @@ def run(argv):
 
 
 @pytest.mark.parametrize("key,value,words", [
-    ("mass", "1.0e+300", "too large for a bike"),
-    ("wheelbase", "1.0e+300", "too large for a bike"),
+    ("mass", "1.0e+300", "1e+300 is out of range (0, 1e+06]"),       # SI: no bike is this large
+    ("wheelbase", "1.0e+300", "1e+300 is out of range (0, 1e+06]"),
     ("wheelbase", "9" * 400, "400 digits"),
     ("wheelbase", "[" * 5000 + "]" * 5000, "nested more than"),
 ])

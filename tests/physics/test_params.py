@@ -49,11 +49,14 @@ def test_missing_key(lego_doc):
 
 
 def test_unknown_key(lego_doc):
-    refuse(edited(lego_doc, ["bodies", "rear_frame", "colour"], "red"), "bodies.rear_frame.colour", "unknown key")
+    # the message lists the keys the section knows (a block-built body: its tilt and blocks, no inertia tensor)
+    refuse(edited(lego_doc, ["bodies", "rear_frame", "colour"], "red"), "bodies.rear_frame.colour",
+           "unknown key (expected one of: mass, com, tilt_deg, inertia, blocks)")
 
 
 def test_negative_mass(lego_doc):
-    refuse(edited(lego_doc, ["bodies", "front_frame", "mass"], -0.1), "bodies.front_frame.mass", "> 0")
+    refuse(edited(lego_doc, ["bodies", "front_frame", "mass"], -0.1), "bodies.front_frame.mass",
+           "-0.1 is out of range (0, 1e+06]")
 
 
 def test_nan(lego_doc):
@@ -125,3 +128,37 @@ def test_cli_refuses_bad_arguments_in_one_line(args, fragment):
     assert run.returncode == 2 and "Traceback" not in run.stderr
     lines = run.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], run.stderr
+
+
+def _gains_doc():
+    with open(os.path.join(os.path.dirname(DATA_DIR), "..", "..", "gains", "thesis.yaml")) as handle:
+        return yaml.safe_load(handle)
+
+
+@pytest.mark.parametrize("params_edit,gains_edit,problem", [
+    # a number out of its range: "VALUE is out of range [low, high]" (an open end in round brackets)
+    ((["wheelbase"], -1.0), (["sample_time_s"], -1.0), r"-1\.0 is out of range [\[(][-0-9.e+]+, [-0-9.e+]+[\])]$"),
+    # a key neither file has: named, and the keys its section has listed
+    ((["sensors", "gyro_gian"], 1.0), (["machine", "gyro_gian"], 1.0), r"unknown key \(expected one of: \w+, "),
+    # a section that is not a mapping
+    ((["steer_motor"], [1, 2]), (["machine"], [1, 2]), r"expected a mapping, got list"),
+    ((["bodies"], None), (["hardware"], None), r"expected a mapping, got nothing"),
+    # a required key left out
+    ((["trail"], "DELETE"), (["sample_time_s"], "DELETE"), r"missing"),
+    # a matrix of the wrong shape
+    ((["design", "Q"], [[1, 0], [0, 1]]), (["output_matrix"], [[1, 0], [0, 1]]), r"expected \dx\d numbers"),
+])
+def test_the_parameters_and_the_gains_loaders_word_a_fault_alike(lego_doc, params_edit, gains_edit, problem):
+    """One wording of each fault (the checks of ev3bike.onboard.schema): the same fault in a parameters
+    file and in a gains file is one line of the same shape, naming the key."""
+    import re
+
+    from ev3bike.onboard.gains import parse_gains
+    messages = []
+    for doc, (path, value), parse in ((lego_doc, params_edit, parse_params), (_gains_doc(), gains_edit, parse_gains)):
+        changed = edited(doc, path, delete=True) if value == "DELETE" else edited(doc, path, value)
+        with pytest.raises(ConfigError) as err:
+            parse(changed, "test.yaml")
+        assert err.value.key.startswith(".".join(path[:1])) and "\n" not in str(err.value), err.value
+        messages.append(err.value.problem)
+    assert all(re.match(problem, m) for m in messages), messages
