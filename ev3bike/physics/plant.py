@@ -53,7 +53,24 @@ MAP_DEGREE = 8
 #: the same tick, so a sweep's later rides find their maps here instead of computing them
 #: (a map is ~1 kB: the bound keeps it under ~10 MB)
 SHARED_ROWS_KEPT = 8192
-_shared_rows = {}       # the bike's matrices (bytes) -> {(speed, h): M(V) as a list of 28 floats}
+#: and for this many bikes (sets of matrices) at the most, the most recently built last: the lab's
+#: parameter fits and a design sweep build a plant per bike, each adding a map, so without a bound
+#: the maps of every bike met in a process would stay (a plant keeps its own bike's maps either way)
+SHARED_BIKES_KEPT = 4
+#: the bike's matrices (bytes) -> {(speed, h): M(V) as a list of 28 floats}
+shared_rows = {}
+
+
+def shared_rows_of(key):
+    """The shared maps of the bike ``key`` (made empty for a new one, which drops the bike built
+    longest ago when :data:`SHARED_BIKES_KEPT` are kept); the bike becomes the most recent."""
+    rows = shared_rows.pop(key, None)
+    if rows is None:
+        rows = {}
+        while len(shared_rows) >= SHARED_BIKES_KEPT:
+            del shared_rows[next(iter(shared_rows))]
+    shared_rows[key] = rows
+    return rows
 
 
 def rk4_map_coefficients(poly, k, h):
@@ -144,7 +161,7 @@ class Plant(object):
         # matrices (they alone make the map, rk4_map_coefficients)
         key = b"".join(np.ascontiguousarray(a, dtype=float).tobytes()
                        for a in (self.poly.A0, self.poly.A1, self.poly.A2, self.poly.B, self.poly.G)) + repr(self.k).encode()
-        self._rows = _shared_rows.setdefault(key, {})
+        self._rows = shared_rows_of(key)
         self._powers = np.empty(MAP_DEGREE + 1)     # the speed's powers for np.dot, filled in place
         self._substeps_of = {}          # dt -> substeps of step_floats
         if self.play:

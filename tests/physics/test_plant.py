@@ -160,3 +160,35 @@ def test_plants_of_one_bike_share_their_substep_maps_and_another_bike_does_not(l
     # the map found is the very one computed: the steps agree with numpy's Plant.step to rounding
     s = first.step(first.initial_state(x), 0.2, speed, 0.01)
     assert np.max(np.abs(np.array(b) - s[:4])) < 1e-15
+
+
+def test_the_shared_maps_are_kept_for_a_few_bikes_only(lego, monkeypatch):
+    """A process that builds plants of many bikes (a lab fit per parameter value, a sweep over
+    parameters) keeps the shared maps of the SHARED_BIKES_KEPT most recent ones: the older ones are
+    dropped, and a plant of a dropped bike computes its maps again, to the same numbers."""
+    import dataclasses
+
+    from ev3bike.physics import plant as plant_module
+    monkeypatch.setattr(plant_module, "shared_rows", {})
+    computed = []
+    scalar_map = Plant._scalar_map
+
+    def counting(self, v, h):
+        computed.append(v)
+        return scalar_map(self, v, h)
+    monkeypatch.setattr(Plant, "_scalar_map", counting)
+
+    def bike(scale):
+        return dataclasses.replace(lego, motor=dataclasses.replace(lego.motor, beta=scale * lego.motor.beta))
+    x, speed = [0.01, -0.02, 0.03, 0.04], 0.4321
+    first = Plant(bike(1.0)).step_floats(x, 0.2, speed, 0.01)
+    for i in range(1, plant_module.SHARED_BIKES_KEPT + 3):
+        Plant(bike(1.0 + 0.1 * i)).step_floats(x, 0.2, speed, 0.01)
+        assert len(plant_module.shared_rows) == min(i + 1, plant_module.SHARED_BIKES_KEPT)
+    n = len(computed)
+    recent = Plant(bike(1.0 + 0.1 * (plant_module.SHARED_BIKES_KEPT + 2)))    # the newest: still shared
+    recent.step_floats(x, 0.2, speed, 0.01)
+    assert len(computed) == n
+    again = Plant(bike(1.0)).step_floats(x, 0.2, speed, 0.01)              # the first: dropped long ago
+    assert len(computed) == n + 1 and again == first
+    assert len(plant_module.shared_rows) == plant_module.SHARED_BIKES_KEPT
