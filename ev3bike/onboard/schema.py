@@ -433,7 +433,8 @@ def plan(path, kind=None, keys=()):
     ``keys``: ``(name, type)`` of a law's entry keys (``law.KEYS``) the table has no row for yet
     (a law being written), read as required keys of that type.
     (Written out rather than through :func:`rows` and :func:`needed`: it runs on the brick.)"""
-    plan_ = _PLANS.get((path, kind))
+    memo = (path, kind, tuple(keys))      # the keys too: a law's KEYS may change within a process
+    plan_ = _PLANS.get(memo)
     if plan_ is None:
         required, optional, steps = [], [], []
         table = list(SECTION.get(path, ()))
@@ -451,7 +452,7 @@ def plan(path, kind=None, keys=()):
             (required if need == "required" else optional).append(n)
             check, extra = (None, ()) if row[TYPE] in _NOT_LEAVES else checker(row)
             steps.append((n, row, row[TYPE], check, extra, isinstance(row[HIGH], str)))
-        plan_ = _PLANS[(path, kind)] = (required, optional, steps)
+        plan_ = _PLANS[memo] = (required, optional, steps)
     return plan_
 
 

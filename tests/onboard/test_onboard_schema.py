@@ -256,6 +256,26 @@ def test_a_law_s_key_without_a_row_yet_is_read_by_its_registered_type(doc, monke
     assert info.value.key == "schedule[1].K_toy" and info.value.problem == "missing"
 
 
+def test_a_law_whose_keys_change_in_a_process_is_read_by_its_keys_of_now(doc, monkeypatch):
+    """The loader's plan of a section is remembered per kind and per the law's keys: the same kind
+    loaded again with other KEYS (a law module edited, a test registering its own) asks for the new key."""
+    import types
+    from ev3bike.onboard.laws import lqr
+    d = copy.deepcopy(doc)
+    d["controller"] = {"kind": "toy2"}
+    del d["provenance"]["model_sha256"]
+    for e in d["schedule"]:
+        del e["K_u"], e["Bd_prev"]
+        e["closed_loop_max_abs_eig"] = 0.5
+    for name in ("K_one", "K_two"):
+        toy = types.SimpleNamespace(KEYS=((name, "column4"),), controller_loop=lqr.controller_loop,
+                                    past_duties=lambda entry: 0)
+        monkeypatch.setitem(LAWS, "toy2", toy)
+        with pytest.raises(ConfigError) as info:
+            parse_gains(d, "t.yaml")
+        assert info.value.key == "schedule[0].%s" % name and info.value.problem == "missing"
+
+
 def test_matrix_rows_give_the_limit_the_checks_use():
     """A matrix's numbers are checked against MATRIX_LIMIT; its row's range says the same (docs show it)."""
     shaped = [r for r in schema.TABLE if r[S.TYPE] in ("row4", "column4", "history", "history_columns")
