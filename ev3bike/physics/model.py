@@ -13,12 +13,12 @@ Format ``ev3bike-model/1`` (YAML)::
 ``fit`` (written by ``ev3bike lab add``: each effect's standard error and held-out
 error reduction) is for the reader and ignored on loading.
 """
-import math
 import os
 
 import yaml
 
 from ev3bike.errors import ConfigError, UserError
+from ev3bike.onboard.schema import a_mapping, file_format, no_unknown, number, string   # one wording of each fault
 from ev3bike.physics.effects import make_effect
 from ev3bike.physics.params import load_params
 
@@ -106,19 +106,14 @@ def load_model(path_or_name=None):
         raise UserError("%s: no such model file" % path_or_name)
     from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
     data = load_yaml(read_bytes(path_or_name, path_or_name, "model file"), path_or_name, "model file")
-    if not isinstance(data, dict):
-        raise ConfigError("model", "expected a mapping", source=path_or_name)
+    a_mapping(data, "", path_or_name)
     if str(data.get("format", "")).startswith("ev3bike-params/"):
         return nominal_model(path_or_name)          # a bike parameters file: its nominal model
-    if data.get("format") != FORMAT:
-        raise ConfigError("format", "expected %r, got %r" % (FORMAT, data.get("format")), source=path_or_name)
-    unknown = sorted(str(k) for k in data if k not in MODEL_KEYS)
-    if unknown:
-        raise ConfigError(unknown[0], "unknown key in a model file (keys: %s)" % ", ".join(MODEL_KEYS),
-                          source=path_or_name)
+    file_format(data.get("format"), "format", path_or_name, FORMAT)
+    no_unknown(data, "", path_or_name, MODEL_KEYS)
     name = data.get("name")
-    if name is not None and not isinstance(name, str):
-        raise ConfigError("name", "expected text, got %r" % (name,), source=path_or_name)
+    if name is not None:
+        string(name, "name", path_or_name)
     ref = data.get("params", "lego")
     if not isinstance(ref, str):
         raise ConfigError("params", "expected a name or a path", source=path_or_name)
@@ -133,20 +128,15 @@ def load_model(path_or_name=None):
     for i, entry in enumerate(listed):
         if not isinstance(entry, dict) or not isinstance(entry.get("name"), str):
             raise ConfigError("effects[%d]" % i, "expected {name: ..., parameter: value}", source=path_or_name)
-        values = {str(k): v for k, v in entry.items() if k != "name"}
-        for k, v in values.items():
-            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-                raise ConfigError("effects[%d].%s" % (i, k), "expected a finite number, got %r" % (v,),
-                                  source=path_or_name)
+        values = {str(k): number(v, "effects[%d].%s" % (i, k), path_or_name)     # the range: the effect's
+                  for k, v in entry.items() if k != "name"}
         try:
             effects.append(make_effect(entry["name"], **values))
         except ConfigError as exc:
             raise ConfigError("effects[%d]" % i, "%s: %s" % (exc.key, exc.problem), source=path_or_name)
     speed = data.get("speed_mps")
-    if speed is not None and (isinstance(speed, bool) or not isinstance(speed, (int, float))
-                              or not 0 < speed <= MAX_SPEED_MPS):
-        raise ConfigError("speed_mps", "expected a speed in m/s, > 0 and <= %g, got %r" % (MAX_SPEED_MPS, speed),
-                          source=path_or_name)
+    if speed is not None:
+        speed = number(speed, "speed_mps", path_or_name, 0.0, MAX_SPEED_MPS, low_open=True)
     return LabModel(p, speed, effects, name=name, params_ref=ref)
 
 

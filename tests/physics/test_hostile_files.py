@@ -66,10 +66,10 @@ def test_an_unreadable_parameters_file_is_one_line(tmp_path):
 
 
 @pytest.mark.parametrize("change,key,words", [
-    (("speed_mps: 0.531", "speed_mps: .nan"), "speed_mps", "> 0"),
-    (("speed_mps: 0.531", "speed_mps: -1"), "speed_mps", "> 0"),
-    (("name: nominal+deadzone", "name: [deadzone]"), "name", "expected text"),
-    (("effects:", "effect:"), "effect", "unknown key"),
+    (("speed_mps: 0.531", "speed_mps: .nan"), "speed_mps", "expected a finite number"),
+    (("speed_mps: 0.531", "speed_mps: -1"), "speed_mps", "-1.0 is out of range (0, 50]"),
+    (("name: nominal+deadzone", "name: [deadzone]"), "name", "expected a string"),
+    (("effects:", "effect:"), "effect", "unknown key (expected one of: format, name, params, speed_mps, effects"),
     (("width: 0.08", "width: .inf"), "effects[0].width", "finite"),
     (("{name: deadzone,", "{name: [deadzone],"), "effects[0]", "expected"),
 ])
