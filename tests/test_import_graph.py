@@ -27,16 +27,32 @@ def _modules():
                 yield rel.replace(".__init__", ""), path
 
 
-def _imports(path):
-    """(module imported, names imported from it, line) for every import statement in the file."""
+def _imports(path, module=None):
+    """(module imported, names imported from it, line) for every import statement in the file.
+
+    A relative import (``from .bodies import Body``, ``from . import inertia``) is resolved against
+    ``module``, the file's own dotted name (its package for an ``__init__.py``)."""
     with open(path) as f:
         tree = ast.parse(f.read(), path)
+    package = None
+    if module is not None:
+        package = module if os.path.basename(path) == "__init__.py" else module.rpartition(".")[0]
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
             for a in node.names:
                 yield a.name, (), node.lineno
-        elif isinstance(node, ast.ImportFrom) and node.module and node.level == 0:
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
             yield node.module, tuple(a.name for a in node.names), node.lineno
+        elif isinstance(node, ast.ImportFrom) and node.level > 0:
+            assert package is not None, "%s:%d: a relative import, and no module name to resolve it" % (
+                path, node.lineno)
+            base = package.split(".")
+            base = base[:len(base) - (node.level - 1)]
+            if node.module:
+                yield ".".join(base + [node.module]), tuple(a.name for a in node.names), node.lineno
+            else:       # from . import a, b: each name is a module of the package
+                for a in node.names:
+                    yield ".".join(base + [a.name]), (), node.lineno
 
 
 def _is_within(name, roots):
@@ -50,7 +66,7 @@ BRICK_MODULES = [(m, p) for m, p in _modules() if _is_within(m, BRICK_FOLDERS)]
 def test_the_brick_imports_only_the_brick_and_its_libraries(module, path):
     stdlib = sys.stdlib_module_names
     bad = []
-    for name, _names, line in _imports(path):
+    for name, _names, line in _imports(path, module):
         top = name.split(".")[0]
         if top in stdlib or name == "ev3bike" or _is_within(name, BRICK_ALLOWED):
             continue
@@ -61,7 +77,7 @@ def test_the_brick_imports_only_the_brick_and_its_libraries(module, path):
 def test_no_module_imports_another_modules_private_name():
     bad = []
     for module, path in _modules():
-        for name, names, line in _imports(path):
+        for name, names, line in _imports(path, module):
             if not name.startswith("ev3bike"):
                 continue
             for n in names:
@@ -144,3 +160,30 @@ def test_the_check_sees_a_pc_import(tmp_path):
     p.write_text("def f():\n    from ev3bike.sim import World\n    import numpy\n")
     found = [n for n, _names, _ in _imports(str(p)) if not _is_within(n, BRICK_ALLOWED)]
     assert found == ["ev3bike.sim", "numpy"]
+
+
+def test_the_checks_resolve_relative_imports(tmp_path):
+    """``from .x import _y`` is another module's private name, and ``from ..sim import World`` in a
+    brick folder is the simulator: the relative forms are read as the absolute ones they stand for."""
+    pkg = tmp_path / "ev3bike" / "onboard"
+    pkg.mkdir(parents=True)
+    (pkg / "m.py").write_text("from .schema import _PLANS, number\nfrom ..sim import World\nfrom . import log\n")
+    found = list(_imports(str(pkg / "m.py"), "ev3bike.onboard.m"))
+    assert found == [("ev3bike.onboard.schema", ("_PLANS", "number"), 1), ("ev3bike.sim", ("World",), 2),
+                     ("ev3bike.onboard.log", (), 3)]
+    (pkg / "__init__.py").write_text("from .laws import LAWS\n")
+    assert list(_imports(str(pkg / "__init__.py"), "ev3bike.onboard")) == [("ev3bike.onboard.laws", ("LAWS",), 1)]
+
+
+def test_no_two_classes_of_the_package_share_a_name():
+    """A class name says which class it is across the package (two ``RideLog`` once, the lab's and the
+    replay's, two ``Schedule``, the design's and the loader's): a reader of ``Schedule`` knows which."""
+    where = {}
+    for module, path in _modules():
+        with open(path) as f:
+            tree = ast.parse(f.read(), path)
+        for node in tree.body:
+            if isinstance(node, ast.ClassDef):
+                where.setdefault(node.name, []).append(module)
+    shared = dict((name, modules) for name, modules in where.items() if len(modules) > 1)
+    assert not shared, shared

@@ -27,7 +27,7 @@ except ImportError:     # 3.12 and later name it _sha2
 from ev3bike.errors import ConfigError
 from ev3bike.onboard import schema
 from ev3bike.onboard.laws import DEFAULT_KIND, LAWS, law
-from ev3bike.onboard.schedule import Schedule
+from ev3bike.onboard.schedule import GainSchedule
 from ev3bike.onboard.stability import check_stability
 from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
 
@@ -84,7 +84,7 @@ def _schedule(value, source, kind=DEFAULT_KIND):
             raise ConfigError(key + ".speed_mps", "entries must be sorted by increasing speed "
                               "(%g after %g)" % (entry.speed_mps, entries[-1].speed_mps), source)
         entries.append(entry)
-    return Schedule(entries, kind)
+    return GainSchedule(entries, kind)
 
 
 def _machine(value, source):

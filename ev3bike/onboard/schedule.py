@@ -13,7 +13,7 @@ Python 3.5, standard library only.
 """
 
 
-class Schedule(list):
+class GainSchedule(list):
     """A gains file's entries, sorted by speed, and ``kind``: the law they are for (:mod:`.laws`)."""
 
     def __init__(self, entries, kind):

@@ -63,7 +63,7 @@ def law(kind):
 def kind_of(schedule):
     """The kind of law ``schedule`` is for.
 
-    The loader's schedule names it (:class:`ev3bike.onboard.schedule.Schedule`); a plain
+    The loader's schedule names it (:class:`ev3bike.onboard.schedule.GainSchedule`); a plain
     list of entries (built by hand, as the test rides do) is taken as the registered kind
     whose keys the entries carry, the one with the most keys when several fit, and
     :data:`DEFAULT_KIND` of those with as many (a law without keys of its own is never
