@@ -168,8 +168,7 @@ def test_main_rides_once_on_the_ev3_backend(tmp_path, gains):
     assert rig.world.bike.truth().travelled_m > 2.0
 
 
-def _start_ride_process(tmp_path, time_limit):
-    import subprocess
+def _start_ride_process(tmp_path, time_limit, spawn):
     import sys
 
     from ev3bike.testing.sysfs_tree import build_tree
@@ -184,18 +183,17 @@ def _start_ride_process(tmp_path, time_limit):
     gains_path = str(tmp_path / "gains.yaml")
     with open(gains_path, "w") as f:
         f.write(re.sub(r"^  overrun_limit: \d+", "  overrun_limit: 100000", text, flags=re.M))
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
-         "--gains", gains_path, "--log-dir", str(logs), "--time-limit", str(time_limit)],
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=str(tmp_path))
-    return tree, logs, proc
+    # the conftest's spawn: a process a failed assertion leaves running is killed at teardown
+    child = spawn([sys.executable, "-m", "ev3bike", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
+                   "--gains", gains_path, "--log-dir", str(logs), "--time-limit", str(time_limit)], cwd=str(tmp_path))
+    return tree, logs, child
 
 
-def test_ride_process_on_a_still_fake_tree(tmp_path):
+def test_ride_process_on_a_still_fake_tree(tmp_path, spawn):
     """A real process on the ev3 backend over a tree nobody moves: calibrates, rides 0.2 s, stops, exit 0."""
-    tree, logs, proc = _start_ride_process(tmp_path, 0.2)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 0, (out, err)
+    tree, logs, child = _start_ride_process(tmp_path, 0.2, spawn)
+    status, out, err = child.finish(timeout_s=60)
+    assert status == 0, (out, err)
     assert "Traceback" not in err
     for role in ("steer", "drive", "kickstand"):
         assert tree[role].read("duty_cycle_sp") == "0"
@@ -205,21 +203,19 @@ def test_ride_process_on_a_still_fake_tree(tmp_path):
     assert [r["phase"] for r in rows][-1] == "stop" and comments[-1].startswith("# end: reason=time_limit")
 
 
-def test_ride_process_survives_a_gyro_pulled_mid_ride(tmp_path):
+def test_ride_process_survives_a_gyro_pulled_mid_ride(tmp_path, spawn):
     """A device directory removed under a running process: it stops, motors off, a log, no traceback."""
     import time
 
     from ev3bike.testing.sysfs_tree import unplug_device
 
-    tree, logs, proc = _start_ride_process(tmp_path, 10)
-    deadline = time.time() + 30
-    while time.time() < deadline and not (logs.is_dir() and os.listdir(str(logs))):
-        time.sleep(0.05)
+    tree, logs, child = _start_ride_process(tmp_path, 10, spawn)
+    child.wait_until(lambda: logs.is_dir() and os.listdir(str(logs)), timeout_s=30, what="the ride's log")
     time.sleep(0.5)                     # the ride is calibrating now
-    assert proc.poll() is None
+    assert child.proc.poll() is None
     unplug_device(tree["gyro0"].path)
-    out, err = proc.communicate(timeout=60)
-    assert proc.returncode == 1, (out, err)
+    status, out, err = child.finish(timeout_s=60)
+    assert status == 1, (out, err)
     assert "Traceback" not in err and "Traceback" not in out
     assert "device_lost" in out and "in2" in out
     for role in ("steer", "drive", "kickstand"):

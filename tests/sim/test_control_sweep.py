@@ -24,6 +24,7 @@ def _sweep(tmp_path, jobs, *extra):
         return json.load(f), done.stdout
 
 
+@pytest.mark.slow          # twelve rides in four processes: minutes on a loaded 2-core machine
 def test_a_sweep_in_two_processes_gives_the_figures_of_one(tmp_path):
     one, _ = _sweep(tmp_path, 1, "--hidden", "deadzone:width=0.08")
     two, printed = _sweep(tmp_path, 2, "--hidden", "deadzone:width=0.08")

@@ -9,22 +9,19 @@ import os
 import re
 import shutil
 import signal
-import subprocess
 import sys
 
 import pytest
 
-BROWSER = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
+from ev3bike.testing.browser import BROWSER, chromium as browser_run
+
 pytestmark = pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH (apt-get install chromium)")
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def chromium(tmp_path, *args):
-    cmd = [BROWSER, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-           "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
-           "--user-data-dir=%s" % (tmp_path / "profile"), "--window-size=1280,800"] + list(args)
-    return subprocess.run(cmd, capture_output=True, text=True, timeout=90)
+    return browser_run(tmp_path, *args, timeout_s=90)     # the page polls a live ride: more than a file's 60 s
 
 
 def status(tmp_path, url):
@@ -70,7 +67,7 @@ def test_the_page_draws_a_simulated_ride_while_it_runs(tmp_path, spawn):
     assert rstatus == 130, out + err
     ended = status(tmp_path, url)
     assert ended["live"] == "false" and ended["reason"] == "SIGINT"
-    from PIL import Image
+    Image = pytest.importorskip("PIL.Image")      # Pillow comes with matplotlib; it is no dependency of ours
     img = Image.open(str(shot)).convert("RGB")
     assert img.size == (1280, 800)
     # the lean chart's line (#2463c9) is drawn in its panel
