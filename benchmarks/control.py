@@ -322,7 +322,10 @@ def lab_model_effect(task):
     import contextlib
     spec, duration_s, work = task
     name = spec.split(":")[0]
-    log = runtime_ride(os.path.join(work, "id-" + name), (spec,), seed=7, duration_s=40.0, amplitude=0.1)
+    # a directory of the task's own: two sizes of one effect (gain:gain=0.6;gain:gain=1.5) may run at once
+    # in two workers (--jobs), and their model and gains files must not take each other's place
+    work = tempfile.mkdtemp(prefix="lab-%s-" % name, dir=work)
+    log = runtime_ride(os.path.join(work, "id"), (spec,), seed=7, duration_s=40.0, amplitude=0.1)
     with open(log) as f:
         ridden = sum(1 for line in f if line[:1].isdigit()) * TICK_S
     model = os.path.join(work, "model-%s.yaml" % name)

@@ -286,7 +286,9 @@ def main(argv=None):
         c = candidate(rng)
         try:
             f = figures(design_at(ss, settings_of(c, base), args.speed), W, V, brick_latency_s)
-        except Exception:        # a draw with no stabilising Riccati solution
+        except (UserError, np.linalg.LinAlgError):
+            # design_at's refusal of a draw with no stabilising Riccati solution (its UserError), or a
+            # Lyapunov solve that fails on a loop at the edge; any other error is a bug and stops the search
             f = None
         if f is not None:
             found.append(dict(c, **f))

@@ -1,6 +1,6 @@
 """Benchmark: diagnose a 10-minute 100 Hz ride log with the whole effects library and the bike file's parameters.
 
-    /usr/bin/time -v /work/venv/bin/python benchmarks/lab_diagnose.py [LOG]
+    /usr/bin/time -v python benchmarks/lab_diagnose.py [LOG]
 
 Without LOG it first rides 600 s through the real runtime on the fake backend
 (PRBS dither, a hidden dead zone) and keeps the log in /tmp. Prints the

@@ -2,7 +2,7 @@
 # Run every benchmark; figures to benchmarks/results/*.json and *.txt (see RESULTS.md).
 set -euo pipefail
 cd "$(dirname "$0")/.."
-py="${PYTHON:-/work/venv/bin/python}"
+py="${PYTHON:-python}"   # the environment's (README: . .venv/bin/activate), or PYTHON=path
 out=benchmarks/results
 mkdir -p "$out"
 "$py" benchmarks/syscalls.py --json "$out/syscalls.json" | tee "$out/syscalls.txt"

@@ -6,7 +6,7 @@ the thesis's Appendix A script (``tests/data/thesis/appendix-a.m``, variant
 
 Run it to print the maximum relative error of every quantity:
 
-    /work/venv/bin/python tests/design/design_reference.py
+    python tests/design/design_reference.py
 
 The tests in ``test_design_reference.py`` use the same functions.
 """
