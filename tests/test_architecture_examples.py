@@ -82,6 +82,50 @@ def test_a_new_log_column_is_read_by_the_readers_that_do_not_know_it(tmp_path):
     assert len(ride.columns["t_us"]) == 400
 
 
+def test_a_new_log_column_is_the_three_edits_the_page_names(tmp_path):
+    """The page's "3 files", made on a copy of the package: one entry at the end of COLUMN_TABLE, its
+    value at the end of Ride._tick's row tuple, the docs table regenerated. A simulated ride of the copy
+    then logs the column, with the header, the row format and the readers following by themselves."""
+    import shutil
+    import subprocess
+    import sys
+
+    from ev3bike.lab.logs import read_log
+
+    copy = tmp_path / "copy"
+    shutil.copytree(os.path.join(REPO, "ev3bike"), str(copy / "ev3bike"),
+                    ignore=shutil.ignore_patterns("__pycache__"))
+
+    def edit(relative, old, new):
+        path = copy / "ev3bike" / relative
+        text = path.read_text()
+        assert text.count(old) == 1, (relative, old)       # the place the page names is there, once
+        path.write_text(text.replace(old, new))
+    # 1. ev3bike/onboard/log.py: the entry, at the end of COLUMN_TABLE
+    edit("onboard/log.py", "\n)\n\n#: The names alone",
+         '\n    ("battery_cv", "cV", "battery voltage in centivolts (a new column)"),\n)\n\n#: The names alone')
+    # 2. ev3bike/onboard/statemachine.py: its value at the end of the row tuple in Ride._tick
+    edit("onboard/statemachine.py", "duration_us, late_us, keeper.overruns, latency_us))",
+         "duration_us, late_us, keeper.overruns, latency_us, self.battery_mv // 10))")
+    # 3. docs/log.md's table, regenerated from the copy's table
+    env = dict(os.environ, PYTHONPATH=str(copy), OPENBLAS_NUM_THREADS="1")
+    table_md = subprocess.run([sys.executable, "-c", "from ev3bike.onboard.log import markdown_table; "
+                               "import ev3bike; print(ev3bike.__file__); print(markdown_table())"],
+                              env=env, cwd=str(tmp_path), capture_output=True, text=True, check=True).stdout
+    assert table_md.startswith(str(copy)), table_md               # the copy's package, not the repository's
+    assert table_md.rstrip().endswith("| `battery_cv` | cV | battery voltage in centivolts (a new column) |")
+    logs = tmp_path / "logs"
+    done = subprocess.run([sys.executable, "-m", "ev3bike", "--once", "--backend", "fake", "--obstacle-m", "none",
+                           "--time-limit", "1", "--log-dir", str(logs),
+                           "--gains", os.path.join(REPO, "gains", "default.yaml")], env=env, cwd=str(tmp_path),
+                          stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    (name,) = os.listdir(str(logs))
+    log = read_log(str(logs / name))            # the repository's reader: by name, the new column too
+    cv, mv = log.columns["battery_cv"], log.columns["battery_mv"]
+    assert len(cv) == len(mv) > 300 and (cv == mv // 10).all() and cv.max() > 500
+
+
 #: the columns a ride's law decides (the timing columns are the machine's)
 LAW_COLUMNS = ("tick", "phase", "steer_deg", "steer_pct", "u_ppm", "theta_urad", "delta_urad",
                "theta_dot_uradps", "delta_dot_uradps", "kick_up")
