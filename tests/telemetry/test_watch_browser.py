@@ -15,13 +15,17 @@ import pytest
 
 from ev3bike.testing.browser import BROWSER, chromium as browser_run
 
-pytestmark = pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH (apt-get install chromium)")
+# a browser and a whole ride: a ride-level test (pyproject's `slow`), like tests/view/test_browser.py; under a
+# load of 12-15 on two cores its screenshot can take more than the 90 s it is given
+pytestmark = [pytest.mark.skipif(BROWSER is None, reason="no chromium on PATH (apt-get install chromium)"),
+              pytest.mark.slow]
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 
 def chromium(tmp_path, *args):
-    return browser_run(tmp_path, *args, timeout_s=90)     # the page polls a live ride: more than a file's 60 s
+    # the page is the watch's, served on loopback; it polls a live ride: more time than a file's 60 s
+    return browser_run(tmp_path, *args, timeout_s=90, served=True)
 
 
 def status(tmp_path, url):
