@@ -225,6 +225,31 @@ def clear_cache():
     _NODES.clear()
 
 
+def _misfit(node):
+    """``line N: 'x' is not a !!bool``: the first scalar (in file order) its tag's constructor cannot read."""
+    scalars, stack = [], [node]
+    while stack:
+        n = stack.pop()
+        if isinstance(n, yaml.ScalarNode):
+            scalars.append(n)
+        elif isinstance(n, yaml.SequenceNode):
+            stack.extend(n.value)
+        elif isinstance(n, yaml.MappingNode):
+            for key_node, value_node in n.value:
+                stack.extend((key_node, value_node))
+    scalars.sort(key=lambda n: (n.start_mark.line, n.start_mark.column))
+    for n in scalars:
+        loader = _BoundedLoader("")
+        try:
+            loader.construct_object(n)
+        except (yaml.YAMLError, ValueError, OverflowError, IndexError, KeyError, AttributeError, TypeError):
+            return "line %d: %r is not a %s" % (n.start_mark.line + 1, n.value,
+                                                 n.tag.replace("tag:yaml.org,2002:", "!!"))
+        finally:
+            loader.dispose()
+    return "a value does not fit its YAML tag"
+
+
 def load_yaml(raw, source, what="file"):
     """Parse ``raw`` (bytes or text) as YAML with the bounds above; ConfigError naming the key or line."""
     text = decode_text(raw, source, what) if isinstance(raw, bytes) else raw
@@ -257,6 +282,10 @@ def load_yaml(raw, source, what="file"):
     except (ValueError, OverflowError, RecursionError) as exc:
         # The constructors' own limits (a timestamp out of range, a huge exponent): one line.
         raise ConfigError("(yaml)", "unreadable value: %s" % exc, source)
+    except (IndexError, KeyError, AttributeError, TypeError):
+        # PyYAML's safe constructors raise these, not a YAMLError, for a value its explicit tag does not
+        # fit (`a: !!int`, `!!bool x`, `!!timestamp x`): one line naming the value, not a traceback
+        raise ConfigError("(yaml)", "unreadable value: %s" % _misfit(node), source)
     finally:
         if loader is not None:
             loader.dispose()

@@ -10,14 +10,14 @@ import subprocess
 BROWSER = next((shutil.which(n) for n in ("chromium", "chromium-browser", "google-chrome") if shutil.which(n)), None)
 
 
-def chromium(tmp_path, *args, width=1280, height=800, timeout_s=60, served=False):
+def chromium(tmp_path, *args, width=1280, height=800, timeout_s=60):
     """Run the browser headless with ``args`` (e.g. ``--screenshot=PNG``, ``--dump-dom``, then a URL).
 
-    ``served``: the page comes from a server (``ev3bike watch``'s, on loopback), so the network is
-    not pointed at a closed port.
+    A page served on loopback (``ev3bike watch``'s) still loads behind the closed-port proxy:
+    Chromium never sends loopback requests through a proxy.
     """
-    offline = [] if served else ["--proxy-server=127.0.0.1:9"]
     cmd = [BROWSER, "--headless", "--no-sandbox", "--disable-gpu", "--disable-background-networking",
-           "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars"] + offline + [
-           "--user-data-dir=%s" % (tmp_path / "profile"), "--window-size=%d,%d" % (width, height)] + list(args)
+           "--disable-component-update", "--disable-sync", "--no-first-run", "--hide-scrollbars",
+           "--proxy-server=127.0.0.1:9", "--user-data-dir=%s" % (tmp_path / "profile"),
+           "--window-size=%d,%d" % (width, height)] + list(args)
     return subprocess.run(cmd, capture_output=True, text=True, timeout=timeout_s)

@@ -33,6 +33,13 @@ HOSTILE = [
     ("repeated key", GOOD.replace("sample_time_s: 0.01", "sample_time_s: 0.01\nsample_time_s: 0.02"),
      "sample_time_s", "given twice"),
 ]
+# A value its explicit YAML tag does not fit: PyYAML's safe constructors raise IndexError, KeyError and
+# AttributeError for these, not a YAMLError (each was a traceback, and ended the resident loop).
+LINE = GOOD[:GOOD.index("sample_time_s: 0.01")].count("\n") + 1
+HOSTILE += [
+    ("%s on a value" % tag, GOOD.replace("sample_time_s: 0.01", "sample_time_s: %s" % tag), "(yaml)",
+     "unreadable value: line %d: %r is not a %s" % (LINE, value, tag.split()[0]))
+    for tag, value in (("!!int", ""), ("!!float", ""), ("!!bool x", "x"), ("!!timestamp x", "x"))]
 
 
 def refusal(path):
@@ -114,6 +121,20 @@ def test_resident_mode_survives_reloading_an_alias_bomb(tmp_path, gains_doc):
     assert out.getvalue().count("stopped: obstacle") == 2
     lines = [line for line in err.getvalue().strip().splitlines() if "error" in line]
     assert len(lines) == 1 and "expands to more than" in lines[0] and "fix it and press Enter again" in lines[0]
+
+
+def test_resident_mode_survives_reloading_a_value_its_tag_does_not_fit(tmp_path, gains_doc):
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    good = open(path).read()
+    keyboard = EditingKeyboard(path, [good.replace("sample_time_s: 0.01", "sample_time_s: !!bool x"), good])
+    out, err = io.StringIO(), io.StringIO()
+    status = main(["--gains", path, "--log-dir", str(tmp_path / "logs")],
+                  hardware_factory=lambda a, b: ScriptedHardware(), out=out, err=err, stdin=keyboard)
+    assert status == 0 and "Traceback" not in err.getvalue()
+    assert out.getvalue().count("stopped: obstacle") == 2
+    lines = [line for line in err.getvalue().strip().splitlines() if "error" in line]
+    assert len(lines) == 1 and "'x' is not a !!bool" in lines[0] and "fix it and press Enter again" in lines[0]
 
 
 def test_an_edited_output_matrix_is_refused_and_a_deleted_hash_warns(tmp_path):

@@ -24,8 +24,9 @@ REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)
 
 
 def chromium(tmp_path, *args):
-    # the page is the watch's, served on loopback; it polls a live ride: more time than a file's 60 s
-    return browser_run(tmp_path, *args, timeout_s=90, served=True)
+    # the watch's page on loopback (the closed-port proxy stays: loopback bypasses it); it polls a live
+    # ride: more time than a file's 60 s
+    return browser_run(tmp_path, *args, timeout_s=90)
 
 
 def status(tmp_path, url):
