@@ -135,7 +135,9 @@ def schedule_speed_mps(log):
     return log.derived("schedule_speed_mps", make)
 
 
-def _brick_offset_rps(log):
+def brick_offset_rps(log):
+    """The gyro offset the brick subtracted (rad/s): its ``# calibration:`` line's ``gyro_offset_dps``,
+    else :func:`ev3bike.lab.logs.gyro_offset_rps` (the mean reading over the ``calibrate`` phase)."""
     cal = log.meta.get("calibration", "")
     for word in cal.split():
         if word.startswith("gyro_offset_dps="):
@@ -189,7 +191,7 @@ def _run(model, prep, plant, log, gains, xf, s, horizons, yhat, lean):
     exc = log["exc_ppm"] * 1e-6
     duty_effects = of_stage(model.effects, DutyEffect)
     lab_off = gyro_offset_rps(log)
-    brick_off = _brick_offset_rps(log)
+    brick_off = brick_offset_rps(log)
     # the duty history each start's duty-path effects see, filled with the simulated duty as it goes
     W = HISTORY_TICKS
     hist_idx = np.clip(s[:, None] + np.arange(-W, 0)[None, :], 0, None)

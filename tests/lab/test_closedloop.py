@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from ev3bike.testing import rides as ridegen
-from ev3bike.lab.closedloop import (_brick_offset_rps, brick_gains, brick_laws, law_duties, past_duties,
+from ev3bike.lab.closedloop import (brick_offset_rps, brick_gains, brick_laws, law_duties, past_duties,
                                     predict_closed_loop, schedule_speed_mps)
 from ev3bike.lab.diagnose import SCORE_HORIZONS, ErrorScale, split_masks
 from ev3bike.lab.logs import read_log
@@ -40,7 +40,7 @@ def _commands(log, s, pairs):
 
 
 def _next_states(log, s, pairs):
-    yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - _brick_offset_rps(log)])
+    yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_offset_rps(log)])
     return np.array([est.update(u, ys, yg) for (_, est), u, (ys, yg) in zip(pairs, log.u[s].tolist(), yb.tolist())])
 
 
@@ -168,7 +168,7 @@ def test_a_ride_with_compensations_is_replayed_with_them(tmp_path):
     assert np.mean(pct == log.columns["steer_pct"][s]) > 0.99     # rounding edges aside (u_ppm is truncated)
     assert np.max(np.abs(np.array([ctl.u_model for ctl, _ in pairs]) - taken[s])) < 0.0101
     # the estimator took the law's duty, not the written one
-    yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - _brick_offset_rps(log)])
+    yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_offset_rps(log)])
     x_next = np.array([est.update(u, ys, yg) for (_, est), u, (ys, yg) in zip(_replay(log, s, duties), taken[s].tolist(),
                                                                              yb.tolist())])
     logged = _logged_next(log, s)

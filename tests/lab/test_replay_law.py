@@ -1,6 +1,6 @@
 """The replays (the lab's null rides) run the brick's own law: the gains file's kind and compensations.
 
-Review findings 11, 18 and 20: the replays used to run their own copy of the thesis's law
+The replays used to run their own copy of the thesis's law
 (``u = -K x + e``, ``xb+ = Ad xb + Bd u + L (y - C xb)``), which on a ``gains/default.yaml`` ride
 (``controller.kind: lqr_delay``) dropped ``-K_u u[k-1]`` and ``Bd_prev u[k-1]``: RMS 1.13 % duty off
 the brick's command. Here the replay's controller and estimator (:func:`ev3bike.lab.replay.replay_laws`)
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from ev3bike.errors import UserError
-from ev3bike.lab.closedloop import _brick_offset_rps, schedule_speed_mps
+from ev3bike.lab.closedloop import brick_offset_rps, schedule_speed_mps
 from ev3bike.lab.logs import read_log
 from ev3bike.lab.replay import replay_gains, replay_laws
 from ev3bike.onboard.laws import lqr_delay
@@ -76,7 +76,7 @@ def test_the_replays_law_run_on_the_logged_measurements_tracks_the_brick(default
     _, (ctl, est) = _law(log)
     speed = schedule_speed_mps(log)
     exc = log["exc_ppm"] * 1e-6
-    off = _brick_offset_rps(log)
+    off = brick_offset_rps(log)
     i0 = int(s[0])
     ctl.reset(float(log.u[i0 - 1]))
     est.reset(float(log.u[i0 - 1]))
@@ -89,7 +89,7 @@ def test_the_replays_law_run_on_the_logged_measurements_tracks_the_brick(default
         est.update(pct[n] * 0.01, float(log.steer_rad[i]), float(log.gyro_raw_rps[i] - off))
     rms = np.sqrt(np.mean((pct - log["steer_pct"][s]) ** 2))
     assert np.std(log["steer_pct"][s]) > 1.0      # the ride commands something to compare
-    assert rms < 0.1                              # % duty (review finding 20: 1.13 before)
+    assert rms < 0.1                              # % duty (1.13 with the replays' own copy of the law)
 
 
 def test_a_gains_file_changed_since_the_ride_is_refused_not_replaced(default_log):
