@@ -167,8 +167,3 @@ def margins(design, ss=None):
     eig = np.linalg.eigvals(observer_loop(plant, law, design.C))
     return Margins(design.speed_mps, max(low) if low else None, min(high) if high else None,
                    float(pm), float(wc / (2 * np.pi)), float(dm), crossovers, eig)
-
-
-def schedule_margins(schedule):
-    """:class:`Margins` at every scheduled speed."""
-    return [margins(d) for d in schedule.designs]
