@@ -26,7 +26,7 @@ process's turn on the core, its evictions of the caches) and keeps every periodi
 over ticks would drop the tick that sends).
 
 ``--telemetry`` adds rides streaming every row (``ev3bike.onboard.telemetry``), interleaved with
-the others in an order rotated each repeat, and pairs each with the off ride of its repeat
+the others in an order shuffled each repeat (seeded), and pairs each with the off ride of its repeat
 (mean difference +- two standard errors):
 
 * ``loopback``: to a UDP socket on 127.0.0.1 that this process reads between ticks (in the
@@ -57,6 +57,7 @@ import functools
 import io
 import json
 import os
+import random
 import statistics
 import sys
 import tempfile
@@ -348,7 +349,7 @@ def ride_settings(run_s):
     return WorldConfig(obstacle_m=None), float(run_s)
 
 
-#: The rides of a ``--telemetry`` run, in the order of the first repeat (later repeats rotate it).
+#: The rides of a ``--telemetry`` run (each repeat rides them in its own seeded order).
 TELEMETRY_KINDS = ("off", "loopback", "python", "watcher", "tun", "baseline")
 LABELS = {"off": "telemetry off",
           "loopback": "streaming, loopback receiver read between ticks",
@@ -414,8 +415,10 @@ def main(argv=None):
     rides = dict((k, []) for k in kinds)
     starts = []
     for rep in range(args.repeat):
-        # rotated, so that no kind always follows the same one (the baseline rides as many ticks as the off rides)
-        order = kinds[rep % len(kinds):] + kinds[:rep % len(kinds)]
+        # shuffled (seeded by the repeat), so that no kind always follows the same one: a rotation of one order
+        # would keep each kind's predecessor (the off rides after the baseline's, every time); the
+        # baseline rides as many ticks as the off rides
+        order = random.Random(rep).sample(kinds, len(kinds))
         for kind in order:
             rides[kind].append(one(kind))
         starts.append(start_cpu_s())
