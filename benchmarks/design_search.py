@@ -17,6 +17,11 @@ speed the simulated bike rides (0.531 m/s) by:
   unstable there can still ride (the duty saturates in a 4-5 Hz oscillation the lean
   filters out): the thesis's (1.017) stayed up with 0.04 s, the default (1.016) fell
   (docs/design.md, "Searching the weights"). The search reports it; the rides decide;
+- ``+40 ms window``: the smallest largest ``|eig|`` of the loop with 40 ms more latency over the
+  actuator gains 0.3-1 (``envelope.saturated_window``): a saturating duty acts like a weaker motor,
+  so < 1 is a gain at which a growing oscillation can stop growing. Necessary, not sufficient: every
+  design ridden with it > 1 fell at 0.04 s; of those with it < 1, some stood and some fell
+  (docs/design.md, "The speed-up, the +40 ms window and a fixed-structure tuning");
 - the Gaussian sign-change share and duty RMS at 2 and 9 ms latency and the lean RMS
   under the simulated bike's noise (``envelope.noise_figures``); on the rides the
   brick's rounding to whole percent makes the share lower (0.17 -> 8.5 %, 0.37 -> 30 %).
@@ -37,6 +42,16 @@ first fall) on ``--seeds`` seeds, the duty's sign changes, duty RMS and lean RMS
 latency on ``--chatter-seeds``; it prints the row of docs/design.md's "Ridden" table:
 
     python benchmarks/design_search.py --ride "53.8,161.7,0.003,0.995;0.657;7.0e-8,4.6e-9;1" --seeds 2
+
+``--low WEIGHTS --below MPS`` rides schedules made of two designs: the entries below ``MPS`` (the
+speed-up after the kickstand comes up at 0.3 m/s) designed with ``WEIGHTS``, the others with the
+``--ride`` weights; the stability check runs on the mixed schedule as the brick interpolates it, and
+a mixed schedule that fails it is refused. The gains file's provenance then records the ``--ride``
+weights only (it is a ride file for this benchmark, not one to keep). The thesis's weights with the
+brick's latency are ``10,5,10,1;0;1e-7,1e-7;1``:
+
+    python benchmarks/design_search.py --ride "67.9,10.8,57.4,0.272;0.036;3.3e-8,5.6e-6;1.39" \
+        --low "10,5,10,1;0;1e-7,1e-7;1" --below 0.5
 """
 import argparse
 import contextlib
@@ -82,6 +97,7 @@ def figures(design, W, V, latency_s=0.002):
         return None
     return {"gain_low": band[0], "gain_high": band[1],
             "delay40_eig": envelope.max_abs_eig(design, DELAY_GAIN, latency_s + DELAY_GOAL_S),
+            "window40": envelope.saturated_window(design, latency_s + DELAY_GOAL_S)[0],
             "sign_2ms": f2.sign_change_share, "sign_9ms": f9.sign_change_share,
             "duty_rms_2ms": f2.duty_rms, "duty_rms_9ms": f9.duty_rms, "lean_rms_deg": math.degrees(f2.lean_rms_rad)}
 
@@ -193,6 +209,44 @@ def design_gains(weights, directory):
     return gains, DesignSettings.from_params(load_params(params), thesis=(c == "thesis"))
 
 
+def weights_settings(weights, params):
+    """The DesignSettings of a ``--ride`` string (or ``default``, ``thesis``) for the bike ``params``."""
+    c = parse_weights(weights)
+    if c in ("default", "thesis"):
+        return DesignSettings.from_params(params, thesis=(c == "thesis"))
+    return settings_of(c, DesignSettings.from_params(params))
+
+
+def mixed_gains(weights, low, below_mps, directory, params="lego"):
+    """``(gains file, DesignSettings of the upper entries)``: the schedule of ``params`` with its entries below
+    ``below_mps`` designed with the weights ``low`` and the others with ``weights`` (module docstring).
+
+    The stability check is the design tool's, on the mixed schedule (the brick's interpolation between a
+    low and an upper entry included); a failing mix, or two designs of different laws, raise UserError.
+    """
+    from ev3bike.design.delay import delayed_zoh
+    from ev3bike.design.gainsfile import write_gains
+    from ev3bike.design.schedule import Schedule, check_stability, default_speeds
+    p = load_params(params)
+    upper, lower = weights_settings(weights, p), weights_settings(low, p)
+    if upper.kind != lower.kind:
+        raise UserError("--low %r designs a %s law and --ride %r a %s law: a schedule holds one law"
+                        % (low, lower.kind, weights, upper.kind))
+    if lower.latency_s != upper.latency_s:
+        raise UserError("--low and --ride are designed for different latencies (%g, %g s)"
+                        % (lower.latency_s, upper.latency_s))
+    designs = [design_at(state_space(p, v), lower if v < below_mps else upper, v) for v in default_speeds(p)]
+
+    def plant_at(v):
+        ss = state_space(p, v)
+        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), upper.sample_time_s, upper.latency_s)
+
+    schedule = Schedule(p, upper, designs, check_stability(designs, plant_at))
+    gains = tempfile.mkstemp(prefix="gains-mixed-", suffix=".yaml", dir=directory)[1]
+    write_gains(gains, schedule)           # refuses (UserError) a mix the stability check fails
+    return gains, upper
+
+
 def ride_rows(args):
     """Ride each ``--ride`` design (module docstring) and print its row of docs/design.md's "Ridden" table."""
     bench = _control_benchmark()
@@ -202,10 +256,14 @@ def ride_rows(args):
     seeds = list(range(1, args.seeds + 1))
     chatter_seeds = list(range(1, args.chatter_seeds + 1))
     work = tempfile.mkdtemp(prefix="ev3bike-design-ride-")
-    designed = [design_gains(w, work) for w in args.ride]      # every string checked before any ride
-    print("| weights | gain low | +40 ms @0.7 | Gaussian sign 2 ms | ridden: gain 0.4 (%d seeds) | ridden: delay "
+    if args.low is None:
+        designed = [design_gains(w, work) for w in args.ride]  # every string checked before any ride
+    else:
+        designed = [mixed_gains(w, args.low, args.below, work) for w in args.ride]
+        print("below %g m/s: the entries of %s" % (args.below, args.low))
+    print("| weights | gain low | +40 ms @0.7 | +40 ms window | Gaussian sign 2 ms | ridden: gain 0.4 (%d seeds) | ridden: delay "
           "| ridden: sign changes 0 / 9 ms, duty RMS, lean RMS (%d seeds) |" % (len(seeds), len(chatter_seeds)))
-    print("|---|---|---|---|---|---|---|", flush=True)
+    print("|---|---|---|---|---|---|---|---|", flush=True)
     rides = bench.Rides(args.jobs)
     try:
         for weights, (gains, st) in zip(args.ride, designed):
@@ -227,8 +285,9 @@ def ride_rows(args):
             by_lat = [bench._mean_row(ms[i * len(chatter_seeds):(i + 1) * len(chatter_seeds)])
                       for i in range(len(CHATTER_LATENCIES_S))]
             up = [r["up"] for r in by_lat]
-            print("| %s | %s | %.3f | %.3f | %s | %s | %s / %s %%, %s / %s %%, %s / %s deg%s |" % (
+            print("| %s | %s | %.3f | %.4f | %.3f | %s | %s | %s / %s %%, %s / %s %%, %s / %s deg%s |" % (
                 weights, "%.3f" % f["gain_low"] if f else "unstable", f["delay40_eig"] if f else float("nan"),
+                f["window40"] if f else float("nan"),
                 f["sign_2ms"] if f else float("nan"), "stays up" if gain_ok is not None else "falls", delay,
                 "%.1f" % (100 * by_lat[0]["sign_changes"]), "%.1f" % (100 * by_lat[1]["sign_changes"]),
                 "%.1f" % by_lat[0]["duty_rms_pct"], "%.1f" % by_lat[1]["duty_rms_pct"],
@@ -256,13 +315,16 @@ def main(argv=None):
     ap.add_argument("--chatter-seeds", type=int, default=3,
                     help="--ride: seeds 1..N of the 0 and 9 ms rides (default 3)")
     ap.add_argument("--duration", type=float, default=60.0, help="--ride: ride length, s (default 60)")
+    ap.add_argument("--low", metavar="WEIGHTS", help="--ride: the weights of the entries below --below (module docstring)")
+    ap.add_argument("--below", type=float, default=0.5, metavar="MPS",
+                    help="--ride --low: the speed below which the entries are --low's (default 0.5 m/s)")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1, help="--ride: rides in this many processes")
     args = ap.parse_args(argv)
     if args.ride:
         if min(args.seeds, args.chatter_seeds, args.jobs) < 1:
             ap.error("--seeds, --chatter-seeds and --jobs must be >= 1")
         try:
-            for w in args.ride:
+            for w in args.ride + ([args.low] if args.low is not None else []):
                 parse_weights(w)
             return ride_rows(args)
         except UserError as exc:
@@ -297,16 +359,17 @@ def main(argv=None):
         "gain 0.4": lambda r: r["gain_low"] < GAIN_GOAL,
         "delay 0.04": lambda r: r["delay40_eig"] < 1.0,
         "gain 0.4 + delay 0.04": lambda r: r["gain_low"] < GAIN_GOAL and r["delay40_eig"] < 1.0,
+        "gain 0.4 + window": lambda r: r["gain_low"] < GAIN_GOAL and r["window40"] < 1.0,
     }
     print("%d candidates at %g m/s, %d stable; lean RMS cap %.4f deg (1.2 x the thesis's %.4f)"
           % (args.candidates, args.speed, len(found), lean_cap, thesis["lean_rms_deg"]))
-    head = "%-24s %5s %9s %9s %11s %11s %9s" % ("goals", "n", "gain low", "+40ms@0.7", "sign 2/9ms", "duty 2/9ms",
-                                              "lean")
+    head = "%-24s %5s %9s %9s %9s %11s %11s %9s" % ("goals", "n", "gain low", "+40ms@0.7", "window", "sign 2/9ms",
+                                                  "duty 2/9ms", "lean")
     print(head)
 
     def line(label, n, r):
-        print("%-24s %5s %9.3f %9.4f %5.3f/%5.3f %5.2f/%5.2f %7.4f" % (
-            label, n, r["gain_low"], r["delay40_eig"], r["sign_2ms"], r["sign_9ms"], 100 * r["duty_rms_2ms"],
+        print("%-24s %5s %9.3f %9.4f %9.4f %5.3f/%5.3f %5.2f/%5.2f %7.4f" % (
+            label, n, r["gain_low"], r["delay40_eig"], r["window40"], r["sign_2ms"], r["sign_9ms"], 100 * r["duty_rms_2ms"],
             100 * r["duty_rms_9ms"], r["lean_rms_deg"]))
     for r in rows:
         line(r["name"], "", r)

@@ -54,7 +54,13 @@ def true_plant(design, gain=1.0, latency_s=None):
 
 def loop(design, gain=1.0, latency_s=None):
     """``(M, h)``: the 8+h square loop over ``[x; u[k-1..k-h]; xh]`` (``observer_loop``'s state order)."""
-    Ad, Bd, Bp = true_plant(design, gain, latency_s)
+    return loop_on(design, true_plant(design, gain, latency_s))
+
+
+def loop_on(design, plant):
+    """:func:`loop` with the true plant ``(Ad, Bd, Bd_prev)`` given (a search that tries many laws on the
+    same plants samples them once; the sampled plant is linear in ``B``, so ``gain`` scales ``Bd, Bd_prev``)."""
+    Ad, Bd, Bp = plant
     K, Ku, Adh, Bdh, Bph, L = (getattr(design, f) for f in LAW_FIELDS)
     Ku = np.atleast_1d(np.asarray(Ku, dtype=float)).reshape(1, -1)
     Bph = np.asarray(Bph, dtype=float).reshape(4, -1)
@@ -66,6 +72,27 @@ def loop(design, gain=1.0, latency_s=None):
 def max_abs_eig(design, gain=1.0, latency_s=None):
     """The largest ``|eig|`` of :func:`loop` (< 1: stable)."""
     return float(np.max(np.abs(np.linalg.eigvals(loop(design, gain, latency_s)[0]))))
+
+
+#: the actuator gains :func:`saturated_window` tries: a saturating duty acts like a weaker motor
+#: (the describing function of a saturation is at most 1 and falls with the oscillation's amplitude)
+WINDOW_GAINS = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0)
+
+
+def saturated_window(design, latency_s, gains=WINDOW_GAINS):
+    """``(rho, gain)``: the smallest largest ``|eig|`` of :func:`loop` at ``latency_s`` over ``gains``, and where.
+
+    With a long delay the loop at the nominal gain is unstable for every design tried
+    (docs/design.md); the duty then grows until it saturates, and a saturating duty is a
+    weaker actuator: its describing function ``N(a) <= 1`` falls as the oscillation's
+    amplitude ``a`` grows (J.-J. E. Slotine and W. Li, *Applied Nonlinear Control*, 1991,
+    sec. 5.3). If the loop is stable for some actuator gain below 1 (``rho < 1``), a
+    growing oscillation reaches that gain and stops growing there: the saturated ride can
+    hold. If it is unstable at every gain, nothing stops it. A necessary condition read
+    from a linear model, not a proof that the ride stands.
+    """
+    rhos = [(max_abs_eig(design, g, latency_s), g) for g in gains]
+    return min(rhos)
 
 
 def _edge(stable, inside, outside, iterations=40):
@@ -121,9 +148,10 @@ class NoiseFigures:
                    np.degrees(self.lean_rms_rad)))
 
 
-def noise_figures(design, W, V, gain=1.0, latency_s=None):
-    """:class:`NoiseFigures` of the loop (module docstring); ``None`` when the loop is unstable."""
-    M, h = loop(design, gain, latency_s)
+def noise_figures(design, W, V, gain=1.0, latency_s=None, plant=None):
+    """:class:`NoiseFigures` of the loop (module docstring); ``None`` when the loop is unstable.
+    ``plant``: the true plant already sampled (:func:`loop_on`), instead of ``gain`` and ``latency_s``."""
+    M, h = loop(design, gain, latency_s) if plant is None else loop_on(design, plant)
     if np.max(np.abs(np.linalg.eigvals(M))) >= 1.0:
         return None
     N = M.shape[0]

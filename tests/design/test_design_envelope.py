@@ -107,3 +107,44 @@ def test_an_unstable_loop_has_no_band_and_no_noise_figures(schedule, lego):
     assert envelope.max_abs_eig(d, 1.0, d.latency_s + 0.06) > 1.0
     assert envelope.gain_band(d, latency_s=d.latency_s + 0.06) is None
     assert envelope.noise_figures(d, W, Vn, latency_s=d.latency_s + 0.06) is None
+
+
+def _kick(schedule, gain, latency_s, ticks, lean0_rad):
+    """The brick's law and predictor (its duty clipped to [-1, 1]) on the sampled linear plant, no noise,
+    from a lean of ``lean0_rad``: the true lean per tick."""
+    d = schedule.designs[0]
+    g = parse_gains(yaml.safe_load(render_gains(schedule, date="2000-01-01T00:00:00Z")), "t.yaml")
+    ctl = SteerController(g.schedule, 1e9, 1.0, speed_mps=V)
+    est = KalmanPredictor(g.schedule, g.output_matrix, speed_mps=V)
+    Ad, Bd, Bp = delayed_zoh(d.A, np.asarray(d.B).reshape(-1, 1) * gain, d.sample_time_s, latency_s)
+    Bd, h, C = Bd.ravel(), Bp.shape[1], np.asarray(d.C)
+    x, past = np.array([lean0_rad, 0.0, 0.0, 0.0]), np.zeros(h)
+    lean = np.empty(ticks)
+    for k in range(ticks):
+        y = C @ x
+        u, pct, _ = ctl.command(est.x, 0.0, 0)
+        est.update(pct * 0.01, float(y[0]), float(y[1]))
+        lean[k] = x[0]
+        x = Ad @ x + Bd * (pct * 0.01) + Bp @ past
+        past = np.concatenate([[pct * 0.01], past[:-1]])
+        if abs(x[0]) > 1.0:           # past any lean a bike survives: it has fallen
+            return lean[:k + 1]
+    return lean
+
+
+def test_the_saturated_window_tells_which_loop_a_saturating_duty_holds_40_ms_late(schedule):
+    """With 40 ms more latency both loops are unstable at the nominal gain; the thesis's has a window (a gain
+    below 1 with a stable loop, rho 0.982 at 0.5), the default's has none (1.013 at best). Run as the brick
+    runs it, the duty clipped at +-1 from a 1-deg lean: the thesis's oscillation saturates and stays bounded
+    for 30 s, the default's grows until the bike falls."""
+    d = schedule.designs[0]
+    late = d.latency_s + 0.04
+    rho, at = envelope.saturated_window(d, late)
+    assert rho == min(envelope.max_abs_eig(d, g, late) for g in envelope.WINDOW_GAINS)
+    assert envelope.max_abs_eig(d, at, late) == rho
+    assert envelope.max_abs_eig(d, 1.0, late) > 1.0
+    lean = _kick(schedule, 1.0, late, 3000, np.radians(1.0))
+    if rho < 1.0:
+        assert len(lean) == 3000 and np.max(np.abs(lean[-1000:])) < np.radians(20)
+    else:
+        assert len(lean) < 3000

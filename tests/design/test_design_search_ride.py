@@ -84,3 +84,36 @@ def test_the_defaults_weights_as_a_string_design_the_default_gains(tmp_path):
     for ea, eb in zip(a, b):
         for key in ("K", "K_u", "L"):
             np.testing.assert_allclose(ea[key], eb[key], rtol=1e-9, atol=1e-12, err_msg=key)
+
+
+THESIS_WEIGHTS_2MS = "10,5,10,1;0;1e-7,1e-7;1"    # the thesis's Q, R, torque noise, with the brick's 2 ms latency
+
+
+def test_a_mixed_schedule_has_the_low_weights_below_the_speed_and_the_others_above(tmp_path):
+    """``--low W --below 0.5``: the gains file's entries below 0.5 m/s are the design of W's settings at that
+    speed, the others the ``--ride`` weights', as ``design_at`` gives them (not a copy of one or the other)."""
+    from ev3bike.design.schedule import design_at
+    from ev3bike.physics import state_space
+    gains, upper = design_search.mixed_gains("default", THESIS_WEIGHTS_2MS, 0.5, str(tmp_path))
+    with open(gains) as f:
+        entries = yaml.safe_load(f)["schedule"]
+    lego = load_params("lego")
+    lower = design_search.weights_settings(THESIS_WEIGHTS_2MS, lego)
+    assert lower.duty_change_weight == 0.0 and lower.latency_s == upper.latency_s == 0.002
+    sides = set()
+    for e in entries:
+        v = e["speed_mps"]
+        want = design_at(state_space(lego, v), lower if v < 0.5 else upper, v)
+        other = design_at(state_space(lego, v), upper if v < 0.5 else lower, v)
+        np.testing.assert_allclose(e["K"], want.K.ravel(), rtol=1e-9)
+        np.testing.assert_allclose(e["L"], want.L, rtol=1e-9)
+        assert not np.allclose(e["K"], other.K.ravel(), rtol=1e-3)
+        sides.add(v < 0.5)
+    assert sides == {True, False}
+
+
+def test_a_mixed_schedule_of_two_laws_is_refused_in_one_line(tmp_path):
+    with pytest.raises(UserError) as err:
+        design_search.mixed_gains("default", "thesis", 0.5, str(tmp_path))
+    assert "one law" in str(err.value) and "\n" not in str(err.value)
+    assert os.listdir(str(tmp_path)) == []
