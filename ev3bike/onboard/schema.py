@@ -306,10 +306,13 @@ def vector(value, key, source, n, element=None, sequences=list):
 
 
 def matrix(value, key, source, rows, cols):
-    """``rows`` lists of ``cols`` numbers within +-MATRIX_LIMIT."""
-    if not isinstance(value, list) or len(value) != rows or \
-            not all(isinstance(r, list) and len(r) == cols for r in value):
+    """``rows`` lists of ``cols`` numbers within +-MATRIX_LIMIT; a row of the wrong shape is named
+    (``Ad[2]``)."""
+    if not isinstance(value, list) or len(value) != rows:
         raise ConfigError(key, "expected %dx%d numbers" % (rows, cols), source)
+    for i, r in enumerate(value):
+        if not isinstance(r, list) or len(r) != cols:
+            raise ConfigError("%s[%d]" % (key, i), "expected %dx%d numbers (a row of %d)" % (rows, cols, cols), source)
     return [[number(v, "%s[%d][%d]" % (key, i, j), source, -MATRIX_LIMIT, MATRIX_LIMIT)
              for j, v in enumerate(row)] for i, row in enumerate(value)]
 

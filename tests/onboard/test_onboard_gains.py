@@ -45,7 +45,7 @@ _DELETE = object()
 BAD = [
     # (path into the document, value, key named, words of the problem)
     (("schedule", 0, "L"), [[1, 2, 3, 4]] * 2, "schedule[0].L", "4x2"),
-    (("schedule", 0, "Ad"), [[1, 2, 3]] * 4, "schedule[0].Ad", "4x4"),
+    (("schedule", 0, "Ad"), [[1, 2, 3]] * 4, "schedule[0].Ad[0]", "4x4 numbers (a row of 4)"),   # the row named
     (("schedule", 0, "K"), [1, 2, 3], "schedule[0].K", "4 numbers"),
     (("schedule", 0, "Bd"), "abc", "schedule[0].Bd", "4 numbers"),
     (("schedule", 0, "Ad", 1, 2), "x", "schedule[0].Ad[1][2]", "number"),

@@ -162,3 +162,13 @@ def test_the_parameters_and_the_gains_loaders_word_a_fault_alike(lego_doc, param
         assert err.value.key.startswith(".".join(path[:1])) and "\n" not in str(err.value), err.value
         messages.append(err.value.problem)
     assert all(re.match(problem, m) for m in messages), messages
+
+
+def test_a_matrix_row_of_the_wrong_length_is_named_by_its_row(lego_doc):
+    """Both loaders name the row (``design.Q[2]``, ``output_matrix[1]``), not only the matrix."""
+    from ev3bike.onboard.gains import parse_gains
+    q = [[1.0, 0, 0, 0], [0, 1.0, 0, 0], [0, 0, 1.0], [0, 0, 0, 1.0]]
+    refuse(edited(lego_doc, ["design", "Q"], q), "design.Q[2]", "expected 4x4 numbers (a row of 4)")
+    with pytest.raises(ConfigError) as err:
+        parse_gains(edited(_gains_doc(), ["output_matrix"], [[1.0, 0, 0, 0], [0, 1.0, 0]]), "t.yaml")
+    assert err.value.key == "output_matrix[1]" and "a row of 4" in err.value.problem
