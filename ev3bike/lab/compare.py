@@ -23,6 +23,7 @@ import os
 
 import numpy as np
 from scipy.stats import chi2
+from scipy.stats import f as fdist
 
 from ev3bike.lab.predict import CHANNELS, HORIZONS, predict
 
@@ -75,8 +76,8 @@ def xcorr(e, u, max_lag=MAX_LAG):
 MIN_TICKS = 4 * MAX_LAG
 
 
-#: level of a calibrated residual verdict: four tests a comparison, and a null known from six replays,
-#: whose tails a chi-squared describes less well than its middle (1 % failed 2 of 16 true-model tests)
+#: level of a calibrated residual verdict: four tests a comparison, each p from an F tail that
+#: holds over 40 nominal seeds (benchmarks/lab_calibration.py)
 CALIBRATED_LEVEL = 1e-3
 
 
@@ -93,30 +94,52 @@ def residual_statistics(pred, mask, u):
     return out
 
 
+def effective_dof(null_values):
+    """``nu = tr(S)^2 / tr(S^2)`` of the lags' covariance ``S`` (Satterthwaite 1946; Box 1954), from the
+    rows ``null_values`` (one per replay): how many independent lags the ``L`` statistics are worth.
+
+    ``tr(S^2)`` of a sample covariance with ``d = m - 1`` degrees of freedom is biased up by ``tr(S)^2 / d``
+    (a handful of rows span only ``d`` directions); the unbiased estimate of the population's
+    (Bai & Saranadasa 1996, eq. 2.3) is ``d^2 / ((d + 2)(d - 1)) (tr(S^2) - tr(S)^2 / d)``. Clipped
+    to ``[1, L]``; with two rows (no estimate) 1, the widest tail."""
+    X = np.asarray(null_values, dtype=float)
+    m, L = X.shape
+    d = m - 1
+    D = X - X.mean(axis=0)
+    S = D.T @ D / d
+    t1 = float(np.trace(S))
+    if d < 2 or t1 <= 0:
+        return 1.0
+    t2 = d * d / ((d + 2.0) * (d - 1.0)) * (float(np.sum(S * S)) - t1 * t1 / d)
+    return float(np.clip(t1 * t1 / t2, 1.0, L)) if t2 > 0 else float(L)
+
+
 def calibrated_test(value, null_values, n, null_n):
     """``(Q, p)``: how far the statistics ``value`` (one log, ``n`` ticks) stand from the model's own
-    ``null_values`` (one row per replay of ``null_n`` ticks each).
+    ``null_values`` (one row per replay of ``null_n`` ticks each, ``m`` rows of ``L`` lags).
 
-    Each lag's statistic of a replay scatters about the null mean with a variance ``sigma^2 / n``
-    (``sigma^2`` pooled over lags and replays); ``Q = sum_k (x_k - xbar_k)^2 / (sigma^2 (1/n + 1/(m N)))``
-    is chi-squared with one degree of freedom per lag where the lags are independent, and the
-    replays' own leave-one-out ``Q`` measure how far they are not (the factor ``c >= 1`` that
-    ``Q / c`` is divided by)."""
+    On the model's own rides each row scatters about a common mean ``mu`` with a covariance
+    ``Sigma / null_n`` (``Sigma``: per tick), the log about the same mean with ``Sigma / n``. The squared
+    distance ``D = |x - xbar|^2 / (1/n + 1/(m null_n))`` is then a sum ``sum_j lambda_j chi2_1`` over
+    the eigenvalues of ``Sigma``. Neighbouring lags are strongly correlated (the input is held for
+    several ticks, the innovations are coloured by the filter), so it is not a chi-squared with ``L``
+    degrees of freedom: its tail is heavier. Satterthwaite's approximation ``D ~ g chi2_nu``, ``nu`` from
+    :func:`effective_dof`, and the replays' own spread ``null_n tr(S) (m - 1) ~ g chi2_{(m-1) nu}``,
+    independent of ``D``, make ``T = D / (null_n tr(S))`` an ``F(nu, (m - 1) nu)``: its upper tail is the
+    p-value, and its denominator's few degrees of freedom are what a null known from a handful of
+    replays costs. ``Q = L T`` (mean ``L`` on the model's own rides) is the distance on the scale of a
+    chi-squared with ``L`` degrees of freedom, in which the lab counts a test's excess."""
     X = np.asarray(null_values, dtype=float)
     m, L = X.shape
     if m < 2:
         return float("nan"), float("nan")
     mean = X.mean(axis=0)
-    sigma2 = float(np.mean((X - mean) ** 2) * null_n * m / (m - 1.0))
-    if sigma2 <= 0:
+    spread = float(np.sum((X - mean) ** 2) / (m - 1.0)) * null_n       # null_n tr(S)
+    if spread <= 0:
         return float("nan"), float("nan")
-    q = float(np.sum((np.asarray(value) - mean) ** 2) / (sigma2 * (1.0 / n + 1.0 / (m * null_n))))
-    loo = []
-    for i in range(m):
-        rest = np.delete(X, i, axis=0).mean(axis=0)
-        loo.append(np.sum((X[i] - rest) ** 2) / (sigma2 * (1.0 / null_n + 1.0 / ((m - 1) * null_n))))
-    c = max(1.0, float(np.mean(loo)) / L)
-    return q / c, float(chi2.sf(q / c, L))
+    T = float(np.sum((np.asarray(value) - mean) ** 2)) / (1.0 / n + 1.0 / (m * null_n)) / spread
+    nu = effective_dof(X)
+    return L * T, float(fdist.sf(T, nu, (m - 1) * nu))
 
 
 class Comparison(object):

@@ -30,7 +30,7 @@ import numpy as np
 from scipy.optimize import minimize_scalar
 
 from ev3bike.lab.paramfit import fit_parameter, groups, parameter_names
-from ev3bike.lab.predict import predict
+from ev3bike.lab.predict import predict, predict_many
 from ev3bike.physics.corrections import PARAMETERS
 from ev3bike.physics.effects import EFFECTS
 from ev3bike.physics.params import params_key
@@ -183,15 +183,17 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
         return scale_fit.relative(predict(log, m, FIT_HORIZONS, plant_starts=PLANT_STARTS))
 
     xs = np.linspace(lo, hi, grid)
-    cs = [cost(x) for x in xs]
+    # the grid's predictions in one batch (the play filters of a play's widths run together)
+    cs = [scale_fit.relative(p) for p in predict_many(log, [model_at(x) for x in xs], FIT_HORIZONS,
+                                                        plant_starts=PLANT_STARTS)]
     i = int(np.argmin(cs))
     a, b = xs[max(i - 1, 0)], xs[min(i + 1, grid - 1)]
     res = minimize_scalar(cost, bounds=(a, b), method="bounded",
                           options={"xatol": (hi - lo) * 5e-4, "maxiter": 12})
     best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
-    stderr = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper))
+    stderr, pred = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper),
+                           also=SCORE_HORIZONS)
     m = model_at(best)
-    pred = predict(log, m, SCORE_HORIZONS, plant_starts=PLANT_STARTS)
     test_error = scale_test.relative(pred)
     effect = cls(**{spec.name: float(best)})
     f = EffectFit(name, effect, spec.name, float(best), stderr, float(best_cost), test_error,
@@ -228,18 +230,22 @@ def sandwich_stderr(idx, r0, d, block_ticks=100):
     return float(np.sqrt(S) / H)
 
 
-def _stderr(log, model_at, v, h, scale, bounds, block_ticks=100):
-    """Sandwich standard error of a one-parameter fit, per-tick scores summed over 1-s blocks."""
+def _stderr(log, model_at, v, h, scale, bounds, block_ticks=100, also=()):
+    """Sandwich standard error of a one-parameter fit, per-tick scores summed over 1-s blocks, and the
+    prediction at ``v`` for the horizons ``also`` (the four predictions run as one batch)."""
     a, b = max(v - h, bounds[0]), min(v + h, bounds[1])
-    idx, r0 = scale.residuals(predict(log, model_at(v), FIT_HORIZONS, plant_starts=PLANT_STARTS))
-    ia, ra = scale.residuals(predict(log, model_at(a), FIT_HORIZONS, plant_starts=PLANT_STARTS))
-    ib, rb = scale.residuals(predict(log, model_at(b), FIT_HORIZONS, plant_starts=PLANT_STARTS))
+    pv, pa, pb, p_also = predict_many(log, [model_at(v), model_at(a), model_at(b), model_at(v)],
+                                      [FIT_HORIZONS, FIT_HORIZONS, FIT_HORIZONS, tuple(also) or FIT_HORIZONS],
+                                      plant_starts=PLANT_STARTS)
+    idx, r0 = scale.residuals(pv)
+    ia, ra = scale.residuals(pa)
+    ib, rb = scale.residuals(pb)
     if not (len(ia) == len(idx) == len(ib)):
         # the three predicted different ticks (steer play switched on at one of them): the common ones
         common = np.intersect1d(np.intersect1d(idx, ia), ib)
         r0, ra, rb = (r[np.isin(i, common)] for r, i in ((r0, idx), (ra, ia), (rb, ib)))
         idx = common
-    return sandwich_stderr(idx, r0, (rb - ra) / (b - a), block_ticks)
+    return sandwich_stderr(idx, r0, (rb - ra) / (b - a), block_ticks), p_also
 
 
 def _windows(t, err, mask, window_s=1.0, worst=3):
@@ -530,8 +536,10 @@ class Diagnosis(object):
             top = self.ranking[0] if self.ranking else None
             extra = ""
             if top is not None:
-                extra = (" (best candidate %s: held-out error %+.1f %%, %.1f standard errors from none)"
-                         % (top.name, -100 * top.reduction, top.z))
+                extra = (" (best candidate %s: held-out error %+.1f %%, %.1f standard errors from none%s)"
+                         % (top.name, -100 * top.reduction, top.z,
+                            "; " + top.why_not if (getattr(top, "why_not", None) or "").startswith("not judged")
+                            else ""))
             return "no significant missing effect" + extra + ("" if not self.advice else " " + self.advice)
         b = self.best
         text = b.explain("held-out k-step error falls by %.0f %%" % (100 * b.reduction))
@@ -572,7 +580,7 @@ class Diagnosis(object):
                 f.name if f.kind == "effect" else f.name + " (file)",
                 "%s = %.4g +- %s %s" % (f.param, f.value, finite(f.stderr, "%.2g"), f.unit),
                 -100 * (1 - f.fit_error), -100 * f.reduction, finite(f.z, "%.1f"),
-                " *" if f.significant else (" (%s)" % f.why_not if f.kind == "effect" and f.why_not else
+                " *" if f.significant else (" (%s)" % f.why_not if getattr(f, "why_not", None) else
                                             " (implausible: %s, off by x%.3g-%.3g at most)"
                                             % (f.parameter.how, f.parameter.plausible[0], f.parameter.plausible[1])
                                             if not getattr(f, "plausible", True) else "")))
@@ -680,6 +688,37 @@ def refitted(log, model):
     return log.derived(("refitted", model.name, repr(model.effects), params_key(model.params)), make)
 
 
+def bias_corrected(log, model):
+    """``model`` with each library effect's parameter corrected for its fit's bias by the bootstrap
+    (Efron & Tibshirani 1993, ch. 10.2): ``v_bc = 2 v - mean(v*)``, ``v*`` the same effect refitted
+    (:func:`refitted`) on each of the model's replays, where its true value is ``v``; kept within the
+    effect's range. The model itself when it has no library effect or no replays.
+
+    A finding's fit has a bias (a Coulomb friction of 0.006 N m fits as 0.0051 on a 0.1-duty ride;
+    on replays of 0.0051 it fits as 0.0043): the model on the log then lacks the part left out
+    (0.0009 N m), its replays lack only their own refit's (0.0008 of 0.0051), and a second candidate
+    that takes up the part left out (a gain 0.89, a dead zone of 0.018: -38 % on the log) gains less
+    on them (-21 %). Replays of the corrected model (0.0059) leave out what the log leaves out."""
+    from ev3bike.lab.replay import replays
+    names = [e.name for e in model.effects if e.name in EFFECTS]
+    if not names:
+        return model
+    runs = replays(log, model)
+    if len(runs) < 2:
+        return model
+    refits = [refitted(r, model) for r in runs]
+    new = model
+    for name in names:
+        e = [x for x in model.effects if x.name == name][0]
+        spec = type(e).parameters[0]
+        v = e.values[spec.name]
+        star = [[x for x in m.effects if x.name == name][0].values[spec.name] for m in refits]
+        corrected = float(np.clip(2.0 * v - float(np.mean(star)), spec.lower, spec.upper))
+        new = new.without_effect(name).with_effect(type(e)(**{spec.name: corrected}), name=model.name,
+                                                   keep_order_of=new)
+    return new
+
+
 def null_reductions(model, f, runs):
     """The held-out reductions candidate ``f`` gets on rides simulated with ``model`` (no such effect),
     each against the model's own effects refitted on that ride (:func:`refitted`)."""
@@ -705,29 +744,38 @@ def beats_null(log, model, f, runs):
     ``model`` (:mod:`ev3bike.lab.replay`), where it is not there: what closed-loop bias, quantisation,
     the bias of the model's own fitted effects (:func:`refitted`) and chance give any candidate on a
     ride like this one. The null's spread is scaled from the replays' held-out ticks to the log's
-    (``1/sqrt(N)``). Sets ``f.null_reductions`` and ``f.null_bar``."""
+    (``1/sqrt(N)``). Sets ``f.null_reductions`` and ``f.null_bar``.
+
+    Fails closed: with fewer than two usable replays (the others fell, or had no blocks to fit and
+    score) there is no null to beat, and a candidate judged on nothing is not a finding
+    (``f.null_bar`` is then infinite and ``f.why_not`` says why)."""
     _, test_mask, _ = split_masks(log)
     n_log = float(np.count_nonzero(test_mask))
     null = null_reductions(model, f, runs)
     f.null_reductions = null
     if len(null) < 2:
-        return True
+        f.null_bar = float("inf")
+        f.why_not = ("not judged: %d of the model's own %d simulated rides could be scored (the rest fell or "
+                     "were too short), and a gain with no null to beat is no finding" % (len(null), len(runs)))
+        return False
     n_rep = float(np.mean([np.count_nonzero(split_masks(r)[1]) for r in runs]))
     sd = max(float(np.std(null, ddof=1)), NULL_SD_MIN) * np.sqrt(n_rep / max(n_log, 1.0))
     f.null_bar = float(np.mean(null)) + NULL_Z * sd
     return f.reduction > f.null_bar
 
 
-#: how far the speed of a fitted speed effect may be from the speeds the log measured (the drive's
-#: speedometer: encoder counts times a LEGO tyre's rolling radius, which the load flattens by a few
-#: per cent; the fitted speed of the speed test's ride is 5 % under its logged speed)
-SPEED_TOLERANCE = 0.15
+#: the drive's speedometer (encoder counts times the bike file's wheel radius) against the ground
+#: speed: a rubber tyre rolls on a radius under its unloaded one (its deflection under the bike's
+#: weight, 1-2 mm of a LEGO tyre's 41 mm) and slips a little under drive: a few per cent
+SPEEDOMETER_ERROR = 0.05
 
 
 def check_against_log(log, f):
     """Mark an effect whose fitted value contradicts what the log measures as not plausible: a speed
-    effect's speed outside the free-riding speeds the drive logged (5-95 %), by more than
-    ``SPEED_TOLERANCE``. It then acts like something else (a lean friction fits as a slower bike)."""
+    effect's speed outside the free-riding speeds the drive logged (5-95 %) by more than the
+    speedometer's own error (``SPEEDOMETER_ERROR``) and ``MIN_Z`` of the fit's standard errors (what
+    the ride cannot tell from the logged speed). It then acts like something else (a lean friction
+    fits as a slower bike: 0.40 m/s against 0.52 logged)."""
     from ev3bike.physics.effectbase import SpeedEffect
     if f.kind != "effect" or not isinstance(f.effect, SpeedEffect):
         return
@@ -735,11 +783,13 @@ def check_against_log(log, f):
     if not np.any(free):
         return
     lo, hi = np.percentile(log.speed_mps[free], [5, 95])
-    if not ((1 - SPEED_TOLERANCE) * lo <= f.value <= (1 + SPEED_TOLERANCE) * hi):
+    slack = MIN_Z * f.stderr if np.isfinite(f.stderr) else float("inf")
+    if not ((1 - SPEEDOMETER_ERROR) * lo - slack <= f.value <= (1 + SPEEDOMETER_ERROR) * hi + slack):
         f.plausible = False
         f.significant = False
-        f.why_not = ("the drive logged %.3g-%.3g m/s (5-95 %% of the free riding): a speed this far from it "
-                     "acts like another effect" % (lo, hi))
+        f.why_not = ("the drive logged %.3g-%.3g m/s (5-95 %% of the free riding), and %.3g +- %.2g m/s is "
+                     "beyond its speedometer's %.0f %% and %g standard errors: a speed this far from it acts like "
+                     "another effect" % (lo, hi, f.value, f.stderr, 100 * SPEEDOMETER_ERROR, MIN_Z))
 
 
 def own_channel(effect):
@@ -760,7 +810,8 @@ def decide(log, model, ranking, base, n_candidates=NULL_CANDIDATES):
     ``ranking``, every other candidate is left not significant.
 
     The significant candidates are tried best first, at most ``n_candidates`` of them. Each must beat
-    its gain on the model's replays (:func:`beats_null`). An effect that does is the finding: it acts
+    its gain on the model's replays (:func:`beats_null`; a model with fitted effects rides them with
+    each effect's fit bias corrected, :func:`bias_corrected`). An effect that does is the finding: it acts
     at one place of the signal path with its own signature and stands on its held-out gain (two
     effects hidden together are found one after the other). A parameter of the bike file changes the
     dynamics everywhere, so it can take a part of the error of physics the model lacks (a steer spring:
@@ -779,8 +830,11 @@ def decide(log, model, ranking, base, n_candidates=NULL_CANDIDATES):
             continue
         tried += 1
         if runs is None:
-            runs = replays(log, model)
-        if not beats_null(log, model, f, runs):
+            # a model with fitted effects: its replays with each effect's fit bias corrected, so that
+            # a refit on them leaves out what the fit on the log left out (bias_corrected)
+            null_model = bias_corrected(log, model)
+            runs = replays(log, null_model)
+        if not beats_null(log, null_model, f, runs):
             continue
         own = own_channel(f.effect) if f.kind == "effect" else None
         if own is not None:
@@ -873,6 +927,7 @@ def diagnose(log, model, effects=None, progress=None, parameters=None, calibrate
         d.partial, d.partial_failing = partial
     if calibrate and d.best is None:
         mimics = [f for f in ranking if f.reduction >= MIN_REDUCTION and f.z > MIN_Z
-                  and (not getattr(f, "plausible", True) or getattr(f, "why_not", None))]
+                  and (not getattr(f, "plausible", True) or getattr(f, "why_not", None))
+                  and not (getattr(f, "why_not", None) or "").startswith("not judged")]
         d.unexplained = unexplained(log, model, base, conds, windows, mimics)
     return d

@@ -112,6 +112,11 @@ class PlayFilter(object):
                 self.part[i, j, :6, :6], self.part[i, j, :6, 6:] = Phi, Gam
                 self.part[i, j, 6:, 6:] = np.eye(4)
         self.sub = self.part[:, CONTACT_SPLIT]
+        # powers[i, j]: j substeps in mode i (j = 0 .. n_sub), the product in the order the substeps run
+        self.powers = np.empty((len(modes), self.n_sub + 1, 10, 10))
+        self.powers[:, 0] = np.eye(10)
+        for j in range(1, self.n_sub + 1):
+            self.powers[:, j] = self.sub @ self.powers[:, j - 1]
 
     def initial(self, steer_rad, encoder_variance):
         """Starts at rest with the fork anywhere in the play about the measured motor angles ``steer_rad`` (W,)."""
@@ -132,55 +137,150 @@ class PlayFilter(object):
         ``torque_of_rate(m_dot)`` (arrays): extra steer torque of the motor rate (friction),
         taken at the tick's filtered mean and held over the tick.
         """
-        y = np.asarray(y, dtype=float)
-        tau_nm = np.asarray(tau_nm, dtype=float)
-        W, T = tau_nm.shape
-        out = np.empty((W, T, 6))
-        s = np.array(s0, dtype=float)
-        P = np.array(P0, dtype=float)
-        g = self.H[1, 2]
-        (r00, r01), (r10, r11) = self.R.tolist()
-        noise = self.q_floor * np.eye(6)
-        z = np.zeros((W, 10))
-        z[:, 9] = 1.0
-        for k in range(T):
-            # update with the readings of tick k: H s = [m, g theta_dot]
-            PHt = np.stack([P[:, :, 4], g * P[:, :, 2]], axis=-1)             # (W, 6, 2)
-            a = PHt[:, 4, 0] + r00
-            b = PHt[:, 2, 0] * g + r01
-            c = PHt[:, 4, 1] + r10
-            d = PHt[:, 2, 1] * g + r11
-            det = a * d - b * c
-            Sinv = np.stack([np.stack([d, -b], -1), np.stack([-c, a], -1)], -2) / det[:, None, None]
-            K = PHt @ Sinv
-            nu = y[:, k] - np.stack([s[:, 4], g * s[:, 2]], axis=-1)
-            s = s + np.einsum("wij,wj->wi", K, nu)
-            P = P - K @ np.swapaxes(PHt, 1, 2)
-            P = 0.5 * (P + np.swapaxes(P, 1, 2))
-            out[:, k] = s
-            # predict to tick k + 1, substep by substep in the mode of the mean
-            z[:, :6] = s
-            z[:, 6] = tau_nm[:, k] if torque_of_rate is None else tau_nm[:, k] + torque_of_rate(s[:, 5])
-            M_tick = None
-            mode = self.modes(z)
-            for _ in range(self.n_sub):
-                M = self.sub[mode]
-                z_end = np.einsum("wij,wj->wi", M, z)
-                end_mode = self.modes(z_end)
-                hit = np.nonzero(end_mode != mode)[0]
-                if len(hit):
-                    # the teeth meet or part inside the substep: those runs switch mode there
-                    M[hit] = self._switching(z[hit], z_end[hit], mode[hit], end_mode[hit])
-                    z_end[hit] = np.einsum("wij,wj->wi", M[hit], z[hit])
-                    end_mode = self.modes(z_end)
-                z, mode = z_end, end_mode
-                M_tick = M if M_tick is None else M @ M_tick
-            s = z[:, :6]
-            F, Gw = M_tick[:, :6, :6], M_tick[:, :6, 7:9]
-            P = F @ P @ np.swapaxes(F, 1, 2) + Gw @ self.Qn @ np.swapaxes(Gw, 1, 2) + noise
-        return out
+        return run_together([(self, y, tau_nm, s0, P0, torque_of_rate)])[0]
 
-    def _switching(self, z, z_end, mode, end_mode):
+    def modes(self, z):
+        """0 free, 1 pushing +, 2 pushing - (``MODES``), per row of a state (or homogeneous state)."""
+        return modes_of_gap(z[:, 4] - z[:, 1], self.half_width)
+
+    def shares_noise_with(self, other):
+        """Whether ``other`` filters with the same sensors, torque noise and substeps (it may differ in
+        its play, its speed or its plant): then the two run in one batch (:func:`run_together`)."""
+        return (self.n_sub == other.n_sub and self.q_floor == other.q_floor and self.H[1, 2] == other.H[1, 2]
+                and np.array_equal(self.R, other.R) and np.array_equal(self.Qn, other.Qn))
+
+
+def modes_of_gap(gap, half_width):
+    """The contact mode of each motor-fork gap ``m - delta`` (any shape; ``half_width`` broadcast to it)."""
+    return (gap > half_width).view(np.int8).astype(np.intp) + 2 * (gap < -half_width)
+
+
+def run_together(jobs):
+    """``[s[k|k]]``, one (W_i, T, 6) array a job, of several filters' runs stepped as one numpy batch.
+
+    ``jobs``: ``(filter, y, tau_nm, s0, P0, torque_of_rate)`` as :meth:`PlayFilter.run` takes them, the
+    same number of ticks ``T`` each, filters that :meth:`PlayFilter.shares_noise_with` each other (a
+    fit's candidate widths of the play: each row keeps its own filter's play and maps). The Python
+    loop runs over the ticks; its cost hardly grows with the rows, so a grid of widths costs about
+    what one width does.
+    """
+    pf0 = jobs[0][0]
+    for job in jobs[1:]:
+        if not pf0.shares_noise_with(job[0]):
+            raise ValueError("run_together: the filters differ in their noise or sensors")
+    filters = []
+    fid = []
+    for job in jobs:
+        if job[0] not in filters:
+            filters.append(job[0])
+        fid.append(np.full(len(job[3]), filters.index(job[0]), dtype=np.intp))
+    fid = np.concatenate(fid)
+    bank = _Bank(filters, fid)
+    y = np.concatenate([np.asarray(job[1], dtype=float) for job in jobs])
+    tau_nm = np.concatenate([np.asarray(job[2], dtype=float) for job in jobs])
+    T = y.shape[1]
+    if any(np.shape(job[1])[1] != T for job in jobs):
+        raise ValueError("run_together: the jobs' runs differ in length")
+    bounds = np.cumsum([0] + [len(job[3]) for job in jobs])
+    frictions = [(slice(bounds[i], bounds[i + 1]), job[5]) for i, job in enumerate(jobs) if job[5] is not None]
+    W = len(fid)
+    out = np.empty((W, T, 6))
+    s = np.concatenate([np.asarray(job[3], dtype=float) for job in jobs])
+    P = np.concatenate([np.asarray(job[4], dtype=float) for job in jobs])
+    g = pf0.H[1, 2]
+    (r00, r01), (r10, r11) = pf0.R.tolist()
+    noise = pf0.q_floor * np.eye(6)
+    Qn = pf0.Qn
+    z = np.zeros((W, 10))
+    z[:, 9] = 1.0
+    for k in range(T):
+        # update with the readings of tick k: H s = [m, g theta_dot]; S = H P H' + R (2 x 2)
+        h0, h1 = P[:, :, 4], g * P[:, :, 2]                               # the columns of P H'
+        a = h0[:, 4] + r00
+        b = h1[:, 4] + r01
+        c = h0[:, 2] * g + r10
+        d = h1[:, 2] * g + r11
+        det = a * d - b * c
+        k0 = (h0 * d[:, None] - h1 * c[:, None]) / det[:, None]           # K = P H' S^-1, by columns
+        k1 = (h1 * a[:, None] - h0 * b[:, None]) / det[:, None]
+        n0 = y[:, k, 0] - s[:, 4]
+        n1 = y[:, k, 1] - g * s[:, 2]
+        s = s + k0 * n0[:, None] + k1 * n1[:, None]
+        P = P - (k0[:, :, None] * h0[:, None, :] + k1[:, :, None] * h1[:, None, :])
+        P = 0.5 * (P + np.swapaxes(P, 1, 2))
+        out[:, k] = s
+        # predict to tick k + 1, substep by substep in the mode of the mean
+        z[:, :6] = s
+        z[:, 6] = tau_nm[:, k]
+        for rows, torque_of_rate in frictions:
+            z[rows, 6] += torque_of_rate(s[rows, 5])
+        z, M_tick = bank.tick(z)
+        s = z[:, :6]
+        F, Gw = M_tick[:, :6, :6], M_tick[:, :6, 7:9]
+        P = F @ P @ np.swapaxes(F, 1, 2) + Gw @ Qn @ np.swapaxes(Gw, 1, 2) + noise
+    return [out[bounds[i]:bounds[i + 1]] for i in range(len(jobs))]
+
+
+class _Bank(object):
+    """The per-row maps of a batch of runs of one or more filters (row ``w`` runs ``filters[fid[w]]``)."""
+
+    def __init__(self, filters, fid):
+        self.n_sub = filters[0].n_sub
+        self.fid = fid
+        self.half_width = np.array([f.half_width for f in filters])[fid]
+        self.powers = np.stack([f.powers for f in filters])          # (F, modes, n_sub + 1, 10, 10)
+        self.part = np.stack([f.part for f in filters])              # (F, modes, CONTACT_SPLIT + 1, 10, 10)
+
+    def tick(self, z):
+        """``(z, M)``: the homogeneous states after one tick's ``n_sub`` substeps and each run's map.
+
+        Each substep runs in the mode of its start; one whose end would be in another mode switches
+        there (:meth:`switching`). The substeps of a run up to its next switch are one power of its
+        mode's map (``powers``), all of them at once, so a tick takes one round per switch of the
+        teeth rather than one per substep."""
+        n_sub = self.n_sub
+        W = len(z)
+        z_out = np.empty_like(z)
+        M_out = np.empty((W, 10, 10))
+        rows = np.arange(W)
+        fid, hw = self.fid, self.half_width
+        done = np.zeros(W, dtype=np.intp)             # substeps each pending run has taken
+        M_acc = None                                  # their map so far (None: the identity)
+        mode = modes_of_gap(z[:, 4] - z[:, 1], hw)
+        while len(rows):
+            ahead = n_sub - done                      # substeps left, >= 1
+            Z = np.einsum("wjab,wb->wja", self.powers[fid, mode, 1:], z)     # (w, n_sub, 10)
+            changed = ((modes_of_gap(Z[:, :, 4] - Z[:, :, 1], hw[:, None]) != mode[:, None])
+                       & (np.arange(n_sub)[None, :] < ahead[:, None]))
+            any_change = changed.any(axis=1)
+            first = np.where(any_change, np.argmax(changed, axis=1), ahead)  # the clean substeps before it
+            M_clean = self.powers[fid, mode, first]
+            M_run = M_clean if M_acc is None else M_clean @ M_acc
+            z_clean = np.where((first > 0)[:, None], Z[np.arange(len(rows)), np.maximum(first - 1, 0)], z)
+            fin = ~any_change
+            z_out[rows[fin]] = z_clean[fin]
+            M_out[rows[fin]] = M_run[fin]
+            sw = np.nonzero(any_change)[0]
+            if not len(sw):
+                break
+            # the switching substep of each remaining run, then on from its new mode
+            z0 = z_clean[sw]
+            z_try = Z[sw, first[sw]]
+            fid, hw = fid[sw], hw[sw]
+            M_sw = self.switching(z0, z_try, mode[sw], modes_of_gap(z_try[:, 4] - z_try[:, 1], hw), fid, hw)
+            z = np.einsum("wij,wj->wi", M_sw, z0)
+            M_acc = M_sw @ M_run[sw]
+            done = done[sw] + first[sw] + 1
+            rows = rows[sw]
+            mode = modes_of_gap(z[:, 4] - z[:, 1], hw)
+            left = done < n_sub
+            if not left.all():
+                z_out[rows[~left]] = z[~left]
+                M_out[rows[~left]] = M_acc[~left]
+                rows, z, M_acc, done, mode, fid, hw = (v[left] for v in (rows, z, M_acc, done, mode, fid, hw))
+        return z_out, M_out
+
+    def switching(self, z, z_end, mode, end_mode, fid, hw):
         """The map ``M`` (n, 10, 10) of a substep that starts in ``mode`` and ends in ``end_mode``.
 
         The gap ``m - delta`` is taken as linear over the substep: it meets the contact's edge
@@ -188,13 +288,8 @@ class PlayFilter(object):
         ``j`` parts in the first mode, then the rest in the second.
         """
         g0, g1 = z[:, 4] - z[:, 1], z_end[:, 4] - z_end[:, 1]
-        edge = np.where((mode == 1) | (end_mode == 1), self.half_width, -self.half_width)
+        edge = np.where((mode == 1) | (end_mode == 1), hw, -hw)
         step = g1 - g0
         a = np.clip((edge - g0) / np.where(step == 0.0, 1.0, step), 0.0, 1.0)
         j = np.rint(a * CONTACT_SPLIT).astype(np.intp)
-        return self.part[end_mode, CONTACT_SPLIT - j] @ self.part[mode, j]
-
-    def modes(self, z):
-        """0 free, 1 pushing +, 2 pushing - (``MODES``), per row of a state (or homogeneous state)."""
-        gap = z[:, 4] - z[:, 1]
-        return (gap > self.half_width).view(np.int8).astype(np.intp) + 2 * (gap < -self.half_width)
+        return self.part[fid, end_mode, CONTACT_SPLIT - j] @ self.part[fid, mode, j]

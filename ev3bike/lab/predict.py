@@ -43,7 +43,7 @@ from scipy.signal import lfilter
 
 from ev3bike.design.kalman import c2d_zoh, kalman_predictor
 from ev3bike.lab.logs import gyro_offset_rps
-from ev3bike.lab.playfilter import PlayFilter
+from ev3bike.lab.playfilter import PlayFilter, run_together
 from ev3bike.physics.effectbase import DutyEffect, GyroEffect, PlayEffect, SpeedEffect, TorqueEffect, of_stage
 from ev3bike.physics.params import params_key
 from ev3bike.physics.plant import Plant as PhysicsPlant
@@ -254,6 +254,16 @@ def _play_windows(segments, needed, chunk=PLAY_CHUNK_TICKS, lead=PLAY_LEAD_TICKS
 
 def _estimate_play_states(prep, plant, needed=None):
     """``s[k|k]`` of the two-body steer by :class:`ev3bike.lab.playfilter.PlayFilter`; the fork's four returned."""
+    job = _play_job(prep, plant, needed)
+    if job is None:
+        return _play_states_done(prep, None, None)
+    (est,) = run_together([job[1]])
+    return _play_states_done(prep, job[0], est)
+
+
+def _play_job(prep, plant, needed):
+    """``(windows, (filter, y, tau, s0, P0, friction))``: the play filter's runs over ``prep`` (one per
+    window of :func:`_play_windows`), or None when no tick is wanted."""
     P = prep.physics
     cache = P.__dict__.setdefault("_play_filters", {})
     key = (round(prep.speed, 9), prep.dt)
@@ -264,19 +274,22 @@ def _estimate_play_states(prep, plant, needed=None):
     if prep.torque_effects:
         def friction(rate):
             return -sum(e.friction_nm(rate) for e in prep.torque_effects)
-    s6 = np.full((prep.n, 6), np.nan)
     windows = _play_windows(prep.segments, needed)
     if not windows:
-        prep.state6 = s6
-        return s6[:, :4].copy()
+        return None
     T = max(e - r for r, _, e in windows)
     # pad every run to the longest (the padding's outputs are dropped)
     idx = np.array([np.minimum(np.arange(r, r + T), e - 1) for r, _, e in windows])
     y = prep.y[idx]
     tau = P.k * prep.u_eff[idx]
     s0, P0 = pf.initial(prep.y[idx[:, 0], 0], plant.R[0, 0])
-    est = pf.run(y, tau, s0, P0, friction)
-    for w, (r, f, e) in enumerate(windows):
+    return windows, (pf, y, tau, s0, P0, friction)
+
+
+def _play_states_done(prep, windows, est):
+    """Keep the play filter's six states of each window's reported ticks on ``prep``; the four of the fork."""
+    s6 = np.full((prep.n, 6), np.nan)
+    for w, (r, f, e) in enumerate(windows or ()):
         s6[f:e] = est[w, f - r:e - r]
     prep.state6 = s6
     return s6[:, :4].copy()
@@ -383,31 +396,81 @@ def predict(log, model, horizons=HORIZONS, plant=None, stride=1, plant_starts=No
     before each), whole blocks so that a tick keeps its predictions of every
     horizon. None: from every tick.
     """
-    horizons = tuple(sorted(set(int(k) for k in horizons)))
-    plant = plant or plant_for(model, log.dt_s)
-    prep = Prepared(log, model, plant)
-    block = 1
-    if prep.physics is not None and plant_starts:
-        block = max(1, int(math.ceil(prep.n / float(plant_starts))))
-    N, kmax = prep.n, max(horizons)
-    per_segment = []
-    for a, b, s in segment_starts(prep, kmax, stride):
-        if block > 1:
-            s = s[((s - a) // max(1, int(round(PLANT_BLOCK_S / prep.dt)))) % block == 0]
-        per_segment.append((a, b, s))
-    starts = [s for _, _, s in per_segment]
-    xf = estimate_states(prep, plant, np.concatenate(starts) if block > 1 and starts else None)
-    yhat = {k: np.full((N, 2), np.nan) for k in horizons}
-    lean = {k: np.full(N, np.nan) for k in horizons}
-    for a, b, s in per_segment:
-        if stride == 1 and block == 1:
-            # contiguous starts: slices (views) instead of index arrays
-            _run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j),
-                       lean)
+    plan = _Plan(log, model, horizons, plant, stride, plant_starts)
+    return plan.finish(estimate_states(plan.prep, plan.plant, plan.needed))
+
+
+def predict_many(log, models, horizons, plant_starts=None):
+    """``[predict(log, m, h, plant_starts=plant_starts)]`` for each model and its horizons (``horizons``:
+    one tuple for all, or one a model), the same numbers; the play filters of the models with steer
+    play run as one numpy batch (:func:`ev3bike.lab.playfilter.run_together`), whose cost hardly grows
+    with the number of models: a fit's grid of play widths costs about what one width does."""
+    if horizons and not isinstance(horizons[0], (tuple, list)):
+        horizons = [horizons] * len(models)
+    plans = [_Plan(log, m, h, None, 1, plant_starts) for m, h in zip(models, horizons)]
+    states = [None] * len(plans)
+    jobs = []
+    for i, plan in enumerate(plans):
+        if plan.prep.physics is None:
+            states[i] = estimate_states(plan.prep, plan.plant, plan.needed)
+            continue
+        job = _play_job(plan.prep, plan.plant, plan.needed)
+        if job is None:
+            states[i] = _play_states_done(plan.prep, None, None)
         else:
-            _run_ahead(prep, plant, xf, horizons, yhat, s, lambda j, s=s: s + j, lean)
-    starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
-    return finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant, lean)
+            jobs.append((i, job))
+    groups = []
+    for i, job in jobs:
+        for g in groups:
+            if g[0][1][1][0].shares_noise_with(job[1][0]) and g[0][1][1][1].shape[1] == job[1][1].shape[1]:
+                g.append((i, job))
+                break
+        else:
+            groups.append([(i, job)])
+    for g in groups:
+        for (i, job), est in zip(g, run_together([job[1] for _, job in g])):
+            states[i] = _play_states_done(plans[i].prep, job[0], est)
+    return [plan.finish(x) for plan, x in zip(plans, states)]
+
+
+class _Plan(object):
+    """What a prediction of ``model`` on ``log`` starts from (its signals, plant and start ticks) and, from
+    the filter's states, the k-step runs (:meth:`finish`)."""
+
+    def __init__(self, log, model, horizons, plant, stride, plant_starts):
+        self.log, self.model, self.stride = log, model, stride
+        self.horizons = tuple(sorted(set(int(k) for k in horizons)))
+        self.plant = plant or plant_for(model, log.dt_s)
+        prep = self.prep = Prepared(log, model, self.plant)
+        block = 1
+        if prep.physics is not None and plant_starts:
+            block = max(1, int(math.ceil(prep.n / float(plant_starts))))
+        self.block = block
+        kmax = max(self.horizons)
+        self.per_segment = []
+        for a, b, s in segment_starts(prep, kmax, stride):
+            if block > 1:
+                s = s[((s - a) // max(1, int(round(PLANT_BLOCK_S / prep.dt)))) % block == 0]
+            self.per_segment.append((a, b, s))
+        starts = [s for _, _, s in self.per_segment]
+        self.needed = np.concatenate(starts) if block > 1 and starts else None
+
+    def finish(self, xf):
+        """The :class:`Prediction` from the filter's states ``xf``: the k-step runs from every start."""
+        prep, plant, horizons = self.prep, self.plant, self.horizons
+        N, kmax = prep.n, max(horizons)
+        yhat = {k: np.full((N, 2), np.nan) for k in horizons}
+        lean = {k: np.full(N, np.nan) for k in horizons}
+        for a, b, s in self.per_segment:
+            if self.stride == 1 and self.block == 1:
+                # contiguous starts: slices (views) instead of index arrays
+                _run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax),
+                           lambda j: slice(a + j, b - kmax + j), lean)
+            else:
+                _run_ahead(prep, plant, xf, horizons, yhat, s, lambda j, s=s: s + j, lean)
+        starts = [s for _, _, s in self.per_segment]
+        starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
+        return finish_prediction(self.model, self.log, horizons, yhat, xf, starts, prep, plant, lean)
 
 
 def segment_starts(prep, kmax, stride=1):

@@ -7,7 +7,8 @@ model (docs/lab.md). So the lab rides the model itself, a parametric bootstrap
 (Efron & Tibshirani 1993, ch. 6): ``REPLAYS`` short rides of the model's plant (the
 simulator's :class:`ev3bike.physics.plant.Plant` with the model's effects, all replays
 in one batch), closed loop with the log's own controller and estimator (the gains file of
-its ``# gains:`` header, the schedule entry nearest the model's speed), the log's own
+its ``# gains:`` header, its schedule interpolated at the model's speed: the speed the brick
+would measure on a bike that is the model), the log's own
 excitation (``exc_ppm``), the bike file's sensor quantisation and gyro noise, and a torque
 noise scaled so that the replays' one-step prediction errors match the log's (the noise
 level is a property of the ride, not of the model). Each replay is a
@@ -56,11 +57,15 @@ def replay_gains(log, model, speed):
 
 def replay_laws(gains, speed, n):
     """``n`` (SteerController, KalmanPredictor) pairs of the brick's own law (the gains file's kind and
-    compensations, :func:`ev3bike.lab.closedloop.brick_laws`), at rest, with the schedule at the
-    entry nearest ``speed`` (a replay rides at one speed), and that entry's speed (m/s)."""
-    v = min((e.speed_mps for e in gains.schedule), key=lambda s: abs(s - speed))
+    compensations, :func:`ev3bike.lab.closedloop.brick_laws`), at rest, with the schedule interpolated
+    at ``speed`` (m/s, as the brick interpolates it), and that speed.
+
+    A replay is a ride of the model, whose bike rides at the model's frozen speed: its brick would
+    measure that speed and schedule there. (Following the log's own schedule speeds instead put the
+    speed-up's gains, 0.21-0.53 m/s, on a plant at 0.531 in the first seconds of every replay, and a
+    spurious second finding after a Coulomb friction beat its null: tried and left.)"""
     h = past_duties(gains)
-    return brick_laws(gains, [v] * n, np.zeros((n, 4)), np.zeros((n, h))), v
+    return brick_laws(gains, [speed] * n, np.zeros((n, 4)), np.zeros((n, h))), speed
 
 
 def _excitation(log, n):
@@ -211,5 +216,7 @@ def replays(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0):
         if got and np.mean(got) > floor and target[1] > floor:
             scale = float(np.clip((target[1] - floor) / (np.mean(got) - floor), 0.05, 50.0))
     runs = simulate(log, model, n, seconds, seed, scale)
+    for r in runs:
+        r.torque_scale = scale          # the noise matched to the log (more rides of the same null: simulate)
     cache[key] = runs
     return runs

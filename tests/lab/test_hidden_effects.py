@@ -14,7 +14,6 @@ from ev3bike.lab.add import fit_and_add
 from ev3bike.lab.diagnose import MIN_REDUCTION, diagnose
 from ev3bike.lab.logs import read_log
 from ev3bike.physics.model import nominal_model
-from known_misses import expect_verdict_miss
 
 AMPLITUDE = 0.1
 
@@ -62,15 +61,8 @@ def test_speed_dependence_found(ride_dir):
     assert d.best.reduction >= 1.0 / 3.0
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("seed", [11, 12, 13])
-def test_no_false_alarm_on_nominal_rides(ride_dir, seed):
-    path = ridegen.runtime_ride(ride_dir, (), seed=seed, duration_s=40.0, amplitude=AMPLITUDE)
-    d = diagnose(read_log(path), nominal_model())
-    assert d.best is None, d.summary()
-    if not d.verdict.startswith("no significant missing effect"):
-        expect_verdict_miss(seed)
-    assert d.verdict.startswith("no significant missing effect"), d.verdict
+# Nominal rides (seeds 11-13 and no dither): tests/lab/test_null.py, which diagnoses each once and
+# requires both that nothing is named and that every calibrated verdict passes.
 
 
 @pytest.mark.slow

@@ -8,14 +8,13 @@ import numpy as np
 import pytest
 
 from ev3bike.lab.add import fit_and_add
-from ev3bike.lab.compare import calibrated_test, compare
+from ev3bike.lab.compare import calibrated_test, compare, effective_dof
 from ev3bike.lab.diagnose import diagnose
 from ev3bike.lab.logs import read_log
 from ev3bike.lab.replay import replays
 from ev3bike.physics.model import nominal_model
 from ev3bike.testing import rides as ridegen
 from ev3bike.testing.hidden_effects import GyroCubic, LeanFriction, SteerSpring
-from known_misses import expect_verdict_miss
 
 
 def test_the_calibrated_test_passes_its_own_null_and_fails_a_shift():
@@ -28,6 +27,31 @@ def test_the_calibrated_test_passes_its_own_null_and_fails_a_shift():
     assert calibrated_test(colour + 0.05, null, n, n)[1] < 1e-6
     # the uncalibrated Ljung-Box test would fail every one of these: Q ~ n sum colour^2
     assert n * np.sum(colour ** 2) > 100
+
+
+def test_the_calibrated_test_holds_its_level_with_correlated_lags_and_six_replays():
+    """Neighbouring lags of the lab's statistics are correlated (a held input, a filtered innovation):
+    over 40 nominal rides six replays put their covariance at 17-25 independent lags of 25
+    (benchmarks/lab_calibration.py). A chi-squared with 25 degrees of freedom, the replays' spread
+    taken as exact, gave p < 1 % on 5.4 % of such nulls (lag correlation 0.5: 15 independent lags)
+    and failed seed 12's true model at p = 0.0002; the F tail with the effective degrees of freedom
+    (compare.effective_dof) must stay near its level, and still see a shift."""
+    rng = np.random.default_rng(1)
+    L, m, n = 25, 6, 2500
+    C = 0.5 ** np.abs(np.subtract.outer(np.arange(L), np.arange(L)))
+    A = np.linalg.cholesky(C)
+    colour = 0.3 * np.exp(-np.arange(1, L + 1) / 5.0)
+    ps, dofs = [], []
+    for _ in range(2000):
+        null = colour + rng.standard_normal((m, L)) @ A.T / np.sqrt(n)
+        ps.append(calibrated_test(colour + A @ rng.standard_normal(L) / np.sqrt(n), null, n, n)[1])
+        dofs.append(effective_dof(null))
+    lam = np.linalg.eigvalsh(C)
+    assert np.median(dofs) == pytest.approx(np.sum(lam) ** 2 / np.sum(lam ** 2), rel=0.25)   # 15.3
+    assert np.mean(np.array(ps) < 0.01) < 0.03
+    assert np.mean(np.array(ps) < 0.001) < 0.005
+    null = colour + rng.standard_normal((m, L)) @ A.T / np.sqrt(n)
+    assert calibrated_test(colour + 4.0 / np.sqrt(n), null, n, n)[1] < 1e-3       # 4 sd on every lag
 
 
 def test_replays_are_rides_of_the_model_with_the_logs_inputs(nominal_ride):
@@ -59,8 +83,6 @@ def test_on_the_true_model_every_verdict_passes_and_nothing_is_found(ride_dir, s
     assert c.whiteness["steer"]["p"] < 0.01
     d = diagnose(log, nominal_model())
     assert d.best is None, d.summary()              # nothing named, on every seed
-    if not (c.passes and d.unexplained is None):
-        expect_verdict_miss(seed)
     assert c.calibrated is not None and c.passes, c.summary()
     assert d.unexplained is None, d.summary()
     assert d.verdict.startswith("no significant missing effect"), d.verdict
@@ -103,12 +125,14 @@ def test_no_second_finding_after_the_right_effect(ride_dir):
     log = read_log(ridegen.runtime_ride(ride_dir, ("coulomb:torque_nm=0.006",), seed=3, duration_s=40.0,
                                         amplitude=0.1))
     model, f = fit_and_add(log, nominal_model(), "coulomb")
-    # The fit comes out ~15 % low (0.0051 of 0.006 N m): on the log a steer damping x1.49 then takes
-    # about half the error off. On the model's replays, with the coulomb refitted on each as it was
-    # fitted on the log (diagnose.refitted), such candidates take 6-33 % off (the refit's bias is
-    # there too). Every candidate judged either stays under that bar or, a parameter, leaves the
-    # model worse than its own rides (a part of the error): none is named.
-    assert f.value < 0.0057, f
+    # Today the fit comes out ~15 % low (0.0051 of 0.006 N m): on the log a steer damping x1.49 then
+    # takes about half the error off, a gain 0.89 or a dead zone 0.018 38 %. Their null: replays of the
+    # model with the coulomb's fit bias corrected (diagnose.bias_corrected: 0.0058), the coulomb refitted
+    # on each as it was fitted on the log (diagnose.refitted), where such candidates take 16-42 % off.
+    # Every candidate judged either stays under that bar or, a parameter, leaves the model worse than
+    # its own rides (a part of the error): none is named. The test holds whatever the bias (a fit
+    # without it leaves less for a second candidate): it requires the right size only.
+    assert f.value == pytest.approx(0.006, rel=0.25), f
     d = diagnose(log, model)
     assert d.best is None, d.summary()
     judged = [g for g in d.ranking if getattr(g, "null_reductions", None)]
@@ -133,3 +157,25 @@ def test_a_lean_friction_the_library_lacks_is_unexplained(ride_dir, torque_nm):
     d = diagnose(log, nominal_model())
     assert d.best is None, d.summary()
     assert d.verdict.startswith("unexplained"), d.verdict
+
+
+def test_a_candidate_judged_on_fewer_than_two_replays_is_not_a_finding(nominal_ride):
+    """Review finding 12: with one usable replay (the others fell, or were too short to fit and score)
+    ``beats_null`` passed the candidate untested. It fails closed, and says why."""
+    from ev3bike.lab.diagnose import (FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, beats_null, error_scales,
+                                      fit_effect, split_masks)
+    from ev3bike.lab.predict import predict
+    log = read_log(nominal_ride)
+    model = nominal_model()
+    fm, tm, _ = split_masks(log)
+    base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
+    sf, st = error_scales(log, base, fm, tm)
+    f = fit_effect(log, model, "gain", fm, tm, sf, st)
+    runs = replays(log, model)
+    assert not beats_null(log, model, f, runs[:1])
+    assert len(f.null_reductions) == 1 and f.null_bar == float("inf")
+    assert f.why_not.startswith("not judged: 1 of the model's own 1 simulated rides")
+    assert not beats_null(log, model, f, [])
+    # with the replays the candidate is judged against them (a finite bar)
+    beats_null(log, model, f, runs[:2])
+    assert len(f.null_reductions) == 2 and np.isfinite(f.null_bar)

@@ -15,7 +15,7 @@ import yaml
 from ev3bike.lab.add import bike_file_path, fit_and_add, write_model
 from ev3bike.lab.diagnose import diagnose
 from ev3bike.lab.logs import read_log
-from ev3bike.physics.corrections import PARAMETERS, corrected_params, write_bike_file
+from ev3bike.physics.corrections import BETA_IDENTIFICATION_FACTOR, PARAMETERS, corrected_params, write_bike_file
 from ev3bike.physics.model import load_model, nominal_model
 from ev3bike.physics.params import load_params
 from ev3bike.physics.statespace import state_space
@@ -72,12 +72,15 @@ def _named(d, name):
     return name in group or top.name == equivalent
 
 
-# parameter, factor: decided on the tests' 0.1-duty ride
-DECIDED = [("beta", 2.5), ("J", 2.0), ("k", 0.6)]
+# parameter, factor: decided on the tests' 0.1-duty ride. The damping also at the thesis's own
+# motor mismatch, the other way round from the test below (a motor slower than its constants:
+# damping x2.80, inside the plausible range by its 10 % margin); the lab names beta, not the Coulomb
+# friction that takes 72 % off on that ride too
+DECIDED = [("beta", 2.5), ("beta", BETA_IDENTIFICATION_FACTOR), ("J", 2.0), ("k", 0.6)]
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("name,scale", DECIDED, ids=["%s%g" % c for c in DECIDED])
+@pytest.mark.parametrize("name,scale", DECIDED, ids=["%s%.3g" % c for c in DECIDED])
 def test_wrong_parameter_named_recovered_and_error_falls(ride_dir, name, scale):
     log = _hidden_ride(ride_dir, name, scale)
     d = diagnose(log, nominal_model())
