@@ -46,7 +46,7 @@ def from_true_states(model, log, true, horizons):
     kmax = max(horizons)
     yhat = {k: np.full((len(log), 2), np.nan) for k in horizons}
     lean = {k: np.full(len(log), np.nan) for k in horizons}
-    lab_predict._run_ahead(pred.prepared, lab_predict.plant_for(model, log.dt_s), None, horizons, yhat,
+    lab_predict.run_ahead(pred.prepared, lab_predict.plant_for(model, log.dt_s), None, horizons, yhat,
                            slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j), lean)
     pred.yhat, pred.lean = yhat, lean
     return pred
@@ -61,7 +61,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from ev3bike.testing import rides as ridegen
-    from ev3bike.lab.diagnose import SCORE_HORIZONS, _stack_errors, split_masks
+    from ev3bike.lab.diagnose import SCORE_HORIZONS, stack_errors, split_masks
     from ev3bike.lab.logs import read_log
     from ev3bike.physics.model import nominal_model
     from ev3bike.lab.predict import predict
@@ -95,9 +95,9 @@ def main(argv=None):
     pred_true = from_true_states(model, log, true, SCORE_HORIZONS)
     _, test, _ = split_masks(log)
     rigid = predict(log, nominal_model(), SCORE_HORIZONS)
-    _, e0 = _stack_errors(rigid, test, SCORE_HORIZONS)
+    _, e0 = stack_errors(rigid, test, SCORE_HORIZONS)
     for name, p in (("play filter", pred), ("true states", pred_true)):
-        _, e = _stack_errors(p, test, SCORE_HORIZONS)
+        _, e = stack_errors(p, test, SCORE_HORIZONS)
         print("held-out k-step MSE / rigid model's, from the %s: %.3f" % (name, float(np.mean(np.mean(e ** 2, 0) / np.mean(e0 ** 2, 0)))))
     print("predict (filter + plant runs, horizons 5, 10, 25) on the %.0f-s log: %.2f s" % (len(log) * log.dt_s, t_pred))
     if args.sweep:

@@ -164,7 +164,7 @@ def predict_closed_loop(log, model, horizons=HORIZONS, plant=None, stride=1, pla
     starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
     if len(starts):
         _run(model, prep, plant, log, gains, xf, starts, horizons, yhat, lean)
-    return finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant, lean)
+    return finish_prediction(log, model, horizons, yhat, xf, starts, prep, plant, lean)
 
 
 def _sensors(prep, plant, X, idx):

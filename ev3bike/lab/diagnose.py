@@ -69,7 +69,7 @@ def split_masks(log, block_s=BLOCK_S, burn_in=BURN_IN_TICKS):
     return fit, test, fit | test
 
 
-def _stack_errors(pred, mask, horizons):
+def stack_errors(pred, mask, horizons):
     """Per-(horizon, channel) error columns over ``mask`` where every horizon has a prediction."""
     ok = mask.copy()
     for k in horizons:
@@ -82,19 +82,19 @@ class ErrorScale(object):
 
     def __init__(self, pred, mask, horizons=SCORE_HORIZONS):
         self.horizons = horizons
-        ok, e = _stack_errors(pred, mask, horizons)
+        ok, e = stack_errors(pred, mask, horizons)
         self.mse = np.mean(e ** 2, axis=0)           # (H, 2)
         self.mask = mask
 
     def relative(self, pred, mask=None):
         """``E``: the mean over horizons and channels of ``pred``'s MSE relative to this scale (1 = the same)."""
         mask = self.mask if mask is None else mask
-        ok, e = _stack_errors(pred, mask, self.horizons)
+        ok, e = stack_errors(pred, mask, self.horizons)
         return float(np.mean(np.mean(e ** 2, axis=0) / self.mse))
 
     def blocks(self, pred, block_ticks=100):
         """``(block ids, relative error of each block)``: E over 1-s blocks of the mask (tick // 100)."""
-        ok, e = _stack_errors(pred, self.mask, self.horizons)
+        ok, e = stack_errors(pred, self.mask, self.horizons)
         idx = np.nonzero(ok)[0]
         per_tick = np.mean(e ** 2 / self.mse[None], axis=(1, 2))
         ids, inv = np.unique(idx // block_ticks, return_inverse=True)
@@ -103,7 +103,7 @@ class ErrorScale(object):
     def residuals(self, pred, mask=None):
         """Normalised residual vector (n, H*2) and the tick index of each row."""
         mask = self.mask if mask is None else mask
-        ok, e = _stack_errors(pred, mask, self.horizons)
+        ok, e = stack_errors(pred, mask, self.horizons)
         r = e / np.sqrt(self.mse)[None]
         return np.nonzero(ok)[0], r.reshape(len(r), -1)
 

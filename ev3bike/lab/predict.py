@@ -332,7 +332,7 @@ _PHYSICS = {}
 
 
 def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted, lean):
-    """As :func:`_run_ahead`, stepping the physics plant in batch (mechanics effects)
+    """As :func:`run_ahead`, stepping the physics plant in batch (mechanics effects)
     from the play filter's six states; the encoder prediction is the motor shaft's angle."""
     P = prep.physics
     S = prep.state6[at]
@@ -354,7 +354,7 @@ def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted, lean):
             lean[j][idx] = s[:, 0]
 
 
-def _run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
+def run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
     """Run the model ahead from ``x[t|t]`` for the starts ``at``; ``shifted(j)`` indexes ``t + j``.
     ``yhat[k]`` gets the predicted readings, ``lean[k]`` the predicted lean angle (rad)."""
     if prep.physics is not None:
@@ -464,13 +464,13 @@ class _Plan(object):
         for a, b, s in self.per_segment:
             if self.stride == 1 and self.block == 1:
                 # contiguous starts: slices (views) instead of index arrays
-                _run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax),
+                run_ahead(prep, plant, xf, horizons, yhat, slice(a, b - kmax),
                            lambda j: slice(a + j, b - kmax + j), lean)
             else:
-                _run_ahead(prep, plant, xf, horizons, yhat, s, lambda j, s=s: s + j, lean)
+                run_ahead(prep, plant, xf, horizons, yhat, s, lambda j, s=s: s + j, lean)
         starts = [s for _, _, s in self.per_segment]
         starts = np.concatenate(starts) if starts else np.zeros(0, dtype=int)
-        return finish_prediction(self.model, self.log, horizons, yhat, xf, starts, prep, plant, lean)
+        return finish_prediction(self.log, self.model, horizons, yhat, xf, starts, prep, plant, lean)
 
 
 def segment_starts(prep, kmax, stride=1):
@@ -480,7 +480,7 @@ def segment_starts(prep, kmax, stride=1):
             yield a, b, np.arange(a, b - kmax, stride)
 
 
-def finish_prediction(model, log, horizons, yhat, xf, starts, prep, plant, lean=None):
+def finish_prediction(log, model, horizons, yhat, xf, starts, prep, plant, lean=None):
     """The :class:`Prediction`, every model scored against the same measured readings: raw gyro
     minus the raw calibration offset (for a model without gyro effects this is ``prep.y``)."""
     y = log.derived("y_measured", lambda: np.column_stack([log.steer_rad, log.gyro_raw_rps - gyro_offset_rps(log)]))
