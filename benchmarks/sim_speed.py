@@ -2,13 +2,16 @@
 
     python benchmarks/sim_speed.py [--rides 5] [--seed 0] [--effect SPEC] [--calls] [--json FILE]
 
-Three figures, each the best of ``--rides`` repetitions (the one least disturbed
+Six figures, each the best of ``--rides`` repetitions (the one least disturbed
 by other work on the machine), as simulated time over wall-clock time and over
 this process's CPU time (``time.process_time``; on a loaded machine the wall
 figure drops, the CPU one much less):
 
 * ``plant``  the physics alone: ``Plant.step`` (numpy, the path the lab and a
-  simulated bike with effects take) over 2-ms substeps;
+  simulated bike with steer play take) over 2-ms substeps;
+* ``floats`` the same substeps through ``Plant.step_floats`` (plain floats, the
+  path the simulated bike takes for a rigid steer): ``plant`` below ``world`` is
+  numpy's per-call cost on 4-vectors, not the world being faster than its plant;
 * ``world``  the simulated bike alone (kickstand down 3 s, then drive at 90 %
   for 10 s, no controller): plant plus drive, kickstand, battery, sensors;
 * ``ride``   a whole ``python3 -m ev3bike --once --backend fake`` ride, in
@@ -17,8 +20,14 @@ figure drops, the CPU one much less):
   runtime's own loop, estimator, controller and log writer included. As the
   later rides of a process (a sweep, a resident runtime): the YAML reader has
   the files' nodes from the first and only constructs their values;
-* ``cold``   the same ride with that cache emptied first: as the first ride of a
-  process, which parses both files.
+* ``cold``   the first ride of a fresh process (``python benchmarks/sim_speed.py
+  --first-ride``, once per repetition): the ride's modules imported before the
+  clock starts, as a sweep's worker or a resident runtime has them, and nothing
+  else warm: both files parsed, the substep maps computed, the modules a ride
+  imports on first use imported;
+* ``command`` the whole ``python -m ev3bike --once`` in a new process, the
+  interpreter's start-up and every import included (wall clock only): what a
+  user waits for.
 
 ``--ride-only K`` times nothing: it imports what a ride needs, rides ``K`` rides (the first cold,
 the rest warm) and exits, for an instruction counter that is steady under any load, e.g.
@@ -35,6 +44,7 @@ import argparse
 import io
 import json
 import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -64,6 +74,25 @@ def bench_plant(seed, effects):
     for i in range(n):
         s = plant.step(s, 0.0, 0.525, dt, t=i * dt, battery_v=7.8, torque=(0.0, 0.0))
         s[..., :4] = 0.0                      # keep it upright: we time the arithmetic only
+    wall1, cpu1 = _clocks()
+    return n * dt, wall1 - wall, cpu1 - cpu
+
+
+def bench_floats(seed, effects):
+    """The ``plant`` figure's substeps through ``Plant.step_floats`` (no effect: it takes a rigid steer)."""
+    from ev3bike.physics import load_params
+    from ev3bike.physics.effects import parse_effect
+    from ev3bike.physics.plant import Plant
+
+    plant = Plant(load_params("lego"), [parse_effect(e) for e in effects])
+    if plant.play is not None:
+        return None
+    s = plant.initial_state()
+    upright = [0.0] * 4
+    dt, n = 0.002, 6500
+    wall, cpu = _clocks()
+    for i in range(n):
+        plant.step_floats(upright, 0.0, 0.525, dt, 0.0, 0.0, i * dt, 7.8, s)   # upright again: as ``plant``
     wall1, cpu1 = _clocks()
     return n * dt, wall1 - wall, cpu1 - cpu
 
@@ -111,25 +140,57 @@ def bench_ride(seed, effects):
     return sim_s, wall1 - wall, cpu1 - cpu
 
 
+def _import_ride_modules():
+    """What a process has imported before its first ride: the runtime, the fake backend, the effects."""
+    import ev3bike.onboard.main  # noqa: F401
+    import ev3bike.physics.effects  # noqa: F401
+    import ev3bike.sim.backend  # noqa: F401
+
+
+def first_ride(seed, effects):
+    """In this (fresh) process: import the ride's modules, then time one ride (``--first-ride``)."""
+    _import_ride_modules()
+    result = bench_ride(seed, effects)
+    print(json.dumps(result))
+    return 0
+
+
+def _child(args):
+    return subprocess.run([sys.executable] + args, check=True, stdout=subprocess.PIPE, universal_newlines=True,
+                          env=dict(os.environ, OPENBLAS_NUM_THREADS=os.environ.get("OPENBLAS_NUM_THREADS", "1")))
+
+
 def bench_cold_ride(seed, effects):
-    """A ride that parses its gains and parameters files, as the first ride of a process does
-    (later ones find them in the YAML reader's cache, ``ev3bike.onboard.safe_yaml``)."""
-    try:
-        from ev3bike.onboard.safe_yaml import clear_cache
-    except ImportError:                       # a checkout from before the cache
-        clear_cache = None
-    if clear_cache is not None:
-        clear_cache()
+    """A process's first ride, in a new process (``first_ride``)."""
+    argv = [os.path.abspath(__file__), "--first-ride", "--seed", str(seed)]
+    for spec in effects:
+        argv += ["--effect", spec]
+    return tuple(json.loads(_child(argv).stdout.strip().splitlines()[-1]))
+
+
+def bench_command(seed, effects):
+    """The whole ``python -m ev3bike --once`` command in a new process (wall clock; CPU as the child's)."""
     with tempfile.TemporaryDirectory() as logs:
-        wall, cpu = _clocks()
-        sim_s = ride(seed, effects, logs)
-        wall1, cpu1 = _clocks()
-    return sim_s, wall1 - wall, cpu1 - cpu
+        argv = ["-m", "ev3bike", "--once", "--backend", "fake", "--seed", str(seed), "--log-dir", logs]
+        for spec in effects:
+            argv += ["--effect", spec]
+        before = os.times()
+        wall = time.perf_counter()
+        _child(argv)
+        wall1 = time.perf_counter()
+        after = os.times()
+        log = [name for name in os.listdir(logs) if name.endswith(".csv")][0]
+        with open(os.path.join(logs, log)) as f:
+            ticks = sum(1 for line in f if line[:1].isdigit())
+    cpu = (after.children_user + after.children_system) - (before.children_user + before.children_system)
+    return ticks * TICK_S, wall1 - wall, cpu
 
 
 def _best(fn, rides):
     """The repetition with the best simulated-over-wall ratio, and the best CPU ratio."""
     runs = [fn() for _ in range(rides)]
+    if runs[0] is None:
+        return None
     sim_s, wall_s, _ = max(runs, key=lambda r: r[0] / r[1])
     cpu_ratio = max(r[0] / r[2] for r in runs)
     return {"sim_s": sim_s, "wall_s": wall_s, "x_wall": sim_s / wall_s, "x_cpu": cpu_ratio}
@@ -167,9 +228,7 @@ def count_calls(seed, effects):
 def ride_only(k, seed, effects):
     """Import what a ride needs, then ride ``k`` rides (the first parses the files, the others find
     them in the YAML reader's cache); with k = 0 only the imports, so counts subtract to a ride's."""
-    import ev3bike.onboard.main  # noqa: F401
-    import ev3bike.physics.effects  # noqa: F401
-    import ev3bike.sim.backend  # noqa: F401
+    _import_ride_modules()
     with tempfile.TemporaryDirectory() as logs:
         for _ in range(k):
             ride(seed, effects, logs)
@@ -186,6 +245,8 @@ def main(argv=None):
     parser.add_argument("--json", metavar="FILE", help="write the figures to FILE as well")
     parser.add_argument("--ride-only", type=int, metavar="K",
                         help="time nothing: ride K rides and exit (for an instruction counter)")
+    parser.add_argument("--first-ride", action="store_true",
+                        help="import the ride's modules, time one ride, print it as JSON (the cold figure's child)")
     args = parser.parse_args(argv)
     if args.rides < 1:
         parser.error("--rides must be >= 1")
@@ -193,15 +254,19 @@ def main(argv=None):
         if args.ride_only < 0:
             parser.error("--ride-only must be >= 0")
         return ride_only(args.ride_only, args.seed, args.effect)
+    if args.first_ride:
+        return first_ride(args.seed, args.effect)
     print("simulated seconds per second (best of %d), python %s, load average %.1f%s"
           % (args.rides, sys.version.split()[0], os.getloadavg()[0],
              ", effects: " + " ".join(args.effect) if args.effect else ""))
     figures = {"python": sys.version.split()[0], "load_average": os.getloadavg()[0], "effects": args.effect}
-    for name, fn in (("plant", bench_plant), ("world", bench_world), ("ride", bench_ride),
-                     ("cold", bench_cold_ride)):
+    for name, fn in (("plant", bench_plant), ("floats", bench_floats), ("world", bench_world),
+                     ("ride", bench_ride), ("cold", bench_cold_ride), ("command", bench_command)):
         best = _best(lambda: fn(args.seed, args.effect), args.rides)
+        if best is None:                              # floats with steer play: that takes numpy's Plant.step
+            continue
         figures[name] = best
-        print("%-6s %7.1f x real time (wall), %7.1f x per CPU second  (%.2f s simulated in %.3f s)"
+        print("%-7s %7.1f x real time (wall), %7.1f x per CPU second  (%.2f s simulated in %.3f s)"
               % (name, best["x_wall"], best["x_cpu"], best["sim_s"], best["wall_s"]))
     figures["rides_per_s"] = 1.0 / figures["ride"]["wall_s"]
     print("rides per second: %.1f (the best ride's wall time)" % figures["rides_per_s"])

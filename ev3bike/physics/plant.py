@@ -213,6 +213,14 @@ class Plant(object):
             gyro = effect.gyro(gyro, s[..., sl], ctx)
         return angle, gyro
 
+    def measure_floats(self, x):
+        """:meth:`measure` of one bike of a rigid plant without effects from its fork state as
+        four floats: the same numbers, as Python floats (the simulated bike's reads; numpy's
+        arithmetic on the state array's 0-d items cost most of a read)."""
+        if self.play or self.bench_inertia is not None or self.effects:
+            raise ValueError("measure_floats is for a rigid steer on the bike without effects")
+        return x[1], self.gyro_gain * x[2]
+
     # ------------------------------------------------------------------
     def step(self, s, u, speed, dt, t=0.0, battery_v=None, torque=None):
         """Advance ``dt`` seconds with duty fraction ``u`` held; returns the new state array.
@@ -331,9 +339,10 @@ class Plant(object):
         The same substeps, hooks and RK4 map as :meth:`step` (rounding aside), for the
         simulated bike's loop, where numpy's per-call overhead on 4-vectors was most of the time.
         """
+        effects = self.effects
         if self.play or self.bench_inertia is not None:
             raise ValueError("step_floats is for a rigid steer on the bike (no play, no bench)")
-        if self.effects and s is None:
+        if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
         n = self._substeps_of.get(dt)
@@ -342,8 +351,9 @@ class Plant(object):
         h = dt / n
         drive, v, t0, t1 = self.k * u, speed, torque_theta, torque_delta
         x0, x1, x2, x3 = x
+        rows = self._rows
         for i in range(n):
-            if self.effects:
+            if effects:
                 s[:4] = (x0, x1, x2, x3)
                 ctx = Context(h, t + i * h, speed, battery_v, s[:4], x3, u)
                 v, u_eff, extra, lean = self._hooks_in(s, u, speed, ctx, 0.0)
@@ -351,17 +361,17 @@ class Plant(object):
                 if lean is not None:
                     t0 = torque_theta + float(lean)
             key = (v, h)
-            m = self._rows.get(key)
+            m = rows.get(key)
             if m is None:
-                if len(self._rows) > SHARED_ROWS_KEPT:
-                    self._rows.clear()
-                m = self._rows[key] = self._scalar_map(float(v), h).tolist()       # M(V), row by row
+                if len(rows) > SHARED_ROWS_KEPT:
+                    rows.clear()
+                m = rows[key] = self._scalar_map(float(v), h).tolist()       # M(V), row by row
             x0, x1, x2, x3 = (
                 m[0] * x0 + m[1] * x1 + m[2] * x2 + m[3] * x3 + m[4] * drive + m[5] * t0 + m[6] * t1,
                 m[7] * x0 + m[8] * x1 + m[9] * x2 + m[10] * x3 + m[11] * drive + m[12] * t0 + m[13] * t1,
                 m[14] * x0 + m[15] * x1 + m[16] * x2 + m[17] * x3 + m[18] * drive + m[19] * t0 + m[20] * t1,
                 m[21] * x0 + m[22] * x1 + m[23] * x2 + m[24] * x3 + m[25] * drive + m[26] * t0 + m[27] * t1)
-            if self.effects:
+            if effects:
                 s[:4] = (x0, x1, x2, x3)
                 self._hooks_out(s, ctx)
         return [x0, x1, x2, x3]

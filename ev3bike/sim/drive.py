@@ -66,7 +66,9 @@ class DriveMotor:
         ``rolling=False`` (the bike lies on its side): the wheel still turns and
         its encoder counts, but the bike does not move forward.
         """
-        target = self.target_mps(duty_pct)
+        if duty_pct != self._duty:      # target_mps's test here: the duty changes a few times a ride
+            self.target_mps(duty_pct)
+        target = self._target
         if dt != self._dt:
             self._dt, self._decay = dt, math.exp(-dt / self.lag_s)
         decay = self._decay

@@ -56,6 +56,12 @@ Truth = namedtuple("Truth", "t lean_rad steer_rad lean_rate_rps steer_rate_rps s
 Truth.__doc__ = """The simulated bike's true state (SI; the kickstand angle in degrees above the ground)."""
 
 
+def _duty(name, value):
+    if not -100 <= value <= 100:
+        raise ValueError("%s must be in -100..100, got %r" % (name, value))
+    return value
+
+
 def params_of(params):
     if params is None or isinstance(params, str):
         from ev3bike.physics import load_params
@@ -123,19 +129,22 @@ class World:
         self._stop_c = 2 * cfg.steer_stop_damping_ratio * math.sqrt(self._stop_k * steer_inertia)
 
         x0 = np.array([math.radians(cfg.initial_lean_deg), math.radians(cfg.initial_steer_deg), 0.0, 0.0])
-        self.state = self.plant.initial_state(x0)
-        self._steer0_rad = self.plant.measure(self.state)[0]   # the encoder reads 0 at power-up
+        state = self.plant.initial_state(x0)
+        self._steer0_rad = self.plant.measure(state)[0]   # the encoder reads 0 at power-up
         if cfg.steer_turned_deg:
             # fork and motor shaft turned together since then: the encoder reads the turn
             turned = math.radians(cfg.steer_turned_deg)
-            self.state[1] += turned
+            state[1] += turned
             if self.plant.play:
-                self.state[4] += turned
-        # A rigid steer steps in plain floats (Plant.step_floats); the fork state lives in
-        # self._x during advance_to and in self.state between calls (the effects' states
-        # always in self.state). Steer play and the motor off the bike take numpy's Plant.step.
+                state[4] += turned
+        # A rigid steer steps in plain floats (Plant.step_floats): the fork state lives in self._x,
+        # the effects' states in the state array, whose fork part is brought up to date when it is
+        # asked for (the ``state`` property). Steer play and the motor off the bike take numpy's
+        # Plant.step on the state array.
         self._floats = not self.plant.play and self.plant.bench_inertia is None
-        self._x = self.state[:4].tolist()
+        # ... and with no effect either, the sensors read the fork's floats (Plant.measure_floats)
+        self._plain_reads = self._floats and not self.plant.effects
+        self.state = state
         self._ground_rad = math.radians(cfg.ground_lean_deg)
         self._n = 0
         self.steer_pct = self.drive_pct = self.kick_pct = 0
@@ -157,6 +166,23 @@ class World:
         w = 2 * math.pi * cfg.kick_natural_hz
         return m11 * w * w - gravity, 2 * cfg.kick_damping_ratio * w * m11
 
+    @property
+    def state(self):
+        """The plant's state array (the fork's four states, then the effects'): a new array after
+        each advance, as :meth:`Plant.step` returns one."""
+        if self._stale:
+            state = np.array(self._state)
+            state[:4] = self._x
+            self._state = state
+            self._stale = False
+        return self._state
+
+    @state.setter
+    def state(self, state):
+        self._state = state
+        self._x = state[:4].tolist()
+        self._stale = False
+
     # -- driving the world ----------------------------------------------------
     @property
     def t(self):
@@ -165,12 +191,13 @@ class World:
 
     def set_duties(self, steer_pct=None, drive_pct=None, kick_pct=None):
         """Set motor duties (percent, -100..100); ``None`` leaves one unchanged."""
-        for name, value in (("steer_pct", steer_pct), ("drive_pct", drive_pct), ("kick_pct", kick_pct)):
-            if value is None:
-                continue
-            if not -100 <= value <= 100:
-                raise ValueError("%s must be in -100..100, got %r" % (name, value))
-            setattr(self, name, value)
+        # each by name, not in a loop over the three: the steer's is set on every tick
+        if steer_pct is not None:
+            self.steer_pct = _duty("steer_pct", steer_pct)
+        if drive_pct is not None:
+            self.drive_pct = _duty("drive_pct", drive_pct)
+        if kick_pct is not None:
+            self.kick_pct = _duty("kick_pct", kick_pct)
 
     @property
     def encoder_zero_rad(self):
@@ -186,14 +213,7 @@ class World:
         target = int(math.floor(t / self.dt + 1e-6))
         if self._n >= target:
             return
-        self._x = self.state[:4].tolist()
-        try:
-            self._substeps(target)
-        finally:
-            if self._floats:
-                state = np.array(self.state)       # a new array, as Plant.step returns
-                state[:4] = self._x
-                self.state = state
+        self._substeps(target)
 
     def advance(self, seconds):
         self.advance_to(self.t + seconds)
@@ -215,6 +235,10 @@ class World:
         step_floats = plant.step_floats if self._floats else None
         bench = plant.bench_inertia is not None
         effects = bool(plant.effects)
+        # the state array: the effects' states for their hooks, or what numpy's Plant.step steps
+        state = self.state if effects or step_floats is None else None
+        if step_floats is not None:
+            self._stale = True      # the fork moves in self._x: the array's fork part when next asked for
         # The battery and the kickstand depend on their duties alone: where the substeps do not need
         # them as they go (no effect reads the battery's voltage; the kickstand is clear of the ground
         # and stays so, its lean torque 0), they take all the call's substeps at once, the same numbers.
@@ -250,20 +274,19 @@ class World:
                     torque_lean = torque_steer = 0.0   # off the bike: no fork, tyre or stop on the shaft
                 if step_floats is not None:
                     self._x = x = step_floats(self._x, u, speed, dt, torque_lean, torque_steer, t,
-                                              battery.voltage_v if effects else None, self.state)
+                                              battery.voltage_v if effects else None, state)
                     finite = math.isfinite(x[0] + x[1] + x[2] + x[3])   # nan and inf survive the sum
                 else:
-                    self.state = plant.step(self.state, u, speed, dt, t=t, battery_v=battery.voltage_v,
-                                            torque=(torque_lean, torque_steer))
-                    self._x = x = self.state[:4].tolist()
-                    finite = bool(np.all(np.isfinite(self.state)))
+                    self.state = state = plant.step(state, u, speed, dt, t=t, battery_v=battery.voltage_v,
+                                                    torque=(torque_lean, torque_steer))
+                    x = self._x
+                    finite = bool(np.all(np.isfinite(state)))
                 if not finite:
                     raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
                                              % (t + dt, ", ".join(e.name for e in self.effects) or "none"))
                 if abs(x[0]) >= self._ground_rad:
-                    if step_floats is not None:
-                        self.state[:4] = x
                     self._fall(x[0])
+                    state = self._state
             self._n += 1
 
     def _scrub_torque(self, steer_rate):
@@ -317,6 +340,8 @@ class World:
 
     # -- reading the devices ------------------------------------------------------
     def _measure(self):
+        if self._plain_reads:
+            return self.plant.measure_floats(self._x)
         return self.plant.measure(self.state, t=self.t, speed=self.drive.speed_mps,
                                   battery_v=self.battery.voltage_v)
 

@@ -135,6 +135,21 @@ def test_step_floats_is_for_the_rigid_steer(lego):
         Plant(lego, [parse_effect("gain:gain=0.8")]).step_floats([0.0] * 4, 0.1, 0.5, 0.01)
 
 
+def test_measure_floats_reads_what_measure_reads(lego):
+    """The simulated bike's reads of a rigid bike without effects (plain floats) are measure's numbers to the bit."""
+    from ev3bike.physics.effects import parse_effect
+    plant = Plant(lego)
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        s = plant.initial_state(rng.normal(scale=0.3, size=4))
+        angle, gyro = plant.measure(s)
+        assert plant.measure_floats(s[:4].tolist()) == (float(angle), float(gyro))
+    with pytest.raises(ValueError, match="without effects"):
+        Plant(lego, [parse_effect("gyro_bias")]).measure_floats([0.0] * 4)
+    with pytest.raises(ValueError, match="without effects"):
+        Plant(lego, [parse_effect("backlash:width_rad=0.05")]).measure_floats([0.0] * 4)
+
+
 def test_plants_of_one_bike_share_their_substep_maps_and_another_bike_does_not(lego, monkeypatch):
     """``M(V)`` is computed once per speed for every plant of the same matrices in a process (a sweep's
     later rides drive the same speed ramp); a bike with another motor computes its own, and gets the
