@@ -96,8 +96,17 @@ if _CParser is not None:
 else:
     _BoundedCLoader = None
 
-#: A character PyYAML's reader refuses (its own compiled pattern: compiling it again costs ~10 ms)
-_NON_PRINTABLE = yaml.reader.Reader.NON_PRINTABLE
+#: The texts libyaml's path may read: printable ASCII and line breaks only (no tab: libyaml accepts one
+#: after ``key:``, which PyYAML refuses; no BOM, NEL or other non-ASCII: libyaml reads a BOM at a line's
+#: start or a NEL in a flow as PyYAML does not), no tag (``!``), no directive (``%`` at a line's start), and no ``|``
+#: or ``>`` before a line's first ``#`` (a block scalar's header: libyaml reads ``|#`` as ``''``, PyYAML
+#: refuses it). Found by the session-5 review's token-level fuzz; everything else goes to the pure loader.
+_PLAIN_ASCII = re.compile(r"[^\n\r\x20-\x7e]|!")
+_BLOCK_HEADER = re.compile(r"^%|^[^#\n]*[|>]", re.M)
+
+
+def _conservative(text):
+    return not _PLAIN_ASCII.search(text) and not _BLOCK_HEADER.search(text)
 
 
 def _compose_fast(text):
@@ -105,12 +114,11 @@ def _compose_fast(text):
     taken (no libyaml, a text for the pure-Python loader alone) or says anything but yes.
 
     It never refuses: a text it does not accept is read again by the pure-Python loader, which
-    gives today's verdict and message. What it accepts is the same document, node for node
-    (``tests/onboard/test_safe_yaml_fast.py`` compares the two paths on seeded mutations).
+    gives today's verdict and message. On the texts it takes (``_conservative``) it reads what the
+    pure-Python loader reads (``tests/onboard/test_safe_yaml_fast.py`` compares the two paths on
+    seeded mutations of the shipped files and on random token sequences).
     """
-    # A tab (libyaml accepts one after "key:", where PyYAML refuses it) or a character PyYAML's
-    # reader refuses: the pure-Python loader's alone.
-    if _BoundedCLoader is None or "\t" in text or _NON_PRINTABLE.search(text):
+    if _BoundedCLoader is None or not _conservative(text):
         return None
     loader = None
     try:

@@ -95,7 +95,29 @@ def test_seeded_mutations_read_the_same_on_both_paths(name, monkeypatch):
     "a: \"\\u00e9\\x41\\t\"\n",
     "key with spaces: value: with colon\n",
     "a: b: c\n",
+    # the session-5 review's cases (libyaml read them otherwise, or accepted them): a BOM at a line's
+    # start, tags, a block scalar's header then '#', a NEL in a flow mapping
+    "a: 1\n\ufeffb: 2\n", "a: 1\n\ufeff# c\nb: 2\n", "\ufeff\ufeffa: 1\n", "a: !\n", "a: ! \nb: 1\n",
+    "a: [!, 1]\n", "deadzone: !\n", "a: 1\r\ufeffb: 2\n", "a: |#\n", "a: >#\n", "{ \x851_0? }\n",
 ])
 def test_where_the_parsers_differ_the_reader_does_not(text, monkeypatch):
     fast, pure = both(text, monkeypatch)
     assert fast == pure
+
+
+#: pieces of YAML syntax: indicators, breaks, spaces, scalars (random sequences of them are mostly not YAML)
+TOKENS = ["a", "1", "1_0", "-1e3", "x y", ": ", ":", "- ", "-", "? ", "?", ",", "[", "]", "{", "}", "#", " #c", "&a ",
+          "*a", "!", "!!int ", "|", ">", "|-", ">+", "'", '"', "\\", "%YAML 1.1", "---", "...", "\n", "\n  ",
+          "\n    ", " ", "  ", "\t", "\r", "\r\n", "\ufeff", "\x85", "\u2028", "\xe9", "~", "null", "<<: "]
+TOKEN_TEXTS = 3000
+
+
+def test_random_token_sequences_read_the_same_on_both_paths(monkeypatch):
+    rng = random.Random("safe_yaml_fast:tokens")
+    fast_taken = 0
+    for i in range(TOKEN_TEXTS):
+        text = "".join(rng.choice(TOKENS) for _ in range(rng.randrange(1, 25)))
+        fast, pure = both(text, monkeypatch)
+        assert fast == pure, "text %d: %r" % (i, text)
+        fast_taken += safe_yaml._compose_fast(text) is not None
+    assert fast_taken > TOKEN_TEXTS // 20          # libyaml's path read a good share of them
