@@ -136,7 +136,7 @@ def test_the_saturated_window_tells_which_loop_a_saturating_duty_holds_40_ms_lat
     """With 40 ms more latency both loops are unstable at the nominal gain; the thesis's has a window (a gain
     below 1 with a stable loop, rho 0.982 at 0.5), the default's has none (1.013 at best). Run as the brick
     runs it, the duty clipped at +-1 from a 1-deg lean: the thesis's oscillation saturates and stays bounded
-    for 30 s, the default's grows until the bike falls."""
+    for 30 s (within 2.3 deg, as docs/design.md says), the default's grows until the bike falls."""
     d = schedule.designs[0]
     late = d.latency_s + 0.04
     rho, at = envelope.saturated_window(d, late)
@@ -145,6 +145,6 @@ def test_the_saturated_window_tells_which_loop_a_saturating_duty_holds_40_ms_lat
     assert envelope.max_abs_eig(d, 1.0, late) > 1.0
     lean = _kick(schedule, 1.0, late, 3000, np.radians(1.0))
     if rho < 1.0:
-        assert len(lean) == 3000 and np.max(np.abs(lean[-1000:])) < np.radians(20)
+        assert len(lean) == 3000 and np.max(np.abs(lean)) < np.radians(2.3)
     else:
         assert len(lean) < 3000
