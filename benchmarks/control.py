@@ -9,7 +9,10 @@ phase) of each log:
 
 - lean RMS: the simulated bike's true lean (``World.truth()``, deg), not the estimate;
 - duty RMS: RMS of ``steer_pct`` (%);
-- sign changes: share of consecutive free-riding ticks whose duty changes sign;
+- sign changes (reversals): share of consecutive free-riding ticks whose duty's sign differs from the
+  sign of the last non-zero duty before it, so +3 -> 0 -> -3 counts once: a reversal through a zero tick
+  is still a reversal for the motor and the gears (:func:`reversal_share`); ``strict`` (the figure printed
+  before 2026-12-20's session 6) counts only adjacent ticks of opposite sign and misses those;
 - saturated: share of ticks with ``|steer_pct| = 100``;
 - up: the ride reached its time limit without a fall or an emergency stop.
 
@@ -38,6 +41,7 @@ import math
 import multiprocessing
 import os
 import resource
+import shutil
 import sys
 import tempfile
 import time
@@ -131,6 +135,19 @@ def ride(gains_path, seed, effects, directory, world=()):
     return cols, np.array(truth[:len(rows)], dtype=float), status, end
 
 
+def reversal_share(duty):
+    """Share of the ticks ``1..n-1`` on which the duty reverses: its sign is opposite to that of the last
+    non-zero duty before it. Zero duties carry the previous sign on (the motor is still turning, the gears
+    still loaded that way), so ``+3, 0, -3`` is one reversal over two tick pairs, where adjacent signs alone
+    (``s[1:] * s[:-1] < 0``) see none."""
+    s = np.sign(np.asarray(duty, dtype=float))
+    if len(s) < 2:
+        return float("nan")
+    last = np.maximum.accumulate(np.where(s != 0, np.arange(len(s)), -1))   # index of the last non-zero so far
+    held = np.where(last >= 0, s[np.maximum(last, 0)], 0.0)
+    return float(np.mean(held[1:] * held[:-1] < 0))
+
+
 def metrics(cols, lean_true, end):
     phase = np.array(cols["phase"])
     up = np.array(cols["kick_up"], dtype=int) == 1
@@ -142,10 +159,11 @@ def metrics(cols, lean_true, end):
         return {"ticks": n, "lean_rms_deg": float("nan"), "duty_rms_pct": float("nan"), "sign_changes": float("nan"),
                 "saturated": float("nan"), "up": False, "end": end}
     s = np.sign(pct)
-    flips = np.mean(s[1:] * s[:-1] < 0)
+    strict = np.mean(s[1:] * s[:-1] < 0)
     stayed = "reason=time" in end or "time_limit" in end or "time limit" in end
     return {"ticks": n, "lean_rms_deg": float(np.degrees(np.sqrt(np.mean(lean ** 2)))),
-            "duty_rms_pct": float(np.sqrt(np.mean(pct ** 2))), "sign_changes": float(flips),
+            "duty_rms_pct": float(np.sqrt(np.mean(pct ** 2))), "sign_changes": reversal_share(pct),
+            "sign_changes_strict": float(strict),
             "saturated": float(np.mean(np.abs(pct) >= 100)), "up": bool(stayed), "end": end}
 
 
@@ -231,6 +249,7 @@ def _mean_row(ms):
     return {"lean_rms_deg": float(np.mean([m["lean_rms_deg"] for m in ms])),
             "duty_rms_pct": float(np.mean([m["duty_rms_pct"] for m in ms])),
             "sign_changes": float(np.mean([m["sign_changes"] for m in ms])),
+            "sign_changes_strict": float(np.mean([m["sign_changes_strict"] for m in ms])),
             "saturated": float(np.mean([m["saturated"] for m in ms])),
             "up": "%d/%d" % (sum(m["up"] for m in ms), len(ms))}
 
@@ -277,6 +296,7 @@ def main(argv=None):
                                                ENVELOPE_GOAL[key]), flush=True)
     finally:
         rides.close()
+        shutil.rmtree(work, ignore_errors=True)      # the rides' gains copies and logs
     wall, cpu = time.perf_counter() - wall0, _cpu_s() - cpu0
     results["speed"] = {"jobs": rides.jobs, "simulated_s": rides.ridden, "wall_s": wall, "cpu_s": cpu,
                         "x_wall": rides.ridden / wall, "x_cpu": rides.ridden / cpu if cpu else float("nan"),
@@ -297,8 +317,8 @@ def table_rows(args, designs, ride_files, seeds, work, rides, out):
     cases = [("latency %s ms" % ms, [], ["steer_latency_s=%g" % (float(ms) / 1000.0)])
              for ms in args.latencies_ms.split(",") if ms]
     cases += [("hidden " + h, [h], []) for h in args.hidden.replace(",", ";").split(";") if h and h != "none"]
-    print("%-28s %-7s %9s %9s %8s %8s %6s" % ("case", "design", "lean RMS", "duty RMS", "sign chg",
-                                              "sat", "up"))
+    print("%-28s %-7s %9s %9s %8s %8s %8s %6s" % ("case", "design", "lean RMS", "duty RMS", "reversal",
+                                                   "strict", "sat", "up"))
     groups = [(label, name) for label, _, _ in cases for name, _ in designs]
     tasks = [(ride_files[name], seed, effects, work, world)
              for label, effects, world in cases for name, _ in designs for seed in seeds]
@@ -309,9 +329,9 @@ def table_rows(args, designs, ride_files, seeds, work, rides, out):
         row = {"case": label, "design": name}
         row.update(_mean_row(ms))
         out.append(row)
-        print("%-28s %-7s %7.3f deg %7.2f %% %7.1f %% %6.2f %% %6s" % (
+        print("%-28s %-7s %7.3f deg %7.2f %% %7.1f %% %7.1f %% %6.2f %% %6s" % (
             label, name, row["lean_rms_deg"], row["duty_rms_pct"], 100 * row["sign_changes"],
-            100 * row["saturated"], row["up"]), flush=True)
+            100 * row["sign_changes_strict"], 100 * row["saturated"], row["up"]), flush=True)
 
 
 def lab_model_effect(task):
@@ -346,7 +366,7 @@ def lab_model_rows(args, designs, ride_files, seeds, work, rides):
     """Identify each hidden effect with the lab, design from its model, ride the three designs."""
     rows = []
     print("%-28s %-9s %-26s %9s %9s %8s %6s" % ("hidden effect", "design", "lab's fit", "lean RMS", "duty RMS",
-                                                 "sign chg", "up"))
+                                                 "reversal", "up"))
     specs = [s for s in args.lab_effects.split(";") if s]
     found = list(rides.imap(lab_model_effect, [(spec, args.duration, work) for spec in specs]))
     names = [n for n, _ in designs] + ["lab model"]

@@ -1,0 +1,56 @@
+"""``benchmarks/control.py``'s chatter figure counts reversals through a zero tick.
+
+A duty +3 -> 0 -> -3 reverses the motor and takes up the gears' play the other way as surely
+as +3 -> -3 does; the strict count of adjacent ticks of opposite sign (the figure before
+session 6) saw none there, so a law that parks the duty at 0 between reversals looked smooth.
+"""
+import importlib.util
+import os
+
+import numpy as np
+import pytest
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+# by path, not on sys.path: benchmarks/control.py there would hide python-control from the other tests
+_spec = importlib.util.spec_from_file_location("ev3bike_benchmark_control",
+                                               os.path.join(REPO, "benchmarks", "control.py"))
+control = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(control)
+
+
+def _by_hand(duty):
+    """The definition, one tick at a time: compare each tick's sign with the last non-zero one before it."""
+    last, flips = 0, 0
+    for a, b in zip(duty[:-1], duty[1:]):
+        if a != 0:
+            last = 1 if a > 0 else -1
+        if b != 0 and last != 0 and (b > 0) != (last > 0):
+            flips += 1
+    return flips / (len(duty) - 1)
+
+
+@pytest.mark.parametrize("duty, share", [
+    ([3, 0, -3], 0.5),             # one reversal over two tick pairs: the strict count says 0
+    ([3, -3, 3], 1.0),
+    ([0, 0, 2, 0, 0, 2], 0.0),     # no reversal, however many zeros
+    ([0, -1, 0, 0, 0, 1, 0, -1], 2 / 7),
+    ([5, 5, 5, 5], 0.0),
+])
+def test_a_reversal_through_zero_ticks_is_counted_once(duty, share):
+    assert control.reversal_share(duty) == pytest.approx(share)
+
+
+def test_it_agrees_with_the_tick_by_tick_definition_and_is_never_below_the_strict_count():
+    rng = np.random.RandomState(3)
+    duty = np.round(rng.normal(0, 1.2, 5000)).astype(int)          # many zeros, as a rounded small duty has
+    s = np.sign(duty)
+    strict = np.mean(s[1:] * s[:-1] < 0)
+    assert control.reversal_share(duty) == pytest.approx(_by_hand(list(duty)), abs=1e-12)
+    assert control.reversal_share(duty) > strict + 0.05           # the zeros hid reversals
+
+
+def test_the_rides_metrics_carry_both_figures():
+    n = 6
+    cols = {"phase": ["run"] * n, "kick_up": ["1"] * n, "steer_pct": ["4", "0", "-2", "0", "0", "3"]}
+    m = control.metrics(cols, np.zeros(n), "reason=time")
+    assert m["sign_changes"] == pytest.approx(2 / 5) and m["sign_changes_strict"] == 0.0
