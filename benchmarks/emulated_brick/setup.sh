@@ -132,4 +132,19 @@ if [ ! -e "$CACHE/known.ok" ] || [ "$plugin" -nt "$CACHE/known.ok" ]; then
     "$PYTHON" "$HERE/check_counter.py" --cache "$CACHE"
     touch "$CACHE/known.ok"
 fi
+# 7. The brick's own PyYAML: ev3dev-stretch takes python3-yaml from Debian stretch, PyYAML 3.12
+#    (docs/deploy.md). Its pure-Python part from PyPI's source archive, for
+#    tests/onboard/test_brick_pyyaml.py (its C part needs libyaml 0.1.7, which no registry here has).
+if [ ! -e "$CACHE/pyyaml-3.12/yaml/__init__.py" ]; then
+    ytmp="$(mktemp -d)"
+    if "$PYTHON" -m pip download --quiet --no-deps --no-binary :all: --dest "$ytmp" "PyYAML==3.12" \
+        && "$PYTHON" -c "import sys, zipfile; zipfile.ZipFile(sys.argv[1]).extractall(sys.argv[2])" \
+            "$ytmp/PyYAML-3.12.zip" "$ytmp"; then
+        mkdir -p "$CACHE/pyyaml-3.12"
+        cp -r "$ytmp/PyYAML-3.12/lib3/yaml" "$CACHE/pyyaml-3.12/yaml"
+    else
+        say "PyYAML 3.12 could not be fetched; tests/onboard/test_brick_pyyaml.py will skip"
+    fi
+    rm -rf "$ytmp"
+fi
 say "ready in $CACHE"
