@@ -58,6 +58,7 @@ import io
 import json
 import os
 import random
+import shutil
 import statistics
 import sys
 import tempfile
@@ -130,12 +131,22 @@ def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None
     hooks = _profile_hooks(profile)
     sending_ticks = []
     clock = None
+    sender = None
+    seen = [0]
 
     def drain():
-        # between ticks: what the tick that just ended sent (its index is the last of tick_cpu_s)
-        if between() and clock.tick_cpu_s:
-            sending_ticks.append(len(clock.tick_cpu_s) - 1)
-    clock = _rig.TimedClock(world, *hooks, between=drain if between is not None else None)
+        # Between ticks, untimed, in every onboard ride alike (off too): the receiver reads what the
+        # tick that just ended sent (its index is the last of tick_cpu_s), and only after a tick that
+        # sent. A read on every tick (an EAGAIN system call and its exception) cost the next tick
+        # ~0.5 us of its caches (2026-12-20: off rides given the same idle read per tick, +0.56 us
+        # per tick): the benchmark's work, which the brick, with no reader, never does. After a
+        # sending tick it stays, in the place of the link's own transmit work on the brick.
+        sent = sender.sent if sender is not None else 0
+        if sent != seen[0]:
+            seen[0] = sent
+            if between is not None and between() and clock.tick_cpu_s:
+                sending_ticks.append(len(clock.tick_cpu_s) - 1)
+    clock = _rig.TimedClock(world, *hooks, between=drain)
     rows = {"floats": 0, "rows": 0, "sample": None}
 
     def before(ride):
@@ -177,6 +188,7 @@ def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None
         by_phase.setdefault(phase, []).append(cpu)
     if between is not None:
         between()
+    shutil.rmtree(work, ignore_errors=True)     # the tree and the log (~0.5 MB a ride): read above
     return {"ticks": ticks, "cpu_s": sum(per_tick), "n": len(per_tick), "reason": result.reason,
             "per_tick": per_tick, "phases": phases[:len(per_tick)], "sending_ticks": sending_ticks,
             "sent": getattr(sender, "sent", 0),
@@ -202,6 +214,7 @@ def run_baseline(gains, ticks, profile=None, ride=None):
     finally:
         sys.setprofile(None)
     world.close()
+    shutil.rmtree(work, ignore_errors=True)
     return {"ticks": ticks, "cpu_s": sum(clock.tick_cpu_s), "n": len(clock.tick_cpu_s),
             "per_tick": clock.tick_cpu_s,
             "ride_cpu_s": cpu - clock.world_cpu_s, "floats_per_row": base.floats_per_row}

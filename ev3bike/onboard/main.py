@@ -353,7 +353,7 @@ def telemetry_summary(sender):
     """The summary's telemetry line (none without a sender); the counts are the program's so far."""
     if sender is None:
         return []
-    where = "%s:%d" % sender.dest if sender.dest else "nobody asking"
+    where = sender.where() or "nobody asking"
     return ["telemetry: %d datagrams sent, %d dropped; streaming to %s%s" % (
         sender.sent, sender.dropped, where,
         "; listening on UDP %d" % sender.port if sender.listening else "")]

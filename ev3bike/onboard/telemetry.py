@@ -10,7 +10,7 @@ take their rows from the log's own buffer); rows are batched
 :data:`ROWS_PER_PACKET` to a datagram,
 one ``sendto`` on a non-blocking socket; requests from a PC are read with one
 ``recvfrom`` every :data:`POLL_EVERY_PACKETS` batches (about once a second).
-That is 1/12 + 1/96 = 0.094 system calls per tick at most (the budget is one
+That is 1/24 + 1/96 = 0.052 system calls per tick at most (the budget is one
 per 10 ticks), plus one datagram per comment line (calibration, end) and one
 header datagram per new watcher. A send that fails for any reason (buffer
 full, receiver gone, link down: ``EAGAIN``, ``ENOBUFS``, ``ECONNREFUSED``,
@@ -55,10 +55,14 @@ REQUEST = b"ev3bike-watch/1"
 #: Where the brick listens for requests, and where ``ev3bike watch`` listens for the stream.
 REQUEST_PORT = 48110
 WATCH_PORT = 48111
-#: Rows per datagram: 12 rows (~1.3 kB, inside an Ethernet/Wi-Fi frame) every 0.12 s.
-ROWS_PER_PACKET = 12
+#: Rows per datagram: 24 rows (~2.3 kB) every 0.24 s. Most of a datagram's cost on the tick comes
+#: with each datagram (the send path, cold once in so many ticks), so fewer, larger datagrams cost
+#: the tick less than 12 rows (~1.1 kB, one Ethernet/Wi-Fi frame) did: docs/telemetry.md "Figures".
+#: On a 1500-byte link it goes as two IP fragments; a lost fragment loses its datagram: a gap of
+#: 24 rows, marked as any other.
+ROWS_PER_PACKET = 24
 #: A request is read every this many batches (96 ticks, about a second).
-POLL_EVERY_PACKETS = 8
+POLL_EVERY_PACKETS = 4
 #: A request's stream lasts this long (seconds of the brick's monotonic clock) unless renewed.
 LEASE_S = 5.0
 #: Largest request read; a longer datagram is cut (and then not a request).
@@ -96,6 +100,17 @@ def resolve(host, port, what="--telemetry"):
     return infos[0][4][:2]
 
 
+def wire_address(addr):
+    """``(ip, port)`` -> ``(b"ip", port)``, the form every ``sendto`` gets.
+
+    A ``str`` host goes through CPython's host-name converter on every ``sendto`` (the ``idna``
+    codec for a host that is not plain ASCII; before CPython took ASCII hosts as they are, for
+    every host); ``bytes`` is taken as it is by every CPython 3. The address is numeric already
+    (:func:`resolve`, or a request's source), so no ``sendto`` ever looks a name up.
+    """
+    return (addr[0].encode("ascii"), addr[1])
+
+
 class Sender(object):
     """The brick's end of the stream, one per program (it lives across resident rides).
 
@@ -108,7 +123,8 @@ class Sender(object):
         self.fixed = fixed
         self.listening = listening
         self.clock = clock
-        #: where datagrams go now (None: nowhere), the requester and its lease's end
+        #: where datagrams go now (None: nowhere; else numeric ``(b"ip", port)``, :func:`wire_address`),
+        #: the requester (as ``recvfrom`` gave it) and its lease's end
         self.dest = fixed
         self.peer = None
         self.lease_end = 0.0
@@ -136,7 +152,7 @@ class Sender(object):
         # attributes, none of them used, and loads selectors and array (3 modules more at the start-up
         # of the brick, which listens by default)
         import _socket
-        dest = resolve(*parse_address(fixed)) if fixed else None
+        dest = wire_address(resolve(*parse_address(fixed))) if fixed else None
         sock = _socket.socket(_socket.AF_INET, _socket.SOCK_DGRAM)
         try:
             sock.setblocking(False)
@@ -156,6 +172,10 @@ class Sender(object):
     def port(self):
         """The local UDP port (requests go here when listening)."""
         return self.sock.getsockname()[1]
+
+    def where(self):
+        """``"ip:port"`` the datagrams go to now, or None."""
+        return None if self.dest is None else "%s:%d" % (self.dest[0].decode("ascii"), self.dest[1])
 
     def open_log(self, log_dir, header, flush_every=100):
         """A new :class:`StreamingLog` in ``log_dir`` whose lines also come here."""
@@ -188,7 +208,7 @@ class Sender(object):
         self._send("%s%d H\n%s%s" % (self.prefix, self.seq, self.header, "".join(self.comments)))
 
     def rows(self, batch):
-        """Send ``batch`` (formatted rows) if anyone listens, then empty it in place; poll requests now and then."""
+        """Send ``batch`` (a list of formatted rows) if anyone listens; poll requests now and then."""
         if self.dest is not None:
             # _send inline: one Python call fewer per datagram
             try:
@@ -198,7 +218,6 @@ class Sender(object):
             except OSError:
                 self.dropped += 1
         self.seq += 1
-        del batch[:]
         self.batches += 1
         if self.listening and self.batches % POLL_EVERY_PACKETS == 0:
             self.poll()
@@ -233,9 +252,10 @@ class Sender(object):
                 self.peer = None
                 self.dest = self.fixed
             return
-        new = addr != self.dest
+        dest = wire_address(addr)     # once per request (about a second), never per datagram
+        new = dest != self.dest
         self.peer = addr
-        self.dest = addr
+        self.dest = dest
         self.lease_end = now + LEASE_S
         if (new or b"header" in words[1:]) and self.name:
             self.send_header()
@@ -270,12 +290,16 @@ class StreamingLog(LogWriter):
         """A datagram's rows are in :attr:`rows` (or the file's buffer is full): send, flush."""
         rows = self.rows
         start = self.given
-        need = ROWS_PER_PACKET - len(self.carry)
-        if len(rows) - start >= need:
-            batch = self.carry + rows[start:start + need]
-            self.carry = []
-            self.given = start + need
-            self.sender.rows(batch)
+        carry = self.carry
+        end = start + ROWS_PER_PACKET - len(carry)
+        if len(rows) >= end:
+            self.given = end
+            if carry:               # rows a flush wrote before this datagram was full go first
+                self.carry = []
+                carry.extend(rows[start:end])
+                self.sender.rows(carry)
+            else:                   # the usual case: one slice, no second list
+                self.sender.rows(rows[start:end])
         if len(rows) >= self.flush_every:
             self.flush()
         else:

@@ -1,7 +1,7 @@
 """The brick's telemetry sender (ev3bike/onboard/telemetry.py) over real loopback UDP sockets.
 
 What is checked: the file is the plain log's, byte for byte, whatever the network does; the
-datagrams carry the file's own lines, 12 rows each, numbered; requests switch the stream on,
+datagrams carry the file's own lines, ROWS_PER_PACKET rows each, numbered; requests switch the stream on,
 renew it and stop it; a receiver that is full, slow or gone costs the file nothing.
 """
 import os
@@ -55,6 +55,11 @@ def _plain(tmp_path, n):
         return f.read()
 
 
+def _batches(n):
+    """The datagrams' row counts for ``n`` rows written between two comment lines."""
+    return [ROWS_PER_PACKET] * (n // ROWS_PER_PACKET) + ([n % ROWS_PER_PACKET] if n % ROWS_PER_PACKET else [])
+
+
 def _split(datagram):
     head, _, payload = datagram.decode("ascii").partition("\n")
     fmt, name, seq, kind = head.split()
@@ -79,8 +84,8 @@ def test_the_file_is_the_plain_logs_and_the_datagrams_carry_its_lines(tmp_path):
     data = got[1:]
     assert [g[1] for g in data] == list(range(len(data)))   # numbered 0, 1, 2 ... without holes
     rows = [g for g in data if g[2] == "R"]
-    # 30 calibrate rows: two full batches and the 6 before the comment; then 70 rows
-    assert [len(g[3].splitlines()) for g in rows] == [12, 12, 6] + [12] * 5 + [10]
+    # 30 calibrate rows: full batches, then the rest before the comment; then the 70 rows likewise
+    assert [len(g[3].splitlines()) for g in rows] == _batches(30) + _batches(70)
     assert max(len(d) for d in _drain(pc) or [b""]) == 0
     # the lines, in order, are the file's lines after its header
     streamed = "".join(g[3] for g in data)
@@ -119,7 +124,7 @@ def test_off_unless_asked_a_request_switches_it_on_renews_and_stops(tmp_path):
     rows(2 * ROWS_PER_PACKET)
     got = [_split(d) for d in _drain(pc)]
     assert [(g[1], g[2]) for g in got] == [(n, "R"), (n + 1, "R")]
-    assert [int(line.split(",")[0]) for g in got for line in g[3].splitlines()] == list(range(k - 24, k))
+    assert [int(line.split(",")[0]) for g in got for line in g[3].splitlines()] == list(range(k - 2 * ROWS_PER_PACKET, k))
     # not renewed: the lease runs out at the next poll after LEASE_S
     now[0] += telemetry.LEASE_S + 1
     rows(ROWS_PER_PACKET * telemetry.POLL_EVERY_PACKETS)
@@ -178,6 +183,30 @@ def test_the_addresses_are_checked_before_the_ride():
         Sender.open(fixed="no-such-host.invalid:48111")
 
 
+def test_the_destination_is_a_numeric_address_resolved_once_before_the_ride(tmp_path):
+    """A name given to --telemetry is looked up by Sender.open, before the ride; every sendto gets
+    the numeric address as bytes, which CPython's socket takes as it is (no lookup, no idna codec
+    on a tick); a request's source address is kept so too."""
+    pc = _pc_socket()
+    port = pc.getsockname()[1]
+    sender = Sender.open(fixed="localhost:%d" % port)
+    assert sender.dest == (b"127.0.0.1", port) and sender.where() == "127.0.0.1:%d" % port
+    log = sender.open_log(str(tmp_path / "logs"), [("backend", "fake")])
+    for k in range(ROWS_PER_PACKET):
+        log.row(_row(k))
+    got = [_split(d) for d in _drain(pc)]
+    assert [g[2] for g in got] == ["H", "R"]        # sent to that address
+    log.close()
+    sender.close()
+    # a request's source (a str host from recvfrom) becomes the same bytes form
+    listening = Sender.open()
+    listening.sock.bind(("127.0.0.1", 0))
+    listening.request(telemetry.REQUEST, ("127.0.0.1", port), 0.0)
+    assert listening.dest == (b"127.0.0.1", port) and listening.peer == ("127.0.0.1", port)
+    listening.close()
+    pc.close()
+
+
 def test_flushes_at_any_row_leave_the_datagrams_whole(tmp_path):
     """The ride also flushes on its clock (once a second, any row count): the rows a flush
     wrote before a datagram was full go in the next one, in order, none twice."""
@@ -191,7 +220,7 @@ def test_flushes_at_any_row_leave_the_datagrams_whole(tmp_path):
     log.close("end", "reason=time_limit")
     got = [_split(d) for d in _drain(pc)]
     rows = [g for g in got if g[2] == "R"]
-    assert [len(g[3].splitlines()) for g in rows] == [12] * 41 + [8]
+    assert [len(g[3].splitlines()) for g in rows] == _batches(500)
     assert [int(l.split(",")[0]) for g in rows for l in g[3].splitlines()] == list(range(500))
     with open(log.path) as f:
         assert f.read() == log.header_text + "".join(g[3] for g in got[1:])

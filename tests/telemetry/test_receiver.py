@@ -6,7 +6,7 @@ import socket
 
 from ev3bike.lab.logs import read_log
 from ev3bike.onboard.log import COLUMNS, comment_line
-from ev3bike.onboard.telemetry import Sender
+from ev3bike.onboard.telemetry import ROWS_PER_PACKET, Sender
 from ev3bike.telemetry.receiver import Receiver
 
 
@@ -79,7 +79,14 @@ def test_every_datagram_received_the_copy_is_the_brick_log_row_for_row(tmp_path)
 
 def test_lost_datagrams_are_gaps_marked_with_their_ticks_never_filled(tmp_path):
     path, datagrams = brick_ride(tmp_path)
-    lose = {3, 7, 8, 20}
+    # full datagrams of rows: the second of the calibration, then the second and third of the run
+    # phase (one gap of two datagrams) and its sixth: three gaps, two of them inside the run phase
+    full = [(_seq(d), d[0].split(b"\n")[1].split(b",")[2]) for d in datagrams
+            if _kind(d) == "R" and len(d[0].split(b"\n")) == ROWS_PER_PACKET + 2]
+    calibrate = [q for q, phase in full if phase == b"calibrate"]
+    run = [q for q, phase in full if phase == b"run"]
+    lose = {calibrate[1], run[1], run[2], run[5]}
+    assert run[2] == run[1] + 1
     receiver = Receiver(str(tmp_path / "pc"))
     for d in datagrams:
         if _kind(d) == "H" or _seq(d) not in lose:
@@ -104,7 +111,7 @@ def test_lost_datagrams_are_gaps_marked_with_their_ticks_never_filled(tmp_path):
             assert int(fields["after_tick"]) == int(before.split(",")[0])
             assert int(fields["before_tick"]) == int(after.split(",")[0])
             missing_ticks += int(fields["before_tick"]) - int(fields["after_tick"]) - 1
-    assert missing_ticks == 400 - len(copy_rows) == 4 * 12      # four full batches of rows, nothing else
+    assert missing_ticks == 400 - len(copy_rows) == 4 * ROWS_PER_PACKET     # four full batches of rows, nothing else
     assert sorted(set(range(400)) - set(ticks)) == sorted(
         t for d in datagrams if _kind(d) == "R" and _seq(d) in lose
         for t in (int(l.split(b",")[0]) for l in d[0].split(b"\n")[1:] if l))
@@ -115,7 +122,7 @@ def test_lost_datagrams_are_gaps_marked_with_their_ticks_never_filled(tmp_path):
     # the lab reads it; its segments never run across a gap
     log = read_log(copy.path)
     segments = log.segments(min_len=2)
-    assert len(segments) == 2           # the run phase's rows, cut in two by the one gap inside it
+    assert len(segments) == 3           # the run phase's rows, cut in three by the two gaps inside it
     for a, b in segments:
         assert (log["tick"][a + 1:b] - log["tick"][a:b - 1] == 1).all()
 

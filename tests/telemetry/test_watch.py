@@ -42,7 +42,9 @@ def test_the_watch_asks_receives_copies_and_serves(tmp_path):
                 log.row(tuple([k, k * 10000, "run"] + [k % 5] * (len(COLUMNS) - 3)))
                 k += 1
             time.sleep(0.05)
-        assert sender.dest == ("127.0.0.1", watch.listen_port)
+        # the request's source, kept numeric and as bytes: no sendto parses a name (wire_address)
+        assert sender.dest == (b"127.0.0.1", watch.listen_port)
+        assert sender.where() == "127.0.0.1:%d" % watch.listen_port
         joined_at = k
         for _ in range(200):
             log.row(tuple([k, k * 10000, "run"] + [k % 5] * (len(COLUMNS) - 3)))
