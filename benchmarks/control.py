@@ -157,7 +157,7 @@ def metrics(cols, lean_true, end):
     n = len(pct)
     if n < 2:
         return {"ticks": n, "lean_rms_deg": float("nan"), "duty_rms_pct": float("nan"), "sign_changes": float("nan"),
-                "saturated": float("nan"), "up": False, "end": end}
+                "sign_changes_strict": float("nan"), "saturated": float("nan"), "up": False, "end": end}
     s = np.sign(pct)
     strict = np.mean(s[1:] * s[:-1] < 0)
     stayed = "reason=time" in end or "time_limit" in end or "time limit" in end

@@ -54,3 +54,13 @@ def test_the_rides_metrics_carry_both_figures():
     cols = {"phase": ["run"] * n, "kick_up": ["1"] * n, "steer_pct": ["4", "0", "-2", "0", "0", "3"]}
     m = control.metrics(cols, np.zeros(n), "reason=time")
     assert m["sign_changes"] == pytest.approx(2 / 5) and m["sign_changes_strict"] == 0.0
+
+
+def test_a_ride_that_falls_before_riding_free_gives_a_row_of_nans_not_a_key_error():
+    # a fall on the kickstand's lift-off leaves fewer than two free-riding ticks (review #1 of session 6)
+    cols = {"phase": ["run", "run"], "kick_up": ["0", "1"], "steer_pct": ["0", "5"]}
+    m = control.metrics(cols, np.zeros(2), "reason=fall")
+    assert m["up"] is False and m["ticks"] == 1
+    row = control._mean_row([m, control.metrics({"phase": ["run"] * 3, "kick_up": ["1"] * 3,
+                                                 "steer_pct": ["2", "-2", "2"]}, np.zeros(3), "reason=time")])
+    assert np.isnan(row["sign_changes"]) and np.isnan(row["sign_changes_strict"]) and row["up"] == "1/2"
