@@ -103,10 +103,12 @@ def resolve(host, port, what="--telemetry"):
 def wire_address(addr):
     """``(ip, port)`` -> ``(b"ip", port)``, the form every ``sendto`` gets.
 
-    A ``str`` host goes through CPython's host-name converter on every ``sendto`` (the ``idna``
-    codec for a host that is not plain ASCII; before CPython took ASCII hosts as they are, for
-    every host); ``bytes`` is taken as it is by every CPython 3. The address is numeric already
-    (:func:`resolve`, or a request's source), so no ``sendto`` ever looks a name up.
+    A ``str`` host goes through CPython's host-name converter on every ``sendto``: the ``idna``
+    codec (hundreds of Python calls) for a host that is not plain ASCII, and for every host in
+    CPythons older than the ASCII shortcut (3.6.15 and 3.11.7 have it: no Python call inside a
+    ``sendto`` to a numeric str host; the brick's 3.5.3 was not checked, no 3.5 here). ``bytes``
+    is taken as it is by every CPython 3. The address is numeric already (:func:`resolve`, or a
+    request's source), so no ``sendto`` looks a name up.
     """
     return (addr[0].encode("ascii"), addr[1])
 
