@@ -36,7 +36,7 @@ def main(argv=None):
     ap.add_argument("--fakes", type=int, default=12)
     args = ap.parse_args(argv)
     from ev3bike.lab.compare import calibrated_test, free_mask, residual_statistics
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.lab.predict import predict
     from ev3bike.lab.replay import replays, simulate
     from ev3bike.physics.model import nominal_model

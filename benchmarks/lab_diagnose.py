@@ -24,7 +24,7 @@ def make_log():
 
 def main():
     from ev3bike.lab.diagnose import diagnose
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.physics.model import nominal_model
     path = sys.argv[1] if len(sys.argv) > 1 else make_log()
     t0 = time.time()

@@ -62,7 +62,7 @@ def main(argv=None):
 
     from ev3bike.testing import rides as ridegen
     from ev3bike.lab.diagnose import SCORE_HORIZONS, stack_errors, split_masks
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.physics.model import nominal_model
     from ev3bike.lab.predict import predict
     from ev3bike.physics.effects import make_effect

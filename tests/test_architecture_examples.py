@@ -60,7 +60,7 @@ def test_a_new_effect_is_one_class_and_one_entry(monkeypatch, tmp_path):
 def test_a_new_log_column_is_read_by_the_readers_that_do_not_know_it(tmp_path):
     """The page's claim behind "3 files": every reader looks columns up by name, so a log with a
     column they have never heard of (as the next version writes it) still reads, column for column."""
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.onboard.log import COLUMNS
     from ev3bike.view.ridelog import read_ride
 
@@ -90,7 +90,7 @@ def test_a_new_log_column_is_the_three_edits_the_page_names(tmp_path):
     import subprocess
     import sys
 
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
 
     copy = tmp_path / "copy"
     shutil.copytree(os.path.join(REPO, "ev3bike"), str(copy / "ev3bike"),

@@ -74,6 +74,32 @@ def test_the_brick_imports_only_the_brick_and_its_libraries(module, path):
     assert not bad, "\n".join(bad)
 
 
+#: what the simulated bike may import of the package: it stands in for the hardware, below the
+#: runtime (data flows parameters -> physics -> ... -> onboard -> log -> lab, docs/architecture.md):
+#: the physics it integrates, the HAL it implements, the error types, the log reader, itself
+SIM_ALLOWED = ("ev3bike.sim", "ev3bike.physics", "ev3bike.hal", "ev3bike.errors", "ev3bike.logs")
+SIM_MODULES = [(m, p) for m, p in _modules() if _is_within(m, ("ev3bike.sim",))]
+
+
+def _sim_violations(path, module):
+    return ["%s:%d imports %s" % (os.path.relpath(path, REPO), line, name)
+            for name, _names, line in _imports(path, module)
+            if name.startswith("ev3bike.") and not _is_within(name, SIM_ALLOWED)]
+
+
+@pytest.mark.parametrize("module,path", SIM_MODULES, ids=[m for m, _ in SIM_MODULES])
+def test_the_simulator_imports_nothing_downstream_of_the_runtime(module, path):
+    bad = _sim_violations(path, module)
+    assert not bad, "\n".join(bad)
+
+
+def test_the_simulator_check_sees_an_import_of_the_lab(tmp_path):
+    """``--latency-log`` once read its log through ``ev3bike.lab.logs``: the rule flags that arrow."""
+    p = tmp_path / "backend.py"
+    p.write_text("def f():\n    from ev3bike.lab.logs import read_log\n    from ev3bike.logs import read_log\n")
+    assert _sim_violations(str(p), "ev3bike.sim.backend") == ["%s:2 imports ev3bike.lab.logs" % os.path.relpath(str(p), REPO)]
+
+
 def test_no_module_imports_another_modules_private_name():
     bad = []
     for module, path in _modules():

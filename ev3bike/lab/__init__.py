@@ -12,7 +12,7 @@ See ``docs/lab.md``.
 from ev3bike.lab.add import EffectEstimator, fit_and_add, write_model
 from ev3bike.lab.compare import Comparison, compare
 from ev3bike.lab.diagnose import Diagnosis, diagnose
-from ev3bike.lab.logs import RideLog, read_log
+from ev3bike.logs import RideLog, read_log
 from ev3bike.lab.motorid import MotorId, motor_id, thesis_check
 from ev3bike.lab.report import Report, report
 from ev3bike.physics.model import LabModel, load_model, nominal_model

@@ -81,7 +81,7 @@ def register(subparsers):
 
 
 def _log(path):
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     return read_log(path)
 
 

@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 from ev3bike.errors import UserError
-from ev3bike.lab.logs import gyro_offset_rps
+from ev3bike.logs import gyro_offset_rps
 from ev3bike.physics.effectbase import DutyEffect, of_stage
 from ev3bike.lab.predict import (HORIZONS, Prepared, estimate_states, friction_torque, rows_times, finish_prediction,
                                  plant_for, segment_starts)
@@ -137,7 +137,7 @@ def schedule_speed_mps(log):
 
 def brick_offset_rps(log):
     """The gyro offset the brick subtracted (rad/s): its ``# calibration:`` line's ``gyro_offset_dps``,
-    else :func:`ev3bike.lab.logs.gyro_offset_rps` (the mean reading over the ``calibrate`` phase)."""
+    else :func:`ev3bike.logs.gyro_offset_rps` (the mean reading over the ``calibrate`` phase)."""
     cal = log.meta.get("calibration", "")
     for word in cal.split():
         if word.startswith("gyro_offset_dps="):

@@ -117,7 +117,7 @@ def read_steps(path, gear=None):
     meta = {}
     rows = []
     header = None
-    from ev3bike.lab.logs import read_lines
+    from ev3bike.logs import read_lines
     for line in read_lines(path):
         line = line.strip()
         if not line:

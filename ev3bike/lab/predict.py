@@ -42,7 +42,7 @@ import numpy as np
 from scipy.signal import lfilter
 
 from ev3bike.design.kalman import c2d_zoh, kalman_predictor
-from ev3bike.lab.logs import gyro_offset_rps
+from ev3bike.logs import gyro_offset_rps
 from ev3bike.lab.playfilter import PlayFilter, run_together
 from ev3bike.physics.effectbase import DutyEffect, GyroEffect, PlayEffect, SpeedEffect, TorqueEffect, of_stage
 from ev3bike.physics.params import params_key

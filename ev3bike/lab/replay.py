@@ -12,7 +12,7 @@ would measure on a bike that is the model), the log's own
 excitation (``exc_ppm``), the bike file's sensor quantisation and gyro noise, and a torque
 noise scaled so that the replays' one-step prediction errors match the log's (the noise
 level is a property of the ride, not of the model). Each replay is a
-:class:`ev3bike.lab.logs.RideLog` with a calibration phase, so every statistic of the lab
+:class:`ev3bike.logs.RideLog` with a calibration phase, so every statistic of the lab
 runs on it unchanged.
 
 The controller and estimator are the brick's own (:func:`ev3bike.lab.closedloop.brick_laws`: the
@@ -25,7 +25,7 @@ import math
 import numpy as np
 
 from ev3bike.lab.closedloop import brick_gains, brick_laws, past_duties
-from ev3bike.lab.logs import RideLog, gyro_offset_rps
+from ev3bike.logs import RideLog, gyro_offset_rps
 from ev3bike.lab.predict import model_speed_mps, physics_plant, plant_for
 from ev3bike.physics.effectbase import DutyEffect, GyroEffect, SpeedEffect, of_stage
 from ev3bike.physics.params import params_key

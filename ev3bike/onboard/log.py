@@ -24,7 +24,7 @@ import time
 FORMAT = "ev3bike-log/1"
 
 #: The log's columns, the one definition: ``(name, unit, meaning)`` in file order. The
-#: writer's row (:mod:`.statemachine`), the PC readers (``ev3bike.lab.logs``,
+#: writer's row (:mod:`.statemachine`), the PC readers (``ev3bike.logs``,
 #: ``ev3bike.view.ridelog``), the test rides and ``docs/log.md`` (checked by
 #: ``tests/onboard/test_onboard_log.py``) all take the names from here. Every column
 #: is an integer but ``phase``. A new column goes at the end: readers look columns up

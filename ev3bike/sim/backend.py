@@ -243,7 +243,7 @@ def latencies_from_log(path):
 
     A ConfigError names the file when it has no such column (a log from before the column) or no value.
     """
-    from ev3bike.lab.logs import read_log        # the one reader of ride logs: every bad file is one line
+    from ev3bike.logs import read_log        # the one reader of ride logs: every bad file is one line
     try:
         log = read_log(path)
     except UserError as exc:

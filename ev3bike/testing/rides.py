@@ -11,7 +11,7 @@ import os
 
 import numpy as np
 
-from ev3bike.lab.logs import write_log
+from ev3bike.logs import write_log
 from ev3bike.onboard.log import COLUMNS, row_values
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ev3bike.lab.logs import PHASES
+from ev3bike.logs import PHASES
 
 
 @dataclass

@@ -139,7 +139,7 @@ def render_html(ride, params="lego", out=None, overlay=None, overlay_mode="ghost
     """Write the replay of ``ride`` to ``out`` (an .html path) and return the path.
 
     ``ride``: a log path, a :class:`~ev3bike.view.ridelog.Replay` or the lab's
-    ``ev3bike.lab.logs.RideLog``.
+    ``ev3bike.logs.RideLog``.
     ``params``: a parameters name or file (``"lego"``, ``"benchmark"``, a path) or a
     loaded ``BikeParams``.
     ``overlay``: another log, Replay or lab RideLog (a second run), or a :class:`PredictionOverlay` (a

@@ -1,6 +1,6 @@
-"""A ride as the replay sees it: the lab's :class:`~ev3bike.lab.logs.RideLog` plus what only the replay needs.
+"""A ride as the replay sees it: the PC reader's :class:`~ev3bike.logs.RideLog` plus what only the replay needs.
 
-The project has one log reader, :func:`ev3bike.lab.logs.read_log` (it checks the
+The project has one log reader, :func:`ev3bike.logs.read_log` (it checks the
 columns, drops a row cut off by a crash, warns about time going backwards). The
 replay wraps its result: it also needs the estimator's ``theta_urad`` and
 ``delta_urad`` (refused, naming the column, when absent), reads the columns it
@@ -12,7 +12,7 @@ lacks them, and splits the ``key=value`` pairs of the ``# end:`` and
 import numpy as np
 
 from ev3bike.errors import ConfigError, UserError
-from ev3bike.lab.logs import RideLog, read_log
+from ev3bike.logs import RideLog, read_log
 from ev3bike.onboard.log import parse_pairs
 
 #: Columns the replay needs beyond the lab's ``REQUIRED`` (the estimator's angles).

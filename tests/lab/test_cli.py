@@ -8,7 +8,7 @@ import yaml
 from ev3bike.testing import rides as ridegen
 from ev3bike.cli import main
 from ev3bike.lab.compare import compare
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.physics.model import load_model
 
 

@@ -12,7 +12,7 @@ from ev3bike.testing import rides as ridegen
 from ev3bike.lab.closedloop import (brick_offset_rps, brick_gains, brick_laws, law_duties, past_duties,
                                     predict_closed_loop, schedule_speed_mps)
 from ev3bike.lab.diagnose import SCORE_HORIZONS, ErrorScale, split_masks
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.physics.model import nominal_model
 from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import make_effect

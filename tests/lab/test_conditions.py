@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from ev3bike.lab.diagnose import conditions, split_masks, steer_turns
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.lab.predict import predict
 from ev3bike.physics.model import nominal_model
 from ev3bike.testing import rides as ridegen

@@ -12,7 +12,7 @@ import pytest
 from ev3bike.testing import rides as ridegen
 from ev3bike.lab.add import fit_and_add
 from ev3bike.lab.diagnose import MIN_REDUCTION, diagnose
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.physics.model import nominal_model
 
 AMPLITUDE = 0.1

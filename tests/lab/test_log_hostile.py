@@ -14,7 +14,7 @@ import pytest
 
 from ev3bike.cli import main
 from ev3bike.errors import ConfigError, UserError
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.testing import rides as ridegen
 
 

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ev3bike.errors import ConfigError, UserError
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 
 
 def _lines(path):
@@ -88,7 +88,7 @@ def _same(a, b):
 
 
 def test_fast_path_equals_row_loop_on_a_ride(nominal_ride):
-    from ev3bike.lab import logs
+    from ev3bike import logs
     lines = _lines(nominal_ride)[:-1]
     assert logs._parse_fast(lines, False) is not None      # the fast path itself, not its fallback
     _same(read_log(nominal_ride), read_log(nominal_ride, fast=False))
@@ -96,7 +96,7 @@ def test_fast_path_equals_row_loop_on_a_ride(nominal_ride):
 
 @pytest.mark.parametrize("cut", [7, 1, 0])
 def test_fast_path_equals_row_loop_on_a_cut_last_line(nominal_ride, tmp_path, cut):
-    from ev3bike.lab import logs
+    from ev3bike import logs
     text = open(nominal_ride).read()
     body = text[:text.rindex("\n# end")]          # no end line; cut mid-number, after a digit, or whole
     p = tmp_path / "cut.csv"

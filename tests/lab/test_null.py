@@ -10,7 +10,7 @@ import pytest
 from ev3bike.lab.add import fit_and_add
 from ev3bike.lab.compare import calibrated_test, compare, effective_dof
 from ev3bike.lab.diagnose import diagnose
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.lab.replay import replays
 from ev3bike.physics.model import nominal_model
 from ev3bike.testing import rides as ridegen

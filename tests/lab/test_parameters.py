@@ -14,7 +14,7 @@ import yaml
 
 from ev3bike.lab.add import bike_file_path, fit_and_add, write_model
 from ev3bike.lab.diagnose import diagnose
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.physics.corrections import BETA_IDENTIFICATION_FACTOR, PARAMETERS, corrected_params, write_bike_file
 from ev3bike.physics.model import load_model, nominal_model
 from ev3bike.physics.params import load_params

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from ev3bike.testing import rides as ridegen
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.physics.model import nominal_model
 from ev3bike.lab.playfilter import PlayFilter, contact_modes
 from ev3bike.lab.predict import predict

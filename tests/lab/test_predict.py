@@ -54,7 +54,7 @@ def test_cached_per_speed():
 def test_plant_runs_start_in_whole_blocks(nominal_ride):
     # a model with steer play is predicted by stepping physics.plant.Plant from each start tick;
     # with plant_starts the runs start in every m-th 1-s block only
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.physics.effects import make_effect
     from ev3bike.lab.predict import predict
     log = read_log(nominal_ride)
@@ -73,7 +73,7 @@ def test_plant_runs_start_in_whole_blocks(nominal_ride):
 
 
 def test_k_step_prediction_is_the_discrete_model_stepped_by_hand(nominal_ride):
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.lab.predict import predict
     log = read_log(nominal_ride)
     model = nominal_model()

@@ -13,7 +13,7 @@ import pytest
 
 from ev3bike.errors import UserError
 from ev3bike.lab.closedloop import brick_offset_rps, schedule_speed_mps
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.lab.replay import replay_gains, replay_laws
 from ev3bike.onboard.laws import lqr_delay
 from ev3bike.physics.model import nominal_model

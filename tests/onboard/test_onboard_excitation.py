@@ -72,7 +72,7 @@ def test_the_ride_takes_its_excitation_from_the_command_line(tmp_path):
     # python3 -m ev3bike --excitation prbs:amplitude=0.1: an identification ride without editing the gains file
     import glob
     import io
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.onboard.main import main
     base = ["--once", "--backend", "fake", "--obstacle-m", "none", "--time-limit", "4", "--log-dir", str(tmp_path)]
     out, err = io.StringIO(), io.StringIO()

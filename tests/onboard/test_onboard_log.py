@@ -159,7 +159,7 @@ def test_sigkill_leaves_a_log_readable_up_to_its_last_flush(tmp_path, spawn):
 def test_the_readers_name_only_columns_of_the_table():
     # The lab's and the replay's column names come from the same table: a renamed column breaks here,
     # not in a lab run on a user's log.
-    from ev3bike.lab.logs import REQUIRED
+    from ev3bike.logs import REQUIRED
     from ev3bike.view.ridelog import NEEDED, OPTIONAL
     for name in REQUIRED + NEEDED + OPTIONAL:
         assert name in COLUMNS, name
@@ -168,7 +168,7 @@ def test_the_readers_name_only_columns_of_the_table():
 @pytest.mark.parametrize("drop", [(), ("steer_latency_us",), ("steer_latency_us", "duration_us", "late_us", "overruns")])
 def test_the_lab_and_the_replay_read_logs_with_and_without_the_newer_columns(tmp_path, drop):
     # A log from before a column existed lacks it; readers look columns up by name.
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.view.ridelog import as_ride
     names = [c for c in COLUMNS if c not in drop]
     lines = ["# ev3bike-log/1", ",".join(names)]

@@ -401,7 +401,7 @@ def test_the_summary_says_how_long_and_how_fast_it_balanced_and_which_gains(tmp_
     import io
     import re
     import numpy as np
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.onboard.main import main
     out = io.StringIO()
     assert main(["--once", "--backend", "fake", "--seed", "2", "--log-dir", str(tmp_path)], stdin=io.StringIO(),

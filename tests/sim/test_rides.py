@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.testing import rides as ridegen
 
 TICK = 0.01

@@ -4,7 +4,7 @@ import os
 import re
 import socket
 
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.onboard.log import COLUMNS, comment_line
 from ev3bike.onboard.telemetry import ROWS_PER_PACKET, Sender
 from ev3bike.telemetry.receiver import Receiver

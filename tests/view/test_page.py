@@ -117,6 +117,6 @@ def test_overlay_of_a_prediction_and_of_a_second_log(ride_log, tmp_path):
 
 def test_the_labs_log_object_draws_the_same_page(real_ride_log):
     # ev3bike.lab reads logs with its own reader; the replay takes its RideLog as it is
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     mine, labs = build_data(real_ride_log, "lego"), build_data(read_log(real_ride_log), "lego")
     assert labs["frames"] == mine["frames"] and labs["stopReason"] == mine["stopReason"] == "obstacle"

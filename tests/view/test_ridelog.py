@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from ev3bike.errors import ConfigError, UserError
-from ev3bike.lab.logs import read_log
+from ev3bike.logs import read_log
 from ev3bike.view import motion_from_ride
 from ev3bike.physics import load_params
 from ev3bike.view.ridelog import Replay, read_ride

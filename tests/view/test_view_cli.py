@@ -71,7 +71,7 @@ def test_the_labs_prediction_is_overlaid(real_ride_log, tmp_path, capsys):
 
     import numpy as np
 
-    from ev3bike.lab.logs import read_log
+    from ev3bike.logs import read_log
     from ev3bike.physics.model import load_model
     from ev3bike.lab.predict import predict
 

@@ -1,4 +1,8 @@
-"""Read a ride log (format ``ev3bike-log/1``, see ``docs/architecture.md``).
+"""Read a ride log (format ``ev3bike-log/1``, see ``docs/architecture.md``): the PC's one reader.
+
+The lab, the replay (``ev3bike.view``), the simulated bike's ``--latency-log`` and the tests
+read logs here; the brick writes them (``ev3bike.onboard.log``). Not part of the lab: the
+simulator, below the runtime, must not import the lab, which reads what the runtime wrote.
 
 Handles what users really produce:
 
