@@ -29,10 +29,10 @@ def charpoly(a):
     """
     n = len(a)
     coeffs = [1.0]
-    m = [[0.0] * n for _ in range(n)]
+    am = [[0.0] * n for _ in range(n)]               # A M_0
     for k in range(1, n + 1):
-        am = _matmul(a, m)
         m = [[am[i][j] + (coeffs[-1] if i == j else 0.0) for j in range(n)] for i in range(n)]
+        # A M_k: its trace gives c_k, and it is the next step's A M_(k-1) (one product a step, not two)
         am = _matmul(a, m)
         coeffs.append(-sum(am[i][i] for i in range(n)) / k)
     return coeffs
