@@ -88,6 +88,9 @@ class Effect(object):
             if not (spec.lower <= value <= spec.upper):
                 raise ValueError("%s.%s: %r is outside [%r, %r] %s" % (self.name, spec.name, value, spec.lower, spec.upper, spec.unit))
             self.values[spec.name] = value
+        # each parameter an attribute too: the hooks read them every substep, and a name found only
+        # by __getattr__ costs the failed lookup's exception first (~1 us a read)
+        self.__dict__.update(self.values)
 
     def __getattr__(self, item):
         values = self.__dict__.get("values")

@@ -37,6 +37,7 @@ through the same duty path and steer-torque effects:
 and the bike's own states stay at rest.
 """
 import math
+import struct
 
 import numpy as np
 
@@ -112,10 +113,15 @@ def rk4_map_coefficients(poly, k, h):
 
 
 def _powers(v):
-    """``[1, V, ..., V^MAP_DEGREE]`` by products (plain float arithmetic for one speed; arrays elementwise)."""
+    """``(1, V, ..., V^MAP_DEGREE)`` by products (plain float arithmetic for one speed; arrays elementwise)."""
     v2 = v * v
     v4 = v2 * v2
-    return [1.0, v, v2, v2 * v, v4, v4 * v, v4 * v2, v4 * v2 * v, v4 * v4]
+    return 1.0, v, v2, v2 * v, v4, v4 * v, v4 * v2, v4 * v2 * v, v4 * v4
+
+
+#: packs one speed's powers into the array ``np.dot`` reads: one C call, where assigning the
+#: sequence to a slice of the array converted each float through numpy's generic path
+_PACK_POWERS = struct.Struct("%dd" % (MAP_DEGREE + 1)).pack_into
 
 
 class Plant(object):
@@ -163,6 +169,8 @@ class Plant(object):
                        for a in (self.poly.A0, self.poly.A1, self.poly.A2, self.poly.B, self.poly.G)) + repr(self.k).encode()
         self._rows = shared_rows_of(key)
         self._powers = np.empty(MAP_DEGREE + 1)     # the speed's powers for np.dot, filled in place
+        self._powers_buffer = memoryview(self._powers)
+        self._map_out = np.empty(28)                # step_floats' M(V), before it becomes a list
         self._substeps_of = {}          # dt -> substeps of step_floats
         if self.play:
             if self.J <= 0:
@@ -305,12 +313,15 @@ class Plant(object):
             M = self._maps[key] = self._scalar_map(float(speed), h).reshape(4, 7)
         return M
 
-    def _scalar_map(self, v, h):
-        """``M(V)`` at one speed, flat (28,): one numpy call (on an array it fills: a list would be
-        converted to one first; the same numbers to the bit)."""
-        powers = self._powers
-        powers[:] = _powers(v)
-        return np.dot(powers, self._flat_coefficients(h))
+    def _scalar_map(self, v, h, out=None):
+        """``M(V)`` at one speed, flat (28,): one ``np.dot`` (a matrix-vector product: the same BLAS
+        call for every speed, so the same numbers to the bit whichever way its input is filled; a
+        batch of speeds is a matrix product, whose kernel rounds otherwise). On an array filled in
+        place (a list would be converted first), into ``out`` when given (no new array)."""
+        _PACK_POWERS(self._powers_buffer, 0, *_powers(v))
+        if out is None:
+            return np.dot(self._powers, self._flat_coefficients(h))
+        return np.dot(self._powers, self._flat_coefficients(h), out)
 
     def _flat_coefficients(self, h):
         """:func:`rk4_map_coefficients` for substep ``h`` as ``(MAP_DEGREE + 1, 28)``, computed once."""
@@ -365,7 +376,7 @@ class Plant(object):
             if m is None:
                 if len(rows) > SHARED_ROWS_KEPT:
                     rows.clear()
-                m = rows[key] = self._scalar_map(float(v), h).tolist()       # M(V), row by row
+                m = rows[key] = self._scalar_map(float(v), h, self._map_out).tolist()   # M(V), row by row
             x0, x1, x2, x3 = (
                 m[0] * x0 + m[1] * x1 + m[2] * x2 + m[3] * x3 + m[4] * drive + m[5] * t0 + m[6] * t1,
                 m[7] * x0 + m[8] * x1 + m[9] * x2 + m[10] * x3 + m[11] * drive + m[12] * t0 + m[13] * t1,

@@ -73,6 +73,15 @@ class Kickstand:
         and neither the duty nor the motor's speed turns it down (both >= 0: the angle can only grow)."""
         return self.phi_deg >= self.release_deg and duty_pct >= 0 and self.speed_dps >= 0.0
 
+    def stays_put(self, duty_pct):
+        """Whether its support stays as it is now over any steps at this duty: clear and staying so
+        (:meth:`stays_clear`), or pressed on the ground at rest (angle 0, speed 0) with the duty
+        pushing down or off. A step there computes ``dphi = target (dt - lag (1 - decay)) <= 0``
+        (``1 - exp(-x) < x``), so the angle stays 0 and the speed 0: only the stall flag is set."""
+        if self.stays_clear(duty_pct):
+            return True
+        return self.phi_deg == 0.0 and self.speed_dps == 0.0 and duty_pct <= 0
+
     @property
     def support(self):
         """How much the kickstand carries the bike: 1 on the ground, 0 clear of it."""

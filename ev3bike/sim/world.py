@@ -240,54 +240,65 @@ class World:
         if step_floats is not None:
             self._stale = True      # the fork moves in self._x: the array's fork part when next asked for
         # The battery and the kickstand depend on their duties alone: where the substeps do not need
-        # them as they go (no effect reads the battery's voltage; the kickstand is clear of the ground
-        # and stays so, its lean torque 0), they take all the call's substeps at once, the same numbers.
+        # them as they go (no effect reads the battery's voltage; the kickstand's support stays as it
+        # is, Kickstand.stays_put: clear of the ground, or pressed on it at rest), they take all the
+        # call's substeps at once, the same numbers; the stand's lean torque is asked for on each
+        # substep where it has support (it depends on the lean).
         battery_each = effects
-        kick_each = not kickstand.stays_clear(kick_pct)
+        kick_each = not kickstand.stays_put(kick_pct)
         if not battery_each:
             battery.step(duties, dt, target - self._n)
         if not kick_each:
             kickstand.step(kick_pct, dt, target - self._n)
-        while self._n < target:
-            t = self._n * dt
-            if battery_each:
-                battery.step(duties, dt)
-            self.travelled_m += drive.step(drive_pct, dt, rolling=not self.fallen)
-            if obstacle is not None and self.travelled_m >= obstacle:
-                # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
-                drive.wheel_rad -= (self.travelled_m - obstacle) / drive.wheel_radius_m
-                self.travelled_m = obstacle
-                drive.speed_mps = 0.0
-                self.against_obstacle = True
-            if kick_each:
-                kickstand.step(kick_pct, dt)
-            if not self.fallen:
-                x0, x1, x2, x3 = self._x
-                noise_lean, noise_steer = noise(t)
-                speed = drive.speed_mps
-                # 0.0 + ...: what lean_torque_nm gives with no support, so the sum is the same to the bit
-                torque_lean = (kickstand.lean_torque_nm(x0, x2) if kick_each else 0.0) + std_lean * noise_lean
-                scrub = self._scrub_torque(x3) if abs(speed) < scrub_below else 0.0
-                end_stop = self._stop_torque(x1, x3) if stop is not None and abs(x1) > stop else 0.0
-                torque_steer = scrub + end_stop + std_steer * noise_steer
-                if bench:
-                    torque_lean = torque_steer = 0.0   # off the bike: no fork, tyre or stop on the shaft
-                if step_floats is not None:
-                    self._x = x = step_floats(self._x, u, speed, dt, torque_lean, torque_steer, t,
-                                              battery.voltage_v if effects else None, state)
-                    finite = math.isfinite(x[0] + x[1] + x[2] + x[3])   # nan and inf survive the sum
-                else:
-                    self.state = state = plant.step(state, u, speed, dt, t=t, battery_v=battery.voltage_v,
-                                                    torque=(torque_lean, torque_steer))
-                    x = self._x
-                    finite = bool(np.all(np.isfinite(state)))
-                if not finite:
-                    raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
-                                             % (t + dt, ", ".join(e.name for e in self.effects) or "none"))
-                if abs(x[0]) >= self._ground_rad:
-                    self._fall(x[0])
-                    state = self._state
-            self._n += 1
+        kick_torque = kick_each or kickstand.support > 0.0
+        # the loop's own state in locals, written back when it ends (or leaves by an exception) and
+        # before a fall, which reads it: attribute reads and writes were a good part of a substep
+        n, x, travelled, fallen = self._n, self._x, self.travelled_m, self.fallen
+        drive_step, ground = drive.step, self._ground_rad
+        try:
+            while n < target:
+                t = n * dt
+                if battery_each:
+                    battery.step(duties, dt)
+                travelled += drive_step(drive_pct, dt, not fallen)
+                if obstacle is not None and travelled >= obstacle:
+                    # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
+                    drive.wheel_rad -= (travelled - obstacle) / drive.wheel_radius_m
+                    travelled = obstacle
+                    drive.speed_mps = 0.0
+                    self.against_obstacle = True
+                if kick_each:
+                    kickstand.step(kick_pct, dt)
+                if not fallen:
+                    x0, x1, x2, x3 = x
+                    noise_lean, noise_steer = noise(t)
+                    speed = drive.speed_mps
+                    # 0.0 + ...: what lean_torque_nm gives with no support, so the sum is the same to the bit
+                    torque_lean = (kickstand.lean_torque_nm(x0, x2) if kick_torque else 0.0) + std_lean * noise_lean
+                    scrub = self._scrub_torque(x3) if abs(speed) < scrub_below else 0.0
+                    end_stop = self._stop_torque(x1, x3) if stop is not None and abs(x1) > stop else 0.0
+                    torque_steer = scrub + end_stop + std_steer * noise_steer
+                    if bench:
+                        torque_lean = torque_steer = 0.0   # off the bike: no fork, tyre or stop on the shaft
+                    if step_floats is not None:
+                        x = step_floats(x, u, speed, dt, torque_lean, torque_steer, t,
+                                        battery.voltage_v if effects else None, state)
+                        finite = math.isfinite(x[0] + x[1] + x[2] + x[3])   # nan and inf survive the sum
+                    else:
+                        self.state = state = plant.step(state, u, speed, dt, t=t, battery_v=battery.voltage_v,
+                                                        torque=(torque_lean, torque_steer))
+                        x = self._x
+                        finite = bool(np.all(np.isfinite(state)))
+                    if not finite:
+                        raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
+                                                 % (t + dt, ", ".join(e.name for e in self.effects) or "none"))
+                    if abs(x[0]) >= ground:
+                        self._x, self.travelled_m = x, travelled
+                        self._fall(x[0])
+                        x, fallen, state = self._x, True, self._state
+                n += 1
+        finally:
+            self._n, self._x, self.travelled_m = n, x, travelled
 
     def _scrub_torque(self, steer_rate):
         """The front tyre's pivot friction on the ground while the bike stands or creeps.

@@ -158,9 +158,9 @@ def test_plants_of_one_bike_share_their_substep_maps_and_another_bike_does_not(l
     computed = []
     scalar_map = Plant._scalar_map
 
-    def counting(self, v, h):
+    def counting(self, v, h, out=None):
         computed.append((id(self), v))
-        return scalar_map(self, v, h)
+        return scalar_map(self, v, h, out)
     monkeypatch.setattr(Plant, "_scalar_map", counting)
     x, speed = [0.01, -0.02, 0.03, 0.04], 0.41234567891    # a speed no other test steps at
     first, again = Plant(lego), Plant(load_params("lego"))   # the same bike, its file read again
@@ -188,9 +188,9 @@ def test_the_shared_maps_are_kept_for_a_few_bikes_only(lego, monkeypatch):
     computed = []
     scalar_map = Plant._scalar_map
 
-    def counting(self, v, h):
+    def counting(self, v, h, out=None):
         computed.append(v)
-        return scalar_map(self, v, h)
+        return scalar_map(self, v, h, out)
     monkeypatch.setattr(Plant, "_scalar_map", counting)
 
     def bike(scale):

@@ -132,3 +132,25 @@ def test_the_kickstand_stays_clear_only_when_it_cannot_come_down():
     assert k.stays_clear(0) and k.support == 0.0
     k.step(-40, 0.002)
     assert k.speed_dps < 0.0 and not k.stays_clear(0)   # turning down: the support may come back
+
+
+def test_the_kickstand_stays_put_clear_or_pressed_at_rest_on_the_ground():
+    """Where ``stays_put`` says so, the world steps the stand once for a call's substeps and asks its
+    lean torque on each: the support must then not change over any number of steps at that duty."""
+    k = _kickstand()
+    assert not k.stays_put(-20) and not k.stays_put(0)     # 4 deg above the ground: it moves
+    for _ in range(200):
+        k.step(-20, 0.002)
+    assert k.phi_deg == 0.0 and k.speed_dps == 0.0 and k.support == 1.0
+    assert k.stays_put(-20) and k.stays_put(-100) and k.stays_put(0)
+    assert not k.stays_put(1)                                # a duty up lifts it
+    for duty in (-20, -100, 0):
+        before = _kick_state(k)[:3]
+        for _ in range(1000):
+            k.step(duty, 0.002)
+            assert _kick_state(k)[:3] == before and k.support == 1.0
+    k.step(30, 0.002)
+    assert k.phi_deg > 0.0 and not k.stays_put(-20)          # off the ground, moving: per substep
+    while k.phi_deg < 15.0:
+        k.step(40, 0.002)
+    assert k.stays_put(0) == k.stays_clear(0) == True       # noqa: E712 (clear: the other case)
