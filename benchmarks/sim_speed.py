@@ -35,7 +35,8 @@ the rest warm) and exits, for an instruction counter that is steady under any lo
 (count at K=3 - count at K=1) / 2 is a later ride's, K=1 - K=0 a first ride's (docs/sim.md).
 
 ``--effect`` gives the world and the ride a hidden effect (repeatable; e.g.
-``delay:delay_s=0.02``). ``--calls`` adds a deterministic figure: Python and C
+``delay:delay_s=0.02``). ``--obstacle-m none --time-limit 60`` rides as ``benchmarks/control.py``'s
+sweeps do (no obstacle, 60 s; the default: the default ride, obstacle 3 m ahead, ~8.6 s). ``--calls`` adds a deterministic figure: Python and C
 function calls per 10-ms tick over one ride, in the simulated bike (code of ``ev3bike.sim``
 and ``ev3bike.physics``, the fake backend's methods included, and all it calls) and in
 everything else (the runtime, reading the files, writing the log).
@@ -55,6 +56,8 @@ if REPO not in sys.path:
     sys.path.insert(0, REPO)
 
 TICK_S = 0.01
+#: options every ride of the run gets (``--obstacle-m``, ``--time-limit``), after ``--effect``'s
+RIDE_OPTIONS = []
 
 
 def _clocks():
@@ -123,7 +126,7 @@ def ride(seed, effects, log_dir):
         made.append(fake.from_args(args))
         return made[-1]
 
-    argv = ["--once", "--backend", "fake", "--seed", str(seed), "--log-dir", log_dir]
+    argv = ["--once", "--backend", "fake", "--seed", str(seed), "--log-dir", log_dir] + RIDE_OPTIONS
     for spec in effects:
         argv += ["--effect", spec]
     status = main(argv, hardware_factory=factory, out=io.StringIO(), err=io.StringIO())
@@ -162,7 +165,7 @@ def _child(args):
 
 def bench_cold_ride(seed, effects):
     """A process's first ride, in a new process (``first_ride``)."""
-    argv = [os.path.abspath(__file__), "--first-ride", "--seed", str(seed)]
+    argv = [os.path.abspath(__file__), "--first-ride", "--seed", str(seed)] + RIDE_OPTIONS
     for spec in effects:
         argv += ["--effect", spec]
     return tuple(json.loads(_child(argv).stdout.strip().splitlines()[-1]))
@@ -171,7 +174,7 @@ def bench_cold_ride(seed, effects):
 def bench_command(seed, effects):
     """The whole ``python -m ev3bike --once`` command in a new process (wall clock; CPU as the child's)."""
     with tempfile.TemporaryDirectory() as logs:
-        argv = ["-m", "ev3bike", "--once", "--backend", "fake", "--seed", str(seed), "--log-dir", logs]
+        argv = ["-m", "ev3bike", "--once", "--backend", "fake", "--seed", str(seed), "--log-dir", logs] + RIDE_OPTIONS
         for spec in effects:
             argv += ["--effect", spec]
         before = os.times()
@@ -241,6 +244,9 @@ def main(argv=None):
     parser.add_argument("--seed", type=int, default=0, help="the simulated bike's seed (default 0)")
     parser.add_argument("--effect", action="append", default=[], metavar="SPEC",
                         help="a hidden effect in the world and the ride (repeatable), e.g. delay:delay_s=0.02")
+    parser.add_argument("--obstacle-m", metavar="M", help="the obstacle's distance for the rides (none: nothing "
+                        "ahead; default: the ride's own, 3 m)")
+    parser.add_argument("--time-limit", metavar="S", help="the rides' time limit, s (default: the gains file's)")
     parser.add_argument("--calls", action="store_true", help="also count function calls per tick over one ride")
     parser.add_argument("--json", metavar="FILE", help="write the figures to FILE as well")
     parser.add_argument("--ride-only", type=int, metavar="K",
@@ -248,6 +254,8 @@ def main(argv=None):
     parser.add_argument("--first-ride", action="store_true",
                         help="import the ride's modules, time one ride, print it as JSON (the cold figure's child)")
     args = parser.parse_args(argv)
+    RIDE_OPTIONS[:] = (["--obstacle-m", args.obstacle_m] if args.obstacle_m else []) + (
+        ["--time-limit", args.time_limit] if args.time_limit else [])
     if args.rides < 1:
         parser.error("--rides must be >= 1")
     if args.ride_only is not None:
@@ -256,10 +264,12 @@ def main(argv=None):
         return ride_only(args.ride_only, args.seed, args.effect)
     if args.first_ride:
         return first_ride(args.seed, args.effect)
-    print("simulated seconds per second (best of %d), python %s, load average %.1f%s"
+    print("simulated seconds per second (best of %d), python %s, load average %.1f%s%s"
           % (args.rides, sys.version.split()[0], os.getloadavg()[0],
-             ", effects: " + " ".join(args.effect) if args.effect else ""))
-    figures = {"python": sys.version.split()[0], "load_average": os.getloadavg()[0], "effects": args.effect}
+             ", effects: " + " ".join(args.effect) if args.effect else "",
+             ", rides: " + " ".join(RIDE_OPTIONS) if RIDE_OPTIONS else ""))
+    figures = {"python": sys.version.split()[0], "load_average": os.getloadavg()[0], "effects": args.effect,
+               "ride_options": list(RIDE_OPTIONS)}
     for name, fn in (("plant", bench_plant), ("floats", bench_floats), ("world", bench_world),
                      ("ride", bench_ride), ("cold", bench_cold_ride), ("command", bench_command)):
         best = _best(lambda: fn(args.seed, args.effect), args.rides)
