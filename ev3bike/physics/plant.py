@@ -60,6 +60,13 @@ SHARED_ROWS_KEPT = 8192
 SHARED_BIKES_KEPT = 4
 #: the bike's matrices (bytes) -> {(speed, h): M(V) as a list of 28 floats}
 shared_rows = {}
+#: whether the maps of a block of speeds, computed a coefficient at a time (np.dot of the block's
+#: powers, column-major, with one column of the coefficients), give np.dot's numbers for each speed:
+#: both are BLAS's matrix-vector kernel over the 9 powers in order, and for a block of a multiple of
+#: 4 rows (as the 28 of one speed's product are) it rounds each row alike (other row counts take a
+#: tail that rounds otherwise); checked on rows of the first block a process computes (None: not
+#: yet), so that another numpy or BLAS only loses the speed-up
+block_maps_agree = None
 
 
 def shared_rows_of(key):
@@ -162,6 +169,7 @@ class Plant(object):
         limits = [e.max_substep_s for e in self.effects if e.max_substep_s]
         self.max_substep_s = min([DEFAULT_SUBSTEP_S] + limits)
         self._map_coefficients = {}     # substep h -> rk4_map_coefficients
+        self._columns = {}              # substep h -> its coefficients by map entry (prefetch_maps)
         self._maps = {}                 # (speed, h) -> M(V), a 4x7 array
         # (speed, h) -> M(V) as lists of floats (step_floats), shared with every plant of the same
         # matrices (they alone make the map, rk4_map_coefficients)
@@ -171,7 +179,7 @@ class Plant(object):
         self._powers = np.empty(MAP_DEGREE + 1)     # the speed's powers for np.dot, filled in place
         self._powers_buffer = memoryview(self._powers)
         self._map_out = np.empty(28)                # step_floats' M(V), before it becomes a list
-        self._substeps_of = {}          # dt -> substeps of step_floats
+        self._substeps_of = {}          # dt -> (substeps, substep) of step_floats
         if self.play:
             if self.J <= 0:
                 raise ValueError("steer play needs a steer motor with inertia")
@@ -323,6 +331,59 @@ class Plant(object):
             return np.dot(self._powers, self._flat_coefficients(h))
         return np.dot(self._powers, self._flat_coefficients(h), out)
 
+    def _split(self, dt):
+        """``(n, h)``: the ``n`` substeps of ``h`` that :meth:`step_floats` cuts ``dt`` into (kept per dt)."""
+        nh = self._substeps_of.get(dt)
+        if nh is None:
+            n = max(1, int(math.ceil(dt / self.max_substep_s - 1e-9)))
+            nh = self._substeps_of[dt] = (n, dt / n)
+        return nh
+
+    def substeps_h(self, dt):
+        """The substep :meth:`step_floats` cuts ``dt`` into."""
+        return self._split(dt)[1]
+
+    def has_map(self, speed, dt):
+        """Whether :meth:`step_floats` finds ``M(speed)`` for a step of ``dt`` without computing it."""
+        return (speed, self.substeps_h(dt)) in self._rows
+
+    def prefetch_maps(self, speeds, dt):
+        """Compute the maps ``M(V)`` of :meth:`step_floats` for the ``speeds`` it is about to meet
+        (a drive's speed ramp, :meth:`ev3bike.sim.drive.DriveMotor.speeds_ahead`) in 28 numpy calls,
+        one per coefficient, where each speed took one np.dot of BLAS's (and its fixed cost): the
+        same numbers as one :meth:`_scalar_map` each (:data:`block_maps_agree`)."""
+        global block_maps_agree
+        h = self.substeps_h(dt)
+        rows = self._rows
+        new = [v for v in dict.fromkeys(speeds) if (v, h) not in rows]
+        if not new or block_maps_agree is False:
+            return
+        if len(rows) + len(new) > SHARED_ROWS_KEPT:
+            rows.clear()
+        block = new + new[-1:] * (-len(new) % 4)         # a multiple of 4 rows (block_maps_agree)
+        powers = np.empty((len(block), MAP_DEGREE + 1), order="F")
+        for i, column in enumerate(_powers(np.array(block))):   # elementwise: each speed's own products
+            powers[:, i] = column
+        out = np.empty((28, len(block)))
+        for j, column in enumerate(self._coefficient_columns(h)):
+            np.dot(powers, column, out[j])
+        maps = out.T.tolist()
+        if block_maps_agree is None:
+            probe = sorted(set(range(min(4, len(block)))) | set(range(max(0, len(block) - 4), len(block))))
+            block_maps_agree = all(maps[i] == self._scalar_map(block[i], h).tolist() for i in probe)
+            if not block_maps_agree:
+                return
+        for v, m in zip(new, maps):
+            rows[(v, h)] = m
+
+    def _coefficient_columns(self, h):
+        """The 28 columns of :meth:`_flat_coefficients` (one map entry's 9 coefficients each), contiguous."""
+        columns = self._columns.get(h)
+        if columns is None:
+            flat = self._flat_coefficients(h)
+            columns = self._columns[h] = [np.ascontiguousarray(flat[:, j]) for j in range(28)]
+        return columns
+
     def _flat_coefficients(self, h):
         """:func:`rk4_map_coefficients` for substep ``h`` as ``(MAP_DEGREE + 1, 28)``, computed once."""
         coeffs = self._map_coefficients.get(h)
@@ -356,10 +417,8 @@ class Plant(object):
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
-        n = self._substeps_of.get(dt)
-        if n is None:
-            n = self._substeps_of[dt] = max(1, int(math.ceil(dt / self.max_substep_s - 1e-9)))
-        h = dt / n
+        nh = self._substeps_of.get(dt)
+        n, h = nh if nh is not None else self._split(dt)
         drive, v, t0, t1 = self.k * u, speed, torque_theta, torque_delta
         x0, x1, x2, x3 = x
         rows = self._rows

@@ -59,6 +59,18 @@ class DriveMotor:
             self._target = table_speed_mps(duty_pct, self.table_pct, self.table_mps)
         return self._target
 
+    def speeds_ahead(self, duty_pct, dt, n):
+        """The speeds the next ``n`` steps of ``dt`` at this duty reach, in order: :meth:`step`'s
+        ``v1``, the same arithmetic (the motor is not moved). The world asks the plant for the
+        substep maps of a speed ramp ahead, in one product, instead of one at each new speed."""
+        target = self.target_mps(duty_pct)
+        decay = self._decay if dt == self._dt else math.exp(-dt / self.lag_s)
+        v, out = self.speed_mps, []
+        for _ in range(n):
+            v = target + (v - target) * decay
+            out.append(v)
+        return out
+
     def step(self, duty_pct, dt, rolling=True):
         """Advance by ``dt``; return the distance travelled over the ground (m).
 

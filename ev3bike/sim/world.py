@@ -48,6 +48,9 @@ from ev3bike.sim.drive import DriveMotor
 from ev3bike.sim.kickstand import Kickstand
 from ev3bike.sim.noise import HeldNoise
 
+#: substeps of a drive's speed ramp whose maps the plant computes at once (0.5 s at 2 ms)
+MAPS_AHEAD = 256
+
 Readings = namedtuple("Readings", "gyro_dps steer_deg drive_deg kick_deg dist_mm battery_uv")
 Readings.__doc__ = """Every device's value in its own units (ints); ``gyro_dps`` is a tuple, one per gyro."""
 
@@ -251,6 +254,12 @@ class World:
         if not kick_each:
             kickstand.step(kick_pct, dt, target - self._n)
         kick_torque = kick_each or kickstand.support > 0.0
+        if (step_floats is not None and not self.fallen and not self.against_obstacle
+                and drive.speed_mps != drive.target_mps(drive_pct)):
+            # the drive's lag makes the speed a new float each substep of its ramp: the plant's maps
+            # of the next speeds in one product, where the next one is not kept yet
+            if not plant.has_map(drive.speeds_ahead(drive_pct, dt, 1)[0], dt):
+                plant.prefetch_maps(drive.speeds_ahead(drive_pct, dt, MAPS_AHEAD), dt)
         # the loop's own state in locals, written back when it ends (or leaves by an exception) and
         # before a fall, which reads it: attribute reads and writes were a good part of a substep
         n, x, travelled, fallen = self._n, self._x, self.travelled_m, self.fallen

@@ -207,3 +207,34 @@ def test_the_shared_maps_are_kept_for_a_few_bikes_only(lego, monkeypatch):
     again = Plant(bike(1.0)).step_floats(x, 0.2, speed, 0.01)              # the first: dropped long ago
     assert len(computed) == n + 1 and again == first
     assert len(plant_module.shared_rows) == plant_module.SHARED_BIKES_KEPT
+
+
+def test_maps_computed_ahead_are_the_maps_computed_one_by_one(lego, monkeypatch):
+    """``prefetch_maps`` (a drive's speed ramp, a numpy call per map entry) keeps for each speed
+    exactly the map ``step_floats`` would compute for it (the same BLAS kernel, a block of a
+    multiple of 4 rows): a ride steps the same with and without it."""
+    from ev3bike.physics import plant as plant_module
+    from ev3bike.sim.drive import DriveMotor
+    monkeypatch.setattr(plant_module, "shared_rows", {})
+    monkeypatch.setattr(plant_module, "block_maps_agree", None)
+    drive = DriveMotor((60, 70, 80, 90, 100), (0.355, 0.42, 0.46, 0.525, 0.59), 0.041, 0.3)
+    speeds = drive.speeds_ahead(90, 0.002, 3000)
+    for _ in range(3000):                                # the speeds step() reaches, to the bit
+        drive.step(90, 0.002)
+    assert drive.speed_mps == speeds[-1] and len(set(speeds)) > 2500
+    ahead = Plant(lego)
+    for i in range(0, len(speeds), 253):                 # blocks of 253: each padded to 256
+        ahead.prefetch_maps(speeds[i:i + 253], 0.002)
+    assert plant_module.block_maps_agree is True
+    assert all(ahead.has_map(v, 0.002) for v in speeds)
+    for v in speeds:
+        assert ahead._rows[(v, 0.002)] == ahead._scalar_map(v, 0.002).tolist(), v
+    x = [0.01, -0.02, 0.03, 0.04]
+    monkeypatch.setattr(plant_module, "shared_rows", {})
+    fresh = Plant(lego)                                  # computes each map itself
+    assert not fresh.has_map(speeds[10], 0.002)
+    assert fresh.step_floats(x, 0.2, speeds[10], 0.002) == ahead.step_floats(x, 0.2, speeds[10], 0.002)
+    monkeypatch.setattr(plant_module, "block_maps_agree", False)     # a numpy or BLAS that rounds otherwise
+    before = len(fresh._rows)
+    fresh.prefetch_maps(speeds[100:200], 0.002)
+    assert len(fresh._rows) == before                    # nothing kept: each map computed when met
