@@ -29,6 +29,10 @@ def main(argv=None):
                         help="onboard only: stream the ride's rows there (ev3bike.onboard.telemetry)")
     parser.add_argument("--telemetry-listen", action="store_true",
                         help="onboard only: listen for a watcher's request (on a free port; nobody asks)")
+    parser.add_argument("--telemetry-asked", type=int, default=0, metavar="N",
+                        help="onboard only: listen, with N requests of a watcher on loopback queued before the "
+                             "ride (each poll reads one and renews the lease, as a watch's request once a second "
+                             "would); the watcher reads the stream after the ride")
     args = parser.parse_args(argv)
     gains = _rig.load_gains()
     root = os.path.join(args.dir, "sys")
@@ -41,12 +45,32 @@ def main(argv=None):
 
         hw = Ev3Hardware(sysfs_root=root, clock=world)
         hw.open(gains.hardware)
-        sender = _rig.telemetry_sender(args.telemetry, args.telemetry_listen)
+        sender = _rig.telemetry_sender(args.telemetry, args.telemetry_listen or args.telemetry_asked > 0)
+        watcher = None
+        if args.telemetry_asked:
+            import socket
+            from ev3bike.onboard.telemetry import REQUEST
+            watcher = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+            watcher.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
+            watcher.bind(("127.0.0.1", 0))
+            for _ in range(args.telemetry_asked):
+                watcher.sendto(REQUEST, ("127.0.0.1", sender.port))
         ride = Ride(hw, gains, log_dir, telemetry=sender)
         marker("BENCH-START")
         result = ride.run()
         ticks = result.loop["ticks"]
         marker("BENCH-END ticks=%d" % ticks)
+        if watcher is not None:
+            watcher.setblocking(False)
+            received = 0
+            try:
+                while True:
+                    watcher.recv(65536)
+                    received += 1
+            except BlockingIOError:
+                pass
+            watcher.close()
+            print("telemetry: the watcher received %d datagrams" % received)
         hw.close()
         print("%d ticks, %s" % (ticks, result.reason))
         if sender is not None:

@@ -14,9 +14,11 @@ come before). The fake kernel that plays the bike behind the files uses
 ``preadv``/``pwritev``/``ftruncate``, which are not traced: what is counted is
 the runtime's own access to sysfs, as it would be on the brick.
 
-The onboard runtime rides three times: telemetry off (the figure of the
-README), listening for a watcher's request that never comes, and streaming
-every row to a loopback socket that reads them; socket calls (``sendto``,
+The onboard runtime rides four times: telemetry off (the figure of the
+README), listening for a watcher's request that never comes, streaming
+every row to a loopback socket that reads them, and listening with a watcher's
+requests waiting (the brick's case: it streams from the first poll that reads one,
+each later poll reads and renews); socket calls (``sendto``,
 ``recvfrom``) count with the tree's (docs/telemetry.md: the goal is at most
 0.1 more per tick than off).
 
@@ -118,7 +120,9 @@ def main(argv=None):
         for key, title, extra in (
                 ("onboard_telemetry_listening", "onboard, telemetry listening (nobody asks)", ["--telemetry-listen"]),
                 ("onboard_telemetry_streaming", "onboard, telemetry streaming to a loopback watcher",
-                 ["--telemetry", sink.address])):
+                 ["--telemetry", sink.address]),
+                ("onboard_telemetry_asked", "onboard, telemetry listening and a watcher asking (the brick's case: "
+                 "12 requests queued before the ride, one read per poll)", ["--telemetry-asked", "12"])):
             ticks, calls, files = trace("onboard", extra=extra)
             print(table(title + " by attribute", ticks, files))
             per_tick = sum(calls.values()) / ticks
