@@ -6,14 +6,15 @@ The effect's parameter is fitted exactly as :mod:`ev3bike.lab.diagnose` fits a
 candidate (on the even 5-s blocks, scored on the odd ones), and the model file
 is written with one more entry in ``effects`` and the fit's standard error and
 held-out error reduction under ``fit``. The effects already in the model are
-refitted once with the new one in place (their first fit saw the new effect's
-error as theirs).
+refitted with the new one, all together to convergence (their first fit saw the
+new effect's error as theirs, and the new one's saw their biased values).
 """
 import os
 
 
 from ev3bike.errors import UserError
-from ev3bike.lab.diagnose import FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, error_scales, fit_effect, split_masks
+from ev3bike.lab.diagnose import (FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, error_scales, fit_effect,
+                                  refit_jointly, split_masks)
 from ev3bike.lab.paramfit import ParamFit, corrected_model, fit_parameter
 from ev3bike.physics.corrections import PARAMETERS, write_bike_file
 from ev3bike.physics.model import save_model
@@ -48,12 +49,16 @@ def fit_and_add(log, model, name):
         f = fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test)
         new = model.with_effect(f.effect)
     if model.effects:
-        # The effects already in the model were fitted without this one: refit each with the
-        # others held (one pass of coordinate descent), then score the whole on the held-out part.
-        for old in list(model.effects):
-            rest = new.without_effect(old.name)
-            g = fit_effect(log, rest, old.name, fit_mask, test_mask, scale_fit, scale_test)
-            new = rest.with_effect(g.effect, keep_order_of=new)
+        # The effects already in the model were fitted without this one: refit them and the new one
+        # together (coordinate descent to convergence, diagnose.refit_jointly), then score the whole on
+        # the held-out part.
+        names = [e.name for e in model.effects if e.name in EFFECTS]
+        if name in EFFECTS and name not in names:
+            names.append(name)
+        new, fits = refit_jointly(log, new, names, fit_mask, test_mask, scale_fit, scale_test)
+        if name in fits:
+            f = fits[name]
+            f.model = new
         test_error = scale_test.relative(predict(log, new, SCORE_HORIZONS, plant_starts=PLANT_STARTS))
         f.reduction = 1.0 - test_error
         f.test_error = test_error

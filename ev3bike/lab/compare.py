@@ -114,6 +114,40 @@ def effective_dof(null_values):
     return float(np.clip(t1 * t1 / t2, 1.0, L)) if t2 > 0 else float(L)
 
 
+def null_distance(value, null_values, n, null_n):
+    """``(D, spread, m)``: the squared distance of the statistics ``value`` (one log, ``n`` ticks) from the
+    mean of the model's own ``null_values`` (``m`` rows of ``L`` lags, one per replay of ``null_n`` ticks),
+    ``D = |x - xbar|^2 / (1/n + 1/(m null_n))``, and the replays' own spread about their mean,
+    ``spread = null_n tr(S)`` (``S`` their sample covariance, ``m - 1`` degrees of freedom): the two halves
+    of :func:`calibrated_test`, kept apart so that two models' distances can be put on one yardstick
+    (:func:`pooled_spread`). None when there are fewer than two rows or they do not scatter."""
+    X = np.asarray(null_values, dtype=float)
+    m, L = X.shape
+    if m < 2:
+        return None
+    mean = X.mean(axis=0)
+    spread = float(np.sum((X - mean) ** 2) / (m - 1.0)) * null_n       # null_n tr(S)
+    if spread <= 0:
+        return None
+    D = float(np.sum((np.asarray(value) - mean) ** 2)) / (1.0 / n + 1.0 / (m * null_n))
+    return D, spread, m
+
+
+def pooled_spread(parts):
+    """The null spread of one test pooled over several models' replays (``parts``: their
+    :func:`null_distance` triples): ``sum (m_i - 1) spread_i / sum (m_i - 1)``.
+
+    Each model's spread comes from a handful of replays (six: a ``g chi2_{5 nu}``, ~15 % standard
+    deviation), and its replays are a random draw that any change of the model, down to rounding,
+    redraws (their duties and readings are quantised, so a 1e-15 change of the noise scale moves a
+    rounding and the rest of the ride). Two models' distances divided each by its own spread differ by
+    that draw as much as by the models: a near-tie decided by chance. On a common yardstick only the
+    distances differ, and those are steady where they are large (the log's statistics are the same
+    numbers; only the replays' mean moves, by ``spread / m``)."""
+    dof = sum(m - 1.0 for _, _, m in parts)
+    return sum((m - 1.0) * s for _, s, m in parts) / dof
+
+
 def calibrated_test(value, null_values, n, null_n):
     """``(Q, p)``: how far the statistics ``value`` (one log, ``n`` ticks) stand from the model's own
     ``null_values`` (one row per replay of ``null_n`` ticks each, ``m`` rows of ``L`` lags).
@@ -131,13 +165,11 @@ def calibrated_test(value, null_values, n, null_n):
     chi-squared with ``L`` degrees of freedom, in which the lab counts a test's excess."""
     X = np.asarray(null_values, dtype=float)
     m, L = X.shape
-    if m < 2:
+    parts = null_distance(value, X, n, null_n)
+    if parts is None:
         return float("nan"), float("nan")
-    mean = X.mean(axis=0)
-    spread = float(np.sum((X - mean) ** 2) / (m - 1.0)) * null_n       # null_n tr(S)
-    if spread <= 0:
-        return float("nan"), float("nan")
-    T = float(np.sum((np.asarray(value) - mean) ** 2)) / (1.0 / n + 1.0 / (m * null_n)) / spread
+    D, spread, _ = parts
+    T = D / spread
     nu = effective_dof(X)
     return L * T, float(fdist.sf(T, nu, (m - 1) * nu))
 
@@ -182,11 +214,15 @@ class Comparison(object):
         null_n = float(np.mean([s["n"] for s in null_stats]))
         self.calibrated = {"replays": len(null_stats)}
         for ch in CHANNELS:
-            qa, pa = calibrated_test(mine[ch][0], [s[ch][0] for s in null_stats], mine["n"], null_n)
-            qx, px = calibrated_test(mine[ch][1], [s[ch][1] for s in null_stats], mine["n"], null_n)
+            null_a, null_x = [s[ch][0] for s in null_stats], [s[ch][1] for s in null_stats]
+            qa, pa = calibrated_test(mine[ch][0], null_a, mine["n"], null_n)
+            qx, px = calibrated_test(mine[ch][1], null_x, mine["n"], null_n)
             null_q = [ljung_box_from_acf(s[ch][0], s["n"]) for s in null_stats]
+            # the distance and the replays' spread of each test apart, for a common yardstick (pooled_spread)
             self.calibrated[ch] = dict(acf_Q=qa, acf_p=pa, xcorr_Q=qx, xcorr_p=px,
-                                       null_Q=(min(null_q), max(null_q)))
+                                       null_Q=(min(null_q), max(null_q)),
+                                       acf_parts=null_distance(mine[ch][0], null_a, mine["n"], null_n),
+                                       xcorr_parts=null_distance(mine[ch][1], null_x, mine["n"], null_n))
             self.whiteness[ch]["white"] = not (pa <= CALIBRATED_LEVEL)
             self.xcorr[ch]["independent"] = not (px <= CALIBRATED_LEVEL)
         return self

@@ -168,6 +168,10 @@ class EffectFit(object):
         return "EffectFit(%s, held-out reduction %.1f %%)" % (self.describe(), 100 * self.reduction)
 
 
+#: the scalar search's tolerance, as a share of the effect's search range
+FIT_XATOL = 5e-4
+
+
 def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, grid=9):
     """Fit the one parameter of effect ``name`` added to ``model`` on ``fit_mask``; score on ``test_mask``."""
     cls = EFFECTS[name]
@@ -189,7 +193,7 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
     i = int(np.argmin(cs))
     a, b = xs[max(i - 1, 0)], xs[min(i + 1, grid - 1)]
     res = minimize_scalar(cost, bounds=(a, b), method="bounded",
-                          options={"xatol": (hi - lo) * 5e-4, "maxiter": 12})
+                          options={"xatol": (hi - lo) * FIT_XATOL, "maxiter": 12})
     best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
     stderr, pred = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper),
                            also=SCORE_HORIZONS)
@@ -401,10 +405,12 @@ def band_excess(log, pred, mask, null_preds):
 
 
 def worse_than_null(log, model, base=None):
-    """``(failing, null_preds, excess)``: the calibrated residual tests (:meth:`ev3bike.lab.compare.Comparison.calibrate`)
+    """``(failing, null_preds, parts)``: the calibrated residual tests (:meth:`ev3bike.lab.compare.Comparison.calibrate`)
     that ``model`` fails on ``log`` at ``UNEXPLAINED_P``, as ``(channel, test, p)``, its replays' predictions,
-    and per channel the tests' excess over the replays (``Q - MAX_LAG`` where positive, summed over its tests)."""
-    from ev3bike.lab.compare import CHANNELS, MAX_LAG, Comparison, free_mask, residual_statistics
+    and per ``(channel, test)`` the test's distance from the replays and their spread
+    (:func:`ev3bike.lab.compare.null_distance`; None where the replays do not scatter), from which
+    :func:`excess_on_one_yardstick` compares models."""
+    from ev3bike.lab.compare import CHANNELS, Comparison, free_mask, residual_statistics
     from ev3bike.lab.replay import replays
     runs = replays(log, model)
     if len(runs) < 2:
@@ -415,14 +421,41 @@ def worse_than_null(log, model, base=None):
     c = Comparison(model, log, base, free_mask(log)).calibrate(
         [residual_statistics(p, m, r.u) for (p, m), r in zip(null_preds, runs)])
     failing = []
-    excess = {}
+    parts = {}
     for ch in CHANNELS:
         cal = c.calibrated[ch]
         for test, label in (("acf", "autocorrelation"), ("xcorr", "correlation with the input")):
             if cal[test + "_p"] < UNEXPLAINED_P:
                 failing.append((ch, label, cal[test + "_p"]))
-            excess[ch] = excess.get(ch, 0.0) + max(cal[test + "_Q"] - MAX_LAG, 0.0)
-    return failing, null_preds, excess
+            parts[ch, test] = cal[test + "_parts"]
+    return failing, null_preds, parts
+
+
+def excess_on_one_yardstick(*parts):
+    """Per model (``parts``: :func:`worse_than_null`'s third item of each), per channel: its residual
+    tests' excess over the model's own rides, ``Q - MAX_LAG`` where positive, summed over the channel's
+    tests, with ``Q = MAX_LAG D / spread`` and each test's ``spread`` pooled over every model's replays
+    (:func:`ev3bike.lab.compare.pooled_spread`).
+
+    Whether a candidate leaves a channel worse than the model without it is a comparison of two
+    distances; each measured against its own six replays it is decided by their draw as much as by the
+    models (a dead zone + gyro drift ride: the nominal model's steer excess 32 500-40 500 over eight
+    draws of its replays, the model with the dead zone's 22 300-35 100, its distances 14 % smaller on
+    every draw), and rounding redraws them. A test without a yardstick (replays that do not scatter)
+    counts for none."""
+    from ev3bike.lab.compare import MAX_LAG, pooled_spread
+    keys = set()
+    for p in parts:
+        keys |= set(p)
+    out = [dict() for _ in parts]
+    for ch, test in sorted(keys):
+        got = [p.get((ch, test)) for p in parts]
+        if any(g is None for g in got):
+            continue
+        spread = pooled_spread(got)
+        for o, (D, _, _) in zip(out, got):
+            o[ch] = o.get(ch, 0.0) + max(MAX_LAG * D / spread - MAX_LAG, 0.0)
+    return out
 
 
 def unexplained(log, model, base, conds, windows, mimics=()):
@@ -659,7 +692,7 @@ NULL_SD_MIN = 0.02
 
 def refitted(log, model):
     """``model`` with the parameter of each of its library effects refitted on ``log``, the others held
-    (one pass of coordinate descent, as ``lab add`` refits them), kept on the log (a replay is refitted
+    (one pass of :func:`refit_jointly`, from the model's values), kept on the log (a replay is refitted
     once for every candidate judged on it).
 
     What a finding's gain on the log is judged against must come from the same procedure: the model's
@@ -679,13 +712,49 @@ def refitted(log, model):
             return model
         base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
         sf, st = ErrorScale(base, fm, FIT_HORIZONS), ErrorScale(base, tm, SCORE_HORIZONS)
-        new = model
-        for name in names:
-            rest = new.without_effect(name)
-            g = fit_effect(log, rest, name, fm, tm, sf, st)
-            new = rest.with_effect(g.effect, name=model.name, keep_order_of=new)
-        return new
+        # one pass: a replay starts its effects at their true values (the model's), so a pass moves each by
+        # its own sampling error and the next ones only by what the others moved (on the steer play + gyro
+        # drift ride, passes to convergence over six replays made the last diagnosis ~4x as long)
+        return refit_jointly(log, model, names, fm, tm, sf, st, name=model.name, max_passes=1)[0]
     return log.derived(("refitted", model.name, repr(model.effects), params_key(model.params)), make)
+
+
+#: a joint refit stops when no effect's parameter moved by more than this share of its standard error
+#: in a pass (or by more than a few of the scalar search's own tolerance)
+REFIT_SHARE_OF_STDERR = 0.1
+REFIT_MAX_PASSES = 8
+
+
+def refit_jointly(log, model, names, fit_mask, test_mask, scale_fit, scale_test, name=None,
+                  max_passes=REFIT_MAX_PASSES):
+    """``(model, fits)``: the effects ``names`` of ``model`` refitted on ``log`` by coordinate descent, each
+    with the others held, pass after pass until none moves by more than ``REFIT_SHARE_OF_STDERR`` of its
+    standard error (at most ``max_passes``); ``fits``: each effect's last :class:`EffectFit`.
+
+    One pass stops wherever the order of discovery left it: two effects hidden together (a dead zone of
+    0.08 and a gyro drift of 0.05 deg/s per s) were fitted as 0.073 and 0.040 after the drift was added to
+    the dead zone (the drift fitted with the dead zone's first, biased 0.042 held), and the model then
+    failed its own rides' residual tests ("unexplained"); to convergence they are 0.082 +- 0.001 and
+    0.051 +- 0.001, whatever the order (the 1-2-step cost is one smooth function of both)."""
+    new = model
+    fits = {}
+    for _ in range(max_passes):
+        moved = False
+        for n in names:
+            old = [e for e in new.effects if e.name == n][0]
+            cls = type(old)
+            spec = cls.parameters[0]
+            lo, hi = cls.search[spec.name]
+            rest = new.without_effect(n)
+            g = fit_effect(log, rest, n, fit_mask, test_mask, scale_fit, scale_test)
+            fits[n] = g
+            step = abs(g.value - old.values[spec.name])
+            if step > max(REFIT_SHARE_OF_STDERR * g.stderr, 4 * (hi - lo) * FIT_XATOL):
+                moved = True
+            new = rest.with_effect(g.effect, name=name, keep_order_of=new)
+        if not moved or len(names) < 2:
+            break
+    return new, fits
 
 
 def bias_corrected(log, model):
@@ -822,7 +891,7 @@ def decide(log, model, ranking, base, n_candidates=NULL_CANDIDATES):
     from ev3bike.lab.replay import replays
     runs = None
     partial = None
-    base_excess = None
+    base_parts = None
     tried = 0
     for f in [f for f in ranking if f.significant]:
         f.significant = False
@@ -843,20 +912,21 @@ def decide(log, model, ranking, base, n_candidates=NULL_CANDIDATES):
             # whose other channel may stay as bad). One that takes error off the other channel only, and
             # leaves its own worse than without it, mimics physics elsewhere (a steer friction fitted to a
             # lean friction: its steer tests got worse, the gyro's better).
-            if base_excess is None:
-                _, _, base_excess = worse_than_null(log, model, base)
-            rest, _, excess = worse_than_null(log, f.model)
-            if rest and excess.get(own, 0.0) > base_excess.get(own, 0.0):
+            if base_parts is None:
+                _, _, base_parts = worse_than_null(log, model, base)
+            rest, _, parts = worse_than_null(log, f.model)
+            before, after = excess_on_one_yardstick(base_parts, parts)
+            if rest and after.get(own, 0.0) > before.get(own, 0.0):
                 f.why_not = ("it acts on the %s and leaves the %s's residual tests worse than without it (excess "
                              "over the model's own rides %.0f, before %.0f)"
                              % ("steer's drive or mechanics" if own == "steer" else "gyro's reading",
-                                own, excess.get(own, 0.0), base_excess.get(own, 0.0)))
+                                own, after.get(own, 0.0), before.get(own, 0.0)))
                 continue
         if f.kind != "effect":
-            if base_excess is None:
-                _, _, base_excess = worse_than_null(log, model, base)
-            rest, _, excess = worse_than_null(log, f.model)
-            before, after = sum(base_excess.values()), sum(excess.values())
+            if base_parts is None:
+                _, _, base_parts = worse_than_null(log, model, base)
+            rest, _, parts = worse_than_null(log, f.model)
+            before, after = (sum(x.values()) for x in excess_on_one_yardstick(base_parts, parts))
             f.excess_left = after / before if before > 0 else 0.0
             f.still_worse = rest
             if rest and after > EXPLAIN_SHARE * before:

@@ -94,9 +94,15 @@ class LinearPredictor(object):
 
 
 def rows_times(X, M):
-    """``X @ M.T`` for a tall ``X`` (n, k) and a small ``M``: einsum's own loop, not a
-    multi-threaded BLAS call, which is up to 8x slower for these shapes on a busy machine."""
-    return np.einsum("nj,ij->ni", X, M)
+    """``X @ M.T`` for a tall ``X`` (n, k) and a small ``M``, each row times ``M.T``.
+
+    One BLAS call: for (6 000, 6) x (6, 6) it takes 0.11 ms against einsum's own loop's 0.52 ms
+    (0.49 against 4.3 ms for 60 000 rows; numpy 2.4, one BLAS thread, 2026-12-20), and the 10-minute
+    diagnosis makes ~54 000 such products. On a machine far busier than its cores a multi-threaded
+    BLAS can be slower than that: ``OPENBLAS_NUM_THREADS=1`` (as the tests and benchmarks set it).
+    The two differ in rounding (1e-15), and the lab's verdicts must not hang on it
+    (tests/lab/test_hidden_effects.py::test_two_effect_verdicts_do_not_hang_on_rounding)."""
+    return X @ M.T
 
 
 def _lti_run(F, Bw, w, x0):

@@ -65,21 +65,96 @@ def test_speed_dependence_found(ride_dir):
 # requires both that nothing is named and that every calibrated verdict passes.
 
 
-@pytest.mark.slow
-def test_two_effects_found_one_after_the_other(ride_dir):
+def _perturbed_bike(path, rel):
+    """The lego bike file with every float in it times ``1 + rel`` (a model whose arithmetic differs
+    from the file's in the last digits only), written to ``path``."""
+    import yaml
+    from ev3bike.physics.params import load_params
+
+    def walk(x):
+        if isinstance(x, dict):
+            return {k: walk(v) for k, v in x.items()}
+        if isinstance(x, list):
+            return [walk(v) for v in x]
+        return x * (1.0 + rel) if isinstance(x, float) else x
+    with open(path, "w") as f:
+        yaml.safe_dump(walk(load_params("lego").raw), f, sort_keys=False)
+    return load_params(path)
+
+
+def _diagnose_in_turn(log, model, stages=3):
+    """Diagnose, add the finding, diagnose again, until nothing is found: the diagnoses, and the
+    effects' sizes in the model after each finding was added."""
+    ds, sizes = [], []
+    for _ in range(stages):
+        d = diagnose(log, model)
+        ds.append(d)
+        if d.best is None:
+            break
+        model, _ = fit_and_add(log, model, d.best.name)
+        sizes.append({e.name: e.values[type(e).parameters[0].name] for e in model.effects})
+    return ds, sizes
+
+
+def _einsum_rows_times(X, M):
+    return np.einsum("nj,ij->ni", X, M)
+
+
+@pytest.fixture(scope="module")
+def two_effect_chains(ride_dir, tmp_path_factory):
+    """The dead zone + gyro drift ride (seed 4) diagnosed in turn three ways whose arithmetic differs in
+    rounding only: the lab as it is, ``predict.rows_times`` as einsum's loop instead of one matrix
+    product (the 1e-15 difference that flipped this verdict, 62b543d), and a bike file whose every float
+    is 1e-12 relatively larger. Each rounding difference redraws the model's replays (their duties and
+    readings are quantised), so what agrees here does not hang on which replays were drawn."""
+    import ev3bike.lab.predict as predict_module
     specs = ("deadzone:width=0.08", "gyro_bias:rate_dps_per_s=0.05")
-    path = ridegen.runtime_ride(ride_dir, specs, seed=4, duration_s=40.0, amplitude=AMPLITUDE)
-    log = read_log(path)
-    d1 = diagnose(log, nominal_model())
-    assert d1.best is not None and d1.best.name in ("deadzone", "gyro_bias"), d1.summary()
-    model1, f1 = fit_and_add(log, nominal_model(), d1.best.name)
-    d2 = diagnose(log, model1)
-    other = ({"deadzone", "gyro_bias"} - {d1.best.name}).pop()
-    assert d2.best is not None and d2.best.name == other, d2.summary()
-    model2, f2 = fit_and_add(log, model1, other)
-    assert sorted(model2.effect_names()) == ["deadzone", "gyro_bias"]
-    d3 = diagnose(log, model2)
-    assert d3.best is None, d3.summary()
+    log = read_log(ridegen.runtime_ride(ride_dir, specs, seed=4, duration_s=40.0, amplitude=AMPLITUDE))
+    chains = {"as it is": _diagnose_in_turn(read_log(log.source), nominal_model())}
+    mp = pytest.MonkeyPatch()
+    try:
+        mp.setattr(predict_module, "rows_times", _einsum_rows_times)
+        chains["einsum"] = _diagnose_in_turn(read_log(log.source), nominal_model())
+    finally:
+        mp.undo()
+    bike = _perturbed_bike(str(tmp_path_factory.mktemp("perturbed") / "lego.yaml"), 1e-12)
+    chains["floats x(1 + 1e-12)"] = _diagnose_in_turn(read_log(log.source), nominal_model(bike))
+    return chains
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("arm", ["as it is", "einsum", "floats x(1 + 1e-12)"])
+def test_two_effects_found_one_after_the_other(two_effect_chains, arm):
+    ds, sizes = two_effect_chains[arm]
+    found = [d.best.name if d.best is not None else None for d in ds]
+    assert len(found) == 3 and set(found[:2]) == {"deadzone", "gyro_bias"}, [d.summary() for d in ds]
+    assert found[2] is None, ds[-1].summary()
+    # refitted together to convergence (diagnose.refit_jointly), both sizes come back as a single
+    # effect's do (within 25 %); one pass of refits left them at 0.073 and 0.040, "unexplained" after
+    assert sizes[-1]["deadzone"] == pytest.approx(0.08, rel=0.25)
+    assert sizes[-1]["gyro_bias"] == pytest.approx(0.05, rel=0.25)
+
+
+@pytest.mark.slow
+def test_two_effect_verdicts_do_not_hang_on_rounding(two_effect_chains):
+    # at every stage the same finding, and every candidate's fitted size within the larger of the two
+    # standard errors stated for it (a candidate whose cost is flat, with no finite standard error,
+    # states no size); the effects' sizes in the model after each finding within the standard errors
+    # stated when each was found
+    ref_ds, ref_sizes = two_effect_chains["as it is"]
+    for arm, (ds, sizes) in two_effect_chains.items():
+        assert [d.best and d.best.name for d in ds] == [d.best and d.best.name for d in ref_ds], \
+            (arm, [d.summary() for d in ds])
+        for d, rd in zip(ds, ref_ds):
+            for f in d.ranking:
+                (g,) = [x for x in rd.ranking if x.name == f.name]
+                se = max(f.stderr, g.stderr)
+                if np.isfinite(se):
+                    assert abs(f.value - g.value) <= se, (arm, f, g)
+        stated = {d.best.name: max(d.best.stderr, rd.best.stderr) for d, rd in zip(ds, ref_ds) if d.best}
+        for s, rs in zip(sizes, ref_sizes):
+            for name in s:
+                assert abs(s[name] - rs[name]) <= stated[name], (arm, name, s, rs)
 
 
 # A gyro scale error acts on the gyro reading only, in proportion to the lean rate, and on the
