@@ -27,6 +27,7 @@ the line. Python 3.5, standard library + yaml (it runs on the brick: the gains
 loader uses it before any motor moves).
 """
 import re
+import sys
 
 import yaml
 
@@ -96,6 +97,31 @@ if _CParser is not None:
 else:
     _BoundedCLoader = None
 
+
+def _libyaml_version():
+    module = sys.modules.get(getattr(_CParser, "__module__", ""))
+    try:
+        return tuple(module.get_version())
+    except (AttributeError, TypeError):
+        return (0, 0, 0)
+
+
+if _CParser is not None and _libyaml_version() >= (0, 2, 5):
+    class _ComposingCLoader(_CParser, yaml.constructor.SafeConstructor, yaml.resolver.Resolver):
+        """libyaml's composer as well (CParser.get_single_node, in C): the nodes the Python composer
+        makes of the same events, about twice as fast, resolved by the same table. Only where
+        libyaml bounds the nesting itself (0.2.5 and later refuse more than 1000 levels while
+        scanning), so that its recursion is bounded; :func:`_measure` then applies MAX_DEPTH."""
+
+        yaml_implicit_resolvers = _BoundedLoader.yaml_implicit_resolvers
+
+        def __init__(self, text):
+            _CParser.__init__(self, text)
+            yaml.constructor.SafeConstructor.__init__(self)
+            yaml.resolver.Resolver.__init__(self)
+else:
+    _ComposingCLoader = None
+
 #: The texts libyaml's path may read: printable ASCII and line breaks only (no tab: libyaml accepts one
 #: after ``key:``, which PyYAML refuses; no BOM, NEL or other non-ASCII: libyaml reads a BOM at a line's
 #: start or a NEL in a flow as PyYAML does not), no tag (``!``), no directive (``%`` at a line's start), and no ``|``
@@ -122,7 +148,7 @@ def _compose_fast(text):
         return None
     loader = None
     try:
-        loader = _BoundedCLoader(text)
+        loader = (_ComposingCLoader or _BoundedCLoader)(text)
         node = loader.get_single_node()
         if node is not None:
             _measure(node, "", 0, {}, set())

@@ -121,3 +121,27 @@ def test_random_token_sequences_read_the_same_on_both_paths(monkeypatch):
         assert fast == pure, "text %d: %r" % (i, text)
         fast_taken += safe_yaml._compose_fast(text) is not None
     assert fast_taken > TOKEN_TEXTS // 20          # libyaml's path read a good share of them
+
+
+@pytest.mark.skipif(safe_yaml._ComposingCLoader is None, reason="libyaml older than 0.2.5 here: Python's composer")
+def test_libyaml_composes_too_and_gives_the_python_composers_nodes(monkeypatch):
+    """Where libyaml bounds the nesting (0.2.5+), its own composer makes the nodes: the same tree, tags,
+    values and lines as PyYAML's composer on libyaml's events (the previous fast path); nesting past
+    libyaml's bound goes to the pure loader, which names the depth."""
+    def tree(node):
+        if isinstance(node, safe_yaml.yaml.ScalarNode):
+            return (node.tag, node.value, node.style, node.start_mark.line, node.start_mark.column)
+        if isinstance(node, safe_yaml.yaml.SequenceNode):
+            return (node.tag, node.start_mark.line, [tree(n) for n in node.value])
+        return (node.tag, node.start_mark.line, [(tree(k), tree(v)) for k, v in node.value])
+    for name in FILES:
+        text = read(name).decode("utf-8")
+        c = safe_yaml._compose_fast(text)
+        with monkeypatch.context() as m:
+            m.setattr(safe_yaml, "_ComposingCLoader", None)
+            python = safe_yaml._compose_fast(text)
+        assert c is not None and tree(c) == tree(python), name
+    deep = "a: " + "[" * 1200 + "]" * 1200 + "\n"
+    assert safe_yaml._compose_fast(deep) is None
+    with pytest.raises(ConfigError, match="nested more than 40 deep"):
+        safe_yaml.load_yaml(deep, "f.yaml")
