@@ -4,7 +4,7 @@ fragmentation and reassembly, with fragments dropped on the way.
     sudo python benchmarks/telemetry_fragments.py [--drop-every 5]
 
 In a private network namespace (``unshare -n``, as ``cpu.py --netns``) a simulated ride streams its
-datagrams (``ROWS_PER_PACKET`` rows, ~2.3 kB: two IP fragments on the TUN device's 1500-byte link) to
+datagrams (``ROWS_PER_PACKET`` rows: three IP fragments at 36 rows on the TUN device's 1500-byte link) to
 the far end of a TUN device (``_netsink.TunReceiver``). Between ticks this script reads each IP packet
 the device queued, drops the last fragment of every ``--drop-every``-th fragmented datagram, and writes
 the others back into the device with source and destination swapped (the IP and UDP checksums are sums

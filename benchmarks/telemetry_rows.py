@@ -10,11 +10,14 @@ each row count (``ev3bike.onboard.telemetry.ROWS_PER_PACKET`` set between rides;
 the repeats, then the mean; docs/benchmarks.md "The envelope") against the baseline's, the
 difference against off, and where that falls: per tick that sends a datagram, per other tick.
 The datagram's size in IP fragments is the device's count of packets per datagram.
+``--beside-sweep-mb M`` runs a competing process for the whole measurement (it sweeps M MB of memory,
+evicting the shared caches, and computes; killed by its pid at the end): a load of one's own.
 """
 import argparse
 import os
 import random
 import statistics
+import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
@@ -27,11 +30,38 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=30)
     parser.add_argument("--rows", default="12,24,36", help="row counts per datagram, comma-separated")
+    parser.add_argument("--beside-sweep-mb", type=int, default=0, metavar="M",
+                        help="a competing process sweeping M MB and computing while the rides run")
     args = parser.parse_args(argv)
     sizes = [int(x) for x in args.rows.split(",")]
     status = _netsink.reexec_in_netns([os.path.abspath(__file__)] + list(sys.argv[1:] if argv is None else argv))
     if status is not None:
         return status
+    competitor = None
+    if args.beside_sweep_mb:
+        competitor = subprocess.Popen([sys.executable, "-c", SWEEP % (args.beside_sweep_mb << 20)])
+    try:
+        return measure(args, sizes)
+    finally:
+        if competitor is not None:
+            competitor.kill()
+            competitor.wait()
+
+
+#: The competing process: sweeps a buffer one byte a cache line, then computes; at most 900 s.
+SWEEP = """
+import time
+buf = bytearray(%d)
+end = time.monotonic() + 900
+x = 0
+while time.monotonic() < end:
+    buf[::64] = bytes(len(buf) // 64)
+    for i in range(20000):
+        x += i * i
+"""
+
+
+def measure(args, sizes):
     from ev3bike.onboard import telemetry
     gains = _rig.load_gains()
     rx = _netsink.TunReceiver()

@@ -10,7 +10,7 @@ take their rows from the log's own buffer); rows are batched
 :data:`ROWS_PER_PACKET` to a datagram,
 one ``sendto`` on a non-blocking socket; requests from a PC are read with one
 ``recvfrom`` every :data:`POLL_EVERY_PACKETS` batches (about once a second).
-That is 1/24 + 1/96 = 0.052 system calls per tick at most (the budget is one
+That is 1/36 + 1/108 = 0.037 system calls per tick at most (the budget is one
 per 10 ticks), plus one datagram per comment line (calibration, end) and one
 header datagram per new watcher. A send that fails for any reason (buffer
 full, receiver gone, link down: ``EAGAIN``, ``ENOBUFS``, ``ECONNREFUSED``,
@@ -55,14 +55,14 @@ REQUEST = b"ev3bike-watch/1"
 #: Where the brick listens for requests, and where ``ev3bike watch`` listens for the stream.
 REQUEST_PORT = 48110
 WATCH_PORT = 48111
-#: Rows per datagram: 24 rows (~2.3 kB) every 0.24 s. Most of a datagram's cost on the tick comes
+#: Rows per datagram: 36 rows (~3.4 kB) every 0.36 s. Most of a datagram's cost on the tick comes
 #: with each datagram (the send path, cold once in so many ticks), so fewer, larger datagrams cost
-#: the tick less than 12 rows (~1.1 kB, one Ethernet/Wi-Fi frame) did: docs/telemetry.md "Figures".
-#: On a 1500-byte link it goes as two IP fragments; a lost fragment loses its datagram: a gap of
-#: 24 rows, marked as any other.
-ROWS_PER_PACKET = 24
-#: A request is read every this many batches (96 ticks, about a second).
-POLL_EVERY_PACKETS = 4
+#: the tick less than 12 rows (~1.1 kB, one Ethernet/Wi-Fi frame) or 24 did: docs/telemetry.md
+#: "Figures". On a 1500-byte link it goes as three IP fragments; a lost fragment loses its
+#: datagram: a gap of 36 rows, marked as any other.
+ROWS_PER_PACKET = 36
+#: A request is read every this many batches (108 ticks, about a second).
+POLL_EVERY_PACKETS = 3
 #: A request's stream lasts this long (seconds of the brick's monotonic clock) unless renewed.
 LEASE_S = 5.0
 #: Largest request read; a longer datagram is cut (and then not a request).
