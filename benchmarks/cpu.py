@@ -325,7 +325,7 @@ def row_cost(sample_row, n=20000):
 
 def phase_mean(per_tick, phases, phase=None):
     """Mean CPU of the ticks of ``phase`` (None: every tick): a mean, so that a periodic cost
-    (the datagram every 12 ticks, the file's flush every 100) counts in full."""
+    (the datagram every ROWS_PER_PACKET ticks, the file's flush every 100) counts in full."""
     xs = [c for c, p in zip(per_tick, phases) if phase is None or p == phase] if phases else list(per_tick)
     return sum(xs) / len(xs) if xs else float("nan")
 
