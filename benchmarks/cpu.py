@@ -120,10 +120,11 @@ class _NoSocket(object):
         pass
 
 
-def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None, ride=None):
+def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None, ride=None, read_every_tick=False):
     """One ride of the product; ``telemetry``: a ``HOST:PORT`` the ride streams its rows to;
     ``no_send``: everything of the telemetry but the ``sendto`` system call itself; ``between``:
-    run between ticks, untimed (a receiver's drain); ``ride``: :func:`ride_settings`."""
+    run between ticks, untimed (a receiver's drain), after a tick that sent, or after every tick
+    with ``read_every_tick`` (as before 2026-12-20, session 6); ``ride``: :func:`ride_settings`."""
     config, time_limit_s = ride or (None, "gains")
     work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
     root = os.path.join(work, "sys")
@@ -142,7 +143,7 @@ def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None
         # per tick): the benchmark's work, which the brick, with no reader, never does. After a
         # sending tick it stays, in the place of the link's own transmit work on the brick.
         sent = sender.sent if sender is not None else 0
-        if sent != seen[0]:
+        if sent != seen[0] or read_every_tick:
             seen[0] = sent
             if between is not None and between() and clock.tick_cpu_s:
                 sending_ticks.append(len(clock.tick_cpu_s) - 1)

@@ -10,7 +10,8 @@ each row count (``ev3bike.onboard.telemetry.ROWS_PER_PACKET`` set between rides;
 the repeats, then the mean; docs/benchmarks.md "The envelope") against the baseline's, the
 difference against off, and where that falls: per tick that sends a datagram, per other tick.
 The datagram's size in IP fragments is the device's count of packets per datagram.
-``--beside-sweep-mb M`` runs a competing process for the whole measurement (it sweeps M MB of memory,
+``--idle-read`` adds off rides whose receiver is read after every tick, as ``cpu.py`` read it before
+2026-12-20 (session 6): what that untimed read costs the next tick. ``--beside-sweep-mb M`` runs a competing process for the whole measurement (it sweeps M MB of memory,
 evicting the shared caches, and computes; killed by its pid at the end): a load of one's own.
 """
 import argparse
@@ -30,6 +31,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=30)
     parser.add_argument("--rows", default="12,24,36", help="row counts per datagram, comma-separated")
+    parser.add_argument("--idle-read", action="store_true",
+                        help="also off rides whose (idle) receiver is read after every tick")
     parser.add_argument("--beside-sweep-mb", type=int, default=0, metavar="M",
                         help="a competing process sweeping M MB and computing while the rides run")
     args = parser.parse_args(argv)
@@ -65,7 +68,7 @@ def measure(args, sizes):
     from ev3bike.onboard import telemetry
     gains = _rig.load_gains()
     rx = _netsink.TunReceiver()
-    kinds = ["off", "baseline"] + ["rows%d" % n for n in sizes]
+    kinds = ["off", "baseline"] + (["offread"] if args.idle_read else []) + ["rows%d" % n for n in sizes]
     rides = dict((k, []) for k in kinds)
     packets = {}
     ticks = [None]
@@ -77,6 +80,8 @@ def measure(args, sizes):
             return r
         if kind == "baseline":
             return cpu.run_baseline(gains, ticks[0])
+        if kind == "offread":
+            return cpu.run_onboard(gains, between=rx.drain, read_every_tick=True)
         telemetry.ROWS_PER_PACKET = int(kind[4:])
         before = rx.received
         r = cpu.run_onboard(gains, telemetry=rx.address, between=rx.drain)
@@ -94,7 +99,12 @@ def measure(args, sizes):
     off_run = cpu.phase_mean(off, phases, "run") * 1e6
     print("%d repeats; run phase, envelope: baseline %.1f us (whole ride), telemetry off %.2f us (1/%.2f)"
           % (args.repeat, base, off_run, base / off_run))
-    for kind in kinds[2:]:
+    if args.idle_read:
+        env, ph, _same = cpu.envelope(rides["offread"])
+        run = cpu.phase_mean(env, ph, "run") * 1e6
+        print("  off, its idle receiver read after every tick: run %.2f us (1/%.2f), %+.2f us against off"
+              % (run, base / run, run - off_run))
+    for kind in [k for k in kinds[2:] if k != "offread"]:
         env, ph, same = cpu.envelope(rides[kind])
         run = cpu.phase_mean(env, ph, "run") * 1e6
         sending = set(rides[kind][0]["sending_ticks"])
