@@ -133,7 +133,9 @@ class World:
 
         x0 = np.array([math.radians(cfg.initial_lean_deg), math.radians(cfg.initial_steer_deg), 0.0, 0.0])
         state = self.plant.initial_state(x0)
-        self._steer0_rad = self.plant.measure(state)[0]   # the encoder reads 0 at power-up
+        # the encoder reads 0 at power-up: a float, not measure's 0-d view into this state array (the
+        # turn below, or a substep that writes the fork into the array, would move the zero with it)
+        self._steer0_rad = float(self.plant.measure(state)[0])
         if cfg.steer_turned_deg:
             # fork and motor shaft turned together since then: the encoder reads the turn
             turned = math.radians(cfg.steer_turned_deg)
@@ -350,7 +352,7 @@ class World:
         self.fallen = True
         self._fallen_x = x
         # A fresh plant state at rest there: the gyro then reads its offset only.
-        steer_motor = self.plant.measure(self.state)[0]
+        steer_motor = float(self.plant.measure(self.state)[0])
         state = self.plant.initial_state(x)
         for sl in getattr(self.plant, "slices", ()):
             state[..., sl] = self.state[..., sl]     # effects keep their own states (a gyro's bias)

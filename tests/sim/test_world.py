@@ -92,6 +92,21 @@ def test_encoders_read_whole_degrees_of_the_true_angles(lego):
     assert abs(world.steer_deg()) > 10       # it did move
 
 
+def test_a_fork_turned_since_power_up_reads_as_turned_and_the_zero_stays_put(lego):
+    """``steer_turned_deg``: the encoder reads the turn from the first read on (its zero is the
+    power-up angle, a number: it was once a view into the initial state array, which the turn
+    and the first substeps with an effect wrote into, moving the zero with the fork)."""
+    for effects in ((), ("gain:gain=0.9",)):
+        world = World(lego, WorldConfig(steer_turned_deg=12.0), effects=effects, seed=3)
+        assert world.steer_deg() == 12
+        zero = world.encoder_zero_rad
+        world.set_duties(steer_pct=60, kick_pct=-20)
+        world.advance(TICK)
+        assert world.encoder_zero_rad == zero == 0.0
+        true_deg = math.degrees(world.truth().steer_rad)
+        assert abs(true_deg - 12.0) > 0.05 and abs(world.steer_deg() - true_deg) <= 0.5 + 1e-9
+
+
 def test_gyro_readings_are_whole_degrees_per_second(lego):
     world = World(lego, seed=5)
     world.set_duties(kick_pct=-20)
