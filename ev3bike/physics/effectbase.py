@@ -76,6 +76,13 @@ class Effect(object):
     n_states = 0
     #: the largest integration substep it tolerates (s), or None
     max_substep_s = None
+    #: True when its plant hooks also take one bike in Python floats (``u``, ``torque``, ``rate`` and
+    #: ``ctx``'s signals floats, ``states`` a 1-D view of the state array) and give the numbers of
+    #: their array form to the bit, reading neither ``ctx.x`` nor the fork's part of the state array:
+    #: :meth:`ev3bike.physics.plant.Plant.step_floats` then steps the bike without keeping that part
+    #: up to date each substep, and the simulated bike's battery need not be stepped substep by
+    #: substep unless the effect reads its voltage (``extra_signals``)
+    float_hooks = False
 
     def __init__(self, **values):
         specs = {p.name: p for p in self.parameters}
@@ -132,7 +139,14 @@ class Effect(object):
 
 
 class LabEffect(Effect):
-    """An effect with what the model lab needs on top of the plant's protocol."""
+    """An effect with what the model lab needs on top of the plant's protocol.
+
+    The library's effects take floats in their plant hooks (``float_hooks``; each stage's hook does
+    where its signal is a float, and ``tests/physics/test_effect_stages.py`` checks every entry of
+    the library against its array form, bit for bit).
+    """
+
+    float_hooks = True
 
     #: parameter name -> value at which the effect vanishes (None: no such value)
     null = {}

@@ -37,9 +37,17 @@ __all__ = ["EFFECTS", "make_effect", "parse_effect", "DeadZone", "Saturation", "
 
 # ---------------------------------------------------------------- duty path
 class StaticDuty(DutyEffect):
-    """A memoryless map of the duty: the same at every substep and over a tick."""
+    """A memoryless map of the duty: the same at every substep and over a tick.
+
+    ``static`` maps an array of duties (the lab's logs, a batch of bikes); ``static_float`` one duty
+    as a Python float (the simulated bike's substeps, ``Plant.step_floats``), the same numbers to
+    the bit without numpy's cost per call on one number (``tests/physics/test_effect_stages.py``
+    checks the two agree, edges of each map included).
+    """
 
     def duty(self, u, states, ctx):
+        if type(u) is float:
+            return self.static_float(u, ctx.battery_v)
         return self.static(np.asarray(u, dtype=float), ctx.battery_v)
 
     def duty_sequence(self, u, dt, battery_v=None):
@@ -64,6 +72,11 @@ class DeadZone(StaticDuty):
     def static(self, u, battery_v):
         return np.sign(u) * np.maximum(np.abs(u) - self.width, 0.0)
 
+    def static_float(self, u, battery_v):
+        # sign(u) (|u| - w) beyond the band: u - w above it, u + w (= -((-u) - w), the same float) below
+        w = self.width
+        return u - w if u > w else (u + w if u < -w else 0.0)
+
 
 class Saturation(StaticDuty):
     name = "saturation"
@@ -78,6 +91,10 @@ class Saturation(StaticDuty):
 
     def static(self, u, battery_v):
         return np.clip(u, -self.limit, self.limit)
+
+    def static_float(self, u, battery_v):
+        limit = self.limit
+        return -limit if u < -limit else (limit if u > limit else u)
 
 
 class Gain(StaticDuty):
@@ -94,6 +111,8 @@ class Gain(StaticDuty):
 
     def static(self, u, battery_v):
         return self.gain * u
+
+    static_float = static
 
 
 class Battery(StaticDuty):
@@ -115,6 +134,9 @@ class Battery(StaticDuty):
         if battery_v is None:
             return u
         return u * np.asarray(battery_v, dtype=float) / self.v_ref
+
+    def static_float(self, u, battery_v):
+        return u if battery_v is None else u * float(battery_v) / self.v_ref
 
 
 class Delay(DutyEffect):
@@ -143,6 +165,13 @@ class Delay(DutyEffect):
             return u
         n = max(1, int(round(self.delay_s / ctx.dt)))
         n = min(n, self.n_states - 1)
+        if type(u) is float and states.ndim == 1:
+            # one bike in floats (Plant.step_floats): the line's items, the same numbers as below
+            idx = int(states[0]) % n
+            out = float(states[1 + idx])
+            states[1 + idx] = u
+            states[0] = (idx + 1) % n
+            return out
         line = states[..., 1:1 + n]
         idx = int(np.ravel(states[..., 0])[0]) % n
         out = np.array(line[..., idx], copy=True)   # written n substeps ago
@@ -182,6 +211,10 @@ class Lag(DutyEffect):
         if self.tau_s <= 0:
             return u
         a = math.exp(-ctx.dt / self.tau_s)
+        if type(u) is float and states.ndim == 1:       # one bike in floats: the same numbers
+            z = a * float(states[0]) + (1.0 - a) * u
+            states[0] = z
+            return z
         z = a * states[..., 0] + (1.0 - a) * np.asarray(u, dtype=float)
         states[..., 0] = z
         return z
@@ -213,6 +246,10 @@ class Coulomb(TorqueEffect):
     eps_radps = 0.05
 
     def friction_nm(self, rate):
+        if type(rate) is float:
+            # one rate: numpy's tanh of it (the same loop as on an array: libm's tanh rounds otherwise),
+            # without converting it to an array first
+            return self.torque_nm * float(np.tanh(rate / self.eps_radps))
         return self.torque_nm * np.tanh(np.asarray(rate, dtype=float) / self.eps_radps)
 
 
@@ -260,6 +297,8 @@ class GyroBias(GyroEffect):
     search = {"rate_dps_per_s": (-0.5, 0.5)}
 
     def bias_rps(self, t):
+        if type(t) is float:
+            return math.radians(self.rate_dps_per_s) * t
         return math.radians(self.rate_dps_per_s) * np.asarray(t, dtype=float)
 
     def gyro_forward(self, reading, t):

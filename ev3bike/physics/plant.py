@@ -67,6 +67,8 @@ shared_rows = {}
 #: tail that rounds otherwise); checked on rows of the first block a process computes (None: not
 #: yet), so that another numpy or BLAS only loses the speed-up
 block_maps_agree = None
+#: the effects' hooks a substep calls, in the protocol's order (:mod:`ev3bike.physics.effectbase`)
+HOOK_ORDER = ("model_speed", "duty", "steer_torque", "lean_torque", "advance")
 
 
 def shared_rows_of(key):
@@ -162,10 +164,16 @@ class Plant(object):
         # Only the effects that define a lean torque are asked for one (none in the lab's library):
         # a plant without them steps as before, at no cost per substep.
         self.lean_effects = self._defining("lean_torque")
-        self._speed_effects = [e for e, _ in self._defining("model_speed")]
-        self._duty_effects = self._defining("duty")
-        self._torque_effects = self._defining("steer_torque")
-        self._advance_effects = self._defining("advance")
+        #: per hook, in the protocol's order, the effects that define it and their slices
+        self._hook_plan = tuple((hook, self._defining(hook)) for hook in HOOK_ORDER)
+        self._gyro_effects = self._defining("gyro")
+        self._hooks_for = self._hooks = None     # step_floats: the state array last stepped, its hooks
+        #: every effect takes floats in its hooks (``Effect.float_hooks``): step_floats need not keep
+        #: the state array's fork part up to date for them, measure_floats may read them
+        self.float_hooks = all(e.float_hooks for e in self.effects)
+        #: some effect reads the battery's voltage (or may: one that does not take floats)
+        self.reads_battery = any(not e.float_hooks or "battery_v" in getattr(e, "extra_signals", ())
+                                 for e in self.effects)
         limits = [e.max_substep_s for e in self.effects if e.max_substep_s]
         self.max_substep_s = min([DEFAULT_SUBSTEP_S] + limits)
         self._map_coefficients = {}     # substep h -> rk4_map_coefficients
@@ -229,13 +237,19 @@ class Plant(object):
             gyro = effect.gyro(gyro, s[..., sl], ctx)
         return angle, gyro
 
-    def measure_floats(self, x):
-        """:meth:`measure` of one bike of a rigid plant without effects from its fork state as
-        four floats: the same numbers, as Python floats (the simulated bike's reads; numpy's
-        arithmetic on the state array's 0-d items cost most of a read)."""
-        if self.play or self.bench_inertia is not None or self.effects:
-            raise ValueError("measure_floats is for a rigid steer on the bike without effects")
-        return x[1], self.gyro_gain * x[2]
+    def measure_floats(self, x, s=None, t=0.0, speed=0.0, battery_v=None):
+        """:meth:`measure` of one bike of a rigid plant from its fork state as four floats (and,
+        with effects, their states in the state array ``s``; its fork part is not read): the same
+        numbers, as Python floats (the simulated bike's reads; numpy's arithmetic on the state
+        array's 0-d items cost most of a read). Its effects must take floats (``float_hooks``)."""
+        if self.play or self.bench_inertia is not None or not self.float_hooks:
+            raise ValueError("measure_floats is for a rigid steer on the bike, with effects that take floats")
+        gyro = self.gyro_gain * x[2]
+        if self._gyro_effects:
+            ctx = Context(0.0, t, speed, battery_v, None, x[3], None)
+            for effect, sl in self._gyro_effects:        # the others pass the reading through
+                gyro = effect.gyro(gyro, s[sl], ctx)
+        return x[1], gyro
 
     # ------------------------------------------------------------------
     def step(self, s, u, speed, dt, t=0.0, battery_v=None, torque=None):
@@ -256,14 +270,15 @@ class Plant(object):
             dist = np.asarray(torque, dtype=float)
             if dist.shape != shape:
                 dist = np.broadcast_to(dist, shape)
+        hooks = self._hooks_on(s)
         for i in range(n):
-            self._substep(s, u, speed, h, t + i * h, battery_v, dist)
+            self._substep(s, hooks, u, speed, h, t + i * h, battery_v, dist)
         return s
 
-    def _substep(self, s, u_cmd, speed, h, t, battery_v, dist):
+    def _substep(self, s, hooks, u_cmd, speed, h, t, battery_v, dist):
         angle_rate = s[..., 5] if self.play else s[..., 3]
         ctx = Context(h, t, speed, battery_v, s[..., :4], angle_rate, u_cmd)
-        v, u, extra, lean = self._hooks_in(s, u_cmd, speed, ctx, np.zeros_like(np.asarray(angle_rate, dtype=float)))
+        v, u, extra, lean = self._hooks_in(hooks, u_cmd, speed, ctx, np.zeros_like(np.asarray(angle_rate, dtype=float)))
         drive = self.k * np.asarray(u, dtype=float) + extra
         if lean is not None:
             dist = np.array(dist, dtype=float)          # a fresh array: the caller's may be a broadcast view
@@ -275,36 +290,43 @@ class Plant(object):
             self._rk4(self._split_derivative, s, 6, h, (v, drive, dist))
         else:
             self._rigid_substep(s, v, h, drive, dist)
-        self._hooks_out(s, ctx)
+        self._hooks_out(hooks, ctx)
 
     def _defining(self, hook):
         """``[(effect, its slice)]`` for the effects whose class overrides :class:`Effect`'s ``hook``."""
         base = getattr(Effect, hook)
         return [(e, sl) for e, sl in zip(self.effects, self.slices) if getattr(type(e), hook, None) is not base]
 
-    def _hooks_in(self, s, u_cmd, speed, ctx, extra):
+    def _hooks_on(self, s):
+        """:attr:`_hook_plan` bound to the state array ``s``: per hook, ``(effect's hook, its states
+        as a view of s)``, made once for all the substeps that step ``s`` in place."""
+        return tuple([(getattr(e, hook), s[..., sl]) for e, sl in defining] for hook, defining in self._hook_plan)
+
+    def _hooks_in(self, hooks, u_cmd, speed, ctx, extra):
         """The effects before the mechanics, in the protocol's order: the speed the dynamics
         use, the effective duty, the extra steer torque (added to ``extra``), and the lean torque
-        (N m about the lean axis, None when no effect has one)."""
+        (N m about the lean axis, None when no effect has one). ``hooks``: :meth:`_hooks_on`."""
+        speed_hooks, duty_hooks, torque_hooks, lean_hooks, _ = hooks
         v = speed
-        for effect in self._speed_effects:
-            v = effect.model_speed(v, ctx)
+        for hook, _states in speed_hooks:
+            v = hook(v, ctx)
         u = u_cmd
-        for effect, sl in self._duty_effects:
-            u = effect.duty(u, s[..., sl], ctx)
-        for effect, sl in self._torque_effects:
-            extra = effect.steer_torque(extra, s[..., sl], ctx)
+        for hook, states in duty_hooks:
+            u = hook(u, states, ctx)
+        for hook, states in torque_hooks:
+            extra = hook(extra, states, ctx)
         lean = None
-        if self.lean_effects:
+        if lean_hooks:
             lean = 0.0 * extra
-            for effect, sl in self.lean_effects:
-                lean = effect.lean_torque(lean, s[..., sl], ctx)
+            for hook, states in lean_hooks:
+                lean = hook(lean, states, ctx)
         return v, u, extra, lean
 
-    def _hooks_out(self, s, ctx):
+    @staticmethod
+    def _hooks_out(hooks, ctx):
         """The effects after the mechanics: their own states' evolution."""
-        for effect, sl in self._advance_effects:
-            effect.advance(s[..., sl], ctx)
+        for hook, states in hooks[4]:
+            hook(states, ctx)
 
     # ------------------------------------------------------------------
     def substep_map(self, speed, h):
@@ -407,7 +429,8 @@ class Plant(object):
 
         ``x`` is the fork state as four floats; returns the new four. With effects, ``s`` is
         the bike's state array (as :meth:`step` takes it): their hooks run on it as in
-        :meth:`step` (their states updated in place; its fork part set to ``x`` for them).
+        :meth:`step` (their states updated in place; its fork part set to ``x`` for them, unless
+        every effect takes floats, ``float_hooks``: then the caller keeps the fork part).
         The same substeps, hooks and RK4 map as :meth:`step` (rounding aside), for the
         simulated bike's loop, where numpy's per-call overhead on 4-vectors was most of the time.
         """
@@ -422,11 +445,17 @@ class Plant(object):
         drive, v, t0, t1 = self.k * u, speed, torque_theta, torque_delta
         x0, x1, x2, x3 = x
         rows = self._rows
+        fork = effects and not self.float_hooks      # an effect may read the fork's states: keep them
+        if effects:
+            if s is not self._hooks_for:                 # the hooks' views of s, kept while s is stepped
+                self._hooks_for, self._hooks = s, self._hooks_on(s)
+            hooks = self._hooks
         for i in range(n):
             if effects:
-                s[:4] = (x0, x1, x2, x3)
-                ctx = Context(h, t + i * h, speed, battery_v, s[:4], x3, u)
-                v, u_eff, extra, lean = self._hooks_in(s, u, speed, ctx, 0.0)
+                if fork:
+                    s[:4] = (x0, x1, x2, x3)
+                ctx = Context(h, t + i * h, speed, battery_v, s[:4] if fork else None, x3, u)
+                v, u_eff, extra, lean = self._hooks_in(hooks, u, speed, ctx, 0.0)
                 v, drive = float(v), float(self.k * u_eff + extra)
                 if lean is not None:
                     t0 = torque_theta + float(lean)
@@ -442,8 +471,9 @@ class Plant(object):
                 m[14] * x0 + m[15] * x1 + m[16] * x2 + m[17] * x3 + m[18] * drive + m[19] * t0 + m[20] * t1,
                 m[21] * x0 + m[22] * x1 + m[23] * x2 + m[24] * x3 + m[25] * drive + m[26] * t0 + m[27] * t1)
             if effects:
-                s[:4] = (x0, x1, x2, x3)
-                self._hooks_out(s, ctx)
+                if fork:
+                    s[:4] = (x0, x1, x2, x3)
+                self._hooks_out(hooks, ctx)
         return [x0, x1, x2, x3]
 
     def derivative(self, y, speed, drive, torque=None):

@@ -147,8 +147,9 @@ class World:
         # asked for (the ``state`` property). Steer play and the motor off the bike take numpy's
         # Plant.step on the state array.
         self._floats = not self.plant.play and self.plant.bench_inertia is None
-        # ... and with no effect either, the sensors read the fork's floats (Plant.measure_floats)
-        self._plain_reads = self._floats and not self.plant.effects
+        # ... and with effects that take floats (the library's), the sensors read the fork's floats
+        # (Plant.measure_floats)
+        self._plain_reads = self._floats and self.plant.float_hooks
         self.state = state
         self._ground_rad = math.radians(cfg.ground_lean_deg)
         self._n = 0
@@ -174,17 +175,19 @@ class World:
     @property
     def state(self):
         """The plant's state array (the fork's four states, then the effects'): a new array after
-        each advance, as :meth:`Plant.step` returns one."""
+        each advance, as :meth:`Plant.step` returns one (the plain-float substeps step an array of
+        the world's own, whose fork part is brought up to date here)."""
         if self._stale:
-            state = np.array(self._state)
-            state[:4] = self._x
-            self._state = state
+            if self._state is self._shown:      # never write into an array handed out (or given)
+                self._state = np.array(self._state)
+            self._state[:4] = self._x
+            self._shown = np.array(self._state)
             self._stale = False
-        return self._state
+        return self._shown
 
     @state.setter
     def state(self, state):
-        self._state = state
+        self._state = self._shown = state
         self._x = state[:4].tolist()
         self._stale = False
 
@@ -241,15 +244,19 @@ class World:
         bench = plant.bench_inertia is not None
         effects = bool(plant.effects)
         # the state array: the effects' states for their hooks, or what numpy's Plant.step steps
-        state = self.state if effects or step_floats is None else None
+        state = self._state if effects or step_floats is None else None
         if step_floats is not None:
+            if effects and state is self._shown:
+                # an array handed out (or given) stays as it was: the effects' hooks step a copy,
+                # the same one from advance to advance (the plant keeps its hooks' views of it)
+                state = self._state = np.array(state)
             self._stale = True      # the fork moves in self._x: the array's fork part when next asked for
         # The battery and the kickstand depend on their duties alone: where the substeps do not need
-        # them as they go (no effect reads the battery's voltage; the kickstand's support stays as it
-        # is, Kickstand.stays_put: clear of the ground, or pressed on it at rest), they take all the
-        # call's substeps at once, the same numbers; the stand's lean torque is asked for on each
-        # substep where it has support (it depends on the lean).
-        battery_each = effects
+        # them as they go (no effect reads the battery's voltage, Plant.reads_battery; the kickstand's
+        # support stays as it is, Kickstand.stays_put: clear of the ground, or pressed on it at rest),
+        # they take all the call's substeps at once, the same numbers; the stand's lean torque is
+        # asked for on each substep where it has support (it depends on the lean).
+        battery_each = effects and plant.reads_battery
         kick_each = not kickstand.stays_put(kick_pct)
         if not battery_each:
             battery.step(duties, dt, target - self._n)
@@ -363,7 +370,9 @@ class World:
     # -- reading the devices ------------------------------------------------------
     def _measure(self):
         if self._plain_reads:
-            return self.plant.measure_floats(self._x)
+            # the effects' states as they are (the fork's part of the array may be stale: not read)
+            return self.plant.measure_floats(self._x, self._state, self.t, self.drive.speed_mps,
+                                             self.battery.voltage_v)
         return self.plant.measure(self.state, t=self.t, speed=self.drive.speed_mps,
                                   battery_v=self.battery.voltage_v)
 

@@ -56,3 +56,72 @@ def test_params_key_is_content_not_identity():
     c = dataclasses.replace(a, motor=motor)
     assert params_key(c) != params_key(a)
     assert params_key(load_params("benchmark")) != params_key(a)
+
+
+def _float_and_array_hooks_agree(effect, rng):
+    """One bike's hooks through ``n`` substeps with the signals as Python floats and as 0-d arrays
+    (the form numpy's Plant.step gives one bike): the same numbers, states included. The float
+    context has no fork state (``x`` None), so a float hook that read it would fail here."""
+    import math
+    edges = []
+    for name in ("width", "limit"):
+        if name in effect.values:
+            w = effect.values[name]
+            edges += [w, -w, math.nextafter(w, 1.0), math.nextafter(-w, -1.0), math.nextafter(w, 0.0),
+                      math.nextafter(-w, 0.0)]
+    values = edges + [0.0, 1.0, -1.0, 1e-300, -1e-300] + rng.uniform(-1.2, 1.2, 300).tolist()
+    n_states = effect.n_states
+    s_float, s_array = np.zeros(n_states), np.zeros(n_states)
+    effect.initial_states(s_float, np.zeros(4))
+    effect.initial_states(s_array, np.zeros(4))
+    for i, u in enumerate(values):
+        t, rate, bv = 0.001 * i, float(rng.normal(scale=2.0)), float(rng.uniform(6.5, 8.5))
+        float_ctx = Context(0.001, t, 0.5, bv, None, rate, u)
+        array_ctx = Context(0.001, np.asarray(t), np.asarray(0.5), np.asarray(bv), np.zeros(4), np.asarray(rate),
+                            np.asarray(u))
+        pairs = [(effect.duty(u, s_float, float_ctx), effect.duty(np.asarray(u), s_array, array_ctx)),
+                 (effect.steer_torque(0.0, s_float, float_ctx), effect.steer_torque(0.0, s_array, array_ctx)),
+                 (effect.gyro(rate, s_float, float_ctx), effect.gyro(np.asarray(rate), s_array, array_ctx)),
+                 (effect.model_speed(0.5, float_ctx), effect.model_speed(np.asarray(0.5), array_ctx))]
+        effect.advance(s_float, float_ctx)
+        effect.advance(s_array, array_ctx)
+        for got, want in pairs:
+            assert isinstance(got, float) or type(got) is np.float64, (effect, type(got))
+            assert float(got) == float(want), (effect, u, got, want)
+        assert s_float.tobytes() == s_array.tobytes(), effect
+
+
+@pytest.mark.parametrize("name", sorted(EFFECTS))
+def test_each_effects_hooks_take_floats_and_give_their_array_forms_numbers(name):
+    """``float_hooks`` (every library effect): the simulated bike's plain-float substeps
+    (``Plant.step_floats``) call the hooks with floats; they must give the numbers of the array
+    form to the bit, or the rides would change with the path."""
+    cls = EFFECTS[name]
+    assert cls.float_hooks
+    rng = np.random.default_rng(7)
+    sizes = [{}] + [{p.name: p.lower} for p in cls.parameters if p.lower is not None] \
+        + [{p.name: p.upper} for p in cls.parameters]
+    for values in sizes:
+        effect = make_effect(name, **values)
+        if effect.steer_play is not None:
+            continue                  # two bodies: numpy's Plant.step, no float substeps
+        _float_and_array_hooks_agree(effect, rng)
+
+
+def test_an_effect_outside_the_library_keeps_the_fork_state_in_the_array():
+    """An effect that does not say it takes floats (a test's hidden physics reads ``ctx.x``) gets
+    the fork's states in the state array on every substep: its plain-float ride is numpy's, to
+    rounding (the map is the same; numpy's products round otherwise)."""
+    from ev3bike.physics.plant import Plant
+    from ev3bike.testing.hidden_effects import SteerSpring
+    spring = SteerSpring(stiffness_nm_per_rad=0.3)
+    assert not spring.float_hooks
+    plant = Plant(load_params("lego"), [spring])
+    assert not plant.float_hooks and plant.reads_battery
+    x = [0.01, 0.2, 0.0, 0.0]
+    s = plant.initial_state(x)
+    floats = plant.step_floats(x, 0.0, 0.5, 0.01, s=s)
+    array = plant.step(plant.initial_state(x), 0.0, 0.5, 0.01)[:4]
+    assert np.max(np.abs(np.array(floats) - array)) < 1e-15
+    free = Plant(load_params("lego")).step_floats(x, 0.0, 0.5, 0.01)
+    assert np.max(np.abs(np.array(free) - np.array(floats))) > 1e-6      # the spring acted

@@ -136,17 +136,22 @@ def test_step_floats_is_for_the_rigid_steer(lego):
 
 
 def test_measure_floats_reads_what_measure_reads(lego):
-    """The simulated bike's reads of a rigid bike without effects (plain floats) are measure's numbers to the bit."""
+    """The simulated bike's reads of a rigid bike (plain floats) are measure's numbers to the bit,
+    without effects and with the library's gyro effects (which take floats); an effect that does
+    not take floats, and steer play, are refused."""
     from ev3bike.physics.effects import parse_effect
-    plant = Plant(lego)
+    from ev3bike.testing.hidden_effects import GyroCubic
     rng = np.random.default_rng(3)
-    for _ in range(50):
-        s = plant.initial_state(rng.normal(scale=0.3, size=4))
-        angle, gyro = plant.measure(s)
-        assert plant.measure_floats(s[:4].tolist()) == (float(angle), float(gyro))
-    with pytest.raises(ValueError, match="without effects"):
-        Plant(lego, [parse_effect("gyro_bias")]).measure_floats([0.0] * 4)
-    with pytest.raises(ValueError, match="without effects"):
+    for effects in ([], ["gyro_bias:rate_dps_per_s=0.7"], ["gyro_scale:scale=1.3", "gyro_bias", "deadzone"]):
+        plant = Plant(lego, [parse_effect(e) for e in effects])
+        for _ in range(50):
+            s = plant.initial_state(rng.normal(scale=0.3, size=4))
+            t, speed = float(rng.uniform(0, 60)), float(rng.uniform(0, 0.6))
+            angle, gyro = plant.measure(s, t=t, speed=speed, battery_v=7.7)
+            assert plant.measure_floats(s[:4].tolist(), s, t, speed, 7.7) == (float(angle), float(gyro))
+    with pytest.raises(ValueError, match="effects that take floats"):
+        Plant(lego, [GyroCubic()]).measure_floats([0.0] * 4)
+    with pytest.raises(ValueError, match="rigid steer"):
         Plant(lego, [parse_effect("backlash:width_rad=0.05")]).measure_floats([0.0] * 4)
 
 

@@ -107,6 +107,24 @@ def test_a_fork_turned_since_power_up_reads_as_turned_and_the_zero_stays_put(leg
         assert abs(true_deg - 12.0) > 0.05 and abs(world.steer_deg() - true_deg) <= 0.5 + 1e-9
 
 
+@pytest.mark.parametrize("effects", [(), ("delay:delay_s=0.02", "gyro_bias")], ids=["no effects", "effects"])
+def test_a_state_array_handed_out_is_not_changed_by_later_substeps(lego, effects):
+    """``World.state`` is a new array after each advance (the plain-float substeps step an array of
+    the world's own): one read before, or the one given at the start, keeps its numbers."""
+    world = World(lego, effects=effects, seed=2)
+    first = world.state
+    kept = first.copy()
+    world.set_duties(steer_pct=40, kick_pct=-20)
+    seen = []
+    for k in range(1, 6):
+        world.advance_to(k * TICK)
+        seen.append((world.state, world.state.copy()))
+        assert world.state is seen[-1][0]                      # the same array until the next advance
+    assert np.array_equal(first, kept)
+    assert all(np.array_equal(a, b) for a, b in seen)
+    assert len({id(a) for a, _ in seen}) == len(seen) and not np.array_equal(seen[0][1], seen[-1][1])
+
+
 def test_gyro_readings_are_whole_degrees_per_second(lego):
     world = World(lego, seed=5)
     world.set_duties(kick_pct=-20)
