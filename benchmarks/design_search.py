@@ -38,7 +38,7 @@ search prints them (or ``default``, ``thesis``). Each is written into a temporar
 parameters file (``design.new_design``: ``Q``, ``R = 1``, ``torque_noise_power``, ``Rn``;
 ``design.duty_change_weight``), designed by ``ev3bike design`` into a gains file, and ridden by
 ``benchmarks/control.py``'s rides: gain 0.4 and delays 0.02 / 0.03 / 0.04 s (stopping at the
-first fall) on ``--seeds`` seeds, the duty's sign changes, duty RMS and lean RMS at 0 and 9 ms
+first fall) on ``--seeds`` seeds, the duty's reversals (``control.reversal_share``), duty RMS and lean RMS at 0 and 9 ms
 latency on ``--chatter-seeds``; it prints the row of docs/design.md's "Ridden" table:
 
     python benchmarks/design_search.py --ride "53.8,161.7,0.003,0.995;0.657;7.0e-8,4.6e-9;1" --seeds 2
@@ -262,7 +262,7 @@ def ride_rows(args):
         designed = [mixed_gains(w, args.low, args.below, work) for w in args.ride]
         print("below %g m/s: the entries of %s" % (args.below, args.low))
     print("| weights | gain low | +40 ms @0.7 | +40 ms window | Gaussian sign 2 ms | ridden: gain 0.4 (%d seeds) | ridden: delay "
-          "| ridden: sign changes 0 / 9 ms, duty RMS, lean RMS (%d seeds) |" % (len(seeds), len(chatter_seeds)))
+          "| ridden: duty reversals 0 / 9 ms, duty RMS, lean RMS (%d seeds) |" % (len(seeds), len(chatter_seeds)))
     print("|---|---|---|---|---|---|---|---|", flush=True)
     rides = bench.Rides(args.jobs)
     try:

@@ -24,6 +24,9 @@ def register(subparsers):
                        help="design at this one speed (m/s) only")
     parser.add_argument("--speeds", metavar="LIST", default=None,
                        help="comma-separated speeds in m/s (default: the parameters' design.speeds)")
+    parser.add_argument("--current-estimate", action="store_true",
+                        help="the law on the current estimate (controller.kind lqr_current: this tick's readings in "
+                             "the duty), with the parameters' design.current_design weights (docs/design.md)")
     parser.add_argument("--thesis", action="store_true",
                         help="the thesis's design only: no latency, no duty-change cost, Rn as given "
                              "(controller kind lqr)")
@@ -171,6 +174,8 @@ def regenerate_command(args, out_path):
     parts = ["ev3bike", "design", args.params]
     if args.thesis:
         parts.append("--thesis")
+    if getattr(args, "current_estimate", False):
+        parts.append("--current-estimate")
     if args.latency_ms is not None:
         parts += ["--latency-ms", str(args.latency_ms)]
     if getattr(args, "latency_log", None) is not None:
@@ -209,7 +214,10 @@ def run(args):
         raise ConfigError("steer_motor", "%s has no steer motor: the gains file's input u is the steer motor's "
                           "duty fraction, so the design needs a steer_motor section" % params.source)
     speeds = speeds_from_args(args)
-    settings = DesignSettings.from_params(params, thesis=args.thesis, latency_s=latency_from_args(args, params))
+    if args.current_estimate and args.thesis:
+        raise UserError("--current-estimate and --thesis: the thesis's law is on the prediction; give one or the other")
+    settings = DesignSettings.from_params(params, thesis=args.thesis, latency_s=latency_from_args(args, params),
+                                          current=args.current_estimate)
     if md is not None:
         settings.latency_s += md.extra_delay_s
         settings.check()

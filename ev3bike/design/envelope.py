@@ -65,7 +65,8 @@ def loop_on(design, plant):
     Ku = np.atleast_1d(np.asarray(Ku, dtype=float)).reshape(1, -1)
     Bph = np.asarray(Bph, dtype=float).reshape(4, -1)
     h = max(Bp.shape[1], Bph.shape[1])
-    M = observer_loop((Ad, Bd, _pad(Bp, h)), (K, _pad(Ku, h), Adh, Bdh, _pad(Bph, h), L), design.C)
+    M = observer_loop((Ad, Bd, _pad(Bp, h)), (K, _pad(Ku, h), Adh, Bdh, _pad(Bph, h), L), design.C,
+                      getattr(design, "M", None))
     return M, h
 
 
@@ -158,11 +159,19 @@ def noise_figures(design, W, V, gain=1.0, latency_s=None, plant=None):
     Bw = np.zeros((N, 4))
     Bw[:4, :2] = design.Gd
     Bw[4 + h:, 2:] = design.L
+    # lqr_current: this tick's sensor noise v is in this tick's duty, u = ... - K M v, and goes on from there
+    u_v = np.zeros(2)
+    if getattr(design, "M", None) is not None:
+        Ad, Bd, _ = true_plant(design, gain, latency_s) if plant is None else plant
+        u_v = -(np.asarray(design.K, dtype=float).reshape(1, 4) @ design.M)[0]
+        Bw[:4, 2:] = np.asarray(Bd, dtype=float).reshape(4, 1) @ u_v[None, :]
+        Bw[4, 2:] = u_v
+        Bw[4 + h:, 2:] += np.asarray(design.Bd, dtype=float).reshape(4, 1) @ u_v[None, :]
     X = scipy.linalg.solve_discrete_lyapunov(M, Bw @ scipy.linalg.block_diag(W, V) @ Bw.T)
     u = M[4]                    # u[k] as a row over z[k]: the row that shifts it into u[k-1]
     e_prev = np.zeros(N)
     e_prev[4] = 1.0             # u[k-1]
-    var_u = float(u @ X @ u)
+    var_u = float(u @ X @ u + u_v @ V @ u_v)
     cov_1 = float(u @ X @ e_prev)
     rho = cov_1 / var_u
     return NoiseFigures(duty_rms=float(np.sqrt(var_u)), duty_change_rms=float(np.sqrt(max(0.0, 2 * (var_u - cov_1)))),

@@ -221,6 +221,9 @@ def _law_key(name, kind, value):
         if value.size == 4:
             return "    %s: %s\n" % (name, _vector(value))
         return "    %s:\n" % name + _matrix_block(value.reshape(4, -1).T, 6)     # 4 x h -> h rows of 4
+    rows, x, cols = kind.partition("x")
+    if x and rows.isdigit() and cols.isdigit():          # a matrix, one row per line (as L)
+        return "    %s:\n" % name + _matrix_block(value.reshape(int(rows), int(cols)), 6)
     raise ValueError("the gains writer has no form for the table type %r (schedule[].%s)" % (kind, name))
 
 

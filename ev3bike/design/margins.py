@@ -46,6 +46,8 @@ def loop_state_space(design):
     h = Bp.shape[1]
     K = design.K.reshape(1, 4)
     Ku = np.asarray(design.K_u, dtype=float).reshape(1, h)
+    # lqr_current: u_c = -K (xh + M (y - C xh)) - K_u . c, so this tick's y = C x enters the duty directly
+    KMC = K @ design.M @ C if getattr(design, "M", None) is not None else np.zeros((1, 4))
     N = 8 + 2 * h
     x, q, xh, c = slice(0, 4), slice(4, 4 + h), slice(4 + h, 8 + h), slice(8 + h, N)
     A = np.zeros((N, N))
@@ -57,13 +59,15 @@ def loop_state_space(design):
     for i in range(1, h):
         A[4 + i, 4 + i - 1] = 1.0
         A[8 + h + i, 8 + h + i - 1] = 1.0
-    A[xh, x] = L @ C
-    A[xh, xh] = Ad - L @ C - Bd @ K
+    A[xh, x] = L @ C - Bd @ KMC
+    A[xh, xh] = Ad - L @ C - Bd @ (K - KMC)
     A[xh, c] = Bp - Bd @ Ku
-    A[8 + h, xh] = -K[0]
+    A[8 + h, x] = -KMC[0]
+    A[8 + h, xh] = -(K - KMC)[0]
     A[8 + h, c] = -Ku[0]
     Cl = np.zeros((1, N))
-    Cl[0, xh] = K[0]          # -u_c = K xh + K_u . c
+    Cl[0, x] = KMC[0]         # -u_c = (K - K M C) xh + K M C x + K_u . c
+    Cl[0, xh] = (K - KMC)[0]
     Cl[0, c] = Ku[0]
     return A, B, Cl, np.zeros((1, 1))
 
@@ -135,8 +139,8 @@ def crossings(ss, Ts, points=4000):
         if (abs(H[i]) - 1) * (abs(H[i + 1]) - 1) < 0:
             w = _refine(lambda v: abs(at(v)) - 1.0, omega[i], omega[i + 1])
             gain.append((w, at(w)))
-    # the ends: Lz is real at w -> 0 and at Nyquist
-    for w in (omega[0], omega[-1]):
+    # the ends, where Lz is real: w = 0 (z = 1; a slow real mode leaving through z = 1) and Nyquist
+    for w in (0.0, nyquist):
         h = at(w)
         if h.real < 0 and abs(h.imag) < 1e-9 * max(1.0, abs(h)):
             phase.append((w, h))
@@ -164,6 +168,6 @@ def margins(design, ss=None):
         pm, wc, dm = float("inf"), float("nan"), float("inf")
     law = (design.K, design.K_u, design.Ad, design.Bd, design.Bd_prev, design.L)
     plant = (design.Ad, design.Bd, design.Bd_prev)
-    eig = np.linalg.eigvals(observer_loop(plant, law, design.C))
+    eig = np.linalg.eigvals(observer_loop(plant, law, design.C, getattr(design, "M", None)))
     return Margins(design.speed_mps, max(low) if low else None, min(high) if high else None,
                    float(pm), float(wc / (2 * np.pi)), float(dm), crossovers, eig)

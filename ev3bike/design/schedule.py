@@ -52,18 +52,24 @@ class DesignSettings:
     Rn: np.ndarray
     latency_s: float = 0.0
     duty_change_weight: float = 0.0
+    current_estimate: bool = False     # the duty from x[k|k], this tick's readings in it (lqr_current)
 
     @property
     def kind(self):
-        """The gains file's ``controller.kind``: ``lqr`` (thesis) or ``lqr_delay`` (the augmented state)."""
+        """The gains file's ``controller.kind``: ``lqr`` (thesis), ``lqr_delay`` (the augmented state) or
+        ``lqr_current`` (that law on the current estimate)."""
+        if self.current_estimate:
+            return "lqr_current"
         return "lqr" if self.latency_s == 0.0 and self.duty_change_weight == 0.0 else "lqr_delay"
 
     @classmethod
-    def from_params(cls, params, thesis=False, latency_s=None):
+    def from_params(cls, params, thesis=False, latency_s=None, current=False):
         """Read ``params.design`` (``ev3bike.physics`` DesignParams) and check shapes and signs.
 
         ``thesis``: the thesis's design only (no latency, no duty-change cost, the
         thesis's Q, R, Qn, Rn; ``design.new_design`` ignored). ``latency_s`` overrides the parameters' ``design.latency_s``.
+        ``current``: the current-estimate law (``lqr_current``) with the weights of ``design.current_design``
+        where it gives them (its ``duty_change_weight`` too), else the default design's.
         """
         d = params.design
         ts = getattr(d, "sample_time_s", None)
@@ -73,11 +79,15 @@ class DesignSettings:
         du = float(getattr(d, "duty_change_weight", 0.0))
         weights = {"Q": d.Q, "R": d.R, "Qn": d.Qn, "Rn": d.Rn}
         where = dict.fromkeys(weights, "design.")
-        if not thesis and getattr(d, "new_design", None):
+        blocks = [] if thesis else [("new_design", getattr(d, "new_design", None))]
+        if current:
+            blocks.append(("current_design", getattr(d, "current_design", None)))
+            du = float((getattr(d, "current_design", None) or {}).get("duty_change_weight", du))
+        for block, values in blocks:
             for key in weights:
-                if key in d.new_design and d.new_design[key] is not weights[key]:
-                    weights[key] = d.new_design[key]
-                    where[key] = "design.new_design."
+                if values and key in values and values[key] is not weights[key]:
+                    weights[key] = values[key]
+                    where[key] = "design.%s." % block
         Rn = _matrix(weights["Rn"], (2, 2), where["Rn"] + "Rn")
         if thesis:
             latency, du = 0.0, 0.0
@@ -85,7 +95,7 @@ class DesignSettings:
             Rn = Rn + quantisation_covariance(params.sensors)
         settings = cls(float(ts), _matrix(weights["Q"], (4, 4), where["Q"] + "Q"),
                        _matrix(weights["R"], (1, 1), where["R"] + "R"),
-                       _matrix(weights["Qn"], (2, 2), where["Qn"] + "Qn"), Rn, latency, du)
+                       _matrix(weights["Qn"], (2, 2), where["Qn"] + "Qn"), Rn, latency, du, bool(current))
         settings.check()
         return settings
 
@@ -93,6 +103,9 @@ class DesignSettings:
         if not (np.isfinite(self.sample_time_s) and self.sample_time_s > 0):
             raise ConfigError("design.sample_time_s", "must be a positive number of seconds, got %r"
                               % self.sample_time_s)
+        if self.current_estimate and not 0.0 <= self.latency_s < self.sample_time_s:
+            raise ConfigError("design.latency_s", "the current estimate (lqr_current) takes a latency within the "
+                              "tick, [0, %g s), got %r s" % (self.sample_time_s, self.latency_s))
         if not (np.isfinite(self.latency_s) and 0.0 <= self.latency_s < 10 * self.sample_time_s):
             raise ConfigError("design.latency_s", "%r s must be in [0, 10 sample_time_s = %g s)"
                               % (self.latency_s, 10 * self.sample_time_s))
@@ -161,6 +174,7 @@ class SpeedDesign:
     estimator_eig: np.ndarray        # eig(Ad - L C), discrete
     closed_loop_eig_lqr: np.ndarray  # eig(A - B K_lqr), 1/s
     latency_s: float = 0.0
+    M: np.ndarray = None             # 4x2 filter gain of the current estimate, x[k|k] = x + M (y - C x) (lqr_current)
     K_u: np.ndarray = None           # (h,) gains on the past duties u[k-1..k-h], u = -K x - K_u . u_past (lqr_delay)
     Bd_prev: np.ndarray = None       # 4xh their columns in the plant, x+ = Ad x + Bd u + Bd_prev u_past
 
@@ -209,6 +223,8 @@ def design_at(ss, settings, speed_mps):
                                          settings.duty_change_weight)
             K, K_u = Kz[:, :4], Kz[0, 4:].copy()
             Ad, Bd, Bd_prev = delayed_zoh(A, B, Ts, settings.latency_s)
+        # the current estimate's filter gain, P C' (C P C' + Rn)^-1: L = Ad M (the predictor's own form)
+        M = P @ C.T @ np.linalg.inv(C @ P @ C.T + settings.Rn) if settings.current_estimate else None
     except (np.linalg.LinAlgError, ValueError) as exc:
         raise UserError("speed %g m/s: no stabilising Riccati solution (%s); is the steer "
                         "motor in the model and are Q, R, Qn, Rn sensible?" % (speed_mps, exc))
@@ -219,7 +235,7 @@ def design_at(ss, settings, speed_mps):
         closed_loop_eig=closed,
         estimator_eig=np.linalg.eigvals(Ad - L @ C),
         closed_loop_eig_lqr=E_lqr,
-        latency_s=settings.latency_s, K_u=K_u, Bd_prev=Bd_prev,
+        latency_s=settings.latency_s, K_u=K_u, Bd_prev=Bd_prev, M=M,
     )
 
 
@@ -312,8 +328,8 @@ def default_speeds(params):
 LAW_FIELDS = ("K", "K_u", "Ad", "Bd", "Bd_prev", "L")
 
 
-def observer_loop(plant, law, C):
-    """The closed loop of the true plant with the brick's law and predictor.
+def observer_loop(plant, law, C, M=None):
+    """The closed loop of the true plant with the brick's law and predictor (``M``: on the current estimate).
 
     ``plant = (Ad, Bd, Bd_prev)`` the true sampled plant (latency included, ``Bd_prev`` 4xh);
     ``law = (K, K_u, Ad, Bd, Bd_prev, L)`` what the brick runs. State
@@ -325,7 +341,8 @@ def observer_loop(plant, law, C):
         p_1+  = u,   p_(i+1)+ = p_i
 
     For the thesis's law (``K_u = 0``, ``Bd_prev = 0``) the ``p`` row adds an
-    eigenvalue 0 to the thesis's 8x8 loop.
+    eigenvalue 0 to the thesis's 8x8 loop. With ``M`` (``lqr_current``) the law is
+    ``u = -K (xh + M (C x - C xh)) - K_u . p``: this tick's reading enters the duty.
     """
     Ad, Bd, Bp = plant
     K, Ku, Adh, Bdh, Bph, L = law
@@ -337,7 +354,8 @@ def observer_loop(plant, law, C):
     K = np.asarray(K, dtype=float).reshape(1, 4)
     Bd, Bdh = (np.asarray(m, dtype=float).reshape(4, 1) for m in (Bd, Bdh))
     N = 8 + h
-    u_of = np.hstack([np.zeros((1, 4)), -Ku, -K])                  # u as a row over [x; p; xh]
+    KMC = K @ np.asarray(M, dtype=float) @ C if M is not None else np.zeros((1, 4))
+    u_of = np.hstack([-KMC, -Ku, -(K - KMC)])                      # u as a row over [x; p; xh]
     M = np.zeros((N, N))
     M[:4, :4] = Ad
     M[:4, 4:4 + h] = Bp
@@ -359,7 +377,8 @@ def check_stability(designs, plant_at):
     for lo, hi in zip(designs, designs[1:]):
         v = 0.5 * (lo.speed_mps + hi.speed_mps)
         law = at_speed([lo, hi], v, LAW_FIELDS)
-        loop = observer_loop(plant_at(v), law, lo.C)
+        M = at_speed([lo, hi], v, ("M",))[0] if lo.M is not None else None
+        loop = observer_loop(plant_at(v), law, lo.C, M)
         m = float(np.max(np.abs(np.linalg.eigvals(loop))))
         checks.append(StabilityCheck(v, "between", m, m,
                                      "between %g and %g" % (lo.speed_mps, hi.speed_mps)))

@@ -79,7 +79,8 @@ def brick_laws(gains, speeds_mps, states, duties, applied=None):
     duties = np.asarray(duties, dtype=float).tolist()
     applied = [None] * len(speeds) if applied is None else np.asarray(applied, dtype=float).tolist()
     for v, x, past, u in zip(speeds, np.asarray(states, dtype=float).tolist(), duties, applied):
-        ctl = SteerController(gains.schedule, cutoff, 1.0, speed_mps=v, compensation=gains.controller)
+        ctl = SteerController(gains.schedule, cutoff, 1.0, speed_mps=v, compensation=gains.controller,
+                              output_matrix=gains.output_matrix)
         est = KalmanPredictor(gains.schedule, gains.output_matrix, speed_mps=v)
         if u is None:
             ctl.reset(past[0], past[1:])
@@ -209,7 +210,10 @@ def _run(model, prep, plant, log, gains, xf, s, horizons, yhat, lean):
         else:
             e = exc[tick].tolist()
             # the brick's command (its law, rounded to the int duty, compensated) on its own estimate
-            u_app = np.array([ctl.command(est.x, e[n], 0)[1] for n, (ctl, est) in enumerate(pairs)]) * 0.01
+            # ... with this tick's readings, as the brick gives them (a current-estimate law uses them)
+            ys_b, yg_b = y_b[:, 0].tolist(), y_b[:, 1].tolist()
+            u_app = np.array([ctl.command(est.x, e[n], 0, ys_b[n], yg_b[n])[1]
+                              for n, (ctl, est) in enumerate(pairs)]) * 0.01
             u_law = np.array([ctl.u_model for ctl, _ in pairs]) if compensated else u_app
             U[:, W + j - 1] = u_app
             u_eff = U[:, :W + j]

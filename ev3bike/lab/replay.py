@@ -168,11 +168,12 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
             e = np.full(n, exc[j])
             # the brick's law on its estimate (rounded, compensated); the steer cut is not modelled
             ej = float(exc[j])
-            said = [ctl.command(est.x, ej, 0) for ctl, est in pairs]
+            # this tick's readings as the brick takes them (a current-estimate law uses them in the command)
+            ys_k, yg_k = np.radians(steer_deg).tolist(), np.radians(gyro_dps - offset_est).tolist()
+            said = [ctl.command(est.x, ej, 0, a, b) for (ctl, est), a, b in zip(pairs, ys_k, yg_k)]
             u = np.array([pct for _, pct, _ in said]) / 100.0
             u_cmd = np.array([c for c, _, _ in said])
-            for upd, ui, ys, yg in zip(updates, u.tolist(), np.radians(steer_deg).tolist(),
-                                       np.radians(gyro_dps - offset_est).tolist()):
+            for upd, ui, ys, yg in zip(updates, u.tolist(), ys_k, yg_k):
                 upd(ui, ys, yg)
             torque = torque_sd * rng.standard_normal((n, 2))
         cols["steer_pct"][:, k] = np.round(100 * u)

@@ -31,12 +31,17 @@ def compensates(section):
 class SteerController(object):
     """The law's command plus excitation, clipped; the motor duty and the cut.
 
-    ``command(x, excitation, steer_deg)`` is the law's own function bound to this object
+    ``command(x, excitation, steer_deg, y_steer_rad, y_gyro_radps)`` is the law's own function bound to this
+    object (this tick's readings as the predictor takes them: a law that uses them now, ``lqr_current``;
+    the others ignore them)
     (one call per tick, as a method); ``law`` is the law's module.
     """
 
-    def __init__(self, schedule, steer_cutoff_deg, steer_gear, speed_mps=0.0, compensation=None, law=None):
+    def __init__(self, schedule, steer_cutoff_deg, steer_gear, speed_mps=0.0, compensation=None, law=None,
+                 output_matrix=None):
         self.schedule = schedule
+        #: y = C x (the gains file's output_matrix), for a law that corrects its estimate with this tick's readings
+        self.C = output_matrix
         self.law = law if law is not None else law_of(schedule)
         # |fork angle| > cutoff  <=>  |motor degrees| > cutoff * gear (motor_deg = gear * fork_deg).
         self.cutoff_motor_deg = steer_cutoff_deg * steer_gear
@@ -66,7 +71,7 @@ class SteerController(object):
             return update(self.u_model, y_steer_rad, y_gyro_radps)
         return fed
 
-    def _command_compensated(self, x, excitation, steer_deg):
+    def _command_compensated(self, x, excitation, steer_deg, y_steer_rad=0.0, y_gyro_radps=0.0):
         """The law's command, then the compensations added to its rounded duty (``controller`` section).
 
         Dead zone: ``+ deadzone`` in the direction of the law's duty (none at 0), so the motor
@@ -74,7 +79,7 @@ class SteerController(object):
         Friction: ``+ friction_duty * clip(delta_dot / 0.05 rad/s, -1, 1)``, the dry friction's
         own direction and smoothing (``ev3bike.physics.effects.Coulomb``), from the estimate.
         """
-        u, pct, cut = self._law_command(x, excitation, steer_deg)
+        u, pct, cut = self._law_command(x, excitation, steer_deg, y_steer_rad, y_gyro_radps)
         if cut:
             self.u_model = 0.0
             return u, 0, True

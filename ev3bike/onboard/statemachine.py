@@ -140,7 +140,8 @@ class Ride(object):
         self.speed = SpeedMeter(hwc["drive"]["wheel_radius_m"])
         self.estimator = KalmanPredictor(gains.schedule, gains.output_matrix)
         self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear,
-                                          compensation=getattr(gains, "controller", None))
+                                          compensation=getattr(gains, "controller", None),
+                                          output_matrix=gains.output_matrix)
         self._command = self.controller.command
         self._update = self.estimator.update
         if self.controller.compensated:
@@ -321,7 +322,10 @@ class Ride(object):
         else:
             if kick.state != DOWN:
                 exc_ppm = self._exc_next() if phase == RUN and self._has_exc else 0
-                u, steer_pct, cut = self._command(x, exc_ppm * 1e-6, s)
+                # this tick's readings as the predictor takes them; a current-estimate law uses them now
+                y_steer = s * self.steer_rad_per_deg
+                y_gyro = (g - self.gyro_offset) * _RAD_PER_DEG
+                u, steer_pct, cut = self._command(x, exc_ppm * 1e-6, s, y_steer, y_gyro)
                 if cut:
                     if not self.steer_off:
                         hw.stop_motor("steer", COAST)   # cut: free, not driven at duty 0
@@ -331,8 +335,7 @@ class Ride(object):
                     latency_us = int((self._now() - self.keeper.t_start) * 1e6 + 0.5)
                     if self.steer_off:
                         self.steer_off = False
-                self._update(steer_pct * 0.01, s * self.steer_rad_per_deg,
-                             (g - self.gyro_offset) * _RAD_PER_DEG)
+                self._update(steer_pct * 0.01, y_steer, y_gyro)
             else:
                 # The kickstand holds the lean: no balancing, but in the run phase the fork is
                 # brought straight for the lift-off (.forkcentring).

@@ -101,6 +101,7 @@ class DesignParams:
     duty_change_weight: float = 0.0    # per-tick weight on (u[k] - u[k-1])^2
     quantisation_noise: bool = False   # add q^2/12 of the encoder and gyro steps to Rn
     new_design: Optional[dict] = None  # Q, R, Qn, Rn of the default design where they differ from the thesis's
+    current_design: Optional[dict] = None  # those of `ev3bike design --current-estimate`, and its duty_change_weight
 
 
 @dataclass(frozen=True)
@@ -412,10 +413,17 @@ def _design(sec, sensors):
     if new is not None:
         new_weights = _noise_and_weights(new, ts, w)
         new.done()
+    cur = sec.section("current_design", required=False)
+    current_weights = None
+    if cur is not None:
+        # missing keys are the default design's (the same objects: DesignSettings sees them as not given)
+        current_weights = _noise_and_weights(cur, ts, new_weights or w)
+        current_weights["duty_change_weight"] = cur.number("duty_change_weight", du, required=False, nonnegative=True)
+        cur.done()
     sec.done()
     return DesignParams(sample_time_s=ts, Q=w["Q"], R=w["R"], Qn=w["Qn"], Rn=w["Rn"], design_speed=design_speed,
                         speeds=speeds, latency_s=latency, duty_change_weight=du, quantisation_noise=quant,
-                        new_design=new_weights)
+                        new_design=new_weights, current_design=current_weights)
 
 
 # --------------------------------------------------------------------------

@@ -139,6 +139,7 @@ def test_drift_check_sees_a_changed_number_and_a_changed_word():
 @pytest.mark.parametrize("name,command,kind", [
     ("default.yaml", DEFAULT_COMMAND, "lqr_delay"),
     ("thesis.yaml", ["design", "lego", "--thesis", "--out", "gains/thesis.yaml"], "lqr"),
+    ("current.yaml", ["design", "lego", "--current-estimate", "--out", "gains/current.yaml"], "lqr_current"),
 ])
 def test_committed_gains_files_are_up_to_date(tmp_path, monkeypatch, capsys, name, command, kind):
     """Regenerate gains/default.yaml (the new design) and gains/thesis.yaml (the thesis's) with the command

@@ -16,13 +16,16 @@ import pytest
 
 from ev3bike.design.delay import delayed_zoh
 from ev3bike.design.margins import frequency_response, loop_state_space, margins
-from ev3bike.design.schedule import design_schedule, observer_loop
+from ev3bike.design.schedule import DesignSettings, design_schedule, observer_loop
 from ev3bike.physics import load_params, state_space
 
 
-@pytest.fixture(scope="module", params=["thesis", "new"])
+@pytest.fixture(scope="module", params=["thesis", "new", "current"])
 def designs(request):
-    return design_schedule(load_params("lego"), [0.3, 0.531, 0.65], thesis=request.param == "thesis").designs
+    p = load_params("lego")
+    if request.param == "current":      # lqr_current: this tick's readings in the duty (u_c depends on x)
+        return design_schedule(p, [0.3, 0.531, 0.65], settings=DesignSettings.from_params(p, current=True)).designs
+    return design_schedule(p, [0.3, 0.531, 0.65], thesis=request.param == "thesis").designs
 
 
 def test_frequency_response_is_python_control_s(designs):
@@ -43,6 +46,12 @@ def test_margins_match_python_control_stability_margins(designs):
         frd = control.frd(frequency_response(ss, om, d.sample_time_s), om, dt=d.sample_time_s)
         gm, pm, _, wpc, wgc, _ = control.stability_margins(frd, returnall=True)
         gm = np.atleast_1d(gm)
+        # the frd's grid starts above w = 0, where Lz is real too: a slow real mode crossing z = 1 (the
+        # current-estimate law's high end at 0.3 m/s) is then a crossing the oracle cannot see; the
+        # eigenvalue test below checks that end
+        dc = frequency_response(ss, [0.0], d.sample_time_s)[0]
+        if dc.real < 0:
+            gm = np.append(gm, 1.0 / abs(dc))
         ours = [g for g in (m.gain_low, m.gain_high) if g is not None]
         for g in ours:                                   # our two ends are among its crossings
             assert np.min(np.abs(gm - g) / g) < 1e-4
@@ -108,7 +117,7 @@ def test_delay_margin_is_where_an_extra_plant_latency_destabilises():
 def test_report_eigenvalues_are_the_observer_loop_s(designs):
     d = designs[0]
     m = margins(d)
-    loop = observer_loop((d.Ad, d.Bd, d.Bd_prev), (d.K, d.K_u, d.Ad, d.Bd, d.Bd_prev, d.L), d.C)
+    loop = observer_loop((d.Ad, d.Bd, d.Bd_prev), (d.K, d.K_u, d.Ad, d.Bd, d.Bd_prev, d.L), d.C, d.M)
     assert np.allclose(np.sort(np.abs(m.closed_loop_eig)), np.sort(np.abs(np.linalg.eigvals(loop))))
     assert m.max_abs_eig < 1
 

@@ -83,6 +83,20 @@ def test_replayed_delay_law_gives_the_logged_command_and_state(ride_dir):
     assert np.all(np.max(np.abs(x_next - logged), axis=0) < 1e-3 * np.std(logged, axis=0) + 1e-5)
 
 
+def test_replayed_current_law_gives_the_logged_command_from_the_ticks_readings(ride_dir):
+    """A ride on gains/current.yaml (controller.kind lqr_current): the replayed command takes the tick's
+    readings, as the brick's does (u = -K (x + M (y - C x)) - K_u u_prev); without them it misses the log."""
+    log = read_log(ridegen.runtime_ride(ride_dir, (), seed=12, duration_s=15.0, gains="current"))
+    assert brick_gains(log).controller["kind"] == "lqr_current"
+    s = _free_ticks(log)
+    yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_offset_rps(log)]).tolist()
+    exc = (log["exc_ppm"][s] * 1e-6).tolist()
+    pairs = _replay(log, s)
+    u = np.array([ctl.command(est.x, e, 0, y[0], y[1])[0] for (ctl, est), e, y in zip(pairs, exc, yb)])
+    assert np.max(np.abs(u - log.u_cmd[s])) < 1e-4
+    assert np.max(np.abs(_commands(log, s, _replay(log, s)) - log.u_cmd[s])) > 1e-3
+
+
 def test_one_step_is_the_open_loop_one(nominal_ride):
     # within one step the duty is the logged one: both predictors are the same there
     log = read_log(nominal_ride)

@@ -18,7 +18,7 @@ from ev3bike.errors import ConfigError
 from ev3bike.onboard.controller import SteerController
 from ev3bike.onboard.estimator import KalmanPredictor
 from ev3bike.onboard.gains import load_gains, parse_gains
-from ev3bike.onboard.laws import LAWS, kind_of, law, law_of, lqr, lqr_delay
+from ev3bike.onboard.laws import LAWS, kind_of, law, law_of, lqr, lqr_current, lqr_delay
 from ev3bike.onboard.main import main
 from ev3bike.physics import load_params
 
@@ -116,6 +116,46 @@ def test_brick_law_and_predictor_follow_the_design_equations(delay_doc):
     assert np.max(np.abs(est.x)) > 1e-4
 
 
+def test_the_current_law_commands_from_this_ticks_readings_as_the_design_says(current_doc):
+    """lqr_current: u = -K (x + M (y - C x)) - K_u u_prev with this tick's y, K, K_u, M interpolated in speed
+    (the design's equations in numpy, ev3bike.design.schedule: M = P C' (C P C' + Rn)^-1); the predictor is
+    lqr_delay's, fed the same readings after the command."""
+    g = parse_gains(current_doc, "t.yaml")
+    assert g.schedule.kind == "lqr_current" and law_of(g.schedule) is lqr_current
+    v = 0.56
+    ctl = SteerController(g.schedule, 200, 1.0, speed_mps=v, output_matrix=g.output_matrix)
+    est = KalmanPredictor(g.schedule, g.output_matrix, speed_mps=v)
+    assert ctl.command.__func__ is lqr_current.command and est.update.__func__ is lqr_delay.update
+    w = (v - 0.531) / (0.6 - 0.531)
+    a, b = g.schedule
+
+    def at(name):
+        return (1 - w) * np.array(getattr(a, name), dtype=float) + w * np.array(getattr(b, name), dtype=float)
+
+    K, Ku, M, C = at("K"), float(at("K_u")), at("M"), np.array(g.output_matrix)
+    rng = np.random.default_rng(7)
+    prev = 0.0
+    for k in range(200):
+        y = np.array([rng.normal(0, 0.01), rng.normal(0, 0.1)])
+        x = np.array(est.x)
+        u, pct, cut = ctl.command(est.x, 0.0, 10, float(y[0]), float(y[1]))
+        u_np = float(np.clip(-K @ (x + M @ (y - C @ x)) - Ku * prev, -1, 1))
+        assert u == pytest.approx(u_np, rel=1e-11, abs=1e-14) and not cut
+        prev = pct * 0.01
+        est.update(prev, float(y[0]), float(y[1]))
+    assert np.max(np.abs(est.x)) > 1e-4
+    # without the readings (a caller that gives none) the command is not lqr_delay's: the correction is there
+    ctl2 = SteerController(g.schedule, 200, 1.0, speed_mps=v, output_matrix=g.output_matrix)
+    x = [0.01, 0.02, 0.0, 0.0]
+    assert ctl2.command(x, 0.0, 0)[0] != pytest.approx(float(np.clip(-K @ np.array(x), -1, 1)))
+
+
+def test_the_current_law_needs_the_output_matrix(current_doc):
+    g = parse_gains(current_doc, "t.yaml")
+    with pytest.raises(ValueError, match="output_matrix"):
+        SteerController(g.schedule, 200, 1.0, speed_mps=0.531)
+
+
 def test_thesis_law_keeps_its_own_tick(gains_doc):
     """A thesis gains file runs its law's own command and update (no previous-duty arithmetic)."""
     g = parse_gains(gains_doc, "t.yaml")
@@ -144,12 +184,20 @@ def test_the_delay_law_takes_the_path_for_its_number_of_past_duties(delay_doc):
 PROTOCOL = ("KEYS", "past_duties", "controller_loop", "command_at", "command", "predictor_at", "update")
 
 
+@pytest.fixture(scope="module")
+def current_doc():
+    """``ev3bike design --current-estimate``'s law (lqr_current) at 0.531 and 0.6 m/s."""
+    p = load_params("lego")
+    s = design_schedule(p, [0.531, 0.6], settings=DesignSettings.from_params(p, current=True))
+    return yaml.safe_load(render_gains(s, date="2000-01-01T00:00:00Z"))
+
+
 @pytest.fixture
-def law_documents(gains_doc, delay_doc):
+def law_documents(gains_doc, delay_doc, current_doc):
     """A gains document of each registered law, by the ``controller.kind`` it names (the thesis's file
     names none: the thesis's law)."""
     docs = {}
-    for doc in (gains_doc, delay_doc):
+    for doc in (gains_doc, delay_doc, current_doc):
         docs[(doc.get("controller") or {"kind": "lqr"})["kind"]] = doc
     return docs
 
@@ -202,7 +250,8 @@ def test_every_law_rounds_its_duty_as_duty_pct_does(kind, compensation, law_docu
     alone, so each edge value is rounded as it is: both agree with decimal half-away rounding."""
     from ev3bike.onboard.controller import compensates, duty_pct
     g = parse_gains(law_documents[kind], "t.yaml")
-    ctl = SteerController(g.schedule, 200, 1.0, speed_mps=g.schedule[0].speed_mps, compensation=compensation)
+    ctl = SteerController(g.schedule, 200, 1.0, speed_mps=g.schedule[0].speed_mps, compensation=compensation,
+                          output_matrix=g.output_matrix)
     assert ctl.compensated == compensates(compensation) == (compensation is not None)
     for e in EDGES:
         ctl.reset()

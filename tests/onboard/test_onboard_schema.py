@@ -280,7 +280,7 @@ def test_matrix_rows_give_the_limit_the_checks_use():
     """A matrix's numbers are checked against MATRIX_LIMIT; its row's range says the same (docs show it)."""
     shaped = [r for r in schema.TABLE if r[S.TYPE] in ("row4", "column4", "history", "history_columns")
               or re.match(r"^\d+x\d+$", r[S.TYPE]) and r[S.NEED] != "info"]
-    assert len(shaped) == 7          # output_matrix, K, Ad, Bd, L, K_u, Bd_prev
+    assert len(shaped) == 8          # output_matrix, K, Ad, Bd, L, K_u, Bd_prev, M
     for row in shaped:
         assert (row[S.LOW], row[S.HIGH]) == (-schema.MATRIX_LIMIT, schema.MATRIX_LIMIT), row[S.PATH]
     d = yaml.safe_load(open(os.path.join(REPO, "gains", "thesis.yaml")))

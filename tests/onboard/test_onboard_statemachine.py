@@ -324,9 +324,9 @@ def test_a_second_lift_off_starts_the_delayed_law_from_the_duty_held_on_the_stan
     seen = []          # (time, u_prev the law starts the tick from, duty it writes)
     original = lqr_delay.command       # the law's tick with one past duty, bound to the controller
 
-    def watched(self, x, excitation, steer_deg):
+    def watched(self, x, excitation, steer_deg, y_steer_rad=0.0, y_gyro_radps=0.0):
         before = self.u_prev
-        u, pct, cut = original(self, x, excitation, steer_deg)
+        u, pct, cut = original(self, x, excitation, steer_deg, y_steer_rad, y_gyro_radps)
         seen.append((hw.t, before, pct))
         return u, pct, cut
 

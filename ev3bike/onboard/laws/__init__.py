@@ -13,7 +13,8 @@
   the loader's stability check (:mod:`ev3bike.onboard.stability`);
 - optionally ``check_entry(entry, previous, key, source)``: the loader's checks across the
   law's keys (raise :class:`ev3bike.errors.ConfigError` naming ``key``'s part);
-- ``command_at(ctl, schedule, speed_mps)`` and ``command(ctl, x, excitation, steer_deg)``:
+- ``command_at(ctl, schedule, speed_mps)`` and ``command(ctl, x, excitation, steer_deg, y_steer_rad=0.0,
+  y_gyro_radps=0.0)`` (the tick gives this tick's readings as the predictor takes them; a law may ignore them):
   the command's constants at a speed and the command itself, which
   :class:`ev3bike.onboard.controller.SteerController` takes as its own methods
   (``ctl`` is the controller; the command returns ``(u, steer_pct, cut)``, keeps its past
@@ -40,6 +41,7 @@ import sys
 LAWS = {
     "lqr": "ev3bike.onboard.laws.lqr",
     "lqr_delay": "ev3bike.onboard.laws.lqr_delay",
+    "lqr_current": "ev3bike.onboard.laws.lqr_current",
 }
 
 DEFAULT_KIND = "lqr"   # a gains file without a controller section is the thesis's

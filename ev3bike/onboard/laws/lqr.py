@@ -45,8 +45,9 @@ def command_at(ctl, schedule, speed_mps):
     ctl.neg_k = (-k[0], -k[1], -k[2], -k[3])
 
 
-def command(ctl, x, excitation, steer_deg):
-    """``(u, steer_pct, cut)`` for the estimate ``x``, the excitation and the raw steer reading.
+def command(ctl, x, excitation, steer_deg, y_steer_rad=0.0, y_gyro_radps=0.0):
+    """``(u, steer_pct, cut)`` for the estimate ``x``, the excitation and the raw steer reading
+    (this tick's readings in SI, ``y_*``, are not used by this law).
 
     ``u`` is the duty fraction before rounding (excitation included, clipped);
     ``steer_pct`` the int duty to write (0 while cut).

@@ -88,7 +88,7 @@ def command_history_at(ctl, schedule, speed_mps):
     ctl.neg_k = (-k[0], -k[1], -k[2], -k[3])
 
 
-def command(ctl, x, excitation, steer_deg):
+def command(ctl, x, excitation, steer_deg, y_steer_rad=0.0, y_gyro_radps=0.0):
     """:func:`ev3bike.onboard.laws.lqr.command` with the previous applied duty ``ctl.u_prev`` in the law."""
     k0, k1, k2, k3 = ctl.neg_k
     u = k0 * x[0] + k1 * x[1] + k2 * x[2] + k3 * x[3] + ctl.neg_ku * ctl.u_prev + excitation
@@ -105,7 +105,7 @@ def command(ctl, x, excitation, steer_deg):
     return u, pct, False
 
 
-def command_history(ctl, x, excitation, steer_deg):
+def command_history(ctl, x, excitation, steer_deg, y_steer_rad=0.0, y_gyro_radps=0.0):
     """:func:`command` with the last h applied duties ``ctl.past`` (``u[k-1]`` first) in the law."""
     k0, k1, k2, k3 = ctl.neg_k
     past = ctl.past

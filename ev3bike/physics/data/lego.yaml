@@ -93,3 +93,8 @@ design:                     # thesis 3.1, Appendix A
   new_design:               # weights of the default design where they differ from the thesis's
     Q: [10, 50, 10, 1]      # a steer weight 10x the thesis's: the fork kept nearer straight
     torque_noise_power: [2.0e-8, 2.0e-8]   # a fifth of the thesis's: a smoother estimator
+  current_design:           # `ev3bike design --current-estimate` (lqr_current, docs/design.md "Session 6"): tuned for it
+    Q: [1967.15, 76.4574, 0.330198, 1.00175]
+    duty_change_weight: 1.15306
+    torque_noise_power: [1.88755e-7, 9.97889e-9]
+    Rn: [1.0e-7, 4.9425e-5]   # the encoder's as the thesis's; the gyro's 0.99x the default's (quantisation added on top)
