@@ -9,7 +9,8 @@ simulator's :class:`ev3bike.physics.plant.Plant` with the model's effects, all r
 in one batch), closed loop with the log's own controller and estimator (the gains file of
 its ``# gains:`` header, its schedule interpolated at the model's speed: the speed the brick
 would measure on a bike that is the model), the log's own
-excitation (``exc_ppm``), the bike file's sensor quantisation and gyro noise, and a torque
+excitation (``exc_ppm``), the bike file's sensor quantisation, the gyro noise the log's calibration
+shows (:func:`gyro_noise`: its level and how long it holds), and a torque
 noise scaled so that the replays' one-step prediction errors match the log's (the noise
 level is a property of the ride, not of the model). Each replay is a
 :class:`ev3bike.logs.RideLog` with a calibration phase, so every statistic of the lab
@@ -77,6 +78,59 @@ def _excitation(log, n):
     return np.resize(exc, n)
 
 
+#: the fewest calibration readings the gyro's noise is estimated from (the runtime calibrates 3 s: 300)
+MIN_CALIBRATION_TICKS = 50
+
+
+def quantised_variance(mean, sd, step):
+    """The variance of ``step * round(x / step)`` for a normal ``x`` of ``mean`` and ``sd``: what a
+    quantised sensor reads of a steady value in noise (each bin's probability from the normal's CDF)."""
+    from scipy.stats import norm
+    k = np.arange(math.floor((mean - 8 * sd) / step) - 1, math.ceil((mean + 8 * sd) / step) + 2)
+    P = np.diff(norm.cdf(((np.r_[k, k[-1] + 1] - 0.5) * step - mean) / sd))
+    m = float(np.sum(P * k * step))
+    return float(np.sum(P * (k * step) ** 2)) - m * m
+
+
+def gyro_noise(log, params):
+    """``(sd_rps, hold_ticks)``: the gyro's noise as the log's calibration shows it (the bike still on its
+    kickstand, the motors off: the readings are the offset and the noise), else the bike file's.
+
+    The noise level is a property of the gyro on the ride, not of the bike file: a gyro twice as noisy
+    as the file's, or half, failed the nominal model's gyro autocorrelation against replays with the
+    file's noise (p = 1.5e-16, 1.7e-7) and was "unexplained". The readings are whole steps (1 deg/s)
+    about an offset of a fraction of a step, so their variance is not the noise's: ``sd`` is the one
+    whose quantised variance (:func:`quantised_variance`) about the readings' mean (the offset the brick
+    calibrates to, and the replays ride with) is the readings'. Where the readings fall in three steps
+    or more that is the noise (0.4 and 0.8 deg/s within 25 % from 300 readings); in two steps (a noise
+    well under a step) the share of one step does not tell the offset from the noise, and ``sd`` is
+    the noise that reproduces the readings about that mean (0.2 deg/s about 0.31 reads as ~0.3).
+    A noise held over several ticks (a filter in the sensor, the thesis's 30-ms noise block) makes neighbouring readings equal:
+    a lag-1 autocorrelation ``r`` beyond white noise's three standard errors (``3 / sqrt(n)``) is a hold
+    of ``1 / (1 - r)`` ticks (a noise redrawn with probability ``1 - r`` each tick has that ``r``), else 1."""
+    s = params.sensors
+    default = (math.sqrt(s.gyro_variance), 1.0)
+    cal = log.calibrate_mask() if "gyro_dps" in log.columns else np.zeros(0, dtype=bool)
+    n = int(np.count_nonzero(cal))
+    if n < MIN_CALIBRATION_TICKS:
+        return default
+    g = np.asarray(log["gyro_dps"][cal], dtype=float)
+    mean, var = float(np.mean(g)), float(np.var(g))
+    step = float(s.gyro_resolution_dps)
+    lo, hi = 1e-3 * step, 10.0 * step
+    if var <= quantised_variance(mean, lo, step):
+        sd = lo
+    elif var >= quantised_variance(mean, hi, step):
+        sd = hi
+    else:
+        from scipy.optimize import brentq
+        sd = brentq(lambda x: quantised_variance(mean, x, step) - var, lo, hi, xtol=1e-4 * step)
+    e = g - mean
+    r = float(np.dot(e[:-1], e[1:]) / np.dot(e, e)) if np.dot(e, e) > 0 else 0.0
+    hold = 1.0 / (1.0 - min(r, 0.9)) if r > 3.0 / math.sqrt(n) else 1.0
+    return math.radians(sd), hold
+
+
 def _innovation_var(log, model):
     """Per channel: the variance of the model's one-step prediction errors over the free ticks."""
     from ev3bike.lab.predict import predict
@@ -138,7 +192,7 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     battery = float(np.median(log.battery_v[log.free_mask()])) if np.any(log.free_mask()) else None
     s_enc = p.sensors.encoder_resolution_deg
     s_gyro = p.sensors.gyro_resolution_dps
-    gyro_sd = math.sqrt(p.sensors.gyro_variance)
+    gyro_sd, gyro_hold = gyro_noise(log, p)
     Qn = np.array(p.design.Qn, dtype=float) * float(torque_scale)
     torque_sd = np.sqrt(np.clip(np.diag(Qn), 0.0, None))
     offset_dps = float(np.degrees(gyro_offset_rps(log)))
@@ -147,11 +201,15 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     cols = {k: np.zeros((n, total)) for k in ("steer_deg", "gyro_dps", "steer_pct", "u_ppm", "exc_ppm")}
     alive = np.ones(n, dtype=bool)
     offset_est = np.zeros(n)
+    noise = np.zeros(n)
     for k in range(total):
         t = k * dt
         angle, gyro = plant.measure(s, t, speed, battery)
         steer_deg = np.round(np.degrees(angle) / s_enc) * s_enc
-        gyro_dps = np.round((np.degrees(gyro + gyro_sd * rng.standard_normal(n)) + offset_dps) / s_gyro) * s_gyro
+        draw = gyro_sd * rng.standard_normal(n)
+        # a held noise keeps its value with probability 1 - 1/hold a tick (lag-1 correlation 1 - 1/hold)
+        noise = draw if gyro_hold <= 1.0 else np.where(rng.random(n) < 1.0 / gyro_hold, draw, noise)
+        gyro_dps = np.round((np.degrees(gyro + noise) + offset_dps) / s_gyro) * s_gyro
         cols["steer_deg"][:, k] = steer_deg
         cols["gyro_dps"][:, k] = gyro_dps
         if k < CALIBRATE_TICKS:
@@ -202,7 +260,8 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
 
 def replays(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0):
     """:func:`simulate` with the torque noise scaled to the log's (the gyro channel's one-step errors,
-    less the part the sensors' own noise explains; one correction after a pilot run)."""
+    less the part the gyro's own noise and quantisation explain, :func:`gyro_noise`; one correction
+    after a pilot run)."""
     cache = log.derived("replays", dict)
     key = (model.name, repr(model.effects), params_key(model.params), n, seconds, seed)
     if key in cache:
@@ -212,7 +271,9 @@ def replays(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0):
     if target is not None:
         # a short pilot: the torque noise scales the process part of the one-step error variance linearly
         pilot = simulate(log, model, 2, PILOT_S, seed + 1, scale)
-        floor = plant_for(model, log.dt_s).R[1, 1]
+        # the part of the one-step errors the gyro's own noise and quantisation give (as the log shows them)
+        step_rps = math.radians(model.params.sensors.gyro_resolution_dps)
+        floor = gyro_noise(log, model.params)[0] ** 2 + step_rps ** 2 / 12.0
         got = [v[1] for v in (_innovation_var(r, model) for r in pilot) if v is not None]
         if got and np.mean(got) > floor and target[1] > floor:
             scale = float(np.clip((target[1] - floor) / (np.mean(got) - floor), 0.05, 50.0))

@@ -193,7 +193,7 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
             hw.steer_deg = steer_deg
             return hw
     status = main(argv, hardware_factory=factory, stdin=io.StringIO(), out=out, err=err)
-    logs = sorted(glob.glob(os.path.join(log_dir, "*.csv")))
+    logs = sorted(glob.glob(os.path.join(glob.escape(log_dir), "*.csv")))      # a tag may hold [ ] (a --world list)
     if not logs:
         raise RuntimeError("ride wrote no log (status %s): %s %s" % (status, out.getvalue(), err.getvalue()))
     return logs[-1]
