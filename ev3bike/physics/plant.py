@@ -58,7 +58,7 @@ SHARED_ROWS_KEPT = 8192
 #: parameter fits and a design sweep build a plant per bike, each adding a map, so without a bound
 #: the maps of every bike met in a process would stay (a plant keeps its own bike's maps either way)
 SHARED_BIKES_KEPT = 4
-#: the bike's matrices (bytes) -> {(speed, h): M(V) as a list of 28 floats}
+#: the bike's matrices (bytes) -> {(speed, h): M(V) as 28 floats, row by row (a tuple)}
 shared_rows = {}
 #: whether the maps of a block of speeds, computed a coefficient at a time (np.dot of the block's
 #: powers, column-major, with one column of the coefficients), give np.dot's numbers for each speed:
@@ -131,6 +131,8 @@ def _powers(v):
 #: packs one speed's powers into the array ``np.dot`` reads: one C call, where assigning the
 #: sequence to a slice of the array converted each float through numpy's generic path
 _PACK_POWERS = struct.Struct("%dd" % (MAP_DEGREE + 1)).pack_into
+#: a map's 28 floats from its array's bytes, as a tuple (a few times faster than ndarray.tolist)
+_MAP = struct.Struct("28d")
 
 
 class Plant(object):
@@ -389,10 +391,10 @@ class Plant(object):
         out = np.empty((28, len(block)))
         for j, column in enumerate(self._coefficient_columns(h)):
             np.dot(powers, column, out[j])
-        maps = out.T.tolist()
+        maps = list(_MAP.iter_unpack(memoryview(out.T.copy()).cast("B")))
         if block_maps_agree is None:
             probe = sorted(set(range(min(4, len(block)))) | set(range(max(0, len(block) - 4), len(block))))
-            block_maps_agree = all(maps[i] == self._scalar_map(block[i], h).tolist() for i in probe)
+            block_maps_agree = all(maps[i] == _MAP.unpack(self._scalar_map(block[i], h).tobytes()) for i in probe)
             if not block_maps_agree:
                 return
         for v, m in zip(new, maps):
@@ -464,7 +466,7 @@ class Plant(object):
             if m is None:
                 if len(rows) > SHARED_ROWS_KEPT:
                     rows.clear()
-                m = rows[key] = self._scalar_map(float(v), h, self._map_out).tolist()   # M(V), row by row
+                m = rows[key] = _MAP.unpack_from(self._scalar_map(float(v), h, self._map_out))   # M(V), row by row
             x0, x1, x2, x3 = (
                 m[0] * x0 + m[1] * x1 + m[2] * x2 + m[3] * x3 + m[4] * drive + m[5] * t0 + m[6] * t1,
                 m[7] * x0 + m[8] * x1 + m[9] * x2 + m[10] * x3 + m[11] * drive + m[12] * t0 + m[13] * t1,

@@ -233,7 +233,7 @@ def test_maps_computed_ahead_are_the_maps_computed_one_by_one(lego, monkeypatch)
     assert plant_module.block_maps_agree is True
     assert all(ahead.has_map(v, 0.002) for v in speeds)
     for v in speeds:
-        assert ahead._rows[(v, 0.002)] == ahead._scalar_map(v, 0.002).tolist(), v
+        assert list(ahead._rows[(v, 0.002)]) == ahead._scalar_map(v, 0.002).tolist(), v
     x = [0.01, -0.02, 0.03, 0.04]
     monkeypatch.setattr(plant_module, "shared_rows", {})
     fresh = Plant(lego)                                  # computes each map itself
