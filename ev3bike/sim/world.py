@@ -48,8 +48,10 @@ from ev3bike.sim.drive import DriveMotor
 from ev3bike.sim.kickstand import Kickstand
 from ev3bike.sim.noise import HeldNoise
 
-#: substeps of a drive's speed ramp whose maps the plant computes at once (0.5 s at 2 ms)
+#: substeps of a drive's speed ramp whose maps the plant computes at once (0.5 s at 2 ms), under a
+#: drive duty held at least DUTY_HELD_S (two ticks)
 MAPS_AHEAD = 256
+DUTY_HELD_S = 0.02
 
 Readings = namedtuple("Readings", "gyro_dps steer_deg drive_deg kick_deg dist_mm battery_uv")
 Readings.__doc__ = """Every device's value in its own units (ints); ``gyro_dps`` is a tuple, one per gyro."""
@@ -158,6 +160,8 @@ class World:
         self.fallen = False
         self.against_obstacle = False
         self._fallen_x = None
+        # the drive duty of the last advance and the substep it was set at (maps are prefetched under a held one)
+        self._drive_pct_before, self._drive_pct_since = None, 0
 
     @staticmethod
     def _kick_spring(p, W, cfg):
@@ -263,10 +267,15 @@ class World:
         if not kick_each:
             kickstand.step(kick_pct, dt, target - self._n)
         kick_torque = kick_each or kickstand.support > 0.0
-        if (step_floats is not None and not self.fallen and not self.against_obstacle
+        if drive_pct != self._drive_pct_before:
+            self._drive_pct_before, self._drive_pct_since = drive_pct, self._n
+        steady = (self._n - self._drive_pct_since) * dt >= DUTY_HELD_S
+        if (steady and step_floats is not None and not self.fallen and not self.against_obstacle
                 and drive.speed_mps != drive.target_mps(drive_pct)):
             # the drive's lag makes the speed a new float each substep of its ramp: the plant's maps
-            # of the next speeds in one product, where the next one is not kept yet
+            # of the next speeds in one product, where the next one is not kept yet; only under a duty
+            # held a while (one that changes every tick, the runtime's soft stop, would use 5 maps of
+            # each block: those are computed one by one as they come)
             if not plant.has_map(drive.speeds_ahead(drive_pct, dt, 1)[0], dt):
                 plant.prefetch_maps(drive.speeds_ahead(drive_pct, dt, MAPS_AHEAD), dt)
         # the loop's own state in locals, written back when it ends (or leaves by an exception) and

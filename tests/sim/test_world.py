@@ -295,3 +295,27 @@ def test_the_plain_float_world_rides_as_the_numpy_one(lego, effects):
         fell = fell or ta.fallen
     assert worst < 1e-12
     assert fell and ta.kick_support == 0.0 and ta.travelled_m > 0.1      # every path of the loop ran
+
+
+def test_the_maps_of_a_speed_ramp_are_computed_ahead_only_under_a_held_drive_duty(lego, monkeypatch):
+    """Under a held duty the world asks the plant for a ramp's maps 256 at a time; under a duty that
+    changes every tick (the runtime's soft stop) it does not (each block would serve 5 substeps), so
+    a sweep's rides keep their maps instead of overflowing the shared store."""
+    from ev3bike.physics import plant as plant_module
+    monkeypatch.setattr(plant_module, "shared_rows", {})
+    world = World(lego, WorldConfig(obstacle_m=None), seed=5)
+    asked = []
+    prefetch = world.plant.prefetch_maps
+    monkeypatch.setattr(world.plant, "prefetch_maps", lambda speeds, dt: (asked.append(len(speeds)), prefetch(speeds, dt)))
+    world.set_duties(drive_pct=90)
+    k = 0
+    while k < 300:
+        k += 1
+        world.advance_to(k * TICK)
+    assert asked and set(asked) == {256}
+    held = len(asked)
+    for duty in range(89, 39, -1):                    # a new duty every tick
+        world.set_duties(drive_pct=duty)
+        k += 1
+        world.advance_to(k * TICK)
+    assert len(asked) == held
