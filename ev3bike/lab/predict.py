@@ -119,8 +119,26 @@ def _lti_run(F, Bw, w, x0):
     return rows_times(z, V).real
 
 
+def logged_latency_s(log):
+    """The steer latency the log records (``steer_latency_us``: when each tick's duty was written, from
+    the tick's start; -1 where none was), the median over the free-riding ticks, s; 0 without the column.
+
+    A known delay of every model on that log, not an effect to find: the brick's write takes 1.3-3.5 ms
+    and the simulated bike's default is 2 ms. Without it the nominal model of a nominal ride at 2 ms was
+    "unexplained" (p 1e-50: the lab fitted the latency as a delay of 0.00218 +- 0.00006 s, but a delay that
+    small takes only 10 % off the held-out error, under the 15 % bar). The ``delay`` effect then stands
+    for a delay beyond the logged one. Kept under a tick (the brick writes within its tick)."""
+    if "steer_latency_us" not in log.columns:
+        return 0.0
+    v = np.asarray(log["steer_latency_us"], dtype=float)
+    ok = log.free_mask() & (v >= 0)
+    if not np.any(ok):
+        return 0.0
+    return float(min(max(np.median(v[ok]) * 1e-6, 0.0), 0.999 * log.dt_s))
+
+
 class Prepared(object):
-    """A log's signals as a model sees them (after its duty and gyro effects)."""
+    """A log's signals as a model sees them (after the logged latency and its duty and gyro effects)."""
 
     def __init__(self, log, model, plant):
         self.dt = log.dt_s
@@ -128,6 +146,10 @@ class Prepared(object):
         self.n = len(log)
         battery = log.battery_v
         u = log.u
+        latency = logged_latency_s(log)
+        if latency > 0:
+            from ev3bike.physics.effects import Delay
+            u = Delay(delay_s=latency).duty_sequence(u, self.dt)
         for e in of_stage(model.effects, DutyEffect):
             u = e.duty_sequence(u, self.dt, battery)
         self.mechanics = None

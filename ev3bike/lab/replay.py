@@ -27,7 +27,7 @@ import numpy as np
 
 from ev3bike.lab.closedloop import brick_gains, brick_laws, past_duties
 from ev3bike.logs import RideLog, gyro_offset_rps
-from ev3bike.lab.predict import model_speed_mps, physics_plant, plant_for
+from ev3bike.lab.predict import logged_latency_s, model_speed_mps, physics_plant, plant_for
 from ev3bike.physics.effectbase import DutyEffect, GyroEffect, SpeedEffect, of_stage
 from ev3bike.physics.params import params_key
 
@@ -202,6 +202,11 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     alive = np.ones(n, dtype=bool)
     offset_est = np.zeros(n)
     noise = np.zeros(n)
+    # the log's steer latency (predict.logged_latency_s): a tick's duty reaches the plant that late, so
+    # over the tick it acts as (1 - f) u[k] + f u[k-1], f = latency / dt (the lab's own delay form)
+    latency = logged_latency_s(log)
+    late = latency / dt
+    u_before = np.zeros(n)
     for k in range(total):
         t = k * dt
         angle, gyro = plant.measure(s, t, speed, battery)
@@ -238,7 +243,9 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
         cols["u_ppm"][:, k] = np.trunc(1e6 * u_cmd)      # as the brick logs it: before rounding, in ppm
         cols["exc_ppm"][:, k] = np.round(1e6 * e)
         if k >= CALIBRATE_TICKS:
-            s = plant.step(s, u, speed, dt, t=t, battery_v=battery, torque=torque)
+            u_plant = u if late <= 0 else (1.0 - late) * u + late * u_before
+            u_before = u
+            s = plant.step(s, u_plant, speed, dt, t=t, battery_v=battery, torque=torque)
             alive &= np.abs(s[:, 0]) < FALL_RAD
             s[~alive] = 0.0      # a replay that fell is dropped; zeros keep its arithmetic finite
     out = []
@@ -251,6 +258,7 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
             "kick_up": np.r_[np.zeros(CALIBRATE_TICKS), np.ones(n_run)].astype(int),
             "steer_cut": np.zeros(total, dtype=int),
             "speed_mmps": np.full(total, round(1000 * speed)), "battery_mv": np.full(total, round(1000 * (battery or 8.0))),
+            "steer_latency_us": np.full(total, round(1e6 * latency)),
         }
         for key, v in cols.items():
             columns[key] = v[i]

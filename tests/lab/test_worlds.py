@@ -98,3 +98,41 @@ def test_a_nominal_ride_with_three_times_the_torque_noise_raises_no_finding(ride
     ps, d = _judged(ride_dir, "torque noise power x3")
     assert min(p for _, _, p in ps) >= 1e-3, ps
     assert d.best is None and d.unexplained is None, d.summary()
+
+
+# A brick writes its steer duty 1.3-3.5 ms into the tick and logs when (steer_latency_us); the lab
+# takes it as a known delay of every model (predict.logged_latency_s), in its predictions and replays.
+# Before, a nominal ride at 1 ms was "unexplained" at p = 2.2e-38 (gyro input correlation), at 2 ms
+# at p = 1.2e-50, the latency fitted as a delay too small to clear the 15 % bar.
+LATENCY_1MS = ("substep_s=0.001", "steer_latency_s=0.001")     # the world steps whole substeps
+
+
+@pytest.mark.slow
+def test_a_nominal_ride_at_a_bricks_latency_raises_no_finding(ride_dir):
+    ps, d = worlds.judge(worlds.ride(ride_dir, LATENCY_1MS, None, 11, 40.0, 0.1))
+    assert min(p for _, _, p in ps) >= 1e-3, ps
+    assert d.best is None and d.unexplained is None, d.summary()
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason=(
+    "the known latency enters as the lab's tick-level delay, (1 - f) u[k] + f u[k-1], the duty's average "
+    "over the tick, not the exact zero-order hold of a switch inside it; at 2 ms (f = 0.2) the steer "
+    "autocorrelation still fails, p = 4.2e-5 (before: 1.2e-50)"))
+def test_a_nominal_ride_at_the_simulated_bikes_default_latency_raises_no_finding(ride_dir):
+    ps, d = worlds.judge(worlds.ride(ride_dir, ("steer_latency_s=0.002",), None, 11, 40.0, 0.1))
+    assert min(p for _, _, p in ps) >= 1e-3, ps
+    assert d.best is None and d.unexplained is None, d.summary()
+
+
+@pytest.mark.slow
+def test_a_delay_beyond_the_logged_latency_is_found(ride_dir):
+    from ev3bike.testing import rides as ridegen
+    from ev3bike.lab.diagnose import diagnose
+    from ev3bike.logs import read_log
+    from ev3bike.physics.model import nominal_model
+    log = read_log(ridegen.runtime_ride(ride_dir, ("delay:delay_s=0.02",), seed=3, duration_s=40.0, amplitude=0.1,
+                                        world=LATENCY_1MS))
+    d = diagnose(log, nominal_model())
+    assert d.best is not None and d.best.name == "delay", d.summary()
+    assert d.best.value == pytest.approx(0.02, rel=0.25), d.summary()
