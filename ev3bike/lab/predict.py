@@ -251,7 +251,9 @@ def estimate_states(prep, plant, needed=None):
 
 #: The play filter runs over windows of ``PLAY_CHUNK_TICKS`` reported ticks, each started
 #: ``PLAY_LEAD_TICKS`` earlier (where the segment allows) and all stepped at once: 3 s after its
-#: start a run has forgotten where it started (tests/lab/test_playfilter.py).
+#: start a run near the bike's play has forgotten where it started (tests/lab/test_playfilter.py;
+#: at 0.06 rad windows of 250 or 500 ticks move 2-step steer predictions by 0.001 rad at most), one
+#: in a much wider gap has not (0.3 rad: up to 0.25 rad, 6 s of lead-in as well; docs/lab.md).
 PLAY_CHUNK_TICKS = 500
 PLAY_LEAD_TICKS = 300
 #: Capped plant starts (``predict(plant_starts=...)``) come in blocks of this length (s).
