@@ -4,18 +4,13 @@ A duty +3 -> 0 -> -3 reverses the motor and takes up the gears' play the other w
 as +3 -> -3 does; the strict count of adjacent ticks of opposite sign (the figure before
 session 6) saw none there, so a law that parks the duty at 0 between reversals looked smooth.
 """
-import importlib.util
-import os
 
 import numpy as np
 import pytest
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-# by path, not on sys.path: benchmarks/control.py there would hide python-control from the other tests
-_spec = importlib.util.spec_from_file_location("ev3bike_benchmark_control",
-                                               os.path.join(REPO, "benchmarks", "control.py"))
-control = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(control)
+from benchmark_modules import load
+
+control = load("control")
 
 
 def _by_hand(duty):

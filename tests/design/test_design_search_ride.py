@@ -4,7 +4,6 @@ The rides themselves take minutes (docs/design.md, "Searching the weights", name
 these check, in seconds, that a string of weights reaches ``ev3bike design`` as the search's own
 settings (``settings_of``), and that a malformed one is refused with one line naming its field.
 """
-import importlib.util
 import os
 
 import numpy as np
@@ -15,12 +14,9 @@ from ev3bike.design.schedule import DesignSettings  # noqa: E402
 from ev3bike.errors import UserError  # noqa: E402
 from ev3bike.physics import load_params  # noqa: E402
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-# by path, not on sys.path: benchmarks/control.py there would hide python-control from the other tests
-_spec = importlib.util.spec_from_file_location("ev3bike_benchmark_design_search",
-                                               os.path.join(REPO, "benchmarks", "design_search.py"))
-design_search = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(design_search)
+from benchmark_modules import load
+
+design_search = load("design_search")
 
 ROW2 = "53.8,161.7,0.003,0.995;0.657;7.0e-8,4.6e-9;1"
 

@@ -4,9 +4,7 @@ The tuning itself takes minutes per speed (docs/design.md names the command and 
 check in seconds that the numbers it minimises are ``ev3bike.design.envelope``'s, computed on plants it
 samples once, and that bad input is refused in one line before anything is written.
 """
-import importlib.util
 import math
-import os
 
 import numpy as np
 import pytest
@@ -15,12 +13,9 @@ from ev3bike.design import envelope
 from ev3bike.design.schedule import DesignSettings, design_at
 from ev3bike.physics import load_params, state_space
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-# by path: benchmarks/ on sys.path would hide python-control behind benchmarks/control.py
-_spec = importlib.util.spec_from_file_location("ev3bike_benchmark_design_tune",
-                                               os.path.join(REPO, "benchmarks", "design_tune.py"))
-design_tune = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(design_tune)
+from benchmark_modules import load
+
+design_tune = load("design_tune")
 V = 0.531
 
 

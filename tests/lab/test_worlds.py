@@ -5,9 +5,7 @@ what is a property of the ride (its sensors' noise, its disturbances) from the l
 generator or the bike file. The rides are ``benchmarks/lab_worlds.py``'s variants (its output, with
 every variant, is in docs/lab.md, "Rides from another simulator").
 """
-import importlib.util
 import math
-import os
 
 import numpy as np
 import pytest
@@ -16,12 +14,9 @@ from ev3bike.lab.replay import gyro_noise, quantised_variance
 from ev3bike.logs import RideLog
 from ev3bike.physics.params import load_params
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-# by path, not on sys.path (benchmarks/ holds a control.py that would hide python-control)
-_spec = importlib.util.spec_from_file_location("ev3bike_benchmark_lab_worlds",
-                                               os.path.join(REPO, "benchmarks", "lab_worlds.py"))
-worlds = importlib.util.module_from_spec(_spec)
-_spec.loader.exec_module(worlds)
+from benchmark_modules import load
+
+worlds = load("lab_worlds")
 
 
 def _calibration_log(readings_dps):
