@@ -94,7 +94,9 @@ def quantised_variance(mean, sd, step):
 
 def gyro_noise(log, params):
     """``(sd_rps, hold_ticks)``: the gyro's noise as the log's calibration shows it (the bike still on its
-    kickstand, the motors off: the readings are the offset and the noise), else the bike file's.
+    kickstand, the steer and drive motors off, the stand's motor holding it down at a constant duty: the
+    readings are the offset and the noise), else the bike file's. It assumes the calibration's noise is the
+    ride's: on a brick, a running drive motor may shake the gyro more than the stand's does.
 
     The noise level is a property of the gyro on the ride, not of the bike file: a gyro twice as noisy
     as the file's, or half, failed the nominal model's gyro autocorrelation against replays with the

@@ -47,9 +47,9 @@ def test_margins_match_python_control_stability_margins(designs):
         gm, pm, _, wpc, wgc, _ = control.stability_margins(frd, returnall=True)
         gm = np.atleast_1d(gm)
         # the frd's grid starts above w = 0, where Lz is real too: a slow real mode crossing z = 1 (the
-        # current-estimate law's high end at 0.3 m/s) is then a crossing the oracle cannot see; the
-        # eigenvalue test below checks that end
-        dc = frequency_response(ss, [0.0], d.sample_time_s)[0]
+        # current-estimate law's high end at 0.3 m/s) is then a crossing the grid cannot see; its gain
+        # comes from python-control's own value of the loop at z = 1 (w = 0), not from ours
+        dc = complex(control.evalfr(control.ss(*ss, d.sample_time_s), 1.0))
         if dc.real < 0:
             gm = np.append(gm, 1.0 / abs(dc))
         ours = [g for g in (m.gain_low, m.gain_high) if g is not None]

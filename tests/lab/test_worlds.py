@@ -20,7 +20,7 @@ worlds = load("lab_worlds")
 
 
 def _calibration_log(readings_dps):
-    """A log of a calibration only: the gyro's readings on the kickstand, the motors off."""
+    """A log of a calibration only: the gyro's readings on the kickstand (steer and drive motors off)."""
     n = len(readings_dps)
     columns = {"tick": np.arange(n), "t_us": np.arange(n) * 10000, "phase": np.array(["calibrate"] * n),
                "kick_up": np.zeros(n, dtype=int), "steer_cut": np.zeros(n, dtype=int),
