@@ -29,6 +29,7 @@ from ev3bike.lab.closedloop import brick_gains, brick_laws, past_duties
 from ev3bike.logs import RideLog, gyro_offset_rps
 from ev3bike.lab.predict import logged_latency_s, model_speed_mps, physics_plant, plant_for
 from ev3bike.physics.effectbase import DutyEffect, GyroEffect, SpeedEffect, of_stage
+from ev3bike.physics.effects import late_duty
 from ev3bike.physics.params import params_key
 
 REPLAYS = 6
@@ -205,7 +206,7 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     offset_est = np.zeros(n)
     noise = np.zeros(n)
     # the log's steer latency (predict.logged_latency_s): a tick's duty reaches the plant that late, so
-    # over the tick it acts as (1 - f) u[k] + f u[k-1], f = latency / dt (the lab's own delay form)
+    # over the tick it acts as effects.late_duty(u[k], u[k-1], f), f = latency / dt (the Delay effect's form)
     latency = logged_latency_s(log)
     late = latency / dt
     u_before = np.zeros(n)
@@ -245,7 +246,7 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
         cols["u_ppm"][:, k] = np.trunc(1e6 * u_cmd)      # as the brick logs it: before rounding, in ppm
         cols["exc_ppm"][:, k] = np.round(1e6 * e)
         if k >= CALIBRATE_TICKS:
-            u_plant = u if late <= 0 else (1.0 - late) * u + late * u_before
+            u_plant = u if late <= 0 else late_duty(u, u_before, late)
             u_before = u
             s = plant.step(s, u_plant, speed, dt, t=t, battery_v=battery, torque=torque)
             alive &= np.abs(s[:, 0]) < FALL_RAD

@@ -190,7 +190,14 @@ class Delay(DutyEffect):
         # along the last axis, so that a batch of duty histories (one row each) works too
         pad = np.concatenate([np.zeros(u.shape[:-1] + (m + 1,)), u], axis=-1)
         n = u.shape[-1]
-        return (1.0 - f) * pad[..., 1:n + 1] + f * pad[..., 0:n]
+        return late_duty(pad[..., 1:n + 1], pad[..., 0:n], f)
+
+
+def late_duty(u, u_before, f):
+    """The duty a tick's plant sees when the tick's duty ``u`` starts ``f`` of a tick late (0 <= f < 1),
+    ``u_before`` driving it until then, as the tick's average: ``(1 - f) u + f u_before``
+    (:meth:`Delay.duty_sequence`'s form; the lab's replays step the same form tick by tick)."""
+    return (1.0 - f) * u + f * u_before
 
 
 class Lag(DutyEffect):
