@@ -143,6 +143,9 @@ class Ride(object):
                                           compensation=getattr(gains, "controller", None),
                                           output_matrix=gains.output_matrix)
         self._command = self.controller.command
+        # only a law that uses this tick's readings in its command gets them before the write (chosen once:
+        # the others' gyro read -> steer write stretch stays as short as it was)
+        self._reads_now = getattr(self.controller.law, "READS_NOW", False)
         self._update = self.estimator.update
         if self.controller.compensated:
             # the predictor takes the law's duty, not the dead-zone / friction compensated one
@@ -322,10 +325,14 @@ class Ride(object):
         else:
             if kick.state != DOWN:
                 exc_ppm = self._exc_next() if phase == RUN and self._has_exc else 0
-                # this tick's readings as the predictor takes them; a current-estimate law uses them now
-                y_steer = s * self.steer_rad_per_deg
-                y_gyro = (g - self.gyro_offset) * _RAD_PER_DEG
-                u, steer_pct, cut = self._command(x, exc_ppm * 1e-6, s, y_steer, y_gyro)
+                reads_now = self._reads_now
+                if reads_now:
+                    # this tick's readings as the predictor takes them: a current-estimate law uses them now
+                    y_steer = s * self.steer_rad_per_deg
+                    y_gyro = (g - self.gyro_offset) * _RAD_PER_DEG
+                    u, steer_pct, cut = self._command(x, exc_ppm * 1e-6, s, y_steer, y_gyro)
+                else:
+                    u, steer_pct, cut = self._command(x, exc_ppm * 1e-6, s)
                 if cut:
                     if not self.steer_off:
                         hw.stop_motor("steer", COAST)   # cut: free, not driven at duty 0
@@ -335,7 +342,11 @@ class Ride(object):
                     latency_us = int((self._now() - self.keeper.t_start) * 1e6 + 0.5)
                     if self.steer_off:
                         self.steer_off = False
-                self._update(steer_pct * 0.01, y_steer, y_gyro)
+                if reads_now:
+                    self._update(steer_pct * 0.01, y_steer, y_gyro)
+                else:
+                    self._update(steer_pct * 0.01, s * self.steer_rad_per_deg,
+                                 (g - self.gyro_offset) * _RAD_PER_DEG)
             else:
                 # The kickstand holds the lean: no balancing, but in the run phase the fork is
                 # brought straight for the lift-off (.forkcentring).

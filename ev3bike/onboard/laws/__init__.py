@@ -14,7 +14,8 @@
 - optionally ``check_entry(entry, previous, key, source)``: the loader's checks across the
   law's keys (raise :class:`ev3bike.errors.ConfigError` naming ``key``'s part);
 - ``command_at(ctl, schedule, speed_mps)`` and ``command(ctl, x, excitation, steer_deg, y_steer_rad=0.0,
-  y_gyro_radps=0.0)`` (the tick gives this tick's readings as the predictor takes them; a law may ignore them):
+  y_gyro_radps=0.0)`` (a law with ``READS_NOW = True`` gets this tick's readings as the predictor takes
+  them; for the others the tick leaves them out and converts them only after the duty is written):
   the command's constants at a speed and the command itself, which
   :class:`ev3bike.onboard.controller.SteerController` takes as its own methods
   (``ctl`` is the controller; the command returns ``(u, steer_pct, cut)``, keeps its past

@@ -26,6 +26,8 @@ from ev3bike.onboard.laws import lqr_delay
 from ev3bike.onboard.schedule import at_speed
 
 KEYS = (("K_u", "history"), ("Bd_prev", "history_columns"), ("M", "4x2"))
+#: The command takes this tick's readings (the tick converts them before the command, not after the write).
+READS_NOW = True
 
 controller_loop = lqr_delay.controller_loop      # the state feedback K, K_u: the loader's check is the same
 predictor_at = lqr_delay.predictor_at            # the predictor is lqr_delay's
