@@ -32,8 +32,8 @@ class SteerController(object):
     """The law's command plus excitation, clipped; the motor duty and the cut.
 
     ``command(x, excitation, steer_deg, y_steer_rad, y_gyro_radps)`` is the law's own function bound to this
-    object (this tick's readings as the predictor takes them: a law that uses them now, ``lqr_current``;
-    the others ignore them)
+    object (this tick's readings as the predictor takes them, given by the tick only to a law with
+    ``READS_NOW``, ``lqr_current``; the others get the defaults and ignore them)
     (one call per tick, as a method); ``law`` is the law's module.
     """
 
