@@ -61,6 +61,7 @@ import json
 import math
 import os
 import random
+import shutil
 import sys
 import tempfile
 
@@ -256,6 +257,14 @@ def ride_rows(args):
     seeds = list(range(1, args.seeds + 1))
     chatter_seeds = list(range(1, args.chatter_seeds + 1))
     work = tempfile.mkdtemp(prefix="ev3bike-design-ride-")
+    try:
+        return _ride_rows_in(args, bench, p, W, V, brick_latency_s, seeds, chatter_seeds, work)
+    finally:
+        shutil.rmtree(work, ignore_errors=True)     # the parameters and gains copies, the rides' logs
+
+
+def _ride_rows_in(args, bench, p, W, V, brick_latency_s, seeds, chatter_seeds, work):
+    """:func:`ride_rows` with its scratch directory ``work`` made (and removed after) by the caller."""
     if args.low is None:
         designed = [design_gains(w, work) for w in args.ride]  # every string checked before any ride
     else:

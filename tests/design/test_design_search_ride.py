@@ -113,3 +113,13 @@ def test_a_mixed_schedule_of_two_laws_is_refused_in_one_line(tmp_path):
         design_search.mixed_gains("default", "thesis", 0.5, str(tmp_path))
     assert "one law" in str(err.value) and "\n" not in str(err.value)
     assert os.listdir(str(tmp_path)) == []
+
+
+def test_ride_leaves_no_scratch_directory(tmp_path, monkeypatch, capsys):
+    """``--ride`` works in a scratch directory of parameters and gains copies and ride logs; it is removed
+    also when a design is refused half-way (here the gyro scale below the quantisation, after mkdtemp)."""
+    import tempfile
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    assert design_search.main(["--ride", "10,50,10,1;0.12;2e-8,2e-8;0.3", "--jobs", "1"]) == 2
+    assert "gyro_Rn_scale" in capsys.readouterr().err
+    assert os.listdir(str(tmp_path)) == []
