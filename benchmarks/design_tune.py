@@ -56,18 +56,35 @@ BRICK_S, CHATTER_S, DELAYED_S = 0.002, 0.009, 0.042
 WINDOW = (0.45, 0.55, 0.65, 0.75)
 START = "53.8,161.7,0.003,0.995;0.657;7.0e-8,4.6e-9;1"     # design_search's gain-0.4 row
 THESIS_2MS = "10,5,10,1;0;1e-7,1e-7;1"                     # the thesis's weights, the brick's latency
-N_THETA = 13
+N_THETA = 13                                               # lqr_delay, one past duty: n_theta
+
+
+def n_theta(d0):
+    """How many numbers :func:`perturbed` moves for ``d0``: ``K`` (4), ``K_u`` (one per past duty), ``L`` (8),
+    and ``M`` (8) for the current estimate (13 for ``lqr_delay`` with one past duty)."""
+    return 4 + np.atleast_1d(d0.K_u).size + 8 + (8 if getattr(d0, "M", None) is not None else 0)
 
 
 def perturbed(d0, theta):
-    """The design ``d0`` with its law's numbers changed by the relative amounts ``theta`` (module docstring)."""
+    """The design ``d0`` with its law's numbers changed by the relative amounts ``theta`` (module docstring;
+    ``theta[4:4+h]`` scale the ``h`` gains on past duties, and for the current estimate the last 8 its ``M``)."""
     d = copy.copy(d0)
+    h = np.atleast_1d(d0.K_u).size
     d.K = d0.K * (1.0 + theta[:4]).reshape(1, 4)
-    d.K_u = np.atleast_1d(d0.K_u) * (1.0 + theta[4:5])
-    d.L = d0.L * (1.0 + theta[5:13]).reshape(4, 2)
-    Bd, Bp = d.Bd.reshape(4, 1), np.asarray(d.Bd_prev).reshape(4, 1)
-    d.closed_loop_eig = np.linalg.eigvals(np.block([[d.Ad - Bd @ d.K, Bp - Bd * d.K_u[0]],
-                                                    [-d.K, -d.K_u.reshape(1, 1)]]))
+    d.K_u = np.atleast_1d(d0.K_u) * (1.0 + theta[4:4 + h])
+    d.L = d0.L * (1.0 + theta[4 + h:12 + h]).reshape(4, 2)
+    if getattr(d0, "M", None) is not None:
+        d.M = d0.M * (1.0 + theta[12 + h:20 + h]).reshape(4, 2)
+    # the state feedback on z = [x; u[k-1..k-h]]: x+ = Ad x + Bd u + Bd_prev p, p_1+ = u, p_(i+1)+ = p_i
+    Bd, Bp = d.Bd.reshape(4, 1), np.asarray(d.Bd_prev).reshape(4, h)
+    u_row = np.hstack([-d.K, -d.K_u.reshape(1, h)])
+    F = np.zeros((4 + h, 4 + h))
+    F[:4, :4], F[:4, 4:] = d.Ad, Bp
+    F[:4] += Bd @ u_row
+    F[4] = u_row[0]
+    for i in range(1, h):
+        F[4 + i, 3 + i] = 1.0
+    d.closed_loop_eig = np.linalg.eigvals(F)
     d.estimator_eig = np.linalg.eigvals(d.Ad - d.L @ d.C)
     return d
 

@@ -1,0 +1,309 @@
+"""Can a design stand the whole box of true delays and motor gains? Centred designs, and the best this law reaches.
+
+Issue 10 asks one design to stay up with the brick's latency (0-9 ms), a hidden delay of 0.04 s (the
+duty acting 42 ms after the sensors are read), and the motor at 0.4 and 2.5 times its gain, with the
+duty reversing on <= 10 % of ticks. Every design so far was made for the brick's 2 ms, so the 0-42 ms
+range sits all on one side of its model. Here the design is **centred** instead (robust centring):
+the LQR and the predictor are designed for a total delay ``d_design`` (``n`` whole ticks of past duties
+in the augmented state plus a fraction, Astrom & Wittenmark, *Computer-Controlled Systems*, sec. 2.3,
+"longer time delays": :func:`ev3bike.design.delay.delayed_sampled_cost`) while the bike keeps its own
+latency, so that the range is ``-d_design .. 42 ms - d_design`` around the model.
+
+For each design it prints, from the linear loop of the true plant closed by the brick's law and
+predictor (:func:`ev3bike.design.envelope.loop`, the sensors read at the tick, the duty ``t`` later,
+the motor at ``g`` times the model's torque per duty):
+
+- **the box**: the largest ``|eig|`` over every true delay ``t`` in ``--delays-ms`` and every gain ``g``
+  in ``--gains`` at every speed of ``--speeds`` (< 1 everywhere: linearly stable over the whole box),
+  and the corner that decides it;
+- **the goals' loops** (one effect at a time, as the rides apply them): ``(g 1, 42 ms)``,
+  ``(g 0.4, 2 ms)``, ``(g 2.5, 2 ms)`` and ``(g 1, 0-9 ms)`` per speed;
+- the Gaussian sign-change share, duty RMS and lean RMS at 2 and 9 ms under the simulated bike's
+  noise (:func:`ev3bike.design.envelope.noise_figures`) at ``--speed``, and the lean cap (1.2 x the
+  thesis design's at 2 ms). On the rides a Gaussian share of 0.123 is 9.9 % reversals
+  (``gains/current.yaml``), so the reversal goal needs about 0.12.
+
+``--tune`` asks for the best this law can do instead: Nelder-Mead (scipy, adaptive, deterministic)
+from the centred design of ``--design-latency-ms`` on the largest ``|eig|`` over the loops of
+``--loops`` at ``--speed``, plus 5 x what the Gaussian sign share at 2 and 9 ms exceeds ``--sign-max``
+and the relative amount the lean RMS exceeds ``--lean-cap`` x the thesis design's (1.2, the goal).
+``--free riccati`` moves the Riccati weights (``Q`` diagonal, duty-change weight, lean and steer torque noise, gyro ``Rn`` scale, logarithmically) and
+``d_design`` (clipped to 0-45 ms); ``--free law`` moves the law's own numbers (relative changes of
+``K``, ``K_u``, ``L`` and, for the current estimate, ``M``: a fixed-structure search, as
+``benchmarks/design_tune.py`` does for ``lqr_delay``) from the Riccati design. A local search: an
+optimum above 1 says this start and this law found no stable point, not that none exists.
+
+    python benchmarks/design_box.py --design-latency-ms 2,9,20,30,40         # the centred current estimate
+    python benchmarks/design_box.py --law delay --design-latency-ms 2,20,40  # the default's weights, lqr_delay
+    python benchmarks/design_box.py --tune --free riccati --sign-max 0.12 --design-latency-ms 12
+    python benchmarks/design_box.py --tune --free law --loops "1@42,0.4@2,2.5@2,1@0,1@9" --sign-max 1
+
+docs/design.md ("Session 7") has what it gave.
+"""
+import argparse
+import math
+import os
+import sys
+import time
+from dataclasses import replace
+
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import numpy as np  # noqa: E402
+import scipy.optimize  # noqa: E402
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, REPO)
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+
+import design_search  # noqa: E402
+import design_tune  # noqa: E402
+from ev3bike.design import envelope  # noqa: E402
+from ev3bike.design.schedule import DesignSettings, design_at  # noqa: E402
+from ev3bike.errors import UserError  # noqa: E402
+from ev3bike.physics import load_params, state_space  # noqa: E402
+
+DELAYS_MS = (0, 2, 9, 20, 30, 40, 45)
+GAINS = (0.4, 0.6, 1.0, 2.5)
+SPEEDS = (0.3, 0.35, 0.4, 0.45, 0.5, 0.531, 0.6, 0.65)
+#: the goals' loops, one effect at a time: (gain, true delay s); 42 ms = the brick's 2 ms + the 0.04 s
+GOAL_LOOPS = ((1.0, 0.042), (0.4, 0.002), (2.5, 0.002), (1.0, 0.0), (1.0, 0.009))
+BRICK_S, CHATTER_S = 0.002, 0.009
+MAX_DESIGN_DELAY_S = 0.045
+
+
+def centred(settings, design_latency_s):
+    """``settings`` designed for the total delay ``design_latency_s`` (a tick or more: past duties in the state).
+
+    The current estimate (``lqr_current``) is allowed beyond a tick here, for the analysis: the brick's
+    ``lqr_current`` takes one past duty, so such a design cannot be written to a gains file today."""
+    if not 0.0 <= design_latency_s <= MAX_DESIGN_DELAY_S:
+        raise UserError("design latency %g ms: must be in 0-%g ms" % (1000 * design_latency_s, 1000 * MAX_DESIGN_DELAY_S))
+    return replace(settings, latency_s=float(design_latency_s))
+
+
+def box(design, delays_s, gains, plants=None):
+    """The largest ``|eig|`` of the loop at every ``(delay, gain)``: an array ``len(delays_s) x len(gains)``.
+
+    ``plants``: a dict delay -> the true plant at gain 1 (the sampled plant is linear in ``B``)."""
+    out = np.empty((len(delays_s), len(gains)))
+    for i, t in enumerate(delays_s):
+        Ad, Bd, Bp = plants[t] if plants is not None else envelope.true_plant(design, 1.0, t)
+        for j, g in enumerate(gains):
+            M, _ = envelope.loop_on(design, (Ad, g * Bd, g * Bp))
+            out[i, j] = float(np.max(np.abs(np.linalg.eigvals(M))))
+    return out
+
+
+def lean_cap_rad(p, speed_mps, W, V, factor=1.2):
+    """``factor`` x the thesis design's lean RMS at the brick's latency, rad (1.2: the issue's lean goal)."""
+    thesis = design_at(state_space(p, speed_mps), DesignSettings.from_params(p, thesis=True), speed_mps)
+    return factor * envelope.noise_figures(thesis, W, V, latency_s=BRICK_S).lean_rms_rad
+
+
+def chatter(design, W, V, plants=None):
+    """``(figures at 2 ms, at 9 ms)`` (:class:`envelope.NoiseFigures`, None when unstable)."""
+    if plants is None:
+        return tuple(envelope.noise_figures(design, W, V, latency_s=t) for t in (BRICK_S, CHATTER_S))
+    return tuple(envelope.noise_figures(design, W, V, plant=plants[t]) for t in (BRICK_S, CHATTER_S))
+
+
+def settings_for(law, p, weights=None):
+    """The weights of the ``--law``: ``current`` (``design.current_design``, gains/current.yaml's) or ``delay``
+    (the default's ``design.new_design``); or ``weights`` in ``design_search.py --ride``'s form for that law."""
+    base = DesignSettings.from_params(p, current=(law == "current"))
+    if weights is None:
+        return base
+    c = design_search.parse_weights(weights)
+    if c in ("default", "thesis"):
+        raise UserError("--weights: give the numbers (design_search.py --ride's form), not %r" % c)
+    return replace(design_search.settings_of(c, DesignSettings.from_params(p)), current_estimate=base.current_estimate)
+
+
+def report(args, p):
+    W, V = envelope.simulated_bike_noise(p)
+    delays = [t / 1000.0 for t in args.delays_ms]
+    base = settings_for(args.law, p, args.weights)
+    cap = lean_cap_rad(p, args.speed, W, V)
+    print("law %s (weights of %s), box: delays %s ms x gains %s at %s m/s; lean cap %.4f deg at %g m/s"
+          % (base.kind, args.weights or ("design.current_design" if args.law == "current" else "design.new_design"),
+             ",".join("%g" % t for t in args.delays_ms), ",".join("%g" % g for g in args.gains),
+             ",".join("%g" % v for v in args.speeds), math.degrees(cap), args.speed))
+    for dd_ms in args.design_latency_ms:
+        s = centred(base, dd_ms / 1000.0)
+        worst, rows = (0.0, None), []
+        for v in args.speeds:
+            d = design_at(state_space(p, v), s, v)
+            b = box(d, delays, args.gains)
+            i, j = np.unravel_index(int(np.argmax(b)), b.shape)
+            if b[i, j] > worst[0]:
+                worst = (float(b[i, j]), (v, args.delays_ms[i], args.gains[j]))
+            goals = [envelope.max_abs_eig(d, g, t) for g, t in GOAL_LOOPS]
+            rows.append("    %.3f m/s  box %.4f at %g ms, gain %g   goals: 42 ms %.4f  gain 0.4 %.4f  gain 2.5 %.4f"
+                        "  0 ms %.4f  9 ms %.4f" % ((v, b[i, j], args.delays_ms[i], args.gains[j]) + tuple(goals)))
+        f2, f9 = chatter(design_at(state_space(p, args.speed), s, args.speed), W, V)
+
+        def fig(f):
+            return "unstable" if f is None else "sign %.3f, duty %.1f %%, lean %.4f deg" % (
+                f.sign_change_share, 100 * f.duty_rms, math.degrees(f.lean_rms_rad))
+        print("d_design %5.1f ms: box max |eig| %.4f at %g m/s, %g ms, gain %g;  at %g m/s 2 ms: %s; 9 ms: %s"
+              % ((dd_ms, worst[0]) + worst[1] + (args.speed, fig(f2), fig(f9))))
+        print("\n".join(rows), flush=True)
+    return 0
+
+
+def riccati_settings(base, x):
+    """The settings at the point ``x`` of ``--free riccati``: log weights, then the design delay in s."""
+    q = np.exp(x[:8])
+    Rn = base.Rn.copy()
+    Rn[1, 1] *= q[7]
+    return replace(base, Q=np.diag(q[:4]), duty_change_weight=float(q[4]), Qn=np.diag(q[5:7]) / base.sample_time_s,
+                   Rn=Rn, latency_s=float(np.clip(x[8], 0.0, MAX_DESIGN_DELAY_S)))
+
+
+def riccati_start(base, design_latency_s):
+    """The point of ``--free riccati`` for ``base``'s weights designed for ``design_latency_s``."""
+    return np.r_[np.log(np.r_[np.diag(base.Q), max(base.duty_change_weight, 1e-6), np.diag(base.Qn) * base.sample_time_s,
+                              1.0]), design_latency_s]
+
+
+class LoopsCriterion:
+    """``J`` of the module docstring at one speed: the largest ``|eig|`` over ``loops`` plus the penalties."""
+
+    def __init__(self, p, speed_mps, loops, sign_max, lean_cap=1.2):
+        self.ss, self.speed, self.loops, self.sign_max = state_space(p, speed_mps), speed_mps, loops, sign_max
+        self.W, self.V = envelope.simulated_bike_noise(p)
+        self.cap = lean_cap_rad(p, speed_mps, self.W, self.V, lean_cap)
+        self.plants = None
+
+    def sample(self, design):
+        """Sample the true plants once (they depend on the bike, not on the law)."""
+        delays = set(t for _, t in self.loops) | {BRICK_S, CHATTER_S}
+        self.plants = {t: envelope.true_plant(design, 1.0, t) for t in delays}
+
+    def parts(self, d):
+        """``(|eig| per loop, figures at 2 ms, at 9 ms)``."""
+        rhos = []
+        for g, t in self.loops:
+            Ad, Bd, Bp = self.plants[t]
+            rhos.append(float(np.max(np.abs(np.linalg.eigvals(envelope.loop_on(d, (Ad, g * Bd, g * Bp))[0])))))
+        f2, f9 = chatter(d, self.W, self.V, self.plants)
+        return np.array(rhos), f2, f9
+
+    def __call__(self, d):
+        rhos, f2, f9 = self.parts(d)
+        if f2 is None or f9 is None:
+            return 10.0 + float(rhos.max())
+        over = (max(0.0, f2.sign_change_share - self.sign_max) + max(0.0, f9.sign_change_share - self.sign_max)
+                + max(0.0, f2.lean_rms_rad / self.cap - 1.0))
+        return float(rhos.max()) + 5.0 * over
+
+
+def tune(args, p):
+    base = settings_for(args.law, p, args.weights)
+    crit = LoopsCriterion(p, args.speed, args.loops, args.sign_max, args.lean_cap)
+    dd = args.design_latency_ms[0] / 1000.0
+    if args.free == "riccati":
+        def make(x):
+            return design_at(crit.ss, riccati_settings(base, x), args.speed)
+        x = riccati_start(base, dd)
+    else:
+        d0 = design_at(crit.ss, centred(base, dd), args.speed)
+
+        def make(x):
+            return design_tune.perturbed(d0, x)
+        x = np.zeros(design_tune.n_theta(d0))
+    crit.sample(make(x))
+
+    def J(x):
+        try:
+            return crit(make(x))
+        except UserError:           # no stabilising Riccati solution at these weights
+            return 20.0
+    print("tune %s, law %s from d_design %g ms at %g m/s; loops %s; sign share <= %g; J at the start %.4f"
+          % (args.free, base.kind, 1000 * dd, args.speed, " ".join("%g@%gms" % (g, 1000 * t) for g, t in args.loops),
+             args.sign_max, J(x)), flush=True)
+    t0 = time.process_time()
+    for r in range(args.rounds):
+        x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
+                                    options=dict(maxfev=args.evals, xatol=1e-6, fatol=1e-8, adaptive=True)).x
+        d = make(x)
+        rhos, f2, f9 = crit.parts(d)
+        i = int(np.argmax(rhos))
+        print("round %d: J %.4f; largest |eig| %.4f at gain %g, %g ms; %s (%.0f s CPU)" % (
+            r, J(x), rhos[i], args.loops[i][0], 1000 * args.loops[i][1],
+            "unstable at 2 or 9 ms" if f2 is None or f9 is None else
+            "sign %.3f / %.3f, duty %.1f / %.1f %%, lean %.4f deg (cap %.4f)" % (
+                f2.sign_change_share, f9.sign_change_share, 100 * f2.duty_rms, 100 * f9.duty_rms,
+                math.degrees(f2.lean_rms_rad), math.degrees(crit.cap)), time.process_time() - t0), flush=True)
+    print("per loop: " + "  ".join("%g@%gms %.4f" % (g, 1000 * t, r) for (g, t), r in zip(args.loops, rhos)))
+    if args.free == "riccati":
+        q = np.exp(x[:8])
+        print("weights: Q %s; duty_change_weight %.4g; torque_noise_power %.4g, %.4g; gyro Rn x %.4g; d_design %.2f ms"
+              % (", ".join("%.4g" % v for v in q[:4]), q[4], q[5], q[6], q[7], 1000 * float(np.clip(x[8], 0, MAX_DESIGN_DELAY_S))))
+    else:
+        print("theta: " + " ".join("%.4g" % v for v in x))
+    return 0
+
+
+def _numbers(text, what):
+    try:
+        values = [float(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError("%s: %r is not a comma-separated list of numbers" % (what, text))
+    if not values or not all(math.isfinite(v) and v >= 0 for v in values):
+        raise argparse.ArgumentTypeError("%s: %r must be one or more finite numbers >= 0" % (what, text))
+    return values
+
+
+def _loops(text):
+    out = []
+    for item in text.split(","):
+        g, _, t = item.partition("@")
+        try:
+            g, t = float(g), float(t) / 1000.0
+        except ValueError:
+            raise argparse.ArgumentTypeError("--loops: %r is not GAIN@DELAY_MS" % item)
+        if not (g > 0 and 0 <= t <= 0.1 and math.isfinite(g)):
+            raise argparse.ArgumentTypeError("--loops: %r needs a gain > 0 and a delay in 0-100 ms" % item)
+        out.append((g, t))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--law", choices=("current", "delay"), default="current",
+                    help="current: lqr_current with design.current_design's weights (default); delay: lqr_delay, "
+                         "the default's")
+    ap.add_argument("--weights", metavar="WEIGHTS",
+                    help="the Riccati weights instead of the law's own (design_search.py --ride's form)")
+    ap.add_argument("--design-latency-ms", type=lambda s: _numbers(s, "--design-latency-ms"), default=[2.0])
+    ap.add_argument("--delays-ms", type=lambda s: _numbers(s, "--delays-ms"), default=list(DELAYS_MS))
+    ap.add_argument("--gains", type=lambda s: _numbers(s, "--gains"), default=list(GAINS))
+    ap.add_argument("--speeds", type=lambda s: _numbers(s, "--speeds"), default=list(SPEEDS))
+    ap.add_argument("--speed", type=float, default=0.531, help="m/s: the noise figures and --tune (default 0.531)")
+    ap.add_argument("--tune", action="store_true", help="search instead of report (module docstring)")
+    ap.add_argument("--free", choices=("riccati", "law"), default="riccati")
+    ap.add_argument("--loops", type=_loops, default=list(GOAL_LOOPS),
+                    help="--tune: GAIN@DELAY_MS,... (default the goals': 1@42,0.4@2,2.5@2,1@0,1@9)")
+    ap.add_argument("--sign-max", type=float, default=0.12, help="--tune: Gaussian sign share allowed (default 0.12)")
+    ap.add_argument("--lean-cap", type=float, default=1.2,
+                    help="--tune: the lean RMS allowed, x the thesis design's (analytic, 2 ms; default 1.2, the goal's)")
+    ap.add_argument("--evals", type=int, default=1500)
+    ap.add_argument("--rounds", type=int, default=2)
+    args = ap.parse_args(argv)
+    if 0.0 in args.gains or not args.speeds or min(args.speeds) <= 0:
+        ap.error("--gains and --speeds must be > 0")
+    try:
+        p = load_params("lego")
+        for dd in args.design_latency_ms:
+            centred(settings_for(args.law, p, args.weights), dd / 1000.0)        # every value checked before any work
+        return tune(args, p) if args.tune else report(args, p)
+    except UserError as exc:
+        print("design_box.py: error: %s" % exc, file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,129 @@
+"""``benchmarks/design_box.py``: centred designs over a box of true delays and motor gains.
+
+The search itself takes minutes (docs/design.md, "Session 7", names the commands and what they gave);
+these check in seconds that the box is ``ev3bike.design.envelope``'s loop at each corner, that a design
+centred on a delay of several ticks closes the loop it was designed for with the eigenvalues the
+separation principle gives, that the tuning starts where it says, and that bad input is refused in
+one line.
+"""
+import numpy as np
+import pytest
+
+from ev3bike.design import envelope
+from ev3bike.design.schedule import DesignSettings, design_at
+from ev3bike.errors import UserError
+from ev3bike.physics import load_params, state_space
+
+from benchmark_modules import load
+
+design_box = load("design_box")
+design_tune = load("design_tune")
+design_search = load("design_search")
+V = 0.531
+
+
+@pytest.fixture(scope="module")
+def lego():
+    p = load_params("lego")
+    return p, state_space(p, V), DesignSettings.from_params(p, current=True)
+
+
+def test_the_box_is_the_envelopes_loop_at_every_corner(lego):
+    p, ss, base = lego
+    d = design_at(ss, design_box.centred(base, 0.02), V)
+    delays, gains = [0.0, 0.009, 0.042], [0.4, 1.0, 2.5]
+    b = design_box.box(d, delays, gains)
+    for i, t in enumerate(delays):
+        for j, g in enumerate(gains):
+            assert b[i, j] == pytest.approx(envelope.max_abs_eig(d, g, t), rel=1e-12)
+    plants = {t: envelope.true_plant(d, 1.0, t) for t in delays}
+    np.testing.assert_allclose(design_box.box(d, delays, gains, plants), b, rtol=1e-12)
+    assert b.max() > 1.0 > b.min()          # neither all stable nor all unstable: the box has corners to name
+
+
+@pytest.mark.parametrize("design_latency_s", [0.002, 0.03])
+def test_a_centred_design_on_its_own_delay_has_the_separation_principles_eigenvalues(lego, design_latency_s):
+    """At the true delay it was designed for (three whole ticks for 30 ms) and the model's gain, the loop
+    of the plant, the current estimate and the law is block-triangular in (state, estimation error): its
+    eigenvalues are the state feedback's on [x; past duties] and the predictor's ``Ad - L C``."""
+    _, ss, base = lego
+    d = design_at(ss, design_box.centred(base, design_latency_s), V)
+    assert np.atleast_1d(d.K_u).size == int(design_latency_s / 0.01 + 1e-9) + 1
+    got = np.sort_complex(np.linalg.eigvals(envelope.loop(d, 1.0, design_latency_s)[0]))
+    want = np.sort_complex(np.r_[d.closed_loop_eig, d.estimator_eig])
+    _same_spectrum(got, want)
+    assert np.max(np.abs(want)) < 1.0
+
+
+def _same_spectrum(a, b):
+    """Equal eigenvalues: the non-zero ones to 1e-9; the zeros (the shift register of past duties, a
+    Jordan block whose computed eigenvalues scatter by eps^(1/k)) counted and within 1e-4."""
+    a, b = np.sort_complex(a), np.sort_complex(b)
+    small_a, small_b = np.abs(a) < 1e-3, np.abs(b) < 1e-3
+    assert small_a.sum() == small_b.sum() and np.all(np.abs(a[small_a]) < 1e-4)
+    np.testing.assert_allclose(a[~small_a], b[~small_b], atol=1e-9)
+
+
+def test_the_generalised_perturbation_keeps_the_design_at_zero_and_scales_m(lego):
+    """``design_tune.perturbed`` with several past duties and the current estimate's ``M``."""
+    _, ss, base = lego
+    d0 = design_at(ss, design_box.centred(base, 0.025), V)
+    n = design_tune.n_theta(d0)
+    assert n == 4 + 3 + 8 + 8
+    same = design_tune.perturbed(d0, np.zeros(n))
+    _same_spectrum(same.closed_loop_eig, d0.closed_loop_eig)
+    theta = np.zeros(n)
+    theta[5], theta[4 + 3 + 8 + 3] = 0.5, -0.5          # K_u[1] x1.5, M[1, 1] x0.5
+    d = design_tune.perturbed(d0, theta)
+    assert d.K_u[1] == pytest.approx(1.5 * d0.K_u[1]) and d.K_u[0] == d0.K_u[0]
+    assert d.M[1, 1] == pytest.approx(0.5 * d0.M[1, 1]) and d.M[1, 0] == d0.M[1, 0]
+    # and the loop the envelope closes with it is another (the M reaches the duty)
+    spectrum = [np.sort_complex(np.linalg.eigvals(envelope.loop(x)[0])) for x in (d, d0)]
+    assert np.max(np.abs(spectrum[0] - spectrum[1])) > 1e-3
+
+
+def test_the_riccati_search_starts_at_the_centred_design(lego):
+    _, ss, base = lego
+    s = design_box.riccati_settings(base, design_box.riccati_start(base, 0.012))
+    for key in ("Q", "R", "Qn", "Rn"):
+        np.testing.assert_allclose(getattr(s, key), getattr(base, key), rtol=1e-12, err_msg=key)
+    assert s.duty_change_weight == pytest.approx(base.duty_change_weight, rel=1e-12)
+    assert s.latency_s == 0.012 and s.current_estimate
+    # the criterion is the largest |eig| over the loops when the chatter and lean are within bounds
+    p = load_params("lego")
+    crit = design_box.LoopsCriterion(p, V, [(1.0, 0.042), (0.4, 0.002)], sign_max=1.0)
+    d = design_at(ss, s, V)
+    crit.sample(d)
+    assert crit(d) == pytest.approx(max(envelope.max_abs_eig(d, 1.0, 0.042), envelope.max_abs_eig(d, 0.4, 0.002)),
+                                    rel=1e-12)
+
+
+def test_a_design_latency_out_of_range_is_refused_in_one_line(capsys):
+    assert design_box.main(["--design-latency-ms", "2,50"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "50 ms" in err[0]
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--design-latency-ms", "20,x"], "--design-latency-ms"),
+    (["--tune", "--loops", "1@42,0.4"], "--loops"),
+])
+def test_malformed_lists_are_refused_by_the_parser_naming_the_option(argv, words, capsys):
+    with pytest.raises(SystemExit) as exc:
+        design_box.main(argv)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert words in err[-1] and "error" in err[-1]
+
+
+def test_weights_given_as_a_string_are_the_searchs_settings_on_the_chosen_law():
+    p = load_params("lego")
+    w = "5390,25.65,0.1016,1.003;1.168;1.176e-07,2.099e-08;0.9986"
+    s = design_box.settings_for("current", p, w)
+    want = design_search.settings_of(design_search.parse_weights(w), DesignSettings.from_params(p))
+    for key in ("Q", "R", "Qn", "Rn"):
+        np.testing.assert_allclose(getattr(s, key), getattr(want, key), rtol=1e-12, err_msg=key)
+    assert s.current_estimate and not design_box.settings_for("delay", p, w).current_estimate
+    with pytest.raises(UserError) as err:
+        design_box.settings_for("current", p, "thesis")
+    assert "--weights" in str(err.value)
