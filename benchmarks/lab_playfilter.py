@@ -46,7 +46,7 @@ def from_true_states(model, log, true, horizons):
     kmax = max(horizons)
     yhat = {k: np.full((len(log), 2), np.nan) for k in horizons}
     lean = {k: np.full(len(log), np.nan) for k in horizons}
-    lab_predict.run_ahead(pred.prepared, lab_predict.plant_for(model, log.dt_s), None, horizons, yhat,
+    lab_predict.run_ahead(pred.prepared, pred.plant, None, horizons, yhat,
                            slice(a, b - kmax), lambda j: slice(a + j, b - kmax + j), lean)
     pred.yhat, pred.lean = yhat, lean
     return pred

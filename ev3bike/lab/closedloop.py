@@ -30,7 +30,7 @@ from ev3bike.errors import UserError
 from ev3bike.logs import gyro_offset_rps
 from ev3bike.physics.effectbase import DutyEffect, of_stage
 from ev3bike.lab.predict import (HORIZONS, Prepared, estimate_states, friction_torque, rows_times, finish_prediction,
-                                 plant_for, segment_starts)
+                                 log_plant, segment_starts)
 
 #: ticks of logged duty before a start that the duty-path effects see (lag, delay)
 HISTORY_TICKS = 100
@@ -152,7 +152,7 @@ def brick_offset_rps(log):
 def predict_closed_loop(log, model, horizons=HORIZONS, plant=None, stride=1, plant_starts=None):
     """As :func:`ev3bike.lab.predict.predict`, with the brick's controller and estimator in the loop."""
     horizons = tuple(sorted(set(int(k) for k in horizons)))
-    plant = plant or plant_for(model, log.dt_s)
+    plant = plant or log_plant(log, model)
     prep = Prepared(log, model, plant)
     if prep.physics is not None:
         raise UserError("the closed-loop prediction has no form for steer play (backlash) yet")
@@ -201,6 +201,8 @@ def _run(model, prep, plant, log, gains, xf, s, horizons, yhat, lean):
     X = xf[s]
     Ad, Bd, Gd2 = plant.Ad, plant.Bd, plant.Gd[:, 1]
     y_b = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_off])   # measured at t
+    late = prep.u_prev is not None
+    u_before = prep.u_prev[s] if late else None      # u_eff a tick earlier: it drives for the latency
     for j in range(1, kmax + 1):
         tick = s + (j - 1)
         if j == 1:
@@ -226,6 +228,9 @@ def _run(model, prep, plant, log, gains, xf, s, horizons, yhat, lean):
         for (_, est), u, ys, yg in zip(pairs, u_law.tolist(), y_b[:, 0].tolist(), y_b[:, 1].tolist()):
             est.update(u, ys, yg)
         Xn = rows_times(X, Ad) + u_eff[:, None] * Bd
+        if late:
+            Xn += u_before[:, None] * plant.Bd_prev
+            u_before = u_eff
         if prep.torque_effects:
             Xn += friction_torque(prep.torque_effects, X)[:, None] * Gd2
         X = Xn

@@ -10,10 +10,17 @@ Method (MATLAB ``compare(data, sys, k)``, ``pe``):
 1. The model's plant at its frozen speed, discretised under zero-order hold at
    the log's sample time ``Ts`` (thesis eq. 2.5; :mod:`ev3bike.physics.statespace`)::
 
-       x[k+1] = Ad x[k] + Bd u_eff[k] + Gd T_fric[k],   y[k] = C x[k]
+       x[k+1] = Ad x[k] + Bd u_eff[k] + Bd_prev u_eff[k-1] + Gd T_fric[k],   y[k] = C x[k]
 
    ``u_eff`` is the logged duty through the model's duty-path effects (their
    tick-level forms), ``T_fric`` the steer friction torque of torque effects.
+   The log's steer latency ``tau`` (:func:`logged_latency_s`: the duty of tick k
+   reaches the motor ``tau`` after the tick's readings, ``u_eff[k-1]`` drives
+   until then) is a known delay of every model, in the exact delayed zero-order
+   hold (Astrom & Wittenmark, *Computer-Controlled Systems*, sec. 2.3, eq. 2.12;
+   :func:`ev3bike.design.delay.delayed_zoh`, the design's own): ``Bd = Gamma0``,
+   ``Bd_prev = Gamma1``; without a latency ``Bd_prev`` is None and ``Bd`` the
+   plain hold's.
 2. A steady-state Kalman filter on that plant (process noise ``Qn`` on the two
    torques through ``Gd``, measurement noise ``Rn`` or the sensors' quantisation
    noise, whichever is larger) gives ``x[k|k]`` and the one-step innovations
@@ -41,9 +48,11 @@ import math
 import numpy as np
 from scipy.signal import lfilter
 
+from ev3bike.design.delay import delayed_zoh
 from ev3bike.design.kalman import c2d_zoh, kalman_predictor
 from ev3bike.logs import gyro_offset_rps
 from ev3bike.lab.playfilter import PlayFilter, run_together
+from ev3bike.physics.effects import late_duty
 from ev3bike.physics.effectbase import DutyEffect, GyroEffect, PlayEffect, SpeedEffect, TorqueEffect, of_stage
 from ev3bike.physics.params import params_key
 from ev3bike.physics.plant import Plant as PhysicsPlant
@@ -61,9 +70,14 @@ class LinearPredictor(object):
     and the steady-state predictor; here with ``Rn`` raised to the sensors'
     quantisation noise where that is larger, and a tiny process noise on every
     state (1e-12) so that the Riccati equation stays well posed for any model.
+
+    ``latency_s`` (0 <= latency < dt): the duty acts that long into the tick (the log's,
+    :func:`logged_latency_s`); the duty's input is then split in two, ``Bd`` on ``u[k]`` and
+    ``Bd_prev`` on ``u[k-1]`` (:func:`ev3bike.design.delay.delayed_zoh`; module docstring). The
+    filter's gains do not depend on the input, so they are the same at any latency.
     """
 
-    def __init__(self, model, dt):
+    def __init__(self, model, dt, latency_s=0.0):
         p = model.params
         poly = speed_polynomial(p)
         speed = model_speed_mps(model)
@@ -84,6 +98,11 @@ class LinearPredictor(object):
         self.Ad, BG = c2d_zoh(A, np.hstack([poly.B, poly.G]), dt)
         self.Bd = BG[:, 0]
         self.Gd = BG[:, 1:]
+        self.latency_s = float(latency_s)
+        self.Bd_prev = None
+        if self.latency_s > 0:
+            _, gamma0, gamma1 = delayed_zoh(A, poly.B, dt, self.latency_s)
+            self.Bd, self.Bd_prev = gamma0[:, 0], gamma1[:, 0]
         Gd_aug = np.hstack([self.Gd, np.eye(n)])
         Qn_aug = np.zeros((m + n, m + n))
         Qn_aug[:m, :m] = Qn
@@ -138,7 +157,11 @@ def logged_latency_s(log):
 
 
 class Prepared(object):
-    """A log's signals as a model sees them (after the logged latency and its duty and gyro effects)."""
+    """A log's signals as a model sees them (after its duty and gyro effects).
+
+    ``u_eff`` the duty through the model's duty-path effects; ``u_prev`` the same a tick earlier
+    (``u_eff[k-1]``, 0 before the log), which drives the plant for the log's latency into each tick
+    (``plant.Bd_prev``, :class:`LinearPredictor`); None without a latency."""
 
     def __init__(self, log, model, plant):
         self.dt = log.dt_s
@@ -146,10 +169,6 @@ class Prepared(object):
         self.n = len(log)
         battery = log.battery_v
         u = log.u
-        latency = logged_latency_s(log)
-        if latency > 0:
-            from ev3bike.physics.effects import Delay
-            u = Delay(delay_s=latency).duty_sequence(u, self.dt)
         for e in of_stage(model.effects, DutyEffect):
             u = e.duty_sequence(u, self.dt, battery)
         self.mechanics = None
@@ -157,6 +176,8 @@ class Prepared(object):
             if e.steer_play is not None:
                 self.mechanics = e
         self.u_eff = u
+        self.latency_s = plant.latency_s
+        self.u_prev = None if plant.Bd_prev is None else np.r_[0.0, u[:-1]]
         self.steer_measured = log.steer_rad
         self.speed = plant.speed
         r = log.gyro_raw_rps
@@ -238,7 +259,11 @@ def estimate_states(prep, plant, needed=None):
             x0 = np.array([0.0, y[0, 0], 0.0, 0.0])
             cache[key] = _lti_run(F, plant.Kp, y, x0)
         xy = cache[key]
-        xu = _lti_run(F, plant.Bd[:, None], prep.u_eff[a:b, None], np.zeros(4))
+        if prep.u_prev is None:
+            xu = _lti_run(F, plant.Bd[:, None], prep.u_eff[a:b, None], np.zeros(4))
+        else:       # the duty of the tick before drives the plant for the latency into the tick
+            xu = _lti_run(F, np.column_stack([plant.Bd, plant.Bd_prev]),
+                          np.column_stack([prep.u_eff[a:b], prep.u_prev[a:b]]), np.zeros(4))
         xp = xy + xu                                           # x[k|k-1]
         xs = xp + rows_times(y - rows_times(xp, plant.C), plant.Lf)      # x[k|k]
         if prep.torque_effects:
@@ -311,7 +336,12 @@ def _play_job(prep, plant, needed):
     # pad every run to the longest (the padding's outputs are dropped)
     idx = np.array([np.minimum(np.arange(r, r + T), e - 1) for r, _, e in windows])
     y = prep.y[idx]
-    tau = P.k * prep.u_eff[idx]
+    u = prep.u_eff
+    if prep.u_prev is not None:
+        # the filter holds its torque over the tick: the late duty's tick average (effects.late_duty),
+        # not the switch inside the tick that the k-step runs make (_run_ahead_physics)
+        u = late_duty(u, prep.u_prev, prep.latency_s / prep.dt)
+    tau = P.k * u[idx]
     s0, P0 = pf.initial(prep.y[idx[:, 0], 0], plant.R[0, 0])
     return windows, (pf, y, tau, s0, P0, friction)
 
@@ -336,16 +366,22 @@ def model_speed_mps(model):
     return speed
 
 
-def plant_for(model, dt):
-    """The discrete plant and filter of ``model``, cached by the parameters' content and the speed
-    (a cache keyed by ``id()`` could hand a new parameters object the plant of a freed one)."""
+def plant_for(model, dt, latency_s=0.0):
+    """The discrete plant and filter of ``model`` with the steer latency ``latency_s``, cached by the
+    parameters' content, the speed and the latency (a cache keyed by ``id()`` could hand a new
+    parameters object the plant of a freed one)."""
     speed = model_speed_mps(model)
-    key = (params_key(model.params), round(speed, 9), dt)
+    key = (params_key(model.params), round(speed, 9), dt, float(latency_s))
     if key not in _PLANTS:
         if len(_PLANTS) > 64:
             _PLANTS.clear()
-        _PLANTS[key] = LinearPredictor(model, dt)
+        _PLANTS[key] = LinearPredictor(model, dt, latency_s)
     return _PLANTS[key]
+
+
+def log_plant(log, model):
+    """:func:`plant_for` ``model`` at the log's sample time and logged steer latency."""
+    return plant_for(model, log.dt_s, logged_latency_s(log))
 
 
 def physics_plant(params, effects):
@@ -369,8 +405,13 @@ def _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted, lean):
     s = P.initial_state(S[:, :4], batch=len(S))
     s[:, 4:6] = S[:, 4:6]
     C = plant.C
+    late = prep.latency_s
     for j in range(1, max(horizons) + 1):
-        s = P.step(s, prep.u_eff[shifted(j - 1)], prep.speed, prep.dt)
+        if late > 0:        # the tick before's duty for the latency, then this tick's (the world's order)
+            s = P.step(s, prep.u_prev[shifted(j - 1)], prep.speed, late)
+            s = P.step(s, prep.u_eff[shifted(j - 1)], prep.speed, prep.dt - late, t=late)
+        else:
+            s = P.step(s, prep.u_eff[shifted(j - 1)], prep.speed, prep.dt)
         if j in yhat:
             idx = shifted(j)
             gyro = rows_times(s[:, :4], C[1:2])[:, 0]
@@ -396,6 +437,8 @@ def run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
     for j in range(1, max(horizons) + 1):
         uj = prep.u_eff[shifted(j - 1)]
         Xn = rows_times(X, Ad) + uj[:, None] * Bd
+        if prep.u_prev is not None:
+            Xn += prep.u_prev[shifted(j - 1)][:, None] * plant.Bd_prev
         if prep.torque_effects:
             Xn += friction_torque(prep.torque_effects, X)[:, None] * Gd2
         X = Xn
@@ -470,7 +513,7 @@ class _Plan(object):
     def __init__(self, log, model, horizons, plant, stride, plant_starts):
         self.log, self.model, self.stride = log, model, stride
         self.horizons = tuple(sorted(set(int(k) for k in horizons)))
-        self.plant = plant or plant_for(model, log.dt_s)
+        self.plant = plant or log_plant(log, model)
         prep = self.prep = Prepared(log, model, self.plant)
         block = 1
         if prep.physics is not None and plant_starts:

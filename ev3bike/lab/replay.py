@@ -29,7 +29,6 @@ from ev3bike.lab.closedloop import brick_gains, brick_laws, past_duties
 from ev3bike.logs import RideLog, gyro_offset_rps
 from ev3bike.lab.predict import logged_latency_s, model_speed_mps, physics_plant, plant_for
 from ev3bike.physics.effectbase import DutyEffect, GyroEffect, SpeedEffect, of_stage
-from ev3bike.physics.effects import late_duty
 from ev3bike.physics.params import params_key
 
 REPLAYS = 6
@@ -144,12 +143,15 @@ def _innovation_var(log, model):
 
 class _LinearStepper(object):
     """The rigid bike as the lab's discrete plant (thesis eq. 2.5 under zero-order hold, the
-    predictor's own ``Ad, Bd, Gd``) with memoryless duty effects and the gyro effects: the same
-    physics as :class:`ev3bike.physics.plant.Plant` with 2-ms Runge-Kutta substeps, per tick."""
+    predictor's own ``Ad, Bd, Gd``, and ``Bd_prev`` for the steer latency: the delayed hold,
+    :class:`ev3bike.lab.predict.LinearPredictor`) with memoryless duty effects and the gyro effects:
+    the same physics as :class:`ev3bike.physics.plant.Plant` with 2-ms Runge-Kutta substeps, per tick
+    (one tick of ``dt`` only: its matrices are that tick's)."""
 
-    def __init__(self, model, dt):
-        lp = plant_for(model, dt)
+    def __init__(self, model, dt, latency_s=0.0):
+        lp = plant_for(model, dt, latency_s)
         self.Ad, self.Bd, self.Gd, self.gyro_gain = lp.Ad, lp.Bd, lp.Gd, lp.gyro_gain
+        self.Bd_prev = lp.Bd_prev
         self.duty_effects = of_stage(model.effects, DutyEffect)
         self.gyro_effects = of_stage(model.effects, GyroEffect)
 
@@ -162,21 +164,41 @@ class _LinearStepper(object):
             gyro = e.gyro_forward(gyro, t)
         return s[:, 1], gyro
 
-    def step(self, s, u, speed, dt, t=0.0, battery_v=None, torque=None):
+    def tick(self, s, u, u_before, speed, dt, t=0.0, battery_v=None, torque=None):
+        """One tick of ``dt`` with the duty ``u`` (``u_before``, the tick before's, for the latency)."""
         for e in self.duty_effects:
             u = e.duty_sequence(u, dt, battery_v)       # memoryless: the tick's form is the substep's
         out = s @ self.Ad.T + np.outer(u, self.Bd)
+        if self.Bd_prev is not None:
+            for e in self.duty_effects:
+                u_before = e.duty_sequence(u_before, dt, battery_v)
+            out += np.outer(u_before, self.Bd_prev)
         if torque is not None:
             out += torque @ self.Gd.T
         return out
 
 
-def _stepper(model, dt, speed):
+class _PlantTicks(object):
+    """The simulator's plant (:class:`ev3bike.physics.plant.Plant`) a tick at a time, as the simulated
+    bike steps it: the tick before's duty for the steer latency, then the tick's (two steps)."""
+
+    def __init__(self, plant, latency_s):
+        self.plant, self.latency_s = plant, latency_s
+        self.initial_state, self.measure = plant.initial_state, plant.measure
+
+    def tick(self, s, u, u_before, speed, dt, t=0.0, battery_v=None, torque=None):
+        late = self.latency_s
+        if late > 0:
+            s = self.plant.step(s, u_before, speed, late, t=t, battery_v=battery_v, torque=torque)
+        return self.plant.step(s, u, speed, dt - late, t=t + late, battery_v=battery_v, torque=torque)
+
+
+def _stepper(model, dt, latency_s):
     """The linear stepper when every effect of ``model`` allows it, else the simulator's plant."""
     if all(isinstance(e, (GyroEffect, SpeedEffect)) or (isinstance(e, DutyEffect) and e.n_states == 0)
            for e in model.effects):
-        return _LinearStepper(model, dt)
-    return physics_plant(model.params, model.effects)
+        return _LinearStepper(model, dt, latency_s)
+    return _PlantTicks(physics_plant(model.params, model.effects), latency_s)
 
 
 def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
@@ -187,7 +209,10 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     pairs, _ = replay_laws(replay_gains(log, model, speed), speed, n)
     # the estimator takes the law's own duty (u_model) when the gains file compensates (as on the brick)
     updates = [ctl.feeding(est.update) if ctl.compensated else est.update for ctl, est in pairs]
-    plant = _stepper(model, dt, speed)
+    # the log's steer latency (predict.logged_latency_s): a tick's duty reaches the plant that late,
+    # the tick before's driving it until then (the delayed zero-order hold)
+    latency = logged_latency_s(log)
+    plant = _stepper(model, dt, latency)
     rng = np.random.default_rng(seed)
     n_run = int(round(seconds / dt))
     total = CALIBRATE_TICKS + n_run
@@ -205,10 +230,6 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     alive = np.ones(n, dtype=bool)
     offset_est = np.zeros(n)
     noise = np.zeros(n)
-    # the log's steer latency (predict.logged_latency_s): a tick's duty reaches the plant that late, so
-    # over the tick it acts as effects.late_duty(u[k], u[k-1], f), f = latency / dt (the Delay effect's form)
-    latency = logged_latency_s(log)
-    late = latency / dt
     u_before = np.zeros(n)
     for k in range(total):
         t = k * dt
@@ -246,9 +267,8 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
         cols["u_ppm"][:, k] = np.trunc(1e6 * u_cmd)      # as the brick logs it: before rounding, in ppm
         cols["exc_ppm"][:, k] = np.round(1e6 * e)
         if k >= CALIBRATE_TICKS:
-            u_plant = u if late <= 0 else late_duty(u, u_before, late)
+            s = plant.tick(s, u, u_before, speed, dt, t=t, battery_v=battery, torque=torque)
             u_before = u
-            s = plant.step(s, u_plant, speed, dt, t=t, battery_v=battery, torque=torque)
             alive &= np.abs(s[:, 0]) < FALL_RAD
             s[~alive] = 0.0      # a replay that fell is dropped; zeros keep its arithmetic finite
     out = []

@@ -127,6 +127,8 @@ def identification_gains(path, duration_s=40.0, drive_pct=None, amplitude=0.05, 
 def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None, world=(), amplitude=0.05,
                  truth=None, period_ticks=5, gains="thesis", params=None, hidden=()):
     """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path.
+    A ride asked for again in the same ``directory`` (every argument the same) is not ridden again: its
+    log is returned (but with ``truth``, which needs the ride).
 
     ``gains``: which shipped gains file rides (``thesis`` or ``default``), dithered (:func:`identification_gains`).
     ``params``: the bike file the simulated bike is (``--params``; a wrong parameter hidden from the
@@ -148,12 +150,21 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
     if gains != "thesis":
         tag += "-g" + gains
     if params is not None:
-        tag += "-" + os.path.splitext(os.path.basename(str(params)))[0]
+        import hashlib
+        with open(str(params), "rb") as f:
+            digest = hashlib.sha256(f.read()).hexdigest()[:10]
+        tag += "-%s-%s" % (os.path.splitext(os.path.basename(str(params)))[0], digest)
     if hidden:
         tag += "-" + "_".join(h.spec() for h in hidden).replace(":", "-").replace("=", "").replace(",", "")
+    log_dir = os.path.join(directory, "logs-" + tag)
+    if truth is None:
+        # the same ride again (the tag names every argument that changes it, the bike file by its bytes):
+        # the simulated ride is deterministic in them, so the tests that ask for one share its log
+        done = sorted(glob.glob(os.path.join(glob.escape(log_dir), "*.csv")))
+        if done:
+            return done[-1]
     gains = identification_gains(os.path.join(directory, "gains-%s.yaml" % tag), duration_s, drive_pct,
                                  amplitude=amplitude, period_ticks=period_ticks, gains=gains)
-    log_dir = os.path.join(directory, "logs-" + tag)
     argv = ["--once", "--backend", "fake", "--gains", gains, "--seed", str(seed), "--obstacle-m", "none",
             "--log-dir", log_dir]
     for e in effects:

@@ -87,3 +87,33 @@ def test_k_step_prediction_is_the_discrete_model_stepped_by_hand(nominal_ride):
             if j in (1, 5, 25):
                 np.testing.assert_allclose(pred.yhat[j][t + j], [x[1], lp.C[1] @ x], rtol=1e-9, atol=1e-12)
                 assert pred.lean[j][t + j] == pytest.approx(x[0], rel=1e-9, abs=1e-12)
+
+
+@pytest.mark.parametrize("latency_s", [0.001, 0.002, 0.005, 0.009])
+def test_a_logged_latency_is_the_delayed_hold_of_the_simulated_bikes_switch(latency_s):
+    # The simulated bike (physics.plant.Plant, as sim.backend steps it) drives a tick with the tick
+    # before's duty for the latency, then with the tick's. The lab's plant at that latency
+    # (Bd on u[k], Bd_prev on u[k-1]: Astrom & Wittenmark sec. 2.3) steps the same tick; the
+    # duty's tick average (effects.late_duty, the form before) does not.
+    from ev3bike.physics.effects import late_duty
+    from ev3bike.physics.plant import Plant
+    model = nominal_model()
+    dt = 0.01
+    lp = plant_for(model, dt, latency_s)
+    assert lp.Bd_prev is not None
+    np.testing.assert_allclose(lp.Bd + lp.Bd_prev, plant_for(model, dt).Bd, rtol=1e-9, atol=1e-14)
+    plant = Plant(model.params, [])
+    rng = np.random.default_rng(1)
+    x = rng.standard_normal((50, 4)) * np.array([0.01, 0.05, 0.1, 1.0])
+    u, u_before = rng.uniform(-1, 1, 50), rng.uniform(-1, 1, 50)
+    s = plant.initial_state(x, batch=50)
+    s = plant.step(s, u_before, model.speed_mps, latency_s)
+    s = plant.step(s, u, model.speed_mps, dt - latency_s)
+    truth = s[:, :4]
+    exact = x @ lp.Ad.T + np.outer(u, lp.Bd) + np.outer(u_before, lp.Bd_prev)
+    average = x @ lp.Ad.T + np.outer(late_duty(u, u_before, latency_s / dt), plant_for(model, dt).Bd)
+    err_exact = np.max(np.abs(exact - truth), axis=0)
+    err_average = np.max(np.abs(average - truth), axis=0)
+    scale = np.max(np.abs(truth - x @ lp.Ad.T), axis=0)      # what the duties move in a tick
+    assert np.all(err_exact < 1e-4 * scale), (err_exact, scale)
+    assert err_average[3] > 100 * err_exact[3], (err_average, err_exact)

@@ -64,9 +64,19 @@ def test_readings_in_two_steps_give_the_noise_that_reproduces_them():
     assert quantised_variance(float(np.mean(g)), math.degrees(est), 1.0) == pytest.approx(np.var(g), rel=1e-3)
 
 
-# The variants that failed before the replays took the gyro's noise from the log's calibration:
-# p = 1.5e-16, 1.7e-7, 4.1e-15 (gyro autocorrelation), each "unexplained".
-JUDGED = ["gyro noise x2 (sd)", "gyro noise x0.5 (sd)", "gyro noise held 30 ms"]
+# Each variant of benchmarks/lab_worlds.py judged here, and why it once failed:
+# - the gyro's noise (x2, x0.5, held 30 ms): p = 1.5e-16, 1.7e-7, 4.1e-15 (gyro autocorrelation), each
+#   "unexplained", before the replays took the gyro's noise from the log's calibration (replay.gyro_noise);
+# - a brick's steer latency: it writes its steer duty 1.3-3.5 ms into the tick and logs when
+#   (steer_latency_us); the lab takes it as a known delay of every model (predict.logged_latency_s), in
+#   its predictions and replays, as the delayed zero-order hold of a switch inside the tick
+#   (predict.LinearPredictor's Bd_prev). Without it a nominal ride at 1 ms was "unexplained" at
+#   p = 2.2e-38 (gyro input correlation), at 2 ms at p = 1.2e-50 (the latency fitted as a delay too small
+#   to clear the 15 % bar); with it as the duty's tick average, (1 - f) u[k] + f u[k-1], 1 ms passed and
+#   2 ms, the simulated bike's default, failed (steer acf, p = 4.2e-5; a strict xfail).
+JUDGED = ["gyro noise x2 (sd)", "gyro noise x0.5 (sd)", "gyro noise held 30 ms",
+          "steer latency 1 ms", "steer latency 2 ms", "steer latency 3 ms", "steer latency 5 ms",
+          "steer latency 9 ms"]
 
 
 def _judged(ride_dir, name):
@@ -95,39 +105,16 @@ def test_a_nominal_ride_with_three_times_the_torque_noise_raises_no_finding(ride
     assert d.best is None and d.unexplained is None, d.summary()
 
 
-# A brick writes its steer duty 1.3-3.5 ms into the tick and logs when (steer_latency_us); the lab
-# takes it as a known delay of every model (predict.logged_latency_s), in its predictions and replays.
-# Before, a nominal ride at 1 ms was "unexplained" at p = 2.2e-38 (gyro input correlation), at 2 ms
-# at p = 1.2e-50, the latency fitted as a delay too small to clear the 15 % bar.
-LATENCY_1MS = ("substep_s=0.001", "steer_latency_s=0.001")     # the world steps whole substeps
-
-
-@pytest.mark.slow
-def test_a_nominal_ride_at_a_bricks_latency_raises_no_finding(ride_dir):
-    ps, d = worlds.judge(worlds.ride(ride_dir, LATENCY_1MS, None, 11, 40.0, 0.1))
-    assert min(p for _, _, p in ps) >= 1e-3, ps
-    assert d.best is None and d.unexplained is None, d.summary()
-
-
-@pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "the known latency enters as the lab's tick-level delay, (1 - f) u[k] + f u[k-1], the duty's average "
-    "over the tick, not the exact zero-order hold of a switch inside it; at 2 ms (f = 0.2) the steer "
-    "autocorrelation still fails, p = 4.2e-5 (before: 1.2e-50)"))
-def test_a_nominal_ride_at_the_simulated_bikes_default_latency_raises_no_finding(ride_dir):
-    ps, d = worlds.judge(worlds.ride(ride_dir, ("steer_latency_s=0.002",), None, 11, 40.0, 0.1))
-    assert min(p for _, _, p in ps) >= 1e-3, ps
-    assert d.best is None and d.unexplained is None, d.summary()
-
-
 @pytest.mark.slow
 def test_a_delay_beyond_the_logged_latency_is_found(ride_dir):
     from ev3bike.testing import rides as ridegen
     from ev3bike.lab.diagnose import diagnose
     from ev3bike.logs import read_log
     from ev3bike.physics.model import nominal_model
+    # on a ride at the simulated bike's (and the design's) 2-ms latency
     log = read_log(ridegen.runtime_ride(ride_dir, ("delay:delay_s=0.02",), seed=3, duration_s=40.0, amplitude=0.1,
-                                        world=LATENCY_1MS))
+                                        world=("steer_latency_s=0.002",)))
+    assert np.median(log["steer_latency_us"][log.free_mask()]) == 2000
     d = diagnose(log, nominal_model())
     assert d.best is not None and d.best.name == "delay", d.summary()
     assert d.best.value == pytest.approx(0.02, rel=0.25), d.summary()
