@@ -135,6 +135,28 @@ _PACK_POWERS = struct.Struct("%dd" % (MAP_DEGREE + 1)).pack_into
 _MAP = struct.Struct("28d")
 
 
+def play_derivative_floats(play, matrices, beta, J):
+    """:meth:`Plant._split_derivative` for one bike in plain floats, as a function of the six
+    mechanical states, the speed ``v`` and ``vv = v * v``, the motor's drive torque and the two
+    disturbance torques, returning the six derivatives: fork and motor shaft coupled through the
+    play (the module docstring's equations). ``play``: ``(half_width, stiffness, damping)``;
+    ``matrices``: C1, g K0, K2 and the fork's M^-1, row by row (16 floats); the constants bound
+    once, where the method read them on each of a substep's four calls."""
+    half_width, stiffness, damping = play
+    c00, c01, c10, c11, g00, g01, g10, g11, k00, k01, k10, k11, i00, i01, i10, i11 = matrices
+    low = -half_width
+
+    def derivative(q0, q1, qd0, qd1, m, md, v, vv, drive, t0, t1):
+        gap = m - q1
+        # the dead zone dz(gap, b): gap - b above b, gap + b below -b, else 0.0 (the array form's clip)
+        excess = gap - (half_width if gap > half_width else low if gap < low else gap)
+        coupling = stiffness * excess + (damping * (md - qd1) if excess != 0.0 else 0.0)
+        f0 = t0 + 0.0 - v * (qd0 * c00 + qd1 * c01) - (q0 * g00 + q1 * g01) - vv * (q0 * k00 + q1 * k01)
+        f1 = t1 + coupling - v * (qd0 * c10 + qd1 * c11) - (q0 * g10 + q1 * g11) - vv * (q0 * k10 + q1 * k11)
+        return qd0, qd1, f0 * i00 + f1 * i01, f0 * i10 + f1 * i11, md, (drive - beta * md - coupling) / J
+    return derivative
+
+
 class Plant(object):
     """A bike to step: ``s = plant.step(s, u, speed, dt)``.
 
@@ -155,6 +177,8 @@ class Plant(object):
             raise ValueError("at most one effect may add steer play, got %s" % ", ".join(e.name for e in plays))
         self.play = plays[0] if plays else None
         offset = 6 if self.play else 4
+        #: the mechanical states at the front of the state array (the fork's four, with play the motor's two)
+        self.n_mech = offset
         self.slices = []
         for effect in self.effects:
             self.slices.append(slice(offset, offset + effect.n_states))
@@ -198,6 +222,11 @@ class Plant(object):
             # the derivative's constant matrices, formed once (the same arrays, views and numbers
             # as formed in each call)
             self._gravity_K0_T = (self.gravity * W.K0).T
+            # the same matrices' entries as floats, for the plain-float form of the derivative
+            # (_play_substep_floats): C1, g K0, K2 and M^-1 row by row
+            self._play_floats = tuple(float(a) for m in (W.C1, self.gravity * W.K0, W.K2, self.fork_Minv)
+                                      for a in np.ravel(m))
+        self._play_derivative = None    # play_derivative_floats of this plant's play, when first stepped
 
     # ------------------------------------------------------------------
     def initial_state(self, x0=None, batch=None):
@@ -240,18 +269,20 @@ class Plant(object):
         return angle, gyro
 
     def measure_floats(self, x, s=None, t=0.0, speed=0.0, battery_v=None):
-        """:meth:`measure` of one bike of a rigid plant from its fork state as four floats (and,
-        with effects, their states in the state array ``s``; its fork part is not read): the same
-        numbers, as Python floats (the simulated bike's reads; numpy's arithmetic on the state
-        array's 0-d items cost most of a read). Its effects must take floats (``float_hooks``)."""
-        if self.play or self.bench_inertia is not None or not self.float_hooks:
-            raise ValueError("measure_floats is for a rigid steer on the bike, with effects that take floats")
+        """:meth:`measure` of one bike from its mechanical states as floats (the fork's four, with
+        steer play then the motor's two: :attr:`n_mech`) and, with effects, their states in the state
+        array ``s`` (its mechanical part is not read): the same numbers, as Python floats (the
+        simulated bike's reads; numpy's arithmetic on the state array's 0-d items cost most of a
+        read). Its effects must take floats (``float_hooks``)."""
+        if self.bench_inertia is not None or not self.float_hooks:
+            raise ValueError("measure_floats is for the steer on the bike (not the bench), with effects that take floats")
         gyro = self.gyro_gain * x[2]
+        angle, rate = (x[4], x[5]) if self.play else (x[1], x[3])
         if self._gyro_effects:
-            ctx = Context(0.0, t, speed, battery_v, None, x[3], None)
+            ctx = Context(0.0, t, speed, battery_v, None, rate, None)
             for effect, sl in self._gyro_effects:        # the others pass the reading through
                 gyro = effect.gyro(gyro, s[sl], ctx)
-        return x[1], gyro
+        return angle, gyro
 
     # ------------------------------------------------------------------
     def step(self, s, u, speed, dt, t=0.0, battery_v=None, torque=None):
@@ -427,25 +458,34 @@ class Plant(object):
         s[..., :4] = new
 
     def step_floats(self, x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, t=0.0, battery_v=None, s=None):
-        """:meth:`step` for one bike of a rigid plant in plain floats (no numpy in the mechanics).
+        """:meth:`step` for one bike on the bike (not the bench) in plain floats (no numpy in the mechanics).
 
-        ``x`` is the fork state as four floats; returns the new four. With effects, ``s`` is
-        the bike's state array (as :meth:`step` takes it): their hooks run on it as in
-        :meth:`step` (their states updated in place; its fork part set to ``x`` for them, unless
-        every effect takes floats, ``float_hooks``: then the caller keeps the fork part).
-        The same substeps, hooks and RK4 map as :meth:`step` (rounding aside), for the
-        simulated bike's loop, where numpy's per-call overhead on 4-vectors was most of the time.
+        ``x`` is the mechanical state as floats (:attr:`n_mech`: the fork's four, with steer play
+        then the motor's two); returns the new ones. With effects, ``s`` is the bike's state array
+        (as :meth:`step` takes it): their hooks run on it as in :meth:`step` (their states updated
+        in place; its mechanical part set to ``x`` for them, unless every effect takes floats,
+        ``float_hooks``: then the caller keeps that part).
+        The same substeps, hooks and mechanics as :meth:`step`, rounding aside: a rigid steer
+        through the same RK4 map (the same numbers), the two-body steer of steer play through the
+        same RK4 of the same derivative in floats (:meth:`_play_substep_floats`: numpy's 2x2
+        products round otherwise), for the simulated bike's loop, where numpy's per-call overhead
+        on 4-vectors was most of the time.
         """
         effects = self.effects
-        if self.play or self.bench_inertia is not None:
-            raise ValueError("step_floats is for a rigid steer on the bike (no play, no bench)")
+        if self.bench_inertia is not None:
+            raise ValueError("step_floats is for a steer on the bike (not the bench)")
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
         nh = self._substeps_of.get(dt)
         n, h = nh if nh is not None else self._split(dt)
         drive, v, t0, t1 = self.k * u, speed, torque_theta, torque_delta
-        x0, x1, x2, x3 = x
+        play = self.play is not None
+        if play:
+            y = tuple(x)
+            x3 = y[5]                                    # the shaft's rate, for the effects' hooks
+        else:
+            x0, x1, x2, x3 = x
         rows = self._rows
         fork = effects and not self.float_hooks      # an effect may read the fork's states: keep them
         if effects:
@@ -455,28 +495,58 @@ class Plant(object):
         for i in range(n):
             if effects:
                 if fork:
-                    s[:4] = (x0, x1, x2, x3)
+                    s[:self.n_mech] = y if play else (x0, x1, x2, x3)
                 ctx = Context(h, t + i * h, speed, battery_v, s[:4] if fork else None, x3, u)
                 v, u_eff, extra, lean = self._hooks_in(hooks, u, speed, ctx, 0.0)
                 v, drive = float(v), float(self.k * u_eff + extra)
                 if lean is not None:
                     t0 = torque_theta + float(lean)
-            key = (v, h)
-            m = rows.get(key)
-            if m is None:
-                if len(rows) > SHARED_ROWS_KEPT:
-                    rows.clear()
-                m = rows[key] = _MAP.unpack_from(self._scalar_map(float(v), h, self._map_out))   # M(V), row by row
-            x0, x1, x2, x3 = (
-                m[0] * x0 + m[1] * x1 + m[2] * x2 + m[3] * x3 + m[4] * drive + m[5] * t0 + m[6] * t1,
-                m[7] * x0 + m[8] * x1 + m[9] * x2 + m[10] * x3 + m[11] * drive + m[12] * t0 + m[13] * t1,
-                m[14] * x0 + m[15] * x1 + m[16] * x2 + m[17] * x3 + m[18] * drive + m[19] * t0 + m[20] * t1,
-                m[21] * x0 + m[22] * x1 + m[23] * x2 + m[24] * x3 + m[25] * drive + m[26] * t0 + m[27] * t1)
+            if play:
+                y = self._play_substep_floats(y, v, h, drive, t0, t1)
+                x3 = y[5]
+            else:
+                key = (v, h)
+                m = rows.get(key)
+                if m is None:
+                    if len(rows) > SHARED_ROWS_KEPT:
+                        rows.clear()
+                    m = rows[key] = _MAP.unpack_from(self._scalar_map(float(v), h, self._map_out))   # M(V), row by row
+                x0, x1, x2, x3 = (
+                    m[0] * x0 + m[1] * x1 + m[2] * x2 + m[3] * x3 + m[4] * drive + m[5] * t0 + m[6] * t1,
+                    m[7] * x0 + m[8] * x1 + m[9] * x2 + m[10] * x3 + m[11] * drive + m[12] * t0 + m[13] * t1,
+                    m[14] * x0 + m[15] * x1 + m[16] * x2 + m[17] * x3 + m[18] * drive + m[19] * t0 + m[20] * t1,
+                    m[21] * x0 + m[22] * x1 + m[23] * x2 + m[24] * x3 + m[25] * drive + m[26] * t0 + m[27] * t1)
             if effects:
                 if fork:
-                    s[:4] = (x0, x1, x2, x3)
+                    s[:self.n_mech] = y if play else (x0, x1, x2, x3)
                 self._hooks_out(hooks, ctx)
-        return [x0, x1, x2, x3]
+        return list(y) if play else [x0, x1, x2, x3]
+
+    def _play_substep_floats(self, y, v, h, drive, t0, t1):
+        """One classical Runge-Kutta substep (:meth:`_rk4`) of the two-body steer
+        (:meth:`_split_derivative`, the module docstring's equations) for one bike in plain floats,
+        inputs held: each stage's operations in numpy's order, but numpy's 2x2 products
+        (``qd @ C1.T`` ...) round otherwise than ``a * b + c * d`` (OpenBLAS fuses a multiply-add)
+        on some outputs: the same RK4 to the last bits (``tests/physics/test_plant.py`` bounds the
+        difference by the integrator's own error)."""
+        f = self._play_derivative
+        if f is None:
+            f = self._play_derivative = play_derivative_floats(self.play.steer_play(), self._play_floats,
+                                                              self.beta, self.J)
+        vv = v * v
+        a = 0.5 * h
+        y0, y1, y2, y3, y4, y5 = y
+        d10, d11, d12, d13, d14, d15 = f(y0, y1, y2, y3, y4, y5, v, vv, drive, t0, t1)
+        d20, d21, d22, d23, d24, d25 = f(y0 + a * d10, y1 + a * d11, y2 + a * d12, y3 + a * d13, y4 + a * d14,
+                                         y5 + a * d15, v, vv, drive, t0, t1)
+        d30, d31, d32, d33, d34, d35 = f(y0 + a * d20, y1 + a * d21, y2 + a * d22, y3 + a * d23, y4 + a * d24,
+                                         y5 + a * d25, v, vv, drive, t0, t1)
+        d40, d41, d42, d43, d44, d45 = f(y0 + h * d30, y1 + h * d31, y2 + h * d32, y3 + h * d33, y4 + h * d34,
+                                         y5 + h * d35, v, vv, drive, t0, t1)
+        b = h / 6.0
+        return (y0 + b * (d10 + 2 * d20 + 2 * d30 + d40), y1 + b * (d11 + 2 * d21 + 2 * d31 + d41),
+                y2 + b * (d12 + 2 * d22 + 2 * d32 + d42), y3 + b * (d13 + 2 * d23 + 2 * d33 + d43),
+                y4 + b * (d14 + 2 * d24 + 2 * d34 + d44), y5 + b * (d15 + 2 * d25 + 2 * d35 + d45))
 
     def derivative(self, y, speed, drive, torque=None):
         """Time derivative of the mechanical states ``y`` (the fork's four, then with play the motor's two).

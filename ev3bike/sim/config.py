@@ -35,7 +35,8 @@ STEER_LATENCY_S = 0.002
 @dataclass(frozen=True)
 class WorldConfig:
     # -- integration ----------------------------------------------------------
-    substep_s: float = 0.002            # world step: 5 per 100 Hz tick; the plant's RK4 step (physics.plant)
+    substep_s: float = 0.002            # world step: 5 per 100 Hz tick; the plant's RK4 step (physics.plant), at most;
+                                        # finer where an effect asks (delay, backlash: 1 ms)
 
     # -- initial state ----------------------------------------------------------
     initial_lean_deg: float = 0.0       # fork state at t = 0 ...
@@ -138,9 +139,12 @@ class WorldConfig:
         if not 0 <= self.steer_latency_s < 0.01:
             raise ConfigError("steer_latency_s", "must be in [0, 0.01) s (within the 10 ms tick), got %r"
                               % (self.steer_latency_s,))
-        if not 1e-5 <= self.substep_s <= 0.01:
-            raise ConfigError("substep_s", "must be in [1e-05, 0.01] s (at least one step per 100 Hz tick), "
-                              "got %r" % (self.substep_s,))
+        # the plant's RK4 substep is at most DEFAULT_SUBSTEP_S (an effect may ask for a finer one): a
+        # coarser world step would not be honoured, so it is refused (the world steps finer when asked)
+        from ev3bike.physics.plant import DEFAULT_SUBSTEP_S
+        if not 1e-5 <= self.substep_s <= DEFAULT_SUBSTEP_S:
+            raise ConfigError("substep_s", "must be in [1e-05, %g] s (the plant's largest RK4 substep), got %r"
+                              % (DEFAULT_SUBSTEP_S, self.substep_s))
         if not abs(self.initial_lean_deg) < self.ground_lean_deg:
             raise ConfigError("initial_lean_deg", "must be within +-ground_lean_deg (%g), got %r"
                               % (self.ground_lean_deg, self.initial_lean_deg))

@@ -144,12 +144,12 @@ class World:
             state[1] += turned
             if self.plant.play:
                 state[4] += turned
-        # A rigid steer steps in plain floats (Plant.step_floats): the fork state lives in self._x,
-        # the effects' states in the state array, whose fork part is brought up to date when it is
-        # asked for (the ``state`` property). Steer play and the motor off the bike take numpy's
-        # Plant.step on the state array.
-        self._floats = not self.plant.play and self.plant.bench_inertia is None
-        # ... and with effects that take floats (the library's), the sensors read the fork's floats
+        # The bike steps in plain floats (Plant.step_floats): the mechanical states (the fork's, with
+        # steer play the motor's too: Plant.n_mech) live in self._x, the effects' states in the state
+        # array, whose mechanical part is brought up to date when it is asked for (the ``state``
+        # property). The motor off the bike takes numpy's Plant.step on the state array.
+        self._floats = self.plant.bench_inertia is None
+        # ... and with effects that take floats (the library's), the sensors read those floats
         # (Plant.measure_floats)
         self._plain_reads = self._floats and self.plant.float_hooks
         self.state = state
@@ -184,7 +184,7 @@ class World:
         if self._stale:
             if self._state is self._shown:      # never write into an array handed out (or given)
                 self._state = np.array(self._state)
-            self._state[:4] = self._x
+            self._state[:len(self._x)] = self._x
             self._shown = np.array(self._state)
             self._stale = False
         return self._shown
@@ -192,7 +192,7 @@ class World:
     @state.setter
     def state(self, state):
         self._state = self._shown = state
-        self._x = state[:4].tolist()
+        self._x = state[:self.plant.n_mech].tolist()
         self._stale = False
 
     # -- driving the world ----------------------------------------------------
@@ -270,7 +270,7 @@ class World:
         if drive_pct != self._drive_pct_before:
             self._drive_pct_before, self._drive_pct_since = drive_pct, self._n
         steady = (self._n - self._drive_pct_since) * dt >= DUTY_HELD_S
-        if (steady and step_floats is not None and not self.fallen and not self.against_obstacle
+        if (steady and step_floats is not None and not plant.play and not self.fallen and not self.against_obstacle
                 and drive.speed_mps != drive.target_mps(drive_pct)):
             # the drive's lag makes the speed a new float each substep of its ramp: the plant's maps
             # of the next speeds in one product, where the next one is not kept yet; only under a duty
@@ -282,6 +282,7 @@ class World:
         # before a fall, which reads it: attribute reads and writes were a good part of a substep
         n, x, travelled, fallen = self._n, self._x, self.travelled_m, self.fallen
         drive_step, ground = drive.step, self._ground_rad
+        rigid = plant.n_mech == 4                 # else x holds the motor shaft's two states after the fork's
         try:
             while n < target:
                 t = n * dt
@@ -297,7 +298,7 @@ class World:
                 if kick_each:
                     kickstand.step(kick_pct, dt)
                 if not fallen:
-                    x0, x1, x2, x3 = x
+                    x0, x1, x2, x3 = x if rigid else x[:4]
                     noise_lean, noise_steer = noise(t)
                     speed = drive.speed_mps
                     # 0.0 + ...: what lean_torque_nm gives with no support, so the sum is the same to the bit
@@ -373,7 +374,7 @@ class World:
         for sl in getattr(self.plant, "slices", ()):
             state[..., sl] = self.state[..., sl]     # effects keep their own states (a gyro's bias)
         self.state = state
-        self._x = state[:4].tolist()
+        self._x = state[:self.plant.n_mech].tolist()
         self._steer0_rad += self.plant.measure(self.state)[0] - steer_motor
 
     # -- reading the devices ------------------------------------------------------

@@ -127,18 +127,65 @@ def test_step_floats_runs_each_effect_as_step_does(lego, spec):
     assert np.max(np.abs(s[:4])) > 1e-3                     # it moved
 
 
-def test_step_floats_is_for_the_rigid_steer(lego):
+def test_step_floats_is_for_the_bike_and_needs_the_effects_states(lego):
     from ev3bike.physics.effects import parse_effect
-    with pytest.raises(ValueError, match="rigid steer on the bike"):
-        Plant(lego, [parse_effect("backlash:width_rad=0.05")]).step_floats([0.0] * 4, 0.1, 0.5, 0.01)
+    with pytest.raises(ValueError, match="not the bench"):
+        Plant(lego, bench_inertia=0.0).step_floats([0.0] * 4, 0.1, 0.5, 0.01)
     with pytest.raises(ValueError, match="state array"):
         Plant(lego, [parse_effect("gain:gain=0.8")]).step_floats([0.0] * 4, 0.1, 0.5, 0.01)
 
 
+def _play_ride(plant, floats, substep_s, seconds=3.0):
+    """The six mechanical states after each tick of an open-loop ride with steer play: a duty
+    re-drawn every 5 ticks (the motor crosses the play at each reversal), torque noise, 0.5 m/s;
+    ``plant.step`` (numpy) or ``plant.step_floats`` over substeps of ``substep_s``."""
+    plant.max_substep_s = substep_s
+    rng = np.random.default_rng(5)
+    s = plant.initial_state([0.01, 0.0, 0.0, 0.0])
+    x, f = s[:6].tolist(), np.array(s)
+    out = []
+    for k in range(int(round(seconds / 0.01))):
+        if k % 5 == 0:
+            u = rng.uniform(-0.4, 0.4)
+        torque = rng.normal(0.0, 3e-3, 2)
+        for j in range(10):                           # the world's 1-ms steps
+            t = 0.01 * k + 0.001 * j
+            if floats:
+                x = plant.step_floats(x, u, 0.5, 0.001, torque[0], torque[1], t=t, battery_v=7.6, s=f)
+            else:
+                s = plant.step(s, u, 0.5, 0.001, t=t, battery_v=7.6, torque=torque)
+        out.append(list(x) if floats else s[:6].tolist())
+    return np.array(out)
+
+
+@pytest.mark.parametrize("specs", [["backlash:width_rad=0.05"], ["backlash:width_rad=0.2", "coulomb:torque_nm=0.005"]])
+def test_step_floats_steps_the_play_as_step_does_to_far_below_the_integrators_error(lego, specs):
+    """Steer play in plain floats (the simulated bike's path, Plant._play_substep_floats) against
+    numpy's Plant.step (the lab's): the same RK4 of the same two-body derivative, whose 2x2 products
+    numpy rounds otherwise (a fused multiply-add in OpenBLAS), so the two differ in the last bits;
+    over 3 s of reversals through the play (a fall, open loop: errors grow with the bike) that
+    difference stays at least 1e6 times below the integrator's own, the numpy ride at half the
+    substep (0.5 ms) as the reference."""
+    from ev3bike.physics.effects import parse_effect
+
+    def ride(floats, substep_s):
+        return _play_ride(Plant(lego, [parse_effect(e) for e in specs]), floats, substep_s)
+
+    floats, numpy, reference = ride(True, 0.001), ride(False, 0.001), ride(False, 0.0005)
+    scale = np.max(np.abs(numpy), axis=0)
+    rounding = np.max(np.abs(floats - numpy), axis=0) / scale
+    integrator = np.max(np.abs(numpy - reference), axis=0) / scale
+    assert np.all(rounding <= 1e-14)
+    assert np.all(rounding <= 1e-6 * integrator)
+    assert np.any(floats != numpy)                    # the test does compare two paths
+    motor, fork = floats[:, 4], floats[:, 1]
+    assert np.max(np.abs(motor - fork)) > 0.5 * float(specs[0].split("=")[1]) / 2   # the play was crossed
+
+
 def test_measure_floats_reads_what_measure_reads(lego):
-    """The simulated bike's reads of a rigid bike (plain floats) are measure's numbers to the bit,
-    without effects and with the library's gyro effects (which take floats); an effect that does
-    not take floats, and steer play, are refused."""
+    """The simulated bike's reads (plain floats) are measure's numbers to the bit, without effects,
+    with the library's gyro effects (which take floats) and with steer play; an effect that does
+    not take floats, and the motor off the bike, are refused."""
     from ev3bike.physics.effects import parse_effect
     from ev3bike.testing.hidden_effects import GyroCubic
     rng = np.random.default_rng(3)
@@ -151,8 +198,15 @@ def test_measure_floats_reads_what_measure_reads(lego):
             assert plant.measure_floats(s[:4].tolist(), s, t, speed, 7.7) == (float(angle), float(gyro))
     with pytest.raises(ValueError, match="effects that take floats"):
         Plant(lego, [GyroCubic()]).measure_floats([0.0] * 4)
-    with pytest.raises(ValueError, match="rigid steer"):
-        Plant(lego, [parse_effect("backlash:width_rad=0.05")]).measure_floats([0.0] * 4)
+    plant = Plant(lego, [parse_effect("backlash:width_rad=0.05"), parse_effect("gyro_bias:rate_dps_per_s=0.7")])
+    for _ in range(50):                                     # steer play: the encoder sits on the motor shaft
+        s = plant.initial_state(rng.normal(scale=0.3, size=4))
+        s[4:6] = rng.normal(scale=0.3, size=2)
+        t, speed = float(rng.uniform(0, 60)), float(rng.uniform(0, 0.6))
+        angle, gyro = plant.measure(s, t=t, speed=speed, battery_v=7.7)
+        assert plant.measure_floats(s[:6].tolist(), s, t, speed, 7.7) == (float(angle), float(gyro))
+    with pytest.raises(ValueError, match="not the bench"):
+        Plant(lego, bench_inertia=0.0).measure_floats([0.0] * 4)
 
 
 def test_plants_of_one_bike_share_their_substep_maps_and_another_bike_does_not(lego, monkeypatch):

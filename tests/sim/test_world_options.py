@@ -36,6 +36,7 @@ def ride(tmp_path, *extra):
     ("--world", "gyro_offsets_dps=[1,2]", "2 offsets for 1 gyro"),
     ("--world", "torque_noise_power=1e-7", "torque_noise_power: expected a list [a, b]"),
     ("--world", "substep_s=1e-300", "substep_s: must be in"),
+    ("--world", "substep_s=0.0025", "substep_s: must be in [1e-05, 0.002] s"),   # coarser than the plant steps
     ("--world", "battery_full_v=1e300", "battery_full_v"),
     ("--unplug", "gyro@nan", "--unplug gyro: expected a finite time"),
     ("--obstacle-m", "1e308", "--obstacle-m: must be in"),
