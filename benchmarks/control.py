@@ -27,7 +27,8 @@ ride on the thesis's gains with a PRBS dither (``ev3bike.testing.rides.runtime_r
 MODEL.yaml``; the three designs (thesis, default, lab model) then ride that bike.
 
 ``--gains NAME=FILE`` (repeatable) replaces the two designs compared
-(default: thesis=gains/thesis.yaml, new=gains/default.yaml).
+(default: thesis=gains/thesis.yaml, new=gains/default.yaml, the current-estimate law; the law on
+the prediction, the default until 2026-12-21, is gains/delay.yaml).
 
 ``--jobs N`` rides in N processes (default: one per CPU; each ride is the same as in one
 process, so the figures are too). The last line says how fast the sweep went: simulated

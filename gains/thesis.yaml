@@ -8,7 +8,7 @@ format: ev3bike-gains/1           # schema of this file (docs/gains.md); the loa
 provenance:                       # where these numbers came from (the brick does not use them)
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
-  params_sha256: "a1ff3409eae2bf155924db9faef98b464d4317435caf258780c5316cefedf848" # SHA-256 of the parameters file's bytes
+  params_sha256: "062af95dc025627b60305c58c36788b545a06f02e32a37f477a0a23377864a93" # SHA-256 of the parameters file's bytes
   date: "2026-12-15T20:30:03Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]

@@ -13,8 +13,9 @@ from ev3bike.errors import ConfigError, UserError
 def register(subparsers):
     parser = subparsers.add_parser(
         "design", help="design the LQR + Kalman gain schedule and write the gains file",
-        description="Design the thesis's controller (lqrd) and Kalman predictor at each speed of a schedule "
-                    "and write the gains file the brick reads. Refuses to write a design that does not "
+        description="Design the controller (lqrd with the brick's latency and a duty-change cost) and the Kalman "
+                    "estimator at each speed of a schedule and write the gains file the brick reads; the law is "
+                    "the current estimate's (lqr_current) unless --prediction (lqr_delay) or --thesis (lqr). Refuses to write a design that does not "
                     "stabilise the model (at the scheduled speeds and half-way between them) unless --force.")
     parser.add_argument("params", metavar="NAME_OR_FILE",
                         help="built-in parameter set (lego), a parameters YAML file, or a lab model file "
@@ -24,9 +25,13 @@ def register(subparsers):
                        help="design at this one speed (m/s) only")
     parser.add_argument("--speeds", metavar="LIST", default=None,
                        help="comma-separated speeds in m/s (default: the parameters' design.speeds)")
+    parser.add_argument("--prediction", action="store_true",
+                        help="the law on the prediction (controller.kind lqr_delay, the default design before "
+                             "2026-12-21), with the parameters' design.new_design weights (docs/design.md)")
     parser.add_argument("--current-estimate", action="store_true",
-                        help="the law on the current estimate (controller.kind lqr_current: this tick's readings in "
-                             "the duty), with the parameters' design.current_design weights (docs/design.md)")
+                        help="the default law, on the current estimate (controller.kind lqr_current: this tick's "
+                             "readings in the duty, the parameters' design.current_design weights); the flag is "
+                             "kept so that commands written before it became the default still run")
     parser.add_argument("--thesis", action="store_true",
                         help="the thesis's design only: no latency, no duty-change cost, Rn as given "
                              "(controller kind lqr)")
@@ -174,8 +179,8 @@ def regenerate_command(args, out_path):
     parts = ["ev3bike", "design", args.params]
     if args.thesis:
         parts.append("--thesis")
-    if getattr(args, "current_estimate", False):
-        parts.append("--current-estimate")
+    if getattr(args, "prediction", False):
+        parts.append("--prediction")
     if args.latency_ms is not None:
         parts += ["--latency-ms", str(args.latency_ms)]
     if getattr(args, "latency_log", None) is not None:
@@ -214,12 +219,27 @@ def run(args):
         raise ConfigError("steer_motor", "%s has no steer motor: the gains file's input u is the steer motor's "
                           "duty fraction, so the design needs a steer_motor section" % params.source)
     speeds = speeds_from_args(args)
-    if args.current_estimate and args.thesis:
-        raise UserError("--current-estimate and --thesis: the thesis's law is on the prediction; give one or the other")
-    settings = DesignSettings.from_params(params, thesis=args.thesis, latency_s=latency_from_args(args, params),
-                                          current=args.current_estimate)
+    laws = [flag for flag, on in (("--prediction", args.prediction), ("--current-estimate", args.current_estimate),
+                                  ("--thesis", args.thesis)) if on]
+    if len(laws) > 1:
+        raise UserError("%s: give one law (the default is the current estimate)" % " and ".join(laws))
+    latency_s = latency_from_args(args, params)
+    # the default law is the current estimate (lqr_current); --prediction and --thesis are the laws on the prediction
+    current = not (args.thesis or args.prediction)
+    settings = DesignSettings.from_params(params, thesis=args.thesis, latency_s=latency_s, current=current)
     if md is not None:
         settings.latency_s += md.extra_delay_s
+        if current and settings.latency_s >= settings.sample_time_s:
+            if args.current_estimate:
+                raise UserError("--current-estimate and %s: the model's latency %g s is a tick or more, and the "
+                                "current estimate takes one past duty; leave the flag out (the prediction law "
+                                "holds longer delays)" % (args.params, settings.latency_s))
+            # lqr_current carries one past duty; a delay of a tick or more needs lqr_delay's past duties
+            settings = DesignSettings.from_params(params, latency_s=latency_s)
+            settings.latency_s += md.extra_delay_s
+            md.notes.append("the design's latency %g s is a tick or more: the law on the prediction (lqr_delay, "
+                            "past duties in the state); the current estimate takes one past duty"
+                            % settings.latency_s)
         settings.check()
     schedule = design_schedule(params, speeds, settings=settings, state_space=md.state_space if md else None)
     if md is not None:

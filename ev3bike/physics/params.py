@@ -100,8 +100,8 @@ class DesignParams:
     latency_s: float = 0.0             # sensor read -> duty write on the brick, s, in [0, Ts)
     duty_change_weight: float = 0.0    # per-tick weight on (u[k] - u[k-1])^2
     quantisation_noise: bool = False   # add q^2/12 of the encoder and gyro steps to Rn
-    new_design: Optional[dict] = None  # Q, R, Qn, Rn of the default design where they differ from the thesis's
-    current_design: Optional[dict] = None  # those of `ev3bike design --current-estimate`, and its duty_change_weight
+    new_design: Optional[dict] = None  # Q, R, Qn, Rn of `ev3bike design --prediction` (lqr_delay) where they differ from the thesis's
+    current_design: Optional[dict] = None  # those of the default design (lqr_current) over new_design, and its duty_change_weight
 
 
 @dataclass(frozen=True)

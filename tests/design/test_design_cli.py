@@ -1,6 +1,7 @@
 """``ev3bike design``: the JSON contract, the written file, the plot, and bad input as one line."""
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -10,6 +11,8 @@ import yaml
 
 from design_reference import REPO, load_reference, rel_err
 from ev3bike.cli import main
+from ev3bike.design.schedule import DesignSettings, design_schedule
+from ev3bike.physics import load_params
 
 
 def run(argv, capsys):
@@ -85,8 +88,6 @@ def test_plot_writes_a_png(tmp_path, capsys):
 def test_plot_curves_are_the_eigenvalues():
     """The plotted open loop is eig(A(v)); the closed loop is log(eig(Ad - Bd K))/Ts of the lqrd design."""
     from ev3bike.design.plot import eigenvalue_curves
-    from ev3bike.design.schedule import design_schedule
-    from ev3bike.physics import load_params
     s = design_schedule(load_params("lego"), [0.531], thesis=True)
     ol, cl = eigenvalue_curves(s, [0.531])
     ref = load_reference(0.531)   # open_loop_eig, closed_loop_eig_lqrd (Octave)
@@ -140,3 +141,34 @@ def test_json_alone_writes_no_gains_file(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "gains").exists()
     rc, out, err = run(["design", "lego"], capsys)       # without --json: gains/lego.yaml, as before
     assert rc == 0 and (tmp_path / "gains" / "lego.yaml").exists()
+
+
+@pytest.mark.parametrize("flags,kind", [([], "lqr_current"), (["--current-estimate"], "lqr_current"),
+                                        (["--prediction"], "lqr_delay"), (["--thesis"], "lqr")])
+def test_each_law_flag_writes_its_law(tmp_path, capsys, flags, kind):
+    """No flag is the current-estimate law (the default, gains/default.yaml); --current-estimate, kept for the
+    commands written before, is the same file; --prediction the law on the prediction, --thesis the thesis's."""
+    out = tmp_path / "g.yaml"
+    rc, printed, err = run(["design", "lego", "--speed", "0.531", "--out", str(out)] + flags, capsys)
+    assert rc == 0, err
+    text = out.read_text()
+    assert "controller: {kind: %s}" % kind in text and "controller %s" % kind in printed
+    # the header's command writes the same law again: the default's needs no flag
+    header = re.search(r"# Regenerate with:  ev3bike (.*)\n", text).group(1).split()
+    assert header == (["design", "lego"] + [f for f in flags if f != "--current-estimate"]
+                      + ["--speed", "0.531", "--out", str(out)])
+    g = yaml.safe_load(text)["schedule"][0]
+    assert ("M" in g) == (kind == "lqr_current") and ("K_u" in g) == (kind != "lqr")
+    p = load_params("lego")
+    want = design_schedule(p, [0.531], settings=DesignSettings.from_params(
+        p, thesis=kind == "lqr", current=kind == "lqr_current")).designs[0]
+    assert g["K"] == want.K.ravel().tolist()
+
+
+@pytest.mark.parametrize("flags", [["--prediction", "--thesis"], ["--current-estimate", "--prediction"],
+                                   ["--thesis", "--current-estimate"]])
+def test_two_laws_are_refused_in_one_line(tmp_path, capsys, flags):
+    rc, out, err = run(["design", "lego", "--speed", "0.531", "--out", str(tmp_path / "x.yaml")] + flags, capsys)
+    lines = err.strip().splitlines()
+    assert rc != 0 and len(lines) == 1 and "give one law" in lines[0] and flags[0] in lines[0], err
+    assert not (tmp_path / "x.yaml").exists()

@@ -60,6 +60,8 @@ def test_nonlinear_effects_become_compensations_and_the_rest_is_named(designed):
     assert g.controller["deadzone"] == 0.08
     assert g.controller["friction_duty"] == pytest.approx(0.005 / k, rel=1e-12)
     assert "backlash: not used" in printed and "dead-zone inverse" in printed
+    # 22 ms is more than a tick: the law on the prediction, which carries past duties, and the summary says why
+    assert "the law on the prediction (lqr_delay" in printed and "a tick or more" in printed
     assert 'lab_model: "' in out.read_text()
 
 
@@ -135,3 +137,33 @@ def test_a_design_the_brick_would_refuse_is_not_written(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "brick would refuse" in err[0] and "controller.friction_duty" in err[0]
     assert not out.exists()
+
+
+def test_a_model_within_the_tick_gets_the_default_law(tmp_path, capsys):
+    """A model whose delay keeps the latency within the tick (gain 0.6, delay 0.005 s: 7 ms) is designed with
+    the default law, the current estimate (lqr_current), for B scaled by 0.6 and the 7-ms latency; asking for
+    the current estimate with a model of 22 ms is refused in one line."""
+    model = tmp_path / "m.yaml"
+    model.write_text("format: ev3bike-model/1\nparams: lego\neffects:\n- {name: gain, gain: 0.6}\n"
+                     "- {name: delay, delay_s: 0.005}\n")
+    out = tmp_path / "g.yaml"
+    assert main(["design", str(model), "--speeds", "0.531", "--out", str(out)]) == 0
+    capsys.readouterr()
+    g = load_gains(str(out))
+    assert g.controller["kind"] == "lqr_current"
+    p = load_params("lego")
+    settings = DesignSettings.from_params(p, current=True)
+    settings.latency_s = p.design.latency_s + 0.005
+    import dataclasses
+    from ev3bike.physics import state_space
+    # the model's motor written out here: B times 0.6 (the design's own scaling is the thing tested)
+    weaker = lambda q, v: dataclasses.replace(state_space(q, v), B=0.6 * np.asarray(state_space(q, v).B))  # noqa: E731
+    want = design_schedule(p, [0.531], settings=settings, state_space=weaker)
+    np.testing.assert_allclose(g.schedule[0].K, want.designs[0].K.ravel(), rtol=1e-12)
+    np.testing.assert_allclose(g.schedule[0].M, want.designs[0].M, rtol=1e-12, atol=1e-15)
+    long = tmp_path / "long.yaml"
+    long.write_text(MODEL)
+    assert main(["design", str(long), "--speeds", "0.531", "--current-estimate", "--out", str(tmp_path / "x.yaml")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--current-estimate" in err[0] and "a tick or more" in err[0]
+    assert not (tmp_path / "x.yaml").exists()

@@ -17,6 +17,12 @@ from ev3bike.physics import load_params
 DEFAULT = os.path.join(REPO, "gains", "default.yaml")
 # The command in gains/default.yaml's header; the drift test runs exactly this.
 DEFAULT_COMMAND = ["design", "lego", "--out", "gains/default.yaml"]
+# The committed files, the command in each one's header and the law it writes.
+COMMITTED = [
+    ("default.yaml", DEFAULT_COMMAND, "lqr_current"),     # the default design, on the current estimate
+    ("thesis.yaml", ["design", "lego", "--thesis", "--out", "gains/thesis.yaml"], "lqr"),
+    ("delay.yaml", ["design", "lego", "--prediction", "--out", "gains/delay.yaml"], "lqr_delay"),
+]
 
 
 @pytest.fixture(scope="module")
@@ -136,14 +142,11 @@ def test_drift_check_sees_a_changed_number_and_a_changed_word():
     assert _text_and_numbers(committed.replace("# the law", "# a law", 1))[0] != words
 
 
-@pytest.mark.parametrize("name,command,kind", [
-    ("default.yaml", DEFAULT_COMMAND, "lqr_delay"),
-    ("thesis.yaml", ["design", "lego", "--thesis", "--out", "gains/thesis.yaml"], "lqr"),
-    ("current.yaml", ["design", "lego", "--current-estimate", "--out", "gains/current.yaml"], "lqr_current"),
-])
+@pytest.mark.parametrize("name,command,kind", COMMITTED)
 def test_committed_gains_files_are_up_to_date(tmp_path, monkeypatch, capsys, name, command, kind):
-    """Regenerate gains/default.yaml (the new design) and gains/thesis.yaml (the thesis's) with the command
-    in their headers; only date and tool version may differ."""
+    """Regenerate gains/default.yaml (the current-estimate design), gains/thesis.yaml (the thesis's) and
+    gains/delay.yaml (the law on the prediction, the default before) with the command in their headers; only
+    date and tool version may differ, and the numbers' last digits (DRIFT_RTOL: another BLAS or LAPACK)."""
     with open(os.path.join(REPO, "gains", name)) as handle:
         committed = handle.read()
     assert "# Regenerate with:  ev3bike " + " ".join(command) + "\n" in committed
@@ -174,14 +177,58 @@ def test_write_is_atomic_on_refusal(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["g.yaml"]
 
 
-def test_the_bricks_loader_accepts_what_the_tool_writes(schedule, tmp_path):
+def test_the_committed_files_are_distinct_designs():
+    """No two committed gains files hold the same design (a copy would ride as a second law and be none)."""
+    schedules = []
+    for name, _, _ in COMMITTED:
+        with open(os.path.join(REPO, "gains", name)) as handle:
+            schedules.append(yaml.safe_load(handle)["schedule"])
+    for i in range(len(schedules)):
+        for j in range(i):
+            assert schedules[i][0]["K"] != schedules[j][0]["K"], (COMMITTED[i][0], COMMITTED[j][0])
+
+
+def test_the_bricks_loader_accepts_what_the_tool_writes(tmp_path):
     """The real consumer: ev3bike.onboard.gains.load_gains reads the default and a forced file unchanged."""
+    from ev3bike.design.schedule import DesignSettings
     from ev3bike.onboard.gains import load_gains
+    p = load_params("lego")
+    schedule = design_schedule(p, settings=DesignSettings.from_params(p, current=True))   # `ev3bike design lego`
     g = load_gains(DEFAULT)
+    assert g.controller["kind"] == "lqr_current"
     assert [e.speed_mps for e in g.schedule] == schedule.speeds
     np.testing.assert_allclose(g.schedule[0].K, schedule.designs[0].K.ravel(), rtol=DRIFT_RTOL, atol=DRIFT_ATOL)
+    np.testing.assert_allclose(g.schedule[0].M, schedule.designs[0].M, rtol=DRIFT_RTOL, atol=DRIFT_ATOL)
     assert g.sample_time_s == 0.01 and g.provenance["forced"] is False
     bad = design_schedule(load_params("lego"), [0.05, 5.0])
     path = str(tmp_path / "forced.yaml")
     write_gains(path, bad, force=True)
     assert load_gains(path).provenance["forced"] is True
+
+
+def test_regenerating_is_byte_identical_run_to_run(tmp_path, monkeypatch, capsys):
+    """Another process writes the same file byte for byte but the date (session 6 saw the default's last digits
+    move): with another number of BLAS threads and another hash seed (a set's or dict's order would show). What
+    does move them is another BLAS kernel or library release: OPENBLAS_CORETYPE=Sandybridge instead of this
+    machine's Haswell changes K's 12th digit (docs/gains.md); the drift test's DRIFT_RTOL is for that. Two
+    speeds: the default's code paths (the design, the half-way check, the margins) at a fifth of its time."""
+    import subprocess
+    import sys
+    command = ["design", "lego", "--speeds", "0.3,0.531", "--out", "g.yaml"]
+    threads = "2" if os.environ.get("OPENBLAS_NUM_THREADS") == "1" else "1"
+    env = dict(os.environ, OPENBLAS_NUM_THREADS=threads, OMP_NUM_THREADS=threads,
+               PYTHONHASHSEED=str(12345 if os.environ.get("PYTHONHASHSEED") != "12345" else 54321))
+    texts = []
+    for where in ("this process", "another"):
+        out = tmp_path / where.replace(" ", "-")
+        out.mkdir()
+        if where == "this process":
+            monkeypatch.chdir(out)
+            assert main(command) == 0
+            capsys.readouterr()
+        else:
+            subprocess.run([sys.executable, "-c", "import sys; from ev3bike.cli import main; sys.exit(main(%r))"
+                            % command], check=True, env=env, cwd=str(out), stdout=subprocess.DEVNULL)
+        texts.append(re.sub(r'(?m)^  date: "[^"]*"', "", (out / "g.yaml").read_text()))
+    assert texts[0] == texts[1]
+    assert re.search(r"K: \[-\d", texts[0]) and "controller: {kind: lqr_current}" in texts[0]

@@ -128,7 +128,8 @@ def test_margins_are_printed_and_in_the_gains_file_s_comments(tmp_path, capsys):
     assert main(["design", "lego", "--speeds", "0.3,0.531", "--out", out]) == 0
     printed = capsys.readouterr().out
     text = open(out).read()
-    s = design_schedule(load_params("lego"), [0.3, 0.531])
+    p = load_params("lego")
+    s = design_schedule(p, [0.3, 0.531], settings=DesignSettings.from_params(p, current=True))   # the default law
     for m in s.margins:
         line = m.describe()
         assert line in printed

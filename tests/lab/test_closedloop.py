@@ -68,9 +68,9 @@ def test_replayed_estimator_gives_the_logged_next_state(nominal_ride):
 
 
 def test_replayed_delay_law_gives_the_logged_command_and_state(ride_dir):
-    """A ride on the default gains (controller.kind lqr_delay): the replayed law and predictor
+    """A ride on gains/delay.yaml (controller.kind lqr_delay): the replayed law and predictor
     include the previous duty (u = -K x - K_u u_prev; x+ = ... + Bd_prev u_prev)."""
-    log = read_log(ridegen.runtime_ride(ride_dir, (), seed=12, duration_s=15.0, gains="default"))
+    log = read_log(ridegen.runtime_ride(ride_dir, (), seed=12, duration_s=15.0, gains="delay"))
     g = brick_gains(log)
     assert g.controller["kind"] == "lqr_delay"
     s = _free_ticks(log)
@@ -84,9 +84,9 @@ def test_replayed_delay_law_gives_the_logged_command_and_state(ride_dir):
 
 
 def test_replayed_current_law_gives_the_logged_command_from_the_ticks_readings(ride_dir):
-    """A ride on gains/current.yaml (controller.kind lqr_current): the replayed command takes the tick's
+    """A ride on the default gains (controller.kind lqr_current): the replayed command takes the tick's
     readings, as the brick's does (u = -K (x + M (y - C x)) - K_u u_prev); without them it misses the log."""
-    log = read_log(ridegen.runtime_ride(ride_dir, (), seed=12, duration_s=15.0, gains="current"))
+    log = read_log(ridegen.runtime_ride(ride_dir, (), seed=12, duration_s=15.0, gains="default"))
     assert brick_gains(log).controller["kind"] == "lqr_current"
     s = _free_ticks(log)
     yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_offset_rps(log)]).tolist()

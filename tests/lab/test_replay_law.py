@@ -1,7 +1,7 @@
 """The replays (the lab's null rides) run the brick's own law: the gains file's kind and compensations.
 
 The replays used to run their own copy of the thesis's law
-(``u = -K x + e``, ``xb+ = Ad xb + Bd u + L (y - C xb)``), which on a ``gains/default.yaml`` ride
+(``u = -K x + e``, ``xb+ = Ad xb + Bd u + L (y - C xb)``), which on a ``gains/delay.yaml`` ride
 (``controller.kind: lqr_delay``) dropped ``-K_u u[k-1]`` and ``Bd_prev u[k-1]``: RMS 1.13 % duty off
 the brick's command. Here the replay's controller and estimator (:func:`ev3bike.lab.replay.replay_laws`)
 are fed what the brick logged and must give the command the brick wrote.
@@ -24,8 +24,9 @@ STATE = ("theta_urad", "delta_urad", "theta_dot_uradps", "delta_dot_uradps")
 
 @pytest.fixture(scope="module")
 def default_log(ride_dir):
-    """A short ride on the shipped default gains (lqr_delay), through the real runtime."""
-    return read_log(ridegen.runtime_ride(ride_dir, (), seed=21, duration_s=5.0, gains="default"))
+    """A short ride on the shipped gains/delay.yaml (lqr_delay, the default until 2026-12-21), through the
+    real runtime (the current-estimate law's replay: tests/lab/test_closedloop.py)."""
+    return read_log(ridegen.runtime_ride(ride_dir, (), seed=21, duration_s=5.0, gains="delay"))
 
 
 def _free_ticks(log):

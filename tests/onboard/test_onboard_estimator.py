@@ -70,7 +70,7 @@ def test_schedule_interpolates_linearly_and_clamps():
     assert L[3][0] == pytest.approx(0.5 * (lo.L[3][0] + hi.L[3][0]))
     assert Bd[2] == pytest.approx(0.5 * (lo.Bd[2] + hi.Bd[2]))
     assert at_speed(s, 0.0, ("Ad",))[0] is s[0].Ad and at_speed(s, 5.0, ("L",))[0] is s[-1].L
-    ctl = SteerController(s, 200.0, 1.0, speed_mps=mid)
+    ctl = SteerController(s, 200.0, 1.0, speed_mps=mid, output_matrix=g.output_matrix)
     assert ctl.K[0] == pytest.approx(0.5 * (lo.K[0] + hi.K[0])) and ctl.K[0] not in (lo.K[0], hi.K[0])
     ctl.set_speed(5.0)
     assert ctl.K == s[-1].K
@@ -84,7 +84,7 @@ def test_matrices_are_recomputed_only_when_the_speed_changes():
     assert est.rows is rows
     est.set_speed(0.41)
     assert est.rows is not rows
-    ctl = SteerController(g.schedule, 200, 1.0, speed_mps=0.4)
+    ctl = SteerController(g.schedule, 200, 1.0, speed_mps=0.4, output_matrix=g.output_matrix)
     k = ctl.K
     ctl.set_speed(0.4)
     assert ctl.K is k

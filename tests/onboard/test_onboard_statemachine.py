@@ -2,6 +2,7 @@
 import copy
 import csv
 import math
+import os
 
 import pandas as pd
 import pytest
@@ -310,19 +311,21 @@ def test_the_gains_follow_the_speed_in_steps_not_on_every_encoder_flicker(tmp_pa
     assert all(abs(s) >= speedmeter.SCHEDULE_STEP_MMPS * 1e-3 - 1e-12 for s in steps)
 
 
-def test_a_second_lift_off_starts_the_delayed_law_from_the_duty_held_on_the_stand(tmp_path):
-    """With past duties in the law's state (``lqr_delay``), a lift-off after the stand came down and
-    went up again starts from what the steer motor holds on the stand, not from the last duty the
-    law wrote before the stand came down (a jolt of ``K_u`` times that duty at lift-off)."""
+@pytest.mark.parametrize("name,kind", [("delay.yaml", "lqr_delay"), ("default.yaml", "lqr_current")])
+def test_a_second_lift_off_starts_the_delayed_law_from_the_duty_held_on_the_stand(tmp_path, name, kind):
+    """With past duties in the law's state (``lqr_delay``; ``lqr_current``, the default), a lift-off after the
+    stand came down and went up again starts from what the steer motor holds on the stand, not from the last
+    duty the law wrote before the stand came down (a jolt of ``K_u`` times that duty at lift-off)."""
+    import importlib
     import yaml
-    from onboard_helpers import DEFAULT_GAINS
-    from ev3bike.onboard.laws import lqr_delay
+    from onboard_helpers import REPO
 
-    with open(DEFAULT_GAINS) as f:
+    law = importlib.import_module("ev3bike.onboard.laws." + kind)
+    with open(os.path.join(REPO, "gains", name)) as f:
         doc = yaml.safe_load(f)
-    assert doc["controller"]["kind"] == "lqr_delay"
+    assert doc["controller"]["kind"] == kind
     seen = []          # (time, u_prev the law starts the tick from, duty it writes)
-    original = lqr_delay.command       # the law's tick with one past duty, bound to the controller
+    original = law.command             # the law's tick with one past duty, bound to the controller
 
     def watched(self, x, excitation, steer_deg, y_steer_rad=0.0, y_gyro_radps=0.0):
         before = self.u_prev
@@ -330,14 +333,14 @@ def test_a_second_lift_off_starts_the_delayed_law_from_the_duty_held_on_the_stan
         seen.append((hw.t, before, pct))
         return u, pct, cut
 
-    lqr_delay.command = watched
+    law.command = watched
     try:
         # fast, then slow enough for the stand to come down (4-6 s), then fast again
         factor = lambda t: 0.25 if 4.0 < t < 6.0 else 1.0
         hw = ScriptedHardware(obstacle_m=None, speed_factor=factor, gyro=lambda t: 3 + 20 * math.sin(7 * t))
         hw, r, df = _ride(tmp_path, doc, hw=hw, time_limit_s=8.0)
     finally:
-        lqr_delay.command = original
+        law.command = original
     gaps = [i for i in range(1, len(seen)) if seen[i][0] - seen[i - 1][0] > 0.5]
     assert len(gaps) == 1, "the stand came down and went up once more"
     before_stand, after_stand = seen[gaps[0] - 1], seen[gaps[0]]

@@ -90,11 +90,11 @@ design:                     # thesis 3.1, Appendix A
   latency_s: 0.002          # sensor read -> duty acting on the brick: its expected 1.3-3.5 ms (docs/runtime.md "Latency")
   duty_change_weight: 0.12  # per tick on (u[k] - u[k-1])^2; the thesis's R costs R * Ts = 0.01 per tick
   quantisation_noise: true  # Rn += (1 deg)^2/12, (1 deg/s)^2/12: the encoder's and gyro's steps
-  new_design:               # weights of the default design where they differ from the thesis's
+  new_design:               # weights of `ev3bike design --prediction` (lqr_delay, gains/delay.yaml) where they differ from the thesis's
     Q: [10, 50, 10, 1]      # a steer weight 10x the thesis's: the fork kept nearer straight
     torque_noise_power: [2.0e-8, 2.0e-8]   # a fifth of the thesis's: a smoother estimator
-  current_design:           # `ev3bike design --current-estimate` (lqr_current, docs/design.md "Session 6"): tuned for it
+  current_design:           # the default, `ev3bike design` (lqr_current, gains/default.yaml; docs/design.md "Session 6"): tuned for it, over new_design
     Q: [1967.15, 76.4574, 0.330198, 1.00175]
     duty_change_weight: 1.15306
     torque_noise_power: [1.88755e-7, 9.97889e-9]
-    Rn: [1.0e-7, 4.9425e-5]   # the encoder's as the thesis's; the gyro's 0.99x the default's (quantisation added on top)
+    Rn: [1.0e-7, 4.9425e-5]   # the encoder's as the thesis's; the gyro's 0.99x new_design's (quantisation added on top)
