@@ -159,12 +159,15 @@ class Delay(DutyEffect):
         # state 0: write index; states 1..: the delay line, one entry per substep
         self.n_states = 1 + max(1, int(math.ceil(self.delay_s / self.min_substep_s)))
         self.max_substep_s = 0.001 if self.delay_s > 0 else None
+        self._line_dt = self._line_n = None         # duty: the substep last seen, the line's length for it
 
     def duty(self, u, states, ctx):
         if self.delay_s <= 0:
             return u
-        n = max(1, int(round(self.delay_s / ctx.dt)))
-        n = min(n, self.n_states - 1)
+        dt = ctx.dt
+        if dt != self._line_dt:                     # the line's length for this substep, kept (one dt a ride)
+            self._line_dt, self._line_n = dt, min(max(1, int(round(self.delay_s / dt))), self.n_states - 1)
+        n = self._line_n
         if type(u) is float and states.ndim == 1:
             # one bike in floats (Plant.step_floats): the line's items, the same numbers as below
             idx = int(states[0]) % n

@@ -51,22 +51,23 @@ class Kickstand:
         target = self.rate_dps_per_pct * duty_pct
         if dt != self._dt:
             self._dt, self._decay = dt, math.exp(-dt / self.lag_s)
-        decay = self._decay
+        decay, lag, top = self._decay, self.lag_s, self.max_deg
+        # the motor's state in locals over the steps (each step's arithmetic as one step's), written back after
+        w0, phi0, motor, stalled = self.speed_dps, self.phi_deg, self.motor_deg, self.stalled
         for _ in range(n):
-            w0 = self.speed_dps
             w1 = target + (w0 - target) * decay
-            dphi = target * dt + (w0 - target) * self.lag_s * (1.0 - decay)
-            phi = self.phi_deg + dphi
-            self.stalled = False
+            dphi = target * dt + (w0 - target) * lag * (1.0 - decay)
+            phi = phi0 + dphi
+            stalled = False
             if phi <= 0.0 and dphi < 0.0:
                 phi, w1 = 0.0, 0.0
-                self.stalled = True
-            elif phi >= self.max_deg and dphi > 0.0:
-                phi, w1 = self.max_deg, 0.0
-                self.stalled = True
-            self.motor_deg += phi - self.phi_deg
-            self.phi_deg = phi
-            self.speed_dps = w1
+                stalled = True
+            elif phi >= top and dphi > 0.0:
+                phi, w1 = top, 0.0
+                stalled = True
+            motor += phi - phi0
+            phi0, w0 = phi, w1
+        self.speed_dps, self.phi_deg, self.motor_deg, self.stalled = w0, phi0, motor, stalled
 
     def stays_clear(self, duty_pct):
         """Whether the foot stays off the ground (support 0) over any steps at this duty: it is clear now

@@ -267,6 +267,8 @@ class World:
         if not kick_each:
             kickstand.step(kick_pct, dt, target - self._n)
         kick_torque = kick_each or kickstand.support > 0.0
+        # the effects' battery voltage: the same all call long when the battery took the call's substeps at once
+        voltage = battery.voltage_v if effects and not battery_each else None
         if drive_pct != self._drive_pct_before:
             self._drive_pct_before, self._drive_pct_since = drive_pct, self._n
         steady = (self._n - self._drive_pct_since) * dt >= DUTY_HELD_S
@@ -310,7 +312,7 @@ class World:
                         torque_lean = torque_steer = 0.0   # off the bike: no fork, tyre or stop on the shaft
                     if step_floats is not None:
                         x = step_floats(x, u, speed, dt, torque_lean, torque_steer, t,
-                                        battery.voltage_v if effects else None, state)
+                                        battery.voltage_v if battery_each else voltage, state)
                         finite = math.isfinite(x[0] + x[1] + x[2] + x[3])   # nan and inf survive the sum
                     else:
                         self.state = state = plant.step(state, u, speed, dt, t=t, battery_v=battery.voltage_v,
