@@ -511,11 +511,14 @@ class Plant(object):
                     if len(rows) > SHARED_ROWS_KEPT:
                         rows.clear()
                     m = rows[key] = _MAP.unpack_from(self._scalar_map(float(v), h, self._map_out))   # M(V), row by row
+                # the map's entries as locals (one unpacking, where each product indexed the tuple)
+                (a0, a1, a2, a3, a4, a5, a6, b0, b1, b2, b3, b4, b5, b6,
+                 c0, c1, c2, c3, c4, c5, c6, d0, d1, d2, d3, d4, d5, d6) = m
                 x0, x1, x2, x3 = (
-                    m[0] * x0 + m[1] * x1 + m[2] * x2 + m[3] * x3 + m[4] * drive + m[5] * t0 + m[6] * t1,
-                    m[7] * x0 + m[8] * x1 + m[9] * x2 + m[10] * x3 + m[11] * drive + m[12] * t0 + m[13] * t1,
-                    m[14] * x0 + m[15] * x1 + m[16] * x2 + m[17] * x3 + m[18] * drive + m[19] * t0 + m[20] * t1,
-                    m[21] * x0 + m[22] * x1 + m[23] * x2 + m[24] * x3 + m[25] * drive + m[26] * t0 + m[27] * t1)
+                    a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3 + a4 * drive + a5 * t0 + a6 * t1,
+                    b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3 + b4 * drive + b5 * t0 + b6 * t1,
+                    c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3 + c4 * drive + c5 * t0 + c6 * t1,
+                    d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3 + d4 * drive + d5 * t0 + d6 * t1)
             if effects:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
