@@ -21,17 +21,24 @@ the motor at ``g`` times the model's torque per duty):
 - the Gaussian sign-change share, duty RMS and lean RMS at 2 and 9 ms under the simulated bike's
   noise (:func:`ev3bike.design.envelope.noise_figures`) at ``--speed``, and the lean cap (1.2 x the
   thesis design's at 2 ms). On the rides a Gaussian share of 0.123 is 9.9 % reversals
-  (``gains/current.yaml``), so the reversal goal needs about 0.12.
+  (``gains/default.yaml``, session 6's ``gains/current.yaml``), so the reversal goal needs about 0.12.
 
 ``--tune`` asks for the best this law can do instead: Nelder-Mead (scipy, adaptive, deterministic)
 from the centred design of ``--design-latency-ms`` on the largest ``|eig|`` over the loops of
 ``--loops`` at ``--speed``, plus 5 x what the Gaussian sign share at 2 and 9 ms exceeds ``--sign-max``
 and the relative amount the lean RMS exceeds ``--lean-cap`` x the thesis design's (1.2, the goal).
-``--free riccati`` moves the Riccati weights (``Q`` diagonal, duty-change weight, lean and steer torque noise, gyro ``Rn`` scale, logarithmically) and
-``d_design`` (clipped to 0-45 ms); ``--free law`` moves the law's own numbers (relative changes of
+``--free riccati`` moves the Riccati weights (``Q`` diagonal, duty-change weight, lean and steer
+torque noise, gyro ``Rn`` scale, logarithmically) and ``d_design`` (clipped to 0-45 ms); ``--free law`` moves the law's own numbers (relative changes of
 ``K``, ``K_u``, ``L`` and, for the current estimate, ``M``: a fixed-structure search, as
 ``benchmarks/design_tune.py`` does for ``lqr_delay``) from the Riccati design. A local search: an
-optimum above 1 says this start and this law found no stable point, not that none exists.
+optimum above 1 says this start and this law found no stable point, not that none exists; the start
+matters (``--theta`` starts the law search from a point another run printed).
+
+``--out FILE`` (with ``--free law``) does the search at every scheduled speed from ``--below`` on, each
+from ``--theta``, keeps the centred Riccati design below, and writes the schedule as a gains file after
+the design tool's stability check on the bike with the brick's 2 ms (``--force`` writes a failing one),
+to ride with ``benchmarks/control.py --gains NAME=FILE``. The current estimate can be written only for a
+``d_design`` within the tick (the brick's ``lqr_current`` takes one past duty).
 
     python benchmarks/design_box.py --design-latency-ms 2,9,20,30,40         # the centred current estimate
     python benchmarks/design_box.py --law delay --design-latency-ms 2,20,40  # the default's weights, lqr_delay
@@ -54,11 +61,14 @@ import scipy.optimize  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
-
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
+# The sibling benchmarks, imported with benchmarks/ on sys.path only for the import: left there, its
+# control.py would hide python-control from every later `import control` (tests/benchmark_modules.py).
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
 import design_search  # noqa: E402
 import design_tune  # noqa: E402
+sys.path.remove(HERE)
+
 from ev3bike.design import envelope  # noqa: E402
 from ev3bike.design.schedule import DesignSettings, design_at  # noqa: E402
 from ev3bike.errors import UserError  # noqa: E402
@@ -110,7 +120,7 @@ def chatter(design, W, V, plants=None):
 
 
 def settings_for(law, p, weights=None):
-    """The weights of the ``--law``: ``current`` (``design.current_design``, gains/current.yaml's) or ``delay``
+    """The weights of the ``--law``: ``current`` (``design.current_design``, gains/default.yaml's) or ``delay``
     (the default's ``design.new_design``); or ``weights`` in ``design_search.py --ride``'s form for that law."""
     base = DesignSettings.from_params(p, current=(law == "current"))
     if weights is None:
@@ -200,20 +210,25 @@ class LoopsCriterion:
         return float(rhos.max()) + 5.0 * over
 
 
-def tune(args, p):
-    base = settings_for(args.law, p, args.weights)
-    crit = LoopsCriterion(p, args.speed, args.loops, args.sign_max, args.lean_cap)
+def tune_at(args, p, base, speed_mps):
+    """``(design, x)``: the ``--tune`` search at one speed (module docstring), its rounds printed."""
+    crit = LoopsCriterion(p, speed_mps, args.loops, args.sign_max, args.lean_cap)
     dd = args.design_latency_ms[0] / 1000.0
     if args.free == "riccati":
         def make(x):
-            return design_at(crit.ss, riccati_settings(base, x), args.speed)
+            return design_at(crit.ss, riccati_settings(base, x), speed_mps)
         x = riccati_start(base, dd)
     else:
-        d0 = design_at(crit.ss, centred(base, dd), args.speed)
+        d0 = design_at(crit.ss, centred(base, dd), speed_mps)
 
         def make(x):
             return design_tune.perturbed(d0, x)
         x = np.zeros(design_tune.n_theta(d0))
+        if args.theta is not None:
+            if len(args.theta) != len(x):
+                raise UserError("--theta: %d numbers given, the law at d_design %g ms has %d"
+                                % (len(args.theta), 1000 * dd, len(x)))
+            x = np.array(args.theta)
     crit.sample(make(x))
 
     def J(x):
@@ -222,14 +237,13 @@ def tune(args, p):
         except UserError:           # no stabilising Riccati solution at these weights
             return 20.0
     print("tune %s, law %s from d_design %g ms at %g m/s; loops %s; sign share <= %g; J at the start %.4f"
-          % (args.free, base.kind, 1000 * dd, args.speed, " ".join("%g@%gms" % (g, 1000 * t) for g, t in args.loops),
+          % (args.free, base.kind, 1000 * dd, speed_mps, " ".join("%g@%gms" % (g, 1000 * t) for g, t in args.loops),
              args.sign_max, J(x)), flush=True)
     t0 = time.process_time()
     for r in range(args.rounds):
         x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
                                     options=dict(maxfev=args.evals, xatol=1e-6, fatol=1e-8, adaptive=True)).x
-        d = make(x)
-        rhos, f2, f9 = crit.parts(d)
+        rhos, f2, f9 = crit.parts(make(x))
         i = int(np.argmax(rhos))
         print("round %d: J %.4f; largest |eig| %.4f at gain %g, %g ms; %s (%.0f s CPU)" % (
             r, J(x), rhos[i], args.loops[i][0], 1000 * args.loops[i][1],
@@ -237,13 +251,46 @@ def tune(args, p):
             "sign %.3f / %.3f, duty %.1f / %.1f %%, lean %.4f deg (cap %.4f)" % (
                 f2.sign_change_share, f9.sign_change_share, 100 * f2.duty_rms, 100 * f9.duty_rms,
                 math.degrees(f2.lean_rms_rad), math.degrees(crit.cap)), time.process_time() - t0), flush=True)
+    d = make(x)
+    rhos, f2, f9 = crit.parts(d)     # also with --rounds 0: the figures of the start
     print("per loop: " + "  ".join("%g@%gms %.4f" % (g, 1000 * t, r) for (g, t), r in zip(args.loops, rhos)))
+    for f, t in ((f2, BRICK_S), (f9, CHATTER_S)):
+        print("at %g ms: %s" % (1000 * t, "unstable" if f is None else f.describe()))
     if args.free == "riccati":
         q = np.exp(x[:8])
         print("weights: Q %s; duty_change_weight %.4g; torque_noise_power %.4g, %.4g; gyro Rn x %.4g; d_design %.2f ms"
               % (", ".join("%.4g" % v for v in q[:4]), q[4], q[5], q[6], q[7], 1000 * float(np.clip(x[8], 0, MAX_DESIGN_DELAY_S))))
     else:
-        print("theta: " + " ".join("%.4g" % v for v in x))
+        print("theta: " + " ".join("%.6g" % v for v in x))
+    return d, x
+
+
+def tune(args, p):
+    """``--tune``: at ``--speed``; with ``--out``, at every scheduled speed from ``--below`` on, written as a gains file."""
+    base = settings_for(args.law, p, args.weights)
+    if args.out is None:
+        tune_at(args, p, base, args.speed)
+        return 0
+    from ev3bike.design.delay import delayed_zoh
+    from ev3bike.design.gainsfile import write_gains
+    from ev3bike.design.schedule import Schedule, check_stability, default_speeds
+    s = centred(base, args.design_latency_ms[0] / 1000.0)
+    designs = []
+    for v in default_speeds(p):
+        if v < args.below:
+            designs.append(design_at(state_space(p, v), s, v))
+            print("%g m/s: the centred Riccati design" % v)
+        else:
+            designs.append(tune_at(args, p, base, v)[0])
+
+    def plant_at(v):        # the check is on the bike as it is: the brick's own latency
+        ss = state_space(p, v)
+        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), s.sample_time_s, BRICK_S)
+    schedule = Schedule(p, s, designs, check_stability(designs, plant_at))
+    for c in schedule.failures:
+        print("stability check fails: %s" % c.describe())
+    write_gains(args.out, schedule, command="python benchmarks/design_box.py " + " ".join(args.argv), force=args.force)
+    print("wrote %s" % args.out)
     return 0
 
 
@@ -285,14 +332,23 @@ def main(argv=None):
     ap.add_argument("--speed", type=float, default=0.531, help="m/s: the noise figures and --tune (default 0.531)")
     ap.add_argument("--tune", action="store_true", help="search instead of report (module docstring)")
     ap.add_argument("--free", choices=("riccati", "law"), default="riccati")
+    ap.add_argument("--theta", type=lambda t: [float(v) for v in t.split()], default=None,
+                    help="--tune --free law: start from these relative changes (as a run prints them), not from 0")
     ap.add_argument("--loops", type=_loops, default=list(GOAL_LOOPS),
                     help="--tune: GAIN@DELAY_MS,... (default the goals': 1@42,0.4@2,2.5@2,1@0,1@9)")
     ap.add_argument("--sign-max", type=float, default=0.12, help="--tune: Gaussian sign share allowed (default 0.12)")
+    ap.add_argument("--out", metavar="FILE", help="--tune --free law: tune every entry from --below on, write the gains")
+    ap.add_argument("--below", type=float, default=0.45, metavar="MPS",
+                    help="--out: entries below this speed are the centred Riccati design (default 0.45 m/s)")
+    ap.add_argument("--force", action="store_true", help="--out: write it even if the stability check fails")
     ap.add_argument("--lean-cap", type=float, default=1.2,
                     help="--tune: the lean RMS allowed, x the thesis design's (analytic, 2 ms; default 1.2, the goal's)")
     ap.add_argument("--evals", type=int, default=1500)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args(argv)
+    args.argv = list(sys.argv[1:] if argv is None else argv)
+    if args.out is not None and not (args.tune and args.free == "law"):
+        ap.error("--out needs --tune --free law")
     if 0.0 in args.gains or not args.speeds or min(args.speeds) <= 0:
         ap.error("--gains and --speeds must be > 0")
     try:

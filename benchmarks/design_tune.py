@@ -43,9 +43,13 @@ import scipy.optimize  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
-sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-
+# The sibling benchmarks, imported with benchmarks/ on sys.path only for the import: left there, its
+# control.py would hide python-control from every later `import control` (tests/benchmark_modules.py).
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, HERE)
 import design_search  # noqa: E402
+sys.path.remove(HERE)
+
 from ev3bike.design import envelope  # noqa: E402
 from ev3bike.design.delay import delayed_zoh  # noqa: E402
 from ev3bike.design.schedule import DesignSettings, Schedule, check_stability, default_speeds, design_at  # noqa: E402

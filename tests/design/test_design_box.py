@@ -28,6 +28,16 @@ def lego():
     return p, state_space(p, V), DesignSettings.from_params(p, current=True)
 
 
+def test_loading_it_leaves_python_control_visible():
+    """The benchmarks it imports (design_search, design_tune) are found through benchmarks/ on sys.path only
+    while importing: left there, benchmarks/control.py would hide python-control from every later test."""
+    import os
+    import sys
+    assert os.path.dirname(design_box.__file__) not in [os.path.abspath(p) for p in sys.path if p]
+    import control
+    assert hasattr(control, "dlqr")
+
+
 def test_the_box_is_the_envelopes_loop_at_every_corner(lego):
     p, ss, base = lego
     d = design_at(ss, design_box.centred(base, 0.02), V)
@@ -127,3 +137,20 @@ def test_weights_given_as_a_string_are_the_searchs_settings_on_the_chosen_law():
     with pytest.raises(UserError) as err:
         design_box.settings_for("current", p, "thesis")
     assert "--weights" in str(err.value)
+
+
+def test_out_writes_the_schedule_it_tuned_as_a_gains_file_the_brick_loads(tmp_path, capsys):
+    """``--out`` with no rounds: every entry is the centred design (theta 0 above ``--below``), written by the
+    design tool's writer; the brick's loader reads it back as ``lqr_current`` with those numbers."""
+    from ev3bike.onboard.gains import load_gains
+    out = str(tmp_path / "box.yaml")
+    assert design_box.main(["--tune", "--free", "law", "--design-latency-ms", "9", "--rounds", "0",
+                            "--below", "0.5", "--out", out]) == 0
+    p = load_params("lego")
+    g = load_gains(out)
+    assert g.controller["kind"] == "lqr_current"
+    entry = [e for e in g.schedule if abs(e.speed_mps - V) < 1e-9][0]
+    d = design_at(state_space(p, V), design_box.centred(DesignSettings.from_params(p, current=True), 0.009), V)
+    np.testing.assert_allclose(entry.K, d.K[0], rtol=1e-12)
+    np.testing.assert_allclose(entry.M, d.M, rtol=1e-12)
+    assert "wrote " + out in capsys.readouterr().out
