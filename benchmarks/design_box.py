@@ -50,6 +50,7 @@ docs/design.md ("Session 7") has what it gave.
 import argparse
 import math
 import os
+import shlex
 import sys
 import time
 from dataclasses import replace
@@ -289,7 +290,8 @@ def tune(args, p):
     schedule = Schedule(p, s, designs, check_stability(designs, plant_at))
     for c in schedule.failures:
         print("stability check fails: %s" % c.describe())
-    write_gains(args.out, schedule, command="python benchmarks/design_box.py " + " ".join(args.argv), force=args.force)
+    command = "python benchmarks/design_box.py " + " ".join(shlex.quote(a) for a in args.argv)
+    write_gains(args.out, schedule, command=command, force=args.force)
     print("wrote %s" % args.out)
     return 0
 
