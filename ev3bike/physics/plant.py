@@ -179,6 +179,8 @@ class Plant(object):
         offset = 6 if self.play else 4
         #: the mechanical states at the front of the state array (the fork's four, with play the motor's two)
         self.n_mech = offset
+        # where the steer motor's angle and rate are among them (steer_motor): the fork's steer, or the shaft's
+        self._motor_angle_i, self._motor_rate_i = (4, 5) if self.play else (1, 3)
         self.slices = []
         for effect in self.effects:
             self.slices.append(slice(offset, offset + effect.n_states))
@@ -277,12 +279,11 @@ class Plant(object):
         if self.bench_inertia is not None or not self.float_hooks:
             raise ValueError("measure_floats is for the steer on the bike (not the bench), with effects that take floats")
         gyro = self.gyro_gain * x[2]
-        angle, rate = (x[4], x[5]) if self.play else (x[1], x[3])
         if self._gyro_effects:
-            ctx = Context(0.0, t, speed, battery_v, None, rate, None)
+            ctx = Context(0.0, t, speed, battery_v, None, x[self._motor_rate_i], None)
             for effect, sl in self._gyro_effects:        # the others pass the reading through
                 gyro = effect.gyro(gyro, s[sl], ctx)
-        return angle, gyro
+        return x[self._motor_angle_i], gyro
 
     # ------------------------------------------------------------------
     def step(self, s, u, speed, dt, t=0.0, battery_v=None, torque=None):

@@ -53,7 +53,10 @@ class Kickstand:
             self._dt, self._decay = dt, math.exp(-dt / self.lag_s)
         decay, lag, top = self._decay, self.lag_s, self.max_deg
         # the motor's state in locals over the steps (each step's arithmetic as one step's), written back after
-        w0, phi0, motor, stalled = self.speed_dps, self.phi_deg, self.motor_deg, self.stalled
+        w0 = self.speed_dps                 # one statement each: a tuple built and unpacked costs more
+        phi0 = self.phi_deg
+        motor = self.motor_deg
+        stalled = self.stalled
         for _ in range(n):
             w1 = target + (w0 - target) * decay
             dphi = target * dt + (w0 - target) * lag * (1.0 - decay)
@@ -67,7 +70,10 @@ class Kickstand:
                 stalled = True
             motor += phi - phi0
             phi0, w0 = phi, w1
-        self.speed_dps, self.phi_deg, self.motor_deg, self.stalled = w0, phi0, motor, stalled
+        self.speed_dps = w0
+        self.phi_deg = phi0
+        self.motor_deg = motor
+        self.stalled = stalled
 
     def stays_clear(self, duty_pct):
         """Whether the foot stays off the ground (support 0) over any steps at this duty: it is clear now
