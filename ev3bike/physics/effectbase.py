@@ -49,7 +49,9 @@ class Context(object):
     ``battery_v`` battery voltage (V, None when unknown); ``x`` the fork state
     ``[theta, delta, theta_dot, delta_dot]`` (..., 4); ``steer_rate`` the motor
     shaft's rate in steer radians per second (equal to ``delta_dot`` for a rigid
-    steer); ``u_cmd`` the duty fraction the brick sent.
+    steer); ``u_cmd`` the duty fraction the brick sent. A hook reads it during its call and
+    keeps nothing of it: the plain-float step (``Plant.step_floats``) sets one object's fields
+    anew for each substep.
     """
 
     __slots__ = ("dt", "t", "speed", "battery_v", "x", "steer_rate", "u_cmd")

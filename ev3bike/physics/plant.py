@@ -196,6 +196,9 @@ class Plant(object):
         self._hook_plan = tuple((hook, self._defining(hook)) for hook in HOOK_ORDER)
         self._gyro_effects = self._defining("gyro")
         self._hooks_for = self._hooks = None     # step_floats: the state array last stepped, its hooks
+        # step_floats' Context, its fields set anew each substep (a new object each cost more than most hooks;
+        # a hook reads its ctx during the call, keeps nothing of it)
+        self._float_ctx = Context(0.0, 0.0, 0.0, None, None, 0.0, 0.0)
         #: every effect takes floats in its hooks (``Effect.float_hooks``): step_floats need not keep
         #: the state array's fork part up to date for them, measure_floats may read them
         self.float_hooks = all(e.float_hooks for e in self.effects)
@@ -493,11 +496,14 @@ class Plant(object):
             if s is not self._hooks_for:                 # the hooks' views of s, kept while s is stepped
                 self._hooks_for, self._hooks = s, self._hooks_on(s)
             hooks = self._hooks
+            advancing = bool(hooks[4])                   # some effect's states evolve on their own
+            ctx = self._float_ctx
         for i in range(n):
             if effects:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
-                ctx = Context(h, t + i * h, speed, battery_v, s[:4] if fork else None, x3, u)
+                ctx.dt, ctx.t, ctx.speed, ctx.battery_v = h, t + i * h, speed, battery_v
+                ctx.x, ctx.steer_rate, ctx.u_cmd = s[:4] if fork else None, x3, u
                 v, u_eff, extra, lean = self._hooks_in(hooks, u, speed, ctx, 0.0)
                 v, drive = float(v), float(self.k * u_eff + extra)
                 if lean is not None:
@@ -523,7 +529,8 @@ class Plant(object):
             if effects:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
-                self._hooks_out(hooks, ctx)
+                if advancing:
+                    self._hooks_out(hooks, ctx)
         return list(y) if play else [x0, x1, x2, x3]
 
     def _play_substep_floats(self, y, v, h, drive, t0, t1):
