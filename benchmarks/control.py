@@ -39,10 +39,8 @@ import argparse
 import io
 import json
 import math
-import multiprocessing
 import os
 import resource
-import shutil
 import sys
 import tempfile
 import time
@@ -57,6 +55,7 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
 
 from ev3bike.onboard.log import COLUMNS  # noqa: E402
+from ev3bike.testing.sweep import Sweep  # noqa: E402
 
 DEFAULT_GAINS = (("thesis", os.path.join(REPO, "gains", "thesis.yaml")),
                  ("new", os.path.join(REPO, "gains", "default.yaml")))
@@ -207,29 +206,6 @@ def envelope_chain(task):
     return best, sum(ridden)
 
 
-class Rides:
-    """Rides mapped over ``jobs`` processes (forked: they share this one's imports), in order.
-
-    ``imap(fn, tasks)`` yields ``fn(task)`` in the tasks' order, as each is done; ``ridden`` adds
-    up the simulated seconds (``sim_s`` of the results, or what the caller adds).
-    """
-
-    def __init__(self, jobs):
-        self.jobs = max(1, int(jobs))
-        self.pool = multiprocessing.get_context("fork").Pool(self.jobs) if self.jobs > 1 else None
-        self.ridden = 0.0
-
-    def imap(self, fn, tasks):
-        if self.pool is None:
-            return (fn(t) for t in tasks)
-        return self.pool.imap(fn, tasks)
-
-    def close(self):
-        if self.pool is not None:
-            self.pool.close()
-            self.pool.join()         # the workers reaped: their CPU time is in RUSAGE_CHILDREN
-
-
 def warm(gains_files):
     """Read the ride files and the bike's parameters here, before the rides fork: every worker then
     inherits the YAML reader's parsed nodes (``ev3bike.onboard.safe_yaml``) and its first ride only
@@ -274,14 +250,14 @@ def main(argv=None):
         ap.error("--jobs must be >= 1, got %d" % args.jobs)
     designs = DEFAULT_GAINS if not args.gains else [tuple(g.split("=", 1)) for g in args.gains]
     seeds = list(range(1, args.seeds + 1))
-    work = tempfile.mkdtemp(prefix="ev3bike-control-")
-    ride_files = {name: ride_gains(path, args.duration, work) for name, path in designs}
-    results = {"seeds": seeds, "duration_s": args.duration, "table": [], "envelope": {}}
     load0, wall0, cpu0 = os.getloadavg()[0], time.perf_counter(), _cpu_s()
-    if args.jobs > 1:
-        warm(ride_files.values())
-    rides = Rides(args.jobs)
-    try:
+    results = {"seeds": seeds, "duration_s": args.duration, "table": [], "envelope": {}}
+    # the scratch directory (the rides' gains copies and logs) goes whatever ends the sweep; a signal ends it
+    with Sweep("ev3bike-control-", args.jobs, "control.py") as rides:
+        work = rides.directory
+        ride_files = {name: ride_gains(path, args.duration, work) for name, path in designs}
+        if args.jobs > 1:
+            warm(ride_files.values())
         if args.lab_model:
             results["lab_model"] = lab_model_rows(args, designs, ride_files, seeds, work, rides)
         elif not args.envelope:
@@ -295,9 +271,6 @@ def main(argv=None):
                 results["envelope"].setdefault(key, {})[name] = best
                 print("%-10s %-7s %-12s %g" % (key, name, "none" if best is None else "%g" % best,
                                                ENVELOPE_GOAL[key]), flush=True)
-    finally:
-        rides.close()
-        shutil.rmtree(work, ignore_errors=True)      # the rides' gains copies and logs
     wall, cpu = time.perf_counter() - wall0, _cpu_s() - cpu0
     results["speed"] = {"jobs": rides.jobs, "simulated_s": rides.ridden, "wall_s": wall, "cpu_s": cpu,
                         "x_wall": rides.ridden / wall, "x_cpu": rides.ridden / cpu if cpu else float("nan"),

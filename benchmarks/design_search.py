@@ -61,7 +61,6 @@ import json
 import math
 import os
 import random
-import shutil
 import sys
 import tempfile
 
@@ -75,6 +74,7 @@ from ev3bike.design.schedule import DesignSettings, design_at, quantisation_cova
 from ev3bike.errors import UserError  # noqa: E402
 from ev3bike.physics import load_params, state_space  # noqa: E402
 from ev3bike.physics.params import resolve  # noqa: E402
+from ev3bike.testing.sweep import Sweep  # noqa: E402
 
 GAIN_GOAL = 0.4
 DELAY_GOAL_S = 0.04
@@ -256,15 +256,15 @@ def ride_rows(args):
     brick_latency_s = DesignSettings.from_params(p).latency_s
     seeds = list(range(1, args.seeds + 1))
     chatter_seeds = list(range(1, args.chatter_seeds + 1))
-    work = tempfile.mkdtemp(prefix="ev3bike-design-ride-")
-    try:
-        return _ride_rows_in(args, bench, p, W, V, brick_latency_s, seeds, chatter_seeds, work)
-    finally:
-        shutil.rmtree(work, ignore_errors=True)     # the parameters and gains copies, the rides' logs
+    # the scratch directory (the parameters and gains copies, the rides' logs) goes whatever ends the sweep;
+    # a signal ends it
+    with Sweep("ev3bike-design-ride-", args.jobs, "design_search.py") as rides:
+        return _ride_rows_in(args, bench, p, W, V, brick_latency_s, seeds, chatter_seeds, rides)
 
 
-def _ride_rows_in(args, bench, p, W, V, brick_latency_s, seeds, chatter_seeds, work):
-    """:func:`ride_rows` with its scratch directory ``work`` made (and removed after) by the caller."""
+def _ride_rows_in(args, bench, p, W, V, brick_latency_s, seeds, chatter_seeds, rides):
+    """:func:`ride_rows` in the sweep ``rides`` (its scratch directory made and removed by the caller)."""
+    work = rides.directory
     if args.low is None:
         designed = [design_gains(w, work) for w in args.ride]  # every string checked before any ride
     else:
@@ -273,38 +273,34 @@ def _ride_rows_in(args, bench, p, W, V, brick_latency_s, seeds, chatter_seeds, w
     print("| weights | gain low | +40 ms @0.7 | +40 ms window | Gaussian sign 2 ms | ridden: gain 0.4 (%d seeds) | ridden: delay "
           "| ridden: duty reversals 0 / 9 ms, duty RMS, lean RMS (%d seeds) |" % (len(seeds), len(chatter_seeds)))
     print("|---|---|---|---|---|---|---|---|", flush=True)
-    rides = bench.Rides(args.jobs)
-    try:
-        for weights, (gains, st) in zip(args.ride, designed):
-            f = figures(design_at(state_space(p, args.speed), st, args.speed), W, V, brick_latency_s)
-            rf = bench.ride_gains(gains, args.duration, work)
-            chains = rides.imap(bench.envelope_chain, [("gain_low", rf, seeds, args.duration, work, [GAIN_GOAL]),
-                                                       ("delay", rf, seeds, args.duration, work, RIDE_DELAYS_S)])
-            chatter = rides.imap(bench.ride_metrics, [(rf, sd, [], work, ["steer_latency_s=%g" % lat])
-                                                      for lat in CHATTER_LATENCIES_S for sd in chatter_seeds])
-            (gain_ok, ridden_g), (delay_ok, ridden_d) = list(chains)
-            ms = list(chatter)
-            rides.ridden += ridden_g + ridden_d + sum(m["sim_s"] for m in ms)
-            if delay_ok is None:
-                delay = "%g falls" % RIDE_DELAYS_S[0]
-            elif delay_ok == RIDE_DELAYS_S[-1]:
-                delay = "%g ok" % delay_ok
-            else:
-                delay = "%g ok, %g falls" % (delay_ok, RIDE_DELAYS_S[list(RIDE_DELAYS_S).index(delay_ok) + 1])
-            by_lat = [bench._mean_row(ms[i * len(chatter_seeds):(i + 1) * len(chatter_seeds)])
-                      for i in range(len(CHATTER_LATENCIES_S))]
-            up = [r["up"] for r in by_lat]
-            print("| %s | %s | %.3f | %.4f | %.3f | %s | %s | %s / %s %%, %s / %s %%, %s / %s deg%s |" % (
-                weights, "%.3f" % f["gain_low"] if f else "unstable", f["delay40_eig"] if f else float("nan"),
-                f["window40"] if f else float("nan"),
-                f["sign_2ms"] if f else float("nan"), "stays up" if gain_ok is not None else "falls", delay,
-                "%.1f" % (100 * by_lat[0]["sign_changes"]), "%.1f" % (100 * by_lat[1]["sign_changes"]),
-                "%.1f" % by_lat[0]["duty_rms_pct"], "%.1f" % by_lat[1]["duty_rms_pct"],
-                "%.3f" % by_lat[0]["lean_rms_deg"], "%.3f" % by_lat[1]["lean_rms_deg"],
-                "" if all(u.split("/")[0] == u.split("/")[1] for u in up) else " (up: %s)" % " / ".join(up)),
-                flush=True)
-    finally:
-        rides.close()
+    for weights, (gains, st) in zip(args.ride, designed):
+        f = figures(design_at(state_space(p, args.speed), st, args.speed), W, V, brick_latency_s)
+        rf = bench.ride_gains(gains, args.duration, work)
+        chains = rides.imap(bench.envelope_chain, [("gain_low", rf, seeds, args.duration, work, [GAIN_GOAL]),
+                                                   ("delay", rf, seeds, args.duration, work, RIDE_DELAYS_S)])
+        chatter = rides.imap(bench.ride_metrics, [(rf, sd, [], work, ["steer_latency_s=%g" % lat])
+                                                  for lat in CHATTER_LATENCIES_S for sd in chatter_seeds])
+        (gain_ok, ridden_g), (delay_ok, ridden_d) = list(chains)
+        ms = list(chatter)
+        rides.ridden += ridden_g + ridden_d + sum(m["sim_s"] for m in ms)
+        if delay_ok is None:
+            delay = "%g falls" % RIDE_DELAYS_S[0]
+        elif delay_ok == RIDE_DELAYS_S[-1]:
+            delay = "%g ok" % delay_ok
+        else:
+            delay = "%g ok, %g falls" % (delay_ok, RIDE_DELAYS_S[list(RIDE_DELAYS_S).index(delay_ok) + 1])
+        by_lat = [bench._mean_row(ms[i * len(chatter_seeds):(i + 1) * len(chatter_seeds)])
+                  for i in range(len(CHATTER_LATENCIES_S))]
+        up = [r["up"] for r in by_lat]
+        print("| %s | %s | %.3f | %.4f | %.3f | %s | %s | %s / %s %%, %s / %s %%, %s / %s deg%s |" % (
+            weights, "%.3f" % f["gain_low"] if f else "unstable", f["delay40_eig"] if f else float("nan"),
+            f["window40"] if f else float("nan"),
+            f["sign_2ms"] if f else float("nan"), "stays up" if gain_ok is not None else "falls", delay,
+            "%.1f" % (100 * by_lat[0]["sign_changes"]), "%.1f" % (100 * by_lat[1]["sign_changes"]),
+            "%.1f" % by_lat[0]["duty_rms_pct"], "%.1f" % by_lat[1]["duty_rms_pct"],
+            "%.3f" % by_lat[0]["lean_rms_deg"], "%.3f" % by_lat[1]["lean_rms_deg"],
+            "" if all(u.split("/")[0] == u.split("/")[1] for u in up) else " (up: %s)" % " / ".join(up)),
+            flush=True)
     print("rode %.0f s simulated" % rides.ridden)
     return 0
 

@@ -8,25 +8,41 @@ diagnosis time (goal: < 30 s), its CPU time (the wall time on a machine that
 is not shared) and the verdict; /usr/bin/time gives the peak memory (goal: < 1 GB).
 """
 import os
+import shutil
 import sys
 import time
+
+from ev3bike.testing.sweep import Stopped, Sweep
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-def make_log():
+def make_log(sweep):
     from ev3bike.testing import rides as ridegen
     t = time.time()
     path = ridegen.runtime_ride("/tmp/ev3bike-lab-bench", ("deadzone:width=0.08",), seed=7, duration_s=600.0)
+    try:
+        sweep.check()
+    except Stopped:
+        # a ride a signal cut short: runtime_ride would hand its log to the next run as the whole ride
+        shutil.rmtree(os.path.dirname(path), ignore_errors=True)
+        raise
     print("ride: 600 s simulated in %.1f s wall (%.1fx real time)" % (time.time() - t, 600.0 / (time.time() - t)))
     return path
 
 
 def main():
+    # a signal stops it: one line, exit status 128 + its number
+    with Sweep(None, 1, "lab_diagnose.py") as sweep:
+        return _diagnose(sweep)
+
+
+def _diagnose(sweep):
+    """:func:`main` in its signal watch ``sweep``."""
     from ev3bike.lab.diagnose import diagnose
     from ev3bike.logs import read_log
     from ev3bike.physics.model import nominal_model
-    path = sys.argv[1] if len(sys.argv) > 1 else make_log()
+    path = sys.argv[1] if len(sys.argv) > 1 else make_log(sweep)
     t0 = time.time()
     log = read_log(path)
     t1, c1 = time.time(), time.process_time()

@@ -16,7 +16,8 @@ a copy of it as the simulated bike (``--params``) while the lab keeps the nomina
 """
 import argparse
 import os
-import tempfile
+
+from ev3bike.testing.sweep import Sweep
 
 #: (name, world settings, factor on the bike file's gyro noise power or None)
 VARIANTS = [
@@ -79,20 +80,21 @@ def main(argv=None):
     ap.add_argument("--only", default="", help="comma-separated variant names (default: all)")
     args = ap.parse_args(argv)
     only = [s.strip() for s in args.only.split(",") if s.strip()]
-    work = tempfile.mkdtemp(prefix="ev3bike-worlds-")
-    for seed in [int(s) for s in args.seeds.split(",")]:
-        for name, world, gyro in VARIANTS:
-            if only and name not in only:
-                continue
-            ps, d = judge(ride(work, world, gyro, seed, args.seconds, args.amplitude))
-            print("seed %d, %s: %s" % (seed, name, "; ".join("%s %s p=%.2g" % p for p in ps)))
-            print("    verdict: %s" % d.verdict[:200])
-            for f in d.ranking[:3]:
-                print("    %-12s %-10s %.4g +- %.2g, held-out %+.1f %%, z %.1f%s" % (
-                    f.name, f.kind, f.value, f.stderr, -100 * f.reduction, f.z,
-                    ", null bar %.3f" % f.null_bar if hasattr(f, "null_bar") else ""))
-    import shutil
-    shutil.rmtree(work, ignore_errors=True)
+    # the scratch directory (the rides' gains copies and logs) goes whatever ends the sweep; a signal ends it
+    with Sweep("ev3bike-worlds-", 1, "lab_worlds.py") as sweep:
+        for seed in [int(s) for s in args.seeds.split(",")]:
+            for name, world, gyro in VARIANTS:
+                if only and name not in only:
+                    continue
+                log = ride(sweep.directory, world, gyro, seed, args.seconds, args.amplitude)
+                sweep.check()           # a ride a signal cut short is not judged
+                ps, d = judge(log)
+                print("seed %d, %s: %s" % (seed, name, "; ".join("%s %s p=%.2g" % p for p in ps)))
+                print("    verdict: %s" % d.verdict[:200])
+                for f in d.ranking[:3]:
+                    print("    %-12s %-10s %.4g +- %.2g, held-out %+.1f %%, z %.1f%s" % (
+                        f.name, f.kind, f.value, f.stderr, -100 * f.reduction, f.z,
+                        ", null bar %.3f" % f.null_bar if hasattr(f, "null_bar") else ""), flush=True)
 
 
 if __name__ == "__main__":

@@ -55,6 +55,8 @@ REPO = os.path.dirname(HERE)
 if REPO not in sys.path:
     sys.path.insert(0, REPO)
 
+from ev3bike.testing.sweep import Sweep  # noqa: E402
+
 TICK_S = 0.01
 #: options every ride of the run gets (``--obstacle-m``, ``--time-limit``), after ``--effect``'s
 RIDE_OPTIONS = []
@@ -254,6 +256,13 @@ def main(argv=None):
     parser.add_argument("--first-ride", action="store_true",
                         help="import the ride's modules, time one ride, print it as JSON (the cold figure's child)")
     args = parser.parse_args(argv)
+    # a signal stops the repetitions (a ride takes it for itself, and the next would start): one line, 128 + signal
+    with Sweep(None, 1, "sim_speed.py"):
+        return _run(parser, args)
+
+
+def _run(parser, args):
+    """:func:`main` once its arguments are read."""
     RIDE_OPTIONS[:] = (["--obstacle-m", args.obstacle_m] if args.obstacle_m else []) + (
         ["--time-limit", args.time_limit] if args.time_limit else [])
     if args.rides < 1:

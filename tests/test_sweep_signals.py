@@ -1,0 +1,158 @@
+"""A sweep of in-process rides stops when asked (``ev3bike.testing.sweep``): a signal during a ride (which the
+runtime takes for that ride's graceful stop) or between rides ends the sweep within seconds, with one line,
+exit status 128 + the signal's number, its scratch directory removed and its workers gone.
+
+The sweeps are the real benchmarks in real processes, sent real signals while a ride is running (its log
+is there); rides of 600 s that the sweep would take minutes over, so a sweep that rides on is seen.
+"""
+import glob
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from ev3bike.testing.sweep import Sweep
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _start(tmp_path, script, *args):
+    """The benchmark ``script`` in its own session (a terminal's Ctrl-C reaches its whole group), its
+    scratch directories in ``tmp_path``."""
+    env = dict(os.environ, TMPDIR=str(tmp_path), OPENBLAS_NUM_THREADS="1")
+    return subprocess.Popen([sys.executable, os.path.join(REPO, "benchmarks", script)] + list(args), env=env,
+                            start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            universal_newlines=True)
+
+
+def _when_riding(proc, pattern, timeout_s=120):
+    """Wait until a ride's log exists (``pattern``, a glob): the sweep is in a ride."""
+    end = time.monotonic() + timeout_s
+    while not glob.glob(pattern):
+        assert proc.poll() is None, proc.communicate()
+        assert time.monotonic() < end, "no ride started in %g s" % timeout_s
+        time.sleep(0.05)
+
+
+def _children(pid):
+    with open("/proc/%d/task/%d/children" % (pid, pid)) as f:
+        return [int(c) for c in f.read().split()]
+
+
+def _ended(proc, timeout_s=20):
+    """``(exit status, stderr, seconds it took)`` of a process asked to stop; killed if it rides on."""
+    t0 = time.monotonic()
+    try:
+        _, err = proc.communicate(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.communicate()
+        pytest.fail("still running %g s after the signal" % timeout_s)
+    return proc.returncode, err, time.monotonic() - t0
+
+
+@pytest.fixture
+def scratch(tmp_path, monkeypatch):
+    """``tmp_path`` as this process's temporary directory (tempfile.mkdtemp's)."""
+    import tempfile
+    monkeypatch.setenv("TMPDIR", str(tmp_path))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    return tmp_path
+
+
+def _gone(pid):
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            return f.read().split()[2] == "Z"
+    except FileNotFoundError:
+        return True
+
+
+@pytest.mark.parametrize("jobs", [1, 2])
+def test_ctrl_c_then_sigterm_stops_a_control_sweep_mid_ride(tmp_path, jobs):
+    """SIGINT to the process group (a terminal's Ctrl-C: the workers too), then SIGTERM to the sweep."""
+    proc = _start(tmp_path, "control.py", "--seeds", "1", "--duration", "600", "--latencies-ms", "0,3,6,9",
+                  "--hidden", "", "--jobs", str(jobs))
+    _when_riding(proc, str(tmp_path / "ev3bike-control-*" / "*" / "*.csv"))
+    workers = _children(proc.pid)
+    assert len(workers) == (jobs if jobs > 1 else 0)
+    os.killpg(proc.pid, signal.SIGINT)
+    time.sleep(0.2)
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    status, err, took = _ended(proc)
+    assert took < 10
+    assert status == 128 + signal.SIGINT
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("control.py: stopped by SIGINT, "), err
+    assert lines[0].endswith(" removed") and "ev3bike-control-" in lines[0]
+    assert os.listdir(str(tmp_path)) == []
+    assert all(_gone(w) for w in workers)
+
+
+def test_sigterm_stops_the_lab_worlds_sweep_mid_ride(tmp_path):
+    proc = _start(tmp_path, "lab_worlds.py", "--seconds", "600", "--only", "ours")
+    _when_riding(proc, str(tmp_path / "ev3bike-worlds-*" / "logs-*" / "*.csv"))
+    proc.send_signal(signal.SIGTERM)
+    status, err, took = _ended(proc)
+    assert took < 10
+    assert status == 128 + signal.SIGTERM
+    assert err.strip().startswith("lab_worlds.py: stopped by SIGTERM, ") and len(err.strip().splitlines()) == 1
+    assert os.listdir(str(tmp_path)) == []
+
+
+def test_a_signal_a_ride_took_stops_the_sweep_after_that_ride(scratch):
+    """As the runtime does for a ride: its own handler for the ride takes the signal, then the sweep's is back."""
+    done = []
+
+    def ride(task):
+        saved = signal.signal(signal.SIGTERM, lambda signum, frame: done.append("taken"))
+        try:
+            os.kill(os.getpid(), signal.SIGTERM)
+        finally:
+            signal.signal(signal.SIGTERM, saved)
+        done.append(task)
+        return task
+
+    before = signal.getsignal(signal.SIGTERM)
+    with pytest.raises(SystemExit) as stop:
+        with Sweep("ev3bike-test-", 1, "test") as sweep:
+            assert os.path.dirname(sweep.directory) == str(scratch)
+            list(sweep.imap(ride, [1, 2, 3]))
+    assert stop.value.code == 128 + signal.SIGTERM
+    assert done == ["taken", 1]                      # the ride ended; the next did not start
+    assert os.listdir(str(scratch)) == []
+    assert signal.getsignal(signal.SIGTERM) is before
+
+
+def test_a_signal_between_rides_stops_the_sweep_at_once(scratch, capsys):
+    reached = []
+    with pytest.raises(SystemExit) as stop:
+        with Sweep("ev3bike-test-", 1, "test"):
+            os.kill(os.getpid(), signal.SIGINT)
+            reached.append("after the signal")
+    assert stop.value.code == 128 + signal.SIGINT
+    assert reached == []
+    assert os.listdir(str(scratch)) == []
+    err = capsys.readouterr().err
+    assert err.startswith("test: stopped by SIGINT, %s" % os.path.join(str(scratch), "ev3bike-test-"))
+
+
+def test_a_sweep_that_ends_leaves_no_directory_and_the_handlers_as_they_were(scratch):
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    wakeup = _wakeup_fd()
+    with Sweep("ev3bike-test-", 1, "test") as sweep:
+        assert list(sweep.imap(lambda t: 2 * t, [1, 2, 3])) == [2, 4, 6]
+        assert os.path.isdir(sweep.directory)
+    assert os.listdir(str(scratch)) == []
+    assert {s: signal.getsignal(s) for s in before} == before
+    assert _wakeup_fd() == wakeup                     # the sweep's pipe is no longer the wakeup fd
+
+
+def _wakeup_fd():
+    fd = signal.set_wakeup_fd(-1)
+    signal.set_wakeup_fd(fd)
+    return fd
