@@ -62,13 +62,11 @@ import scipy.optimize  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, REPO)
-# The sibling benchmarks, imported with benchmarks/ on sys.path only for the import: left there, its
-# control.py would hide python-control from every later `import control` (tests/benchmark_modules.py).
-HERE = os.path.dirname(os.path.abspath(__file__))
-sys.path.insert(0, HERE)
-import design_search  # noqa: E402
-import design_tune  # noqa: E402
-sys.path.remove(HERE)
+# The sibling benchmarks by path (ev3bike.testing.benchmark_scripts): through sys.path, benchmarks/control.py
+# would hide python-control from every later `import control`.
+from ev3bike.testing.benchmark_scripts import load  # noqa: E402
+design_search = load("design_search")
+design_tune = load("design_tune")
 
 from ev3bike.design import envelope  # noqa: E402
 from ev3bike.design.schedule import DesignSettings, design_at  # noqa: E402

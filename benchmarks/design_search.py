@@ -55,7 +55,6 @@ brick's latency are ``10,5,10,1;0;1e-7,1e-7;1``:
 """
 import argparse
 import contextlib
-import importlib.util
 import io
 import json
 import math
@@ -74,6 +73,8 @@ from ev3bike.design.schedule import DesignSettings, design_at, quantisation_cova
 from ev3bike.errors import UserError  # noqa: E402
 from ev3bike.physics import load_params, state_space  # noqa: E402
 from ev3bike.physics.params import resolve  # noqa: E402
+# benchmarks/control.py by path: `import control` is python-control
+from ev3bike.testing.benchmark_scripts import load  # noqa: E402
 from ev3bike.testing.sweep import Sweep  # noqa: E402
 
 GAIN_GOAL = 0.4
@@ -177,18 +178,6 @@ def params_copy(c, directory, params="lego"):
     return out
 
 
-def _control_benchmark():
-    """benchmarks/control.py as a module (by path: ``import control`` would be python-control)."""
-    name = "ev3bike_benchmark_control"
-    if name not in sys.modules:
-        spec = importlib.util.spec_from_file_location(name, os.path.join(os.path.dirname(os.path.abspath(__file__)),
-                                                                         "control.py"))
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    return sys.modules[name]
-
-
 def design_gains(weights, directory):
     """``(gains file, DesignSettings)`` of a ``--ride`` entry, designed by ``ev3bike design``."""
     from ev3bike.cli import main as ev3bike
@@ -250,7 +239,7 @@ def mixed_gains(weights, low, below_mps, directory, params="lego"):
 
 def ride_rows(args):
     """Ride each ``--ride`` design (module docstring) and print its row of docs/design.md's "Ridden" table."""
-    bench = _control_benchmark()
+    bench = load("control")
     p = load_params("lego")
     W, V = envelope.simulated_bike_noise(p)
     brick_latency_s = DesignSettings.from_params(p).latency_s
