@@ -6,7 +6,7 @@ The lab is judged on rides from simulators it does not know. Each variant below 
 bike (no effect of the library, no wrong parameter) through the real runtime with one thing of the
 world changed where another simulator, or a real bike, would differ: the integrator's step, the
 sensors' noise, the brick's write latency, the torque disturbances. (A step above 2 ms is not
-reachable: the world takes the plant's largest substep, 2 ms, whatever ``substep_s`` asks.) The lab sees the log only and
+reachable: the world refuses a ``substep_s`` above the plant's largest substep, 2 ms.) The lab sees the log only and
 diagnoses it with the nominal model. Prints per ride the four calibrated residual tests' p-values
 (``lab compare``: a verdict fails at p < 0.001), the verdict, and the best candidates with their
 held-out reduction, z and the bar their null set (a finding must beat it).

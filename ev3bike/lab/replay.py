@@ -82,63 +82,150 @@ def _excitation(log, n):
 MIN_CALIBRATION_TICKS = 50
 
 
-def quantised_variance(mean, sd, step):
-    """The variance of ``step * round(x / step)`` for a normal ``x`` of ``mean`` and ``sd``: what a
+def quantised_moments(mean, sd, step):
+    """``(E, Var)`` of ``step * round(x / step)`` for a normal ``x`` of ``mean`` and ``sd``: what a
     quantised sensor reads of a steady value in noise (each bin's probability from the normal's CDF)."""
     from scipy.stats import norm
     k = np.arange(math.floor((mean - 8 * sd) / step) - 1, math.ceil((mean + 8 * sd) / step) + 2)
     P = np.diff(norm.cdf(((np.r_[k, k[-1] + 1] - 0.5) * step - mean) / sd))
     m = float(np.sum(P * k * step))
-    return float(np.sum(P * (k * step) ** 2)) - m * m
+    return m, float(np.sum(P * (k * step) ** 2)) - m * m
+
+
+def quantised_variance(mean, sd, step):
+    """The variance of ``step * round(x / step)`` for a normal ``x`` of ``mean`` and ``sd``."""
+    return quantised_moments(mean, sd, step)[1]
+
+
+def _calibration_readings(log):
+    cal = log.calibrate_mask() if "gyro_dps" in log.columns else np.zeros(0, dtype=bool)
+    return np.asarray(log["gyro_dps"][cal], dtype=float) if np.count_nonzero(cal) else np.zeros(0)
+
+
+#: the fewest free-riding ticks whose mean gyro reading is taken as the gyro's offset (below)
+MIN_RIDE_TICKS = 500
+
+
+def gyro_offset_dps(log, params):
+    """The gyro's offset (deg/s) the replays' gyro reads about: the calibration's mean reading (what the
+    brick calibrates to), but where the calibration's readings fall in two steps or fewer, the mean
+    reading over the free ride.
+
+    In two steps (a noise well under a step, about an offset of a fraction of one) the calibration's mean
+    is not the offset: 0.2 deg/s of noise about 0.31 reads 1 on 17 % of ticks and 0 on the rest, a mean
+    of 0.17, and the share of one step cannot tell the offset from the noise (:func:`gyro_noise`). The
+    ride can: the bike balances, so its lean rate averages to nothing over the ride (the lean's change
+    over it, a fraction of a degree, over tens of seconds), and the readings, swept over many steps by
+    the lean rate, average to the offset. That assumes the offset stays put from the kickstand to the
+    ride (a drifting gyro, the ``gyro_bias`` effect, moves it: the ride's mean is taken only within
+    half a step of the calibration's readings)."""
+    g = _calibration_readings(log)
+    if not len(g):
+        return float(np.degrees(gyro_offset_rps(log)))
+    mean = float(np.mean(g))
+    free = log.free_mask()
+    step = float(params.sensors.gyro_resolution_dps)
+    if len(np.unique(g)) > 2 or np.count_nonzero(free) < MIN_RIDE_TICKS:
+        return mean
+    ride = float(np.mean(np.asarray(log["gyro_dps"][free], dtype=float)))
+    if np.min(g) - 0.5 * step <= ride <= np.max(g) + 0.5 * step:
+        return ride
+    return mean
 
 
 def gyro_noise(log, params):
-    """``(sd_rps, hold_ticks)``: the gyro's noise as the log's calibration shows it (the bike still on its
-    kickstand, the steer and drive motors off, the stand's motor holding it down at a constant duty: the
-    readings are the offset and the noise), else the bike file's. It assumes the calibration's noise is the
-    ride's: on a brick, a running drive motor may shake the gyro more than the stand's does.
+    """``(sd_rps, hold_ticks)``: the gyro's noise as the log's calibration shows it (the bike still
+    on its kickstand, the steer and drive motors off, the stand's motor holding it down at a constant
+    duty: the readings are the offset and the noise), else the bike file's. It assumes the calibration's
+    noise is the ride's: on a brick, a running drive motor may shake the gyro more than the stand's does.
 
     The noise level is a property of the gyro on the ride, not of the bike file: a gyro twice as noisy
     as the file's, or half, failed the nominal model's gyro autocorrelation against replays with the
     file's noise (p = 1.5e-16, 1.7e-7) and was "unexplained". The readings are whole steps (1 deg/s)
     about an offset of a fraction of a step, so their variance is not the noise's: ``sd`` is the one
-    whose quantised variance (:func:`quantised_variance`) about the readings' mean (the offset the brick
-    calibrates to, and the replays ride with) is the readings'. Where the readings fall in three steps
-    or more that is the noise (0.4 and 0.8 deg/s within 25 % from 300 readings); in two steps (a noise
-    well under a step) the share of one step does not tell the offset from the noise, and ``sd`` is
-    the noise that reproduces the readings about that mean (0.2 deg/s about 0.31 reads as ~0.3).
-    A noise held over several ticks (a filter in the sensor, the thesis's 30-ms noise block) makes neighbouring readings equal:
-    a lag-1 autocorrelation ``r`` beyond white noise's three standard errors (``3 / sqrt(n)``) is a hold
-    of ``1 / (1 - r)`` ticks (a noise redrawn with probability ``1 - r`` each tick has that ``r``), else 1."""
+    whose quantised variance (:func:`quantised_variance`) about the offset (:func:`gyro_offset_dps`)
+    is the readings' there. Where the readings fall in three steps or more that is the noise (0.4 and
+    0.8 deg/s within 25 % from 300 readings); in two steps (a noise well under a step) it is the noise
+    whose quantised mean about the ride's offset is the readings' mean, and without a ride to take the
+    offset from, the noise that reproduces the readings about their own mean (0.2 deg/s about 0.31
+    then reads as ~0.3).
+
+    A noise held over several ticks (a filter in the sensor, the thesis's 30-ms noise block) makes
+    neighbouring readings equal: a lag-1 autocorrelation ``r`` beyond white noise's three standard
+    errors (``3 / sqrt(n)``) is a hold of ``1 / (1 - r)`` ticks (a noise redrawn with probability
+    ``1 - r`` each tick has that ``r``), else 1. From 300 readings ``r`` is uncertain by ~0.1: a 30-ms
+    block (``r`` = 2/3) read 0.48, a hold of 1.9 ticks (docs/lab.md, "What is left")."""
     s = params.sensors
     default = (math.sqrt(s.gyro_variance), 1.0)
-    cal = log.calibrate_mask() if "gyro_dps" in log.columns else np.zeros(0, dtype=bool)
-    n = int(np.count_nonzero(cal))
+    g = _calibration_readings(log)
+    n = len(g)
     if n < MIN_CALIBRATION_TICKS:
         return default
-    g = np.asarray(log["gyro_dps"][cal], dtype=float)
+    from scipy.optimize import brentq
     mean, var = float(np.mean(g)), float(np.var(g))
     step = float(s.gyro_resolution_dps)
     lo, hi = 1e-3 * step, 10.0 * step
-    if var <= quantised_variance(mean, lo, step):
-        sd = lo
-    elif var >= quantised_variance(mean, hi, step):
-        sd = hi
-    else:
-        from scipy.optimize import brentq
-        sd = brentq(lambda x: quantised_variance(mean, x, step) - var, lo, hi, xtol=1e-4 * step)
+    offset = gyro_offset_dps(log, params)
+    sd = None
+    if offset != mean:
+        # two steps, the offset from the ride: the noise whose quantised mean about it is the readings'
+        f = lambda x: quantised_moments(offset, x, step)[0] - mean
+        if f(lo) * f(hi) < 0:
+            sd = brentq(f, lo, hi, xtol=1e-4 * step)
+    if sd is None:
+        if var <= quantised_variance(mean, lo, step):
+            sd = lo
+        elif var >= quantised_variance(mean, hi, step):
+            sd = hi
+        else:
+            sd = brentq(lambda x: quantised_variance(mean, x, step) - var, lo, hi, xtol=1e-4 * step)
     e = g - mean
     r = float(np.dot(e[:-1], e[1:]) / np.dot(e, e)) if np.dot(e, e) > 0 else 0.0
     hold = 1.0 / (1.0 - min(r, 0.9)) if r > 3.0 / math.sqrt(n) else 1.0
     return math.radians(sd), hold
 
 
-def _innovation_var(log, model):
+def innovation_var(log, model):
     """Per channel: the variance of the model's one-step prediction errors over the free ticks."""
     from ev3bike.lab.predict import predict
     nu = predict(log, model, (1,)).innovations
     ok = log.free_mask() & np.isfinite(nu[:, 0])
     return np.var(nu[ok], axis=0) if np.count_nonzero(ok) > 20 else None
+
+
+def sensor_share(model, dt, latency_s, gyro_sd_rps, gyro_hold=1.0):
+    """Per channel: the variance the sensors alone give the model's one-step prediction errors (its
+    filter's innovations, :class:`ev3bike.lab.predict.LinearPredictor`) when the plant is the model.
+
+    The innovation of a fixed-gain filter on a linear plant is ``nu = C e + v`` with the error
+    ``e[k+1] = F e[k] + Gd w[k] - Kp v[k]``, ``F = Ad - Kp C`` (the inputs cancel: in closed loop too),
+    so its variance is linear in the torque noise's and the sensors' covariances (Mehra 1970,
+    IEEE TAC 15(2), the innovations of a suboptimal filter): ``var = s c_w + c_v``. ``c_v`` is not
+    the sensors' own variance: their noise also enters the filter's state through ``Kp`` and comes
+    back in the next innovations (on the nominal bike ``c_v`` is 1.5 times the gyro's own
+    5e-5 + quantisation). Here ``v`` is the encoder's and the gyro's quantisation (a step squared
+    over 12, white) and the gyro's noise ``gyro_sd_rps``, held ``gyro_hold`` ticks as the replays hold
+    it (lag-j correlation ``r^j``, ``r = 1 - 1 / hold``: an AR(1) state of the same autocovariance).
+    For a model with steer play it is the rigid filter's share (the play filter's is not linear)."""
+    from scipy.linalg import solve_discrete_lyapunov
+    lp = plant_for(model, dt, latency_s)
+    sens = model.params.sensors
+    r = 1.0 - 1.0 / max(float(gyro_hold), 1.0)
+    n = lp.Ad.shape[0]
+    Rq = np.diag([math.radians(sens.encoder_resolution_deg) ** 2, math.radians(sens.gyro_resolution_dps) ** 2]) / 12.0
+    # z = [e; g]: the filter's error and the gyro's noise
+    Az = np.zeros((n + 1, n + 1))
+    Az[:n, :n] = lp.Ad - lp.Kp @ lp.C
+    Az[:n, n] = -lp.Kp[:, 1]
+    Az[n, n] = r
+    Wz = np.zeros((n + 1, n + 1))
+    Wz[:n, :n] = lp.Kp @ Rq @ lp.Kp.T
+    Wz[n, n] = (1.0 - r * r) * gyro_sd_rps ** 2
+    P = solve_discrete_lyapunov(Az, Wz)
+    Cz = np.zeros((2, n + 1))
+    Cz[:, :n] = lp.C
+    Cz[1, n] = 1.0
+    return np.diag(Cz @ P @ Cz.T) + np.diag(Rq)
 
 
 class _LinearStepper(object):
@@ -223,7 +310,7 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     gyro_sd, gyro_hold = gyro_noise(log, p)
     Qn = np.array(p.design.Qn, dtype=float) * float(torque_scale)
     torque_sd = np.sqrt(np.clip(np.diag(Qn), 0.0, None))
-    offset_dps = float(np.degrees(gyro_offset_rps(log)))
+    offset_dps = gyro_offset_dps(log, p)        # the replays' brick calibrates to its own readings' mean
 
     s = plant.initial_state(batch=n)
     cols = {k: np.zeros((n, total)) for k in ("steer_deg", "gyro_dps", "steer_pct", "u_ppm", "exc_ppm")}
@@ -290,22 +377,28 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
 
 
 def replays(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0):
-    """:func:`simulate` with the torque noise scaled to the log's (the gyro channel's one-step errors,
-    less the part the gyro's own noise and quantisation explain, :func:`gyro_noise`; one correction
-    after a pilot run)."""
+    """:func:`simulate` with the torque noise scaled to the log's: the gyro channel's one-step errors,
+    less the part the sensors give them (:func:`sensor_share`, with the gyro's noise as the log's
+    calibration shows it, :func:`gyro_noise`), against the same on a pilot run at the bike file's
+    torque noise (one correction: the variance is linear in the torque noise's).
+
+    Before, the sensors' part was taken as their own variance only (the noise and the quantisation,
+    not what comes back through the filter): on the nominal bike that left a third of it in the
+    "torque" part, and a ride with three times the torque noise's power was matched at 1.87 times
+    where 2.3 reproduced its errors (its steer autocorrelation failed, p = 6e-11)."""
     cache = log.derived("replays", dict)
     key = (model.name, repr(model.effects), params_key(model.params), n, seconds, seed)
     if key in cache:
         return cache[key]
-    target = _innovation_var(log, model)
+    target = innovation_var(log, model)
     scale = 1.0
     if target is not None:
         # a short pilot: the torque noise scales the process part of the one-step error variance linearly
         pilot = simulate(log, model, 2, PILOT_S, seed + 1, scale)
-        # the part of the one-step errors the gyro's own noise and quantisation give (as the log shows them)
-        step_rps = math.radians(model.params.sensors.gyro_resolution_dps)
-        floor = gyro_noise(log, model.params)[0] ** 2 + step_rps ** 2 / 12.0
-        got = [v[1] for v in (_innovation_var(r, model) for r in pilot) if v is not None]
+        # the part of the one-step errors the sensors give (the gyro's noise as the log shows it, the
+        # quantisation), through the filter as well as directly: what is left scales with the torque noise
+        floor = sensor_share(model, log.dt_s, logged_latency_s(log), *gyro_noise(log, model.params))[1]
+        got = [v[1] for v in (innovation_var(r, model) for r in pilot) if v is not None]
         if got and np.mean(got) > floor and target[1] > floor:
             scale = float(np.clip((target[1] - floor) / (np.mean(got) - floor), 0.05, 50.0))
     runs = simulate(log, model, n, seconds, seed, scale)

@@ -169,11 +169,9 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
             "--log-dir", log_dir]
     for e in effects:
         argv += ["--effect", e]
-    if not any(w.split("=", 1)[0].strip() == "steer_latency_s" for w in world):
-        # The lab's models apply a tick's duty at the tick's start (its ZOH plant); the brick's
-        # latency (the simulated bike's default, sim.config.STEER_LATENCY_S) would be one more
-        # effect in every ride these tests hide effects in. A ride asks for it explicitly.
-        world = ["steer_latency_s=0"] + list(world)
+    # The simulated bike's own steer latency (sim.config.STEER_LATENCY_S, 2 ms, a brick's): the runtime
+    # logs it (steer_latency_us) and the lab takes it as a known delay of every model
+    # (lab.predict.logged_latency_s). A ride asks for another with ``world=("steer_latency_s=...",)``.
     for w in world:
         argv += ["--world", w]
     if params is not None:

@@ -12,6 +12,7 @@ import pytest
 from ev3bike.testing import rides as ridegen
 from ev3bike.lab.add import fit_and_add
 from ev3bike.lab.diagnose import MIN_REDUCTION, diagnose
+from ev3bike.lab.predict import logged_latency_s
 from ev3bike.logs import read_log
 from ev3bike.physics.model import nominal_model
 
@@ -41,6 +42,9 @@ def test_effect_found_recovered_and_error_falls(ride_dir, spec, true_value, ride
     name = spec.split(":")[0]
     path = ridegen.runtime_ride(ride_dir, (spec,), seed=3, duration_s=40.0, amplitude=AMPLITUDE, **ride)
     log = read_log(path)
+    # at the simulated bike's 2-ms steer latency, which the lab takes as known (predict.logged_latency_s):
+    # the delay found is a delay beyond it (before, tests/lab/test_worlds.py rode that case apart)
+    assert logged_latency_s(log) == pytest.approx(0.002)
     d = diagnose(log, nominal_model())
     assert d.ranking[0].name == name, d.summary()
     assert d.best is not None and d.best.name == name, d.summary()

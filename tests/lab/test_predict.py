@@ -78,12 +78,16 @@ def test_k_step_prediction_is_the_discrete_model_stepped_by_hand(nominal_ride):
     log = read_log(nominal_ride)
     model = nominal_model()
     pred = predict(log, model, (1, 5, 25))
-    lp = plant_for(model, log.dt_s)
+    # the ride's logged steer latency (the simulated bike's 2 ms) splits the duty's input in two
+    latency = np.median(log["steer_latency_us"][log.free_mask()]) * 1e-6
+    assert latency == pytest.approx(0.002)
+    lp = plant_for(model, log.dt_s, latency)
     a, b = log.segments()[0]
     for t in (a + 60, (a + b) // 2, b - 30):
         x = pred.xfilt[t]
         for j in range(1, 26):
-            x = lp.Ad @ x + lp.Bd * log.u[t + j - 1]     # no duty-path effects: u_eff is u
+            # no duty-path effects: u_eff is u; u[k-1] drives for the latency into tick k
+            x = lp.Ad @ x + lp.Bd * log.u[t + j - 1] + lp.Bd_prev * log.u[t + j - 2]
             if j in (1, 5, 25):
                 np.testing.assert_allclose(pred.yhat[j][t + j], [x[1], lp.C[1] @ x], rtol=1e-9, atol=1e-12)
                 assert pred.lean[j][t + j] == pytest.approx(x[0], rel=1e-9, abs=1e-12)

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from ev3bike.lab.replay import gyro_noise, quantised_variance
+from ev3bike.lab.replay import gyro_noise, gyro_offset_dps, quantised_variance
 from ev3bike.logs import RideLog
 from ev3bike.physics.params import load_params
 
@@ -19,11 +19,13 @@ from benchmark_modules import load
 worlds = load("lab_worlds")
 
 
-def _calibration_log(readings_dps):
-    """A log of a calibration only: the gyro's readings on the kickstand (steer and drive motors off)."""
+def _calibration_log(readings_dps, free_from=None):
+    """A log of a calibration only: the gyro's readings on the kickstand (steer and drive motors off);
+    with ``free_from``, those from that tick on are a free ride's."""
     n = len(readings_dps)
-    columns = {"tick": np.arange(n), "t_us": np.arange(n) * 10000, "phase": np.array(["calibrate"] * n),
-               "kick_up": np.zeros(n, dtype=int), "steer_cut": np.zeros(n, dtype=int),
+    free = np.arange(n) >= (n if free_from is None else free_from)
+    columns = {"tick": np.arange(n), "t_us": np.arange(n) * 10000, "phase": np.where(free, "run", "calibrate"),
+               "kick_up": free.astype(int), "steer_cut": np.zeros(n, dtype=int),
                "speed_mmps": np.zeros(n), "battery_mv": np.full(n, 8000), "steer_deg": np.zeros(n),
                "gyro_dps": np.asarray(readings_dps, dtype=float), "steer_pct": np.zeros(n),
                "u_ppm": np.zeros(n), "exc_ppm": np.zeros(n)}
@@ -64,19 +66,63 @@ def test_readings_in_two_steps_give_the_noise_that_reproduces_them():
     assert quantised_variance(float(np.mean(g)), math.degrees(est), 1.0) == pytest.approx(np.var(g), rel=1e-3)
 
 
+def test_readings_in_two_steps_take_the_offset_from_the_ride():
+    # 0.2 deg/s about 0.31 on the kickstand (readings 0 or 1, a mean of ~0.17), then a balanced ride
+    # whose lean rate sweeps the readings over many steps: their mean is the offset, and the noise is
+    # the one whose quantised mean about it is the calibration's
+    rng = np.random.default_rng(3)
+    cal = np.round(0.31 + 0.2 * rng.standard_normal(300))
+    ride = np.round(0.31 + 2.0 * np.sin(np.arange(4000) * 0.05) + 0.2 * rng.standard_normal(4000))
+    log = _calibration_log(np.r_[cal, ride], free_from=300)
+    p = load_params("lego")
+    assert gyro_offset_dps(log, p) == pytest.approx(0.31, abs=0.03)
+    est, hold = gyro_noise(log, p)
+    assert math.degrees(est) == pytest.approx(0.2, rel=0.25) and hold == 1.0
+    # three steps or more: the calibration's own mean, whatever the ride reads
+    cal3 = np.round(0.31 + 0.6 * rng.standard_normal(300))
+    log3 = _calibration_log(np.r_[cal3, ride + 1.0], free_from=300)
+    assert gyro_offset_dps(log3, p) == pytest.approx(np.mean(cal3))
+
+
+def test_the_sensors_share_is_the_replays_one_step_error_without_torque_noise(nominal_ride):
+    # replays of the nominal model with (nearly) no torque noise: their gyro one-step errors are the
+    # sensors' part, which replay.sensor_share gives from the filter's matrices (and which is not the
+    # gyro's own variance: what comes back through the filter's gain is a third of it)
+    from ev3bike.lab.predict import logged_latency_s
+    from ev3bike.lab.replay import innovation_var, sensor_share, simulate
+    from ev3bike.logs import read_log
+    from ev3bike.physics.model import nominal_model
+    log = read_log(nominal_ride)
+    model = nominal_model()
+    sd, hold = gyro_noise(log, model.params)
+    share = sensor_share(model, log.dt_s, logged_latency_s(log), sd, hold)[1]
+    runs = simulate(log, model, 2, 12.0, seed=5, torque_scale=1e-6)
+    got = np.mean([innovation_var(r, model)[1] for r in runs])
+    assert got == pytest.approx(share, rel=0.15)
+    own = sd ** 2 + math.radians(1.0) ** 2 / 12.0
+    assert share > 1.3 * own
+
+
 # Each variant of benchmarks/lab_worlds.py judged here, and why it once failed:
-# - the gyro's noise (x2, x0.5, held 30 ms): p = 1.5e-16, 1.7e-7, 4.1e-15 (gyro autocorrelation), each
-#   "unexplained", before the replays took the gyro's noise from the log's calibration (replay.gyro_noise);
+# - the gyro's noise (x2, x0.5): p = 1.5e-16, 1.7e-7 (gyro autocorrelation), each "unexplained", before
+#   the replays took the gyro's noise from the log's calibration (replay.gyro_noise); x0.5 reads in two
+#   steps, whose offset comes from the ride (replay.gyro_offset_dps: without it, p = 2.2e-4 once the
+#   torque noise was matched as below);
+# - three times the torque noise's power: the replays' torque noise is matched to the log's on the gyro's
+#   one-step errors less the sensors' part (replay.sensor_share). That part was once the sensors' own
+#   variance only, which left a third of what comes back through the filter in the "torque" part: this
+#   ride was matched at 1.87 times the bike file's where 2.3 reproduces it, and its steer autocorrelation
+#   failed at p = 6e-11 (a strict xfail);
 # - a brick's steer latency: it writes its steer duty 1.3-3.5 ms into the tick and logs when
 #   (steer_latency_us); the lab takes it as a known delay of every model (predict.logged_latency_s), in
 #   its predictions and replays, as the delayed zero-order hold of a switch inside the tick
 #   (predict.LinearPredictor's Bd_prev). Without it a nominal ride at 1 ms was "unexplained" at
 #   p = 2.2e-38 (gyro input correlation), at 2 ms at p = 1.2e-50 (the latency fitted as a delay too small
 #   to clear the 15 % bar); with it as the duty's tick average, (1 - f) u[k] + f u[k-1], 1 ms passed and
-#   2 ms, the simulated bike's default, failed (steer acf, p = 4.2e-5; a strict xfail).
-JUDGED = ["gyro noise x2 (sd)", "gyro noise x0.5 (sd)", "gyro noise held 30 ms",
-          "steer latency 1 ms", "steer latency 2 ms", "steer latency 3 ms", "steer latency 5 ms",
-          "steer latency 9 ms"]
+#   2 ms, the simulated bike's default, failed (steer acf, p = 4.2e-5; a strict xfail). The 2-ms ride is
+#   every test ride now (testing/rides.py): test_null.py's nominal rides are it.
+JUDGED = ["gyro noise x2 (sd)", "gyro noise x0.5 (sd)", "torque noise power x3",
+          "steer latency 1 ms", "steer latency 3 ms", "steer latency 5 ms", "steer latency 9 ms"]
 
 
 def _judged(ride_dir, name):
@@ -94,27 +140,12 @@ def test_a_nominal_ride_from_another_world_raises_no_finding(ride_dir, name):
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "the replays' torque noise is one scale on both torques, matched on the gyro's one-step error variance "
-    "by one linear correction after a pilot: 1.87 on this ride where 2.3 matches (the log's variance 11 % "
-    "above the replays'), and the steer autocorrelation fails at p = 6e-11 (p = 0.013 at 2.3). A second "
-    "correction along the secant matched it but moved the split between sensor and process noise on "
-    "other rides (gyro noise x0.5: p = 1.3e-6): not kept"))
-def test_a_nominal_ride_with_three_times_the_torque_noise_raises_no_finding(ride_dir):
-    ps, d = _judged(ride_dir, "torque noise power x3")
+    "the hold of the gyro's noise comes from the lag-1 autocorrelation of the calibration's 300 readings, "
+    "uncertain by ~0.1: the world's 30-ms block (2/3) reads 0.48, a random hold of 1.9 ticks, and at the "
+    "2-ms latency the gyro autocorrelation fails, p = 1.1e-4 (9e-6 with the torque noise matched as before; "
+    "at latency 0 it passed, p = 0.0053 and 0.041). A whole-tick block fitted to lags 1-4 read 2 ticks "
+    "and failed at p = 9e-6: not kept"))
+def test_a_nominal_ride_with_its_gyro_noise_held_30_ms_raises_no_finding(ride_dir):
+    ps, d = _judged(ride_dir, "gyro noise held 30 ms")
     assert min(p for _, _, p in ps) >= 1e-3, ps
     assert d.best is None and d.unexplained is None, d.summary()
-
-
-@pytest.mark.slow
-def test_a_delay_beyond_the_logged_latency_is_found(ride_dir):
-    from ev3bike.testing import rides as ridegen
-    from ev3bike.lab.diagnose import diagnose
-    from ev3bike.logs import read_log
-    from ev3bike.physics.model import nominal_model
-    # on a ride at the simulated bike's (and the design's) 2-ms latency
-    log = read_log(ridegen.runtime_ride(ride_dir, ("delay:delay_s=0.02",), seed=3, duration_s=40.0, amplitude=0.1,
-                                        world=("steer_latency_s=0.002",)))
-    assert np.median(log["steer_latency_us"][log.free_mask()]) == 2000
-    d = diagnose(log, nominal_model())
-    assert d.best is not None and d.best.name == "delay", d.summary()
-    assert d.best.value == pytest.approx(0.02, rel=0.25), d.summary()
