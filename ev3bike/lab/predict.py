@@ -336,14 +336,19 @@ def _play_job(prep, plant, needed):
     # pad every run to the longest (the padding's outputs are dropped)
     idx = np.array([np.minimum(np.arange(r, r + T), e - 1) for r, _, e in windows])
     y = prep.y[idx]
-    u = prep.u_eff
-    if prep.u_prev is not None:
-        # the filter holds its torque over the tick: the late duty's tick average (effects.late_duty),
-        # not the switch inside the tick that the k-step runs make (_run_ahead_physics)
-        u = late_duty(u, prep.u_prev, prep.latency_s / prep.dt)
-    tau = P.k * u[idx]
+    tau = play_torque_nm(prep)[idx]
     s0, P0 = pf.initial(prep.y[idx[:, 0], 0], plant.R[0, 0])
     return windows, (pf, y, tau, s0, P0, friction)
+
+
+def play_torque_nm(prep):
+    """The motor torque (N m) the play filter holds over each tick of ``prep``: ``k u_eff``, with the log's
+    steer latency the late duty's tick average (effects.late_duty), not the switch inside the tick that
+    the k-step runs make (:func:`_run_ahead_physics`): the filter's maps are per substep, input held."""
+    u = prep.u_eff
+    if prep.u_prev is not None:
+        u = late_duty(u, prep.u_prev, prep.latency_s / prep.dt)
+    return prep.physics.k * u
 
 
 def _play_states_done(prep, windows, est):

@@ -91,7 +91,7 @@ def test_windows_of_the_filter_agree_with_one_run_over_the_ride(play_ride):
     lin = lab_predict.plant_for(model, log.dt_s)
     pf = PlayFilter(windowed.physics, windowed.speed, log.dt_s, lin.Qn, lin.R, lin.gyro_gain)
     s0, P0 = pf.initial(windowed.y[a:a + 1, 0], lin.R[0, 0])
-    one = pf.run(windowed.y[None, a:b], windowed.physics.k * windowed.u_eff[None, a:b], s0, P0)[0]
+    one = pf.run(windowed.y[None, a:b], lab_predict.play_torque_nm(windowed)[None, a:b], s0, P0)[0]
     after = slice(lab_predict.PLAY_CHUNK_TICKS, None)      # the first window is the same run
     diff = (windowed.state6[a:b] - one)[after]
     rms = lambda x: np.sqrt(np.mean(x ** 2, axis=0))
@@ -153,6 +153,10 @@ def test_predicted_lean_is_the_two_body_plants(play_ride):
         s = prep.physics.initial_state(prep.state6[t, :4])
         s[4:6] = prep.state6[t, 4:6]
         for j in range(1, 11):
-            s = prep.physics.step(s, prep.u_eff[t + j - 1], prep.speed, prep.dt)
+            # the ride's 2-ms steer latency: the tick before's duty until it, then the tick's
+            late = prep.latency_s
+            assert late == pytest.approx(0.002)
+            s = prep.physics.step(s, prep.u_prev[t + j - 1], prep.speed, late)
+            s = prep.physics.step(s, prep.u_eff[t + j - 1], prep.speed, prep.dt - late, t=late)
         assert pred.lean[10][t + 10] == pytest.approx(s[0], rel=1e-9, abs=1e-12)
         assert pred.yhat[10][t + 10, 0] == pytest.approx(s[4], rel=1e-9, abs=1e-12)
