@@ -122,7 +122,7 @@ def test_a_steer_spring_the_library_lacks_is_unexplained_not_a_parameter(ride_di
 
 @pytest.mark.slow
 @pytest.mark.xfail(strict=True, reason=(
-    "at the simulated bike's 2-ms steer latency (the test rides' since 29ab832; latency 0 before) the "
+    "at the simulated bike's 2-ms steer latency (the test rides' since they ride it; latency 0 before) the "
     "coulomb is fitted 0.00494 N m and then a gain 0.906 takes 29.3 % off the held-out error against its "
     "null bar of 28.4 %: a second finding, just over the bar. The same ride at latency 0, with the same "
     "lab: gain 0.888, 37.8 % against a bar of 40.3 %, nothing named. Not explained yet"))
