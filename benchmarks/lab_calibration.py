@@ -16,9 +16,10 @@ Prints, per test, the share of p below 1 % and 0.1 % (the verdicts fail at 0.1 %
 smallest p. Deterministic (seeded rides and replays); a few seconds a seed.
 """
 import argparse
-import tempfile
 
 import numpy as np
+
+from ev3bike.testing.sweep import Sweep
 
 TESTS = (("steer", 0, "autocorrelation"), ("steer", 1, "correlation with u"),
          ("gyro", 0, "autocorrelation"), ("gyro", 1, "correlation with u"))
@@ -46,22 +47,25 @@ def main(argv=None):
     stats = lambda r: residual_statistics(predict(r, model, (1,)), free_mask(r), r.u)
     logs_p = {t: [] for t in TESTS}
     fakes_p = {t: [] for t in TESTS}
-    work = tempfile.mkdtemp(prefix="ev3bike-calibration-")
-    for seed in args.seeds:
-        log = read_log(ridegen.runtime_ride(work, (), seed=seed, duration_s=40.0, amplitude=args.amplitude))
-        runs = replays(log, model)
-        null = [stats(r) for r in runs]
-        null_n = float(np.mean([s["n"] for s in null]))
-        # the same null: the reference's torque noise, other draws
-        fakes = [stats(r) for r in simulate(log, model, n=args.fakes, seed=1, torque_scale=runs[0].torque_scale)]
-        mine = stats(log)
-        for t in TESTS:
-            ch, i, _ = t
-            X = [s[ch][i] for s in null]
-            logs_p[t].append(calibrated_test(mine[ch][i], X, mine["n"], null_n)[1])
-            fakes_p[t] += [calibrated_test(s[ch][i], X, s["n"], null_n)[1] for s in fakes]
-        worst = min(min(v[-1] for v in logs_p.values()), 1.0)
-        print("seed %d: the log's smallest p %.3g" % (seed, worst), flush=True)
+    # the scratch directory (the rides' gains copies and logs) goes whatever ends the sweep; a signal ends it
+    with Sweep("ev3bike-calibration-", 1, "lab_calibration.py") as sweep:
+        for seed in args.seeds:
+            path = ridegen.runtime_ride(sweep.directory, (), seed=seed, duration_s=40.0, amplitude=args.amplitude)
+            sweep.check()           # a ride a signal cut short is not judged
+            log = read_log(path)
+            runs = replays(log, model)
+            null = [stats(r) for r in runs]
+            null_n = float(np.mean([s["n"] for s in null]))
+            # the same null: the reference's torque noise, other draws
+            fakes = [stats(r) for r in simulate(log, model, n=args.fakes, seed=1, torque_scale=runs[0].torque_scale)]
+            mine = stats(log)
+            for t in TESTS:
+                ch, i, _ = t
+                X = [s[ch][i] for s in null]
+                logs_p[t].append(calibrated_test(mine[ch][i], X, mine["n"], null_n)[1])
+                fakes_p[t] += [calibrated_test(s[ch][i], X, s["n"], null_n)[1] for s in fakes]
+            worst = min(min(v[-1] for v in logs_p.values()), 1.0)
+            print("seed %d: the log's smallest p %.3g" % (seed, worst), flush=True)
     print("\n%d seeds, dither %g; p-values of the calibrated tests (a verdict fails at p < 0.001)"
           % (len(args.seeds), args.amplitude))
     print("%-26s | %-30s | %-30s" % ("test", "logs: <1 %, <0.1 %, min p", "replays as logs: <1 %, <0.1 %, min"))
