@@ -3,30 +3,28 @@
     /usr/bin/time -v python benchmarks/lab_diagnose.py [LOG]
 
 Without LOG it first rides 600 s through the real runtime on the fake backend
-(PRBS dither, a hidden dead zone) and keeps the log in /tmp. Prints the
+(PRBS dither, a hidden dead zone, the simulated bike's 2-ms steer latency) into a fresh
+directory in /tmp, removed at the end (a ride kept there would be handed back by
+``runtime_ride`` to a later run, whatever the code that rode it). Prints the
 diagnosis time (goal: < 30 s), its CPU time (the wall time on a machine that
 is not shared) and the verdict; /usr/bin/time gives the peak memory (goal: < 1 GB).
 """
 import os
 import shutil
 import sys
+import tempfile
 import time
 
-from ev3bike.testing.sweep import Stopped, Sweep
+from ev3bike.testing.sweep import Sweep
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 
 
-def make_log(sweep):
+def make_log(sweep, work):
     from ev3bike.testing import rides as ridegen
     t = time.time()
-    path = ridegen.runtime_ride("/tmp/ev3bike-lab-bench", ("deadzone:width=0.08",), seed=7, duration_s=600.0)
-    try:
-        sweep.check()
-    except Stopped:
-        # a ride a signal cut short: runtime_ride would hand its log to the next run as the whole ride
-        shutil.rmtree(os.path.dirname(path), ignore_errors=True)
-        raise
+    path = ridegen.runtime_ride(work, ("deadzone:width=0.08",), seed=7, duration_s=600.0)
+    sweep.check()
     print("ride: 600 s simulated in %.1f s wall (%.1fx real time)" % (time.time() - t, 600.0 / (time.time() - t)))
     return path
 
@@ -39,10 +37,20 @@ def main():
 
 def _diagnose(sweep):
     """:func:`main` in its signal watch ``sweep``."""
+    if len(sys.argv) > 1:
+        return _report(sys.argv[1])
+    work = tempfile.mkdtemp(prefix="ev3bike-lab-bench-")
+    try:
+        return _report(make_log(sweep, work))
+    finally:
+        shutil.rmtree(work, ignore_errors=True)
+
+
+def _report(path):
+    """Read and diagnose the log ``path``, printing the times and the verdict."""
     from ev3bike.lab.diagnose import diagnose
     from ev3bike.logs import read_log
     from ev3bike.physics.model import nominal_model
-    path = sys.argv[1] if len(sys.argv) > 1 else make_log(sweep)
     t0 = time.time()
     log = read_log(path)
     t1, c1 = time.time(), time.process_time()
