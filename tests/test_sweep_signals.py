@@ -152,6 +152,33 @@ def test_a_sweep_that_ends_leaves_no_directory_and_the_handlers_as_they_were(scr
     assert _wakeup_fd() == wakeup                     # the sweep's pipe is no longer the wakeup fd
 
 
+def _ride_or_fail(task):
+    """In a worker: task 0 fails (a bug in a ride) while task 1 rides as the runtime does, its own SIGTERM
+    handler up until the pool's SIGTERM comes (10 s at most)."""
+    if task == 0:
+        time.sleep(0.3)
+        raise ValueError("a bug in the ride")
+    got = []
+    saved = signal.signal(signal.SIGTERM, lambda signum, frame: got.append(signum))
+    try:
+        end = time.monotonic() + 10
+        while not got and time.monotonic() < end:
+            time.sleep(0.01)
+    finally:
+        signal.signal(signal.SIGTERM, saved)
+    return task
+
+
+def test_an_error_in_a_worker_is_raised_not_taken_for_a_signal(scratch):
+    """The pool's SIGTERM, which a worker's ride takes and passes on, is not the user's: the error stands."""
+    t0 = time.monotonic()
+    with pytest.raises(ValueError, match="a bug in the ride"):
+        with Sweep("ev3bike-test-", 2, "test") as sweep:
+            list(sweep.imap(_ride_or_fail, [0, 1]))
+    assert time.monotonic() - t0 < 8
+    assert os.listdir(str(scratch)) == []
+
+
 def _wakeup_fd():
     fd = signal.set_wakeup_fd(-1)
     signal.set_wakeup_fd(fd)

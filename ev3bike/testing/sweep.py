@@ -115,11 +115,14 @@ class Sweep(object):
         self.ridden = 0.0
         self.signum = None
         self._closing = False
+        self._terminating = False
         self._pool = None
         self._saved = {}
         self._pipe = None
 
     def _handler(self, signum, frame):
+        if self._terminating:
+            return      # a worker's ride took the pool's SIGTERM and passes it on: not the user's
         if self.signum is None:
             self.signum = signum
         if not self._closing:
@@ -167,6 +170,7 @@ class Sweep(object):
                 if self.signum is None and exc_type is None:
                     self._pool.close()
                 else:
+                    self._terminating = True
                     self._pool.terminate()
                 self._pool.join()                   # the workers reaped: their CPU time is in RUSAGE_CHILDREN
         finally:
