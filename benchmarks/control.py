@@ -3,7 +3,8 @@
 Each ride goes through the real runtime (``python3 -m ev3bike --once`` in-process,
 the fake backend), no obstacle, ``--time-limit`` seconds, per seed, per latency
 (``--world steer_latency_s=D``: each tick's steer duty acts D after the tick's
-sensor reads; the simulated bike's default is the brick's expected 2 ms)
+sensor reads; the simulated bike's default is the brick's expected 2 ms; in [0, 10) ms. NB the simulated
+bike applies the duty at the nearest of its 2-ms substeps: 3 ms rides as 4 and 9 as 10, session 7's review #1)
 and per hidden effect. Figures over the free-riding ticks (kickstand up, run
 phase) of each log:
 
@@ -248,6 +249,13 @@ def main(argv=None):
     args = ap.parse_args(argv)
     if args.jobs < 1:
         ap.error("--jobs must be >= 1, got %d" % args.jobs)
+    for ms in [m for m in args.latencies_ms.split(",") if m]:      # before any ride: the runtime refuses the same
+        try:
+            ok = 0.0 <= float(ms) < 1000.0 * TICK_S
+        except ValueError:
+            ok = False
+        if not ok:
+            ap.error("--latencies-ms: %r is not a latency in [0, %g) ms (within the tick)" % (ms, 1000.0 * TICK_S))
     designs = DEFAULT_GAINS if not args.gains else [tuple(g.split("=", 1)) for g in args.gains]
     seeds = list(range(1, args.seeds + 1))
     load0, wall0, cpu0 = os.getloadavg()[0], time.perf_counter(), _cpu_s()
