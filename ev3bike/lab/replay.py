@@ -25,6 +25,7 @@ import math
 
 import numpy as np
 
+from ev3bike.design.schedule import quantisation_covariance
 from ev3bike.lab.closedloop import brick_gains, brick_laws, past_duties
 from ev3bike.logs import RideLog, gyro_offset_rps
 from ev3bike.lab.predict import logged_latency_s, model_speed_mps, physics_plant, plant_for
@@ -209,10 +210,9 @@ def sensor_share(model, dt, latency_s, gyro_sd_rps, gyro_hold=1.0):
     For a model with steer play it is the rigid filter's share (the play filter's is not linear)."""
     from scipy.linalg import solve_discrete_lyapunov
     lp = plant_for(model, dt, latency_s)
-    sens = model.params.sensors
     r = 1.0 - 1.0 / max(float(gyro_hold), 1.0)
     n = lp.Ad.shape[0]
-    Rq = np.diag([math.radians(sens.encoder_resolution_deg) ** 2, math.radians(sens.gyro_resolution_dps) ** 2]) / 12.0
+    Rq = quantisation_covariance(model.params.sensors)
     # z = [e; g]: the filter's error and the gyro's noise
     Az = np.zeros((n + 1, n + 1))
     Az[:n, :n] = lp.Ad - lp.Kp @ lp.C
