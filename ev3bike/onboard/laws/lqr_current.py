@@ -66,6 +66,8 @@ def command(ctl, x, excitation, steer_deg, y_steer_rad=0.0, y_gyro_radps=0.0):
     m0, m1 = ctl.neg_ky
     u = (k0 * x[0] + k1 * x[1] + k2 * x[2] + k3 * x[3] + m0 * y_steer_rad + m1 * y_gyro_radps
          + ctl.neg_ku * ctl.u_prev + excitation)
+    # the clip, the cut and the rounding are lqr_delay.command's, written out rather than called: this runs
+    # every tick on the brick, and a function call there costs more than these lines (benchmarks/cpu.py)
     if u > 1.0:
         u = 1.0
     elif u < -1.0:
