@@ -50,6 +50,7 @@ from scipy.signal import lfilter
 
 from ev3bike.design.delay import delayed_zoh
 from ev3bike.design.kalman import c2d_zoh, kalman_predictor
+from ev3bike.design.schedule import quantisation_covariance
 from ev3bike.logs import gyro_offset_rps
 from ev3bike.lab.playfilter import PlayFilter, run_together
 from ev3bike.physics.effects import late_duty
@@ -86,8 +87,8 @@ class LinearPredictor(object):
         self.C = poly.C
         self.gyro_gain = float(p.sensors.gyro_gain)
         s = p.sensors
-        enc_q = math.radians(s.encoder_resolution_deg) ** 2 / 12.0
-        gyro_q = math.radians(s.gyro_resolution_dps) ** 2 / 12.0
+        # the sensors' rounding, the design's (one copy: replay.sensor_share uses it too)
+        enc_q, gyro_q = np.diag(quantisation_covariance(s))
         Rn = np.array(p.design.Rn, dtype=float)
         R = np.diag([max(Rn[0, 0], enc_q), max(Rn[1, 1], gyro_q + s.gyro_variance)])
         Qn = np.array(p.design.Qn, dtype=float)
