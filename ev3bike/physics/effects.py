@@ -159,6 +159,9 @@ class Delay(DutyEffect):
         # state 0: write index; states 1..: the delay line, one entry per substep
         self.n_states = 1 + max(1, int(math.ceil(self.delay_s / self.min_substep_s)))
         self.max_substep_s = 0.001 if self.delay_s > 0 else None
+        #: the delay its line holds (None: none), which must be a whole number of the substeps it is
+        #: stepped with: the line counts substeps (the simulated bike refuses one off its grid)
+        self.line_s = self.delay_s if self.delay_s > 0 else None
         self._line_dt = self._line_n = None         # duty: the substep last seen, the line's length for it
 
     def duty(self, u, states, ctx):

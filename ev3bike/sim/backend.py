@@ -43,9 +43,11 @@ class FakeHardware(Hardware):
 
     A steer duty written in a tick acts ``steer_latency_s`` after the tick
     began (the brick reads the sensors, computes and writes: the duty reaches
-    the motor milliseconds after the gyro was read), at the world substep
-    nearest that moment; the clock reads that moment after the write, so the
-    runtime logs the latency it was given (the log's ``steer_latency_us``).
+    the motor milliseconds after the gyro was read), at that instant (to 1 ns;
+    :meth:`ev3bike.sim.World.advance_exactly_to` cuts the substep it falls in);
+    the clock reads that moment after the write, so the runtime logs the
+    latency it was given (the log's ``steer_latency_us``). With a delay effect
+    (whose line counts whole substeps) a latency off the world's grid is refused.
     """
 
     name = "fake"
@@ -74,6 +76,8 @@ class FakeHardware(Hardware):
         self._rides = 0
         self._n_gyros = 1
         self.world = self._new_world()
+        for latency in self.steer_latencies_s or (self.config.steer_latency_s,):
+            self.world.check_offset(latency, "--latency-log" if self.steer_latencies_s else "--world steer_latency_s")
         self._t = 0.0
         self._opened = False
 
@@ -148,8 +152,8 @@ class FakeHardware(Hardware):
         due = self._tick_t + latency
         if due > self._t:
             self._t = due
-            # to the nearest substep boundary: the world steps in whole substeps
-            self.world.advance_to(due + 0.5 * self.world.dt)
+            # at that instant, between two substeps if it falls there (the world cuts the one it is in)
+            self.world.advance_exactly_to(due)
         self.world.set_duties(steer_pct=pct)
 
     def drive_deg(self):

@@ -101,6 +101,14 @@ class World:
         self.plant = Plant(p, effects=self.effects, bench_inertia=cfg.steer_bench_inertia_kgm2)
         # The plant tells how fine a step its effects tolerate.
         self.dt = min(cfg.substep_s, getattr(self.plant, "max_substep_s", cfg.substep_s))
+        # A delay effect's line holds whole substeps (physics.effects.Delay): a delay off the grid
+        # would be rounded to it, so it is refused, and so is an instant off the grid with one.
+        self._line_s = tuple(e.line_s for e in self.effects if getattr(e, "line_s", None))
+        for e in self.effects:
+            if getattr(e, "line_s", None) and not self.on_grid(e.line_s):
+                raise ConfigError("effect %s" % e.name, "a delay of %g s is not a whole number of the simulated "
+                                  "bike's %g-ms substeps (its delay line counts whole substeps): give a "
+                                  "multiple of %g s" % (e.line_s, self.dt * 1e3, self.dt))
 
         seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         torque_seq, us_seq, *gyro_seqs = seq.spawn(2 + n_gyros)
@@ -155,6 +163,8 @@ class World:
         self.state = state
         self._ground_rad = math.radians(cfg.ground_lean_deg)
         self._n = 0
+        # seconds into substep _n already stepped (a partial substep, advance_exactly_to); 0.0 on the grid
+        self._part = 0.0
         self.steer_pct = self.drive_pct = self.kick_pct = 0
         self.travelled_m = 0.0
         self.fallen = False
@@ -198,8 +208,8 @@ class World:
     # -- driving the world ----------------------------------------------------
     @property
     def t(self):
-        """Simulated time, s (a whole number of substeps)."""
-        return self._n * self.dt
+        """Simulated time, s: a whole number of substeps, or between two after :meth:`advance_exactly_to`."""
+        return self._n * self.dt + self._part
 
     def set_duties(self, steer_pct=None, drive_pct=None, kick_pct=None):
         """Set motor duties (percent, -100..100); ``None`` leaves one unchanged."""
@@ -220,24 +230,68 @@ class World:
     def advance_to(self, t):
         """Step the world to simulated time ``t`` (s); nothing happens if ``t`` has passed.
 
-        The world moves in whole substeps: it stops at the last one not after ``t``.
+        The world moves in whole substeps: it stops at the last one not after ``t`` (finishing a
+        substep :meth:`advance_exactly_to` left part-way on the way).
         """
         target = int(math.floor(t / self.dt + 1e-6))
         if self._n >= target:
             return
         self._substeps(target)
 
+    def on_grid(self, seconds):
+        """Whether ``seconds`` is a whole number of substeps (within 1e-6 of one)."""
+        k = seconds / self.dt
+        return abs(k - round(k)) <= 1e-6
+
+    def check_offset(self, seconds, key):
+        """Refuse (a ConfigError naming ``key``) an offset from the grid at which a duty is to act,
+        ``seconds``, that :meth:`advance_exactly_to` cannot honour: off the grid with a delay effect."""
+        if self._line_s and not self.on_grid(seconds):
+            raise ConfigError(key, "%g ms is not a whole number of the simulated bike's %g-ms substeps, and "
+                              "its delay effect's line counts whole substeps" % (seconds * 1e3, self.dt * 1e3))
+
+    def advance_exactly_to(self, t):
+        """Step the world to simulated time ``t`` (s) exactly (to the nanosecond), where a duty is
+        to take effect at that instant (the fake backend's steer write, its latency after the tick).
+
+        On the grid (within 1e-6 of a substep) this is :meth:`advance_to`. Between two grid points
+        the plant steps the substep that straddles ``t`` in two RK4 steps, grid point -> ``t`` now
+        and ``t`` -> the next grid point with the duties then set, so the world stays on its grid
+        and a latency off it is ridden as asked, not at the nearest substep. The drive, the
+        kickstand and the battery take their whole substeps as they begin (they follow their own
+        duties, which the runtime writes on the grid or, after the steer, take at the next substep).
+        A delay effect's line counts whole substeps: with one, an instant off the grid is refused.
+        """
+        dt = self.dt
+        n = int(math.floor(t / dt + 1e-6))
+        end = round(t - n * dt, 9)          # seconds into substep n, to 1 ns (the log's latency has 1 us)
+        if end <= 1e-6 * dt:
+            self.advance_to(t)
+            return
+        if self._line_s:
+            raise ValueError("the simulated bike cannot act at t=%.9f s, between its %g-ms substeps: its "
+                             "delay effect's line counts whole substeps" % (t, dt * 1e3))
+        if n < self._n or (n == self._n and end <= self._part):
+            return                          # passed
+        self._substeps(n, end)
+
     def advance(self, seconds):
         self.advance_to(self.t + seconds)
 
-    def _substeps(self, target):
-        """Substeps (the module docstring's order) until substep number ``target``.
+    def _substeps(self, target, end=0.0):
+        """Substeps (the module docstring's order) until substep number ``target``, then ``end``
+        seconds into it (:meth:`advance_exactly_to`; 0.0: on the grid).
 
         The duties hold over the call; what does not change between substeps is looked up
         once (this loop is most of a simulated ride's time). The scrub and the end stop are
         called only where they act: elsewhere they are 0.0, and adding 0.0 changes nothing.
+        A substep cut in two (one begun part-way, ``self._part``, or ``end``) is two steps of the
+        plant; the battery, drive and kickstand take it whole where it begins.
         """
         dt, cfg = self.dt, self.config
+        part = self._part
+        # the substeps that begin in this call (the surroundings step each once, as it begins)
+        begun = target - self._n + (1 if end else 0) - (1 if part else 0)
         battery, drive, kickstand, plant = self.battery, self.drive, self.kickstand, self.plant
         duties, drive_pct, kick_pct = (self.steer_pct, self.drive_pct, self.kick_pct), self.drive_pct, self.kick_pct
         u = self.steer_pct / 100.0
@@ -262,10 +316,10 @@ class World:
         # asked for on each substep where it has support (it depends on the lean).
         battery_each = effects and plant.reads_battery
         kick_each = not kickstand.stays_put(kick_pct)
-        if not battery_each:
-            battery.step(duties, dt, target - self._n)
-        if not kick_each:
-            kickstand.step(kick_pct, dt, target - self._n)
+        if not battery_each and begun:
+            battery.step(duties, dt, begun)
+        if not kick_each and begun:
+            kickstand.step(kick_pct, dt, begun)
         kick_torque = kick_each or kickstand.support > 0.0
         # the effects' battery voltage: the same all call long when the battery took the call's substeps at once
         voltage = battery.voltage_v if effects and not battery_each else None
@@ -285,20 +339,30 @@ class World:
         n, x, travelled, fallen = self._n, self._x, self.travelled_m, self.fallen
         drive_step, ground = drive.step, self._ground_rad
         rigid = plant.n_mech == 4                 # else x holds the motor shaft's two states after the fork's
+        h = dt
         try:
-            while n < target:
-                t = n * dt
-                if battery_each:
-                    battery.step(duties, dt)
-                travelled += drive_step(drive_pct, dt, not fallen)
-                if obstacle is not None and travelled >= obstacle:
-                    # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
-                    drive.wheel_rad -= (travelled - obstacle) / drive.wheel_radius_m
-                    travelled = obstacle
-                    drive.speed_mps = 0.0
-                    self.against_obstacle = True
-                if kick_each:
-                    kickstand.step(kick_pct, dt)
+            while True:
+                if n < target:
+                    if part:
+                        h = dt - part
+                elif end > part:
+                    h = end - part
+                else:
+                    break
+                t = n * dt + part
+                if not part:
+                    # a substep begins: the surroundings take it whole
+                    if battery_each:
+                        battery.step(duties, dt)
+                    travelled += drive_step(drive_pct, dt, not fallen)
+                    if obstacle is not None and travelled >= obstacle:
+                        # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
+                        drive.wheel_rad -= (travelled - obstacle) / drive.wheel_radius_m
+                        travelled = obstacle
+                        drive.speed_mps = 0.0
+                        self.against_obstacle = True
+                    if kick_each:
+                        kickstand.step(kick_pct, dt)
                 if not fallen:
                     x0, x1, x2, x3 = x if rigid else x[:4]
                     noise_lean, noise_steer = noise(t)
@@ -311,24 +375,27 @@ class World:
                     if bench:
                         torque_lean = torque_steer = 0.0   # off the bike: no fork, tyre or stop on the shaft
                     if step_floats is not None:
-                        x = step_floats(x, u, speed, dt, torque_lean, torque_steer, t,
+                        x = step_floats(x, u, speed, h, torque_lean, torque_steer, t,
                                         battery.voltage_v if battery_each else voltage, state)
                         finite = math.isfinite(x[0] + x[1] + x[2] + x[3])   # nan and inf survive the sum
                     else:
-                        self.state = state = plant.step(state, u, speed, dt, t=t, battery_v=battery.voltage_v,
+                        self.state = state = plant.step(state, u, speed, h, t=t, battery_v=battery.voltage_v,
                                                         torque=(torque_lean, torque_steer))
                         x = self._x
                         finite = bool(np.all(np.isfinite(state)))
                     if not finite:
                         raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
-                                                 % (t + dt, ", ".join(e.name for e in self.effects) or "none"))
+                                                 % (t + h, ", ".join(e.name for e in self.effects) or "none"))
                     if abs(x[0]) >= ground:
                         self._x, self.travelled_m = x, travelled
                         self._fall(x[0])
                         x, fallen, state = self._x, True, self._state
-                n += 1
+                if n < target:
+                    n, part, h = n + 1, 0.0, dt
+                else:
+                    part = end
         finally:
-            self._n, self._x, self.travelled_m = n, x, travelled
+            self._n, self._part, self._x, self.travelled_m = n, part, x, travelled
 
     def _scrub_torque(self, steer_rate):
         """The front tyre's pivot friction on the ground while the bike stands or creeps.

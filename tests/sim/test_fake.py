@@ -141,6 +141,81 @@ def test_a_steer_duty_acts_at_the_latency_after_the_tick_began():
     assert runs[0.0] > runs[0.004] > runs[0.006] > 0
 
 
+def _steer_step(latency, substep_s):
+    """The fork's state 10 ms after a tick wrote duty 80 at ``latency`` (scrub off: the fork free at rest),
+    and the world's time at the write."""
+    from ev3bike.sim import WorldConfig
+    hw = opened(seed=1, config=WorldConfig(steer_latency_s=latency, substep_s=substep_s, scrub_torque_nm=0.0))
+    hw.sleep_until(0.01)
+    hw.set_steer_pct(80)
+    written = (hw.world.t, hw.world.steer_pct)
+    hw.sleep_until(0.02)
+    return written, [float(v) for v in hw.world.state[:4]]
+
+
+def test_a_latency_between_two_substeps_acts_at_that_instant():
+    """3 ms on the 2-ms grid: the duty reaches the plant at 13 ms, not at the nearest substep (12 or 14 ms).
+
+    The world's clock is at the write's instant when the duty is set, and the fork 10 ms later is
+    that of a 0.1-ms grid (where 3 ms is a grid point) to within a tenth of what 1 ms earlier or
+    later makes: the substep that straddles the instant is two RK4 steps.
+    """
+    (t_write, pct), exact = _steer_step(0.003, 0.002)
+    assert pct == 80 and t_write == pytest.approx(0.013, abs=1e-12)
+    _, fine = _steer_step(0.003, 0.0001)
+    for latency in (0.002, 0.004):
+        (t_other, _), other = _steer_step(latency, 0.002)
+        assert t_other == pytest.approx(0.01 + latency, abs=1e-12)
+        for i in (1, 3):                                  # the steer angle and rate
+            assert abs(exact[i] - fine[i]) < 0.1 * abs(other[i] - fine[i])
+
+
+def test_a_ride_at_3_ms_is_neither_the_2_nor_the_4_ms_ride(tmp_path):
+    """Through the runtime: every steer write of the 3-ms ride logs 3000 us, and what the bike read
+    and did (readings, duties, estimates; the tick's timing columns aside) is neither neighbour's on
+    the grid (the 3-ms ride rode 4 ms before)."""
+    from ev3bike.logs import read_log
+    from ev3bike.onboard.main import main
+    import io
+    rows = {}
+    for us in (2000, 3000, 4000):
+        logs = tmp_path / str(us)
+        assert main(["--once", "--backend", "fake", "--seed", "3", "--obstacle-m", "none", "--time-limit", "2",
+                     "--world", "steer_latency_s=%g" % (us * 1e-6), "--log-dir", str(logs)],
+                    out=io.StringIO(), err=io.StringIO()) == 0
+        log = read_log(str(next(logs.glob("*.csv"))))
+        latency = log.columns["steer_latency_us"]
+        assert set(latency[latency >= 0].tolist()) == {us}
+        rows[us] = [tuple(log.columns[c].tolist()) for c in ("gyro_dps", "steer_deg", "steer_pct", "u_ppm",
+                                                              "theta_urad", "delta_urad", "delta_dot_uradps")]
+    assert rows[3000] != rows[2000] and rows[3000] != rows[4000]
+
+
+def test_a_replayed_brick_latency_is_ridden_as_logged(tmp_path):
+    """A brick's 1.3 ms (between the grid's 0 and 2 ms): the duty acts at 1.3 ms after the tick."""
+    from ev3bike.sim import WorldConfig
+    hw = opened(seed=1, steer_latencies_s=[0.0013, 0.0035], config=WorldConfig())
+    for k, latency in ((1, 0.0013), (2, 0.0035)):
+        hw.sleep_until(0.01 * k)
+        hw.set_steer_pct(30)
+        assert hw.world.t == pytest.approx(0.01 * k + latency, abs=1e-12)
+        assert hw.world.steer_deg() == hw.steer_deg()     # a read at the write's instant reads that state
+
+
+def test_a_delay_off_the_grid_is_refused_in_one_line():
+    """The delay effect's line counts whole substeps: a delay, or a steer latency with one, off the
+    grid would be rounded to it, so each is refused naming it and the grid."""
+    from ev3bike.sim import World, WorldConfig
+    with pytest.raises(ConfigError, match=r"^effect delay: a delay of 0.0025 s .*1-ms substeps") as e:
+        World("lego", effects=["delay:delay_s=0.0025"])
+    assert "\n" not in str(e.value)
+    World("lego", effects=["delay:delay_s=0.013"])                    # on the grid: taken
+    with pytest.raises(ConfigError, match=r"^--world steer_latency_s: 2.5 ms .*1-ms substeps"):
+        FakeHardware(effects=["delay:delay_s=0.02"], config=WorldConfig(steer_latency_s=0.0025))
+    with pytest.raises(ConfigError, match=r"^--latency-log: 1.3 ms"):
+        FakeHardware(effects=["delay:delay_s=0.02"], steer_latencies_s=[0.002, 0.0013])
+
+
 def test_a_logs_latencies_are_taken_in_turn(tmp_path):
     from ev3bike.onboard.log import COLUMNS
     from ev3bike.sim.backend import latencies_from_log
