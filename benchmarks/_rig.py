@@ -155,12 +155,16 @@ class TelemetrySink(object):
         self.datagrams = None
 
     def close(self):
-        """Stop it; returns the number of datagrams it read."""
+        """Stop it (once; again, a no-op); returns the number of datagrams it read, None if it had ended
+        before (a terminal's Ctrl-C reaches it too: then it prints nothing)."""
         import socket
-        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
-            s.sendto(b"quit", ("127.0.0.1", self.port))
-        self.datagrams = int(self.proc.stdout.readline())
-        self.proc.wait(10)
+        if self.proc.returncode is None:
+            with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
+                s.sendto(b"quit", ("127.0.0.1", self.port))
+            line = self.proc.stdout.readline()
+            self.proc.wait(10)
+            self.proc.stdout.close()
+            self.datagrams = int(line) if line.strip() else None
         return self.datagrams
 
 

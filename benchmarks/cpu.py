@@ -67,6 +67,7 @@ import timeit
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _rig  # noqa: E402
+from ev3bike.testing.sweep import Sweep  # noqa: E402
 
 
 class _CountingFormat(str):
@@ -120,13 +121,15 @@ class _NoSocket(object):
         pass
 
 
-def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None, ride=None, read_every_tick=False):
+def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None, ride=None, read_every_tick=False,
+                scratch=None):
     """One ride of the product; ``telemetry``: a ``HOST:PORT`` the ride streams its rows to;
     ``no_send``: everything of the telemetry but the ``sendto`` system call itself; ``between``:
     run between ticks, untimed (a receiver's drain), after a tick that sent, or after every tick
-    with ``read_every_tick`` (as before 2026-12-20, session 6); ``ride``: :func:`ride_settings`."""
+    with ``read_every_tick`` (as before 2026-12-20, session 6); ``ride``: :func:`ride_settings`;
+    ``scratch``: the directory the ride's tree and log go in (None: the system's temporary directory)."""
     config, time_limit_s = ride or (None, "gains")
-    work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
+    work = tempfile.mkdtemp(prefix="ev3bike-cpu-", dir=scratch)
     root = os.path.join(work, "sys")
     _tree, world = _rig.make_world(root, gains.hardware, config=config)
     hooks = _profile_hooks(profile)
@@ -199,9 +202,9 @@ def run_onboard(gains, profile=None, telemetry=None, no_send=False, between=None
             "sample_row": rows["sample"], "row_bytes_mean": row_bytes}
 
 
-def run_baseline(gains, ticks, profile=None, ride=None):
+def run_baseline(gains, ticks, profile=None, ride=None, scratch=None):
     config = (ride or (None, None))[0]
-    work = tempfile.mkdtemp(prefix="ev3bike-cpu-")
+    work = tempfile.mkdtemp(prefix="ev3bike-cpu-", dir=scratch)
     root = os.path.join(work, "sys")
     _tree, world = _rig.make_world(root, gains.hardware, config=config)
     clock = _rig.TimedClock(world, *_profile_hooks(profile))
@@ -395,16 +398,28 @@ def main(argv=None):
         status = _netsink.reexec_in_netns([os.path.abspath(__file__)] + list(sys.argv[1:] if argv is None else argv))
         if status is not None:
             return status
+    # the rides' trees and logs go whatever ends the benchmark, the watcher process too; a signal ends it
+    # (one line)
+    with Sweep("ev3bike-cpu-", 1, "cpu.py") as sweep:
+        sink = _rig.TelemetrySink() if args.telemetry else None
+        try:
+            return measure(args, sweep.directory, sink)
+        finally:
+            if sink is not None:
+                sink.close()
+
+
+def measure(args, scratch, sink):
+    """The rides (their trees and logs in ``scratch``; ``sink``, the watcher of ``--telemetry``) and the
+    figures, printed."""
     gains = _rig.load_gains()
     ride = ride_settings(args.run_s)
     receivers = {}
-    sink = None
     if args.telemetry:
         import _netsink
         receivers["loopback"] = _netsink.LoopbackReceiver()
         if args.netns:
             receivers["tun"] = _netsink.TunReceiver()
-        sink = _rig.TelemetrySink()
     kinds = [k for k in TELEMETRY_KINDS if k in ("off", "baseline") or k in receivers
              or (args.telemetry and k in ("python", "watcher"))]
 
@@ -412,17 +427,18 @@ def main(argv=None):
 
     def one(kind, profile=None):
         if kind == "baseline":
-            return run_baseline(gains, ticks[0], profile, ride=ride)
+            return run_baseline(gains, ticks[0], profile, ride=ride, scratch=scratch)
         if kind == "off":
-            r = run_onboard(gains, profile, ride=ride)
+            r = run_onboard(gains, profile, ride=ride, scratch=scratch)
             ticks[0] = r["ticks"]
             return r
         if kind == "watcher":
-            return run_onboard(gains, profile, telemetry=sink.address, ride=ride)
+            return run_onboard(gains, profile, telemetry=sink.address, ride=ride, scratch=scratch)
         if kind == "python":
-            return run_onboard(gains, profile, telemetry=receivers["loopback"].address, no_send=True, ride=ride)
+            return run_onboard(gains, profile, telemetry=receivers["loopback"].address, no_send=True, ride=ride,
+                               scratch=scratch)
         rx = receivers[kind]
-        return run_onboard(gains, profile, telemetry=rx.address, between=rx.drain, ride=ride)
+        return run_onboard(gains, profile, telemetry=rx.address, between=rx.drain, ride=ride, scratch=scratch)
 
     for kind in kinds:              # warm-up: imports, caches
         one(kind)
@@ -445,9 +461,9 @@ def main(argv=None):
     base_us = statistics.median(base) * 1e6
     overhead_us = clock_overhead_us()
     prof_on = CallCounter()
-    r_on = run_onboard(gains, prof_on, ride=ride)
+    r_on = run_onboard(gains, prof_on, ride=ride, scratch=scratch)
     prof_base = CallCounter()
-    r_base = run_baseline(gains, r_on["ticks"], prof_base, ride=ride)
+    r_base = run_baseline(gains, r_on["ticks"], prof_base, ride=ride, scratch=scratch)
     rows = row_cost(r_on["sample_row"])
     extra_py, extra_c = counting_overhead()
     figures = {
@@ -533,7 +549,7 @@ def main(argv=None):
         figures["datagrams_sent_per_ride"] = dict((k, rides[k][-1]["sent"]) for k in kinds if k not in ("off", "baseline"))
         prof_tm = CallCounter()
         r_tm = run_onboard(gains, prof_tm, telemetry=receivers["loopback"].address,
-                           between=receivers["loopback"].drain, ride=ride)
+                           between=receivers["loopback"].drain, ride=ride, scratch=scratch)
         figures["telemetry_py_calls_per_tick"] = prof_tm.calls / float(r_tm["ticks"])
         figures["telemetry_c_calls_per_tick"] = prof_tm.c_calls / float(r_tm["ticks"])
         figures["telemetry_datagrams_received"] = dict((k, rx.received) for k, rx in receivers.items())

@@ -29,14 +29,13 @@ import argparse
 import json
 import os
 import re
-import shutil
 import resource
 import subprocess
 import sys
-import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _rig  # noqa: E402
+from ev3bike.testing.sweep import Sweep  # noqa: E402
 
 LINE = re.compile(r"^import time:\s+(\d+)\s+\|\s+(\d+)\s+\|(\s*)(\S+)\s*$")
 FORBIDDEN = ("numpy", "scipy", "filterpy", "matplotlib", "ev3bike.sim", "ev3bike.physics", "ev3bike.sim.backend",
@@ -63,19 +62,21 @@ def group(name):
     return "other"
 
 
-def ride_importtime(work, repeat):
-    """The ride's modules, each with its smallest self/cumulative time over ``repeat`` runs (a loaded machine)."""
+def ride_importtime(sweep, repeat):
+    """The ride's modules, each with its smallest self/cumulative time over ``repeat`` runs (a loaded machine);
+    the rides' tree and logs in ``sweep.directory``, each ride a child process of ``sweep.run``."""
     from ev3bike.testing.sysfs_tree import build_tree
 
+    work = sweep.directory
     gains = _rig.load_gains()
     root = os.path.join(work, "sys")
     build_tree(root, gains.hardware)
     best = None
     # The first run compiles the sources (this machine sets PYTHONDONTWRITEBYTECODE; the brick
     # keeps __pycache__); the others load cached bytecode from a private PYTHONPYCACHEPREFIX.
-    cmd, first = _ride_once(work, root)
+    cmd, first = _ride_once(sweep, root)
     for _ in range(repeat):
-        cmd, modules = _ride_once(work, root)
+        cmd, modules = _ride_once(sweep, root)
         if best is None:
             best = modules
         else:
@@ -84,11 +85,11 @@ def ride_importtime(work, repeat):
                     for n, s, c, d in best]
     # Once more as the brick starts by default: listening for a watcher's request (the ev3 backend on
     # the real /sys listens unless --telemetry-port off; over a --sysfs-root tree it must be asked to).
-    _cmd, listening = _ride_once(work, root, ["--telemetry-port", str(_free_udp_port())])
+    _cmd, listening = _ride_once(sweep, root, ["--telemetry-port", str(_free_udp_port())])
     # -X importtime lists what the import statement loads, not importlib.import_module's (the
     # gains file's law module is imported by name): ``python -v`` names every module loaded.
     # (The interpreter's own start loads a few before -X importtime begins: left out, as for ``-c pass``.)
-    _cmd, verbose = _ride_once(work, root, flag="-v")
+    _cmd, verbose = _ride_once(sweep, root, flag="-v")
     own = subprocess.run([sys.executable, "-v", "-c", "pass"], capture_output=True, text=True).stderr
     timed = set(m[0] for m in best) | set(m.group(1) for m in map(LOADED.match, own.splitlines()) if m)
     untimed = [(name, 0, 0, 0) for name in verbose if name not in timed]
@@ -96,7 +97,7 @@ def ride_importtime(work, repeat):
     # importlib.util the -m runs above load), on an interpreter with no venv: without site (-S), so that
     # the venv's editable-install finder (pathlib, urllib, importlib.util, contextlib, ...), sitecustomize
     # and _distutils_hack load nothing first and the ride counts every module it brings itself
-    _cmd, nosite = _ride_once(work, root, flag="-v", site=False)
+    _cmd, nosite = _ride_once(sweep, root, flag="-v", site=False)
     bare_nosite = subprocess.run([sys.executable, "-S", "-v", "-c", "pass"], capture_output=True, text=True).stderr
     bare_nosite = [m.group(1) for m in map(LOADED.match, bare_nosite.splitlines()) if m]
     return cmd, best + untimed, first, listening, [m[0] for m in untimed], (nosite, bare_nosite)
@@ -113,7 +114,8 @@ def _free_udp_port():
 LOADED = re.compile(r"^import '([^']+)' #")
 
 
-def _ride_once(work, root, extra=(), flag="importtime", site=True):
+def _ride_once(sweep, root, extra=(), flag="importtime", site=True):
+    work = sweep.directory
     env = dict(os.environ)
     env.pop("FAKE_SYS", None)
     env.pop("PYTHONDONTWRITEBYTECODE", None)
@@ -131,7 +133,7 @@ def _ride_once(work, root, extra=(), flag="importtime", site=True):
     cmd += ["--backend", "ev3", "--sysfs-root", root,
             "--once", "--time-limit", "0.1", "--log-dir", os.path.join(work, "logs"), "--gains", _rig.GAINS]
     cmd += list(extra)
-    proc = subprocess.run(cmd, capture_output=True, text=True, cwd=work, env=env)
+    proc = sweep.run(cmd, capture_output=True, universal_newlines=True, cwd=work, env=env)
     if proc.returncode != 0:
         raise SystemExit("ride failed (%d): %s" % (proc.returncode, proc.stderr[-2000:]))
     if flag != "importtime":
@@ -172,11 +174,14 @@ def main(argv=None):
     parser.add_argument("--repeat", type=int, default=3, help="runs of each measurement; the smallest time counts")
     parser.add_argument("--json", metavar="PATH", help="also write the figures to this file")
     args = parser.parse_args(argv)
-    work = tempfile.mkdtemp(prefix="ev3bike-startup-")
-    try:
-        cmd, modules, first, listening, untimed, (nosite, bare_nosite) = ride_importtime(work, args.repeat)
-    finally:
-        shutil.rmtree(work)
+    # the rides' tree, logs and bytecode cache go whatever ends the benchmark; a signal ends it (one line)
+    with Sweep("ev3bike-startup-", 1, "startup.py") as sweep:
+        return measure(args, *ride_importtime(sweep, args.repeat))
+
+
+def measure(args, cmd, modules, first, listening, untimed, nosite_runs):
+    """The figures from the rides' module lists (:func:`ride_importtime`) and the bare interpreter's; printed."""
+    nosite, bare_nosite = nosite_runs
     bare = None
     for _ in range(args.repeat):
         run = parse_importtime(subprocess.run([sys.executable, "-X", "importtime", "-c", "pass"],

@@ -37,6 +37,7 @@ import tempfile
 HERE = os.path.dirname(os.path.abspath(__file__))
 sys.path.insert(0, HERE)
 import _rig  # noqa: E402
+from ev3bike.testing.sweep import Sweep  # noqa: E402
 TRACED = "pread64,pwrite64,read,write,lseek,openat,close,fstat,newfstatat,ioctl,sendto,recvfrom,sendmsg,recvmsg"
 #: the telemetry socket, as strace -y names it
 SOCKET = ("socket:", "UDP")
@@ -45,16 +46,17 @@ FD_PATH = re.compile(r"^-?\d+<([^>]*)>")
 OPENAT_PATH = re.compile(r'^[^,]*,\s*"([^"]*)"')
 
 
-def trace(runtime, ticks=None, extra=()):
-    """One ride under strace: (ticks, calls by syscall, calls by file); calls on the tree, and on
-    sockets (the telemetry's sendto/recvfrom, counted as ``socket``)."""
-    work = tempfile.mkdtemp(prefix="ev3bike-bench-")
+def trace(sweep, runtime, ticks=None, extra=()):
+    """One ride under strace, in ``sweep.directory`` (a child process of ``sweep.run``): (ticks, calls by
+    syscall, calls by file); calls on the tree, and on sockets (the telemetry's sendto/recvfrom, counted as
+    ``socket``)."""
+    work = tempfile.mkdtemp(prefix="ride-", dir=sweep.directory)
     out = os.path.join(work, "trace.txt")
     cmd = ["strace", "-f", "-qq", "-y", "-e", "trace=" + TRACED, "-o", out,
            sys.executable, os.path.join(HERE, "ride.py"), "--runtime", runtime, "--dir", work] + list(extra)
     if ticks:
         cmd += ["--ticks", str(ticks)]
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sweep.run(cmd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     tree = os.path.join(work, "sys") + "/"
     counting = False
     n_ticks = None
@@ -108,8 +110,15 @@ def main(argv=None):
     if not shutil.which("strace"):
         print("strace not found: apt-get install strace", file=sys.stderr)
         return 2
+    # the rides' trees, logs and traces go whatever ends the benchmark; a signal ends it (one line)
+    with Sweep("ev3bike-syscalls-", 1, "syscalls.py") as sweep:
+        return measure(args, sweep)
+
+
+def measure(args, sweep):
+    """The rides (:func:`trace`) and their figures, printed."""
     figures = {}
-    ticks_onboard, calls, files = trace("onboard")
+    ticks_onboard, calls, files = trace(sweep, "onboard")
     print(table("onboard (ev3 backend, kept-open fds) by syscall", ticks_onboard, calls))
     print(table("onboard by attribute", ticks_onboard, files))
     figures["onboard"] = {"ticks": ticks_onboard, "per_tick": sum(calls.values()) / ticks_onboard,
@@ -123,7 +132,7 @@ def main(argv=None):
                  ["--telemetry", sink.address]),
                 ("onboard_telemetry_asked", "onboard, telemetry listening and a watcher asking (the brick's case: "
                  "12 requests queued before the ride, one read per poll)", ["--telemetry-asked", "12"])):
-            ticks, calls, files = trace("onboard", extra=extra)
+            ticks, calls, files = trace(sweep, "onboard", extra=extra)
             print(table(title + " by attribute", ticks, files))
             per_tick = sum(calls.values()) / ticks
             figures[key] = {"ticks": ticks, "per_tick": per_tick, "by_call": dict(calls),
@@ -132,7 +141,7 @@ def main(argv=None):
     finally:
         received = sink.close()
     figures["onboard_telemetry_streaming"]["datagrams_received"] = received
-    ticks_base, calls, files = trace("baseline", ticks_onboard)
+    ticks_base, calls, files = trace(sweep, "baseline", ticks_onboard)
     print(table("baseline (plain ev3dev2 properties) by syscall", ticks_base, calls))
     print(table("baseline by attribute", ticks_base, files))
     figures["baseline"] = {"ticks": ticks_base, "per_tick": sum(calls.values()) / ticks_base,

@@ -7,6 +7,7 @@ is there); rides of 600 s that the sweep would take minutes over, so a sweep tha
 """
 import glob
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -102,6 +103,53 @@ def test_sigterm_stops_the_lab_worlds_sweep_mid_ride(tmp_path):
     assert status == 128 + signal.SIGTERM
     assert err.strip().startswith("lab_worlds.py: stopped by SIGTERM, ") and len(err.strip().splitlines()) == 1
     assert os.listdir(str(tmp_path)) == []
+
+
+#: The tick's benchmarks (COMMON figures): where a ride's log shows that the script is riding, and the
+#: processes of a ride (strace and the ride it traces; ``python -m ev3bike``) that must be gone with it.
+TICK_BENCHMARKS = {
+    "cpu.py": "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv",                 # rides in-process
+    "syscalls.py": "ev3bike-syscalls-*/ride-*/logs/*.csv",              # strace -> benchmarks/ride.py
+    "startup.py": "ev3bike-startup-*/logs/*.csv",                       # python -m ev3bike children
+}
+
+
+@pytest.mark.skipif(not shutil.which("strace"), reason="syscalls.py needs strace")
+@pytest.mark.parametrize("script", sorted(TICK_BENCHMARKS))
+@pytest.mark.parametrize("how", ["sigterm", "ctrl-c"])
+def test_a_signal_stops_the_tick_benchmarks_mid_ride(tmp_path, script, how):
+    """SIGTERM to the script alone (its child rides are not sent it: the script stops them), or SIGINT to
+    its process group (a terminal's Ctrl-C: the children too): one line, 128 + the signal, no directory and
+    no process left."""
+    proc = _start(tmp_path, script)
+    _when_riding(proc, str(tmp_path / TICK_BENCHMARKS[script]))
+    started = _tree(proc.pid)
+    if how == "sigterm":
+        signum = signal.SIGTERM
+        proc.send_signal(signum)
+    else:
+        signum = signal.SIGINT
+        os.killpg(proc.pid, signum)
+    status, err, took = _ended(proc)
+    assert took < 10
+    assert status == 128 + signum, err
+    lines = err.strip().splitlines()
+    name = signal.Signals(signum).name
+    assert len(lines) == 1 and lines[0].startswith("%s: stopped by %s, " % (script, name)), err
+    assert lines[0].endswith(" removed")
+    assert os.listdir(str(tmp_path)) == []
+    assert [p for p in started if not _gone(p)] == []
+
+
+def _tree(pid):
+    """Every process ``pid`` has started, and theirs."""
+    found = []
+    todo = [pid]
+    while todo:
+        for child in _children(todo.pop()):
+            found.append(child)
+            todo.append(child)
+    return found
 
 
 def test_a_signal_a_ride_took_stops_the_sweep_after_that_ride(scratch):

@@ -16,25 +16,35 @@ the sweep's process stops the workers) and dies on the others; a signal one of i
 worker after that task and is passed on to the sweep's process, so a worker signalled alone stops the
 sweep too rather than leave it waiting for a task that never comes back. To stop, the sweep terminates the
 pool (SIGTERM: a worker's ride stops at its next tick, its log closed, then the worker ends).
+
+A sweep whose rides are child processes (``startup.py``'s ``python -m ev3bike``, ``syscalls.py``'s strace and
+the ride it traces) runs them with :meth:`Sweep.run`: on a stop it sends SIGTERM (the runtime's graceful
+stop) to the child and every process the child had started, and waits until they are gone, so that none is
+left writing into the scratch directory as it is removed.
 """
 import functools
 import multiprocessing
 import os
 import shutil
 import signal
+import subprocess
 import sys
 import tempfile
+import time
 
 #: The signals that stop a sweep: the ones the runtime takes during a ride.
 STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
                      if hasattr(signal, name))
 
 
-class Stopped(Exception):
-    """A stopping signal came (raised inside the sweep; :class:`Sweep` turns it into its exit)."""
+class Stopped(BaseException):
+    """A stopping signal came (raised inside the sweep; :class:`Sweep` turns it into its exit). Not an
+    ``Exception``, as KeyboardInterrupt is not: a ride the benchmark runs itself (``statemachine.Ride``, no
+    runtime's handlers) takes an ``Exception`` out of its tick for a fault and ends as if whole; this goes
+    through it (its ``finally`` stops the motors and closes the log) to the sweep."""
 
     def __init__(self, signum):
-        Exception.__init__(self, signum)
+        BaseException.__init__(self, signum)
         self.signum = signum
 
 
@@ -65,6 +75,80 @@ class SignalPipe(object):
         signal.set_wakeup_fd(self.previous)
         os.close(self.read_fd)
         os.close(self.write_fd)
+
+
+#: How long a child process stopped by :meth:`Sweep.run` (and what it started) has to end before SIGKILL.
+STOP_WAIT_S = 10.0
+
+
+def descendants(pid):
+    """The processes ``pid`` started, and theirs, now (``/proc/PID/task/TID/children``; Linux)."""
+    found = []
+    todo = [pid]
+    while todo:
+        parent = todo.pop()
+        try:
+            tasks = os.listdir("/proc/%d/task" % parent)
+        except OSError:
+            continue                                # gone meanwhile
+        for tid in tasks:
+            try:
+                with open("/proc/%d/task/%s/children" % (parent, tid)) as f:
+                    children = [int(c) for c in f.read().split()]
+            except OSError:
+                continue
+            found.extend(children)
+            todo.extend(children)
+    return found
+
+
+def _running(pid):
+    """Whether ``pid`` still runs (not a zombie: a zombie has closed its files and will write nothing)."""
+    try:
+        with open("/proc/%d/stat" % pid) as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return False
+
+
+def stop_process(proc, wait_s=STOP_WAIT_S):
+    """SIGTERM to the child ``proc`` (a :class:`subprocess.Popen`) and to every process it had started (strace
+    with ``-o FILE`` blocks the signal itself and ends when the command it traces does); wait until they have
+    ended, SIGKILL to any still there after ``wait_s``."""
+    started = descendants(proc.pid)
+    for pid in started:
+        try:
+            os.kill(pid, signal.SIGTERM)
+        except OSError:
+            pass                                    # ended meanwhile
+    if proc.poll() is None:
+        proc.send_signal(signal.SIGTERM)
+    end = time.monotonic() + wait_s
+    try:
+        proc.wait(wait_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        proc.wait()
+    for pid in started:
+        while _running(pid):
+            if time.monotonic() > end:
+                try:
+                    os.kill(pid, signal.SIGKILL)
+                except OSError:
+                    pass
+                break
+            time.sleep(0.01)
+
+
+def remove_tree(directory, wait_s=2.0):
+    """Remove ``directory``, again while something (a process a terminal's Ctrl-C is still ending) adds to it
+    during the removal, for ``wait_s`` at most."""
+    end = time.monotonic() + wait_s
+    while True:
+        shutil.rmtree(directory, ignore_errors=True)
+        if not os.path.lexists(directory) or time.monotonic() > end:
+            return
+        time.sleep(0.02)
 
 
 #: A worker's pipe (set by :func:`_worker_start` in each worker process).
@@ -155,6 +239,21 @@ class Sweep(object):
         # submitted at once (the pool's imap), so that two maps asked for in a row share the workers
         return self._pool.imap(functools.partial(_in_worker, fn), tasks)
 
+    def run(self, cmd, check=False, capture_output=False, **popen):
+        """``subprocess.run(cmd, check=..., capture_output=...)`` with the child stopped as the sweep stops
+        (module docstring: :func:`stop_process`). ``popen``: more of :class:`subprocess.Popen`'s arguments."""
+        if capture_output:
+            popen.update(stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        proc = subprocess.Popen(cmd, **popen)
+        try:
+            out, err = proc.communicate()
+        except BaseException:
+            stop_process(proc)
+            raise
+        if check and proc.returncode:
+            raise subprocess.CalledProcessError(proc.returncode, cmd, out, err)
+        return subprocess.CompletedProcess(cmd, proc.returncode, out, err)
+
     def _here(self, fn, tasks):
         for task in tasks:
             result = fn(task)
@@ -175,7 +274,7 @@ class Sweep(object):
                 self._pool.join()                   # the workers reaped: their CPU time is in RUSAGE_CHILDREN
         finally:
             if self.directory is not None:
-                shutil.rmtree(self.directory, ignore_errors=True)
+                remove_tree(self.directory)
             if self._pipe is not None:
                 self._pipe.close()
             for signum, old in self._saved.items():
