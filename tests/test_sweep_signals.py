@@ -82,11 +82,15 @@ def test_ctrl_c_then_sigterm_stops_a_control_sweep_mid_ride(tmp_path, jobs):
     assert len(workers) == (jobs if jobs > 1 else 0)
     os.killpg(proc.pid, signal.SIGINT)
     time.sleep(0.2)
-    if proc.poll() is None:
+    second = proc.poll() is None
+    if second:
         proc.send_signal(signal.SIGTERM)
     status, err, took = _ended(proc)
     assert took < 10
-    assert status == 128 + signal.SIGINT
+    # The SIGTERM does not cut the sweep's cleanup short (the line and the removal below); if it comes after
+    # the sweep has given the handlers back (the default action's), as the interpreter exits (a loaded
+    # machine: ~1 run in 3 at load 5), it ends the process.
+    assert status == 128 + signal.SIGINT or (second and status == -signal.SIGTERM), status
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("control.py: stopped by SIGINT, "), err
     assert lines[0].endswith(" removed") and "ev3bike-control-" in lines[0]

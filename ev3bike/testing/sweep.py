@@ -277,12 +277,15 @@ class Sweep(object):
                 remove_tree(self.directory)
             if self._pipe is not None:
                 self._pipe.close()
+            if self.signum is not None:
+                # the line before the handlers go back: a second signal after them (the previous handlers,
+                # often the default action) ends the process, the sweep's cleanup done and said
+                sys.stderr.write("%s: stopped by %s%s\n" % (
+                    self.name, signal.Signals(self.signum).name,
+                    ", %s removed" % self.directory if self.directory else ""))
+                sys.stderr.flush()
             for signum, old in self._saved.items():
                 signal.signal(signum, old)
         if self.signum is None:
             return False
-        name = signal.Signals(self.signum).name
-        sys.stderr.write("%s: stopped by %s%s\n" % (
-            self.name, name, ", %s removed" % self.directory if self.directory else ""))
-        sys.stderr.flush()
         raise SystemExit(128 + self.signum)
