@@ -18,7 +18,6 @@ the filter's states and from the true ones (where the fit's bias comes from).
 import argparse
 import os
 import sys
-import tempfile
 import time
 
 import numpy as np
@@ -61,22 +60,32 @@ def main(argv=None):
     args = ap.parse_args(argv)
 
     from ev3bike.testing import rides as ridegen
+    from ev3bike.testing.sweep import Sweep
+
+    # the ride's directory goes when the script ends, whatever ends it; a signal ends it (one line)
+    with Sweep("ev3bike-play-", 1, "lab_playfilter.py") as sweep:
+        truth = []
+        path = ridegen.runtime_ride(sweep.directory, ("backlash:width_rad=%g" % args.width,),
+                                    seed=args.seed, duration_s=args.duration, amplitude=0.1, truth=truth)
+        sweep.check()               # a ride a signal cut short is not judged
+        report(args, path, truth)
+
+
+def report(args, path, truth):
+    """The figures of the module docstring for the ride's log at ``path`` and its plant's states ``truth``."""
     from ev3bike.lab.diagnose import SCORE_HORIZONS, stack_errors, split_masks
     from ev3bike.logs import read_log
     from ev3bike.physics.model import nominal_model
     from ev3bike.lab.predict import predict
     from ev3bike.physics.effects import make_effect
 
-    truth = []
-    path = ridegen.runtime_ride(tempfile.mkdtemp(prefix="ev3bike-play-"), ("backlash:width_rad=%g" % args.width,),
-                                seed=args.seed, duration_s=args.duration, amplitude=0.1, truth=truth)
     log = read_log(path)
     at = {int(round(t * 100)): s for t, s in truth}
     true = np.array([at[int(round(t * 100))] for t in log.t_s])
     a, b = log.segments()[0]
     h = 0.5 * args.width
     g_true = true[a:b, 4] - true[a:b, 1]
-    print("ride: %s, %d free ticks" % (path, b - a))
+    print("ride: %s (removed at the end), %d free ticks" % (path, b - a))
     print("fork: loose in the play %.0f %%, pushed + %.0f %%, pushed - %.0f %%"
           % (100 * np.mean(np.abs(g_true) <= h), 100 * np.mean(g_true > h), 100 * np.mean(g_true < -h)))
 

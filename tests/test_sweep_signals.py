@@ -109,24 +109,28 @@ def test_sigterm_stops_the_lab_worlds_sweep_mid_ride(tmp_path):
     assert os.listdir(str(tmp_path)) == []
 
 
-#: The tick's benchmarks (COMMON figures): where a ride's log shows that the script is riding, and the
-#: processes of a ride (strace and the ride it traces; ``python -m ev3bike``) that must be gone with it.
-TICK_BENCHMARKS = {
-    "cpu.py": "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv",                 # rides in-process
-    "syscalls.py": "ev3bike-syscalls-*/ride-*/logs/*.csv",              # strace -> benchmarks/ride.py
-    "startup.py": "ev3bike-startup-*/logs/*.csv",                       # python -m ev3bike children
+#: Benchmarks of one ride at a time, with their arguments, and where a ride's log shows that the script is
+#: riding: the tick's (COMMON figures), whose rides are in-process (cpu.py) or child processes that must be
+#: gone with the script (strace and the ride it traces; ``python -m ev3bike``), and lab_playfilter.py's one
+#: long ride (in-process, through the runtime: the ride takes the signal).
+ONE_RIDE_BENCHMARKS = {
+    "cpu.py": ((), "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv"),
+    "syscalls.py": ((), "ev3bike-syscalls-*/ride-*/logs/*.csv"),
+    "startup.py": ((), "ev3bike-startup-*/logs/*.csv"),
+    "lab_playfilter.py": (("--duration", "600"), "ev3bike-play-*/logs-*/*.csv"),
 }
 
 
 @pytest.mark.skipif(not shutil.which("strace"), reason="syscalls.py needs strace")
-@pytest.mark.parametrize("script", sorted(TICK_BENCHMARKS))
+@pytest.mark.parametrize("script", sorted(ONE_RIDE_BENCHMARKS))
 @pytest.mark.parametrize("how", ["sigterm", "ctrl-c"])
-def test_a_signal_stops_the_tick_benchmarks_mid_ride(tmp_path, script, how):
+def test_a_signal_stops_the_one_ride_benchmarks_mid_ride(tmp_path, script, how):
     """SIGTERM to the script alone (its child rides are not sent it: the script stops them), or SIGINT to
     its process group (a terminal's Ctrl-C: the children too): one line, 128 + the signal, no directory and
     no process left."""
-    proc = _start(tmp_path, script)
-    _when_riding(proc, str(tmp_path / TICK_BENCHMARKS[script]))
+    args, riding = ONE_RIDE_BENCHMARKS[script]
+    proc = _start(tmp_path, script, *args)
+    _when_riding(proc, str(tmp_path / riding))
     started = _tree(proc.pid)
     if how == "sigterm":
         signum = signal.SIGTERM
