@@ -184,6 +184,40 @@ def test_a_signal_a_ride_took_stops_the_sweep_after_that_ride(scratch):
     assert signal.getsignal(signal.SIGTERM) is before
 
 
+@pytest.mark.parametrize("signum", [signal.SIGTERM, signal.SIGINT])
+def test_a_ride_a_signal_cuts_short_is_not_handed_back_as_whole(tmp_path, signum):
+    """``rides.runtime_ride``: the runtime takes the signal for its ride (the caller's handlers never see
+    it) and ends at the next tick; the caller gets :class:`RideCut`, the log moved out of the directory's
+    rides (a later call with the same arguments would have handed it back), the process's handler as it was.
+    The signal is a real one, to this process, while the ride runs (its log is there)."""
+    import threading
+
+    from ev3bike.testing.rides import RideCut, runtime_ride
+
+    def send_when_riding():
+        end = time.monotonic() + 60
+        while not glob.glob(str(tmp_path / "logs-*" / "*.csv")) and time.monotonic() < end:
+            time.sleep(0.02)
+        os.kill(os.getpid(), signum)
+    before = signal.getsignal(signum)
+    sender = threading.Thread(target=send_when_riding)
+    sender.start()
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(RideCut) as cut:
+            runtime_ride(str(tmp_path), (), seed=3, duration_s=600.0)
+    finally:
+        sender.join()
+    assert time.monotonic() - t0 < 60                       # not the 600 s asked for
+    assert cut.value.signal_name == signal.Signals(signum).name
+    assert signal.getsignal(signum) is before
+    assert glob.glob(str(tmp_path / "logs-*" / "*.csv")) == []
+    assert os.path.dirname(os.path.dirname(cut.value.log_path)) == str(tmp_path)
+    with open(cut.value.log_path) as f:
+        end = [line for line in f if line.startswith("# end: ")]
+    assert end and end[0].startswith("# end: reason=%s " % signal.Signals(signum).name), end
+
+
 def test_a_signal_between_rides_stops_the_sweep_at_once(scratch, capsys):
     reached = []
     with pytest.raises(SystemExit) as stop:

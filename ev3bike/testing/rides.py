@@ -1,18 +1,33 @@
 """Simulated identification rides for the lab's tests, written as ``ev3bike-log/1`` CSV.
 
 :func:`runtime_ride` rides through the real runtime (``ev3bike.onboard`` state
-machine on the fake backend) when it balances; :func:`world_ride` drives the
-simulated bike (:class:`ev3bike.sim.World`, the one plant with its effects)
-with the designed lqrd gain and Kalman predictor directly, as the runtime's
-run phase does, with a PRBS dither on the steer command.
+machine on the fake backend) when it balances (a ride a signal cuts short raises
+:class:`RideCut`); :func:`world_ride` drives the simulated bike
+(:class:`ev3bike.sim.World`, the one plant with its effects) with the designed
+lqrd gain and Kalman predictor directly, as the runtime's run phase does, with a
+PRBS dither on the steer command.
 """
 import math
 import os
+import signal
 
 import numpy as np
 
 from ev3bike.logs import write_log
 from ev3bike.onboard.log import COLUMNS, row_values
+from ev3bike.testing.sweep import STOP_SIGNALS
+
+
+class RideCut(RuntimeError):
+    """The ride :func:`runtime_ride` asked for took a stopping signal (the runtime's graceful stop: the ride
+    ends at its next tick, its log closed, the program's status 128 + the signal's number): its log, if any,
+    is not the ride asked for. ``signal_name``; ``log_path``, where the cut log went (out of the directory's
+    rides, which a later call would hand back), or None."""
+
+    def __init__(self, signal_name, log_path):
+        RuntimeError.__init__(self, "the ride took %s and stopped: %s" % (signal_name, log_path or "no log"))
+        self.signal_name = signal_name
+        self.log_path = log_path
 
 
 def _prbs(rng, n, period):
@@ -128,7 +143,9 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
                  truth=None, period_ticks=5, gains="thesis", params=None, hidden=()):
     """Ride the simulated bike through the real runtime (``python3 -m ev3bike`` in-process); the log's path.
     A ride asked for again in the same ``directory`` (every argument the same) is not ridden again: its
-    log is returned (but with ``truth``, which needs the ride).
+    log is returned (but with ``truth``, which needs the ride). A ride that takes SIGINT, SIGTERM, SIGHUP
+    or SIGQUIT (the runtime's handlers have it during the ride, so the caller's never see it) raises
+    :class:`RideCut`, its log moved to ``cut-<the ride's tag>/`` in ``directory``: never handed back as whole.
 
     ``gains``: which shipped gains file rides (``thesis`` or ``default``), dithered (:func:`identification_gains`).
     ``params``: the bike file the simulated bike is (``--params``; a wrong parameter hidden from the
@@ -203,6 +220,14 @@ def runtime_ride(directory, effects=(), seed=1, duration_s=40.0, drive_pct=None,
             return hw
     status = main(argv, hardware_factory=factory, stdin=io.StringIO(), out=out, err=err)
     logs = sorted(glob.glob(os.path.join(glob.escape(log_dir), "*.csv")))      # a tag may hold [ ] (a --world list)
+    if isinstance(status, int) and status - 128 in STOP_SIGNALS:
+        moved = None
+        if logs:
+            cut_dir = os.path.join(directory, "cut-" + tag)
+            os.makedirs(cut_dir, exist_ok=True)
+            moved = os.path.join(cut_dir, os.path.basename(logs[-1]))
+            os.replace(logs[-1], moved)
+        raise RideCut(signal.Signals(status - 128).name, moved)
     if not logs:
         raise RuntimeError("ride wrote no log (status %s): %s %s" % (status, out.getvalue(), err.getvalue()))
     return logs[-1]
