@@ -57,7 +57,8 @@ def main(argv=None):
             null = [stats(r) for r in runs]
             null_n = float(np.mean([s["n"] for s in null]))
             # the same null: the reference's torque noise, other draws
-            fakes = [stats(r) for r in simulate(log, model, n=args.fakes, seed=1, torque_scale=runs[0].torque_scale)]
+            fakes = [stats(r) for r in simulate(log, model, n=args.fakes, seed=1, torque_scale=runs[0].torque_scale,
+                                                    gyro_hold=runs[0].gyro_hold)]
             mine = stats(log)
             for t in TESTS:
                 ch, i, _ = t

@@ -27,14 +27,15 @@ VARIANTS = [
     ("gyro noise x0.5 (sd)", (), 0.25),
     ("gyro noise held 30 ms", ("gyro_noise_hold_s=0.03",), None),
     ("ultrasonic noise 10 mm", ("ultrasonic_noise_mm=10",), None),
-    # the world steps in whole substeps (2 ms, the plant's largest): 1, 3, 5 and 9 ms need 1-ms substeps
-    # (on 2-ms substeps a 5-ms latency acts at 6 ms while the log says 5)
-    ("steer latency 1 ms", ("substep_s=0.001", "steer_latency_s=0.001"), None),
+    # on the world's 2-ms substeps: a latency off their grid acts at its time exactly (the substep that
+    # straddles it is cut in two, b498774); before, 1, 3, 5 and 9 ms needed 1-ms substeps here (on 2-ms
+    # ones a 5-ms latency acted at 6 ms while the log said 5, and was "unexplained", p = 3.7e-71)
+    ("steer latency 1 ms", ("steer_latency_s=0.001",), None),
     ("steer latency 2 ms", ("steer_latency_s=0.002",), None),
-    ("steer latency 3 ms", ("substep_s=0.001", "steer_latency_s=0.003"), None),
-    ("steer latency 5 ms", ("substep_s=0.001", "steer_latency_s=0.005"), None),
-    ("steer latency 9 ms", ("substep_s=0.001", "steer_latency_s=0.009"), None),
-    ("steer latency 5 ms on 2-ms substeps", ("steer_latency_s=0.005",), None),
+    ("steer latency 3 ms", ("steer_latency_s=0.003",), None),
+    ("steer latency 5 ms", ("steer_latency_s=0.005",), None),
+    ("steer latency 9 ms", ("steer_latency_s=0.009",), None),
+    ("steer latency 3 ms on 1-ms substeps", ("substep_s=0.001", "steer_latency_s=0.003"), None),
     ("torque noise power x3", ("torque_noise_power=[3e-7, 3e-7]",), None),
 ]
 

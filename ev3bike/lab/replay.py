@@ -134,11 +134,39 @@ def gyro_offset_dps(log, params):
     return mean
 
 
+def quantised_correlation(mean, sd, step, rho, terms=400):
+    """The correlation of ``step * round(x / step)`` at two instants whose ``x`` are jointly normal
+    (``mean``, ``sd``, correlation ``rho``, ``|rho| <= 0.9``): Mehler's expansion of the bivariate
+    normal density in Hermite polynomials, ``Cov = sum_n rho^n c_n^2`` with ``c_n = E[Q(X) h_n(Z)]``
+    (``h_n = He_n / sqrt(n!)``; Cramer 1946, sec. 21.12). Rounding is a sum of unit steps at the
+    thresholds ``t_j``, and ``E[1(X > t) He_n(Z)] = phi(z_t) He_{n-1}(z_t)``, so
+    ``c_n = step sum_j phi(z_j) h_{n-1}(z_j) / sqrt(n)``. Rounding decorrelates: a correlation of 0.71
+    reads 0.48 in whole steps about an offset of 0.24 step in a noise of 0.37 step."""
+    from scipy.stats import norm
+    k = np.arange(math.floor((mean - 9 * sd) / step) - 1, math.ceil((mean + 9 * sd) / step) + 2)
+    z = ((k + 0.5) * step - mean) / sd
+    phi = norm.pdf(z)
+    h_prev, h = np.zeros_like(z), np.ones_like(z)
+    cov = 0.0
+    for n in range(1, terms + 1):
+        c = step * float(np.dot(phi, h)) / math.sqrt(n)
+        cov += rho ** n * c * c
+        h_prev, h = h, (z * h - math.sqrt(n) * h_prev) / math.sqrt(n + 1.0)
+    return cov / quantised_variance(mean, sd, step)
+
+
+#: the longest hold (ticks) read from a calibration: a lag-1 correlation of 0.9
+MAX_HOLD_TICKS = 10.0
+#: the lags of the calibration's autocorrelation in the standard error of its lag-1 one
+BARTLETT_LAGS = 20
+
+
 def gyro_noise(log, params):
-    """``(sd_rps, hold_ticks)``: the gyro's noise as the log's calibration shows it (the bike still
-    on its kickstand, the steer and drive motors off, the stand's motor holding it down at a constant
-    duty: the readings are the offset and the noise), else the bike file's. It assumes the calibration's
-    noise is the ride's: on a brick, a running drive motor may shake the gyro more than the stand's does.
+    """``(sd_rps, (hold_short, hold_long))``: the gyro's noise as the log's calibration shows it (the
+    bike still on its kickstand, the steer and drive motors off, the stand's motor holding it down at a
+    constant duty: the readings are the offset and the noise), else the bike file's, and the range of
+    ticks it holds. It assumes the calibration's noise is the ride's: on a brick, a running drive motor
+    may shake the gyro more than the stand's does.
 
     The noise level is a property of the gyro on the ride, not of the bike file: a gyro twice as noisy
     as the file's, or half, failed the nominal model's gyro autocorrelation against replays with the
@@ -152,12 +180,19 @@ def gyro_noise(log, params):
     then reads as ~0.3).
 
     A noise held over several ticks (a filter in the sensor, the thesis's 30-ms noise block) makes
-    neighbouring readings equal: a lag-1 autocorrelation ``r`` beyond white noise's three standard
-    errors (``3 / sqrt(n)``) is a hold of ``1 / (1 - r)`` ticks (a noise redrawn with probability
-    ``1 - r`` each tick has that ``r``), else 1. From 300 readings ``r`` is uncertain by ~0.1: a 30-ms
-    block (``r`` = 2/3) read 0.48, a hold of 1.9 ticks (docs/lab.md, "What is left")."""
+    neighbouring readings alike: a lag-1 autocorrelation ``r`` of the readings beyond white noise's
+    three standard errors (``3 / sqrt(n)``). The calibration cannot say what kind of correlation it
+    is, and the two kinds read ``r`` differently: a noise *held* (drawn every ``h`` ticks, as the
+    replays hold theirs, :func:`held_correlation`) repeats its reading, so its readings' ``r`` is its
+    own, a hold of ``1 / (1 - r)`` ticks (``hold_short``); a correlated *normal* process (the bike rocking on its
+    stand, 0.2-0.4 deg/s RMS in the simulated world, a sensor's low-pass filter) is decorrelated by the
+    rounding, and its own correlation ``rho`` is the one whose readings' correlation is ``r``
+    (:func:`quantised_correlation`), a hold of ``1 / (1 - rho)`` (``hold_long``). The calibration's
+    readings are both: the world's 30-ms block with the stand's rocking read ``r`` = 0.48, a hold of
+    1.9 ticks, where the block alone is 3 (``rho`` 0.71: 3.4). Within that range the ride's own
+    one-step errors choose (:func:`ride_hold`). Without a correlation beyond white noise's, ``(1, 1)``."""
     s = params.sensors
-    default = (math.sqrt(s.gyro_variance), 1.0)
+    default = (math.sqrt(s.gyro_variance), (1.0, 1.0))
     g = _calibration_readings(log)
     n = len(g)
     if n < MIN_CALIBRATION_TICKS:
@@ -181,51 +216,146 @@ def gyro_noise(log, params):
         else:
             sd = brentq(lambda x: quantised_variance(mean, x, step) - var, lo, hi, xtol=1e-4 * step)
     e = g - mean
-    r = float(np.dot(e[:-1], e[1:]) / np.dot(e, e)) if np.dot(e, e) > 0 else 0.0
-    hold = 1.0 / (1.0 - min(r, 0.9)) if r > 3.0 / math.sqrt(n) else 1.0
-    return math.radians(sd), hold
+    if not np.dot(e, e) > 0:
+        return math.radians(sd), (1.0, 1.0)
+    acf = np.array([np.dot(e[:n - j], e[j:]) for j in range(BARTLETT_LAGS + 2)]) / np.dot(e, e)
+    r = float(acf[1])
+    if not r > 3.0 / math.sqrt(n):
+        return math.radians(sd), (1.0, 1.0)
+    # Bartlett's variance of the lag-1 autocorrelation (Box & Jenkins 1976, eq. 2.1.13)
+    k = np.arange(1, BARTLETT_LAGS + 1)
+    se = math.sqrt(float(np.sum((acf[k + 1] + acf[k - 1] - 2.0 * r * acf[k]) ** 2)) / n)
+    rho_max = 1.0 - 1.0 / MAX_HOLD_TICKS
+    r_lo, r_hi = max(r - 3.0 * se, 0.0), min(r + 3.0 * se, rho_max)
+    f = lambda x: quantised_correlation(offset, sd, step, x) - r_hi
+    rho = brentq(f, 0.0, rho_max, xtol=1e-4) if f(rho_max) > 0 else rho_max
+    return math.radians(sd), (1.0 / (1.0 - r_lo), min(1.0 / (1.0 - max(rho, r_hi)), MAX_HOLD_TICKS))
+
+
+def innovation_moments(log, model, lags=1):
+    """``(var, acf)`` per channel: the variance of the model's one-step prediction errors over the free
+    ticks and their autocorrelation at lags ``1..lags`` (rows; over pairs of free ticks), or None on
+    20 ticks or fewer."""
+    from ev3bike.lab.predict import predict
+    nu = predict(log, model, (1,)).innovations
+    ok = log.free_mask() & np.isfinite(nu[:, 0])
+    if np.count_nonzero(ok) <= 20:
+        return None
+    var = np.var(nu[ok], axis=0)
+    e = nu - np.mean(nu[ok], axis=0)
+    acf = np.array([np.mean((e[j:] * e[:-j])[ok[j:] & ok[:-j]], axis=0) for j in range(1, lags + 1)]) / var
+    return var, acf
 
 
 def innovation_var(log, model):
     """Per channel: the variance of the model's one-step prediction errors over the free ticks."""
-    from ev3bike.lab.predict import predict
-    nu = predict(log, model, (1,)).innovations
-    ok = log.free_mask() & np.isfinite(nu[:, 0])
-    return np.var(nu[ok], axis=0) if np.count_nonzero(ok) > 20 else None
+    m = innovation_moments(log, model)
+    return None if m is None else m[0]
 
 
-def sensor_share(model, dt, latency_s, gyro_sd_rps, gyro_hold=1.0):
-    """Per channel: the variance the sensors alone give the model's one-step prediction errors (its
-    filter's innovations, :class:`ev3bike.lab.predict.LinearPredictor`) when the plant is the model.
+def held_correlation(hold, lags):
+    """The autocorrelation at ``lags`` (ticks) of a noise sampled every ``hold`` ticks and held in between
+    (a sensor that updates slower than the brick reads it; Simulink's band-limited white noise, the
+    thesis's 30-ms block), at a random phase: ``max(0, 1 - |lag| / hold)``, white for a hold of 1."""
+    h = max(float(hold), 1.0)
+    return np.clip(1.0 - np.abs(np.asarray(lags, dtype=float)) / h, 0.0, None)
+
+
+def innovation_covariances(model, dt, latency_s, torque_cov, gyro_sd_rps, gyro_hold=1.0, lags=1):
+    """Per channel (rows: lags ``0..lags``): the autocovariances of the model's one-step prediction
+    errors (its filter's innovations, :class:`ev3bike.lab.predict.LinearPredictor`) when the plant is the
+    model, driven by a torque noise of covariance ``torque_cov`` and the sensors.
 
     The innovation of a fixed-gain filter on a linear plant is ``nu = C e + v`` with the error
     ``e[k+1] = F e[k] + Gd w[k] - Kp v[k]``, ``F = Ad - Kp C`` (the inputs cancel: in closed loop too),
-    so its variance is linear in the torque noise's and the sensors' covariances (Mehra 1970,
-    IEEE TAC 15(2), the innovations of a suboptimal filter): ``var = s c_w + c_v``. ``c_v`` is not
-    the sensors' own variance: their noise also enters the filter's state through ``Kp`` and comes
-    back in the next innovations (on the nominal bike ``c_v`` is 1.5 times the gyro's own
-    5e-5 + quantisation). Here ``v`` is the encoder's and the gyro's quantisation (a step squared
-    over 12, white) and the gyro's noise ``gyro_sd_rps``, held ``gyro_hold`` ticks as the replays hold
-    it (lag-j correlation ``r^j``, ``r = 1 - 1 / hold``: an AR(1) state of the same autocovariance).
-    For a model with steer play it is the rigid filter's share (the play filter's is not linear)."""
+    so its autocovariances are linear in the torque noise's and the sensors' (Mehra 1970, IEEE TAC 15(2),
+    the innovations of a suboptimal filter; the autocovariance least-squares method of Odelson, Rajamani
+    & Rawlings 2006 fits them). The torque part: ``C F^j (F P C' ...)`` from the Lyapunov solution
+    ``P = F P F' + Gd Q Gd'``, lag ``j >= 1`` ``C F^j P C'``. The sensors' part, ``v`` the encoder's and
+    the gyro's quantisation (a step squared over 12, white) and the gyro's noise ``gyro_sd_rps`` held
+    ``gyro_hold`` ticks (:func:`held_correlation`), through the innovations' impulse response to ``v``,
+    ``H(0) = I``, ``H(j) = -C F^(j-1) Kp``: lag ``L`` is ``sum_{i,j} H(i) R(L - i + j) H(j)'``. For a model
+    with steer play they are the rigid filter's (the play filter's are not linear)."""
     from scipy.linalg import solve_discrete_lyapunov
     lp = plant_for(model, dt, latency_s)
-    r = 1.0 - 1.0 / max(float(gyro_hold), 1.0)
-    n = lp.Ad.shape[0]
-    Rq = quantisation_covariance(model.params.sensors)
-    # z = [e; g]: the filter's error and the gyro's noise
-    Az = np.zeros((n + 1, n + 1))
-    Az[:n, :n] = lp.Ad - lp.Kp @ lp.C
-    Az[:n, n] = -lp.Kp[:, 1]
-    Az[n, n] = r
-    Wz = np.zeros((n + 1, n + 1))
-    Wz[:n, :n] = lp.Kp @ Rq @ lp.Kp.T
-    Wz[n, n] = (1.0 - r * r) * gyro_sd_rps ** 2
-    P = solve_discrete_lyapunov(Az, Wz)
-    Cz = np.zeros((2, n + 1))
-    Cz[:, :n] = lp.C
-    Cz[1, n] = 1.0
-    return np.diag(Cz @ P @ Cz.T) + np.diag(Rq)
+    F = lp.Ad - lp.Kp @ lp.C
+    Q = lp.Gd @ np.asarray(torque_cov, dtype=float) @ lp.Gd.T
+    P = solve_discrete_lyapunov(F, Q)
+    out = np.zeros((lags + 1, 2))
+    M = P @ lp.C.T
+    for j in range(lags + 1):
+        out[j] = np.diag(lp.C @ M)
+        M = F @ M
+    # the impulse response of the innovations to the sensors' noise, until it has died away
+    radius = max(float(np.max(np.abs(np.linalg.eigvals(F)))), 1e-3)
+    n_resp = int(min(4000, max(50, math.ceil(math.log(1e-12) / math.log(min(radius, 0.9999))))))
+    H = np.zeros((n_resp, 2, 2))
+    H[0] = np.eye(2)
+    G = lp.Kp
+    for j in range(1, n_resp):
+        H[j] = -lp.C @ G
+        G = F @ G
+    Rq = np.diag(quantisation_covariance(model.params.sensors))
+    m = np.arange(-int(math.ceil(gyro_hold)), int(math.ceil(gyro_hold)) + 1)
+    rho = (gyro_sd_rps ** 2) * held_correlation(gyro_hold, m)
+    for c in range(2):
+        for L in range(lags + 1):
+            # white rounding: sum_j H(j + L) Rq H(j)'
+            out[L, c] += float(np.sum(H[L:, c, :] * H[:n_resp - L, c, :] * Rq))
+            # the held gyro noise: sum_m R_g(m) sum_j h(j + L - m) h(j), h the gyro column
+            h = H[:, c, 1]
+            for mm, r in zip(m.tolist(), rho.tolist()):
+                d = L - mm
+                if r and abs(d) < n_resp:
+                    out[L, c] += r * float(np.dot(h[max(d, 0):n_resp + min(d, 0)], h[max(-d, 0):n_resp - max(d, 0)]))
+    return out
+
+
+def sensor_share(model, dt, latency_s, gyro_sd_rps, gyro_hold=1.0):
+    """Per channel: the variance the sensors alone give the model's one-step prediction errors
+    (:func:`innovation_covariances` without torque noise). It is not the sensors' own variance: their
+    noise also enters the filter's state through ``Kp`` and comes back in the next innovations (on the
+    nominal bike 1.5 times the gyro's own 5e-5 + quantisation)."""
+    return innovation_covariances(model, dt, latency_s, np.zeros((2, 2)), gyro_sd_rps, gyro_hold, lags=0)[0]
+
+
+#: holds tried between the calibration's two readings of it, and the lags they are matched on (:func:`ride_hold`)
+HOLD_GRID = 25
+HOLD_LAGS = 3
+
+
+def ride_hold(log, model, gyro_sd_rps, holds):
+    """The gyro noise's hold (ticks) within the calibration's range ``holds = (short, long)``
+    (:func:`gyro_noise`) whose gyro one-step errors' autocorrelation at lags 1-3 is nearest the log's
+    (least squares): for each hold the torque noise that gives the log's gyro error variance, then
+    the autocovariances both give (:func:`innovation_covariances`, linear in the two noises; an
+    autocovariance least-squares fit, Odelson, Rajamani & Rawlings 2006, of one parameter). The
+    calibration bounds the hold and the ride chooses inside the bounds, so a model error that colours
+    the errors moves the hold no further than the calibration allows. ``short`` where the range is a
+    point or the ride too short.
+
+    On the world's 30-ms block (3 ticks) with its kickstand's rocking the calibration reads 1.9-3.45
+    ticks; the ride's lags 1-3 (0.229, 0.049, -0.101) choose 3.0 (0.227, 0.057, -0.065; 2 ticks give
+    0.185, -0.060, -0.023, 4 ticks 0.238, 0.088, 0.011)."""
+    short, long_ = float(holds[0]), float(holds[1])
+    moments = innovation_moments(log, model, HOLD_LAGS) if long_ > short else None
+    if moments is None:
+        return short
+    var, acf = float(moments[0][1]), moments[1][:, 1]
+    dt, latency = log.dt_s, logged_latency_s(log)
+    Qn = np.array(model.params.design.Qn, dtype=float)
+    none = np.zeros((2, 2))
+    # the torque noise's part per unit of the file's (the sensors' part removed)
+    torque = (innovation_covariances(model, dt, latency, Qn, 0.0, lags=HOLD_LAGS)
+              - innovation_covariances(model, dt, latency, none, 0.0, lags=HOLD_LAGS))[:, 1]
+    best, err = short, float("inf")
+    for h in np.exp(np.linspace(math.log(short), math.log(long_), HOLD_GRID)):
+        sensors = innovation_covariances(model, dt, latency, none, gyro_sd_rps, h, lags=HOLD_LAGS)[:, 1]
+        scale = max(var - sensors[0], 0.0) / torque[0] if torque[0] > 0 else 0.0
+        miss = float(np.sum(((scale * torque[1:] + sensors[1:]) / var - acf) ** 2))
+        if miss < err:
+            best, err = float(h), miss
+    return best
 
 
 class _LinearStepper(object):
@@ -288,8 +418,9 @@ def _stepper(model, dt, latency_s):
     return _PlantTicks(physics_plant(model.params, model.effects), latency_s)
 
 
-def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
-    """``n`` replays (:class:`RideLog`) of ``model`` riding as ``log`` did (module docstring)."""
+def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0, gyro_hold=None):
+    """``n`` replays (:class:`RideLog`) of ``model`` riding as ``log`` did (module docstring); the gyro's
+    noise held ``gyro_hold`` ticks (default: the shortest the calibration allows, :func:`gyro_noise`)."""
     dt = log.dt_s
     p = model.params
     speed = model_speed_mps(model)
@@ -307,7 +438,8 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     battery = float(np.median(log.battery_v[log.free_mask()])) if np.any(log.free_mask()) else None
     s_enc = p.sensors.encoder_resolution_deg
     s_gyro = p.sensors.gyro_resolution_dps
-    gyro_sd, gyro_hold = gyro_noise(log, p)
+    gyro_sd, holds = gyro_noise(log, p)
+    gyro_hold = holds[0] if gyro_hold is None else float(gyro_hold)
     Qn = np.array(p.design.Qn, dtype=float) * float(torque_scale)
     torque_sd = np.sqrt(np.clip(np.diag(Qn), 0.0, None))
     offset_dps = gyro_offset_dps(log, p)        # the replays' brick calibrates to its own readings' mean
@@ -317,14 +449,18 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0):
     alive = np.ones(n, dtype=bool)
     offset_est = np.zeros(n)
     noise = np.zeros(n)
+    phase = gyro_hold * rng.random(n) if gyro_hold > 1.0 else np.zeros(n)
+    last_block = np.full(n, -1.0)
     u_before = np.zeros(n)
     for k in range(total):
         t = k * dt
         angle, gyro = plant.measure(s, t, speed, battery)
         steer_deg = np.round(np.degrees(angle) / s_enc) * s_enc
         draw = gyro_sd * rng.standard_normal(n)
-        # a held noise keeps its value with probability 1 - 1/hold a tick (lag-1 correlation 1 - 1/hold)
-        noise = draw if gyro_hold <= 1.0 else np.where(rng.random(n) < 1.0 / gyro_hold, draw, noise)
+        # a held noise is drawn afresh every gyro_hold ticks (held_correlation), each replay at its own phase
+        block = np.floor((k + phase) / gyro_hold)
+        noise = draw if gyro_hold <= 1.0 else np.where(block != last_block, draw, noise)
+        last_block = block
         gyro_dps = np.round((np.degrees(gyro + noise) + offset_dps) / s_gyro) * s_gyro
         cols["steer_deg"][:, k] = steer_deg
         cols["gyro_dps"][:, k] = gyro_dps
@@ -392,17 +528,20 @@ def replays(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0):
         return cache[key]
     target = innovation_var(log, model)
     scale = 1.0
+    sd, holds = gyro_noise(log, model.params)
+    hold = ride_hold(log, model, sd, holds)     # within the calibration's range, the ride's
     if target is not None:
         # a short pilot: the torque noise scales the process part of the one-step error variance linearly
-        pilot = simulate(log, model, 2, PILOT_S, seed + 1, scale)
+        pilot = simulate(log, model, 2, PILOT_S, seed + 1, scale, hold)
         # the part of the one-step errors the sensors give (the gyro's noise as the log shows it, the
         # quantisation), through the filter as well as directly: what is left scales with the torque noise
-        floor = sensor_share(model, log.dt_s, logged_latency_s(log), *gyro_noise(log, model.params))[1]
+        floor = sensor_share(model, log.dt_s, logged_latency_s(log), sd, hold)[1]
         got = [v[1] for v in (innovation_var(r, model) for r in pilot) if v is not None]
         if got and np.mean(got) > floor and target[1] > floor:
             scale = float(np.clip((target[1] - floor) / (np.mean(got) - floor), 0.05, 50.0))
-    runs = simulate(log, model, n, seconds, seed, scale)
+    runs = simulate(log, model, n, seconds, seed, scale, hold)
     for r in runs:
-        r.torque_scale = scale          # the noise matched to the log (more rides of the same null: simulate)
+        # the noises matched to the log (more rides of the same null: simulate with them)
+        r.torque_scale, r.gyro_hold = scale, hold
     cache[key] = runs
     return runs

@@ -10,7 +10,7 @@ import math
 import numpy as np
 import pytest
 
-from ev3bike.lab.replay import gyro_noise, gyro_offset_dps, quantised_variance
+from ev3bike.lab.replay import MAX_HOLD_TICKS, gyro_noise, gyro_offset_dps, quantised_correlation, quantised_variance
 from ev3bike.logs import RideLog
 from ev3bike.physics.params import load_params
 
@@ -44,15 +44,59 @@ def test_the_gyros_noise_is_estimated_from_the_calibration(sd_dps):
     # 300 readings (the runtime's 3 s) of an offset of 0.31 deg/s in white noise, in whole deg/s
     p = load_params("lego")
     rng = np.random.default_rng(int(10 * sd_dps))
-    est, hold = gyro_noise(_calibration_log(np.round(0.31 + sd_dps * rng.standard_normal(300))), p)
+    est, holds = gyro_noise(_calibration_log(np.round(0.31 + sd_dps * rng.standard_normal(300))), p)
     assert math.degrees(est) == pytest.approx(sd_dps, rel=0.25)
-    assert hold == 1.0
-    # held 3 ticks (the thesis's 30-ms noise block): lag-1 correlation 2/3, a hold of ~3 ticks
+    assert holds == (1.0, 1.0)
+    # held 3 ticks (the thesis's 30-ms noise block): lag-1 correlation 2/3; the range the calibration
+    # allows holds 3 ticks, not 1
     held = np.repeat(0.31 + sd_dps * rng.standard_normal(100), 3)
-    est, hold = gyro_noise(_calibration_log(np.round(held)), p)
-    assert 2.0 <= hold <= 4.5
+    est, (short, long_) = gyro_noise(_calibration_log(np.round(held)), p)
+    assert 1.0 < short <= 3.0 <= long_ <= MAX_HOLD_TICKS
     # no calibration (a log cut before it): the bike file's
-    assert gyro_noise(_calibration_log(np.zeros(10)), p) == (math.sqrt(p.sensors.gyro_variance), 1.0)
+    assert gyro_noise(_calibration_log(np.zeros(10)), p) == (math.sqrt(p.sensors.gyro_variance), (1.0, 1.0))
+
+
+def test_rounding_decorrelates_a_normal_process_as_its_readings_show():
+    # jointly normal readings of correlation 0.7 about an offset of 0.24 step, in a noise of 0.37 step
+    rng = np.random.default_rng(4)
+    x = np.empty(400000)
+    x[0] = rng.standard_normal()
+    w = rng.standard_normal(len(x))
+    for i in range(1, len(x)):
+        x[i] = 0.7 * x[i - 1] + math.sqrt(1 - 0.49) * w[i]
+    q = np.round(0.24 + 0.37 * x)
+    e = q - q.mean()
+    got = np.dot(e[:-1], e[1:]) / np.dot(e, e)
+    assert quantised_correlation(0.24, 0.37, 1.0, 0.7) == pytest.approx(got, abs=0.01)
+    assert got < 0.55                   # rounding took a fifth or more off the correlation
+    # a held noise's readings repeat: their correlation is the noise's own (what gyro_noise's short end reads)
+    h = np.round(0.24 + 0.37 * np.repeat(rng.standard_normal(100000), 3))
+    e = h - h.mean()
+    assert np.dot(e[:-1], e[1:]) / np.dot(e, e) == pytest.approx(2.0 / 3.0, abs=0.01)
+
+
+def test_the_innovations_lagged_covariances_are_the_replays(nominal_ride):
+    # innovation_covariances against replays of the nominal model with the gyro's noise held 3 ticks:
+    # lags 0-2 of the gyro's one-step errors, with the file's torque noise and without (the sensors' part)
+    from ev3bike.lab.predict import logged_latency_s
+    from ev3bike.lab.replay import innovation_covariances, innovation_moments, simulate
+    from ev3bike.logs import read_log
+    from ev3bike.physics.model import nominal_model
+    log = read_log(nominal_ride)
+    model = nominal_model()
+    sd, _ = gyro_noise(log, model.params)         # the replays' gyro noise (the log's calibration's)
+    Qn = np.array(model.params.design.Qn, dtype=float)
+    for scale in (1.0, 1e-6):
+        want = innovation_covariances(model, log.dt_s, logged_latency_s(log), scale * Qn, sd, 3.0, lags=2)[:, 1]
+        runs = simulate(log, model, 3, 25.0, seed=5, torque_scale=scale, gyro_hold=3.0)
+        got = [innovation_moments(r, model, 2) for r in runs]
+        var = np.mean([g[0][1] for g in got])
+        acf = np.mean([g[1][:, 1] for g in got], axis=0)
+        assert var == pytest.approx(want[0], rel=0.1)
+        assert acf == pytest.approx(want[1:] / want[0], abs=0.04)
+    # white (a hold of 1) the sensors' part of lag 1 is negative: the filter's gain feeds the noise back
+    white = innovation_covariances(model, log.dt_s, logged_latency_s(log), 0 * Qn, sd, 1.0, lags=1)[:, 1]
+    assert white[1] < -0.2 * white[0]
 
 
 def test_readings_in_two_steps_give_the_noise_that_reproduces_them():
@@ -76,8 +120,8 @@ def test_readings_in_two_steps_take_the_offset_from_the_ride():
     log = _calibration_log(np.r_[cal, ride], free_from=300)
     p = load_params("lego")
     assert gyro_offset_dps(log, p) == pytest.approx(0.31, abs=0.03)
-    est, hold = gyro_noise(log, p)
-    assert math.degrees(est) == pytest.approx(0.2, rel=0.25) and hold == 1.0
+    est, holds = gyro_noise(log, p)
+    assert math.degrees(est) == pytest.approx(0.2, rel=0.25) and holds == (1.0, 1.0)
     # three steps or more: the calibration's own mean, whatever the ride reads
     cal3 = np.round(0.31 + 0.6 * rng.standard_normal(300))
     log3 = _calibration_log(np.r_[cal3, ride + 1.0], free_from=300)
@@ -94,7 +138,7 @@ def test_the_sensors_share_is_the_replays_one_step_error_without_torque_noise(no
     from ev3bike.physics.model import nominal_model
     log = read_log(nominal_ride)
     model = nominal_model()
-    sd, hold = gyro_noise(log, model.params)
+    sd, (hold, _) = gyro_noise(log, model.params)
     share = sensor_share(model, log.dt_s, logged_latency_s(log), sd, hold)[1]
     runs = simulate(log, model, 2, 12.0, seed=5, torque_scale=1e-6)
     got = np.mean([innovation_var(r, model)[1] for r in runs])
@@ -138,13 +182,14 @@ def test_a_nominal_ride_from_another_world_raises_no_finding(ride_dir, name):
     assert d.best is None and d.unexplained is None, d.summary()
 
 
+# The gyro noise held 30 ms (the thesis's Simulink block) was "unexplained" at the 2-ms latency (gyro
+# autocorrelation p = 1.1e-4, a strict xfail; 0.0053 at latency 0): its hold, 1 / (1 - r) from the
+# calibration's lag-1 autocorrelation r, read 1.9 ticks of the block's 3 (the bike rocking on its stand
+# decorrelates the readings), and the replays redrew their noise at random (an AR(1)'s correlations, not
+# a block's). Replays at the true 3 ticks passed only as a block (p 0.47; 0.025 redrawn at random; a block
+# of 2 or 4 failed, 3.7e-4 and 0.0058). Now the calibration gives a range (replay.gyro_noise) and the
+# ride's own one-step errors choose inside it (replay.ride_hold): 2.98, 3.27 and 2.97 ticks on seeds 11-13.
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "the hold of the gyro's noise comes from the lag-1 autocorrelation of the calibration's 300 readings, "
-    "uncertain by ~0.1: the world's 30-ms block (2/3) reads 0.48, a random hold of 1.9 ticks, and at the "
-    "2-ms latency the gyro autocorrelation fails, p = 1.1e-4 (9e-6 with the torque noise matched as before; "
-    "at latency 0 it passed, p = 0.0053 and 0.041). A whole-tick block fitted to lags 1-4 read 2 ticks "
-    "and failed at p = 9e-6: not kept"))
 def test_a_nominal_ride_with_its_gyro_noise_held_30_ms_raises_no_finding(ride_dir):
     ps, d = _judged(ride_dir, "gyro noise held 30 ms")
     assert min(p for _, _, p in ps) >= 1e-3, ps
