@@ -3,8 +3,9 @@
 Each ride goes through the real runtime (``python3 -m ev3bike --once`` in-process,
 the fake backend), no obstacle, ``--time-limit`` seconds, per seed, per latency
 (``--world steer_latency_s=D``: each tick's steer duty acts D after the tick's
-sensor reads; the simulated bike's default is the brick's expected 2 ms; in [0, 10) ms. NB the simulated
-bike applies the duty at the nearest of its 2-ms substeps: 3 ms rides as 4 and 9 as 10, session 7's review #1)
+sensor reads; the simulated bike's default is the brick's expected 2 ms; in [0, 10) ms, within the tick.
+Since b498774 the simulated bike applies the duty at that instant exactly, 3 ms as 3 and 9 as 9; before, at
+the nearest of its 2-ms substeps, so session 7's 3- and 9-ms rows rode 4 and 10 ms, its review #1)
 and per hidden effect. Figures over the free-riding ticks (kickstand up, run
 phase) of each log:
 
@@ -16,6 +17,10 @@ phase) of each log:
   before 2026-12-20's session 6) counts only adjacent ticks of opposite sign and misses those;
 - saturated: share of ticks with ``|steer_pct| = 100``;
 - up: the ride reached its time limit without a fall or an emergency stop.
+
+Each row is the seeds' mean; ``+-se`` is the standard error of the mean reversal share (the seeds' sample
+standard deviation over sqrt(seeds)), and ``--json`` keeps each seed's share (``sign_changes_per_seed``):
+how near a mean may sit to the 10 % goal before more seeds are needed.
 
     python benchmarks/control.py                       # the issue's table: 3 seeds, 60 s, 0-9 ms
     python benchmarks/control.py --seeds 1 --duration 20 --latencies-ms 0,6
@@ -224,9 +229,15 @@ def _cpu_s():
 
 
 def _mean_row(ms):
+    """The seeds' mean figures, with each seed's reversal share and their standard error (the sample
+    standard deviation over sqrt(seeds); None for one seed, which has no spread, and JSON's null, where a NaN
+    would make two identical tables unequal): how far the mean's last digit can be trusted."""
+    flips = [m["sign_changes"] for m in ms]
+    se = float(np.std(flips, ddof=1) / math.sqrt(len(flips))) if len(flips) > 1 else None
     return {"lean_rms_deg": float(np.mean([m["lean_rms_deg"] for m in ms])),
             "duty_rms_pct": float(np.mean([m["duty_rms_pct"] for m in ms])),
-            "sign_changes": float(np.mean([m["sign_changes"] for m in ms])),
+            "sign_changes": float(np.mean(flips)), "sign_changes_se": se,
+            "sign_changes_per_seed": [float(f) for f in flips],
             "sign_changes_strict": float(np.mean([m["sign_changes_strict"] for m in ms])),
             "saturated": float(np.mean([m["saturated"] for m in ms])),
             "up": "%d/%d" % (sum(m["up"] for m in ms), len(ms))}
@@ -299,8 +310,8 @@ def table_rows(args, designs, ride_files, seeds, work, rides, out):
     cases = [("latency %s ms" % ms, [], ["steer_latency_s=%g" % (float(ms) / 1000.0)])
              for ms in args.latencies_ms.split(",") if ms]
     cases += [("hidden " + h, [h], []) for h in args.hidden.replace(",", ";").split(";") if h and h != "none"]
-    print("%-28s %-7s %9s %9s %8s %8s %8s %6s" % ("case", "design", "lean RMS", "duty RMS", "reversal",
-                                                   "strict", "sat", "up"))
+    print("%-28s %-7s %9s %9s %8s %7s %8s %8s %6s" % ("case", "design", "lean RMS", "duty RMS", "reversal",
+                                                       "+-se", "strict", "sat", "up"))
     groups = [(label, name) for label, _, _ in cases for name, _ in designs]
     tasks = [(ride_files[name], seed, effects, work, world)
              for label, effects, world in cases for name, _ in designs for seed in seeds]
@@ -311,9 +322,10 @@ def table_rows(args, designs, ride_files, seeds, work, rides, out):
         row = {"case": label, "design": name}
         row.update(_mean_row(ms))
         out.append(row)
-        print("%-28s %-7s %7.3f deg %7.2f %% %7.1f %% %7.1f %% %6.2f %% %6s" % (
+        se = "-" if row["sign_changes_se"] is None else "%.2f %%" % (100 * row["sign_changes_se"])
+        print("%-28s %-7s %7.3f deg %7.2f %% %7.2f %% %7s %7.1f %% %6.2f %% %6s" % (
             label, name, row["lean_rms_deg"], row["duty_rms_pct"], 100 * row["sign_changes"],
-            100 * row["sign_changes_strict"], 100 * row["saturated"], row["up"]), flush=True)
+            se, 100 * row["sign_changes_strict"], 100 * row["saturated"], row["up"]), flush=True)
 
 
 def lab_model_effect(task):

@@ -59,3 +59,15 @@ def test_a_ride_that_falls_before_riding_free_gives_a_row_of_nans_not_a_key_erro
     row = control._mean_row([m, control.metrics({"phase": ["run"] * 3, "kick_up": ["1"] * 3,
                                                  "steer_pct": ["2", "-2", "2"]}, np.zeros(3), "reason=time")])
     assert np.isnan(row["sign_changes"]) and np.isnan(row["sign_changes_strict"]) and row["up"] == "1/2"
+
+
+def test_a_row_gives_each_seed_s_reversals_and_their_standard_error():
+    # three rides reversing on 1/5, 2/5 and 3/5 of their tick pairs: mean 0.4, sample sd 0.2, se 0.2 / sqrt(3)
+    rides = [control.metrics({"phase": ["run"] * 6, "kick_up": ["1"] * 6, "steer_pct": duty}, np.zeros(6), "reason=time")
+             for duty in (["1", "-1", "-1", "-1", "-1", "-1"], ["1", "-1", "1", "1", "1", "1"],
+                          ["1", "-1", "1", "-1", "-1", "-1"])]
+    row = control._mean_row(rides)
+    assert row["sign_changes_per_seed"] == pytest.approx([0.2, 0.4, 0.6])
+    assert row["sign_changes"] == pytest.approx(0.4)
+    assert row["sign_changes_se"] == pytest.approx(0.2 / np.sqrt(3), rel=1e-12)
+    assert control._mean_row(rides[:1])["sign_changes_se"] is None      # one seed: no spread to give
