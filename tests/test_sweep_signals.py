@@ -56,6 +56,17 @@ def _ended(proc, timeout_s=20):
 
 
 @pytest.fixture
+def signals_back():
+    """The stopping signals' handlers given back after the test, whatever a sweep left (a stopped sweep
+    leaves them ignored: the process is ending)."""
+    from ev3bike.testing.sweep import STOP_SIGNALS
+    saved = {s: signal.getsignal(s) for s in STOP_SIGNALS}
+    yield saved
+    for s, handler in saved.items():
+        signal.signal(s, handler)
+
+
+@pytest.fixture
 def scratch(tmp_path, monkeypatch):
     """``tmp_path`` as this process's temporary directory (tempfile.mkdtemp's)."""
     import tempfile
@@ -87,10 +98,9 @@ def test_ctrl_c_then_sigterm_stops_a_control_sweep_mid_ride(tmp_path, jobs):
         proc.send_signal(signal.SIGTERM)
     status, err, took = _ended(proc)
     assert took < 10
-    # The SIGTERM does not cut the sweep's cleanup short (the line and the removal below); if it comes after
-    # the sweep has given the handlers back (the default action's), as the interpreter exits (a loaded
-    # machine: ~1 run in 3 at load 5), it ends the process.
-    assert status == 128 + signal.SIGINT or (second and status == -signal.SIGTERM), status
+    # the SIGTERM, during the cleanup or during the interpreter's exit after it (long under load), changes
+    # nothing: the status is the first signal's
+    assert status == 128 + signal.SIGINT, (status, second, err)
     lines = err.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("control.py: stopped by SIGINT, "), err
     assert lines[0].endswith(" removed") and "ev3bike-control-" in lines[0]
@@ -160,7 +170,7 @@ def _tree(pid):
     return found
 
 
-def test_a_signal_a_ride_took_stops_the_sweep_after_that_ride(scratch):
+def test_a_signal_a_ride_took_stops_the_sweep_after_that_ride(scratch, signals_back):
     """As the runtime does for a ride: its own handler for the ride takes the signal, then the sweep's is back."""
     done = []
 
@@ -181,6 +191,9 @@ def test_a_signal_a_ride_took_stops_the_sweep_after_that_ride(scratch):
     assert stop.value.code == 128 + signal.SIGTERM
     assert done == ["taken", 1]                      # the ride ended; the next did not start
     assert os.listdir(str(scratch)) == []
+    # the process is ending: a second signal cannot change its status; a caller that goes on gets them back
+    assert all(signal.getsignal(s) == signal.SIG_IGN for s in signals_back)
+    sweep.restore_signals()
     assert signal.getsignal(signal.SIGTERM) is before
 
 
@@ -218,7 +231,7 @@ def test_a_ride_a_signal_cuts_short_is_not_handed_back_as_whole(tmp_path, signum
     assert end and end[0].startswith("# end: reason=%s " % signal.Signals(signum).name), end
 
 
-def test_a_signal_between_rides_stops_the_sweep_at_once(scratch, capsys):
+def test_a_signal_between_rides_stops_the_sweep_at_once(scratch, capsys, signals_back):
     reached = []
     with pytest.raises(SystemExit) as stop:
         with Sweep("ev3bike-test-", 1, "test"):

@@ -188,7 +188,8 @@ class Sweep(object):
     ``imap(fn, tasks)`` yields ``fn(task)`` in the tasks' order, in this process (``jobs`` 1) or in ``jobs``
     forked workers (made at the first ``imap``, so that what the caller reads before it is inherited);
     ``ridden`` is for the caller to add up the simulated seconds. On a stopping signal the ``with`` block
-    ends with one line on stderr and ``SystemExit(128 + signal number)``.
+    ends with one line on stderr and ``SystemExit(128 + signal number)``, the stopping signals then ignored
+    (:meth:`restore_signals` gives the previous handlers back).
     """
 
     def __init__(self, prefix, jobs=1, name=None):
@@ -277,15 +278,25 @@ class Sweep(object):
                 remove_tree(self.directory)
             if self._pipe is not None:
                 self._pipe.close()
-            if self.signum is not None:
-                # the line before the handlers go back: a second signal after them (the previous handlers,
-                # often the default action) ends the process, the sweep's cleanup done and said
+            if self.signum is None:
+                self.restore_signals()
+            else:
+                # The process ends with 128 + this signal: from here on the stopping signals are ignored, so
+                # that a second one (during the interpreter's exit, long under load) cannot end it by the
+                # default action with another status. A caller that catches the SystemExit and goes on gives
+                # them back with restore_signals().
+                for signum in self._saved:
+                    signal.signal(signum, signal.SIG_IGN)
                 sys.stderr.write("%s: stopped by %s%s\n" % (
                     self.name, signal.Signals(self.signum).name,
                     ", %s removed" % self.directory if self.directory else ""))
                 sys.stderr.flush()
-            for signum, old in self._saved.items():
-                signal.signal(signum, old)
         if self.signum is None:
             return False
         raise SystemExit(128 + self.signum)
+
+    def restore_signals(self):
+        """Give back the handlers the sweep found (on leaving a sweep that was not stopped; after a stop, for a
+        caller that catches its SystemExit and goes on)."""
+        for signum, old in self._saved.items():
+            signal.signal(signum, old)
