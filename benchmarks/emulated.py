@@ -42,6 +42,7 @@ sys.path.insert(0, HERE)
 from _rig import GAINS, REPO, SEED  # noqa: E402  (benchmarks/: the shared rig puts the repository on the path)
 
 from ev3bike.testing import emulated  # noqa: E402
+from ev3bike.testing.sweep import Sweep  # noqa: E402
 CLOCK_HZ = 300e6
 #: The ARM926EJ-S cycles per instruction range used for milliseconds (docs/benchmarks.md).
 CPI = (1.5, 2.0, 3.0)
@@ -84,7 +85,9 @@ def ride(kind, gains, work, parts=False, python=None, ticks=None, extra=()):
     start = time.time()
     # The onboard program as deploy/deploy.py ships it to the brick.
     bundle = emulated.brick_bundle(os.path.join(d, "ev3bike")) if kind == "onboard" else None
-    run = emulated.run_guest(args, world, parts=parts, python=python, code_dir=bundle)
+    trace = os.path.join(d, "trace.icount")     # in the sweep's directory: gone with it, whatever ends the sweep
+    run = emulated.run_guest(args, world, parts=parts, python=python, code_dir=bundle, trace_path=trace)
+    os.unlink(trace)                            # read (run.trace): a ride's trace need not wait for the end
     wall = time.time() - start
     if run.returncode != 0:
         raise SystemExit("the %s ride failed on the emulated brick (exit %s):\n%s"
@@ -262,7 +265,9 @@ def main(argv=None):
     from ev3bike.onboard.gains import load_gains
     gains = load_gains(GAINS)
     figures = {"clock_hz": CLOCK_HZ, "cpi": CPI, "seed": SEED, "gains": os.path.relpath(GAINS, REPO)}
-    with tempfile.TemporaryDirectory() as work:
+    # the rides' trees, bundles, logs and traces go whatever ends the benchmark; a signal ends it (one line)
+    with Sweep("ev3bike-emulated-", 1, "emulated.py") as sweep:
+        work = sweep.directory
         onboard = ride("onboard", gains, work)
         n_ticks = onboard["ticks_measured"] + 2
         baseline = ride("baseline", gains, work, ticks=n_ticks)
@@ -275,7 +280,8 @@ def main(argv=None):
                 figures["onboard_telemetry"] = ride("onboard", gains, work,
                                                     extra=["--telemetry", sink.address])
             finally:
-                figures["onboard_telemetry"]["datagrams_received"] = sink.close()
+                received = sink.close()
+            figures["onboard_telemetry"]["datagrams_received"] = received
         if not args.no_parts:
             figures["onboard_parts"] = ride("onboard", gains, work, parts=True)
             figures["baseline_parts"] = ride("baseline", gains, work, parts=True, ticks=n_ticks)

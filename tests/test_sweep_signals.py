@@ -121,18 +121,32 @@ def test_sigterm_stops_the_lab_worlds_sweep_mid_ride(tmp_path):
 
 #: Benchmarks of one ride at a time, with their arguments, and where a ride's log shows that the script is
 #: riding: the tick's (COMMON figures), whose rides are in-process (cpu.py) or child processes that must be
-#: gone with the script (strace and the ride it traces; ``python -m ev3bike``), and lab_playfilter.py's one
-#: long ride (in-process, through the runtime: the ride takes the signal).
+#: gone with the script (strace and the ride it traces; ``python -m ev3bike``; qemu-arm and the emulated
+#: brick's ride), and lab_playfilter.py's one long ride (in-process, through the runtime: the ride takes the
+#: signal).
 ONE_RIDE_BENCHMARKS = {
     "cpu.py": ((), "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv"),
     "syscalls.py": ((), "ev3bike-syscalls-*/ride-*/logs/*.csv"),
     "startup.py": ((), "ev3bike-startup-*/logs/*.csv"),
+    "emulated.py": (("--no-parts", "--interpreters", ""), "ev3bike-emulated-*/*/logs/*.csv"),
     "lab_playfilter.py": (("--duration", "600"), "ev3bike-play-*/logs-*/*.csv"),
 }
 
 
-@pytest.mark.skipif(not shutil.which("strace"), reason="syscalls.py needs strace")
-@pytest.mark.parametrize("script", sorted(ONE_RIDE_BENCHMARKS))
+def _one_ride_benchmark(script):
+    """The script as a test parameter: skipped without its tool; the emulated brick's (a ride under qemu, ~10 s
+    before its log starts) is a ride-level test."""
+    from ev3bike.testing import emulated
+    marks = []
+    if script == "syscalls.py":
+        marks.append(pytest.mark.skipif(not shutil.which("strace"), reason="syscalls.py needs strace"))
+    if script == "emulated.py":
+        marks += [pytest.mark.skipif(bool(emulated.missing()), reason="no emulated brick (emulated.missing())"),
+                  pytest.mark.slow]
+    return pytest.param(script, marks=marks, id=script)
+
+
+@pytest.mark.parametrize("script", [_one_ride_benchmark(s) for s in sorted(ONE_RIDE_BENCHMARKS)])
 @pytest.mark.parametrize("how", ["sigterm", "ctrl-c"])
 def test_a_signal_stops_the_one_ride_benchmarks_mid_ride(tmp_path, script, how):
     """SIGTERM to the script alone (its child rides are not sent it: the script stops them), or SIGINT to

@@ -252,6 +252,14 @@ def run_guest(args, world, cache=None, trace_path=None, parts=False, timeout=180
         proc.kill()
         out, err = proc.communicate()
         raise RuntimeError("the emulated brick took more than %d s:\n%s" % (timeout, err.decode(errors="replace")))
+    except BaseException:
+        # a signal's exception (a benchmark's sweep stopping): the emulated brick goes with it, not on riding
+        # in lock-step with a clock thread that is about to go, and its trace file with it
+        proc.kill()
+        proc.communicate()
+        if own_trace:
+            os.unlink(trace_path)
+        raise
     thread.join(timeout=10)
     if server.error is not None:
         raise RuntimeError("the lock-step clock failed: %r" % (server.error,))
