@@ -808,28 +808,64 @@ def null_reductions(model, f, runs):
     return out
 
 
-def beats_null(log, model, f, runs):
+#: a candidate's gain within this many of its bar's standard errors of the bar is judged again on more
+#: replays (:func:`beats_null`), up to ``NULL_MAX_REPLAYS`` of them
+NULL_MARGIN_SE = 2.0
+NULL_MAX_REPLAYS = 24
+
+
+def null_bar(log, null, runs):
+    """``(bar, se)``: the gain a finding must beat, the mean of the gains ``null`` on the replays ``runs``
+    plus ``NULL_Z`` of their standard deviations (scaled from the replays' held-out ticks to the log's,
+    ``1/sqrt(N)``), and the bar's own standard error from ``m`` replays: its mean's ``s / sqrt(m)`` and
+    its standard deviation's ``s / sqrt(2 (m - 1))`` (a normal sample's), ``s sqrt(1/m + Z^2 k^2 / (2 (m-1)))``."""
+    _, test_mask, _ = split_masks(log)
+    n_log = float(np.count_nonzero(test_mask))
+    n_rep = float(np.mean([np.count_nonzero(split_masks(r)[1]) for r in runs]))
+    m = len(null)
+    k = np.sqrt(n_rep / max(n_log, 1.0))
+    s = max(float(np.std(null, ddof=1)), NULL_SD_MIN)
+    bar = float(np.mean(null)) + NULL_Z * s * k
+    return bar, s * float(np.sqrt(1.0 / m + (NULL_Z * k) ** 2 / (2.0 * (m - 1))))
+
+
+def beats_null(log, model, f, runs, more=None):
     """Whether candidate ``f``'s held-out gain on ``log`` beats what it gains on ``runs``, the replays of
     ``model`` (:mod:`ev3bike.lab.replay`), where it is not there: what closed-loop bias, quantisation,
     the bias of the model's own fitted effects (:func:`refitted`) and chance give any candidate on a
-    ride like this one. The null's spread is scaled from the replays' held-out ticks to the log's
-    (``1/sqrt(N)``). Sets ``f.null_reductions`` and ``f.null_bar``.
+    ride like this one (:func:`null_bar`). Sets ``f.null_reductions`` and ``f.null_bar``.
+
+    Six replays know the bar only roughly: on the Coulomb ride of tests/lab/test_null.py (the friction
+    added, a gain of 0.906 taking 29.3 % off) six draws of the same six replays put the gain's bar at
+    0.28, 0.31, 0.33, 0.35, 0.37 and 0.43 (30 replays: a mean of 0.195, a standard deviation of 0.075,
+    a bar of 0.357), so a gain that near it was a finding or not as the draw fell (a change of 1e-15
+    in the torque noise's scale redraws every replay). So a gain within ``NULL_MARGIN_SE`` of the
+    bar's standard errors of it is judged again on more replays of the same null, ``more(k)`` (the
+    next rides from the ``k``-th, or an empty list), until it is clear of the bar or
+    ``NULL_MAX_REPLAYS`` have ridden (a sequential Monte Carlo test: Besag & Clifford 1991,
+    Biometrika 78(2)).
 
     Fails closed: with fewer than two usable replays (the others fell, or had no blocks to fit and
     score) there is no null to beat, and a candidate judged on nothing is not a finding
     (``f.null_bar`` is then infinite and ``f.why_not`` says why)."""
-    _, test_mask, _ = split_masks(log)
-    n_log = float(np.count_nonzero(test_mask))
     null = null_reductions(model, f, runs)
+    used = list(runs)
+    while len(null) >= 2 and more is not None and len(used) < NULL_MAX_REPLAYS:
+        bar, se = null_bar(log, null, used)
+        if abs(f.reduction - bar) >= NULL_MARGIN_SE * se:
+            break
+        extra = more(len(used))
+        if not extra:
+            break
+        null = null + null_reductions(model, f, extra)
+        used += extra
     f.null_reductions = null
     if len(null) < 2:
         f.null_bar = float("inf")
         f.why_not = ("not judged: %d of the model's own %d simulated rides could be scored (the rest fell or "
                      "were too short), and a gain with no null to beat is no finding" % (len(null), len(runs)))
         return False
-    n_rep = float(np.mean([np.count_nonzero(split_masks(r)[1]) for r in runs]))
-    sd = max(float(np.std(null, ddof=1)), NULL_SD_MIN) * np.sqrt(n_rep / max(n_log, 1.0))
-    f.null_bar = float(np.mean(null)) + NULL_Z * sd
+    f.null_bar = null_bar(log, null, used)[0]
     return f.reduction > f.null_bar
 
 
@@ -859,6 +895,24 @@ def check_against_log(log, f):
         f.why_not = ("the drive logged %.3g-%.3g m/s (5-95 %% of the free riding), and %.3g +- %.2g m/s is "
                      "beyond its speedometer's %.0f %% and %g standard errors: a speed this far from it acts like "
                      "another effect" % (lo, hi, f.value, f.stderr, 100 * SPEEDOMETER_ERROR, MIN_Z))
+
+
+def more_replays(log, model, runs):
+    """``more(k)``: the replays of ``model`` after the first ``k`` (``k >= len(runs)``), in sets of as many
+    as ``runs``, with their noises (:func:`ev3bike.lab.replay.replays` matched them to the log once), each
+    set ridden once for every candidate that needs it; an empty list when ``runs`` is."""
+    from ev3bike.lab.replay import simulate
+    extra = []
+    sets = [0]
+
+    def more(k):
+        while runs and len(runs) + len(extra) <= k and sets[0] * len(runs) < NULL_MAX_REPLAYS:
+            # the next set's seed: far from the replays' own (0) and their pilot's (1)
+            sets[0] += 1
+            extra.extend(simulate(log, model, len(runs), seed=100 + sets[0], torque_scale=runs[0].torque_scale,
+                                  gyro_hold=runs[0].gyro_hold))
+        return extra[k - len(runs):k]
+    return more
 
 
 def own_channel(effect):
@@ -903,7 +957,8 @@ def decide(log, model, ranking, base, n_candidates=NULL_CANDIDATES):
             # a refit on them leaves out what the fit on the log left out (bias_corrected)
             null_model = bias_corrected(log, model)
             runs = replays(log, null_model)
-        if not beats_null(log, null_model, f, runs):
+            more = more_replays(log, null_model, runs)
+        if not beats_null(log, null_model, f, runs, more):
             continue
         own = own_channel(f.effect) if f.kind == "effect" else None
         if own is not None:

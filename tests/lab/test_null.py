@@ -120,12 +120,14 @@ def test_a_steer_spring_the_library_lacks_is_unexplained_not_a_parameter(ride_di
     assert d.verdict.startswith("unexplained"), d.verdict
 
 
+# At the 2-ms latency this was a strict xfail: a gain 0.906 took 29.3 % off against a bar of 28.4 % (at
+# latency 0: 37.8 % against 40.3 %). Not the latency: six replays know the bar only roughly, and six draws
+# of them put the gain's bar at 0.28-0.43 on this very log (a change of 1e-15 in the torque noise's scale
+# is another draw: after 32a59b1 it was 0.35 and the test passed by chance). A gain near its bar is now
+# judged on more replays, up to 24 (diagnose.beats_null): the gain's bar 0.365 over 18, the steer
+# damping's 0.372 over 24 (a part of the error, not a finding: the model with it is still worse than its
+# own rides).
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason=(
-    "at the simulated bike's 2-ms steer latency (the test rides' since they ride it; latency 0 before) the "
-    "coulomb is fitted 0.00494 N m and then a gain 0.906 takes 29.3 % off the held-out error against its "
-    "null bar of 28.4 %: a second finding, just over the bar. The same ride at latency 0, with the same "
-    "lab: gain 0.888, 37.8 % against a bar of 40.3 %, nothing named. Not explained yet"))
 def test_no_second_finding_after_the_right_effect(ride_dir):
     log = read_log(ridegen.runtime_ride(ride_dir, ("coulomb:torque_nm=0.006",), seed=3, duration_s=40.0,
                                         amplitude=0.1))
@@ -184,3 +186,42 @@ def test_a_candidate_judged_on_fewer_than_two_replays_is_not_a_finding(nominal_r
     # with the replays the candidate is judged against them (a finite bar)
     beats_null(log, model, f, runs[:2])
     assert len(f.null_reductions) == 2 and np.isfinite(f.null_bar)
+
+
+def test_a_candidate_near_its_bar_is_judged_on_more_replays(nominal_ride):
+    """Six replays know a bar roughly (on the Coulomb ride above six draws put one at 0.28-0.43): a gain
+    within two of the bar's standard errors of it is judged again on more replays of the same null
+    (diagnose.more_replays, the log's noises), up to NULL_MAX_REPLAYS; one clear of it is not."""
+    from ev3bike.lab.diagnose import (FIT_HORIZONS, NULL_MARGIN_SE, NULL_MAX_REPLAYS, PLANT_STARTS, SCORE_HORIZONS,
+                                      beats_null, error_scales, fit_effect, more_replays, null_bar,
+                                      null_reductions, split_masks)
+    from ev3bike.lab.predict import predict
+    log = read_log(nominal_ride)
+    model = nominal_model()
+    fm, tm, _ = split_masks(log)
+    base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
+    sf, st = error_scales(log, base, fm, tm)
+    f = fit_effect(log, model, "gain", fm, tm, sf, st)
+    runs = replays(log, model)
+    bar, se = null_bar(log, null_reductions(model, f, runs), runs)
+    asked = []
+    more = more_replays(log, model, runs)
+
+    def counted(k):
+        asked.append(k)
+        return more(k)
+    # clear of the bar: judged on the six
+    f.reduction = bar + 3 * NULL_MARGIN_SE * se
+    assert beats_null(log, model, f, runs, counted) and asked == []
+    assert len(f.null_reductions) == len(runs)
+    # at the bar: more replays, other draws than the six (the same noises), until clear or the most
+    f.reduction = bar
+    beats_null(log, model, f, runs, counted)
+    assert asked and asked[0] == len(runs)
+    assert len(runs) < len(f.null_reductions) <= NULL_MAX_REPLAYS
+    extra = more(len(runs))
+    assert extra and all(r.torque_scale == runs[0].torque_scale for r in runs)
+    assert not np.array_equal(extra[0]["gyro_dps"], runs[0]["gyro_dps"])
+    # it stopped where the rule says: clear of the bar it ends with, or at the most replays
+    _, final_se = null_bar(log, f.null_reductions, runs)
+    assert len(f.null_reductions) == NULL_MAX_REPLAYS or abs(f.reduction - f.null_bar) >= NULL_MARGIN_SE * final_se
