@@ -20,6 +20,7 @@ so that no second process shares the cores and nobody is woken per datagram:
 """
 import fcntl
 import os
+import signal
 import socket
 import struct
 import subprocess
@@ -114,6 +115,23 @@ def reexec_in_netns(argv):
     env = dict(os.environ)
     env[IN_NETNS] = "1"
     try:
-        return subprocess.call(["unshare", "-n", sys.executable] + list(argv), env=env)
+        # unshare execs the script: the child is the script itself
+        proc = subprocess.Popen(["unshare", "-n", sys.executable] + list(argv), env=env)
     except FileNotFoundError:
         raise SystemExit("--netns needs unshare (util-linux)")
+    # A stopping signal to this process is the script's (its sweep stops: one line, its directory removed):
+    # passed on, and this one waits for it, instead of ending at once and leaving it riding.
+    from ev3bike.testing.sweep import STOP_SIGNALS
+    passed = []
+
+    def pass_on(signum, frame):
+        passed.append(signum)
+        proc.send_signal(signum)
+    saved = dict((signum, signal.signal(signum, pass_on)) for signum in STOP_SIGNALS)
+    try:
+        status = proc.wait()
+    finally:
+        for signum, old in saved.items():
+            # after one was passed on this process ends with the script's status, which a late one must not change
+            signal.signal(signum, signal.SIG_IGN if passed else old)
+    return 128 - status if status < 0 else status

@@ -117,7 +117,11 @@ def telemetry_sender(address=None, listen=False):
 
 
 _SINK = r"""
-import socket, sys, time
+import os, signal, socket, sys, time
+# Ended by its benchmark ("quit", or the benchmark gone), not by a terminal's Ctrl-C, which reaches the whole
+# process group: the benchmark stops with one line and then tells this one.
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+parent = os.getppid()
 s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
 s.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
 s.bind(("127.0.0.1", 0))
@@ -126,6 +130,8 @@ print(s.getsockname()[1], flush=True)
 n = 0
 while True:
     time.sleep(0.05)
+    if os.getppid() != parent:
+        sys.exit(0)
     try:
         while True:
             data = s.recv(65536)

@@ -125,34 +125,52 @@ def test_sigterm_stops_the_lab_worlds_sweep_mid_ride(tmp_path):
 #: brick's ride), and lab_playfilter.py's one long ride (in-process, through the runtime: the ride takes the
 #: signal).
 ONE_RIDE_BENCHMARKS = {
-    "cpu.py": ((), "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv"),
-    "syscalls.py": ((), "ev3bike-syscalls-*/ride-*/logs/*.csv"),
-    "startup.py": ((), "ev3bike-startup-*/logs/*.csv"),
-    "emulated.py": (("--no-parts", "--interpreters", ""), "ev3bike-emulated-*/*/logs/*.csv"),
-    "lab_playfilter.py": (("--duration", "600"), "ev3bike-play-*/logs-*/*.csv"),
+    "cpu.py": ("cpu.py", (), "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv"),
+    # with a watcher process (_rig.TelemetrySink): a Ctrl-C reaches it too
+    "cpu.py-telemetry": ("cpu.py", ("--telemetry",), "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv"),
+    # run again in a private network namespace (root): the first process passes the signal on and waits
+    "cpu.py-netns": ("cpu.py", ("--telemetry", "--netns"), "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv"),
+    "syscalls.py": ("syscalls.py", (), "ev3bike-syscalls-*/ride-*/logs/*.csv"),
+    "startup.py": ("startup.py", (), "ev3bike-startup-*/logs/*.csv"),
+    "emulated.py": ("emulated.py", ("--no-parts", "--interpreters", ""), "ev3bike-emulated-*/*/logs/*.csv"),
+    "lab_playfilter.py": ("lab_playfilter.py", ("--duration", "600"), "ev3bike-play-*/logs-*/*.csv"),
 }
 
 
-def _one_ride_benchmark(script):
-    """The script as a test parameter: skipped without its tool; the emulated brick's (a ride under qemu, ~10 s
+def _netns():
+    """Why ``--netns`` cannot run here, or None (root, ``unshare -n``, a TUN device)."""
+    if os.geteuid() != 0:
+        return "not root"
+    if not os.path.exists("/dev/net/tun"):
+        return "no /dev/net/tun"
+    if not shutil.which("unshare") or subprocess.call(["unshare", "-n", "true"]) != 0:
+        return "unshare -n does not work here"
+    return None
+
+
+def _one_ride_benchmark(key):
+    """The case as a test parameter: skipped without its tool; the emulated brick's (a ride under qemu, ~10 s
     before its log starts) is a ride-level test."""
     from ev3bike.testing import emulated
     marks = []
-    if script == "syscalls.py":
+    if key == "syscalls.py":
         marks.append(pytest.mark.skipif(not shutil.which("strace"), reason="syscalls.py needs strace"))
-    if script == "emulated.py":
+    if key == "emulated.py":
         marks += [pytest.mark.skipif(bool(emulated.missing()), reason="no emulated brick (emulated.missing())"),
                   pytest.mark.slow]
-    return pytest.param(script, marks=marks, id=script)
+    if key == "cpu.py-netns":
+        why = _netns()
+        marks.append(pytest.mark.skipif(bool(why), reason="--netns: %s" % why))
+    return pytest.param(key, marks=marks, id=key)
 
 
-@pytest.mark.parametrize("script", [_one_ride_benchmark(s) for s in sorted(ONE_RIDE_BENCHMARKS)])
+@pytest.mark.parametrize("key", [_one_ride_benchmark(k) for k in sorted(ONE_RIDE_BENCHMARKS)])
 @pytest.mark.parametrize("how", ["sigterm", "ctrl-c"])
-def test_a_signal_stops_the_one_ride_benchmarks_mid_ride(tmp_path, script, how):
+def test_a_signal_stops_the_one_ride_benchmarks_mid_ride(tmp_path, key, how):
     """SIGTERM to the script alone (its child rides are not sent it: the script stops them), or SIGINT to
     its process group (a terminal's Ctrl-C: the children too): one line, 128 + the signal, no directory and
     no process left."""
-    args, riding = ONE_RIDE_BENCHMARKS[script]
+    script, args, riding = ONE_RIDE_BENCHMARKS[key]
     proc = _start(tmp_path, script, *args)
     _when_riding(proc, str(tmp_path / riding))
     started = _tree(proc.pid)
