@@ -25,6 +25,7 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _netsink  # noqa: E402
 import _rig  # noqa: E402
 import cpu  # noqa: E402
+from ev3bike.testing.sweep import Sweep  # noqa: E402
 
 
 def main(argv=None):
@@ -41,30 +42,37 @@ def main(argv=None):
     if status is not None:
         return status
     competitor = None
-    if args.beside_sweep_mb:
-        competitor = subprocess.Popen([sys.executable, "-c", SWEEP % (args.beside_sweep_mb << 20)])
-    try:
-        return measure(args, sizes)
-    finally:
-        if competitor is not None:
-            competitor.kill()
-            competitor.wait()
+    # the rides' trees and logs go whatever ends the benchmark, the competing process too; a signal ends it
+    # (one line)
+    with Sweep("ev3bike-rows-", 1, "telemetry_rows.py") as sweep:
+        if args.beside_sweep_mb:
+            competitor = subprocess.Popen([sys.executable, "-c", SWEEP % (args.beside_sweep_mb << 20)])
+        try:
+            return measure(args, sizes, sweep.directory)
+        finally:
+            if competitor is not None:
+                competitor.kill()
+                competitor.wait()
 
 
-#: The competing process: sweeps a buffer one byte a cache line, then computes; at most 900 s.
+#: The competing process: sweeps a buffer one byte a cache line, then computes; at most 900 s, and not after
+#: its benchmark is gone (killed by it; a terminal's Ctrl-C, which reaches the whole group, is the benchmark's).
 SWEEP = """
-import time
+import os, signal, time
+signal.signal(signal.SIGINT, signal.SIG_IGN)
+parent = os.getppid()
 buf = bytearray(%d)
 end = time.monotonic() + 900
 x = 0
-while time.monotonic() < end:
+while time.monotonic() < end and os.getppid() == parent:
     buf[::64] = bytes(len(buf) // 64)
     for i in range(20000):
         x += i * i
 """
 
 
-def measure(args, sizes):
+def measure(args, sizes, scratch):
+    """The rides (their trees and logs in ``scratch``) and the figures, printed."""
     from ev3bike.onboard import telemetry
     gains = _rig.load_gains()
     rx = _netsink.TunReceiver()
@@ -75,16 +83,16 @@ def measure(args, sizes):
 
     def one(kind):
         if kind == "off":
-            r = cpu.run_onboard(gains)
+            r = cpu.run_onboard(gains, scratch=scratch)
             ticks[0] = r["ticks"]
             return r
         if kind == "baseline":
-            return cpu.run_baseline(gains, ticks[0])
+            return cpu.run_baseline(gains, ticks[0], scratch=scratch)
         if kind == "offread":
-            return cpu.run_onboard(gains, between=rx.drain, read_every_tick=True)
+            return cpu.run_onboard(gains, between=rx.drain, read_every_tick=True, scratch=scratch)
         telemetry.ROWS_PER_PACKET = int(kind[4:])
         before = rx.received
-        r = cpu.run_onboard(gains, telemetry=rx.address, between=rx.drain)
+        r = cpu.run_onboard(gains, telemetry=rx.address, between=rx.drain, scratch=scratch)
         packets[kind] = (rx.received - before) / float(max(r["sent"], 1))
         return r
 
