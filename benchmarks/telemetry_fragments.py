@@ -16,14 +16,13 @@ of that tick and every row of a lost datagram is missing (nothing filled in).
 """
 import argparse
 import os
-import shutil
 import socket
 import sys
-import tempfile
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _netsink  # noqa: E402
 import _rig  # noqa: E402
+from ev3bike.testing.sweep import Sweep  # noqa: E402
 
 
 def swap_addresses(packet):
@@ -41,6 +40,13 @@ def main(argv=None):
     status = _netsink.reexec_in_netns([os.path.abspath(__file__)] + list(sys.argv[1:] if argv is None else argv))
     if status is not None:
         return status
+    # the ride's tree, log and the PC's copy go whatever ends the benchmark; a signal ends it (one line)
+    with Sweep("ev3bike-fragments-", 1, "telemetry_fragments.py") as sweep:
+        return fragments(args, sweep.directory)
+
+
+def fragments(args, work):
+    """The ride through the fragmenting TUN device (module docstring), its files in ``work``; printed."""
     from ev3bike.onboard.log import COLUMNS
     from ev3bike.telemetry.receiver import Receiver
     tun = _netsink.TunReceiver()
@@ -48,7 +54,6 @@ def main(argv=None):
     pc.setsockopt(socket.SOL_SOCKET, socket.SO_RCVBUF, 1 << 22)
     pc.bind((_netsink.TUN_LOCAL, int(tun.address.rsplit(":", 1)[1])))
     pc.setblocking(False)
-    work = tempfile.mkdtemp(prefix="ev3bike-fragments-")
     receiver = Receiver(os.path.join(work, "pc"))
     counts = {"packets": 0, "fragments": 0, "fragmented": 0, "dropped_fragments": 0, "delivered": 0}
     lost_ids = set()
@@ -121,7 +126,6 @@ def main(argv=None):
              "every row that came is the brick's row of that tick" if same else "ROWS DIFFER"))
     for line in gaps[:5]:
         print("  " + line)
-    shutil.rmtree(work, ignore_errors=True)
     return 0 if same and copy.lost == sender.sent - counts["delivered"] == counts["dropped_fragments"] else 1
 
 

@@ -131,6 +131,8 @@ ONE_RIDE_BENCHMARKS = {
     # run again in a private network namespace (root): the first process passes the signal on and waits
     "cpu.py-netns": ("cpu.py", ("--telemetry", "--netns"), "ev3bike-cpu-*/ev3bike-cpu-*/logs/*.csv"),
     "syscalls.py": ("syscalls.py", (), "ev3bike-syscalls-*/ride-*/logs/*.csv"),
+    # always in the namespace
+    "telemetry_fragments.py": ("telemetry_fragments.py", (), "ev3bike-fragments-*/logs/*.csv"),
     # always in the namespace, with a competing process of its own
     "telemetry_rows.py": ("telemetry_rows.py", ("--repeat", "1", "--beside-sweep-mb", "8"),
                           "ev3bike-rows-*/ev3bike-cpu-*/logs/*.csv"),
@@ -161,7 +163,7 @@ def _one_ride_benchmark(key):
     if key == "emulated.py":
         marks += [pytest.mark.skipif(bool(emulated.missing()), reason="no emulated brick (emulated.missing())"),
                   pytest.mark.slow]
-    if key in ("cpu.py-netns", "telemetry_rows.py"):
+    if key in ("cpu.py-netns", "telemetry_rows.py", "telemetry_fragments.py"):
         why = _netns()
         marks.append(pytest.mark.skipif(bool(why), reason="--netns: %s" % why))
     return pytest.param(key, marks=marks, id=key)
