@@ -153,6 +153,8 @@ class Delay(DutyEffect):
     #: substep resolution of the delay line (the plant's substeps must not be finer than this
     #: by much: the delay is rounded to whole substeps)
     min_substep_s = 0.0005
+    #: its float hook takes its states as a Python list too (Plant.float_states)
+    list_states = True
 
     def __init__(self, **values):
         Effect.__init__(self, **values)
@@ -171,8 +173,9 @@ class Delay(DutyEffect):
         if dt != self._line_dt:                     # the line's length for this substep, kept (one dt a ride)
             self._line_dt, self._line_n = dt, min(max(1, int(round(self.delay_s / dt))), self.n_states - 1)
         n = self._line_n
-        if type(u) is float and states.ndim == 1:
-            # one bike in floats (Plant.step_floats): the line's items, the same numbers as below
+        if type(u) is float and (type(states) is list or states.ndim == 1):
+            # one bike in floats (Plant.step_floats; its states a list of their own, or a view of the
+            # state array): the line's items, the same numbers as below
             idx = int(states[0]) % n
             out = float(states[1 + idx])
             states[1 + idx] = u
@@ -219,12 +222,13 @@ class Lag(DutyEffect):
     null = {"tau_s": 0.0}
     search = {"tau_s": (0.0, 0.15)}
     n_states = 1
+    list_states = True          # its float hook takes its state as a Python list too (Plant.float_states)
 
     def duty(self, u, states, ctx):
         if self.tau_s <= 0:
             return u
         a = math.exp(-ctx.dt / self.tau_s)
-        if type(u) is float and states.ndim == 1:       # one bike in floats: the same numbers
+        if type(u) is float and (type(states) is list or states.ndim == 1):   # one bike in floats: the same numbers
             z = a * float(states[0]) + (1.0 - a) * u
             states[0] = z
             return z

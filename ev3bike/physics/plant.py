@@ -52,8 +52,10 @@ MAP_DEGREE = 8
 #: the drive's lag makes the speed a new float on every substep of its ~11-s approach to the table's
 #: speed (1 ulp is ~36 lag times away), the same floats in every ride that drives the same duty from
 #: the same tick, so a sweep's later rides find their maps here instead of computing them
-#: (a map is ~1 kB: the bound keeps it under ~10 MB)
-SHARED_ROWS_KEPT = 8192
+#: (a map is ~1 kB: the bound keeps it under ~20 MB). A ride on 1-ms substeps (a delay effect)
+#: meets ~11 000 speeds on its ramp: with 8192 kept the store overflowed in every such ride, and
+#: each later ride computed its ramp's maps again
+SHARED_ROWS_KEPT = 16384
 #: and for this many bikes (sets of matrices) at the most, the most recently built last: the lab's
 #: parameter fits and a design sweep build a plant per bike, each adding a map, so without a bound
 #: the maps of every bike met in a process would stay (a plant keeps its own bike's maps either way)
@@ -194,6 +196,7 @@ class Plant(object):
         self.lean_effects = self._defining("lean_torque")
         #: per hook, in the protocol's order, the effects that define it and their slices
         self._hook_plan = tuple((hook, self._defining(hook)) for hook in HOOK_ORDER)
+        self._hooked = any(defining for _, defining in self._hook_plan)    # some effect has a plant hook
         self._gyro_effects = self._defining("gyro")
         self._hooks_for = self._hooks = None     # step_floats: the state array last stepped, its hooks
         # step_floats' Context, its fields set anew each substep (a new object each cost more than most hooks;
@@ -202,6 +205,12 @@ class Plant(object):
         #: every effect takes floats in its hooks (``Effect.float_hooks``): step_floats need not keep
         #: the state array's fork part up to date for them, measure_floats may read them
         self.float_hooks = all(e.float_hooks for e in self.effects)
+        #: ... and those with states take them as a Python list too (``list_states``): the float
+        #: path may keep each effect's states in a list of its own (:meth:`float_states`), where a
+        #: float read from or written into the state array cost more than the rest of a delay's hook
+        self.list_states = self.float_hooks and all(not e.n_states or getattr(e, "list_states", False)
+                                                    for e in self.effects)
+        self._list_of = dict((id(sl), i) for i, sl in enumerate(self.slices))   # a slice -> its effect's list
         #: some effect reads the battery's voltage (or may: one that does not take floats)
         self.reads_battery = any(not e.float_hooks or "battery_v" in getattr(e, "extra_signals", ())
                                  for e in self.effects)
@@ -284,8 +293,9 @@ class Plant(object):
         gyro = self.gyro_gain * x[2]
         if self._gyro_effects:
             ctx = Context(0.0, t, speed, battery_v, None, x[self._motor_rate_i], None)
+            lists = type(s) is list                      # the effects' lists of float_states
             for effect, sl in self._gyro_effects:        # the others pass the reading through
-                gyro = effect.gyro(gyro, s[sl], ctx)
+                gyro = effect.gyro(gyro, s[self._list_of[id(sl)]] if lists else s[sl], ctx)
         return x[self._motor_angle_i], gyro
 
     # ------------------------------------------------------------------
@@ -336,8 +346,24 @@ class Plant(object):
 
     def _hooks_on(self, s):
         """:attr:`_hook_plan` bound to the state array ``s``: per hook, ``(effect's hook, its states
-        as a view of s)``, made once for all the substeps that step ``s`` in place."""
+        as a view of s)``, made once for all the substeps that step ``s`` in place; or bound to the
+        effects' lists of :meth:`float_states` (``s`` a list of them)."""
+        if type(s) is list:
+            return tuple([(getattr(e, hook), s[self._list_of[id(sl)]]) for e, sl in defining]
+                         for hook, defining in self._hook_plan)
         return tuple([(getattr(e, hook), s[..., sl]) for e, sl in defining] for hook, defining in self._hook_plan)
+
+    def float_states(self, s):
+        """Each effect's states in the state array ``s`` (one bike) as a Python list of its own, for
+        :meth:`step_floats` and :meth:`measure_floats` to take as ``s`` where :attr:`list_states`
+        (their hooks then read and write floats in lists); :meth:`store_float_states` writes them back."""
+        return [s[sl].tolist() for sl in self.slices]
+
+    def store_float_states(self, states, s):
+        """Write the lists of :meth:`float_states` back into the state array ``s`` (the same floats)."""
+        for sl, values in zip(self.slices, states):
+            if values:
+                s[sl] = values
 
     def _hooks_in(self, hooks, u_cmd, speed, ctx, extra):
         """The effects before the mechanics, in the protocol's order: the speed the dynamics
@@ -491,23 +517,34 @@ class Plant(object):
         else:
             x0, x1, x2, x3 = x
         rows = self._rows
-        fork = effects and not self.float_hooks      # an effect may read the fork's states: keep them
-        if effects:
+        # the hooks run where some effect defines one (a play alone has none: its mechanics are the plant's)
+        hooked = self._hooked
+        fork = hooked and not self.float_hooks       # an effect may read the fork's states: keep them
+        if hooked:
             if s is not self._hooks_for:                 # the hooks' views of s, kept while s is stepped
                 self._hooks_for, self._hooks = s, self._hooks_on(s)
             hooks = self._hooks
             advancing = bool(hooks[4])                   # some effect's states evolve on their own
+            # only duty hooks (a delay, dead zone, gain, lag ...): _hooks_in's duty loop, inline
+            duty_only = not (hooks[0] or hooks[2] or hooks[3])
+            duty_hooks = hooks[1]
             ctx = self._float_ctx
         for i in range(n):
-            if effects:
+            if hooked:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
                 ctx.dt, ctx.t, ctx.speed, ctx.battery_v = h, t + i * h, speed, battery_v
                 ctx.x, ctx.steer_rate, ctx.u_cmd = s[:4] if fork else None, x3, u
-                v, u_eff, extra, lean = self._hooks_in(hooks, u, speed, ctx, 0.0)
-                v, drive = float(v), float(self.k * u_eff + extra)
-                if lean is not None:
-                    t0 = torque_theta + float(lean)
+                if duty_only:
+                    u_eff = u
+                    for hook, states in duty_hooks:
+                        u_eff = hook(u_eff, states, ctx)
+                    drive = float(self.k * u_eff + 0.0)      # _hooks_in's extra torque: 0.0, none added
+                else:
+                    v, u_eff, extra, lean = self._hooks_in(hooks, u, speed, ctx, 0.0)
+                    v, drive = float(v), float(self.k * u_eff + extra)
+                    if lean is not None:
+                        t0 = torque_theta + float(lean)
             if play:
                 y = self._play_substep_floats(y, v, h, drive, t0, t1)
                 x3 = y[5]
@@ -526,7 +563,7 @@ class Plant(object):
                     b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3 + b4 * drive + b5 * t0 + b6 * t1,
                     c0 * x0 + c1 * x1 + c2 * x2 + c3 * x3 + c4 * drive + c5 * t0 + c6 * t1,
                     d0 * x0 + d1 * x1 + d2 * x2 + d3 * x3 + d4 * drive + d5 * t0 + d6 * t1)
-            if effects:
+            if hooked:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
                 if advancing:

@@ -62,6 +62,12 @@ class HeldNoise:
             self._seek(t)
         return self._floats
 
+    def changes_from(self):
+        """A time (s) before which :meth:`floats` keeps returning the current sample: a little under
+        the next sample's start (by 2e-9 of a hold: :meth:`floats`'s index takes 1e-9 of tolerance),
+        so that a loop may skip asking before then and get the same numbers."""
+        return (self._index + 1 - 2e-9) * self.hold_s
+
     def _seek(self, t):
         # A tiny tolerance so t = n * hold_s computed in floating point lands in sample n.
         index = int(math.floor(t / self.hold_s + 1e-9))

@@ -52,6 +52,9 @@ from ev3bike.sim.noise import HeldNoise
 #: drive duty held at least DUTY_HELD_S (two ticks)
 MAPS_AHEAD = 256
 DUTY_HELD_S = 0.02
+#: substeps between two looks whether the ramp's next map is kept (a look cost a few us a call, two
+#: calls a tick; a map not kept between looks is computed as it comes, the same numbers)
+MAPS_LOOK_EVERY = 32
 
 Readings = namedtuple("Readings", "gyro_dps steer_deg drive_deg kick_deg dist_mm battery_uv")
 Readings.__doc__ = """Every device's value in its own units (ints); ``gyro_dps`` is a tuple, one per gyro."""
@@ -160,6 +163,11 @@ class World:
         # ... and with effects that take floats (the library's), the sensors read those floats
         # (Plant.measure_floats)
         self._plain_reads = self._floats and self.plant.float_hooks
+        # ... and with effects whose hooks take their states as lists (the library's delay and lag:
+        # Plant.list_states), those states live in lists of their own while it advances (self._fx),
+        # written into the state array when it is asked for, like the mechanical part
+        self._lists = self._plain_reads and bool(self.plant.effects) and self.plant.list_states
+        self._fx = None
         self.state = state
         self._ground_rad = math.radians(cfg.ground_lean_deg)
         self._n = 0
@@ -172,6 +180,7 @@ class World:
         self._fallen_x = None
         # the drive duty of the last advance and the substep it was set at (maps are prefetched under a held one)
         self._drive_pct_before, self._drive_pct_since = None, 0
+        self._maps_looked_n = -MAPS_LOOK_EVERY      # the substep of the last look at the ramp's next map
 
     @staticmethod
     def _kick_spring(p, W, cfg):
@@ -195,6 +204,8 @@ class World:
             if self._state is self._shown:      # never write into an array handed out (or given)
                 self._state = np.array(self._state)
             self._state[:len(self._x)] = self._x
+            if self._lists:
+                self.plant.store_float_states(self._fx, self._state)
             self._shown = np.array(self._state)
             self._stale = False
         return self._shown
@@ -203,6 +214,8 @@ class World:
     def state(self, state):
         self._state = self._shown = state
         self._x = state[:self.plant.n_mech].tolist()
+        if self._lists:
+            self._fx = self.plant.float_states(state)
         self._stale = False
 
     # -- driving the world ----------------------------------------------------
@@ -263,11 +276,13 @@ class World:
         A delay effect's line counts whole substeps: with one, an instant off the grid is refused.
         """
         dt = self.dt
-        n = int(math.floor(t / dt + 1e-6))
-        end = round(t - n * dt, 9)          # seconds into substep n, to 1 ns (the log's latency has 1 us)
-        if end <= 1e-6 * dt:
-            self.advance_to(t)
+        k = t / dt
+        n = int(math.floor(k + 1e-6))
+        if k - n <= 1e-6:                   # on the grid: advance_to's substeps (no float is rounded here)
+            if self._n < n:
+                self._substeps(n)
             return
+        end = round((t - n * dt) * 1e9) / 1e9   # seconds into substep n, to 1 ns (the log's latency has 1 us)
         if self._line_s:
             raise ValueError("the simulated bike cannot act at t=%.9f s, between its %g-ms substeps: its "
                              "delay effect's line counts whole substeps" % (t, dt * 1e3))
@@ -291,20 +306,25 @@ class World:
         dt, cfg = self.dt, self.config
         part = self._part
         # the substeps that begin in this call (the surroundings step each once, as it begins)
-        begun = target - self._n + (1 if end else 0) - (1 if part else 0)
+        begun = target - self._n
+        if part or end:
+            begun += (1 if end else 0) - (1 if part else 0)
         battery, drive, kickstand, plant = self.battery, self.drive, self.kickstand, self.plant
         duties, drive_pct, kick_pct = (self.steer_pct, self.drive_pct, self.kick_pct), self.drive_pct, self.kick_pct
         u = self.steer_pct / 100.0
         obstacle, scrub_below, stop = cfg.obstacle_m, cfg.scrub_fade_mps, self._stop_rad
-        noise = self._torque_noise.floats
+        noise, noise_changes = self._torque_noise.floats, self._torque_noise.changes_from
         std_lean, std_steer = self._torque_std
         step_floats = plant.step_floats if self._floats else None
         bench = plant.bench_inertia is not None
         effects = bool(plant.effects)
         # the state array: the effects' states for their hooks, or what numpy's Plant.step steps
         state = self._state if effects or step_floats is None else None
+        lists = self._lists and step_floats is not None
+        if lists:
+            state = self._fx            # the effects' states in their lists (the array's part then stale)
         if step_floats is not None:
-            if effects and state is self._shown:
+            if effects and not lists and state is self._shown:
                 # an array handed out (or given) stays as it was: the effects' hooks step a copy,
                 # the same one from advance to advance (the plant keeps its hooks' views of it)
                 state = self._state = np.array(state)
@@ -325,9 +345,12 @@ class World:
         voltage = battery.voltage_v if effects and not battery_each else None
         if drive_pct != self._drive_pct_before:
             self._drive_pct_before, self._drive_pct_since = drive_pct, self._n
+            self._maps_looked_n = -MAPS_LOOK_EVERY      # a new ramp: look at once when it has held
         steady = (self._n - self._drive_pct_since) * dt >= DUTY_HELD_S
-        if (steady and step_floats is not None and not plant.play and not self.fallen and not self.against_obstacle
+        if (steady and step_floats is not None and self._n >= self._maps_looked_n + MAPS_LOOK_EVERY
+                and not plant.play and not self.fallen and not self.against_obstacle
                 and drive.speed_mps != drive.target_mps(drive_pct)):
+            self._maps_looked_n = self._n
             # the drive's lag makes the speed a new float each substep of its ramp: the plant's maps
             # of the next speeds in one product, where the next one is not kept yet; only under a duty
             # held a while (one that changes every tick, the runtime's soft stop, would use 5 maps of
@@ -339,61 +362,73 @@ class World:
         n, x, travelled, fallen = self._n, self._x, self.travelled_m, self.fallen
         drive_step, ground = drive.step, self._ground_rad
         rigid = plant.n_mech == 4                 # else x holds the motor shaft's two states after the fork's
-        h = dt
+        # the torque noise's sample, asked for again only from the time it may change (held 10 ms)
+        noise_from = -math.inf
+        # the call's runs of substeps, each (the substep number it ends before, its step, where in
+        # the substep it starts, whether the substep begins there): the rest of one begun part-way,
+        # the whole ones, the first part of the last one (a cut substep's second run ends at
+        # substep n + 1 and then goes back to n: it did not finish it)
+        if part or end:
+            runs = []
+            if part:
+                runs.append((n + 1, (dt if n < target else end) - part, part, False))
+            if n + (1 if part else 0) < target:
+                runs.append((target, dt, 0.0, True))
+            if end and (target > n or not part):
+                runs.append((target + 1, end, 0.0, True))
+        else:
+            runs = ((target, dt, 0.0, True),)           # whole substeps only (on the grid)
         try:
-            while True:
-                if n < target:
-                    if part:
-                        h = dt - part
-                elif end > part:
-                    h = end - part
-                else:
-                    break
-                t = n * dt + part
-                if not part:
-                    # a substep begins: the surroundings take it whole
-                    if battery_each:
-                        battery.step(duties, dt)
-                    travelled += drive_step(drive_pct, dt, not fallen)
-                    if obstacle is not None and travelled >= obstacle:
-                        # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
-                        drive.wheel_rad -= (travelled - obstacle) / drive.wheel_radius_m
-                        travelled = obstacle
-                        drive.speed_mps = 0.0
-                        self.against_obstacle = True
-                    if kick_each:
-                        kickstand.step(kick_pct, dt)
-                if not fallen:
-                    x0, x1, x2, x3 = x if rigid else x[:4]
-                    noise_lean, noise_steer = noise(t)
-                    speed = drive.speed_mps
-                    # 0.0 + ...: what lean_torque_nm gives with no support, so the sum is the same to the bit
-                    torque_lean = (kickstand.lean_torque_nm(x0, x2) if kick_torque else 0.0) + std_lean * noise_lean
-                    scrub = self._scrub_torque(x3) if abs(speed) < scrub_below else 0.0
-                    end_stop = self._stop_torque(x1, x3) if stop is not None and abs(x1) > stop else 0.0
-                    torque_steer = scrub + end_stop + std_steer * noise_steer
-                    if bench:
-                        torque_lean = torque_steer = 0.0   # off the bike: no fork, tyre or stop on the shaft
-                    if step_floats is not None:
-                        x = step_floats(x, u, speed, h, torque_lean, torque_steer, t,
-                                        battery.voltage_v if battery_each else voltage, state)
-                        finite = math.isfinite(x[0] + x[1] + x[2] + x[3])   # nan and inf survive the sum
-                    else:
-                        self.state = state = plant.step(state, u, speed, h, t=t, battery_v=battery.voltage_v,
-                                                        torque=(torque_lean, torque_steer))
-                        x = self._x
-                        finite = bool(np.all(np.isfinite(state)))
-                    if not finite:
-                        raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
-                                                 % (t + h, ", ".join(e.name for e in self.effects) or "none"))
-                    if abs(x[0]) >= ground:
-                        self._x, self.travelled_m = x, travelled
-                        self._fall(x[0])
-                        x, fallen, state = self._x, True, self._state
-                if n < target:
-                    n, part, h = n + 1, 0.0, dt
-                else:
-                    part = end
+            for until, h, offset, begins in runs:
+                while n < until:
+                    t = n * dt + offset
+                    if begins:
+                        # a substep begins: the surroundings take it whole
+                        if battery_each:
+                            battery.step(duties, dt)
+                        travelled += drive_step(drive_pct, dt, not fallen)
+                        if obstacle is not None and travelled >= obstacle:
+                            # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
+                            drive.wheel_rad -= (travelled - obstacle) / drive.wheel_radius_m
+                            travelled = obstacle
+                            drive.speed_mps = 0.0
+                            self.against_obstacle = True
+                        if kick_each:
+                            kickstand.step(kick_pct, dt)
+                    if not fallen:
+                        x0, x1, x2, x3 = x if rigid else x[:4]
+                        if t >= noise_from:
+                            noise_lean, noise_steer = noise(t)
+                            noise_from = noise_changes()
+                        speed = drive.speed_mps
+                        # 0.0 + ...: what lean_torque_nm gives with no support, so the sum is the same to the bit
+                        torque_lean = (kickstand.lean_torque_nm(x0, x2) if kick_torque else 0.0) + std_lean * noise_lean
+                        scrub = self._scrub_torque(x3) if abs(speed) < scrub_below else 0.0
+                        end_stop = self._stop_torque(x1, x3) if stop is not None and abs(x1) > stop else 0.0
+                        torque_steer = scrub + end_stop + std_steer * noise_steer
+                        if bench:
+                            torque_lean = torque_steer = 0.0   # off the bike: no fork, tyre or stop on the shaft
+                        if step_floats is not None:
+                            x = step_floats(x, u, speed, h, torque_lean, torque_steer, t,
+                                            battery.voltage_v if battery_each else voltage, state)
+                            finite = math.isfinite(x[0] + x[1] + x[2] + x[3])   # nan and inf survive the sum
+                        else:
+                            self.state = state = plant.step(state, u, speed, h, t=t, battery_v=battery.voltage_v,
+                                                            torque=(torque_lean, torque_steer))
+                            x = self._x
+                            finite = bool(np.all(np.isfinite(state)))
+                        if not finite:
+                            raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
+                                                     % (t + h, ", ".join(e.name for e in self.effects) or "none"))
+                        if abs(x[0]) >= ground:
+                            self._x, self.travelled_m = x, travelled
+                            self._fall(x[0])
+                            x, fallen, state = self._x, True, self._fx if lists else self._state
+                    n += 1
+            if end:
+                n, part = target, end
+            else:
+                part = 0.0
         finally:
             self._n, self._part, self._x, self.travelled_m = n, part, x, travelled
 
@@ -450,7 +485,7 @@ class World:
     def _measure(self):
         if self._plain_reads:
             # the effects' states as they are (the fork's part of the array may be stale: not read)
-            return self.plant.measure_floats(self._x, self._state, self.t, self.drive.speed_mps,
+            return self.plant.measure_floats(self._x, self._fx if self._lists else self._state, self.t, self.drive.speed_mps,
                                              self.battery.voltage_v)
         return self.plant.measure(self.state, t=self.t, speed=self.drive.speed_mps,
                                   battery_v=self.battery.voltage_v)

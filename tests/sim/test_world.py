@@ -319,3 +319,25 @@ def test_the_maps_of_a_speed_ramp_are_computed_ahead_only_under_a_held_drive_dut
         k += 1
         world.advance_to(k * TICK)
     assert len(asked) == held
+
+
+def test_a_later_ride_on_1_ms_substeps_finds_its_ramps_maps(lego, monkeypatch):
+    """A delay's 1-ms substeps meet ~11 000 speeds on the drive's ramp: the shared store keeps them all
+    (with 8192 kept it overflowed in every such ride, and each later ride computed them again)."""
+    from ev3bike.physics import plant as plant_module
+    monkeypatch.setattr(plant_module, "shared_rows", {})
+    computed = []
+    for ride in range(2):
+        world = World(lego, WorldConfig(obstacle_m=None), effects=["delay:delay_s=0.02"], seed=5)
+        assert world.dt == 0.001
+        scalar, prefetch = world.plant._scalar_map, world.plant.prefetch_maps
+        counts = [0, 0]
+        monkeypatch.setattr(world.plant, "_scalar_map", lambda *a: (counts.__setitem__(0, counts[0] + 1), scalar(*a))[1])
+        monkeypatch.setattr(world.plant, "prefetch_maps",
+                            lambda speeds, dt: (counts.__setitem__(1, counts[1] + 1), prefetch(speeds, dt))[1])
+        world.set_duties(drive_pct=90, kick_pct=-20)     # on the kickstand: it rolls upright, no rider needed
+        for k in range(1, 1301):                     # 13 s: the ramp's speeds stop changing after ~11 s
+            world.advance_to(k * TICK)
+        computed.append(counts)
+    assert computed[0][1] * 256 > 8192               # the first ride computed its ramp, 256 maps at a time
+    assert computed[1] == [0, 0]                     # the second found every one
