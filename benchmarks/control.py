@@ -20,7 +20,10 @@ phase) of each log:
 
 Each row is the seeds' mean; ``+-se`` is the standard error of the mean reversal share (the seeds' sample
 standard deviation over sqrt(seeds)), and ``--json`` keeps each seed's share (``sign_changes_per_seed``):
-how near a mean may sit to the 10 % goal before more seeds are needed.
+how near a mean may sit to the 10 % goal before more seeds are needed. After the table, one line per design
+but ``thesis`` judges issue 10's goals over the latency rows (:func:`latency_goals`: reversals <= 10 % and duty
+RMS <= 8 % at every latency, lean RMS <= 1.2x the thesis gains' at 0 ms, up in every ride), naming the worst
+row; ``--envelope`` says ``met`` or ``MISSED`` against each effect's goal size.
 
     python benchmarks/control.py                       # the issue's table: 3 seeds, 60 s, 0-9 ms
     python benchmarks/control.py --seeds 1 --duration 20 --latencies-ms 0,6
@@ -281,15 +284,19 @@ def main(argv=None):
             results["lab_model"] = lab_model_rows(args, designs, ride_files, seeds, work, rides)
         elif not args.envelope:
             table_rows(args, designs, ride_files, seeds, work, rides, results["table"])
+            results["goals"] = latency_goals(results["table"])
+            for name, g in results["goals"].items():
+                print(describe_goals(name, g))
         else:
-            print("%-10s %-7s %-12s %s" % ("effect", "design", "largest ok", "goal"))
+            print("%-10s %-7s %-12s %-5s %s" % ("effect", "design", "largest ok", "goal", "verdict"))
             chains = [(key, name) for key in ENVELOPE for name, _ in designs]
             tasks = [(key, ride_files[name], seeds, args.duration, work) for key, name in chains]
             for (key, name), (best, ridden) in zip(chains, rides.imap(envelope_chain, tasks)):
                 rides.ridden += ridden
                 results["envelope"].setdefault(key, {})[name] = best
-                print("%-10s %-7s %-12s %g" % (key, name, "none" if best is None else "%g" % best,
-                                               ENVELOPE_GOAL[key]), flush=True)
+                print("%-10s %-7s %-12s %-5g %s" % (key, name, "none" if best is None else "%g" % best,
+                                                  ENVELOPE_GOAL[key], "met" if envelope_met(key, best) else "MISSED"),
+                      flush=True)
     wall, cpu = time.perf_counter() - wall0, _cpu_s() - cpu0
     results["speed"] = {"jobs": rides.jobs, "simulated_s": rides.ridden, "wall_s": wall, "cpu_s": cpu,
                         "x_wall": rides.ridden / wall, "x_cpu": rides.ridden / cpu if cpu else float("nan"),
@@ -302,6 +309,61 @@ def main(argv=None):
         with open(args.json, "w") as f:
             json.dump(results, f, indent=1)
     return 0
+
+
+#: issue 10's goals at every latency: reversals and duty RMS at most these shares, the lean RMS at most this
+#: multiple of the thesis gains' at 0 ms
+REVERSALS_MAX, DUTY_RMS_MAX_PCT, LEAN_MAX_X_THESIS = 0.10, 8.0, 1.2
+
+
+def envelope_met(key, best):
+    """Whether the largest size survived reaches the goal's (``gain_low`` counts down: 0.4 is harsher than 0.5)."""
+    if best is None:
+        return False
+    goal = ENVELOPE_GOAL[key]
+    return best <= goal if key == "gain_low" else best >= goal
+
+
+def latency_goals(rows, thesis="thesis"):
+    """Issue 10's latency goals for each design but ``thesis`` over the table's ``latency`` rows: per goal
+    ``(met, worst figure, its case)``; the lean against ``thesis``'s at 0 ms, so none without that row.
+    The reversals are judged on the seeds' mean, as the issue states them; ``+-se`` says how close that is."""
+    lat = [r for r in rows if r["case"].startswith("latency ")]
+    ref = [r["lean_rms_deg"] for r in lat if r["design"] == thesis and r["case"] == "latency 0 ms"]
+    out = {}
+    for name in sorted(set(r["design"] for r in lat) - {thesis}, key=[r["design"] for r in lat].index):
+        mine = [r for r in lat if r["design"] == name]
+
+        def worst(key, scale=1.0):
+            r = max(mine, key=lambda r: r[key] if r[key] == r[key] else math.inf)    # a NaN (a fall) is the worst
+            return r[key] * scale, r["case"]
+        g = {}
+        flips, case = worst("sign_changes")
+        g["reversals"] = (flips <= REVERSALS_MAX, flips, case)
+        duty, case = worst("duty_rms_pct")
+        g["duty_rms_pct"] = (duty <= DUTY_RMS_MAX_PCT, duty, case)
+        if ref:
+            lean, case = worst("lean_rms_deg", 1.0 / ref[0])
+            g["lean_x_thesis"] = (lean <= LEAN_MAX_X_THESIS, lean, case)
+        down = [r["case"] for r in mine if r["up"].split("/")[0] != r["up"].split("/")[1]]
+        g["up"] = (not down, len(down), ", ".join(down) or "-")
+        out[name] = g
+    return out
+
+
+def describe_goals(name, goals):
+    """One line of :func:`latency_goals`' verdicts for design ``name``."""
+    def verdict(ok):
+        return "met" if ok else "MISSED"
+    parts = ["reversals <= %g %%: %s (worst %.2f %%, %s)" % ((100 * REVERSALS_MAX, verdict(goals["reversals"][0]),
+                                                             100 * goals["reversals"][1], goals["reversals"][2])),
+             "duty RMS <= %g %%: %s (worst %.2f %%, %s)" % ((DUTY_RMS_MAX_PCT, verdict(goals["duty_rms_pct"][0]))
+                                                          + goals["duty_rms_pct"][1:])]
+    if "lean_x_thesis" in goals:
+        parts.append("lean <= %gx the thesis's at 0 ms: %s (worst %.3fx, %s)" % (
+            (LEAN_MAX_X_THESIS, verdict(goals["lean_x_thesis"][0])) + goals["lean_x_thesis"][1:]))
+    parts.append("up: %s (%s)" % (verdict(goals["up"][0]), "every ride" if goals["up"][0] else goals["up"][2]))
+    return "goals, %s: %s" % (name, "; ".join(parts))
 
 
 def table_rows(args, designs, ride_files, seeds, work, rides, out):
