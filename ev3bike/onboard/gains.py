@@ -28,7 +28,7 @@ from ev3bike.errors import ConfigError
 from ev3bike.onboard import schema
 from ev3bike.onboard.laws import DEFAULT_KIND, LAWS, law
 from ev3bike.onboard.schedule import GainSchedule
-from ev3bike.onboard.stability import check_stability
+from ev3bike.onboard.stability import FORCED_HINT, check_stability
 from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
 
 
@@ -203,9 +203,8 @@ def parse_gains(data, source=None):
         if e.closed_loop_max_abs_eig >= 1.0:
             key = "schedule[%d].closed_loop_max_abs_eig" % i
             if not forced:
-                raise ConfigError(key, "%g >= 1: the closed loop is unstable at %g m/s "
-                                  "(the design tool's forced: true overrides)" % (
-                                      e.closed_loop_max_abs_eig, e.speed_mps), source)
+                raise ConfigError(key, "%g >= 1: the closed loop is unstable at %g m/s; %s" % (
+                                      e.closed_loop_max_abs_eig, e.speed_mps, FORCED_HINT), source)
             warnings.append("%s = %g: unstable closed loop (forced)" % (key, e.closed_loop_max_abs_eig))
     warnings += check_stability(schedule, output_matrix, forced, source)
     warnings += _check_model(provenance, output_matrix, schedule, source)

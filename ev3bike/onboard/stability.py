@@ -13,6 +13,11 @@ from ev3bike.errors import ConfigError
 from ev3bike.onboard.laws import law_of
 
 
+#: What a refused unstable gain tells the user to do: the key is the gains file's own (``ev3bike design --force``
+#: writes it), named in full so that it is not taken for an option of the design tool.
+FORCED_HINT = "to ride it anyway, set provenance.forced: true in the file (what ev3bike design --force writes)"
+
+
 def _matmul(a, b):
     # sum of a list, not of a generator: the same sums in the same order, without a generator resumed
     # per product (this runs on the brick at every load)
@@ -90,6 +95,6 @@ def check_stability(schedule, output_matrix, forced, source):
                        "unit circle (Schur-Cohn test of det(zI - (%s)) = %s)" % (
                            entry.speed_mps, what, what, _poly_text(coeffs)))
             if not forced:
-                raise ConfigError(key, problem + "; the design tool's forced: true overrides", source)
+                raise ConfigError(key, problem + "; " + FORCED_HINT, source)
             warnings.append("%s %s (forced)" % (key, problem))
     return warnings

@@ -108,6 +108,9 @@ def test_unstable_closed_loop_is_refused_unless_forced(gains_doc, gains_file):
     with pytest.raises(ConfigError) as info:
         load_gains(gains_file(gains_doc))
     assert info.value.key == "schedule[0].closed_loop_max_abs_eig"
+    # what to do, named as the file has it (the key the next lines set), not as "the design tool's forced"
+    assert info.value.problem.endswith("; to ride it anyway, set provenance.forced: true in the file "
+                                       "(what ev3bike design --force writes)")
     gains_doc["provenance"]["forced"] = True
     g = load_gains(gains_file(gains_doc))
     assert g.warnings and "unstable" in g.warnings[0]
@@ -188,6 +191,8 @@ def test_a_destabilising_hand_edited_K_is_refused_naming_the_key(default_doc, ga
     assert info.value.key == "schedule[%d].K" % i
     speed = default_doc["schedule"][i]["speed_mps"]
     assert info.value.problem.startswith("does not stabilise the model at %g m/s: " % speed)
+    assert info.value.problem.endswith("; to ride it anyway, set provenance.forced: true in the file "
+                                       "(what ev3bike design --force writes)")
 
 
 def test_a_destabilising_L_is_refused_naming_the_key(default_doc, gains_file):
