@@ -45,7 +45,20 @@ to ride with ``benchmarks/control.py --gains NAME=FILE``. The current estimate c
     python benchmarks/design_box.py --tune --free riccati --sign-max 0.12 --design-latency-ms 12
     python benchmarks/design_box.py --tune --free law --loops "1@42,0.4@2,2.5@2,1@0,1@9" --sign-max 1
 
-docs/design.md ("Session 7") has what it gave.
+``--method slsqp`` (session 8) solves the epigraph form of the same problem instead of Nelder-Mead on the penalised
+sum: ``min t`` with ``|eig| <= t`` for the largest moduli of every loop and the sign share and lean bounds as
+constraints (SLSQP); in 21 numbers it goes where Nelder-Mead stalls. ``--chain`` (with ``--out``) tunes from
+``--speed`` outward, each entry from its neighbour's point with the loops half-way to it (the brick's
+interpolated law) bounded too; ``--check FILE`` prints a gains file's loops at every entry and half-way.
+``--filter POLE,ZERO,WEIGHT`` puts a filter state on the current estimate's duty (``lqr_shaped``,
+:mod:`ev3bike.design.shaping`; analysis only, no brick law): ``--free riccati`` tunes its three numbers too,
+``--free law`` its gain ``K_f``, pole and zero (a ``--theta`` of the law without it starts at the identity filter).
+
+    python benchmarks/design_box.py --tune --method slsqp --free law --weights W --design-latency-ms 9.26 --theta T
+    python benchmarks/design_box.py --tune --method slsqp --free law ... --below 0.25 --chain --out /tmp/c.yaml
+    python benchmarks/design_box.py --check /tmp/c.yaml --loops "1@42,1@32,0.4@2,1.5@2,2.5@2,1@0,1@9"
+
+docs/design.md ("Session 7", "Session 8") has what it gave.
 """
 import argparse
 import math
@@ -69,7 +82,7 @@ design_search = load("design_search")
 design_tune = load("design_tune")
 
 from ev3bike.design import envelope  # noqa: E402
-from ev3bike.design.schedule import DesignSettings, design_at  # noqa: E402
+from ev3bike.design.schedule import LAW_FIELDS, DesignSettings, design_at  # noqa: E402
 from ev3bike.errors import UserError  # noqa: E402
 from ev3bike.physics import load_params, state_space  # noqa: E402
 
@@ -118,22 +131,25 @@ def chatter(design, W, V, plants=None):
     return tuple(envelope.noise_figures(design, W, V, plant=plants[t]) for t in (BRICK_S, CHATTER_S))
 
 
-def settings_for(law, p, weights=None):
+def settings_for(law, p, weights=None, duty_filter=None):
     """The weights of the ``--law``: ``current`` (``design.current_design``, gains/default.yaml's) or ``delay``
-    (the default's ``design.new_design``); or ``weights`` in ``design_search.py --ride``'s form for that law."""
+    (the default's ``design.new_design``); or ``weights`` in ``design_search.py --ride``'s form for that law;
+    ``duty_filter`` (``--filter``): the current estimate's law with that duty filter (``lqr_shaped``)."""
+    if duty_filter is not None and law != "current":
+        raise UserError("--filter shapes the current estimate's duty: it needs --law current")
     base = DesignSettings.from_params(p, current=(law == "current"))
-    if weights is None:
-        return base
-    c = design_search.parse_weights(weights)
-    if c in ("default", "thesis"):
-        raise UserError("--weights: give the numbers (design_search.py --ride's form), not %r" % c)
-    return replace(design_search.settings_of(c, DesignSettings.from_params(p)), current_estimate=base.current_estimate)
+    if weights is not None:
+        c = design_search.parse_weights(weights)
+        if c in ("default", "thesis"):
+            raise UserError("--weights: give the numbers (design_search.py --ride's form), not %r" % c)
+        base = replace(design_search.settings_of(c, DesignSettings.from_params(p)), current_estimate=base.current_estimate)
+    return base if duty_filter is None else replace(base, duty_filter=tuple(duty_filter))
 
 
 def report(args, p):
     W, V = envelope.simulated_bike_noise(p)
     delays = [t / 1000.0 for t in args.delays_ms]
-    base = settings_for(args.law, p, args.weights)
+    base = settings_for(args.law, p, args.weights, args.filter)
     cap = lean_cap_rad(p, args.speed, W, V)
     print("law %s (weights of %s), box: delays %s ms x gains %s at %s m/s; lean cap %.4f deg at %g m/s"
           % (base.kind, args.weights or ("design.current_design" if args.law == "current" else "design.new_design"),
@@ -162,41 +178,102 @@ def report(args, p):
     return 0
 
 
+def schedule_loops(p, path, loops):
+    """``[(speed, where, |eig| per loop)]``: a gains file's law (``lqr_current`` or ``lqr_delay``) on the true plant
+    at every entry and half-way between neighbours (the brick's interpolated numbers, ``onboard.schedule.at_speed``),
+    for each ``(gain, delay)`` of ``loops``. A hidden delay rides through every speed of the speed-up, not
+    only the one ``--tune`` looked at."""
+    from types import SimpleNamespace
+    from ev3bike.onboard.gains import load_gains
+    from ev3bike.onboard.schedule import at_speed
+    g = load_gains(path)
+    entries = g.schedule
+    speeds = [e.speed_mps for e in entries]
+    where = [(v, "entry") for v in speeds] + [(0.5 * (a + b), "between") for a, b in zip(speeds, speeds[1:])]
+    names = ("K", "K_u", "Ad", "Bd", "Bd_prev", "L") + (("M",) if hasattr(entries[0], "M") else ())
+    out = []
+    for v, kind in sorted(where):
+        ss = state_space(p, v)
+        law = dict(zip(names, (np.array(a, dtype=float) for a in at_speed(entries, v, names))))
+        d = SimpleNamespace(A=ss.A, B=ss.B, C=np.array(g.output_matrix, dtype=float), sample_time_s=g.sample_time_s,
+                            latency_s=BRICK_S, M=law.pop("M", None), **law)
+        d.K = d.K.reshape(1, 4)
+        d.L = d.L.reshape(4, 2)
+        d.Bd_prev = d.Bd_prev.reshape(-1, 4).T
+        out.append((v, kind, [envelope.max_abs_eig(d, gain, t) for gain, t in loops]))
+    return out
+
+
 def riccati_settings(base, x):
-    """The settings at the point ``x`` of ``--free riccati``: log weights, then the design delay in s."""
+    """The settings at the point ``x`` of ``--free riccati``: log weights, the design delay in s, then (with
+    a duty filter, ``--filter``) its pole and zero (clipped to [0, 0.95] and [-1, 0.9]) and log command weight."""
     q = np.exp(x[:8])
     Rn = base.Rn.copy()
     Rn[1, 1] *= q[7]
+    shaped = {}
+    if base.duty_filter is not None:
+        shaped = dict(duty_filter=(float(np.clip(x[9], 0.0, 0.95)), float(np.clip(x[10], -1.0, 0.9)),
+                                   float(np.exp(x[11]))))
     return replace(base, Q=np.diag(q[:4]), duty_change_weight=float(q[4]), Qn=np.diag(q[5:7]) / base.sample_time_s,
-                   Rn=Rn, latency_s=float(np.clip(x[8], 0.0, MAX_DESIGN_DELAY_S)))
+                   Rn=Rn, latency_s=float(np.clip(x[8], 0.0, MAX_DESIGN_DELAY_S)), **shaped)
 
 
 def riccati_start(base, design_latency_s):
     """The point of ``--free riccati`` for ``base``'s weights designed for ``design_latency_s``."""
-    return np.r_[np.log(np.r_[np.diag(base.Q), max(base.duty_change_weight, 1e-6), np.diag(base.Qn) * base.sample_time_s,
-                              1.0]), design_latency_s]
+    x = np.r_[np.log(np.r_[np.diag(base.Q), max(base.duty_change_weight, 1e-6), np.diag(base.Qn) * base.sample_time_s,
+                           1.0]), design_latency_s]
+    if base.duty_filter is not None:
+        pole, zero, weight = base.duty_filter
+        x = np.r_[x, pole, zero, np.log(max(weight, 1e-9))]
+    return x
 
 
 class LoopsCriterion:
-    """``J`` of the module docstring at one speed: the largest ``|eig|`` over ``loops`` plus the penalties."""
+    """``J`` of the module docstring at one speed: the largest ``|eig|`` over ``loops`` plus the penalties.
+
+    With :meth:`beside` also over the same loops half-way to a neighbouring entry already tuned, with the
+    brick's interpolated numbers (the two laws mixed half and half, as ``onboard.schedule.at_speed`` does
+    there) on the true plant of that speed: entries tuned one by one can each be stable and their mix not."""
 
     def __init__(self, p, speed_mps, loops, sign_max, lean_cap=1.2):
+        self.p = p
         self.ss, self.speed, self.loops, self.sign_max = state_space(p, speed_mps), speed_mps, loops, sign_max
         self.W, self.V = envelope.simulated_bike_noise(p)
         self.cap = lean_cap_rad(p, speed_mps, self.W, self.V, lean_cap)
         self.plants = None
+        self.neighbour = None
 
     def sample(self, design):
         """Sample the true plants once (they depend on the bike, not on the law)."""
         delays = set(t for _, t in self.loops) | {BRICK_S, CHATTER_S}
         self.plants = {t: envelope.true_plant(design, 1.0, t) for t in delays}
 
+    def beside(self, tuned):
+        """Also bound the loops half-way between this entry and the ``tuned`` design of a neighbouring speed."""
+        v = 0.5 * (self.speed + tuned.speed_mps)
+        ss = state_space(self.p, v)
+        mid = replace(tuned, A=np.asarray(ss.A, dtype=float), B=np.asarray(ss.B, dtype=float).reshape(-1, 1))
+        delays = set(t for _, t in self.loops)
+        self.neighbour = (tuned, {t: envelope.true_plant(mid, 1.0, t) for t in delays})
+
+    def moduli(self, d, count=1):
+        """The ``count`` largest ``|eig|`` of each loop (and of each loop half-way, :meth:`beside`), in order."""
+        def top(design, plants):
+            out = []
+            for g, t in self.loops:
+                Ad, Bd, Bp = plants[t]
+                e = np.abs(np.linalg.eigvals(envelope.loop_on(design, (Ad, g * Bd, g * Bp))[0]))
+                out.append(np.sort(e)[::-1][:count])
+            return out
+        mods = top(d, self.plants)
+        if self.neighbour is not None:
+            tuned, plants = self.neighbour
+            mods += top(mixed(d, tuned), plants)
+        return mods
+
     def parts(self, d):
         """``(|eig| per loop, figures at 2 ms, at 9 ms)``."""
-        rhos = []
-        for g, t in self.loops:
-            Ad, Bd, Bp = self.plants[t]
-            rhos.append(float(np.max(np.abs(np.linalg.eigvals(envelope.loop_on(d, (Ad, g * Bd, g * Bp))[0])))))
+        rhos = [float(m[0]) for m in self.moduli(d)]
         f2, f9 = chatter(d, self.W, self.V, self.plants)
         return np.array(rhos), f2, f9
 
@@ -209,7 +286,74 @@ class LoopsCriterion:
         return float(rhos.max()) + 5.0 * over
 
 
-def tune_at(args, p, base, speed_mps):
+#: eigenvalue moduli per loop that --method slsqp bounds (the largest few: when the largest of one loop
+#: changes from one mode to another, the bound still holds on both)
+EPIGRAPH_EIGS = 4
+
+
+def epigraph_round(crit, make, x, iterations):
+    """One round of ``--method slsqp``: the epigraph form of ``--tune``'s problem, ``min t`` over ``(x, t)``
+    with ``|eig| <= t`` for the largest moduli of every loop, the Gaussian sign share at 2 and 9 ms
+    ``<= --sign-max`` and the lean RMS ``<= cap`` as constraints (scipy's SLSQP, finite-difference
+    gradients: D. Kraft, *A software package for sequential quadratic programming*, DFVLR-FB 88-28, 1988).
+    The max of eigenvalue moduli is not smooth where two modes cross; bounding each of the largest
+    moduli keeps the constraints continuous there. Returns the new ``x`` (the start if SLSQP ends worse)."""
+    cache = {}
+
+    def parts(xt):
+        key = xt[:-1].tobytes()
+        if key not in cache:
+            try:
+                d = make(xt[:-1])
+            except UserError:
+                cache[key] = None
+            else:
+                mods = np.concatenate(crit.moduli(d, EPIGRAPH_EIGS))
+                f2, f9 = chatter(d, crit.W, crit.V, crit.plants)
+                cache[key] = (mods, f2, f9)
+        return cache[key]
+
+    n_cons = EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2) + 3
+
+    def cons(xt):
+        got = parts(xt)
+        if got is None:
+            return -np.ones(n_cons)
+        mods, f2, f9 = got
+        if f2 is None or f9 is None:
+            chat = [-1.0, -1.0, -1.0]
+        else:
+            chat = [crit.sign_max - f2.sign_change_share, crit.sign_max - f9.sign_change_share,
+                    1.0 - f2.lean_rms_rad / crit.cap]
+        return np.r_[xt[-1] - mods, 10.0 * np.array(chat)]
+
+    start = parts(np.r_[x, 0.0])
+    t0 = 2.0 if start is None else float(start[0].max())
+    res = scipy.optimize.minimize(lambda xt: xt[-1], np.r_[x, t0], method="SLSQP",
+                                  constraints=[dict(type="ineq", fun=cons)],
+                                  options=dict(maxiter=iterations, ftol=1e-9, eps=1e-6))
+
+    def J(xx):
+        try:
+            return crit(make(xx))
+        except UserError:
+            return 20.0
+    return res.x[:-1] if J(res.x[:-1]) <= J(x) else x
+
+
+def mixed(a, b):
+    """The law half-way between the designs ``a`` and ``b``: their numbers averaged (``onboard.schedule.at_speed``
+    at the mid speed; the filter, if any, the same in both)."""
+    fields = dict((f, 0.5 * (np.asarray(getattr(a, f), dtype=float) + np.asarray(getattr(b, f), dtype=float)))
+                  for f in LAW_FIELDS)
+    if getattr(a, "M", None) is not None:
+        fields["M"] = 0.5 * (a.M + b.M)
+    if getattr(a, "K_f", None) is not None:
+        fields["K_f"] = 0.5 * (a.K_f + b.K_f)
+    return replace(a, **fields)
+
+
+def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
     """``(design, x)``: the ``--tune`` search at one speed (module docstring), its rounds printed."""
     crit = LoopsCriterion(p, speed_mps, args.loops, args.sign_max, args.lean_cap)
     dd = args.design_latency_ms[0] / 1000.0
@@ -224,11 +368,17 @@ def tune_at(args, p, base, speed_mps):
             return design_tune.perturbed(d0, x)
         x = np.zeros(design_tune.n_theta(d0))
         if args.theta is not None:
+            if base.duty_filter is not None and len(args.theta) == len(x) - 3:
+                args.theta = list(args.theta) + [0.0, 0.0, 0.0]    # a point of the law without the filter: K_f, pole, zero at the start
             if len(args.theta) != len(x):
                 raise UserError("--theta: %d numbers given, the law at d_design %g ms has %d"
                                 % (len(args.theta), 1000 * dd, len(x)))
             x = np.array(args.theta)
+        if start is not None:
+            x = np.array(start)
     crit.sample(make(x))
+    if neighbour is not None:
+        crit.beside(neighbour)
 
     def J(x):
         try:
@@ -240,12 +390,16 @@ def tune_at(args, p, base, speed_mps):
              args.sign_max, J(x)), flush=True)
     t0 = time.process_time()
     for r in range(args.rounds):
-        x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
-                                    options=dict(maxfev=args.evals, xatol=1e-6, fatol=1e-8, adaptive=True)).x
+        if args.method == "slsqp":
+            x = epigraph_round(crit, make, x, args.evals)
+        else:
+            x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
+                                        options=dict(maxfev=args.evals, xatol=1e-6, fatol=1e-8, adaptive=True)).x
         rhos, f2, f9 = crit.parts(make(x))
         i = int(np.argmax(rhos))
-        print("round %d: J %.4f; largest |eig| %.4f at gain %g, %g ms; %s (%.0f s CPU)" % (
-            r, J(x), rhos[i], args.loops[i][0], 1000 * args.loops[i][1],
+        print("round %d: J %.4f; largest |eig| %.4f at gain %g, %g ms%s; %s (%.0f s CPU)" % (
+            r, J(x), rhos[i], args.loops[i % len(args.loops)][0], 1000 * args.loops[i % len(args.loops)][1],
+            " half-way" if i >= len(args.loops) else "",
             "unstable at 2 or 9 ms" if f2 is None or f9 is None else
             "sign %.3f / %.3f, duty %.1f / %.1f %%, lean %.4f deg (cap %.4f)" % (
                 f2.sign_change_share, f9.sign_change_share, 100 * f2.duty_rms, 100 * f9.duty_rms,
@@ -253,12 +407,17 @@ def tune_at(args, p, base, speed_mps):
     d = make(x)
     rhos, f2, f9 = crit.parts(d)     # also with --rounds 0: the figures of the start
     print("per loop: " + "  ".join("%g@%gms %.4f" % (g, 1000 * t, r) for (g, t), r in zip(args.loops, rhos)))
+    if crit.neighbour is not None:
+        print("half-way to %g m/s: " % crit.neighbour[0].speed_mps + "  ".join(
+            "%g@%gms %.4f" % (g, 1000 * t, r) for (g, t), r in zip(args.loops, rhos[len(args.loops):])))
     for f, t in ((f2, BRICK_S), (f9, CHATTER_S)):
         print("at %g ms: %s" % (1000 * t, "unstable" if f is None else f.describe()))
     if args.free == "riccati":
         q = np.exp(x[:8])
         print("weights: Q %s; duty_change_weight %.4g; torque_noise_power %.4g, %.4g; gyro Rn x %.4g; d_design %.2f ms"
               % (", ".join("%.4g" % v for v in q[:4]), q[4], q[5], q[6], q[7], 1000 * float(np.clip(x[8], 0, MAX_DESIGN_DELAY_S))))
+        if base.duty_filter is not None:
+            print("duty filter: pole %.6g, zero %.6g, command weight %.6g" % riccati_settings(base, x).duty_filter)
     else:
         print("theta: " + " ".join("%.6g" % v for v in x))
     return d, x
@@ -266,7 +425,7 @@ def tune_at(args, p, base, speed_mps):
 
 def tune(args, p):
     """``--tune``: at ``--speed``; with ``--out``, at every scheduled speed from ``--below`` on, written as a gains file."""
-    base = settings_for(args.law, p, args.weights)
+    base = settings_for(args.law, p, args.weights, args.filter)
     if args.out is None:
         tune_at(args, p, base, args.speed)
         return 0
@@ -274,13 +433,28 @@ def tune(args, p):
     from ev3bike.design.gainsfile import write_gains
     from ev3bike.design.schedule import Schedule, check_stability, default_speeds
     s = centred(base, args.design_latency_ms[0] / 1000.0)
+    speeds = default_speeds(p)
+    tuned = {}
+    # from the riding speed outward, each entry from its neighbour's point and bounded half-way to it too
+    # (--chain), so that the brick's interpolated law is what was asked for, not only the entries
+    first = min((v for v in speeds if v >= args.below), key=lambda v: abs(v - args.speed))
+    up = [v for v in speeds if v > first]
+    down = [v for v in speeds if args.below <= v < first][::-1]
+    tuned[first] = tune_at(args, p, base, first)
+    for side in (up, down):
+        prev = first
+        for v in side:
+            d_prev, x_prev = tuned[prev]
+            tuned[v] = tune_at(args, p, base, v, start=x_prev if args.chain else None,
+                               neighbour=d_prev if args.chain else None)
+            prev = v
     designs = []
-    for v in default_speeds(p):
-        if v < args.below:
+    for v in speeds:
+        if v in tuned:
+            designs.append(tuned[v][0])
+        else:
             designs.append(design_at(state_space(p, v), s, v))
             print("%g m/s: the centred Riccati design" % v)
-        else:
-            designs.append(tune_at(args, p, base, v)[0])
 
     def plant_at(v):        # the check is on the bike as it is: the brick's own latency
         ss = state_space(p, v)
@@ -302,6 +476,18 @@ def _numbers(text, what):
     if not values or not all(math.isfinite(v) and v >= 0 for v in values):
         raise argparse.ArgumentTypeError("%s: %r must be one or more finite numbers >= 0" % (what, text))
     return values
+
+
+def _duty_filter(text):
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError("--filter: %r is not POLE,ZERO,WEIGHT (three numbers)" % text)
+    if not (0 <= values[0] < 1 and -1 <= values[1] < 1 and values[2] >= 0):
+        raise argparse.ArgumentTypeError("--filter: %r needs POLE in [0, 1), ZERO in [-1, 1), WEIGHT >= 0" % text)
+    return tuple(values)
 
 
 def _loops(text):
@@ -326,6 +512,10 @@ def main(argv=None):
     ap.add_argument("--weights", metavar="WEIGHTS",
                     help="the Riccati weights instead of the law's own (design_search.py --ride's form)")
     ap.add_argument("--design-latency-ms", type=lambda s: _numbers(s, "--design-latency-ms"), default=[2.0])
+    ap.add_argument("--filter", metavar="POLE,ZERO,WEIGHT", type=_duty_filter, default=None,
+                    help="the current estimate with a duty filter (lqr_shaped, ev3bike/design/shaping.py): "
+                         "b0 (1 - ZERO/z) / (1 - POLE/z) on the duty, WEIGHT per tick on the command squared; "
+                         "--free riccati tunes the three too")
     ap.add_argument("--delays-ms", type=lambda s: _numbers(s, "--delays-ms"), default=list(DELAYS_MS))
     ap.add_argument("--gains", type=lambda s: _numbers(s, "--gains"), default=list(GAINS))
     ap.add_argument("--speeds", type=lambda s: _numbers(s, "--speeds"), default=list(SPEEDS))
@@ -341,12 +531,31 @@ def main(argv=None):
     ap.add_argument("--below", type=float, default=0.45, metavar="MPS",
                     help="--out: entries below this speed are the centred Riccati design (default 0.45 m/s)")
     ap.add_argument("--force", action="store_true", help="--out: write it even if the stability check fails")
+    ap.add_argument("--chain", action="store_true",
+                    help="--out: tune from --speed outward, each entry from its neighbour's point and with the loops "
+                         "half-way to it bounded too (the brick's interpolated law)")
+    ap.add_argument("--check", metavar="GAINS",
+                    help="print the --loops' largest |eig| of a gains file's law at every entry and half-way")
     ap.add_argument("--lean-cap", type=float, default=1.2,
                     help="--tune: the lean RMS allowed, x the thesis design's (analytic, 2 ms; default 1.2, the goal's)")
+    ap.add_argument("--method", choices=("nelder-mead", "slsqp"), default="nelder-mead",
+                    help="--tune: Nelder-Mead on the penalised criterion (default), or SLSQP on its epigraph form "
+                         "(the loops' |eig| and the chatter bounds as constraints; --evals its iterations)")
     ap.add_argument("--evals", type=int, default=1500)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
+    if args.check is not None:
+        try:
+            rows = schedule_loops(load_params("lego"), args.check, args.loops)
+        except UserError as exc:
+            print("design_box.py: error: %s" % exc, file=sys.stderr)
+            return 2
+        print("%s: largest |eig| of the loops %s on the true plant" % (
+            args.check, " ".join("%g@%gms" % (g, 1000 * t) for g, t in args.loops)))
+        for v, kind, rhos in rows:
+            print("  %.4f m/s %-7s %s   worst %.4f" % (v, kind, "  ".join("%.4f" % r for r in rhos), max(rhos)))
+        return 0
     if args.out is not None and not (args.tune and args.free == "law"):
         ap.error("--out needs --tune --free law")
     if 0.0 in args.gains or not args.speeds or min(args.speeds) <= 0:
@@ -354,7 +563,7 @@ def main(argv=None):
     try:
         p = load_params("lego")
         for dd in args.design_latency_ms:
-            centred(settings_for(args.law, p, args.weights), dd / 1000.0)        # every value checked before any work
+            centred(settings_for(args.law, p, args.weights, args.filter), dd / 1000.0)        # every value checked before any work
         return tune(args, p) if args.tune else report(args, p)
     except UserError as exc:
         print("design_box.py: error: %s" % exc, file=sys.stderr)

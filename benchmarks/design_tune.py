@@ -48,7 +48,7 @@ sys.path.insert(0, REPO)
 from ev3bike.testing.benchmark_scripts import load  # noqa: E402
 design_search = load("design_search")
 
-from ev3bike.design import envelope  # noqa: E402
+from ev3bike.design import envelope, shaping  # noqa: E402
 from ev3bike.design.delay import delayed_zoh  # noqa: E402
 from ev3bike.design.schedule import DesignSettings, Schedule, check_stability, default_speeds, design_at  # noqa: E402
 from ev3bike.errors import UserError  # noqa: E402
@@ -63,8 +63,10 @@ N_THETA = 13                                               # lqr_delay, one past
 
 def n_theta(d0):
     """How many numbers :func:`perturbed` moves for ``d0``: ``K`` (4), ``K_u`` (one per past duty), ``L`` (8),
-    and ``M`` (8) for the current estimate (13 for ``lqr_delay`` with one past duty)."""
-    return 4 + np.atleast_1d(d0.K_u).size + 8 + (8 if getattr(d0, "M", None) is not None else 0)
+    ``M`` (8) for the current estimate, and ``K_f``, the pole and the zero for a duty filter (``lqr_shaped``;
+    13 for ``lqr_delay`` with one past duty)."""
+    return (4 + np.atleast_1d(d0.K_u).size + 8 + (8 if getattr(d0, "M", None) is not None else 0)
+            + (3 if getattr(d0, "duty_filter", None) is not None else 0))
 
 
 def perturbed(d0, theta):
@@ -77,11 +79,29 @@ def perturbed(d0, theta):
     d.L = d0.L * (1.0 + theta[4 + h:12 + h]).reshape(4, 2)
     if getattr(d0, "M", None) is not None:
         d.M = d0.M * (1.0 + theta[12 + h:20 + h]).reshape(4, 2)
-    # the state feedback on z = [x; u[k-1..k-h]]: x+ = Ad x + Bd u + Bd_prev p, p_1+ = u, p_(i+1)+ = p_i
+    nf = 0
+    if getattr(d0, "duty_filter", None) is not None:
+        # K_f, the pole and the zero moved by theta itself (K_f is 0 for the identity filter); the pole kept
+        # in [0, 0.95], the zero in [-1, 0.95]
+        pole0, cf0, df0 = d0.duty_filter
+        zero0 = pole0 - cf0 / df0
+        d.K_f = float(d0.K_f + theta[20 + h])
+        d.duty_filter = shaping.filter_coefficients(float(np.clip(pole0 + theta[21 + h], 0.0, 0.95)),
+                                                    float(np.clip(zero0 + theta[22 + h], -1.0, 0.95)))
+        nf = 1
+    # the state feedback on z = [x; u[k-1..k-h]; f]: x+ = Ad x + Bd u + Bd_prev p, p_1+ = u, p_(i+1)+ = p_i,
+    # with a duty filter u = cf f + df v, v = -K x - K_u p - K_f f, f+ = pole f + v
     Bd, Bp = d.Bd.reshape(4, 1), np.asarray(d.Bd_prev).reshape(4, h)
-    u_row = np.hstack([-d.K, -d.K_u.reshape(1, h)])
-    F = np.zeros((4 + h, 4 + h))
-    F[:4, :4], F[:4, 4:] = d.Ad, Bp
+    v_row = np.hstack([-d.K, -d.K_u.reshape(1, h), -np.full((1, nf), d.K_f if nf else 0.0)])
+    u_row = v_row.copy()
+    F = np.zeros((4 + h + nf, 4 + h + nf))
+    if nf:
+        pole, cf, df = d.duty_filter
+        u_row = df * v_row
+        u_row[0, -1] += cf
+        F[-1] = v_row[0]
+        F[-1, -1] += pole
+    F[:4, :4], F[:4, 4:4 + h] = d.Ad, Bp
     F[:4] += Bd @ u_row
     F[4] = u_row[0]
     for i in range(1, h):

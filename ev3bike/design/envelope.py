@@ -36,7 +36,7 @@ import numpy as np
 import scipy.linalg
 
 from ev3bike.design.delay import delayed_zoh
-from ev3bike.design.schedule import LAW_FIELDS, observer_loop, quantisation_covariance
+from ev3bike.design.schedule import LAW_FIELDS, observer_loop, quantisation_covariance, shaping_of
 
 
 def _pad(M, h):
@@ -53,7 +53,8 @@ def true_plant(design, gain=1.0, latency_s=None):
 
 
 def loop(design, gain=1.0, latency_s=None):
-    """``(M, h)``: the 8+h square loop over ``[x; u[k-1..k-h]; xh]`` (``observer_loop``'s state order)."""
+    """``(M, h)``: the 8+h square loop over ``[x; u[k-1..k-h]; xh]`` (``observer_loop``'s state order; with a
+    duty filter, ``lqr_shaped``, 9+h: its state ``f`` last)."""
     return loop_on(design, true_plant(design, gain, latency_s))
 
 
@@ -66,7 +67,7 @@ def loop_on(design, plant):
     Bph = np.asarray(Bph, dtype=float).reshape(4, -1)
     h = max(Bp.shape[1], Bph.shape[1])
     M = observer_loop((Ad, Bd, _pad(Bp, h)), (K, _pad(Ku, h), Adh, Bdh, _pad(Bph, h), L), design.C,
-                      getattr(design, "M", None))
+                      getattr(design, "M", None), shaping_of(design))
     return M, h
 
 
@@ -156,17 +157,23 @@ def noise_figures(design, W, V, gain=1.0, latency_s=None, plant=None):
     if np.max(np.abs(np.linalg.eigvals(M))) >= 1.0:
         return None
     N = M.shape[0]
+    xh = slice(4 + h, 8 + h)
     Bw = np.zeros((N, 4))
     Bw[:4, :2] = design.Gd
-    Bw[4 + h:, 2:] = design.L
-    # lqr_current: this tick's sensor noise v is in this tick's duty, u = ... - K M v, and goes on from there
+    Bw[xh, 2:] = design.L
+    # lqr_current: this tick's sensor noise v is in this tick's duty, u = ... - K M v, and goes on from there;
+    # lqr_shaped: in the command v (and the filter's state), the duty has df of it
     u_v = np.zeros(2)
     if getattr(design, "M", None) is not None:
         Ad, Bd, _ = true_plant(design, gain, latency_s) if plant is None else plant
-        u_v = -(np.asarray(design.K, dtype=float).reshape(1, 4) @ design.M)[0]
+        v_v = -(np.asarray(design.K, dtype=float).reshape(1, 4) @ design.M)[0]
+        shaping = shaping_of(design)
+        u_v = v_v if shaping is None else shaping[2] * v_v
+        if shaping is not None:
+            Bw[-1, 2:] = v_v
         Bw[:4, 2:] = np.asarray(Bd, dtype=float).reshape(4, 1) @ u_v[None, :]
         Bw[4, 2:] = u_v
-        Bw[4 + h:, 2:] += np.asarray(design.Bd, dtype=float).reshape(4, 1) @ u_v[None, :]
+        Bw[xh, 2:] += np.asarray(design.Bd, dtype=float).reshape(4, 1) @ u_v[None, :]
     X = scipy.linalg.solve_discrete_lyapunov(M, Bw @ scipy.linalg.block_diag(W, V) @ Bw.T)
     u = M[4]                    # u[k] as a row over z[k]: the row that shifts it into u[k-1]
     e_prev = np.zeros(N)

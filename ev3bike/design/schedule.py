@@ -31,6 +31,7 @@ import numpy as np
 from ev3bike.design.delay import delayed_zoh, lqrd_delayed
 from ev3bike.design.kalman import kalman_delayed, lqe
 from ev3bike.design.lqr import lqr, lqrd
+from ev3bike.design.shaping import filter_coefficients, lqr_shaped
 from ev3bike.errors import ConfigError, UserError
 from ev3bike.onboard.schedule import at_speed
 from ev3bike.physics.statespace import MAX_SPEED_MPS
@@ -53,11 +54,15 @@ class DesignSettings:
     latency_s: float = 0.0
     duty_change_weight: float = 0.0
     current_estimate: bool = False     # the duty from x[k|k], this tick's readings in it (lqr_current)
+    duty_filter: tuple = None          # (pole, zero, command_weight) of the duty filter (lqr_shaped, shaping.py)
 
     @property
     def kind(self):
-        """The gains file's ``controller.kind``: ``lqr`` (thesis), ``lqr_delay`` (the augmented state) or
-        ``lqr_current`` (that law on the current estimate)."""
+        """The gains file's ``controller.kind``: ``lqr`` (thesis), ``lqr_delay`` (the augmented state),
+        ``lqr_current`` (that law on the current estimate) or ``lqr_shaped`` (that with a duty filter,
+        :mod:`ev3bike.design.shaping`)."""
+        if self.duty_filter is not None:
+            return "lqr_shaped"
         if self.current_estimate:
             return "lqr_current"
         return "lqr" if self.latency_s == 0.0 and self.duty_change_weight == 0.0 else "lqr_delay"
@@ -106,6 +111,17 @@ class DesignSettings:
         if self.current_estimate and not 0.0 <= self.latency_s < self.sample_time_s:
             raise ConfigError("design.latency_s", "the current estimate (lqr_current) takes a latency within the "
                               "tick, [0, %g s), got %r s" % (self.sample_time_s, self.latency_s))
+        if self.duty_filter is not None:
+            if not self.current_estimate:
+                raise ConfigError("design.duty_filter", "filters the current estimate's duty (lqr_shaped): "
+                                  "needs the current estimate")
+            try:
+                pole, zero, weight = self.duty_filter
+                filter_coefficients(pole, zero)
+            except (TypeError, ValueError) as exc:
+                raise ConfigError("design.duty_filter", "must be [pole, zero, command_weight]: %s" % exc)
+            if not (np.isfinite(weight) and weight >= 0):
+                raise ConfigError("design.duty_filter", "command_weight must be a number >= 0, got %r" % weight)
         if not (np.isfinite(self.latency_s) and 0.0 <= self.latency_s < 10 * self.sample_time_s):
             raise ConfigError("design.latency_s", "%r s must be in [0, 10 sample_time_s = %g s)"
                               % (self.latency_s, 10 * self.sample_time_s))
@@ -177,6 +193,8 @@ class SpeedDesign:
     M: np.ndarray = None             # 4x2 filter gain of the current estimate, x[k|k] = x + M (y - C x) (lqr_current)
     K_u: np.ndarray = None           # (h,) gains on the past duties u[k-1..k-h], u = -K x - K_u . u_past (lqr_delay)
     Bd_prev: np.ndarray = None       # 4xh their columns in the plant, x+ = Ad x + Bd u + Bd_prev u_past
+    K_f: float = None                # gain on the duty filter's state, v = -K x - K_u u[k-1] - K_f f (lqr_shaped)
+    duty_filter: tuple = None        # (pole, cf, df): f+ = pole f + v, u = cf f + df v (lqr_shaped)
 
     @property
     def closed_loop_max_abs_eig(self):
@@ -218,6 +236,11 @@ def design_at(ss, settings, speed_mps):
             K, S, _ = lqrd(A, B, settings.Q, settings.R, Ts)
             K_u, Bd_prev = np.zeros(1), np.zeros((4, 1))
             closed = np.linalg.eigvals(Ad - Bd @ K)
+        elif settings.duty_filter is not None:
+            Ks, S, closed = lqr_shaped(A, B, settings.Q, settings.R, Ts, settings.latency_s,
+                                       settings.duty_change_weight, *settings.duty_filter)
+            K, K_u, K_f = Ks[:, :4], Ks[0, 4:5].copy(), float(Ks[0, 5])
+            Ad, Bd, Bd_prev = delayed_zoh(A, B, Ts, settings.latency_s)
         else:
             Kz, S, closed = lqrd_delayed(A, B, settings.Q, settings.R, Ts, settings.latency_s,
                                          settings.duty_change_weight)
@@ -236,6 +259,8 @@ def design_at(ss, settings, speed_mps):
         estimator_eig=np.linalg.eigvals(Ad - L @ C),
         closed_loop_eig_lqr=E_lqr,
         latency_s=settings.latency_s, K_u=K_u, Bd_prev=Bd_prev, M=M,
+        K_f=K_f if settings.duty_filter is not None else None,
+        duty_filter=filter_coefficients(*settings.duty_filter[:2]) if settings.duty_filter is not None else None,
     )
 
 
@@ -328,7 +353,7 @@ def default_speeds(params):
 LAW_FIELDS = ("K", "K_u", "Ad", "Bd", "Bd_prev", "L")
 
 
-def observer_loop(plant, law, C, M=None):
+def observer_loop(plant, law, C, M=None, shaping=None):
     """The closed loop of the true plant with the brick's law and predictor (``M``: on the current estimate).
 
     ``plant = (Ad, Bd, Bd_prev)`` the true sampled plant (latency included, ``Bd_prev`` 4xh);
@@ -343,6 +368,9 @@ def observer_loop(plant, law, C, M=None):
     For the thesis's law (``K_u = 0``, ``Bd_prev = 0``) the ``p`` row adds an
     eigenvalue 0 to the thesis's 8x8 loop. With ``M`` (``lqr_current``) the law is
     ``u = -K (xh + M (C x - C xh)) - K_u . p``: this tick's reading enters the duty.
+    With ``shaping = (pole, cf, df, K_f)`` (``lqr_shaped``, :mod:`ev3bike.design.shaping`) that is the
+    command ``v``, less ``K_f f``; the duty is ``u = cf f + df v`` and ``f+ = pole f + v``, the filter's
+    state ``f`` last: ``[x; p; xh; f]``.
     """
     Ad, Bd, Bp = plant
     K, Ku, Adh, Bdh, Bph, L = law
@@ -353,9 +381,17 @@ def observer_loop(plant, law, C, M=None):
     Ku = np.asarray(Ku, dtype=float).reshape(1, h)
     K = np.asarray(K, dtype=float).reshape(1, 4)
     Bd, Bdh = (np.asarray(m, dtype=float).reshape(4, 1) for m in (Bd, Bdh))
-    N = 8 + h
+    nf = 0 if shaping is None else 1
+    N = 8 + h + nf
     KMC = K @ np.asarray(M, dtype=float) @ C if M is not None else np.zeros((1, 4))
-    u_of = np.hstack([-KMC, -Ku, -(K - KMC)])                      # u as a row over [x; p; xh]
+    v_of = np.hstack([-KMC, -Ku, -(K - KMC), np.zeros((1, nf))])     # the law's command as a row over the state
+    if shaping is None:
+        u_of = v_of
+    else:
+        pole, cf, df, K_f = shaping
+        v_of[0, -1] = -K_f
+        u_of = df * v_of
+        u_of[0, -1] += cf
     M = np.zeros((N, N))
     M[:4, :4] = Ad
     M[:4, 4:4 + h] = Bp
@@ -363,11 +399,21 @@ def observer_loop(plant, law, C, M=None):
     M[4] = u_of[0]
     for i in range(1, h):
         M[4 + i, 4 + i - 1] = 1.0
-    M[4 + h:, :4] = L @ C
-    M[4 + h:, 4:4 + h] = Bph
-    M[4 + h:, 4 + h:] = Adh - L @ C
-    M[4 + h:] += Bdh @ u_of
+    xh = slice(4 + h, 8 + h)
+    M[xh, :4] = L @ C
+    M[xh, 4:4 + h] = Bph
+    M[xh, xh] = Adh - L @ C
+    M[xh] += Bdh @ u_of
+    if shaping is not None:
+        M[-1] = v_of[0]
+        M[-1, -1] += pole
     return M
+
+
+def shaping_of(design):
+    """``(pole, cf, df, K_f)`` of a design with a duty filter (``lqr_shaped``), else ``None``."""
+    f = getattr(design, "duty_filter", None)
+    return None if f is None else tuple(f) + (float(design.K_f),)
 
 
 def check_stability(designs, plant_at):
@@ -378,7 +424,10 @@ def check_stability(designs, plant_at):
         v = 0.5 * (lo.speed_mps + hi.speed_mps)
         law = at_speed([lo, hi], v, LAW_FIELDS)
         M = at_speed([lo, hi], v, ("M",))[0] if lo.M is not None else None
-        loop = observer_loop(plant_at(v), law, lo.C, M)
+        shaping = None
+        if lo.duty_filter is not None:       # the filter is the file's, the same at every speed; K_f interpolated
+            shaping = tuple(lo.duty_filter) + (at_speed([lo, hi], v, ("K_f",))[0],)
+        loop = observer_loop(plant_at(v), law, lo.C, M, shaping)
         m = float(np.max(np.abs(np.linalg.eigvals(loop))))
         checks.append(StabilityCheck(v, "between", m, m,
                                      "between %g and %g" % (lo.speed_mps, hi.speed_mps)))

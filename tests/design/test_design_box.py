@@ -154,3 +154,57 @@ def test_out_writes_the_schedule_it_tuned_as_a_gains_file_the_brick_loads(tmp_pa
     np.testing.assert_allclose(entry.K, d.K[0], rtol=1e-12)
     np.testing.assert_allclose(entry.M, d.M, rtol=1e-12)
     assert "wrote " + out in capsys.readouterr().out
+
+
+def test_check_is_the_envelopes_loop_of_the_files_law_at_its_entries_and_half_way(tmp_path, capsys):
+    """``--check FILE``: at an entry the file's numbers are the design's, so its loops are ``envelope``'s of
+    the design; half-way they are the brick's interpolated numbers, which ``LoopsCriterion.beside`` (the
+    ``--chain`` bound) mixes the same way."""
+    out = str(tmp_path / "box.yaml")
+    assert design_box.main(["--tune", "--free", "law", "--design-latency-ms", "9", "--rounds", "0",
+                            "--below", "0.5", "--out", out]) == 0
+    p = load_params("lego")
+    loops = [(1.0, 0.042), (0.4, 0.002)]
+    rows = {(round(v, 6), kind): rhos for v, kind, rhos in design_box.schedule_loops(p, out, loops)}
+    s = design_box.centred(DesignSettings.from_params(p, current=True), 0.009)
+    d = design_at(state_space(p, V), s, V)
+    for (g, t), got in zip(loops, rows[(V, "entry")]):
+        assert got == pytest.approx(envelope.max_abs_eig(d, g, t), rel=1e-9)
+    d6 = design_at(state_space(p, 0.6), s, 0.6)
+    crit = design_box.LoopsCriterion(p, 0.6, loops, sign_max=1.0)
+    crit.sample(d6)
+    crit.beside(d)
+    half = [float(m[0]) for m in crit.moduli(d6)][len(loops):]
+    np.testing.assert_allclose(half, rows[(round(0.5 * (V + 0.6), 6), "between")], rtol=1e-9)
+    assert design_box.main(["--check", out, "--loops", "1@42"]) == 0
+    assert "between" in capsys.readouterr().out
+
+
+def test_the_epigraph_round_ends_no_worse_than_it_starts(lego):
+    """``--method slsqp``: a few SLSQP iterations on the law's numbers from the centred design never return a
+    point with a larger criterion (the round keeps its start when SLSQP ends worse)."""
+    p, ss, base = lego
+    d0 = design_at(ss, design_box.centred(base, 0.009), V)
+    crit = design_box.LoopsCriterion(p, V, [(1.0, 0.042), (0.4, 0.002), (1.0, 0.0)], sign_max=0.12)
+    crit.sample(d0)
+
+    def make(x):
+        return design_tune.perturbed(d0, x)
+    x0 = np.zeros(design_tune.n_theta(d0))
+    x = design_box.epigraph_round(crit, make, x0, 15)
+    assert crit(make(x)) <= crit(make(x0)) and x.shape == x0.shape
+
+
+@pytest.mark.parametrize("text", ["0.3,-1", "1.0,-1,1", "0.2,-1.5,1", "0.2,-1,-1", "a,b,c"])
+def test_a_bad_duty_filter_is_refused_by_the_parser(text, capsys):
+    with pytest.raises(SystemExit) as exc:
+        design_box.main(["--filter", text])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert "--filter" in err[-1]
+
+
+def test_the_filter_needs_the_current_estimate(capsys):
+    assert design_box.main(["--law", "delay", "--filter", "0,-1,1", "--speeds", "0.531"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--filter" in err[0]
