@@ -5,28 +5,16 @@ the brick reads; see ``docs/design.md``.
 
     >>> from ev3bike.design import design_schedule, lqrd, kalman_delayed
 
-The names below are imported on first use (PEP 562), so that importing
+The names below are imported on first use (:mod:`ev3bike.lazy`), so that importing
 ``ev3bike.design.cli`` for the ``ev3bike`` command does not load scipy.
 """
-import importlib
+from ev3bike.lazy import lazy_exports
 
-_EXPORTS = {
-    "c2d_zoh": "kalman", "kalman_delayed": "kalman", "kalman_predictor": "kalman", "lqe": "kalman",
-    "dlqr": "lqr", "lqr": "lqr", "lqrd": "lqr", "sampled_cost": "lqr",
-    "DesignSettings": "schedule", "Schedule": "schedule", "SpeedDesign": "schedule", "design_at": "schedule",
-    "design_schedule": "schedule", "require_stable": "schedule",
-    "render_gains": "gainsfile", "write_gains": "gainsfile",
-    "plot_eigenvalues": "plot",
-}
-
-__all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name):
-    if name in _EXPORTS:
-        return getattr(importlib.import_module("ev3bike.design." + _EXPORTS[name]), name)
-    raise AttributeError("module 'ev3bike.design' has no attribute %r" % name)
-
-
-def __dir__():
-    return __all__
+__all__ = lazy_exports(__name__, {
+    "c2d_zoh": ".kalman", "kalman_delayed": ".kalman", "kalman_predictor": ".kalman", "lqe": ".kalman",
+    "dlqr": ".lqr", "lqr": ".lqr", "lqrd": ".lqr", "sampled_cost": ".lqr",
+    "DesignSettings": ".schedule", "Schedule": ".schedule", "SpeedDesign": ".schedule", "design_at": ".schedule",
+    "design_schedule": ".schedule", "require_stable": ".schedule",
+    "render_gains": ".gainsfile", "write_gains": ".gainsfile",
+    "plot_eigenvalues": ".plot",
+})

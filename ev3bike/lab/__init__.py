@@ -8,14 +8,18 @@
     >>> r = report(log, [load_model("lego"), new], "report.html")   # r.headlines; shows inline in a notebook
 
 See ``docs/lab.md``.
-"""
-from ev3bike.lab.add import EffectEstimator, fit_and_add, write_model
-from ev3bike.lab.compare import Comparison, compare
-from ev3bike.lab.diagnose import Diagnosis, diagnose
-from ev3bike.logs import RideLog, read_log
-from ev3bike.lab.motorid import MotorId, motor_id, thesis_check
-from ev3bike.lab.report import Report, report
-from ev3bike.physics.model import LabModel, load_model, nominal_model
 
-__all__ = ["EffectEstimator", "Comparison", "Diagnosis", "LabModel", "MotorId", "Report", "RideLog", "compare", "diagnose", "fit_and_add",
-           "load_model", "motor_id", "nominal_model", "read_log", "report", "thesis_check", "write_model"]
+The names are imported on first use (:mod:`ev3bike.lazy`): the ``ev3bike`` command imports
+``ev3bike.lab.cli`` for every command, and ``ev3bike.lab.add`` alone brings scipy (~3 s).
+"""
+from ev3bike.lazy import lazy_exports
+
+__all__ = lazy_exports(__name__, {
+    "EffectEstimator": ".add", "fit_and_add": ".add", "write_model": ".add",
+    "Comparison": ".compare", "compare": ".compare",
+    "Diagnosis": ".diagnose", "diagnose": ".diagnose",
+    "RideLog": "ev3bike.logs", "read_log": "ev3bike.logs",
+    "MotorId": ".motorid", "motor_id": ".motorid", "thesis_check": ".motorid",
+    "Report": ".report", "report": ".report",
+    "LabModel": "ev3bike.physics.model", "load_model": "ev3bike.physics.model", "nominal_model": "ev3bike.physics.model",
+})
