@@ -241,6 +241,7 @@ class Plant(object):
             self._play_floats = tuple(float(a) for m in (W.C1, self.gravity * W.K0, W.K2, self.fork_Minv)
                                       for a in np.ravel(m))
         self._play_derivative = None    # play_derivative_floats of this plant's play, when first stepped
+        self.steps_done = 0             # substeps the last step_floats stepped
 
     # ------------------------------------------------------------------
     def initial_state(self, x0=None, batch=None):
@@ -487,7 +488,8 @@ class Plant(object):
                    + np.einsum("...ij,...j->...i", M[..., 5:], dist))
         s[..., :4] = new
 
-    def step_floats(self, x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, t=0.0, battery_v=None, s=None):
+    def step_floats(self, x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, t=0.0, battery_v=None, s=None,
+                    substeps=None, limits=None):
         """:meth:`step` for one bike on the bike (not the bench) in plain floats (no numpy in the mechanics).
 
         ``x`` is the mechanical state as floats (:attr:`n_mech`: the fork's four, with steer play
@@ -500,6 +502,13 @@ class Plant(object):
         same RK4 of the same derivative in floats (:meth:`_play_substep_floats`: numpy's 2x2
         products round otherwise), for the simulated bike's loop, where numpy's per-call overhead
         on 4-vectors was most of the time.
+
+        ``substeps``: a run of that many substeps of ``dt`` each, all inputs held, substep ``i``
+        at time ``(t / dt + i) dt`` for the hooks (``t`` a whole number of ``dt``: the world's
+        grid, whose substep ``n`` is at ``n dt``). ``limits``: ``(steer_rad or None, lean_rad)``:
+        the run ends after the substep that leaves ``|steer| <= steer_rad`` or ``|lean| < lean_rad``
+        (the world's end stop and fall, which the next substep must see); :attr:`steps_done` then
+        says how many it stepped.
         """
         effects = self.effects
         if self.bench_inertia is not None:
@@ -507,8 +516,13 @@ class Plant(object):
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
-        nh = self._substeps_of.get(dt)
-        n, h = nh if nh is not None else self._split(dt)
+        if substeps is None:
+            nh = self._substeps_of.get(dt)
+            n, h = nh if nh is not None else self._split(dt)
+            grid = None
+        else:
+            n, h = substeps, dt
+            grid = int(round(t / dt))                # the world's substep number at t
         drive, v, t0, t1 = self.k * u, speed, torque_theta, torque_delta
         play = self.play is not None
         if play:
@@ -533,7 +547,7 @@ class Plant(object):
             if hooked:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
-                ctx.dt, ctx.t, ctx.speed, ctx.battery_v = h, t + i * h, speed, battery_v
+                ctx.dt, ctx.t, ctx.speed, ctx.battery_v = h, t + i * h if grid is None else (grid + i) * h, speed, battery_v
                 ctx.x, ctx.steer_rate, ctx.u_cmd = s[:4] if fork else None, x3, u
                 if duty_only:
                     u_eff = u
@@ -568,6 +582,12 @@ class Plant(object):
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
                 if advancing:
                     self._hooks_out(hooks, ctx)
+            if limits is not None:
+                lean, steer = (y[0], y[1]) if play else (x0, x1)
+                if abs(lean) >= limits[1] or (limits[0] is not None and abs(steer) > limits[0]):
+                    n = i + 1
+                    break
+        self.steps_done = n
         return list(y) if play else [x0, x1, x2, x3]
 
     def _play_substep_floats(self, y, v, h, drive, t0, t1):

@@ -364,6 +364,16 @@ class World:
         rigid = plant.n_mech == 4                 # else x holds the motor shaft's two states after the fork's
         # the torque noise's sample, asked for again only from the time it may change (held 10 ms)
         noise_from = -math.inf
+        # Runs of whole substeps in one call of the plant where nothing else changes what it is given:
+        # the drive at its steady speed (its lag's step gives the same float again: ~11 s after a new
+        # duty, often 1 ulp off the table's speed), above the scrub's fade, no stand,
+        # no battery stepped substep by substep, nothing ahead, one noise sample; the plant's run ends
+        # where the fork passes its end stop or the bike reaches the ground (Plant.step_floats'
+        # limits), and the substeps go on one by one from there. The same numbers as one by one.
+        batch = (step_floats is not None and not bench and not battery_each and not kick_each and not kick_torque
+                 and obstacle is None and abs(drive.speed_mps) >= scrub_below
+                 and drive.speeds_ahead(drive_pct, dt, 1)[0] == drive.speed_mps)   # a fixed point of its lag
+        limits = (stop, ground)
         # the call's runs of substeps, each (the substep number it ends before, its step, where in
         # the substep it starts, whether the substep begins there): the rest of one begun part-way,
         # the whole ones, the first part of the last one (a cut substep's second run ends at
@@ -382,6 +392,30 @@ class World:
             for until, h, offset, begins in runs:
                 while n < until:
                     t = n * dt + offset
+                    if batch and begins and until - n > 1 and not fallen and (stop is None or abs(x[1]) <= stop):
+                        if t >= noise_from:
+                            noise_lean, noise_steer = noise(t)
+                            noise_from = noise_changes()
+                        m = until - n               # the run's substeps: while the noise's sample holds
+                        while m > 1 and (n + m - 1) * dt >= noise_from:
+                            m -= 1
+                        if m > 1:
+                            # the one-by-one substep's torques with no stand, scrub or end stop, to the bit
+                            x = step_floats(x, u, drive.speed_mps, dt, 0.0 + std_lean * noise_lean,
+                                            0.0 + 0.0 + std_steer * noise_steer, t, voltage, state, m, limits)
+                            done = plant.steps_done
+                            for _ in range(done):
+                                travelled += drive_step(drive_pct, dt, True)
+                            n += done
+                            if not math.isfinite(x[0] + x[1] + x[2] + x[3]):
+                                raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s "
+                                                         "(effects: %s)" % (n * dt, ", ".join(
+                                                             e.name for e in self.effects) or "none"))
+                            if abs(x[0]) >= ground:
+                                self._x, self.travelled_m = x, travelled
+                                self._fall(x[0])
+                                x, fallen, state = self._x, True, self._fx if lists else self._state
+                            continue
                     if begins:
                         # a substep begins: the surroundings take it whole
                         if battery_each:

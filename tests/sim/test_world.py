@@ -341,3 +341,65 @@ def test_a_later_ride_on_1_ms_substeps_finds_its_ramps_maps(lego, monkeypatch):
         computed.append(counts)
     assert computed[0][1] * 256 > 8192               # the first ride computed its ramp, 256 maps at a time
     assert computed[1] == [0, 0]                     # the second found every one
+
+
+def test_a_substep_cut_at_instants_between_grid_points_keeps_the_grid(lego):
+    """advance_exactly_to stops between two substeps (a substep cut in two, or three), advance_to
+    finishes it: the clock reads each instant, the grid goes on, and with the duties unchanged the
+    cut steps ride as the whole ones to RK4's own error (far below the sensors' resolution)."""
+    # no torque that depends on the state (held over each step, it would differ by the step's size):
+    # no scrub, no end stop, the kickstand clear of the ground
+    config = WorldConfig(obstacle_m=None, scrub_torque_nm=0.0, steer_stop_deg=None, kick_initial_deg=30.0)
+    cut, whole = World(lego, config, seed=3), World(lego, config, seed=3)
+    for w in (cut, whole):
+        w.set_duties(steer_pct=30)
+    for k in range(1, 51):
+        base = (k - 1) * TICK
+        for instant in (base + 0.0013, base + 0.0017, base + 0.0031):   # twice in one substep, then a later one
+            cut.advance_exactly_to(instant)
+            assert cut.t == pytest.approx(instant, abs=1e-12)
+        cut.advance_exactly_to(base + 0.0017)                # passed: nothing happens
+        assert cut.t == pytest.approx(base + 0.0031, abs=1e-12)
+        cut.advance_exactly_to(base + 0.004)                 # on the grid
+        assert cut.t == pytest.approx(base + 0.004, abs=1e-12) and cut._part == 0.0
+        cut.advance_exactly_to(base + 0.0055)
+        for w in (cut, whole):
+            w.advance_to(k * TICK)
+        assert cut.t == whole.t and cut._part == 0.0
+    assert cut.truth().steer_rad != whole.truth().steer_rad            # cut steps: other floats
+    np.testing.assert_allclose(cut.state, whole.state, rtol=1e-7, atol=1e-9)     # measured: 6.5e-9 relative
+    assert cut.read() == whole.read()
+
+
+def test_runs_of_substeps_in_one_plant_call_ride_as_one_by_one(lego):
+    """At the drive's steady speed, with no stand, scrub or battery stepped substep by substep, the
+    world hands the plant runs of substeps (Plant.step_floats' ``substeps``), ended where the fork
+    reaches its end stop or the bike the ground: the same bike as numpy's Plant.step one substep
+    at a time (as test_the_plain_float_world_rides_as_the_numpy_one), through a run into the end
+    stop at full duty and on to the fall."""
+    config = WorldConfig(obstacle_m=None, kick_initial_deg=30.0)
+    a, b = World(lego, config, seed=4), World(lego, config, seed=4)
+    b._floats = False
+    runs = []
+    step_floats = a.plant.step_floats
+
+    def spy(*args, **kwargs):
+        out = step_floats(*args, **kwargs)
+        runs.append((args[9] if len(args) > 9 else 1, a.plant.steps_done))    # (substeps asked, stepped)
+        return out
+    a.plant.step_floats = spy
+    for w in (a, b):
+        w.set_duties(drive_pct=90)
+        w.drive.speed_mps = w.drive.speeds_ahead(90, w.dt, 20000)[-1]    # its lag's fixed point, at once
+    stopped = False
+    for k in range(1, 301):
+        for w in (a, b):
+            w.set_duties(steer_pct=100 if k < 40 else -100)
+            w.advance_to(k * TICK)
+        np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)
+        assert a.read() == b.read(), k
+        stopped = stopped or abs(a.truth().steer_rad) > math.radians(90)
+        if a.fallen:
+            break
+    assert (5, 5) in runs and stopped and a.fallen and b.fallen      # runs of 5 substeps, the stop, the fall
+    assert any(done < asked for asked, done in runs)                 # a run ended early (the stop, the fall)
