@@ -69,6 +69,9 @@ shared_rows = {}
 #: tail that rounds otherwise); checked on rows of the first block a process computes (None: not
 #: yet), so that another numpy or BLAS only loses the speed-up
 block_maps_agree = None
+#: substep lengths whose RK4 map coefficients a plant keeps (the world's whole substep and the latest
+#: cut ones: a --latency-log replay of a brick's latencies cuts ~2 new lengths a tick, ~1 kB each kept)
+SUBSTEPS_KEPT = 64
 #: the effects' hooks a substep calls, in the protocol's order (:mod:`ev3bike.physics.effectbase`)
 HOOK_ORDER = ("model_speed", "duty", "steer_torque", "lean_torque", "advance")
 
@@ -216,7 +219,8 @@ class Plant(object):
                                  for e in self.effects)
         limits = [e.max_substep_s for e in self.effects if e.max_substep_s]
         self.max_substep_s = min([DEFAULT_SUBSTEP_S] + limits)
-        self._map_coefficients = {}     # substep h -> rk4_map_coefficients
+        self._map_coefficients = {}     # substep h -> rk4_map_coefficients (at most SUBSTEPS_KEPT)
+        self._kept_h = None             # the first substep computed (the world's whole one): always kept
         self._columns = {}              # substep h -> its coefficients by map entry (prefetch_maps)
         self._maps = {}                 # (speed, h) -> M(V), a 4x7 array
         # (speed, h) -> M(V) as lists of floats (step_floats), shared with every plant of the same
@@ -421,6 +425,8 @@ class Plant(object):
         """``(n, h)``: the ``n`` substeps of ``h`` that :meth:`step_floats` cuts ``dt`` into (kept per dt)."""
         nh = self._substeps_of.get(dt)
         if nh is None:
+            if len(self._substeps_of) >= 4 * SUBSTEPS_KEPT:   # the cut lengths of a replay: start again
+                self._substeps_of.clear()
             n = max(1, int(math.ceil(dt / self.max_substep_s - 1e-9)))
             nh = self._substeps_of[dt] = (n, dt / n)
         return nh
@@ -474,7 +480,13 @@ class Plant(object):
         """:func:`rk4_map_coefficients` for substep ``h`` as ``(MAP_DEGREE + 1, 28)``, computed once."""
         coeffs = self._map_coefficients.get(h)
         if coeffs is None:
+            if len(self._map_coefficients) >= SUBSTEPS_KEPT:
+                # a replayed log's latencies cut substeps of many lengths (each ~0.7 ms to compute): keep
+                # the whole substep's and the latest others, not every one met (ordered by insertion)
+                del self._map_coefficients[next(k for k in self._map_coefficients if k != self._kept_h)]
             coeffs = self._map_coefficients[h] = rk4_map_coefficients(self.poly, self.k, h).reshape(MAP_DEGREE + 1, 28)
+            if self._kept_h is None:
+                self._kept_h = h
         return coeffs
 
     def _rigid_substep(self, s, speed, h, drive, dist):

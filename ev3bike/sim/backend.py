@@ -47,7 +47,8 @@ class FakeHardware(Hardware):
     :meth:`ev3bike.sim.World.advance_exactly_to` cuts the substep it falls in);
     the clock reads that moment after the write, so the runtime logs the
     latency it was given (the log's ``steer_latency_us``). With a delay effect
-    (whose line counts whole substeps) a latency off the world's grid is refused.
+    and a latency off the world's grid the world delays the duty itself
+    (:meth:`ev3bike.sim.World._delayed_duties`).
     """
 
     name = "fake"
@@ -76,15 +77,16 @@ class FakeHardware(Hardware):
         self._rides = 0
         self._n_gyros = 1
         self.world = self._new_world()
-        for latency in self.steer_latencies_s or (self.config.steer_latency_s,):
-            self.world.check_offset(latency, "--latency-log" if self.steer_latencies_s else "--world steer_latency_s")
         self._t = 0.0
         self._opened = False
 
     def _new_world(self):
         # Ride 0 uses the seed as given; a later ride of a resident runtime gets its own stream.
         seed = np.random.SeedSequence(self.seed if self._rides == 0 else [self.seed, self._rides])
-        return self._World(self.params, self.config, self.effects, seed=seed, n_gyros=self._n_gyros)
+        # the instants after a tick's start at which the steer is written: a delay effect's world takes them exactly
+        offsets = self.steer_latencies_s or (self.config.steer_latency_s,)
+        return self._World(self.params, self.config, self.effects, seed=seed, n_gyros=self._n_gyros,
+                           duty_offsets_s=offsets)
 
     # -- set-up -----------------------------------------------------------
     def open(self, hardware_config, roles=None):

@@ -87,7 +87,7 @@ class World:
     ``n_gyros``: 1, or 2 for the thesis's averaged pair (3.3).
     """
 
-    def __init__(self, params=None, config=None, effects=(), seed=0, n_gyros=1):
+    def __init__(self, params=None, config=None, effects=(), seed=0, n_gyros=1, duty_offsets_s=()):
         from ev3bike.physics import whipple_matrices
         from ev3bike.physics.effects import parse_effect
         from ev3bike.physics.plant import Plant
@@ -104,14 +104,14 @@ class World:
         self.plant = Plant(p, effects=self.effects, bench_inertia=cfg.steer_bench_inertia_kgm2)
         # The plant tells how fine a step its effects tolerate.
         self.dt = min(cfg.substep_s, getattr(self.plant, "max_substep_s", cfg.substep_s))
-        # A delay effect's line holds whole substeps (physics.effects.Delay): a delay off the grid
-        # would be rounded to it, so it is refused, and so is an instant off the grid with one.
+        # A delay effect's line holds whole substeps (physics.effects.Delay). Where that rounds (a delay
+        # off the grid, or a duty written between grid points: ``duty_offsets_s``, the fake backend's
+        # latencies), the world delays the steer duty itself instead (_delayed_duties).
         self._line_s = tuple(e.line_s for e in self.effects if getattr(e, "line_s", None))
-        for e in self.effects:
-            if getattr(e, "line_s", None) and not self.on_grid(e.line_s):
-                raise ConfigError("effect %s" % e.name, "a delay of %g s is not a whole number of the simulated "
-                                  "bike's %g-ms substeps (its delay line counts whole substeps): give a "
-                                  "multiple of %g s" % (e.line_s, self.dt * 1e3, self.dt))
+        self._queue = None          # (instant, steer duty) the plant is to take, in time order; None: no such delay
+        if self._line_s and not all(self.on_grid(x) for x in self._line_s + tuple(duty_offsets_s)):
+            self._delayed_duties(p, cfg)
+        self._plant_pct = 0         # the steer duty the plant takes (steer_pct, or it delayed)
 
         seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
         torque_seq, us_seq, *gyro_seqs = seq.spawn(2 + n_gyros)
@@ -182,6 +182,32 @@ class World:
         self._drive_pct_before, self._drive_pct_since = None, 0
         self._maps_looked_n = -MAPS_LOOK_EVERY      # the substep of the last look at the ramp's next map
 
+    def _delayed_duties(self, p, cfg):
+        """A delay off the grid, exactly: the world takes the steer duty written at ``t`` to the plant
+        at ``t + delay_s`` (the delays' sum), cutting the substep there (:meth:`advance_exactly_to`),
+        and the plant steps without the delay effects. ``u_eff(t) = u_cmd(t - delay_s)``: the same
+        as the effect's line of whole substeps where that is exact, but for any delay and any write
+        instant. The duty effects before a delay must commute with it (a dead zone, gain, saturation,
+        lag: memoryless, or linear and time-invariant); the battery's (the voltage at the write, not
+        at the delay's end) is refused, naming it. The battery's load current takes the duty as
+        written, as with the line."""
+        from collections import deque
+        from ev3bike.physics.effectbase import Effect
+        from ev3bike.physics.effects import DeadZone, Gain, Lag, Saturation
+        from ev3bike.physics.plant import Plant
+        for e in self.effects:
+            if getattr(e, "line_s", None):
+                break
+            if type(e).duty is not Effect.duty and not isinstance(e, (DeadZone, Gain, Lag, Saturation)):
+                raise ConfigError("effect %s" % e.name, "comes before a delay off the simulated bike's %g-ms "
+                                  "substeps and does not commute with it: put it after the delay, or give a "
+                                  "delay (and latencies) of whole substeps" % (self.dt * 1e3))
+        self.plant = Plant(p, effects=[e for e in self.effects if not getattr(e, "line_s", None)],
+                           bench_inertia=cfg.steer_bench_inertia_kgm2)
+        self._delay_s = sum(self._line_s)
+        self._line_s = ()
+        self._queue = deque()
+
     @staticmethod
     def _kick_spring(p, W, cfg):
         """Stiffness and damping (per rad) of the kickstand's hold on the lean.
@@ -229,6 +255,10 @@ class World:
         # each by name, not in a loop over the three: the steer's is set on every tick
         if steer_pct is not None:
             self.steer_pct = _duty("steer_pct", steer_pct)
+            if self._queue is None:
+                self._plant_pct = steer_pct
+            else:
+                self._queue.append((self.t + self._delay_s, steer_pct))
         if drive_pct is not None:
             self.drive_pct = _duty("drive_pct", drive_pct)
         if kick_pct is not None:
@@ -247,21 +277,24 @@ class World:
         substep :meth:`advance_exactly_to` left part-way on the way).
         """
         target = int(math.floor(t / self.dt + 1e-6))
+        if self._queue:
+            self._take_delayed(target * self.dt)
         if self._n >= target:
             return
         self._substeps(target)
+
+    def _take_delayed(self, until):
+        """The delayed steer duties due by ``until`` (s), each at its instant (_delayed_duties)."""
+        queue = self._queue
+        while queue and queue[0][0] <= until + 1e-12:
+            at, pct = queue.popleft()
+            self._advance_exactly(at)
+            self._plant_pct = pct
 
     def on_grid(self, seconds):
         """Whether ``seconds`` is a whole number of substeps (within 1e-6 of one)."""
         k = seconds / self.dt
         return abs(k - round(k)) <= 1e-6
-
-    def check_offset(self, seconds, key):
-        """Refuse (a ConfigError naming ``key``) an offset from the grid at which a duty is to act,
-        ``seconds``, that :meth:`advance_exactly_to` cannot honour: off the grid with a delay effect."""
-        if self._line_s and not self.on_grid(seconds):
-            raise ConfigError(key, "%g ms is not a whole number of the simulated bike's %g-ms substeps, and "
-                              "its delay effect's line counts whole substeps" % (seconds * 1e3, self.dt * 1e3))
 
     def advance_exactly_to(self, t):
         """Step the world to simulated time ``t`` (s) exactly (to the nanosecond), where a duty is
@@ -273,8 +306,15 @@ class World:
         and a latency off it is ridden as asked, not at the nearest substep. The drive, the
         kickstand and the battery take their whole substeps as they begin (they follow their own
         duties, which the runtime writes on the grid or, after the steer, take at the next substep).
-        A delay effect's line counts whole substeps: with one, an instant off the grid is refused.
+        A delay effect's line counts whole substeps: the world then delays the duty itself, where it
+        was told of such instants (``duty_offsets_s``); otherwise an instant off the grid is refused.
         """
+        if self._queue:
+            self._take_delayed(t)
+        self._advance_exactly(t)
+
+    def _advance_exactly(self, t):
+        """:meth:`advance_exactly_to`, the delayed duties aside."""
         dt = self.dt
         k = t / dt
         n = int(math.floor(k + 1e-6))
@@ -311,7 +351,7 @@ class World:
             begun += (1 if end else 0) - (1 if part else 0)
         battery, drive, kickstand, plant = self.battery, self.drive, self.kickstand, self.plant
         duties, drive_pct, kick_pct = (self.steer_pct, self.drive_pct, self.kick_pct), self.drive_pct, self.kick_pct
-        u = self.steer_pct / 100.0
+        u = self._plant_pct / 100.0
         obstacle, scrub_below, stop = cfg.obstacle_m, cfg.scrub_fade_mps, self._stop_rad
         noise, noise_changes = self._torque_noise.floats, self._torque_noise.changes_from
         std_lean, std_steer = self._torque_std

@@ -202,18 +202,66 @@ def test_a_replayed_brick_latency_is_ridden_as_logged(tmp_path):
         assert hw.world.steer_deg() == hw.steer_deg()     # a read at the write's instant reads that state
 
 
-def test_a_delay_off_the_grid_is_refused_in_one_line():
-    """The delay effect's line counts whole substeps: a delay, or a steer latency with one, off the
-    grid would be rounded to it, so each is refused naming it and the grid."""
+def test_a_delay_off_the_grid_is_a_write_that_much_later():
+    """A delay effect of 20.1 ms (a lab fit's, off the 1-ms grid): the duty written at 10 ms reaches
+    the plant at 30.1 ms, exactly: the bike is, float for float, one without the effect whose duty is
+    written at 30.1 ms (the world delays the duty itself where the effect's line of whole substeps
+    would round it: World._delayed_duties). The battery's load takes the duty as written."""
     from ev3bike.sim import World, WorldConfig
-    with pytest.raises(ConfigError, match=r"^effect delay: a delay of 0.0025 s .*1-ms substeps") as e:
-        World("lego", effects=["delay:delay_s=0.0025"])
+    config = WorldConfig(obstacle_m=None, substep_s=0.001)
+    delayed = World("lego", config, effects=["delay:delay_s=0.0201"], seed=2)
+    late = World("lego", config, seed=2)
+    for w in (delayed, late):
+        w.set_duties(kick_pct=-20)
+    for k in range(1, 8):
+        for w in (delayed, late):
+            if w is delayed and k == 2:
+                w.set_duties(steer_pct=80)                     # at 10 ms
+            if w is late and k == 4:
+                w.advance_exactly_to(0.0301)
+                w.set_duties(steer_pct=80)
+            w.advance_to(k * 0.01)
+        assert delayed.truth()[1:5] == late.truth()[1:5], k           # lean, steer and their rates
+        assert delayed.read()[:2] == late.read()[:2], k              # the gyro and the steer encoder
+    assert delayed.truth().steer_rate_rps != 0.0
+
+
+def test_a_delay_on_the_grid_rides_alike_by_its_line_or_delayed_by_the_world():
+    """20 ms (whole substeps): the effect's line, and the world's own delay (as it takes it where a
+    duty is written off the grid, duty_offsets_s), give the same bike, float for float."""
+    from ev3bike.sim import World, WorldConfig
+    line = World("lego", WorldConfig(obstacle_m=None), effects=["delay:delay_s=0.02"], seed=6)
+    world = World("lego", WorldConfig(obstacle_m=None), effects=["delay:delay_s=0.02"], seed=6,
+                  duty_offsets_s=(0.0025,))
+    assert line.plant.effects and not world.plant.effects
+    for k in range(1, 301):
+        for w in (line, world):
+            w.set_duties(steer_pct=int(round(30 * math.sin(k / 7.0))), drive_pct=90, kick_pct=-20)
+            w.advance_to(k * 0.01)
+        assert line.truth() == world.truth() and line.read() == world.read(), k
+
+
+def test_a_replayed_brick_latency_is_ridden_exactly_with_a_delay_too():
+    """--latency-log's 1.3 ms with a 20-ms delay effect: the duty reaches the plant at 21.3 ms."""
+    hw = opened(seed=1, effects=["delay:delay_s=0.02"], steer_latencies_s=[0.0013])
+    hw.sleep_until(0.01)
+    hw.set_steer_pct(50)
+    assert hw.world.t == pytest.approx(0.0113, abs=1e-12)
+    hw.sleep_until(0.03)
+    hw.world.advance_exactly_to(0.0313 - 1e-6)
+    before = hw.world.truth().steer_rate_rps
+    hw.world.advance_exactly_to(0.0313 + 2e-4)
+    assert abs(hw.world.truth().steer_rate_rps - before) > 1e-3          # the duty acts from 31.3 ms
+
+
+def test_an_effect_that_does_not_commute_with_an_off_grid_delay_is_refused():
+    """The battery's effect before a delay (the voltage at the write, not at the delay's end) cannot be
+    moved behind it: refused in one line naming it, before anything moves."""
+    from ev3bike.sim import World
+    with pytest.raises(ConfigError, match=r"^effect battery: comes before a delay off") as e:
+        World("lego", effects=["battery", "delay:delay_s=0.0205"])
     assert "\n" not in str(e.value)
-    World("lego", effects=["delay:delay_s=0.013"])                    # on the grid: taken
-    with pytest.raises(ConfigError, match=r"^--world steer_latency_s: 2.5 ms .*1-ms substeps"):
-        FakeHardware(effects=["delay:delay_s=0.02"], config=WorldConfig(steer_latency_s=0.0025))
-    with pytest.raises(ConfigError, match=r"^--latency-log: 1.3 ms"):
-        FakeHardware(effects=["delay:delay_s=0.02"], steer_latencies_s=[0.002, 0.0013])
+    World("lego", effects=["delay:delay_s=0.0205", "battery", "deadzone:width=0.05"])     # after it: taken
 
 
 def test_a_logs_latencies_are_taken_in_turn(tmp_path):
