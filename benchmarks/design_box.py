@@ -71,6 +71,7 @@ from dataclasses import replace
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+import scipy.linalg  # noqa: E402
 import scipy.optimize  # noqa: E402
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -242,10 +243,24 @@ class LoopsCriterion:
         self.cap = lean_cap_rad(p, speed_mps, self.W, self.V, lean_cap)
         self.plants = None
         self.neighbour = None
+        self.transient = None       # (delay s, cap): --transient
+
+    def transient_energy(self, d):
+        """``sqrt(sum u[k]^2 Ts)`` of the loop at the ``--transient`` delay from a 1-deg lean, the estimate at 0
+        (the kickstand's release, as the linear loop sees it): ``z0' P z0 Ts`` with ``P = T' P T + c' c``
+        (discrete Lyapunov; ``c`` the duty's row). Infinite when that loop is unstable."""
+        t = self.transient[0]
+        T, _ = envelope.loop_on(d, self.plants[t])
+        if np.max(np.abs(np.linalg.eigvals(T))) >= 1.0:
+            return float("inf")
+        z0 = np.zeros(T.shape[0])
+        z0[0] = np.radians(1.0)
+        P = scipy.linalg.solve_discrete_lyapunov(T.T, np.outer(T[4], T[4]))
+        return float(np.sqrt(max(0.0, z0 @ P @ z0) * d.sample_time_s))
 
     def sample(self, design):
         """Sample the true plants once (they depend on the bike, not on the law)."""
-        delays = set(t for _, t in self.loops) | {BRICK_S, CHATTER_S}
+        delays = set(t for _, t in self.loops) | {BRICK_S, CHATTER_S} | ({self.transient[0]} if self.transient else set())
         self.plants = {t: envelope.true_plant(design, 1.0, t) for t in delays}
 
     def beside(self, tuned):
@@ -283,6 +298,8 @@ class LoopsCriterion:
             return 10.0 + float(rhos.max())
         over = (max(0.0, f2.sign_change_share - self.sign_max) + max(0.0, f9.sign_change_share - self.sign_max)
                 + max(0.0, f2.lean_rms_rad / self.cap - 1.0))
+        if self.transient is not None:
+            over += min(10.0, max(0.0, self.transient_energy(d) / self.transient[1] - 1.0))
         return float(rhos.max()) + 5.0 * over
 
 
@@ -310,21 +327,27 @@ def epigraph_round(crit, make, x, iterations):
             else:
                 mods = np.concatenate(crit.moduli(d, EPIGRAPH_EIGS))
                 f2, f9 = chatter(d, crit.W, crit.V, crit.plants)
+                if crit.transient is not None:
+                    f2 = f2 if f2 is None else (f2, crit.transient_energy(d))
                 cache[key] = (mods, f2, f9)
         return cache[key]
 
-    n_cons = EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2) + 3
+    n_cons = EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2) + 3 + (crit.transient is not None)
 
     def cons(xt):
         got = parts(xt)
         if got is None:
             return -np.ones(n_cons)
         mods, f2, f9 = got
+        extra = [] if crit.transient is None else [1.0]
         if f2 is None or f9 is None:
-            chat = [-1.0, -1.0, -1.0]
+            chat = [-1.0, -1.0, -1.0] + [-1.0] * len(extra)
         else:
+            if crit.transient is not None:
+                f2, e = f2
+                extra = [1.0 - min(e / crit.transient[1], 10.0)]
             chat = [crit.sign_max - f2.sign_change_share, crit.sign_max - f9.sign_change_share,
-                    1.0 - f2.lean_rms_rad / crit.cap]
+                    1.0 - f2.lean_rms_rad / crit.cap] + extra
         return np.r_[xt[-1] - mods, 10.0 * np.array(chat)]
 
     start = parts(np.r_[x, 0.0])
@@ -356,6 +379,7 @@ def mixed(a, b):
 def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
     """``(design, x)``: the ``--tune`` search at one speed (module docstring), its rounds printed."""
     crit = LoopsCriterion(p, speed_mps, args.loops, args.sign_max, args.lean_cap)
+    crit.transient = args.transient
     dd = args.design_latency_ms[0] / 1000.0
     if args.free == "riccati":
         def make(x):
@@ -391,6 +415,10 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
     t0 = time.process_time()
     for r in range(args.rounds):
         if args.method == "slsqp":
+            if J(x) >= 10.0:        # unstable at 2 or 9 ms: SLSQP's linearisation has nothing to hold on to there
+                x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
+                                            options=dict(maxfev=10 * args.evals, xatol=1e-6, fatol=1e-8,
+                                                         adaptive=True)).x
             x = epigraph_round(crit, make, x, args.evals)
         else:
             x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
@@ -407,6 +435,9 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
     d = make(x)
     rhos, f2, f9 = crit.parts(d)     # also with --rounds 0: the figures of the start
     print("per loop: " + "  ".join("%g@%gms %.4f" % (g, 1000 * t, r) for (g, t), r in zip(args.loops, rhos)))
+    if crit.transient is not None:
+        print("transient at %g ms from a 1-deg lean: sqrt(sum u^2 Ts) %.4f (cap %g)"
+              % (1000 * crit.transient[0], crit.transient_energy(d), crit.transient[1]))
     if crit.neighbour is not None:
         print("half-way to %g m/s: " % crit.neighbour[0].speed_mps + "  ".join(
             "%g@%gms %.4f" % (g, 1000 * t, r) for (g, t), r in zip(args.loops, rhos[len(args.loops):])))
@@ -490,6 +521,17 @@ def _duty_filter(text):
     return tuple(values)
 
 
+def _transient(text):
+    t, _, cap = text.partition(":")
+    try:
+        t, cap = float(t) / 1000.0, float(cap)
+    except ValueError:
+        raise argparse.ArgumentTypeError("--transient: %r is not DELAY_MS:CAP" % text)
+    if not (0 <= t <= 0.1 and cap > 0 and math.isfinite(cap)):
+        raise argparse.ArgumentTypeError("--transient: %r needs a delay in 0-100 ms and a cap > 0" % text)
+    return t, cap
+
+
 def _loops(text):
     out = []
     for item in text.split(","):
@@ -541,6 +583,9 @@ def main(argv=None):
     ap.add_argument("--method", choices=("nelder-mead", "slsqp"), default="nelder-mead",
                     help="--tune: Nelder-Mead on the penalised criterion (default), or SLSQP on its epigraph form "
                          "(the loops' |eig| and the chatter bounds as constraints; --evals its iterations)")
+    ap.add_argument("--transient", type=_transient, default=None, metavar="DELAY_MS:CAP",
+                    help="--tune: also bound sqrt(sum u^2 Ts) of the loop at DELAY_MS from a 1-deg lean by CAP "
+                         "(the kickstand's transient; LoopsCriterion.transient_energy)")
     ap.add_argument("--evals", type=int, default=1500)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args(argv)

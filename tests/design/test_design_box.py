@@ -208,3 +208,32 @@ def test_the_filter_needs_the_current_estimate(capsys):
     assert design_box.main(["--law", "delay", "--filter", "0,-1,1", "--speeds", "0.531"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--filter" in err[0]
+
+
+def test_the_transient_energy_is_the_loops_own_response_to_a_lean(lego):
+    """``--transient``: ``sqrt(sum u^2 Ts)`` from the discrete Lyapunov equation against the loop stepped from a
+    1-deg lean (estimate 0) until it has died out; infinite when that loop is unstable."""
+    p, ss, base = lego
+    d = design_at(ss, design_box.centred(base, 0.009), V)
+    crit = design_box.LoopsCriterion(p, V, [(1.0, 0.032)], sign_max=1.0)
+    crit.transient = (0.002, 1.0)
+    crit.sample(d)
+    T, _ = envelope.loop(d, 1.0, 0.002)
+    z = np.zeros(T.shape[0])
+    z[0] = np.radians(1.0)
+    total = 0.0
+    for _ in range(5000):
+        total += (T[4] @ z) ** 2
+        z = T @ z
+    assert crit.transient_energy(d) == pytest.approx(np.sqrt(total * 0.01), rel=1e-9)
+    crit.transient = (0.042, 1.0)
+    crit.sample(d)
+    assert envelope.max_abs_eig(d, 1.0, 0.042) > 1.0 and crit.transient_energy(d) == float("inf")
+
+
+@pytest.mark.parametrize("text", ["42", "42:0", "x:1", "200:1"])
+def test_a_bad_transient_is_refused_by_the_parser(text, capsys):
+    with pytest.raises(SystemExit) as exc:
+        design_box.main(["--tune", "--transient", text])
+    assert exc.value.code == 2
+    assert "--transient" in capsys.readouterr().err.strip().splitlines()[-1]
