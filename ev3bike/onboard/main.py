@@ -230,45 +230,47 @@ def simulator_backend():
     return importlib.import_module(SIMULATOR)
 
 
-def resolve_backend(name, sysfs_root, err=None, doing="riding"):
-    """``"ev3"`` or ``"fake"`` for ``--backend name``; a UserError when the fake one is wanted but absent.
+def resolve_backend(name, sysfs_root, doing="riding"):
+    """``("ev3" or "fake", note)`` for ``--backend name``; a UserError when the fake one is wanted but absent.
 
-    ``doing``: what the note on stderr says the program does on the simulated bike ("riding").
+    ``note`` is the line for stderr when ``auto`` falls back to the simulated bike (else None), saying
+    what the program does on it (``doing``: "riding"). The caller writes it once the gains file is
+    loaded: a bad file's refusal is then the only line, not one after "riding the simulated bike".
     """
     if name == "ev3" or name == "auto" and ev3_present(sysfs_root):
-        return "ev3"
+        return "ev3", None
     where = os.path.join(sysfs_root or "/sys", "class", "tacho-motor")
     absent = "the simulated bike (fake backend) is PC-only and not installed here"
     if name == "fake":
         if not fake_available():
             raise UserError("--backend fake: " + absent)
-        return "fake"
+        return "fake", None
     if not fake_available():
         raise UserError("no ev3dev motors in %s, and %s: plug the motors in" % (where, absent))
-    (err or sys.stderr).write("ev3bike: no ev3dev motors in %s: %s the simulated bike "
-                              "(fake backend)\n" % (where, doing))
-    return "fake"
+    return "fake", "ev3bike: no ev3dev motors in %s: %s the simulated bike (fake backend)\n" % (where, doing)
 
 
-def _parse(argv, err):
+def _parse(argv):
+    """``(args, backend, fake module or None, note for stderr or None)``; see :func:`resolve_backend`."""
     pre = argparse.ArgumentParser(add_help=False, formatter_class=HelpFormatter)
     pre.add_argument("--backend", default="auto")
     pre.add_argument("--sysfs-root", default=None)
     pre.add_argument("-h", "--help", action="store_true")
     known, _ = pre.parse_known_args(argv)
     backend = known.backend
+    note = None
     if known.help:
         # Help needs no hardware: describe the simulator's options too wherever it is installed.
         backend = "fake" if backend != "ev3" and fake_available() else "ev3"
     elif backend in ("auto", "ev3", "fake"):
-        backend = resolve_backend(backend, known.sysfs_root, err)
+        backend, note = resolve_backend(backend, known.sysfs_root)
     else:
         backend = "ev3"     # the full parser refuses the value with a usage message
     fake = None
     if backend == "fake":
         fake = simulator_backend()  # PC only: numpy and the simulator
     args = build_parser(fake).parse_args(argv)
-    return args, backend, fake
+    return args, backend, fake, note
 
 
 def make_hardware(args, backend, fake=None):
@@ -518,10 +520,12 @@ def _main(argv, hardware_factory, stdin, out, err):
         out.write("ev3bike %s\n" % ev3bike.__version__)
         return 0
     try:
-        args, backend, fake = _parse(argv, err)
+        args, backend, fake, note = _parse(argv)
         if args.gains is None:
             args.gains = default_gains_path()
         gains = _load(args)
+        if note:
+            err.write(note)     # after the gains: a refused file's line is the only one
         sender = open_telemetry(args, backend, err)
     except SystemExit as exc:        # argparse: --help, --version, a usage error
         return exc.code

@@ -147,11 +147,13 @@ def main(argv=None):
     pre.add_argument("--sysfs-root", default=None)
     pre.add_argument("-h", "--help", action="store_true")
     known, _ = pre.parse_known_args(argv)
+    note = None
     if known.help:
         # Help needs no hardware (and says nothing about riding): the simulator's options too where installed.
         backend = "fake" if known.backend != "ev3" and ride_main.fake_available() else "ev3"
     else:
-        backend = ride_main.resolve_backend(known.backend, known.sysfs_root, doing="stepping the steer motor of")
+        backend, note = ride_main.resolve_backend(known.backend, known.sysfs_root,
+                                                  doing="stepping the steer motor of")
     fake = ride_main.simulator_backend() if backend == "fake" else None
     parser = build_parser(fake)
     args = parser.parse_args(argv)
@@ -167,6 +169,8 @@ def main(argv=None):
             if not getattr(args, name) > 0:
                 raise UserError("--%s must be > 0" % name.replace("_", "-"))
         gains = load_gains(args.gains if args.gains is not None else ride_main.default_gains_path())
+        if note:
+            sys.stderr.write(note)      # after the gains, as the ride writes it: a refusal is the only line
         hw = ride_main.make_hardware(args, backend, fake)
         hw.open(gains.hardware, roles=("steer",))     # the steer motor is all it drives or reads
         if not os.path.isdir(args.log_dir):

@@ -3,6 +3,7 @@ import io
 import os
 import re
 import signal
+import stat
 import subprocess
 import sys
 import time
@@ -46,7 +47,8 @@ def test_bad_gains_are_refused_before_any_hardware(tmp_path, gains_doc, change, 
     path = write_gains(tmp_path / "bad.yaml", gains_doc)
     status, out, err, made = _run_main(["--once", "--gains", path, "--log-dir", str(tmp_path / "logs")])
     assert status == 2
-    assert err.splitlines()[-1].startswith("ev3bike: error: %s: %s: " % (path, key))
+    (line,) = err.splitlines()     # the refusal alone: no "riding the simulated bike" before it
+    assert line.startswith("ev3bike: error: %s: %s: " % (path, key))
     assert made == [] and not os.path.exists(str(tmp_path / "logs"))     # no backend made, no log
 
 
@@ -59,6 +61,55 @@ def test_malformed_yaml_is_refused_in_a_real_process(tmp_path):
     assert proc.returncode == 2
     assert "(yaml): not valid YAML: line" in proc.stderr and "Traceback" not in proc.stderr
     assert not os.path.exists(str(tmp_path / "logs"))
+
+
+def _hand_broken_default(tmp_path):
+    """gains/default.yaml with its first gain typed as a word, as a user's edit might leave it."""
+    with open(DEFAULT_GAINS) as f:
+        text = f.read()
+    first = re.search(r"\n    K: \[(-?[0-9.e-]+),", text)
+    path = tmp_path / "default.yaml"
+    path.write_text(text[:first.start(1)] + "abc" + text[first.end(1):])
+    return str(path)
+
+
+def _files(root):
+    """Every regular file's bytes under ``root`` (a motor's attributes are; a fake sensor's values are sockets)."""
+    found = {}
+    for folder, _dirs, names in os.walk(root):
+        for name in names:
+            path = os.path.join(folder, name)
+            if stat.S_ISREG(os.lstat(path).st_mode):
+                with open(path, "rb") as f:
+                    found[os.path.relpath(path, root)] = f.read()
+    return found
+
+
+@pytest.mark.parametrize("backend", ["auto", "ev3"])
+@pytest.mark.parametrize("command", [[], ["motor-step", "--duty", "40"]], ids=["ride", "motor-step"])
+def test_a_bad_gains_file_is_the_only_line_before_the_backend_s_notice(tmp_path, backend, command):
+    # auto on a tree without motors falls back to the simulated bike; its "riding the simulated bike
+    # (fake backend)" came before the refusal, saying the opposite of what happened. On the brick's
+    # path (ev3, a fake sysfs tree) nothing of the tree is written: no motor moves.
+    from ev3bike.onboard.gains import load_gains
+    from ev3bike.testing.sysfs_tree import build_tree
+    root = str(tmp_path / "sys")
+    if backend == "ev3":
+        build_tree(root, load_gains(DEFAULT_GAINS).hardware)
+    else:
+        os.makedirs(os.path.join(root, "class", "tacho-motor"))
+    before = _files(root)
+    assert backend == "auto" or "class/tacho-motor/motor0/command" in before
+    path = _hand_broken_default(tmp_path)
+    argv = command or ["--once"]
+    proc = subprocess.run([sys.executable, "-m", "ev3bike"] + argv + [
+        "--backend", backend, "--sysfs-root", root, "--gains", path, "--log-dir", str(tmp_path / "logs")],
+        capture_output=True, text=True, env=_env(), cwd=str(tmp_path), timeout=120, stdin=subprocess.DEVNULL)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [
+        "ev3bike: error: %s: schedule[0].K[0]: expected a number, got 'abc'" % path], proc.stderr
+    assert not os.path.exists(str(tmp_path / "logs"))
+    assert _files(root) == before
 
 
 def test_a_bad_reload_in_resident_mode_waits_for_a_fix(tmp_path, gains_doc):
