@@ -23,7 +23,8 @@ standard deviation over sqrt(seeds)), and ``--json`` keeps each seed's share (``
 how near a mean may sit to the 10 % goal before more seeds are needed. After the table, one line per design
 but ``thesis`` judges issue 10's goals over the latency rows (:func:`latency_goals`: reversals <= 10 % and duty
 RMS <= 8 % at every latency, lean RMS <= 1.2x the thesis gains' at 0 ms, up in every ride), naming the worst
-row; ``--envelope`` says ``met`` or ``MISSED`` against each effect's goal size.
+row; ``--envelope`` says ``met`` or ``MISSED`` against each effect's goal size; ``--lab-model`` whether the lab
+model's design beats the thesis's on lean RMS, duty RMS and reversals, and stays up as often (:func:`lab_model_goal`).
 
     python benchmarks/control.py                       # the issue's table: 3 seeds, 60 s, 0-9 ms
     python benchmarks/control.py --seeds 1 --duration 20 --latencies-ms 0,6
@@ -282,6 +283,10 @@ def main(argv=None):
             warm(ride_files.values())
         if args.lab_model:
             results["lab_model"] = lab_model_rows(args, designs, ride_files, seeds, work, rides)
+            results["lab_model_goal"] = lab_model_goal(results["lab_model"])
+            for effect, (met, worse) in results["lab_model_goal"].items():
+                print("goal, %s: the lab model's design better than the thesis's on every figure: %s"
+                      % (effect, "met" if met else "MISSED (not better on %s)" % ", ".join(worse)))
         elif not args.envelope:
             table_rows(args, designs, ride_files, seeds, work, rides, results["table"])
             results["goals"] = latency_goals(results["table"])
@@ -416,6 +421,27 @@ def lab_model_effect(task):
         fitted = yaml.safe_load(f)["effects"]
     fit = ", ".join("%s=%s" % (k, v) for e in fitted for k, v in e.items() if k != "name")
     return fit, ride_gains(gains, duration_s, work), ridden
+
+
+#: the figures of a lab-model row on which the lab model's design must beat the thesis's (lower is better)
+LAB_MODEL_FIGURES = ("lean_rms_deg", "duty_rms_pct", "sign_changes")
+
+
+def lab_model_goal(rows, thesis="thesis", lab="lab model"):
+    """Issue 10's lab-model goal per hidden effect: ``(met, figures on which it is not better)``: the lab
+    model's design rides that bike better than ``thesis`` on lean RMS, duty RMS and reversals (lower, on the
+    seeds' means) and stays up in as many rides. An effect without both rows is not judged."""
+    by = {(r["effect"], r["design"]): r for r in rows}
+    out = {}
+    for effect in dict.fromkeys(r["effect"] for r in rows):
+        if (effect, thesis) not in by or (effect, lab) not in by:
+            continue
+        t, m = by[(effect, thesis)], by[(effect, lab)]
+        worse = [k for k in LAB_MODEL_FIGURES if not m[k] < t[k]]        # a NaN (a fall) is never better
+        if int(m["up"].split("/")[0]) < int(t["up"].split("/")[0]):
+            worse.append("up")
+        out[effect] = (not worse, worse)
+    return out
 
 
 def lab_model_rows(args, designs, ride_files, seeds, work, rides):

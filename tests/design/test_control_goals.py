@@ -66,3 +66,22 @@ def test_without_the_thesis_at_zero_latency_the_lean_is_not_judged():
 ])
 def test_the_envelope_verdict_counts_a_low_gain_downwards(key, best, met):
     assert control.envelope_met(key, best) is met
+
+
+def _lab(effect, design, lean, duty, flips, up="3/3"):
+    return {"effect": effect, "design": design, "fit": "", "lean_rms_deg": lean, "duty_rms_pct": duty,
+            "sign_changes": flips, "up": up}
+
+
+def test_the_lab_model_goal_needs_every_figure_better_than_the_thesis_s():
+    rows = [_lab("deadzone:width=0.08", "thesis", 0.194, 19.8, 0.503), _lab("deadzone:width=0.08", "default", 0.44, 12.6, 0.014),
+            _lab("deadzone:width=0.08", "lab model", 0.086, 10.4, 0.099),
+            _lab("delay:delay_s=0.02", "thesis", 0.256, 53.3, 0.272),
+            _lab("delay:delay_s=0.02", "lab model", 0.131, 53.3, 0.138),                      # a tie is not better
+            _lab("gain:gain=0.6", "thesis", 0.129, 17.4, 0.526),
+            _lab("gain:gain=0.6", "lab model", float("nan"), 5.3, 0.083, up="2/3")]           # a fall
+    g = control.lab_model_goal(rows)
+    assert g["deadzone:width=0.08"] == (True, [])                  # the default's worse lean is not the goal's
+    assert g["delay:delay_s=0.02"] == (False, ["duty_rms_pct"])
+    assert g["gain:gain=0.6"] == (False, ["lean_rms_deg", "up"])
+    assert control.lab_model_goal(rows[:2]) == {}                  # no lab-model row: nothing judged
