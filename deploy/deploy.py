@@ -4,7 +4,9 @@
     python3 deploy/deploy.py [--host robot@ev3dev.local] [--dest /home/robot/ev3bike]
                              [--no-apt] [--dry-run] [--bundle-dir DIR] [--ssh ssh]
 
-What it does (``--dry-run`` prints the commands instead):
+What it does (``--dry-run`` prints the commands instead; the unpack command reads the bundle's
+tar file, a temporary one unless ``--bundle-dir DIR`` keeps the bundle in ``DIR`` and the tar
+beside it as ``DIR.tar``, so that the printed commands can be run by hand):
 
 1. builds a bundle of only the files the brick runs: ``ev3bike/__init__.py``,
    ``errors.py``, ``__main__.py``, ``onboard/``, ``hal/``, ``gains/`` and a Brickman launcher
@@ -124,6 +126,11 @@ def write_tar(bundle_dir, tar_path):
             tar.add(os.path.join(bundle_dir, name), arcname=name, filter=clean)
 
 
+def bundle_tar_path(bundle_dir):
+    """Where ``--bundle-dir DIR`` keeps the bundle's tar file: ``DIR.tar``, beside the folder (not in the bundle)."""
+    return os.path.abspath(bundle_dir) + ".tar"
+
+
 def remote_commands(dest, apt=True):
     """The shell commands run on the brick, in order: (what, command)."""
     q = shlex.quote(dest)
@@ -168,19 +175,26 @@ def main(argv=None):
     parser.add_argument("--ssh", default="ssh", help="ssh command (default %(default)s)")
     parser.add_argument("--no-apt", action="store_true", help="do not install python3-yaml")
     parser.add_argument("--dry-run", action="store_true", help="print the commands, run nothing remote")
-    parser.add_argument("--bundle-dir", help="build the bundle here (kept) instead of a temporary directory")
+    parser.add_argument("--bundle-dir", metavar="DIR",
+                        help="build the bundle in DIR and its tar file as DIR.tar (both kept: the printed "
+                             "unpack command reads it) instead of a temporary directory")
     args = parser.parse_args(argv)
     if args.bundle_dir and os.path.exists(args.bundle_dir) and not (
             os.path.isdir(args.bundle_dir) and not os.listdir(args.bundle_dir)):
         sys.stderr.write("deploy: error: --bundle-dir %s: exists and is not an empty folder; give a new one "
                          "(the bundle is written afresh)\n" % args.bundle_dir)
         return 2
+    kept_tar = bundle_tar_path(args.bundle_dir) if args.bundle_dir else None
+    if kept_tar and os.path.exists(kept_tar):
+        sys.stderr.write("deploy: error: --bundle-dir %s: %s exists; give a new folder (the bundle's tar is "
+                         "written afresh beside it)\n" % (args.bundle_dir, kept_tar))
+        return 2
 
     tmp = tempfile.mkdtemp(prefix="ev3bike-deploy-")
     try:
         bundle = args.bundle_dir or os.path.join(tmp, "bundle")
         files = build_bundle(bundle)
-        tar_path = os.path.join(tmp, "bundle.tar")
+        tar_path = kept_tar or os.path.join(tmp, "bundle.tar")
         write_tar(bundle, tar_path)
         print("bundle: %d files in %s" % (len(files), bundle))
         for rel in files:
@@ -190,9 +204,13 @@ def main(argv=None):
             tty = command.find("sudo") >= 0
             argv_ = ssh_argv(args.ssh, args.host, command, tty=tty)
             shown = " ".join(shlex.quote(a) for a in argv_)
+            heading = what
             if what == "unpack the bundle":
                 shown += " < " + shlex.quote(tar_path)
-            print("\n# %s\n%s" % (what, shown))
+                if args.dry_run and not kept_tar:
+                    heading += (" (that tar file is temporary, removed as deploy.py ends: --bundle-dir DIR "
+                                "keeps it as DIR.tar)")
+            print("\n# %s\n%s" % (heading, shown))
             if args.dry_run:
                 continue
             if what == "unpack the bundle":

@@ -1,9 +1,11 @@
 """deploy/deploy.py: the bundle (brick files only, launcher), the commands, a deploy through a local 'ssh'."""
 import ast
 import os
+import shlex
 import stat
 import subprocess
 import sys
+import tarfile
 
 import pytest
 
@@ -133,6 +135,37 @@ def test_dry_run_prints_the_commands_and_runs_nothing():
     assert "ev3bike/physics" not in text and "ev3bike/sim" not in text
     assert "robot@ev3dev.local" in _dry()            # the default host
     assert "python3-yaml" not in _dry("--no-apt").split("check the runtime")[0].split("unpack the bundle")[1]
+
+
+def _unpack_input(text):
+    """The file the printed unpack command reads (``... < PATH``)."""
+    (line,) = [l for l in text.splitlines() if "tar -C " in l and "-xf -" in l]
+    return shlex.split(line.rsplit(" < ", 1)[1])[0]
+
+
+def test_a_dry_run_s_unpack_command_reads_a_tar_that_is_still_there_with_bundle_dir(tmp_path):
+    # without --bundle-dir the tar is in a temporary directory removed as deploy.py ends: the line says so
+    text = _dry()
+    assert not os.path.exists(_unpack_input(text))
+    assert "# unpack the bundle (that tar file is temporary, removed as deploy.py ends" in text
+    # with it, the bundle and DIR.tar are kept: the printed command could be run by hand
+    kept = tmp_path / "kept"
+    text = _dry("--bundle-dir", str(kept))
+    assert _unpack_input(text) == str(kept) + ".tar" and "temporary" not in text
+    with tarfile.open(str(kept) + ".tar") as tar:
+        names = sorted(m.name for m in tar.getmembers() if m.isfile())
+    assert names == _all_files(str(kept)) and deploy.LAUNCHER in names and "gains/default.yaml" in names
+
+
+def test_a_bundle_dir_whose_tar_exists_is_refused_in_one_line(tmp_path):
+    (tmp_path / "kept.tar").write_bytes(b"not mine to overwrite")
+    proc = subprocess.run([sys.executable, os.path.join(REPO, "deploy", "deploy.py"), "--dry-run",
+                           "--bundle-dir", str(tmp_path / "kept")], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and proc.stdout == ""
+    assert proc.stderr.splitlines() == ["deploy: error: --bundle-dir %s: %s.tar exists; give a new folder "
+                                        "(the bundle's tar is written afresh beside it)"
+                                        % (tmp_path / "kept", tmp_path / "kept")]
+    assert not (tmp_path / "kept").exists() and (tmp_path / "kept.tar").read_bytes() == b"not mine to overwrite"
 
 
 def test_the_apt_sources_edit(tmp_path):
