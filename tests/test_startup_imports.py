@@ -2,9 +2,10 @@
 
 Every command registers every area's subcommands, which imports each area's package: on
 2026-12-21 ``ev3bike.lab``'s eager ``__init__`` made ``ev3bike --help`` and ``ev3bike watch
---help`` import 951 modules, scipy among them (~6 s wall at load 4, 2.4-2.9 s CPU). The packages
-now name their API through :mod:`ev3bike.lazy`; these tests hold the command to it in a real
-process and check that every public name is still importable as it was.
+--help`` import 951 modules, scipy among them (~6 s wall at load 4, 2.4-2.9 s CPU), and
+``ev3bike.physics`` and ``ev3bike.view`` brought numpy. The packages now name their API through
+:mod:`ev3bike.lazy` (113 modules); these tests hold the command to it in a real process and check
+that every public name is still importable as it was.
 """
 import json
 import os
@@ -16,11 +17,13 @@ import pytest
 
 import ev3bike.design
 import ev3bike.lab
+import ev3bike.physics
+import ev3bike.view
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-#: 951 with the lab's eager __init__, 207-259 after (numpy still comes with ev3bike.physics)
-MAX_MODULES = 400
+#: 951 with the lab's eager __init__, 259 without it, 113 without numpy (2026-12-21)
+MAX_MODULES = 200
 
 #: run the ev3bike command as ``python -m ev3bike.cli ARGV`` does, then write the modules it imported
 _RUN_CLI = textwrap.dedent("""
@@ -48,16 +51,17 @@ def _modules_of(argv, tmp_path):
 
 @pytest.mark.parametrize("argv", [["--help"], ["watch", "--help"], ["fetch", "--help"], ["lab", "--help"],
                                   ["design", "--help"]], ids=" ".join)
-def test_a_command_s_help_imports_no_scipy_and_few_modules(argv, tmp_path):
+def test_a_command_s_help_imports_no_numerics_and_few_modules(argv, tmp_path):
     modules = _modules_of(argv, tmp_path)
-    heavy = [m for m in ("scipy", "matplotlib", "control") if m in modules]
+    heavy = [m for m in ("numpy", "scipy", "matplotlib", "control") if m in modules]
     assert not heavy, "ev3bike %s imported %s" % (" ".join(argv), ", ".join(heavy))
     assert len(modules) < MAX_MODULES, "ev3bike %s imported %d modules" % (" ".join(argv), len(modules))
     # the subcommands are all there: the lab's and the design's registered without their numerics
     assert "ev3bike.lab.cli" in modules and "ev3bike.design.cli" in modules
 
 
-@pytest.mark.parametrize("package", [ev3bike.lab, ev3bike.design], ids=lambda p: p.__name__)
+@pytest.mark.parametrize("package", [ev3bike.lab, ev3bike.design, ev3bike.physics, ev3bike.view],
+                         ids=lambda p: p.__name__)
 def test_every_public_name_is_importable_and_is_what_its_module_defines(package):
     assert package.__all__
     for name in package.__all__:
@@ -76,10 +80,12 @@ def test_a_name_spelt_like_its_module_stays_the_name_after_the_module_is_importe
         import ev3bike.lab.compare, ev3bike.design.lqr
         from ev3bike.lab import compare
         from ev3bike.design import lqr
+        from ev3bike.physics import meijaard     # a module imported through the package, as params.py does
         from ev3bike.lab import predict          # a module that is no public name: still the module
         assert compare is sys.modules["ev3bike.lab.compare"].compare, compare
         assert lqr is sys.modules["ev3bike.design.lqr"].lqr, lqr
         assert isinstance(predict, types.ModuleType), predict
+        assert isinstance(meijaard, types.ModuleType), meijaard
         print("ok")
     """)
     run = subprocess.run([sys.executable, "-c", check], capture_output=True, text=True, cwd=REPO, timeout=120)

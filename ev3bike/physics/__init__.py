@@ -4,10 +4,13 @@
     >>> p = load_params("lego")
     >>> ss = state_space(p, speed=0.531)
 """
-from .params import BikeParams, builtin_names, load_params, parse_params
-from .plant import Plant
-from .statespace import StateSpace, speed_polynomial, state_space
-from .whipple import WhippleMatrices, whipple_matrices
+from ev3bike.lazy import lazy_exports
 
-__all__ = ["BikeParams", "Plant", "StateSpace", "WhippleMatrices", "builtin_names", "load_params",
-           "parse_params", "speed_polynomial", "state_space", "whipple_matrices"]
+# imported on first use (ev3bike.lazy): the ev3bike command registers `ev3bike model` at every start,
+# and numpy alone is most of a --help's start-up
+__all__ = lazy_exports(__name__, {
+    "BikeParams": ".params", "builtin_names": ".params", "load_params": ".params", "parse_params": ".params",
+    "Plant": ".plant",
+    "StateSpace": ".statespace", "speed_polynomial": ".statespace", "state_space": ".statespace",
+    "WhippleMatrices": ".whipple", "whipple_matrices": ".whipple",
+})

@@ -1,11 +1,8 @@
 """``ev3bike model``: the Whipple matrices and the state-space plant of a bike."""
 import json
 
-import numpy as np
-
-from .params import load_params
-from .statespace import check_speed, state_space
-from .whipple import whipple_matrices
+# numpy and the physics are imported by the functions that use them: the ev3bike command registers
+# this command at every start (ev3bike watch --help too)
 
 
 def register(subparsers):
@@ -26,6 +23,9 @@ def register(subparsers):
 
 def model_summary(params, speed):
     """The numbers ``ev3bike model --json`` prints, as plain lists."""
+    import numpy as np
+    from .statespace import check_speed, state_space
+    from .whipple import whipple_matrices
     speed = check_speed(speed, "--speed")
     W = whipple_matrices(params)
     ss = state_space(params, speed, W)
@@ -55,6 +55,7 @@ def _matrix_lines(name, matrix, unit=""):
 
 
 def run(args):
+    from .params import load_params
     if args.plot:
         from ev3bike.outputs import check_output, is_png
         check_output(args.plot, "--plot", [args.params], force=args.force, replaces=is_png)

@@ -7,10 +7,15 @@
 
 ``ev3bike view LOG`` is the command; ``docs/view.md`` explains the page.
 """
-from .motion import Motion, integrate_path, motion_from_arrays, motion_from_ride
-from .page import PredictionOverlay, build_data, render_html
-from .ridelog import Replay, read_ride
-from .scene import Scene, build_scene
+from ev3bike.lazy import lazy_exports
 
-__all__ = ["Motion", "PredictionOverlay", "Replay", "Scene", "build_data", "build_scene", "integrate_path",
-           "motion_from_arrays", "motion_from_ride", "read_ride", "render_html"]
+#: how a second ride is drawn (``--overlay-mode``): here, so that the command's options need no numpy
+OVERLAY_MODES = ("ghost", "side")
+
+# imported on first use (ev3bike.lazy): the ev3bike command registers `ev3bike view` at every start
+__all__ = lazy_exports(__name__, {
+    "Motion": ".motion", "integrate_path": ".motion", "motion_from_arrays": ".motion", "motion_from_ride": ".motion",
+    "PredictionOverlay": ".page", "build_data": ".page", "render_html": ".page",
+    "Replay": ".ridelog", "read_ride": ".ridelog",
+    "Scene": ".scene", "build_scene": ".scene",
+})

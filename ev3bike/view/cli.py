@@ -4,8 +4,7 @@ import sys
 import time
 
 from ev3bike.errors import UserError
-from .page import OVERLAY_MODES, render_html
-from .ridelog import key_values, read_ride
+from ev3bike.view import OVERLAY_MODES
 
 
 def register(subparsers):
@@ -48,6 +47,7 @@ def params_for(ride, given=None):
     """
     from ev3bike.physics import load_params
     from ev3bike.physics.params import builtin_names
+    from .ridelog import key_values
     if given is not None:
         return load_params(given), None
     provenance = key_values(ride.meta.get("gains_provenance", ""))
@@ -80,6 +80,8 @@ def run(args):
 
 def run_one(args):
     from ev3bike.outputs import check_output, is_replay
+    from .page import render_html
+    from .ridelog import read_ride
     start = time.perf_counter()
     out = args.out or os.path.splitext(args.log)[0] + ".html"
     inputs = [args.log, args.overlay, args.params, args.prediction]

@@ -19,6 +19,7 @@ from importlib import resources
 import numpy as np
 
 from ev3bike.errors import UserError
+from ev3bike.view import OVERLAY_MODES
 from .motion import (PHASES, Motion, decimate_index, envelope, motion_from_arrays,
                      motion_from_ride, phase_segments)
 from .ridelog import as_ride
@@ -26,7 +27,6 @@ from .scene import build_scene
 
 MAX_FRAMES = 20000
 CHART_BUCKETS = 1500
-OVERLAY_MODES = ("ghost", "side")
 
 _FRAME_KEYS = ("t", "theta", "delta", "x", "y", "psi", "rear_spin", "front_spin", "kick",
                "kick_up", "phase", "speed")
