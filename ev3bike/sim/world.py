@@ -104,13 +104,20 @@ class World:
         self.plant = Plant(p, effects=self.effects, bench_inertia=cfg.steer_bench_inertia_kgm2)
         # The plant tells how fine a step its effects tolerate.
         self.dt = min(cfg.substep_s, getattr(self.plant, "max_substep_s", cfg.substep_s))
-        # A delay effect's line holds whole substeps (physics.effects.Delay). Where that rounds (a delay
-        # off the grid, or a duty written between grid points: ``duty_offsets_s``, the fake backend's
-        # latencies), the world delays the steer duty itself instead (_delayed_duties).
+        # A delay effect's line holds whole substeps (physics.effects.Delay), which rounds a delay off the
+        # grid, or a duty written between grid points (``duty_offsets_s``, the fake backend's latencies):
+        # the world delays the steer duty itself instead (_delayed_duties), exactly, where the duty
+        # effects before the delay commute with it; else the line, on the grid only.
         self._line_s = tuple(e.line_s for e in self.effects if getattr(e, "line_s", None))
         self._queue = None          # (instant, steer duty) the plant is to take, in time order; None: no such delay
-        if self._line_s and not all(self.on_grid(x) for x in self._line_s + tuple(duty_offsets_s)):
-            self._delayed_duties(p, cfg)
+        if self._line_s:
+            blocking = self._before_delay_not_commuting()
+            if blocking is None:
+                self._delayed_duties(p, cfg)
+            elif not all(self.on_grid(x) for x in self._line_s + tuple(duty_offsets_s)):
+                raise ConfigError("effect %s" % blocking.name, "comes before a delay off the simulated bike's %g-ms "
+                                  "substeps and does not commute with it: put it after the delay, or give a "
+                                  "delay (and latencies) of whole substeps" % (self.dt * 1e3))
         self._plant_pct = 0         # the steer duty the plant takes (steer_pct, or it delayed)
 
         seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
@@ -182,26 +189,28 @@ class World:
         self._drive_pct_before, self._drive_pct_since = None, 0
         self._maps_looked_n = -MAPS_LOOK_EVERY      # the substep of the last look at the ramp's next map
 
-    def _delayed_duties(self, p, cfg):
-        """A delay off the grid, exactly: the world takes the steer duty written at ``t`` to the plant
-        at ``t + delay_s`` (the delays' sum), cutting the substep there (:meth:`advance_exactly_to`),
-        and the plant steps without the delay effects. ``u_eff(t) = u_cmd(t - delay_s)``: the same
-        as the effect's line of whole substeps where that is exact, but for any delay and any write
-        instant. The duty effects before a delay must commute with it (a dead zone, gain, saturation,
-        lag: memoryless, or linear and time-invariant); the battery's (the voltage at the write, not
-        at the delay's end) is refused, naming it. The battery's load current takes the duty as
-        written, as with the line."""
-        from collections import deque
+    def _before_delay_not_commuting(self):
+        """The first duty effect before a delay that does not commute with it (None: none). A dead
+        zone, gain, saturation or lag does (memoryless, or linear and time-invariant); the battery's
+        does not (the voltage at the write, not at the delay's end), nor one the world does not know."""
         from ev3bike.physics.effectbase import Effect
         from ev3bike.physics.effects import DeadZone, Gain, Lag, Saturation
-        from ev3bike.physics.plant import Plant
         for e in self.effects:
             if getattr(e, "line_s", None):
-                break
+                return None
             if type(e).duty is not Effect.duty and not isinstance(e, (DeadZone, Gain, Lag, Saturation)):
-                raise ConfigError("effect %s" % e.name, "comes before a delay off the simulated bike's %g-ms "
-                                  "substeps and does not commute with it: put it after the delay, or give a "
-                                  "delay (and latencies) of whole substeps" % (self.dt * 1e3))
+                return e
+        return None
+
+    def _delayed_duties(self, p, cfg):
+        """The delay, exactly: the world takes the steer duty written at ``t`` to the plant at
+        ``t + delay_s`` (the delays' sum), cutting the substep there (:meth:`advance_exactly_to`), and
+        the plant steps without the delay effects: ``u_eff(t) = u_cmd(t - delay_s)``, the numbers of
+        the effect's line of whole substeps where that is exact (on the grid), for any delay and any
+        write instant, and no hook a substep. The battery's load current takes the duty as written,
+        as with the line."""
+        from collections import deque
+        from ev3bike.physics.plant import Plant
         self.plant = Plant(p, effects=[e for e in self.effects if not getattr(e, "line_s", None)],
                            bench_inertia=cfg.steer_bench_inertia_kgm2)
         self._delay_s = sum(self._line_s)

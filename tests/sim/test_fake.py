@@ -226,14 +226,16 @@ def test_a_delay_off_the_grid_is_a_write_that_much_later():
     assert delayed.truth().steer_rate_rps != 0.0
 
 
-def test_a_delay_on_the_grid_rides_alike_by_its_line_or_delayed_by_the_world():
-    """20 ms (whole substeps): the effect's line, and the world's own delay (as it takes it where a
-    duty is written off the grid, duty_offsets_s), give the same bike, float for float."""
+def test_a_delay_on_the_grid_rides_alike_by_its_line_or_delayed_by_the_world(monkeypatch):
+    """20 ms (whole substeps): the effect's line (the path a world takes where an effect before the
+    delay does not commute with it, made to take it here) and the world's own delay give the same
+    bike, float for float, with a lag and a dead zone before it."""
     from ev3bike.sim import World, WorldConfig
-    line = World("lego", WorldConfig(obstacle_m=None), effects=["delay:delay_s=0.02"], seed=6)
-    world = World("lego", WorldConfig(obstacle_m=None), effects=["delay:delay_s=0.02"], seed=6,
-                  duty_offsets_s=(0.0025,))
-    assert line.plant.effects and not world.plant.effects
+    effects = ["lag:tau_s=0.03", "deadzone:width=0.05", "delay:delay_s=0.02"]
+    world = World("lego", WorldConfig(obstacle_m=None), effects=effects, seed=6)
+    monkeypatch.setattr(World, "_before_delay_not_commuting", lambda self: self.effects[0])
+    line = World("lego", WorldConfig(obstacle_m=None), effects=effects, seed=6)
+    assert len(line.plant.effects) == 3 and len(world.plant.effects) == 2
     for k in range(1, 301):
         for w in (line, world):
             w.set_duties(steer_pct=int(round(30 * math.sin(k / 7.0))), drive_pct=90, kick_pct=-20)
