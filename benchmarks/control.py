@@ -23,7 +23,8 @@ standard deviation over sqrt(seeds)), and ``--json`` keeps each seed's share (``
 how near a mean may sit to the 10 % goal before more seeds are needed. After the table, one line per design
 but ``thesis`` judges issue 10's goals over the latency rows (:func:`latency_goals`: reversals <= 10 % and duty
 RMS <= 8 % at every latency, lean RMS <= 1.2x the thesis gains' at 0 ms, up in every ride), naming the worst
-row; ``--envelope`` says ``met`` or ``MISSED`` against each effect's goal size; ``--lab-model`` whether the lab
+row; ``--envelope`` says ``met`` or ``MISSED`` against each effect's goal size, and how the design rides at its
+largest size (lean RMS, duty RMS, share saturated: a bounded bang-bang oscillation also stays "up"); ``--lab-model`` whether the lab
 model's design beats the thesis's on lean RMS, duty RMS and reversals, and stays up as often (:func:`lab_model_goal`).
 
     python benchmarks/control.py                       # the issue's table: 3 seeds, 60 s, 0-9 ms
@@ -187,33 +188,44 @@ def ride_metrics(task):
     return m
 
 
-def survives(gains, seeds, duration_s, effects, directory, ridden=None):
-    """Whether every seed's ride stays up (stops at the first that does not); ``ridden`` gets their sim_s."""
+def survives(gains, seeds, duration_s, effects, directory, ridden=None, rides=None):
+    """Whether every seed's ride stays up (stops at the first that does not); ``ridden`` gets their sim_s,
+    ``rides`` their :func:`metrics`."""
     for seed in seeds:
         m = ride_metrics((gains, seed, effects, directory, ()))
         if ridden is not None:
             ridden.append(m["sim_s"])
+        if rides is not None:
+            rides.append(m)
         if not m["up"]:
             return False
     return True
 
 
-def envelope_chain(task):
+def envelope_edge(task):
     """The largest size of one effect a design survives (sizes in increasing severity, stopping at the
-    first it does not); ``(size or None, simulated seconds ridden)``. ``task = (key, gains, seeds,
-    duration_s, directory[, sizes])``: ``sizes`` replaces :data:`ENVELOPE`'s for that key."""
+    first it does not) and how it rides there: ``(size or None, simulated seconds ridden, the seeds' mean
+    figures at that size or None)``. "Up for 60 s" does not tell a stable loop from a bounded saturated
+    oscillation (results/control-delay.txt: every design at 0.03 s of delay), so the duty RMS and the share
+    saturated at the edge say which. ``task = (key, gains, seeds, duration_s, directory[, sizes])``:
+    ``sizes`` replaces :data:`ENVELOPE`'s for that key."""
     key, gains, seeds, duration_s, directory = task[:5]
     param, sizes = ENVELOPE[key]
     if len(task) > 5:
         sizes = task[5]
-    best, ridden = None, []
+    best, ridden, at = None, [], None
     for size in sizes:
         spec = "%s:%s=%g" % (_effect_name(key), param, size)
-        if survives(gains, seeds, duration_s, [spec], directory, ridden):
-            best = size
-        else:
+        ms = []
+        if not survives(gains, seeds, duration_s, [spec], directory, ridden, ms):
             break
-    return best, sum(ridden)
+        best, at = size, {k: float(np.mean([m[k] for m in ms])) for k in ("lean_rms_deg", "duty_rms_pct", "saturated")}
+    return best, sum(ridden), at
+
+
+def envelope_chain(task):
+    """:func:`envelope_edge` without the figures: ``(size or None, simulated seconds ridden)``."""
+    return envelope_edge(task)[:2]
 
 
 def warm(gains_files):
@@ -293,15 +305,20 @@ def main(argv=None):
             for name, g in results["goals"].items():
                 print(describe_goals(name, g))
         else:
-            print("%-10s %-7s %-12s %-5s %s" % ("effect", "design", "largest ok", "goal", "verdict"))
+            print("%-10s %-7s %-12s %-5s %-7s %s" % ("effect", "design", "largest ok", "goal", "verdict",
+                                                     "there: lean RMS, duty RMS, saturated"))
             chains = [(key, name) for key in ENVELOPE for name, _ in designs]
             tasks = [(key, ride_files[name], seeds, args.duration, work) for key, name in chains]
-            for (key, name), (best, ridden) in zip(chains, rides.imap(envelope_chain, tasks)):
+            results["envelope_edge"] = {}
+            for (key, name), (best, ridden, at) in zip(chains, rides.imap(envelope_edge, tasks)):
                 rides.ridden += ridden
                 results["envelope"].setdefault(key, {})[name] = best
-                print("%-10s %-7s %-12s %-5g %s" % (key, name, "none" if best is None else "%g" % best,
-                                                  ENVELOPE_GOAL[key], "met" if envelope_met(key, best) else "MISSED"),
-                      flush=True)
+                results["envelope_edge"].setdefault(key, {})[name] = at
+                print("%-10s %-7s %-12s %-5g %-7s %s" % (
+                    key, name, "none" if best is None else "%g" % best, ENVELOPE_GOAL[key],
+                    "met" if envelope_met(key, best) else "MISSED", "-" if at is None else
+                    "%.3f deg, %.1f %%, %.1f %%" % (at["lean_rms_deg"], at["duty_rms_pct"], 100 * at["saturated"])),
+                    flush=True)
     wall, cpu = time.perf_counter() - wall0, _cpu_s() - cpu0
     results["speed"] = {"jobs": rides.jobs, "simulated_s": rides.ridden, "wall_s": wall, "cpu_s": cpu,
                         "x_wall": rides.ridden / wall, "x_cpu": rides.ridden / cpu if cpu else float("nan"),

@@ -46,4 +46,11 @@ def test_an_envelope_in_two_processes_gives_the_sizes_of_one(tmp_path):
     two, _ = _sweep(tmp_path, 2, "--envelope")
     assert sorted(two["envelope"]) == sorted(["delay", "gain_low", "gain_high", "backlash", "deadzone", "coulomb"])
     assert two["envelope"] == one["envelope"]
+    # how each design rides at its largest size: figures exactly where a size survived, the same in two processes
+    assert two["envelope_edge"] == one["envelope_edge"]
+    for key, sizes in two["envelope"].items():
+        for name, best in sizes.items():
+            at = two["envelope_edge"][key][name]
+            assert (at is None) == (best is None)
+            assert at is None or (0 <= at["saturated"] <= 1 and at["duty_rms_pct"] > 0 and at["lean_rms_deg"] > 0)
     assert two["speed"]["simulated_s"] == one["speed"]["simulated_s"]
