@@ -166,19 +166,24 @@ def test_a_lean_friction_the_library_lacks_is_unexplained(ride_dir, torque_nm):
     assert d.verdict.startswith("unexplained"), d.verdict
 
 
-def test_a_candidate_judged_on_fewer_than_two_replays_is_not_a_finding(nominal_ride):
-    """Review finding 12: with one usable replay (the others fell, or were too short to fit and score)
-    ``beats_null`` passed the candidate untested. It fails closed, and says why."""
-    from ev3bike.lab.diagnose import (FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, beats_null, error_scales,
-                                      fit_effect, split_masks)
+def _gain_candidate(path):
+    """``(log, model, candidate, replays)``: the gain fitted on the nominal ride at ``path`` as diagnose
+    fits a candidate, and the nominal model's replays of it."""
+    from ev3bike.lab.diagnose import FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, error_scales, fit_effect, split_masks
     from ev3bike.lab.predict import predict
-    log = read_log(nominal_ride)
+    log = read_log(path)
     model = nominal_model()
     fm, tm, _ = split_masks(log)
     base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
     sf, st = error_scales(log, base, fm, tm)
-    f = fit_effect(log, model, "gain", fm, tm, sf, st)
-    runs = replays(log, model)
+    return log, model, fit_effect(log, model, "gain", fm, tm, sf, st), replays(log, model)
+
+
+def test_a_candidate_judged_on_fewer_than_two_replays_is_not_a_finding(nominal_ride):
+    """Review finding 12: with one usable replay (the others fell, or were too short to fit and score)
+    ``beats_null`` passed the candidate untested. It fails closed, and says why."""
+    from ev3bike.lab.diagnose import beats_null
+    log, model, f, runs = _gain_candidate(nominal_ride)
     assert not beats_null(log, model, f, runs[:1])
     assert len(f.null_reductions) == 1 and f.null_bar == float("inf")
     assert f.why_not.startswith("not judged: 1 of the model's own 1 simulated rides")
@@ -192,17 +197,9 @@ def test_a_candidate_near_its_bar_is_judged_on_more_replays(nominal_ride):
     """Six replays know a bar roughly (on the Coulomb ride above six draws put one at 0.28-0.43): a gain
     within two of the bar's standard errors of it is judged again on more replays of the same null
     (diagnose.more_replays, the log's noises), up to NULL_MAX_REPLAYS; one clear of it is not."""
-    from ev3bike.lab.diagnose import (FIT_HORIZONS, NULL_MARGIN_SE, NULL_MAX_REPLAYS, PLANT_STARTS, SCORE_HORIZONS,
-                                      beats_null, error_scales, fit_effect, more_replays, null_bar,
-                                      null_reductions, split_masks)
-    from ev3bike.lab.predict import predict
-    log = read_log(nominal_ride)
-    model = nominal_model()
-    fm, tm, _ = split_masks(log)
-    base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
-    sf, st = error_scales(log, base, fm, tm)
-    f = fit_effect(log, model, "gain", fm, tm, sf, st)
-    runs = replays(log, model)
+    from ev3bike.lab.diagnose import (NULL_MARGIN_SE, NULL_MAX_REPLAYS, beats_null, more_replays, null_bar,
+                                      null_reductions)
+    log, model, f, runs = _gain_candidate(nominal_ride)
     bar, se = null_bar(log, null_reductions(model, f, runs), runs)
     asked = []
     more = more_replays(log, model, runs)
