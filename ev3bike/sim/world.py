@@ -315,8 +315,9 @@ class World:
         and a latency off it is ridden as asked, not at the nearest substep. The drive, the
         kickstand and the battery take their whole substeps as they begin (they follow their own
         duties, which the runtime writes on the grid or, after the steer, take at the next substep).
-        A delay effect's line counts whole substeps: the world then delays the duty itself, where it
-        was told of such instants (``duty_offsets_s``); otherwise an instant off the grid is refused.
+        With a delay effect the world delays the duty itself (:meth:`_delayed_duties`); where it keeps
+        the effect's line of whole substeps instead (a battery effect before the delay), an instant
+        off the grid is refused.
         """
         if self._queue:
             self._take_delayed(t)
