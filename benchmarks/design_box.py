@@ -54,6 +54,11 @@ interpolated law) bounded too; ``--check FILE`` prints a gains file's loops at e
 :mod:`ev3bike.design.shaping`; analysis only, no brick law): ``--free riccati`` tunes its three numbers too,
 ``--free law`` its gain ``K_f``, pole and zero (a ``--theta`` of the law without it starts at the identity filter).
 
+``--transient DELAY_MS:CAP`` and ``--duty-rms-at DELAY_MS:RMS`` bound the long-delay loop's duty itself, its
+response to a 1-deg lean and its RMS under the simulated bike's noise: a linearly stable 42-ms loop whose duty
+saturates falls (docs/design.md, "Session 8"); ``--thetas FILE`` starts each speed of ``--out`` from its own point.
+``gains/robust.yaml`` is written by the command in its header.
+
     python benchmarks/design_box.py --tune --method slsqp --free law --weights W --design-latency-ms 9.26 --theta T
     python benchmarks/design_box.py --tune --method slsqp --free law ... --below 0.25 --chain --out /tmp/c.yaml
     python benchmarks/design_box.py --check /tmp/c.yaml --loops "1@42,1@32,0.4@2,1.5@2,2.5@2,1@0,1@9"
@@ -244,6 +249,13 @@ class LoopsCriterion:
         self.plants = None
         self.neighbour = None
         self.transient = None       # (delay s, cap): --transient
+        self.long_duty = None       # (delay s, cap): --duty-rms-at
+
+    def long_duty_rms(self, d):
+        """The duty's RMS under the simulated bike's noise in the loop at the ``--duty-rms-at`` delay (infinite when
+        that loop is unstable): a noise-driven duty that saturates there is a weaker motor on top of the delay."""
+        f = envelope.noise_figures(d, self.W, self.V, plant=self.plants[self.long_duty[0]])
+        return float("inf") if f is None else f.duty_rms
 
     def transient_energy(self, d):
         """``sqrt(sum u[k]^2 Ts)`` of the loop at the ``--transient`` delay from a 1-deg lean, the estimate at 0
@@ -260,7 +272,8 @@ class LoopsCriterion:
 
     def sample(self, design):
         """Sample the true plants once (they depend on the bike, not on the law)."""
-        delays = set(t for _, t in self.loops) | {BRICK_S, CHATTER_S} | ({self.transient[0]} if self.transient else set())
+        delays = (set(t for _, t in self.loops) | {BRICK_S, CHATTER_S} | ({self.transient[0]} if self.transient else set())
+                  | ({self.long_duty[0]} if self.long_duty else set()))
         self.plants = {t: envelope.true_plant(design, 1.0, t) for t in delays}
 
     def beside(self, tuned):
@@ -300,6 +313,8 @@ class LoopsCriterion:
                 + max(0.0, f2.lean_rms_rad / self.cap - 1.0))
         if self.transient is not None:
             over += min(10.0, max(0.0, self.transient_energy(d) / self.transient[1] - 1.0))
+        if self.long_duty is not None:
+            over += min(10.0, max(0.0, self.long_duty_rms(d) / self.long_duty[1] - 1.0))
         return float(rhos.max()) + 5.0 * over
 
 
@@ -327,27 +342,27 @@ def epigraph_round(crit, make, x, iterations):
             else:
                 mods = np.concatenate(crit.moduli(d, EPIGRAPH_EIGS))
                 f2, f9 = chatter(d, crit.W, crit.V, crit.plants)
-                if crit.transient is not None:
-                    f2 = f2 if f2 is None else (f2, crit.transient_energy(d))
+                if f2 is not None:
+                    f2 = (f2, [] if crit.transient is None else [crit.transient_energy(d) / crit.transient[1]],
+                          [] if crit.long_duty is None else [crit.long_duty_rms(d) / crit.long_duty[1]])
                 cache[key] = (mods, f2, f9)
         return cache[key]
 
-    n_cons = EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2) + 3 + (crit.transient is not None)
+    n_cons = (EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2) + 3 + (crit.transient is not None)
+              + (crit.long_duty is not None))
 
     def cons(xt):
         got = parts(xt)
         if got is None:
             return -np.ones(n_cons)
         mods, f2, f9 = got
-        extra = [] if crit.transient is None else [1.0]
+        n_extra = (crit.transient is not None) + (crit.long_duty is not None)
         if f2 is None or f9 is None:
-            chat = [-1.0, -1.0, -1.0] + [-1.0] * len(extra)
+            chat = [-1.0, -1.0, -1.0] + [-1.0] * n_extra
         else:
-            if crit.transient is not None:
-                f2, e = f2
-                extra = [1.0 - min(e / crit.transient[1], 10.0)]
+            f2, a, b = f2
             chat = [crit.sign_max - f2.sign_change_share, crit.sign_max - f9.sign_change_share,
-                    1.0 - f2.lean_rms_rad / crit.cap] + extra
+                    1.0 - f2.lean_rms_rad / crit.cap] + [1.0 - min(r, 10.0) for r in a + b]
         return np.r_[xt[-1] - mods, 10.0 * np.array(chat)]
 
     start = parts(np.r_[x, 0.0])
@@ -380,6 +395,7 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
     """``(design, x)``: the ``--tune`` search at one speed (module docstring), its rounds printed."""
     crit = LoopsCriterion(p, speed_mps, args.loops, args.sign_max, args.lean_cap)
     crit.transient = args.transient
+    crit.long_duty = args.duty_rms_at
     dd = args.design_latency_ms[0] / 1000.0
     if args.free == "riccati":
         def make(x):
@@ -438,6 +454,9 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
     if crit.transient is not None:
         print("transient at %g ms from a 1-deg lean: sqrt(sum u^2 Ts) %.4f (cap %g)"
               % (1000 * crit.transient[0], crit.transient_energy(d), crit.transient[1]))
+    if crit.long_duty is not None:
+        print("duty RMS at %g ms under the noise: %.2f %% (cap %g %%)"
+              % (1000 * crit.long_duty[0], 100 * crit.long_duty_rms(d), 100 * crit.long_duty[1]))
     if crit.neighbour is not None:
         print("half-way to %g m/s: " % crit.neighbour[0].speed_mps + "  ".join(
             "%g@%gms %.4f" % (g, 1000 * t, r) for (g, t), r in zip(args.loops, rhos[len(args.loops):])))
@@ -471,13 +490,14 @@ def tune(args, p):
     first = min((v for v in speeds if v >= args.below), key=lambda v: abs(v - args.speed))
     up = [v for v in speeds if v > first]
     down = [v for v in speeds if args.below <= v < first][::-1]
-    tuned[first] = tune_at(args, p, base, first)
+    starts = read_thetas(args.thetas) if args.thetas else {}
+    tuned[first] = tune_at(args, p, base, first, start=starts.get(first))
     for side in (up, down):
         prev = first
         for v in side:
             d_prev, x_prev = tuned[prev]
-            tuned[v] = tune_at(args, p, base, v, start=x_prev if args.chain else None,
-                               neighbour=d_prev if args.chain else None)
+            start = starts.get(v, x_prev if args.chain else None)
+            tuned[v] = tune_at(args, p, base, v, start=start, neighbour=d_prev if args.chain else None)
             prev = v
     designs = []
     for v in speeds:
@@ -497,6 +517,26 @@ def tune(args, p):
     write_gains(args.out, schedule, command=command, force=args.force)
     print("wrote %s" % args.out)
     return 0
+
+
+def read_thetas(path):
+    """``--thetas FILE``: ``{speed: theta}`` from lines ``SPEED THETA...`` (a run's printed points, one a speed)."""
+    out = {}
+    try:
+        lines = open(path).read().splitlines()
+    except OSError as exc:
+        raise UserError("--thetas %s: %s" % (path, exc.strerror))
+    for n, line in enumerate(lines, 1):
+        if not line.strip():
+            continue
+        try:
+            values = [float(v) for v in line.split()]
+        except ValueError:
+            raise UserError("--thetas %s line %d: not SPEED THETA... (numbers)" % (path, n))
+        if len(values) < 2:
+            raise UserError("--thetas %s line %d: a speed and its theta" % (path, n))
+        out[values[0]] = np.array(values[1:])
+    return out
 
 
 def _numbers(text, what):
@@ -521,14 +561,14 @@ def _duty_filter(text):
     return tuple(values)
 
 
-def _transient(text):
+def _transient(text, option="--transient"):
     t, _, cap = text.partition(":")
     try:
         t, cap = float(t) / 1000.0, float(cap)
     except ValueError:
-        raise argparse.ArgumentTypeError("--transient: %r is not DELAY_MS:CAP" % text)
+        raise argparse.ArgumentTypeError("%s: %r is not DELAY_MS:CAP" % (option, text))
     if not (0 <= t <= 0.1 and cap > 0 and math.isfinite(cap)):
-        raise argparse.ArgumentTypeError("--transient: %r needs a delay in 0-100 ms and a cap > 0" % text)
+        raise argparse.ArgumentTypeError("%s: %r needs a delay in 0-100 ms and a cap > 0" % (option, text))
     return t, cap
 
 
@@ -573,6 +613,8 @@ def main(argv=None):
     ap.add_argument("--below", type=float, default=0.45, metavar="MPS",
                     help="--out: entries below this speed are the centred Riccati design (default 0.45 m/s)")
     ap.add_argument("--force", action="store_true", help="--out: write it even if the stability check fails")
+    ap.add_argument("--thetas", metavar="FILE",
+                    help="--out: start each speed listed in FILE (lines SPEED THETA...) from its theta")
     ap.add_argument("--chain", action="store_true",
                     help="--out: tune from --speed outward, each entry from its neighbour's point and with the loops "
                          "half-way to it bounded too (the brick's interpolated law)")
@@ -586,6 +628,9 @@ def main(argv=None):
     ap.add_argument("--transient", type=_transient, default=None, metavar="DELAY_MS:CAP",
                     help="--tune: also bound sqrt(sum u^2 Ts) of the loop at DELAY_MS from a 1-deg lean by CAP "
                          "(the kickstand's transient; LoopsCriterion.transient_energy)")
+    ap.add_argument("--duty-rms-at", type=lambda t: _transient(t, "--duty-rms-at"), default=None, metavar="DELAY_MS:RMS",
+                    help="--tune: also bound the duty's RMS (a fraction) under the simulated bike's noise in the loop "
+                         "at DELAY_MS (LoopsCriterion.long_duty_rms)")
     ap.add_argument("--evals", type=int, default=1500)
     ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args(argv)

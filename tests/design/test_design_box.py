@@ -237,3 +237,33 @@ def test_a_bad_transient_is_refused_by_the_parser(text, capsys):
         design_box.main(["--tune", "--transient", text])
     assert exc.value.code == 2
     assert "--transient" in capsys.readouterr().err.strip().splitlines()[-1]
+
+
+def test_thetas_are_read_per_speed_and_a_bad_line_is_named(tmp_path):
+    good = tmp_path / "t.txt"
+    good.write_text("0.531 0.1 -0.2\n\n0.6 0 1.5\n")
+    got = design_box.read_thetas(str(good))
+    assert sorted(got) == [0.531, 0.6] and list(got[0.6]) == [0.0, 1.5]
+    bad = tmp_path / "bad.txt"
+    bad.write_text("0.531 0.1\n0.6 x\n")
+    with pytest.raises(UserError) as err:
+        design_box.read_thetas(str(bad))
+    assert "line 2" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_long_delay_duty_rms_is_the_envelopes_noise_figure_there(lego):
+    """``--duty-rms-at``: the duty's RMS under the simulated bike's noise in the loop at that delay is
+    ``envelope.noise_figures``' there (infinite where that loop is unstable)."""
+    p, ss, base = lego
+    d = design_at(ss, design_box.centred(base, 0.009), V)
+    crit = design_box.LoopsCriterion(p, V, [(1.0, 0.0)], sign_max=1.0)
+    crit.long_duty = (0.02, 0.1)
+    crit.sample(d)
+    W, Vn = envelope.simulated_bike_noise(p)
+    want = envelope.noise_figures(d, W, Vn, latency_s=0.02).duty_rms
+    assert crit.long_duty_rms(d) == pytest.approx(want, rel=1e-9) and want > 0
+    crit.long_duty = (0.042, 0.1)
+    crit.sample(d)
+    assert crit.long_duty_rms(d) == float("inf")
+    with pytest.raises(SystemExit):
+        design_box.main(["--tune", "--duty-rms-at", "42"])
