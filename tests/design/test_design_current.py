@@ -13,6 +13,7 @@ import pytest
 from ev3bike.design import envelope
 from ev3bike.design.schedule import DesignSettings, design_at, observer_loop
 from ev3bike.physics import load_params, state_space
+from loop_noise import simulated_duty
 
 
 @pytest.fixture(scope="module")
@@ -60,21 +61,7 @@ def test_the_noise_figures_are_the_loops_own_long_run(current):
     p, _, d = current
     W, V = envelope.simulated_bike_noise(p)
     f = envelope.noise_figures(d, W, V, latency_s=0.002)
-    T, h = envelope.loop(d, 1.0, 0.002)
-    Ad, Bd, _ = envelope.true_plant(d, 1.0, 0.002)
-    u_v = -(d.K @ d.M)[0]                  # this tick's sensor noise in this tick's duty
-    rng = np.random.RandomState(2)
-    n = 60000
-    w = rng.normal(size=(n, 2)) * np.sqrt(np.diag(W))
-    v = rng.normal(size=(n, 2)) * np.sqrt(np.diag(V))
-    z, u = np.zeros(T.shape[0]), np.empty(n)
-    for k in range(n):
-        u[k] = T[4] @ z + u_v @ v[k]
-        z = T @ z
-        z[:4] += d.Gd @ w[k] + Bd.ravel() * (u_v @ v[k])
-        z[4] += u_v @ v[k]
-        z[4 + h:] += d.L @ v[k] + d.Bd.ravel() * (u_v @ v[k])
-    u = u[2000:]
+    u = simulated_duty(d, W, V, seed=2)
     assert np.sqrt(np.mean(u ** 2)) == pytest.approx(f.duty_rms, rel=0.05)
     assert np.mean(u[1:] * u[:-1] < 0) == pytest.approx(f.sign_change_share, abs=0.01)
     # the correction moves the weak-motor end of the band below the goal's 0.4 (docs/design.md, "Session 6")

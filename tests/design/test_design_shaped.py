@@ -17,6 +17,7 @@ from ev3bike.design.schedule import DesignSettings, design_at, observer_loop, sh
 from ev3bike.design.shaping import filter_coefficients, shaped_sampled_cost
 from ev3bike.errors import ConfigError
 from ev3bike.physics import load_params, state_space
+from loop_noise import simulated_duty
 
 V_MPS = 0.531
 
@@ -106,24 +107,7 @@ def test_the_noise_figures_are_the_shaped_loops_own_long_run(lego):
     d = _shaped(lego)
     W, Vn = envelope.simulated_bike_noise(p)
     f = envelope.noise_figures(d, W, Vn, latency_s=0.002)
-    T, h = envelope.loop(d, 1.0, 0.002)
-    Ad, Bd, _ = envelope.true_plant(d, 1.0, 0.002)
-    _, _, df = d.duty_filter
-    v_v = -(d.K @ d.M)[0]                   # this tick's sensor noise in this tick's command
-    rng = np.random.RandomState(3)
-    n = 60000
-    w = rng.normal(size=(n, 2)) * np.sqrt(np.diag(W))
-    v = rng.normal(size=(n, 2)) * np.sqrt(np.diag(Vn))
-    z, u = np.zeros(T.shape[0]), np.empty(n)
-    for k in range(n):
-        e = df * (v_v @ v[k])
-        u[k] = T[4] @ z + e
-        z = T @ z
-        z[:4] += d.Gd @ w[k] + Bd.ravel() * e
-        z[4] += e
-        z[4 + h:8 + h] += d.L @ v[k] + d.Bd.ravel() * e
-        z[-1] += v_v @ v[k]
-    u = u[2000:]
+    u = simulated_duty(d, W, Vn, seed=3)
     assert np.sqrt(np.mean(u ** 2)) == pytest.approx(f.duty_rms, rel=0.05)
     assert np.mean(u[1:] * u[:-1] < 0) == pytest.approx(f.sign_change_share, abs=0.01)
 
