@@ -196,7 +196,7 @@ def schedule_loops(p, path, loops):
     entries = g.schedule
     speeds = [e.speed_mps for e in entries]
     where = [(v, "entry") for v in speeds] + [(0.5 * (a + b), "between") for a, b in zip(speeds, speeds[1:])]
-    names = ("K", "K_u", "Ad", "Bd", "Bd_prev", "L") + (("M",) if hasattr(entries[0], "M") else ())
+    names = LAW_FIELDS + (("M",) if hasattr(entries[0], "M") else ())
     out = []
     for v, kind in sorted(where):
         ss = state_space(p, v)
@@ -408,12 +408,13 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
             return design_tune.perturbed(d0, x)
         x = np.zeros(design_tune.n_theta(d0))
         if args.theta is not None:
-            if base.duty_filter is not None and len(args.theta) == len(x) - 3:
-                args.theta = list(args.theta) + [0.0, 0.0, 0.0]    # a point of the law without the filter: K_f, pole, zero at the start
-            if len(args.theta) != len(x):
+            theta = list(args.theta)
+            if base.duty_filter is not None and len(theta) == len(x) - 3:
+                theta += [0.0, 0.0, 0.0]    # a point of the law without the filter: K_f, pole, zero at the start
+            if len(theta) != len(x):
                 raise UserError("--theta: %d numbers given, the law at d_design %g ms has %d"
-                                % (len(args.theta), 1000 * dd, len(x)))
-            x = np.array(args.theta)
+                                % (len(theta), 1000 * dd, len(x)))
+            x = np.array(theta)
         if start is not None:
             x = np.array(start)
     crit.sample(make(x))

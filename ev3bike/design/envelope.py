@@ -168,8 +168,9 @@ def noise_figures(design, W, V, gain=1.0, latency_s=None, plant=None):
         Ad, Bd, _ = true_plant(design, gain, latency_s) if plant is None else plant
         v_v = -(np.asarray(design.K, dtype=float).reshape(1, 4) @ design.M)[0]
         shaping = shaping_of(design)
-        u_v = v_v if shaping is None else shaping[2] * v_v
+        u_v = v_v
         if shaping is not None:
+            u_v = shaping[2] * v_v
             Bw[-1, 2:] = v_v
         Bw[:4, 2:] = np.asarray(Bd, dtype=float).reshape(4, 1) @ u_v[None, :]
         Bw[4, 2:] = u_v
