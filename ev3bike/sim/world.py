@@ -326,9 +326,8 @@ class World:
     def _advance_exactly(self, t):
         """:meth:`advance_exactly_to`, the delayed duties aside."""
         dt = self.dt
-        k = t / dt
-        n = int(math.floor(k + 1e-6))
-        if k - n <= 1e-6:                   # on the grid: advance_to's substeps (no float is rounded here)
+        n = int(math.floor(t / dt + 1e-6))
+        if self.on_grid(t):                 # advance_to's substeps (no float is rounded here)
             if self._n < n:
                 self._substeps(n)
             return
@@ -458,13 +457,9 @@ class World:
                                 travelled += drive_step(drive_pct, dt, True)
                             n += done
                             if not math.isfinite(x[0] + x[1] + x[2] + x[3]):
-                                raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s "
-                                                         "(effects: %s)" % (n * dt, ", ".join(
-                                                             e.name for e in self.effects) or "none"))
+                                raise self._not_finite(n * dt)
                             if abs(x[0]) >= ground:
-                                self._x, self.travelled_m = x, travelled
-                                self._fall(x[0])
-                                x, fallen, state = self._x, True, self._fx if lists else self._state
+                                x, fallen, state = self._fall_from(x, travelled, lists)
                             continue
                     if begins:
                         # a substep begins: the surroundings take it whole
@@ -502,12 +497,9 @@ class World:
                             x = self._x
                             finite = bool(np.all(np.isfinite(state)))
                         if not finite:
-                            raise FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
-                                                     % (t + h, ", ".join(e.name for e in self.effects) or "none"))
+                            raise self._not_finite(t + h)
                         if abs(x[0]) >= ground:
-                            self._x, self.travelled_m = x, travelled
-                            self._fall(x[0])
-                            x, fallen, state = self._x, True, self._fx if lists else self._state
+                            x, fallen, state = self._fall_from(x, travelled, lists)
                     n += 1
             if end:
                 n, part = target, end
@@ -515,6 +507,17 @@ class World:
                 part = 0.0
         finally:
             self._n, self._part, self._x, self.travelled_m = n, part, x, travelled
+
+    def _not_finite(self, t):
+        """The error of a state that is no longer finite at ``t`` (s), naming the effects."""
+        return FloatingPointError("the simulated bike's state is not finite at t=%.3f s (effects: %s)"
+                                  % (t, ", ".join(e.name for e in self.effects) or "none"))
+
+    def _fall_from(self, x, travelled, lists):
+        """``(x, True, state)`` after the fall the lean ``x[0]`` reached, for :meth:`_substeps`' loop."""
+        self._x, self.travelled_m = x, travelled
+        self._fall(x[0])
+        return self._x, True, self._fx if lists else self._state
 
     def _scrub_torque(self, steer_rate):
         """The front tyre's pivot friction on the ground while the bike stands or creeps.
