@@ -218,7 +218,8 @@ def gyro_noise(log, params):
     e = g - mean
     if not np.dot(e, e) > 0:
         return math.radians(sd), (1.0, 1.0)
-    acf = np.array([np.dot(e[:n - j], e[j:]) for j in range(BARTLETT_LAGS + 2)]) / np.dot(e, e)
+    from ev3bike.lab.compare import acf as autocorrelation      # compare loads scipy.stats: on first use
+    acf = autocorrelation(g, BARTLETT_LAGS + 1)
     r = float(acf[1])
     if not r > 3.0 / math.sqrt(n):
         return math.radians(sd), (1.0, 1.0)
