@@ -58,13 +58,13 @@ DEFAULT_GAINS = os.path.join(ROOT, GAINS_NAME)
 DEFAULT_LOG_DIR = "logs"
 
 #: The signals that stop a ride (and the program): name -> exit status 128 + signal number.
-_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
+STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
                  if hasattr(signal, name))
-_SIGNAL_EXIT = dict((sig.name, 128 + int(sig)) for sig in _SIGNALS)
+_SIGNAL_EXIT = dict((sig.name, 128 + int(sig)) for sig in STOP_SIGNALS)
 
 
 def _signal_name(signum):
-    for sig in _SIGNALS:
+    for sig in STOP_SIGNALS:
         if int(sig) == signum:
             return sig.name
     return "signal %d" % signum
@@ -315,7 +315,7 @@ class SignalHandlers(object):
             request.reason = name
 
     def __enter__(self):
-        for sig in _SIGNALS:
+        for sig in STOP_SIGNALS:
             self.saved[sig] = signal.signal(sig, self._handler)
         return self
 

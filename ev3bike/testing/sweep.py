@@ -32,9 +32,8 @@ import sys
 import tempfile
 import time
 
-#: The signals that stop a sweep: the ones the runtime takes during a ride.
-STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
-                     if hasattr(signal, name))
+# The signals that stop a sweep are the ones the runtime takes during a ride: its own list.
+from ev3bike.onboard.main import STOP_SIGNALS
 
 
 class Stopped(BaseException):
