@@ -10,9 +10,7 @@ diagnosis time (goal: < 30 s), its CPU time (the wall time on a machine that
 is not shared) and the verdict; /usr/bin/time gives the peak memory (goal: < 1 GB).
 """
 import os
-import shutil
 import sys
-import tempfile
 import time
 
 from ev3bike.testing.sweep import Sweep
@@ -31,19 +29,11 @@ def make_log(sweep, work):
 
 def main():
     # a signal stops it: one line, exit status 128 + its number
-    with Sweep(None, 1, "lab_diagnose.py") as sweep:
-        return _diagnose(sweep)
-
-
-def _diagnose(sweep):
-    """:func:`main` in its signal watch ``sweep``."""
-    if len(sys.argv) > 1:
-        return _report(sys.argv[1])
-    work = tempfile.mkdtemp(prefix="ev3bike-lab-bench-")
-    try:
-        return _report(make_log(sweep, work))
-    finally:
-        shutil.rmtree(work, ignore_errors=True)
+    # (a log given: nothing to ride, no scratch directory; else the sweep's, removed on every exit)
+    with Sweep(None if len(sys.argv) > 1 else "ev3bike-lab-bench-", 1, "lab_diagnose.py") as sweep:
+        if len(sys.argv) > 1:
+            return _report(sys.argv[1])
+        return _report(make_log(sweep, sweep.directory))
 
 
 def _report(path):
