@@ -135,10 +135,11 @@ def test_step_floats_is_for_the_bike_and_needs_the_effects_states(lego):
         Plant(lego, [parse_effect("gain:gain=0.8")]).step_floats([0.0] * 4, 0.1, 0.5, 0.01)
 
 
-def _play_ride(plant, floats, substep_s, seconds=3.0):
+def _play_ride(plant, floats, substep_s, seconds=3.0, runs=False):
     """The six mechanical states after each tick of an open-loop ride with steer play: a duty
     re-drawn every 5 ticks (the motor crosses the play at each reversal), torque noise, 0.5 m/s;
-    ``plant.step`` (numpy) or ``plant.step_floats`` over substeps of ``substep_s``."""
+    ``plant.step`` (numpy) or ``plant.step_floats`` over substeps of ``substep_s``; ``runs``: the
+    tick's ten 1-ms substeps in one ``step_floats`` call (the world's runs of substeps, inputs held)."""
     plant.max_substep_s = substep_s
     rng = np.random.default_rng(5)
     s = plant.initial_state([0.01, 0.0, 0.0, 0.0])
@@ -148,6 +149,11 @@ def _play_ride(plant, floats, substep_s, seconds=3.0):
         if k % 5 == 0:
             u = rng.uniform(-0.4, 0.4)
         torque = rng.normal(0.0, 3e-3, 2)
+        if runs:
+            x = plant.step_floats(x, u, 0.5, 0.001, torque[0], torque[1], t=0.01 * k, battery_v=7.6, s=f, substeps=10)
+            assert plant.steps_done == 10
+            out.append(list(x))
+            continue
         for j in range(10):                           # the world's 1-ms steps
             t = 0.01 * k + 0.001 * j
             if floats:
@@ -160,26 +166,105 @@ def _play_ride(plant, floats, substep_s, seconds=3.0):
 
 @pytest.mark.parametrize("specs", [["backlash:width_rad=0.05"], ["backlash:width_rad=0.2", "coulomb:torque_nm=0.005"]])
 def test_step_floats_steps_the_play_as_step_does_to_far_below_the_integrators_error(lego, specs):
-    """Steer play in plain floats (the simulated bike's path, Plant._play_substep_floats) against
-    numpy's Plant.step (the lab's): the same RK4 of the same two-body derivative, whose 2x2 products
-    numpy rounds otherwise (a fused multiply-add in OpenBLAS), so the two differ in the last bits;
+    """Steer play in plain floats (the simulated bike's path: a contact mode's RK4 map,
+    Plant._play_mode_substep, and the piecewise RK4 where a substep's stages cross the play's edge,
+    Plant._play_substep_floats) against numpy's Plant.step (the lab's): the same RK4 of the same
+    two-body derivative, rounded otherwise (numpy's 2x2 products fuse a multiply-add in OpenBLAS;
+    the map's 54 products are another order of operations), so the two differ in the last bits;
     over 3 s of reversals through the play (a fall, open loop: errors grow with the bike) that
     difference stays at least 1e6 times below the integrator's own, the numpy ride at half the
-    substep (0.5 ms) as the reference."""
+    substep (0.5 ms) as the reference (measured: 4e-13 of each state's range, against 7e-4 and
+    1.6e-2 for the integrator; the piecewise RK4 alone, until session 9, 5e-16 to 2e-15)."""
     from ev3bike.physics.effects import parse_effect
 
+    plants = []
+
     def ride(floats, substep_s):
-        return _play_ride(Plant(lego, [parse_effect(e) for e in specs]), floats, substep_s)
+        plants.append(Plant(lego, [parse_effect(e) for e in specs]))
+        return _play_ride(plants[-1], floats, substep_s)
 
     floats, numpy, reference = ride(True, 0.001), ride(False, 0.001), ride(False, 0.0005)
     scale = np.max(np.abs(numpy), axis=0)
     rounding = np.max(np.abs(floats - numpy), axis=0) / scale
     integrator = np.max(np.abs(numpy - reference), axis=0) / scale
-    assert np.all(rounding <= 1e-14)
+    assert np.all(rounding <= 1e-11)
     assert np.all(rounding <= 1e-6 * integrator)
+    maps = plants[0]._mode_maps[(0.5, 0.001)]
+    assert all(m is not None for m in maps)           # the float ride took each mode's map
     assert np.any(floats != numpy)                    # the test does compare two paths
     motor, fork = floats[:, 4], floats[:, 1]
     assert np.max(np.abs(motor - fork)) > 0.5 * float(specs[0].split("=")[1]) / 2   # the play was crossed
+
+
+@pytest.mark.parametrize("width", [0.05, 0.2])
+def test_a_run_of_play_substeps_takes_two_at_once_in_the_gap_far_below_the_integrators_error(lego, width):
+    """Plant.step_floats' runs of substeps with steer play and no hooks (the world's runs at a held
+    speed) step two 1-ms substeps as one RK4 substep of 2 ms where all four of its stages stay in
+    the gap (Plant._play_run): there fork and shaft are two smooth linear systems (eigenvalues up to
+    ~27 1/s, RK4's local error ~4e-9 of a step at 2 ms), where the contact's fast mode (~320 1/s)
+    keeps the 1-ms substeps. Another integrator in the gap, so the ride differs from the 1-ms one
+    beyond rounding; over the 3-s open-loop ride of reversals the difference from numpy's 1-ms ride
+    stays below 1e-4 of that ride's own error against numpy at 0.5 ms (measured 2.7e-10 and 1.4e-8
+    of each state's range, against 6.6e-4 and 8.4e-4: 4e-7 and 1.7e-5 of it)."""
+    from ev3bike.physics.effects import parse_effect
+
+    def plant():
+        return Plant(lego, [parse_effect("backlash:width_rad=%g" % width)])
+
+    paired = plant()
+    runs = _play_ride(paired, True, 0.001, runs=True)
+    numpy, reference = _play_ride(plant(), False, 0.001), _play_ride(plant(), False, 0.0005)
+    scale = np.max(np.abs(numpy), axis=0)
+    pairs = np.max(np.abs(runs - numpy), axis=0) / scale
+    integrator = np.max(np.abs(numpy - reference), axis=0) / scale
+    assert np.all(pairs <= 1e-4 * integrator)
+    assert np.all(pairs > 1e-13)                      # not the 1-ms substeps: the pairs were taken
+    assert list(paired._gap_pairs) == [(0.5, 0.001)]
+    assert np.max(np.abs(runs[:, 4] - runs[:, 1])) > width / 2   # the play was crossed
+
+
+def test_a_contact_modes_map_is_the_piecewise_rk4_and_a_substep_across_an_edge_is_that_rk4_itself(lego):
+    """Plant._play_mode_substep against Plant._play_substep_floats (the RK4 of the two-body
+    derivative, written out) on random states in the gap, pushed either way and near the edges:
+    where the four stages stay in the state's mode, the map's substep is the same RK4 to a few ulps
+    of the states' size; where they do not (a contact made or broken within the substep), it is
+    that RK4, float for float; a speed met for the first time takes the RK4 too (no map yet)."""
+    from ev3bike.physics.effects import parse_effect
+    plant = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+    b = plant._play_half
+    rng = np.random.default_rng(3)
+    y, args = (0.0, 0.01, 0.0, 0.1, 0.01 + 0.9 * b, 0.2), (0.41, 0.001, 0.01, 0.0, 0.0)
+    assert plant._play_mode_substep(y, *args) == plant._play_substep_floats(y, *args)   # first met
+    assert not plant._mode_maps
+    mapped, across = {0: 0, 1: 0, 2: 0}, 0
+    for _ in range(3000):
+        y = rng.normal(0.0, [0.05, 0.1, 0.5, 1.0, 0.0, 1.0])
+        y[4] = y[1] + rng.uniform(-1.5 * b, 1.5 * b)
+        y = tuple(y.tolist())
+        v = float(rng.choice([0.0, 0.41]))
+        args = (v, 0.001) + tuple(rng.normal(0.0, [0.05, 0.003, 0.003]).tolist())
+        plant._play_mode_substep(y, *args)               # met once (the first time takes the RK4)
+        got, rk4 = plant._play_mode_substep(y, *args), plant._play_substep_floats(y, *args)
+        gap = y[4] - y[1]
+        mode = 1 if gap > b else 2 if gap < -b else 0
+        maps = plant._mode_maps[(v, 0.001)]
+        assert maps[mode] is not None
+        # RK4's stages, as the derivative sees them: the mode of each stage's gap
+        f = plant._play_derivative
+        k1 = f(*y, v, v * v, *args[2:])
+        y2 = [a + 0.0005 * d for a, d in zip(y, k1)]
+        k2 = f(*y2, v, v * v, *args[2:])
+        y3 = [a + 0.0005 * d for a, d in zip(y, k2)]
+        k3 = f(*y3, v, v * v, *args[2:])
+        y4 = [a + 0.001 * d for a, d in zip(y, k3)]
+        modes = set(1 if g > b else 2 if g < -b else 0 for g in (gap, y2[4] - y2[1], y3[4] - y3[1], y4[4] - y4[1]))
+        if modes == {mode}:
+            assert np.max(np.abs(np.subtract(got, rk4))) <= 16 * np.spacing(max(1.0, np.max(np.abs(rk4))))
+            mapped[mode] += got != rk4
+        else:
+            assert got == rk4
+            across += 1
+    assert min(mapped.values()) > 100 and across > 50       # every mode's map taken, and edges crossed
 
 
 def test_measure_floats_reads_what_measure_reads(lego):

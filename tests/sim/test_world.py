@@ -322,13 +322,13 @@ def test_the_maps_of_a_speed_ramp_are_computed_ahead_only_under_a_held_drive_dut
 
 
 def test_a_later_ride_on_1_ms_substeps_finds_its_ramps_maps(lego, monkeypatch):
-    """A delay's 1-ms substeps meet ~11 000 speeds on the drive's ramp: the shared store keeps them all
+    """1-ms substeps (a delay's until session 9) meet ~11 000 speeds on the drive's ramp: the shared store keeps them all
     (with 8192 kept it overflowed in every such ride, and each later ride computed them again)."""
     from ev3bike.physics import plant as plant_module
     monkeypatch.setattr(plant_module, "shared_rows", {})
     computed = []
     for ride in range(2):
-        world = World(lego, WorldConfig(obstacle_m=None), effects=["delay:delay_s=0.02"], seed=5)
+        world = World(lego, WorldConfig(obstacle_m=None, substep_s=0.001), effects=["delay:delay_s=0.02"], seed=5)
         assert world.dt == 0.001
         scalar, prefetch = world.plant._scalar_map, world.plant.prefetch_maps
         counts = [0, 0]
@@ -371,14 +371,17 @@ def test_a_substep_cut_at_instants_between_grid_points_keeps_the_grid(lego):
     assert cut.read() == whole.read()
 
 
-def test_runs_of_substeps_in_one_plant_call_ride_as_one_by_one(lego):
+@pytest.mark.parametrize("effects", [(), ("backlash:width_rad=0.05",)], ids=["rigid", "play"])
+def test_runs_of_substeps_in_one_plant_call_ride_as_one_by_one(lego, effects):
     """At the drive's steady speed, with no stand, scrub or battery stepped substep by substep, the
     world hands the plant runs of substeps (Plant.step_floats' ``substeps``), ended where the fork
     reaches its end stop or the bike the ground: the same bike as numpy's Plant.step one substep
     at a time (as test_the_plain_float_world_rides_as_the_numpy_one), through a run into the end
-    stop at full duty and on to the fall."""
+    stop at full duty and on to the fall. With steer play the run takes two 1-ms substeps at once
+    in the gap (Plant._play_run: another integrator there, and the contact modes' maps round
+    otherwise): the same bike to 1e-6 of each state (measured 3e-8 at the most), falling at the same tick."""
     config = WorldConfig(obstacle_m=None, kick_initial_deg=30.0)
-    a, b = World(lego, config, seed=4), World(lego, config, seed=4)
+    a, b = World(lego, config, effects=effects, seed=4), World(lego, config, effects=effects, seed=4)
     b._floats = False
     runs = []
     step_floats = a.plant.step_floats
@@ -396,10 +399,13 @@ def test_runs_of_substeps_in_one_plant_call_ride_as_one_by_one(lego):
         for w in (a, b):
             w.set_duties(steer_pct=100 if k < 40 else -100)
             w.advance_to(k * TICK)
-        np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)
-        assert a.read() == b.read(), k
+        np.testing.assert_allclose(a.state, b.state, rtol=1e-6 if effects else 0, atol=1e-9 if effects else 1e-12)
+        if not effects:
+            assert a.read() == b.read(), k
         stopped = stopped or abs(a.truth().steer_rad) > math.radians(90)
+        assert a.fallen == b.fallen, k
         if a.fallen:
             break
-    assert (5, 5) in runs and stopped and a.fallen and b.fallen      # runs of 5 substeps, the stop, the fall
+    n = round(0.01 / a.dt)
+    assert (n, n) in runs and stopped and a.fallen and b.fallen      # runs of a tick's substeps, the stop, the fall
     assert any(done < asked for asked, done in runs)                 # a run ended early (the stop, the fall)
