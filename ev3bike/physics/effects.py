@@ -171,7 +171,7 @@ class Delay(DutyEffect):
             return u
         dt = ctx.dt
         if dt != self._line_dt:                     # the line's length for this substep, kept (one dt a ride)
-            self._line_dt, self._line_n = dt, min(max(1, int(round(self.delay_s / dt))), self.n_states - 1)
+            self._line_dt, self._line_n = dt, self.line_substeps(dt)
         n = self._line_n
         if type(u) is float and (type(states) is list or states.ndim == 1):
             # one bike in floats (Plant.step_floats; its states a list of their own, or a view of the
@@ -187,6 +187,17 @@ class Delay(DutyEffect):
         line[..., idx] = u
         states[..., 0] = (idx + 1) % n
         return out
+
+    def line_substeps(self, dt):
+        """How many substeps of ``dt`` (s) the line holds the duty: the delay in whole substeps. A
+        substep finer than the line's resolution (:attr:`min_substep_s`: its states were sized for
+        that) is refused (ValueError, one line), where the line cut short would shorten the delay."""
+        n = max(1, int(round(self.delay_s / dt)))
+        if n > self.n_states - 1:
+            raise ValueError("delay: a %g-ms substep is finer than its line holds (%d substeps, for %g ms and "
+                             "coarser): step it at %g ms or more" % (dt * 1e3, self.n_states - 1,
+                                                                     self.min_substep_s * 1e3, self.min_substep_s * 1e3))
+        return n
 
     def duty_sequence(self, u, dt, battery_v=None):
         """Tick average of the delayed duty: ``(1 - f) u[k-m] + f u[k-m-1]``, ``delay_s = (m + f) Ts``.

@@ -118,6 +118,14 @@ class World:
                 raise ConfigError("effect %s" % blocking.name, "comes before a delay off the simulated bike's %g-ms "
                                   "substeps and does not commute with it: put it after the delay, or give a "
                                   "delay (and latencies) of whole substeps" % (self.dt * 1e3))
+        if self._queue is not None:
+            # the plant without the delay's line steps as finely as its other effects ask: the line's 1 ms
+            # (Delay.max_substep_s, so that it counts whole substeps) is not needed where the world delays
+            # the duty itself, and the bike is then, float for float, the one without the delay whose duty
+            # is written that much later, on the substeps of every other ride (2 ms)
+            self.dt = min(cfg.substep_s, self.plant.max_substep_s)
+        else:
+            self._check_line(cfg)
         self._plant_pct = 0         # the steer duty the plant takes (steer_pct, or it delayed)
 
         seq = seed if isinstance(seed, np.random.SeedSequence) else np.random.SeedSequence(seed)
@@ -188,6 +196,18 @@ class World:
         # the drive duty of the last advance and the substep it was set at (maps are prefetched under a held one)
         self._drive_pct_before, self._drive_pct_since = None, 0
         self._maps_looked_n = -MAPS_LOOK_EVERY      # the substep of the last look at the ramp's next map
+
+    def _check_line(self, cfg):
+        """A delay effect whose line the plant keeps (:meth:`_delayed_duties` not taken) must hold its
+        delay at the world's substep: a finer ``substep_s`` than the line's resolution is refused
+        (one line naming the effect and the key) before anything moves, where the line cut short would
+        shorten the delay (session 8's review #6)."""
+        for e in self.plant.effects:
+            if getattr(e, "line_s", None):
+                try:
+                    e.line_substeps(self.dt)
+                except ValueError as error:
+                    raise ConfigError("substep_s", str(error)) from None
 
     def _before_delay_not_commuting(self):
         """The first duty effect before a delay that does not commute with it (None: none). A dead

@@ -202,17 +202,21 @@ def test_a_replayed_brick_latency_is_ridden_as_logged(tmp_path):
         assert hw.world.steer_deg() == hw.steer_deg()     # a read at the write's instant reads that state
 
 
-def test_a_delay_off_the_grid_is_a_write_that_much_later():
-    """A delay effect of 20.1 ms (a lab fit's, off the 1-ms grid): the duty written at 10 ms reaches
+@pytest.mark.parametrize("substep_s", [0.002, 0.001])
+def test_a_delay_off_the_grid_is_a_write_that_much_later(substep_s):
+    """A delay effect of 20.1 ms (a lab fit's, off the grid): the duty written at 10 ms reaches
     the plant at 30.1 ms, exactly: the bike is, float for float, one without the effect whose duty is
     written at 30.1 ms (the world delays the duty itself where the effect's line of whole substeps
-    would round it: World._delayed_duties). The battery's load takes the duty as written."""
+    would round it: World._delayed_duties), on the substeps of a ride without it (2 ms, the world's
+    default: the line's 1 ms is not needed) or finer ones asked for. The battery's load takes the
+    duty as written."""
     from ev3bike.sim import World, WorldConfig
-    config = WorldConfig(obstacle_m=None, substep_s=0.001)
+    config = WorldConfig(obstacle_m=None, substep_s=substep_s)
     delayed = World("lego", config, effects=["delay:delay_s=0.0201"], seed=2)
     late = World("lego", config, seed=2)
     for w in (delayed, late):
         w.set_duties(kick_pct=-20)
+    assert delayed.dt == late.dt == substep_s
     for k in range(1, 8):
         for w in (delayed, late):
             if w is delayed and k == 2:
@@ -229,13 +233,16 @@ def test_a_delay_off_the_grid_is_a_write_that_much_later():
 def test_a_delay_on_the_grid_rides_alike_by_its_line_or_delayed_by_the_world(monkeypatch):
     """20 ms (whole substeps): the effect's line (the path a world takes where an effect before the
     delay does not commute with it, made to take it here) and the world's own delay give the same
-    bike, float for float, with a lag and a dead zone before it."""
+    bike, float for float, with a lag and a dead zone before it, on the line's 1-ms substeps (the
+    world's own delay takes the 2-ms ones where it is not asked for finer)."""
     from ev3bike.sim import World, WorldConfig
     effects = ["lag:tau_s=0.03", "deadzone:width=0.05", "delay:delay_s=0.02"]
-    world = World("lego", WorldConfig(obstacle_m=None), effects=effects, seed=6)
+    assert World("lego", WorldConfig(obstacle_m=None), effects=effects).dt == 0.002
+    world = World("lego", WorldConfig(obstacle_m=None, substep_s=0.001), effects=effects, seed=6)
     monkeypatch.setattr(World, "_before_delay_not_commuting", lambda self: self.effects[0])
     line = World("lego", WorldConfig(obstacle_m=None), effects=effects, seed=6)
     assert len(line.plant.effects) == 3 and len(world.plant.effects) == 2
+    assert line.dt == world.dt == 0.001
     for k in range(1, 301):
         for w in (line, world):
             w.set_duties(steer_pct=int(round(30 * math.sin(k / 7.0))), drive_pct=90, kick_pct=-20)
@@ -264,6 +271,62 @@ def test_an_effect_that_does_not_commute_with_an_off_grid_delay_is_refused():
         World("lego", effects=["battery", "delay:delay_s=0.0205"])
     assert "\n" not in str(e.value)
     World("lego", effects=["delay:delay_s=0.0205", "battery", "deadzone:width=0.05"])     # after it: taken
+
+
+def test_a_delay_rides_on_the_substeps_of_a_ride_without_it_whose_error_it_has():
+    """Since session 9 a delay the world takes itself rides on the 2-ms substeps (its line's 1 ms,
+    which it rode before, is not needed): the world's discretisation of every other ride. Over 6 s
+    open loop (on the kickstand, then driving at 90 %, a steer duty of +-30 %), against the same
+    world on 0.1-ms substeps: the 2-ms world is about twice as far from it as the 1-ms one (first
+    order: the stand's, scrub's and stop's torques and the speed are held over a substep; measured
+    2.06-2.25x, at most 10 % of a state's range, the lean rate's), and about as far as the 2-ms
+    world without the delay is from its own reference (measured 1.02-1.38x)."""
+    import numpy as np
+    from ev3bike.sim import World, WorldConfig
+
+    def ride(substep_s, effects):
+        w = World("lego", WorldConfig(obstacle_m=None, substep_s=substep_s), effects=effects, seed=3)
+        out = []
+        for k in range(1, 601):
+            w.set_duties(steer_pct=int(round(30 * math.sin(k / 7.0))), drive_pct=90 if k > 100 else 0, kick_pct=-20)
+            w.advance_to(k * 0.01)
+            out.append(w.truth()[1:5])
+        return np.array(out)
+
+    def error(substep_s, effects, reference):
+        return np.max(np.abs(ride(substep_s, effects) - reference), axis=0) / np.max(np.abs(reference), axis=0)
+
+    delay = ["delay:delay_s=0.02"]
+    fine, fine_none = ride(0.0001, delay), ride(0.0001, [])
+    two, one, none = error(0.002, delay, fine), error(0.001, delay, fine), error(0.002, [], fine_none)
+    assert World("lego", effects=delay).dt == 0.002
+    assert np.all(two <= 2.5 * one) and np.all(two >= 1.5 * one)      # first order: twice the 1-ms error
+    assert np.all(two <= 1.6 * none) and np.all(two <= 0.12)
+
+
+def test_a_delay_line_finer_than_its_resolution_is_refused_where_it_would_shorten_the_delay():
+    """A delay's line holds whole substeps of 0.5 ms and more (its states sized for that): where the
+    plant keeps it (a battery effect before the delay) a finer substep_s is refused in one line naming
+    the key and the effect, before anything moves; a Plant stepped that finely directly refuses it at
+    its first substep (it shortened the delay to what the line held, without a word, until session 9)."""
+    from ev3bike.physics import Plant, load_params
+    from ev3bike.physics.effects import parse_effect
+    from ev3bike.sim import World, WorldConfig
+    with pytest.raises(ConfigError, match=r"^substep_s: delay: a 0.1-ms substep is finer than its line") as e:
+        World("lego", WorldConfig(substep_s=0.0001), effects=["battery", "delay:delay_s=0.02"])
+    assert "\n" not in str(e.value)
+    assert World("lego", WorldConfig(substep_s=0.0005), effects=["battery", "delay:delay_s=0.02"]).dt == 0.0005
+    assert World("lego", WorldConfig(substep_s=0.0001), effects=["delay:delay_s=0.02"]).dt == 0.0001  # the world's own
+    plant = Plant(load_params("lego"), [parse_effect("delay:delay_s=0.02")])
+    plant.max_substep_s = 0.0001
+    with pytest.raises(ValueError, match=r"^delay: a 0.1-ms substep is finer than its line holds \(40 substeps"):
+        plant.step(plant.initial_state(), 0.3, 0.5, 0.01)
+    plant.max_substep_s = 0.0005
+    s, late = plant.initial_state(), []
+    for k in range(8):                                 # 20 ms later: the duty acts from the 41st substep on
+        s = plant.step(s, 0.3, 0.5, 0.005, t=0.005 * k)
+        late.append(float(s[3]))
+    assert late[3] == 0.0 and late[4] != 0.0
 
 
 def test_a_logs_latencies_are_taken_in_turn(tmp_path):
