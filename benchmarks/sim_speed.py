@@ -1,6 +1,6 @@
 """How fast the simulated bike runs: simulated seconds per second, and rides per second.
 
-    python benchmarks/sim_speed.py [--rides 5] [--seed 0] [--effect SPEC] [--calls] [--json FILE]
+    python benchmarks/sim_speed.py [--rides 5] [--seed 0] [--effect SPEC] [--parts ride,cold] [--calls] [--json FILE]
 
 Six figures, each the best of ``--rides`` repetitions (the one least disturbed
 by other work on the machine), as simulated time over wall-clock time and over
@@ -34,7 +34,8 @@ the rest warm) and exits, for an instruction counter that is steady under any lo
 ``valgrind --tool=cachegrind --cache-sim=no python benchmarks/sim_speed.py --ride-only K``:
 (count at K=3 - count at K=1) / 2 is a later ride's, K=1 - K=0 a first ride's (docs/sim.md).
 
-``--effect`` gives the world and the ride a hidden effect (repeatable; e.g.
+``--parts ride,cold`` times only those figures (a sweep ride's figures, without the plant's and the
+world's alone, in a third of the time). ``--effect`` gives the world and the ride a hidden effect (repeatable; e.g.
 ``delay:delay_s=0.02``). ``--obstacle-m none --time-limit 60`` rides as ``benchmarks/control.py``'s
 sweeps do (no obstacle, 60 s; the default: the default ride, obstacle 3 m ahead, ~8.6 s). ``--calls`` adds a deterministic figure: Python and C
 function calls per 10-ms tick over one ride, in the simulated bike (code of ``ev3bike.sim``
@@ -240,6 +241,12 @@ def ride_only(k, seed, effects):
     return 0
 
 
+#: the timed figures, in the order they are printed (the module docstring)
+BENCHES = {"plant": bench_plant, "floats": bench_floats, "world": bench_world, "ride": bench_ride,
+           "cold": bench_cold_ride, "command": bench_command}
+PARTS = tuple(BENCHES)
+
+
 def main(argv=None):
     parser = argparse.ArgumentParser(prog="python benchmarks/sim_speed.py", description=__doc__.splitlines()[0])
     parser.add_argument("--rides", type=int, default=5, help="repetitions, the best kept (default 5)")
@@ -249,6 +256,8 @@ def main(argv=None):
     parser.add_argument("--obstacle-m", metavar="M", help="the obstacle's distance for the rides (none: nothing "
                         "ahead; default: the ride's own, 3 m)")
     parser.add_argument("--time-limit", metavar="S", help="the rides' time limit, s (default: the gains file's)")
+    parser.add_argument("--parts", metavar="NAMES", default=",".join(PARTS),
+                        help="the figures to time, comma-separated (default: all of %s)" % ",".join(PARTS))
     parser.add_argument("--calls", action="store_true", help="also count function calls per tick over one ride")
     parser.add_argument("--json", metavar="FILE", help="write the figures to FILE as well")
     parser.add_argument("--ride-only", type=int, metavar="K",
@@ -279,16 +288,20 @@ def _run(parser, args):
              ", rides: " + " ".join(RIDE_OPTIONS) if RIDE_OPTIONS else ""))
     figures = {"python": sys.version.split()[0], "load_average": os.getloadavg()[0], "effects": args.effect,
                "ride_options": list(RIDE_OPTIONS)}
-    for name, fn in (("plant", bench_plant), ("floats", bench_floats), ("world", bench_world),
-                     ("ride", bench_ride), ("cold", bench_cold_ride), ("command", bench_command)):
+    parts = args.parts.split(",")
+    unknown = [p for p in parts if p not in PARTS]
+    if unknown or not parts:
+        parser.error("--parts: %s is not one of %s" % (",".join(unknown) or "nothing", ",".join(PARTS)))
+    for name, fn in ((name, BENCHES[name]) for name in PARTS if name in parts):
         best = _best(lambda: fn(args.seed, args.effect), args.rides)
         if best is None:                              # floats with steer play: that takes numpy's Plant.step
             continue
         figures[name] = best
         print("%-7s %7.1f x real time (wall), %7.1f x per CPU second  (%.2f s simulated in %.3f s)"
               % (name, best["x_wall"], best["x_cpu"], best["sim_s"], best["wall_s"]))
-    figures["rides_per_s"] = 1.0 / figures["ride"]["wall_s"]
-    print("rides per second: %.1f (the best ride's wall time)" % figures["rides_per_s"])
+    if "ride" in figures:
+        figures["rides_per_s"] = 1.0 / figures["ride"]["wall_s"]
+        print("rides per second: %.1f (the best ride's wall time)" % figures["rides_per_s"])
     if args.calls:
         figures["calls"] = count_calls(args.seed, args.effect)
         print("calls per tick over one ride (%d ticks): simulated bike %.1f, runtime and the rest %.1f"
