@@ -189,17 +189,27 @@ def test_the_committed_files_are_distinct_designs():
 
 
 def test_the_bricks_loader_accepts_what_the_tool_writes(tmp_path):
-    """The real consumer: ev3bike.onboard.gains.load_gains reads the default and a forced file unchanged."""
+    """The real consumer: ev3bike.onboard.gains.load_gains reads a current-estimate design (the Riccati one, seconds
+    to make; the default's tuned numbers are the drift test's), the committed default and a forced file unchanged."""
     from ev3bike.design.schedule import DesignSettings
     from ev3bike.onboard.gains import load_gains
     p = load_params("lego")
-    schedule = design_schedule(p, settings=DesignSettings.from_params(p, current=True))   # `ev3bike design lego`
-    g = load_gains(DEFAULT)
+    schedule = design_schedule(p, settings=DesignSettings.from_params(p, current=True))
+    written = str(tmp_path / "current.yaml")
+    write_gains(written, schedule)
+    g = load_gains(written)
     assert g.controller["kind"] == "lqr_current"
     assert [e.speed_mps for e in g.schedule] == schedule.speeds
-    np.testing.assert_allclose(g.schedule[0].K, schedule.designs[0].K.ravel(), rtol=DRIFT_RTOL, atol=DRIFT_ATOL)
-    np.testing.assert_allclose(g.schedule[0].M, schedule.designs[0].M, rtol=DRIFT_RTOL, atol=DRIFT_ATOL)
+    for entry, d in zip(g.schedule, schedule.designs):
+        assert entry.K == d.K.ravel().tolist() and entry.M == d.M.tolist() and entry.K_u == d.K_u
     assert g.sample_time_s == 0.01 and g.provenance["forced"] is False
+    default = load_gains(DEFAULT)
+    with open(DEFAULT) as handle:
+        committed = yaml.safe_load(handle)
+    assert default.controller["kind"] == "lqr_current" and default.provenance["forced"] is False
+    assert default.warnings == []
+    assert [e.speed_mps for e in default.schedule] == schedule.speeds
+    assert [e.K for e in default.schedule] == [e["K"] for e in committed["schedule"]]
     bad = design_schedule(load_params("lego"), [0.05, 5.0])
     path = str(tmp_path / "forced.yaml")
     write_gains(path, bad, force=True)

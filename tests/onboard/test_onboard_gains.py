@@ -167,12 +167,21 @@ def test_bracket_interpolates_and_clamps():
 
 # -- the loops' stability, checked from the file's own matrices -------------------------------
 def _spectral_radius(doc, i, which):
-    """numpy's verdict (the oracle): max |eig| of Ad - Bd K or Ad - L C of entry i."""
+    """numpy's verdict (the oracle): max |eig| of entry i's controller loop or of Ad - L C.
+
+    The controller loop is the law's: ``Ad - Bd K`` for ``lqr``; with a previous duty in the law (``K_u``,
+    ``Bd_prev``: ``lqr_delay``, ``lqr_current``) the loop over ``[x; u_prev]``, ``[[Ad - Bd K, Bd_prev - Bd K_u],
+    [-K, -K_u]]`` (docs/design.md, "Latency and chatter"), built here with numpy's blocks, not the brick's lists.
+    A design tuned on that loop as a whole (the default since session 9) need not make ``Ad - Bd K`` stable."""
     import numpy as np
     e = doc["schedule"][i]
     ad = np.array(e["Ad"], float)
     if which == "K":
-        m = ad - np.outer(np.ravel(e["Bd"]), np.ravel(e["K"]))
+        bd, k = np.ravel(e["Bd"]), np.ravel(e["K"])
+        m = ad - np.outer(bd, k)
+        if "K_u" in e:
+            ku, bprev = float(e["K_u"]), np.ravel(e["Bd_prev"])
+            m = np.block([[m, (bprev - bd * ku)[:, None]], [-k[None, :], np.array([[-ku]])]])
     else:
         m = ad - np.array(e["L"], float) @ np.array(doc["output_matrix"], float)
     return max(abs(np.linalg.eigvals(m)))
