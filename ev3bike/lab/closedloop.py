@@ -29,7 +29,7 @@ import numpy as np
 from ev3bike.errors import UserError
 from ev3bike.logs import gyro_offset_rps
 from ev3bike.physics.effectbase import DutyEffect, of_stage
-from ev3bike.lab.predict import (HORIZONS, Prepared, estimate_states, friction_torque, rows_times, finish_prediction,
+from ev3bike.lab.predict import (HORIZONS, Prepared, estimate_states, friction_step, rows_times, finish_prediction,
                                  log_plant, segment_starts)
 
 #: ticks of logged duty before a start that the duty-path effects see (lag, delay)
@@ -199,7 +199,7 @@ def _run(model, prep, plant, log, gains, xf, s, horizons, yhat, lean):
     U = np.concatenate([log.u[hist_idx], np.zeros((len(s), kmax))], axis=1)
     battery = log.battery_v[s][:, None]
     X = xf[s]
-    Ad, Bd, Gd2 = plant.Ad, plant.Bd, plant.Gd[:, 1]
+    Ad, Bd = plant.Ad, plant.Bd
     y_b = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_off])   # measured at t
     late = prep.u_prev is not None
     u_before = prep.u_prev[s] if late else None      # u_eff a tick earlier: it drives for the latency
@@ -228,11 +228,11 @@ def _run(model, prep, plant, log, gains, xf, s, horizons, yhat, lean):
         for (_, est), u, ys, yg in zip(pairs, u_law.tolist(), y_b[:, 0].tolist(), y_b[:, 1].tolist()):
             est.update(u, ys, yg)
         Xn = rows_times(X, Ad) + u_eff[:, None] * Bd
+        if prep.torque_effects:
+            Xn += friction_step(prep, plant, X, u_eff, u_before if late else None, plant.rate_sd(j - 1))
         if late:
             Xn += u_before[:, None] * plant.Bd_prev
             u_before = u_eff
-        if prep.torque_effects:
-            Xn += friction_torque(prep.torque_effects, X)[:, None] * Gd2
         X = Xn
         steer, gyro = _sensors(prep, plant, X, s + j)
         if j in yhat:

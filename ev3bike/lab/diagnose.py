@@ -696,9 +696,9 @@ def refitted(log, model):
     once for every candidate judged on it).
 
     What a finding's gain on the log is judged against must come from the same procedure: the model's
-    effects were fitted on a ride like this one, and a fit has a bias (a Coulomb friction comes out ~15 %
-    low: the friction is a function of a rate the filter estimates, and its errors attenuate it). On a
-    replay of the model the refit has that bias too, so whatever a second candidate gains from the
+    effects were fitted on a ride like this one, and a fit may have a bias (a Coulomb friction came out
+    ~15 % low before the lab took its mean over the estimated rate's uncertainty, docs/lab.md, "A friction
+    over a tick"). On a replay of the model the refit has that bias too, so whatever a second candidate gains from the
     first one's bias (a steer damping taking the friction left out) it gains on the replays as well,
     and it is a finding only if it gains more on the log (the parametric bootstrap of the whole
     two-stage procedure, Efron & Tibshirani 1993, ch. 6)."""
@@ -763,8 +763,9 @@ def bias_corrected(log, model):
     (:func:`refitted`) on each of the model's replays, where its true value is ``v``; kept within the
     effect's range. The model itself when it has no library effect or no replays.
 
-    A finding's fit has a bias (a Coulomb friction of 0.006 N m fits as 0.0051 on a 0.1-duty ride;
-    on replays of 0.0051 it fits as 0.0043): the model on the log then lacks the part left out
+    A finding's fit may have a bias (a Coulomb friction of 0.006 N m fitted as 0.0051 on a 0.1-duty ride
+    before the lab's friction over a tick, docs/lab.md; on replays of 0.0051 as 0.0043): the model on the
+    log then lacks the part left out
     (0.0009 N m), its replays lack only their own refit's (0.0008 of 0.0051), and a second candidate
     that takes up the part left out (a gain 0.89, a dead zone of 0.018: -38 % on the log) gains less
     on them (-21 %). Replays of the corrected model (0.0059) leave out what the log leaves out."""
@@ -836,7 +837,7 @@ def beats_null(log, model, f, runs, more=None):
     ride like this one (:func:`null_bar`). Sets ``f.null_reductions`` and ``f.null_bar``.
 
     Six replays know the bar only roughly: on the Coulomb ride of tests/lab/test_null.py (the friction
-    added, a gain of 0.906 taking 29.3 % off) six draws of the same six replays put the gain's bar at
+    added as it was fitted then, 18 % low, a gain of 0.906 taking 29.3 % off) six draws of the same six replays put the gain's bar at
     0.28, 0.31, 0.33, 0.35, 0.37 and 0.43 (30 replays: a mean of 0.195, a standard deviation of 0.075,
     a bar of 0.357), so a gain that near it was a finding or not as the draw fell (a change of 1e-15
     in the torque noise's scale redraws every replay). So a gain within ``NULL_MARGIN_SE`` of the

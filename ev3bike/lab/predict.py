@@ -13,7 +13,9 @@ Method (MATLAB ``compare(data, sys, k)``, ``pe``):
        x[k+1] = Ad x[k] + Bd u_eff[k] + Bd_prev u_eff[k-1] + Gd T_fric[k],   y[k] = C x[k]
 
    ``u_eff`` is the logged duty through the model's duty-path effects (their
-   tick-level forms), ``T_fric`` the steer friction torque of torque effects.
+   tick-level forms), ``Gd T_fric[k]`` the friction of torque effects over the tick
+   (:func:`friction_step`: integrated over substeps short against the friction's own
+   time constant, and averaged over the state's uncertainty).
    The log's steer latency ``tau`` (:func:`logged_latency_s`: the duty of tick k
    reaches the motor ``tau`` after the tick's readings, ``u_eff[k-1]`` drives
    until then) is a known delay of every model, in the exact delayed zero-order
@@ -108,9 +110,31 @@ class LinearPredictor(object):
         Qn_aug = np.zeros((m + n, m + n))
         Qn_aug[:m, :m] = Qn
         Qn_aug[m:, m:] = 1e-12 * np.eye(n)
-        self.Kp, P, self.Lf, _ = kalman_predictor(self.Ad, Gd_aug, self.C, Qn_aug, R)
+        self.Kp, P, self.Lf, Z = kalman_predictor(self.Ad, Gd_aug, self.C, Qn_aug, R)
         self.S = self.C @ P @ self.C.T + R     # innovation covariance
+        # for the friction of torque effects (friction_step): the continuous plant, and the state's
+        # uncertainty x[k|k] (Z) then j ticks run ahead without measurements (Ad^j Z Ad^j' + the noise)
+        self.A, self.B_steer, self.G_steer = A, poly.B[:, 0], poly.G[:, 1]
+        self._covariances = [Z]
+        self._noise_cov = Gd_aug @ Qn_aug @ Gd_aug.T
+        self._substep_maps = {}
         # x[k|k] = x[k|k-1] + Lf nu[k];  x[k+1|k] = Ad x[k|k] + Bd u[k] (+ Kp = Ad Lf)
+
+    def rate_sd(self, j):
+        """The standard deviation (rad/s) of the steer rate of ``x[k+j|k]`` by the filter's own covariance:
+        ``j = 0`` the estimate ``x[k|k]``, ``j`` ticks run ahead from it without measurements."""
+        covs = self._covariances
+        while len(covs) <= j:
+            covs.append(self.Ad @ covs[-1] @ self.Ad.T + self._noise_cov)
+        return math.sqrt(max(covs[j][3, 3], 0.0))
+
+    def substep_map(self, h):
+        """``(Ah, Bh, Gh)``: the plant under zero-order hold over ``h`` seconds, duty and steer-torque columns."""
+        key = round(h, 12)
+        if key not in self._substep_maps:
+            Ah, BG = c2d_zoh(self.A, np.column_stack([self.B_steer, self.G_steer]), h)
+            self._substep_maps[key] = (Ah, BG[:, 0], BG[:, 1])
+        return self._substep_maps[key]
 
 
 def rows_times(X, M):
@@ -229,12 +253,101 @@ class Prediction(object):
         return self.error(1)
 
 
-def friction_torque(torque_effects, X):
-    """The steer torque (N m) of the model's torque effects (Coulomb friction) at the states ``X``."""
-    T = np.zeros(X.shape[:-1])
-    for e in torque_effects:
-        T = T - e.friction_nm(X[..., 3])
-    return T
+#: Gauss-Hermite nodes of the friction's mean over the steer rate's uncertainty (:func:`mean_friction`)
+FRICTION_NODES = 24
+#: the mean friction's table: rates up to this (rad/s, beyond any steer's) plus eight standard deviations
+#: either side, in steps of an eighth of the standard deviation (the mean is smooth on that scale)
+FRICTION_TABLE_RATE = 20.0
+#: a substep of the friction's integration at most this share of its time constant (friction_step)
+FRICTION_SUBSTEP_SHARE = 0.5
+
+
+def friction_stiffness_nms(torque_effects):
+    """The steepest slope (N m s/rad) of the torque effects' friction against the steer rate, read off
+    their ``friction_nm`` over rates 1e-5..10 rad/s: what sets the friction's own time constant."""
+    rates = np.logspace(-5, 1, 61)
+    T = sum(np.abs(np.asarray(e.friction_nm(rates), dtype=float)) for e in torque_effects)
+    return float(np.max(np.abs(np.diff(np.r_[0.0, T]) / np.diff(np.r_[0.0, rates]))))
+
+
+_MEAN_FRICTION = {}
+
+
+def mean_friction(torque_effects, rate_sd):
+    """``T(r)``: the torque effects' steer torque (N m) averaged over a steer rate of mean ``r`` and
+    standard deviation ``rate_sd`` (rad/s), ``E[T(r + rate_sd z)]``, ``z`` standard normal.
+
+    Why: the rate the friction is a function of is the filter's estimate, uncertain by about the
+    friction's own width (0.08 rad/s at x[k|k] on the lab's 0.1-duty rides against Coulomb's 0.05).
+    The prediction that minimises the squared error is the mean of the friction over the state, not
+    the friction at the mean state; the latter flips the whole friction with the sign of an estimate
+    that is often of the wrong sign, and the friction fitted with it comes out low (errors in
+    variables, regression dilution: Carroll et al., *Measurement Error in Nonlinear Models*, 2006,
+    ch. 4, regression calibration). By Gauss-Hermite quadrature, tabulated (cached per effects and
+    standard deviation) and interpolated."""
+    if rate_sd <= 0.0:
+        return lambda r: -sum(np.asarray(e.friction_nm(r), dtype=float) for e in torque_effects)
+    key = (tuple((e.name, tuple(sorted(e.values.items()))) for e in torque_effects), round(rate_sd, 12))
+    if key not in _MEAN_FRICTION:
+        if len(_MEAN_FRICTION) > 4096:
+            _MEAN_FRICTION.clear()
+        z, w = np.polynomial.hermite_e.hermegauss(FRICTION_NODES)
+        reach = FRICTION_TABLE_RATE + 8.0 * rate_sd
+        grid = np.linspace(-reach, reach, 2 * int(math.ceil(8.0 * reach / rate_sd)) + 1)
+        T = np.zeros_like(grid)
+        for zi, wi in zip(z, w / np.sum(w)):
+            for e in torque_effects:
+                T -= wi * np.asarray(e.friction_nm(grid + zi * rate_sd), dtype=float)
+        _MEAN_FRICTION[key] = (grid[0], grid[1] - grid[0], T)
+    start, step, T = _MEAN_FRICTION[key]
+    last = len(T) - 2
+
+    def at(r):
+        # linear interpolation on the table's even grid (np.interp's search is half a fit's time here)
+        f = np.clip((r - start) / step, 0.0, last + 1.0)
+        i = np.minimum(f.astype(np.intp), last)
+        f -= i
+        return T[i] * (1.0 - f) + T[i + 1] * f
+    return at
+
+
+def friction_step(prep, plant, X, u, u_prev, rate_sd):
+    """The friction's share (N, 4) of one tick's step from the states ``X`` with the duties ``u``
+    (``u_prev`` the tick before's, for the log's latency; None without one): the tick integrated with the
+    friction over substeps, less the same tick without it (``Ad X + Bd u + Bd_prev u_prev``).
+
+    Why substeps: Coulomb's tanh is a damping of ``T / eps`` below its width, 0.12 N m s/rad at
+    0.006 N m, which stops the steer in ``eps / (T Minv_dd)`` = 2.9 ms; held over a 10-ms tick at the
+    tick's first rate it overshoots the stop three times over, and the fit lowers the friction to make up
+    for it. A substep is at most ``FRICTION_SUBSTEP_SHARE`` of that time, the duty and the friction held
+    over it (the plant's zero-order hold at the substep, :meth:`LinearPredictor.substep_map`); the friction
+    is averaged over the steer rate's uncertainty ``rate_sd`` (rad/s; :func:`mean_friction`,
+    :meth:`LinearPredictor.rate_sd`).
+    """
+    effects = prep.torque_effects
+    lin = rows_times(X, plant.Ad) + u[:, None] * plant.Bd
+    if u_prev is not None:
+        lin += u_prev[:, None] * plant.Bd_prev
+    stiff = friction_stiffness_nms(effects) * abs(plant.G_steer[3])
+    h_max = prep.dt if stiff <= 0 else min(prep.dt, FRICTION_SUBSTEP_SHARE / stiff)
+    torque = mean_friction(effects, rate_sd)
+    late = prep.latency_s if u_prev is not None else 0.0
+    x = X
+    for length, duty in ((late, u_prev), (prep.dt - late, u)):
+        if length <= 0.0:
+            continue
+        n = max(1, int(math.ceil(length / h_max - 1e-9)))
+        Ah, Bh, Gh = plant.substep_map(length / n)
+        for _ in range(n):
+            x = rows_times(x, Ah) + duty[:, None] * Bh + torque(x[:, 3])[:, None] * Gh
+    return x - lin
+
+
+#: passes of the filter's friction (estimate_states) at most, and the RMS change of the estimated steer
+#: rate under which they stop, as a share of the estimate's standard deviation (the passes converge
+#: geometrically, by ~0.65 a pass on the lab's 0.006-N m ride: the fixed point is then ~2 % of it away)
+FRICTION_PASSES = 30
+FRICTION_PASS_TOL = 0.01
 
 
 def estimate_states(prep, plant, needed=None):
@@ -268,9 +381,20 @@ def estimate_states(prep, plant, needed=None):
         xp = xy + xu                                           # x[k|k-1]
         xs = xp + rows_times(y - rows_times(xp, plant.C), plant.Lf)      # x[k|k]
         if prep.torque_effects:
-            fric = friction_torque(prep.torque_effects, xs)
-            xp = xp + _lti_run(F, plant.Gd[:, 1:2], fric[:, None], np.zeros(4))
-            xs = xp + rows_times(y - rows_times(xp, plant.C), plant.Lf)
+            # the friction of tick k drives x[k+1|k] from x[k|k], which depends on it: the filter's recursion
+            # is the fixed point of these passes (one pass, the friction at the friction-free estimate, fitted
+            # a Coulomb friction 4 % lower than the fixed point does on the lab's 0.006-N m ride)
+            base = xs
+            up = None if prep.u_prev is None else prep.u_prev[a:b]
+            tol = FRICTION_PASS_TOL * plant.rate_sd(0)
+            for _ in range(FRICTION_PASSES):
+                d = _lti_run(F, np.eye(4), friction_step(prep, plant, xs, prep.u_eff[a:b], up, plant.rate_sd(0)),
+                             np.zeros(4))
+                new = base + d - rows_times(rows_times(d, plant.C), plant.Lf)
+                done = math.sqrt(np.mean((new[:, 3] - xs[:, 3]) ** 2)) < tol
+                xs = new
+                if done:
+                    break
         xf[a:b] = xs
     return xf
 
@@ -438,7 +562,7 @@ def run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
         return _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted, lean)
     X = xf[at]
     Ad = plant.Ad
-    Bd, Gd2 = plant.Bd, plant.Gd[:, 1]
+    Bd = plant.Bd
     C = plant.C
     for j in range(1, max(horizons) + 1):
         uj = prep.u_eff[shifted(j - 1)]
@@ -446,7 +570,8 @@ def run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
         if prep.u_prev is not None:
             Xn += prep.u_prev[shifted(j - 1)][:, None] * plant.Bd_prev
         if prep.torque_effects:
-            Xn += friction_torque(prep.torque_effects, X)[:, None] * Gd2
+            Xn += friction_step(prep, plant, X, uj, None if prep.u_prev is None else prep.u_prev[shifted(j - 1)],
+                                plant.rate_sd(j - 1))
         X = Xn
         steer = X[:, 1]
         if j in yhat:

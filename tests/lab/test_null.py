@@ -120,31 +120,24 @@ def test_a_steer_spring_the_library_lacks_is_unexplained_not_a_parameter(ride_di
     assert d.verdict.startswith("unexplained"), d.verdict
 
 
-# At the 2-ms latency this was a strict xfail: a gain 0.906 took 29.3 % off against a bar of 28.4 % (at
-# latency 0: 37.8 % against 40.3 %). Not the latency: six replays know the bar only roughly, and six draws
-# of them put the gain's bar at 0.28-0.43 on this very log (a change of 1e-15 in the torque noise's scale
-# is another draw: after 32a59b1 it was 0.35 and the test passed by chance). A gain near its bar is now
-# judged on more replays, up to 24 (diagnose.beats_null): the gain's bar 0.365 over 18, the steer
-# damping's 0.372 over 24 (a part of the error, not a finding: the model with it is still worse than its
-# own rides).
+# The friction once fitted 15-18 % low (0.00494 of 0.006 N m at the 2-ms latency: held over the tick at
+# the tick's first rate, at the filter's friction-free estimate, and not averaged over the rate's
+# uncertainty; docs/lab.md, "A friction over a tick"). The model with it then failed its own rides' gyro
+# tests ("unexplained"), and what a second candidate gained from the part left out (a gain 0.906 taking
+# 29.3 % off) stood near its bar (0.28-0.43 over six draws of six replays; diagnose.beats_null judges such a
+# candidate on up to 24). Now the fit is the hidden friction to within its standard error, the model with
+# it passes its own rides' residual tests and nothing is even significant. A candidate that is judged
+# (another draw) must stay under its bar or, a parameter, be a part of the error only.
 @pytest.mark.slow
 def test_no_second_finding_after_the_right_effect(ride_dir):
     log = read_log(ridegen.runtime_ride(ride_dir, ("coulomb:torque_nm=0.006",), seed=3, duration_s=40.0,
                                         amplitude=0.1))
     model, f = fit_and_add(log, nominal_model(), "coulomb")
-    # Today the fit comes out ~15 % low (0.0051 of 0.006 N m): on the log a steer damping x1.49 then
-    # takes about half the error off, a gain 0.89 or a dead zone 0.018 38 %. Their null: replays of the
-    # model with the coulomb's fit bias corrected (diagnose.bias_corrected: 0.0058), the coulomb refitted
-    # on each as it was fitted on the log (diagnose.refitted), where such candidates take 16-42 % off.
-    # Every candidate judged either stays under that bar or, a parameter, leaves the model worse than
-    # its own rides (a part of the error): none is named. The test holds whatever the bias (a fit
-    # without it leaves less for a second candidate): it requires the right size only.
-    assert f.value == pytest.approx(0.006, rel=0.25), f
+    assert abs(f.value - 0.006) < 3 * f.stderr, f                  # 0.00610 +- 0.00010
     d = diagnose(log, model)
     assert d.best is None, d.summary()
-    judged = [g for g in d.ranking if getattr(g, "null_reductions", None)]
-    assert judged, d.summary()
-    for g in judged:
+    assert d.unexplained is None and d.verdict.startswith("no significant missing effect"), d.summary()
+    for g in [g for g in d.ranking if getattr(g, "null_reductions", None)]:
         assert g.reduction <= g.null_bar or (g.kind == "parameter" and d.partial is g), (g, d.summary())
 
 
@@ -194,7 +187,8 @@ def test_a_candidate_judged_on_fewer_than_two_replays_is_not_a_finding(nominal_r
 
 
 def test_a_candidate_near_its_bar_is_judged_on_more_replays(nominal_ride):
-    """Six replays know a bar roughly (on the Coulomb ride above six draws put one at 0.28-0.43): a gain
+    """Six replays know a bar roughly (on the Coulomb ride above, with the friction fitted 18 % low, six draws
+    put a gain's at 0.28-0.43): a gain
     within two of the bar's standard errors of it is judged again on more replays of the same null
     (diagnose.more_replays, the log's noises), up to NULL_MAX_REPLAYS; one clear of it is not."""
     from ev3bike.lab.diagnose import (NULL_MARGIN_SE, NULL_MAX_REPLAYS, beats_null, more_replays, null_bar,

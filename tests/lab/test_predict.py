@@ -121,3 +121,53 @@ def test_a_logged_latency_is_the_delayed_hold_of_the_simulated_bikes_switch(late
     scale = np.max(np.abs(truth - x @ lp.Ad.T), axis=0)      # what the duties move in a tick
     assert np.all(err_exact < 1e-4 * scale), (err_exact, scale)
     assert err_average[3] > 100 * err_exact[3], (err_average, err_exact)
+
+
+def test_the_friction_over_a_tick_is_the_plants_integrated_finely():
+    # A Coulomb friction of 0.006 N m stops the steer in ~3 ms (below its 0.05-rad/s width it is a damping
+    # of 0.12 N m s/rad): the lab's tick with it (predict.friction_step, substeps of at most half that time)
+    # against the simulator's plant with the friction stepped on 10-us substeps, from states near the
+    # stop, at the 2-ms latency: within 5 % of what the friction moves in the tick (3.5 % RMS on the steer
+    # rate); the friction held over the whole tick at the tick's first rate (the lab's form before) misses
+    # the plant's step by more than a third of it (55 % on the rate).
+    from ev3bike.lab.predict import friction_step
+    from ev3bike.physics.effects import Coulomb
+    from ev3bike.physics.plant import Plant
+    model = nominal_model().with_effect(Coulomb(torque_nm=0.006))
+    dt, late = 0.01, 0.002
+    lp = plant_for(model, dt, late)
+    prep = type("Prep", (), {"torque_effects": list(model.effects), "dt": dt, "latency_s": late})()
+    fine = Plant(model.params, list(model.effects))
+    fine.max_substep_s = 1e-5
+    rng = np.random.default_rng(2)
+    n = 200
+    x = rng.standard_normal((n, 4)) * np.array([0.01, 0.05, 0.05, 0.3])
+    u, u_before = rng.uniform(-0.15, 0.15, n), rng.uniform(-0.15, 0.15, n)
+    s = fine.initial_state(x, batch=n)
+    s = fine.step(s, u_before, model.speed_mps, late)
+    truth = fine.step(s, u, model.speed_mps, dt - late, t=late)[:, :4]
+    linear = x @ lp.Ad.T + np.outer(u, lp.Bd) + np.outer(u_before, lp.Bd_prev)
+    lab = linear + friction_step(prep, lp, x, u, u_before, 0.0)
+    held = linear + np.outer(-0.006 * np.tanh(x[:, 3] / Coulomb.eps_radps), lp.Gd[:, 1])
+    moved = np.sqrt(np.mean((truth - linear) ** 2, axis=0))          # what the friction does in the tick
+    err_lab = np.sqrt(np.mean((lab - truth) ** 2, axis=0))
+    err_held = np.sqrt(np.mean((held - truth) ** 2, axis=0))
+    assert np.all(err_lab < 0.05 * moved), (err_lab, moved)
+    assert np.all(err_held > 0.3 * moved), (err_held, moved)
+
+
+def test_the_mean_friction_is_the_frictions_mean_over_the_rates_uncertainty():
+    # E[T tanh((r + sd z) / eps)], z standard normal, by adaptive quadrature (scipy.integrate.quad)
+    from scipy.integrate import quad
+    from ev3bike.lab.predict import mean_friction
+    from ev3bike.physics.effects import Coulomb
+    e = Coulomb(torque_nm=0.006)
+    sd = 0.08
+    at = mean_friction([e], sd)
+    rates = np.array([-1.0, -0.1, -0.03, 0.0, 0.01, 0.05, 0.2, 3.0])
+    ref = [quad(lambda z, r=r: -e.friction_nm(r + sd * z) * np.exp(-z * z / 2) / np.sqrt(2 * np.pi), -12, 12,
+                points=[-r / sd], limit=200)[0] for r in rates]
+    np.testing.assert_allclose(at(rates), ref, rtol=0, atol=1e-3 * 0.006)
+    # the mean is flatter than the friction at the mean rate (a sign-like friction at an uncertain rate)
+    assert abs(at(np.array([0.03]))[0]) < 0.7 * abs(e.friction_nm(0.03))
+    np.testing.assert_allclose(mean_friction([e], 0.0)(rates), -e.friction_nm(rates))
