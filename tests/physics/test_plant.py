@@ -167,8 +167,8 @@ def _play_ride(plant, floats, substep_s, seconds=3.0, runs=False):
 @pytest.mark.parametrize("specs", [["backlash:width_rad=0.05"], ["backlash:width_rad=0.2", "coulomb:torque_nm=0.005"]])
 def test_step_floats_steps_the_play_as_step_does_to_far_below_the_integrators_error(lego, specs):
     """Steer play in plain floats (the simulated bike's path: a contact mode's RK4 map,
-    Plant._play_mode_substep, and the piecewise RK4 where a substep's stages cross the play's edge,
-    Plant._play_substep_floats) against numpy's Plant.step (the lab's): the same RK4 of the same
+    PlayFloats.mode_substep, and the piecewise RK4 where a substep's stages cross the play's edge,
+    PlayFloats.rk4_substep: ev3bike.physics.playfloats) against numpy's Plant.step (the lab's): the same RK4 of the same
     two-body derivative, rounded otherwise (numpy's 2x2 products fuse a multiply-add in OpenBLAS;
     the map's 54 products are another order of operations), so the two differ in the last bits;
     over 3 s of reversals through the play (a fall, open loop: errors grow with the bike) that
@@ -189,7 +189,7 @@ def test_step_floats_steps_the_play_as_step_does_to_far_below_the_integrators_er
     integrator = np.max(np.abs(numpy - reference), axis=0) / scale
     assert np.all(rounding <= 1e-11)
     assert np.all(rounding <= 1e-6 * integrator)
-    maps = plants[0]._mode_maps[(0.5, 0.001)]
+    maps = plants[0].play_floats().mode_maps[(0.5, 0.001)]
     assert all(m is not None for m in maps)           # the float ride took each mode's map
     assert np.any(floats != numpy)                    # the test does compare two paths
     motor, fork = floats[:, 4], floats[:, 1]
@@ -200,7 +200,7 @@ def test_step_floats_steps_the_play_as_step_does_to_far_below_the_integrators_er
 def test_a_run_of_play_substeps_takes_two_at_once_in_the_gap_far_below_the_integrators_error(lego, width):
     """Plant.step_floats' runs of substeps with steer play and no hooks (the world's runs at a held
     speed) step two 1-ms substeps as one RK4 substep of 2 ms where all four of its stages stay in
-    the gap (Plant._play_run): there fork and shaft are two smooth linear systems (eigenvalues up to
+    the gap (PlayFloats.run): there fork and shaft are two smooth linear systems (eigenvalues up to
     ~27 1/s, RK4's local error ~4e-9 of a step at 2 ms), where the contact's fast mode (~320 1/s)
     keeps the 1-ms substeps. Another integrator in the gap, so the ride differs from the 1-ms one
     beyond rounding; over the 3-s open-loop ride of reversals the difference from numpy's 1-ms ride
@@ -219,23 +219,23 @@ def test_a_run_of_play_substeps_takes_two_at_once_in_the_gap_far_below_the_integ
     integrator = np.max(np.abs(numpy - reference), axis=0) / scale
     assert np.all(pairs <= 1e-4 * integrator)
     assert np.all(pairs > 1e-13)                      # not the 1-ms substeps: the pairs were taken
-    assert list(paired._gap_pairs) == [(0.5, 0.001)]
+    assert list(paired.play_floats().gap_pairs) == [(0.5, 0.001)]
     assert np.max(np.abs(runs[:, 4] - runs[:, 1])) > width / 2   # the play was crossed
 
 
 def test_a_contact_modes_map_is_the_piecewise_rk4_and_a_substep_across_an_edge_is_that_rk4_itself(lego):
-    """Plant._play_mode_substep against Plant._play_substep_floats (the RK4 of the two-body
+    """PlayFloats.mode_substep against PlayFloats.rk4_substep (the RK4 of the two-body
     derivative, written out) on random states in the gap, pushed either way and near the edges:
     where the four stages stay in the state's mode, the map's substep is the same RK4 to a few ulps
     of the states' size; where they do not (a contact made or broken within the substep), it is
     that RK4, float for float; a speed met for the first time takes the RK4 too (no map yet)."""
     from ev3bike.physics.effects import parse_effect
-    plant = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
-    b = plant._play_half
+    play = Plant(lego, [parse_effect("backlash:width_rad=0.05")]).play_floats()
+    b = play.half_width
     rng = np.random.default_rng(3)
     y, args = (0.0, 0.01, 0.0, 0.1, 0.01 + 0.9 * b, 0.2), (0.41, 0.001, 0.01, 0.0, 0.0)
-    assert plant._play_mode_substep(y, *args) == plant._play_substep_floats(y, *args)   # first met
-    assert not plant._mode_maps
+    assert play.mode_substep(y, *args) == play.rk4_substep(y, *args)   # first met
+    assert not play.mode_maps
     mapped, across = {0: 0, 1: 0, 2: 0}, 0
     for _ in range(3000):
         y = rng.normal(0.0, [0.05, 0.1, 0.5, 1.0, 0.0, 1.0])
@@ -243,14 +243,14 @@ def test_a_contact_modes_map_is_the_piecewise_rk4_and_a_substep_across_an_edge_i
         y = tuple(y.tolist())
         v = float(rng.choice([0.0, 0.41]))
         args = (v, 0.001) + tuple(rng.normal(0.0, [0.05, 0.003, 0.003]).tolist())
-        plant._play_mode_substep(y, *args)               # met once (the first time takes the RK4)
-        got, rk4 = plant._play_mode_substep(y, *args), plant._play_substep_floats(y, *args)
+        play.mode_substep(y, *args)                      # met once (the first time takes the RK4)
+        got, rk4 = play.mode_substep(y, *args), play.rk4_substep(y, *args)
         gap = y[4] - y[1]
         mode = 1 if gap > b else 2 if gap < -b else 0
-        maps = plant._mode_maps[(v, 0.001)]
+        maps = play.mode_maps[(v, 0.001)]
         assert maps[mode] is not None
         # RK4's stages, as the derivative sees them: the mode of each stage's gap
-        f = plant._play_derivative
+        f = play.derivative
         k1 = f(*y, v, v * v, *args[2:])
         y2 = [a + 0.0005 * d for a, d in zip(y, k1)]
         k2 = f(*y2, v, v * v, *args[2:])

@@ -378,7 +378,7 @@ def test_runs_of_substeps_in_one_plant_call_ride_as_one_by_one(lego, effects):
     reaches its end stop or the bike the ground: the same bike as numpy's Plant.step one substep
     at a time (as test_the_plain_float_world_rides_as_the_numpy_one), through a run into the end
     stop at full duty and on to the fall. With steer play the run takes two 1-ms substeps at once
-    in the gap (Plant._play_run: another integrator there, and the contact modes' maps round
+    in the gap (PlayFloats.run: another integrator there, and the contact modes' maps round
     otherwise): the same bike to 1e-6 of each state (measured 3e-8 at the most), falling at the same tick."""
     config = WorldConfig(obstacle_m=None, kick_initial_deg=30.0)
     a, b = World(lego, config, effects=effects, seed=4), World(lego, config, effects=effects, seed=4)
