@@ -34,11 +34,14 @@ torque noise, gyro ``Rn`` scale, logarithmically) and ``d_design`` (clipped to 0
 optimum above 1 says this start and this law found no stable point, not that none exists; the start
 matters (``--theta`` starts the law search from a point another run printed).
 
-``--out FILE`` (with ``--free law``) does the search at every scheduled speed from ``--below`` on, each
-from ``--theta``, keeps the centred Riccati design below, and writes the schedule as a gains file after
-the design tool's stability check on the bike with the brick's 2 ms (``--force`` writes a failing one),
-to ride with ``benchmarks/control.py --gains NAME=FILE``. The current estimate can be written only for a
-``d_design`` within the tick (the brick's ``lqr_current`` takes one past duty).
+``--out FILE`` (with ``--free law``) tunes every scheduled speed from ``--below`` on with the package's tuning
+(:mod:`ev3bike.design.tune`, what ``ev3bike design --tune`` runs from the parameters' ``design.tuned_design``),
+here with this command's weights, loops and bounds: from the speed nearest ``--speed`` outward, each entry from
+its neighbour's numbers with the loops half-way to it bounded too, ``--rounds`` sweeps (0: the centred Riccati
+design everywhere), and writes the schedule as a gains file after the whole-loop check on the bike with the
+brick's 2 ms (``--force`` writes a failing one), to ride with ``benchmarks/control.py --gains NAME=FILE``. The
+current estimate can be written only for a ``d_design`` within the tick (the brick's ``lqr_current`` takes one
+past duty).
 
     python benchmarks/design_box.py --design-latency-ms 2,9,20,30,40         # the centred current estimate
     python benchmarks/design_box.py --law delay --design-latency-ms 2,20,40  # the default's weights, lqr_delay
@@ -46,10 +49,10 @@ to ride with ``benchmarks/control.py --gains NAME=FILE``. The current estimate c
     python benchmarks/design_box.py --tune --free law --loops "1@42,0.4@2,2.5@2,1@0,1@9" --sign-max 1
 
 ``--method slsqp`` (session 8) solves the epigraph form of the same problem instead of Nelder-Mead on the penalised
-sum: ``min t`` with ``|eig| <= t`` for the largest moduli of every loop and the sign share and lean bounds as
-constraints (SLSQP); in 21 numbers it goes where Nelder-Mead stalls. ``--chain`` (with ``--out``) tunes from
-``--speed`` outward, each entry from its neighbour's point with the loops half-way to it (the brick's
-interpolated law) bounded too; ``--check FILE`` prints a gains file's loops at every entry and half-way.
+sum (:func:`ev3bike.design.tune.epigraph_round`: ``min t`` with ``|eig| <= t`` for the largest moduli of every
+loop and the sign share and lean bounds as constraints; for ``--free law`` with the exact gradient of
+:mod:`ev3bike.design.sensitivity`, since session 9). ``--chain`` is what ``--out`` always does now (kept so that
+session 8's commands parse); ``--check FILE`` prints a gains file's loops at every entry and half-way.
 ``--filter POLE,ZERO,WEIGHT`` puts a filter state on the current estimate's duty (``lqr_shaped``,
 :mod:`ev3bike.design.shaping`; analysis only, no brick law): ``--free riccati`` tunes its three numbers too,
 ``--free law`` its gain ``K_f``, pole and zero (a ``--theta`` of the law without it starts at the identity filter).
@@ -57,7 +60,7 @@ interpolated law) bounded too; ``--check FILE`` prints a gains file's loops at e
 ``--transient DELAY_MS:CAP`` and ``--duty-rms-at DELAY_MS:RMS`` bound the long-delay loop's duty itself, its
 response to a 1-deg lean and its RMS under the simulated bike's noise: a linearly stable 42-ms loop whose duty
 saturates falls (docs/design.md, "Session 8"); ``--thetas FILE`` starts each speed of ``--out`` from its own point.
-``gains/robust.yaml`` is written by the command in its header.
+``gains/robust.yaml`` is written by ``ev3bike design lego --tune`` (the command in its header).
 
     python benchmarks/design_box.py --tune --method slsqp --free law --weights W --design-latency-ms 9.26 --theta T
     python benchmarks/design_box.py --tune --method slsqp --free law ... --below 0.25 --chain --out /tmp/c.yaml
@@ -85,9 +88,10 @@ sys.path.insert(0, REPO)
 # would hide python-control from every later `import control`.
 from ev3bike.testing.benchmark_scripts import load  # noqa: E402
 design_search = load("design_search")
-design_tune = load("design_tune")
 
 from ev3bike.design import envelope  # noqa: E402
+from ev3bike.design.tune import (CHATTER_S, LoopsCriterion, chatter, epigraph_round, lean_cap_rad,  # noqa: E402
+                                 n_theta, perturbed)
 from ev3bike.design.schedule import LAW_FIELDS, DesignSettings, design_at  # noqa: E402
 from ev3bike.errors import UserError  # noqa: E402
 from ev3bike.physics import load_params, state_space  # noqa: E402
@@ -97,7 +101,7 @@ GAINS = (0.4, 0.6, 1.0, 2.5)
 SPEEDS = (0.3, 0.35, 0.4, 0.45, 0.5, 0.531, 0.6, 0.65)
 #: the goals' loops, one effect at a time: (gain, true delay s); 42 ms = the brick's 2 ms + the 0.04 s
 GOAL_LOOPS = ((1.0, 0.042), (0.4, 0.002), (2.5, 0.002), (1.0, 0.0), (1.0, 0.009))
-BRICK_S, CHATTER_S = 0.002, 0.009
+BRICK_S = 0.002      # the brick's expected latency (lego.yaml's design.latency_s)
 MAX_DESIGN_DELAY_S = 0.045
 
 
@@ -122,19 +126,6 @@ def box(design, delays_s, gains, plants=None):
             M, _ = envelope.loop_on(design, (Ad, g * Bd, g * Bp))
             out[i, j] = float(np.max(np.abs(np.linalg.eigvals(M))))
     return out
-
-
-def lean_cap_rad(p, speed_mps, W, V, factor=1.2):
-    """``factor`` x the thesis design's lean RMS at the brick's latency, rad (1.2: the issue's lean goal)."""
-    thesis = design_at(state_space(p, speed_mps), DesignSettings.from_params(p, thesis=True), speed_mps)
-    return factor * envelope.noise_figures(thesis, W, V, latency_s=BRICK_S).lean_rms_rad
-
-
-def chatter(design, W, V, plants=None):
-    """``(figures at 2 ms, at 9 ms)`` (:class:`envelope.NoiseFigures`, None when unstable)."""
-    if plants is None:
-        return tuple(envelope.noise_figures(design, W, V, latency_s=t) for t in (BRICK_S, CHATTER_S))
-    return tuple(envelope.noise_figures(design, W, V, plant=plants[t]) for t in (BRICK_S, CHATTER_S))
 
 
 def settings_for(law, p, weights=None, duty_filter=None):
@@ -234,163 +225,6 @@ def riccati_start(base, design_latency_s):
     return x
 
 
-class LoopsCriterion:
-    """``J`` of the module docstring at one speed: the largest ``|eig|`` over ``loops`` plus the penalties.
-
-    With :meth:`beside` also over the same loops half-way to a neighbouring entry already tuned, with the
-    brick's interpolated numbers (the two laws mixed half and half, as ``onboard.schedule.at_speed`` does
-    there) on the true plant of that speed: entries tuned one by one can each be stable and their mix not."""
-
-    def __init__(self, p, speed_mps, loops, sign_max, lean_cap=1.2):
-        self.p = p
-        self.ss, self.speed, self.loops, self.sign_max = state_space(p, speed_mps), speed_mps, loops, sign_max
-        self.W, self.V = envelope.simulated_bike_noise(p)
-        self.cap = lean_cap_rad(p, speed_mps, self.W, self.V, lean_cap)
-        self.plants = None
-        self.neighbour = None
-        self.transient = None       # (delay s, cap): --transient
-        self.long_duty = None       # (delay s, cap): --duty-rms-at
-
-    def long_duty_rms(self, d):
-        """The duty's RMS under the simulated bike's noise in the loop at the ``--duty-rms-at`` delay (infinite when
-        that loop is unstable): a noise-driven duty that saturates there is a weaker motor on top of the delay."""
-        f = envelope.noise_figures(d, self.W, self.V, plant=self.plants[self.long_duty[0]])
-        return float("inf") if f is None else f.duty_rms
-
-    def transient_energy(self, d):
-        """``sqrt(sum u[k]^2 Ts)`` of the loop at the ``--transient`` delay from a 1-deg lean, the estimate at 0
-        (the kickstand's release, as the linear loop sees it): ``z0' P z0 Ts`` with ``P = T' P T + c' c``
-        (discrete Lyapunov; ``c`` the duty's row). Infinite when that loop is unstable."""
-        t = self.transient[0]
-        T, _ = envelope.loop_on(d, self.plants[t])
-        if np.max(np.abs(np.linalg.eigvals(T))) >= 1.0:
-            return float("inf")
-        z0 = np.zeros(T.shape[0])
-        z0[0] = np.radians(1.0)
-        P = scipy.linalg.solve_discrete_lyapunov(T.T, np.outer(T[4], T[4]))
-        return float(np.sqrt(max(0.0, z0 @ P @ z0) * d.sample_time_s))
-
-    def sample(self, design):
-        """Sample the true plants once (they depend on the bike, not on the law)."""
-        delays = (set(t for _, t in self.loops) | {BRICK_S, CHATTER_S} | ({self.transient[0]} if self.transient else set())
-                  | ({self.long_duty[0]} if self.long_duty else set()))
-        self.plants = {t: envelope.true_plant(design, 1.0, t) for t in delays}
-
-    def beside(self, tuned):
-        """Also bound the loops half-way between this entry and the ``tuned`` design of a neighbouring speed."""
-        v = 0.5 * (self.speed + tuned.speed_mps)
-        ss = state_space(self.p, v)
-        mid = replace(tuned, A=np.asarray(ss.A, dtype=float), B=np.asarray(ss.B, dtype=float).reshape(-1, 1))
-        delays = set(t for _, t in self.loops)
-        self.neighbour = (tuned, {t: envelope.true_plant(mid, 1.0, t) for t in delays})
-
-    def moduli(self, d, count=1):
-        """The ``count`` largest ``|eig|`` of each loop (and of each loop half-way, :meth:`beside`), in order."""
-        def top(design, plants):
-            out = []
-            for g, t in self.loops:
-                Ad, Bd, Bp = plants[t]
-                e = np.abs(np.linalg.eigvals(envelope.loop_on(design, (Ad, g * Bd, g * Bp))[0]))
-                out.append(np.sort(e)[::-1][:count])
-            return out
-        mods = top(d, self.plants)
-        if self.neighbour is not None:
-            tuned, plants = self.neighbour
-            mods += top(mixed(d, tuned), plants)
-        return mods
-
-    def parts(self, d):
-        """``(|eig| per loop, figures at 2 ms, at 9 ms)``."""
-        rhos = [float(m[0]) for m in self.moduli(d)]
-        f2, f9 = chatter(d, self.W, self.V, self.plants)
-        return np.array(rhos), f2, f9
-
-    def __call__(self, d):
-        rhos, f2, f9 = self.parts(d)
-        if f2 is None or f9 is None:
-            return 10.0 + float(rhos.max())
-        over = (max(0.0, f2.sign_change_share - self.sign_max) + max(0.0, f9.sign_change_share - self.sign_max)
-                + max(0.0, f2.lean_rms_rad / self.cap - 1.0))
-        if self.transient is not None:
-            over += min(10.0, max(0.0, self.transient_energy(d) / self.transient[1] - 1.0))
-        if self.long_duty is not None:
-            over += min(10.0, max(0.0, self.long_duty_rms(d) / self.long_duty[1] - 1.0))
-        return float(rhos.max()) + 5.0 * over
-
-
-#: eigenvalue moduli per loop that --method slsqp bounds (the largest few: when the largest of one loop
-#: changes from one mode to another, the bound still holds on both)
-EPIGRAPH_EIGS = 4
-
-
-def epigraph_round(crit, make, x, iterations):
-    """One round of ``--method slsqp``: the epigraph form of ``--tune``'s problem, ``min t`` over ``(x, t)``
-    with ``|eig| <= t`` for the largest moduli of every loop, the Gaussian sign share at 2 and 9 ms
-    ``<= --sign-max`` and the lean RMS ``<= cap`` as constraints (scipy's SLSQP, finite-difference
-    gradients: D. Kraft, *A software package for sequential quadratic programming*, DFVLR-FB 88-28, 1988).
-    The max of eigenvalue moduli is not smooth where two modes cross; bounding each of the largest
-    moduli keeps the constraints continuous there. Returns the new ``x`` (the start if SLSQP ends worse)."""
-    cache = {}
-
-    def parts(xt):
-        key = xt[:-1].tobytes()
-        if key not in cache:
-            try:
-                d = make(xt[:-1])
-            except UserError:
-                cache[key] = None
-            else:
-                mods = np.concatenate(crit.moduli(d, EPIGRAPH_EIGS))
-                f2, f9 = chatter(d, crit.W, crit.V, crit.plants)
-                if f2 is not None:
-                    f2 = (f2, [] if crit.transient is None else [crit.transient_energy(d) / crit.transient[1]],
-                          [] if crit.long_duty is None else [crit.long_duty_rms(d) / crit.long_duty[1]])
-                cache[key] = (mods, f2, f9)
-        return cache[key]
-
-    n_cons = (EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2) + 3 + (crit.transient is not None)
-              + (crit.long_duty is not None))
-
-    def cons(xt):
-        got = parts(xt)
-        if got is None:
-            return -np.ones(n_cons)
-        mods, f2, f9 = got
-        n_extra = (crit.transient is not None) + (crit.long_duty is not None)
-        if f2 is None or f9 is None:
-            chat = [-1.0, -1.0, -1.0] + [-1.0] * n_extra
-        else:
-            f2, a, b = f2
-            chat = [crit.sign_max - f2.sign_change_share, crit.sign_max - f9.sign_change_share,
-                    1.0 - f2.lean_rms_rad / crit.cap] + [1.0 - min(r, 10.0) for r in a + b]
-        return np.r_[xt[-1] - mods, 10.0 * np.array(chat)]
-
-    start = parts(np.r_[x, 0.0])
-    t0 = 2.0 if start is None else float(start[0].max())
-    res = scipy.optimize.minimize(lambda xt: xt[-1], np.r_[x, t0], method="SLSQP",
-                                  constraints=[dict(type="ineq", fun=cons)],
-                                  options=dict(maxiter=iterations, ftol=1e-9, eps=1e-6))
-
-    def J(xx):
-        try:
-            return crit(make(xx))
-        except UserError:
-            return 20.0
-    return res.x[:-1] if J(res.x[:-1]) <= J(x) else x
-
-
-def mixed(a, b):
-    """The law half-way between the designs ``a`` and ``b``: their numbers averaged (``onboard.schedule.at_speed``
-    at the mid speed; the filter, if any, the same in both)."""
-    fields = dict((f, 0.5 * (np.asarray(getattr(a, f), dtype=float) + np.asarray(getattr(b, f), dtype=float)))
-                  for f in LAW_FIELDS)
-    if getattr(a, "M", None) is not None:
-        fields["M"] = 0.5 * (a.M + b.M)
-    if getattr(a, "K_f", None) is not None:
-        fields["K_f"] = 0.5 * (a.K_f + b.K_f)
-    return replace(a, **fields)
-
-
 def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
     """``(design, x)``: the ``--tune`` search at one speed (module docstring), its rounds printed."""
     crit = LoopsCriterion(p, speed_mps, args.loops, args.sign_max, args.lean_cap)
@@ -405,8 +239,8 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
         d0 = design_at(crit.ss, centred(base, dd), speed_mps)
 
         def make(x):
-            return design_tune.perturbed(d0, x)
-        x = np.zeros(design_tune.n_theta(d0))
+            return perturbed(d0, x)
+        x = np.zeros(n_theta(d0))
         if args.theta is not None:
             theta = list(args.theta)
             if base.duty_filter is not None and len(theta) == len(x) - 3:
@@ -418,6 +252,8 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
         if start is not None:
             x = np.array(start)
     crit.sample(make(x))
+    # the exact gradient for the current estimate's own numbers (ev3bike.design.sensitivity); else differences
+    exact = args.free == "law" and base.duty_filter is None
     if neighbour is not None:
         crit.beside(neighbour)
 
@@ -436,7 +272,7 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
                 x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
                                             options=dict(maxfev=10 * args.evals, xatol=1e-6, fatol=1e-8,
                                                          adaptive=True)).x
-            x = epigraph_round(crit, make, x, args.evals)
+            x = epigraph_round(crit, make, x, args.evals, d0 if exact else None)
         else:
             x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
                                         options=dict(maxfev=args.evals, xatol=1e-6, fatol=1e-8, adaptive=True)).x
@@ -475,43 +311,35 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
 
 
 def tune(args, p):
-    """``--tune``: at ``--speed``; with ``--out``, at every scheduled speed from ``--below`` on, written as a gains file."""
+    """``--tune``: at ``--speed``; with ``--out``, at every scheduled speed from ``--below`` on, by the package's
+    tuning (:func:`ev3bike.design.tune.tune_schedule`, what ``ev3bike design --tune`` runs) with this command's
+    weights, loops and bounds, each entry from ``--thetas``' point where it has one, written as a gains file
+    after the whole-loop check on the bike at the brick's 2 ms (``--force`` writes a failing one)."""
     base = settings_for(args.law, p, args.weights, args.filter)
     if args.out is None:
         tune_at(args, p, base, args.speed)
         return 0
+    if args.filter is not None or args.law != "current":
+        raise UserError("--out tunes the current estimate's own numbers (lqr_current): no --filter, --law current")
     from ev3bike.design.delay import delayed_zoh
     from ev3bike.design.gainsfile import write_gains
-    from ev3bike.design.schedule import Schedule, check_stability, default_speeds
+    from ev3bike.design.schedule import Schedule, default_speeds
+    from ev3bike.design.tune import TuneSettings, tune_schedule, whole_loop_checks
     s = centred(base, args.design_latency_ms[0] / 1000.0)
-    speeds = default_speeds(p)
-    tuned = {}
-    # from the riding speed outward, each entry from its neighbour's point and bounded half-way to it too
-    # (--chain), so that the brick's interpolated law is what was asked for, not only the entries
-    first = min((v for v in speeds if v >= args.below), key=lambda v: abs(v - args.speed))
-    up = [v for v in speeds if v > first]
-    down = [v for v in speeds if args.below <= v < first][::-1]
-    starts = read_thetas(args.thetas) if args.thetas else {}
-    tuned[first] = tune_at(args, p, base, first, start=starts.get(first))
-    for side in (up, down):
-        prev = first
-        for v in side:
-            d_prev, x_prev = tuned[prev]
-            start = starts.get(v, x_prev if args.chain else None)
-            tuned[v] = tune_at(args, p, base, v, start=start, neighbour=d_prev if args.chain else None)
-            prev = v
-    designs = []
-    for v in speeds:
-        if v in tuned:
-            designs.append(tuned[v][0])
-        else:
-            designs.append(design_at(state_space(p, v), s, v))
-            print("%g m/s: the centred Riccati design" % v)
+    tuning = TuneSettings(loops=tuple(args.loops), sign_share_max=args.sign_max, lean_cap=args.lean_cap,
+                          transient=args.transient, duty_rms=args.duty_rms_at, iterations=args.evals,
+                          below_mps=args.below, polish=max(0, args.rounds - 1))
+    p = replace(p, design=replace(p.design, design_speed=args.speed))     # the chain starts nearest --speed
+    if args.rounds == 0:        # no search: the centred Riccati design at every speed
+        designs = [design_at(state_space(p, v), s, v) for v in default_speeds(p)]
+    else:
+        designs, _ = tune_schedule(p, s, tuning, starts=read_thetas(args.thetas) if args.thetas else None,
+                                   log=lambda line: print(line, flush=True))
 
     def plant_at(v):        # the check is on the bike as it is: the brick's own latency
         ss = state_space(p, v)
         return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), s.sample_time_s, BRICK_S)
-    schedule = Schedule(p, s, designs, check_stability(designs, plant_at))
+    schedule = Schedule(p, s, designs, whole_loop_checks(designs, plant_at))
     for c in schedule.failures:
         print("stability check fails: %s" % c.describe())
     command = "python benchmarks/design_box.py " + " ".join(shlex.quote(a) for a in args.argv)
@@ -617,8 +445,9 @@ def main(argv=None):
     ap.add_argument("--thetas", metavar="FILE",
                     help="--out: start each speed listed in FILE (lines SPEED THETA...) from its theta")
     ap.add_argument("--chain", action="store_true",
-                    help="--out: tune from --speed outward, each entry from its neighbour's point and with the loops "
-                         "half-way to it bounded too (the brick's interpolated law)")
+                    help="--out always tunes from --speed outward, each entry from its neighbour's point and with the "
+                         "loops half-way to it bounded too (the package's tuning, ev3bike.design.tune); the flag is "
+                         "kept so that session 8's commands still parse")
     ap.add_argument("--check", metavar="GAINS",
                     help="print the --loops' largest |eig| of a gains file's law at every entry and half-way")
     ap.add_argument("--lean-cap", type=float, default=1.2,
@@ -632,8 +461,10 @@ def main(argv=None):
     ap.add_argument("--duty-rms-at", type=lambda t: _transient(t, "--duty-rms-at"), default=None, metavar="DELAY_MS:RMS",
                     help="--tune: also bound the duty's RMS (a fraction) under the simulated bike's noise in the loop "
                          "at DELAY_MS (LoopsCriterion.long_duty_rms)")
-    ap.add_argument("--evals", type=int, default=1500)
-    ap.add_argument("--rounds", type=int, default=2)
+    ap.add_argument("--evals", type=int, default=1500,
+                    help="--tune: Nelder-Mead evaluations, or SLSQP iterations per round (--method slsqp, --out)")
+    ap.add_argument("--rounds", type=int, default=2,
+                    help="--tune: rounds at --speed; with --out the sweeps over the schedule (0: the Riccati design)")
     args = ap.parse_args(argv)
     args.argv = list(sys.argv[1:] if argv is None else argv)
     if args.check is not None:

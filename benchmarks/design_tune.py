@@ -30,7 +30,6 @@ Entries below ``--below`` (the speed-up after the kickstand comes up) are the Ri
 docs/design.md ("The speed-up, the +40 ms window and a fixed-structure tuning") has what it gave.
 """
 import argparse
-import copy
 import math
 import os
 import sys
@@ -48,7 +47,8 @@ sys.path.insert(0, REPO)
 from ev3bike.testing.benchmark_scripts import load  # noqa: E402
 design_search = load("design_search")
 
-from ev3bike.design import envelope, shaping  # noqa: E402
+from ev3bike.design import envelope  # noqa: E402
+from ev3bike.design.tune import perturbed  # noqa: E402
 from ev3bike.design.delay import delayed_zoh  # noqa: E402
 from ev3bike.design.schedule import DesignSettings, Schedule, check_stability, default_speeds, design_at  # noqa: E402
 from ev3bike.errors import UserError  # noqa: E402
@@ -59,56 +59,6 @@ WINDOW = (0.45, 0.55, 0.65, 0.75)
 START = "53.8,161.7,0.003,0.995;0.657;7.0e-8,4.6e-9;1"     # design_search's gain-0.4 row
 THESIS_2MS = "10,5,10,1;0;1e-7,1e-7;1"                     # the thesis's weights, the brick's latency
 N_THETA = 13                                               # lqr_delay, one past duty: n_theta
-
-
-def n_theta(d0):
-    """How many numbers :func:`perturbed` moves for ``d0``: ``K`` (4), ``K_u`` (one per past duty), ``L`` (8),
-    ``M`` (8) for the current estimate, and ``K_f``, the pole and the zero for a duty filter (``lqr_shaped``;
-    13 for ``lqr_delay`` with one past duty)."""
-    return (4 + np.atleast_1d(d0.K_u).size + 8 + (8 if getattr(d0, "M", None) is not None else 0)
-            + (3 if getattr(d0, "duty_filter", None) is not None else 0))
-
-
-def perturbed(d0, theta):
-    """The design ``d0`` with its law's numbers changed by the relative amounts ``theta`` (module docstring;
-    ``theta[4:4+h]`` scale the ``h`` gains on past duties, and for the current estimate the last 8 its ``M``)."""
-    d = copy.copy(d0)
-    h = np.atleast_1d(d0.K_u).size
-    d.K = d0.K * (1.0 + theta[:4]).reshape(1, 4)
-    d.K_u = np.atleast_1d(d0.K_u) * (1.0 + theta[4:4 + h])
-    d.L = d0.L * (1.0 + theta[4 + h:12 + h]).reshape(4, 2)
-    if getattr(d0, "M", None) is not None:
-        d.M = d0.M * (1.0 + theta[12 + h:20 + h]).reshape(4, 2)
-    nf = 0
-    if getattr(d0, "duty_filter", None) is not None:
-        # K_f, the pole and the zero moved by theta itself (K_f is 0 for the identity filter); the pole kept
-        # in [0, 0.95], the zero in [-1, 0.95]
-        pole0, cf0, df0 = d0.duty_filter
-        zero0 = pole0 - cf0 / df0
-        d.K_f = float(d0.K_f + theta[20 + h])
-        d.duty_filter = shaping.filter_coefficients(float(np.clip(pole0 + theta[21 + h], 0.0, 0.95)),
-                                                    float(np.clip(zero0 + theta[22 + h], -1.0, 0.95)))
-        nf = 1
-    # the state feedback on z = [x; u[k-1..k-h]; f]: x+ = Ad x + Bd u + Bd_prev p, p_1+ = u, p_(i+1)+ = p_i,
-    # with a duty filter u = cf f + df v, v = -K x - K_u p - K_f f, f+ = pole f + v
-    Bd, Bp = d.Bd.reshape(4, 1), np.asarray(d.Bd_prev).reshape(4, h)
-    v_row = np.hstack([-d.K, -d.K_u.reshape(1, h), -np.full((1, nf), d.K_f if nf else 0.0)])
-    u_row = v_row.copy()
-    F = np.zeros((4 + h + nf, 4 + h + nf))
-    if nf:
-        pole, cf, df = d.duty_filter
-        u_row = df * v_row
-        u_row[0, -1] += cf
-        F[-1] = v_row[0]
-        F[-1, -1] += pole
-    F[:4, :4], F[:4, 4:4 + h] = d.Ad, Bp
-    F[:4] += Bd @ u_row
-    F[4] = u_row[0]
-    for i in range(1, h):
-        F[4 + i, 3 + i] = 1.0
-    d.closed_loop_eig = np.linalg.eigvals(F)
-    d.estimator_eig = np.linalg.eigvals(d.Ad - d.L @ d.C)
-    return d
 
 
 class Criterion:

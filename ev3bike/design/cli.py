@@ -49,6 +49,12 @@ def register(subparsers):
     parser.add_argument("--force", action="store_true",
                         help="write even if the design does not stabilise the model (recorded in the file), "
                              "and replace an existing --out or --plot that is not a gains file")
+    parser.add_argument("--tune", action="store_true",
+                        help="tune the current estimate's own numbers for the goals' loops (a long hidden delay, a "
+                             "weak and a strong motor, 0-9 ms) from the Riccati design of the parameters' "
+                             "design.tuned_design weights, by SLSQP at every scheduled speed from the riding speed "
+                             "outward (docs/design.md, \"Tuning\"); checked on the whole loop at the brick's latency. "
+                             "Takes minutes: about 3 min of CPU for lego")
     parser.add_argument("--plot", metavar="PNG", default=None,
                         help="also draw the eigenvalues' real parts against speed into this PNG")
     parser.set_defaults(func=run)
@@ -158,6 +164,17 @@ def summary(schedule, out_path, forced):
         lines.append("%-9g [%s]  %-31s %-15.6f %s"
                      % (d.speed_mps, ", ".join("%9.4f" % k for k in d.K.ravel()),
                         " ".join("%.5f" % m for m in mags), d.estimator_max_abs_eig, _fmt_eig(d.open_loop_eig)))
+    whole = [c for c in schedule.checks if c.kind == "whole"]
+    if whole:
+        worst = max(whole, key=lambda c: c.max_abs_eig)
+        lines.append("tuned (design.tuned_design): the whole loop on the bike at the brick's latency %g ms, worst "
+                     "max |eig| %.6f at %g m/s" % (1000.0 * params_latency(p), worst.max_abs_eig, worst.speed_mps))
+        results, change = schedule.sweeps[-1]
+        for r in results:
+            lines.append("  " + r.describe())
+        if change is not None:
+            lines.append("  the last of %d sweeps moved the law's numbers by at most %.3g (relative)"
+                         % (len(schedule.sweeps), change))
     between = [c for c in schedule.checks if c.kind == "between"]
     if between:
         worst = max(between, key=lambda c: c.max_abs_eig)
@@ -175,10 +192,16 @@ def summary(schedule, out_path, forced):
     return "\n".join(lines)
 
 
+def params_latency(params):
+    return float(getattr(params.design, "latency_s", 0.0))
+
+
 def regenerate_command(args, out_path):
     parts = ["ev3bike", "design", args.params]
     if args.thesis:
         parts.append("--thesis")
+    if getattr(args, "tune", False):
+        parts.append("--tune")
     if getattr(args, "prediction", False):
         parts.append("--prediction")
     if args.latency_ms is not None:
@@ -223,6 +246,21 @@ def run(args):
                                   ("--thesis", args.thesis)) if on]
     if len(laws) > 1:
         raise UserError("%s: give one law (the default is the current estimate)" % " and ".join(laws))
+    if args.tune:
+        others = [flag for flag, on in (("--prediction", args.prediction), ("--thesis", args.thesis),
+                                        ("--latency-ms", args.latency_ms is not None),
+                                        ("--latency-log", getattr(args, "latency_log", None) is not None),
+                                        ("--speed", args.speed is not None), ("--speeds", args.speeds is not None),
+                                        ("a lab model", md is not None)) if on]
+        if others:
+            raise UserError("--tune and %s: the tuning is of the parameters' own design.tuned_design, at their "
+                            "design.speeds and design.latency_s" % " and ".join(others))
+        from ev3bike.design.tune import TuneSettings, tuned_schedule
+        tuning = TuneSettings.from_params(params)
+        if out_path_of(args, params) is not None:
+            check_output(out_path_of(args, params), "--out", inputs, force=args.force, replaces=is_gains_file)
+        schedule = tuned_schedule(params, tuning, log=lambda line: print(line, file=sys.stderr, flush=True))
+        return finish(args, params, schedule, inputs)
     latency_s = latency_from_args(args, params)
     # the default law is the current estimate (lqr_current); --prediction and --thesis are the laws on the prediction
     current = not (args.thesis or args.prediction)
@@ -245,8 +283,20 @@ def run(args):
     if md is not None:
         schedule.compensation = dict(md.compensation)
         schedule.lab_model = (args.params, md.notes)
+    return finish(args, params, schedule, inputs)
+
+
+def out_path_of(args, params):
+    """The gains file to write: ``--out``, else ``gains/<name>.yaml``; none with ``--json`` alone."""
     # --json prints the design; it writes a gains file only when --out asks for one
-    out_path = args.out or (None if args.json else os.path.join("gains", "%s.yaml" % params.name))
+    return args.out or (None if args.json else os.path.join("gains", "%s.yaml" % params.name))
+
+
+def finish(args, params, schedule, inputs):
+    """Write the schedule (after the stability check), plot it, print the summary."""
+    from ev3bike.design.gainsfile import write_gains
+    from ev3bike.outputs import check_output, is_gains_file, is_png
+    out_path = out_path_of(args, params)
     forced = bool(args.force and not schedule.stable)
     if out_path is not None:
         target = check_output(out_path, "--out", inputs, force=args.force, replaces=is_gains_file)

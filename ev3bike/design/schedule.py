@@ -68,13 +68,15 @@ class DesignSettings:
         return "lqr" if self.latency_s == 0.0 and self.duty_change_weight == 0.0 else "lqr_delay"
 
     @classmethod
-    def from_params(cls, params, thesis=False, latency_s=None, current=False):
+    def from_params(cls, params, thesis=False, latency_s=None, current=False, tuned=False):
         """Read ``params.design`` (``ev3bike.physics`` DesignParams) and check shapes and signs.
 
         ``thesis``: the thesis's design only (no latency, no duty-change cost, the
         thesis's Q, R, Qn, Rn; ``design.new_design`` ignored). ``latency_s`` overrides the parameters' ``design.latency_s``.
         ``current``: the current-estimate law (``lqr_current``) with the weights of ``design.current_design``
         where it gives them (its ``duty_change_weight`` too), else the default design's.
+        ``tuned``: the start of ``ev3bike design --tune`` (:mod:`ev3bike.design.tune`), the current estimate with
+        ``design.tuned_design``'s weights over those, and its ``latency_s`` (the design's, not the brick's).
         """
         d = params.design
         ts = getattr(d, "sample_time_s", None)
@@ -85,9 +87,15 @@ class DesignSettings:
         weights = {"Q": d.Q, "R": d.R, "Qn": d.Qn, "Rn": d.Rn}
         where = dict.fromkeys(weights, "design.")
         blocks = [] if thesis else [("new_design", getattr(d, "new_design", None))]
+        current = current or tuned
         if current:
             blocks.append(("current_design", getattr(d, "current_design", None)))
             du = float((getattr(d, "current_design", None) or {}).get("duty_change_weight", du))
+        if tuned:
+            t = getattr(d, "tuned_design", None) or {}
+            blocks.append(("tuned_design", t))
+            du = float(t.get("duty_change_weight", du))
+            latency = float(t.get("latency_s", latency)) if latency_s is None else latency
         for block, values in blocks:
             for key in weights:
                 if values and key in values and values[key] is not weights[key]:
@@ -266,10 +274,12 @@ def design_at(ss, settings, speed_mps):
 
 @dataclass
 class StabilityCheck:
-    """One place where the check looked: ``kind`` is 'scheduled' or 'between'."""
+    """One place where the check looked: ``kind`` is 'scheduled' (an entry's controller and predictor loops),
+    'whole' (an entry's whole loop on the bike, a tuned law's check: ``ev3bike.design.tune.whole_loop_checks``)
+    or 'between' (half-way, the whole loop with the interpolated numbers)."""
     speed_mps: float
     kind: str
-    controller_max_abs_eig: float   # scheduled: |eig(Ad - Bd K)|; between: the 8x8 loop
+    controller_max_abs_eig: float   # scheduled: the controller loop's |eig| (Ad - Bd K, over [x; u_prev]); else the whole loop
     estimator_max_abs_eig: float    # scheduled: |eig(Ad - L C)|; between: same as above
     note: str = ""
 
@@ -285,6 +295,9 @@ class StabilityCheck:
         if self.kind == "scheduled":
             return ("speed %g m/s: max |eig(Ad - Bd K)| = %.6f, max |eig(Ad - L C)| = %.6f"
                     % (self.speed_mps, self.controller_max_abs_eig, self.estimator_max_abs_eig))
+        if self.kind == "whole":
+            return ("speed %g m/s: max |eig| of the whole loop (the bike at the brick's latency, the law, its "
+                    "predictor) = %.6f" % (self.speed_mps, self.max_abs_eig))
         return ("speed %g m/s (%s, interpolated gains): max |eig| of the observer-based loop = %.6f"
                 % (self.speed_mps, self.note, self.max_abs_eig))
 

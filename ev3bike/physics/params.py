@@ -102,6 +102,7 @@ class DesignParams:
     quantisation_noise: bool = False   # add q^2/12 of the encoder and gyro steps to Rn
     new_design: Optional[dict] = None  # Q, R, Qn, Rn of `ev3bike design --prediction` (lqr_delay) where they differ from the thesis's
     current_design: Optional[dict] = None  # those of the default design (lqr_current) over new_design, and its duty_change_weight
+    tuned_design: Optional[dict] = None    # `ev3bike design --tune`'s start weights over current_design and its search (_tuned)
 
 
 @dataclass(frozen=True)
@@ -420,10 +421,69 @@ def _design(sec, sensors):
         current_weights = _noise_and_weights(cur, ts, new_weights or w)
         current_weights["duty_change_weight"] = cur.number("duty_change_weight", du, required=False, nonnegative=True)
         cur.done()
+    tun = sec.section("tuned_design", required=False)
+    tuned = None
+    if tun is not None:
+        tuned = _tuned(tun, ts, current_weights or new_weights or w,
+                       current_weights["duty_change_weight"] if current_weights else du, latency)
     sec.done()
     return DesignParams(sample_time_s=ts, Q=w["Q"], R=w["R"], Qn=w["Qn"], Rn=w["Rn"], design_speed=design_speed,
                         speeds=speeds, latency_s=latency, duty_change_weight=du, quantisation_noise=quant,
-                        new_design=new_weights, current_design=current_weights)
+                        new_design=new_weights, current_design=current_weights, tuned_design=tuned)
+
+
+def _delay_and_cap(sec, name, cap_upper=None):
+    """``[delay s, cap]`` of a tuned_design bound: the delay in [0, 0.1] s, the cap > 0 (and <= ``cap_upper``)."""
+    value = sec.raw(name, None, required=False)
+    if value is None:
+        return None
+    key = sec.key(name)
+    pair = _vector(value, key, sec.source, 2, nonnegative=True)
+    if pair[0] > 0.1:
+        raise ConfigError(key + "[0]", "%g s: the loop's true delay must be in [0, 0.1] s" % pair[0], sec.source)
+    if pair[1] <= 0 or (cap_upper is not None and pair[1] > cap_upper):
+        raise ConfigError(key + "[1]", "%g: the cap must be > 0%s" % (pair[1], "" if cap_upper is None
+                                                                       else " and <= %g" % cap_upper), sec.source)
+    return pair
+
+
+def _count(sec, name, default, lowest):
+    value = sec.raw(name, default, required=False)
+    if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
+        raise ConfigError(sec.key(name), "expected a whole number >= %d, got %r" % (lowest, value), sec.source)
+    return value
+
+
+def _tuned(sec, ts, defaults, du, brick_latency):
+    """``design.tuned_design``: the start weights of ``ev3bike design --tune`` (Q, R, torque_noise_power or Qn, Rn
+    and duty_change_weight over the default design's; ``latency_s`` the design's, within the tick) and the
+    search's settings (ev3bike.design.tune.TuneSettings; docs/design.md, "Tuning")."""
+    out = _noise_and_weights(sec, ts, defaults)
+    out["duty_change_weight"] = sec.number("duty_change_weight", du, required=False, nonnegative=True)
+    out["latency_s"] = sec.number("latency_s", brick_latency, required=False, nonnegative=True)
+    if out["latency_s"] >= ts:
+        raise ConfigError(sec.key("latency_s"), "%g s must be below sample_time_s (%g s): the current estimate "
+                          "takes one past duty" % (out["latency_s"], ts), sec.source)
+    loops = sec.raw("loops")
+    key = sec.key("loops")
+    if not isinstance(loops, list) or not loops:
+        raise ConfigError(key, "expected a non-empty list of [motor gain, true delay s] pairs", sec.source)
+    out["loops"] = []
+    for i, item in enumerate(loops):
+        g, t = _vector(item, "%s[%d]" % (key, i), sec.source, 2, nonnegative=True)
+        if g <= 0 or t > 0.1:
+            raise ConfigError("%s[%d]" % (key, i), "[%g, %g]: the motor gain must be > 0 and the delay in [0, 0.1] s"
+                              % (g, t), sec.source)
+        out["loops"].append((g, t))
+    out["sign_share_max"] = sec.number("sign_share_max", positive=True, upper=0.5)
+    out["lean_cap"] = sec.number("lean_cap", positive=True)
+    out["transient"] = _delay_and_cap(sec, "transient")
+    out["duty_rms"] = _delay_and_cap(sec, "duty_rms", 1.0)
+    out["iterations"] = _count(sec, "iterations", 300, 1)
+    out["polish"] = _count(sec, "polish", 1, 0)
+    out["below_mps"] = sec.number("below_mps", 0.0, required=False, nonnegative=True)
+    sec.done()
+    return out
 
 
 # --------------------------------------------------------------------------

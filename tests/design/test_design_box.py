@@ -9,7 +9,7 @@ one line.
 import numpy as np
 import pytest
 
-from ev3bike.design import envelope
+from ev3bike.design import envelope, tune
 from ev3bike.design.schedule import DesignSettings, design_at
 from ev3bike.errors import UserError
 from ev3bike.physics import load_params, state_space
@@ -17,7 +17,6 @@ from ev3bike.physics import load_params, state_space
 from benchmark_modules import load
 
 design_box = load("design_box")
-design_tune = load("design_tune")
 design_search = load("design_search")
 V = 0.531
 
@@ -29,7 +28,7 @@ def lego():
 
 
 def test_loading_it_leaves_python_control_visible():
-    """The benchmarks it imports (design_search, design_tune) are found through benchmarks/ on sys.path only
+    """The benchmark it imports (design_search) is found through benchmarks/ on sys.path only
     while importing: left there, benchmarks/control.py would hide python-control from every later test."""
     import os
     import sys
@@ -75,16 +74,16 @@ def _same_spectrum(a, b):
 
 
 def test_the_generalised_perturbation_keeps_the_design_at_zero_and_scales_m(lego):
-    """``design_tune.perturbed`` with several past duties and the current estimate's ``M``."""
+    """``tune.perturbed`` with several past duties and the current estimate's ``M``."""
     _, ss, base = lego
     d0 = design_at(ss, design_box.centred(base, 0.025), V)
-    n = design_tune.n_theta(d0)
+    n = tune.n_theta(d0)
     assert n == 4 + 3 + 8 + 8
-    same = design_tune.perturbed(d0, np.zeros(n))
+    same = tune.perturbed(d0, np.zeros(n))
     _same_spectrum(same.closed_loop_eig, d0.closed_loop_eig)
     theta = np.zeros(n)
     theta[5], theta[4 + 3 + 8 + 3] = 0.5, -0.5          # K_u[1] x1.5, M[1, 1] x0.5
-    d = design_tune.perturbed(d0, theta)
+    d = tune.perturbed(d0, theta)
     assert d.K_u[1] == pytest.approx(1.5 * d0.K_u[1]) and d.K_u[0] == d0.K_u[0]
     assert d.M[1, 1] == pytest.approx(0.5 * d0.M[1, 1]) and d.M[1, 0] == d0.M[1, 0]
     # and the loop the envelope closes with it is another (the M reaches the duty)
@@ -189,8 +188,8 @@ def test_the_epigraph_round_ends_no_worse_than_it_starts(lego):
     crit.sample(d0)
 
     def make(x):
-        return design_tune.perturbed(d0, x)
-    x0 = np.zeros(design_tune.n_theta(d0))
+        return tune.perturbed(d0, x)
+    x0 = np.zeros(tune.n_theta(d0))
     x = design_box.epigraph_round(crit, make, x0, 15)
     assert crit(make(x)) <= crit(make(x0)) and x.shape == x0.shape
 

@@ -98,3 +98,18 @@ design:                     # thesis 3.1, Appendix A
     duty_change_weight: 1.15306
     torque_noise_power: [1.88755e-7, 9.97889e-9]
     Rn: [1.0e-7, 4.9425e-5]   # the encoder's as the thesis's; the gyro's 0.99x new_design's (quantisation added on top)
+  tuned_design:             # `ev3bike design --tune` (docs/design.md "Tuning"): lqr_current's own numbers tuned, from the
+                            # Riccati design of these weights (over current_design's) at every speed from below_mps up
+    Q: [5390, 25.65, 0.1016, 1.003]          # session 7's centred search (docs/design.md "Session 7")
+    duty_change_weight: 1.168
+    torque_noise_power: [1.176e-7, 2.099e-8]
+    Rn: [1.0e-7, 4.98945e-5]                 # the gyro's 0.9986x the default's with its quantisation (added on top)
+    latency_s: 0.00926                       # s, the latency the start is designed for (centred on 0-42 ms), not the brick's
+    loops: [[1, 0.042], [1, 0.032], [0.4, 0.002], [1.5, 0.002], [1, 0.0], [1, 0.009]]   # [motor gain, true delay s]
+    sign_share_max: 0.12                     # Gaussian sign-change share at the brick's latency and at 9 ms
+    lean_cap: 1.2                            # lean RMS at the brick's latency, x the thesis design's
+    transient: [0.042, 0.3]                  # [delay s, cap]: sqrt(sum u^2 Ts) from a 1-deg lean in that loop
+    duty_rms: [0.042, 0.15]                  # [delay s, cap]: the duty's RMS fraction under the noise in that loop
+    iterations: 300                          # SLSQP iterations per round
+    polish: 0                                # sweeps after the first, each entry from its own last numbers (0: the drift check redoes the one)
+    below_mps: 0.25                          # every scheduled speed is tuned
