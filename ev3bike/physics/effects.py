@@ -45,6 +45,10 @@ class StaticDuty(DutyEffect):
     checks the two agree, edges of each map included).
     """
 
+    #: its hook reads the duty and ``ctx.battery_v`` alone, no state: where both are held (a call of
+    #: ``Plant.step_floats``) every substep gives the same float, so the plant asks it once
+    duty_is_static = True
+
     def duty(self, u, states, ctx):
         if type(u) is float:
             return self.static_float(u, ctx.battery_v)

@@ -267,6 +267,51 @@ def test_a_contact_modes_map_is_the_piecewise_rk4_and_a_substep_across_an_edge_i
     assert min(mapped.values()) > 100 and across > 50       # every mode's map taken, and edges crossed
 
 
+@pytest.mark.parametrize("specs", [["gain:gain=0.6"], ["deadzone:width=0.05", "battery"], ["saturation:limit=0.3", "gyro_bias"],
+                                   ["backlash:width_rad=0.05", "gain:gain=0.7"]])
+def test_memoryless_duty_effects_run_once_a_call_and_step_as_one_by_one(lego, specs):
+    """Where the only hooks are memoryless maps of the duty and the voltage (StaticDuty's), a call's
+    substeps share one effective duty: Plant.step_floats runs the hooks once for a run of substeps,
+    and the bike is, float for float, the one stepped a substep a call."""
+    from ev3bike.physics.effects import parse_effect
+
+    def plant():
+        return Plant(lego, [parse_effect(e) for e in specs])
+
+    run, single = plant(), plant()
+    assert run._static_duty
+    calls = []
+    spied = [e for e in run.effects if e.name not in ("gyro_bias", "backlash")][-1]
+    hook = spied.duty
+    spied.duty = lambda *a: (calls.append(1), hook(*a))[1]     # bound when the plant first steps
+    rng = np.random.default_rng(2)
+    s_run, s_one = run.initial_state([0.01, 0.0, 0.0, 0.0]), single.initial_state([0.01, 0.0, 0.0, 0.0])
+    x_run, x_one = s_run[:run.n_mech].tolist(), s_one[:single.n_mech].tolist()
+    h = run.max_substep_s                                # the world's substep: 2 ms, with play 1 ms
+    n = int(round(0.01 / h))
+    for k in range(60):
+        u, volts = rng.uniform(-0.5, 0.5), 7.4 + 0.01 * k
+        t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
+        x_run = run.step_floats(x_run, u, 0.5, h, t0, t1, t=0.01 * k, battery_v=volts, s=s_run, substeps=n)
+        for j in range(n):
+            x_one = single.step_floats(x_one, u, 0.5, h, t0, t1, t=0.01 * k + h * j, battery_v=volts, s=s_one)
+        assert x_run == x_one, k
+    assert len(calls) == 60                              # once a call, not once a substep
+
+
+def test_only_a_memoryless_duty_is_run_once_a_call(lego):
+    from ev3bike.physics.effects import DeadZone, parse_effect
+
+    class Drifting(DeadZone):                            # a dead zone whose width grows with time: not memoryless
+        def duty(self, u, states, ctx):
+            return DeadZone.duty(self, u * (1.0 + ctx.t), states, ctx)
+
+    for specs in (["coulomb:torque_nm=0.005"], ["delay:delay_s=0.02"], ["lag:tau_s=0.03", "gain:gain=0.8"]):
+        assert not Plant(lego, [parse_effect(e) for e in specs])._static_duty, specs
+    assert not Plant(lego, [Drifting(width=0.05)])._static_duty
+    assert not Plant(lego)._static_duty and Plant(lego, [parse_effect("gain:gain=0.8")])._static_duty
+
+
 def test_measure_floats_reads_what_measure_reads(lego):
     """The simulated bike's reads (plain floats) are measure's numbers to the bit, without effects,
     with the library's gyro effects (which take floats) and with steer play; an effect that does
