@@ -172,8 +172,12 @@ class EffectFit(object):
 FIT_XATOL = 5e-4
 
 
-def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, grid=9):
-    """Fit the one parameter of effect ``name`` added to ``model`` on ``fit_mask``; score on ``test_mask``."""
+def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, grid=9, scored=True):
+    """Fit the one parameter of effect ``name`` added to ``model`` on ``fit_mask``; score on ``test_mask``.
+
+    ``scored=False``: the fitted value only (its standard error and held-out error NaN): a refit whose
+    size is all that is used (:func:`refitted`) skips the three predictions around the value and the
+    held-out one (on a model with steer play a play-filter batch and a 25-tick run of the plant)."""
     cls = EFFECTS[name]
     spec = cls.parameters[0]
     lo, hi = cls.search[spec.name]
@@ -195,14 +199,17 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
     res = minimize_scalar(cost, bounds=(a, b), method="bounded",
                           options={"xatol": (hi - lo) * FIT_XATOL, "maxiter": 12})
     best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
-    stderr, pred = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper),
-                           also=SCORE_HORIZONS)
+    if scored:
+        stderr, pred = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper),
+                               also=SCORE_HORIZONS)
+        test_error = scale_test.relative(pred)
+    else:
+        stderr = test_error = float("nan")
     m = model_at(best)
-    test_error = scale_test.relative(pred)
     effect = cls(**{spec.name: float(best)})
     f = EffectFit(name, effect, spec.name, float(best), stderr, float(best_cost), test_error,
                   len(cls.parameters), null=effect.null_value(spec.name, model.speed_mps))
-    f.test_blocks = scale_test.blocks(pred)
+    f.test_blocks = scale_test.blocks(pred) if scored else None
     f.model = m
     return f
 
@@ -715,7 +722,7 @@ def refitted(log, model):
         # one pass: a replay starts its effects at their true values (the model's), so a pass moves each by
         # its own sampling error and the next ones only by what the others moved (on the steer play + gyro
         # drift ride, passes to convergence over six replays made the last diagnosis ~4x as long)
-        return refit_jointly(log, model, names, fm, tm, sf, st, name=model.name, max_passes=1)[0]
+        return refit_jointly(log, model, names, fm, tm, sf, st, name=model.name, max_passes=1, scored=False)[0]
     return log.derived(("refitted", model.name, repr(model.effects), params_key(model.params)), make)
 
 
@@ -726,7 +733,7 @@ REFIT_MAX_PASSES = 8
 
 
 def refit_jointly(log, model, names, fit_mask, test_mask, scale_fit, scale_test, name=None,
-                  max_passes=REFIT_MAX_PASSES):
+                  max_passes=REFIT_MAX_PASSES, scored=True):
     """``(model, fits)``: the effects ``names`` of ``model`` refitted on ``log`` by coordinate descent, each
     with the others held, pass after pass until none moves by more than ``REFIT_SHARE_OF_STDERR`` of its
     standard error (at most ``max_passes``); ``fits``: each effect's last :class:`EffectFit`.
@@ -735,7 +742,12 @@ def refit_jointly(log, model, names, fit_mask, test_mask, scale_fit, scale_test,
     0.08 and a gyro drift of 0.05 deg/s per s) were fitted as 0.073 and 0.040 after the drift was added to
     the dead zone (the drift fitted with the dead zone's first, biased 0.042 held), and the model then
     failed its own rides' residual tests ("unexplained"); to convergence they are 0.082 +- 0.001 and
-    0.051 +- 0.001, whatever the order (the 1-2-step cost is one smooth function of both)."""
+    0.051 +- 0.001, whatever the order (the 1-2-step cost is one smooth function of both).
+
+    ``scored=False``: the fits' values only (:func:`fit_effect`), for one pass (whether a pass moved an
+    effect is judged on its standard error)."""
+    if not scored and max_passes > 1:
+        raise ValueError("an unscored refit is one pass: the passes stop on the fits' standard errors")
     new = model
     fits = {}
     for _ in range(max_passes):
@@ -746,7 +758,7 @@ def refit_jointly(log, model, names, fit_mask, test_mask, scale_fit, scale_test,
             spec = cls.parameters[0]
             lo, hi = cls.search[spec.name]
             rest = new.without_effect(n)
-            g = fit_effect(log, rest, n, fit_mask, test_mask, scale_fit, scale_test)
+            g = fit_effect(log, rest, n, fit_mask, test_mask, scale_fit, scale_test, scored=scored)
             fits[n] = g
             step = abs(g.value - old.values[spec.name])
             if step > max(REFIT_SHARE_OF_STDERR * g.stderr, 4 * (hi - lo) * FIT_XATOL):

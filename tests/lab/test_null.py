@@ -216,3 +216,25 @@ def test_a_candidate_near_its_bar_is_judged_on_more_replays(nominal_ride):
     # it stopped where the rule says: clear of the bar it ends with, or at the most replays
     _, final_se = null_bar(log, f.null_reductions, runs)
     assert len(f.null_reductions) == NULL_MAX_REPLAYS or abs(f.reduction - f.null_bar) >= NULL_MARGIN_SE * final_se
+
+
+def test_a_refit_for_its_size_only_is_the_scored_refits_size(nominal_ride):
+    """diagnose.refitted refits a model's effects on every replay for their sizes only (fit_effect's
+    ``scored=False`` skips the standard error's and the held-out score's predictions): the same sizes as the
+    scored refit, to the last digit; a refit of several passes needs the standard errors and refuses."""
+    from ev3bike.lab.diagnose import FIT_HORIZONS, PLANT_STARTS, SCORE_HORIZONS, error_scales, refit_jointly, split_masks
+    from ev3bike.lab.predict import predict
+    from ev3bike.physics.effects import EFFECTS
+    log = read_log(nominal_ride)
+    model = nominal_model().with_effect(EFFECTS["deadzone"](width=0.03)).with_effect(EFFECTS["gain"](gain=0.9))
+    fm, tm, _ = split_masks(log)
+    base = predict(log, model, sorted(set(SCORE_HORIZONS) | set(FIT_HORIZONS)), plant_starts=PLANT_STARTS)
+    sf, st = error_scales(log, base, fm, tm)
+    args = (log, model, ["deadzone", "gain"], fm, tm, sf, st)
+    scored, fits = refit_jointly(*args, max_passes=1)
+    sizes, quick = refit_jointly(*args, max_passes=1, scored=False)
+    assert [e.values for e in sizes.effects] == [e.values for e in scored.effects]
+    assert all(np.isfinite(fits[n].stderr) and np.isnan(quick[n].stderr) for n in fits)
+    assert sizes.effects[0].values != model.effects[0].values          # the refit moved the dead zone
+    with pytest.raises(ValueError):
+        refit_jointly(*args, scored=False)
