@@ -226,7 +226,11 @@ def riccati_start(base, design_latency_s):
 
 
 def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
-    """``(design, x)``: the ``--tune`` search at one speed (module docstring), its rounds printed."""
+    """``(design, x)``: the ``--tune`` search at one speed (module docstring), its rounds printed.
+
+    The simpler search, for analysis at one speed: ``--rounds`` rounds of one method from one start. The
+    package's :func:`ev3bike.design.tune.tune_entry` (what ``ev3bike design --tune`` and ``--out`` run) adds
+    the staging without the 42-ms bounds, the extra round and the second start."""
     crit = LoopsCriterion(p, speed_mps, args.loops, args.sign_max, args.lean_cap)
     crit.transient = args.transient
     crit.long_duty = args.duty_rms_at

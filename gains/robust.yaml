@@ -9,7 +9,7 @@ provenance:                       # where these numbers came from (the brick doe
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
   params_sha256: "c7804c6e85551c50702084638a69096ba85bfa98f23bffd5402824e3725e9cdc" # SHA-256 of the parameters file's bytes
-  date: "2026-12-21T06:16:07Z"    # UTC, when this file was written
+  date: "2026-12-21T07:13:06Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [5390.0, 0.0, 0.0, 0.0]
@@ -48,6 +48,8 @@ schedule:                         # sorted by speed; the brick interpolates betw
   #           x[k|k] = x[k|k-1] + M (y[k] - C x[k|k-1]), u = -K x[k|k] - K_u u_prev (L = Ad M)
   # margins (comments only): the loop broken at the duty, latency included (docs/design.md):
   #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop
+  #   at the design's latency 9.26 ms, not the brick's 2 ms (the tool also checked the whole loop at the
+  #   brick's: docs/design.md, "Tuning")
   - speed_mps: 0.25
     # actuator gain 0.446..1.88  phase margin  50.7 deg at  3.66 Hz  delay margin   38.5 ms  max |eig| 0.97254
     K: [-29.05443828709167, -2.102037048256064, -1.7328255017802994, 0.00576684721605227]

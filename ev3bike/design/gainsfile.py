@@ -184,6 +184,11 @@ def render_gains(schedule, command=None, forced=False, date=None):
         w(_entry_comments(law, max(len(schema.name(r)) for r in law) + 2))
     w("  # margins (comments only): the loop broken at the duty, latency included (docs/design.md):\n"
       "  #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop\n")
+    brick_s = getattr(p.design, "latency_s", None)
+    if brick_s is not None and s.latency_s != brick_s and getattr(schedule, "sweeps", None) is not None:
+        # a tuned file (ev3bike design --tune): its model is the bike at the design's latency, not the brick's
+        w("  #   at the design's latency %g ms, not the brick's %g ms (the tool also checked the whole loop at the\n"
+          "  #   brick's: docs/design.md, \"Tuning\")\n" % (1000.0 * s.latency_s, 1000.0 * brick_s))
     for d, m in zip(schedule.designs, schedule.margins):
         w("  - speed_mps: %s\n" % yaml_float(d.speed_mps))
         w("    # %s\n" % m.describe().split("m/s", 1)[1].strip())

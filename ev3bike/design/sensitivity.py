@@ -191,7 +191,7 @@ class LoopGradient:
 def constraints(crit, d0, x):
     """``(values, jacobian)`` of ``tune.epigraph_round``'s constraints over ``x`` without the epigraph variable
     ``r``: ``-|eig|`` (the :data:`TOP` largest of each loop, own then half-way; add ``r``), then 10 x the margins
-    of the sign shares, the lean and the long-delay bounds (``1 - min(value / cap, 10)``), in that order."""
+    of the sign shares, the lean (and at 9 ms, ``lean_goal``) and the long-delay bounds (``1 - min(value / cap, 10)``), in that order."""
     d = perturbed(d0, x)
     vals, jac = [], []
     rows, loops = {}, {}
@@ -216,13 +216,15 @@ def constraints(crit, d0, x):
     n = len(x)
     n_extra = (crit.transient is not None) + (crit.long_duty is not None)
     f2 = loop(crit.brick_s).noise(crit.W, crit.V, d0.L, ("sign", "lean"))
-    f9 = loop(CHATTER_S).noise(crit.W, crit.V, d0.L, ("sign",))
+    f9 = loop(CHATTER_S).noise(crit.W, crit.V, d0.L, ("sign", "lean") if crit.lean_at_9 else ("sign",))
     if f2 is None or f9 is None:
-        vals.append(-10.0 * np.ones(3 + n_extra))
-        jac.append(np.zeros((3 + n_extra, n)))
+        vals.append(-10.0 * np.ones(3 + crit.lean_at_9 + n_extra))
+        jac.append(np.zeros((3 + crit.lean_at_9 + n_extra, n)))
         return np.concatenate(vals), np.vstack(jac)
-    chat = [(crit.sign_max - f2["sign"][0], -f2["sign"][1]), (crit.sign_max - f9["sign"][0], -f9["sign"][1]),
+    chat = [(crit.sign_max[0] - f2["sign"][0], -f2["sign"][1]), (crit.sign_max[1] - f9["sign"][0], -f9["sign"][1]),
             (1.0 - f2["lean"][0] / crit.cap, -f2["lean"][1] / crit.cap)]
+    if crit.lean_at_9:
+        chat.append((1.0 - f9["lean"][0] / crit.cap, -f9["lean"][1] / crit.cap))
     if crit.transient is not None:
         got = loop(crit.transient[0]).transient(d.sample_time_s)
         chat.append(_bounded(got, crit.transient[1], n))

@@ -17,7 +17,8 @@ epigraph form (:func:`epigraph_round`)
     min  r   over (theta, r)
     s.t. |eig_i(loop(g, t))| <= r   for the 4 largest moduli of every loop (and half-way, below)
          s2 <= S,  s9 <= S          the Gaussian sign-change shares at the brick's latency and 9 ms
-         lean2 <= c lean_thesis     the lean RMS at the brick's latency, c x the thesis design's
+         lean2 <= c lean_thesis     the lean RMS at the brick's latency, c x the thesis design's there
+                                    (``lean_goal``: at the brick's latency and 9 ms, c x the thesis's at 0 ms)
          E(t_tr) <= E_max           the duty's sqrt(sum u^2 Ts) from a 1-deg lean in the t_tr loop
          u_rms(t_rms) <= U_max      the duty's RMS under the simulated bike's noise in the t_rms loop
 
@@ -77,13 +78,14 @@ POLISH_RTOL = 1e-6
 class TuneSettings:
     """The search's settings: the parameters' ``design.tuned_design`` (docs/design.md, "Tuning")."""
     loops: tuple                    # ((motor gain, true delay s), ...)
-    sign_share_max: float           # Gaussian sign-change share allowed at the brick's latency and at 9 ms
-    lean_cap: float                 # the lean RMS allowed, x the thesis design's at the brick's latency
+    sign_share_max: tuple           # Gaussian sign-change share allowed (at the brick's latency, at 9 ms)
+    lean_cap: float                 # the lean RMS allowed at the brick's latency, x the thesis design's there
     transient: tuple = None         # (delay s, cap): sqrt(sum u^2 Ts) from a 1-deg lean in that loop
     duty_rms: tuple = None          # (delay s, cap): the duty's RMS fraction under the noise in that loop
     iterations: int = 300           # SLSQP iterations per round
     below_mps: float = 0.0          # entries below this speed keep the Riccati design
     polish: int = 1                 # sweeps after the first, each entry from its own last theta
+    lean_goal: bool = False         # the lean bounded at the brick's latency and 9 ms, x the thesis's at 0 ms
 
     @classmethod
     def from_params(cls, params):
@@ -92,9 +94,10 @@ class TuneSettings:
         if not t:
             raise UserError("%s has no design.tuned_design section: --tune needs its start weights and the "
                             "search's loops and bounds (docs/design.md, \"Tuning\")" % params.source)
-        return cls(loops=tuple(tuple(x) for x in t["loops"]), sign_share_max=t["sign_share_max"],
+        return cls(loops=tuple(tuple(x) for x in t["loops"]), sign_share_max=tuple(t["sign_share_max"]),
                    lean_cap=t["lean_cap"], transient=t.get("transient"), duty_rms=t.get("duty_rms"),
-                   iterations=t["iterations"], below_mps=t["below_mps"], polish=t["polish"])
+                   iterations=t["iterations"], below_mps=t["below_mps"], polish=t["polish"],
+                   lean_goal=t["lean_goal"])
 
 
 def n_theta(d0):
@@ -156,13 +159,14 @@ def thetas_of(d0, entry):
                  (np.asarray(entry.M, dtype=float) / d0.M).ravel()] - 1.0
 
 
-def lean_cap_rad(p, speed_mps, W, V, factor=1.2, brick_s=None):
-    """``factor`` x the thesis design's lean RMS at the brick's latency (``brick_s``, default the parameters'
-    ``design.latency_s``), rad (1.2: the issue's lean goal)."""
+def lean_cap_rad(p, speed_mps, W, V, factor=1.2, reference_s=None):
+    """``factor`` x the thesis design's lean RMS at the latency ``reference_s`` (default the brick's,
+    ``design.latency_s``), rad. The issue's lean goal is at every latency 0-9 ms at most 1.2 x the thesis gains'
+    at zero latency (``reference_s`` 0)."""
     from ev3bike.physics import state_space
-    brick_s = p.design.latency_s if brick_s is None else brick_s
+    reference_s = p.design.latency_s if reference_s is None else reference_s
     thesis = design_at(state_space(p, speed_mps), DesignSettings.from_params(p, thesis=True), speed_mps)
-    return factor * envelope.noise_figures(thesis, W, V, latency_s=brick_s).lean_rms_rad
+    return factor * envelope.noise_figures(thesis, W, V, latency_s=reference_s).lean_rms_rad
 
 
 def chatter(design, W, V, plants=None, brick_s=0.002):
@@ -179,13 +183,17 @@ class LoopsCriterion:
     brick's interpolated numbers (the two laws mixed half and half, as ``onboard.schedule.at_speed`` does
     there) on the true plant of that speed: entries tuned one by one can each be stable and their mix not."""
 
-    def __init__(self, p, speed_mps, loops, sign_max, lean_cap=1.2, brick_s=None):
+    def __init__(self, p, speed_mps, loops, sign_max, lean_cap=1.2, brick_s=None, lean_goal=False):
         from ev3bike.physics import state_space
         self.p = p
         self.brick_s = p.design.latency_s if brick_s is None else brick_s
-        self.ss, self.speed, self.loops, self.sign_max = state_space(p, speed_mps), speed_mps, loops, sign_max
+        self.ss, self.speed, self.loops = state_space(p, speed_mps), speed_mps, loops
+        # the sign share allowed at the brick's latency and at 9 ms (one number: both)
+        self.sign_max = tuple(np.broadcast_to(np.asarray(sign_max, dtype=float), (2,)).tolist())
         self.W, self.V = envelope.simulated_bike_noise(p)
-        self.cap = lean_cap_rad(p, speed_mps, self.W, self.V, lean_cap, self.brick_s)
+        # lean_goal: the issue's own lean goal, at 9 ms too and against the thesis at 0 ms
+        self.lean_at_9 = bool(lean_goal)
+        self.cap = lean_cap_rad(p, speed_mps, self.W, self.V, lean_cap, 0.0 if lean_goal else self.brick_s)
         self.plants = None
         self.neighbour = None
         self.transient = None       # (delay s, cap)
@@ -253,8 +261,10 @@ class LoopsCriterion:
         rhos, f2, f9 = self.parts(d)
         if f2 is None or f9 is None:
             return 10.0 + float(rhos.max())
-        over = (max(0.0, f2.sign_change_share - self.sign_max) + max(0.0, f9.sign_change_share - self.sign_max)
+        over = (max(0.0, f2.sign_change_share - self.sign_max[0]) + max(0.0, f9.sign_change_share - self.sign_max[1])
                 + max(0.0, f2.lean_rms_rad / self.cap - 1.0))
+        if self.lean_at_9:
+            over += max(0.0, f9.lean_rms_rad / self.cap - 1.0)
         if self.transient is not None:
             over += min(10.0, max(0.0, self.transient_energy(d) / self.transient[1] - 1.0))
         if self.long_duty is not None:
@@ -290,7 +300,7 @@ def epigraph_round(crit, make, x, iterations, d0=None):
         return cache[key]
 
     n_cons = (EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2) + 3 + (crit.transient is not None)
-              + (crit.long_duty is not None))
+              + (crit.long_duty is not None) + crit.lean_at_9)
 
     def cons(xt):
         got = parts(xt)
@@ -299,11 +309,12 @@ def epigraph_round(crit, make, x, iterations, d0=None):
         mods, f2, f9 = got
         n_extra = (crit.transient is not None) + (crit.long_duty is not None)
         if f2 is None or f9 is None:
-            chat = [-1.0, -1.0, -1.0] + [-1.0] * n_extra
+            chat = [-1.0] * (3 + crit.lean_at_9 + n_extra)
         else:
             f2, a, b = f2
-            chat = [crit.sign_max - f2.sign_change_share, crit.sign_max - f9.sign_change_share,
-                    1.0 - f2.lean_rms_rad / crit.cap] + [1.0 - min(r, 10.0) for r in a + b]
+            chat = ([crit.sign_max[0] - f2.sign_change_share, crit.sign_max[1] - f9.sign_change_share,
+                     1.0 - f2.lean_rms_rad / crit.cap] + ([1.0 - f9.lean_rms_rad / crit.cap] if crit.lean_at_9 else [])
+                    + [1.0 - min(r, 10.0) for r in a + b])
         return np.r_[xt[-1] - mods, 10.0 * np.array(chat)]
 
     start = parts(np.r_[x, 0.0])
@@ -436,9 +447,10 @@ class EntryResult:
 
     def describe(self):
         f2, f9 = self.chatter
-        return ("%.3f m/s: largest |eig| %.4f; sign %.3f / %.3f, lean %.4f deg; transient %s, duty RMS %s (%.0f s CPU)"
+        return ("%.3f m/s: largest |eig| %.4f; sign %.3f / %.3f, lean %.4f / %.4f deg; transient %s, duty RMS %s "
+                "(%.0f s CPU)"
                 % (self.speed_mps, float(np.max(self.rhos)), f2.sign_change_share, f9.sign_change_share,
-                   math.degrees(f2.lean_rms_rad), "-" if self.transient is None else "%.3f" % self.transient,
+                   math.degrees(f2.lean_rms_rad), math.degrees(f9.lean_rms_rad), "-" if self.transient is None else "%.3f" % self.transient,
                    "-" if self.duty_rms is None else "%.1f %%" % (100 * self.duty_rms), self.cpu_s))
 
 
@@ -468,7 +480,7 @@ def tune_one(params, tuning, d0, start, neighbour=None):
     bounds, and the loops half-way to the ``neighbour`` design (an entry already tuned) bounded too."""
     t0 = _cpu()
     v = d0.speed_mps
-    crit = LoopsCriterion(params, v, tuning.loops, tuning.sign_share_max, tuning.lean_cap)
+    crit = LoopsCriterion(params, v, tuning.loops, tuning.sign_share_max, tuning.lean_cap, lean_goal=tuning.lean_goal)
     crit.transient, crit.long_duty = tuning.transient, tuning.duty_rms
     crit.sample(d0)
     if neighbour is not None:
@@ -528,13 +540,17 @@ def _cpu():
 
 
 def whole_loop_checks(designs, plant_at):
-    """:class:`StabilityCheck` of the whole loop (``schedule.observer_loop``: the true plant ``plant_at(v)``, the
-    law and its predictor) at every entry with its own numbers and half-way with the brick's interpolated ones.
+    """:class:`StabilityCheck` of a tuned schedule: at every entry the brick's own check (its controller loop over
+    ``[x; u_prev]`` and its predictor ``Ad - L C``, on the file's model: ``onboard.stability``, which refuses an
+    entry that fails it) and the whole loop (``schedule.observer_loop``: the true plant ``plant_at(v)``, the law and
+    its predictor) with its own numbers; half-way the whole loop with the brick's interpolated ones.
 
     A tuned law's model is the bike at its design latency, not at the brick's: its controller and predictor
-    loops (each stable, and by the separation principle the whole loop on that model) say nothing of the
-    brick's own latency, so the whole loop on the bike at that latency is what is checked."""
-    checks = []
+    loops (by the separation principle the whole loop on that model) say nothing of the brick's own latency, so
+    the whole loop on the bike at that latency is checked too; and a file the tool writes unforced is one the
+    brick loads."""
+    checks = [StabilityCheck(d.speed_mps, "scheduled", d.closed_loop_max_abs_eig, d.estimator_max_abs_eig)
+              for d in designs]
     for d in designs:
         loop = observer_loop(plant_at(d.speed_mps), tuple(getattr(d, f) for f in LAW_FIELDS), d.C, d.M)
         m = float(np.max(np.abs(np.linalg.eigvals(loop))))

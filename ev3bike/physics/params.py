@@ -475,13 +475,21 @@ def _tuned(sec, ts, defaults, du, brick_latency):
             raise ConfigError("%s[%d]" % (key, i), "[%g, %g]: the motor gain must be > 0 and the delay in [0, 0.1] s"
                               % (g, t), sec.source)
         out["loops"].append((g, t))
-    out["sign_share_max"] = sec.number("sign_share_max", positive=True, upper=0.5)
+    share = sec.raw("sign_share_max")
+    if isinstance(share, list):     # [at the brick's latency, at 9 ms]
+        out["sign_share_max"] = _vector(share, sec.key("sign_share_max"), sec.source, 2, positive=True, upper=0.5)
+    else:
+        out["sign_share_max"] = (sec.number("sign_share_max", positive=True, upper=0.5),) * 2
     out["lean_cap"] = sec.number("lean_cap", positive=True)
     out["transient"] = _delay_and_cap(sec, "transient")
     out["duty_rms"] = _delay_and_cap(sec, "duty_rms", 1.0)
     out["iterations"] = _count(sec, "iterations", 300, 1)
     out["polish"] = _count(sec, "polish", 1, 0)
     out["below_mps"] = sec.number("below_mps", 0.0, required=False, nonnegative=True)
+    goal = sec.raw("lean_goal", False, required=False)
+    if not isinstance(goal, bool):
+        raise ConfigError(sec.key("lean_goal"), "expected true or false, got %r" % (goal,), sec.source)
+    out["lean_goal"] = goal
     sec.done()
     return out
 

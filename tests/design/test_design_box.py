@@ -100,7 +100,7 @@ def test_the_riccati_search_starts_at_the_centred_design(lego):
     assert s.latency_s == 0.012 and s.current_estimate
     # the criterion is the largest |eig| over the loops when the chatter and lean are within bounds
     p = load_params("lego")
-    crit = design_box.LoopsCriterion(p, V, [(1.0, 0.042), (0.4, 0.002)], sign_max=1.0)
+    crit = design_box.LoopsCriterion(p, V, [(1.0, 0.042), (0.4, 0.002)], sign_max=1.0, lean_cap=10.0)
     d = design_at(ss, s, V)
     crit.sample(d)
     assert crit(d) == pytest.approx(max(envelope.max_abs_eig(d, 1.0, 0.042), envelope.max_abs_eig(d, 0.4, 0.002)),

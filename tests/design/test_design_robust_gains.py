@@ -66,7 +66,7 @@ def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
         ss = state_space(p, v)
         return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, p.design.latency_s)
     checks = tune.whole_loop_checks(designs, plant_at)
-    assert len(checks) == 17 and max(c.max_abs_eig for c in checks) < 1.0
+    assert len(checks) == 9 + 17 and max(c.max_abs_eig for c in checks) < 1.0
 
 
 def test_its_goal_loops_are_stable_at_every_entry_and_half_way():

@@ -28,7 +28,7 @@ def lego():
 
 def _criterion(p, t, v, neighbour=None, long_s=0.032):
     d0 = design_at(state_space(p, v), DesignSettings.from_params(p, tuned=True), v)
-    crit = tune.LoopsCriterion(p, v, t.loops, t.sign_share_max, t.lean_cap)
+    crit = tune.LoopsCriterion(p, v, t.loops, t.sign_share_max, t.lean_cap, lean_goal=True)
     crit.transient, crit.long_duty = (long_s, 0.3), (long_s, 0.15)
     crit.sample(d0)
     if neighbour is not None:
@@ -52,7 +52,8 @@ def test_the_start_is_the_parameters_tuned_design_weights(lego):
 def test_the_exact_gradient_is_the_constraints_own(lego):
     """``sensitivity.constraints``: its values are the finite-difference round's (``LoopsCriterion``'s moduli, the
     envelope's noise figures, the transient energy), and its Jacobian their central differences, at a point off
-    the Riccati design with a neighbour (the half-way loops), every bound active (32 ms: a stable loop there)."""
+    the Riccati design with a neighbour (the half-way loops), every bound active (32 ms: a stable loop there; the
+    lean at 9 ms too, ``lean_goal``)."""
     p, s, t = lego
     d1 = tune.perturbed(design_at(state_space(p, 0.531), s, 0.531), np.full(21, 0.01))
     crit, d0 = _criterion(p, t, 0.5, neighbour=d1)
@@ -62,8 +63,9 @@ def test_the_exact_gradient_is_the_constraints_own(lego):
     mods = np.concatenate(crit.moduli(d, sensitivity.TOP))
     np.testing.assert_allclose(-values[:len(mods)], mods, rtol=1e-13)
     f2, f9 = tune.chatter(d, crit.W, crit.V, crit.plants, crit.brick_s)
-    want = 10 * np.array([crit.sign_max - f2.sign_change_share, crit.sign_max - f9.sign_change_share,
-                          1 - f2.lean_rms_rad / crit.cap, 1 - crit.transient_energy(d) / 0.3,
+    want = 10 * np.array([crit.sign_max[0] - f2.sign_change_share, crit.sign_max[1] - f9.sign_change_share,
+                          1 - f2.lean_rms_rad / crit.cap, 1 - f9.lean_rms_rad / crit.cap,
+                          1 - crit.transient_energy(d) / 0.3,
                           1 - crit.long_duty_rms(d) / 0.15])
     np.testing.assert_allclose(values[len(mods):], want, rtol=1e-9)
     h = 1e-6
@@ -76,19 +78,38 @@ def test_the_exact_gradient_is_the_constraints_own(lego):
 
 def test_a_search_improves_the_criterion_from_the_riccati_start_and_meets_its_bounds(lego):
     """A short search at the riding speed from theta = 0 on three of the goals' loops with the chatter and lean
-    bounds: its largest |eig| falls, and the sign shares and the lean end within their bounds."""
+    bounds: its largest |eig| falls, and the sign shares and the leans (2 and 9 ms) end within their bounds."""
     p, s, t = lego
     v = 0.531
     d0 = design_at(state_space(p, v), s, v)
-    crit = tune.LoopsCriterion(p, v, ((1.0, 0.032), (0.4, 0.002), (1.0, 0.009)), t.sign_share_max, t.lean_cap)
+    crit = tune.LoopsCriterion(p, v, ((1.0, 0.032), (0.4, 0.002), (1.0, 0.009)), t.sign_share_max, t.lean_cap,
+                               lean_goal=True)
     crit.sample(d0)
     x0 = np.zeros(21)
     x = tune.tune_entry(crit, d0, x0, 25)
     r0, _, _ = crit.parts(d0)
     r, f2, f9 = crit.parts(tune.perturbed(d0, x))
     assert r.max() < r0.max() - 0.005, (r0.max(), r.max())
-    assert f2.sign_change_share <= t.sign_share_max + 1e-6 and f9.sign_change_share <= t.sign_share_max + 1e-6
-    assert f2.lean_rms_rad <= crit.cap * (1 + 1e-6)
+    assert f2.sign_change_share <= t.sign_share_max[0] + 1e-6 and f9.sign_change_share <= t.sign_share_max[1] + 1e-6
+    assert max(f2.lean_rms_rad, f9.lean_rms_rad) <= crit.cap * (1 + 1e-6)
+
+
+def test_without_the_lean_goal_the_lean_is_bounded_at_the_brick_latency_only(lego):
+    """lego.yaml's tuning (``lean_goal`` false, what wrote gains/robust.yaml): the lean against the thesis's at the
+    brick's latency, at that latency alone; with ``lean_goal`` against the thesis's at 0 ms and at 9 ms too."""
+    p, s, t = lego
+    assert t.lean_goal is False
+    v = 0.531
+    d0 = design_at(state_space(p, v), s, v)
+    plain = tune.LoopsCriterion(p, v, ((1.0, 0.009),), 1.0, 1.2)
+    goal = tune.LoopsCriterion(p, v, ((1.0, 0.009),), 1.0, 1.2, lean_goal=True)
+    assert plain.cap == pytest.approx(tune.lean_cap_rad(p, v, plain.W, plain.V, 1.2, 0.002), rel=1e-15)
+    assert goal.cap == pytest.approx(tune.lean_cap_rad(p, v, plain.W, plain.V, 1.2, 0.0), rel=1e-15)
+    for crit in (plain, goal):
+        crit.sample(d0)
+    n_mods = sensitivity.TOP
+    assert len(sensitivity.constraints(plain, d0, np.zeros(21))[0]) == n_mods + 3
+    assert len(sensitivity.constraints(goal, d0, np.zeros(21))[0]) == n_mods + 4
 
 
 def test_an_entry_unstable_in_the_long_loop_is_tuned_without_its_bounds_first(lego, monkeypatch):
@@ -136,13 +157,45 @@ def test_the_whole_loop_check_is_the_envelopes_loop_at_the_brick_latency(lego):
         ss = state_space(p, v)
         return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, 0.002)
     checks = tune.whole_loop_checks(designs, plant_at)
-    assert [c.kind for c in checks] == ["whole", "between", "whole"]
-    for d, c in zip(designs, checks[::2]):
+    assert [c.kind for c in checks] == ["scheduled", "whole", "between", "scheduled", "whole"]
+    for d, c in zip(designs, [c for c in checks if c.kind == "whole"]):
         assert c.max_abs_eig == pytest.approx(envelope.max_abs_eig(d, 1.0, 0.002), rel=1e-12)
         own = np.sort(np.abs(np.linalg.eigvals(envelope.loop(d, 1.0, s.latency_s)[0])))[::-1]
         separate = np.sort(np.abs(np.r_[d.closed_loop_eig, d.estimator_eig]))[::-1]
         np.testing.assert_allclose(own[:len(separate)], separate, atol=1e-9)
-    assert "whole loop" in checks[0].describe()
+    assert "whole loop" in checks[1].describe()
+    for d, c in zip(designs, [c for c in checks if c.kind == "scheduled"]):     # the brick's own, on the model
+        assert (c.controller_max_abs_eig, c.estimator_max_abs_eig) == (d.closed_loop_max_abs_eig,
+                                                                        d.estimator_max_abs_eig)
+
+
+def test_a_tuned_entry_the_brick_would_refuse_is_refused_by_the_tool(lego, tmp_path):
+    """An entry whose predictor is the open-loop bike (L = 0: ``Ad - L C`` unstable, what the brick's loader
+    refuses) fails the tool's check, so the tool refuses to write it without --force; forced, the file says so
+    and the brick's loader warns about that entry's L instead of refusing it."""
+    from ev3bike.design.gainsfile import write_gains
+    from ev3bike.design.schedule import Schedule
+    from ev3bike.onboard.gains import load_gains
+    p, s, t = lego
+    designs = [design_at(state_space(p, v), s, v) for v in (0.5, 0.531)]
+    theta = np.zeros(21)
+    theta[5:13] = -1.0
+    designs[1] = tune.perturbed(designs[1], theta)
+    assert designs[1].estimator_max_abs_eig > 1.0
+
+    def plant_at(v):
+        ss = state_space(p, v)
+        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, 0.002)
+    schedule = Schedule(p, s, designs, tune.whole_loop_checks(designs, plant_at))
+    assert not schedule.stable
+    assert any(c.kind == "scheduled" and c.speed_mps == 0.531 for c in schedule.failures)
+    out = tmp_path / "g.yaml"
+    with pytest.raises(UserError) as err:
+        write_gains(str(out), schedule)
+    assert "0.531" in str(err.value) and not out.exists()
+    write_gains(str(out), schedule, force=True)
+    g = load_gains(str(out))
+    assert g.provenance["forced"] is True and any("schedule[1].L" in w for w in g.warnings)
 
 
 def _doc():
@@ -155,12 +208,15 @@ def _doc():
     ("loops", [[0, 0.002]], "design.tuned_design.loops[0]", "motor gain must be > 0"),
     ("loops", [], "design.tuned_design.loops", "non-empty"),
     ("sign_share_max", 0.7, "design.tuned_design.sign_share_max", "out of range"),
+    ("sign_share_max", [0.12, 0.7], "design.tuned_design.sign_share_max[1]", "out of range"),
+    ("sign_share_max", [0.12], "design.tuned_design.sign_share_max", "2"),
     ("transient", [0.042, 0], "design.tuned_design.transient[1]", "cap must be > 0"),
     ("duty_rms", [0.2, 0.15], "design.tuned_design.duty_rms[0]", "0.1"),
     ("iterations", 1.5, "design.tuned_design.iterations", "whole number"),
     ("polish", -1, "design.tuned_design.polish", "whole number"),
     ("latency_s", 0.012, "design.tuned_design.latency_s", "below sample_time_s"),
     ("step", 3, "design.tuned_design.step", "unknown key"),
+    ("lean_goal", "yes", "design.tuned_design.lean_goal", "true or false"),
 ])
 def test_a_bad_tuning_key_is_refused_in_one_line_naming_it(key, value, where, words):
     doc = copy.deepcopy(_doc())
@@ -169,6 +225,15 @@ def test_a_bad_tuning_key_is_refused_in_one_line_naming_it(key, value, where, wo
         parse_params(doc, source="test.yaml")
     assert err.value.key == where, err.value
     assert words in str(err.value) and "\n" not in str(err.value)
+
+
+def test_the_sign_share_is_one_number_for_both_latencies_or_a_pair():
+    doc = copy.deepcopy(_doc())
+    doc["design"]["tuned_design"]["sign_share_max"] = 0.125
+    assert parse_params(doc, source="test.yaml").design.tuned_design["sign_share_max"] == (0.125, 0.125)
+    doc["design"]["tuned_design"]["sign_share_max"] = [0.12, 0.11]
+    p = parse_params(doc, source="test.yaml")
+    assert p.design.tuned_design["sign_share_max"] == (0.12, 0.11)
 
 
 def test_a_missing_loops_key_is_named():
