@@ -272,7 +272,7 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
     t0 = time.process_time()
     for r in range(args.rounds):
         if args.method == "slsqp":
-            if J(x) >= 10.0:        # unstable at 2 or 9 ms: SLSQP's linearisation has nothing to hold on to there
+            if J(x) >= 10.0:        # unstable at 2 or 9 ms, or the 42-ms bounds infinite: SLSQP has no slope there
                 x = scipy.optimize.minimize(J, x, method="Nelder-Mead",
                                             options=dict(maxfev=10 * args.evals, xatol=1e-6, fatol=1e-8,
                                                          adaptive=True)).x

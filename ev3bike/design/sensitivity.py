@@ -22,16 +22,16 @@ these the gradients, with no finite difference:
   by the chain rule; the transient ``Ts z0' P z0``, ``P = T' P T + u' u``, through the adjoint
   ``Yt = T Yt T' + z0 z0'``: ``d(z0' P z0) = 2 r Yt T' P c + 2 du Yt u'``.
 
-``tests/design/test_design_sensitivity.py`` checks every gradient against central differences.
+``tests/design/test_design_tuning.py`` checks every gradient against central differences.
 """
 import numpy as np
 import scipy.linalg
 
 from ev3bike.design import envelope
-from ev3bike.design.tune import CHATTER_S, mixed, perturbed
+from ev3bike.design.tune import CHATTER_S, EPIGRAPH_EIGS, mixed, perturbed
 
-#: the eigenvalue moduli per loop the tuning bounds (tune.EPIGRAPH_EIGS)
-TOP = 4
+#: the eigenvalue moduli per loop the tuning bounds: the epigraph round's own count (its constraint rows)
+TOP = EPIGRAPH_EIGS
 
 
 def _directions(d0, law, scale, plant_Bd, h, cache=None):

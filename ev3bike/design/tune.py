@@ -16,7 +16,7 @@ epigraph form (:func:`epigraph_round`)
 
     min  r   over (theta, r)
     s.t. |eig_i(loop(g, t))| <= r   for the 4 largest moduli of every loop (and half-way, below)
-         s2 <= S,  s9 <= S          the Gaussian sign-change shares at the brick's latency and 9 ms
+         s2 <= S2, s9 <= S9         the Gaussian sign-change shares at the brick's latency and 9 ms (S2 = S9 by default)
          lean2 <= c lean_thesis     the lean RMS at the brick's latency, c x the thesis design's there
                                     (``lean_goal``: at the brick's latency and 9 ms, c x the thesis's at 0 ms)
          E(t_tr) <= E_max           the duty's sqrt(sum u^2 Ts) from a 1-deg lean in the t_tr loop
@@ -33,10 +33,12 @@ the constraints continuous there.
 The bounds on the long-delay loop's duty (the transient and the noise-driven RMS) are infinite while that
 loop is unstable, which gives SLSQP no slope; an entry whose start has them infinite is first tuned without
 them (the loops, the sign shares and the lean only: that makes the long-delay loop stable), then with them
-(:func:`tune_entry`); a round that ends a little outside a bound gets one more from there. A start unstable at
-the brick's latency or 9 ms gets a Nelder-Mead round first (scipy, adaptive; J. A. Nelder and R. Mead, *Comput.
-J.* 7, 1965) on the penalised criterion :meth:`LoopsCriterion.__call__`. An entry that still breaks a bound is
-searched again from its own Riccati design (``theta = 0``), and the better of the two kept.
+(:func:`tune_entry`); a round that ends a little outside a bound gets one more from there. A start whose
+penalised criterion :meth:`LoopsCriterion.__call__` is 10 or more (10 + the largest ``|eig|`` when the loop at
+the brick's latency or 9 ms is unstable; 5 x 10 for each long-delay bound while that loop is unstable: lego's
+Riccati start is at ~101) gets a Nelder-Mead round first on it (scipy, adaptive; J. A. Nelder and R. Mead,
+*Comput. J.* 7, 1965). An entry that still breaks a bound is searched again from its own Riccati design
+(``theta = 0``), and the better of the two kept.
 
 The schedule (:func:`tune_schedule`) is tuned from the riding speed outward: the riding speed from
 ``theta = 0`` (from nothing but the parameters), each next entry from its inner neighbour's law numbers, with
@@ -384,10 +386,11 @@ def _long_loop_bounded(crit, d):
 
 
 def tune_entry(crit, d0, x, iterations):
-    """``theta`` of one entry tuned from ``x`` (module docstring): a Nelder-Mead round first if ``x`` is unstable at
-    the brick's latency or 9 ms, a round without the long-delay bounds if they are infinite at ``x``, then the
-    epigraph round with every bound. If that ends with a bound broken or a loop unstable, the same from
-    ``theta = 0`` (this speed's Riccati design), and the better of the two by the penalised criterion.
+    """``theta`` of one entry tuned from ``x`` (module docstring): a Nelder-Mead round first if ``x``'s penalised
+    criterion is 10 or more (a loop unstable at the brick's latency or 9 ms, or the long-delay loop), a round
+    without the long-delay bounds if they are infinite at ``x``, then the epigraph round with every bound. If that
+    ends with a bound broken or a loop unstable, the same from ``theta = 0`` (this speed's Riccati design), and the
+    better of the two by the penalised criterion.
     ``crit`` is sampled (:meth:`LoopsCriterion.sample`) for ``d0``'s bike."""
     def make(theta):
         return perturbed(d0, theta)

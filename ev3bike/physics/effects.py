@@ -154,8 +154,8 @@ class Delay(DutyEffect):
     parameters = (ParamSpec("delay_s", 0.02, 0.0, 0.1, "s", "transport delay of the duty"),)
     null = {"delay_s": 0.0}
     search = {"delay_s": (0.0, 0.08)}
-    #: substep resolution of the delay line (the plant's substeps must not be finer than this
-    #: by much: the delay is rounded to whole substeps)
+    #: substep resolution of the delay line (the delay is rounded to whole substeps; a substep
+    #: finer than this is refused, :meth:`line_substeps`)
     min_substep_s = 0.0005
     #: its float hook takes its states as a Python list too (Plant.float_states)
     list_states = True

@@ -52,9 +52,9 @@ MAP_DEGREE = 8
 #: the drive's lag makes the speed a new float on every substep of its ~11-s approach to the table's
 #: speed (1 ulp is ~36 lag times away), the same floats in every ride that drives the same duty from
 #: the same tick, so a sweep's later rides find their maps here instead of computing them
-#: (a map is ~1 kB: the bound keeps it under ~20 MB). A ride on 1-ms substeps (a delay effect)
-#: meets ~11 000 speeds on its ramp: with 8192 kept the store overflowed in every such ride, and
-#: each later ride computed its ramp's maps again
+#: (a map is ~1 kB: the bound keeps it under ~20 MB). A ride on 1-ms substeps (a delay line the
+#: world keeps, a battery effect before it) meets ~11 000 speeds on its ramp: with 8192 kept the
+#: store overflowed in every such ride, and each later ride computed its ramp's maps again
 SHARED_ROWS_KEPT = 16384
 #: and for this many bikes (sets of matrices) at the most, the most recently built last: the lab's
 #: parameter fits and a design sweep build a plant per bike, each adding a map, so without a bound
@@ -498,11 +498,13 @@ class Plant(object):
         (as :meth:`step` takes it): their hooks run on it as in :meth:`step` (their states updated
         in place; its mechanical part set to ``x`` for them, unless every effect takes floats,
         ``float_hooks``: then the caller keeps that part).
-        The same substeps, hooks and mechanics as :meth:`step`, rounding aside: a rigid steer
-        through the same RK4 map (the same numbers), the two-body steer of steer play through the
-        same RK4 of the same derivative in floats (:mod:`ev3bike.physics.playfloats`: numpy's 2x2
-        products round otherwise), for the simulated bike's loop, where numpy's per-call overhead
-        on 4-vectors was most of the time.
+        The same substeps, hooks and mechanics as :meth:`step`, rounding aside (a rigid steer through
+        the same RK4 map, the same numbers; the two-body steer of steer play through each contact
+        mode's RK4 map in floats, :mod:`ev3bike.physics.playfloats`: numpy's 2x2 products round
+        otherwise), but for one case: a run of ``substeps`` with steer play and no hooks steps two
+        substeps at once (one RK4 step of ``2 dt``) where it stays in the gap, another integrator
+        there than :meth:`step`'s, within a bound of its error (tests/physics/test_plant.py). For the
+        simulated bike's loop, where numpy's per-call overhead on 4-vectors was most of the time.
 
         ``substeps``: a run of that many substeps of ``dt`` each, all inputs held, substep ``i``
         at time ``(t / dt + i) dt`` for the hooks (``t`` a whole number of ``dt``: the world's

@@ -125,8 +125,8 @@ class PlayFloats(object):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
         effect's hooks: two at once in the gap (one RK4 substep of ``2 h``, :func:`play_gap_map`,
         where its four stages stay in the gap by more than :data:`MODE_EDGE_MARGIN_RAD`: fork and
-        shaft are then two smooth linear systems, whose RK4 error at 2 ms is ~1e-9 of a step, against
-        3e-5 for the contact's fast mode at 1 ms), else one by one (:meth:`mode_substep`).
+        shaft are then two smooth linear systems, whose RK4 error at 2 ms is a few 1e-9 of a step up to the
+        drive's top speed, against 3e-5 for the contact's fast mode at 1 ms), else one by one (:meth:`mode_substep`).
         ``limits`` as ``Plant.step_floats``' (a pair that ends beyond one is stepped one by one);
         returns the new states and the substeps stepped."""
         pair = self.gap_pairs.get((v, h))

@@ -225,10 +225,10 @@ class World:
     def _delayed_duties(self, p, cfg):
         """The delay, exactly: the world takes the steer duty written at ``t`` to the plant at
         ``t + delay_s`` (the delays' sum), cutting the substep there (:meth:`advance_exactly_to`), and
-        the plant steps without the delay effects: ``u_eff(t) = u_cmd(t - delay_s)``, the numbers of
-        the effect's line of whole substeps where that is exact (on the grid), for any delay and any
-        write instant, and no hook a substep. The battery's load current takes the duty as written,
-        as with the line."""
+        the plant steps without the delay effects: ``u_eff(t) = u_cmd(t - delay_s)`` for any delay and
+        any write instant, and no hook a substep; on the world's own substeps (2 ms by default, since
+        session 9; a delay ride took 1-ms ones before), so its rows are not the effect line's. The
+        battery's load current takes the duty as written, as with the line."""
         from collections import deque
         from ev3bike.physics.plant import Plant
         self.plant = Plant(p, effects=[e for e in self.effects if not getattr(e, "line_s", None)],

@@ -189,8 +189,9 @@ def test_the_committed_files_are_distinct_designs():
 
 
 def test_the_bricks_loader_accepts_what_the_tool_writes(tmp_path):
-    """The real consumer: ev3bike.onboard.gains.load_gains reads a current-estimate design (the Riccati one, seconds
-    to make; the default's tuned numbers are the drift test's), the committed default and a forced file unchanged."""
+    """The real consumer: ev3bike.onboard.gains.load_gains reads a current-estimate design (the Riccati one the
+    default is; that the committed file is exactly what the tool writes is the COMMITTED drift test's), the committed
+    default and a forced file unchanged."""
     from ev3bike.design.schedule import DesignSettings
     from ev3bike.onboard.gains import load_gains
     p = load_params("lego")

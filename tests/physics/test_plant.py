@@ -218,7 +218,7 @@ def test_a_run_of_play_substeps_takes_two_at_once_in_the_gap_far_below_the_integ
     pairs = np.max(np.abs(runs - numpy), axis=0) / scale
     integrator = np.max(np.abs(numpy - reference), axis=0) / scale
     assert np.all(pairs <= 1e-4 * integrator)
-    assert np.all(pairs > 1e-13)                      # not the 1-ms substeps: the pairs were taken
+    assert np.all(pairs > 1e-11)      # not the 1-ms substeps, whose maps round at ~4e-13: the pairs were taken
     assert list(paired.play_floats().gap_pairs) == [(0.5, 0.001)]
     assert np.max(np.abs(runs[:, 4] - runs[:, 1])) > width / 2   # the play was crossed
 
