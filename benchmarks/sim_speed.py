@@ -290,7 +290,7 @@ def _run(parser, args):
                "ride_options": list(RIDE_OPTIONS)}
     parts = args.parts.split(",")
     unknown = [p for p in parts if p not in PARTS]
-    if unknown or not parts:
+    if unknown:     # an empty --parts is [""]: unknown too
         parser.error("--parts: %s is not one of %s" % (",".join(unknown) or "nothing", ",".join(PARTS)))
     for name, fn in ((name, BENCHES[name]) for name in PARTS if name in parts):
         best = _best(lambda: fn(args.seed, args.effect), args.rides)

@@ -219,7 +219,6 @@ def regenerate_command(args, out_path):
 
 
 def run(args):
-    from ev3bike.design.gainsfile import write_gains
     from ev3bike.design.frommodel import ModelDesign, is_model_file
     from ev3bike.design.schedule import DesignSettings, design_schedule
     from ev3bike.physics import load_params

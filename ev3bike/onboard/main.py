@@ -59,7 +59,7 @@ DEFAULT_LOG_DIR = "logs"
 
 #: The signals that stop a ride (and the program): name -> exit status 128 + signal number.
 STOP_SIGNALS = tuple(getattr(signal, name) for name in ("SIGINT", "SIGTERM", "SIGHUP", "SIGQUIT")
-                 if hasattr(signal, name))
+                     if hasattr(signal, name))
 _SIGNAL_EXIT = dict((sig.name, 128 + int(sig)) for sig in STOP_SIGNALS)
 
 
