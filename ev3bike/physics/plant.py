@@ -501,8 +501,8 @@ class Plant(object):
         The same substeps, hooks and mechanics as :meth:`step`, rounding aside (a rigid steer through
         the same RK4 map, the same numbers; the two-body steer of steer play through each contact
         mode's RK4 map in floats, :mod:`ev3bike.physics.playfloats`: numpy's 2x2 products round
-        otherwise), but for one case: a run of ``substeps`` with steer play and no hooks steps two
-        substeps at once (one RK4 step of ``2 dt``) where it stays in the gap, another integrator
+        otherwise), but for one case: a run of ``substeps`` with steer play and no hooks (or only
+        memoryless duty maps, run once for the call: ``duty_is_static``) steps two substeps at once (one RK4 step of ``2 dt``) where it stays in the gap, another integrator
         there than :meth:`step`'s, within a bound of its error (tests/physics/test_plant.py). For the
         simulated bike's loop, where numpy's per-call overhead on 4-vectors was most of the time.
 
@@ -561,6 +561,9 @@ class Plant(object):
                     u_eff = hook(u_eff, states, ctx)
                 drive = float(self.k * u_eff + 0.0)
                 hooked = False
+                if play:                                 # inputs held, no hooks left: play's run, as without them
+                    y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits)
+                    return list(y)
         for i in range(n):
             if hooked:
                 if fork:

@@ -267,8 +267,7 @@ def test_a_contact_modes_map_is_the_piecewise_rk4_and_a_substep_across_an_edge_i
     assert min(mapped.values()) > 100 and across > 50       # every mode's map taken, and edges crossed
 
 
-@pytest.mark.parametrize("specs", [["gain:gain=0.6"], ["deadzone:width=0.05", "battery"], ["saturation:limit=0.3", "gyro_bias"],
-                                   ["backlash:width_rad=0.05", "gain:gain=0.7"]])
+@pytest.mark.parametrize("specs", [["gain:gain=0.6"], ["deadzone:width=0.05", "battery"], ["saturation:limit=0.3", "gyro_bias"]])
 def test_memoryless_duty_effects_run_once_a_call_and_step_as_one_by_one(lego, specs):
     """Where the only hooks are memoryless maps of the duty and the voltage (StaticDuty's), a call's
     substeps share one effective duty: Plant.step_floats runs the hooks once for a run of substeps,
@@ -297,6 +296,34 @@ def test_memoryless_duty_effects_run_once_a_call_and_step_as_one_by_one(lego, sp
             x_one = single.step_floats(x_one, u, 0.5, h, t0, t1, t=0.01 * k + h * j, battery_v=volts, s=s_one)
         assert x_run == x_one, k
     assert len(calls) == 60                              # once a call, not once a substep
+
+
+@pytest.mark.parametrize("spec", ["gain:gain=0.7", "deadzone:width=0.05"])
+def test_steer_play_with_a_memoryless_duty_effect_runs_as_play_alone_at_the_effective_duty(lego, spec):
+    """Steer play and a memoryless duty map (a gain, a dead zone): a call's substeps share one
+    effective duty (the hook runs once), and the run is then play's own run with the inputs held,
+    2-ms gap pairs included (PlayFloats.run): float for float the play bike without the effect
+    driven at the effect's duty, so adding a gain of 1.0 changes no number of a play ride (old9's
+    final read: this path used to step 1-ms substeps one by one, another integrator)."""
+    from ev3bike.physics.effects import parse_effect
+
+    both = Plant(lego, [parse_effect("backlash:width_rad=0.05"), parse_effect(spec)])
+    alone = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+    effect = both.effects[1]
+    assert both._static_duty
+    rng = np.random.default_rng(4)
+    s_both, s_alone = both.initial_state([0.01, 0.0, 0.0, 0.0]), alone.initial_state([0.01, 0.0, 0.0, 0.0])
+    x_both, x_alone = s_both[:6].tolist(), s_alone[:6].tolist()
+    h = both.max_substep_s
+    n = int(round(0.01 / h))
+    for k in range(120):
+        u, volts = rng.uniform(-0.5, 0.5), 7.4 + 0.01 * k
+        t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
+        x_both = both.step_floats(x_both, u, 0.5, h, t0, t1, t=0.01 * k, battery_v=volts, s=s_both, substeps=n)
+        x_alone = alone.step_floats(x_alone, effect.static_float(u, volts), 0.5, h, t0, t1, t=0.01 * k,
+                                    battery_v=volts, s=s_alone, substeps=n)
+        assert x_both == x_alone, k
+    assert list(both.play_floats().gap_pairs) == [(0.5, h)]    # the run took the gap pairs' path
 
 
 def test_only_a_memoryless_duty_is_run_once_a_call(lego):
