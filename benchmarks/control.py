@@ -30,7 +30,12 @@ model's design beats the thesis's on lean RMS, duty RMS and reversals, and stays
     python benchmarks/control.py                       # the issue's table: 3 seeds, 60 s, 0-9 ms
     python benchmarks/control.py --seeds 1 --duration 20 --latencies-ms 0,6
     python benchmarks/control.py --envelope            # largest size each design survives, per effect
+    python benchmarks/control.py --envelope --envelope-latency-ms 9   # the same with the steer 9 ms late
     python benchmarks/control.py --lab-model           # the lab's model of a ride, designed for, ridden
+
+``--envelope-latency-ms MS``: the envelope's rides with the steer ``MS`` late (``--world steer_latency_s``), the
+runtime measuring it as on a brick that slow; a law scheduled on the measured latency (``lqr_current_by_latency``)
+then rides its sheet for ``MS``, and the hidden effect comes on top of it (a hidden delay is not measured).
 
 ``--lab-model``: for each of ``--lab-effects`` hidden in the simulated bike, a 40-s identification
 ride on the thesis's gains with a PRBS dither (``ev3bike.testing.rides.runtime_ride``), then
@@ -188,11 +193,11 @@ def ride_metrics(task):
     return m
 
 
-def survives(gains, seeds, duration_s, effects, directory, ridden=None, rides=None):
+def survives(gains, seeds, duration_s, effects, directory, ridden=None, rides=None, world=()):
     """Whether every seed's ride stays up (stops at the first that does not); ``ridden`` gets their sim_s,
-    ``rides`` their :func:`metrics`."""
+    ``rides`` their :func:`metrics`; ``world``: ``--world`` settings of every ride."""
     for seed in seeds:
-        m = ride_metrics((gains, seed, effects, directory, ()))
+        m = ride_metrics((gains, seed, effects, directory, tuple(world)))
         if ridden is not None:
             ridden.append(m["sim_s"])
         if rides is not None:
@@ -207,17 +212,19 @@ def envelope_edge(task):
     first it does not) and how it rides there: ``(size or None, simulated seconds ridden, the seeds' mean
     figures at that size or None)``. "Up for 60 s" does not tell a stable loop from a bounded saturated
     oscillation (results/control-delay.txt: every design at 0.03 s of delay), so the duty RMS and the share
-    saturated at the edge say which. ``task = (key, gains, seeds, duration_s, directory[, sizes])``:
-    ``sizes`` replaces :data:`ENVELOPE`'s for that key."""
+    saturated at the edge say which. ``task = (key, gains, seeds, duration_s, directory[, sizes[, world]])``:
+    ``sizes`` (None: :data:`ENVELOPE`'s) replaces that key's; ``world``, ``--world`` settings of every ride (the
+    steer latency the runtime measures, which a law scheduled on it follows; the hidden effect comes on top)."""
     key, gains, seeds, duration_s, directory = task[:5]
     param, sizes = ENVELOPE[key]
-    if len(task) > 5:
+    if len(task) > 5 and task[5] is not None:
         sizes = task[5]
+    world = task[6] if len(task) > 6 else ()
     best, ridden, at = None, [], None
     for size in sizes:
         spec = "%s:%s=%g" % (_effect_name(key), param, size)
         ms = []
-        if not survives(gains, seeds, duration_s, [spec], directory, ridden, ms):
+        if not survives(gains, seeds, duration_s, [spec], directory, ridden, ms, world):
             break
         best, at = size, {k: float(np.mean([m[k] for m in ms])) for k in ("lean_rms_deg", "duty_rms_pct", "saturated")}
     return best, sum(ridden), at
@@ -268,6 +275,9 @@ def main(argv=None):
                     help="hidden effects at zero latency, ';'-separated --effect specs ('' for none)")
     ap.add_argument("--gains", action="append", default=None, metavar="NAME=FILE")
     ap.add_argument("--envelope", action="store_true", help="the robustness envelope instead of the table")
+    ap.add_argument("--envelope-latency-ms", type=float, default=None, metavar="MS",
+                    help="the envelope's rides at this steer latency (--world steer_latency_s; default the simulated "
+                         "bike's, the brick's expected 2 ms): what a law scheduled on the measured latency stands there")
     ap.add_argument("--lab-model", action="store_true", help="design from the lab's model of a ride (above)")
     ap.add_argument("--lab-effects", default="deadzone:width=0.08;gain:gain=0.6;delay:delay_s=0.02")
     ap.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
@@ -283,6 +293,11 @@ def main(argv=None):
             ok = False
         if not ok:
             ap.error("--latencies-ms: %r is not a latency in [0, %g) ms (within the tick)" % (ms, 1000.0 * TICK_S))
+    if args.envelope_latency_ms is not None and not 0.0 <= args.envelope_latency_ms < 1000.0 * TICK_S:
+        ap.error("--envelope-latency-ms: %g is not a latency in [0, %g) ms (within the tick)"
+                 % (args.envelope_latency_ms, 1000.0 * TICK_S))
+    envelope_world = (() if args.envelope_latency_ms is None
+                      else ("steer_latency_s=%g" % (args.envelope_latency_ms / 1000.0),))
     designs = DEFAULT_GAINS if not args.gains else [tuple(g.split("=", 1)) for g in args.gains]
     seeds = list(range(1, args.seeds + 1))
     load0, wall0, cpu0 = os.getloadavg()[0], time.perf_counter(), _cpu_s()
@@ -305,10 +320,14 @@ def main(argv=None):
             for name, g in results["goals"].items():
                 print(describe_goals(name, g))
         else:
+            results["envelope_latency_ms"] = args.envelope_latency_ms      # None: the simulated bike's default
+            if args.envelope_latency_ms is not None:
+                print("envelope rides at a steer latency of %g ms (--world steer_latency_s), the effect on top"
+                      % args.envelope_latency_ms)
             print("%-10s %-7s %-12s %-5s %-7s %s" % ("effect", "design", "largest ok", "goal", "verdict",
                                                      "there: lean RMS, duty RMS, saturated"))
             chains = [(key, name) for key in ENVELOPE for name, _ in designs]
-            tasks = [(key, ride_files[name], seeds, args.duration, work) for key, name in chains]
+            tasks = [(key, ride_files[name], seeds, args.duration, work, None, envelope_world) for key, name in chains]
             results["envelope_edge"] = {}
             for (key, name), (best, ridden, at) in zip(chains, rides.imap(envelope_edge, tasks)):
                 rides.ridden += ridden

@@ -54,3 +54,27 @@ def test_an_envelope_in_two_processes_gives_the_sizes_of_one(tmp_path):
             assert (at is None) == (best is None)
             assert at is None or (0 <= at["saturated"] <= 1 and at["duty_rms_pct"] > 0 and at["lean_rms_deg"] > 0)
     assert two["speed"]["simulated_s"] == one["speed"]["simulated_s"]
+
+
+def test_the_envelope_rides_at_the_latency_it_is_given(tmp_path):
+    """``--envelope-latency-ms``: the envelope's rides at that steer latency (the runtime measures it, and a
+    law scheduled on it follows): one 2-s ride with a 0.01-s hidden delay at 9 ms is not the ride at the
+    default 2 ms, and the same at 2 ms given or not (the simulated bike's default latency)."""
+    from benchmark_modules import load
+    control = load("control")
+    gains = control.ride_gains(os.path.join(REPO, "gains", "default.yaml"), 2.0, str(tmp_path))
+
+    def edge(*world):
+        return control.envelope_edge(("delay", gains, [1], 2.0, str(tmp_path), [0.01]) + ((world,) if world else ()))
+    default, at2, at9 = edge(), edge("steer_latency_s=0.002"), edge("steer_latency_s=0.009")
+    assert default[0] == at2[0] == at9[0] == 0.01                    # up at that size, every one
+    assert at2 == default
+    assert at9[2]["duty_rms_pct"] != default[2]["duty_rms_pct"]
+
+
+def test_an_envelope_latency_outside_the_tick_is_one_line_before_any_ride():
+    done = subprocess.run([sys.executable, CONTROL, "--envelope", "--envelope-latency-ms", "10"],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, universal_newlines=True, timeout=120)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.strip().splitlines()[-1].endswith(
+        "--envelope-latency-ms: 10 is not a latency in [0, 10) ms (within the tick)")
