@@ -47,9 +47,10 @@ def start_cpu_s(python=START_PYTHON, repeat=3):
     return best
 
 
-def load_gains():
+def load_gains(path=None):
+    """The benchmarks' gains file: ``path`` (a benchmark's ``--gains``), else :data:`GAINS`, the default."""
     from ev3bike.onboard.gains import load_gains as load
-    return load(GAINS)
+    return load(path or GAINS)
 
 
 def make_world(root, hardware, seed=SEED, config=None):

@@ -379,6 +379,8 @@ LABELS = {"off": "telemetry off",
 def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=7)
+    parser.add_argument("--gains", metavar="FILE", help="ride this gains file (default: gains/default.yaml), "
+                        "e.g. another law's tick")
     parser.add_argument("--json", metavar="PATH", help="also write the figures to this file")
     parser.add_argument("--telemetry", action="store_true",
                         help="also ride with telemetry streaming every row, interleaved with the others: to a "
@@ -412,7 +414,7 @@ def main(argv=None):
 def measure(args, scratch, sink):
     """The rides (their trees and logs in ``scratch``; ``sink``, the watcher of ``--telemetry``) and the
     figures, printed."""
-    gains = _rig.load_gains()
+    gains = _rig.load_gains(args.gains)
     ride = ride_settings(args.run_s)
     receivers = {}
     if args.telemetry:

@@ -78,10 +78,10 @@ def ride(kind, gains, work, parts=False, python=None, ticks=None, extra=()):
     if kind == "onboard":
         logs = os.path.join(d, "logs")
         args = ["onboard", "--backend", "ev3", "--sysfs-root", tree.root, "--once",
-                "--log-dir", logs, "--gains", GAINS] + list(extra)
+                "--log-dir", logs, "--gains", gains.path] + list(extra)
     else:
         log = os.path.join(d, "baseline.csv")
-        args = ["baseline", tree.root, GAINS, str(ticks), log]
+        args = ["baseline", tree.root, gains.path, str(ticks), log]
     start = time.time()
     # The onboard program as deploy/deploy.py ships it to the brick.
     bundle = emulated.brick_bundle(os.path.join(d, "ev3bike")) if kind == "onboard" else None
@@ -254,6 +254,8 @@ def main(argv=None):
                         help="comma-separated host CPythons for the version adjustment ('' for none; "
                              "default: pyenv's 3.6.15 and 3.11.7 where present)")
     parser.add_argument("--no-parts", action="store_true", help="skip the marked rides (parts of a tick)")
+    parser.add_argument("--gains", metavar="FILE", default=GAINS,
+                        help="ride this gains file (default: gains/default.yaml), e.g. another law's tick")
     parser.add_argument("--telemetry", action="store_true",
                         help="also ride with --telemetry to a loopback watcher (docs/telemetry.md): the "
                              "instructions the stream adds to a tick (its sendto's kernel work is the host's)")
@@ -263,8 +265,8 @@ def main(argv=None):
         print("emulated brick: %s" % why, file=sys.stderr)
         return 2
     from ev3bike.onboard.gains import load_gains
-    gains = load_gains(GAINS)
-    figures = {"clock_hz": CLOCK_HZ, "cpi": CPI, "seed": SEED, "gains": os.path.relpath(GAINS, REPO)}
+    gains = load_gains(os.path.abspath(args.gains))
+    figures = {"clock_hz": CLOCK_HZ, "cpi": CPI, "seed": SEED, "gains": os.path.relpath(gains.path, REPO)}
     # the rides' trees, bundles, logs and traces go whatever ends the benchmark; a signal ends it (one line)
     with Sweep("ev3bike-emulated-", 1, "emulated.py") as sweep:
         work = sweep.directory

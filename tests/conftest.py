@@ -83,9 +83,9 @@ def schedule_speeds(monkeypatch):
     taken = []
     original = KalmanPredictor.set_speed
 
-    def recording(self, speed_mps):
+    def recording(self, speed_mps, latency_s=None):
         taken.append(speed_mps)
-        original(self, speed_mps)
+        original(self, speed_mps, latency_s)
 
     monkeypatch.setattr(KalmanPredictor, "set_speed", recording)
     return taken

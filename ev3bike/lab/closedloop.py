@@ -58,7 +58,7 @@ def brick_gains(log):
     return _GAINS.setdefault(gains.sha256, gains)
 
 
-def brick_laws(gains, speeds_mps, states, duties, applied=None):
+def brick_laws(gains, speeds_mps, states, duties, applied=None, latencies_s=None):
     """The brick's controller and estimator, one pair per start: ``[(SteerController, KalmanPredictor)]``.
 
     Start ``n`` has the schedule at ``speeds_mps[n]``, the estimate ``states[n]`` (x[t|t-1]) and
@@ -68,8 +68,9 @@ def brick_laws(gains, speeds_mps, states, duties, applied=None):
     still has to take it in (its ``update``). With the gains file's compensations (dead zone,
     friction) the controller writes the compensated duty and keeps the law's own in ``u_model``,
     which is what the law's state and the estimator take (as on the brick), so ``duties`` and
-    ``applied`` are then the law's duties (:func:`law_duties`). The steer cut is not modelled:
-    the commands are given a straight fork.
+    ``applied`` are then the law's duties (:func:`law_duties`). ``latencies_s[n]``, for a law
+    scheduled on the measured latency, is the latency start ``n``'s law used (:func:`schedule_latency_s`;
+    None: the law's default). The steer cut is not modelled: the commands are given a straight fork.
     """
     from ev3bike.onboard.controller import SteerController
     from ev3bike.onboard.estimator import KalmanPredictor
@@ -78,10 +79,11 @@ def brick_laws(gains, speeds_mps, states, duties, applied=None):
     speeds = np.asarray(speeds_mps, dtype=float).tolist()
     duties = np.asarray(duties, dtype=float).tolist()
     applied = [None] * len(speeds) if applied is None else np.asarray(applied, dtype=float).tolist()
-    for v, x, past, u in zip(speeds, np.asarray(states, dtype=float).tolist(), duties, applied):
+    latencies = [None] * len(speeds) if latencies_s is None else [float(d) for d in latencies_s]
+    for v, x, past, u, d in zip(speeds, np.asarray(states, dtype=float).tolist(), duties, applied, latencies):
         ctl = SteerController(gains.schedule, cutoff, 1.0, speed_mps=v, compensation=gains.controller,
-                              output_matrix=gains.output_matrix)
-        est = KalmanPredictor(gains.schedule, gains.output_matrix, speed_mps=v)
+                              output_matrix=gains.output_matrix, latency_s=d)
+        est = KalmanPredictor(gains.schedule, gains.output_matrix, speed_mps=v, latency_s=d)
         if u is None:
             ctl.reset(past[0], past[1:])
         else:
@@ -136,6 +138,26 @@ def schedule_speed_mps(log):
     return log.derived("schedule_speed_mps", make)
 
 
+def schedule_latency_s(log, gains):
+    """The measured steer latency (s) the brick's law used, tick by tick, or None for a law not scheduled on it.
+
+    The brick's own rule on the log's ``steer_latency_us`` column
+    (:func:`ev3bike.onboard.laws.lqr_current_by_latency.used_latencies_s`: every write's latency,
+    the median taken at each drive slot after the write, the law's from the next tick on).
+    """
+    from ev3bike.onboard.laws import law_of
+    from ev3bike.onboard.loop import SLOT_DRIVE
+    law = law_of(gains.schedule)
+    if getattr(law, "MeasuredLatency", None) is None:
+        return None
+
+    def make():
+        return np.array(law.used_latencies_s(gains.schedule, log["steer_latency_us"].astype(int).tolist(),
+                                             log["tick"].astype(int).tolist(), gains.machine.slow_read_every,
+                                             SLOT_DRIVE), dtype=float)
+    return log.derived("schedule_latency_s", make)
+
+
 def brick_offset_rps(log):
     """The gyro offset the brick subtracted (rad/s): its ``# calibration:`` line's ``gyro_offset_dps``,
     else :func:`ev3bike.logs.gyro_offset_rps` (the mean reading over the ``calibrate`` phase)."""
@@ -188,7 +210,9 @@ def _run(model, prep, plant, log, gains, xf, s, horizons, yhat, lean):
     compensated = taken is not log.u
     past = np.column_stack([taken[np.clip(s - 1 - i, 0, None)] for i in range(past_duties(gains))])
     # u[t] is the logged duty: the controller goes on from it, the estimator takes it in at j = 1
-    pairs = brick_laws(gains, schedule_speed_mps(log)[s], xb, past, applied=taken[s])
+    latency = schedule_latency_s(log, gains)
+    pairs = brick_laws(gains, schedule_speed_mps(log)[s], xb, past, applied=taken[s],
+                       latencies_s=None if latency is None else latency[s])
     exc = log["exc_ppm"] * 1e-6
     duty_effects = of_stage(model.effects, DutyEffect)
     lab_off = gyro_offset_rps(log)

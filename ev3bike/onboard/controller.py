@@ -38,7 +38,7 @@ class SteerController(object):
     """
 
     def __init__(self, schedule, steer_cutoff_deg, steer_gear, speed_mps=0.0, compensation=None, law=None,
-                 output_matrix=None):
+                 output_matrix=None, latency_s=None):
         self.schedule = schedule
         #: y = C x (the gains file's output_matrix), for a law that corrects its estimate with this tick's readings
         self.C = output_matrix
@@ -46,12 +46,14 @@ class SteerController(object):
         # |fork angle| > cutoff  <=>  |motor degrees| > cutoff * gear (motor_deg = gear * fork_deg).
         self.cutoff_motor_deg = steer_cutoff_deg * steer_gear
         self.speed_mps = None
+        #: the measured steer latency (s) a law scheduled on it uses (None: the law's default; the others ignore it)
+        self.latency_s = None
         #: the duties applied before (``u[k-1]`` first); ``u_prev`` is ``u[k-1]`` for a law with one
         self.u_prev = 0.0
         self.past = [0.0] * max(1, self.law.past_duties(schedule[0]))
         self._command_at, command, _, _ = paths(self.law, schedule[0])
         self.command = command.__get__(self, SteerController)
-        self.set_speed(speed_mps)
+        self.set_speed(speed_mps, latency_s)
         comp = compensation or {}
         self.deadzone = comp.get("deadzone", 0.0)
         self.friction_duty = comp.get("friction_duty", 0.0)
@@ -107,9 +109,11 @@ class SteerController(object):
         self.u_prev = u_prev
         self.past = ([u_prev] + list(older[:h - 1]) + [0.0] * h)[:h]
 
-    def set_speed(self, speed_mps):
-        """Take the law's constants at ``speed_mps`` (m/s). Cheap when it did not change."""
-        if speed_mps == self.speed_mps:
+    def set_speed(self, speed_mps, latency_s=None):
+        """Take the law's constants at ``speed_mps`` (m/s) and, for a law scheduled on it, the measured
+        steer latency ``latency_s`` (s; None: the law's default). Cheap when neither changed."""
+        if speed_mps == self.speed_mps and latency_s == self.latency_s:
             return
         self.speed_mps = speed_mps
+        self.latency_s = latency_s
         self._command_at(self, self.schedule, speed_mps)

@@ -55,7 +55,7 @@ class KalmanPredictor(object):
     ``update`` is the law's own function bound to this object (:mod:`.laws`); ``law`` the law's module.
     """
 
-    def __init__(self, schedule, output_matrix, speed_mps=0.0, law=None):
+    def __init__(self, schedule, output_matrix, speed_mps=0.0, law=None, latency_s=None):
         self.schedule = schedule
         self.law = law if law is not None else law_of(schedule)
         self.C = output_matrix
@@ -67,7 +67,9 @@ class KalmanPredictor(object):
         _, _, self._predictor_at, update = paths(self.law, schedule[0])
         self.update = update.__get__(self, KalmanPredictor)
         self.speed_mps = None
-        self.set_speed(speed_mps)
+        #: the measured steer latency (s) a law scheduled on it uses (None: the law's default; the others ignore it)
+        self.latency_s = None
+        self.set_speed(speed_mps, latency_s)
 
     def reset(self, u_prev=0.0, older=()):
         """Start again from ``x = 0`` with ``u_prev`` the duty the motor holds now, ``older`` the ones
@@ -77,10 +79,12 @@ class KalmanPredictor(object):
         self.u_prev = u_prev
         self.past = ([u_prev] + list(older[:h - 1]) + [0.0] * h)[:h]
 
-    def set_speed(self, speed_mps):
-        """Use the matrices for this forward speed (m/s). Cheap when it did not change."""
-        if speed_mps == self.speed_mps:
+    def set_speed(self, speed_mps, latency_s=None):
+        """Use the matrices for this forward speed (m/s) and, for a law scheduled on it, the measured steer
+        latency ``latency_s`` (s; None: the law's default). Cheap when neither changed."""
+        if speed_mps == self.speed_mps and latency_s == self.latency_s:
             return
+        self.latency_s = latency_s
         if len(self.schedule) == 1 and self.speed_mps is not None:
             self.speed_mps = speed_mps
             return

@@ -74,16 +74,20 @@ def _schedule(value, source, kind=DEFAULT_KIND):
         raise ConfigError("schedule", "expected a non-empty list of entries", source)
     module = law(kind)
     check = getattr(module, "check_entry", None)      # the law's own checks across its keys
+    # a law whose entries are a grid (one sheet per latency) checks their order itself, after the entries
+    grid = getattr(module, "check_schedule", None)
     entries = []
     for i, raw in enumerate(value):
         key = "schedule[%d]" % i
         entry = ScheduleEntry(**schema.section(raw, key, "schedule[]", source, kind, keys=module.KEYS))
         if check is not None:
             check(entry, entries, key, source)
-        if entries and entry.speed_mps <= entries[-1].speed_mps:
+        if grid is None and entries and entry.speed_mps <= entries[-1].speed_mps:
             raise ConfigError(key + ".speed_mps", "entries must be sorted by increasing speed "
                               "(%g after %g)" % (entry.speed_mps, entries[-1].speed_mps), source)
         entries.append(entry)
+    if grid is not None:
+        grid(entries, source)
     return GainSchedule(entries, kind)
 
 

@@ -1,4 +1,4 @@
-"""The gain schedule's interpolation in speed: one copy for the brick, the design check and the lab.
+"""The gain schedule's interpolation in speed (and latency): one copy for the brick, the design check and the lab.
 
 A gains file holds one entry per design speed; between two neighbouring
 entries every matrix is interpolated linearly in the measured speed, outside
@@ -8,6 +8,14 @@ the range the end entry is used as it is (clamped):
 
 :func:`mix` works on nested lists (the brick) and on numpy arrays or floats
 (the design's stability check, the lab's closed-loop predictor) alike.
+
+A law scheduled on the measured latency too (``controller.kind: lqr_current_by_latency``)
+has a grid of entries: one sheet per ``latency_s``, each with the same speeds, the
+entries sorted by ``(latency_s, speed_mps)``. :func:`at_latency` interpolates it
+bilinearly: in speed within the two sheets that bracket the latency (:func:`at_speed`),
+then linearly in the latency between them, clamped at both ends:
+
+    M(v, d) = (1 - c) M_a(v) + c M_b(v),   c = (d - d_a) / (d_b - d_a),   d_a <= d <= d_b.
 
 Python 3.5, standard library only.
 """
@@ -19,6 +27,8 @@ class GainSchedule(list):
     def __init__(self, entries, kind):
         list.__init__(self, entries)
         self.kind = kind
+        #: ``(latencies, sheets)`` of a grid scheduled on latency too (:func:`sheets`), worked out on first use
+        self.grid = None
 
 
 def bracket(speeds, speed):
@@ -63,3 +73,42 @@ def at_speed(schedule, speed_mps, names):
     if i == j or w == 0.0:
         return tuple([getattr(a, n) for n in names])
     return tuple([mix(getattr(a, n), getattr(b, n), w) for n in names])
+
+
+def sheets(schedule):
+    """``(latencies, sheets)``: the grid's distinct ``latency_s`` in file order and each one's entries.
+
+    The loader has checked the grid (sorted, the same speeds in every sheet); a loaded
+    :class:`GainSchedule` keeps the result, a plain list is grouped again at each call.
+    """
+    grid = getattr(schedule, "grid", None)
+    if grid is not None:
+        return grid
+    latencies, groups = [], []
+    for e in schedule:
+        if not latencies or e.latency_s != latencies[-1]:
+            latencies.append(e.latency_s)
+            groups.append([])
+        groups[-1].append(e)
+    grid = (latencies, groups)
+    if isinstance(schedule, GainSchedule):
+        schedule.grid = grid
+    return grid
+
+
+def at_latency(schedule, latency_s, speed_mps, names):
+    """The attributes ``names`` of a grid's entries interpolated at ``(latency_s, speed_mps)``, as a tuple.
+
+    In speed within each bracketing sheet (:func:`at_speed`), then linearly in the latency
+    (module docstring), clamped at both ends. Clamped or exactly on a sheet, that sheet's
+    values at the speed (on an entry: the entry's own objects, no copy).
+    """
+    latencies, groups = sheets(schedule)
+    i, j, w = bracket(latencies, latency_s)
+    a = at_speed(groups[i], speed_mps, names)
+    if i == j or w == 0.0:
+        return a
+    b = at_speed(groups[j], speed_mps, names)
+    if w == 1.0:        # exactly on an inner sheet (bracket's j): its own values, not a + (b - a)
+        return b
+    return tuple([mix(x, y, w) for x, y in zip(a, b)])

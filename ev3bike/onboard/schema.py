@@ -90,6 +90,8 @@ TABLE = (
      "the law: u = -K x - K_u u_prev (latency-augmented; docs/gains.md)"),
     ("controller.kind=lqr_current", "choice", None, None, None, None, "-", "-",
      "the law: u = -K (x + M (y - C x)) - K_u u_prev (this tick's readings; docs/gains.md)"),
+    ("controller.kind=lqr_current_by_latency", "choice", None, None, None, None, "-", "-",
+     "the law: lqr_current, its matrices scheduled on the measured steer latency too (docs/gains.md)"),
     ("controller.deadzone", "num", None, 0.0, 0.5, "[]", "optional", "duty fraction",
      "the motor's dead zone, added in the direction of the law's duty"),
     ("controller.friction_duty", "num", None, 0.0, 0.5, "[]", "optional", "duty fraction",
@@ -110,15 +112,20 @@ TABLE = (
      "x[k+1|k] = Ad x[k|k-1] + Bd u[k] + L (y[k] - C x[k|k-1])"),
     ("schedule[].closed_loop_max_abs_eig", "num", None, 0.0, 1e3, "[]", "required", "-",
      "max |eig(Ad - Bd K)|, < 1 when the loop is stable"),
-    ("schedule[].K_u", "history", None, -1e6, 1e6, "[]", "kind:lqr_delay,lqr_current", "duty fraction per duty fraction",
+    ("schedule[].K_u", "history", None, -1e6, 1e6, "[]", "kind:lqr_delay,lqr_current,lqr_current_by_latency",
+     "duty fraction per duty fraction",
      "gain on the previous tick's duty u_prev, u = -K x - K_u u_prev"),
-    ("schedule[].Bd_prev", "history_columns", None, -1e6, 1e6, "[]", "kind:lqr_delay,lqr_current", "-",
+    ("schedule[].Bd_prev", "history_columns", None, -1e6, 1e6, "[]", "kind:lqr_delay,lqr_current,lqr_current_by_latency",
+     "-",
      "4 the previous duty's share of the sample (it drives the motor until the write):\n"
      "x[k+1|k] = Ad x + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])\n"
      "closed_loop_max_abs_eig is then that of the loop over [x; u_prev]"),
-    ("schedule[].M", "4x2", None, -1e6, 1e6, "[]", "kind:lqr_current", "-",
+    ("schedule[].M", "4x2", None, -1e6, 1e6, "[]", "kind:lqr_current,lqr_current_by_latency", "-",
      "4x2 filter gain, columns for y = [steer rad, gyro rad/s]: the estimate the duty uses,\n"
      "x[k|k] = x[k|k-1] + M (y[k] - C x[k|k-1]), u = -K x[k|k] - K_u u_prev (L = Ad M)"),
+    ("schedule[].latency_s", "num", None, 0.0, 0.01, "[)", "kind:lqr_current_by_latency", "s",
+     "the measured steer latency (read -> write, as the log's steer_latency_us) this entry is for;\n"
+     "the brick interpolates in speed, then in its measured latency (sorted by latency_s, then speed)"),
     ("machine", "map", None, None, None, None, "required", "-",
      "the state machine: calibrate -> run -> stop (thesis 3.2)"),
     ("machine.calibrate_s", "num", 3.0, 0.5, 60.0, "[]", "required", "s",

@@ -79,3 +79,28 @@ class EditingKeyboard(object):
         self.presses += 1
         return line
 
+
+
+def sheet_document(latency_s, speeds_mps):
+    """``ev3bike design --current-estimate``'s law (lqr_current) designed at ``latency_s`` over ``speeds_mps``:
+    the design tool's own functions and writer, parsed back."""
+    from ev3bike.design.gainsfile import render_gains
+    from ev3bike.design.schedule import DesignSettings, design_schedule
+    from ev3bike.physics import load_params
+    p = load_params("lego")
+    s = design_schedule(p, speeds_mps, settings=DesignSettings.from_params(p, current=True, latency_s=latency_s))
+    return yaml.safe_load(render_gains(s, date="2000-01-01T00:00:00Z"))
+
+
+def by_latency_document(sheets):
+    """A ``controller.kind: lqr_current_by_latency`` document from lqr_current documents ``{latency_s: doc}``:
+    each sheet's entries labelled with its latency, sorted by (latency_s, speed_mps), the model's hash
+    recomputed by the brick's own :func:`ev3bike.onboard.gains.model_digest` (as the design tool writes it)."""
+    import copy
+    from ev3bike.onboard.gains import model_digest
+    latencies = sorted(sheets)
+    doc = copy.deepcopy(sheets[latencies[0]])
+    doc["controller"] = {"kind": "lqr_current_by_latency"}
+    doc["schedule"] = [dict(e, latency_s=lat) for lat in latencies for e in copy.deepcopy(sheets[lat]["schedule"])]
+    doc["provenance"]["model_sha256"] = model_digest(doc["output_matrix"], doc["schedule"])
+    return doc

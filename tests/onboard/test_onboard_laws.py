@@ -21,6 +21,7 @@ from ev3bike.onboard.gains import load_gains, parse_gains
 from ev3bike.onboard.laws import LAWS, kind_of, law, law_of, lqr, lqr_current, lqr_delay
 from ev3bike.onboard.main import main
 from ev3bike.physics import load_params
+from onboard_helpers import by_latency_document, sheet_document
 
 
 @pytest.fixture(scope="module", params=[0.004, 0.022], ids=["latency-4ms", "delay-22ms"])
@@ -192,12 +193,18 @@ def current_doc():
     return yaml.safe_load(render_gains(s, date="2000-01-01T00:00:00Z"))
 
 
+@pytest.fixture(scope="module")
+def by_latency_doc(current_doc):
+    """``lqr_current_by_latency``: current_doc's design as the 2-ms sheet and the same design at 9 ms."""
+    return by_latency_document({0.002: current_doc, 0.009: sheet_document(0.009, [0.531, 0.6])})
+
+
 @pytest.fixture
-def law_documents(gains_doc, delay_doc, current_doc):
+def law_documents(gains_doc, delay_doc, current_doc, by_latency_doc):
     """A gains document of each registered law, by the ``controller.kind`` it names (the thesis's file
     names none: the thesis's law)."""
     docs = {}
-    for doc in (gains_doc, delay_doc, current_doc):
+    for doc in (gains_doc, delay_doc, current_doc, by_latency_doc):
         docs[(doc.get("controller") or {"kind": "lqr"})["kind"]] = doc
     return docs
 

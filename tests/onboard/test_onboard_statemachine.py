@@ -355,9 +355,9 @@ def test_a_new_schedule_speed_is_taken_after_the_ticks_steer_write(tmp_path, gai
     hw = ScriptedHardware(obstacle_m=None)
     original = KalmanPredictor.set_speed
 
-    def marked(self, speed_mps):
+    def marked(self, speed_mps, latency_s=None):
         hw.calls.append("set_speed")
-        original(self, speed_mps)
+        original(self, speed_mps, latency_s)
 
     monkeypatch.setattr(KalmanPredictor, "set_speed", marked)
     hw, r, df = _ride(tmp_path, gains_doc, hw=hw, time_limit_s=3.0)

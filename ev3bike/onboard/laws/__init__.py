@@ -22,6 +22,13 @@
   duties in ``ctl.u_prev`` / ``ctl.past``);
 - ``predictor_at(est, schedule, speed_mps)`` and ``update(est, u, y_steer_rad, y_gyro_radps)``:
   the same for :class:`ev3bike.onboard.estimator.KalmanPredictor` (``est.x`` is the estimate);
+- optionally ``check_schedule(entries, source)``: the law orders its entries itself (a grid, one sheet
+  per latency: ``lqr_current_by_latency``), in place of the loader's check that speeds increase;
+- optionally ``MeasuredLatency`` (a law scheduled on the measured steer latency): a class of the
+  law's filter, ``MeasuredLatency(schedule)``, whose ``samples`` the state machine appends every
+  write's latency to (us) and whose ``due()`` at each drive slot is the latency (s) the controller's
+  and the estimator's ``set_speed(speed_mps, latency_s)`` then take (their ``latency_s``, which the
+  law's ``command_at`` / ``predictor_at`` read);
 - optionally ``paths(entry)``: ``(command_at, command, predictor_at, update)`` for entries
   shaped like ``entry``, when the law has a faster tick for some (``lqr_delay``: one past
   duty, not a list).
@@ -43,6 +50,7 @@ LAWS = {
     "lqr": "ev3bike.onboard.laws.lqr",
     "lqr_delay": "ev3bike.onboard.laws.lqr_delay",
     "lqr_current": "ev3bike.onboard.laws.lqr_current",
+    "lqr_current_by_latency": "ev3bike.onboard.laws.lqr_current_by_latency",
 }
 
 DEFAULT_KIND = "lqr"   # a gains file without a controller section is the thesis's

@@ -1,0 +1,176 @@
+"""``controller.kind: lqr_current_by_latency``: :mod:`.lqr_current` scheduled on the measured latency too.
+
+The brick's steer latency (sensor read -> duty write, the log's ``steer_latency_us``) is not a
+constant of the bike: 2 ms on a brick, more on a slower backend. A law tuned to stand a
+large hidden delay at the brick's 2 ms (``gains/robust.yaml``) costs margin at 9 ms, and the
+Riccati law that is best at 9 ms falls at 0.04 s (issue 10). This law carries one
+:mod:`.lqr_current` sheet per latency, ``schedule[].latency_s`` naming the measured latency
+each entry is for (a full grid: every latency has the same speeds, entries sorted by
+``(latency_s, speed_mps)``), and runs, at the measured speed v and latency d,
+
+    u[k]     = clip(-K x[k|k] - K_u u[k-1] + e[k], -1, 1),   x[k|k] = x[k|k-1] + M (y[k] - C x[k|k-1])
+    x[k+1|k] = Ad x[k|k-1] + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])
+
+with every matrix the grid's at (v, d): bilinear, in speed within each sheet and then
+linearly in latency, clamped at both ends (:func:`ev3bike.onboard.schedule.at_latency`, the
+one copy the design tool's checks and the lab's predictor call too). The tick is
+:mod:`.lqr_current`'s (its ``command``, :mod:`.lqr_delay`'s ``update``): the operating point
+only changes the constants they read, re-formed by lqr_current's own ``command_at`` and
+lqr_delay's ``predictor_at`` from the grid's values at the point, given to them as a one-entry
+schedule (one copy of that arithmetic).
+
+**The measured latency** (:class:`MeasuredLatency`): every steer write's latency, in integer
+microseconds as the log's row has it, goes into a window of the last :data:`SAMPLES` writes
+(the state machine's clock read after the write does it; fork centring's writes on the
+kickstand count too, so a ride usually has samples before lift-off). At the drive slot's tick
+(every ``machine.slow_read_every`` ticks), after the write, with the speed's step, the law
+takes the window's median: a median, so that one slow write (a sysfs hiccup, a garbage
+collection) moves nothing. The law's latency moves to it only when it differs by
+:data:`STEP_US` or more from the one in use (as the speed moves in steps of 10 mm/s): the
+constants are re-formed rarely, on a brick whose latency is steady once per ride. Before any
+write has been measured the law uses the grid's lowest ``latency_s`` (:func:`default_latency_s`):
+the sheet for the brick's own latency, which in the files the design tool writes is the robust
+one (it stands the 0.04-s hidden delay). The lab's closed-loop predictor replays this rule on a
+log (:func:`used_latencies_s`).
+
+Python 3.5, standard library only.
+"""
+from collections import deque
+
+from ev3bike.errors import ConfigError
+from ev3bike.onboard.laws import lqr_current, lqr_delay
+from ev3bike.onboard.schedule import at_latency, sheets
+
+KEYS = lqr_current.KEYS + (("latency_s", "num"),)
+#: The command takes this tick's readings (the tick converts them before the command, not after the write).
+READS_NOW = True
+#: writes whose latency the median is over: the last 0.25 s of balancing at 100 Hz
+SAMPLES = 25
+#: the law's latency moves to the median only when it moved this far from the one in use (us)
+STEP_US = 250
+
+past_duties = lqr_current.past_duties
+controller_loop = lqr_current.controller_loop    # each entry's loop is lqr_current's: the loader checks every entry
+check_entry = lqr_current.check_entry
+command = lqr_current.command                    # the tick itself is lqr_current's
+update = lqr_delay.update
+
+
+class _Point(object):
+    """The grid's values at one operating point, as the one entry of a schedule."""
+
+    def __init__(self, speed_mps, names, values):
+        self.speed_mps = speed_mps
+        for name, value in zip(names, values):
+            setattr(self, name, value)
+
+
+_COMMAND = ("K", "K_u", "M")
+_PREDICTOR = ("Ad", "Bd", "L", "Bd_prev")
+
+
+def default_latency_s(schedule):
+    """The latency (s) the law uses before any write was measured: the grid's lowest ``latency_s``."""
+    return sheets(schedule)[0][0]
+
+
+def _latency(obj, schedule):
+    latency_s = obj.latency_s
+    return default_latency_s(schedule) if latency_s is None else latency_s
+
+
+def command_at(ctl, schedule, speed_mps):
+    """lqr_current's command constants from the grid at ``speed_mps`` and ``ctl.latency_s`` (None: the default)."""
+    values = at_latency(schedule, _latency(ctl, schedule), speed_mps, _COMMAND)
+    lqr_current.command_at(ctl, [_Point(speed_mps, _COMMAND, values)], speed_mps)
+
+
+def predictor_at(est, schedule, speed_mps):
+    """lqr_delay's predictor constants from the grid at ``speed_mps`` and ``est.latency_s`` (None: the default)."""
+    values = at_latency(schedule, _latency(est, schedule), speed_mps, _PREDICTOR)
+    lqr_delay.predictor_at(est, [_Point(speed_mps, _PREDICTOR, values)], speed_mps)
+
+
+def check_schedule(entries, source):
+    """The loader's grid checks (in place of its check that speeds increase): one line each.
+
+    Latencies increase from sheet to sheet, speeds within each, and every sheet has the first
+    sheet's speeds (the bilinear interpolation needs a full grid).
+    """
+    first = []          # the first sheet's speeds
+    start = 0           # where the current sheet starts
+    for i, e in enumerate(entries):
+        key = "schedule[%d]" % i
+        if i and e.latency_s != entries[i - 1].latency_s:
+            prev = entries[i - 1].latency_s
+            if e.latency_s < prev:
+                raise ConfigError(key + ".latency_s", "entries must be sorted by latency_s, then speed "
+                                  "(latency %g after %g)" % (e.latency_s, prev), source)
+            _complete(entries, start, i, first, source)
+            start = i
+        elif i and e.speed_mps <= entries[i - 1].speed_mps:
+            raise ConfigError(key + ".speed_mps", "entries must be sorted by increasing speed within each "
+                              "latency_s (%g after %g)" % (e.speed_mps, entries[i - 1].speed_mps), source)
+        if start == 0:
+            first.append(e.speed_mps)
+        elif i - start >= len(first) or e.speed_mps != first[i - start]:
+            raise ConfigError(key + ".speed_mps", "latency %g has speed %g where the first latency (%g) has %s: "
+                              "every latency_s needs the same speeds" % (
+                                  e.latency_s, e.speed_mps, entries[0].latency_s,
+                                  "%g" % first[i - start] if i - start < len(first) else "no more"), source)
+    _complete(entries, start, len(entries), first, source)
+
+
+def _complete(entries, start, end, first, source):
+    """Refuse a sheet (entries ``start..end-1``) with fewer speeds than the first one."""
+    if end - start != len(first):
+        raise ConfigError("schedule[%d].speed_mps" % (end - 1), "latency %g has %d speeds, the first latency (%g) "
+                          "has %d: every latency_s needs the same speeds" % (
+                              entries[start].latency_s, end - start, entries[0].latency_s, len(first)), source)
+
+
+class MeasuredLatency(object):
+    """The measured steer latency the law uses (module docstring): ``samples``, then :meth:`due`.
+
+    ``samples`` takes every written duty's latency in integer us (the state machine appends
+    them; the lab replays a log's ``steer_latency_us`` >= 0 into it); :meth:`due`, at each drive
+    slot, is the latency (s) the law uses from the next tick on.
+    """
+
+    def __init__(self, schedule):
+        self.samples = deque(maxlen=SAMPLES)
+        self.used_us = None
+        self.latency_s = default_latency_s(schedule)
+
+    def due(self):
+        """The latency (s) for the law: the window's median once it moved by ``STEP_US`` (upper median of an
+        even count), else the one in use (before any sample, :func:`default_latency_s`)."""
+        samples = self.samples
+        n = len(samples)
+        if n:
+            median = sorted(samples)[n // 2]
+            used = self.used_us
+            if used is None or median - used >= STEP_US or used - median >= STEP_US:
+                self.used_us = median
+                # division, not * 1e-6: 9000 / 1e6 is the float 0.009 a file writes, so a sheet is hit exactly
+                self.latency_s = median / 1e6
+        return self.latency_s
+
+
+def used_latencies_s(schedule, latency_us, ticks, slow_read_every, drive_slot):
+    """The latency (s) the brick's law used at each row of a log, from its ``steer_latency_us`` column.
+
+    The brick's own rule (:class:`MeasuredLatency`) on the logged latencies (-1: no write), in
+    row order: a row's latency is taken after its write, and the median at a drive-slot tick
+    (``tick % slow_read_every == drive_slot``) is the law's from the next row on.
+    """
+    meter = MeasuredLatency(schedule)
+    out = []
+    used = meter.latency_s
+    for us, k in zip(latency_us, ticks):
+        out.append(used)
+        if us >= 0:
+            meter.samples.append(us)
+        if k % slow_read_every == drive_slot:
+            used = meter.due()
+    return out

@@ -1,0 +1,247 @@
+"""``controller.kind: lqr_current_by_latency``: lqr_current scheduled on the brick's measured steer latency.
+
+The file here is built from the design tool's own functions (``onboard_helpers.sheet_document``:
+``design_schedule`` + ``render_gains``, the current-estimate law at 2 ms and at 9 ms), each sheet
+labelled with its latency. The rides go through the real runtime on the fake backend, whose
+``--world steer_latency_s=D`` makes the runtime measure (and log) exactly D. The blend's reference
+is numpy's own interpolation of the two sheets, not the brick's ``at_latency``.
+"""
+import copy
+import glob
+import io
+import os
+
+import numpy as np
+import pytest
+
+from ev3bike.errors import ConfigError
+from ev3bike.lab.closedloop import brick_laws, schedule_latency_s, schedule_speed_mps
+from ev3bike.logs import read_log
+from ev3bike.onboard.controller import SteerController
+from ev3bike.onboard.estimator import KalmanPredictor
+from ev3bike.onboard.gains import parse_gains
+from ev3bike.onboard.laws import lqr_current_by_latency as by_latency
+from ev3bike.onboard.loop import SLOT_DRIVE
+from ev3bike.onboard.main import main
+from ev3bike.onboard.schedule import at_latency
+from onboard_helpers import by_latency_document, sheet_document, write_gains
+
+SPEEDS = [0.25, 0.4, 0.531, 0.65]
+LATENCIES = (0.002, 0.009)
+
+
+@pytest.fixture(scope="module")
+def sheets():
+    """The design tool's lqr_current at 2 ms and at 9 ms, over the same speeds."""
+    return {lat: sheet_document(lat, SPEEDS) for lat in LATENCIES}
+
+
+@pytest.fixture(scope="module")
+def grid_doc(sheets):
+    return by_latency_document(sheets)
+
+
+def _ride(tmp_path, name, doc, latency_s, seed):
+    """A whole ride of ``doc`` on the fake backend at the world's steer latency: the log's header and rows."""
+    gains = write_gains(tmp_path / (name + ".yaml"), doc)
+    log_dir = str(tmp_path / name)
+    status = main(["--once", "--backend", "fake", "--gains", gains, "--seed", str(seed), "--log-dir", log_dir,
+                   "--world", "steer_latency_s=%r" % latency_s], stdin=io.StringIO(), out=io.StringIO(),
+                  err=io.StringIO())
+    assert status == 0
+    path = glob.glob(os.path.join(log_dir, "*.csv"))[0]
+    with open(path) as f:
+        lines = [line for line in f if not line.startswith("#")]
+    header = lines[0].strip().split(",")
+    return header, lines[1:], path
+
+
+def _column(header, rows, name):
+    i = header.index(name)
+    return [int(r.split(",")[i]) for r in rows]
+
+
+@pytest.mark.parametrize("latency_s", LATENCIES, ids=["2ms", "9ms"])
+def test_at_a_sheet_s_latency_the_ride_is_that_sheet_s_alone(tmp_path, sheets, grid_doc, latency_s):
+    """The grid ridden where the world's latency is one sheet's gives that sheet's rows, row for row, as the
+    sheet alone ridden as an lqr_current file. At 9 ms this needs a measured write before lift-off (before
+    it the law has its default, the 2-ms sheet): seed 0's fork centring writes on the stand, and the log
+    says so."""
+    header, grid_rows, _ = _ride(tmp_path, "grid", grid_doc, latency_s, seed=0)
+    _, sheet_rows, _ = _ride(tmp_path, "sheet", sheets[latency_s], latency_s, seed=0)
+    assert grid_rows == sheet_rows
+    measured = _column(header, grid_rows, "steer_latency_us")
+    up = _column(header, grid_rows, "kick_up")
+    phase = [r.split(",")[header.index("phase")] for r in grid_rows]
+    lift = next(i for i, (p, u) in enumerate(zip(phase, up)) if p == "run" and u == 1)
+    assert any(us >= 0 for us in measured[:lift])       # the premise: a write on the stand
+    assert set(us for us in measured if us >= 0) == {int(round(latency_s * 1e6))}
+
+
+def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheets, grid_doc):
+    """Without a write on the stand (seed 3), the law starts on its default, the lowest latency's sheet: the
+    rows are the 2-ms sheet's alone (ridden at the world's 9 ms) up to the first drive slot after a measured
+    write, and from the next tick the law is the 9-ms sheet's, so the rows part. The lab's replay of the
+    log's latency column (used_latencies_s) says the same tick."""
+    header, grid_rows, log_path = _ride(tmp_path, "grid", grid_doc, 0.009, seed=3)
+    _, robust_rows, _ = _ride(tmp_path, "sheet2", sheets[0.002], 0.009, seed=3)
+    ticks = _column(header, grid_rows, "tick")
+    measured = _column(header, grid_rows, "steer_latency_us")
+    g = parse_gains(grid_doc, "grid")
+    used = by_latency.used_latencies_s(g.schedule, measured, ticks, g.machine.slow_read_every, SLOT_DRIVE)
+    first = next(i for i, us in enumerate(measured) if us >= 0)
+    switch = next(i for i in range(first, len(ticks)) if ticks[i] % g.machine.slow_read_every == SLOT_DRIVE)
+    assert used[:switch + 1] == [0.002] * (switch + 1) and set(used[switch + 1:]) == {0.009}
+    assert grid_rows[:switch + 1] == robust_rows[:switch + 1]
+    parted = next(i for i, (a, b) in enumerate(zip(grid_rows, robust_rows)) if a != b)
+    assert parted == switch + 1           # the 9-ms sheet's duty from the tick after the switch
+    # the lab's closed-loop predictor gives the brick's law the latency the brick had, from the log alone
+    log = read_log(log_path)
+    assert schedule_latency_s(log, g).tolist() == used
+    starts = np.array([switch, switch + 1])
+    pairs = brick_laws(g, schedule_speed_mps(log)[starts], np.zeros((2, 4)), np.zeros((2, 1)),
+                       latencies_s=schedule_latency_s(log, g)[starts])
+    for (ctl, est), want in zip(pairs, (0.002, 0.009)):
+        ctl_sheet = SteerController(parse_gains(sheets[want], "s").schedule, 200, 1.0, speed_mps=ctl.speed_mps,
+                                    output_matrix=g.output_matrix)
+        assert ctl.latency_s == est.latency_s == want and ctl.neg_k == ctl_sheet.neg_k
+
+
+def _blend(sheets, name, speed_mps, latency_s):
+    """numpy's bilinear reference: each sheet's ``name`` interpolated in speed (np.interp, element by
+    element), then linearly in latency between the two sheets, clamped."""
+    def at(doc):
+        values = np.array([np.asarray(e[name], dtype=float) for e in doc["schedule"]])
+        flat = values.reshape(len(SPEEDS), -1)
+        return np.array([np.interp(speed_mps, SPEEDS, flat[:, j]) for j in range(flat.shape[1])]).reshape(
+            values.shape[1:])
+    lo, hi = LATENCIES
+    c = min(1.0, max(0.0, (latency_s - lo) / (hi - lo)))
+    return (1 - c) * at(sheets[lo]) + c * at(sheets[hi])
+
+
+def _constants(g, speed_mps, latency_s, schedule=None):
+    ctl = SteerController(schedule or g.schedule, 200, 1.0, speed_mps=speed_mps, output_matrix=g.output_matrix,
+                          latency_s=latency_s)
+    est = KalmanPredictor(schedule or g.schedule, g.output_matrix, speed_mps=speed_mps, latency_s=latency_s)
+    return np.array(ctl.neg_k + ctl.neg_ky + (ctl.neg_ku,)), np.array(est.rows + (est.bp,), dtype=object)
+
+
+@pytest.mark.parametrize("speed_mps, latency_s", [(0.45, 0.0055), (0.3, 0.003), (0.531, 0.0085), (0.7, 0.006)])
+def test_between_the_sheets_the_law_s_constants_are_the_blend(sheets, grid_doc, speed_mps, latency_s):
+    """The controller's and the estimator's constants at a latency between the sheets are lqr_current's own
+    from numpy's bilinear blend of the two sheets' matrices (speed 0.7: clamped in speed too)."""
+    g = parse_gains(grid_doc, "grid")
+    entry = parse_gains(sheets[0.002], "s").schedule[0]
+    for name in ("K", "K_u", "M", "Ad", "Bd", "L", "Bd_prev"):
+        setattr(entry, name, _blend(sheets, name, speed_mps, latency_s).tolist())
+    entry.K_u = float(np.asarray(entry.K_u))
+    command, predictor = _constants(g, speed_mps, latency_s)
+    want_command, want_predictor = _constants(parse_gains(sheets[0.002], "s"), speed_mps, None, [entry])
+    np.testing.assert_allclose(command, want_command, rtol=1e-12, atol=1e-15)
+    for got, want in zip(predictor, want_predictor):
+        np.testing.assert_allclose(np.array(got, dtype=float), np.array(want, dtype=float), rtol=1e-12, atol=1e-15)
+    # and the blend is neither sheet: the latency moved the constants
+    lo, _ = _constants(g, speed_mps, 0.002)
+    hi, _ = _constants(g, speed_mps, 0.009)
+    assert not np.allclose(command, lo, rtol=1e-6) and not np.allclose(command, hi, rtol=1e-6)
+
+
+@pytest.mark.parametrize("latency_s, sheet", [(0.002, 0.002), (0.0, 0.002), (0.009, 0.009), (0.0099, 0.009),
+                                              (None, 0.002)])
+def test_on_or_beyond_a_sheet_the_constants_are_that_sheet_s_exactly(sheets, grid_doc, latency_s, sheet):
+    """Clamped at both ends, bit for bit the sheet's own (None: not measured yet, the lowest latency's)."""
+    g = parse_gains(grid_doc, "grid")
+    alone = parse_gains(sheets[sheet], "s")
+    for v in (0.25, 0.45, 0.531, 0.8):
+        command, predictor = _constants(g, v, latency_s)
+        want_command, want_predictor = _constants(alone, v, None)
+        assert command.tolist() == want_command.tolist() and predictor.tolist() == want_predictor.tolist()
+
+
+def test_at_latency_is_the_one_interpolation_of_the_grid(grid_doc, sheets):
+    """The 2-D function itself on the loader's grid: on an entry its own objects, between its blend."""
+    g = parse_gains(grid_doc, "grid")
+    e = g.schedule[len(SPEEDS)]            # 9 ms, 0.25 m/s (clamped in speed and in latency: its own objects)
+    assert at_latency(g.schedule, 0.0095, 0.2, ("K", "M"))[0] is e.K
+    assert at_latency(g.schedule, 0.0055, 0.531, ("K",)) != at_latency(g.schedule, 0.009, 0.531, ("K",))
+    k, = at_latency(g.schedule, 0.0055, 0.45, ("K",))
+    np.testing.assert_allclose(k, _blend(sheets, "K", 0.45, 0.0055), rtol=1e-13)
+    k_list, = at_latency(list(g.schedule), 0.0055, 0.45, ("K",))    # a plain list: grouped again, same numbers
+    assert k_list == k
+
+
+def test_the_measured_latency_is_a_median_that_moves_in_steps(grid_doc):
+    """One slow write moves nothing; a move smaller than STEP_US keeps the latency in use; before any sample,
+    the lowest latency."""
+    g = parse_gains(grid_doc, "grid")
+    m = by_latency.MeasuredLatency(g.schedule)
+    assert m.due() == 0.002 == by_latency.default_latency_s(g.schedule)
+    m.samples.extend([2000] * 20 + [30000] * 3)      # three slow writes among 23
+    assert m.due() == 0.002
+    m.samples.extend([2000 + by_latency.STEP_US - 1] * by_latency.SAMPLES)
+    assert m.due() == 0.002
+    m.samples.extend([9000] * by_latency.SAMPLES)
+    assert m.due() == 0.009
+    m.samples.extend([5500] * (by_latency.SAMPLES // 2 + 1))
+    assert m.due() == 0.0055
+
+
+def test_the_replay_takes_each_row_after_its_write_and_moves_at_drive_slots(grid_doc):
+    """used_latencies_s: the latency in use at each row; a row's own write counts from the next row at a drive
+    slot (-1: no write)."""
+    g = parse_gains(grid_doc, "grid")
+    ticks = list(range(40))
+    measured = [-1] * 15 + [9000] * 25
+    used = by_latency.used_latencies_s(g.schedule, measured, ticks, 10, 0)
+    assert used[:21] == [0.002] * 21 and used[21:] == [0.009] * 19
+
+
+def _edited(doc, edit):
+    doc = copy.deepcopy(doc)
+    edit(doc["schedule"])
+    return doc
+
+
+def _set(i, name, value):
+    def edit(entries):
+        entries[i][name] = value
+    return edit
+
+
+def _swap_sheets(entries):
+    n = len(SPEEDS)
+    entries[:] = entries[n:] + entries[:n]
+
+
+REFUSALS = [
+    ("no latency_s", lambda s: s[5].pop("latency_s"), r"schedule\[5\]\.latency_s"),
+    ("latencies unsorted", _swap_sheets, r"schedule\[4\]\.latency_s: .*sorted by latency_s"),
+    ("other speeds", _set(5, "speed_mps", 0.41), r"schedule\[5\]\.speed_mps: .*same speeds"),
+    ("a speed fewer", lambda s: s.pop(), r"schedule\[6\]\.speed_mps: .*3 speeds.*has 4"),
+    ("unsorted speeds", _set(1, "speed_mps", 0.2), r"schedule\[1\]\.speed_mps: .*increasing speed"),
+    ("latency 0.01", lambda s: [e.update(latency_s=0.01) for e in s[4:]], r"schedule\[4\]\.latency_s"),
+    ("latency < 0", lambda s: [e.update(latency_s=-0.001) for e in s[:4]], r"schedule\[0\]\.latency_s"),
+    ("unstable K_u", _set(6, "K_u", 3.0), r"schedule\[6\]\.K: .*K_u"),
+    ("no predictor", _set(6, "L", [[0.0, 0.0]] * 4), r"schedule\[6\]\.L: .*Ad - L C"),
+    ("two past duties", _set(6, "K_u", [0.1, 0.1]), r"schedule\[6\]\.(K_u|Bd_prev)"),
+]
+
+
+@pytest.mark.parametrize("what, edit, key", REFUSALS, ids=[r[0] for r in REFUSALS])
+def test_a_bad_grid_is_refused_in_one_line_before_any_motor_moves(tmp_path, grid_doc, what, edit, key):
+    doc = _edited(grid_doc, edit)
+    with pytest.raises(ConfigError, match=key):
+        parse_gains(doc, "grid.yaml")
+    path = write_gains(tmp_path / "bad.yaml", doc)
+    opened = []
+
+    def factory(args, backend):
+        opened.append(backend)
+        raise AssertionError("hardware opened")
+
+    err = io.StringIO()
+    status = main(["--once", "--backend", "fake", "--gains", path], hardware_factory=factory,
+                  stdin=io.StringIO(), out=io.StringIO(), err=err)
+    lines = [ln for ln in err.getvalue().splitlines() if ln.strip()]
+    assert status != 0 and opened == [] and len(lines) == 1, lines
