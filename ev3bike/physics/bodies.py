@@ -5,18 +5,19 @@ the fork and handlebar) and F (front wheel); the thesis calls them rw, rf, ff an
 fw (section 2.5, Fig. 2.3). Positions are in the Meijaard frame: origin at the
 rear-wheel contact point, x forward, z down (heights are negative).
 """
-from dataclasses import dataclass, field
+from dataclasses import field
 from typing import Optional, Tuple
 
 import numpy as np
 
 from . import inertia as _inertia
+from .records import Frozen, frozen
 
 BODY_NAMES = ("rear_wheel", "rear_frame", "front_frame", "front_wheel")
 
 
-@dataclass(frozen=True)
-class Block:
+@frozen
+class Block(Frozen):
     """One primitive solid of the thesis's decomposition (Fig. 2.4, Appendix A).
 
     ``dims`` depends on ``shape``:
@@ -65,8 +66,8 @@ class Block:
         return total * np.outer(mask, mask)
 
 
-@dataclass(frozen=True)
-class Body:
+@frozen
+class Body(Frozen):
     """A rigid body: mass, centre of mass (x, y, z) and inertia tensor about it.
 
     ``radius`` is set for the wheels. ``blocks`` and ``tilt`` record how the

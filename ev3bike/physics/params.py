@@ -15,7 +15,6 @@ the gains file's loader words it (the checks of :mod:`ev3bike.onboard.schema`).
 import hashlib
 import math
 import os
-from dataclasses import dataclass
 from typing import Optional, Tuple
 
 import numpy as np
@@ -25,6 +24,7 @@ from ev3bike.onboard.schema import (MATRIX_LIMIT, a_mapping, file_format, join, 
                                     vector)   # the gains loader's checks: one wording for both files
 from . import inertia as _inertia
 from .bodies import BODY_NAMES, Block, Body, inertia_from_blocks
+from .records import Frozen, frozen
 
 FORMAT = "ev3bike-params/1"
 DATA_DIR = os.path.join(os.path.dirname(__file__), "data")
@@ -35,8 +35,8 @@ def builtin_names():
     return sorted(f[:-5] for f in os.listdir(DATA_DIR) if f.endswith(".yaml"))
 
 
-@dataclass(frozen=True)
-class MotorParams:
+@frozen
+class MotorParams(Frozen):
     """Steer motor (thesis eq. 2.2, 2.7): ``T_delta = k u - beta delta_dot``, ``k = v_max kt/Ra``.
 
     ``inertia`` is the motor's J, added to ``M22`` (Appendix A: ``M22 = ... + J``).
@@ -58,8 +58,8 @@ class MotorParams:
         return self.inertia / self.beta
 
 
-@dataclass(frozen=True)
-class SensorParams:
+@frozen
+class SensorParams(Frozen):
     """Encoder and gyro (thesis 2.6; Appendix A "sensors parameters")."""
 
     gyro_gain: float = 1.0               # measured rate = gain * theta_dot (thesis: 0.985)
@@ -76,8 +76,8 @@ class SensorParams:
         return self.gyro_noise_power / self.gyro_noise_band_s
 
 
-@dataclass(frozen=True)
-class DriveParams:
+@frozen
+class DriveParams(Frozen):
     """Drive motor and rear wheel: duty (%) to steady forward speed (m/s)."""
 
     duty_speed: Tuple[Tuple[float, float], ...]   # ((duty_pct, speed_mps), ...)
@@ -85,8 +85,8 @@ class DriveParams:
     lag_s: float = 0.3
 
 
-@dataclass(frozen=True)
-class DesignParams:
+@frozen
+class DesignParams(Frozen):
     """Weights and noise of the LQR + Kalman design (thesis 3.1, Appendix A)."""
 
     sample_time_s: float
@@ -105,8 +105,8 @@ class DesignParams:
     tuned_design: Optional[dict] = None    # `ev3bike design --tune`'s start weights over current_design and its search (_tuned)
 
 
-@dataclass(frozen=True)
-class BikeParams:
+@frozen
+class BikeParams(Frozen):
     """Everything the model and the design need about one bike."""
 
     name: str

@@ -16,10 +16,10 @@ and with ``x = [theta, delta, theta_dot, delta_dot]`` (eq. 2.3-2.5):
 A bike without a motor (the benchmark) takes the steer torque itself as input:
 ``k = 1``, ``beta = J = 0``.
 """
-from dataclasses import dataclass
 
 import numpy as np
 
+from .records import Frozen, frozen
 from .whipple import whipple_matrices
 
 E2 = np.array([[0.0, 0.0], [0.0, 1.0]])
@@ -40,8 +40,8 @@ def check_speed(speed, key="speed"):
     return value
 
 
-@dataclass(frozen=True)
-class StateSpace:
+@frozen
+class StateSpace(Frozen):
     """``x' = A x + B u + G xi``, ``y = C x + D u`` at ``speed``."""
 
     A: np.ndarray
@@ -56,8 +56,8 @@ class StateSpace:
         return np.linalg.eigvals(self.A)
 
 
-@dataclass(frozen=True)
-class SpeedPolynomial:
+@frozen
+class SpeedPolynomial(Frozen):
     """``A(V) = A0 + V A1 + V^2 A2``: the plant at any speed from three matrices.
 
     Lets the simulator and the lab evaluate the dynamics at a different speed per

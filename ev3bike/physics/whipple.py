@@ -13,13 +13,14 @@ quantities below (``T_xx = I_Txx``, ``F_ll = I_All``, ``H_t = S_T V``, ``nu = S_
 The entries come from the four bodies through Meijaard et al. (2007), Appendix A,
 eqs. A1-A26; each line below names its equation.
 """
-from dataclasses import dataclass
 
 import numpy as np
 
+from .records import Frozen, frozen
 
-@dataclass(frozen=True)
-class WhippleMatrices:
+
+@frozen
+class WhippleMatrices(Frozen):
     """``M``, ``C1``, ``K0``, ``K2`` (2x2, ``[lean, steer]``) and the intermediate quantities."""
 
     M: np.ndarray

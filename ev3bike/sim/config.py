@@ -9,10 +9,11 @@ figure and the value is a plausible one for the LEGO bike.
 """
 import math
 import typing
-from dataclasses import dataclass, field, fields, replace
+from dataclasses import field, fields, replace
 from typing import Optional, Tuple
 
 from ev3bike.errors import ConfigError
+from ev3bike.physics.records import Frozen, frozen
 
 NO_OBSTACLE = None
 #: No number of the simulated world is larger than this (SI units or the unit in its name).
@@ -32,8 +33,8 @@ MAX_OBSTACLE_M = 1e4
 STEER_LATENCY_S = 0.002
 
 
-@dataclass(frozen=True)
-class WorldConfig:
+@frozen
+class WorldConfig(Frozen):
     # -- integration ----------------------------------------------------------
     substep_s: float = 0.002            # world step: 5 per 100 Hz tick; the plant's RK4 step (physics.plant), at most;
                                         # finer where an effect asks (delay, backlash: 1 ms)

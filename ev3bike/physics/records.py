@@ -1,0 +1,88 @@
+"""Frozen records: dataclasses whose methods are written once, not compiled for each class at import.
+
+``@dataclass(frozen=True)`` writes a class's ``__init__``, ``__repr__``, ``__eq__``, ``__hash__``,
+``__setattr__`` and ``__delattr__`` out as source and compiles each when its module is imported:
+~0.5-1 ms a class, most of what importing the physics cost a process's first simulated ride
+(docs/sim.md, "Where a process's first ride goes"; 3.3-6.3 ms for a 13-field class at load 4,
+0.18 ms without those methods). :func:`frozen` keeps dataclasses' own fields, so
+``dataclasses.fields``, ``replace``, ``asdict`` and ``is_dataclass`` work as on any dataclass, and
+takes those six methods from :class:`Frozen`, which reads the same fields: the same behaviour as
+``frozen=True`` (positional and keyword arguments, defaults and default factories, the same
+``TypeError`` for a missing, unknown or repeated argument, ``FrozenInstanceError`` on assignment,
+equality and hash over the fields that compare, ``repr`` over those that show).
+"""
+import dataclasses
+
+#: class -> its fields in order (dataclasses.fields' tuple), the compared ones' names, the shown ones'
+_plans = {}
+
+
+def _plan(cls):
+    plan = _plans.get(cls)
+    if plan is None:
+        fields = dataclasses.fields(cls)
+        plan = _plans[cls] = (fields, tuple(f.name for f in fields if f.compare),
+                              tuple(f.name for f in fields if f.repr))
+    return plan
+
+
+class Frozen(object):
+    """The methods of a frozen dataclass, for :func:`frozen`'s classes (the module docstring)."""
+
+    __slots__ = ()
+
+    def __init__(self, *args, **kwargs):
+        fields = _plan(type(self))[0]
+        name = type(self).__qualname__
+        if len(args) > len(fields):
+            raise TypeError("%s.__init__() takes %d positional arguments but %d were given"
+                            % (name, len(fields) + 1, len(args) + 1))
+        for f, value in zip(fields, args):
+            if f.name in kwargs:
+                raise TypeError("%s.__init__() got multiple values for argument %r" % (name, f.name))
+            object.__setattr__(self, f.name, value)
+        missing = []
+        for f in fields[len(args):]:
+            if f.name in kwargs:
+                value = kwargs.pop(f.name)
+            elif f.default is not dataclasses.MISSING:
+                value = f.default
+            elif f.default_factory is not dataclasses.MISSING:
+                value = f.default_factory()
+            else:
+                missing.append(f.name)
+                continue
+            object.__setattr__(self, f.name, value)
+        if kwargs:                                   # what is left names no field
+            raise TypeError("%s.__init__() got an unexpected keyword argument %r" % (name, next(iter(kwargs))))
+        if missing:
+            raise TypeError("%s.__init__() missing %d required argument%s: %s"
+                            % (name, len(missing), "" if len(missing) == 1 else "s", ", ".join(map(repr, missing))))
+
+    def __setattr__(self, name, value):
+        raise dataclasses.FrozenInstanceError("cannot assign to field %r" % (name,))
+
+    def __delattr__(self, name):
+        raise dataclasses.FrozenInstanceError("cannot delete field %r" % (name,))
+
+    def __repr__(self):
+        shown = _plan(type(self))[2]
+        return "%s(%s)" % (type(self).__qualname__, ", ".join("%s=%r" % (n, getattr(self, n)) for n in shown))
+
+    def _compared(self):
+        return tuple(getattr(self, n) for n in _plan(type(self))[1])
+
+    def __eq__(self, other):
+        if other.__class__ is self.__class__:
+            return self._compared() == other._compared()
+        return NotImplemented
+
+    def __hash__(self):
+        return hash(self._compared())
+
+
+def frozen(cls):
+    """``@dataclass(frozen=True)`` for a subclass of :class:`Frozen`: its fields, :class:`Frozen`'s methods."""
+    if not issubclass(cls, Frozen):
+        raise TypeError("%s must derive from Frozen" % cls.__qualname__)
+    return dataclasses.dataclass(init=False, repr=False, eq=False)(cls)
