@@ -63,12 +63,13 @@ def _column(header, rows, name):
 
 @pytest.mark.parametrize("latency_s", LATENCIES, ids=["2ms", "9ms"])
 def test_at_a_sheet_s_latency_the_ride_is_that_sheet_s_alone(tmp_path, sheets, grid_doc, latency_s):
-    """The grid ridden where the world's latency is one sheet's gives that sheet's rows, row for row, as the
-    sheet alone ridden as an lqr_current file. At 9 ms this needs a measured write before lift-off (before
-    it the law has its default, the 2-ms sheet): seed 0's fork centring writes on the stand, and the log
-    says so."""
+    """The grid ridden where the world's latency is one sheet's gives, row for row, the rows of that sheet
+    alone (a one-latency file of the same kind: the latency clamps exactly). At 9 ms this needs a measured
+    write before lift-off (before it the law has its default, the 2-ms sheet): seed 0's fork centring writes
+    on the stand, and the log says so."""
     header, grid_rows, _ = _ride(tmp_path, "grid", grid_doc, latency_s, seed=0)
-    _, sheet_rows, _ = _ride(tmp_path, "sheet", sheets[latency_s], latency_s, seed=0)
+    _, sheet_rows, _ = _ride(tmp_path, "sheet", by_latency_document({latency_s: sheets[latency_s]}), latency_s,
+                             seed=0)
     assert grid_rows == sheet_rows
     measured = _column(header, grid_rows, "steer_latency_us")
     up = _column(header, grid_rows, "kick_up")
@@ -80,11 +81,11 @@ def test_at_a_sheet_s_latency_the_ride_is_that_sheet_s_alone(tmp_path, sheets, g
 
 def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheets, grid_doc):
     """Without a write on the stand (seed 3), the law starts on its default, the lowest latency's sheet: the
-    rows are the 2-ms sheet's alone (ridden at the world's 9 ms) up to the first drive slot after a measured
+    rows are the 2-ms sheet's alone (a one-latency file, ridden at the world's 9 ms) up to the first drive slot after a measured
     write, and from the next tick the law is the 9-ms sheet's, so the rows part. The lab's replay of the
     log's latency column (used_latencies_s) says the same tick."""
     header, grid_rows, log_path = _ride(tmp_path, "grid", grid_doc, 0.009, seed=3)
-    _, robust_rows, _ = _ride(tmp_path, "sheet2", sheets[0.002], 0.009, seed=3)
+    _, robust_rows, _ = _ride(tmp_path, "sheet2", by_latency_document({0.002: sheets[0.002]}), 0.009, seed=3)
     ticks = _column(header, grid_rows, "tick")
     measured = _column(header, grid_rows, "steer_latency_us")
     g = parse_gains(grid_doc, "grid")
@@ -102,16 +103,21 @@ def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheet
     pairs = brick_laws(g, schedule_speed_mps(log)[starts], np.zeros((2, 4)), np.zeros((2, 1)),
                        latencies_s=schedule_latency_s(log, g)[starts])
     for (ctl, est), want in zip(pairs, (0.002, 0.009)):
-        ctl_sheet = SteerController(parse_gains(sheets[want], "s").schedule, 200, 1.0, speed_mps=ctl.speed_mps,
-                                    output_matrix=g.output_matrix)
+        ctl_sheet = SteerController(parse_gains(by_latency_document({want: sheets[want]}), "s").schedule, 200, 1.0,
+                                    speed_mps=ctl.speed_mps, output_matrix=g.output_matrix)
         assert ctl.latency_s == est.latency_s == want and ctl.neg_k == ctl_sheet.neg_k
 
 
 def _blend(sheets, name, speed_mps, latency_s):
-    """numpy's bilinear reference: each sheet's ``name`` interpolated in speed (np.interp, element by
-    element), then linearly in latency between the two sheets, clamped."""
+    """numpy's bilinear reference: each sheet's ``name`` per entry (``KM``: numpy's K @ M) interpolated in
+    speed (np.interp, element by element), then linearly in latency between the two sheets, clamped."""
+    def value(e):
+        if name == "KM":
+            return np.asarray(e["K"], dtype=float).ravel() @ np.asarray(e["M"], dtype=float)
+        return np.asarray(e[name], dtype=float)
+
     def at(doc):
-        values = np.array([np.asarray(e[name], dtype=float) for e in doc["schedule"]])
+        values = np.array([value(e) for e in doc["schedule"]])
         flat = values.reshape(len(SPEEDS), -1)
         return np.array([np.interp(speed_mps, SPEEDS, flat[:, j]) for j in range(flat.shape[1])]).reshape(
             values.shape[1:])
@@ -120,43 +126,78 @@ def _blend(sheets, name, speed_mps, latency_s):
     return (1 - c) * at(sheets[lo]) + c * at(sheets[hi])
 
 
-def _constants(g, speed_mps, latency_s, schedule=None):
-    ctl = SteerController(schedule or g.schedule, 200, 1.0, speed_mps=speed_mps, output_matrix=g.output_matrix,
-                          latency_s=latency_s)
+def _controller(g, speed_mps, latency_s=None):
+    return SteerController(g.schedule, 200, 1.0, speed_mps=speed_mps, output_matrix=g.output_matrix,
+                           latency_s=latency_s)
+
+
+def _predictor(g, speed_mps, latency_s=None, schedule=None):
     est = KalmanPredictor(schedule or g.schedule, g.output_matrix, speed_mps=speed_mps, latency_s=latency_s)
-    return np.array(ctl.neg_k + ctl.neg_ky + (ctl.neg_ku,)), np.array(est.rows + (est.bp,), dtype=object)
+    return [x for row in est.rows for x in row] + list(est.bp)
 
 
-@pytest.mark.parametrize("speed_mps, latency_s", [(0.45, 0.0055), (0.3, 0.003), (0.531, 0.0085), (0.7, 0.006)])
-def test_between_the_sheets_the_law_s_constants_are_the_blend(sheets, grid_doc, speed_mps, latency_s):
-    """The controller's and the estimator's constants at a latency between the sheets are lqr_current's own
-    from numpy's bilinear blend of the two sheets' matrices (speed 0.7: clamped in speed too)."""
+def _command(ctl):
+    return list(ctl.neg_k) + list(ctl.neg_ky) + [ctl.neg_ku]
+
+
+@pytest.mark.parametrize("speed_mps, latency_s", [(0.45, 0.0055), (0.3, 0.003), (0.531, 0.0085), (0.7, 0.006),
+                                                  (0.45, 0.002)])
+def test_the_law_blends_each_entry_s_formed_command_and_its_predictor(sheets, grid_doc, speed_mps, latency_s):
+    """The command's constants are numpy's bilinear blend of each entry's K, K M and K_u, formed as
+    u = -(K - (K M) C) x - (K M) y - K_u u_prev (the formed constants blended: K and M are not blended apart);
+    the predictor's are lqr_current's own from the blend of Ad, Bd, L, Bd_prev (speed 0.7: clamped in speed)."""
     g = parse_gains(grid_doc, "grid")
+    C = np.asarray(g.output_matrix, dtype=float)
+    K, KM, Ku = (_blend(sheets, n, speed_mps, latency_s) for n in ("K", "KM", "K_u"))
+    want = np.concatenate([KM @ C - K.ravel(), -KM, [-float(Ku)]])
+    got = _command(_controller(g, speed_mps, latency_s))
+    np.testing.assert_allclose(got, want, rtol=1e-12, atol=1e-14)
     entry = parse_gains(sheets[0.002], "s").schedule[0]
-    for name in ("K", "K_u", "M", "Ad", "Bd", "L", "Bd_prev"):
+    for name in ("Ad", "Bd", "L", "Bd_prev"):
         setattr(entry, name, _blend(sheets, name, speed_mps, latency_s).tolist())
-    entry.K_u = float(np.asarray(entry.K_u))
-    command, predictor = _constants(g, speed_mps, latency_s)
-    want_command, want_predictor = _constants(parse_gains(sheets[0.002], "s"), speed_mps, None, [entry])
-    np.testing.assert_allclose(command, want_command, rtol=1e-12, atol=1e-15)
-    for got, want in zip(predictor, want_predictor):
-        np.testing.assert_allclose(np.array(got, dtype=float), np.array(want, dtype=float), rtol=1e-12, atol=1e-15)
-    # and the blend is neither sheet: the latency moved the constants
-    lo, _ = _constants(g, speed_mps, 0.002)
-    hi, _ = _constants(g, speed_mps, 0.009)
-    assert not np.allclose(command, lo, rtol=1e-6) and not np.allclose(command, hi, rtol=1e-6)
+    np.testing.assert_allclose(_predictor(g, speed_mps, latency_s),
+                               _predictor(parse_gains(sheets[0.002], "s"), speed_mps, schedule=[entry]),
+                               rtol=1e-12, atol=1e-15)
+    # the blend of the formed command is not lqr_current's blend of K and M apart (between entries)
+    if speed_mps == 0.45:
+        KMapart = _blend(sheets, "K", speed_mps, latency_s).ravel() @ _blend(sheets, "M", speed_mps, latency_s)
+        assert not np.allclose(KMapart, KM, rtol=1e-6, atol=0)
 
 
 @pytest.mark.parametrize("latency_s, sheet", [(0.002, 0.002), (0.0, 0.002), (0.009, 0.009), (0.0099, 0.009),
                                               (None, 0.002)])
-def test_on_or_beyond_a_sheet_the_constants_are_that_sheet_s_exactly(sheets, grid_doc, latency_s, sheet):
-    """Clamped at both ends, bit for bit the sheet's own (None: not measured yet, the lowest latency's)."""
+def test_on_an_entry_the_constants_are_lqr_current_s(sheets, grid_doc, latency_s, sheet):
+    """On an entry's speed the law's constants are lqr_current's own at that sheet's entry (None: not measured
+    yet, the lowest latency's sheet): bit for bit where the speed clamps to an end entry, to rounding on an
+    inner entry (bracket gives it as the upper end of a pair, a + 1 (b - a), for both laws)."""
     g = parse_gains(grid_doc, "grid")
     alone = parse_gains(sheets[sheet], "s")
-    for v in (0.25, 0.45, 0.531, 0.8):
-        command, predictor = _constants(g, v, latency_s)
-        want_command, want_predictor = _constants(alone, v, None)
-        assert command.tolist() == want_command.tolist() and predictor.tolist() == want_predictor.tolist()
+    for v in (0.2, 0.25, 0.65, 0.8):
+        assert _command(_controller(g, v, latency_s)) == _command(_controller(alone, v))
+        assert _predictor(g, v, latency_s) == _predictor(alone, v)
+    for v in (0.4, 0.531):
+        np.testing.assert_allclose(_command(_controller(g, v, latency_s)), _command(_controller(alone, v)),
+                                   rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose(_predictor(g, v, latency_s), _predictor(alone, v), rtol=1e-13, atol=1e-16)
+
+
+def test_law_at_is_the_brick_s_blend_for_the_design_tool_s_numpy_entries(sheets, grid_doc):
+    """law_at on numpy entries (as the design tool's check holds them) gives the numbers the brick's
+    controller formed its constants from."""
+    g = parse_gains(grid_doc, "grid")
+
+    class Entry(object):
+        def __init__(self, e):
+            for name in ("latency_s", "speed_mps", "K_u"):
+                setattr(self, name, getattr(e, name))
+            for name in ("K", "M", "Ad", "Bd", "L", "Bd_prev"):
+                setattr(self, name, np.asarray(getattr(e, name), dtype=float))
+    entries = [Entry(e) for e in g.schedule]
+    k, km, ku, ad, bd, l, bp = by_latency.law_at(entries, 0.0055, 0.45)
+    C = np.asarray(g.output_matrix, dtype=float)
+    np.testing.assert_allclose(np.concatenate([np.asarray(km) @ C - k, -np.asarray(km), [-ku]]),
+                               _command(_controller(g, 0.45, 0.0055)), rtol=1e-12, atol=1e-14)
+    np.testing.assert_allclose(ad, _blend(sheets, "Ad", 0.45, 0.0055), rtol=1e-12, atol=1e-15)
 
 
 def test_at_latency_is_the_one_interpolation_of_the_grid(grid_doc, sheets):

@@ -11,13 +11,20 @@ each entry is for (a full grid: every latency has the same speeds, entries sorte
     u[k]     = clip(-K x[k|k] - K_u u[k-1] + e[k], -1, 1),   x[k|k] = x[k|k-1] + M (y[k] - C x[k|k-1])
     x[k+1|k] = Ad x[k|k-1] + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])
 
-with every matrix the grid's at (v, d): bilinear, in speed within each sheet and then
-linearly in latency, clamped at both ends (:func:`ev3bike.onboard.schedule.at_latency`, the
-one copy the design tool's checks and the lab's predictor call too). The tick is
-:mod:`.lqr_current`'s (its ``command``, :mod:`.lqr_delay`'s ``update``): the operating point
-only changes the constants they read, re-formed by lqr_current's own ``command_at`` and
-lqr_delay's ``predictor_at`` from the grid's values at the point, given to them as a one-entry
-schedule (one copy of that arithmetic).
+with the law's numbers the grid's at (v, d). What is interpolated is each entry's command as
+it is formed, ``K``, ``K M`` (:func:`formed_km`, once per entry) and ``K_u``, with the
+predictor's ``Ad, Bd, Bd_prev, L``: bilinear, in speed within each sheet and then linearly in
+latency, clamped at both ends (:func:`law_at`, through
+:func:`ev3bike.onboard.schedule.at_latency`; the design tool's checks and the lab's predictor
+call the same). The command is then ``u = -(K - (K M) C) x[k|k-1] - (K M) y[k] - K_u u[k-1]``,
+linear in what is blended, so a blend of two laws is the blend of their duties' gains (blending
+``K`` and ``M`` apart would multiply two blends: between two good laws it rode worse than either,
+10.0-10.5 % reversals, control's rides of session 10). The predictor's update is linear in its
+matrices, so blending them is blending ``F = Ad - L C`` too. On an entry (and clamped) the
+constants are bit for bit :mod:`.lqr_current`'s at that entry; between speeds they differ from
+lqr_current's, which blends ``K`` and ``M`` apart. The tick is :mod:`.lqr_current`'s
+``command`` and :mod:`.lqr_delay`'s ``update``: the operating point only changes the constants
+they read.
 
 **The measured latency** (:class:`MeasuredLatency`): every steer write's latency, in integer
 microseconds as the log's row has it, goes into a window of the last :data:`SAMPLES` writes
@@ -57,16 +64,36 @@ update = lqr_delay.update
 
 
 class _Point(object):
-    """The grid's values at one operating point, as the one entry of a schedule."""
+    """The grid's predictor matrices at one operating point, as the one entry of a schedule."""
 
-    def __init__(self, speed_mps, names, values):
+    def __init__(self, speed_mps, values):
         self.speed_mps = speed_mps
-        for name, value in zip(names, values):
-            setattr(self, name, value)
+        self.Ad, self.Bd, self.L, self.Bd_prev = values
 
 
-_COMMAND = ("K", "K_u", "M")
-_PREDICTOR = ("Ad", "Bd", "L", "Bd_prev")
+#: what :func:`law_at` gives by default: the command's numbers, then the predictor's
+COMMAND = ("K", "KM", "K_u")
+PREDICTOR = ("Ad", "Bd", "L", "Bd_prev")
+
+
+def formed_km(K, M):
+    """``K M`` (2 numbers): the gain of the duty on this tick's readings, formed as :mod:`.lqr_current` forms it
+    (the same sums in the same order, so that on an entry the constants are lqr_current's bit for bit)."""
+    return [K[0] * M[0][j] + K[1] * M[1][j] + K[2] * M[2][j] + K[3] * M[3][j] for j in (0, 1)]
+
+
+def law_at(schedule, latency_s, speed_mps, names=COMMAND + PREDICTOR):
+    """The law's numbers ``names`` at ``(latency_s, speed_mps)``, as the brick blends them (module docstring).
+
+    ``schedule``: entries sorted by ``(latency_s, speed_mps)`` with ``K, M, K_u, Ad, Bd, Bd_prev, L``
+    (nested lists, or numpy arrays: the design tool's check); each entry's ``KM`` is formed
+    (:func:`formed_km`) and kept on it the first time. Returns a tuple in the order of ``names``
+    (``K``, ``KM``, ``K_u``, ``Ad``, ``Bd``, ``L``, ``Bd_prev`` by default).
+    """
+    if getattr(schedule[-1], "KM", None) is None:
+        for e in schedule:
+            e.KM = formed_km(e.K, e.M)
+    return at_latency(schedule, latency_s, speed_mps, names)
 
 
 def default_latency_s(schedule):
@@ -80,15 +107,23 @@ def _latency(obj, schedule):
 
 
 def command_at(ctl, schedule, speed_mps):
-    """lqr_current's command constants from the grid at ``speed_mps`` and ``ctl.latency_s`` (None: the default)."""
-    values = at_latency(schedule, _latency(ctl, schedule), speed_mps, _COMMAND)
-    lqr_current.command_at(ctl, [_Point(speed_mps, _COMMAND, values)], speed_mps)
+    """``-(K - (K M) C)``, ``-K M`` and ``-K_u`` from the grid at ``speed_mps`` and ``ctl.latency_s`` (None: the
+    default), unpacked for lqr_current's ``command`` (the same sums as lqr_current.command_at's)."""
+    if ctl.C is None:
+        raise ValueError("lqr_current_by_latency needs the controller's output_matrix "
+                         "(SteerController(output_matrix=C))")
+    k, km, ku = law_at(schedule, _latency(ctl, schedule), speed_mps, COMMAND)
+    c0, c1 = ctl.C
+    ctl.K = list(k)
+    ctl.neg_k = tuple([km[0] * c0[i] + km[1] * c1[i] - k[i] for i in range(4)])
+    ctl.neg_ky = (-km[0], -km[1])
+    ctl.neg_ku = -ku
 
 
 def predictor_at(est, schedule, speed_mps):
     """lqr_delay's predictor constants from the grid at ``speed_mps`` and ``est.latency_s`` (None: the default)."""
-    values = at_latency(schedule, _latency(est, schedule), speed_mps, _PREDICTOR)
-    lqr_delay.predictor_at(est, [_Point(speed_mps, _PREDICTOR, values)], speed_mps)
+    values = law_at(schedule, _latency(est, schedule), speed_mps, PREDICTOR)
+    lqr_delay.predictor_at(est, [_Point(speed_mps, values)], speed_mps)
 
 
 def check_schedule(entries, source):
