@@ -103,7 +103,8 @@ def at_latency(schedule, latency_s, speed_mps, names):
     (module docstring), clamped at both ends. Clamped or exactly on a sheet, that sheet's
     values at the speed (on an entry: the entry's own objects, no copy).
     """
-    latencies, groups = sheets(schedule)
+    # the loader's schedule keeps its grid: no call to find it again (this runs at each re-formation on the brick)
+    latencies, groups = getattr(schedule, "grid", None) or sheets(schedule)
     i, j, w = bracket(latencies, latency_s)
     a = at_speed(groups[i], speed_mps, names)
     if i == j or w == 0.0:

@@ -21,8 +21,11 @@ SCHEDULE_STEP_MMPS = 10
 class SpeedMeter(object):
     """``update(deg, t)`` at every slow read; ``mmps`` the speed; a new schedule speed is returned."""
 
-    def __init__(self, wheel_radius_m):
+    def __init__(self, wheel_radius_m, every_read=False):
         self.m_per_deg = math.pi / 180.0 * wheel_radius_m
+        #: True: :meth:`update` returns the schedule speed at every read, moved or not (a law scheduled on the
+        #: measured latency too looks at its operating point at every speed read: the latency may have moved)
+        self.every_read = every_read
         self.reset()
 
     def reset(self):
@@ -32,7 +35,8 @@ class SpeedMeter(object):
         self.schedule_mmps = None   # the speed the gains were last interpolated at
 
     def update(self, deg, t):
-        """Read ``deg`` (drive encoder) at ``t`` (s); the new schedule speed in m/s, or None if unchanged."""
+        """Read ``deg`` (drive encoder) at ``t`` (s); the new schedule speed in m/s, or None if unchanged
+        (with ``every_read``, the one in use)."""
         new_speed = None
         if self.prev is not None:
             d0, t0 = self.prev
@@ -55,4 +59,4 @@ class SpeedMeter(object):
         if used is None or mmps - used >= SCHEDULE_STEP_MMPS or used - mmps >= SCHEDULE_STEP_MMPS:
             self.schedule_mmps = mmps
             return mmps * 0.001
-        return None
+        return used * 0.001 if self.every_read else None

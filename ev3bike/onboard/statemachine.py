@@ -45,9 +45,9 @@ PWM 0, ``Hardware.stop_motor``), taken once when its state begins: the steer
 Each row's ``steer_latency_us`` is the time from the tick's start (the gyro read
 is its first act) to the end of the steer write: one clock read and three float
 operations, only when a duty is written. A law scheduled on it
-(``controller.kind: lqr_current_by_latency``) gets each of these latencies too (the clock
-read is then :meth:`Ride._now_measuring`) and, at each drive slot after the write, moves
-its constants to the filtered latency (:class:`ev3bike.onboard.laws.lqr_current_by_latency.MeasuredLatency`).
+(``controller.kind: lqr_current_by_latency``) gets the drive slot's figure, after the
+write, with the schedule's step, and moves its constants to the filtered latency
+(:class:`ev3bike.onboard.laws.lqr_current_by_latency.MeasuredLatency`).
 **stop**, emergency (a fall: ``|theta| > fall_lean_deg`` with the kickstand
 up; a non-finite estimate; ``overrun_limit`` overruns in a row; SIGINT,
 SIGTERM, SIGHUP or SIGQUIT; a failed calibration): steer and drive off at once, the kickstand
@@ -150,12 +150,12 @@ class Ride(object):
         # the others' gyro read -> steer write stretch stays as short as it was)
         self._reads_now = getattr(self.controller.law, "READS_NOW", False)
         self._update = self.estimator.update
-        # a law scheduled on the measured steer latency (lqr_current_by_latency) gets every write's latency
-        # (the clock read after the write, _now_measuring) and, at each drive slot, a chance to move (the
-        # speed meter's step, _speed_and_latency); for the others both stay the plain calls, the tick unchanged
+        # a law scheduled on the measured steer latency (lqr_current_by_latency): at every drive slot, after the
+        # write, that tick's latency_us goes to the law's filter in the schedule's block (the speed meter then
+        # gives a speed at every read); for the other laws that block and every other tick are as they were
         measured = getattr(self.controller.law, "MeasuredLatency", None)
         self._latency = None if measured is None else measured(gains.schedule)
-        self._speed_update = self.speed.update if measured is None else self._speed_and_latency
+        self.speed.every_read = measured is not None
         if self.controller.compensated:
             # the predictor takes the law's duty, not the dead-zone / friction compensated one
             self._update = self.controller.feeding(self.estimator.update)
@@ -220,8 +220,7 @@ class Ride(object):
         self.calibration = None
         self.steer_pct = 0
         self.steer_off = True       # stopped (coast) rather than driven at duty 0
-        self._now = hw.now if self._latency is None else self._now_measuring
-        self._clock = hw.now
+        self._now = hw.now
         self.drive_pct = None
         self.kick.reset()
         self.fork.reset()
@@ -274,19 +273,6 @@ class Ride(object):
             if keeper.streak >= keeper.overrun_limit and not self.emergency:
                 self._enter_emergency("overruns", "%d overruns in a row" % keeper.streak, k)
 
-    def _now_measuring(self):
-        """The clock after a steer write, its latency (us, as the row logs it) given to the law's filter
-        (:class:`ev3bike.onboard.laws.lqr_current_by_latency.MeasuredLatency`; only for a law scheduled on it)."""
-        t = self._clock()
-        self._latency.samples.append(int((t - self.keeper.t_start) * 1e6 + 0.5))
-        return t
-
-    def _speed_and_latency(self, deg, t):
-        """The speed meter's read, and at every drive slot a speed for the schedule even when it did not move:
-        the measured latency may have (a law scheduled on it; ``set_speed`` is cheap when neither did)."""
-        new_speed = self.speed.update(deg, t)
-        return self.controller.speed_mps if new_speed is None else new_speed
-
     def _tick(self, k):
         """One tick: read, decide, write, log. False when the ride is over."""
         hw = self.hw
@@ -298,7 +284,7 @@ class Ride(object):
         if slot == SLOT_DRIVE:
             # the schedule's new speed (a step moved) is taken after this tick's steer write: the
             # re-interpolation costs ~10x a tick's law, and it must not delay the duty (below)
-            new_speed = self._speed_update(hw.drive_deg(), self.keeper.t_start)
+            new_speed = self.speed.update(hw.drive_deg(), self.keeper.t_start)
         elif slot == SLOT_DIST:
             self.dist_mm = hw.dist_mm()
         elif slot == SLOT_BATTERY:
@@ -399,9 +385,14 @@ class Ride(object):
         if new_speed is not None:
             latency = self._latency
             if latency is not None:
-                latency = latency.due()     # the measured latency, re-formed with the speed after the write
-            self.estimator.set_speed(new_speed, latency)
-            self.controller.set_speed(new_speed, latency)
+                # a law scheduled on the measured latency: this drive slot's latency, after the write, and the
+                # schedule's move only if the point moved (one call on a steady slot)
+                latency = latency.due(latency_us)
+                if new_speed == self.controller.speed_mps and latency == self.controller.latency_s:
+                    new_speed = None
+            if new_speed is not None:
+                self.estimator.set_speed(new_speed, latency)
+                self.controller.set_speed(new_speed, latency)
 
         if sane and phase != CALIBRATE:
             e0, e1, e2, e3 = int(x[0] * 1e6), int(x[1] * 1e6), int(x[2] * 1e6), int(x[3] * 1e6)

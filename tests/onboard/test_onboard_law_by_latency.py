@@ -61,37 +61,32 @@ def _column(header, rows, name):
     return [int(r.split(",")[i]) for r in rows]
 
 
-@pytest.mark.parametrize("latency_s", LATENCIES, ids=["2ms", "9ms"])
-def test_at_a_sheet_s_latency_the_ride_is_that_sheet_s_alone(tmp_path, sheets, grid_doc, latency_s):
-    """The grid ridden where the world's latency is one sheet's gives, row for row, the rows of that sheet
-    alone (a one-latency file of the same kind: the latency clamps exactly). At 9 ms this needs a measured
-    write before lift-off (before it the law has its default, the 2-ms sheet): seed 0's fork centring writes
-    on the stand, and the log says so."""
-    header, grid_rows, _ = _ride(tmp_path, "grid", grid_doc, latency_s, seed=0)
-    _, sheet_rows, _ = _ride(tmp_path, "sheet", by_latency_document({latency_s: sheets[latency_s]}), latency_s,
-                             seed=0)
+def test_at_the_lowest_latency_the_ride_is_that_sheet_s_alone(tmp_path, sheets, grid_doc):
+    """The grid ridden at the world's 2 ms, its lowest sheet's latency (the law's default before any sample,
+    then the measured one), gives row for row the rows of that sheet alone (a one-latency file of the same
+    kind: the latency clamps exactly); the runtime measured 2 ms at every write."""
+    header, grid_rows, _ = _ride(tmp_path, "grid", grid_doc, 0.002, seed=0)
+    _, sheet_rows, _ = _ride(tmp_path, "sheet", by_latency_document({0.002: sheets[0.002]}), 0.002, seed=0)
     assert grid_rows == sheet_rows
-    measured = _column(header, grid_rows, "steer_latency_us")
-    up = _column(header, grid_rows, "kick_up")
-    phase = [r.split(",")[header.index("phase")] for r in grid_rows]
-    lift = next(i for i, (p, u) in enumerate(zip(phase, up)) if p == "run" and u == 1)
-    assert any(us >= 0 for us in measured[:lift])       # the premise: a write on the stand
-    assert set(us for us in measured if us >= 0) == {int(round(latency_s * 1e6))}
+    assert set(us for us in _column(header, grid_rows, "steer_latency_us") if us >= 0) == {2000}
 
 
-def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheets, grid_doc):
-    """Without a write on the stand (seed 3), the law starts on its default, the lowest latency's sheet: the
-    rows are the 2-ms sheet's alone (a one-latency file, ridden at the world's 9 ms) up to the first drive slot after a measured
-    write, and from the next tick the law is the 9-ms sheet's, so the rows part. The lab's replay of the
-    log's latency column (used_latencies_s) says the same tick."""
-    header, grid_rows, log_path = _ride(tmp_path, "grid", grid_doc, 0.009, seed=3)
-    _, robust_rows, _ = _ride(tmp_path, "sheet2", by_latency_document({0.002: sheets[0.002]}), 0.009, seed=3)
+@pytest.mark.parametrize("seed", [0, 3])
+def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheets, grid_doc, seed):
+    """At the world's 9 ms the law starts on its default, the lowest latency's sheet: the rows are the 2-ms
+    sheet's alone (a one-latency file, ridden at the world's 9 ms) up to the first drive slot with a write,
+    whose latency (9 ms) moves the law, and from the next tick they part: the 9-ms sheet's duty. The lab's
+    replay of the log's latency column (used_latencies_s, closedloop.schedule_latency_s) says the same tick,
+    and the lab's brick_laws at the ticks either side have the two sheets' constants."""
+    header, grid_rows, log_path = _ride(tmp_path, "grid", grid_doc, 0.009, seed=seed)
+    _, robust_rows, _ = _ride(tmp_path, "sheet2", by_latency_document({0.002: sheets[0.002]}), 0.009, seed=seed)
     ticks = _column(header, grid_rows, "tick")
     measured = _column(header, grid_rows, "steer_latency_us")
     g = parse_gains(grid_doc, "grid")
-    used = by_latency.used_latencies_s(g.schedule, measured, ticks, g.machine.slow_read_every, SLOT_DRIVE)
-    first = next(i for i, us in enumerate(measured) if us >= 0)
-    switch = next(i for i in range(first, len(ticks)) if ticks[i] % g.machine.slow_read_every == SLOT_DRIVE)
+    n = g.machine.slow_read_every
+    used = by_latency.used_latencies_s(g.schedule, measured, ticks, n, SLOT_DRIVE)
+    switch = next(i for i, (k, us) in enumerate(zip(ticks, measured)) if k % n == SLOT_DRIVE and us >= 0)
+    assert measured[switch] == 9000
     assert used[:switch + 1] == [0.002] * (switch + 1) and set(used[switch + 1:]) == {0.009}
     assert grid_rows[:switch + 1] == robust_rows[:switch + 1]
     parted = next(i for i, (a, b) in enumerate(zip(grid_rows, robust_rows)) if a != b)
@@ -213,24 +208,26 @@ def test_at_latency_is_the_one_interpolation_of_the_grid(grid_doc, sheets):
 
 
 def test_the_measured_latency_is_a_median_that_moves_in_steps(grid_doc):
-    """One slow write moves nothing; a move smaller than STEP_US keeps the latency in use; before any sample,
-    the lowest latency."""
+    """The first sample at once; slow writes among the samples move nothing; a move smaller than STEP_US keeps the
+    latency in use; -1 (no write) is no sample; before any sample, the lowest latency."""
     g = parse_gains(grid_doc, "grid")
     m = by_latency.MeasuredLatency(g.schedule)
-    assert m.due() == 0.002 == by_latency.default_latency_s(g.schedule)
-    m.samples.extend([2000] * 20 + [30000] * 3)      # three slow writes among 23
-    assert m.due() == 0.002
-    m.samples.extend([2000 + by_latency.STEP_US - 1] * by_latency.SAMPLES)
-    assert m.due() == 0.002
-    m.samples.extend([9000] * by_latency.SAMPLES)
-    assert m.due() == 0.009
-    m.samples.extend([5500] * (by_latency.SAMPLES // 2 + 1))
-    assert m.due() == 0.0055
+    assert m.latency_s == 0.002 == by_latency.default_latency_s(g.schedule) and m.due(-1) == 0.002
+    assert m.due(2500) == 0.0025                        # the first sample: taken at once
+    for us in [2000] * 12:
+        m.due(us)
+    assert m.latency_s == 0.002                         # the median moved by 500 us
+    for us in [30000, 30000, 2000, 30000, 2000, -1, -1]:
+        assert m.due(us) == 0.002                       # slow writes, a minority: nothing
+    for us in [2000 + by_latency.STEP_US - 1] * by_latency.SAMPLES:
+        assert m.due(us) == 0.002                       # within a step of the one in use
+    answers = [m.due(9000) for _ in range(by_latency.SAMPLES)]
+    assert answers[by_latency.SAMPLES // 2 - 1] == 0.002 and answers[-1] == 0.009     # once 9 ms is the median
 
 
-def test_the_replay_takes_each_row_after_its_write_and_moves_at_drive_slots(grid_doc):
-    """used_latencies_s: the latency in use at each row; a row's own write counts from the next row at a drive
-    slot (-1: no write)."""
+def test_the_replay_takes_the_drive_slots_latency_after_its_write(grid_doc):
+    """used_latencies_s: the latency in use at each row; a drive slot's row (tick % 10 == 0 here) moves it from
+    the next row on (-1: no write, no sample)."""
     g = parse_gains(grid_doc, "grid")
     ticks = list(range(40))
     measured = [-1] * 15 + [9000] * 25

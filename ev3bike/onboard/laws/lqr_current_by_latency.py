@@ -24,34 +24,38 @@ matrices, so blending them is blending ``F = Ad - L C`` too. On an entry (and cl
 constants are bit for bit :mod:`.lqr_current`'s at that entry; between speeds they differ from
 lqr_current's, which blends ``K`` and ``M`` apart. The tick is :mod:`.lqr_current`'s
 ``command`` and :mod:`.lqr_delay`'s ``update``: the operating point only changes the constants
-they read.
+they read, formed here as their own ``command_at`` / ``predictor_at`` form them (a call or two
+fewer per re-formation than through them).
 
-**The measured latency** (:class:`MeasuredLatency`): every steer write's latency, in integer
-microseconds as the log's row has it, goes into a window of the last :data:`SAMPLES` writes
-(the state machine's clock read after the write does it; fork centring's writes on the
-kickstand count too, so a ride usually has samples before lift-off). At the drive slot's tick
-(every ``machine.slow_read_every`` ticks), after the write, with the speed's step, the law
-takes the window's median: a median, so that one slow write (a sysfs hiccup, a garbage
-collection) moves nothing. The law's latency moves to it only when it differs by
-:data:`STEP_US` or more from the one in use (as the speed moves in steps of 10 mm/s): the
-constants are re-formed rarely, on a brick whose latency is steady once per ride. Before any
-write has been measured the law uses the grid's lowest ``latency_s`` (:func:`default_latency_s`):
-the sheet for the brick's own latency, which in the files the design tool writes is the robust
-one (it stands the 0.04-s hidden delay). The lab's closed-loop predictor replays this rule on a
-log (:func:`used_latencies_s`).
+**The measured latency** (:class:`MeasuredLatency`): at each drive slot's tick (every
+``machine.slow_read_every`` ticks, when the tick reads the drive encoder), after the steer
+write, the state machine gives the law that tick's latency as its row logs it (integer us; -1,
+no write, is no sample) with the speed's step, in the block that already re-forms the schedule:
+no other tick pays anything, and no law but this one (the sample is a tick's own figure, not a
+second clock read). The law keeps the last :data:`SAMPLES` of them (2.5 s at 10 ticks a slot)
+and takes their median (the lower of the middle two for an even count): a median, so that a
+slow write (a sysfs hiccup, a garbage collection) moves nothing once three samples are in. Its
+latency moves to the median only when that differs by :data:`STEP_US` or more from the one in
+use (as the speed moves in steps of 10 mm/s), so the constants are re-formed rarely, on a brick
+whose latency is steady within a ride; the first sample is taken at once. Before any sample the
+law uses the grid's lowest ``latency_s`` (:func:`default_latency_s`): the sheet for the brick's
+own latency, which in the files the design tool writes is the robust one (it stands the 0.04-s
+hidden delay); so on a slower backend the first <= ``slow_read_every`` balancing ticks run on it.
+The lab's closed-loop predictor replays this rule on a log (:func:`used_latencies_s`).
 
 Python 3.5, standard library only.
 """
 from collections import deque
 
 from ev3bike.errors import ConfigError
+from ev3bike.onboard.estimator import predictor_rows
 from ev3bike.onboard.laws import lqr_current, lqr_delay
 from ev3bike.onboard.schedule import at_latency, sheets
 
 KEYS = lqr_current.KEYS + (("latency_s", "num"),)
 #: The command takes this tick's readings (the tick converts them before the command, not after the write).
 READS_NOW = True
-#: writes whose latency the median is over: the last 0.25 s of balancing at 100 Hz
+#: drive slots whose latency the median is over: the last 2.5 s at 100 Hz and slow_read_every 10
 SAMPLES = 25
 #: the law's latency moves to the median only when it moved this far from the one in use (us)
 STEP_US = 250
@@ -61,14 +65,6 @@ controller_loop = lqr_current.controller_loop    # each entry's loop is lqr_curr
 check_entry = lqr_current.check_entry
 command = lqr_current.command                    # the tick itself is lqr_current's
 update = lqr_delay.update
-
-
-class _Point(object):
-    """The grid's predictor matrices at one operating point, as the one entry of a schedule."""
-
-    def __init__(self, speed_mps, values):
-        self.speed_mps = speed_mps
-        self.Ad, self.Bd, self.L, self.Bd_prev = values
 
 
 #: what :func:`law_at` gives by default: the command's numbers, then the predictor's
@@ -101,18 +97,14 @@ def default_latency_s(schedule):
     return sheets(schedule)[0][0]
 
 
-def _latency(obj, schedule):
-    latency_s = obj.latency_s
-    return default_latency_s(schedule) if latency_s is None else latency_s
-
-
 def command_at(ctl, schedule, speed_mps):
     """``-(K - (K M) C)``, ``-K M`` and ``-K_u`` from the grid at ``speed_mps`` and ``ctl.latency_s`` (None: the
     default), unpacked for lqr_current's ``command`` (the same sums as lqr_current.command_at's)."""
     if ctl.C is None:
         raise ValueError("lqr_current_by_latency needs the controller's output_matrix "
                          "(SteerController(output_matrix=C))")
-    k, km, ku = law_at(schedule, _latency(ctl, schedule), speed_mps, COMMAND)
+    latency_s = ctl.latency_s
+    k, km, ku = law_at(schedule, default_latency_s(schedule) if latency_s is None else latency_s, speed_mps, COMMAND)
     c0, c1 = ctl.C
     ctl.K = list(k)
     ctl.neg_k = tuple([km[0] * c0[i] + km[1] * c1[i] - k[i] for i in range(4)])
@@ -121,9 +113,14 @@ def command_at(ctl, schedule, speed_mps):
 
 
 def predictor_at(est, schedule, speed_mps):
-    """lqr_delay's predictor constants from the grid at ``speed_mps`` and ``est.latency_s`` (None: the default)."""
-    values = law_at(schedule, _latency(est, schedule), speed_mps, PREDICTOR)
-    lqr_delay.predictor_at(est, [_Point(speed_mps, values)], speed_mps)
+    """lqr_delay's predictor constants (its ``update`` reads them) from the grid at ``speed_mps`` and
+    ``est.latency_s`` (None: the default)."""
+    latency_s = est.latency_s
+    Ad, Bd, L, bp = law_at(schedule, default_latency_s(schedule) if latency_s is None else latency_s, speed_mps,
+                           PREDICTOR)
+    est.Bd_prev = bp
+    est.bp = (bp[0], bp[1], bp[2], bp[3])
+    predictor_rows(est, Ad, Bd, L)
 
 
 def check_schedule(entries, source):
@@ -165,47 +162,46 @@ def _complete(entries, start, end, first, source):
 
 
 class MeasuredLatency(object):
-    """The measured steer latency the law uses (module docstring): ``samples``, then :meth:`due`.
-
-    ``samples`` takes every written duty's latency in integer us (the state machine appends
-    them; the lab replays a log's ``steer_latency_us`` >= 0 into it); :meth:`due`, at each drive
-    slot, is the latency (s) the law uses from the next tick on.
-    """
+    """The measured steer latency the law uses (module docstring): :meth:`due` at each drive slot."""
 
     def __init__(self, schedule):
         self.samples = deque(maxlen=SAMPLES)
         self.used_us = None
         self.latency_s = default_latency_s(schedule)
 
-    def due(self):
-        """The latency (s) for the law: the window's median once it moved by ``STEP_US`` (upper median of an
-        even count), else the one in use (before any sample, :func:`default_latency_s`)."""
+    def due(self, latency_us):
+        """The latency (s) the law uses from the next tick, given this drive slot's ``latency_us`` (-1: none).
+
+        A sample equal to the one in use is kept but decides nothing: it can only pull the median towards
+        the latency in use, never a step away (so the sort is skipped on a steady brick).
+        """
+        if latency_us < 0:
+            return self.latency_s
         samples = self.samples
-        n = len(samples)
-        if n:
-            median = sorted(samples)[n // 2]
-            used = self.used_us
-            if used is None or median - used >= STEP_US or used - median >= STEP_US:
-                self.used_us = median
-                # division, not * 1e-6: 9000 / 1e6 is the float 0.009 a file writes, so a sheet is hit exactly
-                self.latency_s = median / 1e6
+        samples.append(latency_us)
+        used = self.used_us
+        if latency_us == used:
+            return self.latency_s
+        median = sorted(samples)[(len(samples) - 1) // 2]
+        if used is None or median - used >= STEP_US or used - median >= STEP_US:
+            self.used_us = median
+            # division, not * 1e-6: 9000 / 1e6 is the float 0.009 a file writes, so a sheet is hit exactly
+            self.latency_s = median / 1e6
         return self.latency_s
 
 
 def used_latencies_s(schedule, latency_us, ticks, slow_read_every, drive_slot):
     """The latency (s) the brick's law used at each row of a log, from its ``steer_latency_us`` column.
 
-    The brick's own rule (:class:`MeasuredLatency`) on the logged latencies (-1: no write), in
-    row order: a row's latency is taken after its write, and the median at a drive-slot tick
-    (``tick % slow_read_every == drive_slot``) is the law's from the next row on.
+    The brick's own rule (:class:`MeasuredLatency`) on the logged latencies, in row order: a drive
+    slot's row (``tick % slow_read_every == drive_slot``) gives its latency after its write, and the
+    law's latency from the next row on is what :meth:`MeasuredLatency.due` makes of it.
     """
     meter = MeasuredLatency(schedule)
     out = []
     used = meter.latency_s
     for us, k in zip(latency_us, ticks):
         out.append(used)
-        if us >= 0:
-            meter.samples.append(us)
         if k % slow_read_every == drive_slot:
-            used = meter.due()
+            used = meter.due(us)
     return out
