@@ -46,6 +46,7 @@ recursions in the modal coordinates of ``Ad - Kp C`` (``scipy.signal.lfilter``),
 which keeps a fit of one parameter on a 10-minute log to a few seconds.
 """
 import math
+import warnings
 
 import numpy as np
 from scipy.signal import lfilter
@@ -256,8 +257,13 @@ class Prediction(object):
 #: Gauss-Hermite nodes of the friction's mean over the steer rate's uncertainty (:func:`mean_friction`)
 FRICTION_NODES = 24
 #: the mean friction's table: rates up to this (rad/s, beyond any steer's) plus eight standard deviations
-#: either side, in steps of an eighth of the standard deviation (the mean is smooth on that scale)
+#: either side, in steps of an eighth of the standard deviation or of the friction's own width, whichever
+#: is larger (the mean is smooth on the larger of the two scales; a tiny standard deviation alone would
+#: make the table huge)
 FRICTION_TABLE_RATE = 20.0
+#: the tables kept (:func:`mean_friction`) take at most this many bytes: a fit makes one per candidate
+#: value and horizon (~33 kB each at 0.08 rad/s), and a table costs ~1 ms to make again
+FRICTION_TABLE_BYTES = 16e6
 #: a substep of the friction's integration at most this share of its time constant (friction_step)
 FRICTION_SUBSTEP_SHARE = 0.5
 
@@ -270,45 +276,67 @@ def friction_stiffness_nms(torque_effects):
     return float(np.max(np.abs(np.diff(np.r_[0.0, T]) / np.diff(np.r_[0.0, rates]))))
 
 
+class MeanFriction(object):
+    """``T(r)`` (N m, an array of rates in rad/s): the torque effects' steer torque averaged over a steer
+    rate of mean ``r`` and standard deviation ``rate_sd``, ``E[T(r + rate_sd z)]``, ``z`` standard normal
+    (:func:`mean_friction`).
+
+    ``rate_sd <= 0``: the effects' own friction (``friction_nm``). Else by Gauss-Hermite quadrature on an
+    even grid, interpolated linearly (np.interp's search is half a fit's time here) from each point's value
+    and the slope to the next."""
+
+    def __init__(self, torque_effects, rate_sd):
+        self.effects = list(torque_effects)
+        self.table = None
+        if rate_sd <= 0.0:
+            return
+        stiffness = friction_stiffness_nms(self.effects)
+        # the friction's own width: its largest torque over its steepest slope (Coulomb's eps)
+        peak = float(sum(np.abs(np.asarray(e.friction_nm(10.0), dtype=float)) for e in self.effects))
+        width = peak / stiffness if stiffness > 0 else rate_sd
+        step = max(rate_sd, width) / 8.0
+        z, w = np.polynomial.hermite_e.hermegauss(FRICTION_NODES)
+        reach = FRICTION_TABLE_RATE + 8.0 * rate_sd
+        grid = np.linspace(-reach, reach, 2 * int(math.ceil(reach / step)) + 1)
+        T = np.zeros_like(grid)
+        for zi, wi in zip(z, w / np.sum(w)):
+            for e in self.effects:
+                T -= wi * np.asarray(e.friction_nm(grid + zi * rate_sd), dtype=float)
+        self.start, self.per_step, self.table = grid[0], 1.0 / (grid[1] - grid[0]), T
+        self.slopes = np.diff(T)            # per grid step
+
+    def __call__(self, r):
+        if self.table is None:
+            return -sum(np.asarray(e.friction_nm(r), dtype=float) for e in self.effects)
+        last = len(self.slopes) - 1
+        f = (r - self.start) * self.per_step
+        np.clip(f, 0.0, last + 1.0, out=f)
+        i = f.astype(np.intp)
+        np.minimum(i, last, out=i)
+        f -= i
+        return self.table[i] + self.slopes[i] * f
+
+
 _MEAN_FRICTION = {}
 
 
 def mean_friction(torque_effects, rate_sd):
-    """``T(r)``: the torque effects' steer torque (N m) averaged over a steer rate of mean ``r`` and
-    standard deviation ``rate_sd`` (rad/s), ``E[T(r + rate_sd z)]``, ``z`` standard normal.
+    """The :class:`MeanFriction` of ``torque_effects`` at the steer rate's standard deviation ``rate_sd``
+    (rad/s), cached per effects and standard deviation.
 
-    Why: the rate the friction is a function of is the filter's estimate, uncertain by about the
+    Why the mean: the rate the friction is a function of is the filter's estimate, uncertain by about the
     friction's own width (0.08 rad/s at x[k|k] on the lab's 0.1-duty rides against Coulomb's 0.05).
     The prediction that minimises the squared error is the mean of the friction over the state, not
     the friction at the mean state; the latter flips the whole friction with the sign of an estimate
     that is often of the wrong sign, and the friction fitted with it comes out low (errors in
     variables, regression dilution: Carroll et al., *Measurement Error in Nonlinear Models*, 2006,
-    ch. 4, regression calibration). By Gauss-Hermite quadrature, tabulated (cached per effects and
-    standard deviation) and interpolated."""
-    if rate_sd <= 0.0:
-        return lambda r: -sum(np.asarray(e.friction_nm(r), dtype=float) for e in torque_effects)
-    key = (tuple((e.name, tuple(sorted(e.values.items()))) for e in torque_effects), round(rate_sd, 12))
+    ch. 4, regression calibration)."""
+    key = (tuple((e.name, tuple(sorted(e.values.items()))) for e in torque_effects), round(max(rate_sd, 0.0), 12))
     if key not in _MEAN_FRICTION:
-        if len(_MEAN_FRICTION) > 4096:
+        if sum(2 * m.table.nbytes for m in _MEAN_FRICTION.values() if m.table is not None) > FRICTION_TABLE_BYTES:
             _MEAN_FRICTION.clear()
-        z, w = np.polynomial.hermite_e.hermegauss(FRICTION_NODES)
-        reach = FRICTION_TABLE_RATE + 8.0 * rate_sd
-        grid = np.linspace(-reach, reach, 2 * int(math.ceil(8.0 * reach / rate_sd)) + 1)
-        T = np.zeros_like(grid)
-        for zi, wi in zip(z, w / np.sum(w)):
-            for e in torque_effects:
-                T -= wi * np.asarray(e.friction_nm(grid + zi * rate_sd), dtype=float)
-        _MEAN_FRICTION[key] = (grid[0], grid[1] - grid[0], T)
-    start, step, T = _MEAN_FRICTION[key]
-    last = len(T) - 2
-
-    def at(r):
-        # linear interpolation on the table's even grid (np.interp's search is half a fit's time here)
-        f = np.clip((r - start) / step, 0.0, last + 1.0)
-        i = np.minimum(f.astype(np.intp), last)
-        f -= i
-        return T[i] * (1.0 - f) + T[i + 1] * f
-    return at
+        _MEAN_FRICTION[key] = MeanFriction(torque_effects, rate_sd)
+    return _MEAN_FRICTION[key]
 
 
 def friction_step(prep, plant, X, u, u_prev, rate_sd):
@@ -332,22 +360,63 @@ def friction_step(prep, plant, X, u, u_prev, rate_sd):
     h_max = prep.dt if stiff <= 0 else min(prep.dt, FRICTION_SUBSTEP_SHARE / stiff)
     torque = mean_friction(effects, rate_sd)
     late = prep.latency_s if u_prev is not None else 0.0
-    x = X
+    # the substeps on [x; duty; friction] stacked by rows, one matrix product each (a product of (N, 4)
+    # by (4, 4) and two broadcast sums over rows of four cost ~4 times as much on 60 000 rows)
+    z, z_next = np.empty((6, len(X))), np.empty((6, len(X)))
+    z[:4] = X.T
     for length, duty in ((late, u_prev), (prep.dt - late, u)):
         if length <= 0.0:
             continue
         n = max(1, int(math.ceil(length / h_max - 1e-9)))
         Ah, Bh, Gh = plant.substep_map(length / n)
+        M = np.column_stack([Ah, Bh, Gh])
+        z[4] = z_next[4] = duty
         for _ in range(n):
-            x = rows_times(x, Ah) + duty[:, None] * Bh + torque(x[:, 3])[:, None] * Gh
-    return x - lin
+            z[5] = torque(z[3])
+            np.matmul(M, z, out=z_next[:4])
+            z, z_next = z_next, z
+    return z[:4].T - lin
 
 
 #: passes of the filter's friction (estimate_states) at most, and the RMS change of the estimated steer
-#: rate under which they stop, as a share of the estimate's standard deviation (the passes converge
-#: geometrically, by ~0.65 a pass on the lab's 0.006-N m ride: the fixed point is then ~2 % of it away)
+#: rate under which they stop, as a share of the estimate's standard deviation. Plain passes converge
+#: geometrically but slowly where the friction is strong (by 0.55 a pass at 0.006 N m on the 10-minute
+#: benchmark ride, 0.77 at 0.015, 0.80 at 0.03: over 30 passes there), so each pass is mixed with the
+#: ``FRICTION_MIX`` before it (:func:`fixed_point`): 5-7 passes from 0.006 to 0.03 N m.
 FRICTION_PASSES = 30
 FRICTION_PASS_TOL = 0.01
+FRICTION_MIX = 3
+
+
+class FrictionNotConverged(RuntimeWarning):
+    """The filter's friction passes stopped at ``FRICTION_PASSES`` short of their fixed point."""
+
+
+def fixed_point(G, x, tol, passes=FRICTION_PASSES, mix=FRICTION_MIX):
+    """``(x, residual, passes)``: ``x = G(x)`` by Anderson acceleration (Walker & Ni, "Anderson acceleration
+    for fixed-point iterations", SIAM J. Numer. Anal. 49, 2011, type II with ``mix`` differences): each
+    next point is ``G(x_k) - dG gamma``, ``gamma`` the least-squares fit of the residual ``f_k = G(x_k) - x_k``
+    by the differences ``dF`` of the last residuals. It stops once the steer rate's residual (column 3, RMS)
+    is under ``tol`` and returns that ``G(x_k)``; after ``passes`` without it, the last one, its residual
+    above ``tol`` (the caller says so)."""
+    gs, fs = [], []
+    r = float("inf")
+    for k in range(1, passes + 1):
+        g = G(x)
+        f = g - x
+        r = math.sqrt(np.mean(f[:, 3] ** 2))
+        if r < tol or k == passes:
+            return g, r, k
+        gs, fs = (gs + [g])[-(mix + 1):], (fs + [f])[-(mix + 1):]
+        if len(fs) == 1:
+            x = g
+            continue
+        dF = [b - a for a, b in zip(fs[:-1], fs[1:])]
+        # the least squares by its normal equations (``mix`` unknowns; lstsq on the tall matrix costs ~4x)
+        H = np.array([[np.vdot(p, q) for q in dF] for p in dF])
+        gamma = np.linalg.lstsq(H, np.array([np.vdot(p, f) for p in dF]), rcond=None)[0]
+        x = g - sum(c * (b - a) for c, a, b in zip(gamma, gs[:-1], gs[1:]))
+    return x, r, passes
 
 
 def estimate_states(prep, plant, needed=None):
@@ -383,18 +452,22 @@ def estimate_states(prep, plant, needed=None):
         if prep.torque_effects:
             # the friction of tick k drives x[k+1|k] from x[k|k], which depends on it: the filter's recursion
             # is the fixed point of these passes (one pass, the friction at the friction-free estimate, fitted
-            # a Coulomb friction 4 % lower than the fixed point does on the lab's 0.006-N m ride)
+            # a Coulomb friction 0.00527 N m where the fixed point fits 0.00576, both without the mean over
+            # the rate's uncertainty, on the lab's 0.006-N m ride: docs/lab.md)
             base = xs
             up = None if prep.u_prev is None else prep.u_prev[a:b]
-            tol = FRICTION_PASS_TOL * plant.rate_sd(0)
-            for _ in range(FRICTION_PASSES):
-                d = _lti_run(F, np.eye(4), friction_step(prep, plant, xs, prep.u_eff[a:b], up, plant.rate_sd(0)),
-                             np.zeros(4))
-                new = base + d - rows_times(rows_times(d, plant.C), plant.Lf)
-                done = math.sqrt(np.mean((new[:, 3] - xs[:, 3]) ** 2)) < tol
-                xs = new
-                if done:
-                    break
+            sd = plant.rate_sd(0)
+
+            def filtered(x, a=a, b=b, base=base, up=up, sd=sd):
+                d = _lti_run(F, np.eye(4), friction_step(prep, plant, x, prep.u_eff[a:b], up, sd), np.zeros(4))
+                return base + d - rows_times(rows_times(d, plant.C), plant.Lf)
+            xs, residual, passes = fixed_point(filtered, xs, FRICTION_PASS_TOL * sd, FRICTION_PASSES, FRICTION_MIX)
+            if residual >= FRICTION_PASS_TOL * sd:
+                warnings.warn(FrictionNotConverged(
+                    "the filter's friction (%s) did not converge on ticks %d-%d: after %d passes the steer rate "
+                    "still moves by %.3g of its standard deviation (RMS; the passes stop under %g)"
+                    % (", ".join("%s %s" % (e.name, e.values) for e in prep.torque_effects), a, b, passes,
+                       residual / sd, FRICTION_PASS_TOL)))
         xf[a:b] = xs
     return xf
 
@@ -450,10 +523,8 @@ def _play_job(prep, plant, needed):
     if key not in cache:
         cache[key] = PlayFilter(P, prep.speed, prep.dt, plant.Qn, plant.R, plant.gyro_gain)
     pf = cache[key]
-    friction = None
-    if prep.torque_effects:
-        def friction(rate):
-            return -sum(e.friction_nm(rate) for e in prep.torque_effects)
+    # the play path's filter takes the friction at its estimate (not the mean over its uncertainty: docs/lab.md)
+    friction = mean_friction(prep.torque_effects, 0.0) if prep.torque_effects else None
     windows = _play_windows(prep.segments, needed)
     if not windows:
         return None
@@ -562,13 +633,15 @@ def run_ahead(prep, plant, xf, horizons, yhat, at, shifted, lean):
         return _run_ahead_physics(prep, plant, xf, horizons, yhat, at, shifted, lean)
     X = xf[at]
     Ad = plant.Ad
-    Bd = plant.Bd
     C = plant.C
+    # the duties by columns times their input rows, one product (a broadcast over rows of four costs more)
+    if prep.u_prev is None:
+        U, B_in = prep.u_eff[:, None], plant.Bd[None]
+    else:
+        U, B_in = np.column_stack([prep.u_eff, prep.u_prev]), np.vstack([plant.Bd, plant.Bd_prev])
     for j in range(1, max(horizons) + 1):
         uj = prep.u_eff[shifted(j - 1)]
-        Xn = rows_times(X, Ad) + uj[:, None] * Bd
-        if prep.u_prev is not None:
-            Xn += prep.u_prev[shifted(j - 1)][:, None] * plant.Bd_prev
+        Xn = rows_times(X, Ad) + U[shifted(j - 1)] @ B_in
         if prep.torque_effects:
             Xn += friction_step(prep, plant, X, uj, None if prep.u_prev is None else prep.u_prev[shifted(j - 1)],
                                 plant.rate_sd(j - 1))

@@ -148,7 +148,7 @@ def test_the_friction_over_a_tick_is_the_plants_integrated_finely():
     truth = fine.step(s, u, model.speed_mps, dt - late, t=late)[:, :4]
     linear = x @ lp.Ad.T + np.outer(u, lp.Bd) + np.outer(u_before, lp.Bd_prev)
     lab = linear + friction_step(prep, lp, x, u, u_before, 0.0)
-    held = linear + np.outer(-0.006 * np.tanh(x[:, 3] / Coulomb.eps_radps), lp.Gd[:, 1])
+    held = linear + np.outer(-model.effects[0].friction_nm(x[:, 3]), lp.Gd[:, 1])
     moved = np.sqrt(np.mean((truth - linear) ** 2, axis=0))          # what the friction does in the tick
     err_lab = np.sqrt(np.mean((lab - truth) ** 2, axis=0))
     err_held = np.sqrt(np.mean((held - truth) ** 2, axis=0))
@@ -171,3 +171,57 @@ def test_the_mean_friction_is_the_frictions_mean_over_the_rates_uncertainty():
     # the mean is flatter than the friction at the mean rate (a sign-like friction at an uncertain rate)
     assert abs(at(np.array([0.03]))[0]) < 0.7 * abs(e.friction_nm(0.03))
     np.testing.assert_allclose(mean_friction([e], 0.0)(rates), -e.friction_nm(rates))
+
+
+def _filtered_states(log, torque_nm):
+    from ev3bike.lab.predict import Prepared, estimate_states, log_plant
+    from ev3bike.physics.effects import Coulomb
+    model = nominal_model().with_effect(Coulomb(torque_nm=torque_nm))
+    plant = log_plant(log, model)
+    return estimate_states(Prepared(log, model, plant), plant), plant
+
+
+def test_the_filters_friction_reaches_its_fixed_point_at_the_top_of_the_search(nominal_ride, monkeypatch):
+    # The filter's friction passes (predict.estimate_states) at Coulomb's largest searched friction, where
+    # plain passes converge slowest (by ~0.8 a pass): the accelerated passes end within 3 % of the rate's
+    # standard deviation (RMS) of the plain passes run 300 times to 1e-9 (the same map, mix 0), and say
+    # nothing; stopped after two passes they say they did not converge.
+    import warnings
+    from ev3bike.lab import predict as P
+    from ev3bike.logs import read_log
+    from ev3bike.physics.effects import Coulomb
+    log = read_log(nominal_ride)
+    top = Coulomb.search["torque_nm"][1]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", P.FrictionNotConverged)
+        fast, plant = _filtered_states(log, top)
+    with monkeypatch.context() as m:
+        m.setattr(P, "FRICTION_MIX", 0)
+        m.setattr(P, "FRICTION_PASSES", 300)
+        m.setattr(P, "FRICTION_PASS_TOL", 1e-9)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error", P.FrictionNotConverged)
+            plain, _ = _filtered_states(log, top)
+    ok = np.isfinite(plain[:, 3])
+    off = np.sqrt(np.mean((fast[ok, 3] - plain[ok, 3]) ** 2)) / plant.rate_sd(0)
+    assert off < 0.03, off
+    # the friction moves the estimate by far more than that: the comparison is not of two friction-free filters
+    free, _ = _filtered_states(log, 0.0)
+    assert np.sqrt(np.mean((free[ok, 3] - plain[ok, 3]) ** 2)) / plant.rate_sd(0) > 30 * off
+    monkeypatch.setattr(P, "FRICTION_PASSES", 2)
+    with pytest.warns(P.FrictionNotConverged, match="did not converge"):
+        _filtered_states(log, top)
+
+
+def test_the_mean_frictions_table_stays_small_for_a_tiny_rate_uncertainty():
+    # the table's step is an eighth of the larger of the rate's uncertainty and the friction's own width
+    # (Coulomb's 0.05 rad/s): a standard deviation of 1e-6 rad/s makes a table no larger than one at the
+    # width, and its mean is then the friction itself (to the table's linear interpolation: step^2 / 8 times
+    # the tanh's largest curvature 0.77 T / eps^2 is 0.15 % of the torque at a step of eps / 8)
+    from ev3bike.lab.predict import mean_friction
+    from ev3bike.physics.effects import Coulomb
+    e = Coulomb(torque_nm=0.006)
+    tiny, wide = mean_friction([e], 1e-6), mean_friction([e], Coulomb.eps_radps)
+    assert tiny.table.size <= wide.table.size
+    rates = np.linspace(-0.3, 0.3, 61)
+    np.testing.assert_allclose(tiny(rates), -e.friction_nm(rates), rtol=0, atol=2e-3 * 0.006)
