@@ -97,10 +97,30 @@ def play_mode_map(A, inputs, h):
 
     Where all four stages' ``e`` are in the mode the substep is RK4 of the piecewise system, the same
     integrator, rounding aside (the coordinates keep the gap from cancelling in the products)."""
+    step, R, R2 = _mode_rows(A, inputs, h)
+    return tuple(np.concatenate([step.ravel(), R, R2]).tolist())
+
+
+def _mode_rows(A, inputs, h):
+    """:func:`play_mode_map`'s numbers as arrays: the 6x9 map ``[P | Q inputs]`` on ``[z, w]``, and
+    the rows of ``e''`` at RK4's first and second stage points."""
     P, Q = _rk4_linear(A, h)
     R = np.concatenate([A[5], inputs[5]])                                # e'' on [z, w]
     R2 = R + 0.5 * h * np.concatenate([A[5] @ A, A[5] @ inputs])         # at z + h/2 (A z + inputs w)
-    return tuple(np.concatenate([np.hstack([P, Q @ inputs]).ravel(), R, R2]).tolist())
+    return np.hstack([P, Q @ inputs]), R, R2
+
+
+def play_contact_pair(A, inputs, h):
+    """Two of :func:`play_mode_map`'s substeps of ``h`` in one contact mode at once: the same two RK4
+    substeps composed (``z2 = P (P z + Q w) + Q w``, rounding aside), with the rows that check all
+    eight stages stay in the mode. On ``[z, w]`` (:func:`play_mode_map`'s coordinates), 108 floats:
+    ``z2``'s six rows; ``e''`` at the first substep's first and second stage points (as
+    :func:`play_mode_map`'s); the first substep's ``e`` and ``e_dot`` (``z1``'s rows 4 and 5); ``e''``
+    at the second substep's first and second stage points (the same rows after ``z1``)."""
+    step, R, R2 = _mode_rows(A, inputs, h)
+    # [z; w] -> [z1; w]: the substep with the inputs carried along
+    carried = np.vstack([step, np.hstack([np.zeros((3, 6)), np.eye(3)])])
+    return tuple(np.concatenate([(step @ carried).ravel(), R, R2, step[4], step[5], R @ carried, R2 @ carried]).tolist())
 
 
 class PlayFloats(object):
@@ -120,6 +140,9 @@ class PlayFloats(object):
         # (speed, h) met once (a second meeting computes them: a ramp's speeds come once each)
         self.mode_maps, self.mode_met = {}, set()
         self.gap_pairs = {}             # (speed, h) -> play_gap_map of 2 h (two substeps in the gap at once)
+        # (speed, h) -> play_contact_pair (two substeps with the teeth touching, either side: the
+        # coupling's matrix is the same on both, the edge's offset is e's)
+        self.contact_pairs = {}
 
     def run(self, y, v, h, n, drive, t0, t1, limits):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
@@ -130,10 +153,13 @@ class PlayFloats(object):
         ``limits`` as ``Plant.step_floats``' (a pair that ends beyond one is stepped one by one);
         returns the new states and the substeps stepped."""
         pair = self.gap_pairs.get((v, h))
-        if pair is None and (v, h) in self.mode_maps:   # a speed met again: its pair too
+        contact = self.contact_pairs.get((v, h))
+        if pair is None and (v, h) in self.mode_maps:   # a speed met again: its pairs too
             if len(self.gap_pairs) >= MODE_MAPS_KEPT:
                 self.gap_pairs.clear()
+                self.contact_pairs.clear()
             pair = self.gap_pairs[(v, h)] = play_gap_map(*self.gap_system(v), 2 * h)
+            contact = self.contact_pairs[(v, h)] = play_contact_pair(*self.mode_system(v, 1), h)
         b = self.half_width
         edge = MODE_EDGE_MARGIN_RAD
         inner = b - edge
@@ -143,6 +169,12 @@ class PlayFloats(object):
             if pair is not None and i + 1 < n:
                 y0, y1, y2, y3, y4, y5 = y
                 g = y4 - y1
+                if g > b or g < -b:
+                    new = self.step_contact_pair(contact, y, g, h, drive, t0, t1, limits)
+                    if new is not None:
+                        y = new
+                        i += 2
+                        continue
                 if -inner < g < inner:
                     (f00, f01, f02, f03, f04, f05, f10, f11, f12, f13, f14, f15,
                      f20, f21, f22, f23, f24, f25, f30, f31, f32, f33, f34, f35, ma, mb, mc, md,
@@ -167,6 +199,45 @@ class PlayFloats(object):
             if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                 break
         return y, i
+
+    def step_contact_pair(self, c, y, g, h, drive, t0, t1, limits):
+        """:meth:`run`'s two substeps with the teeth touching (``g``: the gap, past the edge), by
+        :func:`play_contact_pair` ``c``, where all eight RK4 stages stay in the state's contact
+        mode by more than :data:`MODE_EDGE_MARGIN_RAD` (and the first substep ends in it): the two
+        substeps of :meth:`mode_substep`, rounding aside: the new states, or None (a stage across
+        the edge, or beyond the run's limits: those substeps go one by one)."""
+        y0, y1, y2, y3, y4, y5 = y
+        b = self.half_width
+        edge, offset = (MODE_EDGE_MARGIN_RAD, b) if g > b else (-MODE_EDGE_MARGIN_RAD, -b)
+        e = g - offset
+        r = y5 - y3
+        (a0, a1, a2, a3, a4, a5, a6, a7, a8, b0, b1, b2, b3, b4, b5, b6, b7, b8,
+         c0, c1, c2, c3, c4, c5, c6, c7, c8, d0, d1, d2, d3, d4, d5, d6, d7, d8,
+         e0, e1, e2, e3, e4, e5, e6, e7, e8, f0, f1, f2, f3, f4, f5, f6, f7, f8,
+         p0, p1, p2, p3, p4, p5, p6, p7, p8, s0, s1, s2, s3, s4, s5, s6, s7, s8,
+         k0, k1, k2, k3, k4, k5, k6, k7, k8, l0, l1, l2, l3, l4, l5, l6, l7, l8,
+         u0, u1, u2, u3, u4, u5, u6, u7, u8, w0, w1, w2, w3, w4, w5, w6, w7, w8) = c
+        a = 0.5 * h
+        # the stages' e, first substep then second (ez, rz: the first's end): all beyond the edge, on its side
+        stages = (e + a * r,
+                  e + a * (r + a * (p0 * y0 + p1 * y1 + p2 * y2 + p3 * y3 + p4 * e + p5 * r + p6 * drive + p7 * t0 + p8 * t1)),
+                  e + h * (r + a * (s0 * y0 + s1 * y1 + s2 * y2 + s3 * y3 + s4 * e + s5 * r + s6 * drive + s7 * t0 + s8 * t1)))
+        ez = k0 * y0 + k1 * y1 + k2 * y2 + k3 * y3 + k4 * e + k5 * r + k6 * drive + k7 * t0 + k8 * t1
+        rz = l0 * y0 + l1 * y1 + l2 * y2 + l3 * y3 + l4 * e + l5 * r + l6 * drive + l7 * t0 + l8 * t1
+        stages += (ez, ez + a * rz,
+                   ez + a * (rz + a * (u0 * y0 + u1 * y1 + u2 * y2 + u3 * y3 + u4 * e + u5 * r + u6 * drive + u7 * t0 + u8 * t1)),
+                   ez + h * (rz + a * (w0 * y0 + w1 * y1 + w2 * y2 + w3 * y3 + w4 * e + w5 * r + w6 * drive + w7 * t0 + w8 * t1)))
+        if not (min(stages) > edge if edge > 0.0 else max(stages) < edge):
+            return None
+        q1 = b0 * y0 + b1 * y1 + b2 * y2 + b3 * y3 + b4 * e + b5 * r + b6 * drive + b7 * t0 + b8 * t1
+        qd1 = d0 * y0 + d1 * y1 + d2 * y2 + d3 * y3 + d4 * e + d5 * r + d6 * drive + d7 * t0 + d8 * t1
+        new = (a0 * y0 + a1 * y1 + a2 * y2 + a3 * y3 + a4 * e + a5 * r + a6 * drive + a7 * t0 + a8 * t1, q1,
+               c0 * y0 + c1 * y1 + c2 * y2 + c3 * y3 + c4 * e + c5 * r + c6 * drive + c7 * t0 + c8 * t1, qd1,
+               (e0 * y0 + e1 * y1 + e2 * y2 + e3 * y3 + e4 * e + e5 * r + e6 * drive + e7 * t0 + e8 * t1) + offset + q1,
+               (f0 * y0 + f1 * y1 + f2 * y2 + f3 * y3 + f4 * e + f5 * r + f6 * drive + f7 * t0 + f8 * t1) + qd1)
+        if limits is not None and (abs(new[0]) >= limits[1] or (limits[0] is not None and abs(new[1]) > limits[0])):
+            return None
+        return new
 
     def gap_system(self, v):
         """``(A, inputs)`` of the two-body steer in the gap at speed ``v`` in the plant's coordinates

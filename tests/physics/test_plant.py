@@ -454,3 +454,39 @@ def test_maps_computed_ahead_are_the_maps_computed_one_by_one(lego, monkeypatch)
     before = len(fresh._rows)
     fresh.prefetch_maps(speeds[100:200], 0.002)
     assert len(fresh._rows) == before                    # nothing kept: each map computed when met
+
+
+def test_two_substeps_in_a_contact_mode_at_once_are_the_two_substeps_rounding_aside(lego):
+    """PlayFloats.step_contact_pair (play_contact_pair: two RK4 substeps of one contact mode composed)
+    against two PlayFloats.mode_substep calls on random states with the teeth touching either way
+    and near the edge: where it steps, the same two substeps to a few ulps of the states' size;
+    where a stage of either substep leaves the mode (or the first substep ends outside it), it
+    declines (the run then steps them one by one)."""
+    from ev3bike.physics.effects import parse_effect
+    from ev3bike.physics.playfloats import play_contact_pair
+    play = Plant(lego, [parse_effect("backlash:width_rad=0.05")]).play_floats()
+    b, h = play.half_width, 0.001
+    rng = np.random.default_rng(5)
+    stepped, declined, sides = 0, 0, set()
+    for _ in range(3000):
+        y = rng.normal(0.0, [0.05, 0.1, 0.5, 1.0, 0.0, 1.0])
+        side = rng.choice([-1.0, 1.0])
+        y[4] = y[1] + side * (b + abs(rng.normal(0.0, 0.003)))
+        y = tuple(y.tolist())
+        v = float(rng.choice([0.0, 0.41]))
+        args = (v, h) + tuple(rng.normal(0.0, [0.05, 0.003, 0.003]).tolist())
+        play.mode_substep(y, *args)
+        play.mode_substep(y, *args)                      # met twice: the maps are kept
+        pair = play_contact_pair(*play.mode_system(v, 1), h)
+        got = play.step_contact_pair(pair, y, y[4] - y[1], h, *args[2:], None)
+        first = play.mode_substep(y, *args)
+        two = play.mode_substep(first, *args)
+        g1 = first[4] - first[1]
+        if got is None:
+            declined += 1
+            continue
+        assert (g1 - b) * side > 0 or (g1 + b) * side > 0                   # the first substep ended in contact
+        assert np.max(np.abs(np.subtract(got, two))) <= 64 * np.spacing(max(1.0, np.max(np.abs(two))))
+        stepped += 1
+        sides.add(side)
+    assert stepped > 1000 and declined > 50 and sides == {-1.0, 1.0}
