@@ -448,6 +448,7 @@ def _delay_and_cap(sec, name, cap_upper=None):
 
 
 def _count(sec, name, default, lowest):
+    """A whole number >= ``lowest`` (not a bool), or ``default``."""
     value = sec.raw(name, default, required=False)
     if isinstance(value, bool) or not isinstance(value, int) or value < lowest:
         raise ConfigError(sec.key(name), "expected a whole number >= %d, got %r" % (lowest, value), sec.source)

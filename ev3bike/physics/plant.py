@@ -76,7 +76,7 @@ SUBSTEPS_KEPT = 64
 HOOK_ORDER = ("model_speed", "duty", "steer_torque", "lean_torque", "advance")
 
 
-def _static_duty(effect):
+def _is_static_duty(effect):
     """Whether ``effect``'s duty hook is a memoryless map of the duty and the battery voltage alone: the
     class that says so (``duty_is_static``, :class:`ev3bike.physics.effects.StaticDuty`) defines the
     hook, and no subclass overrode it."""
@@ -190,9 +190,9 @@ class Plant(object):
         self._hooked = any(defining for _, defining in self._hook_plan)    # some effect has a plant hook
         #: the only hooks are duty hooks that map the duty and the battery voltage alone (``duty_is_static``:
         #: effects.StaticDuty's, not overridden), and every effect takes floats: step_floats runs them once a call
-        self._static_duty = (self._hooked and not any(defining for hook, defining in self._hook_plan if hook != "duty")
-                             and all(e.float_hooks for e in self.effects)
-                             and all(_static_duty(e) for e, _ in self._defining("duty")))
+        self.duty_once = (self._hooked and not any(defining for hook, defining in self._hook_plan if hook != "duty")
+                          and all(e.float_hooks for e in self.effects)
+                          and all(_is_static_duty(e) for e, _ in self._defining("duty")))
         self._gyro_effects = self._defining("gyro")
         self._hooks_for = self._hooks = None     # step_floats: the state array last stepped, its hooks
         # step_floats' Context, its fields set anew each substep (a new object each cost more than most hooks;
@@ -550,7 +550,7 @@ class Plant(object):
             duty_only = not (hooks[0] or hooks[2] or hooks[3])
             duty_hooks = hooks[1]
             ctx = self._float_ctx
-            if self._static_duty and n > 1:
+            if self.duty_once and n > 1:
                 # memoryless maps of the duty and the voltage alone (a dead zone, gain, saturation,
                 # battery), both held over the call: the first substep's effective duty is every
                 # substep's, the same float, so the hooks run once (they were most of such a substep)

@@ -103,7 +103,7 @@ class World:
         self.effects = tuple(parse_effect(e) if isinstance(e, str) else e for e in effects)
         self.plant = Plant(p, effects=self.effects, bench_inertia=cfg.steer_bench_inertia_kgm2)
         # The plant tells how fine a step its effects tolerate.
-        self.dt = min(cfg.substep_s, getattr(self.plant, "max_substep_s", cfg.substep_s))
+        self.dt = self._substep_s(cfg)
         # A delay effect's line holds whole substeps (physics.effects.Delay), which rounds a delay off the
         # grid, or a duty written between grid points (``duty_offsets_s``, the fake backend's latencies):
         # the world delays the steer duty itself instead (_delayed_duties), exactly, where the duty
@@ -123,7 +123,7 @@ class World:
             # (Delay.max_substep_s, so that it counts whole substeps) is not needed where the world delays
             # the duty itself, and the bike is then, float for float, the one without the delay whose duty
             # is written that much later, on the substeps of every other ride (2 ms)
-            self.dt = min(cfg.substep_s, self.plant.max_substep_s)
+            self.dt = self._substep_s(cfg)
         else:
             self._check_line(cfg)
         self._plant_pct = 0         # the steer duty the plant takes (steer_pct, or it delayed)
@@ -527,6 +527,10 @@ class World:
                 part = 0.0
         finally:
             self._n, self._part, self._x, self.travelled_m = n, part, x, travelled
+
+    def _substep_s(self, cfg):
+        """The world's substep: the configured one, or finer where the plant's effects ask (``max_substep_s``)."""
+        return min(cfg.substep_s, self.plant.max_substep_s)
 
     def _not_finite(self, t):
         """The error of a state that is no longer finite at ``t`` (s), naming the effects."""

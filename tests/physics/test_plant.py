@@ -278,7 +278,7 @@ def test_memoryless_duty_effects_run_once_a_call_and_step_as_one_by_one(lego, sp
         return Plant(lego, [parse_effect(e) for e in specs])
 
     run, single = plant(), plant()
-    assert run._static_duty
+    assert run.duty_once
     calls = []
     spied = [e for e in run.effects if e.name not in ("gyro_bias", "backlash")][-1]
     hook = spied.duty
@@ -310,7 +310,7 @@ def test_steer_play_with_a_memoryless_duty_effect_runs_as_play_alone_at_the_effe
     both = Plant(lego, [parse_effect("backlash:width_rad=0.05"), parse_effect(spec)])
     alone = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
     effect = both.effects[1]
-    assert both._static_duty
+    assert both.duty_once
     rng = np.random.default_rng(4)
     s_both, s_alone = both.initial_state([0.01, 0.0, 0.0, 0.0]), alone.initial_state([0.01, 0.0, 0.0, 0.0])
     x_both, x_alone = s_both[:6].tolist(), s_alone[:6].tolist()
@@ -334,9 +334,9 @@ def test_only_a_memoryless_duty_is_run_once_a_call(lego):
             return DeadZone.duty(self, u * (1.0 + ctx.t), states, ctx)
 
     for specs in (["coulomb:torque_nm=0.005"], ["delay:delay_s=0.02"], ["lag:tau_s=0.03", "gain:gain=0.8"]):
-        assert not Plant(lego, [parse_effect(e) for e in specs])._static_duty, specs
-    assert not Plant(lego, [Drifting(width=0.05)])._static_duty
-    assert not Plant(lego)._static_duty and Plant(lego, [parse_effect("gain:gain=0.8")])._static_duty
+        assert not Plant(lego, [parse_effect(e) for e in specs]).duty_once, specs
+    assert not Plant(lego, [Drifting(width=0.05)]).duty_once
+    assert not Plant(lego).duty_once and Plant(lego, [parse_effect("gain:gain=0.8")]).duty_once
 
 
 def test_measure_floats_reads_what_measure_reads(lego):
