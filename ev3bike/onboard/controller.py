@@ -37,6 +37,9 @@ class SteerController(object):
     (one call per tick, as a method); ``law`` is the law's module.
     """
 
+    #: the measured steer latency (s) a law scheduled on it uses (None: the law's default; the others ignore it)
+    latency_s = None
+
     def __init__(self, schedule, steer_cutoff_deg, steer_gear, speed_mps=0.0, compensation=None, law=None,
                  output_matrix=None, latency_s=None):
         self.schedule = schedule
@@ -46,8 +49,6 @@ class SteerController(object):
         # |fork angle| > cutoff  <=>  |motor degrees| > cutoff * gear (motor_deg = gear * fork_deg).
         self.cutoff_motor_deg = steer_cutoff_deg * steer_gear
         self.speed_mps = None
-        #: the measured steer latency (s) a law scheduled on it uses (None: the law's default; the others ignore it)
-        self.latency_s = None
         #: the duties applied before (``u[k-1]`` first); ``u_prev`` is ``u[k-1]`` for a law with one
         self.u_prev = 0.0
         self.past = [0.0] * max(1, self.law.past_duties(schedule[0]))
@@ -115,5 +116,6 @@ class SteerController(object):
         if speed_mps == self.speed_mps and latency_s == self.latency_s:
             return
         self.speed_mps = speed_mps
-        self.latency_s = latency_s
+        if latency_s is not self.latency_s:     # a law not scheduled on it never stores one (the class's None)
+            self.latency_s = latency_s
         self._command_at(self, self.schedule, speed_mps)

@@ -55,6 +55,9 @@ class KalmanPredictor(object):
     ``update`` is the law's own function bound to this object (:mod:`.laws`); ``law`` the law's module.
     """
 
+    #: the measured steer latency (s) a law scheduled on it uses (None: the law's default; the others ignore it)
+    latency_s = None
+
     def __init__(self, schedule, output_matrix, speed_mps=0.0, law=None, latency_s=None):
         self.schedule = schedule
         self.law = law if law is not None else law_of(schedule)
@@ -67,8 +70,6 @@ class KalmanPredictor(object):
         _, _, self._predictor_at, update = paths(self.law, schedule[0])
         self.update = update.__get__(self, KalmanPredictor)
         self.speed_mps = None
-        #: the measured steer latency (s) a law scheduled on it uses (None: the law's default; the others ignore it)
-        self.latency_s = None
         self.set_speed(speed_mps, latency_s)
 
     def reset(self, u_prev=0.0, older=()):
@@ -84,7 +85,8 @@ class KalmanPredictor(object):
         latency ``latency_s`` (s; None: the law's default). Cheap when neither changed."""
         if speed_mps == self.speed_mps and latency_s == self.latency_s:
             return
-        self.latency_s = latency_s
+        if latency_s is not self.latency_s:     # a law not scheduled on it never stores one (the class's None)
+            self.latency_s = latency_s
         if len(self.schedule) == 1 and self.speed_mps is not None:
             self.speed_mps = speed_mps
             return

@@ -21,11 +21,8 @@ SCHEDULE_STEP_MMPS = 10
 class SpeedMeter(object):
     """``update(deg, t)`` at every slow read; ``mmps`` the speed; a new schedule speed is returned."""
 
-    def __init__(self, wheel_radius_m, every_read=False):
+    def __init__(self, wheel_radius_m):
         self.m_per_deg = math.pi / 180.0 * wheel_radius_m
-        #: True: :meth:`update` returns the schedule speed at every read, moved or not (a law scheduled on the
-        #: measured latency too looks at its operating point at every speed read: the latency may have moved)
-        self.every_read = every_read
         self.reset()
 
     def reset(self):
@@ -35,8 +32,7 @@ class SpeedMeter(object):
         self.schedule_mmps = None   # the speed the gains were last interpolated at
 
     def update(self, deg, t):
-        """Read ``deg`` (drive encoder) at ``t`` (s); the new schedule speed in m/s, or None if unchanged
-        (with ``every_read``, the one in use)."""
+        """Read ``deg`` (drive encoder) at ``t`` (s); the new schedule speed in m/s, or None if unchanged."""
         new_speed = None
         if self.prev is not None:
             d0, t0 = self.prev
@@ -59,4 +55,14 @@ class SpeedMeter(object):
         if used is None or mmps - used >= SCHEDULE_STEP_MMPS or used - mmps >= SCHEDULE_STEP_MMPS:
             self.schedule_mmps = mmps
             return mmps * 0.001
-        return used * 0.001 if self.every_read else None
+        return None
+
+
+class EveryReadSpeedMeter(SpeedMeter):
+    """A :class:`SpeedMeter` whose reads give the schedule speed every time, moved or not: a law scheduled on the
+    measured latency too looks at its operating point at every speed read (the latency may have moved)."""
+
+    def follow(self, mmps):
+        """:meth:`SpeedMeter.follow`'s step rule; unchanged, the speed in use (m/s) rather than None."""
+        new_speed = SpeedMeter.follow(self, mmps)
+        return self.schedule_mmps * 0.001 if new_speed is None else new_speed

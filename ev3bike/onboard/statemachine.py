@@ -110,6 +110,10 @@ class RideResult(Plain):
 class Ride(object):
     """One calibrate -> run -> stop on an opened :class:`ev3bike.hal.interface.Hardware`."""
 
+    #: the law's filter of the measured steer latency, for a law scheduled on it (else None, the class's: the
+    #: other laws' rides keep the instance's attributes as they were, and with them the tick's lookups)
+    _latency = None
+
     def __init__(self, hw, gains, log_dir, time_limit_s="gains", stop_request=None,
                  header_extra=(), telemetry=None):
         self.hw = hw
@@ -140,22 +144,25 @@ class Ride(object):
         self.kick = KickstandControl(hw, m.kick_up_deg, m.kick_down_pct, m.kick_stall_ticks)
         self.kick.listener = self._foot
         self.fork = ForkCentring(self.gear)
-        self.speed = SpeedMeter(hwc["drive"]["wheel_radius_m"])
         self.estimator = KalmanPredictor(gains.schedule, gains.output_matrix)
         self.controller = SteerController(gains.schedule, m.steer_cutoff_deg, self.gear,
                                           compensation=getattr(gains, "controller", None),
                                           output_matrix=gains.output_matrix)
+        # a law scheduled on the measured steer latency (lqr_current_by_latency): at every drive slot, after the
+        # write, that tick's latency_us goes to the law's filter in the schedule's block (its speed meter gives a
+        # speed at every read, so the block runs); for the other laws that block and every tick are as they were
+        # (no attribute, no module name more: the tick's lookups stay as they were)
+        measured = getattr(self.controller.law, "MeasuredLatency", None)
+        if measured is None:
+            self.speed = SpeedMeter(hwc["drive"]["wheel_radius_m"])
+        else:
+            self._latency = measured(gains.schedule)
+            self.speed = self._latency.speed_meter(hwc["drive"]["wheel_radius_m"])
         self._command = self.controller.command
         # only a law that uses this tick's readings in its command gets them before the write (chosen once:
         # the others' gyro read -> steer write stretch stays as short as it was)
         self._reads_now = getattr(self.controller.law, "READS_NOW", False)
         self._update = self.estimator.update
-        # a law scheduled on the measured steer latency (lqr_current_by_latency): at every drive slot, after the
-        # write, that tick's latency_us goes to the law's filter in the schedule's block (the speed meter then
-        # gives a speed at every read); for the other laws that block and every other tick are as they were
-        measured = getattr(self.controller.law, "MeasuredLatency", None)
-        self._latency = None if measured is None else measured(gains.schedule)
-        self.speed.every_read = measured is not None
         if self.controller.compensated:
             # the predictor takes the law's duty, not the dead-zone / friction compensated one
             self._update = self.controller.feeding(self.estimator.update)
@@ -384,15 +391,16 @@ class Ride(object):
         self.steer_pct = steer_pct
         if new_speed is not None:
             latency = self._latency
-            if latency is not None:
+            if latency is None:
+                self.estimator.set_speed(new_speed)
+                self.controller.set_speed(new_speed)
+            else:
                 # a law scheduled on the measured latency: this drive slot's latency, after the write, and the
                 # schedule's move only if the point moved (one call on a steady slot)
                 latency = latency.due(latency_us)
-                if new_speed == self.controller.speed_mps and latency == self.controller.latency_s:
-                    new_speed = None
-            if new_speed is not None:
-                self.estimator.set_speed(new_speed, latency)
-                self.controller.set_speed(new_speed, latency)
+                if new_speed != self.controller.speed_mps or latency != self.controller.latency_s:
+                    self.estimator.set_speed(new_speed, latency)
+                    self.controller.set_speed(new_speed, latency)
 
         if sane and phase != CALIBRATE:
             e0, e1, e2, e3 = int(x[0] * 1e6), int(x[1] * 1e6), int(x[2] * 1e6), int(x[3] * 1e6)

@@ -51,6 +51,7 @@ from ev3bike.errors import ConfigError
 from ev3bike.onboard.estimator import predictor_rows
 from ev3bike.onboard.laws import lqr_current, lqr_delay
 from ev3bike.onboard.schedule import at_latency, sheets
+from ev3bike.onboard.speedmeter import EveryReadSpeedMeter
 
 KEYS = lqr_current.KEYS + (("latency_s", "num"),)
 #: The command takes this tick's readings (the tick converts them before the command, not after the write).
@@ -168,6 +169,12 @@ class MeasuredLatency(object):
         self.samples = deque(maxlen=SAMPLES)
         self.used_us = None
         self.latency_s = default_latency_s(schedule)
+
+    @staticmethod
+    def speed_meter(wheel_radius_m):
+        """The ride's speed meter for this law: one that gives the schedule speed at every read (the latency may
+        have moved when the speed did not)."""
+        return EveryReadSpeedMeter(wheel_radius_m)
 
     def due(self, latency_us):
         """The latency (s) the law uses from the next tick, given this drive slot's ``latency_us`` (-1: none).
