@@ -32,6 +32,7 @@ from scipy.optimize import minimize_scalar
 from ev3bike.lab.paramfit import fit_parameter, groups, parameter_names
 from ev3bike.lab.predict import predict, predict_many
 from ev3bike.physics.corrections import PARAMETERS
+from ev3bike.physics.effectbase import PlayEffect
 from ev3bike.physics.effects import EFFECTS
 from ev3bike.physics.params import params_key
 
@@ -190,15 +191,21 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
         m = model_at(v)
         return scale_fit.relative(predict(log, m, FIT_HORIZONS, plant_starts=PLANT_STARTS))
 
+    def costs(values):
+        # the predictions in one batch (the play filters of a play's widths run together)
+        return [scale_fit.relative(p) for p in predict_many(log, [model_at(x) for x in values], FIT_HORIZONS,
+                                                            plant_starts=PLANT_STARTS)]
+
     xs = np.linspace(lo, hi, grid)
-    # the grid's predictions in one batch (the play filters of a play's widths run together)
-    cs = [scale_fit.relative(p) for p in predict_many(log, [model_at(x) for x in xs], FIT_HORIZONS,
-                                                        plant_starts=PLANT_STARTS)]
+    cs = costs(xs)
     i = int(np.argmin(cs))
     a, b = xs[max(i - 1, 0)], xs[min(i + 1, grid - 1)]
-    res = minimize_scalar(cost, bounds=(a, b), method="bounded",
-                          options={"xatol": (hi - lo) * FIT_XATOL, "maxiter": 12})
-    best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
+    if issubclass(cls, PlayEffect):
+        best, best_cost = refined_on_grids(costs, a, b, xs[i], cs[i], (hi - lo) * FIT_XATOL, grid)
+    else:
+        res = minimize_scalar(cost, bounds=(a, b), method="bounded",
+                              options={"xatol": (hi - lo) * FIT_XATOL, "maxiter": 12})
+        best, best_cost = (res.x, res.fun) if res.fun <= cs[i] else (xs[i], cs[i])
     if scored:
         stderr, pred = _stderr(log, model_at, best, (hi - lo) * cls.stderr_step, scale_fit, (spec.lower, spec.upper),
                                also=SCORE_HORIZONS)
@@ -212,6 +219,25 @@ def fit_effect(log, model, name, fit_mask, test_mask, scale_fit, scale_test, gri
     f.test_blocks = scale_test.blocks(pred) if scored else None
     f.model = m
     return f
+
+
+def refined_on_grids(costs, a, b, best, best_cost, xatol, grid):
+    """``(value, cost)``: the least of ``costs`` (a list of values -> their costs) on ``[a, b]``, by grids of
+    ``grid`` points, each over the two grid steps about the last one's least, until a step is under
+    ``xatol``.
+
+    Why, for an effect whose k-step runs step the plant (steer play): a batch of candidates costs about
+    what one does (:func:`ev3bike.lab.predict.predict_many` runs their play filters as one numpy batch,
+    whose Python loop over the ticks is the cost), so four rounds of nine (a step of 1/2048 of the search
+    from a first grid's 1/8) cost about four of a bounded Brent search's up to twelve one-at-a-time."""
+    while (b - a) / (grid - 1) > xatol:
+        xs = np.linspace(a, b, grid)
+        cs = costs(xs)
+        i = int(np.argmin(cs))
+        if cs[i] < best_cost:
+            best, best_cost = xs[i], cs[i]
+        a, b = xs[max(i - 1, 0)], xs[min(i + 1, grid - 1)]
+    return float(best), float(best_cost)
 
 
 def separation(f, g):

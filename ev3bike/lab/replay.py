@@ -57,17 +57,37 @@ def replay_gains(log, model, speed):
     return parse_gains(yaml.safe_load(text), "the design from %s at %.3f m/s" % (model.name, speed))
 
 
-def replay_laws(gains, speed, n):
+def replay_latency_s(gains, latency_s):
+    """The measured latency (s) a law scheduled on it (``lqr_current_by_latency``) uses on a replay whose
+    every write takes ``latency_s`` (as the replay logs it, ``steer_latency_us``); None for any other law.
+
+    The brick's own rule (``used_latencies_s``: the median of the writes, moved in steps) on a replay's
+    steady writes, taken once it has settled (after its first drive slots; the brick's first few balancing
+    ticks, on the file's lowest latency until then, are not replayed)."""
+    from ev3bike.onboard.laws import law_of
+    from ev3bike.onboard.loop import SLOT_DRIVE
+    law = law_of(gains.schedule)
+    if getattr(law, "MeasuredLatency", None) is None:
+        return None
+    ticks = 4 * gains.machine.slow_read_every
+    return law.used_latencies_s(gains.schedule, [int(round(1e6 * latency_s))] * ticks, list(range(ticks)),
+                                gains.machine.slow_read_every, SLOT_DRIVE)[-1]
+
+
+def replay_laws(gains, speed, n, latency_s=0.0):
     """``n`` (SteerController, KalmanPredictor) pairs of the brick's own law (the gains file's kind and
     compensations, :func:`ev3bike.lab.closedloop.brick_laws`), at rest, with the schedule interpolated
-    at ``speed`` (m/s, as the brick interpolates it), and that speed.
+    at ``speed`` (m/s, as the brick interpolates it), and that speed; a law scheduled on the measured
+    steer latency at the one it measures on a replay whose writes take ``latency_s`` (:func:`replay_latency_s`).
 
     A replay is a ride of the model, whose bike rides at the model's frozen speed: its brick would
     measure that speed and schedule there. (Following the log's own schedule speeds instead put the
     speed-up's gains, 0.21-0.53 m/s, on a plant at 0.531 in the first seconds of every replay, and a
     spurious second finding after a Coulomb friction beat its null: tried and left.)"""
     h = past_duties(gains)
-    return brick_laws(gains, [speed] * n, np.zeros((n, 4)), np.zeros((n, h))), speed
+    used = replay_latency_s(gains, latency_s)
+    return brick_laws(gains, [speed] * n, np.zeros((n, 4)), np.zeros((n, h)),
+                      latencies_s=None if used is None else [used] * n), speed
 
 
 def _excitation(log, n):
@@ -425,12 +445,13 @@ def simulate(log, model, n=REPLAYS, seconds=REPLAY_S, seed=0, torque_scale=1.0, 
     dt = log.dt_s
     p = model.params
     speed = model_speed_mps(model)
-    pairs, _ = replay_laws(replay_gains(log, model, speed), speed, n)
+    # the log's steer latency (predict.logged_latency_s): a tick's duty reaches the plant that late,
+    # the tick before's driving it until then (the delayed zero-order hold); a law scheduled on the
+    # measured latency rides at the one it measures on the replay
+    latency = logged_latency_s(log)
+    pairs, _ = replay_laws(replay_gains(log, model, speed), speed, n, latency)
     # the estimator takes the law's own duty (u_model) when the gains file compensates (as on the brick)
     updates = [ctl.feeding(est.update) if ctl.compensated else est.update for ctl, est in pairs]
-    # the log's steer latency (predict.logged_latency_s): a tick's duty reaches the plant that late,
-    # the tick before's driving it until then (the delayed zero-order hold)
-    latency = logged_latency_s(log)
     plant = _stepper(model, dt, latency)
     rng = np.random.default_rng(seed)
     n_run = int(round(seconds / dt))

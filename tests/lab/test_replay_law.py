@@ -14,7 +14,7 @@ import pytest
 from ev3bike.errors import UserError
 from ev3bike.lab.closedloop import brick_offset_rps, schedule_speed_mps
 from ev3bike.logs import read_log
-from ev3bike.lab.replay import replay_gains, replay_laws
+from ev3bike.lab.replay import replay_gains, replay_latency_s, replay_laws
 from ev3bike.onboard.laws import lqr_delay
 from ev3bike.physics.model import nominal_model
 from ev3bike.testing import rides as ridegen
@@ -108,3 +108,65 @@ def test_without_a_gains_header_the_replays_ride_the_models_design(default_log):
     log.meta = {k: v for k, v in default_log.meta.items() if k not in ("gains", "gains_sha256")}
     gains = replay_gains(log, nominal_model(), 0.5)
     assert [e.speed_mps for e in gains.schedule] == [0.5]
+
+
+def _by_latency_file(path, sheets):
+    """A ``controller.kind: lqr_current_by_latency`` file from shipped lqr_current files ``{latency_s: name}``
+    (the same speeds): each file's entries labelled with its latency, the model's hash the brick's own."""
+    import yaml
+    from ev3bike.onboard.gains import model_digest
+    docs = {lat: yaml.safe_load(open("gains/%s.yaml" % name)) for lat, name in sheets.items()}
+    doc = copy.deepcopy(docs[min(docs)])
+    doc["controller"] = {"kind": "lqr_current_by_latency"}
+    doc["schedule"] = [dict(e, latency_s=lat) for lat in sorted(docs) for e in docs[lat]["schedule"]]
+    doc["provenance"]["model_sha256"] = model_digest(doc["output_matrix"], doc["schedule"])
+    with open(str(path), "w") as f:
+        yaml.safe_dump(doc, f)
+    return str(path)
+
+
+def test_a_law_scheduled_on_the_latency_replays_at_the_latency_the_brick_measured(tmp_path):
+    """A ride of robust.yaml at 2 ms and default.yaml at 9 ms as one latency-scheduled file, on a bike whose
+    writes take 9 ms: the replay's law is at the latency the brick's log says its law settled on (9 ms, not
+    the file's lowest), and on the logged states it gives the logged command at every tick after that."""
+    import glob
+    import io
+    import os
+    from ev3bike.lab.closedloop import schedule_latency_s
+    from ev3bike.lab.predict import logged_latency_s
+    from ev3bike.onboard.main import main
+    gains_path = _by_latency_file(tmp_path / "by-latency.yaml", {0.002: "robust", 0.009: "default"})
+    status = main(["--once", "--backend", "fake", "--gains", gains_path, "--seed", "21", "--obstacle-m", "none",
+                   "--time-limit", "6", "--log-dir", str(tmp_path / "logs"), "--world", "steer_latency_s=0.009"],
+                  stdin=io.StringIO(), out=io.StringIO(), err=io.StringIO())
+    assert status == 0
+    log = read_log(glob.glob(os.path.join(str(tmp_path / "logs"), "*.csv"))[0])
+    model = nominal_model()
+    gains = replay_gains(log, model, model.speed_mps)
+    used = schedule_latency_s(log, gains)
+    assert used[-1] == pytest.approx(0.009)
+    assert replay_latency_s(gains, logged_latency_s(log)) == pytest.approx(used[-1])
+    (pair,), _ = replay_laws(gains, 0.0, 1, logged_latency_s(log))
+    (lowest,), _ = replay_laws(gains, 0.0, 1)          # no latency measured: the file's lowest sheet
+    s = _free_ticks(log)
+    s = s[used[s] == used[-1]]
+    assert len(s) > 200
+    speed = schedule_speed_mps(log)
+    x = np.column_stack([log[c] for c in STATE]) * 1e-6
+    exc = log["exc_ppm"] * 1e-6
+    # the current-estimate law takes the tick's readings (u = -K (x + M (y - C x)) - K_u u_prev)
+    y_steer, y_gyro = log.steer_rad, log.gyro_raw_rps - brick_offset_rps(log)
+    got = {}
+    for name, (ctl, _) in (("replay", pair), ("lowest", lowest)):
+        got[name] = np.zeros(len(s))
+        for n, i in enumerate(s.tolist()):
+            ctl.reset(float(log.u[i - 1]))
+            ctl.set_speed(float(speed[i]), ctl.latency_s)
+            got[name][n] = ctl.command(x[i].tolist(), float(exc[i]), 0, float(y_steer[i]), float(y_gyro[i]))[0]
+    assert np.max(np.abs(got["replay"] - log.u_cmd[s])) < 1e-4
+    assert np.max(np.abs(got["lowest"] - log.u_cmd[s])) > 1e-3       # the 2-ms sheet commands otherwise
+
+
+def test_a_law_not_scheduled_on_the_latency_has_no_replay_latency(default_log):
+    gains = replay_gains(default_log, nominal_model(), 0.5)
+    assert replay_latency_s(gains, 0.009) is None
