@@ -64,7 +64,9 @@ def mix(a, b, w):
 def at_speed(schedule, speed_mps, names):
     """The attributes ``names`` of the schedule's entries interpolated at ``speed_mps``, as a tuple.
 
-    Clamped or exactly on an entry, the entry's own objects are returned (no copy).
+    Clamped to an end entry, that entry's own objects are returned (no copy); exactly on an inner
+    entry the value is ``a + 1.0 (b - a)`` of the pair below it (:func:`bracket`), equal to the
+    entry's to rounding.
     """
     i, j, w = bracket([e.speed_mps for e in schedule], speed_mps)
     a, b = schedule[i], schedule[j]
@@ -96,20 +98,21 @@ def sheets(schedule):
     return grid
 
 
-def at_latency(schedule, latency_s, speed_mps, names):
-    """The attributes ``names`` of a grid's entries interpolated at ``(latency_s, speed_mps)``, as a tuple.
+def at_latency(schedule, latency_s, speed_mps, names, at_sheet=at_speed):
+    """The values ``names`` of a grid interpolated at ``(latency_s, speed_mps)``, as a tuple.
 
-    In speed within each bracketing sheet (:func:`at_speed`), then linearly in the latency
-    (module docstring), clamped at both ends. Clamped or exactly on a sheet, that sheet's
-    values at the speed (on an entry: the entry's own objects, no copy).
+    In speed within each bracketing sheet (``at_sheet(sheet, speed_mps, names)``: :func:`at_speed`,
+    or a law's own that also forms values from the sheet's at that speed), then linearly in the
+    latency (module docstring), clamped at both ends. Clamped or exactly on a sheet, that sheet's
+    values at the speed, as ``at_sheet`` gives them.
     """
     # the loader's schedule keeps its grid: no call to find it again (this runs at each re-formation on the brick)
     latencies, groups = getattr(schedule, "grid", None) or sheets(schedule)
     i, j, w = bracket(latencies, latency_s)
-    a = at_speed(groups[i], speed_mps, names)
+    a = at_sheet(groups[i], speed_mps, names)
     if i == j or w == 0.0:
         return a
-    b = at_speed(groups[j], speed_mps, names)
+    b = at_sheet(groups[j], speed_mps, names)
     if w == 1.0:        # exactly on an inner sheet (bracket's j): its own values, not a + (b - a)
         return b
     return tuple([mix(x, y, w) for x, y in zip(a, b)])

@@ -63,10 +63,11 @@ def _column(header, rows, name):
 
 def test_at_the_lowest_latency_the_ride_is_that_sheet_s_alone(tmp_path, sheets, grid_doc):
     """The grid ridden at the world's 2 ms, its lowest sheet's latency (the law's default before any sample,
-    then the measured one), gives row for row the rows of that sheet alone (a one-latency file of the same
-    kind: the latency clamps exactly); the runtime measured 2 ms at every write."""
+    then the measured one), gives row for row the rows of that sheet alone as an lqr_current file (in speed
+    the law interpolates as lqr_current does; the latency clamps exactly); the runtime measured 2 ms at every
+    write."""
     header, grid_rows, _ = _ride(tmp_path, "grid", grid_doc, 0.002, seed=0)
-    _, sheet_rows, _ = _ride(tmp_path, "sheet", by_latency_document({0.002: sheets[0.002]}), 0.002, seed=0)
+    _, sheet_rows, _ = _ride(tmp_path, "sheet", sheets[0.002], 0.002, seed=0)
     assert grid_rows == sheet_rows
     assert set(us for us in _column(header, grid_rows, "steer_latency_us") if us >= 0) == {2000}
 
@@ -74,12 +75,12 @@ def test_at_the_lowest_latency_the_ride_is_that_sheet_s_alone(tmp_path, sheets, 
 @pytest.mark.parametrize("seed", [0, 3])
 def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheets, grid_doc, seed):
     """At the world's 9 ms the law starts on its default, the lowest latency's sheet: the rows are the 2-ms
-    sheet's alone (a one-latency file, ridden at the world's 9 ms) up to the first drive slot with a write,
+    sheet's alone (as an lqr_current file, ridden at the world's 9 ms) up to the first drive slot with a write,
     whose latency (9 ms) moves the law, and from the next tick they part: the 9-ms sheet's duty. The lab's
     replay of the log's latency column (used_latencies_s, closedloop.schedule_latency_s) says the same tick,
     and the lab's brick_laws at the ticks either side have the two sheets' constants."""
     header, grid_rows, log_path = _ride(tmp_path, "grid", grid_doc, 0.009, seed=seed)
-    _, robust_rows, _ = _ride(tmp_path, "sheet2", by_latency_document({0.002: sheets[0.002]}), 0.009, seed=seed)
+    _, robust_rows, _ = _ride(tmp_path, "sheet2", sheets[0.002], 0.009, seed=seed)
     ticks = _column(header, grid_rows, "tick")
     measured = _column(header, grid_rows, "steer_latency_us")
     g = parse_gains(grid_doc, "grid")
@@ -98,21 +99,19 @@ def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheet
     pairs = brick_laws(g, schedule_speed_mps(log)[starts], np.zeros((2, 4)), np.zeros((2, 1)),
                        latencies_s=schedule_latency_s(log, g)[starts])
     for (ctl, est), want in zip(pairs, (0.002, 0.009)):
-        ctl_sheet = SteerController(parse_gains(by_latency_document({want: sheets[want]}), "s").schedule, 200, 1.0,
-                                    speed_mps=ctl.speed_mps, output_matrix=g.output_matrix)
+        ctl_sheet = SteerController(parse_gains(sheets[want], "s").schedule, 200, 1.0, speed_mps=ctl.speed_mps,
+                                    output_matrix=g.output_matrix)
         assert ctl.latency_s == est.latency_s == want and ctl.neg_k == ctl_sheet.neg_k
 
 
 def _blend(sheets, name, speed_mps, latency_s):
-    """numpy's bilinear reference: each sheet's ``name`` per entry (``KM``: numpy's K @ M) interpolated in
-    speed (np.interp, element by element), then linearly in latency between the two sheets, clamped."""
-    def value(e):
+    """numpy's reference: each sheet's ``name`` interpolated in speed (np.interp, element by element; ``KM``:
+    numpy's K @ M of that sheet's interpolated K and M), then linearly in latency between the two sheets,
+    clamped."""
+    def at(doc, name=name):
         if name == "KM":
-            return np.asarray(e["K"], dtype=float).ravel() @ np.asarray(e["M"], dtype=float)
-        return np.asarray(e[name], dtype=float)
-
-    def at(doc):
-        values = np.array([value(e) for e in doc["schedule"]])
+            return at(doc, "K").ravel() @ at(doc, "M")
+        values = np.array([np.asarray(e[name], dtype=float) for e in doc["schedule"]])
         flat = values.reshape(len(SPEEDS), -1)
         return np.array([np.interp(speed_mps, SPEEDS, flat[:, j]) for j in range(flat.shape[1])]).reshape(
             values.shape[1:])
@@ -138,9 +137,10 @@ def _command(ctl):
 @pytest.mark.parametrize("speed_mps, latency_s", [(0.45, 0.0055), (0.3, 0.003), (0.531, 0.0085), (0.7, 0.006),
                                                   (0.45, 0.002)])
 def test_the_law_blends_each_entry_s_formed_command_and_its_predictor(sheets, grid_doc, speed_mps, latency_s):
-    """The command's constants are numpy's bilinear blend of each entry's K, K M and K_u, formed as
-    u = -(K - (K M) C) x - (K M) y - K_u u_prev (the formed constants blended: K and M are not blended apart);
-    the predictor's are lqr_current's own from the blend of Ad, Bd, L, Bd_prev (speed 0.7: clamped in speed)."""
+    """The command's constants are numpy's: in each sheet K, M, K_u at the speed (as lqr_current has them) and
+    K M formed from them, then K, K M and K_u linear in latency, formed as u = -(K - (K M) C) x - (K M) y -
+    K_u u_prev (between latencies the formed constants are blended, not K and M apart); the predictor's are
+    lqr_current's own from the same blend of Ad, Bd, L, Bd_prev (speed 0.7: clamped in speed)."""
     g = parse_gains(grid_doc, "grid")
     C = np.asarray(g.output_matrix, dtype=float)
     K, KM, Ku = (_blend(sheets, n, speed_mps, latency_s) for n in ("K", "KM", "K_u"))
@@ -153,27 +153,38 @@ def test_the_law_blends_each_entry_s_formed_command_and_its_predictor(sheets, gr
     np.testing.assert_allclose(_predictor(g, speed_mps, latency_s),
                                _predictor(parse_gains(sheets[0.002], "s"), speed_mps, schedule=[entry]),
                                rtol=1e-12, atol=1e-15)
-    # the blend of the formed command is not lqr_current's blend of K and M apart (between entries)
-    if speed_mps == 0.45:
-        KMapart = _blend(sheets, "K", speed_mps, latency_s).ravel() @ _blend(sheets, "M", speed_mps, latency_s)
-        assert not np.allclose(KMapart, KM, rtol=1e-6, atol=0)
+
+
+def test_between_latencies_k_m_is_blended_not_k_and_m_apart(sheets):
+    """With a 9-ms sheet whose filter gain differs (M scaled by 1.2: the two designs above share one M), the
+    duty's gain on this tick's readings between the sheets is the blend of each sheet's K M, and not the
+    product of the blended K and the blended M."""
+    doc9 = copy.deepcopy(sheets[0.009])
+    for e in doc9["schedule"]:
+        e["M"] = (1.2 * np.asarray(e["M"])).tolist()
+    g = parse_gains(by_latency_document({0.002: sheets[0.002], 0.009: doc9}), "grid")
+    s2 = parse_gains(sheets[0.002], "a").schedule
+    s9 = parse_gains(doc9, "b").schedule
+    c = 0.5
+    km = [(1 - c) * a + c * b for a, b in zip(by_latency.formed_km(s2[1].K, s2[1].M),
+                                              by_latency.formed_km(s9[1].K, s9[1].M))]
+    ctl = _controller(g, SPEEDS[1], 0.0055)
+    np.testing.assert_allclose([-v for v in ctl.neg_ky], km, rtol=1e-12)
+    apart = np.asarray([(1 - c) * a + c * b for a, b in zip(s2[1].K, s9[1].K)]) @ (
+        (1 - c) * np.asarray(s2[1].M) + c * np.asarray(s9[1].M))
+    assert not np.allclose(apart, km, rtol=1e-4)
 
 
 @pytest.mark.parametrize("latency_s, sheet", [(0.002, 0.002), (0.0, 0.002), (0.009, 0.009), (0.0099, 0.009),
                                               (None, 0.002)])
-def test_on_an_entry_the_constants_are_lqr_current_s(sheets, grid_doc, latency_s, sheet):
-    """On an entry's speed the law's constants are lqr_current's own at that sheet's entry (None: not measured
-    yet, the lowest latency's sheet): bit for bit where the speed clamps to an end entry, to rounding on an
-    inner entry (bracket gives it as the upper end of a pair, a + 1 (b - a), for both laws)."""
+def test_at_a_sheet_s_latency_the_constants_are_its_lqr_current_s_bit_for_bit(sheets, grid_doc, latency_s, sheet):
+    """At a sheet's latency, or clamped beyond it, the law's constants are that sheet's lqr_current's at every
+    speed, on and between entries, bit for bit (None: not measured yet, the lowest latency's sheet)."""
     g = parse_gains(grid_doc, "grid")
     alone = parse_gains(sheets[sheet], "s")
-    for v in (0.2, 0.25, 0.65, 0.8):
+    for v in (0.2, 0.25, 0.3, 0.4, 0.45, 0.531, 0.6, 0.65, 0.8):
         assert _command(_controller(g, v, latency_s)) == _command(_controller(alone, v))
         assert _predictor(g, v, latency_s) == _predictor(alone, v)
-    for v in (0.4, 0.531):
-        np.testing.assert_allclose(_command(_controller(g, v, latency_s)), _command(_controller(alone, v)),
-                                   rtol=1e-13, atol=1e-15)
-        np.testing.assert_allclose(_predictor(g, v, latency_s), _predictor(alone, v), rtol=1e-13, atol=1e-16)
 
 
 def test_law_at_is_the_brick_s_blend_for_the_design_tool_s_numpy_entries(sheets, grid_doc):

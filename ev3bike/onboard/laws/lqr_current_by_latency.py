@@ -11,21 +11,23 @@ each entry is for (a full grid: every latency has the same speeds, entries sorte
     u[k]     = clip(-K x[k|k] - K_u u[k-1] + e[k], -1, 1),   x[k|k] = x[k|k-1] + M (y[k] - C x[k|k-1])
     x[k+1|k] = Ad x[k|k-1] + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])
 
-with the law's numbers the grid's at (v, d). What is interpolated is each entry's command as
-it is formed, ``K``, ``K M`` (:func:`formed_km`, once per entry) and ``K_u``, with the
-predictor's ``Ad, Bd, Bd_prev, L``: bilinear, in speed within each sheet and then linearly in
-latency, clamped at both ends (:func:`law_at`, through
+with the law's numbers the grid's at (v, d) (:func:`law_at`, through
 :func:`ev3bike.onboard.schedule.at_latency`; the design tool's checks and the lab's predictor
-call the same). The command is then ``u = -(K - (K M) C) x[k|k-1] - (K M) y[k] - K_u u[k-1]``,
-linear in what is blended, so a blend of two laws is the blend of their duties' gains (blending
-``K`` and ``M`` apart would multiply two blends: between two good laws it rode worse than either,
-10.0-10.5 % reversals, control's rides of session 10). The predictor's update is linear in its
-matrices, so blending them is blending ``F = Ad - L C`` too. On an entry (and clamped) the
-constants are bit for bit :mod:`.lqr_current`'s at that entry; between speeds they differ from
-lqr_current's, which blends ``K`` and ``M`` apart. The tick is :mod:`.lqr_current`'s
-``command`` and :mod:`.lqr_delay`'s ``update``: the operating point only changes the constants
-they read, formed here as their own ``command_at`` / ``predictor_at`` form them (a call or two
-fewer per re-formation than through them).
+call the same). Within each sheet, in speed, exactly as :mod:`.lqr_current` interpolates: ``K``,
+``M``, ``K_u`` and the predictor's ``Ad, Bd, Bd_prev, L`` apart (:func:`ev3bike.onboard.schedule.at_speed`),
+and the duty's gain on this tick's readings ``K M`` formed from that sheet's ``K`` and ``M`` at the
+speed (:func:`formed_km`, lqr_current's own sums): the tuned sheet was searched with its loops
+bounded half-way between its speeds under that interpolation (blending ``K M`` in speed instead
+made its gain-0.4 loop unstable half-way between 0.25 and 0.3 m/s, |eig| 1.0034: tune's check,
+session 10). Between sheets, in latency, linearly in what the command is formed from, ``K``,
+``K M`` and ``K_u`` (and the predictor's matrices): the command
+``u = -(K - (K M) C) x[k|k-1] - (K M) y[k] - K_u u[k-1]`` is linear in them, so a blend of two
+laws is the blend of their duties' gains (blending ``K`` and ``M`` apart multiplies two blends:
+between two good laws it rode worse than either, 10.0-10.5 % reversals, control's rides of
+session 10). At a sheet's latency (and clamped) the law is that sheet's :mod:`.lqr_current` bit
+for bit at every speed. The tick is :mod:`.lqr_current`'s ``command`` and :mod:`.lqr_delay`'s
+``update``: the operating point only changes the constants they read, formed here as their own
+``command_at`` / ``predictor_at`` form them.
 
 **The measured latency** (:class:`MeasuredLatency`): at each drive slot's tick (every
 ``machine.slow_read_every`` ticks, when the tick reads the drive encoder), after the steer
@@ -50,7 +52,7 @@ from collections import deque
 from ev3bike.errors import ConfigError
 from ev3bike.onboard.estimator import predictor_rows
 from ev3bike.onboard.laws import lqr_current, lqr_delay
-from ev3bike.onboard.schedule import at_latency, sheets
+from ev3bike.onboard.schedule import at_latency, at_speed, sheets
 from ev3bike.onboard.speedmeter import EveryReadSpeedMeter
 
 KEYS = lqr_current.KEYS + (("latency_s", "num"),)
@@ -75,22 +77,31 @@ PREDICTOR = ("Ad", "Bd", "L", "Bd_prev")
 
 def formed_km(K, M):
     """``K M`` (2 numbers): the gain of the duty on this tick's readings, formed as :mod:`.lqr_current` forms it
-    (the same sums in the same order, so that on an entry the constants are lqr_current's bit for bit)."""
+    (the same sums in the same order, so that at a sheet's latency the constants are lqr_current's bit for bit)."""
     return [K[0] * M[0][j] + K[1] * M[1][j] + K[2] * M[2][j] + K[3] * M[3][j] for j in (0, 1)]
 
 
+def sheet_at(sheet, speed_mps, names):
+    """``names`` of one sheet at ``speed_mps`` as :mod:`.lqr_current` has them: the stored keys by
+    :func:`ev3bike.onboard.schedule.at_speed` (K and M apart), ``KM`` formed from that ``K`` and ``M``."""
+    if "KM" not in names:
+        return at_speed(sheet, speed_mps, names)
+    stored = tuple(["M" if n == "KM" else n for n in names]) + (() if "K" in names else ("K",))
+    values = dict(zip(stored, at_speed(sheet, speed_mps, stored)))
+    values["KM"] = formed_km(values["K"], values["M"])
+    return tuple([values[n] for n in names])
+
+
 def law_at(schedule, latency_s, speed_mps, names=COMMAND + PREDICTOR):
-    """The law's numbers ``names`` at ``(latency_s, speed_mps)``, as the brick blends them (module docstring).
+    """The law's numbers ``names`` at ``(latency_s, speed_mps)``, as the brick has them (module docstring).
 
     ``schedule``: entries sorted by ``(latency_s, speed_mps)`` with ``K, M, K_u, Ad, Bd, Bd_prev, L``
-    (nested lists, or numpy arrays: the design tool's check); each entry's ``KM`` is formed
-    (:func:`formed_km`) and kept on it the first time. Returns a tuple in the order of ``names``
-    (``K``, ``KM``, ``K_u``, ``Ad``, ``Bd``, ``L``, ``Bd_prev`` by default).
+    (nested lists, or numpy arrays: the design tool's check). In speed within each sheet by
+    :func:`sheet_at`, then linearly in latency (:func:`ev3bike.onboard.schedule.at_latency`).
+    Returns a tuple in the order of ``names`` (``K``, ``KM``, ``K_u``, ``Ad``, ``Bd``, ``L``,
+    ``Bd_prev`` by default).
     """
-    if getattr(schedule[-1], "KM", None) is None:
-        for e in schedule:
-            e.KM = formed_km(e.K, e.M)
-    return at_latency(schedule, latency_s, speed_mps, names)
+    return at_latency(schedule, latency_s, speed_mps, names, sheet_at)
 
 
 def default_latency_s(schedule):
