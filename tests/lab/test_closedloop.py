@@ -10,9 +10,10 @@ import pytest
 
 from ev3bike.testing import rides as ridegen
 from ev3bike.lab.closedloop import (brick_offset_rps, brick_gains, brick_laws, law_duties, past_duties,
-                                    predict_closed_loop, schedule_speed_mps)
+                                    predict_closed_loop, schedule_latency_s, schedule_speed_mps)
 from ev3bike.lab.diagnose import SCORE_HORIZONS, ErrorScale, split_masks
 from ev3bike.logs import read_log
+from ev3bike.onboard.laws import law_of
 from ev3bike.physics.model import nominal_model
 from ev3bike.lab.predict import predict
 from ev3bike.physics.effects import make_effect
@@ -26,12 +27,14 @@ def _free_ticks(log):
 
 
 def _replay(log, s, duties=None):
-    """The brick's law at ticks ``s`` as it stood there: schedule, logged estimate, logged past duties."""
+    """The brick's law at ticks ``s`` as it stood there: schedule, logged estimate, logged past duties (and,
+    for a law scheduled on the measured steer latency, the latency it used, from the log)."""
     g = brick_gains(log)
     xb = np.column_stack([log[c][s] for c in STATE]) * 1e-6
     if duties is None:
         duties = np.column_stack([log.u[s - 1 - i] for i in range(past_duties(g))])
-    return brick_laws(g, schedule_speed_mps(log)[s], xb, duties)
+    latency = schedule_latency_s(log, g)
+    return brick_laws(g, schedule_speed_mps(log)[s], xb, duties, latencies_s=None if latency is None else latency[s])
 
 
 def _commands(log, s, pairs):
@@ -87,7 +90,9 @@ def test_replayed_current_law_gives_the_logged_command_from_the_ticks_readings(r
     """A ride on the default gains (controller.kind lqr_current): the replayed command takes the tick's
     readings, as the brick's does (u = -K (x + M (y - C x)) - K_u u_prev); without them it misses the log."""
     log = read_log(ridegen.runtime_ride(ride_dir, (), seed=12, duration_s=15.0, gains="default"))
-    assert brick_gains(log).controller["kind"] == "lqr_current"
+    # lqr_current, or since the default's switch lqr_current scheduled on the measured latency: either takes
+    # the tick's readings
+    assert law_of(brick_gains(log).schedule).READS_NOW
     s = _free_ticks(log)
     yb = np.column_stack([log.steer_rad[s], log.gyro_raw_rps[s] - brick_offset_rps(log)]).tolist()
     exc = (log["exc_ppm"][s] * 1e-6).tolist()

@@ -7,6 +7,7 @@ the brick's command. Here the replay's controller and estimator (:func:`ev3bike.
 are fed what the brick logged and must give the command the brick wrote.
 """
 import copy
+import os
 
 import numpy as np
 import pytest
@@ -110,12 +111,28 @@ def test_without_a_gains_header_the_replays_ride_the_models_design(default_log):
     assert [e.speed_mps for e in gains.schedule] == [0.5]
 
 
+GAINS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "gains")
+
+
 def _by_latency_file(path, sheets):
-    """A ``controller.kind: lqr_current_by_latency`` file from shipped lqr_current files ``{latency_s: name}``
-    (the same speeds): each file's entries labelled with its latency, the model's hash the brick's own."""
+    """A ``controller.kind: lqr_current_by_latency`` file with the 2-ms sheet ``robust.yaml``'s tuned law and
+    the 9-ms sheet ``default.yaml``'s Riccati one: the shipped file of that kind if there is one (the tool's
+    output since the default's switch), else the two lqr_current files ``{latency_s: name}``, each one's
+    entries labelled with its latency, the model's hash the brick's own."""
     import yaml
     from ev3bike.onboard.gains import model_digest
-    docs = {lat: yaml.safe_load(open("gains/%s.yaml" % name)) for lat, name in sheets.items()}
+    for name in ("default", "robust"):
+        with open(os.path.join(GAINS_DIR, name + ".yaml")) as f:
+            doc = yaml.safe_load(f)
+        if doc["controller"]["kind"] == "lqr_current_by_latency":
+            assert sorted(set(e["latency_s"] for e in doc["schedule"])) == [0.002, 0.009]
+            with open(str(path), "w") as f:
+                yaml.safe_dump(doc, f)
+            return str(path)
+    docs = {}
+    for lat, name in sheets.items():
+        with open(os.path.join(GAINS_DIR, name + ".yaml")) as f:
+            docs[lat] = yaml.safe_load(f)
     doc = copy.deepcopy(docs[min(docs)])
     doc["controller"] = {"kind": "lqr_current_by_latency"}
     doc["schedule"] = [dict(e, latency_s=lat) for lat in sorted(docs) for e in docs[lat]["schedule"]]
@@ -131,7 +148,6 @@ def test_a_law_scheduled_on_the_latency_replays_at_the_latency_the_brick_measure
     the file's lowest), and on the logged states it gives the logged command at every tick after that."""
     import glob
     import io
-    import os
     from ev3bike.lab.closedloop import schedule_latency_s
     from ev3bike.lab.predict import logged_latency_s
     from ev3bike.onboard.main import main
