@@ -73,6 +73,7 @@ update = lqr_delay.update
 #: what :func:`law_at` gives by default: the command's numbers, then the predictor's
 COMMAND = ("K", "KM", "K_u")
 PREDICTOR = ("Ad", "Bd", "L", "Bd_prev")
+_COMMAND_STORED = ("K", "M", "K_u")      # what COMMAND is formed from
 
 
 def formed_km(K, M):
@@ -86,6 +87,9 @@ def sheet_at(sheet, speed_mps, names):
     :func:`ev3bike.onboard.schedule.at_speed` (K and M apart), ``KM`` formed from that ``K`` and ``M``."""
     if "KM" not in names:
         return at_speed(sheet, speed_mps, names)
+    if names == COMMAND:        # the brick's command at each re-formation: no comprehension, no dict
+        k, m, ku = at_speed(sheet, speed_mps, _COMMAND_STORED)
+        return k, formed_km(k, m), ku
     stored = tuple(["M" if n == "KM" else n for n in names]) + (() if "K" in names else ("K",))
     values = dict(zip(stored, at_speed(sheet, speed_mps, stored)))
     values["KM"] = formed_km(values["K"], values["M"])
