@@ -75,8 +75,8 @@ def test_at_the_lowest_latency_the_ride_is_that_sheet_s_alone(tmp_path, sheets, 
 @pytest.mark.parametrize("seed", [0, 3])
 def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheets, grid_doc, seed):
     """At the world's 9 ms the law starts on its default, the lowest latency's sheet: the rows are the 2-ms
-    sheet's alone (as an lqr_current file, ridden at the world's 9 ms) up to the first drive slot with a write,
-    whose latency (9 ms) moves the law, and from the next tick they part: the 9-ms sheet's duty. The lab's
+    sheet's alone (as an lqr_current file, ridden at the world's 9 ms) up to the third drive slot with a write,
+    whose median (9 ms) moves the law, and from the next tick they part: the 9-ms sheet's duty. The lab's
     replay of the log's latency column (used_latencies_s, closedloop.schedule_latency_s) says the same tick,
     and the lab's brick_laws at the ticks either side have the two sheets' constants."""
     header, grid_rows, log_path = _ride(tmp_path, "grid", grid_doc, 0.009, seed=seed)
@@ -86,7 +86,8 @@ def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheet
     g = parse_gains(grid_doc, "grid")
     n = g.machine.slow_read_every
     used = by_latency.used_latencies_s(g.schedule, measured, ticks, n, SLOT_DRIVE)
-    switch = next(i for i, (k, us) in enumerate(zip(ticks, measured)) if k % n == SLOT_DRIVE and us >= 0)
+    slots = [i for i, (k, us) in enumerate(zip(ticks, measured)) if k % n == SLOT_DRIVE and us >= 0]
+    switch = slots[by_latency.FIRST_SAMPLES - 1]      # the median of the first three drive slots' writes
     assert measured[switch] == 9000
     assert used[:switch + 1] == [0.002] * (switch + 1) and set(used[switch + 1:]) == {0.009}
     assert grid_rows[:switch + 1] == robust_rows[:switch + 1]
@@ -219,12 +220,15 @@ def test_at_latency_is_the_one_interpolation_of_the_grid(grid_doc, sheets):
 
 
 def test_the_measured_latency_is_a_median_that_moves_in_steps(grid_doc):
-    """The first sample at once; slow writes among the samples move nothing; a move smaller than STEP_US keeps the
-    latency in use; -1 (no write) is no sample; before any sample, the lowest latency."""
+    """The first move once three samples are in (one slow write at lift-off decides nothing); slow writes among
+    the samples move nothing; a move smaller than STEP_US keeps the latency in use; -1 (no write) is no sample;
+    before the first move, the lowest latency."""
     g = parse_gains(grid_doc, "grid")
     m = by_latency.MeasuredLatency(g.schedule)
     assert m.latency_s == 0.002 == by_latency.default_latency_s(g.schedule) and m.due(-1) == 0.002
-    assert m.due(2500) == 0.0025                        # the first sample: taken at once
+    assert [m.due(us) for us in (30000, 9000, 9000)] == [0.002, 0.002, 0.009]     # a slow first write
+    m = by_latency.MeasuredLatency(g.schedule)
+    assert [m.due(us) for us in (2500, 2500, -1, 2500)] == [0.002, 0.002, 0.002, 0.0025]
     for us in [2000] * 12:
         m.due(us)
     assert m.latency_s == 0.002                         # the median moved by 500 us
@@ -237,13 +241,13 @@ def test_the_measured_latency_is_a_median_that_moves_in_steps(grid_doc):
 
 
 def test_the_replay_takes_the_drive_slots_latency_after_its_write(grid_doc):
-    """used_latencies_s: the latency in use at each row; a drive slot's row (tick % 10 == 0 here) moves it from
-    the next row on (-1: no write, no sample)."""
+    """used_latencies_s: the latency in use at each row; a drive slot's row (tick % 10 == 0 here) counts from the
+    next row on, the third sample moving it (-1: no write, no sample)."""
     g = parse_gains(grid_doc, "grid")
-    ticks = list(range(40))
-    measured = [-1] * 15 + [9000] * 25
+    ticks = list(range(60))
+    measured = [-1] * 15 + [9000] * 45
     used = by_latency.used_latencies_s(g.schedule, measured, ticks, 10, 0)
-    assert used[:21] == [0.002] * 21 and used[21:] == [0.009] * 19
+    assert used[:41] == [0.002] * 41 and used[41:] == [0.009] * 19
 
 
 def _edited(doc, edit):

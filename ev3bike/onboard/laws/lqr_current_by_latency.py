@@ -39,10 +39,11 @@ and takes their median (the lower of the middle two for an even count): a median
 slow write (a sysfs hiccup, a garbage collection) moves nothing once three samples are in. Its
 latency moves to the median only when that differs by :data:`STEP_US` or more from the one in
 use (as the speed moves in steps of 10 mm/s), so the constants are re-formed rarely, on a brick
-whose latency is steady within a ride; the first sample is taken at once. Before any sample the
-law uses the grid's lowest ``latency_s`` (:func:`default_latency_s`): the sheet for the brick's
-own latency, which in the files the design tool writes is the robust one (it stands the 0.04-s
-hidden delay); so on a slower backend the first <= ``slow_read_every`` balancing ticks run on it.
+whose latency is steady within a ride; the first move waits for :data:`FIRST_SAMPLES` samples (the
+median of three: one slow write at lift-off cannot decide the sheet). Until then the law uses the
+grid's lowest ``latency_s`` (:func:`default_latency_s`): the sheet for the brick's own latency,
+which in the files the design tool writes is the robust one (it stands the 0.04-s hidden delay);
+so on a slower backend the first balancing ticks (up to 3 ``slow_read_every``, 0.3 s) run on it.
 The lab's closed-loop predictor replays this rule on a log (:func:`used_latencies_s`).
 
 Python 3.5, standard library only.
@@ -62,6 +63,8 @@ READS_NOW = True
 SAMPLES = 25
 #: the law's latency moves to the median only when it moved this far from the one in use (us)
 STEP_US = 250
+#: samples before the first move: the median of three, so that one slow write cannot decide the sheet at lift-off
+FIRST_SAMPLES = 3
 
 past_duties = lqr_current.past_duties
 controller_loop = lqr_current.controller_loop    # each entry's loop is lqr_current's: the loader checks every entry
@@ -79,7 +82,9 @@ _COMMAND_STORED = ("K", "M", "K_u")      # what COMMAND is formed from
 def formed_km(K, M):
     """``K M`` (2 numbers): the gain of the duty on this tick's readings, formed as :mod:`.lqr_current` forms it
     (the same sums in the same order, so that at a sheet's latency the constants are lqr_current's bit for bit)."""
-    return [K[0] * M[0][j] + K[1] * M[1][j] + K[2] * M[2][j] + K[3] * M[3][j] for j in (0, 1)]
+    # written out, not a comprehension (a call on CPython < 3.12): the brick forms it at each re-formation
+    return [K[0] * M[0][0] + K[1] * M[1][0] + K[2] * M[2][0] + K[3] * M[3][0],
+            K[0] * M[0][1] + K[1] * M[1][1] + K[2] * M[2][1] + K[3] * M[3][1]]
 
 
 def sheet_at(sheet, speed_mps, names):
@@ -123,8 +128,10 @@ def command_at(ctl, schedule, speed_mps):
     k, km, ku = law_at(schedule, default_latency_s(schedule) if latency_s is None else latency_s, speed_mps, COMMAND)
     c0, c1 = ctl.C
     ctl.K = list(k)
-    ctl.neg_k = tuple([km[0] * c0[i] + km[1] * c1[i] - k[i] for i in range(4)])
-    ctl.neg_ky = (-km[0], -km[1])
+    ky0, ky1 = km
+    ctl.neg_k = (ky0 * c0[0] + ky1 * c1[0] - k[0], ky0 * c0[1] + ky1 * c1[1] - k[1],
+                 ky0 * c0[2] + ky1 * c1[2] - k[2], ky0 * c0[3] + ky1 * c1[3] - k[3])
+    ctl.neg_ky = (-ky0, -ky1)
     ctl.neg_ku = -ku
 
 
@@ -204,7 +211,10 @@ class MeasuredLatency(object):
         used = self.used_us
         if latency_us == used:
             return self.latency_s
-        median = sorted(samples)[(len(samples) - 1) // 2]
+        n = len(samples)
+        if n < FIRST_SAMPLES:
+            return self.latency_s
+        median = sorted(samples)[(n - 1) // 2]
         if used is None or median - used >= STEP_US or used - median >= STEP_US:
             self.used_us = median
             # division, not * 1e-6: 9000 / 1e6 is the float 0.009 a file writes, so a sheet is hit exactly
