@@ -176,24 +176,34 @@ def report(args, p):
 
 
 def schedule_loops(p, path, loops):
-    """``[(speed, where, |eig| per loop)]``: a gains file's law (``lqr_current`` or ``lqr_delay``) on the true plant
-    at every entry and half-way between neighbours (the brick's interpolated numbers, ``onboard.schedule.at_speed``),
-    for each ``(gain, delay)`` of ``loops``. A hidden delay rides through every speed of the speed-up, not
-    only the one ``--tune`` looked at."""
+    """``[(speed, where, |eig| per loop)]``: a gains file's law (``lqr_current``, ``lqr_delay`` or
+    ``lqr_current_by_latency``: the one it blends at the brick's measured 2 ms, ``lqr_current_by_latency.law_at``, its
+    ``K M`` blended as formed; a hidden delay is not measured) on the true plant at every entry and half-way between
+    neighbours (the brick's interpolated numbers, ``onboard.schedule.at_speed``), for each ``(gain, delay)`` of
+    ``loops``. A hidden delay rides through every speed of the speed-up, not only the one ``--tune`` looked at."""
     from types import SimpleNamespace
     from ev3bike.onboard.gains import load_gains
+    from ev3bike.onboard.laws import lqr_current_by_latency
     from ev3bike.onboard.schedule import at_speed
     g = load_gains(path)
     entries = g.schedule
-    speeds = [e.speed_mps for e in entries]
-    where = [(v, "entry") for v in speeds] + [(0.5 * (a + b), "between") for a, b in zip(speeds, speeds[1:])]
     names = LAW_FIELDS + (("M",) if hasattr(entries[0], "M") else ())
+    if g.controller["kind"] == "lqr_current_by_latency":
+        names = LAW_FIELDS + ("KM",)
+
+        def law_at(v):
+            return lqr_current_by_latency.law_at(entries, BRICK_S, v, names)
+    else:
+        def law_at(v):
+            return at_speed(entries, v, names)
+    speeds = sorted(set(e.speed_mps for e in entries))
+    where = [(v, "entry") for v in speeds] + [(0.5 * (a + b), "between") for a, b in zip(speeds, speeds[1:])]
     out = []
     for v, kind in sorted(where):
         ss = state_space(p, v)
-        law = dict(zip(names, (np.array(a, dtype=float) for a in at_speed(entries, v, names))))
+        law = dict(zip(names, (np.array(a, dtype=float) for a in law_at(v))))
         d = SimpleNamespace(A=ss.A, B=ss.B, C=np.array(g.output_matrix, dtype=float), sample_time_s=g.sample_time_s,
-                            latency_s=BRICK_S, M=law.pop("M", None), **law)
+                            latency_s=BRICK_S, M=law.pop("M", None), KM=law.pop("KM", None), **law)
         d.K = d.K.reshape(1, 4)
         d.L = d.L.reshape(4, 2)
         d.Bd_prev = d.Bd_prev.reshape(-1, 4).T

@@ -8,7 +8,7 @@ format: ev3bike-gains/1           # schema of this file (docs/gains.md); the loa
 provenance:                       # where these numbers came from (the brick does not use them)
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
-  params_sha256: "c7804c6e85551c50702084638a69096ba85bfa98f23bffd5402824e3725e9cdc" # SHA-256 of the parameters file's bytes
+  params_sha256: "4dbe3e80be3be3a653df8c6638877da7dd7cf9a9f348d6f3916d7f14dc3dddf0" # SHA-256 of the parameters file's bytes
   date: "2026-12-21T06:25:58Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]

@@ -53,7 +53,9 @@ def register(subparsers):
                         help="tune the current estimate's own numbers for the goals' loops (a long hidden delay, a "
                              "weak and a strong motor, 0-9 ms) from the Riccati design of the parameters' "
                              "design.tuned_design weights, by SLSQP at every scheduled speed from the riding speed "
-                             "outward (docs/design.md, \"Tuning\"); checked on the whole loop at the brick's latency. "
+                             "outward (docs/design.md, \"Tuning\"); with design.tuned_design.sheets, a law scheduled on "
+                             "the brick's measured latency (lqr_current_by_latency: that sheet and Riccati ones), "
+                             "checked on the whole loop at every measured latency 0-9.5 ms. "
                              "Takes minutes: about 3 min of CPU for lego")
     parser.add_argument("--plot", metavar="PNG", default=None,
                         help="also draw the eigenvalues' real parts against speed into this PNG")
@@ -108,6 +110,7 @@ def design_json(schedule, out_path, forced):
         "params_sha256": schedule.params.sha256,
         "sample_time_s": schedule.settings.sample_time_s,
         "speeds": [d.speed_mps for d in ds],
+        "entry_latencies_s": schedule.latencies,
         "K_lqr": [d.K_lqr.tolist() for d in ds],
         "K": [d.K.tolist() for d in ds],
         "controller_kind": schedule.settings.kind,
@@ -123,7 +126,8 @@ def design_json(schedule, out_path, forced):
         "closed_loop_abs_eig": [sorted(np.abs(d.closed_loop_eig).tolist(), reverse=True) for d in ds],
         "estimator_abs_eig": [sorted(np.abs(d.estimator_eig).tolist(), reverse=True) for d in ds],
         "open_loop_eig": [[[float(z.real), float(z.imag)] for z in _sorted_eig(d.open_loop_eig)] for d in ds],
-        "checks": [{"speed_mps": c.speed_mps, "kind": c.kind, "max_abs_eig": c.max_abs_eig, "stable": c.stable}
+        "checks": [{"speed_mps": c.speed_mps, "kind": c.kind, "max_abs_eig": c.max_abs_eig, "stable": c.stable,
+                    "latency_s": c.latency_s}
                    for c in schedule.checks],
         "margins": [{"speed_mps": m.speed_mps, "gain_low": m.gain_low, "gain_high": m.gain_high,
                      "phase_margin_deg": m.phase_margin_deg, "crossover_hz": m.crossover_hz,
@@ -165,10 +169,21 @@ def summary(schedule, out_path, forced):
                      % (d.speed_mps, ", ".join("%9.4f" % k for k in d.K.ravel()),
                         " ".join("%.5f" % m for m in mags), d.estimator_max_abs_eig, _fmt_eig(d.open_loop_eig)))
     whole = [c for c in schedule.checks if c.kind == "whole"]
-    if whole:
+    if whole and schedule.latencies is not None:
+        worst = max((c for c in schedule.checks if c.latency_s is not None), key=lambda c: c.max_abs_eig)
+        grid = sorted(set(c.latency_s for c in whole))
+        lines.append("latency-scheduled (design.tuned_design.sheets), the brick blends the sheets on its measured "
+                     "latency:")
+        lines += ["  the sheet " + text for _, text in schedule.sheets]
+        lines.append("  the whole loop on the bike at %d measured latencies %g-%g ms, the law blended there, at every "
+                     "entry and half-way: worst max |eig| %.6f at %g ms, %g m/s"
+                     % (len(grid), 1000.0 * grid[0], 1000.0 * grid[-1], worst.max_abs_eig,
+                        1000.0 * worst.latency_s, worst.speed_mps))
+    elif whole:
         worst = max(whole, key=lambda c: c.max_abs_eig)
         lines.append("tuned (design.tuned_design): the whole loop on the bike at the brick's latency %g ms, worst "
                      "max |eig| %.6f at %g m/s" % (1000.0 * params_latency(p), worst.max_abs_eig, worst.speed_mps))
+    if whole and getattr(schedule, "sweeps", None):
         results, change = schedule.sweeps[-1]
         for r in results:
             lines.append("  " + r.describe())
@@ -180,15 +195,21 @@ def summary(schedule, out_path, forced):
         worst = max(between, key=lambda c: c.max_abs_eig)
         lines.append("half-way between entries, with the interpolated gains: worst max |eig| %.6f at %g m/s"
                      % (worst.max_abs_eig, worst.speed_mps))
-    lines.append("robustness, the loop broken at the duty (latency %g ms included):" % (1000.0 * s.latency_s))
-    for m in schedule.margins:
-        lines.append("  " + m.describe())
+    if schedule.latencies is None:
+        lines.append("robustness, the loop broken at the duty (latency %g ms included):" % (1000.0 * s.latency_s))
+        lines += ["  " + m.describe() for m in schedule.margins]
+    else:
+        lines.append("robustness, the loop broken at the duty, each entry on the bike at its sheet's measured latency:")
+        lines += ["  %g ms  %s" % (1000.0 * t, m.describe()) for t, m in zip(schedule.latencies, schedule.margins)]
     for c in schedule.failures:
         lines.append("UNSTABLE: " + c.describe())
     if out_path:
-        lines.append("wrote %s (%d speed%s%s)" % (out_path, len(schedule.designs),
-                                               "" if len(schedule.designs) == 1 else "s",
-                                               ", FORCED" if forced else ""))
+        if schedule.latencies is None:
+            size = "%d speed%s" % (len(schedule.designs), "" if len(schedule.designs) == 1 else "s")
+        else:
+            size = "%d entries: %d sheets of %d speeds" % (len(schedule.designs), len(schedule.sheets),
+                                                           len(schedule.designs) // len(schedule.sheets))
+        lines.append("wrote %s (%s%s)" % (out_path, size, ", FORCED" if forced else ""))
     return "\n".join(lines)
 
 

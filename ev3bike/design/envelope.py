@@ -60,14 +60,15 @@ def loop(design, gain=1.0, latency_s=None):
 
 def loop_on(design, plant):
     """:func:`loop` with the true plant ``(Ad, Bd, Bd_prev)`` given (a search that tries many laws on the
-    same plants samples them once; the sampled plant is linear in ``B``, so ``gain`` scales ``Bd, Bd_prev``)."""
+    same plants samples them once; the sampled plant is linear in ``B``, so ``gain`` scales ``Bd, Bd_prev``).
+    A design with a ``KM`` (the blended formed ``K M`` of ``lqr_current_by_latency``) closes the loop with it."""
     Ad, Bd, Bp = plant
     K, Ku, Adh, Bdh, Bph, L = (getattr(design, f) for f in LAW_FIELDS)
     Ku = np.atleast_1d(np.asarray(Ku, dtype=float)).reshape(1, -1)
     Bph = np.asarray(Bph, dtype=float).reshape(4, -1)
     h = max(Bp.shape[1], Bph.shape[1])
     M = observer_loop((Ad, Bd, _pad(Bp, h)), (K, _pad(Ku, h), Adh, Bdh, _pad(Bph, h), L), design.C,
-                      getattr(design, "M", None), shaping_of(design))
+                      getattr(design, "M", None), shaping_of(design), KM=getattr(design, "KM", None))
     return M, h
 
 

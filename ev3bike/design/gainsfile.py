@@ -178,19 +178,31 @@ def render_gains(schedule, command=None, forced=False, date=None):
     w(_matrix_block(C, 2))
     w(_line("schedule:", _comment("schedule")))
     base = [r for r in schema.rows("schedule[]") if r[schema.NEED] == "required"]
-    law = [r for r in schema.rows("schedule[]", s.kind) if r not in base]
+    # the law's own keys (controller.kind); a latency-scheduled entry's latency_s is written first, on its own
+    law = [r for r in schema.rows("schedule[]", s.kind) if r not in base and schema.name(r) != "latency_s"]
+    latencies = getattr(schedule, "latencies", None)
     w(_entry_comments(base, 4))    # the short matrix names aligned
     if law:                        # the law's own keys (controller.kind)
         w(_entry_comments(law, max(len(schema.name(r)) for r in law) + 2))
     w("  # margins (comments only): the loop broken at the duty, latency included (docs/design.md):\n"
       "  #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop\n")
     brick_s = getattr(p.design, "latency_s", None)
-    if brick_s is not None and s.latency_s != brick_s and getattr(schedule, "sweeps", None) is not None:
+    if latencies is not None:
+        w("  #   each entry's on the bike at its sheet's measured latency (docs/design.md, \"Tuning\")\n")
+    elif brick_s is not None and s.latency_s != brick_s and getattr(schedule, "sweeps", None) is not None:
         # a tuned file (ev3bike design --tune): its model is the bike at the design's latency, not the brick's
         w("  #   at the design's latency %g ms, not the brick's %g ms (the tool also checked the whole loop at the\n"
           "  #   brick's: docs/design.md, \"Tuning\")\n" % (1000.0 * s.latency_s, 1000.0 * brick_s))
-    for d, m in zip(schedule.designs, schedule.margins):
-        w("  - speed_mps: %s\n" % yaml_float(d.speed_mps))
+    sheet = None
+    for i, (d, m) in enumerate(zip(schedule.designs, schedule.margins)):
+        if latencies is None:
+            w("  - speed_mps: %s\n" % yaml_float(d.speed_mps))
+        else:
+            if latencies[i] != sheet:
+                sheet = latencies[i]
+                w("  # the sheet %s\n" % dict(schedule.sheets)[sheet])
+            w("  - latency_s: %s\n" % yaml_float(latencies[i]))
+            w("    speed_mps: %s\n" % yaml_float(d.speed_mps))
         w("    # %s\n" % m.describe().split("m/s", 1)[1].strip())
         w("    K: %s\n" % _vector(d.K))
         w("    Ad:\n")

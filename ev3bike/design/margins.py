@@ -35,15 +35,20 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def loop_state_space(design):
+def loop_state_space(design, plant=None):
     """``(A, B, Cl, D)`` of ``Lz`` for one :class:`~ev3bike.design.schedule.SpeedDesign` (module docstring).
 
     State ``[x (4), q (h), xh (4), c (h)]``: ``q`` the past applied duties (the plant's),
     ``c`` the past commanded ones (the controller's); input ``u_p``; output ``-u_c``.
+    ``plant = (Ad, Bd, Bd_prev)``: the bike's (another latency than the design's model, with the same number of
+    past duties); default the design's own model.
     """
     Ad, Bd, L, C = design.Ad, design.Bd.reshape(4, 1), design.L, design.C
     Bp = np.asarray(design.Bd_prev, dtype=float).reshape(4, -1)
     h = Bp.shape[1]
+    Pa, Pb, Pp = (Ad, Bd, Bp) if plant is None else (np.asarray(plant[0], dtype=float),
+                                                     np.asarray(plant[1], dtype=float).reshape(4, 1),
+                                                     np.asarray(plant[2], dtype=float).reshape(4, h))
     K = design.K.reshape(1, 4)
     Ku = np.asarray(design.K_u, dtype=float).reshape(1, h)
     # lqr_current: u_c = -K (xh + M (y - C xh)) - K_u . c, so this tick's y = C x enters the duty directly
@@ -52,9 +57,9 @@ def loop_state_space(design):
     x, q, xh, c = slice(0, 4), slice(4, 4 + h), slice(4 + h, 8 + h), slice(8 + h, N)
     A = np.zeros((N, N))
     B = np.zeros((N, 1))
-    A[x, x] = Ad
-    A[x, q] = Bp
-    B[x] = Bd
+    A[x, x] = Pa
+    A[x, q] = Pp
+    B[x] = Pb
     B[4, 0] = 1.0
     for i in range(1, h):
         A[4 + i, 4 + i - 1] = 1.0
@@ -147,11 +152,12 @@ def crossings(ss, Ts, points=4000):
     return phase, gain
 
 
-def margins(design, ss=None):
-    """:class:`Margins` of one design (its latency is in its ``Ad, Bd, Bd_prev``)."""
+def margins(design, ss=None, plant=None):
+    """:class:`Margins` of one design (its latency is in its ``Ad, Bd, Bd_prev``); with ``plant = (Ad, Bd, Bd_prev)``
+    of the loop closed on that bike (a tuned or latency-scheduled law at a latency not its model's)."""
     from ev3bike.design.schedule import observer_loop
     Ts = design.sample_time_s
-    ss = ss or loop_state_space(design)
+    ss = ss or loop_state_space(design, plant)
     phase, gain = crossings(ss, Ts)
     factors = [1.0 / abs(h) for _, h in phase]
     low = [f for f in factors if f < 1.0]
@@ -167,7 +173,7 @@ def margins(design, ss=None):
     else:
         pm, wc, dm = float("inf"), float("nan"), float("inf")
     law = (design.K, design.K_u, design.Ad, design.Bd, design.Bd_prev, design.L)
-    plant = (design.Ad, design.Bd, design.Bd_prev)
+    plant = (design.Ad, design.Bd, design.Bd_prev) if plant is None else plant
     eig = np.linalg.eigvals(observer_loop(plant, law, design.C, getattr(design, "M", None)))
     return Margins(design.speed_mps, max(low) if low else None, min(high) if high else None,
                    float(pm), float(wc / (2 * np.pi)), float(dm), crossovers, eig)

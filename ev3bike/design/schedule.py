@@ -55,12 +55,16 @@ class DesignSettings:
     duty_change_weight: float = 0.0
     current_estimate: bool = False     # the duty from x[k|k], this tick's readings in it (lqr_current)
     duty_filter: tuple = None          # (pole, zero, command_weight) of the duty filter (lqr_shaped, shaping.py)
+    by_latency: bool = False           # sheets of lqr_current entries scheduled on the measured latency (--tune)
 
     @property
     def kind(self):
         """The gains file's ``controller.kind``: ``lqr`` (thesis), ``lqr_delay`` (the augmented state),
-        ``lqr_current`` (that law on the current estimate) or ``lqr_shaped`` (that with a duty filter,
-        :mod:`ev3bike.design.shaping`)."""
+        ``lqr_current`` (that law on the current estimate), ``lqr_shaped`` (that with a duty filter,
+        :mod:`ev3bike.design.shaping`) or ``lqr_current_by_latency`` (sheets of current-estimate entries, one per
+        measured latency: ``ev3bike design --tune``, :mod:`ev3bike.design.tune`)."""
+        if self.by_latency:
+            return "lqr_current_by_latency"
         if self.duty_filter is not None:
             return "lqr_shaped"
         if self.current_estimate:
@@ -282,6 +286,8 @@ class StabilityCheck:
     controller_max_abs_eig: float   # scheduled: the controller loop's |eig| (Ad - Bd K, over [x; u_prev]); else the whole loop
     estimator_max_abs_eig: float    # scheduled: |eig(Ad - L C)|; between: same as above
     note: str = ""
+    latency_s: float = None         # whole/between of a latency-scheduled law: the measured latency (s) the bike and
+                                    # the law's blend are at (None: the brick's design.latency_s)
 
     @property
     def max_abs_eig(self):
@@ -293,22 +299,33 @@ class StabilityCheck:
 
     def describe(self):
         if self.kind == "scheduled":
-            return ("speed %g m/s: max |eig(Ad - Bd K)| = %.6f, max |eig(Ad - L C)| = %.6f"
-                    % (self.speed_mps, self.controller_max_abs_eig, self.estimator_max_abs_eig))
+            return ("speed %g m/s%s: max |eig(Ad - Bd K)| = %.6f, max |eig(Ad - L C)| = %.6f"
+                    % (self.speed_mps, " (%s)" % self.note if self.note else "", self.controller_max_abs_eig,
+                       self.estimator_max_abs_eig))
+        at = ("the brick's latency" if self.latency_s is None
+              else "a measured latency of %g ms, the law blended there" % (1000.0 * self.latency_s))
         if self.kind == "whole":
-            return ("speed %g m/s: max |eig| of the whole loop (the bike at the brick's latency, the law, its "
-                    "predictor) = %.6f" % (self.speed_mps, self.max_abs_eig))
-        return ("speed %g m/s (%s, interpolated gains): max |eig| of the observer-based loop = %.6f"
-                % (self.speed_mps, self.note, self.max_abs_eig))
+            return ("speed %g m/s: max |eig| of the whole loop (the bike at %s, the law, its predictor) = %.6f"
+                    % (self.speed_mps, at, self.max_abs_eig))
+        return ("speed %g m/s (%s, interpolated gains%s): max |eig| of the observer-based loop = %.6f"
+                % (self.speed_mps, self.note, "" if self.latency_s is None else "; the bike at " + at,
+                   self.max_abs_eig))
 
 
 @dataclass
 class Schedule:
-    """A gain schedule: the designs sorted by speed, the settings, and the stability check."""
+    """A gain schedule: the designs sorted by speed, the settings, and the stability check.
+
+    A latency-scheduled one (``settings.by_latency``, ``ev3bike design --tune``: :func:`ev3bike.design.tune.sheets_schedule`)
+    has its designs sorted by (measured latency, speed), ``latencies`` the measured latency of each and ``sheets``
+    ``[(latency s, what it is), ...]`` for the file's comments; its margins are each entry's on the bike at its
+    sheet's latency."""
     params: object
     settings: DesignSettings
     designs: list
     checks: list = field(default_factory=list)
+    latencies: list = None
+    sheets: list = None
 
     @property
     def speeds(self):
@@ -327,7 +344,11 @@ class Schedule:
         """:class:`ev3bike.design.margins.Margins` at every scheduled speed (computed once)."""
         if getattr(self, "_margins", None) is None:
             from ev3bike.design.margins import margins
-            self._margins = [margins(d) for d in self.designs]
+            if self.latencies is None:
+                self._margins = [margins(d) for d in self.designs]
+            else:
+                self._margins = [margins(d, plant=delayed_zoh(d.A, d.B, d.sample_time_s, t))
+                                 for d, t in zip(self.designs, self.latencies)]
         return self._margins
 
 
@@ -366,7 +387,7 @@ def default_speeds(params):
 LAW_FIELDS = ("K", "K_u", "Ad", "Bd", "Bd_prev", "L")
 
 
-def observer_loop(plant, law, C, M=None, shaping=None):
+def observer_loop(plant, law, C, M=None, shaping=None, KM=None):
     """The closed loop of the true plant with the brick's law and predictor (``M``: on the current estimate).
 
     ``plant = (Ad, Bd, Bd_prev)`` the true sampled plant (latency included, ``Bd_prev`` 4xh);
@@ -384,6 +405,9 @@ def observer_loop(plant, law, C, M=None, shaping=None):
     With ``shaping = (pole, cf, df, K_f)`` (``lqr_shaped``, :mod:`ev3bike.design.shaping`) that is the
     command ``v``, less ``K_f f``; the duty is ``u = cf f + df v`` and ``f+ = pole f + v``, the filter's
     state ``f`` last: ``[x; p; xh; f]``.
+    ``KM`` (1x2) gives the duty's gain on this tick's readings, ``K M``, itself (``M`` then unused): a law whose
+    formed constants are blended (``lqr_current_by_latency``), where the blend's ``K M`` is no product of the
+    blended ``K`` and ``M``.
     """
     Ad, Bd, Bp = plant
     K, Ku, Adh, Bdh, Bph, L = law
@@ -396,7 +420,10 @@ def observer_loop(plant, law, C, M=None, shaping=None):
     Bd, Bdh = (np.asarray(m, dtype=float).reshape(4, 1) for m in (Bd, Bdh))
     nf = 0 if shaping is None else 1
     N = 8 + h + nf
-    KMC = K @ np.asarray(M, dtype=float) @ C if M is not None else np.zeros((1, 4))
+    if KM is not None:
+        KMC = np.asarray(KM, dtype=float).reshape(1, 2) @ C
+    else:
+        KMC = K @ np.asarray(M, dtype=float) @ C if M is not None else np.zeros((1, 4))
     v_of = np.hstack([-KMC, -Ku, -(K - KMC), np.zeros((1, nf))])     # the law's command as a row over the state
     if shaping is None:
         u_of = v_of

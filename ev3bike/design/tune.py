@@ -48,6 +48,12 @@ search needs only its neighbour's numbers, so a file's entries can be searched a
 itself: its drift check (:func:`retuned`) costs one sweep. ``polish`` more sweeps (0 for lego) start each entry
 from its own last numbers, stopping when one moves no number by more than :data:`POLISH_RTOL`.
 
+With ``design.tuned_design.sheets`` the file is a law scheduled on the brick's measured steer latency
+(``lqr_current_by_latency``, :func:`sheets_schedule`): one sheet of entries per measured latency, the tuned one
+(at the brick's ``design.latency_s``) searched as above, the others Riccati current-estimate designs
+(:func:`sheet_settings`); the brick blends the sheets' formed constants on its measured latency, and the tool
+checks the whole loop at every measured latency 0-9.5 ms with that blend (:func:`latency_checks`).
+
 Everything here is deterministic: SLSQP and Nelder-Mead from a given start do the same floats on every
 run on one machine (the BLAS may change the last digits across machines).
 """
@@ -88,6 +94,7 @@ class TuneSettings:
     below_mps: float = 0.0          # entries below this speed keep the Riccati design
     polish: int = 1                 # sweeps after the first, each entry from its own last theta
     lean_goal: bool = False         # the lean bounded at the brick's latency and 9 ms, x the thesis's at 0 ms
+    sheets: tuple = None            # ((measured latency s, "tuned" or a Riccati design latency s), ...); None: one tuned
 
     @classmethod
     def from_params(cls, params):
@@ -99,7 +106,11 @@ class TuneSettings:
         return cls(loops=tuple(tuple(x) for x in t["loops"]), sign_share_max=tuple(t["sign_share_max"]),
                    lean_cap=t["lean_cap"], transient=t.get("transient"), duty_rms=t.get("duty_rms"),
                    iterations=t["iterations"], below_mps=t["below_mps"], polish=t["polish"],
-                   lean_goal=t["lean_goal"])
+                   lean_goal=t["lean_goal"], sheets=tuple(tuple(x) for x in t.get("sheets") or ()) or None)
+
+    def sheets_of(self, params):
+        """The sheets (``((latency s, design), ...)``): one tuned at the brick's latency unless the parameters say."""
+        return self.sheets or ((float(params.design.latency_s), "tuned"),)
 
 
 def n_theta(d0):
@@ -569,12 +580,17 @@ def whole_loop_checks(designs, plant_at):
 
 
 def tuned_schedule(params, tuning=None, starts=None, log=None):
-    """The :class:`~ev3bike.design.schedule.Schedule` ``ev3bike design --tune`` writes (``lqr_current``): the
-    parameters' ``design.tuned_design`` start weights' Riccati design at every speed, the entries from
-    ``tuning.below_mps`` up tuned (:func:`tune_schedule`), checked by :func:`whole_loop_checks` on the bike at the
-    brick's latency (``design.latency_s``). Also returns the sweeps."""
+    """The :class:`~ev3bike.design.schedule.Schedule` ``ev3bike design --tune`` writes. With one sheet (no
+    ``design.tuned_design.sheets``), ``lqr_current``: the parameters' ``design.tuned_design`` start weights' Riccati
+    design at every speed, the entries from ``tuning.below_mps`` up tuned (:func:`tune_schedule`), checked by
+    :func:`whole_loop_checks` on the bike at the brick's latency (``design.latency_s``). With several,
+    ``lqr_current_by_latency``: :func:`sheets_schedule`. Also returns the sweeps (``schedule.sweeps``, None when no
+    sheet is tuned)."""
     from ev3bike.physics import state_space
     tuning = TuneSettings.from_params(params) if tuning is None else tuning
+    sheets = tuning.sheets_of(params)
+    if len(sheets) > 1:
+        return sheets_schedule(params, tuning, sheets, starts=starts, log=log)
     settings = DesignSettings.from_params(params, tuned=True)
     designs, sweeps = tune_schedule(params, settings, tuning, starts=starts, log=log)
     brick_s = float(params.design.latency_s)
@@ -587,40 +603,166 @@ def tuned_schedule(params, tuning=None, starts=None, log=None):
     return schedule
 
 
+def sheet_settings(params, design):
+    """The :class:`DesignSettings` of one sheet: ``design`` ``"tuned"`` (``design.tuned_design``'s start, at its own
+    ``latency_s``) or a Riccati sheet's design latency (s: the default design, ``design.current_design``'s weights,
+    made for that latency)."""
+    if design == "tuned":
+        return DesignSettings.from_params(params, tuned=True)
+    return DesignSettings.from_params(params, current=True, latency_s=float(design))
+
+
+def describe_sheet(params, latency_s, design):
+    """One line for the file's comments and the summary: what the sheet at ``latency_s`` is."""
+    s = sheet_settings(params, design)
+    if design == "tuned":
+        return ("at a measured %g ms: the tuned law (design.tuned_design's search; its model the bike at %g ms)"
+                % (1000.0 * latency_s, 1000.0 * s.latency_s))
+    return ("at a measured %g ms: the Riccati lqr_current of design.current_design's weights designed at %g ms "
+            "(its model the bike at %g ms)" % (1000.0 * latency_s, 1000.0 * s.latency_s, 1000.0 * s.latency_s))
+
+
+#: the measured latencies the whole loop of a latency-scheduled law is checked at: every this many s from 0 to one
+#: step past the issue's 9 ms or the last sheet, whichever is later (below the tick), and each sheet's own
+LATENCY_STEP_S = 0.0005
+
+
+def latency_grid(sheet_latencies, sample_time_s, step_s=LATENCY_STEP_S):
+    """The measured latencies (s) :func:`latency_checks` looks at: ``0, step, ...`` up to one step past the last
+    sheet or :data:`CHATTER_S` (the law is clamped beyond its last sheet: the check sees the clamp too), below
+    ``sample_time_s``, and the sheets' own."""
+    top = max(max(sheet_latencies), CHATTER_S) + step_s
+    n = int(round(top / step_s))
+    grid = set(round(i * step_s, 9) for i in range(n + 1) if i * step_s < sample_time_s - 1e-12)
+    return sorted(grid | set(float(t) for t in sheet_latencies))
+
+
+def latency_checks(entries, plant_at, latencies, C):
+    """:class:`StabilityCheck` of a latency-scheduled law (``entries``: :class:`SheetEntry`, sorted by (latency,
+    speed)): at every measured latency of ``latencies`` the whole loop (``schedule.observer_loop``) of the bike there,
+    ``plant_at(v, t)``, closed by the law the brick blends for that latency and speed (its formed constants: the
+    brick's own blend, ``onboard.laws.lqr_current_by_latency.law_at``), at every scheduled speed and half-way between
+    neighbouring ones. A failure's line names the latency and the speed."""
+    from ev3bike.onboard.laws.lqr_current_by_latency import law_at
+    speeds = sorted(set(e.speed_mps for e in entries))
+    places = [(v, "whole", "") for v in speeds] + [
+        (0.5 * (a + b), "between", "between %g and %g" % (a, b)) for a, b in zip(speeds, speeds[1:])]
+    checks = []
+    for t in latencies:
+        for v, kind, note in places:
+            law = [np.asarray(x, dtype=float) for x in law_at(entries, t, v, LAW_FIELDS + ("KM",))]
+            m = float(np.max(np.abs(np.linalg.eigvals(observer_loop(plant_at(v, t), law[:6], C, KM=law[6])))))
+            checks.append(StabilityCheck(v, kind, m, m, note, latency_s=t))
+    checks.sort(key=lambda c: (c.latency_s, c.speed_mps))
+    return checks
+
+
+class SheetEntry:
+    """A design as an entry of its sheet: the law's numbers of ``design`` (``K`` as the file's row of 4) and the
+    sheet's measured ``latency_s`` (not the design's own latency: a tuned sheet's model is the bike at another).
+    ``law_at`` forms its ``K M`` as the brick does."""
+
+    def __init__(self, design, latency_s):
+        self.latency_s = float(latency_s)
+        self.speed_mps = design.speed_mps
+        for f in LAW_FIELDS + ("M",):
+            setattr(self, f, getattr(design, f))
+        self.K = np.asarray(design.K, dtype=float).ravel()
+
+
+def sheets_schedule(params, tuning, sheets, starts=None, log=None):
+    """The latency-scheduled :class:`~ev3bike.design.schedule.Schedule` (``lqr_current_by_latency``): a sheet of
+    entries at every scheduled speed for each measured latency of ``sheets``, the tuned one searched
+    (:func:`tune_schedule`), the others Riccati designs (:func:`sheet_settings`). Checked: the brick's own check of
+    every entry (its controller loop over ``[x; u_prev]`` and ``Ad - L C`` on its model) and
+    :func:`latency_checks` on :func:`latency_grid`. The file's provenance is the tuned sheet's settings (the first
+    sheet's when none is tuned); each sheet's own in its comments (:func:`describe_sheet`)."""
+    from ev3bike.physics import state_space
+    speeds = default_speeds(params)
+    designs, latencies, described, sweeps, provenance = [], [], [], None, None
+    for latency, design in sheets:
+        settings = sheet_settings(params, design)
+        if design == "tuned":
+            sheet, sweeps = tune_schedule(params, settings, tuning, starts=starts, log=log)
+            provenance = settings
+        else:
+            sheet = [design_at(state_space(params, v), settings, v) for v in speeds]
+        designs += sheet
+        latencies += [float(latency)] * len(sheet)
+        described.append((float(latency), describe_sheet(params, latency, design)))
+    settings = replace(provenance or sheet_settings(params, sheets[0][1]), by_latency=True)
+    Ts = settings.sample_time_s
+
+    def plant_at(v, t):
+        ss = state_space(params, v)
+        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), Ts, t)
+    checks = [StabilityCheck(d.speed_mps, "scheduled", d.closed_loop_max_abs_eig, d.estimator_max_abs_eig,
+                             "the sheet at %g ms" % (1000.0 * t)) for d, t in zip(designs, latencies)]
+    entries = [SheetEntry(d, t) for d, t in zip(designs, latencies)]
+    checks += latency_checks(entries, plant_at, latency_grid([t for t, _ in sheets], Ts), designs[0].C)
+    schedule = Schedule(params, settings, designs, checks, latencies=latencies, sheets=described)
+    schedule.sweeps = sweeps
+    return schedule
+
+
 def retuned(params, gains, log=None):
-    """The drift check of a tuned gains file (``gains``: ``ev3bike.onboard.gains.load_gains``'s): ``[(speed,
-    largest relative difference of K, K_u, L, M)]`` between each entry and one search of :func:`tune_schedule`'s
-    sweep redone at that speed from the file itself (its inner neighbour's entry as written, the first from
-    nothing), with the parameters' ``design.tuned_design``. Each entry is checked on its own, so the whole file
-    costs one sweep's search; a file the tool wrote and nobody changed gives differences at rounding level.
-    Raises :class:`UserError` for a tuning with polish sweeps (their starts are not in the file) or a file whose
-    speeds or law are not the parameters'."""
+    """The drift check of a tuned gains file (``gains``: ``ev3bike.onboard.gains.load_gains``'s): ``[(measured
+    latency s, speed, largest relative difference)]`` of every entry of every sheet (an ``lqr_current`` file is one
+    sheet, at the brick's latency). A tuned sheet's entry against one search of :func:`tune_schedule`'s sweep redone
+    at that speed from the file itself (its inner neighbour's entry as written, the first from nothing), with the
+    parameters' ``design.tuned_design``: ``K, K_u, L, M``; the whole sheet costs one sweep's search. A Riccati sheet's
+    entry against its design made again (:func:`sheet_settings`, no search): those and ``Ad, Bd, Bd_prev``. A file the
+    tool wrote and nobody changed gives differences at rounding level. Raises :class:`UserError` for a tuning with
+    polish sweeps (their starts are not in the file) or a file whose law, latencies or speeds are not the
+    parameters'."""
     from ev3bike.physics import state_space
     tuning = TuneSettings.from_params(params)
-    if tuning.polish:
+    sheets = tuning.sheets_of(params)
+    if tuning.polish and any(d == "tuned" for _, d in sheets):
         raise UserError("design.tuned_design.polish %d: a polished file's starts are not in it; the check redoes "
                         "the one sweep of polish: 0" % tuning.polish)
-    settings = DesignSettings.from_params(params, tuned=True)
     speeds = default_speeds(params)
-    entries = dict((e.speed_mps, e) for e in gains.schedule)
-    if sorted(entries) != speeds or gains.controller.get("kind") != "lqr_current":
-        raise UserError("the gains file's law (%s at %s m/s) is not what design.tuned_design tunes (lqr_current at "
-                        "%s m/s)" % (gains.controller.get("kind"), sorted(entries), speeds))
-    d0s = {v: design_at(state_space(params, v), settings, v) for v in speeds}
-
-    def written(v):             # the entry's law as written, on this speed's model
-        e = entries[v]
-        return replace(d0s[v], K=np.asarray(e.K, dtype=float).reshape(1, 4), K_u=np.atleast_1d(np.asarray(e.K_u, dtype=float)),
-                       L=np.asarray(e.L, dtype=float).reshape(4, 2), M=np.asarray(e.M, dtype=float).reshape(4, 2))
+    kind = "lqr_current" if len(sheets) == 1 else "lqr_current_by_latency"
+    by_sheet = {}
+    for e in gains.schedule:
+        by_sheet.setdefault(float(getattr(e, "latency_s", sheets[0][0])), {})[e.speed_mps] = e
+    got = sorted((t, sorted(by_sheet[t])) for t in by_sheet)
+    want = [(float(t), speeds) for t, _ in sheets]
+    if gains.controller.get("kind") != kind or got != want:
+        raise UserError("the gains file's law (%s, sheets at [latency s, speeds m/s] %s) is not what "
+                        "design.tuned_design writes (%s, %s)" % (gains.controller.get("kind"), got, kind, want))
     out = []
-    for v, inner in sweep_order(speeds, tuning.below_mps, float(params.design.design_speed)):
-        start = np.zeros(n_theta(d0s[v])) if inner is None else thetas_of(d0s[v], written(inner))
-        d, result = tune_one(params, tuning, d0s[v], start, None if inner is None else written(inner))
-        e = entries[v]
-        diff = max(float(np.max(np.abs(np.asarray(got, dtype=float).ravel() / np.asarray(want, dtype=float).ravel()
-                                       - 1.0)))
-                   for got, want in ((d.K, e.K), (d.K_u, np.atleast_1d(e.K_u)), (d.L, e.L), (d.M, e.M)))
-        out.append((v, diff))
-        if log is not None:
-            log("%.3f m/s: the search from the file gives its numbers to %.3g (%.0f s CPU)" % (v, diff, result.cpu_s))
+    for latency, design in sheets:
+        entries = by_sheet[float(latency)]
+        settings = sheet_settings(params, design)
+        d0s = {v: design_at(state_space(params, v), settings, v) for v in speeds}
+        names = ("K", "K_u", "L", "M") if design == "tuned" else ("K", "K_u", "L", "M", "Ad", "Bd", "Bd_prev")
+
+        def diff(d, e):         # element by element for the searched numbers; a model's zeros: of its largest
+            out = 0.0
+            for n in names:
+                a, b = (np.asarray(getattr(x, n), dtype=float).ravel() for x in (d, e))
+                out = max(out, float(np.max(np.abs(a / b - 1.0))) if design == "tuned"
+                          else float(np.max(np.abs(a - b)) / np.max(np.abs(b))))
+            return out
+        if design != "tuned":
+            for v in speeds:
+                out.append((float(latency), v, diff(d0s[v], entries[v])))
+            if log is not None:
+                log("the sheet at %g ms: the Riccati design made again gives its numbers to %.3g"
+                    % (1000.0 * latency, max(r[2] for r in out if r[0] == float(latency))))
+            continue
+
+        def written(v):             # the entry's law as written, on this speed's model
+            e = entries[v]
+            return replace(d0s[v], K=np.asarray(e.K, dtype=float).reshape(1, 4),
+                           K_u=np.atleast_1d(np.asarray(e.K_u, dtype=float)),
+                           L=np.asarray(e.L, dtype=float).reshape(4, 2), M=np.asarray(e.M, dtype=float).reshape(4, 2))
+        for v, inner in sweep_order(speeds, tuning.below_mps, float(params.design.design_speed)):
+            start = np.zeros(n_theta(d0s[v])) if inner is None else thetas_of(d0s[v], written(inner))
+            d, result = tune_one(params, tuning, d0s[v], start, None if inner is None else written(inner))
+            out.append((float(latency), v, diff(d, entries[v])))
+            if log is not None:
+                log("the sheet at %g ms, %.3f m/s: the search from the file gives its numbers to %.3g (%.0f s CPU)"
+                    % (1000.0 * latency, v, out[-1][2], result.cpu_s))
     return out

@@ -491,8 +491,52 @@ def _tuned(sec, ts, defaults, du, brick_latency):
     if not isinstance(goal, bool):
         raise ConfigError(sec.key("lean_goal"), "expected true or false, got %r" % (goal,), sec.source)
     out["lean_goal"] = goal
+    out["sheets"] = _sheets(sec, ts, brick_latency)
     sec.done()
     return out
+
+
+def _sheets(sec, ts, brick_latency):
+    """``design.tuned_design.sheets``: ``((measured latency s, design), ...)``, the latencies the file's law is
+    scheduled on, increasing, each in [0, ts); ``design`` is ``"tuned"`` (the search, at most one sheet, at the brick's
+    ``design.latency_s``: its loops are the brick's) or the latency (s, in [0, ts)) a Riccati current-estimate design
+    of ``current_design``'s weights is made for. Absent: one tuned sheet at the brick's latency (an ``lqr_current``
+    file)."""
+    raw = sec.raw("sheets", None, required=False)
+    key = sec.key("sheets")
+    if raw is None:
+        return ((brick_latency, "tuned"),)
+    if not isinstance(raw, list) or not raw:
+        raise ConfigError(key, "expected a non-empty list of [measured latency s, tuned or design latency s] pairs",
+                          sec.source)
+    out = []
+    for i, item in enumerate(raw):
+        at = "%s[%d]" % (key, i)
+        if not isinstance(item, (list, tuple)) or len(item) != 2:
+            raise ConfigError(at, "expected [measured latency s, tuned or design latency s], got %r" % (item,),
+                              sec.source)
+        latency = _number(item[0], at + "[0]", sec.source, nonnegative=True)
+        if latency >= ts:
+            raise ConfigError(at + "[0]", "%g s: a measured latency is below sample_time_s (%g s)" % (latency, ts),
+                              sec.source)
+        if out and latency <= out[-1][0]:
+            raise ConfigError(at + "[0]", "%g s after %g s: the sheets' latencies must increase strictly"
+                              % (latency, out[-1][0]), sec.source)
+        design = item[1]
+        if design == "tuned":
+            if latency != brick_latency:
+                raise ConfigError(at + "[0]", "%g s: the tuned sheet is at the brick's design.latency_s (%g s), "
+                                  "where its loops are" % (latency, brick_latency), sec.source)
+            if any(d == "tuned" for _, d in out):
+                raise ConfigError(at + "[1]", "a second tuned sheet: one is searched, at the brick's latency",
+                                  sec.source)
+        else:
+            design = _number(design, at + "[1]", sec.source, nonnegative=True)
+            if design >= ts:
+                raise ConfigError(at + "[1]", "%g s: a Riccati sheet's design latency is below sample_time_s (%g s)"
+                                  % (design, ts), sec.source)
+        out.append((latency, design))
+    return tuple(out)
 
 
 # --------------------------------------------------------------------------

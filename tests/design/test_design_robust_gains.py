@@ -1,12 +1,15 @@
-"""``gains/robust.yaml``: the tuned design that stands the 0.04-s delay, written by ``ev3bike design lego --tune``.
+"""``gains/robust.yaml``: the latency-scheduled design written by ``ev3bike design lego --tune``.
 
-The tool's search (:mod:`ev3bike.design.tune`) from nothing but lego.yaml's ``design.tuned_design``: SLSQP on the
-current-estimate law's own numbers at every scheduled speed, from the riding speed outward, each entry from its
-neighbour's, with the goals' loops, the sign share, the lean, the 42-ms transient and the 42-ms duty RMS bounded.
-Here: the brick loads it as the ``lqr_current`` law it is, unforced; its loops are stable at every entry and
-half-way (the brick's interpolation); everything in it but the searched numbers is what the tool computes now
-(the start weights, the model, the whole-loop check); and (slow) every entry is what the tool's search gives
-from the file's own neighbouring entry (the drift check, one sweep of the search: docs/design.md, "Tuning").
+Two sheets (lego.yaml's ``design.tuned_design.sheets``), blended by the brick on its measured steer latency: at 2 ms
+the tuned law that stands the 0.04-s delay, the tool's search (:mod:`ev3bike.design.tune`) from nothing but
+lego.yaml's ``design.tuned_design``: SLSQP on the current-estimate law's own numbers at every scheduled speed, from
+the riding speed outward, each entry from its neighbour's, with the goals' loops, the sign share, the lean, the
+42-ms transient and the 42-ms duty RMS bounded; at 9 ms the Riccati current-estimate design made for 2 ms (the
+default's). Here: the brick loads it as the ``lqr_current_by_latency`` law it is, unforced; the goal loops (at the
+brick's measured 2 ms) are stable at every entry and half-way; everything in it but the searched numbers is what the
+tool computes now (the start weights, the models, the Riccati sheet, the check at every measured latency 0-9.5 ms);
+and (slow) every tuned entry is what the tool's search gives from the file's own neighbouring entry (the drift
+check, one sweep of the search: docs/design.md, "Tuning").
 """
 import os
 import shlex
@@ -34,17 +37,22 @@ def _command():
     raise AssertionError("gains/robust.yaml has no 'Regenerate with' line")
 
 
-def test_the_brick_loads_it_unforced_as_the_current_estimate_law_the_tool_wrote():
+SPEEDS = [0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.531, 0.6, 0.65]
+
+
+def test_the_brick_loads_it_unforced_as_the_latency_scheduled_law_the_tool_wrote():
     g = load_gains(ROBUST)
-    assert g.controller["kind"] == "lqr_current" and g.provenance["forced"] is False and not g.warnings
-    assert [e.speed_mps for e in g.schedule] == [0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.531, 0.6, 0.65]
+    assert g.controller["kind"] == "lqr_current_by_latency" and g.provenance["forced"] is False and not g.warnings
+    assert [(e.latency_s, e.speed_mps) for e in g.schedule] == [(t, v) for t in (0.002, 0.009) for v in SPEEDS]
     assert _command() == ["ev3bike", "design", "lego", "--tune", "--out", "gains/robust.yaml"]
     assert "FORCED" not in open(ROBUST).read()
 
 
 def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
-    """The provenance's weights and latency are lego.yaml's design.tuned_design; each entry's model (Ad, Bd, Bd_prev)
-    is the Riccati design's at that speed; the whole loop on the bike at the brick's 2 ms is stable everywhere."""
+    """The provenance's weights and latency are lego.yaml's design.tuned_design; each 2-ms entry's model (Ad, Bd,
+    Bd_prev) is the Riccati start's at that speed; each 9-ms entry is the Riccati current-estimate design made for
+    2 ms (gains/default.yaml's design), to the bit; the whole loop on the bike at every measured latency 0-9.5 ms, the
+    law blended there, is stable at every entry and half-way."""
     p = load_params("lego")
     s = DesignSettings.from_params(p, tuned=True)
     g = load_gains(ROBUST)
@@ -54,24 +62,34 @@ def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
     np.testing.assert_array_equal(np.array(prov["Rn"]), s.Rn)
     assert (prov["latency_s"], prov["duty_change_weight"]) == (s.latency_s, s.duty_change_weight)
     assert prov["params_sha256"] == p.sha256
+    riccati = DesignSettings.from_params(p, current=True)
+    assert riccati.latency_s == 0.002
     designs = []
     for e in g.schedule:
-        d0 = design_at(state_space(p, e.speed_mps), s, e.speed_mps)
+        if e.latency_s == 0.002:
+            d0 = design_at(state_space(p, e.speed_mps), s, e.speed_mps)
+            d = tune.perturbed(d0, tune.thetas_of(d0, e))
+        else:
+            d0 = d = design_at(state_space(p, e.speed_mps), riccati, e.speed_mps)
+            for name in ("K", "K_u", "L", "M"):
+                np.testing.assert_array_equal(np.array(getattr(e, name), dtype=float).ravel(),
+                                              np.asarray(getattr(d, name)).ravel())
         np.testing.assert_array_equal(np.array(e.Ad), d0.Ad)
         np.testing.assert_array_equal(np.array(e.Bd), d0.Bd.ravel())
         np.testing.assert_array_equal(np.array(e.Bd_prev), d0.Bd_prev.ravel())
-        designs.append(tune.perturbed(d0, tune.thetas_of(d0, e)))
+        designs.append(tune.SheetEntry(d, e.latency_s))
 
-    def plant_at(v):
+    def plant_at(v, t):
         ss = state_space(p, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, p.design.latency_s)
-    checks = tune.whole_loop_checks(designs, plant_at)
-    assert len(checks) == 9 + 17 and max(c.max_abs_eig for c in checks) < 1.0
+        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, t)
+    checks = tune.latency_checks(designs, plant_at, tune.latency_grid([0.002, 0.009], 0.01), d0.C)
+    assert len(checks) == 20 * 17 and max(c.max_abs_eig for c in checks) < 1.0
 
 
 def test_its_goal_loops_are_stable_at_every_entry_and_half_way():
-    """The delay, the weak motor and the brick's latencies on the true plant with the brick's interpolated law:
-    every largest |eig| below 1 (docs/design.md, "Tuning", has the figures)."""
+    """The delay, the weak motor and the brick's latencies on the true plant with the law the brick blends at its
+    measured 2 ms (the hidden delay is not measured: the tuned sheet's) interpolated in speed: every largest |eig|
+    below 1 (docs/design.md, "Tuning", has the figures)."""
     p = load_params("lego")
     loops = [(1.0, 0.042), (1.0, 0.032), (0.4, 0.002), (1.5, 0.002), (1.0, 0.0), (1.0, 0.009)]
     rows = design_box.schedule_loops(p, ROBUST, loops)
@@ -85,10 +103,11 @@ def test_its_goal_loops_are_stable_at_every_entry_and_half_way():
 
 @pytest.mark.slow
 def test_every_entry_is_what_the_tools_search_gives_from_the_file():
-    """The drift check: each entry re-searched by the tool (``tune.retuned``: its inner neighbour's entry as
+    """The drift check: each tuned entry re-searched by the tool (``tune.retuned``: its inner neighbour's entry as
     written is the start and the half-way bound, the riding speed's from nothing) gives the file's K, K_u, L, M
-    to 1e-6 (the last digits may move with the BLAS kernel). One sweep of the search: 1-3 min of CPU."""
+    to 1e-6 (the last digits may move with the BLAS kernel), each Riccati entry made again its numbers and model.
+    One sweep of the search: 1-3 min of CPU; the Riccati sheet costs nothing."""
     rows = tune.retuned(load_params("lego"), load_gains(ROBUST))
-    assert [v for v, _ in rows][0] == 0.531 and len(rows) == 9
-    worst = max(diff for _, diff in rows)
+    assert [(t, v) for t, v, _ in rows][:1] == [(0.002, 0.531)] and len(rows) == 18
+    worst = max(diff for _, _, diff in rows)
     assert worst < 1e-6, rows

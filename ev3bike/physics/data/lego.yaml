@@ -113,3 +113,7 @@ design:                     # thesis 3.1, Appendix A
     iterations: 300                          # SLSQP iterations per round
     polish: 0                                # sweeps after the first, each entry from its own last numbers (0: the drift check redoes the one)
     below_mps: 0.25                          # every scheduled speed is tuned
+    sheets: [[0.002, tuned], [0.009, 0.002]] # [measured latency s, design]: the file's law, scheduled on the brick's
+                                             # measured steer latency: up to 2 ms the search above (stands 0.04 s), from
+                                             # 9 ms the Riccati lqr_current designed at 2 ms (gains/default.yaml's
+                                             # entries: every 0-9 ms goal met), blended between (docs/design.md "Tuning")
