@@ -151,17 +151,31 @@ def rows_times(X, M):
 
 
 def _lti_run(F, Bw, w, x0):
-    """``x[k+1] = F x[k] + Bw w[k]``, ``x[0] = x0``: all k, by modal lfilter."""
+    """``x[k+1] = F x[k] + Bw w[k]``, ``x[0] = x0``: all k, by modal lfilter.
+
+    ``F`` is real, so its complex modes come in conjugate pairs whose responses are conjugate: each pair
+    is filtered once and its two columns of ``x`` are twice the real part of one (``2 Re(z v)``), and a
+    real mode is filtered in real arithmetic; then ``x`` is one real product of the modes' columns
+    ``[z of the real modes, Re z, Im z of each pair]`` (half the complex recursions of filtering every
+    mode, the same sum to rounding)."""
     lam, V = np.linalg.eig(F)
     Vi = np.linalg.inv(V)
     s = rows_times(w, Vi @ Bw)                # (N, n) complex drive of each mode
     z0 = Vi @ x0
-    n = len(w)
-    z = np.empty((n, len(lam)), dtype=complex)
+    cols, rows = [], []
     for i, l in enumerate(lam):
-        zi, _ = lfilter([0.0, 1.0], [1.0, -l], s[:, i], zi=[z0[i]])
-        z[:, i] = zi
-    return rows_times(z, V).real
+        if l.imag < 0.0:
+            continue                          # the conjugate of the mode before it (LAPACK geev: a pair is
+                                              # consecutive, the positive imaginary part first)
+        if l.imag == 0.0:
+            zi, _ = lfilter([0.0, 1.0], [1.0, -l.real], s[:, i].real, zi=[z0[i].real])
+            cols.append(zi)
+            rows.append(V[:, i].real)
+        else:
+            zi, _ = lfilter([0.0, 1.0], [1.0, -l], s[:, i], zi=[z0[i]])
+            cols += [zi.real, zi.imag]
+            rows += [2.0 * V[:, i].real, -2.0 * V[:, i].imag]
+    return rows_times(np.column_stack(cols), np.column_stack(rows))
 
 
 def logged_latency_s(log):
