@@ -114,44 +114,32 @@ def test_without_a_gains_header_the_replays_ride_the_models_design(default_log):
 GAINS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..", "gains")
 
 
-def _by_latency_file(path, sheets):
-    """A ``controller.kind: lqr_current_by_latency`` file with the 2-ms sheet ``robust.yaml``'s tuned law and
-    the 9-ms sheet ``default.yaml``'s Riccati one: the shipped file of that kind if there is one (the tool's
-    output since the default's switch), else the two lqr_current files ``{latency_s: name}``, each one's
-    entries labelled with its latency, the model's hash the brick's own."""
+def _by_latency_file():
+    """The shipped ``controller.kind: lqr_current_by_latency`` file, the design tool's (``gains/default.yaml``
+    since the default's switch, ``gains/robust.yaml`` before it): its 2-ms sheet the tuned law, its 9-ms sheet
+    the Riccati one."""
     import yaml
-    from ev3bike.onboard.gains import model_digest
     for name in ("default", "robust"):
-        with open(os.path.join(GAINS_DIR, name + ".yaml")) as f:
-            doc = yaml.safe_load(f)
-        if doc["controller"]["kind"] == "lqr_current_by_latency":
-            assert sorted(set(e["latency_s"] for e in doc["schedule"])) == [0.002, 0.009]
-            with open(str(path), "w") as f:
-                yaml.safe_dump(doc, f)
-            return str(path)
-    docs = {}
-    for lat, name in sheets.items():
-        with open(os.path.join(GAINS_DIR, name + ".yaml")) as f:
-            docs[lat] = yaml.safe_load(f)
-    doc = copy.deepcopy(docs[min(docs)])
-    doc["controller"] = {"kind": "lqr_current_by_latency"}
-    doc["schedule"] = [dict(e, latency_s=lat) for lat in sorted(docs) for e in docs[lat]["schedule"]]
-    doc["provenance"]["model_sha256"] = model_digest(doc["output_matrix"], doc["schedule"])
-    with open(str(path), "w") as f:
-        yaml.safe_dump(doc, f)
-    return str(path)
+        path = os.path.join(GAINS_DIR, name + ".yaml")
+        if os.path.exists(path):
+            with open(path) as f:
+                doc = yaml.safe_load(f)
+            if doc["controller"]["kind"] == "lqr_current_by_latency":
+                assert sorted(set(e["latency_s"] for e in doc["schedule"])) == [0.002, 0.009]
+                return path
+    raise AssertionError("no shipped gains file of kind lqr_current_by_latency")
 
 
 def test_a_law_scheduled_on_the_latency_replays_at_the_latency_the_brick_measured(tmp_path):
-    """A ride of robust.yaml at 2 ms and default.yaml at 9 ms as one latency-scheduled file, on a bike whose
-    writes take 9 ms: the replay's law is at the latency the brick's log says its law settled on (9 ms, not
-    the file's lowest), and on the logged states it gives the logged command at every tick after that."""
+    """The shipped latency-scheduled file (sheets at 2 and 9 ms) ridden on a bike whose writes take 9 ms: the
+    replay's law is at the latency the brick's log says its law settled on (9 ms, not the file's lowest), and
+    on the logged states it gives the logged command at every tick after that."""
     import glob
     import io
     from ev3bike.lab.closedloop import schedule_latency_s
     from ev3bike.lab.predict import logged_latency_s
     from ev3bike.onboard.main import main
-    gains_path = _by_latency_file(tmp_path / "by-latency.yaml", {0.002: "robust", 0.009: "default"})
+    gains_path = _by_latency_file()
     status = main(["--once", "--backend", "fake", "--gains", gains_path, "--seed", "21", "--obstacle-m", "none",
                    "--time-limit", "6", "--log-dir", str(tmp_path / "logs"), "--world", "steer_latency_s=0.009"],
                   stdin=io.StringIO(), out=io.StringIO(), err=io.StringIO())
