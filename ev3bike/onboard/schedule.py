@@ -108,6 +108,8 @@ def at_latency(schedule, latency_s, speed_mps, names, at_sheet=at_speed):
     """
     # the loader's schedule keeps its grid: no call to find it again (this runs at each re-formation on the brick)
     latencies, groups = getattr(schedule, "grid", None) or sheets(schedule)
+    if latency_s <= latencies[0]:       # clamped below (bracket's first case, without its call): the brick's own
+        return at_sheet(groups[0], speed_mps, names)
     i, j, w = bracket(latencies, latency_s)
     a = at_sheet(groups[i], speed_mps, names)
     if i == j or w == 0.0:

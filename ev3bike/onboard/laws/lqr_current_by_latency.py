@@ -110,7 +110,8 @@ def law_at(schedule, latency_s, speed_mps, names=COMMAND + PREDICTOR):
     Returns a tuple in the order of ``names`` (``K``, ``KM``, ``K_u``, ``Ad``, ``Bd``, ``L``,
     ``Bd_prev`` by default).
     """
-    return at_latency(schedule, latency_s, speed_mps, names, sheet_at)
+    # without K M to form, a sheet's values are at_speed's own (a call fewer at each re-formation)
+    return at_latency(schedule, latency_s, speed_mps, names, sheet_at if "KM" in names else at_speed)
 
 
 def default_latency_s(schedule):
