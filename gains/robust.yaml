@@ -9,7 +9,7 @@ provenance:                       # where these numbers came from (the brick doe
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
   params_sha256: "4dbe3e80be3be3a653df8c6638877da7dd7cf9a9f348d6f3916d7f14dc3dddf0" # SHA-256 of the parameters file's bytes
-  date: "2026-12-21T09:24:20Z"    # UTC, when this file was written
+  date: "2026-12-21T10:08:28Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [5390.0, 0.0, 0.0, 0.0]
@@ -40,12 +40,14 @@ schedule:                         # sorted by speed; the brick interpolates betw
   # L:   4x2 Kalman predictor gain, columns for y = [steer rad, gyro rad/s]:
   #      x[k+1|k] = Ad x[k|k-1] + Bd u[k] + L (y[k] - C x[k|k-1])
   # closed_loop_max_abs_eig: max |eig(Ad - Bd K)|, < 1 when the loop is stable
-  # K_u:      gain on the previous tick's duty u_prev, u = -K x - K_u u_prev
-  # Bd_prev:  4 the previous duty's share of the sample (it drives the motor until the write):
-  #           x[k+1|k] = Ad x + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])
-  #           closed_loop_max_abs_eig is then that of the loop over [x; u_prev]
-  # M:        4x2 filter gain, columns for y = [steer rad, gyro rad/s]: the estimate the duty uses,
-  #           x[k|k] = x[k|k-1] + M (y[k] - C x[k|k-1]), u = -K x[k|k] - K_u u_prev (L = Ad M)
+  # K_u:        gain on the previous tick's duty u_prev, u = -K x - K_u u_prev
+  # Bd_prev:    4 the previous duty's share of the sample (it drives the motor until the write):
+  #             x[k+1|k] = Ad x + Bd u[k] + Bd_prev u[k-1] + L (y[k] - C x[k|k-1])
+  #             closed_loop_max_abs_eig is then that of the loop over [x; u_prev]
+  # M:          4x2 filter gain, columns for y = [steer rad, gyro rad/s]: the estimate the duty uses,
+  #             x[k|k] = x[k|k-1] + M (y[k] - C x[k|k-1]), u = -K x[k|k] - K_u u_prev (L = Ad M)
+  # latency_s:  the measured steer latency (read -> write, as the log's steer_latency_us) this entry is for;
+  #             the brick interpolates in speed, then in its measured latency (sorted by latency_s, then speed)
   # margins (comments only): the loop broken at the duty, latency included (docs/design.md):
   #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop
   #   each entry's on the bike at its sheet's measured latency (docs/design.md, "Tuning")

@@ -182,8 +182,9 @@ def render_gains(schedule, command=None, forced=False, date=None):
     law = [r for r in schema.rows("schedule[]", s.kind) if r not in base and schema.name(r) != "latency_s"]
     latencies = getattr(schedule, "latencies", None)
     w(_entry_comments(base, 4))    # the short matrix names aligned
-    if law:                        # the law's own keys (controller.kind)
-        w(_entry_comments(law, max(len(schema.name(r)) for r in law) + 2))
+    if law:                        # the law's own keys (controller.kind), latency_s among them for its comment
+        named = [r for r in schema.rows("schedule[]", s.kind) if r not in base]
+        w(_entry_comments(named, max(len(schema.name(r)) for r in named) + 2))
     w("  # margins (comments only): the loop broken at the duty, latency included (docs/design.md):\n"
       "  #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop\n")
     brick_s = getattr(p.design, "latency_s", None)
