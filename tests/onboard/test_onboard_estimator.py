@@ -7,7 +7,7 @@ from onboard_helpers import DEFAULT_GAINS
 from ev3bike.onboard.controller import SteerController
 from ev3bike.onboard.estimator import KalmanPredictor
 from ev3bike.onboard.gains import load_gains
-from ev3bike.onboard.schedule import at_speed
+from ev3bike.onboard.schedule import at_speed, sheets
 
 
 def _measurements(n, seed=3):
@@ -62,7 +62,9 @@ def test_schedule_interpolates_linearly_and_clamps():
     the gain the tick's controller holds after ``set_speed``: midway between two entries their mean,
     beyond the ends the end entry's own objects."""
     g = load_gains(DEFAULT_GAINS)
-    s = g.schedule
+    # one sheet of speeds: the file's, or (a law scheduled on the measured latency too) its lowest latency's,
+    # the one the controller takes before it has measured one
+    s = sheets(g.schedule)[1][0] if hasattr(g.schedule[0], "latency_s") else g.schedule
     lo, hi = s[1], s[2]
     mid = 0.5 * (lo.speed_mps + hi.speed_mps)
     Ad, Bd, L = at_speed(s, mid, ("Ad", "Bd", "L"))
@@ -70,7 +72,7 @@ def test_schedule_interpolates_linearly_and_clamps():
     assert L[3][0] == pytest.approx(0.5 * (lo.L[3][0] + hi.L[3][0]))
     assert Bd[2] == pytest.approx(0.5 * (lo.Bd[2] + hi.Bd[2]))
     assert at_speed(s, 0.0, ("Ad",))[0] is s[0].Ad and at_speed(s, 5.0, ("L",))[0] is s[-1].L
-    ctl = SteerController(s, 200.0, 1.0, speed_mps=mid, output_matrix=g.output_matrix)
+    ctl = SteerController(g.schedule, 200.0, 1.0, speed_mps=mid, output_matrix=g.output_matrix)
     assert ctl.K[0] == pytest.approx(0.5 * (lo.K[0] + hi.K[0])) and ctl.K[0] not in (lo.K[0], hi.K[0])
     ctl.set_speed(5.0)
     assert ctl.K == s[-1].K

@@ -14,8 +14,9 @@ def test_the_shipped_default_file_loads_with_its_hash(default_doc):
     with open(DEFAULT_GAINS, "rb") as f:
         assert g.sha256 == hashlib.sha256(f.read()).hexdigest()
     assert len(g.schedule) == len(default_doc["schedule"])
-    speeds = [e.speed_mps for e in g.schedule]
-    assert speeds == sorted(speeds)
+    # sorted by speed (a law scheduled on the measured latency too: by latency_s, then speed within each)
+    order = [(getattr(e, "latency_s", 0.0), e.speed_mps) for e in g.schedule]
+    assert order == sorted(order) and len(set(order)) == len(order)
     assert g.machine.slow_read_every == default_doc["machine"]["slow_read_every"]
     assert g.hardware["steer"]["port"] == default_doc["hardware"]["steer"]["port"]
     assert all(len(e.Ad) == 4 and len(e.L) == 4 and len(e.L[0]) == 2 for e in g.schedule)

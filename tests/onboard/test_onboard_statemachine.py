@@ -311,19 +311,21 @@ def test_the_gains_follow_the_speed_in_steps_not_on_every_encoder_flicker(tmp_pa
     assert all(abs(s) >= speedmeter.SCHEDULE_STEP_MMPS * 1e-3 - 1e-12 for s in steps)
 
 
-@pytest.mark.parametrize("name,kind", [("delay.yaml", "lqr_delay"), ("default.yaml", "lqr_current")])
-def test_a_second_lift_off_starts_the_delayed_law_from_the_duty_held_on_the_stand(tmp_path, name, kind):
-    """With past duties in the law's state (``lqr_delay``; ``lqr_current``, the default), a lift-off after the
+@pytest.mark.parametrize("name", ["delay.yaml", "default.yaml"])
+def test_a_second_lift_off_starts_the_delayed_law_from_the_duty_held_on_the_stand(tmp_path, name):
+    """With past duties in the law's state (``lqr_delay``; the default's, ``lqr_current`` or its schedule on the
+    measured latency, ``lqr_current_by_latency``: each file's own kind), a lift-off after the
     stand came down and went up again starts from what the steer motor holds on the stand, not from the last
     duty the law wrote before the stand came down (a jolt of ``K_u`` times that duty at lift-off)."""
     import importlib
     import yaml
     from onboard_helpers import REPO
 
-    law = importlib.import_module("ev3bike.onboard.laws." + kind)
     with open(os.path.join(REPO, "gains", name)) as f:
         doc = yaml.safe_load(f)
-    assert doc["controller"]["kind"] == kind
+    kind = doc["controller"]["kind"]
+    assert kind in (("lqr_delay",) if name == "delay.yaml" else ("lqr_current", "lqr_current_by_latency"))
+    law = importlib.import_module("ev3bike.onboard.laws." + kind)
     seen = []          # (time, u_prev the law starts the tick from, duty it writes)
     original = law.command             # the law's tick with one past duty, bound to the controller
 
