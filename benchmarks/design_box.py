@@ -60,7 +60,7 @@ session 8's commands parse); ``--check FILE`` prints a gains file's loops at eve
 ``--transient DELAY_MS:CAP`` and ``--duty-rms-at DELAY_MS:RMS`` bound the long-delay loop's duty itself, its
 response to a 1-deg lean and its RMS under the simulated bike's noise: a linearly stable 42-ms loop whose duty
 saturates falls (docs/design.md, "Session 8"); ``--thetas FILE`` starts each speed of ``--out`` from its own point.
-``gains/robust.yaml`` is written by ``ev3bike design lego --tune`` (the command in its header).
+``gains/default.yaml`` is written by ``ev3bike design lego --tune`` (the command in its header; its 2-ms sheet is the tuned law).
 
     python benchmarks/design_box.py --tune --method slsqp --free law --weights W --design-latency-ms 9.26 --theta T
     python benchmarks/design_box.py --tune --method slsqp --free law ... --below 0.25 --chain --out /tmp/c.yaml

@@ -15,11 +15,10 @@ from ev3bike.errors import UserError
 from ev3bike.physics import load_params
 
 DEFAULT = os.path.join(REPO, "gains", "default.yaml")
-# The command in gains/default.yaml's header; the drift test runs exactly this.
-DEFAULT_COMMAND = ["design", "lego", "--out", "gains/default.yaml"]
-# The committed files, the command in each one's header and the law it writes.
+# The committed files regenerated here, the command in each one's header and the law it writes. gains/default.yaml
+# (`ev3bike design lego --tune`, lqr_current_by_latency) is not among them: its drift check is the tuning's own,
+# every entry searched again (tests/design/test_design_robust_gains.py, slow), not a second 3-min --tune here.
 COMMITTED = [
-    ("default.yaml", DEFAULT_COMMAND, "lqr_current"),     # the default design, on the current estimate
     ("thesis.yaml", ["design", "lego", "--thesis", "--out", "gains/thesis.yaml"], "lqr"),
     ("delay.yaml", ["design", "lego", "--prediction", "--out", "gains/delay.yaml"], "lqr_delay"),
 ]
@@ -180,18 +179,18 @@ def test_write_is_atomic_on_refusal(tmp_path):
 def test_the_committed_files_are_distinct_designs():
     """No two committed gains files hold the same design (a copy would ride as a second law and be none)."""
     schedules = []
-    for name, _, _ in COMMITTED:
+    for name in ["default.yaml"] + [name for name, _, _ in COMMITTED]:
         with open(os.path.join(REPO, "gains", name)) as handle:
             schedules.append(yaml.safe_load(handle)["schedule"])
     for i in range(len(schedules)):
         for j in range(i):
-            assert schedules[i][0]["K"] != schedules[j][0]["K"], (COMMITTED[i][0], COMMITTED[j][0])
+            assert schedules[i][0]["K"] != schedules[j][0]["K"], (i, j)
 
 
 def test_the_bricks_loader_accepts_what_the_tool_writes(tmp_path):
     """The real consumer: ev3bike.onboard.gains.load_gains reads a current-estimate design (the Riccati one the
-    default is; that the committed file is exactly what the tool writes is the COMMITTED drift test's), the committed
-    default and a forced file unchanged."""
+    default's 9-ms sheet is), the committed default (the tuned lqr_current_by_latency file; that it is exactly what the
+    tool writes is the tuning's drift test's) and a forced file unchanged."""
     from ev3bike.design.schedule import DesignSettings
     from ev3bike.onboard.gains import load_gains
     p = load_params("lego")
@@ -207,9 +206,11 @@ def test_the_bricks_loader_accepts_what_the_tool_writes(tmp_path):
     default = load_gains(DEFAULT)
     with open(DEFAULT) as handle:
         committed = yaml.safe_load(handle)
-    assert default.controller["kind"] == "lqr_current" and default.provenance["forced"] is False
+    assert default.controller["kind"] == "lqr_current_by_latency" and default.provenance["forced"] is False
     assert default.warnings == []
-    assert [e.speed_mps for e in default.schedule] == schedule.speeds
+    latencies = sorted(set(e.latency_s for e in default.schedule))
+    assert len(latencies) >= 2          # one sheet per measured latency, each over the design's speeds
+    assert [e.speed_mps for e in default.schedule] == schedule.speeds * len(latencies)
     assert [e.K for e in default.schedule] == [e["K"] for e in committed["schedule"]]
     bad = design_schedule(load_params("lego"), [0.05, 5.0])
     path = str(tmp_path / "forced.yaml")

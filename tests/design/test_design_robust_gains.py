@@ -1,4 +1,4 @@
-"""``gains/robust.yaml``: the latency-scheduled design written by ``ev3bike design lego --tune``.
+"""``gains/default.yaml``: the latency-scheduled design written by ``ev3bike design lego --tune``, the default.
 
 Two sheets (lego.yaml's ``design.tuned_design.sheets``), blended by the brick on its measured steer latency: at 2 ms
 the tuned law that stands the 0.04-s delay, the tool's search (:mod:`ev3bike.design.tune`) from nothing but
@@ -26,7 +26,7 @@ from ev3bike.physics import load_params, state_space
 from benchmark_modules import load
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-ROBUST = os.path.join(REPO, "gains", "robust.yaml")
+ROBUST = os.path.join(REPO, "gains", "default.yaml")    # the tuned file is the default
 design_box = load("design_box")
 
 
@@ -34,7 +34,7 @@ def _command():
     for line in open(ROBUST):
         if line.startswith("# Regenerate with:"):
             return shlex.split(line.split(":", 1)[1].strip())
-    raise AssertionError("gains/robust.yaml has no 'Regenerate with' line")
+    raise AssertionError("gains/default.yaml has no 'Regenerate with' line")
 
 
 SPEEDS = [0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.531, 0.6, 0.65]
@@ -44,14 +44,14 @@ def test_the_brick_loads_it_unforced_as_the_latency_scheduled_law_the_tool_wrote
     g = load_gains(ROBUST)
     assert g.controller["kind"] == "lqr_current_by_latency" and g.provenance["forced"] is False and not g.warnings
     assert [(e.latency_s, e.speed_mps) for e in g.schedule] == [(t, v) for t in (0.002, 0.009) for v in SPEEDS]
-    assert _command() == ["ev3bike", "design", "lego", "--tune", "--out", "gains/robust.yaml"]
+    assert _command() == ["ev3bike", "design", "lego", "--tune", "--out", "gains/default.yaml"]
     assert "FORCED" not in open(ROBUST).read()
 
 
 def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
     """The provenance's weights and latency are lego.yaml's design.tuned_design; each 2-ms entry's model (Ad, Bd,
     Bd_prev) is the Riccati start's at that speed; each 9-ms entry is the Riccati current-estimate design made for
-    2 ms (gains/default.yaml's design), to the bit; the whole loop on the bike at every measured latency 0-9.5 ms, the
+    2 ms (the default before session 10), to the bit; the whole loop on the bike at every measured latency 0-9.5 ms, the
     law blended there, is stable at every entry and half-way."""
     p = load_params("lego")
     s = DesignSettings.from_params(p, tuned=True)

@@ -95,7 +95,7 @@ def test_a_search_improves_the_criterion_from_the_riccati_start_and_meets_its_bo
 
 
 def test_without_the_lean_goal_the_lean_is_bounded_at_the_brick_latency_only(lego):
-    """lego.yaml's tuning (``lean_goal`` false, what wrote gains/robust.yaml): the lean against the thesis's at the
+    """lego.yaml's tuning (``lean_goal`` false, what wrote gains/default.yaml's 2-ms sheet): the lean against the thesis's at the
     brick's latency, at that latency alone; with ``lean_goal`` against the thesis's at 0 ms and at 9 ms too."""
     p, s, t = lego
     assert t.lean_goal is False

@@ -6,7 +6,7 @@ import yaml
 from thesis_reference import reference
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-DEFAULT_GAINS = os.path.join(REPO, "gains", "default.yaml")     # the default law, lqr_current
+DEFAULT_GAINS = os.path.join(REPO, "gains", "default.yaml")     # the default law, lqr_current_by_latency
 DELAY_GAINS = os.path.join(REPO, "gains", "delay.yaml")         # the law on the prediction, lqr_delay
 
 

@@ -140,7 +140,7 @@ def test_resident_mode_survives_reloading_a_value_its_tag_does_not_fit(tmp_path,
 def test_an_edited_output_matrix_is_refused_and_a_deleted_hash_warns(tmp_path):
     """Row 0 of output_matrix edited to [0, 0.1, 0, 0] passed the loop check (the file's own
     matrices) of the default, and the bike fell at 4 s; the design's model_sha256 catches it (docs/gains.md).
-    The tuned design (gains/robust.yaml, `ev3bike design --tune`) refuses that edit in its loop check already, so
+    The tuned design (gains/default.yaml's 2-ms sheet, `ev3bike design --tune`) refuses that edit in its loop check already, so
     the edit here is a doubled steer reading, [0, 2.0, 0, 0], which both files' loop checks pass (the unhashed file
     below loads): the hash, not the loop check, is what refuses it."""
     assert "model_sha256:" in GOOD and "\n  - [0.0, 1.0, 0.0, 0.0]" in GOOD

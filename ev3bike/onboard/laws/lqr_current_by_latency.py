@@ -2,7 +2,7 @@
 
 The brick's steer latency (sensor read -> duty write, the log's ``steer_latency_us``) is not a
 constant of the bike: 2 ms on a brick, more on a slower backend. A law tuned to stand a
-large hidden delay at the brick's 2 ms (``gains/robust.yaml``) costs margin at 9 ms, and the
+large hidden delay at the brick's 2 ms (``gains/default.yaml``'s 2-ms sheet) costs margin at 9 ms, and the
 Riccati law that is best at 9 ms falls at 0.04 s (issue 10). This law carries one
 :mod:`.lqr_current` sheet per latency, ``schedule[].latency_s`` naming the measured latency
 each entry is for (a full grid: every latency has the same speeds, entries sorted by
