@@ -115,19 +115,15 @@ GAINS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..", "..",
 
 
 def _by_latency_file():
-    """The shipped ``controller.kind: lqr_current_by_latency`` file, the design tool's (``gains/default.yaml``
-    since the default's switch, ``gains/robust.yaml`` before it): its 2-ms sheet the tuned law, its 9-ms sheet
-    the Riccati one."""
+    """The shipped default, the design tool's ``controller.kind: lqr_current_by_latency`` file: its 2-ms sheet
+    the tuned law, its 9-ms sheet the Riccati one."""
     import yaml
-    for name in ("default", "robust"):
-        path = os.path.join(GAINS_DIR, name + ".yaml")
-        if os.path.exists(path):
-            with open(path) as f:
-                doc = yaml.safe_load(f)
-            if doc["controller"]["kind"] == "lqr_current_by_latency":
-                assert sorted(set(e["latency_s"] for e in doc["schedule"])) == [0.002, 0.009]
-                return path
-    raise AssertionError("no shipped gains file of kind lqr_current_by_latency")
+    path = os.path.join(GAINS_DIR, "default.yaml")
+    with open(path) as f:
+        doc = yaml.safe_load(f)
+    assert doc["controller"]["kind"] == "lqr_current_by_latency"
+    assert sorted(set(e["latency_s"] for e in doc["schedule"])) == [0.002, 0.009]
+    return path
 
 
 def test_a_law_scheduled_on_the_latency_replays_at_the_latency_the_brick_measured(tmp_path):
