@@ -142,14 +142,18 @@ def schedule_latency_s(log, gains):
     """The measured steer latency (s) the brick's law used, tick by tick, or None for a law not scheduled on it.
 
     The brick's own rule on the log's ``steer_latency_us`` column
-    (:func:`ev3bike.onboard.laws.lqr_current_by_latency.used_latencies_s`: every write's latency,
-    the median taken at each drive slot after the write, the law's from the next tick on).
+    (:func:`ev3bike.onboard.laws.lqr_current_by_latency.used_latencies_s`: each drive slot's latency
+    after its write is a sample, the median of the last samples the law's from the next tick on).
     """
     from ev3bike.onboard.laws import law_of
     from ev3bike.onboard.loop import SLOT_DRIVE
     law = law_of(gains.schedule)
     if getattr(law, "MeasuredLatency", None) is None:
         return None
+    if "steer_latency_us" not in log.columns:
+        # the column is not one every log must have (older logs lack it), but this law's replay needs it
+        raise UserError("%s: no steer_latency_us column: a ride of %s is replayed at the latency the brick "
+                        "measured" % (log.source, gains.controller["kind"]))
 
     def make():
         return np.array(law.used_latencies_s(gains.schedule, log["steer_latency_us"].astype(int).tolist(),

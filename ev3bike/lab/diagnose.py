@@ -228,8 +228,9 @@ def refined_on_grids(costs, a, b, best, best_cost, xatol, grid):
 
     Why, for an effect whose k-step runs step the plant (steer play): a batch of candidates costs about
     what one does (:func:`ev3bike.lab.predict.predict_many` runs their play filters as one numpy batch,
-    whose Python loop over the ticks is the cost), so four rounds of nine (a step of 1/2048 of the search
-    from a first grid's 1/8) cost about four of a bounded Brent search's up to twelve one-at-a-time."""
+    whose Python loop over the ticks is the cost), so three rounds of nine (to a step of 1/512 of the search
+    from a first grid's 1/8; a fourth would start under ``xatol``) cost about three of a bounded Brent
+    search's up to twelve one-at-a-time. The last step is then up to ~4x ``xatol``, not under it."""
     while (b - a) / (grid - 1) > xatol:
         xs = np.linspace(a, b, grid)
         cs = costs(xs)

@@ -527,15 +527,16 @@ def _sheets(sec, ts, brick_latency):
             if latency != brick_latency:
                 raise ConfigError(at + "[0]", "%g s: the tuned sheet is at the brick's design.latency_s (%g s), "
                                   "where its loops are" % (latency, brick_latency), sec.source)
-            if any(d == "tuned" for _, d in out):
-                raise ConfigError(at + "[1]", "a second tuned sheet: one is searched, at the brick's latency",
-                                  sec.source)
         else:
             design = _number(design, at + "[1]", sec.source, nonnegative=True)
             if design >= ts:
                 raise ConfigError(at + "[1]", "%g s: a Riccati sheet's design latency is below sample_time_s (%g s)"
                                   % (design, ts), sec.source)
         out.append((latency, design))
+    if len(out) == 1 and out[0][1] != "tuned":
+        # --tune would search anyway and write a tuned file, which the drift check would then call drifted
+        raise ConfigError(key, "one sheet must be the tuned one; a Riccati design alone is "
+                          "`ev3bike design --latency-ms MS`, not --tune", sec.source)
     return tuple(out)
 
 

@@ -159,7 +159,8 @@ def test_each_entrys_margins_are_on_the_bike_at_its_sheets_latency(two):
     ([[0.002, 0.012]], "design.tuned_design.sheets[0][1]", "below sample_time_s"),
     ([[0.002]], "design.tuned_design.sheets[0]", "measured latency s"),
     ([], "design.tuned_design.sheets", "non-empty"),
-    ([[0.002, "riccati"]], "design.tuned_design.sheets[0][1]", ""),
+    ([[0.002, "riccati"]], "design.tuned_design.sheets[0][1]", "riccati"),
+    ([[0.002, 0.002]], "design.tuned_design.sheets", "a Riccati design alone"),
 ])
 def test_a_bad_sheets_key_is_refused_in_one_line_naming_it(sheets, where, words):
     doc = copy.deepcopy(_doc())

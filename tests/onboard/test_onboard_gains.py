@@ -173,8 +173,8 @@ def _spectral_radius(doc, i, which):
     The controller loop is the law's: ``Ad - Bd K`` for ``lqr``; with a previous duty in the law (``K_u``,
     ``Bd_prev``: ``lqr_delay``, ``lqr_current``) the loop over ``[x; u_prev]``, ``[[Ad - Bd K, Bd_prev - Bd K_u],
     [-K, -K_u]]`` (docs/design.md, "Latency and chatter"), built here with numpy's blocks, not the brick's lists.
-    A design tuned on that loop as a whole (gains/robust.yaml, ``ev3bike design --tune``) need not make ``Ad - Bd K``
-    stable."""
+    A design tuned on that loop as a whole (the default's 2-ms sheet, ``ev3bike design --tune``) need not make
+    ``Ad - Bd K`` stable."""
     import numpy as np
     e = doc["schedule"][i]
     ad = np.array(e["Ad"], float)

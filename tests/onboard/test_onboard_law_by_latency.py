@@ -14,7 +14,7 @@ import os
 import numpy as np
 import pytest
 
-from ev3bike.errors import ConfigError
+from ev3bike.errors import ConfigError, UserError
 from ev3bike.lab.closedloop import brick_laws, schedule_latency_s, schedule_speed_mps
 from ev3bike.logs import read_log
 from ev3bike.onboard.controller import SteerController
@@ -96,6 +96,12 @@ def test_the_logged_latency_moves_the_law_at_the_next_drive_slot(tmp_path, sheet
     # the lab's closed-loop predictor gives the brick's law the latency the brick had, from the log alone
     log = read_log(log_path)
     assert schedule_latency_s(log, g).tolist() == used
+    # a log without the column (an older runtime's) is refused in one line naming it, not a KeyError
+    lacking = read_log(log_path)
+    del lacking.columns["steer_latency_us"]
+    with pytest.raises(UserError, match="no steer_latency_us column") as err:
+        schedule_latency_s(lacking, g)
+    assert "\n" not in str(err.value)
     starts = np.array([switch, switch + 1])
     pairs = brick_laws(g, schedule_speed_mps(log)[starts], np.zeros((2, 4)), np.zeros((2, 1)),
                        latencies_s=schedule_latency_s(log, g)[starts])

@@ -25,10 +25,13 @@
 - optionally ``check_schedule(entries, source)``: the law orders its entries itself (a grid, one sheet
   per latency: ``lqr_current_by_latency``), in place of the loader's check that speeds increase;
 - optionally ``MeasuredLatency`` (a law scheduled on the measured steer latency): a class of the
-  law's filter, ``MeasuredLatency(schedule)``, whose ``samples`` the state machine appends every
-  write's latency to (us) and whose ``due()`` at each drive slot is the latency (s) the controller's
-  and the estimator's ``set_speed(speed_mps, latency_s)`` then take (their ``latency_s``, which the
-  law's ``command_at`` / ``predictor_at`` read);
+  law's filter, ``MeasuredLatency(schedule)``, whose ``due(latency_us)`` the state machine calls at
+  each drive slot, after the write, with that tick's latency (us; ``due`` keeps the samples), and
+  which gives the latency (s) the controller's and the estimator's ``set_speed(speed_mps, latency_s)``
+  then take (their ``latency_s``, which the law's ``command_at`` / ``predictor_at`` read); its
+  ``speed_meter(wheel_radius_m)`` is the speed meter the state machine then uses (the ride cannot start
+  without it); and the module's ``used_latencies_s``, the same rule on a log's rows, is what the lab's
+  replays (:mod:`ev3bike.lab.closedloop`) call;
 - optionally ``paths(entry)``: ``(command_at, command, predictor_at, update)`` for entries
   shaped like ``entry``, when the law has a faster tick for some (``lqr_delay``: one past
   duty, not a list).
