@@ -296,6 +296,9 @@ def main(argv=None):
     if args.envelope_latency_ms is not None and not 0.0 <= args.envelope_latency_ms < 1000.0 * TICK_S:
         ap.error("--envelope-latency-ms: %g is not a latency in [0, %g) ms (within the tick)"
                  % (args.envelope_latency_ms, 1000.0 * TICK_S))
+    if args.envelope_latency_ms is not None and not args.envelope:
+        # the table's rides take their latencies from --latencies-ms; ignoring this one would ride another latency
+        ap.error("--envelope-latency-ms: only with --envelope (the table's latencies are --latencies-ms)")
     envelope_world = (() if args.envelope_latency_ms is None
                       else ("steer_latency_s=%g" % (args.envelope_latency_ms / 1000.0),))
     designs = DEFAULT_GAINS if not args.gains else [tuple(g.split("=", 1)) for g in args.gains]

@@ -78,3 +78,12 @@ def test_an_envelope_latency_outside_the_tick_is_one_line_before_any_ride():
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.strip().splitlines()[-1].endswith(
         "--envelope-latency-ms: 10 is not a latency in [0, 10) ms (within the tick)")
+
+
+def test_an_envelope_latency_without_the_envelope_is_one_line_before_any_ride():
+    """Without --envelope the rides are the latency table's or the lab model's: the option would be dropped."""
+    done = subprocess.run([sys.executable, CONTROL, "--envelope-latency-ms", "9"],
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, universal_newlines=True, timeout=120)
+    assert done.returncode == 2 and done.stdout == ""
+    assert done.stderr.strip().splitlines()[-1].endswith("--envelope-latency-ms: only with --envelope "
+                                                         "(the table's latencies are --latencies-ms)")
