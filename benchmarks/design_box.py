@@ -187,13 +187,14 @@ def schedule_loops(p, path, loops):
     from ev3bike.onboard.schedule import at_speed
     g = load_gains(path)
     entries = g.schedule
-    names = LAW_FIELDS + (("M",) if hasattr(entries[0], "M") else ())
     if g.controller["kind"] == "lqr_current_by_latency":
         names = LAW_FIELDS + ("KM",)
 
         def law_at(v):
             return lqr_current_by_latency.law_at(entries, BRICK_S, v, names)
     else:
+        names = LAW_FIELDS + (("M",) if hasattr(entries[0], "M") else ())
+
         def law_at(v):
             return at_speed(entries, v, names)
     speeds = sorted(set(e.speed_mps for e in entries))

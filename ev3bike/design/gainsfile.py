@@ -179,11 +179,11 @@ def render_gains(schedule, command=None, forced=False, date=None):
     w(_line("schedule:", _comment("schedule")))
     base = [r for r in schema.rows("schedule[]") if r[schema.NEED] == "required"]
     # the law's own keys (controller.kind); a latency-scheduled entry's latency_s is written first, on its own
-    law = [r for r in schema.rows("schedule[]", s.kind) if r not in base and schema.name(r) != "latency_s"]
-    latencies = getattr(schedule, "latencies", None)
+    named = [r for r in schema.rows("schedule[]", s.kind) if r not in base]
+    law = [r for r in named if schema.name(r) != "latency_s"]
+    latencies = schedule.latencies
     w(_entry_comments(base, 4))    # the short matrix names aligned
     if law:                        # the law's own keys (controller.kind), latency_s among them for its comment
-        named = [r for r in schema.rows("schedule[]", s.kind) if r not in base]
         w(_entry_comments(named, max(len(schema.name(r)) for r in named) + 2))
     w("  # margins (comments only): the loop broken at the duty, latency included (docs/design.md):\n"
       "  #   actuator gains it stays stable for, phase margin, delay margin, max |eig| of the whole loop\n")

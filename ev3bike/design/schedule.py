@@ -344,10 +344,11 @@ class Schedule:
         """:class:`ev3bike.design.margins.Margins` at every scheduled speed (computed once)."""
         if getattr(self, "_margins", None) is None:
             from ev3bike.design.margins import margins
+            from ev3bike.design.envelope import true_plant     # here: envelope imports this module
             if self.latencies is None:
                 self._margins = [margins(d) for d in self.designs]
             else:
-                self._margins = [margins(d, plant=delayed_zoh(d.A, d.B, d.sample_time_s, t))
+                self._margins = [margins(d, plant=true_plant(d, latency_s=t))
                                  for d, t in zip(self.designs, self.latencies)]
         return self._margins
 

@@ -472,11 +472,13 @@ def estimate_states(prep, plant, needed=None):
             up = None if prep.u_prev is None else prep.u_prev[a:b]
             sd = plant.rate_sd(0)
 
-            def filtered(x, a=a, b=b, base=base, up=up, sd=sd):
+            tol = FRICTION_PASS_TOL * sd
+
+            def filtered(x):        # used up by fixed_point within this block: no late binding to guard
                 d = _lti_run(F, np.eye(4), friction_step(prep, plant, x, prep.u_eff[a:b], up, sd), np.zeros(4))
                 return base + d - rows_times(rows_times(d, plant.C), plant.Lf)
-            xs, residual, passes = fixed_point(filtered, xs, FRICTION_PASS_TOL * sd, FRICTION_PASSES, FRICTION_MIX)
-            if residual >= FRICTION_PASS_TOL * sd:
+            xs, residual, passes = fixed_point(filtered, xs, tol, FRICTION_PASSES, FRICTION_MIX)
+            if residual >= tol:
                 warnings.warn(FrictionNotConverged(
                     "the filter's friction (%s) did not converge on ticks %d-%d: after %d passes the steer rate "
                     "still moves by %.3g of its standard deviation (RMS; the passes stop under %g)"

@@ -278,9 +278,13 @@ class PlayFloats(object):
             maps = self.mode_maps[key] = [None, None, None]
         m = maps[mode]
         if m is None:
-            # the two contact sides have one matrix (mode_system; the edge's offset is in e): one map serves both
-            other = maps[3 - mode] if mode else None
-            m = maps[mode] = other if other is not None else play_mode_map(*self.mode_system(v, (0, 1, -1)[mode]), h)
+            # the two contact sides have one matrix (mode_system reads its side only as in contact or not; the
+            # edge's offset is in e): one map serves both
+            m = play_mode_map(*self.mode_system(v, 1 if mode else 0), h)
+            if mode:
+                maps[1] = maps[2] = m
+            else:
+                maps[0] = m
         (a0, a1, a2, a3, a4, a5, a6, a7, a8, b0, b1, b2, b3, b4, b5, b6, b7, b8,
          c0, c1, c2, c3, c4, c5, c6, c7, c8, d0, d1, d2, d3, d4, d5, d6, d7, d8,
          e0, e1, e2, e3, e4, e5, e6, e7, e8, f0, f1, f2, f3, f4, f5, f6, f7, f8,
