@@ -93,7 +93,7 @@ design:                     # thesis 3.1, Appendix A
   new_design:               # weights of `ev3bike design --prediction` (lqr_delay, gains/delay.yaml) where they differ from the thesis's
     Q: [10, 50, 10, 1]      # a steer weight 10x the thesis's: the fork kept nearer straight
     torque_noise_power: [2.0e-8, 2.0e-8]   # a fifth of the thesis's: a smoother estimator
-  current_design:           # the default, `ev3bike design` (lqr_current, gains/default.yaml; docs/design.md "Session 6"): tuned for it, over new_design
+  current_design:           # `ev3bike design` (lqr_current; the default before session 10, now gains/default.yaml's 9-ms sheet; docs/design.md "Session 6"): tuned for it, over new_design
     Q: [1967.15, 76.4574, 0.330198, 1.00175]
     duty_change_weight: 1.15306
     torque_noise_power: [1.88755e-7, 9.97889e-9]
@@ -115,5 +115,5 @@ design:                     # thesis 3.1, Appendix A
     below_mps: 0.25                          # every scheduled speed is tuned
     sheets: [[0.002, tuned], [0.009, 0.002]] # [measured latency s, design]: the file's law, scheduled on the brick's
                                              # measured steer latency: up to 2 ms the search above (stands 0.04 s), from
-                                             # 9 ms the Riccati lqr_current designed at 2 ms (gains/default.yaml's
-                                             # entries: every 0-9 ms goal met), blended between (docs/design.md "Tuning")
+                                             # 9 ms the Riccati lqr_current designed at 2 ms (the default before
+                                             # session 10: every 0-9 ms goal met), blended between (docs/design.md "Tuning")
