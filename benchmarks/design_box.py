@@ -336,9 +336,8 @@ def tune(args, p):
         return 0
     if args.filter is not None or args.law != "current":
         raise UserError("--out tunes the current estimate's own numbers (lqr_current): no --filter, --law current")
-    from ev3bike.design.delay import delayed_zoh
     from ev3bike.design.gainsfile import write_gains
-    from ev3bike.design.schedule import Schedule, default_speeds
+    from ev3bike.design.schedule import Schedule, bike_plant, default_speeds
     from ev3bike.design.tune import TuneSettings, tune_schedule, whole_loop_checks
     s = centred(base, args.design_latency_ms[0] / 1000.0)
     tuning = TuneSettings(loops=tuple(args.loops), sign_share_max=args.sign_max, lean_cap=args.lean_cap,
@@ -352,8 +351,7 @@ def tune(args, p):
                                    log=lambda line: print(line, flush=True))
 
     def plant_at(v):        # the check is on the bike as it is: the brick's own latency
-        ss = state_space(p, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), s.sample_time_s, BRICK_S)
+        return bike_plant(p, v, s.sample_time_s, BRICK_S)
     schedule = Schedule(p, s, designs, whole_loop_checks(designs, plant_at))
     for c in schedule.failures:
         print("stability check fails: %s" % c.describe())

@@ -214,9 +214,8 @@ def mixed_gains(weights, low, below_mps, directory, params="lego"):
     The stability check is the design tool's, on the mixed schedule (the brick's interpolation between a
     low and an upper entry included); a failing mix, or two designs of different laws, raise UserError.
     """
-    from ev3bike.design.delay import delayed_zoh
     from ev3bike.design.gainsfile import write_gains
-    from ev3bike.design.schedule import Schedule, check_stability, default_speeds
+    from ev3bike.design.schedule import Schedule, bike_plant, check_stability, default_speeds
     p = load_params(params)
     upper, lower = weights_settings(weights, p), weights_settings(low, p)
     if upper.kind != lower.kind:
@@ -228,8 +227,7 @@ def mixed_gains(weights, low, below_mps, directory, params="lego"):
     designs = [design_at(state_space(p, v), lower if v < below_mps else upper, v) for v in default_speeds(p)]
 
     def plant_at(v):
-        ss = state_space(p, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), upper.sample_time_s, upper.latency_s)
+        return bike_plant(p, v, upper.sample_time_s, upper.latency_s)
 
     schedule = Schedule(p, upper, designs, check_stability(designs, plant_at))
     gains = tempfile.mkstemp(prefix="gains-mixed-", suffix=".yaml", dir=directory)[1]

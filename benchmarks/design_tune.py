@@ -49,8 +49,8 @@ design_search = load("design_search")
 
 from ev3bike.design import envelope  # noqa: E402
 from ev3bike.design.tune import perturbed  # noqa: E402
-from ev3bike.design.delay import delayed_zoh  # noqa: E402
-from ev3bike.design.schedule import DesignSettings, Schedule, check_stability, default_speeds, design_at  # noqa: E402
+from ev3bike.design.schedule import (DesignSettings, Schedule, bike_plant, check_stability,  # noqa: E402
+                                     default_speeds, design_at)
 from ev3bike.errors import UserError  # noqa: E402
 from ev3bike.physics import load_params, state_space  # noqa: E402
 
@@ -146,8 +146,7 @@ def main(argv=None):
             designs.append(d)
 
         def plant_at(v):
-            ss = state_space(p, v)
-            return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), upper.sample_time_s, upper.latency_s)
+            return bike_plant(p, v, upper.sample_time_s, upper.latency_s)
         schedule = Schedule(p, upper, designs, check_stability(designs, plant_at))
         for c in schedule.failures:
             print("stability check fails: %s" % c.describe())

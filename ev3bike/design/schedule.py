@@ -476,6 +476,16 @@ def check_stability(designs, plant_at):
     return checks
 
 
+def bike_plant(params, speed_mps, sample_time_s, latency_s, state_space=None):
+    """The bike's true plant ``(Ad, Bd, Bd_prev)`` at ``speed_mps``: its state space (``state_space``, default the
+    physics' :func:`ev3bike.physics.state_space`) sampled every ``sample_time_s`` with the duty acting ``latency_s``
+    into the tick (:func:`ev3bike.design.delay.delayed_zoh`): what a stability check closes a law around."""
+    if state_space is None:
+        from ev3bike.physics import state_space
+    ss = state_space(params, speed_mps)
+    return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), sample_time_s, latency_s)
+
+
 def design_schedule(params, speeds=None, state_space=None, settings=None, thesis=False):
     """The design at every speed (default :func:`default_speeds`) and its stability check.
 
@@ -493,9 +503,7 @@ def design_schedule(params, speeds=None, state_space=None, settings=None, thesis
     designs = [design_at(state_space(params, v), settings, v) for v in speeds]
 
     def plant_at(v):
-        ss = state_space(params, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), settings.sample_time_s,
-                           settings.latency_s)
+        return bike_plant(params, v, settings.sample_time_s, settings.latency_s, state_space)
 
     return Schedule(params, settings, designs, check_stability(designs, plant_at))
 

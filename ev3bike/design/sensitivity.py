@@ -214,12 +214,11 @@ def constraints(crit, d0, x):
             vals.append(-m)
             jac.append(-dm)
     n = len(x)
-    n_extra = (crit.transient is not None) + (crit.long_duty is not None)
     f2 = loop(crit.brick_s).noise(crit.W, crit.V, d0.L, ("sign", "lean"))
     f9 = loop(CHATTER_S).noise(crit.W, crit.V, d0.L, ("sign", "lean") if crit.lean_at_9 else ("sign",))
     if f2 is None or f9 is None:
-        vals.append(-10.0 * np.ones(3 + crit.lean_at_9 + n_extra))
-        jac.append(np.zeros((3 + crit.lean_at_9 + n_extra, n)))
+        vals.append(-10.0 * np.ones(crit.n_bounds()))
+        jac.append(np.zeros((crit.n_bounds(), n)))
         return np.concatenate(vals), np.vstack(jac)
     chat = [(crit.sign_max[0] - f2["sign"][0], -f2["sign"][1]), (crit.sign_max[1] - f9["sign"][0], -f9["sign"][1]),
             (1.0 - f2["lean"][0] / crit.cap, -f2["lean"][1] / crit.cap)]

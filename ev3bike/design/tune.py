@@ -67,9 +67,8 @@ import scipy.linalg
 import scipy.optimize
 
 from ev3bike.design import envelope, shaping
-from ev3bike.design.delay import delayed_zoh
-from ev3bike.design.schedule import (LAW_FIELDS, DesignSettings, Schedule, StabilityCheck, default_speeds, design_at,
-                                     observer_loop)
+from ev3bike.design.schedule import (LAW_FIELDS, DesignSettings, Schedule, StabilityCheck, bike_plant,
+                                     default_speeds, design_at, observer_loop)
 from ev3bike.errors import UserError
 from ev3bike.onboard.schedule import at_speed
 
@@ -94,7 +93,9 @@ class TuneSettings:
     below_mps: float = 0.0          # entries below this speed keep the Riccati design
     polish: int = 1                 # sweeps after the first, each entry from its own last theta
     lean_goal: bool = False         # the lean bounded at the brick's latency and 9 ms, x the thesis's at 0 ms
-    sheets: tuple = None            # ((measured latency s, "tuned" or a Riccati design latency s), ...); None: one tuned
+    sheets: tuple = None            # ((measured latency s, "tuned" or a Riccati design latency s), ...): the parser's
+                                    # (physics.params: absent, one tuned at the brick's latency); None: for
+                                    # tune_schedule alone (benchmarks/design_box.py)
 
     @classmethod
     def from_params(cls, params):
@@ -106,11 +107,7 @@ class TuneSettings:
         return cls(loops=tuple(tuple(x) for x in t["loops"]), sign_share_max=tuple(t["sign_share_max"]),
                    lean_cap=t["lean_cap"], transient=t.get("transient"), duty_rms=t.get("duty_rms"),
                    iterations=t["iterations"], below_mps=t["below_mps"], polish=t["polish"],
-                   lean_goal=t["lean_goal"], sheets=tuple(tuple(x) for x in t.get("sheets") or ()) or None)
-
-    def sheets_of(self, params):
-        """The sheets (``((latency s, design), ...)``): one tuned at the brick's latency unless the parameters say."""
-        return self.sheets or ((float(params.design.latency_s), "tuned"),)
+                   lean_goal=t["lean_goal"], sheets=tuple(tuple(x) for x in t["sheets"]))
 
 
 def n_theta(d0):
@@ -247,6 +244,16 @@ class LoopsCriterion:
         delays = set(t for _, t in self.loops)
         self.neighbour = (tuned, {t: envelope.true_plant(mid, 1.0, t) for t in delays})
 
+    def n_moduli(self):
+        """How many of the epigraph's constraints are moduli: :data:`EPIGRAPH_EIGS` of each loop, and of each loop
+        half-way (:meth:`beside`); they come first."""
+        return EPIGRAPH_EIGS * len(self.loops) * (1 if self.neighbour is None else 2)
+
+    def n_bounds(self):
+        """How many of the epigraph's constraints follow the moduli: the two sign shares, the lean (and at 9 ms with
+        ``lean_goal``), the transient and the long-delay duty where bounded."""
+        return 3 + self.lean_at_9 + (self.transient is not None) + (self.long_duty is not None)
+
     def moduli(self, d, count=1):
         """The ``count`` largest ``|eig|`` of each loop (and of each loop half-way, :meth:`beside`), in order."""
         def top(design, plants):
@@ -291,7 +298,7 @@ def epigraph_round(crit, make, x, iterations, d0=None):
     With ``d0`` (``make`` is then ``perturbed(d0, .)`` of a current-estimate law) the constraints' exact gradient
     (:func:`ev3bike.design.sensitivity.constraints`), else finite differences (any ``make``: the Riccati weights,
     a duty filter). Returns the new ``x`` (the start if SLSQP ends worse on the penalised criterion)."""
-    n_mods = EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2)
+    n_mods = crit.n_moduli()
     if d0 is not None:
         return _epigraph_exact(crit, make, d0, x, iterations, n_mods)
     cache = {}
@@ -312,17 +319,15 @@ def epigraph_round(crit, make, x, iterations, d0=None):
                 cache[key] = (mods, f2, f9)
         return cache[key]
 
-    n_cons = (EPIGRAPH_EIGS * len(crit.loops) * (1 if crit.neighbour is None else 2) + 3 + (crit.transient is not None)
-              + (crit.long_duty is not None) + crit.lean_at_9)
+    n_cons = n_mods + crit.n_bounds()
 
     def cons(xt):
         got = parts(xt)
         if got is None:
             return -np.ones(n_cons)
         mods, f2, f9 = got
-        n_extra = (crit.transient is not None) + (crit.long_duty is not None)
         if f2 is None or f9 is None:
-            chat = [-1.0] * (3 + crit.lean_at_9 + n_extra)
+            chat = [-1.0] * crit.n_bounds()
         else:
             f2, a, b = f2
             chat = ([crit.sign_max[0] - f2.sign_change_share, crit.sign_max[1] - f9.sign_change_share,
@@ -586,9 +591,8 @@ def tuned_schedule(params, tuning=None, starts=None, log=None):
     :func:`whole_loop_checks` on the bike at the brick's latency (``design.latency_s``). With several,
     ``lqr_current_by_latency``: :func:`sheets_schedule`. Also returns the sweeps (``schedule.sweeps``, None when no
     sheet is tuned)."""
-    from ev3bike.physics import state_space
     tuning = TuneSettings.from_params(params) if tuning is None else tuning
-    sheets = tuning.sheets_of(params)
+    sheets = tuning.sheets
     if len(sheets) > 1:
         return sheets_schedule(params, tuning, sheets, starts=starts, log=log)
     settings = DesignSettings.from_params(params, tuned=True)
@@ -596,8 +600,7 @@ def tuned_schedule(params, tuning=None, starts=None, log=None):
     brick_s = float(params.design.latency_s)
 
     def plant_at(v):
-        ss = state_space(params, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), settings.sample_time_s, brick_s)
+        return bike_plant(params, v, settings.sample_time_s, brick_s)
     schedule = Schedule(params, settings, designs, whole_loop_checks(designs, plant_at))
     schedule.sweeps = sweeps
     return schedule
@@ -694,8 +697,7 @@ def sheets_schedule(params, tuning, sheets, starts=None, log=None):
     Ts = settings.sample_time_s
 
     def plant_at(v, t):
-        ss = state_space(params, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), Ts, t)
+        return bike_plant(params, v, Ts, t)
     checks = [StabilityCheck(d.speed_mps, "scheduled", d.closed_loop_max_abs_eig, d.estimator_max_abs_eig,
                              "the sheet at %g ms" % (1000.0 * t)) for d, t in zip(designs, latencies)]
     entries = [SheetEntry(d, t) for d, t in zip(designs, latencies)]
@@ -717,7 +719,7 @@ def retuned(params, gains, log=None):
     parameters'."""
     from ev3bike.physics import state_space
     tuning = TuneSettings.from_params(params)
-    sheets = tuning.sheets_of(params)
+    sheets = tuning.sheets
     if tuning.polish and any(d == "tuned" for _, d in sheets):
         raise UserError("design.tuned_design.polish %d: a polished file's starts are not in it; the check redoes "
                         "the one sweep of polish: 0" % tuning.polish)

@@ -5,7 +5,7 @@ checks every entry as the brick does and the whole loop on the bike at every mea
 with the law the brick blends there (``ev3bike.onboard.schedule.at_latency``, the brick's own), refuses what fails
 naming the latency and the speed, writes each entry's margins on the bike at its sheet's latency, and its drift check
 makes a Riccati sheet again. Here every sheet is a Riccati one (no search: fast); the tuned sheet's search is
-tests/design/test_design_tuning.py's, the committed file's drift check tests/design/test_design_robust_gains.py's.
+tests/design/test_design_tuning.py's, the committed file's drift check tests/design/test_design_default_gains.py's.
 """
 import copy
 import os
@@ -17,10 +17,9 @@ import yaml
 
 from ev3bike.cli import main
 from ev3bike.design import tune
-from ev3bike.design.delay import delayed_zoh
 from ev3bike.design.gainsfile import render_gains, write_gains
 from ev3bike.design.margins import margins
-from ev3bike.design.schedule import (LAW_FIELDS, DesignSettings, Schedule, StabilityCheck, design_schedule,
+from ev3bike.design.schedule import (LAW_FIELDS, DesignSettings, Schedule, StabilityCheck, bike_plant, design_schedule,
                                      observer_loop)
 from ev3bike.errors import ConfigError, UserError
 from ev3bike.physics import load_params, parse_params, state_space
@@ -73,8 +72,7 @@ def test_a_riccati_sheet_is_the_default_design_made_for_its_latency(two):
 
 
 def _plant(p, v, t):
-    ss = state_space(p, v)
-    return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, t)
+    return bike_plant(p, v, 0.01, t)
 
 
 def test_the_whole_loop_is_checked_at_every_measured_latency_with_the_law_blended_there(two):
@@ -175,7 +173,7 @@ def test_without_sheets_the_tool_writes_one_tuned_sheet_as_lqr_current():
     doc = _doc()
     del doc["design"]["tuned_design"]["sheets"]
     p = parse_params(doc, source="test.yaml")
-    assert tune.TuneSettings.from_params(p).sheets_of(p) == ((0.002, "tuned"),)
+    assert tune.TuneSettings.from_params(p).sheets == ((0.002, "tuned"),)
 
 
 def test_the_cli_writes_a_file_the_brick_loads_and_the_drift_check_makes_it_again(tmp_path, capsys):

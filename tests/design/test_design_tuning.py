@@ -2,7 +2,7 @@
 is its constraints' own, a search improves its criterion from the Riccati start and meets its bounds, the whole-loop
 check is the envelope's loop, and bad tuning keys or flags are refused in one line naming them.
 
-The drift check of the file the tool writes is tests/design/test_design_robust_gains.py.
+The drift check of the file the tool writes is tests/design/test_design_default_gains.py.
 """
 import copy
 import os
@@ -13,8 +13,7 @@ import yaml
 
 from ev3bike.cli import main
 from ev3bike.design import envelope, sensitivity, tune
-from ev3bike.design.delay import delayed_zoh
-from ev3bike.design.schedule import DesignSettings, design_at
+from ev3bike.design.schedule import DesignSettings, bike_plant, design_at
 from ev3bike.errors import ConfigError, UserError
 from ev3bike.physics import load_params, parse_params, state_space
 from ev3bike.physics.params import DATA_DIR
@@ -154,8 +153,7 @@ def test_the_whole_loop_check_is_the_envelopes_loop_at_the_brick_latency(lego):
                for i, v in enumerate((0.5, 0.531))]
 
     def plant_at(v):
-        ss = state_space(p, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, 0.002)
+        return bike_plant(p, v, 0.01, 0.002)
     checks = tune.whole_loop_checks(designs, plant_at)
     assert [c.kind for c in checks] == ["scheduled", "whole", "between", "scheduled", "whole"]
     for d, c in zip(designs, [c for c in checks if c.kind == "whole"]):
@@ -184,8 +182,7 @@ def test_a_tuned_entry_the_brick_would_refuse_is_refused_by_the_tool(lego, tmp_p
     assert designs[1].estimator_max_abs_eig > 1.0
 
     def plant_at(v):
-        ss = state_space(p, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, 0.002)
+        return bike_plant(p, v, 0.01, 0.002)
     schedule = Schedule(p, s, designs, tune.whole_loop_checks(designs, plant_at))
     assert not schedule.stable
     assert any(c.kind == "scheduled" and c.speed_mps == 0.531 for c in schedule.failures)

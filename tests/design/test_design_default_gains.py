@@ -18,20 +18,19 @@ import numpy as np
 import pytest
 
 from ev3bike.design import tune
-from ev3bike.design.delay import delayed_zoh
-from ev3bike.design.schedule import DesignSettings, design_at
+from ev3bike.design.schedule import DesignSettings, bike_plant, design_at
 from ev3bike.onboard.gains import load_gains
 from ev3bike.physics import load_params, state_space
 
 from benchmark_modules import load
 
 REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-ROBUST = os.path.join(REPO, "gains", "default.yaml")    # the tuned file is the default
+DEFAULT = os.path.join(REPO, "gains", "default.yaml")    # the tuned file is the default
 design_box = load("design_box")
 
 
 def _command():
-    for line in open(ROBUST):
+    for line in open(DEFAULT):
         if line.startswith("# Regenerate with:"):
             return shlex.split(line.split(":", 1)[1].strip())
     raise AssertionError("gains/default.yaml has no 'Regenerate with' line")
@@ -41,11 +40,11 @@ SPEEDS = [0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.531, 0.6, 0.65]
 
 
 def test_the_brick_loads_it_unforced_as_the_latency_scheduled_law_the_tool_wrote():
-    g = load_gains(ROBUST)
+    g = load_gains(DEFAULT)
     assert g.controller["kind"] == "lqr_current_by_latency" and g.provenance["forced"] is False and not g.warnings
     assert [(e.latency_s, e.speed_mps) for e in g.schedule] == [(t, v) for t in (0.002, 0.009) for v in SPEEDS]
     assert _command() == ["ev3bike", "design", "lego", "--tune", "--out", "gains/default.yaml"]
-    assert "FORCED" not in open(ROBUST).read()
+    assert "FORCED" not in open(DEFAULT).read()
 
 
 def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
@@ -55,7 +54,7 @@ def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
     law blended there, is stable at every entry and half-way."""
     p = load_params("lego")
     s = DesignSettings.from_params(p, tuned=True)
-    g = load_gains(ROBUST)
+    g = load_gains(DEFAULT)
     prov = g.provenance
     np.testing.assert_array_equal(np.array(prov["Q"]), s.Q)
     np.testing.assert_array_equal(np.array(prov["Qn"]), s.Qn)
@@ -80,8 +79,7 @@ def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
         designs.append(tune.SheetEntry(d, e.latency_s))
 
     def plant_at(v, t):
-        ss = state_space(p, v)
-        return delayed_zoh(ss.A, np.asarray(ss.B, dtype=float).reshape(-1, 1), 0.01, t)
+        return bike_plant(p, v, 0.01, t)
     checks = tune.latency_checks(designs, plant_at, tune.latency_grid([0.002, 0.009], 0.01), d0.C)
     assert len(checks) == 20 * 17 and max(c.max_abs_eig for c in checks) < 1.0
 
@@ -92,7 +90,7 @@ def test_its_goal_loops_are_stable_at_every_entry_and_half_way():
     below 1 (docs/design.md, "Tuning", has the figures)."""
     p = load_params("lego")
     loops = [(1.0, 0.042), (1.0, 0.032), (0.4, 0.002), (1.5, 0.002), (1.0, 0.0), (1.0, 0.009)]
-    rows = design_box.schedule_loops(p, ROBUST, loops)
+    rows = design_box.schedule_loops(p, DEFAULT, loops)
     assert len(rows) == 17
     worst = max(max(r) for _, _, r in rows)
     assert worst < 1.0, worst
@@ -107,7 +105,7 @@ def test_every_entry_is_what_the_tools_search_gives_from_the_file():
     written is the start and the half-way bound, the riding speed's from nothing) gives the file's K, K_u, L, M
     to 1e-6 (the last digits may move with the BLAS kernel), each Riccati entry made again its numbers and model.
     One sweep of the search: 1-3 min of CPU; the Riccati sheet costs nothing."""
-    rows = tune.retuned(load_params("lego"), load_gains(ROBUST))
+    rows = tune.retuned(load_params("lego"), load_gains(DEFAULT))
     assert [(t, v) for t, v, _ in rows][:1] == [(0.002, 0.531)] and len(rows) == 18
     worst = max(diff for _, _, diff in rows)
     assert worst < 1e-6, rows
