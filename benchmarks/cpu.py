@@ -67,6 +67,7 @@ import timeit
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 import _rig  # noqa: E402
+from ev3bike.errors import UserError  # noqa: E402
 from ev3bike.testing.sweep import Sweep  # noqa: E402
 
 
@@ -393,9 +394,13 @@ def main(argv=None):
                         help="nothing ahead and a time limit of S seconds (default: the gains' limit and the "
                              "obstacle at 3 m, 532 run-phase ticks): more run-phase ticks per ride")
     args = parser.parse_args(argv)
+    if args.netns and not args.telemetry:
+        parser.error("--netns goes with --telemetry")
+    try:                    # a bad --gains is one line, before any ride or scratch directory
+        gains = _rig.load_gains(args.gains)
+    except UserError as e:
+        parser.error("--gains: %s" % e)
     if args.netns:
-        if not args.telemetry:
-            parser.error("--netns goes with --telemetry")
         import _netsink
         status = _netsink.reexec_in_netns([os.path.abspath(__file__)] + list(sys.argv[1:] if argv is None else argv))
         if status is not None:
@@ -405,16 +410,15 @@ def main(argv=None):
     with Sweep("ev3bike-cpu-", 1, "cpu.py") as sweep:
         sink = _rig.TelemetrySink() if args.telemetry else None
         try:
-            return measure(args, sweep.directory, sink)
+            return measure(args, gains, sweep.directory, sink)
         finally:
             if sink is not None:
                 sink.close()
 
 
-def measure(args, scratch, sink):
-    """The rides (their trees and logs in ``scratch``; ``sink``, the watcher of ``--telemetry``) and the
-    figures, printed."""
-    gains = _rig.load_gains(args.gains)
+def measure(args, gains, scratch, sink):
+    """The rides of ``gains`` (their trees and logs in ``scratch``; ``sink``, the watcher of ``--telemetry``) and
+    the figures, printed."""
     ride = ride_settings(args.run_s)
     receivers = {}
     if args.telemetry:
@@ -469,7 +473,7 @@ def measure(args, scratch, sink):
     rows = row_cost(r_on["sample_row"])
     extra_py, extra_c = counting_overhead()
     figures = {
-        "ticks": ticks[0], "repeat": args.repeat, "python": sys.version.split()[0], "run_s": args.run_s,
+        "gains": os.path.relpath(gains.path, _rig.REPO), "ticks": ticks[0], "repeat": args.repeat, "python": sys.version.split()[0], "run_s": args.run_s,
         "onboard_cpu_us_per_tick": on_us, "baseline_cpu_us_per_tick": base_us,
         "onboard_over_baseline": on_us / base_us,
         "onboard_run_phase_cpu_us_per_tick": on_run_us, "onboard_run_phase_over_baseline": on_run_us / base_us,
@@ -568,6 +572,7 @@ def measure(args, scratch, sink):
         for rx in receivers.values():
             rx.close()
     phases_last = ", ".join("%s %.1f us x %d" % (k, v[0] * 1e6, v[1]) for k, v in sorted(r["by_phase"].items()))
+    print("gains: %s (%s)" % (figures["gains"], gains.controller.get("kind")))
     print("ticks per ride: %d (onboard: calibrate -> run -> stop, %s; %s); %d interleaved rides each"
           % (ticks[0], r_on["reason"], phases_last.replace(" us x", " us x"), args.repeat))
     print("CPU per tick, median   onboard %7.1f us   baseline %7.1f us   ratio %.3f (1/%.1f)"

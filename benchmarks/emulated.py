@@ -260,12 +260,16 @@ def main(argv=None):
                         help="also ride with --telemetry to a loopback watcher (docs/telemetry.md): the "
                              "instructions the stream adds to a tick (its sendto's kernel work is the host's)")
     args = parser.parse_args(argv)
+    from ev3bike.errors import UserError
+    from ev3bike.onboard.gains import load_gains
+    try:                    # a bad --gains is one line, before any ride or scratch directory
+        gains = load_gains(os.path.abspath(args.gains))
+    except UserError as e:
+        parser.error("--gains: %s" % e)
     why = emulated.missing()
     if why:
         print("emulated brick: %s" % why, file=sys.stderr)
         return 2
-    from ev3bike.onboard.gains import load_gains
-    gains = load_gains(os.path.abspath(args.gains))
     figures = {"clock_hz": CLOCK_HZ, "cpi": CPI, "seed": SEED, "gains": os.path.relpath(gains.path, REPO)}
     # the rides' trees, bundles, logs and traces go whatever ends the benchmark; a signal ends it (one line)
     with Sweep("ev3bike-emulated-", 1, "emulated.py") as sweep:
