@@ -243,7 +243,9 @@ def test_the_measured_latency_is_a_median_that_moves_in_steps(grid_doc):
     for us in [2000 + by_latency.STEP_US - 1] * by_latency.SAMPLES:
         assert m.due(us) == 0.002                       # within a step of the one in use
     answers = [m.due(9000) for _ in range(by_latency.SAMPLES)]
-    assert answers[by_latency.SAMPLES // 2 - 1] == 0.002 and answers[-1] == 0.009     # once 9 ms is the median
+    # the window full of 2249-us samples: 9000 is its lower median at the 13th (of 25) 9-ms sample, not later
+    half = by_latency.SAMPLES // 2
+    assert answers.index(0.009) == half and set(answers[:half]) == {0.002} and set(answers[half:]) == {0.009}
 
 
 def test_the_replay_takes_the_drive_slots_latency_after_its_write(grid_doc):

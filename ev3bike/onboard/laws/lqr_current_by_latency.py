@@ -18,13 +18,13 @@ call the same). Within each sheet, in speed, exactly as :mod:`.lqr_current` inte
 and the duty's gain on this tick's readings ``K M`` formed from that sheet's ``K`` and ``M`` at the
 speed (:func:`formed_km`, lqr_current's own sums): the tuned sheet was searched with its loops
 bounded half-way between its speeds under that interpolation (blending ``K M`` in speed instead
-made its gain-0.4 loop unstable half-way between 0.25 and 0.3 m/s, |eig| 1.0034: tune's check,
-session 10). Between sheets, in latency, linearly in what the command is formed from, ``K``,
+made its gain-0.4 loop unstable half-way between 0.25 and 0.3 m/s, |eig| 1.0034:
+``benchmarks/design_box.py``'s ``schedule_loops`` on the tool's file, session 10). Between sheets, in latency, linearly in what the command is formed from, ``K``,
 ``K M`` and ``K_u`` (and the predictor's matrices): the command
 ``u = -(K - (K M) C) x[k|k-1] - (K M) y[k] - K_u u[k-1]`` is linear in them, so a blend of two
 laws is the blend of their duties' gains (blending ``K`` and ``M`` apart multiplies two blends:
-between two good laws it rode worse than either, 10.0-10.5 % reversals, control's rides of
-session 10). At a sheet's latency (and clamped) the law is that sheet's :mod:`.lqr_current` bit
+between two good laws it rode worse than either, 10.02-10.69 % reversals:
+benchmarks/results/control-sheets.txt, "Blends"). At a sheet's latency (and clamped) the law is that sheet's :mod:`.lqr_current` bit
 for bit at every speed. The tick is :mod:`.lqr_current`'s ``command`` and :mod:`.lqr_delay`'s
 ``update``: the operating point only changes the constants they read, formed here as their own
 ``command_at`` / ``predictor_at`` form them.
@@ -115,7 +115,8 @@ def law_at(schedule, latency_s, speed_mps, names=COMMAND + PREDICTOR):
 
 
 def default_latency_s(schedule):
-    """The latency (s) the law uses before any write was measured: the grid's lowest ``latency_s``."""
+    """The latency (s) the law uses until its first move (:data:`FIRST_SAMPLES` samples in): the grid's lowest
+    ``latency_s``."""
     return sheets(schedule)[0][0]
 
 
@@ -229,6 +230,10 @@ def used_latencies_s(schedule, latency_us, ticks, slow_read_every, drive_slot):
     The brick's own rule (:class:`MeasuredLatency`) on the logged latencies, in row order: a drive
     slot's row (``tick % slow_read_every == drive_slot``) gives its latency after its write, and the
     law's latency from the next row on is what :meth:`MeasuredLatency.due` makes of it.
+
+    Every drive-slot row is fed, while the brick feeds ``due`` only when the slot's speed read gave a speed:
+    the two agree because the first drive slot after the speed meter's reset (whose read gives none) falls in
+    the calibration, which writes no duty (-1: no sample either way).
     """
     meter = MeasuredLatency(schedule)
     out = []
