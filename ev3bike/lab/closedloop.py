@@ -138,17 +138,31 @@ def schedule_speed_mps(log):
     return log.derived("schedule_speed_mps", make)
 
 
-def schedule_latency_s(log, gains):
-    """The measured steer latency (s) the brick's law used, tick by tick, or None for a law not scheduled on it.
-
-    The brick's own rule on the log's ``steer_latency_us`` column
-    (:func:`ev3bike.onboard.laws.lqr_current_by_latency.used_latencies_s`: each drive slot's latency
-    after its write is a sample, the median of the last samples the law's from the next tick on).
-    """
+def latency_rule(gains):
+    """The brick's rule for the measured steer latency of ``gains``' law, or None for a law not scheduled on it:
+    ``rule(latency_us, ticks)``, the latency (s) the law uses at each of ``ticks`` whose drive slots' writes took
+    ``latency_us`` (-1: no write; :func:`ev3bike.onboard.laws.lqr_current_by_latency.used_latencies_s` with the
+    file's ``machine.slow_read_every`` and the loop's drive slot). A log's (:func:`schedule_latency_s`) and a
+    replay's (:func:`ev3bike.lab.replay.replay_latency_s`)."""
     from ev3bike.onboard.laws import law_of
     from ev3bike.onboard.loop import SLOT_DRIVE
     law = law_of(gains.schedule)
     if getattr(law, "MeasuredLatency", None) is None:
+        return None
+
+    def rule(latency_us, ticks):
+        return law.used_latencies_s(gains.schedule, latency_us, ticks, gains.machine.slow_read_every, SLOT_DRIVE)
+    return rule
+
+
+def schedule_latency_s(log, gains):
+    """The measured steer latency (s) the brick's law used, tick by tick, or None for a law not scheduled on it.
+
+    The brick's own rule (:func:`latency_rule`) on the log's ``steer_latency_us`` column: each drive slot's
+    latency after its write is a sample, the median of the last samples the law's from the next tick on.
+    """
+    rule = latency_rule(gains)
+    if rule is None:
         return None
     if "steer_latency_us" not in log.columns:
         # the column is not one every log must have (older logs lack it), but this law's replay needs it
@@ -156,9 +170,8 @@ def schedule_latency_s(log, gains):
                         "measured" % (log.source, gains.controller["kind"]))
 
     def make():
-        return np.array(law.used_latencies_s(gains.schedule, log["steer_latency_us"].astype(int).tolist(),
-                                             log["tick"].astype(int).tolist(), gains.machine.slow_read_every,
-                                             SLOT_DRIVE), dtype=float)
+        return np.array(rule(log["steer_latency_us"].astype(int).tolist(), log["tick"].astype(int).tolist()),
+                        dtype=float)
     return log.derived("schedule_latency_s", make)
 
 

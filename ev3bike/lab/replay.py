@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from ev3bike.design.schedule import quantisation_covariance
-from ev3bike.lab.closedloop import brick_gains, brick_laws, past_duties
+from ev3bike.lab.closedloop import brick_gains, brick_laws, latency_rule, past_duties
 from ev3bike.logs import RideLog, gyro_offset_rps
 from ev3bike.lab.predict import logged_latency_s, model_speed_mps, physics_plant, plant_for
 from ev3bike.physics.effectbase import DutyEffect, GyroEffect, SpeedEffect, of_stage
@@ -61,20 +61,17 @@ def replay_latency_s(gains, latency_s):
     """The measured latency (s) a law scheduled on it (``lqr_current_by_latency``) uses on a replay whose
     every write takes ``latency_s`` (as the replay logs it, ``steer_latency_us``); None for any other law.
 
-    The brick's own rule (``used_latencies_s``: the median of the writes, moved in steps) on a replay's
-    steady writes, taken once it has settled (after its first drive slots; the brick's first few balancing
-    ticks, on the file's lowest latency until then, are not replayed)."""
-    from ev3bike.onboard.laws import law_of
-    from ev3bike.onboard.loop import SLOT_DRIVE
-    law = law_of(gains.schedule)
-    if getattr(law, "MeasuredLatency", None) is None:
+    The brick's own rule (:func:`ev3bike.lab.closedloop.latency_rule`: the median of the writes, moved in
+    steps) on a replay's steady writes, taken once it has settled (after its first drive slots; the brick's
+    first few balancing ticks, on the file's lowest latency until then, are not replayed)."""
+    rule = latency_rule(gains)
+    if rule is None:
         return None
     ticks = 4 * gains.machine.slow_read_every
-    return law.used_latencies_s(gains.schedule, [int(round(1e6 * latency_s))] * ticks, list(range(ticks)),
-                                gains.machine.slow_read_every, SLOT_DRIVE)[-1]
+    return rule([int(round(1e6 * latency_s))] * ticks, list(range(ticks)))[-1]
 
 
-def replay_laws(gains, speed, n, latency_s=0.0):
+def replay_laws(gains, speed, n, latency_s):
     """``n`` (SteerController, KalmanPredictor) pairs of the brick's own law (the gains file's kind and
     compensations, :func:`ev3bike.lab.closedloop.brick_laws`), at rest, with the schedule interpolated
     at ``speed`` (m/s, as the brick interpolates it), and that speed; a law scheduled on the measured

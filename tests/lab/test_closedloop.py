@@ -87,8 +87,9 @@ def test_replayed_delay_law_gives_the_logged_command_and_state(ride_dir):
 
 
 def test_replayed_current_law_gives_the_logged_command_from_the_ticks_readings(ride_dir):
-    """A ride on the default gains (controller.kind lqr_current): the replayed command takes the tick's
-    readings, as the brick's does (u = -K (x + M (y - C x)) - K_u u_prev); without them it misses the log."""
+    """A ride on the default gains (a current-estimate law: lqr_current, or since session 10 lqr_current_by_latency):
+    the replayed command takes the tick's readings, as the brick's does (u = -K (x + M (y - C x)) - K_u u_prev);
+    without them it misses the log."""
     log = read_log(ridegen.runtime_ride(ride_dir, (), seed=12, duration_s=15.0, gains="default"))
     # lqr_current, or since the default's switch lqr_current scheduled on the measured latency: either takes
     # the tick's readings

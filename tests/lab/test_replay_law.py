@@ -38,7 +38,7 @@ def _free_ticks(log):
 def _law(log):
     model = nominal_model()
     gains = replay_gains(log, model, model.speed_mps)
-    (pair,), _ = replay_laws(gains, 0.0, 1)
+    (pair,), _ = replay_laws(gains, 0.0, 1, 0.0)         # writes at 0 ms: a by-latency file's lowest sheet
     return gains, pair
 
 
@@ -147,7 +147,7 @@ def test_a_law_scheduled_on_the_latency_replays_at_the_latency_the_brick_measure
     assert used[-1] == pytest.approx(0.009)
     assert replay_latency_s(gains, logged_latency_s(log)) == pytest.approx(used[-1])
     (pair,), _ = replay_laws(gains, 0.0, 1, logged_latency_s(log))
-    (lowest,), _ = replay_laws(gains, 0.0, 1)          # no latency measured: the file's lowest sheet
+    (lowest,), _ = replay_laws(gains, 0.0, 1, 0.0)     # writes at 0 ms: the file's lowest sheet
     s = _free_ticks(log)
     s = s[used[s] == used[-1]]
     assert len(s) > 200
