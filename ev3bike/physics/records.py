@@ -1,15 +1,17 @@
 """Frozen records: dataclasses whose methods are written once, not compiled for each class at import.
 
 ``@dataclass(frozen=True)`` writes a class's ``__init__``, ``__repr__``, ``__eq__``, ``__hash__``,
-``__setattr__`` and ``__delattr__`` out as source and compiles each when its module is imported:
-~0.5-1 ms a class, most of what importing the physics cost a process's first simulated ride
-(docs/sim.md, "Where a process's first ride goes"; 3.3-6.3 ms for a 13-field class at load 4,
-0.18 ms without those methods). :func:`frozen` keeps dataclasses' own fields, so
+``__setattr__`` and ``__delattr__`` out as source and compiles each when its module is imported,
+most of what importing the physics cost a process's first simulated ride (docs/sim.md, "Where a
+process's first ride goes"): a 13-float class costs 10-15x what :func:`frozen` makes it in
+(``python benchmarks/frozen_records.py``: 2.9-3.6 ms against 0.20-0.36 ms at load 4.4; the
+milliseconds move with the load, the ratio less). :func:`frozen` keeps dataclasses' own fields, so
 ``dataclasses.fields``, ``replace``, ``asdict`` and ``is_dataclass`` work as on any dataclass, and
 takes those six methods from :class:`Frozen`, which reads the same fields: the same behaviour as
 ``frozen=True`` (positional and keyword arguments, defaults and default factories, the same
 ``TypeError`` for a missing, unknown or repeated argument, ``FrozenInstanceError`` on assignment,
-equality and hash over the fields that compare, ``repr`` over those that show).
+equality and hash over the fields that compare, ``repr`` over those that show); what
+``frozen=True`` honours and :class:`Frozen` does not is refused by :func:`frozen`, one line.
 """
 import dataclasses
 
@@ -82,7 +84,20 @@ class Frozen(object):
 
 
 def frozen(cls):
-    """``@dataclass(frozen=True)`` for a subclass of :class:`Frozen`: its fields, :class:`Frozen`'s methods."""
+    """``@dataclass(frozen=True)`` for a subclass of :class:`Frozen`: its fields, :class:`Frozen`'s methods.
+
+    :class:`TypeError` (one line naming the class and the feature) for what ``frozen=True`` would honour and
+    :class:`Frozen` does not: a ``__post_init__`` (never called), a field with ``init=False`` (taken as an
+    argument), ``hash=`` (hashed as it compares) or ``kw_only`` (taken positionally)."""
     if not issubclass(cls, Frozen):
         raise TypeError("%s must derive from Frozen" % cls.__qualname__)
-    return dataclasses.dataclass(init=False, repr=False, eq=False)(cls)
+    cls = dataclasses.dataclass(init=False, repr=False, eq=False)(cls)
+    if hasattr(cls, "__post_init__"):
+        raise TypeError("%s: a __post_init__, which Frozen's __init__ does not call (use @dataclass(frozen=True))"
+                        % cls.__qualname__)
+    for f in dataclasses.fields(cls):
+        if not f.init or f.hash is not None or getattr(f, "kw_only", False) is True:
+            what = "init=False" if not f.init else "hash=%r" % f.hash if f.hash is not None else "kw_only"
+            raise TypeError("%s.%s: %s, which Frozen does not implement (use @dataclass(frozen=True))"
+                            % (cls.__qualname__, f.name, what))
+    return cls

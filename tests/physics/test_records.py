@@ -68,3 +68,22 @@ def test_fields_equality_hash_repr_frozen_replace_asdict_as_a_frozen_dataclass()
 def test_only_a_frozen_record_class_is_taken():
     with pytest.raises(TypeError, match="must derive from Frozen"):
         frozen(_body(object))
+
+
+@pytest.mark.parametrize("extra, words", [
+    ({"__post_init__": lambda self: None}, "_Body: a __post_init__"),
+    ({"note": dataclasses.field(default="", init=False)}, "_Body.note: init=False"),
+    ({"note": dataclasses.field(default="", hash=False)}, "_Body.note: hash=False"),
+    ({"note": dataclasses.field(default="", kw_only=True)}, "_Body.note: kw_only"),
+])
+def test_what_frozen_does_not_implement_is_refused_in_one_line_naming_the_class(extra, words):
+    """Each is honoured by ``@dataclass(frozen=True)`` and would be silently wrong here: the hook never called,
+    the field taken as an argument, hashed although it says not, taken positionally."""
+    namespace = {"__annotations__": {"name": str, "note": str}, "name": "x"}
+    namespace.update(extra)
+    if "note" not in extra:
+        namespace["note"] = ""
+    cls = type("_Body", (Frozen,), namespace)
+    with pytest.raises(TypeError) as err:
+        frozen(cls)
+    assert str(err.value).startswith(words) and "\n" not in str(err.value)
