@@ -56,7 +56,7 @@ def test_lego_schedules_the_tuned_law_at_2_ms_and_the_default_at_9_ms():
 
 
 def test_a_riccati_sheet_is_the_default_design_made_for_its_latency(two):
-    """The 2-ms sheet is `ev3bike design lego`'s (gains/default.yaml's) design, the 6-ms one the same weights'
+    """The 2-ms sheet is `ev3bike design lego`'s (lqr_current, the default before session 10) design, the 6-ms one the same weights'
     made for 6 ms; the file is sorted by (latency, speed) with every speed in each sheet."""
     p, schedule = two
     assert schedule.settings.kind == "lqr_current_by_latency"
