@@ -129,10 +129,10 @@ def design_json(schedule, out_path, forced):
         "checks": [{"speed_mps": c.speed_mps, "kind": c.kind, "max_abs_eig": c.max_abs_eig, "stable": c.stable,
                     "latency_s": c.latency_s}
                    for c in schedule.checks],
-        "margins": [{"speed_mps": m.speed_mps, "gain_low": m.gain_low, "gain_high": m.gain_high,
+        "margins": [{"speed_mps": m.speed_mps, "latency_s": t, "gain_low": m.gain_low, "gain_high": m.gain_high,
                      "phase_margin_deg": m.phase_margin_deg, "crossover_hz": m.crossover_hz,
                      "delay_margin_s": m.delay_margin_s, "closed_loop_max_abs_eig": m.max_abs_eig}
-                    for m in schedule.margins],
+                    for m, t in zip(schedule.margins, schedule.latencies or [None] * len(schedule.margins))],
         "stable": schedule.stable,
         "forced": forced,
         "out": out_path,
@@ -156,17 +156,23 @@ def summary(schedule, out_path, forced):
     if getattr(schedule, "lab_model", None):
         lines.append("from the lab model %s:" % schedule.lab_model[0])
         lines += ["  " + n for n in schedule.lab_model[1]]
-    lines += ["%s (%s, sha256 %s...): Ts = %g s, Q diag %s, R = %g; controller %s%s"
-             % (p.name, p.source, p.sha256[:12], s.sample_time_s,
-                "[" + ", ".join("%g" % q for q in np.diag(s.Q)) + "]", float(s.R[0, 0]), s.kind,
-                "" if s.kind == "lqr" else " (latency %g ms, duty-change weight %g, Rn diag [%.3g, %.3g])"
-                % (1000.0 * s.latency_s, s.duty_change_weight, s.Rn[0, 0], s.Rn[1, 1])),
-             "%-9s %-44s  %-31s %-15s %s" % ("speed m/s", "K (lqrd, u = -K x)", "|eig(Ad - Bd K)|",
-                                             "max|eig(Ad-LC)|", "open-loop eig of A (1/s)")]
-    for d in schedule.designs:
+    by_latency = schedule.latencies is not None
+    weights = "Q diag %s, R = %g" % ("[" + ", ".join("%g" % q for q in np.diag(s.Q)) + "]", float(s.R[0, 0]))
+    own = "" if s.kind == "lqr" else "latency %g ms, duty-change weight %g, Rn diag [%.3g, %.3g]" % (
+        1000.0 * s.latency_s, s.duty_change_weight, s.Rn[0, 0], s.Rn[1, 1])
+    if by_latency:      # the file's provenance is one sheet's settings; each sheet's own: "the sheet at ..." below
+        head = "controller %s; its provenance, the tuned sheet's start (else the first sheet's): %s, %s" % (
+            s.kind, weights, own)
+    else:
+        head = "%s; controller %s%s" % (weights, s.kind, " (%s)" % own if own else "")
+    lines += ["%s (%s, sha256 %s...): Ts = %g s, %s" % (p.name, p.source, p.sha256[:12], s.sample_time_s, head),
+             "%s%-9s %-44s  %-31s %-15s %s" % ("measured " if by_latency else "", "speed m/s", "K (lqrd, u = -K x)",
+                                               "|eig(Ad - Bd K)|", "max|eig(Ad-LC)|", "open-loop eig of A (1/s)")]
+    for i, d in enumerate(schedule.designs):
         mags = sorted(np.abs(d.closed_loop_eig), reverse=True)
-        lines.append("%-9g [%s]  %-31s %-15.6f %s"
-                     % (d.speed_mps, ", ".join("%9.4f" % k for k in d.K.ravel()),
+        lines.append("%s%-9g [%s]  %-31s %-15.6f %s"
+                     % ("%-5s ms " % ("%g" % (1000.0 * schedule.latencies[i])) if by_latency else "", d.speed_mps,
+                        ", ".join("%9.4f" % k for k in d.K.ravel()),
                         " ".join("%.5f" % m for m in mags), d.estimator_max_abs_eig, _fmt_eig(d.open_loop_eig)))
     whole = [c for c in schedule.checks if c.kind == "whole"]
     if whole and schedule.latencies is not None:
@@ -193,8 +199,9 @@ def summary(schedule, out_path, forced):
     between = [c for c in schedule.checks if c.kind == "between"]
     if between:
         worst = max(between, key=lambda c: c.max_abs_eig)
-        lines.append("half-way between entries, with the interpolated gains: worst max |eig| %.6f at %g m/s"
-                     % (worst.max_abs_eig, worst.speed_mps))
+        lines.append("half-way between entries, with the interpolated gains: worst max |eig| %.6f at %g m/s%s"
+                     % (worst.max_abs_eig, worst.speed_mps,
+                        "" if worst.latency_s is None else ", a measured %g ms" % (1000.0 * worst.latency_s)))
     if schedule.latencies is None:
         lines.append("robustness, the loop broken at the duty (latency %g ms included):" % (1000.0 * s.latency_s))
         lines += ["  " + m.describe() for m in schedule.margins]

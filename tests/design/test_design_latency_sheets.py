@@ -176,6 +176,29 @@ def test_without_sheets_the_tool_writes_one_tuned_sheet_as_lqr_current():
     assert tune.TuneSettings.from_params(p).sheets == ((0.002, "tuned"),)
 
 
+def test_the_summary_and_json_name_each_entrys_and_checks_measured_latency(two):
+    """Per entry its sheet's measured latency (the rows, the margins, ``entry_latencies_s``); the half-way line
+    names the latency of its worst check; the first line says whose settings the provenance is."""
+    from ev3bike.design.cli import design_json, summary
+    _, schedule = two
+    lines = summary(schedule, None, False).splitlines()
+    assert "controller lqr_current_by_latency; its provenance, the tuned sheet's start (else the first sheet's)" \
+        in lines[0]
+    rows = lines[2:20]
+    assert [r.split()[:3] for r in rows] == [["%g" % t, "ms", "%g" % v]
+                                             for t in (2, 6) for v in [e.speed_mps for e in schedule.designs[:9]]]
+    between = [c for c in schedule.checks if c.kind == "between"]
+    worst = max(between, key=lambda c: c.max_abs_eig)
+    half = [line for line in lines if line.startswith("half-way between entries")]
+    assert half == ["half-way between entries, with the interpolated gains: worst max |eig| %.6f at %g m/s, a "
+                    "measured %g ms" % (worst.max_abs_eig, worst.speed_mps, 1000 * worst.latency_s)]
+    got = design_json(schedule, None, False)
+    assert got["entry_latencies_s"] == [0.002] * 9 + [0.006] * 9
+    assert [m["latency_s"] for m in got["margins"]] == got["entry_latencies_s"]
+    assert {c["latency_s"] for c in got["checks"] if c["kind"] != "scheduled"} == set(
+        tune.latency_grid([0.002, 0.006], 0.01))
+
+
 def test_the_cli_writes_a_file_the_brick_loads_and_the_drift_check_makes_it_again(tmp_path, capsys):
     """`ev3bike design BIKE --tune` with two Riccati sheets: the brick's loader reads the kind and each entry's
     latency; tune.retuned makes every entry again to rounding, and sees a changed number."""
