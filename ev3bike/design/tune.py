@@ -169,6 +169,15 @@ def thetas_of(d0, entry):
                  (np.asarray(entry.M, dtype=float) / d0.M).ravel()] - 1.0
 
 
+def as_written(d0, entry):
+    """``d0`` with the current-estimate law of ``entry`` (a gains file's schedule entry: ``K, K_u, L, M``) as
+    written, its model ``d0``'s; its eigenvalues are still ``d0``'s (``perturbed(as_written(d0, e), 0)`` forms them
+    from the written numbers, exactly: each is multiplied by 1.0)."""
+    return replace(d0, K=np.asarray(entry.K, dtype=float).reshape(1, 4),
+                   K_u=np.atleast_1d(np.asarray(entry.K_u, dtype=float)),
+                   L=np.asarray(entry.L, dtype=float).reshape(4, 2), M=np.asarray(entry.M, dtype=float).reshape(4, 2))
+
+
 def lean_cap_rad(p, speed_mps, W, V, factor=1.2, reference_s=None):
     """``factor`` x the thesis design's lean RMS at the latency ``reference_s`` (default the brick's,
     ``design.latency_s``), rad. The issue's lean goal is at every latency 0-9 ms at most 1.2 x the thesis gains'
@@ -756,10 +765,7 @@ def retuned(params, gains, log=None):
             continue
 
         def written(v):             # the entry's law as written, on this speed's model
-            e = entries[v]
-            return replace(d0s[v], K=np.asarray(e.K, dtype=float).reshape(1, 4),
-                           K_u=np.atleast_1d(np.asarray(e.K_u, dtype=float)),
-                           L=np.asarray(e.L, dtype=float).reshape(4, 2), M=np.asarray(e.M, dtype=float).reshape(4, 2))
+            return as_written(d0s[v], entries[v])
         for v, inner in sweep_order(speeds, tuning.below_mps, float(params.design.design_speed)):
             start = np.zeros(n_theta(d0s[v])) if inner is None else thetas_of(d0s[v], written(inner))
             d, result = tune_one(params, tuning, d0s[v], start, None if inner is None else written(inner))

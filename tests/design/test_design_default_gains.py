@@ -5,20 +5,23 @@ the tuned law that stands the 0.04-s delay, the tool's search (:mod:`ev3bike.des
 lego.yaml's ``design.tuned_design``: SLSQP on the current-estimate law's own numbers at every scheduled speed, from
 the riding speed outward, each entry from its neighbour's, with the goals' loops, the sign share, the lean, the
 42-ms transient and the 42-ms duty RMS bounded; at 9 ms the Riccati current-estimate design made for 2 ms (the
-default's). Here: the brick loads it as the ``lqr_current_by_latency`` law it is, unforced; the goal loops (at the
-brick's measured 2 ms) are stable at every entry and half-way; everything in it but the searched numbers is what the
-tool computes now (the start weights, the models, the Riccati sheet, the check at every measured latency 0-9.5 ms);
-and (slow) every tuned entry is what the tool's search gives from the file's own neighbouring entry (the drift
-check, one sweep of the search: docs/design.md, "Tuning").
+default before session 10). Here: the brick loads it as the ``lqr_current_by_latency`` law it is, unforced; the goal
+loops (at the brick's measured 2 ms) are stable at every entry and half-way; everything in it but the searched numbers
+is what the tool computes now (the start weights, the models, the Riccati sheet, the check at every measured latency
+0-9.5 ms); its text, comments included, is what the tool's writer makes of those numbers; and (slow) every tuned
+entry is what the tool's search gives from the file's own neighbouring entry (the drift check, one sweep of the
+search: docs/design.md, "Tuning").
 """
 import os
 import shlex
+from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from ev3bike.design import tune
-from ev3bike.design.schedule import DesignSettings, bike_plant, design_at
+from ev3bike.design.gainsfile import render_gains
+from ev3bike.design.schedule import DesignSettings, Schedule, bike_plant, design_at
 from ev3bike.onboard.gains import load_gains
 from ev3bike.physics import load_params, state_space
 
@@ -47,6 +50,22 @@ def test_the_brick_loads_it_unforced_as_the_latency_scheduled_law_the_tool_wrote
     assert "FORCED" not in open(DEFAULT).read()
 
 
+def _designs(p, g):
+    """``[(entry, its model's design d0, the design as written)]``: a tuned entry's numbers as written on the
+    Riccati start's model at its speed (its loops' eigenvalues formed from them), a Riccati entry made again."""
+    tuned = DesignSettings.from_params(p, tuned=True)
+    riccati = DesignSettings.from_params(p, current=True)
+    out = []
+    for e in g.schedule:
+        if e.latency_s == 0.002:
+            d0 = design_at(state_space(p, e.speed_mps), tuned, e.speed_mps)
+            d = tune.perturbed(tune.as_written(d0, e), np.zeros(tune.n_theta(d0)))
+        else:
+            d0 = d = design_at(state_space(p, e.speed_mps), riccati, e.speed_mps)
+        out.append((e, d0, d))
+    return out
+
+
 def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
     """The provenance's weights and latency are lego.yaml's design.tuned_design; each 2-ms entry's model (Ad, Bd,
     Bd_prev) is the Riccati start's at that speed; each 9-ms entry is the Riccati current-estimate design made for
@@ -61,18 +80,12 @@ def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
     np.testing.assert_array_equal(np.array(prov["Rn"]), s.Rn)
     assert (prov["latency_s"], prov["duty_change_weight"]) == (s.latency_s, s.duty_change_weight)
     assert prov["params_sha256"] == p.sha256
-    riccati = DesignSettings.from_params(p, current=True)
-    assert riccati.latency_s == 0.002
+    assert DesignSettings.from_params(p, current=True).latency_s == 0.002
     designs = []
-    for e in g.schedule:
-        if e.latency_s == 0.002:
-            d0 = design_at(state_space(p, e.speed_mps), s, e.speed_mps)
-            d = tune.perturbed(d0, tune.thetas_of(d0, e))
-        else:
-            d0 = d = design_at(state_space(p, e.speed_mps), riccati, e.speed_mps)
-            for name in ("K", "K_u", "L", "M"):
-                np.testing.assert_array_equal(np.array(getattr(e, name), dtype=float).ravel(),
-                                              np.asarray(getattr(d, name)).ravel())
+    for e, d0, d in _designs(p, g):
+        for name in ("K", "K_u", "L", "M"):        # a Riccati entry's made again; a tuned one's as written
+            np.testing.assert_array_equal(np.array(getattr(e, name), dtype=float).ravel(),
+                                          np.asarray(getattr(d, name)).ravel())
         np.testing.assert_array_equal(np.array(e.Ad), d0.Ad)
         np.testing.assert_array_equal(np.array(e.Bd), d0.Bd.ravel())
         np.testing.assert_array_equal(np.array(e.Bd_prev), d0.Bd_prev.ravel())
@@ -82,6 +95,23 @@ def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
         return bike_plant(p, v, 0.01, t)
     checks = tune.latency_checks(designs, plant_at, tune.latency_grid([0.002, 0.009], 0.01), d0.C)
     assert len(checks) == 20 * 17 and max(c.max_abs_eig for c in checks) < 1.0
+
+
+def test_its_text_is_what_the_tool_writes_for_its_numbers():
+    """The drift check of everything but the numbers (the slow test below checks those): the file's own entries
+    (as written, the Riccati sheet made again), rendered by the tool's writer with the file's command and date,
+    give the file's text to the byte: the header, the provenance, each entry's margin comment on the bike at its
+    sheet's latency, each sheet's line, the closed-loop |eig|, the machine and hardware defaults."""
+    p = load_params("lego")
+    g = load_gains(DEFAULT)
+    triples = _designs(p, g)
+    latencies = [e.latency_s for e, _, _ in triples]
+    sheets = p.design.tuned_design["sheets"]
+    schedule = Schedule(p, replace(tune.sheet_settings(p, "tuned"), by_latency=True), [d for _, _, d in triples],
+                        latencies=latencies,
+                        sheets=[(float(t), tune.describe_sheet(p, t, design)) for t, design in sheets])
+    text = render_gains(schedule, command=" ".join(_command()), date=g.provenance["date"])
+    assert text == open(DEFAULT).read()
 
 
 def test_its_goal_loops_are_stable_at_every_entry_and_half_way():

@@ -17,7 +17,8 @@ from ev3bike.physics import load_params
 DEFAULT = os.path.join(REPO, "gains", "default.yaml")
 # The committed files regenerated here, the command in each one's header and the law it writes. gains/default.yaml
 # (`ev3bike design lego --tune`, lqr_current_by_latency) is not among them: its drift check is the tuning's own,
-# every entry searched again (tests/design/test_design_default_gains.py, slow), not a second 3-min --tune here.
+# every entry searched again (tests/design/test_design_default_gains.py, slow), not a second 3-min --tune here; its
+# text is checked there too, rendered from its own numbers (no search).
 COMMITTED = [
     ("thesis.yaml", ["design", "lego", "--thesis", "--out", "gains/thesis.yaml"], "lqr"),
     ("delay.yaml", ["design", "lego", "--prediction", "--out", "gains/delay.yaml"], "lqr_delay"),
