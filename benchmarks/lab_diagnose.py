@@ -13,6 +13,7 @@ import os
 import sys
 import time
 
+from ev3bike.errors import UserError
 from ev3bike.testing.sweep import Sweep
 
 HERE = os.path.dirname(os.path.abspath(__file__))
@@ -31,18 +32,25 @@ def main():
     # a signal stops it: one line, exit status 128 + its number
     # (a log given: nothing to ride, no scratch directory; else the sweep's, removed on every exit)
     with Sweep(None if len(sys.argv) > 1 else "ev3bike-lab-bench-", 1, "lab_diagnose.py") as sweep:
-        if len(sys.argv) > 1:
-            return _report(sys.argv[1])
-        return _report(make_log(sweep, sweep.directory))
+        try:
+            if len(sys.argv) > 1:
+                return _report(sys.argv[1])
+            return _report(make_log(sweep, sweep.directory))
+        except UserError as e:      # a log that cannot be read or replayed (its gains file gone): one line
+            print("lab_diagnose.py: %s" % e, file=sys.stderr)
+            return 2
 
 
 def _report(path):
     """Read and diagnose the log ``path``, printing the times and the verdict."""
+    from ev3bike.lab.closedloop import brick_gains
     from ev3bike.lab.diagnose import diagnose
     from ev3bike.logs import read_log
     from ev3bike.physics.model import nominal_model
     t0 = time.time()
     log = read_log(path)
+    if log.meta.get("gains"):       # its replays need the gains file the brick ran: refused before the work
+        brick_gains(log)
     t1, c1 = time.time(), time.process_time()
     d = diagnose(log, nominal_model())
     t2, c2 = time.time(), time.process_time()
@@ -53,4 +61,4 @@ def _report(path):
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

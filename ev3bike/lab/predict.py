@@ -396,7 +396,8 @@ def friction_step(prep, plant, X, u, u_prev, rate_sd):
 #: rate under which they stop, as a share of the estimate's standard deviation. Plain passes converge
 #: geometrically but slowly where the friction is strong (by 0.55 a pass at 0.006 N m on the 10-minute
 #: benchmark ride, 0.77 at 0.015, 0.80 at 0.03: over 30 passes there), so each pass is mixed with the
-#: ``FRICTION_MIX`` before it (:func:`fixed_point`): 5-7 passes from 0.006 to 0.03 N m.
+#: ``FRICTION_MIX`` before it (:func:`fixed_point`): 5 passes at 0.004-0.006 N m, 7 at 0.01-0.015, 8 at 0.02-0.03
+#: on that ride (``python benchmarks/lab_friction_passes.py``, session 11).
 FRICTION_PASSES = 30
 FRICTION_PASS_TOL = 0.01
 FRICTION_MIX = 3
@@ -411,11 +412,14 @@ def fixed_point(G, x, tol, passes=FRICTION_PASSES, mix=FRICTION_MIX):
     for fixed-point iterations", SIAM J. Numer. Anal. 49, 2011, type II with ``mix`` differences): each
     next point is ``G(x_k) - dG gamma``, ``gamma`` the least-squares fit of the residual ``f_k = G(x_k) - x_k``
     by the differences ``dF`` of the last residuals. It stops once the steer rate's residual (column 3, RMS)
-    is under ``tol`` and returns that ``G(x_k)``; after ``passes`` without it, the last one, its residual
-    above ``tol`` (the caller says so)."""
+    is under ``tol`` and returns that ``G(x_k)``; after ``passes`` (at least 1) without it, the last one, its
+    residual above ``tol`` (the caller says so)."""
+    if passes < 1:
+        raise ValueError("fixed_point: passes %r: at least one pass is the first G(x)" % (passes,))
     gs, fs = [], []
-    r = float("inf")
-    for k in range(1, passes + 1):
+    k = 0
+    while True:
+        k += 1
         g = G(x)
         f = g - x
         r = math.sqrt(np.mean(f[:, 3] ** 2))
@@ -430,7 +434,6 @@ def fixed_point(G, x, tol, passes=FRICTION_PASSES, mix=FRICTION_MIX):
         H = np.array([[np.vdot(p, q) for q in dF] for p in dF])
         gamma = np.linalg.lstsq(H, np.array([np.vdot(p, f) for p in dF]), rcond=None)[0]
         x = g - sum(c * (b - a) for c, a, b in zip(gamma, gs[:-1], gs[1:]))
-    return x, r, passes
 
 
 def estimate_states(prep, plant, needed=None):

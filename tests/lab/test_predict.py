@@ -225,3 +225,17 @@ def test_the_mean_frictions_table_stays_small_for_a_tiny_rate_uncertainty():
     assert tiny.table.size <= wide.table.size
     rates = np.linspace(-0.3, 0.3, 61)
     np.testing.assert_allclose(tiny(rates), -e.friction_nm(rates), rtol=0, atol=2e-3 * 0.006)
+
+
+def test_the_fixed_point_takes_at_least_one_pass_and_stops_under_its_tolerance():
+    """``predict.fixed_point`` on ``G(x) = x / 2 + 1`` (fixed point 2, residual halving each plain pass): with one
+    pass allowed it returns that pass's ``G(x)`` and residual; with more it stops at the first pass under ``tol``
+    (Anderson's mix solves this linear map at once); no pass at all is refused."""
+    from ev3bike.lab.predict import fixed_point
+    x0 = np.zeros((5, 4))
+    g, r, k = fixed_point(lambda x: x / 2.0 + 1.0, x0, 1e-12, passes=1, mix=3)
+    assert k == 1 and r == 1.0 and np.array_equal(g, np.ones((5, 4)))
+    g, r, k = fixed_point(lambda x: x / 2.0 + 1.0, x0, 1e-9, passes=30, mix=3)
+    assert r < 1e-9 and 1 < k < 30 and np.allclose(g, 2.0, atol=1e-9)
+    with pytest.raises(ValueError, match="passes 0"):
+        fixed_point(lambda x: x, x0, 1e-9, passes=0)
