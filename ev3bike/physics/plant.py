@@ -537,7 +537,7 @@ class Plant(object):
             x3 = y[5]                                    # the shaft's rate, for the effects' hooks
         else:
             x0, x1, x2, x3 = x
-        rows = self._rows
+        rows, v_map = self._rows, None
         # the hooks run where some effect defines one (a play alone has none: its mechanics are the plant's)
         hooked = self._hooked
         fork = hooked and not self.float_hooks       # an effect may read the fork's states: keep them
@@ -584,15 +584,18 @@ class Plant(object):
                 y = stepper.mode_substep(y, v, h, drive, t0, t1)
                 x3 = y[5]
             else:
-                key = (v, h)
-                m = rows.get(key)
-                if m is None:
-                    if len(rows) > SHARED_ROWS_KEPT:
-                        rows.clear()
-                    m = rows[key] = _MAP.unpack_from(self._scalar_map(float(v), h, self._map_out))   # M(V), row by row
-                # the map's entries as locals (one unpacking, where each product indexed the tuple)
-                (a0, a1, a2, a3, a4, a5, a6, b0, b1, b2, b3, b4, b5, b6,
-                 c0, c1, c2, c3, c4, c5, c6, d0, d1, d2, d3, d4, d5, d6) = m
+                if v != v_map:
+                    # M(V) of this speed, its entries as locals: looked up and unpacked again only where a
+                    # hook gives another speed (the call's speed is held otherwise: one lookup a call)
+                    key = (v, h)
+                    m = rows.get(key)
+                    if m is None:
+                        if len(rows) > SHARED_ROWS_KEPT:
+                            rows.clear()
+                        m = rows[key] = _MAP.unpack_from(self._scalar_map(float(v), h, self._map_out))   # row by row
+                    v_map = v
+                    (a0, a1, a2, a3, a4, a5, a6, b0, b1, b2, b3, b4, b5, b6,
+                     c0, c1, c2, c3, c4, c5, c6, d0, d1, d2, d3, d4, d5, d6) = m
                 x0, x1, x2, x3 = (
                     a0 * x0 + a1 * x1 + a2 * x2 + a3 * x3 + a4 * drive + a5 * t0 + a6 * t1,
                     b0 * x0 + b1 * x1 + b2 * x2 + b3 * x3 + b4 * drive + b5 * t0 + b6 * t1,

@@ -154,9 +154,11 @@ class FakeHardware(Hardware):
         due = self._tick_t + latency
         if due > self._t:
             self._t = due
-            # at that instant, between two substeps if it falls there (the world cuts the one it is in)
-            self.world.advance_exactly_to(due)
-        self.world.set_duties(steer_pct=pct)
+            # at that instant, between two substeps if it falls there (the world cuts the one it is in;
+            # on its grid it steps there with the next tick's substeps, World.write_steer_at)
+            self.world.write_steer_at(due, pct)
+        else:
+            self.world.set_duties(steer_pct=pct)
 
     def drive_deg(self):
         self._access("drive")

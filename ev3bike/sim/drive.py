@@ -78,16 +78,25 @@ class DriveMotor:
         ``rolling=False`` (the bike lies on its side): the wheel still turns and
         its encoder counts, but the bike does not move forward.
         """
+        return self.roll(duty_pct, dt, 1, -0.0, rolling)     # -0.0 + d is d, to the bit (0.0 + -0.0 is not)
+
+    def roll(self, duty_pct, dt, n, travelled_m, rolling=True):
+        """:meth:`step` ``n`` times with the duty held: ``travelled_m`` plus each step's distance in
+        turn, the same floats as ``n`` calls adding their distances (the world's runs of substeps,
+        where a call a substep cost twice its arithmetic)."""
         if duty_pct != self._duty:      # target_mps's test here: the duty changes a few times a ride
             self.target_mps(duty_pct)
         target = self._target
         if dt != self._dt:
             self._dt, self._decay = dt, math.exp(-dt / self.lag_s)
-        decay = self._decay
-        v0 = self.speed_mps
-        v1 = target + (v0 - target) * decay
-        # Exact integral of the exponential approach over the step.
-        distance = target * dt + (v0 - target) * self.lag_s * (1.0 - decay)
-        self.speed_mps = v1
-        self.wheel_rad += distance / self.wheel_radius_m
-        return distance if rolling else 0.0
+        decay, lag, radius = self._decay, self.lag_s, self.wheel_radius_m
+        v0, wheel = self.speed_mps, self.wheel_rad
+        for _ in range(n):
+            v1 = target + (v0 - target) * decay
+            # Exact integral of the exponential approach over the step.
+            distance = target * dt + (v0 - target) * lag * (1.0 - decay)
+            v0 = v1
+            wheel += distance / radius
+            travelled_m += distance if rolling else 0.0
+        self.speed_mps, self.wheel_rad = v0, wheel
+        return travelled_m

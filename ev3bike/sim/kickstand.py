@@ -57,6 +57,17 @@ class Kickstand:
         phi0 = self.phi_deg
         motor = self.motor_deg
         stalled = self.stalled
+        if (n and target == 0.0 and w0 >= 0.0 and 0.0 < phi0 < top
+                and phi0 + (target * dt + (w0 - target) * lag * (1.0 - decay)) == phi0):
+            # Coasting up with no duty, the angle too still for a step to move it (its float): the speed
+            # only decays, each later step's dphi is no larger (w0 >= 0 shrinks, every rounded operation
+            # is monotonic), so the angle stays put, nothing stalls and the encoder adds 0.0 (a -0.0 it
+            # held becomes 0.0, as in the loop). The loop's floats, at a third of its cost: most of a
+            # sweep ride's kickstand steps are these (~40 s on, the speed is a subnormal float the decay rounds to itself).
+            for _ in range(n):
+                w0 = target + (w0 - target) * decay
+            self.speed_dps, self.motor_deg, self.stalled = w0, motor + 0.0, False
+            return
         for _ in range(n):
             w1 = target + (w0 - target) * decay
             dphi = target * dt + (w0 - target) * lag * (1.0 - decay)

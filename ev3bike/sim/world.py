@@ -183,12 +183,14 @@ class World:
         # written into the state array when it is asked for, like the mechanical part
         self._lists = self._plain_reads and bool(self.plant.effects) and self.plant.list_states
         self._fx = None
+        # a steer write held until the world is next advanced, read or set (write_steer_at): (substep, duty)
+        self._write = None
         self.state = state
         self._ground_rad = math.radians(cfg.ground_lean_deg)
         self._n = 0
         # seconds into substep _n already stepped (a partial substep, advance_exactly_to); 0.0 on the grid
         self._part = 0.0
-        self.steer_pct = self.drive_pct = self.kick_pct = 0
+        self._steer_pct = self.drive_pct = self.kick_pct = 0
         self.travelled_m = 0.0
         self.fallen = False
         self.against_obstacle = False
@@ -196,6 +198,7 @@ class World:
         # the drive duty of the last advance and the substep it was set at (maps are prefetched under a held one)
         self._drive_pct_before, self._drive_pct_since = None, 0
         self._maps_looked_n = -MAPS_LOOK_EVERY      # the substep of the last look at the ramp's next map
+        self._plan = None                           # _substeps' parts and flags (_make_plan), when first stepped
 
     def _check_line(self, cfg):
         """A delay effect whose line the plant keeps (:meth:`_delayed_duties` not taken) must hold its
@@ -255,6 +258,8 @@ class World:
         """The plant's state array (the fork's four states, then the effects'): a new array after
         each advance, as :meth:`Plant.step` returns one (the plain-float substeps step an array of
         the world's own, whose fork part is brought up to date here)."""
+        if self._write is not None:
+            self._written()
         if self._stale:
             if self._state is self._shown:      # never write into an array handed out (or given)
                 self._state = np.array(self._state)
@@ -267,6 +272,8 @@ class World:
 
     @state.setter
     def state(self, state):
+        if self._write is not None:
+            self._written()
         self._state = self._shown = state
         self._x = state[:self.plant.n_mech].tolist()
         if self._lists:
@@ -277,13 +284,24 @@ class World:
     @property
     def t(self):
         """Simulated time, s: a whole number of substeps, or between two after :meth:`advance_exactly_to`."""
+        if self._write is not None:
+            self._written()
         return self._n * self.dt + self._part
+
+    @property
+    def steer_pct(self):
+        """The steer duty last set (percent)."""
+        if self._write is not None:
+            self._written()
+        return self._steer_pct
 
     def set_duties(self, steer_pct=None, drive_pct=None, kick_pct=None):
         """Set motor duties (percent, -100..100); ``None`` leaves one unchanged."""
+        if self._write is not None:
+            self._written()
         # each by name, not in a loop over the three: the steer's is set on every tick
         if steer_pct is not None:
-            self.steer_pct = _duty("steer_pct", steer_pct)
+            self._steer_pct = _duty("steer_pct", steer_pct)
             if self._queue is None:
                 self._plant_pct = steer_pct
             else:
@@ -293,10 +311,40 @@ class World:
         if kick_pct is not None:
             self.kick_pct = _duty("kick_pct", kick_pct)
 
+    def write_steer_at(self, t, steer_pct):
+        """:meth:`advance_exactly_to` ``t`` (s), then ``set_duties(steer_pct=steer_pct)``: the fake
+        backend's steer write at its latency after the tick.
+
+        Where ``t`` is ahead on the grid (and the world delays no duty itself), the world steps
+        there only when it is next advanced, read or set: the next :meth:`advance_to` past ``t``
+        takes the substeps to the write and those after it in one call of its loop, the duty set
+        between them (a tick was two calls, each with its setup), the same numbers as the two
+        calls. Everything the world tells or is told first brings it to the write.
+        """
+        if self._write is not None:
+            self._written()
+        _duty("steer_pct", steer_pct)
+        at = int(math.floor(t / self.dt + 1e-6))
+        if self._queue is not None or self._part or at <= self._n or not self.on_grid(t):
+            self.advance_exactly_to(t)
+            self.set_duties(steer_pct=steer_pct)
+        else:
+            self._write = (at, steer_pct)
+
+    def _written(self):
+        """The steer write :meth:`write_steer_at` holds, done: the world at its substep, the duty set."""
+        at, pct = self._write
+        self._write = None
+        if self._n < at:
+            self._substeps(at)
+        self.set_duties(steer_pct=pct)
+
     @property
     def encoder_zero_rad(self):
         """The steer motor's angle (rad) at which the encoder reads 0: its power-up angle, kept
         across a fall (a test's ``truth`` counts the plant's angles from it, as the log does)."""
+        if self._write is not None:
+            self._written()
         return self._steer0_rad
 
     def advance_to(self, t):
@@ -306,6 +354,13 @@ class World:
         substep :meth:`advance_exactly_to` left part-way on the way).
         """
         target = int(math.floor(t / self.dt + 1e-6))
+        write = self._write
+        if write is not None:
+            if target > write[0]:
+                self._write = None
+                self._substeps(target, write=write)     # to the write, the duty set, on to the target
+                return
+            self._written()
         if self._queue:
             self._take_delayed(target * self.dt)
         if self._n >= target:
@@ -339,6 +394,8 @@ class World:
         the effect's line of whole substeps instead (a battery effect before the delay), an instant
         off the grid is refused.
         """
+        if self._write is not None:
+            self._written()
         if self._queue:
             self._take_delayed(t)
         self._advance_exactly(t)
@@ -362,9 +419,12 @@ class World:
     def advance(self, seconds):
         self.advance_to(self.t + seconds)
 
-    def _substeps(self, target, end=0.0):
+    def _substeps(self, target, end=0.0, write=None):
         """Substeps (the module docstring's order) until substep number ``target``, then ``end``
-        seconds into it (:meth:`advance_exactly_to`; 0.0: on the grid).
+        seconds into it (:meth:`advance_exactly_to`; 0.0: on the grid); ``write``: ``(substep,
+        steer duty)`` of :meth:`write_steer_at`, a substep of this call on the grid: the duty is set
+        as that substep begins (the duties hold from there to the call's end), as if the call had
+        been two, the write's between them.
 
         The duties hold over the call; what does not change between substeps is looked up
         once (this loop is most of a simulated ride's time). The scrub and the end stop are
@@ -372,24 +432,21 @@ class World:
         A substep cut in two (one begun part-way, ``self._part``, or ``end``) is two steps of the
         plant; the battery, drive and kickstand take it whole where it begins.
         """
-        dt, cfg = self.dt, self.config
+        (dt, battery, drive, kickstand, plant, obstacle, scrub_below, stop, noise, noise_changes, std_lean, std_steer,
+         step_floats, bench, effects, lists, battery_each, drive_roll, ground, rigid) = self._plan or self._make_plan()
         part = self._part
         # the substeps that begin in this call (the surroundings step each once, as it begins)
         begun = target - self._n
         if part or end:
             begun += (1 if end else 0) - (1 if part else 0)
-        battery, drive, kickstand, plant = self.battery, self.drive, self.kickstand, self.plant
-        duties, drive_pct, kick_pct = (self.steer_pct, self.drive_pct, self.kick_pct), self.drive_pct, self.kick_pct
+        kick_begun = begun          # the kickstand's duty holds over the write
+        if write is not None:
+            write_n, write_pct = write
+            begun = write_n - self._n       # the battery's before the write, those after it at the write
+        duties, drive_pct, kick_pct = (self._steer_pct, self.drive_pct, self.kick_pct), self.drive_pct, self.kick_pct
         u = self._plant_pct / 100.0
-        obstacle, scrub_below, stop = cfg.obstacle_m, cfg.scrub_fade_mps, self._stop_rad
-        noise, noise_changes = self._torque_noise.floats, self._torque_noise.changes_from
-        std_lean, std_steer = self._torque_std
-        step_floats = plant.step_floats if self._floats else None
-        bench = plant.bench_inertia is not None
-        effects = bool(plant.effects)
         # the state array: the effects' states for their hooks, or what numpy's Plant.step steps
         state = self._state if effects or step_floats is None else None
-        lists = self._lists and step_floats is not None
         if lists:
             state = self._fx            # the effects' states in their lists (the array's part then stale)
         if step_floats is not None:
@@ -403,12 +460,13 @@ class World:
         # support stays as it is, Kickstand.stays_put: clear of the ground, or pressed on it at rest),
         # they take all the call's substeps at once, the same numbers; the stand's lean torque is
         # asked for on each substep where it has support (it depends on the lean).
-        battery_each = effects and plant.reads_battery
         kick_each = not kickstand.stays_put(kick_pct)
         if not battery_each and begun:
             battery.step(duties, dt, begun)
-        if not kick_each and begun:
-            kickstand.step(kick_pct, dt, begun)
+        if not kick_each and kick_begun:
+            # all the call's substeps: where it stays put it stays so after any steps (and the write
+            # leaves its duty as it is), so the second call's look would have found the same
+            kickstand.step(kick_pct, dt, kick_begun)
         kick_torque = kick_each or kickstand.support > 0.0
         # the effects' battery voltage: the same all call long when the battery took the call's substeps at once
         voltage = battery.voltage_v if effects and not battery_each else None
@@ -429,8 +487,6 @@ class World:
         # the loop's own state in locals, written back when it ends (or leaves by an exception) and
         # before a fall, which reads it: attribute reads and writes were a good part of a substep
         n, x, travelled, fallen = self._n, self._x, self.travelled_m, self.fallen
-        drive_step, ground = drive.step, self._ground_rad
-        rigid = plant.n_mech == 4                 # else x holds the motor shaft's two states after the fork's
         # the torque noise's sample, asked for again only from the time it may change (held 10 ms)
         noise_from = -math.inf
         # Runs of whole substeps in one call of the plant where nothing else changes what it is given:
@@ -455,10 +511,22 @@ class World:
                 runs.append((target, dt, 0.0, True))
             if end and (target > n or not part):
                 runs.append((target + 1, end, 0.0, True))
+        elif write is not None:
+            runs = ((write_n, dt, 0.0, True), (target, dt, 0.0, True))     # the write between them
         else:
             runs = ((target, dt, 0.0, True),)           # whole substeps only (on the grid)
         try:
             for until, h, offset, begins in runs:
+                if write is not None and n == write_n:
+                    # the write (write_steer_at): the duty set, the battery's substeps from here at once
+                    # and the effects' voltage after them, as the second call's set-up does
+                    write = None
+                    self.set_duties(steer_pct=write_pct)
+                    u = self._plant_pct / 100.0
+                    duties = (self._steer_pct, drive_pct, kick_pct)
+                    if not battery_each:
+                        battery.step(duties, dt, target - n)
+                    voltage = battery.voltage_v if effects and not battery_each else None
                 while n < until:
                     t = n * dt + offset
                     if batch and begins and until - n > 1 and not fallen and (stop is None or abs(x[1]) <= stop):
@@ -473,8 +541,7 @@ class World:
                             x = step_floats(x, u, drive.speed_mps, dt, 0.0 + std_lean * noise_lean,
                                             0.0 + 0.0 + std_steer * noise_steer, t, voltage, state, m, limits)
                             done = plant.steps_done
-                            for _ in range(done):
-                                travelled += drive_step(drive_pct, dt, True)
+                            travelled = drive_roll(drive_pct, dt, done, travelled)
                             n += done
                             if not math.isfinite(x[0] + x[1] + x[2] + x[3]):
                                 raise self._not_finite(n * dt)
@@ -485,7 +552,7 @@ class World:
                         # a substep begins: the surroundings take it whole
                         if battery_each:
                             battery.step(duties, dt)
-                        travelled += drive_step(drive_pct, dt, not fallen)
+                        travelled = drive_roll(drive_pct, dt, 1, travelled, not fallen)
                         if obstacle is not None and travelled >= obstacle:
                             # Against the obstacle: the wheel stalls (the lateral dynamics then run at speed 0).
                             drive.wheel_rad -= (travelled - obstacle) / drive.wheel_radius_m
@@ -527,6 +594,20 @@ class World:
                 part = 0.0
         finally:
             self._n, self._part, self._x, self.travelled_m = n, part, x, travelled
+
+    def _make_plan(self):
+        """What :meth:`_substeps` takes from the world and does not change over its life (its parts,
+        settings and flags), looked up once: it was a good part of a call's setup, ~2 calls a tick."""
+        cfg, plant = self.config, self.plant
+        step_floats = plant.step_floats if self._floats else None
+        effects = bool(plant.effects)
+        self._plan = (
+            self.dt, self.battery, self.drive, self.kickstand, plant, cfg.obstacle_m, cfg.scrub_fade_mps,
+            self._stop_rad, self._torque_noise.floats, self._torque_noise.changes_from, *self._torque_std,
+            step_floats, plant.bench_inertia is not None, effects, self._lists and step_floats is not None,
+            effects and plant.reads_battery, self.drive.roll, self._ground_rad,
+            plant.n_mech == 4)                  # rigid: else x holds the motor shaft's two states after the fork's
+        return self._plan
 
     def _substep_s(self, cfg):
         """The world's substep: the configured one, or finer where the plant's effects ask (``max_substep_s``)."""
@@ -603,28 +684,40 @@ class World:
 
     def gyro_dps(self, index=0):
         """GYRO-RATE of gyro ``index``: int deg/s."""
+        if self._write is not None:
+            self._written()
         rate = self._measure()[1] + self._gyro_offsets_rps[index]
         noise = self._gyro_noise[index].floats(self.t)[0]
         return sensors.gyro_dps(rate, noise, self.params.sensors.gyro_resolution_dps)
 
     def steer_deg(self):
         """Steer motor encoder, int degrees from where it was at power-up."""
+        if self._write is not None:
+            self._written()
         angle = self._measure()[0] - self._steer0_rad
         return sensors.encoder_deg(angle, self.params.sensors.encoder_resolution_deg)
 
     def drive_deg(self):
+        if self._write is not None:
+            self._written()
         return sensors.encoder_deg(self.drive.wheel_rad)
 
     def kick_deg(self):
+        if self._write is not None:
+            self._written()
         return sensors.encoder_deg(math.radians(self.kickstand.motor_deg))
 
     def dist_mm(self):
+        if self._write is not None:
+            self._written()
         if self.config.obstacle_m is None:
             return sensors.US_NOTHING_MM
         noise = self._us_noise.floats(self.t)[0]
         return sensors.ultrasonic_mm(self.config.obstacle_m - self.travelled_m, noise)
 
     def battery_uv(self):
+        if self._write is not None:
+            self._written()
         return int(round(self.battery.voltage_v * 1e6))
 
     def read(self):
@@ -634,6 +727,8 @@ class World:
 
     def truth(self):
         """The true state now (:data:`Truth`), for tests, plots and summaries."""
+        if self._write is not None:
+            self._written()
         x = self.plant.lean_steer(self.state)
         return Truth(self.t, float(x[0]), float(x[1]), float(x[2]), float(x[3]), self.drive.speed_mps,
                      self.travelled_m, self.kickstand.phi_deg, self.kickstand.support, self.fallen,

@@ -154,3 +154,50 @@ def test_the_kickstand_stays_put_clear_or_pressed_at_rest_on_the_ground():
     while k.phi_deg < 15.0:
         k.step(40, 0.002)
     assert k.stays_put(0) == k.stays_clear(0) == True       # noqa: E712 (clear: the other case)
+
+
+def _lag_step(w0, target, dt, lag):
+    """One step of ``lag dw/dt = target - w`` integrated exactly (the drive's and the kickstand's
+    docstrings): the rate after it and the integral of the rate over it, in their modules' order."""
+    decay = math.exp(-dt / lag)
+    return target + (w0 - target) * decay, target * dt + (w0 - target) * lag * (1.0 - decay)
+
+
+def test_a_drive_rolling_n_steps_adds_each_steps_distance_in_turn():
+    """``roll`` (the world's runs of substeps): each step the lag's exact step, its distance added to
+    the distance it is given in turn, to the bit; up a ramp, at the table's speed and lying down."""
+    drive = DriveMotor(TABLE_PCT, TABLE_MPS, wheel_radius_m=0.041, lag_s=0.3)
+    v, wheel, travelled = 0.0, 0.0, 1.25
+    for duty, n, rolling in ((90, 7, True), (90, 3000, True), (90, 4, True), (60, 5, False), (0, 1, True)):
+        target = table_speed_mps(duty, TABLE_PCT, TABLE_MPS)
+        expected = travelled
+        for _ in range(n):
+            v, distance = _lag_step(v, target, 0.002, 0.3)
+            wheel += distance / 0.041
+            expected += distance if rolling else 0.0
+        travelled = drive.roll(duty, 0.002, n, travelled, rolling)
+        assert (travelled, drive.speed_mps, drive.wheel_rad) == (expected, v, wheel)
+    assert drive.step(90, 0.002, rolling=False) == 0.0
+
+
+def test_a_coasting_kickstand_steps_as_its_lag_does_to_the_bit():
+    """Raised, then no duty for 60 s: its speed decays to a subnormal float that the decay rounds to
+    itself, and the angle, at its float, stops moving long before (``step``'s short loop there); every
+    float as the model's own steps."""
+    k = _kickstand()
+    for _ in range(100):
+        k.step(40, 0.002)
+    w, phi, motor = k.speed_dps, k.phi_deg, k.motor_deg
+    frozen = settled = 0            # steps with the angle unmoved while the speed moves; with neither moving
+    for i in range(9000):                      # 60 s of 2-ms steps, in calls of 1, 4 and 5 (a tick's)
+        n = (1, 4, 5)[i % 3]
+        for _ in range(n):
+            w0 = w
+            w, dphi = _lag_step(w, 10.2 * 0, 0.002, 0.05)
+            frozen += phi + dphi == phi and w != w0
+            settled += phi + dphi == phi and w == w0
+            motor += (phi + dphi) - phi
+            phi += dphi
+        k.step(0, 0.002, n)
+        assert _kick_state(k) == (phi, w, motor, False)
+    assert 15.0 < phi < 110.0 and 0.0 < w < 1e-300 and frozen > 10000 and settled > 1000

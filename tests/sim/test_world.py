@@ -409,3 +409,46 @@ def test_runs_of_substeps_in_one_plant_call_ride_as_one_by_one(lego, effects):
     n = round(0.01 / a.dt)
     assert (n, n) in runs and stopped and a.fallen and b.fallen      # runs of a tick's substeps, the stop, the fall
     assert any(done < asked for asked, done in runs)                 # a run ended early (the stop, the fall)
+
+
+def _ride_writes(held, once, ticks, duties=None):
+    """Ride two worlds tick by tick, the steer written each tick at a latency: ``held`` by write_steer_at,
+    ``once`` stepped to the write and set there; every tick's truth and readings compared, and the
+    world read between a write and the next tick on every seventh."""
+    rng = np.random.default_rng(2)
+    for k in range(1, ticks + 1):
+        tick = (k - 1) * TICK
+        for w in (held, once):
+            w.advance_to(tick)
+            if duties and k in duties:
+                w.set_duties(**duties[k])
+        assert held.truth() == once.truth() and held.read() == once.read(), k
+        latency = (0.002, 0.004, 0.0, 0.003)[k % 4] if k % 50 else 0.006
+        pct = int(rng.integers(-40, 41))
+        held.write_steer_at(tick + latency, pct)
+        once.advance_exactly_to(tick + latency)
+        once.set_duties(steer_pct=pct)
+        if k % 7 == 0:                             # a read before the next tick: the world at the write
+            assert held.t == once.t and held.truth() == once.truth() and held.steer_pct == once.steer_pct == pct
+
+
+@pytest.mark.parametrize("effects", [(), ("gain:gain=0.6",), ("coulomb:torque_nm=0.005",), ("battery:v_ref=8.0",),
+                                     ("delay:delay_s=0.02",)], ids=["none", "gain", "coulomb", "battery", "delay"])
+def test_a_steer_write_held_to_the_next_advance_rides_as_written_at_once(lego, effects):
+    """write_steer_at (the fake backend's write at its latency): where the world holds the write to the
+    next advance and takes the tick's substeps in one call, the bike is the one stepped to the write
+    and set there, float for float: on the stand pressed down, through the drive's ramp, raised
+    (the stand's support fading) and on to the fall; then at the drive's steady speed with the stand
+    clear (the plant's runs of substeps) to the fall; latencies on the grid, off it and none."""
+    config = WorldConfig(obstacle_m=None)
+    held, once = World(lego, config, effects=effects, seed=6), World(lego, config, effects=effects, seed=6)
+    _ride_writes(held, once, 600, {1: dict(kick_pct=-20), 100: dict(drive_pct=90), 400: dict(kick_pct=40),
+                                   430: dict(kick_pct=0)})
+    assert held.fallen and held.truth().kick_angle_deg > 15.0
+    config = WorldConfig(obstacle_m=None, kick_initial_deg=30.0)
+    held, once = World(lego, config, effects=effects, seed=6), World(lego, config, effects=effects, seed=6)
+    for w in (held, once):
+        w.set_duties(drive_pct=90)
+        w.drive.speed_mps = w.drive.speeds_ahead(90, w.dt, 20000)[-1]    # its lag's fixed point, at once
+    _ride_writes(held, once, 300)
+    assert held.fallen
