@@ -91,7 +91,7 @@ design_search = load("design_search")
 
 from ev3bike.design import envelope  # noqa: E402
 from ev3bike.design.tune import (CHATTER_S, LoopsCriterion, chatter, epigraph_round, lean_cap_rad,  # noqa: E402
-                                 n_theta, perturbed)
+                                 n_theta, penalised, perturbed)
 from ev3bike.design.schedule import LAW_FIELDS, DesignSettings, design_at  # noqa: E402
 from ev3bike.errors import UserError  # noqa: E402
 from ev3bike.physics import load_params, state_space  # noqa: E402
@@ -164,7 +164,7 @@ def report(args, p):
             goals = [envelope.max_abs_eig(d, g, t) for g, t in GOAL_LOOPS]
             rows.append("    %.3f m/s  box %.4f at %g ms, gain %g   goals: 42 ms %.4f  gain 0.4 %.4f  gain 2.5 %.4f"
                         "  0 ms %.4f  9 ms %.4f" % ((v, b[i, j], args.delays_ms[i], args.gains[j]) + tuple(goals)))
-        f2, f9 = chatter(design_at(state_space(p, args.speed), s, args.speed), W, V)
+        f2, f9 = chatter(design_at(state_space(p, args.speed), s, args.speed), W, V, BRICK_S)
 
         def fig(f):
             return "unstable" if f is None else "sign %.3f, duty %.1f %%, lean %.4f deg" % (
@@ -273,10 +273,7 @@ def tune_at(args, p, base, speed_mps, start=None, neighbour=None):
         crit.beside(neighbour)
 
     def J(x):
-        try:
-            return crit(make(x))
-        except UserError:           # no stabilising Riccati solution at these weights
-            return 20.0
+        return penalised(crit, make, x)
     print("tune %s, law %s from d_design %g ms at %g m/s; loops %s; sign share <= %g; J at the start %.4f"
           % (args.free, base.kind, 1000 * dd, speed_mps, " ".join("%g@%gms" % (g, 1000 * t) for g, t in args.loops),
              args.sign_max, J(x)), flush=True)

@@ -70,7 +70,6 @@ from ev3bike.design import envelope, shaping
 from ev3bike.design.schedule import (LAW_FIELDS, DesignSettings, Schedule, StabilityCheck, bike_plant,
                                      default_speeds, design_at, observer_loop)
 from ev3bike.errors import UserError
-from ev3bike.onboard.schedule import at_speed
 
 #: the issue's top latency, where the sign share is bounded besides the brick's own (0-9 ms)
 CHATTER_S = 0.009
@@ -188,8 +187,9 @@ def lean_cap_rad(p, speed_mps, W, V, factor=1.2, reference_s=None):
     return factor * envelope.noise_figures(thesis, W, V, latency_s=reference_s).lean_rms_rad
 
 
-def chatter(design, W, V, plants=None, brick_s=0.002):
-    """``(figures at the brick's latency, at 9 ms)`` (:class:`envelope.NoiseFigures`, None when unstable)."""
+def chatter(design, W, V, brick_s, plants=None):
+    """``(figures at the brick's latency brick_s, at 9 ms)`` (:class:`envelope.NoiseFigures`, None when
+    unstable); ``plants``: the true plants sampled at those latencies, by latency (else sampled here)."""
     if plants is None:
         return tuple(envelope.noise_figures(design, W, V, latency_s=t) for t in (brick_s, CHATTER_S))
     return tuple(envelope.noise_figures(design, W, V, plant=plants[t]) for t in (brick_s, CHATTER_S))
@@ -281,7 +281,7 @@ class LoopsCriterion:
     def parts(self, d):
         """``(|eig| per loop, figures at the brick's latency, at 9 ms)``."""
         rhos = [float(m[0]) for m in self.moduli(d)]
-        f2, f9 = chatter(d, self.W, self.V, self.plants, self.brick_s)
+        f2, f9 = chatter(d, self.W, self.V, self.brick_s, self.plants)
         return np.array(rhos), f2, f9
 
     def __call__(self, d):
@@ -321,7 +321,7 @@ def epigraph_round(crit, make, x, iterations, d0=None):
                 cache[key] = None
             else:
                 mods = np.concatenate(crit.moduli(d, EPIGRAPH_EIGS))
-                f2, f9 = chatter(d, crit.W, crit.V, crit.plants, crit.brick_s)
+                f2, f9 = chatter(d, crit.W, crit.V, crit.brick_s, crit.plants)
                 if f2 is not None:
                     f2 = (f2, [] if crit.transient is None else [crit.transient_energy(d) / crit.transient[1]],
                           [] if crit.long_duty is None else [crit.long_duty_rms(d) / crit.long_duty[1]])
@@ -520,7 +520,7 @@ def tune_one(params, tuning, d0, start, neighbour=None):
                           None if crit.long_duty is None else crit.long_duty_rms(d), _cpu() - t0)
 
 
-def tune_schedule(params, settings, tuning, starts=None, log=None, state_space=None):
+def tune_schedule(params, settings, tuning, starts=None, log=None):
     """``(designs by speed, [sweep results])``: every scheduled speed's design, the tuned ones' laws searched
     (module docstring) in :func:`sweep_order`: the first from ``theta = 0`` (from nothing but the parameters),
     each next from its inner neighbour's law numbers as tuned (:func:`thetas_of` of them on this speed's design:
@@ -530,8 +530,7 @@ def tune_schedule(params, settings, tuning, starts=None, log=None, state_space=N
     (``{speed: theta}``) overrides a start. Then ``tuning.polish`` sweeps more, each entry from its own last
     numbers, stopping early when one moves no number by more than :data:`POLISH_RTOL`. ``log(line)`` hears each
     entry as it is done."""
-    if state_space is None:
-        from ev3bike.physics import state_space
+    from ev3bike.physics import state_space
     speeds = default_speeds(params)
     order = sweep_order(speeds, tuning.below_mps, float(params.design.design_speed))
     d0s = {v: design_at(state_space(params, v), settings, v) for v in speeds}
@@ -571,7 +570,9 @@ def whole_loop_checks(designs, plant_at):
     """:class:`StabilityCheck` of a tuned schedule: at every entry the brick's own check (its controller loop over
     ``[x; u_prev]`` and its predictor ``Ad - L C``, on the file's model: ``onboard.stability``, which refuses an
     entry that fails it) and the whole loop (``schedule.observer_loop``: the true plant ``plant_at(v)``, the law and
-    its predictor) with its own numbers; half-way the whole loop with the brick's interpolated ones.
+    its predictor) at every entry and half-way: :func:`latency_checks` of the schedule as one sheet, whose law there
+    is the brick's ``lqr_current`` interpolation (``K``, ``M`` and the rest apart in speed, ``K M`` formed from
+    them), the latency none of its own (``latency_s`` None: the bike's of ``plant_at``).
 
     A tuned law's model is the bike at its design latency, not at the brick's: its controller and predictor
     loops (by the separation principle the whole loop on that model) say nothing of the brick's own latency, so
@@ -579,16 +580,8 @@ def whole_loop_checks(designs, plant_at):
     brick loads."""
     checks = [StabilityCheck(d.speed_mps, "scheduled", d.closed_loop_max_abs_eig, d.estimator_max_abs_eig)
               for d in designs]
-    for d in designs:
-        loop = observer_loop(plant_at(d.speed_mps), tuple(getattr(d, f) for f in LAW_FIELDS), d.C, d.M)
-        m = float(np.max(np.abs(np.linalg.eigvals(loop))))
-        checks.append(StabilityCheck(d.speed_mps, "whole", m, m, "its own numbers"))
-    for lo, hi in zip(designs, designs[1:]):
-        v = 0.5 * (lo.speed_mps + hi.speed_mps)
-        law = at_speed([lo, hi], v, LAW_FIELDS)
-        M = at_speed([lo, hi], v, ("M",))[0]
-        m = float(np.max(np.abs(np.linalg.eigvals(observer_loop(plant_at(v), law, lo.C, M)))))
-        checks.append(StabilityCheck(v, "between", m, m, "between %g and %g" % (lo.speed_mps, hi.speed_mps)))
+    whole = latency_checks([SheetEntry(d, 0.0) for d in designs], lambda v, _t: plant_at(v), [0.0], designs[0].C)
+    checks += [replace(c, latency_s=None) for c in whole]
     checks.sort(key=lambda c: c.speed_mps)
     return checks
 
@@ -773,4 +766,6 @@ def retuned(params, gains, log=None):
             if log is not None:
                 log("the sheet at %g ms, %.3f m/s: the search from the file gives its numbers to %.3g (%.0f s CPU)"
                     % (1000.0 * latency, v, out[-1][2], result.cpu_s))
+        # the entries below below_mps keep the Riccati start (tune_schedule): that design made again
+        out += [(float(latency), v, diff(d0s[v], entries[v])) for v in speeds if v < tuning.below_mps]
     return out

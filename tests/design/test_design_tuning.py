@@ -61,7 +61,7 @@ def test_the_exact_gradient_is_the_constraints_own(lego):
     d = tune.perturbed(d0, x)
     mods = np.concatenate(crit.moduli(d, sensitivity.TOP))
     np.testing.assert_allclose(-values[:len(mods)], mods, rtol=1e-13)
-    f2, f9 = tune.chatter(d, crit.W, crit.V, crit.plants, crit.brick_s)
+    f2, f9 = tune.chatter(d, crit.W, crit.V, crit.brick_s, crit.plants)
     want = 10 * np.array([crit.sign_max[0] - f2.sign_change_share, crit.sign_max[1] - f9.sign_change_share,
                           1 - f2.lean_rms_rad / crit.cap, 1 - f9.lean_rms_rad / crit.cap,
                           1 - crit.transient_energy(d) / 0.3,
@@ -265,3 +265,29 @@ def test_tune_without_a_tuned_design_section_is_refused_naming_it(tmp_path, caps
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "design.tuned_design" in err[0], err
     assert not out.exists()
+
+
+@pytest.mark.slow          # two searches of one entry: ~1 min of CPU
+def test_the_drift_check_covers_the_entries_below_below_mps(tmp_path, capsys):
+    """An lqr_current file tuned from 0.65 m/s up (``below_mps``): the eight entries below keep the Riccati start,
+    and ``tune.retuned`` checks them too (made again: exactly the file's), not only the one it searches; a changed
+    number in one of them is seen."""
+    from ev3bike.onboard.gains import load_gains
+    doc = _doc()
+    del doc["design"]["tuned_design"]["sheets"]
+    doc["design"]["tuned_design"]["below_mps"] = 0.65
+    params = tmp_path / "bike.yaml"
+    params.write_text(yaml.safe_dump(doc))
+    out = tmp_path / "g.yaml"
+    assert main(["design", str(params), "--tune", "--out", str(out)]) == 0
+    capsys.readouterr()
+    p = load_params(str(params))
+    g = load_gains(str(out))
+    rows = tune.retuned(p, g)
+    assert sorted(v for _, v, _ in rows) == [e.speed_mps for e in g.schedule] and len(rows) == 9
+    assert max(r[2] for r in rows if r[1] < 0.65) == 0.0 and [r[2] < 1e-6 for r in rows if r[1] == 0.65] == [True]
+    k = g.schedule[0].K[0]
+    edited = tmp_path / "edited.yaml"
+    edited.write_text(out.read_text().replace(repr(k), repr(k * (1 + 1e-5)), 1))
+    worst = max(tune.retuned(p, load_gains(str(edited))), key=lambda r: r[2])
+    assert worst[1] == 0.25 and worst[2] > 0.9e-5
