@@ -252,14 +252,65 @@ def excitation_from_spec(spec, sample_time_s, option="--excitation"):
     return _excitation(section, sample_time_s, option)
 
 
-def load_gains(path):
+#: How many loaded files :func:`load_gains` keeps (path and bytes -> the file's checked result) when asked to.
+GAINS_KEPT = 4
+_KEPT = {}
+
+
+#: the types of a loaded file's values that need no copy
+_IMMUTABLE = frozenset([float, int, bool, str, type(None)])
+
+
+def _fresh(value):
+    """A copy of a kept :class:`Gains` (or of any value in it) that shares no list, dict or object with it.
+
+    A loaded file holds :class:`Plain` objects, a :class:`GainSchedule`, dicts, lists, numbers and
+    strings; anything else a file's free-form section may hold (a YAML timestamp, a set) is left to
+    ``copy.deepcopy``, imported only then (the brick's start-up does not import ``copy``). A list's
+    numbers are taken as they are, not through a call each (most of the file is matrices).
+    """
+    kind = type(value)
+    if kind in _IMMUTABLE:
+        return value
+    if kind is list:
+        return [v if type(v) in _IMMUTABLE else _fresh(v) for v in value]
+    if kind is dict:
+        return {k: v if type(v) in _IMMUTABLE else _fresh(v) for k, v in value.items()}
+    if kind is GainSchedule:
+        # a new schedule, as the loader makes it: its latency grid (worked out on first use) not yet known
+        return GainSchedule([_fresh(e) for e in value], value.kind)
+    if isinstance(value, Plain):
+        copied = kind.__new__(kind)
+        copied.__dict__.update((k, _fresh(v)) for k, v in value.__dict__.items())
+        return copied
+    import copy
+    return copy.deepcopy(value)
+
+
+def load_gains(path, keep=False):
     """Read, hash and validate the gains file at ``path``; return :class:`Gains`.
 
     Raises :class:`ConfigError` (a :class:`ev3bike.errors.UserError`) naming the key.
+
+    ``keep``: the file is read on every call, but a file whose path and bytes are those of one of
+    the last :data:`GAINS_KEPT` files loaded with ``keep`` has that file's outcome (every check is a
+    function of the path and the bytes alone), so it is not parsed and checked again: the caller
+    gets a copy of the kept result (:func:`_fresh`). A file changed by one byte is read and checked
+    in full; a refused file is never kept. For a process that loads the same file ride after ride
+    (the simulated bike's: a sweep, a benchmark); the brick does not keep (a ride there loads its
+    file once, and the kept copy's objects cost its garbage collector ~100 instructions a tick).
     """
     raw = read_bytes(path, path, "gains file")
-    # Bounded YAML (sizes, depth, aliases, huge integers, repeated keys): refused before any motor moves.
-    data = load_yaml(raw, path, "gains file")
-    gains = parse_gains(data, path)
-    gains.sha256 = sha256(raw).hexdigest()
-    return gains
+    key = (path, raw)
+    kept = _KEPT.get(key) if keep else None
+    if kept is None:
+        # Bounded YAML (sizes, depth, aliases, huge integers, repeated keys): refused before any motor moves.
+        data = load_yaml(raw, path, "gains file")
+        kept = parse_gains(data, path)
+        kept.sha256 = sha256(raw).hexdigest()
+        if not keep:
+            return kept
+        if len(_KEPT) >= GAINS_KEPT:
+            _KEPT.clear()
+        _KEPT[key] = kept
+    return _fresh(kept)

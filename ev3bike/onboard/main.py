@@ -447,9 +447,10 @@ def _motor_step(argv, out, err):
         return 2
 
 
-def _load(args):
-    """The gains file, with the command line's ``--excitation`` in place of its own."""
-    gains = load_gains(args.gains)
+def _load(args, backend):
+    """The gains file, with the command line's ``--excitation`` in place of its own; the simulated
+    bike's process keeps the checked file for its next rides (``load_gains``' ``keep``), the brick's does not."""
+    gains = load_gains(args.gains, keep=backend == "fake")
     if args.excitation is not None:
         gains.excitation = excitation_from_spec(args.excitation, gains.sample_time_s)
     return gains
@@ -523,7 +524,7 @@ def _main(argv, hardware_factory, stdin, out, err):
         args, backend, fake, note = _parse(argv)
         if args.gains is None:
             args.gains = default_gains_path()
-        gains = _load(args)
+        gains = _load(args, backend)
         if note:
             err.write(note)     # after the gains: a refused file's line is the only one
         sender = open_telemetry(args, backend, err)
@@ -584,7 +585,7 @@ def _main(argv, hardware_factory, stdin, out, err):
                     if not wait_for_go(stdin, buttons, out):
                         return status
                     try:
-                        gains = _load(args)
+                        gains = _load(args, backend)
                         _warn(err, gains)
                         break
                     except UserError as exc:

@@ -122,17 +122,47 @@ if _CParser is not None and _libyaml_version() >= (0, 2, 5):
 else:
     _ComposingCLoader = None
 
-#: The texts libyaml's path may read: printable ASCII and line breaks only (no tab: libyaml accepts one
-#: after ``key:``, which PyYAML refuses; no BOM, NEL or other non-ASCII: libyaml reads a BOM at a line's
-#: start or a NEL in a flow as PyYAML does not), no tag (``!``), no directive (``%`` at a line's start), and no ``|``
-#: or ``>`` before a line's first ``#`` (a block scalar's header: libyaml reads ``|#`` as ``''``, PyYAML
-#: refuses it). Found by the session-5 review's token-level fuzz; everything else goes to the pure loader.
-_PLAIN_ASCII = re.compile(r"[^\n\r\x20-\x7e]|!")
-_BLOCK_HEADER = re.compile(r"^%|^[^#\n]*[|>]", re.M)
+# The texts libyaml's path may read (_conservative): printable ASCII and line breaks only (no tab: libyaml
+# accepts one after ``key:``, which PyYAML refuses; no BOM, NEL or other non-ASCII: libyaml reads a BOM at a
+# line's start or a NEL in a flow as PyYAML does not), no tag (``!``), no directive (``%`` at a line's start),
+# and no ``|`` or ``>`` before a line's first ``#`` (a block scalar's header: libyaml reads ``|#`` as ``''``,
+# PyYAML refuses it). Found by the session-5 review's token-level fuzz; everything else goes to the pure loader.
+
+
+#: the bytes a conservative text is made of: line breaks and printable ASCII but ``!`` (0x21)
+_PLAIN_BYTES = bytes(bytearray([0x0a, 0x0d, 0x20] + list(range(0x22, 0x7f))))
+
+
+def _plain_ascii(text):
+    """Whether ``text`` is printable ASCII and line breaks only, without a ``!``: what
+    ``re.search(r"[^\\n\\r\\x20-\\x7e]|!", text)`` does not find, by two passes in C (its ASCII
+    bytes, those left when the plain ones are deleted) instead of the regex engine's scan (5.3 M
+    instructions on gains/default.yaml)."""
+    try:
+        data = text.encode("ascii")
+    except UnicodeEncodeError:
+        return False
+    return not data.translate(None, _PLAIN_BYTES)
+
+
+def _block_header(text):
+    """Whether a line of ``text`` (lines end at ``\\n``) starts with ``%`` or has ``|`` or ``>`` before its
+    first ``#``: what ``re.search(r"^%|^[^#\\n]*[|>]", text, re.M)`` finds, by ``str.find`` (7.4 M
+    instructions on gains/default.yaml through the regex, which tries a match at every position).
+    The shipped files' comments hold ``|`` and ``>`` (``max |eig|``, ``->``): each is looked at."""
+    if text[:1] == "%" or "\n%" in text:
+        return True
+    for mark in "|>":
+        at = text.find(mark)
+        while at >= 0:
+            if text.find("#", text.rfind("\n", 0, at) + 1, at) < 0:
+                return True
+            at = text.find(mark, at + 1)
+    return False
 
 
 def _conservative(text):
-    return not _PLAIN_ASCII.search(text) and not _BLOCK_HEADER.search(text)
+    return _plain_ascii(text) and not _block_header(text)
 
 
 def _compose_fast(text):
@@ -151,7 +181,7 @@ def _compose_fast(text):
         loader = (_ComposingCLoader or _BoundedCLoader)(text)
         node = loader.get_single_node()
         if node is not None:
-            _measure(node, "", 0, {}, set())
+            _measure(node, [], 0, {}, set())
         return node
     except Exception:                  # noqa: any verdict but yes is the pure-Python loader's to give
         return None
@@ -170,51 +200,66 @@ def _where(path, node):
     return path or "line %d" % (node.start_mark.line + 1)
 
 
-def _measure(node, path, depth, memo, active):
+def _key_path(keys):
+    """The key path (``schedule[0].K``) of ``keys``, its parts from the root (:func:`_measure`'s)."""
+    path = ""
+    for key in keys:
+        path = _join(path, key)
+    return path
+
+
+def _measure(node, keys, depth, memo, active):
     """The number of values ``node`` stands for with every alias expanded (not expanding them).
 
     An alias is the same node object met again: its size and height are
     remembered (``memo``), so a bomb is measured in linear time. Refuses (with
     the key path where first met) a cycle, nesting deeper than MAX_DEPTH counted
     through aliases, an expansion beyond MAX_VALUES, an integer too long, a
-    key given twice.
+    key given twice. ``keys``: the parts of ``node``'s key path from the root, a
+    list that grows and shrinks as the walk goes (the path's text is made for a
+    refusal only: a text per node was most of the walk's cost).
     """
     if depth > MAX_DEPTH:
-        raise _Refused(_where(path, node), "nested more than %d deep" % MAX_DEPTH)
+        raise _Refused(_where(_key_path(keys), node), "nested more than %d deep" % MAX_DEPTH)
     key = id(node)
     if key in memo:
         size, height = memo[key]
         if depth + height > MAX_DEPTH:
-            raise _Refused(_where(path, node), "nested more than %d deep (through YAML aliases)" % MAX_DEPTH)
+            raise _Refused(_where(_key_path(keys), node), "nested more than %d deep (through YAML aliases)" % MAX_DEPTH)
         return size, height
     if key in active:
-        raise _Refused(_where(path, node), "a YAML alias that contains itself")
+        raise _Refused(_where(_key_path(keys), node), "a YAML alias that contains itself")
     active.add(key)
     size, height = 1, 0
     if isinstance(node, yaml.ScalarNode):
         if node.tag == _INT_TAG:
             digits = sum(1 for c in node.value if c.isdigit())
             if digits > MAX_INT_DIGITS:
-                raise _Refused(_where(path, node), "an integer of %d digits is too large" % digits)
+                raise _Refused(_where(_key_path(keys), node), "an integer of %d digits is too large" % digits)
     else:
         if isinstance(node, yaml.SequenceNode):
-            children = [(_join(path, i), item) for i, item in enumerate(node.value)]
+            children = enumerate(node.value)
         else:
             children, seen = [], set()
-            for key_node, value_node in node.value:
+            for key_node, value_node in node.value:        # every key first, then the values
                 name = key_node.value if isinstance(key_node, yaml.ScalarNode) else "?"
                 if isinstance(key_node, yaml.ScalarNode):
                     if name in seen:
-                        raise _Refused(_join(path, name), "given twice (line %d); give each key once"
+                        raise _Refused(_join(_key_path(keys), name), "given twice (line %d); give each key once"
                                        % (key_node.start_mark.line + 1))
                     seen.add(name)
-                children.append((_join(path, name), value_node))
-        for child_path, child in children:
-            n, h = _measure(child, child_path, depth + 1, memo, active)
+                children.append((name, value_node))
+        for name, child in children:
+            if depth < MAX_DEPTH and type(child) is yaml.ScalarNode and child.tag != _INT_TAG:
+                n, h = 1, 0         # the call's answer for it: a scalar not too deep and not an integer
+            else:
+                keys.append(name)
+                n, h = _measure(child, keys, depth + 1, memo, active)
+                keys.pop()
             size += n
             height = max(height, h + 1)
             if size > MAX_VALUES:
-                raise _Refused(_where(path, node), "expands to more than %d values (YAML aliases?)" % MAX_VALUES)
+                raise _Refused(_where(_key_path(keys), node), "expands to more than %d values (YAML aliases?)" % MAX_VALUES)
     active.discard(key)
     memo[key] = (size, height)
     return size, height
@@ -299,7 +344,7 @@ def load_yaml(raw, source, what="file"):
                 node = loader.get_single_node()
                 if node is None:
                     return None
-                _measure(node, "", 0, {}, set())
+                _measure(node, [], 0, {}, set())
             if len(_NODES) >= NODES_KEPT:
                 _NODES.clear()
             _NODES[text] = node

@@ -313,7 +313,10 @@ def vector(value, key, source, n, element=None, sequences=list):
     if not isinstance(value, sequences) or len(value) != n:
         raise ConfigError(key, "expected a list of %d numbers" % n, source)
     if element is None:
-        return [number(v, "%s[%d]" % (key, i), source, -MATRIX_LIMIT, MATRIX_LIMIT) for i, v in enumerate(value)]
+        # a float within the limits is number()'s answer for it, itself (a NaN compares false): the key's
+        # text is made for the others only (a text per number was most of a gains file's checks)
+        return [v if type(v) is float and -MATRIX_LIMIT <= v <= MATRIX_LIMIT else
+                number(v, "%s[%d]" % (key, i), source, -MATRIX_LIMIT, MATRIX_LIMIT) for i, v in enumerate(value)]
     return [element(v, "%s[%d]" % (key, i)) for i, v in enumerate(value)]
 
 
@@ -325,7 +328,8 @@ def matrix(value, key, source, rows, cols):
     for i, r in enumerate(value):
         if not isinstance(r, list) or len(r) != cols:
             raise ConfigError("%s[%d]" % (key, i), "expected %dx%d numbers (a row of %d)" % (rows, cols, cols), source)
-    return [[number(v, "%s[%d][%d]" % (key, i, j), source, -MATRIX_LIMIT, MATRIX_LIMIT)
+    return [[v if type(v) is float and -MATRIX_LIMIT <= v <= MATRIX_LIMIT else     # as in vector()
+             number(v, "%s[%d][%d]" % (key, i, j), source, -MATRIX_LIMIT, MATRIX_LIMIT)
              for j, v in enumerate(row)] for i, row in enumerate(value)]
 
 

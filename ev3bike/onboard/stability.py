@@ -9,6 +9,8 @@ before any motor moves.
 
 Python 3.5, standard library only.
 """
+from operator import mul
+
 from ev3bike.errors import ConfigError
 from ev3bike.onboard.laws import law_of
 
@@ -19,10 +21,11 @@ FORCED_HINT = "to ride it anyway, set provenance.forced: true in the file (what 
 
 
 def _matmul(a, b):
-    # sum of a list, not of a generator: the same sums in the same order, without a generator resumed
-    # per product (this runs on the brick at every load)
-    inner = range(len(b))
-    return [[sum([a[i][k] * b[k][j] for k in inner]) for j in range(len(b[0]))] for i in range(len(a))]
+    # each entry the sum of a row's products with a column, k = 0, 1, ... in order (sum of a map: the
+    # same sums as of a list of the products, without a bytecode loop or two subscripts per product;
+    # this runs on the brick at every load)
+    columns = list(zip(*b))
+    return [[sum(map(mul, row, column)) for column in columns] for row in a]
 
 
 def charpoly(a):
@@ -36,10 +39,18 @@ def charpoly(a):
     coeffs = [1.0]
     am = [[0.0] * n for _ in range(n)]               # A M_0
     for k in range(1, n + 1):
-        m = [[am[i][j] + (coeffs[-1] if i == j else 0.0) for j in range(n)] for i in range(n)]
-        # A M_k: its trace gives c_k, and it is the next step's A M_(k-1) (one product a step, not two)
-        am = _matmul(a, m)
-        coeffs.append(-sum(am[i][i] for i in range(n)) / k)
+        # M_k = A M_(k-1) + c_(k-1) I; off the diagonal am's own floats: sums from 0, never -0.0, so the
+        # same as am + 0.0
+        m = [row[:] for row in am]
+        for i in range(n):
+            m[i][i] = am[i][i] + coeffs[-1]
+        if k < n:
+            # A M_k: its trace gives c_k, and it is the next step's A M_(k-1) (one product a step, not two)
+            am = _matmul(a, m)
+            coeffs.append(-sum(am[i][i] for i in range(n)) / k)
+        else:
+            # the last step needs only the trace: the diagonal's sums, each as the whole product makes it
+            coeffs.append(-sum(sum(map(mul, a[i], [row[i] for row in m])) for i in range(n)) / k)
     return coeffs
 
 

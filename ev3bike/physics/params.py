@@ -12,6 +12,7 @@ Every key is checked; a problem raises :class:`ev3bike.errors.ConfigError`
 naming the key path (``bodies.rear_frame.mass: -0.1 is out of range (0, 1e+06]``), worded as
 the gains file's loader words it (the checks of :mod:`ev3bike.onboard.schema`).
 """
+import copy
 import hashlib
 import math
 import os
@@ -614,12 +615,37 @@ def params_key(params):
     return cached
 
 
+#: How many parameters files :func:`load_params` keeps (path, name and bytes -> the checked result).
+PARAMS_KEPT = 4
+_KEPT = {}
+
+
 def load_params(name_or_path):
-    """Read a parameters file (a built-in name such as ``"lego"`` or a path) and check it."""
-    from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
-    from ev3bike.physics import meijaard
+    """Read a parameters file (a built-in name such as ``"lego"`` or a path) and check it.
+
+    The file is read on every call. A file whose path, name and bytes are those of one of the last
+    :data:`PARAMS_KEPT` files this process loaded has that file's outcome (every check is a function
+    of these alone), so it is not parsed and checked again: the caller gets a deep copy of the kept
+    result (a sweep's rides, each building its bike). A file changed by one byte is read and
+    checked in full; a refused file is never kept.
+    """
+    from ev3bike.onboard.safe_yaml import read_bytes
     path, source = resolve(name_or_path)
     raw = read_bytes(path, source, "parameters file")
+    key = (path, source, raw)
+    kept = _KEPT.get(key)
+    if kept is None:
+        kept = _read_params(path, source, raw)
+        if len(_KEPT) >= PARAMS_KEPT:
+            _KEPT.clear()
+        _KEPT[key] = kept
+    return copy.deepcopy(kept)
+
+
+def _read_params(path, source, raw):
+    """:func:`load_params` of a file not kept: its bytes ``raw`` parsed and checked."""
+    from ev3bike.onboard.safe_yaml import load_yaml
+    from ev3bike.physics import meijaard
     name = os.path.splitext(os.path.basename(path))[0]
     if path.endswith(".txt"):
         # BicycleParameters' text form: name = value+/-uncertainty (ev3bike.physics.meijaard)

@@ -3,7 +3,7 @@ import hashlib
 
 import pytest
 
-from onboard_helpers import DEFAULT_GAINS
+from onboard_helpers import DEFAULT_GAINS, DELAY_GAINS
 from ev3bike.errors import ConfigError
 from ev3bike.onboard.gains import load_gains
 from ev3bike.onboard.schedule import bracket
@@ -255,3 +255,36 @@ def test_charpoly_and_schur_cohn_match_numpy_on_random_matrices():
             verdicts.append(radius < 1.0)
             assert schur_stable(coeffs) == (radius < 1.0), radius
     assert 30 < sum(verdicts) < len(verdicts) - 30        # both verdicts were exercised
+
+
+def _faddeev_leverrier_written_out(a):
+    """The recursion of stability.charpoly's docstring, each step's whole product A M_k, each entry
+    ``sum([a[i][k] * m[k][j] for k ...])`` (the loader's form before it took the last trace alone)."""
+    n = len(a)
+    coeffs, am = [1.0], [[0.0] * n for _ in range(n)]
+    for k in range(1, n + 1):
+        m = [[am[i][j] + (coeffs[-1] if i == j else 0.0) for j in range(n)] for i in range(n)]
+        am = [[sum([a[i][q] * m[q][j] for q in range(n)]) for j in range(n)] for i in range(n)]
+        coeffs.append(-sum(am[i][i] for i in range(n)) / k)
+    return coeffs
+
+
+def test_charpoly_is_the_recursion_written_out_to_the_bit():
+    """The loader's verdict and message on any file are those of the whole recursion: the same floats
+    (signs of zero included: repr), on the shipped files' loops and on matrices with zeros and ints."""
+    import random
+    from ev3bike.onboard.laws import law_of
+    from ev3bike.onboard.stability import _loop_matrices, charpoly
+    matrices = []
+    for path in (DEFAULT_GAINS, DELAY_GAINS):
+        g = load_gains(path)
+        for e in g.schedule:
+            matrices += _loop_matrices(law_of(g.schedule), e, g.output_matrix)[1:]
+    rng = random.Random(3)
+    for _ in range(400):
+        n = rng.choice([2, 4, 5, 6])
+        matrices.append([[rng.choice([0.0, -0.0, 1, -2, rng.gauss(0, 1), rng.gauss(0, 1) * 1e-8])
+                          for _ in range(n)] for _ in range(n)])
+    assert {len(m) for m in matrices} >= {4, 5}
+    for m in matrices:
+        assert repr(charpoly(m)) == repr(_faddeev_leverrier_written_out(m)), m

@@ -288,3 +288,28 @@ def test_matrix_rows_give_the_limit_the_checks_use():
     with pytest.raises(ConfigError) as info:
         parse_gains(d, "t.yaml")
     assert info.value.key == "schedule[0].Ad[0][0]" and "out of range [-1e+06, 1e+06]" in info.value.problem
+
+
+def _checked(fn, *args):
+    try:
+        return "value", repr(fn(*args))
+    except ConfigError as exc:
+        return "refused", str(exc)
+
+
+@pytest.mark.parametrize("v", [0.0, -0.0, 1.5, -S.MATRIX_LIMIT, S.MATRIX_LIMIT, S.MATRIX_LIMIT * (1 + 1e-16),
+                               -S.MATRIX_LIMIT * 1.0000001, 1e300, float("nan"), float("inf"), -float("inf"),
+                               0, 3, -7, 10 ** 7, True, False, None, "1.0", [1.0]])
+def test_vector_and_matrix_give_number_s_answer_for_every_entry(v):
+    """Each entry's value (type and sign of zero: repr) or refusal (the whole line, its key named) is
+    number()'s with the entry's key and the matrix limits, wherever it stands."""
+    limits = (-S.MATRIX_LIMIT, S.MATRIX_LIMIT)
+    for at in range(3):
+        row = [0.25, -0.5, 2.0]
+        row[at] = v
+        expected = _checked(lambda: [S.number(x, "K[%d]" % i, "f.yaml", *limits) for i, x in enumerate(row)])
+        assert _checked(S.vector, row, "K", "f.yaml", 3) == expected
+        rows = [[1.0, 2.0, 3.0], row]
+        expected = _checked(lambda: [[S.number(x, "Ad[%d][%d]" % (i, j), "f.yaml", *limits)
+                                      for j, x in enumerate(r)] for i, r in enumerate(rows)])
+        assert _checked(S.matrix, rows, "Ad", "f.yaml", 2, 3) == expected

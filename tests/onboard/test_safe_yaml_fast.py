@@ -145,3 +145,25 @@ def test_libyaml_composes_too_and_gives_the_python_composers_nodes(monkeypatch):
     assert safe_yaml._compose_fast(deep) is None
     with pytest.raises(ConfigError, match="nested more than 40 deep"):
         safe_yaml.load_yaml(deep, "f.yaml")
+
+
+def test_the_conservative_check_is_its_two_regexes(monkeypatch):
+    """``_conservative`` finds what its two regexes find (the module's comment; session 5's form): a
+    character that is not printable ASCII or a line break, a ``!``, a ``%`` at a line's start, a ``|``
+    or ``>`` before a line's first ``#`` (lines end at ``\\n``), on the files, their mutations and
+    random texts of the characters that decide."""
+    import re
+    plain = re.compile(r"[^\n\r\x20-\x7e]|!")
+    header = re.compile(r"^%|^[^#\n]*[|>]", re.M)
+    raws = [read(name) for name in FILES]
+    rng = random.Random("conservative")
+    texts = [raw.decode("utf-8") for raw in raws]
+    texts += [mutate_text(raws[i % len(raws)], rng).decode("utf-8", "replace") for i in range(200)]
+    alphabet = "%|>#!\n\r\t a:-\x00\x0b\x0c\x1f\x7f\x85\xa0\u00e9\u2028\ufeff"
+    texts += ["".join(rng.choice(alphabet) for _ in range(rng.randint(0, 12))) for _ in range(4000)]
+    verdicts = set()
+    for text in texts:
+        expected = not plain.search(text) and not header.search(text)
+        assert safe_yaml._conservative(text) == expected, repr(text)
+        verdicts.add(expected)
+    assert verdicts == {True, False}

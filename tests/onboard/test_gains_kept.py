@@ -1,0 +1,169 @@
+"""The gains loader keeps the files it checked when asked to (the simulated bike's rides): the same path
+and bytes give the same result as a first load, as new objects; one byte changed is read and checked
+again; a refused file is never kept; the brick's loads (the default) keep nothing."""
+import io
+import os
+import shutil
+
+import pytest
+
+from onboard_helpers import DEFAULT_GAINS, DELAY_GAINS, REPO, write_gains
+from onboard_scripted import ScriptedHardware
+from ev3bike.errors import ConfigError
+from ev3bike.onboard import gains as gains_module
+from ev3bike.onboard.gains import GAINS_KEPT, load_gains
+from ev3bike.onboard.main import main
+from ev3bike.onboard.schedule import sheets
+
+SHIPPED = [DEFAULT_GAINS, DELAY_GAINS, os.path.join(REPO, "gains", "thesis.yaml")]
+
+
+def _first_load(path):
+    gains_module._KEPT.clear()
+    return load_gains(path, keep=True)
+
+
+def _objects(value, found):
+    """Every list, dict and object in ``value`` (a loaded file), by id."""
+    if isinstance(value, (list, dict)) or hasattr(value, "__dict__"):
+        found[id(value)] = value
+        items = value.values() if isinstance(value, dict) else value if isinstance(value, list) else ()
+        for v in items:
+            _objects(v, found)
+        if hasattr(value, "__dict__"):
+            for v in vars(value).values():
+                _objects(v, found)
+    return found
+
+
+def test_a_load_without_keep_keeps_nothing_and_finds_nothing(monkeypatch):
+    checked = []
+    parse = gains_module.parse_gains
+    monkeypatch.setattr(gains_module, "parse_gains", lambda data, source: checked.append(source) or parse(data, source))
+    gains_module._KEPT.clear()
+    first = load_gains(DEFAULT_GAINS)             # the brick's load
+    assert gains_module._KEPT == {} and len(checked) == 1
+    kept = load_gains(DEFAULT_GAINS, keep=True)
+    assert len(gains_module._KEPT) == 1 and len(checked) == 2
+    assert repr(load_gains(DEFAULT_GAINS, keep=True)) == repr(kept) and len(checked) == 2     # found
+    assert repr(load_gains(DEFAULT_GAINS)) == repr(first) == repr(kept) and len(checked) == 3  # checked again
+
+
+@pytest.mark.parametrize("path", SHIPPED, ids=os.path.basename)
+def test_a_file_loaded_again_is_the_first_load_as_new_objects(path):
+    first = _first_load(path)
+    assert len(gains_module._KEPT) == 1
+    again = load_gains(path, keep=True)
+    # Plain's repr shows every attribute, sorted, floats by repr: the same values bit for bit
+    assert repr(again) == repr(first)
+    assert type(again.schedule) is type(first.schedule) and again.schedule.kind == first.schedule.kind
+    assert again.schedule.grid is None       # worked out on first use, as on a first load
+    shared = set(_objects(first, {})) & set(_objects(again, {}))
+    assert not shared, [type(v).__name__ for k, v in _objects(first, {}).items() if k in shared][:5]
+
+
+def test_what_a_ride_changes_in_its_gains_does_not_reach_the_next_load():
+    first = _first_load(DEFAULT_GAINS)
+    expected = repr(first)
+    first.schedule[0].K[0] = 123.0                # what a caller may do with its result
+    first.schedule[0].Ad[1][2] = 4.0
+    first.excitation = {"kind": "prbs"}           # main's --excitation does this
+    first.warnings.append("x")
+    first.provenance["Q"][0][0] = 0.0
+    sheets(first.schedule)                         # the law's grid, worked out on first use
+    assert first.schedule.grid is not None
+    again = load_gains(DEFAULT_GAINS, keep=True)
+    assert repr(again) == expected and again.schedule.grid is None
+
+
+def test_one_byte_changed_is_read_and_checked_again(tmp_path):
+    path = str(tmp_path / "default.yaml")
+    shutil.copy(DEFAULT_GAINS, path)
+    before = _first_load(path)
+    with open(path) as f:
+        text = f.read()
+    assert "time_limit_s: 10" in text
+    with open(path, "w") as f:
+        f.write(text.replace("time_limit_s: 10", "time_limit_s: 11", 1))     # one byte
+    assert load_gains(path, keep=True).machine.time_limit_s == 11 != before.machine.time_limit_s
+    # broken by one byte: refused in one line, every time, and never kept
+    with open(path, "w") as f:
+        f.write(text.replace("kick_down_pct: 20", "kick_down_pct: 2x", 1))
+    kept = dict(gains_module._KEPT)
+    for _ in range(2):
+        with pytest.raises(ConfigError) as info:
+            load_gains(path, keep=True)
+        assert "machine.kick_down_pct" in str(info.value) and "\n" not in str(info.value)
+    assert gains_module._KEPT == kept
+    with open(path, "w") as f:                     # the file as it was: its first outcome again
+        f.write(text)
+    assert repr(load_gains(path, keep=True)) == repr(before)
+
+
+def test_an_unstable_edit_of_a_kept_file_is_refused_by_the_stability_check(tmp_path):
+    path = str(tmp_path / "default.yaml")
+    shutil.copy(DEFAULT_GAINS, path)
+    _first_load(path)
+    with open(path) as f:
+        text = f.read()
+    # the first entry's lean gain with its sign turned: the loop the file's own matrices make is unstable
+    start = text.index("    K: [") + len("    K: [")
+    assert text[start] == "-"
+    with open(path, "w") as f:
+        f.write(text[:start] + text[start + 1:])
+    with pytest.raises(ConfigError) as info:
+        load_gains(path, keep=True)
+    assert "schedule[0].K" in str(info.value) and "does not stabilise" in str(info.value)
+
+
+def test_the_same_bytes_at_another_path_are_that_path_s_file(tmp_path):
+    other = str(tmp_path / "copy.yaml")
+    shutil.copy(DEFAULT_GAINS, other)
+    first = _first_load(DEFAULT_GAINS)
+    assert load_gains(other, keep=True).path == other and first.path == DEFAULT_GAINS
+    with open(other, "a") as f:
+        f.write("comment: x\n")                    # refused, naming this path, not the kept one's
+    with pytest.raises(ConfigError) as info:
+        load_gains(other, keep=True)
+    assert str(info.value).startswith(other + ": comment")
+
+
+def test_only_the_last_few_files_are_kept(tmp_path, gains_doc):
+    gains_module._KEPT.clear()
+    for i in range(3 * GAINS_KEPT):
+        gains_doc["machine"]["time_limit_s"] = 5.0 + i
+        path = write_gains(tmp_path / ("g%d.yaml" % i), gains_doc)
+        assert load_gains(path, keep=True).machine.time_limit_s == 5.0 + i
+        assert len(gains_module._KEPT) <= GAINS_KEPT
+
+
+def test_rides_of_one_process_take_each_ride_s_file_and_refuse_a_broken_one_before_any_motor(tmp_path, gains_doc):
+    # a sweep's rides: --once rides through main in one process, the file edited between them
+    gains_doc["machine"]["calibrate_s"] = 1.0
+    path = write_gains(tmp_path / "g.yaml", gains_doc)
+    gains_module._KEPT.clear()
+
+    def ride():
+        made = []
+        out, err = io.StringIO(), io.StringIO()
+        status = main(["--once", "--gains", path, "--log-dir", str(tmp_path / "logs"), "--time-limit", "1.5"],
+                      hardware_factory=lambda a, b: made.append(ScriptedHardware(obstacle_m=None)) or made[-1],
+                      out=out, err=err, stdin=io.StringIO(""))
+        return status, err.getvalue(), made
+
+    def drive(hw):
+        return max(pct for _, motor, pct in hw.writes if motor == "drive")
+
+    status, _, made = ride()
+    assert status == 0 and drive(made[0]) == 90
+    assert [p for p, _ in gains_module._KEPT] == [path]       # the simulated bike's process keeps it
+    gains_doc["machine"]["drive_pct"] = 70
+    write_gains(path, gains_doc)
+    status, _, made = ride()
+    assert status == 0 and drive(made[0]) == 70
+    gains_doc["machine"]["drive_pct"] = 250
+    write_gains(path, gains_doc)
+    status, err, made = ride()
+    assert status == 2 and made == []               # refused before the hardware was made
+    (line,) = err.splitlines()
+    assert line.startswith("ev3bike: error: %s: machine.drive_pct" % path)
