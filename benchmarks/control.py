@@ -236,14 +236,17 @@ def envelope_chain(task):
 
 
 def warm(gains_files):
-    """Read the ride files and the bike's parameters here, before the rides fork: every worker then
-    inherits the YAML reader's parsed nodes (``ev3bike.onboard.safe_yaml``) and its first ride only
-    constructs them, as a process's later rides do (one parse here instead of one per worker)."""
+    """Read and check the ride files and the bike's parameters here, before the rides fork, as the
+    rides keep them (``load_gains(keep=True)``, ``load_params``), and make one simulated bike: every
+    worker then inherits the checked files, and the modules a first ride imports (``numpy.random``'s
+    generators, the plant's), and its first ride reads as a process's later rides do (one reading
+    and one import here instead of one per worker)."""
     from ev3bike.onboard.gains import load_gains
     from ev3bike.physics import load_params
+    from ev3bike.sim.backend import FakeHardware
     for path in gains_files:
-        load_gains(path)
-    load_params("lego")
+        load_gains(path, keep=True)
+    FakeHardware(load_params("lego"))
 
 
 def _cpu_s():
