@@ -8,8 +8,8 @@ format: ev3bike-gains/1           # schema of this file (docs/gains.md); the loa
 provenance:                       # where these numbers came from (the brick does not use them)
   tool: "ev3bike 0.1.0"           # the design tool and its version
   params: "lego"                  # bike parameters: built-in name or file path
-  params_sha256: "25361b18cec3110aacbbe8bc6d4ad8073161bf9aa559dabfd2dd20e226759333" # SHA-256 of the parameters file's bytes
-  date: "2026-12-21T12:10:19Z"    # UTC, when this file was written
+  params_sha256: "922e86c75282d4b896a9ac2d8f701be184612a7efd6da76495e0a69e7f5e0e6e" # SHA-256 of the parameters file's bytes
+  date: "2026-12-21T12:45:06Z"    # UTC, when this file was written
   design_speed_mps: 0.531         # m/s, the parameters' design speed (thesis: 0.9 * 0.59)
   Q:                              # LQR state weight, x = [theta, delta, theta_dot, delta_dot]
     - [5390.0, 0.0, 0.0, 0.0]

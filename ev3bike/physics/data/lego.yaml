@@ -103,7 +103,7 @@ design:                     # thesis 3.1, Appendix A
     Q: [5390, 25.65, 0.1016, 1.003]          # session 7's centred search (docs/design.md "Session 7")
     duty_change_weight: 1.168
     torque_noise_power: [1.176e-7, 2.099e-8]
-    Rn: [1.0e-7, 4.98945e-5]                 # the gyro's 0.9986x the default's with its quantisation (added on top)
+    Rn: [1.0e-7, 4.98945e-5]                 # the gyro's 0.9986x new_design's (gains/delay.yaml's) with its quantisation (added on top)
     latency_s: 0.00926                       # s, the latency the start is designed for (centred on 0-42 ms), not the brick's
     loops: [[1, 0.042], [1, 0.032], [0.4, 0.002], [1.5, 0.002], [1, 0.0], [1, 0.009]]   # [motor gain, true delay s]
     sign_share_max: 0.12                     # Gaussian sign-change share at the brick's latency and at 9 ms
