@@ -289,7 +289,7 @@ def run(args):
         schedule = tuned_schedule(params, tuning, log=lambda line: print(line, file=sys.stderr, flush=True))
         return finish(args, params, schedule, inputs)
     latency_s = latency_from_args(args, params)
-    # the default law is the current estimate (lqr_current); --prediction and --thesis are the laws on the prediction
+    # without a law flag the current estimate (lqr_current); --prediction and --thesis are the laws on the prediction
     current = not (args.thesis or args.prediction)
     settings = DesignSettings.from_params(params, thesis=args.thesis, latency_s=latency_s, current=current)
     if md is not None:
