@@ -423,7 +423,7 @@ def fixed_point(G, x, tol, passes=FRICTION_PASSES, mix=FRICTION_MIX):
         g = G(x)
         f = g - x
         r = math.sqrt(np.mean(f[:, 3] ** 2))
-        if r < tol or k == passes:
+        if r < tol or k >= passes:
             return g, r, k
         gs, fs = (gs + [g])[-(mix + 1):], (fs + [f])[-(mix + 1):]
         if len(fs) == 1:

@@ -19,10 +19,9 @@ from ev3bike.cli import main
 from ev3bike.design import tune
 from ev3bike.design.gainsfile import render_gains, write_gains
 from ev3bike.design.margins import margins
-from ev3bike.design.schedule import (LAW_FIELDS, DesignSettings, Schedule, StabilityCheck, bike_plant, design_schedule,
-                                     observer_loop)
+from ev3bike.design.schedule import LAW_FIELDS, DesignSettings, Schedule, bike_plant, design_schedule, observer_loop
 from ev3bike.errors import ConfigError, UserError
-from ev3bike.physics import load_params, parse_params, state_space
+from ev3bike.physics import load_params, parse_params
 from ev3bike.physics.params import DATA_DIR
 
 #: two Riccati sheets: at a measured 2 ms the default design (made for 2 ms), at 6 ms the design made for 6 ms
