@@ -29,9 +29,9 @@ def register(subparsers):
                         help="the law on the prediction (controller.kind lqr_delay, the default design before "
                              "2026-12-21), with the parameters' design.new_design weights (docs/design.md)")
     parser.add_argument("--current-estimate", action="store_true",
-                        help="the default law, on the current estimate (controller.kind lqr_current: this tick's "
-                             "readings in the duty, the parameters' design.current_design weights); the flag is "
-                             "kept so that commands written before it became the default still run")
+                        help="the law without a law flag, on the current estimate (controller.kind lqr_current: "
+                             "this tick's readings in the duty, the parameters' design.current_design weights); the "
+                             "flag is kept so that commands written before it became the tool's default still run")
     parser.add_argument("--thesis", action="store_true",
                         help="the thesis's design only: no latency, no duty-change cost, Rn as given "
                              "(controller kind lqr)")
