@@ -490,7 +490,7 @@ class Plant(object):
         s[..., :4] = new
 
     def step_floats(self, x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, t=0.0, battery_v=None, s=None,
-                    substeps=None, limits=None):
+                    substeps=None, limits=None, then=None, speeds=None):
         """:meth:`step` for one bike on the bike (not the bench) in plain floats (no numpy in the mechanics).
 
         ``x`` is the mechanical state as floats (:attr:`n_mech`: the fork's four, with steer play
@@ -511,7 +511,12 @@ class Plant(object):
         grid, whose substep ``n`` is at ``n dt``). ``limits``: ``(steer_rad or None, lean_rad)``:
         the run ends after the substep that leaves ``|steer| <= steer_rad`` or ``|lean| < lean_rad``
         (the world's end stop and fall, which the next substep must see); :attr:`steps_done` then
-        says how many it stepped.
+        says how many it stepped. ``then``: ``(k, u_then)``, ``0 < k < substeps``: the duty is
+        ``u_then`` from the run's substep ``k`` on (the world's steer write within a tick's
+        substeps): the same numbers as a run of ``k`` substeps at ``u`` and one of the rest at
+        ``u_then`` from where it ended (its time ``k`` substeps on). ``speeds``: a rigid steer's
+        run at a speed of its own each substep (``speeds[i]``, a drive's ramp; ``speed`` the first),
+        the same numbers as the substeps one by one at those speeds.
         """
         effects = self.effects
         if self.bench_inertia is not None:
@@ -519,6 +524,22 @@ class Plant(object):
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
+        if speeds is not None and self.play is not None:
+            raise ValueError("step_floats' speeds (a speed each substep) are for a rigid steer")
+        if then is not None and (self.play is not None or (self._hooked and not self.duty_once)):
+            # the two runs, one after the other (play's runs take their inputs held; hooks a substep: as two calls)
+            k, u_then = then
+            x = self.step_floats(x, u, speed, dt, torque_theta, torque_delta, t, battery_v, s, k, limits,
+                                 speeds=None if speeds is None else speeds[:k])
+            if self.steps_done < k or (limits is not None and (
+                    abs(x[0]) >= limits[1] or (limits[0] is not None and abs(x[1]) > limits[0]))):
+                return x                                 # ended by the limits (at the run's last substep too)
+            x = self.step_floats(x, u_then, speed if speeds is None else speeds[k], dt, torque_theta, torque_delta,
+                                 (round(t / dt) + k) * dt, battery_v, s, substeps - k, limits,
+                                 speeds=None if speeds is None else speeds[k:])
+            self.steps_done += k
+            return x
+        switch_i = -1 if then is None else then[0]       # the substep of the run whose duty is u_then
         if substeps is None:
             nh = self._substeps_of.get(dt)
             n, h = nh if nh is not None else self._split(dt)
@@ -550,21 +571,29 @@ class Plant(object):
             duty_only = not (hooks[0] or hooks[2] or hooks[3])
             duty_hooks = hooks[1]
             ctx = self._float_ctx
-            if self.duty_once and n > 1:
+            static = self.duty_once and n > 1
+            if static:
                 # memoryless maps of the duty and the voltage alone (a dead zone, gain, saturation,
                 # battery), both held over the call: the first substep's effective duty is every
                 # substep's, the same float, so the hooks run once (they were most of such a substep)
-                ctx.dt, ctx.t, ctx.speed, ctx.battery_v = h, t if grid is None else grid * h, speed, battery_v
-                ctx.x, ctx.steer_rate, ctx.u_cmd = None, x3, u
-                u_eff = u
-                for hook, states in duty_hooks:
-                    u_eff = hook(u_eff, states, ctx)
-                drive = float(self.k * u_eff + 0.0)
+                drive = self._static_drive(duty_hooks, ctx, h, t if grid is None else grid * h, speed, battery_v, x3, u)
                 hooked = False
                 if play:                                 # inputs held, no hooks left: play's run, as without them
                     y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits)
                     return list(y)
+        else:
+            static = False
         for i in range(n):
+            if speeds is not None:
+                speed = v = speeds[i]
+            if i == switch_i:
+                # the duty from here on (then): the first substep of what was a second run, its hooks once
+                u = then[1]
+                u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
+                if static:
+                    drive = self._static_drive(duty_hooks, ctx, h, (grid + i) * h, speed, battery_v, x3, u)
+                elif not hooked:
+                    drive = self.k * u
             if hooked:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
@@ -613,6 +642,15 @@ class Plant(object):
                     break
         self.steps_done = n
         return list(y) if play else [x0, x1, x2, x3]
+
+    def _static_drive(self, duty_hooks, ctx, h, t, speed, battery_v, steer_rate, u):
+        """The drive (``k u_eff``) of memoryless duty hooks (``duty_once``) run once at ``t`` for duty ``u``."""
+        ctx.dt, ctx.t, ctx.speed, ctx.battery_v = h, t, speed, battery_v
+        ctx.x, ctx.steer_rate, ctx.u_cmd = None, steer_rate, u
+        u_eff = u
+        for hook, states in duty_hooks:
+            u_eff = hook(u_eff, states, ctx)
+        return float(self.k * u_eff + 0.0)
 
     def play_floats(self):
         """The plain-float steps of this plant's steer play (:class:`ev3bike.physics.playfloats.PlayFloats`),

@@ -70,6 +70,18 @@ def _duty(name, value):
     return value
 
 
+def _clear_of_scrub(first_mps, last_mps, fade_mps):
+    """Whether every speed of a drive's ramp from ``first_mps`` to ``last_mps`` is at least ``fade_mps``
+    in size (no tyre scrub on any substep): both ends on one side, the lag's steps monotonic between."""
+    return (first_mps >= fade_mps and last_mps >= fade_mps) or (first_mps <= -fade_mps and last_mps <= -fade_mps)
+
+
+def _short_of(obstacle_m, travelled_m, now_mps, last_mps, seconds):
+    """Whether a ramp's run of ``seconds`` from ``now_mps`` to ``last_mps`` (monotonic) cannot reach the
+    obstacle: the distance at the larger speed's size, with room for rounding."""
+    return travelled_m + seconds * max(abs(now_mps), abs(last_mps)) * 1.001 + 1e-9 < obstacle_m
+
+
 def params_of(params):
     if params is None or isinstance(params, str):
         from ev3bike.physics import load_params
@@ -315,29 +327,38 @@ class World:
         """:meth:`advance_exactly_to` ``t`` (s), then ``set_duties(steer_pct=steer_pct)``: the fake
         backend's steer write at its latency after the tick.
 
-        Where ``t`` is ahead on the grid (and the world delays no duty itself), the world steps
-        there only when it is next advanced, read or set: the next :meth:`advance_to` past ``t``
-        takes the substeps to the write and those after it in one call of its loop, the duty set
-        between them (a tick was two calls, each with its setup), the same numbers as the two
-        calls. Everything the world tells or is told first brings it to the write.
+        Where ``t`` is ahead on the grid (and no duty the world delays itself comes due before it),
+        the world steps there only when it is next advanced, read or set: the next
+        :meth:`advance_to` past ``t`` takes the substeps to the write and those after it in one call
+        of its loop, the duty set between them (a tick was two calls, each with its setup), the same
+        numbers as the two calls. Everything the world tells or is told first brings it to the
+        write. With a delay the world takes (:meth:`_delayed_duties`), the delayed duties due at the
+        write's instant are the plant's from there, and the write's own is queued at once.
         """
         if self._write is not None:
             self._written()
         _duty("steer_pct", steer_pct)
         at = int(math.floor(t / self.dt + 1e-6))
-        if self._queue is not None or self._part or at <= self._n or not self.on_grid(t):
+        queue = self._queue
+        if self._part or at <= self._n or not self.on_grid(t) or (queue and queue[0][0] < t - 1e-12):
             self.advance_exactly_to(t)
             self.set_duties(steer_pct=steer_pct)
-        else:
-            self._write = (at, steer_pct)
+            return
+        plant_pct = steer_pct
+        if queue is not None:
+            plant_pct = self._plant_pct
+            while queue and queue[0][0] <= t + 1e-12:      # _take_delayed's: due at the write's instant
+                plant_pct = queue.popleft()[1]
+            queue.append((at * self.dt + self._delay_s, steer_pct))     # set_duties' (self.t there: at dt)
+        self._write = (at, steer_pct, plant_pct)
 
     def _written(self):
-        """The steer write :meth:`write_steer_at` holds, done: the world at its substep, the duty set."""
-        at, pct = self._write
+        """The steer write :meth:`write_steer_at` holds, done: the world at its substep, the duties set."""
+        at, steer_pct, plant_pct = self._write
         self._write = None
         if self._n < at:
             self._substeps(at)
-        self.set_duties(steer_pct=pct)
+        self._steer_pct, self._plant_pct = steer_pct, plant_pct
 
     @property
     def encoder_zero_rad(self):
@@ -356,7 +377,8 @@ class World:
         target = int(math.floor(t / self.dt + 1e-6))
         write = self._write
         if write is not None:
-            if target > write[0]:
+            # in one call where no delayed duty comes due after the write by the target (none is before it)
+            if target > write[0] and not (self._queue and self._queue[0][0] <= target * self.dt + 1e-12):
                 self._write = None
                 self._substeps(target, write=write)     # to the write, the duty set, on to the target
                 return
@@ -422,8 +444,8 @@ class World:
     def _substeps(self, target, end=0.0, write=None):
         """Substeps (the module docstring's order) until substep number ``target``, then ``end``
         seconds into it (:meth:`advance_exactly_to`; 0.0: on the grid); ``write``: ``(substep,
-        steer duty)`` of :meth:`write_steer_at`, a substep of this call on the grid: the duty is set
-        as that substep begins (the duties hold from there to the call's end), as if the call had
+        steer duty, the plant's duty)`` of :meth:`write_steer_at`, a substep of this call on the grid:
+        the duties are set as that substep begins (the duties hold from there to the call's end), as if the call had
         been two, the write's between them.
 
         The duties hold over the call; what does not change between substeps is looked up
@@ -440,8 +462,10 @@ class World:
         if part or end:
             begun += (1 if end else 0) - (1 if part else 0)
         kick_begun = begun          # the kickstand's duty holds over the write
+        write_n = -1                # the substep the write is set at (-1: none in this call)
         if write is not None:
-            write_n, write_pct = write
+            write_n, write_plant_pct = write[0], write[2]
+            write_u = write_plant_pct / 100.0       # the plant's duty from the write
             begun = write_n - self._n       # the battery's before the write, those after it at the write
         duties, drive_pct, kick_pct = (self._steer_pct, self.drive_pct, self.kick_pct), self.drive_pct, self.kick_pct
         u = self._plant_pct / 100.0
@@ -495,9 +519,15 @@ class World:
         # no battery stepped substep by substep, nothing ahead, one noise sample; the plant's run ends
         # where the fork passes its end stop or the bike reaches the ground (Plant.step_floats'
         # limits), and the substeps go on one by one from there. The same numbers as one by one.
-        batch = (step_floats is not None and not bench and not battery_each and not kick_each and not kick_torque
-                 and obstacle is None and abs(drive.speed_mps) >= scrub_below
-                 and drive.speeds_ahead(drive_pct, dt, 1)[0] == drive.speed_mps)   # a fixed point of its lag
+        runnable = (step_floats is not None and not bench and not battery_each and not kick_each and not kick_torque
+                    and not self.against_obstacle)
+        steady = (runnable and obstacle is None and abs(drive.speed_mps) >= scrub_below
+                  and drive.speeds_ahead(drive_pct, dt, 1)[0] == drive.speed_mps)    # a fixed point of its lag
+        # ... and on the drive's ramp (a rigid steer), each substep at its own speed (speeds_ahead's,
+        # the drive's own arithmetic), where every one of them is above the scrub's fade and the run
+        # cannot reach the obstacle
+        ramp = runnable and not steady and not plant.play
+        batch = steady or ramp
         limits = (stop, ground)
         # the call's runs of substeps, each (the substep number it ends before, its step, where in
         # the substep it starts, whether the substep begins there): the rest of one begun part-way,
@@ -511,23 +541,14 @@ class World:
                 runs.append((target, dt, 0.0, True))
             if end and (target > n or not part):
                 runs.append((target + 1, end, 0.0, True))
-        elif write is not None:
-            runs = ((write_n, dt, 0.0, True), (target, dt, 0.0, True))     # the write between them
         else:
             runs = ((target, dt, 0.0, True),)           # whole substeps only (on the grid)
         try:
             for until, h, offset, begins in runs:
-                if write is not None and n == write_n:
-                    # the write (write_steer_at): the duty set, the battery's substeps from here at once
-                    # and the effects' voltage after them, as the second call's set-up does
-                    write = None
-                    self.set_duties(steer_pct=write_pct)
-                    u = self._plant_pct / 100.0
-                    duties = (self._steer_pct, drive_pct, kick_pct)
-                    if not battery_each:
-                        battery.step(duties, dt, target - n)
-                    voltage = battery.voltage_v if effects and not battery_each else None
                 while n < until:
+                    if n == write_n:
+                        u, duties, voltage = self._write_in_call(write, target - n, battery_each, effects)
+                        write_n = -1
                     t = n * dt + offset
                     if batch and begins and until - n > 1 and not fallen and (stop is None or abs(x[1]) <= stop):
                         if t >= noise_from:
@@ -536,13 +557,29 @@ class World:
                         m = until - n               # the run's substeps: while the noise's sample holds
                         while m > 1 and (n + m - 1) * dt >= noise_from:
                             m -= 1
+                        speeds = None
+                        if m > 1 and ramp:
+                            speeds = drive.speeds_ahead(drive_pct, dt, m)
+                            if not (_clear_of_scrub(speeds[0], speeds[-1], scrub_below) and (
+                                    obstacle is None or _short_of(obstacle, travelled, drive.speed_mps, speeds[-1],
+                                                                  m * dt))):
+                                batch = ramp = False        # one by one, this call
+                                m = 0
                         if m > 1:
-                            # the one-by-one substep's torques with no stand, scrub or end stop, to the bit
-                            x = step_floats(x, u, drive.speed_mps, dt, 0.0 + std_lean * noise_lean,
-                                            0.0 + 0.0 + std_steer * noise_steer, t, voltage, state, m, limits)
+                            # the one-by-one substep's torques with no stand, scrub or end stop, to the bit;
+                            # a write within the run: the plant's duty from its substep on (nothing in a
+                            # run reads the battery, stepped to the write: its voltage is the effects' only)
+                            then = (write_n - n, write_u) if n < write_n < n + m else None
+                            x = step_floats(x, u, drive.speed_mps if speeds is None else speeds[0], dt,
+                                            0.0 + std_lean * noise_lean, 0.0 + 0.0 + std_steer * noise_steer, t,
+                                            voltage, state, m, limits, then, speeds)
                             done = plant.steps_done
                             travelled = drive_roll(drive_pct, dt, done, travelled)
                             n += done
+                            if n > write_n >= 0:         # the run took the write: the world's side of it
+                                u, duties, voltage = self._write_in_call(write, target - write_n, battery_each,
+                                                                         effects)
+                                write_n = -1
                             if not math.isfinite(x[0] + x[1] + x[2] + x[3]):
                                 raise self._not_finite(n * dt)
                             if abs(x[0]) >= ground:
@@ -594,6 +631,16 @@ class World:
                 part = 0.0
         finally:
             self._n, self._part, self._x, self.travelled_m = n, part, x, travelled
+
+    def _write_in_call(self, write, substeps_after, battery_each, effects):
+        """A held write (:meth:`write_steer_at`) at its substep within :meth:`_substeps`' call: the duties
+        set, the battery's substeps after it at once (where it is not stepped substep by substep), as a
+        second call's set-up did; ``(u, duties, voltage)`` for the loop from there."""
+        self._steer_pct, self._plant_pct = write[1], write[2]
+        duties = (self._steer_pct, self.drive_pct, self.kick_pct)
+        if not battery_each:
+            self.battery.step(duties, self.dt, substeps_after)
+        return self._plant_pct / 100.0, duties, (self.battery.voltage_v if effects and not battery_each else None)
 
     def _make_plan(self):
         """What :meth:`_substeps` takes from the world and does not change over its life (its parts,

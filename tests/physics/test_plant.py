@@ -490,3 +490,71 @@ def test_two_substeps_in_a_contact_mode_at_once_are_the_two_substeps_rounding_as
         stepped += 1
         sides.add(side)
     assert stepped > 1000 and declined > 50 and sides == {-1.0, 1.0}
+
+
+@pytest.mark.parametrize("specs", [(), ("gain:gain=0.7",), ("deadzone:width=0.08",), ("coulomb:torque_nm=0.006",),
+                                   ("lag:tau_s=0.03",), ("backlash:width_rad=0.05",),
+                                   ("backlash:width_rad=0.05", "gain:gain=0.6")])
+def test_a_run_with_the_duty_changed_from_a_substep_on_is_the_two_runs(lego, specs):
+    """``step_floats``' ``then=(k, u_then)`` (the world's steer write inside a tick's run of substeps):
+    the same floats, the effects' states and the substeps stepped included, as a run of ``k``
+    substeps at ``u`` and then, unless its limits ended it, one of the rest at ``u_then`` from its
+    time on; with the run ended by the end stop before the change, at it and after it."""
+    from ev3bike.physics.effects import parse_effect
+    one, two = (Plant(lego, [parse_effect(e) for e in specs]) for _ in range(2))
+    dt = min(0.002, one.max_substep_s)
+    rng = np.random.default_rng(8)
+    f1 = one.initial_state([0.01, 0.0, 0.0, 0.0])
+    f2 = np.array(f1)
+    x = f1[:one.n_mech].tolist()
+    ended = set()
+    for trial in range(300):
+        n = int(rng.integers(2, 11))
+        k = int(rng.integers(1, n))
+        u, u_then, torque = rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6), rng.normal(0.0, 3e-3, 2)
+        t = trial * 10 * dt
+        # an end stop just past the steer now on every third run: the run may end anywhere in it
+        limits = (abs(x[1]) + abs(rng.normal(0.0, 2e-4)) if trial % 3 == 0 else None, 0.6)
+        y1 = one.step_floats(x, u, 0.5, dt, torque[0], torque[1], t, 7.6, f1, n, limits, (k, u_then))
+        done1 = one.steps_done
+        y2 = two.step_floats(x, u, 0.5, dt, torque[0], torque[1], t, 7.6, f2, k, limits)
+        done2 = two.steps_done
+        stopped = abs(y2[0]) >= 0.6 or (limits[0] is not None and abs(y2[1]) > limits[0])
+        if done2 == k and not stopped:          # a run ended by its limits at its last substep ends there
+            y2 = two.step_floats(y2, u_then, 0.5, dt, torque[0], torque[1], t + k * dt, 7.6, f2, n - k, limits)
+            done2 += two.steps_done
+        assert (y1, done1) == (y2, done2) and f1[one.n_mech:].tolist() == f2[one.n_mech:].tolist(), trial
+        ended.add("whole" if done1 == n else "before" if done1 < k else "at" if done1 == k else "after")
+        x = y1 if abs(y1[0]) < 0.3 else f1[:one.n_mech].tolist()
+    assert ended == {"whole", "before", "at", "after"}
+
+
+@pytest.mark.parametrize("specs", [(), ("gain:gain=0.7",), ("coulomb:torque_nm=0.006",), ("lag:tau_s=0.03",),
+                                   ("speed:v_mps=0.4",)])
+def test_a_run_at_a_speed_of_its_own_each_substep_is_the_substeps_one_by_one(lego, specs):
+    """``step_floats``' ``speeds`` (the world's runs on a drive's ramp, rigid steer): the same floats,
+    the effects' states included, as the substeps one at a time, each at its speed; with a duty
+    change inside the run (``then``) too. Steer play is refused (its runs hold the speed)."""
+    from ev3bike.physics.effects import parse_effect
+    from ev3bike.sim.drive import DriveMotor
+    one, two = (Plant(lego, [parse_effect(e) for e in specs]) for _ in range(2))
+    drive = DriveMotor([60, 90], [0.355, 0.525], 0.041, 0.3)
+    rng = np.random.default_rng(9)
+    f1 = one.initial_state([0.01, 0.0, 0.0, 0.0])
+    f2 = np.array(f1)
+    x1 = x2 = f1[:4].tolist()
+    dt = 0.002
+    for tick in range(200):
+        speeds = drive.speeds_ahead(90, dt, 5)
+        u, u_then, torque = rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.normal(0.0, 3e-3, 2)
+        then = (2, u_then) if tick % 2 else None
+        x1 = one.step_floats(x1, u, speeds[0], dt, torque[0], torque[1], tick * 5 * dt, 7.6, f1, 5, None, then, speeds)
+        for i, v in enumerate(speeds):
+            x2 = two.step_floats(x2, u_then if then and i >= 2 else u, v, dt, torque[0], torque[1],
+                                 (tick * 5 + i) * dt, 7.6, f2)
+        drive.roll(90, dt, 5, 0.0)
+        assert x1 == x2 and f1[4:].tolist() == f2[4:].tolist(), tick
+    assert speeds[0] != speeds[-1] and abs(x1[1]) > 1e-3        # still on the ramp; it moved
+    play = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+    with pytest.raises(ValueError, match="rigid steer"):
+        play.step_floats([0.0] * 6, 0.1, 0.4, dt, s=play.initial_state(np.zeros(4)), substeps=2, speeds=[0.4, 0.41])

@@ -423,7 +423,8 @@ def _ride_writes(held, once, ticks, duties=None):
             if duties and k in duties:
                 w.set_duties(**duties[k])
         assert held.truth() == once.truth() and held.read() == once.read(), k
-        latency = (0.002, 0.004, 0.0, 0.003)[k % 4] if k % 50 else 0.006
+        # the brick's 2 ms mostly (a delayed duty then comes due at a write's instant), now and then another
+        latency = 0.002 if k % 5 else (0.004, 0.0, 0.003, 0.006)[k // 5 % 4]
         pct = int(rng.integers(-40, 41))
         held.write_steer_at(tick + latency, pct)
         once.advance_exactly_to(tick + latency)
