@@ -252,39 +252,46 @@ def excitation_from_spec(spec, sample_time_s, option="--excitation"):
     return _excitation(section, sample_time_s, option)
 
 
+#: the types of a loaded file's values that need no copy
+IMMUTABLE = frozenset([float, int, bool, str, type(None)])
+
+
+def fresh(value):
+    """A copy of ``value`` (a kept file's checked result, or any value in it) that shares no list, dict,
+    tuple or object with it: a caller may change its copy, and the next load still gets the file's own
+    values (:func:`load_gains` with ``keep``, :func:`ev3bike.physics.load_params`; ``copy.deepcopy`` at
+    a few times the cost: 5.5 M instructions for the LEGO bike's parameters, its memo and the
+    reduction of every object).
+
+    Numbers, strings and None are taken as they are; a list, a tuple and a dict item by item; an
+    object with a ``__dict__`` (a record, a list subclass such as a gains schedule) as a new object
+    of its type with copies of its attributes (no ``__init__`` run: the values are the checked
+    ones); anything else (an array, a YAML timestamp or set) by ``copy.deepcopy``, imported only
+    then (the brick's start-up does not import ``copy``). Objects met twice are copied twice.
+    """
+    kind = type(value)
+    if kind in IMMUTABLE:
+        return value
+    if kind is list:
+        return [v if type(v) in IMMUTABLE else fresh(v) for v in value]
+    if kind is dict:
+        return {k: v if type(v) in IMMUTABLE else fresh(v) for k, v in value.items()}
+    if kind is tuple:
+        return tuple([v if type(v) in IMMUTABLE else fresh(v) for v in value])
+    attributes = getattr(value, "__dict__", None)
+    if attributes is None or getattr(kind, "__slots__", ()) or hasattr(value, "__deepcopy__"):
+        import copy
+        return copy.deepcopy(value)
+    copied = kind.__new__(kind)
+    if isinstance(value, list):
+        copied.extend(fresh(v) for v in value)
+    vars(copied).update((k, v if type(v) in IMMUTABLE else fresh(v)) for k, v in attributes.items())
+    return copied
+
+
 #: How many loaded files :func:`load_gains` keeps (path and bytes -> the file's checked result) when asked to.
 GAINS_KEPT = 4
 _KEPT = {}
-
-
-#: the types of a loaded file's values that need no copy
-_IMMUTABLE = frozenset([float, int, bool, str, type(None)])
-
-
-def _fresh(value):
-    """A copy of a kept :class:`Gains` (or of any value in it) that shares no list, dict or object with it.
-
-    A loaded file holds :class:`Plain` objects, a :class:`GainSchedule`, dicts, lists, numbers and
-    strings; anything else a file's free-form section may hold (a YAML timestamp, a set) is left to
-    ``copy.deepcopy``, imported only then (the brick's start-up does not import ``copy``). A list's
-    numbers are taken as they are, not through a call each (most of the file is matrices).
-    """
-    kind = type(value)
-    if kind in _IMMUTABLE:
-        return value
-    if kind is list:
-        return [v if type(v) in _IMMUTABLE else _fresh(v) for v in value]
-    if kind is dict:
-        return {k: v if type(v) in _IMMUTABLE else _fresh(v) for k, v in value.items()}
-    if kind is GainSchedule:
-        # a new schedule, as the loader makes it: its latency grid (worked out on first use) not yet known
-        return GainSchedule([_fresh(e) for e in value], value.kind)
-    if isinstance(value, Plain):
-        copied = kind.__new__(kind)
-        copied.__dict__.update((k, _fresh(v)) for k, v in value.__dict__.items())
-        return copied
-    import copy
-    return copy.deepcopy(value)
 
 
 def load_gains(path, keep=False):
@@ -295,10 +302,10 @@ def load_gains(path, keep=False):
     ``keep``: the file is read on every call, but a file whose path and bytes are those of one of
     the last :data:`GAINS_KEPT` files loaded with ``keep`` has that file's outcome (every check is a
     function of the path and the bytes alone), so it is not parsed and checked again: the caller
-    gets a copy of the kept result (:func:`_fresh`). A file changed by one byte is read and checked
+    gets a copy of the kept result (:func:`fresh`). A file changed by one byte is read and checked
     in full; a refused file is never kept. For a process that loads the same file ride after ride
     (the simulated bike's: a sweep, a benchmark); the brick does not keep (a ride there loads its
-    file once, and the kept copy's objects cost its garbage collector ~100 instructions a tick).
+    file once: the copy would be 2 M instructions of its start-up for nothing).
     """
     raw = read_bytes(path, path, "gains file")
     key = (path, raw)
@@ -313,4 +320,4 @@ def load_gains(path, keep=False):
         if len(_KEPT) >= GAINS_KEPT:
             _KEPT.clear()
         _KEPT[key] = kept
-    return _fresh(kept)
+    return fresh(kept)

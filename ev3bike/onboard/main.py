@@ -250,13 +250,25 @@ def resolve_backend(name, sysfs_root, doing="riding"):
     return "fake", "ev3bike: no ev3dev motors in %s: %s the simulated bike (fake backend)\n" % (where, doing)
 
 
+#: the parsers :func:`_parse` has built in this process (parsing changes no parser): the brick's program
+#: parses once, but a sweep's or a benchmark's rides through :func:`main` each built two (~3 M
+#: instructions of a simulated ride, most of it argparse's gettext lookups)
+_PARSERS = {}
+
+
+def _pre_parser():
+    pre = _PARSERS.get("pre")
+    if pre is None:
+        pre = _PARSERS["pre"] = argparse.ArgumentParser(add_help=False, formatter_class=HelpFormatter)
+        pre.add_argument("--backend", default="auto")
+        pre.add_argument("--sysfs-root", default=None)
+        pre.add_argument("-h", "--help", action="store_true")
+    return pre
+
+
 def _parse(argv):
     """``(args, backend, fake module or None, note for stderr or None)``; see :func:`resolve_backend`."""
-    pre = argparse.ArgumentParser(add_help=False, formatter_class=HelpFormatter)
-    pre.add_argument("--backend", default="auto")
-    pre.add_argument("--sysfs-root", default=None)
-    pre.add_argument("-h", "--help", action="store_true")
-    known, _ = pre.parse_known_args(argv)
+    known, _ = _pre_parser().parse_known_args(argv)
     backend = known.backend
     note = None
     if known.help:
@@ -269,7 +281,10 @@ def _parse(argv):
     fake = None
     if backend == "fake":
         fake = simulator_backend()  # PC only: numpy and the simulator
-    args = build_parser(fake).parse_args(argv)
+    parser = _PARSERS.get(fake)
+    if parser is None:
+        parser = _PARSERS[fake] = build_parser(fake)
+    args = parser.parse_args(argv)
     return args, backend, fake, note
 
 

@@ -12,7 +12,6 @@ Every key is checked; a problem raises :class:`ev3bike.errors.ConfigError`
 naming the key path (``bodies.rear_frame.mass: -0.1 is out of range (0, 1e+06]``), worded as
 the gains file's loader words it (the checks of :mod:`ev3bike.onboard.schema`).
 """
-import copy
 import hashlib
 import math
 import os
@@ -21,6 +20,7 @@ from typing import Optional, Tuple
 import numpy as np
 
 from ev3bike.errors import ConfigError
+from ev3bike.onboard.gains import fresh
 from ev3bike.onboard.schema import (MATRIX_LIMIT, a_mapping, file_format, join, matrix, missing, no_unknown, number,
                                     vector)   # the gains loader's checks: one wording for both files
 from . import inertia as _inertia
@@ -625,9 +625,10 @@ def load_params(name_or_path):
 
     The file is read on every call. A file whose path, name and bytes are those of one of the last
     :data:`PARAMS_KEPT` files this process loaded has that file's outcome (every check is a function
-    of these alone), so it is not parsed and checked again: the caller gets a deep copy of the kept
-    result (a sweep's rides, each building its bike). A file changed by one byte is read and
-    checked in full; a refused file is never kept.
+    of these alone), so it is not parsed and checked again: the caller gets a copy of the kept
+    result (:func:`ev3bike.onboard.gains.fresh`: no array, list, dict or record shared with it; a
+    sweep's rides, each building its bike). A file changed by one byte is read and checked in
+    full; a refused file is never kept.
     """
     from ev3bike.onboard.safe_yaml import read_bytes
     path, source = resolve(name_or_path)
@@ -639,7 +640,7 @@ def load_params(name_or_path):
         if len(_KEPT) >= PARAMS_KEPT:
             _KEPT.clear()
         _KEPT[key] = kept
-    return copy.deepcopy(kept)
+    return fresh(kept)
 
 
 def _read_params(path, source, raw):

@@ -167,3 +167,35 @@ def test_rides_of_one_process_take_each_ride_s_file_and_refuse_a_broken_one_befo
     assert status == 2 and made == []               # refused before the hardware was made
     (line,) = err.splitlines()
     assert line.startswith("ev3bike: error: %s: machine.drive_pct" % path)
+
+
+def test_fresh_copies_every_kind_of_value_a_kept_result_may_hold():
+    import datetime
+    from ev3bike.onboard.gains import Plain, fresh
+    from ev3bike.onboard.schedule import GainSchedule
+
+    class Slotted(object):
+        __slots__ = ("x",)
+
+        def __init__(self, x):
+            self.x = x
+
+        def __eq__(self, other):
+            return type(other) is Slotted and other.x == self.x
+
+    entry = Plain(K=[1.0, 2.0], name="a")
+    schedule = GainSchedule([entry], "lqr")
+    value = {"list": [[1.5, -0.0], 3, None, True], "tuple": (1.0, [2.0]), "set": {1, 2},
+             "date": datetime.date(2026, 12, 21), "schedule": schedule, "slotted": Slotted([4.0])}
+    copied = fresh(value)
+    assert copied["list"] == value["list"] and repr(copied["list"][0][1]) == "-0.0"
+    assert copied["tuple"] == value["tuple"] and copied["set"] == value["set"] and copied["date"] == value["date"]
+    assert copied["slotted"] == value["slotted"] and copied["slotted"] is not value["slotted"]
+    out = copied["schedule"]
+    assert type(out) is GainSchedule and out.kind == "lqr" and out.grid is None
+    assert repr(list(out)) == repr(list(schedule)) and out[0] is not entry and out[0].K is not entry.K
+    shared = set(_objects(value, {})) & set(_objects(copied, {}))
+    assert not shared
+    for name in ("tuple", "set", "slotted"):
+        assert copied[name] is not value[name]
+    assert copied["tuple"][1] is not value["tuple"][1]
