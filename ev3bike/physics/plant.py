@@ -551,9 +551,6 @@ class Plant(object):
         play = self.play is not None
         if play:
             stepper = self._play_floats or self.play_floats()
-            if n > 1 and not self._hooked:
-                y, self.steps_done = stepper.run(tuple(x), v, h, n, drive, t0, t1, limits)
-                return list(y)
             y = tuple(x)
             x3 = y[5]                                    # the shaft's rate, for the effects' hooks
         else:
@@ -578,11 +575,12 @@ class Plant(object):
                 # substep's, the same float, so the hooks run once (they were most of such a substep)
                 drive = self._static_drive(duty_hooks, ctx, h, t if grid is None else grid * h, speed, battery_v, x3, u)
                 hooked = False
-                if play:                                 # inputs held, no hooks left: play's run, as without them
-                    y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits)
-                    return list(y)
         else:
             static = False
+        if play and not hooked:
+            # inputs held, no hooks (or a memoryless duty's, run once above): play's run, its mechanics alone
+            y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits)
+            return list(y)
         for i in range(n):
             if speeds is not None:
                 speed = v = speeds[i]

@@ -10,32 +10,12 @@ when first asked for, so a bike without play never imports this module):
   each stage's operations in numpy's order;
 * in one contact mode, where RK4's four stages stay in it, the same RK4 as one map
   (:func:`play_mode_map`, :meth:`PlayFloats.mode_substep`): half the operations;
-* in a run of substeps with the inputs held, two in the gap at once (:func:`play_gap_map`,
-  :meth:`PlayFloats.run`): there fork and shaft are two smooth linear systems.
+* in a run of substeps with the inputs held, the run's substeps in one mode at once, composed
+  (:func:`play_segment_map`, :meth:`PlayFloats.run`): one numpy product where each substep took
+  ~60 float operations in Python; in the gap two 1-ms substeps are one of 2 ms (there fork and
+  shaft are two smooth linear systems).
 """
 import numpy as np
-
-
-def play_derivative_floats(play, matrices, beta, J):
-    """``Plant._split_derivative`` for one bike in plain floats, as a function of the six
-    mechanical states, the speed ``v`` and ``vv = v * v``, the motor's drive torque and the two
-    disturbance torques, returning the six derivatives: fork and motor shaft coupled through the
-    play (:mod:`ev3bike.physics.plant`'s equations). ``play``: ``(half_width, stiffness, damping)``;
-    ``matrices``: C1, g K0, K2 and the fork's M^-1, row by row (16 floats); the constants bound
-    once, where the method read them on each of a substep's four calls."""
-    half_width, stiffness, damping = play
-    c00, c01, c10, c11, g00, g01, g10, g11, k00, k01, k10, k11, i00, i01, i10, i11 = matrices
-    low = -half_width
-
-    def derivative(q0, q1, qd0, qd1, m, md, v, vv, drive, t0, t1):
-        gap = m - q1
-        # the dead zone dz(gap, b): gap - b above b, gap + b below -b, else 0.0 (the array form's clip)
-        excess = gap - (half_width if gap > half_width else low if gap < low else gap)
-        coupling = stiffness * excess + (damping * (md - qd1) if excess != 0.0 else 0.0)
-        f0 = t0 + 0.0 - v * (qd0 * c00 + qd1 * c01) - (q0 * g00 + q1 * g01) - vv * (q0 * k00 + q1 * k01)
-        f1 = t1 + coupling - v * (qd0 * c10 + qd1 * c11) - (q0 * g10 + q1 * g11) - vv * (q0 * k10 + q1 * k11)
-        return qd0, qd1, f0 * i00 + f1 * i01, f0 * i10 + f1 * i11, md, (drive - beta * md - coupling) / J
-    return derivative
 
 
 #: a stage's gap closer than this (rad) to the play's edge takes the piecewise RK4 (the check below
@@ -58,25 +38,6 @@ def _rk4_linear(A, h):
         if j < 4:
             Q = Q + h * term / (j + 1)                   # h (h A)^j / (j + 1)!
     return P, Q
-
-
-def play_gap_map(A, inputs, h):
-    """:func:`play_mode_map` for the gap alone, in the plant's own coordinates ``y = [theta, delta,
-    theta_dot, delta_dot, m, m']``, where fork and shaft are two systems (no coupling): the fork's
-    four rows on ``[theta, delta, theta_dot, delta_dot, T_theta, T_delta]`` (24 floats), the
-    shaft's ``m+ = m + a m' + b drive``, ``m'+ = c m' + d drive`` (a, b, c, d), then the gap's
-    ``e'' = m'' - delta''`` at RK4's first and second stage points on ``[theta, delta, theta_dot,
-    delta_dot, m', drive, T_theta, T_delta]`` (2 x 8): 60 floats. ``A``, ``inputs``: the gap's
-    ``y' = A y + inputs [drive, T_theta, T_delta]``; the entries left out are zero, to the bit."""
-    P, Q = _rk4_linear(A, h)
-    QB = Q @ inputs
-    assert not (P[:4, 4:].any() or P[4:, :4].any() or QB[:4, 0].any() or QB[4:, 1:].any() or P[5, 4]) and P[4, 4] == 1.0
-    fork = np.hstack([P[:4, :4], QB[:4, 1:]])
-    R = np.concatenate([A[5] - A[3], inputs[5] - inputs[3]])              # e'' on [y, w]
-    R2 = R + 0.5 * h * np.concatenate([R[:6] @ A, R[:6] @ inputs])       # at y + h/2 (A y + inputs w)
-    assert R[4] == 0.0 and R2[4] == 0.0                                   # nothing depends on m in the gap
-    rows = [np.concatenate([r[:4], r[5:]]) for r in (R, R2)]
-    return tuple(np.concatenate([fork.ravel(), [P[4, 5], QB[4, 0], P[5, 5], QB[5, 0]]] + rows).tolist())
 
 
 def play_mode_map(A, inputs, h):
@@ -110,17 +71,36 @@ def _mode_rows(A, inputs, h):
     return np.hstack([P, Q @ inputs]), R, R2
 
 
-def play_contact_pair(A, inputs, h):
-    """Two of :func:`play_mode_map`'s substeps of ``h`` in one contact mode at once: the same two RK4
-    substeps composed (``z2 = P (P z + Q w) + Q w``, rounding aside), with the rows that check all
-    eight stages stay in the mode. On ``[z, w]`` (:func:`play_mode_map`'s coordinates), 108 floats:
-    ``z2``'s six rows; ``e''`` at the first substep's first and second stage points (as
-    :func:`play_mode_map`'s); the first substep's ``e`` and ``e_dot`` (``z1``'s rows 4 and 5); ``e''``
-    at the second substep's first and second stage points (the same rows after ``z1``)."""
-    step, R, R2 = _mode_rows(A, inputs, h)
-    # [z; w] -> [z1; w]: the substep with the inputs carried along
-    carried = np.vstack([step, np.hstack([np.zeros((3, 6)), np.eye(3)])])
-    return tuple(np.concatenate([(step @ carried).ravel(), R, R2, step[4], step[5], R @ carried, R2 @ carried]).tolist())
+def segment_steps(h, n, contact):
+    """The substeps a run of ``n`` substeps of ``h`` takes in one mode: with the teeth touching
+    ``n`` of ``h`` (the contact's fast mode, ~320 1/s: RK4's error 3e-5 at 1 ms, 1e-3 at 2 ms);
+    in the gap two at once, one RK4 substep of ``2 h`` (fork and shaft are then two uncoupled smooth
+    systems, eigenvalues up to ~27 1/s: RK4's error ~4e-9 of a step at 2 ms), and an odd one last."""
+    return [h] * n if contact else [2 * h] * (n // 2) + [h] * (n % 2)
+
+
+def play_segment_map(A, inputs, steps):
+    """RK4 substeps of the lengths ``steps`` in one contact mode, composed, with the rows that say
+    whether every stage of every one stays in the mode: on :func:`play_mode_map`'s ``[z, w]``
+    (9 columns), the state ``z`` after each substep (6 rows each, in order), then every stage's
+    ``e`` but the first substep's first (3 rows for the first substep, 4 for each other: the
+    stages' ``e`` of :func:`play_mode_map`'s docstring, the first of a later substep the ``e`` it
+    starts from). Where all those stages are in the mode, the state rows are those substeps of
+    :func:`play_mode_map` one after the other, rounding aside (the products composed)."""
+    carry = np.hstack([np.zeros((3, 6)), np.eye(3)])    # w held: [z; w] -> [z_j; w]
+    T = np.eye(9)
+    states, stages = [], []
+    for j, H in enumerate(steps):
+        step, R, R2 = _mode_rows(A, inputs, H)
+        a = 0.5 * H
+        e, r = T[4], T[5]
+        if j:
+            stages.append(e)
+        stages += [e + a * r, e + a * (r + a * (R @ T)), e + H * (r + a * (R2 @ T))]
+        z = step @ T
+        states.append(z)
+        T = np.vstack([z, carry])
+    return np.vstack(states + stages)
 
 
 class PlayFloats(object):
@@ -133,115 +113,106 @@ class PlayFloats(object):
         self.half_width = float(self.play[0])
         self.beta, self.J = plant.beta, plant.J
         W = plant.whipple
-        # C1, g K0, K2 and the fork's M^-1 row by row, as floats, for the derivative
-        matrices = tuple(float(a) for m in (W.C1, plant.gravity * W.K0, W.K2, plant.fork_Minv) for a in np.ravel(m))
-        self.derivative = play_derivative_floats(self.play, matrices, self.beta, self.J)
+        # rk4_substep's constants: the play, C1, g K0, K2 and the fork's M^-1 row by row, the shaft's beta and J
+        matrices = (W.C1, plant.gravity * W.K0, W.K2, plant.fork_Minv)
+        self.constants = (tuple(float(a) for a in self.play) + tuple(float(a) for m in matrices for a in np.ravel(m))
+                          + (self.beta, self.J))
         # (speed, h) -> [gap, pushed +, pushed -] maps of play_mode_map (None until met), and the
         # (speed, h) met once (a second meeting computes them: a ramp's speeds come once each)
         self.mode_maps, self.mode_met = {}, set()
-        self.gap_pairs = {}             # (speed, h) -> play_gap_map of 2 h (two substeps in the gap at once)
-        # (speed, h) -> play_contact_pair (two substeps with the teeth touching, either side: the
-        # coupling's matrix is the same on both, the edge's offset is e's)
-        self.contact_pairs = {}
+        # (speed, h) -> {n with the teeth touching, -n in the gap: the segment of n substeps}: a run's
+        # substeps in one mode at once (play_segment_map), for the speeds met again (the drive's steady speed)
+        self.segments = {}
 
     def run(self, y, v, h, n, drive, t0, t1, limits):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
-        effect's hooks: two at once in the gap (one RK4 substep of ``2 h``, :func:`play_gap_map`,
-        where its four stages stay in the gap by more than :data:`MODE_EDGE_MARGIN_RAD`: fork and
-        shaft are then two smooth linear systems, whose RK4 error at 2 ms is a few 1e-9 of a step up to the
-        drive's top speed, against 3e-5 for the contact's fast mode at 1 ms), else one by one (:meth:`mode_substep`).
-        ``limits`` as ``Plant.step_floats``' (a pair that ends beyond one is stepped one by one);
-        returns the new states and the substeps stepped."""
-        pair = self.gap_pairs.get((v, h))
-        contact = self.contact_pairs.get((v, h))
-        if pair is None and (v, h) in self.mode_maps:   # a speed met again: its pairs too
-            if len(self.gap_pairs) >= MODE_MAPS_KEPT:
-                self.gap_pairs.clear()
-                self.contact_pairs.clear()
-            pair = self.gap_pairs[(v, h)] = play_gap_map(*self.gap_system(v), 2 * h)
-            contact = self.contact_pairs[(v, h)] = play_contact_pair(*self.mode_system(v, 1), h)
-        b = self.half_width
-        edge = MODE_EDGE_MARGIN_RAD
-        inner = b - edge
-        H, a = 2 * h, h                                  # the pair's substep, and its half
+        effect's hooks: the substeps that stay in the mode the state is in at once
+        (:meth:`step_segment`: in the gap two 1-ms substeps as one RK4 substep of 2 ms), a substep
+        that leaves it by itself (:meth:`mode_substep`: the piecewise RK4 across the edge), then the
+        rest at once again. ``limits`` as ``Plant.step_floats``' (a segment stops before the substep
+        that ends beyond one, which goes by itself); returns the new states and the substeps stepped."""
+        segments = self.segments.get((v, h))
+        if segments is None and (v, h) in self.mode_maps:      # a speed met again: its segments too
+            if len(self.segments) >= MODE_MAPS_KEPT:
+                self.segments.clear()
+            segments = self.segments[(v, h)] = {}
         i = 0
         while i < n:
-            if pair is not None and i + 1 < n:
-                y0, y1, y2, y3, y4, y5 = y
-                g = y4 - y1
-                if g > b or g < -b:
-                    new = self.step_contact_pair(contact, y, g, h, drive, t0, t1, limits)
-                    if new is not None:
-                        y = new
-                        i += 2
-                        continue
-                if -inner < g < inner:
-                    (f00, f01, f02, f03, f04, f05, f10, f11, f12, f13, f14, f15,
-                     f20, f21, f22, f23, f24, f25, f30, f31, f32, f33, f34, f35, ma, mb, mc, md,
-                     p0, p1, p2, p3, p5, p6, p7, p8, s0, s1, s2, s3, s5, s6, s7, s8) = pair
-                    r = y5 - y3
-                    g2 = g + a * r
-                    g3 = g + a * (r + a * (p0 * y0 + p1 * y1 + p2 * y2 + p3 * y3 + p5 * y5 + p6 * drive + p7 * t0 + p8 * t1))
-                    g4 = g + H * (r + a * (s0 * y0 + s1 * y1 + s2 * y2 + s3 * y3 + s5 * y5 + s6 * drive + s7 * t0 + s8 * t1))
-                    if -inner < g2 < inner and -inner < g3 < inner and -inner < g4 < inner:
-                        new = (f00 * y0 + f01 * y1 + f02 * y2 + f03 * y3 + f04 * t0 + f05 * t1,
-                               f10 * y0 + f11 * y1 + f12 * y2 + f13 * y3 + f14 * t0 + f15 * t1,
-                               f20 * y0 + f21 * y1 + f22 * y2 + f23 * y3 + f24 * t0 + f25 * t1,
-                               f30 * y0 + f31 * y1 + f32 * y2 + f33 * y3 + f34 * t0 + f35 * t1,
-                               y4 + ma * y5 + mb * drive, mc * y5 + md * drive)
-                        if limits is None or not (abs(new[0]) >= limits[1]
-                                                  or (limits[0] is not None and abs(new[1]) > limits[0])):
-                            y = new
-                            i += 2
-                            continue
+            if segments is not None and i + 1 < n:
+                y, done = self.step_segment(segments, y, v, h, n - i, drive, t0, t1, limits)
+                if done:
+                    i += done
+                    continue
             y = self.mode_substep(y, v, h, drive, t0, t1)
             i += 1
             if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                 break
         return y, i
 
-    def step_contact_pair(self, c, y, g, h, drive, t0, t1, limits):
-        """:meth:`run`'s two substeps with the teeth touching (``g``: the gap, past the edge), by
-        :func:`play_contact_pair` ``c``, where all eight RK4 stages stay in the state's contact
-        mode by more than :data:`MODE_EDGE_MARGIN_RAD` (and the first substep ends in it): the two
-        substeps of :meth:`mode_substep`, rounding aside: the new states, or None (a stage across
-        the edge, or beyond the run's limits: those substeps go one by one)."""
+    def step_segment(self, segments, y, v, h, n, drive, t0, t1, limits):
+        """:meth:`run`'s ``n`` substeps from ``y`` in the mode ``y`` is in, at once: the segment of
+        :func:`play_segment_map` (one numpy product for the run's states and its stages' gaps)
+        where every stage of its substeps stays in that mode by more than :data:`MODE_EDGE_MARGIN_RAD`
+        (in the gap the state too): the same substeps as :meth:`mode_substep`'s maps one after the
+        other (in the gap as pairs of 2 ms), rounding aside. Where a stage leaves the mode, the
+        substeps before the one it is in; where the run ends beyond ``limits``, those before the
+        first that does. Returns ``(the new states, the substeps stepped)``, ``(y, 0)`` for none."""
         y0, y1, y2, y3, y4, y5 = y
+        g = y4 - y1
         b = self.half_width
-        edge, offset = (MODE_EDGE_MARGIN_RAD, b) if g > b else (-MODE_EDGE_MARGIN_RAD, -b)
-        e = g - offset
-        r = y5 - y3
-        (a0, a1, a2, a3, a4, a5, a6, a7, a8, b0, b1, b2, b3, b4, b5, b6, b7, b8,
-         c0, c1, c2, c3, c4, c5, c6, c7, c8, d0, d1, d2, d3, d4, d5, d6, d7, d8,
-         e0, e1, e2, e3, e4, e5, e6, e7, e8, f0, f1, f2, f3, f4, f5, f6, f7, f8,
-         p0, p1, p2, p3, p4, p5, p6, p7, p8, s0, s1, s2, s3, s4, s5, s6, s7, s8,
-         k0, k1, k2, k3, k4, k5, k6, k7, k8, l0, l1, l2, l3, l4, l5, l6, l7, l8,
-         u0, u1, u2, u3, u4, u5, u6, u7, u8, w0, w1, w2, w3, w4, w5, w6, w7, w8) = c
-        a = 0.5 * h
-        # the stages' e, first substep then second (ez, rz: the first's end): all beyond the edge, on its side
-        stages = (e + a * r,
-                  e + a * (r + a * (p0 * y0 + p1 * y1 + p2 * y2 + p3 * y3 + p4 * e + p5 * r + p6 * drive + p7 * t0 + p8 * t1)),
-                  e + h * (r + a * (s0 * y0 + s1 * y1 + s2 * y2 + s3 * y3 + s4 * e + s5 * r + s6 * drive + s7 * t0 + s8 * t1)))
-        ez = k0 * y0 + k1 * y1 + k2 * y2 + k3 * y3 + k4 * e + k5 * r + k6 * drive + k7 * t0 + k8 * t1
-        rz = l0 * y0 + l1 * y1 + l2 * y2 + l3 * y3 + l4 * e + l5 * r + l6 * drive + l7 * t0 + l8 * t1
-        stages += (ez, ez + a * rz,
-                   ez + a * (rz + a * (u0 * y0 + u1 * y1 + u2 * y2 + u3 * y3 + u4 * e + u5 * r + u6 * drive + u7 * t0 + u8 * t1)),
-                   ez + h * (rz + a * (w0 * y0 + w1 * y1 + w2 * y2 + w3 * y3 + w4 * e + w5 * r + w6 * drive + w7 * t0 + w8 * t1)))
-        if not (min(stages) > edge if edge > 0.0 else max(stages) < edge):
-            return None
-        q1 = b0 * y0 + b1 * y1 + b2 * y2 + b3 * y3 + b4 * e + b5 * r + b6 * drive + b7 * t0 + b8 * t1
-        qd1 = d0 * y0 + d1 * y1 + d2 * y2 + d3 * y3 + d4 * e + d5 * r + d6 * drive + d7 * t0 + d8 * t1
-        new = (a0 * y0 + a1 * y1 + a2 * y2 + a3 * y3 + a4 * e + a5 * r + a6 * drive + a7 * t0 + a8 * t1, q1,
-               c0 * y0 + c1 * y1 + c2 * y2 + c3 * y3 + c4 * e + c5 * r + c6 * drive + c7 * t0 + c8 * t1, qd1,
-               (e0 * y0 + e1 * y1 + e2 * y2 + e3 * y3 + e4 * e + e5 * r + e6 * drive + e7 * t0 + e8 * t1) + offset + q1,
-               (f0 * y0 + f1 * y1 + f2 * y2 + f3 * y3 + f4 * e + f5 * r + f6 * drive + f7 * t0 + f8 * t1) + qd1)
-        if limits is not None and (abs(new[0]) >= limits[1] or (limits[0] is not None and abs(new[1]) > limits[0])):
-            return None
-        return new
+        edge = MODE_EDGE_MARGIN_RAD
+        if g > b:
+            offset = b
+        elif g < -b:
+            offset = -b
+        elif -b + edge < g < b - edge:
+            offset = 0.0
+        else:
+            return y, 0
+        contact = offset != 0.0
+        key = n if contact else -n
+        segment = segments.get(key)
+        if segment is None:
+            steps = segment_steps(h, n, contact)
+            # the two contact sides have one matrix (mode_system reads its side only as in contact or not;
+            # the edge's offset is in e)
+            matrix = play_segment_map(*self.mode_system(v, 1 if contact else 0), steps)
+            ends = np.cumsum(np.rint(np.divide(steps, h)).astype(int)).tolist()
+            segment = segments[key] = (matrix.dot, 6 * len(steps), ends)
+        product, rows, ends = segment
+        out = product(np.array((y0, y1, y2, y3, g - offset, y5 - y3, drive, t0, t1))).tolist()
+        stages = out[rows:]
+        if offset > 0.0:
+            inside = min(stages) > edge
+        elif offset < 0.0:
+            inside = max(stages) < -edge
+        else:
+            inside = min(stages) > -b + edge and max(stages) < b - edge
+        if inside:
+            done = len(ends)
+        else:
+            # the first stage out of the mode: the substeps before the one it belongs to (3 stages in
+            # the first, 4 in each other)
+            low, high = (edge, np.inf) if offset > 0.0 else (-np.inf, -edge) if offset < 0.0 else (-b + edge, b - edge)
+            first = next(k for k, e in enumerate(stages) if not low < e < high)
+            done = 0 if first < 3 else (first - 3) // 4 + 1
+        if not done:
+            return y, 0
+        q0, q1, q2, q3, e, e_dot = out[6 * done - 6:6 * done]
+        if limits is not None and (abs(q0) >= limits[1] or (limits[0] is not None and abs(q1) > limits[0])):
+            # ended past the end stop or the ground: the substeps before the first that did
+            done = next(k for k in range(done) if abs(out[6 * k]) >= limits[1]
+                        or (limits[0] is not None and abs(out[6 * k + 1]) > limits[0]))
+            if not done:
+                return y, 0
+            q0, q1, q2, q3, e, e_dot = out[6 * done - 6:6 * done]
+        # m = e + the edge + delta, m' = e_dot + delta'
+        return (q0, q1, q2, q3, e + offset + q1, e_dot + q3), ends[done - 1]
 
     def gap_system(self, v):
         """``(A, inputs)`` of the two-body steer in the gap at speed ``v`` in the plant's coordinates
-        (:func:`play_gap_map`): the fork alone under its torques, the shaft alone under the drive."""
+        ``y``: the fork alone under its torques, the shaft alone under the drive (:meth:`mode_system`
+        builds each mode's system from it)."""
         plant = self.plant
         W = plant.whipple
         Minv = plant.fork_Minv
@@ -334,23 +305,49 @@ class PlayFloats(object):
 
     def rk4_substep(self, y, v, h, drive, t0, t1):
         """One classical Runge-Kutta substep (``Plant._rk4``) of the two-body steer
-        (``Plant._split_derivative``, the plant module's equations) for one bike in plain floats,
-        inputs held: each stage's operations in numpy's order, but numpy's 2x2 products
-        (``qd @ C1.T`` ...) round otherwise than ``a * b + c * d`` (OpenBLAS fuses a multiply-add)
-        on some outputs: the same RK4 to the last bits (``tests/physics/test_plant.py`` bounds the
-        difference by the integrator's own error)."""
-        f = self.derivative
+        (``Plant._split_derivative``, the plant module's equations: fork and motor shaft coupled
+        through the play) for one bike in plain floats, inputs held: each stage's operations in
+        numpy's order, but numpy's 2x2 products (``qd @ C1.T`` ...) round otherwise than
+        ``a * b + c * d`` (OpenBLAS fuses a multiply-add) on some outputs: the same RK4 to the last
+        bits (``tests/physics/test_plant.py`` bounds the difference by the integrator's own error).
+        The derivative is evaluated in the stages' loop (a function of it called four times cost a
+        fifth of the substep), the weighted sum of the four kept as it goes (the same additions in
+        the same order as ``k1 + 2 k2 + 2 k3 + k4``)."""
+        (half_width, stiffness, damping, c00, c01, c10, c11, g00, g01, g10, g11, k00, k01, k10, k11,
+         i00, i01, i10, i11, beta, J) = self.constants
+        low = -half_width
         vv = v * v
-        a = 0.5 * h
+        lean = t0 + 0.0                                  # the lean torque plus the coupling's 0.0 on the lean
         y0, y1, y2, y3, y4, y5 = y
-        d10, d11, d12, d13, d14, d15 = f(y0, y1, y2, y3, y4, y5, v, vv, drive, t0, t1)
-        d20, d21, d22, d23, d24, d25 = f(y0 + a * d10, y1 + a * d11, y2 + a * d12, y3 + a * d13, y4 + a * d14,
-                                         y5 + a * d15, v, vv, drive, t0, t1)
-        d30, d31, d32, d33, d34, d35 = f(y0 + a * d20, y1 + a * d21, y2 + a * d22, y3 + a * d23, y4 + a * d24,
-                                         y5 + a * d25, v, vv, drive, t0, t1)
-        d40, d41, d42, d43, d44, d45 = f(y0 + h * d30, y1 + h * d31, y2 + h * d32, y3 + h * d33, y4 + h * d34,
-                                         y5 + h * d35, v, vv, drive, t0, t1)
+        q0, q1, p0, p1, m, md = y                        # the first stage's point
+        for stage, ahead in ((1, 0.5 * h), (2, 0.5 * h), (3, h), (4, None)):
+            # the derivative at the stage's point: its rates p0, p1, md are the point's own; the dead
+            # zone dz(gap, b) (gap - b above b, gap + b below -b, else 0.0: the array form's clip),
+            # the coupling through it, the fork's forces and accelerations, the shaft's
+            gap = m - q1
+            excess = gap - (half_width if gap > half_width else low if gap < low else gap)
+            coupling = stiffness * excess + (damping * (md - p1) if excess != 0.0 else 0.0)
+            f0 = lean - v * (p0 * c00 + p1 * c01) - (q0 * g00 + q1 * g01) - vv * (q0 * k00 + q1 * k01)
+            f1 = t1 + coupling - v * (p0 * c10 + p1 * c11) - (q0 * g10 + q1 * g11) - vv * (q0 * k10 + q1 * k11)
+            r0, r1, u = f0 * i00 + f1 * i01, f0 * i10 + f1 * i11, (drive - beta * md - coupling) / J
+            if ahead is None:                            # the fourth: weight 1, added at the end
+                break
+            if stage == 1:
+                s0, s1, s2, s3, s4, s5 = p0, p1, r0, r1, md, u
+            else:                                        # one statement each: no tuple built
+                s0 = s0 + 2.0 * p0
+                s1 = s1 + 2.0 * p1
+                s2 = s2 + 2.0 * r0
+                s3 = s3 + 2.0 * r1
+                s4 = s4 + 2.0 * md
+                s5 = s5 + 2.0 * u
+            # the next stage's point: y + ahead k (each rate read before it is replaced)
+            q0 = y0 + ahead * p0
+            q1 = y1 + ahead * p1
+            p0 = y2 + ahead * r0
+            p1 = y3 + ahead * r1
+            m = y4 + ahead * md
+            md = y5 + ahead * u
         b = h / 6.0
-        return (y0 + b * (d10 + 2 * d20 + 2 * d30 + d40), y1 + b * (d11 + 2 * d21 + 2 * d31 + d41),
-                y2 + b * (d12 + 2 * d22 + 2 * d32 + d42), y3 + b * (d13 + 2 * d23 + 2 * d33 + d43),
-                y4 + b * (d14 + 2 * d24 + 2 * d34 + d44), y5 + b * (d15 + 2 * d25 + 2 * d35 + d45))
+        return (y0 + b * (s0 + p0), y1 + b * (s1 + p1), y2 + b * (s2 + r0), y3 + b * (s3 + r1),
+                y4 + b * (s4 + md), y5 + b * (s5 + u))

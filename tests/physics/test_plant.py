@@ -164,6 +164,12 @@ def _play_ride(plant, floats, substep_s, seconds=3.0, runs=False):
     return np.array(out)
 
 
+def _play_derivative(plant):
+    """The two-body derivative (numpy's Plant.derivative) as the play tests read RK4's stages:
+    ``f(*y, v, v * v, drive, t0, t1)``, six floats."""
+    return lambda *a: plant.derivative(a[:6], a[6], a[8], a[9:]).tolist()
+
+
 @pytest.mark.parametrize("specs", [["backlash:width_rad=0.05"], ["backlash:width_rad=0.2", "coulomb:torque_nm=0.005"]])
 def test_step_floats_steps_the_play_as_step_does_to_far_below_the_integrators_error(lego, specs):
     """Steer play in plain floats (the simulated bike's path: a contact mode's RK4 map,
@@ -219,7 +225,7 @@ def test_a_run_of_play_substeps_takes_two_at_once_in_the_gap_far_below_the_integ
     integrator = np.max(np.abs(numpy - reference), axis=0) / scale
     assert np.all(pairs <= 1e-4 * integrator)
     assert np.all(pairs > 1e-11)      # not the 1-ms substeps, whose maps round at ~4e-13: the pairs were taken
-    assert list(paired.play_floats().gap_pairs) == [(0.5, 0.001)]
+    assert list(paired.play_floats().segments) == [(0.5, 0.001)]    # the run took its segments
     assert np.max(np.abs(runs[:, 4] - runs[:, 1])) > width / 2   # the play was crossed
 
 
@@ -250,7 +256,7 @@ def test_a_contact_modes_map_is_the_piecewise_rk4_and_a_substep_across_an_edge_i
         maps = play.mode_maps[(v, 0.001)]
         assert maps[mode] is not None
         # RK4's stages, as the derivative sees them: the mode of each stage's gap
-        f = play.derivative
+        f = _play_derivative(play.plant)
         k1 = f(*y, v, v * v, *args[2:])
         y2 = [a + 0.0005 * d for a, d in zip(y, k1)]
         k2 = f(*y2, v, v * v, *args[2:])
@@ -323,7 +329,7 @@ def test_steer_play_with_a_memoryless_duty_effect_runs_as_play_alone_at_the_effe
         x_alone = alone.step_floats(x_alone, effect.static_float(u, volts), 0.5, h, t0, t1, t=0.01 * k,
                                     battery_v=volts, s=s_alone, substeps=n)
         assert x_both == x_alone, k
-    assert list(both.play_floats().gap_pairs) == [(0.5, h)]    # the run took the gap pairs' path
+    assert list(both.play_floats().segments) == [(0.5, h)]    # the run took its segments' path
 
 
 def test_only_a_memoryless_duty_is_run_once_a_call(lego):
@@ -456,40 +462,60 @@ def test_maps_computed_ahead_are_the_maps_computed_one_by_one(lego, monkeypatch)
     assert len(fresh._rows) == before                    # nothing kept: each map computed when met
 
 
-def test_two_substeps_in_a_contact_mode_at_once_are_the_two_substeps_rounding_aside(lego):
-    """PlayFloats.step_contact_pair (play_contact_pair: two RK4 substeps of one contact mode composed)
-    against two PlayFloats.mode_substep calls on random states with the teeth touching either way
-    and near the edge: where it steps, the same two substeps to a few ulps of the states' size;
-    where a stage of either substep leaves the mode (or the first substep ends outside it), it
-    declines (the run then steps them one by one)."""
+def test_a_runs_substeps_in_one_mode_at_once_are_those_rk4_substeps_rounding_aside(lego):
+    """PlayFloats.step_segment (play_segment_map: a run's RK4 substeps in one contact mode composed,
+    in the gap as 2-ms substeps and an odd 1-ms one last) against those substeps of the piecewise
+    RK4 itself (PlayFloats.rk4_substep) one after the other, on random states in the gap and with
+    the teeth touching either way, near the edges too, runs of 2 to 10 substeps: it steps exactly the
+    substeps before the first one whose RK4 stages (as the two-body derivative sees them) leave the
+    state's mode by less than MODE_EDGE_MARGIN_RAD (in the gap the state too), and their end is
+    that of the piecewise RK4 to a few ulps of the states' size (measured at most ~30)."""
     from ev3bike.physics.effects import parse_effect
-    from ev3bike.physics.playfloats import play_contact_pair
+    from ev3bike.physics.playfloats import MODE_EDGE_MARGIN_RAD, segment_steps
     play = Plant(lego, [parse_effect("backlash:width_rad=0.05")]).play_floats()
-    b, h = play.half_width, 0.001
+    b, h, edge = play.half_width, 0.001, MODE_EDGE_MARGIN_RAD
+    f = _play_derivative(play.plant)
     rng = np.random.default_rng(5)
-    stepped, declined, sides = 0, 0, set()
+
+    def stage_gaps(y, v, H, args):
+        """The gaps at RK4's four stages of a substep of ``H`` from ``y``, and its end."""
+        k1 = f(*y, v, v * v, *args)
+        y2 = [a + 0.5 * H * d for a, d in zip(y, k1)]
+        k2 = f(*y2, v, v * v, *args)
+        y3 = [a + 0.5 * H * d for a, d in zip(y, k2)]
+        k3 = f(*y3, v, v * v, *args)
+        y4 = [a + H * d for a, d in zip(y, k3)]
+        return [z[4] - z[1] for z in (y, y2, y3, y4)], play.rk4_substep(y, v, H, *args)
+
+    outcomes = {}
     for _ in range(3000):
         y = rng.normal(0.0, [0.05, 0.1, 0.5, 1.0, 0.0, 1.0])
-        side = rng.choice([-1.0, 1.0])
-        y[4] = y[1] + side * (b + abs(rng.normal(0.0, 0.003)))
+        side = int(rng.choice([-1, 0, 1]))
+        y[4] = y[1] + (side * (b + abs(rng.normal(0.0, 0.003))) if side else rng.uniform(-b, b))
         y = tuple(y.tolist())
-        v = float(rng.choice([0.0, 0.41]))
-        args = (v, h) + tuple(rng.normal(0.0, [0.05, 0.003, 0.003]).tolist())
-        play.mode_substep(y, *args)
-        play.mode_substep(y, *args)                      # met twice: the maps are kept
-        pair = play_contact_pair(*play.mode_system(v, 1), h)
-        got = play.step_contact_pair(pair, y, y[4] - y[1], h, *args[2:], None)
-        first = play.mode_substep(y, *args)
-        two = play.mode_substep(first, *args)
-        g1 = first[4] - first[1]
-        if got is None:
-            declined += 1
+        v, n = float(rng.choice([0.0, 0.41])), int(rng.integers(2, 11))
+        args = tuple(rng.normal(0.0, [0.05, 0.003, 0.003]).tolist())
+        got, done = play.step_segment({}, y, v, h, n, *args, None)
+        # the piecewise RK4's substeps while every stage stays in the mode (by the margin; a stage
+        # within 1e-12 of it, where rounding may decide, ends the comparison)
+        inside = ((lambda g: g - b > edge) if side > 0 else (lambda g: g + b < -edge) if side < 0
+                  else (lambda g: -b + edge < g < b - edge))
+        z, stepped, unclear = y, 0, False
+        for j, H in enumerate(segment_steps(h, n, side != 0)):
+            gaps, end = stage_gaps(z, v, H, args)
+            checked = gaps[1:] if j == 0 and side else gaps
+            unclear = any(abs(abs(g) - (b - edge if not side else b + edge)) < 1e-12 for g in checked)
+            if unclear or not all(inside(g) for g in checked):
+                break
+            z, stepped = end, stepped + round(H / h)
+        if unclear:
             continue
-        assert (g1 - b) * side > 0 or (g1 + b) * side > 0                   # the first substep ended in contact
-        assert np.max(np.abs(np.subtract(got, two))) <= 64 * np.spacing(max(1.0, np.max(np.abs(two))))
-        stepped += 1
-        sides.add(side)
-    assert stepped > 1000 and declined > 50 and sides == {-1.0, 1.0}
+        assert done == stepped
+        assert np.max(np.abs(np.subtract(got, z))) <= 64 * np.spacing(max(1.0, np.max(np.abs(z))))
+        key = (side, "all" if done == n else "some" if done else "none")
+        outcomes[key] = outcomes.get(key, 0) + 1
+    # every mode through whole runs, runs cut short and runs declined
+    assert all(outcomes.get((side, k), 0) > 20 for side in (-1, 0, 1) for k in ("all", "some", "none"))
 
 
 @pytest.mark.parametrize("specs", [(), ("gain:gain=0.7",), ("deadzone:width=0.08",), ("coulomb:torque_nm=0.006",),
