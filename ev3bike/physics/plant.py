@@ -194,6 +194,8 @@ class Plant(object):
                           and all(e.float_hooks for e in self.effects)
                           and all(_is_static_duty(e) for e, _ in self._defining("duty")))
         self._gyro_effects = self._defining("gyro")
+        #: whether some effect acts on the gyro reading (measure_floats reads the effects' states then)
+        self.gyro_hooked = bool(self._gyro_effects)
         self._hooks_for = self._hooks = None     # step_floats: the state array last stepped, its hooks
         # step_floats' Context, its fields set anew each substep (a new object each cost more than most hooks;
         # a hook reads its ctx during the call, keeps nothing of it)
@@ -581,6 +583,8 @@ class Plant(object):
             # inputs held, no hooks (or a memoryless duty's, run once above): play's run, its mechanics alone
             y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits)
             return list(y)
+        if limits is not None:
+            stop, ground = limits
         for i in range(n):
             if speeds is not None:
                 speed = v = speeds[i]
@@ -634,8 +638,11 @@ class Plant(object):
                 if advancing:
                     self._hooks_out(hooks, ctx)
             if limits is not None:
-                lean, steer = (y[0], y[1]) if play else (x0, x1)
-                if abs(lean) >= limits[1] or (limits[0] is not None and abs(steer) > limits[0]):
+                if play:
+                    lean, steer = y[0], y[1]
+                else:
+                    lean, steer = x0, x1
+                if abs(lean) >= ground or (stop is not None and abs(steer) > stop):
                     n = i + 1
                     break
         self.steps_done = n

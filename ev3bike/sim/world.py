@@ -211,6 +211,7 @@ class World:
         self._drive_pct_before, self._drive_pct_since = None, 0
         self._maps_looked_n = -MAPS_LOOK_EVERY      # the substep of the last look at the ramp's next map
         self._plan = None                           # _substeps' parts and flags (_make_plan), when first stepped
+        self._fixed_speed = None                    # (drive duty, speed) found a fixed point of the drive's lag
 
     def _check_line(self, cfg):
         """A delay effect whose line the plant keeps (:meth:`_delayed_duties` not taken) must hold its
@@ -522,7 +523,7 @@ class World:
         runnable = (step_floats is not None and not bench and not battery_each and not kick_each and not kick_torque
                     and not self.against_obstacle)
         steady = (runnable and obstacle is None and abs(drive.speed_mps) >= scrub_below
-                  and drive.speeds_ahead(drive_pct, dt, 1)[0] == drive.speed_mps)    # a fixed point of its lag
+                  and ((drive_pct, drive.speed_mps) == self._fixed_speed or self._at_fixed_speed(drive_pct)))
         # ... and on the drive's ramp (a rigid steer), each substep at its own speed (speeds_ahead's,
         # the drive's own arithmetic), where every one of them is above the scrub's fade and the run
         # cannot reach the obstacle
@@ -632,6 +633,15 @@ class World:
         finally:
             self._n, self._part, self._x, self.travelled_m = n, part, x, travelled
 
+    def _at_fixed_speed(self, drive_pct):
+        """Whether the drive's speed is a fixed point of its lag at this duty (its next step gives the
+        same float); where it is, ``(duty, speed)`` is kept: a fixed point stays one while the duty holds."""
+        speed = self.drive.speed_mps
+        if self.drive.speeds_ahead(drive_pct, self.dt, 1)[0] != speed:
+            return False
+        self._fixed_speed = (drive_pct, speed)
+        return True
+
     def _write_in_call(self, write, substeps_after, battery_each, effects):
         """A held write (:meth:`write_steer_at`) at its substep within :meth:`_substeps`' call: the duties
         set, the battery's substeps after it at once (where it is not stepped substep by substep), as a
@@ -723,6 +733,8 @@ class World:
     # -- reading the devices ------------------------------------------------------
     def _measure(self):
         if self._plain_reads:
+            if not self.plant.gyro_hooked:
+                return self.plant.measure_floats(self._x)   # nothing acts on the reading: the fork's floats alone
             # the effects' states as they are (the fork's part of the array may be stale: not read)
             return self.plant.measure_floats(self._x, self._fx if self._lists else self._state, self.t, self.drive.speed_mps,
                                              self.battery.voltage_v)
