@@ -18,8 +18,9 @@ figure drops, the CPU one much less):
   process (``ev3bike.onboard.main.main``): gains and parameters files read,
   calibrate 3 s, run to the obstacle, stop, the log written; the onboard
   runtime's own loop, estimator, controller and log writer included. As the
-  later rides of a process (a sweep, a resident runtime): the YAML reader has
-  the files' nodes from the first and only constructs their values;
+  later rides of a process (a sweep, a resident runtime): the simulated bike's
+  process keeps both files as checked by the first (``load_gains(keep=True)``,
+  ``load_params``: keyed on their bytes) and copies the results;
 * ``cold``   the first ride of a fresh process (``python benchmarks/sim_speed.py
   --first-ride``, once per repetition): the ride's modules imported before the
   clock starts, as a sweep's worker or a resident runtime has them, and nothing
@@ -233,7 +234,7 @@ def count_calls(seed, effects):
 
 def ride_only(k, seed, effects):
     """Import what a ride needs, then ride ``k`` rides (the first parses the files, the others find
-    them in the YAML reader's cache); with k = 0 only the imports, so counts subtract to a ride's."""
+    them kept as checked); with k = 0 only the imports, so counts subtract to a ride's."""
     _import_ride_modules()
     with tempfile.TemporaryDirectory() as logs:
         for _ in range(k):
