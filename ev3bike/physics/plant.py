@@ -503,10 +503,12 @@ class Plant(object):
         The same substeps, hooks and mechanics as :meth:`step`, rounding aside (a rigid steer through
         the same RK4 map, the same numbers; the two-body steer of steer play through each contact
         mode's RK4 map in floats, :mod:`ev3bike.physics.playfloats`: numpy's 2x2 products round
-        otherwise), but for one case: a run of ``substeps`` with steer play and no hooks (or only
-        memoryless duty maps, run once for the call: ``duty_is_static``) steps two substeps at once (one RK4 step of ``2 dt``) where it stays in the gap, another integrator
-        there than :meth:`step`'s, within a bound of its error (tests/physics/test_plant.py). For the
-        simulated bike's loop, where numpy's per-call overhead on 4-vectors was most of the time.
+        otherwise; a run's substeps in one contact mode composed, :meth:`PlayFloats.step_segment`),
+        but for one case: a run of ``substeps`` with steer play and no hooks (or only memoryless duty
+        maps, run once for the call: ``duty_is_static``) steps two substeps at once (one RK4 step of
+        ``2 dt``) where it stays in the gap, another integrator there than :meth:`step`'s, within a
+        bound of its error (tests/physics/test_plant.py). For the simulated bike's loop, where numpy's
+        per-call overhead on 4-vectors was most of the time.
 
         ``substeps``: a run of that many substeps of ``dt`` each, all inputs held, substep ``i``
         at time ``(t / dt + i) dt`` for the hooks (``t`` a whole number of ``dt``: the world's
@@ -516,9 +518,9 @@ class Plant(object):
         says how many it stepped. ``then``: ``(k, u_then)``, ``0 < k < substeps``: the duty is
         ``u_then`` from the run's substep ``k`` on (the world's steer write within a tick's
         substeps): the same numbers as a run of ``k`` substeps at ``u`` and one of the rest at
-        ``u_then`` from where it ended (its time ``k`` substeps on). ``speeds``: a rigid steer's
-        run at a speed of its own each substep (``speeds[i]``, a drive's ramp; ``speed`` the first),
-        the same numbers as the substeps one by one at those speeds.
+        ``u_then`` from where it ended (its time ``k`` substeps on). ``speeds``: a run at a speed of
+        its own each substep (``speeds[i]``, a drive's ramp; ``speed`` the first), the same numbers as
+        the substeps one by one at those speeds (with steer play too: each its own substep).
         """
         effects = self.effects
         if self.bench_inertia is not None:
@@ -526,8 +528,6 @@ class Plant(object):
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
-        if speeds is not None and self.play is not None:
-            raise ValueError("step_floats' speeds (a speed each substep) are for a rigid steer")
         if then is not None and (self.play is not None or (self._hooked and not self.duty_once)):
             # the two runs, one after the other (play's runs take their inputs held; hooks a substep: as two calls)
             k, u_then = then
@@ -581,7 +581,7 @@ class Plant(object):
             static = False
         if play and not hooked:
             # inputs held, no hooks (or a memoryless duty's, run once above): play's run, its mechanics alone
-            y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits)
+            y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits, speeds)
             return list(y)
         if limits is not None:
             stop, ground = limits

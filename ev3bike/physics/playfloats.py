@@ -124,13 +124,20 @@ class PlayFloats(object):
         # substeps in one mode at once (play_segment_map), for the speeds met again (the drive's steady speed)
         self.segments = {}
 
-    def run(self, y, v, h, n, drive, t0, t1, limits):
+    def run(self, y, v, h, n, drive, t0, t1, limits, speeds=None):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
         effect's hooks: the substeps that stay in the mode the state is in at once
         (:meth:`step_segment`: in the gap two 1-ms substeps as one RK4 substep of 2 ms), a substep
         that leaves it by itself (:meth:`mode_substep`: the piecewise RK4 across the edge), then the
         rest at once again. ``limits`` as ``Plant.step_floats``' (a segment stops before the substep
-        that ends beyond one, which goes by itself); returns the new states and the substeps stepped."""
+        that ends beyond one, which goes by itself); ``speeds``: a speed each substep (a drive's
+        ramp: :meth:`mode_substep` each, as one by one); returns the new states and the substeps stepped."""
+        if speeds is not None:
+            for i in range(n):
+                y = self.mode_substep(y, speeds[i], h, drive, t0, t1)
+                if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
+                    return y, i + 1
+            return y, n
         segments = self.segments.get((v, h))
         if segments is None and (v, h) in self.mode_maps:      # a speed met again: its segments too
             if len(self.segments) >= MODE_MAPS_KEPT:

@@ -524,10 +524,10 @@ class World:
                     and not self.against_obstacle)
         steady = (runnable and obstacle is None and abs(drive.speed_mps) >= scrub_below
                   and ((drive_pct, drive.speed_mps) == self._fixed_speed or self._at_fixed_speed(drive_pct)))
-        # ... and on the drive's ramp (a rigid steer), each substep at its own speed (speeds_ahead's,
-        # the drive's own arithmetic), where every one of them is above the scrub's fade and the run
-        # cannot reach the obstacle
-        ramp = runnable and not steady and not plant.play
+        # ... and on the drive's ramp, each substep at its own speed (speeds_ahead's, the drive's own
+        # arithmetic), where every one of them is above the scrub's fade and the run cannot reach the
+        # obstacle (with steer play too: its ~9 300 1-ms substeps of a ramp went one by one)
+        ramp = runnable and not steady
         batch = steady or ramp
         limits = (stop, ground)
         # the call's runs of substeps, each (the substep number it ends before, its step, where in

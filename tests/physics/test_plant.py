@@ -556,11 +556,15 @@ def test_a_run_with_the_duty_changed_from_a_substep_on_is_the_two_runs(lego, spe
 
 
 @pytest.mark.parametrize("specs", [(), ("gain:gain=0.7",), ("coulomb:torque_nm=0.006",), ("lag:tau_s=0.03",),
-                                   ("speed:v_mps=0.4",)])
+                                   ("speed:v_mps=0.4",), ("backlash:width_rad=0.05",),
+                                   ("backlash:width_rad=0.05", "gain:gain=0.6"),
+                                   ("backlash:width_rad=0.05", "coulomb:torque_nm=0.006")])
 def test_a_run_at_a_speed_of_its_own_each_substep_is_the_substeps_one_by_one(lego, specs):
-    """``step_floats``' ``speeds`` (the world's runs on a drive's ramp, rigid steer): the same floats,
-    the effects' states included, as the substeps one at a time, each at its speed; with a duty
-    change inside the run (``then``) too. Steer play is refused (its runs hold the speed)."""
+    """``step_floats``' ``speeds`` (the world's runs on a drive's ramp): the same floats, the effects'
+    states included, as the substeps one at a time, each at its speed; with a duty change inside
+    the run (``then``) too. With steer play too (PlayFloats.run's substeps at their own speeds, the
+    play crossed as the duty reverses), alone, with a memoryless duty (run once) and with a hook a
+    substep (Coulomb)."""
     from ev3bike.physics.effects import parse_effect
     from ev3bike.sim.drive import DriveMotor
     one, two = (Plant(lego, [parse_effect(e) for e in specs]) for _ in range(2))
@@ -568,19 +572,22 @@ def test_a_run_at_a_speed_of_its_own_each_substep_is_the_substeps_one_by_one(leg
     rng = np.random.default_rng(9)
     f1 = one.initial_state([0.01, 0.0, 0.0, 0.0])
     f2 = np.array(f1)
-    x1 = x2 = f1[:4].tolist()
-    dt = 0.002
+    k = one.n_mech
+    x1 = x2 = f1[:k].tolist()
+    dt = min(0.002, one.max_substep_s)                   # with play the world's 1 ms
+    n = round(0.01 / dt)
+    gaps = []
     for tick in range(200):
-        speeds = drive.speeds_ahead(90, dt, 5)
+        speeds = drive.speeds_ahead(90, dt, n)
         u, u_then, torque = rng.uniform(-0.5, 0.5), rng.uniform(-0.5, 0.5), rng.normal(0.0, 3e-3, 2)
         then = (2, u_then) if tick % 2 else None
-        x1 = one.step_floats(x1, u, speeds[0], dt, torque[0], torque[1], tick * 5 * dt, 7.6, f1, 5, None, then, speeds)
+        x1 = one.step_floats(x1, u, speeds[0], dt, torque[0], torque[1], tick * n * dt, 7.6, f1, n, None, then, speeds)
         for i, v in enumerate(speeds):
             x2 = two.step_floats(x2, u_then if then and i >= 2 else u, v, dt, torque[0], torque[1],
-                                 (tick * 5 + i) * dt, 7.6, f2)
-        drive.roll(90, dt, 5, 0.0)
-        assert x1 == x2 and f1[4:].tolist() == f2[4:].tolist(), tick
+                                 (tick * n + i) * dt, 7.6, f2)
+        drive.roll(90, dt, n, 0.0)
+        assert x1 == x2 and f1[k:].tolist() == f2[k:].tolist(), tick
+        gaps.append(x1[4] - x1[1] if k == 6 else 0.0)
     assert speeds[0] != speeds[-1] and abs(x1[1]) > 1e-3        # still on the ramp; it moved
-    play = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
-    with pytest.raises(ValueError, match="rigid steer"):
-        play.step_floats([0.0] * 6, 0.1, 0.4, dt, s=play.initial_state(np.zeros(4)), substeps=2, speeds=[0.4, 0.41])
+    if k == 6:
+        assert max(np.abs(gaps)) > 0.025                          # the teeth touched (the play crossed)
