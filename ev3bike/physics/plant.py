@@ -528,8 +528,8 @@ class Plant(object):
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
-        if then is not None and (self.play is not None or (self._hooked and not self.duty_once)):
-            # the two runs, one after the other (play's runs take their inputs held; hooks a substep: as two calls)
+        if then is not None and ((self.play is not None and speeds is not None) or (self._hooked and not self.duty_once)):
+            # the two runs, one after the other (play's runs on a ramp; hooks a substep: as two calls)
             k, u_then = then
             x = self.step_floats(x, u, speed, dt, torque_theta, torque_delta, t, battery_v, s, k, limits,
                                  speeds=None if speeds is None else speeds[:k])
@@ -580,8 +580,14 @@ class Plant(object):
         else:
             static = False
         if play and not hooked:
-            # inputs held, no hooks (or a memoryless duty's, run once above): play's run, its mechanics alone
-            y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits, speeds)
+            # inputs held, no hooks (or a memoryless duty's, run once above): play's run, its mechanics
+            # alone, the write within it (then) its drive from substep k on
+            if then is not None:
+                k, u_then = then
+                u_then = -1.0 if u_then < -1.0 else 1.0 if u_then > 1.0 else float(u_then)
+                then = (k, self._static_drive(duty_hooks, ctx, h, (grid + k) * h, speed, battery_v, x3, u_then)
+                        if static else self.k * u_then)
+            y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits, speeds, then)
             return list(y)
         if limits is not None:
             stop, ground = limits

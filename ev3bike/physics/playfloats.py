@@ -79,27 +79,29 @@ def segment_steps(h, n, contact):
     return [h] * n if contact else [2 * h] * (n // 2) + [h] * (n % 2)
 
 
-def play_segment_map(A, inputs, steps):
+def play_segment_map(A, inputs, steps, switch=0):
     """RK4 substeps of the lengths ``steps`` in one contact mode, composed, with the rows that say
-    whether every stage of every one stays in the mode: on :func:`play_mode_map`'s ``[z, w]``
-    (9 columns), the state ``z`` after each substep (6 rows each, in order), then every stage's
-    ``e`` but the first substep's first (3 rows for the first substep, 4 for each other: the
-    stages' ``e`` of :func:`play_mode_map`'s docstring, the first of a later substep the ``e`` it
-    starts from). Where all those stages are in the mode, the state rows are those substeps of
-    :func:`play_mode_map` one after the other, rounding aside (the products composed)."""
-    carry = np.hstack([np.zeros((3, 6)), np.eye(3)])    # w held: [z; w] -> [z_j; w]
-    T = np.eye(9)
+    whether every stage of every one stays in the mode: on ``[z, w, d]`` (10 columns: :func:`play_mode_map`'s
+    ``[z, w]`` and ``d``, the drive from the substep ``switch`` on, the substeps before it taking
+    ``w``'s: the steer write within a run), the state ``z`` after each substep (6 rows each, in
+    order), then every stage's ``e`` but the first substep's first (3 rows for the first substep, 4
+    for each other: the stages' ``e`` of :func:`play_mode_map`'s docstring, the first of a later
+    substep the ``e`` it starts from). Where all those stages are in the mode, the state rows are
+    those substeps of :func:`play_mode_map` one after the other, rounding aside (the products composed)."""
+    columns = np.eye(10)
+    before, after = columns[6:9], columns[[9, 7, 8]]     # each substep's [drive, T_theta, T_delta]
+    T = columns[:6]                                      # z_j on [z, w, d]
     states, stages = [], []
     for j, H in enumerate(steps):
         step, R, R2 = _mode_rows(A, inputs, H)
+        C = np.vstack([T, before if j < switch else after])   # [z_j; w_j]
         a = 0.5 * H
         e, r = T[4], T[5]
         if j:
             stages.append(e)
-        stages += [e + a * r, e + a * (r + a * (R @ T)), e + H * (r + a * (R2 @ T))]
-        z = step @ T
-        states.append(z)
-        T = np.vstack([z, carry])
+        stages += [e + a * r, e + a * (r + a * (R @ C)), e + H * (r + a * (R2 @ C))]
+        T = step @ C
+        states.append(T)
     return np.vstack(states + stages)
 
 
@@ -124,20 +126,23 @@ class PlayFloats(object):
         # substeps in one mode at once (play_segment_map), for the speeds met again (the drive's steady speed)
         self.segments = {}
 
-    def run(self, y, v, h, n, drive, t0, t1, limits, speeds=None):
+    def run(self, y, v, h, n, drive, t0, t1, limits, speeds=None, then=None):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
         effect's hooks: the substeps that stay in the mode the state is in at once
         (:meth:`step_segment`: in the gap two 1-ms substeps as one RK4 substep of 2 ms), a substep
         that leaves it by itself (:meth:`mode_substep`: the piecewise RK4 across the edge), then the
         rest at once again. ``limits`` as ``Plant.step_floats``' (a segment stops before the substep
         that ends beyond one, which goes by itself); ``speeds``: a speed each substep (a drive's
-        ramp: :meth:`mode_substep` each, as one by one); returns the new states and the substeps stepped."""
+        ramp: :meth:`mode_substep` each, as one by one); ``then``: ``(k, drive)``, the drive from
+        substep ``k`` on (the steer write within the run: the same substeps as a run of ``k`` and one
+        of the rest, the segments across the write); returns the new states and the substeps stepped."""
         if speeds is not None:
             for i in range(n):
                 y = self.mode_substep(y, speeds[i], h, drive, t0, t1)
                 if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                     return y, i + 1
             return y, n
+        switch, later = then if then is not None else (0, drive)
         segments = self.segments.get((v, h))
         if segments is None and (v, h) in self.mode_maps:      # a speed met again: its segments too
             if len(self.segments) >= MODE_MAPS_KEPT:
@@ -146,24 +151,27 @@ class PlayFloats(object):
         i = 0
         while i < n:
             if segments is not None and i + 1 < n:
-                y, done = self.step_segment(segments, y, v, h, n - i, drive, t0, t1, limits)
+                y, done = self.step_segment(segments, y, v, h, n - i, drive, t0, t1, limits,
+                                            switch - i if i < switch else 0, later)
                 if done:
                     i += done
                     continue
-            y = self.mode_substep(y, v, h, drive, t0, t1)
+            y = self.mode_substep(y, v, h, drive if i < switch else later, t0, t1)
             i += 1
             if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                 break
         return y, i
 
-    def step_segment(self, segments, y, v, h, n, drive, t0, t1, limits):
+    def step_segment(self, segments, y, v, h, n, drive, t0, t1, limits, switch=0, later=None):
         """:meth:`run`'s ``n`` substeps from ``y`` in the mode ``y`` is in, at once: the segment of
         :func:`play_segment_map` (one numpy product for the run's states and its stages' gaps)
         where every stage of its substeps stays in that mode by more than :data:`MODE_EDGE_MARGIN_RAD`
         (in the gap the state too): the same substeps as :meth:`mode_substep`'s maps one after the
-        other (in the gap as pairs of 2 ms), rounding aside. Where a stage leaves the mode, the
-        substeps before the one it is in; where the run ends beyond ``limits``, those before the
-        first that does. Returns ``(the new states, the substeps stepped)``, ``(y, 0)`` for none."""
+        other (in the gap as pairs of 2 ms, each side of the write), rounding aside. ``switch``, ``later``:
+        the drive ``later`` from substep ``switch`` on (0: ``drive`` all along). Where a stage leaves
+        the mode, the substeps before the one it is in; where the segment (or its part before the
+        write) ends beyond ``limits``, those before the first that does. Returns ``(the new states,
+        the substeps stepped)``, ``(y, 0)`` for none."""
         y0, y1, y2, y3, y4, y5 = y
         g = y4 - y1
         b = self.half_width
@@ -177,17 +185,19 @@ class PlayFloats(object):
         else:
             return y, 0
         contact = offset != 0.0
-        key = n if contact else -n
+        key = (n if contact else -n, switch)
         segment = segments.get(key)
         if segment is None:
-            steps = segment_steps(h, n, contact)
+            first = segment_steps(h, switch, contact)        # the write's substep starts a piece: none straddles it
+            steps = first + segment_steps(h, n - switch, contact)
             # the two contact sides have one matrix (mode_system reads its side only as in contact or not;
             # the edge's offset is in e)
-            matrix = play_segment_map(*self.mode_system(v, 1 if contact else 0), steps)
+            matrix = play_segment_map(*self.mode_system(v, 1 if contact else 0), steps, len(first))
             ends = np.cumsum(np.rint(np.divide(steps, h)).astype(int)).tolist()
-            segment = segments[key] = (matrix.dot, 6 * len(steps), ends)
-        product, rows, ends = segment
-        out = product(np.array((y0, y1, y2, y3, g - offset, y5 - y3, drive, t0, t1))).tolist()
+            segment = segments[key] = (matrix.dot, 6 * len(steps), ends, len(first))
+        product, rows, ends, written = segment
+        out = product(np.array((y0, y1, y2, y3, g - offset, y5 - y3, drive, t0, t1,
+                                drive if later is None else later))).tolist()
         stages = out[rows:]
         if offset > 0.0:
             inside = min(stages) > edge
@@ -205,14 +215,20 @@ class PlayFloats(object):
             done = 0 if first < 3 else (first - 3) // 4 + 1
         if not done:
             return y, 0
-        q0, q1, q2, q3, e, e_dot = out[6 * done - 6:6 * done]
-        if limits is not None and (abs(q0) >= limits[1] or (limits[0] is not None and abs(q1) > limits[0])):
-            # ended past the end stop or the ground: the substeps before the first that did
-            done = next(k for k in range(done) if abs(out[6 * k]) >= limits[1]
-                        or (limits[0] is not None and abs(out[6 * k + 1]) > limits[0]))
+        if limits is not None:
+            steer_limit, lean_limit = limits
+            # as two runs would, each checked at its end: the part before the write, then the rest
+            start = 0
+            for end in ((written, done) if 0 < written < done else (done,)):
+                q = 6 * end - 6
+                if abs(out[q]) >= lean_limit or (steer_limit is not None and abs(out[q + 1]) > steer_limit):
+                    done = next(k for k in range(start, end) if abs(out[6 * k]) >= lean_limit
+                                or (steer_limit is not None and abs(out[6 * k + 1]) > steer_limit))
+                    break
+                start = end
             if not done:
                 return y, 0
-            q0, q1, q2, q3, e, e_dot = out[6 * done - 6:6 * done]
+        q0, q1, q2, q3, e, e_dot = out[6 * done - 6:6 * done]
         # m = e + the edge + delta, m' = e_dot + delta'
         return (q0, q1, q2, q3, e + offset + q1, e_dot + q3), ends[done - 1]
 

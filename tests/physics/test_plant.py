@@ -525,7 +525,9 @@ def test_a_run_with_the_duty_changed_from_a_substep_on_is_the_two_runs(lego, spe
     """``step_floats``' ``then=(k, u_then)`` (the world's steer write inside a tick's run of substeps):
     the same floats, the effects' states and the substeps stepped included, as a run of ``k``
     substeps at ``u`` and then, unless its limits ended it, one of the rest at ``u_then`` from its
-    time on; with the run ended by the end stop before the change, at it and after it."""
+    time on; with the run ended by the end stop before the change, at it and after it. With steer
+    play the same substeps, the segments composed across the change (PlayFloats.step_segment's
+    ``switch``), rounding aside: within 64 ulps of the states' size, the same substeps stepped."""
     from ev3bike.physics.effects import parse_effect
     one, two = (Plant(lego, [parse_effect(e) for e in specs]) for _ in range(2))
     dt = min(0.002, one.max_substep_s)
@@ -533,6 +535,12 @@ def test_a_run_with_the_duty_changed_from_a_substep_on_is_the_two_runs(lego, spe
     f1 = one.initial_state([0.01, 0.0, 0.0, 0.0])
     f2 = np.array(f1)
     x = f1[:one.n_mech].tolist()
+    if one.play:
+        # the speed met twice by both (its segments are taken from the next run on): the two paths
+        # then take the same substeps from the first trial on
+        for plant in (one, two):
+            for _ in range(2):
+                plant.play_floats().mode_substep(tuple(x), 0.5, dt, 0.0, 0.0, 0.0)
     ended = set()
     for trial in range(300):
         n = int(rng.integers(2, 11))
@@ -549,10 +557,17 @@ def test_a_run_with_the_duty_changed_from_a_substep_on_is_the_two_runs(lego, spe
         if done2 == k and not stopped:          # a run ended by its limits at its last substep ends there
             y2 = two.step_floats(y2, u_then, 0.5, dt, torque[0], torque[1], t + k * dt, 7.6, f2, n - k, limits)
             done2 += two.steps_done
-        assert (y1, done1) == (y2, done2) and f1[one.n_mech:].tolist() == f2[one.n_mech:].tolist(), trial
+        if one.play:
+            assert done1 == done2, trial
+            assert np.max(np.abs(np.subtract(y1, y2))) <= 64 * np.spacing(max(1.0, np.max(np.abs(y2)))), trial
+        else:
+            assert (y1, done1) == (y2, done2), trial
+        assert f1[one.n_mech:].tolist() == f2[one.n_mech:].tolist(), trial
         ended.add("whole" if done1 == n else "before" if done1 < k else "at" if done1 == k else "after")
         x = y1 if abs(y1[0]) < 0.3 else f1[:one.n_mech].tolist()
     assert ended == {"whole", "before", "at", "after"}
+    if one.play:                                         # segments across the change were taken
+        assert any(switch for _, switch in one.play_floats().segments[(0.5, dt)])
 
 
 @pytest.mark.parametrize("specs", [(), ("gain:gain=0.7",), ("coulomb:torque_nm=0.006",), ("lag:tau_s=0.03",),
