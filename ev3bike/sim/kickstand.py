@@ -68,6 +68,13 @@ class Kickstand:
                 w0 = target + (w0 - target) * decay
             self.speed_dps, self.motor_deg, self.stalled = w0, motor + 0.0, False
             return
+        if (n and target < 0.0 and phi0 == 0.0 and w0 == 0.0
+                and target * dt + (w0 - target) * lag * (1.0 - decay) < 0.0):
+            # Pressed on the ground at rest (the calibration's stand): each step starts from the same
+            # 0.0, 0.0 and stalls there again (its dphi < 0, stays_put's), the encoder adds 0.0: the
+            # loop's floats without it.
+            self.speed_dps, self.phi_deg, self.motor_deg, self.stalled = 0.0, 0.0, motor + 0.0, True
+            return
         for _ in range(n):
             w1 = target + (w0 - target) * decay
             dphi = target * dt + (w0 - target) * lag * (1.0 - decay)

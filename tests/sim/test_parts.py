@@ -201,3 +201,20 @@ def test_a_coasting_kickstand_steps_as_its_lag_does_to_the_bit():
         k.step(0, 0.002, n)
         assert _kick_state(k) == (phi, w, motor, False)
     assert 15.0 < phi < 110.0 and 0.0 < w < 1e-300 and frozen > 10000 and settled > 1000
+
+
+def test_a_kickstand_pressed_on_the_ground_at_rest_stays_there_to_the_bit():
+    """Pressed down at rest (the calibration's stand; ``step``'s short way there): every step the lag's
+    exact step from 0 deg and 0 deg/s turns the foot into the ground, and the stall holds it at 0 and 0
+    again; the encoder keeps its count (plus 0.0); the first step up leaves."""
+    k = _kickstand()
+    while not k.stalled:
+        k.step(-20, 0.002)
+    motor = k.motor_deg
+    for n in (1, 4, 5, 300):
+        w, dphi = _lag_step(0.0, 10.2 * -20, 0.002, 0.05)
+        assert dphi < 0.0 and w < 0.0               # the model's step: into the ground, stalled by the ground
+        k.step(-20, 0.002, n)
+        assert _kick_state(k) == (0.0, 0.0, motor + 0.0, True) and k.support == 1.0
+    k.step(20, 0.002)
+    assert k.phi_deg > 0.0 and not k.stalled
