@@ -332,9 +332,13 @@ class World:
         the world steps there only when it is next advanced, read or set: the next
         :meth:`advance_to` past ``t`` takes the substeps to the write and those after it in one call
         of its loop, the duty set between them (a tick was two calls, each with its setup), the same
-        numbers as the two calls. Everything the world tells or is told first brings it to the
-        write. With a delay the world takes (:meth:`_delayed_duties`), the delayed duties due at the
-        write's instant are the plant's from there, and the write's own is queued at once.
+        numbers as the two calls. Every method and property of the world (its reads, ``t``, ``state``,
+        ``truth``, ``steer_pct``, ``set_duties``, the advances) first brings it to the write; its plain
+        attributes (``fallen``, ``travelled_m``, ``drive.speed_mps``, ``battery.voltage_v`` ...) read
+        while a write is held are from before it: read :meth:`truth` instead (and a state that is no
+        longer finite before the write is raised by what brings the world there, not by this call).
+        With a delay the world takes (:meth:`_delayed_duties`), the delayed duties due at the write's
+        instant are the plant's from there, and the write's own is queued at once.
         """
         if self._write is not None:
             self._written()
@@ -654,7 +658,9 @@ class World:
 
     def _make_plan(self):
         """What :meth:`_substeps` takes from the world and does not change over its life (its parts,
-        settings and flags), looked up once: it was a good part of a call's setup, ~2 calls a tick."""
+        settings and flags), looked up once: it was a good part of a call's setup, ~2 calls a tick.
+        Built at the first step: ``plant.step_floats`` (and the drive's ``roll``) are bound then, so a
+        test that patches them does so before the world first moves."""
         cfg, plant = self.config, self.plant
         step_floats = plant.step_floats if self._floats else None
         effects = bool(plant.effects)
