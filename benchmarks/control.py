@@ -9,7 +9,7 @@ the nearest of its 2-ms substeps, so session 7's 3- and 9-ms rows rode 4 and 10 
 and per hidden effect. Figures over the free-riding ticks (kickstand up, run
 phase) of each log:
 
-- lean RMS: the simulated bike's true lean (``World.truth()``, deg), not the estimate;
+- lean RMS: the simulated bike's true lean (``World.lean_rad``, as ``World.truth()`` has it; deg), not the estimate;
 - duty RMS: RMS of ``steer_pct`` (%);
 - sign changes (reversals): share of consecutive free-riding ticks whose duty's sign differs from the
   sign of the last non-zero duty before it, so +3 -> 0 -> -3 counts once: a reversal through a zero tick
@@ -119,8 +119,10 @@ def ride(gains_path, seed, effects, directory, world=()):
         hw = fake.from_args(args)
         read = hw.gyro_dps
 
+        world = hw.world
+
         def gyro_dps():
-            truth.append(hw.world.truth().lean_rad)
+            truth.append(world.lean_rad)
             return read()
         hw.gyro_dps = gyro_dps
         return hw

@@ -790,6 +790,15 @@ class World:
         return Readings(tuple(self.gyro_dps(i) for i in range(self.n_gyros)), self.steer_deg(),
                         self.drive_deg(), self.kick_deg(), self.dist_mm(), self.battery_uv())
 
+    @property
+    def lean_rad(self):
+        """The true lean now (rad): ``truth().lean_rad`` without building the record or the state
+        array (a sweep samples it every tick: ``benchmarks/control.py``'s lean RMS)."""
+        if self._write is not None:
+            self._written()
+        # the fork moves in self._x while the array's fork part is stale (the state property's rule)
+        return float(self._x[0]) if self._stale else float(self._state[0])
+
     def truth(self):
         """The true state now (:data:`Truth`), for tests, plots and summaries."""
         if self._write is not None:

@@ -289,6 +289,7 @@ def test_the_plain_float_world_rides_as_the_numpy_one(lego, effects):
                 w.set_duties(steer_pct=int(round(25 * math.sin(k / 9.0))))
             w.advance_to(k * TICK)
         ta, tb = a.truth(), b.truth()
+        assert (a.lean_rad, b.lean_rad) == (ta.lean_rad, tb.lean_rad)     # the floats' path and numpy's
         worst = max(worst, max(abs(p - q) for p, q in zip(ta[1:6], tb[1:6])))
         assert a.read() == b.read(), k
         np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)   # the effects' states too
@@ -403,6 +404,7 @@ def test_runs_of_substeps_in_one_plant_call_ride_as_one_by_one(lego, effects):
         if not effects:
             assert a.read() == b.read(), k
         stopped = stopped or abs(a.truth().steer_rad) > math.radians(90)
+        assert (a.lean_rad, b.lean_rad) == (a.truth().lean_rad, b.truth().lean_rad)   # rigid or play, runs or not
         assert a.fallen == b.fallen, k
         if a.fallen:
             break
@@ -430,6 +432,7 @@ def _ride_writes(held, once, ticks, duties=None):
         once.advance_exactly_to(tick + latency)
         once.set_duties(steer_pct=pct)
         if k % 7 == 0:                             # a read before the next tick: the world at the write
+            assert held.lean_rad == once.truth().lean_rad     # World.lean_rad brings it there too
             assert held.t == once.t and held.truth() == once.truth() and held.steer_pct == once.steer_pct == pct
 
 
