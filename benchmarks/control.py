@@ -119,10 +119,9 @@ def ride(gains_path, seed, effects, directory, world=()):
         hw = fake.from_args(args)
         read = hw.gyro_dps
 
-        world = hw.world
-
         def gyro_dps():
-            truth.append(world.lean_rad)
+            # hw.world each tick: opening the hardware makes a new world for a file with two gyros
+            truth.append(hw.world.lean_rad)
             return read()
         hw.gyro_dps = gyro_dps
         return hw

@@ -166,7 +166,7 @@ def summary(schedule, out_path, forced):
     else:
         head = "%s; controller %s%s" % (weights, s.kind, " (%s)" % own if own else "")
     lines += ["%s (%s, sha256 %s...): Ts = %g s, %s" % (p.name, p.source, p.sha256[:12], s.sample_time_s, head),
-             "%s%-9s %-44s  %-31s %-15s %s" % ("measured " if by_latency else "", "speed m/s", "K (lqrd, u = -K x)",
+             "%s%-9s %-44s  %-31s %-15s %s" % ("%-9s" % "latency" if by_latency else "", "speed m/s", "K (lqrd, u = -K x)",
                                                "|eig(Ad - Bd K)|", "max|eig(Ad-LC)|", "open-loop eig of A (1/s)")]
     for i, d in enumerate(schedule.designs):
         mags = sorted(np.abs(d.closed_loop_eig), reverse=True)

@@ -300,8 +300,9 @@ def load_gains(path, keep=False):
     Raises :class:`ConfigError` (a :class:`ev3bike.errors.UserError`) naming the key.
 
     ``keep``: the file is read on every call, but a file whose path and bytes are those of one of
-    the last :data:`GAINS_KEPT` files loaded with ``keep`` has that file's outcome (every check is a
-    function of the path and the bytes alone), so it is not parsed and checked again: the caller
+    the files kept (up to :data:`GAINS_KEPT` loaded with ``keep``; one more distinct file clears
+    them) has that file's outcome (every check is a function of the path and the bytes alone), so
+    it is not parsed and checked again: the caller
     gets a copy of the kept result (:func:`fresh`). A file changed by one byte is read and checked
     in full; a refused file is never kept. For a process that loads the same file ride after ride
     (the simulated bike's: a sweep, a benchmark); the brick does not keep (a ride there loads its

@@ -102,7 +102,7 @@ class DesignParams(Frozen):
     duty_change_weight: float = 0.0    # per-tick weight on (u[k] - u[k-1])^2
     quantisation_noise: bool = False   # add q^2/12 of the encoder and gyro steps to Rn
     new_design: Optional[dict] = None  # Q, R, Qn, Rn of `ev3bike design --prediction` (lqr_delay) where they differ from the thesis's
-    current_design: Optional[dict] = None  # those of the default design (lqr_current) over new_design, and its duty_change_weight
+    current_design: Optional[dict] = None  # those of `ev3bike design`'s lqr_current (no law flag) over new_design, and its duty_change_weight
     tuned_design: Optional[dict] = None    # `ev3bike design --tune`'s start weights over current_design and its search (_tuned)
 
 
@@ -623,8 +623,8 @@ _KEPT = {}
 def load_params(name_or_path):
     """Read a parameters file (a built-in name such as ``"lego"`` or a path) and check it.
 
-    The file is read on every call. A file whose path, name and bytes are those of one of the last
-    :data:`PARAMS_KEPT` files this process loaded has that file's outcome (every check is a function
+    The file is read on every call. A file whose path, name and bytes are those of one of the files kept
+    (up to :data:`PARAMS_KEPT` this process loaded; one more distinct file clears them) has that file's outcome (every check is a function
     of these alone), so it is not parsed and checked again: the caller gets a copy of the kept
     result (:func:`ev3bike.onboard.gains.fresh`: no array, list, dict or record shared with it; a
     sweep's rides, each building its bike). A file changed by one byte is read and checked in

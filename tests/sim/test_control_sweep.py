@@ -87,3 +87,24 @@ def test_an_envelope_latency_without_the_envelope_is_one_line_before_any_ride():
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.strip().splitlines()[-1].endswith("--envelope-latency-ms: only with --envelope "
                                                          "(the table's latencies are --latencies-ms)")
+
+
+def test_a_ride_with_two_gyros_samples_the_lean_of_the_world_it_rides(tmp_path):
+    """control.py's lean RMS samples the true lean of the world the ride is on: the fake backend makes
+    a new world when the gains file has two gyros (thesis 3.3), and a lean read from the first one
+    would be its standstill, one value all ride."""
+    sys.path.insert(0, os.path.dirname(CONTROL))
+    try:
+        import control
+    finally:
+        sys.path.remove(os.path.dirname(CONTROL))
+    with open(os.path.join(REPO, "gains", "default.yaml")) as f:
+        text = f.read()
+    one = "gyros:     [{port: in2, sign: 1}]"
+    assert one in text
+    two = str(tmp_path / "two.yaml")
+    with open(two, "w") as f:
+        f.write(text.replace(one, "gyros:     [{port: in2, sign: 1}, {port: in3, sign: 1}]"))
+    cols, lean, status, _ = control.ride(control.ride_gains(two, 4.0, str(tmp_path)), 1, (), str(tmp_path))
+    assert status == 0 and len(lean) == len(cols["tick"]) > 300
+    assert len(set(lean.tolist())) > 100 and 0.0 < abs(lean).max() < 0.2     # the bike's lean as it rides

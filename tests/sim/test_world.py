@@ -288,8 +288,9 @@ def test_the_plain_float_world_rides_as_the_numpy_one(lego, effects):
             if k > 200:
                 w.set_duties(steer_pct=int(round(25 * math.sin(k / 9.0))))
             w.advance_to(k * TICK)
+        leans = a.lean_rad, b.lean_rad          # first, before truth() brings the state array up to date
         ta, tb = a.truth(), b.truth()
-        assert (a.lean_rad, b.lean_rad) == (ta.lean_rad, tb.lean_rad)     # the floats' path and numpy's
+        assert leans == (ta.lean_rad, tb.lean_rad)      # the floats' path and numpy's
         worst = max(worst, max(abs(p - q) for p, q in zip(ta[1:6], tb[1:6])))
         assert a.read() == b.read(), k
         np.testing.assert_allclose(a.state, b.state, rtol=0, atol=1e-12)   # the effects' states too
@@ -400,11 +401,12 @@ def test_runs_of_substeps_in_one_plant_call_ride_as_one_by_one(lego, effects):
         for w in (a, b):
             w.set_duties(steer_pct=100 if k < 40 else -100)
             w.advance_to(k * TICK)
+        leans = a.lean_rad, b.lean_rad          # first, before .state brings the array up to date
         np.testing.assert_allclose(a.state, b.state, rtol=1e-6 if effects else 0, atol=1e-9 if effects else 1e-12)
         if not effects:
             assert a.read() == b.read(), k
         stopped = stopped or abs(a.truth().steer_rad) > math.radians(90)
-        assert (a.lean_rad, b.lean_rad) == (a.truth().lean_rad, b.truth().lean_rad)   # rigid or play, runs or not
+        assert leans == (a.truth().lean_rad, b.truth().lean_rad)   # rigid or play, runs or not
         assert a.fallen == b.fallen, k
         if a.fallen:
             break
