@@ -136,13 +136,13 @@ class PlayFloats(object):
         ramp: :meth:`mode_substep` each, as one by one); ``then``: ``(k, drive)``, the drive from
         substep ``k`` on (the steer write within the run: the same substeps as a run of ``k`` and one
         of the rest, the segments across the write); returns the new states and the substeps stepped."""
+        switch, later = then if then is not None else (0, drive)
         if speeds is not None:
             for i in range(n):
-                y = self.mode_substep(y, speeds[i], h, drive, t0, t1)
+                y = self.mode_substep(y, speeds[i], h, drive if i < switch else later, t0, t1)
                 if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                     return y, i + 1
             return y, n
-        switch, later = then if then is not None else (0, drive)
         segments = self.segments.get((v, h))
         if segments is None and (v, h) in self.mode_maps:      # a speed met again: its segments too
             if len(self.segments) >= MODE_MAPS_KEPT:
@@ -169,8 +169,8 @@ class PlayFloats(object):
         (in the gap the state too): the same substeps as :meth:`mode_substep`'s maps one after the
         other (in the gap as pairs of 2 ms, each side of the write), rounding aside. ``switch``, ``later``:
         the drive ``later`` from substep ``switch`` on (0: ``drive`` all along). Where a stage leaves
-        the mode, the substeps before the one it is in; where the segment (or its part before the
-        write) ends beyond ``limits``, those before the first that does. Returns ``(the new states,
+        the mode, the substeps before the one it is in; where a step's state is beyond ``limits``
+        (the end stop, the ground), those before the first that is. Returns ``(the new states,
         the substeps stepped)``, ``(y, 0)`` for none."""
         y0, y1, y2, y3, y4, y5 = y
         g = y4 - y1
@@ -194,8 +194,8 @@ class PlayFloats(object):
             # the edge's offset is in e)
             matrix = play_segment_map(*self.mode_system(v, 1 if contact else 0), steps, len(first))
             ends = np.cumsum(np.rint(np.divide(steps, h)).astype(int)).tolist()
-            segment = segments[key] = (matrix.dot, 6 * len(steps), ends, len(first))
-        product, rows, ends, written = segment
+            segment = segments[key] = (matrix.dot, 6 * len(steps), ends)
+        product, rows, ends = segment
         out = product(np.array((y0, y1, y2, y3, g - offset, y5 - y3, drive, t0, t1,
                                 drive if later is None else later))).tolist()
         stages = out[rows:]
@@ -217,17 +217,14 @@ class PlayFloats(object):
             return y, 0
         if limits is not None:
             steer_limit, lean_limit = limits
-            # as two runs would, each checked at its end: the part before the write, then the rest
-            start = 0
-            for end in ((written, done) if 0 < written < done else (done,)):
-                q = 6 * end - 6
-                if abs(out[q]) >= lean_limit or (steer_limit is not None and abs(out[q + 1]) > steer_limit):
-                    done = next(k for k in range(start, end) if abs(out[6 * k]) >= lean_limit
-                                or (steer_limit is not None and abs(out[6 * k + 1]) > steer_limit))
-                    break
-                start = end
-            if not done:
-                return y, 0
+            # every step's state, not only the segment's end: a steer that passes the end stop and
+            # comes back inside within the segment must end the run there, as one by one would
+            leans, steers = out[0:6 * done:6], out[1:6 * done:6]
+            if max(map(abs, leans)) >= lean_limit or (steer_limit is not None and max(map(abs, steers)) > steer_limit):
+                done = next(k for k in range(done) if abs(leans[k]) >= lean_limit
+                            or (steer_limit is not None and abs(steers[k]) > steer_limit))
+                if not done:
+                    return y, 0
         q0, q1, q2, q3, e, e_dot = out[6 * done - 6:6 * done]
         # m = e + the edge + delta, m' = e_dot + delta'
         return (q0, q1, q2, q3, e + offset + q1, e_dot + q3), ends[done - 1]

@@ -606,3 +606,41 @@ def test_a_run_at_a_speed_of_its_own_each_substep_is_the_substeps_one_by_one(leg
     assert speeds[0] != speeds[-1] and abs(x1[1]) > 1e-3        # still on the ramp; it moved
     if k == 6:
         assert max(np.abs(gaps)) > 0.025                          # the teeth touched (the play crossed)
+
+
+def test_a_segment_ends_before_the_first_step_beyond_a_limit_in_its_middle_too(lego):
+    """PlayFloats.step_segment with ``limits`` (Plant.step_floats' contract: a run ends after the first
+    substep beyond the end stop or the ground; a segment stops before it, and the run takes that one
+    by itself): with the teeth touching, where the steer's size peaks inside a segment (the motor
+    turning the fork's rate round within it), a limit between the peak and every other step's size
+    before it and at the end puts a middle step beyond and the end inside. The segment must step
+    exactly the substeps before the peak's, as the piecewise RK4 one by one (mode_substep) finds
+    them: a check at the segment's end alone would step through the end stop's substeps."""
+    from ev3bike.physics.effects import parse_effect
+    play = Plant(lego, [parse_effect("backlash:width_rad=0.05")]).play_floats()
+    b, h = play.half_width, 0.001
+    rng = np.random.default_rng(11)
+    checked = 0
+    for _ in range(3000):
+        y = rng.normal(0.0, [0.05, 0.1, 0.5, 1.0, 0.0, 1.0])
+        side = int(rng.choice([-1, 1]))
+        y[4] = y[1] + side * (b + abs(rng.normal(0.0, 0.003)))
+        y = tuple(y.tolist())
+        n = int(rng.integers(4, 11))
+        args = tuple(rng.normal(0.0, [0.05, 0.003, 0.003]).tolist())
+        _, done = play.step_segment({}, y, 0.41, h, n, *args, None)
+        if done != n:
+            continue                        # the run leaves the mode: not this test's case
+        z, sizes = y, []
+        for _ in range(n):
+            z = play.mode_substep(z, 0.41, h, *args)
+            sizes.append(abs(z[1]))
+        peak = int(np.argmax(sizes))
+        others = max(sizes[:peak] + [sizes[-1]]) if peak else None
+        if not 0 < peak < n - 1 or sizes[peak] - others < 1e-7:
+            continue
+        limit = 0.5 * (sizes[peak] + others)
+        _, stepped = play.step_segment({}, y, 0.41, h, n, *args, (limit, 10.0))
+        assert stepped == peak, (sizes, limit)
+        checked += 1
+    assert checked > 50
