@@ -29,7 +29,7 @@ from ev3bike.onboard import schema
 from ev3bike.onboard.laws import DEFAULT_KIND, LAWS, law
 from ev3bike.onboard.schedule import GainSchedule
 from ev3bike.onboard.stability import FORCED_HINT, check_stability
-from ev3bike.onboard.safe_yaml import load_yaml, read_bytes
+from ev3bike.onboard.safe_yaml import load_yaml, read_bytes, remember
 
 
 class Plain(object):
@@ -302,9 +302,8 @@ def load_gains(path, keep=False):
     ``keep``: the file is read on every call, but a file whose path and bytes are those of one of
     the files kept (up to :data:`GAINS_KEPT` loaded with ``keep``; one more distinct file clears
     them) has that file's outcome (every check is a function of the path and the bytes alone), so
-    it is not parsed and checked again: the caller
-    gets a copy of the kept result (:func:`fresh`). A file changed by one byte is read and checked
-    in full; a refused file is never kept. For a process that loads the same file ride after ride
+    it is not parsed and checked again: the caller gets a copy of the kept result (:func:`fresh`).
+    A file changed by one byte is read and checked in full; a refused file is never kept. For a process that loads the same file ride after ride
     (the simulated bike's: a sweep, a benchmark); the brick does not keep (a ride there loads its
     file once: the copy would be 2 M instructions of its start-up for nothing).
     """
@@ -318,7 +317,5 @@ def load_gains(path, keep=False):
         kept.sha256 = sha256(raw).hexdigest()
         if not keep:
             return kept
-        if len(_KEPT) >= GAINS_KEPT:
-            _KEPT.clear()
-        _KEPT[key] = kept
+        remember(_KEPT, GAINS_KEPT, key, kept)
     return fresh(kept)

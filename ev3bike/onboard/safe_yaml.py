@@ -304,6 +304,18 @@ def clear_cache():
     _NODES.clear()
 
 
+def remember(kept, limit, key, value):
+    """``kept[key] = value``, ``kept`` emptied first when it holds ``limit`` values; returns ``value``.
+
+    The one rule of a process's kept results (the nodes here, the checked gains and parameters files):
+    each keyed on what decides it (a file's text or bytes), so an entry can never be stale, and at
+    most ``limit`` of them."""
+    if len(kept) >= limit:
+        kept.clear()
+    kept[key] = value
+    return value
+
+
 def _misfit(node):
     """``line N: 'x' is not a !!bool``: the first scalar (in file order) its tag's constructor cannot read."""
     scalars, stack = [], [node]
@@ -345,9 +357,7 @@ def load_yaml(raw, source, what="file"):
                 if node is None:
                     return None
                 _measure(node, [], 0, {}, set())
-            if len(_NODES) >= NODES_KEPT:
-                _NODES.clear()
-            _NODES[text] = node
+            remember(_NODES, NODES_KEPT, text, node)
         if loader is None:
             loader = _BoundedLoader("")       # measured nodes (kept, or libyaml's): new values
         return loader.construct_document(node)

@@ -623,23 +623,20 @@ _KEPT = {}
 def load_params(name_or_path):
     """Read a parameters file (a built-in name such as ``"lego"`` or a path) and check it.
 
-    The file is read on every call. A file whose path, name and bytes are those of one of the files kept
-    (up to :data:`PARAMS_KEPT` this process loaded; one more distinct file clears them) has that file's outcome (every check is a function
-    of these alone), so it is not parsed and checked again: the caller gets a copy of the kept
-    result (:func:`ev3bike.onboard.gains.fresh`: no array, list, dict or record shared with it; a
+    The file is read on every call. A file whose path, name and bytes are those of one of the files
+    kept (up to :data:`PARAMS_KEPT` this process loaded; one more distinct file clears them) has that
+    file's outcome (every check is a function of these alone), so it is not parsed and checked again:
+    the caller gets a copy of the kept result (:func:`ev3bike.onboard.gains.fresh`: no array, list, dict or record shared with it; a
     sweep's rides, each building its bike). A file changed by one byte is read and checked in
     full; a refused file is never kept.
     """
-    from ev3bike.onboard.safe_yaml import read_bytes
+    from ev3bike.onboard.safe_yaml import read_bytes, remember
     path, source = resolve(name_or_path)
     raw = read_bytes(path, source, "parameters file")
     key = (path, source, raw)
     kept = _KEPT.get(key)
     if kept is None:
-        kept = _read_params(path, source, raw)
-        if len(_KEPT) >= PARAMS_KEPT:
-            _KEPT.clear()
-        _KEPT[key] = kept
+        kept = remember(_KEPT, PARAMS_KEPT, key, _read_params(path, source, raw))
     return fresh(kept)
 
 
