@@ -307,9 +307,8 @@ def epigraph_round(crit, make, x, iterations, d0=None):
     With ``d0`` (``make`` is then ``perturbed(d0, .)`` of a current-estimate law) the constraints' exact gradient
     (:func:`ev3bike.design.sensitivity.constraints`), else finite differences (any ``make``: the Riccati weights,
     a duty filter). Returns the new ``x`` (the start if SLSQP ends worse on the penalised criterion)."""
-    n_mods = crit.n_moduli()
     if d0 is not None:
-        return _epigraph_exact(crit, make, d0, x, iterations, n_mods)
+        return _epigraph_exact(crit, make, d0, x, iterations)
     cache = {}
 
     def parts(xt):
@@ -328,7 +327,7 @@ def epigraph_round(crit, make, x, iterations, d0=None):
                 cache[key] = (mods, f2, f9)
         return cache[key]
 
-    n_cons = n_mods + crit.n_bounds()
+    n_cons = crit.n_moduli() + crit.n_bounds()
 
     def cons(xt):
         got = parts(xt)
@@ -352,8 +351,9 @@ def epigraph_round(crit, make, x, iterations, d0=None):
     return res.x[:-1] if penalised(crit, make, res.x[:-1]) <= penalised(crit, make, x) else x
 
 
-def _epigraph_exact(crit, make, d0, x, iterations, n_mods):
+def _epigraph_exact(crit, make, d0, x, iterations):
     """:func:`epigraph_round` with the constraints' exact Jacobian (one evaluation per SLSQP step, not one per number)."""
+    n_mods = crit.n_moduli()
     from ev3bike.design.sensitivity import constraints
     last = {}
 

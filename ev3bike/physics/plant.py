@@ -528,8 +528,8 @@ class Plant(object):
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
-        if then is not None and ((self.play is not None and speeds is not None) or (self._hooked and not self.duty_once)):
-            # the two runs, one after the other (play's runs on a ramp; hooks a substep: as two calls)
+        if then is not None and self._hooked and not self.duty_once:
+            # the two runs, one after the other (hooks a substep: as two calls)
             k, u_then = then
             x = self.step_floats(x, u, speed, dt, torque_theta, torque_delta, t, battery_v, s, k, limits,
                                  speeds=None if speeds is None else speeds[:k])
@@ -585,7 +585,8 @@ class Plant(object):
             if then is not None:
                 k, u_then = then
                 u_then = -1.0 if u_then < -1.0 else 1.0 if u_then > 1.0 else float(u_then)
-                then = (k, self._static_drive(duty_hooks, ctx, h, (grid + k) * h, speed, battery_v, x3, u_then)
+                then = (k, self._static_drive(duty_hooks, ctx, h, (grid + k) * h,
+                                              speed if speeds is None else speeds[k], battery_v, x3, u_then)
                         if static else self.k * u_then)
             y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits, speeds, then)
             return list(y)
@@ -600,7 +601,7 @@ class Plant(object):
                 u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
                 if static:
                     drive = self._static_drive(duty_hooks, ctx, h, (grid + i) * h, speed, battery_v, x3, u)
-                elif not hooked:
+                else:       # hooks a substep took the two runs above: none here
                     drive = self.k * u
             if hooked:
                 if fork:

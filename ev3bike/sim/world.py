@@ -532,7 +532,7 @@ class World:
         # arithmetic), where every one of them is above the scrub's fade and the run cannot reach the
         # obstacle (with steer play too: its ~9 300 1-ms substeps of a ramp went one by one)
         ramp = runnable and not steady
-        batch = steady or ramp
+        batch = runnable                # steady or on the ramp
         limits = (stop, ground)
         # the call's runs of substeps, each (the substep number it ends before, its step, where in
         # the substep it starts, whether the substep begins there): the rest of one begun part-way,
