@@ -93,11 +93,8 @@ def test_a_ride_with_two_gyros_samples_the_lean_of_the_world_it_rides(tmp_path):
     """control.py's lean RMS samples the true lean of the world the ride is on: the fake backend makes
     a new world when the gains file has two gyros (thesis 3.3), and a lean read from the first one
     would be its standstill, one value all ride."""
-    sys.path.insert(0, os.path.dirname(CONTROL))
-    try:
-        import control
-    finally:
-        sys.path.remove(os.path.dirname(CONTROL))
+    from benchmark_modules import load          # by path: "import control" may find python-control
+    control = load("control")
     with open(os.path.join(REPO, "gains", "default.yaml")) as f:
         text = f.read()
     one = "gyros:     [{port: in2, sign: 1}]"
