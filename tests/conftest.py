@@ -7,6 +7,12 @@ import time
 # two cores; one thread per process (subprocesses inherit it).
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
+
+# Before numpy is imported anywhere in the test process (tests/blas_kernel.py says why).
+from blas_kernel import pin_blas_kernel  # noqa: E402
+
+pin_blas_kernel()
+
 import pytest
 
 from thesis_reference import reference
