@@ -8,10 +8,10 @@ import time
 os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 
-# Before numpy is imported anywhere in the test process (tests/blas_kernel.py says why).
-from blas_kernel import pin_blas_kernel  # noqa: E402
+# Before numpy is imported anywhere in the test process (tests/kernels.py says why).
+from kernels import pin_kernels  # noqa: E402
 
-pin_blas_kernel()
+pin_kernels()
 
 import pytest
 
