@@ -349,7 +349,8 @@ def load_yaml(raw, source, what="file"):
     loader = None
     try:
         node = _NODES.get(text)
-        if node is None:
+        kept = node is not None
+        if not kept:
             node = _compose_fast(text)
             if node is None:
                 loader = _BoundedLoader(text)     # its reader refuses control characters here
@@ -357,10 +358,14 @@ def load_yaml(raw, source, what="file"):
                 if node is None:
                     return None
                 _measure(node, [], 0, {}, set())
-            remember(_NODES, NODES_KEPT, text, node)
         if loader is None:
             loader = _BoundedLoader("")       # measured nodes (kept, or libyaml's): new values
-        return loader.construct_document(node)
+        value = loader.construct_document(node)
+        if not kept:
+            # kept once constructed: PyYAML's constructor edits the nodes of a merge key (flatten_mapping) before
+            # it refuses one, and the edited nodes of a refused text read again made a value of it
+            remember(_NODES, NODES_KEPT, text, node)
+        return value
     except _Refused as exc:
         raise ConfigError(exc.key, exc.problem, source)
     except yaml.YAMLError as exc:

@@ -35,7 +35,10 @@ def test_merge_keys_and_aliases_read_the_same_twice():
 
 
 @pytest.mark.parametrize("text", ["a: 1\na: 2\n", "a: [1, 2\n", "a: " + "[" * 50 + "]" * 50 + "\n",
-                                  "a: !!timestamp 2026-13-45\n"])
+                                  "a: !!timestamp 2026-13-45\n",
+                                  # PyYAML's constructor edits a merge key's nodes before it refuses one: kept
+                                  # nodes, the text read again was {'b': 1} (a text is kept once constructed)
+                                  "<<: x\nb: 1\n", "a: {<<: [{x: 1}, 2]}\n"])
 def test_a_refused_text_is_refused_every_time(text):
     safe_yaml._NODES.clear()
     messages = []
