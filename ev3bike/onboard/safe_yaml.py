@@ -265,6 +265,71 @@ def _measure(node, keys, depth, memo, active):
     return size, height
 
 
+_TAG = "tag:yaml.org,2002:"
+_SEQ_TAG, _MAP_TAG, _STR_TAG, _FLOAT_TAG = _TAG + "seq", _TAG + "map", _TAG + "str", _TAG + "float"
+#: the scalar tags whose SafeConstructor function :func:`_construct` calls as ``construct_object`` does (each a
+#: plain function of the node's text, no generator): every implicit scalar tag but the merge and value keys,
+#: which SafeConstructor.flatten_mapping acts on (a mapping with one is PyYAML's to construct)
+_SCALAR_TAGS = frozenset(_TAG + name for name in ("null", "bool", "int", "float", "str", "timestamp"))
+#: the characters of a float's text that SafeConstructor reads as ``sign * float(rest)`` and ``float`` alone
+#: reads to the same float (a sign is exact to move: IEEE negation; no ``_``, ``:``, ``.inf`` or ``.nan``)
+_DECIMAL = frozenset("0123456789.eE+-")
+
+
+class _Unplain(Exception):
+    """A node :func:`_construct` leaves to PyYAML's constructor."""
+
+
+def _construct(node, loader, memo):
+    """The value SafeConstructor makes of the measured ``node`` (``construct_document``), in one walk.
+
+    For the nodes a file of numbers, strings, lists and mappings is made of: a sequence or mapping of
+    the default tag is a new list or dict of its items' values in order (a mapping's keys scalars, none a
+    merge or value key); a float written in decimals is ``float()`` of its text; any other scalar of an
+    implicit tag is the constructor's own function of the node. A node met again (an alias) is the same
+    object, as PyYAML's ``constructed_objects`` gives. Anything else raises :class:`_Unplain` (and any
+    error here is PyYAML's to raise): :func:`_values` then gives the document to PyYAML's constructor.
+    Without ``construct_object``'s bookkeeping and generators per node: gains/default.yaml's 1538 nodes
+    in 10.7 M instructions instead of 19.5 M.
+    """
+    key = id(node)
+    if key in memo:
+        return memo[key]
+    tag = node.tag
+    kind = type(node)
+    if kind is yaml.ScalarNode:
+        if tag == _FLOAT_TAG and _DECIMAL.issuperset(node.value):
+            value = float(node.value)
+        elif tag == _STR_TAG:
+            value = node.value
+        elif tag in _SCALAR_TAGS:
+            value = loader.yaml_constructors[tag](loader, node)
+        else:
+            raise _Unplain(tag)
+    elif kind is yaml.SequenceNode and tag == _SEQ_TAG:
+        value = memo[key] = []
+        value.extend([_construct(child, loader, memo) for child in node.value])
+    elif kind is yaml.MappingNode and tag == _MAP_TAG:
+        value = memo[key] = {}
+        for key_node, value_node in node.value:
+            if type(key_node) is not yaml.ScalarNode:        # (PyYAML refuses an unhashable key)
+                raise _Unplain(key_node.tag)
+            value[_construct(key_node, loader, memo)] = _construct(value_node, loader, memo)
+    else:
+        raise _Unplain(tag)
+    memo[key] = value
+    return value
+
+
+def _values(node, loader):
+    """``loader.construct_document(node)``'s value: by :func:`_construct` where it takes the whole
+    document, else by PyYAML's constructor itself (its value, or its error)."""
+    try:
+        return _construct(node, loader, {})
+    except Exception:          # noqa: _Unplain, or an error that PyYAML's constructor is to raise as its own
+        return loader.construct_document(node)
+
+
 def read_bytes(path, source=None, what="file"):
     """The bytes of ``path`` (at most :data:`MAX_BYTES` + 1); ConfigError in one line when unreadable."""
     try:
@@ -360,7 +425,7 @@ def load_yaml(raw, source, what="file"):
                 _measure(node, [], 0, {}, set())
         if loader is None:
             loader = _BoundedLoader("")       # measured nodes (kept, or libyaml's): new values
-        value = loader.construct_document(node)
+        value = _values(node, loader)
         if not kept:
             # kept once constructed: PyYAML's constructor edits the nodes of a merge key (flatten_mapping) before
             # it refuses one, and the edited nodes of a refused text read again made a value of it
