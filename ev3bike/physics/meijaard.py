@@ -30,7 +30,9 @@ OPTIONAL = ("g", "IByy", "IHyy", "v")
 DESIGN = {"sample_time_s": 0.01, "Q": [1, 1, 1, 1], "R": 1, "Qn": [1.0e-3, 1.0e-3], "Rn": [1.0e-7, 5.0e-5],
           "design_speed": 5.0, "speeds": [2.0, 3.0, 4.0, 5.0, 6.0]}
 
-_LINE = re.compile(r"^\s*([A-Za-z]\w*)\s*=\s*([-+0-9.eE]+)(?:\s*\+/-\s*[-+0-9.eEnaN]+)?\s*$")
+#: one line of the text form: compiled by ``re`` at its first use (its cache), not when the module is imported: a
+#: ride imports this module for :func:`is_meijaard_document` alone, and the compile was most of the import (1.4 M)
+_LINE = r"^\s*([A-Za-z]\w*)\s*=\s*([-+0-9.eE]+)(?:\s*\+/-\s*[-+0-9.eEnaN]+)?\s*$"
 
 
 def is_meijaard_document(data):
@@ -44,7 +46,7 @@ def read_benchmark_text(text, source):
     for i, line in enumerate(text.splitlines(), 1):
         if not line.strip() or line.lstrip().startswith("#"):
             continue
-        m = _LINE.match(line)
+        m = re.match(_LINE, line)
         if not m:
             raise ConfigError("line %d" % i, "expected 'name = value' or 'name = value+/-uncertainty', got %r"
                               % line.strip(), source)

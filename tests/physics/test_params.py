@@ -172,3 +172,24 @@ def test_a_matrix_row_of_the_wrong_length_is_named_by_its_row(lego_doc):
     with pytest.raises(ConfigError) as err:
         parse_gains(edited(_gains_doc(), ["output_matrix"], [[1.0, 0, 0, 0], [0, 1.0, 0]]), "t.yaml")
     assert err.value.key == "output_matrix[1]" and "a row of 4" in err.value.problem
+
+
+def test_the_text_forms_line_pattern_is_compiled_at_its_first_use_not_at_import():
+    """A ride's parameters file imports ev3bike.physics.meijaard (``is_meijaard_document``), whose line
+    pattern's compile was most of that import (1.4 M instructions of a first ride): it is compiled by
+    ``re`` when a text file is first read. The text form reads as before."""
+    code = ("import re\n"
+            "compiled = []\n"
+            "real = re.compile\n"
+            "re.compile = lambda *a, **k: (compiled.append(a[0]), real(*a, **k))[1]\n"
+            "import ev3bike.physics.meijaard\n"
+            "print(len(compiled))\n")
+    run = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                         cwd=os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+    assert run.returncode == 0, run.stderr
+    assert run.stdout.strip() == "0"
+    from ev3bike.physics import meijaard
+    text = "w = 1.02\n# a comment\n\nc = 0.08+/-0.01\n  lam = 3.1416e-1 +/- nan\n"
+    assert meijaard.read_benchmark_text(text, "b.txt") == {"w": 1.02, "c": 0.08, "lam": 0.31416}
+    with pytest.raises(ConfigError, match="line 2: expected 'name = value'"):
+        meijaard.read_benchmark_text("w = 1\nw: 2\n", "b.txt")
