@@ -9,6 +9,8 @@ before any motor moves.
 
 Python 3.5, standard library only.
 """
+from itertools import chain
+from math import isfinite
 from operator import mul
 
 from ev3bike.errors import ConfigError
@@ -38,7 +40,15 @@ def charpoly(a):
     n = len(a)
     coeffs = [1.0]
     am = [[0.0] * n for _ in range(n)]               # A M_0
-    for k in range(1, n + 1):
+    first = 1
+    if n > 1 and all(map(isfinite, chain.from_iterable(a))):
+        # A M_1 = A (M_1 = c_0 I = I) without the product: each of its sums is 0 + one a * 1.0 and a * 0.0
+        # terms, which add nothing but a zero's sign (the sum starts at 0: +0.0), so the entries are a + 0.0
+        # to the bit; a non-finite a takes the product (inf * 0.0 is nan)
+        am = [[x + 0.0 for x in row] for row in a]
+        coeffs.append(-sum(am[i][i] for i in range(n)) / 1)
+        first = 2
+    for k in range(first, n + 1):
         # M_k = A M_(k-1) + c_(k-1) I; off the diagonal am's own floats: sums from 0, never -0.0, so the
         # same as am + 0.0
         m = [row[:] for row in am]

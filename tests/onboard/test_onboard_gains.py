@@ -1,5 +1,6 @@
 """The gains loader: every key, type, shape and range checked, the key named in the error."""
 import hashlib
+import math
 
 import pytest
 
@@ -285,6 +286,22 @@ def test_charpoly_is_the_recursion_written_out_to_the_bit():
         n = rng.choice([2, 4, 5, 6])
         matrices.append([[rng.choice([0.0, -0.0, 1, -2, rng.gauss(0, 1), rng.gauss(0, 1) * 1e-8])
                           for _ in range(n)] for _ in range(n)])
-    assert {len(m) for m in matrices} >= {4, 5}
+    for bad in (math.inf, -math.inf, math.nan):          # not a loader's (its numbers are finite): as written out too
+        matrices.append([[1.0, bad, 0.0], [0.5, -0.0, 2.0], [0.0, 1.0, -3.0]])
+    assert {len(m) for m in matrices} >= {3, 4, 5}
     for m in matrices:
         assert repr(charpoly(m)) == repr(_faddeev_leverrier_written_out(m)), m
+
+
+def test_charpoly_takes_its_first_product_as_the_matrix_itself(monkeypatch):
+    """A M_1 = A (M_1 = I): no product for it where A is finite (n - 2 products for n x n, the last step a
+    trace), the product where it is not."""
+    from ev3bike.onboard import stability
+    products = []
+    real = stability._matmul
+    monkeypatch.setattr(stability, "_matmul", lambda a, b: (products.append(len(a)), real(a, b))[1])
+    stability.charpoly([[0.1 * (i + j) - 0.3 for j in range(5)] for i in range(5)])
+    assert products == [5, 5, 5]
+    del products[:]
+    stability.charpoly([[1.0, math.inf], [0.0, 1.0]])
+    assert products == [2]
