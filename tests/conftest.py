@@ -1,6 +1,7 @@
 """Shared test fixtures: the thesis's reference numbers at each speed; real processes to signal."""
 import os
 import subprocess
+import sys
 import time
 
 # Small (4x4) matrix work is many times slower with OpenBLAS threads fighting over
@@ -15,6 +16,7 @@ pin_kernels()
 
 import pytest
 
+from benchmark_modules import strays
 from thesis_reference import reference
 
 REFERENCE_SPEEDS = [0.531, 0.3, 0.4, 0.6]
@@ -95,3 +97,17 @@ def schedule_speeds(monkeypatch):
 
     monkeypatch.setattr(KalmanPredictor, "set_speed", recording)
     return taken
+
+
+_SEEN_MODULES = set()
+
+
+@pytest.fixture(autouse=True)
+def no_benchmark_on_the_import_path():
+    """After each test: it left no benchmark script where ``import`` finds it (benchmark_modules.strays).
+    Only the modules new since the last test are looked at, so the check costs nothing to speak of."""
+    yield
+    found = strays(sys.modules, sys.path, _SEEN_MODULES)
+    _SEEN_MODULES.update(sys.modules)
+    if found:
+        pytest.fail("a benchmark importable by name: " + "; ".join(found), pytrace=False)
