@@ -266,8 +266,9 @@ def fresh(value):
     Numbers, strings and None are taken as they are; a list, a tuple and a dict item by item; an
     object with a ``__dict__`` (a record, a list subclass such as a gains schedule) as a new object
     of its type with copies of its attributes (no ``__init__`` run: the values are the checked
-    ones); anything else (an array, a YAML timestamp or set) by ``copy.deepcopy``, imported only
-    then (the brick's start-up does not import ``copy``). Objects met twice are copied twice.
+    ones); anything else (an array, a YAML timestamp or set, a dict, tuple, str or number subclass,
+    whose items a bare ``__new__`` would drop) by ``copy.deepcopy``, imported only then (the
+    brick's start-up does not import ``copy``). Objects met twice are copied twice.
     """
     kind = type(value)
     if kind in IMMUTABLE:
@@ -279,7 +280,8 @@ def fresh(value):
     if kind is tuple:
         return tuple([v if type(v) in IMMUTABLE else fresh(v) for v in value])
     attributes = getattr(value, "__dict__", None)
-    if attributes is None or getattr(kind, "__slots__", ()) or hasattr(value, "__deepcopy__"):
+    if (attributes is None or kind.__new__ not in (object.__new__, list.__new__) or getattr(kind, "__slots__", ())
+            or hasattr(value, "__deepcopy__")):
         import copy
         return copy.deepcopy(value)
     copied = kind.__new__(kind)

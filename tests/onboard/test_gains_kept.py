@@ -199,3 +199,26 @@ def test_fresh_copies_every_kind_of_value_a_kept_result_may_hold():
     for name in ("tuple", "set", "slotted"):
         assert copied[name] is not value[name]
     assert copied["tuple"][1] is not value["tuple"][1]
+
+
+def test_fresh_copies_a_dict_tuple_or_str_subclass_with_its_items_and_attributes():
+    """A bare ``__new__`` of such a type is empty (``{}``, ``()``, ``""``): its items must come along."""
+    from ev3bike.onboard.gains import fresh
+
+    class Table(dict):
+        pass
+
+    class Row(tuple):
+        pass
+
+    class Name(str):
+        pass
+
+    table, row, name = Table(a=[1.0]), Row(([2.0], 3)), Name("lean")
+    for value in (table, row, name):
+        value.note = [5.0]
+    for value in (table, row, name):
+        copied = fresh(value)
+        assert type(copied) is type(value) and copied == value and copied.note == [5.0]
+        assert copied.note is not value.note
+    assert fresh(table)["a"] is not table["a"] and fresh(row)[0] is not row[0]
