@@ -1,12 +1,13 @@
 """The gains loader keeps the files it checked when asked to (the simulated bike's rides): the same path
-and bytes give the same result as a first load, as new objects; one byte changed is read and checked
-again; a refused file is never kept; the brick's loads (the default) keep nothing."""
+and bytes give the same result as a load that keeps nothing (the file parsed and checked afresh), as new
+objects; one byte changed is read and checked again; a refused file is never kept; the brick's loads
+(the default) keep nothing."""
 import io
 import os
-import shutil
 
 import pytest
 
+from kept_files import copied
 from onboard_helpers import DEFAULT_GAINS, DELAY_GAINS, REPO, write_gains
 from onboard_scripted import ScriptedHardware
 from ev3bike.errors import ConfigError
@@ -54,8 +55,9 @@ def test_a_file_loaded_again_is_the_first_load_as_new_objects(path):
     first = _first_load(path)
     assert len(gains_module._KEPT) == 1
     again = load_gains(path, keep=True)
-    # Plain's repr shows every attribute, sorted, floats by repr: the same values bit for bit
-    assert repr(again) == repr(first)
+    # Plain's repr shows every attribute, sorted, floats by repr: the same values bit for bit as the
+    # file checked afresh (a kept result that differed would differ in both copies of it)
+    assert repr(again) == repr(first) == repr(load_gains(path))
     assert type(again.schedule) is type(first.schedule) and again.schedule.kind == first.schedule.kind
     assert again.schedule.grid is None       # worked out on first use, as on a first load
     shared = set(_objects(first, {})) & set(_objects(again, {}))
@@ -63,8 +65,8 @@ def test_a_file_loaded_again_is_the_first_load_as_new_objects(path):
 
 
 def test_what_a_ride_changes_in_its_gains_does_not_reach_the_next_load():
+    expected = repr(load_gains(DEFAULT_GAINS))     # the file checked afresh
     first = _first_load(DEFAULT_GAINS)
-    expected = repr(first)
     first.schedule[0].K[0] = 123.0                # what a caller may do with its result
     first.schedule[0].Ad[1][2] = 4.0
     first.excitation = {"kind": "prbs"}           # main's --excitation does this
@@ -77,11 +79,8 @@ def test_what_a_ride_changes_in_its_gains_does_not_reach_the_next_load():
 
 
 def test_one_byte_changed_is_read_and_checked_again(tmp_path):
-    path = str(tmp_path / "default.yaml")
-    shutil.copy(DEFAULT_GAINS, path)
+    path, text = copied(DEFAULT_GAINS, tmp_path)
     before = _first_load(path)
-    with open(path) as f:
-        text = f.read()
     assert "time_limit_s: 10" in text
     with open(path, "w") as f:
         f.write(text.replace("time_limit_s: 10", "time_limit_s: 11", 1))     # one byte
@@ -97,15 +96,12 @@ def test_one_byte_changed_is_read_and_checked_again(tmp_path):
     assert gains_module._KEPT == kept
     with open(path, "w") as f:                     # the file as it was: its first outcome again
         f.write(text)
-    assert repr(load_gains(path, keep=True)) == repr(before)
+    assert repr(load_gains(path, keep=True)) == repr(before) == repr(load_gains(path))
 
 
 def test_an_unstable_edit_of_a_kept_file_is_refused_by_the_stability_check(tmp_path):
-    path = str(tmp_path / "default.yaml")
-    shutil.copy(DEFAULT_GAINS, path)
+    path, text = copied(DEFAULT_GAINS, tmp_path)
     _first_load(path)
-    with open(path) as f:
-        text = f.read()
     # the first entry's lean gain with its sign turned: the loop the file's own matrices make is unstable
     start = text.index("    K: [") + len("    K: [")
     assert text[start] == "-"
@@ -117,8 +113,7 @@ def test_an_unstable_edit_of_a_kept_file_is_refused_by_the_stability_check(tmp_p
 
 
 def test_the_same_bytes_at_another_path_are_that_path_s_file(tmp_path):
-    other = str(tmp_path / "copy.yaml")
-    shutil.copy(DEFAULT_GAINS, other)
+    other, _ = copied(DEFAULT_GAINS, tmp_path)
     first = _first_load(DEFAULT_GAINS)
     assert load_gains(other, keep=True).path == other and first.path == DEFAULT_GAINS
     with open(other, "a") as f:

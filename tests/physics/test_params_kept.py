@@ -1,16 +1,17 @@
 """The parameters reader keeps the files it checked: the same path, name and bytes give the same
-result as a first read, as new objects; one byte changed is read and checked again; a refused file
-is never kept."""
+result as the file read afresh (parsed and checked, kept nowhere), as new objects; one byte changed is
+read and checked again; a refused file is never kept."""
 import dataclasses
 import os
-import shutil
 
 import numpy as np
 import pytest
 
+from kept_files import copied
 from ev3bike.errors import ConfigError
+from ev3bike.onboard.safe_yaml import read_bytes
 from ev3bike.physics import load_params, params as params_module
-from ev3bike.physics.params import DATA_DIR, PARAMS_KEPT, params_key
+from ev3bike.physics.params import DATA_DIR, PARAMS_KEPT, params_key, resolve
 
 LEGO = os.path.join(DATA_DIR, "lego.yaml")
 
@@ -18,6 +19,13 @@ LEGO = os.path.join(DATA_DIR, "lego.yaml")
 def _first_read(name):
     params_module._KEPT.clear()
     return load_params(name)
+
+
+def _afresh(name):
+    """The content key of the file ``name`` parsed and checked now, as ``load_params`` does a file it
+    has not kept, and kept nowhere: what a kept result must equal."""
+    path, source = resolve(name)
+    return params_key(params_module._read_params(path, source, read_bytes(path, source, "parameters file")))
 
 
 def _arrays_and_containers(value, found):
@@ -42,15 +50,16 @@ def test_a_file_read_again_is_the_first_read_as_new_objects(name):
     again = load_params(name)
     assert len(params_module._KEPT) == 1
     # every number and name (params_key: the canonical bytes of all fields), the file's hash and document
-    assert params_key(again) == params_key(first) and again.sha256 == first.sha256 and again.raw == first.raw
+    assert params_key(again) == params_key(first) == _afresh(name)
+    assert again.sha256 == first.sha256 and again.raw == first.raw
     assert again.source == first.source == name
     shared = set(_arrays_and_containers(first, {})) & set(_arrays_and_containers(again, {}))
     assert not shared
 
 
 def test_what_a_caller_changes_does_not_reach_the_next_read():
+    expected = _afresh("lego")
     first = _first_read("lego")
-    expected = params_key(load_params("lego"))
     first.bodies["rear_wheel"].inertia[0, 0] = 99.0      # arrays and dicts are the caller's to change
     first.raw["wheelbase"] = 9.0
     again = load_params("lego")
@@ -59,11 +68,8 @@ def test_what_a_caller_changes_does_not_reach_the_next_read():
 
 
 def test_one_byte_changed_is_read_and_checked_again(tmp_path):
-    path = str(tmp_path / "bike.yaml")
-    shutil.copy(LEGO, path)
+    path, text = copied(LEGO, tmp_path)
     before = _first_read(path)
-    with open(path) as f:
-        text = f.read()
     line = next(l for l in text.splitlines() if l.startswith("wheelbase:"))
     value = line.split()[1]
     changed = value[:-1] + ("1" if value[-1] != "1" else "2")          # its last digit
@@ -80,7 +86,7 @@ def test_one_byte_changed_is_read_and_checked_again(tmp_path):
     assert params_module._KEPT == kept
     with open(path, "w") as f:
         f.write(text)
-    assert params_key(load_params(path)) == params_key(before)
+    assert params_key(load_params(path)) == params_key(before) == _afresh(path)
 
 
 def test_the_same_bytes_by_name_and_by_path_keep_their_own_source():
