@@ -88,16 +88,19 @@ def frozen(cls):
 
     :class:`TypeError` (one line naming the class and the feature) for what ``frozen=True`` would honour and
     :class:`Frozen` does not: a ``__post_init__`` (never called), a field with ``init=False`` (taken as an
-    argument), ``hash=`` (hashed as it compares) or ``kw_only`` (taken positionally)."""
+    argument), ``hash=`` (hashed as it compares), ``kw_only`` (taken positionally) or an ``InitVar`` (not
+    an argument at all: not among ``dataclasses.fields``, which Frozen's ``__init__`` takes)."""
     if not issubclass(cls, Frozen):
         raise TypeError("%s must derive from Frozen" % cls.__qualname__)
     cls = dataclasses.dataclass(init=False, repr=False, eq=False)(cls)
     if hasattr(cls, "__post_init__"):
         raise TypeError("%s: a __post_init__, which Frozen's __init__ does not call (use @dataclass(frozen=True))"
                         % cls.__qualname__)
-    for f in dataclasses.fields(cls):
-        if not f.init or f.hash is not None or getattr(f, "kw_only", False) is True:
-            what = "init=False" if not f.init else "hash=%r" % f.hash if f.hash is not None else "kw_only"
+    for f in cls.__dataclass_fields__.values():        # with the InitVars and ClassVars fields() leaves out
+        initvar = f._field_type is dataclasses._FIELD_INITVAR
+        if initvar or not f.init or f.hash is not None or getattr(f, "kw_only", False) is True:
+            what = ("an InitVar" if initvar else "init=False" if not f.init else
+                    "hash=%r" % f.hash if f.hash is not None else "kw_only")
             raise TypeError("%s.%s: %s, which Frozen does not implement (use @dataclass(frozen=True))"
                             % (cls.__qualname__, f.name, what))
     return cls

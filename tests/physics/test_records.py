@@ -75,10 +75,12 @@ def test_only_a_frozen_record_class_is_taken():
     ({"note": dataclasses.field(default="", init=False)}, "_Body.note: init=False"),
     ({"note": dataclasses.field(default="", hash=False)}, "_Body.note: hash=False"),
     ({"note": dataclasses.field(default="", kw_only=True)}, "_Body.note: kw_only"),
+    ({"__annotations__": {"name": str, "note": dataclasses.InitVar[str]}}, "_Body.note: an InitVar"),
 ])
 def test_what_frozen_does_not_implement_is_refused_in_one_line_naming_the_class(extra, words):
     """Each is honoured by ``@dataclass(frozen=True)`` and would be silently wrong here: the hook never called,
-    the field taken as an argument, hashed although it says not, taken positionally."""
+    the field taken as an argument, hashed although it says not, taken positionally, or (an InitVar) refused
+    as an argument."""
     namespace = {"__annotations__": {"name": str, "note": str}, "name": "x"}
     namespace.update(extra)
     if "note" not in extra:
