@@ -259,9 +259,8 @@ IMMUTABLE = frozenset([float, int, bool, str, type(None)])
 def fresh(value):
     """A copy of ``value`` (a kept file's checked result, or any value in it) that shares no list, dict,
     tuple or object with it: a caller may change its copy, and the next load still gets the file's own
-    values (:func:`load_gains` with ``keep``, :func:`ev3bike.physics.load_params`; ``copy.deepcopy`` at
-    a few times the cost: 5.5 M instructions for the LEGO bike's parameters, its memo and the
-    reduction of every object).
+    values (:func:`load_gains` with ``keep``, :func:`ev3bike.physics.load_params`; ``copy.deepcopy``
+    would do the same with a memo and the reduction of every object, at a higher cost).
 
     Numbers, strings and None are taken as they are; a list, a tuple and a dict item by item; an
     object with a ``__dict__`` (a record, a list subclass such as a gains schedule) as a new object
@@ -307,7 +306,7 @@ def load_gains(path, keep=False):
     it is not parsed and checked again: the caller gets a copy of the kept result (:func:`fresh`).
     A file changed by one byte is read and checked in full; a refused file is never kept. For a process that loads the same file ride after ride
     (the simulated bike's: a sweep, a benchmark); the brick does not keep (a ride there loads its
-    file once: the copy would be 2 M instructions of its start-up for nothing).
+    file once: the copy would be start-up work for nothing).
     """
     raw = read_bytes(path, path, "gains file")
     key = (path, raw)

@@ -251,8 +251,8 @@ def resolve_backend(name, sysfs_root, doing="riding"):
 
 
 #: the parsers :func:`_parse` has built in this process (parsing changes no parser): the brick's program
-#: parses once, but a sweep's or a benchmark's rides through :func:`main` each built two (~3 M
-#: instructions of a simulated ride, most of it argparse's gettext lookups)
+#: parses once, but a sweep's or a benchmark's rides through :func:`main` each built two (most of
+#: building one is argparse's gettext lookups)
 _PARSERS = {}
 
 
