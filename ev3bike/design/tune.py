@@ -678,24 +678,34 @@ class SheetEntry:
 def sheets_schedule(params, tuning, sheets, starts=None, log=None):
     """The latency-scheduled :class:`~ev3bike.design.schedule.Schedule` (``lqr_current_by_latency``): a sheet of
     entries at every scheduled speed for each measured latency of ``sheets``, the tuned one searched
-    (:func:`tune_schedule`), the others Riccati designs (:func:`sheet_settings`). Checked: the brick's own check of
-    every entry (its controller loop over ``[x; u_prev]`` and ``Ad - L C`` on its model) and
-    :func:`latency_checks` on :func:`latency_grid`. The file's provenance is the tuned sheet's settings (the first
-    sheet's when none is tuned); each sheet's own in its comments (:func:`describe_sheet`)."""
+    (:func:`tune_schedule`), the others Riccati designs (:func:`sheet_settings`), assembled and checked by
+    :func:`sheets_assembled`."""
     from ev3bike.physics import state_space
     speeds = default_speeds(params)
-    designs, latencies, described, sweeps, provenance = [], [], [], None, None
+    designs, latencies, sweeps = [], [], None
     for latency, design in sheets:
         settings = sheet_settings(params, design)
         if design == "tuned":
             sheet, sweeps = tune_schedule(params, settings, tuning, starts=starts, log=log)
-            provenance = settings
         else:
             sheet = [design_at(state_space(params, v), settings, v) for v in speeds]
         designs += sheet
         latencies += [float(latency)] * len(sheet)
-        described.append((float(latency), describe_sheet(params, latency, design)))
-    settings = replace(provenance or sheet_settings(params, sheets[0][1]), by_latency=True)
+    schedule = sheets_assembled(params, sheets, designs, latencies)
+    schedule.sweeps = sweeps
+    return schedule
+
+
+def sheets_assembled(params, sheets, designs, latencies):
+    """The latency-scheduled :class:`~ev3bike.design.schedule.Schedule` of ``designs`` (``designs[i]`` an entry of
+    the sheet at the measured latency ``latencies[i]``, s) for the ``sheets`` ``[(latency, design name)]`` of
+    :func:`sheets_schedule`, which searched or made them; a file's own entries for its drift check. Checked: the
+    brick's own check of every entry (its controller loop over ``[x; u_prev]`` and ``Ad - L C`` on its model) and
+    :func:`latency_checks` on :func:`latency_grid`. The file's provenance is the tuned sheet's settings (the first
+    sheet's when none is tuned); each sheet's own in its comments (:func:`describe_sheet`)."""
+    named = [design for _, design in sheets]
+    provenance = sheet_settings(params, "tuned" if "tuned" in named else named[0])
+    settings = replace(provenance, by_latency=True)
     Ts = settings.sample_time_s
 
     def plant_at(v, t):
@@ -704,9 +714,8 @@ def sheets_schedule(params, tuning, sheets, starts=None, log=None):
                              "the sheet at %g ms" % (1000.0 * t)) for d, t in zip(designs, latencies)]
     entries = [SheetEntry(d, t) for d, t in zip(designs, latencies)]
     checks += latency_checks(entries, plant_at, latency_grid([t for t, _ in sheets], Ts), designs[0].C)
-    schedule = Schedule(params, settings, designs, checks, latencies=latencies, sheets=described)
-    schedule.sweeps = sweeps
-    return schedule
+    described = [(float(latency), describe_sheet(params, latency, design)) for latency, design in sheets]
+    return Schedule(params, settings, designs, checks, latencies=latencies, sheets=described)
 
 
 def retuned(params, gains, log=None):

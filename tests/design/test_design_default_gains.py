@@ -14,14 +14,13 @@ search: docs/design.md, "Tuning").
 """
 import os
 import shlex
-from dataclasses import replace
 
 import numpy as np
 import pytest
 
 from ev3bike.design import tune
 from ev3bike.design.gainsfile import render_gains
-from ev3bike.design.schedule import DesignSettings, Schedule, bike_plant, design_at
+from ev3bike.design.schedule import DesignSettings, design_at
 from ev3bike.onboard.gains import load_gains
 from ev3bike.physics import load_params, state_space
 
@@ -66,6 +65,14 @@ def _designs(p, g):
     return out
 
 
+def _as_written(p, g):
+    """The file's entries (:func:`_designs`) assembled and checked as the tool's search result is
+    (``tune.sheets_assembled``, which ``tune.sheets_schedule`` ends with)."""
+    triples = _designs(p, g)
+    return triples, tune.sheets_assembled(p, p.design.tuned_design["sheets"], [d for _, _, d in triples],
+                                          [e.latency_s for e, _, _ in triples])
+
+
 def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
     """The provenance's weights and latency are lego.yaml's design.tuned_design; each 2-ms entry's model (Ad, Bd,
     Bd_prev) is the Riccati start's at that speed; each 9-ms entry is the Riccati current-estimate design made for
@@ -81,20 +88,17 @@ def test_all_but_the_searched_numbers_is_what_the_tool_computes_now():
     assert (prov["latency_s"], prov["duty_change_weight"]) == (s.latency_s, s.duty_change_weight)
     assert prov["params_sha256"] == p.sha256
     assert DesignSettings.from_params(p, current=True).latency_s == 0.002
-    designs = []
-    for e, d0, d in _designs(p, g):
+    triples, schedule = _as_written(p, g)
+    for e, d0, d in triples:
         for name in ("K", "K_u", "L", "M"):        # a Riccati entry's made again; a tuned one's as written
             np.testing.assert_array_equal(np.array(getattr(e, name), dtype=float).ravel(),
                                           np.asarray(getattr(d, name)).ravel())
         np.testing.assert_array_equal(np.array(e.Ad), d0.Ad)
         np.testing.assert_array_equal(np.array(e.Bd), d0.Bd.ravel())
         np.testing.assert_array_equal(np.array(e.Bd_prev), d0.Bd_prev.ravel())
-        designs.append(tune.SheetEntry(d, e.latency_s))
-
-    def plant_at(v, t):
-        return bike_plant(p, v, 0.01, t)
-    checks = tune.latency_checks(designs, plant_at, tune.latency_grid([0.002, 0.009], 0.01), d0.C)
-    assert len(checks) == 20 * 17 and max(c.max_abs_eig for c in checks) < 1.0
+    whole = [c for c in schedule.checks if c.kind != "scheduled"]     # the whole loop at 20 latencies, 17 places
+    assert len(whole) == 20 * 17 and len(set(c.latency_s for c in whole)) == 20
+    assert max(c.max_abs_eig for c in schedule.checks) < 1.0
 
 
 def test_its_text_is_what_the_tool_writes_for_its_numbers():
@@ -104,12 +108,7 @@ def test_its_text_is_what_the_tool_writes_for_its_numbers():
     sheet's latency, each sheet's line, the closed-loop |eig|, the machine and hardware defaults."""
     p = load_params("lego")
     g = load_gains(DEFAULT)
-    triples = _designs(p, g)
-    latencies = [e.latency_s for e, _, _ in triples]
-    sheets = p.design.tuned_design["sheets"]
-    schedule = Schedule(p, replace(tune.sheet_settings(p, "tuned"), by_latency=True), [d for _, _, d in triples],
-                        latencies=latencies,
-                        sheets=[(float(t), tune.describe_sheet(p, t, design)) for t, design in sheets])
+    _, schedule = _as_written(p, g)
     text = render_gains(schedule, command=" ".join(_command()), date=g.provenance["date"])
     assert text == open(DEFAULT).read()
 
