@@ -191,7 +191,10 @@ class LoopGradient:
 def constraints(crit, d0, x):
     """``(values, jacobian)`` of ``tune.epigraph_round``'s constraints over ``x`` without the epigraph variable
     ``r``: ``-|eig|`` (the :data:`TOP` largest of each loop, own then half-way; add ``r``), then 10 x the margins
-    of the sign shares, the lean (and at 9 ms, ``lean_goal``) and the long-delay bounds (``1 - min(value / cap, 10)``), in that order."""
+    of the sign shares (at ``crit.brick_s`` and 9 ms), the lean (at ``brick_s``, and at 9 ms where
+    ``lean_goal``), and where bounded the long-delay loop's transient energy (``crit.transient``:
+    ``sqrt(sum u^2 Ts)`` from a 1-deg lean) and its duty RMS (``crit.long_duty``), each
+    ``1 - min(value / cap, 10)``, in that order: ``crit.n_bounds()`` margins."""
     d = perturbed(d0, x)
     vals, jac = [], []
     rows, loops = {}, {}
