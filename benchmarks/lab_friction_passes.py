@@ -47,7 +47,8 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("log", nargs="?", help="a ride log (default: ride lab_diagnose.py's 10-minute one)")
     parser.add_argument("--torques-nm", default="0.004,0.006,0.01,0.015,0.02,0.03",
-                        help="comma-separated Coulomb frictions, N m (default 0.004-0.03, the search's range)")
+                        help="comma-separated Coulomb frictions, N m (default 0.004-0.03: the lab fit's search "
+                             "for a Coulomb friction spans 0-0.03, physics.effects.Coulomb.search)")
     args = parser.parse_args(argv)
     try:
         torques = [float(x) for x in args.torques_nm.split(",")]
