@@ -399,7 +399,9 @@ def main(argv=None):
     try:                    # a bad --gains is one line, before any ride or scratch directory
         gains = _rig.load_gains(args.gains)
     except UserError as e:
-        parser.error("--gains: %s" % e)
+        # the file is at fault, not the command line: no usage block before the line
+        print("cpu.py: error: --gains: %s" % e, file=sys.stderr)
+        return 2
     if args.netns:
         import _netsink
         status = _netsink.reexec_in_netns([os.path.abspath(__file__)] + list(sys.argv[1:] if argv is None else argv))

@@ -265,7 +265,9 @@ def main(argv=None):
     try:                    # a bad --gains is one line, before any ride or scratch directory
         gains = load_gains(os.path.abspath(args.gains))
     except UserError as e:
-        parser.error("--gains: %s" % e)
+        # the file is at fault, not the command line: no usage block before the line
+        print("emulated.py: error: --gains: %s" % e, file=sys.stderr)
+        return 2
     why = emulated.missing()
     if why:
         print("emulated brick: %s" % why, file=sys.stderr)

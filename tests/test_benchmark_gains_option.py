@@ -1,5 +1,5 @@
 """benchmarks/cpu.py's and emulated.py's ``--gains FILE``: a file the brick's loader refuses is one line naming it
-(the loader's own words), exit 2, before any ride and before the scratch directory is made. Run as the user runs
+(the loader's own words, no usage block), exit 2, before any ride and before the scratch directory is made. Run as the user runs
 them, real processes."""
 import os
 import subprocess
@@ -23,7 +23,7 @@ def test_a_gains_file_the_loader_refuses_is_one_line_before_any_ride(script, tex
                           stdout=subprocess.PIPE, stderr=subprocess.PIPE, universal_newlines=True, env=env,
                           timeout=120)
     assert done.returncode == 2, done.stderr
-    last = done.stderr.strip().splitlines()[-1]
-    assert last.startswith("%s.py: error: --gains: %s" % (script, gains)) and words in last, done.stderr
+    (line,) = done.stderr.strip().splitlines()          # no usage block before it
+    assert line.startswith("%s.py: error: --gains: %s" % (script, gains)) and words in line, done.stderr
     assert "Traceback" not in done.stderr and done.stdout == ""
     assert os.listdir(str(scratch)) == []          # no ride's tree, log or Sweep directory
