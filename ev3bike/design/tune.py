@@ -718,14 +718,20 @@ def sheets_assembled(params, sheets, designs, latencies):
     return Schedule(params, settings, designs, checks, latencies=latencies, sheets=described)
 
 
+#: a current-estimate law's numbers in a gains file's entry (the rest of it is the model)
+_LAW = ("K", "K_u", "L", "M")
+
+
 def retuned(params, gains, log=None):
     """The drift check of a tuned gains file (``gains``: ``ev3bike.onboard.gains.load_gains``'s): ``[(measured
     latency s, speed, largest relative difference)]`` of every entry of every sheet (an ``lqr_current`` file is one
     sheet, at the brick's latency). A tuned sheet's entry against one search of :func:`tune_schedule`'s sweep redone
     at that speed from the file itself (its inner neighbour's entry as written, the first from nothing), with the
-    parameters' ``design.tuned_design``: ``K, K_u, L, M``; the whole sheet costs one sweep's search. A Riccati sheet's
-    entry against its design made again (:func:`sheet_settings`, no search): those and ``Ad, Bd, Bd_prev``. A file the
-    tool wrote and nobody changed gives differences at rounding level. Raises :class:`UserError` for a tuning with
+    parameters' ``design.tuned_design``, the whole sheet one sweep's search; an entry below ``below_mps`` against
+    the Riccati start made again; a Riccati sheet's entry against its design made again (:func:`sheet_settings`, no
+    search). Every entry's law ``K, K_u, L, M`` (a tuned sheet's element by element) and its model ``Ad, Bd,
+    Bd_prev`` (the predictor's, which no search changes: each sheet's design at that speed; of its largest element,
+    a model has zeros). A file the tool wrote and nobody changed gives differences at rounding level. Raises :class:`UserError` for a tuning with
     polish sweeps (their starts are not in the file) or a file whose law, latencies or speeds are not the
     parameters'."""
     from ev3bike.physics import state_space
@@ -749,13 +755,11 @@ def retuned(params, gains, log=None):
         entries = by_sheet[float(latency)]
         settings = sheet_settings(params, design)
         d0s = {v: design_at(state_space(params, v), settings, v) for v in speeds}
-        names = ("K", "K_u", "L", "M") if design == "tuned" else ("K", "K_u", "L", "M", "Ad", "Bd", "Bd_prev")
-
         def diff(d, e):         # element by element for the searched numbers; a model's zeros: of its largest
             out = 0.0
-            for n in names:
+            for n in _LAW + ("Ad", "Bd", "Bd_prev"):
                 a, b = (np.asarray(getattr(x, n), dtype=float).ravel() for x in (d, e))
-                out = max(out, float(np.max(np.abs(a / b - 1.0))) if design == "tuned"
+                out = max(out, float(np.max(np.abs(a / b - 1.0))) if design == "tuned" and n in _LAW
                           else float(np.max(np.abs(a - b)) / np.max(np.abs(b))))
             return out
         if design != "tuned":

@@ -138,3 +138,30 @@ def test_every_entry_is_what_the_tools_search_gives_from_the_file():
     assert [(t, v) for t, v, _ in rows][:1] == [(0.002, 0.531)] and len(rows) == 18
     worst = max(diff for _, _, diff in rows)
     assert worst < 1e-6, rows
+
+
+def test_the_drift_check_sees_a_changed_model_number_in_a_tuned_entry(tmp_path, monkeypatch):
+    """``tune.retuned`` compares each entry's model (``Ad, Bd, Bd_prev``: what the brick's predictor runs) as well as
+    its law: a tuned entry's model is its sheet's design at that speed, which no search changes (the search takes
+    the model from that design, not from the file). The loader refuses an edited model by ``model_sha256``; with
+    the digest deleted (docs/gains.md: to ride an edit on purpose) it warns, and the drift check must say the file
+    is not the tool's. The search is replaced here by the file's own law (the slow test above runs it), so the
+    model is all that can differ."""
+    import types
+    p = load_params("lego")
+    g = load_gains(DEFAULT)
+    law = {e.speed_mps: e for e in g.schedule if e.latency_s == 0.002}
+
+    def searched(params, tuning, d0, start, neighbour=None):
+        return tune.as_written(d0, law[d0.speed_mps]), types.SimpleNamespace(cpu_s=0.0)
+    monkeypatch.setattr(tune, "tune_one", searched)
+    assert max(r[2] for r in tune.retuned(p, g)) < 1e-12
+    b = max(g.schedule[0].Bd_prev, key=abs)     # the 2-ms sheet's 0.25 m/s entry, the first in the file
+    edited = tmp_path / "edited.yaml"
+    lines = open(DEFAULT).read().replace(repr(b), repr(b * (1 + 1e-5)), 1).splitlines(True)
+    edited.write_text("".join(line for line in lines if not line.lstrip().startswith("model_sha256:")))
+    g2 = load_gains(str(edited))
+    assert max(g2.schedule[0].Bd_prev, key=abs) != b and g2.schedule[0].K == g.schedule[0].K
+    assert any("model_sha256 is absent" in w for w in g2.warnings)
+    worst = max(tune.retuned(p, g2), key=lambda r: r[2])
+    assert worst[:2] == (0.002, 0.25) and worst[2] > 0.9e-5
