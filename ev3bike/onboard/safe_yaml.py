@@ -136,8 +136,7 @@ _PLAIN_BYTES = bytes(bytearray([0x0a, 0x0d, 0x20] + list(range(0x22, 0x7f))))
 def _plain_ascii(text):
     """Whether ``text`` is printable ASCII and line breaks only, without a ``!``: what
     ``re.search(r"[^\\n\\r\\x20-\\x7e]|!", text)`` does not find, by two passes in C (its ASCII
-    bytes, those left when the plain ones are deleted) instead of the regex engine's scan (5.3 M
-    instructions on gains/default.yaml)."""
+    bytes, those left when the plain ones are deleted) instead of the regex engine's scan."""
     try:
         data = text.encode("ascii")
     except UnicodeEncodeError:
@@ -147,8 +146,8 @@ def _plain_ascii(text):
 
 def _block_header(text):
     """Whether a line of ``text`` (lines end at ``\\n``) starts with ``%`` or has ``|`` or ``>`` before its
-    first ``#``: what ``re.search(r"^%|^[^#\\n]*[|>]", text, re.M)`` finds, by ``str.find`` (7.4 M
-    instructions on gains/default.yaml through the regex, which tries a match at every position).
+    first ``#``: what ``re.search(r"^%|^[^#\\n]*[|>]", text, re.M)`` finds, by ``str.find`` (the regex
+    tries a match at every position).
     The shipped files' comments hold ``|`` and ``>`` (``max |eig|``, ``->``): each is looked at."""
     if text[:1] == "%" or "\n%" in text:
         return True
