@@ -193,8 +193,9 @@ def constraints(crit, d0, x):
     ``r``: ``-|eig|`` (the :data:`TOP` largest of each loop, own then half-way; add ``r``), then 10 x the margins
     of the sign shares (at ``crit.brick_s`` and 9 ms), the lean (at ``brick_s``, and at 9 ms where
     ``lean_goal``), and where bounded the long-delay loop's transient energy (``crit.transient``:
-    ``sqrt(sum u^2 Ts)`` from a 1-deg lean) and its duty RMS (``crit.long_duty``), each
-    ``1 - min(value / cap, 10)``, in that order: ``crit.n_bounds()`` margins."""
+    ``sqrt(sum u^2 Ts)`` from a 1-deg lean) and its duty RMS (``crit.long_duty``), in that order:
+    ``crit.n_bounds()`` margins. A sign share's margin is ``sign_max - share``, the lean's ``1 - lean / cap``,
+    the transient's and the duty's ``1 - min(value / cap, 10)`` (:func:`_bounded`)."""
     d = perturbed(d0, x)
     vals, jac = [], []
     rows, loops = {}, {}

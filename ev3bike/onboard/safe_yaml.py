@@ -288,8 +288,8 @@ def _construct(node, loader, memo):
     implicit tag is the constructor's own function of the node. A node met again (an alias) is the same
     object, as PyYAML's ``constructed_objects`` gives. Anything else raises :class:`_Unplain` (and any
     error here is PyYAML's to raise): :func:`_values` then gives the document to PyYAML's constructor.
-    Without ``construct_object``'s bookkeeping and generators per node: gains/default.yaml's 1538 nodes
-    in 10.7 M instructions instead of 19.5 M.
+    Cheaper than PyYAML's constructor by what it leaves out: ``construct_object``'s bookkeeping and
+    generators per node (docs/sim.md, session 12, has the count and its command).
     """
     key = id(node)
     if key in memo:
@@ -358,7 +358,7 @@ def decode_text(raw, source, what="file"):
 
 #: Texts whose composed and measured nodes are kept (text -> root node): the same file read again
 #: (a resident runtime's next ride, a benchmark's or a sweep's rides) is only constructed, which
-#: is ~5 % of the pure-Python parse (gains/default.yaml: 1 ms instead of 20 on a PC).
+#: a small part of the parse (docs/sim.md, "Speed", has the figures).
 NODES_KEPT = 4
 _NODES = {}
 

@@ -31,7 +31,7 @@ DESIGN = {"sample_time_s": 0.01, "Q": [1, 1, 1, 1], "R": 1, "Qn": [1.0e-3, 1.0e-
           "design_speed": 5.0, "speeds": [2.0, 3.0, 4.0, 5.0, 6.0]}
 
 #: one line of the text form: compiled by ``re`` at its first use (its cache), not when the module is imported: a
-#: ride imports this module for :func:`is_meijaard_document` alone, and the compile was most of the import (1.4 M)
+#: ride imports this module for :func:`is_meijaard_document` alone, and the compile was most of the import
 _LINE = r"^\s*([A-Za-z]\w*)\s*=\s*([-+0-9.eE]+)(?:\s*\+/-\s*[-+0-9.eEnaN]+)?\s*$"
 
 

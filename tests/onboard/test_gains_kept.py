@@ -7,7 +7,7 @@ import os
 
 import pytest
 
-from kept_files import copied
+from kept_files import copied, gains_afresh
 from onboard_helpers import DEFAULT_GAINS, DELAY_GAINS, REPO, write_gains
 from onboard_scripted import ScriptedHardware
 from ev3bike.errors import ConfigError
@@ -57,7 +57,7 @@ def test_a_file_loaded_again_is_the_first_load_as_new_objects(path):
     again = load_gains(path, keep=True)
     # Plain's repr shows every attribute, sorted, floats by repr: the same values bit for bit as the
     # file checked afresh (a kept result that differed would differ in both copies of it)
-    assert repr(again) == repr(first) == repr(load_gains(path))
+    assert repr(again) == repr(first) == repr(gains_afresh(path))
     assert type(again.schedule) is type(first.schedule) and again.schedule.kind == first.schedule.kind
     assert again.schedule.grid is None       # worked out on first use, as on a first load
     shared = set(_objects(first, {})) & set(_objects(again, {}))
@@ -65,7 +65,7 @@ def test_a_file_loaded_again_is_the_first_load_as_new_objects(path):
 
 
 def test_what_a_ride_changes_in_its_gains_does_not_reach_the_next_load():
-    expected = repr(load_gains(DEFAULT_GAINS))     # the file checked afresh
+    expected = repr(gains_afresh(DEFAULT_GAINS))
     first = _first_load(DEFAULT_GAINS)
     first.schedule[0].K[0] = 123.0                # what a caller may do with its result
     first.schedule[0].Ad[1][2] = 4.0

@@ -9,6 +9,7 @@ import pytest
 
 from kept_files import copied
 from ev3bike.errors import ConfigError
+from ev3bike.onboard import safe_yaml
 from ev3bike.onboard.safe_yaml import read_bytes
 from ev3bike.physics import load_params, params as params_module
 from ev3bike.physics.params import DATA_DIR, PARAMS_KEPT, params_key, resolve
@@ -23,7 +24,9 @@ def _first_read(name):
 
 def _afresh(name):
     """The content key of the file ``name`` parsed and checked now, as ``load_params`` does a file it
-    has not kept, and kept nowhere: what a kept result must equal."""
+    has not kept, and kept nowhere (the YAML reader's kept nodes forgotten first): what a kept result
+    must equal."""
+    safe_yaml.clear_cache()
     path, source = resolve(name)
     return params_key(params_module._read_params(path, source, read_bytes(path, source, "parameters file")))
 
