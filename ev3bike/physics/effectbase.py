@@ -207,6 +207,15 @@ class TorqueEffect(LabEffect):
     def steer_torque(self, torque, states, ctx):
         return torque - self.friction_nm(ctx.steer_rate)
 
+    def friction_of_rate(self):
+        """``friction_nm`` of one rate as a function of it, a Python float in and out, the same number
+        (:meth:`ev3bike.physics.plant.Plant.step_floats` asks it at each substep's rate where this
+        hook is the only one a substep: ``steer_torque`` not overridden, no states); an effect may give
+        a cheaper function than its method (a bound method's call, its type test and attribute reads
+        were most of a Coulomb substep's extra)."""
+        friction_nm = self.friction_nm
+        return lambda rate: float(friction_nm(rate))
+
 
 class PlayEffect(LabEffect):
     """Splits the steer into motor shaft and fork coupled through a play (the mechanics).

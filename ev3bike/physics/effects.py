@@ -280,9 +280,21 @@ class Coulomb(TorqueEffect):
     def friction_nm(self, rate):
         if type(rate) is float:
             # one rate: numpy's tanh of it (the same loop as on an array: libm's tanh rounds otherwise),
-            # without converting it to an array first
+            # without converting it to an array first; friction_of_rate's line, where the plant's hooks
+            # call this method
             return self.torque_nm * float(np.tanh(rate / self.eps_radps))
         return self.torque_nm * np.tanh(np.asarray(rate, dtype=float) / self.eps_radps)
+
+    def friction_of_rate(self):
+        """:meth:`friction_nm` of one float as a closure: its attribute reads (an ``Effect`` with a
+        ``__getattr__`` is read through the slow path) and the method's type test cost more than its
+        arithmetic. numpy's tanh, not ``math.tanh``: with numpy 2.4's AVX-512 loop a third of random
+        rates differ by 1-3 ulps (tests/physics/test_effect_stages.py checks the two agree)."""
+        torque_nm, eps_radps, tanh = self.torque_nm, self.eps_radps, np.tanh
+
+        def friction_nm(rate):
+            return torque_nm * float(tanh(rate / eps_radps))
+        return friction_nm
 
 
 class Backlash(PlayEffect):

@@ -41,7 +41,7 @@ import struct
 
 import numpy as np
 
-from .effectbase import Context, Effect
+from .effectbase import Context, Effect, TorqueEffect
 from .statespace import motor_constants, speed_polynomial
 from .whipple import whipple_matrices
 
@@ -84,6 +84,13 @@ def _is_static_duty(effect):
         if "duty_is_static" in vars(cls):
             return bool(cls.duty_is_static) and type(effect).duty is cls.duty
     return False
+
+
+def _is_rate_torque(effect):
+    """Whether ``effect``'s steer torque is a function of the shaft's rate alone: :class:`TorqueEffect`'s
+    hook (``torque - friction_nm(ctx.steer_rate)``), not overridden, and no states of its own."""
+    return (isinstance(effect, TorqueEffect) and type(effect).steer_torque is TorqueEffect.steer_torque
+            and not effect.n_states)
 
 
 def shared_rows_of(key):
@@ -209,6 +216,16 @@ class Plant(object):
         self.list_states = self.float_hooks and all(not e.n_states or getattr(e, "list_states", False)
                                                     for e in self.effects)
         self._list_of = dict((id(sl), i) for i, sl in enumerate(self.slices))   # a slice -> its effect's list
+        torques = self._defining("steer_torque")
+        #: the only hooks are one steer torque of the shaft's rate alone (``_is_rate_torque``: Coulomb
+        #: friction) and memoryless duty maps, every effect taking floats: its friction as a function of
+        #: the rate (``TorqueEffect.friction_of_rate``), which step_floats asks at each substep's rate
+        #: (the duty's hooks once a call) without the general hook path (a context, _hooks_in, two calls
+        #: a hook: most of such a substep); else None
+        self.rate_friction = (torques[0][0].friction_of_rate() if (
+            len(torques) == 1 and _is_rate_torque(torques[0][0]) and self.float_hooks
+            and not any(defining for hook, defining in self._hook_plan if hook not in ("duty", "steer_torque"))
+            and all(_is_static_duty(e) for e, _ in self._defining("duty"))) else None)
         #: some effect reads the battery's voltage (or may: one that does not take floats)
         self.reads_battery = any(not e.float_hooks or "battery_v" in getattr(e, "extra_signals", ())
                                  for e in self.effects)
@@ -528,7 +545,7 @@ class Plant(object):
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
-        if then is not None and self._hooked and not self.duty_once:
+        if then is not None and self._hooked and not (self.duty_once or self.rate_friction):
             # the two runs, one after the other (hooks a substep: as two calls)
             k, u_then = then
             x = self.step_floats(x, u, speed, dt, torque_theta, torque_delta, t, battery_v, s, k, limits,
@@ -577,6 +594,14 @@ class Plant(object):
                 # substep's, the same float, so the hooks run once (they were most of such a substep)
                 drive = self._static_drive(duty_hooks, ctx, h, t if grid is None else grid * h, speed, battery_v, x3, u)
                 hooked = False
+            else:
+                friction = self.rate_friction
+                if friction is not None:
+                    # the duty's part of the drive held over the call (its memoryless hooks run once, as
+                    # above), the friction's added at each substep's rate in the loop: the general path's sum
+                    static = bool(duty_hooks)
+                    ku = (self._static_drive(duty_hooks, ctx, h, t if grid is None else grid * h, speed, battery_v,
+                                             x3, u) if static else float(self.k * u))
         else:
             static = False
         if play and not hooked:
@@ -601,23 +626,31 @@ class Plant(object):
                 u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
                 if static:
                     drive = self._static_drive(duty_hooks, ctx, h, (grid + i) * h, speed, battery_v, x3, u)
-                else:       # hooks a substep took the two runs above: none here
+                else:       # no duty hooks (where they run a substep, the two runs above)
                     drive = self.k * u
+                if hooked:                  # the friction's run (other hooks a substep took the two runs)
+                    ku = float(drive)
             if hooked:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
-                ctx.dt, ctx.t, ctx.speed, ctx.battery_v = h, t + i * h if grid is None else (grid + i) * h, speed, battery_v
-                ctx.x, ctx.steer_rate, ctx.u_cmd = s[:4] if fork else None, x3, u
-                if duty_only:
-                    u_eff = u
-                    for hook, states in duty_hooks:
-                        u_eff = hook(u_eff, states, ctx)
-                    drive = float(self.k * u_eff + 0.0)      # _hooks_in's extra torque: 0.0, none added
+                if friction:
+                    # the general path's drive, float(k u_eff + extra), its torque hook's extra 0.0 -
+                    # friction_nm at the rate the substep begins with (floats all: no float() needed)
+                    drive = ku + (0.0 - friction(x3))
                 else:
-                    v, u_eff, extra, lean = self._hooks_in(hooks, u, speed, ctx, 0.0)
-                    v, drive = float(v), float(self.k * u_eff + extra)
-                    if lean is not None:
-                        t0 = torque_theta + float(lean)
+                    ctx.dt, ctx.t, ctx.speed, ctx.battery_v = (h, t + i * h if grid is None else (grid + i) * h, speed,
+                                                               battery_v)
+                    ctx.x, ctx.steer_rate, ctx.u_cmd = s[:4] if fork else None, x3, u
+                    if duty_only:
+                        u_eff = u
+                        for hook, states in duty_hooks:
+                            u_eff = hook(u_eff, states, ctx)
+                        drive = float(self.k * u_eff + 0.0)      # _hooks_in's extra torque: 0.0, none added
+                    else:
+                        v, u_eff, extra, lean = self._hooks_in(hooks, u, speed, ctx, 0.0)
+                        v, drive = float(v), float(self.k * u_eff + extra)
+                        if lean is not None:
+                            t0 = torque_theta + float(lean)
             if play:
                 y = stepper.mode_substep(y, v, h, drive, t0, t1)
                 x3 = y[5]

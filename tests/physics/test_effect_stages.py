@@ -108,6 +108,35 @@ def test_each_effects_hooks_take_floats_and_give_their_array_forms_numbers(name)
         _float_and_array_hooks_agree(effect, rng)
 
 
+@pytest.mark.parametrize("name", sorted(n for n, cls in EFFECTS.items() if issubclass(cls, TorqueEffect)))
+def test_a_torque_effects_friction_of_a_rate_is_its_friction_nm(name):
+    """``friction_of_rate()`` (what Plant.step_floats asks at each substep where the torque is the
+    substep's only hook) gives ``friction_nm``'s float, and its array form's, to the bit: a Python
+    float for a Python float, at every size of the effect, rates from subnormal to saturating."""
+    import math
+    cls = EFFECTS[name]
+    rng = np.random.default_rng(11)
+    rates = ([0.0, -0.0, 5e-324, -5e-324, 1e-300, 19.0, -19.0, 1e3, -1e3, math.inf, -math.inf]
+             + rng.normal(scale=0.05, size=3000).tolist() + rng.normal(scale=2.0, size=3000).tolist())
+    for values in [{}] + [{p.name: p.upper} for p in cls.parameters]:
+        effect = make_effect(name, **values)
+        friction = effect.friction_of_rate()
+        array = np.asarray(effect.friction_nm(np.array(rates)), dtype=float)
+        for rate, want in zip(rates, array.tolist()):
+            got = friction(rate)
+            assert type(got) is float and got == want and math.copysign(1.0, got) == math.copysign(1.0, want), \
+                (name, values, rate, got, want)
+            assert got == effect.friction_nm(rate), (name, rate)
+
+
+def test_a_torque_effects_friction_of_a_rate_is_its_method_by_default():
+    class Viscous(TorqueEffect):
+        def friction_nm(self, rate):
+            return np.float64(0.25) * rate              # a numpy float: the function gives a Python one
+    friction = Viscous().friction_of_rate()
+    assert type(friction(0.5)) is float and friction(0.5) == 0.125
+
+
 def test_an_effect_outside_the_library_keeps_the_fork_state_in_the_array():
     """An effect that does not say it takes floats (a test's hidden physics reads ``ctx.x``) gets
     the fork's states in the state array on every substep: its plain-float ride is numpy's, to

@@ -345,6 +345,101 @@ def test_only_a_memoryless_duty_is_run_once_a_call(lego):
     assert not Plant(lego).duty_once and Plant(lego, [parse_effect("gain:gain=0.8")]).duty_once
 
 
+class _HookedCoulomb(object):
+    """A Coulomb friction whose steer_torque is overridden (the same numbers): the general hook path."""
+
+    @staticmethod
+    def make(torque_nm):
+        from ev3bike.physics.effectbase import TorqueEffect
+        from ev3bike.physics.effects import Coulomb
+
+        class Hooked(Coulomb):
+            def steer_torque(self, torque, states, ctx):
+                return TorqueEffect.steer_torque(self, torque, states, ctx)
+        return Hooked(torque_nm=torque_nm)
+
+
+@pytest.mark.parametrize("others", [(), ("gain:gain=0.6",), ("deadzone:width=0.05", "battery"),
+                                    ("gyro_bias:rate_dps_per_s=0.2",), ("backlash:width_rad=0.05",),
+                                    ("backlash:width_rad=0.05", "gain:gain=0.7")])
+def test_a_rate_torque_alone_steps_outside_the_hook_path_as_through_it(lego, others, monkeypatch):
+    """Coulomb friction as the substep's only hook (with memoryless duty maps, a gyro effect, steer
+    play): Plant.step_floats asks its ``friction_of_rate`` at each substep's rate, without the
+    general hook path (a context, _hooks_in); float for float the bike stepped through that path
+    (the same friction behind an overridden steer_torque), with runs, a write inside a run
+    (``then``), a speed each substep (``speeds``), limits ending runs, and single steps of a tick."""
+    from ev3bike.physics.effects import Coulomb, parse_effect
+    from ev3bike.sim.drive import DriveMotor
+
+    def plant(coulomb):
+        return Plant(lego, [coulomb] + [parse_effect(e) for e in others])
+
+    fast, slow = plant(Coulomb(torque_nm=0.006)), plant(_HookedCoulomb.make(0.006))
+    assert fast.rate_friction is not None and slow.rate_friction is None
+    calls = []
+    general = Plant._hooks_in
+    monkeypatch.setattr(Plant, "_hooks_in", lambda self, *a: (calls.append(self), general(self, *a))[1])
+    drive = DriveMotor([60, 90], [0.355, 0.525], 0.041, 0.3)
+    rng = np.random.default_rng(12)
+    f1 = fast.initial_state([0.01, 0.0, 0.0, 0.0])
+    f2 = np.array(f1)
+    x1 = x2 = f1[:fast.n_mech].tolist()
+    dt = fast.max_substep_s
+    ended = set()
+    for trial in range(300):
+        n = int(rng.integers(1, 11))
+        u, u_then = rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6)
+        t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
+        then = (int(rng.integers(1, n)), u_then) if n > 1 and trial % 2 else None
+        speeds = drive.speeds_ahead(90, dt, n) if trial % 3 == 1 else None
+        speed = 0.5 if speeds is None else speeds[0]
+        limits = (abs(x1[1]) + abs(rng.normal(0.0, 2e-4)) if trial % 4 == 0 else None, 0.6)
+        t = trial * 10 * dt
+        if trial % 5 == 4:                      # a tick's substeps cut by the plant, one call
+            x1 = fast.step_floats(x1, u, speed, 0.01, t0, t1, t, 7.6, f1)
+            x2 = slow.step_floats(x2, u, speed, 0.01, t0, t1, t, 7.6, f2)
+        else:
+            x1 = fast.step_floats(x1, u, speed, dt, t0, t1, t, 7.6, f1, n, limits, then, speeds)
+            x2 = slow.step_floats(x2, u, speed, dt, t0, t1, t, 7.6, f2, n, limits, then, speeds)
+            ended.add(fast.steps_done < n)
+            assert fast.steps_done == slow.steps_done, trial
+        if speeds is not None:
+            drive.roll(90, dt, n, 0.0)
+        assert x1 == x2 and f1[fast.n_mech:].tolist() == f2[fast.n_mech:].tolist(), trial
+        assert all(type(v) is float for v in x1), trial
+        if abs(x1[0]) > 0.3:
+            x1 = x2 = [0.01] + [0.0] * (fast.n_mech - 1)
+    assert ended == {True, False}                                # runs whole and ended by the limits
+    assert calls and all(p is slow for p in calls)               # the fast plant never took the hook path
+
+
+def test_only_a_lone_rate_torque_with_memoryless_duties_skips_the_hook_path(lego):
+    from ev3bike.physics.effectbase import TorqueEffect
+    from ev3bike.physics.effects import Coulomb, parse_effect
+
+    class Stateful(Coulomb):                    # a friction with a state of its own: its hook may read it
+        n_states = 1
+
+    class Timed(TorqueEffect):                  # a torque hook of its own (reads the time)
+        float_hooks = True
+
+        def friction_nm(self, rate):
+            return 0.001 * rate
+
+        def steer_torque(self, torque, states, ctx):
+            return torque - self.friction_nm(ctx.steer_rate) * ctx.t
+
+    coulomb = "coulomb:torque_nm=0.005"
+    for specs in (["gain:gain=0.6", coulomb], [coulomb, "battery"], [coulomb, "gyro_scale:scale=1.1"]):
+        assert Plant(lego, [parse_effect(e) for e in specs]).rate_friction is not None, specs
+    for specs in ([coulomb, "delay:delay_s=0.02"], [coulomb, "lag:tau_s=0.03"], [coulomb, coulomb],
+                  [coulomb, "speed:v_mps=0.4"], ["gain:gain=0.6"], []):
+        assert Plant(lego, [parse_effect(e) for e in specs]).rate_friction is None, specs
+    assert Plant(lego, [Stateful(torque_nm=0.005)]).rate_friction is None
+    assert Plant(lego, [Timed()]).rate_friction is None
+    assert Plant(lego, [_HookedCoulomb.make(0.005)]).rate_friction is None
+
+
 def test_measure_floats_reads_what_measure_reads(lego):
     """The simulated bike's reads (plain floats) are measure's numbers to the bit, without effects,
     with the library's gyro effects (which take floats) and with steer play; an effect that does
