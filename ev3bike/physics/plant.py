@@ -509,7 +509,7 @@ class Plant(object):
         s[..., :4] = new
 
     def step_floats(self, x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, t=0.0, battery_v=None, s=None,
-                    substeps=None, limits=None, then=None, speeds=None):
+                    substeps=None, limits=None, then=None, speeds=None, torques=None):
         """:meth:`step` for one bike on the bike (not the bench) in plain floats (no numpy in the mechanics).
 
         ``x`` is the mechanical state as floats (:attr:`n_mech`: the fork's four, with steer play
@@ -538,6 +538,10 @@ class Plant(object):
         ``u_then`` from where it ended (its time ``k`` substeps on). ``speeds``: a run at a speed of
         its own each substep (``speeds[i]``, a drive's ramp; ``speed`` the first), the same numbers as
         the substeps one by one at those speeds (with steer play too: each its own substep).
+        ``torques``: ``(lean_of, steer_of)``, a rigid steer without hooks: each substep's disturbance
+        torques ``lean_of(lean, lean_rate) + torque_theta`` and ``steer_of(steer_rate) + torque_delta``
+        from the state it begins with (the world's kickstand and tyre scrub on the stand), the same
+        numbers as the substeps one by one given those sums.
         """
         effects = self.effects
         if self.bench_inertia is not None:
@@ -604,6 +608,11 @@ class Plant(object):
                                              x3, u) if static else float(self.k * u))
         else:
             static = False
+        if torques is not None:
+            if play or self._hooked:
+                raise ValueError("torques= is for a rigid steer without hooks")
+            lean_of, steer_of = torques
+            hooked, fork, advancing, friction = True, False, False, None    # the loop's per-substep part
         if play and not hooked:
             # inputs held, no hooks (or a memoryless duty's, run once above): play's run, its mechanics
             # alone, the write within it (then) its drive from substep k on
@@ -637,6 +646,9 @@ class Plant(object):
                     # the general path's drive, float(k u_eff + extra), its torque hook's extra 0.0 -
                     # friction_nm at the rate the substep begins with (floats all: no float() needed)
                     drive = ku + (0.0 - friction(x3))
+                elif torques:
+                    t0 = lean_of(x0, x2) + torque_theta
+                    t1 = steer_of(x3) + torque_delta
                 else:
                     ctx.dt, ctx.t, ctx.speed, ctx.battery_v = (h, t + i * h if grid is None else (grid + i) * h, speed,
                                                                battery_v)

@@ -532,7 +532,15 @@ class World:
         # arithmetic), where every one of them is above the scrub's fade and the run cannot reach the
         # obstacle (with steer play too: its ~9 300 1-ms substeps of a ramp went one by one)
         ramp = runnable and not steady
-        batch = runnable                # steady or on the ramp
+        # ... and on the stand at rest (the calibration): the stand's lean torque and the tyre scrub from
+        # the state each substep begins with, in the plant's run (Plant.step_floats' torques), where the
+        # stand stays put (its support held), the drive rests (the speed stays 0.0, the distance adds
+        # 0.0) and no effect acts; the same sums as one by one
+        stand = (step_floats is not None and not bench and not battery_each and not kick_each and kick_torque
+                 and rigid and not effects and not self.against_obstacle and drive.speed_mps == 0.0
+                 and abs(drive.speed_mps) < scrub_below and drive.target_mps(drive_pct) == 0.0)
+        torques = (kickstand.lean_torque_nm, self._scrub_torque) if stand else None
+        batch = runnable or stand       # steady, on the ramp or on the stand
         limits = (stop, ground)
         # the call's runs of substeps, each (the substep number it ends before, its step, where in
         # the substep it starts, whether the substep begins there): the rest of one begun part-way,
@@ -575,9 +583,12 @@ class World:
                             # a write within the run: the plant's duty from its substep on (nothing in a
                             # run reads the battery, stepped to the write: its voltage is the effects' only)
                             then = (write_n - n, write_u) if n < write_n < n + m else None
+                            # (on the stand the lean's sum is the stand's torque + the noise's, as one by one;
+                            # the steer's scrub + (0.0 + noise) is (scrub + 0.0) + noise to the bit, zeros' signs too)
                             x = step_floats(x, u, drive.speed_mps if speeds is None else speeds[0], dt,
-                                            0.0 + std_lean * noise_lean, 0.0 + 0.0 + std_steer * noise_steer, t,
-                                            voltage, state, m, limits, then, speeds)
+                                            std_lean * noise_lean if stand else 0.0 + std_lean * noise_lean,
+                                            0.0 + 0.0 + std_steer * noise_steer, t,
+                                            voltage, state, m, limits, then, speeds, torques)
                             done = plant.steps_done
                             travelled = drive_roll(drive_pct, dt, done, travelled)
                             n += done

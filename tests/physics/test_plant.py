@@ -739,3 +739,48 @@ def test_a_segment_ends_before_the_first_step_beyond_a_limit_in_its_middle_too(l
         assert stepped == peak, (sizes, limit)
         checked += 1
     assert checked > 50
+
+
+def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego):
+    """``step_floats``' ``torques=(lean_of, steer_of)`` (the world's stand and tyre scrub at rest): each
+    substep's torques ``lean_of(lean, lean_rate) + torque_theta`` and ``steer_of(steer_rate) +
+    torque_delta`` from the state it begins with: the same floats as the substeps one at a time given
+    those sums, runs ended by the limits included; refused with steer play or hooks."""
+    import math
+    from ev3bike.physics.effects import parse_effect
+
+    def lean_of(lean, rate):
+        return -(2.0 * (lean - 0.001) + 0.05 * rate)
+
+    def steer_of(rate):
+        return -0.02 * math.tanh(rate / 0.1)
+
+    run, one = Plant(lego), Plant(lego)
+    rng = np.random.default_rng(13)
+    x = [0.01, 0.0, 0.0, 0.0]
+    dt = 0.002
+    ended = set()
+    for trial in range(300):
+        n = int(rng.integers(2, 11))
+        u, u_then = rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6)
+        k = int(rng.integers(1, n))
+        t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
+        limits = (abs(x[1]) + abs(rng.normal(0.0, 2e-4)) if trial % 3 == 0 else None, 0.6)
+        got = run.step_floats(x, u, 0.0, dt, t0, t1, trial * 10 * dt, None, None, n, limits, (k, u_then), None,
+                              (lean_of, steer_of))
+        done = run.steps_done
+        y = x
+        for i in range(done):
+            y = one.step_floats(y, u_then if i >= k else u, 0.0, dt, lean_of(y[0], y[2]) + t0, steer_of(y[3]) + t1)
+        assert got == y, trial
+        stopped = abs(y[0]) >= 0.6 or (limits[0] is not None and abs(y[1]) > limits[0])
+        assert done == n or stopped, trial
+        ended.add(done < n)
+        x = got if abs(got[0]) < 0.3 else [0.01, 0.0, 0.0, 0.0]
+    assert ended == {True, False}
+    for spec in ("backlash:width_rad=0.05", "gain:gain=0.6"):
+        plant = Plant(lego, [parse_effect(spec)])
+        s = plant.initial_state()
+        with pytest.raises(ValueError):
+            plant.step_floats(s[:plant.n_mech].tolist(), 0.1, 0.0, dt, 0.0, 0.0, 0.0, None, s, 5, None, None, None,
+                              (lean_of, steer_of))

@@ -458,3 +458,39 @@ def test_a_steer_write_held_to_the_next_advance_rides_as_written_at_once(lego, e
         w.drive.speed_mps = w.drive.speeds_ahead(90, w.dt, 20000)[-1]    # its lag's fixed point, at once
     _ride_writes(held, once, 300)
     assert held.fallen
+
+
+@pytest.mark.parametrize("seed", [1, 5])
+def test_the_stand_at_rest_rides_in_runs_as_one_by_one(lego, seed):
+    """On the stand at rest (the calibration: the stand pressed down and staying put, the drive at
+    rest, no effect) the world hands the plant runs with the stand's lean torque and the tyre scrub
+    from each substep's state (Plant.step_floats' ``torques``): float for float the world that steps
+    those substeps one at a time (its stand made to look as if it might move: stepped every substep,
+    the same floats), truth and readings every tick, with steer writes held into the tick's run, the
+    drive started and stopped again (its speed decaying: no runs on the stand until it rests)."""
+    a, b = World(lego, seed=seed), World(lego, seed=seed)
+    b.kickstand.stays_put = lambda duty_pct: False          # one by one, the stand stepped each substep
+    calls = {a: [], b: []}
+    for w in (a, b):
+        step_floats = w.plant.step_floats
+
+        def spy(*args, _w=w, _f=step_floats):
+            calls[_w].append(len(args) > 13 and args[13] is not None)
+            return _f(*args)
+        w.plant.step_floats = spy
+    rng = np.random.default_rng(seed)
+    for w in (a, b):
+        w.set_duties(kick_pct=-20)
+    for k in range(1, 401):
+        pct = int(rng.integers(-20, 21))
+        for w in (a, b):
+            if k == 250:
+                w.set_duties(drive_pct=60)               # off the stand's rest: one by one, then back
+            if k == 300:
+                w.set_duties(drive_pct=0, steer_pct=0)
+            if k < 300:
+                w.write_steer_at((k - 1) * TICK + 0.002, pct)
+            w.advance_to(k * TICK)                        # then the steer held, the drive slowing to rest
+        assert a.truth() == b.truth() and a.read() == b.read(), k
+    assert a.truth().kick_support == 1.0 and not a.fallen
+    assert sum(calls[a]) > 100 and not any(calls[b])        # runs on the stand; none in the one-by-one world
