@@ -226,6 +226,9 @@ class Plant(object):
             len(torques) == 1 and _is_rate_torque(torques[0][0]) and self.float_hooks
             and not any(defining for hook, defining in self._hook_plan if hook not in ("duty", "steer_torque"))
             and all(_is_static_duty(e) for e, _ in self._defining("duty"))) else None)
+        #: step_floats takes ``torques`` (a rigid steer's disturbance torques of the state each substep):
+        #: no hooks a substep, or only memoryless duty maps (run once) and a rate's friction
+        self.takes_torques = not self._hooked or self.duty_once or self.rate_friction is not None
         #: some effect reads the battery's voltage (or may: one that does not take floats)
         self.reads_battery = any(not e.float_hooks or "battery_v" in getattr(e, "extra_signals", ())
                                  for e in self.effects)
@@ -609,10 +612,15 @@ class Plant(object):
         else:
             static = False
         if torques is not None:
-            if play or self._hooked:
-                raise ValueError("torques= is for a rigid steer without hooks")
+            if play or not self.takes_torques:
+                raise ValueError("torques= is for a rigid steer without hooks a substep but a rate's friction")
             lean_of, steer_of = torques
-            hooked, fork, advancing, friction = True, False, False, None    # the loop's per-substep part
+            if hooked and self.rate_friction is None:
+                # memoryless duty maps on one substep (more ran them once above): once, the same float
+                drive = self._static_drive(duty_hooks, ctx, h, t if grid is None else grid * h, speed, battery_v, x3, u)
+                static, hooked = True, False
+            if not hooked:          # no hooks, or memoryless duty maps run once: the torques alone a substep
+                hooked, fork, advancing, friction = True, False, False, None
         if play and not hooked:
             # inputs held, no hooks (or a memoryless duty's, run once above): play's run, its mechanics
             # alone, the write within it (then) its drive from substep k on
@@ -643,6 +651,9 @@ class Plant(object):
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
                 if friction:
+                    if torques:
+                        t0 = lean_of(x0, x2) + torque_theta
+                        t1 = steer_of(x3) + torque_delta
                     # the general path's drive, float(k u_eff + extra), its torque hook's extra 0.0 -
                     # friction_nm at the rate the substep begins with (floats all: no float() needed)
                     drive = ku + (0.0 - friction(x3))

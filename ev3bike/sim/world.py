@@ -535,9 +535,10 @@ class World:
         # ... and on the stand at rest (the calibration): the stand's lean torque and the tyre scrub from
         # the state each substep begins with, in the plant's run (Plant.step_floats' torques), where the
         # stand stays put (its support held), the drive rests (the speed stays 0.0, the distance adds
-        # 0.0) and no effect acts; the same sums as one by one
+        # 0.0) and the plant takes them (Plant.takes_torques: no effect's hook a substep but a rate's
+        # friction, memoryless duties run once); the same sums as one by one
         stand = (step_floats is not None and not bench and not battery_each and not kick_each and kick_torque
-                 and rigid and not effects and not self.against_obstacle and drive.speed_mps == 0.0
+                 and rigid and plant.takes_torques and not self.against_obstacle and drive.speed_mps == 0.0
                  and abs(drive.speed_mps) < scrub_below and drive.target_mps(drive_pct) == 0.0)
         torques = (kickstand.lean_torque_nm, self._scrub_torque) if stand else None
         batch = runnable or stand       # steady, on the ramp or on the stand

@@ -741,11 +741,14 @@ def test_a_segment_ends_before_the_first_step_beyond_a_limit_in_its_middle_too(l
     assert checked > 50
 
 
-def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego):
+@pytest.mark.parametrize("specs", [(), ("gain:gain=0.6",), ("coulomb:torque_nm=0.006",),
+                                   ("coulomb:torque_nm=0.006", "deadzone:width=0.05"), ("gyro_bias:rate_dps_per_s=0.2",)])
+def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego, specs):
     """``step_floats``' ``torques=(lean_of, steer_of)`` (the world's stand and tyre scrub at rest): each
     substep's torques ``lean_of(lean, lean_rate) + torque_theta`` and ``steer_of(steer_rate) +
     torque_delta`` from the state it begins with: the same floats as the substeps one at a time given
-    those sums, runs ended by the limits included; refused with steer play or hooks."""
+    those sums, runs ended by the limits included, with memoryless duty maps (run once) and a rate's
+    friction; refused with steer play or other hooks a substep."""
     import math
     from ev3bike.physics.effects import parse_effect
 
@@ -755,30 +758,34 @@ def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego):
     def steer_of(rate):
         return -0.02 * math.tanh(rate / 0.1)
 
-    run, one = Plant(lego), Plant(lego)
+    run, one = (Plant(lego, [parse_effect(e) for e in specs]) for _ in range(2))
+    assert run.takes_torques
     rng = np.random.default_rng(13)
     x = [0.01, 0.0, 0.0, 0.0]
+    s_run, s_one = run.initial_state(x), one.initial_state(x)
     dt = 0.002
     ended = set()
     for trial in range(300):
-        n = int(rng.integers(2, 11))
+        n = int(rng.integers(1, 11))
         u, u_then = rng.uniform(-0.6, 0.6), rng.uniform(-0.6, 0.6)
-        k = int(rng.integers(1, n))
+        k = int(rng.integers(1, n)) if n > 1 else None
         t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
         limits = (abs(x[1]) + abs(rng.normal(0.0, 2e-4)) if trial % 3 == 0 else None, 0.6)
-        got = run.step_floats(x, u, 0.0, dt, t0, t1, trial * 10 * dt, None, None, n, limits, (k, u_then), None,
+        t = trial * 10 * dt
+        got = run.step_floats(x, u, 0.0, dt, t0, t1, t, 7.6, s_run, n, limits, k and (k, u_then), None,
                               (lean_of, steer_of))
         done = run.steps_done
         y = x
         for i in range(done):
-            y = one.step_floats(y, u_then if i >= k else u, 0.0, dt, lean_of(y[0], y[2]) + t0, steer_of(y[3]) + t1)
+            y = one.step_floats(y, u_then if k and i >= k else u, 0.0, dt, lean_of(y[0], y[2]) + t0,
+                                steer_of(y[3]) + t1, t + i * dt, 7.6, s_one)
         assert got == y, trial
         stopped = abs(y[0]) >= 0.6 or (limits[0] is not None and abs(y[1]) > limits[0])
         assert done == n or stopped, trial
         ended.add(done < n)
         x = got if abs(got[0]) < 0.3 else [0.01, 0.0, 0.0, 0.0]
     assert ended == {True, False}
-    for spec in ("backlash:width_rad=0.05", "gain:gain=0.6"):
+    for spec in ("backlash:width_rad=0.05", "delay:delay_s=0.02", "lag:tau_s=0.03"):
         plant = Plant(lego, [parse_effect(spec)])
         s = plant.initial_state()
         with pytest.raises(ValueError):
