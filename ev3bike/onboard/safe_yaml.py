@@ -289,7 +289,8 @@ def _construct(node, loader, memo):
     object, as PyYAML's ``constructed_objects`` gives. Anything else raises :class:`_Unplain` (and any
     error here is PyYAML's to raise): :func:`_values` then gives the document to PyYAML's constructor.
     Cheaper than PyYAML's constructor by what it leaves out: ``construct_object``'s bookkeeping and
-    generators per node (docs/sim.md, session 12, has the count and its command).
+    generators per node (docs/sim.md, session 12: the gains file's construction 19.5 -> 10.7 M instructions,
+    cachegrind of the pieces of a first ride in turn).
     """
     key = id(node)
     if key in memo:
@@ -358,7 +359,7 @@ def decode_text(raw, source, what="file"):
 
 #: Texts whose composed and measured nodes are kept (text -> root node): the same file read again
 #: (a resident runtime's next ride, a benchmark's or a sweep's rides) is only constructed, which
-#: a small part of the parse (docs/sim.md, "Speed", has the figures).
+#: is a small part of reading it (docs/sim.md, session 12: the gains file's construction 10.7 M of its ~80 M).
 NODES_KEPT = 4
 _NODES = {}
 
