@@ -94,15 +94,20 @@ def _is_rate_torque(effect):
 
 
 def shared_rows_of(key):
-    """The shared maps of the bike ``key`` (made empty for a new one, which drops the bike built
-    longest ago when :data:`SHARED_BIKES_KEPT` are kept); the bike becomes the most recent."""
-    rows = shared_rows.pop(key, None)
-    if rows is None:
-        rows = {}
-        while len(shared_rows) >= SHARED_BIKES_KEPT:
-            del shared_rows[next(iter(shared_rows))]
-    shared_rows[key] = rows
-    return rows
+    """The shared maps of the bike ``key`` (:func:`most_recent` of :data:`shared_rows`)."""
+    return most_recent(shared_rows, key, SHARED_BIKES_KEPT)
+
+
+def most_recent(store, key, kept):
+    """``store[key]``, a process's maps of one bike (made empty for a new one, which drops the bike built
+    longest ago when ``kept`` are kept); the bike becomes the most recent."""
+    maps = store.pop(key, None)
+    if maps is None:
+        maps = {}
+        while len(store) >= kept:
+            del store[next(iter(store))]
+    store[key] = maps
+    return maps
 
 
 def rk4_map_coefficients(poly, k, h):
@@ -121,26 +126,35 @@ def rk4_map_coefficients(poly, k, h):
     polynomial of degree :data:`MAP_DEGREE` in ``V``; returned are its coefficients,
     shape ``(MAP_DEGREE + 1, 4, 7)``, lowest power first.
     """
-    A = [h * poly.A0, h * poly.A1, h * poly.A2]          # h A(V) by powers of V
+    P, Q = rk4_polynomials([poly.A0, poly.A1, poly.A2], h)
+    inputs = np.hstack([poly.B / k, poly.G])             # drive (N m) and the two disturbance torques
+    return np.array([np.hstack([Pi, Qi @ inputs]) for Pi, Qi in zip(P, Q)])
+
+
+def rk4_polynomials(A, h):
+    """``(P, Q)`` of :func:`rk4_map_coefficients` for ``A(V) = A[0] + V A[1] + V^2 A[2]`` (square
+    matrices of any size), each a list of its :data:`MAP_DEGREE` + 1 coefficient matrices by powers of
+    ``V``, lowest first: ``P = sum_{j<=4} (h A)^j / j!``, ``Q = h sum_{j<=3} (h A)^j / (j+1)!``."""
+    n = A[0].shape[0]
+    A = [h * a for a in A]                               # h A(V) by powers of V
 
     def times(a, b):                                     # product of two matrix polynomials in V
-        out = [np.zeros((4, 4)) for _ in range(len(a) + len(b) - 1)]
+        out = [np.zeros((n, n)) for _ in range(len(a) + len(b) - 1)]
         for i, ai in enumerate(a):
             for j, bj in enumerate(b):
                 out[i + j] = out[i + j] + ai @ bj
         return out
 
-    P = [np.zeros((4, 4)) for _ in range(MAP_DEGREE + 1)]
-    Q = [np.zeros((4, 4)) for _ in range(MAP_DEGREE + 1)]
-    power = [np.eye(4)]                                  # (h A)^j
+    P = [np.zeros((n, n)) for _ in range(MAP_DEGREE + 1)]
+    Q = [np.zeros((n, n)) for _ in range(MAP_DEGREE + 1)]
+    power = [np.eye(n)]                                  # (h A)^j
     for j in range(5):
         for i, term in enumerate(power):
             P[i] = P[i] + term / math.factorial(j)
             if j < 4:
                 Q[i] = Q[i] + h * term / math.factorial(j + 1)
         power = times(power, A)
-    inputs = np.hstack([poly.B / k, poly.G])             # drive (N m) and the two disturbance torques
-    return np.array([np.hstack([Pi, Qi @ inputs]) for Pi, Qi in zip(P, Q)])
+    return P, Q
 
 
 def _powers(v):
@@ -447,16 +461,24 @@ class Plant(object):
         return self._split(dt)[1]
 
     def has_map(self, speed, dt):
-        """Whether :meth:`step_floats` finds ``M(speed)`` for a step of ``dt`` without computing it."""
+        """Whether :meth:`step_floats` finds ``M(speed)`` for a step of ``dt`` without computing it
+        (with steer play: the contact modes' maps of :meth:`prefetch_maps`)."""
+        if self.play:
+            play = self.play_floats()
+            return play._ramp_h == self.substeps_h(dt) and speed in play.ramp_maps
         return (speed, self.substeps_h(dt)) in self._rows
 
     def prefetch_maps(self, speeds, dt):
         """Compute the maps ``M(V)`` of :meth:`step_floats` for the ``speeds`` it is about to meet
         (a drive's speed ramp, :meth:`ev3bike.sim.drive.DriveMotor.speeds_ahead`) in 28 numpy calls,
         one per coefficient, where each speed took one np.dot of BLAS's (and its fixed cost): the
-        same numbers as one :meth:`_scalar_map` each (:data:`block_maps_agree`)."""
+        same numbers as one :meth:`_scalar_map` each (:data:`block_maps_agree`). With steer play, the
+        contact modes' maps of those speeds (:meth:`ev3bike.physics.playfloats.PlayFloats.prefetch_maps`)."""
         global block_maps_agree
         h = self.substeps_h(dt)
+        if self.play:
+            self.play_floats().prefetch_maps(speeds, h)
+            return
         rows = self._rows
         new = [v for v in dict.fromkeys(speeds) if (v, h) not in rows]
         if not new or block_maps_agree is False:

@@ -15,7 +15,11 @@ when first asked for, so a bike without play never imports this module):
   ~60 float operations in Python; in the gap two 1-ms substeps are one of 2 ms (there fork and
   shaft are two smooth linear systems).
 """
+import struct
+
 import numpy as np
+
+from .plant import MAP_DEGREE, most_recent, rk4_polynomials
 
 
 #: a stage's gap closer than this (rad) to the play's edge takes the piecewise RK4 (the check below
@@ -24,6 +28,20 @@ MODE_EDGE_MARGIN_RAD = 1e-9
 #: speeds and substeps whose contact-mode maps a plant keeps (the drive's steady speed, the kickstand's
 #: standstill: a ramp's speeds, each met once, take the piecewise RK4 and are not kept)
 MODE_MAPS_KEPT = 64
+#: a drive ramp's speeds whose contact-mode maps a plant holds from its latest blocks (:meth:`PlayFloats.prefetch_maps`:
+#: the world's blocks of 256 speeds ahead, each speed met once)
+RAMP_MAPS_KEPT = 1024
+#: ramp maps kept per bike and substep over all its plants in a process (a sweep's later rides drive the same
+#: ramps: the same speeds, whose maps a block gives the same floats whichever block it is, :func:`ramp_maps`):
+#: a 64-s ride's ramp meets ~10 000 speeds, ~1.2 kB each and ~2.4 kB for each mode's map a substep unpacked
+SHARED_RAMP_MAPS_KEPT = 12288
+#: and for this many bikes (and substeps) at most, the most recently built last
+SHARED_RAMP_BIKES_KEPT = 2
+#: (the bike's play constants as bytes, h) -> {speed: [the gap's map, the contact's map (tuples, None until a
+#: substep unpacks them), both as bytes (ramp_maps' 144 numbers)]}
+shared_ramp_maps = {}
+#: one mode's map (:func:`play_mode_map`'s 72 numbers) from a ramp map's bytes: the gap's at 0, the contact's at 576
+_MODE_MAP = struct.Struct("72d")
 
 
 def _rk4_linear(A, h):
@@ -69,6 +87,38 @@ def _mode_rows(A, inputs, h):
     R = np.concatenate([A[5], inputs[5]])                                # e'' on [z, w]
     R2 = R + 0.5 * h * np.concatenate([A[5] @ A, A[5] @ inputs])         # at z + h/2 (A z + inputs w)
     return np.hstack([P, Q @ inputs]), R, R2
+
+
+def play_map_coefficients(A, inputs, h):
+    """:func:`play_mode_map`'s 72 numbers by powers of the speed, shape ``(MAP_DEGREE + 1, 72)``, lowest
+    first, for a mode's system ``A(V) = A[0] + V A[1] + V^2 A[2]`` (:meth:`PlayFloats.mode_system_terms`):
+    ``[P | Q inputs]`` of :func:`ev3bike.physics.plant.rk4_polynomials` (degree 8 in ``V``), the row of
+    ``e''`` (``A[5]``, degree 2) and that row at RK4's second stage point (``A[5] + h/2 A[5] A``, degree 4),
+    as the rigid substep's map is (:func:`ev3bike.physics.plant.rk4_map_coefficients`)."""
+    P, Q = rk4_polynomials(A, h)
+    out = np.zeros((MAP_DEGREE + 1, 72))
+    for j, (Pj, Qj) in enumerate(zip(P, Q)):
+        out[j, :54] = np.hstack([Pj, Qj @ inputs]).ravel()
+    for i, Ai in enumerate(A):
+        out[i, 54:60] += Ai[5]
+        out[i, 63:69] += Ai[5]
+        out[i, 69:72] += 0.5 * h * (Ai[5] @ inputs)
+        for k, Ak in enumerate(A):
+            out[i + k, 63:69] += 0.5 * h * (Ai[5] @ Ak)
+    out[0, 60:63] = inputs[5]
+    out[0, 69:72] += inputs[5]
+    return out
+
+
+def ramp_maps(coefficients, speeds):
+    """The maps of ``coefficients`` (:func:`play_map_coefficients`' columns side by side) at each of
+    ``speeds``, as an array ``(len(speeds), columns)``: Horner's rule elementwise (a multiply and an add
+    of whole arrays a power), so each speed's numbers are its own, whichever block it is computed in."""
+    V = np.array(speeds, dtype=float)[:, None]
+    out = coefficients[MAP_DEGREE] * V + coefficients[MAP_DEGREE - 1]
+    for j in range(MAP_DEGREE - 2, -1, -1):
+        out = out * V + coefficients[j]
+    return out
 
 
 def segment_steps(h, n, contact):
@@ -125,6 +175,13 @@ class PlayFloats(object):
         # (speed, h) -> {n with the teeth touching, -n in the gap: the segment of n substeps}: a run's
         # substeps in one mode at once (play_segment_map), for the speeds met again (the drive's steady speed)
         self.segments = {}
+        # speed -> [the gap's map, the contact's map, both as bytes] (shared_ramp_maps' entries) of the speeds of
+        # the world's latest blocks ahead on a ramp (prefetch_maps, substeps of _ramp_h): a first-met speed
+        # among them takes its mode's map
+        self.ramp_maps = {}
+        self._ramp_coefficients = {}      # h -> the two modes' play_map_coefficients side by side
+        self._bike_key = struct.pack("%dd" % len(self.constants), *self.constants)
+        self._ramp_h, self._shared_ramp = None, None     # the substep of ramp_maps, and the process's store for it
 
     def run(self, y, v, h, n, drive, t0, t1, limits, speeds=None, then=None):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
@@ -229,6 +286,46 @@ class PlayFloats(object):
         # m = e + the edge + delta, m' = e_dot + delta'
         return (q0, q1, q2, q3, e + offset + q1, e_dot + q3), ends[done - 1]
 
+    def prefetch_maps(self, speeds, h):
+        """The gap's and the contact's maps (:func:`play_mode_map`'s numbers, from :func:`ramp_maps`) of
+        the ``speeds`` a drive's ramp is about to step through (``Plant.prefetch_maps``, asked by the world
+        under a held drive duty), in one block: :meth:`mode_substep` takes them at a speed met for the
+        first time, where the piecewise RK4 cost twice a map's substep and more. This plant holds the
+        latest blocks only (:data:`RAMP_MAPS_KEPT`); the numbers come from the process's store where a
+        ride before computed them (the same numbers: :func:`ramp_maps`)."""
+        if h != self._ramp_h:
+            self.ramp_maps, self._ramp_h = {}, h
+            self._shared_ramp = most_recent(shared_ramp_maps, (self._bike_key, h), SHARED_RAMP_BIKES_KEPT)
+        shared, kept = self._shared_ramp, self.ramp_maps
+        new = [v for v in dict.fromkeys(speeds) if v not in shared]
+        if new:
+            coefficients = self._ramp_coefficients.get(h)
+            if coefficients is None:
+                coefficients = self._ramp_coefficients[h] = np.hstack(
+                    [play_map_coefficients(*self.mode_system_terms(side), h) for side in (0, 1)])
+            if len(shared) + len(new) > SHARED_RAMP_MAPS_KEPT:
+                shared.clear()
+            block = ramp_maps(coefficients, new).tobytes()
+            size = 8 * coefficients.shape[1]
+            for i, v in enumerate(new):
+                shared[v] = [None, None, block[i * size:(i + 1) * size]]
+        if len(kept) + len(speeds) > RAMP_MAPS_KEPT:
+            kept.clear()
+        for v in speeds:
+            kept[v] = shared[v]
+
+    def mode_system_terms(self, side):
+        """``([A0, A1, A2], inputs)``: :meth:`mode_system`'s ``A(V) = A0 + V A1 + V^2 A2`` by powers of
+        the speed (the fork's damping ``V C1`` and stiffness ``g K0 + V^2 K2``, thesis eq. 2.5)."""
+        A0, inputs = self.mode_system(0.0, side)
+        W, Minv = self.plant.whipple, self.plant.fork_Minv
+        A1, A2 = np.zeros((6, 6)), np.zeros((6, 6))
+        A1[2:4, 2:4] = -Minv @ W.C1
+        A2[2:4, :2] = -Minv @ W.K2
+        for A in (A1, A2):
+            A[5] -= A[3]                                 # e'' = m'' - delta'' (mode_system's last row)
+        return [A0, A1, A2], inputs
+
     def gap_system(self, v):
         """``(A, inputs)`` of the two-body steer in the gap at speed ``v`` in the plant's coordinates
         ``y``: the fork alone under its torques, the shaft alone under the drive (:meth:`mode_system`
@@ -263,19 +360,29 @@ class PlayFloats(object):
                 if len(self.mode_met) >= 16 * MODE_MAPS_KEPT:
                     self.mode_met.clear()
                 self.mode_met.add(key)
-                return self.rk4_substep(y, v, h, drive, t0, t1)
-            if len(self.mode_maps) >= MODE_MAPS_KEPT:
-                self.mode_maps.clear()
-            maps = self.mode_maps[key] = [None, None, None]
-        m = maps[mode]
-        if m is None:
-            # the two contact sides have one matrix (mode_system reads its side only as in contact or not; the
-            # edge's offset is in e): one map serves both
-            m = play_mode_map(*self.mode_system(v, 1 if mode else 0), h)
-            if mode:
-                maps[1] = maps[2] = m
+                ramp = self.ramp_maps.get(v) if h == self._ramp_h else None
+                if ramp is None:
+                    return self.rk4_substep(y, v, h, drive, t0, t1)
+                # a ramp's speed, met once: its block's map of the mode (the contact's after the gap's), as
+                # floats once in the process (from bytes each substep cost as much as the map's products)
+                side = 1 if mode else 0
+                m = ramp[side]
+                if m is None:
+                    m = ramp[side] = _MODE_MAP.unpack_from(ramp[2], 576 * side)
             else:
-                maps[0] = m
+                if len(self.mode_maps) >= MODE_MAPS_KEPT:
+                    self.mode_maps.clear()
+                maps = self.mode_maps[key] = [None, None, None]
+        if maps is not None:
+            m = maps[mode]
+            if m is None:
+                # the two contact sides have one matrix (mode_system reads its side only as in contact or not; the
+                # edge's offset is in e): one map serves both
+                m = play_mode_map(*self.mode_system(v, 1 if mode else 0), h)
+                if mode:
+                    maps[1] = maps[2] = m
+                else:
+                    maps[0] = m
         (a0, a1, a2, a3, a4, a5, a6, a7, a8, b0, b1, b2, b3, b4, b5, b6, b7, b8,
          c0, c1, c2, c3, c4, c5, c6, c7, c8, d0, d1, d2, d3, d4, d5, d6, d7, d8,
          e0, e1, e2, e3, e4, e5, e6, e7, e8, f0, f1, f2, f3, f4, f5, f6, f7, f8,

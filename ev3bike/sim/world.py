@@ -504,13 +504,14 @@ class World:
             self._maps_looked_n = -MAPS_LOOK_EVERY      # a new ramp: look at once when it has held
         steady = (self._n - self._drive_pct_since) * dt >= DUTY_HELD_S
         if (steady and step_floats is not None and self._n >= self._maps_looked_n + MAPS_LOOK_EVERY
-                and not plant.play and not self.fallen and not self.against_obstacle
+                and not self.fallen and not self.against_obstacle
                 and drive.speed_mps != drive.target_mps(drive_pct)):
             self._maps_looked_n = self._n
             # the drive's lag makes the speed a new float each substep of its ramp: the plant's maps
             # of the next speeds in one product, where the next one is not kept yet; only under a duty
             # held a while (one that changes every tick, the runtime's soft stop, would use 5 maps of
-            # each block: those are computed one by one as they come)
+            # each block: those are computed one by one as they come). With steer play the contact modes'
+            # maps (PlayFloats.prefetch_maps), where a first-met speed took the piecewise RK4
             if not plant.has_map(drive.speeds_ahead(drive_pct, dt, 1)[0], dt):
                 plant.prefetch_maps(drive.speeds_ahead(drive_pct, dt, MAPS_AHEAD), dt)
         # the loop's own state in locals, written back when it ends (or leaves by an exception) and

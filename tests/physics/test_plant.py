@@ -255,22 +255,80 @@ def test_a_contact_modes_map_is_the_piecewise_rk4_and_a_substep_across_an_edge_i
         mode = 1 if gap > b else 2 if gap < -b else 0
         maps = play.mode_maps[(v, 0.001)]
         assert maps[mode] is not None
-        # RK4's stages, as the derivative sees them: the mode of each stage's gap
-        f = _play_derivative(play.plant)
-        k1 = f(*y, v, v * v, *args[2:])
-        y2 = [a + 0.0005 * d for a, d in zip(y, k1)]
-        k2 = f(*y2, v, v * v, *args[2:])
-        y3 = [a + 0.0005 * d for a, d in zip(y, k2)]
-        k3 = f(*y3, v, v * v, *args[2:])
-        y4 = [a + 0.001 * d for a, d in zip(y, k3)]
-        modes = set(1 if g > b else 2 if g < -b else 0 for g in (gap, y2[4] - y2[1], y3[4] - y3[1], y4[4] - y4[1]))
-        if modes == {mode}:
+        if _rk4_stage_modes(_play_derivative(play.plant), y, args, b) == {mode}:
             assert np.max(np.abs(np.subtract(got, rk4))) <= 16 * np.spacing(max(1.0, np.max(np.abs(rk4))))
             mapped[mode] += got != rk4
         else:
             assert got == rk4
             across += 1
     assert min(mapped.values()) > 100 and across > 50       # every mode's map taken, and edges crossed
+
+
+def _rk4_stage_modes(f, y, args, b):
+    """The contact modes (0 in the gap, 1 / 2 pushed either way) of RK4's four stage points from ``y``
+    (``args``: speed, substep, drive, torques), as the derivative ``f`` (:func:`_play_derivative`) sees them."""
+    v, h = args[0], args[1]
+    k1 = f(*y, v, v * v, *args[2:])
+    y2 = [a + 0.5 * h * d for a, d in zip(y, k1)]
+    k2 = f(*y2, v, v * v, *args[2:])
+    y3 = [a + 0.5 * h * d for a, d in zip(y, k2)]
+    k3 = f(*y3, v, v * v, *args[2:])
+    y4 = [a + h * d for a, d in zip(y, k3)]
+    return set(1 if g > b else 2 if g < -b else 0 for g in (p[4] - p[1] for p in (y, y2, y3, y4)))
+
+
+def test_a_ramps_speeds_take_their_blocks_maps_within_a_few_ulps_of_the_piecewise_rk4(lego, monkeypatch):
+    """A speed of a drive's ramp (met once) that the world's block ahead holds (Plant.prefetch_maps with
+    steer play: PlayFloats.prefetch_maps, the contact modes' maps as polynomials in the speed,
+    playfloats.ramp_maps) takes its mode's map where a first-met speed took the piecewise RK4: on random
+    states in the gap, pushed either way and near the edges, where the four stages stay in the mode
+    the same RK4 to 16 ulps of the states' size (the contact modes' maps' own bound above), where they
+    do not that RK4 float for float; a speed no block holds still takes the RK4. The maps are each
+    speed's own whichever block computes them (so the process's store changes no number), and
+    play_mode_map's to 1e-14 of each entry's size."""
+    from ev3bike.physics import playfloats
+    from ev3bike.physics.effects import parse_effect
+    monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+    plant = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+    play = plant.play_floats()
+    b, h = play.half_width, 0.001
+    speeds = [0.2 + 1e-4 * i + 1e-9 * (i % 7) for i in range(3200)]
+    rng = np.random.default_rng(11)
+    mapped, across = {0: 0, 1: 0, 2: 0}, 0
+    f = _play_derivative(plant)
+    for start in range(0, len(speeds), 256):
+        plant.prefetch_maps(speeds[start:start + 256], h)
+        assert plant.has_map(speeds[start], h) and (start == 0 or not plant.has_map(speeds[0] - 1e-3, h))
+        for v in speeds[start:start + 256]:
+            y = rng.normal(0.0, [0.05, 0.1, 0.5, 1.0, 0.0, 1.0])
+            y[4] = y[1] + rng.uniform(-1.5 * b, 1.5 * b)
+            y = tuple(y.tolist())
+            args = (v, h) + tuple(rng.normal(0.0, [0.05, 0.003, 0.003]).tolist())
+            got, rk4 = play.mode_substep(y, *args), play.rk4_substep(y, *args)   # met for the first time
+            gap = y[4] - y[1]
+            mode = 1 if gap > b else 2 if gap < -b else 0
+            if _rk4_stage_modes(f, y, args, b) == {mode}:
+                assert np.max(np.abs(np.subtract(got, rk4))) <= 16 * np.spacing(max(1.0, np.max(np.abs(rk4))))
+                mapped[mode] += got != rk4
+            else:
+                assert got == rk4
+                across += 1
+    assert min(mapped.values()) > 100 and across > 50       # every mode's block map taken, and edges crossed
+    y, args = (0.0, 0.01, 0.0, 0.1, 0.01 + 0.5 * b, 0.2), (0.123, h, 0.01, 0.0, 0.0)
+    assert play.mode_substep(y, *args) == play.rk4_substep(y, *args)     # a speed no block holds
+    # each speed's own numbers: again from a fresh store, in other blocks, against play_mode_map
+    last = speeds[len(speeds) // 256 * 256:]                 # the last block's (the plant holds its latest blocks)
+    kept = dict((v, play.ramp_maps[v][2]) for v in last)
+    monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+    other = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+    for start in (len(speeds) - len(last) - 3, len(speeds) - 50):
+        other.prefetch_maps(speeds[start:start + 31], h)
+        assert all(other.play_floats().ramp_maps[v][2] == kept[v] for v in speeds[start:start + 31] if v in kept)
+    for v in last[::17]:
+        ramp = np.frombuffer(kept[v])
+        for side, part in ((0, ramp[:72]), (1, ramp[72:])):
+            direct = np.array(playfloats.play_mode_map(*play.mode_system(v, side), h))
+            assert np.all(np.abs(part - direct) <= 1e-14 * np.maximum(1.0, np.abs(direct)))
 
 
 @pytest.mark.parametrize("specs", [["gain:gain=0.6"], ["deadzone:width=0.05", "battery"], ["saturation:limit=0.3", "gyro_bias"]])

@@ -345,6 +345,45 @@ def test_a_later_ride_on_1_ms_substeps_finds_its_ramps_maps(lego, monkeypatch):
     assert computed[1] == [0, 0]                     # the second found every one
 
 
+def test_a_play_ramp_takes_its_blocks_maps_and_rides_as_the_piecewise_rk4_to_rounding(lego, monkeypatch):
+    """With steer play the world asks for a ramp's maps ahead too (PlayFloats.prefetch_maps: the contact
+    modes' maps of 256 speeds at once): its first-met speeds take them where each took the piecewise RK4
+    (PlayFloats.rk4_substep), which is left to the substeps across the play's edges. The bike is the one
+    without the blocks to rounding (over 6 s on the kickstand rolling up to speed, the steer reversing
+    through the play every 0.2 s: within 1e-10 of each state's range), and a later world of the process,
+    which finds the maps in the process's store, is the first one float for float."""
+    from ev3bike.physics import playfloats
+    monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+    config = WorldConfig(obstacle_m=None)
+
+    def ride(blocks):
+        world = World(lego, config, effects=["backlash:width_rad=0.05"], seed=6)
+        play = world.plant.play_floats()
+        calls = [0]
+        rk4 = play.rk4_substep
+        monkeypatch.setattr(play, "rk4_substep", lambda *a: (calls.__setitem__(0, calls[0] + 1), rk4(*a))[1])
+        if not blocks:
+            monkeypatch.setattr(world.plant, "prefetch_maps", lambda speeds, dt: None)
+        world.set_duties(drive_pct=90, kick_pct=-20)     # on the kickstand: it rolls upright, no rider needed
+        states = []
+        for k in range(1, 601):
+            if k % 20 == 1:
+                world.set_duties(steer_pct=15 if k % 40 == 1 else -15)
+            world.advance_to(k * TICK)
+            states.append(list(world._x))
+        return np.array(states), calls[0], world.drive.speed_mps
+
+    first, first_calls, speed = ride(True)
+    later, later_calls, _ = ride(True)
+    without, without_calls, _ = ride(False)
+    assert speed > 0.4 and np.max(np.abs(first[:, 4] - first[:, 1])) > 0.025    # on the ramp, the play crossed
+    assert np.array_equal(first, later) and first_calls == later_calls
+    assert first_calls < 0.3 * without_calls         # the ramp's speeds took the blocks' maps
+    scale = np.max(np.abs(without), axis=0)
+    difference = np.max(np.abs(first - without), axis=0) / scale
+    assert np.all(difference <= 1e-10) and np.any(difference > 0.0)     # measured 2e-12
+
+
 def test_a_substep_cut_at_instants_between_grid_points_keeps_the_grid(lego):
     """advance_exactly_to stops between two substeps (a substep cut in two, or three), advance_to
     finishes it: the clock reads each instant, the grid goes on, and with the duties unchanged the
