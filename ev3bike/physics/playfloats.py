@@ -175,6 +175,7 @@ class PlayFloats(object):
         # (speed, h) -> {n with the teeth touching, -n in the gap: the segment of n substeps}: a run's
         # substeps in one mode at once (play_segment_map), for the speeds met again (the drive's steady speed)
         self.segments = {}
+        self.leaves = False               # step_segment's: the substep after those it stepped leaves the mode
         # speed -> [the gap's map, the contact's map, both as bytes] (shared_ramp_maps' entries) of the speeds of
         # the world's latest blocks ahead on a ramp (prefetch_maps, substeps of _ramp_h): a first-met speed
         # among them takes its mode's map
@@ -207,13 +208,17 @@ class PlayFloats(object):
             segments = self.segments[(v, h)] = {}
         i = 0
         while i < n:
+            leaves = False
             if segments is not None and i + 1 < n:
                 y, done = self.step_segment(segments, y, v, h, n - i, drive, t0, t1, limits,
                                             switch - i if i < switch else 0, later)
-                if done:
-                    i += done
+                i += done
+                leaves = self.leaves
+                if done and not leaves:
                     continue
-            y = self.mode_substep(y, v, h, drive if i < switch else later, t0, t1)
+            # a substep whose stages the segment found leaving the mode: the piecewise RK4 at once (the
+            # next segment and the mode's map would each find that again first)
+            y = (self.rk4_substep if leaves else self.mode_substep)(y, v, h, drive if i < switch else later, t0, t1)
             i += 1
             if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                 break
@@ -228,7 +233,9 @@ class PlayFloats(object):
         the drive ``later`` from substep ``switch`` on (0: ``drive`` all along). Where a stage leaves
         the mode, the substeps before the one it is in; where a step's state is beyond ``limits``
         (the end stop, the ground), those before the first that is. Returns ``(the new states,
-        the substeps stepped)``, ``(y, 0)`` for none."""
+        the substeps stepped)``, ``(y, 0)`` for none; :attr:`leaves` says whether a stage of the step
+        after those leaves the mode (not where a limit ended the segment)."""
+        self.leaves = False
         y0, y1, y2, y3, y4, y5 = y
         g = y4 - y1
         b = self.half_width
@@ -270,6 +277,7 @@ class PlayFloats(object):
             low, high = (edge, np.inf) if offset > 0.0 else (-np.inf, -edge) if offset < 0.0 else (-b + edge, b - edge)
             first = next(k for k, e in enumerate(stages) if not low < e < high)
             done = 0 if first < 3 else (first - 3) // 4 + 1
+            self.leaves = True
         if not done:
             return y, 0
         if limits is not None:
@@ -280,6 +288,7 @@ class PlayFloats(object):
             if max(map(abs, leans)) >= lean_limit or (steer_limit is not None and max(map(abs, steers)) > steer_limit):
                 done = next(k for k in range(done) if abs(leans[k]) >= lean_limit
                             or (steer_limit is not None and abs(steers[k]) > steer_limit))
+                self.leaves = False                      # the step after is beyond a limit, in the mode or not
                 if not done:
                     return y, 0
         q0, q1, q2, q3, e, e_dot = out[6 * done - 6:6 * done]

@@ -671,6 +671,49 @@ def test_a_runs_substeps_in_one_mode_at_once_are_those_rk4_substeps_rounding_asi
     assert all(outcomes.get((side, k), 0) > 20 for side in (-1, 0, 1) for k in ("all", "some", "none"))
 
 
+def test_the_substep_a_segment_finds_leaving_the_mode_takes_the_piecewise_rk4_at_once(lego):
+    """PlayFloats.run: where a segment ends before a substep whose RK4 stages leave the mode
+    (PlayFloats.step_segment's ``leaves``), that substep is the piecewise RK4 (rk4_substep) at once, not
+    another segment and the mode's map, each of which would find the same first; with the teeth
+    touching (1-ms steps) its stages do leave the mode, as the derivative sees them. Where a limit
+    ends the segment, the next substep goes by the mode's map as before."""
+    from ev3bike.physics.effects import parse_effect
+    play = Plant(lego, [parse_effect("backlash:width_rad=0.05")]).play_floats()
+    b, h, v = play.half_width, 0.001, 0.41
+    f = _play_derivative(play.plant)
+    rng = np.random.default_rng(8)
+    calls = []
+    for name in ("rk4_substep", "mode_substep", "step_segment"):
+        method = getattr(play, name)
+        setattr(play, name, lambda *a, _m=method, _n=name: (calls.append((_n, play.leaves, a)), _m(*a))[1])
+    play.mode_substep((0.0,) * 6, v, h, 0.0, 0.0, 0.0)
+    play.mode_substep((0.0,) * 6, v, h, 0.0, 0.0, 0.0)          # the speed met again: the run takes segments
+    taken = {0: 0, 1: 0}
+    limited = 0
+    for _ in range(2000):
+        y = rng.normal(0.0, [0.05, 0.1, 0.5, 1.0, 0.0, 1.0])
+        side = int(rng.choice([-1, 0, 1]))
+        y[4] = y[1] + (side * (b + abs(rng.normal(0.0, 0.003))) if side else rng.uniform(-b, b))
+        args = tuple(rng.normal(0.0, [0.05, 0.003, 0.003]).tolist())
+        limits = (abs(y[1] + 0.004 * y[3]), 10.0) if rng.uniform() < 0.3 else None    # the steer's, ~4 ms on
+        del calls[:]
+        play.run(tuple(y.tolist()), v, h, int(rng.integers(2, 11)), *args, limits)
+        for (name, _, _), (after, leaves, a) in zip(calls, calls[1:]):
+            if name != "step_segment":
+                continue
+            if leaves:
+                assert after == "rk4_substep"
+                z = a[0]
+                contact = abs(z[4] - z[1]) > b
+                taken[contact] += 1
+                if contact and abs(abs(z[4] - z[1]) - b) > 1e-12:
+                    assert _rk4_stage_modes(f, z, a[1:], b) != {1 if z[4] - z[1] > b else 2}
+            else:
+                assert after != "rk4_substep"
+                limited += after == "mode_substep" and limits is not None
+    assert min(taken.values()) > 50 and limited > 10
+
+
 @pytest.mark.parametrize("specs", [(), ("gain:gain=0.7",), ("deadzone:width=0.08",), ("coulomb:torque_nm=0.006",),
                                    ("lag:tau_s=0.03",), ("backlash:width_rad=0.05",),
                                    ("backlash:width_rad=0.05", "gain:gain=0.6")])
