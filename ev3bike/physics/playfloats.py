@@ -40,6 +40,13 @@ SHARED_RAMP_BIKES_KEPT = 2
 #: (the bike's play constants as bytes, h) -> {speed: [the gap's map, the contact's map (tuples, None until a
 #: substep unpacks them), both as bytes (ramp_maps' 144 numbers)]}
 shared_ramp_maps = {}
+#: packs step_segment's input ``[z, w, d]`` into its array
+_PACK_SEGMENT_INPUT = struct.Struct("10d").pack_into
+#: a step's state from a segment's product (:meth:`PlayFloats.step_segment`)
+_UNPACK_STATE = struct.Struct("6d").unpack_from
+#: step_segment's bound on a step's lean and steer, raised for the product's rounding (ten products and sums,
+#: each within 1.2e-16 of its size: the bound over the computed states is within 3e-15 of it)
+LIMIT_BOUND_ROOM = 1.0 + 1e-12
 #: one mode's map (:func:`play_mode_map`'s 72 numbers) from a ramp map's bytes: the gap's at 0, the contact's at 576
 _MODE_MAP = struct.Struct("72d")
 
@@ -175,6 +182,8 @@ class PlayFloats(object):
         # (speed, h) -> {n with the teeth touching, -n in the gap: the segment of n substeps}: a run's
         # substeps in one mode at once (play_segment_map), for the speeds met again (the drive's steady speed)
         self.segments = {}
+        self._segment_input = np.empty(10)                # step_segment's [z, w, d], filled in place
+        self._segment_input_buffer = memoryview(self._segment_input)
         self.leaves = False               # step_segment's: the substep after those it stepped leaves the mode
         # speed -> [the gap's map, the contact's map, both as bytes] (shared_ramp_maps' entries) of the speeds of
         # the world's latest blocks ahead on a ramp (prefetch_maps, substeps of _ramp_h): a first-met speed
@@ -258,17 +267,25 @@ class PlayFloats(object):
             # the edge's offset is in e)
             matrix = play_segment_map(*self.mode_system(v, 1 if contact else 0), steps, len(first))
             ends = np.cumsum(np.rint(np.divide(steps, h)).astype(int)).tolist()
-            segment = segments[key] = (matrix.dot, 6 * len(steps), ends)
-        product, rows, ends = segment
-        out = product(np.array((y0, y1, y2, y3, g - offset, y5 - y3, drive, t0, t1,
-                                drive if later is None else later))).tolist()
-        stages = out[rows:]
+            rows = 6 * len(steps)
+            # the most each input can move a step's lean and steer (limits' bound below)
+            reach = tuple(np.max(np.abs(matrix[i:rows:6]), axis=0).tolist() for i in (0, 1))
+            segment = segments[key] = (matrix.dot, rows, ends, struct.Struct("%dd" % (len(matrix) - rows)).unpack_from,
+                                       struct.Struct("%dd" % rows).unpack_from, reach)
+        product, rows, ends, unpack_stages, unpack_states, reach = segment
+        # the input packed into its array and only the floats needed unpacked from the product's (one C call
+        # each, where an array made from a tuple and a list made from the product cost a third of the
+        # segment): the same numbers
+        x4, x5, x9 = g - offset, y5 - y3, drive if later is None else later
+        _PACK_SEGMENT_INPUT(self._segment_input_buffer, 0, y0, y1, y2, y3, x4, x5, drive, t0, t1, x9)
+        result = product(self._segment_input)
+        stages = unpack_stages(result, 8 * rows)
         if offset > 0.0:
             inside = min(stages) > edge
         elif offset < 0.0:
             inside = max(stages) < -edge
         else:
-            inside = min(stages) > -b + edge and max(stages) < b - edge
+            inside = max(map(abs, stages)) < b - edge       # -b + edge is -(b - edge), the same float
         if inside:
             done = len(ends)
         else:
@@ -283,15 +300,27 @@ class PlayFloats(object):
         if limits is not None:
             steer_limit, lean_limit = limits
             # every step's state, not only the segment's end: a steer that passes the end stop and
-            # comes back inside within the segment must end the run there, as one by one would
-            leans, steers = out[0:6 * done:6], out[1:6 * done:6]
-            if max(map(abs, leans)) >= lean_limit or (steer_limit is not None and max(map(abs, steers)) > steer_limit):
-                done = next(k for k in range(done) if abs(leans[k]) >= lean_limit
-                            or (steer_limit is not None and abs(steers[k]) > steer_limit))
-                self.leaves = False                      # the step after is beyond a limit, in the mode or not
-                if not done:
-                    return y, 0
-        q0, q1, q2, q3, e, e_dot = out[6 * done - 6:6 * done]
+            # comes back inside within the segment must end the run there, as one by one would. Where
+            # the most the inputs can move a step's lean and steer (sum |coefficient| |input|, with room
+            # for the product's rounding) keeps every step inside, none is beyond: the states need not
+            # be looked at (the same answer, at a third of the cost)
+            (l0, l1, l2, l3, l4, l5, l6, l7, l8, l9), (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9) = reach
+            a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = (abs(y0), abs(y1), abs(y2), abs(y3), abs(x4), abs(x5),
+                                                      abs(drive), abs(t0), abs(t1), abs(x9))
+            if ((l0 * a0 + l1 * a1 + l2 * a2 + l3 * a3 + l4 * a4 + l5 * a5 + l6 * a6 + l7 * a7 + l8 * a8 + l9 * a9)
+                    * LIMIT_BOUND_ROOM >= lean_limit
+                    or (steer_limit is not None
+                        and (s0 * a0 + s1 * a1 + s2 * a2 + s3 * a3 + s4 * a4 + s5 * a5 + s6 * a6 + s7 * a7 + s8 * a8
+                             + s9 * a9) * LIMIT_BOUND_ROOM >= steer_limit)):
+                out = unpack_states(result)
+                leans, steers = out[0:6 * done:6], out[1:6 * done:6]
+                if max(map(abs, leans)) >= lean_limit or (steer_limit is not None and max(map(abs, steers)) > steer_limit):
+                    done = next(k for k in range(done) if abs(leans[k]) >= lean_limit
+                                or (steer_limit is not None and abs(steers[k]) > steer_limit))
+                    self.leaves = False                      # the step after is beyond a limit, in the mode or not
+                    if not done:
+                        return y, 0
+        q0, q1, q2, q3, e, e_dot = _UNPACK_STATE(result, 48 * (done - 1))
         # m = e + the edge + delta, m' = e_dot + delta'
         return (q0, q1, q2, q3, e + offset + q1, e_dot + q3), ends[done - 1]
 
