@@ -270,6 +270,8 @@ class Plant(object):
             # as formed in each call)
             self._gravity_K0_T = (self.gravity * W.K0).T
         self._play_floats = None        # play_floats(): the plain-float steps of the play, when first stepped
+        if self.play and not self._hooked:
+            self.step_floats = self._play_step_floats
         self.steps_done = 0             # substeps the last step_floats stepped
 
     # ------------------------------------------------------------------
@@ -732,6 +734,27 @@ class Plant(object):
                     break
         self.steps_done = n
         return list(y) if play else [x0, x1, x2, x3]
+
+    def _play_step_floats(self, x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, t=0.0, battery_v=None, s=None,
+                          substeps=None, limits=None, then=None, speeds=None, torques=None):
+        """:meth:`step_floats` of a bike with steer play and no effect's hook (this plant's ``step_floats``:
+        :meth:`__init__` sets it): play's run of its mechanics (``PlayFloats.run``), the same call as the
+        general path reaches, without that path's set-up (a seventh of a tick's run), and no check of it
+        in a rigid bike's calls."""
+        if self.bench_inertia is not None:
+            raise ValueError("step_floats is for a steer on the bike (not the bench)")
+        if s is None:
+            raise ValueError("step_floats with effects needs the state array s (their states)")
+        if torques is not None:
+            raise ValueError("torques= is for a rigid steer without hooks a substep but a rate's friction")
+        n, h = (substeps, dt) if substeps is not None else self._substeps_of.get(dt) or self._split(dt)
+        if then is not None:
+            k, u_then = then
+            then = (k, self.k * (-1.0 if u_then < -1.0 else 1.0 if u_then > 1.0 else float(u_then)))
+        y, self.steps_done = (self._play_floats or self.play_floats()).run(
+            tuple(x), speed, h, n, self.k * (-1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)), torque_theta,
+            torque_delta, limits, speeds, then)
+        return list(y)
 
     def _static_drive(self, duty_hooks, ctx, h, t, speed, battery_v, steer_rate, u):
         """The drive (``k u_eff``) of memoryless duty hooks (``duty_once``) run once at ``t`` for duty ``u``."""

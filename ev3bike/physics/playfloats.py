@@ -9,7 +9,9 @@ when first asked for, so a bike without play never imports this module):
 * the classical Runge-Kutta substep of the piecewise derivative itself (:meth:`PlayFloats.rk4_substep`),
   each stage's operations in numpy's order;
 * in one contact mode, where RK4's four stages stay in it, the same RK4 as one map
-  (:func:`play_mode_map`, :meth:`PlayFloats.mode_substep`): half the operations;
+  (:func:`play_mode_map`, :meth:`PlayFloats.mode_substep`): half the operations; a drive ramp's speeds,
+  each met once, take the maps of a block of them computed at once as polynomials in the speed
+  (:func:`play_map_coefficients`, :func:`ramp_maps`, :meth:`PlayFloats.prefetch_maps`);
 * in a run of substeps with the inputs held, the run's substeps in one mode at once, composed
   (:func:`play_segment_map`, :meth:`PlayFloats.run`): one numpy product where each substep took
   ~60 float operations in Python; in the gap two 1-ms substeps are one of 2 ms (there fork and
@@ -26,7 +28,7 @@ from .plant import MAP_DEGREE, most_recent, rk4_polynomials
 #: computes the stages' gaps otherwise than the derivative does: rounding must not decide a mode)
 MODE_EDGE_MARGIN_RAD = 1e-9
 #: speeds and substeps whose contact-mode maps a plant keeps (the drive's steady speed, the kickstand's
-#: standstill: a ramp's speeds, each met once, take the piecewise RK4 and are not kept)
+#: standstill: a ramp's speeds, each met once, take their block's maps or the piecewise RK4 and are not kept)
 MODE_MAPS_KEPT = 64
 #: a drive ramp's speeds whose contact-mode maps a plant holds from its latest blocks (:meth:`PlayFloats.prefetch_maps`:
 #: the world's blocks of 256 speeds ahead, each speed met once)
@@ -303,7 +305,8 @@ class PlayFloats(object):
             # comes back inside within the segment must end the run there, as one by one would. Where
             # the most the inputs can move a step's lean and steer (sum |coefficient| |input|, with room
             # for the product's rounding) keeps every step inside, none is beyond: the states need not
-            # be looked at (the same answer, at a third of the cost)
+            # be looked at (the same answer, at a third of the cost; a state that is not finite, which
+            # stops the world after the run, may end it a few substeps otherwise)
             (l0, l1, l2, l3, l4, l5, l6, l7, l8, l9), (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9) = reach
             a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = (abs(y0), abs(y1), abs(y2), abs(y3), abs(x4), abs(x5),
                                                       abs(drive), abs(t0), abs(t1), abs(x9))

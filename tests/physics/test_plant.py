@@ -849,6 +849,39 @@ def test_a_segment_looks_at_its_steps_states_only_where_its_bound_does_not_keep_
     assert far > 100 and near > 100
 
 
+def test_steer_play_without_hooks_goes_to_plays_run_without_the_general_set_up(lego):
+    """Plant.step_floats with steer play and no effect's hook hands its substeps to PlayFloats.run at once
+    (the general path's set-up, which works out the grid's substep from ``t``, is not run), as that path
+    would (the same call: the same numbers as step_floats with a hook that changes nothing, a gain of 1,
+    which takes the general path), one by one, in runs, and with the write within a run (``then``)."""
+    from ev3bike.physics.effects import parse_effect
+
+    class Instant(float):
+        """A time that says when the general path divides it by the substep."""
+        def __truediv__(self, other):
+            divided.append(1)
+            return float(self) / other
+
+    divided = []
+    alone = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+    hooked = Plant(lego, [parse_effect("backlash:width_rad=0.05"), parse_effect("gain:gain=1.0")])
+    assert hooked.duty_once
+    s1, s2 = alone.initial_state([0.01, 0.0, 0.0, 0.0]), hooked.initial_state([0.01, 0.0, 0.0, 0.0])
+    x1, x2 = s1[:6].tolist(), s2[:6].tolist()
+    rng = np.random.default_rng(4)
+    gaps = []
+    for k in range(100):
+        u, u_then = rng.uniform(-0.6, 0.6, 2).tolist()
+        t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
+        run = dict(substeps=10, limits=(0.7, 0.5), then=(3, u_then) if k % 2 else None) if k % 3 else {}
+        x1 = alone.step_floats(x1, u, 0.41, 0.001, t0, t1, Instant(0.01 * k), 7.6, s1, **run)
+        x2 = hooked.step_floats(x2, u, 0.41, 0.001, t0, t1, 0.01 * k, 7.6, s2, **run)
+        assert x1 == x2 and alone.steps_done == hooked.steps_done, k
+        gaps.append(abs(x1[4] - x1[1]))
+    assert not divided                                   # play's run at once
+    assert max(gaps) > 0.025 > min(gaps)                 # in the gap and with the teeth touching
+
+
 def test_a_segment_ends_before_the_first_step_beyond_a_limit_in_its_middle_too(lego):
     """PlayFloats.step_segment with ``limits`` (Plant.step_floats' contract: a run ends after the first
     substep beyond the end stop or the ground; a segment stops before it, and the run takes that one
