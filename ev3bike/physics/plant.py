@@ -740,7 +740,8 @@ class Plant(object):
         """:meth:`step_floats` of a bike with steer play and no effect's hook (this plant's ``step_floats``:
         :meth:`__init__` sets it): play's run of its mechanics (``PlayFloats.run``), the same call as the
         general path reaches, without that path's set-up (a seventh of a tick's run), and no check of it
-        in a rigid bike's calls."""
+        in a rigid bike's calls. Being the instance's attribute, it is what a patch or a wrapper of
+        ``Plant.step_floats`` on the class does not reach: patch the plant's own attribute for such a bike."""
         if self.bench_inertia is not None:
             raise ValueError("step_floats is for a steer on the bike (not the bench)")
         if s is None:

@@ -345,7 +345,8 @@ class PlayFloats(object):
                 coefficients = self._ramp_coefficients[h] = np.hstack(
                     [play_map_coefficients(*self.mode_system_terms(side), h) for side in (0, 1)])
             if len(shared) + len(new) > SHARED_RAMP_MAPS_KEPT:
-                shared.clear()
+                shared.clear()                  # full: the block's speeds the store held go with the rest
+                new = list(dict.fromkeys(speeds))
             block = ramp_maps(coefficients, new).tobytes()
             size = 8 * coefficients.shape[1]
             for i, v in enumerate(new):
@@ -388,7 +389,9 @@ class PlayFloats(object):
         (:func:`play_mode_map`: 54 multiply-adds and two rows to check the stages, where the four
         derivative evaluations cost twice that): the same RK4 where all four stages are in the mode
         the state starts in, by more than :data:`MODE_EDGE_MARGIN_RAD`; else (a contact made or
-        broken within the substep), and at a speed met for the first time, the piecewise RK4 itself."""
+        broken within the substep), and at a speed met for the first time that no ramp block holds
+        (:meth:`prefetch_maps`), the piecewise RK4 itself. A first-met speed a block holds takes the
+        block's map of its mode."""
         y0, y1, y2, y3, y4, y5 = y
         g = y4 - y1
         b = self.half_width

@@ -331,6 +331,28 @@ def test_a_ramps_speeds_take_their_blocks_maps_within_a_few_ulps_of_the_piecewis
             assert np.all(np.abs(part - direct) <= 1e-14 * np.maximum(1.0, np.abs(direct)))
 
 
+def test_a_full_ramp_store_takes_a_partly_known_block_whole(lego, monkeypatch):
+    """PlayFloats.prefetch_maps' process store (SHARED_RAMP_MAPS_KEPT speeds a bike) emptied when a block
+    would overflow it: a block whose speeds are partly in the store before the clear gets every one of its
+    speeds' maps after it (the reviewer's KeyError), the same bytes as a fresh store's."""
+    from ev3bike.physics import playfloats
+    from ev3bike.physics.effects import parse_effect
+    monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+    monkeypatch.setattr(playfloats, "SHARED_RAMP_MAPS_KEPT", 64)
+    plant = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+    play, h = plant.play_floats(), 0.001
+    speeds = [0.3 + 1e-4 * i for i in range(96)]
+    plant.prefetch_maps(speeds[:48], h)
+    (store,) = playfloats.shared_ramp_maps.values()
+    assert len(store) == 48
+    plant.prefetch_maps(speeds[32:80], h)             # 16 known, 32 new: 80 > 64, the store is emptied
+    assert sorted(store) == speeds[32:80] and all(play.ramp_maps[v] is store[v] for v in speeds[32:80])
+    monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+    other = Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+    other.prefetch_maps(speeds[32:80], h)
+    assert all(other.play_floats().ramp_maps[v][2] == store[v][2] for v in speeds[32:80])
+
+
 @pytest.mark.parametrize("specs", [["gain:gain=0.6"], ["deadzone:width=0.05", "battery"], ["saturation:limit=0.3", "gyro_bias"]])
 def test_memoryless_duty_effects_run_once_a_call_and_step_as_one_by_one(lego, specs):
     """Where the only hooks are memoryless maps of the duty and the voltage (StaticDuty's), a call's
