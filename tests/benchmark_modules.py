@@ -3,13 +3,12 @@
 holds a ``control.py`` that would hide python-control from every other test).
 
 :func:`strays` names what breaks that rule in a process; ``conftest.py`` asks it after every test, so the
-test that breaks it fails (``tests/test_benchmark_loading.py`` checks the check).
+test that breaks it fails (``tests/test_benchmark_loading.py`` checks the check): a module loaded by name
+fails that test only, ``benchmarks/`` left on ``sys.path`` that test and every one after it.
 """
 import os
 
-from ev3bike.testing.benchmark_scripts import BENCHMARKS, load  # noqa: F401  (the tests import load from here)
-
-LOADED_AS = "ev3bike_benchmark_"          # the prefix load() names its modules with
+from ev3bike.testing.benchmark_scripts import BENCHMARKS, LOADED_AS, load  # noqa: F401  (the tests import load from here)
 
 
 def strays(modules, path, seen=()):

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from kernels import NUMPY_AVX512, _cpu_flags, pin_kernels
+from kernels import NUMPY_AVX512, _cpu_flags, _numpy_version, pin_kernels
 
 FLAGS = _cpu_flags("/proc/cpuinfo")
 
@@ -22,7 +22,8 @@ def test_numpy_in_a_test_process_takes_the_haswell_kernels():
     assert "Core: Haswell" in done.stderr, done.stderr
 
 
-@pytest.mark.skipif("avx512f" not in FLAGS, reason="no AVX-512 here: numpy's AVX2 loops are its own choice")
+@pytest.mark.skipif("avx512f" not in FLAGS or _numpy_version() < (2, 4),
+                    reason="no AVX-512 here (numpy's AVX2 loops are its own choice), or a numpy before 2.4 (not pinned)")
 def test_numpy_in_a_test_process_leaves_its_avx512_loops_out():
     from numpy._core._multiarray_umath import __cpu_features__
     assert [name for name in NUMPY_AVX512.split() if __cpu_features__.get(name)] == []

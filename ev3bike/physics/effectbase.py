@@ -210,7 +210,9 @@ class TorqueEffect(LabEffect):
     def friction_of_rate(self):
         """``friction_nm`` of one rate as a function of it, a Python float in and out, the same number
         (:meth:`ev3bike.physics.plant.Plant.step_floats` asks it at each substep's rate where this
-        hook is the only one a substep: ``steer_torque`` not overridden, no states); an effect may give
+        hook is the only one a substep but memoryless duty maps, run once a call: ``steer_torque`` not
+        overridden, no states). The plant asks it once, when it is built: the effect's parameters must
+        not change after that (none of the library's do). An effect may give
         a cheaper function than its method (a bound method's call, its type test and attribute reads
         were most of a Coulomb substep's extra)."""
         friction_nm = self.friction_nm

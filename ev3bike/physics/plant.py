@@ -241,8 +241,8 @@ class Plant(object):
             and not any(defining for hook, defining in self._hook_plan if hook not in ("duty", "steer_torque"))
             and all(_is_static_duty(e) for e, _ in self._defining("duty"))) else None)
         #: step_floats takes ``torques`` (a rigid steer's disturbance torques of the state each substep):
-        #: no hooks a substep, or only memoryless duty maps (run once) and a rate's friction
-        self.takes_torques = not self._hooked or self.duty_once or self.rate_friction is not None
+        #: a rigid steer with no hooks a substep, or only memoryless duty maps (run once) and a rate's friction
+        self.takes_torques = self.play is None and (not self._hooked or self.duty_once or self.rate_friction is not None)
         #: some effect reads the battery's voltage (or may: one that does not take floats)
         self.reads_battery = any(not e.float_hooks or "battery_v" in getattr(e, "extra_signals", ())
                                  for e in self.effects)
@@ -575,6 +575,9 @@ class Plant(object):
             raise ValueError("step_floats is for a steer on the bike (not the bench)")
         if effects and s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
+        if torques is not None and not self.takes_torques:
+            # before the write's split below, whose two calls would step without them
+            raise ValueError("torques= is for a rigid steer without hooks a substep but a rate's friction")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
         if then is not None and self._hooked and not (self.duty_once or self.rate_friction):
             # the two runs, one after the other (hooks a substep: as two calls)
@@ -636,8 +639,6 @@ class Plant(object):
         else:
             static = False
         if torques is not None:
-            if play or not self.takes_torques:
-                raise ValueError("torques= is for a rigid steer without hooks a substep but a rate's friction")
             lean_of, steer_of = torques
             if hooked and self.rate_friction is None:
                 # memoryless duty maps on one substep (more ran them once above): once, the same float

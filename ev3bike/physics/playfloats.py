@@ -199,7 +199,8 @@ class PlayFloats(object):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
         effect's hooks: the substeps that stay in the mode the state is in at once
         (:meth:`step_segment`: in the gap two 1-ms substeps as one RK4 substep of 2 ms), a substep
-        that leaves it by itself (:meth:`mode_substep`: the piecewise RK4 across the edge), then the
+        that leaves it by itself (the piecewise RK4 across the edge: :meth:`rk4_substep` where a
+        segment found it leaving, else :meth:`mode_substep`), then the
         rest at once again. ``limits`` as ``Plant.step_floats``' (a segment stops before the substep
         that ends beyond one, which goes by itself); ``speeds``: a speed each substep (a drive's
         ramp: :meth:`mode_substep` each, as one by one); ``then``: ``(k, drive)``, the drive from

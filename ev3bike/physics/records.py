@@ -96,7 +96,9 @@ def frozen(cls):
     if hasattr(cls, "__post_init__"):
         raise TypeError("%s: a __post_init__, which Frozen's __init__ does not call (use @dataclass(frozen=True))"
                         % cls.__qualname__)
-    for f in cls.__dataclass_fields__.values():        # with the InitVars and ClassVars fields() leaves out
+    for f in cls.__dataclass_fields__.values():        # with the InitVars (and ClassVars) fields() leaves out
+        if f._field_type is dataclasses._FIELD_CLASSVAR:
+            continue                                    # a class attribute: frozen=True takes it as Frozen does
         initvar = f._field_type is dataclasses._FIELD_INITVAR
         if initvar or not f.init or f.hash is not None or getattr(f, "kw_only", False) is True:
             what = ("an InitVar" if initvar else "init=False" if not f.init else

@@ -9,12 +9,14 @@ import importlib.util
 import os
 import sys
 
+#: the prefix :func:`load` names its modules with (``ev3bike_benchmark_control``: never ``control``)
+LOADED_AS = "ev3bike_benchmark_"
 BENCHMARKS = os.path.join(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))), "benchmarks")
 
 
 def load(name):
     """The module of ``benchmarks/<name>.py``."""
-    key = "ev3bike_benchmark_" + name
+    key = LOADED_AS + name
     if key not in sys.modules:
         spec = importlib.util.spec_from_file_location(key, os.path.join(BENCHMARKS, name + ".py"))
         module = importlib.util.module_from_spec(spec)

@@ -96,7 +96,7 @@ def test_one_byte_changed_is_read_and_checked_again(tmp_path):
     assert gains_module._KEPT == kept
     with open(path, "w") as f:                     # the file as it was: its first outcome again
         f.write(text)
-    assert repr(load_gains(path, keep=True)) == repr(before) == repr(load_gains(path))
+    assert repr(load_gains(path, keep=True)) == repr(before) == repr(gains_afresh(path))
 
 
 def test_an_unstable_edit_of_a_kept_file_is_refused_by_the_stability_check(tmp_path):

@@ -102,7 +102,7 @@ def same(text):
 @pytest.mark.parametrize("name", FILES)
 def test_the_shipped_files_are_walked_to_pyyamls_values(name, monkeypatch):
     text = read(name).decode("utf-8")
-    assert same(text) == 2
+    assert same(text) == (2 if safe_yaml._BoundedCLoader is not None else 1)   # both composers where libyaml is
     # the walk takes the whole file: PyYAML's constructor is not asked (a walk that handed over would fail here)
     def refuse(self, node):
         raise AssertionError("construct_document called")

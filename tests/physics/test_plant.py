@@ -986,9 +986,12 @@ def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego, specs)
         ended.add(done < n)
         x = got if abs(got[0]) < 0.3 else [0.01, 0.0, 0.0, 0.0]
     assert ended == {True, False}
-    for spec in ("backlash:width_rad=0.05", "delay:delay_s=0.02", "lag:tau_s=0.03"):
-        plant = Plant(lego, [parse_effect(spec)])
+    for spec in ("backlash:width_rad=0.05", "delay:delay_s=0.02", "lag:tau_s=0.03",
+                 ("backlash:width_rad=0.05", "gain:gain=0.6"), ("backlash:width_rad=0.05", "coulomb:torque_nm=0.005")):
+        plant = Plant(lego, [parse_effect(e) for e in ((spec,) if isinstance(spec, str) else spec)])
         s = plant.initial_state()
-        with pytest.raises(ValueError):
-            plant.step_floats(s[:plant.n_mech].tolist(), 0.1, 0.0, dt, 0.0, 0.0, 0.0, None, s, 5, None, None, None,
-                              (lean_of, steer_of))
+        assert not plant.takes_torques, spec
+        for then in (None, (2, 0.3)):         # with the write inside too: refused, not stepped without them
+            with pytest.raises(ValueError):
+                plant.step_floats(s[:plant.n_mech].tolist(), 0.1, 0.0, dt, 0.0, 0.0, 0.0, None, s, 5, None, then,
+                                  None, (lean_of, steer_of))

@@ -89,3 +89,13 @@ def test_what_frozen_does_not_implement_is_refused_in_one_line_naming_the_class(
     with pytest.raises(TypeError) as err:
         frozen(cls)
     assert str(err.value).startswith(words) and "\n" not in str(err.value)
+
+
+def test_a_class_variable_is_a_class_attribute_as_frozen_true_has_it():
+    """A ``ClassVar`` is no field: ``@dataclass(frozen=True)`` takes one written as ``field(init=False)``,
+    and so does :func:`frozen` (its refusals look at the fields only)."""
+    import typing
+    namespace = {"__annotations__": {"name": str, "unit": typing.ClassVar[int]}, "name": "x",
+                 "unit": dataclasses.field(default=3, init=False)}
+    cls = frozen(type("_Body", (Frozen,), namespace))
+    assert cls(name="y").name == "y" and [f.name for f in dataclasses.fields(cls)] == ["name"]
