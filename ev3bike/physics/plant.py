@@ -466,8 +466,7 @@ class Plant(object):
         """Whether :meth:`step_floats` finds ``M(speed)`` for a step of ``dt`` without computing it
         (with steer play: the contact modes' maps of :meth:`prefetch_maps`)."""
         if self.play:
-            play = self.play_floats()
-            return play._ramp_h == self.substeps_h(dt) and speed in play.ramp_maps
+            return self.play_floats().has_ramp_map(speed, self.substeps_h(dt))
         return (speed, self.substeps_h(dt)) in self._rows
 
     def prefetch_maps(self, speeds, dt):

@@ -328,6 +328,10 @@ class PlayFloats(object):
         # m = e + the edge + delta, m' = e_dot + delta'
         return (q0, q1, q2, q3, e + offset + q1, e_dot + q3), ends[done - 1]
 
+    def has_ramp_map(self, speed, h):
+        """Whether the latest ramp blocks (:meth:`prefetch_maps`, substeps of ``h``) hold ``speed``."""
+        return self._ramp_h == h and speed in self.ramp_maps
+
     def prefetch_maps(self, speeds, h):
         """The gap's and the contact's maps (:func:`play_mode_map`'s numbers, from :func:`ramp_maps`) of
         the ``speeds`` a drive's ramp is about to step through (``Plant.prefetch_maps``, asked by the world
