@@ -240,9 +240,10 @@ class Plant(object):
             len(torques) == 1 and _is_rate_torque(torques[0][0]) and self.float_hooks
             and not any(defining for hook, defining in self._hook_plan if hook not in ("duty", "steer_torque"))
             and all(_is_static_duty(e) for e, _ in self._defining("duty"))) else None)
-        #: step_floats takes ``torques`` (a rigid steer's disturbance torques of the state each substep):
-        #: a rigid steer with no hooks a substep, or only memoryless duty maps (run once) and a rate's friction
-        self.takes_torques = self.play is None and (not self._hooked or self.duty_once or self.rate_friction is not None)
+        #: step_floats takes ``torques`` (the disturbance torques of the fork's state each substep): no hooks
+        #: a substep, or only memoryless duty maps (run once), and for a rigid steer a rate's friction too
+        self.takes_torques = (not self._hooked or self.duty_once
+                              or (self.rate_friction is not None and self.play is None))
         #: some effect reads the battery's voltage (or may: one that does not take floats)
         self.reads_battery = any(not e.float_hooks or "battery_v" in getattr(e, "extra_signals", ())
                                  for e in self.effects)
@@ -564,10 +565,11 @@ class Plant(object):
         ``u_then`` from where it ended (its time ``k`` substeps on). ``speeds``: a run at a speed of
         its own each substep (``speeds[i]``, a drive's ramp; ``speed`` the first), the same numbers as
         the substeps one by one at those speeds (with steer play too: each its own substep).
-        ``torques``: ``(lean_of, steer_of)``, a rigid steer without hooks: each substep's disturbance
+        ``torques``: ``(lean_of, steer_of)``, where :attr:`takes_torques`: each substep's disturbance
         torques ``lean_of(lean, lean_rate) + torque_theta`` and ``steer_of(steer_rate) + torque_delta``
-        from the state it begins with (the world's kickstand and tyre scrub on the stand), the same
-        numbers as the substeps one by one given those sums.
+        from the fork's state it begins with (the world's kickstand and tyre scrub on the stand), the same
+        numbers as the substeps one by one given those sums (with steer play each its own substep,
+        ``PlayFloats.run``).
         """
         effects = self.effects
         if self.bench_inertia is not None:
@@ -576,7 +578,8 @@ class Plant(object):
             raise ValueError("step_floats with effects needs the state array s (their states)")
         if torques is not None and not self.takes_torques:
             # before the write's split below, whose two calls would step without them
-            raise ValueError("torques= is for a rigid steer without hooks a substep but a rate's friction")
+            raise ValueError("torques= is for a steer without hooks a substep but memoryless duty maps "
+                             "(and a rate's friction for a rigid steer)")
         u = -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)
         if then is not None and self._hooked and not (self.duty_once or self.rate_friction):
             # the two runs, one after the other (hooks a substep: as two calls)
@@ -643,7 +646,7 @@ class Plant(object):
                 # memoryless duty maps on one substep (more ran them once above): once, the same float
                 drive = self._static_drive(duty_hooks, ctx, h, t if grid is None else grid * h, speed, battery_v, x3, u)
                 static, hooked = True, False
-            if not hooked:          # no hooks, or memoryless duty maps run once: the torques alone a substep
+            if not hooked and not play:     # no hooks, or memoryless duty maps run once: the torques alone a substep
                 hooked, fork, advancing, friction = True, False, False, None
         if play and not hooked:
             # inputs held, no hooks (or a memoryless duty's, run once above): play's run, its mechanics
@@ -654,7 +657,7 @@ class Plant(object):
                 then = (k, self._static_drive(duty_hooks, ctx, h, (grid + k) * h,
                                               speed if speeds is None else speeds[k], battery_v, x3, u_then)
                         if static else self.k * u_then)
-            y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits, speeds, then)
+            y, self.steps_done = stepper.run(y, v, h, n, drive, t0, t1, limits, speeds, then, torques)
             return list(y)
         if limits is not None:
             stop, ground = limits
@@ -746,15 +749,13 @@ class Plant(object):
             raise ValueError("step_floats is for a steer on the bike (not the bench)")
         if s is None:
             raise ValueError("step_floats with effects needs the state array s (their states)")
-        if torques is not None:
-            raise ValueError("torques= is for a rigid steer without hooks a substep but a rate's friction")
         n, h = (substeps, dt) if substeps is not None else self._substeps_of.get(dt) or self._split(dt)
         if then is not None:
             k, u_then = then
             then = (k, self.k * (-1.0 if u_then < -1.0 else 1.0 if u_then > 1.0 else float(u_then)))
         y, self.steps_done = (self._play_floats or self.play_floats()).run(
             tuple(x), speed, h, n, self.k * (-1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)), torque_theta,
-            torque_delta, limits, speeds, then)
+            torque_delta, limits, speeds, then, torques)
         return list(y)
 
     def _static_drive(self, duty_hooks, ctx, h, t, speed, battery_v, steer_rate, u):

@@ -195,7 +195,7 @@ class PlayFloats(object):
         self._bike_key = struct.pack("%dd" % len(self.constants), *self.constants)
         self._ramp_h, self._shared_ramp = None, None     # the substep of ramp_maps, and the process's store for it
 
-    def run(self, y, v, h, n, drive, t0, t1, limits, speeds=None, then=None):
+    def run(self, y, v, h, n, drive, t0, t1, limits, speeds=None, then=None, torques=None):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
         effect's hooks: the substeps that stay in the mode the state is in at once
         (:meth:`step_segment`: in the gap two 1-ms substeps as one RK4 substep of 2 ms), a substep
@@ -205,11 +205,20 @@ class PlayFloats(object):
         that ends beyond one, which goes by itself); ``speeds``: a speed each substep (a drive's
         ramp: :meth:`mode_substep` each, as one by one); ``then``: ``(k, drive)``, the drive from
         substep ``k`` on (the steer write within the run: the same substeps as a run of ``k`` and one
-        of the rest, the segments across the write); returns the new states and the substeps stepped."""
+        of the rest, the segments across the write); ``torques``: ``(lean_of, steer_of)``, each
+        substep's torques ``lean_of(lean, lean_rate) + t0`` and ``steer_of(steer_rate) + t1`` from the
+        fork's state it begins with (``Plant.step_floats``': the world's stand and tyre scrub), each
+        substep by :meth:`mode_substep` as one by one; returns the new states and the substeps stepped."""
         switch, later = then if then is not None else (0, drive)
-        if speeds is not None:
+        if speeds is not None or torques is not None:
+            # a substep at a time: a speed of its own each (a ramp), or torques of the state
+            lean_of, steer_of = torques or (None, None)
+            w0, w1 = t0, t1
             for i in range(n):
-                y = self.mode_substep(y, speeds[i], h, drive if i < switch else later, t0, t1)
+                if lean_of is not None:
+                    w0 = lean_of(y[0], y[2]) + t0
+                    w1 = steer_of(y[3]) + t1
+                y = self.mode_substep(y, v if speeds is None else speeds[i], h, drive if i < switch else later, w0, w1)
                 if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                     return y, i + 1
             return y, n

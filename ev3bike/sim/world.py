@@ -537,9 +537,10 @@ class World:
         # the state each substep begins with, in the plant's run (Plant.step_floats' torques), where the
         # stand stays put (its support held), the drive rests (the speed stays 0.0, the distance adds
         # 0.0) and the plant takes them (Plant.takes_torques: no effect's hook a substep but a rate's
-        # friction, memoryless duties run once); the same sums as one by one
+        # friction, memoryless duties run once; with steer play each substep by its mode's map, as one by
+        # one, where its ~3 000 1-ms substeps went through this loop); the same sums as one by one
         stand = (step_floats is not None and not bench and not battery_each and not kick_each and kick_torque
-                 and rigid and plant.takes_torques and not self.against_obstacle and drive.speed_mps == 0.0
+                 and plant.takes_torques and not self.against_obstacle and drive.speed_mps == 0.0
                  and abs(drive.speed_mps) < scrub_below and drive.target_mps(drive_pct) == 0.0)
         torques = (kickstand.lean_torque_nm, self._scrub_torque) if stand else None
         batch = runnable or stand       # steady, on the ramp or on the stand

@@ -943,13 +943,15 @@ def test_a_segment_ends_before_the_first_step_beyond_a_limit_in_its_middle_too(l
 
 
 @pytest.mark.parametrize("specs", [(), ("gain:gain=0.6",), ("coulomb:torque_nm=0.006",),
-                                   ("coulomb:torque_nm=0.006", "deadzone:width=0.05"), ("gyro_bias:rate_dps_per_s=0.2",)])
+                                   ("coulomb:torque_nm=0.006", "deadzone:width=0.05"), ("gyro_bias:rate_dps_per_s=0.2",),
+                                   ("backlash:width_rad=0.05",), ("backlash:width_rad=0.05", "gain:gain=0.6")])
 def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego, specs):
     """``step_floats``' ``torques=(lean_of, steer_of)`` (the world's stand and tyre scrub at rest): each
     substep's torques ``lean_of(lean, lean_rate) + torque_theta`` and ``steer_of(steer_rate) +
-    torque_delta`` from the state it begins with: the same floats as the substeps one at a time given
-    those sums, runs ended by the limits included, with memoryless duty maps (run once) and a rate's
-    friction; refused with steer play or other hooks a substep."""
+    torque_delta`` from the fork's state it begins with: the same floats as the substeps one at a time
+    given those sums, runs ended by the limits included, with memoryless duty maps (run once) and a rate's
+    friction, and with steer play (alone or with a gain: each substep by its mode's map, as one by one);
+    refused with steer play and a friction, or other hooks a substep."""
     import math
     from ev3bike.physics.effects import parse_effect
 
@@ -962,9 +964,10 @@ def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego, specs)
     run, one = (Plant(lego, [parse_effect(e) for e in specs]) for _ in range(2))
     assert run.takes_torques
     rng = np.random.default_rng(13)
-    x = [0.01, 0.0, 0.0, 0.0]
-    s_run, s_one = run.initial_state(x), one.initial_state(x)
-    dt = 0.002
+    start = [0.01, 0.0, 0.0, 0.0] + [0.0, 0.0] * (run.n_mech == 6)     # with steer play the shaft's two
+    x = start
+    s_run, s_one = run.initial_state(x[:4]), one.initial_state(x[:4])
+    dt = min(0.002, run.max_substep_s)              # the world's substep (play's 1 ms: one a call one by one)
     ended = set()
     for trial in range(300):
         n = int(rng.integers(1, 11))
@@ -984,10 +987,9 @@ def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego, specs)
         stopped = abs(y[0]) >= 0.6 or (limits[0] is not None and abs(y[1]) > limits[0])
         assert done == n or stopped, trial
         ended.add(done < n)
-        x = got if abs(got[0]) < 0.3 else [0.01, 0.0, 0.0, 0.0]
+        x = got if abs(got[0]) < 0.3 else start
     assert ended == {True, False}
-    for spec in ("backlash:width_rad=0.05", "delay:delay_s=0.02", "lag:tau_s=0.03",
-                 ("backlash:width_rad=0.05", "gain:gain=0.6"), ("backlash:width_rad=0.05", "coulomb:torque_nm=0.005")):
+    for spec in ("delay:delay_s=0.02", "lag:tau_s=0.03", ("backlash:width_rad=0.05", "coulomb:torque_nm=0.005")):
         plant = Plant(lego, [parse_effect(e) for e in ((spec,) if isinstance(spec, str) else spec)])
         s = plant.initial_state()
         assert not plant.takes_torques, spec

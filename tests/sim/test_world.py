@@ -500,10 +500,13 @@ def test_a_steer_write_held_to_the_next_advance_rides_as_written_at_once(lego, e
 
 
 @pytest.mark.parametrize("seed, effects", [(1, ()), (5, ()), (1, ("gain:gain=0.6",)), (2, ("coulomb:torque_nm=0.005",)),
-                                           (3, ("coulomb:torque_nm=0.005", "deadzone:width=0.05"))])
+                                           (3, ("coulomb:torque_nm=0.005", "deadzone:width=0.05")),
+                                           (1, ("backlash:width_rad=0.05",)),
+                                           (2, ("backlash:width_rad=0.05", "gain:gain=0.6"))])
 def test_the_stand_at_rest_rides_in_runs_as_one_by_one(lego, seed, effects):
     """On the stand at rest (the calibration: the stand pressed down and staying put, the drive at
-    rest; no effect, or a gain, a dead zone, Coulomb friction: Plant.takes_torques) the world hands
+    rest; no effect, or a gain, a dead zone, Coulomb friction, steer play alone or with a gain:
+    Plant.takes_torques) the world hands
     the plant runs with the stand's lean torque and the tyre scrub from each substep's state
     (Plant.step_floats' ``torques``): float for float the world that steps
     those substeps one at a time (its stand made to look as if it might move: stepped every substep,
