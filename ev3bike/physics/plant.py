@@ -567,9 +567,9 @@ class Plant(object):
         the substeps one by one at those speeds (with steer play too: each its own substep).
         ``torques``: ``(lean_of, steer_of)``, where :attr:`takes_torques`: each substep's disturbance
         torques ``lean_of(lean, lean_rate) + torque_theta`` and ``steer_of(steer_rate) + torque_delta``
-        from the fork's state it begins with (the world's kickstand and tyre scrub on the stand), the same
-        numbers as the substeps one by one given those sums (with steer play each its own substep,
-        ``PlayFloats.run``).
+        (``steer_of`` None: ``torque_delta``) from the fork's state it begins with (the world's kickstand
+        and tyre scrub on the stand), the same numbers as the substeps one by one given those sums (with
+        steer play each its own substep, ``PlayFloats.run``).
         """
         effects = self.effects
         if self.bench_inertia is not None:
@@ -677,17 +677,15 @@ class Plant(object):
             if hooked:
                 if fork:
                     s[:self.n_mech] = y if play else (x0, x1, x2, x3)
-                if friction:
-                    if torques:
-                        t0 = lean_of(x0, x2) + torque_theta
+                if torques:
+                    t0 = lean_of(x0, x2) + torque_theta
+                    if steer_of is not None:
                         t1 = steer_of(x3) + torque_delta
+                if friction:
                     # the general path's drive, float(k u_eff + extra), its torque hook's extra 0.0 -
                     # friction_nm at the rate the substep begins with (floats all: no float() needed)
                     drive = ku + (0.0 - friction(x3))
-                elif torques:
-                    t0 = lean_of(x0, x2) + torque_theta
-                    t1 = steer_of(x3) + torque_delta
-                else:
+                elif not torques:
                     ctx.dt, ctx.t, ctx.speed, ctx.battery_v = (h, t + i * h if grid is None else (grid + i) * h, speed,
                                                                battery_v)
                     ctx.x, ctx.steer_rate, ctx.u_cmd = s[:4] if fork else None, x3, u

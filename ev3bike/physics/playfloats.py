@@ -206,8 +206,8 @@ class PlayFloats(object):
         ramp: :meth:`mode_substep` each, as one by one); ``then``: ``(k, drive)``, the drive from
         substep ``k`` on (the steer write within the run: the same substeps as a run of ``k`` and one
         of the rest, the segments across the write); ``torques``: ``(lean_of, steer_of)``, each
-        substep's torques ``lean_of(lean, lean_rate) + t0`` and ``steer_of(steer_rate) + t1`` from the
-        fork's state it begins with (``Plant.step_floats``': the world's stand and tyre scrub), each
+        substep's torques ``lean_of(lean, lean_rate) + t0`` and ``steer_of(steer_rate) + t1`` (``steer_of``
+        None: ``t1``) from the fork's state it begins with (``Plant.step_floats``': the world's stand and tyre scrub), each
         substep by :meth:`mode_substep` as one by one; returns the new states and the substeps stepped."""
         switch, later = then if then is not None else (0, drive)
         if speeds is not None or torques is not None:
@@ -217,7 +217,8 @@ class PlayFloats(object):
             for i in range(n):
                 if lean_of is not None:
                     w0 = lean_of(y[0], y[2]) + t0
-                    w1 = steer_of(y[3]) + t1
+                    if steer_of is not None:
+                        w1 = steer_of(y[3]) + t1
                 y = self.mode_substep(y, v if speeds is None else speeds[i], h, drive if i < switch else later, w0, w1)
                 if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                     return y, i + 1

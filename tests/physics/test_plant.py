@@ -951,7 +951,9 @@ def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego, specs)
     torque_delta`` from the fork's state it begins with: the same floats as the substeps one at a time
     given those sums, runs ended by the limits included, with memoryless duty maps (run once) and a rate's
     friction, and with steer play (alone or with a gain: each substep by its mode's map, as one by one);
-    refused with steer play and a friction, or other hooks a substep."""
+    on a ramp too (``speeds``) and without a steer torque of the state (``steer_of`` None: ``torque_delta``
+    alone, the world's stand pressed past the scrub's fade); refused with steer play and a friction, or
+    other hooks a substep."""
     import math
     from ev3bike.physics.effects import parse_effect
 
@@ -976,13 +978,16 @@ def test_a_run_with_torques_of_the_state_is_the_substeps_one_by_one(lego, specs)
         t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
         limits = (abs(x[1]) + abs(rng.normal(0.0, 2e-4)) if trial % 3 == 0 else None, 0.6)
         t = trial * 10 * dt
-        got = run.step_floats(x, u, 0.0, dt, t0, t1, t, 7.6, s_run, n, limits, k and (k, u_then), None,
-                              (lean_of, steer_of))
+        # every other run on a ramp (a speed each substep), half of those without a steer torque of the state
+        speeds = (float(rng.uniform(0.2, 0.6)) + 1e-3 * np.arange(n)).tolist() if trial % 2 else [0.0] * n
+        steer = None if trial % 4 == 1 else steer_of
+        got = run.step_floats(x, u, speeds[0], dt, t0, t1, t, 7.6, s_run, n, limits, k and (k, u_then),
+                              speeds if trial % 2 else None, (lean_of, steer))
         done = run.steps_done
         y = x
         for i in range(done):
-            y = one.step_floats(y, u_then if k and i >= k else u, 0.0, dt, lean_of(y[0], y[2]) + t0,
-                                steer_of(y[3]) + t1, t + i * dt, 7.6, s_one)
+            y = one.step_floats(y, u_then if k and i >= k else u, speeds[i], dt, lean_of(y[0], y[2]) + t0,
+                                t1 if steer is None else steer_of(y[3]) + t1, t + i * dt, 7.6, s_one)
         assert got == y, trial
         stopped = abs(y[0]) >= 0.6 or (limits[0] is not None and abs(y[1]) > limits[0])
         assert done == n or stopped, trial

@@ -499,6 +499,21 @@ def test_a_steer_write_held_to_the_next_advance_rides_as_written_at_once(lego, e
     assert held.fallen
 
 
+def _stand_one_by_one(a, b, taken):
+    """World ``b`` made to step its stand one substep at a time (its stand made to look as if it might
+    move: stepped every substep, the same floats); ``{world: [taken(args) of each plant call]}`` for both."""
+    b.kickstand.stays_put = lambda duty_pct: False
+    calls = {a: [], b: []}
+    for w in (a, b):
+        step_floats = w.plant.step_floats
+
+        def spy(*args, _w=w, _f=step_floats):
+            calls[_w].append(taken(args))
+            return _f(*args)
+        w.plant.step_floats = spy
+    return calls
+
+
 @pytest.mark.parametrize("seed, effects", [(1, ()), (5, ()), (1, ("gain:gain=0.6",)), (2, ("coulomb:torque_nm=0.005",)),
                                            (3, ("coulomb:torque_nm=0.005", "deadzone:width=0.05")),
                                            (1, ("backlash:width_rad=0.05",)),
@@ -511,17 +526,10 @@ def test_the_stand_at_rest_rides_in_runs_as_one_by_one(lego, seed, effects):
     (Plant.step_floats' ``torques``): float for float the world that steps
     those substeps one at a time (its stand made to look as if it might move: stepped every substep,
     the same floats), truth and readings every tick, with steer writes held into the tick's run, the
-    drive started and stopped again (its speed decaying: no runs on the stand until it rests)."""
+    drive started and stopped again (its speed decaying: the pressed ramp's runs, then one by one in the
+    scrub's region, until it rests)."""
     a, b = World(lego, seed=seed, effects=effects), World(lego, seed=seed, effects=effects)
-    b.kickstand.stays_put = lambda duty_pct: False          # one by one, the stand stepped each substep
-    calls = {a: [], b: []}
-    for w in (a, b):
-        step_floats = w.plant.step_floats
-
-        def spy(*args, _w=w, _f=step_floats):
-            calls[_w].append(len(args) > 13 and args[13] is not None)
-            return _f(*args)
-        w.plant.step_floats = spy
+    calls = _stand_one_by_one(a, b, lambda args: len(args) > 13 and args[13] is not None)
     rng = np.random.default_rng(seed)
     for w in (a, b):
         w.set_duties(kick_pct=-20)
@@ -529,7 +537,7 @@ def test_the_stand_at_rest_rides_in_runs_as_one_by_one(lego, seed, effects):
         pct = int(rng.integers(-20, 21))
         for w in (a, b):
             if k == 250:
-                w.set_duties(drive_pct=60)               # off the stand's rest: one by one, then back
+                w.set_duties(drive_pct=60)               # off the stand's rest, then back to it
             if k == 300:
                 w.set_duties(drive_pct=0, steer_pct=0)
             if k < 300:
@@ -538,3 +546,33 @@ def test_the_stand_at_rest_rides_in_runs_as_one_by_one(lego, seed, effects):
         assert a.truth() == b.truth() and a.read() == b.read(), k
     assert a.truth().kick_support == 1.0 and not a.fallen
     assert sum(calls[a]) > 100 and not any(calls[b])        # runs on the stand; none in the one-by-one world
+
+
+@pytest.mark.parametrize("seed, effects", [(1, ()), (4, ("gain:gain=0.6",)), (2, ("coulomb:torque_nm=0.005",)),
+                                           (1, ("backlash:width_rad=0.05",)),
+                                           (2, ("backlash:width_rad=0.05", "gain:gain=0.6"))])
+def test_the_stand_pressed_on_the_ramp_rides_in_runs_as_one_by_one(lego, seed, effects):
+    """With the stand pressed down and staying put while the drive's speed ramps (a ride's start before
+    the stand lifts, its stop once the stand is down again) the world hands the plant runs with the
+    stand's lean torque from each substep's state, each substep at its own speed (Plant.step_floats'
+    ``speeds`` and ``torques``; no steer torque of the state: every speed of a run past the scrub's fade):
+    float for float the world stepped one substep at a time (its stand made to look movable), truth and
+    readings every tick, through the drive's start (the scrub's region one by one), its ramp, a soft stop
+    (the duty down each tick) and the obstacle (the runs short of it, one by one against it)."""
+    a, b = (World(lego, WorldConfig(obstacle_m=0.5), seed=seed, effects=effects) for _ in range(2))
+    calls = _stand_one_by_one(a, b, lambda args: len(args) > 13 and args[12] is not None and args[13] is not None)
+    rng = np.random.default_rng(seed)
+    for w in (a, b):
+        w.set_duties(kick_pct=-20)
+    for k in range(1, 221):
+        pct = int(rng.integers(-20, 21))
+        for w in (a, b):
+            if k == 40:
+                w.set_duties(drive_pct=90)
+            if 150 <= k <= 180:
+                w.set_duties(drive_pct=90 - 3 * (k - 150))
+            w.write_steer_at((k - 1) * TICK + 0.002, pct)
+            w.advance_to(k * TICK)
+        assert a.truth() == b.truth() and a.read() == b.read(), k
+    assert a.truth().kick_support == 1.0 and a.against_obstacle and not a.fallen
+    assert sum(calls[a]) > 80 and not any(calls[b])         # runs on the pressed ramp; none one by one
