@@ -125,12 +125,22 @@ class FakeHardware(Hardware):
 
     # -- devices ------------------------------------------------------------
     def _access(self, device):
+        # nothing to do without an access cost or an unplugged device: the reads every tick test that first
         if self.access_cost_s:
             self._t += self.access_cost_s
             self.world.advance_to(self._t)
         lost_at = self.unplug.get(device)
         if lost_at is not None and self._t >= lost_at:
             raise DeviceLost("%s unplugged at t=%.3f s (simulated)" % (device, lost_at))
+
+    def gyro_steer(self):
+        """``(gyro_dps(), steer_deg())``: where neither access takes time or finds a device unplugged, one
+        gyro and neither read replaced on the instance (a test's recorder), one read of the world
+        (:meth:`ev3bike.sim.World.gyro_steer`: the same two numbers, a tick's first reads in one call)."""
+        if self.access_cost_s or self.unplug or self.world.n_gyros != 1 or (
+                "gyro_dps" in self.__dict__ or "steer_deg" in self.__dict__):
+            return self.gyro_dps(), self.steer_deg()
+        return self.world.gyro_steer()
 
     def gyro_dps(self):
         self._access("gyro")
@@ -143,7 +153,8 @@ class FakeHardware(Hardware):
         return self.world.steer_deg()
 
     def set_steer_pct(self, pct):
-        self._access("steer")
+        if self.access_cost_s or self.unplug:
+            self._access("steer")
         pct = _duty(pct, "steer")
         latencies = self.steer_latencies_s
         if latencies:
@@ -161,7 +172,8 @@ class FakeHardware(Hardware):
             self.world.set_duties(steer_pct=pct)
 
     def drive_deg(self):
-        self._access("drive")
+        if self.access_cost_s or self.unplug:
+            self._access("drive")
         return self.world.drive_deg()
 
     def set_drive_pct(self, pct):
@@ -177,11 +189,13 @@ class FakeHardware(Hardware):
         self.world.set_duties(kick_pct=_duty(pct, "kickstand"))
 
     def dist_mm(self):
-        self._access("ultrasonic")
+        if self.access_cost_s or self.unplug:
+            self._access("ultrasonic")
         return self.world.dist_mm()
 
     def battery_uv(self):
-        self._access("battery")
+        if self.access_cost_s or self.unplug:
+            self._access("battery")
         return self.world.battery_uv()
 
     def stop_motor(self, role, action):

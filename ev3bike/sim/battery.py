@@ -17,6 +17,9 @@ charged EV3 rechargeable pack (7.4 V nominal Li-ion, 2050 mAh) at 7.9 V.
 """
 import math
 
+#: the loads of this many distinct duty triples kept per pack (a ride meets a few hundred)
+LOADS_KEPT = 4096
+
 
 class BatteryPack:
     def __init__(self, full_v, r0_ohm, rp_ohm, tau_p_s, drop_v_per_ah, idle_a, motor_full_a):
@@ -31,6 +34,7 @@ class BatteryPack:
         self.v_p = rp_ohm * idle_a       # at rest with the brick on
         self.current_a = idle_a
         self._duties = self._load = None   # the load of the duties last seen (they change once a tick at most)
+        self._loads = {}                   # load_a of the duties seen (the steer's duty changes most ticks)
         self._dt = self._decay = None      # exp(-dt / tau_p) for the step last used
 
     def load_a(self, duties_pct):
@@ -40,7 +44,13 @@ class BatteryPack:
         """Advance ``n`` steps of ``dt`` with the duties held: the polarisation integrated exactly over
         each step, the charge summed step by step (the same numbers as ``n`` calls of one step)."""
         if duties_pct != self._duties:
-            self._duties, self._load = duties_pct, self.load_a(duties_pct)
+            # equal duties give load_a's float (their ints, or floats equal to them: exact sums within 300)
+            load = self._loads.get(duties_pct)
+            if load is None:
+                if len(self._loads) >= LOADS_KEPT:
+                    self._loads.clear()
+                load = self._loads[duties_pct] = self.load_a(duties_pct)
+            self._duties, self._load = duties_pct, load
         if dt != self._dt:
             self._dt, self._decay = dt, math.exp(-dt / self.tau_p_s)
         i = self._load

@@ -91,6 +91,18 @@ class DriveMotor:
             self._dt, self._decay = dt, math.exp(-dt / self.lag_s)
         decay, lag, radius = self._decay, self.lag_s, self.wheel_radius_m
         v0, wheel = self.speed_mps, self.wheel_rad
+        v1 = target + (v0 - target) * decay
+        if v1 == v0 and n > 1:
+            # a fixed point of the lag (the drive's steady speed, or at rest): every step's speed is v1
+            # and its distance the first's (a zero's sign changes neither: v - target and the sums
+            # round +-0 alike), added in turn as below
+            distance = target * dt + (v0 - target) * lag * (1.0 - decay)
+            turn, ahead = distance / radius, distance if rolling else 0.0
+            for _ in range(n):
+                wheel += turn
+                travelled_m += ahead
+            self.speed_mps, self.wheel_rad = v1, wheel
+            return travelled_m
         for _ in range(n):
             v1 = target + (v0 - target) * decay
             # Exact integral of the exponential approach over the step.

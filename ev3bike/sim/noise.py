@@ -41,7 +41,8 @@ class HeldNoise:
         self.hold_s = float(hold_s)
         self.channels = int(channels)
         self._index = -1
-        self._sample = np.zeros(self.channels)
+        self._sample = np.zeros(self.channels)     # None: the block's row _row, made an array when value() asks
+        self._row = 0
         self._floats = (0.0,) * self.channels
         self._block = None
         self._block_start = 0           # the sample index of the block's first row
@@ -54,12 +55,21 @@ class HeldNoise:
     def value(self, t):
         """The held sample at time ``t`` (an array of ``channels`` floats)."""
         self._seek(t)
+        if self._sample is None:
+            self._sample = self._block[self._row]
         return self._sample
 
     def floats(self, t):
         """:meth:`value` as a tuple of Python floats (for loops that do plain float arithmetic)."""
-        if int(math.floor(t / self.hold_s + 1e-9)) != self._index:     # as _seek, without its call
-            self._seek(t)
+        index = math.floor(t / self.hold_s + 1e-9)         # as _seek, without its call
+        if index != self._index:
+            row = index - self._block_start
+            if index > self._index >= 0 and row < self.BLOCK and self._block is not None:
+                # the next sample in the block drawn (the simulated bike's reads, twice a tick): _seek's
+                # last lines (the array's row only made where value() asks: a numpy index cost most of this)
+                self._index, self._row, self._sample, self._floats = index, row, None, self._block_floats[row]
+            else:
+                self._seek(t)
         return self._floats
 
     def changes_from(self):
@@ -70,7 +80,7 @@ class HeldNoise:
 
     def _seek(self, t):
         # A tiny tolerance so t = n * hold_s computed in floating point lands in sample n.
-        index = int(math.floor(t / self.hold_s + 1e-9))
+        index = math.floor(t / self.hold_s + 1e-9)         # an int (math.floor of a float)
         if index == self._index:
             return
         if index < self._index:
@@ -92,5 +102,5 @@ class HeldNoise:
             self._block = self.std * self.rng.standard_normal((self.BLOCK, self.channels))
             self._block_floats = [tuple(r) for r in self._block.tolist()]
             row = index - self._block_start
-        self._sample = self._block[row]
+        self._row, self._sample = row, None
         self._floats = self._block_floats[row]

@@ -342,10 +342,13 @@ class World:
         """
         if self._write is not None:
             self._written()
-        _duty("steer_pct", steer_pct)
-        at = int(math.floor(t / self.dt + 1e-6))
+        if not -100 <= steer_pct <= 100:
+            _duty("steer_pct", steer_pct)           # its error
+        k = t / self.dt
+        at = math.floor(k + 1e-6)
         queue = self._queue
-        if self._part or at <= self._n or not self.on_grid(t) or (queue and queue[0][0] < t - 1e-12):
+        # (on_grid's test, inline: a call fewer a tick)
+        if self._part or at <= self._n or abs(k - round(k)) > 1e-6 or (queue and queue[0][0] < t - 1e-12):
             self.advance_exactly_to(t)
             self.set_duties(steer_pct=steer_pct)
             return
@@ -379,7 +382,7 @@ class World:
         The world moves in whole substeps: it stops at the last one not after ``t`` (finishing a
         substep :meth:`advance_exactly_to` left part-way on the way).
         """
-        target = int(math.floor(t / self.dt + 1e-6))
+        target = math.floor(t / self.dt + 1e-6)        # an int (math.floor of a float)
         write = self._write
         if write is not None:
             # in one call where no delayed duty comes due after the write by the target (none is before it)
@@ -772,6 +775,20 @@ class World:
         rate = self._measure()[1] + self._gyro_offsets_rps[index]
         noise = self._gyro_noise[index].floats(self.t)[0]
         return sensors.gyro_dps(rate, noise, self.params.sensors.gyro_resolution_dps)
+
+    def gyro_steer(self):
+        """``(gyro_dps(0), steer_deg())``, the fake backend's tick's first two reads, in one call: where
+        the reading is the fork's floats alone (no gyro effect: :meth:`_measure` a function of the
+        fork's state), one measure for both; the same two numbers."""
+        if self._write is not None:
+            self._written()
+        if not self._plain_reads or self.plant.gyro_hooked:
+            return self.gyro_dps(0), self.steer_deg()
+        angle, rate = self.plant.measure_floats(self._x)
+        noise = self._gyro_noise[0].floats(self._n * self.dt + self._part)[0]       # at self.t
+        resolution = self.params.sensors
+        return (sensors.gyro_dps(rate + self._gyro_offsets_rps[0], noise, resolution.gyro_resolution_dps),
+                sensors.encoder_deg(angle - self._steer0_rad, resolution.encoder_resolution_deg))
 
     def steer_deg(self):
         """Steer motor encoder, int degrees from where it was at power-up."""

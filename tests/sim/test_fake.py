@@ -444,3 +444,57 @@ def test_redact_argv_hides_what_the_lab_must_find():
             "--world", "initial_lean_deg=1", "--gains", "g.yaml"]
     assert redact_argv(argv) == ["--once", "--seed", "3", "--effect", "...", "--model=...",
                                  "--world", "...", "--gains", "g.yaml"]
+
+
+def _reads_of(hw, calls):
+    """gyro_steer() at each tick of 3 s (the stand, the drive starting, a steer duty each tick)."""
+    hw.set_kick_pct(-20)
+    out = []
+    for k in range(1, 301):
+        if k == 100:
+            hw.set_drive_pct(90)
+        hw.sleep_until(0.01 * k)
+        out.append(calls(hw))
+        hw.set_steer_pct((k * 7) % 41 - 20)
+    return out
+
+
+@pytest.mark.parametrize("kwargs", [{}, {"effects": ("gyro_bias:rate_dps_per_s=0.3",)}, {"effects": ("gain:gain=0.6",)},
+                                    {"unplug": {"drive": 100.0}}, {"access_cost_s": 0.0003}])
+def test_gyro_steer_reads_what_gyro_dps_and_steer_deg_read(kwargs):
+    """The tick's first two reads in one call (FakeHardware.gyro_steer -> World.gyro_steer, one measure of
+    the fork): the same ints as the two reads, with and without a gyro effect, an unplug or access costs."""
+    both = _reads_of(opened(seed=4, **kwargs), lambda hw: hw.gyro_steer())
+    apart = _reads_of(opened(seed=4, **kwargs), lambda hw: (hw.gyro_dps(), hw.steer_deg()))
+    assert both == apart and len(set(both)) > 10
+
+
+def test_gyro_steer_takes_one_read_of_the_world_only_where_nothing_else_must_run(monkeypatch):
+    """Where no access costs time, no device is unplugged, one gyro is read and neither read is replaced
+    on the instance, gyro_steer asks the world once (its gyro_dps and steer_deg not called); else the two
+    reads, each through its own method (a recorder that wraps hw.steer_deg sees every read)."""
+    from ev3bike.sim.world import World
+
+    def refused(*args):
+        raise AssertionError("the world's single reads called")
+
+    hw = opened(seed=4)
+    with monkeypatch.context() as m:
+        m.setattr(World, "gyro_dps", refused)
+        m.setattr(World, "steer_deg", refused)
+        hw.sleep_until(0.05)
+        hw.gyro_steer()
+    for kwargs in ({"unplug": {"gyro": 1.0}}, {"access_cost_s": 0.0003}):
+        hw = opened(seed=4, **kwargs)
+        with monkeypatch.context() as m:
+            m.setattr(World, "gyro_dps", refused)
+            with pytest.raises(AssertionError, match="single reads"):
+                hw.gyro_steer()
+    hw = opened(seed=4)
+    seen = []
+    read = hw.steer_deg
+    hw.steer_deg = lambda: seen.append(1) or read()
+    hw.gyro_steer()
+    assert seen == [1]
+    with pytest.raises(DeviceLost):
+        opened(seed=4, unplug={"gyro": 0.0}).gyro_steer()

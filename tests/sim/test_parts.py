@@ -218,3 +218,87 @@ def test_a_kickstand_pressed_on_the_ground_at_rest_stays_there_to_the_bit():
         assert _kick_state(k) == (0.0, 0.0, motor + 0.0, True) and k.support == 1.0
     k.step(20, 0.002)
     assert k.phi_deg > 0.0 and not k.stalled
+
+
+def test_held_noise_floats_are_its_values_however_it_is_read(monkeypatch):
+    """floats() takes the block's next row without _seek (twice a tick in a ride) and value() makes the
+    row's array only when asked: the same numbers as value() at every read, across blocks, skipped
+    samples and blocks, repeated reads; _seek is called only where a read leaves the block drawn."""
+    seeks = []
+    seek = HeldNoise._seek
+    monkeypatch.setattr(HeldNoise, "_seek", lambda self, t: seeks.append(t) or seek(self, t))
+    for channels in (1, 2):
+        a = HeldNoise(np.random.default_rng(5), 1.0, 0.01, channels)
+        b = HeldNoise(np.random.default_rng(5), 1.0, 0.01, channels)
+        k, reads = 0, 0
+        for step in [1] * 300 + [3, 0, 200, 1, 1, 0, 129, 1, 500] + [1] * 200:
+            k += step
+            t = 0.01 * k + 0.002
+            seeks.clear()
+            assert a.floats(t) == tuple(b.value(t).tolist())
+            assert all(type(f) is float for f in a.floats(t))
+            reads += 1
+            assert len(seeks) == 1 + (k // 128 != (k - step) // 128 or reads == 1)   # b's, and a's off the block
+        assert a.value(t).tolist() == b.value(t).tolist()
+    quiet = HeldNoise(np.random.default_rng(5), 0.0, 0.01)
+    assert [quiet.floats(0.01 * k) for k in range(3)] == [(0.0,)] * 3 and quiet.value(0.02).tolist() == [0.0]
+
+
+def test_a_battery_keeps_the_load_of_each_duty_triple(monkeypatch):
+    """step() takes a triple's load from those it has seen (the steer's duty changes most ticks): load_a
+    once per triple, the same floats as load_a every time (ints, or floats equal to them)."""
+    fresh = BatteryPack(7.9, r0_ohm=0.25, rp_ohm=0.15, tau_p_s=20.0, drop_v_per_ah=0.4, idle_a=0.15, motor_full_a=0.6)
+    kept = BatteryPack(7.9, r0_ohm=0.25, rp_ohm=0.15, tau_p_s=20.0, drop_v_per_ah=0.4, idle_a=0.15, motor_full_a=0.6)
+    asked = []
+    load_a = BatteryPack.load_a
+    monkeypatch.setattr(kept, "load_a", lambda duties: asked.append(duties) or load_a(kept, duties))
+    rng = np.random.default_rng(2)
+    triples = [(int(s), 90, 0) for s in rng.integers(-100, 101, 40)] + [(7.0, 90.0, -0.0), (-3, 0, 20)]
+    for duties in triples * 5:
+        fresh._duties = None                        # load_a afresh every step
+        fresh.step(duties, 0.002, 3)
+        kept.step(duties, 0.002, 3)
+        assert (kept.current_a, kept.charge_ah, kept.v_p, kept.voltage_v) == (
+            fresh.current_a, fresh.charge_ah, fresh.v_p, fresh.voltage_v)
+    assert sorted(set(asked), key=str) == sorted(set(triples), key=str) and len(asked) == len(set(triples))
+
+
+def test_a_drive_at_a_fixed_point_of_its_lag_rolls_the_short_way():
+    """At a speed its lag's step gives again (the table's speed reached, or at rest), ``roll`` adds the
+    one step's distance n times (a loop of two sums): the floats of n steps, a zero's sign included; off
+    a fixed point (the ramp) the full loop."""
+    import sys
+
+    def lines_of(call):
+        lines = []
+
+        def trace(frame, event, arg):
+            if frame.f_code is DriveMotor.roll.__code__ and event == "line":
+                lines.append(frame.f_lineno)
+            return trace
+        sys.settrace(trace)
+        try:
+            return call(), len(lines)
+        finally:
+            sys.settrace(None)
+
+    for duty, start in ((90, None), (0, 0.0), (0, -0.0), (-90, None)):
+        one = DriveMotor(TABLE_PCT, TABLE_MPS, wheel_radius_m=0.041, lag_s=0.3)
+        many = DriveMotor(TABLE_PCT, TABLE_MPS, wheel_radius_m=0.041, lag_s=0.3)
+        if start is None:
+            one.roll(duty, 0.002, 20000, 0.0)
+            many.roll(duty, 0.002, 20000, 0.0)
+        else:
+            one.speed_mps = many.speed_mps = start
+        assert one.speeds_ahead(duty, 0.002, 1)[0] == one.speed_mps      # a fixed point
+        for rolling in (True, False):
+            expected = 2.5
+            for _ in range(500):
+                expected += one.step(duty, 0.002, rolling)
+            travelled, lines = lines_of(lambda: many.roll(duty, 0.002, 500, 2.5, rolling))
+            assert (travelled, many.speed_mps, many.wheel_rad) == (expected, one.speed_mps, one.wheel_rad)
+            assert math.copysign(1.0, many.speed_mps) == math.copysign(1.0, one.speed_mps)
+            assert lines < 4 * 500
+    ramp = DriveMotor(TABLE_PCT, TABLE_MPS, wheel_radius_m=0.041, lag_s=0.3)
+    _, lines = lines_of(lambda: ramp.roll(90, 0.002, 500, 0.0))
+    assert lines > 5 * 500
