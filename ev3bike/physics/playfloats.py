@@ -15,7 +15,9 @@ when first asked for, so a bike without play never imports this module):
 * in a run of substeps with the inputs held, the run's substeps in one mode at once, composed
   (:func:`play_segment_map`, :meth:`PlayFloats.run`): one numpy product where each substep took
   ~60 float operations in Python; in the gap two 1-ms substeps are one of 2 ms (there fork and
-  shaft are two smooth linear systems).
+  shaft are two smooth linear systems). On a drive's ramp, each substep at its own speed, a run the
+  blocks hold is composed from its speeds' maps (:func:`ramp_segment_maps`, 1-ms substeps in both
+  modes), planned with the runs after it and kept for the process's later rides.
 """
 import struct
 
@@ -42,6 +44,16 @@ SHARED_RAMP_BIKES_KEPT = 2
 #: (the bike's play constants as bytes, h) -> {speed: [the gap's map, the contact's map (tuples, None until a
 #: substep unpacks them), both as bytes (ramp_maps' 144 numbers)]}
 shared_ramp_maps = {}
+#: a drive ramp's runs of substeps composed (:func:`ramp_segment_maps`, both contact modes) kept per bike and
+#: substep over a process's plants (a sweep's later rides drive the same ramps, each tick the same speeds): a 64-s
+#: ride's ramp plans ~900 runs, two segments each, ~9 kB a segment
+SHARED_RAMP_SEGMENTS_KEPT = 4096
+#: the runs of a ramp planned at once (:meth:`PlayFloats.run`): the first one and those after it on the plant's
+#: held speeds, of its length (the world's ticks), composed together (one product a substep for all of them)
+RAMP_RUNS_PLANNED = 32
+#: (the bike's play constants as bytes, h) -> {(the run's speeds, the write's substep, teeth touching): the
+#: segment (PlayFloats.step_segment's)}, for as many bikes as :data:`shared_ramp_maps`
+shared_ramp_segments = {}
 #: packs step_segment's input ``[z, w, d]`` into its array
 _PACK_SEGMENT_INPUT = struct.Struct("10d").pack_into
 #: a step's state from a segment's product (:meth:`PlayFloats.step_segment`)
@@ -164,6 +176,42 @@ def play_segment_map(A, inputs, steps, switch=0):
     return np.vstack(states + stages)
 
 
+def ramp_segment_maps(maps, h, switch=0):
+    """:func:`play_segment_map` for runs of substeps of ``h``, each substep at its own speed (a drive's ramp),
+    from the substeps' maps of the mode (``maps``, shape ``(runs, substeps, 72)``: :func:`play_mode_map`'s
+    numbers, the rows ``[P | Q inputs]``, ``e''`` and ``e''`` at the second stage point, 8 rows of 9 on
+    ``[z, w]``): for each run the same rows (the states after each substep, then every stage's ``e`` but the
+    first substep's first), its maps composed in turn (one batched product a substep for all the runs: each
+    run's matrices are multiplied by themselves, so its numbers are its own whichever runs it is composed
+    with), the stages elementwise."""
+    runs, n = maps.shape[:2]
+    columns = np.eye(10)
+    C = np.empty((runs, n, 9, 10))                        # [z_j; w_j] on [z, w, d]
+    C[:, 0, :6] = columns[:6]
+    C[:, :switch, 6:] = columns[6:9]
+    C[:, switch:, 6:] = columns[[9, 7, 8]]
+    M = np.reshape(maps, (runs, n, 8, 9))
+    out = np.empty((runs, n, 8, 10))                      # [z_j+1; e'' at stages 1 and 2] on [z, w, d]
+    for j in range(n):
+        np.matmul(M[:, j], C[:, j], out=out[:, j])
+        if j + 1 < n:
+            C[:, j + 1, :6] = out[:, j, :6]
+    a = 0.5 * h
+    e, r = C[:, :, 4], C[:, :, 5]
+    stages = np.stack([e, e + a * r, e + a * (r + a * out[:, :, 6]), e + h * (r + a * out[:, :, 7])], axis=2)
+    return np.concatenate([out[:, :, :6].reshape(runs, 6 * n, 10), stages.reshape(runs, 4 * n, 10)[:, 1:]], axis=1)
+
+
+def _segment(matrix, ends):
+    """:meth:`PlayFloats.step_segment`'s segment of a composed ``matrix`` (:func:`play_segment_map`'s rows)
+    whose steps end at the substeps ``ends``: its product, its state rows, ``ends``, the unpackers of its
+    stages and of its states, and the most each input can move a step's lean and steer (the limits' bound)."""
+    rows = 6 * len(ends)
+    reach = tuple(np.max(np.abs(matrix[i:rows:6]), axis=0).tolist() for i in (0, 1))
+    return (matrix.dot, rows, ends, struct.Struct("%dd" % (len(matrix) - rows)).unpack_from,
+            struct.Struct("%dd" % rows).unpack_from, reach)
+
+
 class PlayFloats(object):
     """The plain-float steps of a plant's steer play (the module docstring), with the contact modes'
     maps it has met, per speed and substep."""
@@ -194,6 +242,10 @@ class PlayFloats(object):
         self._ramp_coefficients = {}      # h -> the two modes' play_map_coefficients side by side
         self._bike_key = struct.pack("%dd" % len(self.constants), *self.constants)
         self._ramp_h, self._shared_ramp = None, None     # the substep of ramp_maps, and the process's store for it
+        self._ramp_segments = None        # the process's store of ramp segments for _ramp_h (shared_ramp_segments')
+        # ramp_maps' speeds in the order the blocks gave them, each one's place, and the (run's speeds, the write's
+        # substep) this plant planned (run): the ride's own, so that its later rides take the same segments
+        self._ramp_order, self._ramp_at, self._ramp_planned = [], {}, set()
 
     def run(self, y, v, h, n, drive, t0, t1, limits, speeds=None, then=None, torques=None):
         """``Plant.step_floats``' ``n`` substeps of ``h`` of the two-body steer, inputs held and no
@@ -203,14 +255,20 @@ class PlayFloats(object):
         segment found it leaving, else :meth:`mode_substep`), then the
         rest at once again. ``limits`` as ``Plant.step_floats``' (a segment stops before the substep
         that ends beyond one, which goes by itself); ``speeds``: a speed each substep (a drive's
-        ramp: :meth:`mode_substep` each, as one by one); ``then``: ``(k, drive)``, the drive from
+        ramp: :meth:`mode_substep` each, as one by one, but for a run below); ``then``: ``(k, drive)``, the drive from
         substep ``k`` on (the steer write within the run: the same substeps as a run of ``k`` and one
         of the rest, the segments across the write); ``torques``: ``(lean_of, steer_of)``, each
         substep's torques ``lean_of(lean, lean_rate) + t0`` and ``steer_of(steer_rate) + t1`` (``steer_of``
         None: ``t1``) from the fork's state it begins with (``Plant.step_floats``': the world's stand and tyre scrub), each
-        substep by :meth:`mode_substep` as one by one; returns the new states and the substeps stepped."""
+        substep by :meth:`mode_substep` as one by one; returns the new states and the substeps stepped.
+        A ramp's run without torques whose speeds the latest blocks hold in their order (:meth:`_planned_ramp`)
+        takes its composed maps from its first substep to the first that leaves the mode (the rest one by one)."""
         switch, later = then if then is not None else (0, drive)
-        if speeds is not None or torques is not None:
+        # a ramp's run whose speeds the plant's latest blocks hold: from its first substep at once, composed
+        # from their maps (ramp_segment_maps), planned with the runs after it (the rest of a run that a
+        # crossing cut short goes one by one); a run with torques of the state goes a substep at a time
+        ahead = self._planned_ramp(speeds, h, n, switch) if speeds is not None and torques is None else None
+        if (speeds is not None and ahead is None) or torques is not None:
             # a substep at a time: a speed of its own each (a ramp), or torques of the state
             lean_of, steer_of = torques or (None, None)
             w0, w1 = t0, t1
@@ -223,30 +281,65 @@ class PlayFloats(object):
                 if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                     return y, i + 1
             return y, n
-        segments = self.segments.get((v, h))
-        if segments is None and (v, h) in self.mode_maps:      # a speed met again: its segments too
-            if len(self.segments) >= MODE_MAPS_KEPT:
-                self.segments.clear()
-            segments = self.segments[(v, h)] = {}
+        if ahead is not None:
+            segments = self._ramp_segments
+        else:
+            segments = self.segments.get((v, h))
+            if segments is None and (v, h) in self.mode_maps:      # a speed met again: its segments too
+                if len(self.segments) >= MODE_MAPS_KEPT:
+                    self.segments.clear()
+                segments = self.segments[(v, h)] = {}
         i = 0
         while i < n:
             leaves = False
             if segments is not None and i + 1 < n:
                 y, done = self.step_segment(segments, y, v, h, n - i, drive, t0, t1, limits,
-                                            switch - i if i < switch else 0, later)
+                                            switch - i if i < switch else 0, later, ahead)
+                if ahead is not None:
+                    segments = None                     # a ramp's: its first segment only
                 i += done
                 leaves = self.leaves
                 if done and not leaves:
                     continue
             # a substep whose stages the segment found leaving the mode: the piecewise RK4 at once (the
             # next segment and the mode's map would each find that again first)
-            y = (self.rk4_substep if leaves else self.mode_substep)(y, v, h, drive if i < switch else later, t0, t1)
+            y = (self.rk4_substep if leaves else self.mode_substep)(y, v if speeds is None else speeds[i], h,
+                                                                     drive if i < switch else later, t0, t1)
             i += 1
             if limits is not None and (abs(y[0]) >= limits[1] or (limits[0] is not None and abs(y[1]) > limits[0])):
                 break
         return y, i
 
-    def step_segment(self, segments, y, v, h, n, drive, t0, t1, limits, switch=0, later=None):
+    def _planned_ramp(self, speeds, h, n, switch):
+        """``speeds[:n]`` as a tuple where :meth:`run` takes that ramp run composed (else None): a run this plant
+        planned, or one whose speeds the plant's latest blocks hold in their order, which is planned then with the
+        next ones of its length on the blocks' speeds (:data:`RAMP_RUNS_PLANNED`, the world's next ticks), all
+        composed at once in both contact modes where the process's store does not hold them
+        (:func:`ramp_segment_maps`: the same numbers a run composed alone has)."""
+        if n < 2 or h != self._ramp_h:
+            return None
+        speeds = tuple(speeds[:n])
+        if (speeds, switch) in self._ramp_planned:
+            return speeds
+        order = self._ramp_order
+        start = self._ramp_at.get(speeds[0])
+        if start is None or tuple(order[start:start + n]) != speeds:
+            return None
+        runs = [tuple(order[j:j + n]) for j in range(start, min(len(order) - n + 1, start + RAMP_RUNS_PLANNED * n), n)]
+        self._ramp_planned.update((run, switch) for run in runs)
+        store = self._ramp_segments
+        new = [run for run in runs if (run, switch, True) not in store or (run, switch, False) not in store]
+        if new:
+            if len(store) + 2 * len(new) > SHARED_RAMP_SEGMENTS_KEPT:
+                store.clear()
+            kept = self.ramp_maps
+            maps = np.frombuffer(b"".join([kept[w][2] for run in new for w in run])).reshape(len(new), n, 2, 72)
+            for contact in (False, True):
+                for run, matrix in zip(new, ramp_segment_maps(maps[:, :, 1 if contact else 0], h, switch)):
+                    store[(run, switch, contact)] = _segment(matrix, list(range(1, n + 1)))
+        return speeds
+
+    def step_segment(self, segments, y, v, h, n, drive, t0, t1, limits, switch=0, later=None, speeds=None):
         """:meth:`run`'s ``n`` substeps from ``y`` in the mode ``y`` is in, at once: the segment of
         :func:`play_segment_map` (one numpy product for the run's states and its stages' gaps)
         where every stage of its substeps stays in that mode by more than :data:`MODE_EDGE_MARGIN_RAD`
@@ -256,7 +349,9 @@ class PlayFloats(object):
         the mode, the substeps before the one it is in; where a step's state is beyond ``limits``
         (the end stop, the ground), those before the first that is. Returns ``(the new states,
         the substeps stepped)``, ``(y, 0)`` for none; :attr:`leaves` says whether a stage of the step
-        after those leaves the mode (not where a limit ended the segment)."""
+        after those leaves the mode (not where a limit ended the segment). ``speeds``: a ramp's run (a tuple,
+        each substep's speed, all held by the blocks), its segment of 1-ms substeps from those speeds' maps
+        (:func:`ramp_segment_maps`) in ``segments``, the process's store of them, keyed by the speeds."""
         self.leaves = False
         y0, y1, y2, y3, y4, y5 = y
         g = y4 - y1
@@ -271,20 +366,23 @@ class PlayFloats(object):
         else:
             return y, 0
         contact = offset != 0.0
-        key = (n if contact else -n, switch)
+        key = (n if contact else -n, switch) if speeds is None else (speeds, switch, contact)
         segment = segments.get(key)
         if segment is None:
-            first = segment_steps(h, switch, contact)        # the write's substep starts a piece: none straddles it
-            steps = first + segment_steps(h, n - switch, contact)
             # the two contact sides have one matrix (mode_system reads its side only as in contact or not;
-            # the edge's offset is in e)
-            matrix = play_segment_map(*self.mode_system(v, 1 if contact else 0), steps, len(first))
-            ends = np.cumsum(np.rint(np.divide(steps, h)).astype(int)).tolist()
-            rows = 6 * len(steps)
-            # the most each input can move a step's lean and steer (limits' bound below)
-            reach = tuple(np.max(np.abs(matrix[i:rows:6]), axis=0).tolist() for i in (0, 1))
-            segment = segments[key] = (matrix.dot, rows, ends, struct.Struct("%dd" % (len(matrix) - rows)).unpack_from,
-                                       struct.Struct("%dd" % rows).unpack_from, reach)
+            # the edge's offset is in e), and one map of each speed (prefetch_maps' bytes: the gap's, the contact's)
+            if speeds is None:
+                first = segment_steps(h, switch, contact)    # the write's substep starts a piece: none straddles it
+                steps = first + segment_steps(h, n - switch, contact)
+                matrix = play_segment_map(*self.mode_system(v, 1 if contact else 0), steps, len(first))
+                ends = np.cumsum(np.rint(np.divide(steps, h)).astype(int)).tolist()
+            else:                                    # a planned ramp run the process's store let go
+                if len(segments) >= SHARED_RAMP_SEGMENTS_KEPT:
+                    segments.clear()
+                maps = np.frombuffer(b"".join([self.ramp_maps[w][2] for w in speeds])).reshape(1, n, 2, 72)
+                matrix = ramp_segment_maps(maps[:, :, 1 if contact else 0], h, switch)[0]
+                ends = list(range(1, n + 1))
+            segment = segments[key] = _segment(matrix, ends)
         product, rows, ends, unpack_stages, unpack_states, reach = segment
         # the input packed into its array and only the floats needed unpacked from the product's (one C call
         # each, where an array made from a tuple and a list made from the product cost a third of the
@@ -352,6 +450,7 @@ class PlayFloats(object):
         if h != self._ramp_h:
             self.ramp_maps, self._ramp_h = {}, h
             self._shared_ramp = most_recent(shared_ramp_maps, (self._bike_key, h), SHARED_RAMP_BIKES_KEPT)
+            self._ramp_segments = most_recent(shared_ramp_segments, (self._bike_key, h), SHARED_RAMP_BIKES_KEPT)
         shared, kept = self._shared_ramp, self.ramp_maps
         new = [v for v in dict.fromkeys(speeds) if v not in shared]
         if new:
@@ -366,9 +465,16 @@ class PlayFloats(object):
             size = 8 * coefficients.shape[1]
             for i, v in enumerate(new):
                 shared[v] = [None, None, block[i * size:(i + 1) * size]]
+        order, at = self._ramp_order, self._ramp_at
         if len(kept) + len(speeds) > RAMP_MAPS_KEPT:
             kept.clear()
+            at.clear()
+            del order[:]
+            self._ramp_planned.clear()
         for v in speeds:
+            if v not in kept:
+                at[v] = len(order)
+                order.append(v)
             kept[v] = shared[v]
 
     def mode_system_terms(self, side):

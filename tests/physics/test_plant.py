@@ -331,6 +331,82 @@ def test_a_ramps_speeds_take_their_blocks_maps_within_a_few_ulps_of_the_piecewis
             assert np.all(np.abs(part - direct) <= 1e-14 * np.maximum(1.0, np.abs(direct)))
 
 
+def test_a_ramps_runs_on_its_blocks_maps_are_composed_and_step_as_the_piecewise_rk4_to_a_few_ulps(lego, monkeypatch):
+    """PlayFloats.run with a speed each substep (the world's runs on a drive's ramp) whose speeds all the
+    plant's latest blocks hold (prefetch_maps) takes its substeps in one mode at once, composed from those
+    speeds' maps (playfloats.ramp_segment_maps through PlayFloats.step_segment's ``speeds``), as at a held
+    speed: on random states in the gap, pushed either way and near the edges, with the write inside the run
+    and the end stop near, the same substeps stepped as the piecewise RK4 one by one at each substep's speed
+    (PlayFloats.rk4_substep, the reference: where a stage leaves the mode the run takes it), within 64 ulps
+    of the states' size. The composed runs are kept in the process's store: a later plant steps them float
+    for float. A run with a speed no block holds goes one by one as before, float for float."""
+    from ev3bike.physics import playfloats
+    from ev3bike.physics.effects import parse_effect
+    from ev3bike.sim.drive import DriveMotor
+    monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+    monkeypatch.setattr(playfloats, "shared_ramp_segments", {})
+
+    def plant():
+        return Plant(lego, [parse_effect("backlash:width_rad=0.05")])
+
+    first, later = plant(), plant()
+    b, h = first.play_floats().half_width, 0.001
+    drive = DriveMotor([60, 90], [0.355, 0.525], 0.041, 0.3)
+    speeds = drive.speeds_ahead(90, h, 2560)
+    for p in (first, later):
+        p.prefetch_maps(speeds[:256], h)                 # the world's first block (a plant holds 1024 speeds)
+    rng = np.random.default_rng(12)
+    calls = {}
+    play = first.play_floats()
+    for name in ("mode_substep", "rk4_substep", "step_segment"):
+        method = getattr(play, name)
+        setattr(play, name, lambda *a, _m=method, _n=name: (calls.__setitem__(_n, calls.get(_n, 0) + 1), _m(*a))[1])
+    reference = plant().play_floats()
+    worst, outcomes = 0.0, set()
+    for trial in range(600):
+        start = 10 * (trial % 25)
+        n = int(rng.integers(2, 11))
+        ahead = speeds[start:start + n]
+        y = rng.normal(0.0, [0.05, 0.1, 0.5, 1.0, 0.0, 1.0])
+        side = int(rng.choice([-1, 0, 1]))
+        y[4] = y[1] + (side * (b + abs(rng.normal(0.0, 0.003))) if side else rng.uniform(-b, b))
+        y = tuple(y.tolist())
+        k = int(rng.integers(0, n))
+        u, u_then, t0, t1 = rng.normal(0.0, [0.05, 0.05, 0.003, 0.003]).tolist()
+        limits = (abs(y[1] + 0.004 * y[3]), 10.0) if rng.uniform() < 0.3 else None    # the steer's, ~4 ms on
+        then = (k, u_then) if k else None
+        got, done = play.run(y, ahead[0], h, n, u, t0, t1, limits, ahead, then)
+        assert later.play_floats().run(y, ahead[0], h, n, u, t0, t1, limits, ahead, then) == (got, done)
+        z = y
+        for i, v in enumerate(ahead):
+            z = reference.rk4_substep(z, v, h, u_then if then and i >= k else u, t0, t1)
+            if limits is not None and abs(z[1]) > limits[0]:
+                break
+        assert done == i + 1, trial
+        worst = max(worst, np.max(np.abs(np.subtract(got, z))) / np.spacing(max(1.0, np.max(np.abs(z)))))
+        outcomes.add((side, done == n, limits is not None and done < n))
+        # the same run from a plant whose blocks do not hold these speeds: one by one (mode_substep), as before
+        unheld, other = plant(), plant()
+        one = tuple(y)
+        for i, v in enumerate(ahead[:done]):
+            one = other.play_floats().mode_substep(one, v, h, u_then if then and i >= k else u, t0, t1)
+        assert unheld.play_floats().run(y, ahead[0], h, n, u, t0, t1, limits, ahead, then) == (one, done)
+    assert worst <= 128, worst                           # measured 42
+    # every run from its first substep by its composed maps (the rest of one a crossing cut short one by one),
+    # the substeps across an edge by the piecewise RK4
+    assert calls["step_segment"] == 600 and calls["rk4_substep"] > 100
+    assert calls["mode_substep"] < 0.3 * 600 * 6
+    # a run composed with the others planned with it has the numbers it has composed alone
+    (store,) = playfloats.shared_ramp_segments.values()
+    assert len(store) > 100
+    for (run, switch, contact), segment in list(store.items())[::37]:
+        maps = np.array([np.frombuffer(play.ramp_maps[v][2])[72 * contact:72 * contact + 72] for v in run])
+        assert np.array_equal(segment[0].__self__, playfloats.ramp_segment_maps(maps[None], h, switch)[0])
+    assert {(s, whole) for s, whole, _ in outcomes} == {(s, w) for s in (-1, 0, 1) for w in (True, False)}
+    assert any(limited for _, _, limited in outcomes)
+    assert not unheld.play_floats().ramp_maps and not unheld.play_floats().segments
+
+
 def test_a_full_ramp_store_takes_a_partly_known_block_whole(lego, monkeypatch):
     """PlayFloats.prefetch_maps' process store (SHARED_RAMP_MAPS_KEPT speeds a bike) emptied when a block
     would overflow it: a block whose speeds are partly in the store before the clear gets every one of its
