@@ -273,6 +273,8 @@ class Plant(object):
         self._play_floats = None        # play_floats(): the plain-float steps of the play, when first stepped
         if self.play and not self._hooked:
             self.step_floats = self._play_step_floats
+        elif self.play and self.duty_once:
+            self.step_floats = self._play_duty_step_floats
         self.steps_done = 0             # substeps the last step_floats stepped
 
     # ------------------------------------------------------------------
@@ -754,6 +756,35 @@ class Plant(object):
         y, self.steps_done = (self._play_floats or self.play_floats()).run(
             tuple(x), speed, h, n, self.k * (-1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u)), torque_theta,
             torque_delta, limits, speeds, then, torques)
+        return list(y)
+
+    def _play_duty_step_floats(self, x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, t=0.0, battery_v=None,
+                               s=None, substeps=None, limits=None, then=None, speeds=None, torques=None):
+        """:meth:`step_floats` of a bike with steer play whose only hooks are memoryless duty maps (``duty_once``: a
+        gain, a dead zone; this plant's ``step_floats``, set by :meth:`__init__`): the maps run once at the call's
+        first substep (and at the write's, ``then``) and play's run takes their drives, as the general path does
+        for a run (:meth:`_static_drive`), without that path's set-up (a tenth of a tick's run); a substep alone
+        the same (its hooks run once there too, at the same instant). Torques of the state (``torques``), the
+        bench and a missing state array go to the general path."""
+        if torques is not None or s is None or self.bench_inertia is not None:
+            return Plant.step_floats(self, x, u, speed, dt, torque_theta, torque_delta, t, battery_v, s, substeps,
+                                     limits, then, speeds, torques)
+        if substeps is None:
+            n, h = self._substeps_of.get(dt) or self._split(dt)
+            grid = None
+        else:
+            n, h, grid = substeps, dt, int(round(t / dt))    # the world's substep number at t
+        if s is not self._hooks_for:                     # the hooks' views of s, kept while s is stepped
+            self._hooks_for, self._hooks = s, self._hooks_on(s)
+        duty_hooks, ctx, x5 = self._hooks[1], self._float_ctx, x[5]
+        drive = self._static_drive(duty_hooks, ctx, h, t if grid is None else grid * h, speed, battery_v, x5,
+                                   -1.0 if u < -1.0 else 1.0 if u > 1.0 else float(u))
+        if then is not None and n > 1:
+            k, u_then = then
+            then = (k, self._static_drive(duty_hooks, ctx, h, (grid + k) * h, speed if speeds is None else speeds[k],
+                                          battery_v, x5, -1.0 if u_then < -1.0 else 1.0 if u_then > 1.0 else float(u_then)))
+        y, self.steps_done = (self._play_floats or self.play_floats()).run(
+            tuple(x), speed, h, n, drive, torque_theta, torque_delta, limits, speeds, None if n == 1 else then)
         return list(y)
 
     def _static_drive(self, duty_hooks, ctx, h, t, speed, battery_v, steer_rate, u):

@@ -950,8 +950,8 @@ def test_a_segment_looks_at_its_steps_states_only_where_its_bound_does_not_keep_
 def test_steer_play_without_hooks_goes_to_plays_run_without_the_general_set_up(lego):
     """Plant.step_floats with steer play and no effect's hook hands its substeps to PlayFloats.run at once
     (the general path's set-up, which works out the grid's substep from ``t``, is not run), as that path
-    would (the same call: the same numbers as step_floats with a hook that changes nothing, a gain of 1,
-    which takes the general path), one by one, in runs, and with the write within a run (``then``)."""
+    would (the same call: the same numbers as the general path's step_floats with a hook that changes
+    nothing, a gain of 1), one by one, in runs, and with the write within a run (``then``)."""
     from ev3bike.physics.effects import parse_effect
 
     class Instant(float):
@@ -973,11 +973,65 @@ def test_steer_play_without_hooks_goes_to_plays_run_without_the_general_set_up(l
         t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
         run = dict(substeps=10, limits=(0.7, 0.5), then=(3, u_then) if k % 2 else None) if k % 3 else {}
         x1 = alone.step_floats(x1, u, 0.41, 0.001, t0, t1, Instant(0.01 * k), 7.6, s1, **run)
-        x2 = hooked.step_floats(x2, u, 0.41, 0.001, t0, t1, 0.01 * k, 7.6, s2, **run)
+        x2 = Plant.step_floats(hooked, x2, u, 0.41, 0.001, t0, t1, 0.01 * k, 7.6, s2, **run)
         assert x1 == x2 and alone.steps_done == hooked.steps_done, k
         gaps.append(abs(x1[4] - x1[1]))
     assert not divided                                   # play's run at once
     assert max(gaps) > 0.025 > min(gaps)                 # in the gap and with the teeth touching
+
+
+@pytest.mark.parametrize("specs", [("gain:gain=0.6",), ("deadzone:width=0.05", "battery"), ("saturation:limit=0.3",)])
+def test_steer_play_with_memoryless_duty_maps_goes_to_plays_run_as_the_general_path_does(lego, monkeypatch, specs):
+    """Steer play whose only hooks are memoryless duty maps (``duty_once``) has Plant._play_duty_step_floats as
+    its step_floats: the maps once at the call's first substep and at the write's, then play's run, without
+    the general path's set-up: float for float the general path (Plant.step_floats on the class), one by one,
+    in runs with the end stop near, with the write within a run (``then``), at a ramp's speeds, on the stand's
+    torques (which it hands to the general path), and the general path not run otherwise. A play with a hook a
+    substep (a delay, Coulomb friction, a lag) keeps the general path."""
+    from ev3bike.physics.effects import parse_effect
+    from ev3bike.sim.drive import DriveMotor
+
+    def plant():
+        return Plant(lego, [parse_effect("backlash:width_rad=0.05")] + [parse_effect(e) for e in specs])
+
+    fast, slow = plant(), plant()
+    assert fast.duty_once and fast.step_floats.__func__ is Plant._play_duty_step_floats
+    general = Plant.step_floats
+    calls = []
+    monkeypatch.setattr(Plant, "step_floats", lambda *a, **k: (calls.append(1), general(*a, **k))[1])
+    s1, s2 = fast.initial_state([0.01, 0.0, 0.0, 0.0]), slow.initial_state([0.01, 0.0, 0.0, 0.0])
+    x1, x2 = s1[:6].tolist(), s2[:6].tolist()
+    drive = DriveMotor([60, 90], [0.355, 0.525], 0.041, 0.3)
+    rng = np.random.default_rng(5)
+    gaps, ended = [], 0
+    for k in range(300):
+        u, u_then = rng.uniform(-1.2, 1.2, 2).tolist()
+        t0, t1 = rng.normal(0.0, 3e-3, 2).tolist()
+        speeds = drive.speeds_ahead(90, 0.001, 10) if k % 4 == 1 else None
+        speed = 0.41 if speeds is None else speeds[0]
+        limits = (abs(x1[1]) + abs(rng.normal(0.0, 2e-4)), 0.5) if k % 5 == 0 else (0.7, 0.5)
+        run = dict(substeps=10, limits=limits, then=(3, u_then) if k % 2 else None, speeds=speeds) if k % 3 else {}
+        x1 = fast.step_floats(x1, u, speed, 0.001, t0, t1, 0.01 * k, 7.6, s1, **run)
+        x2 = general(slow, x2, u, speed, 0.001, t0, t1, 0.01 * k, 7.6, s2, **run)
+        assert x1 == x2 and fast.steps_done == slow.steps_done, k
+        ended += run.get("substeps", 1) > fast.steps_done
+        gaps.append(abs(x1[4] - x1[1]))
+        if speeds is not None:
+            drive.roll(90, 0.001, 10, 0.0)
+    assert not calls                                     # the general path not run
+    assert max(gaps) > 0.025 > min(gaps) and ended       # in the gap and with the teeth touching; runs ended early
+    if fast.takes_torques:                               # the stand's torques: the general path, the same floats
+        torques = (lambda lean, rate: -0.1 * lean, None)
+        x1 = fast.step_floats(x1, 0.2, 0.0, 0.001, 0.0, 0.0, 3.0, 7.6, s1, 10, (0.7, 0.5), None, None, torques)
+        assert calls and x1 == general(slow, x2, 0.2, 0.0, 0.001, 0.0, 0.0, 3.0, 7.6, s2, 10, (0.7, 0.5), None, None,
+                                       torques)
+    else:                                                # refused as the general path refuses them
+        with pytest.raises(ValueError, match="torques="):
+            fast.step_floats(x1, 0.2, 0.0, 0.001, 0.0, 0.0, 3.0, 7.6, s1, 10, (0.7, 0.5), None, None, (None, None))
+        assert calls
+    for other in (("delay:delay_s=0.02",), ("coulomb:torque_nm=0.005",), ("lag:tau_s=0.03",)):
+        hooked = Plant(lego, [parse_effect("backlash:width_rad=0.05")] + [parse_effect(e) for e in other])
+        assert not hooked.duty_once and "step_floats" not in vars(hooked)
 
 
 def test_a_segment_ends_before_the_first_step_beyond_a_limit_in_its_middle_too(lego):
