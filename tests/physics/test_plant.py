@@ -337,8 +337,8 @@ def test_a_ramps_runs_on_its_blocks_maps_are_composed_and_step_as_the_piecewise_
     speeds' maps (playfloats.ramp_segment_maps through PlayFloats.step_segment's ``speeds``), as at a held
     speed: on random states in the gap, pushed either way and near the edges, with the write inside the run
     and the end stop near, the same substeps stepped as the piecewise RK4 one by one at each substep's speed
-    (PlayFloats.rk4_substep, the reference: where a stage leaves the mode the run takes it), within 64 ulps
-    of the states' size. The composed runs are kept in the process's store: a later plant steps them float
+    (PlayFloats.rk4_substep, the reference: where a stage leaves the mode the run takes it), within 128 ulps
+    of the states' size (measured 42). The composed runs are kept in the process's store: a later plant steps them float
     for float. A run with a speed no block holds goes one by one as before, float for float."""
     from ev3bike.physics import playfloats
     from ev3bike.physics.effects import parse_effect

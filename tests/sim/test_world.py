@@ -345,6 +345,27 @@ def test_a_later_ride_on_1_ms_substeps_finds_its_ramps_maps(lego, monkeypatch):
     assert computed[1] == [0, 0]                     # the second found every one
 
 
+def _play_ramp_ride(lego, monkeypatch, blocks, kick_pct, ticks, spied, counted):
+    """A world with backlash 0.05 on the drive's ramp (90 %), the stand at ``kick_pct``, the steer reversing
+    through the play every 0.2 s, for ``ticks`` ticks: its states each tick, how many of the play's ``spied``
+    calls ``counted`` (of the call's arguments) counts, and the world; without ``blocks`` it asks for no ramp maps."""
+    world = World(lego, WorldConfig(obstacle_m=None), effects=["backlash:width_rad=0.05"], seed=6)
+    play = world.plant.play_floats()
+    calls = [0]
+    method = getattr(play, spied)
+    monkeypatch.setattr(play, spied, lambda *a: (calls.__setitem__(0, calls[0] + counted(a)), method(*a))[1])
+    if not blocks:
+        monkeypatch.setattr(world.plant, "prefetch_maps", lambda speeds, dt: None)
+    world.set_duties(drive_pct=90, kick_pct=kick_pct)
+    states = []
+    for k in range(1, ticks + 1):
+        if k % 20 == 1:
+            world.set_duties(steer_pct=15 if k % 40 == 1 else -15)
+        world.advance_to(k * TICK)
+        states.append(list(world._x))
+    return np.array(states), calls[0], world
+
+
 def test_a_play_ramp_takes_its_blocks_maps_and_rides_as_the_piecewise_rk4_to_rounding(lego, monkeypatch):
     """With steer play the world asks for a ramp's maps ahead too (PlayFloats.prefetch_maps: the contact
     modes' maps of 256 speeds at once): its first-met speeds take them where each took the piecewise RK4
@@ -354,24 +375,10 @@ def test_a_play_ramp_takes_its_blocks_maps_and_rides_as_the_piecewise_rk4_to_rou
     which finds the maps in the process's store, is the first one float for float."""
     from ev3bike.physics import playfloats
     monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
-    config = WorldConfig(obstacle_m=None)
 
-    def ride(blocks):
-        world = World(lego, config, effects=["backlash:width_rad=0.05"], seed=6)
-        play = world.plant.play_floats()
-        calls = [0]
-        rk4 = play.rk4_substep
-        monkeypatch.setattr(play, "rk4_substep", lambda *a: (calls.__setitem__(0, calls[0] + 1), rk4(*a))[1])
-        if not blocks:
-            monkeypatch.setattr(world.plant, "prefetch_maps", lambda speeds, dt: None)
-        world.set_duties(drive_pct=90, kick_pct=-20)     # on the kickstand: it rolls upright, no rider needed
-        states = []
-        for k in range(1, 601):
-            if k % 20 == 1:
-                world.set_duties(steer_pct=15 if k % 40 == 1 else -15)
-            world.advance_to(k * TICK)
-            states.append(list(world._x))
-        return np.array(states), calls[0], world.drive.speed_mps
+    def ride(blocks):       # on the kickstand: it rolls upright, no rider needed
+        states, calls, world = _play_ramp_ride(lego, monkeypatch, blocks, -20, 600, "rk4_substep", lambda a: 1)
+        return states, calls, world.drive.speed_mps
 
     first, first_calls, speed = ride(True)
     later, later_calls, _ = ride(True)
@@ -382,6 +389,32 @@ def test_a_play_ramp_takes_its_blocks_maps_and_rides_as_the_piecewise_rk4_to_rou
     scale = np.max(np.abs(without), axis=0)
     difference = np.max(np.abs(first - without), axis=0) / scale
     assert np.all(difference <= 1e-10) and np.any(difference > 0.0)     # measured 2e-12
+
+
+def test_a_play_ramp_in_runs_takes_its_composed_maps_and_rides_as_the_piecewise_rk4_to_rounding(lego, monkeypatch):
+    """With the stand up the world hands the plant a drive ramp's ticks as runs at a speed each substep, and with
+    steer play a run whose speeds the blocks hold is one segment composed from their maps (PlayFloats.run's
+    planned ramp runs, playfloats.ramp_segment_maps): the bike (open loop, the steer reversing through the play
+    every 0.2 s, until it falls) is the one without the blocks, whose ramp takes the piecewise RK4 one by one, to
+    rounding (within 1e-10 of each state's range, measured 9e-14; the same fall), and a later world of the
+    process, which finds the composed runs in the process's store, is the first float for float."""
+    from ev3bike.physics import playfloats
+    monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+    monkeypatch.setattr(playfloats, "shared_ramp_segments", {})
+
+    def ride(blocks):       # the stand up: nothing holds the bike; the ramp runs' segments counted
+        return _play_ramp_ride(lego, monkeypatch, blocks, 20, 150, "step_segment", lambda a: a[11] is not None)
+
+    first, composed, world = ride(True)
+    later, later_composed, _ = ride(True)
+    without, none, alone = ride(False)
+    assert world.kickstand.support == 0.0 and world.fallen and alone.fallen and world.drive.speed_mps > 0.3
+    assert np.max(np.abs(first[:, 4] - first[:, 1])) > 0.025                      # the play crossed
+    assert composed > 30 and none == 0                   # the ramp's runs composed (measured 46), none without blocks
+    assert np.array_equal(first, later) and later_composed == composed
+    scale = np.max(np.abs(without), axis=0)
+    difference = np.max(np.abs(first - without), axis=0) / scale
+    assert np.all(difference <= 1e-10) and np.any(difference > 0.0)
 
 
 def test_a_substep_cut_at_instants_between_grid_points_keeps_the_grid(lego):
