@@ -117,8 +117,29 @@ class Kickstand:
         return (self.release_deg - self.phi_deg) / (self.release_deg - self.hold_deg)
 
     def lean_torque_nm(self, lean_rad, lean_rate_rps):
+        """The support's lean torque (N m, the module docstring's ``T_lean``) at this lean and lean rate."""
         s = self.support
         if s == 0.0:
             return 0.0
         return -s * (self.stiffness * (lean_rad - self.rest_lean_rad)
                      + self.damping * lean_rate_rps)
+
+    def lean_torque_of(self):
+        """:meth:`lean_torque_nm` as a function of ``(lean_rad, lean_rate_rps)`` for the support as it is
+        now (the world's runs of substeps where the stand stays put): its support and constants looked up
+        once, where each call's lookups were most of its cost; the same expression, so the same floats
+        (``-s`` is one float; tests/sim/test_parts.py pins both to the formula). Not the one-by-one
+        substeps' (a function made each call cost them more than it saved)."""
+        s = self.support
+        if s == 0.0:
+            return _no_lean_torque
+        minus_s, stiffness, damping, rest = -s, self.stiffness, self.damping, self.rest_lean_rad
+
+        def lean_torque_nm(lean_rad, lean_rate_rps):
+            return minus_s * (stiffness * (lean_rad - rest) + damping * lean_rate_rps)
+        return lean_torque_nm
+
+
+def _no_lean_torque(lean_rad, lean_rate_rps):
+    """The lean torque of a kickstand clear of the ground."""
+    return 0.0

@@ -549,7 +549,7 @@ class World:
         # substeps of a 64-s play ride went one by one), its lean torque in the run as at rest, the scrub's
         # 0.0 past its fade no steer torque of the state (steer_of None)
         ramp = (runnable and not steady) or (pressed and not stand)
-        torques = (kickstand.lean_torque_nm, self._scrub_torque if stand else None) if pressed else None
+        torques = (kickstand.lean_torque_of(), self._scrub_of(0.0) if stand else None) if pressed else None
         batch = runnable or pressed     # steady, on the ramp or on the stand
         limits = (stop, ground)
         # the call's runs of substeps, each (the substep number it ends before, its step, where in
@@ -725,6 +725,22 @@ class World:
         if fade <= 0.0:
             return 0.0
         return -fade * cfg.scrub_torque_nm * math.tanh(steer_rate / cfg.scrub_rate_rps)
+
+    def _scrub_of(self, speed_mps):
+        """:meth:`_scrub_torque` as a function of the steer rate at a forward speed held (the stand's runs
+        at rest), its fade and size worked out once (they were half of each call); None where it has
+        faded out. The same expression, so the same floats: ``-fade * T_s * tanh(..)`` is ``(-fade * T_s) *
+        tanh(..)`` (tests/sim/test_world.py pins both to the formula; the one-by-one substeps keep the
+        method: a function made each call cost them more than it saved)."""
+        cfg = self.config
+        fade = 1.0 - abs(speed_mps) / cfg.scrub_fade_mps
+        if fade <= 0.0:
+            return None
+        size, rate_rps, tanh = -fade * cfg.scrub_torque_nm, cfg.scrub_rate_rps, math.tanh
+
+        def scrub_torque(steer_rate):
+            return size * tanh(steer_rate / rate_rps)
+        return scrub_torque
 
     def _stop_torque(self, steer, steer_rate):
         """The fork's end stop: a stiff spring-damper beyond ``steer_stop_deg``.

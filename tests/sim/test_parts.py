@@ -94,6 +94,23 @@ def test_kickstand_stalls_on_the_ground_and_clears_it_going_up():
     assert k.support == 0.0 and k.lean_torque_nm(0.3, 1.0) == 0.0
 
 
+def test_the_kickstands_lean_torque_of_its_support_is_the_formula_to_the_bit():
+    """``Kickstand.lean_torque_of()`` (the world's runs: the support and constants looked up once) and
+    ``lean_torque_nm`` give the module docstring's ``-s (k (theta - theta_rest) + c theta_dot)`` float
+    for float, for supports from full to partial, zeros' signs included, and 0.0 clear of the ground."""
+    k = Kickstand(initial_deg=0.0, rate_dps_per_pct=10.2, lag_s=0.05, hold_deg=6.0, release_deg=15.0,
+                  max_deg=110.0, stiffness_nm_per_rad=9.3, damping_nms_per_rad=0.47, rest_lean_rad=0.0013)
+    rng = np.random.default_rng(5)
+    for phi in [0.0, 6.0] + rng.uniform(6.0, 15.0, 30).tolist() + [15.0, 40.0]:
+        k.phi_deg = phi
+        s = k.support
+        torque = k.lean_torque_of()
+        for lean, rate in [(0.0013, 0.0), (0.0013, -0.0), (0.0, 0.0)] + rng.normal(0.0, 0.05, (200, 2)).tolist():
+            want = 0.0 if s == 0.0 else -s * (9.3 * (lean - 0.0013) + 0.47 * rate)
+            for got in (torque(lean, rate), k.lean_torque_nm(lean, rate)):
+                assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want), (phi, lean, rate)
+
+
 def _kickstand():
     return Kickstand(initial_deg=4.0, rate_dps_per_pct=10.2, lag_s=0.05, hold_deg=6.0, release_deg=15.0,
                      max_deg=110.0, stiffness_nm_per_rad=9.0, damping_nms_per_rad=0.5)

@@ -532,6 +532,25 @@ def test_a_steer_write_held_to_the_next_advance_rides_as_written_at_once(lego, e
     assert held.fallen
 
 
+def test_the_scrubs_torque_of_a_held_speed_is_the_formula_to_the_bit(lego):
+    """``World._scrub_of(speed)`` (the stand's runs: the fade and size worked out once) and
+    ``_scrub_torque`` give ``-fade T_s tanh(rate / w_s)`` with ``fade = 1 - |V| / V_fade`` float for
+    float (zeros' signs included), and nothing (None, 0.0) from the fade's speed on."""
+    w = World(lego, WorldConfig(scrub_torque_nm=0.013, scrub_rate_rps=0.11, scrub_fade_mps=0.1), seed=1)
+    rng = np.random.default_rng(7)
+    for speed in [0.0, -0.0, 0.1, -0.1, 0.3] + rng.uniform(-0.12, 0.12, 30).tolist():
+        w.drive.speed_mps = speed
+        fade = 1.0 - abs(speed) / 0.1
+        scrub = w._scrub_of(speed)
+        assert (scrub is None) == (fade <= 0.0), speed
+        for rate in [0.0, -0.0, 1e-300] + rng.normal(0.0, 0.3, 100).tolist():
+            want = 0.0 if fade <= 0.0 else -fade * 0.013 * math.tanh(rate / 0.11)
+            got = w._scrub_torque(rate)
+            assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want), (speed, rate)
+            if scrub is not None:
+                assert scrub(rate) == want and math.copysign(1.0, scrub(rate)) == math.copysign(1.0, want)
+
+
 def _stand_one_by_one(a, b, taken):
     """World ``b`` made to step its stand one substep at a time (its stand made to look as if it might
     move: stepped every substep, the same floats); ``{world: [taken(args) of each plant call]}`` for both."""
