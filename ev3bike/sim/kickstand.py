@@ -124,20 +124,44 @@ class Kickstand:
         return -s * (self.stiffness * (lean_rad - self.rest_lean_rad)
                      + self.damping * lean_rate_rps)
 
-    def lean_torque_of(self):
-        """:meth:`lean_torque_nm` as a function of ``(lean_rad, lean_rate_rps)`` for the support as it is
-        now (the world's runs of substeps where the stand stays put): its support and constants looked up
-        once, where each call's lookups were most of its cost; the same expression, so the same floats
-        (``-s`` is one float; tests/sim/test_parts.py pins both to the formula). Not the one-by-one
-        substeps' (a function made each call cost them more than it saved)."""
+    def lean_torque_of(self, supports=None):
+        """:meth:`lean_torque_nm` as a function of ``(lean_rad, lean_rate_rps)`` for a run of substeps (the
+        world's): at the support as it is now (``supports`` None: the stand staying put), or its ``i``-th
+        call at ``supports[i]`` (:meth:`supports_ahead`: the stand moving; called once a substep, in order,
+        as ``Plant.step_floats``' torques are). The support and constants looked up once, where each
+        call's lookups were most of its cost; the same expression, so the same floats (``-s`` is one
+        float; tests/sim/test_parts.py pins each to the formula). Not the one-by-one substeps' (a
+        function made each call cost them more than it saved); two functions, where the held support's
+        taking its support from an iterator cost ~0.7 k instructions a call more."""
+        stiffness, damping, rest = self.stiffness, self.damping, self.rest_lean_rad
+        if supports is not None:
+            support_of = iter(supports).__next__
+
+            def lean_torque_nm(lean_rad, lean_rate_rps):
+                s = support_of()
+                if s == 0.0:
+                    return 0.0
+                return -s * (stiffness * (lean_rad - rest) + damping * lean_rate_rps)
+            return lean_torque_nm
         s = self.support
         if s == 0.0:
             return _no_lean_torque
-        minus_s, stiffness, damping, rest = -s, self.stiffness, self.damping, self.rest_lean_rad
+        minus_s = -s
 
-        def lean_torque_nm(lean_rad, lean_rate_rps):
+        def held_lean_torque_nm(lean_rad, lean_rate_rps):
             return minus_s * (stiffness * (lean_rad - rest) + damping * lean_rate_rps)
-        return lean_torque_nm
+        return held_lean_torque_nm
+
+    def supports_ahead(self, duty_pct, dt, n):
+        """The support after each of the next ``n`` steps of ``dt`` at this duty, each stepped as
+        :meth:`step` steps one; the kickstand itself is left as it is."""
+        now = self.speed_dps, self.phi_deg, self.motor_deg, self.stalled
+        supports = []
+        for _ in range(n):
+            self.step(duty_pct, dt)
+            supports.append(self.support)
+        self.speed_dps, self.phi_deg, self.motor_deg, self.stalled = now
+        return supports
 
 
 def _no_lean_torque(lean_rad, lean_rate_rps):

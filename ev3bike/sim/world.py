@@ -534,23 +534,27 @@ class World:
                   and ((drive_pct, drive.speed_mps) == self._fixed_speed or self._at_fixed_speed(drive_pct)))
         # ... and on the stand at rest (the calibration): the stand's lean torque and the tyre scrub from
         # the state each substep begins with, in the plant's run (Plant.step_floats' torques), where the
-        # stand stays put (its support held), the drive rests (the speed stays 0.0, the distance adds
-        # 0.0) and the plant takes them (Plant.takes_torques: no effect's hook a substep but a rate's
-        # friction, memoryless duties run once; with steer play each substep by its mode's map, as one by
-        # one, where its ~3 000 1-ms substeps went through this loop); the same sums as one by one
-        pressed = (step_floats is not None and not bench and not battery_each and not kick_each and kick_torque
-                   and plant.takes_torques and not self.against_obstacle)
-        stand = (pressed and drive.speed_mps == 0.0 and abs(drive.speed_mps) < scrub_below
-                 and drive.target_mps(drive_pct) == 0.0)
+        # drive rests (the speed stays 0.0, the distance adds 0.0) and the plant takes them
+        # (Plant.takes_torques: no effect's hook a substep but a rate's friction, memoryless duties run
+        # once; with steer play each substep by its mode's map, as one by one, where its ~3 000 1-ms
+        # substeps went through this loop); the same sums as one by one
+        stand_runs = (step_floats is not None and not bench and not battery_each and kick_torque
+                      and plant.takes_torques and not self.against_obstacle)
+        rest = stand_runs and drive.speed_mps == 0.0 and drive.target_mps(drive_pct) == 0.0
         # ... and on the drive's ramp, each substep at its own speed (speeds_ahead's, the drive's own
         # arithmetic), where every one of them is above the scrub's fade and the run cannot reach the
         # obstacle (with steer play too: its ~9 300 1-ms substeps of a ramp went one by one); with the stand
-        # pressed too (a ride's start before the stand lifts, its stop once it is down again: ~1 000 1-ms
+        # down too (a ride's start before the stand lifts, its stop once it is down again: ~1 000 1-ms
         # substeps of a 64-s play ride went one by one), its lean torque in the run as at rest, the scrub's
         # 0.0 past its fade no steer torque of the state (steer_of None)
-        ramp = (runnable and not steady) or (pressed and not stand)
-        torques = (kickstand.lean_torque_of(), self._scrub_of(0.0) if stand else None) if pressed else None
-        batch = runnable or pressed     # steady, on the ramp or on the stand
+        ramp = (runnable and not steady) or (stand_runs and not rest)
+        # The stand staying put (pressed, its support held) gives its lean torque of its support now;
+        # moving (lowered, lifted: ~500 1-ms substeps of a 64-s play ride) a run's supports step by step
+        # (Kickstand.supports_ahead, each step as one by one), the kickstand stepped after the run by
+        # the substeps it took
+        steer_of = self._scrub_of(0.0) if rest else None
+        torques = (kickstand.lean_torque_of(), steer_of) if stand_runs and not kick_each else None
+        batch = runnable or stand_runs  # steady, on the ramp or on the stand
         limits = (stop, ground)
         # the call's runs of substeps, each (the substep number it ends before, its step, where in
         # the substep it starts, whether the substep begins there): the rest of one begun part-way,
@@ -589,17 +593,22 @@ class World:
                                 batch = ramp = False        # one by one, this call
                                 m = 0
                         if m > 1:
+                            if kick_each:           # the stand moving (runnable: it is not): its run's supports
+                                torques = (kickstand.lean_torque_of(kickstand.supports_ahead(kick_pct, dt, m)),
+                                           steer_of)
                             # the one-by-one substep's torques with no stand, scrub or end stop, to the bit;
                             # a write within the run: the plant's duty from its substep on (nothing in a
                             # run reads the battery, stepped to the write: its voltage is the effects' only)
                             then = (write_n - n, write_u) if n < write_n < n + m else None
-                            # (the stand pressed: the lean's sum is the stand's torque + the noise's, as one by one;
+                            # (the stand down: the lean's sum is the stand's torque + the noise's, as one by one;
                             # the steer's scrub + (0.0 + noise) is (scrub + 0.0) + noise to the bit, zeros' signs too)
                             x = step_floats(x, u, drive.speed_mps if speeds is None else speeds[0], dt,
-                                            std_lean * noise_lean if pressed else 0.0 + std_lean * noise_lean,
+                                            std_lean * noise_lean if stand_runs else 0.0 + std_lean * noise_lean,
                                             0.0 + 0.0 + std_steer * noise_steer, t,
                                             voltage, state, m, limits, then, speeds, torques)
                             done = plant.steps_done
+                            if kick_each:
+                                kickstand.step(kick_pct, dt, done)
                             travelled = drive_roll(drive_pct, dt, done, travelled)
                             n += done
                             if n > write_n >= 0:         # the run took the write: the world's side of it

@@ -111,6 +111,31 @@ def test_the_kickstands_lean_torque_of_its_support_is_the_formula_to_the_bit():
                 assert got == want and math.copysign(1.0, got) == math.copysign(1.0, want), (phi, lean, rate)
 
 
+def test_the_kickstands_supports_ahead_are_its_steps_one_by_one():
+    """``Kickstand.supports_ahead`` (the world's runs with the stand moving) gives the support after each
+    of the next steps as :meth:`step` one at a time gives it, leaves the kickstand as it was, and
+    ``lean_torque_of(supports)``'s ``i``-th call is ``lean_torque_nm`` at the ``i``-th support."""
+    k, one = _kickstand(), _kickstand()
+    rng = np.random.default_rng(3)
+    seen = set()
+    for duty in (-20, 30, 0, 15, -20, 8, 0, -20):
+        for _ in range(4):
+            n = int(rng.integers(1, 12))
+            before = (k.speed_dps, k.phi_deg, k.motor_deg, k.stalled)
+            supports = k.supports_ahead(duty, 0.002, n)
+            assert (k.speed_dps, k.phi_deg, k.motor_deg, k.stalled) == before
+            torque = k.lean_torque_of(supports)
+            for s in supports:
+                one.step(duty, 0.002)
+                lean, rate = rng.normal(0.0, 0.05, 2).tolist()
+                assert s == one.support and torque(lean, rate) == one.lean_torque_nm(lean, rate)
+            k.step(duty, 0.002, n)
+            assert (k.speed_dps, k.phi_deg, k.motor_deg, k.stalled) == (one.speed_dps, one.phi_deg, one.motor_deg,
+                                                                        one.stalled)
+            seen.update(supports)
+    assert 1.0 in seen and any(0.0 < s < 1.0 for s in seen)     # on the ground and part-way
+
+
 def _kickstand():
     return Kickstand(initial_deg=4.0, rate_dps_per_pct=10.2, lag_s=0.05, hold_deg=6.0, release_deg=15.0,
                      max_deg=110.0, stiffness_nm_per_rad=9.0, damping_nms_per_rad=0.5)

@@ -256,8 +256,9 @@ def test_torque_disturbances_have_the_thesis_variance(lego):
     step = world.plant.step_floats
 
     def recording_step(x, u, speed, dt, torque_theta=0.0, torque_delta=0.0, *rest):
-        seen.append(torque_delta)
-        return step(x, u, speed, dt, torque_theta, torque_delta, *rest)
+        x = step(x, u, speed, dt, torque_theta, torque_delta, *rest)
+        seen.extend([torque_delta] * world.plant.steps_done)     # each substep's (a run's held over it)
+        return x
 
     world.plant.step_floats = recording_step
     world.advance_to(10.0)
@@ -553,8 +554,10 @@ def test_the_scrubs_torque_of_a_held_speed_is_the_formula_to_the_bit(lego):
 
 def _stand_one_by_one(a, b, taken):
     """World ``b`` made to step its stand one substep at a time (its stand made to look as if it might
-    move: stepped every substep, the same floats); ``{world: [taken(args) of each plant call]}`` for both."""
+    move: stepped every substep, the same floats; its plant as if it took no torques of the state: no
+    runs on the stand); ``{world: [taken(args) of each plant call]}`` for both."""
     b.kickstand.stays_put = lambda duty_pct: False
+    b.plant.takes_torques = False
     calls = {a: [], b: []}
     for w in (a, b):
         step_floats = w.plant.step_floats
@@ -598,6 +601,44 @@ def test_the_stand_at_rest_rides_in_runs_as_one_by_one(lego, seed, effects):
         assert a.truth() == b.truth() and a.read() == b.read(), k
     assert a.truth().kick_support == 1.0 and not a.fallen
     assert sum(calls[a]) > 100 and not any(calls[b])        # runs on the stand; none in the one-by-one world
+
+
+@pytest.mark.parametrize("seed, effects", [(1, ()), (4, ("gain:gain=0.6",)), (2, ("coulomb:torque_nm=0.005",)),
+                                           (1, ("backlash:width_rad=0.05",)),
+                                           (5, ("backlash:width_rad=0.05", "gain:gain=0.6"))])
+def test_the_stand_moving_rides_in_runs_as_one_by_one(lego, seed, effects):
+    """With the stand moving (lowered at rest at power-up, lifted as the drive ramps up, lowered again
+    as it slows, and stopped part-way, its support partial) the world hands the plant runs whose lean
+    torque takes the stand's support of each substep (Kickstand.supports_ahead), the kickstand stepped
+    after the run by the substeps the run took (limits end some: the end stop set close): float for
+    float the world stepped one substep at a time, truth and readings every tick."""
+    cfg = WorldConfig(obstacle_m=None, steer_stop_deg=3.0)
+    a, b = (World(lego, cfg, seed=seed, effects=effects) for _ in range(2))
+    moving, ended = [], []              # a's runs with the stand moving, and those the limits ended early
+    calls = _stand_one_by_one(a, b, lambda args: len(args) > 13 and args[13] is not None)
+    step_floats = a.plant.step_floats
+
+    def spy(*args):
+        moving.append(len(args) > 13 and args[13] is not None and a.kickstand.speed_dps != 0.0)
+        x = step_floats(*args)
+        ended.append(moving[-1] and a.plant.steps_done < args[9])
+        return x
+    a.plant.step_floats = spy
+    rng = np.random.default_rng(seed)
+    duties = {1: dict(kick_pct=-20), 40: dict(drive_pct=80), 60: dict(kick_pct=30), 64: dict(kick_pct=0),
+              80: dict(kick_pct=-20), 120: dict(kick_pct=20), 123: dict(kick_pct=-20), 130: dict(drive_pct=40),
+              170: dict(kick_pct=15), 180: dict(kick_pct=-20), 210: dict(drive_pct=0)}
+    for k in range(1, 301):
+        pct = int(rng.integers(-8, 9))
+        for w in (a, b):
+            if k in duties:
+                w.set_duties(**duties[k])
+            w.write_steer_at((k - 1) * TICK + 0.002, pct)
+            w.advance_to(k * TICK)
+        assert a.truth() == b.truth() and a.read() == b.read(), k
+    assert not a.fallen and a.truth().kick_support == 1.0
+    # (Coulomb's friction keeps this steer off the stop: no run of it ends early)
+    assert sum(moving) > 15 and (any(ended) or "coulomb" in effects[0]) and not any(calls[b])
 
 
 @pytest.mark.parametrize("seed, effects", [(1, ()), (4, ("gain:gain=0.6",)), (2, ("coulomb:torque_nm=0.005",)),
