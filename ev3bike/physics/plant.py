@@ -764,9 +764,10 @@ class Plant(object):
         gain, a dead zone; this plant's ``step_floats``, set by :meth:`__init__`): the maps run once at the call's
         first substep (and at the write's, ``then``) and play's run takes their drives, as the general path does
         for a run (:meth:`_static_drive`), without that path's set-up (a tenth of a tick's run); a substep alone
-        the same (its hooks run once there too, at the same instant). Torques of the state (``torques``), the
-        bench and a missing state array go to the general path."""
-        if torques is not None or s is None or self.bench_inertia is not None:
+        the same (its hooks run once there too, at the same instant); torques of the state (``torques``: the
+        stand's) to play's run, as the general path hands them. The bench and a missing state array go to the
+        general path."""
+        if s is None or self.bench_inertia is not None:
             return Plant.step_floats(self, x, u, speed, dt, torque_theta, torque_delta, t, battery_v, s, substeps,
                                      limits, then, speeds, torques)
         if substeps is None:
@@ -784,7 +785,7 @@ class Plant(object):
             then = (k, self._static_drive(duty_hooks, ctx, h, (grid + k) * h, speed if speeds is None else speeds[k],
                                           battery_v, x5, -1.0 if u_then < -1.0 else 1.0 if u_then > 1.0 else float(u_then)))
         y, self.steps_done = (self._play_floats or self.play_floats()).run(
-            tuple(x), speed, h, n, drive, torque_theta, torque_delta, limits, speeds, None if n == 1 else then)
+            tuple(x), speed, h, n, drive, torque_theta, torque_delta, limits, speeds, None if n == 1 else then, torques)
         return list(y)
 
     def _static_drive(self, duty_hooks, ctx, h, t, speed, battery_v, steer_rate, u):

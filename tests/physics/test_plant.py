@@ -986,7 +986,7 @@ def test_steer_play_with_memoryless_duty_maps_goes_to_plays_run_as_the_general_p
     its step_floats: the maps once at the call's first substep and at the write's, then play's run, without
     the general path's set-up: float for float the general path (Plant.step_floats on the class), one by one,
     in runs with the end stop near, with the write within a run (``then``), at a ramp's speeds, on the stand's
-    torques (which it hands to the general path), and the general path not run otherwise. A play with a hook a
+    torques (to play's run too, at rest and on a ramp), and the general path not run. A play with a hook a
     substep (a delay, Coulomb friction, a lag) keeps the general path."""
     from ev3bike.physics.effects import parse_effect
     from ev3bike.sim.drive import DriveMotor
@@ -1018,17 +1018,18 @@ def test_steer_play_with_memoryless_duty_maps_goes_to_plays_run_as_the_general_p
         gaps.append(abs(x1[4] - x1[1]))
         if speeds is not None:
             drive.roll(90, 0.001, 10, 0.0)
-    assert not calls                                     # the general path not run
     assert max(gaps) > 0.025 > min(gaps) and ended       # in the gap and with the teeth touching; runs ended early
-    if fast.takes_torques:                               # the stand's torques: the general path, the same floats
-        torques = (lambda lean, rate: -0.1 * lean, None)
-        x1 = fast.step_floats(x1, 0.2, 0.0, 0.001, 0.0, 0.0, 3.0, 7.6, s1, 10, (0.7, 0.5), None, None, torques)
-        assert calls and x1 == general(slow, x2, 0.2, 0.0, 0.001, 0.0, 0.0, 3.0, 7.6, s2, 10, (0.7, 0.5), None, None,
-                                       torques)
-    else:                                                # refused as the general path refuses them
-        with pytest.raises(ValueError, match="torques="):
-            fast.step_floats(x1, 0.2, 0.0, 0.001, 0.0, 0.0, 3.0, 7.6, s1, 10, (0.7, 0.5), None, None, (None, None))
-        assert calls
+    # the stand's torques (at rest, with the scrub; pressed on a ramp, without): play's run too, the same floats
+    assert fast.takes_torques
+    x1 = x2 = [0.01, 0.0, 0.0, 0.0, 0.03, 0.0]          # the teeth touching
+    for speeds in (None, drive.speeds_ahead(90, 0.001, 10)):
+        torques = (lambda lean, rate: -0.1 * lean - 0.02 * rate, None if speeds else lambda rate: -0.01 * rate)
+        speed = 0.0 if speeds is None else speeds[0]
+        x1 = fast.step_floats(x1, 0.2, speed, 0.001, 0.0, 1e-3, 3.0, 7.6, s1, 10, (0.7, 0.5), (4, -0.3), speeds,
+                              torques)
+        x2 = general(slow, x2, 0.2, speed, 0.001, 0.0, 1e-3, 3.0, 7.6, s2, 10, (0.7, 0.5), (4, -0.3), speeds, torques)
+        assert x1 == x2 and fast.steps_done == slow.steps_done == 10
+    assert not calls                                     # the general path not run
     for other in (("delay:delay_s=0.02",), ("coulomb:torque_nm=0.005",), ("lag:tau_s=0.03",)):
         hooked = Plant(lego, [parse_effect("backlash:width_rad=0.05")] + [parse_effect(e) for e in other])
         assert not hooked.duty_once and "step_floats" not in vars(hooked)
