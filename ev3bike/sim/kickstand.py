@@ -117,7 +117,9 @@ class Kickstand:
         return (self.release_deg - self.phi_deg) / (self.release_deg - self.hold_deg)
 
     def lean_torque_nm(self, lean_rad, lean_rate_rps):
-        """The support's lean torque (N m, the module docstring's ``T_lean``) at this lean and lean rate."""
+        """The support's lean torque (N m, the module docstring's ``T_lean``) at this lean and lean rate.
+        :meth:`lean_torque_of`'s functions write the same expression: change them with it (the tests pin
+        each to the formula)."""
         s = self.support
         if s == 0.0:
             return 0.0

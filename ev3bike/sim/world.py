@@ -727,7 +727,8 @@ class World:
         friction ``-T_s tanh(delta_dot / w_s)`` that holds the fork's small flop
         torque yet lets the motor turn it, fading linearly to nothing at
         ``scrub_fade_mps`` (below the kickstand's lift speed: the riding bike
-        never feels it).
+        never feels it). :meth:`_scrub_of`'s function writes the same expression:
+        change it with this one (tests/sim/test_world.py pins both to the formula).
         """
         cfg = self.config
         fade = 1.0 - abs(self.drive.speed_mps) / cfg.scrub_fade_mps
