@@ -155,7 +155,8 @@ class FakeHardware(Hardware):
     def set_steer_pct(self, pct):
         if self.access_cost_s or self.unplug:
             self._access("steer")
-        pct = _duty(pct, "steer")
+        if type(pct) is not int or not -100 <= pct <= 100:      # _duty's first test, without its call
+            pct = _duty(pct, "steer")
         latencies = self.steer_latencies_s
         if latencies:
             latency = latencies[self._latency_i % len(latencies)]

@@ -41,10 +41,36 @@ class Kickstand:
         self.stiffness = float(stiffness_nm_per_rad)
         self.damping = float(damping_nms_per_rad)
         self.rest_lean_rad = float(rest_lean_rad)
-        self.speed_dps = 0.0
+        self._speed = 0.0               # speed_dps, the coast's steps not yet taken aside
         self.motor_deg = 0.0          # the encoder counts from where the motor started
         self.stalled = False
         self._dt = self._decay = None   # exp(-dt / lag_s) for the step last used
+        # coasting steps not yet taken (step's short way: only the speed decays), at (target, decay, angle)
+        self._coast, self._coast_at = 0, None
+
+    @property
+    def speed_dps(self):
+        """The motor's speed, deg/s (the coast's steps held back by :meth:`step` taken first)."""
+        if self._coast:
+            self._settle()
+        return self._speed
+
+    @speed_dps.setter
+    def speed_dps(self, value):
+        self._coast = 0
+        self._speed = value
+
+    def _settle(self):
+        """Take the coast's held-back steps: the speed's decay, step by step, to its fixed point at most
+        (a subnormal float the decay rounds to itself; every later step gives it again)."""
+        (target, decay, _), w = self._coast_at, self._speed
+        for _ in range(self._coast):
+            w1 = target + (w - target) * decay
+            if w1 == w:         # equal floats: each later step gives w1 again (a zero's sign too: f(+0) is f(-0))
+                w = w1
+                break
+            w = w1
+        self._coast, self._speed = 0, w
 
     def step(self, duty_pct, dt, n=1):
         """Advance ``n`` steps of ``dt`` with the duty held (the lag integrated exactly over each)."""
@@ -52,9 +78,16 @@ class Kickstand:
         if dt != self._dt:
             self._dt, self._decay = dt, math.exp(-dt / self.lag_s)
         decay, lag, top = self._decay, self.lag_s, self.max_deg
-        # the motor's state in locals over the steps (each step's arithmetic as one step's), written back after
-        w0 = self.speed_dps                 # one statement each: a tuple built and unpacked costs more
         phi0 = self.phi_deg
+        if self._coast:
+            if n and self._coast_at == (target, decay, phi0):
+                # coasting on (below): the same short way holds for a slower speed at the same duty
+                self._coast += n
+                self.motor_deg, self.stalled = self.motor_deg + 0.0, False
+                return
+            self._settle()
+        # the motor's state in locals over the steps (each step's arithmetic as one step's), written back after
+        w0 = self._speed                    # one statement each: a tuple built and unpacked costs more
         motor = self.motor_deg
         stalled = self.stalled
         if (n and target == 0.0 and w0 >= 0.0 and 0.0 < phi0 < top
@@ -64,16 +97,17 @@ class Kickstand:
             # is monotonic), so the angle stays put, nothing stalls and the encoder adds 0.0 (a -0.0 it
             # held becomes 0.0, as in the loop). The loop's floats, at a third of its cost: most of a
             # sweep ride's kickstand steps are these (~40 s on, the speed is a subnormal float the decay rounds to itself).
-            for _ in range(n):
-                w0 = target + (w0 - target) * decay
-            self.speed_dps, self.motor_deg, self.stalled = w0, motor + 0.0, False
+            # The speed's steps are held back until it is read or another step comes (_settle): nothing
+            # else depends on them here.
+            self._coast, self._coast_at = n, (target, decay, phi0)
+            self.motor_deg, self.stalled = motor + 0.0, False
             return
         if (n and target < 0.0 and phi0 == 0.0 and w0 == 0.0
                 and target * dt + (w0 - target) * lag * (1.0 - decay) < 0.0):
             # Pressed on the ground at rest (the calibration's stand): each step starts from the same
             # 0.0, 0.0 and stalls there again (its dphi < 0, stays_put's), the encoder adds 0.0: the
             # loop's floats without it.
-            self.speed_dps, self.phi_deg, self.motor_deg, self.stalled = 0.0, 0.0, motor + 0.0, True
+            self._speed, self.phi_deg, self.motor_deg, self.stalled = 0.0, 0.0, motor + 0.0, True
             return
         for _ in range(n):
             w1 = target + (w0 - target) * decay
@@ -88,7 +122,7 @@ class Kickstand:
                 stalled = True
             motor += phi - phi0
             phi0, w0 = phi, w1
-        self.speed_dps = w0
+        self._speed = w0
         self.phi_deg = phi0
         self.motor_deg = motor
         self.stalled = stalled
@@ -96,16 +130,27 @@ class Kickstand:
     def stays_clear(self, duty_pct):
         """Whether the foot stays off the ground (support 0) over any steps at this duty: it is clear now
         and neither the duty nor the motor's speed turns it down (both >= 0: the angle can only grow)."""
-        return self.phi_deg >= self.release_deg and duty_pct >= 0 and self.speed_dps >= 0.0
+        return self.put_support(duty_pct) == 0.0
 
     def stays_put(self, duty_pct):
         """Whether its support stays as it is now over any steps at this duty: clear and staying so
         (:meth:`stays_clear`), or pressed on the ground at rest (angle 0, speed 0) with the duty
         pushing down or off. A step there computes ``dphi = target (dt - lag (1 - decay)) <= 0``
         (``1 - exp(-x) < x``), so the angle stays 0 and the speed 0: only the stall flag is set."""
-        if self.stays_clear(duty_pct):
-            return True
-        return self.phi_deg == 0.0 and self.speed_dps == 0.0 and duty_pct <= 0
+        return self.put_support(duty_pct) is not None
+
+    def put_support(self, duty_pct):
+        """:attr:`support` where it stays as it is over any steps at this duty (:meth:`stays_put`), else
+        None: 0.0 clear of the ground and staying so (the angle at least ``release_deg`` and neither the
+        duty nor the speed turning it down: it can only grow), 1.0 pressed on it at rest (``hold_deg``
+        >= 0). The world's look each call, in one call where it took three."""
+        phi = self.phi_deg
+        # (the coast's held-back steps keep a speed >= 0 so, and one at 0 stays 0: _speed as it is)
+        if phi >= self.release_deg and duty_pct >= 0 and self._speed >= 0.0:
+            return 0.0
+        if phi == 0.0 and self._speed == 0.0 and duty_pct <= 0:
+            return 1.0
+        return None
 
     @property
     def support(self):

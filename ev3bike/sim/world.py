@@ -492,14 +492,15 @@ class World:
         # support stays as it is, Kickstand.stays_put: clear of the ground, or pressed on it at rest),
         # they take all the call's substeps at once, the same numbers; the stand's lean torque is
         # asked for on each substep where it has support (it depends on the lean).
-        kick_each = not kickstand.stays_put(kick_pct)
+        kick_support = kickstand.put_support(kick_pct)     # None: it moves (not stays_put)
+        kick_each = kick_support is None
         if not battery_each and begun:
             battery.step(duties, dt, begun)
         if not kick_each and kick_begun:
             # all the call's substeps: where it stays put it stays so after any steps (and the write
             # leaves its duty as it is), so the second call's look would have found the same
             kickstand.step(kick_pct, dt, kick_begun)
-        kick_torque = kick_each or kickstand.support > 0.0
+        kick_torque = kick_each or kick_support > 0.0      # (put: its support after the steps too)
         # the effects' battery voltage: the same all call long when the battery took the call's substeps at once
         voltage = battery.voltage_v if effects and not battery_each else None
         if drive_pct != self._drive_pct_before:

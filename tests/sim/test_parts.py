@@ -344,3 +344,112 @@ def test_a_drive_at_a_fixed_point_of_its_lag_rolls_the_short_way():
     ramp = DriveMotor(TABLE_PCT, TABLE_MPS, wheel_radius_m=0.041, lag_s=0.3)
     _, lines = lines_of(lambda: ramp.roll(90, 0.002, 500, 0.0))
     assert lines > 5 * 500
+
+
+def _quantised_reference(x, step):
+    """sensors.quantise as it was written before its fast path (the reference)."""
+    n = math.floor(abs(x) / step + 0.5)
+    return math.copysign(n * step, x) if n else 0.0
+
+
+def test_the_reads_at_a_step_of_one_are_quantise_s_ints(monkeypatch):
+    """encoder_deg and gyro_dps at a resolution of 1 (every shipped bike's) round without quantise's calls:
+    the same ints as quantise of math.degrees (DEG_PER_RAD is its factor to the bit) on random angles of
+    every scale, halves and their neighbours, zeros, the gyro's clamp; NaN and inf raise as floor does.
+    Another resolution takes quantise."""
+    rng = np.random.default_rng(11)
+    xs = list(rng.standard_normal(20000) * 10.0 ** rng.uniform(-8, 3, 20000)) + [0.0, -0.0, 1e300, -1e300, 5e-324]
+    halves = [math.nextafter(k + 0.5, d) for k in range(-600, 600) for d in (-math.inf, 0.0, math.inf)]
+    halves += [k + 0.5 for k in range(-600, 600)]
+    for x in xs:
+        assert x * sensors.DEG_PER_RAD == math.degrees(x)
+    calls = []
+    quantise = sensors.quantise
+    monkeypatch.setattr(sensors, "quantise", lambda x, step=1.0: calls.append(step) or quantise(x, step))
+    for x in xs + [d / sensors.DEG_PER_RAD for d in halves]:
+        deg = math.degrees(x)
+        assert sensors.encoder_deg(x) == int(_quantised_reference(deg, 1.0))
+        assert sensors.gyro_dps(x, 0.001) == int(max(-440, min(440, _quantised_reference(math.degrees(x + 0.001), 1.0))))
+    assert calls == []
+    for d in halves:            # the rounding itself, at the halves (degrees in, as DEG_PER_RAD gives them)
+        assert sensors.encoder_deg(d / sensors.DEG_PER_RAD) == int(_quantised_reference((d / sensors.DEG_PER_RAD)
+                                                                                        * sensors.DEG_PER_RAD, 1.0))
+    for bad, error in ((math.nan, ValueError), (math.inf, OverflowError), (-math.inf, OverflowError)):
+        with pytest.raises(error):
+            sensors.encoder_deg(bad)
+        with pytest.raises(error):
+            sensors.gyro_dps(bad)
+    assert sensors.encoder_deg(math.radians(12.6), 2.0) == 12 and sensors.gyro_dps(0.1, 0.0, 0.5) == 5
+    assert calls == [2.0, 0.5]
+
+
+def test_put_support_is_stays_put_and_the_support_it_keeps():
+    """The world's one look a call (Kickstand.put_support): None where the stand moves, else the support,
+    which the steps leave as it is; stays_put and stays_clear as they were. On the ground, lifting, clear,
+    coming down."""
+    k = _kickstand()
+    states = [(0.0, -5.0), (0.0, 5.0), (0.0, 0.0), (-0.0, -0.0), (k.release_deg, -1e-3), (k.release_deg, 0.0),
+              (k.release_deg - 1e-9, 0.0), (k.hold_deg, 0.0), (1e-300, 0.0)]
+    for duty, n in ((-20, 300), (0, 10), (40, 200), (0, 2000), (-40, 100), (-20, 400), (20, 3), (None, len(states))):
+        for _ in range(n):
+            if duty is None:                        # states no run of steps above passes through
+                k.phi_deg, k.speed_dps = states.pop()
+            for d in (-20, 0, 20):
+                put = k.put_support(d)
+                # the two cases as stays_put and stays_clear were written before put_support
+                clear = k.phi_deg >= k.release_deg and d >= 0 and k.speed_dps >= 0.0
+                pressed = k.phi_deg == 0.0 and k.speed_dps == 0.0 and d <= 0
+                assert (put is not None) == k.stays_put(d) == (clear or pressed)
+                assert (put == 0.0) == k.stays_clear(d) == clear
+                if put is not None:
+                    assert put == k.support
+                    after = _kickstand()
+                    after.__dict__.update(k.__dict__)
+                    after.step(d, 0.002, 50)
+                    assert after.support == put
+            if duty is not None:
+                k.step(duty, 0.002)
+
+
+def test_a_coasting_kickstand_holds_its_speed_s_steps_back_until_read(monkeypatch):
+    """step's short way holds the coast's speed steps back (Kickstand._settle takes them when the speed is
+    read or another kind of step comes): 60 s of a tick's calls unread, then read, are the model's own
+    floats; so is a duty down, a duty up, an angle or a speed set from outside between; while it coasts
+    on at one duty no step settles (every call a tick after the first pays only the count)."""
+    settled = []
+    settle = Kickstand._settle
+    monkeypatch.setattr(Kickstand, "_settle", lambda self: settled.append(self._coast) or settle(self))
+    for then in ("read", "down", "up", "angle", "speed", "none"):
+        k = _kickstand()
+        for _ in range(100):
+            k.step(40, 0.002)
+        w, phi, motor = k.speed_dps, k.phi_deg, k.motor_deg
+        settled.clear()
+        for i in range(9000):
+            n = (1, 4, 5)[i % 3]
+            for _ in range(n):
+                w, dphi = _lag_step(w, 0.0, 0.002, 0.05)
+                motor += (phi + dphi) - phi
+                phi += dphi
+            k.step(0, 0.002, n)
+        assert settled == [] and (k.phi_deg, k.motor_deg, k.stalled) == (phi, motor, False)
+        held = k._coast
+        assert held > 20000                         # the steps since the angle froze, all held back
+        if then == "read":
+            assert k.speed_dps == w and settled == [held]
+        elif then in ("down", "up"):
+            duty = -40 if then == "down" else 40
+            ref = _kickstand()
+            ref.__dict__.update(k.__dict__)
+            ref._coast, ref._speed = 0, w           # the model's speed at that point, its steps all taken
+            k.step(duty, 0.002, 3)
+            ref.step(duty, 0.002, 3)
+            assert _kick_state(k) == _kick_state(ref) and settled == [held]
+        elif then == "angle":
+            k.phi_deg = 20.0
+            k.step(0, 0.002, 2)
+            assert settled[0] == held and k.phi_deg == 20.0 and k.speed_dps == w     # (w: its fixed point)
+        elif then == "speed":
+            k.speed_dps = 7.0
+            assert k.speed_dps == 7.0 and settled == []
+        assert 0.0 < w < 1e-300

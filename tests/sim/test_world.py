@@ -556,7 +556,7 @@ def _stand_one_by_one(a, b, taken):
     """World ``b`` made to step its stand one substep at a time (its stand made to look as if it might
     move: stepped every substep, the same floats; its plant as if it took no torques of the state: no
     runs on the stand); ``{world: [taken(args) of each plant call]}`` for both."""
-    b.kickstand.stays_put = lambda duty_pct: False
+    b.kickstand.put_support = lambda duty_pct: None        # (not put: stepped each substep)
     b.plant.takes_torques = False
     calls = {a: [], b: []}
     for w in (a, b):
