@@ -40,28 +40,34 @@ class BatteryPack:
     def load_a(self, duties_pct):
         return self.idle_a + self.motor_full_a * sum(abs(d) for d in duties_pct) / 100.0
 
-    def step(self, duties_pct, dt, n=1):
+    def step(self, duties_pct, dt, n=1, then=None):
         """Advance ``n`` steps of ``dt`` with the duties held: the polarisation integrated exactly over
-        each step, the charge summed step by step (the same numbers as ``n`` calls of one step)."""
-        if duties_pct != self._duties:
-            # equal duties give load_a's float (their ints, or floats equal to them: exact sums within 300)
-            load = self._loads.get(duties_pct)
-            if load is None:
-                if len(self._loads) >= LOADS_KEPT:
-                    self._loads.clear()
-                load = self._loads[duties_pct] = self.load_a(duties_pct)
-            self._duties, self._load = duties_pct, load
+        each step, the charge summed step by step (the same numbers as ``n`` calls of one step).
+        ``then``: ``(duties, m)``, ``m`` steps more at those duties after them (a tick's steps before and
+        after its steer write, in one call: the same numbers as the two calls)."""
         if dt != self._dt:
             self._dt, self._decay = dt, math.exp(-dt / self.tau_p_s)
-        i = self._load
-        self.current_a = i
-        drawn_ah = i * dt / 3600.0
-        settles_v = self.rp_ohm * i
         decay = self._decay
         charge_ah, v_p = self.charge_ah, self.v_p
-        for _ in range(n):
-            charge_ah += drawn_ah
-            v_p = settles_v + (v_p - settles_v) * decay
+        while True:
+            if duties_pct != self._duties:
+                # equal duties give load_a's float (their ints, or floats equal to them: exact sums within 300)
+                load = self._loads.get(duties_pct)
+                if load is None:
+                    if len(self._loads) >= LOADS_KEPT:
+                        self._loads.clear()
+                    load = self._loads[duties_pct] = self.load_a(duties_pct)
+                self._duties, self._load = duties_pct, load
+            i = self._load
+            drawn_ah = i * dt / 3600.0
+            settles_v = self.rp_ohm * i
+            for _ in range(n):
+                charge_ah += drawn_ah
+                v_p = settles_v + (v_p - settles_v) * decay
+            if then is None:
+                break
+            (duties_pct, n), then = then, None
+        self.current_a = i
         self.charge_ah, self.v_p = charge_ah, v_p
 
     @property

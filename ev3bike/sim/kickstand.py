@@ -64,12 +64,21 @@ class Kickstand:
         """Take the coast's held-back steps: the speed's decay, step by step, to its fixed point at most
         (a subnormal float the decay rounds to itself; every later step gives it again)."""
         (target, decay, _), w = self._coast_at, self._speed
-        for _ in range(self._coast):
-            w1 = target + (w - target) * decay
-            if w1 == w:         # equal floats: each later step gives w1 again (a zero's sign too: f(+0) is f(-0))
+        if w > 0.0 and target == 0.0 and math.copysign(1.0, target) == 1.0:
+            # the lag's step to a target of +0.0 from w > 0 is w * decay to the bit (w - 0.0 is w, and
+            # 0.0 + y is y for y >= 0): most of a ride's coast, in a loop a third as long
+            for _ in range(self._coast):
+                w1 = w * decay
+                if w1 == w:
+                    break
                 w = w1
-                break
-            w = w1
+        else:
+            for _ in range(self._coast):
+                w1 = target + (w - target) * decay
+                if w1 == w:     # equal floats: each later step gives w1 again (a zero's sign too: f(+0) is f(-0))
+                    w = w1
+                    break
+                w = w1
         self._coast, self._speed = 0, w
 
     def step(self, duty_pct, dt, n=1):

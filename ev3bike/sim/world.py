@@ -494,8 +494,14 @@ class World:
         # asked for on each substep where it has support (it depends on the lean).
         kick_support = kickstand.put_support(kick_pct)     # None: it moves (not stays_put)
         kick_each = kick_support is None
-        if not battery_each and begun:
-            battery.step(duties, dt, begun)
+        # the write's battery steps at once too where no effect is there to read the voltage between
+        # (_write_in_call's call then does nothing): the same numbers as its second call
+        write_battery = battery_each or (write is not None and not effects)
+        if not battery_each:
+            if write_battery:
+                battery.step(duties, dt, begun, ((write[1], drive_pct, kick_pct), target - write_n))
+            elif begun:
+                battery.step(duties, dt, begun)
         if not kick_each and kick_begun:
             # all the call's substeps: where it stays put it stays so after any steps (and the write
             # leaves its duty as it is), so the second call's look would have found the same
@@ -575,7 +581,7 @@ class World:
             for until, h, offset, begins in runs:
                 while n < until:
                     if n == write_n:
-                        u, duties, voltage = self._write_in_call(write, target - n, battery_each, effects)
+                        u, duties, voltage = self._write_in_call(write, target - n, write_battery, effects)
                         write_n = -1
                     t = n * dt + offset
                     if batch and begins and until - n > 1 and not fallen and (stop is None or abs(x[1]) <= stop):
@@ -613,7 +619,7 @@ class World:
                             travelled = drive_roll(drive_pct, dt, done, travelled)
                             n += done
                             if n > write_n >= 0:         # the run took the write: the world's side of it
-                                u, duties, voltage = self._write_in_call(write, target - write_n, battery_each,
+                                u, duties, voltage = self._write_in_call(write, target - write_n, write_battery,
                                                                          effects)
                                 write_n = -1
                             if not math.isfinite(x[0] + x[1] + x[2] + x[3]):
@@ -679,8 +685,9 @@ class World:
 
     def _write_in_call(self, write, substeps_after, battery_each, effects):
         """A held write (:meth:`write_steer_at`) at its substep within :meth:`_substeps`' call: the duties
-        set, the battery's substeps after it at once (where it is not stepped substep by substep), as a
-        second call's set-up did; ``(u, duties, voltage)`` for the loop from there."""
+        set, the battery's substeps after it at once (where it is not stepped substep by substep, nor by
+        the call's set-up: ``battery_each`` true), as a second call's set-up did; ``(u, duties, voltage)``
+        for the loop from there."""
         self._steer_pct, self._plant_pct = write[1], write[2]
         duties = (self._steer_pct, self.drive_pct, self.kick_pct)
         if not battery_each:

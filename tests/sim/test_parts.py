@@ -265,23 +265,27 @@ def test_a_kickstand_pressed_on_the_ground_at_rest_stays_there_to_the_bit():
 def test_held_noise_floats_are_its_values_however_it_is_read(monkeypatch):
     """floats() takes the block's next row without _seek (twice a tick in a ride) and value() makes the
     row's array only when asked: the same numbers as value() at every read, across blocks, skipped
-    samples and blocks, repeated reads; _seek is called only where a read leaves the block drawn."""
+    samples and blocks, repeated reads, at the world's grid times; _seek is called only where a read leaves
+    the block drawn; a read before the current sample raises as _seek does."""
     seeks = []
     seek = HeldNoise._seek
     monkeypatch.setattr(HeldNoise, "_seek", lambda self, t: seeks.append(t) or seek(self, t))
-    for channels in (1, 2):
+    for channels, at in ((1, lambda k: 0.01 * k + 0.002), (2, lambda k: 0.01 * k + 0.002),
+                         (1, lambda k: (5 * k) * 0.002)):       # (the world's grid: sample starts, to rounding)
         a = HeldNoise(np.random.default_rng(5), 1.0, 0.01, channels)
         b = HeldNoise(np.random.default_rng(5), 1.0, 0.01, channels)
         k, reads = 0, 0
         for step in [1] * 300 + [3, 0, 200, 1, 1, 0, 129, 1, 500] + [1] * 200:
             k += step
-            t = 0.01 * k + 0.002
+            t = at(k)
             seeks.clear()
             assert a.floats(t) == tuple(b.value(t).tolist())
             assert all(type(f) is float for f in a.floats(t))
             reads += 1
             assert len(seeks) == 1 + (k // 128 != (k - step) // 128 or reads == 1)   # b's, and a's off the block
         assert a.value(t).tolist() == b.value(t).tolist()
+        with pytest.raises(ValueError, match="before its current sample"):
+            a.floats(t - 0.0105)
     quiet = HeldNoise(np.random.default_rng(5), 0.0, 0.01)
     assert [quiet.floats(0.01 * k) for k in range(3)] == [(0.0,)] * 3 and quiet.value(0.02).tolist() == [0.0]
 
@@ -453,3 +457,36 @@ def test_a_coasting_kickstand_holds_its_speed_s_steps_back_until_read(monkeypatc
             k.speed_dps = 7.0
             assert k.speed_dps == 7.0 and settled == []
         assert 0.0 < w < 1e-300
+
+
+def test_a_battery_s_two_legs_in_one_call_are_the_two_calls():
+    """step(duties, dt, n, then=(duties2, m)) (a tick's steps before and after its steer write, when no
+    effect reads the voltage between): the floats of the two calls, zero steps in the first leg too."""
+    def pack():
+        return BatteryPack(7.9, r0_ohm=0.25, rp_ohm=0.15, tau_p_s=20.0, drop_v_per_ah=0.4, idle_a=0.15,
+                           motor_full_a=0.6)
+    one, two = pack(), pack()
+    for first, n, second, m in (((0, 90, -20), 1, (13, 90, -20), 4), ((13, 90, 0), 0, (-40, 90, 0), 5),
+                                ((5, 0, 0), 3, (5, 0, 0), 2), ((-7, 60, 0), 4, (100, 60, 0), 1)):
+        one.step(first, 0.002, n)
+        one.step(second, 0.002, m)
+        two.step(first, 0.002, n, (second, m))
+        assert (two.current_a, two.charge_ah, two.v_p, two.voltage_v) == (
+            one.current_a, one.charge_ah, one.v_p, one.voltage_v)
+
+
+def test_the_held_back_coast_settles_as_the_lag_s_steps():
+    """Kickstand._settle: the lag's steps, the shorter product w * decay where the target is +0.0 and
+    w > 0; from every kind of speed (zeros of both signs, subnormals, large) and both zero targets."""
+    rng = np.random.default_rng(4)
+    speeds = [0.0, -0.0, 5e-324, 6e-323, 1e-310, 3.0, 1e6] + list(10.0 ** rng.uniform(-320, 3, 200))
+    for target in (0.0, -0.0):
+        for w0 in speeds:
+            for n in (1, 7, 40000):
+                decay = math.exp(-0.002 / 0.05)
+                w = w0
+                for _ in range(n):
+                    w = target + (w - target) * decay
+                k = _kickstand()
+                k._speed, k._coast, k._coast_at = w0, n, (target, decay, 20.0)
+                assert k.speed_dps == w and math.copysign(1.0, k.speed_dps) == math.copysign(1.0, w)

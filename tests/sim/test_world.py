@@ -552,6 +552,23 @@ def test_the_scrubs_torque_of_a_held_speed_is_the_formula_to_the_bit(lego):
                 assert scrub(rate) == want and math.copysign(1.0, scrub(rate)) == math.copysign(1.0, want)
 
 
+@pytest.mark.parametrize("effects, calls", [((), 1), (("gain:gain=0.6",), 2)])
+def test_a_tick_with_a_held_write_steps_the_battery_in_one_call_without_an_effect(lego, effects, calls):
+    """Without an effect (none to read the voltage between), the call's set-up steps the battery's
+    substeps before the held write and after it in one call (BatteryPack.step's ``then``); with one, two
+    calls as before (its voltage after the write for the loop's hooks). The numbers: the test above."""
+    world = World(lego, WorldConfig(obstacle_m=None), effects=effects, seed=6)
+    world.set_duties(kick_pct=-20, drive_pct=90)
+    seen = []
+    step = world.battery.step
+    world.battery.step = lambda *args: seen.append(args) or step(*args)
+    for k in range(1, 51):
+        world.write_steer_at((k - 1) * TICK + 0.002, k % 9 - 4)
+        seen.clear()
+        world.advance_to(k * TICK)
+        assert len(seen) == calls, k
+
+
 def _stand_one_by_one(a, b, taken):
     """World ``b`` made to step its stand one substep at a time (its stand made to look as if it might
     move: stepped every substep, the same floats; its plant as if it took no torques of the state: no
