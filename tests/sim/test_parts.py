@@ -301,9 +301,11 @@ def test_a_battery_keeps_the_load_of_each_duty_triple(monkeypatch):
     rng = np.random.default_rng(2)
     triples = [(int(s), 90, 0) for s in rng.integers(-100, 101, 40)] + [(7.0, 90.0, -0.0), (-3, 0, 20)]
     for duties in triples * 5:
-        fresh._duties = None                        # load_a afresh every step
+        fresh._duties = None                        # load_a afresh every step: no load kept
+        fresh._loads.clear()
         fresh.step(duties, 0.002, 3)
         kept.step(duties, 0.002, 3)
+        assert kept.current_a == 0.15 + 0.6 * sum(abs(d) for d in duties) / 100.0     # the model's load
         assert (kept.current_a, kept.charge_ah, kept.v_p, kept.voltage_v) == (
             fresh.current_a, fresh.charge_ah, fresh.v_p, fresh.voltage_v)
     assert sorted(set(asked), key=str) == sorted(set(triples), key=str) and len(asked) == len(set(triples))
