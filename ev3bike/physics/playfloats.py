@@ -19,7 +19,9 @@ when first asked for, so a bike without play never imports this module):
   blocks hold is composed from its speeds' maps (:func:`ramp_segment_maps`, 1-ms substeps in both
   modes), planned with the runs after it and kept for the process's later rides.
 """
+import math
 import struct
+from itertools import takewhile
 
 import numpy as np
 
@@ -205,11 +207,44 @@ def ramp_segment_maps(maps, h, switch=0):
 def _segment(matrix, ends):
     """:meth:`PlayFloats.step_segment`'s segment of a composed ``matrix`` (:func:`play_segment_map`'s rows)
     whose steps end at the substeps ``ends``: its product, its state rows, ``ends``, the unpackers of its
-    stages and of its states, and the most each input can move a step's lean and steer (the limits' bound)."""
+    stages and of its states, the most each input can move a step's lean and steer (the limits' bound), the
+    product's array (filled in place: one array less made a segment), and ``[limits, _limits_reach's]`` for the
+    latest limits met."""
     rows = 6 * len(ends)
     reach = tuple(np.max(np.abs(matrix[i:rows:6]), axis=0).tolist() for i in (0, 1))
     return (matrix.dot, rows, ends, struct.Struct("%dd" % (len(matrix) - rows)).unpack_from,
-            struct.Struct("%dd" % rows).unpack_from, reach)
+            struct.Struct("%dd" % rows).unpack_from, reach, np.empty(len(matrix)), [None, None])
+
+
+def first_out_of_mode(stages, offset, b, edge):
+    """The index of the first of the stages' gaps ``stages`` out of its mode's open range: ``(edge, inf)`` pushed
+    ahead (``offset`` > 0), ``(-inf, -edge)`` behind (< 0), ``(-b + edge, b - edge)`` in the gap (a NaN is out of
+    each), ``len(stages)`` for none: ``next(k for k, e in enumerate(stages) if not low < e < high)``, the stages in
+    before it counted in C (that generator's test of each stage cost more than the segment's product). The gap's
+    range is ``|e| < b - edge`` (``-b + edge`` is ``-(b - edge)``, the same float); an infinite stage, in by the
+    contact ranges' one comparison, is out by their other."""
+    if offset > 0.0:
+        first, far = len(list(takewhile(edge.__lt__, stages))), math.inf
+    elif offset < 0.0:
+        first, far = len(list(takewhile((-edge).__gt__, stages))), -math.inf
+    else:
+        return len(list(takewhile((b - edge).__gt__, map(abs, stages))))
+    return stages.index(far) if far in stages[:first] else first
+
+
+def _limits_reach(reach, limits):
+    """:meth:`PlayFloats.step_segment`'s limits' bound in one sum: the coefficients ``c`` on the inputs' sizes
+    ``|x|`` with ``c |x| < 1`` where both ``lean reach |x| < lean limit`` and ``steer reach |x| < steer limit``
+    (each input's larger share of a limit, times :data:`LIMIT_BOUND_ROOM`), so that ``c |x| < 1`` keeps every step
+    inside both; None (the states looked at) where a limit is not above zero. ``limits``: ``(steer, lean)``, the
+    steer's None for none."""
+    steer_limit, lean_limit = limits
+    lean, steer = reach
+    if not lean_limit > 0.0 or (steer_limit is not None and not steer_limit > 0.0):
+        return None
+    if steer_limit is None:
+        return tuple(a / lean_limit * LIMIT_BOUND_ROOM for a in lean)
+    return tuple(max(a / lean_limit, b / steer_limit) * LIMIT_BOUND_ROOM for a, b in zip(lean, steer))
 
 
 class PlayFloats(object):
@@ -383,13 +418,13 @@ class PlayFloats(object):
                 matrix = ramp_segment_maps(maps[:, :, 1 if contact else 0], h, switch)[0]
                 ends = list(range(1, n + 1))
             segment = segments[key] = _segment(matrix, ends)
-        product, rows, ends, unpack_stages, unpack_states, reach = segment
+        product, rows, ends, unpack_stages, unpack_states, reach, result, bound = segment
         # the input packed into its array and only the floats needed unpacked from the product's (one C call
         # each, where an array made from a tuple and a list made from the product cost a third of the
         # segment): the same numbers
         x4, x5, x9 = g - offset, y5 - y3, drive if later is None else later
         _PACK_SEGMENT_INPUT(self._segment_input_buffer, 0, y0, y1, y2, y3, x4, x5, drive, t0, t1, x9)
-        result = product(self._segment_input)
+        product(self._segment_input, result)
         stages = unpack_stages(result, 8 * rows)
         if offset > 0.0:
             inside = min(stages) > edge
@@ -402,8 +437,7 @@ class PlayFloats(object):
         else:
             # the first stage out of the mode: the substeps before the one it belongs to (3 stages in
             # the first, 4 in each other)
-            low, high = (edge, np.inf) if offset > 0.0 else (-np.inf, -edge) if offset < 0.0 else (-b + edge, b - edge)
-            first = next(k for k, e in enumerate(stages) if not low < e < high)
+            first = first_out_of_mode(stages, offset, b, edge)
             done = 0 if first < 3 else (first - 3) // 4 + 1
             self.leaves = True
         if not done:
@@ -415,15 +449,16 @@ class PlayFloats(object):
             # the most the inputs can move a step's lean and steer (sum |coefficient| |input|, with room
             # for the product's rounding) keeps every step inside, none is beyond: the states need not
             # be looked at (the same answer, at a third of the cost; a state that is not finite, which
-            # stops the world after the run, may end it a few substeps otherwise)
-            (l0, l1, l2, l3, l4, l5, l6, l7, l8, l9), (s0, s1, s2, s3, s4, s5, s6, s7, s8, s9) = reach
-            a0, a1, a2, a3, a4, a5, a6, a7, a8, a9 = (abs(y0), abs(y1), abs(y2), abs(y3), abs(x4), abs(x5),
-                                                      abs(drive), abs(t0), abs(t1), abs(x9))
-            if ((l0 * a0 + l1 * a1 + l2 * a2 + l3 * a3 + l4 * a4 + l5 * a5 + l6 * a6 + l7 * a7 + l8 * a8 + l9 * a9)
-                    * LIMIT_BOUND_ROOM >= lean_limit
-                    or (steer_limit is not None
-                        and (s0 * a0 + s1 * a1 + s2 * a2 + s3 * a3 + s4 * a4 + s5 * a5 + s6 * a6 + s7 * a7 + s8 * a8
-                             + s9 * a9) * LIMIT_BOUND_ROOM >= steer_limit)):
+            # stops the world after the run, may end it a few substeps otherwise). Both limits in one sum,
+            # the segment's (_limits_reach, kept for the limits it was made for: a world's are the same each call)
+            if bound[0] != limits:
+                bound[:] = limits, _limits_reach(reach, limits)
+            c = bound[1]
+            if c is None or (c[0] * (y0 if y0 >= 0.0 else -y0) + c[1] * (y1 if y1 >= 0.0 else -y1)
+                             + c[2] * (y2 if y2 >= 0.0 else -y2) + c[3] * (y3 if y3 >= 0.0 else -y3)
+                             + c[4] * (x4 if x4 >= 0.0 else -x4) + c[5] * (x5 if x5 >= 0.0 else -x5)
+                             + c[6] * (drive if drive >= 0.0 else -drive) + c[7] * (t0 if t0 >= 0.0 else -t0)
+                             + c[8] * (t1 if t1 >= 0.0 else -t1) + c[9] * (x9 if x9 >= 0.0 else -x9)) >= 1.0:
                 out = unpack_states(result)
                 leans, steers = out[0:6 * done:6], out[1:6 * done:6]
                 if max(map(abs, leans)) >= lean_limit or (steer_limit is not None and max(map(abs, steers)) > steer_limit):

@@ -904,10 +904,11 @@ def test_a_run_at_a_speed_of_its_own_each_substep_is_the_substeps_one_by_one(leg
 
 def test_a_segment_looks_at_its_steps_states_only_where_its_bound_does_not_keep_them_inside_the_limits(lego):
     """PlayFloats.step_segment's limits: where the most its inputs can move a step's lean and steer (the
-    sum of each input's size times its largest coefficient over the steps, with room for rounding) keeps
-    every step inside, it does not unpack the steps' states; elsewhere it does, and either way it steps
-    exactly the steps before the first beyond a limit (|lean| >= the ground's, |steer| > the stop's), on
-    random runs in the gap and in contact with limits from inside the steps' range to far off."""
+    sum of each input's size times its largest coefficient over the steps, with room for rounding), both
+    limits in one sum (each input's larger share of a limit), keeps every step inside, it does not unpack
+    the steps' states; elsewhere it does, and either way it steps exactly the steps before the first beyond a
+    limit (|lean| >= the ground's, |steer| > the stop's), on random runs in the gap and in contact with limits
+    from inside the steps' range to far off, the steer's stop or none."""
     from ev3bike.physics.effects import parse_effect
     play = Plant(lego, [parse_effect("backlash:width_rad=0.05")]).play_floats()
     b, h, v = play.half_width, 0.001, 0.41
@@ -924,21 +925,25 @@ def test_a_segment_looks_at_its_steps_states_only_where_its_bound_does_not_keep_
         _, done = play.step_segment(segments, y, v, h, n, *args, None)
         if not done:
             continue
-        (key, (product, rows, ends, unpack_stages, unpack_states, reach)), = segments.items()
+        (key, segment), = segments.items()
+        product, rows, ends, unpack_stages, unpack_states, reach = segment[:6]
         offset = b * side
         x = np.array(y[:4] + (y[4] - y[1] - offset, y[5] - y[3]) + args + (args[0],))
         steps = ends.index(done) + 1
+        assert segment[6].tolist() == product(x).tolist()       # the product filled the segment's own array
         leans, steers = np.abs(product(x)[0:6 * steps:6]), np.abs(product(x)[1:6 * steps:6])
-        bound = [float(np.dot(r, np.abs(x))) for r in reach]
         scale = float(rng.choice([0.5, 0.9, 1.1, 3.0]))
-        limits = (max(steers.max() * scale, 1e-9), max(leans.max() * (4.0 - scale), 1e-9))
-        beyond = [k for k in range(steps) if leans[k] >= limits[1] or steers[k] > limits[0]]
+        stop = max(steers.max() * scale, 1e-9) if rng.uniform() < 0.8 else None
+        limits = (stop, max(leans.max() * (4.0 - scale), 1e-9))
+        shares = [a / limits[1] if stop is None else max(a / limits[1], c / stop) for a, c in zip(*reach)]
+        bound = float(np.dot(shares, np.abs(x)))
+        beyond = [k for k in range(steps) if leans[k] >= limits[1] or (stop is not None and steers[k] > stop)]
         spied = lambda *a: (looked.append(1), unpack_states(*a))[1]
-        segments[key] = (product, rows, ends, unpack_stages, spied, reach)
+        segments[key] = segment[:4] + (spied,) + segment[5:]
         del looked[:]
         _, stepped = play.step_segment(segments, y, v, h, n, *args, limits)
         assert stepped == (ends[beyond[0] - 1] if beyond and beyond[0] else 0 if beyond else done)
-        if bound[0] < 0.999 * limits[1] and bound[1] < 0.999 * limits[0]:
+        if bound < 0.999:
             assert not looked                            # kept inside by the bound: the states not unpacked
             far += 1
         elif beyond:
