@@ -566,7 +566,8 @@ class Plant(object):
         substeps): the same numbers as a run of ``k`` substeps at ``u`` and one of the rest at
         ``u_then`` from where it ended (its time ``k`` substeps on). ``speeds``: a run at a speed of
         its own each substep (``speeds[i]``, a drive's ramp; ``speed`` the first), the same numbers as
-        the substeps one by one at those speeds (with steer play too: each its own substep).
+        the substeps one by one at those speeds (with steer play: each its own substep, but for a run the
+        latest blocks hold, one composed segment, equal to rounding: ``PlayFloats.run``).
         ``torques``: ``(lean_of, steer_of)``, where :attr:`takes_torques`: each substep's disturbance
         torques ``lean_of(lean, lean_rate) + torque_theta`` and ``steer_of(steer_rate) + torque_delta``
         (``steer_of`` None: ``torque_delta``) from the fork's state it begins with (the world's kickstand

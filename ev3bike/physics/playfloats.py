@@ -483,7 +483,9 @@ class PlayFloats(object):
         latest blocks only (:data:`RAMP_MAPS_KEPT`); the numbers come from the process's store where a
         ride before computed them (the same numbers: :func:`ramp_maps`)."""
         if h != self._ramp_h:
+            # a new substep: the old one's blocks, their order and the runs planned on them go with it
             self.ramp_maps, self._ramp_h = {}, h
+            self._ramp_order, self._ramp_at, self._ramp_planned = [], {}, set()
             self._shared_ramp = most_recent(shared_ramp_maps, (self._bike_key, h), SHARED_RAMP_BIKES_KEPT)
             self._ramp_segments = most_recent(shared_ramp_segments, (self._bike_key, h), SHARED_RAMP_BIKES_KEPT)
         shared, kept = self._shared_ramp, self.ramp_maps

@@ -489,7 +489,7 @@ class World:
             self._stale = True      # the fork moves in self._x: the array's fork part when next asked for
         # The battery and the kickstand depend on their duties alone: where the substeps do not need
         # them as they go (no effect reads the battery's voltage, Plant.reads_battery; the kickstand's
-        # support stays as it is, Kickstand.stays_put: clear of the ground, or pressed on it at rest),
+        # support stays as it is, Kickstand.put_support: clear of the ground, or pressed on it at rest),
         # they take all the call's substeps at once, the same numbers; the stand's lean torque is
         # asked for on each substep where it has support (it depends on the lean).
         kick_support = kickstand.put_support(kick_pct)     # None: it moves (not stays_put)
@@ -550,7 +550,8 @@ class World:
         rest = stand_runs and drive.speed_mps == 0.0 and drive.target_mps(drive_pct) == 0.0
         # ... and on the drive's ramp, each substep at its own speed (speeds_ahead's, the drive's own
         # arithmetic), where every one of them is above the scrub's fade and the run cannot reach the
-        # obstacle (with steer play too: its ~9 300 1-ms substeps of a ramp went one by one); with the stand
+        # obstacle (with steer play too: its ~9 300 1-ms substeps of a ramp went one by one; a run its blocks
+        # hold is one composed segment since session 13, PlayFloats.run, to rounding); with the stand
         # down too (a ride's start before the stand lifts, its stop once it is down again: ~1 000 1-ms
         # substeps of a 64-s play ride went one by one), its lean torque in the run as at rest, the scrub's
         # 0.0 past its fade no steer torque of the state (steer_of None)
@@ -803,7 +804,8 @@ class World:
                                   battery_v=self.battery.voltage_v)
 
     def gyro_dps(self, index=0):
-        """GYRO-RATE of gyro ``index``: int deg/s."""
+        """GYRO-RATE of gyro ``index``: int deg/s (:meth:`gyro_steer` writes the same reading out for
+        the tick's first read: change both together)."""
         if self._write is not None:
             self._written()
         rate = self._measure()[1] + self._gyro_offsets_rps[index]
@@ -825,7 +827,8 @@ class World:
                 sensors.encoder_deg(angle - self._steer0_rad, resolution.encoder_resolution_deg))
 
     def steer_deg(self):
-        """Steer motor encoder, int degrees from where it was at power-up."""
+        """Steer motor encoder, int degrees from where it was at power-up (:meth:`gyro_steer` writes the
+        same reading out for the tick's second read: change both together)."""
         if self._write is not None:
             self._written()
         angle = self._measure()[0] - self._steer0_rad

@@ -407,6 +407,28 @@ def test_a_ramps_runs_on_its_blocks_maps_are_composed_and_step_as_the_piecewise_
     assert not unheld.play_floats().ramp_maps and not unheld.play_floats().segments
 
 
+def test_a_new_substeps_blocks_forget_the_runs_planned_on_the_old_ones(lego, monkeypatch):
+    """PlayFloats.prefetch_maps at a new substep starts its blocks afresh, and with them the order and the runs
+    planned on the old substep's (PlayFloats._planned_ramp): a run at the new substep over speeds planned at the
+    old one goes one by one on its own substep's maps, as on a plant that never had the old blocks, float for
+    float (before, it looked up the old plan's composed segment and raised KeyError)."""
+    from ev3bike.physics import playfloats
+    from ev3bike.physics.effects import parse_effect
+    from ev3bike.sim.drive import DriveMotor
+    monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+    monkeypatch.setattr(playfloats, "shared_ramp_segments", {})
+    drive = DriveMotor([60, 90], [0.355, 0.525], 0.041, 0.3)
+    old, new = drive.speeds_ahead(90, 0.001, 256), drive.speeds_ahead(60, 0.0005, 256)
+    y = (0.01, 0.0, 0.0, 0.0, 0.0, 0.0)
+    moved, fresh = (Plant(lego, [parse_effect("backlash:width_rad=0.05")]).play_floats() for _ in range(2))
+    moved.prefetch_maps(old, 0.001)
+    moved.run(y, old[0], 0.001, 5, 0.0, 0.0, 0.0, None, old[:5])          # planned on the old blocks
+    moved.prefetch_maps(new, 0.0005)
+    fresh.prefetch_maps(new, 0.0005)
+    assert moved.run(y, old[0], 0.0005, 5, 0.0, 0.0, 0.0, None, old[:5]) == \
+        fresh.run(y, old[0], 0.0005, 5, 0.0, 0.0, 0.0, None, old[:5])
+
+
 def test_a_full_ramp_store_takes_a_partly_known_block_whole(lego, monkeypatch):
     """PlayFloats.prefetch_maps' process store (SHARED_RAMP_MAPS_KEPT speeds a bike) emptied when a block
     would overflow it: a block whose speeds are partly in the store before the clear gets every one of its

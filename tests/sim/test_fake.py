@@ -103,6 +103,29 @@ def test_an_unplugged_device_raises_device_lost_from_its_time_on():
         FakeHardware(unplug={"toaster": 1.0})
 
 
+# every read of the fake backend and the device it reads (the reads skip the access's call where nothing can
+# happen in it: no cost, nothing unplugged; these pin that each still meets its device where something can)
+READS = [("gyro_dps", "gyro"), ("steer_deg", "steer"), ("drive_deg", "drive"), ("kick_deg", "kickstand"),
+         ("dist_mm", "ultrasonic"), ("battery_uv", "battery")]
+
+
+@pytest.mark.parametrize("read, device", READS)
+def test_every_read_finds_its_device_unplugged(read, device):
+    with pytest.raises(DeviceLost, match=device):
+        getattr(opened(unplug={device: 0.0}), read)()
+    other = "battery" if device != "battery" else "gyro"
+    getattr(opened(unplug={other: 0.0}), read)()         # another device's unplug leaves it be
+
+
+@pytest.mark.parametrize("read, device", READS)
+def test_every_read_takes_the_access_cost(read, device):
+    from ev3bike.sim import WorldConfig
+    hw = opened(access_cost_s=0.001, config=WorldConfig(steer_latency_s=0.0))
+    getattr(hw, read)()
+    getattr(hw, read)()
+    assert hw.now() == pytest.approx(0.002)
+
+
 def test_each_open_is_a_fresh_ride_on_the_kickstand():
     hw = opened(seed=5)
     hw.set_drive_pct(90)
