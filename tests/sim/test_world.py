@@ -686,3 +686,45 @@ def test_the_stand_pressed_on_the_ramp_rides_in_runs_as_one_by_one(lego, seed, e
         assert a.truth() == b.truth() and a.read() == b.read(), k
     assert a.truth().kick_support == 1.0 and a.against_obstacle and not a.fallen
     assert sum(calls[a]) > 80 and not any(calls[b])         # runs on the pressed ramp; none one by one
+
+
+def test_small_stores_of_ramp_segments_and_battery_loads_give_the_same_rides(lego, monkeypatch):
+    """The process's kept results emptied when full and made again when asked: the steer-play ramp's composed
+    segments (playfloats.SHARED_RAMP_SEGMENTS_KEPT: the plan's store cleared, a planned run the store let go
+    composed alone in PlayFloats.step_segment) and the battery's loads per duty triple (battery.LOADS_KEPT)
+    give two worlds on the stand-up ramp, their steer switched every 0.2 s, the same floats as with roomy
+    stores, every tick; the let-go runs are met (their composing counted), so the paths are taken."""
+    from ev3bike.physics import playfloats
+    from ev3bike.sim import battery
+
+    composed_alone = [0]
+    compose = playfloats.ramp_segment_maps
+
+    def counted(maps, h, switch):
+        composed_alone[0] += maps.shape[0] == 1
+        return compose(maps, h, switch)
+
+    monkeypatch.setattr(playfloats, "ramp_segment_maps", counted)
+
+    def ride(segments_kept, loads_kept):
+        monkeypatch.setattr(playfloats, "shared_ramp_maps", {})
+        monkeypatch.setattr(playfloats, "shared_ramp_segments", {})
+        monkeypatch.setattr(playfloats, "SHARED_RAMP_SEGMENTS_KEPT", segments_kept)
+        monkeypatch.setattr(battery, "LOADS_KEPT", loads_kept)
+        worlds = [World(lego, WorldConfig(obstacle_m=None), effects=["backlash:width_rad=0.05"], seed=6)
+                  for _ in range(2)]
+        rows = [[] for _ in worlds]
+        for k in range(1, 301):
+            for j, w in enumerate(worlds):
+                if k == 1:
+                    w.set_duties(drive_pct=90 - 10 * j, kick_pct=20)
+                if k % 20 == 1:
+                    w.set_duties(steer_pct=15 if k % 40 == 1 else -15)
+                w.advance_to(k * 0.01)
+                rows[j].append(list(w._x) + [w.battery.voltage_v, w.battery.current_a])
+        return rows
+
+    roomy = ride(4096, 4096)
+    assert composed_alone[0] == 0
+    assert ride(70, 1) == roomy
+    assert composed_alone[0] > 0
