@@ -367,12 +367,18 @@ class PlayFloats(object):
         if new:
             if len(store) + 2 * len(new) > SHARED_RAMP_SEGMENTS_KEPT:
                 store.clear()
-            kept = self.ramp_maps
-            maps = np.frombuffer(b"".join([kept[w][2] for run in new for w in run])).reshape(len(new), n, 2, 72)
+            maps = self._ramp_runs_maps(new, n)
             for contact in (False, True):
                 for run, matrix in zip(new, ramp_segment_maps(maps[:, :, 1 if contact else 0], h, switch)):
                     store[(run, switch, contact)] = _segment(matrix, list(range(1, n + 1)))
         return speeds
+
+    def _ramp_runs_maps(self, runs, n):
+        """The contact modes' maps of ``runs`` (each a tuple of ``n`` speeds :attr:`ramp_maps` holds), as an array
+        ``(len(runs), n, 2, 72)``: the gap's at ``[..., 0, :]``, the contact's at ``[..., 1, :]`` (prefetch_maps'
+        bytes), for :func:`ramp_segment_maps`."""
+        kept = self.ramp_maps
+        return np.frombuffer(b"".join([kept[w][2] for run in runs for w in run])).reshape(len(runs), n, 2, 72)
 
     def step_segment(self, segments, y, v, h, n, drive, t0, t1, limits, switch=0, later=None, speeds=None):
         """:meth:`run`'s ``n`` substeps from ``y`` in the mode ``y`` is in, at once: the segment of
@@ -414,7 +420,7 @@ class PlayFloats(object):
             else:                                    # a planned ramp run the process's store let go
                 if len(segments) >= SHARED_RAMP_SEGMENTS_KEPT:
                     segments.clear()
-                maps = np.frombuffer(b"".join([self.ramp_maps[w][2] for w in speeds])).reshape(1, n, 2, 72)
+                maps = self._ramp_runs_maps([speeds], n)
                 matrix = ramp_segment_maps(maps[:, :, 1 if contact else 0], h, switch)[0]
                 ends = list(range(1, n + 1))
             segment = segments[key] = _segment(matrix, ends)
